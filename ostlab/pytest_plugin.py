@@ -1,0 +1,1 @@
+"""The ostlab pytest plugin (registered by entry point; the conformance options come later)."""

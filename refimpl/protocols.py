@@ -1,0 +1,17 @@
+"""Protocol logics by name: the code bound to each protocol's tables (R602)."""
+
+from __future__ import annotations
+
+from .ccp import CCPLogic
+
+__all__ = ["LOGICS", "get_logic"]
+
+LOGICS: dict[str, type] = {"ccp": CCPLogic}
+
+
+def get_logic(name: str) -> type:
+    """The logic class implementing protocol ``name``'s tables."""
+    try:
+        return LOGICS[name]
+    except KeyError:
+        raise KeyError(f"no reference logic for protocol {name!r}") from None

@@ -1,0 +1,70 @@
+"""The event vocabulary every implementation reports (SPEC.md chapter 11, R1101-R1110).
+
+An implementation (ours or anyone's) reports what happens as ``(topic, step, record)`` triples
+to an :class:`EventSink`.  Records are plain JSON-ready dicts whose shapes are fixed here and by
+the JSON Schemas in ``spec/schemas/``; ``ostlab.traces`` writes them to MCAP.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+__all__ = [
+    "TOPICS",
+    "TOPIC_FSA",
+    "TOPIC_SENT",
+    "TOPIC_DELIVERED",
+    "TOPIC_OBJECT",
+    "TOPIC_DECISION",
+    "TOPIC_SCHEDULE",
+    "TOPIC_KEYFRAME",
+    "TOPIC_SUMMARY",
+    "EventSink",
+    "ListSink",
+    "NullSink",
+    "VERDICTS",
+]
+
+TOPIC_FSA = "fsa"  # R1102: {step, agent, module, from, event, to}
+TOPIC_SENT = "message_sent"  # R1103: {step, id, kind, from, to, deliver_at, payload}
+TOPIC_DELIVERED = "message_delivered"  # R1103: {step, id, kind, from, to}
+TOPIC_OBJECT = "object"  # R1104: {step, object, event, agents, position}
+TOPIC_DECISION = "decision"  # R1105: {step, agent, round, selections, opt, threshold, assigned, start, finish}
+TOPIC_SCHEDULE = "schedule"  # R1105: {step, agent, schedule, makespan}
+TOPIC_KEYFRAME = "keyframe"  # R1106: {step, agents, objects}
+TOPIC_SUMMARY = "summary"  # R1107: {verdict, terminated, makespan, ...}
+
+#: R1101: every topic, in the order a step emits them when several occur together.
+TOPICS = (TOPIC_KEYFRAME, TOPIC_DELIVERED, TOPIC_FSA, TOPIC_OBJECT, TOPIC_SENT, TOPIC_DECISION,
+          TOPIC_SCHEDULE, TOPIC_SUMMARY)
+
+#: R904: how a run ends.
+VERDICTS = ("finished", "stranded", "deadlock", "did_not_terminate")
+
+
+class EventSink(Protocol):
+    """R1101: where an implementation reports events; it never writes files itself."""
+
+    def emit(self, topic: str, step: int, record: dict) -> None:
+        """Report one event of ``topic`` that happened in ``step``."""
+
+
+class ListSink:
+    """Collects every event in memory, in emission order."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[str, int, dict]] = []
+
+    def emit(self, topic: str, step: int, record: dict) -> None:
+        self.events.append((topic, step, record))
+
+    def of(self, topic: str) -> list[dict]:
+        """The records of one topic."""
+        return [r for t, _, r in self.events if t == topic]
+
+
+class NullSink:
+    """Discards every event."""
+
+    def emit(self, topic: str, step: int, record: dict) -> None:  # noqa: D401
+        return None

@@ -1,0 +1,228 @@
+"""State machines as data: CCP's global FSA (paper Fig. 2) and its modules (Fig. 3) (SPEC.md ch. 6).
+
+A :class:`Machine` is a transition table.  Each row is (source, event, guard, action, target);
+events, guards and actions are *names*, bound to functions by an implementation (R602).  The
+reference simulator executes these tables (R603); tests load them into networkx graphs.
+
+>>> CCP_MOTION.initial, CCP_MOTION.outgoing("WAITING")[0].target
+('SWEEPING', 'MOVING')
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+
+__all__ = [
+    "Transition",
+    "Machine",
+    "ProjectionRule",
+    "Protocol",
+    "CCP_GLOBAL",
+    "CCP_SEARCH",
+    "CCP_COMM",
+    "CCP_MOTION",
+    "CCP_PROJECTION",
+    "CCP",
+    "PROTOCOLS",
+    "get_protocol",
+    "compute_global_state",
+    "machine_to_graph",
+    "machine_to_dot",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class Transition:
+    """R602: one row: in ``source`` on ``event``, if ``guard``, do ``action`` and enter ``target``.
+
+    ``realizes`` names the global (Fig. 2) event this module row realizes, if any.
+    """
+
+    source: str
+    event: str
+    target: str
+    guard: str | None = None
+    action: str | None = None
+    realizes: str | None = None
+
+
+@dataclass(frozen=True)
+class Machine:
+    """R601: a finite state automaton given as a table; rows are tried in table order (R603)."""
+
+    name: str
+    states: tuple[str, ...]
+    initial: str
+    final: tuple[str, ...]
+    transitions: tuple[Transition, ...]
+    activities: tuple[tuple[str, str], ...] = ()  # (state, activity performed in the move phase)
+
+    def outgoing(self, state: str) -> tuple[Transition, ...]:
+        """The rows leaving ``state``, in table order."""
+        return tuple(t for t in self.transitions if t.source == state)
+
+    def activity(self, state: str) -> str | None:
+        """R604: the activity a module performs in ``state`` during the move phase."""
+        return dict(self.activities).get(state)
+
+    @property
+    def events(self) -> tuple[str, ...]:
+        return tuple(sorted({t.event for t in self.transitions}))
+
+    def allows(self, source: str, event: str, target: str) -> bool:
+        """Whether some row goes from ``source`` on ``event`` to ``target`` (trace validation)."""
+        return any(t.source == source and t.event == event and t.target == target for t in self.transitions)
+
+
+@dataclass(frozen=True, slots=True)
+class ProjectionRule:
+    """R605: module states (``None`` = any) that project onto a global state; first match wins."""
+
+    search: str | None
+    comm: str | None
+    motion: str | None
+    state: str
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A protocol's tables: the global FSA, one FSA per module, and the projection between them."""
+
+    name: str
+    global_machine: Machine
+    modules: tuple[Machine, ...]  # in the order a step runs them (R606): search, motion, comm
+    projection: tuple[ProjectionRule, ...]
+
+    def module(self, name: str) -> Machine:
+        return next(m for m in self.modules if m.name == name)
+
+
+T = Transition
+
+#: R610: the CCP agent as one FSA (paper Fig. 2).
+CCP_GLOBAL = Machine(
+    name="ccp",
+    states=("SEARCHING", "SELECTING", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
+    initial="SEARCHING",
+    final=("FINISH",),
+    transitions=(
+        T("SEARCHING", "object_found", "SEARCHING", action="broadcast_found"),
+        T("SEARCHING", "search_complete", "SEARCHING", action="broadcast_search_done"),
+        T("SEARCHING", "all_searched", "SELECTING", action="start_coordination"),
+        T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round"),
+        T("SELECTING", "schedule_complete", "DECISION", action="adopt_schedule"),
+        T("DECISION", "next_object", "HELPING", action="take_next_object"),
+        T("DECISION", "all_finished", "FINISH", action="finish"),
+        T("HELPING", "reach", "WAITING", action="join"),
+        T("WAITING", "enough_agents", "MOVING", action="lift"),
+        T("MOVING", "arrive", "DECISION", action="release"),
+    ),
+)
+
+#: R611: the search module (paper Fig. 3): sense each step until the sweep is complete.
+CCP_SEARCH = Machine(
+    name="search",
+    states=("SEARCHING", "DONE"),
+    initial="SEARCHING",
+    final=("DONE",),
+    transitions=(
+        T("SEARCHING", "object_found", "SEARCHING", action="record_found"),
+        T("SEARCHING", "search_complete", "DONE"),
+    ),
+)
+
+#: R612: the comm module: announce found objects, await everyone, run the coordination rounds.
+CCP_COMM = Machine(
+    name="comm",
+    states=("ANNOUNCING", "AWAITING", "SELECTING", "SCHEDULED"),
+    initial="ANNOUNCING",
+    final=("SCHEDULED",),
+    transitions=(
+        T("ANNOUNCING", "object_found", "ANNOUNCING", action="broadcast_found", realizes="object_found"),
+        T("ANNOUNCING", "search_complete", "AWAITING", action="broadcast_search_done", realizes="search_complete"),
+        T("AWAITING", "all_searched", "SELECTING", action="start_coordination", realizes="all_searched"),
+        T("SELECTING", "schedule_complete", "SCHEDULED", guard="no_objects_remain", action="adopt_schedule"),
+        T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round",
+          realizes="round_closed"),
+    ),
+)
+
+#: R613: the motion module: sweep, wait for the schedule, then help / wait / move per object.
+CCP_MOTION = Machine(
+    name="motion",
+    states=("SWEEPING", "IDLE", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
+    initial="SWEEPING",
+    final=("FINISH",),
+    transitions=(
+        T("SWEEPING", "search_complete", "IDLE"),
+        T("IDLE", "schedule_complete", "DECISION", realizes="schedule_complete"),
+        T("DECISION", "next_object", "HELPING", guard="has_next_object", action="take_next_object",
+          realizes="next_object"),
+        T("DECISION", "all_finished", "FINISH", guard="no_next_object", action="finish",
+          realizes="all_finished"),
+        T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
+        T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
+        T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
+    ),
+    activities=(("SWEEPING", "sweep"), ("HELPING", "go_to_object"), ("MOVING", "carry")),
+)
+
+#: R605: how module states project onto the Fig. 2 state.
+CCP_PROJECTION = (
+    ProjectionRule(None, None, "FINISH", "FINISH"),
+    ProjectionRule(None, None, "DECISION", "DECISION"),
+    ProjectionRule(None, None, "HELPING", "HELPING"),
+    ProjectionRule(None, None, "WAITING", "WAITING"),
+    ProjectionRule(None, None, "MOVING", "MOVING"),
+    ProjectionRule(None, "SELECTING", None, "SELECTING"),
+    ProjectionRule(None, "SCHEDULED", "IDLE", "SELECTING"),
+    ProjectionRule(None, None, None, "SEARCHING"),
+)
+
+CCP = Protocol("ccp", CCP_GLOBAL, (CCP_SEARCH, CCP_MOTION, CCP_COMM), CCP_PROJECTION)
+
+#: Every protocol's tables by name; later chapters add HCP and the CCP variants.
+PROTOCOLS: dict[str, Protocol] = {"ccp": CCP}
+
+
+def get_protocol(name: str) -> Protocol:
+    """The tables of protocol ``name``."""
+    try:
+        return PROTOCOLS[name]
+    except KeyError:
+        raise KeyError(f"unknown protocol {name!r}; known: {', '.join(sorted(PROTOCOLS))}") from None
+
+
+def compute_global_state(protocol: Protocol, search: str, comm: str, motion: str) -> str:
+    """R605: the global state of an agent whose modules are in these states."""
+    for rule in protocol.projection:
+        if all(want is None or want == got for want, got in ((rule.search, search), (rule.comm, comm),
+                                                             (rule.motion, motion))):
+            return rule.state
+    raise ValueError(f"no projection for ({search}, {comm}, {motion})")
+
+
+def machine_to_graph(machine: Machine) -> nx.MultiDiGraph:
+    """The table as a networkx multigraph; each edge carries its row's fields."""
+    g = nx.MultiDiGraph(name=machine.name)
+    for s in machine.states:
+        g.add_node(s, initial=(s == machine.initial), final=(s in machine.final))
+    for k, t in enumerate(machine.transitions):
+        g.add_edge(t.source, t.target, key=k, event=t.event, guard=t.guard, action=t.action)
+    return g
+
+
+def machine_to_dot(machine: Machine) -> str:
+    """R601: the table as a Graphviz DOT digraph (deterministic text)."""
+    lines = [f'digraph "{machine.name}" {{', "  rankdir=LR;", '  node [shape=circle, fontname="Helvetica"];']
+    for s in machine.states:
+        shape = "doublecircle" if s in machine.final else "circle"
+        extra = ", style=bold" if s == machine.initial else ""
+        lines.append(f'  "{s}" [shape={shape}{extra}];')
+    for t in machine.transitions:
+        label = t.event + (f" [{t.guard}]" if t.guard else "") + (f" / {t.action}" if t.action else "")
+        lines.append(f'  "{t.source}" -> "{t.target}" [label="{label}"];')
+    lines.append("}")
+    return "\n".join(lines) + "\n"
