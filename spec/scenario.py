@@ -239,8 +239,12 @@ def scenario_to_json(s: Scenario) -> dict:
 
 
 def dump_scenario(s: Scenario) -> str:
-    """The canonical text of a scenario: sorted keys, two-space indent, trailing newline."""
-    return json.dumps(scenario_to_json(s), indent=2, sort_keys=True) + "\n"
+    """The canonical text of a scenario: sorted keys, one object per line, trailing newline."""
+    data = scenario_to_json(s)
+    objects = data.pop("objects")
+    head = json.dumps(data, indent=2, sort_keys=True)[:-2]  # drop the closing brace
+    body = ",\n".join("    " + json.dumps(o, sort_keys=True) for o in objects)
+    return head + ',\n  "objects": [' + ("\n" + body + "\n  ]" if objects else "]") + "\n}\n"
 
 
 def generate_scenario(

@@ -1,0 +1,5 @@
+"""``python -m ostlab``."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,143 @@
+"""Core commands: ``run``, ``schedule``, ``scenario generate``, ``spec draw``."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+
+import click
+
+from .cli import dump_json
+from .inputs import load_problem, resolve_scenario
+from .refimpl.engine import RunOptions
+from .runner import RunRequest, execute_run
+from .spec.errors import InputError
+from .spec.machines import PROTOCOLS, machine_to_dot
+from .spec.scenario import dump_scenario, generate_scenario
+from .spec.world import Area
+
+__all__ = ["COMMANDS", "run_cmd", "schedule_cmd", "scenario_group", "spec_group", "format_summary"]
+
+
+def format_summary(summary: dict, title: str) -> str:
+    """The readable form of a run summary."""
+    lines = [title]
+    add = lines.append
+    add(f"  verdict       {summary['verdict']}")
+    ms = summary.get("makespan")
+    add(f"  makespan      {ms if ms is not None else '-'} steps")
+    if summary.get("search_time") is not None:
+        add(f"  search time   {summary['search_time']} steps")
+    if summary.get("coordination_start") is not None:
+        add(f"  coordination  steps {summary['coordination_start']}..{summary['coordination_end']}")
+    add(f"  objects       {summary['delivered']}/{summary['objects']} delivered")
+    msg = summary["messages"]
+    add(f"  messages      {msg['sent']} sent, {msg['delivered']} delivered")
+    add("  agent   cost  state      objects (schedule order)")
+    for a in summary["agents"]:
+        cost = a["cost"] if a["cost"] is not None else "-"
+        objs = " ".join(str(o) for o in a.get("objects", [])) or "-"
+        add(f"  {a['id']:>5} {cost:>6}  {a['state']:<10} {objs}")
+    if summary.get("detail"):
+        add(f"  detail        {dump_json(summary['detail'])[:400]}")
+    return "\n".join(lines)
+
+
+def describe_scenario(s, path: str | None) -> str:
+    where = path if path else "built-in default scenario"
+    seed = f", seed {s.seed}" if s.seed is not None else ""
+    return f"{where}: N={s.agents}, M={len(s.objects)}, {s.area.width}x{s.area.height}{seed}"
+
+
+@click.command("run")
+@click.argument("scenario", required=False, type=click.Path(dir_okay=False))
+@click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)),
+              help="Cooperation protocol.")
+@click.option("--engine", default="step", show_default=True, help="Simulation engine.")
+@click.option("--keyframe-interval", default=100, show_default=True, type=click.IntRange(1, None),
+              help="Steps between keyframes in the event stream.")
+@click.option("--budget", type=click.IntRange(1, None), default=None,
+              help="Step budget (default: derived from the scenario, R903).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
+def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
+    """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
+    s = resolve_scenario(scenario)
+    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget)
+    result = execute_run(RunRequest(s, options, engine))
+    if as_json:
+        click.echo(dump_json(result.summary))
+    else:
+        click.echo(format_summary(result.summary, f"ostlab run --protocol {protocol}: {describe_scenario(s, scenario)}"))
+
+
+@click.command("schedule")
+@click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
+def schedule_cmd(problem):
+    """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."""
+    from .spec.coordination import compute_schedule, schedule_to_json
+
+    p = load_problem(problem)
+    click.echo(dump_json(schedule_to_json(compute_schedule(p))))
+
+
+@click.group("scenario")
+def scenario_group():
+    """Make and inspect scenario files."""
+
+
+@scenario_group.command("generate")
+@click.option("--agents", "-n", required=True, type=int, help="Number of agents N.")
+@click.option("--objects", "-m", required=True, type=int, help="Number of objects M.")
+@click.option("--seed", "-s", required=True, type=int, help="Seed of numpy's PCG64 generator.")
+@click.option("--nmax", default=10, show_default=True, type=int, help="Largest n_i (capped at N).")
+@click.option("--width", default=500, show_default=True, type=click.IntRange(1, 100_000))
+@click.option("--height", default=200, show_default=True, type=click.IntRange(1, 100_000))
+@click.option("--out", "-o", type=click.Path(dir_okay=False, writable=True), help="Write here instead of stdout.")
+def scenario_generate(agents, objects, seed, nmax, width, height, out):
+    """Generate a scenario as the paper's section 5 does (R206)."""
+    s = generate_scenario(agents=agents, objects=objects, seed=seed, nmax=nmax, area=Area(width, height))
+    text = dump_scenario(s)
+    if out:
+        try:
+            with open(out, "w", encoding="utf-8") as fh:
+                fh.write(text)
+        except OSError as err:
+            raise InputError(f"cannot write: {err.strerror or err}", source=out) from None
+    else:
+        click.echo(text, nl=False)
+
+
+@click.group("spec")
+def spec_group():
+    """The specification's tables and rules."""
+
+
+@spec_group.command("draw")
+@click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
+@click.option("--out", "-o", "out_dir", default="spec-diagrams", show_default=True,
+              type=click.Path(file_okay=False), help="Folder for the diagrams.")
+def spec_draw(protocol, out_dir):
+    """Write the protocol's state machines as DOT (and PNG where graphviz or matplotlib is present)."""
+    p = PROTOCOLS[protocol]
+    os.makedirs(out_dir, exist_ok=True)
+    written = []
+    for machine in (p.global_machine, *p.modules):
+        base = os.path.join(out_dir, f"{protocol}-{machine.name}")
+        with open(base + ".dot", "w", encoding="utf-8") as fh:
+            fh.write(machine_to_dot(machine))
+        written.append(base + ".dot")
+        png = base + ".png"
+        if shutil.which("dot"):
+            subprocess.run(["dot", "-Tpng", base + ".dot", "-o", png], check=True, capture_output=True)
+            written.append(png)
+        else:
+            from .drawing import draw_machine_png
+
+            draw_machine_png(machine, png)
+            written.append(png)
+    for w in written:
+        click.echo(w)
+
+
+COMMANDS = [run_cmd, schedule_cmd, scenario_group, spec_group]

@@ -1,0 +1,40 @@
+"""Shared test configuration: Hypothesis profiles and helpers.
+
+Profiles: ``ci`` (derandomized, fast; the default) and ``deep`` (many examples, for campaigns):
+``HYPOTHESIS_PROFILE=deep pytest``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile(
+    "ci", max_examples=25, derandomize=True, deadline=None, print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+settings.register_profile(
+    "deep", max_examples=2000, deadline=None, print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+def run_cli(*args: str, input: str | None = None, env: dict | None = None, cwd=None) -> subprocess.CompletedProcess:
+    """Run ``python -m ostlab ARGS`` in a fresh process and capture its output."""
+    full_env = dict(os.environ)
+    full_env.pop("OSTLAB_DEBUG", None)
+    if env:
+        full_env.update(env)
+    return subprocess.run([sys.executable, "-m", "ostlab", *args], input=input, capture_output=True,
+                          text=True, env=full_env, cwd=cwd, timeout=600)
+
+
+@pytest.fixture
+def cli():
+    """The ``run_cli`` helper as a fixture."""
+    return run_cli
