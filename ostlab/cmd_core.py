@@ -140,4 +140,21 @@ def spec_draw(protocol, out_dir):
         click.echo(w)
 
 
-COMMANDS = [run_cmd, schedule_cmd, scenario_group, spec_group]
+@click.command("bench", context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+@click.argument("name", required=False)
+@click.pass_context
+def bench_cmd(ctx, name):
+    """Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark."""
+    from .bench import list_benchmarks, run_benchmark
+
+    names = list_benchmarks()
+    if name is None:
+        for n in names:
+            click.echo(n)
+        return
+    if name not in names:
+        raise InputError(f"unknown benchmark {name!r}; known: {', '.join(names)}", field="bench")
+    run_benchmark(name, list(ctx.args))
+
+
+COMMANDS = [run_cmd, schedule_cmd, scenario_group, spec_group, bench_cmd]
