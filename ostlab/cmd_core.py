@@ -60,11 +60,22 @@ def describe_scenario(s, path: str | None) -> str:
 @click.option("--budget", type=click.IntRange(1, None), default=None,
               help="Step budget (default: derived from the scenario, R903).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
+@click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
+              help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
+@click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json, trace_path, no_trace):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
     s = resolve_scenario(scenario)
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget)
-    result = execute_run(RunRequest(s, options, engine))
+    request = RunRequest(s, options, engine)
+    if no_trace:
+        result = execute_run(request)
+    else:
+        from .recording import default_trace_path, record_run
+
+        trace_path = trace_path or default_trace_path(scenario, protocol)
+        result = record_run(request, trace_path)
+        click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
         click.echo(dump_json(result.summary))
     else:

@@ -224,8 +224,12 @@ class Engine:
                     if action is not None:
                         action(agent)
                     agent.modules[module] = t.target
-                    self.emit(TOPIC_FSA, {"step": self.step_no, "agent": agent.id, "module": module,
-                                          "from": t.source, "event": t.event, "to": t.target})
+                    record = {"step": self.step_no, "agent": agent.id, "module": module,
+                              "from": t.source, "event": t.event, "to": t.target}
+                    if module == "motion":  # R1215: the motion target after the row, for replay --at
+                        record["target"] = (self.object_by_key[agent.target].id
+                                            if agent.target is not None else None)
+                    self.emit(TOPIC_FSA, record)
                     if t.realizes:
                         after = agent.state(self.protocol)
                         if not self.protocol.global_machine.allows(before, t.realizes, after):

@@ -1,3 +1,10 @@
-"""ostlab.traces: record runs to MCAP, replay, diff and view them (imports spec only)."""
+"""ostlab.traces: record runs to MCAP, replay, diff and view them (imports spec only).
 
-__all__: list[str] = []
+The format is ``ostlab-trace/1`` (``spec/TRACE.md``, rules R1201-R1299).
+"""
+
+from .format import STEP_NS, TRACE_FORMAT
+from .reader import TraceReader, open_trace
+from .writer import TraceWriter
+
+__all__ = ["TRACE_FORMAT", "STEP_NS", "TraceWriter", "TraceReader", "open_trace"]

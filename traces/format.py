@@ -1,0 +1,125 @@
+"""The ``ostlab-trace/1`` format's constants and schemas (spec/TRACE.md, R1201-R1212).
+
+Everything a writer and a reader must agree on lives here: the format tag, the library string,
+how a step maps to nanoseconds, the channel names, the schema files, and the size limits a
+reader enforces before it allocates anything.
+
+>>> get_log_time(3)
+300000000
+>>> get_step_of_log_time(get_log_time(41895))
+41895
+>>> parse_format_version("ostlab-trace/1")
+1
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .. import spec as _spec
+from ..spec.errors import InputError
+from ..spec.events import TOPICS
+
+__all__ = [
+    "TRACE_FORMAT",
+    "FORMAT_VERSION",
+    "LIBRARY",
+    "STEP_NS",
+    "RUN_METADATA",
+    "SUMMARY_METADATA",
+    "SCENARIO_ATTACHMENT",
+    "SCENE_TOPIC",
+    "LOG_TOPIC",
+    "FOXGLOVE_TOPICS",
+    "CHUNK_SIZE",
+    "MAX_RECORD_BYTES",
+    "MAX_CHUNK_BYTES",
+    "MAX_SUMMARY_BYTES",
+    "SCHEMA_DIR",
+    "get_log_time",
+    "get_step_of_log_time",
+    "get_schema_name",
+    "get_schema_bytes",
+    "get_schema_id",
+    "parse_format_version",
+]
+
+#: R1201: the format tag, written as the MCAP header's profile and in the run metadata.
+TRACE_FORMAT = "ostlab-trace/1"
+FORMAT_VERSION = 1
+
+#: R1202 (Choice): the MCAP header's library string names the format, never a library version,
+#: so that upgrading ``mcap`` or ostlab does not change the bytes of a trace by itself.
+LIBRARY = "ostlab-trace/1"
+
+#: R1203: one step is 100 ms of log time (a viewer playing at 1x shows 10 steps per second).
+STEP_NS = 100_000_000
+
+#: R1205: the metadata record holding the run configuration (and, at the end, the summary).
+RUN_METADATA = "ostlab.run"
+SUMMARY_METADATA = "ostlab.summary"
+#: R1205: the attachment holding the scenario file.
+SCENARIO_ATTACHMENT = "scenario.json"
+
+#: R1208: the channels in Foxglove's well-known schemas.
+SCENE_TOPIC = "/foxglove/scene"
+LOG_TOPIC = "/foxglove/log"
+FOXGLOVE_TOPICS = (SCENE_TOPIC, LOG_TOPIC)
+FOXGLOVE_SCHEMAS = {SCENE_TOPIC: "foxglove.SceneUpdate", LOG_TOPIC: "foxglove.Log"}
+
+#: R1206: a chunk is closed (compressed, written and flushed) once it holds this many bytes.
+CHUNK_SIZE = 256 * 1024
+
+#: R1211: limits a reader checks before it allocates: one record outside chunks, one chunk's
+#: uncompressed content, the summary section.  Our writer stays far below them.
+MAX_RECORD_BYTES = 64 * 2**20
+MAX_CHUNK_BYTES = 64 * 2**20
+MAX_SUMMARY_BYTES = 64 * 2**20
+
+SCHEMA_DIR = Path(_spec.__file__).resolve().parent / "schemas"
+
+_SCHEMA_CACHE: dict[str, bytes] = {}
+
+
+def get_log_time(step: int) -> int:
+    """R1203: the log time (ns) of every message of ``step``."""
+    return step * STEP_NS
+
+
+def get_step_of_log_time(log_time: int) -> int:
+    """R1203: the step a log time belongs to."""
+    return log_time // STEP_NS
+
+
+def get_schema_name(topic: str) -> str:
+    """R1204: the schema name of an event topic's channel (``ostlab.<topic>``) or a Foxglove channel."""
+    if topic in FOXGLOVE_SCHEMAS:
+        return FOXGLOVE_SCHEMAS[topic]
+    return f"ostlab.{topic}"
+
+
+def get_schema_bytes(topic: str) -> bytes:
+    """R1204: the JSON Schema registered for ``topic``: the file ``spec/schemas/<name>.json``, verbatim."""
+    if topic not in _SCHEMA_CACHE:
+        name = FOXGLOVE_SCHEMAS.get(topic, topic)
+        _SCHEMA_CACHE[topic] = (SCHEMA_DIR / f"{name}.json").read_bytes()
+    return _SCHEMA_CACHE[topic]
+
+
+def get_schema_id(topic: str) -> str:
+    """R1204: the ``$id`` (event channels) or ``title`` (Foxglove channels) that marks a schema as ours."""
+    doc = json.loads(get_schema_bytes(topic))
+    return doc.get("$id") or doc["title"]
+
+
+def parse_format_version(tag: str) -> int:
+    """R1201: the version number of an ``ostlab-trace/<n>`` tag; anything else is not a trace of ours."""
+    prefix = "ostlab-trace/"
+    if not isinstance(tag, str) or not tag.startswith(prefix) or not tag[len(prefix):].isdigit():
+        raise InputError(f"not an ostlab trace (MCAP profile {tag!r:.60}, expected {TRACE_FORMAT!r})")
+    return int(tag[len(prefix):])
+
+
+#: R1204: every channel a trace of this version has, in the order the writer registers them.
+ALL_TOPICS = tuple(TOPICS) + FOXGLOVE_TOPICS
