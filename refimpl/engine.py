@@ -42,7 +42,7 @@ MAX_FIRINGS = 64
 
 @dataclass(frozen=True)
 class RunOptions:
-    """Run configuration besides the scenario (R1108 records it in traces)."""
+    """Run configuration besides the scenario (protocol, keyframe interval, budget, options)."""
 
     protocol: str = "ccp"
     keyframe_interval: int = 100

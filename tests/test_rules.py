@@ -7,7 +7,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 RULE_DEF = re.compile(r"^\*\*(R\d{3,4})\*\*", re.M)
-RULE_REF = re.compile(r"\bR\d{3,4}\b")
+RULE_REF = re.compile(r"(?<![A-Za-z0-9])R\d{3,4}(?!\d)")
 
 
 def get_rules() -> dict[str, str]:
