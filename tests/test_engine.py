@@ -267,7 +267,9 @@ def test_R1101_R1108_topics_steps_and_order():
 
 def test_R1102_fsa_records_have_the_documented_fields():
     _, sink = run(generate_scenario(2, 2, 2, area=Area(20, 10)))
-    assert all(set(r) == {"step", "agent", "module", "from", "event", "to"} for r in sink.of("fsa"))
+    base = {"step", "agent", "module", "from", "event", "to"}
+    # R1215 (TRACE.md): motion rows also carry the motion target, for replay --at.
+    assert all(set(r) == base | ({"target"} if r["module"] == "motion" else set()) for r in sink.of("fsa"))
     assert {r["module"] for r in sink.of("fsa")} == {"search", "comm", "motion", "agent"}
 
 

@@ -1,0 +1,146 @@
+"""Trace commands: ``replay`` (info, --verify, --at, --render, --gif) and ``diff`` (spec/TRACE.md)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import click
+
+from .cli import dump_json
+from .traces import diff_traces, get_state_at, open_trace
+
+__all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "verify_trace", "format_info", "format_state"]
+
+EXIT_DIFFERENT = 1
+
+
+def format_info(reader) -> str:
+    """The readable summary of a trace: configuration, channels, truncation, verdict."""
+    cfg = reader.run_config
+    lines = [f"{reader.path}: {reader.format}, protocol {cfg.get('protocol')}, engine {cfg.get('engine')}, "
+             f"seed {cfg.get('seed')}, spec {cfg.get('spec_version')}, ostlab {cfg.get('ostlab_version')}"]
+    if reader.truncated_after is not None:
+        lines.append(f"  truncated after step {reader.truncated_after} (no footer: the run was cut short)")
+    counts = reader.channel_counts()
+    lines.append("  channel            messages")
+    for topic, n in counts.items():
+        lines.append(f"  {topic:<18} {n:>8}")
+    s = reader.summary
+    if s:
+        lines.append(f"  verdict {s.get('verdict')}, makespan {s.get('makespan')}, steps {s.get('steps')}")
+    return "\n".join(lines)
+
+
+def format_state(state: dict) -> str:
+    """The readable form of a reconstructed state."""
+    lines = [f"state at the start of step {state['step']}",
+             "  agent  position     state       target  task  modules (search/comm/motion)"]
+    for a in state["agents"]:
+        m = a["modules"]
+        pos = f"({a['position'][0]},{a['position'][1]})"
+        tgt = "-" if a.get("target") is None else a["target"]
+        lines.append(f"  {a['id']:>5}  {pos:<11}  {a['state']:<10}  {tgt!s:>6}  {a.get('task_index', '-')!s:>4}  "
+                     f"{m.get('search')}/{m.get('comm')}/{m.get('motion')}")
+    counts: dict[str, int] = {}
+    for o in state["objects"]:
+        counts[o["status"]] = counts.get(o["status"], 0) + 1
+    lines.append("  objects: " + ", ".join(f"{counts.get(k, 0)} {k}" for k in ("waiting", "carried", "delivered")))
+    for o in state["objects"]:
+        if o["status"] == "carried":
+            lines.append(f"    object {o['id']} carried at ({o['position'][0]},{o['position'][1]})")
+    return "\n".join(lines)
+
+
+def verify_trace(path: str, *, context: int = 3):
+    """R1216: re-run the trace's run configuration and compare the new events with the trace's."""
+    from .recording import record_run, request_from_trace
+
+    with open_trace(path) as reader:
+        request = request_from_trace(reader)
+    fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ostlab-verify-")
+    os.close(fd)
+    try:
+        record_run(request, tmp)
+        report = diff_traces(path, tmp, context=context)
+    finally:
+        os.unlink(tmp)
+    report.b_path = "<re-run>"
+    return report
+
+
+@click.command("replay")
+@click.argument("trace", type=click.Path(dir_okay=False))
+@click.option("--verify", is_flag=True, help="Re-run from the trace's configuration and compare event by event.")
+@click.option("--at", "at_step", type=int, default=None, help="Print the world state at the start of STEP.")
+@click.option("--render", "render_step", type=int, default=None, help="Draw the map at STEP (with --out).")
+@click.option("--out", "out_png", type=click.Path(dir_okay=False), help="PNG file for --render.")
+@click.option("--gif", "gif_path", type=click.Path(dir_okay=False), help="Write the run as an animated GIF.")
+@click.option("--every", type=click.IntRange(1, None), default=None, help="Steps between GIF frames.")
+@click.option("--context", default=3, show_default=True, type=click.IntRange(0, 1000),
+              help="Events of context before a divergence (--verify).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, context, as_json):
+    """Inspect, verify, reconstruct or draw the run recorded in TRACE."""
+    if render_step is not None and not out_png:
+        raise click.UsageError("--render STEP needs --out FILE.png")
+    if out_png and render_step is None:
+        raise click.UsageError("--out needs --render STEP")
+    with open_trace(trace) as reader:
+        if reader.truncated_after is not None:
+            click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; using the readable prefix",
+                       err=True)
+        did = False
+        if at_step is not None:
+            did = True
+            state = get_state_at(reader, at_step)
+            click.echo(dump_json(state) if as_json else format_state(state))
+        if render_step is not None:
+            from .traces.render import render_png
+
+            did = True
+            render_png(reader, render_step, out_png)
+            click.echo(f"ostlab: wrote {out_png}", err=True)
+        if gif_path:
+            from .traces.render import render_gif
+
+            did = True
+            frames = render_gif(reader, gif_path, every=every)
+            click.echo(f"ostlab: wrote {gif_path} ({frames} frames)", err=True)
+        if not did and not verify:
+            if as_json:
+                click.echo(dump_json({"path": trace, "format": reader.format, "run_config": reader.run_config,
+                                      "channels": reader.channel_counts(), "truncated_after": reader.truncated_after,
+                                      "summary": reader.summary}))
+            else:
+                click.echo(format_info(reader))
+    if verify:
+        report = verify_trace(trace, context=context)
+        if as_json:
+            click.echo(dump_json(report.to_json()))
+        else:
+            click.echo(report.format_text().replace("ostlab diff:", "ostlab replay --verify:", 1))
+            click.echo("identical: the re-run gives the same events" if report.equivalent else
+                       "DIVERGED: the re-run differs from the trace")
+        if not report.equivalent:
+            raise click.exceptions.Exit(EXIT_DIFFERENT)
+
+
+@click.command("diff")
+@click.argument("a", type=click.Path(dir_okay=False))
+@click.argument("b", type=click.Path(dir_okay=False))
+@click.option("--ignore", "ignore_topics", multiple=True, help="Leave out CHANNEL (repeatable).")
+@click.option("--ignore-field", "ignore_fields", multiple=True,
+              help="Leave out field PATH, e.g. 'keyframe:agents[*].waypoint' or 'payload.position' (repeatable).")
+@click.option("--context", default=3, show_default=True, type=click.IntRange(0, 1000),
+              help="Events of context before the first divergence.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable report (ostlab-diff/1).")
+def diff_cmd(a, b, ignore_topics, ignore_fields, context, as_json):
+    """Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."""
+    report = diff_traces(a, b, ignore_topics=ignore_topics, ignore_fields=ignore_fields, context=context)
+    click.echo(dump_json(report.to_json()) if as_json else report.format_text())
+    if not report.equivalent:
+        raise click.exceptions.Exit(EXIT_DIFFERENT)
+
+
+COMMANDS = [replay_cmd, diff_cmd]
