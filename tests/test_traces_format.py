@@ -1,0 +1,241 @@
+"""The trace format: what the writer puts in the file (spec/TRACE.md R1201-R1209, R1216)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer
+
+from ostlab.recording import build_run_config, record_run
+from ostlab.refimpl.engine import RunOptions, run_scenario
+from ostlab.runner import RunRequest, execute_run
+from ostlab.spec import SPEC_VERSION
+from ostlab.spec.events import TOPICS, ListSink
+from ostlab.spec.scenario import generate_scenario, parse_scenario, scenario_to_json
+from ostlab.spec.world import Area
+from ostlab.traces import STEP_NS, TRACE_FORMAT, TraceWriter, open_trace
+from ostlab.traces import writer as writer_mod
+from ostlab.traces.format import (
+    ALL_TOPICS,
+    LIBRARY,
+    LOG_TOPIC,
+    SCENE_TOPIC,
+    SCHEMA_DIR,
+    get_schema_bytes,
+    get_schema_name,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+FOXGLOVE = Path(__file__).resolve().parent / "data" / "foxglove"
+
+
+def small_scenario(seed: int = 3):
+    return generate_scenario(4, 6, seed, area=Area(40, 20))
+
+
+@pytest.fixture(scope="module")
+def trace(tmp_path_factory):
+    """A small run recorded with small chunks (many chunks), and the events the engine reported."""
+    path = str(tmp_path_factory.mktemp("fmt") / "small.mcap")
+    request = RunRequest(small_scenario(), RunOptions(keyframe_interval=10))
+    sink = ListSink()
+    execute_run(request, sink)
+    record_run(request, path, chunk_size=2048)
+    return path, request, sink
+
+
+def _messages(path):
+    with open(path, "rb") as fh:
+        r = make_reader(fh)
+        return [(c.topic, s.name, m.log_time, m.data) for s, c, m in r.iter_messages(log_time_order=False)]
+
+
+def test_R1201_R1202_header_profile_and_fixed_library(trace):
+    path, _, _ = trace
+    with open(path, "rb") as fh:
+        header = make_reader(fh).get_header()
+    assert header.profile == TRACE_FORMAT == "ostlab-trace/1"
+    assert header.library == LIBRARY and not any(ch.isdigit() for ch in LIBRARY.replace("/1", ""))
+    assert open_trace(path).format == TRACE_FORMAT
+
+
+def test_R1203_log_time_is_step_times_100ms(trace):
+    path, _, sink = trace
+    events = [(t, s) for t, s, _ in sink.events]
+    msgs = [(topic, lt) for topic, _, lt, _ in _messages(path) if topic in TOPICS]
+    assert STEP_NS == 100_000_000
+    assert [(t, s * 100_000_000) for t, s in events] == msgs
+
+
+def test_R1204_one_message_per_event_canonical_json_on_its_own_channel(trace):
+    path, _, sink = trace
+    msgs = [(topic, name, data) for topic, name, _, data in _messages(path) if topic in TOPICS]
+    assert len(msgs) == len(sink.events)
+    for (topic, name, data), (etopic, _, record) in zip(msgs, sink.events):
+        assert topic == etopic and name == f"ostlab.{topic}"
+        # canonical JSON, exactly as json.dumps(sort_keys, compact) gives (independent of orjson)
+        assert data == json.dumps(json.loads(json.dumps(record)), sort_keys=True, separators=(",", ":")).encode()
+
+
+def test_R1204_schemas_are_the_spec_files_and_every_message_validates(trace):
+    path, _, _ = trace
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+    assert list(by_topic) == list(ALL_TOPICS)  # registration order, ids 1..
+    assert [c.id for c in summary.channels.values()] == list(range(1, len(ALL_TOPICS) + 1))
+    validators = {}
+    for topic, schema in by_topic.items():
+        assert schema.encoding == "jsonschema" and schema.name == get_schema_name(topic)
+        assert schema.data == get_schema_bytes(topic)
+        doc = json.loads(schema.data)
+        jsonschema.Draft202012Validator.check_schema(doc)
+        validators[topic] = jsonschema.Draft202012Validator(doc)
+    for c in summary.channels.values():
+        assert c.message_encoding == "json"
+    seen = set()
+    for topic, _, _, data in _messages(path):
+        validators[topic].validate(json.loads(data))
+        seen.add(topic)
+    assert set(TOPICS) <= seen
+
+
+def test_R1204_schema_validation_catches_a_bad_record():
+    """Negative control for the validation above: a record missing a field is rejected."""
+    v = jsonschema.Draft202012Validator(json.loads(get_schema_bytes("fsa")))
+    with pytest.raises(jsonschema.ValidationError):
+        v.validate({"step": 1, "agent": 0, "module": "search", "from": "A", "event": "e"})
+
+
+def test_R1205_run_config_and_scenario_are_enough_to_rerun(trace):
+    path, request, _ = trace
+    r = open_trace(path)
+    cfg = r.run_config
+    assert cfg == json.loads(json.dumps(build_run_config(request)))
+    assert cfg["spec_version"] == SPEC_VERSION and cfg["engine"] == "step" and cfg["protocol"] == "ccp"
+    assert cfg["options"] == request.options.to_json() and cfg["seed"] == request.scenario.seed
+    assert parse_scenario(r.scenario_json) == request.scenario
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        att = [(a.name, a.media_type, a.log_time, a.create_time) for a in reader.iter_attachments()]
+    assert meta["ostlab.run"]["format"] == TRACE_FORMAT
+    assert json.loads(meta["ostlab.run"]["run_config"]) == cfg
+    assert att == [("scenario.json", "application/json", 0, 0)]
+    assert set(cfg) == {"format", "scenario", "protocol", "options", "engine", "seed", "spec_version",
+                        "ostlab_version"}  # and no path, clock or host
+    assert cfg["scenario"] == "scenario.json"
+
+
+def test_R1206_chunked_zstd_with_crcs(trace):
+    path, _, _ = trace
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert len(summary.chunk_indexes) > 5
+    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    biggest = max(len(d) + 31 for _, _, _, d in _messages(path))
+    # a chunk closes once it passes the size (the first also holds the schemas and channels)
+    assert all(c.uncompressed_size <= 2048 + biggest for c in summary.chunk_indexes[1:])
+
+
+def test_R1207_official_mcap_reader_reads_summary_index_and_all_messages(trace):
+    """The official Python reader, with its summary and index, agrees with ours."""
+    path, _, sink = trace
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, validate_crcs=True)
+        summary = reader.get_summary()
+        stats = summary.statistics
+        counts = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
+        indexed = sum(1 for _ in reader.iter_messages(log_time_order=True))
+    ours = open_trace(path).channel_counts()
+    assert counts == ours
+    assert indexed == stats.message_count == sum(ours.values())
+    events = {t: 0 for t in TOPICS}
+    for t, _, _ in sink.events:
+        events[t] += 1
+    assert {t: ours.get(t, 0) for t in TOPICS} == events
+    assert open_trace(path).summary == json.loads(json.dumps(sink.of("summary")[0]))
+
+
+def test_R1208_foxglove_messages_validate_against_foxglove_published_schemas(trace):
+    path, _, _ = trace
+    official = {SCENE_TOPIC: json.loads((FOXGLOVE / "foxglove.SceneUpdate.json").read_text()),
+                LOG_TOPIC: json.loads((FOXGLOVE / "foxglove.Log.json").read_text())}
+    check = {t: (jsonschema.Draft202012Validator(official[t]),
+                 jsonschema.Draft202012Validator(json.loads(get_schema_bytes(t)))) for t in official}
+    n = {SCENE_TOPIC: 0, LOG_TOPIC: 0}
+    for topic, name, _, data in _messages(path):
+        if topic in official:
+            msg = json.loads(data)
+            for v in check[topic]:
+                v.validate(msg)
+            assert name == official[topic]["title"]
+            n[topic] += 1
+    assert n[SCENE_TOPIC] >= 2 and n[LOG_TOPIC] >= 5
+    with pytest.raises(jsonschema.ValidationError):  # negative control: a broken log fails Foxglove's schema
+        jsonschema.validate({"timestamp": {"sec": 0, "nsec": 0}, "level": 9, "message": "x", "name": "n",
+                             "file": "f", "line": 0}, official[LOG_TOPIC])
+
+
+def test_R1208_scene_shows_every_agent_and_object(trace):
+    path, request, _ = trace
+    scenes = [json.loads(d) for t, _, _, d in _messages(path) if t == SCENE_TOPIC]
+    first = {e["id"] for e in scenes[0]["entities"]}
+    assert {"area"} | {f"agent/{j}" for j in range(request.scenario.agents)} | \
+        {f"object/{o.id}" for o in request.scenario.objects} == first
+    for s in scenes:  # every update has every agent
+        assert {f"agent/{j}" for j in range(request.scenario.agents)} <= {e["id"] for e in s["entities"]}
+
+
+def test_R1209_byte_identical_across_processes_and_hash_seeds(tmp_path):
+    scen = tmp_path / "s.json"
+    scen.write_text(json.dumps(scenario_to_json(small_scenario(5))))
+    outs = []
+    for seed in ("0", "4242"):
+        out = tmp_path / f"t{seed}.mcap"
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        env.pop("OSTLAB_DEBUG", None)
+        p = subprocess.run([sys.executable, "-m", "ostlab", "run", str(scen), "--trace", str(out), "--json"],
+                           capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path)
+        assert p.returncode == 0, p.stderr
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1] and len(outs[0]) > 1000
+
+
+def test_R1209_fast_message_path_writes_the_library_bytes(tmp_path, trace, monkeypatch):
+    """The writer's fast path produces exactly the bytes of the mcap library's own add_message."""
+    _, request, sink = trace
+    fast = tmp_path / "fast.mcap"
+    slow = tmp_path / "slow.mcap"
+    cfg, scen = build_run_config(request), scenario_to_json(request.scenario)
+    with TraceWriter(str(fast), run_config=cfg, scenario_json=scen, keyframe_interval=10, chunk_size=2048) as w:
+        for e in sink.events:
+            w.emit(*e)
+    monkeypatch.setattr(writer_mod._FastWriter, "add_message_fast",
+                        lambda self, cid, t, data, seq: Writer.add_message(self, cid, t, data, t, seq))
+    monkeypatch.setattr(writer_mod, "_FastMessageIndex", writer_mod.MessageIndex)
+    with TraceWriter(str(slow), run_config=cfg, scenario_json=scen, keyframe_interval=10, chunk_size=2048) as w:
+        for e in sink.events:
+            w.emit(*e)
+    assert fast.read_bytes() == slow.read_bytes()
+
+
+def test_R1216_recording_does_not_change_the_run(trace):
+    path, request, sink = trace
+    plain = run_scenario(request.scenario, request.options)
+    with_trace = record_run(request, path + ".again.mcap")
+    assert plain.summary == with_trace.summary
+    decoded = list(open_trace(path).events())
+    assert decoded == [(t, s, json.loads(json.dumps(r))) for t, s, r in sink.events]
+
+
+def test_schema_files_are_valid_json_schemas():
+    for f in sorted(SCHEMA_DIR.glob("*.json")):
+        jsonschema.Draft202012Validator.check_schema(json.loads(f.read_text()))
