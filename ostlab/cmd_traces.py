@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 
 import click
@@ -123,7 +124,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, co
             click.echo("identical: the re-run gives the same events" if report.equivalent else
                        "DIVERGED: the re-run differs from the trace")
         if not report.equivalent:
-            raise click.exceptions.Exit(EXIT_DIFFERENT)
+            sys.exit(EXIT_DIFFERENT)  # (click.exceptions.Exit(1) is swallowed by OstlabGroup.main)
 
 
 @click.command("diff")
@@ -140,7 +141,7 @@ def diff_cmd(a, b, ignore_topics, ignore_fields, context, as_json):
     report = diff_traces(a, b, ignore_topics=ignore_topics, ignore_fields=ignore_fields, context=context)
     click.echo(dump_json(report.to_json()) if as_json else report.format_text())
     if not report.equivalent:
-        raise click.exceptions.Exit(EXIT_DIFFERENT)
+        sys.exit(EXIT_DIFFERENT)
 
 
 COMMANDS = [replay_cmd, diff_cmd]
