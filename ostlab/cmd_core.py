@@ -75,10 +75,11 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
 @click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
 def schedule_cmd(problem):
     """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."""
-    from .spec.coordination import compute_schedule, schedule_to_json
+    from .refimpl.fastcoord import compute_schedule_fast
+    from .spec.coordination import schedule_to_json
 
     p = load_problem(problem)
-    click.echo(dump_json(schedule_to_json(compute_schedule(p))))
+    click.echo(dump_json(schedule_to_json(compute_schedule_fast(p))))  # R1506: equals compute_schedule
 
 
 @click.group("scenario")

@@ -1,0 +1,227 @@
+"""The coordination algorithm (paper §3.1), fast: the same schedule as the spec's, bit for bit.
+
+``compute_schedule_fast(problem)`` returns exactly :func:`ostlab.spec.coordination.compute_schedule`'s
+:class:`~ostlab.spec.coordination.Schedule` (order, agents, start, finish, makespan, costs), relying
+on the rules R1501-R1506 of SPEC.md chapter 15:
+
+- R1501: an agent's selection is its nearest unscheduled object (tie: smaller id), because CA_j is a
+  constant offset of C_ij over i; agents standing on the same cell select the same object, so
+  selections are kept per *location group*, each with a lazily consumed sorted prefix of objects.
+- R1502: C_ij never decreases from one round to the next, so neither does M_i; cached M_i are
+  lower bounds, which makes a lazy min-heap over the selected objects exact.
+- R1503: M_i and its top set T_i (the n_i agents with the smallest (C_ij, j)) stay valid until an
+  agent of T_i is reassigned; only the n_p assigned agents change in a round.
+
+Integer arithmetic is exact in int64 (R711 limits: coordinates <= 1e9, costs <= 1e12, M <= 1e5).
+Per round the work is O(N) per recomputed threshold plus amortised O(M) per new location group,
+never worse than the paper's O(M N^2) overall and far better in practice.
+
+>>> from ostlab.spec.coordination import Problem, ProblemObject, ProblemAgent, compute_schedule
+>>> p = Problem.build(
+...     objects=[ProblemObject(0, (5, 0), (9, 0), 2), ProblemObject(1, (1, 1), (1, 4), 1)],
+...     agents=[ProblemAgent(0, (0, 0), 0), ProblemAgent(1, (6, 0), 0)],
+... )
+>>> compute_schedule_fast(p) == compute_schedule(p)
+True
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+from ..spec.coordination import Assignment, Problem, Schedule
+
+__all__ = ["compute_schedule_fast"]
+
+_FIRST_PREFIX = 16
+
+
+class _Group:
+    """R1501: the agents standing on one cell and their shared selection."""
+
+    __slots__ = ("cell", "members", "prefix", "ptr", "size", "selection")
+
+    def __init__(self, cell: tuple[int, int]):
+        self.cell = cell
+        self.members: set[int] = set()  # agent indices; only its size is ever used
+        self.prefix = np.empty(0, dtype=np.int64)
+        self.ptr = 0
+        self.size = _FIRST_PREFIX
+        self.selection = -1
+
+
+def compute_schedule_fast(problem: Problem) -> Schedule:
+    """R1501-R1506: the coordination schedule of R704-R706, computed with location groups and a lazy heap."""
+    return _compute_schedule(problem, check_cache=True)
+
+
+def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
+    """The algorithm; ``check_cache=False`` trusts stale thresholds (a wrong variant for negative controls)."""
+    objs, agents = problem.objects, problem.agents
+    m, n = len(objs), len(agents)
+    agent_ids = [a.id for a in agents]
+    ca = np.array([a.cost for a in agents], dtype=np.int64)
+    ax = np.array([a.location[0] for a in agents], dtype=np.int64)
+    ay = np.array([a.location[1] for a in agents], dtype=np.int64)
+    if m == 0:
+        costs = tuple((agent_ids[j], int(ca[j])) for j in range(n))
+        return Schedule((), max(c for _, c in costs), costs)
+    ox = np.array([o.location[0] for o in objs], dtype=np.int64)
+    oy = np.array([o.location[1] for o in objs], dtype=np.int64)
+    need = [o.agents_needed for o in objs]
+    carry = [max(abs(o.location[0] - o.destination[0]), abs(o.location[1] - o.destination[1])) for o in objs]
+    dest = [o.destination for o in objs]
+    index = np.arange(m, dtype=np.int64)
+    agent_index = np.arange(n, dtype=np.int64)
+    scheduled = np.zeros(m, dtype=bool)
+    far = np.int64(1) << np.int64(62)
+
+    # -- selections per location group (R1501) ----------------------------------------------
+    groups: dict[tuple[int, int], _Group] = {}
+    group_of = [None] * n  # agent index -> its group
+    selected_by: dict[int, list[_Group]] = {}  # object index -> groups selecting it
+    in_s = np.zeros(m, dtype=bool)
+
+    alive = [index, ox, oy, 0]  # unscheduled object indices and their coordinates, compacted lazily
+
+    def refill(g: _Group) -> None:
+        """R1501: the next ``size`` unscheduled objects nearest to the group's cell, by (distance, id)."""
+        if alive[3] * 2 > len(alive[0]):
+            keep = alive[0][~scheduled[alive[0]]]
+            alive[:] = [keep, ox[keep], oy[keep], 0]
+        ids, xs, ys = alive[0], alive[1], alive[2]
+        key = np.maximum(np.abs(xs - g.cell[0]), np.abs(ys - g.cell[1])) * m + ids
+        key[scheduled[ids]] = far
+        k = min(g.size, len(ids))
+        if k < len(ids):
+            part = np.argpartition(key, k - 1)[:k]
+            part = part[np.argsort(key[part])]
+        else:
+            part = np.argsort(key)
+        part = ids[part]
+        g.prefix = part[~scheduled[part]]
+        g.ptr = 0
+        g.size = min(2 * g.size, m)
+
+    def select(g: _Group) -> int:
+        """R1501: the group's nearest unscheduled object (-1 when none is left)."""
+        pre, ptr = g.prefix, g.ptr
+        while True:
+            while ptr < len(pre) and scheduled[pre[ptr]]:
+                ptr += 1
+            if ptr < len(pre):
+                g.ptr = ptr
+                return int(pre[ptr])
+            refill(g)  # the prefix is used up: every object in it is scheduled
+            pre, ptr = g.prefix, 0
+            if len(pre) == 0:  # the refill found no unscheduled object at all
+                return -1
+
+    heap: list[tuple[int, int, int]] = []
+    version = [0] * m
+    cached_m = [0] * m
+    cached_top: list[np.ndarray | None] = [None] * m
+    computed_at = [-1] * m
+    last_changed = np.zeros(n, dtype=np.int64)
+    stamp = 0
+
+    def enter(i: int, g: _Group) -> None:
+        """R1502: object i is selected by one more group; on entering S it gets a heap entry."""
+        lst = selected_by.get(i)
+        if lst is None:
+            selected_by[i] = [g]
+            in_s[i] = True
+            version[i] += 1
+            heapq.heappush(heap, (cached_m[i], i, version[i]))
+        else:
+            lst.append(g)
+
+    def leave(i: int, g: _Group) -> None:
+        lst = selected_by[i]
+        lst.remove(g)
+        if not lst:
+            del selected_by[i]
+            in_s[i] = False
+
+    def add_agent(j: int, cell: tuple[int, int]) -> None:
+        g = groups.get(cell)
+        if g is None:
+            g = groups[cell] = _Group(cell)
+            g.selection = select(g)
+            if g.selection >= 0:
+                enter(g.selection, g)
+        g.members.add(j)
+        group_of[j] = g
+
+    def remove_agent(j: int) -> None:
+        g = group_of[j]
+        g.members.discard(j)
+        if not g.members:
+            del groups[g.cell]
+            if g.selection >= 0:
+                leave(g.selection, g)
+
+    for j in range(n):
+        add_agent(j, (int(ax[j]), int(ay[j])))
+
+    # -- thresholds (R704, R1503) ------------------------------------------------------------
+    def compute(i: int) -> None:
+        """R704: M_i and its top set, the n_i agents with the smallest (C_ij, j), for the current state."""
+        c = ca + np.maximum(np.abs(ax - ox[i]), np.abs(ay - oy[i]))
+        k = need[i]
+        if k < n:
+            top = np.argpartition(c * n + agent_index, k - 1)[:k]
+            top.sort()
+        else:
+            top = agent_index
+        cached_m[i] = int(c[top].max())
+        cached_top[i] = top
+        computed_at[i] = stamp
+
+    def is_clean(i: int) -> bool:
+        top = cached_top[i]
+        if not check_cache:
+            return computed_at[i] >= 0
+        return computed_at[i] >= 0 and int(last_changed[top].max()) <= computed_at[i]
+
+    assignments: list[Assignment] = []
+    for _ in range(m):
+        # Opt: the selected object with the smallest (M_i, i) (R704, R1502).
+        while True:
+            key, i, ver = heapq.heappop(heap)
+            if ver != version[i] or not in_s[i]:
+                continue
+            if is_clean(i) and key == cached_m[i]:
+                break
+            compute(i)
+            version[i] += 1
+            heapq.heappush(heap, (cached_m[i], i, version[i]))
+        p = i
+        top = cached_top[p]
+        start = cached_m[p]
+        finish = start + carry[p]
+        assignments.append(Assignment(objs[p].id, tuple(agent_ids[j] for j in top.tolist()), start, finish))
+        # R705: assigned agents move to d_p with CA = finish; p leaves the problem.
+        stamp += 1
+        ca[top] = finish
+        ax[top] = dest[p][0]
+        ay[top] = dest[p][1]
+        last_changed[top] = stamp
+        scheduled[p] = True
+        alive[3] += 1
+        version[p] += 1
+        for j in top.tolist():
+            remove_agent(j)
+        for j in top.tolist():
+            add_agent(j, dest[p])
+        # Groups that selected p select again (R1501); other selections are unaffected.
+        for g in selected_by.pop(p, []):
+            nxt = select(g)
+            g.selection = nxt
+            if nxt >= 0:
+                enter(nxt, g)
+        in_s[p] = False
+    costs = tuple((agent_ids[j], int(ca[j])) for j in range(n))
+    return Schedule(tuple(assignments), max(c for _, c in costs), costs)
