@@ -126,7 +126,7 @@ def test_schedule_command_uses_fast_algorithm_R1506(cli, tmp_path):
     """R1506: ``ostlab schedule`` prints the spec's schedule (computed by the fast algorithm)."""
     rng = np.random.Generator(np.random.PCG64(5))
     p = random_problem(rng, 40, 7, 20, 3)
-    # parse_problem rejects duplicate attribute tuples (R301); make them distinct
+    # parse_problem rejects duplicate attribute tuples; make them distinct
     objs = [ProblemObject(o.id, o.location, (o.id + 100, o.id), o.agents_needed) for o in p.objects]
     p = Problem.build(objs, p.agents)
     f = tmp_path / "p.json"
