@@ -1,0 +1,83 @@
+"""``ostlab solve``: a coordination problem solved by CCP, G (GA), Optimal-OST, or bounded (R1560-R1562)."""
+
+from __future__ import annotations
+
+import click
+
+from .cli import dump_json
+from .inputs import load_problem
+from .spec.errors import InputError
+
+__all__ = ["COMMANDS", "solve_cmd", "solve_problem"]
+
+METHODS = ("ccp", "ga", "optimal", "lower-bound")
+
+
+def solve_problem(problem, method: str, seed: int | None = None, population: int | None = None,
+                  generations: int | None = None, seed_with_ccp: bool = False) -> dict:
+    """R1560-R1561: the ``ostlab solve`` result record for ``problem``."""
+    from .refimpl.baselines import compute_ga_schedule, compute_optimal_schedule
+    from .refimpl.baselines.bounds import compute_problem_lower_bound_parts
+    from .refimpl.baselines.ga import GA_DEFAULTS
+    from .refimpl.fastcoord import compute_schedule_fast
+    from .spec.coordination import schedule_to_json
+
+    if method != "ga":
+        for name, value in (("--seed", seed), ("--population", population), ("--generations", generations)):
+            if value is not None:
+                raise InputError(f"applies only to --method ga, not {method}", field=name)
+        if seed_with_ccp:
+            raise InputError(f"applies only to --method ga, not {method}", field="--seed-with-ccp")
+    out: dict = {"method": method}
+    if method == "ccp":
+        out.update(schedule_to_json(compute_schedule_fast(problem)))
+    elif method == "ga":
+        r = compute_ga_schedule(problem, seed=0 if seed is None else seed, population=population,
+                                generations=generations, seed_with_ccp=seed_with_ccp)
+        out.update(schedule_to_json(r.schedule))
+        out["ga"] = {"seed": 0 if seed is None else seed, "evaluations": r.evaluations,
+                     "population": GA_DEFAULTS["population"] if population is None else population,
+                     "generations": GA_DEFAULTS["generations"] if generations is None else generations,
+                     "seed_with_ccp": seed_with_ccp}
+    elif method == "optimal":
+        r = compute_optimal_schedule(problem)
+        out.update(schedule_to_json(r.schedule))
+        out["proven"] = r.proven
+        out["nodes"] = r.nodes
+    else:
+        b = compute_problem_lower_bound_parts(problem)
+        out["makespan"] = b.value
+        out["parts"] = dict(sorted(b.parts.items()))
+    return out
+
+
+def format_result(result: dict) -> str:
+    """The readable form of a solve result."""
+    lines = [f"method    {result['method']}", f"makespan  {result['makespan']}"]
+    if "proven" in result:
+        lines.append(f"proven    {'yes' if result['proven'] else 'no (node budget reached)'}")
+    if "parts" in result:
+        lines.append("parts     " + ", ".join(f"{k}={v}" for k, v in result["parts"].items()))
+    if "schedule" in result:
+        lines.append("object  start  finish  agents")
+        for a in result["schedule"]:
+            lines.append(f"{a['object']:>6} {a['start']:>6} {a['finish']:>7}  {' '.join(map(str, a['agents']))}")
+    return "\n".join(lines)
+
+
+@click.command("solve")
+@click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
+@click.option("--method", required=True, type=click.Choice(METHODS), help="Solver (R1560).")
+@click.option("--seed", type=click.IntRange(0, 2**63 - 1), default=None, help="GA: PCG64 seed (default 0).")
+@click.option("--population", type=click.IntRange(2, 100_000), default=None, help="GA: population size (default 40).")
+@click.option("--generations", type=click.IntRange(0, 1_000_000), default=None,
+              help="GA: number of generations (default 100).")
+@click.option("--seed-with-ccp", is_flag=True, help="GA: put CCP's order in the initial population.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def solve_cmd(problem, method, seed, population, generations, seed_with_ccp, as_json):
+    """Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it."""
+    result = solve_problem(load_problem(problem), method, seed, population, generations, seed_with_ccp)
+    click.echo(dump_json(result) if as_json else format_result(result))
+
+
+COMMANDS = [solve_cmd]
