@@ -1,4 +1,4 @@
-"""R1510-R1562: order decoding, G (GA), Optimal-OST, provable lower bounds, L, ``ostlab solve``."""
+"""R1510-R1512, R1520-R1525, R1530-R1535, R1540-R1546, R1550-R1556, R1560-R1562: order decoding, G (GA), Optimal-OST, provable lower bounds, L, ``ostlab solve``."""
 
 from __future__ import annotations
 
@@ -87,7 +87,7 @@ def brute_force_optimum(problem: Problem) -> int:
 
 @given(problems(max_objects=6), st.randoms(use_true_random=False))
 def test_order_decoding_equals_spec_assignment_steps_R1510(problem, rnd):
-    """R1510: decoding an order is R705's process_assignment applied in that order."""
+    """R1510: decoding an order is the spec's process_assignment applied in that order."""
     order = [o.id for o in problem.objects]
     rnd.shuffle(order)
     state = CoordinationState.from_problem(problem)
@@ -270,7 +270,7 @@ def test_coverage_bound_by_hand_R1546():
     assert compute_coverage_bound(s) == 38  # the far end (39) less r; counting gives only ceil(31 / 5) = 7
 
 
-# -- R1520-R1526: G --------------------------------------------------------------------------
+# -- R1520-R1525: G --------------------------------------------------------------------------
 
 def test_ga_is_deterministic_under_a_seed_and_varies_across_seeds_R1520():
     """R1520: the same seed gives the same result; different seeds explore differently."""
@@ -296,11 +296,39 @@ def test_ga_initial_population_is_random_permutations_R1522():
 
 
 @given(problems(min_objects=2, max_objects=6, max_agents=4))
-def test_ga_keeps_its_best_and_ccp_seed_never_loses_to_ccp_R1524(problem):
-    """R1524: elitism: with CCP's order in the population, G is never worse than CCP."""
+def test_ga_keeps_its_best_and_ccp_seed_never_loses_to_ccp_R1524_R1525(problem):
+    """R1524, R1525: elitism: with CCP's order in the population, G is never worse than CCP."""
     g = compute_ga_schedule(problem, seed=1, population=4, generations=3, seed_with_ccp=True)
     assert g.makespan <= compute_schedule(problem).makespan
-    assert g.schedule == compute_order_schedule(problem, g.order)
+    assert sorted(g.order) == [o.id for o in problem.objects]
+    assert g.schedule == compute_order_schedule(problem, g.order) and g.makespan == g.schedule.makespan
+    assert 1 <= g.evaluations <= 4 * (3 + 1)
+
+
+def test_ga_never_gets_worse_with_more_generations_R1524():
+    """R1524: the same seed with more generations continues the same run, so it is never worse."""
+    rng = np.random.Generator(np.random.PCG64(13))
+    p = random_problem(rng, 12, 4)
+    values = [compute_ga_schedule(p, seed=2, population=8, generations=g).makespan for g in (0, 2, 5, 10)]
+    assert values == sorted(values, reverse=True)
+
+
+def test_ga_operators_follow_the_rule_R1523():
+    """R1523: OX1 keeps parent 1's slice in place and fills from parent 2; insertion moves one gene."""
+    from ostlab.refimpl.baselines.ga import _mutate, _order_crossover
+
+    p1, p2 = (3, 1, 4, 0, 5, 2, 6), (6, 5, 4, 3, 2, 1, 0)
+    for s in range(20):
+        child = _order_crossover(np.random.Generator(np.random.PCG64(s)), p1, p2)
+        a, b = sorted(int(v) for v in np.random.Generator(np.random.PCG64(s)).choice(8, size=2, replace=False))
+        rest = [g for g in p2 if g not in p1[a:b]]
+        assert child == tuple(rest[:a]) + p1[a:b] + tuple(rest[a:])
+        assert sorted(child) == list(range(7))
+        moved = _mutate(np.random.Generator(np.random.PCG64(s)), p1)
+        src, dst = (int(v) for v in np.random.Generator(np.random.PCG64(s)).choice(7, size=2, replace=False))
+        lst = list(p1)
+        lst.insert(dst, lst.pop(src))
+        assert moved == tuple(lst)
 
 
 def test_ga_rejects_bad_parameters_R1521():
@@ -313,8 +341,8 @@ def test_ga_rejects_bad_parameters_R1521():
 
 # -- R1550-R1556: L --------------------------------------------------------------------------
 
-def test_estimate_by_hand_R1550_R1551_R1552_R1553():
-    """R1550-R1553: a 2-agent map worked out from the rule text."""
+def test_estimate_by_hand_R1550_R1551_R1552_R1553_R1554_R1555():
+    """R1550, R1551, R1552, R1553, R1554, R1555: a 2-agent map worked out from the rule text."""
     objects = (ScenarioObject(0, (2, 2), (2, 8), 2), ScenarioObject(1, (15, 3), (18, 3), 1))
     s = Scenario(agents=2, objects=objects, area=Area(20, 10))
     # subareas: x 0..9 and 10..19 (partition 2 x 1); centres (4, 4) and (14, 4)

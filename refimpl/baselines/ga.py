@@ -1,4 +1,4 @@
-"""G, the paper's centralized genetic algorithm reference (§5), as a seeded pure function (R1520-R1526).
+"""G, the paper's centralized genetic algorithm reference (§5), as a seeded pure function (R1520-R1525).
 
 Chromosome: an object order; decoding: R1510 (each object on its n_p cheapest agents by (C_pj, j));
 fitness: the makespan. The paper's GA [8] is not available to us, so its operators are choices
@@ -62,7 +62,7 @@ def _mutate(rng: np.random.Generator, order: tuple[int, ...]) -> tuple[int, ...]
 
 def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None = None,
                         generations: int | None = None, seed_with_ccp: bool = False) -> GAResult:
-    """R1520-R1526: evolve object orders with a seeded PCG64 generator; return the best decoded order.
+    """R1520-R1525: evolve object orders with a seeded PCG64 generator; return the best decoded order.
 
     Parameters
     ----------
