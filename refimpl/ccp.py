@@ -21,6 +21,7 @@ from ..spec.coordination import (
 from ..spec.events import TOPIC_DECISION, TOPIC_OBJECT, TOPIC_SCHEDULE
 from ..spec.scenario import ObjectKey
 from ..spec.search import is_sensed
+from .carry import CarryLogic
 
 if TYPE_CHECKING:
     from .engine import Agent, Engine
@@ -28,14 +29,11 @@ if TYPE_CHECKING:
 __all__ = ["CCPLogic"]
 
 
-class CCPLogic:
-    """R610-R613, R701-R710, R801-R806: CCP's events, guards, actions and activities."""
+class CCPLogic(CarryLogic):
+    """R610-R613, R701-R710, R801-R806: CCP's events, guards, actions and activities.
 
-    def __init__(self, engine: "Engine"):
-        self.engine = engine
-        self.scenario = engine.scenario
-        self.n = engine.scenario.agents
-        self.latency = engine.scenario.latency
+    The physical bindings (reach, join, lift, arrive, the activities) come from ``CarryLogic``.
+    """
 
     # -- set-up ------------------------------------------------------------------------------
     def init_agent(self, a: "Agent") -> None:
@@ -132,7 +130,7 @@ class CCPLogic:
         m = a.mem
         keys = sorted(m["known"])
         start = self.engine.step_no
-        base_cost = start + len(keys) * self.latency
+        base_cost = start + self.get_coordination_length(len(keys))
         m["coord_start"] = start
         m["key_of"] = keys
         m["id_of"] = {k: i for i, k in enumerate(keys)}
@@ -145,6 +143,10 @@ class CCPLogic:
         m["round"] = 0
         if keys:
             self._select_and_broadcast(a)
+
+    def get_coordination_length(self, m: int) -> int:
+        """R702: coordinating m objects takes m rounds of one latency each (variants override)."""
+        return m * self.latency
 
     def _select_and_broadcast(self, a: "Agent") -> None:
         """R704 (1): select the locally cost-optimal object and broadcast it for this round."""
@@ -229,70 +231,13 @@ class CCPLogic:
         """R802: the next object of the agent's own schedule becomes its target."""
         a.target = a.mem["tasks"][a.mem["task_index"]]
 
-    def event_reach(self, a: "Agent") -> bool:
-        """R802: the agent stands at its target object's location."""
-        return a.position == (a.target[0], a.target[1])
-
-    def event_enough_agents(self, a: "Agent") -> bool:
-        """R803: at least n_i agents stand at the object, each WAITING for it or MOVING with it."""
-        obj = self.engine.object_by_key[a.target]
-        if obj.delivered or obj.position != obj.location:
-            return False
-        return self.engine.committed.get(a.target, 0) >= obj.agents_needed
-
-    def action_join(self, a: "Agent") -> None:
-        """R803: an agent that reaches its object waits there for it (counted among its carriers)."""
-        self.engine.committed[a.target] = self.engine.committed.get(a.target, 0) + 1
-
-    def action_lift(self, a: "Agent") -> None:
-        """R803: the agent grips the object; it moves with its carriers from the move phase on."""
-        obj = self.engine.object_by_key[a.target]
-        obj.lifted = True
-
-    def event_arrive(self, a: "Agent") -> bool:
-        """R804: the carried object is at its destination."""
-        return a.position == (a.target[2], a.target[3])
-
     def action_release(self, a: "Agent") -> None:
         """R804: the object is delivered; the agent turns to its next object."""
-        obj = self.engine.object_by_key[a.target]
-        if not obj.delivered:
-            obj.delivered = True
-            carriers = sorted(x.id for x in self.engine.agents
-                              if x.target == a.target and x.modules["motion"] == "MOVING")
-            self.engine.emit(TOPIC_OBJECT, {"step": self.engine.step_no, "object": obj.id, "event": "delivered",
-                                            "agents": carriers, "position": list(obj.position)})
-        self.engine.committed[a.target] -= 1
+        self.process_delivery(a)
         a.mem["task_index"] += 1
         a.target = None
 
-    # -- activities (R606 d) -----------------------------------------------------------------
-    def activity_sweep(self, a: "Agent") -> None:
-        """R403, R405: move toward the next waypoint of the sweep."""
-        if a.waypoint < len(a.path):
-            self.engine.move_agent(a, a.path[a.waypoint])
-            self.engine._advance_waypoints(a)
-
-    def activity_go_to_object(self, a: "Agent") -> None:
-        """R802: move toward the target object."""
-        self.engine.move_agent(a, (a.target[0], a.target[1]))
-
-    def activity_carry(self, a: "Agent") -> None:
-        """R804: move toward the destination with the object."""
-        self.engine.move_agent(a, (a.target[2], a.target[3]))
-
     # -- reporting ---------------------------------------------------------------------------
-    def payload_to_json(self, payload: dict) -> dict:
-        out = {}
-        for k, v in payload.items():
-            if k == "object":
-                out[k] = self.engine.object_by_key[v].id
-            elif isinstance(v, tuple):
-                out[k] = list(v)
-            else:
-                out[k] = v
-        return out
-
     def agent_view(self, a: "Agent") -> dict:
         target = self.engine.object_by_key[a.target].id if a.target is not None else None
         return {"id": a.id, "position": list(a.position), "state": a.state(self.engine.protocol),
@@ -309,7 +254,7 @@ class CCPLogic:
         return {
             "search_time": max(ends) if all(e is not None for e in ends) else None,
             "coordination_start": starts[0] if starts and len(set(starts)) == 1 else None,
-            "coordination_end": (starts[0] + len(self.engine.agents[0].mem["key_of"]) * self.latency
+            "coordination_end": (starts[0] + self.get_coordination_length(len(self.engine.agents[0].mem["key_of"]))
                                  if starts and starts[0] is not None and len(set(starts)) == 1 else None),
         }
 

@@ -152,6 +152,8 @@ class Engine:
         # R606: carrier counts, so the enough_agents check does not scan every agent.
         self.committed: dict[ObjectKey, int] = {}
         self.logic = get_logic(options.protocol)(self)
+        if options.budget is None and hasattr(self.logic, "compute_budget"):
+            self.budget = self.logic.compute_budget()  # R903: a protocol may need a larger budget
         self.tables = self._bind_tables()
         self.verdict: str | None = None
         self.verdict_detail: dict = {}

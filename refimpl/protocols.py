@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from .ccp import CCPLogic
+from .hcp import HCPLogic
 
 __all__ = ["LOGICS", "get_logic"]
 
-LOGICS: dict[str, type] = {"ccp": CCPLogic}
+LOGICS: dict[str, type] = {"ccp": CCPLogic, "hcp": HCPLogic}
 
 
 def get_logic(name: str) -> type:

@@ -25,6 +25,12 @@ __all__ = [
     "CCP_MOTION",
     "CCP_PROJECTION",
     "CCP",
+    "HCP_GLOBAL",
+    "HCP_SEARCH",
+    "HCP_MOTION",
+    "HCP_COMM",
+    "HCP_PROJECTION",
+    "HCP",
     "PROTOCOLS",
     "get_protocol",
     "compute_global_state",
@@ -183,8 +189,129 @@ CCP_PROJECTION = (
 
 CCP = Protocol("ccp", CCP_GLOBAL, (CCP_SEARCH, CCP_MOTION, CCP_COMM), CCP_PROJECTION)
 
-#: Every protocol's tables by name; later chapters add HCP and the CCP variants.
-PROTOCOLS: dict[str, Protocol] = {"ccp": CCP}
+# -- HCP, the help-based cooperation protocol (paper 2.3; SPEC.md chapter 13) ----------------
+
+#: R1310: the HCP agent as one FSA (reconstructed from paper 2.3; the states an observer sees).
+HCP_GLOBAL = Machine(
+    name="hcp",
+    states=("SEARCHING", "DECISION", "HELPING", "WAITING", "MOVING", "OFFERING", "BACKOFF", "IDLE", "FINISH"),
+    initial="SEARCHING",
+    final=("FINISH",),
+    transitions=(
+        T("SEARCHING", "object_found", "DECISION", action="suspend_sweep"),
+        T("SEARCHING", "search_complete", "DECISION"),
+        T("SEARCHING", "offer", "OFFERING", action="pause"),
+        T("DECISION", "next_object", "HELPING", action="take_own_object"),
+        T("DECISION", "back_off", "BACKOFF"),
+        T("DECISION", "resume_search", "SEARCHING"),
+        T("DECISION", "search_finished", "IDLE"),
+        T("HELPING", "reach", "WAITING", action="join"),
+        T("HELPING", "dismissed", "DECISION", action="leave"),
+        T("WAITING", "enough_agents", "MOVING", action="lift"),
+        T("WAITING", "dismissed", "DECISION", action="leave"),
+        T("MOVING", "arrive", "DECISION", action="release"),
+        T("OFFERING", "accepted", "HELPING", action="take_partner_object"),
+        T("OFFERING", "released", "DECISION"),
+        T("BACKOFF", "offer", "OFFERING", action="pause"),
+        T("BACKOFF", "backoff_over", "DECISION"),
+        T("IDLE", "offer", "OFFERING", action="pause"),
+        T("IDLE", "task_done", "FINISH", action="finish"),
+    ),
+)
+
+#: R1311: HCP's search module: sense while sweeping, until the sweep is complete.
+HCP_SEARCH = Machine(
+    name="search",
+    states=("SEARCHING", "DONE"),
+    initial="SEARCHING",
+    final=("DONE",),
+    transitions=(
+        T("SEARCHING", "object_found", "SEARCHING", guard="is_sweeping", action="record_found"),
+        T("SEARCHING", "search_complete", "DONE"),
+    ),
+)
+
+#: R1312: HCP's motion module: sweep, handle own objects one at a time, help, return, finish.
+HCP_MOTION = Machine(
+    name="motion",
+    states=("SWEEPING", "RETURNING", "DECISION", "HELPING", "WAITING", "MOVING", "PAUSED", "BACKOFF", "IDLE",
+            "FINISH"),
+    initial="SWEEPING",
+    final=("FINISH",),
+    transitions=(
+        T("SWEEPING", "object_found", "DECISION", action="suspend_sweep", realizes="object_found"),
+        T("SWEEPING", "offer_sent", "PAUSED", action="pause", realizes="offer"),
+        T("SWEEPING", "search_complete", "DECISION", realizes="search_complete"),
+        T("RETURNING", "offer_sent", "PAUSED", action="pause", realizes="offer"),
+        T("RETURNING", "reach_resume_point", "SWEEPING", action="resume_sweep"),
+        T("DECISION", "next_object", "HELPING", guard="may_take_own_object", action="take_own_object",
+          realizes="next_object"),
+        T("DECISION", "back_off", "BACKOFF", guard="is_backing_off", realizes="back_off"),
+        T("DECISION", "resume_search", "RETURNING", guard="sweep_unfinished", realizes="resume_search"),
+        T("DECISION", "search_finished", "IDLE", guard="sweep_finished", realizes="search_finished"),
+        T("HELPING", "dismissed", "DECISION", action="leave", realizes="dismissed"),
+        T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
+        T("WAITING", "dismissed", "DECISION", action="leave", realizes="dismissed"),
+        T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
+        T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
+        T("PAUSED", "accepted", "HELPING", action="take_partner_object", realizes="accepted"),
+        T("PAUSED", "released", "DECISION", realizes="released"),
+        T("BACKOFF", "offer_sent", "PAUSED", action="pause", realizes="offer"),
+        T("BACKOFF", "backoff_over", "DECISION", realizes="backoff_over"),
+        T("IDLE", "offer_sent", "PAUSED", action="pause", realizes="offer"),
+        T("IDLE", "task_done", "FINISH", action="finish", realizes="task_done"),
+    ),
+    activities=(("SWEEPING", "sweep"), ("RETURNING", "return_to_sweep"), ("HELPING", "go_to_object"),
+                ("MOVING", "carry")),
+)
+
+#: R1313: HCP's comm module: request help, offer help, accept / release, close, announce.
+HCP_COMM = Machine(
+    name="comm",
+    states=("LISTENING", "OFFERING", "PARTNER", "REQUESTING", "GROUPED", "DONE"),
+    initial="LISTENING",
+    final=("DONE",),
+    transitions=(
+        T("LISTENING", "delivery_made", "LISTENING", action="broadcast_delivered"),
+        T("LISTENING", "search_complete", "LISTENING", guard="search_unannounced", action="broadcast_search_done"),
+        T("LISTENING", "stale_offer", "LISTENING", action="release_stale_offers"),
+        T("LISTENING", "task_done", "DONE"),
+        T("LISTENING", "request_due", "REQUESTING", action="broadcast_request"),
+        T("LISTENING", "offer_due", "OFFERING", guard="is_free", action="send_offer"),
+        T("OFFERING", "stale_offer", "OFFERING", action="release_stale_offers"),
+        T("OFFERING", "accepted", "PARTNER", action="become_partner"),
+        T("OFFERING", "released", "LISTENING", action="drop_request"),
+        T("PARTNER", "stale_offer", "PARTNER", action="release_stale_offers"),
+        T("PARTNER", "dismissed", "LISTENING", action="quit_group"),
+        T("PARTNER", "job_over", "LISTENING"),
+        T("REQUESTING", "outranked", "LISTENING", guard="is_short", action="abandon_request"),
+        T("REQUESTING", "timed_out", "LISTENING", guard="is_short", action="abandon_request"),
+        T("REQUESTING", "window_closed", "REQUESTING", action="select_partners"),
+        T("REQUESTING", "late_offer", "REQUESTING", action="take_late_offers"),
+        T("REQUESTING", "group_complete", "GROUPED", action="close_request"),
+        T("GROUPED", "stale_offer", "GROUPED", action="release_stale_offers"),
+        T("GROUPED", "job_over", "LISTENING"),
+    ),
+)
+
+#: R1314: HCP's global state is its motion module's state, renamed where the two differ.
+HCP_PROJECTION = (
+    ProjectionRule(None, None, "SWEEPING", "SEARCHING"),
+    ProjectionRule(None, None, "RETURNING", "SEARCHING"),
+    ProjectionRule(None, None, "PAUSED", "OFFERING"),
+    ProjectionRule(None, None, "DECISION", "DECISION"),
+    ProjectionRule(None, None, "HELPING", "HELPING"),
+    ProjectionRule(None, None, "WAITING", "WAITING"),
+    ProjectionRule(None, None, "MOVING", "MOVING"),
+    ProjectionRule(None, None, "BACKOFF", "BACKOFF"),
+    ProjectionRule(None, None, "IDLE", "IDLE"),
+    ProjectionRule(None, None, "FINISH", "FINISH"),
+)
+
+HCP = Protocol("hcp", HCP_GLOBAL, (HCP_SEARCH, HCP_MOTION, HCP_COMM), HCP_PROJECTION)
+
+#: Every protocol's tables by name.
+PROTOCOLS: dict[str, Protocol] = {"ccp": CCP, "hcp": HCP}
 
 
 def get_protocol(name: str) -> Protocol:
