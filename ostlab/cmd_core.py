@@ -14,6 +14,7 @@ from .refimpl.engine import RunOptions
 from .runner import RunRequest, execute_run
 from .spec.errors import InputError
 from .spec.machines import PROTOCOLS, machine_to_dot
+from .spec.options import parse_protocol_options
 from .spec.scenario import dump_scenario, generate_scenario
 from .spec.world import Area
 
@@ -59,11 +60,22 @@ def describe_scenario(s, path: str | None) -> str:
               help="Steps between keyframes in the event stream.")
 @click.option("--budget", type=click.IntRange(1, None), default=None,
               help="Step budget (default: derived from the scenario, R903).")
+@click.option("--deadlock", default=None, metavar="none|priority|timeout",
+              help="HCP deadlock handling (default priority, R1330).")
+@click.option("--timeout", "timeout_steps", type=int, default=None,
+              help="HCP with --deadlock timeout: steps before a request is abandoned (R1332).")
+@click.option("--backoff", type=int, default=None,
+              help="HCP with --deadlock timeout: the back-off unit in steps (R1332).")
+@click.option("--batch-size", type=int, default=None, help="ccp-batch: objects found that start a batch (R1420).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
+def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
+            as_json):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
+    given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
+                                ("batch_size", batch_size)) if v is not None}
+    extra = parse_protocol_options(protocol, given)
     s = resolve_scenario(scenario)
-    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget)
+    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget, extra=extra)
     result = execute_run(RunRequest(s, options, engine))
     if as_json:
         click.echo(dump_json(result.summary))

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from .ccp import CCPLogic
+from .ccp_variants import BatchLogic, CoordinatorLogic
 from .hcp import HCPLogic
 
 __all__ = ["LOGICS", "get_logic"]
 
-LOGICS: dict[str, type] = {"ccp": CCPLogic, "hcp": HCPLogic}
+LOGICS: dict[str, type] = {"ccp": CCPLogic, "hcp": HCPLogic, "ccp-coordinator": CoordinatorLogic,
+                          "ccp-batch": BatchLogic}
 
 
 def get_logic(name: str) -> type:

@@ -31,6 +31,14 @@ __all__ = [
     "HCP_COMM",
     "HCP_PROJECTION",
     "HCP",
+    "CCP_COORDINATOR_GLOBAL",
+    "CCP_COORDINATOR_COMM",
+    "CCP_COORDINATOR",
+    "CCP_BATCH_GLOBAL",
+    "CCP_BATCH_COMM",
+    "CCP_BATCH_MOTION",
+    "CCP_BATCH_PROJECTION",
+    "CCP_BATCH",
     "PROTOCOLS",
     "get_protocol",
     "compute_global_state",
@@ -310,8 +318,120 @@ HCP_PROJECTION = (
 
 HCP = Protocol("hcp", HCP_GLOBAL, (HCP_SEARCH, HCP_MOTION, HCP_COMM), HCP_PROJECTION)
 
+# -- CCP variants (SPEC.md chapter 14) --------------------------------------------------------
+
+#: R1410: ccp-coordinator as one FSA: CCP's, with each round split into selections-in / result-in.
+CCP_COORDINATOR_GLOBAL = Machine(
+    name="ccp-coordinator",
+    states=CCP_GLOBAL.states,
+    initial="SEARCHING",
+    final=("FINISH",),
+    transitions=tuple(t for t in CCP_GLOBAL.transitions if t.event != "round_closed") + (
+        T("SELECTING", "selections_in", "SELECTING", guard="is_coordinator", action="decide_round"),
+        T("SELECTING", "result_in", "SELECTING", guard="round_pending", action="apply_result"),
+    ),
+)
+
+#: R1411: ccp-coordinator's comm module: selections go to the coordinator, results come back.
+CCP_COORDINATOR_COMM = Machine(
+    name="comm",
+    states=("ANNOUNCING", "AWAITING", "SELECTING", "SCHEDULED"),
+    initial="ANNOUNCING",
+    final=("SCHEDULED",),
+    transitions=(
+        T("ANNOUNCING", "object_found", "ANNOUNCING", action="broadcast_found", realizes="object_found"),
+        T("ANNOUNCING", "search_complete", "AWAITING", action="broadcast_search_done", realizes="search_complete"),
+        T("AWAITING", "all_searched", "SELECTING", action="start_coordination", realizes="all_searched"),
+        T("SELECTING", "selections_in", "SELECTING", guard="is_coordinator", action="decide_round",
+          realizes="selections_in"),
+        T("SELECTING", "result_in", "SELECTING", guard="round_pending", action="apply_result",
+          realizes="result_in"),
+        T("SELECTING", "schedule_complete", "SCHEDULED", guard="no_objects_remain", action="adopt_schedule"),
+    ),
+)
+
+CCP_COORDINATOR = Protocol("ccp-coordinator", CCP_COORDINATOR_GLOBAL, (CCP_SEARCH, CCP_MOTION, CCP_COORDINATOR_COMM),
+                           CCP_PROJECTION)
+
+#: R1420: ccp-batch as one FSA: coordination runs in batches during the search.
+CCP_BATCH_GLOBAL = Machine(
+    name="ccp-batch",
+    states=("SEARCHING", "SELECTING", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
+    initial="SEARCHING",
+    final=("FINISH",),
+    transitions=(
+        T("SEARCHING", "object_found", "SEARCHING", action="broadcast_found"),
+        T("SEARCHING", "batch_due", "SEARCHING", action="start_batch"),
+        T("SEARCHING", "round_closed", "SEARCHING", action="close_round"),
+        T("SEARCHING", "search_complete", "SELECTING"),
+        T("SELECTING", "batch_due", "SELECTING", action="start_batch"),
+        T("SELECTING", "round_closed", "SELECTING", action="close_round"),
+        T("SELECTING", "tasks_ready", "DECISION"),
+        T("DECISION", "next_object", "HELPING", action="take_next_object"),
+        T("DECISION", "await_batch", "SELECTING"),
+        T("DECISION", "all_finished", "FINISH", action="finish"),
+        T("HELPING", "reach", "WAITING", action="join"),
+        T("WAITING", "enough_agents", "MOVING", action="lift"),
+        T("MOVING", "arrive", "DECISION", action="release"),
+    ),
+)
+
+#: R1421-R1424: ccp-batch's comm module: announce, start a batch every K objects, close its rounds.
+CCP_BATCH_COMM = Machine(
+    name="comm",
+    states=("LISTENING", "SELECTING", "SCHEDULED"),
+    initial="LISTENING",
+    final=("SCHEDULED",),
+    transitions=(
+        T("LISTENING", "object_found", "LISTENING", action="broadcast_found"),
+        T("LISTENING", "search_complete", "LISTENING", guard="search_unannounced", action="broadcast_search_done"),
+        T("LISTENING", "batch_due", "SELECTING", action="start_batch"),
+        T("LISTENING", "all_scheduled", "SCHEDULED"),
+        T("SELECTING", "object_found", "SELECTING", action="broadcast_found"),
+        T("SELECTING", "search_complete", "SELECTING", guard="search_unannounced", action="broadcast_search_done"),
+        T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round"),
+        T("SELECTING", "batch_complete", "LISTENING", guard="no_objects_remain", action="adopt_batch"),
+    ),
+)
+
+#: R1425: ccp-batch's motion module: sweep, then carry out each batch's tasks as they come.
+CCP_BATCH_MOTION = Machine(
+    name="motion",
+    states=("SWEEPING", "IDLE", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
+    initial="SWEEPING",
+    final=("FINISH",),
+    transitions=(
+        T("SWEEPING", "search_complete", "IDLE", realizes="search_complete"),
+        T("IDLE", "tasks_ready", "DECISION", realizes="tasks_ready"),
+        T("DECISION", "next_object", "HELPING", guard="has_next_object", action="take_next_object",
+          realizes="next_object"),
+        T("DECISION", "all_finished", "FINISH", guard="all_scheduled_and_done", action="finish",
+          realizes="all_finished"),
+        T("DECISION", "await_batch", "IDLE", guard="awaiting_batch", realizes="await_batch"),
+        T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
+        T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
+        T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
+    ),
+    activities=(("SWEEPING", "sweep"), ("HELPING", "go_to_object"), ("MOVING", "carry")),
+)
+
+#: R1425: ccp-batch's projection: the motion module decides; IDLE is "awaiting coordination".
+CCP_BATCH_PROJECTION = (
+    ProjectionRule(None, None, "FINISH", "FINISH"),
+    ProjectionRule(None, None, "DECISION", "DECISION"),
+    ProjectionRule(None, None, "HELPING", "HELPING"),
+    ProjectionRule(None, None, "WAITING", "WAITING"),
+    ProjectionRule(None, None, "MOVING", "MOVING"),
+    ProjectionRule(None, None, "IDLE", "SELECTING"),
+    ProjectionRule(None, None, "SWEEPING", "SEARCHING"),
+)
+
+CCP_BATCH = Protocol("ccp-batch", CCP_BATCH_GLOBAL, (CCP_SEARCH, CCP_BATCH_MOTION, CCP_BATCH_COMM),
+                     CCP_BATCH_PROJECTION)
+
 #: Every protocol's tables by name.
-PROTOCOLS: dict[str, Protocol] = {"ccp": CCP, "hcp": HCP}
+PROTOCOLS: dict[str, Protocol] = {"ccp": CCP, "hcp": HCP, "ccp-coordinator": CCP_COORDINATOR,
+                              "ccp-batch": CCP_BATCH}
 
 
 def get_protocol(name: str) -> Protocol:
