@@ -206,17 +206,30 @@ class BatchLogic(CCPLogic):
         """R1424: the batch's assignments extend the agent's schedule and its own tasks."""
         m = a.mem
         state: CoordinationState = m["replica"]
-        world = self.engine.object_by_key
         part = [(m["key_of"][x.object], x.agents, x.start, x.finish) for x in state.assignments]
         m["schedule"] = m["schedule"] + part
         m["tasks"] = m["tasks"] + [k for k, agents, _, _ in part if a.id in agents]
+        self._emit_schedule(a)
+        m["coord_end"] = self.engine.step_no
+
+    def _emit_schedule(self, a: "Agent") -> None:
+        m = a.mem
+        world = self.engine.object_by_key
         self.engine.emit(TOPIC_SCHEDULE, {
             "step": self.engine.step_no, "agent": a.id,
             "schedule": [{"object": world[k].id, "agents": list(ag), "start": s, "finish": f}
                          for k, ag, s, f in m["schedule"]],
-            "makespan": max(state.cost.values()),
+            "makespan": max(m["cost"].values()),
         })
-        m["coord_end"] = self.engine.step_no
+
+    def action_finish_coordination(self, a: "Agent") -> None:
+        """R1423: coordination is over; the complete schedule is reported once more."""
+        m = a.mem
+        if m["coord_start"] is None:
+            m["coord_start"] = m["coord_end"] = self.engine.step_no
+            for j in m["cost"]:
+                m["cost"][j] = max(m["cost"][j], self.engine.step_no)
+        self._emit_schedule(a)
 
     def event_batch_complete(self, a: "Agent") -> bool:
         """R1424: the comm module sees its batch complete (its row's guard decides)."""
@@ -225,11 +238,6 @@ class BatchLogic(CCPLogic):
     def event_all_scheduled(self, a: "Agent") -> bool:
         """R1423: coordination is over when the search is over and every object is in a batch."""
         return self.event_all_searched(a) and not self._unbatched(a)
-
-    def action_finish(self, a: "Agent") -> None:
-        if a.mem.get("coord_end") is None:
-            a.mem["coord_end"] = a.mem["coord_start"] = self.engine.step_no
-        super().action_finish(a)
 
     def event_tasks_ready(self, a: "Agent") -> bool:
         """R1425: an idle agent has a task to do, or knows coordination is over."""

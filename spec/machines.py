@@ -386,7 +386,7 @@ CCP_BATCH_COMM = Machine(
         T("LISTENING", "object_found", "LISTENING", action="broadcast_found"),
         T("LISTENING", "search_complete", "LISTENING", guard="search_unannounced", action="broadcast_search_done"),
         T("LISTENING", "batch_due", "SELECTING", action="start_batch"),
-        T("LISTENING", "all_scheduled", "SCHEDULED"),
+        T("LISTENING", "all_scheduled", "SCHEDULED", action="finish_coordination"),
         T("SELECTING", "object_found", "SELECTING", action="broadcast_found"),
         T("SELECTING", "search_complete", "SELECTING", guard="search_unannounced", action="broadcast_search_done"),
         T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round"),
