@@ -10,13 +10,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from .refimpl.engine import RunOptions, RunResult, run_scenario
+from .refimpl.fastengine import run_scenario_fast
 from .spec.events import EventSink
 from .spec.scenario import Scenario
 
 __all__ = ["RunRequest", "execute_run", "ENGINES"]
 
-#: Engines by name; the fast engine registers itself here when it exists.
-ENGINES: dict[str, Any] = {"step": run_scenario}
+#: Engines by name (R1906): the reference step engine and the event-driven fast engine.
+ENGINES: dict[str, Any] = {"step": run_scenario, "fast": run_scenario_fast}
 
 
 @dataclass(frozen=True)

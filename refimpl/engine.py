@@ -151,12 +151,16 @@ class Engine:
             self._advance_waypoints(a)
         # R606: carrier counts, so the enough_agents check does not scan every agent.
         self.committed: dict[ObjectKey, int] = {}
-        self.logic = get_logic(options.protocol)(self)
+        self.logic = self._make_logic(get_logic(options.protocol))
         self.tables = self._bind_tables()
         self.verdict: str | None = None
         self.verdict_detail: dict = {}
         for a in self.agents:
             self.logic.init_agent(a)
+
+    def _make_logic(self, logic_class: type) -> Any:
+        """The protocol logic bound to this engine (the fast engine substitutes its own class)."""
+        return logic_class(self)
 
     # -- binding the tables (R602) ----------------------------------------------------------
     def _bind(self, kind: str, name: str | None, module: str = "") -> Callable[[Agent], Any] | None:

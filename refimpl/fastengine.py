@@ -1,0 +1,822 @@
+"""The fast engine: event-driven, producing exactly the step engine's event stream (SPEC.md ch. 19).
+
+The reference :class:`~ostlab.refimpl.engine.Engine` executes every time step.  Most steps are
+*quiet*: no message is due, no module row fires, agents only walk along straight lines.  This
+engine jumps from one *interesting* step to the next (R1901):
+
+* an agent is *due* at a step where something of its own may happen: a timer (coordination
+  round deadline, the all-searched time), a sensing (precomputed analytically along its sweep),
+  the end of its sweep, or its arrival at the end of a straight-line move;
+* a message delivery makes its recipients due;
+* a change of the carrier count of an object makes every agent targeting it due (R1902).
+
+At an interesting step only the due agents run their modules, in the reference's order (R1903):
+the main pass in id order (agents becoming due during it join it if their id is larger), then the
+settle phase, which always runs the lowest-id candidate first -- exactly the reference's
+``any(...)`` restart.  Agents that are not due cannot fire a row, so skipping them changes
+nothing.  Positions are kept as straight-line segments (R1904): a position after ``k`` steps toward
+a target is computed in O(1) (each coordinate moves by its sign, R102), so keyframes at quiet
+steps are exact.
+
+CCP's coordination rounds are computed once per round for all agents (every replica is fed the
+same inputs, R702-R705) with numpy, and each agent checks that its own ballot is the shared one
+(R1905): a different ballot is a bug, never a silent difference.
+
+Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
+"""
+
+from __future__ import annotations
+
+import heapq
+from bisect import bisect_right
+from typing import Any
+
+import numpy as np
+
+from ..spec.errors import InterpreterBug
+from ..spec.events import (
+    TOPIC_DECISION,
+    TOPIC_DELIVERED,
+    TOPIC_FSA,
+    TOPIC_KEYFRAME,
+    TOPIC_OBJECT,
+    TOPIC_SCHEDULE,
+    TOPIC_SENT,
+    TOPIC_SUMMARY,
+    EventSink,
+    NullSink,
+)
+from ..spec.machines import compute_global_state
+from ..spec.scenario import ObjectKey, Scenario
+from ..spec.world import Cell, get_distance
+from .ccp import CCPLogic
+from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
+
+__all__ = ["FastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
+           "get_position_after", "compute_sense_steps"]
+
+INF = float("inf")
+
+
+def _sign(v: int) -> int:
+    return (v > 0) - (v < 0)
+
+
+def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
+    """R1904: the cell after ``k`` steps from ``position`` toward ``target`` (R102, in O(1)).
+
+    >>> get_position_after((0, 0), (5, 2), 3)
+    (3, 2)
+    >>> get_position_after((0, 0), (5, 2), 99)
+    (5, 2)
+    """
+    dx, dy = target[0] - position[0], target[1] - position[1]
+    return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
+
+
+def compute_sweep_arrivals(base: Cell, path: list[Cell]) -> list[int]:
+    """R1904: the step at whose start an agent sweeping from ``base`` at step 0 stands on waypoint k."""
+    out, t, pos = [], 0, base
+    for w in path:
+        t += get_distance(pos, w)
+        out.append(t)
+        pos = w
+    return out
+
+
+def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int, int, int]]:
+    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight."""
+    pieces = [(0, base[0], base[1], 0, 0, 0)]
+    t, (x, y) = 0, base
+    for w in path:
+        ax, ay = abs(w[0] - x), abs(w[1] - y)
+        sx, sy = _sign(w[0] - x), _sign(w[1] - y)
+        diag = min(ax, ay)
+        if diag:
+            pieces.append((t, x, y, sx, sy, diag))
+            t, x, y = t + diag, x + sx * diag, y + sy * diag
+        rest = max(ax, ay) - diag
+        if rest:
+            dx, dy = (sx, 0) if ax > ay else (0, sy)
+            pieces.append((t, x, y, dx, dy, rest))
+            t, x, y = t + rest, x + dx * rest, y + dy * rest
+    return pieces
+
+
+def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int) -> list[float]:
+    """R1904, R404: for each cell, the first step at whose start a sweeping agent senses it (inf: never).
+
+    Along a piece ``p + d k`` (``0 <= k <= length``) each coordinate is within ``r`` of the cell for
+    an interval of ``k``; the first sensing is the smallest ``k`` in the intersection.
+
+    >>> compute_sense_steps((0, 0), [(1, 1), (8, 1)], [(5, 3), (9, 0), (5, 9)], 1)
+    [6, 7, inf]
+    """
+    if not cells:
+        return []
+    r = sensor_range
+    p = np.array(_sweep_pieces(base, path), dtype=np.int64)
+    t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
+    c = np.array(cells, dtype=np.int64)
+    ox, oy = c[:, 0][None, :], c[:, 1][None, :]
+    big = np.int64(1 << 40)
+
+    def interval(q0, d, o):
+        # k with |q0 + d k - o| <= r
+        lo = np.where(d == 0, np.where(np.abs(q0 - o) <= r, 0, big), np.where(d > 0, o - r - q0, q0 - o - r))
+        hi = np.where(d == 0, np.where(np.abs(q0 - o) <= r, big, -1), np.where(d > 0, o + r - q0, q0 - o + r))
+        return lo, hi
+
+    lox, hix = interval(x0, dx, ox)
+    loy, hiy = interval(y0, dy, oy)
+    lo = np.maximum(np.maximum(lox, loy), 0)
+    hi = np.minimum(np.minimum(hix, hiy), ln)
+    first = np.where(lo <= hi, t0 + lo, big).min(axis=0)
+    return [float("inf") if v >= big else int(v) for v in first.tolist()]
+
+
+class _SharedRounds:
+    """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
+
+    def __init__(self, keys: list[ObjectKey], base_cost: int, locations: list[Cell], n: int):
+        self.keys = keys
+        m = len(keys)
+        self.n = n
+        self.lx = np.array([k[0] for k in keys], dtype=np.int64)
+        self.ly = np.array([k[1] for k in keys], dtype=np.int64)
+        self.carry = [get_distance((k[0], k[1]), (k[2], k[3])) for k in keys]
+        self.need = [k[4] for k in keys]
+        self.cost = np.full(n, base_cost, dtype=np.int64)
+        self.ax = np.array([c[0] for c in locations], dtype=np.int64)
+        self.ay = np.array([c[1] for c in locations], dtype=np.int64)
+        self.big = np.int64(1 << 62)
+        self.masked = np.zeros(m, dtype=np.int64)  # 0 = unscheduled, big = scheduled
+        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
+        self.rounds: list[tuple] = []  # round -> (ballot_keys, opt, threshold, assigned, start, finish)
+        self.current = self._select(list(range(n))) if m else [None] * n
+        self.selections.append(list(self.current))
+
+    def _select(self, agents: list[int]) -> list[int]:
+        """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
+        idx = np.array(agents, dtype=np.int64)
+        c = (self.cost[idx][:, None]
+             + np.maximum(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
+                          np.abs(self.ly[None, :] - self.ay[idx][:, None]))
+             + self.masked[None, :])
+        return c.argmin(axis=1).tolist()
+
+    def get_round(self, k: int) -> tuple:
+        """The closing of round ``k``: Opt, M_opt, its agents, start and finish (R704-R705)."""
+        while len(self.rounds) <= k:
+            self._close()
+        return self.rounds[k]
+
+    def _close(self) -> None:
+        sel = self.current
+        cands = sorted(set(sel))
+        ci = np.array(cands, dtype=np.int64)
+        reach = self.cost[None, :] + np.maximum(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
+                                                np.abs(self.ly[ci][:, None] - self.ay[None, :]))
+        order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
+        best = None
+        for row, i in enumerate(cands):
+            th = int(reach[row, order[row, self.need[i] - 1]])
+            if best is None or (th, i) < best[:2]:
+                best = (th, i, row)
+        th, opt, row = best
+        agents = sorted(order[row, : self.need[opt]].tolist())
+        finish = th + self.carry[opt]
+        dest = self.keys[opt]
+        for j in agents:
+            self.cost[j] = finish
+            self.ax[j], self.ay[j] = dest[2], dest[3]
+        self.masked[opt] = self.big
+        ballot = [(j, self.keys[s]) for j, s in enumerate(sel)]
+        self.rounds.append((ballot, opt, th, tuple(agents), th, finish))
+        if len(self.rounds) < len(self.keys):
+            redo = sorted(set(agents) | {j for j, s in enumerate(sel) if s == opt})
+            nxt = list(sel)
+            for j, s in zip(redo, self._select(redo)):
+                nxt[j] = s
+            self.current = nxt
+            self.selections.append(nxt)
+
+    @property
+    def makespan(self) -> int:
+        return int(self.cost.max())
+
+
+class FastCCPLogic(CCPLogic):
+    """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
+
+    def init_agent(self, a: Agent) -> None:
+        super().init_agent(a)
+        e = self.engine
+        own = a.mem["unfound"]
+        steps = compute_sense_steps(e.scenario.base, a.path, [(k[0], k[1]) for k in own],
+                                    e.scenario.sensor_range)
+        a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
+        a.mem["sense_next"] = 0
+        a.mem["group"] = None
+
+    def begin_step(self, a: Agent) -> None:
+        """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery)."""
+        m = a.mem
+        plan, i, now = m["sense_plan"], m["sense_next"], self.engine.step_no
+        if i < len(plan) and plan[i][0] <= now:
+            sensed = []
+            while i < len(plan) and plan[i][0] <= now:
+                if plan[i][0] < now and plan[i][1] in m["unfound"]:
+                    raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
+                sensed.append(plan[i][1])
+                i += 1
+            m["sense_next"] = i
+            m["sensed"] = sorted(k for k in sensed if k in m["unfound"])
+        else:
+            m["sensed"] = []
+
+    def file_message(self, a: Agent, msg: Message) -> bool:
+        """R1902: file a delivered message as begin_step would; True if it may enable a row.
+
+        Only ``search_done`` can (it may complete the roster, R702); ``found`` and ``select`` feed
+        tables read at coordination start and at round deadlines, which are timers.
+        """
+        m = a.mem
+        p = msg.payload
+        kind = msg.kind
+        if kind == "select":
+            m["ballots"].setdefault(p["round"], []).append((msg.sender, p["object"]))
+            return False
+        if kind == "found":
+            m["known"].add(p["object"])
+            return False
+        if kind == "search_done":
+            m["roster"][msg.sender] = (p["step"], p["position"])
+            return True
+        raise InterpreterBug(f"fast engine: unknown message kind {kind!r}")
+
+    # -- coordination on shared rounds (R1905) ---------------------------------------------
+    def action_start_coordination(self, a: Agent) -> None:
+        m = a.mem
+        keys = sorted(m["known"])
+        start = self.engine.step_no
+        roster = m["roster"]
+        locations = [tuple(roster[j][1]) for j in range(self.n)]
+        sig = (start, tuple(keys), tuple(locations))
+        groups = self.engine.coord_groups
+        if sig not in groups:
+            groups[sig] = _SharedRounds(keys, start + len(keys) * self.latency, locations, self.n)
+        g = groups[sig]
+        m["group"] = g
+        m["coord_start"] = start
+        m["key_of"] = keys
+        m["id_of"] = {k: i for i, k in enumerate(keys)}
+        m["replica"] = None
+        m["round"] = 0
+        if keys:
+            self._select_and_broadcast(a)
+
+    def _select_and_broadcast(self, a: Agent) -> None:
+        m = a.mem
+        g = m["group"]
+        m["selection"] = g.keys[g.selections[m["round"]][a.id]]
+        m["deadline"] = self.engine.step_no + self.latency
+        self.engine.send(a, "select", {"round": m["round"], "object": m["selection"]})
+
+    def guard_objects_remain(self, a: Agent) -> bool:
+        return a.mem["round"] < len(a.mem["key_of"])
+
+    def guard_no_objects_remain(self, a: Agent) -> bool:
+        return a.mem["round"] >= len(a.mem["key_of"])
+
+    def action_close_round(self, a: Agent) -> None:
+        m = a.mem
+        g: _SharedRounds = m["group"]
+        k = m["round"]
+        ballot = [(a.id, m["selection"])] + m["ballots"].pop(k, [])
+        ballot.sort()
+        shared, opt, threshold, agents, start, finish = g.get_round(k)
+        if ballot != shared:
+            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
+        e = self.engine
+        if e.recording:
+            world = e.object_by_key
+            e.emit(TOPIC_DECISION, {
+                "step": e.step_no, "agent": a.id, "round": k,
+                "selections": [[s, world[key].id] for s, key in ballot],
+                "opt": world[g.keys[opt]].id, "threshold": threshold,
+                "assigned": list(agents), "start": start, "finish": finish,
+            })
+        m["round"] = k + 1
+        m["deadline"] = None
+        if m["round"] < len(g.keys):
+            self._select_and_broadcast(a)
+
+    def action_adopt_schedule(self, a: Agent) -> None:
+        m = a.mem
+        g: _SharedRounds | None = m["group"]
+        e = self.engine
+        if g is None or not g.keys:
+            m["schedule"], m["tasks"] = [], []
+            if e.recording:
+                e.emit(TOPIC_SCHEDULE, {"step": e.step_no, "agent": a.id, "schedule": [],
+                                        "makespan": m["coord_start"]})
+            return
+        if "schedule" not in g.__dict__:
+            g.schedule = [(g.keys[opt], agents, s, f) for _, opt, _, agents, s, f in g.rounds]
+            g.tasks = {j: [] for j in range(self.n)}
+            for key, agents, _, _ in g.schedule:
+                for j in agents:
+                    g.tasks[j].append(key)
+            world = e.object_by_key
+            g.schedule_json = [(world[k].id, ag, s, f) for k, ag, s, f in g.schedule]
+        m["schedule"] = g.schedule
+        m["tasks"] = g.tasks[a.id]
+        if e.recording:
+            e.emit(TOPIC_SCHEDULE, {
+                "step": e.step_no, "agent": a.id,
+                "schedule": [{"object": i, "agents": list(ag), "start": s, "finish": f}
+                             for i, ag, s, f in g.schedule_json],
+                "makespan": g.makespan,
+            })
+
+    def process_round_step(self, due: list[int]) -> bool:
+        """R1907: a step in which every agent closes the same non-final round; False if it is not one.
+
+        Then the step is known in full: the round's N selections arrive, and each agent in id order
+        emits its decision, broadcasts its next selection and fires its comm ``round_closed`` row;
+        nothing else can fire (search DONE, motion IDLE until the schedule is complete).
+        """
+        e = self.engine
+        s = e.step_no
+        msgs = e.pending.get(s)
+        n = self.n
+        if not msgs or len(msgs) != n or len(due) != n:
+            return False
+        g = self.engine.agents[0].mem["group"]
+        if g is None:
+            return False
+        k = e.agents[0].mem["round"]
+        if k + 1 >= len(g.keys):
+            return False
+        sel = g.selections[k]
+        for j, (a, msg) in enumerate(zip(e.agents, msgs)):
+            m = a.mem
+            mods = a.modules
+            if (msg.sender != j or msg.kind != "select" or m["group"] is not g or m["round"] != k
+                    or m["deadline"] != s or mods["comm"] != "SELECTING" or mods["motion"] != "IDLE"
+                    or mods["search"] != "DONE" or m["ballots"] or msg.payload["round"] != k
+                    or msg.payload["object"] != g.keys[sel[j]]):
+                return False
+        del e.pending[s]
+        rec = e.recording
+        sink = e.sink
+        if rec:
+            for msg in msgs:
+                for r in msg.recipients:
+                    sink.emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
+                                                   "from": msg.sender, "to": r})
+        e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
+        ballot, opt, threshold, agents, start, finish = g.get_round(k)
+        row = e.round_row
+        nxt = g.selections[k + 1]
+        lat = self.latency
+        if rec:
+            world = e.object_by_key
+            sel_json = [[j, world[key].id] for j, key in ballot]
+            opt_id = world[g.keys[opt]].id
+        for a in e.agents:
+            m = a.mem
+            if rec:
+                sink.emit(TOPIC_DECISION, s, {
+                    "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
+                    "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
+                    "finish": finish})
+            m["round"] = k + 1
+            m["selection"] = g.keys[nxt[a.id]]
+            m["deadline"] = s + lat
+            e.send(a, "select", {"round": k + 1, "object": m["selection"]})
+            if rec:
+                before = e.state_of(a.modules)
+                sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
+                                         "event": row.event, "to": row.target})
+                if row.realizes:
+                    sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "agent", "from": before,
+                                             "event": row.realizes, "to": before})
+        e.step_no = s + 1
+        for a in e.agents:
+            e.wake_at[a.id] = s + lat
+            heapq.heappush(e.wake_heap, (s + lat, a.id))
+        return True
+
+    # -- carrier counts: who must look again (R1902) -------------------------------------------
+    def action_take_next_object(self, a: Agent) -> None:
+        super().action_take_next_object(a)
+        self.engine.by_target.setdefault(a.target, set()).add(a.id)
+
+    def action_join(self, a: Agent) -> None:
+        super().action_join(a)
+        self._touch_waiting(a.target)
+
+    def _touch_waiting(self, key: ObjectKey) -> None:
+        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents)."""
+        agents = self.engine.agents
+        for j in self.engine.by_target.get(key, ()):
+            if agents[j].modules["motion"] == "WAITING":
+                self.engine.touch(j)
+
+    def action_release(self, a: Agent) -> None:
+        """R804 as the reference, with the carriers read from the target index."""
+        e = self.engine
+        key = a.target
+        obj = e.object_by_key[key]
+        targeting = e.by_target[key]
+        if not obj.delivered:
+            obj.delivered = True
+            obj.position = a.position
+            e.carrier_of.pop(obj.id, None)
+            if e.recording:
+                agents = e.agents
+                carriers = sorted(j for j in targeting if agents[j].modules["motion"] == "MOVING")
+                e.emit(TOPIC_OBJECT, {"step": e.step_no, "object": obj.id, "event": "delivered",
+                                      "agents": carriers, "position": list(obj.position)})
+        e.committed[key] -= 1
+        a.mem["task_index"] += 1
+        a.target = None
+        targeting.discard(a.id)
+        self._touch_waiting(key)
+
+    def detect_deadlock(self) -> dict | None:
+        """R905 exactly as the reference (the final states looked up once)."""
+        e = self.engine
+        if e.pending or e.step_no == 0:
+            return None
+        final = e.motion_final
+        live = [a for a in e.agents if a.modules["motion"] not in final]
+        if not live or any(self.is_active(a) for a in live):
+            return None
+        return super().detect_deadlock()
+
+    # -- wake-up times (R1901) ---------------------------------------------------------------
+    def compute_wake(self, a: Agent, now: int) -> float:
+        """R1901: the next step after ``now`` at which agent ``a`` may fire a row on its own."""
+        mods = a.modules
+        m = a.mem
+        w = INF
+        if mods["search"] == "SEARCHING":
+            plan, i = m["sense_plan"], m["sense_next"]
+            if i < len(plan):
+                w = plan[i][0]
+            w = min(w, self.engine.search_end[a.id])
+        comm = mods["comm"]
+        if comm == "AWAITING":
+            roster = m["roster"]
+            if len(roster) == self.n:
+                w = min(w, max(t for t, _ in roster.values()) + self.latency)
+        elif comm == "SELECTING" and m["deadline"] is not None:
+            w = min(w, m["deadline"])
+        motion = mods["motion"]
+        if motion == "HELPING":
+            w = min(w, now + get_distance(a.position, (a.target[0], a.target[1])))
+        elif motion == "MOVING":
+            w = min(w, now + get_distance(a.position, (a.target[2], a.target[3])))
+        return max(w, now + 1)
+
+
+#: Protocols with a fast logic; the others run on the step engine (R1906).
+FAST_LOGICS: dict[str, type] = {"ccp": FastCCPLogic}
+
+
+def is_fast_supported(protocol: str) -> bool:
+    """R1906: whether the fast engine runs ``protocol`` itself (else it runs the step engine)."""
+    return protocol in FAST_LOGICS
+
+
+class FastEngine(Engine):
+    """R1901-R1904: the event-driven engine; same configuration objects, sparse steps."""
+
+    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None):
+        super().__init__(scenario, options, sink)
+        self.recording = not isinstance(self.sink, NullSink)
+        self.coord_groups: dict[Any, _SharedRounds] = {}
+        self.by_target: dict[ObjectKey, set[int]] = {}
+        self.fast_tables = {name: {s: [(t, ev, gd, ac, self._realize(t)) for t, ev, gd, ac in rows]
+                                   for s, rows in table.items()} for name, table in self.tables.items()}
+        self.module_names = [m.name for m in self.protocol.modules]
+        self.motion_final = frozenset(self.protocol.module("motion").final)
+        n = len(self.agents)
+        self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
+        self.round_row = next((t for t in self.protocol.module("comm").outgoing("SELECTING")
+                               if t.event == "round_closed"), None) if options.protocol == "ccp" else None
+        self.state_cache: dict[tuple[str, str, str], str] = {}
+        self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
+        self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
+        self.arrivals = [compute_sweep_arrivals(scenario.base, p) for p in scenario.sweep_paths]
+        self.search_end = [arr[-1] if arr else 0 for arr in self.arrivals]
+        # R1904: each agent's motion as ("sweep",) | ("line", t0, p0, target) | ("still",)
+        self.segment: list[tuple] = [("sweep",)] * len(self.agents)
+        self.carrier_of: dict[int, int] = {}  # object id -> lowest carrier id, while carried
+        self.wake_heap: list[tuple[int, int]] = []
+        self.wake_at: list[float] = [INF] * len(self.agents)
+        self.hot_main: list[int] | None = None
+        self.hot_settle: list[int] = []
+        self.in_settle: set[int] = set()
+        self.in_main: set[int] = set()
+        self.cursor = -1
+        self.touched: set[int] = set()
+
+    def _make_logic(self, logic_class: type) -> Any:
+        return FAST_LOGICS[self.options.protocol](self)
+
+    def _realize(self, t) -> str | None:
+        return t.realizes
+
+    def state_of(self, mods: dict[str, str]) -> str:
+        """R605, memoised: the global state of these module states."""
+        key = (mods["search"], mods["comm"], mods["motion"])
+        st = self.state_cache.get(key)
+        if st is None:
+            st = self.state_cache[key] = compute_global_state(self.protocol, *key)
+        return st
+
+    # -- events ----------------------------------------------------------------------------
+    def emit(self, topic: str, record: dict) -> None:
+        if self.recording:
+            self.sink.emit(topic, self.step_no, record)
+
+    def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
+        if recipients is None:
+            recipients = self.broadcast_to[sender.id]
+        msg = Message(self.next_message_id, kind, sender.id, recipients, payload, self.step_no,
+                      self.step_no + self.scenario.latency)
+        self.next_message_id += 1
+        self.messages_sent += 1
+        self.pending.setdefault(msg.deliver_at, []).append(msg)
+        if self.recording:
+            self.sink.emit(TOPIC_SENT, self.step_no, {
+                "step": self.step_no, "id": msg.id, "kind": kind, "from": sender.id, "to": list(recipients),
+                "deliver_at": msg.deliver_at, "payload": self.logic.payload_to_json(payload)})
+        return msg
+
+    # -- positions (R1904) -------------------------------------------------------------------
+    def position_at(self, j: int, step: int) -> tuple[Cell, int | None]:
+        """Agent j's cell at the start of ``step`` and, while it sweeps, its waypoint index."""
+        seg = self.segment[j]
+        if seg[0] == "sweep":
+            arr = self.arrivals[j]
+            path = self.agents[j].path
+            k = bisect_right(arr, step)
+            if k >= len(path):
+                return path[-1], k
+            prev, t0 = (self.scenario.base, 0) if k == 0 else (path[k - 1], arr[k - 1])
+            return get_position_after(prev, path[k], step - t0), k
+        if seg[0] == "line":
+            return get_position_after(seg[2], seg[3], step - seg[1]), None
+        return seg[1], None
+
+    def materialize(self, a: Agent, step: int) -> None:
+        pos, wp = self.position_at(a.id, step)
+        a.position = pos
+        if wp is not None:
+            a.waypoint = wp
+
+    def _materialize_all(self, step: int) -> None:
+        for a in self.agents:
+            self.materialize(a, step)
+        for oid, j in self.carrier_of.items():
+            self.objects[oid].position = self.agents[j].position
+
+    # -- who runs (R1902-R1903) -----------------------------------------------------------------
+    def touch_target(self, key: ObjectKey) -> None:
+        """R1902: the carrier count of ``key`` changed: every agent targeting it looks again."""
+        for j in self.by_target.get(key, ()):
+            self.touch(j)
+
+    def touch(self, j: int) -> None:
+        self.touched.add(j)
+        if self.hot_main is not None and j > self.cursor:
+            if j not in self.in_main:
+                self.in_main.add(j)
+                heapq.heappush(self.hot_main, j)
+        elif j not in self.in_settle:
+            self.in_settle.add(j)
+            heapq.heappush(self.hot_settle, j)
+
+    def run_module(self, agent: Agent, module: str) -> int:
+        """R603 exactly as the step engine, with the step engine's records."""
+        rows = self.fast_tables[module]
+        fired = 0
+        mods = agent.modules
+        while True:
+            for t, event, guard, action, realizes in rows[mods[module]]:
+                if event(agent) and (guard is None or guard(agent)):
+                    before = self.state_of(mods) if realizes else None
+                    if action is not None:
+                        action(agent)
+                    mods[module] = t.target
+                    if self.recording:
+                        self.sink.emit(TOPIC_FSA, self.step_no, {
+                            "step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
+                            "event": t.event, "to": t.target})
+                    if realizes:
+                        after = self.state_of(mods)
+                        if (before, realizes, after) not in self.allowed:
+                            raise InterpreterBug(f"{module} row {t} does not realize {before} "
+                                                 f"--{realizes}--> {after}")
+                        if self.recording:
+                            self.sink.emit(TOPIC_FSA, self.step_no, {
+                                "step": self.step_no, "agent": agent.id, "module": "agent", "from": before,
+                                "event": realizes, "to": after})
+                    fired += 1
+                    break
+            else:
+                return fired
+            if fired > MAX_FIRINGS:
+                raise InterpreterBug(f"agent {agent.id} {module} fired {fired} transitions in one step")
+
+    # -- the sparse step ----------------------------------------------------------------------
+    def _emit_keyframes(self, start: int, stop: int) -> None:
+        """R1904: the keyframes of the quiet steps ``start .. stop - 1``."""
+        interval = self.options.keyframe_interval
+        if not (self.recording and interval):
+            return
+        k = -(-start // interval) * interval
+        saved = self.step_no
+        while k < stop:
+            self.step_no = k
+            self._materialize_all(k)
+            self.sink.emit(TOPIC_KEYFRAME, k, self.keyframe())
+            k += interval
+        self.step_no = saved
+
+    def sparse_step(self, due: list[int]) -> None:
+        """R1903: one interesting step: only agents that may fire run, in the reference's order."""
+        s = self.step_no
+        agents = self.agents
+        # (a) deliver (the keyframe of this step, if due, has been emitted by run); messages are
+        # filed at once, and only those that may enable a row make their recipient run (R1902)
+        hot = set(due)
+        msgs = self.pending.pop(s, None)
+        if msgs:
+            rec = self.recording
+            file_message = self.logic.file_message
+            for msg in msgs:
+                for r in msg.recipients:
+                    if file_message(agents[r], msg):
+                        hot.add(r)
+                if rec:
+                    emit = self.sink.emit
+                    for r in msg.recipients:
+                        emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
+                                                  "from": msg.sender, "to": r})
+                self.messages_delivered += len(msg.recipients)
+        if not hot:
+            self.step_no = s + 1
+            return
+        # (b) main pass in id order; agents touched with a larger id join it
+        self.touched = touched = set(hot)
+        main = self.hot_main = sorted(hot)
+        self.in_main = set(hot)
+        settle = self.hot_settle = []
+        in_settle = self.in_settle = set()
+        begin_step = self.logic.begin_step
+        run_module = self.run_module
+        names = self.module_names
+        while main:
+            j = heapq.heappop(main)
+            self.cursor = j
+            a = agents[j]
+            self.materialize(a, s)
+            begin_step(a)
+            for name in names:
+                run_module(a, name)
+        self.hot_main = None
+        self.cursor = -1
+        # (c) settle: the lowest-id candidate first, as the reference's any(...) restart
+        for j in sorted(touched):
+            if j not in in_settle:
+                in_settle.add(j)
+                settle.append(j)
+        passes = 0
+        while settle:
+            j = heapq.heappop(settle)
+            in_settle.discard(j)
+            a = agents[j]
+            if j not in hot:
+                self.materialize(a, s)
+                hot.add(j)
+            if run_module(a, "motion"):
+                passes += 1
+                if passes > MAX_FIRINGS * len(agents):
+                    raise InterpreterBug("the settle phase did not reach a fixpoint")
+        # (d) move: new segments for every agent that ran; pickups of objects lifted now
+        ran = sorted(hot)
+        new_carried: dict[int, list[int]] | None = None
+        segment = self.segment
+        activity_of = self.activity_of
+        for j in ran:
+            a = agents[j]
+            act = activity_of.get(a.modules["motion"])
+            if act is None:
+                segment[j] = ("still", a.position)
+            elif act == "carry":
+                segment[j] = ("line", s, a.position, (a.target[2], a.target[3]))
+                obj = self.object_by_key[a.target]
+                if not obj.moved:
+                    if new_carried is None:
+                        new_carried = {}
+                    new_carried.setdefault(obj.id, []).append(j)
+            elif act == "go_to_object":
+                segment[j] = ("line", s, a.position, (a.target[0], a.target[1]))
+            elif act == "sweep":
+                segment[j] = ("sweep",)
+            else:
+                raise InterpreterBug(f"fast engine: no motion model for activity {act!r}")
+        if new_carried:
+            for oid, carriers in sorted(new_carried.items(), key=lambda kv: kv[1][0]):
+                obj = self.objects[oid]
+                positions = {agents[c].position for c in carriers}
+                if len(positions) != 1 or len(carriers) < obj.agents_needed or obj.delivered:
+                    raise InterpreterBug(f"object {obj.id} moved with carriers {carriers} at {sorted(positions)}")
+                obj.moved = True
+                if self.recording:
+                    self.sink.emit(TOPIC_OBJECT, s, {"step": s, "object": obj.id, "event": "pickup",
+                                                     "agents": carriers, "position": list(obj.position)})
+                self.carrier_of[oid] = carriers[0]
+                obj.position = get_position_after(positions.pop(), (obj.key[2], obj.key[3]), 1)
+        self.step_no = s + 1
+        wake_at = self.wake_at
+        compute_wake = self.logic.compute_wake
+        for j in ran:
+            w = compute_wake(agents[j], s)
+            if w != wake_at[j]:
+                wake_at[j] = w
+                if w != INF:
+                    heapq.heappush(self.wake_heap, (w, j))
+
+    def is_done(self) -> bool:
+        """R901 (the final states looked up once)."""
+        final = self.motion_final
+        return all(a.modules["motion"] in final for a in self.agents)
+
+    def _next_interesting(self) -> tuple[float, list[int]]:
+        """The next step at which an agent is due or a message arrives, and the due agents."""
+        heap = self.wake_heap
+        while heap and self.wake_at[heap[0][1]] != heap[0][0]:
+            heapq.heappop(heap)
+        t = heap[0][0] if heap else INF
+        if self.pending:
+            t = min(t, min(self.pending))
+        due = []
+        while heap and heap[0][0] == t:
+            w, j = heapq.heappop(heap)
+            if self.wake_at[j] == w:
+                due.append(j)
+                self.wake_at[j] = INF
+        return t, due
+
+    def run(self) -> RunResult:
+        """R1901: the step engine's loop, jumping over quiet steps (same checks, same verdicts)."""
+        first = True
+        while True:
+            if self.is_done():
+                undelivered = [o.id for o in self.objects if not o.delivered]
+                self.verdict = "stranded" if undelivered else "finished"
+                self.verdict_detail = {"undelivered": undelivered} if undelivered else {}
+                break
+            if self.step_no > self.budget:
+                self._materialize_all(self.step_no)
+                self.verdict = "did_not_terminate"
+                self.verdict_detail = {"stuck": self._stuck_agents()}
+                break
+            stalled = self.logic.detect_deadlock()
+            if stalled is not None:
+                self.verdict = "deadlock"
+                self.verdict_detail = stalled
+                break
+            if first:
+                t, due = 0, list(range(len(self.agents)))
+                first = False
+            else:
+                t, due = self._next_interesting()
+            if t > self.budget:
+                # nothing happens before the budget runs out: the step engine would walk to it
+                self._emit_keyframes(self.step_no, self.budget + 1)
+                self.step_no = self.budget + 1
+                continue
+            t = int(t)
+            self._emit_keyframes(self.step_no, t + 1)
+            self.step_no = t
+            if self.round_row is None or not self.logic.process_round_step(due):
+                self.sparse_step(due)
+        self._materialize_all(self.step_no)
+        summary = self.summary()
+        self.emit(TOPIC_SUMMARY, summary)
+        return RunResult(summary, self)
+
+
+def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
+    """R1906: run ``scenario`` with the fast engine (the step engine for protocols it lacks)."""
+    if not is_fast_supported(options.protocol):
+        return run_scenario(scenario, options, sink)
+    return FastEngine(scenario, options, sink).run()

@@ -1,0 +1,201 @@
+"""The fast engine reproduces the step engine's event stream byte for byte (R1901-R1907).
+
+A differential Hypothesis test runs both engines on generated scenarios (small and medium maps,
+every sensor range, latency, base, partition, keyframe interval and budget) and compares the
+serialised ``(topic, step, record)`` streams.  Negative controls show the comparison catches a
+fast engine that is wrong by one step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ostlab.refimpl.engine import RunOptions, run_scenario
+from ostlab.refimpl.fastengine import (
+    FAST_LOGICS,
+    FastCCPLogic,
+    FastEngine,
+    compute_sense_steps,
+    get_position_after,
+    is_fast_supported,
+    run_scenario_fast,
+)
+from ostlab.runner import ENGINES
+from ostlab.spec.events import ListSink
+from ostlab.spec.machines import PROTOCOLS
+from ostlab.spec.scenario import generate_scenario, get_default_scenario
+from ostlab.spec.search import compute_partition_shape
+from ostlab.spec.world import Area, compute_step_toward, get_distance
+
+
+def get_stream(run, scenario, options) -> list[str]:
+    """The run's events, each serialised canonically (R1109)."""
+    sink = ListSink()
+    run(scenario, options, sink)
+    return [json.dumps([t, s, r], sort_keys=True, separators=(",", ":")) for t, s, r in sink.events]
+
+
+def first_difference(a: list[str], b: list[str]) -> str | None:
+    for i, (x, y) in enumerate(zip(a, b)):
+        if x != y:
+            return f"event {i}:\n step: {x[:400]}\n fast: {y[:400]}"
+    if len(a) != len(b):
+        return f"lengths differ: step {len(a)}, fast {len(b)}"
+    return None
+
+
+@st.composite
+def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, max_objects: int = 12):
+    """Scenarios with run options, covering every knob the step engine has."""
+    if min_side < 2 or max_side < min_side:
+        raise ValueError("need 2 <= min_side <= max_side")
+    width = draw(st.integers(min_side, max_side))
+    height = draw(st.integers(min_side, max_side))
+    n = draw(st.integers(1, max_agents))
+    try:
+        cols, rows = compute_partition_shape(n, width, height)
+    except Exception:
+        n, (cols, rows) = 1, (1, 1)
+    m = draw(st.integers(0, max_objects))
+    seed = draw(st.integers(0, 2**32 - 1))
+    base = (draw(st.integers(0, width - 1)), draw(st.integers(0, height - 1)))
+    s = generate_scenario(agents=n, objects=m, seed=seed, nmax=draw(st.integers(1, 10)),
+                          area=Area(width, height), base=base, sensor_range=draw(st.integers(0, 3)),
+                          latency=draw(st.integers(1, 3)))
+    if draw(st.booleans()) and rows > 1 and cols * rows == n and cols <= height and rows <= width:
+        # an explicit, transposed partition (R401 allows any cols x rows = N)
+        s = dataclasses.replace(s, partition=(rows, cols), _cache={})
+    options = RunOptions(keyframe_interval=draw(st.sampled_from([1, 7, 100])),
+                         budget=draw(st.one_of(st.none(), st.integers(1, 400))))
+    return s, options
+
+
+@settings(max_examples=60)
+@given(run_cases())
+def test_fast_engine_equals_step_engine_on_small_scenarios(case):
+    """R1901-R1905: identical streams on small maps, including budget-exhausted runs."""
+    scenario, options = case
+    diff = first_difference(get_stream(run_scenario, scenario, options), get_stream(run_scenario_fast, scenario, options))
+    assert diff is None, diff
+
+
+@settings(max_examples=6)
+@given(run_cases(min_side=80, max_side=200, max_agents=12, max_objects=40))
+def test_fast_engine_equals_step_engine_on_medium_scenarios(case):
+    """R1901-R1907: identical streams on medium maps (long sweeps, many coordination rounds)."""
+    scenario, options = case
+    diff = first_difference(get_stream(run_scenario, scenario, options), get_stream(run_scenario_fast, scenario, options))
+    assert diff is None, diff
+
+
+@pytest.mark.parametrize("agents,objects,seed", [(10, 20, 0), (10, 60, 3), (20, 30, 1)])
+def test_fast_engine_equals_step_engine_on_paper_map(agents, objects, seed):
+    """R1901-R1907: identical streams on the paper's 500 x 200 map (R207's default among them)."""
+    s = generate_scenario(agents, objects, seed)
+    o = RunOptions()
+    diff = first_difference(get_stream(run_scenario, s, o), get_stream(run_scenario_fast, s, o))
+    assert diff is None, diff
+
+
+def test_summary_without_a_sink_equals_the_recorded_one():
+    """R1901: with no sink (events not built) the summary is the same as with one."""
+    s = generate_scenario(6, 15, 4, area=Area(120, 80))
+    recorded = run_scenario_fast(s, RunOptions(), ListSink()).summary
+    assert run_scenario_fast(s, RunOptions()).summary == recorded == run_scenario(s, RunOptions()).summary
+
+
+def test_fast_engine_skips_quiet_steps():
+    """R1901: the fast engine executes far fewer steps than it simulates (it is event-driven)."""
+    s = get_default_scenario()
+    e = FastEngine(s, RunOptions())
+    calls = []
+    original = e.sparse_step
+    e.sparse_step = lambda due: (calls.append(1), original(due))
+    result = e.run()
+    assert result.summary["steps"] > 20 * len(calls)
+
+
+def test_positions_after_k_steps_match_stepping():
+    """R1904: the O(1) position after k steps equals k single steps (R102)."""
+    for p, t in [((0, 0), (7, 3)), ((5, 9), (5, 0)), ((3, 3), (0, 8)), ((2, 2), (2, 2))]:
+        pos = p
+        for k in range(12):
+            assert get_position_after(p, t, k) == pos
+            pos = compute_step_toward(pos, t)
+
+
+def test_sense_steps_match_stepping_along_the_sweep():
+    """R1904, R404: analytic first-sensing steps equal a step-by-step walk of the same sweep."""
+    s = generate_scenario(4, 0, 0, area=Area(40, 30), base=(17, 3), sensor_range=2)
+    cells = [(x, y) for x in range(0, 40, 3) for y in range(0, 30, 4)]
+    for j, path in enumerate(s.sweep_paths):
+        got = compute_sense_steps(s.base, path, cells, s.sensor_range)
+        first: dict = {}
+        pos, step = s.base, 0
+        for w in path:
+            while True:
+                for c in cells:
+                    if c not in first and get_distance(pos, c) <= s.sensor_range:
+                        first[c] = step
+                if pos == w:
+                    break
+                pos, step = compute_step_toward(pos, w), step + 1
+        assert got == [first.get(c, float("inf")) for c in cells]
+
+
+def test_fast_engine_is_registered_and_covers_protocols():
+    """R1906: 'fast' is an engine; protocols without a fast logic fall back to the step engine."""
+    assert ENGINES["fast"] is run_scenario_fast
+    assert is_fast_supported("ccp")
+    for name in PROTOCOLS:
+        if not is_fast_supported(name):
+            s = generate_scenario(4, 5, 0, area=Area(30, 20))
+            o = RunOptions(protocol=name)
+            assert get_stream(run_scenario_fast, s, o) == get_stream(run_scenario, s, o)
+    assert set(FAST_LOGICS) <= set(PROTOCOLS)
+
+
+# -- negative controls: the comparison catches a fast engine wrong by one step ------------------
+
+class _LateHelper(FastCCPLogic):
+    """Wrong on purpose: an agent going to its object wakes one step late."""
+
+    def compute_wake(self, a, now):
+        w = super().compute_wake(a, now)
+        return w + 1 if a.modules["motion"] == "HELPING" else w
+
+
+class _StalePositions(FastEngine):
+    """Wrong on purpose: keyframes report positions one step stale."""
+
+    def position_at(self, j, step):
+        return super().position_at(j, max(step - 1, 0))
+
+
+def _run_with_logic(logic):
+    def run(scenario, options, sink):
+        saved = FAST_LOGICS["ccp"]
+        FAST_LOGICS["ccp"] = logic
+        try:
+            return FastEngine(scenario, options, sink).run()
+        finally:
+            FAST_LOGICS["ccp"] = saved
+    return run
+
+
+def test_negative_control_late_wake_is_caught():
+    """R1901: a fast engine that wakes an agent one step late does not pass the comparison."""
+    s, o = get_default_scenario(), RunOptions()
+    assert first_difference(get_stream(run_scenario, s, o), get_stream(_run_with_logic(_LateHelper), s, o))
+
+
+def test_negative_control_stale_positions_are_caught():
+    """R1904: keyframes with positions one step stale do not pass the comparison."""
+    s, o = generate_scenario(3, 4, 1, area=Area(30, 20)), RunOptions(keyframe_interval=5)
+    wrong = lambda sc, op, sink: _StalePositions(sc, op, sink).run()  # noqa: E731
+    assert first_difference(get_stream(run_scenario, s, o), get_stream(wrong, s, o))
