@@ -615,9 +615,12 @@ class FastEngine(Engine):
                         action(agent)
                     mods[module] = t.target
                     if self.recording:
-                        self.sink.emit(TOPIC_FSA, self.step_no, {
-                            "step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
-                            "event": t.event, "to": t.target})
+                        record = {"step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
+                                  "event": t.event, "to": t.target}
+                        if module == "motion":  # R1215 (TRACE.md), as the step engine
+                            record["target"] = (self.object_by_key[agent.target].id
+                                                if agent.target is not None else None)
+                        self.sink.emit(TOPIC_FSA, self.step_no, record)
                     if realizes:
                         after = self.state_of(mods)
                         if (before, realizes, after) not in self.allowed:
