@@ -77,8 +77,12 @@ def test_R602_every_name_in_the_tables_is_bound(name):
 
 
 def test_R602_R003_unbound_name_is_an_interpreter_bug(monkeypatch):
-    logic = get_logic("ccp")
-    monkeypatch.delattr(logic, "action_lift")
+    from ostlab.refimpl import protocols
+
+    class Unbound(get_logic("ccp")):
+        action_lift = None
+
+    monkeypatch.setitem(protocols.LOGICS, "ccp", Unbound)
     with pytest.raises(InterpreterBug, match="no implementation for action 'lift'"):
         Engine(generate_scenario(2, 1, 0, area=Area(10, 10)))
 
