@@ -1,3 +1,49 @@
-"""ostlab.properties: Hypothesis strategies and trace predicates (imports spec and traces only)."""
+"""Reusable properties of OST protocol runs (SPEC.md chapters 16-17).
 
-__all__: list[str] = []
+* Hypothesis strategies: :func:`scenarios`, :func:`coordination_problems`, :func:`objects`.
+* Trace predicates: ``check_*`` functions over any event stream, returning :class:`Violation` lists.
+* The explicit-state model checker: :func:`explore` (chapter 17).
+
+Only ``ostlab.spec`` and ``ostlab.traces`` are imported: the predicates read events, never a
+simulator's internals, so they apply to any implementation's traces.
+"""
+
+from ._predicates import (
+    PROPERTIES,
+    check_all,
+    check_cost_balance,
+    check_deadlock_freedom,
+    check_safety,
+    check_schedule_consistency,
+    check_termination,
+    compute_cost_spread_bound,
+    compute_progress_bound,
+)
+from ._trace import TraceView
+from ._violations import Violation
+
+__all__ = [
+    "PROPERTIES",
+    "TraceView",
+    "Violation",
+    "check_all",
+    "check_cost_balance",
+    "check_deadlock_freedom",
+    "check_safety",
+    "check_schedule_consistency",
+    "check_termination",
+    "compute_cost_spread_bound",
+    "compute_progress_bound",
+    "coordination_problems",
+    "objects",
+    "scenarios",
+]
+
+
+def __getattr__(name: str):
+    """The strategies import Hypothesis, so they load on first use (R1604)."""
+    if name in ("scenarios", "coordination_problems", "objects"):
+        from . import _strategies
+
+        return getattr(_strategies, name)
+    raise AttributeError(f"module 'ostlab.properties' has no attribute {name!r}")

@@ -1,0 +1,347 @@
+"""Negative controls: each predicate catches a deliberately wrong variant (R1613-R1646).
+
+The mutants live here, in tests, never among the public protocols: a lossy channel, a
+coordination whose tie-break prefers the agent itself, an executor that lifts with one agent too
+few (a mutated event stream), an off-by-one carry cost, and hand-made streams with a wait-for
+cycle and broken message causality.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from ostlab.properties import (
+    check_all,
+    check_cost_balance,
+    check_deadlock_freedom,
+    check_safety,
+    check_schedule_consistency,
+    check_termination,
+    compute_progress_bound,
+)
+from ostlab.refimpl import ccp as ccp_module
+from ostlab.refimpl.ccp import CCPLogic
+from ostlab.refimpl.engine import Engine, RunOptions, run_scenario
+from ostlab.spec.coordination import Assignment, compute_threshold, get_reach_cost
+from ostlab.spec.events import TOPIC_DELIVERED, ListSink
+from ostlab.spec.machines import PROTOCOLS
+from ostlab.spec.scenario import generate_scenario, parse_scenario
+from ostlab.spec.world import Area, get_distance
+
+SEEDS = range(40)
+
+
+def small(seed: int, agents: int = 3, objects: int = 4):
+    return generate_scenario(agents=agents, objects=objects, seed=seed, nmax=3, area=Area(10, 6))
+
+
+def replicas_differ(sink: ListSink) -> bool:
+    """The plain oracle: two agents' schedule records are not equal."""
+    scheds = [r["schedule"] for r in sink.of("schedule")]
+    return any(s != scheds[0] for s in scheds)
+
+
+def run_mutant(scenario, logic_cls=CCPLogic, engine_cls=Engine) -> ListSink:
+    sink = ListSink()
+    e = engine_cls(scenario, RunOptions(keyframe_interval=5), sink)
+    if logic_cls is not CCPLogic:
+        e.logic = logic_cls(e)
+        e.tables = e._bind_tables()
+        for a in e.agents:
+            e.logic.init_agent(a)
+    e.run()
+    return sink
+
+
+# -- a channel that loses one selection message -------------------------------------------------
+
+class LossyEngine(Engine):
+    """Test-only channel: the first ``select`` delivery of round 0 to agent 1 is lost."""
+
+    def _deliver(self) -> None:
+        for a in self.agents:
+            a.inbox = []
+        for msg in self.pending.pop(self.step_no, []):
+            for r in msg.recipients:
+                if msg.kind == "select" and msg.payload["round"] == 0 and r == 1 and msg.sender == 0:
+                    continue  # lost
+                self.agents[r].inbox.append(msg)
+                self.messages_delivered += 1
+                self.emit(TOPIC_DELIVERED, {"step": self.step_no, "id": msg.id, "kind": msg.kind,
+                                            "from": msg.sender, "to": r})
+
+
+def test_R1621_lossy_channel_schedule_inconsistency_found():
+    caught = 0
+    for seed in SEEDS:
+        s = small(seed)
+        sink = run_mutant(s, engine_cls=LossyEngine)
+        found = check_schedule_consistency(sink.events, s)
+        if replicas_differ(sink):
+            assert any(v.rule == "R1621" for v in found), seed
+            assert any(v.rule == "R1622" for v in found), seed
+            caught += 1
+    assert caught >= 3  # the mutant really does make replicas diverge, and each time it is caught
+
+
+# -- a tie-break that depends on the agent's own position in its list ---------------------------
+
+_ME: list[int] = []
+
+
+def own_first_assignment(state, object_id):
+    """Mutant R705: among equal reach costs the deciding agent ranks itself first."""
+    me = _ME[-1]
+    obj = state.objects[object_id]
+    ranked = sorted(state.cost, key=lambda j: (get_reach_cost(state, object_id, j), j != me, j))
+    agents = tuple(sorted(ranked[:obj.agents_needed]))
+    start = compute_threshold(state, object_id)
+    finish = start + get_distance(obj.location, obj.destination)
+    for j in agents:
+        state.cost[j], state.location[j] = finish, obj.destination
+    state.unscheduled.remove(object_id)
+    a = Assignment(object_id, agents, start, finish)
+    state.assignments.append(a)
+    return a
+
+
+class OwnFirstLogic(CCPLogic):
+    def action_close_round(self, a):
+        _ME.append(a.id)
+        try:
+            return super().action_close_round(a)
+        finally:
+            _ME.pop()
+
+
+def test_R1621_R1644_own_position_tie_break_inconsistency_found(monkeypatch):
+    monkeypatch.setattr(ccp_module, "process_assignment", own_first_assignment)
+    caught = 0
+    for seed in SEEDS:
+        s = small(seed, agents=4, objects=3)
+        sink = run_mutant(s, logic_cls=OwnFirstLogic)
+        if replicas_differ(sink):
+            found = check_all(sink.events, s)
+            assert any(v.rule == "R1621" for v in found["schedule-consistency"]), seed
+            assert any(v.rule == "R1644" for v in found["cost-balance"]), seed
+            caught += 1
+    assert caught >= 3
+
+
+# -- an executor that lifts with one agent too few (mutated stream) ----------------------------
+
+def test_R1631_lift_with_one_agent_too_few_found():
+    for seed in SEEDS:
+        s = small(seed)
+        big = [o for o in s.objects if o.agents_needed >= 2]
+        if big:
+            break
+    sink = ListSink()
+    run_scenario(s, RunOptions(keyframe_interval=0), sink)
+    assert check_safety(sink.events, s) == []
+    events = copy.deepcopy(sink.events)
+    target = big[0].id
+    for topic, step, rec in events:
+        if topic == "object" and rec["object"] == target and rec["event"] == "pickup":
+            rec["agents"] = rec["agents"][1:]
+    found = check_safety(events, s)
+    assert [v.rule for v in found] == ["R1631"] and f"object {target} moved with" in found[0].message
+
+
+# -- an off-by-one in the carry cost -----------------------------------------------------------
+
+def carry_plus_one(state, object_id):
+    """Mutant R705: the replica thinks carrying takes one step more than it does."""
+    obj = state.objects[object_id]
+    from ostlab.spec.coordination import compute_assigned_agents
+
+    start = compute_threshold(state, object_id)
+    finish = start + get_distance(obj.location, obj.destination) + 1
+    agents = compute_assigned_agents(state, object_id)
+    for j in agents:
+        state.cost[j], state.location[j] = finish, obj.destination
+    state.unscheduled.remove(object_id)
+    a = Assignment(object_id, agents, start, finish)
+    state.assignments.append(a)
+    return a
+
+
+def test_R1623_R1645_off_by_one_carry_cost_found(monkeypatch):
+    monkeypatch.setattr(ccp_module, "process_assignment", carry_plus_one)
+    s = small(1)
+    sink = run_mutant(s)
+    found = check_all(sink.events, s)
+    timing = [v for v in found["schedule-consistency"] if v.rule == "R1623"]
+    assert timing and all("predicted" in v.message for v in timing)
+    assert any(v.rule == "R1645" for v in found["cost-balance"])
+
+
+# -- hand-made streams -------------------------------------------------------------------------
+
+TWO_BY_TWO = parse_scenario({
+    "format": "ostlab-scenario/1", "agents": 2, "area": {"width": 6, "height": 2},
+    "objects": [{"location": [1, 0], "destination": [1, 1], "agents_needed": 2},
+                {"location": [4, 0], "destination": [4, 1], "agents_needed": 2}],
+})
+
+
+def _goto(step, agent, target_state, event):
+    return ("fsa", step, {"step": step, "agent": agent, "module": "agent", "from": "?", "event": event,
+                          "to": target_state})
+
+
+def crossed_replicas() -> list:
+    """Two agents whose replicas order the two objects differently: each waits at its first."""
+    sched0 = [{"object": 0, "agents": [0, 1], "start": 5, "finish": 6},
+              {"object": 1, "agents": [0, 1], "start": 9, "finish": 10}]
+    sched1 = [sched0[1], sched0[0]]
+    ev = [("schedule", 3, {"step": 3, "agent": 0, "schedule": sched0, "makespan": 10}),
+          ("schedule", 3, {"step": 3, "agent": 1, "schedule": sched1, "makespan": 10})]
+    for a in (0, 1):
+        ev += [_goto(3, a, "DECISION", "schedule_complete"), _goto(3, a, "HELPING", "next_object")]
+    ev += [_goto(5, 0, "WAITING", "reach"), _goto(5, 1, "WAITING", "reach")]
+    ev.append(("summary", 60, {"verdict": "did_not_terminate", "budget": 59}))
+    return ev
+
+
+def test_R1611_R1613_wait_for_cycle_found():
+    found = check_deadlock_freedom(crossed_replicas(), TWO_BY_TWO)
+    cycles = [v for v in found if "wait-for cycle" in v.message]
+    assert len(cycles) == 1 and cycles[0].agents == (0, 1) and cycles[0].step == 5
+    assert any("no progress" in v.message for v in found)  # R1612: 55 silent steps > B
+
+
+def test_R1612_silence_bound_is_tight_enough_to_matter():
+    b = compute_progress_bound(TWO_BY_TWO)
+    quiet = [("fsa", 1, {"step": 1, "agent": 0, "module": "agent", "from": "SEARCHING", "event": "search_complete",
+                         "to": "SEARCHING"}), ("summary", 2 + b, {"verdict": "finished"})]
+    assert [v.rule for v in check_deadlock_freedom(quiet, TWO_BY_TWO)] == ["R1613"]
+    quiet[-1] = ("summary", 1 + b, {"verdict": "finished"})
+    assert check_deadlock_freedom(quiet, TWO_BY_TWO) == []
+
+
+def test_R1613_engine_reported_deadlock_is_a_violation():
+    found = check_deadlock_freedom([("summary", 9, {"verdict": "deadlock", "detail": {"waiting": []}})], TWO_BY_TWO)
+    assert [v.step for v in found] == [9]
+
+
+def test_R1615_unfinished_run_found():
+    found = check_termination(crossed_replicas(), TWO_BY_TWO)
+    assert {v.agents for v in found if "never reached" in v.message} == {(0,), (1,)}
+    assert sum("never delivered" in v.message for v in found) == 2
+
+
+def test_R1633_R1634_message_causality_found():
+    sent = ("message_sent", 4, {"step": 4, "id": 0, "kind": "found", "from": 0, "to": [1], "payload": {"object": 0}})
+    good = ("message_delivered", 5, {"step": 5, "id": 0, "kind": "found", "from": 0, "to": 1})
+    assert check_safety([sent, good], TWO_BY_TWO) == []
+    early = ("message_delivered", 4, {"step": 4, "id": 0, "kind": "found", "from": 0, "to": 1})
+    ghost = ("message_delivered", 5, {"step": 5, "id": 7, "kind": "found", "from": 0, "to": 1})
+    assert [v.rule for v in check_safety([sent, early], TWO_BY_TWO)] == ["R1633"]
+    assert [v.rule for v in check_safety([ghost], TWO_BY_TWO)] == ["R1633"]
+    assert [v.rule for v in check_safety([sent, good, good], TWO_BY_TWO)] == ["R1634"]
+
+
+def test_R1632_agent_in_two_states_found():
+    ev = [("fsa", 1, {"step": 1, "agent": 0, "module": "agent", "from": "SEARCHING", "event": "all_searched",
+                      "to": "SELECTING"}),
+          ("fsa", 2, {"step": 2, "agent": 0, "module": "agent", "from": "SEARCHING", "event": "all_searched",
+                      "to": "SELECTING"})]
+    found = check_safety(ev, TWO_BY_TWO)
+    assert [v.rule for v in found] == ["R1632"] and "while in SELECTING" in found[0].message
+    bad_row = [("fsa", 1, {"step": 1, "agent": 0, "module": "agent", "from": "SEARCHING", "event": "arrive",
+                           "to": "FINISH"})]
+    assert "not a row" in check_safety(bad_row, TWO_BY_TWO)[0].message
+
+
+def test_R1602_malformed_records_are_bad_input():
+    from ostlab.spec.errors import InputError
+
+    with pytest.raises(InputError, match="lacks field 'kind'"):
+        check_safety([("message_sent", 1, {"id": 0, "from": 0, "to": [1]})], TWO_BY_TWO)
+
+
+@pytest.mark.skipif("hcp" not in PROTOCOLS, reason="HCP (chapter 13) has not landed on this branch yet")
+def test_R1613_hcp_without_deadlock_handling_deadlock_found():
+    from hypothesis import find
+
+    from ostlab.properties import scenarios
+
+    def deadlocks(s):
+        sink = ListSink()
+        run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink)
+        return bool(check_deadlock_freedom(sink.events, s))
+
+    s = find(scenarios(min_agents=2, max_agents=3, min_objects=2, max_objects=3), deadlocks)
+    assert s.agents >= 2
+
+
+# -- stream mutations for the remaining rules ---------------------------------------------------
+
+def reference_run(seed: int = 3, agents: int = 3, objects: int = 5):
+    s = small(seed, agents, objects)
+    sink = ListSink()
+    run_scenario(s, RunOptions(keyframe_interval=0), sink)
+    assert all(not v for v in check_all(sink.events, s).values())
+    return s, sink.events
+
+
+def _decisions(events, agent):
+    return [r for t, _, r in events if t == "decision" and r["agent"] == agent]
+
+
+def test_R1642_wrong_own_selection_found():
+    hits = 0
+    for seed in range(6):
+        s, events = reference_run(seed)
+        events = copy.deepcopy(events)
+        first = _decisions(events, 0)[0]
+        mine = [p for p in first["selections"] if p[0] == 0][0]
+        mine[1] = next(o.id for o in s.objects if o.id != mine[1])
+        hits += any(v.rule == "R1642" for v in check_cost_balance(events, s))
+    assert hits >= 4  # not every other object costs strictly more, but most do
+
+
+def test_R1643_wrong_opt_found():
+    hits = 0
+    for seed in range(6):
+        s, events = reference_run(seed)
+        events = copy.deepcopy(events)
+        first = _decisions(events, 0)[0]
+        others = sorted({o for _, o in first["selections"]} - {first["opt"]})
+        if others:
+            first["opt"] = others[0]
+            hits += any(v.rule == "R1643" for v in check_cost_balance(events, s))
+    assert hits >= 2
+
+
+def test_R1641_replica_needs_search_positions():
+    s, events = reference_run()
+    events = [e for e in events if not (e[0] == "message_sent" and e[2]["kind"] == "search_done" and e[2]["from"] == 2)]
+    found = check_cost_balance(events, s)
+    assert found and found[0].rule == "R1641" and found[0].agents == (2,)
+
+
+def test_R1645_R1646_inflated_finish_found():
+    s, events = reference_run()
+    events = copy.deepcopy(events)
+    last = _decisions(events, 1)[-1]
+    last["finish"] += 10 * s.area.diameter
+    rules = {v.rule for v in check_cost_balance(events, s)}
+    assert {"R1645", "R1646"} <= rules
+
+
+def test_R1624_R1625_out_of_order_execution_found():
+    s, events = reference_run(seed=5, agents=2, objects=5)
+    events = copy.deepcopy(events)
+    pickups = [r for t, _, r in events if t == "object" and r["event"] == "pickup" and 0 in r["agents"]]
+    assert len(pickups) >= 2
+    pickups[0]["agents"], pickups[1]["agents"] = pickups[1]["agents"], pickups[0]["agents"]
+    pickups[0]["object"], pickups[1]["object"] = pickups[1]["object"], pickups[0]["object"]
+    assert "R1624" in {v.rule for v in check_schedule_consistency(events, s)}
+    s, events = reference_run(seed=5, agents=2, objects=5)
+    events = [(t, st + 1, r) if t == "fsa" and r["to"] == "FINISH" and r["agent"] == 0 and r["module"] == "agent"
+              else (t, st, r) for t, st, r in events]
+    assert [v.rule for v in check_schedule_consistency(events, s)] == ["R1625"]
