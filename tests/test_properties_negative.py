@@ -345,3 +345,14 @@ def test_R1624_R1625_out_of_order_execution_found():
     events = [(t, st + 1, r) if t == "fsa" and r["to"] == "FINISH" and r["agent"] == 0 and r["module"] == "agent"
               else (t, st, r) for t, st, r in events]
     assert [v.rule for v in check_schedule_consistency(events, s)] == ["R1625"]
+
+
+def test_R1601_a_violation_names_property_rule_step_agents_and_evidence():
+    s, events = reference_run()
+    events = copy.deepcopy(events)
+    pickup = next(r for t, _, r in events if t == "object" and r["event"] == "pickup")
+    pickup["agents"] = []
+    v = check_safety(events, s)[0]
+    assert (v.property, v.rule, v.step) == ("safety", "R1631", pickup["step"])
+    assert v.to_json()["evidence"] == {"carriers": [], "needed": s.objects[pickup["object"]].agents_needed}
+    assert str(v).startswith(f"safety (R1631) at step {pickup['step']}")
