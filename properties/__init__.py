@@ -47,3 +47,9 @@ def __getattr__(name: str):
 
         return getattr(_strategies, name)
     raise AttributeError(f"module 'ostlab.properties' has no attribute {name!r}")
+
+from ._checker import EXIT_CODES, CheckReport, build_instance, explore, get_model, replay_path  # noqa: E402
+from ._model import MODELS, CCPModel, ModelViolation  # noqa: E402
+
+__all__ += ["EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "MODELS",
+            "CCPModel", "ModelViolation"]

@@ -199,7 +199,7 @@ def check_schedule_consistency(events: Iterable | TraceView, scenario: Scenario)
     if not reporters:
         if scenario.objects and view.protocol_name.startswith("ccp"):
             out.append(Violation(name, "R1621", view.end_step, (), "no agent reported a schedule replica", {}))
-        return out
+        return out + _check_decisions(view, name)
     # R1621: every agent's final replica is the same sequence of (object, agents, start, finish)
     ref_agent = reporters[0]
     ref = [_entry(e) for e in view.final_schedule(ref_agent)]
@@ -216,7 +216,13 @@ def check_schedule_consistency(events: Iterable | TraceView, scenario: Scenario)
             out.append(Violation(name, "R1621", view.schedules[a][-1][1], (ref_agent, a),
                                  f"replica of agent {a} differs from agent {ref_agent}'s at position {k}: "
                                  f"{_fmt(a_val)} vs {_fmt(r_val)}", {"position": k, "agent": a_val, "reference": r_val}))
-    # R1622: every agent that reports decisions reports the same sequence of decisions
+    out += _check_decisions(view, name)
+    return out + _check_execution(view, scenario, name, ref)
+
+
+def _check_decisions(view: TraceView, name: str) -> list[Violation]:
+    """R1622: every agent that reports decisions reports the same sequence of decisions."""
+    out: list[Violation] = []
     deciders = sorted(view.decisions)
     if deciders:
         ref_d = [_decision(r) for _, _, r in view.decisions[deciders[0]]]
@@ -229,6 +235,12 @@ def check_schedule_consistency(events: Iterable | TraceView, scenario: Scenario)
                                      f"from agent {deciders[0]}'s", {"position": k,
                                                                      "agent": mine[k] if k < len(mine) else None,
                                                                      "reference": ref_d[k] if k < len(ref_d) else None}))
+    return out
+
+
+def _check_execution(view: TraceView, scenario: Scenario, name: str, ref: list) -> list[Violation]:
+    """R1623-R1625: execution follows the reference replica."""
+    out: list[Violation] = []
     # R1623: each object moved by exactly its assigned agents at the predicted times
     pickups, deliveries = view.object_events("pickup"), view.object_events("delivered")
     planned = {o: (agents, start, finish) for o, agents, start, finish in ref}

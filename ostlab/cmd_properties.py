@@ -1,0 +1,178 @@
+"""Property commands: ``check-trace`` (trace predicates, chapter 16) and ``check`` (model checker, ch. 17)."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import click
+
+from .cli import dump_json
+from .properties import EXIT_CODES, PROPERTIES, build_instance, check_all, explore, get_model, replay_path
+from .spec.errors import InputError
+from .spec.machines import PROTOCOLS
+from .spec.scenario import parse_scenario, scenario_to_json
+
+__all__ = ["COMMANDS", "check_trace_cmd", "check_cmd", "load_events", "write_events"]
+
+DEFAULT_COUNTEREXAMPLE_DIR = "ostlab-runs"
+
+
+def _load_jsonl(path: str) -> tuple[dict, dict, list]:
+    """The interim JSON-lines event file: a header {scenario, options}, then [topic, step, record] lines."""
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            lines = fh.read().splitlines()
+    except OSError as err:
+        raise InputError(f"cannot read: {err.strerror or err}", source=path) from None
+    except UnicodeDecodeError:
+        raise InputError("is not UTF-8 text", source=path) from None
+    if not lines:
+        raise InputError("is empty", source=path)
+    try:
+        head = json.loads(lines[0])
+        events = []
+        for k, line in enumerate(lines[1:], start=2):
+            item = json.loads(line)
+            if not (isinstance(item, list) and len(item) == 3):
+                raise InputError(f"line {k} is not [topic, step, record]", source=path)
+            events.append(tuple(item))
+    except json.JSONDecodeError as err:
+        raise InputError(f"malformed JSON at line {err.lineno}: {err.msg}", source=path) from None
+    if not isinstance(head, dict) or "scenario" not in head:
+        raise InputError("line 1 must be a header object with the scenario", source=path)
+    return head["scenario"], head.get("options") or {}, events
+
+
+def load_events(path: str) -> tuple[object, list, int | None]:
+    """R1602: a trace file's scenario, events and truncation point, through ``ostlab.traces``."""
+    if path.endswith(".jsonl"):
+        scenario_json, _, events = _load_jsonl(path)
+        truncated = None
+    else:
+        try:
+            from .traces import open_trace
+        except ImportError:
+            raise InputError("reading MCAP traces needs ostlab.traces.open_trace, which this build lacks",
+                             source=path) from None
+        reader = open_trace(path)
+        try:
+            scenario_json = reader.scenario_json
+            events = list(reader.events())
+            truncated = reader.truncated_after
+        finally:
+            close = getattr(reader, "close", None)
+            if close:
+                close()
+    return parse_scenario(scenario_json, source=f"{path}: scenario"), events, truncated
+
+
+def write_events(path: str, scenario, run_config: dict, events: list) -> str:
+    """Write events as a trace (``ostlab.traces.TraceWriter``; JSON lines if that is unavailable)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    try:
+        from .traces import TraceWriter
+    except ImportError:
+        TraceWriter = None
+    if TraceWriter is not None and not path.endswith(".jsonl"):
+        with TraceWriter(path, run_config=run_config, scenario_json=scenario_to_json(scenario),
+                         keyframe_interval=1) as w:
+            for topic, step, record in events:
+                w.emit(topic, step, record)
+        return path
+    if not path.endswith(".jsonl"):
+        path = os.path.splitext(path)[0] + ".jsonl"
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(dump_json({"scenario": scenario_to_json(scenario), "options": run_config}) + "\n")
+        for topic, step, record in events:
+            fh.write(dump_json([topic, step, record]) + "\n")
+    return path
+
+
+@click.command("check-trace")
+@click.argument("trace", type=click.Path(dir_okay=False))
+@click.option("--property", "names", multiple=True, type=click.Choice(list(PROPERTIES)),
+              help="Check only this property (repeatable); default: all.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def check_trace_cmd(trace, names, as_json):
+    """Check a trace against the properties of SPEC.md chapter 16 (exit 0 all hold, 1 violations, 2 unreadable)."""
+    scenario, events, truncated = load_events(trace)
+    results = check_all(events, scenario, list(names) or None)
+    failed = sum(1 for v in results.values() if v)
+    if as_json:
+        click.echo(dump_json({"trace": trace, "truncated_after": truncated, "holds": not failed,
+                              "properties": {k: {"holds": not v, "violations": [x.to_json() for x in v]}
+                                             for k, v in results.items()}}))
+    else:
+        if truncated is not None:
+            click.echo(f"{trace}: truncated after step {truncated}; checking the prefix")
+        for name, found in results.items():
+            click.echo(f"{name:<22} {'holds' if not found else f'{len(found)} violation(s)'}")
+            for v in found[:20]:
+                click.echo(f"  {v}")
+            if len(found) > 20:
+                click.echo(f"  ... and {len(found) - 20} more")
+    sys.exit(1 if failed else 0)  # (click.exceptions.Exit is swallowed by OstlabGroup's non-standalone main)
+
+
+@click.command("check")
+@click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
+@click.option("--deadlock", "scheme", default=None, help="Deadlock handling scheme (protocols that have one).")
+@click.option("--agents", "-n", required=True, type=int, help="Number of agents N (1..4).")
+@click.option("--objects", "-m", required=True, type=int, help="Number of objects M (0..4).")
+@click.option("--max-delay", default=1, show_default=True, type=click.IntRange(1, 8),
+              help="Every message takes 1..D steps.")
+@click.option("--latency", type=click.IntRange(1, 8), default=None,
+              help="The protocol's latency parameter L (default: the delay bound D).")
+@click.option("--seed", "-s", default=0, show_default=True, type=click.IntRange(0, None),
+              help="Seed of the instance's generator (R1708).")
+@click.option("--max-states", default=2_000_000, show_default=True, type=click.IntRange(1, None))
+@click.option("--counterexample", "cx_path", default=None, type=click.Path(dir_okay=False),
+              help="Where to write the counterexample trace.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+def check_cmd(protocol, scheme, agents, objects, max_delay, latency, seed, max_states, cx_path, as_json):
+    """Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17).
+
+    Exit status: 0 no violation, 4 state limit reached, 10 deadlock, 11 safety, 12 consistency,
+    13 termination, 14 timing (R1707).
+    """
+    model_cls = get_model(protocol)
+    if scheme is not None and scheme != "none" and not getattr(model_cls, "deadlock_schemes", ()):
+        raise InputError(f"protocol {protocol} has no deadlock handling schemes", field="--deadlock")
+    latency = max_delay if latency is None else latency
+    scenario = build_instance(agents, objects, seed=seed, latency=latency)
+    model = model_cls(scenario, max_delay=max_delay, latency=latency)
+    report = explore(model, max_states=max_states)
+    out = report.to_json()
+    if report.violation is not None:
+        events = replay_path(model_cls(scenario, max_delay=max_delay, latency=latency), report.path,
+                             report.violation)
+        path = cx_path or os.path.join(DEFAULT_COUNTEREXAMPLE_DIR,
+                                       f"counterexample-{protocol}-n{agents}-m{objects}-d{max_delay}-s{seed}.mcap")
+        run_config = {"protocol": protocol, "engine": "model-checker", "seed": seed, "max_delay": max_delay,
+                      "latency": latency, "options": {"deadlock": scheme} if scheme else {}}
+        out["counterexample"] = write_events(path, scenario, run_config, events)
+    if as_json:
+        click.echo(dump_json(out))
+    else:
+        rate = report.generated / report.seconds if report.seconds > 0 else float("inf")
+        click.echo(f"ostlab check --protocol {protocol}: N={agents}, M={objects}, {scenario.area.width}x"
+                   f"{scenario.area.height}, seed {seed}, delays 1..{max_delay}, latency {latency}")
+        click.echo(f"  states     {report.generated} generated, {report.distinct} distinct, "
+                   f"{report.terminal} terminal")
+        click.echo(f"  depth      {report.depth} actions (up to step {report.max_step})")
+        click.echo(f"  time       {report.seconds:.2f} s ({rate:.0f} states/s)")
+        if report.violation is None:
+            done = "no violation in any reachable state" if report.verdict == "ok" else \
+                f"state limit {max_states} reached: exploration incomplete"
+            click.echo(f"  verdict    {report.verdict}: {done}")
+        else:
+            v = report.violation
+            click.echo(f"  verdict    {v.kind}: {v.message}")
+            click.echo(f"  shortest counterexample: {len(report.path)} actions, written to {out['counterexample']}")
+    sys.exit(EXIT_CODES[report.verdict])
+
+
+COMMANDS = [check_trace_cmd, check_cmd]

@@ -1,0 +1,165 @@
+"""The explicit-state model checker (SPEC.md chapter 17): breadth-first search over a model.
+
+>>> from ostlab.spec.scenario import generate_scenario
+>>> from ostlab.spec.world import Area
+>>> s = generate_scenario(agents=2, objects=1, seed=0, nmax=2, area=Area(6, 3))
+>>> report = explore(CCPModel(s, max_delay=1))
+>>> report.verdict, report.violation
+('ok', None)
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+from ..spec.errors import InputError
+from ..spec.scenario import Scenario, generate_scenario
+from ..spec.world import Area
+from ._model import MODELS, CCPModel, ModelViolation
+
+__all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_path", "get_model"]
+
+#: R1707: the exit status of ``ostlab check`` per outcome.
+EXIT_CODES = {"ok": 0, "incomplete": 4, "deadlock": 10, "safety": 11, "consistency": 12, "termination": 13,
+              "timing": 14}
+
+
+@dataclass
+class CheckReport:
+    """R1706: what an exploration found and how much it explored."""
+
+    protocol: str
+    agents: int
+    objects: int
+    max_delay: int
+    latency: int
+    generated: int = 0
+    distinct: int = 0
+    depth: int = 0
+    max_step: int = 0
+    terminal: int = 0
+    seconds: float = 0.0
+    verdict: str = "ok"
+    violation: ModelViolation | None = None
+    path: list[tuple] = field(default_factory=list)
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES[self.verdict]
+
+    def to_json(self) -> dict:
+        out = {"protocol": self.protocol, "agents": self.agents, "objects": self.objects,
+               "max_delay": self.max_delay, "latency": self.latency, "states_generated": self.generated,
+               "states_distinct": self.distinct, "depth": self.depth, "max_step": self.max_step,
+               "terminal_states": self.terminal, "verdict": self.verdict}
+        if self.violation is not None:
+            out["violation"] = {"kind": self.violation.kind, "message": self.violation.message,
+                                "agents": list(self.violation.agents), "length": len(self.path)}
+        return out
+
+
+def get_model(protocol: str) -> type:
+    """R1701: the model class of ``protocol``."""
+    try:
+        return MODELS[protocol]
+    except KeyError:
+        raise InputError(f"no model for protocol {protocol!r}; the checker models: {', '.join(sorted(MODELS))}",
+                         field="--protocol") from None
+
+
+def build_instance(agents: int, objects: int, seed: int = 0, latency: int = 1) -> Scenario:
+    """R1708: the checked instance: a 3N x 3 area (one 3 x 3 subarea per agent) and R206's generator."""
+    if not 1 <= agents <= 4:
+        raise InputError(f"must be 1..4 for explicit-state checking, got {agents}", field="--agents")
+    if not 0 <= objects <= 4:
+        raise InputError(f"must be 0..4 for explicit-state checking, got {objects}", field="--objects")
+    return generate_scenario(agents=agents, objects=objects, seed=seed, nmax=agents, area=Area(3 * agents, 3),
+                             latency=latency)
+
+
+def explore(model: CCPModel, *, max_states: int = 2_000_000) -> CheckReport:
+    """R1706: breadth-first search from the initial state; stops at the first violation (shortest path)."""
+    s = model.scenario
+    report = CheckReport(model.protocol_name, s.agents, len(s.objects), model.max_delay, model.latency)
+    t0 = time.perf_counter()
+    start = model.initial()
+    index = {start: 0}
+    parent: list[tuple[int, tuple | None]] = [(-1, None)]
+    depth = [0]
+    queue = deque([start])
+    hit: tuple[int, ModelViolation] | None = None
+    while queue and hit is None:
+        state = queue.popleft()
+        sid = index[state]
+        end = model.is_terminal(state)
+        if end is True:
+            report.terminal += 1
+            continue
+        if isinstance(end, ModelViolation):
+            hit = (sid, end)
+            break
+        for action in model.actions(state):
+            nxt, bad = model.apply(state, action)
+            report.generated += 1
+            if nxt in index:
+                if bad is None:
+                    continue
+            else:
+                index[nxt] = len(parent)
+                parent.append((sid, action))
+                depth.append(depth[sid] + 1)
+                report.depth = max(report.depth, depth[-1])
+                report.max_step = max(report.max_step, nxt[0])
+                queue.append(nxt)
+            if bad is not None:
+                hit = (index[nxt], bad)
+                if parent[index[nxt]][0] != sid:  # reached before by another path: record this one
+                    index[nxt] = len(parent)
+                    parent.append((sid, action))
+                    depth.append(depth[sid] + 1)
+                    hit = (len(parent) - 1, bad)
+                break
+            if len(parent) > max_states:
+                report.verdict = "incomplete"
+                queue.clear()
+                break
+    report.distinct = len(index)
+    report.seconds = time.perf_counter() - t0
+    if hit is not None:
+        sid, bad = hit
+        report.verdict = bad.kind if bad.kind in EXIT_CODES else "safety"
+        report.violation = bad
+        path = []
+        while parent[sid][0] >= 0:
+            path.append(parent[sid][1])
+            sid = parent[sid][0]
+        report.path = path[::-1]
+    return report
+
+
+def replay_path(model: CCPModel, path: list[tuple], violation: ModelViolation | None = None
+                ) -> list[tuple[str, int, dict]]:
+    """R1706: the events of one path (a counterexample) in the chapter 11 vocabulary."""
+    events: list[tuple[str, int, dict]] = []
+    model.rec = lambda topic, step, record: events.append((topic, step, record))
+    model._ids = {}
+    try:
+        state = model.initial()
+        for action in path:
+            state, _ = model.apply(state, action)
+    finally:
+        model.rec = None
+    verdict = {"deadlock": "deadlock", "termination": "did_not_terminate"}.get(
+        violation.kind if violation else "", "finished" if violation is None else "violation")
+    c = model.thaw(state)
+    agents = [{"id": a.id, "cost": a.finish_step, "state": model._global_state(a), "objects": list(a.tasks)}
+              for a in c["agents"]]
+    summary = {"verdict": verdict, "terminated": verdict == "finished", "protocol": model.protocol_name,
+               "steps": state[0], "budget": model.budget, "objects": len(model.objects),
+               "delivered": sum(1 for o in state[5] if o[3]), "agents": agents, "makespan": None}
+    if violation is not None:
+        summary["detail"] = {"kind": violation.kind, "message": violation.message, "agents": list(violation.agents)}
+    events.append(("summary", state[0], summary))
+    return events

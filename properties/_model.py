@@ -1,0 +1,519 @@
+"""An abstract, nondeterministic model of a protocol for the model checker (SPEC.md chapter 17).
+
+The model interprets the protocol's module tables (``ostlab.spec.machines``) with its own
+bindings of the event, guard and action names (R602), written from the rules of chapters 4-8,
+never from the reference simulator.  Where the step simulator fixes a choice, the model leaves it
+open (R1702): each message's delay (1..max_delay steps), the order of deliveries within a step,
+the order in which agents take their turns, and the order of the settle phase.
+
+A configuration is frozen into a hashable tuple (R1703) so the checker can tell states apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from ..spec.coordination import (
+    Assignment,
+    CoordinationState,
+    ProblemObject,
+    compute_opt,
+    compute_selection,
+    process_assignment,
+)
+from ..spec.errors import InputError
+from ..spec.machines import PROTOCOLS, Protocol, compute_global_state
+from ..spec.scenario import Scenario
+from ..spec.search import is_sensed
+from ..spec.termination import compute_step_budget
+from ..spec.world import compute_step_toward
+
+__all__ = ["ModelViolation", "CCPModel", "MODELS", "Recorder"]
+
+Recorder = Callable[[str, int, dict], None]
+
+PHASE_DELIVER, PHASE_TURNS, PHASE_SETTLE = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class ModelViolation:
+    """R1705: what a state breaks: its kind (deadlock, safety, consistency, termination, timing)."""
+
+    kind: str
+    message: str
+    agents: tuple[int, ...] = ()
+
+
+class _Agent:
+    """One agent's body and knowledge in a thawed configuration (R502: nothing shared)."""
+
+    __slots__ = ("id", "modules", "pos", "waypoint", "unfound", "to_announce", "known", "roster", "ballots",
+                 "selection", "deadline", "round", "replica", "tasks", "task_index", "target", "finish_step",
+                 "search_end", "sensed")
+
+    def freeze(self) -> tuple:
+        r = self.replica
+        rep = None if r is None else (tuple(r.cost[j] for j in sorted(r.cost)),
+                                      tuple(r.location[j] for j in sorted(r.location)),
+                                      tuple(r.unscheduled), tuple(r.assignments))
+        return (self.modules, self.pos, self.waypoint, self.unfound, self.to_announce, self.known, self.roster,
+                self.ballots, self.selection, self.deadline, self.round, rep, self.tasks, self.task_index,
+                self.target, self.finish_step, self.search_end)
+
+
+class CCPModel:
+    """R1701-R1706: CCP (R610-R613, R701-R706, R801-R806) as a nondeterministic transition system."""
+
+    protocol_name = "ccp"
+
+    def __init__(self, scenario: Scenario, max_delay: int, latency: int | None = None):
+        if max_delay < 1:
+            raise InputError("must be at least 1", field="--max-delay")
+        self.scenario = scenario
+        self.n = scenario.agents
+        self.latency = scenario.latency if latency is None else latency  # the protocol's timing parameter
+        self.max_delay = max_delay
+        self.protocol: Protocol = PROTOCOLS[self.protocol_name]
+        self.objects = {o.id: o for o in scenario.objects}
+        self.paths = scenario.sweep_paths
+        subareas = scenario.subareas
+        self.owner = {o.id: next(j for j, r in enumerate(subareas) if r.contains(o.location))
+                      for o in scenario.objects}
+        self.budget = compute_step_budget(scenario)
+        self.tables = {m.name: m for m in self.protocol.modules}
+        self.final_motion = set(self.tables["motion"].final)
+        self.rec: Recorder | None = None
+        self._ids: dict[tuple, int] = {}
+
+    # -- configurations -----------------------------------------------------------------------
+    def initial(self) -> tuple:
+        """R1703: time 0, every agent at the base with its modules in their initial states."""
+        agents = []
+        for j in range(self.n):
+            a = _Agent()
+            a.id = j
+            a.modules = tuple(self.tables[m].initial for m in ("search", "comm", "motion"))
+            a.pos = self.scenario.base
+            a.waypoint = self._advance(j, a.pos, 0)
+            a.unfound = tuple(sorted(i for i, o in self.owner.items() if o == j))
+            a.to_announce = ()
+            a.known = ()
+            a.roster = (None,) * self.n
+            a.ballots = ()
+            a.selection = a.deadline = a.replica = a.target = a.finish_step = a.search_end = None
+            a.round = 0
+            a.tasks = ()
+            a.task_index = 0
+            agents.append(a.freeze())
+        objects = tuple((o.location, False, False, False) for o in self.scenario.objects)
+        committed = (0,) * len(self.objects)
+        return (0, PHASE_DELIVER, (), (), tuple(agents), objects, committed, 0)
+
+    def thaw(self, state: tuple) -> dict:
+        t, phase, turned, inflight, agents, objects, committed, faults = state
+        out = []
+        for j, fr in enumerate(agents):
+            a = _Agent()
+            a.id = j
+            (a.modules, a.pos, a.waypoint, a.unfound, a.to_announce, a.known, a.roster, a.ballots, a.selection,
+             a.deadline, a.round, rep, a.tasks, a.task_index, a.target, a.finish_step, a.search_end) = fr
+            if rep is None:
+                a.replica = None
+            else:
+                cost, loc, unscheduled, assignments = rep
+                a.replica = CoordinationState(
+                    objects={i: self._problem_object(i) for i in a.known},
+                    cost=dict(enumerate(cost)), location=dict(enumerate(loc)),
+                    unscheduled=list(unscheduled), assignments=list(assignments))
+            out.append(a)
+        return {"t": t, "phase": phase, "turned": turned, "inflight": list(inflight), "agents": out,
+                "objects": [list(o) for o in objects], "committed": list(committed), "faults": faults}
+
+    def freeze(self, c: dict) -> tuple:
+        return (c["t"], c["phase"], tuple(c["turned"]), tuple(sorted(c["inflight"])),
+                tuple(a.freeze() for a in c["agents"]), tuple(tuple(o) for o in c["objects"]),
+                tuple(c["committed"]), c["faults"])
+
+    def _problem_object(self, i: int) -> ProblemObject:
+        o = self.objects[i]
+        return ProblemObject(i, o.location, o.destination, o.agents_needed)
+
+    def _advance(self, j: int, pos, waypoint: int) -> int:
+        """R405: a waypoint is visited when the agent stands on it."""
+        path = self.paths[j]
+        while waypoint < len(path) and pos == path[waypoint]:
+            waypoint += 1
+        return waypoint
+
+    # -- the transition relation (R1702) --------------------------------------------------------
+    def actions(self, state: tuple) -> list[tuple]:
+        """R1702: the actions enabled in ``state``, in a fixed order."""
+        t, phase, turned, inflight, agents, _, _, _ = state
+        if phase == PHASE_DELIVER:
+            out = [("deliver", m) for m in sorted(set(inflight)) if m[0] + 1 <= t]
+            if not any(m[0] + self.max_delay <= t for m in inflight):
+                out.append(("turns",))
+            return out
+        if phase == PHASE_TURNS:
+            return [("turn", j) for j in range(self.n) if j not in turned]
+        c = self.thaw(state)
+        out = [("settle", a.id) for a in c["agents"] if self._enabled_row(c, a, "motion") is not None]
+        return out or [("move",)]
+
+    def apply(self, state: tuple, action: tuple) -> tuple[tuple, ModelViolation | None]:
+        """R1702: the successor of ``state`` under ``action`` and the violation it shows, if any."""
+        c = self.thaw(state)
+        self._violation = None
+        kind = action[0]
+        if kind == "deliver":
+            c["inflight"].remove(action[1])
+            self._file(c, action[1])
+        elif kind == "turns":
+            c["phase"], c["turned"] = PHASE_TURNS, ()
+        elif kind == "turn":
+            a = c["agents"][action[1]]
+            self._sense(c, a)
+            for module in ("search", "motion", "comm"):
+                self._run_module(c, a, module)
+            c["turned"] = tuple(sorted(c["turned"] + (a.id,)))
+            if len(c["turned"]) == self.n:
+                c["phase"], c["turned"] = PHASE_SETTLE, ()
+        elif kind == "settle":
+            self._run_module(c, c["agents"][action[1]], "motion")
+        elif kind == "move":
+            self._move(c)
+            c["t"] += 1
+            c["phase"] = PHASE_DELIVER
+        else:
+            self._violation = self._violation or ModelViolation("bug", f"unknown action {action!r}")
+        self._check_consistency(c)
+        return self.freeze(c), self._violation
+
+    def is_terminal(self, state: tuple) -> ModelViolation | None | bool:
+        """R1704: True when every agent is final and all is delivered; a violation when stuck or late."""
+        t, phase, _, inflight, agents, objects, _, _ = state
+        if phase != PHASE_DELIVER:
+            return False
+        c = self.thaw(state)
+        if all(a.modules[2] in self.final_motion for a in c["agents"]):
+            stranded = [i for i, o in enumerate(objects) if not o[3]]
+            if stranded:
+                return ModelViolation("termination", f"every agent finished but objects {stranded} were "
+                                                     f"never delivered")
+            return True
+        if t > self.budget:
+            return ModelViolation("termination", f"still running after the step budget {self.budget}")
+        if not inflight and not any(self._is_live(c, a) for a in c["agents"]
+                                    if a.modules[2] not in self.final_motion):
+            waiting = [a for a in c["agents"] if a.modules[2] == "WAITING"]
+            desc = ", ".join(f"agent {a.id} waits at object {a.target}" for a in waiting) or \
+                "no agent can act and no message is in flight"
+            return ModelViolation("deadlock", desc, tuple(a.id for a in c["agents"]
+                                                          if a.modules[2] not in self.final_motion))
+        return False
+
+    def _is_live(self, c: dict, a: _Agent) -> bool:
+        """R1704 (R905): an agent that moves or awaits a timer can still change the configuration."""
+        search, comm, motion = a.modules
+        if motion in ("SWEEPING", "HELPING", "MOVING", "DECISION"):
+            return True
+        if comm == "SELECTING" or (comm == "AWAITING" and all(r is not None for r in a.roster)):
+            return True
+        return False
+
+    # -- module interpretation (R603 with the model's own bindings, R602) -----------------------
+    def _bind(self, kind: str, name: str | None, module: str) -> Callable | None:
+        if name is None:
+            return None
+        fn = getattr(self, f"{kind}_{module}_{name}", None) or getattr(self, f"{kind}_{name}", None)
+        if fn is None:
+            raise InputError(f"the {self.protocol_name} model has no binding for {kind} {name!r}")
+        return fn
+
+    def _enabled_row(self, c: dict, a: _Agent, module: str):
+        index = ("search", "comm", "motion").index(module)
+        for row in self.tables[module].outgoing(a.modules[index]):
+            guard = self._bind("guard", row.guard, module)
+            if self._bind("event", row.event, module)(c, a) and (guard is None or guard(c, a)):
+                return row
+        return None
+
+    def _run_module(self, c: dict, a: _Agent, module: str) -> None:
+        index = ("search", "comm", "motion").index(module)
+        for _ in range(64):
+            row = self._enabled_row(c, a, module)
+            if row is None:
+                return
+            before = self._global_state(a) if row.realizes else None
+            action = self._bind("action", row.action, module)
+            if action is not None:
+                action(c, a)
+            mods = list(a.modules)
+            mods[index] = row.target
+            a.modules = tuple(mods)
+            self._emit(c, "fsa", {"agent": a.id, "module": module, "from": row.source, "event": row.event,
+                                  "to": row.target})
+            if row.realizes:
+                after = self._global_state(a)
+                if not self.protocol.global_machine.allows(before, row.realizes, after):
+                    self._flag("safety", f"agent {a.id} {module} row realizes {before} --{row.realizes}--> "
+                                         f"{after}, not a global transition", (a.id,))
+                self._emit(c, "fsa", {"agent": a.id, "module": "agent", "from": before, "event": row.realizes,
+                                      "to": after})
+        self._flag("bug", f"agent {a.id} {module} fired 64 rows in one step", (a.id,))
+
+    def _global_state(self, a: _Agent) -> str:
+        search, comm, motion = a.modules
+        return compute_global_state(self.protocol, search, comm, motion)
+
+    # -- channel (R501-R504 with delays 1..max_delay) --------------------------------------------
+    def _send(self, c: dict, a: _Agent, kind: str, payload: tuple) -> None:
+        t = c["t"]
+        recipients = [j for j in range(self.n) if j != a.id]
+        for r in recipients:
+            c["inflight"].append((t, kind, a.id, r, payload))
+        if self.rec is not None:
+            mid = self._ids.setdefault((t, kind, a.id, payload), len(self._ids))
+            self._emit(c, "message_sent", {"id": mid, "kind": kind, "from": a.id, "to": recipients,
+                                           "deliver_at": None, "payload": self._payload_json(kind, payload)})
+
+    @staticmethod
+    def _payload_json(kind: str, payload: tuple) -> dict:
+        if kind == "found":
+            return {"object": payload[0]}
+        if kind == "search_done":
+            return {"step": payload[0], "position": list(payload[1]), "found": payload[2]}
+        return {"round": payload[0], "object": payload[1]}
+
+    def _file(self, c: dict, m: tuple) -> None:
+        """R606 (b): a delivered message enters its recipient's knowledge."""
+        sent, kind, sender, r, payload = m
+        a = c["agents"][r]
+        if kind == "found":
+            a.known = tuple(sorted(set(a.known) | {payload[0]}))
+        elif kind == "search_done":
+            roster = list(a.roster)
+            roster[sender] = (payload[0], payload[1])
+            a.roster = tuple(roster)
+        elif kind == "select":
+            a.ballots = tuple(sorted(a.ballots + ((payload[0], sender, payload[1]),)))
+        if self.rec is not None:
+            self._emit(c, "message_delivered", {"id": self._ids[(sent, kind, sender, payload)], "kind": kind,
+                                                "from": sender, "to": r})
+
+    # -- search bindings (R611, R404-R405) ------------------------------------------------------
+    def _sense(self, c: dict, a: _Agent) -> None:
+        r = self.scenario.sensor_range
+        a.sensed = tuple(i for i in a.unfound if is_sensed(a.pos, self.objects[i].location, r))
+
+    def event_search_object_found(self, c, a) -> bool:
+        return bool(getattr(a, "sensed", ()))
+
+    def action_record_found(self, c, a) -> None:
+        a.unfound = tuple(i for i in a.unfound if i not in a.sensed)
+        a.known = tuple(sorted(set(a.known) | set(a.sensed)))
+        a.to_announce = tuple(sorted(set(a.to_announce) | set(a.sensed)))
+        for i in a.sensed:
+            self._emit(c, "object", {"object": i, "event": "found", "agents": [a.id],
+                                     "position": list(self.objects[i].location)})
+        a.sensed = ()
+
+    def event_search_search_complete(self, c, a) -> bool:
+        return a.waypoint >= len(self.paths[a.id])
+
+    def event_search_complete(self, c, a) -> bool:
+        return a.modules[0] == "DONE"
+
+    # -- comm bindings (R612, R701-R706) --------------------------------------------------------
+    def event_comm_object_found(self, c, a) -> bool:
+        return bool(a.to_announce)
+
+    def action_broadcast_found(self, c, a) -> None:
+        for i in a.to_announce:
+            self._send(c, a, "found", (i,))
+        a.to_announce = ()
+
+    def action_broadcast_search_done(self, c, a) -> None:
+        t = c["t"]
+        a.search_end = t
+        roster = list(a.roster)
+        roster[a.id] = (t, a.pos)
+        a.roster = tuple(roster)
+        found = sum(1 for i in a.known if self.owner[i] == a.id)
+        self._send(c, a, "search_done", (t, a.pos, found))
+
+    def event_all_searched(self, c, a) -> bool:
+        if any(r is None for r in a.roster):
+            return False
+        return c["t"] >= max(r[0] for r in a.roster) + self.latency
+
+    def action_start_coordination(self, c, a) -> None:
+        t = c["t"]
+        base = t + len(a.known) * self.latency
+        a.replica = CoordinationState(
+            objects={i: self._problem_object(i) for i in a.known},
+            cost={j: base for j in range(self.n)},
+            location={j: a.roster[j][1] for j in range(self.n)},
+            unscheduled=list(a.known))
+        a.round = 0
+        if a.known:
+            self._select(c, a)
+
+    def _select(self, c, a) -> None:
+        a.selection = compute_selection(a.replica, a.id)
+        a.deadline = c["t"] + self.latency
+        self._send(c, a, "select", (a.round, a.selection))
+
+    def guard_objects_remain(self, c, a) -> bool:
+        return bool(a.replica.unscheduled)
+
+    def guard_no_objects_remain(self, c, a) -> bool:
+        return not a.replica.unscheduled
+
+    def event_comm_schedule_complete(self, c, a) -> bool:
+        return True
+
+    def event_motion_schedule_complete(self, c, a) -> bool:
+        return a.modules[1] == "SCHEDULED"
+
+    def event_round_closed(self, c, a) -> bool:
+        return a.deadline is not None and c["t"] >= a.deadline
+
+    def compute_assignment(self, state: CoordinationState, opt: int, a: _Agent) -> Assignment:
+        """R705 (the hook test-only mutants override)."""
+        return process_assignment(state, opt)
+
+    def action_close_round(self, c, a) -> None:
+        state = a.replica
+        ballot = sorted([(a.id, a.selection)] + [(s, o) for k, s, o in a.ballots if k == a.round])
+        a.ballots = tuple(b for b in a.ballots if b[0] != a.round)
+        candidates = [o for _, o in ballot if o in state.objects and o in state.unscheduled]
+        opt = compute_opt(state, candidates)
+        assignment = self.compute_assignment(state, opt, a)
+        self._emit(c, "decision", {"agent": a.id, "round": a.round, "selections": [list(b) for b in ballot],
+                                   "opt": opt, "threshold": assignment.start, "assigned": list(assignment.agents),
+                                   "start": assignment.start, "finish": assignment.finish})
+        a.round += 1
+        a.deadline = None
+        if state.unscheduled:
+            self._select(c, a)
+
+    def action_adopt_schedule(self, c, a) -> None:
+        state = a.replica
+        a.tasks = tuple(x.object for x in state.assignments if a.id in x.agents)
+        self._emit(c, "schedule", {"agent": a.id, "schedule": [{"object": x.object, "agents": list(x.agents),
+                                                                "start": x.start, "finish": x.finish}
+                                                               for x in state.assignments],
+                                   "makespan": max(state.cost.values())})
+
+    # -- motion bindings (R613, R801-R806) ------------------------------------------------------
+    def event_next_object(self, c, a) -> bool:
+        return True
+
+    def event_all_finished(self, c, a) -> bool:
+        return True
+
+    def guard_has_next_object(self, c, a) -> bool:
+        return a.task_index < len(a.tasks)
+
+    def guard_no_next_object(self, c, a) -> bool:
+        return a.task_index >= len(a.tasks)
+
+    def action_finish(self, c, a) -> None:
+        a.finish_step = c["t"]
+
+    def action_take_next_object(self, c, a) -> None:
+        a.target = a.tasks[a.task_index]
+
+    def event_reach(self, c, a) -> bool:
+        return a.pos == self.objects[a.target].location
+
+    def action_join(self, c, a) -> None:
+        c["committed"][a.target] += 1
+
+    def event_enough_agents(self, c, a) -> bool:
+        pos, lifted, moved, delivered = c["objects"][a.target]
+        o = self.objects[a.target]
+        return not delivered and pos == o.location and c["committed"][a.target] >= o.agents_needed
+
+    def action_lift(self, c, a) -> None:
+        c["objects"][a.target][1] = True
+
+    def event_arrive(self, c, a) -> bool:
+        return a.pos == self.objects[a.target].destination
+
+    def action_release(self, c, a) -> None:
+        obj = c["objects"][a.target]
+        if not obj[3]:
+            obj[3] = True
+            carriers = sorted(b.id for b in c["agents"] if b.target == a.target and b.modules[2] == "MOVING")
+            self._emit(c, "object", {"object": a.target, "event": "delivered", "agents": carriers,
+                                     "position": list(obj[0])})
+            self._check_time(c, a.target, carriers, "finish")
+        c["committed"][a.target] -= 1
+        a.task_index += 1
+        a.target = None
+
+    # -- the move phase (R606 d, R804-R805) -----------------------------------------------------
+    def _move(self, c: dict) -> None:
+        carried: dict[int, list[_Agent]] = {}
+        for a in c["agents"]:
+            motion = a.modules[2]
+            if motion == "SWEEPING":
+                path = self.paths[a.id]
+                if a.waypoint < len(path):
+                    a.pos = compute_step_toward(a.pos, path[a.waypoint])
+                    a.waypoint = self._advance(a.id, a.pos, a.waypoint)
+            elif motion == "HELPING":
+                a.pos = compute_step_toward(a.pos, self.objects[a.target].location)
+            elif motion == "MOVING":
+                a.pos = compute_step_toward(a.pos, self.objects[a.target].destination)
+                carried.setdefault(a.target, []).append(a)
+        for i in sorted(carried):
+            group = carried[i]
+            obj = c["objects"][i]
+            ids = sorted(a.id for a in group)
+            if len({a.pos for a in group}) != 1 or len(group) < self.objects[i].agents_needed or obj[3]:
+                self._flag("safety", f"object {i} moved with carriers {ids}; it needs "
+                                     f"{self.objects[i].agents_needed} on one cell", tuple(ids))
+            if not obj[2]:
+                obj[2] = True
+                self._emit(c, "object", {"object": i, "event": "pickup", "agents": ids, "position": list(obj[0])})
+                self._check_time(c, i, ids, "start")
+            obj[0] = group[0].pos
+
+    # -- invariants (R1705) ---------------------------------------------------------------------
+    def _check_time(self, c: dict, i: int, carriers: list[int], which: str) -> None:
+        for j in carriers:
+            entry = next((x for x in c["agents"][j].replica.assignments if x.object == i), None)
+            want = None if entry is None else (entry.start if which == "start" else entry.finish)
+            if want != c["t"]:
+                self._flag("timing", f"object {i} {'picked up' if which == 'start' else 'delivered'} in step "
+                                     f"{c['t']}; agent {j}'s replica predicts {which} {want}", (j,))
+
+    def _check_consistency(self, c: dict) -> None:
+        seqs = [(a.id, tuple(a.replica.assignments)) for a in c["agents"] if a.replica is not None]
+        for (j, x), (k, y) in zip(seqs, seqs[1:]):
+            n = min(len(x), len(y))
+            if x[:n] != y[:n]:
+                p = next(i for i in range(n) if x[i] != y[i])
+                self._flag("consistency", f"replicas of agents {j} and {k} differ at position {p}: "
+                                          f"{_fmt(x[p])} vs {_fmt(y[p])}", (j, k))
+                return
+
+    def _flag(self, kind: str, message: str, agents: tuple[int, ...] = ()) -> None:
+        if self._violation is None:
+            self._violation = ModelViolation(kind, message, agents)
+
+    def _emit(self, c: dict, topic: str, record: dict) -> None:
+        if self.rec is not None:
+            self.rec(topic, c["t"], {"step": c["t"], **record})
+
+
+def _fmt(x: Assignment) -> str:
+    return f"object {x.object} by {list(x.agents)} at {x.start}-{x.finish}"
+
+
+#: R1701: the protocols the checker has a model for.
+MODELS: dict[str, type] = {"ccp": CCPModel}
