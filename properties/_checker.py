@@ -44,6 +44,7 @@ class CheckReport:
     verdict: str = "ok"
     violation: ModelViolation | None = None
     path: list[tuple] = field(default_factory=list)
+    witness: list[tuple] = field(default_factory=list)  # a path to the first terminal state found
 
     @property
     def exit_code(self) -> int:
@@ -90,12 +91,14 @@ def explore(model: CCPModel, *, max_states: int = 2_000_000) -> CheckReport:
     depth = [0]
     queue = deque([start])
     hit: tuple[int, ModelViolation] | None = None
+    first_terminal = None
     while queue and hit is None:
         state = queue.popleft()
         sid = index[state]
         end = model.is_terminal(state)
         if end is True:
             report.terminal += 1
+            first_terminal = sid if first_terminal is None else first_terminal
             continue
         if isinstance(end, ModelViolation):
             hit = (sid, end)
@@ -127,16 +130,22 @@ def explore(model: CCPModel, *, max_states: int = 2_000_000) -> CheckReport:
                 break
     report.distinct = len(index)
     report.seconds = time.perf_counter() - t0
+    if first_terminal is not None:
+        report.witness = _path_to(parent, first_terminal)
     if hit is not None:
         sid, bad = hit
         report.verdict = bad.kind if bad.kind in EXIT_CODES else "safety"
         report.violation = bad
-        path = []
-        while parent[sid][0] >= 0:
-            path.append(parent[sid][1])
-            sid = parent[sid][0]
-        report.path = path[::-1]
+        report.path = _path_to(parent, sid)
     return report
+
+
+def _path_to(parent: list[tuple[int, tuple | None]], sid: int) -> list[tuple]:
+    path = []
+    while parent[sid][0] >= 0:
+        path.append(parent[sid][1])
+        sid = parent[sid][0]
+    return path[::-1]
 
 
 def replay_path(model: CCPModel, path: list[tuple], violation: ModelViolation | None = None
@@ -147,7 +156,11 @@ def replay_path(model: CCPModel, path: list[tuple], violation: ModelViolation | 
     model._ids = {}
     try:
         state = model.initial()
+        framed = -1
         for action in path:
+            if state[1] == 0 and state[0] > framed:
+                framed = state[0]
+                events.append(("keyframe", framed, model.keyframe(state)))
             state, _ = model.apply(state, action)
     finally:
         model.rec = None

@@ -252,8 +252,10 @@ class CCPModel:
             mods = list(a.modules)
             mods[index] = row.target
             a.modules = tuple(mods)
-            self._emit(c, "fsa", {"agent": a.id, "module": module, "from": row.source, "event": row.event,
-                                  "to": row.target})
+            record = {"agent": a.id, "module": module, "from": row.source, "event": row.event, "to": row.target}
+            if module == "motion":
+                record["target"] = a.target  # the motion target after the row (as the reference reports it)
+            self._emit(c, "fsa", record)
             if row.realizes:
                 after = self._global_state(a)
                 if not self.protocol.global_machine.allows(before, row.realizes, after):
@@ -505,6 +507,17 @@ class CCPModel:
     def _flag(self, kind: str, message: str, agents: tuple[int, ...] = ()) -> None:
         if self._violation is None:
             self._violation = ModelViolation(kind, message, agents)
+
+    def keyframe(self, state: tuple) -> dict:
+        """R1106: the configuration at the start of a step, for counterexample traces."""
+        c = self.thaw(state)
+        return {"step": c["t"],
+                "agents": [{"id": a.id, "position": list(a.pos), "state": self._global_state(a),
+                            "modules": dict(zip(("search", "comm", "motion"), a.modules)), "target": a.target,
+                            "task_index": a.task_index, "waypoint": a.waypoint} for a in c["agents"]],
+                "objects": [{"id": i, "position": list(o[0]),
+                             "status": "delivered" if o[3] else ("carried" if o[1] else "waiting")}
+                            for i, o in enumerate(c["objects"])]}
 
     def _emit(self, c: dict, topic: str, record: dict) -> None:
         if self.rec is not None:

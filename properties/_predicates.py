@@ -86,21 +86,30 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     target: dict[int, int | None] = {}
     cycle, since, reported = None, None, False
     by_step: dict[int, list[tuple[str, dict]]] = {}
+    reported = set()  # agents whose motion rows report their target (R1611 prefers it)
     for _, step, r in view.fsa:
         if r["module"] == "agent":
             by_step.setdefault(step, []).append(("fsa", r))
+        elif r["module"] == "motion" and "target" in r:
+            reported.add(r["agent"])
+            by_step.setdefault(step, []).append(("target", r))
     for agent, recs in view.schedules.items():
         for _, step, r in recs:
             by_step.setdefault(step, []).append(("schedule", r))
     for step in sorted(by_step):
-        for kind, r in sorted(by_step[step], key=lambda x: x[0] != "schedule"):
+        for kind, r in sorted(by_step[step], key=lambda x: x[0] != "schedule"):  # stable: stream order
             a = r["agent"]
             if kind == "schedule":
                 sched = r["schedule"]
                 assigned_of[a] = {e["object"]: as_int_tuple(e["agents"]) for e in sched}
                 tasks[a] = [e["object"] for e in sched if a in e["agents"]]
                 continue
+            if kind == "target":
+                target[a] = r["target"]
+                continue
             state[a] = r["to"]
+            if a in reported:
+                continue
             if r["to"] == HELPING and r["from"] != HELPING and a in tasks:
                 k = taken.get(a, 0)
                 target[a] = tasks[a][k] if k < len(tasks[a]) else None

@@ -1,0 +1,103 @@
+"""Stateful tests: arbitrary interleavings of deliveries and agent turns on CCP's tables (R1702).
+
+The machine is named after the protocol model it drives (``CCPProtocolModel``): each rule takes
+one enabled action of the model (deliver a message, end the deliveries, let an agent take its
+turn, settle, move) chosen by Hypothesis, and the invariants are checked after every rule with
+code written here, independently of the model's own checks.
+"""
+
+from __future__ import annotations
+
+from hypothesis import settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
+
+from ostlab.properties import CCPModel, build_instance
+from ostlab.spec.machines import CCP, compute_global_state
+
+
+class CCPProtocolModel(RuleBasedStateMachine):
+    """R1702-R1705: CCP's module tables under any delivery order, delay and agent order."""
+
+    @initialize(n=st.integers(1, 3), m=st.integers(0, 3), seed=st.integers(0, 50), d=st.integers(1, 2))
+    def setup(self, n, m, seed, d):
+        self.scenario = build_instance(n, m, seed=seed, latency=d)
+        self.model = CCPModel(self.scenario, max_delay=d)
+        self.state = self.model.initial()
+        self.done = False
+
+    def _actions(self):
+        if getattr(self, "_cached", (None,))[0] is not self.state:
+            self._cached = (self.state, self.model.actions(self.state))
+        return self._cached[1]
+
+    def _take(self, data, kinds):
+        options = [a for a in self._actions() if a[0] in kinds]
+        action = data.draw(st.sampled_from(options))
+        self.state, bad = self.model.apply(self.state, action)
+        assert bad is None, bad
+
+    def _has(self, *kinds):
+        return not self.done and any(a[0] in kinds for a in self._actions())
+
+    @precondition(lambda self: self._has("deliver"))
+    @rule(data=st.data())
+    def deliver_a_message(self, data):
+        self._take(data, ("deliver",))
+
+    @precondition(lambda self: self._has("turns"))
+    @rule(data=st.data())
+    def end_deliveries(self, data):
+        self._take(data, ("turns",))
+
+    @precondition(lambda self: self._has("turn"))
+    @rule(data=st.data())
+    def agent_turn(self, data):
+        self._take(data, ("turn",))
+
+    @precondition(lambda self: self._has("settle", "move"))
+    @rule(data=st.data())
+    def settle_or_move(self, data):
+        self._take(data, ("settle", "move"))
+        end = self.model.is_terminal(self.state)
+        assert end is True or end is False, end  # never deadlocked or late
+        self.done = end is True
+
+    @precondition(lambda self: self.done)
+    @rule()
+    def finished(self):
+        """R1704: a terminal state has every object delivered and every agent in FINISH."""
+        c = self.model.thaw(self.state)
+        assert all(o[3] for o in c["objects"]) and all(a.modules[2] == "FINISH" for a in c["agents"])
+
+    @invariant()
+    def carriers_and_commitments_agree(self):
+        """R1705: an object's commitment count is the number of agents WAITING or MOVING for it."""
+        if not hasattr(self, "state"):
+            return
+        c = self.model.thaw(self.state)
+        for i, count in enumerate(c["committed"]):
+            holders = [a for a in c["agents"] if a.target == i and a.modules[2] in ("WAITING", "MOVING")]
+            assert count == len(holders)
+            pos, lifted, moved, delivered = c["objects"][i]
+            movers = [a for a in holders if a.modules[2] == "MOVING"]
+            if moved and not delivered:
+                assert len(movers) >= self.scenario.objects[i].agents_needed
+                assert all(a.pos == pos for a in movers)
+
+    @invariant()
+    def replicas_agree_and_states_project(self):
+        """R1705: replicas are prefixes of one another; every agent is in one global state."""
+        if not hasattr(self, "state"):
+            return
+        c = self.model.thaw(self.state)
+        seqs = sorted((a.replica.assignments for a in c["agents"] if a.replica is not None), key=len)
+        for short, long in zip(seqs, seqs[1:]):
+            assert list(long[:len(short)]) == list(short)
+        for a in c["agents"]:
+            assert compute_global_state(CCP, *a.modules) in CCP.global_machine.states
+        assert c["t"] <= self.model.budget
+
+
+TestCCPProtocolModel = CCPProtocolModel.TestCase
+TestCCPProtocolModel.settings = settings(stateful_step_count=200, max_examples=max(10, settings().max_examples // 2))
