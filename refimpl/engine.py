@@ -151,12 +151,18 @@ class Engine:
             self._advance_waypoints(a)
         # R606: carrier counts, so the enough_agents check does not scan every agent.
         self.committed: dict[ObjectKey, int] = {}
-        self.logic = get_logic(options.protocol)(self)
+        self.logic = self._make_logic(get_logic(options.protocol))
+        if options.budget is None and hasattr(self.logic, "compute_budget"):
+            self.budget = self.logic.compute_budget()  # R903: a protocol may need a larger budget
         self.tables = self._bind_tables()
         self.verdict: str | None = None
         self.verdict_detail: dict = {}
         for a in self.agents:
             self.logic.init_agent(a)
+
+    def _make_logic(self, logic_class: type) -> Any:
+        """The protocol logic bound to this engine (the fast engine substitutes its own class)."""
+        return logic_class(self)
 
     # -- binding the tables (R602) ----------------------------------------------------------
     def _bind(self, kind: str, name: str | None, module: str = "") -> Callable[[Agent], Any] | None:
@@ -224,8 +230,12 @@ class Engine:
                     if action is not None:
                         action(agent)
                     agent.modules[module] = t.target
-                    self.emit(TOPIC_FSA, {"step": self.step_no, "agent": agent.id, "module": module,
-                                          "from": t.source, "event": t.event, "to": t.target})
+                    record = {"step": self.step_no, "agent": agent.id, "module": module,
+                              "from": t.source, "event": t.event, "to": t.target}
+                    if module == "motion":  # R1215: the motion target after the row, for replay --at
+                        record["target"] = (self.object_by_key[agent.target].id
+                                            if agent.target is not None else None)
+                    self.emit(TOPIC_FSA, record)
                     if t.realizes:
                         after = agent.state(self.protocol)
                         if not self.protocol.global_machine.allows(before, t.realizes, after):
