@@ -1,0 +1,102 @@
+"""Conformance commands: ``conform``, ``serve``, ``vectors build`` (spec/CONFORMANCE.md)."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from .cli import dump_json
+from .spec.errors import InputError
+
+__all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
+
+
+def _write(path: str, data: bytes) -> None:
+    try:
+        with open(path, "wb") as fh:
+            fh.write(data)
+    except OSError as err:
+        raise InputError(f"cannot write: {err.strerror or err}", source=path) from None
+
+
+@click.command("conform", context_settings={"ignore_unknown_options": False})
+@click.option("--level", "levels", multiple=True, type=click.Choice(["schedule", "run", "agent"]),
+              help="Run only this level (repeatable; default: every level).")
+@click.option("--vectors", "vectors_dir", type=click.Path(file_okay=False), default=None,
+              help="The vector corpus folder (default: the vectors/ of this source tree).")
+@click.option("--timeout", default=10.0, show_default=True, type=click.FloatRange(0.01, 3600),
+              help="Seconds the implementation may take to answer one request.")
+@click.option("--junit", "junit_path", type=click.Path(dir_okay=False), help="Also write JUnit XML here.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, allow_dash=True),
+              help="Also write the JSON report here ('-' prints it instead of the table).")
+@click.option("--failures-only", is_flag=True, help="List only the vectors that did not pass.")
+@click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when a terminal).")
+@click.argument("command", nargs=-1, required=True, type=click.UNPROCESSED)
+def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_only, progress, command):
+    """Check the implementation started by COMMAND (after --) against the vector corpus.
+
+    Exit status: 0 every vector passed, 1 some failed or were not consumed, 2 usage or bad input.
+    """
+    from .harness import get_default_corpus_dir, load_corpus, run_suite
+    from .harness.report import format_table, to_junit_xml
+    from .harness.wire import LEVELS
+
+    if vectors_dir is None:
+        default = get_default_corpus_dir()
+        if default is None:
+            raise InputError("no vector corpus found next to this ostlab; pass --vectors DIR", field="--vectors")
+        vectors_dir = str(default)
+    corpus = load_corpus(vectors_dir)
+    selected = tuple(lv for lv in LEVELS if not levels or lv in levels)
+    total = sum(1 for v in corpus.vectors if v.level in selected)
+    show = sys.stderr.isatty() if progress is None else progress
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, file=sys.stderr, unit="vector", leave=False, desc="conform")
+    try:
+        report = run_suite(list(command), corpus, levels=selected, timeout=timeout,
+                           progress=(lambda r: bar.update(1)) if bar is not None else None)
+    finally:
+        if bar is not None:
+            bar.close()
+    if json_path and json_path != "-":
+        _write(json_path, (dump_json(report.to_json()) + "\n").encode("utf-8"))
+    if junit_path:
+        _write(junit_path, to_junit_xml(report))
+    if json_path == "-":
+        click.echo(dump_json(report.to_json()))
+    else:
+        click.echo(format_table(report, all_rows=not failures_only))
+    raise click.exceptions.Exit(0 if report.ok else 1)
+
+
+@click.command("serve")
+def serve_cmd():
+    """Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."""
+    from .harness.serve import serve
+
+    raise click.exceptions.Exit(serve())
+
+
+@click.group("vectors")
+def vectors_group():
+    """The conformance vector corpus."""
+
+
+@vectors_group.command("build")
+@click.option("--out", "-o", "out_dir", default="vectors", show_default=True, type=click.Path(file_okay=False),
+              help="Folder to write the corpus to (stale vector files there are removed).")
+def vectors_build(out_dir):
+    """Build the versioned vector corpus (deterministic, byte for byte)."""
+    from .harness.vectors import build_corpus, write_corpus
+
+    files = build_corpus()
+    write_corpus(out_dir, files)
+    n = sum(1 for name in files if name.endswith(".json") and name != "MANIFEST.json")
+    click.echo(f"wrote {n} vectors and MANIFEST.json to {out_dir} ({sum(map(len, files.values()))} bytes)")
+
+
+COMMANDS = [conform_cmd, serve_cmd, vectors_group]

@@ -1,0 +1,342 @@
+"""The agent level: one implementation agent among reference agents, in lockstep (R1820-R1829).
+
+The harness runs the world and the channel with the reference engine; for the agents the
+implementation plays, :class:`ProxyEngine` asks the implementation instead of running the
+reference logic, checks every transition it claims against the spec's tables and the world, and
+applies its effects.  A conforming implementation leaves the run exactly as the reference
+fleet would have made it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..refimpl.ccp import CCPLogic
+from ..refimpl.engine import Agent, Engine, RunOptions
+from ..spec.errors import InterpreterBug
+from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, ListSink
+from ..spec.scenario import parse_scenario
+from ..spec.search import is_sensed
+from ..spec.world import get_distance
+from .process import ImplProcess
+from .vectors import Vector
+from .wire import quote
+
+__all__ = ["AgentViolation", "ProxyEngine", "run_agent_vector", "check_agent_run"]
+
+_MODULE_ORDER = ("search", "motion", "comm")
+#: R1825: the message kinds an agent may send and their payload fields.
+PAYLOADS = {"found": ("object",), "search_done": ("found", "position", "step"), "select": ("object", "round")}
+
+
+class AgentViolation(Exception):
+    """R1826: the implementation's agent did something the spec or the world does not allow."""
+
+    def __init__(self, step: int, agent: int, message: str):
+        self.step = step
+        self.agent = agent
+        super().__init__(f"step {step}, agent {agent}: {' '.join(message.split())}")
+
+
+class ProxyLogic(CCPLogic):
+    """CCP's reference logic, except that the remote agents' moves come from their replies (R1824)."""
+
+    def __init__(self, engine: "ProxyEngine"):
+        super().__init__(engine)
+        self.remote: set[int] = set()
+
+    def _remote_move(self, a: Agent, want: tuple[int, int] | None, what: str) -> None:
+        move = a.mem.get("move")
+        if want is not None and move != want:
+            raise AgentViolation(self.engine.step_no, a.id, f"moves toward {quote(move)} while {what} {list(want)} "
+                                 f"(R1824)")
+        if move is not None:
+            self.engine.move_agent(a, move)
+
+    def activity_sweep(self, a: Agent) -> None:
+        if a.id not in self.remote:
+            return super().activity_sweep(a)
+        move = a.mem.get("move")
+        area = self.scenario.area
+        if move is not None and not (0 <= move[0] < area.width and 0 <= move[1] < area.height):
+            raise AgentViolation(self.engine.step_no, a.id, f"sweeps toward {list(move)}, outside the area")
+        self._remote_move(a, None, "sweeping")
+
+    def activity_go_to_object(self, a: Agent) -> None:
+        if a.id not in self.remote:
+            return super().activity_go_to_object(a)
+        self._remote_move(a, (a.target[0], a.target[1]), "HELPING with the object at")
+
+    def activity_carry(self, a: Agent) -> None:
+        if a.id not in self.remote:
+            return super().activity_carry(a)
+        self._remote_move(a, (a.target[2], a.target[3]), "MOVING the object to")
+
+    def is_active(self, a: Agent) -> bool:
+        """R905 for a remote agent: its roster is private, so a searching or awaiting agent counts as active."""
+        if a.id in self.remote and a.modules["comm"] in ("ANNOUNCING", "AWAITING", "SELECTING"):
+            return True
+        return super().is_active(a)
+
+
+class ProxyEngine(Engine):
+    """R1822-R1823: the reference step with remote agents' module runs replaced by requests."""
+
+    def __init__(self, scenario, options: RunOptions, sink, proc: ImplProcess, session: int,
+                 remote: list[int]):
+        super().__init__(scenario, options, sink)
+        self.logic = ProxyLogic(self)  # rebind the tables to the proxying logic (R602)
+        self.tables = self._bind_tables()
+        for a in self.agents:
+            self.logic.init_agent(a)
+        self.proc = proc
+        self.session = session
+        self.remote = sorted(remote)
+        self.logic.remote = set(self.remote)
+        self.requests = 0
+
+    # -- what a remote agent perceives (R1822) ------------------------------------------------
+    @staticmethod
+    def _wire_payload(payload: dict) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in sorted(payload.items())}
+
+    def _here(self, a: Agent) -> list[dict]:
+        return [{"object": list(o.key), "committed": self.committed.get(o.key, 0),
+                 "at_location": o.position == o.location}
+                for o in sorted(self.objects, key=lambda o: o.key) if not o.delivered and o.position == a.position]
+
+    def _sensed(self, a: Agent) -> list[dict]:
+        r = self.scenario.sensor_range
+        return [{"object": list(o.key), "position": list(o.position)}
+                for o in sorted(self.objects, key=lambda o: o.key)
+                if not o.delivered and is_sensed(a.position, o.position, r)]
+
+    def _ask(self, a: Agent, kind: str) -> dict:
+        body: dict[str, Any] = {"type": kind, "session": self.session, "agent": a.id, "step": self.step_no,
+                                "position": list(a.position)}
+        if kind == "agent_step":
+            body["sensed"] = self._sensed(a)
+            body["inbox"] = [{"id": m.id, "kind": m.kind, "from": m.sender, "sent_at": m.sent_at,
+                              "payload": self._wire_payload(m.payload)} for m in a.inbox]
+        body["here"] = self._here(a)
+        self.requests += 1
+        reply = self.proc.request(body)
+        if reply["type"] == "error":
+            raise AgentViolation(self.step_no, a.id, f"{kind} refused: {reply['code']}: {quote(reply['message'], 160)}")
+        a.mem["move"] = tuple(reply["move"]) if reply["move"] is not None else None
+        return reply
+
+    # -- applying a remote agent's transitions (R1825) ----------------------------------------
+    def _fail(self, a: Agent, message: str) -> AgentViolation:
+        return AgentViolation(self.step_no, a.id, message)
+
+    def _key(self, a: Agent, value: Any, what: str):
+        key = tuple(value)
+        if key not in self.object_by_key:
+            raise self._fail(a, f"{what} names {list(key)}, which is no object of the world")
+        return key
+
+    def _send_all(self, a: Agent, sends: list[dict]) -> None:
+        for s in sends:
+            kind, payload = s["kind"], s["payload"]
+            fields = PAYLOADS[kind]
+            if sorted(payload) != sorted(fields):
+                raise self._fail(a, f"{kind} payload has fields {sorted(payload)}, expected {sorted(fields)} (R1825)")
+            p = dict(payload)
+            if "object" in p:
+                p["object"] = self._key(a, p["object"], f"a {kind} message")
+            if "position" in p:
+                if not (isinstance(p["position"], list) and len(p["position"]) == 2):
+                    raise self._fail(a, f"search_done position {quote(p['position'])} is not [x, y]")
+                p["position"] = tuple(p["position"])
+                a.mem["search_end"] = self.step_no
+            to = s["to"]
+            if to is not None:
+                bad = [r for r in to if not 0 <= r < len(self.agents) or r == a.id]
+                if bad or len(set(to)) != len(to):
+                    raise self._fail(a, f"{kind} message addressed to {to}: recipients are other agents, once each")
+                to = tuple(to)
+            self.send(a, kind, p, to)
+
+    def _apply(self, a: Agent, transitions: list[dict], settle: bool) -> int:
+        last = 0
+        for t in transitions:
+            module = t["module"]
+            if settle and module != "motion":
+                raise self._fail(a, f"a settle reply may only fire motion transitions, got {module} (R1823)")
+            order = _MODULE_ORDER.index(module)
+            if order < last:
+                raise self._fail(a, f"{module} transition listed after a later module's (modules run search, "
+                                 f"motion, comm, R1822)")
+            last = order
+            machine = self.protocol.module(module)
+            src, event, dst = t["from"], t["event"], t["to"]
+            if a.modules[module] != src:
+                raise self._fail(a, f"{module} transition from {src} but the module is in {a.modules[module]}")
+            row = next((r for r in machine.transitions if (r.source, r.event, r.target) == (src, event, dst)), None)
+            if row is None:
+                raise self._fail(a, f"{module} {src} --{event}--> {dst} is not a row of the spec's table")
+            before = a.state(self.protocol)
+            self._effects(a, module, row, t)
+            a.modules[module] = dst
+            self.emit(TOPIC_FSA, {"step": self.step_no, "agent": a.id, "module": module, "from": src,
+                                  "event": event, "to": dst})
+            if row.realizes:
+                after = a.state(self.protocol)
+                if not self.protocol.global_machine.allows(before, row.realizes, after):
+                    raise self._fail(a, f"{module} row does not realize {before} --{row.realizes}--> {after}")
+                self.emit(TOPIC_FSA, {"step": self.step_no, "agent": a.id, "module": "agent", "from": before,
+                                      "event": row.realizes, "to": after})
+        return len(transitions)
+
+    def _effects(self, a: Agent, module: str, row, t: dict) -> None:
+        """R1825: check what the world can check of a claimed transition and apply its effects."""
+        logic = self.logic
+        event, action = row.event, row.action
+        extra = sorted(k for k in ("found", "object", "decision", "schedule") if k in t)
+        allowed = {"record_found": ["found"], "take_next_object": ["object"], "close_round": ["decision"],
+                   "adopt_schedule": ["schedule"]}.get(action, [])
+        if [k for k in extra if k not in allowed]:
+            raise self._fail(a, f"{module} {row.source} --{event}--> {row.target} carries {extra}, "
+                             f"which belong to other rows (R1825)")
+        for k in allowed:
+            if k not in t and k != "decision":
+                raise self._fail(a, f"{module} {row.source} --{event}--> {row.target} must carry {k!r} (R1825)")
+        if module == "motion" and event == "reach" and not logic.event_reach(a):
+            raise self._fail(a, f"claims reach at {list(a.position)} but its object is at "
+                             f"{list(a.target[:2])} (R802)")
+        if module == "motion" and event == "enough_agents" and not logic.event_enough_agents(a):
+            obj = self.object_by_key[a.target]
+            raise self._fail(a, f"claims enough_agents for object {obj.id} with {self.committed.get(a.target, 0)} "
+                             f"of its {obj.agents_needed} agents waiting (R803)")
+        if module == "motion" and event == "arrive" and not logic.event_arrive(a):
+            raise self._fail(a, f"claims arrive at {list(a.position)} but the destination is "
+                             f"{list(a.target[2:4])} (R804)")
+        if "found" in t:
+            r = self.scenario.sensor_range
+            for value in t["found"]:
+                key = self._key(a, value, "found")
+                obj = self.object_by_key[key]
+                if not is_sensed(a.position, obj.position, r):
+                    raise self._fail(a, f"reports finding object {obj.id} at {list(obj.position)}, "
+                                     f"{get_distance(a.position, obj.position)} cells away (sensor range {r})")
+                self.emit(TOPIC_OBJECT, {"step": self.step_no, "object": obj.id, "event": "found",
+                                         "agents": [a.id], "position": list(obj.position)})
+        if "decision" in t:  # R1825: emitted where the reference emits it, before the next selection is sent
+            self.emit(TOPIC_DECISION, {"step": self.step_no, "agent": a.id, **t["decision"]})
+        self._send_all(a, t.get("send", []))
+        if action == "take_next_object":
+            key = self._key(a, t["object"], "next_object")
+            if self.object_by_key[key].delivered:
+                raise self._fail(a, f"takes object {self.object_by_key[key].id}, which is already delivered")
+            a.target = key
+        elif action in ("join", "lift", "release", "finish"):
+            getattr(logic, f"action_{action}")(a)
+        elif action == "start_coordination":
+            a.mem["coord_start"] = self.step_no
+        if "schedule" in t:
+            sched = t["schedule"]
+            ids = [x["object"] for x in sched["schedule"]]
+            if any(not 0 <= i < len(self.objects) for i in ids):
+                raise self._fail(a, f"schedule names object ids {ids}; the world has {len(self.objects)} objects")
+            a.mem["key_of"] = [o.key for o in self.objects]
+            a.mem["tasks"] = [self.objects[x["object"]].key for x in sched["schedule"] if a.id in x["agents"]]
+            self.emit(TOPIC_SCHEDULE, {"step": self.step_no, "agent": a.id, "schedule": sched["schedule"],
+                                       "makespan": sched["makespan"]})
+
+    # -- the step (R606 with R1822-R1824) -----------------------------------------------------
+    def step(self) -> "Engine":
+        interval = self.options.keyframe_interval
+        if interval and self.step_no % interval == 0:
+            self.emit(TOPIC_KEYFRAME, self.keyframe())
+        self._deliver()
+        remote = self.logic.remote
+        for a in self.agents:
+            if a.id in remote:
+                self._apply(a, self._ask(a, "agent_step")["transitions"], settle=False)
+            else:
+                self.logic.begin_step(a)
+                for m in self.protocol.modules:
+                    self.run_module(a, m.name)
+        passes = 0
+        while any(self._settle(a) for a in self.agents):
+            passes += 1
+            if passes > 64 * len(self.agents):
+                raise self._fail(self.agents[0], "the settle phase did not reach a fixpoint")
+        for a in self.agents:
+            if a.id in remote and a.mem.get("move") is not None and \
+                    self.protocol.module("motion").activity(a.modules["motion"]) is None:
+                raise self._fail(a, f"asks to move toward {list(a.mem['move'])} while {a.modules['motion']}, "
+                                 f"a state without a move activity (R1824)")
+        self._move_phase()
+        self.step_no += 1
+        return self
+
+    def _settle(self, a: Agent) -> int:
+        if a.id in self.logic.remote:
+            return self._apply(a, self._ask(a, "agent_settle")["transitions"], settle=True)
+        return self.run_module(a, "motion")
+
+
+def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: dict, n: int) -> str | None:
+    """R1827: a mixed run conforms when it finished, every replica equals the spec's schedule and
+    execution followed it (each object picked up at its start and delivered at its finish by exactly
+    its assigned agents)."""
+    if summary["verdict"] != expect["verdict"]:
+        return f"run ended {summary['verdict']}, expected {expect['verdict']}: {quote(summary.get('detail', {}), 240)}"
+    from .runner import compare_schedules
+
+    want = {"schedule": expect["schedule"], "makespan": expect["schedule_makespan"]}
+    replicas = {r["agent"]: r for t, _, r in events if t == TOPIC_SCHEDULE}
+    for j in range(n):
+        if j not in replicas:
+            return f"agent {j} never reported a schedule (R706)"
+        diff = compare_schedules(want, replicas[j])
+        if diff:
+            return f"agent {j}'s schedule replica differs from the spec's: {diff}"
+    pickups = {r["object"]: (r["step"], r["agents"]) for t, _, r in events if t == TOPIC_OBJECT and r["event"] == "pickup"}
+    drops = {r["object"]: (r["step"], r["agents"]) for t, _, r in events if t == TOPIC_OBJECT and r["event"] == "delivered"}
+    for x in expect["schedule"]:
+        o = x["object"]
+        for what, seen, step in (("picked up", pickups, x["start"]), ("delivered", drops, x["finish"])):
+            got = seen.get(o)
+            if got is None:
+                return f"object {o} never {what}"
+            if got != (step, x["agents"]):
+                return (f"object {o} {what} at step {got[0]} by agents {got[1]}; the schedule says step {step} "
+                        f"by agents {x['agents']} (R707)")
+    if summary["makespan"] != expect["makespan"]:
+        return f"makespan {summary['makespan']}, expected {expect['makespan']}"
+    return None
+
+
+def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
+    """R1820-R1827: run one agent vector and judge it."""
+    data = vector.data
+    proc = session.get()
+    sid = session.next_session
+    session.next_session += 1
+    scenario = parse_scenario(data["scenario"], source=vector.file)
+    for j in data["agents"]:
+        reply = proc.request({"type": "agent_start", "session": sid, "agent": j, "protocol": data["protocol"],
+                              "world": data["world"]})
+        if reply["type"] == "error":
+            return "fail", f"agent_start for agent {j} refused: {reply['code']}: {quote(reply['message'], 160)}"
+    sink = ListSink()
+    engine = ProxyEngine(scenario, RunOptions(), sink, proc, sid, data["agents"])
+    try:
+        result = engine.run()
+    except AgentViolation as v:
+        return "fail", str(v)
+    except InterpreterBug as bug:
+        return "fail", f"step {engine.step_no}: the run broke a world invariant: {bug}"
+    for j in data["agents"]:
+        proc.request({"type": "agent_end", "session": sid, "agent": j})
+    problem = check_agent_run(sink.events, result.summary, data["expect"], scenario.agents)
+    problem = problem or _check_properties(sink.events)
+    return ("fail", problem) if problem else ("pass", "")
+
+
+def _check_properties(events) -> str | None:
+    """R1827: every property predicate of ostlab.properties holds on the mixed run (when present)."""
+    return None

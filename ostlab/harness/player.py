@@ -1,0 +1,283 @@
+"""ostlab's own CCP agent behind the agent level of the wire protocol (CONFORMANCE.md R1820-R1829).
+
+A :class:`CCPAgentPlayer` knows only what R1821 gives an agent (the area, N, the base, r, the
+latency and the partition) and what each request tells it (its position, what it senses, the
+messages delivered, the objects at its cell).  It executes the spec's module tables (R603) with
+its own events, guards and actions, and reports every transition it fires, as an independent
+implementation would.  ``ostlab serve`` plays agents with it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ..spec.coordination import (
+    CoordinationState,
+    ProblemObject,
+    compute_opt,
+    compute_selection,
+    compute_threshold,
+    process_assignment,
+)
+from ..spec.machines import get_protocol
+from ..spec.search import compute_subareas, compute_sweep_path, is_sensed
+from ..spec.world import Area
+
+__all__ = ["CCPAgentPlayer"]
+
+Key = tuple[int, int, int, int, int]
+_MODULE_ORDER = ("search", "motion", "comm")
+
+
+class CCPAgentPlayer:
+    """R1820: one CCP agent, driven step by step through ``agent_step`` and ``agent_settle``."""
+
+    def __init__(self, agent_id: int, world: dict):
+        self.id = agent_id
+        self.protocol = get_protocol("ccp")
+        area = Area(world["area"]["width"], world["area"]["height"])
+        self.n = world["agents"]
+        self.latency = world["latency"]
+        self.r = world["sensor_range"]
+        p = world["partition"]
+        if not 0 <= agent_id < self.n or p["cols"] * p["rows"] != self.n:
+            raise ValueError(f"agent {agent_id} does not exist in a world of {self.n} agents "
+                             f"partitioned {p['cols']} x {p['rows']}")
+        self.rect = compute_subareas(area, p["cols"], p["rows"])[agent_id]
+        self.path = compute_sweep_path(self.rect, self.r)
+        self.waypoint = 0
+        self.position = tuple(world["base"])
+        self.modules = {m.name: m.initial for m in self.protocol.modules}
+        self.step_no = 0
+        self.sensed: list[Key] = []
+        self.to_announce: list[Key] = []
+        self.known: set[Key] = set()
+        self.roster: dict[int, tuple[int, tuple[int, int]]] = {}
+        self.ballots: dict[int, list[tuple[int, Key]]] = {}
+        self.round = 0
+        self.deadline: int | None = None
+        self.selection: Key | None = None
+        self.replica: CoordinationState | None = None
+        self.key_of: list[Key] = []
+        self.id_of: dict[Key, int] = {}
+        self.tasks: list[Key] = []
+        self.task_index = 0
+        self.target: Key | None = None
+        self.here: dict[Key, dict] = {}
+        self.joined_now = False
+        self.fired: list[dict] = []
+        self.current: dict = {}
+        self._advance()
+
+    # -- the driver --------------------------------------------------------------------------
+    def _advance(self) -> None:
+        while self.waypoint < len(self.path) and self.position == self.path[self.waypoint]:
+            self.waypoint += 1
+
+    def _observe(self, req: dict) -> None:
+        self.step_no = req["step"]
+        self.position = tuple(req["position"])
+        self._advance()
+        self.here = {tuple(h["object"]): h for h in req["here"]}
+        self.joined_now = False
+        self.fired = []
+
+    def step(self, req: dict) -> dict:
+        """R1822: phase (b) of a step: sense, file the inbox, run search, motion, comm."""
+        self._observe(req)
+        self.sensed = sorted(k for k in (tuple(s["object"]) for s in req["sensed"])
+                             if k not in self.known and self.rect.contains((k[0], k[1]))
+                             and is_sensed(self.position, (k[0], k[1]), self.r))
+        for msg in req["inbox"]:
+            p = msg["payload"]
+            if msg["kind"] == "found":
+                self.known.add(tuple(p["object"]))
+            elif msg["kind"] == "search_done":
+                self.roster[msg["from"]] = (p["step"], tuple(p["position"]))
+            elif msg["kind"] == "select":
+                self.ballots.setdefault(p["round"], []).append((msg["from"], tuple(p["object"])))
+        for module in _MODULE_ORDER:
+            self._run_module(module)
+        return {"transitions": self.fired, "move": self._move()}
+
+    def settle(self, req: dict) -> dict:
+        """R1823: phase (c): run the motion module again."""
+        self._observe(req)
+        self._run_module("motion")
+        return {"transitions": self.fired, "move": self._move()}
+
+    def _move(self) -> list[int] | None:
+        """R1824: the cell the agent moves toward in the move phase (its motion state's activity)."""
+        m = self.modules["motion"]
+        if m == "SWEEPING":
+            return list(self.path[self.waypoint]) if self.waypoint < len(self.path) else None
+        if m == "HELPING":
+            return [self.target[0], self.target[1]]
+        if m == "MOVING":
+            return [self.target[2], self.target[3]]
+        return None
+
+    def _bound(self, kind: str, name: str | None, module: str):
+        if name is None:
+            return None
+        return getattr(self, f"{kind}_{module}_{name}", None) or getattr(self, f"{kind}_{name}")
+
+    def _run_module(self, module: str) -> None:
+        """R603: fire the first enabled row of the current state until none is enabled."""
+        machine = self.protocol.module(module)
+        while True:
+            for t in machine.outgoing(self.modules[module]):
+                guard = self._bound("guard", t.guard, module)
+                if self._bound("event", t.event, module)() and (guard is None or guard()):
+                    self.current = {"module": module, "from": t.source, "event": t.event, "to": t.target}
+                    action = self._bound("action", t.action, module)
+                    if action is not None:
+                        action()
+                    self.modules[module] = t.target
+                    self.fired.append(self.current)
+                    break
+            else:
+                return
+
+    def _send(self, kind: str, payload: dict) -> None:
+        self.current.setdefault("send", []).append({"kind": kind, "to": None, "payload": payload})
+
+    # -- search (R611) -----------------------------------------------------------------------
+    def event_search_object_found(self) -> bool:
+        return bool(self.sensed)
+
+    def action_record_found(self) -> None:
+        self.current["found"] = [list(k) for k in self.sensed]
+        for k in self.sensed:
+            self.known.add(k)
+            self.to_announce.append(k)
+        self.sensed = []
+
+    def event_search_search_complete(self) -> bool:
+        return self.waypoint >= len(self.path)
+
+    def event_search_complete(self) -> bool:
+        return self.modules["search"] == "DONE"
+
+    # -- comm (R612) -------------------------------------------------------------------------
+    def event_comm_object_found(self) -> bool:
+        return bool(self.to_announce)
+
+    def action_broadcast_found(self) -> None:
+        for k in sorted(self.to_announce):
+            self._send("found", {"object": list(k)})
+        self.to_announce = []
+
+    def action_broadcast_search_done(self) -> None:
+        self.roster[self.id] = (self.step_no, self.position)
+        found = sum(1 for k in self.known if self.rect.contains((k[0], k[1])))
+        self._send("search_done", {"step": self.step_no, "position": list(self.position), "found": found})
+
+    def event_all_searched(self) -> bool:
+        if len(self.roster) < self.n:
+            return False
+        return self.step_no >= max(t for t, _ in self.roster.values()) + self.latency
+
+    def action_start_coordination(self) -> None:
+        keys = sorted(self.known)
+        base_cost = self.step_no + len(keys) * self.latency
+        self.key_of = keys
+        self.id_of = {k: i for i, k in enumerate(keys)}
+        self.replica = CoordinationState(
+            objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
+            cost={j: base_cost for j in range(self.n)},
+            location={j: self.roster[j][1] for j in range(self.n)},
+            unscheduled=list(range(len(keys))),
+        )
+        self.round = 0
+        if keys:
+            self._select()
+
+    def _select(self) -> None:
+        self.selection = self.key_of[compute_selection(self.replica, self.id)]
+        self.deadline = self.step_no + self.latency
+        self._send("select", {"round": self.round, "object": list(self.selection)})
+
+    def guard_objects_remain(self) -> bool:
+        return bool(self.replica.unscheduled)
+
+    def guard_no_objects_remain(self) -> bool:
+        return not self.replica.unscheduled
+
+    def event_comm_schedule_complete(self) -> bool:
+        return True
+
+    def event_motion_schedule_complete(self) -> bool:
+        return self.modules["comm"] == "SCHEDULED"
+
+    def event_round_closed(self) -> bool:
+        return self.deadline is not None and self.step_no >= self.deadline
+
+    def action_close_round(self) -> None:
+        state = self.replica
+        ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
+        candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
+        opt = compute_opt(state, candidates)
+        threshold = compute_threshold(state, opt)
+        a = process_assignment(state, opt)
+        self.current["decision"] = {
+            "round": self.round, "selections": [[s, self.id_of[k]] for s, k in ballot if k in self.id_of],
+            "opt": opt, "threshold": threshold, "assigned": list(a.agents), "start": a.start, "finish": a.finish,
+        }
+        self.round += 1
+        self.deadline = None
+        if state.unscheduled:
+            self._select()
+
+    def action_adopt_schedule(self) -> None:
+        state = self.replica
+        self.tasks = [self.key_of[x.object] for x in state.assignments if self.id in x.agents]
+        self.current["schedule"] = {
+            "schedule": [{"object": x.object, "agents": list(x.agents), "start": x.start, "finish": x.finish}
+                         for x in state.assignments],
+            "makespan": max(state.cost.values()),
+        }
+
+    # -- motion (R613) -----------------------------------------------------------------------
+    def event_next_object(self) -> bool:
+        return True
+
+    def event_all_finished(self) -> bool:
+        return True
+
+    def guard_has_next_object(self) -> bool:
+        return self.task_index < len(self.tasks)
+
+    def guard_no_next_object(self) -> bool:
+        return self.task_index >= len(self.tasks)
+
+    def action_finish(self) -> None:
+        return None
+
+    def action_take_next_object(self) -> None:
+        self.target = self.tasks[self.task_index]
+        self.current["object"] = list(self.target)
+
+    def event_reach(self) -> bool:
+        return self.position == (self.target[0], self.target[1])
+
+    def action_join(self) -> None:
+        self.joined_now = True
+
+    def event_enough_agents(self) -> bool:
+        h = self.here.get(self.target)
+        if h is None or not h["at_location"]:
+            return False
+        return h["committed"] + (1 if self.joined_now else 0) >= self.target[4]
+
+    def action_lift(self) -> None:
+        return None
+
+    def event_arrive(self) -> bool:
+        return self.position == (self.target[2], self.target[3])
+
+    def action_release(self) -> None:
+        self.task_index += 1
+        self.target = None
+
+

@@ -1,0 +1,230 @@
+"""Running a corpus against an implementation and judging each vector (CONFORMANCE.md R1830-R1839).
+
+>>> r = VectorResult("schedule/001", "schedule", "positive", "fail", "schedule[0].start: expected 3, got 4")
+>>> r.status
+'fail'
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+from .process import ImplProcess
+from .vectors import Corpus, Vector
+from .wire import LEVELS, PROTOCOL, WireError, quote
+
+__all__ = ["VectorResult", "SuiteReport", "Session", "run_suite", "compare_schedules", "STATUSES"]
+
+#: R1831: the outcome of one vector.
+STATUSES = ("pass", "fail", "skip", "not_consumed")
+
+
+@dataclass(frozen=True)
+class VectorResult:
+    """R1831: one vector's outcome and, unless it passed, why."""
+
+    id: str
+    level: str
+    kind: str
+    status: str
+    reason: str = ""
+    detail: dict = field(default_factory=dict, compare=False)
+
+    def to_json(self) -> dict:
+        out = {"id": self.id, "level": self.level, "kind": self.kind, "status": self.status, "reason": self.reason}
+        if self.detail:
+            out["detail"] = self.detail
+        return out
+
+
+@dataclass
+class SuiteReport:
+    """R1831-R1832: every vector's result, the implementation's identity and suite-level problems."""
+
+    command: list[str]
+    implementation: dict | None = None
+    results: list[VectorResult] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)  # not tied to one vector (leftover processes)
+    unlisted: list[str] = field(default_factory=list)
+    not_selected: int = 0  # vectors of levels the user did not ask for
+
+    def count(self, status: str) -> int:
+        return sum(1 for r in self.results if r.status == status) + (len(self.unlisted) if status == "not_consumed" else 0)
+
+    @property
+    def ok(self) -> bool:
+        """R1832: the suite passes when nothing failed, nothing was left unconsumed and no problem arose."""
+        return self.count("fail") == 0 and self.count("not_consumed") == 0 and not self.problems
+
+    def to_json(self) -> dict:
+        return {
+            "protocol": PROTOCOL, "command": self.command, "implementation": self.implementation,
+            "counts": {s: self.count(s) for s in STATUSES}, "not_selected": self.not_selected, "ok": self.ok,
+            "problems": self.problems,
+            "unlisted": self.unlisted, "results": [r.to_json() for r in self.results],
+        }
+
+
+class Session:
+    """R1808, R1833: the implementation process, (re)started and initialized on demand."""
+
+    def __init__(self, argv: list[str], timeout: float, cwd: str | None = None):
+        self.argv = argv
+        self.timeout = timeout
+        self.cwd = cwd
+        self.proc: ImplProcess | None = None
+        self.info: dict | None = None
+        self.broken: str | None = None  # why the implementation cannot be (re)started
+        self.problems: list[str] = []
+        self.next_session = 0
+
+    def get(self) -> ImplProcess:
+        """A live, initialized process (R1804: init is the first request of every process)."""
+        if self.broken:
+            raise WireError("init", self.broken)
+        if self.proc is not None and self.proc.alive:
+            return self.proc
+        if self.proc is not None:
+            self.proc.kill()
+        try:
+            self.proc = ImplProcess(self.argv, timeout=self.timeout, cwd=self.cwd)
+            reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "levels": list(LEVELS)})
+        except WireError as err:
+            self.broken = f"init failed: {err.explain()}"
+            if self.proc is not None:
+                self.proc.kill()
+            raise WireError("init", self.broken) from None
+        if reply["type"] == "error":
+            self.broken = f"init rejected: {reply['code']}: {reply['message']}"
+        elif reply["protocol"] != PROTOCOL:
+            self.broken = f"implementation speaks {quote(reply['protocol'])}; this harness speaks {PROTOCOL}"
+        if self.broken:
+            self.proc.kill()
+            raise WireError("init", self.broken)
+        self.info = {k: reply[k] for k in ("implementation", "levels", "features")}
+        return self.proc
+
+    def fault(self) -> None:
+        """After a vector broke the protocol the process is not trusted again: kill it (R1833)."""
+        if self.proc is not None:
+            self.proc.kill()
+
+    def close(self) -> None:
+        if self.proc is not None:
+            if self.proc.alive:
+                self.problems += self.proc.shutdown()
+            else:
+                self.proc.kill()
+
+
+def compare_schedules(expected: dict, got: dict) -> str | None:
+    """R1811: ``None`` when the schedules are equal, else the first differing entry and field."""
+    exp, act = expected["schedule"], got["schedule"]
+    for i in range(max(len(exp), len(act))):
+        if i >= len(act):
+            return f"schedule has {len(act)} entries, expected {len(exp)}: schedule[{i}] missing ({quote(exp[i])})"
+        if i >= len(exp):
+            return f"schedule has {len(act)} entries, expected {len(exp)}: extra schedule[{i}] {quote(act[i])}"
+        for key in ("object", "agents", "start", "finish"):
+            if exp[i][key] != act[i][key]:
+                return (f"schedule[{i}].{key}: expected {quote(exp[i][key])}, got {quote(act[i][key])} "
+                        f"(expected entry {quote(exp[i])}, got {quote(act[i])})")
+    if expected["makespan"] != got["makespan"]:
+        return f"makespan: expected {expected['makespan']}, got {got['makespan']}"
+    return None
+
+
+def _check_rejection(vector: Vector, reply: dict) -> tuple[str, str]:
+    want = vector.data["expect"]["error"]
+    if reply["type"] != "error":
+        return "fail", f"accepted input that must be rejected with {want}; got a {reply['type']} reply"
+    if reply["code"] != want:
+        return "fail", f"rejected with code {reply['code']} ({quote(reply['message'], 120)}), expected {want}"
+    return "pass", ""
+
+
+def _run_schedule(session: Session, vector: Vector) -> tuple[str, str]:
+    reply = session.get().request(vector.data["request"])
+    if vector.kind == "negative":
+        return _check_rejection(vector, reply)
+    if reply["type"] == "error":
+        return "fail", f"rejected a valid problem: {reply['code']}: {quote(reply['message'], 160)}"
+    diff = compare_schedules(vector.data["expect"], reply)
+    return ("fail", diff) if diff else ("pass", "")
+
+
+def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
+    if vector.kind == "negative":
+        proc = session.get()
+        body = dict(vector.data["request"], session=session.next_session)
+        session.next_session += 1
+        return _check_rejection(vector, proc.request(body))
+    from .agent_level import run_agent_vector
+
+    return run_agent_vector(session, vector)
+
+
+def _run_run(session: Session, vector: Vector) -> tuple[str, str]:
+    from .run_level import run_run_vector
+
+    return run_run_vector(session, vector)
+
+
+CHECKERS: dict[str, Callable[[Session, Vector], tuple[str, str]]] = {
+    "schedule": _run_schedule, "run": _run_run, "agent": _run_agent,
+}
+
+
+def _skip_reason(session: Session, vector: Vector) -> str | None:
+    info = session.info or {}
+    if vector.level not in info.get("levels", []):
+        return f"implementation does not support level {vector.level}"
+    missing = [f for f in vector.requires if f not in info.get("features", [])]
+    if missing:
+        return f"implementation lacks feature(s) {', '.join(missing)}"
+    return None
+
+
+def run_suite(argv: list[str], corpus: Corpus, *, levels: Iterable[str] = LEVELS, timeout: float = 10.0,
+              progress: Callable[[VectorResult], None] | None = None, cwd: str | None = None) -> SuiteReport:
+    """R1830-R1833: run every vector of the selected levels; every vector gets exactly one result."""
+    levels = tuple(levels)
+    report = SuiteReport(command=list(argv), unlisted=list(corpus.unlisted))
+    session = Session(list(argv), timeout, cwd)
+    ordered = sorted(corpus.vectors, key=lambda v: LEVELS.index(v.level))
+    try:
+        for vector in ordered:
+            if vector.level not in levels:
+                report.not_selected += 1
+                continue
+            result = _run_one(session, vector)
+            report.results.append(result)
+            if progress is not None:
+                progress(result)
+    finally:
+        session.close()
+        done = {r.id for r in report.results}
+        for vector in ordered:  # R1832: a suite cut short (interrupted) says what it never ran
+            if vector.level in levels and vector.id not in done:
+                report.results.append(VectorResult(vector.id, vector.level, vector.kind, "not_consumed",
+                                                   "the suite stopped before this vector"))
+    report.implementation = (session.info or {}).get("implementation")
+    report.problems = list(session.problems)
+    return report
+
+
+def _run_one(session: Session, vector: Vector) -> VectorResult:
+    try:
+        session.get()
+    except WireError as err:
+        return VectorResult(vector.id, vector.level, vector.kind, "fail", err.explain())
+    skip = _skip_reason(session, vector)
+    if skip:
+        return VectorResult(vector.id, vector.level, vector.kind, "skip", skip)
+    try:
+        status, reason = CHECKERS[vector.level](session, vector)
+    except WireError as err:
+        session.fault()
+        return VectorResult(vector.id, vector.level, vector.kind, "fail", f"{err.kind}: {err.explain()}")
+    return VectorResult(vector.id, vector.level, vector.kind, status, reason)

@@ -1,0 +1,137 @@
+"""``ostlab serve``: ostlab itself speaking ``ostlab-conform/1`` on stdin/stdout (CONFORMANCE.md R1850).
+
+The harness checks the reference through exactly the path any other implementation takes.
+
+>>> Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]})["type"]
+'init_ok'
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import IO, Any
+
+from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
+from ..spec.errors import InputError
+from .player import CCPAgentPlayer
+from .wire import LEVELS, PROTOCOL
+
+__all__ = ["Server", "serve", "SERVE_LEVELS"]
+
+#: The levels ``ostlab serve`` answers (run joins when the trace writer is present).
+SERVE_LEVELS = LEVELS
+
+
+class _Refusal(Exception):
+    def __init__(self, code: str, message: str):
+        self.code = code
+        super().__init__(message)
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("ostlab")
+    except Exception:  # noqa: BLE001 - running from a source tree
+        return "0.0.0"
+
+
+def _run_levels() -> tuple[str, ...]:
+    try:
+        from .run_level import write_reference_trace  # noqa: F401
+    except ImportError:
+        return tuple(lv for lv in SERVE_LEVELS if lv != "run")
+    return SERVE_LEVELS
+
+
+class Server:
+    """R1850: the request handlers; one instance per process."""
+
+    def __init__(self) -> None:
+        self.players: dict[tuple[int, int], CCPAgentPlayer] = {}
+
+    def handle(self, req: Any) -> dict:
+        rid = req.get("id") if isinstance(req, dict) and isinstance(req.get("id"), int) else 0
+        try:
+            if not isinstance(req, dict) or not isinstance(req.get("type"), str):
+                raise _Refusal("bad_input", "a request is a JSON object with a string type")
+            handler = getattr(self, f"do_{req['type']}", None)
+            if handler is None:
+                raise _Refusal("unsupported", f"unknown request type {req['type']!r}")
+            body = handler(req)
+            return {"in_reply_to": rid, "type": req["type"] + "_ok", **body}
+        except _Refusal as r:
+            return {"in_reply_to": rid, "type": "error", "code": r.code, "message": str(r)}
+        except InputError as err:
+            return {"in_reply_to": rid, "type": "error", "code": "bad_input", "message": err.one_line()}
+        except (KeyError, TypeError, ValueError, IndexError) as err:
+            return {"in_reply_to": rid, "type": "error", "code": "bad_input",
+                    "message": f"{type(err).__name__}: {err}"[:500]}
+
+    def do_init(self, req: dict) -> dict:
+        if req.get("protocol") != PROTOCOL:
+            raise _Refusal("unsupported", f"this implementation speaks {PROTOCOL}")
+        return {"protocol": PROTOCOL, "implementation": {"name": "ostlab", "version": _version()},
+                "levels": list(_run_levels()), "features": ["protocol:ccp"]}
+
+    def do_shutdown(self, req: dict) -> dict:
+        return {}
+
+    def do_schedule(self, req: dict) -> dict:
+        """R1811: parse the problem (R711) and compute its schedule (R704-R706)."""
+        return schedule_to_json(compute_schedule(parse_problem(req["problem"])))
+
+    def do_run(self, req: dict) -> dict:
+        from .run_level import write_reference_trace
+
+        options = req["options"]
+        if options.get("protocol") != "ccp":
+            raise _Refusal("unsupported", f"protocol {options.get('protocol')!r} is not implemented")
+        write_reference_trace(req["scenario"], options, req["trace"])
+        return {"trace": req["trace"]}
+
+    def do_agent_start(self, req: dict) -> dict:
+        if req["protocol"] != "ccp":
+            raise _Refusal("unsupported", f"protocol {req['protocol']!r} is not implemented")
+        self.players[(req["session"], req["agent"])] = CCPAgentPlayer(req["agent"], req["world"])
+        return {}
+
+    def _player(self, req: dict) -> CCPAgentPlayer:
+        try:
+            return self.players[(req["session"], req["agent"])]
+        except KeyError:
+            raise _Refusal("bad_input", f"no agent {req['agent']} started in session {req['session']}") from None
+
+    def do_agent_step(self, req: dict) -> dict:
+        return self._player(req).step(req)
+
+    def do_agent_settle(self, req: dict) -> dict:
+        return self._player(req).settle(req)
+
+    def do_agent_end(self, req: dict) -> dict:
+        self.players.pop((req["session"], req["agent"]), None)
+        return {}
+
+
+def serve(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
+    """R1850: answer one request per input line until ``shutdown`` or end of input."""
+    stdin = stdin or sys.stdin
+    stdout = stdout or sys.stdout
+    server = Server()
+    for line in stdin:
+        if not line.strip():
+            continue
+        try:
+            req = json.loads(line)
+        except json.JSONDecodeError as err:
+            req = None
+            reply = {"in_reply_to": 0, "type": "error", "code": "bad_input", "message": f"not JSON: {err}"}
+        else:
+            reply = server.handle(req)
+        stdout.write(json.dumps(reply, sort_keys=True, separators=(",", ":")) + "\n")
+        stdout.flush()
+        if isinstance(req, dict) and req.get("type") == "shutdown":
+            break
+    return 0

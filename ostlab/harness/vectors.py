@@ -1,0 +1,329 @@
+"""The versioned vector corpus (spec/CONFORMANCE.md R1840-R1849): building it and loading it.
+
+``build_corpus()`` returns every file of the corpus as bytes, so the same call writes the corpus
+(``ostlab vectors build``) and checks that the committed one is up to date (a test).
+
+>>> files = build_corpus(levels=("schedule",))
+>>> sorted(files)[0], json.loads(files["MANIFEST.json"])["format"]
+('MANIFEST.json', 'ostlab-vectors/1')
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..spec import SPEC_VERSION
+from ..spec.coordination import (
+    Problem,
+    ProblemAgent,
+    ProblemObject,
+    compute_schedule,
+    problem_to_json,
+    schedule_to_json,
+)
+from ..spec.errors import InputError
+from ..spec.scenario import generate_scenario, scenario_to_json
+from ..spec.world import Area
+from .wire import LEVELS, PROTOCOL
+
+__all__ = [
+    "CORPUS_FORMAT",
+    "VECTOR_FORMAT",
+    "Vector",
+    "Corpus",
+    "build_corpus",
+    "write_corpus",
+    "load_corpus",
+    "get_default_corpus_dir",
+    "dump_vector_json",
+]
+
+#: R1840: the corpus format tag (MANIFEST.json) and the vector file format tag.
+CORPUS_FORMAT = "ostlab-vectors/1"
+VECTOR_FORMAT = "ostlab-vector/1"
+
+
+def dump_vector_json(data: Any) -> bytes:
+    """R1841: a vector file's canonical text: compact JSON, sorted keys, UTF-8, one trailing newline."""
+    return (json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False) + "\n").encode("utf-8")
+
+
+@dataclass(frozen=True)
+class Vector:
+    """R1841: one vector: what to send, what must come back."""
+
+    id: str
+    file: str
+    level: str
+    kind: str  # positive | negative
+    data: dict
+
+    @property
+    def requires(self) -> tuple[str, ...]:
+        return tuple(self.data.get("requires", ()))
+
+
+@dataclass(frozen=True)
+class Corpus:
+    """R1840: a loaded corpus: its folder, manifest and vectors in manifest order."""
+
+    root: Path
+    manifest: dict
+    vectors: tuple[Vector, ...]
+    unlisted: tuple[str, ...]  # files in the folder the manifest does not name (never consumed)
+
+    def read_bytes(self, name: str) -> bytes:
+        return (self.root / name).read_bytes()
+
+
+# -- schedule vectors (R1811) ---------------------------------------------------------------------
+
+def _problem(objects: list[tuple], agents: list[tuple]) -> Problem:
+    return Problem.build([ProblemObject(i, tuple(l), tuple(d), n) for i, l, d, n in objects],
+                         [ProblemAgent(j, tuple(l), c) for j, l, c in agents])
+
+
+#: Hand-made problems, each isolating one rule; (name, description, rules, objects, agents).
+HAND_PROBLEMS = [
+    ("single-object", "one object, one agent: start = CA + dist(loc, l), finish = start + dist(l, d)",
+     ["R703", "R705"], [(0, (3, 0), (3, 5), 1)], [(0, (0, 0), 0)]),
+    ("selection-tie-lowest-id", "two objects at the same reach cost: the lower object id is selected first",
+     ["R704"], [(0, (0, 4), (9, 9), 1), (1, (4, 0), (0, 9), 1)], [(0, (0, 0), 0)]),
+    ("opt-tie-lowest-id", "two agents select different objects with equal M: the lower id is Opt",
+     ["R704"], [(0, (2, 0), (2, 6), 1), (1, (10, 0), (10, 6), 1)], [(0, (0, 0), 0), (1, (12, 0), 0)]),
+    ("assigned-tie-lowest-agent-ids", "three agents equally far from a 2-agent object: agents 0 and 1 go",
+     ["R705"], [(0, (5, 5), (5, 9), 2)], [(0, (5, 0), 0), (1, (0, 5), 0), (2, (10, 5), 0)]),
+    ("threshold-nth-cost", "a 2-agent object waits for its second-cheapest agent: M = 2nd smallest C",
+     ["R704", "R705"], [(0, (4, 0), (4, 3), 2)], [(0, (3, 0), 0), (1, (0, 0), 5), (2, (20, 20), 0)]),
+    ("initial-costs", "accumulated costs CA_j shift who is cheapest",
+     ["R703", "R704"], [(0, (1, 1), (6, 1), 1), (1, (2, 2), (2, 8), 1)], [(0, (0, 0), 9), (1, (9, 9), 0)]),
+    ("sparse-ids", "object and agent ids need not be contiguous; ids order every tie",
+     ["R701", "R704", "R705"], [(7, (3, 3), (0, 0), 1), (2, (3, 3), (6, 6), 1)], [(5, (0, 3), 0), (3, (6, 3), 0)]),
+    ("no-objects", "nothing to schedule: an empty schedule, makespan = max CA_j",
+     ["R706"], [], [(0, (0, 0), 4), (1, (1, 1), 7)]),
+    ("chain-relocation", "an agent's location becomes its last destination (loc_j = d_p)",
+     ["R705"], [(0, (0, 2), (0, 8), 1), (1, (0, 9), (5, 9), 1), (2, (9, 0), (9, 1), 1)], [(0, (0, 0), 0)]),
+    ("all-agents-needed", "an object needing every agent",
+     ["R704", "R705"], [(0, (6, 6), (0, 0), 3), (1, (1, 0), (2, 0), 1)], [(0, (0, 0), 0), (1, (8, 8), 2), (2, (4, 0), 1)]),
+]
+
+
+def _random_problem(seed: int, max_agents: int, max_objects: int, side: int) -> Problem:
+    """A random valid problem drawn from PCG64(seed) (R1842: the draw order is fixed)."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    n = int(rng.integers(1, max_agents + 1))
+    m = int(rng.integers(0, max_objects + 1))
+    agents = [ProblemAgent(j, (int(rng.integers(0, side)), int(rng.integers(0, side))), int(rng.integers(0, 20)))
+              for j in range(n)]
+    objects, seen = [], set()
+    while len(objects) < m:
+        loc = (int(rng.integers(0, side)), int(rng.integers(0, side)))
+        dst = (int(rng.integers(0, side)), int(rng.integers(0, side)))
+        need = int(rng.integers(1, n + 1))
+        if loc == dst or (loc, dst, need) in seen:
+            continue
+        seen.add((loc, dst, need))
+        objects.append(ProblemObject(len(objects), loc, dst, need))
+    return Problem.build(objects, agents)
+
+
+def _schedule_vectors() -> list[dict]:
+    out = []
+    for k, (name, desc, rules, objs, agents) in enumerate(HAND_PROBLEMS, start=1):
+        out.append((f"schedule/{k:03d}-{name}", desc, rules, _problem(objs, agents)))
+    for k, (seed, na, no, side) in enumerate([(s, 4, 8, 16) for s in range(8)] + [(100, 8, 24, 40), (101, 10, 40, 60)],
+                                            start=len(out) + 1):
+        out.append((f"schedule/{k:03d}-random-seed{seed}", f"random problem, PCG64 seed {seed}", ["R704", "R705", "R706"],
+                    _random_problem(seed, na, no, side)))
+    vectors = []
+    for vid, desc, rules, problem in out:
+        # Shuffle the objects' listed order deterministically: the algorithm must not depend on it.
+        pj = problem_to_json(problem)
+        pj["objects"] = pj["objects"][::-1]
+        vectors.append({"id": vid, "level": "schedule", "kind": "positive", "description": desc, "rules": rules,
+                        "request": {"type": "schedule", "problem": pj},
+                        "expect": {"reply": "schedule_ok", **schedule_to_json(compute_schedule(problem))}})
+    return vectors
+
+
+def _good_problem() -> dict:
+    return problem_to_json(_problem([(0, (1, 1), (4, 4), 1), (1, (2, 0), (0, 2), 2)], [(0, (0, 0), 0), (1, (3, 3), 0)]))
+
+
+def _negative_schedule_vectors() -> list[dict]:
+    """R1812: problems every implementation must reject with ``bad_input``."""
+    cases = []
+
+    def case(name, desc, rules, mutate):
+        p = _good_problem()
+        p = mutate(p) or p
+        cases.append((name, desc, rules, p))
+
+    case("needs-more-agents-than-exist", "n_i > N: the object can never be moved", ["R1812"],
+         lambda p: p["objects"][1].update(agents_needed=3))
+    case("duplicate-object-attributes", "two objects with the same (l, d, n) are one object (R301)", ["R1812"],
+         lambda p: p["objects"].append({**p["objects"][0], "id": 5}))
+    case("duplicate-object-id", "two objects with the same id", ["R1812"],
+         lambda p: p["objects"][1].update(id=0))
+    case("duplicate-agent-id", "two agents with the same id", ["R1812"], lambda p: p["agents"][1].update(id=0))
+    case("no-agents", "a problem needs at least one agent", ["R1812"], lambda p: p.update(agents=[]))
+    case("missing-field", "an object without agents_needed", ["R1812"], lambda p: p["objects"][0].pop("agents_needed"))
+    case("unknown-field", "an unknown field is rejected, not ignored", ["R1812"],
+         lambda p: p["objects"][0].update(colour="red"))
+    case("location-not-a-pair", "a location must be [x, y]", ["R1812"], lambda p: p["objects"][0].update(location=[1]))
+    case("coordinate-not-integer", "coordinates are integers, not 1.5", ["R1812"],
+         lambda p: p["agents"][0].update(location=[1.5, 0]))
+    case("boolean-is-not-integer", "true is not the integer 1", ["R1812"],
+         lambda p: p["objects"][0].update(agents_needed=True))
+    case("negative-cost", "an accumulated cost is >= 0", ["R1812"], lambda p: p["agents"][0].update(cost=-1))
+    case("zero-agents-needed", "n_i >= 1", ["R1812"], lambda p: p["objects"][0].update(agents_needed=0))
+    case("negative-coordinate", "coordinates are >= 0", ["R1812"], lambda p: p["objects"][0].update(destination=[-1, 0]))
+    case("problem-not-an-object", "the problem is a JSON object", ["R1812"], lambda p: [p])
+    out = []
+    for k, (name, desc, rules, p) in enumerate(cases, start=1):
+        out.append({"id": f"negative/schedule-{k:03d}-{name}", "level": "schedule", "kind": "negative",
+                    "description": desc, "rules": rules, "request": {"type": "schedule", "problem": p},
+                    "expect": {"error": "bad_input"}})
+    return out
+
+
+# -- agent vectors (R1820-R1829) ------------------------------------------------------------------
+
+def _world(s) -> dict:
+    cols, rows = s.partition_shape
+    return {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
+            "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+
+
+#: (name, description, agents, objects, seed, nmax, width, height, latency, played agents)
+AGENT_SCENARIOS = [
+    ("two-agents-play-0", "N=2, the implementation plays agent 0", 2, 3, 3, 2, 10, 6, 1, [0]),
+    ("two-agents-play-1", "N=2, the implementation plays agent 1", 2, 3, 3, 2, 10, 6, 1, [1]),
+    ("three-agents-joint-lift", "N=3 with objects needing 2-3 agents; the implementation plays agent 1",
+     3, 4, 11, 3, 12, 8, 1, [1]),
+    ("three-agents-play-two", "N=3, the implementation plays agents 0 and 2", 3, 4, 5, 3, 12, 8, 1, [0, 2]),
+    ("latency-two", "latency 2: rounds last two steps", 3, 3, 7, 2, 9, 9, 2, [2]),
+    ("play-everyone", "the implementation plays every agent", 2, 3, 13, 2, 8, 6, 1, [0, 1]),
+]
+
+
+def _agent_vectors() -> list[dict]:
+    from ..refimpl.engine import RunOptions, run_scenario
+    from ..spec.events import ListSink
+
+    out = []
+    for k, (name, desc, n, m, seed, nmax, w, h, lat, played) in enumerate(AGENT_SCENARIOS, start=1):
+        s = generate_scenario(agents=n, objects=m, seed=seed, nmax=nmax, area=Area(w, h), latency=lat)
+        sink = ListSink()
+        result = run_scenario(s, RunOptions(), sink)
+        sched = sink.of("schedule")[0]
+        out.append({
+            "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
+            "rules": ["R1820", "R1826"], "requires": [], "protocol": "ccp",
+            "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
+            "expect": {"verdict": result.verdict, "makespan": result.summary["makespan"],
+                       "schedule": sched["schedule"], "schedule_makespan": sched["makespan"]},
+        })
+    s = generate_scenario(agents=2, objects=1, seed=0, nmax=1, area=Area(6, 4))
+    out.append({"id": "negative/agent-001-unknown-protocol", "level": "agent", "kind": "negative",
+                "description": "an agent of a protocol the implementation does not know is refused",
+                "rules": ["R1812"], "request": {"type": "agent_start", "session": 0, "agent": 0,
+                                                 "protocol": "no-such-protocol", "world": _world(s)},
+                "expect": {"error": "unsupported"}})
+    return out
+
+
+# -- building and loading -------------------------------------------------------------------------
+
+def build_corpus(levels: tuple[str, ...] = LEVELS) -> dict[str, bytes]:
+    """R1840-R1842: every corpus file (relative path -> bytes), deterministic byte for byte."""
+    vectors: list[dict] = []
+    if "schedule" in levels:
+        vectors += _schedule_vectors() + _negative_schedule_vectors()
+    if "agent" in levels:
+        vectors += _agent_vectors()
+    files: dict[str, bytes] = {}
+    entries = []
+    for v in vectors:
+        body = {"format": VECTOR_FORMAT, "requires": [], **v}
+        name = v["id"] + ".json"
+        files[name] = dump_vector_json(body)
+        entries.append({"id": v["id"], "file": name, "level": v["level"], "kind": v["kind"],
+                        "sha256": hashlib.sha256(files[name]).hexdigest()})
+    manifest = {"format": CORPUS_FORMAT, "protocol": PROTOCOL, "spec_version": SPEC_VERSION,
+                "levels": [lv for lv in LEVELS if lv in levels], "vectors": entries}
+    files["MANIFEST.json"] = dump_vector_json(manifest)
+    return dict(sorted(files.items()))
+
+
+def write_corpus(out: str | Path, files: dict[str, bytes] | None = None) -> list[str]:
+    """Write the corpus under ``out``, removing stale vector files; return the paths written."""
+    out = Path(out)
+    files = build_corpus() if files is None else files
+    for old in sorted(out.rglob("*")) if out.exists() else []:
+        rel = old.relative_to(out).as_posix()
+        if old.is_file() and rel not in files and (rel.endswith(".json") or rel.endswith(".mcap")):
+            old.unlink()
+    written = []
+    for rel, data in files.items():
+        path = out / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        written.append(str(path))
+    return written
+
+
+def get_default_corpus_dir() -> Path | None:
+    """The ``vectors/`` folder of the source tree this ostlab runs from, if there is one."""
+    here = Path(__file__).resolve().parent.parent.parent / "vectors"
+    return here if (here / "MANIFEST.json").is_file() else None
+
+
+def load_corpus(root: str | Path) -> Corpus:
+    """R1840, R1843: read and check a corpus: format, every listed file present with its digest."""
+    root = Path(root)
+    mpath = root / "MANIFEST.json"
+    src = str(mpath)
+    try:
+        manifest = json.loads(mpath.read_bytes())
+    except OSError as err:
+        raise InputError(f"cannot read the corpus manifest: {err.strerror or err}", source=src) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(f"manifest is not JSON: {err}", source=src) from None
+    if not isinstance(manifest, dict) or manifest.get("format") != CORPUS_FORMAT:
+        got = manifest.get("format") if isinstance(manifest, dict) else None
+        raise InputError(f"format is {got!r}; this ostlab reads {CORPUS_FORMAT}", source=src, field="format")
+    if manifest.get("protocol") != PROTOCOL:
+        raise InputError(f"corpus is for protocol {manifest.get('protocol')!r}; this harness speaks {PROTOCOL}",
+                         source=src, field="protocol")
+    vectors = []
+    listed = {"MANIFEST.json"}
+    for k, e in enumerate(manifest.get("vectors", [])):
+        name = e.get("file") if isinstance(e, dict) else None
+        if not isinstance(name, str) or ".." in Path(name).parts or Path(name).is_absolute():
+            raise InputError("bad file entry", source=src, field=f"vectors[{k}].file")
+        listed.add(name)
+        try:
+            raw = (root / name).read_bytes()
+        except OSError as err:
+            raise InputError(f"listed vector missing: {err.strerror or err}", source=str(root / name)) from None
+        if hashlib.sha256(raw).hexdigest() != e.get("sha256"):
+            raise InputError("digest differs from MANIFEST.json (edited or corrupt vector)", source=str(root / name))
+        try:
+            data = json.loads(raw)
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise InputError(f"vector is not JSON: {err}", source=str(root / name)) from None
+        if data.get("format") != VECTOR_FORMAT or data.get("level") not in LEVELS:
+            raise InputError(f"not an {VECTOR_FORMAT} vector of a known level", source=str(root / name))
+        for extra in data.get("files", []):
+            listed.add(extra)
+        vectors.append(Vector(data["id"], name, data["level"], data["kind"], data))
+    unlisted = tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
+                            if p.is_file() and p.relative_to(root).as_posix() not in listed))
+    return Corpus(root, manifest, tuple(vectors), unlisted)
