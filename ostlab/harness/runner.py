@@ -16,6 +16,8 @@ from .wire import LEVELS, PROTOCOL, WireError, quote
 
 __all__ = ["VectorResult", "SuiteReport", "Session", "run_suite", "compare_schedules", "STATUSES"]
 
+#: R1809 (Choice): init may take at least this long (interpreters and JITs start slowly).
+INIT_TIMEOUT = 10.0
 #: R1831: the outcome of one vector.
 STATUSES = ("pass", "fail", "skip", "not_consumed")
 
@@ -89,7 +91,8 @@ class Session:
             self.proc.kill()
         try:
             self.proc = ImplProcess(self.argv, timeout=self.timeout, cwd=self.cwd)
-            reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "levels": list(LEVELS)})
+            reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "levels": list(LEVELS)},
+                                      timeout=max(self.timeout, INIT_TIMEOUT))
         except WireError as err:
             self.broken = f"init failed: {err.explain()}"
             if self.proc is not None:

@@ -14,7 +14,7 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -241,13 +241,22 @@ def _agent_vectors() -> list[dict]:
 
 # -- building and loading -------------------------------------------------------------------------
 
-def build_corpus(levels: tuple[str, ...] = LEVELS) -> dict[str, bytes]:
-    """R1840-R1842: every corpus file (relative path -> bytes), deterministic byte for byte."""
+def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = None) -> dict[str, bytes]:
+    """R1840-R1842: every corpus file (relative path -> bytes), deterministic byte for byte.
+
+    ``ids`` keeps only the named vectors (a sub-corpus, for tests and quick checks).
+    """
     vectors: list[dict] = []
     if "schedule" in levels:
         vectors += _schedule_vectors() + _negative_schedule_vectors()
     if "agent" in levels:
         vectors += _agent_vectors()
+    if ids is not None:
+        keep = list(ids)
+        unknown = sorted(set(keep) - {v["id"] for v in vectors})
+        if unknown:
+            raise ValueError(f"no such vectors: {', '.join(unknown)}")
+        vectors = [v for v in vectors if v["id"] in keep]
     files: dict[str, bytes] = {}
     entries = []
     for v in vectors:

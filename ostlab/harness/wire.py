@@ -60,7 +60,9 @@ class WireError(Exception):
     def explain(self) -> str:
         """The failure as 'reason; sent ...; expected ...; got ...' (R1807)."""
         parts = [str(self)]
-        if self.sent is not None:
+        if isinstance(self.sent, dict) and "type" in self.sent:
+            parts.append(f"sent {self.sent['type']} request {self.sent.get('id')}: {quote(self.sent)}")
+        elif self.sent is not None:
             parts.append(f"sent {quote(self.sent)}")
         if self.expected is not None:
             parts.append(f"expected {self.expected}")

@@ -1,0 +1,80 @@
+"""A misbehaving implementation under test: correct (ostlab's own server) except on one request.
+
+Usage: ``python hostile.py MODE``.  It misbehaves on the second ``schedule`` request of each
+process (so, in a three-vector suite, vector 2 fails and the restarted process passes vector 3),
+except for the modes that misbehave at init or at shutdown.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+from ostlab.harness.serve import Server
+
+MODE = sys.argv[1]
+
+
+def out(text):
+    sys.stdout.write(text)
+    sys.stdout.flush()
+
+
+def main():
+    server = Server()
+    schedules = 0
+    if MODE == "leftover":
+        # A helper process in our group that outlives us (never waited for, never killed).
+        subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])
+    for line in sys.stdin:
+        req = json.loads(line)
+        if req["type"] == "init" and MODE == "init_crash":
+            sys.stderr.write("hostile: cannot initialise the flux capacitor\n")
+            sys.exit(7)
+        if req["type"] == "init" and MODE == "wrong_protocol":
+            out(json.dumps({"in_reply_to": req["id"], "type": "init_ok", "protocol": "ostlab-conform/99",
+                            "implementation": {"name": "hostile", "version": "0"}, "levels": ["schedule"],
+                            "features": []}) + "\n")
+            continue
+        if req["type"] == "schedule":
+            schedules += 1
+            if schedules == 2:
+                if MODE == "hang":
+                    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])
+                    with open(os.environ["HOSTILE_PIDFILE"], "w") as fh:
+                        fh.write(f"{os.getpid()} {child.pid}\n")
+                    time.sleep(300)
+                if MODE == "crash":
+                    sys.stderr.write("hostile: about to fail\nhostile: segmentation fault (simulated)\n")
+                    sys.stderr.flush()
+                    os._exit(139)
+                if MODE == "garbage":
+                    out("Computing schedule... done!\n")
+                    continue
+                if MODE == "wrong_id":
+                    reply = server.handle(req)
+                    reply["in_reply_to"] = req["id"] + 5
+                    out(json.dumps(reply) + "\n")
+                    continue
+                if MODE == "wrong_type":
+                    out(json.dumps({"in_reply_to": req["id"], "type": "agent_end_ok"}) + "\n")
+                    continue
+                if MODE == "schema":
+                    reply = server.handle(req)
+                    reply["makespan"] = "forty-two"
+                    out(json.dumps(reply) + "\n")
+                    continue
+                if MODE == "huge":
+                    chunk = "x" * (1 << 20)
+                    for _ in range(6):
+                        out(chunk)
+                    out("\n")
+                    continue
+        reply = server.handle(req)
+        out(json.dumps(reply) + "\n")
+        if req["type"] == "shutdown":
+            return
+
+
+main()

@@ -1,0 +1,50 @@
+"""Deliberately wrong implementations: ostlab's server with one rule broken.
+
+Usage: ``python wrong.py MODE`` with MODE one of
+``tie_reversed`` (R705: among equally cheap agents the *highest* ids are assigned),
+``carry_off_by_one`` (R705: finish = M_p + dist(l_p, d_p) + 1),
+``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting).
+"""
+
+import sys
+
+import ostlab.spec.coordination as coordination
+from ostlab.harness import player
+from ostlab.harness.serve import serve
+from ostlab.spec.world import get_distance
+
+MODE = sys.argv[1]
+
+if MODE == "tie_reversed":
+    def _ranked_agents(state, object_id):
+        return sorted(((coordination.get_reach_cost(state, object_id, j), -j) for j in state.cost))
+
+    def compute_assigned_agents(state, object_id):
+        need = state.objects[object_id].agents_needed
+        return tuple(sorted(-j for _, j in _ranked_agents(state, object_id)[:need]))
+
+    coordination.compute_assigned_agents = compute_assigned_agents
+elif MODE == "carry_off_by_one":
+    original = coordination.process_assignment
+
+    def process_assignment(state, object_id):
+        obj = state.objects[object_id]
+        start = coordination.compute_threshold(state, object_id)
+        finish = start + get_distance(obj.location, obj.destination) + 1
+        agents = coordination.compute_assigned_agents(state, object_id)
+        for j in agents:
+            state.cost[j] = finish
+            state.location[j] = obj.destination
+        state.unscheduled.remove(object_id)
+        a = coordination.Assignment(object_id, agents, start, finish)
+        state.assignments.append(a)
+        return a
+
+    coordination.process_assignment = process_assignment
+    player.process_assignment = process_assignment
+elif MODE == "skips_waiting":
+    player.CCPAgentPlayer.event_enough_agents = lambda self: True
+else:
+    sys.exit(f"unknown mode {MODE}")
+
+sys.exit(serve())

@@ -1,0 +1,159 @@
+"""A hostile implementation must not break the harness (CONFORMANCE.md R1803-R1810, R1833).
+
+Each misbehaving program in tests/impls/hostile.py fails exactly the vector it misbehaves on, with
+a reason naming what went wrong, while the harness carries on with a fresh process.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from ostlab.harness import build_corpus, load_corpus, run_suite, write_corpus
+from ostlab.harness.process import MAX_REPLY_BYTES, ImplProcess, get_group_members
+from ostlab.harness.wire import WireError, check_reply
+
+HERE = Path(__file__).resolve().parent
+HOSTILE = [sys.executable, str(HERE / "impls" / "hostile.py")]
+THREE = ["schedule/001-single-object", "schedule/002-selection-tie-lowest-id", "schedule/003-opt-tie-lowest-id"]
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    """A corpus of three schedule vectors."""
+    root = tmp_path_factory.mktemp("corpus3")
+    write_corpus(root, build_corpus(levels=("schedule",), ids=THREE))
+    return load_corpus(root)
+
+
+def _suite(corpus, mode, timeout=5.0, env=None):
+    old = dict(os.environ)
+    os.environ.update(env or {})
+    try:
+        return run_suite(HOSTILE + [mode], corpus, timeout=timeout)
+    finally:
+        os.environ.clear()
+        os.environ.update(old)
+
+
+def _statuses(report):
+    return [r.status for r in report.results]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_hang_times_out_and_kills_the_process_group_R1809_R1810(three, tmp_path):
+    pidfile = tmp_path / "pids"
+    report = _suite(three, "hang", timeout=1.0, env={"HOSTILE_PIDFILE": str(pidfile)})
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    assert "no reply within 1 s; process group killed" in report.results[1].reason
+    assert "sent schedule request 2: {" in report.results[1].reason  # what was sent
+    main_pid, child_pid = map(int, pidfile.read_text().split())
+    deadline = time.monotonic() + 5
+    while (_alive(main_pid) or _alive(child_pid)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(main_pid) and not _alive(child_pid), "the hung process or its child survived"
+
+
+def test_crash_reports_exit_status_and_stderr_R1809(three):
+    report = _suite(three, "crash")
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    reason = report.results[1].reason
+    assert "exited with status 139" in reason and "segmentation fault (simulated)" in reason
+
+
+def test_non_json_line_is_quoted_R1805_R1807(three):
+    report = _suite(three, "garbage")
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    assert "not JSON: 'Computing schedule... done!'" in report.results[1].reason
+
+
+def test_reply_for_the_wrong_request_R1805(three):
+    report = _suite(three, "wrong_id")
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    assert "reply is for request 7, not for request 2" in report.results[1].reason
+
+
+def test_reply_of_the_wrong_type_R1805(three):
+    report = _suite(three, "wrong_type")
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    assert "reply type 'agent_end_ok' does not answer this request" in report.results[1].reason
+
+
+def test_schema_violation_is_explained_R1803_R1807(three):
+    report = _suite(three, "schema")
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    reason = report.results[1].reason
+    assert "violates replies.json: makespan: 'forty-two' is not of type 'integer'" in reason
+    assert "expected a schedule_ok or error reply to request 2" in reason and "got {" in reason
+
+
+def test_enormous_output_is_bounded_R1809(three):
+    report = _suite(three, "huge")
+    assert _statuses(report) == ["pass", "fail", "pass"]
+    assert f"reply line longer than {MAX_REPLY_BYTES} bytes" in report.results[1].reason
+
+
+def test_leftover_child_is_reported_and_killed_R1810(three):
+    report = _suite(three, "leftover")
+    assert _statuses(report) == ["pass", "pass", "pass"]
+    assert len(report.problems) == 1 and "left 1 process(es) of its group running after exit" in report.problems[0]
+    assert not report.ok
+
+
+def test_init_failure_fails_every_vector_with_the_reason_R1804_R1833(three):
+    report = _suite(three, "init_crash")
+    assert _statuses(report) == ["fail", "fail", "fail"]
+    assert all("init failed" in r.reason and "flux capacitor" in r.reason for r in report.results)
+
+
+def test_protocol_version_mismatch_R1801(three):
+    report = _suite(three, "wrong_protocol")
+    assert _statuses(report) == ["fail", "fail", "fail"]
+    assert "speaks 'ostlab-conform/99'" in report.results[0].reason
+
+
+def test_command_that_cannot_start_R1808(three):
+    report = run_suite(["/nonexistent/ostlab-impl"], three, timeout=2)
+    assert _statuses(report) == ["fail", "fail", "fail"]
+    assert "cannot start '/nonexistent/ostlab-impl'" in report.results[0].reason
+
+
+def test_no_shell_is_involved_R1808(tmp_path):
+    """Shell syntax in an argument reaches the program literally."""
+    marker = tmp_path / "pwned"
+    proc = ImplProcess([sys.executable, "-c", "import sys; print(sys.argv[1]); sys.stdout.flush()",
+                        f"; touch {marker}"], timeout=5)
+    assert proc.proc.stdout is not None
+    proc.proc.wait(timeout=5)
+    proc.kill()
+    assert not marker.exists()
+
+
+def test_process_runs_in_its_own_group_R1808():
+    proc = ImplProcess([sys.executable, "-c", "import time; time.sleep(30)"], timeout=5)
+    try:
+        assert os.getpgid(proc.proc.pid) == proc.proc.pid != os.getpgid(0)
+        assert get_group_members(proc.pgid) == [proc.proc.pid]
+    finally:
+        proc.kill()
+    assert get_group_members(proc.pgid) == []
+
+
+def test_check_reply_accepts_error_replies_and_rejects_bad_codes_R1806():
+    ok = {"in_reply_to": 1, "type": "error", "code": "unsupported", "message": "no"}
+    assert check_reply(ok, 1, "run_ok") is ok
+    with pytest.raises(WireError, match="code"):
+        check_reply({**ok, "code": "oops"}, 1, "run_ok")
+    with pytest.raises(WireError, match="not a JSON object"):
+        check_reply([1], 1, "run_ok")
