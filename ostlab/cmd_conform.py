@@ -70,7 +70,7 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
         click.echo(dump_json(report.to_json()))
     else:
         click.echo(format_table(report, all_rows=not failures_only))
-    raise click.exceptions.Exit(0 if report.ok else 1)
+    sys.exit(0 if report.ok else 1)  # (click.exceptions.Exit is swallowed under standalone_mode=False)
 
 
 @click.command("serve")
@@ -78,7 +78,7 @@ def serve_cmd():
     """Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."""
     from .harness.serve import serve
 
-    raise click.exceptions.Exit(serve())
+    sys.exit(serve())
 
 
 @click.group("vectors")

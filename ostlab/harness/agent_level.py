@@ -304,7 +304,7 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
                 return f"object {o} never {what}"
             if got != (step, x["agents"]):
                 return (f"object {o} {what} at step {got[0]} by agents {got[1]}; the schedule says step {step} "
-                        f"by agents {x['agents']} (R707)")
+                        f"by agents {x['agents']} (R1002)")
     if summary["makespan"] != expect["makespan"]:
         return f"makespan {summary['makespan']}, expected {expect['makespan']}"
     return None

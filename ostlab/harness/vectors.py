@@ -225,7 +225,7 @@ def _agent_vectors() -> list[dict]:
         sched = sink.of("schedule")[0]
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
-            "rules": ["R1820", "R1826"], "requires": [], "protocol": "ccp",
+            "rules": ["R1820", "R1827"], "requires": ["protocol:ccp"], "protocol": "ccp",
             "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
             "expect": {"verdict": result.verdict, "makespan": result.summary["makespan"],
                        "schedule": sched["schedule"], "schedule_makespan": sched["makespan"]},
