@@ -14,6 +14,7 @@ from .refimpl.engine import RunOptions
 from .runner import RunRequest, execute_run
 from .spec.errors import InputError
 from .spec.machines import PROTOCOLS, machine_to_dot
+from .spec.options import parse_protocol_options
 from .spec.scenario import dump_scenario, generate_scenario
 from .spec.world import Area
 
@@ -59,12 +60,34 @@ def describe_scenario(s, path: str | None) -> str:
               help="Steps between keyframes in the event stream.")
 @click.option("--budget", type=click.IntRange(1, None), default=None,
               help="Step budget (default: derived from the scenario, R903).")
+@click.option("--deadlock", default=None, metavar="none|priority|timeout",
+              help="HCP deadlock handling (default priority, R1330).")
+@click.option("--timeout", "timeout_steps", type=int, default=None,
+              help="HCP with --deadlock timeout: steps before a request is abandoned (R1332).")
+@click.option("--backoff", type=int, default=None,
+              help="HCP with --deadlock timeout: the back-off unit in steps (R1332).")
+@click.option("--batch-size", type=int, default=None, help="ccp-batch: objects found that start a batch (R1420).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
+@click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
+              help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
+@click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
+            as_json, trace_path, no_trace):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
+    given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
+                                ("batch_size", batch_size)) if v is not None}
+    extra = parse_protocol_options(protocol, given)
     s = resolve_scenario(scenario)
-    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget)
-    result = execute_run(RunRequest(s, options, engine))
+    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget, extra=extra)
+    request = RunRequest(s, options, engine)
+    if no_trace:
+        result = execute_run(request)
+    else:
+        from .recording import default_trace_path, record_run
+
+        trace_path = trace_path or default_trace_path(scenario, protocol)
+        result = record_run(request, trace_path)
+        click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
         click.echo(dump_json(result.summary))
     else:
@@ -75,10 +98,11 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
 @click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
 def schedule_cmd(problem):
     """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."""
-    from .spec.coordination import compute_schedule, schedule_to_json
+    from .refimpl.fastcoord import compute_schedule_fast
+    from .spec.coordination import schedule_to_json
 
     p = load_problem(problem)
-    click.echo(dump_json(schedule_to_json(compute_schedule(p))))
+    click.echo(dump_json(schedule_to_json(compute_schedule_fast(p))))  # R1506: equals compute_schedule
 
 
 @click.group("scenario")
