@@ -202,21 +202,49 @@ class DiffReport:
         return "\n".join(out)
 
 
+class _Event:
+    """One event of a compared trace: its raw JSON and, decoded on demand, its record (fields stripped)."""
+
+    __slots__ = ("topic", "step", "raw", "_rec", "_reader", "_strip")
+
+    def __init__(self, topic: str, step: int, raw: bytes, reader: TraceReader, strip: list):
+        self.topic, self.step, self.raw = topic, step, raw
+        self._rec, self._reader, self._strip = None, reader, strip
+
+    @property
+    def rec(self) -> Any:
+        if self._rec is None:
+            rec = self._reader.decode(self.raw, self.topic, self.step)
+            for pat in self._strip:
+                rec = _strip(rec, pat)
+            self._rec = rec
+        return self._rec
+
+    def as_tuple(self) -> tuple[str, int, Any]:
+        return self.topic, self.step, self.rec
+
+
+def _is_same(x: _Event, y: _Event) -> bool:
+    """R1217: equal decoded records (equal canonical bytes are a shortcut when nothing is stripped)."""
+    if x.raw == y.raw and not x._strip:
+        return True
+    return compute_first_difference(x.rec, y.rec) is None
+
+
 def _steps(reader: TraceReader, topics: tuple[str, ...], limit: int | None,
-           strip: dict[str | None, list[tuple[str, ...]]]) -> Iterator[tuple[int, list[tuple[str, int, dict]]]]:
-    """The trace's events grouped by step (one step in memory), ignored fields removed."""
-    group: list[tuple[str, int, dict]] = []
+           strip: dict[str | None, list[tuple[str, ...]]]) -> Iterator[tuple[int, list[_Event]]]:
+    """The trace's events grouped by step (one step in memory)."""
+    group: list[_Event] = []
     current = None
-    for topic, step, rec in reader.events(topics):
+    patterns = {t: strip.get(None, []) + strip.get(t, []) for t in topics}
+    for topic, step, raw in reader.raw_events(topics):
         if limit is not None and step > limit:
             break
-        for pat in strip.get(None, []) + strip.get(topic, []):
-            rec = _strip(rec, pat)
         if step != current and group:
             yield current, group
             group = []
         current = step
-        group.append((topic, step, rec))
+        group.append(_Event(topic, step, raw, reader, patterns[topic]))
     if group:
         yield current, group
 
@@ -274,10 +302,10 @@ def diff_traces(a_path: str, b_path: str, *, ignore_topics=(), ignore_fields=(),
                     y = eb[i] if i < len(eb) else None
                     d = _compare(x, y)
                     if d is not None:
-                        ctx = list(window)[-context:] if context else []
+                        ctx = [e.as_tuple() for e in list(window)[-context:]] if context else []
                         ev = x or y
-                        first = Divergence(index + i, ev[1], d[0], _agent_of((x or y)[2]), d[1], d[2], d[3],
-                                           x, y, ctx)
+                        first = Divergence(index + i, ev.step, d[0], _agent_of(ev.rec), d[1], d[2], d[3],
+                                           x.as_tuple() if x else None, y.as_tuple() if y else None, ctx)
                         break
                     if context:
                         window.append(x)
@@ -290,13 +318,13 @@ def _compare(x, y) -> tuple[str, str, Any, Any] | None:
     """(channel, field, A value, B value) of the first difference of two events, or None."""
     if x is None or y is None:
         ev = x or y
-        return ev[0], "<event>", _MISSING if x is None else x[0], _MISSING if y is None else y[0]
-    if x[0] != y[0]:
-        return x[0], "<channel>", x[0], y[0]
-    d = compute_first_difference(x[2], y[2])
-    if d is None:
+        return ev.topic, "<event>", _MISSING if x is None else x.topic, _MISSING if y is None else y.topic
+    if x.topic != y.topic:
+        return x.topic, "<channel>", x.topic, y.topic
+    if _is_same(x, y):
         return None
-    return x[0], d[0], d[1], d[2]
+    d = compute_first_difference(x.rec, y.rec)
+    return x.topic, d[0], d[1], d[2]
 
 
 def _count(counts: dict, ea: list, eb: list) -> None:
@@ -304,13 +332,13 @@ def _count(counts: dict, ea: list, eb: list) -> None:
     against the k-th of the same channel in the same step of the other trace)."""
     by_a: dict[str, list] = {}
     by_b: dict[str, list] = {}
-    for t, _, r in ea:
-        by_a.setdefault(t, []).append(r)
-    for t, _, r in eb:
-        by_b.setdefault(t, []).append(r)
-    for t in set(by_a) | set(by_b):
+    for e in ea:
+        by_a.setdefault(e.topic, []).append(e)
+    for e in eb:
+        by_b.setdefault(e.topic, []).append(e)
+    for t in sorted(set(by_a) | set(by_b)):
         la, lb = by_a.get(t, []), by_b.get(t, [])
         c = counts[t]
         c["a"] += len(la)
         c["b"] += len(lb)
-        c["differ"] += sum(1 for x, y in zip(la, lb) if x != y) + abs(len(la) - len(lb))
+        c["differ"] += sum(1 for x, y in zip(la, lb) if not _is_same(x, y)) + abs(len(la) - len(lb))

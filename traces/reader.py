@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from io import BytesIO
 from typing import Any, Callable, Iterator
 
+import orjson
 import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile
@@ -510,6 +511,12 @@ class TraceReader:
 
         A truncated trace yields only the events of steps up to :attr:`truncated_after` (R1212).
         """
+        for topic, step, data in self.raw_events(topics, from_step=from_step):
+            yield topic, step, self.decode(data, topic, step)
+
+    def raw_events(self, topics: tuple[str, ...] | None = None, *, from_step: int = 0
+                   ) -> Iterator[tuple[str, int, bytes]]:
+        """R1210: as :meth:`events`, with each record's JSON bytes undecoded (see :meth:`decode`)."""
         limit = self.truncated_after
         wanted = set(TOPICS if topics is None else topics)
         start = self._start_offset(from_step) if from_step > 0 else None
@@ -522,7 +529,14 @@ class TraceReader:
             step = log_time // STEP_NS
             if limit is not None and step > limit:
                 return
-            yield topic, step, self._decode_json(data, f"a {topic} message at step {step}")
+            yield topic, step, data
+
+    def decode(self, data: bytes, topic: str, step: int) -> Any:
+        """R1213: one message's JSON; invalid JSON is an input error naming the message."""
+        try:
+            return orjson.loads(data)
+        except orjson.JSONDecodeError:
+            raise self._fail(f"corrupt: a {topic} message at step {step} is not valid JSON") from None
 
     def close(self) -> None:
         self._fh.close()

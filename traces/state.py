@@ -106,6 +106,8 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
     first = steps[0]
     start = (first // interval) * interval if interval > 0 else 0
     last = _get_last_step(reader)
+    if last is not None and interval > 0 and last > 0:
+        start = min(start, ((last - 1) // interval) * interval)  # no keyframe at the final step
     if last is not None and steps[-1] > last:
         raise InputError(f"step {steps[-1]} is beyond the end of the trace (last step {last})", source=reader.path)
     if first < 0:
@@ -164,11 +166,11 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
 
 def _get_last_step(reader: TraceReader) -> int | None:
     """The last step whose state is defined: the summary's step count, or the truncation point."""
-    if reader.truncated_after is not None:
-        return reader.truncated_after + 1 if reader.truncated_after >= 0 else None
     summary = reader.summary
     if summary is not None and isinstance(summary.get("steps"), int):
         return summary["steps"]
+    if reader.truncated_after is not None:
+        return reader.truncated_after + 1 if reader.truncated_after >= 0 else None
     return None
 
 

@@ -1,0 +1,91 @@
+"""Benchmark: trace recording overhead and diff speed (spec/TRACE.md; issue targets).
+
+1. Recording: the paper's N = 10, M = 200 run with and without a trace, measured alternately
+   (wall and CPU time, best and median of ``--repeat``); target: recording costs at most 25 %
+   more. Also the trace's size.
+2. Diff: two N = 50, M = 200 traces (recorded with ``--engine``, default ``fast`` when present)
+   compared by ``diff_traces``: wall time, events per second, and peak Python memory (tracemalloc)
+   next to the traces' sizes, to show that diff streams instead of loading them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+import tracemalloc
+
+from ..recording import record_run
+from ..refimpl.engine import RunOptions
+from ..runner import ENGINES, RunRequest, execute_run
+from ..spec.scenario import generate_scenario
+from ..traces import diff_traces, open_trace
+from ._util import print_table
+
+TARGET_OVERHEAD = 1.25
+
+
+def _timed(fn) -> tuple[float, float]:
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
+def bench_recording(agents: int, objects: int, seed: int, repeat: int, engine: str, tmp: str) -> list[dict]:
+    request = RunRequest(generate_scenario(agents, objects, seed), RunOptions(), engine)
+    path = os.path.join(tmp, "rec.mcap")
+    plain, traced = [], []
+    for _ in range(repeat):  # alternate, so drifting load hits both alike
+        plain.append(_timed(lambda: execute_run(request)))
+        traced.append(_timed(lambda: record_run(request, path)))
+    size = os.path.getsize(path)
+    events = sum(n for t, n in open_trace(path).channel_counts().items() if not t.startswith("/"))
+    rows = []
+    for label, idx in (("wall", 0), ("cpu", 1)):
+        p = sorted(x[idx] for x in plain)
+        t = sorted(x[idx] for x in traced)
+        ratio_best = t[0] / p[0]
+        ratio_med = t[len(t) // 2] / p[len(p) // 2]
+        rows.append({"what": f"record N={agents} M={objects} ({label})", "engine": engine,
+                     "no_trace_s": p[0], "trace_s": t[0], "ratio_best": ratio_best, "ratio_median": ratio_med,
+                     "target": TARGET_OVERHEAD, "target/ratio": TARGET_OVERHEAD / ratio_best,
+                     "events": events, "file_MiB": size / 2**20})
+    return rows
+
+
+def bench_diff(agents: int, objects: int, seed: int, engine: str, tmp: str) -> list[dict]:
+    request = RunRequest(generate_scenario(agents, objects, seed), RunOptions(), engine)
+    a, b = os.path.join(tmp, "a.mcap"), os.path.join(tmp, "b.mcap")
+    record_run(request, a)
+    record_run(request, b)
+    events = sum(n for t, n in open_trace(a).channel_counts().items() if not t.startswith("/"))
+    size = os.path.getsize(a) + os.path.getsize(b)
+    wall, cpu = _timed(lambda: diff_traces(a, b))
+    tracemalloc.start()
+    report = diff_traces(a, b)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    decoded = sum(len(raw) for _, _, raw in open_trace(a).raw_events())
+    return [{"what": f"diff 2 x N={agents} M={objects}", "engine": engine, "events_each": events,
+             "files_MiB": size / 2**20, "json_MiB_each": decoded / 2**20, "wall_s": wall, "cpu_s": cpu,
+             "events_per_s": 2 * events / wall, "peak_MiB": peak / 2**20,
+             "peak/json_each": peak / decoded, "equivalent": report.equivalent}]
+
+
+def main(argv: list[str]) -> None:
+    ap = argparse.ArgumentParser(prog="ostlab bench traces")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--record-engine", default="step", help="Engine for the recording benchmark.")
+    ap.add_argument("--diff-engine", default="fast" if "fast" in ENGINES else "step",
+                    help="Engine that records the two traces for the diff benchmark.")
+    ap.add_argument("--skip-diff", action="store_true")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="ostlab-bench-traces-") as tmp:
+        rows = bench_recording(10, 200, args.seed, args.repeat, args.record_engine, tmp)
+        print_table(rows, list(rows[0]))
+        if not args.skip_diff:
+            print()
+            rows = bench_diff(50, 200, args.seed, args.diff_engine, tmp)
+            print_table(rows, list(rows[0]))
