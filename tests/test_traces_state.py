@@ -15,8 +15,10 @@ from ostlab.runner import RunRequest
 from ostlab.spec.errors import InputError
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area
+from ostlab.spec.machines import PROTOCOLS
 from ostlab.traces import get_state_at, iter_states, open_trace
 from ostlab.traces import state as state_mod
+from ostlab.traces.state import get_view
 
 SCENARIOS = [
     generate_scenario(4, 6, 3, area=Area(40, 20)),
@@ -25,14 +27,18 @@ SCENARIOS = [
 ]
 
 
-@pytest.fixture(scope="module", params=range(len(SCENARIOS)))
+CASES = [(p, k) for p in sorted(PROTOCOLS) for k in range(len(SCENARIOS))]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"{p}-{k}" for p, k in CASES])
 def pair(request, tmp_path_factory):
-    s = SCENARIOS[request.param]
+    protocol, k = request.param
+    s = SCENARIOS[k]
     d = tmp_path_factory.mktemp("st")
     every, sparse = str(d / "k1.mcap"), str(d / "k29.mcap")
-    record_run(RunRequest(s, RunOptions(keyframe_interval=1)), every)
-    record_run(RunRequest(s, RunOptions(keyframe_interval=29)), sparse, chunk_size=4096)
-    truth = {step: rec for _, step, rec in open_trace(every).events(("keyframe",))}
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=1)), every)
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=29)), sparse, chunk_size=4096)
+    truth = {step: get_view(rec) for _, step, rec in open_trace(every).events(("keyframe",))}
     return truth, sparse
 
 
@@ -85,8 +91,9 @@ def test_R1215_steps_outside_the_trace_are_input_errors(pair):
     r = open_trace(sparse)
     end = r.summary["steps"]  # the final configuration, after the last step, is defined
     final = get_state_at(r, end)
-    assert final["step"] == end and all(a["state"] == "FINISH" for a in final["agents"])
-    assert all(o["status"] == "delivered" for o in final["objects"])
+    if r.summary["verdict"] == "finished":
+        assert final["step"] == end and all(a["state"] == "FINISH" for a in final["agents"])
+        assert all(o["status"] == "delivered" for o in final["objects"])
     with pytest.raises(InputError, match="beyond the end"):
         get_state_at(r, end + 1)
     with pytest.raises(InputError, match="negative"):

@@ -46,6 +46,8 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
     for topic, rec in events:
         if topic == TOPIC_FSA and rec["module"] != "agent":
             a = agents[rec["agent"]]
+            if rec["module"] == "motion" and rec["from"] == "SWEEPING" and rec["to"] != "SWEEPING":
+                a["_resume"] = list(a["position"])  # R1215: a sweep is suspended where the agent stands
             a["modules"][rec["module"]] = rec["to"]
             if rec["module"] == "motion" and "target" in rec:
                 if a.get("target") is not None and rec["target"] is None and "task_index" in a:
@@ -81,6 +83,11 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
                 while w < len(path) and pos == path[w]:
                     w += 1
                 a["waypoint"] = w
+        elif activity == "return_to_sweep":
+            if a.get("_resume") is None:
+                raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
+                                      "it left it is unknown")
+            pos = compute_step_toward(pos, tuple(a["_resume"]))
         elif activity in ("go_to_object", "carry"):
             obj = ctx.objects.get(a.get("target"))
             if obj is None:
@@ -96,9 +103,46 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
         a["position"] = list(pos)
 
 
+#: R1215: the agent fields a reconstructed state has (others in keyframes are protocol-private).
+AGENT_FIELDS = ("id", "position", "state", "modules", "target", "task_index", "waypoint")
+
+
+def get_view(state: dict) -> dict:
+    """R1215: the reconstructed state as reported: the keyframe's shape, agents with AGENT_FIELDS only."""
+    return {"step": state["step"],
+            "agents": [{k: copy.deepcopy(a[k]) for k in AGENT_FIELDS if k in a} for a in state["agents"]],
+            "objects": copy.deepcopy(state["objects"])}
+
+
+def _needs_history(state: dict, ctx: "_Context") -> bool:
+    """Whether some agent's activity needs memory a keyframe does not hold (a suspended sweep)."""
+    return any(ctx.motion.activity(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
+               for a in state["agents"])
+
+
 def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
     """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe."""
     steps = sorted(set(steps))
+    done = 0
+    try:
+        for state in _iter_states(reader, steps, from_zero=False):
+            done += 1
+            yield state
+    except _Restart:
+        for k, state in enumerate(_iter_states(reader, steps, from_zero=True)):
+            if k >= done:
+                yield state
+
+
+class _Restart(Exception):
+    """Internal: the chosen keyframe lacks history; start again from step 0."""
+
+
+class _MissingHistory(InputError):
+    """An activity needs memory that neither the keyframe nor the events since hold."""
+
+
+def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iterator[dict]:
     if not steps:
         return
     ctx = _Context(reader)
@@ -108,6 +152,8 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
     last = _get_last_step(reader)
     if last is not None and interval > 0 and last > 0:
         start = min(start, ((last - 1) // interval) * interval)  # no keyframe at the final step
+    if from_zero:
+        start = 0
     if last is not None and steps[-1] > last:
         raise InputError(f"step {steps[-1]} is beyond the end of the trace (last step {last})", source=reader.path)
     if first < 0:
@@ -125,10 +171,15 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
             if state["step"] == current:
                 process_step_events(state, pending, ctx)
                 pending = []
-            process_move_phase(state, ctx)
+            try:
+                process_move_phase(state, ctx)
+            except _MissingHistory:
+                if from_zero or start == 0:
+                    raise
+                raise _Restart() from None
             state["step"] += 1
             while target is not None and state["step"] == target:
-                yield copy.deepcopy(state)
+                yield get_view(state)
                 target = next(want, None)
 
     for topic, step, rec in reader.events(from_step=start):
@@ -139,10 +190,15 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
                 yield from advance_to(step)
                 if target is None:
                     return
+            kept = {a["id"]: a.get("_resume") for a in state["agents"]} if state is not None else {}
             state = copy.deepcopy(rec)
+            for a in state["agents"]:
+                a["_resume"] = kept.get(a["id"])
+            if _needs_history(state, ctx):
+                raise _Restart()
             pending, current = [], step
             while target is not None and state["step"] == target:
-                yield copy.deepcopy(state)
+                yield get_view(state)
                 target = next(want, None)
             continue
         if state is None:
