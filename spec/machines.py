@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import networkx as nx
 
 __all__ = [
     "Transition",
@@ -451,8 +450,10 @@ def compute_global_state(protocol: Protocol, search: str, comm: str, motion: str
     raise ValueError(f"no projection for ({search}, {comm}, {motion})")
 
 
-def machine_to_graph(machine: Machine) -> nx.MultiDiGraph:
+def machine_to_graph(machine: Machine) -> "nx.MultiDiGraph":
     """The table as a networkx multigraph; each edge carries its row's fields."""
+    import networkx as nx  # imported here: the simulator itself never needs networkx
+
     g = nx.MultiDiGraph(name=machine.name)
     for s in machine.states:
         g.add_node(s, initial=(s == machine.initial), final=(s in machine.final))
