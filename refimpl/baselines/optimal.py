@@ -61,27 +61,33 @@ def compute_optimal_schedule(problem: Problem, max_nodes: int | None = None) -> 
     # R1531: the incumbent starts as CCP's schedule (an order with explicit agent sets).
     ccp = compute_schedule(problem)
     best = [ccp.makespan, [(obj_index[a.object], tuple(index_of[j] for j in a.agents)) for a in ccp.assignments]]
-    # dist from every object's destination to every object's location (the reach terms of R1542)
-    d2l = [[_cheb(dloc[k], lloc[i]) for i in range(m)] for k in range(m)]
+    # Positions an agent can occupy (start cells and destinations), as indices of distinct cells.
+    cells = sorted(set([a.location for a in problem.agents] + dloc))
+    cell_index = {c: k for k, c in enumerate(cells)}
+    start_pos = tuple(cell_index[a.location] for a in problem.agents)
+    dest_pos = [cell_index[c] for c in dloc]
+    dist = [[_cheb(c, lloc[i]) for i in range(m)] for c in cells]  # dist[pos][i] = dist(pos, l_i)
+    d2l = [dist[dest_pos[k]] for k in range(m)]
     conflict = [[need[a] + need[b] > n for b in range(m)] for a in range(m)]
     combos = {k: list(combinations(range(n), k)) for k in sorted(set(need))}
     visited: set = set()
     nodes = [0]
     path: list[tuple[int, tuple[int, ...]]] = []
+    agents_range = range(n)
 
     def bound(rest: list[int], ca: tuple, loc: tuple) -> int:
         """R1540-R1542 for the remaining objects, inlined for speed."""
         lb = max(ca)
         work = sum(ca)
         thr = {}
+        rows = [dist[p] for p in loc]
         for i in rest:
-            li = lloc[i]
-            c = sorted(ca[j] + _cheb(loc[j], li) for j in range(n))
+            c = sorted([ca[j] + rows[j][i] for j in agents_range])
             t = c[need[i] - 1]
             thr[i] = t
             if t + carry[i] > lb:
                 lb = t + carry[i]
-            r = min(_cheb(loc[j], li) for j in range(n))
+            r = min([row[i] for row in rows])
             for k in rest:
                 if k != i and d2l[k][i] < r:
                     r = d2l[k][i]
@@ -119,15 +125,15 @@ def compute_optimal_schedule(problem: Problem, max_nodes: int | None = None) -> 
             return False
         # R1533: agents in identical states are interchangeable; keep each class's smallest ids.
         prev_same = [-1] * n
-        for j in range(n):
+        for j in agents_range:
             for q in range(j - 1, -1, -1):
                 if ca[q] == ca[j] and loc[q] == loc[j]:
                     prev_same[j] = q
                     break
         children = []
         for i in rest:
-            li, cr = lloc[i], carry[i]
-            c = [ca[j] + _cheb(loc[j], li) for j in range(n)]
+            cr = carry[i]
+            c = [ca[j] + dist[loc[j]][i] for j in agents_range]
             for combo in combos[need[i]]:
                 ok = True
                 for j in combo:
@@ -137,7 +143,7 @@ def compute_optimal_schedule(problem: Problem, max_nodes: int | None = None) -> 
                         break
                 if not ok:
                     continue
-                finish = max(c[j] for j in combo) + cr
+                finish = max([c[j] for j in combo]) + cr
                 if finish >= best[0]:
                     continue
                 children.append((finish, i, combo))
@@ -147,7 +153,7 @@ def compute_optimal_schedule(problem: Problem, max_nodes: int | None = None) -> 
                 break
             nca, nloc = list(ca), list(loc)
             for j in combo:
-                nca[j], nloc[j] = finish, dloc[i]
+                nca[j], nloc[j] = finish, dest_pos[i]
             path.append((i, combo))
             ok = search([k for k in rest if k != i], tuple(nca), tuple(nloc))
             path.pop()
@@ -155,7 +161,7 @@ def compute_optimal_schedule(problem: Problem, max_nodes: int | None = None) -> 
                 return False
         return True
 
-    proven = search(list(range(m)), tuple(a.cost for a in problem.agents), tuple(a.location for a in problem.agents))
+    proven = search(list(range(m)), tuple(a.cost for a in problem.agents), start_pos)
     steps = [(objs[i].id, [agent_ids[j] for j in combo]) for i, combo in best[1]]
     schedule = compute_explicit_schedule(problem, steps)
     if schedule.makespan != best[0]:  # pragma: no cover - a broken invariant of this module
