@@ -35,7 +35,7 @@ from ..spec.coordination import Assignment, Problem, Schedule
 
 __all__ = ["compute_schedule_fast"]
 
-_FIRST_PREFIX = 16
+_FIRST_PREFIX = 16  # R1505: a new group's first prefix; each refill doubles it
 
 
 class _Group:
@@ -75,6 +75,8 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     dest = [o.destination for o in objs]
     index = np.arange(m, dtype=np.int64)
     agent_index = np.arange(n, dtype=np.int64)
+    base = ca * n + agent_index
+    kbuf, tbuf = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
     scheduled = np.zeros(m, dtype=bool)
     far = np.int64(1) << np.int64(62)
 
@@ -84,16 +86,24 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     selected_by: dict[int, list[_Group]] = {}  # object index -> groups selecting it
     in_s = np.zeros(m, dtype=bool)
 
-    alive = [index, ox, oy, 0]  # unscheduled object indices and their coordinates, compacted lazily
+    # unscheduled object indices, their coordinates and two scratch buffers, compacted lazily
+    alive = [index, ox, oy, 0, np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)]
 
     def refill(g: _Group) -> None:
-        """R1501: the next ``size`` unscheduled objects nearest to the group's cell, by (distance, id)."""
+        """R1505: the next ``size`` unscheduled objects nearest to the group's cell, by (distance, id)."""
         if alive[3] * 2 > len(alive[0]):
             keep = alive[0][~scheduled[alive[0]]]
-            alive[:] = [keep, ox[keep], oy[keep], 0]
-        ids, xs, ys = alive[0], alive[1], alive[2]
-        key = np.maximum(np.abs(xs - g.cell[0]), np.abs(ys - g.cell[1])) * m + ids
-        key[scheduled[ids]] = far
+            alive[:] = [keep, ox[keep], oy[keep], 0, alive[4][: len(keep)], alive[5][: len(keep)]]
+        ids, xs, ys, key, tmp = alive[0], alive[1], alive[2], alive[4], alive[5]
+        np.subtract(xs, g.cell[0], out=key)
+        np.abs(key, out=key)
+        np.subtract(ys, g.cell[1], out=tmp)
+        np.abs(tmp, out=tmp)
+        np.maximum(key, tmp, out=key)
+        key *= m
+        key += ids
+        if alive[3]:
+            key[scheduled[ids]] = far
         k = min(g.size, len(ids))
         if k < len(ids):
             part = np.argpartition(key, k - 1)[:k]
@@ -169,14 +179,22 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     # -- thresholds (R704, R1503) ------------------------------------------------------------
     def compute(i: int) -> None:
         """R704: M_i and its top set, the n_i agents with the smallest (C_ij, j), for the current state."""
-        c = ca + np.maximum(np.abs(ax - ox[i]), np.abs(ay - oy[i]))
+        # key = C_ij * N + j orders agents by (C_ij, j); base = CA_j * N + j is kept up to date
+        key, tmp = kbuf, tbuf
+        np.subtract(ax, ox[i], out=key)
+        np.abs(key, out=key)
+        np.subtract(ay, oy[i], out=tmp)
+        np.abs(tmp, out=tmp)
+        np.maximum(key, tmp, out=key)
+        key *= n
+        key += base
         k = need[i]
         if k < n:
-            top = np.argpartition(c * n + agent_index, k - 1)[:k]
+            top = np.argpartition(key, k - 1)[:k]
             top.sort()
         else:
             top = agent_index
-        cached_m[i] = int(c[top].max())
+        cached_m[i] = int(key[top].max()) // n
         cached_top[i] = top
         computed_at[i] = stamp
 
@@ -193,8 +211,13 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
             key, i, ver = heapq.heappop(heap)
             if ver != version[i] or not in_s[i]:
                 continue
-            if is_clean(i) and key == cached_m[i]:
+            clean = is_clean(i)
+            if clean and key == cached_m[i]:
                 break
+            if clean:  # a lower-bound entry of a still valid cache: re-enter at the exact value
+                version[i] += 1
+                heapq.heappush(heap, (cached_m[i], i, version[i]))
+                continue
             compute(i)
             version[i] += 1
             heapq.heappush(heap, (cached_m[i], i, version[i]))
@@ -206,6 +229,7 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
         # R705: assigned agents move to d_p with CA = finish; p leaves the problem.
         stamp += 1
         ca[top] = finish
+        base[top] = finish * n + top
         ax[top] = dest[p][0]
         ay[top] = dest[p][1]
         last_changed[top] = stamp
