@@ -12,10 +12,12 @@ import argparse
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
+import tracemalloc
 
 import numpy as np
 
@@ -44,9 +46,9 @@ def generate_problem(m: int, n: int, seed: int = 0, nmax: int = 10, width: int =
     return Problem.build(objects, agents)
 
 
-def fit_exponents(rows: list[dict]) -> tuple[float, float]:
-    """Least-squares fit of log t = a + b log M + c log N; returns (b, c)."""
-    pts = [(math.log(r["M"]), math.log(r["N"]), math.log(r["fast_s"])) for r in rows if r["fast_s"] > 0.01]
+def fit_exponents(rows: list[dict], column: str) -> tuple[float, float]:
+    """Least-squares fit of log t = a + b log M + c log N over the rows' ``column``; returns (b, c)."""
+    pts = [(math.log(r["M"]), math.log(r["N"]), math.log(r[column])) for r in rows if r[column] > 0.01]
     if len(pts) < 3:
         return float("nan"), float("nan")
     a = np.array([[1.0, x, y] for x, y, _ in pts])
@@ -55,15 +57,25 @@ def fit_exponents(rows: list[dict]) -> tuple[float, float]:
     return float(coef[1]), float(coef[2])
 
 
-def time_command(problem: Problem) -> float:
-    """Wall time of ``python -m ostlab schedule FILE`` in a fresh process (interpreter start included)."""
+def _cpu_and_wall(fn) -> tuple[float, float, object]:
+    c0, t0 = time.process_time(), time.perf_counter()
+    out = fn()
+    return time.process_time() - c0, time.perf_counter() - t0, out
+
+
+def time_command(problem: Problem) -> tuple[float, float]:
+    """Wall and CPU time of ``python -m ostlab schedule FILE`` in a fresh process (start-up included)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "problem.json")
         with open(path, "w", encoding="utf-8") as fh:
             json.dump(problem_to_json(problem), fh)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "ostlab", "schedule", path], check=True, capture_output=True)
-        return time.perf_counter() - t0
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        return wall, cpu
 
 
 def main(argv: list[str]) -> None:
@@ -73,25 +85,39 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     ms = [100, 300, 1000, 2000] + ([] if args.quick else [3000, 10000])
-    ns = [10, 30, 100, 200] + ([] if args.quick else [300, 1000])
+    ns = [10, 100] + ([] if args.quick else [1000])
+    sizes = sorted({(m, n) for m in ms for n in ns} | ({(2000, 200)} | ({(10000, 1000)} if not args.quick else set())))
+    print(f"machine: {os.cpu_count()} cores, 1-minute load average {os.getloadavg()[0]:.1f} at start "
+          "(wall times include waiting for the CPU; cpu_s does not)")
     rows = []
-    for m in ms:
-        for n in ns:
-            p = generate_problem(m, n, args.seed)
-            fast = measure(lambda: compute_schedule_fast(p), repeat=args.repeat, memory=True)
-            row = {"M": m, "N": n, "fast_s": fast["best"], "peak_MiB": fast["peak_mib"], "spec_s": None,
-                   "speedup": None, "command_s": None, "target_s": None, "target/actual": None}
-            if m * m * n <= SPEC_LIMIT:
-                spec = measure(lambda: compute_schedule(p), repeat=1)
-                assert spec["result"] == fast["result"], "fast schedule differs from the spec's"
-                row["spec_s"] = spec["best"]
-                row["speedup"] = spec["best"] / fast["best"]
-            if (m, n) in TARGETS:
-                row["command_s"] = time_command(p)
-                row["target_s"] = TARGETS[(m, n)]
-                row["target/actual"] = TARGETS[(m, n)] / row["command_s"]
-            rows.append(row)
-            print(f"M={m} N={n}: {fast['best']:.3f} s", file=sys.stderr)
+    for m, n in sizes:
+        p = generate_problem(m, n, args.seed)
+        best = None
+        for _ in range(max(1, args.repeat)):
+            cpu, wall, result = _cpu_and_wall(lambda: compute_schedule_fast(p))
+            best = (cpu, wall) if best is None or wall < best[1] else best
+        tracemalloc.start()
+        compute_schedule_fast(p)
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        row = {"M": m, "N": n, "fast_s": best[1], "cpu_s": best[0], "peak_MiB": peak, "spec_s": None,
+               "speedup": None, "command_s": None, "command_cpu_s": None, "target_s": None,
+               "target/actual": None}
+        if m * m * n <= SPEC_LIMIT:
+            spec = measure(lambda: compute_schedule(p), repeat=1)
+            if spec["result"] != result:
+                raise SystemExit("fast schedule differs from the spec's: a bug in ostlab")
+            row["spec_s"] = spec["best"]
+            row["speedup"] = spec["best"] / best[1]
+        if (m, n) in TARGETS:
+            row["command_s"], row["command_cpu_s"] = time_command(p)
+            row["target_s"] = TARGETS[(m, n)]
+            row["target/actual"] = TARGETS[(m, n)] / row["command_s"]
+        rows.append(row)
+        print(f"M={m} N={n}: {best[1]:.3f} s", file=sys.stderr)
     print_table(rows, list(rows[0]))
-    b, c = fit_exponents(rows)
-    print(f"fitted growth: time ~ M^{b:.2f} N^{c:.2f} (paper's algorithm: M^1 N^2 per its O(M N^2))")
+    for column in ("fast_s", "cpu_s"):
+        b, c = fit_exponents(rows, column)
+        print(f"fitted growth ({column}): time ~ M^{b:.2f} N^{c:.2f}")
+    print("paper's statement: O(M N^2); the spec's reference compute_schedule is O(M^2 N) here")
+    print("command_s: `python -m ostlab schedule FILE` in a fresh process (start-up, parsing, output included)")
