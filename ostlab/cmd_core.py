@@ -68,15 +68,26 @@ def describe_scenario(s, path: str | None) -> str:
               help="HCP with --deadlock timeout: the back-off unit in steps (R1332).")
 @click.option("--batch-size", type=int, default=None, help="ccp-batch: objects found that start a batch (R1420).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
+@click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
+              help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
+@click.option("--no-trace", is_flag=True, help="Do not record a trace.")
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json):
+            as_json, trace_path, no_trace):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
     extra = parse_protocol_options(protocol, given)
     s = resolve_scenario(scenario)
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget, extra=extra)
-    result = execute_run(RunRequest(s, options, engine))
+    request = RunRequest(s, options, engine)
+    if no_trace:
+        result = execute_run(request)
+    else:
+        from .recording import default_trace_path, record_run
+
+        trace_path = trace_path or default_trace_path(scenario, protocol)
+        result = record_run(request, trace_path)
+        click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
         click.echo(dump_json(result.summary))
     else:

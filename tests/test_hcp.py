@@ -91,7 +91,7 @@ def test_deadlock_verdict_via_the_cli(cli, tmp_path):
     """R1335: ``ostlab run --protocol hcp --deadlock none`` reports the deadlock and its cycle."""
     path = tmp_path / "dl.json"
     path.write_text(json.dumps(DEADLOCK_DOC))
-    proc = cli("run", str(path), "--protocol", "hcp", "--deadlock", "none", "--json")
+    proc = cli("run", str(path), "--protocol", "hcp", "--deadlock", "none", "--json", "--no-trace")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["verdict"] == "deadlock" and summary["detail"]["cycle"] == [0, 1]
@@ -310,6 +310,6 @@ def test_hcp_runs_are_deterministic_across_hash_seeds(cli, tmp_path):
     """R1301: the same scenario and options give byte-identical output under any PYTHONHASHSEED."""
     path = tmp_path / "s.json"
     path.write_text(json.dumps(SINGLE_DOC))
-    outs = {cli("run", str(path), "--protocol", "hcp", "--deadlock", d, "--json",
+    outs = {cli("run", str(path), "--protocol", "hcp", "--deadlock", d, "--json", "--no-trace",
                 env={"PYTHONHASHSEED": h}).stdout for d in ("timeout",) for h in ("0", "12345")}
     assert len(outs) == 1 and outs.pop()
