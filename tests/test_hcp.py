@@ -127,6 +127,16 @@ def test_timeout_resolves_the_known_deadlock_on_schedule():
     assert helps_0[:2] == [11, 11 + w + compute_backoff(0, 1, base)]
 
 
+def test_default_scheme_is_priority():
+    """R1330: with no --deadlock option HCP runs the priority scheme."""
+    s = parse_scenario(DEADLOCK_DOC)
+    plain, with_priority = ListSink(), ListSink()
+    a = run_scenario(s, RunOptions(protocol="hcp"), plain)
+    b = run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),)), with_priority)
+    assert a.verdict == "finished" and a.summary["deadlock_scheme"] == "priority"
+    assert plain.events == with_priority.events
+
+
 def test_timeout_option_values_are_used():
     """R1302, R1332: --timeout and --backoff set the abandonment and back-off times."""
     s, result, sink = run(DEADLOCK_DOC, "timeout", timeout=5, backoff=3)

@@ -69,6 +69,13 @@ def test_hcp_priority_and_timeout_terminate(s, scheme):
     check_deliveries(s, r, sink)
     last = max((x["step"] for x in sink.of("object") if x["event"] == "delivered"), default=0)
     assert all(a["cost"] >= last for a in r.summary["agents"])
+    # R1304, R1306: each finder delivers its own objects one at a time, in (found step, key) order
+    objects = sink.of("object")
+    found = {x["object"]: (x["step"], x["object"], x["agents"][0]) for x in objects if x["event"] == "found"}
+    delivered = [x["object"] for x in objects if x["event"] == "delivered"]
+    for finder in range(s.agents):
+        own = sorted(v[:2] for v in found.values() if v[2] == finder)
+        assert [o for o in delivered if found[o][2] == finder] == [o for _, o in own]
 
 
 @given(small_scenarios())
@@ -106,6 +113,38 @@ def test_hcp_offers_only_from_free_agents(s):
             offering.discard(rec["agent"])
             assert (rec["from"], rec["event"], rec["to"]) == ("LISTENING", "offer_due", "OFFERING")
     assert not offering
+
+
+@given(small_scenarios(min_agents=2, max_objects=5))
+def test_hcp_requests_windows_and_partners(s):
+    """R1320, R1321, R1323, R1324 (under ``none``, where nothing is abandoned): a request is broadcast
+    exactly for each object with n > 1, in the step its finder takes it; no answer comes before the
+    window closes 2 latencies later; offers received by then are answered exactly then, accepting at
+    most n - 1; an accepted agent turns to the object (PAUSED -accepted-> HELPING) when the accept
+    arrives."""
+    sink = ListSink()
+    r = run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),), keyframe_interval=0), sink)
+    sends = sink.of("message_sent")
+    helps = [m for m in sends if m["kind"] == "help"]
+    if r.verdict == "finished":
+        assert sorted(m["payload"]["object"] for m in helps) == sorted(o.id for o in s.objects if o.agents_needed > 1)
+    need = {o.id: o.agents_needed - 1 for o in s.objects}
+    lat = s.latency
+    accepted_motion = {(rec["agent"], rec["step"]) for rec in sink.of("fsa")
+                       if rec["module"] == "motion" and rec["event"] == "accepted"}
+    for h in helps:
+        who, att, t = h["from"], h["payload"]["attempt"], h["step"]
+        answers = [m for m in sends if m["from"] == who and m["kind"] in ("accept", "release")
+                   and m["payload"]["attempt"] == att]
+        assert all(m["step"] >= t + 2 * lat for m in answers)
+        offers = [m for m in sends if m["kind"] == "offer" and m["to"] == [who] and m["payload"]["attempt"] == att]
+        in_window = {m["from"] for m in offers if m["deliver_at"] <= t + 2 * lat}
+        answered_then = {m["to"][0] for m in answers if m["step"] == t + 2 * lat}
+        assert in_window == answered_then
+        accepts = [m for m in answers if m["kind"] == "accept"]
+        assert len(accepts) <= need[h["payload"]["object"]]
+        for m in accepts:
+            assert (m["to"][0], m["deliver_at"]) in accepted_motion
 
 
 # -- ccp-coordinator (R1410-R1415) -------------------------------------------------------------------
@@ -186,12 +225,16 @@ def test_schedule_equality_check_catches_a_coordinator_that_ignores_selections()
 # -- ccp-batch (R1420-R1427) ---------------------------------------------------------------------------
 @given(small_scenarios(), st.integers(1, 4))
 def test_batch_finishes_with_consistent_schedules(s, k):
-    """R1422-R1427: ccp-batch finishes; all agents hold the same schedule; predicted start and finish
-    of every object are its observed pickup and delivery steps."""
+    """R1422-R1427: ccp-batch finishes; all agents hold the same schedule; each agent's tasks are the
+    entries that assign it, in schedule order (R1424); predicted start and finish of every object are
+    its observed pickup and delivery steps."""
     r, sink = run(s, "ccp-batch", batch_size=k)
     assert r.verdict == "finished"
     check_deliveries(s, r, sink)
     check_predictions(s, sink)
+    sched = _final_schedule(sink)
+    for a in r.summary["agents"]:
+        assert a["objects"] == [e["object"] for e in sched if a["id"] in e["agents"]]
 
 
 @given(small_scenarios(), st.integers(1, 4))
@@ -243,6 +286,21 @@ def test_batch_check_catches_a_wrong_cost_model():
         assert caught
     finally:
         del LOGICS["ccp-batch-nowait"], PROTOCOLS["ccp-batch-nowait"]
+
+
+def test_coordinator_results_must_agree_with_the_replica():
+    """R1413: applying a result that the replica would not produce is an InterpreterBug."""
+    from ostlab.refimpl.ccp_variants import process_result
+    from ostlab.spec.coordination import CoordinationState, Problem, ProblemAgent, ProblemObject, process_assignment
+    from ostlab.spec.errors import InterpreterBug
+
+    p = Problem.build([ProblemObject(0, (5, 0), (9, 0), 1)], [ProblemAgent(0, (0, 0), 0), ProblemAgent(1, (6, 0), 0)])
+    good = process_assignment(CoordinationState.from_problem(p), 0)
+    assert good.agents == (1,) and (good.start, good.finish) == (1, 5)
+    state = CoordinationState.from_problem(p)
+    assert process_result(state, 0, (1,), 1, 5) == good and state.cost[1] == 5 and state.location[1] == (9, 0)
+    with pytest.raises(InterpreterBug):
+        process_result(CoordinationState.from_problem(p), 0, (0,), 5, 9)
 
 
 def test_compute_selection_is_what_the_variants_share():
