@@ -32,6 +32,10 @@ __all__ = ["CoordinatorLogic", "BatchLogic", "process_result"]
 class CoordinatorLogic(CCPLogic):
     """R1410-R1415: CCP with agent 0 as the coordinator (paper 3.3)."""
 
+    def __init__(self, engine):
+        super().__init__(engine)
+        parse_protocol_options("ccp-coordinator", dict(engine.options.extra))  # R1403: it takes none
+
     def init_agent(self, a: "Agent") -> None:
         super().init_agent(a)
         a.mem.update(results={}, decide_at=None, result_at=None, decided=False)

@@ -53,6 +53,8 @@ def test_the_engine_rejects_bad_options_too():
         run_scenario(TINY, RunOptions(protocol="hcp", extra=(("deadlock", "sometimes"),)))
     with pytest.raises(InputError):
         run_scenario(TINY, RunOptions(protocol="ccp-batch", extra=(("batch_size", 0),)))
+    with pytest.raises(InputError):
+        run_scenario(TINY, RunOptions(protocol="ccp-coordinator", extra=(("batch_size", 2),)))
 
 
 @pytest.mark.parametrize("args, fragment", [

@@ -117,7 +117,7 @@ def test_hcp_offers_only_from_free_agents(s):
 
 @given(small_scenarios(min_agents=2, max_objects=5))
 def test_hcp_requests_windows_and_partners(s):
-    """R1320, R1321, R1323, R1324 (under ``none``, where nothing is abandoned): a request is broadcast
+    """R1320, R1321, R1323, R1324, R1326 (under ``none``, where nothing is abandoned): a request is broadcast
     exactly for each object with n > 1, in the step its finder takes it; no answer comes before the
     window closes 2 latencies later; offers received by then are answered exactly then, accepting at
     most n - 1; an accepted agent turns to the object (PAUSED -accepted-> HELPING) when the accept
@@ -139,8 +139,14 @@ def test_hcp_requests_windows_and_partners(s):
         assert all(m["step"] >= t + 2 * lat for m in answers)
         offers = [m for m in sends if m["kind"] == "offer" and m["to"] == [who] and m["payload"]["attempt"] == att]
         in_window = {m["from"] for m in offers if m["deliver_at"] <= t + 2 * lat}
-        answered_then = {m["to"][0] for m in answers if m["step"] == t + 2 * lat}
-        assert in_window == answered_then
+        at_close = [m for m in answers if m["step"] == t + 2 * lat]
+        assert in_window == {m["to"][0] for m in at_close}
+        # R1326: at the close, accepts in ascending id, then releases in ascending id
+        kinds = [m["kind"] for m in sorted(at_close, key=lambda m: m["id"])]
+        assert kinds == sorted(kinds)  # "accept" < "release"
+        for kind in ("accept", "release"):
+            to = [m["to"][0] for m in sorted(at_close, key=lambda m: m["id"]) if m["kind"] == kind]
+            assert to == sorted(to)
         accepts = [m for m in answers if m["kind"] == "accept"]
         assert len(accepts) <= need[h["payload"]["object"]]
         for m in accepts:
