@@ -24,7 +24,7 @@ from ..spec.search import is_sensed
 from .carry import CarryLogic
 
 if TYPE_CHECKING:
-    from .engine import Agent, Engine
+    from .engine import Agent
 
 __all__ = ["CCPLogic"]
 

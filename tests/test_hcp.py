@@ -132,7 +132,7 @@ def test_default_scheme_is_priority():
     s = parse_scenario(DEADLOCK_DOC)
     plain, with_priority = ListSink(), ListSink()
     a = run_scenario(s, RunOptions(protocol="hcp"), plain)
-    b = run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),)), with_priority)
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),)), with_priority)
     assert a.verdict == "finished" and a.summary["deadlock_scheme"] == "priority"
     assert plain.events == with_priority.events
 
