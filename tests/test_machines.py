@@ -77,9 +77,12 @@ def test_R602_every_name_in_the_tables_is_bound(name):
 
 
 def test_R602_R003_unbound_name_is_an_interpreter_bug(monkeypatch):
-    logic = get_logic("ccp")
-    owner = next(c for c in logic.__mro__ if "action_lift" in vars(c))  # shared bindings live in a base class
-    monkeypatch.delattr(owner, "action_lift")
+    from ostlab.refimpl import protocols
+
+    class Unbound(get_logic("ccp")):
+        action_lift = None
+
+    monkeypatch.setitem(protocols.LOGICS, "ccp", Unbound)
     with pytest.raises(InterpreterBug, match="no implementation for action 'lift'"):
         Engine(generate_scenario(2, 1, 0, area=Area(10, 10)))
 
