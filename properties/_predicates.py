@@ -312,106 +312,131 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
     out: list[Violation] = []
     objs = {o.id: o for o in scenario.objects}
     start_loc = view.search_positions()
-    known = _known_objects(view)
+    for j in range(scenario.agents):  # R1641: the sweep's end (R403) where no search_done says otherwise
+        if j not in start_loc and scenario.sweep_paths[j]:
+            start_loc[j] = scenario.sweep_paths[j][-1]
+        start_loc.setdefault(j, scenario.base)
     for a in sorted(view.decisions):
-        recs = view.decisions[a]
-        missing = [j for j in range(scenario.agents) if j not in start_loc]
-        if missing:
-            out.append(Violation(name, "R1641", recs[0][1], tuple(missing), "no search_done position for agents "
-                                 f"{missing}; the replica cannot be reconstructed", {}))
-            break
         loc = dict(start_loc)
-        cost: dict[int, int | None] = {j: None for j in range(scenario.agents)}
-        base = None
+        # R1641: no agent is free before its search ends (R405)
+        cost: dict[int, int] = {j: get_search_end(scenario, j) for j in range(scenario.agents)}
         scheduled: set[int] = set()
-        for _, step, r in recs:
-            opt = r["opt"]
-            if opt not in objs:
-                out.append(Violation(name, "R1641", step, (a,), f"decision names unknown object {opt}", {}))
+        bad = False
+        for episode in _episodes(view, a):
+            if any(r["opt"] not in objs for _, r in episode):
+                out.append(Violation(name, "R1641", episode[0][0], (a,), "a decision names an unknown object", {}))
+                bad = True
                 break
-            if base is None:  # R1641: CA_0 is what the first decision's threshold implies
-                need = objs[opt].agents_needed
-                dists = sorted(get_distance(loc[j], objs[opt].location) for j in range(scenario.agents))
-                base = r["threshold"] - dists[need - 1]
-
-            def reach(i: int, j: int) -> int:
-                ca = base if cost[j] is None else cost[j]
-                return ca + get_distance(loc[j], objs[i].location)
-
-            pool = sorted(i for i in known(a, step) if i not in scheduled and i in objs)
-            # R1642: the deciding agent's own selection is its cheapest unscheduled object
-            for s, o in sorted((int(s), int(o)) for s, o in r["selections"]):
-                if not pool or s != a:
-                    continue
-                best = min(pool, key=lambda i: (reach(i, s), i))
-                if o != best:
-                    out.append(Violation(name, "R1642", step, (a, s), f"agent {s} selected "
-                                         f"object {o} (reach cost {reach(o, s) if o in objs else '?'}) but object "
-                                         f"{best} costs it {reach(best, s)}", {"selected": o, "cheapest": best}))
-            # R1643: Opt is the selected object with the smallest (M_i, i)
-            selected = sorted({int(o) for _, o in r["selections"] if int(o) in objs and int(o) not in scheduled})
-
-            def threshold(i: int) -> int:
-                return sorted(reach(i, j) for j in cost)[objs[i].agents_needed - 1]
-
-            if selected:
-                best = min(selected, key=lambda i: (threshold(i), i))
-                if opt != best:
-                    out.append(Violation(name, "R1643", step, (a,), f"agent {a} scheduled object {opt} (M = "
-                                         f"{threshold(opt)}) but selected object {best} has M = {threshold(best)}",
-                                         {"opt": opt, "best": best}))
-            # R1644: the assigned agents are the n_p cheapest, ties to the smaller id
-            ranked = sorted((reach(opt, j), j) for j in cost)
-            need = objs[opt].agents_needed
-            cheapest = tuple(sorted(j for _, j in ranked[:need]))
-            assigned = as_int_tuple(r["assigned"])
-            if assigned != cheapest:
-                out.append(Violation(name, "R1644", step, tuple(sorted(set(assigned) ^ set(cheapest))),
-                                     f"agent {a} assigned object {opt} to {list(assigned)}; the {need} cheapest are "
-                                     f"{list(cheapest)} (costs {[c for c, _ in ranked]})",
-                                     {"assigned": list(assigned), "cheapest": list(cheapest)}))
-            # R1645: start is M_p and finish adds the carry distance
-            m_p = ranked[need - 1][0]
-            carry = get_distance(objs[opt].location, objs[opt].destination)
-            if (r["threshold"], r["start"], r["finish"]) != (m_p, m_p, m_p + carry):
-                out.append(Violation(name, "R1645", step, (a,), f"agent {a} recorded object {opt} with threshold "
-                                     f"{r['threshold']}, start {r['start']}, finish {r['finish']}; the replica gives "
-                                     f"{m_p}, {m_p}, {m_p + carry}", {}))
-            for j in assigned:
-                if j in cost:
-                    cost[j], loc[j] = r["finish"], objs[opt].destination
-            scheduled.add(opt)
+            base = _episode_base(episode, cost, loc, objs, scenario.latency)
+            for j in cost:  # R1641: an episode raises every cost to at least its base
+                cost[j] = max(cost[j], base)
+            pool = {r["opt"] for _, r in episode}
+            for step, r in episode:
+                out += _check_decision(name, a, step, r, cost, loc, objs, sorted(pool - scheduled), scheduled)
+                for j in as_int_tuple(r["assigned"]):
+                    if j in cost:
+                        cost[j], loc[j] = r["finish"], objs[r["opt"]].destination
+                scheduled.add(r["opt"])
         # R1646: the final costs of the replica are balanced
-        if base is not None:
-            final = {j: (base if c is None else c) for j, c in cost.items()}
-            spread = max(final.values()) - min(final.values())
+        if not bad:
+            spread = max(cost.values()) - min(cost.values())
             limit = compute_cost_spread_bound(scenario)
             if spread > limit:
-                hi = max(final, key=lambda j: (final[j], j))
-                lo = min(final, key=lambda j: (final[j], j))
-                out.append(Violation(name, "R1646", recs[-1][1], (lo, hi), f"in agent {a}'s replica final costs "
-                                     f"spread {spread} > {limit}", {"costs": [final[j] for j in sorted(final)]}))
+                hi = max(cost, key=lambda j: (cost[j], j))
+                lo = min(cost, key=lambda j: (cost[j], j))
+                out.append(Violation(name, "R1646", view.decisions[a][-1][1], (lo, hi), f"in agent {a}'s replica "
+                                     f"final costs spread {spread} > {limit}",
+                                     {"costs": [cost[j] for j in sorted(cost)]}))
     return out
 
 
-def _known_objects(view: TraceView) -> Callable[[int, int], set[int]]:
-    """R1642: the objects agent a knows at step t: found by itself or announced to it by then."""
-    found_by: list[tuple[int, int, int]] = []
-    for _, step, r in view.objects:
-        if r["event"] == "found":
-            for a in r["agents"]:
-                found_by.append((step, int(a), int(r["object"])))
-    for _, step, r in view.delivered:
-        if r["kind"] == "found":
-            sent = view.sent.get(r["id"])
-            payload = (sent[2].get("payload") or {}) if sent else {}
-            if isinstance(payload.get("object"), int):
-                found_by.append((step, int(r["to"]), payload["object"]))
+def _episodes(view: TraceView, agent: int) -> list[list[tuple[int, dict]]]:
+    """R1641: an agent's decisions split at its schedule records (one episode per batch)."""
+    marks = sorted(i for i, _, _ in view.schedules.get(agent, []))
+    out: list[list[tuple[int, dict]]] = []
+    current: list[tuple[int, dict]] = []
+    k = 0
+    for index, step, r in view.decisions[agent]:
+        while k < len(marks) and marks[k] < index:
+            k += 1
+            if current:
+                out.append(current)
+                current = []
+        current.append((step, r))
+    if current:
+        out.append(current)
+    return out
 
-    def known(a: int, t: int) -> set[int]:
-        return {o for step, b, o in found_by if b == a and step <= t}
 
-    return known
+def _episode_base(episode, cost, loc, objs, latency: int) -> int:
+    """R1641: the base cost E an episode starts from, as its first decision's threshold implies."""
+    step, r = episode[0]
+    o = objs[r["opt"]]
+
+    def f(e: int) -> int:
+        return sorted(max(c, e) + get_distance(loc[j], o.location)
+                      for j, c in cost.items())[o.agents_needed - 1]
+
+    lo_e, hi_e = -1, max(r["threshold"], 0) + 1  # f(-1) < threshold <= f(hi) unless the record is wrong
+    while hi_e - lo_e > 1:  # the smallest E with f(E) >= threshold
+        mid = (lo_e + hi_e) // 2
+        if f(mid) >= r["threshold"]:
+            hi_e = mid
+        else:
+            lo_e = mid
+    first = hi_e
+    if f(first + 1) != f(first):
+        return first  # the first decision determines E
+    guess = step - latency + len(episode) * latency  # (Choice) R1422's batch end, when it fits
+    return guess if guess >= first and f(guess) == r["threshold"] else first
+
+
+def _check_decision(name: str, a: int, step: int, r: dict, cost: dict, loc: dict, objs: dict, pool: list[int],
+                    scheduled: set[int]) -> list[Violation]:
+    """R1642-R1645 for one decision of agent a, on its reconstructed replica."""
+    out: list[Violation] = []
+    opt = r["opt"]
+
+    def reach(i: int, j: int) -> int:
+        return cost[j] + get_distance(loc[j], objs[i].location)
+
+    def threshold(i: int) -> int:
+        return sorted(reach(i, j) for j in cost)[objs[i].agents_needed - 1]
+
+    # R1642: the deciding agent's own selection is its cheapest unscheduled object of the episode
+    for s, o in sorted((int(s), int(o)) for s, o in r["selections"]):
+        if s == a and pool and o in objs:
+            best = min(pool, key=lambda i: (reach(i, s), i))
+            if o != best:
+                out.append(Violation(name, "R1642", step, (a,), f"agent {s} selected object {o} (reach cost "
+                                     f"{reach(o, s)}) but object {best} costs it {reach(best, s)}",
+                                     {"selected": o, "cheapest": best}))
+    # R1643: Opt is the selected object with the smallest (M_i, i)
+    selected = sorted({int(o) for _, o in r["selections"] if int(o) in objs and int(o) not in scheduled})
+    if selected:
+        best = min(selected, key=lambda i: (threshold(i), i))
+        if opt != best:
+            out.append(Violation(name, "R1643", step, (a,), f"agent {a} scheduled object {opt} (M = "
+                                 f"{threshold(opt)}) but selected object {best} has M = {threshold(best)}",
+                                 {"opt": opt, "best": best}))
+    # R1644: the assigned agents are the n_p cheapest, ties to the smaller id
+    ranked = sorted((reach(opt, j), j) for j in cost)
+    need = objs[opt].agents_needed
+    cheapest = tuple(sorted(j for _, j in ranked[:need]))
+    assigned = as_int_tuple(r["assigned"])
+    if assigned != cheapest:
+        out.append(Violation(name, "R1644", step, tuple(sorted(set(assigned) ^ set(cheapest))),
+                             f"agent {a} assigned object {opt} to {list(assigned)}; the {need} cheapest are "
+                             f"{list(cheapest)} (costs {[c for c, _ in ranked]})",
+                             {"assigned": list(assigned), "cheapest": list(cheapest)}))
+    # R1645: start is M_p and finish adds the carry distance
+    m_p = ranked[need - 1][0]
+    carry = get_distance(objs[opt].location, objs[opt].destination)
+    if (r["threshold"], r["start"], r["finish"]) != (m_p, m_p, m_p + carry):
+        out.append(Violation(name, "R1645", step, (a,), f"agent {a} recorded object {opt} with threshold "
+                             f"{r['threshold']}, start {r['start']}, finish {r['finish']}; the replica gives "
+                             f"{m_p}, {m_p}, {m_p + carry}", {}))
+    return out
 
 
 # -- safety (R1631-R1634) -----------------------------------------------------------------------

@@ -317,11 +317,27 @@ def test_R1643_wrong_opt_found():
     assert hits >= 2
 
 
-def test_R1641_replica_needs_search_positions():
+def test_R1641_replica_reconstruction_uses_search_positions_and_episodes():
     s, events = reference_run()
-    events = [e for e in events if not (e[0] == "message_sent" and e[2]["kind"] == "search_done" and e[2]["from"] == 2)]
-    found = check_cost_balance(events, s)
-    assert found and found[0].rule == "R1641" and found[0].agents == (2,)
+    # without search_done messages the sweep ends (R403) stand in, which is where searches end
+    quiet = [e for e in events if not (e[0] == "message_sent" and e[2]["kind"] == "search_done")]
+    assert check_cost_balance(quiet, s) == []
+    # a wrong reported position makes the recorded decisions disagree with the replica
+    hits = 0
+    for seed in range(6):
+        s, events = reference_run(seed)
+        moved = copy.deepcopy(events)
+        for t, _, r in moved:
+            if t == "message_sent" and r["kind"] == "search_done" and r["from"] == 0:
+                r["payload"]["position"] = [s.area.width - 1 - r["payload"]["position"][0], s.area.height - 1]
+        hits += bool(check_cost_balance(moved, s))
+    assert hits >= 3
+    # ccp-batch: one episode per batch, each starting from its own base cost
+    if "ccp-batch" in PROTOCOLS:
+        s = small(2, agents=3, objects=6)
+        sink = ListSink()
+        run_scenario(s, RunOptions(protocol="ccp-batch", extra=(("batch_size", 2),)), sink)
+        assert len(sink.of("schedule")) > 3 and check_cost_balance(sink.events, s) == []
 
 
 def test_R1645_R1646_inflated_finish_found():
