@@ -9,7 +9,6 @@ from pathlib import Path
 
 import click
 
-from .cli import dump_json
 from .properties import EXIT_CODES, PROPERTIES, build_instance, check_all, explore, get_model, replay_path
 from .spec.errors import InputError
 from .spec.machines import PROTOCOLS
@@ -18,6 +17,11 @@ from .spec.scenario import parse_scenario, scenario_to_json
 __all__ = ["COMMANDS", "check_trace_cmd", "check_cmd", "load_events", "write_events"]
 
 DEFAULT_COUNTEREXAMPLE_DIR = "ostlab-runs"
+
+
+def dump_json(data) -> str:
+    """Canonical JSON text, as ``ostlab.cli.dump_json`` (not imported: this module loads before cli)."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
 def _load_jsonl(path: str) -> tuple[dict, dict, list]:

@@ -7,7 +7,6 @@ deadlock handling on.  A failure prints the shrunk scenario and writes the run's
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -18,7 +17,7 @@ from ostlab.properties import PROPERTIES, check_all, scenarios
 from ostlab.refimpl.engine import RunOptions, run_scenario
 from ostlab.spec.events import ListSink
 from ostlab.spec.machines import PROTOCOLS
-from ostlab.spec.scenario import dump_scenario, scenario_to_json
+from ostlab.spec.scenario import dump_scenario
 
 FAILURES = Path(os.environ.get("OSTLAB_FAILURE_DIR", Path(__file__).resolve().parent.parent / "out" / "failures"))
 
@@ -30,23 +29,17 @@ def options_for(protocol: str) -> RunOptions:
 
 
 def record_failure(name: str, scenario, options: RunOptions, events: list) -> Path:
-    """Write a failing run's trace (with the traces writer when it exists) and say where."""
-    FAILURES.mkdir(parents=True, exist_ok=True)
-    try:
-        from ostlab.traces import write_trace  # the traces package's writer, once it lands
+    """Write a failing run's trace (MCAP through ostlab.traces when available) and say where."""
+    from ostlab.cmd_properties import write_events
+
+    try:  # the run configuration ``ostlab replay`` re-runs from, once the traces work has landed
+        from ostlab.recording import build_run_config
+        from ostlab.runner import RunRequest
+
+        run_config = build_run_config(RunRequest(scenario, options))
     except ImportError:
-        write_trace = None
-    if write_trace is not None:
-        path = FAILURES / f"{name}.mcap"
-        write_trace(path, scenario, options, events)
-    else:
-        path = FAILURES / f"{name}.jsonl"
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps({"scenario": scenario_to_json(scenario),
-                                 "options": options.to_json()}, sort_keys=True) + "\n")
-            for topic, step, rec in events:
-                fh.write(json.dumps([topic, step, rec], sort_keys=True) + "\n")
-    return path
+        run_config = options.to_json()
+    return Path(write_events(str(FAILURES / f"{name}.mcap"), scenario, run_config, events))
 
 
 def assert_all_hold(name: str, scenario, options: RunOptions) -> None:
@@ -76,3 +69,32 @@ def test_R1603_properties_hold_with_longer_latency(protocol, scenario):
 def test_R1603_the_property_set_is_the_chapter_16_set():
     assert list(PROPERTIES) == ["safety", "deadlock-freedom", "termination", "schedule-consistency",
                                 "cost-balance"]
+
+
+def test_R1603_a_failing_run_is_written_where_check_trace_reads_it(tmp_path, cli):
+    """The failure path: the run's events are written and ``check-trace`` finds the violation."""
+    import copy
+
+    from ostlab.spec.scenario import generate_scenario
+    from ostlab.spec.world import Area
+
+    s = generate_scenario(agents=2, objects=2, seed=1, nmax=2, area=Area(6, 3))
+    sink = ListSink()
+    run_scenario(s, RunOptions(), sink)
+    events = copy.deepcopy(sink.events)
+    for topic, _, rec in events:
+        if topic == "object" and rec["event"] == "pickup":
+            rec["agents"] = []
+    global FAILURES
+    saved, FAILURES = FAILURES, tmp_path
+    try:
+        path = record_failure("mutated", s, RunOptions(), events)
+    finally:
+        FAILURES = saved
+    assert path.exists()
+    r = cli("check-trace", str(path), "--property", "safety", "--json")
+    assert r.returncode == 1, r.stderr
+    import json
+
+    data = json.loads(r.stdout)
+    assert not data["holds"] and data["properties"]["safety"]["violations"][0]["rule"] == "R1631"
