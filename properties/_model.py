@@ -29,7 +29,7 @@ from ..spec.search import is_sensed
 from ..spec.termination import compute_step_budget
 from ..spec.world import compute_step_toward
 
-__all__ = ["ModelViolation", "CCPModel", "MODELS", "Recorder"]
+__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "MODELS", "Recorder"]
 
 Recorder = Callable[[str, int, dict], None]
 
@@ -50,7 +50,7 @@ class _Agent:
 
     __slots__ = ("id", "modules", "pos", "waypoint", "unfound", "to_announce", "known", "roster", "ballots",
                  "selection", "deadline", "round", "replica", "tasks", "task_index", "target", "finish_step",
-                 "search_end", "sensed")
+                 "search_end", "sensed", "extra")
 
     def freeze(self) -> tuple:
         r = self.replica
@@ -59,7 +59,7 @@ class _Agent:
                                       tuple(r.unscheduled), tuple(r.assignments))
         return (self.modules, self.pos, self.waypoint, self.unfound, self.to_announce, self.known, self.roster,
                 self.ballots, self.selection, self.deadline, self.round, rep, self.tasks, self.task_index,
-                self.target, self.finish_step, self.search_end)
+                self.target, self.finish_step, self.search_end, tuple(sorted(self.extra.items())))
 
 
 class CCPModel:
@@ -105,6 +105,7 @@ class CCPModel:
             a.round = 0
             a.tasks = ()
             a.task_index = 0
+            a.extra = self.initial_extra()
             agents.append(a.freeze())
         objects = tuple((o.location, False, False, False) for o in self.scenario.objects)
         committed = (0,) * len(self.objects)
@@ -117,7 +118,8 @@ class CCPModel:
             a = _Agent()
             a.id = j
             (a.modules, a.pos, a.waypoint, a.unfound, a.to_announce, a.known, a.roster, a.ballots, a.selection,
-             a.deadline, a.round, rep, a.tasks, a.task_index, a.target, a.finish_step, a.search_end) = fr
+             a.deadline, a.round, rep, a.tasks, a.task_index, a.target, a.finish_step, a.search_end, extra) = fr
+            a.extra = dict(extra)
             if rep is None:
                 a.replica = None
             else:
@@ -134,6 +136,10 @@ class CCPModel:
         return (c["t"], c["phase"], tuple(c["turned"]), tuple(sorted(c["inflight"])),
                 tuple(a.freeze() for a in c["agents"]), tuple(tuple(o) for o in c["objects"]),
                 tuple(c["committed"]), c["faults"])
+
+    def initial_extra(self) -> dict:
+        """Variant-specific knowledge of an agent (hashable values only)."""
+        return {}
 
     def _problem_object(self, i: int) -> ProblemObject:
         o = self.objects[i]
@@ -270,9 +276,10 @@ class CCPModel:
         return compute_global_state(self.protocol, search, comm, motion)
 
     # -- channel (R501-R504 with delays 1..max_delay) --------------------------------------------
-    def _send(self, c: dict, a: _Agent, kind: str, payload: tuple) -> None:
+    def _send(self, c: dict, a: _Agent, kind: str, payload: tuple, recipients: list[int] | None = None) -> None:
         t = c["t"]
-        recipients = [j for j in range(self.n) if j != a.id]
+        if recipients is None:
+            recipients = [j for j in range(self.n) if j != a.id]
         for r in recipients:
             c["inflight"].append((t, kind, a.id, r, payload))
         if self.rec is not None:
@@ -286,6 +293,9 @@ class CCPModel:
             return {"object": payload[0]}
         if kind == "search_done":
             return {"step": payload[0], "position": list(payload[1]), "found": payload[2]}
+        if kind == "result":
+            return {"round": payload[0], "object": payload[1], "agents": list(payload[2]), "start": payload[3],
+                    "finish": payload[4]}
         return {"round": payload[0], "object": payload[1]}
 
     def _file(self, c: dict, m: tuple) -> None:
@@ -300,9 +310,15 @@ class CCPModel:
             a.roster = tuple(roster)
         elif kind == "select":
             a.ballots = tuple(sorted(a.ballots + ((payload[0], sender, payload[1]),)))
+        else:
+            self.file_other(a, kind, sender, payload)
         if self.rec is not None:
             self._emit(c, "message_delivered", {"id": self._ids[(sent, kind, sender, payload)], "kind": kind,
                                                 "from": sender, "to": r})
+
+    def file_other(self, a: _Agent, kind: str, sender: int, payload: tuple) -> None:
+        """A variant's own message kinds."""
+        self._flag("bug", f"agent {a.id} received a message of unknown kind {kind!r}", (a.id,))
 
     # -- search bindings (R611, R404-R405) ------------------------------------------------------
     def _sense(self, c: dict, a: _Agent) -> None:
@@ -352,7 +368,7 @@ class CCPModel:
 
     def action_start_coordination(self, c, a) -> None:
         t = c["t"]
-        base = t + len(a.known) * self.latency
+        base = t + self.get_coordination_length(len(a.known))
         a.replica = CoordinationState(
             objects={i: self._problem_object(i) for i in a.known},
             cost={j: base for j in range(self.n)},
@@ -361,6 +377,10 @@ class CCPModel:
         a.round = 0
         if a.known:
             self._select(c, a)
+
+    def get_coordination_length(self, m: int) -> int:
+        """R702: m rounds of one latency each."""
+        return m * self.latency
 
     def _select(self, c, a) -> None:
         a.selection = compute_selection(a.replica, a.id)
@@ -528,5 +548,84 @@ def _fmt(x: Assignment) -> str:
     return f"object {x.object} by {list(x.agents)} at {x.start}-{x.finish}"
 
 
+class CCPCoordinatorModel(CCPModel):
+    """R1701 for ccp-coordinator (R1410-R1415): selections go to agent 0, which returns each result."""
+
+    protocol_name = "ccp-coordinator"
+    coordinator = 0  # R1410
+
+    def initial_extra(self) -> dict:
+        return {"decide_at": None, "result_at": None, "decided": False, "results": ()}
+
+    def get_coordination_length(self, m: int) -> int:
+        """R1412: each round takes two latencies: selections in, result out."""
+        return 2 * m * self.latency
+
+    def _select(self, c, a) -> None:
+        a.selection = compute_selection(a.replica, a.id)
+        t = c["t"]
+        a.extra.update(decide_at=t + self.latency, result_at=t + 2 * self.latency, decided=False)
+        if a.id != self.coordinator:
+            self._send(c, a, "select", (a.round, a.selection), [self.coordinator])
+
+    def file_other(self, a, kind, sender, payload) -> None:
+        if kind == "result":
+            a.extra["results"] = tuple(sorted(a.extra["results"] + (payload,)))
+        else:
+            super().file_other(a, kind, sender, payload)
+
+    def guard_is_coordinator(self, c, a) -> bool:
+        return a.id == self.coordinator
+
+    def event_selections_in(self, c, a) -> bool:
+        x = a.extra
+        return x["result_at"] is not None and not x["decided"] and c["t"] >= x["decide_at"]
+
+    def action_decide_round(self, c, a) -> None:
+        state = a.replica
+        ballot = sorted([(a.id, a.selection)] + [(s, o) for k, s, o in a.ballots if k == a.round])
+        a.ballots = tuple(b for b in a.ballots if b[0] != a.round)
+        candidates = [o for _, o in ballot if o in state.objects and o in state.unscheduled]
+        opt = compute_opt(state, candidates)
+        x = self.compute_assignment(state, opt, a)
+        self._emit(c, "decision", {"agent": a.id, "round": a.round, "selections": [list(b) for b in ballot],
+                                   "opt": opt, "threshold": x.start, "assigned": list(x.agents),
+                                   "start": x.start, "finish": x.finish})
+        self._send(c, a, "result", (a.round, opt, x.agents, x.start, x.finish))
+        a.extra["decided"] = True
+
+    def guard_round_pending(self, c, a) -> bool:
+        return a.extra["result_at"] is not None
+
+    def event_result_in(self, c, a) -> bool:
+        x = a.extra
+        if x["result_at"] is None or c["t"] < x["result_at"]:
+            return False
+        return a.id == self.coordinator or any(r[0] == a.round for r in x["results"])
+
+    def action_apply_result(self, c, a) -> None:
+        """R1413: a result updates the replica; it must be what the replica itself would decide."""
+        state = a.replica
+        if a.id != self.coordinator:
+            r = next(r for r in a.extra["results"] if r[0] == a.round)
+            a.extra["results"] = tuple(x for x in a.extra["results"] if x[0] != a.round)
+            _, opt, agents, start, finish = r
+            if opt not in state.unscheduled:
+                self._flag("consistency", f"agent {a.id} received a result for object {opt}, which its replica "
+                                          f"has already scheduled or does not know", (a.id,))
+            else:
+                for j in agents:
+                    state.cost[j], state.location[j] = finish, self.objects[opt].destination
+                state.unscheduled.remove(opt)
+                state.assignments.append(Assignment(opt, tuple(agents), start, finish))
+        a.round += 1
+        a.extra.update(result_at=None, decide_at=None)
+        if state.unscheduled:
+            self._select(c, a)
+
+    def guard_no_objects_remain(self, c, a) -> bool:
+        return not a.replica.unscheduled and a.extra["result_at"] is None
+
+
 #: R1701: the protocols the checker has a model for.
-MODELS: dict[str, type] = {"ccp": CCPModel}
+MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel}

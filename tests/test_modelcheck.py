@@ -10,6 +10,7 @@ import pytest
 
 from ostlab.properties import (
     EXIT_CODES,
+    MODELS,
     CCPModel,
     build_instance,
     check_all,
@@ -24,13 +25,32 @@ from ostlab.spec.world import get_distance
 CI_CONFIGS = [(1, 2, 1), (2, 2, 1), (2, 2, 2), (2, 3, 2), (3, 2, 1), (3, 3, 1), (3, 2, 2)]
 
 
+@pytest.mark.parametrize("protocol", sorted(MODELS))
 @pytest.mark.parametrize("n,m,d", CI_CONFIGS)
-def test_R1709_ccp_is_deadlock_free_and_consistent_in_every_explored_state(n, m, d):
+def test_R1709_ccp_is_deadlock_free_and_consistent_in_every_explored_state(protocol, n, m, d):
     """R1702-R1706, R1709: every reachable state is violation-free and every path terminates."""
     s = build_instance(n, m, seed=0, latency=d)
-    report = explore(CCPModel(s, max_delay=d))
+    report = explore(MODELS[protocol](s, max_delay=d))
     assert report.verdict == "ok", report.violation
     assert report.terminal >= 1 and report.distinct > report.depth  # it did branch, and did finish
+
+
+@pytest.mark.parametrize("protocol", sorted(MODELS))
+def test_R1706_a_terminal_path_of_every_model_satisfies_every_trace_predicate(protocol):
+    s = build_instance(3, 3, seed=1, latency=2)
+    report = explore(MODELS[protocol](s, max_delay=2))
+    events = replay_path(MODELS[protocol](s, max_delay=2), report.witness)
+    assert events[-1][2]["protocol"] == protocol
+    assert {k: v for k, v in check_all(events, s).items() if v} == {}
+
+
+def test_R1701_the_coordinator_model_decides_only_at_the_coordinator():
+    s = build_instance(3, 2, seed=0, latency=1)
+    report = explore(MODELS["ccp-coordinator"](s, max_delay=1))
+    events = replay_path(MODELS["ccp-coordinator"](s, max_delay=1), report.witness)
+    assert {r["agent"] for t, _, r in events if t == "decision"} == {0}
+    selects = [r for t, _, r in events if t == "message_sent" and r["kind"] == "select"]
+    assert selects and all(r["to"] == [0] for r in selects)
 
 
 def test_R1702_delays_and_orders_multiply_the_states():
