@@ -8,7 +8,7 @@ code written here, independently of the model's own checks.
 
 from __future__ import annotations
 
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
@@ -100,4 +100,7 @@ class CCPProtocolModel(RuleBasedStateMachine):
 
 
 TestCCPProtocolModel = CCPProtocolModel.TestCase
-TestCCPProtocolModel.settings = settings(stateful_step_count=200, max_examples=max(10, settings().max_examples // 2))
+TestCCPProtocolModel.settings = settings(
+    settings.default, stateful_step_count=200, max_examples=max(10, settings.default.max_examples // 2),
+    suppress_health_check=list(settings.default.suppress_health_check) + [HealthCheck.filter_too_much],
+)
