@@ -274,8 +274,11 @@ def test_R1613_hcp_without_deadlock_handling_deadlock_found():
         run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink)
         return bool(check_deadlock_freedom(sink.events, s))
 
-    s = find(scenarios(min_agents=2, max_agents=3, min_objects=2, max_objects=3), deadlocks)
-    assert s.agents >= 2
+    from hypothesis import settings
+
+    s = find(scenarios(min_agents=2, max_agents=3, min_objects=2, max_objects=3, max_width=6, max_height=3),
+             deadlocks, settings=settings(database=None, max_examples=300))
+    assert s.agents >= 2 and sum(o.agents_needed >= 2 for o in s.objects) >= 2  # two requesters wait
 
 
 # -- stream mutations for the remaining rules ---------------------------------------------------

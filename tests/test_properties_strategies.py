@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import find, given
+from hypothesis import find, given, settings
 from hypothesis.errors import InvalidArgument
 
 from ostlab.properties import coordination_problems, objects, scenarios
@@ -37,7 +37,8 @@ def test_R1604_scenarios_shrink_to_a_textbook_example():
 
 
 def test_R1604_problems_shrink_to_few_agents_small_coordinates():
-    p = find(coordination_problems(), lambda p: len(p.objects) >= 2)
+    p = find(coordination_problems(max_agents=3, max_objects=3, max_coordinate=8), lambda p: len(p.objects) >= 2,
+             settings=settings(database=None, max_examples=200))
     assert len(p.agents) == 1 and p.agents[0].location == (0, 0) and p.agents[0].cost == 0
     assert max(max(o.location + o.destination) for o in p.objects) <= 2
 
