@@ -86,7 +86,7 @@ def pytest_collection_modifyitems(session, config, items):
     except InputError as err:
         raise pytest.UsageError(f"--ostlab-vectors: {err.one_line()}") from None
     levels = config.getoption("ostlab_level") or list(LEVELS)
-    setattr(config, _SESSION, Session(argv, config.getoption("ostlab_timeout")))
+    setattr(config, _SESSION, Session(argv, config.getoption("ostlab_timeout"), corpus_root=corpus.root))
     ordered = sorted(corpus.vectors, key=lambda v: LEVELS.index(v.level))
     suite = VectorSuite.from_parent(session, name="ostlab-conform", nodeid="ostlab-conform")
     items.extend(VectorItem.from_parent(suite, name=v.id, vector=v) for v in ordered if v.level in levels)

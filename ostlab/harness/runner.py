@@ -71,8 +71,9 @@ class SuiteReport:
 class Session:
     """R1808, R1833: the implementation process, (re)started and initialized on demand."""
 
-    def __init__(self, argv: list[str], timeout: float, cwd: str | None = None):
+    def __init__(self, argv: list[str], timeout: float, cwd: str | None = None, corpus_root=None):
         self.argv = argv
+        self.corpus_root = corpus_root  # where run vectors' reference traces are
         self.timeout = timeout
         self.cwd = cwd
         self.proc: ImplProcess | None = None
@@ -194,7 +195,7 @@ def run_suite(argv: list[str], corpus: Corpus, *, levels: Iterable[str] = LEVELS
     """R1830-R1833: run every vector of the selected levels; every vector gets exactly one result."""
     levels = tuple(levels)
     report = SuiteReport(command=list(argv), unlisted=list(corpus.unlisted))
-    session = Session(list(argv), timeout, cwd)
+    session = Session(list(argv), timeout, cwd, corpus.root)
     ordered = sorted(corpus.vectors, key=lambda v: LEVELS.index(v.level))
     try:
         for vector in ordered:

@@ -239,6 +239,66 @@ def _agent_vectors() -> list[dict]:
     return out
 
 
+# -- run vectors (R1813-R1817) -------------------------------------------------------------------
+
+#: (name, description, agents, objects, seed, nmax, width, height, latency, keyframe interval)
+RUN_SCENARIOS = [
+    ("two-agents", "N=2, M=3: search, coordination, execution", 2, 3, 3, 2, 10, 6, 1, 10),
+    ("joint-lifts", "N=3 with objects needing 2-3 agents", 3, 4, 11, 3, 12, 8, 1, 10),
+    ("latency-two", "latency 2", 3, 3, 7, 2, 9, 9, 2, 25),
+]
+
+
+def _run_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    import tempfile
+
+    from ..recording import record_run
+    from ..refimpl.engine import RunOptions
+    from ..runner import RunRequest
+    from ..spec.events import TOPIC_SCHEDULE
+    from ..traces import open_trace
+    from .run_level import compute_events_digest
+
+    out, blobs = [], {}
+    for k, (name, desc, n, m, seed, nmax, w, h, lat, kf) in enumerate(RUN_SCENARIOS, start=1):
+        s = generate_scenario(agents=n, objects=m, seed=seed, nmax=nmax, area=Area(w, h), latency=lat)
+        vid = f"run/{k:03d}-{name}"
+        with tempfile.TemporaryDirectory() as tmp:
+            path = str(Path(tmp) / "t.mcap")
+            result = record_run(RunRequest(s, RunOptions(keyframe_interval=kf)), path)
+            raw = Path(path).read_bytes()
+            with open_trace(path) as reader:
+                events = list(reader.events())
+        sched = next(r for t, _, r in events if t == TOPIC_SCHEDULE)
+        blobs[vid + ".mcap"] = raw
+        out.append({
+            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814"],
+            "requires": ["protocol:ccp"],
+            "request": {"type": "run", "scenario": scenario_to_json(s),
+                        "options": {"protocol": "ccp", "keyframe_interval": kf}},
+            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), "verdict": result.verdict,
+                       "makespan": result.summary["makespan"], "schedule": sched["schedule"],
+                       "schedule_makespan": sched["makespan"]},
+        })
+    good = scenario_to_json(generate_scenario(agents=2, objects=2, seed=1, nmax=2, area=Area(8, 4)))
+    bad_need = json.loads(json.dumps(good))
+    bad_need["objects"][0]["agents_needed"] = 3
+    same_cell = json.loads(json.dumps(good))
+    same_cell["objects"][0]["destination"] = same_cell["objects"][0]["location"]
+    for j, (name, desc, scen, protocol, code) in enumerate([
+            ("needs-more-agents-than-exist", "a scenario object with n_i > N (R204)", bad_need, "ccp", "bad_input"),
+            ("location-is-destination", "an object whose location is its destination (R203)", same_cell, "ccp",
+             "bad_input"),
+            ("unknown-protocol", "a protocol the implementation does not know", good, "no-such-protocol",
+             "unsupported")], start=1):
+        out.append({"id": f"negative/run-{j:03d}-{name}", "level": "run", "kind": "negative", "description": desc,
+                    "rules": ["R1812"], "request": {"type": "run", "scenario": scen,
+                                                    "options": {"protocol": protocol, "keyframe_interval": 10}},
+                    "expect": {"error": code}})
+    return out, blobs
+
+
 # -- building and loading -------------------------------------------------------------------------
 
 def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = None) -> dict[str, bytes]:
@@ -249,6 +309,10 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     vectors: list[dict] = []
     if "schedule" in levels:
         vectors += _schedule_vectors() + _negative_schedule_vectors()
+    blobs: dict[str, bytes] = {}
+    if "run" in levels:
+        run, blobs = _run_vectors()
+        vectors += run
     if "agent" in levels:
         vectors += _agent_vectors()
     if ids is not None:
@@ -258,6 +322,9 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
             raise ValueError(f"no such vectors: {', '.join(unknown)}")
         vectors = [v for v in vectors if v["id"] in keep]
     files: dict[str, bytes] = {}
+    for v in vectors:
+        for extra in v.get("files", []):
+            files[extra["file"]] = blobs[extra["file"]]
     entries = []
     for v in vectors:
         body = {"format": VECTOR_FORMAT, "requires": [], **v}
@@ -330,8 +397,17 @@ def load_corpus(root: str | Path) -> Corpus:
             raise InputError(f"vector is not JSON: {err}", source=str(root / name)) from None
         if data.get("format") != VECTOR_FORMAT or data.get("level") not in LEVELS:
             raise InputError(f"not an {VECTOR_FORMAT} vector of a known level", source=str(root / name))
-        for extra in data.get("files", []):
-            listed.add(extra)
+        for k2, extra in enumerate(data.get("files", [])):
+            fname = extra.get("file") if isinstance(extra, dict) else None
+            if not isinstance(fname, str) or ".." in Path(fname).parts or Path(fname).is_absolute():
+                raise InputError("bad file entry", source=str(root / name), field=f"files[{k2}]")
+            try:
+                blob = (root / fname).read_bytes()
+            except OSError as err:
+                raise InputError(f"file of a vector missing: {err.strerror or err}", source=str(root / fname)) from None
+            if hashlib.sha256(blob).hexdigest() != extra.get("sha256"):
+                raise InputError(f"digest differs from {name} (edited or corrupt file)", source=str(root / fname))
+            listed.add(fname)
         vectors.append(Vector(data["id"], name, data["level"], data["kind"], data))
     unlisted = tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
                             if p.is_file() and p.relative_to(root).as_posix() not in listed))

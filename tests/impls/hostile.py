@@ -21,6 +21,60 @@ def out(text):
     sys.stdout.flush()
 
 
+def run_badly(req):
+    """Run-level misbehaviour: the trace file is missing, truncated, corrupt, differently keyed or wrong."""
+    from ostlab.harness.run_level import write_reference_trace
+    from ostlab.recording import record_run
+    from ostlab.refimpl.engine import RunOptions
+    from ostlab.runner import RunRequest
+    from ostlab.spec.scenario import parse_scenario
+    from ostlab.traces import TraceWriter
+    from ostlab.recording import build_run_config
+    from ostlab.spec.scenario import scenario_to_json
+    from ostlab.runner import execute_run
+
+    path = req["trace"]
+    ok = {"in_reply_to": req["id"], "type": "run_ok", "trace": path}
+    if MODE == "trace_missing":
+        return ok
+    if MODE == "trace_corrupt":
+        with open(path, "wb") as fh:
+            fh.write(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
+        return ok
+    if MODE == "trace_truncated":
+        write_reference_trace(req["scenario"], req["options"], path)
+        with open(path, "rb") as fh:
+            data = fh.read()
+        with open(path, "wb") as fh:
+            fh.write(data[: len(data) // 2])
+        return ok
+    if MODE == "trace_other_keyframes":
+        write_reference_trace(req["scenario"], {**req["options"], "keyframe_interval": 7}, path)
+        return ok
+    if MODE == "trace_bad_transition":
+        request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
+
+        class Skip:
+            """Records HELPING --reach--> MOVING: the agent skips WAITING in its trace."""
+
+            def __init__(self, inner):
+                self.inner = inner
+                self.done = False
+
+            def emit(self, topic, step, record):
+                if (topic == "fsa" and not self.done and record["module"] == "motion"
+                        and record["event"] == "reach"):
+                    record = dict(record, to="MOVING")
+                    self.done = True
+                self.inner.emit(topic, step, record)
+
+        with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
+                         keyframe_interval=request.options.keyframe_interval) as writer:
+            execute_run(request, Skip(writer))
+        return ok
+    raise SystemExit(f"unknown mode {MODE}")
+
+
 def main():
     server = Server()
     schedules = 0
@@ -36,6 +90,9 @@ def main():
             out(json.dumps({"in_reply_to": req["id"], "type": "init_ok", "protocol": "ostlab-conform/99",
                             "implementation": {"name": "hostile", "version": "0"}, "levels": ["schedule"],
                             "features": []}) + "\n")
+            continue
+        if req["type"] == "run" and MODE.startswith("trace_") and req["options"]["protocol"] == "ccp":
+            out(json.dumps(run_badly(req)) + "\n")
             continue
         if req["type"] == "schedule":
             schedules += 1

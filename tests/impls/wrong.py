@@ -42,6 +42,9 @@ elif MODE == "carry_off_by_one":
 
     coordination.process_assignment = process_assignment
     player.process_assignment = process_assignment
+    import ostlab.refimpl.ccp as ccp
+
+    ccp.process_assignment = process_assignment
 elif MODE == "skips_waiting":
     player.CCPAgentPlayer.event_enough_agents = lambda self: True
 else:

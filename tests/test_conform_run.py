@@ -1,0 +1,92 @@
+"""The run level: exact, valid or fail; unreadable traces (CONFORMANCE.md R1813-R1817)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from ostlab.harness import build_corpus, get_default_corpus_dir, load_corpus, run_suite, write_corpus
+from ostlab.harness.run_level import check_transitions, compute_events_digest
+from ostlab.refimpl.engine import RunOptions, run_scenario
+from ostlab.spec.events import ListSink
+from ostlab.spec.scenario import generate_scenario
+from ostlab.spec.world import Area
+
+HERE = Path(__file__).resolve().parent
+SERVE = [sys.executable, "-m", "ostlab", "serve"]
+HOSTILE = [sys.executable, str(HERE / "impls" / "hostile.py")]
+WRONG = [sys.executable, str(HERE / "impls" / "wrong.py")]
+ONE = ["run/001-two-agents", "negative/run-003-unknown-protocol"]
+
+
+@pytest.fixture(scope="module")
+def one(tmp_path_factory):
+    root = tmp_path_factory.mktemp("run1")
+    write_corpus(root, build_corpus(levels=("run",), ids=ONE))
+    return load_corpus(root)
+
+
+def _first(report):
+    return report.results[0]
+
+
+def test_serve_is_exact_and_rejects_unknown_protocols_R1813_R1814_R1817(one):
+    report = run_suite(SERVE, one, timeout=30)
+    assert [(r.status, r.reason) for r in report.results] == [("pass", "exact"), ("pass", "")]
+
+
+def test_other_keyframes_are_valid_not_exact_R1815(one):
+    r = _first(run_suite(HOSTILE + ["trace_other_keyframes"], one, timeout=30))
+    assert r.status == "pass" and r.reason.startswith("valid (differs from the reference trace at step 7, channel keyframe")
+
+
+def test_skipped_waiting_in_the_trace_fails_with_divergence_and_violation_R1815(one):
+    r = _first(run_suite(HOSTILE + ["trace_bad_transition"], one, timeout=30))
+    assert r.status == "fail"
+    assert "differs from the reference trace at step 20, channel fsa, agent 0: to: expected 'WAITING', got 'MOVING'" \
+        in r.reason
+    assert "motion HELPING --reach--> MOVING is not a row of the spec's table" in r.reason
+
+
+def test_carry_off_by_one_fails_at_the_first_decision_R1815(one):
+    r = _first(run_suite(WRONG + ["carry_off_by_one"], one, timeout=30))
+    assert r.status == "fail"
+    assert r.reason.startswith("differs from the reference trace at step 17, channel decision, agent 0: finish: "
+                               "expected 23, got 24")
+
+
+@pytest.mark.parametrize("mode,reason", [
+    ("trace_missing", "no trace file at "),
+    ("trace_truncated", "trace unreadable: truncated after step"),
+    ("trace_corrupt", "trace unreadable: corrupt"),
+])
+def test_missing_truncated_or_corrupt_trace_fails_the_vector_R1813_R1816(one, mode, reason):
+    report = run_suite(HOSTILE + [mode], one, timeout=30)
+    assert _first(report).status == "fail" and reason in _first(report).reason
+    assert report.results[1].status == "pass"  # the harness carried on
+
+
+def test_events_digest_is_of_canonical_lines_R1814():
+    events = [("fsa", 0, {"b": 1, "a": [1, 2]})]
+    import hashlib
+
+    assert compute_events_digest(events) == hashlib.sha256(b'["fsa",0,{"a":[1,2],"b":1}]\n').hexdigest()
+    corpus = load_corpus(get_default_corpus_dir())
+    from ostlab.traces import open_trace
+
+    for v in [v for v in corpus.vectors if v.level == "run" and v.kind == "positive"]:
+        with open_trace(str(corpus.root / v.data["expect"]["trace"])) as reader:
+            assert compute_events_digest(reader.events()) == v.data["expect"]["digest"]
+
+
+def test_check_transitions_accepts_the_reference_and_catches_a_skipped_state_R1815():
+    s = generate_scenario(agents=2, objects=2, seed=4, nmax=2, area=Area(8, 6))
+    sink = ListSink()
+    run_scenario(s, RunOptions(), sink)
+    assert check_transitions(sink.events, "ccp", 2) == []
+    i = next(k for k, (t, _, r) in enumerate(sink.events) if t == "fsa" and r["event"] == "enough_agents")
+    t, st, r = sink.events[i]
+    bad = sink.events[:i] + [(t, st, dict(r, event="arrive"))] + sink.events[i + 1:]
+    assert "WAITING --arrive--> MOVING is not a row" in check_transitions(bad, "ccp", 2)[0]
