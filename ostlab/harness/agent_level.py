@@ -179,8 +179,11 @@ class ProxyEngine(Engine):
             before = a.state(self.protocol)
             self._effects(a, module, row, t)
             a.modules[module] = dst
-            self.emit(TOPIC_FSA, {"step": self.step_no, "agent": a.id, "module": module, "from": src,
-                                  "event": event, "to": dst})
+            record = {"step": self.step_no, "agent": a.id, "module": module, "from": src, "event": event,
+                      "to": dst}
+            if module == "motion":  # R1215: the motion target after the row, as the engine records it
+                record["target"] = self.object_by_key[a.target].id if a.target is not None else None
+            self.emit(TOPIC_FSA, record)
             if row.realizes:
                 after = a.state(self.protocol)
                 if not self.protocol.global_machine.allows(before, row.realizes, after):
