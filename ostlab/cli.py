@@ -72,9 +72,9 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from . import cmd_core
+    from . import cmd_core, cmd_experiment
 
-    for module in (cmd_core,):
+    for module in (cmd_core, cmd_experiment):
         for command in module.COMMANDS:
             cli.add_command(command)
 

@@ -1,0 +1,241 @@
+"""Sweeps: tasks keyed by content, results kept on disk, executors that agree byte for byte.
+
+A *task* is a JSON object naming a function of :data:`TASK_KINDS` and its arguments; its result is
+a JSON object that depends on nothing else (R1920).  Each finished result is written at once to
+``STORE/<hash[:2]>/<hash>.json`` where ``hash`` is the SHA-256 of the task and the ostlab version
+(R1921), so a failed or killed worker loses only the tasks it was running, and running the same
+sweep again computes only what is missing (R1922).  The executor -- in this process, a local
+process pool (``jobs``) or a Dask cluster (``scheduler``) -- only decides *where* a task runs;
+results are read back in task order, so every output is the same byte for byte (R1923).
+
+>>> get_task_key({"kind": "echo", "value": 1}) == get_task_key({"value": 1, "kind": "echo"})
+True
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+from ..spec.errors import InputError
+
+__all__ = ["TASK_KINDS", "register_task", "compute_task", "get_task_key", "ResultStore", "SweepReport",
+           "run_sweep", "check_scheduler_address"]
+
+#: R1920: task kinds by name: ``fn(task) -> result`` (pure, JSON in and out).
+TASK_KINDS: dict[str, Callable[[dict], dict]] = {}
+
+
+def register_task(kind: str) -> Callable:
+    """Register ``fn`` as the function computing tasks of ``kind``."""
+    def deco(fn: Callable[[dict], dict]) -> Callable[[dict], dict]:
+        TASK_KINDS[kind] = fn
+        return fn
+    return deco
+
+
+@register_task("echo")
+def _echo(task: dict) -> dict:
+    """A trivial task (tests): returns its value; ``fail`` makes it raise."""
+    if task.get("fail"):
+        raise RuntimeError(f"task asked to fail: {task['value']}")
+    return {"value": task["value"]}
+
+
+def _canonical(data: Any) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def get_task_key(task: dict) -> str:
+    """R1921: the content hash of a task (with the ostlab version, so new code means new keys)."""
+    from .. import __version__
+
+    return hashlib.sha256(_canonical({"ostlab": __version__, "task": task}).encode()).hexdigest()
+
+
+def compute_task(task: dict) -> dict:
+    """R1920: compute one task in this process (what every executor calls)."""
+    _load_kinds()
+    try:
+        fn = TASK_KINDS[task["kind"]]
+    except KeyError:
+        raise InputError(f"unknown task kind {task.get('kind')!r}", field="task.kind") from None
+    return fn(task)
+
+
+def _load_kinds() -> None:
+    from . import methods  # noqa: F401  (registers the experiment task kinds)
+
+
+class ResultStore:
+    """R1921-R1922: one JSON file per finished task, written atomically."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+
+    def path(self, key: str) -> Path:
+        return self.root / key[:2] / f"{key}.json"
+
+    def get(self, task: dict, key: str | None = None) -> dict | None:
+        """The stored result of ``task``, or None (missing, unreadable, or not this task's)."""
+        p = self.path(key or get_task_key(task))
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        if not isinstance(data, dict) or data.get("task") != task or not isinstance(data.get("result"), dict):
+            return None
+        return data["result"]
+
+    def put(self, task: dict, result: dict, key: str | None = None) -> None:
+        """Write ``result`` for ``task``: a temporary file renamed into place (never half-written)."""
+        p = self.path(key or get_task_key(task))
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-", suffix=".json")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(_canonical({"task": task, "result": result}) + "\n")
+            os.replace(tmp, p)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did: results in task order (None where a task failed) and what failed."""
+
+    results: list[dict | None]
+    computed: int = 0
+    reused: int = 0
+    failures: list[tuple[dict, str]] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        return not self.failures
+
+
+def check_scheduler_address(address: str) -> str:
+    """R1924: a Dask scheduler address must be ``tcp://HOST:PORT``."""
+    if not isinstance(address, str) or not address.startswith("tcp://"):
+        raise InputError(f"must look like tcp://HOST:PORT, got {address!r:.60}", field="--scheduler")
+    host, sep, port = address[len("tcp://"):].rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"must look like tcp://HOST:PORT, got {address!r:.60}", field="--scheduler")
+    return address
+
+
+def _progress(total: int, initial: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, file=sys.stderr, disable=not enabled,
+                unit="task", dynamic_ncols=True, leave=True)
+
+
+def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, scheduler: str | None = None,
+              progress: bool = True, desc: str = "sweep") -> SweepReport:
+    """R1920-R1925: compute every task not in ``store``, keep each result as it finishes.
+
+    Parameters
+    ----------
+    tasks : iterable of dict
+        The tasks, in the order results are returned.
+    store : ResultStore
+        Where finished results are kept (and found again on a rerun).
+    jobs : int
+        Worker processes of the local pool; 1 computes in this process.
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of a Dask scheduler; when given, tasks run on its cluster.
+    progress : bool
+        Show a progress bar on standard error.
+    """
+    tasks = list(tasks)
+    if jobs < 1:
+        raise InputError("must be at least 1", field="--jobs")
+    keys = [get_task_key(t) for t in tasks]
+    results: list[dict | None] = [store.get(t, k) for t, k in zip(tasks, keys)]
+    todo = sorted({k: i for i, k in reversed(list(enumerate(keys))) if results[i] is None}.values())
+    report = SweepReport(results, reused=sum(r is not None for r in results))
+    bar = _progress(len(tasks), report.reused, desc, progress)
+
+    def finish(i: int, result: dict | None, error: str | None) -> None:
+        if error is None:
+            store.put(tasks[i], result, keys[i])
+            for j, k in enumerate(keys):  # duplicates of the same task share the result
+                if k == keys[i]:
+                    results[j] = result
+            report.computed += 1
+        else:
+            report.failures.append((tasks[i], error))
+        bar.update(sum(1 for k in keys if k == keys[i]))
+
+    try:
+        if scheduler is not None:
+            _run_dask(tasks, keys, todo, scheduler, finish)
+        elif jobs == 1 or len(todo) <= 1:
+            for i in todo:
+                try:
+                    result = compute_task(tasks[i])
+                except Exception as err:  # noqa: BLE001 - a failed task must not lose the others
+                    finish(i, None, f"{type(err).__name__}: {err}")
+                else:
+                    finish(i, result, None)
+        else:
+            _run_pool(tasks, todo, jobs, finish)
+    finally:
+        bar.close()
+    return report
+
+
+def _run_pool(tasks, todo, jobs, finish) -> None:
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(compute_task, tasks[i]): i for i in todo}
+        for fut in as_completed(futures):
+            i = futures[fut]
+            try:
+                result = fut.result()
+            except BrokenProcessPool as err:
+                finish(i, None, f"worker process died: {err}")
+            except Exception as err:  # noqa: BLE001
+                finish(i, None, f"{type(err).__name__}: {err}")
+            else:
+                finish(i, result, None)
+
+
+def _run_dask(tasks, keys, todo, scheduler, finish) -> None:
+    check_scheduler_address(scheduler)
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError("needs dask.distributed: pip install 'ostlab[dask]'", field="--scheduler") from None
+    try:
+        client = Client(scheduler, timeout="10s")
+    except (OSError, TimeoutError) as err:
+        raise InputError(f"cannot connect to {scheduler}: {err}", field="--scheduler") from None
+    try:
+        futures = {}
+        for i in todo:
+            fut = client.submit(compute_task, tasks[i], key=f"ostlab-task-{keys[i]}", pure=False)
+            futures[fut] = i
+        for fut in as_completed(list(futures)):
+            i = futures[fut]
+            try:
+                result = fut.result()
+            except Exception as err:  # noqa: BLE001 - a failed (or lost) task must not lose others
+                finish(i, None, f"{type(err).__name__}: {err}")
+            else:
+                finish(i, result, None)
+    finally:
+        client.close()
