@@ -72,11 +72,16 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from . import cmd_core, cmd_experiment
+    """Add the commands of every ``ostlab/cmd_*.py`` module (each exports ``COMMANDS``), in name order."""
+    import importlib
+    import pkgutil
 
-    for module in (cmd_core, cmd_experiment):
-        for command in module.COMMANDS:
-            cli.add_command(command)
+    from . import __path__ as package_path
+
+    for info in sorted(pkgutil.iter_modules(package_path), key=lambda m: m.name):
+        if info.name.startswith("cmd_"):
+            for command in importlib.import_module(f"{__package__}.{info.name}").COMMANDS:
+                cli.add_command(command)
 
 
 _register()
