@@ -265,7 +265,7 @@ class FastCCPLogic(CCPLogic):
         sig = (start, tuple(keys), tuple(locations))
         groups = self.engine.coord_groups
         if sig not in groups:
-            groups[sig] = _SharedRounds(keys, start + len(keys) * self.latency, locations, self.n)
+            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
         g = groups[sig]
         m["group"] = g
         m["coord_start"] = start
@@ -615,9 +615,12 @@ class FastEngine(Engine):
                         action(agent)
                     mods[module] = t.target
                     if self.recording:
-                        self.sink.emit(TOPIC_FSA, self.step_no, {
-                            "step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
-                            "event": t.event, "to": t.target})
+                        record = {"step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
+                                  "event": t.event, "to": t.target}
+                        if module == "motion":  # R1215: the motion target after the row
+                            record["target"] = (self.object_by_key[agent.target].id
+                                                if agent.target is not None else None)
+                        self.sink.emit(TOPIC_FSA, self.step_no, record)
                     if realizes:
                         after = self.state_of(mods)
                         if (before, realizes, after) not in self.allowed:
