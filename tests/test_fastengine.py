@@ -26,6 +26,7 @@ from ostlab.refimpl.fastengine import (
     run_scenario_fast,
 )
 from ostlab.runner import ENGINES
+from ostlab.spec.errors import InterpreterBug
 from ostlab.spec.events import ListSink
 from ostlab.spec.machines import PROTOCOLS
 from ostlab.spec.scenario import generate_scenario, get_default_scenario
@@ -34,7 +35,7 @@ from ostlab.spec.world import Area, compute_step_toward, get_distance
 
 
 def get_stream(run, scenario, options) -> list[str]:
-    """The run's events, each serialised canonically (R1109)."""
+    """The run's events, each serialised canonically (sorted keys, compact)."""
     sink = ListSink()
     run(scenario, options, sink)
     return [json.dumps([t, s, r], sort_keys=True, separators=(",", ":")) for t, s, r in sink.events]
@@ -78,7 +79,7 @@ def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, 
 @settings(max_examples=60)
 @given(run_cases())
 def test_fast_engine_equals_step_engine_on_small_scenarios(case):
-    """R1901-R1905: identical streams on small maps, including budget-exhausted runs."""
+    """R1901, R1902, R1903, R1904, R1905: identical streams on small maps, budget-exhausted runs too."""
     scenario, options = case
     diff = first_difference(get_stream(run_scenario, scenario, options), get_stream(run_scenario_fast, scenario, options))
     assert diff is None, diff
@@ -87,7 +88,7 @@ def test_fast_engine_equals_step_engine_on_small_scenarios(case):
 @settings(max_examples=6)
 @given(run_cases(min_side=80, max_side=200, max_agents=12, max_objects=40))
 def test_fast_engine_equals_step_engine_on_medium_scenarios(case):
-    """R1901-R1907: identical streams on medium maps (long sweeps, many coordination rounds)."""
+    """R1901, R1902, R1903, R1907: identical streams on medium maps (long sweeps, many rounds)."""
     scenario, options = case
     diff = first_difference(get_stream(run_scenario, scenario, options), get_stream(run_scenario_fast, scenario, options))
     assert diff is None, diff
@@ -192,6 +193,27 @@ def test_negative_control_late_wake_is_caught():
     """R1901: a fast engine that wakes an agent one step late does not pass the comparison."""
     s, o = get_default_scenario(), RunOptions()
     assert first_difference(get_stream(run_scenario, s, o), get_stream(_run_with_logic(_LateHelper), s, o))
+
+
+class _NoTouch(FastCCPLogic):
+    """Wrong on purpose: a join does not make the agents waiting for the object look again."""
+
+    def _touch_waiting(self, key):
+        return None
+
+
+def test_negative_control_R1902_missing_trigger_is_caught():
+    """R1902: without running the agents WAITING for an object on a join, the run is caught.
+
+    It is caught either as a different stream or by the fast engine's own consistency check
+    (an object moving with fewer carriers than it needs is an InterpreterBug, never silent).
+    """
+    s, o = get_default_scenario(), RunOptions()
+    try:
+        wrong = get_stream(_run_with_logic(_NoTouch), s, o)
+    except InterpreterBug:
+        return
+    assert first_difference(get_stream(run_scenario, s, o), wrong)
 
 
 def test_negative_control_stale_positions_are_caught():

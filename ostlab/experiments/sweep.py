@@ -48,6 +48,12 @@ def _echo(task: dict) -> dict:
     return {"value": task["value"]}
 
 
+@register_task("die")
+def _die(task: dict) -> dict:
+    """A task that kills its worker process (tests: a killed worker must not lose results)."""
+    os._exit(17)
+
+
 def _canonical(data: Any) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
