@@ -66,6 +66,8 @@ class CCPLogic:
         m = a.mem
         r = self.scenario.sensor_range
         m["sensed"] = [k for k in m["unfound"] if is_sensed(a.position, (k[0], k[1]), r)] if m["unfound"] else []
+        if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
+            m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
             p = msg.payload
             if msg.kind == "found":
@@ -132,6 +134,8 @@ class CCPLogic:
         m = a.mem
         keys = sorted(m["known"])
         start = self.engine.step_no
+        if self.engine.faults is not None:  # fault hook (R2022): S by its formula, not the local step
+            start = max(t for t, _ in m["roster"].values()) + self.latency
         base_cost = start + len(keys) * self.latency
         m["coord_start"] = start
         m["key_of"] = keys
@@ -170,7 +174,11 @@ class CCPLogic:
 
     def event_round_closed(self, a: "Agent") -> bool:
         """R705: round k closes at S + (k+1) * latency, when its selections have arrived."""
-        return a.mem["deadline"] is not None and self.engine.step_no >= a.mem["deadline"]
+        if a.mem["deadline"] is None:
+            return False
+        if self.engine.faults is not None and self.engine.faults.reliable:  # fault hook (R2022)
+            return self.engine.faults.is_round_complete(a)
+        return self.engine.step_no >= a.mem["deadline"]
 
     def action_close_round(self, a: "Agent") -> None:
         """R704-R705: Opt among the round's selections, assign the n_p cheapest, select again."""

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from ..spec.errors import InterpreterBug
+from ..spec.faults import FaultSchedule
 from ..spec.events import (
     TOPIC_DELIVERED,
     TOPIC_FSA,
@@ -48,13 +49,17 @@ class RunOptions:
     keyframe_interval: int = 100
     budget: int | None = None
     extra: tuple[tuple[str, Any], ...] = ()  # protocol options as sorted (name, value) pairs
+    faults: FaultSchedule | None = None  # R2002: the run's fault schedule (chapter 20)
 
     def option(self, name: str, default: Any = None) -> Any:
         return dict(self.extra).get(name, default)
 
     def to_json(self) -> dict:
-        return {"protocol": self.protocol, "keyframe_interval": self.keyframe_interval,
-                "budget": self.budget, "options": {k: v for k, v in self.extra}}
+        out = {"protocol": self.protocol, "keyframe_interval": self.keyframe_interval,
+               "budget": self.budget, "options": {k: v for k, v in self.extra}}
+        if self.faults is not None:
+            out["faults"] = self.faults.to_json()  # R2017: recorded so a faulty run replays exactly
+        return out
 
 
 @dataclass
@@ -68,6 +73,8 @@ class Message:
     payload: dict
     sent_at: int
     deliver_at: int
+    copy: int = 0  # R2010: 0 the original, k >= 1 the k-th duplicate (fault injection only)
+    seq: Any = None  # R2020: the reliable layer's sequence number(s)
 
 
 @dataclass
@@ -157,6 +164,7 @@ class Engine:
         self.verdict_detail: dict = {}
         for a in self.agents:
             self.logic.init_agent(a)
+        self.faults = make_fault_layer(self)  # chapter 20: None unless the run has faults (R2001)
 
     # -- binding the tables (R602) ----------------------------------------------------------
     def _bind(self, kind: str, name: str | None, module: str = "") -> Callable[[Agent], Any] | None:
@@ -195,16 +203,23 @@ class Engine:
                       self.step_no + self.scenario.latency)
         self.next_message_id += 1
         self.messages_sent += 1
+        record = {"step": self.step_no, "id": msg.id, "kind": kind, "from": sender.id,
+                  "to": list(msg.recipients), "deliver_at": msg.deliver_at,
+                  "payload": self.logic.payload_to_json(payload)}
+        if self.faults is not None:  # fault hook (R2010): the fault layer queues the copies
+            self.faults.send(msg, record)
+            return msg
         self.pending.setdefault(msg.deliver_at, []).append(msg)
-        self.emit(TOPIC_SENT, {"step": self.step_no, "id": msg.id, "kind": kind, "from": sender.id,
-                               "to": list(msg.recipients), "deliver_at": msg.deliver_at,
-                               "payload": self.logic.payload_to_json(payload)})
+        self.emit(TOPIC_SENT, record)
         return msg
 
     def _deliver(self) -> None:
         """R504: messages due now reach their recipients' inboxes, in id order, then recipient order."""
         for a in self.agents:
             a.inbox = []
+        if self.faults is not None:  # fault hook (R2013): crashes, faulty deliveries, retransmissions
+            self.faults.deliver(self.pending.pop(self.step_no, []))
+            return
         for msg in self.pending.pop(self.step_no, []):
             for r in msg.recipients:
                 self.agents[r].inbox.append(msg)
@@ -250,6 +265,8 @@ class Engine:
         """R606 (d), R803: every agent performs its motion state's activity, simultaneously."""
         moved_objects: dict[ObjectKey, list[int]] = {}
         for a in self.agents:
+            if self.faults is not None and not self.faults.may_move(a):  # fault hook (R2014)
+                continue
             activity = self.protocol.module("motion").activity(a.modules["motion"])
             if activity is None:
                 continue
@@ -288,12 +305,13 @@ class Engine:
         if interval and self.step_no % interval == 0:
             self.emit(TOPIC_KEYFRAME, self.keyframe())
         self._deliver()
-        for a in self.agents:
+        live = self.agents if self.faults is None else self.faults.live_agents()  # fault hook (R2007)
+        for a in live:
             self.logic.begin_step(a)
             for m in self.protocol.modules:
                 self.run_module(a, m.name)
         passes = 0
-        while any(self.run_module(a, "motion") for a in self.agents):
+        while any(self.run_module(a, "motion") for a in live):
             passes += 1
             if passes > MAX_FIRINGS * len(self.agents):
                 raise InterpreterBug("the settle phase did not reach a fixpoint")
@@ -303,6 +321,8 @@ class Engine:
 
     def is_done(self) -> bool:
         """R901: the run ends when every agent is in a final motion state."""
+        if self.faults is not None:  # fault hook (R2016): crashed agents never finish
+            return self.faults.is_done()
         final = self.protocol.module("motion").final
         return all(a.modules["motion"] in final for a in self.agents)
 
@@ -318,12 +338,14 @@ class Engine:
                 self.verdict = "did_not_terminate"
                 self.verdict_detail = {"stuck": self._stuck_agents()}
                 break
-            stalled = self.logic.detect_deadlock()
+            stalled = self.logic.detect_deadlock() if self.faults is None else self.faults.detect_deadlock()
             if stalled is not None:
                 self.verdict = "deadlock"
                 self.verdict_detail = stalled
                 break
             self.step()
+        if self.faults is not None and self.verdict != "finished":  # fault hook (R2016): name the cause
+            self.verdict_detail = self.faults.explain(self.verdict_detail)
         summary = self.summary()
         self.emit(TOPIC_SUMMARY, summary)
         return RunResult(summary, self)
@@ -353,9 +375,14 @@ class Engine:
             "agents": agents,
         }
         out.update(self.logic.run_summary())
+        if self.faults is not None:  # fault hook (R2017)
+            out["faults"] = self.faults.summary()
         if self.verdict_detail:
             out["detail"] = self.verdict_detail
         return out
+
+
+from .faults import make_fault_layer  # noqa: E402  (the fault layer builds Messages of this module)
 
 
 def run_scenario(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:

@@ -19,6 +19,7 @@ __all__ = [
     "TOPIC_SCHEDULE",
     "TOPIC_KEYFRAME",
     "TOPIC_SUMMARY",
+    "TOPIC_FAULT",
     "EventSink",
     "ListSink",
     "NullSink",
@@ -33,10 +34,11 @@ TOPIC_DECISION = "decision"  # R1105: {step, agent, round, selections, opt, thre
 TOPIC_SCHEDULE = "schedule"  # R1105: {step, agent, schedule, makespan}
 TOPIC_KEYFRAME = "keyframe"  # R1106: {step, agents, objects}
 TOPIC_SUMMARY = "summary"  # R1107: {verdict, terminated, makespan, ...}
+TOPIC_FAULT = "fault"  # R2015: {step, fault, ...fields of the fault kind}
 
 #: R1101: every topic, in the order a step emits them when several occur together.
 TOPICS = (TOPIC_KEYFRAME, TOPIC_DELIVERED, TOPIC_FSA, TOPIC_OBJECT, TOPIC_SENT, TOPIC_DECISION,
-          TOPIC_SCHEDULE, TOPIC_SUMMARY)
+          TOPIC_SCHEDULE, TOPIC_SUMMARY, TOPIC_FAULT)
 
 #: R904: how a run ends.
 VERDICTS = ("finished", "stranded", "deadlock", "did_not_terminate")

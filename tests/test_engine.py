@@ -251,7 +251,7 @@ def test_R905_a_lost_search_done_is_a_deadlock_not_a_hang():
 def test_R1101_R1108_topics_steps_and_order():
     s = generate_scenario(3, 4, 2, area=Area(30, 10))
     r, sink = run(s, keyframe_interval=7)
-    assert {t for t, _, _ in sink.events} == set(TOPICS)
+    assert {t for t, _, _ in sink.events} == set(TOPICS) - {"fault"}  # R2015: fault only with faults
     steps = [st for t, st, _ in sink.events]
     assert steps == sorted(steps)
     for t, st, rec in sink.events:
