@@ -73,8 +73,9 @@ def cli() -> None:
 
 def _register() -> None:
     from . import cmd_core
+    from . import cmd_faults
 
-    for module in (cmd_core,):
+    for module in (cmd_core, cmd_faults):
         for command in module.COMMANDS:
             cli.add_command(command)
 

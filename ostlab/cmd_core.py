@@ -9,6 +9,7 @@ import subprocess
 import click
 
 from .cli import dump_json
+from .cmd_faults import fault_options, resolve_fault_options
 from .inputs import load_problem, resolve_scenario
 from .refimpl.engine import RunOptions
 from .runner import RunRequest, execute_run
@@ -39,6 +40,8 @@ def format_summary(summary: dict, title: str) -> str:
         cost = a["cost"] if a["cost"] is not None else "-"
         objs = " ".join(str(o) for o in a.get("objects", [])) or "-"
         add(f"  {a['id']:>5} {cost:>6}  {a['state']:<10} {objs}")
+    if summary.get("faults"):
+        add(f"  faults        {dump_json(summary['faults'])[:400]}")
     if summary.get("detail"):
         add(f"  detail        {dump_json(summary['detail'])[:400]}")
     return "\n".join(lines)
@@ -60,10 +63,13 @@ def describe_scenario(s, path: str | None) -> str:
 @click.option("--budget", type=click.IntRange(1, None), default=None,
               help="Step budget (default: derived from the scenario, R903).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json):
+@fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
+def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
     s = resolve_scenario(scenario)
-    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget)
+    faults, fault_extra = resolve_fault_options(s, protocol, fault_kw)  # R2018
+    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
+                         extra=fault_extra, faults=faults)
     result = execute_run(RunRequest(s, options, engine))
     if as_json:
         click.echo(dump_json(result.summary))

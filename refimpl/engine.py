@@ -134,7 +134,7 @@ class Engine:
         self.scenario = scenario
         self.options = options
         self.sink = sink if sink is not None else NullSink()
-        self.protocol: Protocol = get_protocol(options.protocol)
+        self.protocol: Protocol = get_fault_protocol(get_protocol(options.protocol), options)  # R2031 hook
         self.budget = options.budget if options.budget is not None else compute_step_budget(scenario)
         self.step_no = 0
         self.next_message_id = 0
@@ -158,7 +158,7 @@ class Engine:
             self._advance_waypoints(a)
         # R606: carrier counts, so the enough_agents check does not scan every agent.
         self.committed: dict[ObjectKey, int] = {}
-        self.logic = get_logic(options.protocol)(self)
+        self.logic = get_fault_logic(get_logic(options.protocol), options)(self)  # R2031 hook
         self.tables = self._bind_tables()
         self.verdict: str | None = None
         self.verdict_detail: dict = {}
@@ -382,7 +382,7 @@ class Engine:
         return out
 
 
-from .faults import make_fault_layer  # noqa: E402  (the fault layer builds Messages of this module)
+from .faults import get_fault_logic, get_fault_protocol, make_fault_layer  # noqa: E402  (the fault layer builds Messages of this module)
 
 
 def run_scenario(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:

@@ -12,19 +12,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..spec.events import TOPIC_DELIVERED, TOPIC_FAULT, TOPIC_SENT
+from ..spec.coordination import CoordinationState, Problem, ProblemAgent, ProblemObject, compute_schedule
+from ..spec.events import TOPIC_DELIVERED, TOPIC_FAULT, TOPIC_SCHEDULE, TOPIC_SENT
+from ..spec.world import get_distance
 from ..spec.faults import (
     CHANNEL_FAULTS,
     FaultSchedule,
+    DEFAULT_HEARTBEAT,
     check_fault_schedule,
     compute_rto,
+    is_check_step,
     is_selected,
 )
 
 if TYPE_CHECKING:
     from .engine import Agent, Engine, Message
 
-__all__ = ["FaultLayer", "is_fault_tolerant", "make_fault_layer"]
+__all__ = ["FaultLayer", "is_fault_tolerant", "make_fault_layer", "get_fault_protocol", "get_fault_logic",
+           "CCPRecoveryLogic"]
 
 
 def is_fault_tolerant(options: Any) -> bool:
@@ -68,6 +73,10 @@ class FaultLayer:
         self.dropped_objects: list[int] = []  # ids of objects put down by a crashed carrier (R2014)
         self.reliable = bool(engine.options.option("reliable", False))
         self.rel: "ReliableState | None" = ReliableState(self) if self.reliable else None
+        self.recover = bool(engine.options.option("recover", False))
+        self.heartbeat = int(engine.options.option("heartbeat", DEFAULT_HEARTBEAT))
+        n = engine.scenario.agents
+        self.heard = [[-1] * n for _ in range(n)]  # R2030: receiver -> sender -> step of the last heartbeat
 
     # -- events ------------------------------------------------------------------------------
     def emit_fault(self, fault: str, **fields: Any) -> None:
@@ -206,12 +215,16 @@ class FaultLayer:
                 rec["copy"] = msg.copy
             e.messages_delivered += 1
             e.emit(TOPIC_DELIVERED, rec)
-            if self.rel is not None:
+            if msg.kind == "alive":
+                self.heard[r][msg.sender] = max(self.heard[r][msg.sender], msg.sent_at)
+            elif self.rel is not None:
                 self.rel.on_deliver(msg, r)
             else:
                 e.agents[r].inbox.append(msg)
         if self.rel is not None:
             self.rel.retransmit()
+        if self.recover:
+            self.process_heartbeats()
 
     # -- the end of a run (R2016) ------------------------------------------------------------
     def is_done(self) -> bool:
@@ -225,8 +238,10 @@ class FaultLayer:
         if e.step_no == 0:
             return None
         for msgs in e.pending.values():
-            if any(not self.is_down[r] for m in msgs for r in m.recipients):
+            if any(not self.is_down[r] and m.kind != "alive" for m in msgs for r in m.recipients):
                 return None
+        if self.recover and any(j not in a.mem["suspected"] for a in self.live_agents() for j in self.crashed):
+            return None  # R2030: a crash not yet detected will be at the next check step
         if self.rel is not None and self.rel.has_unacked():
             return None
         final = e.protocol.module("motion").final
@@ -246,7 +261,23 @@ class FaultLayer:
 
     def suspected(self, a: "Agent") -> set:
         """R2030: the agents ``a`` knows to have crashed (crash recovery; empty otherwise)."""
-        return set()
+        return set(a.mem.get("suspected", ())) if self.recover else set()
+
+    def process_heartbeats(self) -> None:
+        """R2030: detect missing heartbeats, then (in steps k * H) every live agent sends one."""
+        e = self.e
+        lat = e.scenario.latency
+        if is_check_step(e.step_no, lat, self.heartbeat):
+            sent = e.step_no - lat
+            for a in self.live_agents():
+                for j in range(len(e.agents)):
+                    if j != a.id and j not in a.mem["suspected"] and self.heard[a.id][j] < sent:
+                        a.mem["suspected"].append(j)
+                        self.e.emit(TOPIC_FAULT, {"step": e.step_no, "fault": "suspect", "agent": a.id,
+                                                  "suspected": j})
+        if e.step_no % self.heartbeat == 0:
+            for a in self.live_agents():
+                e.send(a, "alive", {})
 
     def _is_blocked(self, a: "Agent") -> bool:
         """R2022: under the reliable layer a round waits for messages, not for a timer."""
@@ -269,6 +300,14 @@ class FaultLayer:
         out = {"injected": dict(sorted(self.injected.items())), "crashed": list(self.crashed)}
         if self.rel is not None:
             out["reliable"] = self.rel.summary()
+        if self.recover:
+            ids = self.e.object_by_key
+            live = self.live_agents()
+            out["recovery"] = {
+                "epochs": max((a.mem["epoch"] for a in live), default=0),
+                "unrecoverable": sorted({ids[k].id for a in live for k in a.mem["unrecoverable"]}),
+                "unassignable": sorted({ids[k].id for a in live for k in a.mem["unassignable"]}),
+            }
         return out
 
 
@@ -290,7 +329,7 @@ class ReliableState:
 
     def on_send(self, msg: "Message", record: dict) -> None:
         """R2020: each data message gets, per recipient, the next sequence number of that link."""
-        if msg.kind == "ack" or msg.seq is not None:
+        if msg.kind in ("ack", "alive") or msg.seq is not None:
             return
         seqs = {}
         for r in sorted(msg.recipients):
@@ -350,3 +389,196 @@ class ReliableState:
     def summary(self) -> dict:
         return {"retransmissions": self.retransmissions, "discarded": self.discarded,
                 "unacked": len(self.unacked)}
+
+
+# -- crash recovery (R2030-R2037) -------------------------------------------------------------------
+def get_fault_protocol(protocol: Any, options: Any) -> Any:
+    """R2031: the recovery tables when the run recovers from crashes, else ``protocol`` itself."""
+    if not options.option("recover", False):
+        return protocol
+    from ..spec.faults import get_recovery_protocol
+
+    return get_recovery_protocol(protocol)
+
+
+def get_fault_logic(logic: type, options: Any) -> type:
+    """R2031: the logic bound to the recovery tables when the run recovers from crashes."""
+    if not options.option("recover", False):
+        return logic
+    from .ccp import CCPLogic
+
+    if not issubclass(logic, CCPLogic):
+        raise ValueError("crash recovery is defined for ccp only")
+    return CCPRecoveryLogic
+
+
+from .ccp import CCPLogic  # noqa: E402  (ccp imports nothing from here)
+
+
+class CCPRecoveryLogic(CCPLogic):
+    """R2032-R2036: CCP whose survivors detect crashes by heartbeats and re-coordinate."""
+
+    def init_agent(self, a: "Agent") -> None:
+        super().init_agent(a)
+        a.mem.update(suspected=[], accounted=[], epoch=0, statuses={}, lifted=[], unrecoverable=[],
+                     unassignable=[])
+
+    def begin_step(self, a: "Agent") -> None:
+        """R2033: status messages are filed by epoch and sender."""
+        super().begin_step(a)
+        for msg in a.inbox:
+            if msg.kind == "status":
+                a.mem["statuses"].setdefault(msg.payload["epoch"], {})[msg.sender] = msg.payload
+
+    def _pending(self, a: "Agent") -> bool:
+        """R2032: the agent knows of a crash its current schedule does not account for."""
+        m = a.mem
+        return any(j not in m["accounted"] for j in m["suspected"])
+
+    # -- search end and coordination without the crashed (R2034) ----------------------------------
+    def event_all_searched(self, a: "Agent") -> bool:
+        """R2034: every agent has reported its search end or is suspected; S from the reported ends."""
+        m = a.mem
+        roster = m["roster"]
+        if any(j not in roster and j not in m["suspected"] for j in range(self.n)):
+            return False
+        alive = [t for j, (t, _) in roster.items() if j not in m["suspected"]]
+        return self.engine.step_no >= max(alive) + self.latency
+
+    def action_start_coordination(self, a: "Agent") -> None:
+        """R2034: the replica leaves out suspected agents and objects that need more agents than remain."""
+        m = a.mem
+        suspects = set(m["suspected"])
+        if not suspects:
+            return super().action_start_coordination(a)
+        agents = [j for j in range(self.n) if j not in suspects]
+        keys = sorted(m["known"])
+        m["unassignable"] = [k for k in keys if k[4] > len(agents)]
+        keys = [k for k in keys if k[4] <= len(agents)]
+        start = max(m["roster"][j][0] for j in agents) + self.latency
+        base_cost = start + len(keys) * self.latency
+        m["coord_start"] = start
+        m["key_of"] = keys
+        m["id_of"] = {k: i for i, k in enumerate(keys)}
+        m["accounted"] = sorted(suspects)
+        m["replica"] = CoordinationState(
+            objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
+            cost={j: base_cost for j in agents},
+            location={j: tuple(m["roster"][j][1]) for j in agents},
+            unscheduled=list(range(len(keys))),
+        )
+        m["round"] = 0
+        if keys:
+            self._select_and_broadcast(a)
+
+    def action_lift(self, a: "Agent") -> None:
+        super().action_lift(a)
+        a.mem["lifted"].append(a.target)
+
+    # -- detection and abandoning (R2032) -------------------------------------------------------
+    def event_crash_detected(self, a: "Agent") -> bool:
+        """R2032: a crash not yet accounted for is known, or a re-coordination is under way."""
+        return self._pending(a) or a.modules["comm"] == "RECOVERING"
+
+    def event_comm_crash_detected(self, a: "Agent") -> bool:
+        return self._pending(a)
+
+    def guard_holds_dropped(self, a: "Agent") -> bool:
+        """R2032: a carrier abandons its object only if a crashed fellow carrier dropped it."""
+        return self.engine.faults.is_holding_dropped(a)
+
+    def event_motion_schedule_complete(self, a: "Agent") -> bool:
+        return super().event_motion_schedule_complete(a) and not self._pending(a)
+
+    def action_abandon(self, a: "Agent") -> None:
+        """R2032: the agent lets go of its current object and stands still until re-coordinated."""
+        e = self.engine
+        if a.target is not None and a.modules["motion"] in ("WAITING", "MOVING"):
+            e.committed[a.target] = e.committed.get(a.target, 0) - 1
+            if a.modules["motion"] == "MOVING":
+                e.object_by_key[a.target].lifted = False
+        a.target = None
+
+    # -- status and re-coordination (R2033, R2035) ----------------------------------------------
+    def _status(self, a: "Agent") -> dict:
+        e = self.engine
+        m = a.mem
+        pos, free = a.position, e.step_no
+        if a.modules["motion"] == "MOVING" and a.target is not None:
+            dest = (a.target[2], a.target[3])
+            free = e.step_no + get_distance(pos, dest)
+            pos = dest
+        return {"epoch": m["epoch"], "position": pos, "free_at": free,
+                "finished": a.modules["motion"] == "FINISH", "done": sorted(m["lifted"])}
+
+    def action_broadcast_status(self, a: "Agent") -> None:
+        """R2033: the agent tells the others where and when it is free and what it has lifted."""
+        st = self._status(a)
+        a.mem["statuses"].setdefault(st["epoch"], {})[a.id] = st
+        self.engine.send(a, "status", st)
+
+    def event_statuses_complete(self, a: "Agent") -> bool:
+        """R2035: every agent not suspected has sent its status of this epoch."""
+        m = a.mem
+        got = m["statuses"].get(m["epoch"], {})
+        return all(j in got or j in m["suspected"] for j in range(self.n))
+
+    def action_recoordinate(self, a: "Agent") -> None:
+        """R2035: the coordination algorithm over the remaining objects and the free survivors."""
+        e = self.engine
+        m = a.mem
+        suspects = set(m["suspected"])
+        got = {j: st for j, st in m["statuses"].pop(m["epoch"]).items() if j not in suspects}
+        done = {tuple(k) for st in got.values() for k in st["done"]}
+        free = sorted(j for j, st in got.items() if not st["finished"])
+        now = e.step_no
+        remaining, unrecoverable, unassignable = [], [], []
+        entries = {k: agents for k, agents, _, _ in m["schedule"]}
+        for k in m["key_of"]:
+            if k in done:
+                continue
+            if k in entries and all(j in suspects for j in entries[k]):
+                unrecoverable.append(k)  # R2036: only crashed agents could know whether it was moved
+            elif k[4] > len(free):
+                unassignable.append(k)
+            else:
+                remaining.append(k)
+        m["unrecoverable"] = sorted(set(m["unrecoverable"]) | set(unrecoverable))
+        m["unassignable"] = sorted(set(m["unassignable"]) | set(unassignable))
+        idx = {k: i for i, k in enumerate(m["key_of"])}
+        problem = Problem.build(
+            objects=[ProblemObject(idx[k], (k[0], k[1]), (k[2], k[3]), k[4]) for k in remaining],
+            agents=[ProblemAgent(j, tuple(got[j]["position"]), max(got[j]["free_at"], now)) for j in free],
+        )
+        sched = compute_schedule(problem) if remaining and free else None
+        new = [(m["key_of"][x.object], x.agents, x.start, x.finish) for x in (sched.assignments if sched else ())]
+        keep = m["task_index"] + (1 if a.modules["motion"] == "MOVING" and a.target is not None else 0)
+        m["tasks"] = m["tasks"][:keep] + [k for k, agents, _, _ in new if a.id in agents]
+        m["schedule"] = [x for x in m["schedule"] if x[0] in done] + new
+        m["accounted"] = sorted(suspects)
+        m["epoch"] += 1
+        world = e.object_by_key
+        e.emit(TOPIC_SCHEDULE, {
+            "step": now, "agent": a.id, "epoch": m["epoch"],
+            "schedule": [{"object": world[k].id, "agents": list(ag), "start": s, "finish": f} for k, ag, s, f in new],
+            "makespan": sched.makespan if sched else now,
+            "excluded": sorted(world[k].id for k in unrecoverable + unassignable),
+        })
+
+    # -- reporting -----------------------------------------------------------------------------
+    def payload_to_json(self, payload: dict) -> dict:
+        out = super().payload_to_json(payload)
+        if "done" in out:
+            out["done"] = [self.engine.object_by_key[tuple(k)].id for k in payload["done"]]
+        return out
+
+    def is_active(self, a: "Agent") -> bool:
+        """R2037: an agent re-coordinating waits for statuses, not for a timer."""
+        if a.modules["comm"] == "RECOVERING" and a.modules["motion"] not in ("HELPING", "MOVING"):
+            return False
+        return super().is_active(a)
+
+    def agent_summary(self, a: "Agent") -> dict:
+        out = super().agent_summary(a)
+        out["suspected"] = list(a.mem["suspected"])
+        return out

@@ -45,7 +45,13 @@ __all__ = [
     "check_fault_schedule",
     "is_selected",
     "compute_rto",
+    "get_recovery_protocol",
+    "is_check_step",
+    "DEFAULT_HEARTBEAT",
 ]
+
+#: R2030: (Choice) steps between heartbeats unless the run sets the ``heartbeat`` option.
+DEFAULT_HEARTBEAT = 10
 
 #: R2002: the format tag of a fault schedule file.
 FAULTS_FORMAT = "ostlab-faults/1"
@@ -380,6 +386,53 @@ def is_selected(sel: MessageSelector, msg_id: int, kind: str, sender: int, recip
     return True
 
 
+def is_check_step(step: int, latency: int, heartbeat: int) -> bool:
+    """R2030: heartbeats are sent in steps k * H; step k * H + latency checks they all arrived."""
+    return step >= latency and (step - latency) % heartbeat == 0
+
+
 def compute_rto(latency: int) -> int:
     """R2021: the retransmission timeout of the reliable layer: one round trip plus one step."""
     return 2 * latency + 1
+
+
+# -- crash recovery tables (R2031) ------------------------------------------------------------------
+def _with_rows(machine: Any, rows: tuple, states: tuple[str, ...] = ()) -> Any:
+    """``machine`` with ``rows`` tried before the original rows of the same source state."""
+    from dataclasses import replace
+
+    out = []
+    for s in machine.states + states:
+        out.extend(t for t in rows if t.source == s)
+        out.extend(t for t in machine.transitions if t.source == s)
+    return replace(machine, states=machine.states + states, transitions=tuple(out))
+
+
+def get_recovery_protocol(protocol: Any) -> Any:
+    """R2031: a protocol's tables extended with crash detection and re-coordination rows.
+
+    >>> from .machines import CCP
+    >>> p = get_recovery_protocol(CCP)
+    >>> [t.target for t in p.module("motion").outgoing("WAITING")]
+    ['IDLE', 'MOVING']
+    """
+    from dataclasses import replace
+
+    from .machines import ProjectionRule, Transition as T
+
+    if protocol.name != "ccp":
+        raise ValueError(f"crash recovery is defined for ccp only, not {protocol.name}")
+    g = _with_rows(protocol.global_machine, tuple(
+        T(s, "crash_detected", "SELECTING", action="abandon") for s in ("DECISION", "HELPING", "WAITING", "MOVING")))
+    motion = protocol.module("motion")
+    motion = _with_rows(motion, tuple(
+        T(s, "crash_detected", "IDLE", guard="holds_dropped" if s == "MOVING" else None, action="abandon",
+          realizes="crash_detected") for s in ("DECISION", "HELPING", "WAITING", "MOVING")))
+    comm = _with_rows(protocol.module("comm"), (
+        T("SCHEDULED", "crash_detected", "RECOVERING", action="broadcast_status"),
+        T("RECOVERING", "statuses_complete", "SCHEDULED", action="recoordinate"),
+    ), states=("RECOVERING",))
+    modules = tuple({"motion": motion, "comm": comm}.get(m.name, m) for m in protocol.modules)
+    projection = protocol.projection[:-1] + (ProjectionRule(None, "RECOVERING", "IDLE", "SELECTING"),
+                                             protocol.projection[-1])
+    return replace(protocol, global_machine=g, modules=modules, projection=projection)
