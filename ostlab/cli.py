@@ -72,10 +72,9 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from . import cmd_core
-    from . import cmd_faults
+    from . import cmd_core, cmd_faults, cmd_traces
 
-    for module in (cmd_core, cmd_faults):
+    for module in (cmd_core, cmd_traces, cmd_faults):
         for command in module.COMMANDS:
             cli.add_command(command)
 

@@ -63,14 +63,25 @@ def describe_scenario(s, path: str | None) -> str:
 @click.option("--budget", type=click.IntRange(1, None), default=None,
               help="Step budget (default: derived from the scenario, R903).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
+@click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
+              help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
+@click.option("--no-trace", is_flag=True, help="Do not record a trace.")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
-def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json, **fault_kw):
+def run_cmd(scenario, protocol, engine, keyframe_interval, budget, as_json, trace_path, no_trace, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
     s = resolve_scenario(scenario)
     faults, fault_extra = resolve_fault_options(s, protocol, fault_kw)  # R2018
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
                          extra=fault_extra, faults=faults)
-    result = execute_run(RunRequest(s, options, engine))
+    request = RunRequest(s, options, engine)
+    if no_trace:
+        result = execute_run(request)
+    else:
+        from .recording import default_trace_path, record_run
+
+        trace_path = trace_path or default_trace_path(scenario, protocol)
+        result = record_run(request, trace_path)
+        click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
         click.echo(dump_json(result.summary))
     else:
