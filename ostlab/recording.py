@@ -59,6 +59,15 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None)
         return execute_run(request, writer)
 
 
+def _faults_from_config(opts: dict, path: str):
+    """R2017: the fault schedule recorded with the run options, if any (so faulty runs replay)."""
+    if opts.get("faults") is None:
+        return None
+    from .spec.faults import parse_fault_schedule
+
+    return parse_fault_schedule(opts["faults"], source=f"{path}: run_config.options.faults")
+
+
 def request_from_trace(reader: TraceReader) -> RunRequest:
     """R1205: the run request a trace was recorded from (its scenario attachment and run config)."""
     cfg = reader.run_config
@@ -66,8 +75,11 @@ def request_from_trace(reader: TraceReader) -> RunRequest:
         opts = cfg["options"]
         extra = tuple(sorted((str(k), v) for k, v in (opts.get("options") or {}).items()))
         options = RunOptions(protocol=str(opts["protocol"]), keyframe_interval=int(opts["keyframe_interval"]),
-                             budget=None if opts.get("budget") is None else int(opts["budget"]), extra=extra)
+                             budget=None if opts.get("budget") is None else int(opts["budget"]), extra=extra,
+                             faults=_faults_from_config(opts, reader.path))
         engine = str(cfg["engine"])
+    except InputError:
+        raise
     except (KeyError, TypeError, ValueError, AttributeError):
         raise InputError("run configuration lacks protocol/options/engine; cannot re-run", source=reader.path,
                          field="run_config") from None

@@ -534,8 +534,9 @@ class CCPRecoveryLogic(CCPLogic):
         now = e.step_no
         remaining, unrecoverable, unassignable = [], [], []
         entries = {k: agents for k, agents, _, _ in m["schedule"]}
+        excluded = set(m["unrecoverable"]) | set(m["unassignable"])
         for k in m["key_of"]:
-            if k in done:
+            if k in done or k in excluded:
                 continue
             if k in entries and all(j in suspects for j in entries[k]):
                 unrecoverable.append(k)  # R2036: only crashed agents could know whether it was moved
@@ -573,9 +574,13 @@ class CCPRecoveryLogic(CCPLogic):
         return out
 
     def is_active(self, a: "Agent") -> bool:
-        """R2037: an agent re-coordinating waits for statuses, not for a timer."""
+        """R2037: an agent re-coordinating waits for statuses, not for a timer; R2034: awaiting S is active."""
         if a.modules["comm"] == "RECOVERING" and a.modules["motion"] not in ("HELPING", "MOVING"):
             return False
+        m = a.mem
+        if a.modules["comm"] in ("ANNOUNCING", "AWAITING") and all(j in m["roster"] or j in m["suspected"]
+                                                                   for j in range(self.n)):
+            return True  # R2034: awaiting S, which is known
         return super().is_active(a)
 
     def agent_summary(self, a: "Agent") -> dict:
