@@ -230,7 +230,16 @@ class FaultLayer:
     def is_done(self) -> bool:
         """R2016: every agent that has not crashed is in a final motion state."""
         final = self.e.protocol.module("motion").final
-        return all(self.is_down[a.id] or a.modules["motion"] in final for a in self.e.agents)
+        if not all(self.is_down[a.id] or a.modules["motion"] in final for a in self.e.agents):
+            return False
+        if self.recover:  # R2038: a crash not yet detected, or a re-coordination, may still give work
+            live = self.live_agents()
+            if any(j not in a.mem["suspected"] for a in live for j in self.crashed):
+                return False
+            if any(a.modules["comm"] == "RECOVERING" or set(a.mem["suspected"]) != set(a.mem["accounted"])
+                   for a in live):
+                return False
+        return True
 
     def detect_deadlock(self) -> dict | None:
         """R2016: nothing can change: no copy due to a live agent, no retransmission, nobody active."""
@@ -254,8 +263,10 @@ class FaultLayer:
                              "target": e.object_by_key[a.target].id if a.target else None} for a in live]}
 
     def is_round_complete(self, a: "Agent") -> bool:
-        """R2022: under the reliable layer a round closes once every live agent's selection is in."""
+        """R2022: under the reliable layer a round closes once due and every live agent's selection is in."""
         m = a.mem
+        if m["deadline"] is None or self.e.step_no < m["deadline"]:
+            return False
         senders = {j for j, _ in m["ballots"].get(m["round"], [])} | {a.id}
         return all(j in senders or j in self.suspected(a) for j in range(self.e.scenario.agents))
 
@@ -273,6 +284,7 @@ class FaultLayer:
                 for j in range(len(e.agents)):
                     if j != a.id and j not in a.mem["suspected"] and self.heard[a.id][j] < sent:
                         a.mem["suspected"].append(j)
+                        a.mem["missed_beat"][j] = sent
                         self.e.emit(TOPIC_FAULT, {"step": e.step_no, "fault": "suspect", "agent": a.id,
                                                   "suspected": j})
         if e.step_no % self.heartbeat == 0:
@@ -384,7 +396,11 @@ class ReliableState:
         return any(not self.layer.is_down[s] and not self.layer.is_down[r] for s, r, _ in self.unacked)
 
     def round_can_close(self, a: "Agent") -> bool:
-        return a.mem["deadline"] is not None and self.layer.is_round_complete(a)
+        """R2016: a round not yet due will close by the clock's rule, or wait for selections."""
+        m = a.mem
+        if m["deadline"] is None:
+            return True
+        return self.e.step_no < m["deadline"] or self.layer.is_round_complete(a)
 
     def summary(self) -> dict:
         return {"retransmissions": self.retransmissions, "discarded": self.discarded,
@@ -420,7 +436,7 @@ class CCPRecoveryLogic(CCPLogic):
 
     def init_agent(self, a: "Agent") -> None:
         super().init_agent(a)
-        a.mem.update(suspected=[], accounted=[], epoch=0, statuses={}, lifted=[], unrecoverable=[],
+        a.mem.update(suspected=[], missed_beat={}, accounted=[], epoch=0, statuses={}, lifted=[], unrecoverable=[],
                      unassignable=[])
 
     def begin_step(self, a: "Agent") -> None:
@@ -455,7 +471,7 @@ class CCPRecoveryLogic(CCPLogic):
         keys = sorted(m["known"])
         m["unassignable"] = [k for k in keys if k[4] > len(agents)]
         keys = [k for k in keys if k[4] <= len(agents)]
-        start = max(m["roster"][j][0] for j in agents) + self.latency
+        start = self.engine.step_no  # R2034: the step it starts in, the same for every survivor
         base_cost = start + len(keys) * self.latency
         m["coord_start"] = start
         m["key_of"] = keys
@@ -508,8 +524,7 @@ class CCPRecoveryLogic(CCPLogic):
             dest = (a.target[2], a.target[3])
             free = e.step_no + get_distance(pos, dest)
             pos = dest
-        return {"epoch": m["epoch"], "position": pos, "free_at": free,
-                "finished": a.modules["motion"] == "FINISH", "done": sorted(m["lifted"])}
+        return {"epoch": m["epoch"], "position": pos, "free_at": free, "done": sorted(m["lifted"])}
 
     def action_broadcast_status(self, a: "Agent") -> None:
         """R2033: the agent tells the others where and when it is free and what it has lifted."""
@@ -530,16 +545,17 @@ class CCPRecoveryLogic(CCPLogic):
         suspects = set(m["suspected"])
         got = {j: st for j, st in m["statuses"].pop(m["epoch"]).items() if j not in suspects}
         done = {tuple(k) for st in got.values() for k in st["done"]}
-        free = sorted(j for j, st in got.items() if not st["finished"])
+        free = sorted(got)
         now = e.step_no
         remaining, unrecoverable, unassignable = [], [], []
-        entries = {k: agents for k, agents, _, _ in m["schedule"]}
+        entries = {k: (agents, start) for k, agents, start, _ in m["schedule"]}
         excluded = set(m["unrecoverable"]) | set(m["unassignable"])
         for k in m["key_of"]:
             if k in done or k in excluded:
                 continue
-            if k in entries and all(j in suspects for j in entries[k]):
-                unrecoverable.append(k)  # R2036: only crashed agents could know whether it was moved
+            agents, start = entries.get(k, ((), 0))
+            if agents and all(j in suspects for j in agents) and all(start < m["missed_beat"][j] for j in agents):
+                unrecoverable.append(k)  # R2035: only crashed agents could know whether it was moved
             elif k[4] > len(free):
                 unassignable.append(k)
             else:

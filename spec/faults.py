@@ -423,11 +423,12 @@ def get_recovery_protocol(protocol: Any) -> Any:
     if protocol.name != "ccp":
         raise ValueError(f"crash recovery is defined for ccp only, not {protocol.name}")
     g = _with_rows(protocol.global_machine, tuple(
-        T(s, "crash_detected", "SELECTING", action="abandon") for s in ("DECISION", "HELPING", "WAITING", "MOVING")))
+        T(s, "crash_detected", "SELECTING", action="abandon")
+        for s in ("DECISION", "HELPING", "WAITING", "MOVING", "FINISH")))
     motion = protocol.module("motion")
     motion = _with_rows(motion, tuple(
         T(s, "crash_detected", "IDLE", guard="holds_dropped" if s == "MOVING" else None, action="abandon",
-          realizes="crash_detected") for s in ("DECISION", "HELPING", "WAITING", "MOVING")))
+          realizes="crash_detected") for s in ("DECISION", "HELPING", "WAITING", "MOVING", "FINISH")))
     comm = _with_rows(protocol.module("comm"), (
         T("SCHEDULED", "crash_detected", "RECOVERING", action="broadcast_status"),
         T("RECOVERING", "statuses_complete", "SCHEDULED", action="recoordinate"),
