@@ -9,8 +9,6 @@ from typing import Any, Callable
 import click
 import numpy as np
 
-from .cli import dump_json
-from .inputs import resolve_scenario
 from .refimpl.engine import RunOptions, run_scenario
 from .spec.errors import InputError, InterpreterBug
 from .spec.events import VERDICTS
@@ -189,6 +187,8 @@ def campaign_group():
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def campaign_faults(runs, seed, as_json):
     """R2040: run RUNS random scenarios under random fault schedules; print what happened."""
+    from .cli import dump_json  # late: ostlab.cli imports this module to register it
+
     report = run_fault_campaign(runs, seed)
     if as_json:
         click.echo(dump_json(report))
