@@ -158,13 +158,19 @@ class Engine:
             self._advance_waypoints(a)
         # R606: carrier counts, so the enough_agents check does not scan every agent.
         self.committed: dict[ObjectKey, int] = {}
-        self.logic = get_fault_logic(get_logic(options.protocol), options)(self)  # R2031 hook
+        self.logic = self._make_logic(get_fault_logic(get_logic(options.protocol), options))  # R2031 hook
+        if options.budget is None and hasattr(self.logic, "compute_budget"):
+            self.budget = self.logic.compute_budget()  # R903: a protocol may need a larger budget
         self.tables = self._bind_tables()
         self.verdict: str | None = None
         self.verdict_detail: dict = {}
         for a in self.agents:
             self.logic.init_agent(a)
         self.faults = make_fault_layer(self)  # chapter 20: None unless the run has faults (R2001)
+
+    def _make_logic(self, logic_class: type) -> Any:
+        """The protocol logic bound to this engine (the fast engine substitutes its own class)."""
+        return logic_class(self)
 
     # -- binding the tables (R602) ----------------------------------------------------------
     def _bind(self, kind: str, name: str | None, module: str = "") -> Callable[[Agent], Any] | None:

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..spec.coordination import CoordinationState, Problem, ProblemAgent, ProblemObject, compute_schedule
+from ..spec.errors import InputError
 from ..spec.events import TOPIC_DELIVERED, TOPIC_FAULT, TOPIC_SCHEDULE, TOPIC_SENT
 from ..spec.world import get_distance
 from ..spec.faults import (
@@ -42,6 +43,9 @@ def make_fault_layer(engine: "Engine") -> "FaultLayer | None":
     schedule = getattr(engine.options, "faults", None)
     if (schedule is None or schedule.is_empty) and not is_fault_tolerant(engine.options):
         return None
+    if is_fault_tolerant(engine.options) and engine.options.protocol != "ccp":
+        raise InputError(f"the reliable layer and crash recovery are defined for ccp only, not "
+                         f"{engine.options.protocol}", field="options")
     if schedule is not None:
         check_fault_schedule(schedule, engine.scenario.agents, [o.owner for o in sorted(engine.objects, key=lambda o: o.id)],
                              engine.options.protocol)
@@ -259,6 +263,9 @@ class FaultLayer:
             return None
         if any(self.e.logic.is_active(a) and not self.is_holding_dropped(a) and not self._is_blocked(a) for a in live):
             return None
+        own = self.e.logic.detect_deadlock()  # R2016: the protocol's own account (a wait-for cycle), if it has one
+        if own is not None:
+            return own
         return {"waiting": [{"agent": a.id, "state": a.state(e.protocol),
                              "target": e.object_by_key[a.target].id if a.target else None} for a in live]}
 

@@ -67,7 +67,12 @@ CHANNEL_FAULTS = ("drop", "delay", "duplicate")
 TRANSPORT_KINDS = ("ack", "alive", "status")
 
 #: R2004: the message kinds of each protocol (R501); a selector naming another kind is refused.
-PROTOCOL_MESSAGE_KINDS: dict[str, tuple[str, ...]] = {"ccp": ("found", "search_done", "select")}
+PROTOCOL_MESSAGE_KINDS: dict[str, tuple[str, ...]] = {
+    "ccp": ("found", "search_done", "select"),
+    "ccp-batch": ("found", "search_done", "select"),
+    "ccp-coordinator": ("found", "result", "search_done", "select"),
+    "hcp": ("accept", "closed", "delivered", "help", "offer", "release", "search_done"),
+}
 
 _KIND = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
 
