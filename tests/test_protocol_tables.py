@@ -1,111 +1,109 @@
-"""Structural facts of every protocol's tables (R601-R605 for CCP; R1310-R1314, R1410-R1411, R1420,
-R1425 for HCP and the CCP variants), checked for all protocols in ``PROTOCOLS`` alike."""
+"""The tables of HCP and the CCP variants (R1310-R1314, R1410-R1411, R1420, R1425).
+
+The structural facts every protocol satisfies (reachability, FINISH reachable, named events, bound
+names, realized rows) are checked for all protocols alike in ``test_machines.py`` (R601-R614).
+"""
 
 from __future__ import annotations
 
 import itertools
 
-import networkx as nx
 import pytest
 
-from ostlab.refimpl.engine import Engine, RunOptions
-from ostlab.refimpl.protocols import LOGICS
-from ostlab.spec.machines import (
-    PROTOCOLS,
-    Machine,
-    Transition,
-    compute_global_state,
-    machine_to_graph,
-)
-from ostlab.spec.scenario import generate_scenario
-from ostlab.spec.world import Area
+from ostlab.spec.machines import CCP, PROTOCOLS, compute_global_state
 
-ALL = sorted(PROTOCOLS)
+HCP = PROTOCOLS["hcp"]
+COORD = PROTOCOLS["ccp-coordinator"]
+BATCH = PROTOCOLS["ccp-batch"]
 
 
-def get_structural_problems(machine: Machine) -> list[str]:
-    """Every way ``machine`` breaks the structural rules: unreachable states, states that cannot
-    reach a final state, unnamed events, rows naming states the machine does not have."""
-    problems = []
-    g = machine_to_graph(machine)
-    for t in machine.transitions:
-        if not t.event:
-            problems.append(f"row {t} has no event")
-        if t.source not in machine.states or t.target not in machine.states:
-            problems.append(f"row {t} names an unknown state")
-    reachable = nx.descendants(g, machine.initial) | {machine.initial}
-    problems += [f"{s} unreachable" for s in machine.states if s not in reachable]
-    for s in machine.states:
-        if not any(f == s or nx.has_path(g, s, f) for f in machine.final):
-            problems.append(f"no final state reachable from {s}")
-    return problems
+def _rows(m):
+    return {(t.source, t.event, t.target) for t in m.transitions}
 
 
-def _machines():
-    for name in ALL:
-        p = PROTOCOLS[name]
-        for m in (p.global_machine, *p.modules):
-            yield pytest.param(m, id=f"{name}-{m.name}")
+def test_R1310_hcp_global_fsa():
+    m = HCP.global_machine
+    assert m.states == ("SEARCHING", "DECISION", "HELPING", "WAITING", "MOVING", "OFFERING", "BACKOFF", "IDLE",
+                        "FINISH")
+    assert ("SEARCHING", "object_found", "DECISION") in _rows(m)
+    assert ("OFFERING", "accepted", "HELPING") in _rows(m) and ("OFFERING", "released", "DECISION") in _rows(m)
+    assert {t.source for t in m.transitions if t.target == "FINISH"} == {"IDLE"}  # R1341: only an idle agent finishes
+    assert {t.source for t in m.transitions if t.event == "offer"} == {"SEARCHING", "BACKOFF", "IDLE"}  # R1322
 
 
-@pytest.mark.parametrize("machine", list(_machines()))
-def test_every_state_reachable_and_finish_reachable_and_events_named(machine):
-    """R1310-R1313, R1410-R1411, R1420, R1425: every state is reachable from the initial one, a final
-    state is reachable from every state, every row has a named event."""
-    assert get_structural_problems(machine) == []
+def test_R1311_hcp_search_senses_only_while_sweeping():
+    m = HCP.module("search")
+    assert _rows(m) == {("SEARCHING", "object_found", "SEARCHING"), ("SEARCHING", "search_complete", "DONE")}
+    assert m.outgoing("SEARCHING")[0].guard == "is_sweeping"
 
 
-def test_structural_check_catches_broken_tables():
-    """Negative control: a state nobody enters, a dead end and an unnamed event are all reported."""
-    broken = Machine("broken", ("A", "B", "C", "F"), "A", ("F",),
-                     (Transition("A", "go", "F"), Transition("A", "", "C"), Transition("B", "x", "F")))
-    problems = get_structural_problems(broken)
-    assert any("B unreachable" in p for p in problems)
-    assert any("no final state reachable from C" in p for p in problems)
-    assert any("has no event" in p for p in problems)
+def test_R1312_hcp_motion_module():
+    m = HCP.module("motion")
+    assert dict(m.activities) == {"SWEEPING": "sweep", "RETURNING": "return_to_sweep",
+                                  "HELPING": "go_to_object", "MOVING": "carry"}
+    # the DECISION dispatch order: own object, back off, resume the sweep, idle (R1325)
+    assert [t.event for t in m.outgoing("DECISION")] == ["next_object", "back_off", "resume_search",
+                                                         "search_finished"]
+    # a found object comes before an offer and before the end of the sweep
+    assert [t.event for t in m.outgoing("SWEEPING")] == ["object_found", "offer_sent", "search_complete"]
+    # free states are exactly those that may pause to offer (R1322)
+    assert {t.source for t in m.transitions if t.event == "offer_sent"} == {"SWEEPING", "RETURNING", "BACKOFF", "IDLE"}
+    # only an abandoned group sends a helper or a requester back from HELPING / WAITING (R1331, R1332)
+    assert {t.source for t in m.transitions if t.event == "dismissed"} == {"HELPING", "WAITING"}
 
 
-@pytest.mark.parametrize("name", ALL)
-def test_every_name_is_bound(name):
-    """R602, R1313: every event, guard, action and activity of a protocol's tables has an implementation."""
-    assert name in LOGICS
-    s = generate_scenario(agents=2, objects=1, seed=0, area=Area(10, 6))
-    engine = Engine(s, RunOptions(protocol=name))  # binding raises InterpreterBug on a missing name
-    logic = engine.logic
-    p = PROTOCOLS[name]
-    for m in p.modules:
-        for t in m.transitions:
-            for kind, n in (("event", t.event), ("guard", t.guard), ("action", t.action)):
-                if n is not None:
-                    assert (hasattr(logic, f"{kind}_{m.name}_{n}") or hasattr(logic, f"{kind}_{n}")), (m.name, kind, n)
-        for _, activity in m.activities:
-            assert hasattr(logic, f"activity_{activity}")
+def test_R1313_hcp_comm_module():
+    m = HCP.module("comm")
+    assert m.states == ("LISTENING", "OFFERING", "PARTNER", "REQUESTING", "GROUPED", "DONE")
+    # abandonment is tried before the window closes or late offers are taken (table order, R603)
+    assert [t.event for t in m.outgoing("REQUESTING")] == ["outranked", "timed_out", "window_closed", "late_offer",
+                                                           "group_complete"]
+    assert all(t.guard == "is_short" for t in m.outgoing("REQUESTING")[:2])
+    # stale offers are released in every state but REQUESTING, which answers offers itself (R1323)
+    assert {t.source for t in m.transitions if t.event == "stale_offer"} == {"LISTENING", "OFFERING", "PARTNER",
+                                                                            "GROUPED"}
 
 
-@pytest.mark.parametrize("name", ALL)
-def test_realized_events_exist_in_the_global_machine(name):
-    """R1314, R1425: a module row that realizes a global event names an event of the global FSA."""
-    p = PROTOCOLS[name]
-    global_events = set(p.global_machine.events)
-    for m in p.modules:
-        for t in m.transitions:
-            if t.realizes is not None:
-                assert t.realizes in global_events, (m.name, t)
+def test_R1314_hcp_projection_follows_the_motion_module():
+    assert compute_global_state(HCP, "SEARCHING", "LISTENING", "RETURNING") == "SEARCHING"
+    assert compute_global_state(HCP, "DONE", "OFFERING", "PAUSED") == "OFFERING"
+    assert compute_global_state(HCP, "DONE", "REQUESTING", "WAITING") == "WAITING"
 
 
-@pytest.mark.parametrize("name", ["hcp", "ccp-batch"])
-def test_projection_is_total(name):
-    """R1314, R1425: every combination of module states projects onto a state of the global FSA."""
-    p = PROTOCOLS[name]
-    search, motion, comm = (p.module(n) for n in ("search", "motion", "comm"))
+@pytest.mark.parametrize("protocol", [HCP, BATCH, COORD], ids=lambda p: p.name)
+def test_R1314_R1425_projection_is_total(protocol):
+    search, motion, comm = (protocol.module(n) for n in ("search", "motion", "comm"))
     for s, c, mo in itertools.product(search.states, comm.states, motion.states):
-        assert compute_global_state(p, s, c, mo) in p.global_machine.states
+        assert compute_global_state(protocol, s, c, mo) in protocol.global_machine.states
 
 
-def test_hcp_projection_follows_the_motion_module():
-    """R1314: HCP's global state is the motion module's, with SWEEPING / RETURNING shown as SEARCHING
-    and PAUSED as OFFERING."""
-    p = PROTOCOLS["hcp"]
-    assert compute_global_state(p, "SEARCHING", "LISTENING", "RETURNING") == "SEARCHING"
-    assert compute_global_state(p, "DONE", "OFFERING", "PAUSED") == "OFFERING"
-    assert compute_global_state(p, "DONE", "REQUESTING", "WAITING") == "WAITING"
+def test_R1410_coordinator_global_is_ccps_with_split_rounds():
+    ccp_rows = _rows(CCP.global_machine) - {("SELECTING", "round_closed", "SELECTING")}
+    assert _rows(COORD.global_machine) == ccp_rows | {("SELECTING", "selections_in", "SELECTING"),
+                                                      ("SELECTING", "result_in", "SELECTING")}
+    assert COORD.module("search") is CCP.module("search") and COORD.module("motion") is CCP.module("motion")
+
+
+def test_R1411_coordinator_comm_module():
+    m = COORD.module("comm")
+    sel = m.outgoing("SELECTING")
+    assert [(t.event, t.guard) for t in sel] == [("selections_in", "is_coordinator"), ("result_in", "round_pending"),
+                                                 ("schedule_complete", "no_objects_remain")]
+
+
+def test_R1420_batch_global_and_comm():
+    g = BATCH.global_machine
+    assert ("DECISION", "await_batch", "SELECTING") in _rows(g)
+    m = BATCH.module("comm")
+    assert [t.event for t in m.outgoing("LISTENING")] == ["object_found", "search_complete", "batch_due",
+                                                          "all_scheduled"]
+    # found objects are announced while a batch is being coordinated too
+    assert ("SELECTING", "object_found", "SELECTING") in _rows(m)
+
+
+def test_R1425_batch_motion_waits_for_batches():
+    m = BATCH.module("motion")
+    assert [t.event for t in m.outgoing("DECISION")] == ["next_object", "all_finished", "await_batch"]
+    assert ("SWEEPING", "search_complete", "IDLE") in _rows(m) and ("IDLE", "tasks_ready", "DECISION") in _rows(m)
+    assert compute_global_state(BATCH, "DONE", "SELECTING", "IDLE") == "SELECTING"
+    assert compute_global_state(BATCH, "SEARCHING", "SELECTING", "SWEEPING") == "SEARCHING"

@@ -179,8 +179,9 @@ class ProxyEngine(Engine):
             before = a.state(self.protocol)
             self._effects(a, module, row, t)
             a.modules[module] = dst
-            record = {"step": self.step_no, "agent": a.id, "module": module, "from": src, "event": event, "to": dst}
-            if module == "motion":  # R1215 (TRACE.md): the motion target after the row, as the engines
+            record = {"step": self.step_no, "agent": a.id, "module": module, "from": src, "event": event,
+                      "to": dst}
+            if module == "motion":  # R1215: the motion target after the row, as the engine records it
                 record["target"] = self.object_by_key[a.target].id if a.target is not None else None
             self.emit(TOPIC_FSA, record)
             if row.realizes:
