@@ -13,6 +13,7 @@ from ostlab.recording import record_run
 from ostlab.refimpl.engine import RunOptions
 from ostlab.runner import RunRequest
 from ostlab.spec.errors import InputError
+from ostlab.spec.faults import parse_fault_schedule
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area
 from ostlab.spec.machines import PROTOCOLS
@@ -98,3 +99,20 @@ def test_R1215_steps_outside_the_trace_are_input_errors(pair):
         get_state_at(r, end + 1)
     with pytest.raises(InputError, match="negative"):
         get_state_at(r, -1)
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "hcp"])
+@pytest.mark.parametrize("crash_step", [30, 100, 150])
+def test_R1215_crashed_agents_and_dropped_objects_stand_still(protocol, crash_step, tmp_path):
+    """With a crash (R2014) the reconstruction still equals the engine's configuration at every step."""
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": crash_step}]})
+    s = generate_scenario(5, 8, 4, area=Area(40, 20))
+    every, sparse = str(tmp_path / "k1.mcap"), str(tmp_path / "k23.mcap")
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=1, faults=faults)), every)
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=23, faults=faults)), sparse)
+    truth = {st: get_view(r) for _, st, r in open_trace(every).events(("keyframe",))}
+    assert max(truth) > crash_step
+    got = list(iter_states(open_trace(sparse), sorted(truth)))
+    assert [st for st, g in zip(sorted(truth), got) if g != truth[st]] == []
+    # and from a keyframe after the crash, with no crash event in sight
+    assert get_state_at(open_trace(sparse), max(truth)) == truth[max(truth)]

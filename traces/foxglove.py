@@ -140,6 +140,10 @@ def get_log_record(topic: str, step: int, record: dict) -> dict | None:
         text = (f"agent {record['agent']} adopted its schedule: {len(record['schedule'])} objects, "
                 f"{mine} its own, makespan {record['makespan']}")
         level = LOG_INFO
+    elif topic == "fault":
+        detail = ", ".join(f"{k} {v}" for k, v in sorted(record.items()) if k not in ("step", "fault"))
+        text = f"fault {record.get('fault')}: {detail}"
+        level = LOG_WARNING
     elif topic == TOPIC_SUMMARY:
         text = f"run ended: {record['verdict']}, makespan {record.get('makespan')}, steps {record.get('steps')}"
         level = LOG_INFO if record["verdict"] == "finished" else LOG_WARNING

@@ -37,6 +37,17 @@ class _Context:
         self.scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
         self.paths = self.scenario.sweep_paths
         self.objects = {o.id: o for o in self.scenario.objects}
+        faults = (reader.run_config.get("options") or {}).get("faults") or {}
+        self.crash_at = {c["agent"]: c["step"] for c in faults.get("crash") or []
+                         if isinstance(c, dict) and isinstance(c.get("agent"), int) and isinstance(c.get("step"), int)}
+
+    def process_keyframe_crashes(self, state: dict) -> None:
+        """R1215: at a keyframe, the agents whose scheduled crash step has come are down (R2014)."""
+        objects = {o["id"]: o for o in state["objects"]}
+        for a in state["agents"]:
+            crash = self.crash_at.get(a["id"])
+            if not a.get("_down") and crash is not None and crash < state["step"]:  # its crash event is past
+                _process_crash(state, a, objects)
 
 
 def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Context) -> None:
@@ -53,6 +64,8 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
                 if a.get("target") is not None and rec["target"] is None and "task_index" in a:
                     a["task_index"] += 1  # R1215: a release ends a task of the agent's schedule
                 a["target"] = rec["target"]
+        elif topic == "fault" and rec.get("fault") == "crash" and rec.get("agent") in agents:
+            _process_crash(state, agents[rec["agent"]], objects)
         elif topic == TOPIC_OBJECT:
             o = objects.get(rec["object"])
             if o is None:
@@ -67,13 +80,32 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
         a["state"] = compute_global_state(ctx.protocol, m["search"], m["comm"], m["motion"])
 
 
+def _process_crash(state: dict, a: dict, objects: dict) -> None:
+    """R1215 (R2014): a crashed agent stops for good; an object it was carrying is dropped, and its
+    other carriers stand still with it."""
+    a["_down"] = True
+    target = a.get("target")
+    if a["modules"].get("motion") == "MOVING" and target is not None:
+        o = objects.get(target)
+        dropped = state.setdefault("_dropped", [])
+        if o is not None and o["status"] != "delivered" and target not in dropped:
+            dropped.append(target)
+
+
+def _is_still(state: dict, a: dict) -> bool:
+    """R1215 (R2014): whether the agent cannot move: crashed, or holding a dropped object."""
+    if a.get("_down"):
+        return True
+    return a["modules"].get("motion") == "MOVING" and a.get("target") in state.get("_dropped", ())
+
+
 def process_move_phase(state: dict, ctx: _Context) -> None:
     """R606 (d), R1215: every agent performs its motion state's activity; carried objects follow."""
     objects = {o["id"]: o for o in state["objects"]}
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
         pos = tuple(a["position"])
-        if activity is None:
+        if activity is None or _is_still(state, a):
             continue
         if activity == "sweep":
             path = ctx.paths[a["id"]]
@@ -190,10 +222,14 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iter
                 yield from advance_to(step)
                 if target is None:
                     return
-            kept = {a["id"]: a.get("_resume") for a in state["agents"]} if state is not None else {}
+            kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in state["agents"]} if state else {}
+            dropped = list(state.get("_dropped", [])) if state else []
             state = copy.deepcopy(rec)
             for a in state["agents"]:
-                a["_resume"] = kept.get(a["id"])
+                a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
+            if dropped:
+                state["_dropped"] = dropped
+            ctx.process_keyframe_crashes(state)
             if _needs_history(state, ctx):
                 raise _Restart()
             pending, current = [], step

@@ -150,7 +150,8 @@ class TraceWriter:
     --------
     >>> import os, tempfile
     >>> from ostlab.spec.scenario import generate_scenario, scenario_to_json
-    >>> s = scenario_to_json(generate_scenario(2, 1, seed=0, area=__import__("ostlab.spec.world", fromlist=["Area"]).Area(8, 4)))
+    >>> from ostlab.spec.world import Area
+    >>> s = scenario_to_json(generate_scenario(2, 1, seed=0, area=Area(8, 4)))
     >>> path = os.path.join(tempfile.mkdtemp(), "t.mcap")
     >>> with TraceWriter(path, run_config={"protocol": "ccp"}, scenario_json=s, keyframe_interval=10) as w:
     ...     w.emit("fsa", 0, {"step": 0, "agent": 0, "module": "search", "from": "A", "event": "e", "to": "B"})
