@@ -97,6 +97,18 @@ def test_order_decoding_equals_spec_assignment_steps_R1510(problem, rnd):
     assert got.makespan == max(state.cost.values()) == compute_order_makespan(problem, order)
 
 
+@given(problems(max_objects=6), st.randoms(use_true_random=False))
+def test_tabulated_decoder_equals_order_decoding_R1510(problem, rnd):
+    """R1510: G's tabulated decoder gives the same makespan as decoding the order directly."""
+    from ostlab.refimpl.baselines.decode import make_makespan_decoder
+
+    decode = make_makespan_decoder(problem)
+    for _ in range(5):
+        order = [o.id for o in problem.objects]
+        rnd.shuffle(order)
+        assert decode(order) == compute_order_makespan(problem, order)
+
+
 @given(problems(max_objects=6))
 def test_ccp_order_decodes_to_ccp_schedule_R1510(problem):
     """R1510: CCP's own order, decoded, is CCP's schedule (so G can represent CCP's answer)."""

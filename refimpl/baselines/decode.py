@@ -18,7 +18,8 @@ from typing import Iterable, Sequence
 from ...spec.coordination import Assignment, Problem, Schedule
 from ...spec.errors import InputError
 
-__all__ = ["compute_order_schedule", "compute_order_makespan", "compute_explicit_schedule", "check_order"]
+__all__ = ["compute_order_schedule", "compute_order_makespan", "compute_explicit_schedule", "check_order",
+           "make_makespan_decoder"]
 
 
 def check_order(problem: Problem, order: Sequence[int]) -> None:
@@ -62,6 +63,39 @@ def compute_order_schedule(problem: Problem, order: Sequence[int]) -> Schedule:
 def compute_order_makespan(problem: Problem, order: Sequence[int]) -> int:
     """R1510: the makespan max_j CA_j of :func:`compute_order_schedule` (no validation: the GA's hot path)."""
     return max(_decode(problem, order, False)[1])
+
+
+def make_makespan_decoder(problem: Problem):
+    """R1510: a function order -> makespan equal to :func:`compute_order_makespan`, with distances tabulated.
+
+    Agents only ever stand on their start cells or on destinations, so the distance from every
+    such cell to every object location is computed once.
+    """
+    objs = problem.objects
+    n = len(problem.agents)
+    cells = sorted(set([a.location for a in problem.agents] + [o.destination for o in objs]))
+    cell_index = {c: k for k, c in enumerate(cells)}
+    table = {o.id: [max(abs(c[0] - o.location[0]), abs(c[1] - o.location[1])) for c in cells] for o in objs}
+    info = {o.id: (table[o.id], o.agents_needed,
+                   max(abs(o.location[0] - o.destination[0]), abs(o.location[1] - o.destination[1])),
+                   cell_index[o.destination]) for o in objs}
+    ca0 = [a.cost for a in problem.agents]
+    pos0 = [cell_index[a.location] for a in problem.agents]
+    agents = range(n)
+
+    def decode(order: Sequence[int]) -> int:
+        ca, pos = list(ca0), list(pos0)
+        for oid in order:
+            row, k, carry, dest = info[oid]
+            c = [ca[j] + row[pos[j]] for j in agents]
+            top = sorted(agents, key=c.__getitem__)[:k]
+            finish = c[top[-1]] + carry
+            for j in top:
+                ca[j] = finish
+                pos[j] = dest
+        return max(ca)
+
+    return decode
 
 
 def compute_explicit_schedule(problem: Problem, steps: Iterable[tuple[int, Iterable[int]]]) -> Schedule:

@@ -22,7 +22,7 @@ import numpy as np
 
 from ...spec.coordination import Problem, Schedule, compute_schedule
 from ...spec.errors import InputError
-from .decode import compute_order_makespan, compute_order_schedule
+from .decode import compute_order_schedule, make_makespan_decoder
 
 __all__ = ["GAResult", "GA_DEFAULTS", "compute_ga_schedule"]
 
@@ -87,11 +87,12 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
     ids = tuple(o.id for o in problem.objects)
     m = len(ids)
     cache: dict[tuple[int, ...], int] = {}
+    decode = make_makespan_decoder(problem)
 
     def fitness(order: tuple[int, ...]) -> int:
         v = cache.get(order)
         if v is None:
-            v = cache[order] = compute_order_makespan(problem, order)
+            v = cache[order] = decode(order)
         return v
 
     # R1522: random permutations (CCP's order only on request).
