@@ -144,6 +144,10 @@ class CCPLogic(CarryLogic):
         if keys:
             self._select_and_broadcast(a)
 
+    def get_decision_extra(self, a: "Agent") -> dict:
+        """Extra fields a variant adds to its decision records (R1105); CCP adds none."""
+        return {}
+
     def get_coordination_length(self, m: int) -> int:
         """R702: coordinating m objects takes m rounds of one latency each (variants override)."""
         return m * self.latency
@@ -190,6 +194,7 @@ class CCPLogic(CarryLogic):
             "selections": [[s, world[k].id] for s, k in ballot],
             "opt": world[m["key_of"][opt]].id, "threshold": threshold,
             "assigned": list(assignment.agents), "start": assignment.start, "finish": assignment.finish,
+            **self.get_decision_extra(a),
         })
         m["round"] += 1
         m["deadline"] = None

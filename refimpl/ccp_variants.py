@@ -206,6 +206,14 @@ class BatchLogic(CCPLogic):
         )
         self._select_and_broadcast(a)
 
+    def get_decision_extra(self, a: "Agent") -> dict:
+        """R1428: a decision record names its batch: index, start step, objects (by id)."""
+        m = a.mem
+        world = self.engine.object_by_key
+        start, _ = m["batches"][-1]
+        return {"batch": {"index": len(m["batches"]) - 1, "start": start,
+                          "objects": [world[k].id for k in m["key_of"]]}}
+
     def action_adopt_batch(self, a: "Agent") -> None:
         """R1424: the batch's assignments extend the agent's schedule and its own tasks."""
         m = a.mem

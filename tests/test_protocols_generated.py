@@ -253,6 +253,22 @@ def test_batch_triggers_when_k_announcements_are_a_latency_old(s, k):
     s_step = max(ends) + s.latency
     expected = min([s_step] + ([found_sent[k - 1] + s.latency] if len(found_sent) >= k else []))
     assert r.summary["coordination_start"] == expected
+    # R1421, R1428: each decision names its batch: all objects announced at its start and in no
+    # earlier batch; batches do not overlap (R1423)
+    sends = [m for m in sink.of("message_sent") if m["kind"] == "found"]
+    batches = {}
+    for d in sink.of("decision"):
+        if d["agent"] == 0:
+            batches.setdefault(d["batch"]["index"], d["batch"])
+    earlier: set[int] = set()
+    prev_end = None
+    for i in sorted(batches):
+        b = batches[i]
+        announced = {m["payload"]["object"] for m in sends if m["step"] <= b["start"] - s.latency}
+        assert set(b["objects"]) == announced - earlier
+        assert prev_end is None or b["start"] >= prev_end
+        prev_end = b["start"] + len(b["objects"]) * s.latency
+        earlier |= set(b["objects"])
     assert r.summary["largest_batch"] <= len(s.objects)
 
 
