@@ -324,11 +324,20 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
         cost: dict[int, int | None] = {j: None for j in range(scenario.agents)}
         base = None
         scheduled: set[int] = set()
+        batch_index = None
         for _, step, r in recs:
             opt = r["opt"]
             if opt not in objs:
                 out.append(Violation(name, "R1641", step, (a,), f"decision names unknown object {opt}", {}))
                 break
+            batch = r.get("batch")  # R1428: ccp-batch names each decision's batch
+            if batch is not None and batch["index"] != batch_index:
+                # R1422: CA_j starts at T_j; at a batch's start it becomes max(CA_j, B + m * latency)
+                batch_index = batch["index"]
+                end = batch["start"] + len(batch["objects"]) * scenario.latency
+                for j in cost:
+                    cost[j] = max(get_search_end(scenario, j) if cost[j] is None else cost[j], end)
+                base = 0
             if base is None:  # R1641: CA_0 is what the first decision's threshold implies
                 need = objs[opt].agents_needed
                 dists = sorted(get_distance(loc[j], objs[opt].location) for j in range(scenario.agents))
@@ -338,7 +347,8 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
                 ca = base if cost[j] is None else cost[j]
                 return ca + get_distance(loc[j], objs[i].location)
 
-            pool = sorted(i for i in known(a, step) if i not in scheduled and i in objs)
+            pool = sorted(i for i in (set(batch["objects"]) if batch is not None else known(a, step))
+                          if i not in scheduled and i in objs)
             # R1642: the deciding agent's own selection is its cheapest unscheduled object
             for s, o in sorted((int(s), int(o)) for s, o in r["selections"]):
                 if not pool or s != a:
