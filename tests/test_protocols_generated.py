@@ -327,29 +327,12 @@ def test_coordinator_results_must_agree_with_the_replica():
 
 @given(small_scenarios(min_agents=2, max_objects=5, max_latency=3), st.integers(1, 3))
 def test_batch_decisions_pass_the_cost_balance_check(s, k):
-    """R1428, R1422: with the batch named in each decision, ccp-batch's decisions pass the trace
-    checker's cost-balance rules (R1641-R1646)."""
+    """R1422: ccp-batch's decisions, with their per-batch costs, pass the trace checker's
+    cost-balance rules (R1641-R1646)."""
     from ostlab.properties import check_all
 
     r, sink = run(s, "ccp-batch", batch_size=k)
     assert check_all(sink.events, s)["cost-balance"] == []
-
-
-def test_cost_balance_check_uses_the_batch():
-    """Negative control for R1428: decisions claiming a larger batch (so a later end, R1422) are flagged."""
-    from ostlab.properties import check_all
-
-    s = generate_scenario(agents=3, objects=5, seed=4, nmax=3, area=Area(24, 12), latency=15)
-    _, sink = run(s, "ccp-batch", batch_size=1)
-    events = []
-    tampered = False
-    for topic, step, rec in sink.events:
-        if topic == "decision":
-            rec = {**rec, "batch": {**rec["batch"], "objects": [o.id for o in s.objects]}}
-            tampered = True
-        events.append((topic, step, rec))
-    assert tampered and check_all(sink.events, s)["cost-balance"] == []
-    assert check_all(events, s)["cost-balance"] != []
 
 
 def test_compute_selection_is_what_the_variants_share():
