@@ -253,6 +253,22 @@ def test_batch_triggers_when_k_announcements_are_a_latency_old(s, k):
     s_step = max(ends) + s.latency
     expected = min([s_step] + ([found_sent[k - 1] + s.latency] if len(found_sent) >= k else []))
     assert r.summary["coordination_start"] == expected
+    # R1421, R1428: each decision names its batch: all objects announced at its start and in no
+    # earlier batch; batches do not overlap (R1423)
+    sends = [m for m in sink.of("message_sent") if m["kind"] == "found"]
+    batches = {}
+    for d in sink.of("decision"):
+        if d["agent"] == 0:
+            batches.setdefault(d["batch"]["index"], d["batch"])
+    earlier: set[int] = set()
+    prev_end = None
+    for i in sorted(batches):
+        b = batches[i]
+        announced = {m["payload"]["object"] for m in sends if m["step"] <= b["start"] - s.latency}
+        assert set(b["objects"]) == announced - earlier
+        assert prev_end is None or b["start"] >= prev_end
+        prev_end = b["start"] + len(b["objects"]) * s.latency
+        earlier |= set(b["objects"])
     assert r.summary["largest_batch"] <= len(s.objects)
 
 
@@ -307,6 +323,16 @@ def test_coordinator_results_must_agree_with_the_replica():
     assert process_result(state, 0, (1,), 1, 5) == good and state.cost[1] == 5 and state.location[1] == (9, 0)
     with pytest.raises(InterpreterBug):
         process_result(CoordinationState.from_problem(p), 0, (0,), 5, 9)
+
+
+@given(small_scenarios(min_agents=2, max_objects=5, max_latency=3), st.integers(1, 3))
+def test_batch_decisions_pass_the_cost_balance_check(s, k):
+    """R1422: ccp-batch's decisions, with their per-batch costs, pass the trace checker's
+    cost-balance rules (R1641-R1646)."""
+    from ostlab.properties import check_all
+
+    r, sink = run(s, "ccp-batch", batch_size=k)
+    assert check_all(sink.events, s)["cost-balance"] == []
 
 
 def test_compute_selection_is_what_the_variants_share():
