@@ -132,11 +132,14 @@ def check_trace_cmd(trace, names, as_json):
               help="The protocol's latency parameter L (default: the delay bound D).")
 @click.option("--seed", "-s", default=0, show_default=True, type=click.IntRange(0, None),
               help="Seed of the instance's generator (R1708).")
+@click.option("--batch-size", type=click.IntRange(1, None), default=None,
+              help="ccp-batch's batch size K (default: the protocol's).")
 @click.option("--max-states", default=2_000_000, show_default=True, type=click.IntRange(1, None))
 @click.option("--counterexample", "cx_path", default=None, type=click.Path(dir_okay=False),
               help="Where to write the counterexample trace.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def check_cmd(protocol, scheme, agents, objects, max_delay, latency, seed, max_states, cx_path, as_json):
+def check_cmd(protocol, scheme, agents, objects, max_delay, latency, seed, batch_size, max_states, cx_path,
+              as_json):
     """Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17).
 
     Exit status: 0 no violation, 4 state limit reached, 10 deadlock, 11 safety, 12 consistency,
@@ -147,11 +150,16 @@ def check_cmd(protocol, scheme, agents, objects, max_delay, latency, seed, max_s
         raise InputError(f"protocol {protocol} has no deadlock handling schemes", field="--deadlock")
     latency = max_delay if latency is None else latency
     scenario = build_instance(agents, objects, seed=seed, latency=latency)
-    model = model_cls(scenario, max_delay=max_delay, latency=latency)
+    extra = {}
+    if batch_size is not None:
+        if protocol != "ccp-batch":
+            raise InputError(f"only ccp-batch has a batch size, not {protocol}", field="--batch-size")
+        extra["batch_size"] = batch_size
+    model = model_cls(scenario, max_delay=max_delay, latency=latency, **extra)
     report = explore(model, max_states=max_states)
     out = report.to_json()
     if report.violation is not None:
-        events = replay_path(model_cls(scenario, max_delay=max_delay, latency=latency), report.path,
+        events = replay_path(model_cls(scenario, max_delay=max_delay, latency=latency, **extra), report.path,
                              report.violation)
         path = cx_path or os.path.join(DEFAULT_COUNTEREXAMPLE_DIR,
                                        f"counterexample-{protocol}-n{agents}-m{objects}-d{max_delay}-s{seed}.mcap")

@@ -26,10 +26,11 @@ from ..spec.errors import InputError
 from ..spec.machines import PROTOCOLS, Protocol, compute_global_state
 from ..spec.scenario import Scenario
 from ..spec.search import is_sensed
-from ..spec.termination import compute_step_budget
+from ..spec.termination import compute_step_budget, get_search_end
+from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import compute_step_toward
 
-__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "MODELS", "Recorder"]
+__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "CCPBatchModel", "MODELS", "Recorder"]
 
 Recorder = Callable[[str, int, dict], None]
 
@@ -627,5 +628,113 @@ class CCPCoordinatorModel(CCPModel):
         return not a.replica.unscheduled and a.extra["result_at"] is None
 
 
+class CCPBatchModel(CCPModel):
+    """R1701 for ccp-batch (R1420-R1426): coordination in batches of K announced objects during search."""
+
+    protocol_name = "ccp-batch"
+
+    def __init__(self, scenario: Scenario, max_delay: int, latency: int | None = None,
+                 batch_size: int = DEFAULT_BATCH_SIZE):
+        super().__init__(scenario, max_delay, latency)
+        self.batch_size = batch_size
+
+    def initial_extra(self) -> dict:
+        return {"announced": (), "batched": (), "coordinated": False}
+
+    def _announced(self, a: _Agent) -> dict[int, int]:
+        return dict(a.extra["announced"])
+
+    def _note(self, a: _Agent, obj: int, step: int) -> None:
+        known = self._announced(a)
+        known.setdefault(obj, step)
+        a.extra["announced"] = tuple(sorted(known.items()))
+
+    def file_other(self, a, kind, sender, payload) -> None:
+        super().file_other(a, kind, sender, payload)
+
+    def _file(self, c: dict, m: tuple) -> None:
+        """R1421: a delivered found message also records the step it was sent."""
+        super()._file(c, m)
+        if m[1] == "found":
+            self._note(c["agents"][m[3]], m[4][0], m[0])
+
+    def action_broadcast_found(self, c, a) -> None:
+        for i in a.to_announce:
+            self._note(a, i, c["t"])
+        super().action_broadcast_found(c, a)
+
+    def guard_search_unannounced(self, c, a) -> bool:
+        return a.search_end is None
+
+    def _unbatched(self, c, a) -> list[int]:
+        """R1421: objects whose found message was sent at or before t - latency and not yet batched."""
+        limit = c["t"] - self.latency
+        batched = set(a.extra["batched"])
+        return sorted(i for i, s in self._announced(a).items() if s <= limit and i not in batched)
+
+    def event_batch_due(self, c, a) -> bool:
+        """R1421, R1423: K announced objects wait, or the search is over and any object waits."""
+        unbatched = self._unbatched(c, a)
+        if self.event_all_searched(c, a):
+            return bool(unbatched)
+        return compute_batch_trigger(len(unbatched) + len(a.extra["batched"]), len(a.extra["batched"]),
+                                     self.batch_size)
+
+    def _costs(self, a: _Agent) -> tuple[dict, dict]:
+        if a.replica is not None:
+            return a.replica.cost, a.replica.location
+        return ({j: get_search_end(self.scenario, j) for j in range(self.n)},
+                {j: (self.paths[j][-1] if self.paths[j] else self.scenario.base) for j in range(self.n)})
+
+    def action_start_batch(self, c, a) -> None:
+        """R1422: the batch's objects join the replica; CA_j = max(CA_j, B + m * latency)."""
+        keys = self._unbatched(c, a)
+        end = c["t"] + len(keys) * self.latency
+        cost, loc = self._costs(a)
+        cost = {j: max(v, end) for j, v in cost.items()}
+        previous = list(a.replica.assignments) if a.replica is not None else []
+        a.replica = CoordinationState(objects={i: self._problem_object(i) for i in a.known}, cost=cost,
+                                      location=dict(loc), unscheduled=list(keys), assignments=previous)
+        a.extra["batched"] = tuple(sorted(set(a.extra["batched"]) | set(keys)))
+        a.extra["coordinated"] = True
+        self._select(c, a)
+
+    def action_adopt_batch(self, c, a) -> None:
+        """R1424: the batch's assignments extend the agent's schedule and its own tasks."""
+        self.action_adopt_schedule(c, a)
+
+    def action_finish_coordination(self, c, a) -> None:
+        """R1423: coordination is over; the complete schedule is reported once more."""
+        if a.replica is None:
+            cost, loc = self._costs(a)
+            a.replica = CoordinationState(objects={}, cost={j: max(v, c["t"]) for j, v in cost.items()},
+                                          location=dict(loc), unscheduled=[])
+        self.action_adopt_schedule(c, a)
+
+    def event_batch_complete(self, c, a) -> bool:
+        return True
+
+    def event_all_scheduled(self, c, a) -> bool:
+        return self.event_all_searched(c, a) and not self._unbatched(c, a)
+
+    def event_tasks_ready(self, c, a) -> bool:
+        return a.task_index < len(a.tasks) or a.modules[1] == "SCHEDULED"
+
+    def event_await_batch(self, c, a) -> bool:
+        return True
+
+    def guard_all_scheduled_and_done(self, c, a) -> bool:
+        return a.task_index >= len(a.tasks) and a.modules[1] == "SCHEDULED"
+
+    def guard_awaiting_batch(self, c, a) -> bool:
+        return a.task_index >= len(a.tasks) and a.modules[1] != "SCHEDULED"
+
+    def _is_live(self, c: dict, a: _Agent) -> bool:
+        """R905: a listening agent with the roster complete or objects announced can still act."""
+        if a.modules[1] == "LISTENING" and (all(r is not None for r in a.roster) or a.extra["announced"]):
+            return True
+        return super()._is_live(c, a)
+
+
 #: R1701: the protocols the checker has a model for.
-MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel}
+MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel, "ccp-batch": CCPBatchModel}

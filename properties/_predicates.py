@@ -285,14 +285,16 @@ def _check_execution(view: TraceView, scenario: Scenario, name: str, ref: list) 
         if order != own[:len(order)]:
             out.append(Violation(name, "R1624", sorted(items)[0][0], (a,), f"agent {a} carried objects in order "
                                  f"{order}, its schedule says {own}", {"observed": order, "schedule": own}))
-    # R1625: an agent with tasks finishes at the predicted finish of its last task
+    # R1625: an agent with tasks finishes when its last task does, or when its schedule is complete
     trans = view.agent_transitions()
     for a in range(scenario.agents):
         own = [finish for _, agents, _, finish in ref if a in agents]
         ends = [step for step, r in trans.get(a, []) if r["to"] == "FINISH"]
-        if own and ends and ends[0] != own[-1]:
+        adopted = view.schedules[a][-1][1] if view.schedules.get(a) else 0
+        if own and ends and ends[0] != max(own[-1], adopted):
+            want = max(own[-1], adopted)
             out.append(Violation(name, "R1625", ends[0], (a,), f"agent {a} finished at step {ends[0]}, its "
-                                 f"schedule predicts {own[-1]}", {"observed": ends[0], "predicted": own[-1]}))
+                                 f"schedule predicts {want}", {"observed": ends[0], "predicted": want}))
     return out
 
 

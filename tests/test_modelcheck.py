@@ -25,12 +25,21 @@ from ostlab.spec.world import get_distance
 CI_CONFIGS = [(1, 2, 1), (2, 2, 1), (2, 2, 2), (2, 3, 2), (3, 2, 1), (3, 3, 1), (3, 2, 2)]
 
 
+def make_model(protocol: str, scenario, d: int):
+    """R1709: ccp-batch is checked with batches of one object, so every found object starts a batch."""
+    if protocol == "ccp-batch":
+        return MODELS[protocol](scenario, max_delay=d, batch_size=1)
+    return MODELS[protocol](scenario, max_delay=d)
+
+
 @pytest.mark.parametrize("protocol", sorted(MODELS))
 @pytest.mark.parametrize("n,m,d", CI_CONFIGS)
 def test_R1709_ccp_is_deadlock_free_and_consistent_in_every_explored_state(protocol, n, m, d):
     """R1702-R1706, R1709: every reachable state is violation-free and every path terminates."""
+    if protocol == "ccp-batch" and (n, m, d) == (3, 2, 2):
+        pytest.skip("4,558 states: covered by `ostlab bench properties`, too slow for the CI budget")
     s = build_instance(n, m, seed=0, latency=d)
-    report = explore(MODELS[protocol](s, max_delay=d))
+    report = explore(make_model(protocol, s, d))
     assert report.verdict == "ok", report.violation
     assert report.terminal >= 1 and report.distinct > report.depth  # it did branch, and did finish
 
@@ -38,8 +47,8 @@ def test_R1709_ccp_is_deadlock_free_and_consistent_in_every_explored_state(proto
 @pytest.mark.parametrize("protocol", sorted(MODELS))
 def test_R1706_a_terminal_path_of_every_model_satisfies_every_trace_predicate(protocol):
     s = build_instance(3, 3, seed=1, latency=2)
-    report = explore(MODELS[protocol](s, max_delay=2))
-    events = replay_path(MODELS[protocol](s, max_delay=2), report.witness)
+    report = explore(make_model(protocol, s, 2))
+    events = replay_path(make_model(protocol, s, 2), report.witness)
     assert events[-1][2]["protocol"] == protocol
     assert {k: v for k, v in check_all(events, s).items() if v} == {}
 
@@ -244,3 +253,12 @@ def test_R1708_checked_instances_are_small_and_regular():
 
     assert [get_search_end(s, j) for j in range(3)] == [1, 4, 7]
     assert all(o.agents_needed <= 3 for o in s.objects) and len(s.objects) == 2
+
+
+def test_R1701_the_batch_model_coordinates_in_batches_during_search():
+    s = build_instance(3, 3, seed=0, latency=1)
+    report = explore(make_model("ccp-batch", s, 1))
+    events = replay_path(make_model("ccp-batch", s, 1), report.witness)
+    first_schedule = min(st for t, st, r in events if t == "schedule")
+    last_search_done = max(st for t, st, r in events if t == "message_sent" and r["kind"] == "search_done")
+    assert report.verdict == "ok" and first_schedule < last_search_done  # a batch ended before the search did

@@ -15,7 +15,7 @@ import time
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ..properties import PROPERTIES, CCPModel, build_instance, check_all, explore, scenarios
+from ..properties import MODELS, PROPERTIES, CCPModel, build_instance, check_all, explore, scenarios
 from ..refimpl.engine import RunOptions, run_scenario
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
@@ -103,13 +103,17 @@ def main(argv: list[str]) -> None:
     print_table(prow, list(prow[0]))
 
     mrow = []
-    for agents, objects, delay in (CI_CONFIGS[:4] if args.quick else CI_CONFIGS + [(3, 3, 2)]):
-        inst = build_instance(agents, objects, seed=0, latency=delay)
-        r = explore(CCPModel(inst, max_delay=delay))
-        rate = r.generated / r.seconds if r.seconds else float("inf")
-        mrow.append({"N": agents, "M": objects, "D": delay, "verdict": r.verdict, "generated": r.generated,
-                     "distinct": r.distinct, "depth": r.depth, "seconds": r.seconds, "states_per_s": rate,
-                     "target_per_s": STATES_TARGET, "ratio": rate / STATES_TARGET})
+    configs = CI_CONFIGS[:4] if args.quick else CI_CONFIGS + [(3, 3, 2)]
+    for protocol in sorted(MODELS):
+        for agents, objects, delay in configs:
+            inst = build_instance(agents, objects, seed=0, latency=delay)
+            extra = {"batch_size": 1} if protocol == "ccp-batch" else {}
+            r = explore(MODELS[protocol](inst, max_delay=delay, **extra))
+            rate = r.generated / r.seconds if r.seconds else float("inf")
+            mrow.append({"protocol": protocol, "N": agents, "M": objects, "D": delay, "verdict": r.verdict,
+                         "generated": r.generated,
+                         "distinct": r.distinct, "depth": r.depth, "seconds": r.seconds, "states_per_s": rate,
+                         "target_per_s": STATES_TARGET, "ratio": rate / STATES_TARGET})
     print()
-    print("model checker (ostlab check --protocol ccp)")
+    print("model checker (ostlab check; ccp-batch with --batch-size 1)")
     print_table(mrow, list(mrow[0]))
