@@ -262,3 +262,16 @@ def test_R1701_the_batch_model_coordinates_in_batches_during_search():
     first_schedule = min(st for t, st, r in events if t == "schedule")
     last_search_done = max(st for t, st, r in events if t == "message_sent" and r["kind"] == "search_done")
     assert report.verdict == "ok" and first_schedule < last_search_done  # a batch ended before the search did
+
+
+def test_R1706_reports_and_counterexamples_are_identical_across_processes(cli, tmp_path):
+    """R1706: the same check gives the same JSON report and the same counterexample bytes."""
+    outs = []
+    for seed in ("0", "4242"):
+        cx = tmp_path / f"cx{seed}.mcap"
+        r = cli("check", "-n", "3", "-m", "2", "--max-delay", "2", "--latency", "1", "--json",
+                "--counterexample", str(cx), env={"PYTHONHASHSEED": seed})
+        assert r.returncode == 12, r.stderr
+        data = json.loads(r.stdout)
+        outs.append((data.pop("counterexample") and r.stdout.replace(str(cx), "CX"), cx.read_bytes()))
+    assert outs[0] == outs[1]
