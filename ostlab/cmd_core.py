@@ -9,6 +9,7 @@ import subprocess
 import click
 
 from .cli import dump_json
+from .cmd_faults import fault_options, resolve_fault_options
 from .inputs import load_problem, resolve_scenario
 from .refimpl.engine import RunOptions
 from .runner import RunRequest, execute_run
@@ -40,6 +41,8 @@ def format_summary(summary: dict, title: str) -> str:
         cost = a["cost"] if a["cost"] is not None else "-"
         objs = " ".join(str(o) for o in a.get("objects", [])) or "-"
         add(f"  {a['id']:>5} {cost:>6}  {a['state']:<10} {objs}")
+    if summary.get("faults"):
+        add(f"  faults        {dump_json(summary['faults'])[:400]}")
     if summary.get("detail"):
         add(f"  detail        {dump_json(summary['detail'])[:400]}")
     return "\n".join(lines)
@@ -71,14 +74,17 @@ def describe_scenario(s, path: str | None) -> str:
 @click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
               help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
 @click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+@fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace):
+            as_json, trace_path, no_trace, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
     extra = parse_protocol_options(protocol, given)
     s = resolve_scenario(scenario)
-    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget, extra=extra)
+    faults, fault_extra = resolve_fault_options(s, protocol, fault_kw)  # R2018
+    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
+                         extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
     request = RunRequest(s, options, engine)
     if no_trace:
         result = execute_run(request)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import networkx as nx
 
 __all__ = [
     "Transition",
@@ -353,19 +352,15 @@ CCP_COORDINATOR_COMM = Machine(
 CCP_COORDINATOR = Protocol("ccp-coordinator", CCP_COORDINATOR_GLOBAL, (CCP_SEARCH, CCP_MOTION, CCP_COORDINATOR_COMM),
                            CCP_PROJECTION)
 
-#: R1420: ccp-batch as one FSA: coordination runs in batches during the search.
+#: R1420: ccp-batch as one FSA, as an observer sees it: coordination runs in batches in the
+#: background (comm module) whatever the agent does, so the global states follow the motion module.
 CCP_BATCH_GLOBAL = Machine(
     name="ccp-batch",
     states=("SEARCHING", "SELECTING", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
     initial="SEARCHING",
     final=("FINISH",),
     transitions=(
-        T("SEARCHING", "object_found", "SEARCHING", action="broadcast_found"),
-        T("SEARCHING", "batch_due", "SEARCHING", action="start_batch"),
-        T("SEARCHING", "round_closed", "SEARCHING", action="close_round"),
         T("SEARCHING", "search_complete", "SELECTING"),
-        T("SELECTING", "batch_due", "SELECTING", action="start_batch"),
-        T("SELECTING", "round_closed", "SELECTING", action="close_round"),
         T("SELECTING", "tasks_ready", "DECISION"),
         T("DECISION", "next_object", "HELPING", action="take_next_object"),
         T("DECISION", "await_batch", "SELECTING"),
@@ -451,8 +446,10 @@ def compute_global_state(protocol: Protocol, search: str, comm: str, motion: str
     raise ValueError(f"no projection for ({search}, {comm}, {motion})")
 
 
-def machine_to_graph(machine: Machine) -> nx.MultiDiGraph:
+def machine_to_graph(machine: Machine) -> "nx.MultiDiGraph":
     """The table as a networkx multigraph; each edge carries its row's fields."""
+    import networkx as nx  # imported here: the simulator itself never needs networkx
+
     g = nx.MultiDiGraph(name=machine.name)
     for s in machine.states:
         g.add_node(s, initial=(s == machine.initial), final=(s in machine.final))
