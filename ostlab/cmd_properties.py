@@ -124,8 +124,10 @@ def check_trace_cmd(trace, names, as_json):
 @click.command("check")
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--deadlock", "scheme", default=None, help="Deadlock handling scheme (protocols that have one).")
-@click.option("--agents", "-n", required=True, type=int, help="Number of agents N (1..4).")
-@click.option("--objects", "-m", required=True, type=int, help="Number of objects M (0..4).")
+@click.option("--agents", "-n", type=int, default=None, help="Number of agents N (1..4).")
+@click.option("--objects", "-m", type=int, default=None, help="Number of objects M (0..4).")
+@click.option("--scenario", "scenario_path", type=click.Path(dir_okay=False), default=None,
+              help="Check this scenario (N, M <= 4) instead of a generated instance.")
 @click.option("--max-delay", default=1, show_default=True, type=click.IntRange(1, 8),
               help="Every message takes 1..D steps.")
 @click.option("--latency", type=click.IntRange(1, 8), default=None,
@@ -138,19 +140,38 @@ def check_trace_cmd(trace, names, as_json):
 @click.option("--counterexample", "cx_path", default=None, type=click.Path(dir_okay=False),
               help="Where to write the counterexample trace.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def check_cmd(protocol, scheme, agents, objects, max_delay, latency, seed, batch_size, max_states, cx_path,
-              as_json):
+def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, latency, seed, batch_size, max_states,
+              cx_path, as_json):
     """Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17).
 
     Exit status: 0 no violation, 4 state limit reached, 10 deadlock, 11 safety, 12 consistency,
     13 termination, 14 timing (R1707).
     """
     model_cls = get_model(protocol)
-    if scheme is not None and scheme != "none" and not getattr(model_cls, "deadlock_schemes", ()):
+    schemes = getattr(model_cls, "deadlock_schemes", ())
+    if scheme is not None and not schemes:
         raise InputError(f"protocol {protocol} has no deadlock handling schemes", field="--deadlock")
+    if scheme is not None and scheme not in schemes:
+        raise InputError(f"unknown scheme {scheme!r}; known: {', '.join(schemes)}", field="--deadlock")
     latency = max_delay if latency is None else latency
-    scenario = build_instance(agents, objects, seed=seed, latency=latency)
+    if scenario_path is not None:
+        if agents is not None or objects is not None:
+            raise InputError("give either --scenario or --agents/--objects, not both", field="--scenario")
+        from dataclasses import replace
+
+        from .spec.scenario import load_scenario
+
+        scenario = replace(load_scenario(scenario_path), latency=latency)
+        if scenario.agents > 4 or len(scenario.objects) > 4:
+            raise InputError("explicit-state checking takes at most 4 agents and 4 objects", source=scenario_path)
+        agents, objects = scenario.agents, len(scenario.objects)
+    else:
+        if agents is None or objects is None:
+            raise InputError("needs --agents and --objects (or --scenario)", field="--agents")
+        scenario = build_instance(agents, objects, seed=seed, latency=latency)
     extra = {}
+    if scheme is not None:
+        extra["deadlock"] = scheme
     if batch_size is not None:
         if protocol != "ccp-batch":
             raise InputError(f"only ccp-batch has a batch size, not {protocol}", field="--batch-size")
@@ -170,8 +191,10 @@ def check_cmd(protocol, scheme, agents, objects, max_delay, latency, seed, batch
         click.echo(dump_json(out))
     else:
         rate = report.generated / report.seconds if report.seconds > 0 else float("inf")
-        click.echo(f"ostlab check --protocol {protocol}: N={agents}, M={objects}, {scenario.area.width}x"
-                   f"{scenario.area.height}, seed {seed}, delays 1..{max_delay}, latency {latency}")
+        where = scenario_path or f"seed {seed}"
+        click.echo(f"ostlab check --protocol {protocol}{' --deadlock ' + scheme if scheme else ''}: N={agents}, "
+                   f"M={objects}, {scenario.area.width}x{scenario.area.height}, {where}, delays 1..{max_delay}, "
+                   f"latency {latency}")
         click.echo(f"  states     {report.generated} generated, {report.distinct} distinct, "
                    f"{report.terminal} terminal")
         click.echo(f"  depth      {report.depth} actions (up to step {report.max_step})")

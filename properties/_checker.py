@@ -162,6 +162,8 @@ def replay_path(model: CCPModel, path: list[tuple], violation: ModelViolation | 
                 framed = state[0]
                 events.append(("keyframe", framed, model.keyframe(state)))
             state, _ = model.apply(state, action)
+        if state[1] == 0 and state[0] > framed:
+            events.append(("keyframe", state[0], model.keyframe(state)))
     finally:
         model.rec = None
     verdict = {"deadlock": "deadlock", "termination": "did_not_terminate"}.get(

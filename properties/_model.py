@@ -176,6 +176,7 @@ class CCPModel:
         if kind == "deliver":
             c["inflight"].remove(action[1])
             self._file(c, action[1])
+            c["turned"] = (-1,)  # R1704: the step has begun (no longer a step-start state)
         elif kind == "turns":
             c["phase"], c["turned"] = PHASE_TURNS, ()
         elif kind == "turn":
@@ -199,9 +200,9 @@ class CCPModel:
 
     def is_terminal(self, state: tuple) -> ModelViolation | None | bool:
         """R1704: True when every agent is final and all is delivered; a violation when stuck or late."""
-        t, phase, _, inflight, agents, objects, _, _ = state
-        if phase != PHASE_DELIVER:
-            return False
+        t, phase, turned, inflight, agents, objects, _, _ = state
+        if phase != PHASE_DELIVER or turned:
+            return False  # R1704: judged only at the start of a step, before any delivery
         c = self.thaw(state)
         if all(a.modules[2] in self.final_motion for a in c["agents"]):
             stranded = [i for i, o in enumerate(objects) if not o[3]]
@@ -281,15 +282,15 @@ class CCPModel:
         t = c["t"]
         if recipients is None:
             recipients = [j for j in range(self.n) if j != a.id]
+        group = tuple(recipients)
         for r in recipients:
-            c["inflight"].append((t, kind, a.id, r, payload))
+            c["inflight"].append((t, kind, a.id, r, payload, group))
         if self.rec is not None:
-            mid = self._ids.setdefault((t, kind, a.id, payload), len(self._ids))
+            mid = self._ids.setdefault((t, kind, a.id, payload, group), len(self._ids))
             self._emit(c, "message_sent", {"id": mid, "kind": kind, "from": a.id, "to": recipients,
                                            "deliver_at": None, "payload": self._payload_json(kind, payload)})
 
-    @staticmethod
-    def _payload_json(kind: str, payload: tuple) -> dict:
+    def _payload_json(self, kind: str, payload: tuple) -> dict:
         if kind == "found":
             return {"object": payload[0]}
         if kind == "search_done":
@@ -301,7 +302,7 @@ class CCPModel:
 
     def _file(self, c: dict, m: tuple) -> None:
         """R606 (b): a delivered message enters its recipient's knowledge."""
-        sent, kind, sender, r, payload = m
+        sent, kind, sender, r, payload, group = m
         a = c["agents"][r]
         if kind == "found":
             a.known = tuple(sorted(set(a.known) | {payload[0]}))
@@ -314,7 +315,7 @@ class CCPModel:
         else:
             self.file_other(a, kind, sender, payload)
         if self.rec is not None:
-            self._emit(c, "message_delivered", {"id": self._ids[(sent, kind, sender, payload)], "kind": kind,
+            self._emit(c, "message_delivered", {"id": self._ids[(sent, kind, sender, payload, group)], "kind": kind,
                                                 "from": sender, "to": r})
 
     def file_other(self, a: _Agent, kind: str, sender: int, payload: tuple) -> None:
@@ -738,3 +739,12 @@ class CCPBatchModel(CCPModel):
 
 #: R1701: the protocols the checker has a model for.
 MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel, "ccp-batch": CCPBatchModel}
+
+
+def _register_hcp() -> None:
+    from ._model_hcp import HCPModel
+
+    MODELS["hcp"] = HCPModel
+
+
+_register_hcp()

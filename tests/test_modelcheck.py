@@ -213,6 +213,7 @@ def test_R1707_check_command_exit_codes_and_report(cli, tmp_path):
     (("--agents", "9", "--objects", "1"), "--agents"),
     (("--agents", "2", "--objects", "7"), "--objects"),
     (("--agents", "2", "--objects", "1", "--deadlock", "priority"), "--deadlock"),
+    (("--agents", "2", "--objects", "1", "--protocol", "hcp", "--deadlock", "maybe"), "--deadlock"),
     (("--agents", "2", "--objects", "1", "--max-delay", "0"), "--max-delay"),
 ])
 def test_R1707_bad_check_options_are_one_line_errors(cli, args, field):
@@ -275,3 +276,71 @@ def test_R1706_reports_and_counterexamples_are_identical_across_processes(cli, t
         data = json.loads(r.stdout)
         outs.append((data.pop("counterexample") and r.stdout.replace(str(cx), "CX"), cx.read_bytes()))
     assert outs[0] == outs[1]
+
+
+# -- HCP (chapter 13) ----------------------------------------------------------------------------
+
+R1333_SCENARIO = {"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
+                  "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                              {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]}
+
+
+def _min_depth_of(model, kind: str) -> int | None:
+    """An independent layer-by-layer search: the fewest actions to a state showing ``kind``."""
+    layer, seen, depth = {model.initial()}, set(), 0
+    while layer:
+        for s in layer:
+            end = model.is_terminal(s)
+            if end is not True and end is not False and end.kind == kind:
+                return depth
+        seen |= layer
+        nxt = set()
+        for s in layer:
+            if model.is_terminal(s) is not False:
+                continue
+            for a in model.actions(s):
+                t, bad = model.apply(s, a)
+                if bad is not None and bad.kind == kind:
+                    return depth + 1
+                if t not in seen:
+                    nxt.add(t)
+        layer, depth = nxt, depth + 1
+    return None
+
+
+def test_R1709_hcp_without_deadlock_handling_deadlocks_with_its_shortest_counterexample():
+    """R1333, R1704, R1706: `none` deadlocks (a wait-for cycle); BFS gives the shortest path."""
+    from ostlab.spec.scenario import parse_scenario
+
+    s = parse_scenario(R1333_SCENARIO)
+    report = explore(MODELS["hcp"](s, max_delay=1, deadlock="none"))
+    assert report.verdict == "deadlock" and report.exit_code == 10
+    assert "wait-for cycle [0, 1]" in report.violation.message
+    assert len(report.path) == _min_depth_of(MODELS["hcp"](s, max_delay=1, deadlock="none"), "deadlock")
+    events = replay_path(MODELS["hcp"](s, max_delay=1, deadlock="none"), report.path, report.violation)
+    assert any(v.rule == "R1613" for v in check_deadlock_freedom(events, s))
+    waiting = [r for t, _, r in events if t == "fsa" and r["module"] == "agent" and r["to"] == "WAITING"]
+    assert {r["agent"] for r in waiting} == {0, 1}
+
+
+@pytest.mark.parametrize("scheme", ["priority", "timeout"])
+def test_R1709_hcp_with_deadlock_handling_terminates_on_every_path(scheme):
+    from ostlab.spec.scenario import parse_scenario
+
+    s = parse_scenario(R1333_SCENARIO)
+    report = explore(MODELS["hcp"](s, max_delay=1, deadlock=scheme))
+    assert report.verdict == "ok" and report.terminal >= 1
+    events = replay_path(MODELS["hcp"](s, max_delay=1, deadlock=scheme), report.witness)
+    assert {k: v for k, v in check_all(events, s).items() if v} == {}
+
+
+def test_R1707_check_hcp_from_a_scenario_file(cli, tmp_path):
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(R1333_SCENARIO))
+    r = cli("check", "--protocol", "hcp", "--deadlock", "none", "--scenario", str(path),
+            "--counterexample", str(tmp_path / "cx.mcap"))
+    assert r.returncode == 10 and "wait-for cycle [0, 1]" in r.stdout and (tmp_path / "cx.mcap").exists()
+    bad = cli("check", "--protocol", "hcp", "--deadlock", "sometimes", "--scenario", str(path))
+    assert bad.returncode == 2 and "--deadlock" in bad.stderr
+    both = cli("check", "--scenario", str(path), "--agents", "2")
+    assert both.returncode == 2 and "--scenario" in both.stderr
