@@ -19,7 +19,7 @@ from ..properties import MODELS, PROPERTIES, CCPModel, build_instance, check_all
 from ..refimpl.engine import RunOptions, run_scenario
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
-from ..spec.scenario import get_default_scenario
+from ..spec.scenario import get_default_scenario, parse_scenario, scenario_to_json
 from ._util import print_table
 
 EXAMPLES_TARGET = 20.0
@@ -114,6 +114,17 @@ def main(argv: list[str]) -> None:
                          "generated": r.generated,
                          "distinct": r.distinct, "depth": r.depth, "seconds": r.seconds, "states_per_s": rate,
                          "target_per_s": STATES_TARGET, "ratio": rate / STATES_TARGET})
+    r1333 = parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
+                            "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                                        {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
+    for scheme in ("none", "priority", "timeout"):
+        for delay in ((1,) if args.quick else (1, 2)):
+            inst = parse_scenario({**scenario_to_json(r1333), "latency": delay})
+            r = explore(MODELS["hcp"](inst, max_delay=delay, deadlock=scheme))
+            rate = r.generated / r.seconds if r.seconds else float("inf")
+            mrow.append({"protocol": f"hcp/{scheme} R1333", "N": 2, "M": 2, "D": delay, "verdict": r.verdict,
+                         "generated": r.generated, "distinct": r.distinct, "depth": r.depth, "seconds": r.seconds,
+                         "states_per_s": rate, "target_per_s": STATES_TARGET, "ratio": rate / STATES_TARGET})
     print()
-    print("model checker (ostlab check; ccp-batch with --batch-size 1)")
+    print("model checker (ostlab check; ccp-batch with --batch-size 1; hcp with --deadlock priority unless named)")
     print_table(mrow, list(mrow[0]))

@@ -12,8 +12,9 @@ from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
-from ostlab.properties import CCPModel, build_instance
-from ostlab.spec.machines import CCP, compute_global_state
+from ostlab.properties import MODELS, CCPModel, build_instance
+from ostlab.spec.machines import CCP, HCP, compute_global_state
+from ostlab.spec.scenario import parse_scenario
 
 
 class CCPProtocolModel(RuleBasedStateMachine):
@@ -102,5 +103,36 @@ class CCPProtocolModel(RuleBasedStateMachine):
 TestCCPProtocolModel = CCPProtocolModel.TestCase
 TestCCPProtocolModel.settings = settings(
     settings.default, stateful_step_count=200, max_examples=max(10, settings.default.max_examples // 2),
+    suppress_health_check=list(settings.default.suppress_health_check) + [HealthCheck.filter_too_much],
+)
+
+
+class HCPProtocolModel(CCPProtocolModel):
+    """R1702-R1705 for HCP (chapter 13) with a deadlock scheme: R1333's two-agent scenario."""
+
+    @initialize(scheme=st.sampled_from(["priority", "timeout"]), d=st.integers(1, 2))
+    def setup(self, scheme, d):
+        self.scenario = parse_scenario({
+            "format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10}, "latency": d,
+            "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                        {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
+        self.model = MODELS["hcp"](self.scenario, max_delay=d, deadlock=scheme)
+        self.state = self.model.initial()
+        self.done = False
+
+    @invariant()
+    def replicas_agree_and_states_project(self):
+        """R1314: every agent is in one HCP global state; time stays within the budget."""
+        if not hasattr(self, "state"):
+            return
+        c = self.model.thaw(self.state)
+        for a in c["agents"]:
+            assert compute_global_state(HCP, *a.modules) in HCP.global_machine.states
+        assert c["t"] <= self.model.budget
+
+
+TestHCPProtocolModel = HCPProtocolModel.TestCase
+TestHCPProtocolModel.settings = settings(
+    settings.default, stateful_step_count=300, max_examples=max(5, settings.default.max_examples // 4),
     suppress_health_check=list(settings.default.suppress_health_check) + [HealthCheck.filter_too_much],
 )
