@@ -130,6 +130,8 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     if cycle and not reported:
         g = _wait_for_graph(state, target, assigned_of)
         out.append(_cycle_violation(name, rule, cycle, since, g, "lasted to the end of the trace"))
+    # (2b) help-request wait-for cycles (R1611, HCP's R1335), from the messages alone
+    out += _request_cycles(view, name, rule, bound)
     # (3) silent stretches (R1612)
     steps = sorted({step for topic, step, _ in view.events if topic in PROGRESS_TOPICS})
     last = 0
@@ -139,6 +141,58 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
                                  f"({step - last} steps > B = {bound})", {"from": last, "to": step, "bound": bound}))
         last = max(last, step)
     return out
+
+
+def _request_cycles(view: TraceView, name: str, rule: str, bound: int) -> list[Violation]:
+    """R1611: requesters short of partners that hold each other's helpers, from help/accept/release/closed."""
+    by_step: dict[int, list[dict]] = {}
+    for _, step, r in view.sent_list:
+        if r["kind"] in ("help", "accept", "release", "closed"):
+            by_step.setdefault(step, []).append(r)
+    if not by_step:
+        return []
+    open_req: dict[int, int] = {}  # requester -> open attempt
+    members: dict[int, set[int]] = {}  # requester -> accepted partners of its open attempt
+    cycle, since, reported, out = None, None, False, []
+    for step in sorted(by_step):
+        for r in by_step[step]:
+            sender, attempt = r["from"], (r.get("payload") or {}).get("attempt")
+            if r["kind"] == "help":
+                open_req[sender], members[sender] = attempt, set()
+            elif open_req.get(sender) != attempt:
+                continue
+            elif r["kind"] == "accept":
+                members[sender].update(int(x) for x in r["to"])
+            elif r["kind"] == "release":
+                members[sender].difference_update(int(x) for x in r["to"])
+            elif r["kind"] == "closed":
+                del open_req[sender]
+        groups = {q: {q} | members[q] for q in sorted(open_req)}
+        blocked = {x: q for q in sorted(groups) for x in sorted(groups[q])}
+        g = nx.DiGraph()
+        for q in sorted(groups):
+            for x in sorted(blocked):
+                if x not in groups[q] and blocked[x] != q:
+                    g.add_edge(q, blocked[x], agent=x)
+        try:
+            now = tuple(sorted({u for u, _ in nx.find_cycle(g)}))
+        except nx.NetworkXNoCycle:
+            now = None
+        if now != cycle:
+            cycle, since, reported = now, step, False
+        last_graph = g
+    end = view.end_step
+    if cycle and (end - since > bound or end == since or _no_later_progress(view, since)):
+        edges = sorted((u, v, d["agent"]) for u, v, d in last_graph.edges(data=True) if u in cycle and v in cycle)
+        text = ", ".join(f"requester {u} waits for agent {x} held by requester {v}" for u, v, x in edges)
+        out.append(Violation(name, rule, since, cycle, f"help wait-for cycle ({text}) lasted to the end of the trace",
+                             {"edges": [list(e) for e in edges]}))
+    return out
+
+
+def _no_later_progress(view: TraceView, since: int) -> bool:
+    """Whether no object is picked up or delivered after step ``since`` (the cycle never broke)."""
+    return not any(step > since and r["event"] in ("pickup", "delivered") for _, step, r in view.objects)
 
 
 def _cycle_violation(name: str, rule: str, cycle: tuple, since: int, g: nx.DiGraph, why: str) -> Violation:

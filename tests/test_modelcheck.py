@@ -318,7 +318,7 @@ def test_R1709_hcp_without_deadlock_handling_deadlocks_with_its_shortest_counter
     assert "wait-for cycle [0, 1]" in report.violation.message
     assert len(report.path) == _min_depth_of(MODELS["hcp"](s, max_delay=1, deadlock="none"), "deadlock")
     events = replay_path(MODELS["hcp"](s, max_delay=1, deadlock="none"), report.path, report.violation)
-    assert any(v.rule == "R1613" for v in check_deadlock_freedom(events, s))
+    assert any(v.agents == (0, 1) and "help wait-for cycle" in v.message for v in check_deadlock_freedom(events, s))
     waiting = [r for t, _, r in events if t == "fsa" and r["module"] == "agent" and r["to"] == "WAITING"]
     assert {r["agent"] for r in waiting} == {0, 1}
 

@@ -22,9 +22,14 @@ from ostlab.spec.scenario import dump_scenario
 FAILURES = Path(os.environ.get("OSTLAB_FAILURE_DIR", Path(__file__).resolve().parent.parent / "out" / "failures"))
 
 
-def options_for(protocol: str) -> RunOptions:
+#: Every protocol, and HCP with each deadlock-handling scheme (``none`` is a negative control).
+VARIANTS = sorted(PROTOCOLS) + (["hcp:timeout"] if "hcp" in PROTOCOLS else [])
+
+
+def options_for(variant: str) -> RunOptions:
     """The options each protocol is property-tested with (HCP: with deadlock handling)."""
-    extra = (("deadlock", "priority"),) if protocol == "hcp" else ()
+    protocol, _, scheme = variant.partition(":")
+    extra = (("deadlock", scheme or "priority"),) if protocol == "hcp" else ()
     return RunOptions(protocol=protocol, keyframe_interval=4, extra=extra)
 
 
@@ -53,17 +58,17 @@ def assert_all_hold(name: str, scenario, options: RunOptions) -> None:
         pytest.fail(f"trace written to {path}\n" + dump_scenario(scenario) + "\n".join(lines))
 
 
-@pytest.mark.parametrize("protocol", sorted(PROTOCOLS))
+@pytest.mark.parametrize("protocol", VARIANTS)
 @given(scenario=scenarios(max_agents=4, max_objects=4, max_width=10, max_height=6))
 def test_R1603_every_property_holds_on_reference_runs(protocol, scenario):
     """R1603, R1613, R1615, R1621-R1625, R1631-R1634, R1641-R1646 on generated scenarios."""
-    assert_all_hold(f"{protocol}-properties", scenario, options_for(protocol))
+    assert_all_hold(f"{protocol.replace(':', '-')}-properties", scenario, options_for(protocol))
 
 
-@pytest.mark.parametrize("protocol", sorted(PROTOCOLS))
+@pytest.mark.parametrize("protocol", VARIANTS)
 @given(scenario=scenarios(min_agents=2, max_agents=4, min_objects=2, max_objects=5, max_latency=3))
 def test_R1603_properties_hold_with_longer_latency(protocol, scenario):
-    assert_all_hold(f"{protocol}-latency", scenario, options_for(protocol))
+    assert_all_hold(f"{protocol.replace(':', '-')}-latency", scenario, options_for(protocol))
 
 
 def test_R1603_the_property_set_is_the_chapter_16_set():

@@ -375,3 +375,21 @@ def test_R1601_a_violation_names_property_rule_step_agents_and_evidence():
     assert (v.property, v.rule, v.step) == ("safety", "R1631", pickup["step"])
     assert v.to_json()["evidence"] == {"carriers": [], "needed": s.objects[pickup["object"]].agents_needed}
     assert str(v).startswith(f"safety (R1631) at step {pickup['step']}")
+
+
+def test_R1611_help_wait_for_cycle_found_from_messages_alone():
+    """R1611, R1613: HCP `none` on R1333's scenario: the cycle shows without the run's own verdict."""
+    if "hcp" not in PROTOCOLS:
+        pytest.skip("HCP has not landed")
+    s = parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
+                        "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                                    {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink)
+    events = [e for e in sink.events if e[0] != "summary"]  # another implementation might not say
+    found = check_deadlock_freedom(events, s)
+    assert [v.agents for v in found if "help wait-for cycle" in v.message] == [(0, 1)]
+    for scheme in ("priority", "timeout"):
+        sink = ListSink()
+        run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", scheme),)), sink)
+        assert check_deadlock_freedom(sink.events, s) == []
