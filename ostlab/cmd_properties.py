@@ -50,10 +50,10 @@ def _load_jsonl(path: str) -> tuple[dict, dict, list]:
     return head["scenario"], head.get("options") or {}, events
 
 
-def load_events(path: str) -> tuple[object, list, int | None]:
+def load_events(path: str) -> tuple[object, list, int | None, dict | None]:
     """R1602: a trace file's scenario, events and truncation point, through ``ostlab.traces``."""
     if path.endswith(".jsonl"):
-        scenario_json, _, events = _load_jsonl(path)
+        scenario_json, run_config, events = _load_jsonl(path)
         truncated = None
     else:
         try:
@@ -64,13 +64,16 @@ def load_events(path: str) -> tuple[object, list, int | None]:
         reader = open_trace(path)
         try:
             scenario_json = reader.scenario_json
+            run_config = reader.run_config or {}
             events = list(reader.events())
             truncated = reader.truncated_after
         finally:
             close = getattr(reader, "close", None)
             if close:
                 close()
-    return parse_scenario(scenario_json, source=f"{path}: scenario"), events, truncated
+    options = run_config.get("options") if isinstance(run_config, dict) else None
+    options = options.get("options", options) if isinstance(options, dict) else None  # RunOptions.to_json nests
+    return parse_scenario(scenario_json, source=f"{path}: scenario"), events, truncated, options
 
 
 def write_events(path: str, scenario, run_config: dict, events: list) -> str:
@@ -102,8 +105,8 @@ def write_events(path: str, scenario, run_config: dict, events: list) -> str:
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def check_trace_cmd(trace, names, as_json):
     """Check a trace against the properties of SPEC.md chapter 16 (exit 0 all hold, 1 violations, 2 unreadable)."""
-    scenario, events, truncated = load_events(trace)
-    results = check_all(events, scenario, list(names) or None)
+    scenario, events, truncated, options = load_events(trace)
+    results = check_all(events, scenario, list(names) or None, options=options)
     failed = sum(1 for v in results.values() if v)
     if as_json:
         click.echo(dump_json({"trace": trace, "truncated_after": truncated, "holds": not failed,

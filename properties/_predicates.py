@@ -33,10 +33,18 @@ __all__ = [
 WAITING, MOVING, HELPING = "WAITING", "MOVING", "HELPING"
 
 
-def compute_progress_bound(scenario: Scenario) -> int:
-    """R1612: B = max_j T_j + diameter + latency, the longest fault-free stretch without progress."""
+def compute_progress_bound(scenario: Scenario, protocol: str = "ccp", options: dict | None = None) -> int:
+    """R1612: B = max_j T_j + diameter + latency (plus HCP's timeout waiting), the longest quiet stretch."""
     ends = [get_search_end(scenario, j) for j in range(scenario.agents)]
-    return max(ends) + scenario.area.diameter + scenario.latency
+    bound = max(ends) + scenario.area.diameter + scenario.latency
+    options = options or {}
+    if protocol == "hcp" and options.get("deadlock") == "timeout":
+        from ..spec.hcp import get_default_backoff, get_default_timeout
+
+        timeout = options.get("timeout", get_default_timeout(scenario))
+        backoff = options.get("backoff", get_default_backoff(scenario))
+        bound += timeout + backoff * (scenario.agents + len(scenario.objects))
+    return bound
 
 
 def compute_cost_spread_bound(scenario: Scenario) -> int:
@@ -60,8 +68,8 @@ def _wait_for_graph(state: dict, target: dict, assigned_of: dict) -> nx.DiGraph:
     return g
 
 
-def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, bound: int | None = None
-                           ) -> list[Violation]:
+def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, bound: int | None = None,
+                           options: dict | None = None) -> list[Violation]:
     """R1613: no wait-for cycle that lasts to the end or past B steps, no silent stretch past B.
 
     >>> from ostlab.spec.scenario import generate_scenario
@@ -71,7 +79,9 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     []
     """
     view = TraceView.build(events)
-    bound = compute_progress_bound(scenario) if bound is None else bound
+    if options is None and view.summary and view.summary.get("deadlock_scheme"):
+        options = {"deadlock": view.summary["deadlock_scheme"]}
+    bound = compute_progress_bound(scenario, view.protocol_name, options) if bound is None else bound
     out: list[Violation] = []
     name, rule = "deadlock-freedom", "R1613"
     # (1) the implementation itself said so
@@ -605,9 +615,12 @@ PROPERTIES: dict[str, Callable[..., list[Violation]]] = {
 }
 
 
-def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iterable[str] | None = None
-              ) -> dict[str, list[Violation]]:
-    """R1603: run the named properties (all by default) on one stream; name -> violations."""
+def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iterable[str] | None = None,
+              options: dict | None = None) -> dict[str, list[Violation]]:
+    """R1603: run the named properties (all by default) on one stream; name -> violations.
+
+    ``options`` are the run's protocol options (a trace's run configuration), which R1612's bound reads.
+    """
     view = TraceView.build(events)
     names = list(PROPERTIES) if properties is None else list(properties)
     unknown = [n for n in names if n not in PROPERTIES]
@@ -615,4 +628,5 @@ def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iter
         from ..spec.errors import InputError
 
         raise InputError(f"unknown property {unknown[0]!r}; known: {', '.join(PROPERTIES)}", field="--property")
-    return {n: PROPERTIES[n](view, scenario) for n in names}
+    return {n: (PROPERTIES[n](view, scenario, options=options) if n == "deadlock-freedom"
+                else PROPERTIES[n](view, scenario)) for n in names}

@@ -47,11 +47,17 @@ def record_failure(name: str, scenario, options: RunOptions, events: list) -> Pa
     return Path(write_events(str(FAILURES / f"{name}.mcap"), scenario, run_config, events))
 
 
-def assert_all_hold(name: str, scenario, options: RunOptions) -> None:
+#: Properties not claimed for a variant: R1332 says HCP's timeout scheme is not proven live (and
+#: Hypothesis finds livelocks: three agents, objects needing 2 and 3 agents, latency 2).
+NOT_CLAIMED = {"hcp:timeout": {"deadlock-freedom", "termination"}}
+
+
+def assert_all_hold(name: str, scenario, options: RunOptions, variant: str = "") -> None:
     note("scenario:\n" + dump_scenario(scenario))
     sink = ListSink()
     run_scenario(scenario, options, sink)
-    found = {k: v for k, v in check_all(sink.events, scenario).items() if v}
+    names = [n for n in PROPERTIES if n not in NOT_CLAIMED.get(variant, ())]
+    found = {k: v for k, v in check_all(sink.events, scenario, names, options=dict(options.extra)).items() if v}
     if found:
         path = record_failure(name, scenario, options, sink.events)
         lines = [str(v) for vs in found.values() for v in vs[:3]]
@@ -62,13 +68,13 @@ def assert_all_hold(name: str, scenario, options: RunOptions) -> None:
 @given(scenario=scenarios(max_agents=4, max_objects=4, max_width=10, max_height=6))
 def test_R1603_every_property_holds_on_reference_runs(protocol, scenario):
     """R1603, R1613, R1615, R1621-R1625, R1631-R1634, R1641-R1646 on generated scenarios."""
-    assert_all_hold(f"{protocol.replace(':', '-')}-properties", scenario, options_for(protocol))
+    assert_all_hold(f"{protocol.replace(':', '-')}-properties", scenario, options_for(protocol), protocol)
 
 
 @pytest.mark.parametrize("protocol", VARIANTS)
 @given(scenario=scenarios(min_agents=2, max_agents=4, min_objects=2, max_objects=5, max_latency=3))
 def test_R1603_properties_hold_with_longer_latency(protocol, scenario):
-    assert_all_hold(f"{protocol.replace(':', '-')}-latency", scenario, options_for(protocol))
+    assert_all_hold(f"{protocol.replace(':', '-')}-latency", scenario, options_for(protocol), protocol)
 
 
 def test_R1603_the_property_set_is_the_chapter_16_set():
