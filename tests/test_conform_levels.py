@@ -1,5 +1,5 @@
 """The levels: ostlab serve passes everything; deliberately wrong implementations fail at the
-right vector with the right diagnosis (CONFORMANCE.md R1811-R1812, R1820-R1828, R1850)."""
+right vector with the right diagnosis (CONFORMANCE.md R1811-R1812, R1820-R1827, R1850)."""
 
 from __future__ import annotations
 

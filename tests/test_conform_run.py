@@ -90,3 +90,17 @@ def test_check_transitions_accepts_the_reference_and_catches_a_skipped_state_R18
     t, st, r = sink.events[i]
     bad = sink.events[:i] + [(t, st, dict(r, event="arrive"))] + sink.events[i + 1:]
     assert "WAITING --arrive--> MOVING is not a row" in check_transitions(bad, "ccp", 2)[0]
+
+
+def test_check_properties_runs_every_predicate_and_catches_an_unsent_delivery_R1815_R1827():
+    """The property predicates are part of the valid verdict; a delivery nobody sent is a safety violation."""
+    from ostlab.harness.run_level import check_properties
+
+    s = generate_scenario(agents=2, objects=2, seed=4, nmax=2, area=Area(8, 6))
+    sink = ListSink()
+    run_scenario(s, RunOptions(), sink)
+    assert check_properties(sink.events, s) == []
+    i = next(k for k, (t, _, _) in enumerate(sink.events) if t == "message_sent")
+    broken = sink.events[:i] + sink.events[i + 1:]
+    found = check_properties(broken, s)
+    assert found and any(v.startswith("safety") for v in found), found

@@ -28,9 +28,12 @@ def test_rebuilding_gives_exactly_the_committed_corpus_R1842():
 
 def test_corpus_is_small_and_canonical_R1841():
     files = build_corpus()
-    assert sum(map(len, files.values())) < 200_000
+    assert sum(map(len, files.values())) < 400_000
     for name, data in files.items():
-        assert dump_vector_json(json.loads(data)) == data, name
+        if name.endswith(".json"):
+            assert dump_vector_json(json.loads(data)) == data, name
+        else:
+            assert name.endswith(".mcap") and data.startswith(b"\x89MCAP0\r\n"), name
     manifest = json.loads(files["MANIFEST.json"])
     assert manifest["format"] == CORPUS_FORMAT and manifest["protocol"] == "ostlab-conform/1"
     for entry in manifest["vectors"]:

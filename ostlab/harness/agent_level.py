@@ -336,10 +336,9 @@ def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
     for j in data["agents"]:
         proc.request({"type": "agent_end", "session": sid, "agent": j})
     problem = check_agent_run(sink.events, result.summary, data["expect"], scenario.agents)
-    problem = problem or _check_properties(sink.events)
+    if problem is None:
+        from .run_level import check_properties
+
+        violations = check_properties(sink.events, scenario)
+        problem = "; ".join(violations[:3]) if violations else None
     return ("fail", problem) if problem else ("pass", "")
-
-
-def _check_properties(events) -> str | None:
-    """R1827: every property predicate of ostlab.properties holds on the mixed run (when present)."""
-    return None

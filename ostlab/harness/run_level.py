@@ -60,24 +60,30 @@ def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_
 
 
 def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
-                n_agents: int) -> list[str]:
+                scenario) -> list[str]:
     """R1815: the violations that make a non-exact trace fail (empty: the trace is valid)."""
     from .agent_level import check_agent_run
 
-    out = check_transitions(events, protocol, n_agents)
+    out = check_transitions(events, protocol, scenario.agents)
     if summary is None:
         out.append("the trace has no summary record")
         return out
-    problem = check_agent_run(events, summary, expect, n_agents)
+    problem = check_agent_run(events, summary, expect, scenario.agents)
     if problem:
         out.append(problem)
-    out += _properties(events)
+    out += check_properties(events, scenario)
     return out
 
 
-def _properties(events: list[tuple[str, int, dict]]) -> list[str]:
-    """R1815: the property predicates of ``ostlab.properties``, once that package provides them."""
-    return []
+def check_properties(events: list[tuple[str, int, dict]], scenario) -> list[str]:
+    """R1815, R1827: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the events."""
+    from ..properties import check_all
+
+    try:
+        found = check_all(events, scenario)
+    except InputError as err:
+        return [f"the events cannot be checked for the properties: {err.one_line()}"]
+    return [str(v) for name in sorted(found) for v in found[name]]
 
 
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
@@ -136,8 +142,10 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
                 first = (f"differs from the reference trace at step {d.step}, channel {d.channel}"
                          + (f", agent {d.agent}" if d.agent is not None else "")
                          + f": {d.field}: expected {quote(d.a, 80)}, got {quote(d.b, 80)}")
-        n = data["request"]["scenario"]["agents"]
-        violations = check_trace(events, summary, data["expect"], data["request"]["options"]["protocol"], n)
+        from ..spec.scenario import parse_scenario
+
+        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
+        violations = check_trace(events, summary, data["expect"], data["request"]["options"]["protocol"], scenario)
         if violations:
             return "fail", "; ".join(([first] if first else []) + violations[:3])
         return "pass", f"valid ({first or 'events differ from the reference trace'})"

@@ -21,6 +21,17 @@ def out(text):
     sys.stdout.flush()
 
 
+def valid_scenario(data):
+    from ostlab.spec.errors import InputError
+    from ostlab.spec.scenario import parse_scenario
+
+    try:
+        parse_scenario(data)
+    except InputError:
+        return False
+    return True
+
+
 def run_badly(req):
     """Run-level misbehaviour: the trace file is missing, truncated, corrupt, differently keyed or wrong."""
     from ostlab.harness.run_level import write_reference_trace
@@ -91,7 +102,8 @@ def main():
                             "implementation": {"name": "hostile", "version": "0"}, "levels": ["schedule"],
                             "features": []}) + "\n")
             continue
-        if req["type"] == "run" and MODE.startswith("trace_") and req["options"]["protocol"] == "ccp":
+        if req["type"] == "run" and MODE.startswith("trace_") and req["options"]["protocol"] == "ccp" \
+                and valid_scenario(req["scenario"]):
             out(json.dumps(run_badly(req)) + "\n")
             continue
         if req["type"] == "schedule":
