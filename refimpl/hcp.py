@@ -89,6 +89,8 @@ class HCPLogic(CarryLogic):
         sweeping = a.modules["motion"] == "SWEEPING"
         m["sensed"] = ([k for k in m["unfound"] if is_sensed(a.position, (k[0], k[1]), r)]
                        if sweeping and m["unfound"] else [])
+        if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
+            m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
             p = msg.payload
             kind = msg.kind
