@@ -99,7 +99,8 @@ class ImplProcess:
 
     def stderr_tail(self) -> list[str]:
         """The implementation's last stderr lines (R1809)."""
-        self._stderr_thread.join(timeout=0.2) if self.proc.poll() is not None else None
+        if self.proc.poll() is not None:
+            self._stderr_thread.join(timeout=0.2)  # let the last lines arrive
         return list(self._stderr)
 
     # -- requests and replies -------------------------------------------------------------------
@@ -170,11 +171,10 @@ class ImplProcess:
 
     def kill(self) -> None:
         """R1810: kill the whole process group (the command and anything it started)."""
-        for pid_group in (self.pgid,):
-            try:
-                os.killpg(pid_group, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
+        try:
+            os.killpg(self.pgid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
         try:
             self.proc.wait(timeout=5)
         except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL cannot be ignored
