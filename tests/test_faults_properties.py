@@ -59,17 +59,21 @@ def selectors(draw, n: int, finite: bool) -> dict:
 
 @st.composite
 def fault_schedules(draw, scenario: Scenario, kinds=("drop", "delay", "duplicate", "reorder", "crash", "miss",
-                                                      "random"), max_entries=2, max_loss=0.3, finite_drops=False,
-                    max_step=250):
-    """Fault schedules for ``scenario`` using only the fault ``kinds`` (R2002); crashes by ``max_step``."""
-    if max_entries < 0 or not 0 <= max_loss <= 1 or max_step < 0:
-        raise ValueError("need max_entries >= 0, 0 <= max_loss <= 1 and max_step >= 0")
+                                                      "random"), min_entries=0, max_entries=2, max_loss=0.3,
+                    finite_drops=False, min_step=0, max_step=250):
+    """Fault schedules for ``scenario`` using only the fault ``kinds`` (R2002).
+
+    Every list has ``min_entries`` to ``max_entries`` entries (crashes and misses as many as the
+    scenario allows); crashes happen in steps ``min_step`` to ``max_step``.
+    """
+    if not 0 <= min_entries <= max_entries or not 0 <= max_loss <= 1 or not 0 <= min_step <= max_step:
+        raise ValueError("need 0 <= min_entries <= max_entries, 0 <= max_loss <= 1, 0 <= min_step <= max_step")
     n = scenario.agents
     doc: dict = {"format": F}
     for kind in ("drop", "delay", "duplicate"):
         if kind in kinds:
             entries = []
-            for _ in range(draw(st.integers(0, max_entries))):
+            for _ in range(draw(st.integers(min_entries, max_entries))):
                 e = selectors(draw, n, finite=finite_drops and kind == "drop")
                 if kind == "delay":
                     e["by"] = draw(st.integers(1, 4))
@@ -80,13 +84,17 @@ def fault_schedules(draw, scenario: Scenario, kinds=("drop", "delay", "duplicate
             if entries:
                 doc[kind] = entries
     if "reorder" in kinds:
-        doc["reorder"] = [{"step": draw(st.integers(0, 200))} for _ in range(draw(st.integers(0, max_entries)))]
+        doc["reorder"] = [{"step": draw(st.integers(0, 200))}
+                          for _ in range(draw(st.integers(min_entries, max_entries)))]
     if "crash" in kinds and n > 1:
-        victims = draw(st.lists(st.integers(0, n - 1), unique=True, max_size=min(max_entries, n - 1)))
-        doc["crash"] = [{"agent": j, "step": draw(st.integers(0, max_step))} for j in victims]
+        size = min(max_entries, n - 1)
+        victims = draw(st.lists(st.integers(0, n - 1), unique=True, min_size=min(min_entries, size), max_size=size))
+        doc["crash"] = [{"agent": j, "step": draw(st.integers(min_step, max_step))} for j in victims]
     if "miss" in kinds and scenario.objects:
         owners = owners_of(scenario)
-        ids = draw(st.lists(st.integers(0, len(owners) - 1), unique=True, max_size=max_entries))
+        size = min(max_entries, len(owners))
+        ids = draw(st.lists(st.integers(0, len(owners) - 1), unique=True, min_size=min(min_entries, size),
+                            max_size=size))
         doc["miss"] = [{"agent": owners[i], "object": i} for i in ids]
     if "random" in kinds and draw(st.integers(0, 3)) > 0:
         doc["random"] = {"seed": draw(st.integers(0, 2**16)),
@@ -227,7 +235,7 @@ def without_fault_events(sink: ListSink) -> list:
 
 # -- R2050: always --------------------------------------------------------------------------------
 @given(st.data())
-@settings(max_examples=40)
+@settings(max_examples=max(40, settings().max_examples))
 def test_R2050_every_faulty_run_ends_with_a_verdict_and_stays_safe(data):
     s = data.draw(small_scenarios())
     schedule = data.draw(fault_schedules(s, max_loss=0.5))
@@ -283,8 +291,7 @@ def test_R2051_R2052_negative_control_a_delay_does_change_the_run():
 def test_R2055_a_missed_object_is_as_if_it_did_not_exist(data):
     s = data.draw(small_scenarios(max_objects=5))
     assume(s.objects)
-    schedule = data.draw(fault_schedules(s, kinds=("miss",), max_entries=2))
-    assume(schedule.miss)
+    schedule = data.draw(fault_schedules(s, kinds=("miss",), min_entries=1, max_entries=2))
     missed = sorted(m.object for m in schedule.miss)
     rest = [o for o in s.objects if o.id not in missed]
     reduced = generate_scenario(s.agents, 0, 0, area=s.area, latency=s.latency)
@@ -306,7 +313,7 @@ def test_R2055_a_missed_object_is_as_if_it_did_not_exist(data):
 
 # -- R2023: the reliable layer ------------------------------------------------------------------
 @given(st.data())
-@settings(max_examples=30)
+@settings(max_examples=max(30, settings().max_examples))
 def test_R2023_reliable_ccp_keeps_its_schedule_under_fair_channel_faults(data):
     s = data.draw(small_scenarios())
     schedule = data.draw(fault_schedules(s, kinds=("drop", "delay", "duplicate", "reorder", "random"),
@@ -387,8 +394,8 @@ def test_R2024_unfair_loss_and_crashes_stop_the_reliable_layer_with_a_verdict():
 @given(st.data())
 def test_R2056_plain_ccp_survivors_agree_but_a_crash_strands_work(data):
     s = data.draw(small_scenarios(min_agents=2))
-    schedule = data.draw(fault_schedules(s, kinds=("crash",), max_entries=1, max_step=run(s)[0]["steps"]))
-    assume(schedule.crash)
+    schedule = data.draw(fault_schedules(s, kinds=("crash",), min_entries=1, max_entries=1,
+                                         max_step=run(s)[0]["steps"]))
     summary, sink = run(s, schedule)
     assert find_inconsistencies(sink) == []
     crashed = crash_steps(schedule)
@@ -399,11 +406,14 @@ def test_R2056_plain_ccp_survivors_agree_but_a_crash_strands_work(data):
 
 # -- R2030-R2038: crash detection and re-coordination --------------------------------------------
 @given(st.data())
-@settings(max_examples=40)
+@settings(max_examples=max(40, settings().max_examples))
 def test_R2038_recovery_after_crashes(data):
     s = data.draw(small_scenarios(min_agents=2))
     base, _ = run(s)
-    schedule = data.draw(fault_schedules(s, kinds=("crash", "miss"), max_entries=2, max_step=base["steps"]))
+    during_execution = base["coordination_end"] if base["coordination_end"] is not None else 0
+    first = data.draw(st.sampled_from([0, min(during_execution, base["steps"])]))
+    schedule = data.draw(fault_schedules(s, kinds=("crash", "miss"), max_entries=2, min_step=first,
+                                         max_step=base["steps"]))
     summary, sink = run(s, schedule, recover=True)
     crashed = {c.agent: c.step for c in schedule.crash if c.step < summary["steps"]}
     event(f"epochs {summary['faults']['recovery']['epochs']}, verdict {summary['verdict']}")
