@@ -91,7 +91,7 @@ def test_deadlock_verdict_via_the_cli(cli, tmp_path):
     """R1335: ``ostlab run --protocol hcp --deadlock none`` reports the deadlock and its cycle."""
     path = tmp_path / "dl.json"
     path.write_text(json.dumps(DEADLOCK_DOC))
-    proc = cli("run", str(path), "--protocol", "hcp", "--deadlock", "none", "--json")
+    proc = cli("run", str(path), "--protocol", "hcp", "--deadlock", "none", "--json", "--no-trace")
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["verdict"] == "deadlock" and summary["detail"]["cycle"] == [0, 1]
@@ -125,6 +125,16 @@ def test_timeout_resolves_the_known_deadlock_on_schedule():
     assert first_closed == [(11 + w, 0), (11 + w, 1)]
     helps_0 = [r["step"] for r in sent(sink, "help") if r["from"] == 0]
     assert helps_0[:2] == [11, 11 + w + compute_backoff(0, 1, base)]
+
+
+def test_default_scheme_is_priority():
+    """R1330: with no --deadlock option HCP runs the priority scheme."""
+    s = parse_scenario(DEADLOCK_DOC)
+    plain, with_priority = ListSink(), ListSink()
+    a = run_scenario(s, RunOptions(protocol="hcp"), plain)
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),)), with_priority)
+    assert a.verdict == "finished" and a.summary["deadlock_scheme"] == "priority"
+    assert plain.events == with_priority.events
 
 
 def test_timeout_option_values_are_used():
@@ -310,6 +320,6 @@ def test_hcp_runs_are_deterministic_across_hash_seeds(cli, tmp_path):
     """R1301: the same scenario and options give byte-identical output under any PYTHONHASHSEED."""
     path = tmp_path / "s.json"
     path.write_text(json.dumps(SINGLE_DOC))
-    outs = {cli("run", str(path), "--protocol", "hcp", "--deadlock", d, "--json",
+    outs = {cli("run", str(path), "--protocol", "hcp", "--deadlock", d, "--json", "--no-trace",
                 env={"PYTHONHASHSEED": h}).stdout for d in ("timeout",) for h in ("0", "12345")}
     assert len(outs) == 1 and outs.pop()
