@@ -14,6 +14,7 @@ from .spec.errors import InputError, InterpreterBug
 from .spec.events import VERDICTS
 from .spec.faults import (
     FAULT_LIMITS,
+    PROTOCOL_MESSAGE_KINDS,
     FaultSchedule,
     check_fault_schedule,
     fault_schedule_to_json,
@@ -23,6 +24,9 @@ from .spec.scenario import generate_scenario, load_json
 from .spec.world import Area
 
 __all__ = ["COMMANDS", "fault_options", "resolve_fault_options", "campaign_group", "run_fault_campaign"]
+
+#: R2040: the protocols a campaign draws from (CCP twice as often: it has the most options).
+CAMPAIGN_PROTOCOLS = ("ccp", "ccp", "hcp", "ccp-batch", "ccp-coordinator")
 
 _CRASH = re.compile(r"^(\d{1,6})@(\d{1,10})$")
 _MISS = re.compile(r"^(\d{1,6}):(\d{1,7})$")
@@ -123,13 +127,15 @@ def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions
     if rng.random() < 0.3 and m > 0:
         i = int(rng.integers(0, m))
         data["miss"] = [{"agent": owners[i], "object": i}]
+    protocol = CAMPAIGN_PROTOCOLS[int(rng.integers(0, len(CAMPAIGN_PROTOCOLS)))]
+    kinds = PROTOCOL_MESSAGE_KINDS[protocol]
     if rng.random() < 0.3 and n > 1:
-        data["drop"] = [{"kind": ["found", "search_done", "select"][int(rng.integers(0, 3))],
+        data["drop"] = [{"kind": kinds[int(rng.integers(0, len(kinds)))],
                          "from": int(rng.integers(0, n)), "nth": int(rng.integers(0, 3))}]
     schedule = parse_fault_schedule(data)
-    mode = int(rng.integers(0, 4))  # plain, reliable, recover, both
+    mode = int(rng.integers(0, 4)) if protocol == "ccp" else 0  # plain, reliable, recover, both
     extra = tuple(sorted([("reliable", True)] * (mode in (1, 3)) + [("recover", True)] * (mode in (2, 3))))
-    return scenario, RunOptions(extra=extra, faults=None if schedule.is_empty else schedule), data
+    return scenario, RunOptions(protocol=protocol, extra=extra, faults=None if schedule.is_empty else schedule), data
 
 
 def run_fault_campaign(runs: int, seed: int, progress: Callable[[int], None] | None = None) -> dict:
@@ -142,7 +148,7 @@ def run_fault_campaign(runs: int, seed: int, progress: Callable[[int], None] | N
     modes: Counter = Counter()
     for k in range(runs):
         scenario, options, data = draw_campaign_run(k, rng)
-        modes["+".join(name for name, _ in options.extra) or "plain"] += 1
+        modes["+".join([options.protocol] + [name for name, _ in options.extra])] += 1
         try:
             result = run_scenario(scenario, options)
         except (InterpreterBug, Exception) as err:  # noqa: BLE001 - a campaign records, never stops

@@ -107,7 +107,13 @@ class CoordinatorLogic(CCPLogic):
         state: CoordinationState = m["replica"]
         if a.id != COORDINATOR:
             r = m["results"].pop(m["round"])
-            process_result(state, m["id_of"][r["object"]], tuple(r["agents"]), r["start"], r["finish"])
+            i = m["id_of"].get(r["object"])
+            if self.engine.faults is not None and (  # fault hook (R2058): only faults make a result unusable
+                    i is None or i not in state.unscheduled
+                    or not is_result_consistent(state, i, tuple(r["agents"]), r["start"], r["finish"])):
+                pass
+            else:
+                process_result(state, i, tuple(r["agents"]), r["start"], r["finish"])
         m["round"] += 1
         m["result_at"] = m["decide_at"] = None
         if state.unscheduled:

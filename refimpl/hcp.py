@@ -335,11 +335,14 @@ class HCPLogic(CarryLogic):
 
     def _answer(self, a: "Agent", kind: str) -> bool:
         m = a.mem
+        want = m["offer"] if m["offer"] is not None else (
+            (m["job"]["requester"], m["job"]["attempt"]) if m["job"] and m["job"]["kind"] == "partner" else None)
+        if self.engine.faults is not None:  # fault hook (R2059): a lost, late or duplicated answer is stray
+            while m["answers"] and want != (m["answers"][0][0], m["answers"][0][2]):
+                m["answers"].pop(0)
         if not m["answers"]:
             return False
         sender, got, attempt, _ = m["answers"][0]
-        want = m["offer"] if m["offer"] is not None else (
-            (m["job"]["requester"], m["job"]["attempt"]) if m["job"] and m["job"]["kind"] == "partner" else None)
         if want != (sender, attempt):
             raise InterpreterBug(f"agent {a.id}: {got} from {sender} attempt {attempt} matches nothing ({want})")
         return got == kind

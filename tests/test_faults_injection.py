@@ -260,3 +260,90 @@ def test_R2016_crashed_agents_do_not_keep_a_run_going():
     assert r.summary["verdict"] == "stranded" and r.summary["detail"]["crashed"] == [1, 2, 3]
     r, _ = run(crash=[{"agent": j, "step": 3} for j in range(4)])
     assert r.summary["verdict"] == "stranded" and r.summary["steps"] == 4
+
+
+# -- R2020-R2022: the reliable layer's mechanics ------------------------------------------------
+def test_R2020_sequence_numbers_per_link_and_acks_for_every_copy():
+    r, sink = run(extra=(("reliable", True),), duplicate=[{"kind": "found", "to": 1}])
+    sent = sink.of("message_sent")
+    nxt: dict = {}
+    for m in sent:
+        if m["kind"] in ("ack", "alive"):
+            assert "seq" not in m  # not sequenced
+            continue
+        assert len(m["seq"]) == len(m["to"])
+        for to, seq in zip(m["to"], m["seq"]):
+            assert seq == nxt.get((m["from"], to), 0)  # 0, 1, 2, ... per link
+            nxt[(m["from"], to)] = seq + 1
+    data_deliveries = [d for d in sink.of("message_delivered") if d["kind"] != "ack"]
+    acks = [m for m in sent if m["kind"] == "ack"]
+    assert len(acks) == len(data_deliveries)  # every copy, duplicates included, is acknowledged
+    assert r.summary["faults"]["reliable"]["discarded"] == len(faults_of(sink, "duplicate"))
+    assert r.summary["verdict"] == "finished"
+
+
+def test_R2021_an_unacknowledged_copy_is_sent_again_every_rto():
+    rto = 2 * S.latency + 1
+    sel = {"kind": "select", "from": 0, "to": 1}
+
+    def to1(sink):
+        return [m for m in sink.of("message_sent") if m["kind"] == "select" and m["from"] == 0 and 1 in m["to"]]
+
+    # the first selection from 0 to 1 is lost: it is sent again RTO steps later
+    r, sink = run(extra=(("reliable", True),), drop=[{**sel, "nth": 0}])
+    first = to1(sink)[0]
+    k, again = next((k, m) for k, m in enumerate(to1(sink)) if m.get("retransmit"))
+    assert again["step"] == first["step"] + rto and again["to"] == [1] and again["payload"] == first["payload"]
+    assert again["seq"] == [first["seq"][first["to"].index(1)]] and again["id"] > first["id"]
+    assert r.summary["faults"]["reliable"]["retransmissions"] == 1 and r.summary["verdict"] == "finished"
+    # and when the retransmission is lost too, again RTO steps after it
+    r, sink = run(extra=(("reliable", True),), drop=[{**sel, "nth": 0}, {**sel, "nth": k}])
+    resent = [m for m in to1(sink) if m.get("retransmit")]
+    assert [m["step"] for m in resent] == [first["step"] + rto, first["step"] + 2 * rto]
+    assert r.summary["faults"]["reliable"]["retransmissions"] == 2 and r.summary["verdict"] == "finished"
+
+
+def test_R2022_duplicates_discarded_and_order_repaired_before_the_protocol_sees_them(monkeypatch):
+    from ostlab.refimpl.ccp import CCPLogic
+
+    lat = 3  # RTO = 7: a copy overtaken within 7 steps is repaired by holding the later one back
+    pair = None
+    for seed in range(40):
+        s = generate_scenario(4, 8, seed, area=Area(40, 20), latency=lat)
+        _, base = run(s)
+        founds = [m for m in base.of("message_sent") if m["kind"] == "found"]
+        for j in range(4):
+            mine = [m for m in founds if m["from"] == j]
+            if len(mine) >= 2 and 0 < mine[1]["step"] - mine[0]["step"] <= 2 * lat + 1:
+                pair = (s, j, mine[0], mine[1])
+                break
+        if pair:
+            break
+    s, j, m0, m1 = pair
+    to = m0["to"][0]
+    handed: list = []
+    real = CCPLogic.begin_step
+
+    def spy(self, a):
+        handed.extend(msg.seq for msg in a.inbox if a.id == to and msg.sender == j and msg.kind == "found")
+        return real(self, a)
+
+    monkeypatch.setattr(CCPLogic, "begin_step", spy)
+    sel = {"kind": "found", "from": j, "to": to}
+    gap = m1["step"] - m0["step"]
+    r, sink = run(s, extra=(("reliable", True),), delay=[{**sel, "nth": 0, "by": gap + 1}],
+                  duplicate=[{**sel, "nth": 1, "copies": 2}])
+    assert handed[:2] == [0, 1] and len(handed) == len(set(handed))  # in sequence order, each once
+    order = [d["id"] for d in sink.of("message_delivered") if d["to"] == to and d["from"] == j and d["kind"] == "found"]
+    ids = [m["id"] for m in sink.of("message_sent") if m["kind"] == "found" and m["from"] == j and to in m["to"]]
+    assert order[0] == ids[1]  # ... although the later one arrived first
+    assert r.summary["faults"]["reliable"]["discarded"] >= 2 and r.summary["verdict"] == "finished"
+    # a round waits for a late selection instead of closing without it
+    sel = next(m for m in base.of("message_sent") if m["kind"] == "select" and m["from"] == 0)
+    monkeypatch.setattr(CCPLogic, "begin_step", real)
+    _, base = run()
+    sel = next(m for m in base.of("message_sent") if m["kind"] == "select" and m["from"] == 0)
+    r2, sink2 = run(extra=(("reliable", True),), delay=[{"kind": "select", "from": 0, "to": 1, "nth": 0, "by": 2}])
+    closes = [d["step"] for d in sink2.of("decision") if d["agent"] == 1 and d["round"] == sel["payload"]["round"]]
+    assert closes == [sel["deliver_at"] + 2]  # two steps after the clock would have closed it
+    assert [x["schedule"] for x in sink2.of("schedule")] == [x["schedule"] for x in base.of("schedule")]

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
 from ostlab.spec.events import VERDICTS, ListSink
-from ostlab.spec.faults import DEFAULT_HEARTBEAT, FaultSchedule, parse_fault_schedule
+from ostlab.spec.faults import DEFAULT_HEARTBEAT, PROTOCOL_MESSAGE_KINDS, FaultSchedule, parse_fault_schedule
 from ostlab.spec.scenario import Scenario, generate_scenario
 from ostlab.spec.world import Area
 
@@ -42,10 +42,10 @@ def owners_of(s: Scenario) -> list[int]:
             for o in sorted(s.objects, key=lambda o: o.id)]
 
 
-def selectors(draw, n: int, finite: bool) -> dict:
+def selectors(draw, n: int, finite: bool, kinds: tuple[str, ...] = KINDS) -> dict:
     sel: dict = {}
     if draw(st.booleans()):
-        sel["kind"] = draw(st.sampled_from(KINDS))
+        sel["kind"] = draw(st.sampled_from(kinds))
     if n > 1 and draw(st.booleans()):
         sel["from"] = draw(st.integers(0, n - 1))
     if n > 1 and draw(st.booleans()):
@@ -60,7 +60,7 @@ def selectors(draw, n: int, finite: bool) -> dict:
 @st.composite
 def fault_schedules(draw, scenario: Scenario, kinds=("drop", "delay", "duplicate", "reorder", "crash", "miss",
                                                       "random"), min_entries=0, max_entries=2, max_loss=0.3,
-                    finite_drops=False, min_step=0, max_step=250):
+                    finite_drops=False, min_step=0, max_step=250, protocol="ccp"):
     """Fault schedules for ``scenario`` using only the fault ``kinds`` (R2002).
 
     Every list has ``min_entries`` to ``max_entries`` entries (crashes and misses as many as the
@@ -74,7 +74,8 @@ def fault_schedules(draw, scenario: Scenario, kinds=("drop", "delay", "duplicate
         if kind in kinds:
             entries = []
             for _ in range(draw(st.integers(min_entries, max_entries))):
-                e = selectors(draw, n, finite=finite_drops and kind == "drop")
+                e = selectors(draw, n, finite=finite_drops and kind == "drop",
+                              kinds=PROTOCOL_MESSAGE_KINDS[protocol])
                 if kind == "delay":
                     e["by"] = draw(st.integers(1, 4))
                 if kind == "duplicate":
@@ -236,11 +237,16 @@ def without_fault_events(sink: ListSink) -> list:
 # -- R2050: always --------------------------------------------------------------------------------
 @given(st.data())
 @settings(max_examples=max(40, settings().max_examples))
-def test_R2050_every_faulty_run_ends_with_a_verdict_and_stays_safe(data):
+def test_R2050_R2057_every_faulty_run_ends_with_a_verdict_and_stays_safe(data):
+    """R2050 for every protocol (R2057: HCP and the CCP variants too)."""
     s = data.draw(small_scenarios())
-    schedule = data.draw(fault_schedules(s, max_loss=0.5))
-    mode = data.draw(st.sampled_from([{}, {"reliable": True}, {"recover": True}, {"reliable": True, "recover": True}]))
-    summary, sink = run(s, schedule, **mode)
+    protocol = data.draw(st.sampled_from(["ccp", "ccp", "hcp", "ccp-batch", "ccp-coordinator"]))
+    schedule = data.draw(fault_schedules(s, max_loss=0.5, protocol=protocol))
+    modes = [{}, {"reliable": True}, {"recover": True}, {"reliable": True, "recover": True}] if protocol == "ccp" else [{}]
+    mode = data.draw(st.sampled_from(modes))
+    sink = ListSink()
+    summary = run_scenario(s, RunOptions(protocol=protocol, faults=schedule, extra=tuple(sorted(mode.items()))),
+                           sink).summary
     event(f"verdict {summary['verdict']}")
     assert summary["verdict"] in VERDICTS
     assert summary["steps"] <= summary["budget"] + 1
@@ -507,3 +513,29 @@ def test_R2039_a_lost_heartbeat_causes_a_false_suspicion():
     assert suspects == [{"step": 2 * DEFAULT_HEARTBEAT + s.latency, "fault": "suspect", "agent": 0, "suspected": 3}]
     views = {a["id"]: a["suspected"] for a in summary["agents"]}
     assert views[0] == [3] and views[1] == [] and summary["verdict"] in VERDICTS
+
+
+def test_R2058_the_coordinator_variant_survives_a_lost_found_message():
+    s = generate_scenario(4, 6, 3, area=Area(40, 20))
+    sched = parse_fault_schedule({"format": F, "drop": [{"kind": "found", "to": 2}]})
+    sink = ListSink()
+    summary = run_scenario(s, RunOptions(protocol="ccp-coordinator", faults=sched), sink).summary
+    assert summary["verdict"] in VERDICTS
+    base = run_scenario(s, RunOptions(protocol="ccp-coordinator")).summary
+    assert base["verdict"] == "finished" and summary != base
+
+
+def test_R2059_hcp_discards_stray_answers_under_faults():
+    """Campaign seed 5, run 8 (found by ``ostlab campaign faults``): a duplicated HCP release."""
+    import numpy as np
+
+    from ostlab.cmd_faults import draw_campaign_run
+
+    rng = np.random.Generator(np.random.PCG64(5))
+    for k in range(9):
+        scenario, options, data = draw_campaign_run(k, rng)
+    assert options.protocol == "hcp" and data["random"]["duplicate"] > 0
+    sink = ListSink()
+    summary = run_scenario(scenario, options, sink).summary
+    assert summary["verdict"] in VERDICTS
+    assert find_safety_violations(sink, scenario, crash_steps(options.faults)) == []
