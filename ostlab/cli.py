@@ -39,7 +39,11 @@ class OstlabGroup(click.Group):
     def main(self, *args: Any, **kwargs: Any) -> Any:  # noqa: D401
         kwargs.setdefault("standalone_mode", True)
         try:
-            return super().main(*args, **{**kwargs, "standalone_mode": False})
+            rv = super().main(*args, **{**kwargs, "standalone_mode": False})
+            # without standalone mode click returns the code of ``raise click.exceptions.Exit(n)``
+            if isinstance(rv, int) and not isinstance(rv, bool):
+                sys.exit(rv)
+            return rv
         except click.exceptions.Exit as e:
             sys.exit(e.exit_code)
         except click.exceptions.Abort:

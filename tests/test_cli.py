@@ -133,3 +133,18 @@ def test_R601_spec_draw_writes_dot_files(cli, tmp_path):
     dots = sorted(p.name for p in tmp_path.glob("*.dot"))
     assert "ccp-ccp.dot" in dots and "ccp-motion.dot" in dots
     assert (tmp_path / "ccp-motion.png").stat().st_size > 1000
+
+
+def test_R002_a_command_exit_code_reaches_the_shell():
+    """``fail()`` and ``raise click.exceptions.Exit(n)`` end the process with status n."""
+    import subprocess
+    import sys
+
+    code = ("import click\nfrom ostlab.cli import cli, fail\n"
+            "@cli.command('zz-fail')\ndef zz():\n    fail('boom')\n"
+            "@cli.command('zz-one')\ndef one():\n    raise click.exceptions.Exit(1)\n"
+            "import sys\ncli.main(args=[sys.argv[1]], prog_name='ostlab')\n")
+    r = subprocess.run([sys.executable, "-c", code, "zz-fail"], capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.strip() == "ostlab: error: boom"
+    r = subprocess.run([sys.executable, "-c", code, "zz-one"], capture_output=True, text=True)
+    assert r.returncode == 1
