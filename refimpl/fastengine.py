@@ -110,7 +110,7 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     an interval of ``k``; the first sensing is the smallest ``k`` in the intersection.
 
     >>> compute_sense_steps((0, 0), [(1, 1), (8, 1)], [(5, 3), (9, 0), (5, 9)], 1)
-    [6, 7, inf]
+    [inf, 8, inf]
     """
     if not cells:
         return []

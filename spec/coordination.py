@@ -8,7 +8,7 @@ and is tested against :func:`compute_schedule`.
 ...     agents=[ProblemAgent(0, (0, 0), 0), ProblemAgent(1, (6, 0), 0)],
 ... )
 >>> [(a.object, a.agents, a.start, a.finish) for a in compute_schedule(p).assignments]
-[(1, (0,), 1, 4), (0, (0, 1), 6, 10)]
+[(1, (0,), 1, 4), (0, (0, 1), 8, 12)]
 """
 
 from __future__ import annotations

@@ -11,12 +11,18 @@ import pytest
 import ostlab
 
 
+PARTS = ("ostlab", "ostlab.spec", "ostlab.refimpl", "ostlab.traces", "ostlab.properties")
+
+
 def _modules() -> list[str]:
-    names = []
-    for info in pkgutil.walk_packages(ostlab.__path__, prefix="ostlab."):
-        if info.name.endswith(("__main__", "pytest_plugin")):
-            continue
-        names.append(info.name)
+    """Every module of every part (the parts live in separate folders, so walk each one)."""
+    names = set()
+    for part in PARTS:
+        pkg = importlib.import_module(part)
+        names.add(part)
+        for info in pkgutil.walk_packages(pkg.__path__, prefix=part + "."):
+            if not info.name.endswith(("__main__", "pytest_plugin")):
+                names.add(info.name)
     return sorted(names)
 
 
