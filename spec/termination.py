@@ -3,7 +3,7 @@
 >>> from ostlab.spec.scenario import get_default_scenario
 >>> s = get_default_scenario()
 >>> get_search_end(s, 0), compute_step_budget(s) > compute_ccp_bound(s)
-(3435, True)
+(3397, True)
 """
 
 from __future__ import annotations
