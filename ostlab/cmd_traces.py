@@ -117,13 +117,16 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, co
                 click.echo(format_info(reader))
     if verify:
         report = verify_trace(trace, context=context)
+        # R1216: a truncated trace is verified on its readable prefix
+        same = report.first is None and report.truncated["b"] is None
         if as_json:
-            click.echo(dump_json(report.to_json()))
+            click.echo(dump_json(dict(report.to_json(), identical=same)))
         else:
             click.echo(report.format_text().replace("ostlab diff:", "ostlab replay --verify:", 1))
-            click.echo("identical: the re-run gives the same events" if report.equivalent else
+            prefix = "" if report.truncated["a"] is None else " on the readable prefix"
+            click.echo(f"identical{prefix}: the re-run gives the same events" if same else
                        "DIVERGED: the re-run differs from the trace")
-        if not report.equivalent:
+        if not same:
             sys.exit(EXIT_DIFFERENT)  # (click.exceptions.Exit(1) is swallowed by OstlabGroup.main)
 
 

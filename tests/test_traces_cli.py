@@ -106,6 +106,8 @@ def test_R1212_replay_and_info_on_a_truncated_trace(recorded, tmp_path):
     assert at.exit_code == 0 and f"truncated after step {after}" in at.stderr
     d = invoke("diff", path, str(cut))
     assert d.exit_code == 1 and f"B is truncated after step {after}" in d.stdout
+    v = invoke("replay", str(cut), "--verify")  # R1216: verified on the readable prefix
+    assert v.exit_code == 0 and "identical on the readable prefix" in v.stdout
 
 
 def test_R1213_bad_traces_exit_2_with_one_line(tmp_path, cli):
