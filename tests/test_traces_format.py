@@ -239,3 +239,17 @@ def test_R1216_recording_does_not_change_the_run(trace):
 def test_schema_files_are_valid_json_schemas():
     for f in sorted(SCHEMA_DIR.glob("*.json")):
         jsonschema.Draft202012Validator.check_schema(json.loads(f.read_text()))
+
+
+def test_R1204_fault_messages_validate_against_their_schema(tmp_path):
+    from ostlab.spec.faults import parse_fault_schedule
+
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": 40}]})
+    path = str(tmp_path / "faulty.mcap")
+    record_run(RunRequest(small_scenario(), RunOptions(faults=faults)), path)
+    v = jsonschema.Draft202012Validator(json.loads(get_schema_bytes("fault")))
+    found = [rec for topic, _, rec in open_trace(path).events(("fault",))]
+    assert found and found[0]["fault"] == "crash"
+    for rec in found:
+        v.validate(rec)
+    assert open_trace(path).run_config["options"]["faults"]["crash"] == [{"agent": 1, "step": 40}]
