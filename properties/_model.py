@@ -26,10 +26,11 @@ from ..spec.errors import InputError
 from ..spec.machines import PROTOCOLS, Protocol, compute_global_state
 from ..spec.scenario import Scenario
 from ..spec.search import is_sensed
-from ..spec.termination import compute_step_budget
+from ..spec.termination import compute_step_budget, get_search_end
+from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import compute_step_toward
 
-__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "MODELS", "Recorder"]
+__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "CCPBatchModel", "MODELS", "Recorder"]
 
 Recorder = Callable[[str, int, dict], None]
 
@@ -175,6 +176,7 @@ class CCPModel:
         if kind == "deliver":
             c["inflight"].remove(action[1])
             self._file(c, action[1])
+            c["turned"] = (-1,)  # R1704: the step has begun (no longer a step-start state)
         elif kind == "turns":
             c["phase"], c["turned"] = PHASE_TURNS, ()
         elif kind == "turn":
@@ -198,9 +200,9 @@ class CCPModel:
 
     def is_terminal(self, state: tuple) -> ModelViolation | None | bool:
         """R1704: True when every agent is final and all is delivered; a violation when stuck or late."""
-        t, phase, _, inflight, agents, objects, _, _ = state
-        if phase != PHASE_DELIVER:
-            return False
+        t, phase, turned, inflight, agents, objects, _, _ = state
+        if phase != PHASE_DELIVER or turned:
+            return False  # R1704: judged only at the start of a step, before any delivery
         c = self.thaw(state)
         if all(a.modules[2] in self.final_motion for a in c["agents"]):
             stranded = [i for i, o in enumerate(objects) if not o[3]]
@@ -280,15 +282,15 @@ class CCPModel:
         t = c["t"]
         if recipients is None:
             recipients = [j for j in range(self.n) if j != a.id]
+        group = tuple(recipients)
         for r in recipients:
-            c["inflight"].append((t, kind, a.id, r, payload))
+            c["inflight"].append((t, kind, a.id, r, payload, group))
         if self.rec is not None:
-            mid = self._ids.setdefault((t, kind, a.id, payload), len(self._ids))
+            mid = self._ids.setdefault((t, kind, a.id, payload, group), len(self._ids))
             self._emit(c, "message_sent", {"id": mid, "kind": kind, "from": a.id, "to": recipients,
                                            "deliver_at": None, "payload": self._payload_json(kind, payload)})
 
-    @staticmethod
-    def _payload_json(kind: str, payload: tuple) -> dict:
+    def _payload_json(self, kind: str, payload: tuple) -> dict:
         if kind == "found":
             return {"object": payload[0]}
         if kind == "search_done":
@@ -300,7 +302,7 @@ class CCPModel:
 
     def _file(self, c: dict, m: tuple) -> None:
         """R606 (b): a delivered message enters its recipient's knowledge."""
-        sent, kind, sender, r, payload = m
+        sent, kind, sender, r, payload, group = m
         a = c["agents"][r]
         if kind == "found":
             a.known = tuple(sorted(set(a.known) | {payload[0]}))
@@ -313,7 +315,7 @@ class CCPModel:
         else:
             self.file_other(a, kind, sender, payload)
         if self.rec is not None:
-            self._emit(c, "message_delivered", {"id": self._ids[(sent, kind, sender, payload)], "kind": kind,
+            self._emit(c, "message_delivered", {"id": self._ids[(sent, kind, sender, payload, group)], "kind": kind,
                                                 "from": sender, "to": r})
 
     def file_other(self, a: _Agent, kind: str, sender: int, payload: tuple) -> None:
@@ -627,5 +629,122 @@ class CCPCoordinatorModel(CCPModel):
         return not a.replica.unscheduled and a.extra["result_at"] is None
 
 
+class CCPBatchModel(CCPModel):
+    """R1701 for ccp-batch (R1420-R1426): coordination in batches of K announced objects during search."""
+
+    protocol_name = "ccp-batch"
+
+    def __init__(self, scenario: Scenario, max_delay: int, latency: int | None = None,
+                 batch_size: int = DEFAULT_BATCH_SIZE):
+        super().__init__(scenario, max_delay, latency)
+        self.batch_size = batch_size
+
+    def initial_extra(self) -> dict:
+        return {"announced": (), "batched": (), "coordinated": False}
+
+    def _announced(self, a: _Agent) -> dict[int, int]:
+        return dict(a.extra["announced"])
+
+    def _note(self, a: _Agent, obj: int, step: int) -> None:
+        known = self._announced(a)
+        known.setdefault(obj, step)
+        a.extra["announced"] = tuple(sorted(known.items()))
+
+    def file_other(self, a, kind, sender, payload) -> None:
+        super().file_other(a, kind, sender, payload)
+
+    def _file(self, c: dict, m: tuple) -> None:
+        """R1421: a delivered found message also records the step it was sent."""
+        super()._file(c, m)
+        if m[1] == "found":
+            self._note(c["agents"][m[3]], m[4][0], m[0])
+
+    def action_broadcast_found(self, c, a) -> None:
+        for i in a.to_announce:
+            self._note(a, i, c["t"])
+        super().action_broadcast_found(c, a)
+
+    def guard_search_unannounced(self, c, a) -> bool:
+        return a.search_end is None
+
+    def _unbatched(self, c, a) -> list[int]:
+        """R1421: objects whose found message was sent at or before t - latency and not yet batched."""
+        limit = c["t"] - self.latency
+        batched = set(a.extra["batched"])
+        return sorted(i for i, s in self._announced(a).items() if s <= limit and i not in batched)
+
+    def event_batch_due(self, c, a) -> bool:
+        """R1421, R1423: K announced objects wait, or the search is over and any object waits."""
+        unbatched = self._unbatched(c, a)
+        if self.event_all_searched(c, a):
+            return bool(unbatched)
+        return compute_batch_trigger(len(unbatched) + len(a.extra["batched"]), len(a.extra["batched"]),
+                                     self.batch_size)
+
+    def _costs(self, a: _Agent) -> tuple[dict, dict]:
+        if a.replica is not None:
+            return a.replica.cost, a.replica.location
+        return ({j: get_search_end(self.scenario, j) for j in range(self.n)},
+                {j: (self.paths[j][-1] if self.paths[j] else self.scenario.base) for j in range(self.n)})
+
+    def action_start_batch(self, c, a) -> None:
+        """R1422: the batch's objects join the replica; CA_j = max(CA_j, B + m * latency)."""
+        keys = self._unbatched(c, a)
+        end = c["t"] + len(keys) * self.latency
+        cost, loc = self._costs(a)
+        cost = {j: max(v, end) for j, v in cost.items()}
+        previous = list(a.replica.assignments) if a.replica is not None else []
+        a.replica = CoordinationState(objects={i: self._problem_object(i) for i in a.known}, cost=cost,
+                                      location=dict(loc), unscheduled=list(keys), assignments=previous)
+        a.extra["batched"] = tuple(sorted(set(a.extra["batched"]) | set(keys)))
+        a.extra["coordinated"] = True
+        self._select(c, a)
+
+    def action_adopt_batch(self, c, a) -> None:
+        """R1424: the batch's assignments extend the agent's schedule and its own tasks."""
+        self.action_adopt_schedule(c, a)
+
+    def action_finish_coordination(self, c, a) -> None:
+        """R1423: coordination is over; the complete schedule is reported once more."""
+        if a.replica is None:
+            cost, loc = self._costs(a)
+            a.replica = CoordinationState(objects={}, cost={j: max(v, c["t"]) for j, v in cost.items()},
+                                          location=dict(loc), unscheduled=[])
+        self.action_adopt_schedule(c, a)
+
+    def event_batch_complete(self, c, a) -> bool:
+        return True
+
+    def event_all_scheduled(self, c, a) -> bool:
+        return self.event_all_searched(c, a) and not self._unbatched(c, a)
+
+    def event_tasks_ready(self, c, a) -> bool:
+        return a.task_index < len(a.tasks) or a.modules[1] == "SCHEDULED"
+
+    def event_await_batch(self, c, a) -> bool:
+        return True
+
+    def guard_all_scheduled_and_done(self, c, a) -> bool:
+        return a.task_index >= len(a.tasks) and a.modules[1] == "SCHEDULED"
+
+    def guard_awaiting_batch(self, c, a) -> bool:
+        return a.task_index >= len(a.tasks) and a.modules[1] != "SCHEDULED"
+
+    def _is_live(self, c: dict, a: _Agent) -> bool:
+        """R905: a listening agent with the roster complete or objects announced can still act."""
+        if a.modules[1] == "LISTENING" and (all(r is not None for r in a.roster) or a.extra["announced"]):
+            return True
+        return super()._is_live(c, a)
+
+
 #: R1701: the protocols the checker has a model for.
-MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel}
+MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel, "ccp-batch": CCPBatchModel}
+
+
+def _register_hcp() -> None:
+    from ._model_hcp import HCPModel
+
+    MODELS["hcp"] = HCPModel
+
+
+_register_hcp()

@@ -107,7 +107,13 @@ class CoordinatorLogic(CCPLogic):
         state: CoordinationState = m["replica"]
         if a.id != COORDINATOR:
             r = m["results"].pop(m["round"])
-            process_result(state, m["id_of"][r["object"]], tuple(r["agents"]), r["start"], r["finish"])
+            i = m["id_of"].get(r["object"])
+            if self.engine.faults is not None and (  # fault hook (R2058): only faults make a result unusable
+                    i is None or i not in state.unscheduled
+                    or not is_result_consistent(state, i, tuple(r["agents"]), r["start"], r["finish"])):
+                pass
+            else:
+                process_result(state, i, tuple(r["agents"]), r["start"], r["finish"])
         m["round"] += 1
         m["result_at"] = m["decide_at"] = None
         if state.unscheduled:
@@ -205,6 +211,14 @@ class BatchLogic(CCPLogic):
             cost=m["cost"], location=m["location"], unscheduled=list(range(len(keys))),
         )
         self._select_and_broadcast(a)
+
+    def get_decision_extra(self, a: "Agent") -> dict:
+        """R1428: a decision record names its batch: index, start step, objects (by id)."""
+        m = a.mem
+        world = self.engine.object_by_key
+        start, _ = m["batches"][-1]
+        return {"batch": {"index": len(m["batches"]) - 1, "start": start,
+                          "objects": [world[k].id for k in m["key_of"]]}}
 
     def action_adopt_batch(self, a: "Agent") -> None:
         """R1424: the batch's assignments extend the agent's schedule and its own tasks."""
