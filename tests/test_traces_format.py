@@ -85,7 +85,7 @@ def test_R1204_one_message_per_event_canonical_json_on_its_own_channel(trace):
 
 
 def test_R1204_schemas_are_the_spec_files_and_every_message_validates(trace):
-    path, _, _ = trace
+    path, _, sink = trace
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
@@ -104,7 +104,7 @@ def test_R1204_schemas_are_the_spec_files_and_every_message_validates(trace):
     for topic, _, _, data in _messages(path):
         validators[topic].validate(json.loads(data))
         seen.add(topic)
-    assert set(TOPICS) <= seen
+    assert {t for t, _, _ in sink.events} <= seen and len(seen) >= 8  # every topic the run emitted
 
 
 def test_R1204_schema_validation_catches_a_bad_record():
@@ -239,3 +239,17 @@ def test_R1216_recording_does_not_change_the_run(trace):
 def test_schema_files_are_valid_json_schemas():
     for f in sorted(SCHEMA_DIR.glob("*.json")):
         jsonschema.Draft202012Validator.check_schema(json.loads(f.read_text()))
+
+
+def test_R1204_fault_messages_validate_against_their_schema(tmp_path):
+    from ostlab.spec.faults import parse_fault_schedule
+
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": 40}]})
+    path = str(tmp_path / "faulty.mcap")
+    record_run(RunRequest(small_scenario(), RunOptions(faults=faults)), path)
+    v = jsonschema.Draft202012Validator(json.loads(get_schema_bytes("fault")))
+    found = [rec for topic, _, rec in open_trace(path).events(("fault",))]
+    assert found and found[0]["fault"] == "crash"
+    for rec in found:
+        v.validate(rec)
+    assert open_trace(path).run_config["options"]["faults"]["crash"] == [{"agent": 1, "step": 40}]
