@@ -436,6 +436,12 @@ class HCPModel(CCPModel):
             return True
         if motion == "BACKOFF" and self.scheme == "timeout":
             return True
+        # (beyond R1335) knowledge an agent has not acted on yet: answers and offers to process, or a
+        # held request it will offer to now that it is free (found by this checker, see chapter 17)
+        if a.extra["answers"] or a.extra["offers_in"]:
+            return True
+        if comm == "LISTENING" and a.extra["held"] and motion in FREE_MOTION:
+            return True
         return motion == "IDLE" and self.event_task_done(c, a)
 
     def is_terminal(self, state: tuple):
