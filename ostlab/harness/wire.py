@@ -9,9 +9,10 @@ from __future__ import annotations
 import json
 from functools import lru_cache
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import jsonschema
+if TYPE_CHECKING:  # jsonschema loads on first use: ``ostlab serve`` never needs it
+    import jsonschema
 
 __all__ = [
     "PROTOCOL",
@@ -87,8 +88,10 @@ def _load(name: str) -> dict:
 
 
 @lru_cache(maxsize=None)
-def get_schema(direction: str, name: str) -> jsonschema.protocols.Validator:
+def get_schema(direction: str, name: str) -> "jsonschema.protocols.Validator":
     """R1803: the validator for request or reply ``name``, built from the published schema file."""
+    import jsonschema
+
     root = _load({"request": "requests.json", "reply": "replies.json"}[direction])
     if name not in root["$defs"]:
         raise KeyError(f"no {direction} schema {name!r}")
@@ -99,7 +102,7 @@ def get_schema(direction: str, name: str) -> jsonschema.protocols.Validator:
     return jsonschema.Draft202012Validator(schema)
 
 
-def _first_error(validator: jsonschema.protocols.Validator, data: Any) -> str | None:
+def _first_error(validator: "jsonschema.protocols.Validator", data: Any) -> str | None:
     errors = sorted(validator.iter_errors(data), key=lambda e: (list(e.absolute_path), e.message))
     if not errors:
         return None
