@@ -33,10 +33,18 @@ __all__ = [
 WAITING, MOVING, HELPING = "WAITING", "MOVING", "HELPING"
 
 
-def compute_progress_bound(scenario: Scenario) -> int:
-    """R1612: B = max_j T_j + diameter + latency, the longest fault-free stretch without progress."""
+def compute_progress_bound(scenario: Scenario, protocol: str = "ccp", options: dict | None = None) -> int:
+    """R1612: B = max_j T_j + diameter + latency (plus HCP's timeout waiting), the longest quiet stretch."""
     ends = [get_search_end(scenario, j) for j in range(scenario.agents)]
-    return max(ends) + scenario.area.diameter + scenario.latency
+    bound = max(ends) + scenario.area.diameter + scenario.latency
+    options = options or {}
+    if protocol == "hcp" and options.get("deadlock") == "timeout":
+        from ..spec.hcp import get_default_backoff, get_default_timeout
+
+        timeout = options.get("timeout", get_default_timeout(scenario))
+        backoff = options.get("backoff", get_default_backoff(scenario))
+        bound += timeout + backoff * (scenario.agents + len(scenario.objects))
+    return bound
 
 
 def compute_cost_spread_bound(scenario: Scenario) -> int:
@@ -60,8 +68,8 @@ def _wait_for_graph(state: dict, target: dict, assigned_of: dict) -> nx.DiGraph:
     return g
 
 
-def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, bound: int | None = None
-                           ) -> list[Violation]:
+def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, bound: int | None = None,
+                           options: dict | None = None) -> list[Violation]:
     """R1613: no wait-for cycle that lasts to the end or past B steps, no silent stretch past B.
 
     >>> from ostlab.spec.scenario import generate_scenario
@@ -71,7 +79,9 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     []
     """
     view = TraceView.build(events)
-    bound = compute_progress_bound(scenario) if bound is None else bound
+    if options is None and view.summary and view.summary.get("deadlock_scheme"):
+        options = {"deadlock": view.summary["deadlock_scheme"]}
+    bound = compute_progress_bound(scenario, view.protocol_name, options) if bound is None else bound
     out: list[Violation] = []
     name, rule = "deadlock-freedom", "R1613"
     # (1) the implementation itself said so
@@ -130,6 +140,8 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     if cycle and not reported:
         g = _wait_for_graph(state, target, assigned_of)
         out.append(_cycle_violation(name, rule, cycle, since, g, "lasted to the end of the trace"))
+    # (2b) help-request wait-for cycles (R1611, HCP's R1335), from the messages alone
+    out += _request_cycles(view, name, rule, bound)
     # (3) silent stretches (R1612)
     steps = sorted({step for topic, step, _ in view.events if topic in PROGRESS_TOPICS})
     last = 0
@@ -139,6 +151,58 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
                                  f"({step - last} steps > B = {bound})", {"from": last, "to": step, "bound": bound}))
         last = max(last, step)
     return out
+
+
+def _request_cycles(view: TraceView, name: str, rule: str, bound: int) -> list[Violation]:
+    """R1611: requesters short of partners that hold each other's helpers, from help/accept/release/closed."""
+    by_step: dict[int, list[dict]] = {}
+    for _, step, r in view.sent_list:
+        if r["kind"] in ("help", "accept", "release", "closed"):
+            by_step.setdefault(step, []).append(r)
+    if not by_step:
+        return []
+    open_req: dict[int, int] = {}  # requester -> open attempt
+    members: dict[int, set[int]] = {}  # requester -> accepted partners of its open attempt
+    cycle, since, reported, out = None, None, False, []
+    for step in sorted(by_step):
+        for r in by_step[step]:
+            sender, attempt = r["from"], (r.get("payload") or {}).get("attempt")
+            if r["kind"] == "help":
+                open_req[sender], members[sender] = attempt, set()
+            elif open_req.get(sender) != attempt:
+                continue
+            elif r["kind"] == "accept":
+                members[sender].update(int(x) for x in r["to"])
+            elif r["kind"] == "release":
+                members[sender].difference_update(int(x) for x in r["to"])
+            elif r["kind"] == "closed":
+                del open_req[sender]
+        groups = {q: {q} | members[q] for q in sorted(open_req)}
+        blocked = {x: q for q in sorted(groups) for x in sorted(groups[q])}
+        g = nx.DiGraph()
+        for q in sorted(groups):
+            for x in sorted(blocked):
+                if x not in groups[q] and blocked[x] != q:
+                    g.add_edge(q, blocked[x], agent=x)
+        try:
+            now = tuple(sorted({u for u, _ in nx.find_cycle(g)}))
+        except nx.NetworkXNoCycle:
+            now = None
+        if now != cycle:
+            cycle, since, reported = now, step, False
+        last_graph = g
+    end = view.end_step
+    if cycle and (end - since > bound or end == since or _no_later_progress(view, since)):
+        edges = sorted((u, v, d["agent"]) for u, v, d in last_graph.edges(data=True) if u in cycle and v in cycle)
+        text = ", ".join(f"requester {u} waits for agent {x} held by requester {v}" for u, v, x in edges)
+        out.append(Violation(name, rule, since, cycle, f"help wait-for cycle ({text}) lasted to the end of the trace",
+                             {"edges": [list(e) for e in edges]}))
+    return out
+
+
+def _no_later_progress(view: TraceView, since: int) -> bool:
+    """Whether no object is picked up or delivered after step ``since`` (the cycle never broke)."""
+    return not any(step > since and r["event"] in ("pickup", "delivered") for _, step, r in view.objects)
 
 
 def _cycle_violation(name: str, rule: str, cycle: tuple, since: int, g: nx.DiGraph, why: str) -> Violation:
@@ -285,14 +349,16 @@ def _check_execution(view: TraceView, scenario: Scenario, name: str, ref: list) 
         if order != own[:len(order)]:
             out.append(Violation(name, "R1624", sorted(items)[0][0], (a,), f"agent {a} carried objects in order "
                                  f"{order}, its schedule says {own}", {"observed": order, "schedule": own}))
-    # R1625: an agent with tasks finishes at the predicted finish of its last task
+    # R1625: an agent with tasks finishes when its last task does, or when its schedule is complete
     trans = view.agent_transitions()
     for a in range(scenario.agents):
         own = [finish for _, agents, _, finish in ref if a in agents]
         ends = [step for step, r in trans.get(a, []) if r["to"] == "FINISH"]
-        if own and ends and ends[0] != own[-1]:
+        adopted = view.schedules[a][-1][1] if view.schedules.get(a) else 0
+        if own and ends and ends[0] != max(own[-1], adopted):
+            want = max(own[-1], adopted)
             out.append(Violation(name, "R1625", ends[0], (a,), f"agent {a} finished at step {ends[0]}, its "
-                                 f"schedule predicts {own[-1]}", {"observed": ends[0], "predicted": own[-1]}))
+                                 f"schedule predicts {want}", {"observed": ends[0], "predicted": want}))
     return out
 
 
@@ -549,9 +615,12 @@ PROPERTIES: dict[str, Callable[..., list[Violation]]] = {
 }
 
 
-def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iterable[str] | None = None
-              ) -> dict[str, list[Violation]]:
-    """R1603: run the named properties (all by default) on one stream; name -> violations."""
+def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iterable[str] | None = None,
+              options: dict | None = None) -> dict[str, list[Violation]]:
+    """R1603: run the named properties (all by default) on one stream; name -> violations.
+
+    ``options`` are the run's protocol options (a trace's run configuration), which R1612's bound reads.
+    """
     view = TraceView.build(events)
     names = list(PROPERTIES) if properties is None else list(properties)
     unknown = [n for n in names if n not in PROPERTIES]
@@ -559,4 +628,5 @@ def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iter
         from ..spec.errors import InputError
 
         raise InputError(f"unknown property {unknown[0]!r}; known: {', '.join(PROPERTIES)}", field="--property")
-    return {n: PROPERTIES[n](view, scenario) for n in names}
+    return {n: (PROPERTIES[n](view, scenario, options=options) if n == "deadlock-freedom"
+                else PROPERTIES[n](view, scenario)) for n in names}
