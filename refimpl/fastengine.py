@@ -50,6 +50,7 @@ from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.world import Cell, get_distance
 from .ccp import CCPLogic
+from .hcp import HCPLogic
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
 
 __all__ = ["FastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
@@ -458,8 +459,20 @@ class FastCCPLogic(CCPLogic):
         return super().detect_deadlock()
 
     # -- wake-up times (R1901) ---------------------------------------------------------------
-    def compute_wake(self, a: Agent, now: int) -> float:
-        """R1901: the next step after ``now`` at which agent ``a`` may fire a row on its own."""
+    def get_motion_target(self, a: Agent, activity: str) -> Cell:
+        """R1904: where a straight-line activity leads."""
+        if activity == "go_to_object":
+            return (a.target[0], a.target[1])
+        if activity == "carry":
+            return (a.target[2], a.target[3])
+        raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
+
+    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+        """R1901: the next step after ``now`` at which agent ``a`` may fire a row on its own.
+
+        CCP needs no follow-up step after a firing: its comm and search rows never depend on a
+        module state that a later row of the same step can change (R1902).
+        """
         mods = a.modules
         m = a.mem
         w = INF
@@ -483,8 +496,123 @@ class FastCCPLogic(CCPLogic):
         return max(w, now + 1)
 
 
+class FastHCPLogic(HCPLogic):
+    """R1901-R1904, R1908: HCP's logic with analytic sensing along an interruptible sweep and wake-ups."""
+
+    def init_agent(self, a: Agent) -> None:
+        super().init_agent(a)
+        e = self.engine
+        own = a.mem["unfound"]
+        steps = compute_sense_steps(e.scenario.base, a.path, [(k[0], k[1]) for k in own],
+                                    e.scenario.sensor_range)
+        a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
+        a.mem["sense_next"] = 0
+
+    def begin_step(self, a: Agent) -> None:
+        """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
+        m = a.mem
+        m["sensed"] = []
+        if a.modules["motion"] != "SWEEPING":
+            return
+        plan, i, prog = m["sense_plan"], m["sense_next"], self.engine.progress[a.id]
+        sensed = []
+        while i < len(plan) and plan[i][0] <= prog:
+            if plan[i][0] < prog and plan[i][1] in m["unfound"]:
+                raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
+            sensed.append(plan[i][1])
+            i += 1
+        m["sense_next"] = i
+        m["sensed"] = sorted(k for k in sensed if k in m["unfound"])
+
+    def file_message(self, a: Agent, msg: Message) -> bool:
+        """R1902, R1304: file a delivered message as begin_step would; any HCP message may enable a row."""
+        m = a.mem
+        p = msg.payload
+        kind = msg.kind
+        if kind == "help":
+            m["held"][msg.sender] = (tuple(p["stamp"]), p["attempt"])
+        elif kind == "closed":
+            if m["held"].get(msg.sender, (None, None))[1] == p["attempt"]:
+                del m["held"][msg.sender]
+        elif kind == "offer":
+            m["offers_in"].append((msg.sender, p["attempt"], tuple(p["position"])))
+        elif kind in ("accept", "release"):
+            m["answers"].append((msg.sender, kind, p["attempt"], p.get("object")))
+        elif kind == "delivered":
+            m["delivered"] += 1
+        elif kind == "search_done":
+            m["found_counts"][msg.sender] = p["found"]
+        else:
+            raise InterpreterBug(f"fast engine: unknown message kind {kind!r}")
+        return True
+
+    def _touch_waiting(self, key: ObjectKey) -> None:
+        for x in self.engine.agents:
+            if x.target == key and x.modules["motion"] == "WAITING":
+                self.engine.touch(x.id)
+
+    def action_join(self, a: Agent) -> None:
+        super().action_join(a)
+        self._touch_waiting(a.target)
+
+    def process_unjoin(self, a: Agent) -> None:
+        super().process_unjoin(a)
+        self._touch_waiting(a.target)
+
+    def process_delivery(self, a: Agent) -> None:
+        e = self.engine
+        obj = e.object_by_key[a.target]
+        if not obj.delivered:
+            obj.position = a.position
+            e.carrier_of.pop(obj.id, None)
+        super().process_delivery(a)
+        self._touch_waiting(a.target)
+
+    def get_motion_target(self, a: Agent, activity: str) -> Cell:
+        """R1904: where a straight-line activity leads (returning: the resume point, R1305)."""
+        if activity == "go_to_object":
+            return (a.target[0], a.target[1])
+        if activity == "carry":
+            return (a.target[2], a.target[3])
+        if activity == "return_to_sweep":
+            return a.mem["resume"]
+        raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
+
+    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+        """R1908: HCP's wake-ups: a follow-up step after any firing, timers, sensing, arrivals."""
+        if fired:
+            # a comm row may depend on a motion state changed later in this step (offer_due's
+            # is_free, request_due's job, task_done): the step engine fires it next step
+            return now + 1
+        e = self.engine
+        mods = a.modules
+        m = a.mem
+        w = INF
+        motion = mods["motion"]
+        if motion == "SWEEPING":
+            seg = e.segment[a.id]
+            prog = seg[2] + now - seg[1]  # progress at the start of ``now``
+            plan, i = m["sense_plan"], m["sense_next"]
+            if i < len(plan):
+                w = now + plan[i][0] - prog
+            if a.waypoint < len(a.path):
+                w = min(w, now + e.arrivals[a.id][-1] - prog)
+        elif motion in ("RETURNING", "HELPING", "MOVING"):
+            act = e.activity_of[motion]
+            w = now + get_distance(a.position, self.get_motion_target(a, act))
+        elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
+            w = m["backoff_until"]
+        if mods["comm"] == "REQUESTING":
+            r = m["request"]
+            if not r["window_done"]:
+                w = min(w, r["window_end"])
+            if self.scheme == "timeout":
+                w = min(w, r["sent"] + self.timeout)
+        return max(w, now + 1)
+
+
 #: Protocols with a fast logic; the others run on the step engine (R1906).
-FAST_LOGICS: dict[str, type] = {"ccp": FastCCPLogic}
+FAST_LOGICS: dict[str, type] = {"ccp": FastCCPLogic, "hcp": FastHCPLogic}
 
 
 def is_fast_supported(protocol: str) -> bool:
@@ -513,8 +641,10 @@ class FastEngine(Engine):
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
         self.arrivals = [compute_sweep_arrivals(scenario.base, p) for p in scenario.sweep_paths]
         self.search_end = [arr[-1] if arr else 0 for arr in self.arrivals]
-        # R1904: each agent's motion as ("sweep",) | ("line", t0, p0, target) | ("still",)
-        self.segment: list[tuple] = [("sweep",)] * len(self.agents)
+        # R1904: each agent's motion as ("sweep", t0, progress at t0) | ("line", t0, p0, target) | ("still", p)
+        self.segment: list[tuple] = [("sweep", 0, 0)] * len(self.agents)
+        self.progress: list[int] = [0] * len(self.agents)  # sweep progress at the last materialisation
+        self.fired: set[int] = set()
         self.carrier_of: dict[int, int] = {}  # object id -> lowest carrier id, while carried
         self.wake_heap: list[tuple[int, int]] = []
         self.wake_at: list[float] = [INF] * len(self.agents)
@@ -559,26 +689,32 @@ class FastEngine(Engine):
         return msg
 
     # -- positions (R1904) -------------------------------------------------------------------
-    def position_at(self, j: int, step: int) -> tuple[Cell, int | None]:
-        """Agent j's cell at the start of ``step`` and, while it sweeps, its waypoint index."""
+    def position_at(self, j: int, step: int) -> tuple[Cell, int | None, int | None]:
+        """Agent j's cell at the start of ``step`` and, while it sweeps, its waypoint and progress.
+
+        A sweep is parametrised by its progress, the steps swept since step 0 (R1904): an interrupted
+        sweep resumes at the progress where it stopped (the resume point lies on the sweep).
+        """
         seg = self.segment[j]
         if seg[0] == "sweep":
+            prog = seg[2] + step - seg[1]
             arr = self.arrivals[j]
             path = self.agents[j].path
-            k = bisect_right(arr, step)
+            k = bisect_right(arr, prog)
             if k >= len(path):
-                return path[-1], k
+                return path[-1], k, prog
             prev, t0 = (self.scenario.base, 0) if k == 0 else (path[k - 1], arr[k - 1])
-            return get_position_after(prev, path[k], step - t0), k
+            return get_position_after(prev, path[k], prog - t0), k, prog
         if seg[0] == "line":
-            return get_position_after(seg[2], seg[3], step - seg[1]), None
-        return seg[1], None
+            return get_position_after(seg[2], seg[3], step - seg[1]), None, None
+        return seg[1], None, None
 
     def materialize(self, a: Agent, step: int) -> None:
-        pos, wp = self.position_at(a.id, step)
+        pos, wp, prog = self.position_at(a.id, step)
         a.position = pos
         if wp is not None:
             a.waypoint = wp
+            self.progress[a.id] = prog
 
     def _materialize_all(self, step: int) -> None:
         for a in self.agents:
@@ -678,6 +814,7 @@ class FastEngine(Engine):
             return
         # (b) main pass in id order; agents touched with a larger id join it
         self.touched = touched = set(hot)
+        self.fired = set()
         main = self.hot_main = sorted(hot)
         self.in_main = set(hot)
         settle = self.hot_settle = []
@@ -692,14 +829,15 @@ class FastEngine(Engine):
             self.materialize(a, s)
             begin_step(a)
             for name in names:
-                run_module(a, name)
+                if run_module(a, name):
+                    self.fired.add(j)
         self.hot_main = None
         self.cursor = -1
         # (c) settle: the lowest-id candidate first, as the reference's any(...) restart
         for j in sorted(touched):
             if j not in in_settle:
                 in_settle.add(j)
-                settle.append(j)
+                heapq.heappush(settle, j)  # agents touched during the main pass are in it already
         passes = 0
         while settle:
             j = heapq.heappop(settle)
@@ -709,6 +847,7 @@ class FastEngine(Engine):
                 self.materialize(a, s)
                 hot.add(j)
             if run_module(a, "motion"):
+                self.fired.add(j)
                 passes += 1
                 if passes > MAX_FIRINGS * len(agents):
                     raise InterpreterBug("the settle phase did not reach a fixpoint")
@@ -717,24 +856,26 @@ class FastEngine(Engine):
         new_carried: dict[int, list[int]] | None = None
         segment = self.segment
         activity_of = self.activity_of
+        motion_target = self.logic.get_motion_target
         for j in ran:
             a = agents[j]
             act = activity_of.get(a.modules["motion"])
+            if act == "sweep":
+                if segment[j][0] != "sweep":  # resumed: continue from the progress where it stopped
+                    segment[j] = ("sweep", s, self.progress[j])
+                continue
+            if segment[j][0] == "sweep":  # the sweep stops here (progress kept for its resumption)
+                self.progress[j] = segment[j][2] + s - segment[j][1]
             if act is None:
                 segment[j] = ("still", a.position)
-            elif act == "carry":
-                segment[j] = ("line", s, a.position, (a.target[2], a.target[3]))
+                continue
+            segment[j] = ("line", s, a.position, motion_target(a, act))
+            if act == "carry":
                 obj = self.object_by_key[a.target]
                 if not obj.moved:
                     if new_carried is None:
                         new_carried = {}
                     new_carried.setdefault(obj.id, []).append(j)
-            elif act == "go_to_object":
-                segment[j] = ("line", s, a.position, (a.target[0], a.target[1]))
-            elif act == "sweep":
-                segment[j] = ("sweep",)
-            else:
-                raise InterpreterBug(f"fast engine: no motion model for activity {act!r}")
         if new_carried:
             for oid, carriers in sorted(new_carried.items(), key=lambda kv: kv[1][0]):
                 obj = self.objects[oid]
@@ -750,8 +891,9 @@ class FastEngine(Engine):
         self.step_no = s + 1
         wake_at = self.wake_at
         compute_wake = self.logic.compute_wake
+        fired = self.fired
         for j in ran:
-            w = compute_wake(agents[j], s)
+            w = compute_wake(agents[j], s, j in fired)
             if w != wake_at[j]:
                 wake_at[j] = w
                 if w != INF:

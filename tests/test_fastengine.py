@@ -71,12 +71,23 @@ def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, 
     if draw(st.booleans()) and rows > 1 and cols * rows == n and cols <= height and rows <= width:
         # an explicit, transposed partition (R401 allows any cols x rows = N)
         s = dataclasses.replace(s, partition=(rows, cols), _cache={})
-    options = RunOptions(keyframe_interval=draw(st.sampled_from([1, 7, 100])),
-                         budget=draw(st.one_of(st.none(), st.integers(1, 400))))
+    protocol = draw(st.sampled_from(sorted(PROTOCOLS)))
+    extra: dict = {}
+    if protocol == "hcp":
+        extra["deadlock"] = draw(st.sampled_from(["none", "priority", "timeout"]))
+        if extra["deadlock"] == "timeout" and draw(st.booleans()):
+            extra["timeout"] = draw(st.integers(1, 40))
+            extra["backoff"] = draw(st.integers(1, 20))
+    elif protocol == "ccp-batch":
+        extra["batch_size"] = draw(st.integers(1, 5))
+    options = RunOptions(protocol=protocol, keyframe_interval=draw(st.sampled_from([1, 7, 100])),
+                         budget=draw(st.one_of(st.none(), st.integers(1, 400)) if protocol == "ccp"
+                                     else st.integers(1, 1500)),
+                         extra=tuple(sorted(extra.items())))
     return s, options
 
 
-@settings(max_examples=60)
+@settings(max_examples=70)
 @given(run_cases())
 def test_fast_engine_equals_step_engine_on_small_scenarios(case):
     """R1901, R1902, R1903, R1904, R1905: identical streams on small maps, budget-exhausted runs too."""
@@ -85,7 +96,7 @@ def test_fast_engine_equals_step_engine_on_small_scenarios(case):
     assert diff is None, diff
 
 
-@settings(max_examples=6)
+@settings(max_examples=10)
 @given(run_cases(min_side=80, max_side=200, max_agents=12, max_objects=40))
 def test_fast_engine_equals_step_engine_on_medium_scenarios(case):
     """R1901, R1902, R1903, R1907: identical streams on medium maps (long sweeps, many rounds)."""
@@ -94,11 +105,12 @@ def test_fast_engine_equals_step_engine_on_medium_scenarios(case):
     assert diff is None, diff
 
 
-@pytest.mark.parametrize("agents,objects,seed", [(10, 20, 0), (10, 60, 3), (20, 30, 1)])
-def test_fast_engine_equals_step_engine_on_paper_map(agents, objects, seed):
-    """R1901-R1907: identical streams on the paper's 500 x 200 map (R207's default among them)."""
+@pytest.mark.parametrize("protocol,agents,objects,seed", [
+    ("ccp", 10, 20, 0), ("ccp", 10, 60, 3), ("ccp", 20, 30, 1), ("hcp", 10, 20, 0), ("hcp", 10, 40, 2)])
+def test_fast_engine_equals_step_engine_on_paper_map(protocol, agents, objects, seed):
+    """R1901, R1907, R1908: identical streams on the paper's 500 x 200 map (R207's default among them)."""
     s = generate_scenario(agents, objects, seed)
-    o = RunOptions()
+    o = RunOptions(protocol=protocol)
     diff = first_difference(get_stream(run_scenario, s, o), get_stream(run_scenario_fast, s, o))
     assert diff is None, diff
 
@@ -149,10 +161,26 @@ def test_sense_steps_match_stepping_along_the_sweep():
         assert got == [first.get(c, float("inf")) for c in cells]
 
 
+@pytest.mark.parametrize("scheme", ["none", "priority", "timeout"])
+def test_fast_engine_equals_step_engine_on_the_known_hcp_deadlock(scheme):
+    """R1908: HCP's known deadlock scenario (R1333): same stream, same verdict, every scheme."""
+    from ostlab.spec.scenario import parse_scenario
+
+    s = parse_scenario({
+        "format": "ostlab-scenario/1", "area": {"width": 20, "height": 10}, "agents": 2,
+        "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                    {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
+    o = RunOptions(protocol="hcp", keyframe_interval=1, extra=(("deadlock", scheme),))
+    diff = first_difference(get_stream(run_scenario, s, o), get_stream(run_scenario_fast, s, o))
+    assert diff is None, diff
+    if scheme == "none":
+        assert run_scenario_fast(s, o).summary["verdict"] == "deadlock"
+
+
 def test_fast_engine_is_registered_and_covers_protocols():
     """R1906: 'fast' is an engine; protocols without a fast logic fall back to the step engine."""
     assert ENGINES["fast"] is run_scenario_fast
-    assert is_fast_supported("ccp")
+    assert is_fast_supported("ccp") and is_fast_supported("hcp")
     for name in PROTOCOLS:
         if not is_fast_supported(name):
             s = generate_scenario(4, 5, 0, area=Area(30, 20))
@@ -166,8 +194,8 @@ def test_fast_engine_is_registered_and_covers_protocols():
 class _LateHelper(FastCCPLogic):
     """Wrong on purpose: an agent going to its object wakes one step late."""
 
-    def compute_wake(self, a, now):
-        w = super().compute_wake(a, now)
+    def compute_wake(self, a, now, fired=False):
+        w = super().compute_wake(a, now, fired)
         return w + 1 if a.modules["motion"] == "HELPING" else w
 
 
