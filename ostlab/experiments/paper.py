@@ -339,6 +339,30 @@ def _plot(path: Path, series: dict[str, list[tuple[int, float]]], title: str, yl
     plt.close(fig)
 
 
+#: R1945: our explanation of a claim our run does not support (shown only then; never a tuning).
+EXPLANATIONS = {
+    "speedup": ("Where the efficiency falls short, the cause is the part of the makespan that does not "
+                "shrink with N: every agent first walks from the base (0, 0) to its subarea, up to about the "
+                "area's width for the far subareas, and coordination takes M latency steps whatever N is. "
+                "With few objects these fixed parts dominate, so the speedup is sublinear; as M grows, the "
+                "object processing, which parallelises, dominates and the efficiency rises (see Table 1)."),
+    "c_le_h": ("Where H is below C, HCP's finders start moving objects during the search, while CCP's "
+               "agents all wait for the last search end and the M coordination rounds."),
+    "c_close_g": ("G searches object orders under the same cost model (population x generations "
+                  "evaluations) and keeps the best; CCP fixes one order greedily, one round per object. "
+                  "The ratio above is how much the greedy order loses on these sets; our 10 % criterion is "
+                  "our reading of 'very close', not the paper's."),
+    "l_below": ("L is the paper's estimate, reconstructed in chapter 15 (R1550-R1555): it charges each "
+                "object to its finder, including the finder's way back from the destination (the carry "
+                "distance twice), with helpers waiting at the subarea centres. CCP's agents stop at their "
+                "last delivery and share the objects among all agents, so with few objects (where the "
+                "search, identical in both, dominates) C can fall below L. L is not a bound; the provable "
+                "bound LB below is never above C."),
+    "linear": ("Where R^2 is low, the makespan's fixed part (search and walk from the base) is large "
+               "against the per-object part at the Ms sampled."),
+}
+
+
 def _fmt_supported(c: dict) -> str:
     if c.get("unavailable"):
         return "not tested: " + c["unavailable"]
@@ -417,6 +441,8 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
         add(f"- Verdict: **{_fmt_supported(c)}**.")
         if c.get("ours") is not None:
             add(f"- Our numbers: `{json.dumps(c['ours'], sort_keys=True)}`")
+        if c["supported"] is False and c["id"] in EXPLANATIONS:
+            add(f"- Why ours disagrees (our explanation): {EXPLANATIONS[c['id']]}")
         add("")
     add("## Table 1: speedup relative to N = 10\n")
     add("Ours beside the paper's. **The paper's values are our reading of a damaged copy of Table 1**: the "
