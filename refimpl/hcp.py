@@ -89,6 +89,8 @@ class HCPLogic(CarryLogic):
         sweeping = a.modules["motion"] == "SWEEPING"
         m["sensed"] = ([k for k in m["unfound"] if is_sensed(a.position, (k[0], k[1]), r)]
                        if sweeping and m["unfound"] else [])
+        if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
+            m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
             p = msg.payload
             kind = msg.kind
@@ -333,11 +335,14 @@ class HCPLogic(CarryLogic):
 
     def _answer(self, a: "Agent", kind: str) -> bool:
         m = a.mem
+        want = m["offer"] if m["offer"] is not None else (
+            (m["job"]["requester"], m["job"]["attempt"]) if m["job"] and m["job"]["kind"] == "partner" else None)
+        if self.engine.faults is not None:  # fault hook (R2059): a lost, late or duplicated answer is stray
+            while m["answers"] and want != (m["answers"][0][0], m["answers"][0][2]):
+                m["answers"].pop(0)
         if not m["answers"]:
             return False
         sender, got, attempt, _ = m["answers"][0]
-        want = m["offer"] if m["offer"] is not None else (
-            (m["job"]["requester"], m["job"]["attempt"]) if m["job"] and m["job"]["kind"] == "partner" else None)
         if want != (sender, attempt):
             raise InterpreterBug(f"agent {a.id}: {got} from {sender} attempt {attempt} matches nothing ({want})")
         return got == kind

@@ -37,6 +37,17 @@ class _Context:
         self.scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
         self.paths = self.scenario.sweep_paths
         self.objects = {o.id: o for o in self.scenario.objects}
+        faults = (reader.run_config.get("options") or {}).get("faults") or {}
+        self.crash_at = {c["agent"]: c["step"] for c in faults.get("crash") or []
+                         if isinstance(c, dict) and isinstance(c.get("agent"), int) and isinstance(c.get("step"), int)}
+
+    def process_keyframe_crashes(self, state: dict) -> None:
+        """R1215: at a keyframe, the agents whose scheduled crash step has come are down (R2014)."""
+        objects = {o["id"]: o for o in state["objects"]}
+        for a in state["agents"]:
+            crash = self.crash_at.get(a["id"])
+            if not a.get("_down") and crash is not None and crash < state["step"]:  # its crash event is past
+                _process_crash(state, a, objects)
 
 
 def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Context) -> None:
@@ -46,11 +57,15 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
     for topic, rec in events:
         if topic == TOPIC_FSA and rec["module"] != "agent":
             a = agents[rec["agent"]]
+            if rec["module"] == "motion" and rec["from"] == "SWEEPING" and rec["to"] != "SWEEPING":
+                a["_resume"] = list(a["position"])  # R1215: a sweep is suspended where the agent stands
             a["modules"][rec["module"]] = rec["to"]
             if rec["module"] == "motion" and "target" in rec:
                 if a.get("target") is not None and rec["target"] is None and "task_index" in a:
                     a["task_index"] += 1  # R1215: a release ends a task of the agent's schedule
                 a["target"] = rec["target"]
+        elif topic == "fault" and rec.get("fault") == "crash" and rec.get("agent") in agents:
+            _process_crash(state, agents[rec["agent"]], objects)
         elif topic == TOPIC_OBJECT:
             o = objects.get(rec["object"])
             if o is None:
@@ -65,13 +80,32 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
         a["state"] = compute_global_state(ctx.protocol, m["search"], m["comm"], m["motion"])
 
 
+def _process_crash(state: dict, a: dict, objects: dict) -> None:
+    """R1215 (R2014): a crashed agent stops for good; an object it was carrying is dropped, and its
+    other carriers stand still with it."""
+    a["_down"] = True
+    target = a.get("target")
+    if a["modules"].get("motion") == "MOVING" and target is not None:
+        o = objects.get(target)
+        dropped = state.setdefault("_dropped", [])
+        if o is not None and o["status"] != "delivered" and target not in dropped:
+            dropped.append(target)
+
+
+def _is_still(state: dict, a: dict) -> bool:
+    """R1215 (R2014): whether the agent cannot move: crashed, or holding a dropped object."""
+    if a.get("_down"):
+        return True
+    return a["modules"].get("motion") == "MOVING" and a.get("target") in state.get("_dropped", ())
+
+
 def process_move_phase(state: dict, ctx: _Context) -> None:
     """R606 (d), R1215: every agent performs its motion state's activity; carried objects follow."""
     objects = {o["id"]: o for o in state["objects"]}
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
         pos = tuple(a["position"])
-        if activity is None:
+        if activity is None or _is_still(state, a):
             continue
         if activity == "sweep":
             path = ctx.paths[a["id"]]
@@ -81,6 +115,11 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
                 while w < len(path) and pos == path[w]:
                     w += 1
                 a["waypoint"] = w
+        elif activity == "return_to_sweep":
+            if a.get("_resume") is None:
+                raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
+                                      "it left it is unknown")
+            pos = compute_step_toward(pos, tuple(a["_resume"]))
         elif activity in ("go_to_object", "carry"):
             obj = ctx.objects.get(a.get("target"))
             if obj is None:
@@ -96,9 +135,46 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
         a["position"] = list(pos)
 
 
+#: R1215: the agent fields a reconstructed state has (others in keyframes are protocol-private).
+AGENT_FIELDS = ("id", "position", "state", "modules", "target", "task_index", "waypoint")
+
+
+def get_view(state: dict) -> dict:
+    """R1215: the reconstructed state as reported: the keyframe's shape, agents with AGENT_FIELDS only."""
+    return {"step": state["step"],
+            "agents": [{k: copy.deepcopy(a[k]) for k in AGENT_FIELDS if k in a} for a in state["agents"]],
+            "objects": copy.deepcopy(state["objects"])}
+
+
+def _needs_history(state: dict, ctx: "_Context") -> bool:
+    """Whether some agent's activity needs memory a keyframe does not hold (a suspended sweep)."""
+    return any(ctx.motion.activity(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
+               for a in state["agents"])
+
+
 def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
     """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe."""
     steps = sorted(set(steps))
+    done = 0
+    try:
+        for state in _iter_states(reader, steps, from_zero=False):
+            done += 1
+            yield state
+    except _Restart:
+        for k, state in enumerate(_iter_states(reader, steps, from_zero=True)):
+            if k >= done:
+                yield state
+
+
+class _Restart(Exception):
+    """Internal: the chosen keyframe lacks history; start again from step 0."""
+
+
+class _MissingHistory(InputError):
+    """An activity needs memory that neither the keyframe nor the events since hold."""
+
+
+def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iterator[dict]:
     if not steps:
         return
     ctx = _Context(reader)
@@ -106,6 +182,10 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
     first = steps[0]
     start = (first // interval) * interval if interval > 0 else 0
     last = _get_last_step(reader)
+    if last is not None and interval > 0 and last > 0:
+        start = min(start, ((last - 1) // interval) * interval)  # no keyframe at the final step
+    if from_zero:
+        start = 0
     if last is not None and steps[-1] > last:
         raise InputError(f"step {steps[-1]} is beyond the end of the trace (last step {last})", source=reader.path)
     if first < 0:
@@ -123,10 +203,15 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
             if state["step"] == current:
                 process_step_events(state, pending, ctx)
                 pending = []
-            process_move_phase(state, ctx)
+            try:
+                process_move_phase(state, ctx)
+            except _MissingHistory:
+                if from_zero or start == 0:
+                    raise
+                raise _Restart() from None
             state["step"] += 1
             while target is not None and state["step"] == target:
-                yield copy.deepcopy(state)
+                yield get_view(state)
                 target = next(want, None)
 
     for topic, step, rec in reader.events(from_step=start):
@@ -137,10 +222,19 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
                 yield from advance_to(step)
                 if target is None:
                     return
+            kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in state["agents"]} if state else {}
+            dropped = list(state.get("_dropped", [])) if state else []
             state = copy.deepcopy(rec)
+            for a in state["agents"]:
+                a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
+            if dropped:
+                state["_dropped"] = dropped
+            ctx.process_keyframe_crashes(state)
+            if _needs_history(state, ctx):
+                raise _Restart()
             pending, current = [], step
             while target is not None and state["step"] == target:
-                yield copy.deepcopy(state)
+                yield get_view(state)
                 target = next(want, None)
             continue
         if state is None:
@@ -164,11 +258,11 @@ def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
 
 def _get_last_step(reader: TraceReader) -> int | None:
     """The last step whose state is defined: the summary's step count, or the truncation point."""
-    if reader.truncated_after is not None:
-        return reader.truncated_after + 1 if reader.truncated_after >= 0 else None
     summary = reader.summary
     if summary is not None and isinstance(summary.get("steps"), int):
         return summary["steps"]
+    if reader.truncated_after is not None:
+        return reader.truncated_after + 1 if reader.truncated_after >= 0 else None
     return None
 
 

@@ -1,0 +1,130 @@
+"""Benchmark: property-test families (examples per second) and the model checker (states per second).
+
+Families: drawing scenarios; the chapter 16 predicates on reference runs of generated scenarios,
+per protocol; each predicate alone on the paper's default run (N = 10, M = 20); the stateful
+CCPProtocolModel walk; and ``explore`` on the CI configurations of R1709. Targets (Choice):
+a property-test family at >= 20 examples/s keeps a 25-example ``ci`` test near one second;
+the checker at >= 2,000 states/s explores every CI configuration in seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ..properties import MODELS, PROPERTIES, CCPModel, build_instance, check_all, explore, scenarios
+from ..refimpl.engine import RunOptions, run_scenario
+from ..spec.events import ListSink
+from ..spec.machines import PROTOCOLS
+from ..spec.scenario import get_default_scenario, parse_scenario, scenario_to_json
+from ._util import print_table
+
+EXAMPLES_TARGET = 20.0
+STATES_TARGET = 2000.0
+CI_CONFIGS = [(1, 2, 1), (2, 2, 1), (2, 2, 2), (2, 3, 2), (3, 2, 1), (3, 3, 1), (3, 2, 2)]
+
+
+def _examples_per_second(strategy, body, n: int) -> tuple[int, float]:
+    count = [0]
+
+    @settings(max_examples=n, derandomize=True, database=None, deadline=None,
+              suppress_health_check=list(HealthCheck))
+    @given(strategy)
+    def run(x):
+        count[0] += 1
+        body(x)
+
+    t0 = time.perf_counter()
+    run()
+    return count[0], time.perf_counter() - t0
+
+
+def _options(protocol: str) -> RunOptions:
+    return RunOptions(protocol=protocol, keyframe_interval=4,
+                      extra=(("deadlock", "priority"),) if protocol == "hcp" else ())
+
+
+def main(argv: list[str]) -> None:
+    ap = argparse.ArgumentParser(prog="ostlab bench properties")
+    ap.add_argument("--examples", type=int, default=50, help="Examples per property-test family.")
+    ap.add_argument("--quick", action="store_true", help="Fewer examples and checker configurations.")
+    args = ap.parse_args(argv)
+    n = 10 if args.quick else args.examples
+    rows = []
+    gen = scenarios(max_agents=4, max_objects=4, max_width=10, max_height=6)
+    count, secs = _examples_per_second(gen, lambda s: None, n)
+    rows.append({"family": "draw scenarios", "examples": count, "seconds": secs, "per_s": count / secs,
+                 "target_per_s": EXAMPLES_TARGET, "ratio": count / secs / EXAMPLES_TARGET})
+    for protocol in sorted(PROTOCOLS):
+        def body(s, protocol=protocol):
+            sink = ListSink()
+            run_scenario(s, _options(protocol), sink)
+            bad = {k: v for k, v in check_all(sink.events, s).items() if v}
+            if bad:
+                raise AssertionError(f"{protocol}: {bad}")
+        count, secs = _examples_per_second(gen, body, n)
+        rows.append({"family": f"run + all predicates: {protocol}", "examples": count, "seconds": secs,
+                     "per_s": count / secs, "target_per_s": EXAMPLES_TARGET, "ratio": count / secs / EXAMPLES_TARGET})
+
+    def walk(seed: int) -> None:  # the stateful family: random interleavings to the end
+        import numpy as np
+
+        rng = np.random.Generator(np.random.PCG64(seed))
+        s = build_instance(3, 3, seed=seed % 20, latency=2)
+        model = CCPModel(s, max_delay=2)
+        state = model.initial()
+        while model.is_terminal(state) is False:
+            acts = model.actions(state)
+            state, bad = model.apply(state, acts[int(rng.integers(len(acts)))])
+            if bad is not None:
+                raise AssertionError(bad)
+
+    count, secs = _examples_per_second(st.integers(0, 10_000), walk, n)
+    rows.append({"family": "stateful walk: CCPProtocolModel", "examples": count, "seconds": secs,
+                 "per_s": count / secs, "target_per_s": EXAMPLES_TARGET, "ratio": count / secs / EXAMPLES_TARGET})
+    print("property-test families")
+    print_table(rows, list(rows[0]))
+
+    s = get_default_scenario()
+    sink = ListSink()
+    run_scenario(s, RunOptions(), sink)
+    prow = []
+    for name, fn in PROPERTIES.items():
+        t0 = time.perf_counter()
+        found = fn(sink.events, s)
+        secs = time.perf_counter() - t0
+        prow.append({"predicate": name, "events": len(sink.events), "seconds": secs,
+                     "events_per_s": len(sink.events) / secs, "violations": len(found)})
+    print()
+    print("predicates on the paper's default run (N=10, M=20, ccp)")
+    print_table(prow, list(prow[0]))
+
+    mrow = []
+    configs = CI_CONFIGS[:4] if args.quick else CI_CONFIGS + [(3, 3, 2)]
+    for protocol in sorted(MODELS):
+        for agents, objects, delay in configs:
+            inst = build_instance(agents, objects, seed=0, latency=delay)
+            extra = {"batch_size": 1} if protocol == "ccp-batch" else {}
+            r = explore(MODELS[protocol](inst, max_delay=delay, **extra))
+            rate = r.generated / r.seconds if r.seconds else float("inf")
+            mrow.append({"protocol": protocol, "N": agents, "M": objects, "D": delay, "verdict": r.verdict,
+                         "generated": r.generated,
+                         "distinct": r.distinct, "depth": r.depth, "seconds": r.seconds, "states_per_s": rate,
+                         "target_per_s": STATES_TARGET, "ratio": rate / STATES_TARGET})
+    r1333 = parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
+                            "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                                        {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
+    for scheme in ("none", "priority", "timeout"):
+        for delay in ((1,) if args.quick else (1, 2)):
+            inst = parse_scenario({**scenario_to_json(r1333), "latency": delay})
+            r = explore(MODELS["hcp"](inst, max_delay=delay, deadlock=scheme))
+            rate = r.generated / r.seconds if r.seconds else float("inf")
+            mrow.append({"protocol": f"hcp/{scheme} R1333", "N": 2, "M": 2, "D": delay, "verdict": r.verdict,
+                         "generated": r.generated, "distinct": r.distinct, "depth": r.depth, "seconds": r.seconds,
+                         "states_per_s": rate, "target_per_s": STATES_TARGET, "ratio": rate / STATES_TARGET})
+    print()
+    print("model checker (ostlab check; ccp-batch with --batch-size 1; hcp with --deadlock priority unless named)")
+    print_table(mrow, list(mrow[0]))

@@ -1,0 +1,149 @@
+"""A misbehaving implementation under test: correct (ostlab's own server) except on one request.
+
+Usage: ``python hostile.py MODE``.  It misbehaves on the second ``schedule`` request of each
+process (so, in a three-vector suite, vector 2 fails and the restarted process passes vector 3),
+except for the modes that misbehave at init or at shutdown.
+"""
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+from ostlab.harness.serve import Server
+
+MODE = sys.argv[1]
+
+
+def out(text):
+    sys.stdout.write(text)
+    sys.stdout.flush()
+
+
+def valid_scenario(data):
+    from ostlab.spec.errors import InputError
+    from ostlab.spec.scenario import parse_scenario
+
+    try:
+        parse_scenario(data)
+    except InputError:
+        return False
+    return True
+
+
+def run_badly(req):
+    """Run-level misbehaviour: the trace file is missing, truncated, corrupt, differently keyed or wrong."""
+    from ostlab.harness.run_level import write_reference_trace
+    from ostlab.recording import record_run
+    from ostlab.refimpl.engine import RunOptions
+    from ostlab.runner import RunRequest
+    from ostlab.spec.scenario import parse_scenario
+    from ostlab.traces import TraceWriter
+    from ostlab.recording import build_run_config
+    from ostlab.spec.scenario import scenario_to_json
+    from ostlab.runner import execute_run
+
+    path = req["trace"]
+    ok = {"in_reply_to": req["id"], "type": "run_ok", "trace": path}
+    if MODE == "trace_missing":
+        return ok
+    if MODE == "trace_corrupt":
+        with open(path, "wb") as fh:
+            fh.write(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
+        return ok
+    if MODE == "trace_truncated":
+        write_reference_trace(req["scenario"], req["options"], path)
+        with open(path, "rb") as fh:
+            data = fh.read()
+        with open(path, "wb") as fh:
+            fh.write(data[: len(data) // 2])
+        return ok
+    if MODE == "trace_other_keyframes":
+        write_reference_trace(req["scenario"], {**req["options"], "keyframe_interval": 7}, path)
+        return ok
+    if MODE == "trace_bad_transition":
+        request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
+
+        class Skip:
+            """Records HELPING --reach--> MOVING: the agent skips WAITING in its trace."""
+
+            def __init__(self, inner):
+                self.inner = inner
+                self.done = False
+
+            def emit(self, topic, step, record):
+                if (topic == "fsa" and not self.done and record["module"] == "motion"
+                        and record["event"] == "reach"):
+                    record = dict(record, to="MOVING")
+                    self.done = True
+                self.inner.emit(topic, step, record)
+
+        with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
+                         keyframe_interval=request.options.keyframe_interval) as writer:
+            execute_run(request, Skip(writer))
+        return ok
+    raise SystemExit(f"unknown mode {MODE}")
+
+
+def main():
+    server = Server()
+    schedules = 0
+    if MODE == "leftover":
+        # A helper process in our group that outlives us (never waited for, never killed).
+        subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])
+    for line in sys.stdin:
+        req = json.loads(line)
+        if req["type"] == "init" and MODE == "init_crash":
+            sys.stderr.write("hostile: cannot initialise the flux capacitor\n")
+            sys.exit(7)
+        if req["type"] == "init" and MODE == "wrong_protocol":
+            out(json.dumps({"in_reply_to": req["id"], "type": "init_ok", "protocol": "ostlab-conform/99",
+                            "implementation": {"name": "hostile", "version": "0"}, "levels": ["schedule"],
+                            "features": []}) + "\n")
+            continue
+        if req["type"] == "run" and MODE.startswith("trace_") and req["options"]["protocol"] == "ccp" \
+                and valid_scenario(req["scenario"]):
+            out(json.dumps(run_badly(req)) + "\n")
+            continue
+        if req["type"] == "schedule":
+            schedules += 1
+            if schedules == 2:
+                if MODE == "hang":
+                    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(300)"])
+                    with open(os.environ["HOSTILE_PIDFILE"], "w") as fh:
+                        fh.write(f"{os.getpid()} {child.pid}\n")
+                    time.sleep(300)
+                if MODE == "crash":
+                    sys.stderr.write("hostile: about to fail\nhostile: segmentation fault (simulated)\n")
+                    sys.stderr.flush()
+                    os._exit(139)
+                if MODE == "garbage":
+                    out("Computing schedule... done!\n")
+                    continue
+                if MODE == "wrong_id":
+                    reply = server.handle(req)
+                    reply["in_reply_to"] = req["id"] + 5
+                    out(json.dumps(reply) + "\n")
+                    continue
+                if MODE == "wrong_type":
+                    out(json.dumps({"in_reply_to": req["id"], "type": "agent_end_ok"}) + "\n")
+                    continue
+                if MODE == "schema":
+                    reply = server.handle(req)
+                    reply["makespan"] = "forty-two"
+                    out(json.dumps(reply) + "\n")
+                    continue
+                if MODE == "huge":
+                    chunk = "x" * (1 << 20)
+                    for _ in range(6):
+                        out(chunk)
+                    out("\n")
+                    continue
+        reply = server.handle(req)
+        out(json.dumps(reply) + "\n")
+        if req["type"] == "shutdown":
+            return
+
+
+main()
