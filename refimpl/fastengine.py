@@ -962,6 +962,6 @@ class FastEngine(Engine):
 
 def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
     """R1906: run ``scenario`` with the fast engine (the step engine for protocols it lacks)."""
-    if not is_fast_supported(options.protocol):
-        return run_scenario(scenario, options, sink)
+    if not is_fast_supported(options.protocol) or getattr(options, "faults", None) is not None:
+        return run_scenario(scenario, options, sink)  # R1906: no fast model of faults (chapter 20) yet
     return FastEngine(scenario, options, sink).run()

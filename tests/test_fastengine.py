@@ -177,6 +177,18 @@ def test_fast_engine_equals_step_engine_on_the_known_hcp_deadlock(scheme):
         assert run_scenario_fast(s, o).summary["verdict"] == "deadlock"
 
 
+def test_fast_engine_runs_faulty_runs_on_the_step_engine():
+    """R1906: a run with a fault schedule (chapter 20) gives the step engine's stream exactly."""
+    from ostlab.spec.faults import parse_fault_schedule
+
+    s = generate_scenario(4, 6, 3, area=Area(40, 20))
+    sched = parse_fault_schedule({"format": "ostlab-faults/1",
+                                  "drop": [{"kind": "select", "from": 2, "to": 0, "nth": 3}]})
+    o = RunOptions(faults=sched)
+    assert get_stream(run_scenario_fast, s, o) == get_stream(run_scenario, s, o)
+    assert get_stream(run_scenario_fast, s, o) != get_stream(run_scenario_fast, s, RunOptions())
+
+
 def test_fast_engine_is_registered_and_covers_protocols():
     """R1906: 'fast' is an engine; protocols without a fast logic fall back to the step engine."""
     assert ENGINES["fast"] is run_scenario_fast
