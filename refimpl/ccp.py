@@ -73,7 +73,9 @@ class CCPLogic(CarryLogic):
             elif msg.kind == "search_done":
                 m["roster"][msg.sender] = (p["step"], p["position"])
             elif msg.kind == "select":
-                m["ballots"].setdefault(p["round"], []).append((msg.sender, p["object"]))
+                ballot = m["ballots"].setdefault(p["round"], [])
+                if self.engine.faults is None or (msg.sender, p["object"]) not in ballot:  # fault hook (R2051)
+                    ballot.append((msg.sender, p["object"]))
 
     # -- search module (R611, R404-R405) -----------------------------------------------------
     def event_search_object_found(self, a: "Agent") -> bool:

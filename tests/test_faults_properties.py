@@ -218,17 +218,35 @@ def find_safety_violations(sink: ListSink, s: Scenario, crashes: dict[int, int])
     return out
 
 
+def shared_safety(sink: ListSink, s: Scenario) -> list:
+    """Chapter 16's safety predicate; a second delivery of a copy the schedule duplicated is not a violation."""
+    from ostlab.properties import check_safety
+
+    duplicated = {(f["id"], f["to"]) for f in sink.of("fault") if f["fault"] == "duplicate"}
+    return [v for v in check_safety(sink.events, s)
+            if not (v.rule == "R1634" and any((i, t) in duplicated for i, t in _copy_keys(v, sink)))]
+
+
+def _copy_keys(v, sink: ListSink) -> list:
+    return [(d["id"], d["to"]) for d in sink.of("message_delivered") if d["step"] == v.step and d.get("copy")]
+
+
+def shared_consistency(sink: ListSink, s: Scenario) -> list:
+    """Chapter 16's schedule-consistency predicate (replicas, decisions, exact execution)."""
+    from ostlab.properties import check_schedule_consistency
+
+    return check_schedule_consistency(sink.events, s)
+
+
 def strip(summary: dict) -> dict:
     """The parts of a summary a fault must not change when the spec says the run is unchanged."""
     return {k: v for k, v in summary.items() if k not in ("messages", "faults")}
 
 
 def without_fault_events(sink: ListSink) -> list:
-    """The protocol's own events; a decision's ballot is compared as the set of selections it held."""
+    """The protocol's own events."""
     out = []
     for t, step, r in sink.events:
-        if t == "decision":
-            r = dict(r, selections=sorted({tuple(x) for x in r["selections"]}))
         if t in ("fsa", "object", "decision", "schedule"):
             out.append((t, step, r))
     return out
@@ -251,6 +269,8 @@ def test_R2050_R2057_every_faulty_run_ends_with_a_verdict_and_stays_safe(data):
     assert summary["verdict"] in VERDICTS
     assert summary["steps"] <= summary["budget"] + 1
     assert find_safety_violations(sink, s, crash_steps(schedule)) == []
+    if not mode.get("recover"):
+        assert shared_safety(sink, s) == []
 
 
 def test_R2050_negative_control_the_safety_predicate_catches_a_delivery_to_a_crashed_agent():
@@ -271,6 +291,7 @@ def test_R2051_duplication_alone_changes_nothing(data):
     summary, sink = run(s, schedule)
     assert strip(summary) == strip(base)
     assert without_fault_events(sink) == without_fault_events(base_sink)
+    assert shared_consistency(sink, s) == [] and shared_safety(sink, s) == []
 
 
 @given(st.data())
@@ -281,6 +302,7 @@ def test_R2052_reordering_within_a_step_changes_nothing(data):
     summary, sink = run(s, schedule)
     assert strip(summary) == strip(base)
     assert without_fault_events(sink) == without_fault_events(base_sink)
+    assert shared_consistency(sink, s) == [] and shared_safety(sink, s) == []
 
 
 def test_R2051_R2052_negative_control_a_delay_does_change_the_run():
@@ -314,7 +336,7 @@ def test_R2055_a_missed_object_is_as_if_it_did_not_exist(data):
     ref_attr = [[(ref_key[e["object"]], e["agents"], e["start"], e["finish"]) for e in x["schedule"]]
                 for x in ref_sink.of("schedule")]
     assert by_attr == ref_attr
-    assert find_inconsistencies(sink) == []
+    assert find_inconsistencies(sink) == [] and shared_consistency(sink, s) == []
 
 
 # -- R2023: the reliable layer ------------------------------------------------------------------
@@ -332,7 +354,7 @@ def test_R2023_reliable_ccp_keeps_its_schedule_under_fair_channel_faults(data):
     assert [x["schedule"] for x in sink.of("schedule")] == [x["schedule"] for x in base_sink.of("schedule")]
     assert find_execution_violations(sink, exact=False) == []
     assert find_order_violations(sink) == []
-    assert find_safety_violations(sink, s, {}) == []
+    assert find_safety_violations(sink, s, {}) == [] and shared_safety(sink, s) == []
     assert summary["makespan"] >= base["makespan"]
 
 
@@ -355,8 +377,10 @@ def test_R2053_loss_breaks_plain_ccp_consistency_and_the_reliable_layer_repairs_
             found = sched
             break
     assert found is not None, "no lost selection made the replicas differ"
+    assert any(v.rule == "R1621" for v in shared_consistency(sink, s))  # chapter 16's predicate agrees
     summary, sink = run(s, found, reliable=True)
     assert find_inconsistencies(sink) == [] and summary["verdict"] == "finished"
+    assert [v for v in shared_consistency(sink, s) if v.rule != "R1623" and v.rule != "R1625"] == []
 
 
 def test_R2053_a_lost_found_message_leaves_the_object_out_of_one_replica():
