@@ -13,6 +13,7 @@ from .refimpl.engine import RunOptions, run_scenario
 from .spec.errors import InputError, InterpreterBug
 from .spec.events import VERDICTS
 from .spec.faults import (
+    DEFAULT_HEARTBEAT,
     FAULT_LIMITS,
     PROTOCOL_MESSAGE_KINDS,
     FaultSchedule,
@@ -49,6 +50,8 @@ def fault_options(fn: Callable) -> Callable:
         click.option("--miss", multiple=True, metavar="AGENT:OBJECT", help="AGENT's sensor misses OBJECT."),
         click.option("--reliable", is_flag=True, help="CCP over the reliable broadcast layer (R2020)."),
         click.option("--recover", is_flag=True, help="CCP crash detection and re-coordination (R2030)."),
+        click.option("--heartbeat", type=click.IntRange(1, FAULT_LIMITS["heartbeat"]), default=None,
+                     help=f"Steps between heartbeats with --recover (default {DEFAULT_HEARTBEAT})."),
     ]
     for opt in reversed(opts):
         fn = opt(fn)
@@ -84,6 +87,10 @@ def resolve_fault_options(scenario: Any, protocol: str, kw: dict) -> tuple[Fault
     owners = compute_owners(scenario)
     check_fault_schedule(schedule, scenario.agents, owners, protocol, source=source)
     extra = []
+    if kw.get("heartbeat") is not None:
+        if not kw.get("recover"):
+            raise InputError("applies only with --recover", field="--heartbeat")
+        extra.append(("heartbeat", kw["heartbeat"]))
     if kw.get("recover"):
         extra.append(("recover", True))
     if kw.get("reliable"):

@@ -563,3 +563,15 @@ def test_R2059_hcp_discards_stray_answers_under_faults():
     summary = run_scenario(scenario, options, sink).summary
     assert summary["verdict"] in VERDICTS
     assert find_safety_violations(sink, scenario, crash_steps(options.faults)) == []
+
+
+def test_R2030_heartbeat_period_sets_the_detection_step():
+    s = generate_scenario(4, 6, 3, area=Area(40, 20), latency=2)
+    for h, crash in ((7, 60), (10, 60), (3, 61)):
+        sched = parse_fault_schedule({"format": F, "crash": [{"agent": 2, "step": crash}]})
+        summary, sink = run(s, sched, recover=True, heartbeat=h)
+        beats = [m for m in sink.of("message_sent") if m["kind"] == "alive"]
+        assert {m["step"] % h for m in beats} == {0}
+        suspects = [f for f in sink.of("fault") if f["fault"] == "suspect"]
+        assert sorted(f["agent"] for f in suspects) == [0, 1, 3] and {f["suspected"] for f in suspects} == {2}
+        assert {f["step"] for f in suspects} == {-(-crash // h) * h + s.latency}

@@ -164,6 +164,9 @@ def test_R2018_run_with_fault_options(cli, tmp_path):
     assert summary["faults"]["crashed"] == [2, 3]
     assert summary["faults"]["injected"]["duplicate"] > 0
     assert summary["verdict"] in ("finished", "stranded")
+    beats = cli("run", str(scenario), "--no-trace", "--json", "--recover", "--heartbeat", "7", "--crash", "1@60")
+    assert beats.returncode == 0, beats.stderr
+    assert json.loads(beats.stdout)["faults"]["crashed"] == [1]
     plain = cli("run", str(scenario), "--no-trace", "--reliable")
     assert plain.returncode == 0 and "faults" in plain.stdout and "finished" in plain.stdout
 
@@ -176,6 +179,8 @@ def test_R2018_run_with_fault_options(cli, tmp_path):
     (["--miss", "1-2"], "--miss: must be AGENT:OBJECT"),
     (["--loss", "2", "--fault-seed", "1"], "--loss"),
     (["--faults", "/nonexistent/f.json"], "cannot read"),
+    (["--heartbeat", "5"], "--heartbeat: applies only with --recover"),
+    (["--heartbeat", "0", "--recover"], "--heartbeat"),
 ])
 def test_R2018_bad_fault_options_exit_2_with_one_line(cli, args, words):
     r = cli("run", "--no-trace", *args)
