@@ -822,4 +822,8 @@ def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), si
     """R1906: run ``scenario`` with the fast engine (the step engine for protocols it lacks)."""
     if not is_fast_supported(options.protocol):
         return run_scenario(scenario, options, sink)
+    from .faults import is_fault_tolerant
+
+    if (options.faults is not None and not options.faults.is_empty) or is_fault_tolerant(options):
+        return run_scenario(scenario, options, sink)  # R2001: faulty runs use the step engine's fault hooks
     return FastEngine(scenario, options, sink).run()

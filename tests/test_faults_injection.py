@@ -347,3 +347,14 @@ def test_R2022_duplicates_discarded_and_order_repaired_before_the_protocol_sees_
     closes = [d["step"] for d in sink2.of("decision") if d["agent"] == 1 and d["round"] == sel["payload"]["round"]]
     assert closes == [sel["deliver_at"] + 2]  # two steps after the clock would have closed it
     assert [x["schedule"] for x in sink2.of("schedule")] == [x["schedule"] for x in base.of("schedule")]
+
+
+def test_R2001_the_fast_engine_runs_faulty_runs_on_the_step_engine():
+    from ostlab.refimpl.fastengine import run_scenario_fast
+
+    sched = parse_fault_schedule({"format": F, "crash": [{"agent": 1, "step": 120}], "duplicate": [{"kind": "found"}]})
+    for extra in ((), (("recover", True),), (("reliable", True),)):
+        a, b = ListSink(), ListSink()
+        ra = run_scenario(S, RunOptions(faults=sched, extra=extra), a)
+        rb = run_scenario_fast(S, RunOptions(faults=sched, extra=extra), b)
+        assert ra.summary == rb.summary and a.events == b.events
