@@ -102,7 +102,13 @@ class HCPLogic(CarryLogic):
             elif kind == "offer":
                 m["offers_in"].append((msg.sender, p["attempt"], tuple(p["position"])))
             elif kind in ("accept", "release"):
-                m["answers"].append((msg.sender, kind, p["attempt"], p.get("object")))
+                answer = (msg.sender, kind, p["attempt"], p.get("object"))
+                if self.engine.faults is not None:  # fault hook (R2059): a duplicated answer is filed once
+                    seen = m.setdefault("answers_seen", set())
+                    if answer in seen:
+                        continue
+                    seen.add(answer)
+                m["answers"].append(answer)
             elif kind == "delivered":
                 m["delivered"] += 1
             elif kind == "search_done":

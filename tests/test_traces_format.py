@@ -104,7 +104,7 @@ def test_R1204_schemas_are_the_spec_files_and_every_message_validates(trace):
     for topic, _, _, data in _messages(path):
         validators[topic].validate(json.loads(data))
         seen.add(topic)
-    assert set(TOPICS) <= seen
+    assert set(TOPICS) - {"fault"} <= seen  # R2015: the fault channel carries events only under faults
 
 
 def test_R1204_schema_validation_catches_a_bad_record():
