@@ -13,10 +13,13 @@ from ostlab.recording import record_run
 from ostlab.refimpl.engine import RunOptions
 from ostlab.runner import RunRequest
 from ostlab.spec.errors import InputError
+from ostlab.spec.faults import parse_fault_schedule
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area
+from ostlab.spec.machines import PROTOCOLS
 from ostlab.traces import get_state_at, iter_states, open_trace
 from ostlab.traces import state as state_mod
+from ostlab.traces.state import get_view
 
 SCENARIOS = [
     generate_scenario(4, 6, 3, area=Area(40, 20)),
@@ -25,14 +28,18 @@ SCENARIOS = [
 ]
 
 
-@pytest.fixture(scope="module", params=range(len(SCENARIOS)))
+CASES = [(p, k) for p in sorted(PROTOCOLS) for k in range(len(SCENARIOS))]
+
+
+@pytest.fixture(scope="module", params=CASES, ids=[f"{p}-{k}" for p, k in CASES])
 def pair(request, tmp_path_factory):
-    s = SCENARIOS[request.param]
+    protocol, k = request.param
+    s = SCENARIOS[k]
     d = tmp_path_factory.mktemp("st")
     every, sparse = str(d / "k1.mcap"), str(d / "k29.mcap")
-    record_run(RunRequest(s, RunOptions(keyframe_interval=1)), every)
-    record_run(RunRequest(s, RunOptions(keyframe_interval=29)), sparse, chunk_size=4096)
-    truth = {step: rec for _, step, rec in open_trace(every).events(("keyframe",))}
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=1)), every)
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=29)), sparse, chunk_size=4096)
+    truth = {step: get_view(rec) for _, step, rec in open_trace(every).events(("keyframe",))}
     return truth, sparse
 
 
@@ -85,9 +92,27 @@ def test_R1215_steps_outside_the_trace_are_input_errors(pair):
     r = open_trace(sparse)
     end = r.summary["steps"]  # the final configuration, after the last step, is defined
     final = get_state_at(r, end)
-    assert final["step"] == end and all(a["state"] == "FINISH" for a in final["agents"])
-    assert all(o["status"] == "delivered" for o in final["objects"])
+    if r.summary["verdict"] == "finished":
+        assert final["step"] == end and all(a["state"] == "FINISH" for a in final["agents"])
+        assert all(o["status"] == "delivered" for o in final["objects"])
     with pytest.raises(InputError, match="beyond the end"):
         get_state_at(r, end + 1)
     with pytest.raises(InputError, match="negative"):
         get_state_at(r, -1)
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "hcp"])
+@pytest.mark.parametrize("crash_step", [30, 100, 150])
+def test_R1215_crashed_agents_and_dropped_objects_stand_still(protocol, crash_step, tmp_path):
+    """With a crash (R2014) the reconstruction still equals the engine's configuration at every step."""
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": crash_step}]})
+    s = generate_scenario(5, 8, 4, area=Area(40, 20))
+    every, sparse = str(tmp_path / "k1.mcap"), str(tmp_path / "k23.mcap")
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=1, faults=faults)), every)
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=23, faults=faults)), sparse)
+    truth = {st: get_view(r) for _, st, r in open_trace(every).events(("keyframe",))}
+    assert max(truth) > crash_step
+    got = list(iter_states(open_trace(sparse), sorted(truth)))
+    assert [st for st, g in zip(sorted(truth), got) if g != truth[st]] == []
+    # and from a keyframe after the crash, with no crash event in sight
+    assert get_state_at(open_trace(sparse), max(truth)) == truth[max(truth)]
