@@ -92,6 +92,11 @@ class HCPLogic(CarryLogic):
         if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
             m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
+            if self.engine.faults is not None:  # fault hook (R2059): a duplicated copy is filed once
+                seen_ids = m.setdefault("messages_seen", set())
+                if msg.id in seen_ids:
+                    continue
+                seen_ids.add(msg.id)
             p = msg.payload
             kind = msg.kind
             if kind == "help":

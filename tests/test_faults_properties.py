@@ -257,11 +257,10 @@ def without_fault_events(sink: ListSink) -> list:
 @given(st.data())
 @settings(max_examples=max(40, settings().max_examples))
 def test_R2050_R2057_every_faulty_run_ends_with_a_verdict_and_stays_safe(data):
-    """R2050 for CCP and its variants under any schedule; R2057: HCP under crashes and misses."""
+    """R2050 for every protocol under any schedule (R2057, R2059: HCP files each message copy once)."""
     s = data.draw(small_scenarios())
     protocol = data.draw(st.sampled_from(["ccp", "ccp", "hcp", "ccp-batch", "ccp-coordinator"]))
-    kinds = ("crash", "miss") if protocol == "hcp" else ("drop", "delay", "duplicate", "reorder", "crash", "miss",
-                                                         "random")  # R2057: HCP only under crashes and misses
+    kinds = ("drop", "delay", "duplicate", "reorder", "crash", "miss", "random")
     schedule = data.draw(fault_schedules(s, kinds=kinds, max_loss=0.5, protocol=protocol))
     modes = [{}, {"reliable": True}, {"recover": True}, {"reliable": True, "recover": True}] if protocol == "ccp" else [{}]
     mode = data.draw(st.sampled_from(modes))
@@ -580,12 +579,12 @@ def test_R2030_heartbeat_period_sets_the_detection_step():
         assert {f["step"] for f in suspects} == {-(-crash // h) * h + s.latency}
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason="R2057: known HCP defect under a duplicated release")
-def test_R2057_known_hcp_defect_under_duplicated_messages():
+def test_R2057_R2059_hcp_survives_a_duplicated_release():
+    """Regression: a duplicated copy used to make a carrying partner quit its group (TypeError)."""
     from ostlab.spec.scenario import ScenarioObject
 
     s = Scenario(agents=2, objects=(ScenarioObject(0, (3, 1), (2, 1), 2), ScenarioObject(1, (4, 1), (2, 0), 1)),
                  area=Area(5, 2))
     sched = parse_fault_schedule({"format": F, "duplicate": [{"from": 0, "after": 2}]})
     summary = run_scenario(s, RunOptions(protocol="hcp", faults=sched)).summary
-    assert summary["verdict"] in VERDICTS
+    assert summary["verdict"] == "finished"
