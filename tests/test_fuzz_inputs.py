@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import sys
+import tempfile
 from contextlib import redirect_stderr, redirect_stdout
 
 from hypothesis import given
@@ -121,11 +123,15 @@ def test_R002_cli_arguments_never_crash(args):
         args = [a for a in args if a != "draw"]
     out, err = io.StringIO(), io.StringIO()
     code = 0
+    here = os.getcwd()
+    os.chdir(tempfile.mkdtemp(prefix="ostlab-fuzz-"))  # a run may record a trace in ostlab-runs/
     with redirect_stdout(out), redirect_stderr(err):
         try:
             cli.main(args=args, prog_name="ostlab")
         except SystemExit as e:
             code = e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
+        finally:
+            os.chdir(here)
     assert code in (0, 1, 2), (args, err.getvalue())
     assert "Traceback" not in err.getvalue()
     if code == 2:
