@@ -498,6 +498,8 @@ class HCPLogic(CarryLogic):
             return True
         if motion == "IDLE" and is_task_done(self.n, m["found_counts"], m["delivered"]):
             return True
+        if comm == "LISTENING" and m["held"] and motion in FREE_MOTION:
+            return True  # it offers in its next comm run (became free after its comm module ran)
         return False
 
     def detect_deadlock(self) -> dict | None:

@@ -323,3 +323,21 @@ def test_hcp_runs_are_deterministic_across_hash_seeds(cli, tmp_path):
     outs = {cli("run", str(path), "--protocol", "hcp", "--deadlock", d, "--json", "--no-trace",
                 env={"PYTHONHASHSEED": h}).stdout for d in ("timeout",) for h in ("0", "12345")}
     assert len(outs) == 1 and outs.pop()
+
+
+def test_R1335_a_free_listener_holding_a_request_is_active():
+    """It will offer in its next comm run, so the configuration is not yet stuck (no false deadlock)."""
+    from ostlab.refimpl.engine import Engine, RunOptions
+    from ostlab.refimpl.hcp import FREE_MOTION
+    from ostlab.spec.scenario import generate_scenario
+    from ostlab.spec.world import Area
+
+    e = Engine(generate_scenario(2, 1, 0, area=Area(10, 4)), RunOptions(protocol="hcp"))
+    a = e.agents[1]
+    a.modules["motion"] = "BACKOFF"  # free (R1322), and under priority not active by itself
+    assert "BACKOFF" in FREE_MOTION
+    a.modules["comm"] = "LISTENING"
+    a.mem["held"] = {}
+    assert not e.logic.is_active(a)
+    a.mem["held"] = {0: ((1, 0), 0)}
+    assert e.logic.is_active(a)
