@@ -68,6 +68,20 @@ class CarryLogic:
         self.engine.committed[a.target] -= 1
 
     # -- activities (R606 d) -----------------------------------------------------------------
+    def event_search_search_complete(self, a: "Agent") -> bool:
+        """R405, R1305: the sweep is complete once the agent has stood on its last waypoint."""
+        return a.waypoint >= len(a.path)
+
+    def event_search_complete(self, a: "Agent") -> bool:
+        """R612-R613, R1305: the other modules see the search module DONE."""
+        return a.modules["search"] == "DONE"
+
+    def emit_found(self, a: "Agent", key) -> None:
+        """R404, R1104: report that agent ``a`` found the object ``key``."""
+        obj = self.engine.object_by_key[key]
+        self.engine.emit(TOPIC_OBJECT, {"step": self.engine.step_no, "object": obj.id, "event": "found",
+                                        "agents": [a.id], "position": list(obj.position)})
+
     def activity_sweep(self, a: "Agent") -> None:
         """R403, R405: move toward the next waypoint of the sweep."""
         if a.waypoint < len(a.path):

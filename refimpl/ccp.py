@@ -11,15 +11,13 @@ from typing import TYPE_CHECKING
 
 from ..spec.coordination import (
     CoordinationState,
-    ProblemAgent,
     ProblemObject,
     compute_opt,
     compute_selection,
     compute_threshold,
     process_assignment,
 )
-from ..spec.events import TOPIC_DECISION, TOPIC_OBJECT, TOPIC_SCHEDULE
-from ..spec.scenario import ObjectKey
+from ..spec.events import TOPIC_DECISION, TOPIC_SCHEDULE
 from ..spec.search import is_sensed
 from .carry import CarryLogic
 
@@ -89,18 +87,8 @@ class CCPLogic(CarryLogic):
             m["unfound"].remove(key)
             m["known"].add(key)
             m["to_announce"].append(key)
-            obj = self.engine.object_by_key[key]
-            self.engine.emit(TOPIC_OBJECT, {"step": self.engine.step_no, "object": obj.id, "event": "found",
-                                            "agents": [a.id], "position": list(obj.position)})
+            self.emit_found(a, key)
         m["sensed"] = []
-
-    def event_search_search_complete(self, a: "Agent") -> bool:
-        """R405: the sweep is complete once the agent has stood on its last waypoint."""
-        return a.waypoint >= len(a.path)
-
-    def event_search_complete(self, a: "Agent") -> bool:
-        """R612-R613: the other modules see the search module DONE."""
-        return a.modules["search"] == "DONE"
 
     # -- comm module (R612, R501, R701-R706) -------------------------------------------------
     def event_comm_object_found(self, a: "Agent") -> bool:

@@ -12,7 +12,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from ..spec.errors import InterpreterBug
-from ..spec.events import TOPIC_OBJECT
 from ..spec.hcp import (
     compute_backoff,
     compute_deadlock_cycle,
@@ -136,18 +135,8 @@ class HCPLogic(CarryLogic):
             m["queue"].append((self.engine.step_no, key))
             m["own_objects"].append(key)
             m["found"] += 1
-            obj = self.engine.object_by_key[key]
-            self.engine.emit(TOPIC_OBJECT, {"step": self.engine.step_no, "object": obj.id, "event": "found",
-                                            "agents": [a.id], "position": list(obj.position)})
+            self.emit_found(a, key)
         m["sensed"] = []
-
-    def event_search_search_complete(self, a: "Agent") -> bool:
-        """R1305: the sweep is complete once the agent has stood on its last waypoint."""
-        return a.waypoint >= len(a.path)
-
-    def event_search_complete(self, a: "Agent") -> bool:
-        """R1305: the other modules see the search module DONE."""
-        return a.modules["search"] == "DONE"
 
     # -- motion module (R1312) ---------------------------------------------------------------
     def event_motion_object_found(self, a: "Agent") -> bool:

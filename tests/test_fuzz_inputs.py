@@ -1,4 +1,5 @@
-"""Fuzzing every input boundary of chapters 2 and 7: only one-line InputErrors, never a crash (R001, R002).
+"""Fuzzing every input boundary: scenarios, problems, JSON, CLI arguments, trace files, fault
+schedules and replies of an implementation under test (issue 8; R001, R002, R1212, R2002, R1807).
 
 Hypothesis feeds arbitrary JSON values, mutated valid documents, raw bytes and CLI argument
 lists; the parsers must either accept the input or raise :class:`InputError`.
@@ -9,14 +10,20 @@ from __future__ import annotations
 import io
 import json
 import os
-import sys
 import tempfile
 from contextlib import redirect_stderr, redirect_stdout
 
 from hypothesis import given
 from hypothesis import strategies as st
 
+from pathlib import Path
+
+from hypothesis import settings
+
 from ostlab.cli import cli
+from ostlab.harness.wire import WireError, check_reply
+from ostlab.spec.faults import parse_fault_schedule
+from ostlab.traces import open_trace
 from ostlab.spec.coordination import parse_problem
 from ostlab.spec.errors import InputError
 from ostlab.spec.scenario import load_json, parse_scenario
@@ -136,3 +143,85 @@ def test_R002_cli_arguments_never_crash(args):
     assert "Traceback" not in err.getvalue()
     if code == 2:
         assert len(err.getvalue().strip().splitlines()) == 1, err.getvalue()
+
+
+# -- trace files, fault schedules, replies ------------------------------------------------------
+ROOT = Path(__file__).resolve().parent.parent
+TRACE = (ROOT / "vectors" / "run" / "001-two-agents.mcap").read_bytes()
+
+@st.composite
+def damaged_traces(draw):
+    """A real trace with bit flips, a cut, or inserted junk."""
+    data = bytearray(TRACE)
+    for _ in range(draw(st.integers(0, 6))):
+        at = draw(st.integers(0, len(data) - 1))
+        data[at] ^= 1 << draw(st.integers(0, 7))
+    if draw(st.booleans()):
+        at = draw(st.integers(0, len(data)))
+        data[at:at] = draw(st.binary(min_size=1, max_size=16))
+    if draw(st.booleans()):
+        data = data[: draw(st.integers(0, len(data)))]
+    return bytes(data)
+
+
+@settings(max_examples=max(60, settings().max_examples))
+@given(damaged_traces())
+def test_R1212_damaged_traces_read_or_fail_with_one_line(tmp_path_factory, data):
+    path = tmp_path_factory.mktemp("fuzz") / "t.mcap"
+    path.write_bytes(data)
+    try:
+        reader = open_trace(str(path))
+        events = list(reader.events())
+        _ = reader.summary, reader.run_config, reader.truncated_after
+        assert all(isinstance(topic, str) and isinstance(step, int) for topic, step, _ in events)
+    except InputError as e:
+        assert "\n" not in e.one_line() and str(path) in e.one_line()
+
+
+def test_R1212_undamaged_trace_reads_back():
+    """Control: the fuzz input itself is a readable trace with events."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "t.mcap"
+        path.write_bytes(TRACE)
+        reader = open_trace(str(path))
+        assert reader.truncated_after is None and len(list(reader.events())) > 10
+
+
+VALID_FAULTS = {"format": "ostlab-faults/1", "drop": [{"kind": "select", "from": 0, "nth": 1}],
+                "crash": [{"agent": 1, "step": 40}], "random": {"seed": 3, "loss": 0.1}}
+
+
+@given(st.sampled_from(list(_paths(VALID_FAULTS))), json_values)
+def test_R2002_fault_schedule_parser_on_mutated_documents(path, value):
+    try:
+        parse_fault_schedule(_replace(VALID_FAULTS, path, value), source="f.json")
+    except InputError as e:
+        assert e.one_line().startswith("f.json") and "\n" not in e.one_line()
+
+
+def test_R2002_valid_fault_schedule_control():
+    assert parse_fault_schedule(VALID_FAULTS) is not None
+
+
+REPLY_TYPES = ["error", "init_ok", "schedule_ok", "run_ok", "agent_start_ok", "agent_step_ok", "agent_settle_ok",
+               "agent_end_ok", "shutdown_ok", "nonsense"]
+
+
+@given(json_values)
+def test_R1807_arbitrary_replies_are_explained_wire_errors(value):
+    try:
+        check_reply(value, 1, "schedule_ok")
+    except WireError as e:
+        assert e.kind in ("schema", "wrong_reply") and "\n" not in e.explain()
+
+
+@given(st.sampled_from(REPLY_TYPES), st.integers(-2, 3), st.dictionaries(st.text(max_size=10), json_values, max_size=4))
+def test_R1807_replies_with_random_bodies(kind, rid, body):
+    reply = {**body, "type": kind, "in_reply_to": rid}
+    try:
+        out = check_reply(reply, 1, "schedule_ok")
+        assert out["in_reply_to"] == 1 and out["type"] in ("schedule_ok", "error")
+    except WireError as e:
+        assert "\n" not in e.explain()
