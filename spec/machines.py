@@ -114,6 +114,17 @@ class Protocol:
 
 T = Transition
 
+#: R802-R804: the cooperative carry cycle shared by the CCP family's motion modules ...
+CARRY_ROWS = (
+    T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
+    T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
+    T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
+)
+#: ... and the same cycle in their global FSAs (paper Fig. 2).
+CARRY_GLOBAL_ROWS = tuple(Transition(t.source, t.event, t.target, t.guard, t.action) for t in CARRY_ROWS)
+#: R604: what each motion state of the CCP family does in the move phase.
+CARRY_ACTIVITIES = (("SWEEPING", "sweep"), ("HELPING", "go_to_object"), ("MOVING", "carry"))
+
 #: R610: the CCP agent as one FSA (paper Fig. 2).
 CCP_GLOBAL = Machine(
     name="ccp",
@@ -128,9 +139,7 @@ CCP_GLOBAL = Machine(
         T("SELECTING", "schedule_complete", "DECISION", action="adopt_schedule"),
         T("DECISION", "next_object", "HELPING", action="take_next_object"),
         T("DECISION", "all_finished", "FINISH", action="finish"),
-        T("HELPING", "reach", "WAITING", action="join"),
-        T("WAITING", "enough_agents", "MOVING", action="lift"),
-        T("MOVING", "arrive", "DECISION", action="release"),
+        *CARRY_GLOBAL_ROWS,
     ),
 )
 
@@ -175,11 +184,9 @@ CCP_MOTION = Machine(
           realizes="next_object"),
         T("DECISION", "all_finished", "FINISH", guard="no_next_object", action="finish",
           realizes="all_finished"),
-        T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
-        T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
-        T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
+        *CARRY_ROWS,
     ),
-    activities=(("SWEEPING", "sweep"), ("HELPING", "go_to_object"), ("MOVING", "carry")),
+    activities=CARRY_ACTIVITIES,
 )
 
 #: R605: how module states project onto the Fig. 2 state.
@@ -365,9 +372,7 @@ CCP_BATCH_GLOBAL = Machine(
         T("DECISION", "next_object", "HELPING", action="take_next_object"),
         T("DECISION", "await_batch", "SELECTING"),
         T("DECISION", "all_finished", "FINISH", action="finish"),
-        T("HELPING", "reach", "WAITING", action="join"),
-        T("WAITING", "enough_agents", "MOVING", action="lift"),
-        T("MOVING", "arrive", "DECISION", action="release"),
+        *CARRY_GLOBAL_ROWS,
     ),
 )
 
@@ -403,11 +408,9 @@ CCP_BATCH_MOTION = Machine(
         T("DECISION", "all_finished", "FINISH", guard="all_scheduled_and_done", action="finish",
           realizes="all_finished"),
         T("DECISION", "await_batch", "IDLE", guard="awaiting_batch", realizes="await_batch"),
-        T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
-        T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
-        T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
+        *CARRY_ROWS,
     ),
-    activities=(("SWEEPING", "sweep"), ("HELPING", "go_to_object"), ("MOVING", "carry")),
+    activities=CARRY_ACTIVITIES,
 )
 
 #: R1425: ccp-batch's projection: the motion module decides; IDLE is "awaiting coordination".
