@@ -496,6 +496,10 @@ class FastCCPLogic(CCPLogic):
         return max(w, now + 1)
 
 
+#: The message kinds HCP sends (R1320-R1340).
+HCP_MESSAGE_KINDS = ("help", "closed", "offer", "accept", "release", "delivered", "search_done")
+
+
 class FastHCPLogic(HCPLogic):
     """R1901-R1904, R1908: HCP's logic with analytic sensing along an interruptible sweep and wake-ups."""
 
@@ -525,25 +529,10 @@ class FastHCPLogic(HCPLogic):
         m["sensed"] = sorted(k for k in sensed if k in m["unfound"])
 
     def file_message(self, a: Agent, msg: Message) -> bool:
-        """R1902, R1304: file a delivered message as begin_step would; any HCP message may enable a row."""
-        m = a.mem
-        p = msg.payload
-        kind = msg.kind
-        if kind == "help":
-            m["held"][msg.sender] = (tuple(p["stamp"]), p["attempt"])
-        elif kind == "closed":
-            if m["held"].get(msg.sender, (None, None))[1] == p["attempt"]:
-                del m["held"][msg.sender]
-        elif kind == "offer":
-            m["offers_in"].append((msg.sender, p["attempt"], tuple(p["position"])))
-        elif kind in ("accept", "release"):
-            m["answers"].append((msg.sender, kind, p["attempt"], p.get("object")))
-        elif kind == "delivered":
-            m["delivered"] += 1
-        elif kind == "search_done":
-            m["found_counts"][msg.sender] = p["found"]
-        else:
-            raise InterpreterBug(f"fast engine: unknown message kind {kind!r}")
+        """R1902, R1304: file a delivered message as begin_step does; any HCP message may enable a row."""
+        if msg.kind not in HCP_MESSAGE_KINDS:
+            raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
+        super().file_message(a, msg)
         return True
 
     def _touch_waiting(self, key: ObjectKey) -> None:

@@ -91,32 +91,37 @@ class HCPLogic(CarryLogic):
         if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
             m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
-            if self.engine.faults is not None:  # fault hook (R2059): a duplicated copy is filed once
-                seen_ids = m.setdefault("messages_seen", set())
-                if msg.id in seen_ids:
-                    continue
-                seen_ids.add(msg.id)
-            p = msg.payload
-            kind = msg.kind
-            if kind == "help":
-                m["held"][msg.sender] = (tuple(p["stamp"]), p["attempt"])
-            elif kind == "closed":
-                if m["held"].get(msg.sender, (None, None))[1] == p["attempt"]:
-                    del m["held"][msg.sender]
-            elif kind == "offer":
-                m["offers_in"].append((msg.sender, p["attempt"], tuple(p["position"])))
-            elif kind in ("accept", "release"):
-                answer = (msg.sender, kind, p["attempt"], p.get("object"))
-                if self.engine.faults is not None:  # fault hook (R2059): a duplicated answer is filed once
-                    seen = m.setdefault("answers_seen", set())
-                    if answer in seen:
-                        continue
-                    seen.add(answer)
-                m["answers"].append(answer)
-            elif kind == "delivered":
-                m["delivered"] += 1
-            elif kind == "search_done":
-                m["found_counts"][msg.sender] = p["found"]
+            self.file_message(a, msg)
+
+    def file_message(self, a: "Agent", msg) -> None:
+        """R1304, R606 (b): file one delivered message into the agent's knowledge."""
+        m = a.mem
+        if self.engine.faults is not None:  # fault hook (R2059): a duplicated copy is filed once
+            seen_ids = m.setdefault("messages_seen", set())
+            if msg.id in seen_ids:
+                return
+            seen_ids.add(msg.id)
+        p = msg.payload
+        kind = msg.kind
+        if kind == "help":
+            m["held"][msg.sender] = (tuple(p["stamp"]), p["attempt"])
+        elif kind == "closed":
+            if m["held"].get(msg.sender, (None, None))[1] == p["attempt"]:
+                del m["held"][msg.sender]
+        elif kind == "offer":
+            m["offers_in"].append((msg.sender, p["attempt"], tuple(p["position"])))
+        elif kind in ("accept", "release"):
+            answer = (msg.sender, kind, p["attempt"], p.get("object"))
+            if self.engine.faults is not None:  # fault hook (R2059): a duplicated answer is filed once
+                seen = m.setdefault("answers_seen", set())
+                if answer in seen:
+                    return
+                seen.add(answer)
+            m["answers"].append(answer)
+        elif kind == "delivered":
+            m["delivered"] += 1
+        elif kind == "search_done":
+            m["found_counts"][msg.sender] = p["found"]
 
     # -- search module (R1311) ---------------------------------------------------------------
     def event_search_object_found(self, a: "Agent") -> bool:
