@@ -207,17 +207,21 @@ class _SharedRounds:
         return int(self.cost.max())
 
 
+def init_sense_plan(engine, a: Agent) -> None:
+    """R1904: the steps at which the agent's sweep first senses each of its own objects, in order."""
+    own = a.mem["unfound"]
+    steps = compute_sense_steps(engine.scenario.base, a.path, [(k[0], k[1]) for k in own],
+                                engine.scenario.sensor_range)
+    a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
+    a.mem["sense_next"] = 0
+
+
 class FastCCPLogic(CCPLogic):
     """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
-        e = self.engine
-        own = a.mem["unfound"]
-        steps = compute_sense_steps(e.scenario.base, a.path, [(k[0], k[1]) for k in own],
-                                    e.scenario.sensor_range)
-        a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
-        a.mem["sense_next"] = 0
+        init_sense_plan(self.engine, a)
         a.mem["group"] = None
 
     def begin_step(self, a: Agent) -> None:
@@ -505,12 +509,7 @@ class FastHCPLogic(HCPLogic):
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
-        e = self.engine
-        own = a.mem["unfound"]
-        steps = compute_sense_steps(e.scenario.base, a.path, [(k[0], k[1]) for k in own],
-                                    e.scenario.sensor_range)
-        a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
-        a.mem["sense_next"] = 0
+        init_sense_plan(self.engine, a)
 
     def begin_step(self, a: Agent) -> None:
         """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
