@@ -146,11 +146,15 @@ class CCPLogic(CarryLogic):
         """R702: coordinating m objects takes m rounds of one latency each (variants override)."""
         return m * self.latency
 
+    def get_own_selection(self, a: "Agent"):
+        """R704 (1): the agent's locally cost-optimal unscheduled object on its replica."""
+        m = a.mem
+        return m["key_of"][compute_selection(m["replica"], a.id)]
+
     def _select_and_broadcast(self, a: "Agent") -> None:
         """R704 (1): select the locally cost-optimal object and broadcast it for this round."""
         m = a.mem
-        sel = compute_selection(m["replica"], a.id)
-        m["selection"] = m["key_of"][sel]
+        m["selection"] = self.get_own_selection(a)
         m["deadline"] = self.engine.step_no + self.latency
         self.engine.send(a, "select", {"round": m["round"], "object": m["selection"]})
 

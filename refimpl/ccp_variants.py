@@ -13,7 +13,6 @@ from ..spec.coordination import (
     CoordinationState,
     ProblemObject,
     compute_opt,
-    compute_selection,
     compute_threshold,
     process_assignment,
 )
@@ -54,8 +53,7 @@ class CoordinatorLogic(CCPLogic):
     def _select_and_broadcast(self, a: "Agent") -> None:
         """R1411: select as in CCP; send the selection to the coordinator only (it keeps its own)."""
         m = a.mem
-        sel = compute_selection(m["replica"], a.id)
-        m["selection"] = m["key_of"][sel]
+        m["selection"] = self.get_own_selection(a)
         now = self.engine.step_no
         m["decide_at"] = now + self.latency
         m["result_at"] = now + 2 * self.latency

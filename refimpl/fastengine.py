@@ -281,26 +281,30 @@ class FastCCPLogic(CCPLogic):
         if keys:
             self._select_and_broadcast(a)
 
-    def _select_and_broadcast(self, a: Agent) -> None:
-        m = a.mem
-        g = m["group"]
-        m["selection"] = g.keys[g.selections[m["round"]][a.id]]
-        m["deadline"] = self.engine.step_no + self.latency
-        self.engine.send(a, "select", {"round": m["round"], "object": m["selection"]})
+    def get_group_round(self, a: Agent) -> int:
+        """R1905: the index of the agent's current round among its group's rounds (CCP: the round)."""
+        return a.mem["round"]
+
+    def get_own_selection(self, a: Agent) -> ObjectKey:
+        """R1905, R704 (1): the agent's selection, read from its group's shared round."""
+        g = a.mem["group"]
+        return g.keys[g.selections[self.get_group_round(a)][a.id]]
 
     def guard_objects_remain(self, a: Agent) -> bool:
-        return a.mem["round"] < len(a.mem["key_of"])
+        return self.get_group_round(a) < len(a.mem["key_of"])
 
     def guard_no_objects_remain(self, a: Agent) -> bool:
-        return a.mem["round"] >= len(a.mem["key_of"])
+        return self.get_group_round(a) >= len(a.mem["key_of"])
 
-    def action_close_round(self, a: Agent) -> None:
+    def process_shared_decision(self, a: Agent) -> tuple:
+        """R1905, R704-R705: the agent's ballot of its current round is the group's; emit its decision."""
         m = a.mem
         g: _SharedRounds = m["group"]
         k = m["round"]
         ballot = [(a.id, m["selection"])] + m["ballots"].pop(k, [])
         ballot.sort()
-        shared, opt, threshold, agents, start, finish = g.get_round(k)
+        closing = g.get_round(self.get_group_round(a))
+        shared, opt, threshold, agents, start, finish = closing
         if ballot != shared:
             raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
         e = self.engine
@@ -311,10 +315,16 @@ class FastCCPLogic(CCPLogic):
                 "selections": [[s, world[key].id] for s, key in ballot],
                 "opt": world[g.keys[opt]].id, "threshold": threshold,
                 "assigned": list(agents), "start": start, "finish": finish,
+                **self.get_decision_extra(a),
             })
-        m["round"] = k + 1
+        return closing
+
+    def action_close_round(self, a: Agent) -> None:
+        self.process_shared_decision(a)
+        m = a.mem
+        m["round"] += 1
         m["deadline"] = None
-        if m["round"] < len(g.keys):
+        if self.guard_objects_remain(a):
             self._select_and_broadcast(a)
 
     def action_adopt_schedule(self, a: Agent) -> None:
@@ -957,3 +967,6 @@ def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), si
     if (options.faults is not None and not options.faults.is_empty) or is_fault_tolerant(options):
         return run_scenario(scenario, options, sink)  # R2001: faulty runs use the step engine's fault hooks
     return FastEngine(scenario, options, sink).run()
+
+
+from . import fastvariants  # noqa: E402,F401  (registers the CCP variants' fast logics, R1906)

@@ -1,0 +1,165 @@
+"""The fast engine's logics for the CCP variants (SPEC.md R1909-R1912, chapter 14).
+
+``ccp-coordinator`` and ``ccp-batch`` keep CCP's search, announcements and execution (R1401), so
+their fast logics are :class:`~ostlab.refimpl.fastengine.FastCCPLogic` (analytic sensing, shared
+rounds, carrier-count triggers, arrival wake-ups) combined with the variant's reference logic
+(:mod:`ostlab.refimpl.ccp_variants`), which supplies every row binding the variant changes.  What
+each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
+
+* ccp-coordinator (R1909-R1910): the coordinator's decision timer ``S + (2k+1) x latency`` and every
+  agent's result timer ``S + (2k+2) x latency``; a ``result`` message makes its recipient run.
+* ccp-batch (R1911-R1912): a ``found`` message makes a LISTENING recipient run (the object is
+  announced to it in that step, R1421) and its sender is due one latency after sending it; a
+  LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
+  once for all agents (R1905) from the replica every agent holds at the batch's start.
+
+Both are registered in ``FAST_LOGICS`` by the fast engine's module (R1906).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from ..spec.coordination import Assignment
+from ..spec.errors import InterpreterBug
+from ..spec.variants import COORDINATOR
+from .ccp_variants import BatchLogic, CoordinatorLogic
+from .engine import Agent, Message
+from .fastengine import FAST_LOGICS, FastCCPLogic, _SharedRounds
+
+__all__ = ["FastCoordinatorLogic", "FastBatchLogic"]
+
+
+class FastCoordinatorLogic(FastCCPLogic, CoordinatorLogic):
+    """R1909-R1910: ccp-coordinator on shared rounds, with its decision and result timers.
+
+    The rounds are CCP's with every replica starting at ``CA_j = S + 2M x latency`` (R1412), so the
+    shared rounds of R1905 are built with that base cost by ``FastCCPLogic.action_start_coordination``
+    (it asks ``get_coordination_length``).  ``guard_no_objects_remain`` is ``FastCCPLogic``'s: the
+    round counter reaches M exactly when the last result is applied, i.e. when no object remains
+    and no round is pending (R1411).
+    """
+
+    def file_message(self, a: Agent, msg: Message) -> bool:
+        """R1910: a ``result`` is filed by round and makes its recipient run; the rest as CCP."""
+        if msg.kind == "result":
+            a.mem["results"][msg.payload["round"]] = msg.payload
+            return True
+        return super().file_message(a, msg)
+
+    def action_decide_round(self, a: Agent) -> None:
+        """R1412, R1905: the coordinator's ballot is the group's; it reports and broadcasts the result."""
+        m = a.mem
+        _, opt, _, agents, start, finish = self.process_shared_decision(a)
+        self.engine.send(a, "result", {"round": m["round"], "object": m["group"].keys[opt],
+                                       "agents": list(agents), "start": start, "finish": finish})
+        m["decided"] = True
+
+    def action_apply_result(self, a: Agent) -> None:
+        """R1413, R1905: a received result must be the group's round; then select for the next round."""
+        m = a.mem
+        g: _SharedRounds = m["group"]
+        k = m["round"]
+        if a.id != COORDINATOR:
+            r = m["results"].pop(k)
+            _, opt, _, agents, start, finish = g.get_round(k)
+            if (r["object"], tuple(r["agents"]), r["start"], r["finish"]) != (g.keys[opt], agents, start, finish):
+                raise InterpreterBug(f"fast engine: agent {a.id} received a result of round {k} "
+                                     "that differs from the shared one")
+        m["round"] = k + 1
+        m["result_at"] = m["decide_at"] = None
+        if self.guard_objects_remain(a):
+            self._select_and_broadcast(a)
+
+    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+        """R1909: CCP's wake-ups, plus the coordinator's decision step and every agent's result step."""
+        w = super().compute_wake(a, now, fired)
+        m = a.mem
+        if a.modules["comm"] == "SELECTING" and m["result_at"] is not None:
+            t = m["decide_at"] if a.id == COORDINATOR and not m["decided"] else m["result_at"]
+            w = min(w, max(t, now + 1))
+        return w
+
+
+class FastBatchLogic(FastCCPLogic, BatchLogic):
+    """R1911-R1912: ccp-batch with each batch's rounds shared, and its announcement wake-ups.
+
+    A batch's replica is built by ``BatchLogic.action_start_batch``; its first selection joins the
+    agent to the batch's group (R1905), keyed by the batch's start step, objects, ``CA_j`` and
+    ``loc_j``.  Rounds are numbered globally (R1422), so the group's round index is the round
+    minus the round at which the batch started.
+    """
+
+    def init_agent(self, a: Agent) -> None:
+        super().init_agent(a)
+        a.mem.update(round_base=0, group_replica=None, ripe=deque())
+
+    def get_group_round(self, a: Agent) -> int:
+        """R1422, R1905: rounds continue from batch to batch; the group counts from its batch's first."""
+        return a.mem["round"] - a.mem["round_base"]
+
+    def _join_group(self, a: Agent) -> None:
+        """R1905: the group of agents whose new batch replica is this agent's (created by the first)."""
+        m = a.mem
+        state = m["replica"]
+        n = self.n
+        costs = [state.cost[j] for j in range(n)]
+        locations = [tuple(state.location[j]) for j in range(n)]
+        sig = ("batch", self.engine.step_no, tuple(m["key_of"]), tuple(costs), tuple(locations))
+        groups = self.engine.coord_groups
+        if sig not in groups:
+            groups[sig] = _SharedRounds(m["key_of"], costs, locations, n)  # CA_j per agent (R1422)
+        m["group"] = groups[sig]
+        m["group_replica"] = state
+        m["round_base"] = m["round"]
+
+    def _select_and_broadcast(self, a: Agent) -> None:
+        if a.mem["group_replica"] is not a.mem["replica"]:  # the first round of a new batch
+            self._join_group(a)
+        super()._select_and_broadcast(a)
+
+    def action_adopt_batch(self, a: Agent) -> None:
+        """R1422, R1424: the replica takes the group's final CA_j, loc_j and assignments, then as the reference."""
+        m = a.mem
+        g: _SharedRounds = m["group"]
+        state = m["replica"]
+        for j in range(self.n):
+            state.cost[j] = int(g.cost[j])
+            state.location[j] = (int(g.ax[j]), int(g.ay[j]))
+        state.assignments[:] = [Assignment(opt, agents, start, finish)
+                                for _, opt, _, agents, start, finish in g.rounds]
+        state.unscheduled.clear()
+        super().action_adopt_batch(a)
+
+    def file_message(self, a: Agent, msg: Message) -> bool:
+        """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run."""
+        enables = super().file_message(a, msg)
+        if msg.kind == "found":
+            a.mem["announced"][msg.payload["object"]] = msg.sent_at
+            return a.modules["comm"] == "LISTENING"
+        return enables
+
+    def action_broadcast_found(self, a: Agent) -> None:
+        """R1911: the sender's own objects are announced to it one latency after the broadcast."""
+        super().action_broadcast_found(a)
+        a.mem["ripe"].append(self.engine.step_no + self.latency)
+
+    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+        """R1911: CCP's wake-ups, plus, while LISTENING, the own announcements and the all-searched step."""
+        w = super().compute_wake(a, now, fired)
+        m = a.mem
+        ripe = m["ripe"]
+        while ripe and ripe[0] <= now:
+            ripe.popleft()
+        if a.modules["comm"] == "LISTENING":
+            if ripe:
+                w = min(w, ripe[0])
+            roster = m["roster"]
+            if len(roster) == self.n:
+                start = max(t for t, _ in roster.values()) + self.latency
+                if start > now:
+                    w = min(w, start)
+        return w
+
+
+FAST_LOGICS.update({"ccp-coordinator": FastCoordinatorLogic, "ccp-batch": FastBatchLogic})
