@@ -7,7 +7,7 @@ rounds, carrier-count triggers, arrival wake-ups) combined with the variant's re
 each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
 
 * ccp-coordinator (R1909-R1910): the coordinator's decision timer ``S + (2k+1) x latency`` and every
-  agent's result timer ``S + (2k+2) x latency``; a ``result`` message makes its recipient run.
+  agent's result timer ``S + (2k+2) x latency`` (the step its ``result`` message arrives).
 * ccp-batch (R1911-R1912): a ``found`` message makes a LISTENING recipient run (the object is
   announced to it in that step, R1421) and its sender is due one latency after sending it; a
   LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
@@ -41,10 +41,10 @@ class FastCoordinatorLogic(FastCCPLogic, CoordinatorLogic):
     """
 
     def file_message(self, a: Agent, msg: Message) -> bool:
-        """R1910: a ``result`` is filed by round and makes its recipient run; the rest as CCP."""
+        """R1910: a ``result`` is filed by round; it arrives in the step its result timer is due (R1909)."""
         if msg.kind == "result":
             a.mem["results"][msg.payload["round"]] = msg.payload
-            return True
+            return False
         return super().file_message(a, msg)
 
     def action_decide_round(self, a: Agent) -> None:

@@ -34,6 +34,10 @@ from ostlab.spec.search import compute_partition_shape
 from ostlab.spec.world import Area, compute_step_toward, get_distance
 
 
+#: The CCP variants of chapter 14 (their fast logics: R1909-R1912).
+VARIANTS = ("ccp-coordinator", "ccp-batch")
+
+
 def get_stream(run, scenario, options) -> list[str]:
     """The run's events, each serialised canonically (sorted keys, compact)."""
     sink = ListSink()
@@ -51,10 +55,13 @@ def first_difference(a: list[str], b: list[str]) -> str | None:
 
 
 @st.composite
-def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, max_objects: int = 12):
-    """Scenarios with run options, covering every knob the step engine has."""
+def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, max_objects: int = 12,
+              protocols: tuple[str, ...] | None = None):
+    """Scenarios with run options, covering every knob the step engine has (``protocols``: all)."""
     if min_side < 2 or max_side < min_side:
         raise ValueError("need 2 <= min_side <= max_side")
+    if protocols is not None and (not protocols or not set(protocols) <= set(PROTOCOLS)):
+        raise ValueError(f"protocols must be a non-empty subset of {sorted(PROTOCOLS)}")
     width = draw(st.integers(min_side, max_side))
     height = draw(st.integers(min_side, max_side))
     n = draw(st.integers(1, max_agents))
@@ -71,7 +78,7 @@ def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, 
     if draw(st.booleans()) and rows > 1 and cols * rows == n and cols <= height and rows <= width:
         # an explicit, transposed partition (R401 allows any cols x rows = N)
         s = dataclasses.replace(s, partition=(rows, cols), _cache={})
-    protocol = draw(st.sampled_from(sorted(PROTOCOLS)))
+    protocol = draw(st.sampled_from(sorted(protocols or PROTOCOLS)))
     extra: dict = {}
     if protocol == "hcp":
         extra["deadlock"] = draw(st.sampled_from(["none", "priority", "timeout"]))
@@ -82,6 +89,7 @@ def run_cases(draw, min_side: int = 4, max_side: int = 60, max_agents: int = 8, 
         extra["batch_size"] = draw(st.integers(1, 5))
     options = RunOptions(protocol=protocol, keyframe_interval=draw(st.sampled_from([1, 7, 100])),
                          budget=draw(st.one_of(st.none(), st.integers(1, 400)) if protocol == "ccp"
+                                     else st.one_of(st.none(), st.integers(1, 1500)) if protocol in VARIANTS
                                      else st.integers(1, 1500)),
                          extra=tuple(sorted(extra.items())))
     return s, options
@@ -190,15 +198,14 @@ def test_fast_engine_runs_faulty_runs_on_the_step_engine():
 
 
 def test_fast_engine_is_registered_and_covers_protocols():
-    """R1906: 'fast' is an engine; protocols without a fast logic fall back to the step engine."""
+    """R1906: 'fast' is an engine, and every protocol has a fast logic the fast engine runs itself."""
     assert ENGINES["fast"] is run_scenario_fast
-    assert is_fast_supported("ccp") and is_fast_supported("hcp")
-    for name in PROTOCOLS:
-        if not is_fast_supported(name):
-            s = generate_scenario(4, 5, 0, area=Area(30, 20))
-            o = RunOptions(protocol=name)
-            assert get_stream(run_scenario_fast, s, o) == get_stream(run_scenario, s, o)
-    assert set(FAST_LOGICS) <= set(PROTOCOLS)
+    assert set(FAST_LOGICS) == set(PROTOCOLS)
+    s = generate_scenario(4, 5, 0, area=Area(30, 20))
+    for name in sorted(PROTOCOLS):
+        assert is_fast_supported(name)
+        assert type(FastEngine(s, RunOptions(protocol=name)).logic) is FAST_LOGICS[name]
+    assert not is_fast_supported("no-such-protocol")
 
 
 # -- negative controls: the comparison catches a fast engine wrong by one step ------------------
@@ -261,3 +268,175 @@ def test_negative_control_stale_positions_are_caught():
     s, o = generate_scenario(3, 4, 1, area=Area(30, 20)), RunOptions(keyframe_interval=5)
     wrong = lambda sc, op, sink: _StalePositions(sc, op, sink).run()  # noqa: E731
     assert first_difference(get_stream(run_scenario, s, o), get_stream(wrong, s, o))
+
+
+# -- the CCP variants' fast logics (R1909-R1912) ------------------------------------------------
+
+
+def _run_with(protocol, logic):
+    """A fast engine whose logic for ``protocol`` is ``logic`` (for the negative controls)."""
+    def run(scenario, options, sink):
+        saved = FAST_LOGICS[protocol]
+        FAST_LOGICS[protocol] = logic
+        try:
+            return FastEngine(scenario, options, sink).run()
+        finally:
+            FAST_LOGICS[protocol] = saved
+    return run
+
+
+def _is_caught(run, scenario, options) -> bool:
+    """The comparison catches ``run``: a different stream, or the fast engine's own InterpreterBug."""
+    try:
+        wrong = get_stream(run, scenario, options)
+    except InterpreterBug:
+        return True
+    return first_difference(get_stream(run_scenario, scenario, options), wrong) is not None
+
+
+@pytest.mark.parametrize("protocol", VARIANTS)
+@settings(max_examples=40)
+@given(data=st.data())
+def test_fast_variants_equal_step_engine_on_small_scenarios(protocol, data):
+    """R1909, R1910, R1911, R1912: each variant's fast logic gives the step engine's stream on small maps."""
+    scenario, options = data.draw(run_cases(protocols=(protocol,)))
+    diff = first_difference(get_stream(run_scenario, scenario, options), get_stream(run_scenario_fast, scenario, options))
+    assert diff is None, diff
+
+
+@pytest.mark.parametrize("protocol", VARIANTS)
+@settings(max_examples=4)
+@given(data=st.data())
+def test_fast_variants_equal_step_engine_on_medium_scenarios(protocol, data):
+    """R1909, R1911, R1912: identical streams on medium maps (long sweeps, many rounds and batches)."""
+    scenario, options = data.draw(run_cases(min_side=80, max_side=160, max_agents=10, max_objects=30,
+                                            protocols=(protocol,)))
+    diff = first_difference(get_stream(run_scenario, scenario, options), get_stream(run_scenario_fast, scenario, options))
+    assert diff is None, diff
+
+
+@pytest.mark.parametrize("protocol,agents,objects,seed,extra", [
+    ("ccp-coordinator", 10, 200, 0, ()),
+    ("ccp-batch", 10, 200, 0, ()),
+    ("ccp-coordinator", 20, 30, 1, ()),
+    ("ccp-batch", 10, 30, 1, (("batch_size", 1),)),
+    ("ccp-batch", 10, 30, 2, (("batch_size", 50),)),  # K > M: one batch at S (R1426)
+])
+def test_fast_variants_equal_step_engine_on_paper_map(protocol, agents, objects, seed, extra):
+    """R1909, R1910, R1911, R1912: identical streams on the paper's 500 x 200 map, N=10 M=200 among them."""
+    s = generate_scenario(agents, objects, seed)
+    o = RunOptions(protocol=protocol, extra=extra)
+    diff = first_difference(get_stream(run_scenario, s, o), get_stream(run_scenario_fast, s, o))
+    assert diff is None, diff
+
+
+@pytest.mark.parametrize("protocol", VARIANTS)
+def test_fast_variants_skip_quiet_steps(protocol):
+    """R1906, R1901: the variants run natively: far fewer executed steps than simulated ones."""
+    e = FastEngine(get_default_scenario(), RunOptions(protocol=protocol))
+    calls = []
+    original = e.sparse_step
+    e.sparse_step = lambda due: (calls.append(1), original(due))
+    result = e.run()
+    assert result.summary["verdict"] == "finished"
+    assert result.summary["steps"] > 20 * len(calls)
+
+
+from ostlab.refimpl.fastvariants import FastBatchLogic, FastCoordinatorLogic  # noqa: E402
+
+
+class _LateDecision(FastCoordinatorLogic):
+    """Wrong on purpose: the coordinator wakes one step after its decision step."""
+
+    def compute_wake(self, a, now, fired=False):
+        w = super().compute_wake(a, now, fired)
+        m = a.mem
+        if a.id == 0 and m["result_at"] is not None and not m["decided"] and w == m["decide_at"]:
+            return w + 1
+        return w
+
+
+class _NoResultTimer(FastCoordinatorLogic):
+    """Wrong on purpose: an agent other than the coordinator is not due at its result step."""
+
+    def compute_wake(self, a, now, fired=False):
+        if a.id != 0 and a.modules["comm"] == "SELECTING":
+            return FastCoordinatorLogic.__mro__[1].compute_wake(self, a, now, fired)  # CCP's wake-ups only
+        return super().compute_wake(a, now, fired)
+
+
+class _WrongResult(FastCoordinatorLogic):
+    """Wrong on purpose: the coordinator's result reports a finish one step late."""
+
+    def action_decide_round(self, a):
+        send = self.engine.send
+
+        def late(sender, kind, payload, recipients=None):
+            return send(sender, kind, dict(payload, finish=payload["finish"] + 1), recipients)
+        self.engine.send = late
+        try:
+            super().action_decide_round(a)
+        finally:
+            self.engine.send = send
+
+
+_COORDINATOR_CASE = (generate_scenario(4, 8, 1, area=Area(40, 30)), RunOptions(protocol="ccp-coordinator"))
+
+
+def test_negative_control_R1909_late_decision_is_caught():
+    """R1909: a coordinator that decides one step after S + (2k+1) x latency is caught."""
+    assert _is_caught(_run_with("ccp-coordinator", _LateDecision), *_COORDINATOR_CASE)
+
+
+def test_negative_control_R1909_R1910_missing_result_timer_is_caught():
+    """R1909, R1910: a ``result`` does not make its recipient run, so without the result timer the run is caught."""
+    assert _is_caught(_run_with("ccp-coordinator", _NoResultTimer), *_COORDINATOR_CASE)
+
+
+def test_R1910_a_result_that_differs_from_the_shared_round_is_a_bug():
+    """R1910, R1905: an agent receiving a result unlike its group's round raises InterpreterBug."""
+    with pytest.raises(InterpreterBug, match="differs from the shared one"):
+        _run_with("ccp-coordinator", _WrongResult)(*_COORDINATOR_CASE, ListSink())
+
+
+class _NoOwnAnnouncement(FastBatchLogic):
+    """Wrong on purpose: the sender of a ``found`` is not due when its object becomes announced."""
+
+    def action_broadcast_found(self, a):
+        super().action_broadcast_found(a)
+        a.mem["ripe"].clear()
+
+
+class _DeafListener(FastBatchLogic):
+    """Wrong on purpose: a delivered ``found`` never makes its recipient run."""
+
+    def file_message(self, a, msg):
+        enables = super().file_message(a, msg)
+        return False if msg.kind == "found" else enables
+
+
+_BATCH_CASES = [(generate_scenario(1, 6, 3, area=Area(30, 20)), RunOptions(protocol="ccp-batch", extra=(("batch_size", 2),))),
+                (generate_scenario(4, 12, 1, area=Area(40, 30)), RunOptions(protocol="ccp-batch", extra=(("batch_size", 1),)))]
+
+
+def test_negative_control_R1911_missing_own_announcement_is_caught():
+    """R1911: without the sender's wake-up one latency after its ``found``, the run is caught (N=1 and N=4)."""
+    for scenario, options in _BATCH_CASES:
+        assert _is_caught(_run_with("ccp-batch", _NoOwnAnnouncement), scenario, options)
+
+
+def test_negative_control_R1912_found_not_waking_listeners_is_caught():
+    """R1912: if a ``found`` does not make a LISTENING recipient run, the run is caught."""
+    scenario, options = _BATCH_CASES[1]
+    assert _is_caught(_run_with("ccp-batch", _DeafListener), scenario, options)
+
+
+def test_R1912_each_batch_is_one_shared_group():
+    """R1912, R1905: every batch's rounds are computed once for all agents (one group per batch)."""
+    s = generate_scenario(6, 20, 5, area=Area(80, 60))
+    e = FastEngine(s, RunOptions(protocol="ccp-batch", extra=(("batch_size", 3),)))
+    result = e.run()
+    batches = result.summary["batches"]
+    assert batches >= 2
+    assert len(e.coord_groups) == batches
+    assert all(a.mem["group"] is e.agents[0].mem["group"] for a in e.agents)
