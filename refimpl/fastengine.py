@@ -139,7 +139,8 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
 class _SharedRounds:
     """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
 
-    def __init__(self, keys: list[ObjectKey], base_cost: int, locations: list[Cell], n: int):
+    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int):
+        # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
         self.keys = keys
         m = len(keys)
         self.n = n

@@ -8,9 +8,9 @@ each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
 
 * ccp-coordinator (R1909-R1910): the coordinator's decision timer ``S + (2k+1) x latency`` and every
   agent's result timer ``S + (2k+2) x latency`` (the step its ``result`` message arrives).
-* ccp-batch (R1911-R1912): a ``found`` message makes a LISTENING recipient run (the object is
-  announced to it in that step, R1421) and its sender is due one latency after sending it; a
-  LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
+* ccp-batch (R1911-R1912): a ``found`` message makes a LISTENING recipient run when a batch is
+  then due (the object is announced to it in that step, R1421), and its sender is due one latency
+  after sending it; a LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
   once for all agents (R1905) from the replica every agent holds at the batch's start.
 
 Both are registered in ``FAST_LOGICS`` by the fast engine's module (R1906).
@@ -18,6 +18,8 @@ Both are registered in ``FAST_LOGICS`` by the fast engine's module (R1906).
 
 from __future__ import annotations
 
+import heapq
+from bisect import insort
 from collections import deque
 
 from ..spec.coordination import Assignment
@@ -92,7 +94,29 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
-        a.mem.update(round_base=0, group_replica=None, ripe=deque())
+        # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) not yet
+        # announced (R1421); ripe_keys: the announced objects in no batch, sorted
+        a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[])
+
+    def _unbatched(self, a: Agent) -> list:
+        """R1421: the announced objects in no batch, kept incrementally (the reference scans them all)."""
+        m = a.mem
+        limit = self.engine.step_no - self.latency
+        heap, ripe, batched = m["unripe"], m["ripe_keys"], m["batched"]
+        while heap and heap[0][0] <= limit:
+            key = heapq.heappop(heap)[1]
+            if key not in batched:
+                insort(ripe, key)
+        return list(ripe)
+
+    def action_start_batch(self, a: Agent) -> None:
+        """R1421: a batch takes every announced object in no batch."""
+        super().action_start_batch(a)
+        a.mem["ripe_keys"] = []
+
+    def _emit_schedule(self, a: Agent) -> None:
+        if self.engine.recording:  # the record only: nothing else reads what it builds
+            super()._emit_schedule(a)
 
     def get_group_round(self, a: Agent) -> int:
         """R1422, R1905: rounds continue from batch to batch; the group counts from its batch's first."""
@@ -132,17 +156,22 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         super().action_adopt_batch(a)
 
     def file_message(self, a: Agent, msg: Message) -> bool:
-        """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run."""
+        """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run if a batch is due."""
         enables = super().file_message(a, msg)
         if msg.kind == "found":
             a.mem["announced"][msg.payload["object"]] = msg.sent_at
-            return a.modules["comm"] == "LISTENING"
+            heapq.heappush(a.mem["unripe"], (msg.sent_at, msg.payload["object"]))
+            return a.modules["comm"] == "LISTENING" and self.event_batch_due(a)
         return enables
 
     def action_broadcast_found(self, a: Agent) -> None:
         """R1911: the sender's own objects are announced to it one latency after the broadcast."""
+        m = a.mem
+        now = self.engine.step_no
+        for key in m["to_announce"]:
+            heapq.heappush(m["unripe"], (now, key))
         super().action_broadcast_found(a)
-        a.mem["ripe"].append(self.engine.step_no + self.latency)
+        m["ripe"].append(now + self.latency)
 
     def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
         """R1911: CCP's wake-ups, plus, while LISTENING, the own announcements and the all-searched step."""

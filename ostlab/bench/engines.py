@@ -23,9 +23,7 @@ from ._util import measure, print_table
 TARGET_RATIO = 50.0
 
 
-def _stream(run, scenario, options) -> list[str]:
-    sink = ListSink()
-    run(scenario, options, sink)
+def _dump(sink: ListSink) -> list[str]:
     return [json.dumps(e, sort_keys=True, separators=(",", ":")) for e in sink.events]
 
 
@@ -46,17 +44,25 @@ def main(argv: list[str]) -> None:
     rows = []
     for protocol in protocols:
         o = RunOptions(protocol=protocol)
-        step_stream, fast_stream = _stream(run_scenario, s, o), _stream(run_scenario_fast, s, o)
-        summary = run_scenario_fast(s, o).summary
-        print(f"{protocol}: {summary['steps']} steps, verdict {summary['verdict']}; "
-              f"native fast logic: {is_fast_supported(protocol)}; "
-              f"summaries equal: {summary == run_scenario(s, o).summary}; "
-              f"event streams identical: {step_stream == fast_stream} ({len(step_stream)} events)")
+        last: dict = {}  # (engine, sink label) -> the last measured run's (result, sink)
+
+        def timed(engine, run, label, make_sink):
+            def once():
+                sink = make_sink()
+                last[engine, label] = (run(s, o, sink), sink)
+            return once
+
         for label, make_sink in (("none", lambda: None), ("list", ListSink)):
-            step = measure(lambda: run_scenario(s, o, make_sink()), repeat=args.repeat)
-            fast = measure(lambda: run_scenario_fast(s, o, make_sink()), repeat=5 * args.repeat)
+            step = measure(timed("step", run_scenario, label, make_sink), repeat=args.repeat)
+            fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat)
             ratio = step["best"] / fast["best"]
             rows.append({"protocol": protocol, "sink": label, "step_s": step["best"], "fast_s": fast["best"],
                          "step_median_s": step["median"], "fast_median_s": fast["median"],
                          "ratio": ratio, "target": TARGET_RATIO, "ratio/target": ratio / TARGET_RATIO})
+        summary = last["fast", "none"][0].summary
+        streams = [_dump(last[engine, "list"][1]) for engine in ("step", "fast")]
+        print(f"{protocol}: {summary['steps']} steps, verdict {summary['verdict']}; "
+              f"native fast logic: {is_fast_supported(protocol)}; "
+              f"summaries equal: {summary == last['step', 'none'][0].summary}; "
+              f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events)")
     print_table(rows, list(rows[0]))
