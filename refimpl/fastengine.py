@@ -50,7 +50,7 @@ from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.world import Cell, get_distance
 from .ccp import CCPLogic
-from .hcp import HCPLogic
+from .hcp import FREE_MOTION, HCPLogic
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
 
 __all__ = ["FastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
@@ -528,11 +528,20 @@ class FastHCPLogic(HCPLogic):
         m["sensed"] = sorted(k for k in sensed if k in m["unfound"])
 
     def file_message(self, a: Agent, msg: Message) -> bool:
-        """R1902, R1304: file a delivered message as begin_step does; any HCP message may enable a row."""
-        if msg.kind not in HCP_MESSAGE_KINDS:
+        """R1908: file a delivered message as begin_step does; True if it may enable one of a's rows."""
+        kind = msg.kind
+        if kind not in HCP_MESSAGE_KINDS:
             raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
         super().file_message(a, msg)
-        return True
+        if kind in ("offer", "accept", "release"):  # offers_in / answers: stale_offer, late_offer, replies
+            return True
+        motion = a.modules["motion"]
+        if kind == "help":  # held: offer_due (free listeners), outranked (requesters), backing off
+            comm = a.modules["comm"]
+            return (comm == "LISTENING" and motion in FREE_MOTION) or comm == "REQUESTING" or motion == "BACKOFF"
+        if kind == "closed":  # a held request gone: only backoff_over can become true
+            return motion == "BACKOFF"
+        return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
 
     def _touch_waiting(self, key: ObjectKey) -> None:
         for x in self.engine.agents:
@@ -566,13 +575,19 @@ class FastHCPLogic(HCPLogic):
             return a.mem["resume"]
         raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
 
+    def is_comm_enabled(self, a: Agent) -> bool:
+        """R1908: whether a row of the agent's comm module could fire now (events and guards are pure)."""
+        return any(event(a) and (guard is None or guard(a))
+                   for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]])
+
     def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
-        """R1908: HCP's wake-ups: a follow-up step after any firing, timers, sensing, arrivals."""
-        if fired:
-            # a comm row may depend on a motion state changed later in this step (offer_due's
-            # is_free, request_due's job, task_done): the step engine fires it next step
-            return now + 1
+        """R1908: HCP's wake-ups: a follow-up step after a settle firing, timers, sensing, arrivals."""
         e = self.engine
+        if a.id in e.settle_fired and self.is_comm_enabled(a):
+            # a comm row may depend on a motion state the settle phase changed after the agent's
+            # comm module ran (offer_due's is_free, request_due's job, task_done): the step
+            # engine fires it next step
+            return now + 1
         mods = a.modules
         m = a.mem
         w = INF
@@ -633,6 +648,7 @@ class FastEngine(Engine):
         self.segment: list[tuple] = [("sweep", 0, 0)] * len(self.agents)
         self.progress: list[int] = [0] * len(self.agents)  # sweep progress at the last materialisation
         self.fired: set[int] = set()
+        self.settle_fired: set[int] = set()  # agents whose motion fired in the settle phase (R1908)
         self.carrier_of: dict[int, int] = {}  # object id -> lowest carrier id, while carried
         self.wake_heap: list[tuple[int, int]] = []
         self.wake_at: list[float] = [INF] * len(self.agents)
@@ -803,6 +819,7 @@ class FastEngine(Engine):
         # (b) main pass in id order; agents touched with a larger id join it
         self.touched = touched = set(hot)
         self.fired = set()
+        self.settle_fired = set()
         main = self.hot_main = sorted(hot)
         self.in_main = set(hot)
         settle = self.hot_settle = []
@@ -836,6 +853,7 @@ class FastEngine(Engine):
                 hot.add(j)
             if run_module(a, "motion"):
                 self.fired.add(j)
+                self.settle_fired.add(j)
                 passes += 1
                 if passes > MAX_FIRINGS * len(agents):
                     raise InterpreterBug("the settle phase did not reach a fixpoint")

@@ -172,17 +172,20 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
     todo = sorted({k: i for i, k in reversed(list(enumerate(keys))) if results[i] is None}.values())
     report = SweepReport(results, reused=sum(r is not None for r in results))
     bar = _progress(len(tasks), report.reused, desc, progress)
+    copies: dict[str, list[int]] = {}  # duplicates of the same task share the result
+    for j, k in enumerate(keys):
+        copies.setdefault(k, []).append(j)
 
     def finish(i: int, result: dict | None, error: str | None) -> None:
+        same = copies[keys[i]]
         if error is None:
             store.put(tasks[i], result, keys[i])
-            for j, k in enumerate(keys):  # duplicates of the same task share the result
-                if k == keys[i]:
-                    results[j] = result
+            for j in same:
+                results[j] = result
             report.computed += 1
         else:
             report.failures.append((tasks[i], error))
-        bar.update(sum(1 for k in keys if k == keys[i]))
+        bar.update(len(same))
 
     try:
         if scheduler is not None:
