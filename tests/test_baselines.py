@@ -223,6 +223,32 @@ def test_problem_bound_not_above_optimum_R1540_R1541_R1542(problem):
         assert value <= opt, name
 
 
+def literal_bound_parts(problem: Problem) -> dict:
+    """R1541-R1542 read object by object and pair by pair (the oracle for the array version)."""
+    ca = [a.cost for a in problem.agents]
+    locs = [a.location for a in problem.agents]
+    objs, n = list(problem.objects), len(ca)
+    if not objs:
+        return {"agents": max(ca), "objects": 0, "pairs": 0, "work": max(ca)}
+    d = lambda a, b: max(abs(a[0] - b[0]), abs(a[1] - b[1]))  # noqa: E731
+    th = [sorted(ca[j] + d(locs[j], o.location) for j in range(n))[o.agents_needed - 1] for o in objs]
+    car = [d(o.location, o.destination) for o in objs]
+    pairs = [min(max(th[a] + car[a] + d(objs[a].destination, objs[b].location), th[b]) + car[b],
+                 max(th[b] + car[b] + d(objs[b].destination, objs[a].location), th[a]) + car[a])
+             for a, b in combinations(range(len(objs)), 2) if objs[a].agents_needed + objs[b].agents_needed > n]
+    work = sum(ca) + sum(o.agents_needed * (min([d(l, o.location) for l in locs]
+                                                + [d(q.destination, o.location) for q in objs if q is not o]) + car[k])
+                         for k, o in enumerate(objs))
+    return {"agents": max(ca), "objects": max(t + c for t, c in zip(th, car)), "pairs": max(pairs, default=0),
+            "work": -(-work // n)}
+
+
+@given(problems(max_objects=9, max_agents=5, max_side=30, max_cost=40))
+def test_problem_bound_parts_are_the_rules_read_literally_R1541_R1542(problem):
+    """R1541-R1542: each part of the bound is exactly the rule's value (not just some value <= OPT)."""
+    assert compute_problem_lower_bound_parts(problem).parts == literal_bound_parts(problem)
+
+
 def test_negative_control_overstated_work_bound_is_caught_R1542():
     """R1542: a work part not divided by N (a wrong bound) exceeds the optimum somewhere."""
     rng = np.random.Generator(np.random.PCG64(2))

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from ...spec.coordination import Problem, ProblemAgent, ProblemObject
 from ...spec.scenario import Scenario
 from ...spec.termination import get_coordination_start
@@ -42,6 +44,11 @@ def _ceil_div(a: int, b: int) -> int:
     return -((-a) // b)
 
 
+def _chebyshev(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """R103 for every pair: the matrix of Chebyshev distances from the cells ``a`` to the cells ``b``."""
+    return np.abs(a[:, None, :] - b[None, :, :]).max(axis=2)
+
+
 def compute_state_lower_bound(objects, ca, locs) -> dict:
     """R1540-R1542: the parts of the bound for unscheduled ``objects`` (ProblemObjects) and agent states."""
     n = len(ca)
@@ -49,34 +56,27 @@ def compute_state_lower_bound(objects, ca, locs) -> dict:
     if not objects:
         parts.update(objects=0, pairs=0, work=parts["agents"])
         return parts
-    thresholds, carries = [], []
-    best_single = 0
-    for o in objects:
-        c = sorted(ca[j] + get_distance(locs[j], o.location) for j in range(n))
-        m_i = c[o.agents_needed - 1]
-        carry = get_distance(o.location, o.destination)
-        thresholds.append(m_i)
-        carries.append(carry)
-        best_single = max(best_single, m_i + carry)
-    parts["objects"] = best_single
-    best_pair = 0
-    for a in range(len(objects)):
-        oa = objects[a]
-        for b in range(a + 1, len(objects)):
-            ob = objects[b]
-            if oa.agents_needed + ob.agents_needed <= n:
-                continue
-            a_first = max(thresholds[a] + carries[a] + get_distance(oa.destination, ob.location), thresholds[b]) + carries[b]
-            b_first = max(thresholds[b] + carries[b] + get_distance(ob.destination, oa.location), thresholds[a]) + carries[a]
-            best_pair = max(best_pair, min(a_first, b_first))
-    parts["pairs"] = best_pair
-    work = sum(ca)
-    for k, o in enumerate(objects):
-        r = min(get_distance(loc, o.location) for loc in locs)
-        for q, other in enumerate(objects):
-            if q != k:
-                r = min(r, get_distance(other.destination, o.location))
-        work += o.agents_needed * (r + carries[k])
+    cost = np.asarray(ca, dtype=np.int64)
+    where = np.asarray(locs, dtype=np.int64).reshape(n, 2)
+    loc = np.array([o.location for o in objects], dtype=np.int64)
+    dest = np.array([o.destination for o in objects], dtype=np.int64)
+    need = np.array([o.agents_needed for o in objects], dtype=np.int64)
+    # R1541: the n_i-th smallest C_ij (the earliest start of object i) and its carry
+    reach = np.sort(cost[None, :] + _chebyshev(loc, where), axis=1)
+    thresholds = reach[np.arange(len(objects)), need - 1]
+    carries = np.abs(loc - dest).max(axis=1)
+    done = thresholds + carries
+    parts["objects"] = int(done.max())
+    # R1541: two objects that cannot be carried at once (n_a + n_b > N): one waits for the other
+    after = np.maximum(done[:, None] + _chebyshev(dest, loc), thresholds[None, :]) + carries[None, :]
+    first = np.minimum(after, after.T)  # [a, b]: the better of a-then-b and b-then-a
+    clash = (need[:, None] + need[None, :] > n) & np.triu(np.ones((len(objects),) * 2, dtype=bool), 1)
+    parts["pairs"] = int(first[clash].max()) if clash.any() else 0
+    # R1542: the work: every object's n_i carriers must come from an agent or another destination
+    from_dest = _chebyshev(dest, loc)
+    np.fill_diagonal(from_dest, np.iinfo(np.int64).max)
+    r = np.minimum(_chebyshev(where, loc).min(axis=0), from_dest.min(axis=0))
+    work = int(cost.sum()) + int((need * (r + carries)).sum())
     parts["work"] = _ceil_div(work, n)
     return parts
 
