@@ -340,4 +340,6 @@ def test_compute_selection_is_what_the_variants_share():
     import ostlab.refimpl.ccp as ccp
     import ostlab.refimpl.ccp_variants as variants
 
-    assert variants.compute_selection is compute_selection is ccp.compute_selection
+    assert ccp.compute_selection is compute_selection
+    for logic in (variants.CoordinatorLogic, variants.BatchLogic):  # they select through CCP's method
+        assert logic.get_own_selection is ccp.CCPLogic.get_own_selection
