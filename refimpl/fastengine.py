@@ -634,6 +634,7 @@ class FastEngine(Engine):
         self.fast_tables = {name: {s: [(t, ev, gd, ac, self._realize(t)) for t, ev, gd, ac in rows]
                                    for s, rows in table.items()} for name, table in self.tables.items()}
         self.module_names = [m.name for m in self.protocol.modules]
+        self.after_motion = frozenset(self.module_names[self.module_names.index("motion") + 1:])
         self.motion_final = frozenset(self.protocol.module("motion").final)
         n = len(self.agents)
         self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
@@ -657,7 +658,6 @@ class FastEngine(Engine):
         self.in_settle: set[int] = set()
         self.in_main: set[int] = set()
         self.cursor = -1
-        self.touched: set[int] = set()
 
     def _make_logic(self, logic_class: type) -> Any:
         return FAST_LOGICS[self.options.protocol](self)
@@ -733,7 +733,6 @@ class FastEngine(Engine):
             self.touch(j)
 
     def touch(self, j: int) -> None:
-        self.touched.add(j)
         if self.hot_main is not None and j > self.cursor:
             if j not in self.in_main:
                 self.in_main.add(j)
@@ -817,7 +816,6 @@ class FastEngine(Engine):
             self.step_no = s + 1
             return
         # (b) main pass in id order; agents touched with a larger id join it
-        self.touched = touched = set(hot)
         self.fired = set()
         self.settle_fired = set()
         main = self.hot_main = sorted(hot)
@@ -827,22 +825,29 @@ class FastEngine(Engine):
         begin_step = self.logic.begin_step
         run_module = self.run_module
         names = self.module_names
+        after_motion = self.after_motion
+        recheck = []
         while main:
             j = heapq.heappop(main)
             self.cursor = j
+            hot.add(j)  # an agent touched with a larger id joins the pass (and the move phase)
             a = agents[j]
             self.materialize(a, s)
             begin_step(a)
             for name in names:
                 if run_module(a, name):
                     self.fired.add(j)
+                    if name in after_motion:
+                        recheck.append(j)
         self.hot_main = None
         self.cursor = -1
-        # (c) settle: the lowest-id candidate first, as the reference's any(...) restart
-        for j in sorted(touched):
+        # (c) settle: the lowest-id candidate first, as the reference's any(...) restart.  A motion
+        # module at its fixpoint after the main pass can fire again only if a later module of the
+        # same agent fired, or if another agent's action touched it (then it is in ``settle``)
+        for j in recheck:
             if j not in in_settle:
                 in_settle.add(j)
-                heapq.heappush(settle, j)  # agents touched during the main pass are in it already
+                heapq.heappush(settle, j)
         passes = 0
         while settle:
             j = heapq.heappop(settle)

@@ -80,6 +80,23 @@ def test_R1922_killed_worker_does_not_lose_finished_results(tmp_path):
     assert final.reused >= 4
 
 
+def test_R1922_worker_dying_mid_chunk_keeps_the_results_it_finished(tmp_path):
+    """R1922: tasks travel in chunks; a worker that dies keeps what it finished of its chunk."""
+    from ostlab.experiments.sweep import MAX_CHUNK
+
+    store = ResultStore(tmp_path)
+    tasks = _echo_tasks(40)
+    tasks.insert(5, {"kind": "die", "value": 99})  # 41 tasks on 2 workers: chunks of 2, [4, die]
+    assert 41 // (2 * 8) == 2 <= MAX_CHUNK
+    report = run_sweep(tasks, store, jobs=2, progress=False)
+    assert any(t["kind"] == "die" for t, _ in report.failures)
+    assert report.results[4] == {"value": 4} and store.get(tasks[4]) == {"value": 4}
+    assert all(r is None or r == {"value": t["value"]} for t, r in zip(tasks, report.results))
+    healthy = [t for t in tasks if t["kind"] != "die"]
+    final = run_sweep(healthy, store, progress=False)
+    assert final.complete and final.reused >= 5 and final.results == [{"value": i} for i in range(40)]
+
+
 def test_R1923_process_pool_equals_serial_byte_for_byte(tmp_path):
     """R1923: the report folder is the same byte for byte with 1 or 2 worker processes."""
     run_paper_experiment(tmp_path / "serial", jobs=1, progress=False, design=TINY)

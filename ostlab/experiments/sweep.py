@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterable
 from ..spec.errors import InputError
 
 __all__ = ["TASK_KINDS", "register_task", "compute_task", "get_task_key", "ResultStore", "SweepReport",
-           "run_sweep", "check_scheduler_address"]
+           "run_sweep", "check_scheduler_address", "compute_chunk", "MAX_CHUNK"]
 
 #: R1920: task kinds by name: ``fn(task) -> result`` (pure, JSON in and out).
 TASK_KINDS: dict[str, Callable[[dict], dict]] = {}
@@ -176,10 +176,11 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
     for j, k in enumerate(keys):
         copies.setdefault(k, []).append(j)
 
-    def finish(i: int, result: dict | None, error: str | None) -> None:
+    def finish(i: int, result: dict | None, error: str | None, stored: bool = False) -> None:
         same = copies[keys[i]]
         if error is None:
-            store.put(tasks[i], result, keys[i])
+            if not stored:
+                store.put(tasks[i], result, keys[i])
             for j in same:
                 results[j] = result
             report.computed += 1
@@ -199,28 +200,58 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
                 else:
                     finish(i, result, None)
         else:
-            _run_pool(tasks, todo, jobs, finish)
+            _run_pool(tasks, keys, todo, jobs, store, finish)
     finally:
         bar.close()
     return report
 
 
-def _run_pool(tasks, todo, jobs, finish) -> None:
+#: R1922: the most tasks a pool worker takes at once (each result is still written as it finishes).
+MAX_CHUNK = 16
+
+
+def compute_chunk(tasks: list[dict], root: str) -> list[tuple[dict | None, str | None]]:
+    """R1922: compute tasks in order, writing each result to the store at ``root`` as it finishes."""
+    store = ResultStore(root)
+    out: list[tuple[dict | None, str | None]] = []
+    for task in tasks:
+        try:
+            result = compute_task(task)
+        except Exception as err:  # noqa: BLE001 - a failed task must not lose the others
+            out.append((None, f"{type(err).__name__}: {err}"))
+        else:
+            store.put(task, result)
+            out.append((result, None))
+    return out
+
+
+def _run_pool(tasks, keys, todo, jobs, store, finish) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
+    size = max(1, min(MAX_CHUNK, len(todo) // (jobs * 8)))
+    chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(compute_task, tasks[i]): i for i in todo}
+        futures = {pool.submit(compute_chunk, [tasks[i] for i in chunk], str(store.root)): chunk
+                   for chunk in chunks}
         for fut in as_completed(futures):
-            i = futures[fut]
+            chunk = futures[fut]
             try:
-                result = fut.result()
-            except BrokenProcessPool as err:
-                finish(i, None, f"worker process died: {err}")
-            except Exception as err:  # noqa: BLE001
-                finish(i, None, f"{type(err).__name__}: {err}")
-            else:
-                finish(i, result, None)
+                outcomes = fut.result()
+            except BrokenProcessPool as err:  # the worker died: what it finished is on disk
+                for i in chunk:
+                    kept = store.get(tasks[i], keys[i])
+                    if kept is None:
+                        finish(i, None, f"worker process died: {err}")
+                    else:
+                        finish(i, kept, None, stored=True)
+                continue
+            except Exception as err:  # noqa: BLE001 - e.g. a result that cannot be sent back
+                for i in chunk:
+                    finish(i, None, f"{type(err).__name__}: {err}")
+                continue
+            for i, (result, error) in zip(chunk, outcomes):
+                finish(i, result, error, stored=error is None)
 
 
 def _run_dask(tasks, keys, todo, scheduler, finish) -> None:
