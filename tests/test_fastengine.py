@@ -20,6 +20,7 @@ from ostlab.refimpl.fastengine import (
     FAST_LOGICS,
     FastCCPLogic,
     FastEngine,
+    FastHCPLogic,
     compute_sense_steps,
     get_position_after,
     is_fast_supported,
@@ -218,14 +219,14 @@ class _StalePositions(FastEngine):
         return super().position_at(j, max(step - 1, 0))
 
 
-def _run_with_logic(logic):
+def _run_with_logic(logic, protocol="ccp"):
     def run(scenario, options, sink):
-        saved = FAST_LOGICS["ccp"]
-        FAST_LOGICS["ccp"] = logic
+        saved = FAST_LOGICS[protocol]
+        FAST_LOGICS[protocol] = logic
         try:
             return FastEngine(scenario, options, sink).run()
         finally:
-            FAST_LOGICS["ccp"] = saved
+            FAST_LOGICS[protocol] = saved
     return run
 
 
@@ -261,3 +262,47 @@ def test_negative_control_stale_positions_are_caught():
     s, o = generate_scenario(3, 4, 1, area=Area(30, 20)), RunOptions(keyframe_interval=5)
     wrong = lambda sc, op, sink: _StalePositions(sc, op, sink).run()  # noqa: E731
     assert first_difference(get_stream(run_scenario, s, o), get_stream(wrong, s, o))
+
+
+class _DeafToHelp(FastHCPLogic):
+    """Wrong on purpose: a help request never makes its recipient run (R1908's trigger left out)."""
+
+    def file_message(self, a, msg):
+        return super().file_message(a, msg) and msg.kind != "help"
+
+
+class _NoFollowUp(FastHCPLogic):
+    """Wrong on purpose: no follow-up step after a settle firing that leaves a comm row enabled."""
+
+    def is_comm_enabled(self, a):
+        return False
+
+
+class _NoSettleAfterComm(FastEngine):
+    """Wrong on purpose: the settle phase skips agents whose comm module fired in the main pass."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.after_motion = frozenset()
+
+
+def _caught(run_wrong, s, o) -> bool:
+    try:
+        wrong = get_stream(run_wrong, s, o)
+    except InterpreterBug:
+        return True
+    return first_difference(get_stream(run_scenario, s, o), wrong) is not None
+
+
+@pytest.mark.parametrize("wrong", [_DeafToHelp, _NoFollowUp])
+def test_negative_control_R1908_hcp_triggers_are_caught(wrong):
+    """R1908: leaving out the help trigger or the follow-up step is caught on the paper map."""
+    s, o = generate_scenario(10, 20, 0), RunOptions(protocol="hcp")
+    assert _caught(_run_with_logic(wrong, "hcp"), s, o)
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "hcp"])
+def test_negative_control_R1903_settle_candidates_are_caught(protocol):
+    """R1903: a settle phase without the agents whose comm module fired is caught."""
+    s, o = generate_scenario(10, 20, 0), RunOptions(protocol=protocol)
+    assert _caught(lambda sc, op, sink: _NoSettleAfterComm(sc, op, sink).run(), s, o)
