@@ -20,6 +20,7 @@ from ostlab.refimpl.fastengine import (
     FAST_LOGICS,
     FastCCPLogic,
     FastEngine,
+    FastHCPLogic,
     compute_sense_steps,
     get_position_after,
     is_fast_supported,
@@ -225,14 +226,14 @@ class _StalePositions(FastEngine):
         return super().position_at(j, max(step - 1, 0))
 
 
-def _run_with_logic(logic):
+def _run_with_logic(logic, protocol="ccp"):
     def run(scenario, options, sink):
-        saved = FAST_LOGICS["ccp"]
-        FAST_LOGICS["ccp"] = logic
+        saved = FAST_LOGICS[protocol]
+        FAST_LOGICS[protocol] = logic
         try:
             return FastEngine(scenario, options, sink).run()
         finally:
-            FAST_LOGICS["ccp"] = saved
+            FAST_LOGICS[protocol] = saved
     return run
 
 
@@ -270,28 +271,51 @@ def test_negative_control_stale_positions_are_caught():
     assert first_difference(get_stream(run_scenario, s, o), get_stream(wrong, s, o))
 
 
-# -- the CCP variants' fast logics (R1909-R1912) ------------------------------------------------
+class _DeafToHelp(FastHCPLogic):
+    """Wrong on purpose: a help request never makes its recipient run (R1908's trigger left out)."""
+
+    def file_message(self, a, msg):
+        return super().file_message(a, msg) and msg.kind != "help"
 
 
-def _run_with(protocol, logic):
-    """A fast engine whose logic for ``protocol`` is ``logic`` (for the negative controls)."""
-    def run(scenario, options, sink):
-        saved = FAST_LOGICS[protocol]
-        FAST_LOGICS[protocol] = logic
-        try:
-            return FastEngine(scenario, options, sink).run()
-        finally:
-            FAST_LOGICS[protocol] = saved
-    return run
+class _NoFollowUp(FastHCPLogic):
+    """Wrong on purpose: no follow-up step after a settle firing that leaves a comm row enabled."""
+
+    def is_comm_enabled(self, a):
+        return False
 
 
-def _is_caught(run, scenario, options) -> bool:
-    """The comparison catches ``run``: a different stream, or the fast engine's own InterpreterBug."""
+class _NoSettleAfterComm(FastEngine):
+    """Wrong on purpose: the settle phase skips agents whose comm module fired in the main pass."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.after_motion = frozenset()
+
+
+def _caught(run_wrong, s, o) -> bool:
     try:
-        wrong = get_stream(run, scenario, options)
+        wrong = get_stream(run_wrong, s, o)
     except InterpreterBug:
         return True
-    return first_difference(get_stream(run_scenario, scenario, options), wrong) is not None
+    return first_difference(get_stream(run_scenario, s, o), wrong) is not None
+
+
+@pytest.mark.parametrize("wrong", [_DeafToHelp, _NoFollowUp])
+def test_negative_control_R1908_hcp_triggers_are_caught(wrong):
+    """R1908: leaving out the help trigger or the follow-up step is caught on the paper map."""
+    s, o = generate_scenario(10, 20, 0), RunOptions(protocol="hcp")
+    assert _caught(_run_with_logic(wrong, "hcp"), s, o)
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "hcp"])
+def test_negative_control_R1903_settle_candidates_are_caught(protocol):
+    """R1903: a settle phase without the agents whose comm module fired is caught."""
+    s, o = generate_scenario(10, 20, 0), RunOptions(protocol=protocol)
+    assert _caught(lambda sc, op, sink: _NoSettleAfterComm(sc, op, sink).run(), s, o)
+
+
+# -- the CCP variants' fast logics (R1909-R1912) ------------------------------------------------
 
 
 @pytest.mark.parametrize("protocol", VARIANTS)
@@ -383,20 +407,20 @@ class _WrongResult(FastCoordinatorLogic):
 _COORDINATOR_CASE = (generate_scenario(4, 8, 1, area=Area(40, 30)), RunOptions(protocol="ccp-coordinator"))
 
 
-def test_negative_control_R1909_late_decision_is_caught():
+def test_negative_control_R1909_late_decision_caught():
     """R1909: a coordinator that decides one step after S + (2k+1) x latency is caught."""
-    assert _is_caught(_run_with("ccp-coordinator", _LateDecision), *_COORDINATOR_CASE)
+    assert _caught(_run_with_logic(_LateDecision, "ccp-coordinator"), *_COORDINATOR_CASE)
 
 
-def test_negative_control_R1909_R1910_missing_result_timer_is_caught():
+def test_negative_control_R1909_R1910_missing_result_timer_caught():
     """R1909, R1910: a ``result`` does not make its recipient run, so without the result timer the run is caught."""
-    assert _is_caught(_run_with("ccp-coordinator", _NoResultTimer), *_COORDINATOR_CASE)
+    assert _caught(_run_with_logic(_NoResultTimer, "ccp-coordinator"), *_COORDINATOR_CASE)
 
 
 def test_R1910_a_result_that_differs_from_the_shared_round_is_a_bug():
     """R1910, R1905: an agent receiving a result unlike its group's round raises InterpreterBug."""
     with pytest.raises(InterpreterBug, match="differs from the shared one"):
-        _run_with("ccp-coordinator", _WrongResult)(*_COORDINATOR_CASE, ListSink())
+        _run_with_logic(_WrongResult, "ccp-coordinator")(*_COORDINATOR_CASE, ListSink())
 
 
 class _NoOwnAnnouncement(FastBatchLogic):
@@ -419,16 +443,16 @@ _BATCH_CASES = [(generate_scenario(1, 6, 3, area=Area(30, 20)), RunOptions(proto
                 (generate_scenario(4, 12, 1, area=Area(40, 30)), RunOptions(protocol="ccp-batch", extra=(("batch_size", 1),)))]
 
 
-def test_negative_control_R1911_missing_own_announcement_is_caught():
+def test_negative_control_R1911_missing_own_announcement_caught():
     """R1911: without the sender's wake-up one latency after its ``found``, the run is caught (N=1 and N=4)."""
     for scenario, options in _BATCH_CASES:
-        assert _is_caught(_run_with("ccp-batch", _NoOwnAnnouncement), scenario, options)
+        assert _caught(_run_with_logic(_NoOwnAnnouncement, "ccp-batch"), scenario, options)
 
 
-def test_negative_control_R1912_found_not_waking_listeners_is_caught():
+def test_negative_control_R1912_found_not_waking_listeners_caught():
     """R1912: if a ``found`` does not make a LISTENING recipient run, the run is caught."""
     scenario, options = _BATCH_CASES[1]
-    assert _is_caught(_run_with("ccp-batch", _DeafListener), scenario, options)
+    assert _caught(_run_with_logic(_DeafListener, "ccp-batch"), scenario, options)
 
 
 def test_R1912_each_batch_is_one_shared_group():
