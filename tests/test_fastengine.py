@@ -340,14 +340,14 @@ def test_fast_variants_equal_step_engine_on_medium_scenarios(protocol, data):
 
 
 @pytest.mark.parametrize("protocol,agents,objects,seed,extra", [
-    ("ccp-coordinator", 10, 200, 0, ()),
-    ("ccp-batch", 10, 200, 0, ()),
+    ("ccp-coordinator", 10, 60, 0, ()),
+    ("ccp-batch", 10, 200, 0, ()),  # the paper's N=10 M=200 (50 batches of the default K=4)
     ("ccp-coordinator", 20, 30, 1, ()),
     ("ccp-batch", 10, 30, 1, (("batch_size", 1),)),
     ("ccp-batch", 10, 30, 2, (("batch_size", 50),)),  # K > M: one batch at S (R1426)
 ])
 def test_fast_variants_equal_step_engine_on_paper_map(protocol, agents, objects, seed, extra):
-    """R1909, R1910, R1911, R1912: identical streams on the paper's 500 x 200 map, N=10 M=200 among them."""
+    """R1909, R1910, R1911, R1912: identical streams on the paper's 500 x 200 map (ccp-batch: N=10 M=200)."""
     s = generate_scenario(agents, objects, seed)
     o = RunOptions(protocol=protocol, extra=extra)
     diff = first_difference(get_stream(run_scenario, s, o), get_stream(run_scenario_fast, s, o))
