@@ -83,7 +83,7 @@ def brute_force_optimum(problem: Problem) -> int:
     return best
 
 
-# -- R1510-R1512: decoding -------------------------------------------------------------------
+# -- R1510-R1513: decoding -------------------------------------------------------------------
 
 @given(problems(max_objects=6), st.randoms(use_true_random=False))
 def test_order_decoding_equals_spec_assignment_steps_R1510(problem, rnd):
@@ -97,16 +97,78 @@ def test_order_decoding_equals_spec_assignment_steps_R1510(problem, rnd):
     assert got.makespan == max(state.cost.values()) == compute_order_makespan(problem, order)
 
 
-@given(problems(max_objects=6), st.randoms(use_true_random=False))
-def test_tabulated_decoder_equals_order_decoding_R1510(problem, rnd):
-    """R1510: G's tabulated decoder gives the same makespan as decoding the order directly."""
+def _decoder_mismatches(decode, problem: Problem, orders: np.ndarray) -> list[int]:
+    """Rows of ``orders`` (object indices) where ``decode`` disagrees with the reference R1510 decoder."""
+    ids = [o.id for o in problem.objects]
+    got = list(decode(orders)) if len(orders) else []
+    want = [compute_order_makespan(problem, [ids[k] for k in row]) for row in orders]
+    return [r for r in range(len(want)) if got[r] != want[r]]
+
+
+def _random_orders(rnd, m: int, count: int) -> np.ndarray:
+    rows = []
+    for _ in range(count):
+        row = list(range(m))
+        rnd.shuffle(row)
+        rows.append(row)
+    return np.array(rows, dtype=np.int64).reshape(count, m)
+
+
+@given(problems(max_objects=7, max_agents=5, max_side=5, max_cost=3), st.randoms(use_true_random=False),
+       st.integers(1, 9))
+def test_batch_decoder_equals_reference_decoder_R1513(problem, rnd, count):
+    """R1513: the packed batch decoder gives every order exactly the R1510 makespan (ties are common on a 5x5 map)."""
     from ostlab.refimpl.baselines.decode import make_makespan_decoder
 
-    decode = make_makespan_decoder(problem)
-    for _ in range(5):
-        order = [o.id for o in problem.objects]
-        rnd.shuffle(order)
-        assert decode(order) == compute_order_makespan(problem, order)
+    orders = _random_orders(rnd, len(problem.objects), count)
+    assert _decoder_mismatches(make_makespan_decoder(problem), problem, orders) == []
+
+
+def test_batch_decoder_equals_reference_on_paper_sized_problems_R1513():
+    """R1513: the same on problems of the paper's sizes (N = 10, M = 60, costs up to 300, 500x200 map)."""
+    from ostlab.refimpl.baselines.decode import make_makespan_decoder
+
+    rng = np.random.Generator(np.random.PCG64(21))
+    for m, n in ((60, 10), (25, 7)):
+        p = random_problem(rng, m, n, nmax=10)
+        orders = np.array([rng.permutation(m) for _ in range(30)])
+        assert _decoder_mismatches(make_makespan_decoder(p), p, orders) == []
+
+
+def test_negative_control_batch_decoder_with_ties_to_the_larger_id_is_caught_R1513():
+    """R1513 negative control: breaking (C_pj, j) ties the other way is caught by the comparison above."""
+    from ostlab.refimpl.baselines.decode import make_makespan_decoder
+
+    class Mirrored:  # the same problem with the agent ids reversed: ties now go to the larger original id
+        def __init__(self, problem):
+            n = len(problem.agents)
+            agents = [ProblemAgent(n - 1 - a.id, a.location, a.cost) for a in problem.agents]
+            self.decode = make_makespan_decoder(Problem.build(problem.objects, agents))
+
+        def __call__(self, orders):
+            return self.decode(orders)
+
+    # Agents 0 and 1 tie for object 0 (both 2 away). R1510 sends agent 0, which then also carries
+    # object 1 (makespan 5); sending agent 1 lets agent 0 take object 1 at once (makespan 2).
+    p = Problem.build([ProblemObject(0, (2, 0), (2, 0), 1), ProblemObject(1, (0, 0), (0, 1), 1)],
+                      [ProblemAgent(0, (0, 0), 0), ProblemAgent(1, (4, 0), 0)])
+    orders = np.array([[0, 1]])
+    assert compute_order_makespan(p, [0, 1]) == 5
+    assert _decoder_mismatches(make_makespan_decoder(p), p, orders) == []
+    assert _decoder_mismatches(Mirrored(p), p, orders) == [0]
+
+
+def test_batch_decoder_falls_back_beyond_the_packed_range_R1513():
+    """R1513: costs too large to pack (here near 2^60) are decoded exactly by the reference decoder."""
+    from ostlab.refimpl.baselines.decode import make_makespan_decoder
+
+    big = 2 ** 60
+    p = Problem.build([ProblemObject(0, (5, 0), (9, 0), 2), ProblemObject(1, (1, 1), (1, 4), 1)],
+                      [ProblemAgent(0, (0, 0), big), ProblemAgent(1, (6, 0), big + 3)])
+    decode = make_makespan_decoder(p)
+    assert [int(v) for v in decode(np.array([[0, 1], [1, 0]]))] == [compute_order_makespan(p, [0, 1]),
+                                                                   compute_order_makespan(p, [1, 0])]
+    assert compute_order_makespan(p, [0, 1]) > big
 
 
 @given(problems(max_objects=6))
@@ -325,22 +387,129 @@ def test_ga_never_gets_worse_with_more_generations_R1524():
     assert values == sorted(values, reverse=True)
 
 
-def test_ga_operators_follow_the_rule_R1523():
-    """R1523: OX1 keeps parent 1's slice in place and fills from parent 2; insertion moves one gene."""
-    from ostlab.refimpl.baselines.ga import _mutate, _order_crossover
+def reference_ga(problem: Problem, seed: int, population: int, generations: int, seed_with_ccp: bool = False):
+    """R1521-R1525 read literally, in plain Python (one child at a time), for the fast G to agree with bit for bit."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    ids = sorted(o.id for o in problem.objects)
+    m, size = len(ids), population
+    known: dict[tuple[int, ...], int] = {}
 
-    p1, p2 = (3, 1, 4, 0, 5, 2, 6), (6, 5, 4, 3, 2, 1, 0)
-    for s in range(20):
-        child = _order_crossover(np.random.Generator(np.random.PCG64(s)), p1, p2)
-        a, b = sorted(int(v) for v in np.random.Generator(np.random.PCG64(s)).choice(8, size=2, replace=False))
-        rest = [g for g in p2 if g not in p1[a:b]]
-        assert child == tuple(rest[:a]) + p1[a:b] + tuple(rest[a:])
-        assert sorted(child) == list(range(7))
-        moved = _mutate(np.random.Generator(np.random.PCG64(s)), p1)
-        src, dst = (int(v) for v in np.random.Generator(np.random.PCG64(s)).choice(7, size=2, replace=False))
-        lst = list(p1)
-        lst.insert(dst, lst.pop(src))
-        assert moved == tuple(lst)
+    def f(order):
+        if order not in known:
+            known[order] = compute_order_makespan(problem, order)
+        return known[order]
+
+    pop = [tuple(ids[k] for k in rng.permutation(m)) for _ in range(size)]
+    if seed_with_ccp:
+        pop[0] = tuple(a.object for a in compute_schedule(problem).assignments)
+    elite = min(2, size)
+    for _ in range(generations if m >= 2 else 0):
+        u = rng.random((size - elite, 10))
+        children = []
+        for row in u:
+            r = [float(v) for v in row]
+
+            def winner(a, b):
+                return a if (f(pop[a]), a) <= (f(pop[b]), b) else b
+
+            p1 = pop[winner(int(r[0] * size), int(r[1] * size))]
+            p2 = pop[winner(int(r[2] * size), int(r[3] * size))]
+            child = p1
+            if r[4] < 0.9:
+                x, y = int(r[6] * (m + 1)), int(r[7] * m)
+                y += y >= x
+                lo, hi = min(x, y), max(x, y)
+                rest = [g for g in p2 if g not in p1[lo:hi]]
+                child = tuple(rest[:lo]) + p1[lo:hi] + tuple(rest[lo:])
+            if r[5] < 0.3:
+                src, dst = int(r[8] * m), int(r[9] * (m - 1))
+                dst += dst >= src
+                genes = list(child)
+                genes.insert(dst, genes.pop(src))
+                child = tuple(genes)
+            children.append(child)
+        pop = sorted(pop, key=lambda o: (f(o), o))[:elite] + children
+    best = min(pop, key=lambda o: (f(o), o))
+    return best, f(best), len(known)
+
+
+@given(problems(min_objects=0, max_objects=7, max_agents=4, max_side=6, max_cost=3), st.integers(0, 2 ** 32),
+       st.integers(2, 7), st.integers(0, 6), st.booleans())
+def test_ga_equals_the_plain_reading_of_its_rules_R1521_R1522_R1523_R1525(problem, seed, population, generations,
+                                                                          seed_with_ccp):
+    """R1521, R1522, R1523, R1525: G agrees bit for bit with the rules read literally (order, makespan, evaluations)."""
+    g = compute_ga_schedule(problem, seed=seed, population=population, generations=generations,
+                            seed_with_ccp=seed_with_ccp)
+    assert (g.order, g.makespan, g.evaluations) == reference_ga(problem, seed, population, generations, seed_with_ccp)
+
+
+def test_ga_equals_the_plain_reading_on_paper_sized_problems_R1523():
+    """R1523: the same agreement with the default parameters on N = 10, M = 40 and on a small gap instance."""
+    rng = np.random.Generator(np.random.PCG64(17))
+    for m, n, side in ((40, 10, 500), (6, 4, 60)):
+        p = random_problem(rng, m, n, width=side, height=side * 2 // 5, nmax=10)
+        g = compute_ga_schedule(p, seed=m)
+        assert (g.order, g.makespan, g.evaluations) == reference_ga(p, m, 40, 100)
+
+
+def test_negative_control_a_wrong_cut_point_draw_is_caught_R1523():
+    """R1523 negative control: drawing y from 0..M (not 0..M-1, shifted) changes G's answers."""
+    from ostlab.refimpl.baselines import ga
+
+    rng = np.random.Generator(np.random.PCG64(3))
+    p = random_problem(rng, 12, 4)
+    honest = [compute_ga_schedule(p, seed=s, population=10, generations=20) for s in range(4)]
+    original = ga.compute_generation_draws
+
+    def wrong(rng, children, pop_size, m):
+        d = original(rng, children, pop_size, m)
+        d["hi"] = np.minimum(d["hi"] + 1, m)
+        return d
+
+    ga.compute_generation_draws = wrong
+    try:
+        broken = [compute_ga_schedule(p, seed=s, population=10, generations=20) for s in range(4)]
+    finally:
+        ga.compute_generation_draws = original
+    assert [(g.order, g.evaluations) for g in honest] == [reference_ga(p, s, 10, 20)[0::2] for s in range(4)]
+    assert [(g.order, g.evaluations) for g in broken] != [reference_ga(p, s, 10, 20)[0::2] for s in range(4)]
+
+
+@given(st.permutations(list(range(8))), st.permutations(list(range(8))), st.integers(0, 8), st.integers(0, 8),
+       st.integers(0, 7), st.integers(0, 7))
+def test_ga_operators_follow_the_rule_R1523(p1, p2, x, y, src, dst):
+    """R1523: row-wise OX1 keeps parent 1's slice in place and fills from parent 2; insertion moves one gene."""
+    from ostlab.refimpl.baselines.ga import compute_insertion, compute_order_crossover
+
+    lo, hi = min(x, y), max(x, y)
+    child = compute_order_crossover(np.array([p1, p2]), np.array([p2, p1]), np.array([lo, lo]), np.array([hi, hi]))
+    for row, (a, b) in zip(child.tolist(), ((p1, p2), (p2, p1))):
+        rest = [g for g in b if g not in a[lo:hi]]
+        assert row == rest[:lo] + list(a[lo:hi]) + rest[lo:]
+    if src != dst:
+        moved = compute_insertion(np.array([p1]), np.array([src]), np.array([dst])).tolist()[0]
+        genes = list(p1)
+        genes.insert(dst, genes.pop(src))
+        assert moved == genes and moved[dst] == p1[src]
+
+
+def test_ga_draws_distinct_cut_points_and_positions_R1523():
+    """R1523: cut points are two distinct values in 0..M, mutation positions two distinct values in 0..M-1, all pairs reachable."""
+    from ostlab.refimpl.baselines.ga import compute_generation_draws
+
+    d = compute_generation_draws(np.random.Generator(np.random.PCG64(0)), 4000, 5, 3)
+    assert (d["lo"] < d["hi"]).all() and d["lo"].min() == 0 and d["hi"].max() == 3
+    assert len(set(zip(d["lo"].tolist(), d["hi"].tolist()))) == 6  # every pair lo < hi of 0..3
+    assert len(set(zip(d["src"].tolist(), d["dst"].tolist()))) == 6  # every ordered pair of distinct 0..2
+    assert set(d["tournaments"].ravel().tolist()) == set(range(5))
+    assert 0.85 < d["crossover"].mean() < 0.95 and 0.25 < d["mutation"].mean() < 0.35
+
+
+@given(problems(min_objects=2, max_objects=7, max_agents=4), st.integers(0, 1000))
+def test_ga_is_never_worse_than_its_best_initial_individual_R1524(problem, seed):
+    """R1524: elitism: G's answer is at least as good as the best of its initial population."""
+    g = compute_ga_schedule(problem, seed=seed, population=5, generations=6)
+    assert g.makespan <= compute_ga_schedule(problem, seed=seed, population=5, generations=0).makespan
 
 
 def test_ga_rejects_bad_parameters_R1521():

@@ -1,6 +1,6 @@
 """The paper's baselines (§2.1, §5) and provable bounds, as pure functions (SPEC.md chapter 15).
 
-- :mod:`.decode`: the coordination cost model applied to an object order (R1510-R1512).
+- :mod:`.decode`: the coordination cost model applied to an object order (R1510-R1513).
 - :mod:`.ga`: G, the centralized genetic algorithm (R1520-R1525).
 - :mod:`.optimal`: Optimal-OST with branch and bound (R1530-R1535).
 - :mod:`.bounds`: provable lower bounds on the makespan (R1540-R1546).

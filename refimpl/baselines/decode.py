@@ -1,4 +1,4 @@
-"""The coordination cost model applied to a given object order (SPEC.md R1510-R1512).
+"""The coordination cost model applied to a given object order (SPEC.md R1510-R1513).
 
 >>> from ostlab.spec.coordination import Problem, ProblemObject, ProblemAgent, compute_schedule
 >>> p = Problem.build(
@@ -14,6 +14,8 @@ True
 from __future__ import annotations
 
 from typing import Iterable, Sequence
+
+import numpy as np
 
 from ...spec.coordination import Assignment, Problem, Schedule
 from ...spec.errors import InputError
@@ -66,34 +68,74 @@ def compute_order_makespan(problem: Problem, order: Sequence[int]) -> int:
 
 
 def make_makespan_decoder(problem: Problem):
-    """R1510: a function order -> makespan equal to :func:`compute_order_makespan`, with distances tabulated.
+    """R1513: a function orders -> makespans (numpy array), each equal to :func:`compute_order_makespan`.
 
-    Agents only ever stand on their start cells or on destinations, so the distance from every
-    such cell to every object location is computed once.
+    ``orders`` is a ``(B, M)`` integer array whose rows are permutations of the object *indices*
+    (positions in ``problem.objects``). All B orders are decoded together, one object position
+    at a time, on a ``(B, N)`` array of packed agent states ``CA_j << S | j << c | cell(loc_j)``:
+    agents only ever stand on their start cells or on destinations, so ``cell`` numbers those
+    cells and the distance from each to every object is tabulated once. Adding an object's
+    distance (shifted by S) gives the key ``C_pj << S | j << c``, which orders agents by
+    (C_pj, j) as R1510 does; the n_p-th smallest key of a row (one sort) is M_p with its agent,
+    and the agents at or below it are the n_p chosen. If a makespan could exceed the packed range
+    the function falls back to :func:`compute_order_makespan` per order.
+
+    >>> from ostlab.spec.coordination import Problem, ProblemObject, ProblemAgent
+    >>> p = Problem.build(
+    ...     objects=[ProblemObject(0, (5, 0), (9, 0), 2), ProblemObject(1, (1, 1), (1, 4), 1)],
+    ...     agents=[ProblemAgent(0, (0, 0), 0), ProblemAgent(1, (6, 0), 0)],
+    ... )
+    >>> make_makespan_decoder(p)(np.array([[0, 1], [1, 0]])).tolist()
+    [20, 12]
+    >>> [compute_order_makespan(p, o) for o in ([0, 1], [1, 0])]
+    [20, 12]
     """
     objs = problem.objects
+    ids = [o.id for o in objs]
     n = len(problem.agents)
     cells = sorted(set([a.location for a in problem.agents] + [o.destination for o in objs]))
     cell_index = {c: k for k, c in enumerate(cells)}
-    table = {o.id: [max(abs(c[0] - o.location[0]), abs(c[1] - o.location[1])) for c in cells] for o in objs}
-    info = {o.id: (table[o.id], o.agents_needed,
-                   max(abs(o.location[0] - o.destination[0]), abs(o.location[1] - o.destination[1])),
-                   cell_index[o.destination]) for o in objs}
-    ca0 = [a.cost for a in problem.agents]
-    pos0 = [cell_index[a.location] for a in problem.agents]
-    agents = range(n)
+    dist = [[max(abs(c[0] - o.location[0]), abs(c[1] - o.location[1])) for c in cells] for o in objs]
+    carry = [max(abs(o.location[0] - o.destination[0]), abs(o.location[1] - o.destination[1])) for o in objs]
+    cb = max(1, (len(cells) - 1).bit_length())  # bits of the cell field
+    shift = cb + max(1, (n - 1).bit_length())  # S: bits of the agent and cell fields
+    # Every CA_j stays below max CA_0 + sum over objects of (farthest cell + carry), by induction on R1510.
+    bound = max([a.cost for a in problem.agents], default=0) + sum(max(d) + c for d, c in zip(dist, carry))
+    packed = (bound + 1) << shift < 2 ** 62
 
-    def decode(order: Sequence[int]) -> int:
-        ca, pos = list(ca0), list(pos0)
-        for oid in order:
-            row, k, carry, dest = info[oid]
-            c = [ca[j] + row[pos[j]] for j in agents]
-            top = sorted(agents, key=c.__getitem__)[:k]
-            finish = c[top[-1]] + carry
-            for j in top:
-                ca[j] = finish
-                pos[j] = dest
-        return max(ca)
+    def decode_reference(orders) -> np.ndarray:
+        return np.array([compute_order_makespan(problem, [ids[k] for k in row]) for row in np.asarray(orders)],
+                        dtype=object if not packed else np.int64)
+
+    if not packed or n == 0 or not objs:
+        return decode_reference
+    table = np.zeros((len(objs), 1 << cb), dtype=np.int64)
+    table[:, : len(cells)] = np.array(dist, dtype=np.int64) << shift
+    table = table.ravel()  # table[i << cb | cell] = dist(cell, l_i) << S
+    need = np.array([o.agents_needed for o in objs], dtype=np.int64)
+    finish_add = (np.array(carry, dtype=np.int64) << shift) + np.array([cell_index[o.destination] for o in objs])
+    j_field = np.arange(n, dtype=np.int64) << cb
+    state0 = (np.array([a.cost for a in problem.agents], dtype=np.int64) << shift) + j_field + np.array(
+        [cell_index[a.location] for a in problem.agents], dtype=np.int64)
+    cell_mask = np.int64((1 << cb) - 1)
+    high = np.int64(-(1 << shift))  # clears the agent and cell fields
+
+    def decode(orders) -> np.ndarray:
+        steps = np.asarray(orders, dtype=np.int64).T[:, :, None]  # steps[t]: the t-th object of every order
+        b = steps.shape[1]
+        # Per step, full (B, N) operands (no broadcasting inside the loop, which is slow for small arrays).
+        kth_at = np.broadcast_to(np.arange(0, b * n, n, dtype=np.int64)[:, None] + need[steps] - 1, steps.shape[:2] + (n,)).copy()
+        row = np.broadcast_to(steps << cb, kth_at.shape).copy()
+        add = finish_add[steps] + j_field  # (carry_p << S) + dest cell + agent field
+        state = np.tile(state0, (b, 1))
+        ranked = np.empty_like(state)
+        for t in range(steps.shape[0]):
+            key = state + table[(state & cell_mask) | row[t]]  # C_pj << S | j << c | cell
+            np.copyto(ranked, key)
+            ranked.sort(axis=1)
+            kth = ranked.take(kth_at[t])  # each row's n_p-th smallest key: M_p << S | its agent | cell
+            np.copyto(state, (kth & high) + add[t], where=key <= kth)
+        return state.max(axis=1) >> shift
 
     return decode
 

@@ -24,7 +24,8 @@ from ...spec.coordination import Problem, Schedule, compute_schedule
 from ...spec.errors import InputError
 from .decode import compute_order_schedule, make_makespan_decoder
 
-__all__ = ["GAResult", "GA_DEFAULTS", "compute_ga_schedule"]
+__all__ = ["GAResult", "GA_DEFAULTS", "compute_ga_schedule", "evolve_orders", "compute_generation_draws",
+           "compute_order_crossover", "compute_insertion"]
 
 #: R1521: default parameters.
 GA_DEFAULTS = {"population": 40, "generations": 100, "crossover": 0.9, "mutation": 0.3, "elite": 2, "tournament": 2}
@@ -40,24 +41,58 @@ class GAResult:
     evaluations: int
 
 
-def _order_crossover(rng: np.random.Generator, p1: tuple[int, ...], p2: tuple[int, ...]) -> tuple[int, ...]:
-    """R1523: OX1: keep p1[a:b] in place, fill the other positions with p2's remaining genes in p2's order."""
-    m = len(p1)
-    a, b = sorted(int(v) for v in rng.choice(m + 1, size=2, replace=False))
-    middle = p1[a:b]
-    taken = set(middle)
-    rest = [g for g in p2 if g not in taken]
-    return tuple(rest[:a]) + middle + tuple(rest[a:])
+def compute_generation_draws(rng: np.random.Generator, children: int, pop_size: int, m: int) -> dict:
+    """R1523: one generation's random numbers: one ``rng.random((children, 10))`` call, read row by row.
+
+    Row c holds child c's uniforms u0..u9; an integer below K is ``floor(u * K)`` in float64.
+    """
+    u = rng.random((children, 10))
+    tournaments = (u[:, 0:4] * pop_size).astype(np.int64)  # entrants a1, b1 (parent 1), a2, b2 (parent 2)
+    crossover = u[:, 4] < GA_DEFAULTS["crossover"]
+    mutation = u[:, 5] < GA_DEFAULTS["mutation"]
+    cut_a = (u[:, 6] * (m + 1)).astype(np.int64)
+    cut_b = (u[:, 7] * m).astype(np.int64)
+    src = (u[:, 8] * m).astype(np.int64)
+    dst = (u[:, 9] * (m - 1)).astype(np.int64)
+    cut_b += cut_b >= cut_a  # two distinct values, uniform over the ordered pairs
+    dst += dst >= src
+    return {"tournaments": tournaments, "crossover": crossover, "mutation": mutation,
+            "lo": np.minimum(cut_a, cut_b), "hi": np.maximum(cut_a, cut_b), "src": src, "dst": dst}
 
 
-def _mutate(rng: np.random.Generator, order: tuple[int, ...]) -> tuple[int, ...]:
-    """R1523: move one gene to another position (insertion mutation)."""
-    m = len(order)
-    src, dst = (int(v) for v in rng.choice(m, size=2, replace=False))
-    lst = list(order)
-    g = lst.pop(src)
-    lst.insert(dst, g)
-    return tuple(lst)
+def compute_order_crossover(p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """R1523: OX1 row by row: keep p1[lo:hi] in place, fill the other positions with p2's remaining genes in p2's order.
+
+    Rows of ``p1`` and ``p2`` are permutations of 0..M-1.
+
+    >>> compute_order_crossover(np.array([[3, 1, 4, 0, 5, 2]]), np.array([[5, 4, 3, 2, 1, 0]]),
+    ...                         np.array([2]), np.array([4])).tolist()
+    [[5, 3, 4, 0, 2, 1]]
+    """
+    c, m = p1.shape
+    k = np.arange(m)
+    where1 = np.empty_like(p1)
+    where1[np.arange(c)[:, None], p1] = k  # position of every gene in p1
+    at2 = where1[np.arange(c)[:, None], p2]  # for p2's genes, their positions in p1
+    from_p2 = (at2 < lo[:, None]) | (at2 >= hi[:, None])
+    outside = (k < lo[:, None]) | (k >= hi[:, None])
+    child = p1.copy()
+    child[outside] = p2[from_p2]  # row-major, and each row has as many of both
+    return child
+
+
+def compute_insertion(orders: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """R1523: insertion mutation row by row: remove the gene at src and insert it at dst (src != dst).
+
+    >>> compute_insertion(np.array([[0, 1, 2, 3], [0, 1, 2, 3]]), np.array([0, 3]), np.array([2, 1])).tolist()
+    [[1, 2, 0, 3], [0, 3, 1, 2]]
+    """
+    m = orders.shape[1]
+    k = np.arange(m)[None, :]
+    s, d = src[:, None], dst[:, None]
+    idx = k + ((k >= s) & (k < d)) - ((k > d) & (k <= s))  # the genes between shift by one
+    idx = np.where(k == d, s, idx)
+    return orders[np.arange(orders.shape[0])[:, None], idx]
 
 
 def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None = None,
@@ -74,6 +109,34 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
         Population size (>= 2) and number of generations (>= 0); defaults in ``GA_DEFAULTS``.
     seed_with_ccp : bool
         Put CCP's order in the initial population (off by default: R1522).
+
+    Returns
+    -------
+    GAResult
+        The best order, its schedule and makespan, and the number of distinct orders evaluated.
+    """
+    pop, fit, cache = evolve_orders(problem, seed=seed, population=population, generations=generations,
+                                    seed_with_ccp=seed_with_ccp)
+    ids = sorted(o.id for o in problem.objects)
+    best = pop[_best(pop, fit, 1)[0]]
+    order = tuple(ids[k] for k in best.tolist())
+    schedule = compute_order_schedule(problem, order)
+    return GAResult(order, schedule, schedule.makespan, len(cache))
+
+
+def _best(pop: np.ndarray, fit: np.ndarray, count: int) -> list[int]:
+    """R1523: the indices of the ``count`` best individuals by (f, order), orders compared position by position."""
+    cut = np.partition(fit, count - 1)[count - 1]
+    near = np.flatnonzero(fit <= cut).tolist()  # every individual that can be among the best
+    return sorted(near, key=lambda i: (int(fit[i]), pop[i].tolist()))[:count]
+
+
+def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None, generations: int | None = None,
+                  seed_with_ccp: bool = False) -> tuple[np.ndarray, np.ndarray, dict[bytes, int]]:
+    """R1520-R1524: the last population (rows of object indices), its fitnesses, and every evaluated order.
+
+    Object index k stands for the k-th smallest object id; the cache maps ``row.tobytes()`` of
+    every distinct order evaluated to its makespan.
     """
     pop_size = GA_DEFAULTS["population"] if population is None else population
     gens = GA_DEFAULTS["generations"] if generations is None else generations
@@ -84,38 +147,40 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
     if isinstance(gens, bool) or not isinstance(gens, int) or gens < 0:
         raise InputError(f"must be an integer >= 0, got {gens!r}", field="generations")
     rng = np.random.Generator(np.random.PCG64(seed))
-    ids = tuple(o.id for o in problem.objects)
+    ids = sorted(o.id for o in problem.objects)
     m = len(ids)
-    cache: dict[tuple[int, ...], int] = {}
+    cache: dict[bytes, int] = {}
     decode = make_makespan_decoder(problem)
 
-    def fitness(order: tuple[int, ...]) -> int:
-        v = cache.get(order)
-        if v is None:
-            v = cache[order] = decode(order)
-        return v
+    def fitness(orders: np.ndarray) -> np.ndarray:
+        keys = [row.tobytes() for row in orders]
+        new: dict[bytes, int] = {}
+        for r, key in enumerate(keys):
+            if key not in cache and key not in new:
+                new[key] = r
+        if new:
+            rows = list(new.values())
+            for key, v in zip(new, decode(orders[rows]).tolist()):
+                cache[key] = v
+        return np.array([cache[key] for key in keys], dtype=np.int64)
 
     # R1522: random permutations (CCP's order only on request).
-    pop = [tuple(ids[k] for k in rng.permutation(m)) for _ in range(pop_size)]
+    pop = np.array([rng.permutation(m) for _ in range(pop_size)], dtype=np.int64).reshape(pop_size, m)
     if seed_with_ccp:
-        pop[0] = tuple(a.object for a in compute_schedule(problem).assignments)
+        index = {oid: k for k, oid in enumerate(ids)}
+        pop[0] = [index[a.object] for a in compute_schedule(problem).assignments]
+    fit = fitness(pop)
     elite = min(GA_DEFAULTS["elite"], pop_size)
+    children = pop_size - elite
     for _ in range(gens if m >= 2 else 0):
-        ranked = sorted(pop, key=lambda o: (fitness(o), o))  # R1524: ties go to the smaller order
-        scores = [fitness(o) for o in pop]
-        nxt = ranked[:elite]
-        while len(nxt) < pop_size:
-            parents = []
-            for _ in range(2):  # R1523: binary tournament, the fitter (then earlier) entrant wins
-                a, b = (int(v) for v in rng.integers(0, pop_size, size=2))
-                parents.append(pop[min((scores[a], a), (scores[b], b))[1]])
-            child = parents[0]
-            if rng.random() < GA_DEFAULTS["crossover"]:
-                child = _order_crossover(rng, parents[0], parents[1])
-            if rng.random() < GA_DEFAULTS["mutation"]:
-                child = _mutate(rng, child)
-            nxt.append(child)
-        pop = nxt
-    best = min(pop, key=lambda o: (fitness(o), o))
-    schedule = compute_order_schedule(problem, best)
-    return GAResult(best, schedule, schedule.makespan, len(cache))
+        d = compute_generation_draws(rng, children, pop_size, m)
+        t = d["tournaments"]
+        fa, fb = fit[t[:, 0::2]], fit[t[:, 1::2]]  # R1523: binary tournaments, (f, index) decides
+        winners = np.where((fa < fb) | ((fa == fb) & (t[:, 0::2] <= t[:, 1::2])), t[:, 0::2], t[:, 1::2])
+        p1, p2 = pop[winners[:, 0]], pop[winners[:, 1]]
+        child = np.where(d["crossover"][:, None], compute_order_crossover(p1, p2, d["lo"], d["hi"]), p1)
+        child = np.where(d["mutation"][:, None], compute_insertion(child, d["src"], d["dst"]), child)
+        keep = _best(pop, fit, elite)  # R1524: the elites, by (f, order)
+        pop = np.concatenate([pop[keep], child])
+        fit = np.concatenate([fit[keep], fitness(child)])
+    return pop, fit, cache
