@@ -415,14 +415,14 @@ def reference_ga(problem: Problem, seed: int, population: int, generations: int,
             p1 = pop[winner(int(r[0] * size), int(r[1] * size))]
             p2 = pop[winner(int(r[2] * size), int(r[3] * size))]
             child = p1
-            if r[4] < 0.9:
-                x, y = int(r[6] * (m + 1)), int(r[7] * m)
+            if r[8] < 0.9:
+                x, y = int(r[4] * (m + 1)), int(r[5] * m)
                 y += y >= x
                 lo, hi = min(x, y), max(x, y)
                 rest = [g for g in p2 if g not in p1[lo:hi]]
                 child = tuple(rest[:lo]) + p1[lo:hi] + tuple(rest[lo:])
-            if r[5] < 0.3:
-                src, dst = int(r[8] * m), int(r[9] * (m - 1))
+            if r[9] < 0.3:
+                src, dst = int(r[6] * m), int(r[7] * (m - 1))
                 dst += dst >= src
                 genes = list(child)
                 genes.insert(dst, genes.pop(src))

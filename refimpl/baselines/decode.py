@@ -112,24 +112,26 @@ def make_makespan_decoder(problem: Problem):
     table = np.zeros((len(objs), 1 << cb), dtype=np.int64)
     table[:, : len(cells)] = np.array(dist, dtype=np.int64) << shift
     table = table.ravel()  # table[i << cb | cell] = dist(cell, l_i) << S
-    need = np.array([o.agents_needed for o in objs], dtype=np.int64)
+    # Per object, full rows of N values, so that the loop below never broadcasts (slow on small arrays).
+    m = len(objs)
+    row_of = np.repeat((np.arange(m, dtype=np.int64) << cb)[:, None], n, axis=1)  # i << c
+    kth_of = np.repeat(np.array([o.agents_needed - 1 for o in objs], dtype=np.int64)[:, None], n, axis=1)
     finish_add = (np.array(carry, dtype=np.int64) << shift) + np.array([cell_index[o.destination] for o in objs])
     j_field = np.arange(n, dtype=np.int64) << cb
+    add_of = finish_add[:, None] + j_field  # (carry_i << S) + cell(d_i), plus each agent's own field
     state0 = (np.array([a.cost for a in problem.agents], dtype=np.int64) << shift) + j_field + np.array(
         [cell_index[a.location] for a in problem.agents], dtype=np.int64)
     cell_mask = np.int64((1 << cb) - 1)
     high = np.int64(-(1 << shift))  # clears the agent and cell fields
 
     def decode(orders) -> np.ndarray:
-        steps = np.asarray(orders, dtype=np.int64).T[:, :, None]  # steps[t]: the t-th object of every order
+        steps = np.asarray(orders, dtype=np.int64).T  # steps[t]: the t-th object of every order
         b = steps.shape[1]
-        # Per step, full (B, N) operands (no broadcasting inside the loop, which is slow for small arrays).
-        kth_at = np.broadcast_to(np.arange(0, b * n, n, dtype=np.int64)[:, None] + need[steps] - 1, steps.shape[:2] + (n,)).copy()
-        row = np.broadcast_to(steps << cb, kth_at.shape).copy()
-        add = finish_add[steps] + j_field  # (carry_p << S) + dest cell + agent field
+        row, add = row_of[steps], add_of[steps]  # (M, B, N)
+        kth_at = kth_of[steps] + np.arange(0, b * n, n, dtype=np.int64)[:, None]  # flat index of the n_p-th key
         state = np.tile(state0, (b, 1))
         ranked = np.empty_like(state)
-        for t in range(steps.shape[0]):
+        for t in range(m):
             key = state + table[(state & cell_mask) | row[t]]  # C_pj << S | j << c | cell
             np.copyto(ranked, key)
             ranked.sort(axis=1)

@@ -47,17 +47,12 @@ def compute_generation_draws(rng: np.random.Generator, children: int, pop_size: 
     Row c holds child c's uniforms u0..u9; an integer below K is ``floor(u * K)`` in float64.
     """
     u = rng.random((children, 10))
-    tournaments = (u[:, 0:4] * pop_size).astype(np.int64)  # entrants a1, b1 (parent 1), a2, b2 (parent 2)
-    crossover = u[:, 4] < GA_DEFAULTS["crossover"]
-    mutation = u[:, 5] < GA_DEFAULTS["mutation"]
-    cut_a = (u[:, 6] * (m + 1)).astype(np.int64)
-    cut_b = (u[:, 7] * m).astype(np.int64)
-    src = (u[:, 8] * m).astype(np.int64)
-    dst = (u[:, 9] * (m - 1)).astype(np.int64)
-    cut_b += cut_b >= cut_a  # two distinct values, uniform over the ordered pairs
-    dst += dst >= src
-    return {"tournaments": tournaments, "crossover": crossover, "mutation": mutation,
-            "lo": np.minimum(cut_a, cut_b), "hi": np.maximum(cut_a, cut_b), "src": src, "dst": dst}
+    k = np.array([pop_size] * 4 + [m + 1, m, m, m - 1], dtype=np.float64)
+    v = (u[:, :8] * k).astype(np.int64)  # entrants a1, b1, a2, b2; cut points x, y; src, dst
+    v[:, 5::2] += v[:, 5::2] >= v[:, 4::2]  # y and dst skip x and src: two distinct values each
+    return {"tournaments": v[:, :4], "lo": np.minimum(v[:, 4], v[:, 5]), "hi": np.maximum(v[:, 4], v[:, 5]),
+            "src": v[:, 6], "dst": v[:, 7], "crossover": u[:, 8] < GA_DEFAULTS["crossover"],
+            "mutation": u[:, 9] < GA_DEFAULTS["mutation"]}
 
 
 def compute_order_crossover(p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -127,8 +122,12 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
 def _best(pop: np.ndarray, fit: np.ndarray, count: int) -> list[int]:
     """R1523: the indices of the ``count`` best individuals by (f, order), orders compared position by position."""
     cut = np.partition(fit, count - 1)[count - 1]
-    near = np.flatnonzero(fit <= cut).tolist()  # every individual that can be among the best
-    return sorted(near, key=lambda i: (int(fit[i]), pop[i].tolist()))[:count]
+    near = np.flatnonzero(fit <= cut)  # every individual that can be among the best
+    if len(near) > count:
+        near = near[np.lexsort(np.vstack([pop[near].T[::-1], fit[near]]))]
+    else:
+        near = sorted(near.tolist(), key=lambda i: (int(fit[i]), pop[i].tolist()))
+    return list(near[:count])
 
 
 def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None, generations: int | None = None,
@@ -152,8 +151,11 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
     cache: dict[bytes, int] = {}
     decode = make_makespan_decoder(problem)
 
+    width = 8 * m  # bytes of one row
+
     def fitness(orders: np.ndarray) -> np.ndarray:
-        keys = [row.tobytes() for row in orders]
+        buf = orders.tobytes()
+        keys = [buf[i:i + width] for i in range(0, len(buf), width)] if width else [b""] * len(orders)
         new: dict[bytes, int] = {}
         for r, key in enumerate(keys):
             if key not in cache and key not in new:
@@ -174,9 +176,9 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
     children = pop_size - elite
     for _ in range(gens if m >= 2 else 0):
         d = compute_generation_draws(rng, children, pop_size, m)
-        t = d["tournaments"]
-        fa, fb = fit[t[:, 0::2]], fit[t[:, 1::2]]  # R1523: binary tournaments, (f, index) decides
-        winners = np.where((fa < fb) | ((fa == fb) & (t[:, 0::2] <= t[:, 1::2])), t[:, 0::2], t[:, 1::2])
+        a, b = d["tournaments"][:, 0::2], d["tournaments"][:, 1::2]
+        fa, fb = fit[a], fit[b]  # R1523: binary tournaments, the smaller (f, index) wins
+        winners = np.where((fa < fb) | ((fa == fb) & (a <= b)), a, b)
         p1, p2 = pop[winners[:, 0]], pop[winners[:, 1]]
         child = np.where(d["crossover"][:, None], compute_order_crossover(p1, p2, d["lo"], d["hi"]), p1)
         child = np.where(d["mutation"][:, None], compute_insertion(child, d["src"], d["dst"]), child)
