@@ -461,8 +461,8 @@ def test_negative_control_a_wrong_cut_point_draw_is_caught_R1523():
     honest = [compute_ga_schedule(p, seed=s, population=10, generations=20) for s in range(4)]
     original = ga.compute_generation_draws
 
-    def wrong(rng, children, pop_size, m):
-        d = original(rng, children, pop_size, m)
+    def wrong(rng, generations, children, pop_size, m):
+        d = original(rng, generations, children, pop_size, m)
         d["hi"] = np.minimum(d["hi"] + 1, m)
         return d
 
@@ -497,10 +497,11 @@ def test_ga_draws_distinct_cut_points_and_positions_R1523():
     """R1523: cut points are two distinct values in 0..M, mutation positions two distinct values in 0..M-1, all pairs reachable."""
     from ostlab.refimpl.baselines.ga import compute_generation_draws
 
-    d = compute_generation_draws(np.random.Generator(np.random.PCG64(0)), 4000, 5, 3)
+    d = compute_generation_draws(np.random.Generator(np.random.PCG64(0)), 2, 2000, 5, 3)
     assert (d["lo"] < d["hi"]).all() and d["lo"].min() == 0 and d["hi"].max() == 3
-    assert len(set(zip(d["lo"].tolist(), d["hi"].tolist()))) == 6  # every pair lo < hi of 0..3
-    assert len(set(zip(d["src"].tolist(), d["dst"].tolist()))) == 6  # every ordered pair of distinct 0..2
+    assert len(set(zip(d["lo"].ravel().tolist(), d["hi"].ravel().tolist()))) == 6  # every pair lo < hi of 0..3
+    assert len(set(zip(d["src"].ravel().tolist(), d["dst"].ravel().tolist()))) == 6  # ordered pairs of distinct 0..2
+    assert (d["src"] != d["dst"]).all() and d["dst"].max() == 2
     assert set(d["tournaments"].ravel().tolist()) == set(range(5))
     assert 0.85 < d["crossover"].mean() < 0.95 and 0.25 < d["mutation"].mean() < 0.35
 

@@ -25,6 +25,7 @@ from ...spec.errors import InputError
 from .decode import compute_order_schedule, make_makespan_decoder
 
 __all__ = ["GAResult", "GA_DEFAULTS", "compute_ga_schedule", "evolve_orders", "compute_generation_draws",
+           "get_insertion_index",
            "compute_order_crossover", "compute_insertion"]
 
 #: R1521: default parameters.
@@ -41,18 +42,21 @@ class GAResult:
     evaluations: int
 
 
-def compute_generation_draws(rng: np.random.Generator, children: int, pop_size: int, m: int) -> dict:
-    """R1523: one generation's random numbers: one ``rng.random((children, 10))`` call, read row by row.
+def compute_generation_draws(rng: np.random.Generator, generations: int, children: int, pop_size: int,
+                             m: int) -> dict:
+    """R1523: every generation's random numbers: one ``rng.random((generations, children, 10))`` call.
 
-    Row c holds child c's uniforms u0..u9; an integer below K is ``floor(u * K)`` in float64.
+    Row (g, c) holds child c of generation g's uniforms u0..u9; an integer below K is
+    ``floor(u * K)`` in float64. (One call for all generations draws the same numbers, in the
+    same order, as one ``rng.random((children, 10))`` call per generation.)
     """
-    u = rng.random((children, 10))
+    u = rng.random((generations, children, 10))
     k = np.array([pop_size] * 4 + [m + 1, m, m, m - 1], dtype=np.float64)
-    v = (u[:, :8] * k).astype(np.int64)  # entrants a1, b1, a2, b2; cut points x, y; src, dst
-    v[:, 5::2] += v[:, 5::2] >= v[:, 4::2]  # y and dst skip x and src: two distinct values each
-    return {"tournaments": v[:, :4], "lo": np.minimum(v[:, 4], v[:, 5]), "hi": np.maximum(v[:, 4], v[:, 5]),
-            "src": v[:, 6], "dst": v[:, 7], "crossover": u[:, 8] < GA_DEFAULTS["crossover"],
-            "mutation": u[:, 9] < GA_DEFAULTS["mutation"]}
+    v = (u[..., :8] * k).astype(np.int64)  # entrants a1, b1, a2, b2; cut points x, y; src, dst
+    v[..., 5::2] += v[..., 5::2] >= v[..., 4::2]  # y and dst skip x and src: two distinct values each
+    return {"tournaments": v[..., :4], "lo": np.minimum(v[..., 4], v[..., 5]), "hi": np.maximum(v[..., 4], v[..., 5]),
+            "src": v[..., 6], "dst": v[..., 7], "crossover": u[..., 8] < GA_DEFAULTS["crossover"],
+            "mutation": u[..., 9] < GA_DEFAULTS["mutation"]}
 
 
 def compute_order_crossover(p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -64,16 +68,27 @@ def compute_order_crossover(p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: 
     ...                         np.array([2]), np.array([4])).tolist()
     [[5, 3, 4, 0, 2, 1]]
     """
-    c, m = p1.shape
-    k = np.arange(m)
+    k = np.arange(p1.shape[1])
+    lo, hi = lo[:, None], hi[:, None]
+    return _ox1(p1, p2, lo, hi, (k < lo) | (k >= hi), np.arange(len(p1))[:, None], k)
+
+
+def _ox1(p1, p2, lo, hi, outside, rows, k):
+    """R1523: OX1 with the cut points as columns and the positions outside them given."""
     where1 = np.empty_like(p1)
-    where1[np.arange(c)[:, None], p1] = k  # position of every gene in p1
-    at2 = where1[np.arange(c)[:, None], p2]  # for p2's genes, their positions in p1
-    from_p2 = (at2 < lo[:, None]) | (at2 >= hi[:, None])
-    outside = (k < lo[:, None]) | (k >= hi[:, None])
+    where1[rows, p1] = k  # position of every gene in p1
+    at2 = where1[rows, p2]  # for p2's genes, their positions in p1
     child = p1.copy()
-    child[outside] = p2[from_p2]  # row-major, and each row has as many of both
+    child[outside] = p2[(at2 < lo) | (at2 >= hi)]  # row-major, and each row has as many of both
     return child
+
+
+def get_insertion_index(src: np.ndarray, dst: np.ndarray, m: int) -> np.ndarray:
+    """R1523: for insertion (src -> dst), the source position of every position of the mutated order."""
+    k = np.arange(m)
+    s, d = src[..., None], dst[..., None]
+    idx = k + ((k >= s) & (k < d)) - ((k > d) & (k <= s))  # the genes between shift by one
+    return np.where(k == d, s, idx)
 
 
 def compute_insertion(orders: np.ndarray, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -82,12 +97,7 @@ def compute_insertion(orders: np.ndarray, src: np.ndarray, dst: np.ndarray) -> n
     >>> compute_insertion(np.array([[0, 1, 2, 3], [0, 1, 2, 3]]), np.array([0, 3]), np.array([2, 1])).tolist()
     [[1, 2, 0, 3], [0, 3, 1, 2]]
     """
-    m = orders.shape[1]
-    k = np.arange(m)[None, :]
-    s, d = src[:, None], dst[:, None]
-    idx = k + ((k >= s) & (k < d)) - ((k > d) & (k <= s))  # the genes between shift by one
-    idx = np.where(k == d, s, idx)
-    return orders[np.arange(orders.shape[0])[:, None], idx]
+    return orders[np.arange(orders.shape[0])[:, None], get_insertion_index(src, dst, orders.shape[1])]
 
 
 def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None = None,
@@ -174,15 +184,28 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
     fit = fitness(pop)
     elite = min(GA_DEFAULTS["elite"], pop_size)
     children = pop_size - elite
-    for _ in range(gens if m >= 2 else 0):
-        d = compute_generation_draws(rng, children, pop_size, m)
-        a, b = d["tournaments"][:, 0::2], d["tournaments"][:, 1::2]
-        fa, fb = fit[a], fit[b]  # R1523: binary tournaments, the smaller (f, index) wins
-        winners = np.where((fa < fb) | ((fa == fb) & (a <= b)), a, b)
-        p1, p2 = pop[winners[:, 0]], pop[winners[:, 1]]
-        child = np.where(d["crossover"][:, None], compute_order_crossover(p1, p2, d["lo"], d["hi"]), p1)
-        child = np.where(d["mutation"][:, None], compute_insertion(child, d["src"], d["dst"]), child)
-        keep = _best(pop, fit, elite)  # R1524: the elites, by (f, order)
+    gens = gens if m >= 2 else 0
+    if not gens:
+        return pop, fit, cache
+    # R1523: all draws at once; no crossover = OX1 with cuts (0, M), no mutation = the identity move.
+    d = compute_generation_draws(rng, gens, children, pop_size, m)
+    k = np.arange(m)
+    lo = np.where(d["crossover"], d["lo"], 0)[..., None]
+    hi = np.where(d["crossover"], d["hi"], m)[..., None]
+    outside = (k < lo) | (k >= hi)
+    move = np.where(d["mutation"][..., None], get_insertion_index(d["src"], d["dst"], m), k)
+    first, second = d["tournaments"][..., 0::2], d["tournaments"][..., 1::2]
+    rows, order_rank = np.arange(children)[:, None], np.arange(pop_size)
+    rank = np.empty(pop_size, dtype=np.int64)
+    powers = m ** np.arange(m - 1, -1, -1, dtype=np.int64) if m <= 15 else None  # base-M code: lexicographic
+    for g in range(gens):
+        rank[np.argsort(fit, kind="stable")] = order_rank  # the (f, index) order of tournaments
+        a, b = first[g], second[g]
+        winners = np.where(rank[a] <= rank[b], a, b)
+        child = _ox1(pop[winners[:, 0]], pop[winners[:, 1]], lo[g], hi[g], outside[g], rows, k)
+        child = child[rows, move[g]]
+        # R1524: the elites, by (f, order)
+        keep = np.lexsort((pop @ powers, fit))[:elite] if powers is not None else _best(pop, fit, elite)
         pop = np.concatenate([pop[keep], child])
         fit = np.concatenate([fit[keep], fitness(child)])
     return pop, fit, cache
