@@ -452,6 +452,18 @@ def test_ga_equals_the_plain_reading_on_paper_sized_problems_R1523():
         assert (g.order, g.makespan, g.evaluations) == reference_ga(p, m, 40, 100)
 
 
+def test_ga_draws_in_blocks_of_generations_give_the_same_run_R1523(monkeypatch):
+    """R1523: drawing the generations' numbers in blocks of any size gives the same answer."""
+    from ostlab.refimpl.baselines import ga
+
+    p = random_problem(np.random.Generator(np.random.PCG64(4)), 9, 3)
+    whole = compute_ga_schedule(p, seed=8, population=7, generations=23)
+    for block in (1, 5 * 9 * 3, 5 * 9 * 7):  # 1, 3 and 7 generations per block
+        monkeypatch.setattr(ga, "DRAW_BLOCK", block)
+        assert compute_ga_schedule(p, seed=8, population=7, generations=23) == whole
+    assert (whole.order, whole.makespan, whole.evaluations) == reference_ga(p, 8, 7, 23)
+
+
 def test_negative_control_a_wrong_cut_point_draw_is_caught_R1523():
     """R1523 negative control: drawing y from 0..M (not 0..M-1, shifted) changes G's answers."""
     from ostlab.refimpl.baselines import ga

@@ -28,6 +28,9 @@ __all__ = ["GAResult", "GA_DEFAULTS", "compute_ga_schedule", "evolve_orders", "c
            "get_insertion_index",
            "compute_order_crossover", "compute_insertion"]
 
+#: R1523: at most this many (child, gene) entries of precomputed draws per block of generations.
+DRAW_BLOCK = 2 ** 20
+
 #: R1521: default parameters.
 GA_DEFAULTS = {"population": 40, "generations": 100, "crossover": 0.9, "mutation": 0.3, "elite": 2, "tournament": 2}
 
@@ -123,21 +126,29 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
     pop, fit, cache = evolve_orders(problem, seed=seed, population=population, generations=generations,
                                     seed_with_ccp=seed_with_ccp)
     ids = sorted(o.id for o in problem.objects)
-    best = pop[_best(pop, fit, 1)[0]]
+    best = pop[np.lexsort(np.vstack([(pop @ get_order_code_weights(len(ids))).T[::-1], fit]))[0]]
     order = tuple(ids[k] for k in best.tolist())
     schedule = compute_order_schedule(problem, order)
     return GAResult(order, schedule, schedule.makespan, len(cache))
 
 
-def _best(pop: np.ndarray, fit: np.ndarray, count: int) -> list[int]:
-    """R1523: the indices of the ``count`` best individuals by (f, order), orders compared position by position."""
-    cut = np.partition(fit, count - 1)[count - 1]
-    near = np.flatnonzero(fit <= cut)  # every individual that can be among the best
-    if len(near) > count:
-        near = near[np.lexsort(np.vstack([pop[near].T[::-1], fit[near]]))]
-    else:
-        near = sorted(near.tolist(), key=lambda i: (int(fit[i]), pop[i].tolist()))
-    return list(near[:count])
+def get_order_code_weights(m: int) -> np.ndarray:
+    """R1523: an (M, Q) matrix W such that ``orders @ W`` compares like the orders, column by column.
+
+    Positions are cut into Q chunks of w genes, M ** w < 2 ** 63; chunk q is the base-M number
+    its genes form, so comparing the codes lexicographically compares the orders position by position.
+
+    >>> (np.array([[1, 0, 2], [0, 2, 1]]) @ get_order_code_weights(3)).tolist()
+    [[11], [7]]
+    """
+    w = 1
+    while m ** (w + 1) < 2 ** 63 and w < m:
+        w += 1
+    weights = np.zeros((m, max(1, -(-m // w))), dtype=np.int64)
+    for i in range(m):
+        q, end = i // w, min(m, (i // w + 1) * w)
+        weights[i, q] = m ** (end - 1 - i)
+    return weights
 
 
 def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None, generations: int | None = None,
@@ -187,25 +198,27 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
     gens = gens if m >= 2 else 0
     if not gens:
         return pop, fit, cache
-    # R1523: all draws at once; no crossover = OX1 with cuts (0, M), no mutation = the identity move.
-    d = compute_generation_draws(rng, gens, children, pop_size, m)
     k = np.arange(m)
-    lo = np.where(d["crossover"], d["lo"], 0)[..., None]
-    hi = np.where(d["crossover"], d["hi"], m)[..., None]
-    outside = (k < lo) | (k >= hi)
-    move = np.where(d["mutation"][..., None], get_insertion_index(d["src"], d["dst"], m), k)
-    first, second = d["tournaments"][..., 0::2], d["tournaments"][..., 1::2]
     rows, order_rank = np.arange(children)[:, None], np.arange(pop_size)
     rank = np.empty(pop_size, dtype=np.int64)
-    powers = m ** np.arange(m - 1, -1, -1, dtype=np.int64) if m <= 15 else None  # base-M code: lexicographic
-    for g in range(gens):
-        rank[np.argsort(fit, kind="stable")] = order_rank  # the (f, index) order of tournaments
-        a, b = first[g], second[g]
-        winners = np.where(rank[a] <= rank[b], a, b)
-        child = _ox1(pop[winners[:, 0]], pop[winners[:, 1]], lo[g], hi[g], outside[g], rows, k)
-        child = child[rows, move[g]]
-        # R1524: the elites, by (f, order)
-        keep = np.lexsort((pop @ powers, fit))[:elite] if powers is not None else _best(pop, fit, elite)
-        pop = np.concatenate([pop[keep], child])
-        fit = np.concatenate([fit[keep], fitness(child)])
+    weights = get_order_code_weights(m)
+    block = max(1, min(gens, DRAW_BLOCK // max(1, children * m)))  # generations drawn together (bounded memory)
+    for start in range(0, gens, block):
+        # R1523: a block of generations' draws in one call (the same numbers as one call per generation);
+        # no crossover = OX1 with cuts (0, M), no mutation = the identity move.
+        d = compute_generation_draws(rng, min(block, gens - start), children, pop_size, m)
+        lo = np.where(d["crossover"], d["lo"], 0)[..., None]
+        hi = np.where(d["crossover"], d["hi"], m)[..., None]
+        outside = (k < lo) | (k >= hi)
+        move = np.where(d["mutation"][..., None], get_insertion_index(d["src"], d["dst"], m), k)
+        first, second = d["tournaments"][..., 0::2], d["tournaments"][..., 1::2]
+        for g in range(len(lo)):
+            rank[np.argsort(fit, kind="stable")] = order_rank  # the (f, index) order of tournaments
+            a, b = first[g], second[g]
+            winners = np.where(rank[a] <= rank[b], a, b)
+            child = _ox1(pop[winners[:, 0]], pop[winners[:, 1]], lo[g], hi[g], outside[g], rows, k)
+            child = child[rows, move[g]]
+            keep = np.lexsort(np.vstack([(pop @ weights).T[::-1], fit]))[:elite]  # R1524: elites by (f, order)
+            pop = np.concatenate([pop[keep], child])
+            fit = np.concatenate([fit[keep], fitness(child)])
     return pop, fit, cache
