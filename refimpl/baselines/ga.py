@@ -73,14 +73,14 @@ def compute_order_crossover(p1: np.ndarray, p2: np.ndarray, lo: np.ndarray, hi: 
     """
     k = np.arange(p1.shape[1])
     lo, hi = lo[:, None], hi[:, None]
-    return _ox1(p1, p2, lo, hi, (k < lo) | (k >= hi), np.arange(len(p1))[:, None], k)
+    return _ox1(p1, p2, lo, hi, (k < lo) | (k >= hi), (np.arange(len(p1)) * p1.shape[1])[:, None], k)
 
 
-def _ox1(p1, p2, lo, hi, outside, rows, k):
-    """R1523: OX1 with the cut points as columns and the positions outside them given."""
+def _ox1(p1, p2, lo, hi, outside, offsets, k):
+    """R1523: OX1 with the cut points as columns, the positions outside them, and each row's flat offset."""
     where1 = np.empty_like(p1)
-    where1[rows, p1] = k  # position of every gene in p1
-    at2 = where1[rows, p2]  # for p2's genes, their positions in p1
+    where1.ravel()[offsets + p1] = k  # position of every gene in p1
+    at2 = where1.take(offsets + p2)  # for p2's genes, their positions in p1 (flat take: faster than 2-D indexing)
     child = p1.copy()
     child[outside] = p2[(at2 < lo) | (at2 >= hi)]  # row-major, and each row has as many of both
     return child
@@ -199,7 +199,7 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
     if not gens:
         return pop, fit, cache
     k = np.arange(m)
-    rows, order_rank = np.arange(children)[:, None], np.arange(pop_size)
+    offsets, order_rank = (np.arange(children) * m)[:, None], np.arange(pop_size)
     rank = np.empty(pop_size, dtype=np.int64)
     weights = get_order_code_weights(m)
     block = max(1, min(gens, DRAW_BLOCK // max(1, children * m)))  # generations drawn together (bounded memory)
@@ -210,14 +210,14 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
         lo = np.where(d["crossover"], d["lo"], 0)[..., None]
         hi = np.where(d["crossover"], d["hi"], m)[..., None]
         outside = (k < lo) | (k >= hi)
-        move = np.where(d["mutation"][..., None], get_insertion_index(d["src"], d["dst"], m), k)
+        move = np.where(d["mutation"][..., None], get_insertion_index(d["src"], d["dst"], m), k) + offsets
         first, second = d["tournaments"][..., 0::2], d["tournaments"][..., 1::2]
         for g in range(len(lo)):
             rank[np.argsort(fit, kind="stable")] = order_rank  # the (f, index) order of tournaments
             a, b = first[g], second[g]
             winners = np.where(rank[a] <= rank[b], a, b)
-            child = _ox1(pop[winners[:, 0]], pop[winners[:, 1]], lo[g], hi[g], outside[g], rows, k)
-            child = child[rows, move[g]]
+            child = _ox1(pop[winners[:, 0]], pop[winners[:, 1]], lo[g], hi[g], outside[g], offsets, k)
+            child = child.take(move[g])  # flat indices of each row's moved genes
             keep = np.lexsort(np.vstack([(pop @ weights).T[::-1], fit]))[:elite]  # R1524: elites by (f, order)
             pop = np.concatenate([pop[keep], child])
             fit = np.concatenate([fit[keep], fitness(child)])
