@@ -65,15 +65,20 @@ class CCPLogic(CarryLogic):
         if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
             m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
-            p = msg.payload
-            if msg.kind == "found":
-                m["known"].add(p["object"])
-            elif msg.kind == "search_done":
-                m["roster"][msg.sender] = (p["step"], p["position"])
-            elif msg.kind == "select":
-                ballot = m["ballots"].setdefault(p["round"], [])
-                if self.engine.faults is None or (msg.sender, p["object"]) not in ballot:  # fault hook (R2051)
-                    ballot.append((msg.sender, p["object"]))
+            self.file_message(a, msg)
+
+    def file_message(self, a: "Agent", msg) -> None:
+        """R701-R705, R606 (b): file one delivered message into the agent's tables."""
+        m = a.mem
+        p = msg.payload
+        if msg.kind == "found":
+            m["known"].add(p["object"])
+        elif msg.kind == "search_done":
+            m["roster"][msg.sender] = (p["step"], p["position"])
+        elif msg.kind == "select":
+            ballot = m["ballots"].setdefault(p["round"], [])
+            if self.engine.faults is None or (msg.sender, p["object"]) not in ballot:  # fault hook (R2051)
+                ballot.append((msg.sender, p["object"]))
 
     # -- search module (R611, R404-R405) -----------------------------------------------------
     def event_search_object_found(self, a: "Agent") -> bool:

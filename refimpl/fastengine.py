@@ -216,8 +216,17 @@ def init_sense_plan(engine, a: Agent) -> None:
     a.mem["sense_next"] = 0
 
 
+#: The message kinds CCP sends (R501, R701-R705).
+CCP_MESSAGE_KINDS = ("found", "search_done", "select")
+
+
 class FastCCPLogic(CCPLogic):
     """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
+
+    #: R1913: the shared-round methods (R1905) that assume identical replicas; a faulty run takes
+    #: the step logic's own (fault-hooked) methods of these names instead.
+    FAULT_FREE_ONLY = ("action_start_coordination", "_select_and_broadcast", "guard_objects_remain",
+                       "guard_no_objects_remain", "action_close_round", "action_adopt_schedule")
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
@@ -246,19 +255,10 @@ class FastCCPLogic(CCPLogic):
         Only ``search_done`` can (it may complete the roster, R702); ``found`` and ``select`` feed
         tables read at coordination start and at round deadlines, which are timers.
         """
-        m = a.mem
-        p = msg.payload
-        kind = msg.kind
-        if kind == "select":
-            m["ballots"].setdefault(p["round"], []).append((msg.sender, p["object"]))
-            return False
-        if kind == "found":
-            m["known"].add(p["object"])
-            return False
-        if kind == "search_done":
-            m["roster"][msg.sender] = (p["step"], p["position"])
-            return True
-        raise InterpreterBug(f"fast engine: unknown message kind {kind!r}")
+        if msg.kind not in CCP_MESSAGE_KINDS:
+            raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
+        super().file_message(a, msg)
+        return msg.kind == "search_done"
 
     # -- coordination on shared rounds (R1905) ---------------------------------------------
     def action_start_coordination(self, a: Agent) -> None:
@@ -494,9 +494,9 @@ class FastCCPLogic(CCPLogic):
             w = min(w, m["deadline"])
         motion = mods["motion"]
         if motion == "HELPING":
-            w = min(w, now + get_distance(a.position, (a.target[0], a.target[1])))
+            w = min(w, self.engine.get_arrival(a, (a.target[0], a.target[1]), now))
         elif motion == "MOVING":
-            w = min(w, now + get_distance(a.position, (a.target[2], a.target[3])))
+            w = min(w, self.engine.get_arrival(a, (a.target[2], a.target[3]), now))
         return max(w, now + 1)
 
 
@@ -587,7 +587,7 @@ class FastHCPLogic(HCPLogic):
                 w = min(w, now + e.arrivals[a.id][-1] - prog)
         elif motion in ("RETURNING", "HELPING", "MOVING"):
             act = e.activity_of[motion]
-            w = now + get_distance(a.position, self.get_motion_target(a, act))
+            w = e.get_arrival(a, self.get_motion_target(a, act), now)
         elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
             w = m["backoff_until"]
         if mods["comm"] == "REQUESTING":
@@ -776,15 +776,11 @@ class FastEngine(Engine):
             k += interval
         self.step_no = saved
 
-    def sparse_step(self, due: list[int]) -> None:
-        """R1903: one interesting step: only agents that may fire run, in the reference's order."""
-        s = self.step_no
-        agents = self.agents
-        # (a) deliver (the keyframe of this step, if due, has been emitted by run); messages are
-        # filed at once, and only those that may enable a row make their recipient run (R1902)
-        hot = set(due)
+    def deliver_due(self, s: int, hot: set[int]) -> None:
+        """R1902: deliver step ``s``'s messages, filed at once; recipients they may wake join ``hot``."""
         msgs = self.pending.pop(s, None)
         if msgs:
+            agents = self.agents
             rec = self.recording
             file_message = self.logic.file_message
             for msg in msgs:
@@ -797,6 +793,22 @@ class FastEngine(Engine):
                         emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
                                                   "from": msg.sender, "to": r})
                 self.messages_delivered += len(msg.recipients)
+
+    def get_arrival(self, a: Agent, target: Cell, now: int) -> float:
+        """R1904: the step at whose start agent ``a``, moving from its cell at ``now``, stands on ``target``."""
+        return now + get_distance(a.position, target)
+
+    def get_next_layer_step(self) -> float:
+        """R1914: the next step at which the engine itself acts (a fault layer's timer); none here."""
+        return INF
+
+    def sparse_step(self, due: list[int]) -> None:
+        """R1903: one interesting step: only agents that may fire run, in the reference's order."""
+        s = self.step_no
+        agents = self.agents
+        # (a) deliver (the keyframe of this step, if due, has been emitted by run)
+        hot = set(due)
+        self.deliver_due(s, hot)
         if not hot:
             self.step_no = s + 1
             return
@@ -900,6 +912,7 @@ class FastEngine(Engine):
         t = heap[0][0] if heap else INF
         if self.pending:
             t = min(t, min(self.pending))
+        t = min(t, self.get_next_layer_step())
         due = []
         while heap and heap[0][0] == t:
             w, j = heapq.heappop(heap)
@@ -922,7 +935,7 @@ class FastEngine(Engine):
                 self.verdict = "did_not_terminate"
                 self.verdict_detail = {"stuck": self._stuck_agents()}
                 break
-            stalled = self.logic.detect_deadlock()
+            stalled = self.logic.detect_deadlock() if self.faults is None else self.faults.detect_deadlock()
             if stalled is not None:
                 self.verdict = "deadlock"
                 self.verdict_detail = stalled
@@ -943,6 +956,8 @@ class FastEngine(Engine):
             if self.round_row is None or not self.logic.process_round_step(due):
                 self.sparse_step(due)
         self._materialize_all(self.step_no)
+        if self.faults is not None and self.verdict != "finished":  # fault hook (R2016): name the cause
+            self.verdict_detail = self.faults.explain(self.verdict_detail)
         summary = self.summary()
         self.emit(TOPIC_SUMMARY, summary)
         return RunResult(summary, self)
@@ -955,5 +970,7 @@ def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), si
     from .faults import is_fault_tolerant
 
     if (options.faults is not None and not options.faults.is_empty) or is_fault_tolerant(options):
-        return run_scenario(scenario, options, sink)  # R2001: faulty runs use the step engine's fault hooks
+        from .fastfaults import run_faulty_fast  # R1913: the fault layer's hooks in the fast engine
+
+        return run_faulty_fast(scenario, options, sink)
     return FastEngine(scenario, options, sink).run()

@@ -450,8 +450,14 @@ class CCPRecoveryLogic(CCPLogic):
         """R2033: status messages are filed by epoch and sender."""
         super().begin_step(a)
         for msg in a.inbox:
-            if msg.kind == "status":
-                a.mem["statuses"].setdefault(msg.payload["epoch"], {})[msg.sender] = msg.payload
+            self.file_status(a, msg)
+
+    def file_status(self, a: "Agent", msg: "Message") -> bool:
+        """R2033: a status message is filed by epoch and sender; False for any other message."""
+        if msg.kind != "status":
+            return False
+        a.mem["statuses"].setdefault(msg.payload["epoch"], {})[msg.sender] = msg.payload
+        return True
 
     def _pending(self, a: "Agent") -> bool:
         """R2032: the agent knows of a crash its current schedule does not account for."""
