@@ -126,22 +126,32 @@ class CCPLogic(CarryLogic):
         """R702-R703: build the replica: objects by rank, CA_j = S + M * latency, loc_j from the roster."""
         m = a.mem
         keys = sorted(m["known"])
-        start = self.engine.step_no
-        if self.engine.faults is not None:  # fault hook (R2022): S by its formula, not the local step
-            start = max(t for t, _ in m["roster"].values()) + self.latency
-        base_cost = start + self.get_coordination_length(len(keys))
+        start = self.get_coordination_start(a)
         m["coord_start"] = start
         m["key_of"] = keys
         m["id_of"] = {k: i for i, k in enumerate(keys)}
-        m["replica"] = CoordinationState(
+        m["replica"] = self.get_initial_replica(a)
+        m["round"] = 0
+        if keys:
+            self._select_and_broadcast(a)
+
+    def get_coordination_start(self, a: "Agent") -> int:
+        """R702: S, the step coordination starts in (the step ``all_searched`` holds, fault-free)."""
+        if self.engine.faults is not None:  # fault hook (R2022): S by its formula, not the local step
+            return max(t for t, _ in a.mem["roster"].values()) + self.latency
+        return self.engine.step_no
+
+    def get_initial_replica(self, a: "Agent") -> CoordinationState:
+        """R703: the replica at S: objects by rank, CA_j = S + M * latency, loc_j from the roster."""
+        m = a.mem
+        keys = m["key_of"]
+        base_cost = m["coord_start"] + self.get_coordination_length(len(keys))
+        return CoordinationState(
             objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
             cost={j: base_cost for j in range(self.n)},
             location={j: tuple(m["roster"][j][1]) for j in range(self.n)},
             unscheduled=list(range(len(keys))),
         )
-        m["round"] = 0
-        if keys:
-            self._select_and_broadcast(a)
 
     def get_decision_extra(self, a: "Agent") -> dict:
         """Extra fields a variant adds to its decision records (R1105); CCP adds none."""

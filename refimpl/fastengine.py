@@ -264,7 +264,7 @@ class FastCCPLogic(CCPLogic):
     def action_start_coordination(self, a: Agent) -> None:
         m = a.mem
         keys = sorted(m["known"])
-        start = self.engine.step_no
+        start = self.get_coordination_start(a)
         roster = m["roster"]
         locations = [tuple(roster[j][1]) for j in range(self.n)]
         sig = (start, tuple(keys), tuple(locations))

@@ -25,6 +25,7 @@ from bisect import bisect_left
 from functools import lru_cache
 from typing import Any
 
+from ..spec.coordination import process_assignment
 from ..spec.events import EventSink
 from ..spec.faults import is_check_step
 from ..spec.scenario import Scenario
@@ -32,7 +33,7 @@ from ..spec.world import Cell
 from .engine import Agent, Engine, Message, RunOptions, RunResult, run_scenario
 from .fastengine import FAST_LOGICS, INF, FastEngine
 
-__all__ = ["FAULTY_FAST_PROTOCOLS", "FaultyFastLogic", "FaultyFastEngine", "get_faulty_fast_logic",
+__all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "FaultyFastEngine", "get_faulty_fast_logic",
            "is_faulty_fast_supported", "run_faulty_fast"]
 
 #: R1918: protocols whose faulty runs the fast engine runs itself (the others: the step engine).
@@ -93,8 +94,64 @@ class FaultyFastLogic:
         return w
 
 
+class FaultyFastCCPRounds:
+    """R1917: CCP's shared rounds (R1905) while an agent's ballots are the shared ones, else its own replica.
+
+    An agent whose every ballot so far equals its group's has the group's replica (same inputs,
+    same rounds, R702-R705); at its first different ballot (a lost, late or missing selection) it
+    takes a replica of its own, the group's initial one with the group's first rounds replayed,
+    and decides on it as the step logic does from then on.
+    """
+
+    step_logic: type
+
+    def action_start_coordination(self, a: Agent) -> None:
+        m = a.mem
+        if m.get("suspected"):  # R2034: a replica without the suspected agents: the step logic's
+            m["group"] = None
+            return self.step_logic.action_start_coordination(self, a)
+        return super().action_start_coordination(a)  # type: ignore[misc]
+
+    def _select_and_broadcast(self, a: Agent) -> None:
+        if a.mem["group"] is None:
+            return self.step_logic._select_and_broadcast(self, a)
+        return super()._select_and_broadcast(a)  # type: ignore[misc]
+
+    def guard_objects_remain(self, a: Agent) -> bool:
+        if a.mem["group"] is None:
+            return self.step_logic.guard_objects_remain(self, a)
+        return super().guard_objects_remain(a)  # type: ignore[misc]
+
+    def guard_no_objects_remain(self, a: Agent) -> bool:
+        if a.mem["group"] is None:
+            return self.step_logic.guard_no_objects_remain(self, a)
+        return super().guard_no_objects_remain(a)  # type: ignore[misc]
+
+    def action_adopt_schedule(self, a: Agent) -> None:
+        if a.mem["group"] is None:
+            return self.step_logic.action_adopt_schedule(self, a)
+        return super().action_adopt_schedule(a)  # type: ignore[misc]
+
+    def action_close_round(self, a: Agent) -> None:
+        m = a.mem
+        g = m["group"]
+        if g is not None:
+            k = m["round"]
+            if sorted([(a.id, m["selection"])] + m["ballots"].get(k, [])) == g.get_round(k)[0]:
+                return super().action_close_round(a)  # type: ignore[misc]
+            replica = self.get_initial_replica(a)  # type: ignore[attr-defined]
+            for r in range(k):
+                process_assignment(replica, g.get_round(r)[1])
+            m["replica"], m["group"] = replica, None
+        return self.step_logic.action_close_round(self, a)
+
+
+#: R1917: the fault-aware fast pieces of a protocol, placed before its fast logic.
+FAULTY_MIXINS: dict[str, tuple[type, ...]] = {"ccp": (FaultyFastCCPRounds,)}
+
+
 @lru_cache(maxsize=None)
-def get_faulty_fast_logic(fast: type, step: type) -> type:
+def get_faulty_fast_logic(fast: type, step: type, mixins: tuple[type, ...] = ()) -> type:
     """R1913: ``fast``'s sensing, filing and wake-ups over ``step``'s fault-hooked decisions.
 
     ``step`` is the logic class the fault layer binds (``get_fault_logic``); every name in
@@ -106,9 +163,11 @@ def get_faulty_fast_logic(fast: type, step: type) -> type:
     >>> cls.action_close_round is CCPLogic.action_close_round, cls.compute_wake is FaultyFastLogic.compute_wake
     (True, True)
     """
-    body = {name: getattr(step, name) for name in getattr(fast, "FAULT_FREE_ONLY", ())}
+    body = {name: getattr(step, name) for name in getattr(fast, "FAULT_FREE_ONLY", ())
+            if not any(name in vars(x) for x in mixins)}
     body["__doc__"] = f"R1913: {fast.__name__} under faults, deciding as {step.__name__}."
-    return type(f"Faulty{fast.__name__}", (FaultyFastLogic, fast, step), body)
+    body["step_logic"] = step
+    return type(f"Faulty{fast.__name__}", (FaultyFastLogic, *mixins, fast, step), body)
 
 
 class FaultyFastEngine(FastEngine):
@@ -123,7 +182,8 @@ class FaultyFastEngine(FastEngine):
         self.holders: set[int] = set()  # live carriers of dropped objects (they stand still, R2014)
 
     def _make_logic(self, logic_class: type) -> Any:
-        return get_faulty_fast_logic(FAST_LOGICS[self.options.protocol], logic_class)(self)
+        name = self.options.protocol
+        return get_faulty_fast_logic(FAST_LOGICS[name], logic_class, FAULTY_MIXINS.get(name, ()))(self)
 
     # -- the step engine's hooks -----------------------------------------------------------------
     send = Engine.send  # R2010: every send goes through the fault layer
@@ -172,7 +232,7 @@ class FaultyFastEngine(FastEngine):
             self._freeze_crashed(s, dropped)
             hot.update(j for j in range(len(agents)) if not down[j])
         if suspected is not None:
-            hot.update(j for j, a in enumerate(agents) if len(a.mem["suspected"]) != suspected[j])
+            self._wake_suspecting(hot, suspected)
         file_message = self.logic.file_message
         for a in agents:
             if a.inbox:
@@ -181,6 +241,10 @@ class FaultyFastEngine(FastEngine):
                         hot.add(a.id)
                 a.inbox = []
         hot.difference_update([j for j in hot if down[j]])
+
+    def _wake_suspecting(self, hot: set[int], before: list[int]) -> None:
+        """R1915: in a check step, the agents that suspect an agent more than before run."""
+        hot.update(j for j, a in enumerate(self.agents) if len(a.mem["suspected"]) != before[j])
 
     def _freeze(self, a: Agent, s: int) -> None:
         self.materialize(a, s)
