@@ -177,15 +177,20 @@ def test_fast_engine_equals_step_engine_on_the_known_hcp_deadlock(scheme):
         assert run_scenario_fast(s, o).summary["verdict"] == "deadlock"
 
 
-def test_fast_engine_runs_faulty_runs_on_the_step_engine():
-    """R1906: a run with a fault schedule (chapter 20) gives the step engine's stream exactly."""
+def test_fast_engine_runs_faulty_runs_natively():
+    """R1906, R1913: a run with a fault schedule (chapter 20) runs on the fast engine itself and
+    gives the step engine's stream exactly (tests/test_fastfaults.py checks every fault kind)."""
+    from ostlab.refimpl.fastfaults import FaultyFastEngine
     from ostlab.spec.faults import parse_fault_schedule
 
     s = generate_scenario(4, 6, 3, area=Area(40, 20))
     sched = parse_fault_schedule({"format": "ostlab-faults/1",
                                   "drop": [{"kind": "select", "from": 2, "to": 0, "nth": 3}]})
+    for o in (RunOptions(faults=sched), RunOptions(protocol="hcp", faults=parse_fault_schedule(
+            {"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": 40}]})), RunOptions(extra=(("reliable", True),))):
+        assert get_stream(run_scenario_fast, s, o) == get_stream(run_scenario, s, o)
+        assert type(run_scenario_fast(s, o).engine) is FaultyFastEngine
     o = RunOptions(faults=sched)
-    assert get_stream(run_scenario_fast, s, o) == get_stream(run_scenario, s, o)
     assert get_stream(run_scenario_fast, s, o) != get_stream(run_scenario_fast, s, RunOptions())
 
 
