@@ -23,6 +23,7 @@ same inputs, R702-R705) with numpy, and each agent checks that its own ballot is
 (R1905): a different ballot is a bug, never a silent difference.
 
 Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
+Faulty runs (chapter 20) run on ``ostlab.refimpl.fastfaults.FaultyFastEngine`` (R1913-R1918).
 """
 
 from __future__ import annotations
