@@ -164,10 +164,14 @@ class CCPLogic(CarryLogic):
     def _select_and_broadcast(self, a: "Agent") -> None:
         """R704 (1): select the locally cost-optimal object and broadcast it for this round."""
         m = a.mem
-        sel = compute_selection(m["replica"], a.id)
+        sel = self.get_selection(a)
         m["selection"] = m["key_of"][sel]
         m["deadline"] = self.engine.step_no + self.latency
         self.engine.send(a, "select", {"round": m["round"], "object": m["selection"]})
+
+    def get_selection(self, a: "Agent") -> int:
+        """R704 (1): the agent's selection on its own replica (an object index)."""
+        return compute_selection(a.mem["replica"], a.id)
 
     def guard_objects_remain(self, a: "Agent") -> bool:
         return bool(a.mem["replica"].unscheduled)

@@ -25,6 +25,8 @@ from bisect import bisect_left
 from functools import lru_cache
 from typing import Any
 
+import numpy as np
+
 from ..spec.coordination import process_assignment
 from ..spec.events import EventSink
 from ..spec.faults import is_check_step
@@ -116,6 +118,22 @@ class FaultyFastCCPRounds:
         if a.mem["group"] is None:
             return self.step_logic._select_and_broadcast(self, a)
         return super()._select_and_broadcast(a)  # type: ignore[misc]
+
+    def get_selection(self, a: Agent) -> int | None:
+        """R704 (1) on the agent's own replica, vectorised: the least (C_ij, i) over unscheduled i."""
+        m = a.mem
+        state = m["replica"]
+        if not state.unscheduled:
+            return None
+        keys = m["key_of"]
+        if m.get("key_xy") is None or m["key_xy"][0] is not keys:  # the object locations, once per table
+            m["key_xy"] = (keys, np.array([k[0] for k in keys], dtype=np.int64),
+                           np.array([k[1] for k in keys], dtype=np.int64))
+        _, lx, ly = m["key_xy"]
+        u = np.array(state.unscheduled, dtype=np.int64)
+        x, y = state.location[a.id]
+        reach = np.maximum(np.abs(lx[u] - x), np.abs(ly[u] - y))  # C_ij - CA_j: CA_j is common to all i
+        return int(u[int(reach.argmin())])  # the first least entry: the least i (unscheduled ascends)
 
     def guard_objects_remain(self, a: Agent) -> bool:
         if a.mem["group"] is None:
