@@ -114,11 +114,6 @@ class FaultyFastCCPRounds:
             return self.step_logic.action_start_coordination(self, a)
         return super().action_start_coordination(a)  # type: ignore[misc]
 
-    def _select_and_broadcast(self, a: Agent) -> None:
-        if a.mem["group"] is None:
-            return self.step_logic._select_and_broadcast(self, a)
-        return super()._select_and_broadcast(a)  # type: ignore[misc]
-
     def get_selection(self, a: Agent) -> int | None:
         """R704 (1) on the agent's own replica, vectorised: the least (C_ij, i) over unscheduled i."""
         m = a.mem
@@ -135,21 +130,6 @@ class FaultyFastCCPRounds:
         reach = np.maximum(np.abs(lx[u] - x), np.abs(ly[u] - y))  # C_ij - CA_j: CA_j is common to all i
         return int(u[int(reach.argmin())])  # the first least entry: the least i (unscheduled ascends)
 
-    def guard_objects_remain(self, a: Agent) -> bool:
-        if a.mem["group"] is None:
-            return self.step_logic.guard_objects_remain(self, a)
-        return super().guard_objects_remain(a)  # type: ignore[misc]
-
-    def guard_no_objects_remain(self, a: Agent) -> bool:
-        if a.mem["group"] is None:
-            return self.step_logic.guard_no_objects_remain(self, a)
-        return super().guard_no_objects_remain(a)  # type: ignore[misc]
-
-    def action_adopt_schedule(self, a: Agent) -> None:
-        if a.mem["group"] is None:
-            return self.step_logic.action_adopt_schedule(self, a)
-        return super().action_adopt_schedule(a)  # type: ignore[misc]
-
     def action_close_round(self, a: Agent) -> None:
         m = a.mem
         g = m["group"]
@@ -157,12 +137,33 @@ class FaultyFastCCPRounds:
             k = m["round"]
             if sorted([(a.id, m["selection"])] + m["ballots"].get(k, [])) == g.get_round(k)[0]:
                 return super().action_close_round(a)  # type: ignore[misc]
-            replica = self.get_initial_replica(a)  # type: ignore[attr-defined]
-            for r in range(k):
-                process_assignment(replica, g.get_round(r)[1])
-            m["replica"], m["group"] = replica, None
+            m["replica"], m["group"] = self.get_group_replica(a, g, k), None
         return self.step_logic.action_close_round(self, a)
 
+    def get_group_replica(self, a: Agent, g: Any, k: int) -> Any:
+        """R1917: the group's replica before round ``k``: its initial one with rounds 0 .. k-1 replayed."""
+        replica = self.get_initial_replica(a)  # type: ignore[attr-defined]
+        for r in range(k):
+            process_assignment(replica, g.get_round(r)[1])
+        return replica
+
+
+def _on_own_replica(name: str) -> Any:
+    """R1917: ``name`` of the fast logic while on the group's replica, else of the step logic."""
+
+    def method(self: FaultyFastCCPRounds, a: Agent) -> Any:
+        if a.mem["group"] is None:
+            return getattr(self.step_logic, name)(self, a)
+        return getattr(super(FaultyFastCCPRounds, self), name)(a)
+
+    method.__name__ = name
+    method.__doc__ = f"R1917: {name} on the group's replica or on the agent's own."
+    return method
+
+
+for _name in ("_select_and_broadcast", "guard_objects_remain", "guard_no_objects_remain", "action_adopt_schedule"):
+    setattr(FaultyFastCCPRounds, _name, _on_own_replica(_name))
+del _name
 
 #: R1917: the fault-aware fast pieces of a protocol, placed before its fast logic.
 FAULTY_MIXINS: dict[str, tuple[type, ...]] = {"ccp": (FaultyFastCCPRounds,)}
@@ -182,7 +183,7 @@ def get_faulty_fast_logic(fast: type, step: type, mixins: tuple[type, ...] = ())
     (True, True)
     """
     body = {name: getattr(step, name) for name in getattr(fast, "FAULT_FREE_ONLY", ())
-            if not any(name in vars(x) for x in mixins)}
+            if not any(hasattr(x, name) for x in mixins)}
     body["__doc__"] = f"R1913: {fast.__name__} under faults, deciding as {step.__name__}."
     body["step_logic"] = step
     return type(f"Faulty{fast.__name__}", (FaultyFastLogic, *mixins, fast, step), body)

@@ -21,8 +21,10 @@ from test_fastengine import first_difference, get_stream  # noqa: E402
 from test_faults_properties import fault_schedules, small_scenarios  # noqa: E402
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import INF, FastEngine, run_scenario_fast
+from ostlab.refimpl.fastengine import FAST_LOGICS, INF, FastEngine, run_scenario_fast
 from ostlab.refimpl.fastfaults import (
+    FAULTY_MIXINS,
+    FaultyFastCCPRounds,
     FaultyFastEngine,
     get_faulty_fast_logic,
     is_faulty_fast_supported,
@@ -171,14 +173,18 @@ def test_R1918_faulty_runs_of_other_protocols_use_the_step_engine():
             assert get_stream(run_faulty_fast, s, o) == get_stream(run_scenario, s, o)
 
 
-def test_R1913_the_composed_logic_decides_as_the_step_logic():
-    """R1913: the faulty logic is the fast logic over the fault layer's step logic (recovery included)."""
+def test_R1913_R1917_the_composed_logic_decides_as_the_step_logic():
+    """R1913, R1917: the faulty logic is the fast logic over the fault layer's step logic (recovery included)."""
     from ostlab.refimpl.fastengine import FastCCPLogic
 
-    cls = get_faulty_fast_logic(FastCCPLogic, CCPRecoveryLogic)
-    assert issubclass(cls, FastCCPLogic) and issubclass(cls, CCPRecoveryLogic)
+    plain = get_faulty_fast_logic(FastCCPLogic, CCPRecoveryLogic)  # R1913 alone: no shared rounds
+    assert issubclass(plain, FastCCPLogic) and issubclass(plain, CCPRecoveryLogic)
+    assert plain.action_recoordinate is CCPRecoveryLogic.action_recoordinate
+    assert all(getattr(plain, name) is getattr(CCPRecoveryLogic, name) for name in FastCCPLogic.FAULT_FREE_ONLY)
+    cls = get_faulty_fast_logic(FastCCPLogic, CCPRecoveryLogic, FAULTY_MIXINS["ccp"])  # R1917's shared rounds
+    assert cls.action_close_round is FaultyFastCCPRounds.action_close_round
     assert cls.action_recoordinate is CCPRecoveryLogic.action_recoordinate
-    assert cls.action_close_round is CCPRecoveryLogic.action_close_round  # no shared rounds (R1905)
+    assert cls.step_logic is CCPRecoveryLogic
 
 
 # -- negative controls: the comparison catches a faulty fast engine wrong by one step -------------
@@ -220,6 +226,18 @@ class _NoSuspectWake(FaultyFastEngine):
         return None
 
 
+class _ShortReplay(FaultyFastCCPRounds):
+    """Wrong on purpose: an agent leaving its group replays one round too few."""
+
+    def get_group_replica(self, a, g, k):
+        return super().get_group_replica(a, g, max(k - 1, 0))
+
+
+class _ShortReplayEngine(FaultyFastEngine):
+    def _make_logic(self, logic_class):
+        return get_faulty_fast_logic(FAST_LOGICS["ccp"], logic_class, (_ShortReplay,))(self)
+
+
 def _runner(engine_class):
     return lambda scenario, options, sink: engine_class(scenario, options, sink).run()
 
@@ -229,9 +247,11 @@ def _runner(engine_class):
     (_LateCrashFreeze, {"crash": [{"agent": 1, "step": 12}]}, ()),
     (_LateRetransmission, {"random": {"seed": 3, "loss": 0.3}}, (("reliable", True),)),
     (_NoSuspectWake, {"crash": [{"agent": 1, "step": 110}]}, (("recover", True),)),
+    (_ShortReplayEngine, {"drop": [{"kind": "select", "from": 2, "to": 0, "nth": 3}]}, ()),
 ])
-def test_R1914_R1915_R1916_negative_controls_are_caught(engine_class, entries, extra):
-    """R1914-R1916: a skipped crash step, a late freeze, a late retransmission, a suspect not run: caught."""
+def test_R1914_R1915_R1916_R1917_negative_controls_are_caught(engine_class, entries, extra):
+    """R1914-R1917: a skipped crash step, a late freeze, a late retransmission, a suspect not run, a
+    replica replayed one round short: each is caught."""
     s = generate_scenario(**SCENARIO)
     o = RunOptions(keyframe_interval=1, extra=extra, faults=parse_fault_schedule({"format": F, **entries}))
     assert_same_stream(s, o)  # the right engine passes
