@@ -35,8 +35,8 @@ from ..spec.world import Cell
 from .engine import Agent, Engine, Message, RunOptions, RunResult, run_scenario
 from .fastengine import FAST_LOGICS, INF, FastEngine
 
-__all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "FaultyFastEngine", "get_faulty_fast_logic",
-           "is_faulty_fast_supported", "run_faulty_fast"]
+__all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "FaultyFastEngine",
+           "get_faulty_fast_logic", "is_faulty_fast_supported", "run_faulty_fast"]
 
 #: R1918: protocols whose faulty runs the fast engine runs itself (the others: the step engine).
 FAULTY_FAST_PROTOCOLS = frozenset({"ccp", "hcp"})
@@ -197,7 +197,8 @@ class FaultyFastEngine(FastEngine):
         faults = self.faults
         self.round_row = None  # R1913: no one-pass round steps (R1907): replicas may differ
         self.is_tolerant = faults.reliable or faults.recover
-        self.crash_steps = sorted(set(faults.crash_at.values()))
+        self.crash_set = frozenset(faults.crash_at.values())
+        self.crash_steps = sorted(self.crash_set)
         self.holders: set[int] = set()  # live carriers of dropped objects (they stand still, R2014)
 
     def _make_logic(self, logic_class: type) -> Any:
@@ -241,7 +242,7 @@ class FaultyFastEngine(FastEngine):
         """R2013 by the fault layer; then the handed-over messages are filed and wake (R1915)."""
         faults = self.faults
         agents = self.agents
-        crashing = s in faults.crash_at.values()
+        crashing = s in self.crash_set
         checking = faults.recover and is_check_step(s, self.scenario.latency, faults.heartbeat)
         suspected = [len(a.mem["suspected"]) for a in agents] if checking else None
         dropped = len(faults.dropped_objects)
