@@ -153,8 +153,6 @@ class FaultLayer:
 
     def send(self, msg: "Message", record: dict) -> None:
         """R2010: report the send, then apply drop, delay and duplicate to each recipient's copy."""
-        from .engine import Message
-
         e = self.e
         if self.rel is not None:
             self.rel.on_send(msg, record)
@@ -162,7 +160,11 @@ class FaultLayer:
         ranks = self._ranks(msg)
         rnd = self.rnd
         subject = rnd is not None and (rnd.kinds is None or msg.kind in rnd.kinds)
+        plain = not subject and not (self.s.drop or self.s.delay or self.s.duplicate)
         for r in sorted(msg.recipients):
+            if plain:  # no entry and no rate can apply: the copy is due as sent (R2010)
+                self._queue_copies(msg, r, [msg.deliver_at])
+                continue
             u_loss = u_dup = 0.0
             d = 0
             if subject:
@@ -188,11 +190,19 @@ class FaultLayer:
                 extra.append(due)
             if extra:
                 self.emit_fault("duplicate", **base, copies=len(extra))
-            for copy, at in enumerate([due] + extra):
-                clone = Message(msg.id, msg.kind, msg.sender, (r,), msg.payload, msg.sent_at, at)
-                clone.copy = copy
-                clone.seq = msg.seq[r] if isinstance(msg.seq, dict) else msg.seq
-                e.pending.setdefault(at, []).append(clone)
+            self._queue_copies(msg, r, [due] + extra)
+
+    def _queue_copies(self, msg: "Message", r: int, due: list[int]) -> None:
+        """R2010: recipient ``r``'s copies of ``msg``, copy k due at ``due[k]`` (copy 0 the original)."""
+        from .engine import Message
+
+        pending = self.e.pending
+        seq = msg.seq[r] if isinstance(msg.seq, dict) else msg.seq
+        for copy, at in enumerate(due):
+            clone = Message(msg.id, msg.kind, msg.sender, (r,), msg.payload, msg.sent_at, at)
+            clone.copy = copy
+            clone.seq = seq
+            pending.setdefault(at, []).append(clone)
 
     # -- channel: delivering (R2006, R2013) --------------------------------------------------
     def deliver(self, due: list["Message"]) -> None:
