@@ -65,15 +65,20 @@ class CCPLogic(CarryLogic):
         if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
             m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
         for msg in a.inbox:
-            p = msg.payload
-            if msg.kind == "found":
-                m["known"].add(p["object"])
-            elif msg.kind == "search_done":
-                m["roster"][msg.sender] = (p["step"], p["position"])
-            elif msg.kind == "select":
-                ballot = m["ballots"].setdefault(p["round"], [])
-                if self.engine.faults is None or (msg.sender, p["object"]) not in ballot:  # fault hook (R2051)
-                    ballot.append((msg.sender, p["object"]))
+            self.file_message(a, msg)
+
+    def file_message(self, a: "Agent", msg) -> None:
+        """R701-R705, R606 (b): file one delivered message into the agent's tables."""
+        m = a.mem
+        p = msg.payload
+        if msg.kind == "found":
+            m["known"].add(p["object"])
+        elif msg.kind == "search_done":
+            m["roster"][msg.sender] = (p["step"], p["position"])
+        elif msg.kind == "select":
+            ballot = m["ballots"].setdefault(p["round"], [])
+            if self.engine.faults is None or (msg.sender, p["object"]) not in ballot:  # fault hook (R2051)
+                ballot.append((msg.sender, p["object"]))
 
     # -- search module (R611, R404-R405) -----------------------------------------------------
     def event_search_object_found(self, a: "Agent") -> bool:
@@ -121,22 +126,32 @@ class CCPLogic(CarryLogic):
         """R702-R703: build the replica: objects by rank, CA_j = S + M * latency, loc_j from the roster."""
         m = a.mem
         keys = sorted(m["known"])
-        start = self.engine.step_no
-        if self.engine.faults is not None:  # fault hook (R2022): S by its formula, not the local step
-            start = max(t for t, _ in m["roster"].values()) + self.latency
-        base_cost = start + self.get_coordination_length(len(keys))
+        start = self.get_coordination_start(a)
         m["coord_start"] = start
         m["key_of"] = keys
         m["id_of"] = {k: i for i, k in enumerate(keys)}
-        m["replica"] = CoordinationState(
+        m["replica"] = self.get_initial_replica(a)
+        m["round"] = 0
+        if keys:
+            self._select_and_broadcast(a)
+
+    def get_coordination_start(self, a: "Agent") -> int:
+        """R702: S, the step coordination starts in (the step ``all_searched`` holds, fault-free)."""
+        if self.engine.faults is not None:  # fault hook (R2022): S by its formula, not the local step
+            return max(t for t, _ in a.mem["roster"].values()) + self.latency
+        return self.engine.step_no
+
+    def get_initial_replica(self, a: "Agent") -> CoordinationState:
+        """R703: the replica at S: objects by rank, CA_j = S + M * latency, loc_j from the roster."""
+        m = a.mem
+        keys = m["key_of"]
+        base_cost = m["coord_start"] + self.get_coordination_length(len(keys))
+        return CoordinationState(
             objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
             cost={j: base_cost for j in range(self.n)},
             location={j: tuple(m["roster"][j][1]) for j in range(self.n)},
             unscheduled=list(range(len(keys))),
         )
-        m["round"] = 0
-        if keys:
-            self._select_and_broadcast(a)
 
     def get_decision_extra(self, a: "Agent") -> dict:
         """Extra fields a variant adds to its decision records (R1105); CCP adds none."""
@@ -148,8 +163,7 @@ class CCPLogic(CarryLogic):
 
     def get_own_selection(self, a: "Agent"):
         """R704 (1): the agent's locally cost-optimal unscheduled object on its replica."""
-        m = a.mem
-        return m["key_of"][compute_selection(m["replica"], a.id)]
+        return a.mem["key_of"][self.get_selection(a)]
 
     def _select_and_broadcast(self, a: "Agent") -> None:
         """R704 (1): select the locally cost-optimal object and broadcast it for this round."""
@@ -157,6 +171,10 @@ class CCPLogic(CarryLogic):
         m["selection"] = self.get_own_selection(a)
         m["deadline"] = self.engine.step_no + self.latency
         self.engine.send(a, "select", {"round": m["round"], "object": m["selection"]})
+
+    def get_selection(self, a: "Agent") -> int:
+        """R704 (1): the agent's selection on its own replica (an object index)."""
+        return compute_selection(a.mem["replica"], a.id)
 
     def guard_objects_remain(self, a: "Agent") -> bool:
         return bool(a.mem["replica"].unscheduled)

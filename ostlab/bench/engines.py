@@ -5,6 +5,10 @@ sink (what experiments use: only the summary is needed) and with a ListSink (the
 stream, which both engines must build).  ``--protocol NAME`` runs one protocol only.  For every
 protocol the two engines' summaries and event streams are checked equal first, and whether the
 fast engine runs the protocol natively (R1906) is shown.
+
+``--faults`` benchmarks faulty runs instead (R1913-R1918): one row per protocol with a faulty fast
+path and fault case (a random-rate schedule, the same with ``--reliable``, crashes with
+``--recover``, crashes alone, misses), without a sink, each checked stream-identical first.
 """
 
 from __future__ import annotations
@@ -35,9 +39,12 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--protocol", default="all", choices=["all", *sorted(PROTOCOLS)],
                     help="One protocol, or all (the default: one row per protocol and sink).")
     ap.add_argument("--repeat", type=int, default=3, help="Repeats of the step engine (fast: 5x as many).")
+    ap.add_argument("--faults", action="store_true", help="Benchmark faulty runs (one row per fault case).")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be >= 1")
+    if args.faults:
+        return main_faults(args)
     protocols = sorted(PROTOCOLS) if args.protocol == "all" else [args.protocol]
     s = generate_scenario(args.agents, args.objects, args.seed)
     print(f"scenario N={args.agents} M={args.objects} seed={args.seed}")
@@ -65,4 +72,46 @@ def main(argv: list[str]) -> None:
               f"native fast logic: {is_fast_supported(protocol)}; "
               f"summaries equal: {summary == last['step', 'none'][0].summary}; "
               f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events)")
+    print_table(rows, list(rows[0]))
+
+
+def get_fault_cases(protocol: str) -> list[tuple[str, dict, tuple]]:
+    """The faulty runs benchmarked: (label, fault schedule document, protocol options)."""
+    rates = {"random": {"seed": 1, "loss": 0.05, "duplicate": 0.05, "delay_max": 2, "reorder": 0.2}}
+    crashes = {"crash": [{"agent": 3, "step": 900}, {"agent": 7, "step": 1400}]}
+    cases = [("random rates", rates, ()), ("crashes", crashes, ()),
+             ("misses", {"miss": [{"agent": 0, "object": 0}]}, ())]
+    if protocol == "ccp":  # R2057: the fault-tolerance options are CCP's
+        cases += [("random rates --reliable", rates, (("reliable", True),)),
+                  ("crashes --recover", crashes, (("recover", True),))]
+    return cases
+
+
+def main_faults(args: argparse.Namespace) -> None:
+    """R1913-R1918: step vs fast engine on faulty runs, figures and ratios side by side."""
+    from ..refimpl.fastfaults import FAULTY_FAST_PROTOCOLS
+    from ..spec.faults import parse_fault_schedule
+
+    s = generate_scenario(args.agents, args.objects, args.seed)
+    owner = next(j for j, r in enumerate(s.subareas) if r.contains(s.objects[0].location)) if s.objects else 0
+    protocols = sorted(FAULTY_FAST_PROTOCOLS) if args.protocol == "all" else [args.protocol]
+    print(f"scenario N={args.agents} M={args.objects} seed={args.seed}; no sink")
+    rows = []
+    for protocol, (label, doc, extra) in ((p, c) for p in protocols for c in get_fault_cases(p)):
+        if "miss" in doc:
+            if not s.objects:
+                continue
+            doc = {"miss": [{"agent": owner, "object": 0}]}
+        o = RunOptions(protocol=protocol, extra=extra,
+                       faults=parse_fault_schedule({"format": "ostlab-faults/1", **doc}))
+        a, b = ListSink(), ListSink()
+        summary = run_scenario(s, o, a).summary
+        run_scenario_fast(s, o, b)
+        step = measure(lambda: run_scenario(s, o), repeat=max(1, args.repeat // 3))
+        fast = measure(lambda: run_scenario_fast(s, o), repeat=args.repeat)
+        ratio = step["best"] / fast["best"]
+        rows.append({"protocol": protocol, "faults": label, "verdict": summary["verdict"], "steps": summary["steps"],
+                     "events": len(a.events), "identical": _dump(a) == _dump(b), "step_s": step["best"],
+                     "fast_s": fast["best"], "ratio": ratio, "target": TARGET_RATIO,
+                     "ratio/target": ratio / TARGET_RATIO})
     print_table(rows, list(rows[0]))
