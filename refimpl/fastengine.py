@@ -212,8 +212,9 @@ class _SharedRounds:
 def init_sense_plan(engine, a: Agent) -> None:
     """R1904: the steps at which the agent's sweep first senses each of its own objects, in order."""
     own = a.mem["unfound"]
-    steps = compute_sense_steps(engine.scenario.base, a.path, [(k[0], k[1]) for k in own],
-                                engine.scenario.sensor_range)
+    sc = engine.scenario
+    steps = sc.get_derived(("sense_steps", a.id, tuple(own)), lambda: compute_sense_steps(
+        sc.base, sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range))
     a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
     a.mem["sense_next"] = 0
 
@@ -655,7 +656,8 @@ class FastEngine(Engine):
         self.state_cache: dict[tuple[str, str, str], str] = {}
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
-        self.arrivals = [compute_sweep_arrivals(scenario.base, p) for p in scenario.sweep_paths]
+        self.arrivals = scenario.get_derived("sweep_arrivals", lambda: [
+            compute_sweep_arrivals(scenario.base, p) for p in scenario.sweep_paths])
         self.search_end = [arr[-1] if arr else 0 for arr in self.arrivals]
         # R1904: each agent's motion as ("sweep", t0, progress at t0) | ("line", t0, p0, target) | ("still", p)
         self.segment: list[tuple] = [("sweep", 0, 0)] * len(self.agents)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -86,19 +86,23 @@ class Scenario:
         """R401: the explicit partition, or the one closest to square."""
         return self.partition or compute_partition_shape(self.agents, self.area.width, self.area.height)
 
+    def get_derived(self, key: Any, compute: Callable[[], Any]) -> Any:
+        """A value that depends on this (frozen) scenario alone, computed once; callers must not mutate it."""
+        try:
+            return self._cache[key]
+        except KeyError:
+            value = self._cache[key] = compute()
+            return value
+
     @property
     def subareas(self) -> list[Rect]:
         """R402: subarea j belongs to agent j."""
-        if "subareas" not in self._cache:
-            self._cache["subareas"] = compute_subareas(self.area, *self.partition_shape)
-        return self._cache["subareas"]
+        return self.get_derived("subareas", lambda: compute_subareas(self.area, *self.partition_shape))
 
     @property
     def sweep_paths(self) -> list[list[Cell]]:
         """R403: agent j's waypoints."""
-        if "paths" not in self._cache:
-            self._cache["paths"] = [compute_sweep_path(r, self.sensor_range) for r in self.subareas]
-        return self._cache["paths"]
+        return self.get_derived("paths", lambda: [compute_sweep_path(r, self.sensor_range) for r in self.subareas])
 
 
 def compute_object_ids(keys: list[ObjectKey]) -> list[int]:

@@ -16,7 +16,9 @@ __all__ = ["get_search_end", "compute_ccp_bound", "compute_step_budget", "get_co
 
 def get_search_end(scenario: Scenario, agent: int) -> int:
     """R405: T_j, the step in which agent j's search completes: its base-to-end path length."""
-    return get_path_length(scenario.base, scenario.sweep_paths[agent])
+    ends = scenario.get_derived("search_ends", lambda: [get_path_length(scenario.base, p)
+                                                        for p in scenario.sweep_paths])
+    return ends[agent]
 
 
 def get_coordination_start(scenario: Scenario) -> int:

@@ -97,6 +97,28 @@ def test_R1922_worker_dying_mid_chunk_keeps_the_results_it_finished(tmp_path):
     assert final.complete and final.reused >= 5 and final.results == [{"value": i} for i in range(40)]
 
 
+def test_R1922_chunks_cover_every_task_once_costliest_first():
+    """R1922: chunks are consecutive tasks, at most MAX_CHUNK long, each task once, costliest first."""
+    from ostlab.experiments.sweep import MAX_CHUNK, get_chunks
+
+    tasks = [{"kind": "echo", "value": i} for i in range(500)]
+    todo = list(range(0, 500, 3))
+    chunks = get_chunks(tasks, todo, 2, cost=lambda t: t["value"] % 7)
+    assert sorted(i for c in chunks for i in c) == todo
+    assert all(0 < len(c) <= MAX_CHUNK and c == todo[todo.index(c[0]):todo.index(c[0]) + len(c)] for c in chunks)
+    totals = [sum(tasks[i]["value"] % 7 for i in c) for c in chunks]
+    assert totals == sorted(totals, reverse=True)
+    assert get_chunks(tasks, todo, 2) == sorted(chunks)  # without a cost: task order
+
+
+def test_R1923_cost_hint_changes_nothing_but_the_order_of_work(tmp_path):
+    """R1923: a sweep with a cost estimate returns exactly what the plain sweep returns."""
+    tasks = _echo_tasks(60)
+    plain = run_sweep(tasks, ResultStore(tmp_path / "a"), jobs=2, progress=False)
+    hinted = run_sweep(tasks, ResultStore(tmp_path / "b"), jobs=2, progress=False, cost=lambda t: -t["value"])
+    assert plain.results == hinted.results == [{"value": i} for i in range(60)]
+
+
 def test_R1923_process_pool_equals_serial_byte_for_byte(tmp_path):
     """R1923: the report folder is the same byte for byte with 1 or 2 worker processes."""
     run_paper_experiment(tmp_path / "serial", jobs=1, progress=False, design=TINY)

@@ -15,7 +15,7 @@ import resource
 import tempfile
 import time
 
-from ..experiments.methods import get_unavailable
+from ..experiments.methods import estimate_method_cost, get_unavailable
 from ..experiments.paper import PAPER, QUICK, build_tasks
 from ..experiments.sweep import ResultStore, compute_task, run_sweep
 from ._util import print_table
@@ -38,7 +38,8 @@ def main(argv: list[str]) -> None:
     tasks = build_tasks(design, get_unavailable())
     with tempfile.TemporaryDirectory() as tmp:
         c0, t0 = _cpu(), time.perf_counter()
-        report = run_sweep(tasks, ResultStore(tmp), jobs=args.jobs, progress=True, desc="bench experiment")
+        report = run_sweep(tasks, ResultStore(tmp), jobs=args.jobs, progress=True, desc="bench experiment",
+                           cost=estimate_method_cost)
         wall, cpu = time.perf_counter() - t0, _cpu() - c0
     rows = [{"design": design.name, "tasks": len(tasks), "failed": len(report.failures), "jobs": args.jobs,
              "wall_s": wall, "cpu_s": cpu, "cpu/jobs_s": cpu / args.jobs, "target_s": TARGET_SECONDS,

@@ -16,13 +16,15 @@ A method whose code is missing is reported as "not available yet" by :func:`get_
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from ..refimpl.engine import RunOptions
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import Scenario, generate_scenario
 from ..spec.world import Area
 from .sweep import register_task
 
-__all__ = ["METHOD_NAMES", "get_unavailable", "make_scenario", "compute_method"]
+__all__ = ["METHOD_NAMES", "get_unavailable", "make_scenario", "compute_method", "estimate_method_cost"]
 
 #: R1930: the methods and what they are.
 METHOD_NAMES = {
@@ -51,10 +53,18 @@ def get_unavailable() -> dict[str, str]:
 
 
 def make_scenario(task: dict) -> Scenario:
-    """R1932: the scenario of a task: R206's generator with the task's arguments."""
+    """R1932: the scenario of a task: R206's generator with the task's arguments.
+
+    The methods of one scenario are consecutive tasks, so the last few scenarios (and what they
+    derive: sweeps, sensing steps, search ends) are kept for the tasks that follow in this process.
+    """
     w, h = task.get("area", [500, 200])
-    return generate_scenario(agents=task["agents"], objects=task["objects"], seed=task["seed"],
-                             nmax=task.get("nmax", 10), area=Area(w, h))
+    return _generate(task["agents"], task["objects"], task["seed"], task.get("nmax", 10), w, h)
+
+
+@lru_cache(maxsize=4)
+def _generate(agents: int, objects: int, seed: int, nmax: int, width: int, height: int) -> Scenario:
+    return generate_scenario(agents=agents, objects=objects, seed=seed, nmax=nmax, area=Area(width, height))
 
 
 def compute_method(method: str, scenario: Scenario, ga_seed: int = 0) -> dict:
@@ -86,6 +96,16 @@ def compute_method(method: str, scenario: Scenario, ga_seed: int = 0) -> dict:
         r = b.compute_optimal_schedule(b.get_ccp_problem(scenario))
         return {"makespan": r.schedule.makespan, "proven": bool(r.proven)}
     raise ValueError(f"unknown method {method!r}")
+
+
+def estimate_method_cost(task: dict) -> float:
+    """A rough relative computing time of a method task (for scheduling only, R1922)."""
+    m, n = task.get("objects", 1), task.get("agents", 1)
+    if task.get("method") == "H":
+        return m * (1 + n / 25)
+    if task.get("method") in ("C", "G"):
+        return m * 1.2
+    return 5.0
 
 
 @register_task("method")

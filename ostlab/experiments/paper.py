@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .methods import METHOD_NAMES, get_unavailable
+from .methods import METHOD_NAMES, estimate_method_cost, get_unavailable
 from .sweep import ResultStore, SweepReport, run_sweep
 
 __all__ = ["Design", "PAPER", "QUICK", "PAPER_TABLE1", "get_set_seed", "get_gap_instance", "build_tasks",
@@ -501,7 +501,7 @@ def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: 
     unavailable = get_unavailable()
     tasks = build_tasks(design, unavailable)
     report = run_sweep(tasks, ResultStore(out / "tasks"), jobs=jobs, scheduler=scheduler, progress=progress,
-                       desc=f"experiment paper ({design.name})")
+                       desc=f"experiment paper ({design.name})", cost=estimate_method_cost)
     analysis = analyse(design, tasks, report.results, unavailable)
     write_outputs(out, design, tasks, report.results, analysis, unavailable, report.failures)
     return report, analysis

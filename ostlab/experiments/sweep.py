@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterable
 from ..spec.errors import InputError
 
 __all__ = ["TASK_KINDS", "register_task", "compute_task", "get_task_key", "ResultStore", "SweepReport",
-           "run_sweep", "check_scheduler_address", "compute_chunk", "MAX_CHUNK"]
+           "run_sweep", "check_scheduler_address", "compute_chunk", "get_chunks", "MAX_CHUNK"]
 
 #: R1920: task kinds by name: ``fn(task) -> result`` (pure, JSON in and out).
 TASK_KINDS: dict[str, Callable[[dict], dict]] = {}
@@ -148,7 +148,7 @@ def _progress(total: int, initial: int, desc: str, enabled: bool):
 
 
 def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, scheduler: str | None = None,
-              progress: bool = True, desc: str = "sweep") -> SweepReport:
+              progress: bool = True, desc: str = "sweep", cost: Callable[[dict], float] | None = None) -> SweepReport:
     """R1920-R1925: compute every task not in ``store``, keep each result as it finishes.
 
     Parameters
@@ -163,6 +163,9 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
         ``tcp://HOST:PORT`` of a Dask scheduler; when given, tasks run on its cluster.
     progress : bool
         Show a progress bar on standard error.
+    cost : callable, optional
+        An estimate of a task's computing time; a pool starts the costliest chunks first, so no
+        long chunk is left for the end (it changes only when results arrive, never what they are).
     """
     tasks = list(tasks)
     if jobs < 1:
@@ -200,7 +203,7 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
                 else:
                     finish(i, result, None)
         else:
-            _run_pool(tasks, keys, todo, jobs, store, finish)
+            _run_pool(tasks, keys, todo, jobs, store, finish, cost)
     finally:
         bar.close()
     return report
@@ -225,12 +228,25 @@ def compute_chunk(tasks: list[dict], root: str) -> list[tuple[dict | None, str |
     return out
 
 
-def _run_pool(tasks, keys, todo, jobs, store, finish) -> None:
+def get_chunks(tasks: list[dict], todo: list[int], jobs: int,
+               cost: Callable[[dict], float] | None = None) -> list[list[int]]:
+    """R1922: the chunks a pool hands out, in hand-out order: consecutive tasks, costliest chunk first.
+
+    >>> get_chunks([{"v": i} for i in range(40)], list(range(40)), 2, cost=lambda t: t["v"])[:2]
+    [[38, 39], [36, 37]]
+    """
+    size = max(1, min(MAX_CHUNK, len(todo) // (jobs * 8)))
+    chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
+    if cost is not None:  # longest first (ties keep task order): the classic remedy for a long tail
+        chunks.sort(key=lambda chunk: -sum(cost(tasks[i]) for i in chunk))
+    return chunks
+
+
+def _run_pool(tasks, keys, todo, jobs, store, finish, cost=None) -> None:
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    size = max(1, min(MAX_CHUNK, len(todo) // (jobs * 8)))
-    chunks = [todo[k:k + size] for k in range(0, len(todo), size)]
+    chunks = get_chunks(tasks, todo, jobs, cost)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(compute_chunk, [tasks[i] for i in chunk], str(store.root)): chunk
                    for chunk in chunks}
