@@ -351,7 +351,7 @@ class HCPModel(CCPModel):
         self._set_job(a, None)
 
     def event_job_over(self, c, a) -> bool:
-        if a.modules[1] == "GROUPED":
+        if a.modules[1] in ("GROUPED", "REQUESTING"):  # R1325, R2059
             return a.extra["request"] is None
         job = self._job(a)
         return job is None or job["kind"] != "partner"

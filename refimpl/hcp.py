@@ -382,9 +382,9 @@ class HCPLogic(CarryLogic):
         a.mem["job"] = None
 
     def event_job_over(self, a: "Agent") -> bool:
-        """R1325: the delivery ended the partnership (PARTNER) or the own request (GROUPED)."""
+        """R1325, R2059: the delivery ended the partnership (PARTNER) or the own request (GROUPED, REQUESTING)."""
         m = a.mem
-        if a.modules["comm"] == "GROUPED":
+        if a.modules["comm"] in ("GROUPED", "REQUESTING"):
             return m["request"] is None
         return m["job"] is None or m["job"]["kind"] != "partner"
 

@@ -298,6 +298,7 @@ HCP_COMM = Machine(
         T("PARTNER", "stale_offer", "PARTNER", action="release_stale_offers"),
         T("PARTNER", "dismissed", "LISTENING", action="quit_group"),
         T("PARTNER", "job_over", "LISTENING"),
+        T("REQUESTING", "job_over", "LISTENING"),
         T("REQUESTING", "outranked", "LISTENING", guard="is_short", action="abandon_request"),
         T("REQUESTING", "timed_out", "LISTENING", guard="is_short", action="abandon_request"),
         T("REQUESTING", "window_closed", "REQUESTING", action="select_partners"),

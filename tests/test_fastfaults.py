@@ -9,6 +9,7 @@ that skips a crash step, wakes a retransmission late, or does not run a suspecti
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 
@@ -261,3 +262,23 @@ def test_R1914_R1915_R1916_R1917_negative_controls_are_caught(engine_class, entr
     except Exception:  # an InterpreterBug from the engine's own checks is caught too, never silent
         return
     assert first_difference(step, wrong)
+
+
+def test_R2059_hcp_request_ended_by_a_delivery_under_faults_ends_with_a_verdict():
+    """R2059, R2057: a requester whose object is delivered before its request completes (a lost
+    release) returns to LISTENING; the run ends with a verdict on both engines, identically."""
+    from ostlab.refimpl.engine import RunOptions, run_scenario
+    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.spec.faults import parse_fault_schedule
+    from ostlab.spec.scenario import generate_scenario
+    from ostlab.spec.world import Area
+
+    s = generate_scenario(4, 4, 5, nmax=4, area=Area(6, 10), latency=1)
+    f = parse_fault_schedule({"format": "ostlab-faults/1", "drop": [{"from": 2, "nth": 1}, {"kind": "search_done"}],
+                              "random": {"seed": 33365, "loss": 0.15, "duplicate": 0.3, "delay_max": 1,
+                                         "reorder": 0.5}})
+    o = RunOptions(protocol="hcp", extra=(("deadlock", "timeout"),), faults=f)
+    step = get_stream(run_scenario, s, o)
+    assert any('"event":"job_over"' in e and '"from":"REQUESTING"' in e for e in step)
+    assert json.loads(step[-1])[2]["verdict"] in ("finished", "stranded", "deadlock", "did_not_terminate")
+    assert step == get_stream(run_scenario_fast, s, o)

@@ -55,10 +55,11 @@ def test_R1312_hcp_motion_module():
 def test_R1313_hcp_comm_module():
     m = HCP.module("comm")
     assert m.states == ("LISTENING", "OFFERING", "PARTNER", "REQUESTING", "GROUPED", "DONE")
-    # abandonment is tried before the window closes or late offers are taken (table order, R603)
-    assert [t.event for t in m.outgoing("REQUESTING")] == ["outranked", "timed_out", "window_closed", "late_offer",
-                                                           "group_complete"]
-    assert all(t.guard == "is_short" for t in m.outgoing("REQUESTING")[:2])
+    # a request ended by a delivery (faults only, R2059) first; abandonment is tried before the
+    # window closes or late offers are taken (table order, R603)
+    assert [t.event for t in m.outgoing("REQUESTING")] == ["job_over", "outranked", "timed_out", "window_closed",
+                                                           "late_offer", "group_complete"]
+    assert all(t.guard == "is_short" for t in m.outgoing("REQUESTING")[1:3])
     # stale offers are released in every state but REQUESTING, which answers offers itself (R1323)
     assert {t.source for t in m.transitions if t.event == "stale_offer"} == {"LISTENING", "OFFERING", "PARTNER",
                                                                             "GROUPED"}
