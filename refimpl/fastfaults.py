@@ -39,7 +39,7 @@ __all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyF
            "get_faulty_fast_logic", "is_faulty_fast_supported", "run_faulty_fast"]
 
 #: R1918: protocols whose faulty runs the fast engine runs itself (the others: the step engine).
-FAULTY_FAST_PROTOCOLS = frozenset({"ccp", "hcp"})
+FAULTY_FAST_PROTOCOLS = frozenset({"ccp", "hcp", "ccp-coordinator", "ccp-batch"})
 
 
 def is_faulty_fast_supported(protocol: str) -> bool:

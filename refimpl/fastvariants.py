@@ -42,6 +42,10 @@ class FastCoordinatorLogic(FastCCPLogic, CoordinatorLogic):
     and no round is pending (R1411).
     """
 
+    #: R1918: under faults the coordinator's rounds are the step logic's (replicas may differ).
+    FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "action_decide_round",
+                                                      "action_apply_result")
+
     def file_message(self, a: Agent, msg: Message) -> bool:
         """R1910: a ``result`` is filed by round; it arrives in the step its result timer is due (R1909)."""
         if msg.kind == "result":
@@ -91,6 +95,10 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
     ``loc_j``.  Rounds are numbered globally (R1422), so the group's round index is the round
     minus the round at which the batch started.
     """
+
+    #: R1918: under faults each batch's rounds and its announced set are the step logic's.
+    FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "action_start_batch",
+                                                      "action_adopt_batch")
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)

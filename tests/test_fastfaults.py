@@ -32,6 +32,7 @@ from ostlab.refimpl.fastfaults import (
     run_faulty_fast,
 )
 from ostlab.refimpl.faults import CCPRecoveryLogic
+from ostlab.spec.errors import InterpreterBug
 from ostlab.spec.faults import parse_fault_schedule
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area
@@ -43,16 +44,18 @@ F = "ostlab-faults/1"
 def faulty_runs(draw, max_agents: int = 4, max_objects: int = 5):
     """A small scenario, a fault schedule for it and run options (protocol, layers, budget)."""
     s = draw(small_scenarios(max_agents=max_agents, max_objects=max_objects))
-    protocol = draw(st.sampled_from(["ccp", "hcp"]))
+    protocol = draw(st.sampled_from(["ccp", "hcp", "ccp-coordinator", "ccp-batch"]))
     schedule = draw(fault_schedules(s, max_step=120, protocol=protocol))
     extra: dict = {}
-    if protocol == "ccp":
+    if protocol == "ccp-batch":
+        extra["batch_size"] = draw(st.integers(1, 4))
+    elif protocol == "ccp":
         extra["reliable"] = draw(st.booleans())
         extra["recover"] = draw(st.booleans())
         if extra["recover"] and draw(st.booleans()):
             extra["heartbeat"] = draw(st.integers(1, 12))
         extra = {k: v for k, v in extra.items() if v}
-    else:
+    elif protocol == "hcp":
         extra["deadlock"] = draw(st.sampled_from(["none", "priority", "timeout"]))
     budget = draw(st.one_of(st.none(), st.integers(1, 400)))
     return s, RunOptions(protocol=protocol, keyframe_interval=draw(st.sampled_from([1, 7, 100])),
@@ -123,6 +126,13 @@ CASES = [
     ("hcp", {"miss": [{"agent": 2, "object": 0}]}, (), "miss"),
     ("hcp", {"random": {"seed": 9, "loss": 0.1, "duplicate": 0.2, "delay_max": 3, "reorder": 0.5}},
      (("deadlock", "timeout"),), "drop"),
+    ("ccp-coordinator", {"delay": [{"kind": "result", "by": 2}]}, (), "delay"),
+    ("ccp-coordinator", {"drop": [{"kind": "select", "nth": 1}]}, (), "drop"),
+    ("ccp-coordinator", {"crash": [{"agent": 2, "step": 60}]}, (), "crash"),
+    ("ccp-batch", {"delay": [{"kind": "found", "by": 3}]}, (("batch_size", 2),), "delay"),
+    ("ccp-batch", {"duplicate": [{"kind": "found", "copies": 2}]}, (("batch_size", 2),), "duplicate"),
+    ("ccp-batch", {"random": {"seed": 4, "loss": 0.1, "duplicate": 0.2, "delay_max": 3, "reorder": 0.5}},
+     (), "drop"),
 ]
 
 
@@ -163,15 +173,19 @@ def test_R1914_layer_steps_are_interesting():
     assert FastEngine(s, RunOptions()).get_next_layer_step() == INF
 
 
-def test_R1918_faulty_runs_of_other_protocols_use_the_step_engine():
-    """R1918: a protocol without faulty fast support runs its faulty runs on the step engine."""
-    assert is_faulty_fast_supported("ccp") and is_faulty_fast_supported("hcp")
+def test_R1918_every_protocol_runs_its_faulty_runs_on_the_fast_engine():
+    """R1918: every protocol's faulty runs run on the fast engine itself, the variants included."""
+    from ostlab.spec.machines import PROTOCOLS
+
+    assert all(is_faulty_fast_supported(name) for name in PROTOCOLS)
     s = generate_scenario(3, 4, 1, area=Area(30, 20))
-    sched = parse_fault_schedule({"format": F, "crash": [{"agent": 1, "step": 25}]})
+    sched = parse_fault_schedule({"format": F, "crash": [{"agent": 1, "step": 25}],
+                                  "random": {"seed": 3, "loss": 0.1, "duplicate": 0.2, "delay_max": 2}})
     for name in ("ccp-batch", "ccp-coordinator"):
-        if not is_faulty_fast_supported(name):
-            o = RunOptions(protocol=name, faults=sched)
-            assert get_stream(run_faulty_fast, s, o) == get_stream(run_scenario, s, o)
+        o = RunOptions(protocol=name, faults=sched)
+        engine = FaultyFastEngine(s, o)
+        assert engine.run().summary == run_scenario(s, o).summary
+        assert get_stream(run_faulty_fast, s, o) == get_stream(run_scenario, s, o)
 
 
 def test_R1913_R1917_the_composed_logic_decides_as_the_step_logic():
@@ -282,3 +296,26 @@ def test_R2059_hcp_request_ended_by_a_delivery_under_faults_ends_with_a_verdict(
     assert any('"event":"job_over"' in e and '"from":"REQUESTING"' in e for e in step)
     assert json.loads(step[-1])[2]["verdict"] in ("finished", "stranded", "deadlock", "did_not_terminate")
     assert step == get_stream(run_scenario_fast, s, o)
+
+
+@pytest.mark.parametrize("protocol,entries", [
+    ("ccp-coordinator", {"drop": [{"kind": "select", "nth": 1}]}),
+    ("ccp-batch", {"random": {"seed": 4, "loss": 0.1, "duplicate": 0.2, "delay_max": 3, "reorder": 0.5}})])
+def test_negative_control_R1918_variant_on_shared_rounds_under_faults_is_caught(protocol, entries):
+    """R1918: a variant whose faulty runs keep the fault-free shared rounds (identical replicas) is caught."""
+    from ostlab.refimpl.fastengine import FAST_LOGICS as logics
+
+    s = generate_scenario(**SCENARIO)
+    extra = (("batch_size", 2),) if protocol == "ccp-batch" else ()
+    o = RunOptions(protocol=protocol, extra=extra, faults=parse_fault_schedule({"format": F, **entries}))
+    step = get_stream(run_scenario, s, o)
+    assert step == get_stream(run_scenario_fast, s, o)
+    saved = logics[protocol]
+    logics[protocol] = type("WrongShared", (saved,), {"FAULT_FREE_ONLY": ()})
+    try:
+        wrong = get_stream(run_scenario_fast, s, o)
+    except Exception:  # an InterpreterBug (a ballot or result differing from the shared one), never silent
+        return
+    finally:
+        logics[protocol] = saved
+    assert first_difference(step, wrong) is not None
