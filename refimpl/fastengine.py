@@ -219,6 +219,24 @@ def init_sense_plan(engine, a: Agent) -> None:
     a.mem["sense_next"] = 0
 
 
+def process_sense_plan(a: Agent, progress: int) -> None:
+    """R1904: the own objects first sensed at sweep ``progress`` and still unfound, in key order.
+
+    Every plan entry before ``progress`` must have been taken already: an unfound object left
+    behind means the agent was not run when it should have been (an ``InterpreterBug``).
+    """
+    m = a.mem
+    plan, i = m["sense_plan"], m["sense_next"]
+    sensed = []
+    while i < len(plan) and plan[i][0] <= progress:
+        if plan[i][0] < progress and plan[i][1] in m["unfound"]:
+            raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
+        sensed.append(plan[i][1])
+        i += 1
+    m["sense_next"] = i
+    m["sensed"] = sorted(k for k in sensed if k in m["unfound"]) if sensed else []
+
+
 #: The message kinds CCP sends (R501, R701-R705).
 CCP_MESSAGE_KINDS = ("found", "search_done", "select")
 
@@ -237,20 +255,11 @@ class FastCCPLogic(CCPLogic):
         a.mem["group"] = None
 
     def begin_step(self, a: Agent) -> None:
-        """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery)."""
-        m = a.mem
-        plan, i, now = m["sense_plan"], m["sense_next"], self.engine.step_no
-        if i < len(plan) and plan[i][0] <= now:
-            sensed = []
-            while i < len(plan) and plan[i][0] <= now:
-                if plan[i][0] < now and plan[i][1] in m["unfound"]:
-                    raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
-                sensed.append(plan[i][1])
-                i += 1
-            m["sense_next"] = i
-            m["sensed"] = sorted(k for k in sensed if k in m["unfound"])
-        else:
-            m["sensed"] = []
+        """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery).
+
+        A CCP agent sweeps from step 0 without a pause, so its sweep progress is the step number.
+        """
+        process_sense_plan(a, self.engine.step_no)
 
     def file_message(self, a: Agent, msg: Message) -> bool:
         """R1902: file a delivered message as begin_step would; True if it may enable a row.
@@ -484,7 +493,7 @@ class FastCCPLogic(CCPLogic):
             return (a.target[2], a.target[3])
         raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
 
-    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+    def compute_wake(self, a: Agent, now: int) -> float:
         """R1901: the next step after ``now`` at which agent ``a`` may fire a row on its own.
 
         CCP needs no follow-up step after a firing: its comm and search rows never depend on a
@@ -526,19 +535,10 @@ class FastHCPLogic(HCPLogic):
 
     def begin_step(self, a: Agent) -> None:
         """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
-        m = a.mem
-        m["sensed"] = []
         if a.modules["motion"] != "SWEEPING":
+            a.mem["sensed"] = []
             return
-        plan, i, prog = m["sense_plan"], m["sense_next"], self.engine.progress[a.id]
-        sensed = []
-        while i < len(plan) and plan[i][0] <= prog:
-            if plan[i][0] < prog and plan[i][1] in m["unfound"]:
-                raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
-            sensed.append(plan[i][1])
-            i += 1
-        m["sense_next"] = i
-        m["sensed"] = sorted(k for k in sensed if k in m["unfound"])
+        process_sense_plan(a, self.engine.progress[a.id])
 
     def file_message(self, a: Agent, msg: Message) -> bool:
         """R1908: file a delivered message as begin_step does; True if it may enable one of a's rows."""
@@ -593,7 +593,7 @@ class FastHCPLogic(HCPLogic):
         return any(event(a) and (guard is None or guard(a))
                    for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]])
 
-    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+    def compute_wake(self, a: Agent, now: int) -> float:
         """R1908: HCP's wake-ups: a follow-up step after a settle firing, timers, sensing, arrivals."""
         e = self.engine
         if a.id in e.settle_fired and self.is_comm_enabled(a):
@@ -662,7 +662,6 @@ class FastEngine(Engine):
         # R1904: each agent's motion as ("sweep", t0, progress at t0) | ("line", t0, p0, target) | ("still", p)
         self.segment: list[tuple] = [("sweep", 0, 0)] * len(self.agents)
         self.progress: list[int] = [0] * len(self.agents)  # sweep progress at the last materialisation
-        self.fired: set[int] = set()
         self.settle_fired: set[int] = set()  # agents whose motion fired in the settle phase (R1908)
         self.carrier_of: dict[int, int] = {}  # object id -> lowest carrier id, while carried
         self.wake_heap: list[tuple[int, int]] = []
@@ -842,7 +841,6 @@ class FastEngine(Engine):
             self.step_no = s + 1
             return
         # (b) main pass in id order; agents touched with a larger id join it
-        self.fired = set()
         self.settle_fired = set()
         main = self.hot_main = sorted(hot)
         self.in_main = set(hot)
@@ -861,10 +859,8 @@ class FastEngine(Engine):
             self.materialize(a, s)
             begin_step(a)
             for name in names:
-                if run_module(a, name):
-                    self.fired.add(j)
-                    if name in after_motion:
-                        recheck.append(j)
+                if run_module(a, name) and name in after_motion:
+                    recheck.append(j)
         self.hot_main = None
         self.cursor = -1
         # (c) settle: the lowest-id candidate first, as the reference's any(...) restart.  A motion
@@ -883,7 +879,6 @@ class FastEngine(Engine):
                 self.materialize(a, s)
                 hot.add(j)
             if run_module(a, "motion"):
-                self.fired.add(j)
                 self.settle_fired.add(j)
                 passes += 1
                 if passes > MAX_FIRINGS * len(agents):
@@ -928,9 +923,8 @@ class FastEngine(Engine):
         self.step_no = s + 1
         wake_at = self.wake_at
         compute_wake = self.logic.compute_wake
-        fired = self.fired
         for j in ran:
-            w = compute_wake(agents[j], s, j in fired)
+            w = compute_wake(agents[j], s)
             if w != wake_at[j]:
                 wake_at[j] = w
                 if w != INF:

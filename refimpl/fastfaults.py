@@ -74,7 +74,7 @@ class FaultyFastLogic:
         if key is not None:
             self.engine.by_target.get(key, set()).discard(a.id)
 
-    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+    def compute_wake(self, a: Agent, now: int) -> float:
         """R1917: the fast logic's wake-up, with the timers the fault-tolerance layers change."""
         e = self.engine
         m = a.mem
@@ -82,11 +82,11 @@ class FaultyFastLogic:
         if overdue:  # R2022: an overdue reliable round waits for selections, not for the clock
             saved, m["deadline"] = m["deadline"], None
             try:
-                w = super().compute_wake(a, now, fired)  # type: ignore[misc]
+                w = super().compute_wake(a, now)  # type: ignore[misc]
             finally:
                 m["deadline"] = saved
         else:
-            w = super().compute_wake(a, now, fired)  # type: ignore[misc]
+            w = super().compute_wake(a, now)  # type: ignore[misc]
         if e.faults.recover and a.modules["comm"] in ("ANNOUNCING", "AWAITING"):
             roster, suspects = m["roster"], m["suspected"]
             if all(j in roster or j in suspects for j in range(e.scenario.agents)):

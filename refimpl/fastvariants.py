@@ -77,9 +77,9 @@ class FastCoordinatorLogic(FastCCPLogic, CoordinatorLogic):
         if self.guard_objects_remain(a):
             self._select_and_broadcast(a)
 
-    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+    def compute_wake(self, a: Agent, now: int) -> float:
         """R1909: CCP's wake-ups, plus the coordinator's decision step and every agent's result step."""
-        w = super().compute_wake(a, now, fired)
+        w = super().compute_wake(a, now)
         m = a.mem
         if a.modules["comm"] == "SELECTING" and m["result_at"] is not None:
             t = m["decide_at"] if a.id == COORDINATOR and not m["decided"] else m["result_at"]
@@ -181,9 +181,9 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         super().action_broadcast_found(a)
         m["ripe"].append(now + self.latency)
 
-    def compute_wake(self, a: Agent, now: int, fired: bool = False) -> float:
+    def compute_wake(self, a: Agent, now: int) -> float:
         """R1911: CCP's wake-ups, plus, while LISTENING, the own announcements and the all-searched step."""
-        w = super().compute_wake(a, now, fired)
+        w = super().compute_wake(a, now)
         m = a.mem
         ripe = m["ripe"]
         while ripe and ripe[0] <= now:

@@ -219,8 +219,8 @@ def test_fast_engine_is_registered_and_covers_protocols():
 class _LateHelper(FastCCPLogic):
     """Wrong on purpose: an agent going to its object wakes one step late."""
 
-    def compute_wake(self, a, now, fired=False):
-        w = super().compute_wake(a, now, fired)
+    def compute_wake(self, a, now):
+        w = super().compute_wake(a, now)
         return w + 1 if a.modules["motion"] == "HELPING" else w
 
 
@@ -377,8 +377,8 @@ from ostlab.refimpl.fastvariants import FastBatchLogic, FastCoordinatorLogic  # 
 class _LateDecision(FastCoordinatorLogic):
     """Wrong on purpose: the coordinator wakes one step after its decision step."""
 
-    def compute_wake(self, a, now, fired=False):
-        w = super().compute_wake(a, now, fired)
+    def compute_wake(self, a, now):
+        w = super().compute_wake(a, now)
         m = a.mem
         if a.id == 0 and m["result_at"] is not None and not m["decided"] and w == m["decide_at"]:
             return w + 1
@@ -388,10 +388,10 @@ class _LateDecision(FastCoordinatorLogic):
 class _NoResultTimer(FastCoordinatorLogic):
     """Wrong on purpose: an agent other than the coordinator is not due at its result step."""
 
-    def compute_wake(self, a, now, fired=False):
+    def compute_wake(self, a, now):
         if a.id != 0 and a.modules["comm"] == "SELECTING":
-            return FastCoordinatorLogic.__mro__[1].compute_wake(self, a, now, fired)  # CCP's wake-ups only
-        return super().compute_wake(a, now, fired)
+            return FastCoordinatorLogic.__mro__[1].compute_wake(self, a, now)  # CCP's wake-ups only
+        return super().compute_wake(a, now)
 
 
 class _WrongResult(FastCoordinatorLogic):
