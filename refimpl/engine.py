@@ -338,22 +338,30 @@ class Engine:
 
     def run(self) -> RunResult:
         """R901-R904: step until every agent finishes, a deadlock is certain, or the budget is spent."""
-        while True:
-            if self.is_done():
-                undelivered = [o.id for o in self.objects if not o.delivered]
-                self.verdict = "stranded" if undelivered else "finished"
-                self.verdict_detail = {"undelivered": undelivered} if undelivered else {}
-                break
-            if self.step_no > self.budget:
-                self.verdict = "did_not_terminate"
-                self.verdict_detail = {"stuck": self._stuck_agents()}
-                break
-            stalled = self.logic.detect_deadlock() if self.faults is None else self.faults.detect_deadlock()
-            if stalled is not None:
-                self.verdict = "deadlock"
-                self.verdict_detail = stalled
-                break
+        while not self.is_over():
             self.step()
+        return self.finish_run()
+
+    def is_over(self) -> bool:
+        """R901-R905: whether the run ends before the current step; if so, its verdict is set."""
+        if self.is_done():
+            undelivered = [o.id for o in self.objects if not o.delivered]
+            self.verdict = "stranded" if undelivered else "finished"
+            self.verdict_detail = {"undelivered": undelivered} if undelivered else {}
+            return True
+        if self.step_no > self.budget:
+            self.verdict = "did_not_terminate"
+            self.verdict_detail = {"stuck": self._stuck_agents()}
+            return True
+        stalled = self.logic.detect_deadlock() if self.faults is None else self.faults.detect_deadlock()
+        if stalled is not None:
+            self.verdict = "deadlock"
+            self.verdict_detail = stalled
+            return True
+        return False
+
+    def finish_run(self) -> RunResult:
+        """R1107: report the ended run's summary (with the fault layer's explanation, R2016)."""
         if self.faults is not None and self.verdict != "finished":  # fault hook (R2016): name the cause
             self.verdict_detail = self.faults.explain(self.verdict_detail)
         summary = self.summary()

@@ -955,22 +955,7 @@ class FastEngine(Engine):
     def run(self) -> RunResult:
         """R1901: the step engine's loop, jumping over quiet steps (same checks, same verdicts)."""
         first = True
-        while True:
-            if self.is_done():
-                undelivered = [o.id for o in self.objects if not o.delivered]
-                self.verdict = "stranded" if undelivered else "finished"
-                self.verdict_detail = {"undelivered": undelivered} if undelivered else {}
-                break
-            if self.step_no > self.budget:
-                self._materialize_all(self.step_no)
-                self.verdict = "did_not_terminate"
-                self.verdict_detail = {"stuck": self._stuck_agents()}
-                break
-            stalled = self.logic.detect_deadlock() if self.faults is None else self.faults.detect_deadlock()
-            if stalled is not None:
-                self.verdict = "deadlock"
-                self.verdict_detail = stalled
-                break
+        while not self.is_over():
             if first:
                 t, due = 0, list(range(len(self.agents)))
                 first = False
@@ -987,11 +972,7 @@ class FastEngine(Engine):
             if self.round_row is None or not self.logic.process_round_step(due):
                 self.sparse_step(due)
         self._materialize_all(self.step_no)
-        if self.faults is not None and self.verdict != "finished":  # fault hook (R2016): name the cause
-            self.verdict_detail = self.faults.explain(self.verdict_detail)
-        summary = self.summary()
-        self.emit(TOPIC_SUMMARY, summary)
-        return RunResult(summary, self)
+        return self.finish_run()
 
 
 def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
