@@ -18,7 +18,6 @@ import numpy as np
 from ...spec.coordination import Problem, ProblemAgent, ProblemObject
 from ...spec.scenario import Scenario
 from ...spec.termination import get_coordination_start
-from ...spec.world import get_distance
 
 __all__ = [
     "LowerBound",
@@ -68,14 +67,14 @@ def compute_state_lower_bound(objects, ca, locs) -> dict:
     done = thresholds + carries
     parts["objects"] = int(done.max())
     # R1541: two objects that cannot be carried at once (n_a + n_b > N): one waits for the other
-    after = np.maximum(done[:, None] + _chebyshev(dest, loc), thresholds[None, :]) + carries[None, :]
+    dest_to_loc = _chebyshev(dest, loc)
+    after = np.maximum(done[:, None] + dest_to_loc, thresholds[None, :]) + carries[None, :]
     first = np.minimum(after, after.T)  # [a, b]: the better of a-then-b and b-then-a
     clash = (need[:, None] + need[None, :] > n) & np.triu(np.ones((len(objects),) * 2, dtype=bool), 1)
     parts["pairs"] = int(first[clash].max()) if clash.any() else 0
     # R1542: the work: every object's n_i carriers must come from an agent or another destination
-    from_dest = _chebyshev(dest, loc)
-    np.fill_diagonal(from_dest, np.iinfo(np.int64).max)
-    r = np.minimum(_chebyshev(where, loc).min(axis=0), from_dest.min(axis=0))
+    np.fill_diagonal(dest_to_loc, np.iinfo(np.int64).max)  # another object's destination (used above)
+    r = np.minimum(_chebyshev(where, loc).min(axis=0), dest_to_loc.min(axis=0))
     work = int(cost.sum()) + int((need * (r + carries)).sum())
     parts["work"] = _ceil_div(work, n)
     return parts
