@@ -126,10 +126,15 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
     pop, fit, cache = evolve_orders(problem, seed=seed, population=population, generations=generations,
                                     seed_with_ccp=seed_with_ccp)
     ids = sorted(o.id for o in problem.objects)
-    best = pop[np.lexsort(np.vstack([(pop @ get_order_code_weights(len(ids))).T[::-1], fit]))[0]]
+    best = pop[get_ranking(pop, fit, get_order_code_weights(len(ids)))[0]]
     order = tuple(ids[k] for k in best.tolist())
     schedule = compute_order_schedule(problem, order)
     return GAResult(order, schedule, schedule.makespan, len(cache))
+
+
+def get_ranking(pop: np.ndarray, fit: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """R1524-R1525: the indices of ``pop`` by (fitness, order), best first (``weights`` from below)."""
+    return np.lexsort(np.vstack([(pop @ weights).T[::-1], fit]))
 
 
 def get_order_code_weights(m: int) -> np.ndarray:
@@ -218,7 +223,7 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
             winners = np.where(rank[a] <= rank[b], a, b)
             child = _ox1(pop[winners[:, 0]], pop[winners[:, 1]], lo[g], hi[g], outside[g], offsets, k)
             child = child.take(move[g])  # flat indices of each row's moved genes
-            keep = np.lexsort(np.vstack([(pop @ weights).T[::-1], fit]))[:elite]  # R1524: elites by (f, order)
+            keep = get_ranking(pop, fit, weights)[:elite]  # R1524: elites by (f, order)
             pop = np.concatenate([pop[keep], child])
             fit = np.concatenate([fit[keep], fitness(child)])
     return pop, fit, cache
