@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .spec.coordination import Problem, parse_problem
 from .spec.errors import InputError
+from .spec.jsontext import parse_json_text
 from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario
 
 __all__ = ["resolve_scenario", "load_problem"]
@@ -19,13 +20,13 @@ def resolve_scenario(path: str | None) -> Scenario:
 def load_problem(path: str) -> Problem:
     """R711: read and validate a coordination problem file ('-' reads standard input)."""
     if path == "-":
-        import json
-        import sys
-
-        try:
-            data = json.loads(sys.stdin.read())
-        except json.JSONDecodeError as err:
-            raise InputError(f"malformed JSON at line {err.lineno} column {err.colno}: {err.msg}",
-                             source="<stdin>") from None
-        return parse_problem(data, source="<stdin>")
+        return parse_problem(read_stdin_json(), source="<stdin>")
     return parse_problem(load_json(path), source=path)
+
+
+def read_stdin_json():
+    """R020: standard input decoded as one strict JSON document."""
+    import sys
+
+    return parse_json_text(sys.stdin.buffer.read() if hasattr(sys.stdin, "buffer") else sys.stdin.read(),
+                           source="<stdin>")

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .errors import InputError, format_field
+from .jsontext import get_json_text
 from .validate import check_int, check_list, check_object
 
 __all__ = [
@@ -186,13 +187,13 @@ def _fail(path: tuple, message: str) -> InputError:
 
 def _check_kind(value: Any, path: tuple) -> str:
     if not isinstance(value, str) or not _KIND.match(value):
-        raise _fail(path, f"must be a message kind (a string), got {value!r:.40}")
+        raise _fail(path, f"must be a message kind (a string), got {get_json_text(value)}")
     return value
 
 
 def _check_rate(value: Any, path: tuple) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise _fail(path, f"must be a number in [0, 1], got {value!r:.40}")
+        raise _fail(path, f"must be a number in [0, 1], got {get_json_text(value)}")
     if not 0 <= value <= 1:
         raise _fail(path, f"must be in [0, 1], got {value}")
     return float(value)
@@ -250,7 +251,7 @@ def _parse(data: Any) -> FaultSchedule:
     if fmt != FAULTS_FORMAT:
         if isinstance(fmt, str) and fmt.startswith("ostlab-faults/"):
             raise InputError(f"unknown format version {fmt!r}; this ostlab reads {FAULTS_FORMAT}", field="format")
-        raise InputError(f"must be {FAULTS_FORMAT!r}, got {fmt!r:.40}", field="format")
+        raise InputError(f"must be {FAULTS_FORMAT!r}, got {get_json_text(fmt)}", field="format")
     limit = FAULT_LIMITS["entries"]
     steps = FAULT_LIMITS["steps"]
     reorder = []

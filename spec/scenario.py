@@ -17,6 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InputError
+from .jsontext import get_json_text, parse_json_text
 from .search import DEFAULT_SENSOR_RANGE, compute_partition_shape, compute_subareas, compute_sweep_path
 from .validate import check_cell, check_int, check_list, check_object
 from .world import DEFAULT_AREA, Area, Cell, Rect
@@ -133,7 +134,7 @@ def _parse(data: Any) -> Scenario:
     if fmt != SCENARIO_FORMAT:
         if isinstance(fmt, str) and fmt.startswith("ostlab-scenario/"):
             raise InputError(f"unknown format version {fmt!r}; this ostlab reads {SCENARIO_FORMAT}", field="format")
-        raise InputError(f"must be {SCENARIO_FORMAT!r}, got {fmt!r:.40}", field="format")
+        raise InputError(f"must be {SCENARIO_FORMAT!r}, got {get_json_text(fmt)}", field="format")
     area = DEFAULT_AREA
     if "area" in root:
         a = check_object(root["area"], ("area",), ("width", "height"))
@@ -197,21 +198,14 @@ def _parse(data: Any) -> Scenario:
 
 
 def load_json(path: str | FsPath) -> Any:
-    """Read a JSON file; any failure becomes a one-line :class:`InputError` naming the file."""
+    """R020: read a JSON file strictly; any failure becomes a one-line :class:`InputError` naming the file."""
     name = str(path)
     try:
         with open(path, "rb") as fh:
             text = fh.read()
     except OSError as err:
         raise InputError(f"cannot read: {err.strerror or err}", source=name) from None
-    try:
-        return json.loads(text)
-    except UnicodeDecodeError:
-        raise InputError("is not UTF-8 text", source=name) from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"malformed JSON at line {err.lineno} column {err.colno}: {err.msg}", source=name) from None
-    except RecursionError:
-        raise InputError("JSON nested too deeply", source=name) from None
+    return parse_json_text(text, source=name)
 
 
 def load_scenario(path: str | FsPath) -> Scenario:

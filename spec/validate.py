@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from .errors import InputError, format_field
+from .jsontext import get_json_text, get_json_type_name
 
 __all__ = ["check_object", "check_int", "check_cell", "check_list", "Path"]
 
@@ -19,14 +20,14 @@ def _fail(path: Path, message: str) -> InputError:
 
 
 def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
+    """R025: a value as JSON text (null, true, [1, 2]), cut at 40 characters."""
+    return get_json_text(value)
 
 
 def check_object(value: Any, path: Path, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
     """A JSON object with exactly the ``required`` keys and possibly the ``optional`` ones."""
     if not isinstance(value, dict):
-        raise _fail(path, f"must be an object, got {type(value).__name__}")
+        raise _fail(path, f"must be an object, got {get_json_type_name(value)}")
     for key in required:
         if key not in value:
             raise _fail(path + (key,), "is missing")
@@ -50,7 +51,7 @@ def check_int(value: Any, path: Path, *, minimum: int | None = None, maximum: in
 def check_list(value: Any, path: Path, *, max_length: int | None = None) -> list:
     """A JSON array, at most ``max_length`` long."""
     if not isinstance(value, list):
-        raise _fail(path, f"must be an array, got {type(value).__name__}")
+        raise _fail(path, f"must be an array, got {get_json_type_name(value)}")
     if max_length is not None and len(value) > max_length:
         raise _fail(path, f"has {len(value)} entries, more than the limit {max_length}")
     return value

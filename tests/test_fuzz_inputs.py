@@ -112,7 +112,7 @@ def test_R001_deeply_nested_json_is_a_one_line_error(tmp_path):
     try:
         load_json(path)
     except InputError as e:
-        assert "nested too deeply" in e.one_line()
+        assert "nested" in e.one_line() and "deep" in e.one_line()
 
 
 WORDS = ["run", "schedule", "scenario", "generate", "spec", "draw", "bench", "--json", "--protocol", "ccp",

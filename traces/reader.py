@@ -38,6 +38,7 @@ from mcap.records import (
 )
 
 from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from ..spec.events import TOPIC_SUMMARY, TOPICS
 from .format import (
     ALL_TOPICS,
@@ -336,9 +337,9 @@ class TraceReader:
 
     def _decode_json(self, data: bytes, what: str) -> Any:
         try:
-            return json.loads(data)
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
-            raise self._fail(f"corrupt: {what} is not valid JSON") from None
+            return parse_json_text(data)
+        except InputError as err:  # R020
+            raise self._fail(f"corrupt: {what} is not valid JSON ({err.reason})") from None
 
     def _check_schema(self, s: Schema, at: int) -> None:
         """R1204: a schema is ours when its name, encoding and $id are those of spec/schemas."""

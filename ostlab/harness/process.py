@@ -18,6 +18,8 @@ import threading
 import time
 from typing import Any
 
+from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from .wire import REQUEST_TYPES, WireError, check_reply, check_request, quote
 
 __all__ = ["MAX_REPLY_BYTES", "STDERR_LINES", "ImplProcess", "get_group_members"]
@@ -117,9 +119,9 @@ class ImplProcess:
             raise self._crashed(request) from None
         raw = self._read_line(request, self.timeout if timeout is None else timeout)
         try:
-            reply = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
-            raise WireError("not_json", f"stdout line is not JSON: {quote(raw)}", sent=request,
+            reply = parse_json_text(raw, source="reply")
+        except InputError as err:  # R020: replies are read as strictly as any input
+            raise WireError("not_json", f"stdout line is not strict JSON ({err.reason}): {quote(raw)}", sent=request,
                             expected=f"one JSON {REQUEST_TYPES[request['type']]} reply line") from None
         return check_reply(reply, request["id"], REQUEST_TYPES[request["type"]])
 

@@ -14,6 +14,7 @@ from typing import IO, Any
 
 from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
 from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from .player import CCPAgentPlayer
 from .wire import LEVELS, PROTOCOL
 
@@ -66,7 +67,7 @@ class Server:
             return {"in_reply_to": rid, "type": "error", "code": r.code, "message": str(r)}
         except InputError as err:
             return {"in_reply_to": rid, "type": "error", "code": "bad_input", "message": err.one_line()}
-        except (KeyError, TypeError, ValueError, IndexError) as err:
+        except (KeyError, TypeError, ValueError, IndexError, RecursionError) as err:
             return {"in_reply_to": rid, "type": "error", "code": "bad_input",
                     "message": f"{type(err).__name__}: {err}"[:500]}
 
@@ -124,10 +125,10 @@ def serve(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
         if not line.strip():
             continue
         try:
-            req = json.loads(line)
-        except json.JSONDecodeError as err:
+            req = parse_json_text(line, source="request")
+        except InputError as err:  # R026: a bad line is refused; the session goes on
             req = None
-            reply = {"in_reply_to": 0, "type": "error", "code": "bad_input", "message": f"not JSON: {err}"}
+            reply = {"in_reply_to": 0, "type": "error", "code": "bad_input", "message": err.one_line()}
         else:
             reply = server.handle(req)
         stdout.write(json.dumps(reply, sort_keys=True, separators=(",", ":")) + "\n")

@@ -28,6 +28,7 @@ from ..spec.coordination import (
     schedule_to_json,
 )
 from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from ..spec.scenario import generate_scenario, scenario_to_json
 from ..spec.world import Area
 from .wire import LEVELS, PROTOCOL
@@ -367,11 +368,9 @@ def load_corpus(root: str | Path) -> Corpus:
     mpath = root / "MANIFEST.json"
     src = str(mpath)
     try:
-        manifest = json.loads(mpath.read_bytes())
+        manifest = parse_json_text(mpath.read_bytes(), source=src)
     except OSError as err:
         raise InputError(f"cannot read the corpus manifest: {err.strerror or err}", source=src) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise InputError(f"manifest is not JSON: {err}", source=src) from None
     if not isinstance(manifest, dict) or manifest.get("format") != CORPUS_FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise InputError(f"format is {got!r}; this ostlab reads {CORPUS_FORMAT}", source=src, field="format")
@@ -391,10 +390,7 @@ def load_corpus(root: str | Path) -> Corpus:
             raise InputError(f"listed vector missing: {err.strerror or err}", source=str(root / name)) from None
         if hashlib.sha256(raw).hexdigest() != e.get("sha256"):
             raise InputError("digest differs from MANIFEST.json (edited or corrupt vector)", source=str(root / name))
-        try:
-            data = json.loads(raw)
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise InputError(f"vector is not JSON: {err}", source=str(root / name)) from None
+        data = parse_json_text(raw, source=str(root / name))
         if data.get("format") != VECTOR_FORMAT or data.get("level") not in LEVELS:
             raise InputError(f"not an {VECTOR_FORMAT} vector of a known level", source=str(root / name))
         for k2, extra in enumerate(data.get("files", [])):
