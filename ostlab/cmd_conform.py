@@ -13,11 +13,9 @@ __all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
 
 
 def _write(path: str, data: bytes) -> None:
-    try:
-        with open(path, "wb") as fh:
-            fh.write(data)
-    except OSError as err:
-        raise InputError(f"cannot write: {err.strerror or err}", source=path) from None
+    from .outputs import write_output
+
+    write_output(path, data)
 
 
 @click.command("conform", context_settings={"ignore_unknown_options": False})
@@ -88,15 +86,21 @@ def vectors_group():
 
 @vectors_group.command("build")
 @click.option("--out", "-o", "out_dir", default="vectors", show_default=True, type=click.Path(file_okay=False),
-              help="Folder to write the corpus to (stale vector files there are removed).")
-def vectors_build(out_dir):
+              help="Folder to write the corpus to. Files the folder's previous MANIFEST.json listed and the new "
+                   "corpus no longer has are removed; nothing else is deleted.")
+@click.option("--force", is_flag=True, help="Overwrite files in the way that ostlab did not write (R2201).")
+def vectors_build(out_dir, force):
     """Build the versioned vector corpus (deterministic, byte for byte)."""
     from .harness.vectors import build_corpus, write_corpus
 
     files = build_corpus()
-    write_corpus(out_dir, files)
+    report = write_corpus(out_dir, files, force=force)
     n = sum(1 for name in files if name.endswith(".json") and name != "MANIFEST.json")
     click.echo(f"wrote {n} vectors and MANIFEST.json to {out_dir} ({sum(map(len, files.values()))} bytes)")
+    for path in report.removed:
+        click.echo(f"removed stale vector {path}")
+    for path in report.kept:
+        click.echo(f"kept {path}: a stale vector edited since ostlab wrote it", err=True)
 
 
 COMMANDS = [conform_cmd, serve_cmd, vectors_group]

@@ -38,3 +38,7 @@ def run_cli(*args: str, input: str | None = None, env: dict | None = None, cwd=N
 def cli():
     """The ``run_cli`` helper as a fixture."""
     return run_cli
+
+
+# R2205: the ledger of files ostlab wrote is kept per test session, never in the user's home.
+os.environ["OSTLAB_STATE_DIR"] = __import__("tempfile").mkdtemp(prefix="ostlab-state-")

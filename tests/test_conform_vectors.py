@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -107,13 +108,56 @@ def test_unlisted_file_is_not_consumed_R1831(tmp_path):
     assert load_corpus(root).unlisted == ("schedule/999-stray.json",)
 
 
-def test_write_corpus_removes_stale_vectors_R1842(tmp_path):
-    write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=["schedule/001-single-object"]))
-    (tmp_path / "schedule" / "old.json").write_text("{}")
-    write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=["schedule/001-single-object"]))
-    assert sorted(p.name for p in tmp_path.rglob("*.json")) == ["001-single-object.json", "MANIFEST.json"]
+def test_write_corpus_removes_only_stale_listed_vectors_R1844(tmp_path):
+    ids = _ids()[:3]
+    write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids))
+    mine = tmp_path / "schedule" / "my-notes.json"  # the user's files, never listed by a manifest
+    mine.write_text("{}")
+    (tmp_path / "scenario.json").write_text('{"agents": 2}')
+    report = write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids[:1]))
+    remaining = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.json"))
+    assert remaining == sorted(["MANIFEST.json", ids[0] + ".json", "schedule/my-notes.json", "scenario.json"])
+    assert sorted(report.removed) == sorted(os.path.realpath(tmp_path / (i + ".json")) for i in ids[1:])
+    assert mine.read_text() == "{}"
     with pytest.raises(ValueError, match="no such vectors"):
         build_corpus(ids=["schedule/nope"])
+
+
+def _ids() -> list[str]:
+    return [v.id for v in load_corpus(get_default_corpus_dir()).vectors if v.level == "schedule"
+            and v.kind == "positive"]
+
+
+def test_write_corpus_keeps_an_edited_stale_vector_R1844(tmp_path):
+    ids = _ids()[:2]
+    write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids))
+    edited = tmp_path / (ids[1] + ".json")
+    edited.write_text(edited.read_text() + " ")
+    report = write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids[:1]))
+    assert edited.exists() and report.kept == (os.path.realpath(edited),) and not report.removed
+
+
+def test_write_corpus_refuses_a_foreign_file_in_the_way_R2201_R2202(tmp_path):
+    ids = _ids()[:1]
+    target = tmp_path / (ids[0] + ".json")
+    target.parent.mkdir(parents=True)
+    target.write_text("my own file")
+    with pytest.raises(InputError, match="not written by ostlab.*--force"):
+        write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids))
+    assert target.read_text() == "my own file" and not (tmp_path / "MANIFEST.json").exists()
+    write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids), force=True)
+    assert target.read_text() != "my own file"
+
+
+def test_vectors_build_cli_never_deletes_user_files_R1844(tmp_path, cli):
+    (tmp_path / "scenario.json").write_text('{"agents": 2}')
+    (tmp_path / "trace.mcap").write_bytes(b"\x89MCAP0\r\n")
+    r = cli("vectors", "build", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "scenario.json").read_text() == '{"agents": 2}'
+    assert (tmp_path / "trace.mcap").read_bytes() == b"\x89MCAP0\r\n"
+    again = cli("vectors", "build", "--out", str(tmp_path))  # its own corpus: rebuilt without --force
+    assert again.returncode == 0, again.stderr
 
 
 def test_spec_documents_every_vector_field_R1841():

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
@@ -39,6 +40,8 @@ __all__ = [
     "Corpus",
     "build_corpus",
     "write_corpus",
+    "get_corpus_digests",
+    "WriteReport",
     "load_corpus",
     "get_default_corpus_dir",
     "dump_vector_json",
@@ -338,21 +341,74 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     return dict(sorted(files.items()))
 
 
-def write_corpus(out: str | Path, files: dict[str, bytes] | None = None) -> list[str]:
-    """Write the corpus under ``out``, removing stale vector files; return the paths written."""
+def get_corpus_digests(out: str | Path) -> dict[str, str]:
+    """R1844: the files an existing corpus at ``out`` lists, as real path -> SHA-256 (its own record of
+    what ostlab wrote there); empty when ``out`` holds no corpus manifest of this format."""
+    out = Path(out)
+    try:
+        manifest = json.loads((out / "MANIFEST.json").read_bytes())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(manifest, dict) or manifest.get("format") != CORPUS_FORMAT:
+        return {}
+    known: dict[str, str] = {}
+    manifest_path = os.path.realpath(out / "MANIFEST.json")
+    for e in manifest.get("vectors", []):
+        if not (isinstance(e, dict) and isinstance(e.get("file"), str) and isinstance(e.get("sha256"), str)):
+            continue
+        if ".." in Path(e["file"]).parts or Path(e["file"]).is_absolute():
+            continue
+        vpath = out / e["file"]
+        known[os.path.realpath(vpath)] = e["sha256"]
+        try:
+            body = json.loads(vpath.read_bytes())
+        except (OSError, ValueError):
+            continue
+        for extra in body.get("files", []) if isinstance(body, dict) else []:
+            if (isinstance(extra, dict) and isinstance(extra.get("file"), str)
+                    and isinstance(extra.get("sha256"), str)
+                    and ".." not in Path(extra["file"]).parts and not Path(extra["file"]).is_absolute()):
+                known[os.path.realpath(out / extra["file"])] = extra["sha256"]
+    digest = hashlib.sha256((out / "MANIFEST.json").read_bytes()).hexdigest()
+    known[manifest_path] = digest  # the manifest itself is the corpus's own file
+    return known
+
+
+def write_corpus(out: str | Path, files: dict[str, bytes] | None = None, *, force: bool = False) -> WriteReport:
+    """R1844: write the corpus under ``out``; remove only the stale files its previous manifest listed.
+
+    Nothing the previous corpus did not list is ever deleted; a file in the way that ostlab did not
+    write (R2201) is refused before anything is written, unless ``force``.
+    """
+    from ..outputs import check_outputs, remove_output, write_output
+
     out = Path(out)
     files = build_corpus() if files is None else files
-    for old in sorted(out.rglob("*")) if out.exists() else []:
-        rel = old.relative_to(out).as_posix()
-        if old.is_file() and rel not in files and (rel.endswith(".json") or rel.endswith(".mcap")):
-            old.unlink()
+    if out.exists() and not out.is_dir():
+        raise InputError("is not a folder", source=str(out))
+    known = get_corpus_digests(out)
+    targets = {str(out / rel): data for rel, data in files.items()}
+    check_outputs(targets, force=force, known=known)
+    new_paths = {os.path.realpath(p) for p in targets}
+    stale = sorted(p for p in known if p not in new_paths)
     written = []
-    for rel, data in files.items():
-        path = out / rel
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(data)
-        written.append(str(path))
-    return written
+    for path, data in targets.items():
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        write_output(path, data, checked=True)
+        written.append(path)
+    removed, kept = [], []
+    for path in stale:
+        (removed if remove_output(path, known) else kept).append(path)
+    return WriteReport(tuple(written), tuple(removed), tuple(kept))
+
+
+@dataclass(frozen=True)
+class WriteReport:
+    """What ``write_corpus`` did: files written, stale files removed, stale files kept (edited since)."""
+
+    written: tuple[str, ...]
+    removed: tuple[str, ...]
+    kept: tuple[str, ...]
 
 
 def get_default_corpus_dir() -> Path | None:

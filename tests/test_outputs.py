@@ -1,0 +1,116 @@
+"""Writing the user's files safely: ``ostlab.outputs`` (SPEC.md chapter 22, R2201-R2205)."""
+
+from __future__ import annotations
+
+import os
+import stat
+
+import pytest
+
+from ostlab.outputs import (
+    check_outputs,
+    get_ledger_path,
+    is_ostlab_file,
+    open_output,
+    remove_output,
+    write_output,
+)
+from ostlab.spec.errors import InputError
+
+
+def test_foreign_file_is_never_overwritten_without_force_R2201(tmp_path):
+    p = tmp_path / "s.json"
+    p.write_text("the user's scenario")
+    with pytest.raises(InputError, match="not written by ostlab.*--force"):
+        write_output(p, "new")
+    assert p.read_text() == "the user's scenario"
+    write_output(p, "new", force=True)
+    assert p.read_text() == "new"
+
+
+def test_own_file_may_be_replaced_until_the_user_edits_it_R2201_R2205(tmp_path):
+    p = tmp_path / "out.txt"
+    write_output(p, "one")
+    assert is_ostlab_file(p)
+    write_output(p, "two")
+    assert p.read_text() == "two"
+    p.write_text("edited by hand")
+    assert not is_ostlab_file(p)
+    with pytest.raises(InputError):
+        write_output(p, "three")
+
+
+def test_identical_bytes_and_directories_R2201(tmp_path):
+    p = tmp_path / "same.txt"
+    p.write_text("x")
+    write_output(p, "x")  # nothing is lost: allowed
+    with pytest.raises(InputError, match="is a directory"):
+        write_output(tmp_path, "x", force=True)
+
+
+def test_refusal_names_every_file_before_writing_any_R2202(tmp_path):
+    paths = [tmp_path / f"f{i}.txt" for i in range(7)]
+    for p in paths[1:]:
+        p.write_text("mine")
+    with pytest.raises(InputError) as err:
+        check_outputs(paths)
+    msg = str(err.value)
+    assert "f1.txt" in msg and "f5.txt" in msg and "and 1 more" in msg and "f0.txt" not in msg
+    assert "\n" not in msg
+    assert not paths[0].exists()
+
+
+def test_interrupted_write_leaves_target_and_no_temp_file_R2203(tmp_path):
+    p = tmp_path / "trace.mcap"
+    write_output(p, b"old complete")
+    with pytest.raises(RuntimeError):
+        with open_output(p) as fh:
+            fh.write(b"half of the new")
+            raise RuntimeError("interrupted")
+    assert p.read_bytes() == b"old complete"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["trace.mcap"]
+
+
+def test_mode_new_and_kept_R2203(tmp_path):
+    p = tmp_path / "a.txt"
+    old = os.umask(0o022)
+    try:
+        write_output(p, "a")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o644
+    p.chmod(0o600)
+    write_output(p, "b")
+    assert stat.S_IMODE(p.stat().st_mode) == 0o600
+
+
+def test_unwritable_outputs_are_bad_input_R2204(tmp_path):
+    with pytest.raises(InputError, match="cannot write: No space left on device"):
+        write_output("/dev/full", b"x" * 10)
+    with pytest.raises(InputError, match="cannot write"):
+        write_output(tmp_path / "no" / "such" / "dir.txt", "x")
+    write_output("/dev/null", "fine")  # a device is written through, not replaced
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_dash_is_standard_output_R2204(capsysbinary):
+    write_output("-", b"to stdout\n")
+    assert capsysbinary.readouterr().out == b"to stdout\n"
+
+
+def test_ledger_records_and_unreadable_ledger_never_fails_R2205(tmp_path, monkeypatch):
+    p = tmp_path / "x.txt"
+    write_output(p, "x")
+    assert os.path.realpath(p) in get_ledger_path().read_text()
+    monkeypatch.setenv("OSTLAB_STATE_DIR", "/proc/no-such-place")
+    q = tmp_path / "y.txt"
+    write_output(q, "y")  # the ledger cannot be written: the output still is
+    assert q.read_text() == "y" and not is_ostlab_file(q)
+
+
+def test_remove_output_only_removes_own_files_R2201(tmp_path):
+    mine, theirs = tmp_path / "mine.txt", tmp_path / "theirs.txt"
+    write_output(mine, "m")
+    theirs.write_text("t")
+    assert remove_output(mine) and not mine.exists()
+    assert not remove_output(theirs) and theirs.exists()
