@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 
 import click
 
@@ -54,8 +55,12 @@ def describe_scenario(s, path: str | None) -> str:
     return f"{where}: N={s.agents}, M={len(s.objects)}, {s.area.width}x{s.area.height}{seed}"
 
 
+#: R2206: a run whose verdict is not ``finished`` is a negative verdict: exit 1.
+EXIT_NEGATIVE = 1
+
+
 @click.command("run")
-@click.argument("scenario", required=False, type=click.Path(dir_okay=False))
+@click.argument("scenario", required=False, type=click.Path(dir_okay=False, allow_dash=True))
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)),
               help="Cooperation protocol.")
 @click.option("--engine", default="step", show_default=True, help="Simulation engine.")
@@ -74,10 +79,20 @@ def describe_scenario(s, path: str | None) -> str:
 @click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
               help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
 @click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+@click.option("--force", is_flag=True, help="Overwrite a --trace file that ostlab did not write (R2201).")
+@click.option("--progress/--no-progress", default=None,
+              help="Progress bar on stderr for the step engine (default: when stderr is a terminal).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace, **fault_kw):
-    """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
+            as_json, trace_path, no_trace, force, progress, **fault_kw):
+    """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end.
+
+    Exit status: 0 the run finished, 1 its verdict is stranded, deadlock or did_not_terminate (R2206),
+    2 bad input.
+    """
+    if no_trace and trace_path:
+        raise InputError("cannot be combined with --trace (one says where to record, the other not to record)",
+                         field="--no-trace")  # R2207
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
     extra = parse_protocol_options(protocol, given)
@@ -86,18 +101,24 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
                          extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
     request = RunRequest(s, options, engine)
-    if no_trace:
-        result = execute_run(request)
-    else:
-        from .recording import default_trace_path, record_run
+    from .progress import get_run_progress
 
-        trace_path = trace_path or default_trace_path(scenario, protocol)
-        result = record_run(request, trace_path)
+    with get_run_progress(request, progress) as watch:
+        if no_trace:
+            result = execute_run(request, watch(None))
+        else:
+            from .recording import default_trace_path, record_run
+
+            trace_path = trace_path or default_trace_path(scenario, protocol, extra)
+            result = record_run(request, trace_path, force=force, progress=watch)
+    if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
         click.echo(dump_json(result.summary))
     else:
         click.echo(format_summary(result.summary, f"ostlab run --protocol {protocol}: {describe_scenario(s, scenario)}"))
+    if result.summary.get("verdict") != "finished":
+        sys.exit(EXIT_NEGATIVE)  # R2206 (click.exceptions.Exit is swallowed by OstlabGroup.main)
 
 
 @click.command("schedule")
@@ -123,17 +144,24 @@ def scenario_group():
 @click.option("--nmax", default=10, show_default=True, type=int, help="Largest n_i (capped at N).")
 @click.option("--width", default=500, show_default=True, type=click.IntRange(1, 100_000))
 @click.option("--height", default=200, show_default=True, type=click.IntRange(1, 100_000))
-@click.option("--out", "-o", type=click.Path(dir_okay=False, writable=True), help="Write here instead of stdout.")
-def scenario_generate(agents, objects, seed, nmax, width, height, out):
-    """Generate a scenario as the paper's section 5 does (R206)."""
-    s = generate_scenario(agents=agents, objects=objects, seed=seed, nmax=nmax, area=Area(width, height))
-    text = dump_scenario(s)
+@click.option("--out", "-o", type=click.Path(dir_okay=False, allow_dash=True),
+              help="Write here instead of stdout ('-' is stdout).")
+@click.option("--force", is_flag=True, help="Overwrite an --out file that ostlab did not write (R2201).")
+def scenario_generate(agents, objects, seed, nmax, width, height, out, force):
+    """Generate a scenario as the paper's section 5 does (R206); refuse more objects than exist (R208)."""
+    from .outputs import check_outputs, write_output
+
     if out:
-        try:
-            with open(out, "w", encoding="utf-8") as fh:
-                fh.write(text)
-        except OSError as err:
-            raise InputError(f"cannot write: {err.strerror or err}", source=out) from None
+        check_outputs([out], force=force)  # R2202: before the work
+    try:
+        s = generate_scenario(agents=agents, objects=objects, seed=seed, nmax=nmax, area=Area(width, height))
+    except InputError as err:
+        flags = {"agents": "--agents", "objects": "--objects", "seed": "--seed", "nmax": "--nmax", "area": "--width"}
+        raise InputError(err.reason, field=flags.get(err.field, err.field)) from None
+    text = dump_scenario(s)
+    if out and out != "-":
+        write_output(out, text, force=force)
+        click.echo(f"ostlab: wrote {out}", err=True)
     else:
         click.echo(text, nl=False)
 
@@ -147,25 +175,37 @@ def spec_group():
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--out", "-o", "out_dir", default="spec-diagrams", show_default=True,
               type=click.Path(file_okay=False), help="Folder for the diagrams.")
-def spec_draw(protocol, out_dir):
+@click.option("--force", is_flag=True, help="Overwrite diagram files that ostlab did not write (R2201).")
+def spec_draw(protocol, out_dir, force):
     """Write the protocol's state machines as DOT (and PNG where graphviz or matplotlib is present)."""
+    from .outputs import check_outputs, open_output, write_output
+
     p = PROTOCOLS[protocol]
-    os.makedirs(out_dir, exist_ok=True)
+    machines = (p.global_machine, *p.modules)
+    bases = [os.path.join(out_dir, f"{protocol}-{m.name}") for m in machines]
+    check_outputs([b + ext for b in bases for ext in (".dot", ".png")], force=force)  # R2202: all before any
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the folder: {err.strerror or err}", source=out_dir) from None
     written = []
-    for machine in (p.global_machine, *p.modules):
-        base = os.path.join(out_dir, f"{protocol}-{machine.name}")
-        with open(base + ".dot", "w", encoding="utf-8") as fh:
-            fh.write(machine_to_dot(machine))
+    for machine, base in zip(machines, bases):
+        dot_text = machine_to_dot(machine)
+        write_output(base + ".dot", dot_text, checked=True)
         written.append(base + ".dot")
         png = base + ".png"
         if shutil.which("dot"):
-            subprocess.run(["dot", "-Tpng", base + ".dot", "-o", png], check=True, capture_output=True)
-            written.append(png)
+            done = subprocess.run(["dot", "-Tpng"], input=dot_text.encode("utf-8"), capture_output=True)
+            if done.returncode != 0:
+                raise InputError(f"graphviz dot failed: {done.stderr.decode('utf-8', 'replace')[:200]}",
+                                 source=base + ".dot")
+            write_output(png, done.stdout, checked=True)
         else:
             from .drawing import draw_machine_png
 
-            draw_machine_png(machine, png)
-            written.append(png)
+            with open_output(png, "wb", checked=True) as fh:
+                draw_machine_png(machine, fh)
+        written.append(png)
     for w in written:
         click.echo(w)
 

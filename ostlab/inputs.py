@@ -5,15 +5,17 @@ from __future__ import annotations
 from .spec.coordination import Problem, parse_problem
 from .spec.errors import InputError
 from .spec.jsontext import parse_json_text
-from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario
+from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario, parse_scenario
 
 __all__ = ["resolve_scenario", "load_problem"]
 
 
 def resolve_scenario(path: str | None) -> Scenario:
-    """The scenario at ``path``, or the built-in default (R207) when no path is given."""
+    """The scenario at ``path`` ('-' reads standard input, R2208), or the built-in default (R207)."""
     if path is None:
         return get_default_scenario()
+    if path == "-":
+        return parse_scenario(read_stdin_json(), source="<stdin>")
     return load_scenario(path)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from . import __version__
 from .refimpl.engine import RunOptions, RunResult
@@ -39,14 +40,25 @@ def build_run_config(request: RunRequest) -> dict:
     }
 
 
-def default_trace_path(scenario_path: str | None, protocol: str) -> str:
-    """R1216: ``ostlab-runs/<scenario stem or 'default'>-<protocol>.mcap``."""
-    stem = Path(scenario_path).stem if scenario_path else "default"
-    return os.path.join(DEFAULT_TRACE_DIR, f"{stem}-{protocol}.mcap")
+def default_trace_path(scenario_path: str | None, protocol: str, extra: tuple = ()) -> str:
+    """R1216, R2209: ``ostlab-runs/<scenario stem, 'stdin' or 'default'>-<protocol>[-<option>...].mcap``.
+
+    >>> default_trace_path(None, "hcp", (("deadlock", "timeout"), ("timeout", 20)))
+    'ostlab-runs/default-hcp-timeout-timeout20.mcap'
+    """
+    stem = "stdin" if scenario_path == "-" else Path(scenario_path).stem if scenario_path else "default"
+    parts = [stem, protocol]
+    for name, value in sorted(extra):
+        parts.append(str(value) if isinstance(value, str) else f"{name.replace('_', '')}{value}")
+    return os.path.join(DEFAULT_TRACE_DIR, "-".join(parts) + ".mcap")
 
 
-def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None) -> RunResult:
-    """R1216: run ``request`` and record every event to the trace at ``path``."""
+def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None, force: bool = False,
+               progress: Any = None) -> RunResult:
+    """R1216, R2201-R2204: run ``request`` and record every event to the trace at ``path``, atomically."""
+    from .outputs import check_outputs, open_output
+
+    check_outputs([path], force=force)  # R2202: before the run, not after it
     parent = os.path.dirname(path)
     if parent:
         try:
@@ -54,9 +66,11 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None)
         except OSError as err:
             raise InputError(f"cannot create the trace folder: {err.strerror or err}", source=path) from None
     kwargs = {"chunk_size": chunk_size} if chunk_size else {}
-    with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
-                     keyframe_interval=request.options.keyframe_interval, **kwargs) as writer:
-        return execute_run(request, writer)
+    with open_output(path, "wb", checked=True) as fh:
+        with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
+                         keyframe_interval=request.options.keyframe_interval, stream=fh, **kwargs) as writer:
+            result = execute_run(request, writer if progress is None else progress(writer))
+    return result
 
 
 def _faults_from_config(opts: dict, path: str):

@@ -35,6 +35,7 @@ __all__ = [
     "scenario_to_json",
     "dump_scenario",
     "generate_scenario",
+    "compute_distinct_object_count",
     "get_default_scenario",
 ]
 
@@ -245,6 +246,16 @@ def dump_scenario(s: Scenario) -> str:
     return head + ',\n  "objects": [' + ("\n" + body + "\n  ]" if objects else "]") + "\n}\n"
 
 
+def compute_distinct_object_count(area: Area, top: int) -> int:
+    """R208: how many distinct objects (R301) an area holds: C (C - 1) ``top`` for C cells, n_i in 1..top.
+
+    >>> compute_distinct_object_count(Area(1, 2), 1)
+    2
+    """
+    cells = area.width * area.height
+    return cells * (cells - 1) * top
+
+
 def generate_scenario(
     agents: int,
     objects: int,
@@ -267,10 +278,14 @@ def generate_scenario(
     check_int(seed, ("seed",), minimum=0)
     check_int(nmax, ("nmax",), minimum=1)
     compute_partition_shape(agents, area.width, area.height)
-    if area.width * area.height < 2:
+    if area.width * area.height < 2 and objects > 0:
         raise InputError("the area needs at least two cells to hold an object and its destination", field="area")
-    rng = np.random.Generator(np.random.PCG64(seed))
     top = min(nmax, agents)
+    distinct = compute_distinct_object_count(area, top)
+    if objects > distinct:  # R208: the draw below could never end
+        raise InputError(f"asks for {objects} objects but a {area.width} x {area.height} area with n_i in "
+                         f"1..{top} holds only {distinct} distinct objects (R208)", field="objects")
+    rng = np.random.Generator(np.random.PCG64(seed))
     seen: set[ObjectKey] = set()
     keys: list[ObjectKey] = []
     while len(keys) < objects:

@@ -136,7 +136,7 @@ class TraceWriter:
     Parameters
     ----------
     path : str
-        Where to write the trace (overwritten).
+        Where to write the trace (overwritten), or its name when ``stream`` is given.
     run_config : dict
         Everything needed to re-run (R1205); stored as JSON in the ``ostlab.run`` metadata record.
     scenario_json : dict
@@ -145,6 +145,8 @@ class TraceWriter:
         The engine's keyframe interval K (recorded so readers know where keyframes are).
     chunk_size : int
         Bytes of uncompressed messages per chunk (R1206).
+    stream : binary file, optional
+        Write here instead of opening ``path`` (the caller opens and closes it, e.g. atomically, R2203).
 
     Examples
     --------
@@ -160,12 +162,16 @@ class TraceWriter:
     """
 
     def __init__(self, path: str, *, run_config: dict, scenario_json: dict, keyframe_interval: int,
-                 chunk_size: int = CHUNK_SIZE):
+                 chunk_size: int = CHUNK_SIZE, stream: Any = None):
         self.path = str(path)
-        try:
-            self._fh = open(self.path, "wb")
-        except OSError as err:
-            raise InputError(f"cannot write trace: {err.strerror or err}", source=self.path) from None
+        self._owns = stream is None
+        if stream is not None:
+            self._fh = stream
+        else:
+            try:
+                self._fh = open(self.path, "wb")
+            except OSError as err:
+                raise InputError(f"cannot write trace: {err.strerror or err}", source=self.path) from None
         self._writer = _FastWriter(_FlushingStream(self._fh), chunk_size=chunk_size, compression=CompressionType.ZSTD,
                               index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
                               use_chunking=True, use_statistics=True, use_summary_offsets=True,
@@ -219,7 +225,8 @@ class TraceWriter:
                 self._writer.add_metadata(SUMMARY_METADATA, {"summary": encode_json(self._summary).decode("ascii")})
             self._writer.finish()
         finally:
-            self._fh.close()
+            if self._owns:
+                self._fh.close()
 
     def abort(self) -> None:
         """Stop recording without a summary section (the file stays a readable truncated prefix)."""
@@ -228,7 +235,8 @@ class TraceWriter:
             try:
                 self._writer.flush()
             finally:
-                self._fh.close()
+                if self._owns:
+                    self._fh.close()
 
     def __enter__(self) -> "TraceWriter":
         return self

@@ -1,0 +1,64 @@
+"""Progress on standard error for long work (SPEC.md R2215): tqdm bars that never touch results.
+
+A bar is shown when ``--progress`` is given, or by default when standard error is a terminal;
+``--no-progress`` hides it. It writes to standard error only, so standard output and every file
+a command writes are byte-identical with and without it (R004).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from typing import Any, Callable, Iterator
+
+__all__ = ["is_progress_shown", "make_bar", "get_run_progress", "StepWatcher"]
+
+
+def is_progress_shown(progress: bool | None) -> bool:
+    """R2215: show a bar when asked, or by default when standard error is a terminal."""
+    if progress is not None:
+        return bool(progress)
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def make_bar(total: int | None, desc: str, unit: str, progress: bool | None = None) -> Any:
+    """A tqdm bar on standard error (disabled unless :func:`is_progress_shown`)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False, dynamic_ncols=True,
+                disable=not is_progress_shown(progress), mininterval=0.5)
+
+
+class StepWatcher:
+    """An event sink in front of another (or of none) that advances a bar with the step number."""
+
+    def __init__(self, inner: Any, bar: Any):
+        self.inner = inner
+        self.bar = bar
+        self.last = 0
+
+    def emit(self, topic: str, step: int, record: dict) -> None:
+        if step > self.last:
+            self.bar.update(step - self.last)
+            self.last = step
+        if self.inner is not None:
+            self.inner.emit(topic, step, record)
+
+
+@contextlib.contextmanager
+def get_run_progress(request: Any, progress: bool | None) -> Iterator[Callable[[Any], Any]]:
+    """R2215: a function wrapping a run's sink so the step engine's steps show on a bar (to the step budget)."""
+    if request.engine != "step" or not is_progress_shown(progress):
+        yield lambda sink: sink
+        return
+    from .spec.termination import compute_step_budget
+
+    budget = request.options.budget or compute_step_budget(request.scenario)
+    bar = make_bar(budget, "run (step engine; bar ends at the step budget)", "step", progress=True)
+    try:
+        yield lambda sink: StepWatcher(sink, bar)
+    finally:
+        bar.close()
