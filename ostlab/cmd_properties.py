@@ -76,26 +76,47 @@ def load_events(path: str) -> tuple[object, list, int | None, dict | None]:
     return parse_scenario(scenario_json, source=f"{path}: scenario"), events, truncated, options
 
 
-def write_events(path: str, scenario, run_config: dict, events: list) -> str:
-    """Write events as a trace (``ostlab.traces.TraceWriter``; JSON lines if that is unavailable)."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
+def write_events(path: str, scenario, run_config: dict, events: list, *, force: bool = False) -> str:
+    """R2201-R2204: write events as a trace (``.jsonl``: the interim JSON-lines form), atomically."""
+    from .outputs import check_outputs, open_output
+    from .traces import TraceWriter
+
+    check_outputs([path], force=force)
+    parent = Path(path).parent
     try:
-        from .traces import TraceWriter
-    except ImportError:
-        TraceWriter = None
-    if TraceWriter is not None and not path.endswith(".jsonl"):
-        with TraceWriter(path, run_config=run_config, scenario_json=scenario_to_json(scenario),
-                         keyframe_interval=1) as w:
-            for topic, step, record in events:
-                w.emit(topic, step, record)
-        return path
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the folder: {err.strerror or err}", source=path) from None
     if not path.endswith(".jsonl"):
-        path = os.path.splitext(path)[0] + ".jsonl"
-    with open(path, "w", encoding="utf-8") as fh:
+        with open_output(path, "wb", checked=True) as fh:
+            with TraceWriter(path, run_config=run_config, scenario_json=scenario_to_json(scenario),
+                             keyframe_interval=1, stream=fh) as w:
+                for topic, step, record in events:
+                    w.emit(topic, step, record)
+        return path
+    with open_output(path, "w", checked=True) as fh:
         fh.write(dump_json({"scenario": scenario_to_json(scenario), "options": run_config}) + "\n")
         for topic, step, record in events:
             fh.write(dump_json([topic, step, record]) + "\n")
     return path
+
+
+def build_counterexample_config(protocol: str, extra: dict, seed: int, max_delay: int, latency: int, report) -> dict:
+    """R1712: a counterexample's run configuration: the check's parameters, the violation and the path."""
+    from . import __version__
+    from .properties import get_path_json
+    from .spec import SPEC_VERSION
+    from .traces import TRACE_FORMAT
+    from .traces.format import SCENARIO_ATTACHMENT
+
+    return {"format": TRACE_FORMAT, "scenario": SCENARIO_ATTACHMENT, "protocol": protocol, "engine": "model-checker",
+            "seed": seed, "max_delay": max_delay, "latency": latency, "options": dict(sorted(extra.items())),
+            "spec_version": SPEC_VERSION, "ostlab_version": __version__, "violation": report.violation.kind,
+            "path": get_path_json(report.path)}
+
+
+#: TRACE.md R1232: exit status of ``check-trace`` on a cut trace whose readable prefix holds.
+EXIT_CUT = 4
 
 
 @click.command("check-trace")
@@ -104,24 +125,40 @@ def write_events(path: str, scenario, run_config: dict, events: list) -> str:
               help="Check only this property (repeatable); default: all.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def check_trace_cmd(trace, names, as_json):
-    """Check a trace against the properties of SPEC.md chapter 16 (exit 0 all hold, 1 violations, 2 unreadable)."""
+    """Check a trace against the properties of SPEC.md chapter 16.
+
+    Exit status: 0 all hold, 1 violations, 2 unreadable, 4 the trace is cut (no end) and its
+    readable prefix holds, but the properties that need the end were not judged (TRACE.md R1232).
+    """
     scenario, events, truncated, options = load_events(trace)
-    results = check_all(events, scenario, list(names) or None, options=options)
+    complete = truncated is None or any(topic == "summary" for topic, _, _ in events)  # R1230
+    if not complete and truncated < 0:
+        raise InputError("the trace is cut before the end of its first step: nothing to check (R1233)", source=trace)
+    wanted = list(names) or list(PROPERTIES)
+    results = check_all(events, scenario, wanted, options=options, complete=complete)
+    not_judged = [n for n in wanted if n not in results]
     failed = sum(1 for v in results.values() if v)
     if as_json:
-        click.echo(dump_json({"trace": trace, "truncated_after": truncated, "holds": not failed,
+        click.echo(dump_json({"trace": trace, "truncated_after": truncated, "cut": not complete,
+                              "holds": not failed and not not_judged, "not_judged": not_judged,
                               "properties": {k: {"holds": not v, "violations": [x.to_json() for x in v]}
                                              for k, v in results.items()}}))
     else:
-        if truncated is not None:
-            click.echo(f"{trace}: truncated after step {truncated}; checking the prefix")
+        if not complete:
+            click.echo(f"{trace}: CUT: the trace ends without its summary after step {truncated} "
+                       f"(a killed or interrupted run); judging the readable prefix (steps 0..{truncated})")
+        elif truncated is not None:
+            click.echo(f"{trace}: the footer is missing but the summary was read; the run is complete")
         for name, found in results.items():
-            click.echo(f"{name:<22} {'holds' if not found else f'{len(found)} violation(s)'}")
+            click.echo(f"{name:<22} {'holds' if not found else f'{len(found)} violation(s)'}"
+                       + (" on the prefix" if not complete else ""))
             for v in found[:20]:
                 click.echo(f"  {v}")
             if len(found) > 20:
                 click.echo(f"  ... and {len(found) - 20} more")
-    sys.exit(1 if failed else 0)  # (click.exceptions.Exit is swallowed by OstlabGroup's non-standalone main)
+        for name in not_judged:
+            click.echo(f"{name:<22} not judged: needs the end of the run, which the cut trace lacks")
+    sys.exit(1 if failed else EXIT_CUT if not_judged else 0)  # (OstlabGroup swallows click's Exit)
 
 
 @click.command("check")
@@ -142,9 +179,12 @@ def check_trace_cmd(trace, names, as_json):
 @click.option("--max-states", default=2_000_000, show_default=True, type=click.IntRange(1, None))
 @click.option("--counterexample", "cx_path", default=None, type=click.Path(dir_okay=False),
               help="Where to write the counterexample trace.")
+@click.option("--force", is_flag=True, help="Overwrite a --counterexample file that ostlab did not write (R2201).")
+@click.option("--progress/--no-progress", default=None,
+              help="States explored, on stderr (default: when stderr is a terminal).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, latency, seed, batch_size, max_states,
-              cx_path, as_json):
+              cx_path, force, progress, as_json):
     """Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17).
 
     Exit status: 0 no violation, 4 state limit reached, 10 deadlock, 11 safety, 12 consistency,
@@ -180,16 +220,23 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
             raise InputError(f"only ccp-batch has a batch size, not {protocol}", field="--batch-size")
         extra["batch_size"] = batch_size
     model = model_cls(scenario, max_delay=max_delay, latency=latency, **extra)
-    report = explore(model, max_states=max_states)
+    if cx_path:
+        from .outputs import check_outputs
+
+        check_outputs([cx_path], force=force)  # R2202: refuse before exploring, not after
+    from .progress import make_bar
+
+    with make_bar(max_states, "check (distinct states, bar ends at --max-states)", "state", progress) as bar:
+        report = explore(model, max_states=max_states, progress=lambda n: bar.update(n - bar.n))
     out = report.to_json()
     if report.violation is not None:
         events = replay_path(model_cls(scenario, max_delay=max_delay, latency=latency, **extra), report.path,
                              report.violation)
-        path = cx_path or os.path.join(DEFAULT_COUNTEREXAMPLE_DIR,
-                                       f"counterexample-{protocol}-n{agents}-m{objects}-d{max_delay}-s{seed}.mcap")
-        run_config = {"protocol": protocol, "engine": "model-checker", "seed": seed, "max_delay": max_delay,
-                      "latency": latency, "options": {"deadlock": scheme} if scheme else {}}
-        out["counterexample"] = write_events(path, scenario, run_config, events)
+        scheme_part = f"-{scheme}" if scheme else ""
+        path = cx_path or os.path.join(DEFAULT_COUNTEREXAMPLE_DIR, f"counterexample-{protocol}{scheme_part}-n{agents}"
+                                                                   f"-m{objects}-d{max_delay}-s{seed}.mcap")
+        out["counterexample"] = write_events(path, scenario, build_counterexample_config(
+            protocol, extra, seed, max_delay, latency, report), events, force=force)
     if as_json:
         click.echo(dump_json(out))
     else:

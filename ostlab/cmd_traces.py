@@ -9,6 +9,7 @@ import tempfile
 import click
 
 from .cli import dump_json
+from .spec.errors import InputError
 from .traces import diff_traces, get_state_at, open_trace
 
 __all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "verify_trace", "format_info", "format_state"]
@@ -16,11 +17,17 @@ __all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "verify_trace", "format_info", 
 EXIT_DIFFERENT = 1
 
 
+def _dash(value) -> str:
+    """R2214: a missing value prints as a dash, never as Python's None."""
+    return "-" if value is None else str(value)
+
+
 def format_info(reader) -> str:
     """The readable summary of a trace: configuration, channels, truncation, verdict."""
     cfg = reader.run_config
-    lines = [f"{reader.path}: {reader.format}, protocol {cfg.get('protocol')}, engine {cfg.get('engine')}, "
-             f"seed {cfg.get('seed')}, spec {cfg.get('spec_version')}, ostlab {cfg.get('ostlab_version')}"]
+    lines = [f"{reader.path}: {reader.format}, protocol {_dash(cfg.get('protocol'))}, engine {_dash(cfg.get('engine'))}, "
+             f"seed {_dash(cfg.get('seed'))}, spec {_dash(cfg.get('spec_version'))}, "
+             f"ostlab {_dash(cfg.get('ostlab_version'))}"]
     if reader.truncated_after is not None:
         lines.append(f"  truncated after step {reader.truncated_after} (no footer: the run was cut short)")
     counts = reader.channel_counts()
@@ -29,7 +36,11 @@ def format_info(reader) -> str:
         lines.append(f"  {topic:<18} {n:>8}")
     s = reader.summary
     if s:
-        lines.append(f"  verdict {s.get('verdict')}, makespan {s.get('makespan')}, steps {s.get('steps')}")
+        lines.append(f"  verdict {_dash(s.get('verdict'))}, makespan {_dash(s.get('makespan'))}, "
+                     f"steps {_dash(s.get('steps'))}")
+    if cfg.get("engine") == "model-checker":
+        lines.append(f"  a model-checker counterexample: {len(cfg.get('path') or [])} actions to a "
+                     f"{_dash(cfg.get('violation'))} violation, delays 1..{_dash(cfg.get('max_delay'))}")
     return "\n".join(lines)
 
 
@@ -58,16 +69,63 @@ def verify_trace(path: str, *, context: int = 3):
     from .recording import record_run, request_from_trace
 
     with open_trace(path) as reader:
+        if reader.run_config.get("engine") == "model-checker":
+            return verify_counterexample(path, reader, context=context)
         request = request_from_trace(reader)
     fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ostlab-verify-")
     os.close(fd)
     try:
-        record_run(request, tmp)
+        record_run(request, tmp, force=True)  # (our own temporary file)
         report = diff_traces(path, tmp, context=context)
     finally:
         os.unlink(tmp)
     report.b_path = "<re-run>"
     return report
+
+
+def verify_counterexample(path: str, reader, *, context: int = 3):
+    """R1713: re-check a model-checker counterexample: replay its path through the model, compare events.
+
+    The path's every action must be enabled in its state, its end must show the recorded violation,
+    and the replayed events must equal the trace's (as ``ostlab diff`` compares them).
+    """
+    from .cmd_properties import write_events
+    from .properties import get_model, parse_path_json, recheck_path
+    from .spec.errors import InputError
+    from .spec.scenario import parse_scenario
+
+    cfg = reader.run_config
+    try:
+        model_cls = get_model(str(cfg["protocol"]))
+        options = {str(k): v for k, v in dict(cfg.get("options") or {}).items()}
+        model = model_cls(parse_scenario(reader.scenario_json, source=f"{path}: scenario.json"),
+                          max_delay=int(cfg["max_delay"]), latency=int(cfg["latency"]), **options)
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError) as err:
+        raise InputError(f"counterexample configuration lacks protocol/max_delay/latency/options ({err})",
+                         source=path, field="run_config") from None
+    actions = parse_path_json(cfg.get("path"), source=path)
+    click.echo(f"ostlab replay --verify: {path} is a model-checker counterexample; re-checking it by replaying "
+               f"its {len(actions)}-action path through the {cfg['protocol']} model (R1713)", err=True)
+    events, violation, problem = recheck_path(model, actions)
+    if problem is None and (violation.kind if violation else None) != cfg.get("violation"):
+        problem = f"the path ends in {violation.kind if violation else 'no violation'}, not {cfg.get('violation')}"
+    if problem is not None:
+        raise _CounterexampleDiverged(problem)
+    fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ostlab-verify-")
+    os.close(fd)
+    try:
+        write_events(tmp, model.scenario, cfg, events, force=True)
+        report = diff_traces(path, tmp, context=context)
+    finally:
+        os.unlink(tmp)
+    report.b_path = "<model replay>"
+    return report
+
+
+class _CounterexampleDiverged(Exception):
+    """R1713: a counterexample whose path does not replay through the model."""
 
 
 @click.command("replay")
@@ -83,6 +141,10 @@ def verify_trace(path: str, *, context: int = 3):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, context, as_json):
     """Inspect, verify, reconstruct or draw the run recorded in TRACE."""
+    if verify:  # R2207: --verify does one thing; combining it with another action is refused
+        for flag, value in (("--at", at_step), ("--render", render_step), ("--gif", gif_path)):
+            if value is not None:
+                raise InputError(f"cannot be combined with {flag} (run them as two commands)", field="--verify")
     if render_step is not None and not out_png:
         raise click.UsageError("--render STEP needs --out FILE.png")
     if out_png and render_step is None:
@@ -116,7 +178,18 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, co
             else:
                 click.echo(format_info(reader))
     if verify:
-        report = verify_trace(trace, context=context)
+        with open_trace(trace) as reader:
+            if reader.truncated_after is not None and reader.truncated_after < 0:
+                raise InputError("the trace is cut before the end of its first step: nothing to verify (R1233)",
+                                 source=trace)
+        try:
+            report = verify_trace(trace, context=context)
+        except _CounterexampleDiverged as err:
+            if as_json:
+                click.echo(dump_json({"identical": False, "problem": str(err)}))
+            else:
+                click.echo(f"DIVERGED: the counterexample does not replay through the model: {err}")
+            sys.exit(EXIT_DIFFERENT)
         # R1216: a truncated trace is verified on its readable prefix
         same = report.first is None and report.truncated["b"] is None
         if as_json:
@@ -124,8 +197,12 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, co
         else:
             click.echo(report.format_text().replace("ostlab diff:", "ostlab replay --verify:", 1))
             prefix = "" if report.truncated["a"] is None else " on the readable prefix"
-            click.echo(f"identical{prefix}: the re-run gives the same events" if same else
-                       "DIVERGED: the re-run differs from the trace")
+            if report.b_path == "<model replay>":
+                click.echo("re-checked: the path replays through the model to the same violation and the same events"
+                           if same else "DIVERGED: the model's replay of the path differs from the trace")
+            else:
+                click.echo(f"identical{prefix}: the re-run gives the same events" if same else
+                           "DIVERGED: the re-run differs from the trace")
         if not same:
             sys.exit(EXIT_DIFFERENT)  # (click.exceptions.Exit(1) is swallowed by OstlabGroup.main)
 

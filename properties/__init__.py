@@ -9,6 +9,7 @@ simulator's internals, so they apply to any implementation's traces.
 """
 
 from ._predicates import (
+    END_PROPERTIES,
     PROPERTIES,
     check_all,
     check_cost_balance,
@@ -23,6 +24,7 @@ from ._trace import TraceView
 from ._violations import Violation
 
 __all__ = [
+    "END_PROPERTIES",
     "PROPERTIES",
     "TraceView",
     "Violation",
@@ -48,8 +50,19 @@ def __getattr__(name: str):
         return getattr(_strategies, name)
     raise AttributeError(f"module 'ostlab.properties' has no attribute {name!r}")
 
-from ._checker import EXIT_CODES, CheckReport, build_instance, explore, get_model, replay_path  # noqa: E402
+from ._checker import (  # noqa: E402
+    EXIT_CODES,
+    CheckReport,
+    build_instance,
+    explore,
+    get_model,
+    get_path_json,
+    parse_path_json,
+    recheck_path,
+    replay_path,
+)
 from ._model import MODELS, CCPModel, ModelViolation  # noqa: E402
 
-__all__ += ["EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "MODELS",
+__all__ += ["EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "get_path_json",
+            "parse_path_json", "recheck_path", "MODELS",
             "CCPModel", "ModelViolation"]

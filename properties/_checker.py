@@ -13,13 +13,15 @@ from __future__ import annotations
 import time
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 from ..spec.errors import InputError
 from ..spec.scenario import Scenario, generate_scenario
 from ..spec.world import Area
 from ._model import MODELS, CCPModel, ModelViolation
 
-__all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_path", "get_model"]
+__all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_path", "get_model", "get_path_json",
+           "parse_path_json", "recheck_path"]
 
 #: R1707: the exit status of ``ostlab check`` per outcome.
 EXIT_CODES = {"ok": 0, "incomplete": 4, "deadlock": 10, "safety": 11, "consistency": 12, "termination": 13,
@@ -80,8 +82,12 @@ def build_instance(agents: int, objects: int, seed: int = 0, latency: int = 1) -
                              latency=latency)
 
 
-def explore(model: CCPModel, *, max_states: int = 2_000_000) -> CheckReport:
-    """R1706: breadth-first search from the initial state; stops at the first violation (shortest path)."""
+def explore(model: CCPModel, *, max_states: int = 2_000_000, progress: Callable[[int], None] | None = None
+            ) -> CheckReport:
+    """R1706: breadth-first search from the initial state; stops at the first violation (shortest path).
+
+    ``progress`` (R2215) is called with the number of distinct states every 4,096 new states.
+    """
     s = model.scenario
     report = CheckReport(model.protocol_name, s.agents, len(s.objects), model.max_delay, model.latency)
     t0 = time.perf_counter()
@@ -116,6 +122,8 @@ def explore(model: CCPModel, *, max_states: int = 2_000_000) -> CheckReport:
                 report.depth = max(report.depth, depth[-1])
                 report.max_step = max(report.max_step, nxt[0])
                 queue.append(nxt)
+                if progress is not None and not len(parent) & 4095:
+                    progress(len(parent))
             if bad is not None:
                 hit = (index[nxt], bad)
                 if parent[index[nxt]][0] != sid:  # reached before by another path: record this one
@@ -166,15 +174,67 @@ def replay_path(model: CCPModel, path: list[tuple], violation: ModelViolation | 
             events.append(("keyframe", state[0], model.keyframe(state)))
     finally:
         model.rec = None
-    verdict = {"deadlock": "deadlock", "termination": "did_not_terminate"}.get(
-        violation.kind if violation else "", "finished" if violation is None else "violation")
+    # R1710: each message's deliver_at is the step its last copy arrived on this path (a copy still in
+    # flight at the path's end could arrive as late as its send step + D)
+    arrived: dict[int, int] = {}
+    for topic, step, record in events:
+        if topic == "message_delivered":
+            arrived[record["id"]] = max(step, arrived.get(record["id"], step))
+    for topic, step, record in events:
+        if topic == "message_sent" and record.get("deliver_at") is None:
+            record["deliver_at"] = arrived.get(record["id"], step + model.max_delay)
+    # R1711: a violation of safety, consistency or timing stops the run before it could terminate
+    verdict = {"deadlock": "deadlock"}.get(violation.kind if violation else "",
+                                           "finished" if violation is None else "did_not_terminate")
     c = model.thaw(state)
     agents = [{"id": a.id, "cost": a.finish_step, "state": model._global_state(a), "objects": list(a.tasks)}
               for a in c["agents"]]
+    delivered_at = [step for topic, step, r in events if topic == "object" and r.get("event") == "delivered"]
+    delivered = sum(1 for o in state[5] if o[3])
     summary = {"verdict": verdict, "terminated": verdict == "finished", "protocol": model.protocol_name,
                "steps": state[0], "budget": model.budget, "objects": len(model.objects),
-               "delivered": sum(1 for o in state[5] if o[3]), "agents": agents, "makespan": None}
+               "delivered": delivered, "agents": agents,
+               "makespan": max(delivered_at, default=0) if delivered == len(model.objects) else None,
+               "messages": {"sent": sum(1 for e in events if e[0] == "message_sent"),
+                            "delivered": sum(1 for e in events if e[0] == "message_delivered")}}
     if violation is not None:
         summary["detail"] = {"kind": violation.kind, "message": violation.message, "agents": list(violation.agents)}
     events.append(("summary", state[0], summary))
     return events
+
+
+def get_path_json(path: list[tuple]) -> list:
+    """R1712: a path's actions as JSON (tuples become arrays)."""
+    def conv(v):
+        return [conv(x) for x in v] if isinstance(v, (tuple, list)) else v
+    return [conv(a) for a in path]
+
+
+def parse_path_json(data: object, source: str | None = None) -> list[tuple]:
+    """R1712: the actions of a path read back from JSON (arrays become tuples)."""
+    def conv(v):
+        return tuple(conv(x) for x in v) if isinstance(v, list) else v
+    if not isinstance(data, list) or not all(isinstance(a, list) and a and isinstance(a[0], str) for a in data):
+        raise InputError("must be an array of actions, each an array starting with its kind", source=source,
+                         field="run_config.path")
+    return [conv(a) for a in data]
+
+
+def recheck_path(model: CCPModel, path: list[tuple]) -> tuple[list[tuple[str, int, dict]] | None, ModelViolation | None,
+                                                              str | None]:
+    """R1713: replay ``path`` through the model, each action checked to be enabled; its events and violation.
+
+    Returns ``(events, violation, problem)``; ``problem`` names the first action that is not enabled.
+    """
+    state = model.initial()
+    bad = None
+    for k, action in enumerate(path):
+        if bad is not None:
+            return None, None, f"action {k} follows the violation at action {k - 1}"
+        if action not in model.actions(state):
+            return None, None, f"action {k} {get_path_json([action])[0]} is not enabled in its state"
+        state, bad = model.apply(state, action)
+    if bad is None:
+        end = model.is_terminal(state)
+        bad = end if isinstance(end, ModelViolation) else None
+    return replay_path(model, path, bad), bad, None

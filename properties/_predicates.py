@@ -20,6 +20,7 @@ from ._violations import Violation
 
 __all__ = [
     "PROPERTIES",
+    "END_PROPERTIES",
     "compute_progress_bound",
     "compute_cost_spread_bound",
     "check_deadlock_freedom",
@@ -69,8 +70,10 @@ def _wait_for_graph(state: dict, target: dict, assigned_of: dict) -> nx.DiGraph:
 
 
 def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, bound: int | None = None,
-                           options: dict | None = None) -> list[Violation]:
+                           options: dict | None = None, complete: bool = True) -> list[Violation]:
     """R1613: no wait-for cycle that lasts to the end or past B steps, no silent stretch past B.
+
+    ``complete=False`` (a cut trace, TRACE.md R1231): a cycle that lasts to the cut is not judged.
 
     >>> from ostlab.spec.scenario import generate_scenario
     >>> from ostlab.spec.world import Area
@@ -137,11 +140,11 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
         if cycle and not reported and step - since > bound:
             out.append(_cycle_violation(name, rule, cycle, since, g, f"lasted more than B = {bound} steps"))
             reported = True
-    if cycle and not reported:
+    if cycle and not reported and complete:
         g = _wait_for_graph(state, target, assigned_of)
         out.append(_cycle_violation(name, rule, cycle, since, g, "lasted to the end of the trace"))
     # (2b) help-request wait-for cycles (R1611, HCP's R1335), from the messages alone
-    out += _request_cycles(view, name, rule, bound)
+    out += _request_cycles(view, name, rule, bound, complete)
     # (3) silent stretches (R1612)
     steps = sorted({step for topic, step, _ in view.events if topic in PROGRESS_TOPICS})
     last = 0
@@ -153,7 +156,7 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     return out
 
 
-def _request_cycles(view: TraceView, name: str, rule: str, bound: int) -> list[Violation]:
+def _request_cycles(view: TraceView, name: str, rule: str, bound: int, complete: bool = True) -> list[Violation]:
     """R1611: requesters short of partners that hold each other's helpers, from help/accept/release/closed."""
     by_step: dict[int, list[dict]] = {}
     for _, step, r in view.sent_list:
@@ -192,7 +195,7 @@ def _request_cycles(view: TraceView, name: str, rule: str, bound: int) -> list[V
             cycle, since, reported = now, step, False
         last_graph = g
     end = view.end_step
-    if cycle and (end - since > bound or end == since or _no_later_progress(view, since)):
+    if cycle and (end - since > bound or (complete and (end == since or _no_later_progress(view, since)))):
         edges = sorted((u, v, d["agent"]) for u, v, d in last_graph.edges(data=True) if u in cycle and v in cycle)
         text = ", ".join(f"requester {u} waits for agent {x} held by requester {v}" for u, v, x in edges)
         out.append(Violation(name, rule, since, cycle, f"help wait-for cycle ({text}) lasted to the end of the trace",
@@ -615,11 +618,18 @@ PROPERTIES: dict[str, Callable[..., list[Violation]]] = {
 }
 
 
+#: TRACE.md R1230: the properties that need a run's end (reaching FINISH, the final replicas); a cut trace
+#: (no summary) cannot be judged on them.
+END_PROPERTIES = ("termination", "schedule-consistency")
+
+
 def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iterable[str] | None = None,
-              options: dict | None = None) -> dict[str, list[Violation]]:
+              options: dict | None = None, complete: bool = True) -> dict[str, list[Violation]]:
     """R1603: run the named properties (all by default) on one stream; name -> violations.
 
     ``options`` are the run's protocol options (a trace's run configuration), which R1612's bound reads.
+    ``complete=False`` (TRACE.md R1230-R1231): the stream is a cut prefix; the properties of
+    :data:`END_PROPERTIES` are left out of the result and the rest judge the prefix.
     """
     view = TraceView.build(events)
     names = list(PROPERTIES) if properties is None else list(properties)
@@ -628,5 +638,5 @@ def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iter
         from ..spec.errors import InputError
 
         raise InputError(f"unknown property {unknown[0]!r}; known: {', '.join(PROPERTIES)}", field="--property")
-    return {n: (PROPERTIES[n](view, scenario, options=options) if n == "deadlock-freedom"
-                else PROPERTIES[n](view, scenario)) for n in names}
+    return {n: (PROPERTIES[n](view, scenario, options=options, complete=complete) if n == "deadlock-freedom"
+                else PROPERTIES[n](view, scenario)) for n in names if complete or n not in END_PROPERTIES}
