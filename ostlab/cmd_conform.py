@@ -12,10 +12,20 @@ from .spec.errors import InputError
 __all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
 
 
-def _write(path: str, data: bytes) -> None:
+def _write(path: str, data: bytes, force: bool = False) -> None:
+    """R2201-R2204: an atomic write that refuses to overwrite the user's file."""
     from .outputs import write_output
 
-    write_output(path, data)
+    write_output(path, data, force=force)
+
+
+def check_finite(ctx, param, value):
+    """R2211: a number option must be a finite number (NaN and infinity are refused, naming the option)."""
+    import math
+
+    if value is not None and not math.isfinite(value):
+        raise InputError(f"must be a finite number, got {value}", field=f"--{param.name.replace('_', '-')}")
+    return value
 
 
 @click.command("conform", context_settings={"ignore_unknown_options": False})
@@ -24,14 +34,15 @@ def _write(path: str, data: bytes) -> None:
 @click.option("--vectors", "vectors_dir", type=click.Path(file_okay=False), default=None,
               help="The vector corpus folder (default: the vectors/ of this source tree).")
 @click.option("--timeout", default=10.0, show_default=True, type=click.FloatRange(0.01, 3600),
-              help="Seconds the implementation may take to answer one request.")
+              callback=check_finite, help="Seconds the implementation may take to answer one request.")
 @click.option("--junit", "junit_path", type=click.Path(dir_okay=False), help="Also write JUnit XML here.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, allow_dash=True),
               help="Also write the JSON report here ('-' prints it instead of the table).")
 @click.option("--failures-only", is_flag=True, help="List only the vectors that did not pass.")
+@click.option("--force", is_flag=True, help="Overwrite --junit/--json files that ostlab did not write (R2201).")
 @click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when a terminal).")
 @click.argument("command", nargs=-1, required=True, type=click.UNPROCESSED)
-def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_only, progress, command):
+def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_only, force, progress, command):
     """Check the implementation started by COMMAND (after --) against the vector corpus.
 
     Exit status: 0 every vector passed, 1 some failed or were not consumed, 2 usage or bad input.
@@ -45,6 +56,9 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
         if default is None:
             raise InputError("no vector corpus found next to this ostlab; pass --vectors DIR", field="--vectors")
         vectors_dir = str(default)
+    from .outputs import check_outputs
+
+    check_outputs([p for p in (junit_path, json_path) if p and p != "-"], force=force)  # R2202: before the run
     corpus = load_corpus(vectors_dir)
     selected = tuple(lv for lv in LEVELS if not levels or lv in levels)
     total = sum(1 for v in corpus.vectors if v.level in selected)
@@ -61,9 +75,9 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
         if bar is not None:
             bar.close()
     if json_path and json_path != "-":
-        _write(json_path, (dump_json(report.to_json()) + "\n").encode("utf-8"))
+        _write(json_path, (dump_json(report.to_json()) + "\n").encode("utf-8"), force=force)
     if junit_path:
-        _write(junit_path, to_junit_xml(report))
+        _write(junit_path, to_junit_xml(report), force=force)
     if json_path == "-":
         click.echo(dump_json(report.to_json()))
     else:

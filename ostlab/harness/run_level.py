@@ -93,8 +93,12 @@ def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     from ..runner import RunRequest
     from ..spec.scenario import parse_scenario
 
+    from ..spec.validate import check_int
+
     s = parse_scenario(scenario)
-    request = RunRequest(s, RunOptions(protocol=options["protocol"], keyframe_interval=options["keyframe_interval"]))
+    interval = check_int(options["keyframe_interval"], ("options", "keyframe_interval"), minimum=1,
+                         maximum=1_000_000_000)  # R020: every input field is checked
+    request = RunRequest(s, RunOptions(protocol=options["protocol"], keyframe_interval=interval))
     return record_run(request, path).summary
 
 

@@ -67,9 +67,15 @@ class Server:
             return {"in_reply_to": rid, "type": "error", "code": r.code, "message": str(r)}
         except InputError as err:
             return {"in_reply_to": rid, "type": "error", "code": "bad_input", "message": err.one_line()}
-        except (KeyError, TypeError, ValueError, IndexError, RecursionError) as err:
+        except KeyError as err:
             return {"in_reply_to": rid, "type": "error", "code": "bad_input",
-                    "message": f"{type(err).__name__}: {err}"[:500]}
+                    "message": f"the request lacks the field {err}"[:500]}
+        except (TypeError, ValueError, IndexError, RecursionError, AttributeError) as err:
+            return {"in_reply_to": rid, "type": "error", "code": "bad_input",
+                    "message": f"the request is malformed: {' '.join(str(err).split())}"[:500]}
+        except Exception as err:  # noqa: BLE001 - R2212: one bad request never ends the session
+            return {"in_reply_to": rid, "type": "error", "code": "internal",
+                    "message": f"internal error (a bug in ostlab): {type(err).__name__}: {err}"[:500]}
 
     def do_init(self, req: dict) -> dict:
         if req.get("protocol") != PROTOCOL:
