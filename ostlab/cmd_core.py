@@ -210,14 +210,18 @@ def spec_draw(protocol, out_dir, force):
         click.echo(w)
 
 
-@click.command("bench", context_settings={"ignore_unknown_options": True, "allow_extra_args": True})
+@click.command("bench", context_settings={"ignore_unknown_options": True, "allow_extra_args": True},
+               add_help_option=False)
 @click.argument("name", required=False)
 @click.pass_context
 def bench_cmd(ctx, name):
-    """Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark."""
+    """Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark (NAME --help: its options)."""
     from .bench import list_benchmarks, run_benchmark
 
     names = list_benchmarks()
+    if name in ("-h", "--help") or (name is None and ({"-h", "--help"} & set(ctx.args))):
+        click.echo(ctx.get_help())
+        return
     if name is None:
         for n in names:
             click.echo(n)

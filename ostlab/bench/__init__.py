@@ -17,6 +17,18 @@ def list_benchmarks() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_"))
 
 
-def run_benchmark(name: str, argv: list[str]) -> None:
-    """Run benchmark ``name`` with its own arguments."""
-    importlib.import_module(f"{__name__}.{name}").main(argv)
+def run_benchmark(name: str, argv: list[str], progress: bool | None = None) -> None:
+    """Run benchmark ``name`` with its own arguments; a bar on stderr counts the timed runs (R2215)."""
+    from ..progress import make_bar
+    from ._util import PROGRESS
+
+    module = importlib.import_module(f"{__name__}.{name}")
+    if "-h" in argv or "--help" in argv:
+        module.main(argv)  # argparse prints the benchmark's own help and exits 0
+        return
+    with make_bar(None, f"bench {name} (timed runs)", "run", progress) as bar:
+        PROGRESS.append(bar)
+        try:
+            module.main(argv)
+        finally:
+            PROGRESS.remove(bar)

@@ -2,11 +2,37 @@
 
 from __future__ import annotations
 
+import argparse
 import time
 import tracemalloc
 from typing import Any, Callable
 
-__all__ = ["measure", "print_table"]
+from ..spec.errors import InputError
+
+__all__ = ["BenchParser", "measure", "print_table", "PROGRESS"]
+
+#: R2215: the bar ``ostlab bench`` shows on stderr; :func:`measure` advances it once per timed call.
+PROGRESS: list = []
+
+
+class BenchParser(argparse.ArgumentParser):
+    """A benchmark's own options (R2213): its own ``--help``; a bad option is one line and exit 2.
+
+    Every integer option is a count (at least 1), except ``--seed`` (at least 0).
+    """
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        raise InputError(" ".join(message.split()), field=self.prog)
+
+    def parse_args(self, args=None, namespace=None):  # noqa: D102
+        out = super().parse_args(args, namespace)
+        for action in self._actions:
+            value = getattr(out, action.dest, None)
+            if action.type is int and isinstance(value, int):
+                least = 0 if action.dest == "seed" else 1
+                if value < least:
+                    self.error(f"{'/'.join(action.option_strings)} must be at least {least}, got {value}")
+        return out
 
 
 def measure(fn: Callable[[], Any], repeat: int = 3, memory: bool = False) -> dict:
@@ -16,6 +42,8 @@ def measure(fn: Callable[[], Any], repeat: int = 3, memory: bool = False) -> dic
         t0 = time.perf_counter()
         result = fn()
         times.append(time.perf_counter() - t0)
+        for bar in PROGRESS:
+            bar.update(1)
     if memory:
         tracemalloc.start()
         fn()

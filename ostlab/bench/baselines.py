@@ -31,7 +31,7 @@ from ..refimpl.fastcoord import compute_schedule_fast
 from ..spec.coordination import Problem, ProblemAgent, ProblemObject
 from ..spec.scenario import generate_scenario
 from ..spec.world import Area
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 OPTIMAL_TARGET_S = 10.0
 GA_SPEEDUP_TARGET = 4.0
@@ -142,7 +142,7 @@ def ga_speed(instances: int, quick: bool) -> None:
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench baselines")
+    ap = BenchParser(prog="ostlab bench baselines")
     ap.add_argument("--instances", type=int, default=5, help="Instances per size.")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="Fewer and smaller sizes.")

@@ -6,13 +6,13 @@ import argparse
 
 from ..refimpl.engine import RunOptions, run_scenario
 from ..spec.scenario import generate_scenario
-from ._util import measure, print_table
+from ._util import BenchParser, measure, print_table
 
 TARGET_SECONDS = 10.0
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench engine")
+    ap = BenchParser(prog="ostlab bench engine")
     ap.add_argument("--agents", type=int, default=10)
     ap.add_argument("--objects", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)

@@ -21,7 +21,7 @@ from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import generate_scenario
-from ._util import measure, print_table
+from ._util import BenchParser, measure, print_table
 
 #: The issue's target ratio, for CCP on N = 10, M = 200; the other protocols are shown against it too.
 TARGET_RATIO = 50.0
@@ -32,7 +32,7 @@ def _dump(sink: ListSink) -> list[str]:
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench engines")
+    ap = BenchParser(prog="ostlab bench engines")
     ap.add_argument("--agents", type=int, default=10)
     ap.add_argument("--objects", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
@@ -75,15 +75,20 @@ def main(argv: list[str]) -> None:
     print_table(rows, list(rows[0]))
 
 
-def get_fault_cases(protocol: str) -> list[tuple[str, dict, tuple]]:
-    """The faulty runs benchmarked: (label, fault schedule document, protocol options)."""
+def get_fault_cases(protocol: str, agents: int = 10) -> list[tuple[str, dict, tuple]]:
+    """The faulty runs benchmarked: (label, fault schedule document, protocol options).
+
+    The crashed agents are 3 and 7 of the default N = 10, scaled into range for any N (R2216: a
+    built-in case never names an agent the scenario lacks); with N = 1 there is no crash case.
+    """
     rates = {"random": {"seed": 1, "loss": 0.05, "duplicate": 0.05, "delay_max": 2, "reorder": 0.2}}
-    crashes = {"crash": [{"agent": 3, "step": 900}, {"agent": 7, "step": 1400}]}
-    cases = [("random rates", rates, ()), ("crashes", crashes, ()),
-             ("misses", {"miss": [{"agent": 0, "object": 0}]}, ())]
+    victims = sorted({min(3, agents - 1), min(7, agents - 1)} - {0}) if agents > 1 else []
+    crashes = {"crash": [{"agent": a, "step": step} for a, step in zip(victims, (900, 1400))]}
+    cases = [("random rates", rates, ())] + ([("crashes", crashes, ())] if victims else []) + [
+        ("misses", {"miss": [{"agent": 0, "object": 0}]}, ())]
     if protocol == "ccp":  # R2057: the fault-tolerance options are CCP's
-        cases += [("random rates --reliable", rates, (("reliable", True),)),
-                  ("crashes --recover", crashes, (("recover", True),))]
+        cases += [("random rates --reliable", rates, (("reliable", True),))]
+        cases += [("crashes --recover", crashes, (("recover", True),))] if victims else []
     return cases
 
 
@@ -97,7 +102,7 @@ def main_faults(args: argparse.Namespace) -> None:
     protocols = sorted(FAULTY_FAST_PROTOCOLS) if args.protocol == "all" else [args.protocol]
     print(f"scenario N={args.agents} M={args.objects} seed={args.seed}; no sink")
     rows = []
-    for protocol, (label, doc, extra) in ((p, c) for p in protocols for c in get_fault_cases(p)):
+    for protocol, (label, doc, extra) in ((p, c) for p in protocols for c in get_fault_cases(p, args.agents)):
         if "miss" in doc:
             if not s.objects:
                 continue

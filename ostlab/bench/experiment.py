@@ -18,7 +18,7 @@ import time
 from ..experiments.methods import estimate_method_cost, get_unavailable
 from ..experiments.paper import PAPER, QUICK, build_tasks
 from ..experiments.sweep import ResultStore, compute_task, run_sweep
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 TARGET_SECONDS = 120.0
 
@@ -29,7 +29,7 @@ def _cpu() -> float:
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench experiment")
+    ap = BenchParser(prog="ostlab bench experiment")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--quick", action="store_true", help="The --quick design instead of the paper's.")
     ap.add_argument("--per-method", action="store_true", help="Also time each method serially (slow).")

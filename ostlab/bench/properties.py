@@ -20,7 +20,7 @@ from ..refimpl.engine import RunOptions, run_scenario
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import get_default_scenario, parse_scenario, scenario_to_json
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 EXAMPLES_TARGET = 20.0
 STATES_TARGET = 2000.0
@@ -48,7 +48,7 @@ def _options(protocol: str) -> RunOptions:
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench properties")
+    ap = BenchParser(prog="ostlab bench properties")
     ap.add_argument("--examples", type=int, default=50, help="Examples per property-test family.")
     ap.add_argument("--quick", action="store_true", help="Fewer examples and checker configurations.")
     args = ap.parse_args(argv)

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..refimpl.fastcoord import compute_schedule_fast
 from ..spec.coordination import Problem, ProblemAgent, ProblemObject, compute_schedule, problem_to_json
-from ._util import measure, print_table
+from ._util import BenchParser, measure, print_table
 
 TARGETS = {(2000, 200): 2.0, (10000, 1000): 10.0}
 #: The spec's reference is O(M^2 N) in pure Python; run it only below this M * M * N.
@@ -79,7 +79,7 @@ def time_command(problem: Problem) -> tuple[float, float]:
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench schedule")
+    ap = BenchParser(prog="ostlab bench schedule")
     ap.add_argument("--quick", action="store_true", help="M up to 2,000 and N up to 200 only.")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)

@@ -21,7 +21,7 @@ from ..refimpl.engine import RunOptions
 from ..runner import ENGINES, RunRequest, execute_run
 from ..spec.scenario import generate_scenario
 from ..traces import diff_traces, open_trace
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 TARGET_OVERHEAD = 1.25
 
@@ -74,7 +74,7 @@ def bench_diff(agents: int, objects: int, seed: int, engine: str, tmp: str) -> l
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench traces")
+    ap = BenchParser(prog="ostlab bench traces")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--record-engine", default="step", help="Engine for the recording benchmark.")
