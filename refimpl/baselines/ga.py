@@ -17,6 +17,7 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -104,7 +105,8 @@ def compute_insertion(orders: np.ndarray, src: np.ndarray, dst: np.ndarray) -> n
 
 
 def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None = None,
-                        generations: int | None = None, seed_with_ccp: bool = False) -> GAResult:
+                        generations: int | None = None, seed_with_ccp: bool = False,
+                        progress: Callable[[int], None] | None = None) -> GAResult:
     """R1520-R1525: evolve object orders with a seeded PCG64 generator; return the best decoded order.
 
     Parameters
@@ -117,6 +119,8 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
         Population size (>= 2) and number of generations (>= 0); defaults in ``GA_DEFAULTS``.
     seed_with_ccp : bool
         Put CCP's order in the initial population (off by default: R1522).
+    progress : callable, optional
+        Called with 1 after each generation (a progress bar; never changes the result).
 
     Returns
     -------
@@ -124,7 +128,7 @@ def compute_ga_schedule(problem: Problem, seed: int = 0, population: int | None 
         The best order, its schedule and makespan, and the number of distinct orders evaluated.
     """
     pop, fit, cache = evolve_orders(problem, seed=seed, population=population, generations=generations,
-                                    seed_with_ccp=seed_with_ccp)
+                                    seed_with_ccp=seed_with_ccp, progress=progress)
     ids = sorted(o.id for o in problem.objects)
     best = pop[get_ranking(pop, fit, get_order_code_weights(len(ids)))[0]]
     order = tuple(ids[k] for k in best.tolist())
@@ -157,7 +161,8 @@ def get_order_code_weights(m: int) -> np.ndarray:
 
 
 def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None, generations: int | None = None,
-                  seed_with_ccp: bool = False) -> tuple[np.ndarray, np.ndarray, dict[bytes, int]]:
+                  seed_with_ccp: bool = False, progress: Callable[[int], None] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, dict[bytes, int]]:
     """R1520-R1524: the last population (rows of object indices), its fitnesses, and every evaluated order.
 
     Object index k stands for the k-th smallest object id; the cache maps ``row.tobytes()`` of
@@ -226,4 +231,6 @@ def evolve_orders(problem: Problem, seed: int = 0, population: int | None = None
             keep = get_ranking(pop, fit, weights)[:elite]  # R1524: elites by (f, order)
             pop = np.concatenate([pop[keep], child])
             fit = np.concatenate([fit[keep], fitness(child)])
+            if progress is not None:
+                progress(1)
     return pop, fit, cache
