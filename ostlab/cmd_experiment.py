@@ -17,14 +17,16 @@ def experiment_group():
     """Reproduce the paper's experiments (results kept per task; reruns resume)."""
 
 
-@experiment_group.command("paper")
+@experiment_group.command("paper", short_help="Section 5 of the paper: Fig. 5, Table 1, Fig. 6, the claims, "
+                                               "and optimality gaps.")
 @click.option("--quick", is_flag=True, help="The reduced design (about a minute; used in CI).")
 @click.option("--out", "out_dir", default="ostlab-runs/paper", show_default=True,
               type=click.Path(file_okay=False), help="Report folder (results per task kept in OUT/tasks).")
 @click.option("--jobs", "-j", default=None, type=int, help="Local worker processes (default: CPU count).")
 @click.option("--scheduler", default=None, help="Run on a Dask cluster: tcp://HOST:PORT of its scheduler.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
-def paper_cmd(quick, out_dir, jobs, scheduler, no_progress):
+@click.option("--force", is_flag=True, help="Overwrite report files in OUT that ostlab did not write (R2201).")
+def paper_cmd(quick, out_dir, jobs, scheduler, no_progress, force):
     """Section 5 of the paper: Fig. 5, Table 1, Fig. 6, the claims, and optimality gaps."""
     import os
 
@@ -41,10 +43,10 @@ def paper_cmd(quick, out_dir, jobs, scheduler, no_progress):
             raise InputError("cannot be combined with --scheduler (the cluster decides)", field="--jobs")
     t0 = time.perf_counter()
     report, analysis = run_paper_experiment(out_dir, quick=quick, jobs=jobs, scheduler=scheduler,
-                                            progress=not no_progress)
+                                            progress=not no_progress, force=force)
     elapsed = time.perf_counter() - t0
-    click.echo(f"{out_dir}/REPORT.md: {len(report.results)} tasks, {report.computed} computed, "
-               f"{report.reused} reused from {out_dir}/tasks")
+    click.echo(f"{os.path.join(out_dir, 'REPORT.md')}: {len(report.results)} tasks, {report.computed} computed, "
+               f"{report.reused} reused from {os.path.join(out_dir, 'tasks')}")
     for c in analysis["claims"]:
         state = ("n/a" if c.get("unavailable") else
                  {True: "supported", False: "NOT supported", None: "undecided"}[c["supported"]])
@@ -53,7 +55,8 @@ def paper_cmd(quick, out_dir, jobs, scheduler, no_progress):
     if report.failures:
         first = report.failures[0]
         click.echo(f"ostlab: error: {len(report.failures)} of {len(report.results)} tasks failed (first: "
-                   f"{first[1][:200]}); finished results are kept in {out_dir}/tasks, rerun to resume", err=True)
+                   f"{first[1][:200]}); finished results are kept in {os.path.join(out_dir, 'tasks')}, rerun to resume",
+                   err=True)
         raise click.exceptions.Exit(1)
 
 

@@ -314,8 +314,18 @@ def _md(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(path: Path, text: str) -> None:
-    path.write_text(text, encoding="utf-8")
+#: R2201: every file of the report folder (checked before the sweep starts, so a refusal costs nothing).
+REPORT_FILES = ("results.json", "fig5.csv", "fig5.png", "table1.csv", "table1.md", "fig6.csv", "fig6.md", "fig6.png",
+                "gap.csv", "gap.md", "REPORT.md")
+
+_FORCE: list[bool] = [False]  # --force of the running command (R2201)
+
+
+def _write(path: Path, text: str | bytes) -> None:
+    """R2201-R2204: one report file, written atomically; never over a file ostlab did not write."""
+    from ..outputs import write_output
+
+    write_output(path, text, force=_FORCE[0])
 
 
 def _plot(path: Path, series: dict[str, list[tuple[int, float]]], title: str, ylabel: str) -> None:
@@ -335,8 +345,10 @@ def _plot(path: Path, series: dict[str, list[tuple[int, float]]], title: str, yl
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, metadata={"Software": None})
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
     plt.close(fig)
+    _write(path, buf.getvalue())
 
 
 #: R1945: our explanation of a claim our run does not support (shown only then; never a tuning).
@@ -494,10 +506,14 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
 
 def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 1,
                          scheduler: str | None = None, progress: bool = True,
-                         design: Design | None = None) -> tuple[SweepReport, dict]:
-    """R1940-R1949: run (or resume) the experiment and write the report folder."""
+                         design: Design | None = None, force: bool = False) -> tuple[SweepReport, dict]:
+    """R1940-R1949, R2201: run (or resume) the experiment and write the report folder."""
+    from ..outputs import check_outputs
+
     design = design or (QUICK if quick else PAPER)
     out = Path(out_dir)
+    check_outputs([out / name for name in REPORT_FILES], force=force)  # R2202: before the sweep
+    _FORCE[0] = force
     unavailable = get_unavailable()
     tasks = build_tasks(design, unavailable)
     report = run_sweep(tasks, ResultStore(out / "tasks"), jobs=jobs, scheduler=scheduler, progress=progress,
