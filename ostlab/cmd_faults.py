@@ -26,8 +26,10 @@ from .spec.world import Area
 
 __all__ = ["COMMANDS", "fault_options", "resolve_fault_options", "campaign_group", "run_fault_campaign"]
 
-#: R2040: the protocols a campaign draws from (CCP twice as often: it has the most options).
-CAMPAIGN_PROTOCOLS = ("ccp", "ccp", "hcp", "ccp-batch", "ccp-coordinator")
+#: R2040: the protocols a campaign draws from (CCP and HCP twice as often: they have the most options).
+CAMPAIGN_PROTOCOLS = ("ccp", "ccp", "hcp", "hcp", "ccp-batch", "ccp-coordinator")
+#: R2040: HCP's deadlock schemes as a campaign draws them (the timeout scheme half the time).
+CAMPAIGN_HCP_SCHEMES = ("timeout", "timeout", "priority", "none")
 
 _CRASH = re.compile(r"^(\d{1,6})@(\d{1,10})$")
 _MISS = re.compile(r"^(\d{1,6}):(\d{1,7})$")
@@ -124,8 +126,9 @@ def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions
     latency = int(rng.integers(1, 3))
     scenario = generate_scenario(n, m, int(rng.integers(0, 2**31)), nmax=n, area=Area(w, h), latency=latency)
     data: dict = {"format": "ostlab-faults/1"}
-    if rng.random() < 0.7:
-        data["random"] = {"seed": int(rng.integers(0, 2**31)), "loss": round(float(rng.random()) * 0.4, 3),
+    protocol = CAMPAIGN_PROTOCOLS[int(rng.integers(0, len(CAMPAIGN_PROTOCOLS)))]
+    if rng.random() < (0.9 if protocol == "hcp" else 0.7):  # R2040: HCP mostly with message loss
+        data["random"] = {"seed": int(rng.integers(0, 2**31)), "loss": round(0.02 + float(rng.random()) * 0.38, 3),
                           "duplicate": round(float(rng.random()) * 0.3, 3), "delay_max": int(rng.integers(0, 4)),
                           "reorder": round(float(rng.random()) * 0.5, 3)}
     if rng.random() < 0.4 and n > 1:
@@ -134,14 +137,16 @@ def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions
     if rng.random() < 0.3 and m > 0:
         i = int(rng.integers(0, m))
         data["miss"] = [{"agent": owners[i], "object": i}]
-    protocol = CAMPAIGN_PROTOCOLS[int(rng.integers(0, len(CAMPAIGN_PROTOCOLS)))]
     kinds = PROTOCOL_MESSAGE_KINDS[protocol]
     if rng.random() < 0.3 and n > 1:
         data["drop"] = [{"kind": kinds[int(rng.integers(0, len(kinds)))],
                          "from": int(rng.integers(0, n)), "nth": int(rng.integers(0, 3))}]
     schedule = parse_fault_schedule(data)
     mode = int(rng.integers(0, 4)) if protocol == "ccp" else 0  # plain, reliable, recover, both
-    extra = tuple(sorted([("reliable", True)] * (mode in (1, 3)) + [("recover", True)] * (mode in (2, 3))))
+    extra = [("reliable", True)] * (mode in (1, 3)) + [("recover", True)] * (mode in (2, 3))
+    if protocol == "hcp":
+        extra.append(("deadlock", CAMPAIGN_HCP_SCHEMES[int(rng.integers(0, len(CAMPAIGN_HCP_SCHEMES)))]))
+    extra = tuple(sorted(extra))
     return scenario, RunOptions(protocol=protocol, extra=extra, faults=None if schedule.is_empty else schedule), data
 
 
@@ -155,7 +160,9 @@ def run_fault_campaign(runs: int, seed: int, progress: Callable[[int], None] | N
     modes: Counter = Counter()
     for k in range(runs):
         scenario, options, data = draw_campaign_run(k, rng)
-        modes["+".join([options.protocol] + [name for name, _ in options.extra])] += 1
+        modes["+".join([options.protocol] + [name if value is True else f"{name}={value}"
+                                             for name, value in options.extra]
+                       + (["loss"] if (data.get("random") or {}).get("loss") else []))] += 1
         try:
             result = run_scenario(scenario, options)
         except (InterpreterBug, Exception) as err:  # noqa: BLE001 - a campaign records, never stops
