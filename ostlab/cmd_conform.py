@@ -107,6 +107,12 @@ def vectors_build(out_dir, force):
     """Build the versioned vector corpus (deterministic, byte for byte)."""
     from .harness.vectors import build_corpus, write_corpus
 
+    import os
+
+    try:
+        os.makedirs(out_dir, exist_ok=True)  # R2204: an unwritable folder is bad input, found before the build
+    except OSError as err:
+        raise InputError(f"cannot create the folder: {err.strerror or err}", source=out_dir) from None
     files = build_corpus()
     report = write_corpus(out_dir, files, force=force)
     n = sum(1 for name in files if name.endswith(".json") and name != "MANIFEST.json")

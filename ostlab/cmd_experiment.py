@@ -22,7 +22,8 @@ def experiment_group():
 @click.option("--quick", is_flag=True, help="The reduced design (about a minute; used in CI).")
 @click.option("--out", "out_dir", default="ostlab-runs/paper", show_default=True,
               type=click.Path(file_okay=False), help="Report folder (results per task kept in OUT/tasks).")
-@click.option("--jobs", "-j", default=None, type=int, help="Local worker processes (default: CPU count).")
+@click.option("--jobs", "-j", default=None, type=click.IntRange(1, 1024),
+              help="Local worker processes, 1..1024 (default: CPU count).")
 @click.option("--scheduler", default=None, help="Run on a Dask cluster: tcp://HOST:PORT of its scheduler.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
 @click.option("--force", is_flag=True, help="Overwrite report files in OUT that ostlab did not write (R2201).")
@@ -41,6 +42,10 @@ def paper_cmd(quick, out_dir, jobs, scheduler, no_progress, force):
         check_scheduler_address(scheduler)
         if "--jobs" in sys.argv or "-j" in sys.argv:
             raise InputError("cannot be combined with --scheduler (the cluster decides)", field="--jobs")
+    try:
+        os.makedirs(out_dir, exist_ok=True)  # R2204: an unwritable report folder is bad input, found first
+    except OSError as err:
+        raise InputError(f"cannot create the folder: {err.strerror or err}", source=out_dir) from None
     t0 = time.perf_counter()
     report, analysis = run_paper_experiment(out_dir, quick=quick, jobs=jobs, scheduler=scheduler,
                                             progress=not no_progress, force=force)

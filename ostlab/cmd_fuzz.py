@@ -1,4 +1,4 @@
-"""``ostlab campaign fuzz``: a long seeded fuzz campaign over every input boundary (not run in CI)."""
+"""``ostlab campaign fuzz``: a seeded fuzz campaign over every input boundary and every command (not run in CI)."""
 
 from __future__ import annotations
 
@@ -12,34 +12,70 @@ from .cmd_faults import campaign_group
 __all__ = ["COMMANDS", "campaign_fuzz"]
 
 
+def _classes() -> list[str]:
+    from .fuzz_cli import CLASSES
+
+    return ["mutation", *CLASSES]
+
+
 @campaign_group.command("fuzz")
 @click.option("--inputs", default=10_000, show_default=True, type=click.IntRange(1, 10_000_000),
-              help="How many mutated inputs to try.")
+              help="How many mutated documents to try (class 'mutation').")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1))
+@click.option("--only", "only", multiple=True, type=click.Choice(_classes()),
+              help="Run only this class (repeatable; default: every class).")
+@click.option("--case-seconds", default=30, show_default=True, type=click.IntRange(1, 3600),
+              help="Time limit of one command-line case; a case past it counts as a hang (R2222).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def campaign_fuzz(inputs, seed, as_json):
-    """Mutate valid scenarios, problems, fault schedules, replies and traces; count what happens.
+def campaign_fuzz(inputs, seed, only, case_seconds, as_json):
+    """Mutate valid documents, then run every command with hostile options, outputs and inputs (R2220-R2226).
 
-    Exit 0 when no input was lost (every one accepted or rejected with a one-line error), else 1.
+    Exit 0 when nothing failed: no exit 3, no hang, no lost file, every refusal one line; else 1.
     """
     from tqdm import tqdm
 
+    from .fuzz_cli import CLASSES, format_table, run_cli_campaign
     from .fuzzing import run_fuzz_campaign
 
-    with tqdm(total=inputs, disable=as_json or not sys.stderr.isatty(), file=sys.stderr, unit="input") as bar:
-        report = run_fuzz_campaign(inputs, seed, progress=bar.update)
+    only = tuple(only)
+    report: dict = {"seed": seed}
+    failed = 0
+    if not only or "mutation" in only:
+        with tqdm(total=inputs, disable=as_json or not sys.stderr.isatty(), file=sys.stderr, unit="input",
+                  desc="fuzz: mutations") as bar:
+            report["mutation"] = run_fuzz_campaign(inputs, seed, progress=bar.update)
+        failed += len(report["mutation"]["lost"])
+    cli_only = tuple(c for c in only if c in CLASSES)
+    if not only or cli_only:
+        with tqdm(disable=as_json or not sys.stderr.isatty(), file=sys.stderr, unit="case",
+                  desc="fuzz: command line") as bar:
+            report["cli"] = run_cli_campaign(cli_only, seconds=case_seconds, progress=bar.update)
+        failed += len(report["cli"]["failures"])
     if as_json:
         click.echo(dump_json(report))
     else:
-        click.echo(f"ostlab campaign fuzz: {inputs} inputs, seed {seed}")
-        for kind, counts in report["by_kind"].items():
-            click.echo(f"  {kind:<9} accepted {counts['accepted']:>7}  rejected {counts['rejected']:>7}  "
-                       f"lost {counts['lost']:>5}")
-        click.echo(f"  runs of accepted scenarios: {report['runs']}  verdicts: {dump_json(report['verdicts'])}")
-        click.echo(f"  lost: {len(report['lost'])}")
-        for item in report["lost"][:10]:
-            click.echo(f"    input {item['input']} ({item['kind']}): {item['error']}")
-    if report["lost"]:
+        click.echo(f"ostlab campaign fuzz: seed {seed}")
+        if "mutation" in report:
+            m = report["mutation"]
+            click.echo(f"  mutated documents: {m['inputs']}")
+            for kind, counts in m["by_kind"].items():
+                click.echo(f"    {kind:<9} accepted {counts['accepted']:>7}  rejected {counts['rejected']:>7}  "
+                           f"lost {counts['lost']:>5}")
+            click.echo(f"    runs of accepted scenarios: {m['runs']}  verdicts: {dump_json(m['verdicts'])}")
+            click.echo(f"    lost: {len(m['lost'])}")
+            for item in m["lost"][:10]:
+                click.echo(f"      input {item['input']} ({item['kind']}): {item['error']}")
+        if "cli" in report:
+            c = report["cli"]
+            click.echo(f"  command-line cases: {c['cases']} (hostile-input classes, R2226)")
+            click.echo(format_table(c))
+            if c["uncovered"]:
+                click.echo(f"  commands without a base invocation (not fuzzed): {', '.join(c['uncovered'])}")
+            for item in c["failures"][:30]:
+                click.echo(f"    FAIL {item['kind']}: ostlab {' '.join(item['argv'])}: {item['failure']}")
+            if len(c["failures"]) > 30:
+                click.echo(f"    ... and {len(c['failures']) - 30} more")
+    if failed:
         sys.exit(1)
 
 

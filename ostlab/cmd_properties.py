@@ -172,7 +172,7 @@ def check_trace_cmd(trace, names, as_json):
               help="Every message takes 1..D steps.")
 @click.option("--latency", type=click.IntRange(1, 8), default=None,
               help="The protocol's latency parameter L (default: the delay bound D).")
-@click.option("--seed", "-s", default=0, show_default=True, type=click.IntRange(0, None),
+@click.option("--seed", "-s", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1),
               help="Seed of the instance's generator (R1708).")
 @click.option("--batch-size", type=click.IntRange(1, None), default=None,
               help="ccp-batch's batch size K (default: the protocol's).")

@@ -43,7 +43,8 @@ __all__ = [
 SCENARIO_FORMAT = "ostlab-scenario/1"
 
 #: R205: hard limits on input sizes, so no input can make the reference allocate without bound.
-LIMITS = {"side": 100_000, "agents": 10_000, "objects": 100_000, "latency": 1_000, "sensor_range": 100_000}
+LIMITS = {"side": 100_000, "agents": 10_000, "objects": 100_000, "latency": 1_000, "sensor_range": 100_000,
+          "seed": 2**63 - 1}
 
 #: R301: an object's identity is its attribute tuple (lx, ly, dx, dy, n).
 ObjectKey = tuple[int, int, int, int, int]
@@ -163,10 +164,10 @@ def _parse(data: Any) -> Scenario:
             raise InputError(err.reason, field="agents") from None
     seed = root.get("seed")
     if seed is not None:
-        check_int(seed, ("seed",), minimum=0)
+        check_int(seed, ("seed",), minimum=0, maximum=LIMITS["seed"])
     nmax = root.get("nmax")
     if nmax is not None:
-        check_int(nmax, ("nmax",), minimum=1)
+        check_int(nmax, ("nmax",), minimum=1, maximum=LIMITS["seed"])
     raw = check_list(root["objects"], ("objects",), max_length=LIMITS["objects"])
     keys: list[ObjectKey] = []
     first_at: dict[ObjectKey, int] = {}
@@ -275,8 +276,8 @@ def generate_scenario(
     """
     check_int(agents, ("agents",), minimum=1, maximum=LIMITS["agents"])
     check_int(objects, ("objects",), minimum=0, maximum=LIMITS["objects"])
-    check_int(seed, ("seed",), minimum=0)
-    check_int(nmax, ("nmax",), minimum=1)
+    check_int(seed, ("seed",), minimum=0, maximum=LIMITS["seed"])
+    check_int(nmax, ("nmax",), minimum=1, maximum=LIMITS["seed"])
     compute_partition_shape(agents, area.width, area.height)
     if area.width * area.height < 2 and objects > 0:
         raise InputError("the area needs at least two cells to hold an object and its destination", field="area")

@@ -127,7 +127,8 @@ def serve(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     stdin = stdin or sys.stdin
     stdout = stdout or sys.stdout
     server = Server()
-    for line in stdin:
+    source = getattr(stdin, "buffer", stdin)  # R2212: bytes, so a line that is not UTF-8 is refused, not fatal
+    for line in source:
         if not line.strip():
             continue
         try:
