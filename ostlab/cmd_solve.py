@@ -12,12 +12,12 @@ __all__ = ["COMMANDS", "solve_cmd", "solve_problem"]
 
 METHODS = ("ccp", "ga", "optimal", "lower-bound")
 
-#: R1563: the default GA work budget (decoded object-agent pairs); about a minute on one core.
+#: R2217: the default GA work budget (decoded object-agent pairs); about a minute on one core.
 GA_MAX_WORK = 100_000_000
 
 
 def compute_ga_work(problem, population: int, generations: int) -> int:
-    """R1563: the GA's work: decodings (population + children x generations) x objects x agents."""
+    """R2217: the GA's work: decodings (population + children x generations) x objects x agents."""
     from .refimpl.baselines.ga import GA_DEFAULTS
 
     children = population - min(GA_DEFAULTS["elite"], population)
@@ -28,7 +28,7 @@ def compute_ga_work(problem, population: int, generations: int) -> int:
 def solve_problem(problem, method: str, seed: int | None = None, population: int | None = None,
                   generations: int | None = None, seed_with_ccp: bool = False, max_work: int | None = None,
                   progress: bool | None = False) -> dict:
-    """R1560-R1561, R1563: the ``ostlab solve`` result record for ``problem``."""
+    """R1560-R1561, R2217: the ``ostlab solve`` result record for ``problem``."""
     from .refimpl.baselines import compute_ga_schedule, compute_optimal_schedule
     from .refimpl.baselines.bounds import compute_problem_lower_bound_parts
     from .refimpl.baselines.ga import GA_DEFAULTS
@@ -53,7 +53,7 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
         gens = GA_DEFAULTS["generations"] if generations is None else generations
         limit = GA_MAX_WORK if max_work is None else max_work
         work = compute_ga_work(problem, pop, gens)
-        if work > limit:  # R1563: a size budget, decided before any work (never a clock)
+        if work > limit:  # R2217: a size budget, decided before any work (never a clock)
             raise InputError(f"the GA would decode {work:,} object-agent pairs ({pop} + {pop - min(2, pop)} x {gens} "
                              f"orders of {len(problem.objects)} objects x {len(problem.agents)} agents), more than "
                              f"the budget {limit:,}; lower --generations or --population, or raise --max-work",
@@ -102,14 +102,14 @@ def format_result(result: dict) -> str:
 @click.option("--seed-with-ccp", is_flag=True, help="GA: put CCP's order in the initial population.")
 @click.option("--max-work", type=click.IntRange(1, None), default=None,
               help=f"GA: the size budget, in decoded object-agent pairs: (population + children x generations) x "
-                   f"M x N may not exceed it (default {GA_MAX_WORK:,}, about a minute; R1563).")
+                   f"M x N may not exceed it (default {GA_MAX_WORK:,}, about a minute; R2217).")
 @click.option("--progress/--no-progress", default=None,
               help="GA generations on stderr (default: when stderr is a terminal).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def solve_cmd(problem, method, seed, population, generations, seed_with_ccp, max_work, progress, as_json):
     """Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it.
 
-    The GA refuses, before it starts, work beyond --max-work (R1563).
+    The GA refuses, before it starts, work beyond --max-work (R2217).
     """
     result = solve_problem(load_problem(problem), method, seed, population, generations, seed_with_ccp,
                            max_work, progress)

@@ -406,7 +406,8 @@ def run_case(case: FuzzCase, seconds: float = CASE_SECONDS) -> dict:
 
 
 def run_cli_campaign(only: tuple[str, ...] = (), seconds: float = CASE_SECONDS,
-                     progress: Callable[[int], None] | None = None, limit: int | None = None) -> dict:
+                     progress: Callable[[int], None] | None = None, limit: int | None = None,
+                     select: Callable[[FuzzCase], bool] | None = None) -> dict:
     """R2220-R2226: build and run every case; the table by class, the failures, the commands not covered."""
     state = tempfile.mkdtemp(prefix="ostlab-fuzz-state-")
     old_state = os.environ.get("OSTLAB_STATE_DIR")
@@ -414,6 +415,8 @@ def run_cli_campaign(only: tuple[str, ...] = (), seconds: float = CASE_SECONDS,
     try:
         fx = _make_fixtures(state)
         cases, uncovered = build_cases(fx, only)
+        if select is not None:
+            cases = [c for c in cases if select(c)]
         if limit is not None:
             cases = cases[:limit]
         table = {k: Counter() for k in CLASSES}
