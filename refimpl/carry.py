@@ -8,12 +8,12 @@ delivered when they stand on its destination.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..spec.events import TOPIC_OBJECT
 
 if TYPE_CHECKING:
-    from .engine import Agent, Engine
+    from .configuration import Agent
 
 __all__ = ["CarryLogic"]
 
@@ -21,7 +21,7 @@ __all__ = ["CarryLogic"]
 class CarryLogic:
     """R802-R804: the shared physical bindings: targets, joining, lifting, carrying, delivery."""
 
-    def __init__(self, engine: "Engine"):
+    def __init__(self, engine: Any):
         self.engine = engine
         self.scenario = engine.scenario
         self.n = engine.scenario.agents

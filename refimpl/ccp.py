@@ -22,7 +22,7 @@ from ..spec.search import is_sensed
 from .carry import CarryLogic
 
 if TYPE_CHECKING:
-    from .engine import Agent
+    from .configuration import Agent
 
 __all__ = ["CCPLogic"]
 
@@ -62,8 +62,7 @@ class CCPLogic(CarryLogic):
         m = a.mem
         r = self.scenario.sensor_range
         m["sensed"] = [k for k in m["unfound"] if is_sensed(a.position, (k[0], k[1]), r)] if m["unfound"] else []
-        if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
-            m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
+        m["sensed"] = self.engine.channel.filter_sensed(a, m["sensed"])  # R524 (R2008: a sensor may miss)
         for msg in a.inbox:
             self.file_message(a, msg)
 
@@ -76,9 +75,7 @@ class CCPLogic(CarryLogic):
         elif msg.kind == "search_done":
             m["roster"][msg.sender] = (p["step"], p["position"])
         elif msg.kind == "select":
-            ballot = m["ballots"].setdefault(p["round"], [])
-            if self.engine.faults is None or (msg.sender, p["object"]) not in ballot:  # fault hook (R2051)
-                ballot.append((msg.sender, p["object"]))
+            m["ballots"].setdefault(p["round"], []).append((msg.sender, p["object"]))
 
     # -- search module (R611, R404-R405) -----------------------------------------------------
     def event_search_object_found(self, a: "Agent") -> bool:
@@ -136,9 +133,7 @@ class CCPLogic(CarryLogic):
             self._select_and_broadcast(a)
 
     def get_coordination_start(self, a: "Agent") -> int:
-        """R702: S, the step coordination starts in (the step ``all_searched`` holds, fault-free)."""
-        if self.engine.faults is not None:  # fault hook (R2022): S by its formula, not the local step
-            return max(t for t, _ in a.mem["roster"].values()) + self.latency
+        """R702: S, the step coordination starts in (the step ``all_searched`` holds; R2022 under faults)."""
         return self.engine.step_no
 
     def get_initial_replica(self, a: "Agent") -> CoordinationState:
@@ -194,8 +189,6 @@ class CCPLogic(CarryLogic):
         """R705: round k closes at S + (k+1) * latency, when its selections have arrived."""
         if a.mem["deadline"] is None:
             return False
-        if self.engine.faults is not None and self.engine.faults.reliable:  # fault hook (R2022)
-            return self.engine.faults.is_round_complete(a)
         return self.engine.step_no >= a.mem["deadline"]
 
     def action_close_round(self, a: "Agent") -> None:

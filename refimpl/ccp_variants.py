@@ -23,7 +23,7 @@ from ..spec.variants import COORDINATOR, DEFAULT_BATCH_SIZE, compute_batch_trigg
 from .ccp import CCPLogic
 
 if TYPE_CHECKING:
-    from .engine import Agent
+    from .configuration import Agent
 
 __all__ = ["CoordinatorLogic", "BatchLogic", "process_result"]
 
@@ -106,16 +106,16 @@ class CoordinatorLogic(CCPLogic):
         if a.id != COORDINATOR:
             r = m["results"].pop(m["round"])
             i = m["id_of"].get(r["object"])
-            if self.engine.faults is not None and (  # fault hook (R2058): only faults make a result unusable
-                    i is None or i not in state.unscheduled
-                    or not is_result_consistent(state, i, tuple(r["agents"]), r["start"], r["finish"])):
-                pass
-            else:
+            if self.is_result_usable(state, i, r):
                 process_result(state, i, tuple(r["agents"]), r["start"], r["finish"])
         m["round"] += 1
         m["result_at"] = m["decide_at"] = None
         if state.unscheduled:
             self._select_and_broadcast(a)
+
+    def is_result_usable(self, state: CoordinationState, i: int | None, result: dict) -> bool:
+        """R1413: over the perfect channel every result fits the replica (``process_result`` checks; R2058 under faults)."""
+        return True
 
     def guard_no_objects_remain(self, a: "Agent") -> bool:
         return not a.mem["replica"].unscheduled and a.mem["result_at"] is None

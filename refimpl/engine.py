@@ -2,12 +2,14 @@
 
 Written for clarity, not speed: one time step at a time, exactly as the rules say.  The
 simulator executes the protocol's transition tables (``ostlab.spec.machines``); the names in the
-tables are bound to the methods of a protocol logic class (``ostlab.refimpl.ccp``).  It reports
+tables are bound to the methods of a protocol logic class (``ostlab.refimpl.ccp``).  Messages go
+through the channel object the engine is built with (R520-R528: ``ostlab.refimpl.channel``, or a
+faulty one from ``ostlab.refimpl.faults``); the engine never asks which one it has.  It reports
 every event to an :class:`~ostlab.spec.events.EventSink` and never writes files itself.
 
 A step (R606):
 
-(a) deliver the messages due now;
+(a) the channel delivers the messages due now;
 (b) each agent in id order runs its search, motion and comm modules;
 (c) settle: the motion modules run again, in id order, until a pass fires nothing;
 (d) move: every agent performs its motion state's activity; carried objects move with them.
@@ -15,11 +17,9 @@ A step (R606):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from ..spec.errors import InterpreterBug
-from ..spec.faults import FaultSchedule
 from ..spec.events import (
     TOPIC_DELIVERED,
     TOPIC_FSA,
@@ -30,111 +30,31 @@ from ..spec.events import (
     EventSink,
     NullSink,
 )
-from ..spec.machines import Protocol, Transition, compute_global_state, get_protocol
+from ..spec.machines import Protocol, Transition, get_protocol
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.termination import compute_step_budget
 from ..spec.world import Cell, compute_step_toward
+from .channel import PerfectChannel
+from .configuration import Agent, Message, RunOptions, RunResult, WorldObject
+from .faults import make_channel
+from .protocols import get_logic
 
-__all__ = ["RunOptions", "Message", "Agent", "WorldObject", "Engine", "RunResult", "run_scenario"]
+__all__ = ["RunOptions", "Message", "Agent", "WorldObject", "Engine", "RunResult", "run_scenario"]  # data: .configuration
 
 #: R603: the most transitions one module may fire in one step before it is a bug.
 MAX_FIRINGS = 64
 
 
-@dataclass(frozen=True)
-class RunOptions:
-    """Run configuration besides the scenario (protocol, keyframe interval, budget, options)."""
-
-    protocol: str = "ccp"
-    keyframe_interval: int = 100
-    budget: int | None = None
-    extra: tuple[tuple[str, Any], ...] = ()  # protocol options as sorted (name, value) pairs
-    faults: FaultSchedule | None = None  # R2002: the run's fault schedule (chapter 20)
-
-    def option(self, name: str, default: Any = None) -> Any:
-        return dict(self.extra).get(name, default)
-
-    def to_json(self) -> dict:
-        out = {"protocol": self.protocol, "keyframe_interval": self.keyframe_interval,
-               "budget": self.budget, "options": {k: v for k, v in self.extra}}
-        if self.faults is not None:
-            out["faults"] = self.faults.to_json()  # R2017: recorded so a faulty run replays exactly
-        return out
-
-
-@dataclass
-class Message:
-    """R501: a message: who sent it, to whom, what, when sent and when due."""
-
-    id: int
-    kind: str
-    sender: int
-    recipients: tuple[int, ...]
-    payload: dict
-    sent_at: int
-    deliver_at: int
-    copy: int = 0  # R2010: 0 the original, k >= 1 the k-th duplicate (fault injection only)
-    seq: Any = None  # R2020: the reliable layer's sequence number(s)
-
-
-@dataclass
-class WorldObject:
-    """R801: an object in the world: where it is and whether it was lifted or delivered."""
-
-    id: int
-    key: ObjectKey
-    location: Cell
-    destination: Cell
-    agents_needed: int
-    position: Cell
-    lifted: bool = False
-    moved: bool = False
-    delivered: bool = False
-    owner: int = 0
-
-
-@dataclass
-class Agent:
-    """R502: one agent: its body (position) and its own knowledge; nothing is shared."""
-
-    id: int
-    position: Cell
-    path: list[Cell]
-    waypoint: int = 0
-    modules: dict[str, str] = field(default_factory=dict)
-    inbox: list[Message] = field(default_factory=list)
-    mem: dict[str, Any] = field(default_factory=dict)  # protocol-private knowledge
-    target: ObjectKey | None = None  # the object its motion module works on (R802)
-    finish_step: int | None = None
-
-    def state(self, protocol: Protocol) -> str:
-        """R605: the agent's global state."""
-        m = self.modules
-        return compute_global_state(protocol, m["search"], m["comm"], m["motion"])
-
-
-@dataclass
-class RunResult:
-    """What a run ended with: the summary record and the final engine."""
-
-    summary: dict
-    engine: "Engine"
-
-    @property
-    def verdict(self) -> str:
-        return self.summary["verdict"]
-
-
 class Engine:
     """R606: the step engine.  ``step()`` advances the configuration by one time step."""
 
-    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None):
-        from .protocols import get_logic  # late import: the protocol logics import this module
-
+    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None,
+                 channel: PerfectChannel | None = None):
         self.scenario = scenario
         self.options = options
         self.sink = sink if sink is not None else NullSink()
-        self.protocol: Protocol = get_fault_protocol(get_protocol(options.protocol), options)  # R2031 hook
+        self.channel = channel if channel is not None else make_channel(options)  # R520: chosen once, here
+        self.protocol: Protocol = self.channel.get_protocol(get_protocol(options.protocol))  # R521
         self.budget = options.budget if options.budget is not None else compute_step_budget(scenario)
         self.step_no = 0
         self.next_message_id = 0
@@ -158,7 +78,7 @@ class Engine:
             self._advance_waypoints(a)
         # R606: carrier counts, so the enough_agents check does not scan every agent.
         self.committed: dict[ObjectKey, int] = {}
-        self.logic = self._make_logic(get_fault_logic(get_logic(options.protocol), options))  # R2031 hook
+        self.logic = self._make_logic(self.channel.get_logic(get_logic(options.protocol)))  # R521
         if options.budget is None and hasattr(self.logic, "compute_budget"):
             self.budget = self.logic.compute_budget()  # R903: a protocol may need a larger budget
         self.tables = self._bind_tables()
@@ -166,7 +86,7 @@ class Engine:
         self.verdict_detail: dict = {}
         for a in self.agents:
             self.logic.init_agent(a)
-        self.faults = make_fault_layer(self)  # chapter 20: None unless the run has faults (R2001)
+        self.channel.attach(self)  # R521
 
     def _make_logic(self, logic_class: type) -> Any:
         """The protocol logic bound to this engine (the fast engine substitutes its own class)."""
@@ -200,38 +120,43 @@ class Engine:
     def emit(self, topic: str, record: dict) -> None:
         self.sink.emit(topic, self.step_no, record)
 
-    # -- channel (chapter 5) -----------------------------------------------------------------
+    def report_sent(self, msg: Message, extra: dict | None = None) -> None:
+        """R1102, R522: the ``sent`` record of ``msg`` (with the channel's ``extra`` fields, R2020)."""
+        record = {"step": self.step_no, "id": msg.id, "kind": msg.kind, "from": msg.sender,
+                  "to": list(msg.recipients), "deliver_at": msg.deliver_at,
+                  "payload": self.logic.payload_to_json(msg.payload)}
+        if extra:
+            record.update(extra)
+        self.emit(TOPIC_SENT, record)
+
+    def report_delivered(self, msg: Message, r: int) -> None:
+        """R1102, R523: the ``delivered`` record of recipient ``r``'s copy of ``msg`` (its copy number, R2010)."""
+        record = {"step": self.step_no, "id": msg.id, "kind": msg.kind, "from": msg.sender, "to": r}
+        if msg.copy:
+            record["copy"] = msg.copy
+        self.emit(TOPIC_DELIVERED, record)
+
+    # -- messages (chapter 5): through the channel ------------------------------------------
     def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
-        """R501-R503: queue a message; broadcast (``recipients=None``) goes to every other agent."""
+        """R501-R503: a message to the channel; broadcast (``recipients=None``) goes to every other agent."""
         if recipients is None:
             recipients = tuple(j for j in range(len(self.agents)) if j != sender.id)
         msg = Message(self.next_message_id, kind, sender.id, tuple(recipients), payload, self.step_no,
                       self.step_no + self.scenario.latency)
         self.next_message_id += 1
         self.messages_sent += 1
-        record = {"step": self.step_no, "id": msg.id, "kind": kind, "from": sender.id,
-                  "to": list(msg.recipients), "deliver_at": msg.deliver_at,
-                  "payload": self.logic.payload_to_json(payload)}
-        if self.faults is not None:  # fault hook (R2010): the fault layer queues the copies
-            self.faults.send(msg, record)
-            return msg
-        self.pending.setdefault(msg.deliver_at, []).append(msg)
-        self.emit(TOPIC_SENT, record)
+        self.channel.send(msg)
         return msg
 
+    def receive(self, r: int, msg: Message) -> None:
+        """R504: a delivered copy joins its recipient's inbox."""
+        self.agents[r].inbox.append(msg)
+
     def _deliver(self) -> None:
-        """R504: messages due now reach their recipients' inboxes, in id order, then recipient order."""
+        """R504, R606 (a): the inboxes are emptied, then the channel delivers what is due now."""
         for a in self.agents:
             a.inbox = []
-        if self.faults is not None:  # fault hook (R2013): crashes, faulty deliveries, retransmissions
-            self.faults.deliver(self.pending.pop(self.step_no, []))
-            return
-        for msg in self.pending.pop(self.step_no, []):
-            for r in msg.recipients:
-                self.agents[r].inbox.append(msg)
-                self.messages_delivered += 1
-                self.emit(TOPIC_DELIVERED, {"step": self.step_no, "id": msg.id, "kind": msg.kind,
-                                            "from": msg.sender, "to": r})
+        self.channel.deliver(self.pending.pop(self.step_no, []), self.receive)
 
     # -- modules (chapter 6) -----------------------------------------------------------------
     def run_module(self, agent: Agent, module: str) -> int:
@@ -275,7 +200,7 @@ class Engine:
         """R606 (d), R803: every agent performs its motion state's activity, simultaneously."""
         moved_objects: dict[ObjectKey, list[int]] = {}
         for a in self.agents:
-            if self.faults is not None and not self.faults.may_move(a):  # fault hook (R2014)
+            if not self.channel.may_move(a):  # R524
                 continue
             activity = self.protocol.module("motion").activity(a.modules["motion"])
             if activity is None:
@@ -315,7 +240,7 @@ class Engine:
         if interval and self.step_no % interval == 0:
             self.emit(TOPIC_KEYFRAME, self.keyframe())
         self._deliver()
-        live = self.agents if self.faults is None else self.faults.live_agents()  # fault hook (R2007)
+        live = self.channel.live_agents()  # R524
         for a in live:
             self.logic.begin_step(a)
             for m in self.protocol.modules:
@@ -330,11 +255,8 @@ class Engine:
         return self
 
     def is_done(self) -> bool:
-        """R901: the run ends when every agent is in a final motion state."""
-        if self.faults is not None:  # fault hook (R2016): crashed agents never finish
-            return self.faults.is_done()
-        final = self.protocol.module("motion").final
-        return all(a.modules["motion"] in final for a in self.agents)
+        """R901, R526: the run ends when every agent is in a final motion state (the channel says)."""
+        return self.channel.is_done()
 
     def run(self) -> RunResult:
         """R901-R904: step until every agent finishes, a deadlock is certain, or the budget is spent."""
@@ -353,7 +275,7 @@ class Engine:
             self.verdict = "did_not_terminate"
             self.verdict_detail = {"stuck": self._stuck_agents()}
             return True
-        stalled = self.logic.detect_deadlock() if self.faults is None else self.faults.detect_deadlock()
+        stalled = self.channel.detect_deadlock()  # R526
         if stalled is not None:
             self.verdict = "deadlock"
             self.verdict_detail = stalled
@@ -361,9 +283,8 @@ class Engine:
         return False
 
     def finish_run(self) -> RunResult:
-        """R1107: report the ended run's summary (with the fault layer's explanation, R2016)."""
-        if self.faults is not None and self.verdict != "finished":  # fault hook (R2016): name the cause
-            self.verdict_detail = self.faults.explain(self.verdict_detail)
+        """R1107: report the ended run's summary (with the channel's explanation, R527)."""
+        self.verdict_detail = self.channel.explain(self.verdict, self.verdict_detail)
         summary = self.summary()
         self.emit(TOPIC_SUMMARY, summary)
         return RunResult(summary, self)
@@ -393,14 +314,10 @@ class Engine:
             "agents": agents,
         }
         out.update(self.logic.run_summary())
-        if self.faults is not None:  # fault hook (R2017)
-            out["faults"] = self.faults.summary()
+        self.channel.add_summary(out)  # R527
         if self.verdict_detail:
             out["detail"] = self.verdict_detail
         return out
-
-
-from .faults import get_fault_logic, get_fault_protocol, make_fault_layer  # noqa: E402  (the fault layer builds Messages of this module)
 
 
 def run_scenario(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:

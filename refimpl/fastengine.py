@@ -23,7 +23,9 @@ same inputs, R702-R705) with numpy, and each agent checks that its own ballot is
 (R1905): a different ballot is a bug, never a silent difference.
 
 Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
-Faulty runs (chapter 20) run on ``ostlab.refimpl.fastfaults.FaultyFastEngine`` (R1913-R1918).
+Faulty runs (chapter 20) run on :class:`FaultyFastEngine` over the same channel object as the step
+engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fastlogics`` (CCP, HCP),
+``ostlab.refimpl.fastvariants`` (the CCP variants) and ``ostlab.refimpl.fastfaults`` (under faults).
 """
 
 from __future__ import annotations
@@ -32,603 +34,39 @@ import heapq
 from bisect import bisect_right
 from typing import Any
 
-import numpy as np
-
 from ..spec.errors import InterpreterBug
 from ..spec.events import (
-    TOPIC_DECISION,
-    TOPIC_DELIVERED,
     TOPIC_FSA,
     TOPIC_KEYFRAME,
     TOPIC_OBJECT,
-    TOPIC_SCHEDULE,
-    TOPIC_SENT,
-    TOPIC_SUMMARY,
     EventSink,
     NullSink,
 )
 from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
+from ..spec.faults import is_check_step
 from ..spec.world import Cell, get_distance
-from .ccp import CCPLogic
-from .hcp import FREE_MOTION, HCPLogic
+from .channel import PerfectChannel
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
-
-__all__ = ["FastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
-           "get_position_after", "compute_sense_steps"]
-
-INF = float("inf")
-
-
-def _sign(v: int) -> int:
-    return (v > 0) - (v < 0)
-
-
-def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
-    """R1904: the cell after ``k`` steps from ``position`` toward ``target`` (R102, in O(1)).
-
-    >>> get_position_after((0, 0), (5, 2), 3)
-    (3, 2)
-    >>> get_position_after((0, 0), (5, 2), 99)
-    (5, 2)
-    """
-    dx, dy = target[0] - position[0], target[1] - position[1]
-    return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
-
-
-def compute_sweep_arrivals(base: Cell, path: list[Cell]) -> list[int]:
-    """R1904: the step at whose start an agent sweeping from ``base`` at step 0 stands on waypoint k."""
-    out, t, pos = [], 0, base
-    for w in path:
-        t += get_distance(pos, w)
-        out.append(t)
-        pos = w
-    return out
-
-
-def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int, int, int]]:
-    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight."""
-    pieces = [(0, base[0], base[1], 0, 0, 0)]
-    t, (x, y) = 0, base
-    for w in path:
-        ax, ay = abs(w[0] - x), abs(w[1] - y)
-        sx, sy = _sign(w[0] - x), _sign(w[1] - y)
-        diag = min(ax, ay)
-        if diag:
-            pieces.append((t, x, y, sx, sy, diag))
-            t, x, y = t + diag, x + sx * diag, y + sy * diag
-        rest = max(ax, ay) - diag
-        if rest:
-            dx, dy = (sx, 0) if ax > ay else (0, sy)
-            pieces.append((t, x, y, dx, dy, rest))
-            t, x, y = t + rest, x + dx * rest, y + dy * rest
-    return pieces
-
-
-def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int) -> list[float]:
-    """R1904, R404: for each cell, the first step at whose start a sweeping agent senses it (inf: never).
-
-    Along a piece ``p + d k`` (``0 <= k <= length``) each coordinate is within ``r`` of the cell for
-    an interval of ``k``; the first sensing is the smallest ``k`` in the intersection.
-
-    >>> compute_sense_steps((0, 0), [(1, 1), (8, 1)], [(5, 3), (9, 0), (5, 9)], 1)
-    [inf, 8, inf]
-    """
-    if not cells:
-        return []
-    r = sensor_range
-    p = np.array(_sweep_pieces(base, path), dtype=np.int64)
-    t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
-    c = np.array(cells, dtype=np.int64)
-    ox, oy = c[:, 0][None, :], c[:, 1][None, :]
-    big = np.int64(1 << 40)
-
-    def interval(q0, d, o):
-        # k with |q0 + d k - o| <= r
-        lo = np.where(d == 0, np.where(np.abs(q0 - o) <= r, 0, big), np.where(d > 0, o - r - q0, q0 - o - r))
-        hi = np.where(d == 0, np.where(np.abs(q0 - o) <= r, big, -1), np.where(d > 0, o + r - q0, q0 - o + r))
-        return lo, hi
-
-    lox, hix = interval(x0, dx, ox)
-    loy, hiy = interval(y0, dy, oy)
-    lo = np.maximum(np.maximum(lox, loy), 0)
-    hi = np.minimum(np.minimum(hix, hiy), ln)
-    first = np.where(lo <= hi, t0 + lo, big).min(axis=0)
-    return [float("inf") if v >= big else int(v) for v in first.tolist()]
-
-
-class _SharedRounds:
-    """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
-
-    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int):
-        # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
-        self.keys = keys
-        m = len(keys)
-        self.n = n
-        self.lx = np.array([k[0] for k in keys], dtype=np.int64)
-        self.ly = np.array([k[1] for k in keys], dtype=np.int64)
-        self.carry = [get_distance((k[0], k[1]), (k[2], k[3])) for k in keys]
-        self.need = [k[4] for k in keys]
-        self.cost = np.full(n, base_cost, dtype=np.int64)
-        self.ax = np.array([c[0] for c in locations], dtype=np.int64)
-        self.ay = np.array([c[1] for c in locations], dtype=np.int64)
-        self.big = np.int64(1 << 62)
-        self.masked = np.zeros(m, dtype=np.int64)  # 0 = unscheduled, big = scheduled
-        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
-        self.rounds: list[tuple] = []  # round -> (ballot_keys, opt, threshold, assigned, start, finish)
-        self.current = self._select(list(range(n))) if m else [None] * n
-        self.selections.append(list(self.current))
-
-    def _select(self, agents: list[int]) -> list[int]:
-        """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
-        idx = np.array(agents, dtype=np.int64)
-        c = (self.cost[idx][:, None]
-             + np.maximum(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
-                          np.abs(self.ly[None, :] - self.ay[idx][:, None]))
-             + self.masked[None, :])
-        return c.argmin(axis=1).tolist()
-
-    def get_round(self, k: int) -> tuple:
-        """The closing of round ``k``: Opt, M_opt, its agents, start and finish (R704-R705)."""
-        while len(self.rounds) <= k:
-            self._close()
-        return self.rounds[k]
-
-    def _close(self) -> None:
-        sel = self.current
-        cands = sorted(set(sel))
-        ci = np.array(cands, dtype=np.int64)
-        reach = self.cost[None, :] + np.maximum(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
-                                                np.abs(self.ly[ci][:, None] - self.ay[None, :]))
-        order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
-        best = None
-        for row, i in enumerate(cands):
-            th = int(reach[row, order[row, self.need[i] - 1]])
-            if best is None or (th, i) < best[:2]:
-                best = (th, i, row)
-        th, opt, row = best
-        agents = sorted(order[row, : self.need[opt]].tolist())
-        finish = th + self.carry[opt]
-        dest = self.keys[opt]
-        for j in agents:
-            self.cost[j] = finish
-            self.ax[j], self.ay[j] = dest[2], dest[3]
-        self.masked[opt] = self.big
-        ballot = [(j, self.keys[s]) for j, s in enumerate(sel)]
-        self.rounds.append((ballot, opt, th, tuple(agents), th, finish))
-        if len(self.rounds) < len(self.keys):
-            redo = sorted(set(agents) | {j for j, s in enumerate(sel) if s == opt})
-            nxt = list(sel)
-            for j, s in zip(redo, self._select(redo)):
-                nxt[j] = s
-            self.current = nxt
-            self.selections.append(nxt)
-
-    @property
-    def makespan(self) -> int:
-        return int(self.cost.max())
-
-
-def init_sense_plan(engine, a: Agent) -> None:
-    """R1904: the steps at which the agent's sweep first senses each of its own objects, in order."""
-    own = a.mem["unfound"]
-    sc = engine.scenario
-    steps = sc.get_derived(("sense_steps", a.id, tuple(own)), lambda: compute_sense_steps(
-        sc.base, sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range))
-    a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
-    a.mem["sense_next"] = 0
-
-
-def process_sense_plan(a: Agent, progress: int) -> None:
-    """R1904: the own objects first sensed at sweep ``progress`` and still unfound, in key order.
-
-    Every plan entry before ``progress`` must have been taken already: an unfound object left
-    behind means the agent was not run when it should have been (an ``InterpreterBug``).
-    """
-    m = a.mem
-    plan, i = m["sense_plan"], m["sense_next"]
-    sensed = []
-    while i < len(plan) and plan[i][0] <= progress:
-        if plan[i][0] < progress and plan[i][1] in m["unfound"]:
-            raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
-        sensed.append(plan[i][1])
-        i += 1
-    m["sense_next"] = i
-    m["sensed"] = sorted(k for k in sensed if k in m["unfound"]) if sensed else []
-
-
-#: The message kinds CCP sends (R501, R701-R705).
-CCP_MESSAGE_KINDS = ("found", "search_done", "select")
-
-
-class FastCCPLogic(CCPLogic):
-    """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
-
-    #: R1913: the shared-round methods (R1905) that assume identical replicas; a faulty run takes
-    #: the step logic's own (fault-hooked) methods of these names instead.
-    FAULT_FREE_ONLY = ("action_start_coordination", "_select_and_broadcast", "guard_objects_remain",
-                       "guard_no_objects_remain", "action_close_round", "action_adopt_schedule")
-
-    def init_agent(self, a: Agent) -> None:
-        super().init_agent(a)
-        init_sense_plan(self.engine, a)
-        a.mem["group"] = None
-
-    def begin_step(self, a: Agent) -> None:
-        """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery).
-
-        A CCP agent sweeps from step 0 without a pause, so its sweep progress is the step number.
-        """
-        process_sense_plan(a, self.engine.step_no)
-
-    def file_message(self, a: Agent, msg: Message) -> bool:
-        """R1902: file a delivered message as begin_step would; True if it may enable a row.
-
-        Only ``search_done`` can (it may complete the roster, R702); ``found`` and ``select`` feed
-        tables read at coordination start and at round deadlines, which are timers.
-        """
-        if msg.kind not in CCP_MESSAGE_KINDS:
-            raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
-        super().file_message(a, msg)
-        return msg.kind == "search_done"
-
-    # -- coordination on shared rounds (R1905) ---------------------------------------------
-    def action_start_coordination(self, a: Agent) -> None:
-        m = a.mem
-        keys = sorted(m["known"])
-        start = self.get_coordination_start(a)
-        roster = m["roster"]
-        locations = [tuple(roster[j][1]) for j in range(self.n)]
-        sig = (start, tuple(keys), tuple(locations))
-        groups = self.engine.coord_groups
-        if sig not in groups:
-            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
-        g = groups[sig]
-        m["group"] = g
-        m["coord_start"] = start
-        m["key_of"] = keys
-        m["id_of"] = {k: i for i, k in enumerate(keys)}
-        m["replica"] = None
-        m["round"] = 0
-        if keys:
-            self._select_and_broadcast(a)
-
-    def get_group_round(self, a: Agent) -> int:
-        """R1905: the index of the agent's current round among its group's rounds (CCP: the round)."""
-        return a.mem["round"]
-
-    def get_own_selection(self, a: Agent) -> ObjectKey:
-        """R1905, R704 (1): the agent's selection, read from its group's shared round."""
-        g = a.mem["group"]
-        return g.keys[g.selections[self.get_group_round(a)][a.id]]
-
-    def guard_objects_remain(self, a: Agent) -> bool:
-        return self.get_group_round(a) < len(a.mem["key_of"])
-
-    def guard_no_objects_remain(self, a: Agent) -> bool:
-        return self.get_group_round(a) >= len(a.mem["key_of"])
-
-    def process_shared_decision(self, a: Agent) -> tuple:
-        """R1905, R704-R705: the agent's ballot of its current round is the group's; emit its decision."""
-        m = a.mem
-        g: _SharedRounds = m["group"]
-        k = m["round"]
-        ballot = [(a.id, m["selection"])] + m["ballots"].pop(k, [])
-        ballot.sort()
-        closing = g.get_round(self.get_group_round(a))
-        shared, opt, threshold, agents, start, finish = closing
-        if ballot != shared:
-            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
-        e = self.engine
-        if e.recording:
-            world = e.object_by_key
-            e.emit(TOPIC_DECISION, {
-                "step": e.step_no, "agent": a.id, "round": k,
-                "selections": [[s, world[key].id] for s, key in ballot],
-                "opt": world[g.keys[opt]].id, "threshold": threshold,
-                "assigned": list(agents), "start": start, "finish": finish,
-                **self.get_decision_extra(a),
-            })
-        return closing
-
-    def action_close_round(self, a: Agent) -> None:
-        self.process_shared_decision(a)
-        m = a.mem
-        m["round"] += 1
-        m["deadline"] = None
-        if self.guard_objects_remain(a):
-            self._select_and_broadcast(a)
-
-    def action_adopt_schedule(self, a: Agent) -> None:
-        m = a.mem
-        g: _SharedRounds | None = m["group"]
-        e = self.engine
-        if g is None or not g.keys:
-            m["schedule"], m["tasks"] = [], []
-            if e.recording:
-                e.emit(TOPIC_SCHEDULE, {"step": e.step_no, "agent": a.id, "schedule": [],
-                                        "makespan": m["coord_start"]})
-            return
-        if "schedule" not in g.__dict__:
-            g.schedule = [(g.keys[opt], agents, s, f) for _, opt, _, agents, s, f in g.rounds]
-            g.tasks = {j: [] for j in range(self.n)}
-            for key, agents, _, _ in g.schedule:
-                for j in agents:
-                    g.tasks[j].append(key)
-            world = e.object_by_key
-            g.schedule_json = [(world[k].id, ag, s, f) for k, ag, s, f in g.schedule]
-        m["schedule"] = g.schedule
-        m["tasks"] = g.tasks[a.id]
-        if e.recording:
-            e.emit(TOPIC_SCHEDULE, {
-                "step": e.step_no, "agent": a.id,
-                "schedule": [{"object": i, "agents": list(ag), "start": s, "finish": f}
-                             for i, ag, s, f in g.schedule_json],
-                "makespan": g.makespan,
-            })
-
-    def process_round_step(self, due: list[int]) -> bool:
-        """R1907: a step in which every agent closes the same non-final round; False if it is not one.
-
-        Then the step is known in full: the round's N selections arrive, and each agent in id order
-        emits its decision, broadcasts its next selection and fires its comm ``round_closed`` row;
-        nothing else can fire (search DONE, motion IDLE until the schedule is complete).
-        """
-        e = self.engine
-        s = e.step_no
-        msgs = e.pending.get(s)
-        n = self.n
-        if not msgs or len(msgs) != n or len(due) != n:
-            return False
-        g = self.engine.agents[0].mem["group"]
-        if g is None:
-            return False
-        k = e.agents[0].mem["round"]
-        if k + 1 >= len(g.keys):
-            return False
-        sel = g.selections[k]
-        for j, (a, msg) in enumerate(zip(e.agents, msgs)):
-            m = a.mem
-            mods = a.modules
-            if (msg.sender != j or msg.kind != "select" or m["group"] is not g or m["round"] != k
-                    or m["deadline"] != s or mods["comm"] != "SELECTING" or mods["motion"] != "IDLE"
-                    or mods["search"] != "DONE" or m["ballots"] or msg.payload["round"] != k
-                    or msg.payload["object"] != g.keys[sel[j]]):
-                return False
-        del e.pending[s]
-        rec = e.recording
-        sink = e.sink
-        if rec:
-            for msg in msgs:
-                for r in msg.recipients:
-                    sink.emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
-                                                   "from": msg.sender, "to": r})
-        e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
-        ballot, opt, threshold, agents, start, finish = g.get_round(k)
-        row = e.round_row
-        nxt = g.selections[k + 1]
-        lat = self.latency
-        if rec:
-            world = e.object_by_key
-            sel_json = [[j, world[key].id] for j, key in ballot]
-            opt_id = world[g.keys[opt]].id
-        for a in e.agents:
-            m = a.mem
-            if rec:
-                sink.emit(TOPIC_DECISION, s, {
-                    "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
-                    "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
-                    "finish": finish})
-            m["round"] = k + 1
-            m["selection"] = g.keys[nxt[a.id]]
-            m["deadline"] = s + lat
-            e.send(a, "select", {"round": k + 1, "object": m["selection"]})
-            if rec:
-                before = e.state_of(a.modules)
-                sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
-                                         "event": row.event, "to": row.target})
-                if row.realizes:
-                    sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "agent", "from": before,
-                                             "event": row.realizes, "to": before})
-        e.step_no = s + 1
-        for a in e.agents:
-            e.wake_at[a.id] = s + lat
-            heapq.heappush(e.wake_heap, (s + lat, a.id))
-        return True
-
-    # -- carrier counts: who must look again (R1902) -------------------------------------------
-    def action_take_next_object(self, a: Agent) -> None:
-        super().action_take_next_object(a)
-        self.engine.by_target.setdefault(a.target, set()).add(a.id)
-
-    def action_join(self, a: Agent) -> None:
-        super().action_join(a)
-        self._touch_waiting(a.target)
-
-    def _touch_waiting(self, key: ObjectKey) -> None:
-        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents)."""
-        agents = self.engine.agents
-        for j in self.engine.by_target.get(key, ()):
-            if agents[j].modules["motion"] == "WAITING":
-                self.engine.touch(j)
-
-    def action_release(self, a: Agent) -> None:
-        """R804 as the reference, with the carriers read from the target index."""
-        e = self.engine
-        key = a.target
-        obj = e.object_by_key[key]
-        targeting = e.by_target[key]
-        if not obj.delivered:
-            obj.delivered = True
-            obj.position = a.position
-            e.carrier_of.pop(obj.id, None)
-            if e.recording:
-                agents = e.agents
-                carriers = sorted(j for j in targeting if agents[j].modules["motion"] == "MOVING")
-                e.emit(TOPIC_OBJECT, {"step": e.step_no, "object": obj.id, "event": "delivered",
-                                      "agents": carriers, "position": list(obj.position)})
-        e.committed[key] -= 1
-        a.mem["task_index"] += 1
-        a.target = None
-        targeting.discard(a.id)
-        self._touch_waiting(key)
-
-    def detect_deadlock(self) -> dict | None:
-        """R905 exactly as the reference (the final states looked up once)."""
-        e = self.engine
-        if e.pending or e.step_no == 0:
-            return None
-        final = e.motion_final
-        live = [a for a in e.agents if a.modules["motion"] not in final]
-        if not live or any(self.is_active(a) for a in live):
-            return None
-        return super().detect_deadlock()
-
-    # -- wake-up times (R1901) ---------------------------------------------------------------
-    def get_motion_target(self, a: Agent, activity: str) -> Cell:
-        """R1904: where a straight-line activity leads."""
-        if activity == "go_to_object":
-            return (a.target[0], a.target[1])
-        if activity == "carry":
-            return (a.target[2], a.target[3])
-        raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
-
-    def compute_wake(self, a: Agent, now: int) -> float:
-        """R1901: the next step after ``now`` at which agent ``a`` may fire a row on its own.
-
-        CCP needs no follow-up step after a firing: its comm and search rows never depend on a
-        module state that a later row of the same step can change (R1902).
-        """
-        mods = a.modules
-        m = a.mem
-        w = INF
-        if mods["search"] == "SEARCHING":
-            plan, i = m["sense_plan"], m["sense_next"]
-            if i < len(plan):
-                w = plan[i][0]
-            w = min(w, self.engine.search_end[a.id])
-        comm = mods["comm"]
-        if comm == "AWAITING":
-            roster = m["roster"]
-            if len(roster) == self.n:
-                w = min(w, max(t for t, _ in roster.values()) + self.latency)
-        elif comm == "SELECTING" and m["deadline"] is not None:
-            w = min(w, m["deadline"])
-        motion = mods["motion"]
-        if motion == "HELPING":
-            w = min(w, self.engine.get_arrival(a, (a.target[0], a.target[1]), now))
-        elif motion == "MOVING":
-            w = min(w, self.engine.get_arrival(a, (a.target[2], a.target[3]), now))
-        return max(w, now + 1)
-
-
-#: The message kinds HCP sends (R1320-R1340).
-HCP_MESSAGE_KINDS = ("help", "closed", "offer", "accept", "release", "delivered", "search_done")
-
-
-class FastHCPLogic(HCPLogic):
-    """R1901-R1904, R1908: HCP's logic with analytic sensing along an interruptible sweep and wake-ups."""
-
-    def init_agent(self, a: Agent) -> None:
-        super().init_agent(a)
-        init_sense_plan(self.engine, a)
-
-    def begin_step(self, a: Agent) -> None:
-        """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
-        if a.modules["motion"] != "SWEEPING":
-            a.mem["sensed"] = []
-            return
-        process_sense_plan(a, self.engine.progress[a.id])
-
-    def file_message(self, a: Agent, msg: Message) -> bool:
-        """R1908: file a delivered message as begin_step does; True if it may enable one of a's rows."""
-        kind = msg.kind
-        if kind not in HCP_MESSAGE_KINDS:
-            raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
-        super().file_message(a, msg)
-        if kind in ("offer", "accept", "release"):  # offers_in / answers: stale_offer, late_offer, replies
-            return True
-        motion = a.modules["motion"]
-        if kind == "help":  # held: offer_due (free listeners), outranked (requesters), backing off
-            comm = a.modules["comm"]
-            return (comm == "LISTENING" and motion in FREE_MOTION) or comm == "REQUESTING" or motion == "BACKOFF"
-        if kind == "closed":  # a held request gone: only backoff_over can become true
-            return motion == "BACKOFF"
-        return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
-
-    def _touch_waiting(self, key: ObjectKey) -> None:
-        for x in self.engine.agents:
-            if x.target == key and x.modules["motion"] == "WAITING":
-                self.engine.touch(x.id)
-
-    def action_join(self, a: Agent) -> None:
-        super().action_join(a)
-        self._touch_waiting(a.target)
-
-    def process_unjoin(self, a: Agent) -> None:
-        super().process_unjoin(a)
-        self._touch_waiting(a.target)
-
-    def process_delivery(self, a: Agent) -> None:
-        e = self.engine
-        obj = e.object_by_key[a.target]
-        if not obj.delivered:
-            obj.position = a.position
-            e.carrier_of.pop(obj.id, None)
-        super().process_delivery(a)
-        self._touch_waiting(a.target)
-
-    def get_motion_target(self, a: Agent, activity: str) -> Cell:
-        """R1904: where a straight-line activity leads (returning: the resume point, R1305)."""
-        if activity == "go_to_object":
-            return (a.target[0], a.target[1])
-        if activity == "carry":
-            return (a.target[2], a.target[3])
-        if activity == "return_to_sweep":
-            return a.mem["resume"]
-        raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
-
-    def is_comm_enabled(self, a: Agent) -> bool:
-        """R1908: whether a row of the agent's comm module could fire now (events and guards are pure)."""
-        return any(event(a) and (guard is None or guard(a))
-                   for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]])
-
-    def compute_wake(self, a: Agent, now: int) -> float:
-        """R1908: HCP's wake-ups: a follow-up step after a settle firing, timers, sensing, arrivals."""
-        e = self.engine
-        if a.id in e.settle_fired and self.is_comm_enabled(a):
-            # a comm row may depend on a motion state the settle phase changed after the agent's
-            # comm module ran (offer_due's is_free, request_due's job, task_done): the step
-            # engine fires it next step
-            return now + 1
-        mods = a.modules
-        m = a.mem
-        w = INF
-        motion = mods["motion"]
-        if motion == "SWEEPING":
-            seg = e.segment[a.id]
-            prog = seg[2] + now - seg[1]  # progress at the start of ``now``
-            plan, i = m["sense_plan"], m["sense_next"]
-            if i < len(plan):
-                w = now + plan[i][0] - prog
-            if a.waypoint < len(a.path):
-                w = min(w, now + e.arrivals[a.id][-1] - prog)
-        elif motion in ("RETURNING", "HELPING", "MOVING"):
-            act = e.activity_of[motion]
-            w = e.get_arrival(a, self.get_motion_target(a, act), now)
-        elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
-            w = m["backoff_until"]
-        if mods["comm"] == "REQUESTING":
-            r = m["request"]
-            if not r["window_done"]:
-                w = min(w, r["window_end"])
-            if self.scheme == "timeout":
-                w = min(w, r["sent"] + self.timeout)
-        return max(w, now + 1)
-
+from .faults import make_channel
+from .fastfaults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
+from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics and helpers)
+    _SharedRounds,
+    INF,
+    FastCCPLogic,
+    FastHCPLogic,
+    compute_sense_steps,
+    compute_sweep_arrivals,
+    get_position_after,
+)
+from .fastvariants import FastBatchLogic, FastCoordinatorLogic
+
+__all__ = ["FastEngine", "FaultyFastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
+           "is_faulty_fast_supported", "run_faulty_fast", "get_position_after", "compute_sense_steps"]
 
 #: Protocols with a fast logic; the others run on the step engine (R1906).
-FAST_LOGICS: dict[str, type] = {"ccp": FastCCPLogic, "hcp": FastHCPLogic}
+FAST_LOGICS: dict[str, type] = {"ccp": FastCCPLogic, "hcp": FastHCPLogic, "ccp-coordinator": FastCoordinatorLogic,
+                                "ccp-batch": FastBatchLogic}
 
 
 def is_fast_supported(protocol: str) -> bool:
@@ -639,8 +77,9 @@ def is_fast_supported(protocol: str) -> bool:
 class FastEngine(Engine):
     """R1901-R1904: the event-driven engine; same configuration objects, sparse steps."""
 
-    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None):
-        super().__init__(scenario, options, sink)
+    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None,
+                 channel: PerfectChannel | None = None):
+        super().__init__(scenario, options, sink, channel)
         self.recording = not isinstance(self.sink, NullSink)
         self.coord_groups: dict[Any, _SharedRounds] = {}
         self.by_target: dict[ObjectKey, set[int]] = {}
@@ -691,18 +130,25 @@ class FastEngine(Engine):
         if self.recording:
             self.sink.emit(topic, self.step_no, record)
 
+    def report_sent(self, msg: Message, extra: dict | None = None) -> None:
+        """R1102: the ``sent`` record, built only when a sink records it."""
+        if self.recording:
+            super().report_sent(msg, extra)
+
+    def report_delivered(self, msg: Message, r: int) -> None:
+        """R1102: the ``delivered`` record, built only when a sink records it."""
+        if self.recording:
+            super().report_delivered(msg, r)
+
     def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
+        """R501-R503, R1935: as the step engine, to the same channel (broadcast lists computed once)."""
         if recipients is None:
             recipients = self.broadcast_to[sender.id]
         msg = Message(self.next_message_id, kind, sender.id, recipients, payload, self.step_no,
                       self.step_no + self.scenario.latency)
         self.next_message_id += 1
         self.messages_sent += 1
-        self.pending.setdefault(msg.deliver_at, []).append(msg)
-        if self.recording:
-            self.sink.emit(TOPIC_SENT, self.step_no, {
-                "step": self.step_no, "id": msg.id, "kind": kind, "from": sender.id, "to": list(recipients),
-                "deliver_at": msg.deliver_at, "payload": self.logic.payload_to_json(payload)})
+        self.channel.send(msg)
         return msg
 
     # -- positions (R1904) -------------------------------------------------------------------
@@ -805,30 +251,26 @@ class FastEngine(Engine):
         self.step_no = saved
 
     def deliver_due(self, s: int, hot: set[int]) -> None:
-        """R1902: deliver step ``s``'s messages, filed at once; recipients they may wake join ``hot``."""
+        """R1902, R1936: the channel delivers step ``s``'s messages; each copy is filed on receipt and a
+        recipient it may wake joins ``hot`` (the perfect channel: nothing happens without a message)."""
         msgs = self.pending.pop(s, None)
         if msgs:
             agents = self.agents
-            rec = self.recording
             file_message = self.logic.file_message
-            for msg in msgs:
-                for r in msg.recipients:
-                    if file_message(agents[r], msg):
-                        hot.add(r)
-                if rec:
-                    emit = self.sink.emit
-                    for r in msg.recipients:
-                        emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
-                                                  "from": msg.sender, "to": r})
-                self.messages_delivered += len(msg.recipients)
+
+            def receive(r: int, msg: Message) -> None:
+                if file_message(agents[r], msg):
+                    hot.add(r)
+
+            self.channel.deliver(msgs, receive)
 
     def get_arrival(self, a: Agent, target: Cell, now: int) -> float:
         """R1904: the step at whose start agent ``a``, moving from its cell at ``now``, stands on ``target``."""
         return now + get_distance(a.position, target)
 
     def get_next_layer_step(self) -> float:
-        """R1914: the next step at which the engine itself acts (a fault layer's timer); none here."""
-        return INF
+        """R1914, R1937: the next step at which the channel itself acts (a crash, a heartbeat, a retransmission)."""
+        return self.channel.get_next_event_step(self.step_no)
 
     def sparse_step(self, due: list[int]) -> None:
         """R1903: one interesting step: only agents that may fire run, in the reference's order."""
@@ -930,11 +372,6 @@ class FastEngine(Engine):
                 if w != INF:
                     heapq.heappush(self.wake_heap, (w, j))
 
-    def is_done(self) -> bool:
-        """R901 (the final states looked up once)."""
-        final = self.motion_final
-        return all(a.modules["motion"] in final for a in self.agents)
-
     def _next_interesting(self) -> tuple[float, list[int]]:
         """The next step at which an agent is due or a message arrives, and the due agents."""
         heap = self.wake_heap
@@ -975,17 +412,118 @@ class FastEngine(Engine):
         return self.finish_run()
 
 
+class FaultyFastEngine(FastEngine):
+    """R1913-R1916, R1935: the fast engine over a faulty channel, calling it where the step engine does."""
+
+    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None,
+                 channel: PerfectChannel | None = None):
+        super().__init__(scenario, options, sink, channel)
+        ch = self.channel
+        self.round_row = None  # R1913: no one-pass round steps (R1907): replicas may differ
+        self.is_tolerant = ch.reliable or ch.recover
+        self.crash_set = frozenset(ch.crash_at.values())
+        self.holders: set[int] = set()  # live carriers of dropped objects (they stand still, R2014)
+
+    def _make_logic(self, logic_class: type) -> Any:
+        name = self.options.protocol
+        return get_faulty_fast_logic(FAST_LOGICS[name], logic_class, FAULTY_MIXINS.get(name, ()))(self)
+
+    # -- the channel's answers ---------------------------------------------------------------------
+    def touch(self, j: int) -> None:
+        """R1915: a crashed agent never runs."""
+        if self.channel.is_live(j):
+            super().touch(j)
+
+    def get_arrival(self, a: Agent, target: Cell, now: int) -> float:
+        """R1916: an agent that may not move (holding a dropped object) never arrives."""
+        return super().get_arrival(a, target, now) if self.channel.may_move(a) else INF
+
+    # -- step (a) with faults (R1915) ---------------------------------------------------------------
+    def deliver_due(self, s: int, hot: set[int]) -> None:
+        """R2013 by the channel; then the handed-over messages are filed and wake (R1915)."""
+        ch = self.channel
+        agents = self.agents
+        crashing = s in self.crash_set
+        checking = ch.recover and is_check_step(s, self.scenario.latency, ch.heartbeat)
+        suspected = [len(a.mem["suspected"]) for a in agents] if checking else None
+        dropped = len(ch.dropped_objects)
+        ch.deliver(self.pending.pop(s, []), self.receive)  # R1936: into the inboxes, as the step engine
+        down = ch.is_down
+        if crashing:
+            self._freeze_crashed(s, dropped)
+            hot.update(j for j in range(len(agents)) if not down[j])
+        if suspected is not None:
+            self._wake_suspecting(hot, suspected)
+        file_message = self.logic.file_message
+        for a in agents:
+            if a.inbox:
+                for msg in a.inbox:
+                    if file_message(a, msg):
+                        hot.add(a.id)
+                a.inbox = []
+        hot.difference_update([j for j in hot if down[j]])
+
+    def _wake_suspecting(self, hot: set[int], before: list[int]) -> None:
+        """R1915: in a check step, the agents that suspect an agent more than before run."""
+        hot.update(j for j, a in enumerate(self.agents) if len(a.mem["suspected"]) != before[j])
+
+    def _freeze(self, a: Agent, s: int) -> None:
+        self.materialize(a, s)
+        self.segment[a.id] = ("still", a.position)
+
+    def _freeze_crashed(self, s: int, dropped: int) -> None:
+        """R1916: the agents crashing now and the carriers of objects dropped now stand still."""
+        ch = self.channel
+        for j, t in sorted(ch.crash_at.items()):
+            if t == s:
+                self._freeze(self.agents[j], s)
+        for oid in ch.dropped_objects[dropped:]:
+            key = self.objects[oid].key
+            for x in self.agents:
+                if x.target == key and x.modules["motion"] == "MOVING":
+                    self._freeze(x, s)
+                    if not ch.is_down[x.id]:
+                        self.holders.add(x.id)
+            carrier = self.carrier_of.pop(oid, None)
+            if carrier is not None:  # the object stays where it was put down
+                self.objects[oid].position = self.agents[carrier].position
+
+    def sparse_step(self, due: list[int]) -> None:
+        """R1903 with R1916: a carrier of a dropped object that ran stays where it stands."""
+        super().sparse_step(due)
+        for j in sorted(self.holders):
+            a = self.agents[j]
+            if not self.channel.is_holding_dropped(a):
+                self.holders.discard(j)  # it abandoned the object (R2032)
+            elif self.segment[j][0] != "still":
+                self.segment[j] = ("still", a.position)
+
+
+def is_faulty_fast_supported(protocol: str) -> bool:
+    """R1918: whether the fast engine runs faulty runs of ``protocol`` itself."""
+    return protocol in FAULTY_FAST_PROTOCOLS and protocol in FAST_LOGICS
+
+
+def get_fast_engine_class(channel: PerfectChannel) -> type:
+    """R1935: the perfect channel runs on :class:`FastEngine`; a faulty one (or the reliable layer) on
+    :class:`FaultyFastEngine`, which calls the same channel object where the step engine does."""
+    return FastEngine if type(channel) is PerfectChannel else FaultyFastEngine
+
+
+def run_faulty_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None,
+                    channel: PerfectChannel | None = None) -> RunResult:
+    """R1906, R1918: a faulty run on the fast engine where supported, else on the step engine."""
+    if not is_faulty_fast_supported(options.protocol):
+        return run_scenario(scenario, options, sink)
+    return FaultyFastEngine(scenario, options, sink, channel).run()
+
+
 def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
-    """R1906: run ``scenario`` with the fast engine (the step engine for protocols it lacks)."""
+    """R1906, R1935: run ``scenario`` with the fast engine over the run's channel (the step engine for
+    protocols it lacks)."""
     if not is_fast_supported(options.protocol):
         return run_scenario(scenario, options, sink)
-    from .faults import is_fault_tolerant
-
-    if (options.faults is not None and not options.faults.is_empty) or is_fault_tolerant(options):
-        from .fastfaults import run_faulty_fast  # R1913: the fault layer's hooks in the fast engine
-
-        return run_faulty_fast(scenario, options, sink)
-    return FastEngine(scenario, options, sink).run()
-
-
-from . import fastvariants  # noqa: E402,F401  (registers the CCP variants' fast logics, R1906)
+    channel = make_channel(options)
+    if get_fast_engine_class(channel) is FaultyFastEngine:
+        return run_faulty_fast(scenario, options, sink, channel)
+    return FastEngine(scenario, options, sink, channel).run()

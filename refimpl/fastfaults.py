@@ -3,9 +3,10 @@
 The fast engine (``ostlab.refimpl.fastengine``) jumps over quiet steps.  A run with a fault schedule
 or a fault-tolerance option has more to do than a fault-free one: agents crash, copies are dropped,
 delayed, duplicated and reordered, the reliable layer acknowledges and retransmits, crash recovery
-sends heartbeats and suspects agents.  :class:`FaultyFastEngine` calls the step engine's own
-:class:`~ostlab.refimpl.faults.FaultLayer` from the same hooks (sending, step (a), the end checks),
-so every fault decision is the step engine's; what it adds is *when* to look:
+sends heartbeats and suspects agents.  ``ostlab.refimpl.fastengine.FaultyFastEngine`` is built with the step engine's own channel object
+(:class:`~ostlab.refimpl.faults.FaultyChannel` or ``ReliableChannel``, R1935) and calls it where the
+step engine does (sending, step (a), the end checks), so every fault decision is the channel's; what
+it adds is *when* to look:
 
 * the layer's own steps are interesting (R1914): crash steps, heartbeat and check steps, the next
   retransmission deadline; delayed and duplicated copies are pending messages like any other;
@@ -13,51 +14,37 @@ so every fault decision is the step engine's; what it adds is *when* to look:
   agents whose suspicions grew; under ``reliable`` or ``recover`` every recipient of a message;
 * motion (R1916): a crashed agent and the carriers of a dropped object freeze where they stand.
 
-The logic is composed (R1913): the protocol's fast logic (analytic sensing, filing at delivery,
-wake-ups) over the step logic the fault layer asks for (``CCPLogic``, ``CCPRecoveryLogic``,
-``HCPLogic``), with the fast logic's shared computations that assume identical replicas
+This module holds the logics; the engine is in ``ostlab.refimpl.fastengine``.  The logic is composed
+(R1913): the protocol's fast logic (analytic sensing, filing at delivery, wake-ups) over the step
+logic the channel binds (``FaultyCCPLogic``, ``CCPRecoveryLogic``, ``FaultyHCPLogic``, ...), with the fast logic's shared computations that assume identical replicas
 (``FAULT_FREE_ONLY``) replaced by the step logic's fault-hooked ones.
 """
 
 from __future__ import annotations
 
-from bisect import bisect_left
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from ..spec.coordination import process_assignment
-from ..spec.events import EventSink
-from ..spec.faults import is_check_step
-from ..spec.scenario import Scenario
-from ..spec.world import Cell
-from .engine import Agent, Engine, Message, RunOptions, RunResult, run_scenario
-from .fastengine import FAST_LOGICS, INF, FastEngine
+from .configuration import Agent, Message
 
-__all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "FaultyFastEngine",
-           "get_faulty_fast_logic", "is_faulty_fast_supported", "run_faulty_fast"]
+__all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "get_faulty_fast_logic"]
 
 #: R1918: protocols whose faulty runs the fast engine runs itself (the others: the step engine).
 FAULTY_FAST_PROTOCOLS = frozenset({"ccp", "hcp", "ccp-coordinator", "ccp-batch"})
 
 
-def is_faulty_fast_supported(protocol: str) -> bool:
-    """R1918: whether the fast engine runs faulty runs of ``protocol`` itself."""
-    return protocol in FAULTY_FAST_PROTOCOLS and protocol in FAST_LOGICS
-
-
 class FaultyFastLogic:
     """R1913, R1915, R1917: the fault hooks of a fast logic (a mixin placed before it)."""
 
-    engine: "FaultyFastEngine"
+    engine: Any  # the FaultyFastEngine (ostlab.refimpl.fastengine)
 
     def begin_step(self, a: Agent) -> None:
         """R2008 on R1904's analytic sensing: a missed object is never sensed (reported once)."""
         super().begin_step(a)  # type: ignore[misc]
-        faults = self.engine.faults
-        if faults.missed:
-            a.mem["sensed"] = faults.filter_sensed(a, a.mem["sensed"])
+        a.mem["sensed"] = self.engine.channel.filter_sensed(a, a.mem["sensed"])
 
     def file_message(self, a: Agent, msg: Message) -> bool:
         """R1915: file as the step logic; under ``reliable`` or ``recover`` every message wakes."""
@@ -78,7 +65,7 @@ class FaultyFastLogic:
         """R1917: the fast logic's wake-up, with the timers the fault-tolerance layers change."""
         e = self.engine
         m = a.mem
-        overdue = e.faults.reliable and m.get("deadline") is not None and m["deadline"] <= now
+        overdue = e.channel.reliable and m.get("deadline") is not None and m["deadline"] <= now
         if overdue:  # R2022: an overdue reliable round waits for selections, not for the clock
             saved, m["deadline"] = m["deadline"], None
             try:
@@ -87,7 +74,7 @@ class FaultyFastLogic:
                 m["deadline"] = saved
         else:
             w = super().compute_wake(a, now)  # type: ignore[misc]
-        if e.faults.recover and a.modules["comm"] in ("ANNOUNCING", "AWAITING"):
+        if e.channel.recover and a.modules["comm"] in ("ANNOUNCING", "AWAITING"):
             roster, suspects = m["roster"], m["suspected"]
             if all(j in roster or j in suspects for j in range(e.scenario.agents)):
                 alive = [t for j, (t, _) in roster.items() if j not in suspects]
@@ -174,7 +161,7 @@ FAULTY_MIXINS: dict[str, tuple[type, ...]] = {"ccp": (FaultyFastCCPRounds,)}
 def get_faulty_fast_logic(fast: type, step: type, mixins: tuple[type, ...] = ()) -> type:
     """R1913: ``fast``'s sensing, filing and wake-ups over ``step``'s fault-hooked decisions.
 
-    ``step`` is the logic class the fault layer binds (``get_fault_logic``); every name in
+    ``step`` is the logic class the channel binds (``channel.get_logic``, R521); every name in
     ``fast.FAULT_FREE_ONLY`` is taken from it, so no shared computation assumes equal replicas.
 
     >>> from ostlab.refimpl.ccp import CCPLogic
@@ -188,119 +175,3 @@ def get_faulty_fast_logic(fast: type, step: type, mixins: tuple[type, ...] = ())
     body["__doc__"] = f"R1913: {fast.__name__} under faults, deciding as {step.__name__}."
     body["step_logic"] = step
     return type(f"Faulty{fast.__name__}", (FaultyFastLogic, *mixins, fast, step), body)
-
-
-class FaultyFastEngine(FastEngine):
-    """R1913-R1916: the fast engine calling the step engine's fault layer from the same hooks."""
-
-    def __init__(self, scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None):
-        super().__init__(scenario, options, sink)
-        faults = self.faults
-        self.round_row = None  # R1913: no one-pass round steps (R1907): replicas may differ
-        self.is_tolerant = faults.reliable or faults.recover
-        self.crash_set = frozenset(faults.crash_at.values())
-        self.crash_steps = sorted(self.crash_set)
-        self.holders: set[int] = set()  # live carriers of dropped objects (they stand still, R2014)
-
-    def _make_logic(self, logic_class: type) -> Any:
-        name = self.options.protocol
-        return get_faulty_fast_logic(FAST_LOGICS[name], logic_class, FAULTY_MIXINS.get(name, ()))(self)
-
-    # -- the step engine's hooks -----------------------------------------------------------------
-    send = Engine.send  # R2010: every send goes through the fault layer
-
-    def is_done(self) -> bool:
-        """R2016: the fault layer decides (crashed agents never finish)."""
-        return self.faults.is_done()
-
-    def touch(self, j: int) -> None:
-        """R1915: a crashed agent never runs."""
-        if not self.faults.is_down[j]:
-            super().touch(j)
-
-    def get_arrival(self, a: Agent, target: Cell, now: int) -> float:
-        """R1916: an agent that may not move (holding a dropped object) never arrives."""
-        return super().get_arrival(a, target, now) if self.faults.may_move(a) else INF
-
-    # -- interesting steps (R1914) ------------------------------------------------------------------
-    def get_next_layer_step(self) -> float:
-        """R1914: the next crash step, heartbeat or check step, or retransmission deadline."""
-        faults = self.faults
-        s = self.step_no
-        t = INF
-        i = bisect_left(self.crash_steps, s)
-        if i < len(self.crash_steps):
-            t = self.crash_steps[i]
-        if faults.recover:
-            h, lat = faults.heartbeat, self.scenario.latency
-            t = min(t, -(-s // h) * h, lat + max(0, -(-(s - lat) // h)) * h)
-        if faults.rel is not None and faults.rel.unacked:
-            t = min(t, min(v[1] for v in faults.rel.unacked.values()))
-        return max(t, s)
-
-    # -- step (a) with faults (R1915) ---------------------------------------------------------------
-    def deliver_due(self, s: int, hot: set[int]) -> None:
-        """R2013 by the fault layer; then the handed-over messages are filed and wake (R1915)."""
-        faults = self.faults
-        agents = self.agents
-        crashing = s in self.crash_set
-        checking = faults.recover and is_check_step(s, self.scenario.latency, faults.heartbeat)
-        suspected = [len(a.mem["suspected"]) for a in agents] if checking else None
-        dropped = len(faults.dropped_objects)
-        faults.deliver(self.pending.pop(s, []))
-        down = faults.is_down
-        if crashing:
-            self._freeze_crashed(s, dropped)
-            hot.update(j for j in range(len(agents)) if not down[j])
-        if suspected is not None:
-            self._wake_suspecting(hot, suspected)
-        file_message = self.logic.file_message
-        for a in agents:
-            if a.inbox:
-                for msg in a.inbox:
-                    if file_message(a, msg):
-                        hot.add(a.id)
-                a.inbox = []
-        hot.difference_update([j for j in hot if down[j]])
-
-    def _wake_suspecting(self, hot: set[int], before: list[int]) -> None:
-        """R1915: in a check step, the agents that suspect an agent more than before run."""
-        hot.update(j for j, a in enumerate(self.agents) if len(a.mem["suspected"]) != before[j])
-
-    def _freeze(self, a: Agent, s: int) -> None:
-        self.materialize(a, s)
-        self.segment[a.id] = ("still", a.position)
-
-    def _freeze_crashed(self, s: int, dropped: int) -> None:
-        """R1916: the agents crashing now and the carriers of objects dropped now stand still."""
-        faults = self.faults
-        for j, t in sorted(faults.crash_at.items()):
-            if t == s:
-                self._freeze(self.agents[j], s)
-        for oid in faults.dropped_objects[dropped:]:
-            key = self.objects[oid].key
-            for x in self.agents:
-                if x.target == key and x.modules["motion"] == "MOVING":
-                    self._freeze(x, s)
-                    if not faults.is_down[x.id]:
-                        self.holders.add(x.id)
-            carrier = self.carrier_of.pop(oid, None)
-            if carrier is not None:  # the object stays where it was put down
-                self.objects[oid].position = self.agents[carrier].position
-
-    def sparse_step(self, due: list[int]) -> None:
-        """R1903 with R1916: a carrier of a dropped object that ran stays where it stands."""
-        super().sparse_step(due)
-        for j in sorted(self.holders):
-            a = self.agents[j]
-            if not self.faults.is_holding_dropped(a):
-                self.holders.discard(j)  # it abandoned the object (R2032)
-            elif self.segment[j][0] != "still":
-                self.segment[j] = ("still", a.position)
-
-
-def run_faulty_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
-    """R1906, R1918: a faulty run on the fast engine where supported, else on the step engine."""
-    if not is_faulty_fast_supported(options.protocol):
-        return run_scenario(scenario, options, sink)
-    return FaultyFastEngine(scenario, options, sink).run()

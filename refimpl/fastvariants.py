@@ -13,7 +13,7 @@ each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
   after sending it; a LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
   once for all agents (R1905) from the replica every agent holds at the batch's start.
 
-Both are registered in ``FAST_LOGICS`` by the fast engine's module (R1906).
+Both are in the fast engine's ``FAST_LOGICS`` (``ostlab.refimpl.fastengine``, R1906).
 """
 
 from __future__ import annotations
@@ -26,8 +26,8 @@ from ..spec.coordination import Assignment
 from ..spec.errors import InterpreterBug
 from ..spec.variants import COORDINATOR
 from .ccp_variants import BatchLogic, CoordinatorLogic
-from .engine import Agent, Message
-from .fastengine import FAST_LOGICS, FastCCPLogic, _SharedRounds
+from .configuration import Agent, Message
+from .fastlogics import FastCCPLogic, _SharedRounds
 
 __all__ = ["FastCoordinatorLogic", "FastBatchLogic"]
 
@@ -198,5 +198,3 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
                     w = min(w, start)
         return w
 
-
-FAST_LOGICS.update({"ccp-coordinator": FastCoordinatorLogic, "ccp-batch": FastBatchLogic})

@@ -9,7 +9,7 @@ which is the simulator's omniscient view (R1335).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..spec.errors import InterpreterBug
 from ..spec.hcp import (
@@ -30,7 +30,7 @@ from ..spec.search import is_sensed
 from .carry import CarryLogic
 
 if TYPE_CHECKING:
-    from .engine import Agent, Engine
+    from .configuration import Agent
 
 __all__ = ["HCPLogic"]
 
@@ -41,7 +41,7 @@ FREE_MOTION = ("SWEEPING", "RETURNING", "IDLE", "BACKOFF")
 class HCPLogic(CarryLogic):
     """R1301-R1350: HCP's events, guards, actions and activities."""
 
-    def __init__(self, engine: "Engine"):
+    def __init__(self, engine: Any):
         super().__init__(engine)
         given = dict(engine.options.extra)
         parse_protocol_options("hcp", given)
@@ -88,19 +88,13 @@ class HCPLogic(CarryLogic):
         sweeping = a.modules["motion"] == "SWEEPING"
         m["sensed"] = ([k for k in m["unfound"] if is_sensed(a.position, (k[0], k[1]), r)]
                        if sweeping and m["unfound"] else [])
-        if self.engine.faults is not None:  # fault hook (R2008): a sensor may miss an object
-            m["sensed"] = self.engine.faults.filter_sensed(a, m["sensed"])
+        m["sensed"] = self.engine.channel.filter_sensed(a, m["sensed"])  # R524 (R2008: a sensor may miss)
         for msg in a.inbox:
             self.file_message(a, msg)
 
     def file_message(self, a: "Agent", msg) -> None:
         """R1304, R606 (b): file one delivered message into the agent's knowledge."""
         m = a.mem
-        if self.engine.faults is not None:  # fault hook (R2059): a duplicated copy is filed once
-            seen_ids = m.setdefault("messages_seen", set())
-            if msg.id in seen_ids:
-                return
-            seen_ids.add(msg.id)
         p = msg.payload
         kind = msg.kind
         if kind == "help":
@@ -111,13 +105,7 @@ class HCPLogic(CarryLogic):
         elif kind == "offer":
             m["offers_in"].append((msg.sender, p["attempt"], tuple(p["position"])))
         elif kind in ("accept", "release"):
-            answer = (msg.sender, kind, p["attempt"], p.get("object"))
-            if self.engine.faults is not None:  # fault hook (R2059): a duplicated answer is filed once
-                seen = m.setdefault("answers_seen", set())
-                if answer in seen:
-                    return
-                seen.add(answer)
-            m["answers"].append(answer)
+            m["answers"].append((msg.sender, kind, p["attempt"], p.get("object")))
         elif kind == "delivered":
             m["delivered"] += 1
         elif kind == "search_done":
@@ -338,13 +326,15 @@ class HCPLogic(CarryLogic):
         m["offer"] = (requester, attempt)
         self.engine.send(a, "offer", {"attempt": attempt, "position": a.position}, recipients=(requester,))
 
+    def get_wanted_answer(self, a: "Agent") -> tuple | None:
+        """R1324: the (sender, attempt) of the answer the agent waits for: its offer's, or its partnership's."""
+        m = a.mem
+        return m["offer"] if m["offer"] is not None else (
+            (m["job"]["requester"], m["job"]["attempt"]) if m["job"] and m["job"]["kind"] == "partner" else None)
+
     def _answer(self, a: "Agent", kind: str) -> bool:
         m = a.mem
-        want = m["offer"] if m["offer"] is not None else (
-            (m["job"]["requester"], m["job"]["attempt"]) if m["job"] and m["job"]["kind"] == "partner" else None)
-        if self.engine.faults is not None:  # fault hook (R2059): a lost, late or duplicated answer is stray
-            while m["answers"] and want != (m["answers"][0][0], m["answers"][0][2]):
-                m["answers"].pop(0)
+        want = self.get_wanted_answer(a)
         if not m["answers"]:
             return False
         sender, got, attempt, _ = m["answers"][0]

@@ -22,15 +22,16 @@ from test_fastengine import first_difference, get_stream  # noqa: E402
 from test_faults_properties import fault_schedules, small_scenarios  # noqa: E402
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import FAST_LOGICS, INF, FastEngine, run_scenario_fast
-from ostlab.refimpl.fastfaults import (
-    FAULTY_MIXINS,
-    FaultyFastCCPRounds,
+from ostlab.refimpl.fastengine import (
+    FAST_LOGICS,
+    INF,
+    FastEngine,
     FaultyFastEngine,
-    get_faulty_fast_logic,
     is_faulty_fast_supported,
     run_faulty_fast,
+    run_scenario_fast,
 )
+from ostlab.refimpl.fastfaults import FAULTY_MIXINS, FaultyFastCCPRounds, get_faulty_fast_logic
 from ostlab.refimpl.faults import CCPRecoveryLogic
 from ostlab.spec.errors import InterpreterBug
 from ostlab.spec.faults import parse_fault_schedule
@@ -167,7 +168,7 @@ def test_R1914_layer_steps_are_interesting():
     # heartbeats 0, 7, 14, ...; checks 1, 8, 15, 22, 29, 36; the crash 33
     assert got == [0, 1, 7, 8, 14, 29, 33, 35]
     r = FaultyFastEngine(s, RunOptions(extra=(("reliable", True),)))
-    r.faults.rel.unacked[(0, 1, 0)] = [None, 50]
+    r.channel.rel.unacked[(0, 1, 0)] = [None, 50]
     r.step_no = 40
     assert r.get_next_layer_step() == 50
     assert FastEngine(s, RunOptions()).get_next_layer_step() == INF
@@ -208,11 +209,11 @@ class _NoCrashStep(FaultyFastEngine):
     """Wrong on purpose: crash steps are not interesting (the crash waits for the next event)."""
 
     def get_next_layer_step(self):
-        saved, self.crash_steps = self.crash_steps, []
+        saved, self.channel.crash_steps = self.channel.crash_steps, []
         try:
             return super().get_next_layer_step()
         finally:
-            self.crash_steps = saved
+            self.channel.crash_steps = saved
 
 
 class _LateRetransmission(FaultyFastEngine):
@@ -220,7 +221,7 @@ class _LateRetransmission(FaultyFastEngine):
 
     def get_next_layer_step(self):
         t = super().get_next_layer_step()
-        rel = self.faults.rel
+        rel = self.channel.rel
         if rel is not None and rel.unacked and t == min(v[1] for v in rel.unacked.values()):
             return t + 1
         return t

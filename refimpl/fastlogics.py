@@ -1,0 +1,599 @@
+"""The fast engine's protocol logics (SPEC.md chapter 19): analytic sensing, shared rounds, wake-ups.
+
+:class:`FastCCPLogic` and :class:`FastHCPLogic` subclass the step logics (``ostlab.refimpl.ccp``,
+``ostlab.refimpl.hcp``): every row binding is the step logic's unless a method here says how the
+fast engine computes the same thing sooner (R1901-R1908).  The engine that runs them is
+``ostlab.refimpl.fastengine``; the CCP variants' fast logics are ``ostlab.refimpl.fastvariants``.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+from ..spec.errors import InterpreterBug
+from ..spec.events import (
+    TOPIC_DECISION,
+    TOPIC_DELIVERED,
+    TOPIC_FSA,
+    TOPIC_OBJECT,
+    TOPIC_SCHEDULE,
+)
+from ..spec.scenario import ObjectKey
+from ..spec.world import Cell, get_distance
+from .ccp import CCPLogic
+from .hcp import FREE_MOTION, HCPLogic
+from .channel import INF
+from .configuration import Agent, Message
+
+__all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
+           "compute_sweep_arrivals", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
+
+
+
+def _sign(v: int) -> int:
+    return (v > 0) - (v < 0)
+
+
+def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
+    """R1904: the cell after ``k`` steps from ``position`` toward ``target`` (R102, in O(1)).
+
+    >>> get_position_after((0, 0), (5, 2), 3)
+    (3, 2)
+    >>> get_position_after((0, 0), (5, 2), 99)
+    (5, 2)
+    """
+    dx, dy = target[0] - position[0], target[1] - position[1]
+    return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
+
+
+def compute_sweep_arrivals(base: Cell, path: list[Cell]) -> list[int]:
+    """R1904: the step at whose start an agent sweeping from ``base`` at step 0 stands on waypoint k."""
+    out, t, pos = [], 0, base
+    for w in path:
+        t += get_distance(pos, w)
+        out.append(t)
+        pos = w
+    return out
+
+
+def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int, int, int]]:
+    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight."""
+    pieces = [(0, base[0], base[1], 0, 0, 0)]
+    t, (x, y) = 0, base
+    for w in path:
+        ax, ay = abs(w[0] - x), abs(w[1] - y)
+        sx, sy = _sign(w[0] - x), _sign(w[1] - y)
+        diag = min(ax, ay)
+        if diag:
+            pieces.append((t, x, y, sx, sy, diag))
+            t, x, y = t + diag, x + sx * diag, y + sy * diag
+        rest = max(ax, ay) - diag
+        if rest:
+            dx, dy = (sx, 0) if ax > ay else (0, sy)
+            pieces.append((t, x, y, dx, dy, rest))
+            t, x, y = t + rest, x + dx * rest, y + dy * rest
+    return pieces
+
+
+def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int) -> list[float]:
+    """R1904, R404: for each cell, the first step at whose start a sweeping agent senses it (inf: never).
+
+    Along a piece ``p + d k`` (``0 <= k <= length``) each coordinate is within ``r`` of the cell for
+    an interval of ``k``; the first sensing is the smallest ``k`` in the intersection.
+
+    >>> compute_sense_steps((0, 0), [(1, 1), (8, 1)], [(5, 3), (9, 0), (5, 9)], 1)
+    [inf, 8, inf]
+    """
+    if not cells:
+        return []
+    r = sensor_range
+    p = np.array(_sweep_pieces(base, path), dtype=np.int64)
+    t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
+    c = np.array(cells, dtype=np.int64)
+    ox, oy = c[:, 0][None, :], c[:, 1][None, :]
+    big = np.int64(1 << 40)
+
+    def interval(q0, d, o):
+        # k with |q0 + d k - o| <= r
+        lo = np.where(d == 0, np.where(np.abs(q0 - o) <= r, 0, big), np.where(d > 0, o - r - q0, q0 - o - r))
+        hi = np.where(d == 0, np.where(np.abs(q0 - o) <= r, big, -1), np.where(d > 0, o + r - q0, q0 - o + r))
+        return lo, hi
+
+    lox, hix = interval(x0, dx, ox)
+    loy, hiy = interval(y0, dy, oy)
+    lo = np.maximum(np.maximum(lox, loy), 0)
+    hi = np.minimum(np.minimum(hix, hiy), ln)
+    first = np.where(lo <= hi, t0 + lo, big).min(axis=0)
+    return [float("inf") if v >= big else int(v) for v in first.tolist()]
+
+
+class _SharedRounds:
+    """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
+
+    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int):
+        # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
+        self.keys = keys
+        m = len(keys)
+        self.n = n
+        self.lx = np.array([k[0] for k in keys], dtype=np.int64)
+        self.ly = np.array([k[1] for k in keys], dtype=np.int64)
+        self.carry = [get_distance((k[0], k[1]), (k[2], k[3])) for k in keys]
+        self.need = [k[4] for k in keys]
+        self.cost = np.full(n, base_cost, dtype=np.int64)
+        self.ax = np.array([c[0] for c in locations], dtype=np.int64)
+        self.ay = np.array([c[1] for c in locations], dtype=np.int64)
+        self.big = np.int64(1 << 62)
+        self.masked = np.zeros(m, dtype=np.int64)  # 0 = unscheduled, big = scheduled
+        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
+        self.rounds: list[tuple] = []  # round -> (ballot_keys, opt, threshold, assigned, start, finish)
+        self.current = self._select(list(range(n))) if m else [None] * n
+        self.selections.append(list(self.current))
+
+    def _select(self, agents: list[int]) -> list[int]:
+        """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
+        idx = np.array(agents, dtype=np.int64)
+        c = (self.cost[idx][:, None]
+             + np.maximum(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
+                          np.abs(self.ly[None, :] - self.ay[idx][:, None]))
+             + self.masked[None, :])
+        return c.argmin(axis=1).tolist()
+
+    def get_round(self, k: int) -> tuple:
+        """The closing of round ``k``: Opt, M_opt, its agents, start and finish (R704-R705)."""
+        while len(self.rounds) <= k:
+            self._close()
+        return self.rounds[k]
+
+    def _close(self) -> None:
+        sel = self.current
+        cands = sorted(set(sel))
+        ci = np.array(cands, dtype=np.int64)
+        reach = self.cost[None, :] + np.maximum(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
+                                                np.abs(self.ly[ci][:, None] - self.ay[None, :]))
+        order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
+        best = None
+        for row, i in enumerate(cands):
+            th = int(reach[row, order[row, self.need[i] - 1]])
+            if best is None or (th, i) < best[:2]:
+                best = (th, i, row)
+        th, opt, row = best
+        agents = sorted(order[row, : self.need[opt]].tolist())
+        finish = th + self.carry[opt]
+        dest = self.keys[opt]
+        for j in agents:
+            self.cost[j] = finish
+            self.ax[j], self.ay[j] = dest[2], dest[3]
+        self.masked[opt] = self.big
+        ballot = [(j, self.keys[s]) for j, s in enumerate(sel)]
+        self.rounds.append((ballot, opt, th, tuple(agents), th, finish))
+        if len(self.rounds) < len(self.keys):
+            redo = sorted(set(agents) | {j for j, s in enumerate(sel) if s == opt})
+            nxt = list(sel)
+            for j, s in zip(redo, self._select(redo)):
+                nxt[j] = s
+            self.current = nxt
+            self.selections.append(nxt)
+
+    @property
+    def makespan(self) -> int:
+        return int(self.cost.max())
+
+
+def init_sense_plan(engine, a: Agent) -> None:
+    """R1904: the steps at which the agent's sweep first senses each of its own objects, in order."""
+    own = a.mem["unfound"]
+    sc = engine.scenario
+    steps = sc.get_derived(("sense_steps", a.id, tuple(own)), lambda: compute_sense_steps(
+        sc.base, sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range))
+    a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
+    a.mem["sense_next"] = 0
+
+
+def process_sense_plan(a: Agent, progress: int) -> None:
+    """R1904: the own objects first sensed at sweep ``progress`` and still unfound, in key order.
+
+    Every plan entry before ``progress`` must have been taken already: an unfound object left
+    behind means the agent was not run when it should have been (an ``InterpreterBug``).
+    """
+    m = a.mem
+    plan, i = m["sense_plan"], m["sense_next"]
+    sensed = []
+    while i < len(plan) and plan[i][0] <= progress:
+        if plan[i][0] < progress and plan[i][1] in m["unfound"]:
+            raise InterpreterBug(f"fast engine: agent {a.id} missed sensing {plan[i][1]}")
+        sensed.append(plan[i][1])
+        i += 1
+    m["sense_next"] = i
+    m["sensed"] = sorted(k for k in sensed if k in m["unfound"]) if sensed else []
+
+
+#: The message kinds CCP sends (R501, R701-R705).
+CCP_MESSAGE_KINDS = ("found", "search_done", "select")
+
+
+class FastCCPLogic(CCPLogic):
+    """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
+
+    #: R1913: the shared-round methods (R1905) that assume identical replicas; a faulty run takes
+    #: the step logic's own (fault-hooked) methods of these names instead.
+    FAULT_FREE_ONLY = ("action_start_coordination", "_select_and_broadcast", "guard_objects_remain",
+                       "guard_no_objects_remain", "action_close_round", "action_adopt_schedule")
+
+    def init_agent(self, a: Agent) -> None:
+        super().init_agent(a)
+        init_sense_plan(self.engine, a)
+        a.mem["group"] = None
+
+    def begin_step(self, a: Agent) -> None:
+        """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery).
+
+        A CCP agent sweeps from step 0 without a pause, so its sweep progress is the step number.
+        """
+        process_sense_plan(a, self.engine.step_no)
+
+    def file_message(self, a: Agent, msg: Message) -> bool:
+        """R1902: file a delivered message as begin_step would; True if it may enable a row.
+
+        Only ``search_done`` can (it may complete the roster, R702); ``found`` and ``select`` feed
+        tables read at coordination start and at round deadlines, which are timers.
+        """
+        if msg.kind not in CCP_MESSAGE_KINDS:
+            raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
+        super().file_message(a, msg)
+        return msg.kind == "search_done"
+
+    # -- coordination on shared rounds (R1905) ---------------------------------------------
+    def action_start_coordination(self, a: Agent) -> None:
+        m = a.mem
+        keys = sorted(m["known"])
+        start = self.get_coordination_start(a)
+        roster = m["roster"]
+        locations = [tuple(roster[j][1]) for j in range(self.n)]
+        sig = (start, tuple(keys), tuple(locations))
+        groups = self.engine.coord_groups
+        if sig not in groups:
+            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
+        g = groups[sig]
+        m["group"] = g
+        m["coord_start"] = start
+        m["key_of"] = keys
+        m["id_of"] = {k: i for i, k in enumerate(keys)}
+        m["replica"] = None
+        m["round"] = 0
+        if keys:
+            self._select_and_broadcast(a)
+
+    def get_group_round(self, a: Agent) -> int:
+        """R1905: the index of the agent's current round among its group's rounds (CCP: the round)."""
+        return a.mem["round"]
+
+    def get_own_selection(self, a: Agent) -> ObjectKey:
+        """R1905, R704 (1): the agent's selection, read from its group's shared round."""
+        g = a.mem["group"]
+        return g.keys[g.selections[self.get_group_round(a)][a.id]]
+
+    def guard_objects_remain(self, a: Agent) -> bool:
+        return self.get_group_round(a) < len(a.mem["key_of"])
+
+    def guard_no_objects_remain(self, a: Agent) -> bool:
+        return self.get_group_round(a) >= len(a.mem["key_of"])
+
+    def process_shared_decision(self, a: Agent) -> tuple:
+        """R1905, R704-R705: the agent's ballot of its current round is the group's; emit its decision."""
+        m = a.mem
+        g: _SharedRounds = m["group"]
+        k = m["round"]
+        ballot = [(a.id, m["selection"])] + m["ballots"].pop(k, [])
+        ballot.sort()
+        closing = g.get_round(self.get_group_round(a))
+        shared, opt, threshold, agents, start, finish = closing
+        if ballot != shared:
+            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
+        e = self.engine
+        if e.recording:
+            world = e.object_by_key
+            e.emit(TOPIC_DECISION, {
+                "step": e.step_no, "agent": a.id, "round": k,
+                "selections": [[s, world[key].id] for s, key in ballot],
+                "opt": world[g.keys[opt]].id, "threshold": threshold,
+                "assigned": list(agents), "start": start, "finish": finish,
+                **self.get_decision_extra(a),
+            })
+        return closing
+
+    def action_close_round(self, a: Agent) -> None:
+        self.process_shared_decision(a)
+        m = a.mem
+        m["round"] += 1
+        m["deadline"] = None
+        if self.guard_objects_remain(a):
+            self._select_and_broadcast(a)
+
+    def action_adopt_schedule(self, a: Agent) -> None:
+        m = a.mem
+        g: _SharedRounds | None = m["group"]
+        e = self.engine
+        if g is None or not g.keys:
+            m["schedule"], m["tasks"] = [], []
+            if e.recording:
+                e.emit(TOPIC_SCHEDULE, {"step": e.step_no, "agent": a.id, "schedule": [],
+                                        "makespan": m["coord_start"]})
+            return
+        if "schedule" not in g.__dict__:
+            g.schedule = [(g.keys[opt], agents, s, f) for _, opt, _, agents, s, f in g.rounds]
+            g.tasks = {j: [] for j in range(self.n)}
+            for key, agents, _, _ in g.schedule:
+                for j in agents:
+                    g.tasks[j].append(key)
+            world = e.object_by_key
+            g.schedule_json = [(world[k].id, ag, s, f) for k, ag, s, f in g.schedule]
+        m["schedule"] = g.schedule
+        m["tasks"] = g.tasks[a.id]
+        if e.recording:
+            e.emit(TOPIC_SCHEDULE, {
+                "step": e.step_no, "agent": a.id,
+                "schedule": [{"object": i, "agents": list(ag), "start": s, "finish": f}
+                             for i, ag, s, f in g.schedule_json],
+                "makespan": g.makespan,
+            })
+
+    def process_round_step(self, due: list[int]) -> bool:
+        """R1907: a step in which every agent closes the same non-final round; False if it is not one.
+
+        Then the step is known in full: the round's N selections arrive, and each agent in id order
+        emits its decision, broadcasts its next selection and fires its comm ``round_closed`` row;
+        nothing else can fire (search DONE, motion IDLE until the schedule is complete).
+        """
+        e = self.engine
+        s = e.step_no
+        msgs = e.pending.get(s)
+        n = self.n
+        if not msgs or len(msgs) != n or len(due) != n:
+            return False
+        g = self.engine.agents[0].mem["group"]
+        if g is None:
+            return False
+        k = e.agents[0].mem["round"]
+        if k + 1 >= len(g.keys):
+            return False
+        sel = g.selections[k]
+        for j, (a, msg) in enumerate(zip(e.agents, msgs)):
+            m = a.mem
+            mods = a.modules
+            if (msg.sender != j or msg.kind != "select" or m["group"] is not g or m["round"] != k
+                    or m["deadline"] != s or mods["comm"] != "SELECTING" or mods["motion"] != "IDLE"
+                    or mods["search"] != "DONE" or m["ballots"] or msg.payload["round"] != k
+                    or msg.payload["object"] != g.keys[sel[j]]):
+                return False
+        del e.pending[s]
+        rec = e.recording
+        sink = e.sink
+        if rec:
+            for msg in msgs:
+                for r in msg.recipients:
+                    sink.emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
+                                                   "from": msg.sender, "to": r})
+        e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
+        ballot, opt, threshold, agents, start, finish = g.get_round(k)
+        row = e.round_row
+        nxt = g.selections[k + 1]
+        lat = self.latency
+        if rec:
+            world = e.object_by_key
+            sel_json = [[j, world[key].id] for j, key in ballot]
+            opt_id = world[g.keys[opt]].id
+        for a in e.agents:
+            m = a.mem
+            if rec:
+                sink.emit(TOPIC_DECISION, s, {
+                    "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
+                    "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
+                    "finish": finish})
+            m["round"] = k + 1
+            m["selection"] = g.keys[nxt[a.id]]
+            m["deadline"] = s + lat
+            e.send(a, "select", {"round": k + 1, "object": m["selection"]})
+            if rec:
+                before = e.state_of(a.modules)
+                sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
+                                         "event": row.event, "to": row.target})
+                if row.realizes:
+                    sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "agent", "from": before,
+                                             "event": row.realizes, "to": before})
+        e.step_no = s + 1
+        for a in e.agents:
+            e.wake_at[a.id] = s + lat
+            heapq.heappush(e.wake_heap, (s + lat, a.id))
+        return True
+
+    # -- carrier counts: who must look again (R1902) -------------------------------------------
+    def action_take_next_object(self, a: Agent) -> None:
+        super().action_take_next_object(a)
+        self.engine.by_target.setdefault(a.target, set()).add(a.id)
+
+    def action_join(self, a: Agent) -> None:
+        super().action_join(a)
+        self._touch_waiting(a.target)
+
+    def _touch_waiting(self, key: ObjectKey) -> None:
+        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents)."""
+        agents = self.engine.agents
+        for j in self.engine.by_target.get(key, ()):
+            if agents[j].modules["motion"] == "WAITING":
+                self.engine.touch(j)
+
+    def action_release(self, a: Agent) -> None:
+        """R804 as the reference, with the carriers read from the target index."""
+        e = self.engine
+        key = a.target
+        obj = e.object_by_key[key]
+        targeting = e.by_target[key]
+        if not obj.delivered:
+            obj.delivered = True
+            obj.position = a.position
+            e.carrier_of.pop(obj.id, None)
+            if e.recording:
+                agents = e.agents
+                carriers = sorted(j for j in targeting if agents[j].modules["motion"] == "MOVING")
+                e.emit(TOPIC_OBJECT, {"step": e.step_no, "object": obj.id, "event": "delivered",
+                                      "agents": carriers, "position": list(obj.position)})
+        e.committed[key] -= 1
+        a.mem["task_index"] += 1
+        a.target = None
+        targeting.discard(a.id)
+        self._touch_waiting(key)
+
+    def detect_deadlock(self) -> dict | None:
+        """R905 exactly as the reference (the final states looked up once)."""
+        e = self.engine
+        if e.pending or e.step_no == 0:
+            return None
+        final = e.motion_final
+        live = [a for a in e.agents if a.modules["motion"] not in final]
+        if not live or any(self.is_active(a) for a in live):
+            return None
+        return super().detect_deadlock()
+
+    # -- wake-up times (R1901) ---------------------------------------------------------------
+    def get_motion_target(self, a: Agent, activity: str) -> Cell:
+        """R1904: where a straight-line activity leads."""
+        if activity == "go_to_object":
+            return (a.target[0], a.target[1])
+        if activity == "carry":
+            return (a.target[2], a.target[3])
+        raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
+
+    def compute_wake(self, a: Agent, now: int) -> float:
+        """R1901: the next step after ``now`` at which agent ``a`` may fire a row on its own.
+
+        CCP needs no follow-up step after a firing: its comm and search rows never depend on a
+        module state that a later row of the same step can change (R1902).
+        """
+        mods = a.modules
+        m = a.mem
+        w = INF
+        if mods["search"] == "SEARCHING":
+            plan, i = m["sense_plan"], m["sense_next"]
+            if i < len(plan):
+                w = plan[i][0]
+            w = min(w, self.engine.search_end[a.id])
+        comm = mods["comm"]
+        if comm == "AWAITING":
+            roster = m["roster"]
+            if len(roster) == self.n:
+                w = min(w, max(t for t, _ in roster.values()) + self.latency)
+        elif comm == "SELECTING" and m["deadline"] is not None:
+            w = min(w, m["deadline"])
+        motion = mods["motion"]
+        if motion == "HELPING":
+            w = min(w, self.engine.get_arrival(a, (a.target[0], a.target[1]), now))
+        elif motion == "MOVING":
+            w = min(w, self.engine.get_arrival(a, (a.target[2], a.target[3]), now))
+        return max(w, now + 1)
+
+
+#: The message kinds HCP sends (R1320-R1340).
+HCP_MESSAGE_KINDS = ("help", "closed", "offer", "accept", "release", "delivered", "search_done")
+
+
+class FastHCPLogic(HCPLogic):
+    """R1901-R1904, R1908: HCP's logic with analytic sensing along an interruptible sweep and wake-ups."""
+
+    def init_agent(self, a: Agent) -> None:
+        super().init_agent(a)
+        init_sense_plan(self.engine, a)
+
+    def begin_step(self, a: Agent) -> None:
+        """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
+        if a.modules["motion"] != "SWEEPING":
+            a.mem["sensed"] = []
+            return
+        process_sense_plan(a, self.engine.progress[a.id])
+
+    def file_message(self, a: Agent, msg: Message) -> bool:
+        """R1908: file a delivered message as begin_step does; True if it may enable one of a's rows."""
+        kind = msg.kind
+        if kind not in HCP_MESSAGE_KINDS:
+            raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
+        super().file_message(a, msg)
+        if kind in ("offer", "accept", "release"):  # offers_in / answers: stale_offer, late_offer, replies
+            return True
+        motion = a.modules["motion"]
+        if kind == "help":  # held: offer_due (free listeners), outranked (requesters), backing off
+            comm = a.modules["comm"]
+            return (comm == "LISTENING" and motion in FREE_MOTION) or comm == "REQUESTING" or motion == "BACKOFF"
+        if kind == "closed":  # a held request gone: only backoff_over can become true
+            return motion == "BACKOFF"
+        return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
+
+    def _touch_waiting(self, key: ObjectKey) -> None:
+        for x in self.engine.agents:
+            if x.target == key and x.modules["motion"] == "WAITING":
+                self.engine.touch(x.id)
+
+    def action_join(self, a: Agent) -> None:
+        super().action_join(a)
+        self._touch_waiting(a.target)
+
+    def process_unjoin(self, a: Agent) -> None:
+        super().process_unjoin(a)
+        self._touch_waiting(a.target)
+
+    def process_delivery(self, a: Agent) -> None:
+        e = self.engine
+        obj = e.object_by_key[a.target]
+        if not obj.delivered:
+            obj.position = a.position
+            e.carrier_of.pop(obj.id, None)
+        super().process_delivery(a)
+        self._touch_waiting(a.target)
+
+    def get_motion_target(self, a: Agent, activity: str) -> Cell:
+        """R1904: where a straight-line activity leads (returning: the resume point, R1305)."""
+        if activity == "go_to_object":
+            return (a.target[0], a.target[1])
+        if activity == "carry":
+            return (a.target[2], a.target[3])
+        if activity == "return_to_sweep":
+            return a.mem["resume"]
+        raise InterpreterBug(f"fast engine: no motion model for activity {activity!r}")
+
+    def is_comm_enabled(self, a: Agent) -> bool:
+        """R1908: whether a row of the agent's comm module could fire now (events and guards are pure)."""
+        return any(event(a) and (guard is None or guard(a))
+                   for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]])
+
+    def compute_wake(self, a: Agent, now: int) -> float:
+        """R1908: HCP's wake-ups: a follow-up step after a settle firing, timers, sensing, arrivals."""
+        e = self.engine
+        if a.id in e.settle_fired and self.is_comm_enabled(a):
+            # a comm row may depend on a motion state the settle phase changed after the agent's
+            # comm module ran (offer_due's is_free, request_due's job, task_done): the step
+            # engine fires it next step
+            return now + 1
+        mods = a.modules
+        m = a.mem
+        w = INF
+        motion = mods["motion"]
+        if motion == "SWEEPING":
+            seg = e.segment[a.id]
+            prog = seg[2] + now - seg[1]  # progress at the start of ``now``
+            plan, i = m["sense_plan"], m["sense_next"]
+            if i < len(plan):
+                w = now + plan[i][0] - prog
+            if a.waypoint < len(a.path):
+                w = min(w, now + e.arrivals[a.id][-1] - prog)
+        elif motion in ("RETURNING", "HELPING", "MOVING"):
+            act = e.activity_of[motion]
+            w = e.get_arrival(a, self.get_motion_target(a, act), now)
+        elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
+            w = m["backoff_until"]
+        if mods["comm"] == "REQUESTING":
+            r = m["request"]
+            if not r["window_done"]:
+                w = min(w, r["window_end"])
+            if self.scheme == "timeout":
+                w = min(w, r["sent"] + self.timeout)
+        return max(w, now + 1)
