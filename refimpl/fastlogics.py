@@ -15,7 +15,6 @@ import numpy as np
 from ..spec.errors import InterpreterBug
 from ..spec.events import (
     TOPIC_DECISION,
-    TOPIC_DELIVERED,
     TOPIC_FSA,
     TOPIC_OBJECT,
     TOPIC_SCHEDULE,
@@ -213,6 +212,10 @@ def process_sense_plan(a: Agent, progress: int) -> None:
 CCP_MESSAGE_KINDS = ("found", "search_done", "select")
 
 
+def _file_nothing(r: int, msg: Message) -> None:
+    """R1907, R1936: a copy whose content the one-pass round step knows already (nothing to file)."""
+
+
 class FastCCPLogic(CCPLogic):
     """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
 
@@ -368,14 +371,9 @@ class FastCCPLogic(CCPLogic):
                     or msg.payload["object"] != g.keys[sel[j]]):
                 return False
         del e.pending[s]
+        e.channel.deliver(msgs, _file_nothing)  # R1936: the round's ballots are the group's, known already
         rec = e.recording
         sink = e.sink
-        if rec:
-            for msg in msgs:
-                for r in msg.recipients:
-                    sink.emit(TOPIC_DELIVERED, s, {"step": s, "id": msg.id, "kind": msg.kind,
-                                                   "from": msg.sender, "to": r})
-        e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
         ballot, opt, threshold, agents, start, finish = g.get_round(k)
         row = e.round_row
         nxt = g.selections[k + 1]

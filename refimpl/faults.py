@@ -30,7 +30,7 @@ from ..spec.faults import (
 )
 from .channel import INF, PerfectChannel, Receive
 from .configuration import Message
-from .fault_logics import CCPLogic, CCPRecoveryLogic, get_faulty_logic, get_reliable_logic
+from .fault_logics import CCPRecoveryLogic, get_faulty_logic, get_reliable_logic
 
 if TYPE_CHECKING:
     from .configuration import Agent
@@ -330,24 +330,19 @@ class ReliableChannel(FaultyChannel):
         self.heartbeat = int(options.option("heartbeat", DEFAULT_HEARTBEAT))
 
     def get_protocol(self, protocol: Any) -> Any:
-        """R2031: the recovery tables when the run recovers from crashes."""
+        """R2072: defined for ccp only; R2031: the recovery tables when the run recovers from crashes."""
+        if protocol.name != "ccp":
+            raise InputError(f"the reliable layer and crash recovery are defined for ccp only, not "
+                             f"{protocol.name}", field="options")
         return get_recovery_protocol(protocol) if self.recover else protocol
 
     def get_logic(self, logic: type) -> type:
         """R2031, R2071: the recovery logic when the run recovers; the reliable round end of R2022."""
-        if self.recover:
-            if not issubclass(logic, CCPLogic):
-                raise ValueError("crash recovery is defined for ccp only")
-            logic = CCPRecoveryLogic
-        else:
-            logic = get_faulty_logic(logic)
+        logic = CCPRecoveryLogic if self.recover else get_faulty_logic(logic)
         return get_reliable_logic(logic) if self.reliable else logic
 
     def attach(self, engine: Any) -> None:
-        """R2072: the reliable layer and crash recovery are defined for ccp only."""
-        if engine.options.protocol != "ccp":
-            raise InputError(f"the reliable layer and crash recovery are defined for ccp only, not "
-                             f"{engine.options.protocol}", field="options")
+        """R2071: the faulty channel's state, then the reliable layer's and the heartbeats'."""
         super().attach(engine)
         self.rel = ReliableState(self) if self.reliable else None
         n = engine.scenario.agents
