@@ -10,9 +10,9 @@ from ostlab import fuzzing
 
 
 def test_fuzz_campaign_counts_and_loses_nothing(cli):
-    r = cli("campaign", "fuzz", "--inputs", "200", "--seed", "3", "--json")
+    r = cli("campaign", "fuzz", "--inputs", "200", "--seed", "3", "--json", "--only", "mutation")
     assert r.returncode == 0, r.stderr
-    report = json.loads(r.stdout)
+    report = json.loads(r.stdout)["mutation"]
     assert report["inputs"] == 200 and report["lost"] == []
     total = sum(sum(c.values()) for c in report["by_kind"].values())
     assert total == 200
