@@ -75,7 +75,7 @@ def test_crash_reports_exit_status_and_stderr_R1809(three):
 def test_non_json_line_is_quoted_R1805_R1807(three):
     report = _suite(three, "garbage")
     assert _statuses(report) == ["pass", "fail", "pass"]
-    assert "not JSON: 'Computing schedule... done!'" in report.results[1].reason
+    assert "not strict JSON" in report.results[1].reason and "'Computing schedule... done!'" in report.results[1].reason
 
 
 def test_reply_for_the_wrong_request_R1805(three):

@@ -111,15 +111,24 @@ def test_R1212_truncated_at_every_chunk_boundary_and_random_offsets(trace, tmp_p
 
 
 def test_R1212_a_killed_run_leaves_a_readable_prefix(tmp_path):
-    """SIGKILL a recording process midway: the flushed chunks read back as a truncated trace."""
-    out = tmp_path / "killed.mcap"
+    """SIGKILL a recording process midway: the flushed chunks read back as a truncated trace.
+
+    The trace is written atomically (R2203): the target appears only when complete, so the readable
+    prefix of a killed run is the temporary file beside it (TRACE.md R1206), and no torn target exists.
+    """
+    target = tmp_path / "killed.mcap"
     code = ("import sys; from ostlab.recording import record_run; from ostlab.runner import RunRequest;"
             "from ostlab.refimpl.engine import RunOptions; from ostlab.spec.scenario import generate_scenario;"
-            f"record_run(RunRequest(generate_scenario(10, 200, 0), RunOptions()), {str(out)!r}, chunk_size=4096)")
+            f"record_run(RunRequest(generate_scenario(10, 200, 0), RunOptions()), {str(target)!r}, chunk_size=4096)")
     proc = subprocess.Popen([sys.executable, "-c", code])
+
+    def partial():
+        found = sorted(tmp_path.glob(".killed.mcap.*.ostlab-tmp"))
+        return found[0] if found else None
+
     try:
         deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and (not out.exists() or out.stat().st_size < 60_000):
+        while time.monotonic() < deadline and (partial() is None or partial().stat().st_size < 60_000):
             if proc.poll() is not None:
                 break
             time.sleep(0.05)
@@ -128,6 +137,8 @@ def test_R1212_a_killed_run_leaves_a_readable_prefix(tmp_path):
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=30)
+    assert not target.exists()  # R2203: no torn file at the target
+    out = partial()
     r = open_trace(str(out))
     assert not r.complete and r.truncated_after is not None and r.truncated_after > 0
     events = list(r.events())
