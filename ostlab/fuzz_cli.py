@@ -212,6 +212,14 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
         for option, what in OUTPUTS.get(path, {}).items():
             for case in _output_cases(path, base, option, what):
                 add(case)
+    from .bench import list_benchmarks
+
+    for name in list_benchmarks():  # R2213: a benchmark's own options (argparse, not click): refused, one line
+        add(FuzzCase("text-option", ["bench", name, "--help"], check=_succeeded))
+        add(FuzzCase("text-option", ["bench", name, "--no-such-option"], must_refuse=True))
+        for value in ("nan", "-1", "0", "x", ""):
+            add(FuzzCase("numeric-option", ["bench", name, "--repeat" if name != "properties" else "--examples",
+                                            value], must_refuse=True))
     for kind, invocations in JSON_INPUTS.items():
         for argv in invocations:
             for cls, text in (("huge-integer", None), ("deep-nesting", "[" * 100_000 + "]" * 100_000),
