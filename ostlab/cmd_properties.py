@@ -35,16 +35,15 @@ def _load_jsonl(path: str) -> tuple[dict, dict, list]:
         raise InputError("is not UTF-8 text", source=path) from None
     if not lines:
         raise InputError("is empty", source=path)
-    try:
-        head = json.loads(lines[0])
-        events = []
-        for k, line in enumerate(lines[1:], start=2):
-            item = json.loads(line)
-            if not (isinstance(item, list) and len(item) == 3):
-                raise InputError(f"line {k} is not [topic, step, record]", source=path)
-            events.append(tuple(item))
-    except json.JSONDecodeError as err:
-        raise InputError(f"malformed JSON at line {err.lineno}: {err.msg}", source=path) from None
+    from .spec.jsontext import parse_json_text
+
+    head = parse_json_text(lines[0], source=f"{path}: line 1")  # R020
+    events = []
+    for k, line in enumerate(lines[1:], start=2):
+        item = parse_json_text(line, source=f"{path}: line {k}")
+        if not (isinstance(item, list) and len(item) == 3):
+            raise InputError(f"line {k} is not [topic, step, record]", source=path)
+        events.append(tuple(item))
     if not isinstance(head, dict) or "scenario" not in head:
         raise InputError("line 1 must be a header object with the scenario", source=path)
     return head["scenario"], head.get("options") or {}, events

@@ -295,7 +295,8 @@ def _output_cases(path: tuple[str, ...], base: list[str], option: str, what: str
     if what == "file":
         targets.append(("theirs.out", (), {"theirs.out": b"the user's own file\n"}))
     for target, may, files in targets:
-        yield FuzzCase("output-path", stripped + extra + [option, target], may_change=may + (target,)
+        argv = _with_option(stripped + extra, option, target) if "--" in stripped else stripped + extra + [option, target]
+        yield FuzzCase("output-path", argv, may_change=may + (target,)
                        if target not in ("theirs.out",) and not target.startswith("adir") else may, files=files)
 
 
