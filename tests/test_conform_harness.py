@@ -94,7 +94,7 @@ def test_schema_violation_is_explained_R1803_R1807(three):
     report = _suite(three, "schema")
     assert _statuses(report) == ["pass", "fail", "pass"]
     reason = report.results[1].reason
-    assert "violates replies.json: makespan: 'forty-two' is not of type 'integer'" in reason
+    assert 'violates replies.json: makespan: "forty-two" is not of type "integer"' in reason  # R025: JSON text
     assert "expected a schedule_ok or error reply to request 2" in reason and "got {" in reason
 
 

@@ -77,6 +77,11 @@ def test_R025_messages_use_json_names():
         parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": [], "objects": []})
     assert "got array" in str(e.value) and "list" not in str(e.value)
     assert get_json_text(None) == "null" and get_json_text(True) == "true"
+    from ostlab.harness.wire import WireError, check_reply
+
+    with pytest.raises(WireError) as w:
+        check_reply({"in_reply_to": 1, "type": "schedule_ok", "schedule": [], "makespan": None}, 1, "schedule_ok")
+    assert 'makespan: null is not of type "integer"' in str(w.value) and "None" not in str(w.value)
 
 
 def test_R026_serve_answers_after_hostile_lines():

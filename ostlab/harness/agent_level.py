@@ -309,7 +309,8 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
                 return (f"object {o} {what} at step {got[0]} by agents {got[1]}; the schedule says step {step} "
                         f"by agents {x['agents']} (R1002)")
     if summary["makespan"] != expect["makespan"]:
-        return f"makespan {summary['makespan']}, expected {expect['makespan']}"
+        dash = lambda v: "-" if v is None else v  # noqa: E731 - R2214
+        return f"makespan {dash(summary['makespan'])}, expected {dash(expect['makespan'])}"
     return None
 
 

@@ -108,7 +108,12 @@ def _first_error(validator: "jsonschema.protocols.Validator", data: Any) -> str 
         return None
     e = errors[0]
     where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e.absolute_path) or "<root>"
-    return f"{where.lstrip('.')}: {e.message[:200]}"
+    message = e.message
+    if e.validator == "type":  # R025: JSON's names, not Python's reprs (None, True, 'x')
+        from ..spec.jsontext import get_json_text
+
+        message = f"{get_json_text(e.instance)} is not of type {json.dumps(e.validator_value)}"
+    return f"{where.lstrip('.')}: {message[:200]}"
 
 
 def check_request(request: dict) -> dict:
