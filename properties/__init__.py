@@ -49,7 +49,8 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'ostlab.properties' has no attribute {name!r}")
 
 from ._checker import EXIT_CODES, CheckReport, build_instance, explore, get_model, replay_path  # noqa: E402
-from ._model import MODELS, CCPModel, ModelViolation  # noqa: E402
+from ._model import CCPModel, ModelViolation  # noqa: E402
+from ._models import MODELS  # noqa: E402
 
 __all__ += ["EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "MODELS",
             "CCPModel", "ModelViolation"]

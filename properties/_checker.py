@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from ..spec.errors import InputError
 from ..spec.scenario import Scenario, generate_scenario
 from ..spec.world import Area
-from ._model import MODELS, CCPModel, ModelViolation
+from ._model import CCPModel, ModelViolation
+from ._models import MODELS
 
 __all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_path", "get_model"]
 

@@ -30,7 +30,7 @@ from ..spec.termination import compute_step_budget, get_search_end
 from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import compute_step_toward
 
-__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "CCPBatchModel", "MODELS", "Recorder"]
+__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "CCPBatchModel", "Recorder"]
 
 Recorder = Callable[[str, int, dict], None]
 
@@ -735,16 +735,3 @@ class CCPBatchModel(CCPModel):
         if a.modules[1] == "LISTENING" and (all(r is not None for r in a.roster) or a.extra["announced"]):
             return True
         return super()._is_live(c, a)
-
-
-#: R1701: the protocols the checker has a model for.
-MODELS: dict[str, type] = {"ccp": CCPModel, "ccp-coordinator": CCPCoordinatorModel, "ccp-batch": CCPBatchModel}
-
-
-def _register_hcp() -> None:
-    from ._model_hcp import HCPModel
-
-    MODELS["hcp"] = HCPModel
-
-
-_register_hcp()

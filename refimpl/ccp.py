@@ -7,7 +7,7 @@ its own knowledge in ``agent.mem``; nothing here reads another agent's memory (R
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Iterable
 
 from ..spec.coordination import (
     CoordinationState,
@@ -25,6 +25,15 @@ if TYPE_CHECKING:
     from .configuration import Agent
 
 __all__ = ["CCPLogic"]
+
+
+def compute_coordination_start(search_ends: Iterable[int], latency: int) -> int:
+    """R702: S = max_j T_j + latency over the search ends (R2034: the unsuspected ones under recovery).
+
+    >>> compute_coordination_start([40, 52, 47], 3)
+    55
+    """
+    return max(search_ends) + latency
 
 
 class CCPLogic(CarryLogic):
@@ -117,7 +126,7 @@ class CCPLogic(CarryLogic):
         roster = a.mem["roster"]
         if len(roster) < self.n:
             return False
-        return self.engine.step_no >= max(t for t, _ in roster.values()) + self.latency
+        return self.engine.step_no >= compute_coordination_start((t for t, _ in roster.values()), self.latency)
 
     def action_start_coordination(self, a: "Agent") -> None:
         """R702-R703: build the replica: objects by rank, CA_j = S + M * latency, loc_j from the roster."""

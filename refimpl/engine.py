@@ -138,14 +138,23 @@ class Engine:
 
     # -- messages (chapter 5): through the channel ------------------------------------------
     def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
-        """R501-R503: a message to the channel; broadcast (``recipients=None``) goes to every other agent."""
+        """R501, R522: a message to the channel; broadcast (``recipients=None``) goes to every other agent."""
         if recipients is None:
-            recipients = tuple(j for j in range(len(self.agents)) if j != sender.id)
-        msg = Message(self.next_message_id, kind, sender.id, tuple(recipients), payload, self.step_no,
+            recipients = self.get_broadcast_recipients(sender.id)
+        msg = self.make_message(kind, sender.id, tuple(recipients), payload)
+        self.channel.send(msg)
+        return msg
+
+    def get_broadcast_recipients(self, sender: int) -> tuple[int, ...]:
+        """R501: a broadcast goes to every other agent, in id order."""
+        return tuple(j for j in range(len(self.agents)) if j != sender)
+
+    def make_message(self, kind: str, sender: int, recipients: tuple[int, ...], payload: dict) -> Message:
+        """R503-R504: the next message number, sent now, due ``latency`` steps later."""
+        msg = Message(self.next_message_id, kind, sender, recipients, payload, self.step_no,
                       self.step_no + self.scenario.latency)
         self.next_message_id += 1
         self.messages_sent += 1
-        self.channel.send(msg)
         return msg
 
     def receive(self, r: int, msg: Message) -> None:

@@ -140,16 +140,9 @@ class FastEngine(Engine):
         if self.recording:
             super().report_delivered(msg, r)
 
-    def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
-        """R501-R503, R1935: as the step engine, to the same channel (broadcast lists computed once)."""
-        if recipients is None:
-            recipients = self.broadcast_to[sender.id]
-        msg = Message(self.next_message_id, kind, sender.id, recipients, payload, self.step_no,
-                      self.step_no + self.scenario.latency)
-        self.next_message_id += 1
-        self.messages_sent += 1
-        self.channel.send(msg)
-        return msg
+    def get_broadcast_recipients(self, sender: int) -> tuple[int, ...]:
+        """R501: every other agent (the lists computed once)."""
+        return self.broadcast_to[sender]
 
     # -- positions (R1904) -------------------------------------------------------------------
     def position_at(self, j: int, step: int) -> tuple[Cell, int | None, int | None]:

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..spec.coordination import process_assignment
+from .ccp import compute_coordination_start
 from .configuration import Agent, Message
 
 __all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "get_faulty_fast_logic"]
@@ -79,7 +80,7 @@ class FaultyFastLogic:
             if all(j in roster or j in suspects for j in range(e.scenario.agents)):
                 alive = [t for j, (t, _) in roster.items() if j not in suspects]
                 if alive:  # R2034: S from the unsuspected search ends
-                    w = min(w, max(max(alive) + e.scenario.latency, now + 1))
+                    w = min(w, max(compute_coordination_start(alive, e.scenario.latency), now + 1))
         return w
 
 

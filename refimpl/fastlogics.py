@@ -21,7 +21,7 @@ from ..spec.events import (
 )
 from ..spec.scenario import ObjectKey
 from ..spec.world import Cell, get_distance
-from .ccp import CCPLogic
+from .ccp import CCPLogic, compute_coordination_start
 from .hcp import FREE_MOTION, HCPLogic
 from .channel import INF
 from .configuration import Agent, Message
@@ -481,7 +481,7 @@ class FastCCPLogic(CCPLogic):
         if comm == "AWAITING":
             roster = m["roster"]
             if len(roster) == self.n:
-                w = min(w, max(t for t, _ in roster.values()) + self.latency)
+                w = min(w, compute_coordination_start((t for t, _ in roster.values()), self.latency))
         elif comm == "SELECTING" and m["deadline"] is not None:
             w = min(w, m["deadline"])
         motion = mods["motion"]

@@ -25,6 +25,7 @@ from collections import deque
 from ..spec.coordination import Assignment
 from ..spec.errors import InterpreterBug
 from ..spec.variants import COORDINATOR
+from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
 from .configuration import Agent, Message
 from .fastlogics import FastCCPLogic, _SharedRounds
@@ -193,7 +194,7 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
                 w = min(w, ripe[0])
             roster = m["roster"]
             if len(roster) == self.n:
-                start = max(t for t, _ in roster.values()) + self.latency
+                start = compute_coordination_start((t for t, _ in roster.values()), self.latency)
                 if start > now:
                     w = min(w, start)
         return w

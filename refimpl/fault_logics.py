@@ -22,7 +22,7 @@ from ..spec.coordination import CoordinationState, Problem, ProblemAgent, Proble
 from ..spec.events import TOPIC_SCHEDULE
 from ..spec.variants import is_result_consistent
 from ..spec.world import get_distance
-from .ccp import CCPLogic
+from .ccp import CCPLogic, compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
 from .hcp import HCPLogic
 
@@ -49,7 +49,7 @@ class FaultyCCPMixin:
 
     def get_coordination_start(self, a: "Agent") -> int:
         """R2022, R702: S by its formula, max_j T_j + latency (a late ``search_done`` may pass it)."""
-        return max(t for t, _ in a.mem["roster"].values()) + self.latency
+        return compute_coordination_start((t for t, _ in a.mem["roster"].values()), self.latency)
 
 
 class FaultyCCPLogic(FaultyCCPMixin, CCPLogic):
@@ -185,7 +185,7 @@ class CCPRecoveryLogic(FaultyCCPLogic):
         if any(j not in roster and j not in m["suspected"] for j in range(self.n)):
             return False
         alive = [t for j, (t, _) in roster.items() if j not in m["suspected"]]
-        return self.engine.step_no >= max(alive) + self.latency
+        return self.engine.step_no >= compute_coordination_start(alive, self.latency)
 
     def action_start_coordination(self, a: "Agent") -> None:
         """R2034: the replica leaves out suspected agents and objects that need more agents than remain."""

@@ -503,11 +503,8 @@ class ReliableState:
             if self.layer.is_down[sender] or self.layer.is_down[r]:
                 del self.unacked[key]
                 continue
-            msg = Message(e.next_message_id, orig.kind, sender, (r,), orig.payload, e.step_no,
-                          e.step_no + e.scenario.latency)
+            msg = e.make_message(orig.kind, sender, (r,), orig.payload)
             msg.seq = seq
-            e.next_message_id += 1
-            e.messages_sent += 1
             self.retransmissions += 1
             self.unacked[key] = [orig, e.step_no + self.rto]
             self.layer.send(msg, {"seq": [seq], "retransmit": True})

@@ -50,3 +50,86 @@ def test_refimpl_writes_no_files():
     for path in sorted((ROOT / "refimpl").rglob("*.py")):
         text = path.read_text(encoding="utf-8")
         assert "open(" not in text and "write_text" not in text and "write_bytes" not in text, path.name
+
+
+# -- no import cycles between modules (issue 14; CONTRIBUTING.md "Architecture") -----------------------
+
+#: The package's source folders and the dotted names they install as (pyproject.toml's package-dir).
+PACKAGES = {"ostlab": "ostlab", "spec": "ostlab.spec", "refimpl": "ostlab.refimpl", "traces": "ostlab.traces",
+            "properties": "ostlab.properties"}
+
+
+def get_module_names(root: Path, packages: dict[str, str]) -> dict[str, Path]:
+    """Every module of the package (``__init__.py`` names its package), by dotted name."""
+    out = {}
+    for folder, dotted in packages.items():
+        for path in sorted((root / folder).rglob("*.py")):
+            parts = list(path.relative_to(root / folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join([dotted] + parts)] = path
+    return out
+
+
+def get_import_graph(root: Path = ROOT, packages: dict[str, str] = PACKAGES):
+    """The module import graph: an edge for every import of one of our modules, wherever it is written
+    (module level, inside a function, under ``if TYPE_CHECKING``); ``from . import x`` names module x."""
+    import networkx as nx
+
+    modules = get_module_names(root, packages)
+    graph = nx.DiGraph()
+    graph.add_nodes_from(modules)
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            targets = []
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = ".".join(package.split(".")[:len(package.split(".")) - node.level + 1])
+                    base = f"{base}.{node.module}" if node.module else base
+                else:
+                    base = node.module or ""
+                targets = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+            elif isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            for target in targets:
+                while target not in modules and "." in target:  # ostlab.spec.events.X -> ostlab.spec.events
+                    target = target.rsplit(".", 1)[0]
+                if target in modules and target != name:
+                    graph.add_edge(name, target)
+    return graph
+
+
+def find_import_cycles(graph) -> list[list[str]]:
+    """The groups of modules that import one another (strongly connected components of two or more)."""
+    import networkx as nx
+
+    return sorted(sorted(c) for c in nx.strongly_connected_components(graph) if len(c) > 1)
+
+
+def test_no_import_cycles_between_modules():
+    """No module imports, directly or through others, a module that imports it (late imports included)."""
+    graph = get_import_graph()
+    assert graph.number_of_nodes() > 80 and graph.number_of_edges() > 200  # the graph is the package's
+    assert graph.has_edge("ostlab.refimpl.engine", "ostlab.refimpl.channel")
+    cycles = find_import_cycles(graph)
+    assert not cycles, "import cycles: " + "; ".join(" <-> ".join(c) for c in cycles)
+
+
+def test_import_cycle_check_catches_a_cycle(tmp_path):
+    """Negative control: a synthetic package whose modules import each other (one late) is reported."""
+    import networkx as nx
+
+    g = nx.DiGraph([("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")])
+    assert find_import_cycles(g) == [["a", "b", "c"]]
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "one.py").write_text("from .sub import two\n")
+    (pkg / "sub" / "two.py").write_text("def f():\n    from ..one import x  # late import\n")
+    (pkg / "three.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from . import one\n")
+    (pkg / "four.py").write_text("import pkg.three\n")
+    found = get_import_graph(tmp_path, {"pkg": "pkg"})
+    assert find_import_cycles(found) == [["pkg.one", "pkg.sub.two"]]
+    assert found.has_edge("pkg.three", "pkg.one") and found.has_edge("pkg.four", "pkg.three")

@@ -22,7 +22,7 @@ from ..refimpl.engine import RunOptions
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import Scenario, generate_scenario
 from ..spec.world import Area
-from .sweep import register_task
+from .registry import register_task
 
 __all__ = ["METHOD_NAMES", "get_unavailable", "make_scenario", "compute_method", "estimate_method_cost"]
 

@@ -18,6 +18,7 @@ from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJEC
 from ..spec.scenario import parse_scenario
 from ..spec.search import is_sensed
 from ..spec.world import get_distance
+from .checks import check_properties, compare_schedules
 from .process import ImplProcess
 from .vectors import Vector
 from .wire import quote
@@ -287,7 +288,6 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
     its assigned agents)."""
     if summary["verdict"] != expect["verdict"]:
         return f"run ended {summary['verdict']}, expected {expect['verdict']}: {quote(summary.get('detail', {}), 240)}"
-    from .runner import compare_schedules
 
     want = {"schedule": expect["schedule"], "makespan": expect["schedule_makespan"]}
     replicas = {r["agent"]: r for t, _, r in events if t == TOPIC_SCHEDULE}
@@ -337,7 +337,6 @@ def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
         proc.request({"type": "agent_end", "session": sid, "agent": j})
     problem = check_agent_run(sink.events, result.summary, data["expect"], scenario.agents)
     if problem is None:
-        from .run_level import check_properties
 
         violations = check_properties(sink.events, scenario)
         problem = "; ".join(violations[:3]) if violations else None

@@ -8,27 +8,18 @@ every property, else ``fail`` with the first divergence and the violations.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import tempfile
 from typing import Any, Iterable
 
-from ..cli import dump_json
 from ..spec.errors import InputError
-from ..spec.events import TOPIC_FSA, TOPIC_OBJECT, TOPIC_SCHEDULE
+from ..spec.events import TOPIC_FSA
 from ..spec.machines import get_protocol
+from .checks import check_properties, check_rejection, compute_events_digest
 from .vectors import Vector
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace"]
-
-
-def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
-    """R1814: sha256 over the lines ``[topic, step, record]`` (canonical JSON, R004), one per event."""
-    h = hashlib.sha256()
-    for topic, step, record in events:
-        h.update((dump_json([topic, step, record]) + "\n").encode("utf-8"))
-    return h.hexdigest()
 
 
 def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_agents: int) -> list[str]:
@@ -75,17 +66,6 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     return out
 
 
-def check_properties(events: list[tuple[str, int, dict]], scenario) -> list[str]:
-    """R1815, R1827: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the events."""
-    from ..properties import check_all
-
-    try:
-        found = check_all(events, scenario)
-    except InputError as err:
-        return [f"the events cannot be checked for the properties: {err.one_line()}"]
-    return [str(v) for name in sorted(found) for v in found[name]]
-
-
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     """R1850: run ``scenario`` with the reference engine and record the trace at ``path``."""
     from ..recording import record_run
@@ -117,9 +97,7 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
         path = os.path.join(tmp, "trace.mcap")
         reply = proc.request({**data["request"], "trace": path})
         if vector.kind == "negative":
-            from .runner import _check_rejection
-
-            return _check_rejection(vector, reply)
+            return check_rejection(vector, reply)
         if reply["type"] == "error":
             return "fail", f"rejected a valid scenario: {reply['code']}: {quote(reply['message'], 160)}"
         if reply["trace"] != path:

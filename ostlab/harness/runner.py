@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
+from .checks import check_rejection, compare_schedules
 from .process import ImplProcess
 from .vectors import Corpus, Vector
 from .wire import LEVELS, PROTOCOL, WireError, quote
@@ -122,36 +123,10 @@ class Session:
                 self.proc.kill()
 
 
-def compare_schedules(expected: dict, got: dict) -> str | None:
-    """R1811: ``None`` when the schedules are equal, else the first differing entry and field."""
-    exp, act = expected["schedule"], got["schedule"]
-    for i in range(max(len(exp), len(act))):
-        if i >= len(act):
-            return f"schedule has {len(act)} entries, expected {len(exp)}: schedule[{i}] missing ({quote(exp[i])})"
-        if i >= len(exp):
-            return f"schedule has {len(act)} entries, expected {len(exp)}: extra schedule[{i}] {quote(act[i])}"
-        for key in ("object", "agents", "start", "finish"):
-            if exp[i][key] != act[i][key]:
-                return (f"schedule[{i}].{key}: expected {quote(exp[i][key])}, got {quote(act[i][key])} "
-                        f"(expected entry {quote(exp[i])}, got {quote(act[i])})")
-    if expected["makespan"] != got["makespan"]:
-        return f"makespan: expected {expected['makespan']}, got {got['makespan']}"
-    return None
-
-
-def _check_rejection(vector: Vector, reply: dict) -> tuple[str, str]:
-    want = vector.data["expect"]["error"]
-    if reply["type"] != "error":
-        return "fail", f"accepted input that must be rejected with {want}; got a {reply['type']} reply"
-    if reply["code"] != want:
-        return "fail", f"rejected with code {reply['code']} ({quote(reply['message'], 120)}), expected {want}"
-    return "pass", ""
-
-
 def _run_schedule(session: Session, vector: Vector) -> tuple[str, str]:
     reply = session.get().request(vector.data["request"])
     if vector.kind == "negative":
-        return _check_rejection(vector, reply)
+        return check_rejection(vector, reply)
     if reply["type"] == "error":
         return "fail", f"rejected a valid problem: {reply['code']}: {quote(reply['message'], 160)}"
     diff = compare_schedules(vector.data["expect"], reply)
@@ -163,7 +138,7 @@ def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
         proc = session.get()
         body = dict(vector.data["request"], session=session.next_session)
         session.next_session += 1
-        return _check_rejection(vector, proc.request(body))
+        return check_rejection(vector, proc.request(body))
     from .agent_level import run_agent_vector
 
     return run_agent_vector(session, vector)

@@ -257,7 +257,7 @@ def _run_vectors() -> tuple[list[dict], dict[str, bytes]]:
     from ..runner import RunRequest
     from ..spec.events import TOPIC_SCHEDULE
     from ..traces import open_trace
-    from .run_level import compute_events_digest
+    from .checks import compute_events_digest
 
     out, blobs = [], {}
     for k, (name, desc, n, m, seed, nmax, w, h, lat, kf) in enumerate(RUN_SCENARIOS, start=1):
