@@ -61,7 +61,8 @@ from ._checker import (  # noqa: E402
     recheck_path,
     replay_path,
 )
-from ._model import MODELS, CCPModel, ModelViolation  # noqa: E402
+from ._model import CCPModel, ModelViolation  # noqa: E402
+from ._models import MODELS  # noqa: E402
 
 __all__ += ["EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "get_path_json",
             "parse_path_json", "recheck_path", "MODELS",
