@@ -22,8 +22,7 @@ def experiment_group():
 @click.option("--quick", is_flag=True, help="The reduced design (about a minute; used in CI).")
 @click.option("--out", "out_dir", default="ostlab-runs/paper", show_default=True,
               type=click.Path(file_okay=False), help="Report folder (results per task kept in OUT/tasks).")
-@click.option("--jobs", "-j", default=None, type=click.IntRange(1, 1024),
-              help="Local worker processes, 1..1024 (default: CPU count).")
+@click.option("--jobs", "-j", default=None, type=int, help="Local worker processes, 1..1024 (default: CPU count).")
 @click.option("--scheduler", default=None, help="Run on a Dask cluster: tcp://HOST:PORT of its scheduler.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
 @click.option("--force", is_flag=True, help="Overwrite report files in OUT that ostlab did not write (R2201).")
@@ -38,6 +37,8 @@ def paper_cmd(quick, out_dir, jobs, scheduler, no_progress, force):
         jobs = os.cpu_count() or 1
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", field="--jobs")
+    if jobs > 1024:  # R2211: more workers than any machine has would only exhaust this one
+        raise InputError(f"must be at most 1024, got {jobs}", field="--jobs")
     if scheduler is not None:
         check_scheduler_address(scheduler)
         if "--jobs" in sys.argv or "-j" in sys.argv:

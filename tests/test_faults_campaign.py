@@ -44,3 +44,17 @@ def test_R2040_campaign_command(cli):
     assert j.returncode == 0 and json.loads(j.stdout)["inputs"] == 3
     bad = cli("campaign", "faults", "--runs", "0")
     assert bad.returncode == 2 and "--runs" in bad.stderr
+
+
+def test_R2040_campaign_draws_hcp_with_message_loss_and_the_timeout_scheme():
+    """Issue 12: the campaign is weighted so HCP's loss handling and its timeout scheme are exercised."""
+    from ostlab.cmd_faults import draw_campaign_run
+    import numpy as np
+
+    rng = np.random.Generator(np.random.PCG64(0))
+    drawn = [draw_campaign_run(k, rng) for k in range(60)]
+    hcp = [(o, d) for _, o, d in drawn if o.protocol == "hcp"]
+    assert len(hcp) >= 12  # about a third
+    lossy_timeout = [1 for o, d in hcp if ("deadlock", "timeout") in o.extra and (d.get("random") or {}).get("loss")]
+    assert len(lossy_timeout) >= 4
+    assert all((d.get("random") or {}).get("loss", 0) >= 0.02 for _, _, d in drawn if "random" in d)
