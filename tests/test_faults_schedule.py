@@ -159,13 +159,13 @@ def test_R2018_run_with_fault_options(cli, tmp_path):
     scenario.write_text(dump_scenario(generate_scenario(5, 6, 1, area=Area(40, 20))))
     r = cli("run", str(scenario), "--no-trace", "--json", "--faults", str(path), "--crash", "3@70", "--recover",
             "--loss", "0", "--dup", "0.5", "--fault-seed", "9")
-    assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout)
+    assert r.returncode == (0 if summary["verdict"] == "finished" else 1), r.stderr  # R2206
     assert summary["faults"]["crashed"] == [2, 3]
     assert summary["faults"]["injected"]["duplicate"] > 0
     assert summary["verdict"] in ("finished", "stranded")
     beats = cli("run", str(scenario), "--no-trace", "--json", "--recover", "--heartbeat", "7", "--crash", "1@60")
-    assert beats.returncode == 0, beats.stderr
+    assert beats.returncode == (0 if json.loads(beats.stdout)["verdict"] == "finished" else 1), beats.stderr
     assert json.loads(beats.stdout)["faults"]["crashed"] == [1]
     plain = cli("run", str(scenario), "--no-trace", "--reliable")
     assert plain.returncode == 0 and "faults" in plain.stdout and "finished" in plain.stdout

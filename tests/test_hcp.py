@@ -92,7 +92,7 @@ def test_deadlock_verdict_via_the_cli(cli, tmp_path):
     path = tmp_path / "dl.json"
     path.write_text(json.dumps(DEADLOCK_DOC))
     proc = cli("run", str(path), "--protocol", "hcp", "--deadlock", "none", "--json", "--no-trace")
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 1, proc.stderr  # R2206: a deadlock is a negative verdict
     summary = json.loads(proc.stdout)
     assert summary["verdict"] == "deadlock" and summary["detail"]["cycle"] == [0, 1]
 

@@ -92,6 +92,6 @@ def test_cli_good_options_run(cli, tmp_path, args):
 
     path.write_text(dump_scenario(TINY))
     proc = cli("run", str(path), *args, "--json", "--no-trace")
-    assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
+    assert proc.returncode == (0 if summary["verdict"] == "finished" else 1), proc.stderr  # R2206
     assert summary["protocol"] == args[1] and summary["verdict"] in ("finished", "deadlock")
