@@ -11,6 +11,7 @@ import numpy as np
 
 from .refimpl.engine import RunOptions, run_scenario
 from .spec.errors import InputError, InterpreterBug
+from .spec.jsontext import get_json_text
 from .spec.events import VERDICTS
 from .spec.faults import (
     DEFAULT_HEARTBEAT,
@@ -77,12 +78,12 @@ def resolve_fault_options(scenario: Any, protocol: str, kw: dict) -> tuple[Fault
     for text in kw.get("crash") or ():
         m = _CRASH.match(text)
         if not m:
-            raise InputError(f"must be AGENT@STEP (e.g. 2@100), got {text!r:.40}", field="--crash")
+            raise InputError(f"must be AGENT@STEP (e.g. 2@100), got {get_json_text(text)}", field="--crash")
         data.setdefault("crash", []).append({"agent": int(m.group(1)), "step": int(m.group(2))})
     for text in kw.get("miss") or ():
         m = _MISS.match(text)
         if not m:
-            raise InputError(f"must be AGENT:OBJECT (e.g. 2:5), got {text!r:.40}", field="--miss")
+            raise InputError(f"must be AGENT:OBJECT (e.g. 2:5), got {get_json_text(text)}", field="--miss")
         data.setdefault("miss", []).append({"agent": int(m.group(1)), "object": int(m.group(2))})
     source = path or "fault options"
     schedule = parse_fault_schedule(data, source=source)

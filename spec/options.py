@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from .errors import InputError
+from .jsontext import get_json_text
 
 __all__ = ["PROTOCOL_OPTIONS", "get_flag", "parse_protocol_options"]
 
@@ -50,9 +51,9 @@ def parse_protocol_options(protocol: str, given: dict[str, Any]) -> tuple[tuple[
             raise InputError(f"applies only to --protocol {'|'.join(protocols)}, not {protocol}", field=flag)
         if kind == "choice":
             if value not in choices:
-                raise InputError(f"must be one of {', '.join(choices)}, got {value!r:.40}", field=flag)
+                raise InputError(f"must be one of {', '.join(choices)}, got {get_json_text(value)}", field=flag)
         elif isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise InputError(f"must be an integer >= 1, got {value!r:.40}", field=flag)
+            raise InputError(f"must be an integer >= 1, got {get_json_text(value)}", field=flag)
         out.append((name, value))
     if protocol == "hcp":
         scheme = given.get("deadlock", "priority")
