@@ -227,7 +227,16 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                 doc = _hostile_document(kind, cls, fx) if text is None else text.encode()
                 args = [a.replace("{s}", fx["s.json"]) for a in argv]
                 add(FuzzCase(cls, [a.replace("{}", "doc.json") for a in args], files={"doc.json": doc},
-                             must_refuse=True))
+                             must_refuse=True, check=_mentions(cls)))
+    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": []'
+    for cls, doc in (("huge-integer", manifest + b', "n": ' + HUGE.encode() + b"}"),
+                     ("deep-nesting", manifest + b', "n": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"),
+                     ("duplicate-keys", manifest + b', "vectors": []}')):
+        add(FuzzCase(cls, ["conform", "--vectors", "corpus", "--", "true"], files={"corpus/MANIFEST.json": doc},
+                     must_refuse=True, check=_mentions(cls)))
+        header = doc.replace(manifest, b'{"scenario": {}').replace(b'"vectors": []}', b'"scenario": {}}')
+        add(FuzzCase(cls, ["check-trace", "events.jsonl"], must_refuse=True, files={"events.jsonl": header + b"\n"},
+                     check=_mentions(cls)))
     for argv in STDIN_COMMANDS:
         kind = "scenario" if argv[0] == "run" else "problem"
         for data, refuse in ((b"", True), (b"\xff\xfe\x00", True), (b"{]", True), (b"null", True),
@@ -257,6 +266,17 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
     if only:
         cases = [c for c in cases if c.kind in only]
     return cases, uncovered
+
+
+#: R2221: what the refusal of each JSON class must say (so it is refused for the right reason).
+_REASONS = {"huge-integer": "digits", "deep-nesting": "nested", "duplicate-keys": "duplicate key"}
+
+
+def _mentions(cls: str) -> Callable[[Any], str | None]:
+    def check(result: Any) -> str | None:
+        word = _REASONS[cls]
+        return None if word in result.stderr else f"refused, but not for the {cls} ('{word}' not named)"
+    return check
 
 
 def _succeeded(result: Any) -> str | None:
