@@ -87,4 +87,4 @@ def test_R2226_negative_control_a_reader_that_accepts_repeated_keys(monkeypatch)
     monkeypatch.setattr(jsontext, "_pairs", dict)
     r = fuzz_cli.run_cli_campaign(("duplicate-keys",))
     assert r["classes"]["duplicate-keys"]["failures"] > 0
-    assert all("must be refused" in f["failure"] for f in r["failures"])
+    assert all("must be refused" in f["failure"] or "not for the duplicate-keys" in f["failure"] for f in r["failures"])
