@@ -263,6 +263,11 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                  b'"cost": 1e999}]}}', b'{"id": 1, "type": "run", "scenario": {}, "options": {"protocol": "ccp", '
                  b'"keyframe_interval": -1}, "trace": "KEEP.json"}'):
         add(FuzzCase("serve-session", ["serve"], stdin=line + b"\n" + init + b"\n", check=_answered_init))
+    scenario = open(fx["s.json"], "rb").read().decode("utf-8")
+    for trace in ("/dev/full", "/proc/ostlab-fuzz/x.mcap", "KEEP.json", "."):
+        run = json.dumps({"id": 1, "type": "run", "scenario": json.loads(scenario), "trace": trace,
+                          "options": {"protocol": "ccp", "keyframe_interval": 10}}).encode()
+        add(FuzzCase("serve-session", ["serve"], stdin=run + b"\n" + init + b"\n", check=_answered_init))
     if only:
         cases = [c for c in cases if c.kind in only]
     return cases, uncovered
