@@ -199,10 +199,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
             if _is_numeric(param):
                 for value in NUMERIC_VALUES:
                     bad = value in ("nan", "inf", "-inf", "1e309", "")
-                    if path in SLOW and not (bad or value in ("-1", "0", str(2 ** 63), "1" + "0" * 30)):
-                        continue
-                    if path in SLOW and value in (str(2 ** 63), "1" + "0" * 30) and name not in ("--seed",):
-                        pass  # huge counts on slow commands must be refused (or capped) too
+                    # (on a slow command every value given is one it must refuse or bound: -1, 0 and the huge)
                     add(FuzzCase("numeric-option", _with_option(base, name, value), must_refuse=bad))
             elif not isinstance(param.type, click.Path):
                 for value in TEXT_VALUES:
@@ -462,8 +459,6 @@ def run_cli_campaign(only: tuple[str, ...] = (), seconds: float = CASE_SECONDS,
             row[_exit_column(r["exit"])] += 1
             if r["failure"]:
                 row["failures"] += 1
-                if r["exit"] == 3:
-                    row["exit3"] += 0  # counted in the exit column
                 if r["failure"].startswith("hang"):
                     row["hangs"] += 1
                 if r["lost"]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from .spec.coordination import Problem, parse_problem
-from .spec.errors import InputError
 from .spec.jsontext import parse_json_text
 from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario, parse_scenario
 
