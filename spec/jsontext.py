@@ -15,8 +15,6 @@ import math
 import re
 from typing import Any
 
-import numpy as np
-
 from .errors import InputError
 
 __all__ = ["MAX_JSON_DEPTH", "MAX_INT_DIGITS", "parse_json_text", "get_json_depth", "get_json_type_name",
@@ -30,6 +28,8 @@ MAX_INT_DIGITS = 1000
 _STRING = re.compile(rb'"[^"]*"')
 _ESCAPE = re.compile(rb"\\.", re.DOTALL)
 _KEEP = bytes(range(256)).translate(None, b'"[]{}')
+_PARENS = bytes.maketrans(b"[]{}", b"()()")
+_OPEN_RUN = re.compile(rb"\(+")
 _LONG_DIGITS = re.compile(rb"[0-9]{%d,}" % (MAX_INT_DIGITS + 1))
 
 
@@ -61,9 +61,15 @@ def get_json_text(value: Any, limit: int = 40) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def get_json_depth(data: bytes) -> int:
-    """R022: the deepest nesting of ``[`` and ``{`` in JSON text (brackets inside strings do not count)."""
-    return _get_depth(_get_structure(data))
+def get_json_depth(data: bytes, limit: int | None = None) -> int:
+    """R022: the deepest nesting of ``[`` and ``{`` in JSON text (brackets inside strings do not count).
+
+    With ``limit``, counting stops once the depth is known to pass it (the result is then ``limit + 1``).
+
+    >>> get_json_depth(b'{"a": [1, [2]], "b": "[[["}')
+    3
+    """
+    return _get_depth(_get_structure(data), limit)
 
 
 def _get_structure(data: bytes) -> bytes:
@@ -73,12 +79,19 @@ def _get_structure(data: bytes) -> bytes:
     return _STRING.sub(b"", data.translate(None, _KEEP))
 
 
-def _get_depth(bare: bytes) -> int:
-    codes = np.frombuffer(bare, dtype=np.uint8)
-    if codes.size == 0:
-        return 0
-    steps = np.isin(codes, (0x5B, 0x7B)).astype(np.int64) - np.isin(codes, (0x5D, 0x7D)).astype(np.int64)
-    return int(np.cumsum(steps).max(initial=0))
+def _get_depth(bare: bytes, limit: int | None = None) -> int:
+    """Peel innermost bracket pairs, one nesting level per pass (no per-character Python loop)."""
+    s = bare.translate(_PARENS)
+    depth = 0
+    while s:
+        if limit is not None and depth > limit:
+            return limit + 1
+        t = s.replace(b"()", b"")
+        if t == s:  # unbalanced brackets (malformed JSON): the longest run of openers still nests
+            runs = [len(m) for m in _OPEN_RUN.findall(s)]
+            return depth + max(runs, default=0)
+        s, depth = t, depth + 1
+    return depth
 
 
 def _pairs(pairs: list[tuple[str, Any]]) -> dict:
@@ -110,9 +123,9 @@ def parse_json_text(data: str | bytes, source: str | None = None) -> Any:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError("is not UTF-8 text", source=source) from None
-    depth = _get_depth(_get_structure(raw))
+    depth = _get_depth(_get_structure(raw), MAX_JSON_DEPTH)
     if depth > MAX_JSON_DEPTH:
-        raise InputError(f"JSON nested {depth} levels deep; at most {MAX_JSON_DEPTH} (R022)", source=source)
+        raise InputError(f"JSON nested more than {MAX_JSON_DEPTH} levels deep (R022)", source=source)
     long = _LONG_DIGITS.search(raw)
     if long is not None:  # (rare: look again with the strings taken out)
         bare = re.sub(rb'"[^"]*"', b'""', _ESCAPE.sub(b"", raw))

@@ -49,8 +49,13 @@ def test_R022_depth_is_measured_outside_strings():
     assert get_json_depth(b'["\\"[[", {"x": "\\\\"}]') == 2
     ok = "[" * MAX_JSON_DEPTH + "]" * MAX_JSON_DEPTH
     assert parse_json_text(ok) is not None
-    with pytest.raises(InputError, match="nested 100001 levels deep"):
+    assert get_json_depth(b"[" * 5000 + b"]" * 5000) == 5000 and get_json_depth(b"[[[", limit=10) == 3
+    with pytest.raises(InputError, match="nested more than 100 levels deep"):
         parse_json_text("[" * 100_001 + "]" * 100_001)
+    with pytest.raises(InputError, match="nested more than 100 levels deep"):
+        parse_json_text("[" * 101 + "]" * 101)
+    with pytest.raises(InputError, match="nested more than 100 levels deep"):
+        parse_json_text("[" * 100_000)  # unbalanced
 
 
 def test_R023_huge_numbers_are_refused_before_conversion():
