@@ -164,6 +164,8 @@ def test_R2216_bench_fault_cases_fit_the_scenario():
             assert all(0 <= c["agent"] < n for c in doc.get("crash", [])), (n, label)
     assert [c["agent"] for c in get_fault_cases("ccp", 10)[1][1]["crash"]] == [3, 7]
     assert not any("crash" in doc for _, doc, _ in get_fault_cases("hcp", 1))
+    r = invoke("bench", "engines", "--faults", "--agents", "5", "--objects", "5", "--repeat", "1", "--protocol", "hcp")
+    assert r.exit_code == 0 and "does not exist" not in r.output and "crashes" in r.stdout, r.output
 
 
 def test_R2217_the_ga_has_a_stated_size_budget(here):
