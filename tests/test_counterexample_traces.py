@@ -44,6 +44,21 @@ def test_R1710_every_event_matches_its_embedded_schema(counterexample):
     assert sent and all(isinstance(r["deliver_at"], int) and r["deliver_at"] > r["step"] for r in sent)
 
 
+def test_R1710_R1713_a_consistency_counterexample_is_valid_and_rechecks(tmp_path):
+    """L = 1 < D = 2 (R1709): CCP's consistency violation, verdict did_not_terminate, re-checked by --verify."""
+    cx = tmp_path / "c.mcap"
+    r = invoke("check", "-n", "2", "-m", "2", "--max-delay", "2", "--latency", "1", "--counterexample", str(cx))
+    assert r.exit_code == 12, r.output
+    with open_trace(str(cx)) as reader:
+        events = list(reader.events())
+        assert reader.summary["verdict"] == "did_not_terminate"
+        assert reader.summary["detail"]["kind"] == "consistency"
+    for topic, _, record in events:
+        jsonschema.Draft202012Validator(json.loads(get_schema_bytes(topic))).validate(record)
+    v = invoke("replay", str(cx), "--verify")
+    assert v.exit_code == 0 and "re-checked" in v.stdout, v.output
+
+
 def test_R1711_summary_has_messages_and_a_verdict(counterexample):
     with open_trace(str(counterexample)) as reader:
         events = list(reader.events())
