@@ -552,15 +552,20 @@ def test_R2058_the_coordinator_variant_survives_a_lost_found_message():
 
 
 def test_R2059_hcp_discards_stray_answers_under_faults():
-    """Campaign seed 5, run 8 (found by ``ostlab campaign faults``): a duplicated HCP release."""
-    import numpy as np
+    """Campaign seed 5, run 8 (found by ``ostlab campaign faults`` before its R2040 reweighting): a
+    duplicated HCP release. The run is kept here as data, so the campaign's draws may change."""
+    from ostlab.spec.scenario import parse_scenario
 
-    from ostlab.cmd_faults import draw_campaign_run
-
-    rng = np.random.Generator(np.random.PCG64(5))
-    for k in range(9):
-        scenario, options, data = draw_campaign_run(k, rng)
-    assert options.protocol == "hcp" and data["random"]["duplicate"] > 0
+    scenario = parse_scenario({
+        "format": "ostlab-scenario/1", "area": {"width": 29, "height": 6}, "agents": 3, "seed": 1188095413,
+        "nmax": 3, "objects": [{"location": [3, 0], "destination": [10, 0], "agents_needed": 1},
+                               {"location": [3, 2], "destination": [18, 0], "agents_needed": 2},
+                               {"location": [11, 1], "destination": [9, 2], "agents_needed": 2},
+                               {"location": [17, 2], "destination": [20, 4], "agents_needed": 1},
+                               {"location": [17, 2], "destination": [28, 4], "agents_needed": 1}]})
+    data = {"format": F, "random": {"seed": 1293032981, "loss": 0.127, "duplicate": 0.121, "delay_max": 3,
+                                    "reorder": 0.0}}
+    options = RunOptions(protocol="hcp", faults=parse_fault_schedule(data))
     sink = ListSink()
     summary = run_scenario(scenario, options, sink).summary
     assert summary["verdict"] in VERDICTS
