@@ -8,6 +8,7 @@ a command writes are byte-identical with and without it (R004).
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from typing import Any, Callable, Iterator
 
@@ -15,9 +16,12 @@ __all__ = ["is_progress_shown", "make_bar", "get_run_progress", "StepWatcher"]
 
 
 def is_progress_shown(progress: bool | None) -> bool:
-    """R2215: show a bar when asked, or by default when standard error is a terminal."""
+    """R2215: show a bar when asked, else as ``OSTLAB_PROGRESS`` (1 or 0) says, else when stderr is a terminal."""
     if progress is not None:
         return bool(progress)
+    env = os.environ.get("OSTLAB_PROGRESS")
+    if env in ("0", "1"):
+        return env == "1"
     try:
         return sys.stderr.isatty()
     except (AttributeError, ValueError):

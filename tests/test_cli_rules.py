@@ -154,6 +154,21 @@ def test_R2215_progress_goes_to_stderr_and_changes_no_output(here):
     assert "step engine" in a.stderr and "step engine" not in b.stderr
     c = invoke("check", "-n", "2", "-m", "1", "--progress")
     assert c.exit_code == 0 and "distinct states" in c.stderr
+    with open("p.json", "w", encoding="utf-8") as fh:
+        json.dump({"objects": [{"id": i, "location": [i, 1], "destination": [5, 5], "agents_needed": 1}
+                               for i in range(4)], "agents": [{"id": 0, "location": [0, 0], "cost": 0}]}, fh)
+    g = invoke("solve", "p.json", "--method", "ga", "--generations", "3", "--progress", "--json")
+    g0 = invoke("solve", "p.json", "--method", "ga", "--generations", "3", "--json")
+    assert "generation" in g.stderr and g.stdout == g0.stdout and "generation" not in g0.stderr
+
+
+def test_R2215_bench_progress_follows_ostlab_progress(monkeypatch):
+    monkeypatch.setenv("OSTLAB_PROGRESS", "1")
+    r = invoke("bench", "engines", "--agents", "2", "--objects", "2", "--repeat", "1", "--protocol", "ccp")
+    assert r.exit_code == 0 and "timed runs" in r.stderr, r.output
+    monkeypatch.setenv("OSTLAB_PROGRESS", "0")
+    q = invoke("bench", "engines", "--agents", "2", "--objects", "2", "--repeat", "1", "--protocol", "ccp")
+    assert q.exit_code == 0 and "timed runs" not in q.stderr
 
 
 def test_R2216_bench_fault_cases_fit_the_scenario():
