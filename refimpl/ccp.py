@@ -151,6 +151,7 @@ class CCPLogic(CarryLogic):
             cost={j: base_cost for j in range(self.n)},
             location={j: tuple(m["roster"][j][1]) for j in range(self.n)},
             unscheduled=list(range(len(keys))),
+            moves=self.engine.scenario.moves,
         )
 
     def get_decision_extra(self, a: "Agent") -> dict:

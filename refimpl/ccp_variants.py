@@ -206,7 +206,7 @@ class BatchLogic(CCPLogic):
         m["id_of"] = {k: i for i, k in enumerate(keys)}
         m["replica"] = CoordinationState(
             objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
-            cost=m["cost"], location=m["location"], unscheduled=list(range(len(keys))),
+            cost=m["cost"], location=m["location"], unscheduled=list(range(len(keys))), moves=self.engine.scenario.moves,
         )
         self._select_and_broadcast(a)
 

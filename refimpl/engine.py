@@ -152,7 +152,7 @@ class Engine:
             o.owner = next(j for j, r in enumerate(subareas) if r.contains(o.location))
         self.agents = []
         for j in range(scenario.agents):
-            a = Agent(j, scenario.base, list(scenario.sweep_paths[j]))
+            a = Agent(j, scenario.get_start(j), list(scenario.sweep_paths[j]))
             a.modules = {m.name: m.initial for m in self.protocol.modules}
             self.agents.append(a)
             self._advance_waypoints(a)
@@ -296,7 +296,7 @@ class Engine:
 
     def move_agent(self, agent: Agent, target: Cell) -> None:
         """R102: one step toward ``target``."""
-        agent.position = compute_step_toward(agent.position, target)
+        agent.position = compute_step_toward(agent.position, target, self.scenario.moves)
 
     # -- the step ----------------------------------------------------------------------------
     def keyframe(self) -> dict:

@@ -32,6 +32,7 @@ import heapq
 import numpy as np
 
 from ..spec.coordination import Assignment, Problem, Schedule
+from ..spec.world import get_distance
 
 __all__ = ["compute_schedule_fast"]
 
@@ -71,7 +72,8 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     ox = np.array([o.location[0] for o in objs], dtype=np.int64)
     oy = np.array([o.location[1] for o in objs], dtype=np.int64)
     need = [o.agents_needed for o in objs]
-    carry = [max(abs(o.location[0] - o.destination[0]), abs(o.location[1] - o.destination[1])) for o in objs]
+    carry = [get_distance(o.location, o.destination, problem.moves) for o in objs]
+    combine = np.add if problem.moves == 4 else np.maximum  # R106: Manhattan or Chebyshev
     dest = [o.destination for o in objs]
     index = np.arange(m, dtype=np.int64)
     agent_index = np.arange(n, dtype=np.int64)
@@ -99,7 +101,7 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
         np.abs(key, out=key)
         np.subtract(ys, g.cell[1], out=tmp)
         np.abs(tmp, out=tmp)
-        np.maximum(key, tmp, out=key)
+        combine(key, tmp, out=key)
         key *= m
         key += ids
         if alive[3]:
@@ -185,7 +187,7 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
         np.abs(key, out=key)
         np.subtract(ay, oy[i], out=tmp)
         np.abs(tmp, out=tmp)
-        np.maximum(key, tmp, out=key)
+        combine(key, tmp, out=key)
         key *= n
         key += base
         k = need[i]

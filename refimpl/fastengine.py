@@ -50,6 +50,7 @@ from ..spec.events import (
 from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.world import Cell, get_distance
+from ..spec.world import get_position_after as _get_position_after
 from .ccp import CCPLogic
 from .hcp import FREE_MOTION, HCPLogic
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
@@ -64,7 +65,7 @@ def _sign(v: int) -> int:
     return (v > 0) - (v < 0)
 
 
-def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
+def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> Cell:
     """R1904: the cell after ``k`` steps from ``position`` toward ``target`` (R102, in O(1)).
 
     >>> get_position_after((0, 0), (5, 2), 3)
@@ -72,28 +73,37 @@ def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
     >>> get_position_after((0, 0), (5, 2), 99)
     (5, 2)
     """
+    if moves != 8:
+        return _get_position_after(position, target, k, moves)  # R107
     dx, dy = target[0] - position[0], target[1] - position[1]
     return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
 
 
-def compute_sweep_arrivals(base: Cell, path: list[Cell]) -> list[int]:
+def compute_sweep_arrivals(base: Cell, path: list[Cell], moves: int = 8) -> list[int]:
     """R1904: the step at whose start an agent sweeping from ``base`` at step 0 stands on waypoint k."""
     out, t, pos = [], 0, base
     for w in path:
-        t += get_distance(pos, w)
+        t += get_distance(pos, w, moves)
         out.append(t)
         pos = w
     return out
 
 
-def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int, int, int]]:
-    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight."""
+def _sweep_pieces(base: Cell, path: list[Cell], moves: int = 8) -> list[tuple[int, int, int, int, int, int]]:
+    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight.
+
+    With 4 moves (R107) a move is along x, then along y (no diagonal piece).
+    """
     pieces = [(0, base[0], base[1], 0, 0, 0)]
     t, (x, y) = 0, base
     for w in path:
         ax, ay = abs(w[0] - x), abs(w[1] - y)
         sx, sy = _sign(w[0] - x), _sign(w[1] - y)
-        diag = min(ax, ay)
+        diag = min(ax, ay) if moves == 8 else 0
+        if moves == 4 and ax:
+            pieces.append((t, x, y, sx, 0, ax))
+            t, x = t + ax, x + sx * ax
+            ax = 0
         if diag:
             pieces.append((t, x, y, sx, sy, diag))
             t, x, y = t + diag, x + sx * diag, y + sy * diag
@@ -105,7 +115,8 @@ def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int
     return pieces
 
 
-def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int) -> list[float]:
+def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int,
+                        moves: int = 8) -> list[float]:
     """R1904, R404: for each cell, the first step at whose start a sweeping agent senses it (inf: never).
 
     Along a piece ``p + d k`` (``0 <= k <= length``) each coordinate is within ``r`` of the cell for
@@ -117,7 +128,7 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     if not cells:
         return []
     r = sensor_range
-    p = np.array(_sweep_pieces(base, path), dtype=np.int64)
+    p = np.array(_sweep_pieces(base, path, moves), dtype=np.int64)
     t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
     c = np.array(cells, dtype=np.int64)
     ox, oy = c[:, 0][None, :], c[:, 1][None, :]
@@ -140,14 +151,16 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
 class _SharedRounds:
     """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
 
-    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int):
+    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int,
+                 moves: int = 8):
         # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
         self.keys = keys
         m = len(keys)
         self.n = n
         self.lx = np.array([k[0] for k in keys], dtype=np.int64)
         self.ly = np.array([k[1] for k in keys], dtype=np.int64)
-        self.carry = [get_distance((k[0], k[1]), (k[2], k[3])) for k in keys]
+        self.carry = [get_distance((k[0], k[1]), (k[2], k[3]), moves) for k in keys]
+        self.combine = np.add if moves == 4 else np.maximum  # R106
         self.need = [k[4] for k in keys]
         self.cost = np.full(n, base_cost, dtype=np.int64)
         self.ax = np.array([c[0] for c in locations], dtype=np.int64)
@@ -163,7 +176,7 @@ class _SharedRounds:
         """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
         idx = np.array(agents, dtype=np.int64)
         c = (self.cost[idx][:, None]
-             + np.maximum(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
+             + self.combine(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
                           np.abs(self.ly[None, :] - self.ay[idx][:, None]))
              + self.masked[None, :])
         return c.argmin(axis=1).tolist()
@@ -178,7 +191,7 @@ class _SharedRounds:
         sel = self.current
         cands = sorted(set(sel))
         ci = np.array(cands, dtype=np.int64)
-        reach = self.cost[None, :] + np.maximum(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
+        reach = self.cost[None, :] + self.combine(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
                                                 np.abs(self.ly[ci][:, None] - self.ay[None, :]))
         order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
         best = None
@@ -214,7 +227,7 @@ def init_sense_plan(engine, a: Agent) -> None:
     own = a.mem["unfound"]
     sc = engine.scenario
     steps = sc.get_derived(("sense_steps", a.id, tuple(own)), lambda: compute_sense_steps(
-        sc.base, sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range))
+        sc.get_start(a.id), sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range, sc.moves))
     a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
     a.mem["sense_next"] = 0
 
@@ -282,7 +295,8 @@ class FastCCPLogic(CCPLogic):
         sig = (start, tuple(keys), tuple(locations))
         groups = self.engine.coord_groups
         if sig not in groups:
-            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
+            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n,
+                                        self.engine.scenario.moves)
         g = groups[sig]
         m["group"] = g
         m["coord_start"] = start
@@ -657,7 +671,8 @@ class FastEngine(Engine):
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
         self.arrivals = scenario.get_derived("sweep_arrivals", lambda: [
-            compute_sweep_arrivals(scenario.base, p) for p in scenario.sweep_paths])
+            compute_sweep_arrivals(scenario.get_start(j), p, scenario.moves)
+            for j, p in enumerate(scenario.sweep_paths)])
         self.search_end = [arr[-1] if arr else 0 for arr in self.arrivals]
         # R1904: each agent's motion as ("sweep", t0, progress at t0) | ("line", t0, p0, target) | ("still", p)
         self.segment: list[tuple] = [("sweep", 0, 0)] * len(self.agents)
@@ -720,10 +735,10 @@ class FastEngine(Engine):
             k = bisect_right(arr, prog)
             if k >= len(path):
                 return path[-1], k, prog
-            prev, t0 = (self.scenario.base, 0) if k == 0 else (path[k - 1], arr[k - 1])
-            return get_position_after(prev, path[k], prog - t0), k, prog
+            prev, t0 = (self.scenario.get_start(j), 0) if k == 0 else (path[k - 1], arr[k - 1])
+            return get_position_after(prev, path[k], prog - t0, self.scenario.moves), k, prog
         if seg[0] == "line":
-            return get_position_after(seg[2], seg[3], step - seg[1]), None, None
+            return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
         return seg[1], None, None
 
     def materialize(self, a: Agent, step: int) -> None:
@@ -824,7 +839,7 @@ class FastEngine(Engine):
 
     def get_arrival(self, a: Agent, target: Cell, now: int) -> float:
         """R1904: the step at whose start agent ``a``, moving from its cell at ``now``, stands on ``target``."""
-        return now + get_distance(a.position, target)
+        return now + get_distance(a.position, target, self.scenario.moves)
 
     def get_next_layer_step(self) -> float:
         """R1914: the next step at which the engine itself acts (a fault layer's timer); none here."""
@@ -919,7 +934,7 @@ class FastEngine(Engine):
                     self.sink.emit(TOPIC_OBJECT, s, {"step": s, "object": obj.id, "event": "pickup",
                                                      "agents": carriers, "position": list(obj.position)})
                 self.carrier_of[oid] = carriers[0]
-                obj.position = get_position_after(positions.pop(), (obj.key[2], obj.key[3]), 1)
+                obj.position = get_position_after(positions.pop(), (obj.key[2], obj.key[3]), 1, self.scenario.moves)
         self.step_no = s + 1
         wake_at = self.wake_at
         compute_wake = self.logic.compute_wake

@@ -127,7 +127,7 @@ class FaultyFastCCPRounds:
         _, lx, ly = m["key_xy"]
         u = np.array(state.unscheduled, dtype=np.int64)
         x, y = state.location[a.id]
-        reach = np.maximum(np.abs(lx[u] - x), np.abs(ly[u] - y))  # C_ij - CA_j: CA_j is common to all i
+        reach = (np.add if state.moves == 4 else np.maximum)(np.abs(lx[u] - x), np.abs(ly[u] - y))  # R106: C_ij - CA_j
         return int(u[int(reach.argmin())])  # the first least entry: the least i (unscheduled ascends)
 
     def action_close_round(self, a: Agent) -> None:

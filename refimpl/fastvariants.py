@@ -140,7 +140,7 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         sig = ("batch", self.engine.step_no, tuple(m["key_of"]), tuple(costs), tuple(locations))
         groups = self.engine.coord_groups
         if sig not in groups:
-            groups[sig] = _SharedRounds(m["key_of"], costs, locations, n)  # CA_j per agent (R1422)
+            groups[sig] = _SharedRounds(m["key_of"], costs, locations, n, self.engine.scenario.moves)  # CA_j per agent (R1422)
         m["group"] = groups[sig]
         m["group_replica"] = state
         m["round_base"] = m["round"]

@@ -505,6 +505,7 @@ class CCPRecoveryLogic(CCPLogic):
             cost={j: base_cost for j in agents},
             location={j: tuple(m["roster"][j][1]) for j in agents},
             unscheduled=list(range(len(keys))),
+            moves=e.scenario.moves if (e := self.engine) else 8,
         )
         m["round"] = 0
         if keys:
@@ -545,7 +546,7 @@ class CCPRecoveryLogic(CCPLogic):
         pos, free = a.position, e.step_no
         if a.modules["motion"] == "MOVING" and a.target is not None:
             dest = (a.target[2], a.target[3])
-            free = e.step_no + get_distance(pos, dest)
+            free = e.step_no + get_distance(pos, dest, e.scenario.moves)
             pos = dest
         return {"epoch": m["epoch"], "position": pos, "free_at": free, "done": sorted(m["lifted"])}
 

@@ -428,7 +428,8 @@ class HCPLogic(CarryLogic):
         key = m["job"]["key"]
         current = [(s, pos) for s, att, pos in m["offers_in"] if att == r["attempt"]]
         stale = [(s, att) for s, att, _ in m["offers_in"] if att != r["attempt"]]
-        chosen, rest = compute_partner_selection(current, (key[0], key[1]), r["need"])
+        chosen, rest = compute_partner_selection(current, (key[0], key[1]), r["need"],
+                                                 self.engine.scenario.moves)
         for s in chosen:
             self.engine.send(a, "accept", {"attempt": r["attempt"], "object": key}, recipients=(s,))
         for s in rest:

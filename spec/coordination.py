@@ -69,10 +69,11 @@ class Problem:
 
     objects: tuple[ProblemObject, ...]
     agents: tuple[ProblemAgent, ...]
+    moves: int = 8  # R106: the world's metric (distances are steps)
 
     @classmethod
-    def build(cls, objects: Iterable[ProblemObject], agents: Iterable[ProblemAgent]) -> "Problem":
-        return cls(tuple(sorted(objects, key=lambda o: o.id)), tuple(sorted(agents, key=lambda a: a.id)))
+    def build(cls, objects: Iterable[ProblemObject], agents: Iterable[ProblemAgent], moves: int = 8) -> "Problem":
+        return cls(tuple(sorted(objects, key=lambda o: o.id)), tuple(sorted(agents, key=lambda a: a.id)), moves)
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,6 +104,7 @@ class CoordinationState:
     location: dict[int, Cell]
     unscheduled: list[int] = field(default_factory=list)  # ascending object ids
     assignments: list[Assignment] = field(default_factory=list)
+    moves: int = 8  # R106: the world's metric
 
     @classmethod
     def from_problem(cls, problem: Problem) -> "CoordinationState":
@@ -111,6 +113,7 @@ class CoordinationState:
             cost={a.id: a.cost for a in problem.agents},
             location={a.id: a.location for a in problem.agents},
             unscheduled=sorted(o.id for o in problem.objects),
+            moves=problem.moves,
         )
 
     @property
@@ -120,7 +123,7 @@ class CoordinationState:
 
 def get_reach_cost(state: CoordinationState, object_id: int, agent_id: int) -> int:
     """R703: C_ij = CA_j + dist(loc_j, l_i), the time at which agent j could be at object i."""
-    return state.cost[agent_id] + get_distance(state.location[agent_id], state.objects[object_id].location)
+    return state.cost[agent_id] + get_distance(state.location[agent_id], state.objects[object_id].location, state.moves)
 
 
 def compute_selection(state: CoordinationState, agent_id: int) -> int | None:
@@ -161,7 +164,7 @@ def process_assignment(state: CoordinationState, object_id: int) -> Assignment:
     """R705 (step 3): schedule Opt; each assigned agent sets CA_j = M_p + dist(l_p, d_p), loc_j = d_p."""
     obj = state.objects[object_id]
     start = compute_threshold(state, object_id)
-    finish = start + get_distance(obj.location, obj.destination)
+    finish = start + get_distance(obj.location, obj.destination, state.moves)
     agents = compute_assigned_agents(state, object_id)
     for j in agents:
         state.cost[j] = finish

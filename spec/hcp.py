@@ -54,13 +54,13 @@ def is_outranked(own: Stamp, held: Iterable[Stamp]) -> bool:
 
 
 def compute_partner_selection(offers: list[tuple[int, Cell]], location: Cell,
-                              need: int) -> tuple[list[int], list[int]]:
+                              need: int, moves: int = 8) -> tuple[list[int], list[int]]:
     """R1323: at the window's close choose the ``need`` offerers closest to the object.
 
     Offers are ``(agent, position stated in its offer)``; closeness is the distance to the
     object's location, ties go to the smaller id.  Returns (chosen, not chosen), each by id.
     """
-    ranked = sorted((get_distance(pos, location), agent) for agent, pos in offers)
+    ranked = sorted((get_distance(pos, location, moves), agent) for agent, pos in offers)
     chosen = sorted(agent for _, agent in ranked[:need])
     rest = sorted(agent for _, agent in ranked[need:])
     return chosen, rest
@@ -139,7 +139,7 @@ def compute_hcp_bound(scenario: Scenario, timeout: int = 0, backoff: int = 0) ->
     per object one request round (2 latencies), a reach, a carry and a return (a diameter each),
     plus each scheme's waiting (a timeout and the largest back-off), and one latency to learn the end."""
     d, lat, m, n = scenario.area.diameter, scenario.latency, len(scenario.objects), scenario.agents
-    sweep = max(get_path_length(scenario.base, p) for p in scenario.sweep_paths)
+    sweep = max(get_path_length(scenario.get_start(j), p, scenario.moves) for j, p in enumerate(scenario.sweep_paths))
     per_object = 3 * d + 4 * lat + timeout + backoff * (n + m)
     return sweep + m * per_object + lat
 

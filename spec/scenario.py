@@ -17,9 +17,9 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InputError
-from .search import DEFAULT_SENSOR_RANGE, compute_partition_shape, compute_subareas, compute_sweep_path
+from .search import DEFAULT_SENSOR_RANGE, SWEEPS, compute_partition_shape, compute_subareas, compute_sweep_path
 from .validate import check_cell, check_int, check_list, check_object
-from .world import DEFAULT_AREA, Area, Cell, Rect
+from .world import DEFAULT_AREA, MOVES, Area, Cell, Rect
 
 __all__ = [
     "SCENARIO_FORMAT",
@@ -36,6 +36,9 @@ __all__ = [
     "generate_scenario",
     "get_default_scenario",
 ]
+
+#: R220: the n_i distributions of the generator.
+NDISTS = ("uniform", "low", "high")
 
 #: R201: the format tag this ostlab reads and writes.
 SCENARIO_FORMAT = "ostlab-scenario/1"
@@ -79,6 +82,9 @@ class Scenario:
     partition: tuple[int, int] | None = None
     seed: int | None = None
     nmax: int | None = None
+    moves: int = 8  # R105: 8- or 4-connected moves
+    start: str = "base"  # R221: every agent starts at the base, or in its subarea
+    sweep: str = "long"  # R222: the sweep pattern
     _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     @property
@@ -102,7 +108,16 @@ class Scenario:
     @property
     def sweep_paths(self) -> list[list[Cell]]:
         """R403: agent j's waypoints."""
-        return self.get_derived("paths", lambda: [compute_sweep_path(r, self.sensor_range) for r in self.subareas])
+        return self.get_derived("paths", lambda: [compute_sweep_path(r, self.sensor_range, self.sweep)
+                                                  for r in self.subareas])
+
+    def get_start(self, agent: int) -> Cell:
+        """R221: agent j's cell at step 0: the base, or (``start: "subarea"``) its sweep's first waypoint."""
+        if self.start == "subarea":
+            path = self.sweep_paths[agent]
+            if path:
+                return path[0]
+        return self.base
 
 
 def compute_object_ids(keys: list[ObjectKey]) -> list[int]:
@@ -127,7 +142,7 @@ def _parse(data: Any) -> Scenario:
         data,
         (),
         ("format", "agents", "objects"),
-        ("area", "base", "sensor_range", "latency", "partition", "seed", "nmax"),
+        ("area", "base", "sensor_range", "latency", "partition", "seed", "nmax", "moves", "start", "sweep"),
     )
     fmt = root["format"]
     if fmt != SCENARIO_FORMAT:
@@ -159,6 +174,15 @@ def _parse(data: Any) -> Scenario:
             compute_partition_shape(n, area.width, area.height)
         except InputError as err:
             raise InputError(err.reason, field="agents") from None
+    moves = root.get("moves", 8)
+    if type(moves) is not int or moves not in MOVES:
+        raise InputError(f"must be 8 or 4, got {moves!r:.40}", field="moves")
+    start = root.get("start", "base")
+    if start not in ("base", "subarea"):
+        raise InputError(f"must be 'base' or 'subarea', got {start!r:.40}", field="start")
+    sweep = root.get("sweep", "long")
+    if sweep not in SWEEPS:
+        raise InputError(f"must be 'long' or 'short', got {sweep!r:.40}", field="sweep")
     seed = root.get("seed")
     if seed is not None:
         check_int(seed, ("seed",), minimum=0)
@@ -192,7 +216,7 @@ def _parse(data: Any) -> Scenario:
     )
     return Scenario(
         agents=n, objects=tuple(objects), area=area, base=base, sensor_range=r, latency=latency,
-        partition=partition, seed=seed, nmax=nmax,
+        partition=partition, seed=seed, nmax=nmax, moves=moves, start=start, sweep=sweep,
     )
 
 
@@ -235,6 +259,13 @@ def scenario_to_json(s: Scenario) -> dict:
         out["seed"] = s.seed
     if s.nmax is not None:
         out["nmax"] = s.nmax
+    # R223: the world options are written only when not at their defaults (older texts keep their bytes)
+    if s.moves != 8:
+        out["moves"] = s.moves
+    if s.start != "base":
+        out["start"] = s.start
+    if s.sweep != "long":
+        out["sweep"] = s.sweep
     out["objects"] = [
         {"location": list(o.location), "destination": list(o.destination), "agents_needed": o.agents_needed}
         for o in s.objects
@@ -260,14 +291,21 @@ def generate_scenario(
     base: Cell = (0, 0),
     sensor_range: int = DEFAULT_SENSOR_RANGE,
     latency: int = 1,
+    ndist: str = "uniform",
+    moves: int = 8,
+    start: str = "base",
+    sweep: str = "long",
 ) -> Scenario:
     """R206: the paper's generator (section 5), from ``numpy.random.Generator(PCG64(seed))``.
 
     Object k draws, in this order, ``lx, ly`` uniform in the area, ``dx, dy`` uniform in the
     area and ``n`` uniform in ``1..min(nmax, N)``, one ``integers`` call each; a draw whose
     location equals its destination or whose attributes repeat an earlier object is discarded
-    and drawn again.
+    and drawn again.  ``ndist`` (R220) changes only the ``n`` draw: ``"low"`` takes the smaller of
+    two such draws, ``"high"`` the larger (two calls, in that order).
     """
+    if ndist not in NDISTS:
+        raise InputError(f"must be one of {', '.join(NDISTS)}, got {ndist!r:.40}", field="ndist")
     check_int(agents, ("agents",), minimum=1, maximum=LIMITS["agents"])
     check_int(objects, ("objects",), minimum=0, maximum=LIMITS["objects"])
     check_int(seed, ("seed",), minimum=0)
@@ -285,6 +323,9 @@ def generate_scenario(
         dx = int(rng.integers(0, area.width))
         dy = int(rng.integers(0, area.height))
         n = int(rng.integers(1, top + 1))
+        if ndist != "uniform":
+            n2 = int(rng.integers(1, top + 1))
+            n = min(n, n2) if ndist == "low" else max(n, n2)
         key = (lx, ly, dx, dy, n)
         if (lx, ly) == (dx, dy) or key in seen:
             continue
@@ -293,7 +334,7 @@ def generate_scenario(
     keys.sort()
     objs = tuple(ScenarioObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys))
     return Scenario(agents=agents, objects=objs, area=area, base=base, sensor_range=sensor_range,
-                    latency=latency, seed=seed, nmax=nmax)
+                    latency=latency, seed=seed, nmax=nmax, moves=moves, start=start, sweep=sweep)
 
 
 def get_default_scenario() -> Scenario:

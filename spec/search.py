@@ -86,14 +86,24 @@ def _lane_centres(lo: int, hi: int, r: int) -> list[int]:
         c += 2 * r + 1
 
 
-def compute_sweep_path(rect: Rect, sensor_range: int) -> list[Cell]:
-    """R403: the boustrophedon waypoints that put every cell of ``rect`` within sensor range.
+#: R222: the sweep patterns: lanes along the subarea's longer side (R403) or along its shorter side.
+SWEEPS = ("long", "short")
 
-    Lanes run along the longer side of the subarea (along x on a tie); the first lane is the
-    one at the low coordinate and is swept toward the high coordinate; lanes alternate direction.
+
+def compute_sweep_path(rect: Rect, sensor_range: int, sweep: str = "long") -> list[Cell]:
+    """R403, R222: the boustrophedon waypoints that put every cell of ``rect`` within sensor range.
+
+    Lanes run along the longer side of the subarea (along x on a tie); with ``sweep="short"`` along
+    the shorter side (along y on a tie). The first lane is the one at the low coordinate and is swept
+    toward the high coordinate; lanes alternate direction.
+
+    >>> compute_sweep_path(Rect(0, 0, 9, 5), 1, sweep="short")
+    [(1, 1), (1, 4), (4, 4), (4, 1), (7, 1), (7, 4), (9, 4), (9, 1)]
     """
     r = sensor_range
     along_x = rect.width >= rect.height
+    if sweep == "short":
+        along_x = not along_x
     if along_x:
         a_lo, a_hi, b_lo, b_hi = rect.x0, rect.x1, rect.y0, rect.y1
     else:
@@ -110,11 +120,11 @@ def compute_sweep_path(rect: Rect, sensor_range: int) -> list[Cell]:
     return path
 
 
-def get_path_length(start: Cell, path: list[Cell]) -> int:
-    """The number of steps to visit ``path`` in order from ``start`` (R102, R103)."""
+def get_path_length(start: Cell, path: list[Cell], moves: int = 8) -> int:
+    """The number of steps to visit ``path`` in order from ``start`` (R102, R103, R106)."""
     total, pos = 0, start
     for cell in path:
-        total += get_distance(pos, cell)
+        total += get_distance(pos, cell, moves)
         pos = cell
     return total
 

@@ -16,8 +16,8 @@ __all__ = ["get_search_end", "compute_ccp_bound", "compute_step_budget", "get_co
 
 def get_search_end(scenario: Scenario, agent: int) -> int:
     """R405: T_j, the step in which agent j's search completes: its base-to-end path length."""
-    ends = scenario.get_derived("search_ends", lambda: [get_path_length(scenario.base, p)
-                                                        for p in scenario.sweep_paths])
+    ends = scenario.get_derived("search_ends", lambda: [get_path_length(scenario.get_start(j), p, scenario.moves)
+                                                        for j, p in enumerate(scenario.sweep_paths)])
     return ends[agent]
 
 

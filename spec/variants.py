@@ -26,7 +26,7 @@ def is_result_consistent(state: CoordinationState, object_id: int, agents: tuple
     obj = state.objects[object_id]
     want_start = compute_threshold(state, object_id)
     return (compute_assigned_agents(state, object_id) == tuple(agents) and want_start == start
-            and finish == start + get_distance(obj.location, obj.destination))
+            and finish == start + get_distance(obj.location, obj.destination, state.moves))
 
 
 def compute_batch_trigger(announced: int, batched: int, batch_size: int) -> bool:

@@ -16,8 +16,10 @@ __all__ = [
     "Rect",
     "DEFAULT_AREA",
     "sign",
+    "MOVES",
     "get_distance",
     "compute_step_toward",
+    "get_position_after",
     "compute_path",
 ]
 
@@ -29,25 +31,56 @@ def sign(value: int) -> int:
     return (value > 0) - (value < 0)
 
 
-def get_distance(a: Cell, b: Cell) -> int:
-    """R103: Chebyshev distance, which is exactly the number of steps from ``a`` to ``b``."""
-    return max(abs(a[0] - b[0]), abs(a[1] - b[1]))
+#: R105: the movement metrics: 8 (8-connected moves, Chebyshev distance) or 4 (4-connected, Manhattan).
+MOVES = (8, 4)
 
 
-def compute_step_toward(position: Cell, target: Cell) -> Cell:
-    """R102: one step moves each coordinate one cell toward the target (8-neighbourhood)."""
-    return (position[0] + sign(target[0] - position[0]), position[1] + sign(target[1] - position[1]))
+def get_distance(a: Cell, b: Cell, moves: int = 8) -> int:
+    """R103, R106: the number of steps from ``a`` to ``b``: Chebyshev (8 moves) or Manhattan (4 moves).
+
+    >>> get_distance((0, 0), (3, -2), moves=4)
+    5
+    """
+    dx, dy = abs(a[0] - b[0]), abs(a[1] - b[1])
+    return dx + dy if moves == 4 else max(dx, dy)
 
 
-def compute_path(position: Cell, target: Cell) -> list[Cell]:
+def compute_step_toward(position: Cell, target: Cell, moves: int = 8) -> Cell:
+    """R102, R107: one step toward the target: both coordinates (8 moves), or x first, then y (4 moves).
+
+    >>> compute_step_toward((0, 0), (3, -2), moves=4)
+    (1, 0)
+    """
+    sx, sy = sign(target[0] - position[0]), sign(target[1] - position[1])
+    if moves == 4 and sx:
+        sy = 0
+    return (position[0] + sx, position[1] + sy)
+
+
+def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> Cell:
+    """R102, R107: the cell after ``k`` steps from ``position`` toward ``target`` (in O(1)).
+
+    >>> get_position_after((0, 0), (5, 2), 3), get_position_after((0, 0), (5, 2), 6, moves=4)
+    ((3, 2), (5, 1))
+    """
+    dx, dy = target[0] - position[0], target[1] - position[1]
+    if moves == 4:
+        kx = min(k, abs(dx))
+        return (position[0] + sign(dx) * kx, position[1] + sign(dy) * min(k - kx, abs(dy)))
+    return (position[0] + sign(dx) * min(k, abs(dx)), position[1] + sign(dy) * min(k, abs(dy)))
+
+
+def compute_path(position: Cell, target: Cell, moves: int = 8) -> list[Cell]:
     """R102: the cells visited after each step from ``position`` to ``target`` (target last).
 
     >>> compute_path((0, 0), (2, 1))
     [(1, 1), (2, 1)]
+    >>> compute_path((0, 0), (2, 1), moves=4)
+    [(1, 0), (2, 0), (2, 1)]
     """
     out = []
     while position != target:
-        position = compute_step_toward(position, target)
+        position = compute_step_toward(position, target, moves)
         out.append(position)
     return out
 

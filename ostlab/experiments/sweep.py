@@ -24,21 +24,10 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from ..spec.errors import InputError
+from .registry import TASK_KINDS, register_task
 
 __all__ = ["TASK_KINDS", "register_task", "compute_task", "get_task_key", "ResultStore", "SweepReport",
            "run_sweep", "check_scheduler_address", "compute_chunk", "get_chunks", "MAX_CHUNK"]
-
-#: R1920: task kinds by name: ``fn(task) -> result`` (pure, JSON in and out).
-TASK_KINDS: dict[str, Callable[[dict], dict]] = {}
-
-
-def register_task(kind: str) -> Callable:
-    """Register ``fn`` as the function computing tasks of ``kind``."""
-    def deco(fn: Callable[[dict], dict]) -> Callable[[dict], dict]:
-        TASK_KINDS[kind] = fn
-        return fn
-    return deco
-
 
 @register_task("echo")
 def _echo(task: dict) -> dict:

@@ -101,7 +101,7 @@ def get_ccp_problem(scenario: Scenario) -> Problem:
         path = scenario.sweep_paths[j]
         agents.append(ProblemAgent(j, path[-1] if path else scenario.base, ca0))
     objects = [ProblemObject(o.id, o.location, o.destination, o.agents_needed) for o in scenario.objects]
-    return Problem.build(objects, agents)
+    return Problem.build(objects, agents, scenario.moves)
 
 
 def compute_scenario_lower_bound(scenario: Scenario) -> LowerBound:

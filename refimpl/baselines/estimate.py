@@ -39,11 +39,11 @@ def get_subarea_centre(rect: Rect) -> Cell:
 
 
 def compute_processing_time(location: Cell, destination: Cell, agents_needed: int, finder: int,
-                            centres: list[Cell]) -> int:
+                            centres: list[Cell], moves: int = 8) -> int:
     """R1552-R1553: the wait for the n_i - 1 closest helpers, the carry, and the finder's way back."""
-    others = sorted((get_distance(c, location), k) for k, c in enumerate(centres) if k != finder)
+    others = sorted((get_distance(c, location, moves), k) for k, c in enumerate(centres) if k != finder)
     wait = others[agents_needed - 2][0] if agents_needed >= 2 else 0
-    carry = get_distance(location, destination)
+    carry = get_distance(location, destination, moves)
     return wait + carry + carry
 
 
@@ -56,7 +56,7 @@ def compute_estimated_lower_bound(scenario: Scenario) -> Estimate:
     processing = []
     for o in scenario.objects:
         finder = get_owner(o.location, scenario.area, cols, rows)
-        t = compute_processing_time(o.location, o.destination, o.agents_needed, finder, centres)
+        t = compute_processing_time(o.location, o.destination, o.agents_needed, finder, centres, scenario.moves)
         times[finder] += t
         processing.append((o.id, finder, t))
     return Estimate(max(times), tuple(times), tuple(search), tuple(processing))
