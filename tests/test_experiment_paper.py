@@ -78,6 +78,7 @@ def test_R1930_R1933_simulated_methods_report_the_run():
     for method, protocol in (("C", "ccp"), ("H", "hcp")):
         ref = run_scenario(s, RunOptions(protocol=protocol)).summary
         got = compute_method(method, s)
+        got.pop("breakdown", None), got.pop("coordination_end", None)
         assert got == {"makespan": ref["makespan"], "verdict": ref["verdict"], "steps": ref["steps"],
                        "messages": ref["messages"]["sent"]}
 
@@ -122,9 +123,9 @@ def test_R1943_R1945_table1_and_claims_on_known_data():
     tasks, results = _synthetic(d, value)
     a = analyse(d, tasks, results, {})
     row20 = next(r for r in a["table1"] if r["M"] == 20)
-    assert row20["N=20"] == pytest.approx(((1000 + 2000) * 10 / 10) / ((1000 + 2000) * 10 / 20), abs=1e-3)
+    assert row20["N=20"]["value"] == pytest.approx(((1000 + 2000) * 10 / 10) / ((1000 + 2000) * 10 / 20), abs=1e-3)
     claims = {c["id"]: c for c in a["claims"]}
-    assert claims["linear"]["supported"] is True and claims["linear"]["ours"]["min_r2"] > 0.999
+    assert claims["linear"]["supported"] is True and claims["linear"]["statistic"]["value"] > 0.999
     assert claims["c_le_h"]["supported"] is True
     assert claims["c_close_g"]["supported"] is True and claims["l_below"]["supported"] is True
     # speedup exactly linear everywhere: near-linear holds, but M = 1 is not sublinear -> not supported
@@ -169,7 +170,8 @@ def test_R1944_R1948_report_folder(tmp_path):
     doc = json.loads((tmp_path / "results.json").read_text())
     means = doc["analysis"]["means"]
     fig5 = (tmp_path / "fig5.csv").read_text().splitlines()
-    assert fig5[0] == "M," + ",".join(f"C N={n}" for n in TINY.agents)
+    assert fig5[0] == "M," + ",".join(f"C N={n}" for n in TINY.agents) + "," + ",".join(
+        f"C N={n} sd" for n in TINY.agents)
     assert fig5[1].split(",")[1] == str(means[f"C/{TINY.agents[0]}/{TINY.objects[0]}"])
     report = (tmp_path / "REPORT.md").read_text()
     assert "damaged copy" in report and "wall" not in report.lower()

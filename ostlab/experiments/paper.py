@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .methods import METHOD_NAMES, estimate_method_cost, get_unavailable
+from .stats import BOOTSTRAP, BOOTSTRAP_SEED, CONFIDENCE, decide, get_cell_stats, get_interval, get_replicate_indices
 from .sweep import ResultStore, SweepReport, run_sweep
 
 __all__ = ["Design", "PAPER", "QUICK", "PAPER_TABLE1", "get_set_seed", "get_gap_instance", "build_tasks",
@@ -46,6 +47,13 @@ class Design:
     nmax: int = 10
     area: tuple[int, int] = (500, 200)
     gap_area: tuple[int, int] = (60, 40)
+    #: R1970: scenario options of every paper-sized task (name, value), defaults left out.
+    options: tuple[tuple[str, object], ...] = ()
+    #: R1974: the methods run (None: all); R1970: the GA's budget for G (None: R1520's defaults).
+    methods: tuple[str, ...] | None = None
+    ga: tuple[tuple[str, int], ...] | None = None
+    #: R1974: the agents of the speedup's denominator (Table 1: N = 10).
+    base_agents: int = 10
 
 
 #: R1940: the paper's design (Fig. 5 to M = 200 by tens, Table 1's rows, Fig. 6 to M = 60).
@@ -74,6 +82,7 @@ QUICK = Design(
 
 #: Table 1 of the paper as read from a damaged copy: M -> speedups for N = 20, 30, 40, 50 (None:
 #: unreadable).  The rows for M = 10 and 20 are unlabelled in the copy; this is the likeliest reading.
+#: Reading A (R1978): the row printed "150" is M = 150.
 PAPER_TABLE1 = {
     1: (1.62, 2.07, 2.40, 2.66),
     10: (1.86, 2.47, 3.07, 3.76),
@@ -85,6 +94,15 @@ PAPER_TABLE1 = {
     150: (2.05, 3.01, 3.95, 4.83),
     200: (2.06, 3.11, None, None),
 }
+
+#: R1978: reading B of Table 1: the row printed "150" is M = 50 (its "1" a column rule, as the copy
+#: prints "|" as "1" elsewhere); the M = 150 row is then absent.
+PAPER_TABLE1_B = {**{m: v for m, v in PAPER_TABLE1.items() if m not in (50, 150)}, 50: PAPER_TABLE1[150]}
+PAPER_TABLE1_B = dict(sorted(PAPER_TABLE1_B.items()))
+READINGS = {"A": PAPER_TABLE1, "B": PAPER_TABLE1_B}
+
+#: R1979: the top of the paper's y axes: Fig. 5 (N = 10..50, M to 200) and Fig. 6 (N = 10, M to 60).
+PAPER_AXIS_TOP = {"fig5": 120_000, "fig6": 40_000}
 
 #: R1945: our criteria for the paper's qualitative words (Choice: the paper gives no threshold).
 CRITERIA = {"linear_r2": 0.95, "near_linear_efficiency": 0.8, "close_ratio": 1.10}
@@ -101,8 +119,19 @@ def get_gap_instance(i: int) -> tuple[int, int, int]:
 
 
 def _task(design: Design, method: str, n: int, m: int, seed: int, area=None) -> dict:
-    return {"kind": "method", "method": method, "agents": n, "objects": m, "seed": seed, "nmax": design.nmax,
-            "area": list(area or design.area), **({"ga_seed": seed} if method == "G" else {})}
+    t = {"kind": "method", "method": method, "agents": n, "objects": m, "seed": seed, "nmax": design.nmax,
+         "area": list(area or design.area), **({"ga_seed": seed} if method == "G" else {})}
+    if area is None:  # R1970: the options apply to the paper-sized runs, never to the gap study
+        from .methods import SCENARIO_OPTIONS
+
+        t.update({k: v for k, v in design.options if SCENARIO_OPTIONS.get(k) != v})
+        if method == "G" and design.ga:
+            t["ga"] = dict(design.ga)
+    return t
+
+
+def _wanted(design: Design, method: str, unavailable: dict[str, str]) -> bool:
+    return method not in unavailable and (design.methods is None or method in design.methods)
 
 
 def build_tasks(design: Design, unavailable: dict[str, str]) -> list[dict]:
@@ -113,14 +142,14 @@ def build_tasks(design: Design, unavailable: dict[str, str]) -> list[dict]:
             seed = get_set_seed(m, k)
             for n in design.agents:
                 for method in ("C", "H", "L", "LB", "LBA"):
-                    if method not in unavailable:
+                    if _wanted(design, method, unavailable):
                         tasks.append(_task(design, method, n, m, seed))
-            if m in design.fig6_objects and "G" not in unavailable:
+            if m in design.fig6_objects and _wanted(design, "G", unavailable) and design.fig6_agents in design.agents:
                 tasks.append(_task(design, "G", design.fig6_agents, m, seed))
     for i in range(design.gap_instances):
         n, m, seed = get_gap_instance(i)
         for method in ("C", "G", "OPT", "H", "LBA"):
-            if method not in unavailable:
+            if _wanted(design, method, unavailable):
                 tasks.append(_task(design, method, n, m, seed, design.gap_area))
     return tasks
 
@@ -135,143 +164,263 @@ def _r(x: float | None, nd: int = 4) -> float | None:
     return None if x is None else round(float(x), nd)
 
 
-def _fit(xs: list[float], ys: list[float]) -> dict:
-    """Least squares y = a + b x and R^2."""
-    x, y = np.array(xs, dtype=float), np.array(ys, dtype=float)
-    b, a = np.polyfit(x, y, 1)
-    pred = a + b * x
-    ss_res = float(((y - pred) ** 2).sum())
-    ss_tot = float(((y - y.mean()) ** 2).sum())
-    return {"intercept": _r(a, 2), "slope": _r(b, 3), "r2": _r(1 - ss_res / ss_tot if ss_tot else 1.0, 5)}
-
-
 def _percentiles(values: list[float]) -> dict:
     v = np.array(sorted(values), dtype=float)
     return {f"p{q}": _r(float(np.percentile(v, q)), 5) for q in (0, 50, 90, 99, 100)}
 
 
-def analyse(design: Design, tasks: list[dict], results: list[dict | None], unavailable: dict[str, str]) -> dict:
-    """R1943-R1947: means per (method, N, M), Table 1, the paper's claims, the optimality gaps."""
-    paper_area, gap_area = list(design.area), list(design.gap_area)
-    runs: dict[tuple[str, int, int], list[int]] = {}
-    verdicts: dict[str, dict[str, int]] = {}
-    gap: dict[tuple[int, int, int], dict[str, dict]] = {}
-    for t, r in zip(tasks, results):
-        if r is None:
-            continue
-        if t["area"] == paper_area and t["seed"] < 900_000:
+def _r2_rows(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """R^2 of the least-squares line of each row of ``y`` against ``x``."""
+    xc = x - x.mean()
+    yc = y - y.mean(axis=1, keepdims=True)
+    sxy = (yc * xc).sum(axis=1)
+    syy = (yc * yc).sum(axis=1)
+    sxx = (xc * xc).sum()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r2 = np.where(syy > 0, sxy * sxy / (sxx * syy), 1.0)
+    return r2
+
+
+class _Data:
+    """The per-set results of the paper-sized runs and their bootstrap replicates (R1971)."""
+
+    def __init__(self, design: Design, tasks: list[dict], results: list[dict | None]):
+        self.design = design
+        self.values: dict[tuple[str, int, int], np.ndarray] = {}
+        self.parts: dict[tuple[int, int], np.ndarray] = {}  # (N, M) -> sets x (PARTS + coordination end)
+        self.rows: list[dict] = []
+        self.verdicts: dict[str, dict[str, int]] = {}
+        area = list(design.area)
+        from .breakdown import PARTS
+
+        sets = design.sets
+        for t, r in zip(tasks, results):
+            if r is None or t["area"] != area or t["seed"] >= 900_000:
+                continue
+            key = (t["method"], t["agents"], t["objects"])
+            k = t["seed"] - 1000 * t["objects"]
+            if not 0 <= k < sets:
+                continue
+            arr = self.values.setdefault(key, np.full(sets, np.nan))
             if r.get("makespan") is not None:
-                runs.setdefault((t["method"], t["agents"], t["objects"]), []).append(r["makespan"])
+                arr[k] = r["makespan"]
             if "verdict" in r:
-                v = verdicts.setdefault(t["method"], {})
+                v = self.verdicts.setdefault(t["method"], {})
                 v[r["verdict"]] = v.get(r["verdict"], 0) + 1
-        elif t["area"] == gap_area:
-            gap.setdefault((t["agents"], t["objects"], t["seed"]), {})[t["method"]] = r
-    means = {f"{meth}/{n}/{m}": _mean(v) for (meth, n, m), v in sorted(runs.items())}
+            row = {"method": t["method"], "N": t["agents"], "M": t["objects"], "set": k, "seed": t["seed"],
+                   "makespan": r.get("makespan")}
+            b = r.get("breakdown")
+            for p in PARTS:  # R1975: mean per agent (the parts sum to the makespan)
+                row[p] = None if b is None else _r(b[p] / t["agents"], 2)
+            row["coordination_end"] = r.get("coordination_end")
+            if b is not None:
+                pa = self.parts.setdefault((t["agents"], t["objects"]), np.full((sets, len(PARTS) + 1), np.nan))
+                pa[k, :-1] = [b[p] / t["agents"] for p in PARTS]
+                pa[k, -1] = r["coordination_end"]
+            self.rows.append(row)
+        self.rows.sort(key=lambda r: (r["method"], r["N"], r["M"], r["set"]))
+        self.reps = get_replicate_indices(sets, tuple(sorted({m for _, _, m in self.values})))
 
-    def mean(meth, n, m):
-        v = runs.get((meth, n, m))
-        return _mean(v) if v and len(v) == design.sets else None  # only complete cells count
+    def cell(self, method: str, n: int, m: int) -> np.ndarray | None:
+        """The per-set makespans of a complete cell (None if a set is missing)."""
+        v = self.values.get((method, n, m))
+        return None if v is None or np.isnan(v).any() else v
 
-    out: dict = {"means": {k: _r(v, 3) for k, v in means.items()}, "verdicts": verdicts}
-    # Table 1 (R1943): speedup = C(10, M) / C(N, M)
-    base_n = design.agents[0]
-    table = []
+    def rep(self, method: str, n: int, m: int) -> np.ndarray | None:
+        """R1971: the cell's mean on replicate 0 (the data) and each bootstrap replicate."""
+        v = self.cell(method, n, m)
+        return None if v is None else v[self.reps[m]].mean(axis=1)
+
+    def stats(self, method: str, n: int, m: int) -> dict | None:
+        v = self.cell(method, n, m)
+        return None if v is None else get_cell_stats(v, self.reps[m])
+
+
+def _stat(reps: np.ndarray, nd: int = 4) -> dict:
+    lo, hi = get_interval(reps[1:])
+    return {"value": _r(reps[0], nd), "ci": [_r(lo, nd), _r(hi, nd)]}
+
+
+def _claim(cid: str, text: str, criterion: str, paper: str, holds: np.ndarray | None, stat: dict | None,
+           ours: dict | None, unavailable: str | None = None) -> dict:
+    c = {"id": cid, "claim": text, "criterion": criterion, "paper": paper, "ours": ours, "statistic": stat}
+    if unavailable:
+        c.update(supported=None, probability=None, verdict="not tested", unavailable=unavailable)
+    elif holds is None:
+        c.update(supported=None, probability=None, verdict="not decided (too few data)")
+    else:
+        p = float(holds[1:].mean())
+        c.update(supported=bool(holds[0]), probability=_r(p, 3), verdict=decide(bool(holds[0]), p))
+    return c
+
+
+def _solve_factor(pre0: float, post0: float, pre: float, post: float, ratio: float, target: float) -> float | None:
+    """R1980: k such that (pre0 + k post0) / (pre + k post) / ratio = target (None if out of 1/20..20)."""
+    f = lambda k: (pre0 + k * post0) / (pre + k * post) / ratio - target  # noqa: E731
+    lo, hi = 0.05, 20.0
+    if f(lo) * f(hi) > 0:
+        return None
+    for _ in range(60):
+        mid = (lo * hi) ** 0.5
+        if f(lo) * f(mid) <= 0:
+            hi = mid
+        else:
+            lo = mid
+    return round((lo * hi) ** 0.5, 2)
+
+
+def analyse(design: Design, tasks: list[dict], results: list[dict | None], unavailable: dict[str, str]) -> dict:
+    """R1943-R1947, R1971-R1980: cell statistics, Table 1 in both readings, the claims with bootstrap
+    verdicts and computed reasons, the time breakdown, absolute times, the optimality gaps."""
+    from .breakdown import PARTS
+
+    d = _Data(design, tasks, results)
+    base_n = design.base_agents if design.base_agents in design.agents else design.agents[0]
+    out: dict = {"bootstrap": {"replicates": BOOTSTRAP, "seed": BOOTSTRAP_SEED, "confidence": CONFIDENCE},
+                 "verdicts": d.verdicts}
+    cells = {}
+    for (meth, n, m) in sorted(d.values):
+        st = d.stats(meth, n, m)
+        if st is not None:
+            cells[f"{meth}/{n}/{m}"] = {k: (_r(v, 3) if isinstance(v, float) else v) for k, v in st.items()}
+    out["cells"] = cells
+    out["means"] = {k: v["mean"] for k, v in cells.items()}
+    out["runs"] = d.rows
+    # Table 1 (R1943) with intervals: speedup = C(10, M) / C(N, M) on paired replicates
+    table, speed = [], {}
     for m in design.table_objects:
         row = {"M": m}
+        c0 = d.rep("C", base_n, m)
         for n in design.agents:
-            c0, c = mean("C", base_n, m), mean("C", n, m)
-            row[f"N={n}"] = _r(c0 / c, 3) if c0 and c else None
+            c = d.rep("C", n, m)
+            if c0 is not None and c is not None:
+                speed[(n, m)] = c0 / c
+                row[f"N={n}"] = _stat(c0 / c, 3)
+            else:
+                row[f"N={n}"] = None
         table.append(row)
     out["table1"] = table
+    # the breakdown per cell (R1975-R1977)
+    bd = {}
+    for (n, m), arr in sorted(d.parts.items()):
+        if np.isnan(arr).any():
+            continue
+        mean = arr.mean(axis=0)
+        bd[f"{n}/{m}"] = {**{p: _r(mean[i], 1) for i, p in enumerate(PARTS)}, "coordination_end": _r(mean[-1], 1)}
+    out["breakdown"] = bd
     claims = []
     # claim 1: linear growth with M for every N
-    fits = {}
+    fits, r2s = {}, []
     for n in design.agents:
-        pts = [(m, mean("C", n, m)) for m in design.objects if mean("C", n, m) is not None]
-        if len(pts) >= 3:
-            fits[n] = _fit([p[0] for p in pts], [p[1] for p in pts])
-    worst = min((f["r2"] for f in fits.values()), default=None)
-    claims.append({
-        "id": "linear", "claim": "Execution time grows linearly with M for every N (Fig. 5).",
-        "criterion": f"least-squares line of mean C against M has R^2 >= {CRITERIA['linear_r2']} for every N",
-        "ours": {"fits": {str(n): f for n, f in fits.items()}, "min_r2": worst},
-        "supported": None if worst is None else worst >= CRITERIA["linear_r2"]})
-    # claim 2: speedup near-linear or better for M >= 20, clearly sublinear at M = 1
-    eff = {}
-    for m in design.table_objects:
-        for n in design.agents[1:]:
-            c0, c = mean("C", base_n, m), mean("C", n, m)
-            if c0 and c:
-                eff[(n, m)] = (c0 / c) / (n / base_n)
-    big = [v for (n, m), v in eff.items() if m >= 20]
-    small = [v for (n, m), v in eff.items() if m == 1]
+        ms = [m for m in design.objects if d.rep("C", n, m) is not None]
+        if len(ms) >= 3:
+            y = np.stack([d.rep("C", n, m) for m in ms], axis=1)
+            x = np.array(ms, dtype=float)
+            r2 = _r2_rows(x, y)
+            b, a = np.polyfit(x, y[0], 1)
+            fits[str(n)] = {"intercept": _r(a, 2), "slope": _r(b, 3), "r2": _stat(r2, 5)}
+            r2s.append(r2)
+    if r2s:
+        worst = np.min(np.stack(r2s), axis=0)
+        claims.append(_claim("linear", "Execution time grows linearly with M for every N (Fig. 5).",
+                             f"least-squares line of mean C against M has R^2 >= {CRITERIA['linear_r2']} for every N",
+                             "Fig. 5: straight lines for N = 10..50, M to 200 (no number given)",
+                             worst >= CRITERIA["linear_r2"], _stat(worst, 5), {"fits": fits}))
+    else:
+        claims.append(_claim("linear", "Execution time grows linearly with M for every N (Fig. 5).",
+                             f"R^2 >= {CRITERIA['linear_r2']}", "Fig. 5", None, None, None))
+    # claim 2: near-linear speedup for M >= 20, sublinear at M = 1
+    eff = {(n, m): s / (n / base_n) for (n, m), s in speed.items() if n != base_n}
+    big = [(k, v) for k, v in eff.items() if k[1] >= 20]
     nmax_ = design.agents[-1]
-    claims.append({
-        "id": "speedup", "claim": "Speedup is near-linear or better for M >= 20 and clearly sublinear at M = 1 (Table 1).",
-        "criterion": (f"efficiency = speedup / (N/{base_n}) >= {CRITERIA['near_linear_efficiency']} for every N and "
-                      f"M >= 20; below it at M = 1 for N = {nmax_}"),
-        "ours": {"min_efficiency_M>=20": _r(min(big), 3) if big else None,
-                 "efficiency_M=1": {str(n): _r(eff[(n, 1)], 3) for n in design.agents[1:] if (n, 1) in eff},
-                 "paper_efficiency_M=1_N=50": 0.532, "paper_min_efficiency_M>=20": _r(min(
-                     v / (n / 10) for m, row in PAPER_TABLE1.items() if m >= 20
-                     for n, v in zip((20, 30, 40, 50), row) if v is not None), 3)},
-        "supported": (None if not big or (nmax_, 1) not in eff else
-                      min(big) >= CRITERIA["near_linear_efficiency"]
-                      and eff[(nmax_, 1)] < CRITERIA["near_linear_efficiency"])})
+    paper_min = min(v / (n / 10) for m, row in PAPER_TABLE1.items() if m >= 20
+                    for n, v in zip((20, 30, 40, 50), row) if v is not None)
+    crit = (f"efficiency = speedup / (N/{base_n}) >= {CRITERIA['near_linear_efficiency']} for every N and "
+            f"M >= 20; below it at M = 1 for N = {nmax_}")
+    if big and (nmax_, 1) in eff:
+        low = np.min(np.stack([v for _, v in big]), axis=0)
+        holds = (low >= CRITERIA["near_linear_efficiency"]) & (eff[(nmax_, 1)] < CRITERIA["near_linear_efficiency"])
+        worst_cell = min(big, key=lambda kv: kv[1][0])[0]
+        ours = {"min_efficiency_M>=20": _stat(low, 3), "worst_cell": {"N": worst_cell[0], "M": worst_cell[1]},
+                f"efficiency_M=1_N={nmax_}": _stat(eff[(nmax_, 1)], 3),
+                "paper_efficiency_M=1_N=50": 0.532, "paper_min_efficiency_M>=20": _r(paper_min, 3)}
+        claims.append(_claim("speedup", "Speedup is near-linear or better for M >= 20 and clearly sublinear at "
+                             "M = 1 (Table 1).", crit, f"Table 1: min efficiency at M >= 20 {paper_min:.3f}; "
+                             "0.532 at M = 1, N = 50", holds, _stat(low, 3), ours))
+    else:
+        claims.append(_claim("speedup", "Speedup is near-linear or better for M >= 20 and clearly sublinear at "
+                             "M = 1 (Table 1).", crit, "Table 1", None, None, None))
     # claim 3: C <= H for every M and N
+    text = "CCP is better than HCP: C <= H for every M and N (Fig. 6, §5)."
     if "H" in unavailable:
-        claims.append({"id": "c_le_h", "claim": "CCP is better than HCP: C <= H for every M and N (Fig. 6, §5).",
-                       "criterion": "mean C <= mean H at every (N, M)", "ours": None, "supported": None,
-                       "unavailable": unavailable["H"]})
+        claims.append(_claim("c_le_h", text, "mean C <= mean H at every (N, M)", "Fig. 6 and §5", None, None, None,
+                             unavailable["H"]))
     else:
-        pairs = [(n, m, mean("C", n, m), mean("H", n, m)) for n in design.agents for m in design.objects]
+        pairs = [(n, m, d.rep("C", n, m), d.rep("H", n, m)) for n in design.agents for m in design.objects]
         pairs = [p for p in pairs if p[2] is not None and p[3] is not None]
-        bad = [[n, m, _r(c, 1), _r(h, 1)] for n, m, c, h in pairs if c > h]
-        claims.append({"id": "c_le_h", "claim": "CCP is better than HCP: C <= H for every M and N (Fig. 6, §5).",
-                       "criterion": "mean C <= mean H at every (N, M)",
-                       "ours": {"points": len(pairs), "violations": bad,
-                                "ratio_C/H": {"min": _r(min(c / h for _, _, c, h in pairs), 3),
-                                              "max": _r(max(c / h for _, _, c, h in pairs), 3)} if pairs else None},
-                       "supported": bool(pairs) and not bad})
-    # claim 4: C close to G (N = 10, M <= 60)
+        if pairs:
+            ratio = np.max(np.stack([c / h for _, _, c, h in pairs]), axis=0)
+            bad = [[n, m, _r(c[0], 1), _r(h[0], 1)] for n, m, c, h in pairs if c[0] > h[0]]
+            claims.append(_claim("c_le_h", text, "mean C <= mean H at every (N, M)",
+                                 "Fig. 6 (N = 10): H above C at every M; §5: also for N = 20..50",
+                                 ratio <= 1.0, _stat(ratio, 4),
+                                 {"points": len(pairs), "violations": bad, "max_ratio_C/H": _stat(ratio, 4)}))
+        else:
+            claims.append(_claim("c_le_h", text, "mean C <= mean H", "Fig. 6", None, None, None))
+    # claim 4: C close to G (N = 10, M of Fig. 6)
     n6 = design.fig6_agents
+    text = "CCP's results are very close to the GA's (Fig. 6)."
+    crit = f"mean C / mean G <= {CRITERIA['close_ratio']} at every M of Fig. 6"
     if "G" in unavailable:
-        claims.append({"id": "c_close_g", "claim": "CCP's results are very close to the GA's (Fig. 6).",
-                       "criterion": f"mean C / mean G <= {CRITERIA['close_ratio']} at every M of Fig. 6",
-                       "ours": None, "supported": None, "unavailable": unavailable["G"]})
+        claims.append(_claim("c_close_g", text, crit, "Fig. 6", None, None, None, unavailable["G"]))
     else:
-        ratios = {str(m): _r(mean("C", n6, m) / mean("G", n6, m), 4) for m in design.fig6_objects
-                  if mean("C", n6, m) and mean("G", n6, m)}
-        claims.append({"id": "c_close_g", "claim": "CCP's results are very close to the GA's (Fig. 6).",
-                       "criterion": f"mean C / mean G <= {CRITERIA['close_ratio']} at every M of Fig. 6",
-                       "ours": {"ratio_C/G": ratios, "max": max(ratios.values()) if ratios else None},
-                       "supported": bool(ratios) and max(ratios.values()) <= CRITERIA["close_ratio"]})
+        ms = [m for m in design.fig6_objects if d.rep("C", n6, m) is not None and d.rep("G", n6, m) is not None]
+        if ms:
+            r = {m: d.rep("C", n6, m) / d.rep("G", n6, m) for m in ms}
+            worst = np.max(np.stack(list(r.values())), axis=0)
+            claims.append(_claim("c_close_g", text, crit, "Fig. 6: the C and G curves nearly coincide (no number)",
+                                 worst <= CRITERIA["close_ratio"], _stat(worst, 4),
+                                 {"ratio_C/G": {str(m): _stat(v, 4) for m, v in r.items()}}))
+        else:
+            claims.append(_claim("c_close_g", text, crit, "Fig. 6", None, None, None))
     # claim 5: L below all (N = 10)
+    text = "L lies below H, C and G (Fig. 6)."
+    crit = "mean L < mean of each available other method at every M of Fig. 6 (N = 10)"
     if "L" in unavailable:
-        claims.append({"id": "l_below", "claim": "L lies below H, C and G (Fig. 6).", "criterion": "mean L < the others",
-                       "ours": None, "supported": None, "unavailable": unavailable["L"]})
+        claims.append(_claim("l_below", text, crit, "Fig. 6", None, None, None, unavailable["L"]))
     else:
-        bad = []
+        gaps, bad = [], []
         for m in design.fig6_objects:
-            lv = mean("L", n6, m)
+            lv = d.rep("L", n6, m)
             for other in ("C", "H", "G"):
-                ov = mean(other, n6, m)
-                if lv is not None and ov is not None and not lv < ov:
-                    bad.append([other, m, _r(lv, 1), _r(ov, 1)])
-        claims.append({"id": "l_below", "claim": "L lies below H, C and G (Fig. 6).",
-                       "criterion": "mean L < mean of each available other method at every M of Fig. 6 (N = 10)",
-                       "ours": {"violations": bad, "compared": sorted({"C", "H", "G"} - set(unavailable))},
-                       "supported": not bad})
+                ov = d.rep(other, n6, m)
+                if lv is not None and ov is not None:
+                    gaps.append(ov / lv)
+                    if not lv[0] < ov[0]:
+                        bad.append([other, m, _r(lv[0], 1), _r(ov[0], 1)])
+        if gaps:
+            low = np.min(np.stack(gaps), axis=0)
+            claims.append(_claim("l_below", text, crit, "Fig. 6: the L curve lowest at every M",
+                                 low > 1.0, _stat(low, 4), {"violations": bad, "min_ratio_other/L": _stat(low, 4)}))
+        else:
+            claims.append(_claim("l_below", text, crit, "Fig. 6", None, None, None))
     out["claims"] = claims
+    out["readings"] = _compare_readings(design, table, base_n)
+    out["absolute"] = _absolute(design, d)
+    out["reasons"] = _reasons(design, d, claims, eff, base_n)
     # beyond the paper: the provable lower bound on the paper-sized runs (R1947)
     lb = {}
     for n in design.agents:
         for m in design.objects:
-            c, b = mean("C", n, m), mean("LB", n, m)
-            if c and b:
-                lb[f"{n}/{m}"] = _r(c / b, 4)
+            c, b = d.rep("C", n, m), d.rep("LB", n, m)
+            if c is not None and b is not None:
+                lb[f"{n}/{m}"] = _r(c[0] / b[0], 4)
     out["c_over_lower_bound"] = lb
+    gap: dict[tuple[int, int, int], dict[str, dict]] = {}
+    gap_area = list(design.gap_area)
+    for t, r in zip(tasks, results):
+        if r is not None and t["area"] == gap_area and t["seed"] >= 900_000:
+            gap.setdefault((t["agents"], t["objects"], t["seed"]), {})[t["method"]] = r
     # beyond the paper: optimality gaps on small instances (R1946)
     gaps: dict = {}
     for meth in ("C", "G", "H"):
@@ -295,6 +444,152 @@ def analyse(design: Design, tasks: list[dict], results: list[dict | None], unava
     return out
 
 
+
+def _compare_readings(design: Design, table: list[dict], base_n: int) -> dict:
+    """R1978: ours against each reading of the paper's Table 1, cell by cell (ratio, inside our 95% CI)."""
+    ours = {row["M"]: row for row in table}
+    out = {}
+    for name, reading in READINGS.items():
+        cells, logs, inside = [], [], 0
+        for m, vals in reading.items():
+            for n, pv in zip((20, 30, 40, 50), vals):
+                o = ours.get(m, {}).get(f"N={n}")
+                if pv is None or o is None:
+                    continue
+                lo, hi = o["ci"]
+                hit = lo <= pv <= hi
+                inside += hit
+                logs.append(np.log(o["value"] / pv))
+                cells.append({"M": m, "N": n, "paper": pv, "ours": o["value"], "ci": o["ci"],
+                              "ratio": _r(o["value"] / pv, 3), "inside_ci": hit})
+        diffs = {}
+        for n_i, n in enumerate((20, 30, 40, 50)):  # each column's steps between consecutive rows
+            col = [(m, vals[n_i]) for m, vals in reading.items() if vals[n_i] is not None]
+            diffs[str(n)] = [_r(b[1] - a[1], 2) for a, b in zip(col, col[1:])]
+        dips = sum(1 for v in diffs.values() for x in v[3:] if x < 0)
+        out[name] = {"cells": cells, "compared": len(cells), "inside_ci": inside,
+                     "rms_log_ratio": _r(float(np.sqrt(np.mean(np.square(logs)))) if logs else None, 4),
+                     "mean_ratio": _r(float(np.exp(np.mean(logs))) if logs else None, 4),
+                     "rows": sorted(reading), "column_steps": diffs, "dips_after_M=30": dips}
+    return out
+
+
+def _absolute(design: Design, d: _Data) -> dict:
+    """R1979: our largest mean times against the tops of the paper's y axes."""
+    out = {}
+    fig5 = [(d.stats("C", n, m)["mean"], n, m) for n in design.agents for m in design.objects
+            if d.stats("C", n, m) is not None]
+    if fig5:
+        top, n, m = max(fig5)
+        out["fig5"] = {"ours_max": _r(top, 1), "N": n, "M": m, "paper_axis_top": PAPER_AXIS_TOP["fig5"],
+                       "axis_over_ours": _r(PAPER_AXIS_TOP["fig5"] / top, 3)}
+    fig6 = [(d.stats(k, design.fig6_agents, m)["mean"], k, m) for k in ("H", "C", "G", "L")
+            for m in design.fig6_objects if d.stats(k, design.fig6_agents, m) is not None]
+    if fig6:
+        top, k, m = max(fig6)
+        out["fig6"] = {"ours_max": _r(top, 1), "method": k, "M": m, "paper_axis_top": PAPER_AXIS_TOP["fig6"],
+                       "axis_over_ours": _r(PAPER_AXIS_TOP["fig6"] / top, 3)}
+    return out
+
+
+def _fmt_ci(st: dict, nd: int = 3) -> str:
+    return f"{st['value']:.{nd}f} [{st['ci'][0]:.{nd}f}, {st['ci'][1]:.{nd}f}]"
+
+
+def _reasons(design: Design, d: _Data, claims: list[dict], eff: dict, base_n: int) -> dict[str, list[str]]:
+    """R1980: each claim's explanation, computed from the breakdown and the data (never fixed text)."""
+    from .breakdown import PARTS
+
+    out: dict[str, list[str]] = {}
+    by = {c["id"]: c for c in claims}
+
+    def parts(n, m):
+        arr = d.parts.get((n, m))
+        return None if arr is None or np.isnan(arr).any() else arr.mean(axis=0)
+
+    c = by.get("speedup")
+    if c and c.get("ours"):
+        lines = []
+        nmax_ = design.agents[-1]
+        paper_eff = {(n, m): v / (n / 10) for r_name in ("A",) for m, row in READINGS[r_name].items()
+                     for n, v in zip((20, 30, 40, 50), row) if v is not None}
+        cases = [(c["ours"]["worst_cell"]["N"], c["ours"]["worst_cell"]["M"]), (nmax_, 1)]
+        for n, m in cases:
+            p0, p = parts(base_n, m), parts(n, m)
+            s0, s = d.stats("C", base_n, m), d.stats("C", n, m)
+            if p0 is None or p is None:
+                continue
+            pre0, pre = p0[-1], p[-1]
+            post0, post = s0["mean"] - pre0, s["mean"] - pre
+            e = eff[(n, m)][0]
+            walk_i, search_i, wait_i = PARTS.index("walk"), PARTS.index("search"), PARTS.index("wait_coordination")
+            line = (f"N = {n}, M = {m}: efficiency {e:.3f}. Until the schedule is fixed (coordination end) every "
+                    f"agent spends {pre0:.0f} steps at N = {base_n} and {pre:.0f} at N = {n} "
+                    f"({100 * pre / s['mean']:.0f}% of the makespan; per agent: walk {p[walk_i]:.0f}, search "
+                    f"{p[search_i]:.0f}, waiting for the last searcher {p[wait_i]:.0f}); this part shrinks "
+                    f"{pre0 / pre:.2f}x against N/{base_n} = {n / base_n:.0f}x, because the walk from the base "
+                    f"to the farthest subarea and the wait for it do not shrink with N. The object processing "
+                    f"after it ({post0:.0f} -> {post:.0f} steps) shrinks {post0 / post:.2f}x.")
+            pe = paper_eff.get((n, m))
+            if pe is not None:
+                k = _solve_factor(pre0, post0, pre, post, n / base_n, pe)
+                line += (f" The paper's efficiency here is {pe:.3f}; ours would equal it if the processing "
+                         f"took {k}x as long relative to the phase before it" if k is not None else
+                         f" The paper's efficiency here is {pe:.3f}; no scaling of our processing time "
+                         "(1/20..20x) reaches it")
+                line += "."
+            lines.append(line)
+        out["speedup"] = lines
+    c = by.get("c_le_h")
+    if c and c.get("ours"):
+        lines = []
+        n6 = design.fig6_agents
+        for m in design.fig6_objects[:1] + design.fig6_objects[-1:]:
+            cs, hs, p = d.stats("C", n6, m), d.stats("H", n6, m), parts(n6, m)
+            if cs and hs and p is not None:
+                wait = p[PARTS.index("wait_coordination")] + p[PARTS.index("wait_partners")]
+                lines.append(f"N = {n6}, M = {m}: C = {cs['mean']:.0f}, H = {hs['mean']:.0f} (C/H = "
+                             f"{cs['mean'] / hs['mean']:.3f}); C's agents spend {wait:.0f} of {cs['mean']:.0f} steps "
+                             "waiting (coordination and partners), H's helpers instead walk to each request as it "
+                             "is made.")
+        if c["ours"]["violations"]:
+            lines.append(f"H is below C at {len(c['ours']['violations'])} points: "
+                         + "; ".join(f"N = {n}, M = {m}: C {cv} > H {hv}" for n, m, cv, hv in c["ours"]["violations"][:5]))
+        out["c_le_h"] = lines
+    c = by.get("c_close_g")
+    if c and c.get("ours"):
+        r = c["ours"]["ratio_C/G"]
+        worst = max(r, key=lambda m: r[m]["value"])
+        out["c_close_g"] = [f"C/G is largest at M = {worst}: {_fmt_ci(r[worst], 4)}; the greedy order loses "
+                            f"{100 * (r[worst]['value'] - 1):.1f}% there against the GA's searched order, and the "
+                            f"upper end of the interval is {'above' if r[worst]['ci'][1] > CRITERIA['close_ratio'] else 'below'} "
+                            f"our {CRITERIA['close_ratio']} threshold (our reading of 'very close', not the paper's)."]
+    c = by.get("l_below")
+    if c and c.get("ours"):
+        lines = []
+        for other, m, lv, ov in c["ours"]["violations"]:
+            p = parts(design.fig6_agents, m)
+            if p is not None and other == "C":
+                idle = p[PARTS.index("idle")]
+                lines.append(f"M = {m}: L = {lv}, C = {ov}. L charges each object to its finder with the carry "
+                             f"counted twice and no sharing, while CCP's agents share the objects and stop at their "
+                             f"last delivery (idle {idle:.0f} steps per agent on average): with few objects, where "
+                             "the search (the same in both) dominates, C can fall below L.")
+            else:
+                lines.append(f"M = {m}: L = {lv} is not below {other} = {ov}.")
+        lo = c["statistic"]
+        if lo:
+            lines.append(f"The smallest ratio other/L over Fig. 6 is {_fmt_ci(lo, 4)}.")
+        out["l_below"] = lines
+    c = by.get("linear")
+    if c and c.get("ours"):
+        f = c["ours"]["fits"]
+        worst = min(f, key=lambda n: f[n]["r2"]["value"])
+        out["linear"] = [f"The lowest R^2 is at N = {worst}: {_fmt_ci(f[worst]['r2'], 5)} (slope "
+                         f"{f[worst]['slope']} steps per object, intercept {f[worst]['intercept']})."]
+    return out
+
+
 # -- outputs -----------------------------------------------------------------------------------
 
 def _csv(rows: list[dict]) -> str:
@@ -314,120 +609,140 @@ def _md(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(path: Path, text: str) -> None:
-    path.write_text(text, encoding="utf-8")
+def _ci_text(st: dict | None, nd: int = 3) -> str | None:
+    return None if st is None else f"{st['value']:.{nd}f} [{st['ci'][0]:.{nd}f}, {st['ci'][1]:.{nd}f}]"
 
 
-def _plot(path: Path, series: dict[str, list[tuple[int, float]]], title: str, ylabel: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
-    markers = "os^dvx*"
-    for k, (label, pts) in enumerate(series.items()):
-        if pts:
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker=markers[k % len(markers)], ms=4, label=label)
-    ax.set_xlabel("Number of objects M")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, metadata={"Software": None})
-    plt.close(fig)
+def _cell_text(c: dict | None) -> str | None:
+    return None if c is None else f"{c['mean']:.0f} ± {c['sd']:.0f} [{c['ci_low']:.0f}, {c['ci_high']:.0f}]"
 
 
-#: R1945: our explanation of a claim our run does not support (shown only then; never a tuning).
-EXPLANATIONS = {
-    "speedup": ("Where the efficiency falls short, the cause is the part of the makespan that does not "
-                "shrink with N: every agent first walks from the base (0, 0) to its subarea, up to about the "
-                "area's width for the far subareas, and coordination takes M latency steps whatever N is. "
-                "With few objects these fixed parts dominate, so the speedup is sublinear; as M grows, the "
-                "object processing, which parallelises, dominates and the efficiency rises (see Table 1)."),
-    "c_le_h": ("Where H is below C, HCP's finders start moving objects during the search, while CCP's "
-               "agents all wait for the last search end and the M coordination rounds."),
-    "c_close_g": ("G searches object orders under the same cost model (population x generations "
-                  "evaluations) and keeps the best; CCP fixes one order greedily, one round per object. "
-                  "The ratio above is how much the greedy order loses on these sets; our 10 % criterion is "
-                  "our reading of 'very close', not the paper's."),
-    "l_below": ("L is the paper's estimate, reconstructed in chapter 15 (R1550-R1555): it charges each "
-                "object to its finder, including the finder's way back from the destination (the carry "
-                "distance twice), with helpers waiting at the subarea centres. CCP's agents stop at their "
-                "last delivery and share the objects among all agents, so with few objects (where the "
-                "search, identical in both, dominates) C can fall below L. L is not a bound; the provable "
-                "bound LB below is never above C."),
-    "linear": ("Where R^2 is low, the makespan's fixed part (search and walk from the base) is large "
-               "against the per-object part at the Ms sampled."),
-}
-
-
-def _fmt_supported(c: dict) -> str:
-    if c.get("unavailable"):
-        return "not tested: " + c["unavailable"]
-    return {True: "supported", False: "NOT supported", None: "not decided (too few data)"}[c["supported"]]
+def get_cell_command(design: Design, n: int, m: int, methods: str = "C") -> str:
+    """R1974: the one command that regenerates (from the cache, or anew) the cell (N, M)."""
+    opts = "".join(f" --option {k}={v}" for k, v in design.options)
+    return (f"ostlab experiment paper --agents {n} --objects {m} --sets {design.sets} --methods {methods}"
+            f"{opts}")
 
 
 def write_outputs(out_dir: Path, design: Design, tasks: list[dict], results: list[dict | None],
-                  analysis: dict, unavailable: dict[str, str], failures: list) -> None:
-    """R1948: the report folder: results.json, tables (CSV, markdown), plots (PNG) and REPORT.md."""
+                  analysis: dict, unavailable: dict[str, str], failures: list, force: bool = False,
+                  formats=None) -> None:
+    """R1948, R1981: results.json, per-set and per-cell CSVs, tables, figures and REPORT.md."""
+    from ..outputs import write_output
+    from .breakdown import PARTS
+    from .figures import FORMATS, plot_heatmap, plot_lines
+
+    formats = formats or FORMATS
     out_dir.mkdir(parents=True, exist_ok=True)
+
+    def write(path: Path, data) -> None:
+        write_output(path, data, force=force)
+
     raw = [{"task": t, "result": r} for t, r in zip(tasks, results)]
     doc = {"format": RESULTS_FORMAT, "design": asdict(design), "seeds": "set k of M objects: seed 1000*M + k; "
            "gap instance i: seed 900000 + i", "criteria": CRITERIA, "unavailable": unavailable,
            "analysis": analysis, "raw": raw}
-    _write(out_dir / "results.json", json.dumps(doc, sort_keys=True, indent=1) + "\n")
-    mean = analysis["means"]
-    # Fig. 5 data and plot
-    fig5 = [{"M": m, **{f"C N={n}": mean.get(f"C/{n}/{m}") for n in design.agents}} for m in design.objects]
-    _write(out_dir / "fig5.csv", _csv(fig5))
-    _plot(out_dir / "fig5.png", {f"N={n}": [(m, mean[f"C/{n}/{m}"]) for m in design.objects if f"C/{n}/{m}" in mean]
-                                 for n in design.agents}, "Fig. 5: CCP execution time", "Mean makespan (steps)")
-    # Table 1: ours beside the paper's reading
+    write(out_dir / "results.json", json.dumps(doc, sort_keys=True, indent=1) + "\n")
+    if analysis["runs"]:
+        write(out_dir / "runs.csv", _csv(analysis["runs"]))  # R1972: one row per set
+    cells = analysis["cells"]
+    rows = []
+    for key, c in cells.items():
+        meth, n, m = key.split("/")
+        rows.append({"method": meth, "N": int(n), "M": int(m), **c})
+    rows.sort(key=lambda r: (r["method"], r["N"], r["M"]))
+    if rows:
+        write(out_dir / "cells.csv", _csv(rows))
+    # Fig. 5
+    fig5 = [{"M": m, **{f"C N={n}": (cells.get(f"C/{n}/{m}") or {}).get("mean") for n in design.agents},
+             **{f"C N={n} sd": (cells.get(f"C/{n}/{m}") or {}).get("sd") for n in design.agents}}
+            for m in design.objects]
+    write(out_dir / "fig5.csv", _csv(fig5))
+
+    def pts(meth, n, ms):
+        return [(m, c["mean"], c["ci_low"], c["ci_high"]) for m in ms if (c := cells.get(f"{meth}/{n}/{m}"))]
+
+    ax = analysis["absolute"]
+    plot_lines(out_dir / "fig5", {f"N={n}": pts("C", n, design.objects) for n in design.agents},
+               "Fig. 5: CCP execution time (mean, 95% CI over sets)", "Makespan (steps)", write,
+               hline=(PAPER_AXIS_TOP["fig5"], "top of the paper's Fig. 5 axis") if ax.get("fig5") else None,
+               formats=formats)
+    # Table 1 in both readings
     t1 = []
     for row in analysis["table1"]:
         m = row["M"]
-        paper = dict(zip((20, 30, 40, 50), PAPER_TABLE1.get(m, (None,) * 4)))
-        t1.append({"M": m, **{f"ours N={n}": row[f"N={n}"] for n in design.agents},
-                   **{f"paper N={n}": paper.get(n) for n in design.agents if n != 10}})
-    _write(out_dir / "table1.csv", _csv(t1))
-    _write(out_dir / "table1.md", _md(t1))
+        ra, rb = dict(zip((20, 30, 40, 50), PAPER_TABLE1.get(m, (None,) * 4))), \
+            dict(zip((20, 30, 40, 50), PAPER_TABLE1_B.get(m, (None,) * 4)))
+        t1.append({"M": m, **{f"ours N={n}": _ci_text(row[f"N={n}"]) for n in design.agents if n != design.base_agents},
+                   **{f"paper A N={n}": ra.get(n) for n in (20, 30, 40, 50)},
+                   **{f"paper B N={n}": rb.get(n) for n in (20, 30, 40, 50)}})
+    write(out_dir / "table1.csv", _csv(t1))
+    write(out_dir / "table1.md", _md(t1))
+    tab = {r["M"]: r for r in analysis["table1"]}
+    series = {f"N={n}": [(m, r[f"N={n}"]["value"], *r[f"N={n}"]["ci"]) for m, r in tab.items() if r[f"N={n}"]]
+              for n in design.agents if n != design.base_agents}
+    overlay = {}
+    for n_i, n in enumerate((20, 30, 40, 50)):
+        if n in design.agents:
+            overlay[f"paper N={n} (reading A)"] = [(m, v[n_i]) for m, v in PAPER_TABLE1.items() if v[n_i] is not None]
+    plot_lines(out_dir / "table1", series, "Table 1: speedup over N = 10 (ours: 95% CI; x: paper, reading A)",
+               "Speedup", write, overlay=overlay, formats=formats)
+    panels = {}
+    for name, reading in READINGS.items():
+        ms = list(reading)
+        panels[f"reading {name}"] = (ms, [20, 30, 40, 50], [[
+            (_r(tab[m][f"N={n}"]["value"] / v, 3) if m in tab and tab[m].get(f"N={n}") and v else None)
+            for n, v in zip((20, 30, 40, 50), reading[m])] for m in ms])
+    plot_heatmap(out_dir / "table1_ratio", panels, "Table 1: ours / paper", write, formats=formats)
     # Fig. 6
     n6 = design.fig6_agents
     labels = {"H": "H (HCP)", "C": "C (CCP)", "G": "G (GA)", "L": "L (estimate)"}
-    fig6 = [{"M": m, **{labels[k]: mean.get(f"{k}/{n6}/{m}") for k in labels}} for m in design.fig6_objects]
-    _write(out_dir / "fig6.csv", _csv(fig6))
-    _write(out_dir / "fig6.md", _md(fig6))
-    _plot(out_dir / "fig6.png", {labels[k]: [(m, mean[f"{k}/{n6}/{m}"]) for m in design.fig6_objects
-                                             if f"{k}/{n6}/{m}" in mean] for k in labels},
-          f"Fig. 6: four models, N = {n6}", "Mean makespan (steps)")
-    # optimality gaps
+    fig6 = [{"M": m, **{labels[k]: _cell_text(cells.get(f"{k}/{n6}/{m}")) for k in labels}}
+            for m in design.fig6_objects]
+    write(out_dir / "fig6.csv", _csv(fig6))
+    write(out_dir / "fig6.md", _md(fig6))
+    plot_lines(out_dir / "fig6", {labels[k]: pts(k, n6, design.fig6_objects) for k in labels},
+               f"Fig. 6: four models, N = {n6} (mean, 95% CI)", "Makespan (steps)", write,
+               hline=(PAPER_AXIS_TOP["fig6"], "top of the paper's Fig. 6 axis") if ax.get("fig6") else None,
+               formats=formats)
+    # the breakdown
+    bd = [{"N": int(k.split("/")[0]), "M": int(k.split("/")[1]), **v} for k, v in analysis["breakdown"].items()]
+    if bd:
+        write(out_dir / "breakdown.csv", _csv(bd))
     gaps = analysis["optimality_gap"]
     if gaps:
         rows = [{"method": k, **{c: v[c] for c in ("instances", "mean", "optimal_share", "p50", "p90", "p99", "p100",
                                                   "below_optimum", "unproven_optimum")}} for k, v in gaps.items()]
-        _write(out_dir / "gap.csv", _csv(rows))
-        _write(out_dir / "gap.md", _md(rows))
-    _write(out_dir / "REPORT.md", _report(design, analysis, unavailable, failures, t1, fig6))
+        write(out_dir / "gap.csv", _csv(rows))
+        write(out_dir / "gap.md", _md(rows))
+    write(out_dir / "REPORT.md", _report(design, analysis, unavailable, failures, t1, fig6, bd, formats))
 
 
-def _report(design: Design, analysis: dict, unavailable: dict[str, str], failures: list, t1, fig6) -> str:
+def _report(design: Design, analysis: dict, unavailable: dict[str, str], failures: list, t1, fig6, bd,
+            formats) -> str:
+    from .breakdown import PARTS
+
+    fig = "svg" if "svg" in formats else formats[0]
     L = []
     add = L.append
     add(f"# Reproduction of the paper's section 5 ({design.name} design)\n")
     add("Generated by `ostlab experiment paper" + (" --quick" if design.name == "quick" else "") + "`. "
-        "Every figure below is computed from `results.json` in this folder; nothing here depends on which "
-        "executor ran the tasks, and no clock time is recorded.\n")
+        "Every figure below is computed from `results.json` in this folder (per-set results in `runs.csv`, "
+        "cell statistics in `cells.csv`); nothing here depends on which executor ran the tasks, and no clock "
+        "time is recorded.\n")
+    b = analysis["bootstrap"]
     add("## Design\n")
-    add(f"- Map: {design.area[0]} x {design.area[1]} (paper Fig. 4), base (0, 0), sensor range 1, latency 1 "
-        "(the spec's defaults, chosen from first principles in SPEC.md, not fitted to the paper).")
+    opts = ", ".join(f"{k} = {v}" for k, v in design.options) or "none (the spec's defaults)"
+    add(f"- Map: {design.area[0]} x {design.area[1]} (paper Fig. 4); base (0, 0) (a Choice, R220), sensor range 1, "
+        f"latency 1, 8-connected moves (the spec's defaults, not fitted to the paper). Options: {opts}.")
     add(f"- N = {', '.join(map(str, design.agents))}; M = {', '.join(map(str, design.objects))}.")
     add(f"- {design.sets} object sets per M with nmax = {design.nmax}; set k of M objects is generated from seed "
-        "1000 * M + k (R206's generator); the same sets are used for every N. Execution time = mean makespan "
-        "over the sets.")
-    add(f"- Fig. 6 uses N = {design.fig6_agents} and M = {', '.join(map(str, design.fig6_objects))}; "
-        "G is the GA on CCP's coordination problem, seeded with the set's seed.\n")
+        "1000 * M + k (R206's generator); the same sets are used for every N.")
+    add(f"- Uncertainty (R1971-R1973): each cell is `mean ± SD [95% CI]` over the sets; intervals and verdicts come "
+        f"from {b['replicates']} bootstrap replicates over the sets (seed {b['seed']}; for each M the same resampled "
+        f"sets for every N and method). A claim is *supported* (or *refuted*) when it holds (fails) on the data and "
+        f"in at least {b['confidence']:.0%} of the replicates; otherwise it is *inconclusive*. P is the share of "
+        "replicates in which the claim holds.\n")
     add("## Methods available in this build\n")
     for k, name in METHOD_NAMES.items():
         add(f"- **{k}** ({name}): {unavailable.get(k, 'available')}")
@@ -435,31 +750,83 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
     if failures:
         add(f"**{len(failures)} tasks failed**; their results are missing below. First: {failures[0][1][:200]}\n")
     add("## The paper's claims\n")
+    add("| claim | paper | ours (95% CI) | P(holds) | verdict |")
+    add("|---|---|---|---|---|")
+    for c in analysis["claims"]:
+        add(f"| {c['id']} | {c['paper']} | {_ci_text(c['statistic'], 4) or '-'} | "
+            f"{'-' if c['probability'] is None else c['probability']} | **{c['verdict']}** |")
+    add("")
+    reasons = analysis["reasons"]
     for c in analysis["claims"]:
         add(f"### {c['claim']}\n")
         add(f"- Our criterion: {c['criterion']}.")
-        add(f"- Verdict: **{_fmt_supported(c)}**.")
-        if c.get("ours") is not None:
-            add(f"- Our numbers: `{json.dumps(c['ours'], sort_keys=True)}`")
-        if c["supported"] is False and c["id"] in EXPLANATIONS:
-            add(f"- Why ours disagrees (our explanation): {EXPLANATIONS[c['id']]}")
+        add(f"- The paper: {c['paper']}.")
+        add(f"- Verdict: **{c['verdict']}**" + (f" (P = {c['probability']})" if c["probability"] is not None else "")
+            + (f": {c['unavailable']}" if c.get("unavailable") else "") + ".")
+        if c.get("statistic"):
+            add(f"- Our statistic: {_ci_text(c['statistic'], 4)}.")
+        for line in reasons.get(c["id"], []):
+            add(f"- Computed: {line}")
         add("")
-    add("## Table 1: speedup relative to N = 10\n")
-    add("Ours beside the paper's. **The paper's values are our reading of a damaged copy of Table 1**: the "
-        "row labels for M = 10 and M = 20 are missing (these two rows are the likeliest reading), the M = 50 "
-        "row is unreadable, and only fragments of the M = 100 and M = 200 rows survive (placed left to right; "
-        "their columns are a guess).\n")
+    add("## Table 1: speedup relative to N = 10, both readings of the damaged copy\n")
+    add("Ours as `speedup [95% CI]`. The paper's values are our reading of a damaged copy: the row labels for "
+        "M = 10 and 20 are missing, and the row printed \"150\" can be read two ways (R1978):\n")
+    ra, rb = analysis["readings"]["A"], analysis["readings"]["B"]
+    add(f"- **Reading A** (\"150\" is M = 150): the label as printed. The table then has nine rows "
+        "(1, 10, 20, 30, 40, 50, 100, 150, 200) with the M = 50 row lost, and its columns fall from M = 100 to "
+        f"M = 150 ({ra['dips_after_M=30']} column steps after M = 30 are negative). Against ours: "
+        f"{ra['inside_ci']} of {ra['compared']} cells inside our 95% CI, geometric mean ratio ours/paper "
+        f"{ra['mean_ratio']}, RMS log ratio {ra['rms_log_ratio']}.")
+    add(f"- **Reading B** (\"150\" is M = 50, its \"1\" a column rule: the copy prints \"|\" as \"1\" throughout, "
+        "e.g. \"40 1 1 1 1.98\"): the row sits where M = 50 belongs, between 40 and the fragments labelled 100 and "
+        "200, the table has eight rows matching the two loose labels, and every column rises from 40 to 50 to 100 "
+        f"({rb['dips_after_M=30']} negative steps after M = 30). Against ours: {rb['inside_ci']} of "
+        f"{rb['compared']} cells inside our CI, geometric mean ratio {rb['mean_ratio']}, RMS log ratio "
+        f"{rb['rms_log_ratio']}.\n")
     add(_md(t1))
+    add(f"![Table 1](table1.{fig}) ![ours / paper](table1_ratio.{fig})\n")
+    add("## Absolute times against the paper's axes\n")
+    ab = analysis["absolute"]
+    for k, name in (("fig5", "Fig. 5"), ("fig6", "Fig. 6")):
+        if k in ab:
+            a = ab[k]
+            who = f"C at N = {a['N']}" if k == "fig5" else f"{a['method']} at N = {design.fig6_agents}"
+            add(f"- {name}: the paper's y axis reaches {a['paper_axis_top']:,}; our largest mean is "
+                f"{a['ours_max']:,.0f} ({who}, M = {a['M']}), so the axis top is {a['axis_over_ours']}x ours.")
+    add("\nAn axis top bounds the largest plotted value from above only loosely, but a factor near three "
+        "cannot come from rounding the axis. What it could mean, plainly: (1) the paper's time unit is smaller "
+        "than our step (for instance one unit per module action: its loop runs search, motion and communication "
+        "for every agent in a step, three actions) -- this scales every time alike and leaves Table 1's ratios "
+        "unchanged; (2) the paper's agents spend more time per object relative to the search (slower carrying, "
+        "4-connected moves, longer ways between objects) -- this changes Table 1's shape, lowering the speedup at "
+        "M = 1 and raising it at large M, which is the direction of the paper's differences from ours (the "
+        "speedup reasons above compute the factor that would match each cell); (3) a longer search (a smaller "
+        "sensor range) -- this raises times mostly at small M and raises the speedup at M = 1, against the "
+        "paper. The sensitivity study (`ostlab experiment sensitivity`) measures (2) and (3).\n")
     add("## Fig. 5: CCP execution time against M\n")
-    add("![Fig. 5](fig5.png)\n")
-    fits = next(c for c in analysis["claims"] if c["id"] == "linear")["ours"]["fits"]
-    if fits:
-        add(_md([{"N": n, **f} for n, f in fits.items()]))
+    add(f"![Fig. 5](fig5.{fig})\n")
+    fits = next(c for c in analysis["claims"] if c["id"] == "linear").get("ours") or {}
+    if fits.get("fits"):
+        add(_md([{"N": n, "intercept": f["intercept"], "slope": f["slope"], "R^2 [95% CI]": _ci_text(f["r2"], 5)}
+                 for n, f in fits["fits"].items()]))
     add("## Fig. 6: H, C, G and L for N = 10\n")
-    add("![Fig. 6](fig6.png)\n")
+    add(f"![Fig. 6](fig6.{fig})\n")
+    add("Each cell: `mean ± SD [95% CI]` over the sets.\n")
     add(_md(fig6))
     add("L is the paper's *estimated* lower bound (an ideal model), not a proven bound; the provable bound LB "
         "is below.\n")
+    if bd:
+        add("## Where CCP's time goes (R1975)\n")
+        add("Mean steps per agent over the agents and sets; the seven parts sum to the makespan. `coordination_end` "
+            "is the step the schedule is fixed (walk + search + wait_coordination for every agent).\n")
+        sel = [r for r in bd if r["M"] in design.table_objects]
+        add(_md(sel))
+    add("## Regenerating a number\n")
+    add("Each cell is one command (results are cached per task in `OUT/tasks` by ostlab version and "
+        "configuration, so it is instant when cached, and `--sets` extends a cell with more sets):\n")
+    n_last = design.agents[-1]
+    add(f"    {get_cell_command(design, n_last, design.table_objects[min(2, len(design.table_objects) - 1)])}")
+    add(f"    {get_cell_command(design, design.fig6_agents, design.fig6_objects[-1], 'C,H,G,L')}\n")
     add("## Beyond the paper\n")
     add("### CCP against the provable lower bound on the paper-sized runs\n")
     lb = analysis["c_over_lower_bound"]
@@ -468,21 +835,20 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
         add(f"Mean C / mean LB over the {len(vals)} (N, M) points: min {min(vals)}, max {max(vals)} "
             "(LB: every search-then-coordinate run needs at least this many steps).\n")
     else:
-        add("Not available yet: " + unavailable.get("LB", "no data") + "\n")
-    add(f"### Optimality gap on {design.gap_instances} small instances\n")
-    add(f"Instance i: N = 2 + i mod 4, M = 2 + (i div 4) mod 6, seed 900000 + i, on a {design.gap_area[0]} x "
-        f"{design.gap_area[1]} map. Gap = makespan / optimum - 1, the optimum being Optimal-OST's on CCP's "
-        "coordination problem. H is a different model (no global search phase), so its gap can be negative.\n")
+        add("Not available: " + unavailable.get("LB", "not run in this design") + "\n")
     gaps = analysis["optimality_gap"]
-    if gaps:
-        rows = [{"method": k, **{c: v[c] for c in ("instances", "mean", "optimal_share", "p50", "p90", "p99", "p100",
-                                                  "below_optimum")}} for k, v in gaps.items()]
-        add(_md(rows))
-        for k, v in gaps.items():
-            add(f"- Worst case for {k}: `{json.dumps(v['worst'], sort_keys=True)}`")
-        add("")
-    else:
-        add("Not available yet: " + unavailable.get("OPT", "no data") + "\n")
+    if design.gap_instances:
+        add(f"### Optimality gap on {design.gap_instances} small instances\n")
+        add(f"Instance i: N = 2 + i mod 4, M = 2 + (i div 4) mod 6, seed 900000 + i, on a {design.gap_area[0]} x "
+            f"{design.gap_area[1]} map. Gap = makespan / optimum - 1, the optimum being Optimal-OST's on CCP's "
+            "coordination problem. H is a different model (no global search phase), so its gap can be negative.\n")
+        if gaps:
+            rows = [{"method": k, **{c: v[c] for c in ("instances", "mean", "optimal_share", "p50", "p90", "p99",
+                                                      "p100", "below_optimum")}} for k, v in gaps.items()]
+            add(_md(rows))
+            for k, v in gaps.items():
+                add(f"- Worst case for {k}: `{json.dumps(v['worst'], sort_keys=True)}`")
+            add("")
     v = analysis["verdicts"]
     if v:
         add("## Run verdicts\n")
@@ -494,14 +860,16 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
 
 def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 1,
                          scheduler: str | None = None, progress: bool = True,
-                         design: Design | None = None) -> tuple[SweepReport, dict]:
-    """R1940-R1949: run (or resume) the experiment and write the report folder."""
+                         design: Design | None = None, force: bool = False, formats=None,
+                         store: str | os.PathLike | None = None) -> tuple[SweepReport, dict]:
+    """R1940-R1949, R1974: run (or resume) the experiment and write the report folder."""
     design = design or (QUICK if quick else PAPER)
     out = Path(out_dir)
     unavailable = get_unavailable()
     tasks = build_tasks(design, unavailable)
-    report = run_sweep(tasks, ResultStore(out / "tasks"), jobs=jobs, scheduler=scheduler, progress=progress,
-                       desc=f"experiment paper ({design.name})", cost=estimate_method_cost)
+    report = run_sweep(tasks, ResultStore(Path(store) if store else out / "tasks"), jobs=jobs, scheduler=scheduler,
+                       progress=progress, desc=f"experiment paper ({design.name})", cost=estimate_method_cost)
     analysis = analyse(design, tasks, report.results, unavailable)
-    write_outputs(out, design, tasks, report.results, analysis, unavailable, report.failures)
+    write_outputs(out, design, tasks, report.results, analysis, unavailable, report.failures, force=force,
+                  formats=formats)
     return report, analysis
