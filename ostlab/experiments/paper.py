@@ -466,11 +466,14 @@ def _compare_readings(design: Design, table: list[dict], base_n: int) -> dict:
         for n_i, n in enumerate((20, 30, 40, 50)):  # each column's steps between consecutive rows
             col = [(m, vals[n_i]) for m, vals in reading.items() if vals[n_i] is not None]
             diffs[str(n)] = [_r(b[1] - a[1], 2) for a, b in zip(col, col[1:])]
-        dips = sum(1 for v in diffs.values() for x in v[3:] if x < 0)
+        dips = []  # R1978: falling steps between consecutive rows from M = 40 on
+        for n_i, n in enumerate((20, 30, 40, 50)):
+            col = [(m, vals[n_i]) for m, vals in reading.items() if vals[n_i] is not None and m >= 40]
+            dips += [f"N = {n}: M = {a[0]} -> {b[0]}" for a, b in zip(col, col[1:]) if b[1] < a[1]]
         out[name] = {"cells": cells, "compared": len(cells), "inside_ci": inside,
                      "rms_log_ratio": _r(float(np.sqrt(np.mean(np.square(logs)))) if logs else None, 4),
                      "mean_ratio": _r(float(np.exp(np.mean(logs))) if logs else None, 4),
-                     "rows": sorted(reading), "column_steps": diffs, "dips_after_M=30": dips}
+                     "rows": sorted(reading), "column_steps": diffs, "dips_from_M=40": dips}
     return out
 
 
@@ -772,17 +775,16 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
     add("Ours as `speedup [95% CI]`. The paper's values are our reading of a damaged copy: the row labels for "
         "M = 10 and 20 are missing, and the row printed \"150\" can be read two ways (R1978):\n")
     ra, rb = analysis["readings"]["A"], analysis["readings"]["B"]
+    dips_a, dips_b = "; ".join(ra["dips_from_M=40"]) or "none", "; ".join(rb["dips_from_M=40"]) or "none"
     add(f"- **Reading A** (\"150\" is M = 150): the label as printed. The table then has nine rows "
-        "(1, 10, 20, 30, 40, 50, 100, 150, 200) with the M = 50 row lost, and its columns fall from M = 100 to "
-        f"M = 150 ({ra['dips_after_M=30']} column steps after M = 30 are negative). Against ours: "
-        f"{ra['inside_ci']} of {ra['compared']} cells inside our 95% CI, geometric mean ratio ours/paper "
-        f"{ra['mean_ratio']}, RMS log ratio {ra['rms_log_ratio']}.")
-    add(f"- **Reading B** (\"150\" is M = 50, its \"1\" a column rule: the copy prints \"|\" as \"1\" throughout, "
+        "(1, 10, 20, 30, 40, 50, 100, 150, 200) with the M = 50 row lost; falling steps between consecutive "
+        f"rows from M = 40 on: {dips_a}. Against ours: {ra['inside_ci']} of {ra['compared']} cells inside our "
+        f"95% CI, geometric mean ratio ours/paper {ra['mean_ratio']}, RMS log ratio {ra['rms_log_ratio']}.")
+    add("- **Reading B** (\"150\" is M = 50, its \"1\" a column rule: the copy prints \"|\" as \"1\" throughout, "
         "e.g. \"40 1 1 1 1.98\"): the row sits where M = 50 belongs, between 40 and the fragments labelled 100 and "
-        "200, the table has eight rows matching the two loose labels, and every column rises from 40 to 50 to 100 "
-        f"({rb['dips_after_M=30']} negative steps after M = 30). Against ours: {rb['inside_ci']} of "
-        f"{rb['compared']} cells inside our CI, geometric mean ratio {rb['mean_ratio']}, RMS log ratio "
-        f"{rb['rms_log_ratio']}.\n")
+        "200, and the table has eight rows, matching the two loose labels; falling steps from M = 40 on: "
+        f"{dips_b}. Against ours: {rb['inside_ci']} of {rb['compared']} cells inside our CI, geometric mean "
+        f"ratio {rb['mean_ratio']}, RMS log ratio {rb['rms_log_ratio']}.\n")
     add(_md(t1))
     add(f"![Table 1](table1.{fig}) ![ours / paper](table1_ratio.{fig})\n")
     add("## Absolute times against the paper's axes\n")
@@ -873,3 +875,25 @@ def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: 
     write_outputs(out, design, tasks, report.results, analysis, unavailable, report.failures, force=force,
                   formats=formats)
     return report, analysis
+
+
+def run_cells(out_dir: str | os.PathLike, design: Design, jobs: int = 1, scheduler: str | None = None,
+              progress: bool = True) -> tuple[SweepReport, list[str]]:
+    """R1974: compute (or read from ``OUT/tasks``) only the design's tasks; each cell's statistics as lines."""
+    unavailable = get_unavailable()
+    tasks = build_tasks(design, unavailable)
+    report = run_sweep(tasks, ResultStore(Path(out_dir) / "tasks"), jobs=jobs, scheduler=scheduler,
+                       progress=progress, desc=f"experiment paper ({design.name}, cells)", cost=estimate_method_cost)
+    d = _Data(design, tasks, report.results)
+    lines = [f"{len(tasks)} tasks, {report.computed} computed, {report.reused} reused from {out_dir}/tasks",
+             "method N M: mean ± SD [95% CI] over the sets; the sets' makespans"]
+    for (meth, n, m) in sorted(d.values, key=lambda k: (k[1], k[2], k[0])):
+        st = d.stats(meth, n, m)
+        v = d.values[(meth, n, m)]
+        vals = " ".join("-" if np.isnan(x) else str(int(x)) for x in v)
+        if st is None:
+            lines.append(f"{meth} {n} {m}: incomplete; sets: {vals}")
+        else:
+            lines.append(f"{meth} {n} {m}: {st['mean']:.1f} ± {st['sd']:.1f} [{st['ci_low']:.1f}, "
+                         f"{st['ci_high']:.1f}]; sets: {vals}")
+    return report, lines

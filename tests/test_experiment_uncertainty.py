@@ -1,0 +1,269 @@
+"""The experiment, research-grade: options, bootstrap, breakdown, readings, figures, sensitivity (R1970-R1987)."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import importlib.util
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ostlab.experiments import paper
+from ostlab.experiments.breakdown import PARTS, BreakdownSink, compute_breakdown, sum_parts
+from ostlab.experiments.methods import compute_method, make_scenario
+from ostlab.experiments.paper import (PAPER_TABLE1, PAPER_TABLE1_B, QUICK, _solve_factor, analyse, build_tasks,
+                                      run_paper_experiment)
+from ostlab.experiments.sensitivity import SENSITIVITY_QUICK, VARIATIONS, build_study, run_sensitivity
+from ostlab.experiments.stats import decide, get_cell_stats, get_replicate_indices
+from ostlab.experiments.sweep import compute_task
+from ostlab.refimpl.engine import RunOptions
+from ostlab.refimpl.fastengine import run_scenario_fast
+from ostlab.spec.scenario import generate_scenario
+from ostlab.spec.world import Area
+
+TINY = dataclasses.replace(QUICK, name="tiny", agents=(2, 4), objects=(1, 3, 5), sets=3, fig6_agents=2,
+                           fig6_objects=(1, 3), table_objects=(1, 3, 5), gap_instances=0,
+                           area=(40, 30), gap_area=(30, 20), base_agents=2)
+TINY_SENS = dataclasses.replace(SENSITIVITY_QUICK, agents=(2, 4), objects=(1, 3, 5), sets=2, fig6_agents=2,
+                                fig6_objects=(1, 3), table_objects=(1, 5), area=(40, 30), base_agents=2)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _synthetic(design, value):
+    tasks = build_tasks(design, {})
+    return tasks, [{"makespan": value(t["method"], t["agents"], t["objects"], t["seed"] % 1000)} for t in tasks]
+
+
+def test_R1970_options_enter_tasks_only_when_not_default():
+    d = dataclasses.replace(TINY, options=(("base", "centre"), ("moves", 8), ("sensor_range", 2)), ga=(("population", 4),))
+    t = build_tasks(d, {})
+    c = next(x for x in t if x["method"] == "C")
+    assert c["base"] == "centre" and c["sensor_range"] == 2 and "moves" not in c
+    assert next(x for x in t if x["method"] == "G")["ga"] == {"population": 4}
+    plain = build_tasks(TINY, {})
+    assert not any(k in plain[0] for k in ("base", "moves", "sensor_range", "sweep", "ndist", "ga"))
+    s = make_scenario(c)
+    assert s.base == (19, 14) and s.sensor_range == 2
+    gap = build_tasks(dataclasses.replace(d, gap_instances=2), {})
+    assert all("base" not in x for x in gap if x["area"] == list(d.gap_area))
+
+
+def test_R1970_cli_option_errors_are_one_line(cli, tmp_path):
+    for bad, needle in (("colour=red", "--option: must be KEY=VALUE"), ("moves=5", "moves must be one of"),
+                        ("base=attic", "base must be one of")):
+        r = cli("experiment", "paper", "--option", bad, "--out", str(tmp_path / "o"))
+        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
+
+
+def test_R1971_replicates_are_seeded_paired_and_row_0_is_the_data():
+    a = get_replicate_indices(4, (1, 10), boot=50, seed=3)
+    b = get_replicate_indices(4, (1, 10), boot=50, seed=3)
+    assert all((a[m] == b[m]).all() for m in a)
+    assert (a[1][0] == np.arange(4)).all() and a[1].shape == (51, 4)
+    assert not (get_replicate_indices(4, (1, 10), boot=50, seed=4)[1] == a[1]).all()  # control: seed matters
+
+
+def test_R1972_cell_statistics():
+    reps = get_replicate_indices(4, (1,), boot=400, seed=1)[1]
+    st = get_cell_stats(np.array([10.0, 12.0, 14.0, 16.0]), reps)
+    assert st["mean"] == 13.0 and st["sd"] == pytest.approx(np.std([10, 12, 14, 16], ddof=1))
+    assert 10 <= st["ci_low"] < 13 < st["ci_high"] <= 16
+
+
+def test_R1973_a_claim_that_flips_under_resampling_is_inconclusive():
+    assert decide(True, 0.96) == "supported" and decide(False, 0.02) == "refuted"
+    assert decide(True, 0.7) == "inconclusive" and decide(False, 0.3) == "inconclusive"
+    d = dataclasses.replace(TINY, agents=(2, 4), objects=(1, 3, 5), sets=6, fig6_objects=(1, 3))
+
+    # C below H on average, but by less than the spread: one set has H far below C
+    def close(method, n, m, k):
+        c = 1000 + 100 * m
+        return {"H": c + (60 if k else -250), "G": c, "L": c // 2}.get(method, c)
+
+    claims = {c["id"]: c for c in analyse(d, *_synthetic(d, close), {})["claims"]}
+    assert claims["c_le_h"]["supported"] is True and claims["c_le_h"]["verdict"] == "inconclusive"
+    assert 0.05 < claims["c_le_h"]["probability"] < 0.95
+
+    def far(method, n, m, k):  # negative control: a clear margin is supported
+        c = 1000 + 100 * m + k
+        return {"H": 2 * c, "G": c, "L": c // 2}.get(method, c)
+
+    claims = {c["id"]: c for c in analyse(d, *_synthetic(d, far), {})["claims"]}
+    assert claims["c_le_h"]["verdict"] == "supported" and claims["c_le_h"]["probability"] == 1.0
+
+
+@pytest.mark.parametrize("kw", [{}, {"moves": 4}, {"start": "subarea"}, {"sweep": "short"}, {"base": (19, 9)}])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_R1975_R1976_breakdown_sums_to_the_makespan_and_matches_the_events(kw, seed):
+    s = generate_scenario(4, 6, seed, nmax=3, area=Area(40, 20), **kw)
+    run = run_scenario_fast(s, RunOptions(protocol="ccp"))
+    b = compute_breakdown(s, run)
+    assert all(sum(a.values()) == run.summary["makespan"] for a in b["agents"])
+    assert all(a[p] >= 0 for a in b["agents"] for p in PARTS)
+    sink = BreakdownSink(s)
+    run_scenario_fast(s, RunOptions(protocol="ccp", keyframe_interval=0), sink=sink)
+    assert sink.result() == b["agents"]
+    assert sum(sum_parts(b).values()) == 4 * run.summary["makespan"]
+    if kw.get("start") == "subarea":
+        assert all(a["walk"] == 0 for a in b["agents"])
+    else:
+        assert any(a["walk"] > 0 for a in b["agents"])
+
+
+def test_R1976_negative_control_a_stream_without_the_motion_rows_disagrees():
+    s = generate_scenario(4, 6, 0, nmax=3, area=Area(40, 20))
+    run = run_scenario_fast(s, RunOptions(protocol="ccp"))
+
+    class Deaf(BreakdownSink):  # drops the HELPING transitions: going to objects counts as waiting
+        def emit(self, topic, step, record):
+            if not (topic == "fsa" and record.get("to") == "HELPING"):
+                super().emit(topic, step, record)
+
+    sink = Deaf(s)
+    run_scenario_fast(s, RunOptions(protocol="ccp", keyframe_interval=0), sink=sink)
+    assert sink.result() != compute_breakdown(s, run)["agents"]
+
+
+def test_R1975_method_c_reports_the_breakdown():
+    t = {"kind": "method", "method": "C", "agents": 3, "objects": 4, "seed": 7, "nmax": 10, "area": [30, 20]}
+    r = compute_task(t)
+    assert sum(r["breakdown"].values()) == 3 * r["makespan"] and r["coordination_end"] < r["makespan"]
+    assert "breakdown" not in compute_method("H", make_scenario(t))
+
+
+def test_R1978_both_readings_of_table_1():
+    assert PAPER_TABLE1_B[50] == PAPER_TABLE1[150] and 150 not in PAPER_TABLE1_B
+    assert PAPER_TABLE1_B[100] == PAPER_TABLE1[100] and len(PAPER_TABLE1_B) == len(PAPER_TABLE1) - 1
+    d = dataclasses.replace(TINY, agents=(10, 20, 30, 40, 50), objects=(1, 20, 30, 40, 50, 100, 150, 200),
+                            table_objects=(1, 20, 30, 40, 50, 100, 150, 200), sets=2, fig6_agents=10,
+                            fig6_objects=(1,), base_agents=10)
+
+    def value(method, n, m, k):  # speedups equal the paper's reading B exactly
+        row = PAPER_TABLE1_B.get(m)
+        sp = dict(zip((20, 30, 40, 50), row)) if row else {}
+        return 100_000 if n == 10 else round(100_000 / (sp.get(n) or n / 10))
+
+    a = analyse(d, *_synthetic(d, value), {})
+    r = a["readings"]
+    assert r["B"]["rms_log_ratio"] < 1e-4 and r["B"]["inside_ci"] == r["B"]["compared"]
+    assert r["A"]["rms_log_ratio"] > 0.005  # control: reading A does not fit these data
+    assert any("100 -> 150" in x for x in r["A"]["dips_from_M=40"])
+    assert not any("40 -> 50" in x or "50 -> 100" in x for x in r["B"]["dips_from_M=40"])
+
+
+def test_R1979_R1980_absolute_times_and_computed_reasons():
+    assert _solve_factor(100, 100, 50, 25, 2.0, (100 + 2 * 100) / (50 + 2 * 25) / 2.0) == pytest.approx(2.0, rel=1e-3)
+    d = dataclasses.replace(TINY, agents=(10, 50), objects=(1, 20, 30), table_objects=(1, 20), sets=2,
+                            fig6_agents=10, fig6_objects=(1, 20), base_agents=10, area=(500, 200))
+    tasks = build_tasks(d, {})
+    results = [compute_task(t) if t["method"] == "C" else {"makespan": 10 ** 6} for t in tasks]
+    a = analyse(d, tasks, results, {})
+    assert a["absolute"]["fig5"]["paper_axis_top"] == 120_000
+    reasons = " ".join(a["reasons"]["speedup"])
+    bd = a["breakdown"]["50/20"]
+    assert f"{bd['coordination_end']:.0f} at N = 50" in reasons  # the text carries the computed numbers
+    results2 = [dict(r, makespan=r["makespan"] + 500) if t["method"] == "C" else r for t, r in zip(tasks, results)]
+    assert " ".join(analyse(d, tasks, results2, {})["reasons"]["speedup"]) != reasons
+
+
+def test_R1972_R1977_R1981_report_folder_files_and_stable_figures(tmp_path):
+    run_paper_experiment(tmp_path / "a", progress=False, design=TINY)
+    run_paper_experiment(tmp_path / "b", progress=False, design=TINY, store=tmp_path / "a" / "tasks")
+    names = {p.name for p in (tmp_path / "a").iterdir()}
+    for stem in ("fig5", "fig6", "table1", "table1_ratio"):
+        assert {f"{stem}.png", f"{stem}.svg", f"{stem}.pdf"} <= names
+        for ext in ("png", "svg", "pdf"):
+            assert (tmp_path / "a" / f"{stem}.{ext}").read_bytes() == (tmp_path / "b" / f"{stem}.{ext}").read_bytes()
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "a" / "runs.csv").read_text())))
+    c = [r for r in rows if r["method"] == "C"]
+    assert len(c) == len(TINY.agents) * len(TINY.objects) * TINY.sets
+    assert all(abs(sum(float(r[p]) for p in PARTS) - int(r["makespan"])) < 0.05 for r in c)
+    assert {"breakdown.csv", "cells.csv"} <= names
+    svg = (tmp_path / "a" / "fig5.svg").read_text()
+    assert "<dc:date>" not in svg
+    report = (tmp_path / "a" / "REPORT.md").read_text()
+    assert "Reading A" in report and "Reading B" in report and "P(holds)" in report
+
+
+def test_R1974_cell_run_reuses_the_cache_and_extends_sets(cli, tmp_path):
+    out = str(tmp_path / "o")
+    args = ("experiment", "paper", "--quick", "--agents", "10", "--objects", "1", "--methods", "C",
+            "--no-progress", "--out", out)
+    r1 = cli(*args, "--sets", "2")
+    assert r1.returncode == 0, r1.stderr and "2 computed" in r1.stdout
+    r2 = cli(*args, "--sets", "3")
+    assert "1 computed, 2 reused" in r2.stdout and "C 10 1:" in r2.stdout
+    r3 = cli(*args, "--sets", "3")
+    assert "0 computed, 3 reused" in r3.stdout and r3.stdout.splitlines()[2] == r2.stdout.splitlines()[2]
+    assert not (tmp_path / "o" / "REPORT.md").exists()
+
+
+def test_R1982_R1983_sensitivity_study(tmp_path):
+    names = [v.name for v in VARIATIONS]
+    assert {"sensor_range=0", "base=centre", "base=subarea", "moves=4", "sweep=short", "ndist=low",
+            "ga=80x200"} <= set(names)
+    study = dict(build_study(TINY_SENS))
+    assert "G" not in study["moves=4"].methods and "G" in study["baseline"].methods
+    assert sum(1 for k in study if k.startswith("search:")) == 24
+    vs = [v for v in VARIATIONS if v.name in ("baseline", "sensor_range=3", "base=subarea")]
+    report, doc = run_sensitivity(tmp_path, design=TINY_SENS, variations=vs, search=False, progress=False)
+    assert report.complete
+    res = doc["results"]
+    assert set(res) == {"baseline", "sensor_range=3", "base=subarea"}
+    assert res["baseline"]["speedup"] != res["base=subarea"]["speedup"]
+    text = (tmp_path / "SENSITIVITY.md").read_text()
+    assert "Which conclusions depend on which choices" in text and "sensor_range=3" in text
+
+
+@pytest.mark.skipif(importlib.util.find_spec("distributed") is None,
+                    reason="dask.distributed is not installed (pip install 'ostlab[dask]')")
+def test_R1985_sensitivity_on_dask_equals_local_byte_for_byte(tmp_path):
+    from distributed import LocalCluster
+
+    vs = [v for v in VARIATIONS if v.name in ("baseline", "moves=4")]
+    run_sensitivity(tmp_path / "local", design=TINY_SENS, variations=vs, search=False, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        report, _ = run_sensitivity(tmp_path / "dask", design=TINY_SENS, variations=vs, search=False,
+                                    progress=False, scheduler=cluster.scheduler_address)
+    assert report.complete and report.computed > 0
+    for name in ("SENSITIVITY.md", "sensitivity.csv", "results.json"):
+        assert (tmp_path / "local" / name).read_bytes() == (tmp_path / "dask" / name).read_bytes()
+
+
+def test_R1986_bench_experiment_times_both_studies(monkeypatch, capsys):
+    from ostlab.bench import experiment as bench
+    from ostlab.experiments import sensitivity
+
+    monkeypatch.setattr(bench, "QUICK", dataclasses.replace(TINY, gap_instances=3))
+    small = dataclasses.replace(TINY_SENS, objects=(1, 3), table_objects=(1, 3), fig6_objects=(1,))
+    monkeypatch.setattr(sensitivity, "SENSITIVITY_QUICK", small)
+    monkeypatch.setattr(sensitivity, "VARIATIONS", VARIATIONS[:2])
+    bench.main(["--quick", "--sensitivity", "--jobs", "1"])
+    out = capsys.readouterr().out
+    assert "tiny" in out and small.name in out and "target/wall" in out
+
+
+def test_R1987_committed_report_reproduces_a_cell():
+    """R1987: one cell of docs/experiment recomputed from its seeds gives the committed numbers."""
+    folder = ROOT / "docs" / "experiment"
+    cells = {(r["method"], r["N"], r["M"]): r for r in csv.DictReader(io.StringIO((folder / "cells.csv").read_text()))}
+    runs = [r for r in csv.DictReader(io.StringIO((folder / "runs.csv").read_text()))
+            if r["method"] == "C" and r["N"] == "50" and r["M"] == "20"]
+    assert len(runs) == 10
+    got = []
+    for r in runs:
+        t = {"kind": "method", "method": "C", "agents": 50, "objects": 20, "seed": int(r["seed"]), "nmax": 10,
+             "area": [500, 200]}
+        res = compute_task(t)
+        assert res["makespan"] == int(r["makespan"])
+        assert all(abs(res["breakdown"][p] / 50 - float(r[p])) < 0.006 for p in PARTS)
+        got.append(res["makespan"])
+    c = cells[("C", "50", "20")]
+    assert float(c["mean"]) == pytest.approx(np.mean(got), abs=1e-3)
+    assert float(c["sd"]) == pytest.approx(np.std(got, ddof=1), abs=1e-3)
+    assert "Reading B" in (folder / "REPORT.md").read_text()
