@@ -96,9 +96,12 @@ def experiment_group():
 @click.option("--option", "options", multiple=True, help="A scenario option KEY=VALUE (sensor_range, base, moves, "
               "sweep, ndist); repeatable.")
 @click.option("--formats", default="png,svg,pdf", show_default=True, help="Figure formats.")
+@click.option("--store", default=None, type=click.Path(file_okay=False),
+              help="The per-task result cache (default OUT/tasks); share one between report folders.")
 @click.option("--force", is_flag=True, help="Overwrite report files ostlab did not write.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
-def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, options, formats, force, no_progress):
+def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, options, formats, store, force,
+              no_progress):
     """Section 5 of the paper: Fig. 5, Table 1, Fig. 6, the claims, and optimality gaps.
 
     With --agents, --objects, --sets or --methods the run is a cell run (R1974): only those tasks are
@@ -131,14 +134,15 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
     if ag or ob or meths:
         design = dataclasses.replace(design, agents=ag or design.agents, objects=ob or design.objects,
                                      methods=meths, gap_instances=0)
-        report, lines = run_cells(out_dir, design, jobs=jobs, scheduler=scheduler, progress=not no_progress)
+        report, lines = run_cells(out_dir, design, jobs=jobs, scheduler=scheduler, progress=not no_progress,
+                                  store=store)
         for line in lines:
             click.echo(line)
         click.echo(f"(wall time {time.perf_counter() - t0:.1f} s; not part of the results)", err=True)
         _fail(report, out_dir)
         return
     report, analysis = run_paper_experiment(out_dir, jobs=jobs, scheduler=scheduler, progress=not no_progress,
-                                            design=design, force=force, formats=fmts)
+                                            design=design, force=force, formats=fmts, store=store)
     elapsed = time.perf_counter() - t0
     click.echo(f"{out_dir}/REPORT.md: {len(report.results)} tasks, {report.computed} computed, "
                f"{report.reused} reused from {out_dir}/tasks")
@@ -157,9 +161,11 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
 @click.option("--no-search", is_flag=True, help="Skip the search for a configuration matching the paper.")
 @click.option("--jobs", "-j", default=None, type=int, help="Local worker processes (default: CPU count).")
 @click.option("--scheduler", default=None, help="Run on a Dask cluster: tcp://HOST:PORT of its scheduler.")
+@click.option("--store", default=None, type=click.Path(file_okay=False),
+              help="The per-task result cache (default OUT/tasks; the paper's cache serves the baseline).")
 @click.option("--force", is_flag=True, help="Overwrite report files ostlab did not write.")
 @click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
-def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, force, no_progress):
+def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, store, force, no_progress):
     """Vary each choice the paper leaves open, one at a time; report which claims survive (R1982-R1986)."""
     from .experiments.sensitivity import run_sensitivity
 
@@ -168,7 +174,7 @@ def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, force, no_
         raise InputError(f"must be in 1..999, got {sets}", field="--sets")
     t0 = time.perf_counter()
     report, doc = run_sensitivity(out_dir, quick=quick, sets=sets, jobs=jobs, scheduler=scheduler,
-                                  progress=not no_progress, search=not no_search, force=force)
+                                  progress=not no_progress, search=not no_search, force=force, store=store)
     click.echo(f"{out_dir}/SENSITIVITY.md: {len(report.results)} tasks, {report.computed} computed, "
                f"{report.reused} reused")
     click.echo(f"(wall time {time.perf_counter() - t0:.1f} s; not part of the results)", err=True)

@@ -194,7 +194,8 @@ def test_R1974_cell_run_reuses_the_cache_and_extends_sets(cli, tmp_path):
     args = ("experiment", "paper", "--quick", "--agents", "10", "--objects", "1", "--methods", "C",
             "--no-progress", "--out", out)
     r1 = cli(*args, "--sets", "2")
-    assert r1.returncode == 0, r1.stderr and "2 computed" in r1.stdout
+    assert r1.returncode == 0, r1.stderr
+    assert "2 computed" in r1.stdout
     r2 = cli(*args, "--sets", "3")
     assert "1 computed, 2 reused" in r2.stdout and "C 10 1:" in r2.stdout
     r3 = cli(*args, "--sets", "3")
@@ -267,3 +268,20 @@ def test_R1987_committed_report_reproduces_a_cell():
     assert float(c["mean"]) == pytest.approx(np.mean(got), abs=1e-3)
     assert float(c["sd"]) == pytest.approx(np.std(got, ddof=1), abs=1e-3)
     assert "Reading B" in (folder / "REPORT.md").read_text()
+
+
+def test_R1984_search_grid_fit_and_the_hypothesis_is_not_a_default():
+    from ostlab.experiments import sensitivity as sens
+    from ostlab.experiments.methods import SCENARIO_OPTIONS
+
+    study = dict(build_study(TINY_SENS))
+    grid = {k: d for k, d in study.items() if k.startswith("search:")}
+    assert all(d.methods == ("C",) for d in grid.values())
+    assert {dict(d.options)["sensor_range"] for d in grid.values()} == {0, 1, 2, 3}
+    d = dataclasses.replace(sens.SENSITIVITY, objects=(1, 200))
+    analysis = {"table1": [{"M": 1, "N=30": {"value": 2.07 * np.e ** 0.1}, "N=50": {"value": 2.66 * np.e ** -0.1}}],
+                "cells": {"C/10/200": {"mean": 100_000.0}}}
+    fit = sens._fit(d, analysis)
+    assert fit["table1_rms_A"] == pytest.approx(0.1, abs=1e-4) and fit["table1_cells_A"] == 2
+    assert fit["axis_over_C_max"] == 1.2
+    assert SCENARIO_OPTIONS == {"sensor_range": 1, "base": "corner", "moves": 8, "sweep": "long", "ndist": "uniform"}

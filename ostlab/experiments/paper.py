@@ -878,14 +878,15 @@ def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: 
 
 
 def run_cells(out_dir: str | os.PathLike, design: Design, jobs: int = 1, scheduler: str | None = None,
-              progress: bool = True) -> tuple[SweepReport, list[str]]:
+              progress: bool = True, store: str | os.PathLike | None = None) -> tuple[SweepReport, list[str]]:
     """R1974: compute (or read from ``OUT/tasks``) only the design's tasks; each cell's statistics as lines."""
     unavailable = get_unavailable()
     tasks = build_tasks(design, unavailable)
-    report = run_sweep(tasks, ResultStore(Path(out_dir) / "tasks"), jobs=jobs, scheduler=scheduler,
+    root = Path(store) if store else Path(out_dir) / "tasks"
+    report = run_sweep(tasks, ResultStore(root), jobs=jobs, scheduler=scheduler,
                        progress=progress, desc=f"experiment paper ({design.name}, cells)", cost=estimate_method_cost)
     d = _Data(design, tasks, report.results)
-    lines = [f"{len(tasks)} tasks, {report.computed} computed, {report.reused} reused from {out_dir}/tasks",
+    lines = [f"{len(tasks)} tasks, {report.computed} computed, {report.reused} reused from {root}",
              "method N M: mean ± SD [95% CI] over the sets; the sets' makespans"]
     for (meth, n, m) in sorted(d.values, key=lambda k: (k[1], k[2], k[0])):
         st = d.stats(meth, n, m)
