@@ -114,3 +114,21 @@ def test_R105_default_scenario_text_keeps_its_bytes():
     text = dump_scenario(s)
     assert "moves" not in text and "start" not in text and "sweep" not in text
     assert json.loads(text) == scenario_to_json(s)
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "hcp"])
+def test_R107_R221_trace_states_are_reconstructed_under_4_moves_and_subarea_starts(protocol, tmp_path):
+    """R107, R221 (TRACE.md R1215): the state reconstruction steps with the scenario's metric."""
+    from ostlab.recording import record_run
+    from ostlab.runner import RunRequest
+    from ostlab.traces import iter_states, open_trace
+    from ostlab.traces.state import get_view
+
+    s = generate_scenario(4, 5, 3, nmax=3, area=Area(24, 16), moves=4, start="subarea")
+    every, sparse = str(tmp_path / "k1.mcap"), str(tmp_path / "k29.mcap")
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=1)), every)
+    record_run(RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=29)), sparse)
+    truth = {step: get_view(rec) for _, step, rec in open_trace(every).events(("keyframe",))}
+    steps = sorted(truth)
+    got = list(iter_states(open_trace(sparse), steps))
+    assert all(state == truth[st] for st, state in zip(steps, got))

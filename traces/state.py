@@ -111,7 +111,7 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
             path = ctx.paths[a["id"]]
             w = a.get("waypoint", 0)
             if w < len(path):
-                pos = compute_step_toward(pos, path[w])
+                pos = compute_step_toward(pos, path[w], ctx.scenario.moves)
                 while w < len(path) and pos == path[w]:
                     w += 1
                 a["waypoint"] = w
@@ -119,14 +119,14 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
             if a.get("_resume") is None:
                 raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
                                       "it left it is unknown")
-            pos = compute_step_toward(pos, tuple(a["_resume"]))
+            pos = compute_step_toward(pos, tuple(a["_resume"]), ctx.scenario.moves)
         elif activity in ("go_to_object", "carry"):
             obj = ctx.objects.get(a.get("target"))
             if obj is None:
                 raise InputError(f"agent {a['id']} performs {activity} without a known target at step "
                                  f"{state['step']}; the trace cannot be reconstructed")
             goal = obj.location if activity == "go_to_object" else obj.destination
-            pos = compute_step_toward(pos, goal)
+            pos = compute_step_toward(pos, goal, ctx.scenario.moves)
             if activity == "carry" and obj.id in objects and objects[obj.id]["status"] != "delivered":
                 objects[obj.id]["position"] = list(pos)
         else:
