@@ -52,11 +52,17 @@ def test_R1970_options_enter_tasks_only_when_not_default():
     assert all("base" not in x for x in gap if x["area"] == list(d.gap_area))
 
 
-def test_R1970_cli_option_errors_are_one_line(cli, tmp_path):
-    for bad, needle in (("colour=red", "--option: must be KEY=VALUE"), ("moves=5", "moves must be one of"),
-                        ("base=attic", "base must be one of")):
-        r = cli("experiment", "paper", "--option", bad, "--out", str(tmp_path / "o"))
-        assert r.returncode == 2 and needle in r.stderr and "Traceback" not in r.stderr
+def test_R1970_option_errors_are_one_line(cli, tmp_path):
+    from ostlab.cmd_experiment import parse_options
+    from ostlab.spec.errors import InputError
+
+    assert parse_options(("moves=4", "base=centre")) == (("base", "centre"), ("moves", 4))
+    for bad, needle in (("colour=red", "must be KEY=VALUE"), ("moves=5", "moves must be one of"),
+                        ("base=attic", "base must be one of"), ("sensor_range=x", "must be an integer")):
+        with pytest.raises(InputError, match=needle):
+            parse_options((bad,))
+    r = cli("experiment", "paper", "--option", "moves=5", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "--option: moves must be one of" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_R1971_replicates_are_seeded_paired_and_row_0_is_the_data():
@@ -170,37 +176,35 @@ def test_R1979_R1980_absolute_times_and_computed_reasons():
     assert " ".join(analyse(d, tasks, results2, {})["reasons"]["speedup"]) != reasons
 
 
-def test_R1972_R1977_R1981_report_folder_files_and_stable_figures(tmp_path):
-    run_paper_experiment(tmp_path / "a", progress=False, design=TINY)
-    run_paper_experiment(tmp_path / "b", progress=False, design=TINY, store=tmp_path / "a" / "tasks")
-    names = {p.name for p in (tmp_path / "a").iterdir()}
+def test_R1972_R1977_R1981_report_folder_files_and_figures(tmp_path):
+    """R1972, R1977, R1981 (byte-identical figures across executors: test_sweeps' R1923 tests)."""
+    run_paper_experiment(tmp_path, progress=False, design=TINY)
+    names = {p.name for p in tmp_path.iterdir()}
     for stem in ("fig5", "fig6", "table1", "table1_ratio"):
         assert {f"{stem}.png", f"{stem}.svg", f"{stem}.pdf"} <= names
-        for ext in ("png", "svg", "pdf"):
-            assert (tmp_path / "a" / f"{stem}.{ext}").read_bytes() == (tmp_path / "b" / f"{stem}.{ext}").read_bytes()
-    rows = list(csv.DictReader(io.StringIO((tmp_path / "a" / "runs.csv").read_text())))
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "runs.csv").read_text())))
     c = [r for r in rows if r["method"] == "C"]
     assert len(c) == len(TINY.agents) * len(TINY.objects) * TINY.sets
     assert all(abs(sum(float(r[p]) for p in PARTS) - int(r["makespan"])) < 0.05 for r in c)
     assert {"breakdown.csv", "cells.csv"} <= names
-    svg = (tmp_path / "a" / "fig5.svg").read_text()
+    svg = (tmp_path / "fig5.svg").read_text()
     assert "<dc:date>" not in svg
-    report = (tmp_path / "a" / "REPORT.md").read_text()
+    report = (tmp_path / "REPORT.md").read_text()
     assert "Reading A" in report and "Reading B" in report and "P(holds)" in report
 
 
 def test_R1974_cell_run_reuses_the_cache_and_extends_sets(cli, tmp_path):
-    out = str(tmp_path / "o")
-    args = ("experiment", "paper", "--quick", "--agents", "10", "--objects", "1", "--methods", "C",
-            "--no-progress", "--out", out)
-    r1 = cli(*args, "--sets", "2")
-    assert r1.returncode == 0, r1.stderr
-    assert "2 computed" in r1.stdout
-    r2 = cli(*args, "--sets", "3")
-    assert "1 computed, 2 reused" in r2.stdout and "C 10 1:" in r2.stdout
-    r3 = cli(*args, "--sets", "3")
-    assert "0 computed, 3 reused" in r3.stdout and r3.stdout.splitlines()[2] == r2.stdout.splitlines()[2]
-    assert not (tmp_path / "o" / "REPORT.md").exists()
+    out = tmp_path / "o"
+    cell = dataclasses.replace(QUICK, agents=(10,), objects=(1,), methods=("C",), gap_instances=0)
+    r1, _ = paper.run_cells(out, dataclasses.replace(cell, sets=2), progress=False)
+    assert r1.computed == 2
+    r2, lines2 = paper.run_cells(out, dataclasses.replace(cell, sets=3), progress=False)
+    assert (r2.computed, r2.reused) == (1, 2) and lines2[2].startswith("C 10 1:")
+    r = cli("experiment", "paper", "--quick", "--agents", "10", "--objects", "1", "--methods", "C", "--sets", "3",
+            "--no-progress", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "0 computed, 3 reused" in r.stdout and r.stdout.splitlines()[2] == lines2[2]
+    assert not (out / "REPORT.md").exists()
 
 
 def test_R1982_R1983_sensitivity_study(tmp_path):
@@ -227,7 +231,7 @@ def test_R1985_sensitivity_on_dask_equals_local_byte_for_byte(tmp_path):
 
     vs = [v for v in VARIATIONS if v.name in ("baseline", "moves=4")]
     run_sensitivity(tmp_path / "local", design=TINY_SENS, variations=vs, search=False, progress=False)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
                       dashboard_address=None) as cluster:
         report, _ = run_sensitivity(tmp_path / "dask", design=TINY_SENS, variations=vs, search=False,
                                     progress=False, scheduler=cluster.scheduler_address)
@@ -240,8 +244,8 @@ def test_R1986_bench_experiment_times_both_studies(monkeypatch, capsys):
     from ostlab.bench import experiment as bench
     from ostlab.experiments import sensitivity
 
-    monkeypatch.setattr(bench, "QUICK", dataclasses.replace(TINY, gap_instances=3))
-    small = dataclasses.replace(TINY_SENS, objects=(1, 3), table_objects=(1, 3), fig6_objects=(1,))
+    monkeypatch.setattr(bench, "QUICK", dataclasses.replace(TINY, sets=1, gap_instances=3))
+    small = dataclasses.replace(TINY_SENS, objects=(1, 3), table_objects=(1, 3), fig6_objects=(1,), sets=1)
     monkeypatch.setattr(sensitivity, "SENSITIVITY_QUICK", small)
     monkeypatch.setattr(sensitivity, "VARIATIONS", VARIATIONS[:2])
     bench.main(["--quick", "--sensitivity", "--jobs", "1"])

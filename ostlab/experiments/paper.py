@@ -517,6 +517,7 @@ def _reasons(design: Design, d: _Data, claims: list[dict], eff: dict, base_n: in
         paper_eff = {(n, m): v / (n / 10) for r_name in ("A",) for m, row in READINGS[r_name].items()
                      for n, v in zip((20, 30, 40, 50), row) if v is not None}
         cases = [(c["ours"]["worst_cell"]["N"], c["ours"]["worst_cell"]["M"]), (nmax_, 1)]
+        ks = []
         for n, m in cases:
             p0, p = parts(base_n, m), parts(n, m)
             s0, s = d.stats("C", base_n, m), d.stats("C", n, m)
@@ -525,15 +526,20 @@ def _reasons(design: Design, d: _Data, claims: list[dict], eff: dict, base_n: in
             pre0, pre = p0[-1], p[-1]
             post0, post = s0["mean"] - pre0, s["mean"] - pre
             e = eff[(n, m)][0]
-            walk_i, search_i, wait_i = PARTS.index("walk"), PARTS.index("search"), PARTS.index("wait_coordination")
-            line = (f"N = {n}, M = {m}: efficiency {e:.3f}. Until the schedule is fixed (coordination end) every "
-                    f"agent spends {pre0:.0f} steps at N = {base_n} and {pre:.0f} at N = {n} "
-                    f"({100 * pre / s['mean']:.0f}% of the makespan; per agent: walk {p[walk_i]:.0f}, search "
-                    f"{p[search_i]:.0f}, waiting for the last searcher {p[wait_i]:.0f}); this part shrinks "
-                    f"{pre0 / pre:.2f}x against N/{base_n} = {n / base_n:.0f}x, because the walk from the base "
-                    f"to the farthest subarea and the wait for it do not shrink with N. The object processing "
-                    f"after it ({post0:.0f} -> {post:.0f} steps) shrinks {post0 / post:.2f}x.")
-            pe = paper_eff.get((n, m))
+            pre_parts = [(name, p0[PARTS.index(name)], p[PARTS.index(name)])
+                         for name in ("walk", "search", "wait_coordination")]
+            shrink = ", ".join(f"{name} {a:.0f} -> {b:.0f}" + (f" ({a / b:.2f}x)" if b else "")
+                               for name, a, b in pre_parts)
+            slow = [name for name, a, b in pre_parts if b and a / b < 0.8 * n / base_n]
+            line = (f"N = {n}, M = {m}: efficiency {e:.3f}. Until the schedule is fixed (the coordination end) "
+                    f"every agent spends {pre0:.0f} steps at N = {base_n} and {pre:.0f} at N = {n} "
+                    f"({100 * pre / s['mean']:.0f}% of the makespan at N = {n}); this part shrinks {pre0 / pre:.2f}x "
+                    f"against N/{base_n} = {n / base_n:.0f}x (per agent: {shrink})"
+                    + (f", held back by {' and '.join(slow)}, which shrink{'s' if len(slow) == 1 else ''} "
+                       f"less than 0.8 N/{base_n}" if slow else "")
+                    + f". The time after it ({post0:.0f} -> {post:.0f} steps: going to objects, waiting for "
+                    f"partners, carrying, idle) shrinks {post0 / post:.2f}x.")
+            pe, k = paper_eff.get((n, m)), None
             if pe is not None:
                 k = _solve_factor(pre0, post0, pre, post, n / base_n, pe)
                 line += (f" The paper's efficiency here is {pe:.3f}; ours would equal it if the processing "
@@ -542,6 +548,14 @@ def _reasons(design: Design, d: _Data, claims: list[dict], eff: dict, base_n: in
                          "(1/20..20x) reaches it")
                 line += "."
             lines.append(line)
+            if pe is not None and k is not None:
+                ks.append((n, m, k))
+        if len(ks) == 2:
+            (n1, m1, k1), (n2, m2, k2) = ks
+            lines.append(f"One factor for both cells would support 'more time per object relative to the search' "
+                         f"as the whole difference; the factors are {k1} (N = {n1}, M = {m1}) and {k2} (N = {n2}, "
+                         f"M = {m2})" + (", close enough to be one." if max(k1, k2) / min(k1, k2) < 1.25 else
+                                         ", so that scaling alone does not reproduce Table 1's shape."))
         out["speedup"] = lines
     c = by.get("c_le_h")
     if c and c.get("ours"):
@@ -555,6 +569,16 @@ def _reasons(design: Design, d: _Data, claims: list[dict], eff: dict, base_n: in
                              f"{cs['mean'] / hs['mean']:.3f}); C's agents spend {wait:.0f} of {cs['mean']:.0f} steps "
                              "waiting (coordination and partners), H's helpers instead walk to each request as it "
                              "is made.")
+        worst = max(((n, m, c_[0] / h_[0], c_ / h_) for n in design.agents for m in design.objects
+                     if (c_ := d.rep("C", n, m)) is not None and (h_ := d.rep("H", n, m)) is not None),
+                    key=lambda x: x[2], default=None)
+        if worst is not None:
+            n, m, _, reps = worst
+            lo, hi = get_interval(reps[1:])
+            share = float((reps[1:] > 1.0).mean())
+            lines.append(f"The largest C/H is at N = {n}, M = {m}: {reps[0]:.4f} [{lo:.4f}, {hi:.4f}]; in "
+                         f"{100 * share:.0f}% of the replicates H is below C there, so the claim 'at every point' "
+                         "rests on this point.")
         if c["ours"]["violations"]:
             lines.append(f"H is below C at {len(c['ours']['violations'])} points: "
                          + "; ".join(f"N = {n}, M = {m}: C {cv} > H {hv}" for n, m, cv, hv in c["ours"]["violations"][:5]))
@@ -745,7 +769,8 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
         f"from {b['replicates']} bootstrap replicates over the sets (seed {b['seed']}; for each M the same resampled "
         f"sets for every N and method). A claim is *supported* (or *refuted*) when it holds (fails) on the data and "
         f"in at least {b['confidence']:.0%} of the replicates; otherwise it is *inconclusive*. P is the share of "
-        "replicates in which the claim holds.\n")
+        "replicates in which the claim holds. For a minimum or maximum over cells the percentile interval is "
+        "biased toward the extreme and may exclude the data's value.\n")
     add("## Methods available in this build\n")
     for k, name in METHOD_NAMES.items():
         add(f"- **{k}** ({name}): {unavailable.get(k, 'available')}")

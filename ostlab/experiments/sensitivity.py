@@ -218,13 +218,20 @@ def _report(design: Design, variations, doc: dict, rows: list[dict], srows: list
             f"which matches when it lies in [{lo}, {hi}] (a Choice, R1984). Best Table 1 fit (reading B) first:\n")
         add(_md(srows[:12]))
         both = [r for r in srows if r["axis_over_C_max"] is not None and lo <= r["axis_over_C_max"] <= hi]
+        measured = any(r["axis_over_C_max"] is not None for r in srows)
         best = srows[0]
         add(f"**Hypothesis (not a default):** the best Table 1 fit is `{best['configuration']}` with RMS log ratio "
             f"{best['table1_rms_B']} (reading B) / {best['table1_rms_A']} (reading A) and an axis ratio of "
             f"{best['axis_over_C_max']} (1.0-1.2 would match Fig. 5). "
             + (f"Configurations matching the absolute times as well: {', '.join(r['configuration'] for r in both)}."
-               if both else "No configuration of the grid matches the paper's absolute times: every one leaves "
-               "the Fig. 5 axis top above 1.2 times our largest time, so the remaining factor is outside "
-               "these choices (a different time unit or a different cost per object).") + " None of these "
+               if both else "This design has no M = 200, so the absolute times are not compared." if not measured
+               else "No configuration of the grid matches the paper's absolute times: the axis ratios range "
+               f"from {min(r['axis_over_C_max'] for r in srows if r['axis_over_C_max'] is not None)} to "
+               f"{max(r['axis_over_C_max'] for r in srows if r['axis_over_C_max'] is not None)}, so the "
+               "remaining factor lies outside these choices (a different time unit or a different cost per "
+               "object).")
+            + (f" Counted in a unit of one third of our step (one unit per module action, hypothesis (1) of "
+               f"REPORT.md), the best fit's axis ratio would be {best['axis_over_C_max'] / 3:.3f}."
+               if best["axis_over_C_max"] is not None else "") + " None of these "
             "choices is made the default: the paper's text supports none of them over the spec's reasons.\n")
     return "\n".join(L).rstrip() + "\n"
