@@ -213,7 +213,8 @@ def _report(design: Design, variations, doc: dict, rows: list[dict], srows: list
         add("## Searching for a configuration that matches the paper (R1984)\n")
         lo, hi = doc["fit_axis_band"]
         add(f"C only, on a grid of sensor range x metric x base ({len(srows)} configurations). Table 1's fit is the "
-            "RMS of log(ours / paper) over the cells both have, for each reading; the absolute fit is the paper's "
+            f"RMS of log(ours / paper) over the {res[next(iter(res))]['fit']['table1_cells_B']} cells both have "
+            f"(rows M = {', '.join(map(str, design.table_objects))}), for each reading; the absolute fit is the paper's "
             f"Fig. 5 axis top (120,000) over our N = {design.agents[0]} makespan at M = {max(design.objects)}, "
             f"which matches when it lies in [{lo}, {hi}] (a Choice, R1984). Best Table 1 fit (reading B) first:\n")
         add(_md(srows[:12]))
