@@ -760,8 +760,9 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
     b = analysis["bootstrap"]
     add("## Design\n")
     opts = ", ".join(f"{k} = {v}" for k, v in design.options) or "none (the spec's defaults)"
-    add(f"- Map: {design.area[0]} x {design.area[1]} (paper Fig. 4); base (0, 0) (a Choice, R220), sensor range 1, "
-        f"latency 1, 8-connected moves (the spec's defaults, not fitted to the paper). Options: {opts}.")
+    add(f"- Map: {design.area[0]} x {design.area[1]} (paper Fig. 4); base (0, 0) (a Choice, R221), sensor range 1, "
+        f"latency 1, 8-connected moves (the spec's defaults, not fitted to the paper), except where the "
+        f"options say otherwise. Options: {opts}.")
     add(f"- N = {', '.join(map(str, design.agents))}; M = {', '.join(map(str, design.objects))}.")
     add(f"- {design.sets} object sets per M with nmax = {design.nmax}; set k of M objects is generated from seed "
         "1000 * M + k (R206's generator); the same sets are used for every N.")
