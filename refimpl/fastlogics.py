@@ -21,6 +21,7 @@ from ..spec.events import (
 )
 from ..spec.scenario import ObjectKey
 from ..spec.world import Cell, get_distance
+from ..spec.world import get_position_after as _get_position_after
 from .ccp import CCPLogic, compute_coordination_start
 from .hcp import FREE_MOTION, HCPLogic
 from .channel import INF
@@ -35,7 +36,7 @@ def _sign(v: int) -> int:
     return (v > 0) - (v < 0)
 
 
-def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
+def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> Cell:
     """R1904: the cell after ``k`` steps from ``position`` toward ``target`` (R102, in O(1)).
 
     >>> get_position_after((0, 0), (5, 2), 3)
@@ -43,28 +44,37 @@ def get_position_after(position: Cell, target: Cell, k: int) -> Cell:
     >>> get_position_after((0, 0), (5, 2), 99)
     (5, 2)
     """
+    if moves != 8:
+        return _get_position_after(position, target, k, moves)  # R107
     dx, dy = target[0] - position[0], target[1] - position[1]
     return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
 
 
-def compute_sweep_arrivals(base: Cell, path: list[Cell]) -> list[int]:
+def compute_sweep_arrivals(base: Cell, path: list[Cell], moves: int = 8) -> list[int]:
     """R1904: the step at whose start an agent sweeping from ``base`` at step 0 stands on waypoint k."""
     out, t, pos = [], 0, base
     for w in path:
-        t += get_distance(pos, w)
+        t += get_distance(pos, w, moves)
         out.append(t)
         pos = w
     return out
 
 
-def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int, int, int]]:
-    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight."""
+def _sweep_pieces(base: Cell, path: list[Cell], moves: int = 8) -> list[tuple[int, int, int, int, int, int]]:
+    """The sweep as straight pieces (t0, x0, y0, dx, dy, length): a move is diagonal, then straight.
+
+    With 4 moves (R107) a move is along x, then along y (no diagonal piece).
+    """
     pieces = [(0, base[0], base[1], 0, 0, 0)]
     t, (x, y) = 0, base
     for w in path:
         ax, ay = abs(w[0] - x), abs(w[1] - y)
         sx, sy = _sign(w[0] - x), _sign(w[1] - y)
-        diag = min(ax, ay)
+        diag = min(ax, ay) if moves == 8 else 0
+        if moves == 4 and ax:
+            pieces.append((t, x, y, sx, 0, ax))
+            t, x = t + ax, x + sx * ax
+            ax = 0
         if diag:
             pieces.append((t, x, y, sx, sy, diag))
             t, x, y = t + diag, x + sx * diag, y + sy * diag
@@ -76,7 +86,8 @@ def _sweep_pieces(base: Cell, path: list[Cell]) -> list[tuple[int, int, int, int
     return pieces
 
 
-def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int) -> list[float]:
+def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_range: int,
+                        moves: int = 8) -> list[float]:
     """R1904, R404: for each cell, the first step at whose start a sweeping agent senses it (inf: never).
 
     Along a piece ``p + d k`` (``0 <= k <= length``) each coordinate is within ``r`` of the cell for
@@ -88,7 +99,7 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     if not cells:
         return []
     r = sensor_range
-    p = np.array(_sweep_pieces(base, path), dtype=np.int64)
+    p = np.array(_sweep_pieces(base, path, moves), dtype=np.int64)
     t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
     c = np.array(cells, dtype=np.int64)
     ox, oy = c[:, 0][None, :], c[:, 1][None, :]
@@ -111,14 +122,16 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
 class _SharedRounds:
     """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
 
-    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int):
+    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int,
+                 moves: int = 8):
         # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
         self.keys = keys
         m = len(keys)
         self.n = n
         self.lx = np.array([k[0] for k in keys], dtype=np.int64)
         self.ly = np.array([k[1] for k in keys], dtype=np.int64)
-        self.carry = [get_distance((k[0], k[1]), (k[2], k[3])) for k in keys]
+        self.carry = [get_distance((k[0], k[1]), (k[2], k[3]), moves) for k in keys]
+        self.combine = np.add if moves == 4 else np.maximum  # R106
         self.need = [k[4] for k in keys]
         self.cost = np.full(n, base_cost, dtype=np.int64)
         self.ax = np.array([c[0] for c in locations], dtype=np.int64)
@@ -134,7 +147,7 @@ class _SharedRounds:
         """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
         idx = np.array(agents, dtype=np.int64)
         c = (self.cost[idx][:, None]
-             + np.maximum(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
+             + self.combine(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
                           np.abs(self.ly[None, :] - self.ay[idx][:, None]))
              + self.masked[None, :])
         return c.argmin(axis=1).tolist()
@@ -149,7 +162,7 @@ class _SharedRounds:
         sel = self.current
         cands = sorted(set(sel))
         ci = np.array(cands, dtype=np.int64)
-        reach = self.cost[None, :] + np.maximum(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
+        reach = self.cost[None, :] + self.combine(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
                                                 np.abs(self.ly[ci][:, None] - self.ay[None, :]))
         order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
         best = None
@@ -185,7 +198,7 @@ def init_sense_plan(engine, a: Agent) -> None:
     own = a.mem["unfound"]
     sc = engine.scenario
     steps = sc.get_derived(("sense_steps", a.id, tuple(own)), lambda: compute_sense_steps(
-        sc.base, sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range))
+        sc.get_start(a.id), sc.sweep_paths[a.id], [(k[0], k[1]) for k in own], sc.sensor_range, sc.moves))
     a.mem["sense_plan"] = sorted((s, k) for s, k in zip(steps, own) if s != INF)
     a.mem["sense_next"] = 0
 
@@ -257,7 +270,8 @@ class FastCCPLogic(CCPLogic):
         sig = (start, tuple(keys), tuple(locations))
         groups = self.engine.coord_groups
         if sig not in groups:
-            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
+            groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n,
+                                        self.engine.scenario.moves)
         g = groups[sig]
         m["group"] = g
         m["coord_start"] = start
