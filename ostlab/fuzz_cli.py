@@ -118,12 +118,14 @@ def get_bases(fx: dict[str, str]) -> dict[tuple[str, ...], list[str]]:
         ("serve",): ["serve"],
         ("vectors", "build"): ["vectors", "build", "--out", "vec"],
         ("experiment", "paper"): ["experiment", "paper", "--quick", "--jobs", "1"],
+        ("experiment", "sensitivity"): ["experiment", "sensitivity", "--quick", "--jobs", "1", "--no-search"],
         ("bench",): ["bench"],
     }
 
 
 #: R2220: commands whose valid runs take minutes; only options that must be refused are tried on them.
-SLOW = {("experiment", "paper"), ("campaign", "faults"), ("vectors", "build"), ("conform",)}
+SLOW = {("experiment", "paper"), ("experiment", "sensitivity"), ("campaign", "faults"), ("vectors", "build"),
+        ("conform",)}
 
 #: R2223: where each command writes (option -> kind: "file" or "folder").
 OUTPUTS = {
@@ -134,6 +136,7 @@ OUTPUTS = {
     ("conform",): {"--junit": "file", "--json": "file"},
     ("vectors", "build"): {"--out": "folder"},
     ("experiment", "paper"): {"--out": "folder"},
+    ("experiment", "sensitivity"): {"--out": "folder"},
     ("replay",): {"--gif": "file", "--out": "file"},
 }
 
