@@ -48,17 +48,26 @@ class PerfectChannel:
     def send(self, msg: Message, extra: dict | None = None) -> None:
         """R522, R503: report the send, then queue the message for its due step."""
         e = self.engine
-        e.report_sent(msg, extra)
+        if e.recording:
+            e.report_sent(msg, extra)
         e.pending.setdefault(msg.deliver_at, []).append(msg)
 
-    def deliver(self, due: list[Message], receive: Receive) -> None:
-        """R523, R504: the messages due now reach their recipients, in id order, then recipient order."""
+    def deliver(self, due: list[Message], receive: Receive | None) -> None:
+        """R523, R504: the messages due now reach their recipients, in id order, then recipient order.
+
+        ``receive=None``: the engine knows the copies' contents already (R1907); they are only reported.
+        """
         e = self.engine
+        recording = e.recording
         for msg in due:
-            for r in msg.recipients:
-                receive(r, msg)
-                e.messages_delivered += 1
-                e.report_delivered(msg, r)
+            recipients = msg.recipients
+            if receive is not None:
+                for r in recipients:
+                    receive(r, msg)
+            if recording:
+                for r in recipients:
+                    e.report_delivered(msg, r)
+            e.messages_delivered += len(recipients)
 
     # -- agents (R524) --------------------------------------------------------------------------------
     def filter_sensed(self, a: Agent, sensed: list) -> list:

@@ -53,6 +53,7 @@ class Engine:
         self.scenario = scenario
         self.options = options
         self.sink = sink if sink is not None else NullSink()
+        self.recording = True  # R1936: whether records are built (the step engine always builds them)
         self.channel = channel if channel is not None else make_channel(options)  # R520: chosen once, here
         self.protocol: Protocol = self.channel.get_protocol(get_protocol(options.protocol))  # R521
         self.budget = options.budget if options.budget is not None else compute_step_budget(scenario)

@@ -212,10 +212,6 @@ def process_sense_plan(a: Agent, progress: int) -> None:
 CCP_MESSAGE_KINDS = ("found", "search_done", "select")
 
 
-def _file_nothing(r: int, msg: Message) -> None:
-    """R1907, R1936: a copy whose content the one-pass round step knows already (nothing to file)."""
-
-
 class FastCCPLogic(CCPLogic):
     """R1901-R1905: CCP's logic with analytic sensing, shared rounds and wake-up times."""
 
@@ -371,7 +367,7 @@ class FastCCPLogic(CCPLogic):
                     or msg.payload["object"] != g.keys[sel[j]]):
                 return False
         del e.pending[s]
-        e.channel.deliver(msgs, _file_nothing)  # R1936: the round's ballots are the group's, known already
+        e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
         rec = e.recording
         sink = e.sink
         ballot, opt, threshold, agents, start, finish = g.get_round(k)

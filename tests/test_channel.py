@@ -109,7 +109,7 @@ def test_R522_R523_R1936_sends_and_deliveries_go_through_the_channel(engine, pro
     assert ch.sent == summary["messages"]["sent"] > 0
     assert ch.copies == summary["messages"]["delivered"] > 0
     # R523: the step engine receives into the inboxes; R1936: the fast engine files on receipt
-    fast = {"FastEngine.deliver_due.<locals>.receive"} | ({"_file_nothing"} if protocol == "ccp" else set())  # R1907
+    fast = {"FastEngine.deliver_due.<locals>.receive"} | ({"None"} if protocol == "ccp" else set())  # R1907
     assert ch.receivers == ({"Engine.receive"} if engine is Engine else fast)
     # negative control: the engine really uses the channel it is given
     bad_sink, _ = run(o, ReversingChannel(o), engine)

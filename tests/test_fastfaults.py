@@ -190,7 +190,7 @@ def test_R1918_every_protocol_runs_its_faulty_runs_on_the_fast_engine():
 
 
 def test_R1913_R1917_the_composed_logic_decides_as_the_step_logic():
-    """R1913, R1917: the faulty logic is the fast logic over the fault layer's step logic (recovery included)."""
+    """R1913, R1917: the faulty logic is the fast logic over the step logic the channel binds (recovery included)."""
     from ostlab.refimpl.fastengine import FastCCPLogic
 
     plain = get_faulty_fast_logic(FastCCPLogic, CCPRecoveryLogic)  # R1913 alone: no shared rounds
