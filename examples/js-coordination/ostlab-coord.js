@@ -1,17 +1,23 @@
 #!/usr/bin/env node
-// An independent implementation of the CCP coordination algorithm (paper section 3.1) behind the
-// ostlab-conform/1 wire protocol, schedule level only.  Written from spec/SPEC.md's coordination
-// rules (R701-R712) and spec/CONFORMANCE.md; it shares no code with ostlab.  Plain node, no npm.
+// An independent implementation of the Object-Sorting Task's protocols behind the
+// ostlab-conform/1 wire protocol (spec/CONFORMANCE.md), at the three levels: `schedule` (the
+// coordination algorithm, SPEC.md R701-R712), `run` (a whole scenario to an ostlab-trace/1 file,
+// SPEC.md chapters 4-11 and TRACE.md) and `agent` (one robot in lockstep with the harness's world,
+// CONFORMANCE.md R1820-R1827).  Written from the documents; it shares no code with ostlab.
 //
-//   ostlab conform --level schedule -- node examples/js-coordination/ostlab-coord.js
+//   ostlab conform -- node examples/js-coordination/ostlab-coord.js
+//
+// OSTLAB_MUTANT=<id> plants one bug of mutants.json (lib/mutant.js); unset, nothing is planted.
 'use strict';
 
 const readline = require('readline');
+const C = require('./lib/coord');
+const { BadInput, Unsupported } = require('./lib/world');
+const { mutant } = require('./lib/mutant');
+const levels = require('./lib/levels');
 
 const PROTOCOL = 'ostlab-conform/1';
 const LIMITS = { objects: 100000, agents: 10000, coordinate: 1e9, cost: 1e12 }; // R711
-
-class BadInput extends Error {}
 
 // ---- validation (R711; negative vectors R1812) ---------------------------------------------
 function isPlainObject(v) { return v !== null && typeof v === 'object' && !Array.isArray(v); }
@@ -73,60 +79,41 @@ function parseProblem(p) {
   return { agents, objects };
 }
 
-// ---- the algorithm (R703-R706) ------------------------------------------------------------
-const dist = (a, b) => Math.max(Math.abs(a[0] - b[0]), Math.abs(a[1] - b[1])); // Chebyshev
-const lexLess = (a, b) => a[0] < b[0] || (a[0] === b[0] && a[1] < b[1]);
-
+// ---- the algorithm (R703-R706), on the shared replica code of lib/coord.js -----------------
 function schedule(problem) {
-  const CA = new Map(problem.agents.map((a) => [a.id, a.cost]));
-  const LOC = new Map(problem.agents.map((a) => [a.id, a.loc]));
-  const ids = problem.agents.map((a) => a.id);
-  const byId = new Map(problem.objects.map((o) => [o.id, o]));
-  let open = problem.objects.map((o) => o.id);
-  const reach = (i, j) => CA.get(j) + dist(LOC.get(j), byId.get(i).loc); // C_ij
-  const ranked = (i) => ids.map((j) => [reach(i, j), j]).sort((x, y) => (lexLess(x, y) ? -1 : lexLess(y, x) ? 1 : 0));
-  const out = [];
-  while (open.length > 0) {
-    // Each agent selects its cheapest unscheduled object, lowest id on a tie.
-    const selected = new Set();
-    for (const j of ids) {
-      let best = null;
-      for (const i of open) {
-        const key = [reach(i, j), i];
-        if (best === null || lexLess(key, best)) best = key;
-      }
-      selected.add(best[1]);
-    }
-    // Opt: the selected object whose n_i-th smallest reach cost M_i is least, lowest id on a tie.
-    let opt = null;
-    for (const i of selected) {
-      const key = [ranked(i)[byId.get(i).need - 1][0], i];
-      if (opt === null || lexLess(key, opt)) opt = key;
-    }
-    const p = byId.get(opt[1]);
-    const start = opt[0];
-    const finish = start + dist(p.loc, p.dst);
-    const chosen = ranked(p.id).slice(0, p.need).map((x) => x[1]).sort((a, b) => a - b);
-    for (const j of chosen) { CA.set(j, finish); LOC.set(j, p.dst); }
-    open = open.filter((i) => i !== p.id);
-    out.push({ object: p.id, agents: chosen, start, finish });
-  }
-  return { schedule: out, makespan: Math.max(...CA.values()) };
+  const st = C.makeReplica(
+    problem.objects.map((o) => ({ loc: o.loc, dst: o.dst, need: o.need })),
+    problem.agents.map((a) => (mutant('initial-cost-ignored') ? 0 : a.cost)),
+    problem.agents.map((a) => a.loc),
+  );
+  C.solve(st);
+  return {
+    schedule: st.assignments.map((x) => ({ object: problem.objects[x.object].id, agents: x.agents.map((j) => problem.agents[j].id), start: x.start, finish: x.finish })),
+    makespan: C.makespan(st),
+  };
 }
 
-// ---- the wire protocol (R1801-R1806, R1811) -----------------------------------------------
-function answer(req) {
+// ---- the wire protocol (R1801-R1806, R1811, R1813, R1820-R1825) ---------------------------
+async function answer(req) {
   const id = isPlainObject(req) && Number.isInteger(req.id) ? req.id : 0;
-  const error = (code, message) => ({ in_reply_to: id, type: 'error', code, message });
+  const error = (code, message) => ({ in_reply_to: id, type: 'error', code, message: String(message).slice(0, 4000) });
   if (!isPlainObject(req)) return error('bad_input', 'a request is a JSON object');
   try {
     switch (req.type) {
       case 'init':
         if (req.protocol !== PROTOCOL) return error('unsupported', `this implementation speaks ${PROTOCOL}`);
         return { in_reply_to: id, type: 'init_ok', protocol: PROTOCOL,
-                 implementation: { name: 'js-coordination', version: '1.0.0' }, levels: ['schedule'], features: [] };
+                 implementation: { name: 'js-coordination', version: '2.0.0' },
+                 levels: ['schedule', 'run', 'agent'], features: levels.FEATURES };
       case 'schedule':
         return { in_reply_to: id, type: 'schedule_ok', ...schedule(parseProblem(req.problem)) };
+      case 'run':
+        return { in_reply_to: id, type: 'run_ok', ...(await levels.run(req)) };
+      case 'agent_start':
+      case 'agent_step':
+      case 'agent_settle':
+      case 'agent_end':
+        return { in_reply_to: id, type: `${req.type}_ok`, ...levels.agent(req) };
       case 'shutdown':
         return { in_reply_to: id, type: 'shutdown_ok' };
       default:
@@ -134,18 +121,23 @@ function answer(req) {
     }
   } catch (e) {
     if (e instanceof BadInput) return error('bad_input', e.message);
-    return error('internal', String(e && e.message ? e.message : e));
+    if (e instanceof Unsupported) return error('unsupported', e.message);
+    return error('internal', e && e.stack ? e.stack.split('\n').slice(0, 3).join(' | ') : String(e));
   }
 }
 
+// Requests are answered one at a time, in order (R1805): each waits for the previous reply.
 const rl = readline.createInterface({ input: process.stdin, terminal: false });
+let chain = Promise.resolve();
 rl.on('line', (line) => {
-  if (line.trim() === '') return;
-  let req;
-  try { req = JSON.parse(line); } catch (e) { req = undefined; }
-  const reply = req === undefined
-    ? { in_reply_to: 0, type: 'error', code: 'bad_input', message: 'request is not JSON' }
-    : answer(req);
-  process.stdout.write(JSON.stringify(reply) + '\n');
-  if (req && req.type === 'shutdown') rl.close();
+  chain = chain.then(async () => {
+    if (line.trim() === '') return;
+    let req;
+    try { req = JSON.parse(line); } catch (e) { req = undefined; }
+    const reply = req === undefined
+      ? { in_reply_to: 0, type: 'error', code: 'bad_input', message: 'request is not JSON' }
+      : await answer(req);
+    process.stdout.write(JSON.stringify(reply) + '\n');
+    if (req && req.type === 'shutdown') rl.close();
+  });
 });
