@@ -233,6 +233,7 @@ function runModule(proto, a, module, env, onFire) {
     if (hit === null) return fired;
     const before = proto.project(a.modules);
     const t = { module, from: hit.source, event: hit.event, to: hit.target };
+    env.current = t;
     if (hit.action !== null) proto.actions[hit.action](a, env, t);
     a.modules[module] = hit.target;
     onFire(hit, before, proto.project(a.modules), t);

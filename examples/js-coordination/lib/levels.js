@@ -72,8 +72,8 @@ function agent(req) {
   const s = sessions.get(sid);
   if (!s) throw new BadInput(`session ${req.session} agent ${req.agent}: was not started`);
   if (req.type === 'agent_end') { sessions.delete(sid); return {}; }
-  if (req.type === 'agent_step') return s.step(req);
-  return s.settle(req);
+  if (req.type === 'agent_step') return s.handleStep(req);
+  return s.handleSettle(req);
 }
 
 module.exports = { run, agent, FEATURES, parseOptions };
