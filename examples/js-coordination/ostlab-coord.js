@@ -25,7 +25,7 @@ function isPlainObject(v) { return v !== null && typeof v === 'object' && !Array
 function exactKeys(v, where, keys) {
   if (!isPlainObject(v)) throw new BadInput(`${where}: must be an object`);
   for (const k of keys) if (!(k in v)) throw new BadInput(`${where}.${k}: is missing`);
-  for (const k of Object.keys(v)) if (!keys.includes(k)) throw new BadInput(`${where}.${k}: is not a known field`);
+  for (const k of Object.keys(v)) if (!keys.includes(k) && !mutant('validation-unknown-field-accepted')) throw new BadInput(`${where}.${k}: is not a known field`);
   return v;
 }
 
@@ -70,7 +70,7 @@ function parseProblem(p) {
     const need = integer(o.agents_needed, `${w}.agents_needed`, 1, Number.MAX_SAFE_INTEGER);
     if (need > agents.length) throw new BadInput(`${w}.agents_needed: more than the ${agents.length} agents`);
     const attr = `${loc},${dst},${need}`; // R301: an object is its attributes
-    if (attributes.has(attr)) throw new BadInput(`${w}: duplicates another object`);
+    if (attributes.has(attr) && !mutant('validation-duplicates-accepted')) throw new BadInput(`${w}: duplicates another object`);
     attributes.add(attr);
     objects.push({ id, loc, dst, need });
   });
@@ -126,6 +126,23 @@ async function answer(req) {
   }
 }
 
+/** R202, R711: a float is not an integer on the wire text itself, so `1.0` is refused like `1.5`. */
+function hasFloatToken(line) {
+  let inString = false;
+  for (let i = 0; i < line.length; i++) {
+    const c = line[i];
+    if (inString) {
+      if (c === '\\') i += 1;
+      else if (c === '"') inString = false;
+    } else if (c === '"') {
+      inString = true;
+    } else if ((c === '.' || c === 'e' || c === 'E') && i > 0 && /[0-9]/.test(line[i - 1])) {
+      return true;
+    }
+  }
+  return false;
+}
+
 // Requests are answered one at a time, in order (R1805): each waits for the previous reply.
 const rl = readline.createInterface({ input: process.stdin, terminal: false });
 let chain = Promise.resolve();
@@ -136,7 +153,9 @@ rl.on('line', (line) => {
     try { req = JSON.parse(line); } catch (e) { req = undefined; }
     const reply = req === undefined
       ? { in_reply_to: 0, type: 'error', code: 'bad_input', message: 'request is not JSON' }
-      : await answer(req);
+      : ['schedule', 'run', 'agent_start'].includes(req && req.type) && hasFloatToken(line) && !mutant('validation-float-text-accepted')
+        ? { in_reply_to: Number.isInteger(req.id) ? req.id : 0, type: 'error', code: 'bad_input', message: 'a number is written as a float; integers only (R202, R711)' }
+        : await answer(req);
     process.stdout.write(JSON.stringify(reply) + '\n');
     if (req && req.type === 'shutdown') rl.close();
   });

@@ -59,7 +59,7 @@ class AgentSession {
   canLift(a, key) {
     const h = this.here.find((x) => keyStr(x.object) === keyStr(key));
     if (!h || !h.at_location) return false;
-    return h.committed + (this.joined ? 1 : 0) >= key[4];
+    return h.committed + (this.joined && !mutant('agent-own-join-uncounted') ? 1 : 0) >= key[4];
   }
 
   join() { this.joined = true; }
@@ -89,6 +89,7 @@ class AgentSession {
     const m = a.modules.motion;
     const act = this.proto.activities[m];
     if (act === 'sweep') return a.waypoint < a.path.length ? a.path[a.waypoint] : null;
+    if (act === 'go_to_object' && mutant('agent-move-null-when-helping')) return null;
     if (act === 'go_to_object' || act === 'return_to_object') return [a.target[0], a.target[1]];
     if (act === 'carry') return [a.target[2], a.target[3]];
     if (act === 'return_to_sweep') return this.proto.returnPoint(a);
@@ -103,9 +104,9 @@ class AgentSession {
     if (a.modules.motion === 'SWEEPING') this.advanceWaypoints(a);
     this.here = req.here;
     this.joined = false;
-    const r = mutant('sensor-range-short') ? this.r - 1 : this.r;
+    const r = mutant('agent-sensor-range-short') ? this.r - 1 : this.r;
     a.sensed = this.proto.senses(a)
-      ? req.sensed.map((s) => s.object).filter((k) => W.contains(this.rect, [k[0], k[1]]) && !a.foundKeys.has(keyStr(k))
+      ? req.sensed.map((s) => s.object).filter((k) => (mutant('agent-senses-other-subareas') || W.contains(this.rect, [k[0], k[1]])) && !a.foundKeys.has(keyStr(k))
         && Math.max(Math.abs(k[0] - a.pos[0]), Math.abs(k[1] - a.pos[1])) <= r).sort(keyCmp)
       : [];
     for (const msg of req.inbox) this.proto.fileMessage(a, msg, this);

@@ -85,7 +85,7 @@ function coordinationLength(ctx, m) { return m * ctx.latency; }
 
 function selectAndBroadcast(a, env) {
   a.selection = a.keyOf[C.selection(a.replica, a.id)];
-  a.deadline = env.step + env.latency;
+  a.deadline = env.step + (mutant('round-two-latencies') ? 2 : 1) * env.latency;
   env.send(a, 'select', { round: a.round, object: a.selection }, null);
 }
 
@@ -148,7 +148,8 @@ const ACTIONS = {
     a.searchEnd = env.step;
     a.roster.set(a.id, [env.step, [a.pos[0], a.pos[1]]]);
     const found = mutant('search-done-found-zero') ? 0 : a.foundOwn;
-    env.send(a, 'search_done', { step: env.step, position: [a.pos[0], a.pos[1]], found }, null);
+    const position = mutant('search-done-position-base') ? a.path.length ? a.path[0] : a.pos : a.pos;
+    env.send(a, 'search_done', { step: env.step, position: [position[0], position[1]], found }, null);
   },
   start_coordination(a, env) {
     const keys = [...a.known.values()].sort(keyCmp);
@@ -182,6 +183,8 @@ const ACTIONS = {
     const p = C.opt(st, candidates);
     const threshold = C.threshold(st, p);
     const entry = C.assign(st, p);
+    const early = mutant('event-decision-after-select') && st.unscheduled.length > 0;
+    if (early) { a.round += 1; selectAndBroadcast(a, env); a.round -= 1; }
     env.decision(a, {
       round: a.round,
       selections: ballot.map(([s, k]) => [s, env.idOf(a, k)]),
@@ -192,8 +195,8 @@ const ACTIONS = {
       finish: entry.finish,
     }, t);
     a.round += 1;
-    a.deadline = null;
-    if (st.unscheduled.length > 0) selectAndBroadcast(a, env);
+    if (!early) a.deadline = null;
+    if (st.unscheduled.length > 0 && !early) selectAndBroadcast(a, env);
   },
   adopt_schedule(a, env, t) {
     const st = a.replica;
@@ -264,7 +267,7 @@ const CCP = {
     if ((comm === 'ANNOUNCING' || comm === 'AWAITING') && a.roster.size === env.n) return true;
     return false;
   },
-  budget: (world) => require('./world').ccpBudget(world, world.objects.length),
+  budget: (world) => require('./world').ccpBudget(world, world.objects.length, mutant('budget-factor-one') ? 1 : 2),
   senses: (a) => a.modules.search === 'SEARCHING',
   /** R604, R403-R405: the motion state's activity moves the agent one cell in the move phase. */
   activity(act, a, env) {
@@ -285,13 +288,15 @@ const CCP = {
     const starts = env.agents.map((a) => a.coordStart);
     const same = starts.length > 0 && starts[0] !== null && starts.every((s) => s === starts[0]);
     return {
-      search_time: ends.every((e) => e !== null) ? Math.max(...ends) : null,
+      search_time: ends.every((e) => e !== null) ? (mutant('summary-search-time-min') ? Math.min(...ends) : Math.max(...ends)) : null,
       coordination_start: same ? starts[0] : null,
       coordination_end: same ? starts[0] + env.coordinationLength(env.agents[0].keyOf.length) : null,
     };
   },
   agentSummary(a, env) {
-    return { objects: a.tasks.map((k) => env.idOf(a, k)), search_end: a.searchEnd };
+    const objects = a.tasks.map((k) => env.idOf(a, k));
+    if (mutant('summary-objects-by-id')) objects.sort((x, y) => x - y);
+    return { objects, search_end: a.searchEnd };
   },
 };
 

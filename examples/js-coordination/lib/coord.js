@@ -35,7 +35,7 @@ function selection(st, j) {
   let best = null;
   for (const i of st.unscheduled) {
     const key = [reach(st, i, j), i];
-    if (best === null || lexLess(key, best) || (mutant('selection-tie-highest') && !lexLess(best, key) && key[0] === best[0])) best = key;
+    if (best === null || lexLess(key, best) || (mutant('selection-tie-highest') && key[0] === best[0])) best = key;
   }
   return best === null ? null : best[1];
 }

@@ -87,7 +87,14 @@ class Engine {
 
   unjoin(a, key) { this.committed.set(keyStr(key), this.committed.get(keyStr(key)) - 1); }
 
-  lift(a, key) { this.byKey.get(keyStr(key)).lifted = true; }
+  lift(a, key) {
+    const o = this.byKey.get(keyStr(key));
+    if (mutant('pickup-reported-at-lift') && !o.moved) {
+      o.moved = true;
+      this.emit('object', { step: this.step, object: o.id, event: 'pickup', agents: [a.id], position: [o.position[0], o.position[1]] });
+    }
+    o.lifted = true;
+  }
 
   /** R804: the first release reports `delivered` with the carriers. */
   release(a, key) {
@@ -104,6 +111,8 @@ class Engine {
   advanceWaypoints(a) {
     while (a.waypoint < a.path.length && a.pos[0] === a.path[a.waypoint][0] && a.pos[1] === a.path[a.waypoint][1]) {
       a.waypoint += 1;
+      // Equivalent mutant (mutants.json): consecutive waypoints of a sweep are distinct (R403 removes
+      // duplicates), so an agent on one cell passes at most one waypoint: the loop never runs twice.
       if (mutant('waypoint-skip-once')) break;
     }
   }
@@ -131,7 +140,9 @@ class Engine {
         task_index: a.taskIndex, waypoint: a.waypoint,
         ...(this.proto.keyframeExtra ? this.proto.keyframeExtra(a, this) : {}),
       })),
-      objects: this.objects.map((o) => ({ id: o.id, position: [o.position[0], o.position[1]], status: o.delivered ? 'delivered' : o.lifted ? 'carried' : 'waiting' })),
+      // Equivalent mutant keyframe-carried-when-moved (mutants.json): a lifted object has always
+      // moved by the next step's start (R203, R606 (d)), where keyframes are taken.
+      objects: this.objects.map((o) => ({ id: o.id, position: [o.position[0], o.position[1]], status: o.delivered ? 'delivered' : (mutant('keyframe-carried-when-moved') ? o.moved : o.lifted) ? 'carried' : 'waiting' })),
     };
   }
 
@@ -187,8 +198,11 @@ class Engine {
 
   doStep() {
     const k = this.options.keyframe_interval;
-    if (k && this.step % (mutant('keyframe-interval-double') ? 2 * k : k) === 0) this.emit('keyframe', this.keyframe());
+    const due = k && this.step % (mutant('keyframe-interval-double') ? 2 * k : k) === 0;
+    const late = mutant('keyframe-after-delivery');
+    if (due && !late) this.emit('keyframe', this.keyframe());
     this.deliver();
+    if (due && late) this.emit('keyframe', this.keyframe());
     for (const a of this.agents) {
       this.beginStep(a);
       const order = mutant('module-order-comm-first') ? ['search', 'comm', 'motion'] : this.proto.modules;
@@ -252,7 +266,7 @@ class Engine {
       verdict: this.verdict,
       terminated: this.verdict === 'finished',
       makespan: this.verdict === 'finished' ? (mutant('summary-makespan-min') ? Math.min(...costs) : Math.max(...costs)) : null,
-      steps: this.step,
+      steps: mutant('summary-steps-last-step') ? this.step - 1 : this.step,
       budget: this.budget,
       protocol: this.options.protocol,
       objects: this.objects.length,

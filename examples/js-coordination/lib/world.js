@@ -171,11 +171,11 @@ function parseScenario(s) {
 }
 
 /** R902-R903: CCP's step budget, 2 x (S + M latency + 2 M D) + 64. */
-function ccpBudget(world, rounds) {
+function ccpBudget(world, rounds, factor = 2) {
   const D = Math.max(world.w, world.h) - 1;
   const m = world.objects.length;
   const S = Math.max(...world.searchEnds) + world.latency;
-  return 2 * (S + rounds * world.latency + 2 * m * D) + 64;
+  return factor * (S + rounds * world.latency + 2 * m * D) + 64;
 }
 
 module.exports = {
