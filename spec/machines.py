@@ -1,23 +1,38 @@
-"""State machines as data: CCP's global FSA (paper Fig. 2) and its modules (Fig. 3) (SPEC.md ch. 6).
+"""State machines as data, parsed from SPEC.md's tables (SPEC.md chapter 6, R601-R619).
 
-A :class:`Machine` is a transition table.  Each row is (source, event, guard, action, target);
-events, guards and actions are *names*, bound to functions by an implementation (R602).  The
-reference simulator executes these tables (R603); tests load them into networkx graphs.
+SPEC.md is the one source of every protocol's tables (R615): each table there follows a marker
+line ``<!-- table: NAME -->`` and is read here with the ``markdown-it-py`` parser (CommonMark with
+GitHub-flavoured tables).  This module holds the data classes, the loader that builds one
+:class:`Protocol` per row of SPEC.md's ``protocols`` table (variants apply their ``changes``
+tables to their base's rows, R618), and the helpers that draw a table.  Nothing is parsed at
+import: the first :func:`get_protocol` (or any use of ``PROTOCOLS``, ``CCP``, ...) parses
+SPEC.md once and caches the result.
 
->>> CCP_MOTION.initial, CCP_MOTION.outgoing("WAITING")[0].target
+>>> motion = get_protocol("ccp").module("motion")
+>>> motion.initial, motion.outgoing("WAITING")[0].target
 ('SWEEPING', 'MOVING')
+>>> [t.realizes for t in get_protocol("ccp").module("comm").outgoing("SELECTING")]
+[None, 'round_closed']
 """
 
 from __future__ import annotations
 
+import functools
+import re
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
+from importlib import resources
 
+from .errors import InterpreterBug
 
 __all__ = [
+    "RecordPattern",
     "Transition",
     "Machine",
     "ProjectionRule",
     "Protocol",
+    "SpecTable",
+    "SpecTableError",
     "CCP_GLOBAL",
     "CCP_SEARCH",
     "CCP_COMM",
@@ -40,17 +55,37 @@ __all__ = [
     "CCP_BATCH",
     "PROTOCOLS",
     "get_protocol",
+    "get_protocols",
+    "get_spec_tables",
+    "parse_spec_tables",
+    "compute_protocols",
     "compute_global_state",
+    "is_records_match",
     "machine_to_graph",
     "machine_to_dot",
 ]
 
 
 @dataclass(frozen=True, slots=True)
+class RecordPattern:
+    """R617: one item of a row's ``records`` cell: a topic, its kinds, and how many.
+
+    ``kinds`` are the ``kind`` of a ``message_sent`` record or the ``event`` of an ``object``
+    record (empty: any); ``count`` is ``""`` (exactly one), ``"?"`` (at most one), ``"*"`` (any
+    number) or ``"+"`` (at least one).
+    """
+
+    topic: str
+    kinds: tuple[str, ...] = ()
+    count: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class Transition:
     """R602: one row: in ``source`` on ``event``, if ``guard``, do ``action`` and enter ``target``.
 
-    ``realizes`` names the global (Fig. 2) event this module row realizes, if any.
+    ``realizes`` names the global (Fig. 2) event this module row realizes, if any (R605, R619);
+    ``records`` what the row's action reports besides its ``fsa`` record (R617).
     """
 
     source: str
@@ -59,6 +94,7 @@ class Transition:
     guard: str | None = None
     action: str | None = None
     realizes: str | None = None
+    records: tuple[RecordPattern, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -112,333 +148,329 @@ class Protocol:
         return next(m for m in self.modules if m.name == name)
 
 
-T = Transition
+# -- reading SPEC.md's tables (R615-R618) --------------------------------------------------------
 
-#: R802-R804: the cooperative carry cycle shared by the CCP family's motion modules ...
-CARRY_ROWS = (
-    T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
-    T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
-    T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
-)
-#: ... and the same cycle in their global FSAs (paper Fig. 2).
-CARRY_GLOBAL_ROWS = tuple(Transition(t.source, t.event, t.target, t.guard, t.action) for t in CARRY_ROWS)
-#: R604: what each motion state of the CCP family does in the move phase.
-CARRY_ACTIVITIES = (("SWEEPING", "sweep"), ("HELPING", "go_to_object"), ("MOVING", "carry"))
+#: R615: the line that introduces a normative table.
+TABLE_MARKER = re.compile(r"^<!--\s*table:\s*(?P<name>[a-z0-9 -]+?)\s*-->\s*$")
 
-#: R610: the CCP agent as one FSA (paper Fig. 2).
-CCP_GLOBAL = Machine(
-    name="ccp",
-    states=("SEARCHING", "SELECTING", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
-    initial="SEARCHING",
-    final=("FINISH",),
-    transitions=(
-        T("SEARCHING", "object_found", "SEARCHING", action="broadcast_found"),
-        T("SEARCHING", "search_complete", "SEARCHING", action="broadcast_search_done"),
-        T("SEARCHING", "all_searched", "SELECTING", action="start_coordination"),
-        T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round"),
-        T("SELECTING", "schedule_complete", "DECISION", action="adopt_schedule"),
-        T("DECISION", "next_object", "HELPING", action="take_next_object"),
-        T("DECISION", "all_finished", "FINISH", action="finish"),
-        *CARRY_GLOBAL_ROWS,
-    ),
-)
 
-#: R611: the search module (paper Fig. 3): sense each step until the sweep is complete.
-CCP_SEARCH = Machine(
-    name="search",
-    states=("SEARCHING", "DONE"),
-    initial="SEARCHING",
-    final=("DONE",),
-    transitions=(
-        T("SEARCHING", "object_found", "SEARCHING", action="record_found"),
-        T("SEARCHING", "search_complete", "DONE"),
-    ),
-)
+class SpecTableError(InterpreterBug):
+    """R615: SPEC.md's tables are malformed (the packaged spec itself is broken, never bad input)."""
 
-#: R612: the comm module: announce found objects, await everyone, run the coordination rounds.
-CCP_COMM = Machine(
-    name="comm",
-    states=("ANNOUNCING", "AWAITING", "SELECTING", "SCHEDULED"),
-    initial="ANNOUNCING",
-    final=("SCHEDULED",),
-    transitions=(
-        T("ANNOUNCING", "object_found", "ANNOUNCING", action="broadcast_found", realizes="object_found"),
-        T("ANNOUNCING", "search_complete", "AWAITING", action="broadcast_search_done", realizes="search_complete"),
-        T("AWAITING", "all_searched", "SELECTING", action="start_coordination", realizes="all_searched"),
-        T("SELECTING", "schedule_complete", "SCHEDULED", guard="no_objects_remain", action="adopt_schedule"),
-        T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round",
-          realizes="round_closed"),
-    ),
-)
 
-#: R613: the motion module: sweep, wait for the schedule, then help / wait / move per object.
-CCP_MOTION = Machine(
-    name="motion",
-    states=("SWEEPING", "IDLE", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
-    initial="SWEEPING",
-    final=("FINISH",),
-    transitions=(
-        T("SWEEPING", "search_complete", "IDLE"),
-        T("IDLE", "schedule_complete", "DECISION", realizes="schedule_complete"),
-        T("DECISION", "next_object", "HELPING", guard="has_next_object", action="take_next_object",
-          realizes="next_object"),
-        T("DECISION", "all_finished", "FINISH", guard="no_next_object", action="finish",
-          realizes="all_finished"),
-        *CARRY_ROWS,
-    ),
-    activities=CARRY_ACTIVITIES,
-)
+@dataclass(frozen=True)
+class SpecTable:
+    """R615: one normative table of SPEC.md: its name, column names and cell texts, by row."""
 
-#: R605: how module states project onto the Fig. 2 state.
-CCP_PROJECTION = (
-    ProjectionRule(None, None, "FINISH", "FINISH"),
-    ProjectionRule(None, None, "DECISION", "DECISION"),
-    ProjectionRule(None, None, "HELPING", "HELPING"),
-    ProjectionRule(None, None, "WAITING", "WAITING"),
-    ProjectionRule(None, None, "MOVING", "MOVING"),
-    ProjectionRule(None, "SELECTING", None, "SELECTING"),
-    ProjectionRule(None, "SCHEDULED", "IDLE", "SELECTING"),
-    ProjectionRule(None, None, None, "SEARCHING"),
-)
+    name: str
+    columns: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    line: int  # 1-based line of its marker in SPEC.md
 
-CCP = Protocol("ccp", CCP_GLOBAL, (CCP_SEARCH, CCP_MOTION, CCP_COMM), CCP_PROJECTION)
+    def records(self) -> list[dict[str, str]]:
+        """The rows as ``{column: cell text}`` dicts, in table order."""
+        return [dict(zip(self.columns, row)) for row in self.rows]
 
-# -- HCP, the help-based cooperation protocol (paper 2.3; SPEC.md chapter 13) ----------------
 
-#: R1310: the HCP agent as one FSA (reconstructed from paper 2.3; the states an observer sees).
-HCP_GLOBAL = Machine(
-    name="hcp",
-    states=("SEARCHING", "DECISION", "HELPING", "WAITING", "MOVING", "OFFERING", "BACKOFF", "IDLE", "FINISH"),
-    initial="SEARCHING",
-    final=("FINISH",),
-    transitions=(
-        T("SEARCHING", "object_found", "DECISION", action="suspend_sweep"),
-        T("SEARCHING", "search_complete", "DECISION"),
-        T("SEARCHING", "offer", "OFFERING", action="pause"),
-        T("DECISION", "next_object", "HELPING", action="take_own_object"),
-        T("DECISION", "back_off", "BACKOFF"),
-        T("DECISION", "resume_search", "SEARCHING"),
-        T("DECISION", "search_finished", "IDLE"),
-        T("HELPING", "reach", "WAITING", action="join"),
-        T("HELPING", "dismissed", "DECISION", action="leave"),
-        T("WAITING", "enough_agents", "MOVING", action="lift"),
-        T("WAITING", "dismissed", "DECISION", action="leave"),
-        T("MOVING", "arrive", "DECISION", action="release"),
-        T("OFFERING", "accepted", "HELPING", action="take_partner_object"),
-        T("OFFERING", "released", "DECISION"),
-        T("BACKOFF", "offer", "OFFERING", action="pause"),
-        T("BACKOFF", "backoff_over", "DECISION"),
-        T("IDLE", "offer", "OFFERING", action="pause"),
-        T("IDLE", "task_done", "FINISH", action="finish"),
-    ),
-)
+def _cell_text(inline) -> str:
+    """The plain text of one cell: code spans lose their backticks, escapes are resolved."""
+    out = []
+    for tok in inline.children or ():
+        if tok.type in ("text", "code_inline"):
+            out.append(tok.content)
+        elif tok.type in ("softbreak", "hardbreak"):
+            out.append(" ")
+    return " ".join("".join(out).split())
 
-#: R1311: HCP's search module: sense while sweeping, until the sweep is complete.
-HCP_SEARCH = Machine(
-    name="search",
-    states=("SEARCHING", "DONE"),
-    initial="SEARCHING",
-    final=("DONE",),
-    transitions=(
-        T("SEARCHING", "object_found", "SEARCHING", guard="is_sweeping", action="record_found"),
-        T("SEARCHING", "search_complete", "DONE"),
-    ),
-)
 
-#: R1312: HCP's motion module: sweep, handle own objects one at a time, help, return, finish.
-HCP_MOTION = Machine(
-    name="motion",
-    states=("SWEEPING", "RETURNING", "DECISION", "HELPING", "WAITING", "MOVING", "PAUSED", "BACKOFF", "IDLE",
-            "FINISH"),
-    initial="SWEEPING",
-    final=("FINISH",),
-    transitions=(
-        T("SWEEPING", "object_found", "DECISION", action="suspend_sweep", realizes="object_found"),
-        T("SWEEPING", "offer_sent", "PAUSED", action="pause", realizes="offer"),
-        T("SWEEPING", "search_complete", "DECISION", realizes="search_complete"),
-        T("RETURNING", "offer_sent", "PAUSED", action="pause", realizes="offer"),
-        T("RETURNING", "reach_resume_point", "SWEEPING", action="resume_sweep"),
-        T("DECISION", "next_object", "HELPING", guard="may_take_own_object", action="take_own_object",
-          realizes="next_object"),
-        T("DECISION", "back_off", "BACKOFF", guard="is_backing_off", realizes="back_off"),
-        T("DECISION", "resume_search", "RETURNING", guard="sweep_unfinished", realizes="resume_search"),
-        T("DECISION", "search_finished", "IDLE", guard="sweep_finished", realizes="search_finished"),
-        T("HELPING", "dismissed", "DECISION", action="leave", realizes="dismissed"),
-        T("HELPING", "reach", "WAITING", action="join", realizes="reach"),
-        T("WAITING", "dismissed", "DECISION", action="leave", realizes="dismissed"),
-        T("WAITING", "enough_agents", "MOVING", action="lift", realizes="enough_agents"),
-        T("MOVING", "arrive", "DECISION", action="release", realizes="arrive"),
-        T("PAUSED", "accepted", "HELPING", action="take_partner_object", realizes="accepted"),
-        T("PAUSED", "released", "DECISION", realizes="released"),
-        T("BACKOFF", "offer_sent", "PAUSED", action="pause", realizes="offer"),
-        T("BACKOFF", "backoff_over", "DECISION", realizes="backoff_over"),
-        T("IDLE", "offer_sent", "PAUSED", action="pause", realizes="offer"),
-        T("IDLE", "task_done", "FINISH", action="finish", realizes="task_done"),
-    ),
-    activities=(("SWEEPING", "sweep"), ("RETURNING", "return_to_sweep"), ("HELPING", "go_to_object"),
-                ("MOVING", "carry")),
-)
+def parse_spec_tables(text: str) -> dict[str, SpecTable]:
+    """R615: every marked table of a Markdown text, by name (markdown-it-py, GFM tables).
 
-#: R1313: HCP's comm module: request help, offer help, accept / release, close, announce.
-HCP_COMM = Machine(
-    name="comm",
-    states=("LISTENING", "OFFERING", "PARTNER", "REQUESTING", "GROUPED", "DONE"),
-    initial="LISTENING",
-    final=("DONE",),
-    transitions=(
-        T("LISTENING", "delivery_made", "LISTENING", action="broadcast_delivered"),
-        T("LISTENING", "search_complete", "LISTENING", guard="search_unannounced", action="broadcast_search_done"),
-        T("LISTENING", "stale_offer", "LISTENING", action="release_stale_offers"),
-        T("LISTENING", "task_done", "DONE"),
-        T("LISTENING", "request_due", "REQUESTING", action="broadcast_request"),
-        T("LISTENING", "offer_due", "OFFERING", guard="is_free", action="send_offer"),
-        T("OFFERING", "stale_offer", "OFFERING", action="release_stale_offers"),
-        T("OFFERING", "accepted", "PARTNER", action="become_partner"),
-        T("OFFERING", "released", "LISTENING", action="drop_request"),
-        T("PARTNER", "stale_offer", "PARTNER", action="release_stale_offers"),
-        T("PARTNER", "dismissed", "LISTENING", action="quit_group"),
-        T("PARTNER", "job_over", "LISTENING"),
-        T("REQUESTING", "job_over", "LISTENING"),
-        T("REQUESTING", "outranked", "LISTENING", guard="is_short", action="abandon_request"),
-        T("REQUESTING", "timed_out", "LISTENING", guard="is_short", action="abandon_request"),
-        T("REQUESTING", "window_closed", "REQUESTING", action="select_partners"),
-        T("REQUESTING", "late_offer", "REQUESTING", action="take_late_offers"),
-        T("REQUESTING", "group_complete", "GROUPED", action="close_request"),
-        T("GROUPED", "stale_offer", "GROUPED", action="release_stale_offers"),
-        T("GROUPED", "job_over", "LISTENING"),
-    ),
-)
+    >>> t = parse_spec_tables("<!-- table: demo -->\\n| a | b |\\n|---|---|\\n| `x` | |\\n")
+    >>> t["demo"].columns, t["demo"].rows
+    (('a', 'b'), (('x', ''),))
+    """
+    from markdown_it import MarkdownIt  # imported here: only the first get_protocol pays for it
 
-#: R1314: HCP's global state is its motion module's state, renamed where the two differ.
-HCP_PROJECTION = (
-    ProjectionRule(None, None, "SWEEPING", "SEARCHING"),
-    ProjectionRule(None, None, "RETURNING", "SEARCHING"),
-    ProjectionRule(None, None, "PAUSED", "OFFERING"),
-    ProjectionRule(None, None, "DECISION", "DECISION"),
-    ProjectionRule(None, None, "HELPING", "HELPING"),
-    ProjectionRule(None, None, "WAITING", "WAITING"),
-    ProjectionRule(None, None, "MOVING", "MOVING"),
-    ProjectionRule(None, None, "BACKOFF", "BACKOFF"),
-    ProjectionRule(None, None, "IDLE", "IDLE"),
-    ProjectionRule(None, None, "FINISH", "FINISH"),
-)
+    # Pass 1, block structure only (fast): the markers and the line ranges of the tables they mark.
+    tokens = MarkdownIt("commonmark", {"html": True}).enable("table").disable("inline").parse(text)
+    found: list[tuple[str, int, tuple[int, int]]] = []
+    pending: tuple[str, int] | None = None
+    for tok in tokens:
+        if tok.type == "html_block" and "table:" in tok.content:
+            match = TABLE_MARKER.match(tok.content.strip())
+            if match is None:
+                raise SpecTableError(f"SPEC.md:{tok.map[0] + 1}: malformed table marker {tok.content.strip()!r}")
+            if pending is not None:
+                raise SpecTableError(f"SPEC.md:{pending[1]}: marker {pending[0]!r} is not followed by a table")
+            pending = (match["name"], tok.map[0] + 1)
+        elif pending is not None and tok.nesting >= 0 and tok.level == 0:
+            if tok.type != "table_open":
+                raise SpecTableError(f"SPEC.md:{pending[1]}: marker {pending[0]!r} is not followed by a table")
+            found.append((pending[0], pending[1], tuple(tok.map)))
+            pending = None
+    if pending is not None:
+        raise SpecTableError(f"SPEC.md:{pending[1]}: marker {pending[0]!r} is not followed by a table")
+    # Pass 2, the marked tables alone with inline parsing, so each cell's text is plain text.
+    lines = text.splitlines()
+    snippet = "\n\n".join("\n".join(lines[a:b]) for _, _, (a, b) in found)
+    parsed = MarkdownIt("commonmark").enable("table").parse(snippet)
+    tables: dict[str, SpecTable] = {}
+    grids: list[list[tuple[str, ...]]] = []
+    row: list[str] = []
+    for tok in parsed:
+        if tok.type == "table_open":
+            grids.append([])
+        elif tok.type == "tr_open":
+            row = []
+        elif tok.type == "inline":
+            row.append(_cell_text(tok))
+        elif tok.type == "tr_close":
+            grids[-1].append(tuple(row))
+    if len(grids) != len(found):
+        raise SpecTableError(f"SPEC.md: {len(found)} marked tables, but {len(grids)} parsed")
+    for (name, line, _), grid in zip(found, grids):
+        if name in tables:
+            raise SpecTableError(f"SPEC.md:{line}: table {name!r} is defined twice")
+        tables[name] = SpecTable(name, grid[0], tuple(grid[1:]), line)
+    return tables
 
-HCP = Protocol("hcp", HCP_GLOBAL, (HCP_SEARCH, HCP_MOTION, HCP_COMM), HCP_PROJECTION)
 
-# -- CCP variants (SPEC.md chapter 14) --------------------------------------------------------
+@functools.cache
+def get_spec_tables() -> dict[str, SpecTable]:
+    """R615: the marked tables of the packaged SPEC.md, parsed once per process."""
+    text = resources.files(__package__).joinpath("SPEC.md").read_text(encoding="utf-8")
+    return parse_spec_tables(text)
 
-#: R1410: ccp-coordinator as one FSA: CCP's, with each round split into selections-in / result-in.
-CCP_COORDINATOR_GLOBAL = Machine(
-    name="ccp-coordinator",
-    states=CCP_GLOBAL.states,
-    initial="SEARCHING",
-    final=("FINISH",),
-    transitions=tuple(t for t in CCP_GLOBAL.transitions if t.event != "round_closed") + (
-        T("SELECTING", "selections_in", "SELECTING", guard="is_coordinator", action="decide_round"),
-        T("SELECTING", "result_in", "SELECTING", guard="round_pending", action="apply_result"),
-    ),
-)
 
-#: R1411: ccp-coordinator's comm module: selections go to the coordinator, results come back.
-CCP_COORDINATOR_COMM = Machine(
-    name="comm",
-    states=("ANNOUNCING", "AWAITING", "SELECTING", "SCHEDULED"),
-    initial="ANNOUNCING",
-    final=("SCHEDULED",),
-    transitions=(
-        T("ANNOUNCING", "object_found", "ANNOUNCING", action="broadcast_found", realizes="object_found"),
-        T("ANNOUNCING", "search_complete", "AWAITING", action="broadcast_search_done", realizes="search_complete"),
-        T("AWAITING", "all_searched", "SELECTING", action="start_coordination", realizes="all_searched"),
-        T("SELECTING", "selections_in", "SELECTING", guard="is_coordinator", action="decide_round",
-          realizes="selections_in"),
-        T("SELECTING", "result_in", "SELECTING", guard="round_pending", action="apply_result",
-          realizes="result_in"),
-        T("SELECTING", "schedule_complete", "SCHEDULED", guard="no_objects_remain", action="adopt_schedule"),
-    ),
-)
+_RECORD_ITEM = re.compile(r"^(?P<topic>[a-z_]+)(?: (?P<kinds>[a-z_]+(?:\|[a-z_]+)*))?(?: (?P<count>[?*+]))?$")
+_STATE_COLUMNS = ("state", "role", "activity")
+_ROW_COLUMNS = ("source", "event", "guard", "action", "target", "realizes", "records")
+_CHANGE_COLUMNS = ("change", "at") + _ROW_COLUMNS
+_PROJECTION_COLUMNS = ("search", "comm", "motion", "state")
 
-CCP_COORDINATOR = Protocol("ccp-coordinator", CCP_COORDINATOR_GLOBAL, (CCP_SEARCH, CCP_MOTION, CCP_COORDINATOR_COMM),
-                           CCP_PROJECTION)
 
-#: R1420: ccp-batch as one FSA, as an observer sees it: coordination runs in batches in the
-#: background (comm module) whatever the agent does, so the global states follow the motion module.
-CCP_BATCH_GLOBAL = Machine(
-    name="ccp-batch",
-    states=("SEARCHING", "SELECTING", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
-    initial="SEARCHING",
-    final=("FINISH",),
-    transitions=(
-        T("SEARCHING", "search_complete", "SELECTING"),
-        T("SELECTING", "tasks_ready", "DECISION"),
-        T("DECISION", "next_object", "HELPING", action="take_next_object"),
-        T("DECISION", "await_batch", "SELECTING"),
-        T("DECISION", "all_finished", "FINISH", action="finish"),
-        *CARRY_GLOBAL_ROWS,
-    ),
-)
+def _parse_records(cell: str, where: str) -> tuple[RecordPattern, ...]:
+    """R617: a ``records`` cell: comma-separated ``topic [kind|kind...] [?|*|+]`` items."""
+    if not cell:
+        return ()
+    out = []
+    for item in cell.split(","):
+        match = _RECORD_ITEM.match(item.strip())
+        if match is None:
+            raise SpecTableError(f"{where}: records item {item.strip()!r} is not 'topic [kinds] [?*+]'")
+        kinds = tuple(match["kinds"].split("|")) if match["kinds"] else ()
+        out.append(RecordPattern(match["topic"], kinds, match["count"] or ""))
+    return tuple(out)
 
-#: R1421-R1424: ccp-batch's comm module: announce, start a batch every K objects, close its rounds.
-CCP_BATCH_COMM = Machine(
-    name="comm",
-    states=("LISTENING", "SELECTING", "SCHEDULED"),
-    initial="LISTENING",
-    final=("SCHEDULED",),
-    transitions=(
-        T("LISTENING", "object_found", "LISTENING", action="broadcast_found"),
-        T("LISTENING", "search_complete", "LISTENING", guard="search_unannounced", action="broadcast_search_done"),
-        T("LISTENING", "batch_due", "SELECTING", action="start_batch"),
-        T("LISTENING", "all_scheduled", "SCHEDULED", action="finish_coordination"),
-        T("SELECTING", "object_found", "SELECTING", action="broadcast_found"),
-        T("SELECTING", "search_complete", "SELECTING", guard="search_unannounced", action="broadcast_search_done"),
-        T("SELECTING", "round_closed", "SELECTING", guard="objects_remain", action="close_round"),
-        T("SELECTING", "batch_complete", "LISTENING", guard="no_objects_remain", action="adopt_batch"),
-    ),
-)
 
-#: R1425: ccp-batch's motion module: sweep, then carry out each batch's tasks as they come.
-CCP_BATCH_MOTION = Machine(
-    name="motion",
-    states=("SWEEPING", "IDLE", "DECISION", "HELPING", "WAITING", "MOVING", "FINISH"),
-    initial="SWEEPING",
-    final=("FINISH",),
-    transitions=(
-        T("SWEEPING", "search_complete", "IDLE", realizes="search_complete"),
-        T("IDLE", "tasks_ready", "DECISION", realizes="tasks_ready"),
-        T("DECISION", "next_object", "HELPING", guard="has_next_object", action="take_next_object",
-          realizes="next_object"),
-        T("DECISION", "all_finished", "FINISH", guard="all_scheduled_and_done", action="finish",
-          realizes="all_finished"),
-        T("DECISION", "await_batch", "IDLE", guard="awaiting_batch", realizes="await_batch"),
-        *CARRY_ROWS,
-    ),
-    activities=CARRY_ACTIVITIES,
-)
+def _check_columns(table: SpecTable, allowed: tuple[str, ...], required: tuple[str, ...]) -> None:
+    unknown = [c for c in table.columns if c not in allowed]
+    missing = [c for c in required if c not in table.columns]
+    if unknown or missing:
+        raise SpecTableError(f"SPEC.md:{table.line}: table {table.name!r}: unknown columns {unknown}, "
+                             f"missing columns {missing}")
 
-#: R1425: ccp-batch's projection: the motion module decides; IDLE is "awaiting coordination".
-CCP_BATCH_PROJECTION = (
-    ProjectionRule(None, None, "FINISH", "FINISH"),
-    ProjectionRule(None, None, "DECISION", "DECISION"),
-    ProjectionRule(None, None, "HELPING", "HELPING"),
-    ProjectionRule(None, None, "WAITING", "WAITING"),
-    ProjectionRule(None, None, "MOVING", "MOVING"),
-    ProjectionRule(None, None, "IDLE", "SELECTING"),
-    ProjectionRule(None, None, "SWEEPING", "SEARCHING"),
-)
 
-CCP_BATCH = Protocol("ccp-batch", CCP_BATCH_GLOBAL, (CCP_SEARCH, CCP_BATCH_MOTION, CCP_BATCH_COMM),
-                     CCP_BATCH_PROJECTION)
+def _parse_row(cells: dict[str, str], where: str) -> Transition:
+    """R616: one row of a ``rows`` (or ``changes``) table; a blank cell is no name."""
+    if not cells.get("source") or not cells.get("event") or not cells.get("target"):
+        raise SpecTableError(f"{where}: a row needs a source, an event and a target")
+    return Transition(cells["source"], cells["event"], cells["target"], cells.get("guard") or None,
+                      cells.get("action") or None, cells.get("realizes") or None,
+                      _parse_records(cells.get("records", ""), where))
 
-#: Every protocol's tables by name.
-PROTOCOLS: dict[str, Protocol] = {"ccp": CCP, "hcp": HCP, "ccp-coordinator": CCP_COORDINATOR,
-                              "ccp-batch": CCP_BATCH}
+
+def _parse_states(table: SpecTable) -> tuple[tuple[str, ...], str, tuple[str, ...], tuple[tuple[str, str], ...]]:
+    """R616: a ``states`` table: the states in order, the initial one, the final ones, the activities."""
+    _check_columns(table, _STATE_COLUMNS, ("state", "role"))
+    states, initial, final, activities = [], [], [], []
+    for k, cells in enumerate(table.records()):
+        s, role = cells["state"], cells["role"]
+        if not s or role not in ("", "initial", "final"):
+            raise SpecTableError(f"SPEC.md:{table.line}: table {table.name!r} row {k + 1}: bad state or role")
+        states.append(s)
+        if role == "initial":
+            initial.append(s)
+        elif role == "final":
+            final.append(s)
+        if cells.get("activity"):
+            activities.append((s, cells["activity"]))
+    if len(initial) != 1 or not final:
+        raise SpecTableError(f"SPEC.md:{table.line}: table {table.name!r} needs one initial and a final state")
+    return tuple(states), initial[0], tuple(final), tuple(activities)
+
+
+def _apply_changes(rows: list[Transition], table: SpecTable) -> list[Transition]:
+    """R618: a variant's ``changes`` table applied, in table order, to its base's rows."""
+    _check_columns(table, _CHANGE_COLUMNS, ("change", "at", "source", "event", "target"))
+    rows = list(rows)
+    for k, cells in enumerate(table.records()):
+        where = f"SPEC.md:{table.line}: table {table.name!r} row {k + 1}"
+        change, at = cells["change"], cells["at"]
+        if change == "append":
+            if at:
+                raise SpecTableError(f"{where}: append takes no 'at'")
+            rows.append(_parse_row(cells, where))
+            continue
+        hits = [n for n, t in enumerate(rows) if f"{t.source} {t.event}" == at]
+        if len(hits) != 1:
+            raise SpecTableError(f"{where}: 'at' {at!r} names {len(hits)} rows of the base, not one")
+        n = hits[0]
+        if change == "remove":
+            if any(cells.get(c) for c in _ROW_COLUMNS):
+                raise SpecTableError(f"{where}: remove takes only 'at'")
+            del rows[n]
+        elif change == "replace":
+            rows[n] = _parse_row(cells, where)
+        elif change == "insert":
+            rows.insert(n, _parse_row(cells, where))
+        else:
+            raise SpecTableError(f"{where}: change {change!r} is not append, insert, remove or replace")
+    return rows
+
+
+def _parse_projection(table: SpecTable) -> tuple[ProjectionRule, ...]:
+    """R605, R616: a ``projection`` table; a blank module cell matches any state."""
+    _check_columns(table, _PROJECTION_COLUMNS, _PROJECTION_COLUMNS)
+    return tuple(ProjectionRule(c["search"] or None, c["comm"] or None, c["motion"] or None, c["state"])
+                 for c in table.records())
+
+
+def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
+    """R615-R618: every protocol of the ``protocols`` table, built from the marked tables.
+
+    Every table must be used: a marked table no protocol reads is an error (a misspelt name
+    cannot pass silently).
+    """
+    used: set[str] = set()
+
+    def get(name: str) -> SpecTable | None:
+        if name in tables:
+            used.add(name)
+        return tables.get(name)
+
+    index = get("protocols")
+    if index is None:
+        raise SpecTableError("SPEC.md has no 'protocols' table (R615)")
+    _check_columns(index, ("protocol", "base", "modules", "rules"), ("protocol", "base", "modules"))
+    out: dict[str, Protocol] = {}
+    for cells in index.records():
+        name, base_name = cells["protocol"], cells["base"] or None
+        base = out.get(base_name) if base_name else None
+        if base_name and base is None:
+            raise SpecTableError(f"SPEC.md:{index.line}: protocol {name!r}: base {base_name!r} is not listed before it")
+        module_names = tuple(m.strip() for m in cells["modules"].split(","))
+        machines = []
+        for part in ("global",) + module_names:
+            label = name if part == "global" else part
+            base_machine = None
+            if base is not None:
+                base_machine = base.global_machine if part == "global" else base.module(part)
+            states_t, rows_t, changes_t = get(f"{name} {part} states"), get(f"{name} {part} rows"), \
+                get(f"{name} {part} changes")
+            if states_t is not None:
+                states, initial, final, activities = _parse_states(states_t)
+            elif base_machine is not None:
+                states, initial, final, activities = (base_machine.states, base_machine.initial,
+                                                      base_machine.final, base_machine.activities)
+            else:
+                raise SpecTableError(f"protocol {name!r}: no table '{name} {part} states' (R616)")
+            if rows_t is not None and changes_t is not None:
+                raise SpecTableError(f"protocol {name!r} {part}: both a rows and a changes table (R618)")
+            if rows_t is not None:
+                _check_columns(rows_t, _ROW_COLUMNS, ("source", "event", "guard", "action", "target"))
+                rows = [_parse_row(c, f"SPEC.md:{rows_t.line}: table {rows_t.name!r} row {k + 1}")
+                        for k, c in enumerate(rows_t.records())]
+            elif base_machine is not None:
+                rows = list(base_machine.transitions)
+                if changes_t is not None:
+                    rows = _apply_changes(rows, changes_t)
+            else:
+                raise SpecTableError(f"protocol {name!r}: no table '{name} {part} rows' (R616)")
+            if (base_machine is not None and base_machine.name == label and states_t is None and rows_t is None
+                    and changes_t is None):
+                machines.append(base_machine)  # inherited unchanged: the base's very table (R618)
+                continue
+            for t in rows:
+                if t.source not in states or t.target not in states:
+                    raise SpecTableError(f"protocol {name!r} {part}: row {t.source} {t.event} names a state "
+                                         f"not in its states table")
+            machines.append(Machine(label, states, initial, final, tuple(rows), activities))
+        projection_t = get(f"{name} projection")
+        if projection_t is not None:
+            projection = _parse_projection(projection_t)
+        elif base is not None:
+            projection = base.projection
+        else:
+            raise SpecTableError(f"protocol {name!r}: no table '{name} projection' (R616)")
+        out[name] = Protocol(name, machines[0], tuple(machines[1:]), projection)
+    unused = sorted(set(tables) - used)
+    if unused:
+        raise SpecTableError(f"SPEC.md: tables no protocol reads: {', '.join(unused)} (R615)")
+    return out
+
+
+@functools.cache
+def get_protocols() -> dict[str, Protocol]:
+    """R615: every protocol's tables, parsed from the packaged SPEC.md on first use."""
+    return compute_protocols(get_spec_tables())
+
+
+class _Protocols(Mapping):
+    """``PROTOCOLS``: every protocol's tables by name, parsed from SPEC.md on first access."""
+
+    def __getitem__(self, name: str) -> Protocol:
+        return get_protocols()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(get_protocols())
+
+    def __len__(self) -> int:
+        return len(get_protocols())
+
+    def __repr__(self) -> str:
+        return f"PROTOCOLS({', '.join(self)})"
+
+
+#: Every protocol's tables by name (a read-only mapping, filled from SPEC.md on first use).
+PROTOCOLS: Mapping[str, Protocol] = _Protocols()
+
+#: The named tables kept for readers of the code: name -> (protocol, part).
+_NAMED = {
+    "CCP": ("ccp", None), "CCP_GLOBAL": ("ccp", "global"), "CCP_SEARCH": ("ccp", "search"),
+    "CCP_COMM": ("ccp", "comm"), "CCP_MOTION": ("ccp", "motion"), "CCP_PROJECTION": ("ccp", "projection"),
+    "HCP": ("hcp", None), "HCP_GLOBAL": ("hcp", "global"), "HCP_SEARCH": ("hcp", "search"),
+    "HCP_MOTION": ("hcp", "motion"), "HCP_COMM": ("hcp", "comm"), "HCP_PROJECTION": ("hcp", "projection"),
+    "CCP_COORDINATOR": ("ccp-coordinator", None), "CCP_COORDINATOR_GLOBAL": ("ccp-coordinator", "global"),
+    "CCP_COORDINATOR_COMM": ("ccp-coordinator", "comm"),
+    "CCP_BATCH": ("ccp-batch", None), "CCP_BATCH_GLOBAL": ("ccp-batch", "global"),
+    "CCP_BATCH_COMM": ("ccp-batch", "comm"), "CCP_BATCH_MOTION": ("ccp-batch", "motion"),
+    "CCP_BATCH_PROJECTION": ("ccp-batch", "projection"),
+}
+
+
+def __getattr__(name: str):
+    """The named tables (``CCP``, ``CCP_MOTION``, ...), parsed on first use (PEP 562)."""
+    if name not in _NAMED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    protocol, part = _NAMED[name]
+    p = get_protocols()[protocol]
+    if part is None:
+        return p
+    if part == "global":
+        return p.global_machine
+    if part == "projection":
+        return p.projection
+    return p.module(part)
 
 
 def get_protocol(name: str) -> Protocol:
     """The tables of protocol ``name``."""
     try:
-        return PROTOCOLS[name]
+        return get_protocols()[name]
     except KeyError:
-        raise KeyError(f"unknown protocol {name!r}; known: {', '.join(sorted(PROTOCOLS))}") from None
+        raise KeyError(f"unknown protocol {name!r}; known: {', '.join(sorted(get_protocols()))}") from None
 
 
 def compute_global_state(protocol: Protocol, search: str, comm: str, motion: str) -> str:
@@ -448,6 +480,20 @@ def compute_global_state(protocol: Protocol, search: str, comm: str, motion: str
                                                              (rule.motion, motion))):
             return rule.state
     raise ValueError(f"no projection for ({search}, {comm}, {motion})")
+
+
+def is_records_match(patterns: tuple[RecordPattern, ...], records: list[tuple[str, str | None]]) -> bool:
+    """R617: whether reported records ``(topic, kind or event)``, in order, fit a row's ``records`` cell.
+
+    >>> p = (RecordPattern("decision"), RecordPattern("message_sent", ("select",), "?"))
+    >>> is_records_match(p, [("decision", None)]), is_records_match(p, [("message_sent", "select")])
+    (True, False)
+    """
+    rx = "".join(
+        "(?:" + re.escape(p.topic) + ":" + ("(?:" + "|".join(map(re.escape, p.kinds)) + ")" if p.kinds else "[^;]*")
+        + ";)" + p.count for p in patterns)
+    text = "".join(f"{topic}:{kind or ''};" for topic, kind in records)
+    return re.fullmatch(rx, text) is not None
 
 
 def machine_to_graph(machine: Machine) -> "nx.MultiDiGraph":
