@@ -47,9 +47,12 @@ class VectorItem(pytest.Item):
         self.vector = vector
 
     def runtest(self):
-        from ostlab.harness.runner import _run_one
+        from ostlab.harness.runner import CannotStart, _run_one
 
-        result = _run_one(getattr(self.config, _SESSION), self.vector)
+        try:
+            result = _run_one(getattr(self.config, _SESSION), self.vector)
+        except CannotStart as err:  # R1861: one line, exit 2, not a failure per vector
+            pytest.exit(f"--ostlab-impl: {err.one_line()}", returncode=2)
         if result.status == "skip":
             pytest.skip(result.reason)
         if result.status != "pass":

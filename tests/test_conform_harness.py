@@ -15,6 +15,7 @@ import pytest
 
 from ostlab.harness import build_corpus, load_corpus, run_suite, write_corpus
 from ostlab.harness.process import MAX_REPLY_BYTES, ImplProcess, get_group_members
+from ostlab.harness.runner import CannotStart
 from ostlab.harness.wire import WireError, check_reply
 
 HERE = Path(__file__).resolve().parent
@@ -111,10 +112,13 @@ def test_leftover_child_is_reported_and_killed_R1810(three):
     assert not report.ok
 
 
-def test_init_failure_fails_every_vector_with_the_reason_R1804_R1833(three):
-    report = _suite(three, "init_crash")
-    assert _statuses(report) == ["fail", "fail", "fail"]
-    assert all("init failed" in r.reason and "flux capacitor" in r.reason for r in report.results)
+def test_command_that_exits_at_once_is_one_usage_error_R1861(three):
+    """A command that exits before its first init reply never ran a vector: one line, no rows (R1861)."""
+    with pytest.raises(CannotStart) as err:
+        _suite(three, "init_crash")
+    line = err.value.one_line()
+    assert "\n" not in line and "cannot start" in line and "exited with status 7" in line
+    assert "flux capacitor" in line
 
 
 def test_protocol_version_mismatch_R1801(three):
@@ -123,10 +127,32 @@ def test_protocol_version_mismatch_R1801(three):
     assert "speaks 'ostlab-conform/99'" in report.results[0].reason
 
 
-def test_command_that_cannot_start_R1808(three):
-    report = run_suite(["/nonexistent/ostlab-impl"], three, timeout=2)
-    assert _statuses(report) == ["fail", "fail", "fail"]
-    assert "cannot start '/nonexistent/ostlab-impl'" in report.results[0].reason
+@pytest.mark.parametrize("argv", [["/nonexistent/ostlab-impl"], [str(HERE / "conftest.py")], ["false"]],
+                         ids=["not-found", "not-executable", "exits-at-once"])
+def test_command_that_cannot_start_is_one_usage_error_R1808_R1861(three, argv):
+    with pytest.raises(CannotStart) as err:
+        run_suite(argv, three, timeout=2)
+    assert "\n" not in err.value.one_line() and err.value.one_line().startswith(f"{argv[0]}: the implementation "
+                                                                               "cannot start: ")
+
+
+def test_cli_cannot_start_exits_2_with_one_line_R1861(three):
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-m", "ostlab", "conform", "--vectors", str(three.root), "--",
+                        "/nonexistent/ostlab-impl"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.count("\n") == 1 and "cannot start '/nonexistent/ostlab-impl'" in r.stderr, r.stderr
+
+
+def test_content_failure_names_what_was_sent_expected_and_got_R1807_R1862(three):
+    report = _suite(three, "wrong_schedule")
+    r = report.results[1]
+    assert r.status == "fail"
+    what, sent, expected, got = r.reason.split("; ", 3)
+    assert what.startswith("schedule[0].")
+    assert sent.startswith("sent schedule request 2: {")
+    assert expected.startswith("expected {") and got.startswith("got {")
 
 
 def test_no_shell_is_involved_R1808(tmp_path):

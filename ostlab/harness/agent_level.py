@@ -19,6 +19,7 @@ from ..spec.scenario import parse_scenario
 from ..spec.search import is_sensed
 from ..spec.world import get_distance
 from .process import ImplProcess
+from .runner import explain_content
 from .vectors import Vector
 from .wire import quote
 
@@ -324,13 +325,14 @@ def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
         reply = proc.request({"type": "agent_start", "session": sid, "agent": j, "protocol": data["protocol"],
                               "world": data["world"]})
         if reply["type"] == "error":
-            return "fail", f"agent_start for agent {j} refused: {reply['code']}: {quote(reply['message'], 160)}"
+            return "fail", explain_content(f"agent_start for agent {j} refused", proc.last_request,
+                                           "an agent_start_ok reply", reply)
     sink = ListSink()
     engine = ProxyEngine(scenario, RunOptions(), sink, proc, sid, data["agents"])
     try:
         result = engine.run()
-    except AgentViolation as v:
-        return "fail", str(v)
+    except AgentViolation as v:  # R1807: the exchange that broke the rule
+        return "fail", explain_content(str(v), proc.last_request, "a reply that R1822-R1825 allow", proc.last_reply)
     except InterpreterBug as bug:
         return "fail", f"step {engine.step_no}: the run broke a world invariant: {bug}"
     for j in data["agents"]:

@@ -62,6 +62,8 @@ class ImplProcess:
         self.argv = list(argv)
         self.timeout = timeout
         self.next_id = 0
+        self.last_request: dict | None = None  # R1807: the request a content failure quotes
+        self.last_reply: dict | None = None  # ... and what came back
         self._buffer = b""
         self._stderr: collections.deque[str] = collections.deque(maxlen=STDERR_LINES)
         try:
@@ -108,6 +110,7 @@ class ImplProcess:
         """R1804-R1809: send one request (its id is assigned here) and return its checked reply."""
         request = {"id": self.next_id, **body}
         self.next_id += 1
+        self.last_request = request
         check_request(request)
         line = (json.dumps(request, sort_keys=True, separators=(",", ":")) + "\n").encode("utf-8")
         try:
@@ -121,7 +124,8 @@ class ImplProcess:
         except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
             raise WireError("not_json", f"stdout line is not JSON: {quote(raw)}", sent=request,
                             expected=f"one JSON {REQUEST_TYPES[request['type']]} reply line") from None
-        return check_reply(reply, request["id"], REQUEST_TYPES[request["type"]])
+        self.last_reply = check_reply(reply, request["id"], REQUEST_TYPES[request["type"]])
+        return self.last_reply
 
     def _read_line(self, request: dict, timeout: float) -> bytes:
         deadline = time.monotonic() + timeout

@@ -10,11 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
+from ..spec.errors import InputError
 from .process import ImplProcess
 from .vectors import Corpus, Vector
 from .wire import LEVELS, PROTOCOL, WireError, quote
 
-__all__ = ["VectorResult", "SuiteReport", "Session", "run_suite", "compare_schedules", "STATUSES"]
+__all__ = ["VectorResult", "SuiteReport", "Session", "CannotStart", "run_suite", "compare_schedules", "STATUSES",
+           "explain_content"]
 
 #: R1809 (Choice): init may take at least this long (interpreters and JITs start slowly).
 INIT_TIMEOUT = 10.0
@@ -68,6 +70,24 @@ class SuiteReport:
         }
 
 
+class CannotStart(InputError):
+    """R1861: the command could not be started at all (not found, not executable, exited before its
+    first ``init`` reply): bad harness input, one line and exit 2, not a failed row per vector."""
+
+
+def explain_content(what: str, request: dict | None, expected: str | None = None, got: Any = None) -> str:
+    """R1807, R1862: a content failure on one line: what went wrong; what was sent; what was expected;
+    what came back."""
+    parts = [what]
+    if request is not None:
+        parts.append(f"sent {request.get('type')} request {request.get('id')}: {quote(request)}")
+    if expected is not None:
+        parts.append(f"expected {expected}")
+    if got is not None:
+        parts.append(f"got {quote(got)}")
+    return "; ".join(parts)
+
+
 class Session:
     """R1808, R1833: the implementation process, (re)started and initialized on demand."""
 
@@ -90,7 +110,9 @@ class Session:
             return self.proc
         if self.proc is not None:
             self.proc.kill()
+        first = self.proc is None
         try:
+            self.proc = None
             self.proc = ImplProcess(self.argv, timeout=self.timeout, cwd=self.cwd)
             reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "levels": list(LEVELS)},
                                       timeout=max(self.timeout, INIT_TIMEOUT))
@@ -98,6 +120,8 @@ class Session:
             self.broken = f"init failed: {err.explain()}"
             if self.proc is not None:
                 self.proc.kill()
+            if first and err.kind in ("start", "crash"):  # R1861: the command never ran; no vector was tried
+                raise CannotStart(f"the implementation cannot start: {err}", source=self.argv[0]) from None
             raise WireError("init", self.broken) from None
         if reply["type"] == "error":
             self.broken = f"init rejected: {reply['code']}: {reply['message']}"
@@ -139,23 +163,29 @@ def compare_schedules(expected: dict, got: dict) -> str | None:
     return None
 
 
-def _check_rejection(vector: Vector, reply: dict) -> tuple[str, str]:
+def _check_rejection(vector: Vector, reply: dict, request: dict | None = None) -> tuple[str, str]:
     want = vector.data["expect"]["error"]
     if reply["type"] != "error":
-        return "fail", f"accepted input that must be rejected with {want}; got a {reply['type']} reply"
+        return "fail", explain_content("accepted input that must be rejected", request,
+                                       f"an error reply with code {want}", reply)
     if reply["code"] != want:
-        return "fail", f"rejected with code {reply['code']} ({quote(reply['message'], 120)}), expected {want}"
+        return "fail", explain_content(f"rejected with code {reply['code']}, expected {want}", request,
+                                       f"an error reply with code {want}", reply)
     return "pass", ""
 
 
 def _run_schedule(session: Session, vector: Vector) -> tuple[str, str]:
-    reply = session.get().request(vector.data["request"])
+    proc = session.get()
+    reply = proc.request(vector.data["request"])
     if vector.kind == "negative":
-        return _check_rejection(vector, reply)
+        return _check_rejection(vector, reply, proc.last_request)
     if reply["type"] == "error":
-        return "fail", f"rejected a valid problem: {reply['code']}: {quote(reply['message'], 160)}"
+        return "fail", explain_content("rejected a valid problem", proc.last_request, "a schedule_ok reply", reply)
     diff = compare_schedules(vector.data["expect"], reply)
-    return ("fail", diff) if diff else ("pass", "")
+    if diff:
+        expect = {k: v for k, v in vector.data["expect"].items() if k != "reply"}
+        return "fail", explain_content(diff, proc.last_request, quote(expect), reply)
+    return "pass", ""
 
 
 def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
@@ -163,7 +193,8 @@ def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
         proc = session.get()
         body = dict(vector.data["request"], session=session.next_session)
         session.next_session += 1
-        return _check_rejection(vector, proc.request(body))
+        reply = proc.request(body)
+        return _check_rejection(vector, reply, proc.last_request)
     from .agent_level import run_agent_vector
 
     return run_agent_vector(session, vector)

@@ -162,8 +162,9 @@ def _negative_schedule_vectors() -> list[dict]:
 
     def case(name, desc, rules, mutate):
         p = _good_problem()
-        p = mutate(p) or p
-        cases.append((name, desc, rules, p))
+        # A mutation edits p in place or returns a replacement list; what dict.pop returns is no problem (R1860).
+        out = mutate(p)
+        cases.append((name, desc, rules, out if isinstance(out, list) else p))
 
     case("needs-more-agents-than-exist", "n_i > N: the object can never be moved", ["R1812"],
          lambda p: p["objects"][1].update(agents_needed=3))
@@ -184,7 +185,8 @@ def _negative_schedule_vectors() -> list[dict]:
     case("negative-cost", "an accumulated cost is >= 0", ["R1812"], lambda p: p["agents"][0].update(cost=-1))
     case("zero-agents-needed", "n_i >= 1", ["R1812"], lambda p: p["objects"][0].update(agents_needed=0))
     case("negative-coordinate", "coordinates are >= 0", ["R1812"], lambda p: p["objects"][0].update(destination=[-1, 0]))
-    case("problem-not-an-object", "the problem is a JSON object", ["R1812"], lambda p: [p])
+    case("problem-not-an-object", "a problem that is not a JSON object (a list holding one) is rejected",
+         ["R1812"], lambda p: [p])
     out = []
     for k, (name, desc, rules, p) in enumerate(cases, start=1):
         out.append({"id": f"negative/schedule-{k:03d}-{name}", "level": "schedule", "kind": "negative",

@@ -134,6 +134,11 @@ def main():
                     reply["makespan"] = "forty-two"
                     out(json.dumps(reply) + "\n")
                     continue
+                if MODE == "wrong_schedule":  # well-formed, wrong content (R1807, R1862)
+                    reply = server.handle(req)
+                    reply["schedule"][0]["start"] += 1
+                    out(json.dumps(reply) + "\n")
+                    continue
                 if MODE == "huge":
                     chunk = "x" * (1 << 20)
                     for _ in range(6):
