@@ -37,9 +37,20 @@ def test_serve_is_exact_and_rejects_unknown_protocols_R1813_R1814_R1817(one):
     assert [(r.status, r.reason) for r in report.results] == [("pass", "exact"), ("pass", "")]
 
 
-def test_other_keyframes_are_valid_not_exact_R1815(one):
+def test_other_keyframes_fail_R1106_R1863(one):
+    """Keyframes at another interval than the request's break R1106: not valid (R1863)."""
     r = _first(run_suite(HOSTILE + ["trace_other_keyframes"], one, timeout=30))
-    assert r.status == "pass" and r.reason.startswith("valid (differs from the reference trace at step 7, channel keyframe")
+    assert r.status == "fail"
+    assert r.reason.startswith("differs from the reference trace at step 7, channel keyframe")
+    assert "R1106: no keyframe at step 10 (interval 10)" in r.reason
+
+
+def test_a_private_keyframe_field_is_valid_not_exact_R1815_R1864(one):
+    """What separates exact from valid (R1864): different events that break no rule."""
+    r = _first(run_suite(HOSTILE + ["trace_extra_field"], one, timeout=30))
+    assert r.status == "pass", r.reason
+    assert r.reason == "valid (differs from the reference trace at step 0, channel keyframe: agents[0].battery: " \
+        "expected '<absent>', got 100)"
 
 
 def test_skipped_waiting_in_the_trace_fails_with_divergence_and_violation_R1815(one):

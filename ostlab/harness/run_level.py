@@ -17,10 +17,12 @@ from ..cli import dump_json
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_FSA, TOPIC_OBJECT, TOPIC_SCHEDULE
 from ..spec.machines import get_protocol
+from .runner import explain_content
 from .vectors import Vector
 from .wire import quote
 
-__all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace"]
+__all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
+           "get_run_options"]
 
 
 def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
@@ -59,16 +61,34 @@ def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_
     return out
 
 
-def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
-                scenario) -> list[str]:
-    """R1815: the violations that make a non-exact trace fail (empty: the trace is valid)."""
-    from .agent_level import check_agent_run
+def get_run_options(options: dict):
+    """R1869: the reference run options of a run request's ``options`` (protocol, keyframe interval and
+    the protocol's options of SPEC.md R1302, R1403)."""
+    from ..refimpl.engine import RunOptions
+    from ..spec.options import parse_protocol_options
 
+    extra = parse_protocol_options(options["protocol"], dict(options.get("protocol_options") or {}))
+    return RunOptions(protocol=options["protocol"], keyframe_interval=options["keyframe_interval"], extra=extra)
+
+
+def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
+                scenario, options: dict | None = None, path: str | None = None) -> list[str]:
+    """R1815, R1864: the violations that make a non-exact trace fail (empty: the trace is valid)."""
+    from ..refimpl.engine import Engine
+    from .agent_level import check_agent_run
+    from .stream import check_stream, check_trace_file
+
+    options = options or {"protocol": protocol, "keyframe_interval": 100}
+    run_options = get_run_options(options)
+    reference = Engine(scenario, run_options)  # never run: its budget and step-0 configuration (R903, R1106)
     out = check_transitions(events, protocol, scenario.agents)
-    if summary is None:
-        out.append("the trace has no summary record")
+    if path is not None:
+        out += check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval)
+    out += check_stream(events, summary, scenario, protocol, run_options.keyframe_interval, reference.budget,
+                        reference.keyframe())
+    if not any(t == "summary" for t, _, _ in events):
         return out
-    problem = check_agent_run(events, summary, expect, scenario.agents)
+    problem = check_agent_run(events, summary or events[-1][2], expect, scenario.agents)
     if problem:
         out.append(problem)
     out += check_properties(events, scenario)
@@ -89,13 +109,11 @@ def check_properties(events: list[tuple[str, int, dict]], scenario) -> list[str]
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     """R1850: run ``scenario`` with the reference engine and record the trace at ``path``."""
     from ..recording import record_run
-    from ..refimpl.engine import RunOptions
     from ..runner import RunRequest
     from ..spec.scenario import parse_scenario
 
     s = parse_scenario(scenario)
-    request = RunRequest(s, RunOptions(protocol=options["protocol"], keyframe_interval=options["keyframe_interval"]))
-    return record_run(request, path).summary
+    return record_run(RunRequest(s, get_run_options(options)), path).summary
 
 
 def _read(path: str) -> tuple[list, dict | None, Any]:
@@ -119,9 +137,9 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
         if vector.kind == "negative":
             from .runner import _check_rejection
 
-            return _check_rejection(vector, reply)
+            return _check_rejection(vector, reply, proc.last_request)
         if reply["type"] == "error":
-            return "fail", f"rejected a valid scenario: {reply['code']}: {quote(reply['message'], 160)}"
+            return "fail", explain_content("rejected a valid scenario", proc.last_request, "a run_ok reply", reply)
         if reply["trace"] != path:
             return "fail", f"run_ok names trace {quote(reply['trace'])}, not the path the harness gave ({path})"
         if not os.path.isfile(path):
@@ -145,7 +163,11 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
         from ..spec.scenario import parse_scenario
 
         scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
-        violations = check_trace(events, summary, data["expect"], data["request"]["options"]["protocol"], scenario)
+        options = data["request"]["options"]
+        violations = check_trace(events, summary, data["expect"], options["protocol"], scenario, options, path)
         if violations:
-            return "fail", "; ".join(([first] if first else []) + violations[:3])
+            what = "; ".join(([first] if first else []) + violations[:3])
+            return "fail", explain_content(what, proc.last_request, f"a trace equivalent to {data['expect']['trace']} "
+                                           f"(digest {data['expect']['digest'][:12]}...) or one that breaks no rule "
+                                           "(R1864)", reply)
         return "pass", f"valid ({first or 'events differ from the reference trace'})"

@@ -21,6 +21,10 @@ __all__ = ["Server", "serve", "SERVE_LEVELS"]
 
 #: The levels ``ostlab serve`` answers (run joins when the trace writer is present).
 SERVE_LEVELS = LEVELS
+#: R1869: the protocols ``ostlab serve`` runs, each offered as the feature ``protocol:<name>``.
+RUN_PROTOCOLS = ("ccp", "ccp-batch", "ccp-coordinator", "hcp")
+#: R1869: the protocols its agent player plays at the agent level.
+AGENT_PROTOCOLS = ("ccp",)
 
 
 class _Refusal(Exception):
@@ -74,7 +78,7 @@ class Server:
         if req.get("protocol") != PROTOCOL:
             raise _Refusal("unsupported", f"this implementation speaks {PROTOCOL}")
         return {"protocol": PROTOCOL, "implementation": {"name": "ostlab", "version": _version()},
-                "levels": list(_run_levels()), "features": ["protocol:ccp"]}
+                "levels": list(_run_levels()), "features": [f"protocol:{p}" for p in RUN_PROTOCOLS]}
 
     def do_shutdown(self, req: dict) -> dict:
         return {}
@@ -87,7 +91,7 @@ class Server:
         from .run_level import write_reference_trace
 
         options = req["options"]
-        if options.get("protocol") != "ccp":
+        if options.get("protocol") not in RUN_PROTOCOLS:
             raise _Refusal("unsupported", f"protocol {options.get('protocol')!r} is not implemented")
         write_reference_trace(req["scenario"], options, req["trace"])
         return {"trace": req["trace"]}

@@ -62,6 +62,22 @@ def run_badly(req):
     if MODE == "trace_other_keyframes":
         write_reference_trace(req["scenario"], {**req["options"], "keyframe_interval": 7}, path)
         return ok
+    if MODE == "trace_extra_field":  # a private field in every keyframe agent: not exact, but breaks no rule
+        request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
+
+        class Extra:
+            def __init__(self, inner):
+                self.inner = inner
+
+            def emit(self, topic, step, record):
+                if topic == "keyframe":
+                    record = dict(record, agents=[dict(a, battery=100) for a in record["agents"]])
+                self.inner.emit(topic, step, record)
+
+        with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
+                         keyframe_interval=request.options.keyframe_interval) as writer:
+            execute_run(request, Extra(writer))
+        return ok
     if MODE == "trace_bad_transition":
         request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
 

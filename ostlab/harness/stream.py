@@ -1,0 +1,485 @@
+"""The rules every event stream and trace file must satisfy, checked on their own (CONFORMANCE.md R1863-R1872).
+
+The run level's ``valid`` verdict (R1815) accepts a trace that is not the reference's only when it
+breaks none of these rules.  Each check returns violations as one-line strings that begin with
+the rule they break (``"R503: ..."``), so a test can tell that a trace was refused for the right
+reason.  Nothing here runs protocol logic: the checks read the events, the scenario and the spec's
+tables, and recompute the move phase's kinematics (TRACE.md R1215).
+
+>>> check_messages([("message_sent", 0, {"step": 0, "id": 0, "kind": "found", "from": 0, "to": [1],
+...                  "deliver_at": 2, "payload": {}})], latency=1, n_agents=2, steps=5)[0]
+'R503: step 0: message 0 is due at step 2, expected 1 (sent at 0 + latency 1)'
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+from types import SimpleNamespace
+from typing import Any, Iterable
+
+from ..spec.events import (
+    TOPIC_DECISION,
+    TOPIC_DELIVERED,
+    TOPIC_FSA,
+    TOPIC_KEYFRAME,
+    TOPIC_OBJECT,
+    TOPIC_SCHEDULE,
+    TOPIC_SENT,
+    TOPIC_SUMMARY,
+)
+from ..spec.machines import get_protocol
+
+__all__ = [
+    "check_stream",
+    "check_messages",
+    "check_keyframes",
+    "check_step_order",
+    "check_summary",
+    "check_trace_file",
+    "RULES_CHECKED",
+]
+
+Event = tuple[str, int, dict]
+_MODULES = ("search", "motion", "comm")
+#: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
+RULES_CHECKED = ("R503", "R504", "R605", "R1106", "R1107", "R1108", "R1202", "R1204", "R1205", "R1206", "R1207")
+
+
+def _cut(out: list[str], limit: int = 20) -> bool:
+    return len(out) >= limit
+
+
+# -- R503, R504: the channel ------------------------------------------------------------------------
+
+def check_messages(events: Iterable[Event], *, latency: int, n_agents: int, steps: int | None) -> list[str]:
+    """R503, R504: messages are numbered 0, 1, ... in send order and due ``latency`` steps after they
+    were sent; each (message, recipient) pair is delivered once, in its due step, in (number,
+    recipient) order, with the sent message's kind and sender; every message due before the run's
+    end is delivered."""
+    out: list[str] = []
+    sent: dict[int, dict] = {}
+    pending: dict[tuple[int, int], int] = {}  # (id, recipient) -> due step
+    last_delivery: tuple[int, int, int] | None = None
+    for topic, step, r in events:
+        if topic == TOPIC_SENT:
+            mid = r.get("id")
+            if mid != len(sent):
+                out.append(f"R504: step {step}: message numbered {mid}, expected {len(sent)} (messages are numbered "
+                           f"in send order from 0)")
+            if r.get("deliver_at") != step + latency:
+                out.append(f"R503: step {step}: message {mid} is due at step {r.get('deliver_at')}, expected "
+                           f"{step + latency} (sent at {step} + latency {latency})")
+            to = r.get("to")
+            if not isinstance(to, list) or to != sorted(set(to)) or r.get("from") in to or \
+                    any(not isinstance(j, int) or not 0 <= j < n_agents for j in to):
+                out.append(f"R504: step {step}: message {mid} has recipients {to}: other agents, ascending, once each")
+                to = []
+            sent[mid] = r
+            for j in to:
+                pending[(mid, j)] = r.get("deliver_at")
+        elif topic == TOPIC_DELIVERED:
+            mid, j = r.get("id"), r.get("to")
+            msg = sent.get(mid)
+            if msg is None:
+                out.append(f"R504: step {step}: delivers message {mid}, which was never sent")
+            elif (mid, j) not in pending:
+                out.append(f"R504: step {step}: delivers message {mid} to agent {j}, which is not a recipient "
+                           f"still owed it")
+            else:
+                due = pending.pop((mid, j))
+                if due != step:
+                    out.append(f"R503: step {step}: message {mid} delivered to agent {j} at step {step}, due at "
+                               f"step {due}")
+                if (r.get("kind"), r.get("from")) != (msg.get("kind"), msg.get("from")):
+                    out.append(f"R504: step {step}: delivery of message {mid} says kind {r.get('kind')} from "
+                               f"{r.get('from')}; it was sent as {msg.get('kind')} from {msg.get('from')}")
+            here = (step, mid if isinstance(mid, int) else -1, j if isinstance(j, int) else -1)
+            if last_delivery is not None and last_delivery[0] == step and here[1:] <= last_delivery[1:]:
+                out.append(f"R504: step {step}: message {mid} delivered to agent {j} after message "
+                           f"{last_delivery[1]} to agent {last_delivery[2]} (deliveries go in number order, then "
+                           f"recipient order)")
+            last_delivery = here
+        if _cut(out):
+            return out
+    if steps is not None:
+        for (mid, j), due in sorted(pending.items()):
+            if isinstance(due, int) and due < steps:
+                out.append(f"R503: message {mid} to agent {j} was due at step {due} but never delivered")
+                break
+    return out
+
+
+# -- R1106: keyframes --------------------------------------------------------------------------------
+
+#: TRACE.md R1215: the agent fields reconstruction can vouch for.
+_AGENT_FIELDS = ("id", "position", "state", "modules", "target", "task_index", "waypoint")
+
+
+def _view(state: dict) -> dict:
+    return {"step": state["step"],
+            "agents": [{k: a.get(k) for k in _AGENT_FIELDS} for a in state["agents"]],
+            "objects": [{k: o.get(k) for k in ("id", "position", "status")} for o in state["objects"]]}
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k, "<absent>"), b.get(k, "<absent>"), f"{path}.{k}" if path else k)
+            if d:
+                return d
+        return None
+    if isinstance(a, list) and isinstance(b, list):
+        for i in range(max(len(a), len(b))):
+            d = _first_difference(a[i] if i < len(a) else "<absent>", b[i] if i < len(b) else "<absent>",
+                                  f"{path}[{i}]")
+            if d:
+                return d
+        return None
+    return None if a == b else f"{path}: expected {a!r}, recorded {b!r}"
+
+
+def check_keyframes(events: list[Event], scenario, protocol: str, interval: int, steps: int | None,
+                    initial: dict | None) -> list[str]:
+    """R1106: one keyframe at the start of every step that is a multiple of the interval (step 0 to
+    the last step of the run) and at no other step, each equal to the configuration the events
+    lead to (TRACE.md R1215: the previous keyframe, the step's events, the move phase's kinematics;
+    keyframe 0 is ``initial``, the configuration before the first step)."""
+    from ..traces.state import process_move_phase, process_step_events
+
+    out: list[str] = []
+    last = steps - 1 if steps is not None else max((s for t, s, _ in events if t != TOPIC_SUMMARY), default=-1)
+    by_step: dict[int, list[dict]] = {}
+    for topic, step, r in events:
+        if topic == TOPIC_KEYFRAME:
+            by_step.setdefault(step, []).append(r)
+    want = set(range(0, last + 1, interval)) if interval > 0 else set()
+    for s in sorted(want - set(by_step)):
+        out.append(f"R1106: no keyframe at step {s} (interval {interval})")
+        break
+    for s in sorted(set(by_step) - want):
+        out.append(f"R1106: keyframe at step {s}, which is not a multiple of the interval {interval} within the run")
+        break
+    for s, ks in sorted(by_step.items()):
+        if len(ks) > 1:
+            out.append(f"R1106: {len(ks)} keyframes at step {s}")
+            break
+    if out:
+        return out
+    p = get_protocol(protocol)
+    ctx = SimpleNamespace(protocol=p, motion=p.module("motion"), scenario=scenario, paths=scenario.sweep_paths,
+                          objects={o.id: o for o in scenario.objects}, crash_at={})
+    state: dict | None = None
+    pending: list[tuple[str, dict]] = []
+    current = 0
+
+    def advance(to_step: int) -> None:
+        nonlocal pending
+        while state["step"] < to_step:
+            if state["step"] == current:
+                process_step_events(state, pending, ctx)
+                pending = []
+            process_move_phase(state, ctx)
+            state["step"] += 1
+
+    try:
+        for topic, step, r in events:
+            if topic == TOPIC_SUMMARY:
+                break
+            if state is not None and step != current:
+                advance(step)
+                current = step
+            if topic == TOPIC_KEYFRAME:
+                if state is None:
+                    expected = _view(initial) if initial is not None else None
+                else:
+                    expected = _view(state)
+                if expected is not None:
+                    diff = _first_difference(expected, _view(r))
+                    if diff:
+                        out.append(f"R1106: keyframe at step {step} differs from the configuration the events lead "
+                                   f"to: {diff}")
+                        return out
+                kept = {a["id"]: a.get("_resume") for a in state["agents"]} if state else {}
+                state = copy.deepcopy(r)
+                for a in state["agents"]:
+                    a["_resume"] = kept.get(a["id"])
+                    a.setdefault("_down", None)
+                pending, current = [], step
+                continue
+            if state is not None:
+                pending.append((topic, r))
+    except (KeyError, TypeError, ValueError, IndexError) as err:
+        out.append(f"R1106: the events cannot be replayed onto the keyframes ({type(err).__name__}: {err})")
+    return out
+
+
+# -- R605, R1108: the order of events within a step --------------------------------------------------
+
+def _realizes(p, module: str, r: dict) -> str | None:
+    for t in p.module(module).transitions:
+        if (t.source, t.event, t.target) == (r.get("from"), r.get("event"), r.get("to")):
+            return t.realizes
+    return None
+
+
+def check_step_order(events: list[Event], protocol: str) -> list[str]:
+    """R1108, R605: within a step the keyframe comes first, then the deliveries, then phase (b) (agents
+    in id order, each its search, motion and comm rows in that order), then the settle phase (motion
+    rows only), then the move phase's pickups; a row that realizes a global event is followed at
+    once by that agent's ``agent`` transition, and an ``agent`` transition follows such a row."""
+    p = get_protocol(protocol)
+    out: list[str] = []
+    steps: dict[int, list[tuple[str, dict]]] = {}
+    order: list[int] = []
+    for topic, step, r in events:
+        if topic == TOPIC_SUMMARY:
+            continue
+        if step not in steps:
+            steps[step] = []
+            order.append(step)
+        steps[step].append((topic, r))
+    if order != sorted(order):
+        return ["R1108: events are not in step order"]
+    for step in order:
+        evs = steps[step]
+        phase = "keyframe"  # keyframe -> deliveries -> turns -> settle -> move
+        turn: tuple[int, int] | None = None  # (agent, module index) of the last module row in phase (b)
+        owed: tuple[int, str] | None = None  # an agent transition the last row realizes
+        for i, (topic, r) in enumerate(evs):
+            where = f"step {step}, event {i} ({topic})"
+            if owed is not None and not (topic == TOPIC_FSA and r.get("module") == "agent"):
+                out.append(f"R605: {where}: agent {owed[0]}'s row realizing {owed[1]} is not followed by its agent "
+                           f"transition")
+                owed = None
+            if topic == TOPIC_KEYFRAME:
+                if i != 0:
+                    out.append(f"R1108: {where}: the keyframe is not the first event of its step")
+                continue
+            if topic == TOPIC_DELIVERED:
+                if phase not in ("keyframe", "deliveries"):
+                    out.append(f"R1108: {where}: a delivery after the agents' turns began")
+                phase = "deliveries"
+                continue
+            if topic == TOPIC_OBJECT and r.get("event") == "pickup":
+                phase = "move"
+                continue
+            if phase == "move":
+                out.append(f"R1108: {where}: an event after the move phase's pickups")
+                continue
+            if phase in ("keyframe", "deliveries"):
+                phase = "turns"
+            if topic != TOPIC_FSA:
+                if phase == "settle" and topic in (TOPIC_SENT, TOPIC_DECISION, TOPIC_SCHEDULE):
+                    out.append(f"R1108: {where}: only motion rows fire in the settle phase")
+                continue
+            module, agent = r.get("module"), r.get("agent")
+            if module == "agent":
+                if owed is None or owed != (agent, r.get("event")):
+                    out.append(f"R605: {where}: agent {agent}'s global transition {r.get('event')} does not follow "
+                               f"a row of its that realizes it")
+                owed = None
+                continue
+            if module not in _MODULES or not isinstance(agent, int):
+                continue
+            here = (agent, _MODULES.index(module))
+            if phase == "turns" and turn is not None and here < turn:
+                phase = "settle"
+            if phase == "settle" and module != "motion":
+                out.append(f"R1108: {where}: agent {agent}'s {module} row fires after agent {turn[0]}'s "
+                           f"{_MODULES[turn[1]]} row (phase (b) runs agents in id order, each search, motion, comm; "
+                           f"the settle phase fires motion rows only)")
+            if phase == "turns":
+                turn = here
+            realized = _realizes(p, module, r)
+            owed = (agent, realized) if realized else None
+            if _cut(out):
+                return out
+        if owed is not None:
+            out.append(f"R605: step {step}: agent {owed[0]}'s row realizing {owed[1]} is not followed by its agent "
+                       f"transition")
+    return out
+
+
+# -- R1107: the summary -----------------------------------------------------------------------------
+
+def check_summary(events: list[Event], summary: dict | None, scenario, protocol: str, budget: int) -> list[str]:
+    """R1107: exactly one summary event, the last, logged at step ``steps``, every other event before
+    it; its fields as the events determine them (see CONFORMANCE.md R1866)."""
+    out: list[str] = []
+    recs = [(s, r) for t, s, r in events if t == TOPIC_SUMMARY]
+    if not recs:
+        return ["R1107: the trace has no summary event"]
+    if len(recs) > 1:
+        out.append(f"R1107: {len(recs)} summary events")
+    if events[-1][0] != TOPIC_SUMMARY:
+        out.append("R1107: the summary is not the last event")
+    log_step, rec = recs[-1]
+    if summary is not None and summary != rec:
+        out.append("R1207: the summary metadata differs from the summary event")
+    p = get_protocol(protocol)
+    final_motion = p.module("motion").final
+    final_search = p.module("search").final
+    body = [(t, s, r) for t, s, r in events if t != TOPIC_SUMMARY]
+    last = max((s for _, s, _ in body), default=-1)
+    n = scenario.agents
+
+    def expect(field: str, want: Any) -> None:
+        got = rec.get(field, "<absent>")
+        if got != want:
+            out.append(f"R1107: summary {field} is {got!r}, the events give {want!r}")
+
+    verdict = rec.get("verdict")
+    expect("terminated", verdict == "finished")
+    expect("steps", log_step)
+    if isinstance(rec.get("steps"), int) and last != rec["steps"] - 1:
+        out.append(f"R1107: the last step with events is {last}, expected steps - 1 = {rec['steps'] - 1}")
+    expect("budget", budget)
+    expect("protocol", protocol)
+    expect("objects", len(scenario.objects))
+    expect("delivered", sum(1 for t, _, r in body if t == TOPIC_OBJECT and r.get("event") == "delivered"))
+    expect("messages", {"sent": sum(1 for t, _, _ in body if t == TOPIC_SENT),
+                        "delivered": sum(1 for t, _, _ in body if t == TOPIC_DELIVERED)})
+    agents = rec.get("agents")
+    if not isinstance(agents, list) or [a.get("id") if isinstance(a, dict) else None for a in agents] != list(range(n)):
+        out.append(f"R1107: summary agents are not one record per agent in id order 0..{n - 1}")
+        return out
+    state = {j: p.global_machine.initial for j in range(n)}
+    cost: dict[int, int] = {}
+    search_end: dict[int, int] = {}
+    found: dict[int, list[int]] = {j: [] for j in range(n)}
+    replica: dict[int, list] = {}
+    for t, s, r in body:
+        if t == TOPIC_FSA:
+            j = r.get("agent")
+            if r.get("module") == "agent":
+                state[j] = r.get("to")
+            elif r.get("module") == "motion" and r.get("to") in final_motion:
+                cost.setdefault(j, s)
+            elif r.get("module") == "search" and r.get("to") in final_search:
+                search_end.setdefault(j, s)
+        elif t == TOPIC_OBJECT and r.get("event") == "found" and len(r.get("agents") or []) == 1:
+            found.setdefault(r["agents"][0], []).append(r.get("object"))
+        elif t == TOPIC_SCHEDULE:
+            replica[r.get("agent")] = r.get("schedule") or []
+    hcp = protocol == "hcp"
+    for a in agents:
+        j = a["id"]
+        objects = found[j] if hcp else [x.get("object") for x in replica.get(j, []) if j in (x.get("agents") or [])]
+        for field, want in (("state", state[j]), ("cost", cost.get(j)), ("search_end", search_end.get(j)),
+                            ("objects", objects)):
+            if a.get(field, "<absent>") != want:
+                out.append(f"R1107: summary agents[{j}].{field} is {a.get(field, '<absent>')!r}, the events give "
+                           f"{want!r}")
+    costs = [a.get("cost") for a in agents]
+    expect("makespan", max(c for c in costs if c is not None) if verdict == "finished" and
+           any(c is not None for c in costs) else None)
+    ends = [a.get("search_end") for a in agents]
+    expect("search_time", max(ends) if all(isinstance(e, int) for e in ends) else None)
+    if hcp:
+        expect("coordination_start", None)
+        expect("coordination_end", None)
+    if verdict == "finished" and "detail" in rec:
+        out.append("R1107: a finished run's summary has a detail")
+    if verdict != "finished" and not isinstance(rec.get("detail"), dict):
+        out.append(f"R1107: a {verdict} run's summary has no detail")
+    return out
+
+
+def check_stream(events: list[Event], summary: dict | None, scenario, protocol: str, interval: int,
+                 budget: int, initial: dict | None) -> list[str]:
+    """R1863-R1867: every rule of the event stream besides R1815's tables and properties."""
+    steps = summary.get("steps") if isinstance(summary, dict) and isinstance(summary.get("steps"), int) else None
+    out = check_summary(events, summary, scenario, protocol, budget)
+    out += check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
+    out += check_step_order(events, protocol)
+    out += check_keyframes(events, scenario, protocol, interval, steps, initial)
+    return out
+
+
+# -- TRACE.md: the writer's rules --------------------------------------------------------------------
+
+def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> list[str]:
+    """R1868: the writer's rules of TRACE.md that reading alone does not enforce: the header's
+    library string (R1202); every channel of R1204 and R1208 registered, ids 1, 2, ... in that order,
+    before the first message (R1204); the run metadata naming the request's protocol and keyframe
+    interval and the scenario attachment equal to the scenario sent (R1205); chunks zstd-compressed
+    and closed once past 256 KiB (R1206); the summary metadata present (R1207)."""
+    import json
+
+    import zstandard
+    from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    from ..traces.format import ALL_TOPICS, CHUNK_SIZE, TRACE_FORMAT
+
+    out: list[str] = []
+    channels: list[tuple[int, str]] = []
+    seen_message = False
+    metadata: dict[str, dict] = {}
+    attachment = None
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+        for record in StreamReader(io.BytesIO(raw), emit_chunks=True).records:
+            if isinstance(record, Header):
+                if record.library != TRACE_FORMAT:
+                    out.append(f"R1202: header library is {record.library!r}, expected {TRACE_FORMAT!r}")
+            elif isinstance(record, Chunk):
+                if record.compression != "zstd":
+                    out.append(f"R1206: a chunk is compressed with {record.compression or 'nothing'!r}, not zstd")
+                    data = record.data
+                else:
+                    data = zstandard.ZstdDecompressor().decompress(record.data,
+                                                                   max_output_size=record.uncompressed_size)
+                sizes = []
+                for inner in breakup_chunk(Chunk(compression="", data=data, message_start_time=0,
+                                                 message_end_time=0, uncompressed_crc=0,
+                                                 uncompressed_size=len(data))):
+                    if isinstance(inner, Channel):
+                        channels.append((inner.id, inner.topic))
+                    elif isinstance(inner, Message):
+                        if not seen_message and [t for _, t in channels] != list(ALL_TOPICS):
+                            out.append(f"R1204: before the first message the channels are {[t for _, t in channels]}, "
+                                       f"expected {list(ALL_TOPICS)}")
+                        if not seen_message and [i for i, _ in channels] != list(range(1, len(channels) + 1)):
+                            out.append(f"R1204: channel ids are {[i for i, _ in channels]}, expected 1, 2, ...")
+                        seen_message = True
+                        sizes.append(len(inner.data) + 22 + 9)
+                if sizes and len(data) - sizes[-1] > CHUNK_SIZE:
+                    out.append(f"R1206: a chunk holds {len(data)} uncompressed bytes; it must be closed once past "
+                               f"{CHUNK_SIZE}")
+            elif isinstance(record, Metadata):
+                metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Attachment) and record.name == "scenario.json":
+                attachment = record.data
+    except Exception as err:  # noqa: BLE001 - any defect of the file is a violation, never a crash
+        out.append(f"R1204: the file cannot be read record by record ({type(err).__name__}: {str(err)[:80]})")
+        return out
+    run = metadata.get("ostlab.run")
+    if run is None:
+        out.append("R1205: no ostlab.run metadata")
+    else:
+        try:
+            config = json.loads(run.get("run_config", ""))
+        except ValueError:
+            config = {}
+        if config.get("protocol") != protocol:
+            out.append(f"R1205: run_config protocol is {config.get('protocol')!r}, the request's is {protocol!r}")
+        if run.get("keyframe_interval") != str(interval):
+            out.append(f"R1205: metadata keyframe_interval is {run.get('keyframe_interval')!r}, the request's is "
+                       f"{interval}")
+    if attachment is None:
+        out.append("R1205: no scenario.json attachment")
+    else:
+        from ..spec.scenario import parse_scenario, scenario_to_json
+
+        try:
+            got = scenario_to_json(parse_scenario(json.loads(attachment)))
+        except ValueError:
+            got = None
+        if got != scenario_to_json(scenario):
+            out.append("R1205: the scenario.json attachment is not the scenario the request sent")
+    if "ostlab.summary" not in metadata:
+        out.append("R1207: no ostlab.summary metadata")
+    return out
