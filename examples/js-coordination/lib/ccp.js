@@ -45,6 +45,7 @@ function project(m) {
 /** R502: what an agent knows at the start: its id, N, the latency, its sweep; no objects. */
 function initAgent(a) {
   Object.assign(a, {
+    logic: CCP,
     modules: { search: 'SEARCHING', motion: 'SWEEPING', comm: 'ANNOUNCING' },
     target: null,
     taskIndex: 0,
@@ -167,7 +168,7 @@ const ACTIONS = {
     }
     a.replica = C.makeReplica(objects, costs, locs);
     a.round = 0;
-    if (keys.length > 0) selectAndBroadcast(a, env);
+    if (keys.length > 0) a.logic.selectAndBroadcast(a, env);
   },
   close_round(a, env, t) {
     const st = a.replica;
@@ -184,7 +185,7 @@ const ACTIONS = {
     const threshold = C.threshold(st, p);
     const entry = C.assign(st, p);
     const early = mutant('event-decision-after-select') && st.unscheduled.length > 0;
-    if (early) { a.round += 1; selectAndBroadcast(a, env); a.round -= 1; }
+    if (early) { a.round += 1; a.logic.selectAndBroadcast(a, env); a.round -= 1; }
     env.decision(a, {
       round: a.round,
       selections: ballot.map(([s, k]) => [s, env.idOf(a, k)]),
@@ -193,10 +194,11 @@ const ACTIONS = {
       assigned: entry.agents.slice(),
       start: entry.start,
       finish: entry.finish,
+      ...(a.logic.decisionExtra ? a.logic.decisionExtra(a, env) : {}),
     }, t);
     a.round += 1;
     if (!early) a.deadline = null;
-    if (st.unscheduled.length > 0 && !early) selectAndBroadcast(a, env);
+    if (st.unscheduled.length > 0 && !early) a.logic.selectAndBroadcast(a, env);
   },
   adopt_schedule(a, env, t) {
     const st = a.replica;
@@ -258,7 +260,7 @@ const CCP = {
   motionFinal: MOTION_FINAL,
   activities: ACTIVITIES,
   coordinationLength,
-  rounds: (m) => m,
+  selectAndBroadcast,
   /** R905: an agent that moves or awaits a timer can still change the configuration. */
   isActive(a, env) {
     const { motion, comm } = a.modules;

@@ -19,16 +19,16 @@ function parseOptions(o) {
   if (!isPlainObject(o)) throw new BadInput('options: must be an object');
   if (!(o.protocol in PROTOCOLS)) throw new Unsupported(`options.protocol: ${JSON.stringify(o.protocol)} is not a protocol this implementation knows`);
   const proto = PROTOCOLS[o.protocol];
-  const known = ['protocol', 'keyframe_interval', 'options', 'budget'];
+  const known = ['protocol', 'keyframe_interval', 'protocol_options'];
   for (const k of Object.keys(o)) if (!known.includes(k)) throw new BadInput(`options.${k}: is not a known field`);
-  const kf = 'keyframe_interval' in o ? integer(o.keyframe_interval, 'options.keyframe_interval', 0, 1e9) : 100;
-  const extra = 'options' in o && o.options !== null ? o.options : {};
-  if (!isPlainObject(extra)) throw new BadInput('options.options: must be an object');
+  const kf = 'keyframe_interval' in o ? integer(o.keyframe_interval, 'options.keyframe_interval', 1, 1e9) : 100;
+  const extra = 'protocol_options' in o && o.protocol_options !== null ? o.protocol_options : {};
+  if (!isPlainObject(extra)) throw new BadInput('options.protocol_options: must be an object');
   const popts = proto.parseOptions ? proto.parseOptions(extra) : (() => {
-    for (const k of Object.keys(extra)) throw new BadInput(`options.options.${k}: ${o.protocol} takes no such option`);
+    for (const k of Object.keys(extra)) throw new BadInput(`options.protocol_options.${k}: ${o.protocol} takes no options (R1403)`);
     return {};
   })();
-  const budget = 'budget' in o && o.budget !== null ? integer(o.budget, 'options.budget', 0, 1e12) : null;
+  const budget = null;
   return { protocol: o.protocol, keyframe_interval: kf, options: popts, budget };
 }
 

@@ -2,7 +2,8 @@
 'use strict';
 
 const { CCP } = require('./ccp');
+const { COORDINATOR_PROTO, BATCH_PROTO } = require('./variants');
 
-const PROTOCOLS = { ccp: CCP };
+const PROTOCOLS = { ccp: CCP, 'ccp-coordinator': COORDINATOR_PROTO, 'ccp-batch': BATCH_PROTO };
 
 module.exports = { PROTOCOLS };
