@@ -112,7 +112,7 @@ def test_leftover_child_is_reported_and_killed_R1810(three):
     assert not report.ok
 
 
-def test_command_that_exits_at_once_is_one_usage_error_R1861(three):
+def test_command_that_exits_at_once_is_one_usage_error_R1804_R1833_R1861(three):
     """A command that exits before its first init reply never ran a vector: one line, no rows (R1861)."""
     with pytest.raises(CannotStart) as err:
         _suite(three, "init_crash")

@@ -28,7 +28,7 @@ def test_rebuilding_gives_exactly_the_committed_corpus_R1842():
 
 def test_corpus_is_small_and_canonical_R1841():
     files = build_corpus()
-    assert sum(map(len, files.values())) < 400_000
+    assert sum(map(len, files.values())) < 3_000_000  # a few MB: coverage decides the size (R1873)
     for name, data in files.items():
         if name.endswith(".json"):
             assert dump_vector_json(json.loads(data)) == data, name

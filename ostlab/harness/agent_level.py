@@ -290,6 +290,10 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
         return f"run ended {summary['verdict']}, expected {expect['verdict']}: {quote(summary.get('detail', {}), 240)}"
     from .runner import compare_schedules
 
+    if expect.get("schedule") is None:  # R1873: HCP computes no schedule; its verdict and makespan decide
+        if summary["makespan"] != expect["makespan"]:
+            return f"makespan {summary['makespan']}, expected {expect['makespan']}"
+        return None
     want = {"schedule": expect["schedule"], "makespan": expect["schedule_makespan"]}
     replicas = {r["agent"]: r for t, _, r in events if t == TOPIC_SCHEDULE}
     for j in range(n):

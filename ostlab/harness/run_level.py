@@ -22,7 +22,7 @@ from .vectors import Vector
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
-           "get_run_options"]
+           "get_run_options", "judge_trace_events"]
 
 
 def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
@@ -91,19 +91,25 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     problem = check_agent_run(events, summary or events[-1][2], expect, scenario.agents)
     if problem:
         out.append(problem)
-    out += check_properties(events, scenario)
+    out += check_properties(events, scenario, finished=expect.get("verdict") == "finished")
     return out
 
 
-def check_properties(events: list[tuple[str, int, dict]], scenario) -> list[str]:
-    """R1815, R1827: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the events."""
+#: R1864: the liveness properties, which a run whose expected verdict is not ``finished`` cannot have.
+LIVENESS = ("deadlock-freedom", "termination")
+
+
+def check_properties(events: list[tuple[str, int, dict]], scenario, finished: bool = True) -> list[str]:
+    """R1815, R1827, R1864: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the
+    events; for a vector whose expected verdict is not ``finished`` (an HCP deadlock) the liveness
+    properties give way to that verdict."""
     from ..properties import check_all
 
     try:
         found = check_all(events, scenario)
     except InputError as err:
         return [f"the events cannot be checked for the properties: {err.one_line()}"]
-    return [str(v) for name in sorted(found) for v in found[name]]
+    return [str(v) for name in sorted(found) if finished or name not in LIVENESS for v in found[name]]
 
 
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
@@ -125,9 +131,24 @@ def _read(path: str) -> tuple[list, dict | None, Any]:
         return list(reader.events()), reader.summary, reader.scenario_json
 
 
+def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
+    """R1864, R1870: every violation of the trace at ``path`` as an answer to run ``request`` (empty: it
+    breaks no rule); an unreadable trace is one violation (R1816)."""
+    from ..spec.scenario import parse_scenario
+
+    try:
+        events, summary, _ = _read(path)
+    except InputError as err:
+        return [f"R1816: trace unreadable: {err.reason}"]
+    scenario = parse_scenario(request["scenario"])
+    options = request["options"]
+    return check_trace(events, summary, expect, options["protocol"], scenario, options, path)
+
+
 def run_run_vector(session, vector: Vector) -> tuple[str, str]:
-    """R1813-R1817: run one run vector and judge it exact, valid or fail."""
+    """R1813-R1817, R1864: run one run vector and judge it exact, valid or fail."""
     from ..traces import diff_traces
+    from .stream import check_trace_file
 
     data = vector.data
     proc = session.get()
@@ -148,10 +169,19 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
             events, summary, _ = _read(path)
         except InputError as err:
             return "fail", f"trace unreadable: {err.reason} (R1816)"
+        from ..spec.scenario import parse_scenario
+
+        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
+        options = data["request"]["options"]
         expected = str(session.corpus_root / data["expect"]["trace"]) if session.corpus_root else None
         digest = compute_events_digest(events)
         if digest == data["expect"]["digest"]:
-            return "pass", "exact"
+            file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
+                                             interval=options["keyframe_interval"])
+            if not file_problems:
+                return "pass", "exact"
+            return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
+                                           proc.last_request, "a trace file written by TRACE.md's rules", reply)
         first = ""
         if expected is not None:
             report = diff_traces(expected, path)
@@ -160,10 +190,6 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
                 first = (f"differs from the reference trace at step {d.step}, channel {d.channel}"
                          + (f", agent {d.agent}" if d.agent is not None else "")
                          + f": {d.field}: expected {quote(d.a, 80)}, got {quote(d.b, 80)}")
-        from ..spec.scenario import parse_scenario
-
-        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
-        options = data["request"]["options"]
         violations = check_trace(events, summary, data["expect"], options["protocol"], scenario, options, path)
         if violations:
             what = "; ".join(([first] if first else []) + violations[:3])

@@ -77,6 +77,7 @@ class Corpus:
     manifest: dict
     vectors: tuple[Vector, ...]
     unlisted: tuple[str, ...]  # files in the folder the manifest does not name (never consumed)
+    invalid: tuple[Vector, ...] = ()  # R1870: traces the run level's validator must refuse (never sent)
 
     def read_bytes(self, name: str) -> bytes:
         return (self.root / name).read_bytes()
@@ -312,30 +313,47 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     if "schedule" in levels:
         vectors += _schedule_vectors() + _negative_schedule_vectors()
     blobs: dict[str, bytes] = {}
+    invalid: list[dict] = []
     if "run" in levels:
         run, blobs = _run_vectors()
         vectors += run
     if "agent" in levels:
         vectors += _agent_vectors()
+    if "run" in levels or "agent" in levels:  # R1873-R1875: the coverage vectors (vectors_coverage.py)
+        from .vectors_coverage import build_coverage_vectors
+
+        more, invalid, more_blobs = build_coverage_vectors(len(RUN_SCENARIOS) + 1, len(AGENT_SCENARIOS) + 1, 4)
+        vectors += [v for v in more if v["level"] in levels]
+        if "run" not in levels:
+            invalid = []
+        blobs.update(more_blobs)
+    vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)
-        unknown = sorted(set(keep) - {v["id"] for v in vectors})
+        unknown = sorted(set(keep) - {v["id"] for v in vectors + invalid})
         if unknown:
             raise ValueError(f"no such vectors: {', '.join(unknown)}")
         vectors = [v for v in vectors if v["id"] in keep]
+        invalid = [v for v in invalid if v["id"] in keep]
     files: dict[str, bytes] = {}
-    for v in vectors:
+    for v in vectors + invalid:
         for extra in v.get("files", []):
             files[extra["file"]] = blobs[extra["file"]]
-    entries = []
-    for v in vectors:
-        body = {"format": VECTOR_FORMAT, "requires": [], **v}
-        name = v["id"] + ".json"
-        files[name] = dump_vector_json(body)
-        entries.append({"id": v["id"], "file": name, "level": v["level"], "kind": v["kind"],
+
+    def entries(listed: list[dict]) -> list[dict]:
+        out = []
+        for v in listed:
+            body = {"format": VECTOR_FORMAT, "requires": [], **v}
+            name = v["id"] + ".json"
+            files[name] = dump_vector_json(body)
+            out.append({"id": v["id"], "file": name, "level": v["level"], "kind": v["kind"],
                         "sha256": hashlib.sha256(files[name]).hexdigest()})
+        return out
+
     manifest = {"format": CORPUS_FORMAT, "protocol": PROTOCOL, "spec_version": SPEC_VERSION,
-                "levels": [lv for lv in LEVELS if lv in levels], "vectors": entries}
+                "levels": [lv for lv in LEVELS if lv in levels], "vectors": entries(vectors)}
+    if invalid:  # R1870: the validator's own test traces, never sent to an implementation
+        manifest["invalid"] = entries(invalid)
     files["MANIFEST.json"] = dump_vector_json(manifest)
     return dict(sorted(files.items()))
 
@@ -380,12 +398,15 @@ def load_corpus(root: str | Path) -> Corpus:
     if manifest.get("protocol") != PROTOCOL:
         raise InputError(f"corpus is for protocol {manifest.get('protocol')!r}; this harness speaks {PROTOCOL}",
                          source=src, field="protocol")
-    vectors = []
+    vectors: list[Vector] = []
+    invalid: list[Vector] = []
     listed = {"MANIFEST.json"}
-    for k, e in enumerate(manifest.get("vectors", [])):
+    entries = [(e, vectors, "vectors", k) for k, e in enumerate(manifest.get("vectors", []))]
+    entries += [(e, invalid, "invalid", k) for k, e in enumerate(manifest.get("invalid", []))]
+    for e, into, section, k in entries:
         name = e.get("file") if isinstance(e, dict) else None
         if not isinstance(name, str) or ".." in Path(name).parts or Path(name).is_absolute():
-            raise InputError("bad file entry", source=src, field=f"vectors[{k}].file")
+            raise InputError("bad file entry", source=src, field=f"{section}[{k}].file")
         listed.add(name)
         try:
             raw = (root / name).read_bytes()
@@ -410,7 +431,7 @@ def load_corpus(root: str | Path) -> Corpus:
             if hashlib.sha256(blob).hexdigest() != extra.get("sha256"):
                 raise InputError(f"digest differs from {name} (edited or corrupt file)", source=str(root / fname))
             listed.add(fname)
-        vectors.append(Vector(data["id"], name, data["level"], data["kind"], data))
+        into.append(Vector(data["id"], name, data["level"], data["kind"], data))
     unlisted = tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
                             if p.is_file() and p.relative_to(root).as_posix() not in listed))
-    return Corpus(root, manifest, tuple(vectors), unlisted)
+    return Corpus(root, manifest, tuple(vectors), unlisted, tuple(invalid))

@@ -62,6 +62,11 @@ def run_badly(req):
     if MODE == "trace_other_keyframes":
         write_reference_trace(req["scenario"], {**req["options"], "keyframe_interval": 7}, path)
         return ok
+    if MODE == "trace_from_file":  # the trace named by HOSTILE_TRACE, whatever was asked
+        import shutil
+
+        shutil.copyfile(os.environ["HOSTILE_TRACE"], path)
+        return ok
     if MODE == "trace_extra_field":  # a private field in every keyframe agent: not exact, but breaks no rule
         request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
 

@@ -1,0 +1,413 @@
+"""The corpus's coverage vectors (CONFORMANCE.md R1869-R1876): every protocol, the scenario space, and
+invalid traces that test the run level's validator.
+
+``build_corpus`` (``vectors.py``) appends what this module returns; the vectors of ``vectors.py``
+keep their bytes.  Every scenario here was chosen because its reference run exercises something
+the earlier vectors did not (the coverage test recomputes what each vector covers, R1876).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
+from ..spec.world import Area
+
+__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors"]
+
+
+def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
+              base: tuple[int, int] = (0, 0), partition: tuple[int, int] | None = None):
+    s = generate_scenario(agents=n, objects=m, seed=seed, nmax=nmax, area=Area(w, h), base=base, sensor_range=r,
+                          latency=lat)
+    if partition is None:
+        return s
+    data = scenario_to_json(s)
+    data["partition"] = {"cols": partition[0], "rows": partition[1]}
+    return parse_scenario(data)
+
+
+#: R1873: run vectors: (name, description, protocol, protocol options, scenario arguments, keyframe interval).
+RUN_COVERAGE: list[tuple[str, str, str, dict, dict, int]] = [
+    ("ccp-coordinator", "ccp-coordinator (R1401-R1419): one agent computes the schedule and sends it",
+     "ccp-coordinator", {}, dict(n=3, m=4, seed=1, nmax=2, w=10, h=8), 10),
+    ("ccp-batch", "ccp-batch with batch size 2 (R1420-R1429): coordination in batches during the search",
+     "ccp-batch", {"batch_size": 2}, dict(n=3, m=4, seed=1, nmax=2, w=10, h=8), 10),
+    ("hcp-deadlock-none", "HCP without deadlock handling (R1330): requests wait for each other and the run "
+     "deadlocks", "hcp", {"deadlock": "none"}, dict(n=3, m=5, seed=6, nmax=3, w=10, h=8), 20),
+    ("hcp-deadlock-priority", "HCP, deadlock scheme priority (R1331): outranked requests are abandoned",
+     "hcp", {"deadlock": "priority"}, dict(n=3, m=5, seed=8, nmax=3, w=10, h=8), 20),
+    ("hcp-deadlock-timeout", "HCP, deadlock scheme timeout (R1332): requests time out and requesters back off",
+     "hcp", {"deadlock": "timeout"}, dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), 25),
+    ("hcp-partner-metric", "HCP partner choice where Chebyshev and Manhattan distance rank the offers "
+     "differently, with a distance tie decided by id (R1323); latency 2", "hcp", {"deadlock": "priority"},
+     dict(n=4, m=5, seed=0, nmax=3, w=10, h=8, lat=2), 20),
+    ("partition-2x2-range-0", "N=4 in a 2x2 partition (R401), sensor range 0 (an agent senses its own cell)",
+     "ccp", {}, dict(n=4, m=5, seed=2, nmax=2, w=8, h=6, r=0), 10),
+    ("partition-3x2-range-2-base", "N=6 in a 3x2 partition, sensor range 2, base at (5, 3); one agent finds "
+     "several objects in one step", "ccp", {}, dict(n=6, m=8, seed=0, nmax=3, w=12, h=8, r=2, base=(5, 3)), 10),
+    ("partition-5x2-latency-3", "N=10 in a 5x2 partition, latency 3, base at the far corner", "ccp", {},
+     dict(n=10, m=6, seed=3, nmax=3, w=20, h=8, lat=3, base=(19, 7)), 25),
+    ("explicit-partition", "an explicit 4x1 partition instead of R401's 2x2", "ccp", {},
+     dict(n=4, m=5, seed=4, nmax=2, w=12, h=6, partition=(4, 1)), 10),
+    ("same-step-same-cell", "two objects delivered in the same step at the same cell; selection, Opt and "
+     "assignment ties decide (R704, R705)", "ccp", {}, dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), 10),
+]
+
+#: R1874: agent vectors (CCP): (name, description, scenario arguments, played agents).
+AGENT_COVERAGE: list[tuple[str, str, dict, list[int]]] = [
+    ("partition-2x2-range-0", "N=4 in a 2x2 partition, sensor range 0; the implementation plays agent 3",
+     dict(n=4, m=5, seed=2, nmax=2, w=8, h=6, r=0), [3]),
+    ("range-2-several-found", "N=6, sensor range 2, base (5, 3): several objects found in one step; the "
+     "implementation plays agents 1 and 4", dict(n=6, m=8, seed=0, nmax=3, w=12, h=8, r=2, base=(5, 3)), [1, 4]),
+    ("latency-3-explicit-partition", "latency 3 and an explicit 4x1 partition; the implementation plays agent 0",
+     dict(n=4, m=5, seed=4, nmax=2, w=12, h=6, lat=3, partition=(4, 1)), [0]),
+    ("same-step-same-cell", "two objects delivered in one step at one cell; the implementation plays agent 2",
+     dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), [2]),
+]
+
+
+def _options(protocol: str, popts: dict, kf: int) -> dict:
+    out: dict[str, Any] = {"protocol": protocol, "keyframe_interval": kf}
+    if popts:
+        out["protocol_options"] = dict(popts)
+    return out
+
+
+def _record(scenario, options: dict, sink_filter: Callable | None = None, writer_patch: Callable | None = None
+            ) -> tuple[bytes, list, dict]:
+    """Run the reference and record its trace; ``sink_filter`` edits the event list before writing."""
+    from ..recording import build_run_config
+    from ..refimpl.engine import run_scenario
+    from ..runner import RunRequest
+    from ..spec.events import ListSink
+    from ..traces import TraceWriter, open_trace
+    from .run_level import get_run_options
+
+    request = RunRequest(scenario, get_run_options(options))
+    sink = ListSink()
+    result = run_scenario(request.scenario, request.options, sink)
+    events = list(sink.events)
+    if sink_filter is not None:
+        events = sink_filter(events)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = str(Path(tmp) / "t.mcap")
+        restore = writer_patch() if writer_patch is not None else None
+        try:
+            writer = TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(scenario),
+                                 keyframe_interval=request.options.keyframe_interval)
+            for topic, step, record in events:
+                writer.emit(topic, step, record)
+            if restore is not None and getattr(restore, "drop_summary", False):
+                writer._summary = None
+            writer.close()
+        finally:
+            if restore is not None:
+                restore()
+        raw = Path(path).read_bytes()
+        with open_trace(path) as reader:
+            decoded = list(reader.events())
+    return raw, decoded, result.summary
+
+
+def _expect(events: list, summary: dict) -> dict:
+    scheds = [r for t, _, r in events if t == "schedule" and r["agent"] == 0]
+    return {"verdict": summary["verdict"], "makespan": summary["makespan"],
+            "schedule": scheds[-1]["schedule"] if scheds else None,
+            "schedule_makespan": scheds[-1]["makespan"] if scheds else None}
+
+
+def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
+    from .run_level import compute_events_digest
+
+    out, blobs = [], {}
+    for k, (name, desc, protocol, popts, sargs, kf) in enumerate(RUN_COVERAGE, start=first):
+        s = _scenario(**sargs)
+        options = _options(protocol, popts, kf)
+        raw, events, summary = _record(s, options)
+        vid = f"run/{k:03d}-{name}"
+        blobs[vid + ".mcap"] = raw
+        out.append({
+            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", "R1873"],
+            "requires": [f"protocol:{protocol}"],
+            "request": {"type": "run", "scenario": scenario_to_json(s), "options": options},
+            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
+        })
+    return out, blobs
+
+
+def _agent_vectors(first: int) -> list[dict]:
+    from ..refimpl.engine import RunOptions, run_scenario
+    from ..spec.events import ListSink
+    from .vectors import _world
+
+    out = []
+    for k, (name, desc, sargs, played) in enumerate(AGENT_COVERAGE, start=first):
+        s = _scenario(**sargs)
+        sink = ListSink()
+        result = run_scenario(s, RunOptions(), sink)
+        out.append({
+            "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
+            "rules": ["R1820", "R1827", "R1874"], "requires": ["protocol:ccp"], "protocol": "ccp",
+            "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
+            "expect": _expect(sink.events, result.summary),
+        })
+    return out
+
+
+def _negative_run_vectors(first: int) -> list[dict]:
+    """R1817, R1875: more scenarios a run must refuse."""
+    good = scenario_to_json(generate_scenario(agents=2, objects=2, seed=1, nmax=2, area=Area(8, 4)))
+    twin = json.loads(json.dumps(good))
+    twin["objects"].append(dict(twin["objects"][0]))
+    bad_option = _options("hcp", {"deadlock": "sometimes"}, 10)
+    cases = [
+        ("duplicate-object-attributes", "two objects with the same attributes (location, destination, n) are "
+         "one object (R301)", twin, _options("ccp", {}, 10), "bad_input"),
+        ("unknown-protocol-option", "an HCP deadlock scheme that does not exist (R1302)", good, bad_option,
+         "bad_input"),
+    ]
+    return [{"id": f"negative/run-{k:03d}-{name}", "level": "run", "kind": "negative", "description": desc,
+             "rules": ["R1812", "R1875"], "requires": [f"protocol:{opts['protocol']}"],
+             "request": {"type": "run", "scenario": scen, "options": opts}, "expect": {"error": code}}
+            for k, (name, desc, scen, opts, code) in enumerate(cases, start=first)]
+
+
+# -- invalid traces (R1870-R1872) ------------------------------------------------------------------
+
+def _edit_first(events: list, pred: Callable[[int, tuple], bool], edit: Callable[[list, int], None]) -> list:
+    out = list(events)
+    for i, e in enumerate(out):
+        if pred(i, e):
+            edit(out, i)
+            return out
+    raise AssertionError("no event to edit")  # the base run lacks what the invalid trace needs
+
+
+def _late_delivery(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, deliver_at=r["deliver_at"] + 1))
+    return _edit_first(ev, lambda i, e: e[0] == "message_sent", edit)
+
+
+def _swapped_deliveries(ev: list) -> list:
+    def edit(out, i):
+        out[i], out[i + 1] = out[i + 1], out[i]
+    return _edit_first(ev, lambda i, e: e[0] == "message_delivered" and i + 1 < len(ev)
+                       and ev[i + 1][0] == "message_delivered" and ev[i + 1][1] == e[1]
+                       and ev[i + 1][2]["id"] != e[2]["id"], edit)
+
+
+def _renumbered(ev: list) -> list:
+    ids = {}
+    out = []
+    for t, s, r in ev:
+        if t == "message_sent":
+            ids[r["id"]] = r["id"] + 1
+            r = dict(r, id=r["id"] + 1)
+        elif t == "message_delivered":
+            r = dict(r, id=ids[r["id"]])
+        out.append((t, s, r))
+    return out
+
+
+def _missing_keyframe(ev: list) -> list:
+    return _edit_first(ev, lambda i, e: e[0] == "keyframe" and e[1] > 0, lambda out, i: out.pop(i))
+
+
+def _moved_agent_in_keyframe(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        agents = [dict(a) for a in r["agents"]]
+        x, y = agents[1]["position"]
+        agents[1]["position"] = [x + 1 if x == 0 else x - 1, y]
+        out[i] = (t, s, dict(r, agents=agents))
+    return _edit_first(ev, lambda i, e: e[0] == "keyframe" and e[1] > 0, edit)
+
+
+def _no_summary(ev: list) -> list:
+    return [e for e in ev if e[0] != "summary"]
+
+
+def _summary_counts_messages(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, messages={"sent": r["messages"]["sent"], "delivered": r["messages"]["sent"]}))
+    return _edit_first(ev, lambda i, e: e[0] == "summary", edit)
+
+
+def _summary_objects_reversed(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        agents = [dict(a) for a in r["agents"]]
+        j = next(k for k, a in enumerate(agents) if len(a["objects"]) > 1)
+        agents[j]["objects"] = agents[j]["objects"][::-1]
+        out[i] = (t, s, dict(r, agents=agents))
+    return _edit_first(ev, lambda i, e: e[0] == "summary", edit)
+
+
+def _delivery_after_turns(ev: list) -> list:
+    """The last delivery of a step reported after the agents' first event of that step."""
+    def edit(out, i):
+        out[i], out[i + 1] = out[i + 1], out[i]
+    return _edit_first(ev, lambda i, e: e[0] == "message_delivered" and i + 1 < len(ev)
+                       and ev[i + 1][0] not in ("message_delivered", "keyframe") and ev[i + 1][1] == e[1], edit)
+
+
+def _agents_out_of_order(ev: list) -> list:
+    """Agent 1's first comm row of a step reported before agent 0's (phase (b) runs agents in id order)."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "fsa" and r["agent"] == 0 and r["module"] == "comm":
+            j = next((k for k in range(i + 1, len(out)) if out[k][1] == s and out[k][0] == "fsa"
+                      and out[k][2]["agent"] == 1 and out[k][2]["module"] == "comm"), None)
+            if j is not None:
+                out.insert(i, out.pop(j))
+                return out
+    raise AssertionError("no step where agents 0 and 1 both fire comm rows")
+
+
+def _missing_realization(ev: list) -> list:
+    def edit(out, i):
+        out.pop(i)
+    return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[2]["module"] == "agent" and e[1] > 0, edit)
+
+
+class _Patch:
+    def __init__(self, undo: Callable[[], None], drop_summary: bool = False):
+        self.undo = undo
+        self.drop_summary = drop_summary
+
+    def __call__(self) -> None:
+        self.undo()
+
+
+def _patch_writer(attr: str, value: Any) -> Callable[[], _Patch]:
+    def apply() -> _Patch:
+        from ..traces import writer
+
+        old = getattr(writer, attr)
+        setattr(writer, attr, value)
+        return _Patch(lambda: setattr(writer, attr, old))
+    return apply
+
+
+def _uncompressed() -> _Patch:
+    from mcap.writer import CompressionType
+
+    from ..traces import writer
+
+    old = writer.CompressionType
+
+    class NoZstd:
+        ZSTD = CompressionType.NONE
+    writer.CompressionType = NoZstd
+    return _Patch(lambda: setattr(writer, "CompressionType", old))
+
+
+def _no_summary_metadata() -> _Patch:
+    return _Patch(lambda: None, drop_summary=True)
+
+
+def _channels_reversed() -> _Patch:
+    from ..traces import writer
+
+    return _patch_writer("ALL_TOPICS", tuple(reversed(writer.ALL_TOPICS)))()
+
+
+def _other_scenario_writer(base_args: dict) -> Callable[[], _Patch]:
+    def apply() -> _Patch:
+        from ..traces import writer
+
+        old = writer.TraceWriter.__init__
+        other = scenario_to_json(_scenario(**dict(base_args, seed=base_args["seed"] + 1)))
+
+        def init(self, path, *, run_config, scenario_json, keyframe_interval, **kw):
+            old(self, path, run_config=run_config, scenario_json=other, keyframe_interval=keyframe_interval, **kw)
+        writer.TraceWriter.__init__ = init
+        return _Patch(lambda: setattr(writer.TraceWriter, "__init__", old))
+    return apply
+
+
+#: The run the invalid traces are made from: N=3 with joint lifts, keyframes every 5 steps.
+INVALID_BASE = dict(n=3, m=4, seed=11, nmax=3, w=12, h=8)
+INVALID_KF = 5
+
+#: R1870: (name, the rule it breaks, description, event edit, writer patch).
+INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
+    ("late-delivery", "R503", "a message due one step late (deliver_at = step + latency + 1)", _late_delivery, None),
+    ("deliveries-out-of-order", "R504", "two deliveries of one step in the wrong number order", _swapped_deliveries,
+     None),
+    ("messages-numbered-from-1", "R504", "messages numbered from 1 instead of 0", _renumbered, None),
+    ("missing-keyframe", "R1106", "the keyframe of step 5 is missing", _missing_keyframe, None),
+    ("keyframe-agent-moved", "R1106", "a keyframe puts agent 1 one cell off where the events lead it",
+     _moved_agent_in_keyframe, None),
+    ("no-summary", "R1107", "the run ends without a summary", _no_summary, None),
+    ("summary-counts-messages-delivered", "R1107", "summary messages.delivered counts messages, not (message, "
+     "recipient) pairs", _summary_counts_messages, None),
+    ("summary-objects-reversed", "R1107", "an agent's summary objects in reverse schedule order",
+     _summary_objects_reversed, None),
+    ("delivery-after-a-transition", "R1108", "a delivery reported after a module transition of its step",
+     _delivery_after_turns, None),
+    ("agents-out-of-order", "R1108", "agent 1's comm row reported before agent 0's in phase (b)",
+     _agents_out_of_order, None),
+    ("missing-global-transition", "R605", "a realizing row without its agent transition", _missing_realization,
+     None),
+    ("uncompressed-chunks", "R1206", "chunks written without compression", None, _uncompressed),
+    ("channels-in-another-order", "R1204", "the channels registered in reverse order (ids no longer fixed by the "
+     "topic)", None, _channels_reversed),
+    ("no-summary-metadata", "R1207", "the summary event is there but not the ostlab.summary metadata", None,
+     _no_summary_metadata),
+    ("library-is-a-version", "R1202", "the header's library string names a library version",
+     None, _patch_writer("LIBRARY", "mcap-python 1.2.3")),
+    ("other-scenario-attached", "R1205", "the scenario.json attachment is another scenario than the one sent", None,
+     _other_scenario_writer(INVALID_BASE)),
+]
+
+
+def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    from .run_level import compute_events_digest, judge_trace_events
+
+    s = _scenario(**INVALID_BASE)
+    options = _options("ccp", {}, INVALID_KF)
+    ref_raw, ref_events, ref_summary = _record(s, options)
+    base_id = "invalid/run-000-reference"
+    blobs = {base_id + ".mcap": ref_raw}
+    request = {"type": "run", "scenario": scenario_to_json(s), "options": options}
+    expect_base = {"trace": base_id + ".mcap", "digest": compute_events_digest(ref_events),
+                   **_expect(ref_events, ref_summary)}
+    out = []
+    for k, (name, rule, desc, edit, patch) in enumerate(INVALID_TRACES, start=1):
+        vid = f"invalid/run-{k:03d}-{name}"
+        raw, _, _ = _record(s, options, edit, patch)
+        blobs[vid + ".mcap"] = raw
+        with tempfile.TemporaryDirectory() as tmp:
+            path = str(Path(tmp) / "t.mcap")
+            Path(path).write_bytes(raw)
+            violations = judge_trace_events(path, request, expect_base)
+        mine = [v for v in violations if v.startswith(rule + ":")]
+        if not mine:
+            raise AssertionError(f"{vid}: the validator does not catch it as {rule}: {violations[:3]}")
+        out.append({"id": vid, "level": "run", "kind": "invalid", "description": desc, "rules": [rule, "R1870"],
+                    "request": request,
+                    "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()},
+                              {"file": base_id + ".mcap", "sha256": hashlib.sha256(ref_raw).hexdigest()}],
+                    "expect": {**expect_base, "rule": rule, "reason": mine[0], "invalid_trace": vid + ".mcap"}})
+    return out, blobs
+
+
+def build_coverage_vectors(first_run: int, first_agent: int, first_negative_run: int
+                           ) -> tuple[list[dict], list[dict], dict[str, bytes]]:
+    """R1873-R1875: (vectors, invalid traces, blobs) appended to the corpus; numbering continues the
+    existing vectors'."""
+    run, blobs = _run_vectors(first_run)
+    invalid, iblobs = _invalid_vectors()
+    blobs.update(iblobs)
+    vectors = run + _negative_run_vectors(first_negative_run) + _agent_vectors(first_agent)
+    return vectors, invalid, blobs

@@ -1,0 +1,101 @@
+"""The stream rules of the run level, one check at a time (CONFORMANCE.md R1863-R1868).
+
+Each check accepts the reference's events for every protocol and refuses one planted defect (its
+negative control), naming the rule it breaks.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from ostlab.harness.stream import check_keyframes, check_messages, check_step_order, check_summary
+from ostlab.refimpl.engine import Engine, RunOptions, run_scenario
+from ostlab.spec.events import ListSink
+from ostlab.spec.scenario import generate_scenario
+from ostlab.spec.world import Area
+
+PROTOCOLS = [("ccp", ()), ("ccp-batch", (("batch_size", 2),)), ("ccp-coordinator", ()),
+             ("hcp", (("deadlock", "priority"),)), ("hcp", (("deadlock", "timeout"),))]
+
+
+def _run(protocol="ccp", extra=(), seed=11, latency=1, kf=5):
+    s = generate_scenario(agents=3, objects=4, seed=seed, nmax=3, area=Area(12, 8), latency=latency)
+    options = RunOptions(protocol=protocol, extra=extra, keyframe_interval=kf)
+    sink = ListSink()
+    result = run_scenario(s, options, sink)
+    engine = Engine(s, options)
+    return s, list(sink.events), result.summary, engine
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_the_reference_keeps_every_stream_rule_R1865_R1866_R1867(protocol, extra):
+    s, ev, summary, engine = _run(protocol, extra, latency=2)
+    assert check_messages(ev, latency=2, n_agents=3, steps=summary["steps"]) == []
+    assert check_summary(ev, summary, s, protocol, engine.budget) == []
+    assert check_step_order(ev, protocol) == []
+    assert check_keyframes(ev, s, protocol, 5, summary["steps"], engine.keyframe()) == []
+
+
+def test_channel_rules_R503_R504_R1865():
+    s, ev, summary, _ = _run()
+    steps = summary["steps"]
+    i = next(k for k, e in enumerate(ev) if e[0] == "message_delivered")
+    dropped = ev[:i] + ev[i + 1:]
+    assert check_messages(dropped, latency=1, n_agents=3, steps=steps)[0].startswith("R503: message ")
+    twice = ev[:i + 1] + [ev[i]] + ev[i + 1:]
+    assert "which is not a recipient still owed it" in check_messages(twice, latency=1, n_agents=3, steps=steps)[0]
+    t, st, r = ev[i]
+    wrong_kind = ev[:i] + [(t, st, dict(r, kind="select" if r["kind"] != "select" else "found"))] + ev[i + 1:]
+    assert check_messages(wrong_kind, latency=1, n_agents=3, steps=steps)[0].startswith("R504: step ")
+    j = next(k for k, e in enumerate(ev) if e[0] == "message_sent")
+    t, st, r = ev[j]
+    to_self = ev[:j] + [(t, st, dict(r, to=sorted(r["to"] + [r["from"]])))] + ev[j + 1:]
+    assert "other agents, ascending, once each" in check_messages(to_self, latency=1, n_agents=3, steps=steps)[0]
+
+
+def test_summary_fields_are_what_the_events_give_R1107_R1866():
+    s, ev, summary, engine = _run()
+    for field, value, says in [("steps", summary["steps"] + 1, "summary steps is"),
+                               ("budget", 7, "summary budget is 7"),
+                               ("terminated", False, "summary terminated is False"),
+                               ("search_time", 0, "summary search_time is 0"),
+                               ("makespan", None, "summary makespan is None")]:
+        bad = copy.deepcopy(ev)
+        bad[-1] = (bad[-1][0], bad[-1][1], dict(bad[-1][2], **{field: value}))
+        assert any(says in v for v in check_summary(bad, bad[-1][2], s, "ccp", engine.budget)), field
+    bad = copy.deepcopy(ev)
+    bad[-1][2]["agents"][1]["cost"] += 1
+    assert "R1107: summary agents[1].cost is" in check_summary(bad, bad[-1][2], s, "ccp", engine.budget)[0]
+    assert check_summary(ev, dict(summary, steps=0), s, "ccp", engine.budget) == [
+        "R1207: the summary metadata differs from the summary event"]
+
+
+def test_keyframes_at_every_interval_and_true_to_the_events_R1106_R1867():
+    s, ev, summary, engine = _run()
+    steps = summary["steps"]
+    assert check_keyframes(ev, s, "ccp", 4, steps, engine.keyframe())[0].startswith("R1106: no keyframe at step 4")
+    start = copy.deepcopy(engine.keyframe())
+    start["agents"][2]["waypoint"] += 1
+    assert "agents[2].waypoint" in check_keyframes(ev, s, "ccp", 5, steps, start)[0]
+    # an event the keyframes contradict: a pickup moved to the step after it happened
+    i = next(k for k, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "pickup")
+    late = ev[:i] + ev[i + 1:]
+    assert check_keyframes(late, s, "ccp", 5, steps, engine.keyframe())[0].startswith("R1106: keyframe at step ")
+
+
+def test_order_within_a_step_R605_R1108_R1867():
+    s, ev, summary, _ = _run()
+    k = next(i for i, e in enumerate(ev) if e[0] == "keyframe" and e[1] > 0)
+    assert "the keyframe is not the first event" in check_step_order(ev[:k] + [ev[k + 1], ev[k]] + ev[k + 2:],
+                                                                     "ccp")[0]
+    p = next(i for i, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "pickup")
+    nxt = next(i for i in range(p + 1, len(ev)) if ev[i][1] == ev[p][1] and ev[i][0] == "fsa"
+               ) if any(ev[i][1] == ev[p][1] and ev[i][0] == "fsa" for i in range(p + 1, len(ev))) else None
+    moved = ev[:p] + ev[p + 1:]
+    q = max(i for i, e in enumerate(moved) if e[1] == ev[p][1] and e[0] == "fsa")
+    early = moved[:q] + [ev[p]] + moved[q:]
+    assert nxt is None and any("an event after the move phase's pickups" in v for v in check_step_order(early, "ccp"))
+    a = next(i for i, e in enumerate(ev) if e[0] == "fsa" and e[2]["module"] == "agent")
+    assert check_step_order(ev[:a] + ev[a + 1:], "ccp")[0].startswith("R605: ")
