@@ -373,7 +373,8 @@ def get_corpus_digests(out: str | Path) -> dict[str, str]:
         return {}
     known: dict[str, str] = {}
     manifest_path = os.path.realpath(out / "MANIFEST.json")
-    for e in manifest.get("vectors", []):
+    listed = [e for key in ("vectors", "invalid") if isinstance(manifest.get(key), list) for e in manifest[key]]
+    for e in listed:  # R1870: the invalid traces are the corpus's files too
         if not (isinstance(e, dict) and isinstance(e.get("file"), str) and isinstance(e.get("sha256"), str)):
             continue
         if ".." in Path(e["file"]).parts or Path(e["file"]).is_absolute():

@@ -8,6 +8,8 @@ the earlier vectors did not (the coverage test recomputes what each vector cover
 
 from __future__ import annotations
 
+import copy
+import functools
 import hashlib
 import json
 import tempfile
@@ -405,7 +407,13 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
 def build_coverage_vectors(first_run: int, first_agent: int, first_negative_run: int
                            ) -> tuple[list[dict], list[dict], dict[str, bytes]]:
     """R1873-R1875: (vectors, invalid traces, blobs) appended to the corpus; numbering continues the
-    existing vectors'."""
+    existing vectors'.  Built once per process (the result is deterministic, R1842); callers get copies."""
+    vectors, invalid, blobs = _build(first_run, first_agent, first_negative_run)
+    return copy.deepcopy(vectors), copy.deepcopy(invalid), dict(blobs)
+
+
+@functools.lru_cache(maxsize=2)
+def _build(first_run: int, first_agent: int, first_negative_run: int) -> tuple[list, list, dict]:
     run, blobs = _run_vectors(first_run)
     invalid, iblobs = _invalid_vectors()
     blobs.update(iblobs)
