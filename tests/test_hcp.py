@@ -341,3 +341,41 @@ def test_R1335_a_free_listener_holding_a_request_is_active():
     assert not e.logic.is_active(a)
     a.mem["held"] = {0: ((1, 0), 0)}
     assert e.logic.is_active(a)
+
+
+def test_partner_selection_is_by_chebyshev_not_manhattan_R1323_R1877():
+    """R1323 with offers that Chebyshev and Manhattan distance rank differently (R1877). Negative
+    control: the Manhattan ranking of the same offers chooses the other partner, so this test and
+    the corpus vector that needs it tell the two metrics apart."""
+    offers = [(1, (4, 0)), (2, (3, 3))]  # to (0, 0): agent 1 is 4 away either way; agent 2 is 3 (Chebyshev), 6
+    assert compute_partner_selection(offers, (0, 0), 1) == ([2], [1])
+    manhattan = sorted((abs(p[0]) + abs(p[1]), a) for a, p in offers)
+    assert [manhattan[0][1]] == [1] != compute_partner_selection(offers, (0, 0), 1)[0]
+    # with a tie under Chebyshev that Manhattan breaks the other way, the smaller id wins
+    tie = [(3, (2, 2)), (6, (2, 0))]  # Chebyshev 2 and 2 (id decides: 3); Manhattan 4 and 2 (would pick 6)
+    assert compute_partner_selection(tie, (0, 0), 1) == ([3], [6])
+
+
+def test_the_corpus_kills_a_manhattan_partner_choice_R1877(monkeypatch, tmp_path):
+    """The run vector whose offers rank differently under the two metrics fails an HCP that ranks by
+    Manhattan distance; unpatched, the same trace breaks no rule (the negative control)."""
+    import ostlab.refimpl.hcp as refhcp
+    from ostlab.harness import get_default_corpus_dir, load_corpus
+    from ostlab.harness.run_level import judge_trace_events, write_reference_trace
+
+    corpus = load_corpus(get_default_corpus_dir())
+    vector = next(v for v in corpus.vectors if v.id.endswith("hcp-partner-metric"))
+    request, expect = vector.data["request"], vector.data["expect"]
+    good = str(tmp_path / "good.mcap")
+    write_reference_trace(request["scenario"], request["options"], good)
+    assert judge_trace_events(good, request, expect) == []
+
+    def manhattan(offers, location, need):
+        ranked = sorted((abs(p[0] - location[0]) + abs(p[1] - location[1]), a) for a, p in offers)
+        return sorted(a for _, a in ranked[:need]), sorted(a for _, a in ranked[need:])
+
+    monkeypatch.setattr(refhcp, "compute_partner_selection", manhattan)
+    bad = str(tmp_path / "bad.mcap")
+    write_reference_trace(request["scenario"], request["options"], bad)
+    monkeypatch.undo()
+    assert judge_trace_events(bad, request, expect) != []

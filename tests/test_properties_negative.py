@@ -9,6 +9,7 @@ cycle and broken message causality.
 from __future__ import annotations
 
 import copy
+import re
 
 import pytest
 
@@ -393,3 +394,27 @@ def test_R1611_help_wait_for_cycle_found_from_messages_alone():
         sink = ListSink()
         run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", scheme),)), sink)
         assert check_deadlock_freedom(sink.events, s) == []
+
+
+def test_R1643_R1647_wrong_opt_with_the_same_M_is_found():
+    """R1647: a wrong Opt whose M_i equals the right one's (only the id tie-break separates them) is a
+    violation. Negative control: a check comparing M_i alone would pass these streams."""
+    s = generate_scenario(agents=3, objects=6, seed=52, nmax=2, area=Area(8, 6))  # Opt ties (R1876: tie:opt)
+    sink = ListSink()
+    run_scenario(s, RunOptions(keyframe_interval=0), sink)
+    events = sink.events
+    assert check_cost_balance(events, s) == []
+    equal_m = 0
+    for i, (topic, _, r) in enumerate(events):
+        if topic != "decision":
+            continue
+        for other in sorted({o for _, o in r["selections"]} - {r["opt"]}):
+            bad = copy.deepcopy(events)
+            bad[i][2]["opt"] = other
+            found = [v for v in check_cost_balance(bad, s) if v.rule == "R1643"]
+            m = [int(x) for x in re.findall(r"M = (\d+)", str(found[0]))] if found else []
+            assert found, (i, other)  # every wrong Opt is caught, equal M or not
+            if m and m[0] == m[1]:
+                equal_m += 1
+                assert other > found[0].evidence["best"]  # the id decided: M alone cannot tell them apart
+    assert equal_m >= 3
