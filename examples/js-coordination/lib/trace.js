@@ -1,11 +1,14 @@
-// The trace format ostlab-trace/1 (spec/TRACE.md R1201-R1209), written with @mcap/core and
-// chunks compressed with zstd (@foxglove/wasm-zstd).
+// The trace format ostlab-trace/1 (spec/TRACE.md R1201-R1209), written record by record with
+// @mcap/core's record and chunk builders, chunks compressed with zstd (@foxglove/wasm-zstd).
+// (@mcap/core's McapWriter writes a channel's record only with the channel's first message;
+// R1204 wants every channel registered in the first chunk before any message, so the file's
+// layout is ours: header, run metadata, scenario attachment, chunks (the first one opening with
+// every schema and channel), summary metadata, data end, summary section, footer.)
 'use strict';
 
 const fs = require('fs');
 const path = require('path');
-const zlib = require('zlib');
-const { McapWriter } = require('@mcap/core');
+const { McapRecordBuilder, McapChunkBuilder, McapConstants } = require('@mcap/core');
 const zstd = require('@foxglove/wasm-zstd');
 const { mutant } = require('./mutant');
 
@@ -15,6 +18,7 @@ const CHUNK_SIZE = 256 * 1024; // R1206
 const TOPICS = ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
 const FOXGLOVE = [['/foxglove/scene', 'foxglove.SceneUpdate'], ['/foxglove/log', 'foxglove.Log']];
 const SCHEMA_DIR = path.join(__dirname, '..', '..', '..', 'spec', 'schemas');
+const { Opcode } = McapConstants;
 
 /** R004: canonical JSON: keys sorted, no whitespace, ASCII (non-ASCII escaped as Python's json does). */
 function canonical(v) {
@@ -25,78 +29,156 @@ function canonical(v) {
   return `{${Object.keys(v).sort().map((k) => `${canonical(k)}:${canonical(v[k])}`).join(',')}}`;
 }
 
-/** A seekable-less writable over a file descriptor (MCAP needs only write and position). */
-class FileWritable {
-  constructor(file) { this.fd = fs.openSync(file, 'w'); this.pos = 0n; }
-  position() { return this.pos; }
-  async write(buffer) {
-    let off = 0;
-    while (off < buffer.length) off += fs.writeSync(this.fd, buffer, off, buffer.length - off);
-    this.pos += BigInt(buffer.length);
-  }
-  close() { fs.closeSync(this.fd); }
+// CRC-32 (IEEE), incremental: crc32(buf, crc32(prev)) continues a running value.
+const TABLE = new Uint32Array(256);
+for (let n = 0; n < 256; n++) {
+  let c = n;
+  for (let k = 0; k < 8; k++) c = c & 1 ? 0xedb88320 ^ (c >>> 1) : c >>> 1;
+  TABLE[n] = c >>> 0;
+}
+function crc32(buf, prev = 0) {
+  let c = (prev ^ 0xffffffff) >>> 0;
+  for (let i = 0; i < buf.length; i++) c = TABLE[(c ^ buf[i]) & 0xff] ^ (c >>> 8);
+  return (c ^ 0xffffffff) >>> 0;
 }
 
 /** R1201-R1208: write the events of one run as a trace at `file`. */
 async function writeTrace(file, { runConfig, scenario, keyframeInterval, events, summary }) {
   await zstd.isLoaded;
-  const out = new FileWritable(file);
-  const writer = new McapWriter({
-    writable: out,
-    chunkSize: CHUNK_SIZE,
-    startChannelId: 1,
-    compressChunk: mutant('trace-uncompressed') ? undefined
-      : (data) => ({ compression: 'zstd', compressedData: zstd.compress(data, 3) }),
-  });
-  await writer.start({ profile: FORMAT, library: FORMAT }); // R1202: the library string is the format
-  const text = canonical(runConfig);
-  await writer.addMetadata({
-    name: 'ostlab.run',
-    metadata: new Map([
-      ['format', FORMAT],
-      ['run_config', text],
-      ['run_config_crc32', (zlib.crc32 ? zlib.crc32(Buffer.from(text)) : crc32(Buffer.from(text))).toString(16).padStart(8, '0')],
-      ['keyframe_interval', String(keyframeInterval)],
-      ['step_ns', String(STEP_NS)],
-    ]),
-  });
-  await writer.addAttachment({
-    name: 'scenario.json', mediaType: 'application/json', logTime: 0n, createTime: 0n,
-    data: Buffer.from(canonical(scenario)),
-  });
-  const channels = new Map();
-  const register = async (topic, schemaName, file) => {
-    const schemaId = await writer.registerSchema({ name: schemaName, encoding: 'jsonschema', data: fs.readFileSync(path.join(SCHEMA_DIR, file)) });
-    channels.set(topic, await writer.registerChannel({ topic, messageEncoding: 'json', schemaId, metadata: new Map() }));
+  const fd = fs.openSync(file, 'w');
+  let pos = 0n;
+  let dataCrc = 0;
+  const rb = new McapRecordBuilder();
+  // Write what the builder holds; `data` says whether it belongs to the data section's CRC.
+  const flush = (data = true) => {
+    const buf = rb.buffer;
+    let off = 0;
+    while (off < buf.length) off += fs.writeSync(fd, buf, off, buf.length - off);
+    if (data) dataCrc = crc32(buf, dataCrc);
+    pos += BigInt(buf.length);
+    rb.reset();
   };
-  for (const t of TOPICS) await register(t, `ostlab.${t}`, `${t}.json`);
-  for (const [t, name] of FOXGLOVE) await register(t, name, `${name}.json`);
+  const metadataIndexes = [];
+  const attachmentIndexes = [];
+  const chunkIndexes = [];
+  const stats = { messageCount: 0n, schemaCount: 0, channelCount: 0, attachmentCount: 0, metadataCount: 0, chunkCount: 0,
+    messageStartTime: 0n, messageEndTime: 0n, channelMessageCounts: new Map() };
+
+  rb.writeMagic();
+  rb.writeHeader({ profile: FORMAT, library: FORMAT }); // R1202: the library string is the format
+  flush();
+  const addMetadata = (name, metadata) => {
+    const offset = pos;
+    const length = rb.writeMetadata({ name, metadata });
+    metadataIndexes.push({ offset, length, name });
+    stats.metadataCount += 1;
+    flush();
+  };
+  const text = canonical(runConfig);
+  addMetadata('ostlab.run', new Map([ // R1205
+    ['format', FORMAT],
+    ['run_config', text],
+    ['run_config_crc32', crc32(Buffer.from(text)).toString(16).padStart(8, '0')],
+    ['keyframe_interval', String(keyframeInterval)],
+    ['step_ns', String(STEP_NS)],
+  ]));
+  const scenarioBytes = Buffer.from(canonical(scenario));
+  const attachment = { name: 'scenario.json', mediaType: 'application/json', logTime: 0n, createTime: 0n, data: scenarioBytes };
+  const aOffset = pos;
+  const aLength = rb.writeAttachment(attachment);
+  attachmentIndexes.push({ offset: aOffset, length: aLength, logTime: 0n, createTime: 0n, dataSize: BigInt(scenarioBytes.length), name: 'scenario.json', mediaType: 'application/json' });
+  stats.attachmentCount += 1;
+  flush();
+
+  // R1204: schemas and channels of every topic, ids 1, 2, ..., at the head of the first chunk.
+  const schemas = [];
+  const channels = [];
+  const channelOf = new Map();
+  [...TOPICS.map((t) => [t, `ostlab.${t}`, `${t}.json`]), ...FOXGLOVE.map(([t, n]) => [t, n, `${n}.json`])].forEach(([topic, name, f], k) => {
+    schemas.push({ id: k + 1, name, encoding: 'jsonschema', data: fs.readFileSync(path.join(SCHEMA_DIR, f)) });
+    channels.push({ id: k + 1, topic, messageEncoding: 'json', schemaId: k + 1, metadata: new Map() });
+    channelOf.set(topic, k + 1);
+  });
+  stats.schemaCount = schemas.length;
+  stats.channelCount = channels.length;
+  let chunk = new McapChunkBuilder({ useMessageIndex: true });
+  for (const s of schemas) chunk.addSchema(s);
+  for (const c of channels) chunk.addChannel(c);
+
+  const closeChunk = () => { // R1206: compressed, with its CRC, written at once, message indexes after it
+    if (chunk.numMessages === 0) return;
+    const data = chunk.buffer;
+    const compressed = mutant('trace-uncompressed') ? data : zstd.compress(data, 3);
+    const record = { messageStartTime: chunk.messageStartTime, messageEndTime: chunk.messageEndTime, uncompressedSize: BigInt(data.length),
+      uncompressedCrc: crc32(data), compression: mutant('trace-uncompressed') ? '' : 'zstd', records: compressed };
+    const chunkStartOffset = pos;
+    const chunkLength = rb.writeChunk(record);
+    flush();
+    const messageIndexOffsets = new Map();
+    const indexStart = pos;
+    let messageIndexLength = 0n;
+    for (const idx of chunk.indices) {
+      messageIndexOffsets.set(idx.channelId, indexStart + messageIndexLength);
+      messageIndexLength += rb.writeMessageIndex(idx);
+    }
+    flush();
+    chunkIndexes.push({ messageStartTime: record.messageStartTime, messageEndTime: record.messageEndTime, chunkStartOffset, chunkLength,
+      messageIndexOffsets, messageIndexLength, compression: record.compression, compressedSize: BigInt(compressed.byteLength),
+      uncompressedSize: record.uncompressedSize });
+    stats.chunkCount += 1;
+    chunk = new McapChunkBuilder({ useMessageIndex: true });
+  };
+
   let seq = 0;
   for (const [topic, step, record] of events) {
     if (mutant('trace-summary-missing') && topic === 'summary') continue;
     const time = BigInt(step) * STEP_NS;
-    await writer.addMessage({ channelId: channels.get(topic), sequence: seq, logTime: time, publishTime: time, data: Buffer.from(canonical(record)) });
+    const id = channelOf.get(topic);
+    chunk.addMessage({ channelId: id, sequence: seq, logTime: time, publishTime: time, data: Buffer.from(canonical(record)) });
+    if (stats.messageCount === 0n || time < stats.messageStartTime) stats.messageStartTime = time;
+    if (stats.messageCount === 0n || time > stats.messageEndTime) stats.messageEndTime = time;
+    stats.messageCount += 1n;
+    stats.channelMessageCounts.set(id, (stats.channelMessageCounts.get(id) || 0n) + 1n);
     seq = (seq + 1) % 4294967296;
+    if (chunk.byteLength > CHUNK_SIZE) closeChunk();
   }
-  if (summary) await writer.addMetadata({ name: 'ostlab.summary', metadata: new Map([['summary', canonical(summary)]]) });
-  await writer.end();
-  out.close();
+  closeChunk();
+  if (summary) addMetadata('ostlab.summary', new Map([['summary', canonical(summary)]])); // R1207
+  rb.writeDataEnd({ dataSectionCrc: dataCrc });
+  flush(false);
+
+  // The summary section: schemas, channels, statistics, indexes, then the summary offsets.
+  const summaryStart = pos;
+  let summaryCrc = 0;
+  const offsets = [];
+  const group = (opcode, write) => {
+    const start = pos;
+    let length = 0n;
+    write((n) => { length += n; });
+    summaryCrc = crc32(rb.buffer, summaryCrc);
+    flush(false);
+    if (length > 0n) offsets.push({ groupOpcode: opcode, groupStart: start, groupLength: length });
+  };
+  group(Opcode.SCHEMA, (add) => { for (const s of schemas) add(rb.writeSchema(s)); });
+  group(Opcode.CHANNEL, (add) => { for (const c of channels) add(rb.writeChannel(c)); });
+  group(Opcode.STATISTICS, (add) => add(rb.writeStatistics(stats)));
+  group(Opcode.METADATA_INDEX, (add) => { for (const m of metadataIndexes) add(rb.writeMetadataIndex(m)); });
+  group(Opcode.ATTACHMENT_INDEX, (add) => { for (const a of attachmentIndexes) add(rb.writeAttachmentIndex(a)); });
+  group(Opcode.CHUNK_INDEX, (add) => { for (const c of chunkIndexes) add(rb.writeChunkIndex(c)); });
+  const summaryOffsetStart = pos;
+  for (const o of offsets) rb.writeSummaryOffset(o);
+  summaryCrc = crc32(rb.buffer, summaryCrc);
+  flush(false);
+  const head = Buffer.alloc(1 + 8 + 8 + 8);
+  head.writeUInt8(Opcode.FOOTER, 0);
+  head.writeBigUInt64LE(20n, 1);
+  head.writeBigUInt64LE(summaryStart, 9);
+  head.writeBigUInt64LE(summaryOffsetStart, 17);
+  summaryCrc = crc32(head, summaryCrc);
+  rb.writeFooter({ summaryStart, summaryOffsetStart, summaryCrc });
+  rb.writeMagic();
+  flush(false);
+  fs.closeSync(fd);
 }
 
-// CRC-32 for node versions whose zlib has no crc32 (added in node 20.15 / 22.2).
-let TABLE = null;
-function crc32(buf) {
-  if (TABLE === null) {
-    TABLE = new Uint32Array(256);
-    for (let n = 0; n < 256; n++) {
-      let c = n;
-      for (let k = 0; k < 8; k++) c = c & 1 ? 0xedb88320 ^ (c >>> 1) : c >>> 1;
-      TABLE[n] = c >>> 0;
-    }
-  }
-  let c = 0xffffffff;
-  for (const b of buf) c = TABLE[(c ^ b) & 0xff] ^ (c >>> 8);
-  return (c ^ 0xffffffff) >>> 0;
-}
-
-module.exports = { writeTrace, canonical, FORMAT };
+module.exports = { writeTrace, canonical, crc32, FORMAT };
