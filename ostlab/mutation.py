@@ -124,18 +124,33 @@ def _corpus(vectors_dir: str | None):
 
 
 def run_mutant(mutant: Mutant, vectors_dir: str | None = None, timeout: float = 10.0) -> MutantResult:
-    """R1891: run the suite on the mutant's vectors; killed when the suite does not pass."""
-    from .harness import run_suite
+    """R1891: run the suite on the mutant's vectors; killed when the suite does not pass.
+
+    The suite stops at the first vector that fails or is only ``valid`` (either decides the
+    mutant: killed, or at least detected), so a mutant costs one vector when an early one sees it.
+    """
+    from .harness.runner import LEVELS as ORDER, Session, _run_one
     corpus = select_vectors(_corpus(vectors_dir), mutant.levels, mutant.protocols)
-    report = run_suite(js_command(mutant.id), corpus, levels=mutant.levels, timeout=timeout, cwd=os.getcwd())
-    failed = [r for r in report.results if r.status != "pass" and r.status != "skip"]
-    inexact = [r for r in report.results if r.status == "pass" and r.level == "run" and r.kind == "positive"
-               and r.reason != "exact"]
-    first = f"{failed[0].id}: {failed[0].reason}" if failed else (report.problems[0] if report.problems else None)
-    if first is None and inexact:
-        first = f"{inexact[0].id}: {inexact[0].reason}"
-    return MutantResult(mutant.id, not report.ok, not report.ok or bool(inexact), len(report.results), len(failed),
-                        first)
+    session = Session(js_command(mutant.id), timeout, os.getcwd(), corpus.root)
+    results = []
+    stopped = None
+    try:
+        for vector in sorted(corpus.vectors, key=lambda v: ORDER.index(v.level)):
+            r = _run_one(session, vector)
+            results.append(r)
+            if r.status not in ("pass", "skip"):
+                stopped = ("fail", r)
+                break
+            if r.level == "run" and r.kind == "positive" and r.reason != "exact":
+                stopped = ("inexact", r)
+                break
+    finally:
+        session.close()
+    killed = (stopped is not None and stopped[0] == "fail") or bool(session.problems)
+    detected = killed or stopped is not None
+    first = (f"{stopped[1].id}: {stopped[1].reason}" if stopped is not None
+             else (session.problems[0] if session.problems else None))
+    return MutantResult(mutant.id, killed, detected, len(results), sum(r.status == "fail" for r in results), first)
 
 
 def _run_one(args) -> MutantResult:

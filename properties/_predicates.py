@@ -96,12 +96,12 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
     target: dict[int, int | None] = {}
     cycle, since, reported = None, None, False
     by_step: dict[int, list[tuple[str, dict]]] = {}
-    reported = set()  # agents whose motion rows report their target (R1611 prefers it)
+    with_target = set()  # agents whose motion rows report their target (R1611 prefers it)
     for _, step, r in view.fsa:
         if r["module"] == "agent":
             by_step.setdefault(step, []).append(("fsa", r))
         elif r["module"] == "motion" and "target" in r:
-            reported.add(r["agent"])
+            with_target.add(r["agent"])
             by_step.setdefault(step, []).append(("target", r))
     for agent, recs in view.schedules.items():
         for _, step, r in recs:
@@ -118,7 +118,7 @@ def check_deadlock_freedom(events: Iterable | TraceView, scenario: Scenario, *, 
                 target[a] = r["target"]
                 continue
             state[a] = r["to"]
-            if a in reported:
+            if a in with_target:
                 continue
             if r["to"] == HELPING and r["from"] != HELPING and a in tasks:
                 k = taken.get(a, 0)

@@ -40,15 +40,20 @@ CATEGORIES = {"tie-breaks", "thresholds", "costs", "metric", "moves", "sweep and
 CORPUS_HOLES = {
     "validation-float-accepted": "a run negative whose scenario has a coordinate 1.5 (R202)",
     "validation-float-text-accepted": "a negative at each level whose request writes an integer as 1.0 (R202, R711)",
-    "sweep-lane-spacing": "a run or agent vector with sensor_range 2 and a subarea at least 7 cells across (R403)",
-    "sensing-one-per-step": "one agent sensing two objects of its subarea in one step (R404)",
-    "found-broadcast-reverse": "one agent announcing two objects found in one step, in key order (R501)",
     "settle-whole-pass": "a settle phase in which a higher-id agent's firing enables a lower-id one (R1823)",
-    "keyframe-after-delivery": "a keyframe in a step with deliveries, e.g. keyframe_interval 1 (R1108)",
-    "keyframe-waypoint-lazy": "a base on an agent's first waypoint, e.g. sensor_range 0 (R405, R1106)",
     "agent-own-join-uncounted": "agent-level checks of the mixed run's event order against the reference (R1850)",
     "agent-senses-other-subareas": "a played agent passing within r of another subarea's object (R404)",
-    "trace-uncompressed": "a writer check that chunks are zstd-compressed (R1206)",
+    "batch-default-size-five": "a ccp-batch run vector without batch_size, so the default 4 decides (R1420)",
+}
+
+#: Validator holes: mutants whose traces differ from the reference (detected) but that the run
+#: level still judges `valid` (R1815), so the suite passes; each with the check that would fail them.
+#: Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
+VALIDATOR_HOLES = {
+    "sensing-one-per-step": "objects within range are found in the step they are first sensed (R404)",
+    "found-broadcast-reverse": "found messages of one step are sent in key order (R501)",
+    "event-decision-after-select": "a decision is reported before the next round's select (R1825, R1108)",
+    "search-done-found-zero": "search_done's found equals the sender's found events (R501, R1340)",
 }
 
 
@@ -64,7 +69,7 @@ def test_mutants_file_is_well_formed_and_each_mutant_has_one_switch_R1890():
     assert sorted(used) == sorted(ids), "every mutant is asked for at exactly one place of the source"
     assert CATEGORIES <= {m.category for m in mutants}
     assert {lv for m in mutants for lv in m.levels} == {"schedule", "run", "agent"}
-    assert set(CORPUS_HOLES) <= set(ids)
+    assert set(CORPUS_HOLES) | set(VALIDATOR_HOLES) <= set(ids)
 
 
 def test_mutants_file_rejects_malformed_input_R1890(tmp_path):
@@ -113,14 +118,16 @@ def test_corpus_detects_every_mutant_that_is_not_equivalent_R1891_R1892():
     for m in mutants:
         if m.equivalent is not None:
             assert not results[m.id].detected, f"{m.id} argued equivalent but {results[m.id].first_failure}"
-    missed = [m.id for m in mutants if m.equivalent is None and not results[m.id].detected
-              and m.id not in CORPUS_HOLES]
-    assert not missed, f"mutants no vector detects (corpus holes): {missed}"
-    closed = [i for i in CORPUS_HOLES if results[i].detected]
-    assert not closed, f"corpus holes now closed, remove them from CORPUS_HOLES: {closed}"
+    open_holes = set(CORPUS_HOLES) | set(VALIDATOR_HOLES)
+    missed = [m.id for m in mutants if m.equivalent is None and not results[m.id].killed and m.id not in open_holes]
+    assert not missed, f"mutants the corpus does not kill: {[(i, results[i].first_failure) for i in missed]}"
+    closed = [i for i in CORPUS_HOLES if results[i].detected] + [i for i in VALIDATOR_HOLES if results[i].killed]
+    assert not closed, f"holes now closed, remove them from CORPUS_HOLES / VALIDATOR_HOLES: {closed}"
+    assert all(results[i].detected for i in VALIDATOR_HOLES)
     score = compute_score(mutants, list(results.values()))
-    assert score["all"]["detected"] == score["all"]["mutants"] - score["all"]["equivalent"] - len(CORPUS_HOLES)
-    assert score["all"]["killed"] <= score["all"]["detected"]
+    live = score["all"]["mutants"] - score["all"]["equivalent"]
+    assert score["all"]["killed"] == live - len(open_holes)
+    assert score["all"]["detected"] == live - len(CORPUS_HOLES)
 
 
 def test_score_counts_per_level_and_protocol_R1893():

@@ -108,9 +108,10 @@ async function writeTrace(file, { runConfig, scenario, keyframeInterval, events,
   const closeChunk = () => { // R1206: compressed, with its CRC, written at once, message indexes after it
     if (chunk.numMessages === 0) return;
     const data = chunk.buffer;
-    const compressed = mutant('trace-uncompressed') ? data : zstd.compress(data, 3);
+    const plain = mutant('trace-uncompressed');
+    const compressed = plain ? data : zstd.compress(data, 3);
     const record = { messageStartTime: chunk.messageStartTime, messageEndTime: chunk.messageEndTime, uncompressedSize: BigInt(data.length),
-      uncompressedCrc: crc32(data), compression: mutant('trace-uncompressed') ? '' : 'zstd', records: compressed };
+      uncompressedCrc: crc32(data), compression: plain ? '' : 'zstd', records: compressed };
     const chunkStartOffset = pos;
     const chunkLength = rb.writeChunk(record);
     flush();

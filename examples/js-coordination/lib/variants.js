@@ -183,7 +183,7 @@ const BATCH_PROTO = {
       const keys = unbatched(a, env);
       const start = env.step;
       const end = start + keys.length * env.latency;
-      for (let j = 0; j < a.bcost.length; j++) a.bcost[j] = Math.max(a.bcost[j], end);
+      if (!mutant('batch-cost-not-raised')) for (let j = 0; j < a.bcost.length; j++) a.bcost[j] = Math.max(a.bcost[j], end);
       for (const k of keys) a.batched.add(keyStr(k));
       a.batches.push([start, keys.length]);
       if (a.coordStart === null) a.coordStart = start;
@@ -217,7 +217,7 @@ const BATCH_PROTO = {
     a.modules.comm = 'LISTENING'; // R1420: the batch comm module's initial state
     Object.assign(a, {
       logic: BATCH_PROTO,
-      batchSize: (options.options || options).batch_size || 4,
+      batchSize: (options.options || options).batch_size || (mutant('batch-default-size-five') ? 5 : 4),
       announced: new Map(), // keyStr -> [key, step its found message was sent] (R1421)
       batched: new Set(),
       batches: [],
