@@ -133,12 +133,11 @@ class Engine {
   keyframe() {
     return {
       step: this.step,
-      agents: this.agents.map((a) => ({
+      agents: this.agents.map((a) => (this.proto.agentView ? this.proto.agentView(a, this) : {
         id: a.id, position: [a.pos[0], a.pos[1]], state: this.proto.project(a.modules),
         modules: Object.fromEntries(Object.entries(a.modules).sort()),
         target: a.target === null ? null : this.idOf(a, a.target),
         task_index: a.taskIndex, waypoint: a.waypoint,
-        ...(this.proto.keyframeExtra ? this.proto.keyframeExtra(a, this) : {}),
       })),
       // Equivalent mutant keyframe-carried-when-moved (mutants.json): a lifted object has always
       // moved by the next step's start (R203, R606 (d)), where keyframes are taken.

@@ -4,6 +4,8 @@
 const { CCP } = require('./ccp');
 const { COORDINATOR_PROTO, BATCH_PROTO } = require('./variants');
 
-const PROTOCOLS = { ccp: CCP, 'ccp-coordinator': COORDINATOR_PROTO, 'ccp-batch': BATCH_PROTO };
+const { HCP } = require('./hcp');
+
+const PROTOCOLS = { ccp: CCP, 'ccp-coordinator': COORDINATOR_PROTO, 'ccp-batch': BATCH_PROTO, hcp: HCP };
 
 module.exports = { PROTOCOLS };
