@@ -32,7 +32,8 @@ needs_js = pytest.mark.skipif(WHY is not None, reason=f"the JavaScript implement
 #: The categories of bugs the corpus must be tested against (issue 13 item 5), as in mutants.json.
 CATEGORIES = {"tie-breaks", "thresholds", "costs", "metric", "moves", "sweep and partition", "sensing", "latency",
               "delivery order", "settle", "lift counts", "task order", "event order", "keyframes",
-              "summary fields", "input validation"}
+              "summary fields", "input validation", "HCP requests", "HCP offers", "HCP deadlock schemes"}
+PROTOCOLS = {"ccp", "ccp-coordinator", "ccp-batch", "hcp"}
 
 #: Open corpus holes (posted on the board for `corpus`): mutants no vector detects yet, each with
 #: the vector that would.  The test below requires each to be *still* undetected, so that a vector
@@ -44,6 +45,9 @@ CORPUS_HOLES = {
     "agent-own-join-uncounted": "agent-level checks of the mixed run's event order against the reference (R1850)",
     "agent-senses-other-subareas": "a played agent passing within r of another subarea's object (R404)",
     "batch-default-size-five": "a ccp-batch run vector without batch_size, so the default 4 decides (R1420)",
+    "hcp-offer-lowest-requester": "a free agent holding two requests whose stamps rank opposite to their requester ids (R1322)",
+    "hcp-abandon-offers-first": "an abandonment with both accepted partners and unanswered offers (R1326)",
+    "hcp-keyframe-queue-by-id": "a keyframe while an HCP agent's queue holds two objects found out of id order (R1304, R1106)",
 }
 
 #: Validator holes: mutants whose traces differ from the reference (detected) but that the run
@@ -54,6 +58,8 @@ VALIDATOR_HOLES = {
     "found-broadcast-reverse": "found messages of one step are sent in key order (R501)",
     "event-decision-after-select": "a decision is reported before the next round's select (R1825, R1108)",
     "search-done-found-zero": "search_done's found equals the sender's found events (R501, R1340)",
+    "hcp-window-one-latency": "a requester takes offers only after its window of 2 latencies (R1321)",
+    "hcp-priority-never-abandons": "under priority an outranked requester short of partners abandons (R1331)",
 }
 
 
@@ -69,6 +75,7 @@ def test_mutants_file_is_well_formed_and_each_mutant_has_one_switch_R1890():
     assert sorted(used) == sorted(ids), "every mutant is asked for at exactly one place of the source"
     assert CATEGORIES <= {m.category for m in mutants}
     assert {lv for m in mutants for lv in m.levels} == {"schedule", "run", "agent"}
+    assert {p for m in mutants for p in m.protocols} == PROTOCOLS
     assert set(CORPUS_HOLES) | set(VALIDATOR_HOLES) <= set(ids)
 
 

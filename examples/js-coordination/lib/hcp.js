@@ -126,13 +126,13 @@ const EVENTS = {
     search_complete: (a) => a.modules.search === 'DONE',
     stale_offer: (a) => a.offersIn.length > 0,
     task_done: (a) => a.modules.motion === 'FINISH',
-    request_due: (a) => a.job !== null && a.job.kind === 'own' && a.request === null && a.job.key[4] > 1,
+    request_due: (a) => a.job !== null && a.job.kind === 'own' && a.request === null && a.job.key[4] > (mutant('hcp-request-for-single') ? 0 : 1),
     offer_due: (a) => a.held.size > 0,
     accepted: (a) => answer(a, 'accept'),
     released: (a) => answer(a, 'release'),
     dismissed: (a) => answer(a, 'release'),
     job_over: (a) => (a.modules.comm === 'GROUPED' || a.modules.comm === 'REQUESTING' ? a.request === null : a.job === null || a.job.kind !== 'partner'),
-    outranked: (a) => a.scheme === 'priority' && outranked(a.request.stamp, a),
+    outranked: (a) => a.scheme === 'priority' && !mutant('hcp-priority-never-abandons') && outranked(a.request.stamp, a),
     timed_out: (a, env) => a.scheme === 'timeout' && env.step >= a.request.sent + a.timeout,
     window_closed: (a, env) => !a.request.windowDone && env.step >= a.request.windowEnd,
     late_offer: (a) => a.request.windowDone && a.offersIn.length > 0,
@@ -162,7 +162,7 @@ const ACTIONS = {
     a.sensed = [];
   },
   suspend_sweep(a) { a.resume = [a.pos[0], a.pos[1]]; },
-  pause(a) { if (a.modules.motion === 'SWEEPING') a.resume = [a.pos[0], a.pos[1]]; },
+  pause(a) { if (a.modules.motion === 'SWEEPING' || (mutant('hcp-resume-point-overwritten') && a.modules.motion === 'RETURNING')) a.resume = [a.pos[0], a.pos[1]]; },
   resume_sweep(a) { a.resume = null; },
   take_own_object(a, env, t) {
     const key = a.queue[0][1];
@@ -239,8 +239,10 @@ const ACTIONS = {
   /** R1331-R1332, R1326: release the partners, then the unanswered offers, then broadcast closed. */
   abandon_request(a, env) {
     const r = a.request;
+    const order = mutant('hcp-abandon-offers-first');
+    if (order) releaseStale(a, env);
     for (const p of r.partners) env.send(a, 'release', { attempt: r.attempt }, [p]);
-    releaseStale(a, env);
+    if (!order) releaseStale(a, env);
     env.send(a, 'closed', { attempt: r.attempt }, null);
     const key = a.job.key;
     if (a.scheme === 'timeout') {
@@ -257,7 +259,8 @@ const ACTIONS = {
     const key = a.job.key;
     const current = a.offersIn.filter(([, att]) => att === r.attempt).map(([s, , pos]) => [s, pos]);
     const stale = a.offersIn.filter(([, att]) => att !== r.attempt).map(([s, att]) => [s, att]);
-    const ranked = current.map(([s, pos]) => [dist(pos, [key[0], key[1]]), s]).sort((x, y) => (x[0] - y[0]) || (mutant('hcp-partner-tie-highest') ? y[1] - x[1] : x[1] - y[1]));
+    const metric = mutant('hcp-partner-metric-manhattan') ? (p, q) => Math.abs(p[0] - q[0]) + Math.abs(p[1] - q[1]) : dist;
+    const ranked = current.map(([s, pos]) => [metric(pos, [key[0], key[1]]), s]).sort((x, y) => (x[0] - y[0]) || (mutant('hcp-partner-tie-highest') ? y[1] - x[1] : x[1] - y[1]));
     const chosen = ranked.slice(0, r.need).map((x) => x[1]).sort((x, y) => x - y);
     const rest = ranked.slice(r.need).map((x) => x[1]).sort((x, y) => x - y);
     for (const s of chosen) env.send(a, 'accept', { attempt: r.attempt, object: key }, [s]);
@@ -271,7 +274,7 @@ const ACTIONS = {
     const r = a.request;
     const key = a.job.key;
     for (const [s, att] of a.offersIn) {
-      if (att === r.attempt && r.partners.length < r.need) {
+      if (att === r.attempt && r.partners.length < r.need && !mutant('hcp-late-offers-released')) {
         r.partners.push(s);
         env.send(a, 'accept', { attempt: att, object: key }, [s]);
       } else {
@@ -280,7 +283,7 @@ const ACTIONS = {
     }
     a.offersIn = [];
   },
-  close_request(a, env) { env.send(a, 'closed', { attempt: a.request.attempt }, null); },
+  close_request(a, env) { if (!mutant('hcp-closed-not-sent')) env.send(a, 'closed', { attempt: a.request.attempt }, null); },
 };
 
 /** networkx's find_cycle(G, source): depth-first along out-edges in insertion order. */
@@ -326,7 +329,7 @@ const HCP = {
       modules: { search: 'SEARCHING', motion: 'SWEEPING', comm: 'LISTENING' },
       target: null, taskIndex: 0, finishStep: null, sensed: [],
       scheme: o.deadlock || 'priority',
-      timeout: o.timeout || 2 * D + 4 * env.world.latency, // R1332
+      timeout: o.timeout || 2 * D + (mutant('hcp-timeout-default-short') ? 2 : 4) * env.world.latency, // R1332
       backoff: o.backoff || 4 * env.world.latency,
       found: 0, queue: [], resume: null, job: null, request: null, nextAttempt: 0, timeouts: new Map(), backoffUntil: null,
       held: new Map(), offer: null, answers: [], offersIn: [], unreported: [], foundCounts: new Map(), deliveredCount: 0,
@@ -379,7 +382,7 @@ const HCP = {
       id: a.id, position: [a.pos[0], a.pos[1]], state: HCP.project(a.modules),
       modules: Object.fromEntries(Object.entries(a.modules).sort()),
       target: a.target === null ? null : env.idOf(a, a.target),
-      queue: a.queue.map(([, k]) => env.idOf(a, k)), waypoint: a.waypoint,
+      queue: (mutant('hcp-keyframe-queue-by-id') ? a.queue.slice().sort((x, y) => env.idOf(a, x[1]) - env.idOf(a, y[1])) : a.queue).map(([, k]) => env.idOf(a, k)), waypoint: a.waypoint,
     };
   },
   agentSummary(a, env) { return { objects: a.ownObjects.map((k) => env.idOf(a, k)), search_end: a.searchEnd }; },
