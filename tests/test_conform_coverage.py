@@ -64,14 +64,14 @@ def test_reference_traces_break_no_rule_R1863_R1864(corpus):
     assert checked >= 15
 
 
-@pytest.mark.parametrize("name,rule", [("run-001-late-delivery", "R503"), ("run-012-uncompressed-chunks", "R1206")])
+@pytest.mark.parametrize("name,rule", [("late-delivery", "R503"), ("uncompressed-chunks", "R1206")])
 def test_an_implementation_writing_an_invalid_trace_fails_R1863_R1868(corpus, tmp_path, name, rule, monkeypatch):
     """Through the harness: a late delivery fails; uncompressed chunks fail though the events are exact."""
     root = tmp_path / "c"
     shutil.copytree(corpus.root, root)
     manifest = json.loads((root / "MANIFEST.json").read_text())
     base = corpus.invalid[0].data
-    vid = f"invalid/{name}"
+    vid = next(v.id for v in corpus.invalid if v.id.endswith(name))
     # a one-vector corpus: the base scenario's run vector, whose reference is the invalid traces' base
     entry = {"id": "run/900-base", "file": "run/900-base.json", "level": "run", "kind": "positive"}
     body = {"format": "ostlab-vector/1", "id": "run/900-base", "level": "run", "kind": "positive",

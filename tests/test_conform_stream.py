@@ -33,7 +33,7 @@ def _run(protocol="ccp", extra=(), seed=11, latency=1, kf=5):
 def test_the_reference_keeps_every_stream_rule_R1865_R1866_R1867(protocol, extra):
     s, ev, summary, engine = _run(protocol, extra, latency=2)
     assert check_messages(ev, latency=2, n_agents=3, steps=summary["steps"]) == []
-    assert check_summary(ev, summary, s, protocol, engine.budget) == []
+    assert check_summary(ev, summary, s, protocol, engine.budget, dict(extra)) == []
     assert check_step_order(ev, protocol) == []
     assert check_keyframes(ev, s, protocol, 5, summary["steps"], engine.keyframe()) == []
 
@@ -99,3 +99,28 @@ def test_order_within_a_step_R605_R1108_R1867():
     assert nxt is None and any("an event after the move phase's pickups" in v for v in check_step_order(early, "ccp"))
     a = next(i for i, e in enumerate(ev) if e[0] == "fsa" and e[2]["module"] == "agent")
     assert check_step_order(ev[:a] + ev[a + 1:], "ccp")[0].startswith("R605: ")
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_records_agree_with_the_world_and_each_other_R1878(protocol, extra):
+    from ostlab.harness.stream import check_records
+
+    s, ev, _, _ = _run(protocol, extra)
+    assert check_records(ev, s, protocol) == []
+    p = next(i for i, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "pickup")
+    t, st, r = ev[p]
+    short = ev[:p] + [(t, st, dict(r, agents=r["agents"][:-1] if len(r["agents"]) > 1 else r["agents"] * 2))] + ev[p + 1:]
+    assert any(v.startswith("R1104: ") for v in check_records(short, s, protocol))
+    d = next(i for i, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "delivered")
+    t, st, r = ev[d]
+    twice = ev[:d + 1] + [ev[d]] + ev[d + 1:]
+    assert any("delivered without a pickup before, or twice" in v for v in check_records(twice, s, protocol))
+    sd = next(i for i, e in enumerate(ev) if e[0] == "message_sent" and e[2]["kind"] == "search_done")
+    t, st, r = ev[sd]
+    lying = ev[:sd] + [(t, st, dict(r, payload=dict(r["payload"], found=r["payload"]["found"] + 1)))] + ev[sd + 1:]
+    assert any(v.startswith("R501: ") and "search_done says it found" in v for v in check_records(lying, s, protocol))
+    sched = [i for i, e in enumerate(ev) if e[0] == "schedule"]
+    if sched:
+        i = sched[0]
+        doubled = ev[:i + 1] + [ev[i]] + ev[i + 1:]
+        assert any("adopts two schedules in one step" in v for v in check_records(doubled, s, protocol))

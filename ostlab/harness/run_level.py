@@ -85,7 +85,7 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     if path is not None:
         out += check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval)
     out += check_stream(events, summary, scenario, protocol, run_options.keyframe_interval, reference.budget,
-                        reference.keyframe())
+                        reference.keyframe(), dict(run_options.extra))
     if not any(t == "summary" for t, _, _ in events):
         return out
     problem = check_agent_run(events, summary or events[-1][2], expect, scenario.agents)

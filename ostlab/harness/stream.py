@@ -36,6 +36,7 @@ __all__ = [
     "check_keyframes",
     "check_step_order",
     "check_summary",
+    "check_records",
     "check_trace_file",
     "RULES_CHECKED",
 ]
@@ -43,7 +44,8 @@ __all__ = [
 Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
-RULES_CHECKED = ("R503", "R504", "R605", "R1106", "R1107", "R1108", "R1202", "R1204", "R1205", "R1206", "R1207")
+RULES_CHECKED = ("R501", "R503", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
+                 "R1205", "R1206", "R1207")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -106,6 +108,153 @@ def check_messages(events: Iterable[Event], *, latency: int, n_agents: int, step
         for (mid, j), due in sorted(pending.items()):
             if isinstance(due, int) and due < steps:
                 out.append(f"R503: message {mid} to agent {j} was due at step {due} but never delivered")
+                break
+    return out
+
+
+# -- R1102, R1104, R501: what the records say -------------------------------------------------------
+
+#: R1102 (TRACE.md R1215): the motion actions that change an agent's target; every other row keeps it.
+TARGET_ACTIONS = ("take_next_object", "take_own_object", "take_partner_object", "release", "leave")
+
+
+def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]:
+    """R1102, R1104, R501: object events agree with the world (a find at the object's location by one
+    agent, once; a pickup there by at least n_i distinct agents, ascending, all targeting it; the
+    delivery at the destination by the same agents, after the pickup); a motion row changes its
+    agent's ``target`` only through the actions of TARGET_ACTIONS; and the payloads say what the
+    events say (``found`` names an object its sender found, ``search_done`` the step it is sent in and
+    the sender's number of finds, ``select`` the selection its sender's and recipients' decision of
+    that round lists, ``result`` the coordinator's decision of that round)."""
+    p = get_protocol(protocol)
+    actions = {(t.source, t.event, t.target): t.action for t in p.module("motion").transitions}
+    objects = {o.id: o for o in scenario.objects}
+    out: list[str] = []
+    target: dict[int, Any] = {}
+    found_by: dict[int, list[int]] = {}
+    picked: dict[int, tuple[int, list[int]]] = {}
+    delivered: set[int] = set()
+    events = list(events)
+    decisions: dict[tuple[int, int], list[tuple[int, dict]]] = {}
+    for t, s, r in events:
+        if t == TOPIC_DECISION:
+            decisions.setdefault((r.get("agent"), r.get("round")), []).append((s, r))
+    decided: dict[int, list[dict]] = {}  # per agent: its decisions so far, as schedule entries
+    told: dict[int, list[dict]] = {}  # per agent: the coordinator's results sent to it so far
+    entry = ("object", "agents", "start", "finish")
+    adopted: set[tuple[int, int]] = set()
+    announced: dict[tuple[int, int], list[int]] = {}  # (sender, step) -> objects of its found messages
+    for topic, step, r in events:
+        where = f"step {step}"
+        if topic == TOPIC_DECISION:
+            decided.setdefault(r.get("agent"), []).append(
+                {"object": r.get("opt"), "agents": r.get("assigned"), "start": r.get("start"), "finish": r.get("finish")})
+        elif topic == TOPIC_SCHEDULE:
+            j = r.get("agent")
+            if (j, step) in adopted:
+                out.append(f"R1105: {where}: agent {j} adopts two schedules in one step")
+            adopted.add((j, step))
+            want = decided.get(j) or told.get(j) or []
+            if r.get("schedule") != want:
+                out.append(f"R1105: {where}: agent {j}'s schedule {r.get('schedule')} is not the decisions it "
+                           f"recorded (or the results it was sent), {want}")
+        if topic == TOPIC_FSA and r.get("module") == "motion":
+            j = r.get("agent")
+            action = actions.get((r.get("from"), r.get("event"), r.get("to")))
+            if action not in TARGET_ACTIONS and "target" in r and r["target"] != target.get(j):
+                out.append(f"R1102: {where}: agent {j}'s motion row {r.get('from')} --{r.get('event')}--> "
+                           f"{r.get('to')} changes its target from {target.get(j)} to {r['target']}; only "
+                           f"{', '.join(TARGET_ACTIONS)} do")
+            target[j] = r.get("target")
+        elif topic == TOPIC_OBJECT:
+            oid, ev, agents, pos = r.get("object"), r.get("event"), r.get("agents"), r.get("position")
+            o = objects.get(oid)
+            if o is None or not isinstance(agents, list):
+                out.append(f"R1104: {where}: object event for unknown object {oid!r} or without agents")
+                continue
+            pos = tuple(pos) if isinstance(pos, list) else pos
+            if ev == "found":
+                if len(agents) != 1:
+                    out.append(f"R1104: {where}: object {oid} found by {agents}, not by one agent")
+                    continue
+                if pos != o.location:
+                    out.append(f"R1104: {where}: object {oid} found at {list(pos)}, its location is {list(o.location)}")
+                if oid in found_by.setdefault(agents[0], []):
+                    out.append(f"R1104: {where}: agent {agents[0]} finds object {oid} a second time")
+                found_by[agents[0]].append(oid)
+            elif ev == "pickup":
+                if oid in picked:
+                    out.append(f"R1104: {where}: object {oid} picked up a second time")
+                if pos != o.location:
+                    out.append(f"R1104: {where}: object {oid} picked up at {list(pos)}, its location is "
+                               f"{list(o.location)}")
+                if agents != sorted(set(agents)) or len(agents) < o.agents_needed:
+                    out.append(f"R1104: {where}: object {oid} picked up by {agents}: at least {o.agents_needed} "
+                               f"distinct agents, ascending")
+                stray = [j for j in agents if target.get(j) != oid]
+                if stray:
+                    out.append(f"R1104: {where}: object {oid} picked up by agents {stray}, whose target is not it")
+                picked[oid] = (step, agents)
+            elif ev == "delivered":
+                if oid not in picked or oid in delivered:
+                    out.append(f"R1104: {where}: object {oid} delivered without a pickup before, or twice")
+                elif agents != picked[oid][1]:
+                    out.append(f"R1104: {where}: object {oid} delivered by {agents}, picked up by {picked[oid][1]}")
+                if pos != o.destination:
+                    out.append(f"R1104: {where}: object {oid} delivered at {list(pos)}, its destination is "
+                               f"{list(o.destination)}")
+                delivered.add(oid)
+            else:
+                out.append(f"R1104: {where}: object event {ev!r} is not found, pickup or delivered")
+        elif topic == TOPIC_SENT:
+            kind, j, pay = r.get("kind"), r.get("from"), r.get("payload")
+            if not isinstance(pay, dict):
+                out.append(f"R501: {where}: message {r.get('id')} has no payload object")
+                continue
+            if kind == "found":
+                announced.setdefault((j, step), []).append(pay.get("object"))
+                if pay.get("object") not in found_by.get(j, []):
+                    out.append(f"R501: {where}: agent {j} announces object {pay.get('object')}, which it has not "
+                               f"found")
+            elif kind == "search_done":
+                if pay.get("step") != step:
+                    out.append(f"R501: {where}: agent {j}'s search_done says step {pay.get('step')}")
+                if pay.get("found") != len(found_by.get(j, [])):
+                    out.append(f"R501: {where}: agent {j}'s search_done says it found {pay.get('found')} objects; "
+                               f"its found events say {len(found_by.get(j, []))}")
+            elif kind == "select":
+                for a in sorted(set((r.get("to") or []) + [j])):
+                    later = [d for s2, d in decisions.get((a, pay.get("round")), []) if s2 >= step]
+                    if not later and any(k[0] == a for k in decisions):
+                        out.append(f"R501: {where}: agent {j} selects for round {pay.get('round')}, which agent {a} "
+                                   f"never closes")
+                        break
+                    if later and [j, pay.get("object")] not in later[0].get("selections", []):
+                        out.append(f"R501: {where}: agent {j} selects object {pay.get('object')} in round "
+                                   f"{pay.get('round')}, but agent {a}'s decision of that round lists "
+                                   f"{later[0].get('selections')}")
+                        break
+            elif kind == "result":
+                mine = [d for _, d in decisions.get((j, pay.get("round")), [])]
+                want = ({"object": mine[0].get("opt"), "agents": mine[0].get("assigned"), "start": mine[0].get("start"),
+                         "finish": mine[0].get("finish")} if mine else None)
+                for a in r.get("to") or []:
+                    told.setdefault(a, []).append({k: pay.get(k) for k in entry})
+                if want is None or any(pay.get(k) != v for k, v in want.items()):
+                    out.append(f"R501: {where}: agent {j}'s result of round {pay.get('round')} is "
+                               f"{ {k: pay.get(k) for k in ('object', 'agents', 'start', 'finish')} }, its decision "
+                               f"says {want}")
+        if _cut(out):
+            return out
+    finds: dict[tuple[int, int], list[int]] = {}
+    for topic, step, r in events:
+        if topic == TOPIC_OBJECT and r.get("event") == "found" and len(r.get("agents") or []) == 1:
+            finds.setdefault((r["agents"][0], step), []).append(r.get("object"))
+    if any(k == "found" for k in (r.get("kind") for t, _, r in events if t == TOPIC_SENT)):
+        for (j, step), objs in sorted(finds.items()):
+            if announced.get((j, step), []) != objs:
+                out.append(f"R501: step {step}: agent {j} found objects {objs} and announced "
+                           f"{announced.get((j, step), [])}: one found message per find, in that step and order")
                 break
     return out
 
@@ -189,6 +338,13 @@ def check_keyframes(events: list[Event], scenario, protocol: str, interval: int,
             if state is not None and step != current:
                 advance(step)
                 current = step
+            if topic == TOPIC_SENT and state is not None and isinstance(r.get("payload"), dict) \
+                    and "position" in r["payload"]:
+                sender = next((a for a in state["agents"] if a["id"] == r.get("from")), None)
+                if sender is not None and list(r["payload"]["position"]) != list(sender["position"]):
+                    out.append(f"R501: step {step}: agent {r.get('from')}'s {r.get('kind')} says position "
+                               f"{r['payload']['position']}; it stands at {sender['position']}")
+                    return out
             if topic == TOPIC_KEYFRAME:
                 if state is None:
                     expected = _view(initial) if initial is not None else None
@@ -303,7 +459,8 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
 
 # -- R1107: the summary -----------------------------------------------------------------------------
 
-def check_summary(events: list[Event], summary: dict | None, scenario, protocol: str, budget: int) -> list[str]:
+def check_summary(events: list[Event], summary: dict | None, scenario, protocol: str, budget: int,
+                  options: dict | None = None) -> list[str]:
     """R1107: exactly one summary event, the last, logged at step ``steps``, every other event before
     it; its fields as the events determine them (see CONFORMANCE.md R1866)."""
     out: list[str] = []
@@ -379,6 +536,17 @@ def check_summary(events: list[Event], summary: dict | None, scenario, protocol:
     if hcp:
         expect("coordination_start", None)
         expect("coordination_end", None)
+        expect("deadlock_scheme", (options or {}).get("deadlock", "priority"))
+    elif protocol in ("ccp", "ccp-coordinator"):  # R1113: S, and S + M x latency (2M for the coordinator)
+        starts = {r.get("agent"): s for t, s, r in body if t == TOPIC_FSA and r.get("module") == "comm"
+                  and r.get("event") == "all_searched"}
+        start = next(iter(set(starts.values()))) if len(starts) == n and len(set(starts.values())) == 1 else None
+        m = len(replica.get(0, []))
+        expect("coordination_start", start)
+        expect("coordination_end", None if start is None else
+               start + (2 if protocol == "ccp-coordinator" else 1) * m * scenario.latency)
+    elif protocol == "ccp-batch":
+        expect("batch_size", (options or {}).get("batch_size"))
     if verdict == "finished" and "detail" in rec:
         out.append("R1107: a finished run's summary has a detail")
     if verdict != "finished" and not isinstance(rec.get("detail"), dict):
@@ -387,12 +555,13 @@ def check_summary(events: list[Event], summary: dict | None, scenario, protocol:
 
 
 def check_stream(events: list[Event], summary: dict | None, scenario, protocol: str, interval: int,
-                 budget: int, initial: dict | None) -> list[str]:
-    """R1863-R1867: every rule of the event stream besides R1815's tables and properties."""
+                 budget: int, initial: dict | None, options: dict | None = None) -> list[str]:
+    """R1863-R1867, R1878: every rule of the event stream besides R1815's tables and properties."""
     steps = summary.get("steps") if isinstance(summary, dict) and isinstance(summary.get("steps"), int) else None
-    out = check_summary(events, summary, scenario, protocol, budget)
+    out = check_summary(events, summary, scenario, protocol, budget, options)
     out += check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
     out += check_step_order(events, protocol)
+    out += check_records(events, scenario, protocol)
     out += check_keyframes(events, scenario, protocol, interval, steps, initial)
     return out
 

@@ -281,6 +281,38 @@ def _missing_realization(ev: list) -> list:
     return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[2]["module"] == "agent" and e[1] > 0, edit)
 
 
+def _wrong_selection_payload(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, payload=dict(r["payload"], object=(r["payload"]["object"] + 1) % 4)))
+    return _edit_first(ev, lambda i, e: e[0] == "message_sent" and e[2]["kind"] == "select", edit)
+
+
+def _target_changed_on_reach(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, target=(r["target"] + 1) % 4))
+    return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[2]["module"] == "motion" and e[2]["event"] == "reach",
+                       edit)
+
+
+def _delivered_beside(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        x, y = r["position"]
+        out[i] = (t, s, dict(r, position=[x + 1 if x == 0 else x - 1, y]))
+    return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "delivered", edit)
+
+
+def _schedule_not_the_decisions(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        sched = [dict(x) for x in r["schedule"]]
+        sched[0]["start"] += 1
+        out[i] = (t, s, dict(r, schedule=sched))
+    return _edit_first(ev, lambda i, e: e[0] == "schedule", edit)
+
+
 class _Patch:
     def __init__(self, undo: Callable[[], None], drop_summary: bool = False):
         self.undo = undo
@@ -361,6 +393,14 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
      _agents_out_of_order, None),
     ("missing-global-transition", "R605", "a realizing row without its agent transition", _missing_realization,
      None),
+    ("select-names-another-object", "R501", "a select message names another object than its sender's "
+     "decision lists", _wrong_selection_payload, None),
+    ("target-changes-on-reach", "R1102", "a motion reach row records another target", _target_changed_on_reach,
+     None),
+    ("delivered-beside-the-destination", "R1104", "a delivery recorded one cell off the destination",
+     _delivered_beside, None),
+    ("schedule-not-the-decisions", "R1105", "a schedule record whose first entry starts a step later than the "
+     "decision that made it", _schedule_not_the_decisions, None),
     ("uncompressed-chunks", "R1206", "chunks written without compression", None, _uncompressed),
     ("channels-in-another-order", "R1204", "the channels registered in reverse order (ids no longer fixed by the "
      "topic)", None, _channels_reversed),
