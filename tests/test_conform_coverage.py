@@ -145,7 +145,8 @@ def test_serve_offers_each_protocol_as_a_feature_R1869(corpus):
     init = Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["run"]})
     needed = {f for v in corpus.vectors for f in v.requires}
     assert needed <= set(init["features"])
-    assert {f"protocol:{p}" for p in RUN_PROTOCOLS} == set(init["features"])
+    assert {f"protocol:{p}" for p in RUN_PROTOCOLS} | {f"agent:{p}" for p in AGENT_PROTOCOLS} == set(init["features"])
+    assert {"agent:ccp", "agent:ccp-coordinator"} <= set(init["features"])
 
 
 # -- R1860, R1871: corpus defects ---------------------------------------------------------------------

@@ -87,13 +87,15 @@ def test_mixed_fleet_with_serve_is_event_identical_to_the_reference_R1822_R1823_
             sid = session.next_session
             session.next_session += 1
             for j in v.data["agents"]:
-                assert proc.request({"type": "agent_start", "session": sid, "agent": j, "protocol": "ccp",
-                                     "world": v.data["world"]})["type"] == "agent_start_ok"
+                assert proc.request({"type": "agent_start", "session": sid, "agent": j,
+                                     "protocol": v.data["protocol"], "world": v.data["world"]})["type"] == \
+                    "agent_start_ok"
             s = parse_scenario(v.data["scenario"])
             mixed, ref = ListSink(), ListSink()
-            engine = ProxyEngine(s, RunOptions(), mixed, proc, sid, v.data["agents"])
+            options = RunOptions(protocol=v.data["protocol"])  # ccp and ccp-coordinator (R1872)
+            engine = ProxyEngine(s, options, mixed, proc, sid, v.data["agents"])
             engine.run()
-            run_scenario(s, RunOptions(), ref)
+            run_scenario(s, options, ref)
             assert engine.requests >= 2 * len(v.data["agents"]) * engine.step_no  # step + settle each step
             assert mixed.events == ref.events, v.id
     finally:
@@ -136,3 +138,16 @@ def test_compare_schedules_names_the_first_differing_entry_R1811():
     assert "schedule[0] missing" in compare_schedules(a, {"schedule": [], "makespan": 4})
     assert "extra schedule[1]" in compare_schedules(a, {"schedule": a["schedule"] * 2, "makespan": 4})
     assert compare_schedules(a, {**a, "makespan": 9}) == "makespan: expected 4, got 9"
+
+
+def test_coordinator_at_the_agent_level_and_a_late_coordinator_fails_R1872_R1879(corpus):
+    """ccp-coordinator plays at the agent level (R1879); a coordinator that applies its results one
+    step late (the negative control) fails the vector where it is played, and only that one."""
+    coord = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-coordinator"]
+    assert len(coord) >= 2
+    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    assert all(good[i].status == "pass" for i in coord)
+    bad = _by_id(run_suite(WRONG + ["coordinator_late"], corpus, levels=("agent",)))
+    plays_0 = [i for i in coord if 0 in next(v for v in corpus.vectors if v.id == i).data["agents"]]
+    assert plays_0 and all(bad[i].status == "fail" for i in plays_0), [bad[i].reason for i in plays_0]
+    assert all(bad[i].status == "pass" for i in coord if i not in plays_0)

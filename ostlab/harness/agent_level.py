@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..refimpl.ccp import CCPLogic
+from ..refimpl.ccp_variants import CoordinatorLogic
 from ..refimpl.engine import Agent, Engine, RunOptions
 from ..spec.errors import InterpreterBug
 from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, ListSink
@@ -27,7 +28,8 @@ __all__ = ["AgentViolation", "ProxyEngine", "run_agent_vector", "check_agent_run
 
 _MODULE_ORDER = ("search", "motion", "comm")
 #: R1825: the message kinds an agent may send and their payload fields.
-PAYLOADS = {"found": ("object",), "search_done": ("found", "position", "step"), "select": ("object", "round")}
+PAYLOADS = {"found": ("object",), "search_done": ("found", "position", "step"), "select": ("object", "round"),
+            "result": ("agents", "finish", "object", "round", "start")}
 
 
 class AgentViolation(Exception):
@@ -39,8 +41,8 @@ class AgentViolation(Exception):
         super().__init__(f"step {step}, agent {agent}: {' '.join(message.split())}")
 
 
-class ProxyLogic(CCPLogic):
-    """CCP's reference logic, except that the remote agents' moves come from their replies (R1824)."""
+class _ProxyMixin:
+    """A reference logic, except that the remote agents' moves come from their replies (R1824)."""
 
     def __init__(self, engine: "ProxyEngine"):
         super().__init__(engine)
@@ -80,13 +82,25 @@ class ProxyLogic(CCPLogic):
         return super().is_active(a)
 
 
+class ProxyLogic(_ProxyMixin, CCPLogic):
+    """CCP's reference logic, except that the remote agents' moves come from their replies (R1824)."""
+
+
+class ProxyCoordinatorLogic(_ProxyMixin, CoordinatorLogic):
+    """ccp-coordinator's reference logic with the remote agents' moves from their replies (R1872)."""
+
+
+#: R1872: the protocols the agent level plays, each with its proxying logic.
+PROXY_LOGICS = {"ccp": ProxyLogic, "ccp-coordinator": ProxyCoordinatorLogic}
+
+
 class ProxyEngine(Engine):
     """R1822-R1823: the reference step with remote agents' module runs replaced by requests."""
 
     def __init__(self, scenario, options: RunOptions, sink, proc: ImplProcess, session: int,
                  remote: list[int]):
         super().__init__(scenario, options, sink)
-        self.logic = ProxyLogic(self)  # rebind the tables to the proxying logic (R602)
+        self.logic = PROXY_LOGICS[options.protocol](self)  # rebind the tables to the proxying logic (R602)
         self.tables = self._bind_tables()
         for a in self.agents:
             self.logic.init_agent(a)
@@ -199,7 +213,7 @@ class ProxyEngine(Engine):
         event, action = row.event, row.action
         extra = sorted(k for k in ("found", "object", "decision", "schedule") if k in t)
         allowed = {"record_found": ["found"], "take_next_object": ["object"], "close_round": ["decision"],
-                   "adopt_schedule": ["schedule"]}.get(action, [])
+                   "decide_round": ["decision"], "adopt_schedule": ["schedule"]}.get(action, [])
         if [k for k in extra if k not in allowed]:
             raise self._fail(a, f"{module} {row.source} --{event}--> {row.target} carries {extra}, "
                              f"which belong to other rows (R1825)")
@@ -332,7 +346,7 @@ def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
             return "fail", explain_content(f"agent_start for agent {j} refused", proc.last_request,
                                            "an agent_start_ok reply", reply)
     sink = ListSink()
-    engine = ProxyEngine(scenario, RunOptions(), sink, proc, sid, data["agents"])
+    engine = ProxyEngine(scenario, RunOptions(protocol=data["protocol"]), sink, proc, sid, data["agents"])
     try:
         result = engine.run()
     except AgentViolation as v:  # R1807: the exchange that broke the rule

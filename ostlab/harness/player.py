@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..spec.coordination import (
+    Assignment,
     CoordinationState,
     ProblemObject,
     compute_opt,
@@ -23,7 +24,7 @@ from ..spec.machines import get_protocol
 from ..spec.search import compute_subareas, compute_sweep_path, is_sensed
 from ..spec.world import Area
 
-__all__ = ["CCPAgentPlayer"]
+__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "PLAYERS"]
 
 Key = tuple[int, int, int, int, int]
 _MODULE_ORDER = ("search", "motion", "comm")
@@ -180,7 +181,7 @@ class CCPAgentPlayer:
 
     def action_start_coordination(self) -> None:
         keys = sorted(self.known)
-        base_cost = self.step_no + len(keys) * self.latency
+        base_cost = self.step_no + self.get_coordination_length(len(keys))
         self.key_of = keys
         self.id_of = {k: i for i, k in enumerate(keys)}
         self.replica = CoordinationState(
@@ -192,6 +193,10 @@ class CCPAgentPlayer:
         self.round = 0
         if keys:
             self._select()
+
+    def get_coordination_length(self, m: int) -> int:
+        """R705: m rounds of one latency each."""
+        return m * self.latency
 
     def _select(self) -> None:
         self.selection = self.key_of[compute_selection(self.replica, self.id)]
@@ -281,3 +286,97 @@ class CCPAgentPlayer:
         self.target = None
 
 
+
+
+class CoordinatorAgentPlayer(CCPAgentPlayer):
+    """R1410-R1415, R1872: one ccp-coordinator agent: CCP's search, announcement and execution; each
+    round's selection goes to agent 0, which decides the round and broadcasts the result."""
+
+    COORDINATOR = 0
+
+    def __init__(self, agent_id: int, world: dict):
+        self.results: dict[int, dict] = {}
+        self.decide_at: int | None = None
+        self.result_at: int | None = None
+        self.decided = False
+        super().__init__(agent_id, world)
+        self.protocol = get_protocol("ccp-coordinator")
+        self.modules = {m.name: m.initial for m in self.protocol.modules}
+
+    def step(self, req: dict) -> dict:
+        """R1411: besides CCP's messages, file the coordinator's results by round."""
+        for msg in req["inbox"]:
+            if msg["kind"] == "result":
+                self.results[msg["payload"]["round"]] = msg["payload"]
+        return super().step(req)
+
+    def _select(self) -> None:
+        """R1411: select as in CCP; send the selection to the coordinator only (it keeps its own)."""
+        self.selection = self.key_of[compute_selection(self.replica, self.id)]
+        self.decide_at = self.step_no + self.latency
+        self.result_at = self.step_no + 2 * self.latency
+        self.decided = False
+        if self.id != self.COORDINATOR:
+            self.current.setdefault("send", []).append(
+                {"kind": "select", "to": [self.COORDINATOR], "payload": {"round": self.round,
+                                                                         "object": list(self.selection)}})
+
+    def get_coordination_length(self, m: int) -> int:
+        """R1412: each round takes two latencies: selections in, result out."""
+        return 2 * m * self.latency
+
+    def guard_is_coordinator(self) -> bool:
+        return self.id == self.COORDINATOR
+
+    def event_selections_in(self) -> bool:
+        """R1412: the coordinator decides round k once its selections are due."""
+        return self.result_at is not None and not self.decided and self.step_no >= self.decide_at
+
+    def action_decide_round(self) -> None:
+        """R1412: steps 2-3 of the algorithm on the coordinator's replica; the result goes to everyone."""
+        state = self.replica
+        ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
+        candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
+        opt = compute_opt(state, candidates)
+        threshold = compute_threshold(state, opt)
+        a = process_assignment(state, opt)
+        self.current["decision"] = {
+            "round": self.round, "selections": [[s, self.id_of[k]] for s, k in ballot if k in self.id_of],
+            "opt": opt, "threshold": threshold, "assigned": list(a.agents), "start": a.start, "finish": a.finish,
+        }
+        self._send("result", {"round": self.round, "object": list(self.key_of[opt]), "agents": list(a.agents),
+                              "start": a.start, "finish": a.finish})
+        self.decided = True
+
+    def guard_round_pending(self) -> bool:
+        return self.result_at is not None
+
+    def event_result_in(self) -> bool:
+        """R1413: round k's result is applied at S + (2k+2) x latency."""
+        if self.result_at is None or self.step_no < self.result_at:
+            return False
+        return self.id == self.COORDINATOR or self.round in self.results
+
+    def action_apply_result(self) -> None:
+        """R1413: the result updates the replica (cost, location, schedule); select again."""
+        state = self.replica
+        if self.id != self.COORDINATOR:
+            r = self.results.pop(self.round)
+            i = self.id_of[tuple(r["object"])]
+            obj = state.objects[i]
+            for j in r["agents"]:
+                state.cost[j] = r["finish"]
+                state.location[j] = obj.destination
+            state.unscheduled.remove(i)
+            state.assignments.append(Assignment(i, tuple(r["agents"]), r["start"], r["finish"]))
+        self.round += 1
+        self.result_at = self.decide_at = None
+        if state.unscheduled:
+            self._select()
+
+    def guard_no_objects_remain(self) -> bool:
+        return not self.replica.unscheduled and self.result_at is None
+
+
+#: R1850, R1872: the agent players by protocol.
+PLAYERS = {"ccp": CCPAgentPlayer, "ccp-coordinator": CoordinatorAgentPlayer}

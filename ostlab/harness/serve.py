@@ -14,7 +14,7 @@ from typing import IO, Any
 
 from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
 from ..spec.errors import InputError
-from .player import CCPAgentPlayer
+from .player import PLAYERS, CCPAgentPlayer
 from .wire import LEVELS, PROTOCOL
 
 __all__ = ["Server", "serve", "SERVE_LEVELS"]
@@ -24,7 +24,7 @@ SERVE_LEVELS = LEVELS
 #: R1869: the protocols ``ostlab serve`` runs, each offered as the feature ``protocol:<name>``.
 RUN_PROTOCOLS = ("ccp", "ccp-batch", "ccp-coordinator", "hcp")
 #: R1869: the protocols its agent player plays at the agent level.
-AGENT_PROTOCOLS = ("ccp",)
+AGENT_PROTOCOLS = tuple(PLAYERS)
 
 
 class _Refusal(Exception):
@@ -78,7 +78,8 @@ class Server:
         if req.get("protocol") != PROTOCOL:
             raise _Refusal("unsupported", f"this implementation speaks {PROTOCOL}")
         return {"protocol": PROTOCOL, "implementation": {"name": "ostlab", "version": _version()},
-                "levels": list(_run_levels()), "features": [f"protocol:{p}" for p in RUN_PROTOCOLS]}
+                "levels": list(_run_levels()),
+                "features": [f"protocol:{p}" for p in RUN_PROTOCOLS] + [f"agent:{p}" for p in AGENT_PROTOCOLS]}
 
     def do_shutdown(self, req: dict) -> dict:
         return {}
@@ -97,9 +98,9 @@ class Server:
         return {"trace": req["trace"]}
 
     def do_agent_start(self, req: dict) -> dict:
-        if req["protocol"] != "ccp":
-            raise _Refusal("unsupported", f"protocol {req['protocol']!r} is not implemented")
-        self.players[(req["session"], req["agent"])] = CCPAgentPlayer(req["agent"], req["world"])
+        if req["protocol"] not in PLAYERS:
+            raise _Refusal("unsupported", f"protocol {req['protocol']!r} is not implemented at the agent level")
+        self.players[(req["session"], req["agent"])] = PLAYERS[req["protocol"]](req["agent"], req["world"])
         return {}
 
     def _player(self, req: dict) -> CCPAgentPlayer:

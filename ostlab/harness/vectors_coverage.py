@@ -60,8 +60,8 @@ RUN_COVERAGE: list[tuple[str, str, str, dict, dict, int]] = [
      "assignment ties decide (R704, R705)", "ccp", {}, dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), 10),
 ]
 
-#: R1874: agent vectors (CCP): (name, description, scenario arguments, played agents).
-AGENT_COVERAGE: list[tuple[str, str, dict, list[int]]] = [
+#: R1874: agent vectors: (name, description, scenario arguments, played agents[, protocol: ccp]).
+AGENT_COVERAGE: list[tuple] = [
     ("partition-2x2-range-0", "N=4 in a 2x2 partition, sensor range 0; the implementation plays agent 3",
      dict(n=4, m=5, seed=2, nmax=2, w=8, h=6, r=0), [3]),
     ("range-2-several-found", "N=6, sensor range 2, base (5, 3): several objects found in one step; the "
@@ -70,6 +70,11 @@ AGENT_COVERAGE: list[tuple[str, str, dict, list[int]]] = [
      dict(n=4, m=5, seed=4, nmax=2, w=12, h=6, lat=3, partition=(4, 1)), [0]),
     ("same-step-same-cell", "two objects delivered in one step at one cell; the implementation plays agent 2",
      dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), [2]),
+    ("coordinator-plays-0", "ccp-coordinator (R1410-R1415): the implementation plays the coordinator, agent 0",
+     dict(n=3, m=4, seed=1, nmax=2, w=10, h=8), [0], "ccp-coordinator"),
+    ("coordinator-plays-others", "ccp-coordinator, latency 2: the implementation plays agents 1 and 2, which "
+     "send selections to agent 0 and apply its results", dict(n=3, m=5, seed=3, nmax=3, w=10, h=8, lat=2), [1, 2],
+     "ccp-coordinator"),
 ]
 
 
@@ -149,13 +154,15 @@ def _agent_vectors(first: int) -> list[dict]:
     from .vectors import _world
 
     out = []
-    for k, (name, desc, sargs, played) in enumerate(AGENT_COVERAGE, start=first):
+    for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first):
+        protocol = rest[0] if rest else "ccp"
         s = _scenario(**sargs)
         sink = ListSink()
-        result = run_scenario(s, RunOptions(), sink)
+        result = run_scenario(s, RunOptions(protocol=protocol), sink)
+        requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
-            "rules": ["R1820", "R1827", "R1874"], "requires": ["protocol:ccp"], "protocol": "ccp",
+            "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
             "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
             "expect": _expect(sink.events, result.summary),
         })

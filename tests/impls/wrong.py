@@ -3,7 +3,8 @@
 Usage: ``python wrong.py MODE`` with MODE one of
 ``tie_reversed`` (R705: among equally cheap agents the *highest* ids are assigned),
 ``carry_off_by_one`` (R705: finish = M_p + dist(l_p, d_p) + 1),
-``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting).
+``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
+``coordinator_late`` (R1413: the coordinator applies each result one step late).
 """
 
 import sys
@@ -47,6 +48,13 @@ elif MODE == "carry_off_by_one":
     ccp.process_assignment = process_assignment
 elif MODE == "skips_waiting":
     player.CCPAgentPlayer.event_enough_agents = lambda self: True
+elif MODE == "coordinator_late":
+    right = player.CoordinatorAgentPlayer.event_result_in
+
+    def event_result_in(self):
+        return right(self) and (self.id != 0 or self.step_no > self.result_at)
+
+    player.CoordinatorAgentPlayer.event_result_in = event_result_in
 else:
     sys.exit(f"unknown mode {MODE}")
 
