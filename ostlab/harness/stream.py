@@ -45,7 +45,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R501", "R503", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207")
+                 "R1205", "R1206", "R1207", "R1321")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -143,6 +143,8 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
     told: dict[int, list[dict]] = {}  # per agent: the coordinator's results sent to it so far
     entry = ("object", "agents", "start", "finish")
     adopted: set[tuple[int, int]] = set()
+    first_found: dict[int, tuple[int, int]] = {}  # object -> (step, finder) of its first find
+    helps_of: dict[int, dict[int, int]] = {}  # HCP requester -> attempt -> object
     announced: dict[tuple[int, int], list[int]] = {}  # (sender, step) -> objects of its found messages
     for topic, step, r in events:
         where = f"step {step}"
@@ -179,6 +181,7 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
                     continue
                 if pos != o.location:
                     out.append(f"R1104: {where}: object {oid} found at {list(pos)}, its location is {list(o.location)}")
+                first_found.setdefault(oid, (step, agents[0]))
                 if oid in found_by.setdefault(agents[0], []):
                     out.append(f"R1104: {where}: agent {agents[0]} finds object {oid} a second time")
                 found_by[agents[0]].append(oid)
@@ -234,6 +237,28 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
                                    f"{pay.get('round')}, but agent {a}'s decision of that round lists "
                                    f"{later[0].get('selections')}")
                         break
+            elif kind == "help":  # R1320, R1321: the finder asks, stamped (found step, finder)
+                oid = pay.get("object")
+                first = first_found.get(oid)
+                if first is None or first[1] != j or pay.get("stamp") != [first[0], j]:
+                    out.append(f"R1321: {where}: agent {j}'s help for object {oid} has stamp {pay.get('stamp')}; the "
+                               f"object was found as {list(first) if first else None} (step, finder)")
+                if helps_of.get(j) and pay.get("attempt", -1) <= max(helps_of[j]):
+                    out.append(f"R1320: {where}: agent {j}'s help attempt {pay.get('attempt')} does not follow its "
+                               f"attempt {max(helps_of[j])}")
+                helps_of.setdefault(j, {})[pay.get("attempt")] = oid
+            elif kind in ("accept", "closed", "release"):  # R1322, R1323: answers name the requester's attempt
+                if pay.get("attempt") not in helps_of.get(j, {}):
+                    out.append(f"R1323: {where}: agent {j}'s {kind} names attempt {pay.get('attempt')}, which it "
+                               f"never requested")
+                elif kind == "accept" and pay.get("object") != helps_of[j][pay.get("attempt")]:
+                    out.append(f"R1323: {where}: agent {j} accepts for object {pay.get('object')}; its attempt "
+                               f"{pay.get('attempt')} asked for object {helps_of[j][pay.get('attempt')]}")
+            elif kind == "offer":  # R1322: an offer goes to one requester, for one of its attempts
+                to = r.get("to") or []
+                if len(to) != 1 or pay.get("attempt") not in helps_of.get(to[0], {}):
+                    out.append(f"R1322: {where}: agent {j}'s offer to {to} names attempt {pay.get('attempt')}, "
+                               f"which is no help request of that agent")
             elif kind == "result":
                 mine = [d for _, d in decisions.get((j, pay.get("round")), [])]
                 want = ({"object": mine[0].get("opt"), "agents": mine[0].get("assigned"), "start": mine[0].get("start"),

@@ -420,34 +420,56 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
 ]
 
 
+#: R1870: the HCP run some invalid traces are made from (deadlock scheme priority, partners by metric).
+INVALID_BASE_HCP = dict(n=4, m=5, seed=0, nmax=3, w=10, h=8, lat=2)
+
+
+def _wrong_stamp(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        stamp = list(r["payload"]["stamp"])
+        out[i] = (t, s, dict(r, payload=dict(r["payload"], stamp=[stamp[0] + 1, stamp[1]])))
+    return _edit_first(ev, lambda i, e: e[0] == "message_sent" and e[2]["kind"] == "help", edit)
+
+
+#: R1870: invalid traces of the HCP base: (name, rule, description, event edit, writer patch).
+INVALID_TRACES_HCP: list[tuple[str, str, str, Callable | None, Callable | None]] = [
+    ("help-stamp-off-by-one", "R1321", "a help request stamped one step after its object was found", _wrong_stamp,
+     None),
+]
+
+
 def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
     from .run_level import compute_events_digest, judge_trace_events
 
-    s = _scenario(**INVALID_BASE)
-    options = _options("ccp", {}, INVALID_KF)
-    ref_raw, ref_events, ref_summary = _record(s, options)
-    base_id = "invalid/run-000-reference"
-    blobs = {base_id + ".mcap": ref_raw}
-    request = {"type": "run", "scenario": scenario_to_json(s), "options": options}
-    expect_base = {"trace": base_id + ".mcap", "digest": compute_events_digest(ref_events),
-                   **_expect(ref_events, ref_summary)}
-    out = []
-    for k, (name, rule, desc, edit, patch) in enumerate(INVALID_TRACES, start=1):
-        vid = f"invalid/run-{k:03d}-{name}"
-        raw, _, _ = _record(s, options, edit, patch)
-        blobs[vid + ".mcap"] = raw
-        with tempfile.TemporaryDirectory() as tmp:
-            path = str(Path(tmp) / "t.mcap")
-            Path(path).write_bytes(raw)
-            violations = judge_trace_events(path, request, expect_base)
-        mine = [v for v in violations if v.startswith(rule + ":")]
-        if not mine:
-            raise AssertionError(f"{vid}: the validator does not catch it as {rule}: {violations[:3]}")
-        out.append({"id": vid, "level": "run", "kind": "invalid", "description": desc, "rules": [rule, "R1870"],
-                    "request": request,
-                    "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()},
-                              {"file": base_id + ".mcap", "sha256": hashlib.sha256(ref_raw).hexdigest()}],
-                    "expect": {**expect_base, "rule": rule, "reason": mine[0], "invalid_trace": vid + ".mcap"}})
+    bases = [("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10),
+              INVALID_TRACES_HCP)]
+    out, blobs, k = [], {}, 0
+    for base_id, sargs, options, cases in bases:
+        s = _scenario(**sargs)
+        ref_raw, ref_events, ref_summary = _record(s, options)
+        blobs[base_id + ".mcap"] = ref_raw
+        request = {"type": "run", "scenario": scenario_to_json(s), "options": options}
+        expect_base = {"trace": base_id + ".mcap", "digest": compute_events_digest(ref_events),
+                       **_expect(ref_events, ref_summary)}
+        for name, rule, desc, edit, patch in cases:
+            k += 1
+            vid = f"invalid/run-{k:03d}-{name}"
+            raw, _, _ = _record(s, options, edit, patch)
+            blobs[vid + ".mcap"] = raw
+            with tempfile.TemporaryDirectory() as tmp:
+                path = str(Path(tmp) / "t.mcap")
+                Path(path).write_bytes(raw)
+                violations = judge_trace_events(path, request, expect_base)
+            mine = [v for v in violations if v.startswith(rule + ":")]
+            if not mine:
+                raise AssertionError(f"{vid}: the validator does not catch it as {rule}: {violations[:3]}")
+            out.append({"id": vid, "level": "run", "kind": "invalid", "description": desc, "rules": [rule, "R1870"],
+                        "request": request,
+                        "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()},
+                                  {"file": base_id + ".mcap", "sha256": hashlib.sha256(ref_raw).hexdigest()}],
+                        "expect": {**expect_base, "rule": rule, "reason": mine[0], "invalid_trace": vid + ".mcap"}})
     return out, blobs
 
 
