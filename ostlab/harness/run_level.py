@@ -76,22 +76,28 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     """R1815, R1864: the violations that make a non-exact trace fail (empty: the trace is valid)."""
     from ..refimpl.engine import Engine
     from .agent_level import check_agent_run
-    from .stream import check_stream, check_trace_file
+    from .stream import check_record_shapes, check_stream, check_trace_file
 
     options = options or {"protocol": protocol, "keyframe_interval": 100}
     run_options = get_run_options(options)
     reference = Engine(scenario, run_options)  # never run: its budget and step-0 configuration (R903, R1106)
-    out = check_transitions(events, protocol, scenario.agents)
-    if path is not None:
-        out += check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval)
-    out += check_stream(events, summary, scenario, protocol, run_options.keyframe_interval, reference.budget,
-                        reference.keyframe(), dict(run_options.extra))
-    if not any(t == "summary" for t, _, _ in events):
-        return out
-    problem = check_agent_run(events, summary or events[-1][2], expect, scenario.agents)
-    if problem:
-        out.append(problem)
-    out += check_properties(events, scenario, finished=expect.get("verdict") == "finished")
+    out = check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval) \
+        if path is not None else []
+    shapes = check_record_shapes(events)
+    if shapes:  # the other checks read the records' fields (R1204 first)
+        return out + shapes
+    try:
+        out += check_transitions(events, protocol, scenario.agents)
+        out += check_stream(events, summary, scenario, protocol, run_options.keyframe_interval, reference.budget,
+                            reference.keyframe(), dict(run_options.extra))
+        if not any(t == "summary" for t, _, _ in events):
+            return out
+        problem = check_agent_run(events, summary or events[-1][2], expect, scenario.agents)
+        if problem:
+            out.append(problem)
+        out += check_properties(events, scenario, finished=expect.get("verdict") == "finished")
+    except Exception as err:  # noqa: BLE001 - a trace the checks cannot read fails; it never crashes the harness
+        out.append(f"R1863: the trace's events cannot be checked ({type(err).__name__}: {' '.join(str(err).split())[:160]})")
     return out
 
 

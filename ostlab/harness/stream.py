@@ -32,6 +32,7 @@ from ..spec.machines import get_protocol
 
 __all__ = [
     "check_stream",
+    "check_record_shapes",
     "check_messages",
     "check_keyframes",
     "check_step_order",
@@ -44,12 +45,52 @@ __all__ = [
 Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
-RULES_CHECKED = ("R501", "R503", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
+RULES_CHECKED = ("R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
                  "R1205", "R1206", "R1207", "R1321")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
     return len(out) >= limit
+
+
+# -- R1101, R1204: each record's shape --------------------------------------------------------------
+
+def _validators() -> dict:
+    import json
+
+    import jsonschema
+
+    from ..traces.format import SCHEMA_DIR
+
+    global _VALIDATORS
+    if _VALIDATORS is None:
+        from ..spec.events import TOPICS
+
+        _VALIDATORS = {t: jsonschema.Draft202012Validator(json.loads((SCHEMA_DIR / f"{t}.json").read_bytes()))
+                       for t in TOPICS}
+    return _VALIDATORS
+
+
+_VALIDATORS: dict | None = None
+
+
+def check_record_shapes(events: Iterable[Event]) -> list[str]:
+    """R1101, R1204: every record matches its channel's schema (``spec/schemas/<topic>.json``) and,
+    except the summary, has ``step`` equal to the step it is logged in.  The other checks read the
+    records' fields, so they run only on a stream that passes this one."""
+    validators = _validators()
+    out: list[str] = []
+    for i, (topic, step, r) in enumerate(events):
+        v = validators.get(topic)
+        error = next(iter(sorted(v.iter_errors(r), key=lambda e: list(e.absolute_path))), None) if v else None
+        if error is not None:
+            where = "".join(f"[{q}]" if isinstance(q, int) else f".{q}" for q in error.absolute_path) or "<root>"
+            out.append(f"R1204: step {step}, event {i} ({topic}): {where.lstrip('.')}: {error.message[:160]}")
+        elif topic != TOPIC_SUMMARY and r.get("step") != step:
+            out.append(f"R1101: event {i} ({topic}) logged at step {step} has step {r.get('step')}")
+        if _cut(out, 5):
+            break
+    return out
 
 
 # -- R503, R504: the channel ------------------------------------------------------------------------

@@ -320,6 +320,20 @@ def _schedule_not_the_decisions(ev: list) -> list:
     return _edit_first(ev, lambda i, e: e[0] == "schedule", edit)
 
 
+def _record_step_differs(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, step=s + 1))
+    return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "pickup", edit)
+
+
+def _fsa_without_from(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, {k: v for k, v in r.items() if k != "from"})
+    return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[1] > 0, edit)
+
+
 class _Patch:
     def __init__(self, undo: Callable[[], None], drop_summary: bool = False):
         self.undo = undo
@@ -408,6 +422,10 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
      _delivered_beside, None),
     ("schedule-not-the-decisions", "R1105", "a schedule record whose first entry starts a step later than the "
      "decision that made it", _schedule_not_the_decisions, None),
+    ("record-step-differs", "R1101", "a pickup record whose step field is not the step it is logged in",
+     _record_step_differs, None),
+    ("fsa-without-from", "R1204", "an fsa record without its from field (it breaks spec/schemas/fsa.json)",
+     _fsa_without_from, None),
     ("uncompressed-chunks", "R1206", "chunks written without compression", None, _uncompressed),
     ("channels-in-another-order", "R1204", "the channels registered in reverse order (ids no longer fixed by the "
      "topic)", None, _channels_reversed),
