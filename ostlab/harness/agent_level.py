@@ -19,9 +19,8 @@ from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJEC
 from ..spec.scenario import parse_scenario
 from ..spec.search import is_sensed
 from ..spec.world import get_distance
+from .checks import check_properties, compare_schedules, explain_content
 from .process import ImplProcess
-from .runner import explain_content
-from .vectors import Vector
 from .wire import quote
 
 __all__ = ["AgentViolation", "ProxyEngine", "run_agent_vector", "check_agent_run"]
@@ -302,7 +301,6 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
     its assigned agents)."""
     if summary["verdict"] != expect["verdict"]:
         return f"run ended {summary['verdict']}, expected {expect['verdict']}: {quote(summary.get('detail', {}), 240)}"
-    from .runner import compare_schedules
 
     if expect.get("schedule") is None:  # R1873: HCP computes no schedule; its verdict and makespan decide
         if summary["makespan"] != expect["makespan"]:
@@ -332,7 +330,7 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
     return None
 
 
-def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
+def run_agent_vector(session, vector: Any) -> tuple[str, str]:
     """R1820-R1827: run one agent vector and judge it."""
     data = vector.data
     proc = session.get()
@@ -357,7 +355,6 @@ def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
         proc.request({"type": "agent_end", "session": sid, "agent": j})
     problem = check_agent_run(sink.events, result.summary, data["expect"], scenario.agents)
     if problem is None:
-        from .run_level import check_properties
 
         violations = check_properties(sink.events, scenario)
         problem = "; ".join(violations[:3]) if violations else None

@@ -8,29 +8,18 @@ every property, else ``fail`` with the first divergence and the violations.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import tempfile
 from typing import Any, Iterable
 
-from ..cli import dump_json
 from ..spec.errors import InputError
-from ..spec.events import TOPIC_FSA, TOPIC_OBJECT, TOPIC_SCHEDULE
+from ..spec.events import TOPIC_FSA
 from ..spec.machines import get_protocol
-from .runner import explain_content
-from .vectors import Vector
+from .checks import check_properties, check_rejection, compute_events_digest, explain_content
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
            "get_run_options", "judge_trace_events"]
-
-
-def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
-    """R1814: sha256 over the lines ``[topic, step, record]`` (canonical JSON, R004), one per event."""
-    h = hashlib.sha256()
-    for topic, step, record in events:
-        h.update((dump_json([topic, step, record]) + "\n").encode("utf-8"))
-    return h.hexdigest()
 
 
 def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_agents: int) -> list[str]:
@@ -101,23 +90,6 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     return out
 
 
-#: R1864: the liveness properties, which a run whose expected verdict is not ``finished`` cannot have.
-LIVENESS = ("deadlock-freedom", "termination")
-
-
-def check_properties(events: list[tuple[str, int, dict]], scenario, finished: bool = True) -> list[str]:
-    """R1815, R1827, R1864: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the
-    events; for a vector whose expected verdict is not ``finished`` (an HCP deadlock) the liveness
-    properties give way to that verdict."""
-    from ..properties import check_all
-
-    try:
-        found = check_all(events, scenario)
-    except InputError as err:
-        return [f"the events cannot be checked for the properties: {err.one_line()}"]
-    return [str(v) for name in sorted(found) if finished or name not in LIVENESS for v in found[name]]
-
-
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     """R1850: run ``scenario`` with the reference engine and record the trace at ``path``."""
     from ..recording import record_run
@@ -151,7 +123,7 @@ def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
     return check_trace(events, summary, expect, options["protocol"], scenario, options, path)
 
 
-def run_run_vector(session, vector: Vector) -> tuple[str, str]:
+def run_run_vector(session, vector: Any) -> tuple[str, str]:
     """R1813-R1817, R1864: run one run vector and judge it exact, valid or fail."""
     from ..traces import diff_traces
     from .stream import check_trace_file
@@ -162,9 +134,7 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
         path = os.path.join(tmp, "trace.mcap")
         reply = proc.request({**data["request"], "trace": path})
         if vector.kind == "negative":
-            from .runner import _check_rejection
-
-            return _check_rejection(vector, reply, proc.last_request)
+            return check_rejection(vector, reply, proc.last_request)
         if reply["type"] == "error":
             return "fail", explain_content("rejected a valid scenario", proc.last_request, "a run_ok reply", reply)
         if reply["trace"] != path:

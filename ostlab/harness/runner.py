@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
 from ..spec.errors import InputError
+from .checks import check_rejection, compare_schedules, explain_content
 from .process import ImplProcess
 from .vectors import Corpus, Vector
 from .wire import LEVELS, PROTOCOL, WireError, quote
@@ -75,19 +76,6 @@ class CannotStart(InputError):
     first ``init`` reply): bad harness input, one line and exit 2, not a failed row per vector."""
 
 
-def explain_content(what: str, request: dict | None, expected: str | None = None, got: Any = None) -> str:
-    """R1807, R1862: a content failure on one line: what went wrong; what was sent; what was expected;
-    what came back."""
-    parts = [what]
-    if request is not None:
-        parts.append(f"sent {request.get('type')} request {request.get('id')}: {quote(request)}")
-    if expected is not None:
-        parts.append(f"expected {expected}")
-    if got is not None:
-        parts.append(f"got {quote(got)}")
-    return "; ".join(parts)
-
-
 class Session:
     """R1808, R1833: the implementation process, (re)started and initialized on demand."""
 
@@ -146,39 +134,11 @@ class Session:
                 self.proc.kill()
 
 
-def compare_schedules(expected: dict, got: dict) -> str | None:
-    """R1811: ``None`` when the schedules are equal, else the first differing entry and field."""
-    exp, act = expected["schedule"], got["schedule"]
-    for i in range(max(len(exp), len(act))):
-        if i >= len(act):
-            return f"schedule has {len(act)} entries, expected {len(exp)}: schedule[{i}] missing ({quote(exp[i])})"
-        if i >= len(exp):
-            return f"schedule has {len(act)} entries, expected {len(exp)}: extra schedule[{i}] {quote(act[i])}"
-        for key in ("object", "agents", "start", "finish"):
-            if exp[i][key] != act[i][key]:
-                return (f"schedule[{i}].{key}: expected {quote(exp[i][key])}, got {quote(act[i][key])} "
-                        f"(expected entry {quote(exp[i])}, got {quote(act[i])})")
-    if expected["makespan"] != got["makespan"]:
-        return f"makespan: expected {expected['makespan']}, got {got['makespan']}"
-    return None
-
-
-def _check_rejection(vector: Vector, reply: dict, request: dict | None = None) -> tuple[str, str]:
-    want = vector.data["expect"]["error"]
-    if reply["type"] != "error":
-        return "fail", explain_content("accepted input that must be rejected", request,
-                                       f"an error reply with code {want}", reply)
-    if reply["code"] != want:
-        return "fail", explain_content(f"rejected with code {reply['code']}, expected {want}", request,
-                                       f"an error reply with code {want}", reply)
-    return "pass", ""
-
-
 def _run_schedule(session: Session, vector: Vector) -> tuple[str, str]:
     proc = session.get()
     reply = proc.request(vector.data["request"])
     if vector.kind == "negative":
-        return _check_rejection(vector, reply, proc.last_request)
+        return check_rejection(vector, reply, proc.last_request)
     if reply["type"] == "error":
         return "fail", explain_content("rejected a valid problem", proc.last_request, "a schedule_ok reply", reply)
     diff = compare_schedules(vector.data["expect"], reply)
@@ -194,7 +154,7 @@ def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
         body = dict(vector.data["request"], session=session.next_session)
         session.next_session += 1
         reply = proc.request(body)
-        return _check_rejection(vector, reply, proc.last_request)
+        return check_rejection(vector, reply, proc.last_request)
     from .agent_level import run_agent_vector
 
     return run_agent_vector(session, vector)

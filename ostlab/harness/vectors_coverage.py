@@ -19,7 +19,7 @@ from typing import Any, Callable
 from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ..spec.world import Area
 
-__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors"]
+__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world"]
 
 
 def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
@@ -78,6 +78,13 @@ AGENT_COVERAGE: list[tuple] = [
 ]
 
 
+def get_world(s) -> dict:
+    """R1821: what an agent knows a priori of scenario ``s`` (the partition always given, R401)."""
+    cols, rows = s.partition_shape
+    return {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
+            "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+
+
 def _options(protocol: str, popts: dict, kf: int) -> dict:
     out: dict[str, Any] = {"protocol": protocol, "keyframe_interval": kf}
     if popts:
@@ -129,7 +136,7 @@ def _expect(events: list, summary: dict) -> dict:
 
 
 def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
-    from .run_level import compute_events_digest
+    from .checks import compute_events_digest
 
     out, blobs = [], {}
     for k, (name, desc, protocol, popts, sargs, kf) in enumerate(RUN_COVERAGE, start=first):
@@ -151,7 +158,6 @@ def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
 def _agent_vectors(first: int) -> list[dict]:
     from ..refimpl.engine import RunOptions, run_scenario
     from ..spec.events import ListSink
-    from .vectors import _world
 
     out = []
     for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first):
@@ -163,7 +169,7 @@ def _agent_vectors(first: int) -> list[dict]:
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
             "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
-            "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
+            "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": _expect(sink.events, result.summary),
         })
     return out
@@ -458,7 +464,8 @@ INVALID_TRACES_HCP: list[tuple[str, str, str, Callable | None, Callable | None]]
 
 
 def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
-    from .run_level import compute_events_digest, judge_trace_events
+    from .checks import compute_events_digest
+    from .run_level import judge_trace_events
 
     bases = [("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10),
