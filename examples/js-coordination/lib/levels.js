@@ -12,7 +12,9 @@ const { AgentSession } = require('./agent');
 
 const { BadInput, Unsupported, isPlainObject, integer, exactKeys } = W;
 
-const FEATURES = Object.keys(PROTOCOLS).map((p) => `protocol:${p}`);
+// R1804, R1879: the protocols of the run level, and those the agent level plays.
+const AGENT_PROTOCOLS = ['ccp', 'ccp-coordinator'];
+const FEATURES = [...Object.keys(PROTOCOLS).map((p) => `protocol:${p}`), ...AGENT_PROTOCOLS.map((p) => `agent:${p}`)];
 
 /** R1813, R1302, R1403: the run options: a known protocol, a keyframe interval, the protocol's options. */
 function parseOptions(o) {
@@ -63,7 +65,7 @@ function agent(req) {
   const sid = `${req.session}/${req.agent}`;
   if (req.type === 'agent_start') {
     exactKeys(req, 'request', ['id', 'type', 'session', 'agent', 'protocol', 'world'], ['options']);
-    if (!(req.protocol in PROTOCOLS) && !mutant('agent-unknown-protocol-accepted')) {
+    if (!AGENT_PROTOCOLS.includes(req.protocol) && !mutant('agent-unknown-protocol-accepted')) {
       throw new Unsupported(`protocol: ${JSON.stringify(req.protocol)} is not a protocol this implementation knows`);
     }
     sessions.set(sid, new AgentSession(req, PROTOCOLS[req.protocol] || PROTOCOLS.ccp));
