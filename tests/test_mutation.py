@@ -55,9 +55,7 @@ CORPUS_HOLES = {
 #: Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
 VALIDATOR_HOLES = {
     "sensing-one-per-step": "objects within range are found in the step they are first sensed (R404)",
-    "found-broadcast-reverse": "found messages of one step are sent in key order (R501)",
     "event-decision-after-select": "a decision is reported before the next round's select (R1825, R1108)",
-    "search-done-found-zero": "search_done's found equals the sender's found events (R501, R1340)",
     "hcp-window-one-latency": "a requester takes offers only after its window of 2 latencies (R1321)",
     "hcp-priority-never-abandons": "under priority an outranked requester short of partners abandons (R1331)",
 }
