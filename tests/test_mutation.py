@@ -39,15 +39,11 @@ PROTOCOLS = {"ccp", "ccp-coordinator", "ccp-batch", "hcp"}
 #: the vector that would.  The test below requires each to be *still* undetected, so that a vector
 #: which closes a hole forces its entry out of this list (the list only shrinks).
 CORPUS_HOLES = {
-    "validation-float-accepted": "a run negative whose scenario has a coordinate 1.5 (R202)",
-    "validation-float-text-accepted": "a negative at each level whose request writes an integer as 1.0 (R202, R711)",
-    "settle-whole-pass": "a settle phase in which a higher-id agent's firing enables a lower-id one (R1823)",
+    "validation-float-text-accepted": "a negative at each level whose request writes an integer as 1.0 (R202, R711;"
+                                      " the text must first say that the wire text decides)",
     "agent-own-join-uncounted": "agent-level checks of the mixed run's event order against the reference (R1850)",
-    "agent-senses-other-subareas": "a played agent passing within r of another subarea's object (R404)",
-    "batch-default-size-five": "a ccp-batch run vector without batch_size, so the default 4 decides (R1420)",
-    "hcp-offer-lowest-requester": "a free agent holding two requests whose stamps rank opposite to their requester ids (R1322)",
-    "hcp-abandon-offers-first": "an abandonment with both accepted partners and unanswered offers (R1326)",
-    "hcp-keyframe-queue-by-id": "a keyframe while an HCP agent's queue holds two objects found out of id order (R1304, R1106)",
+    "agent-senses-other-subareas": "an agent-level check that a played agent finds only its own subarea's objects "
+                                   "(R404), with a played agent passing within r of another subarea's object",
 }
 
 #: Validator holes: mutants whose traces differ from the reference (detected) but that the run
@@ -58,6 +54,9 @@ VALIDATOR_HOLES = {
     "event-decision-after-select": "a decision is reported before the next round's select (R1825, R1108)",
     "hcp-window-one-latency": "a requester takes offers only after its window of 2 latencies (R1321)",
     "hcp-priority-never-abandons": "under priority an outranked requester short of partners abandons (R1331)",
+    "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R1823; "
+                         "run/js-004 shows it)",
+    "hcp-abandon-offers-first": "an abandonment releases partners before unanswered offers (R1326; run/js-003)",
 }
 
 

@@ -305,6 +305,56 @@ def _run_vectors() -> tuple[list[dict], dict[str, bytes]]:
     return out, blobs
 
 
+# -- js: vectors that kill mutants of examples/js-coordination (CONFORMANCE.md R1891) ------------
+# Engineer js's section: each vector closes a hole the mutation test (tests/test_mutation.py) found;
+# the scenarios were searched for one on which the named mutant's event stream differs.
+
+#: (name, description, protocol, protocol options, scenario arguments, keyframe interval, mutant killed)
+JS_RUN_VECTORS: list[tuple[str, str, str, dict, dict, int, str]] = [
+    ("batch-default-size", "ccp-batch without batch_size: the default K = 4 starts the batches (R1420)",
+     "ccp-batch", {}, dict(n=2, m=8, seed=0, nmax=2, w=10, h=6), 10, "batch-default-size-five"),
+    ("hcp-offer-by-stamp", "HCP: a free agent holding two requests offers to the smaller stamp, not the smaller "
+     "requester id (R1322)", "hcp", {}, dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), 10,
+     "hcp-offer-lowest-requester"),
+    ("hcp-abandon-order", "HCP priority, latency 2: an abandonment releases the accepted partners, then the "
+     "unanswered offers, then broadcasts closed (R1326, R1331)", "hcp", {},
+     dict(n=4, m=8, seed=34, nmax=4, w=12, h=8, lat=2), 10, "hcp-abandon-offers-first"),
+    ("hcp-settle-restart", "HCP: the settle phase restarts from the lowest id after every firing agent (R1823)",
+     "hcp", {}, dict(n=3, m=5, seed=10, nmax=3, w=10, h=8), 10, "settle-whole-pass"),
+]
+
+
+def _js_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    """R1891: the run vectors of JS_RUN_VECTORS and a run negative with a fractional coordinate (R202)."""
+    from .checks import compute_events_digest
+    from .vectors_coverage import _expect, _options, _record, _scenario
+
+    out, blobs = [], {}
+    for k, (name, desc, protocol, popts, sargs, kf, _mutant) in enumerate(JS_RUN_VECTORS, start=1):
+        sc = _scenario(**sargs)
+        options = _options(protocol, popts, kf)
+        raw, events, summary = _record(sc, options)
+        vid = f"run/js-{k:03d}-{name}"
+        blobs[vid + ".mcap"] = raw
+        out.append({
+            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", "R1891"],
+            "requires": [f"protocol:{protocol}"],
+            "request": {"type": "run", "scenario": scenario_to_json(sc), "options": options},
+            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
+        })
+    fractional = scenario_to_json(generate_scenario(agents=2, objects=2, seed=1, nmax=2, area=Area(8, 4)))
+    fractional["objects"][0]["location"] = [fractional["objects"][0]["location"][0] + 0.5,
+                                            fractional["objects"][0]["location"][1]]
+    out.append({"id": "negative/run-js-001-coordinate-not-integer", "level": "run", "kind": "negative",
+                "description": "a scenario whose object location has a fractional coordinate (R202: floats are "
+                "not integers)", "rules": ["R202", "R1812", "R1891"], "requires": ["protocol:ccp"],
+                "request": {"type": "run", "scenario": fractional,
+                            "options": {"protocol": "ccp", "keyframe_interval": 10}},
+                "expect": {"error": "bad_input"}})
+    return out, blobs
+
+
 # -- building and loading -------------------------------------------------------------------------
 
 def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = None) -> dict[str, bytes]:
@@ -330,6 +380,10 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
         if "run" not in levels:
             invalid = []
         blobs.update(more_blobs)
+    if "run" in levels:  # R1891: js's mutant-killing vectors (section above)
+        js_vectors, js_blobs = _js_vectors()
+        vectors += js_vectors
+        blobs.update(js_blobs)
     vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)

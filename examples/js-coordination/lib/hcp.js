@@ -382,6 +382,8 @@ const HCP = {
       id: a.id, position: [a.pos[0], a.pos[1]], state: HCP.project(a.modules),
       modules: Object.fromEntries(Object.entries(a.modules).sort()),
       target: a.target === null ? null : env.idOf(a, a.target),
+      // Equivalent mutant hcp-keyframe-queue-by-id (mutants.json): a queue only ever holds objects
+      // found in one step, which are in key order = id order (R1304, R301).
       queue: (mutant('hcp-keyframe-queue-by-id') ? a.queue.slice().sort((x, y) => env.idOf(a, x[1]) - env.idOf(a, y[1])) : a.queue).map(([, k]) => env.idOf(a, k)), waypoint: a.waypoint,
     };
   },

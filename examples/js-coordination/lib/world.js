@@ -12,6 +12,8 @@ const isPlainObject = (v) => v !== null && typeof v === 'object' && !Array.isArr
 
 /** R202: booleans and floats are not integers (the wire text decides, R202/R711). */
 function integer(v, where, min, max) {
+  // Equivalent mutant validation-float-accepted (mutants.json): requests with a fractional number
+  // are refused on their text before this runs (hasFloatToken, ostlab-coord.js).
   if (typeof v !== 'number' || !Number.isInteger(v)) {
     if (!(mutant('validation-float-accepted') && typeof v === 'number')) throw new BadInput(`${where}: must be an integer`);
   }
