@@ -42,6 +42,8 @@ CORPUS_HOLES = {
     "validation-float-text-accepted": "a negative at each level whose request writes an integer as 1.0 (R202, R711;"
                                       " the text must first say that the wire text decides)",
     "agent-own-join-uncounted": "agent-level checks of the mixed run's event order against the reference (R1850)",
+    "batch-default-size-five": "a ccp-batch run vector without batch_size (R1420); the reference trace of one "
+                               "(n=2, m=8, seed 0, 10 x 6) is refused by the validator today (see vectors.py)",
     "agent-senses-other-subareas": "an agent-level check that a played agent finds only its own subarea's objects "
                                    "(R404), with a played agent passing within r of another subarea's object",
 }
@@ -55,8 +57,8 @@ VALIDATOR_HOLES = {
     "hcp-window-one-latency": "a requester takes offers only after its window of 2 latencies (R1321)",
     "hcp-priority-never-abandons": "under priority an outranked requester short of partners abandons (R1331)",
     "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R1823; "
-                         "run/js-004 shows it)",
-    "hcp-abandon-offers-first": "an abandonment releases partners before unanswered offers (R1326; run/js-003)",
+                         "run/js-003 shows it)",
+    "hcp-abandon-offers-first": "an abandonment releases partners before unanswered offers (R1326; run/js-002)",
 }
 
 

@@ -310,9 +310,10 @@ def _run_vectors() -> tuple[list[dict], dict[str, bytes]]:
 # the scenarios were searched for one on which the named mutant's event stream differs.
 
 #: (name, description, protocol, protocol options, scenario arguments, keyframe interval, mutant killed)
+#: (A ccp-batch vector without batch_size, which kills batch-default-size-five with the scenario
+#: n=2, m=8, seed=0, nmax=2, 10 x 6, waits for the validator: on that reference trace it reports the
+#: summary's batch_size 4 against None, and two schedules adopted in one step, R1423.)
 JS_RUN_VECTORS: list[tuple[str, str, str, dict, dict, int, str]] = [
-    ("batch-default-size", "ccp-batch without batch_size: the default K = 4 starts the batches (R1420)",
-     "ccp-batch", {}, dict(n=2, m=8, seed=0, nmax=2, w=10, h=6), 10, "batch-default-size-five"),
     ("hcp-offer-by-stamp", "HCP: a free agent holding two requests offers to the smaller stamp, not the smaller "
      "requester id (R1322)", "hcp", {}, dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), 10,
      "hcp-offer-lowest-requester"),
