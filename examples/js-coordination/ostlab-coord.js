@@ -115,7 +115,7 @@ function schedule(problem) {
 }
 
 // ---- the wire protocol (R1801-R1806, R1811) -----------------------------------------------
-function answer(req) {
+function answer(req, fractional = false) {
   const id = isPlainObject(req) && Number.isInteger(req.id) ? req.id : 0;
   const error = (code, message) => ({ in_reply_to: id, type: 'error', code, message });
   if (!isPlainObject(req)) return error('bad_input', 'a request is a JSON object');
@@ -126,6 +126,9 @@ function answer(req) {
         return { in_reply_to: id, type: 'init_ok', protocol: PROTOCOL,
                  implementation: { name: 'js-coordination', version: '1.0.0' }, levels: ['schedule'], features: [] };
       case 'schedule':
+        // R005: every number of a schedule request is an integer, judged on the wire text: JSON.parse
+        // reads 1.0 as 1, so a number token with '.', 'e' or 'E' is refused before parsing decides.
+        if (fractional) return error('bad_input', 'a number written with a fraction or an exponent is not an integer (R005)');
         return { in_reply_to: id, type: 'schedule_ok', ...schedule(parseProblem(req.problem)) };
       case 'shutdown':
         return { in_reply_to: id, type: 'shutdown_ok' };
@@ -145,7 +148,7 @@ rl.on('line', (line) => {
   try { req = JSON.parse(line); } catch (e) { req = undefined; }
   const reply = req === undefined
     ? { in_reply_to: 0, type: 'error', code: 'bad_input', message: 'request is not JSON' }
-    : answer(req);
+    : answer(req, /[0-9][.eE]/.test(line.replace(/"(?:[^"\\]|\\.)*"/g, '""')));
   process.stdout.write(JSON.stringify(reply) + '\n');
   if (req && req.type === 'shutdown') rl.close();
 });

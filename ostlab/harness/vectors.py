@@ -311,11 +311,13 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     """
     vectors: list[dict] = []
     if "schedule" in levels:
-        vectors += _schedule_vectors() + _negative_schedule_vectors()
+        vectors += _schedule_vectors() + _negative_schedule_vectors() + _spec_negative_vectors("schedule")
     blobs: dict[str, bytes] = {}
     if "run" in levels:
         run, blobs = _run_vectors()
-        vectors += run
+        spec_runs, spec_blobs = _spec_run_vectors()
+        vectors += run + spec_runs + _spec_negative_vectors("run")
+        blobs.update(spec_blobs)
     if "agent" in levels:
         vectors += _agent_vectors()
     if ids is not None:
@@ -468,3 +470,90 @@ def load_corpus(root: str | Path) -> Corpus:
     unlisted = tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
                             if p.is_file() and p.relative_to(root).as_posix() not in listed))
     return Corpus(root, manifest, tuple(vectors), unlisted)
+
+
+# -- spec vectors: each pins one resolution of the spec's text (SPEC.md R005, R606, R1106-R1113) ----------
+# Kept apart from the corpus's other vectors; every vector names the rule whose text it pins.
+
+def _spec_scenario(agents: int, objects: list[tuple], width: int, height: int, **fields: Any) -> dict:
+    """A hand-made scenario (R202) with objects ``(lx, ly, dx, dy, n)``, in canonical form (R301)."""
+    from ..spec.scenario import parse_scenario
+
+    data = {"format": "ostlab-scenario/1", "agents": agents, "area": {"width": width, "height": height},
+            "objects": [{"location": [lx, ly], "destination": [dx, dy], "agents_needed": n}
+                        for lx, ly, dx, dy, n in objects], **fields}
+    return scenario_to_json(parse_scenario(data))
+
+
+def _spec_run_cases() -> list[tuple]:
+    """The spec run vectors: (name, description, rules, protocol, scenario, keyframe interval)."""
+    return [
+    ("two-found-in-one-step", "agent 0 senses two objects in step 1: one firing of the search row and of the "
+     "comm row, one record per object in key order (R404, R1109)", ["R404", "R1109", "R617"], "ccp",
+     _spec_scenario(2, [(2, 0, 5, 0, 1), (2, 2, 6, 3, 2)], 8, 4), 10),
+    ("one-agent", "N = 1: every broadcast is sent with to [] and counted in messages.sent, never delivered "
+     "(R501, R1110, R1111)", ["R501", "R1110", "R1111"], "ccp",
+     _spec_scenario(1, [(4, 1, 0, 2, 1), (1, 2, 5, 0, 1)], 6, 3), 10),
+    ("settle-restarts", "HCP run whose settle phase restarts from the lowest id after a firing; whole passes "
+     "would report its transitions in another order (R606 (c), R1823)", ["R606", "R1823"], "hcp",
+     scenario_to_json(generate_scenario(agents=4, objects=5, seed=3, area=Area(8, 4))), 10),
+    ("base-on-first-waypoint", "sensor range 0 and base (0, 0): agent 0's first waypoint is the base, so the "
+     "keyframe of step 0 has waypoint 1 (R405, R1106)", ["R405", "R1106"], "ccp",
+     _spec_scenario(2, [(1, 1, 4, 0, 1), (4, 1, 1, 0, 2)], 6, 2, sensor_range=0), 5),
+    ]
+
+
+def _spec_run_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    """The spec run vectors and their reference traces (recorded by the reference step engine)."""
+    import tempfile
+
+    from ..recording import record_run
+    from ..refimpl.engine import RunOptions
+    from ..runner import RunRequest
+    from ..spec.scenario import parse_scenario
+    from ..traces import open_trace
+    from .run_level import compute_events_digest
+
+    runs, blobs = [], {}
+    for k, (name, desc, rules, protocol, scen, kf) in enumerate(_spec_run_cases(), start=1):
+        vid = f"run/spec-{k:03d}-{name}"
+        with tempfile.TemporaryDirectory() as tmp:
+            path = str(Path(tmp) / "t.mcap")
+            result = record_run(RunRequest(parse_scenario(scen), RunOptions(protocol=protocol, keyframe_interval=kf)),
+                                path)
+            raw = Path(path).read_bytes()
+            with open_trace(path) as reader:
+                events = list(reader.events())
+        schedules = [r for t, _, r in events if t == "schedule"]
+        blobs[vid + ".mcap"] = raw
+        runs.append({
+            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", *rules],
+            "requires": [f"protocol:{protocol}"],
+            "request": {"type": "run", "scenario": scen, "options": {"protocol": protocol, "keyframe_interval": kf}},
+            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), "verdict": result.verdict,
+                       "makespan": result.summary["makespan"],
+                       "schedule": schedules[0]["schedule"] if schedules else None,
+                       "schedule_makespan": schedules[0]["makespan"] if schedules else None},
+        })
+    return runs, blobs
+
+
+def _spec_negative_vectors(level: str) -> list[dict]:
+    """The spec negatives of ``level``: integers written with a fraction are refused (R005)."""
+    problem = _good_problem()
+    problem["objects"][0]["location"] = [float(c) for c in problem["objects"][0]["location"]]  # written 1.0, not 1
+    scen = _spec_scenario(2, [(1, 1, 4, 0, 1), (4, 1, 1, 0, 2)], 6, 2)
+    scen["agents"] = 2.0
+    negatives = [
+        {"id": "negative/schedule-spec-001-whole-float-coordinate", "level": "schedule", "kind": "negative",
+         "description": "a coordinate written with a fraction ('1.0') is not an integer, though its value is whole "
+                        "(R005)", "rules": ["R005", "R711", "R1812"],
+         "request": {"type": "schedule", "problem": problem}, "expect": {"error": "bad_input"}},
+        {"id": "negative/run-spec-001-whole-float-agents", "level": "run", "kind": "negative",
+         "description": "a scenario whose agents is written '2.0' is refused: not an integer (R005, R202)",
+         "rules": ["R005", "R202", "R1817"],
+         "request": {"type": "run", "scenario": scen, "options": {"protocol": "ccp", "keyframe_interval": 10}},
+         "expect": {"error": "bad_input"}},
+    ]
+    return [v for v in negatives if v["level"] == level]
