@@ -19,6 +19,7 @@ from ..spec.scenario import parse_scenario
 from ..spec.search import is_sensed
 from ..spec.world import get_distance
 from .process import ImplProcess
+from .runner import explain_content
 from .vectors import Vector
 from .wire import quote
 
@@ -289,6 +290,10 @@ def check_agent_run(events: list[tuple[str, int, dict]], summary: dict, expect: 
         return f"run ended {summary['verdict']}, expected {expect['verdict']}: {quote(summary.get('detail', {}), 240)}"
     from .runner import compare_schedules
 
+    if expect.get("schedule") is None:  # R1873: HCP computes no schedule; its verdict and makespan decide
+        if summary["makespan"] != expect["makespan"]:
+            return f"makespan {summary['makespan']}, expected {expect['makespan']}"
+        return None
     want = {"schedule": expect["schedule"], "makespan": expect["schedule_makespan"]}
     replicas = {r["agent"]: r for t, _, r in events if t == TOPIC_SCHEDULE}
     for j in range(n):
@@ -324,13 +329,14 @@ def run_agent_vector(session, vector: Vector) -> tuple[str, str]:
         reply = proc.request({"type": "agent_start", "session": sid, "agent": j, "protocol": data["protocol"],
                               "world": data["world"]})
         if reply["type"] == "error":
-            return "fail", f"agent_start for agent {j} refused: {reply['code']}: {quote(reply['message'], 160)}"
+            return "fail", explain_content(f"agent_start for agent {j} refused", proc.last_request,
+                                           "an agent_start_ok reply", reply)
     sink = ListSink()
     engine = ProxyEngine(scenario, RunOptions(), sink, proc, sid, data["agents"])
     try:
         result = engine.run()
-    except AgentViolation as v:
-        return "fail", str(v)
+    except AgentViolation as v:  # R1807: the exchange that broke the rule
+        return "fail", explain_content(str(v), proc.last_request, "a reply that R1822-R1825 allow", proc.last_reply)
     except InterpreterBug as bug:
         return "fail", f"step {engine.step_no}: the run broke a world invariant: {bug}"
     for j in data["agents"]:

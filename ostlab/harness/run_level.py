@@ -17,10 +17,12 @@ from ..cli import dump_json
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_FSA, TOPIC_OBJECT, TOPIC_SCHEDULE
 from ..spec.machines import get_protocol
+from .runner import explain_content
 from .vectors import Vector
 from .wire import quote
 
-__all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace"]
+__all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
+           "get_run_options", "judge_trace_events"]
 
 
 def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
@@ -59,43 +61,65 @@ def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_
     return out
 
 
-def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
-                scenario) -> list[str]:
-    """R1815: the violations that make a non-exact trace fail (empty: the trace is valid)."""
-    from .agent_level import check_agent_run
+def get_run_options(options: dict):
+    """R1869: the reference run options of a run request's ``options`` (protocol, keyframe interval and
+    the protocol's options of SPEC.md R1302, R1403)."""
+    from ..refimpl.engine import RunOptions
+    from ..spec.options import parse_protocol_options
 
+    extra = parse_protocol_options(options["protocol"], dict(options.get("protocol_options") or {}))
+    return RunOptions(protocol=options["protocol"], keyframe_interval=options["keyframe_interval"], extra=extra)
+
+
+def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
+                scenario, options: dict | None = None, path: str | None = None) -> list[str]:
+    """R1815, R1864: the violations that make a non-exact trace fail (empty: the trace is valid)."""
+    from ..refimpl.engine import Engine
+    from .agent_level import check_agent_run
+    from .stream import check_stream, check_trace_file
+
+    options = options or {"protocol": protocol, "keyframe_interval": 100}
+    run_options = get_run_options(options)
+    reference = Engine(scenario, run_options)  # never run: its budget and step-0 configuration (R903, R1106)
     out = check_transitions(events, protocol, scenario.agents)
-    if summary is None:
-        out.append("the trace has no summary record")
+    if path is not None:
+        out += check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval)
+    out += check_stream(events, summary, scenario, protocol, run_options.keyframe_interval, reference.budget,
+                        reference.keyframe())
+    if not any(t == "summary" for t, _, _ in events):
         return out
-    problem = check_agent_run(events, summary, expect, scenario.agents)
+    problem = check_agent_run(events, summary or events[-1][2], expect, scenario.agents)
     if problem:
         out.append(problem)
-    out += check_properties(events, scenario)
+    out += check_properties(events, scenario, finished=expect.get("verdict") == "finished")
     return out
 
 
-def check_properties(events: list[tuple[str, int, dict]], scenario) -> list[str]:
-    """R1815, R1827: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the events."""
+#: R1864: the liveness properties, which a run whose expected verdict is not ``finished`` cannot have.
+LIVENESS = ("deadlock-freedom", "termination")
+
+
+def check_properties(events: list[tuple[str, int, dict]], scenario, finished: bool = True) -> list[str]:
+    """R1815, R1827, R1864: every property predicate of ``ostlab.properties`` (SPEC.md chapter 16) on the
+    events; for a vector whose expected verdict is not ``finished`` (an HCP deadlock) the liveness
+    properties give way to that verdict."""
     from ..properties import check_all
 
     try:
         found = check_all(events, scenario)
     except InputError as err:
         return [f"the events cannot be checked for the properties: {err.one_line()}"]
-    return [str(v) for name in sorted(found) for v in found[name]]
+    return [str(v) for name in sorted(found) if finished or name not in LIVENESS for v in found[name]]
 
 
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     """R1850: run ``scenario`` with the reference engine and record the trace at ``path``."""
     from ..recording import record_run
-    from ..refimpl.engine import RunOptions
     from ..runner import RunRequest
     from ..spec.scenario import parse_scenario
 
     s = parse_scenario(scenario)
-    request = RunRequest(s, RunOptions(protocol=options["protocol"], keyframe_interval=options["keyframe_interval"]))
-    return record_run(request, path).summary
+    return record_run(RunRequest(s, get_run_options(options)), path).summary
 
 
 def _read(path: str) -> tuple[list, dict | None, Any]:
@@ -107,9 +131,24 @@ def _read(path: str) -> tuple[list, dict | None, Any]:
         return list(reader.events()), reader.summary, reader.scenario_json
 
 
+def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
+    """R1864, R1870: every violation of the trace at ``path`` as an answer to run ``request`` (empty: it
+    breaks no rule); an unreadable trace is one violation (R1816)."""
+    from ..spec.scenario import parse_scenario
+
+    try:
+        events, summary, _ = _read(path)
+    except InputError as err:
+        return [f"R1816: trace unreadable: {err.reason}"]
+    scenario = parse_scenario(request["scenario"])
+    options = request["options"]
+    return check_trace(events, summary, expect, options["protocol"], scenario, options, path)
+
+
 def run_run_vector(session, vector: Vector) -> tuple[str, str]:
-    """R1813-R1817: run one run vector and judge it exact, valid or fail."""
+    """R1813-R1817, R1864: run one run vector and judge it exact, valid or fail."""
     from ..traces import diff_traces
+    from .stream import check_trace_file
 
     data = vector.data
     proc = session.get()
@@ -119,9 +158,9 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
         if vector.kind == "negative":
             from .runner import _check_rejection
 
-            return _check_rejection(vector, reply)
+            return _check_rejection(vector, reply, proc.last_request)
         if reply["type"] == "error":
-            return "fail", f"rejected a valid scenario: {reply['code']}: {quote(reply['message'], 160)}"
+            return "fail", explain_content("rejected a valid scenario", proc.last_request, "a run_ok reply", reply)
         if reply["trace"] != path:
             return "fail", f"run_ok names trace {quote(reply['trace'])}, not the path the harness gave ({path})"
         if not os.path.isfile(path):
@@ -130,10 +169,19 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
             events, summary, _ = _read(path)
         except InputError as err:
             return "fail", f"trace unreadable: {err.reason} (R1816)"
+        from ..spec.scenario import parse_scenario
+
+        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
+        options = data["request"]["options"]
         expected = str(session.corpus_root / data["expect"]["trace"]) if session.corpus_root else None
         digest = compute_events_digest(events)
         if digest == data["expect"]["digest"]:
-            return "pass", "exact"
+            file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
+                                             interval=options["keyframe_interval"])
+            if not file_problems:
+                return "pass", "exact"
+            return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
+                                           proc.last_request, "a trace file written by TRACE.md's rules", reply)
         first = ""
         if expected is not None:
             report = diff_traces(expected, path)
@@ -142,10 +190,10 @@ def run_run_vector(session, vector: Vector) -> tuple[str, str]:
                 first = (f"differs from the reference trace at step {d.step}, channel {d.channel}"
                          + (f", agent {d.agent}" if d.agent is not None else "")
                          + f": {d.field}: expected {quote(d.a, 80)}, got {quote(d.b, 80)}")
-        from ..spec.scenario import parse_scenario
-
-        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
-        violations = check_trace(events, summary, data["expect"], data["request"]["options"]["protocol"], scenario)
+        violations = check_trace(events, summary, data["expect"], options["protocol"], scenario, options, path)
         if violations:
-            return "fail", "; ".join(([first] if first else []) + violations[:3])
+            what = "; ".join(([first] if first else []) + violations[:3])
+            return "fail", explain_content(what, proc.last_request, f"a trace equivalent to {data['expect']['trace']} "
+                                           f"(digest {data['expect']['digest'][:12]}...) or one that breaks no rule "
+                                           "(R1864)", reply)
         return "pass", f"valid ({first or 'events differ from the reference trace'})"
