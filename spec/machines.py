@@ -18,10 +18,14 @@ SPEC.md once and caches the result.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
+import os
 import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 from .errors import InterpreterBug
 
@@ -236,11 +240,61 @@ def parse_spec_tables(text: str) -> dict[str, SpecTable]:
     return tables
 
 
+#: R615: the cache file format of the parsed tables (bump it when SpecTable changes).
+TABLE_CACHE_FORMAT = "ostlab-spec-tables/1"
+
+
+def get_table_cache_path(key: str) -> Path | None:
+    """R615: where the parsed tables of one SPEC.md are cached: ``$OSTLAB_CACHE_DIR``, else the user cache."""
+    root = os.environ.get("OSTLAB_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "ostlab")
+    return Path(root) / f"spec-tables-{key[:32]}.json" if root else None
+
+
+def _read_table_cache(path: Path, key: str) -> dict[str, SpecTable] | None:
+    try:
+        data = json.loads(path.read_bytes())
+        if data.get("format") != TABLE_CACHE_FORMAT or data.get("key") != key:
+            return None
+        return {t["name"]: SpecTable(t["name"], tuple(t["columns"]), tuple(tuple(r) for r in t["rows"]), t["line"])
+                for t in data["tables"]}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None  # no cache, or a damaged one: parse instead
+
+
+def _write_table_cache(path: Path, key: str, tables: dict[str, SpecTable]) -> None:
+    data = {"format": TABLE_CACHE_FORMAT, "key": key,
+            "tables": [{"name": t.name, "columns": list(t.columns), "rows": [list(r) for r in t.rows],
+                        "line": t.line} for t in tables.values()]}
+    import tempfile  # imported here: only a process that parses pays for it
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=path.name, suffix=".tmp",
+                                         delete=False) as fh:
+            fh.write(json.dumps(data, sort_keys=True, separators=(",", ":")).encode("utf-8"))
+        os.replace(fh.name, path)  # atomic: a concurrent reader sees the old file or the new one
+    except OSError:
+        pass  # a cache that cannot be written only costs the next process a parse
+
+
 @functools.cache
 def get_spec_tables() -> dict[str, SpecTable]:
-    """R615: the marked tables of the packaged SPEC.md, parsed once per process."""
-    text = resources.files(__package__).joinpath("SPEC.md").read_text(encoding="utf-8")
-    return parse_spec_tables(text)
+    """R615: the marked tables of the packaged SPEC.md, parsed once per process and cached on disk.
+
+    The cache is keyed by the SHA-256 of SPEC.md and of this module, so editing either reparses.
+    """
+    package = resources.files(__package__)
+    raw = package.joinpath("SPEC.md").read_bytes()
+    key = hashlib.sha256(raw + b"\0" + package.joinpath("machines.py").read_bytes()).hexdigest()
+    path = get_table_cache_path(key)
+    cached = _read_table_cache(path, key) if path is not None else None
+    if cached is not None:
+        return cached
+    tables = parse_spec_tables(raw.decode("utf-8"))
+    if path is not None:
+        _write_table_cache(path, key, tables)
+    return tables
 
 
 _RECORD_ITEM = re.compile(r"^(?P<topic>[a-z_]+)(?: (?P<kinds>[a-z_]+(?:\|[a-z_]+)*))?(?: (?P<count>[?*+]))?$")

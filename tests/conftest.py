@@ -42,3 +42,5 @@ def cli():
 
 # R2205: the ledger of files ostlab wrote is kept per test session, never in the user's home.
 os.environ["OSTLAB_STATE_DIR"] = __import__("tempfile").mkdtemp(prefix="ostlab-state-")
+# R615: the parsed SPEC.md tables are cached per test session too.
+os.environ["OSTLAB_CACHE_DIR"] = __import__("tempfile").mkdtemp(prefix="ostlab-cache-")

@@ -49,7 +49,29 @@ def _protocols_json(protocols):
 
 
 def test_R615_parse_of_spec_equals_the_frozen_tables():
+    from importlib import resources
+
+    fresh = parse_spec_tables(resources.files("ostlab.spec").joinpath("SPEC.md").read_text(encoding="utf-8"))
+    assert _protocols_json(compute_protocols(fresh)) == json.loads(FROZEN.read_text())
     assert _protocols_json(get_protocols()) == json.loads(FROZEN.read_text())
+
+
+def test_R615_the_table_cache_returns_the_parse_and_survives_damage(tmp_path, monkeypatch):
+    from importlib import resources
+
+    from ostlab.spec import machines
+
+    monkeypatch.setenv("OSTLAB_CACHE_DIR", str(tmp_path))
+    fresh = parse_spec_tables(resources.files("ostlab.spec").joinpath("SPEC.md").read_text(encoding="utf-8"))
+    assert machines.get_spec_tables.__wrapped__() == fresh  # parses and writes the cache
+    (cache,) = tmp_path.glob("spec-tables-*.json")
+    assert machines.get_spec_tables.__wrapped__() == fresh  # read from the cache
+    cache.write_text('{"format": "ostlab-spec-tables/1", "key": "x"')  # damaged: parsed again, rewritten
+    assert machines.get_spec_tables.__wrapped__() == fresh
+    assert json.loads(cache.read_text())["format"] == "ostlab-spec-tables/1"
+    monkeypatch.setenv("OSTLAB_CACHE_DIR", str(tmp_path / "file-not-dir"))
+    (tmp_path / "file-not-dir").write_text("")
+    assert machines.get_spec_tables.__wrapped__() == fresh  # an unwritable cache only costs a parse
 
 
 def test_R615_negative_control_a_changed_cell_is_seen():
@@ -61,11 +83,15 @@ def test_R615_negative_control_a_changed_cell_is_seen():
     assert _protocols_json(compute_protocols(tables)) != json.loads(FROZEN.read_text())
 
 
-def test_R615_parse_is_lazy_and_cached():
+def test_R615_parse_is_lazy_and_cached(tmp_path):
+    import os
+
     code = ("import sys, ostlab.spec.machines as m, ostlab.refimpl.engine; print('markdown_it' in sys.modules); "
             "m.get_protocol('ccp'); print('markdown_it' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["False", "True"]
+    env = {**os.environ, "OSTLAB_CACHE_DIR": str(tmp_path)}
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+            .stdout.split() for _ in range(2)]
+    assert runs == [["False", "True"], ["False", "False"]]  # parsed once; the next process reads the cache
     assert get_protocols() is get_protocols() and PROTOCOLS["ccp"] is get_protocol("ccp")
 
 
