@@ -63,6 +63,7 @@ __all__ = [
     "get_spec_tables",
     "parse_spec_tables",
     "compute_protocols",
+    "compute_protocols_json",
     "compute_global_state",
     "is_records_match",
     "machine_to_graph",
@@ -463,6 +464,24 @@ def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
     if unused:
         raise SpecTableError(f"SPEC.md: tables no protocol reads: {', '.join(unused)} (R615)")
     return out
+
+
+def compute_protocols_json(protocols: Mapping[str, Protocol]) -> dict:
+    """R615: the protocols' tables as plain JSON data (what ``tests/data/machines-frozen.json`` pins).
+
+    >>> sorted(compute_protocols_json(PROTOCOLS)["ccp"])
+    ['global_machine', 'modules', 'name', 'projection']
+    """
+    def machine(m: Machine) -> dict:
+        return {"name": m.name, "states": list(m.states), "initial": m.initial, "final": list(m.final),
+                "transitions": [{"source": t.source, "event": t.event, "guard": t.guard, "action": t.action,
+                                 "target": t.target, "realizes": t.realizes} for t in m.transitions],
+                "activities": [list(a) for a in m.activities]}
+
+    return {name: {"name": p.name, "global_machine": machine(p.global_machine),
+                   "modules": [machine(m) for m in p.modules],
+                   "projection": [[r.search, r.comm, r.motion, r.state] for r in p.projection]}
+            for name, p in protocols.items()}
 
 
 @functools.cache

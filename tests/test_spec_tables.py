@@ -22,6 +22,7 @@ from ostlab.spec.machines import (
     RecordPattern,
     SpecTableError,
     compute_protocols,
+    compute_protocols_json,
     get_protocol,
     get_protocols,
     get_spec_tables,
@@ -34,18 +35,8 @@ from ostlab.spec.world import Area
 FROZEN = Path(__file__).parent / "data" / "machines-frozen.json"
 
 
-def _machine_json(m):
-    return {"name": m.name, "states": list(m.states), "initial": m.initial, "final": list(m.final),
-            "transitions": [{"source": t.source, "event": t.event, "guard": t.guard, "action": t.action,
-                             "target": t.target, "realizes": t.realizes} for t in m.transitions],
-            "activities": [list(a) for a in m.activities]}
-
-
 def _protocols_json(protocols):
-    return {name: {"name": p.name, "global_machine": _machine_json(p.global_machine),
-                   "modules": [_machine_json(m) for m in p.modules],
-                   "projection": [[r.search, r.comm, r.motion, r.state] for r in p.projection]}
-            for name, p in protocols.items()}
+    return compute_protocols_json(protocols)
 
 
 def test_R615_parse_of_spec_equals_the_frozen_tables():
