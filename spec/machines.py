@@ -30,6 +30,7 @@ from pathlib import Path
 from .errors import InterpreterBug
 
 __all__ = [
+    "NameMeaning",
     "RecordPattern",
     "Transition",
     "Machine",
@@ -140,6 +141,17 @@ class ProjectionRule:
     state: str
 
 
+@dataclass(frozen=True, slots=True)
+class NameMeaning:
+    """R620: what one name of a protocol's tables means (``module`` empty: in every module using it)."""
+
+    name: str
+    kind: str  # event, guard, action or activity
+    module: str
+    meaning: str
+    rules: str
+
+
 @dataclass(frozen=True)
 class Protocol:
     """A protocol's tables: the global FSA, one FSA per module, and the projection between them."""
@@ -148,9 +160,15 @@ class Protocol:
     global_machine: Machine
     modules: tuple[Machine, ...]  # in the order a step runs them (R606): search, motion, comm
     projection: tuple[ProjectionRule, ...]
+    names: tuple[NameMeaning, ...] = ()  # R620: what each event, guard, action and activity name means
 
     def module(self, name: str) -> Machine:
         return next(m for m in self.modules if m.name == name)
+
+    def meaning(self, kind: str, name: str, module: str) -> NameMeaning | None:
+        """R620: the entry that says what ``name`` means in ``module`` (a module's own entry first)."""
+        found = {(n.kind, n.name, n.module): n for n in self.names}
+        return found.get((kind, name, module)) or found.get((kind, name, ""))
 
 
 # -- reading SPEC.md's tables (R615-R618) --------------------------------------------------------
@@ -392,6 +410,42 @@ def _parse_projection(table: SpecTable) -> tuple[ProjectionRule, ...]:
                  for c in table.records())
 
 
+_NAME_COLUMNS = ("name", "kind", "module", "meaning", "rules")
+_NAME_KINDS = ("event", "guard", "action", "activity")
+
+
+def _parse_names(table: SpecTable, base: tuple[NameMeaning, ...]) -> tuple[NameMeaning, ...]:
+    """R620: a ``names`` table over the base's entries (an entry with the same name, kind, module replaces it)."""
+    _check_columns(table, _NAME_COLUMNS, _NAME_COLUMNS)
+    out = {(n.kind, n.name, n.module): n for n in base}
+    own = set()
+    for k, c in enumerate(table.records()):
+        key = (c["kind"], c["name"], c["module"])
+        if c["kind"] not in _NAME_KINDS or not c["name"] or not c["meaning"] or key in own:
+            raise SpecTableError(f"SPEC.md:{table.line}: table {table.name!r} row {k + 1}: bad or repeated entry")
+        own.add(key)
+        out[key] = NameMeaning(c["name"], c["kind"], c["module"], c["meaning"], c["rules"])
+    return tuple(out.values())
+
+
+def _check_names(p: Protocol, own: set[tuple[str, str, str]], line: int) -> None:
+    """R620: every name of the protocol's module rows has a meaning; every entry of its own table is used."""
+    used = set()
+    for m in p.modules:
+        uses = [(kind, name) for t in m.transitions
+                for kind, name in (("event", t.event), ("guard", t.guard), ("action", t.action)) if name]
+        uses += [("activity", a) for _, a in m.activities]
+        for kind, name in uses:
+            n = p.meaning(kind, name, m.name)
+            if n is None:
+                raise SpecTableError(f"SPEC.md:{line}: protocol {p.name!r}: the {kind} {name!r} of its {m.name} "
+                                     f"rows has no entry in a names table (R620)")
+            used.add((n.kind, n.name, n.module))
+    unused = sorted(own - used)
+    if unused:
+        raise SpecTableError(f"SPEC.md:{line}: protocol {p.name!r}: names entries no row uses: {unused} (R620)")
+
+
 def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
     """R615-R618: every protocol of the ``protocols`` table, built from the marked tables.
 
@@ -459,7 +513,14 @@ def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
             projection = base.projection
         else:
             raise SpecTableError(f"protocol {name!r}: no table '{name} projection' (R616)")
-        out[name] = Protocol(name, machines[0], tuple(machines[1:]), projection)
+        names_t = get(f"{name} names")
+        names = base.names if base is not None else ()
+        protocol = Protocol(name, machines[0], tuple(machines[1:]), projection,
+                            _parse_names(names_t, names) if names_t is not None else names)
+        if protocol.names:
+            own = {(c["kind"], c["name"], c["module"]) for c in names_t.records()} if names_t is not None else set()
+            _check_names(protocol, own, names_t.line if names_t is not None else index.line)
+        out[name] = protocol
     unused = sorted(set(tables) - used)
     if unused:
         raise SpecTableError(f"SPEC.md: tables no protocol reads: {', '.join(unused)} (R615)")

@@ -313,3 +313,36 @@ def test_R1430_batch_comm_is_its_own_and_realizes_nothing():
     assert comm.states == ("LISTENING", "SELECTING", "SCHEDULED") and comm.initial == "LISTENING"
     assert all(t.realizes is None for t in comm.transitions)
     assert comm is not PROTOCOLS["ccp"].module("comm")
+
+
+# -- R620, R1352, R1431, R1432: every name of every table has a meaning ---------------------------------------
+def test_R620_R1352_R1431_R1432_every_protocol_says_what_each_of_its_names_means():
+    for name, p in PROTOCOLS.items():
+        assert p.names, name
+        for m in p.modules:
+            for t in m.transitions:
+                for kind, n in (("event", t.event), ("guard", t.guard), ("action", t.action)):
+                    if n:
+                        assert p.meaning(kind, n, m.name) is not None, (name, m.name, kind, n)
+    ccp, coord = PROTOCOLS["ccp"], PROTOCOLS["ccp-coordinator"]
+    assert ccp.meaning("event", "object_found", "search").meaning != ccp.meaning("event", "object_found", "comm").meaning
+    assert ccp.meaning("event", "search_complete", "motion") is ccp.meaning("event", "search_complete", "comm")
+    # R618: a variant's entry replaces its base's; the others are inherited
+    assert coord.meaning("guard", "no_objects_remain", "comm") != ccp.meaning("guard", "no_objects_remain", "comm")
+    assert coord.meaning("action", "join", "motion") == ccp.meaning("action", "join", "motion")
+
+
+NAMES = ("<!-- table: p names -->\n| name | kind | module | meaning | rules |\n|---|---|---|---|---|\n"
+         "| `e1` | event | | e1 holds | R1 |\n| `g` | guard | | g holds | R1 |\n| `a` | action | | does a | R1 |\n"
+         "| `go` | event | `m` | go holds | R1 |\n| `walk` | activity | | walks | R1 |")
+
+
+def test_R620_names_tables_cover_exactly_the_names_used():
+    ps = compute_protocols(parse_spec_tables(_doc(*BASE, NAMES)))
+    assert ps["q"].meaning("event", "go", "m").meaning == "go holds"  # inherited by the variant
+    with pytest.raises(SpecTableError, match="has no entry in a names table"):
+        compute_protocols(parse_spec_tables(_doc(*BASE, NAMES.replace("| `g` | guard | | g holds | R1 |\n", ""))))
+    with pytest.raises(SpecTableError, match="no row uses"):
+        compute_protocols(parse_spec_tables(_doc(*BASE, NAMES + "\n| `zzz` | event | | never | R1 |")))
+    with pytest.raises(SpecTableError, match="bad or repeated"):
+        compute_protocols(parse_spec_tables(_doc(*BASE, NAMES + "\n| `e1` | event | | again | R1 |")))
