@@ -173,6 +173,9 @@ class Protocol:
 
 # -- reading SPEC.md's tables (R615-R618) --------------------------------------------------------
 
+#: R615: marked tables that are not protocol tables (read by tests and tools, not by the loader): R1114.
+OTHER_TABLES = ("messages",)
+
 #: R615: the line that introduces a normative table.
 TABLE_MARKER = re.compile(r"^<!--\s*table:\s*(?P<name>[a-z0-9 -]+?)\s*-->\s*$")
 
@@ -521,7 +524,7 @@ def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
             own = {(c["kind"], c["name"], c["module"]) for c in names_t.records()} if names_t is not None else set()
             _check_names(protocol, own, names_t.line if names_t is not None else index.line)
         out[name] = protocol
-    unused = sorted(set(tables) - used)
+    unused = sorted(set(tables) - used - set(OTHER_TABLES))
     if unused:
         raise SpecTableError(f"SPEC.md: tables no protocol reads: {', '.join(unused)} (R615)")
     return out

@@ -263,3 +263,66 @@ def test_R1205_run_configuration_has_exactly_the_fields_the_text_names(tmp_path)
     assert cfg["options"] == {"protocol": "hcp", "keyframe_interval": 100, "budget": None,
                               "options": {"deadlock": "timeout", "timeout": 40}}
     assert cfg["spec_version"] == SPEC_VERSION and isinstance(cfg["ostlab_version"], str)
+
+
+# -- R1114, R1103-R1105: message kinds, payloads, record field orders ------------------------------------------
+def _messages_table():
+    from ostlab.spec.machines import get_spec_tables
+
+    rows = {}
+    for c in get_spec_tables()["messages"].records():
+        for protocol in c["protocols"].split(", "):
+            rows[(protocol, c["kind"])] = (c["payload"].split(", "), c["sent by"].split(", "), c["to"])
+    return rows
+
+
+@pytest.mark.parametrize("protocol, extra", CASES + [("hcp", (("deadlock", "timeout"),))])
+def test_R1114_R1103_every_message_has_the_kind_and_payload_of_the_table(protocol, extra):
+    from ostlab.spec.machines import PROTOCOLS
+
+    table = _messages_table()
+    s = generate_scenario(agents=4, objects=7, seed=5, nmax=4, area=Area(16, 8))
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol=protocol, extra=extra), sink)
+    p = PROTOCOLS[protocol]
+    last_fsa_action = {}
+    seen = set()
+    for t, _, r in reversed(sink.events):  # the row whose fsa record follows a send sent it (R617)
+        if t == "fsa" and r["module"] != "agent":
+            row = next(x for x in p.module(r["module"]).transitions
+                       if (x.source, x.event, x.target) == (r["from"], r["event"], r["to"]))
+            last_fsa_action[r["agent"]] = row.action
+        elif t == "message_sent":
+            payload, senders, to = table[(protocol, r["kind"])]
+            assert sorted(r["payload"]) == sorted(payload), r
+            assert last_fsa_action[r["from"]] in senders, r
+            assert r["to"] == sorted(r["to"]) and r["deliver_at"] == r["step"] + s.latency
+            if to == "every other agent":
+                assert r["to"] == [j for j in range(s.agents) if j != r["from"]]
+            elif to.startswith("agent 0"):
+                assert r["to"] == [0] and r["from"] != 0
+            else:
+                assert len(r["to"]) == 1
+            seen.add(r["kind"])
+    assert seen == {k for (q, k) in table if q == protocol} - ({"release", "accept"} - seen)
+
+
+def test_R1114_negative_control_a_wrong_payload_is_seen():
+    table = _messages_table()
+    assert sorted(["step", "found"]) != sorted(table[("ccp", "search_done")][0])
+
+
+def test_R1105_R1104_record_field_orders(spec_runs):
+    for v, events in spec_runs.values():
+        objects = parse_scenario(v["request"]["scenario"]).objects
+        for t, _, r in events:
+            if t == "object":
+                o = objects[r["object"]]
+                assert tuple(r["position"]) == (o.destination if r["event"] == "delivered" else o.location)
+            if t == "decision":
+                assert [a for a, _ in r["selections"]] == sorted(a for a, _ in r["selections"])
+                assert r["assigned"] == sorted(r["assigned"]) and r["threshold"] == r["start"]
+            if t == "object" and r["event"] == "delivered":
+                assert r["agents"] == sorted(r["agents"])
+        ids = [r["id"] for t, _, r in events if t == "message_sent"]
+        assert ids == list(range(len(ids)))  # R504: numbered from 0 in sending order
