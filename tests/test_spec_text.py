@@ -326,3 +326,21 @@ def test_R1105_R1104_record_field_orders(spec_runs):
                 assert r["agents"] == sorted(r["agents"])
         ids = [r["id"] for t, _, r in events if t == "message_sent"]
         assert ids == list(range(len(ids)))  # R504: numbered from 0 in sending order
+
+
+def test_R1115_a_run_ends_before_the_first_step_a_check_holds():
+    s = generate_scenario(agents=3, objects=5, seed=2, nmax=3, area=Area(12, 6))
+    full = run_scenario(s, RunOptions()).summary
+    assert full["verdict"] == "finished" and full["steps"] == full["makespan"] + 1  # all FINISH after the last step
+    cut = run_scenario(s, RunOptions(budget=7)).summary
+    assert cut["verdict"] == "did_not_terminate" and cut["steps"] == 8  # steps 0..budget are run
+    sink = ListSink()
+    dead = run_scenario(parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
+                                        "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                                                    {"location": [12, 2], "destination": [18, 8],
+                                                     "agents_needed": 2}]}),
+                        RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink).summary
+    last = max(st for t, st, _ in sink.events if t != "summary")
+    # R1333's scenario: the last change is in step 13, so the check before step 14 ends it (as R1709's
+    # counterexample reaches the start of step 14)
+    assert dead["verdict"] == "deadlock" and (last, dead["steps"]) == (13, 14)
