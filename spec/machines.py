@@ -22,7 +22,7 @@ import hashlib
 import json
 import os
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, MutableMapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -554,11 +554,21 @@ def get_protocols() -> dict[str, Protocol]:
     return compute_protocols(get_spec_tables())
 
 
-class _Protocols(Mapping):
-    """``PROTOCOLS``: every protocol's tables by name, parsed from SPEC.md on first access."""
+class _Protocols(MutableMapping):
+    """``PROTOCOLS``: every protocol's tables by name, parsed from SPEC.md on first access.
+
+    It can be added to, as the dict it replaces could (tests register a variant logic under a new
+    name with the tables of an existing protocol); :func:`get_protocol` sees the additions.
+    """
 
     def __getitem__(self, name: str) -> Protocol:
         return get_protocols()[name]
+
+    def __setitem__(self, name: str, protocol: Protocol) -> None:
+        get_protocols()[name] = protocol
+
+    def __delitem__(self, name: str) -> None:
+        del get_protocols()[name]
 
     def __iter__(self) -> Iterator[str]:
         return iter(get_protocols())
@@ -570,8 +580,8 @@ class _Protocols(Mapping):
         return f"PROTOCOLS({', '.join(self)})"
 
 
-#: Every protocol's tables by name (a read-only mapping, filled from SPEC.md on first use).
-PROTOCOLS: Mapping[str, Protocol] = _Protocols()
+#: Every protocol's tables by name (a mapping filled from SPEC.md on first use).
+PROTOCOLS: MutableMapping[str, Protocol] = _Protocols()
 
 #: The named tables kept for readers of the code: name -> (protocol, part).
 _NAMED = {
