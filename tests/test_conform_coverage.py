@@ -99,6 +99,8 @@ def test_an_implementation_writing_an_invalid_trace_fails_R1863_R1868(corpus, tm
 def test_every_protocol_and_hcp_scheme_at_the_run_level_R1873(features):
     assert _have(features, "run:protocol:") == set(RUN_PROTOCOLS) == {"ccp", "ccp-batch", "ccp-coordinator", "hcp"}
     assert _have(features, "run:hcp-deadlock:") == set(PROTOCOL_OPTIONS["deadlock"][2])
+    assert _have(features, "run:option:") == set(PROTOCOL_OPTIONS)  # every protocol option given somewhere
+    assert {"finished", "deadlock", "did_not_terminate"} <= _have(features, "verdict:")
 
 
 def test_agent_level_covers_every_protocol_the_player_plays_R1872_R1874(features):

@@ -120,7 +120,7 @@ def test_records_agree_with_the_world_and_each_other_R1878(protocol, extra):
     lying = ev[:sd] + [(t, st, dict(r, payload=dict(r["payload"], found=r["payload"]["found"] + 1)))] + ev[sd + 1:]
     assert any(v.startswith("R501: ") and "search_done says it found" in v for v in check_records(lying, s, protocol))
     sched = [i for i, e in enumerate(ev) if e[0] == "schedule"]
-    if sched:
+    if sched and protocol != "ccp-batch":  # ccp-batch may report twice in a step (R1423)
         i = sched[0]
         doubled = ev[:i + 1] + [ev[i]] + ev[i + 1:]
         assert any("adopts two schedules in one step" in v for v in check_records(doubled, s, protocol))

@@ -187,6 +187,7 @@ def get_vector_features(data: dict) -> set[str]:
         out.add(f"agent:plays-{len(data['agents'])}-of-{scenario.agents}")
     out |= _scenario_features(scenario)
     out.add(f"{level}:protocol:{options.protocol}")
+    out |= {f"{level}:option:{name}" for name, _ in options.extra}
     if options.protocol == "hcp":
         out.add(f"{level}:hcp-deadlock:{options.option('deadlock', 'priority')}")
     try:

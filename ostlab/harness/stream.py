@@ -194,7 +194,7 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
                 {"object": r.get("opt"), "agents": r.get("assigned"), "start": r.get("start"), "finish": r.get("finish")})
         elif topic == TOPIC_SCHEDULE:
             j = r.get("agent")
-            if (j, step) in adopted:
+            if (j, step) in adopted and protocol != "ccp-batch":  # R1423: ccp-batch reports once more
                 out.append(f"R1105: {where}: agent {j} adopts two schedules in one step")
             adopted.add((j, step))
             want = decided.get(j) or told.get(j) or []
@@ -555,8 +555,10 @@ def check_summary(events: list[Event], summary: dict | None, scenario, protocol:
     verdict = rec.get("verdict")
     expect("terminated", verdict == "finished")
     expect("steps", log_step)
-    if isinstance(rec.get("steps"), int) and last != rec["steps"] - 1:
-        out.append(f"R1107: the last step with events is {last}, expected steps - 1 = {rec['steps'] - 1}")
+    if isinstance(rec.get("steps"), int) and (last > rec["steps"] - 1 or (verdict == "finished" and
+                                                                         last != rec["steps"] - 1)):
+        out.append(f"R1107: the last step with events is {last}, expected steps - 1 = {rec['steps'] - 1}"
+                   + ("" if verdict == "finished" else " or earlier"))
     expect("budget", budget)
     expect("protocol", protocol)
     expect("objects", len(scenario.objects))

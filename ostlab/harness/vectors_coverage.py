@@ -58,6 +58,19 @@ RUN_COVERAGE: list[tuple[str, str, str, dict, dict, int]] = [
      dict(n=4, m=5, seed=4, nmax=2, w=12, h=6, partition=(4, 1)), 10),
     ("same-step-same-cell", "two objects delivered in the same step at the same cell; selection, Opt and "
      "assignment ties decide (R704, R705)", "ccp", {}, dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), 10),
+    ("hcp-does-not-terminate", "HCP under timeout whose requests keep timing out: the step budget ends the run "
+     "(R903, R1350; verdict did_not_terminate, the summary's detail names the stuck agents)", "hcp",
+     {"deadlock": "timeout"}, dict(n=3, m=4, seed=58, nmax=3, w=6, h=6), 50),
+    ("hcp-timeout-and-backoff-given", "HCP under timeout with the timeout and backoff given (R1332, R1333)",
+     "hcp", {"deadlock": "timeout", "timeout": 6, "backoff": 2}, dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), 25),
+    ("hcp-3x2-range-2", "HCP (priority) with N=6 in a 3x2 partition and sensor range 2", "hcp",
+     {"deadlock": "priority"}, dict(n=6, m=6, seed=1, nmax=3, w=12, h=8, r=2), 20),
+    ("ccp-batch-size-1-latency-2", "ccp-batch with batch size 1 and latency 2: a batch per announced object",
+     "ccp-batch", {"batch_size": 1}, dict(n=3, m=5, seed=2, nmax=2, w=10, h=8, lat=2), 20),
+    ("ccp-batch-size-3-range-2", "ccp-batch with batch size 3, N=4 in a 2x2 partition, sensor range 2",
+     "ccp-batch", {"batch_size": 3}, dict(n=4, m=7, seed=5, nmax=3, w=12, h=8, r=2), 20),
+    ("ccp-coordinator-2x2-latency-3", "ccp-coordinator with N=4 in a 2x2 partition and latency 3",
+     "ccp-coordinator", {}, dict(n=4, m=5, seed=2, nmax=3, w=8, h=6, lat=3), 20),
 ]
 
 #: R1874: agent vectors: (name, description, scenario arguments, played agents[, protocol: ccp]).
