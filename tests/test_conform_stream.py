@@ -124,3 +124,33 @@ def test_records_agree_with_the_world_and_each_other_R1878(protocol, extra):
         i = sched[0]
         doubled = ev[:i + 1] + [ev[i]] + ev[i + 1:]
         assert any("adopts two schedules in one step" in v for v in check_records(doubled, s, protocol))
+
+
+def test_random_reference_runs_break_no_rule_R1863_R1864():
+    """No false alarm: reference runs of random scenarios under every protocol and HCP scheme, with
+    N = 1..6, M = 0..7, sensor ranges 0-2, latencies 1-3 and keyframe intervals 1-50, break none of
+    the run level's rules (PCG64 seed 7: the same sample every run)."""
+    import numpy as np
+
+    from ostlab.harness.run_level import check_trace, get_run_options
+    from ostlab.harness.vectors_coverage import _options, _scenario
+
+    rng = np.random.Generator(np.random.PCG64(7))
+    cases = [("ccp", {}), ("ccp-coordinator", {}), ("ccp-batch", {"batch_size": 1}), ("ccp-batch", {"batch_size": 3}),
+             ("hcp", {"deadlock": "none"}), ("hcp", {"deadlock": "priority"}), ("hcp", {"deadlock": "timeout"})]
+    checked = 0
+    for i in range(28):
+        protocol, popts = cases[i % len(cases)]
+        n, m = int(rng.integers(1, 7)), int(rng.integers(0, 8))
+        s = _scenario(n=n, m=m, seed=int(rng.integers(0, 1000)), nmax=int(rng.integers(1, 4)), w=int(rng.integers(6, 13)),
+                      h=int(rng.integers(4, 10)), r=int(rng.integers(0, 3)), lat=int(rng.integers(1, 4)))
+        options = _options(protocol, popts, int(rng.choice([1, 3, 10, 50])))
+        sink = ListSink()
+        result = run_scenario(s, get_run_options(options), sink)
+        mine = [r for t, _, r in sink.events if t == "schedule" and r["agent"] == 0]
+        expect = {"verdict": result.verdict, "makespan": result.summary["makespan"],
+                  "schedule": mine[-1]["schedule"] if mine else None,
+                  "schedule_makespan": mine[-1]["makespan"] if mine else None}
+        assert check_trace(sink.events, result.summary, expect, protocol, s, options) == [], (protocol, popts, i)
+        checked += 1
+    assert checked == 28
