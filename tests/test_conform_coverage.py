@@ -64,14 +64,14 @@ def test_reference_traces_break_no_rule_R1863_R1864(corpus):
     assert checked >= 15
 
 
-@pytest.mark.parametrize("name,rule", [("run-001-late-delivery", "R503"), ("run-012-uncompressed-chunks", "R1206")])
+@pytest.mark.parametrize("name,rule", [("late-delivery", "R503"), ("uncompressed-chunks", "R1206")])
 def test_an_implementation_writing_an_invalid_trace_fails_R1863_R1868(corpus, tmp_path, name, rule, monkeypatch):
     """Through the harness: a late delivery fails; uncompressed chunks fail though the events are exact."""
     root = tmp_path / "c"
     shutil.copytree(corpus.root, root)
     manifest = json.loads((root / "MANIFEST.json").read_text())
     base = corpus.invalid[0].data
-    vid = f"invalid/{name}"
+    vid = next(v.id for v in corpus.invalid if v.id.endswith(name))
     # a one-vector corpus: the base scenario's run vector, whose reference is the invalid traces' base
     entry = {"id": "run/900-base", "file": "run/900-base.json", "level": "run", "kind": "positive"}
     body = {"format": "ostlab-vector/1", "id": "run/900-base", "level": "run", "kind": "positive",
@@ -99,6 +99,8 @@ def test_an_implementation_writing_an_invalid_trace_fails_R1863_R1868(corpus, tm
 def test_every_protocol_and_hcp_scheme_at_the_run_level_R1873(features):
     assert _have(features, "run:protocol:") == set(RUN_PROTOCOLS) == {"ccp", "ccp-batch", "ccp-coordinator", "hcp"}
     assert _have(features, "run:hcp-deadlock:") == set(PROTOCOL_OPTIONS["deadlock"][2])
+    assert _have(features, "run:option:") == set(PROTOCOL_OPTIONS)  # every protocol option given somewhere
+    assert {"finished", "deadlock", "did_not_terminate"} <= _have(features, "verdict:")
 
 
 def test_agent_level_covers_every_protocol_the_player_plays_R1872_R1874(features):
@@ -145,7 +147,8 @@ def test_serve_offers_each_protocol_as_a_feature_R1869(corpus):
     init = Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["run"]})
     needed = {f for v in corpus.vectors for f in v.requires}
     assert needed <= set(init["features"])
-    assert {f"protocol:{p}" for p in RUN_PROTOCOLS} == set(init["features"])
+    assert {f"protocol:{p}" for p in RUN_PROTOCOLS} | {f"agent:{p}" for p in AGENT_PROTOCOLS} == set(init["features"])
+    assert {"agent:ccp", "agent:ccp-coordinator"} <= set(init["features"])
 
 
 # -- R1860, R1871: corpus defects ---------------------------------------------------------------------

@@ -33,7 +33,7 @@ def _run(protocol="ccp", extra=(), seed=11, latency=1, kf=5):
 def test_the_reference_keeps_every_stream_rule_R1865_R1866_R1867(protocol, extra):
     s, ev, summary, engine = _run(protocol, extra, latency=2)
     assert check_messages(ev, latency=2, n_agents=3, steps=summary["steps"]) == []
-    assert check_summary(ev, summary, s, protocol, engine.budget) == []
+    assert check_summary(ev, summary, s, protocol, engine.budget, dict(extra)) == []
     assert check_step_order(ev, protocol) == []
     assert check_keyframes(ev, s, protocol, 5, summary["steps"], engine.keyframe()) == []
 
@@ -99,3 +99,58 @@ def test_order_within_a_step_R605_R1108_R1867():
     assert nxt is None and any("an event after the move phase's pickups" in v for v in check_step_order(early, "ccp"))
     a = next(i for i, e in enumerate(ev) if e[0] == "fsa" and e[2]["module"] == "agent")
     assert check_step_order(ev[:a] + ev[a + 1:], "ccp")[0].startswith("R605: ")
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_records_agree_with_the_world_and_each_other_R1878(protocol, extra):
+    from ostlab.harness.stream import check_records
+
+    s, ev, _, _ = _run(protocol, extra)
+    assert check_records(ev, s, protocol) == []
+    p = next(i for i, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "pickup")
+    t, st, r = ev[p]
+    short = ev[:p] + [(t, st, dict(r, agents=r["agents"][:-1] if len(r["agents"]) > 1 else r["agents"] * 2))] + ev[p + 1:]
+    assert any(v.startswith("R1104: ") for v in check_records(short, s, protocol))
+    d = next(i for i, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "delivered")
+    t, st, r = ev[d]
+    twice = ev[:d + 1] + [ev[d]] + ev[d + 1:]
+    assert any("delivered without a pickup before, or twice" in v for v in check_records(twice, s, protocol))
+    sd = next(i for i, e in enumerate(ev) if e[0] == "message_sent" and e[2]["kind"] == "search_done")
+    t, st, r = ev[sd]
+    lying = ev[:sd] + [(t, st, dict(r, payload=dict(r["payload"], found=r["payload"]["found"] + 1)))] + ev[sd + 1:]
+    assert any(v.startswith("R501: ") and "search_done says it found" in v for v in check_records(lying, s, protocol))
+    sched = [i for i, e in enumerate(ev) if e[0] == "schedule"]
+    if sched and protocol != "ccp-batch":  # ccp-batch may report twice in a step (R1423)
+        i = sched[0]
+        doubled = ev[:i + 1] + [ev[i]] + ev[i + 1:]
+        assert any("adopts two schedules in one step" in v for v in check_records(doubled, s, protocol))
+
+
+def test_random_reference_runs_break_no_rule_R1863_R1864():
+    """No false alarm: reference runs of random scenarios under every protocol and HCP scheme, with
+    N = 1..6, M = 0..7, sensor ranges 0-2, latencies 1-3 and keyframe intervals 1-50, break none of
+    the run level's rules (PCG64 seed 7: the same sample every run)."""
+    import numpy as np
+
+    from ostlab.harness.run_level import check_trace, get_run_options
+    from ostlab.harness.vectors_coverage import _options, _scenario
+
+    rng = np.random.Generator(np.random.PCG64(7))
+    cases = [("ccp", {}), ("ccp-coordinator", {}), ("ccp-batch", {"batch_size": 1}), ("ccp-batch", {"batch_size": 3}),
+             ("hcp", {"deadlock": "none"}), ("hcp", {"deadlock": "priority"}), ("hcp", {"deadlock": "timeout"})]
+    checked = 0
+    for i in range(28):
+        protocol, popts = cases[i % len(cases)]
+        n, m = int(rng.integers(1, 7)), int(rng.integers(0, 8))
+        s = _scenario(n=n, m=m, seed=int(rng.integers(0, 1000)), nmax=int(rng.integers(1, 4)), w=int(rng.integers(6, 13)),
+                      h=int(rng.integers(4, 10)), r=int(rng.integers(0, 3)), lat=int(rng.integers(1, 4)))
+        options = _options(protocol, popts, int(rng.choice([1, 3, 10, 50])))
+        sink = ListSink()
+        result = run_scenario(s, get_run_options(options), sink)
+        mine = [r for t, _, r in sink.events if t == "schedule" and r["agent"] == 0]
+        expect = {"verdict": result.verdict, "makespan": result.summary["makespan"],
+                  "schedule": mine[-1]["schedule"] if mine else None,
+                  "schedule_makespan": mine[-1]["makespan"] if mine else None}
+        assert check_trace(sink.events, result.summary, expect, protocol, s, options) == [], (protocol, popts, i)
+        checked += 1
+    assert checked == 28

@@ -8,6 +8,8 @@ the earlier vectors did not (the coverage test recomputes what each vector cover
 
 from __future__ import annotations
 
+import copy
+import functools
 import hashlib
 import json
 import tempfile
@@ -17,7 +19,7 @@ from typing import Any, Callable
 from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ..spec.world import Area
 
-__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors"]
+__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world"]
 
 
 def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
@@ -56,10 +58,23 @@ RUN_COVERAGE: list[tuple[str, str, str, dict, dict, int]] = [
      dict(n=4, m=5, seed=4, nmax=2, w=12, h=6, partition=(4, 1)), 10),
     ("same-step-same-cell", "two objects delivered in the same step at the same cell; selection, Opt and "
      "assignment ties decide (R704, R705)", "ccp", {}, dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), 10),
+    ("hcp-does-not-terminate", "HCP under timeout whose requests keep timing out: the step budget ends the run "
+     "(R903, R1350; verdict did_not_terminate, the summary's detail names the stuck agents)", "hcp",
+     {"deadlock": "timeout"}, dict(n=3, m=4, seed=58, nmax=3, w=6, h=6), 50),
+    ("hcp-timeout-and-backoff-given", "HCP under timeout with the timeout and backoff given (R1332, R1333)",
+     "hcp", {"deadlock": "timeout", "timeout": 6, "backoff": 2}, dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), 25),
+    ("hcp-3x2-range-2", "HCP (priority) with N=6 in a 3x2 partition and sensor range 2", "hcp",
+     {"deadlock": "priority"}, dict(n=6, m=6, seed=1, nmax=3, w=12, h=8, r=2), 20),
+    ("ccp-batch-size-1-latency-2", "ccp-batch with batch size 1 and latency 2: a batch per announced object",
+     "ccp-batch", {"batch_size": 1}, dict(n=3, m=5, seed=2, nmax=2, w=10, h=8, lat=2), 20),
+    ("ccp-batch-size-3-range-2", "ccp-batch with batch size 3, N=4 in a 2x2 partition, sensor range 2",
+     "ccp-batch", {"batch_size": 3}, dict(n=4, m=7, seed=5, nmax=3, w=12, h=8, r=2), 20),
+    ("ccp-coordinator-2x2-latency-3", "ccp-coordinator with N=4 in a 2x2 partition and latency 3",
+     "ccp-coordinator", {}, dict(n=4, m=5, seed=2, nmax=3, w=8, h=6, lat=3), 20),
 ]
 
-#: R1874: agent vectors (CCP): (name, description, scenario arguments, played agents).
-AGENT_COVERAGE: list[tuple[str, str, dict, list[int]]] = [
+#: R1874: agent vectors: (name, description, scenario arguments, played agents[, protocol: ccp]).
+AGENT_COVERAGE: list[tuple] = [
     ("partition-2x2-range-0", "N=4 in a 2x2 partition, sensor range 0; the implementation plays agent 3",
      dict(n=4, m=5, seed=2, nmax=2, w=8, h=6, r=0), [3]),
     ("range-2-several-found", "N=6, sensor range 2, base (5, 3): several objects found in one step; the "
@@ -68,7 +83,19 @@ AGENT_COVERAGE: list[tuple[str, str, dict, list[int]]] = [
      dict(n=4, m=5, seed=4, nmax=2, w=12, h=6, lat=3, partition=(4, 1)), [0]),
     ("same-step-same-cell", "two objects delivered in one step at one cell; the implementation plays agent 2",
      dict(n=3, m=6, seed=52, nmax=2, w=8, h=6), [2]),
+    ("coordinator-plays-0", "ccp-coordinator (R1410-R1415): the implementation plays the coordinator, agent 0",
+     dict(n=3, m=4, seed=1, nmax=2, w=10, h=8), [0], "ccp-coordinator"),
+    ("coordinator-plays-others", "ccp-coordinator, latency 2: the implementation plays agents 1 and 2, which "
+     "send selections to agent 0 and apply its results", dict(n=3, m=5, seed=3, nmax=3, w=10, h=8, lat=2), [1, 2],
+     "ccp-coordinator"),
 ]
+
+
+def get_world(s) -> dict:
+    """R1821: what an agent knows a priori of scenario ``s`` (the partition always given, R401)."""
+    cols, rows = s.partition_shape
+    return {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
+            "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
 
 
 def _options(protocol: str, popts: dict, kf: int) -> dict:
@@ -122,7 +149,7 @@ def _expect(events: list, summary: dict) -> dict:
 
 
 def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
-    from .run_level import compute_events_digest
+    from .checks import compute_events_digest
 
     out, blobs = [], {}
     for k, (name, desc, protocol, popts, sargs, kf) in enumerate(RUN_COVERAGE, start=first):
@@ -144,17 +171,18 @@ def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
 def _agent_vectors(first: int) -> list[dict]:
     from ..refimpl.engine import RunOptions, run_scenario
     from ..spec.events import ListSink
-    from .vectors import _world
 
     out = []
-    for k, (name, desc, sargs, played) in enumerate(AGENT_COVERAGE, start=first):
+    for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first):
+        protocol = rest[0] if rest else "ccp"
         s = _scenario(**sargs)
         sink = ListSink()
-        result = run_scenario(s, RunOptions(), sink)
+        result = run_scenario(s, RunOptions(protocol=protocol), sink)
+        requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
-            "rules": ["R1820", "R1827", "R1874"], "requires": ["protocol:ccp"], "protocol": "ccp",
-            "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
+            "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
+            "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": _expect(sink.events, result.summary),
         })
     return out
@@ -279,6 +307,52 @@ def _missing_realization(ev: list) -> list:
     return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[2]["module"] == "agent" and e[1] > 0, edit)
 
 
+def _wrong_selection_payload(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, payload=dict(r["payload"], object=(r["payload"]["object"] + 1) % 4)))
+    return _edit_first(ev, lambda i, e: e[0] == "message_sent" and e[2]["kind"] == "select", edit)
+
+
+def _target_changed_on_reach(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, target=(r["target"] + 1) % 4))
+    return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[2]["module"] == "motion" and e[2]["event"] == "reach",
+                       edit)
+
+
+def _delivered_beside(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        x, y = r["position"]
+        out[i] = (t, s, dict(r, position=[x + 1 if x == 0 else x - 1, y]))
+    return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "delivered", edit)
+
+
+def _schedule_not_the_decisions(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        sched = [dict(x) for x in r["schedule"]]
+        sched[0]["start"] += 1
+        out[i] = (t, s, dict(r, schedule=sched))
+    return _edit_first(ev, lambda i, e: e[0] == "schedule", edit)
+
+
+def _record_step_differs(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, step=s + 1))
+    return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "pickup", edit)
+
+
+def _fsa_without_from(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, {k: v for k, v in r.items() if k != "from"})
+    return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[1] > 0, edit)
+
+
 class _Patch:
     def __init__(self, undo: Callable[[], None], drop_summary: bool = False):
         self.undo = undo
@@ -359,6 +433,18 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
      _agents_out_of_order, None),
     ("missing-global-transition", "R605", "a realizing row without its agent transition", _missing_realization,
      None),
+    ("select-names-another-object", "R501", "a select message names another object than its sender's "
+     "decision lists", _wrong_selection_payload, None),
+    ("target-changes-on-reach", "R1102", "a motion reach row records another target", _target_changed_on_reach,
+     None),
+    ("delivered-beside-the-destination", "R1104", "a delivery recorded one cell off the destination",
+     _delivered_beside, None),
+    ("schedule-not-the-decisions", "R1105", "a schedule record whose first entry starts a step later than the "
+     "decision that made it", _schedule_not_the_decisions, None),
+    ("record-step-differs", "R1101", "a pickup record whose step field is not the step it is logged in",
+     _record_step_differs, None),
+    ("fsa-without-from", "R1204", "an fsa record without its from field (it breaks spec/schemas/fsa.json)",
+     _fsa_without_from, None),
     ("uncompressed-chunks", "R1206", "chunks written without compression", None, _uncompressed),
     ("channels-in-another-order", "R1204", "the channels registered in reverse order (ids no longer fixed by the "
      "topic)", None, _channels_reversed),
@@ -371,41 +457,70 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
 ]
 
 
-def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
-    from .run_level import compute_events_digest, judge_trace_events
+#: R1870: the HCP run some invalid traces are made from (deadlock scheme priority, partners by metric).
+INVALID_BASE_HCP = dict(n=4, m=5, seed=0, nmax=3, w=10, h=8, lat=2)
 
-    s = _scenario(**INVALID_BASE)
-    options = _options("ccp", {}, INVALID_KF)
-    ref_raw, ref_events, ref_summary = _record(s, options)
-    base_id = "invalid/run-000-reference"
-    blobs = {base_id + ".mcap": ref_raw}
-    request = {"type": "run", "scenario": scenario_to_json(s), "options": options}
-    expect_base = {"trace": base_id + ".mcap", "digest": compute_events_digest(ref_events),
-                   **_expect(ref_events, ref_summary)}
-    out = []
-    for k, (name, rule, desc, edit, patch) in enumerate(INVALID_TRACES, start=1):
-        vid = f"invalid/run-{k:03d}-{name}"
-        raw, _, _ = _record(s, options, edit, patch)
-        blobs[vid + ".mcap"] = raw
-        with tempfile.TemporaryDirectory() as tmp:
-            path = str(Path(tmp) / "t.mcap")
-            Path(path).write_bytes(raw)
-            violations = judge_trace_events(path, request, expect_base)
-        mine = [v for v in violations if v.startswith(rule + ":")]
-        if not mine:
-            raise AssertionError(f"{vid}: the validator does not catch it as {rule}: {violations[:3]}")
-        out.append({"id": vid, "level": "run", "kind": "invalid", "description": desc, "rules": [rule, "R1870"],
-                    "request": request,
-                    "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()},
-                              {"file": base_id + ".mcap", "sha256": hashlib.sha256(ref_raw).hexdigest()}],
-                    "expect": {**expect_base, "rule": rule, "reason": mine[0], "invalid_trace": vid + ".mcap"}})
+
+def _wrong_stamp(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        stamp = list(r["payload"]["stamp"])
+        out[i] = (t, s, dict(r, payload=dict(r["payload"], stamp=[stamp[0] + 1, stamp[1]])))
+    return _edit_first(ev, lambda i, e: e[0] == "message_sent" and e[2]["kind"] == "help", edit)
+
+
+#: R1870: invalid traces of the HCP base: (name, rule, description, event edit, writer patch).
+INVALID_TRACES_HCP: list[tuple[str, str, str, Callable | None, Callable | None]] = [
+    ("help-stamp-off-by-one", "R1321", "a help request stamped one step after its object was found", _wrong_stamp,
+     None),
+]
+
+
+def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    from .checks import compute_events_digest
+    from .run_level import judge_trace_events
+
+    bases = [("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10),
+              INVALID_TRACES_HCP)]
+    out, blobs, k = [], {}, 0
+    for base_id, sargs, options, cases in bases:
+        s = _scenario(**sargs)
+        ref_raw, ref_events, ref_summary = _record(s, options)
+        blobs[base_id + ".mcap"] = ref_raw
+        request = {"type": "run", "scenario": scenario_to_json(s), "options": options}
+        expect_base = {"trace": base_id + ".mcap", "digest": compute_events_digest(ref_events),
+                       **_expect(ref_events, ref_summary)}
+        for name, rule, desc, edit, patch in cases:
+            k += 1
+            vid = f"invalid/run-{k:03d}-{name}"
+            raw, _, _ = _record(s, options, edit, patch)
+            blobs[vid + ".mcap"] = raw
+            with tempfile.TemporaryDirectory() as tmp:
+                path = str(Path(tmp) / "t.mcap")
+                Path(path).write_bytes(raw)
+                violations = judge_trace_events(path, request, expect_base)
+            mine = [v for v in violations if v.startswith(rule + ":")]
+            if not mine:
+                raise AssertionError(f"{vid}: the validator does not catch it as {rule}: {violations[:3]}")
+            out.append({"id": vid, "level": "run", "kind": "invalid", "description": desc, "rules": [rule, "R1870"],
+                        "request": request,
+                        "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()},
+                                  {"file": base_id + ".mcap", "sha256": hashlib.sha256(ref_raw).hexdigest()}],
+                        "expect": {**expect_base, "rule": rule, "reason": mine[0], "invalid_trace": vid + ".mcap"}})
     return out, blobs
 
 
 def build_coverage_vectors(first_run: int, first_agent: int, first_negative_run: int
                            ) -> tuple[list[dict], list[dict], dict[str, bytes]]:
     """R1873-R1875: (vectors, invalid traces, blobs) appended to the corpus; numbering continues the
-    existing vectors'."""
+    existing vectors'.  Built once per process (the result is deterministic, R1842); callers get copies."""
+    vectors, invalid, blobs = _build(first_run, first_agent, first_negative_run)
+    return copy.deepcopy(vectors), copy.deepcopy(invalid), dict(blobs)
+
+
+@functools.lru_cache(maxsize=2)
+def _build(first_run: int, first_agent: int, first_negative_run: int) -> tuple[list, list, dict]:
     run, blobs = _run_vectors(first_run)
     invalid, iblobs = _invalid_vectors()
     blobs.update(iblobs)
