@@ -344,3 +344,12 @@ def test_R1115_a_run_ends_before_the_first_step_a_check_holds():
     # R1333's scenario: the last change is in step 13, so the check before step 14 ends it (as R1709's
     # counterexample reaches the start of step 14)
     assert dead["verdict"] == "deadlock" and (last, dead["steps"]) == (13, 14)
+
+
+def test_R1901_the_fast_engine_reports_every_spec_vectors_stream(spec_runs):
+    from ostlab.refimpl.fastengine import run_scenario_fast
+
+    for name, _, _, protocol, scen, kf in _spec_run_cases():
+        sink = ListSink()
+        run_scenario_fast(parse_scenario(scen), RunOptions(protocol=protocol, keyframe_interval=kf), sink)
+        assert sink.events == spec_runs[name][1], name
