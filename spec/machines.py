@@ -308,7 +308,11 @@ def get_spec_tables() -> dict[str, SpecTable]:
     """
     package = resources.files(__package__)
     raw = package.joinpath("SPEC.md").read_bytes()
-    key = hashlib.sha256(raw + b"\0" + package.joinpath("machines.py").read_bytes()).hexdigest()
+    try:
+        loader = package.joinpath("machines.py").read_bytes()
+    except OSError:  # installed without its source: no key to trust, so no cache
+        return parse_spec_tables(raw.decode("utf-8"))
+    key = hashlib.sha256(raw + b"\0" + loader).hexdigest()
     path = get_table_cache_path(key)
     cached = _read_table_cache(path, key) if path is not None else None
     if cached is not None:
