@@ -134,7 +134,7 @@ def _explain(topic: str, rec: dict, phase: str) -> tuple[str, str]:
 
 def compute_worked_example() -> str:
     """R2101-R2105: the generated Markdown of SPEC.md chapter 21, between its markers."""
-    from .harness.run_level import compute_events_digest
+    from .harness.checks import compute_events_digest
 
     s = parse_scenario(WORKED_EXAMPLE_SCENARIO)
     events, phases = compute_worked_events(s)
@@ -168,7 +168,7 @@ def compute_worked_example() -> str:
     lines += ["", f"**R2104** The stream's event digest (CONFORMANCE.md R1814) is `{digest}`. An "
               "implementation that reports these records, in this order, has this digest; "
               f"`sha256` of the {len(events)} lines `[topic, step, record]` as canonical JSON, each ending in a "
-              "newline.", "", END]
+              "newline. The corpus vector `run/spec-005-worked-example` is this run (CONFORMANCE.md R1813).", "", END]
     return "\n".join(lines)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from importlib import resources
+from pathlib import Path
 
 from ostlab import worked_example as wx
 from ostlab.harness.run_level import compute_events_digest
@@ -60,3 +61,12 @@ def test_R2102_derived_values_match_the_scenario():
     ends = [a["search_end"] for a in summary["agents"]]
     assert f"T = {ends}" in text and f"S = {summary['coordination_start']}" in text
     assert f"partition is {s.partition_shape[0]} x {s.partition_shape[1]}" in text
+
+
+def test_R2104_the_corpus_vector_is_the_worked_example():
+    from ostlab.harness.vectors import load_corpus
+
+    v = next(v for v in load_corpus(Path(__file__).parent.parent / "vectors").vectors
+             if v.id == "run/spec-005-worked-example")
+    assert v.data["expect"]["digest"] == compute_events_digest(_plain_events(run_scenario))
+    assert v.data["request"]["options"]["keyframe_interval"] == wx.KEYFRAME_INTERVAL

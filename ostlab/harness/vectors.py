@@ -511,6 +511,9 @@ def _spec_scenario(agents: int, objects: list[tuple], width: int, height: int, *
 
 def _spec_run_cases() -> list[tuple]:
     """The spec run vectors: (name, description, rules, protocol, scenario, keyframe interval)."""
+    from ..spec.scenario import parse_scenario
+    from ..worked_example import KEYFRAME_INTERVAL, WORKED_EXAMPLE_SCENARIO
+
     return [
     ("two-found-in-one-step", "agent 0 senses two objects in step 1: one firing of the search row and of the "
      "comm row, one record per object in key order (R404, R1109)", ["R404", "R1109", "R617"], "ccp",
@@ -524,6 +527,8 @@ def _spec_run_cases() -> list[tuple]:
     ("base-on-first-waypoint", "sensor range 0 and base (0, 0): agent 0's first waypoint is the base, so the "
      "keyframe of step 0 has waypoint 1 (R405, R1106)", ["R405", "R1106"], "ccp",
      _spec_scenario(2, [(1, 1, 4, 0, 1), (4, 1, 1, 0, 2)], 6, 2, sensor_range=0), 5),
+    ("worked-example", "the run of SPEC.md chapter 21, record by record (R2101-R2104)", ["R2101", "R2103", "R2104"],
+     "ccp", scenario_to_json(parse_scenario(WORKED_EXAMPLE_SCENARIO)), KEYFRAME_INTERVAL),
     ]
 
 
