@@ -346,3 +346,45 @@ def test_R620_names_tables_cover_exactly_the_names_used():
         compute_protocols(parse_spec_tables(_doc(*BASE, NAMES + "\n| `zzz` | event | | never | R1 |")))
     with pytest.raises(SpecTableError, match="bad or repeated"):
         compute_protocols(parse_spec_tables(_doc(*BASE, NAMES + "\n| `e1` | event | | again | R1 |")))
+
+
+def _same_code(f, g) -> bool:
+    def body(fn):
+        c = fn.__code__
+        consts = c.co_consts[1:] if c.co_consts[:1] in ((None,), (fn.__doc__,)) else c.co_consts  # no docstring
+        return c.co_code, consts, c.co_names
+
+    return body(f) == body(g)
+
+
+def _binding_splits(protocol, logic) -> list[str]:
+    """R602, R620: a name the reference binds per module with other code than its generic binding has a
+    per-module entry (what it means differs by module)."""
+    bad = []
+    for m in protocol.modules:
+        for t in m.transitions:
+            for kind, name in (("event", t.event), ("guard", t.guard), ("action", t.action)):
+                own, generic = getattr(logic, f"{kind}_{m.name}_{name}", None), getattr(logic, f"{kind}_{name}", None)
+                if name and own is not None and generic is not None and not _same_code(own, generic):
+                    if protocol.meaning(kind, name, m.name).module != m.name:
+                        bad.append(f"{protocol.name}: {kind} {name} in {m.name}")
+    return bad
+
+
+def test_R620_R602_names_bound_per_module_have_per_module_meanings():
+    from ostlab.refimpl.protocols import LOGICS
+
+    for name in ("ccp", "hcp", "ccp-coordinator", "ccp-batch"):
+        assert _binding_splits(PROTOCOLS[name], LOGICS[name]) == [], name
+
+
+def test_R620_negative_control_a_module_split_without_its_own_entry_is_caught():
+    from dataclasses import replace
+
+    from ostlab.refimpl.protocols import LOGICS
+
+    hcp = PROTOCOLS["hcp"]
+    merged = replace(hcp, names=tuple(n for n in hcp.names if not (n.name == "accepted" and n.module == "comm")))
+    merged = replace(merged, names=tuple(replace(n, module="") if (n.name, n.module) == ("accepted", "motion") else n
+                                         for n in merged.names))
+    assert any("accepted" in v for v in _binding_splits(merged, LOGICS["hcp"]))
