@@ -18,14 +18,19 @@ SPEC.md once and caches the result.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
+import os
 import re
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, MutableMapping
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 
 from .errors import InterpreterBug
 
 __all__ = [
+    "NameMeaning",
     "RecordPattern",
     "Transition",
     "Machine",
@@ -59,6 +64,7 @@ __all__ = [
     "get_spec_tables",
     "parse_spec_tables",
     "compute_protocols",
+    "compute_protocols_json",
     "compute_global_state",
     "is_records_match",
     "machine_to_graph",
@@ -135,6 +141,17 @@ class ProjectionRule:
     state: str
 
 
+@dataclass(frozen=True, slots=True)
+class NameMeaning:
+    """R620: what one name of a protocol's tables means (``module`` empty: in every module using it)."""
+
+    name: str
+    kind: str  # event, guard, action or activity
+    module: str
+    meaning: str
+    rules: str
+
+
 @dataclass(frozen=True)
 class Protocol:
     """A protocol's tables: the global FSA, one FSA per module, and the projection between them."""
@@ -143,12 +160,21 @@ class Protocol:
     global_machine: Machine
     modules: tuple[Machine, ...]  # in the order a step runs them (R606): search, motion, comm
     projection: tuple[ProjectionRule, ...]
+    names: tuple[NameMeaning, ...] = ()  # R620: what each event, guard, action and activity name means
 
     def module(self, name: str) -> Machine:
         return next(m for m in self.modules if m.name == name)
 
+    def meaning(self, kind: str, name: str, module: str) -> NameMeaning | None:
+        """R620: the entry that says what ``name`` means in ``module`` (a module's own entry first)."""
+        found = {(n.kind, n.name, n.module): n for n in self.names}
+        return found.get((kind, name, module)) or found.get((kind, name, ""))
+
 
 # -- reading SPEC.md's tables (R615-R618) --------------------------------------------------------
+
+#: R615: marked tables that are not protocol tables (read by tests and tools, not by the loader): R1114.
+OTHER_TABLES = ("messages",)
 
 #: R615: the line that introduces a normative table.
 TABLE_MARKER = re.compile(r"^<!--\s*table:\s*(?P<name>[a-z0-9 -]+?)\s*-->\s*$")
@@ -236,11 +262,65 @@ def parse_spec_tables(text: str) -> dict[str, SpecTable]:
     return tables
 
 
+#: R615: the cache file format of the parsed tables (bump it when SpecTable changes).
+TABLE_CACHE_FORMAT = "ostlab-spec-tables/1"
+
+
+def get_table_cache_path(key: str) -> Path | None:
+    """R615: where the parsed tables of one SPEC.md are cached: ``$OSTLAB_CACHE_DIR``, else the user cache."""
+    root = os.environ.get("OSTLAB_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "ostlab")
+    return Path(root) / f"spec-tables-{key[:32]}.json" if root else None
+
+
+def _read_table_cache(path: Path, key: str) -> dict[str, SpecTable] | None:
+    try:
+        data = json.loads(path.read_bytes())
+        if data.get("format") != TABLE_CACHE_FORMAT or data.get("key") != key:
+            return None
+        return {t["name"]: SpecTable(t["name"], tuple(t["columns"]), tuple(tuple(r) for r in t["rows"]), t["line"])
+                for t in data["tables"]}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None  # no cache, or a damaged one: parse instead
+
+
+def _write_table_cache(path: Path, key: str, tables: dict[str, SpecTable]) -> None:
+    data = {"format": TABLE_CACHE_FORMAT, "key": key,
+            "tables": [{"name": t.name, "columns": list(t.columns), "rows": [list(r) for r in t.rows],
+                        "line": t.line} for t in tables.values()]}
+    import tempfile  # imported here: only a process that parses pays for it
+
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=path.name, suffix=".tmp",
+                                         delete=False) as fh:
+            fh.write(json.dumps(data, sort_keys=True, separators=(",", ":")).encode("utf-8"))
+        os.replace(fh.name, path)  # atomic: a concurrent reader sees the old file or the new one
+    except OSError:
+        pass  # a cache that cannot be written only costs the next process a parse
+
+
 @functools.cache
 def get_spec_tables() -> dict[str, SpecTable]:
-    """R615: the marked tables of the packaged SPEC.md, parsed once per process."""
-    text = resources.files(__package__).joinpath("SPEC.md").read_text(encoding="utf-8")
-    return parse_spec_tables(text)
+    """R615: the marked tables of the packaged SPEC.md, parsed once per process and cached on disk.
+
+    The cache is keyed by the SHA-256 of SPEC.md and of this module, so editing either reparses.
+    """
+    package = resources.files(__package__)
+    raw = package.joinpath("SPEC.md").read_bytes()
+    try:
+        loader = package.joinpath("machines.py").read_bytes()
+    except OSError:  # installed without its source: no key to trust, so no cache
+        return parse_spec_tables(raw.decode("utf-8"))
+    key = hashlib.sha256(raw + b"\0" + loader).hexdigest()
+    path = get_table_cache_path(key)
+    cached = _read_table_cache(path, key) if path is not None else None
+    if cached is not None:
+        return cached
+    tables = parse_spec_tables(raw.decode("utf-8"))
+    if path is not None:
+        _write_table_cache(path, key, tables)
+    return tables
 
 
 _RECORD_ITEM = re.compile(r"^(?P<topic>[a-z_]+)(?: (?P<kinds>[a-z_]+(?:\|[a-z_]+)*))?(?: (?P<count>[?*+]))?$")
@@ -337,6 +417,42 @@ def _parse_projection(table: SpecTable) -> tuple[ProjectionRule, ...]:
                  for c in table.records())
 
 
+_NAME_COLUMNS = ("name", "kind", "module", "meaning", "rules")
+_NAME_KINDS = ("event", "guard", "action", "activity")
+
+
+def _parse_names(table: SpecTable, base: tuple[NameMeaning, ...]) -> tuple[NameMeaning, ...]:
+    """R620: a ``names`` table over the base's entries (an entry with the same name, kind, module replaces it)."""
+    _check_columns(table, _NAME_COLUMNS, _NAME_COLUMNS)
+    out = {(n.kind, n.name, n.module): n for n in base}
+    own = set()
+    for k, c in enumerate(table.records()):
+        key = (c["kind"], c["name"], c["module"])
+        if c["kind"] not in _NAME_KINDS or not c["name"] or not c["meaning"] or key in own:
+            raise SpecTableError(f"SPEC.md:{table.line}: table {table.name!r} row {k + 1}: bad or repeated entry")
+        own.add(key)
+        out[key] = NameMeaning(c["name"], c["kind"], c["module"], c["meaning"], c["rules"])
+    return tuple(out.values())
+
+
+def _check_names(p: Protocol, own: set[tuple[str, str, str]], line: int) -> None:
+    """R620: every name of the protocol's module rows has a meaning; every entry of its own table is used."""
+    used = set()
+    for m in p.modules:
+        uses = [(kind, name) for t in m.transitions
+                for kind, name in (("event", t.event), ("guard", t.guard), ("action", t.action)) if name]
+        uses += [("activity", a) for _, a in m.activities]
+        for kind, name in uses:
+            n = p.meaning(kind, name, m.name)
+            if n is None:
+                raise SpecTableError(f"SPEC.md:{line}: protocol {p.name!r}: the {kind} {name!r} of its {m.name} "
+                                     f"rows has no entry in a names table (R620)")
+            used.add((n.kind, n.name, n.module))
+    unused = sorted(own - used)
+    if unused:
+        raise SpecTableError(f"SPEC.md:{line}: protocol {p.name!r}: names entries no row uses: {unused} (R620)")
+
+
 def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
     """R615-R618: every protocol of the ``protocols`` table, built from the marked tables.
 
@@ -404,11 +520,36 @@ def compute_protocols(tables: Mapping[str, SpecTable]) -> dict[str, Protocol]:
             projection = base.projection
         else:
             raise SpecTableError(f"protocol {name!r}: no table '{name} projection' (R616)")
-        out[name] = Protocol(name, machines[0], tuple(machines[1:]), projection)
-    unused = sorted(set(tables) - used)
+        names_t = get(f"{name} names")
+        names = base.names if base is not None else ()
+        protocol = Protocol(name, machines[0], tuple(machines[1:]), projection,
+                            _parse_names(names_t, names) if names_t is not None else names)
+        if protocol.names:
+            own = {(c["kind"], c["name"], c["module"]) for c in names_t.records()} if names_t is not None else set()
+            _check_names(protocol, own, names_t.line if names_t is not None else index.line)
+        out[name] = protocol
+    unused = sorted(set(tables) - used - set(OTHER_TABLES))
     if unused:
         raise SpecTableError(f"SPEC.md: tables no protocol reads: {', '.join(unused)} (R615)")
     return out
+
+
+def compute_protocols_json(protocols: Mapping[str, Protocol]) -> dict:
+    """R615: the protocols' tables as plain JSON data (what ``tests/data/machines-frozen.json`` pins).
+
+    >>> sorted(compute_protocols_json(PROTOCOLS)["ccp"])
+    ['global_machine', 'modules', 'name', 'projection']
+    """
+    def machine(m: Machine) -> dict:
+        return {"name": m.name, "states": list(m.states), "initial": m.initial, "final": list(m.final),
+                "transitions": [{"source": t.source, "event": t.event, "guard": t.guard, "action": t.action,
+                                 "target": t.target, "realizes": t.realizes} for t in m.transitions],
+                "activities": [list(a) for a in m.activities]}
+
+    return {name: {"name": p.name, "global_machine": machine(p.global_machine),
+                   "modules": [machine(m) for m in p.modules],
+                   "projection": [[r.search, r.comm, r.motion, r.state] for r in p.projection]}
+            for name, p in protocols.items()}
 
 
 @functools.cache
@@ -417,11 +558,21 @@ def get_protocols() -> dict[str, Protocol]:
     return compute_protocols(get_spec_tables())
 
 
-class _Protocols(Mapping):
-    """``PROTOCOLS``: every protocol's tables by name, parsed from SPEC.md on first access."""
+class _Protocols(MutableMapping):
+    """``PROTOCOLS``: every protocol's tables by name, parsed from SPEC.md on first access.
+
+    It can be added to, as the dict it replaces could (tests register a variant logic under a new
+    name with the tables of an existing protocol); :func:`get_protocol` sees the additions.
+    """
 
     def __getitem__(self, name: str) -> Protocol:
         return get_protocols()[name]
+
+    def __setitem__(self, name: str, protocol: Protocol) -> None:
+        get_protocols()[name] = protocol
+
+    def __delitem__(self, name: str) -> None:
+        del get_protocols()[name]
 
     def __iter__(self) -> Iterator[str]:
         return iter(get_protocols())
@@ -433,8 +584,8 @@ class _Protocols(Mapping):
         return f"PROTOCOLS({', '.join(self)})"
 
 
-#: Every protocol's tables by name (a read-only mapping, filled from SPEC.md on first use).
-PROTOCOLS: Mapping[str, Protocol] = _Protocols()
+#: Every protocol's tables by name (a mapping filled from SPEC.md on first use).
+PROTOCOLS: MutableMapping[str, Protocol] = _Protocols()
 
 #: The named tables kept for readers of the code: name -> (protocol, part).
 _NAMED = {

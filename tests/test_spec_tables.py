@@ -22,6 +22,7 @@ from ostlab.spec.machines import (
     RecordPattern,
     SpecTableError,
     compute_protocols,
+    compute_protocols_json,
     get_protocol,
     get_protocols,
     get_spec_tables,
@@ -34,22 +35,34 @@ from ostlab.spec.world import Area
 FROZEN = Path(__file__).parent / "data" / "machines-frozen.json"
 
 
-def _machine_json(m):
-    return {"name": m.name, "states": list(m.states), "initial": m.initial, "final": list(m.final),
-            "transitions": [{"source": t.source, "event": t.event, "guard": t.guard, "action": t.action,
-                             "target": t.target, "realizes": t.realizes} for t in m.transitions],
-            "activities": [list(a) for a in m.activities]}
-
-
 def _protocols_json(protocols):
-    return {name: {"name": p.name, "global_machine": _machine_json(p.global_machine),
-                   "modules": [_machine_json(m) for m in p.modules],
-                   "projection": [[r.search, r.comm, r.motion, r.state] for r in p.projection]}
-            for name, p in protocols.items()}
+    return compute_protocols_json(protocols)
 
 
 def test_R615_parse_of_spec_equals_the_frozen_tables():
+    from importlib import resources
+
+    fresh = parse_spec_tables(resources.files("ostlab.spec").joinpath("SPEC.md").read_text(encoding="utf-8"))
+    assert _protocols_json(compute_protocols(fresh)) == json.loads(FROZEN.read_text())
     assert _protocols_json(get_protocols()) == json.loads(FROZEN.read_text())
+
+
+def test_R615_the_table_cache_returns_the_parse_and_survives_damage(tmp_path, monkeypatch):
+    from importlib import resources
+
+    from ostlab.spec import machines
+
+    monkeypatch.setenv("OSTLAB_CACHE_DIR", str(tmp_path))
+    fresh = parse_spec_tables(resources.files("ostlab.spec").joinpath("SPEC.md").read_text(encoding="utf-8"))
+    assert machines.get_spec_tables.__wrapped__() == fresh  # parses and writes the cache
+    (cache,) = tmp_path.glob("spec-tables-*.json")
+    assert machines.get_spec_tables.__wrapped__() == fresh  # read from the cache
+    cache.write_text('{"format": "ostlab-spec-tables/1", "key": "x"')  # damaged: parsed again, rewritten
+    assert machines.get_spec_tables.__wrapped__() == fresh
+    assert json.loads(cache.read_text())["format"] == "ostlab-spec-tables/1"
+    monkeypatch.setenv("OSTLAB_CACHE_DIR", str(tmp_path / "file-not-dir"))
+    (tmp_path / "file-not-dir").write_text("")
+    assert machines.get_spec_tables.__wrapped__() == fresh  # an unwritable cache only costs a parse
 
 
 def test_R615_negative_control_a_changed_cell_is_seen():
@@ -61,11 +74,15 @@ def test_R615_negative_control_a_changed_cell_is_seen():
     assert _protocols_json(compute_protocols(tables)) != json.loads(FROZEN.read_text())
 
 
-def test_R615_parse_is_lazy_and_cached():
+def test_R615_parse_is_lazy_and_cached(tmp_path):
+    import os
+
     code = ("import sys, ostlab.spec.machines as m, ostlab.refimpl.engine; print('markdown_it' in sys.modules); "
             "m.get_protocol('ccp'); print('markdown_it' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["False", "True"]
+    env = {**os.environ, "OSTLAB_CACHE_DIR": str(tmp_path)}
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+            .stdout.split() for _ in range(2)]
+    assert runs == [["False", "True"], ["False", "False"]]  # parsed once; the next process reads the cache
     assert get_protocols() is get_protocols() and PROTOCOLS["ccp"] is get_protocol("ccp")
 
 
@@ -296,3 +313,78 @@ def test_R1430_batch_comm_is_its_own_and_realizes_nothing():
     assert comm.states == ("LISTENING", "SELECTING", "SCHEDULED") and comm.initial == "LISTENING"
     assert all(t.realizes is None for t in comm.transitions)
     assert comm is not PROTOCOLS["ccp"].module("comm")
+
+
+# -- R620, R1352, R1431, R1432: every name of every table has a meaning ---------------------------------------
+def test_R620_R1352_R1431_R1432_every_protocol_says_what_each_of_its_names_means():
+    for name, p in PROTOCOLS.items():
+        assert p.names, name
+        for m in p.modules:
+            for t in m.transitions:
+                for kind, n in (("event", t.event), ("guard", t.guard), ("action", t.action)):
+                    if n:
+                        assert p.meaning(kind, n, m.name) is not None, (name, m.name, kind, n)
+    ccp, coord = PROTOCOLS["ccp"], PROTOCOLS["ccp-coordinator"]
+    assert ccp.meaning("event", "object_found", "search").meaning != ccp.meaning("event", "object_found", "comm").meaning
+    assert ccp.meaning("event", "search_complete", "motion") is ccp.meaning("event", "search_complete", "comm")
+    # R618: a variant's entry replaces its base's; the others are inherited
+    assert coord.meaning("guard", "no_objects_remain", "comm") != ccp.meaning("guard", "no_objects_remain", "comm")
+    assert coord.meaning("action", "join", "motion") == ccp.meaning("action", "join", "motion")
+
+
+NAMES = ("<!-- table: p names -->\n| name | kind | module | meaning | rules |\n|---|---|---|---|---|\n"
+         "| `e1` | event | | e1 holds | R1 |\n| `g` | guard | | g holds | R1 |\n| `a` | action | | does a | R1 |\n"
+         "| `go` | event | `m` | go holds | R1 |\n| `walk` | activity | | walks | R1 |")
+
+
+def test_R620_names_tables_cover_exactly_the_names_used():
+    ps = compute_protocols(parse_spec_tables(_doc(*BASE, NAMES)))
+    assert ps["q"].meaning("event", "go", "m").meaning == "go holds"  # inherited by the variant
+    with pytest.raises(SpecTableError, match="has no entry in a names table"):
+        compute_protocols(parse_spec_tables(_doc(*BASE, NAMES.replace("| `g` | guard | | g holds | R1 |\n", ""))))
+    with pytest.raises(SpecTableError, match="no row uses"):
+        compute_protocols(parse_spec_tables(_doc(*BASE, NAMES + "\n| `zzz` | event | | never | R1 |")))
+    with pytest.raises(SpecTableError, match="bad or repeated"):
+        compute_protocols(parse_spec_tables(_doc(*BASE, NAMES + "\n| `e1` | event | | again | R1 |")))
+
+
+def _same_code(f, g) -> bool:
+    def body(fn):
+        c = fn.__code__
+        consts = c.co_consts[1:] if c.co_consts[:1] in ((None,), (fn.__doc__,)) else c.co_consts  # no docstring
+        return c.co_code, consts, c.co_names
+
+    return body(f) == body(g)
+
+
+def _binding_splits(protocol, logic) -> list[str]:
+    """R602, R620: a name the reference binds per module with other code than its generic binding has a
+    per-module entry (what it means differs by module)."""
+    bad = []
+    for m in protocol.modules:
+        for t in m.transitions:
+            for kind, name in (("event", t.event), ("guard", t.guard), ("action", t.action)):
+                own, generic = getattr(logic, f"{kind}_{m.name}_{name}", None), getattr(logic, f"{kind}_{name}", None)
+                if name and own is not None and generic is not None and not _same_code(own, generic):
+                    if protocol.meaning(kind, name, m.name).module != m.name:
+                        bad.append(f"{protocol.name}: {kind} {name} in {m.name}")
+    return bad
+
+
+def test_R620_R602_names_bound_per_module_have_per_module_meanings():
+    from ostlab.refimpl.protocols import LOGICS
+
+    for name in ("ccp", "hcp", "ccp-coordinator", "ccp-batch"):
+        assert _binding_splits(PROTOCOLS[name], LOGICS[name]) == [], name
+
+
+def test_R620_negative_control_a_module_split_without_its_own_entry_is_caught():
+    from dataclasses import replace
+
+    from ostlab.refimpl.protocols import LOGICS
+
+    hcp = PROTOCOLS["hcp"]
+    merged = replace(hcp, names=tuple(n for n in hcp.names if not (n.name == "accepted" and n.module == "comm")))
+    merged = replace(merged, names=tuple(replace(n, module="") if (n.name, n.module) == ("accepted", "motion") else n
+                                         for n in merged.names))
+    assert any("accepted" in v for v in _binding_splits(merged, LOGICS["hcp"]))

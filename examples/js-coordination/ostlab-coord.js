@@ -126,7 +126,7 @@ async function answer(req) {
   }
 }
 
-/** R202, R711: a float is not an integer on the wire text itself, so `1.0` is refused like `1.5`. */
+/** R005: a float is not an integer, judged on the wire text itself, so `1.0` is refused like `1.5`. */
 function hasFloatToken(line) {
   let inString = false;
   for (let i = 0; i < line.length; i++) {
@@ -154,7 +154,7 @@ rl.on('line', (line) => {
     const reply = req === undefined
       ? { in_reply_to: 0, type: 'error', code: 'bad_input', message: 'request is not JSON' }
       : ['schedule', 'run', 'agent_start'].includes(req && req.type) && hasFloatToken(line) && !mutant('validation-float-text-accepted')
-        ? { in_reply_to: Number.isInteger(req.id) ? req.id : 0, type: 'error', code: 'bad_input', message: 'a number is written as a float; integers only (R202, R711)' }
+        ? { in_reply_to: Number.isInteger(req.id) ? req.id : 0, type: 'error', code: 'bad_input', message: 'a number written with a fraction or an exponent is not an integer (R005)' }
         : await answer(req);
     process.stdout.write(JSON.stringify(reply) + '\n');
     if (req && req.type === 'shutdown') rl.close();
