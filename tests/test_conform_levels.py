@@ -86,13 +86,14 @@ def test_mixed_fleet_with_serve_is_event_identical_to_the_reference_R1822_R1823_
             proc = session.get()
             sid = session.next_session
             session.next_session += 1
+            popts = v.data.get("protocol_options") or {}
             for j in v.data["agents"]:
                 assert proc.request({"type": "agent_start", "session": sid, "agent": j,
-                                     "protocol": v.data["protocol"], "world": v.data["world"]})["type"] == \
-                    "agent_start_ok"
+                                     "protocol": v.data["protocol"], "world": v.data["world"],
+                                     "protocol_options": popts})["type"] == "agent_start_ok"
             s = parse_scenario(v.data["scenario"])
             mixed, ref = ListSink(), ListSink()
-            options = RunOptions(protocol=v.data["protocol"])  # ccp and ccp-coordinator (R1872)
+            options = RunOptions(protocol=v.data["protocol"], extra=tuple(sorted(popts.items())))  # R1872, R1880
             engine = ProxyEngine(s, options, mixed, proc, sid, v.data["agents"])
             engine.run()
             run_scenario(s, options, ref)
@@ -151,3 +152,15 @@ def test_coordinator_at_the_agent_level_and_a_late_coordinator_fails_R1872_R1879
     plays_0 = [i for i in coord if 0 in next(v for v in corpus.vectors if v.id == i).data["agents"]]
     assert plays_0 and all(bad[i].status == "fail" for i in plays_0), [bad[i].reason for i in plays_0]
     assert all(bad[i].status == "pass" for i in coord if i not in plays_0)
+
+
+def test_batch_at_the_agent_level_and_an_early_batch_fails_R1872_R1880(corpus):
+    """ccp-batch plays at the agent level with objects by key (R1880); an agent that starts its
+    batches one announced object early (the negative control) fails every batch vector."""
+    batch = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-batch"]
+    assert len(batch) >= 2
+    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    assert all(good[i].status == "pass" for i in batch)
+    bad = _by_id(run_suite(WRONG + ["batch_early"], corpus, levels=("agent",)))
+    assert all(bad[i].status == "fail" for i in batch), [bad[i].reason for i in batch]
+    assert all(r.status == "pass" for i, r in bad.items() if i not in batch and r.kind == "positive")

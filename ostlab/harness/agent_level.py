@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..refimpl.ccp import CCPLogic
-from ..refimpl.ccp_variants import CoordinatorLogic
+from ..refimpl.ccp_variants import BatchLogic, CoordinatorLogic
 from ..refimpl.engine import Agent, Engine, RunOptions
 from ..spec.errors import InterpreterBug
 from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, ListSink
@@ -76,7 +76,7 @@ class _ProxyMixin:
 
     def is_active(self, a: Agent) -> bool:
         """R905 for a remote agent: its roster is private, so a searching or awaiting agent counts as active."""
-        if a.id in self.remote and a.modules["comm"] in ("ANNOUNCING", "AWAITING", "SELECTING"):
+        if a.id in self.remote and a.modules["comm"] in ("ANNOUNCING", "AWAITING", "SELECTING", "LISTENING"):
             return True
         return super().is_active(a)
 
@@ -89,8 +89,12 @@ class ProxyCoordinatorLogic(_ProxyMixin, CoordinatorLogic):
     """ccp-coordinator's reference logic with the remote agents' moves from their replies (R1872)."""
 
 
+class ProxyBatchLogic(_ProxyMixin, BatchLogic):
+    """ccp-batch's reference logic with the remote agents' moves from their replies (R1880)."""
+
+
 #: R1872: the protocols the agent level plays, each with its proxying logic.
-PROXY_LOGICS = {"ccp": ProxyLogic, "ccp-coordinator": ProxyCoordinatorLogic}
+PROXY_LOGICS = {"ccp": ProxyLogic, "ccp-coordinator": ProxyCoordinatorLogic, "ccp-batch": ProxyBatchLogic}
 
 
 class ProxyEngine(Engine):
@@ -108,6 +112,7 @@ class ProxyEngine(Engine):
         self.remote = sorted(remote)
         self.logic.remote = set(self.remote)
         self.requests = 0
+        self.by_key = options.protocol == "ccp-batch"  # R1880
 
     # -- what a remote agent perceives (R1822) ------------------------------------------------
     @staticmethod
@@ -212,7 +217,8 @@ class ProxyEngine(Engine):
         event, action = row.event, row.action
         extra = sorted(k for k in ("found", "object", "decision", "schedule") if k in t)
         allowed = {"record_found": ["found"], "take_next_object": ["object"], "close_round": ["decision"],
-                   "decide_round": ["decision"], "adopt_schedule": ["schedule"]}.get(action, [])
+                   "decide_round": ["decision"], "adopt_schedule": ["schedule"], "adopt_batch": ["schedule"],
+                   "finish_coordination": ["schedule"]}.get(action, [])
         if [k for k in extra if k not in allowed]:
             raise self._fail(a, f"{module} {row.source} --{event}--> {row.target} carries {extra}, "
                              f"which belong to other rows (R1825)")
@@ -240,7 +246,8 @@ class ProxyEngine(Engine):
                 self.emit(TOPIC_OBJECT, {"step": self.step_no, "object": obj.id, "event": "found",
                                          "agents": [a.id], "position": list(obj.position)})
         if "decision" in t:  # R1825: emitted where the reference emits it, before the next selection is sent
-            self.emit(TOPIC_DECISION, {"step": self.step_no, "agent": a.id, **t["decision"]})
+            decision = self._decision_ids(a, t["decision"]) if self.by_key else t["decision"]
+            self.emit(TOPIC_DECISION, {"step": self.step_no, "agent": a.id, **decision})
         self._send_all(a, t.get("send", []))
         if action == "take_next_object":
             key = self._key(a, t["object"], "next_object")
@@ -251,8 +258,15 @@ class ProxyEngine(Engine):
             getattr(logic, f"action_{action}")(a)
         elif action == "start_coordination":
             a.mem["coord_start"] = self.step_no
+        if action == "finish_coordination" and a.mem.get("coord_start") is None:
+            a.mem["coord_start"] = a.mem["coord_end"] = self.step_no  # R1423: no batch ever started
+        if action == "adopt_batch":
+            a.mem["coord_end"] = self.step_no
         if "schedule" in t:
             sched = t["schedule"]
+            if self.by_key:  # R1880: ccp-batch names objects by key; the records name them by id
+                sched = {"schedule": [dict(x, object=self.object_by_key[self._key(a, x["object"], "schedule")].id)
+                                      for x in sched["schedule"]], "makespan": sched["makespan"]}
             ids = [x["object"] for x in sched["schedule"]]
             if any(not 0 <= i < len(self.objects) for i in ids):
                 raise self._fail(a, f"schedule names object ids {ids}; the world has {len(self.objects)} objects")
@@ -260,6 +274,24 @@ class ProxyEngine(Engine):
             a.mem["tasks"] = [self.objects[x["object"]].key for x in sched["schedule"] if a.id in x["agents"]]
             self.emit(TOPIC_SCHEDULE, {"step": self.step_no, "agent": a.id, "schedule": sched["schedule"],
                                        "makespan": sched["makespan"]})
+
+    def _decision_ids(self, a: Agent, d: dict) -> dict:
+        """R1880: a ccp-batch decision names objects by key on the wire; the record names them by id,
+        and the agent's batches (for the summary, R1113) follow from it."""
+        def oid(value, what):
+            return self.object_by_key[self._key(a, value, what)].id
+
+        out = dict(d, opt=oid(d["opt"], "decision opt"), selections=[[s, oid(k, "a selection")]
+                                                                     for s, k in d["selections"]])
+        if "batch" in d:
+            b = d["batch"]
+            out["batch"] = dict(b, objects=[oid(k, "a batch") for k in b["objects"]])
+            batches = a.mem.setdefault("batches", [])
+            if b["index"] == len(batches):
+                batches.append((b["start"], len(b["objects"])))
+                if a.mem.get("coord_start") is None:
+                    a.mem["coord_start"] = b["start"]
+        return out
 
     # -- the step (R606 with R1822-R1824) -----------------------------------------------------
     def step(self) -> "Engine":
@@ -338,13 +370,19 @@ def run_agent_vector(session, vector: Any) -> tuple[str, str]:
     session.next_session += 1
     scenario = parse_scenario(data["scenario"], source=vector.file)
     for j in data["agents"]:
-        reply = proc.request({"type": "agent_start", "session": sid, "agent": j, "protocol": data["protocol"],
-                              "world": data["world"]})
+        start = {"type": "agent_start", "session": sid, "agent": j, "protocol": data["protocol"], "world": data["world"]}
+        if data.get("protocol_options"):
+            start["protocol_options"] = data["protocol_options"]  # R1880
+        reply = proc.request(start)
         if reply["type"] == "error":
             return "fail", explain_content(f"agent_start for agent {j} refused", proc.last_request,
                                            "an agent_start_ok reply", reply)
     sink = ListSink()
-    engine = ProxyEngine(scenario, RunOptions(protocol=data["protocol"]), sink, proc, sid, data["agents"])
+    from ..spec.options import parse_protocol_options
+
+    extra = parse_protocol_options(data["protocol"], dict(data.get("protocol_options") or {}))
+    engine = ProxyEngine(scenario, RunOptions(protocol=data["protocol"], extra=extra), sink, proc, sid,
+                         data["agents"])
     try:
         result = engine.run()
     except AgentViolation as v:  # R1807: the exchange that broke the rule

@@ -180,10 +180,11 @@ def get_vector_features(data: dict) -> set[str]:
         scenario = parse_scenario(data["request"]["scenario"])
         options = get_run_options(data["request"]["options"])
     else:
-        from ..refimpl.engine import RunOptions
+        from .run_level import get_run_options
 
         scenario = parse_scenario(data["scenario"])
-        options = RunOptions(protocol=data["protocol"])
+        options = get_run_options({"protocol": data["protocol"], "keyframe_interval": 100,
+                                   "protocol_options": data.get("protocol_options") or {}})
         out.add(f"agent:plays-{len(data['agents'])}-of-{scenario.agents}")
     out |= _scenario_features(scenario)
     out.add(f"{level}:protocol:{options.protocol}")

@@ -21,10 +21,11 @@ from ..spec.coordination import (
     process_assignment,
 )
 from ..spec.machines import get_protocol
-from ..spec.search import compute_subareas, compute_sweep_path, is_sensed
+from ..spec.search import compute_subareas, compute_sweep_path, get_path_length, is_sensed
+from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import Area
 
-__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "PLAYERS"]
+__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "BatchAgentPlayer", "PLAYERS"]
 
 Key = tuple[int, int, int, int, int]
 _MODULE_ORDER = ("search", "motion", "comm")
@@ -380,3 +381,132 @@ class CoordinatorAgentPlayer(CCPAgentPlayer):
 
 #: R1850, R1872: the agent players by protocol.
 PLAYERS = {"ccp": CCPAgentPlayer, "ccp-coordinator": CoordinatorAgentPlayer}
+
+
+class BatchAgentPlayer(CCPAgentPlayer):
+    """R1420-R1428, R1880: one ccp-batch agent: coordination runs in batches during the search.
+
+    Mid-search an agent cannot know the world's object ids (they rank every object's key, R301), so
+    its decisions and schedules name objects by key on the wire (R1880)."""
+
+    def __init__(self, agent_id: int, world: dict):
+        super().__init__(agent_id, world)
+        self.protocol = get_protocol("ccp-batch")
+        self.modules = {m.name: m.initial for m in self.protocol.modules}
+        options = world.get("protocol_options") or {}
+        self.batch_size = options.get("batch_size", DEFAULT_BATCH_SIZE)
+        area = Area(world["area"]["width"], world["area"]["height"])
+        p = world["partition"]
+        paths = [compute_sweep_path(rect, self.r) for rect in compute_subareas(area, p["cols"], p["rows"])]
+        base = tuple(world["base"])
+        self.cost = {j: get_path_length(base, path) for j, path in enumerate(paths)}  # R1422: CA_j = T_j
+        self.location = {j: tuple(path[-1]) for j, path in enumerate(paths)}
+        self.announced: dict[Key, int] = {}
+        self.batched: set[Key] = set()
+        self.batches: list[tuple[int, int]] = []
+        self.schedule: list[tuple] = []
+        self.search_end: int | None = None
+
+    def step(self, req: dict) -> dict:
+        """R1421: besides CCP's filing, note when each found message was sent."""
+        for msg in req["inbox"]:
+            if msg["kind"] == "found":
+                self.announced[tuple(msg["payload"]["object"])] = msg["sent_at"]
+        return super().step(req)
+
+    def action_broadcast_found(self) -> None:
+        for k in sorted(self.to_announce):
+            self.announced[k] = self.step_no
+        super().action_broadcast_found()
+
+    def action_broadcast_search_done(self) -> None:
+        super().action_broadcast_search_done()
+        self.search_end = self.step_no
+
+    def guard_search_unannounced(self) -> bool:
+        return self.search_end is None
+
+    def _unbatched(self) -> list[Key]:
+        limit = self.step_no - self.latency
+        return sorted(k for k, s in self.announced.items() if s <= limit and k not in self.batched)
+
+    def event_batch_due(self) -> bool:
+        """R1421, R1423: K announced objects wait, or the search is over and any object waits."""
+        unbatched = self._unbatched()
+        if self.event_all_searched():
+            return bool(unbatched)
+        return compute_batch_trigger(len(unbatched) + len(self.batched), len(self.batched), self.batch_size)
+
+    def action_start_batch(self) -> None:
+        """R1422: the batch's replica: its objects by rank; CA_j = max(CA_j, B + m x latency)."""
+        keys = self._unbatched()
+        end = self.step_no + len(keys) * self.latency
+        for j in self.cost:
+            self.cost[j] = max(self.cost[j], end)
+        self.batched.update(keys)
+        self.batches.append((self.step_no, len(keys)))
+        self.key_of = keys
+        self.id_of = {k: i for i, k in enumerate(keys)}
+        self.replica = CoordinationState(
+            objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
+            cost=self.cost, location=self.location, unscheduled=list(range(len(keys))))
+        self._select()
+
+    def action_close_round(self) -> None:
+        """R704-R705 in a batch; the decision names objects by key and its batch (R1428, R1880)."""
+        state = self.replica
+        ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
+        candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
+        opt = compute_opt(state, candidates)
+        threshold = compute_threshold(state, opt)
+        a = process_assignment(state, opt)
+        start, _ = self.batches[-1]
+        self.current["decision"] = {
+            "round": self.round, "selections": [[s, list(k)] for s, k in ballot], "opt": list(self.key_of[opt]),
+            "threshold": threshold, "assigned": list(a.agents), "start": a.start, "finish": a.finish,
+            "batch": {"index": len(self.batches) - 1, "start": start, "objects": [list(k) for k in self.key_of]},
+        }
+        self.round += 1
+        self.deadline = None
+        if state.unscheduled:
+            self._select()
+
+    def _report_schedule(self) -> None:
+        self.current["schedule"] = {
+            "schedule": [{"object": list(k), "agents": list(ag), "start": s, "finish": f} for k, ag, s, f in self.schedule],
+            "makespan": max(self.cost.values())}
+
+    def event_batch_complete(self) -> bool:
+        return True
+
+    def action_adopt_batch(self) -> None:
+        """R1424: the batch's assignments extend the schedule and the agent's own tasks."""
+        part = [(self.key_of[x.object], x.agents, x.start, x.finish) for x in self.replica.assignments]
+        self.schedule = self.schedule + part
+        self.tasks = self.tasks + [k for k, agents, _, _ in part if self.id in agents]
+        self._report_schedule()
+
+    def event_all_scheduled(self) -> bool:
+        return self.event_all_searched() and not self._unbatched()
+
+    def action_finish_coordination(self) -> None:
+        """R1423: coordination is over; the complete schedule is reported once more."""
+        if not self.batches:
+            for j in self.cost:
+                self.cost[j] = max(self.cost[j], self.step_no)
+        self._report_schedule()
+
+    def event_tasks_ready(self) -> bool:
+        return self.guard_has_next_object() or self.modules["comm"] == "SCHEDULED"
+
+    def event_await_batch(self) -> bool:
+        return True
+
+    def guard_all_scheduled_and_done(self) -> bool:
+        return self.guard_no_next_object() and self.modules["comm"] == "SCHEDULED"
+
+    def guard_awaiting_batch(self) -> bool:
+        return self.guard_no_next_object() and self.modules["comm"] != "SCHEDULED"
+
+
+PLAYERS["ccp-batch"] = BatchAgentPlayer

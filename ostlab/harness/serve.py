@@ -100,7 +100,8 @@ class Server:
     def do_agent_start(self, req: dict) -> dict:
         if req["protocol"] not in PLAYERS:
             raise _Refusal("unsupported", f"protocol {req['protocol']!r} is not implemented at the agent level")
-        self.players[(req["session"], req["agent"])] = PLAYERS[req["protocol"]](req["agent"], req["world"])
+        world = dict(req["world"], protocol_options=req.get("protocol_options") or {})
+        self.players[(req["session"], req["agent"])] = PLAYERS[req["protocol"]](req["agent"], world)
         return {}
 
     def _player(self, req: dict) -> CCPAgentPlayer:

@@ -88,6 +88,10 @@ AGENT_COVERAGE: list[tuple] = [
     ("coordinator-plays-others", "ccp-coordinator, latency 2: the implementation plays agents 1 and 2, which "
      "send selections to agent 0 and apply its results", dict(n=3, m=5, seed=3, nmax=3, w=10, h=8, lat=2), [1, 2],
      "ccp-coordinator"),
+    ("batch-plays-0", "ccp-batch with batch size 2 (R1420-R1428, R1880): the implementation plays agent 0",
+     dict(n=3, m=4, seed=1, nmax=2, w=10, h=8), [0], "ccp-batch", {"batch_size": 2}),
+    ("batch-size-1-plays-two", "ccp-batch with batch size 1 and latency 2: the implementation plays agents 1 "
+     "and 2", dict(n=3, m=5, seed=2, nmax=2, w=10, h=8, lat=2), [1, 2], "ccp-batch", {"batch_size": 1}),
 ]
 
 
@@ -173,17 +177,21 @@ def _agent_vectors(first: int) -> list[dict]:
     from ..spec.events import ListSink
 
     out = []
+    from .run_level import get_run_options
+
     for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first):
         protocol = rest[0] if rest else "ccp"
+        popts = rest[1] if len(rest) > 1 else {}
         s = _scenario(**sargs)
         sink = ListSink()
-        result = run_scenario(s, RunOptions(protocol=protocol), sink)
+        result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
         requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
             "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
             "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": _expect(sink.events, result.summary),
+            **({"protocol_options": dict(popts)} if popts else {}),
         })
     return out
 

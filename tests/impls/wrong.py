@@ -4,7 +4,8 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``tie_reversed`` (R705: among equally cheap agents the *highest* ids are assigned),
 ``carry_off_by_one`` (R705: finish = M_p + dist(l_p, d_p) + 1),
 ``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
-``coordinator_late`` (R1413: the coordinator applies each result one step late).
+``coordinator_late`` (R1413: the coordinator applies each result one step late),
+``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait).
 """
 
 import sys
@@ -55,6 +56,10 @@ elif MODE == "coordinator_late":
         return right(self) and (self.id != 0 or self.step_no > self.result_at)
 
     player.CoordinatorAgentPlayer.event_result_in = event_result_in
+elif MODE == "batch_early":
+    from ostlab.spec.variants import compute_batch_trigger
+
+    player.compute_batch_trigger = lambda announced, batched, k: compute_batch_trigger(announced + 1, batched, k)
 else:
     sys.exit(f"unknown mode {MODE}")
 
