@@ -164,3 +164,14 @@ def test_batch_at_the_agent_level_and_an_early_batch_fails_R1872_R1880(corpus):
     bad = _by_id(run_suite(WRONG + ["batch_early"], corpus, levels=("agent",)))
     assert all(bad[i].status == "fail" for i in batch), [bad[i].reason for i in batch]
     assert all(r.status == "pass" for i, r in bad.items() if i not in batch and r.kind == "positive")
+
+
+def test_agent_level_is_exact_or_keeps_the_stream_rules_R1881(corpus):
+    """A conforming agent leaves the run exact (R1881); one whose search_done lies about its finds
+    changes nothing R1827 checks (the schedule does not use the count), yet fails on R501."""
+    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    assert all(r.reason == "exact" for r in good.values() if r.kind == "positive")
+    bad = _by_id(run_suite(WRONG + ["search_done_lies"], corpus, levels=("agent",)))
+    r = bad["agent/001-two-agents-play-0"]
+    assert r.status == "fail" and "differs from the all-reference run at event" in r.reason
+    assert "R501: " in r.reason and "search_done says it found" in r.reason

@@ -23,7 +23,7 @@ from .checks import check_properties, compare_schedules, explain_content
 from .process import ImplProcess
 from .wire import quote
 
-__all__ = ["AgentViolation", "ProxyEngine", "run_agent_vector", "check_agent_run"]
+__all__ = ["AgentViolation", "ProxyEngine", "run_agent_vector", "check_agent_run", "judge_mixed_run"]
 
 _MODULE_ORDER = ("search", "motion", "comm")
 #: R1825: the message kinds an agent may send and their payload fields.
@@ -393,7 +393,39 @@ def run_agent_vector(session, vector: Any) -> tuple[str, str]:
         proc.request({"type": "agent_end", "session": sid, "agent": j})
     problem = check_agent_run(sink.events, result.summary, data["expect"], scenario.agents)
     if problem is None:
-
         violations = check_properties(sink.events, scenario)
         problem = "; ".join(violations[:3]) if violations else None
-    return ("fail", problem) if problem else ("pass", "")
+    if problem:
+        return "fail", problem
+    return judge_mixed_run(sink.events, scenario, engine.options)
+
+
+def _first_event_difference(a: list, b: list) -> str:
+    for i in range(max(len(a), len(b))):
+        x = a[i] if i < len(a) else None
+        y = b[i] if i < len(b) else None
+        if x != y:
+            where = x or y
+            return (f"event {i} (step {where[1]}, {where[0]}): expected {quote(x[2] if x else '<absent>', 80)}, "
+                    f"got {quote(y[2] if y else '<absent>', 80)}")
+    return "no difference"
+
+
+def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, str]:
+    """R1881: a mixed run that passed R1827 is ``exact`` when its events are the all-reference run's;
+    otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878), and passes
+    as ``valid`` naming the first difference."""
+    from ..refimpl.engine import run_scenario
+    from .stream import check_messages, check_records, check_step_order
+
+    reference = ListSink()
+    run_scenario(scenario, options, reference)
+    if events == reference.events:
+        return "pass", "exact"
+    steps = next((r.get("steps") for t, _, r in reversed(events) if t == "summary"), None)
+    violations = (check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
+                  + check_step_order(events, options.protocol) + check_records(events, scenario, options.protocol))
+    first = _first_event_difference(reference.events, events)
+    if violations:
+        return "fail", f"differs from the all-reference run at {first}; " + "; ".join(violations[:3])
+    return "pass", f"valid (differs from the all-reference run at {first})"

@@ -5,7 +5,8 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``carry_off_by_one`` (R705: finish = M_p + dist(l_p, d_p) + 1),
 ``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
 ``coordinator_late`` (R1413: the coordinator applies each result one step late),
-``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait).
+``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait),
+``search_done_lies`` (R501: a search_done message claims one find more than the agent made).
 """
 
 import sys
@@ -60,6 +61,13 @@ elif MODE == "batch_early":
     from ostlab.spec.variants import compute_batch_trigger
 
     player.compute_batch_trigger = lambda announced, batched, k: compute_batch_trigger(announced + 1, batched, k)
+elif MODE == "search_done_lies":
+    def action_broadcast_search_done(self):
+        self.roster[self.id] = (self.step_no, self.position)
+        found = sum(1 for k in self.known if self.rect.contains((k[0], k[1]))) + 1
+        self._send("search_done", {"step": self.step_no, "position": list(self.position), "found": found})
+
+    player.CCPAgentPlayer.action_broadcast_search_done = action_broadcast_search_done
 else:
     sys.exit(f"unknown mode {MODE}")
 
