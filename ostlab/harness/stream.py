@@ -648,7 +648,8 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
     from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata
     from mcap.stream_reader import StreamReader, breakup_chunk
 
-    from ..traces.format import ALL_TOPICS, CHUNK_SIZE, TRACE_FORMAT
+    from ..spec.events import TOPICS
+    from ..traces.format import CHUNK_SIZE, TRACE_FORMAT
 
     out: list[str] = []
     channels: list[tuple[int, str]] = []
@@ -676,9 +677,10 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
                     if isinstance(inner, Channel):
                         channels.append((inner.id, inner.topic))
                     elif isinstance(inner, Message):
-                        if not seen_message and [t for _, t in channels] != list(ALL_TOPICS):
-                            out.append(f"R1204: before the first message the channels are {[t for _, t in channels]}, "
-                                       f"expected {list(ALL_TOPICS)}")
+                        events_first = [t for _, t in channels][:len(TOPICS)]
+                        if not seen_message and events_first != list(TOPICS):
+                            out.append(f"R1204: before the first message the first channels are {events_first}, "
+                                       f"expected the event channels {list(TOPICS)}")
                         if not seen_message and [i for i, _ in channels] != list(range(1, len(channels) + 1)):
                             out.append(f"R1204: channel ids are {[i for i, _ in channels]}, expected 1, 2, ...")
                         seen_message = True
