@@ -23,7 +23,7 @@ class AgentSession {
     const id = integer(req.agent, 'agent', 0, this.n - 1);
     this.rect = rects[id];
     this.world = { n: this.n, w: w.area.width, h: w.area.height, base: w.base, r: this.r, latency: this.latency, rects, paths: rects.map((rc) => W.sweepPath(rc, this.r)) };
-    this.options = req.options || {};
+    this.options = req.protocol_options || {};
     const a = { id, pos: [w.base[0], w.base[1]], path: this.world.paths[id], waypoint: 0, inbox: [] };
     proto.initAgent(a, this, this.options);
     a.foundKeys = new Set();
@@ -38,7 +38,9 @@ class AgentSession {
   // -- the env interface -------------------------------------------------------------------
   coordinationLength(m) { return this.proto.coordinationLength(this, m); }
 
-  idOf(a, key) { return a.idOf.get(keyStr(key)); }
+  /** R301 ids where the agent can know them (CCP, ccp-coordinator: it knows every object when it
+   * decides); ccp-batch decides during the search, so its records name objects by key (R1880). */
+  idOf(a, key) { return this.proto.name === 'ccp-batch' ? key : a.idOf.get(keyStr(key)); }
 
   send(a, kind, payload, to) {
     if (!this.current.send) this.current.send = [];

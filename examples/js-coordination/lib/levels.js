@@ -13,7 +13,7 @@ const { AgentSession } = require('./agent');
 const { BadInput, Unsupported, isPlainObject, integer, exactKeys } = W;
 
 // R1804, R1879: the protocols of the run level, and those the agent level plays.
-const AGENT_PROTOCOLS = ['ccp', 'ccp-coordinator'];
+const AGENT_PROTOCOLS = ['ccp', 'ccp-coordinator', 'ccp-batch'];
 const FEATURES = [...Object.keys(PROTOCOLS).map((p) => `protocol:${p}`), ...AGENT_PROTOCOLS.map((p) => `agent:${p}`)];
 
 /** R1813, R1302, R1403: the run options: a known protocol, a keyframe interval, the protocol's options. */
@@ -64,11 +64,17 @@ const sessions = new Map();
 function agent(req) {
   const sid = `${req.session}/${req.agent}`;
   if (req.type === 'agent_start') {
-    exactKeys(req, 'request', ['id', 'type', 'session', 'agent', 'protocol', 'world'], ['options']);
+    exactKeys(req, 'request', ['id', 'type', 'session', 'agent', 'protocol', 'world'], ['protocol_options']);
     if (!AGENT_PROTOCOLS.includes(req.protocol) && !mutant('agent-unknown-protocol-accepted')) {
       throw new Unsupported(`protocol: ${JSON.stringify(req.protocol)} is not a protocol this implementation knows`);
     }
-    sessions.set(sid, new AgentSession(req, PROTOCOLS[req.protocol] || PROTOCOLS.ccp));
+    const proto = PROTOCOLS[req.protocol] || PROTOCOLS.ccp;
+    if (req.protocol_options !== undefined) {
+      if (!isPlainObject(req.protocol_options)) throw new BadInput('protocol_options: must be an object');
+      if (proto.parseOptions) proto.parseOptions(req.protocol_options);
+      else if (Object.keys(req.protocol_options).length) throw new BadInput(`protocol_options: ${req.protocol} takes no options (R1403)`);
+    }
+    sessions.set(sid, new AgentSession(req, proto));
     return {};
   }
   const s = sessions.get(sid);
