@@ -3,7 +3,7 @@
 A mutants file (``examples/js-coordination/mutants.json``) lists semantic bugs of an independent
 implementation, each planted by the environment variable ``OSTLAB_MUTANT=<id>`` at one place of
 its source.  A mutant is *killed* when the conformance suite, run on the vectors of the mutant's
-levels and protocols, does not pass, and *detected* when it is killed or some run vector's trace is
+levels and protocols, does not pass, and *detected* when it is killed or some run or agent vector is
 only ``valid``, not ``exact`` (R1815: the harness saw the event stream differ from the one the
 documents determine, R1891); the scores are killed (or detected) / (total - equivalent).
 """
@@ -141,7 +141,7 @@ def run_mutant(mutant: Mutant, vectors_dir: str | None = None, timeout: float = 
             if r.status not in ("pass", "skip"):
                 stopped = ("fail", r)
                 break
-            if r.level == "run" and r.kind == "positive" and r.reason != "exact":
+            if r.level in ("run", "agent") and r.kind == "positive" and r.reason.startswith("valid"):
                 stopped = ("inexact", r)
                 break
     finally:

@@ -39,26 +39,23 @@ PROTOCOLS = {"ccp", "ccp-coordinator", "ccp-batch", "hcp"}
 #: the vector that would.  The test below requires each to be *still* undetected, so that a vector
 #: which closes a hole forces its entry out of this list (the list only shrinks).
 CORPUS_HOLES = {
-    "validation-float-text-accepted": "a negative at each level whose request writes an integer as 1.0 (R202, R711;"
-                                      " the text must first say that the wire text decides)",
-    "agent-own-join-uncounted": "agent-level checks of the mixed run's event order against the reference (R1850)",
     "batch-default-size-five": "a ccp-batch run vector without batch_size (R1420); the reference trace of one "
                                "(n=2, m=8, seed 0, 10 x 6) is refused by the validator today (see vectors.py)",
-    "agent-senses-other-subareas": "an agent-level check that a played agent finds only its own subarea's objects "
-                                   "(R404), with a played agent passing within r of another subarea's object",
 }
 
-#: Validator holes: mutants whose traces differ from the reference (detected) but that the run
-#: level still judges `valid` (R1815), so the suite passes; each with the check that would fail them.
-#: Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
+#: Validator holes: mutants whose runs differ from the reference (detected) but that the run or agent
+#: level still judges `valid` (R1815, R1881), so the suite passes; each with the check that would fail
+#: them.  Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
 VALIDATOR_HOLES = {
     "sensing-one-per-step": "objects within range are found in the step they are first sensed (R404)",
     "event-decision-after-select": "a decision is reported before the next round's select (R1825, R1108)",
-    "hcp-window-one-latency": "a requester takes offers only after its window of 2 latencies (R1321)",
     "hcp-priority-never-abandons": "under priority an outranked requester short of partners abandons (R1331)",
-    "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R1823; "
-                         "run/js-003 shows it)",
+    "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R606 c, R1823)",
     "hcp-abandon-offers-first": "an abandonment releases partners before unanswered offers (R1326; run/js-002)",
+    "agent-senses-other-subareas": "an agent-level check that a played agent finds only its own subarea's objects "
+                                   "(R404)",
+    "agent-own-join-uncounted": "a played agent that reaches its object and completes the group lifts in the same "
+                                "reply (R1825), not in the settle phase",
 }
 
 
