@@ -17,9 +17,10 @@ from typing import Any, Callable
 import numpy as np
 
 from .errors import InputError
-from .search import DEFAULT_SENSOR_RANGE, compute_partition_shape, compute_subareas, compute_sweep_path
+from .jsontext import get_json_text, parse_json_text
+from .search import DEFAULT_SENSOR_RANGE, SWEEPS, compute_partition_shape, compute_subareas, compute_sweep_path
 from .validate import check_cell, check_int, check_list, check_object
-from .world import DEFAULT_AREA, Area, Cell, Rect
+from .world import DEFAULT_AREA, MOVES, Area, Cell, Rect
 
 __all__ = [
     "SCENARIO_FORMAT",
@@ -34,14 +35,19 @@ __all__ = [
     "scenario_to_json",
     "dump_scenario",
     "generate_scenario",
+    "compute_distinct_object_count",
     "get_default_scenario",
 ]
+
+#: R220: the n_i distributions of the generator.
+NDISTS = ("uniform", "low", "high")
 
 #: R201: the format tag this ostlab reads and writes.
 SCENARIO_FORMAT = "ostlab-scenario/1"
 
 #: R205: hard limits on input sizes, so no input can make the reference allocate without bound.
-LIMITS = {"side": 100_000, "agents": 10_000, "objects": 100_000, "latency": 1_000, "sensor_range": 100_000}
+LIMITS = {"side": 100_000, "agents": 10_000, "objects": 100_000, "latency": 1_000, "sensor_range": 100_000,
+          "seed": 2**63 - 1}
 
 #: R301: an object's identity is its attribute tuple (lx, ly, dx, dy, n).
 ObjectKey = tuple[int, int, int, int, int]
@@ -79,6 +85,9 @@ class Scenario:
     partition: tuple[int, int] | None = None
     seed: int | None = None
     nmax: int | None = None
+    moves: int = 8  # R105: 8- or 4-connected moves
+    start: str = "base"  # R221: every agent starts at the base, or in its subarea
+    sweep: str = "long"  # R222: the sweep pattern
     _cache: dict = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     @property
@@ -102,7 +111,16 @@ class Scenario:
     @property
     def sweep_paths(self) -> list[list[Cell]]:
         """R403: agent j's waypoints."""
-        return self.get_derived("paths", lambda: [compute_sweep_path(r, self.sensor_range) for r in self.subareas])
+        return self.get_derived("paths", lambda: [compute_sweep_path(r, self.sensor_range, self.sweep)
+                                                  for r in self.subareas])
+
+    def get_start(self, agent: int) -> Cell:
+        """R221: agent j's cell at step 0: the base, or (``start: "subarea"``) its sweep's first waypoint."""
+        if self.start == "subarea":
+            path = self.sweep_paths[agent]
+            if path:
+                return path[0]
+        return self.base
 
 
 def compute_object_ids(keys: list[ObjectKey]) -> list[int]:
@@ -127,13 +145,13 @@ def _parse(data: Any) -> Scenario:
         data,
         (),
         ("format", "agents", "objects"),
-        ("area", "base", "sensor_range", "latency", "partition", "seed", "nmax"),
+        ("area", "base", "sensor_range", "latency", "partition", "seed", "nmax", "moves", "start", "sweep"),
     )
     fmt = root["format"]
     if fmt != SCENARIO_FORMAT:
         if isinstance(fmt, str) and fmt.startswith("ostlab-scenario/"):
             raise InputError(f"unknown format version {fmt!r}; this ostlab reads {SCENARIO_FORMAT}", field="format")
-        raise InputError(f"must be {SCENARIO_FORMAT!r}, got {fmt!r:.40}", field="format")
+        raise InputError(f"must be {SCENARIO_FORMAT!r}, got {get_json_text(fmt)}", field="format")
     area = DEFAULT_AREA
     if "area" in root:
         a = check_object(root["area"], ("area",), ("width", "height"))
@@ -159,12 +177,21 @@ def _parse(data: Any) -> Scenario:
             compute_partition_shape(n, area.width, area.height)
         except InputError as err:
             raise InputError(err.reason, field="agents") from None
+    moves = root.get("moves", 8)
+    if type(moves) is not int or moves not in MOVES:
+        raise InputError(f"must be 8 or 4, got {get_json_text(moves)}", field="moves")
+    start = root.get("start", "base")
+    if start not in ("base", "subarea"):
+        raise InputError(f"must be 'base' or 'subarea', got {get_json_text(start)}", field="start")
+    sweep = root.get("sweep", "long")
+    if sweep not in SWEEPS:
+        raise InputError(f"must be 'long' or 'short', got {get_json_text(sweep)}", field="sweep")
     seed = root.get("seed")
     if seed is not None:
-        check_int(seed, ("seed",), minimum=0)
+        check_int(seed, ("seed",), minimum=0, maximum=LIMITS["seed"])
     nmax = root.get("nmax")
     if nmax is not None:
-        check_int(nmax, ("nmax",), minimum=1)
+        check_int(nmax, ("nmax",), minimum=1, maximum=LIMITS["seed"])
     raw = check_list(root["objects"], ("objects",), max_length=LIMITS["objects"])
     keys: list[ObjectKey] = []
     first_at: dict[ObjectKey, int] = {}
@@ -192,26 +219,19 @@ def _parse(data: Any) -> Scenario:
     )
     return Scenario(
         agents=n, objects=tuple(objects), area=area, base=base, sensor_range=r, latency=latency,
-        partition=partition, seed=seed, nmax=nmax,
+        partition=partition, seed=seed, nmax=nmax, moves=moves, start=start, sweep=sweep,
     )
 
 
 def load_json(path: str | FsPath) -> Any:
-    """Read a JSON file; any failure becomes a one-line :class:`InputError` naming the file."""
+    """R020: read a JSON file strictly; any failure becomes a one-line :class:`InputError` naming the file."""
     name = str(path)
     try:
         with open(path, "rb") as fh:
             text = fh.read()
     except OSError as err:
         raise InputError(f"cannot read: {err.strerror or err}", source=name) from None
-    try:
-        return json.loads(text)
-    except UnicodeDecodeError:
-        raise InputError("is not UTF-8 text", source=name) from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"malformed JSON at line {err.lineno} column {err.colno}: {err.msg}", source=name) from None
-    except RecursionError:
-        raise InputError("JSON nested too deeply", source=name) from None
+    return parse_json_text(text, source=name)
 
 
 def load_scenario(path: str | FsPath) -> Scenario:
@@ -235,6 +255,13 @@ def scenario_to_json(s: Scenario) -> dict:
         out["seed"] = s.seed
     if s.nmax is not None:
         out["nmax"] = s.nmax
+    # R223: the world options are written only when not at their defaults (older texts keep their bytes)
+    if s.moves != 8:
+        out["moves"] = s.moves
+    if s.start != "base":
+        out["start"] = s.start
+    if s.sweep != "long":
+        out["sweep"] = s.sweep
     out["objects"] = [
         {"location": list(o.location), "destination": list(o.destination), "agents_needed": o.agents_needed}
         for o in s.objects
@@ -251,6 +278,16 @@ def dump_scenario(s: Scenario) -> str:
     return head + ',\n  "objects": [' + ("\n" + body + "\n  ]" if objects else "]") + "\n}\n"
 
 
+def compute_distinct_object_count(area: Area, top: int) -> int:
+    """R208: how many distinct objects (R301) an area holds: C (C - 1) ``top`` for C cells, n_i in 1..top.
+
+    >>> compute_distinct_object_count(Area(1, 2), 1)
+    2
+    """
+    cells = area.width * area.height
+    return cells * (cells - 1) * top
+
+
 def generate_scenario(
     agents: int,
     objects: int,
@@ -260,23 +297,34 @@ def generate_scenario(
     base: Cell = (0, 0),
     sensor_range: int = DEFAULT_SENSOR_RANGE,
     latency: int = 1,
+    ndist: str = "uniform",
+    moves: int = 8,
+    start: str = "base",
+    sweep: str = "long",
 ) -> Scenario:
     """R206: the paper's generator (section 5), from ``numpy.random.Generator(PCG64(seed))``.
 
     Object k draws, in this order, ``lx, ly`` uniform in the area, ``dx, dy`` uniform in the
     area and ``n`` uniform in ``1..min(nmax, N)``, one ``integers`` call each; a draw whose
     location equals its destination or whose attributes repeat an earlier object is discarded
-    and drawn again.
+    and drawn again.  ``ndist`` (R220) changes only the ``n`` draw: ``"low"`` takes the smaller of
+    two such draws, ``"high"`` the larger (two calls, in that order).
     """
+    if ndist not in NDISTS:
+        raise InputError(f"must be one of {', '.join(NDISTS)}, got {get_json_text(ndist)}", field="ndist")
     check_int(agents, ("agents",), minimum=1, maximum=LIMITS["agents"])
     check_int(objects, ("objects",), minimum=0, maximum=LIMITS["objects"])
-    check_int(seed, ("seed",), minimum=0)
-    check_int(nmax, ("nmax",), minimum=1)
+    check_int(seed, ("seed",), minimum=0, maximum=LIMITS["seed"])
+    check_int(nmax, ("nmax",), minimum=1, maximum=LIMITS["seed"])
     compute_partition_shape(agents, area.width, area.height)
-    if area.width * area.height < 2:
+    if area.width * area.height < 2 and objects > 0:
         raise InputError("the area needs at least two cells to hold an object and its destination", field="area")
-    rng = np.random.Generator(np.random.PCG64(seed))
     top = min(nmax, agents)
+    distinct = compute_distinct_object_count(area, top)
+    if objects > distinct:  # R208: the draw below could never end
+        raise InputError(f"asks for {objects} objects but a {area.width} x {area.height} area with n_i in "
+                         f"1..{top} holds only {distinct} distinct objects (R208)", field="objects")
+    rng = np.random.Generator(np.random.PCG64(seed))
     seen: set[ObjectKey] = set()
     keys: list[ObjectKey] = []
     while len(keys) < objects:
@@ -285,6 +333,9 @@ def generate_scenario(
         dx = int(rng.integers(0, area.width))
         dy = int(rng.integers(0, area.height))
         n = int(rng.integers(1, top + 1))
+        if ndist != "uniform":
+            n2 = int(rng.integers(1, top + 1))
+            n = min(n, n2) if ndist == "low" else max(n, n2)
         key = (lx, ly, dx, dy, n)
         if (lx, ly) == (dx, dy) or key in seen:
             continue
@@ -293,7 +344,7 @@ def generate_scenario(
     keys.sort()
     objs = tuple(ScenarioObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys))
     return Scenario(agents=agents, objects=objs, area=area, base=base, sensor_range=sensor_range,
-                    latency=latency, seed=seed, nmax=nmax)
+                    latency=latency, seed=seed, nmax=nmax, moves=moves, start=start, sweep=sweep)
 
 
 def get_default_scenario() -> Scenario:

@@ -76,7 +76,7 @@ def test_crash_reports_exit_status_and_stderr_R1809(three):
 def test_non_json_line_is_quoted_R1805_R1807(three):
     report = _suite(three, "garbage")
     assert _statuses(report) == ["pass", "fail", "pass"]
-    assert "not JSON: 'Computing schedule... done!'" in report.results[1].reason
+    assert "not strict JSON" in report.results[1].reason and "'Computing schedule... done!'" in report.results[1].reason
 
 
 def test_reply_for_the_wrong_request_R1805(three):
@@ -95,7 +95,7 @@ def test_schema_violation_is_explained_R1803_R1807(three):
     report = _suite(three, "schema")
     assert _statuses(report) == ["pass", "fail", "pass"]
     reason = report.results[1].reason
-    assert "violates replies.json: makespan: 'forty-two' is not of type 'integer'" in reason
+    assert 'violates replies.json: makespan: "forty-two" is not of type "integer"' in reason  # R025: JSON text
     assert "expected a schedule_ok or error reply to request 2" in reason and "got {" in reason
 
 
