@@ -86,14 +86,17 @@ def test_mixed_fleet_with_serve_is_event_identical_to_the_reference_R1822_R1823_
             proc = session.get()
             sid = session.next_session
             session.next_session += 1
+            popts = v.data.get("protocol_options") or {}
             for j in v.data["agents"]:
-                assert proc.request({"type": "agent_start", "session": sid, "agent": j, "protocol": "ccp",
-                                     "world": v.data["world"]})["type"] == "agent_start_ok"
+                assert proc.request({"type": "agent_start", "session": sid, "agent": j,
+                                     "protocol": v.data["protocol"], "world": v.data["world"],
+                                     "protocol_options": popts})["type"] == "agent_start_ok"
             s = parse_scenario(v.data["scenario"])
             mixed, ref = ListSink(), ListSink()
-            engine = ProxyEngine(s, RunOptions(), mixed, proc, sid, v.data["agents"])
+            options = RunOptions(protocol=v.data["protocol"], extra=tuple(sorted(popts.items())))  # R1872, R1880
+            engine = ProxyEngine(s, options, mixed, proc, sid, v.data["agents"])
             engine.run()
-            run_scenario(s, RunOptions(), ref)
+            run_scenario(s, options, ref)
             assert engine.requests >= 2 * len(v.data["agents"]) * engine.step_no  # step + settle each step
             assert mixed.events == ref.events, v.id
     finally:
@@ -136,3 +139,39 @@ def test_compare_schedules_names_the_first_differing_entry_R1811():
     assert "schedule[0] missing" in compare_schedules(a, {"schedule": [], "makespan": 4})
     assert "extra schedule[1]" in compare_schedules(a, {"schedule": a["schedule"] * 2, "makespan": 4})
     assert compare_schedules(a, {**a, "makespan": 9}) == "makespan: expected 4, got 9"
+
+
+def test_coordinator_at_the_agent_level_and_a_late_coordinator_fails_R1872_R1879(corpus):
+    """ccp-coordinator plays at the agent level (R1879); a coordinator that applies its results one
+    step late (the negative control) fails the vector where it is played, and only that one."""
+    coord = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-coordinator"]
+    assert len(coord) >= 2
+    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    assert all(good[i].status == "pass" for i in coord)
+    bad = _by_id(run_suite(WRONG + ["coordinator_late"], corpus, levels=("agent",)))
+    plays_0 = [i for i in coord if 0 in next(v for v in corpus.vectors if v.id == i).data["agents"]]
+    assert plays_0 and all(bad[i].status == "fail" for i in plays_0), [bad[i].reason for i in plays_0]
+    assert all(bad[i].status == "pass" for i in coord if i not in plays_0)
+
+
+def test_batch_at_the_agent_level_and_an_early_batch_fails_R1872_R1880(corpus):
+    """ccp-batch plays at the agent level with objects by key (R1880); an agent that starts its
+    batches one announced object early (the negative control) fails every batch vector."""
+    batch = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-batch"]
+    assert len(batch) >= 2
+    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    assert all(good[i].status == "pass" for i in batch)
+    bad = _by_id(run_suite(WRONG + ["batch_early"], corpus, levels=("agent",)))
+    assert all(bad[i].status == "fail" for i in batch), [bad[i].reason for i in batch]
+    assert all(r.status == "pass" for i, r in bad.items() if i not in batch and r.kind == "positive")
+
+
+def test_agent_level_is_exact_or_keeps_the_stream_rules_R1881(corpus):
+    """A conforming agent leaves the run exact (R1881); one whose search_done lies about its finds
+    changes nothing R1827 checks (the schedule does not use the count), yet fails on R501."""
+    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    assert all(r.reason == "exact" for r in good.values() if r.kind == "positive")
+    bad = _by_id(run_suite(WRONG + ["search_done_lies"], corpus, levels=("agent",)))
+    r = bad["agent/001-two-agents-play-0"]
+    assert r.status == "fail" and "differs from the all-reference run at event" in r.reason
+    assert "R501: " in r.reason and "search_done says it found" in r.reason

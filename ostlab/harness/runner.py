@@ -10,12 +10,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
-from .checks import check_rejection, compare_schedules
+from ..spec.errors import InputError
+from .checks import check_rejection, compare_schedules, explain_content
 from .process import ImplProcess
 from .vectors import Corpus, Vector
 from .wire import LEVELS, PROTOCOL, WireError, quote
 
-__all__ = ["VectorResult", "SuiteReport", "Session", "run_suite", "compare_schedules", "STATUSES"]
+__all__ = ["VectorResult", "SuiteReport", "Session", "CannotStart", "run_suite", "compare_schedules", "STATUSES",
+           "explain_content"]
 
 #: R1809 (Choice): init may take at least this long (interpreters and JITs start slowly).
 INIT_TIMEOUT = 10.0
@@ -69,6 +71,11 @@ class SuiteReport:
         }
 
 
+class CannotStart(InputError):
+    """R1861: the command could not be started at all (not found, not executable, exited before its
+    first ``init`` reply): bad harness input, one line and exit 2, not a failed row per vector."""
+
+
 class Session:
     """R1808, R1833: the implementation process, (re)started and initialized on demand."""
 
@@ -91,7 +98,9 @@ class Session:
             return self.proc
         if self.proc is not None:
             self.proc.kill()
+        first = self.proc is None
         try:
+            self.proc = None
             self.proc = ImplProcess(self.argv, timeout=self.timeout, cwd=self.cwd)
             reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "levels": list(LEVELS)},
                                       timeout=max(self.timeout, INIT_TIMEOUT))
@@ -99,6 +108,8 @@ class Session:
             self.broken = f"init failed: {err.explain()}"
             if self.proc is not None:
                 self.proc.kill()
+            if first and err.kind in ("start", "crash"):  # R1861: the command never ran; no vector was tried
+                raise CannotStart(f"the implementation cannot start: {err}", source=self.argv[0]) from None
             raise WireError("init", self.broken) from None
         if reply["type"] == "error":
             self.broken = f"init rejected: {reply['code']}: {reply['message']}"
@@ -124,13 +135,17 @@ class Session:
 
 
 def _run_schedule(session: Session, vector: Vector) -> tuple[str, str]:
-    reply = session.get().request(vector.data["request"])
+    proc = session.get()
+    reply = proc.request(vector.data["request"])
     if vector.kind == "negative":
-        return check_rejection(vector, reply)
+        return check_rejection(vector, reply, proc.last_request)
     if reply["type"] == "error":
-        return "fail", f"rejected a valid problem: {reply['code']}: {quote(reply['message'], 160)}"
+        return "fail", explain_content("rejected a valid problem", proc.last_request, "a schedule_ok reply", reply)
     diff = compare_schedules(vector.data["expect"], reply)
-    return ("fail", diff) if diff else ("pass", "")
+    if diff:
+        expect = {k: v for k, v in vector.data["expect"].items() if k != "reply"}
+        return "fail", explain_content(diff, proc.last_request, quote(expect), reply)
+    return "pass", ""
 
 
 def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
@@ -138,7 +153,8 @@ def _run_agent(session: Session, vector: Vector) -> tuple[str, str]:
         proc = session.get()
         body = dict(vector.data["request"], session=session.next_session)
         session.next_session += 1
-        return check_rejection(vector, proc.request(body))
+        reply = proc.request(body)
+        return check_rejection(vector, reply, proc.last_request)
     from .agent_level import run_agent_vector
 
     return run_agent_vector(session, vector)

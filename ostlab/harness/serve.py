@@ -15,13 +15,17 @@ from typing import IO, Any
 from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
 from ..spec.errors import InputError
 from ..spec.jsontext import parse_json_text
-from .player import CCPAgentPlayer
+from .player import PLAYERS, CCPAgentPlayer
 from .wire import LEVELS, PROTOCOL
 
 __all__ = ["Server", "serve", "SERVE_LEVELS"]
 
 #: The levels ``ostlab serve`` answers (run joins when the trace writer is present).
 SERVE_LEVELS = LEVELS
+#: R1869: the protocols ``ostlab serve`` runs, each offered as the feature ``protocol:<name>``.
+RUN_PROTOCOLS = ("ccp", "ccp-batch", "ccp-coordinator", "hcp")
+#: R1869: the protocols its agent player plays at the agent level.
+AGENT_PROTOCOLS = tuple(PLAYERS)
 
 
 class _Refusal(Exception):
@@ -81,7 +85,8 @@ class Server:
         if req.get("protocol") != PROTOCOL:
             raise _Refusal("unsupported", f"this implementation speaks {PROTOCOL}")
         return {"protocol": PROTOCOL, "implementation": {"name": "ostlab", "version": _version()},
-                "levels": list(_run_levels()), "features": ["protocol:ccp"]}
+                "levels": list(_run_levels()),
+                "features": [f"protocol:{p}" for p in RUN_PROTOCOLS] + [f"agent:{p}" for p in AGENT_PROTOCOLS]}
 
     def do_shutdown(self, req: dict) -> dict:
         return {}
@@ -94,15 +99,16 @@ class Server:
         from .run_level import write_reference_trace
 
         options = req["options"]
-        if options.get("protocol") != "ccp":
+        if options.get("protocol") not in RUN_PROTOCOLS:
             raise _Refusal("unsupported", f"protocol {options.get('protocol')!r} is not implemented")
         write_reference_trace(req["scenario"], options, req["trace"])
         return {"trace": req["trace"]}
 
     def do_agent_start(self, req: dict) -> dict:
-        if req["protocol"] != "ccp":
-            raise _Refusal("unsupported", f"protocol {req['protocol']!r} is not implemented")
-        self.players[(req["session"], req["agent"])] = CCPAgentPlayer(req["agent"], req["world"])
+        if req["protocol"] not in PLAYERS:
+            raise _Refusal("unsupported", f"protocol {req['protocol']!r} is not implemented at the agent level")
+        world = dict(req["world"], protocol_options=req.get("protocol_options") or {})
+        self.players[(req["session"], req["agent"])] = PLAYERS[req["protocol"]](req["agent"], world)
         return {}
 
     def _player(self, req: dict) -> CCPAgentPlayer:

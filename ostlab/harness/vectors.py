@@ -81,6 +81,7 @@ class Corpus:
     manifest: dict
     vectors: tuple[Vector, ...]
     unlisted: tuple[str, ...]  # files in the folder the manifest does not name (never consumed)
+    invalid: tuple[Vector, ...] = ()  # R1870: traces the run level's validator must refuse (never sent)
 
     def read_bytes(self, name: str) -> bytes:
         return (self.root / name).read_bytes()
@@ -166,8 +167,9 @@ def _negative_schedule_vectors() -> list[dict]:
 
     def case(name, desc, rules, mutate):
         p = _good_problem()
-        p = mutate(p) or p
-        cases.append((name, desc, rules, p))
+        # A mutation edits p in place or returns a replacement list; what dict.pop returns is no problem (R1860).
+        out = mutate(p)
+        cases.append((name, desc, rules, out if isinstance(out, list) else p))
 
     case("needs-more-agents-than-exist", "n_i > N: the object can never be moved", ["R1812"],
          lambda p: p["objects"][1].update(agents_needed=3))
@@ -188,7 +190,8 @@ def _negative_schedule_vectors() -> list[dict]:
     case("negative-cost", "an accumulated cost is >= 0", ["R1812"], lambda p: p["agents"][0].update(cost=-1))
     case("zero-agents-needed", "n_i >= 1", ["R1812"], lambda p: p["objects"][0].update(agents_needed=0))
     case("negative-coordinate", "coordinates are >= 0", ["R1812"], lambda p: p["objects"][0].update(destination=[-1, 0]))
-    case("problem-not-an-object", "the problem is a JSON object", ["R1812"], lambda p: [p])
+    case("problem-not-an-object", "a problem that is not a JSON object (a list holding one) is rejected",
+         ["R1812"], lambda p: [p])
     out = []
     for k, (name, desc, rules, p) in enumerate(cases, start=1):
         out.append({"id": f"negative/schedule-{k:03d}-{name}", "level": "schedule", "kind": "negative",
@@ -303,6 +306,57 @@ def _run_vectors() -> tuple[list[dict], dict[str, bytes]]:
     return out, blobs
 
 
+# -- js: vectors that kill mutants of examples/js-coordination (CONFORMANCE.md R1891) ------------
+# Engineer js's section: each vector closes a hole the mutation test (tests/test_mutation.py) found;
+# the scenarios were searched for one on which the named mutant's event stream differs.
+
+#: (name, description, protocol, protocol options, scenario arguments, keyframe interval, mutant killed)
+#: (A ccp-batch vector without batch_size, which kills batch-default-size-five with the scenario
+#: n=2, m=8, seed=0, nmax=2, 10 x 6, waits for the validator: on that reference trace it reports the
+#: summary's batch_size 4 against None, and two schedules adopted in one step, R1423.)
+JS_RUN_VECTORS: list[tuple[str, str, str, dict, dict, int, str]] = [
+    ("hcp-offer-by-stamp", "HCP: a free agent holding two requests offers to the smaller stamp, not the smaller "
+     "requester id (R1322)", "hcp", {}, dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), 10,
+     "hcp-offer-lowest-requester"),
+    ("hcp-abandon-order", "HCP priority, latency 2: an abandonment releases the accepted partners, then the "
+     "unanswered offers, then broadcasts closed (R1326, R1331)", "hcp", {},
+     dict(n=4, m=8, seed=34, nmax=4, w=12, h=8, lat=2), 10, "hcp-abandon-offers-first"),
+    ("hcp-settle-restart", "HCP: the settle phase restarts from the lowest id after every firing agent (R1823)",
+     "hcp", {}, dict(n=3, m=5, seed=10, nmax=3, w=10, h=8), 10, "settle-whole-pass"),
+]
+
+
+def _js_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    """R1891: the run vectors of JS_RUN_VECTORS and a run negative with a fractional coordinate (R202)."""
+    from .checks import compute_events_digest
+    from .vectors_coverage import _expect, _options, _record, _scenario
+
+    out, blobs = [], {}
+    for k, (name, desc, protocol, popts, sargs, kf, _mutant) in enumerate(JS_RUN_VECTORS, start=1):
+        sc = _scenario(**sargs)
+        options = _options(protocol, popts, kf)
+        raw, events, summary = _record(sc, options)
+        vid = f"run/js-{k:03d}-{name}"
+        blobs[vid + ".mcap"] = raw
+        out.append({
+            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", "R1891"],
+            "requires": [f"protocol:{protocol}"],
+            "request": {"type": "run", "scenario": scenario_to_json(sc), "options": options},
+            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
+        })
+    fractional = scenario_to_json(generate_scenario(agents=2, objects=2, seed=1, nmax=2, area=Area(8, 4)))
+    fractional["objects"][0]["location"] = [fractional["objects"][0]["location"][0] + 0.5,
+                                            fractional["objects"][0]["location"][1]]
+    out.append({"id": "negative/run-js-001-coordinate-not-integer", "level": "run", "kind": "negative",
+                "description": "a scenario whose object location has a fractional coordinate (R202: floats are "
+                "not integers)", "rules": ["R202", "R1812", "R1891"], "requires": ["protocol:ccp"],
+                "request": {"type": "run", "scenario": fractional,
+                            "options": {"protocol": "ccp", "keyframe_interval": 10}},
+                "expect": {"error": "bad_input"}})
+    return out, blobs
+
+
 # -- building and loading -------------------------------------------------------------------------
 
 def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = None) -> dict[str, bytes]:
@@ -312,32 +366,55 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     """
     vectors: list[dict] = []
     if "schedule" in levels:
-        vectors += _schedule_vectors() + _negative_schedule_vectors()
+        vectors += _schedule_vectors() + _negative_schedule_vectors() + _spec_negative_vectors("schedule")
     blobs: dict[str, bytes] = {}
+    invalid: list[dict] = []
     if "run" in levels:
         run, blobs = _run_vectors()
-        vectors += run
+        spec_runs, spec_blobs = _spec_run_vectors()
+        vectors += run + spec_runs + _spec_negative_vectors("run")
+        blobs.update(spec_blobs)
     if "agent" in levels:
         vectors += _agent_vectors()
+    if "run" in levels or "agent" in levels:  # R1873-R1875: the coverage vectors (vectors_coverage.py)
+        from .vectors_coverage import build_coverage_vectors
+
+        more, invalid, more_blobs = build_coverage_vectors(len(RUN_SCENARIOS) + 1, len(AGENT_SCENARIOS) + 1, 4)
+        vectors += [v for v in more if v["level"] in levels]
+        if "run" not in levels:
+            invalid = []
+        blobs.update(more_blobs)
+    if "run" in levels:  # R1891: js's mutant-killing vectors (section above)
+        js_vectors, js_blobs = _js_vectors()
+        vectors += js_vectors
+        blobs.update(js_blobs)
+    vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)
-        unknown = sorted(set(keep) - {v["id"] for v in vectors})
+        unknown = sorted(set(keep) - {v["id"] for v in vectors + invalid})
         if unknown:
             raise ValueError(f"no such vectors: {', '.join(unknown)}")
         vectors = [v for v in vectors if v["id"] in keep]
+        invalid = [v for v in invalid if v["id"] in keep]
     files: dict[str, bytes] = {}
-    for v in vectors:
+    for v in vectors + invalid:
         for extra in v.get("files", []):
             files[extra["file"]] = blobs[extra["file"]]
-    entries = []
-    for v in vectors:
-        body = {"format": VECTOR_FORMAT, "requires": [], **v}
-        name = v["id"] + ".json"
-        files[name] = dump_vector_json(body)
-        entries.append({"id": v["id"], "file": name, "level": v["level"], "kind": v["kind"],
+
+    def entries(listed: list[dict]) -> list[dict]:
+        out = []
+        for v in listed:
+            body = {"format": VECTOR_FORMAT, "requires": [], **v}
+            name = v["id"] + ".json"
+            files[name] = dump_vector_json(body)
+            out.append({"id": v["id"], "file": name, "level": v["level"], "kind": v["kind"],
                         "sha256": hashlib.sha256(files[name]).hexdigest()})
+        return out
+
     manifest = {"format": CORPUS_FORMAT, "protocol": PROTOCOL, "spec_version": SPEC_VERSION,
-                "levels": [lv for lv in LEVELS if lv in levels], "vectors": entries}
+                "levels": [lv for lv in LEVELS if lv in levels], "vectors": entries(vectors)}
+    if invalid:  # R1870: the validator's own test traces, never sent to an implementation
+        manifest["invalid"] = entries(invalid)
     files["MANIFEST.json"] = dump_vector_json(manifest)
     return dict(sorted(files.items()))
 
@@ -354,7 +431,8 @@ def get_corpus_digests(out: str | Path) -> dict[str, str]:
         return {}
     known: dict[str, str] = {}
     manifest_path = os.path.realpath(out / "MANIFEST.json")
-    for e in manifest.get("vectors", []):
+    listed = [e for key in ("vectors", "invalid") if isinstance(manifest.get(key), list) for e in manifest[key]]
+    for e in listed:  # R1870: the invalid traces are the corpus's files too
         if not (isinstance(e, dict) and isinstance(e.get("file"), str) and isinstance(e.get("sha256"), str)):
             continue
         if ".." in Path(e["file"]).parts or Path(e["file"]).is_absolute():
@@ -433,12 +511,15 @@ def load_corpus(root: str | Path) -> Corpus:
     if manifest.get("protocol") != PROTOCOL:
         raise InputError(f"corpus is for protocol {manifest.get('protocol')!r}; this harness speaks {PROTOCOL}",
                          source=src, field="protocol")
-    vectors = []
+    vectors: list[Vector] = []
+    invalid: list[Vector] = []
     listed = {"MANIFEST.json"}
-    for k, e in enumerate(manifest.get("vectors", [])):
+    entries = [(e, vectors, "vectors", k) for k, e in enumerate(manifest.get("vectors", []))]
+    entries += [(e, invalid, "invalid", k) for k, e in enumerate(manifest.get("invalid", []))]
+    for e, into, section, k in entries:
         name = e.get("file") if isinstance(e, dict) else None
         if not isinstance(name, str) or ".." in Path(name).parts or Path(name).is_absolute():
-            raise InputError("bad file entry", source=src, field=f"vectors[{k}].file")
+            raise InputError("bad file entry", source=src, field=f"{section}[{k}].file")
         listed.add(name)
         try:
             raw = (root / name).read_bytes()
@@ -460,7 +541,99 @@ def load_corpus(root: str | Path) -> Corpus:
             if hashlib.sha256(blob).hexdigest() != extra.get("sha256"):
                 raise InputError(f"digest differs from {name} (edited or corrupt file)", source=str(root / fname))
             listed.add(fname)
-        vectors.append(Vector(data["id"], name, data["level"], data["kind"], data))
+        into.append(Vector(data["id"], name, data["level"], data["kind"], data))
     unlisted = tuple(sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
                             if p.is_file() and p.relative_to(root).as_posix() not in listed))
-    return Corpus(root, manifest, tuple(vectors), unlisted)
+    return Corpus(root, manifest, tuple(vectors), unlisted, tuple(invalid))
+
+
+# -- spec vectors: each pins one resolution of the spec's text (SPEC.md R005, R606, R1106-R1113) ----------
+# Kept apart from the corpus's other vectors; every vector names the rule whose text it pins.
+
+def _spec_scenario(agents: int, objects: list[tuple], width: int, height: int, **fields: Any) -> dict:
+    """A hand-made scenario (R202) with objects ``(lx, ly, dx, dy, n)``, in canonical form (R301)."""
+    from ..spec.scenario import parse_scenario
+
+    data = {"format": "ostlab-scenario/1", "agents": agents, "area": {"width": width, "height": height},
+            "objects": [{"location": [lx, ly], "destination": [dx, dy], "agents_needed": n}
+                        for lx, ly, dx, dy, n in objects], **fields}
+    return scenario_to_json(parse_scenario(data))
+
+
+def _spec_run_cases() -> list[tuple]:
+    """The spec run vectors: (name, description, rules, protocol, scenario, keyframe interval)."""
+    from ..spec.scenario import parse_scenario
+    from ..worked_example import KEYFRAME_INTERVAL, WORKED_EXAMPLE_SCENARIO
+
+    return [
+    ("two-found-in-one-step", "agent 0 senses two objects in step 1: one firing of the search row and of the "
+     "comm row, one record per object in key order (R404, R1109)", ["R404", "R1109", "R617"], "ccp",
+     _spec_scenario(2, [(2, 0, 5, 0, 1), (2, 2, 6, 3, 2)], 8, 4), 10),
+    ("one-agent", "N = 1: every broadcast is sent with to [] and counted in messages.sent, never delivered "
+     "(R501, R1110, R1111)", ["R501", "R1110", "R1111"], "ccp",
+     _spec_scenario(1, [(4, 1, 0, 2, 1), (1, 2, 5, 0, 1)], 6, 3), 10),
+    ("settle-restarts", "HCP run whose settle phase restarts from the lowest id after a firing; whole passes "
+     "would report its transitions in another order (R606 (c), R1823)", ["R606", "R1823"], "hcp",
+     scenario_to_json(generate_scenario(agents=4, objects=5, seed=3, area=Area(8, 4))), 10),
+    ("base-on-first-waypoint", "sensor range 0 and base (0, 0): agent 0's first waypoint is the base, so the "
+     "keyframe of step 0 has waypoint 1 (R405, R1106)", ["R405", "R1106"], "ccp",
+     _spec_scenario(2, [(1, 1, 4, 0, 1), (4, 1, 1, 0, 2)], 6, 2, sensor_range=0), 5),
+    ("worked-example", "the run of SPEC.md chapter 21, record by record (R2101-R2104)", ["R2101", "R2103", "R2104"],
+     "ccp", scenario_to_json(parse_scenario(WORKED_EXAMPLE_SCENARIO)), KEYFRAME_INTERVAL),
+    ]
+
+
+def _spec_run_vectors() -> tuple[list[dict], dict[str, bytes]]:
+    """The spec run vectors and their reference traces (recorded by the reference step engine)."""
+    import tempfile
+
+    from ..recording import record_run
+    from ..refimpl.engine import RunOptions
+    from ..runner import RunRequest
+    from ..spec.scenario import parse_scenario
+    from ..traces import open_trace
+    from .run_level import compute_events_digest
+
+    runs, blobs = [], {}
+    for k, (name, desc, rules, protocol, scen, kf) in enumerate(_spec_run_cases(), start=1):
+        vid = f"run/spec-{k:03d}-{name}"
+        with tempfile.TemporaryDirectory() as tmp:
+            path = str(Path(tmp) / "t.mcap")
+            result = record_run(RunRequest(parse_scenario(scen), RunOptions(protocol=protocol, keyframe_interval=kf)),
+                                path)
+            raw = Path(path).read_bytes()
+            with open_trace(path) as reader:
+                events = list(reader.events())
+        schedules = [r for t, _, r in events if t == "schedule"]
+        blobs[vid + ".mcap"] = raw
+        runs.append({
+            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", *rules],
+            "requires": [f"protocol:{protocol}"],
+            "request": {"type": "run", "scenario": scen, "options": {"protocol": protocol, "keyframe_interval": kf}},
+            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), "verdict": result.verdict,
+                       "makespan": result.summary["makespan"],
+                       "schedule": schedules[0]["schedule"] if schedules else None,
+                       "schedule_makespan": schedules[0]["makespan"] if schedules else None},
+        })
+    return runs, blobs
+
+
+def _spec_negative_vectors(level: str) -> list[dict]:
+    """The spec negatives of ``level``: integers written with a fraction are refused (R005)."""
+    problem = _good_problem()
+    problem["objects"][0]["location"] = [float(c) for c in problem["objects"][0]["location"]]  # written 1.0, not 1
+    scen = _spec_scenario(2, [(1, 1, 4, 0, 1), (4, 1, 1, 0, 2)], 6, 2)
+    scen["agents"] = 2.0
+    negatives = [
+        {"id": "negative/schedule-spec-001-whole-float-coordinate", "level": "schedule", "kind": "negative",
+         "description": "a coordinate written with a fraction ('1.0') is not an integer, though its value is whole "
+                        "(R005)", "rules": ["R005", "R711", "R1812"],
+         "request": {"type": "schedule", "problem": problem}, "expect": {"error": "bad_input"}},
+        {"id": "negative/run-spec-001-whole-float-agents", "level": "run", "kind": "negative",
+         "description": "a scenario whose agents is written '2.0' is refused: not an integer (R005, R202)",
+         "rules": ["R005", "R202", "R1817"],
+         "request": {"type": "run", "scenario": scen, "options": {"protocol": "ccp", "keyframe_interval": 10}},
+         "expect": {"error": "bad_input"}},
+    ]
+    return [v for v in negatives if v["level"] == level]
