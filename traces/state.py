@@ -139,11 +139,15 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
 AGENT_FIELDS = ("id", "position", "state", "modules", "target", "task_index", "waypoint")
 
 
-def get_view(state: dict) -> dict:
-    """R1215: the reconstructed state as reported: the keyframe's shape, agents with AGENT_FIELDS only."""
-    return {"step": state["step"],
+def get_view(state: dict, with_down: bool = False) -> dict:
+    """R1215: the reconstructed state as reported: the keyframe's shape, agents with AGENT_FIELDS only
+    (and, for pictures, ``down``: the ids of crashed agents, R2301)."""
+    view = {"step": state["step"],
             "agents": [{k: copy.deepcopy(a[k]) for k in AGENT_FIELDS if k in a} for a in state["agents"]],
             "objects": copy.deepcopy(state["objects"])}
+    if with_down:
+        view["down"] = [a["id"] for a in state["agents"] if a.get("_down")]
+    return view
 
 
 def _needs_history(state: dict, ctx: "_Context") -> bool:
@@ -152,16 +156,16 @@ def _needs_history(state: dict, ctx: "_Context") -> bool:
                for a in state["agents"])
 
 
-def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
+def iter_states(reader: TraceReader, steps: list[int], *, with_down: bool = False) -> Iterator[dict]:
     """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe."""
     steps = sorted(set(steps))
     done = 0
     try:
-        for state in _iter_states(reader, steps, from_zero=False):
+        for state in _iter_states(reader, steps, from_zero=False, with_down=with_down):
             done += 1
             yield state
     except _Restart:
-        for k, state in enumerate(_iter_states(reader, steps, from_zero=True)):
+        for k, state in enumerate(_iter_states(reader, steps, from_zero=True, with_down=with_down)):
             if k >= done:
                 yield state
 
@@ -174,7 +178,8 @@ class _MissingHistory(InputError):
     """An activity needs memory that neither the keyframe nor the events since hold."""
 
 
-def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iterator[dict]:
+def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_down: bool = False
+                 ) -> Iterator[dict]:
     if not steps:
         return
     ctx = _Context(reader)
@@ -211,7 +216,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iter
                 raise _Restart() from None
             state["step"] += 1
             while target is not None and state["step"] == target:
-                yield get_view(state)
+                yield get_view(state, with_down)
                 target = next(want, None)
 
     for topic, step, rec in reader.events(from_step=start):
@@ -234,7 +239,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iter
                 raise _Restart()
             pending, current = [], step
             while target is not None and state["step"] == target:
-                yield get_view(state)
+                yield get_view(state, with_down)
                 target = next(want, None)
             continue
         if state is None:
