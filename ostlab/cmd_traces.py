@@ -75,18 +75,39 @@ def verify_trace(path: str, *, context: int = 3):
 @click.option("--verify", is_flag=True, help="Re-run from the trace's configuration and compare event by event.")
 @click.option("--at", "at_step", type=int, default=None, help="Print the world state at the start of STEP.")
 @click.option("--render", "render_step", type=int, default=None, help="Draw the map at STEP (with --out).")
-@click.option("--out", "out_png", type=click.Path(dir_okay=False), help="PNG file for --render.")
-@click.option("--gif", "gif_path", type=click.Path(dir_okay=False), help="Write the run as an animated GIF.")
+@click.option("--out", "out_png", type=click.Path(dir_okay=False),
+              help="Picture file for --render: .png, .svg or .pdf.")
+@click.option("--gif", "gif_path", type=click.Path(dir_okay=False), help="Write the run as an animated GIF (.gif).")
 @click.option("--every", type=click.IntRange(1, None), default=None, help="Steps between GIF frames.")
+@click.option("--gantt", "gantt_path", type=click.Path(dir_okay=False),
+              help="Draw the schedule chart (agents by time): .png, .svg or .pdf.")
+@click.option("--force", is_flag=True, help="Overwrite existing files that ostlab did not write.")
 @click.option("--context", default=3, show_default=True, type=click.IntRange(0, 1000),
               help="Events of context before a divergence (--verify).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, context, as_json):
+def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, gantt_path, force, context, as_json):
     """Inspect, verify, reconstruct or draw the run recorded in TRACE."""
+    from .outputs import check_outputs, open_output
+    from .traces.render import get_picture_format
+
     if render_step is not None and not out_png:
-        raise click.UsageError("--render STEP needs --out FILE.png")
+        raise click.UsageError("--render STEP needs --out FILE (.png, .svg or .pdf)")
     if out_png and render_step is None:
         raise click.UsageError("--out needs --render STEP")
+    if every is not None and not gif_path:
+        raise click.UsageError("--every needs --gif FILE")
+    # R2311: the formats are known before the trace is read; every output is checked before any is written
+    outputs = {}
+    if out_png:
+        outputs[out_png] = get_picture_format(out_png)
+    if gif_path:
+        outputs[gif_path] = get_picture_format(gif_path, ("gif",), "--gif")
+    if gantt_path:
+        outputs[gantt_path] = get_picture_format(gantt_path, option="--gantt")
+    if len(outputs) < sum(1 for p in (out_png, gif_path, gantt_path) if p):
+        raise click.UsageError("--out, --gif and --gantt must name different files")
+    if outputs:
+        check_outputs(list(outputs), force=force)
     with open_trace(trace) as reader:
         if reader.truncated_after is not None:
             click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; using the readable prefix",
@@ -97,17 +118,31 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, co
             state = get_state_at(reader, at_step)
             click.echo(dump_json(state) if as_json else format_state(state))
         if render_step is not None:
-            from .traces.render import render_png
+            from .traces.render import render_map
 
             did = True
-            render_png(reader, render_step, out_png)
+            with open_output(out_png, "wb", checked=True) as fh:
+                render_map(reader, render_step, fh, outputs[out_png])
             click.echo(f"ostlab: wrote {out_png}", err=True)
         if gif_path:
+            from tqdm import tqdm
+
             from .traces.render import render_gif
 
             did = True
-            frames = render_gif(reader, gif_path, every=every)
+            with tqdm(desc="ostlab replay --gif: frames", unit="frame", leave=False, disable=None) as bar, \
+                    open_output(gif_path, "wb", checked=True) as fh:
+                frames = render_gif(reader, fh, every=every, progress=bar.update)
             click.echo(f"ostlab: wrote {gif_path} ({frames} frames)", err=True)
+        if gantt_path:
+            from .traces.render import render_gantt
+            from .traces.view import build_view_data
+
+            did = True
+            data = build_view_data(reader)
+            with open_output(gantt_path, "wb", checked=True) as fh:
+                render_gantt(data, fh, outputs[gantt_path])
+            click.echo(f"ostlab: wrote {gantt_path}", err=True)
         if not did and not verify:
             if as_json:
                 click.echo(dump_json({"path": trace, "format": reader.format, "run_config": reader.run_config,

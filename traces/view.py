@@ -34,7 +34,7 @@ from .reader import TraceReader
 from .state import AGENT_FIELDS, iter_states
 
 __all__ = ["VIEW_FORMAT", "MAX_TEXT", "GANTT_KINDS", "build_view_data", "compute_breakpoints",
-           "get_position_at", "compute_gantt_bars", "compute_differing_events", "get_last_step"]
+           "get_position_at", "get_world_at", "compute_gantt_bars", "compute_differing_events", "get_last_step"]
 
 #: R1250: the format tag of the embedded data.
 VIEW_FORMAT = "ostlab-view/1"
@@ -79,6 +79,36 @@ def get_position_at(points: list[list[int]], step: int) -> list[int]:
         return [x, y]
     s1, x1, y1 = points[lo + 1]
     return [x + (x1 - x) // (s1 - s) * (step - s), y + (y1 - y) // (s1 - s) * (step - s)]
+
+
+def _row_at(rows: list[list], step: int) -> list:
+    lo, hi = 0, len(rows) - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if rows[mid][0] <= step:
+            lo = mid
+        else:
+            hi = mid - 1
+    return rows[lo]
+
+
+def get_world_at(data: dict, step: int) -> dict:
+    """R1251, R2302: the world at ``step`` decoded from the viewer's data (what the page computes),
+    in the shape of ``ostlab replay --at STEP --json``."""
+    s = min(step, data["last"])
+    agents = []
+    for a in data["agents"]:
+        r = _row_at(a["rows"], s)
+        out = {"id": a["id"], "position": get_position_at(a["points"], s), "state": data["states"][r[1]],
+               "modules": {"search": data["modules"][r[2]], "comm": data["modules"][r[3]],
+                           "motion": data["modules"][r[4]]}}
+        for name, value in (("target", r[5]), ("task_index", r[6]), ("waypoint", r[7])):
+            if name in data["agent_fields"]:
+                out[name] = value
+        agents.append(out)
+    objects = [{"id": o["id"], "position": get_position_at(o["points"], s), "status": _row_at(o["rows"], s)[1]}
+               for o in data["objects"]]
+    return {"step": s, "agents": agents, "objects": objects}
 
 
 def get_last_step(reader: TraceReader) -> int:

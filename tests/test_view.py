@@ -1,0 +1,271 @@
+"""The viewer's data and page, and the static pictures (spec/TRACE.md R1250-R1259, SPEC.md chapter 23).
+
+The browser half (the page's world against ``replay --at`` in Chromium) is tests/test_view_browser.py.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+from click.testing import CliRunner
+from hypothesis import given
+from hypothesis import strategies as st
+
+from ostlab.cli import cli
+from ostlab.traces import open_trace
+from ostlab.traces.render import get_gif_steps, get_legend_handles, get_picture_format
+from ostlab.traces.state import iter_states
+from ostlab.traces.view import (MAX_TEXT, build_view_data, compute_breakpoints, compute_differing_events,
+                                compute_gantt_bars, compute_view_page, get_position_at, get_world_at)
+
+
+def invoke(*args):
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A small map (9 x 3, as the model checker's), a 40 x 20 run, and that run with a crash."""
+    d = tmp_path_factory.mktemp("viewdata")
+    out = {}
+    for name, n, m, w, h in (("small", 3, 2, 9, 3), ("mid", 4, 6, 40, 20)):
+        scen = d / f"{name}.json"
+        assert invoke("scenario", "generate", "-n", n, "-m", m, "-s", 1, "--width", w, "--height", h,
+                      "--out", scen).exit_code == 0
+        out[name] = str(d / f"{name}.mcap")
+        assert invoke("run", scen, "--engine", "step", "--trace", out[name]).exit_code == 0
+    out["crash"] = str(d / "crash.mcap")
+    r = invoke("run", d / "mid.json", "--engine", "step", "--crash", "1@12", "--trace", out["crash"])
+    assert r.exit_code in (0, 1), r.output
+    out["dir"] = d
+    return out
+
+
+# ---- the encoding (TRACE.md R1251) ----------------------------------------------------------
+
+KING_MOVES = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)]
+
+
+@given(st.lists(st.sampled_from(KING_MOVES), min_size=1, max_size=60), st.integers(0, 50))
+def test_R1251_breakpoints_give_every_position_exactly(moves, start):
+    """R1251: integer interpolation between breakpoints reproduces every step's position."""
+    path = [(0, 0)]
+    for dx, dy in moves:
+        path.append((path[-1][0] + dx, path[-1][1] + dy))
+    points = compute_breakpoints(path, start)
+    assert all(get_position_at(points, start + k) == list(p) for k, p in enumerate(path))
+    assert len(points) <= len(path) + 1
+
+
+def test_R1251_negative_control_dropping_a_breakpoint_is_caught():
+    """R1251 negative control: an encoding that keeps only the ends misplaces a turning walk."""
+    path = [(0, 0), (1, 1), (2, 2), (2, 3), (2, 4)]
+    wrong = [[0, 0, 0], [4, 2, 4]]
+    assert any(get_position_at(wrong, k) != list(p) for k, p in enumerate(path))
+    assert all(get_position_at(compute_breakpoints(path), k) == list(p) for k, p in enumerate(path))
+
+
+@pytest.mark.parametrize("name", ["small", "mid", "crash"])
+def test_R1251_decoded_world_equals_the_state_at_every_step(runs, name):
+    """R1251, R2302: the data decodes to R1215's state at every step of the run."""
+    with open_trace(runs[name]) as reader:
+        data = build_view_data(reader)
+        last = data["last"]
+        states = list(iter_states(reader, list(range(last + 1))))
+    assert len(states) == last + 1
+    for k, state in enumerate(states):
+        assert get_world_at(data, k) == state, k
+
+
+def test_R1252_log_rows_are_every_event_in_order(runs):
+    """R1252: one row per event of the trace, in file order, with its step, channel and agent."""
+    with open_trace(runs["mid"]) as reader:
+        data = build_view_data(reader)
+        events = list(reader.events())
+    assert len(data["events"]) == len(events)
+    for row, (topic, step, rec) in zip(data["events"], events):
+        assert row[0] == step and data["channels"][row[1]] == topic
+        assert len(row[3]) <= MAX_TEXT
+        if isinstance(rec, dict) and isinstance(rec.get("agent"), int):
+            assert row[2] == rec["agent"]
+
+
+def test_R1253_flights_follow_sends_and_deliveries(runs):
+    """R1253: a copy is in flight from the step after its send through its delivery step."""
+    with open_trace(runs["mid"]) as reader:
+        data = build_view_data(reader)
+        sent = {r["id"]: (s, r) for t, s, r in reader.events(("message_sent",))}
+        got = {(r["id"], r["to"]): s for t, s, r in reader.events(("message_delivered",))}
+    assert data["flights"]
+    for first, last, src, to, _kind in data["flights"]:
+        assert first <= last
+    n = sum(1 for (mid, to), s in got.items() if s > sent[mid][0])
+    assert len(data["flights"]) >= n
+
+
+def test_R1256_gantt_bars_are_maximal_runs_of_one_activity(runs):
+    """R1256: bars do not overlap per agent, have positive length, and adjacent equal bars are merged."""
+    with open_trace(runs["mid"]) as reader:
+        data = build_view_data(reader)
+    bars = data["bars"]
+    kinds = data["gantt_kinds"]
+    assert {kinds[b[3]] for b in bars} >= {"search", "carry"}
+    by_agent: dict = {}
+    for b in bars:
+        assert b[2] > b[1]
+        by_agent.setdefault(b[0], []).append(b)
+    for rows in by_agent.values():
+        for x, y in zip(rows, rows[1:]):
+            assert x[2] <= y[1]
+            assert not (x[2] == y[1] and x[3] == y[3] and x[4] == y[4])
+    # negative control: unmerged rows (one per change) would give adjacent equal bars
+    raw = compute_gantt_bars([{"rows": [[0, 0, 0, 0, 0, None, 0, 0, 0], [5, 0, 0, 0, 0, None, 0, 1, 0]]}], 9,
+                             ["SWEEPING"])
+    assert raw == [[0, 0, 9, 0, None]]
+
+
+def test_R1258_differing_rows_pair_the_kth_event_of_a_channel_per_step():
+    """R1258 (R1219): rows are compared k-th against k-th within (step, channel); extras differ."""
+    a = {"events": [[0, 2, 0, "x"], [0, 2, 1, "y"], [1, 3, 0, "z"]], "_raw": ["x", "y", "z"]}
+    b = {"events": [[0, 2, 0, "x"], [0, 2, 1, "Y"], [1, 3, 0, "z"], [1, 3, 0, "w"]], "_raw": ["x", "Y", "z", "w"]}
+    assert compute_differing_events(a, b) == ([1], [1, 3])
+    assert compute_differing_events(a, a) == ([], [])
+
+
+# ---- the page (SPEC.md chapter 23) ------------------------------------------------------------
+
+def test_R2306_the_page_is_self_contained_and_deterministic(runs):
+    """R2306: one file, nothing fetched (no URL, no external script, style or image), same bytes twice."""
+    page = compute_view_page(runs["mid"])
+    assert page == compute_view_page(runs["mid"])
+    assert "<script src" not in page and "<link" not in page and "@import" not in page
+    assert not re.search(r"(src|href)\s*=\s*[\"']?(https?:|//)", page)
+    assert "default-src 'none'" in page  # the page may not fetch anything, even by mistake
+    data = json.loads(re.search(r'<script type="application/json" id="ostlab-data">(.*?)</script>', page,
+                                re.S).group(1))
+    assert data["format"] == "ostlab-view/1" and len(data["traces"]) == 1
+
+
+def test_R2306_view_command_writes_the_page_and_refuses_bad_outputs(runs, tmp_path):
+    """R2306: ``ostlab view`` writes HTML at --out (default beside the trace); other names are exit 2."""
+    out = tmp_path / "p.html"
+    r = invoke("view", runs["mid"], "--out", out)
+    assert r.exit_code == 0 and out.read_text().startswith("<!DOCTYPE html>")
+    bad = invoke("view", runs["mid"], "--out", tmp_path / "p.txt")
+    assert bad.exit_code == 2 and "html" in bad.output and not (tmp_path / "p.txt").exists()
+    mine = tmp_path / "mine.html"
+    mine.write_text("the user's page")
+    r = invoke("view", runs["mid"], "--out", mine)
+    assert r.exit_code == 2 and mine.read_text() == "the user's page"
+    assert invoke("view", runs["mid"], "--out", mine, "--force").exit_code == 0
+    assert invoke("view", tmp_path / "nope.mcap").exit_code == 2
+    r = invoke("view", runs["mid"], runs["crash"], "--out", tmp_path / "two.html")
+    assert r.exit_code == 0
+    data = json.loads(re.search(r'id="ostlab-data">(.*?)</script>', (tmp_path / "two.html").read_text(),
+                                re.S).group(1))
+    report = json.loads(invoke("diff", runs["mid"], runs["crash"], "--json").output)
+    assert data["divergence"]["step"] == report["first_divergence"]["step"]
+    assert data["divergence"]["index"] == report["first_divergence"]["index"]
+    assert data["differing"][0] or data["differing"][1]
+
+
+def test_R1251_page_size_grows_with_events_not_steps(runs):
+    """R1251: the embedded data is bounded by the events and changes, not by steps x agents."""
+    with open_trace(runs["mid"]) as reader:
+        data = build_view_data(reader)
+        n_events = sum(reader.channel_counts().get(t, 0) for t in data["channels"])
+    positions = sum(len(a["points"]) for a in data["agents"]) + sum(len(o["points"]) for o in data["objects"])
+    assert positions < (data["last"] + 1) * (len(data["agents"]) + len(data["objects"]))
+    size = len(json.dumps(data, separators=(",", ":")))
+    assert size < 400 * n_events + 200 * positions + 20_000
+
+
+# ---- pictures (SPEC.md R2310-R2313) ---------------------------------------------------------
+
+MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "svg": b"<?xml", "pdf": b"%PDF", "gif": b"GIF8"}
+
+
+@pytest.mark.parametrize("ext", ["png", "svg", "pdf"])
+def test_R2311_render_and_gantt_write_png_svg_pdf_deterministically(runs, tmp_path, ext):
+    """R2311, R2312: each format has its own bytes, the same on every run."""
+    for opt in ("--render", "--gantt"):
+        files = []
+        for k in (1, 2):
+            f = tmp_path / f"{opt[2:]}{k}.{ext}"
+            args = ["replay", runs["small"], "--render", "3", "--out", f] if opt == "--render" else \
+                ["replay", runs["small"], "--gantt", f]
+            r = invoke(*args)
+            assert r.exit_code == 0, r.output
+            files.append(f.read_bytes())
+        assert files[0].startswith(MAGIC[ext]) and files[0] == files[1]
+
+
+@pytest.mark.parametrize("name", ["f.jpg", "f.webp", "noext", "f.xyz", "f.PNG.txt"])
+def test_R2311_other_picture_names_are_refused_in_one_line(runs, tmp_path, name):
+    """R2311: an extension that is not .png, .svg or .pdf (or none) is exit 2, one line, nothing written."""
+    for args in (["--render", "3", "--out"], ["--gantt"]):
+        r = CliRunner().invoke(cli, ["replay", runs["small"], *args, str(tmp_path / name)])
+        assert r.exit_code == 2 and r.output.count("\n") == 1 and "one of .png, .svg, .pdf" in r.output
+    r = CliRunner().invoke(cli, ["replay", runs["small"], "--gif", str(tmp_path / "g.txt")])
+    assert r.exit_code == 2 and "must be .gif" in r.output
+    assert list(tmp_path.iterdir()) == []
+    assert get_picture_format("A.SVG") == "svg"
+
+
+def test_R2310_legend_names_every_mark():
+    """R2310: rings, crosses, object-to-destination lines, crashed agents and all states are in the legend."""
+    labels = [h.get_label() for h in get_legend_handles(["SEARCHING", "OFFERING"])]
+    for want in ("carried group", "destination", "object to destination", "crashed agent", "SEARCHING",
+                 "OFFERING", "object waiting", "object carried", "object delivered", "base", "subarea number"):
+        assert want in labels
+
+
+def test_R2310_small_maps_are_not_clipped_and_numbers_sit_outside(runs):
+    """R2310: on a 9 x 3 map the outline lies inside the axes and subarea numbers outside the outline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ostlab.spec.scenario import parse_scenario
+    from ostlab.traces.render import draw_state
+
+    with open_trace(runs["small"]) as reader:
+        scen = parse_scenario(reader.scenario_json)
+        state = next(iter_states(reader, [3], with_down=True))
+    fig, ax = plt.subplots()
+    draw_state(ax, scen, state)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    w, h = scen.area.width, scen.area.height
+    assert x0 < -0.5 - 0.5 and x1 > w - 0.5 + 0.5 and y0 < -0.5 - 0.5 and y1 > h - 0.5 + 0.5
+    numbers = [t for t in ax.texts if t.get_text().isdigit() and t.xyann == (0, 2) or t.xyann == (0, -2)]
+    assert len(numbers) == len(scen.subareas)
+    plt.close(fig)
+
+
+def test_R2313_the_gif_ends_with_the_final_state(runs, tmp_path):
+    """R2313: frames every --every steps and the final state last, whatever --every is."""
+    from PIL import Image
+
+    assert get_gif_steps(10, 3, 100) == [0, 3, 6, 9, 10]
+    with open_trace(runs["small"]) as reader:
+        last = reader.summary["steps"]
+    gif = tmp_path / "run.gif"
+    r = invoke("replay", runs["small"], "--gif", gif, "--every", 7)
+    assert r.exit_code == 0 and gif.read_bytes().startswith(MAGIC["gif"])
+    steps = get_gif_steps(last, 7, 100)
+    assert steps[-1] == last and Image.open(gif).n_frames == len(steps)
+    assert f"({len(steps)} frames)" in r.output
+
+
+def test_R2301_a_crashed_agent_is_shown_crashed(runs, tmp_path):
+    """R2301: the picture of a crashed agent says so (not its last module state)."""
+    with open_trace(runs["crash"]) as reader:
+        state = next(iter_states(reader, [20], with_down=True))
+    assert state["down"] == [1]
+    from ostlab.traces.render import _title
+
+    with open_trace(runs["crash"]) as reader:
+        assert "crashed: 1" in _title(reader, state)
