@@ -25,8 +25,12 @@ from ostlab.traces import writer as writer_mod
 from ostlab.traces.format import (
     ALL_TOPICS,
     LIBRARY,
+    AGENTS_TOPIC,
+    AREA_TOPIC,
     LOG_TOPIC,
-    SCENE_TOPIC,
+    OBJECTS_TOPIC,
+    PROGRESS_TOPIC,
+    SCENE_TOPICS,
     SCHEMA_DIR,
     get_schema_bytes,
     get_schema_name,
@@ -165,12 +169,14 @@ def test_R1207_official_mcap_reader_reads_summary_index_and_all_messages(trace):
 
 
 def test_R1208_foxglove_messages_validate_against_foxglove_published_schemas(trace):
+    """R1208, R1260: every message of every Foxglove channel validates against @foxglove/schemas."""
     path, _, _ = trace
-    official = {SCENE_TOPIC: json.loads((FOXGLOVE / "foxglove.SceneUpdate.json").read_text()),
-                LOG_TOPIC: json.loads((FOXGLOVE / "foxglove.Log.json").read_text())}
+    scene = json.loads((FOXGLOVE / "foxglove.SceneUpdate.json").read_text())
+    official = {t: scene for t in SCENE_TOPICS}
+    official[LOG_TOPIC] = json.loads((FOXGLOVE / "foxglove.Log.json").read_text())
     check = {t: (jsonschema.Draft202012Validator(official[t]),
                  jsonschema.Draft202012Validator(json.loads(get_schema_bytes(t)))) for t in official}
-    n = {SCENE_TOPIC: 0, LOG_TOPIC: 0}
+    n = {t: 0 for t in official}
     for topic, name, _, data in _messages(path):
         if topic in official:
             msg = json.loads(data)
@@ -178,20 +184,101 @@ def test_R1208_foxglove_messages_validate_against_foxglove_published_schemas(tra
                 v.validate(msg)
             assert name == official[topic]["title"]
             n[topic] += 1
-    assert n[SCENE_TOPIC] >= 2 and n[LOG_TOPIC] >= 5
+    assert all(n[t] >= 2 for t in SCENE_TOPICS) and n[LOG_TOPIC] >= 5
     with pytest.raises(jsonschema.ValidationError):  # negative control: a broken log fails Foxglove's schema
         jsonschema.validate({"timestamp": {"sec": 0, "nsec": 0}, "level": 9, "message": "x", "name": "n",
                              "file": "f", "line": 0}, official[LOG_TOPIC])
 
 
-def test_R1208_scene_shows_every_agent_and_object(trace):
+def _latest_per_topic(msgs, t):
+    """What Foxglove shows after seeking to log time ``t``: the latest message of each topic at or before t."""
+    out = {}
+    for topic, _, lt, data in msgs:
+        if lt <= t:
+            out[topic] = (lt, json.loads(data))
+    return out
+
+
+def test_R1260_whatever_a_viewer_seeks_to_it_shows_the_whole_scene(trace):
+    """R1260-R1262: after a seek to any step, the latest message of each scene topic together show the
+    area, every agent and every object, each where the trace says it is at that message's step."""
+    from ostlab.traces.state import iter_states
+
     path, request, _ = trace
-    scenes = [json.loads(d) for t, _, _, d in _messages(path) if t == SCENE_TOPIC]
-    first = {e["id"] for e in scenes[0]["entities"]}
-    assert {"area"} | {f"agent/{j}" for j in range(request.scenario.agents)} | \
-        {f"object/{o.id}" for o in request.scenario.objects} == first
-    for s in scenes:  # every update has every agent
-        assert {f"agent/{j}" for j in range(request.scenario.agents)} <= {e["id"] for e in s["entities"]}
+    msgs = sorted(_messages(path), key=lambda m: m[2])  # by log time, file order within
+    with open_trace(path) as reader:
+        last = reader.summary["steps"]
+        states = {s["step"]: s for s in iter_states(reader, list(range(last + 1)), with_down=True)}
+    agents = {f"agent/{j}" for j in range(request.scenario.agents)}
+    objects = {f"object/{o.id}" for o in request.scenario.objects}
+    for k in list(range(0, last + 1, 7)) + [last]:
+        seen = _latest_per_topic(msgs, k * STEP_NS)
+        assert set(SCENE_TOPICS) <= set(seen)
+        ids = {e["id"] for t in SCENE_TOPICS for e in seen[t][1]["entities"]}
+        assert ids == {"area"} | agents | objects
+        for t in (AGENTS_TOPIC, OBJECTS_TOPIC):
+            lt, msg = seen[t]
+            assert msg["deletions"] and msg["deletions"][0]["type"] == 1  # a whole picture replaces the last
+            assert k - lt // STEP_NS <= 10  # R1261: at most MOTION_STRIDE steps old
+            state = states[lt // STEP_NS]
+            where = {f"agent/{a['id']}": a["position"] for a in state["agents"]}
+            where.update({f"object/{o['id']}": o["position"] for o in state["objects"]})
+            for e in msg["entities"]:
+                p = (e["spheres"] or e["cubes"])[0]["pose"]["position"]
+                assert [p["x"], p["y"]] == where[e["id"]], (k, e["id"])
+
+
+def test_R1261_scene_updates_follow_changes_not_only_keyframes(trace):
+    """R1261: agents are redrawn between keyframes while they move, at most every MOTION_STRIDE steps,
+    and at once on a change of state; the number of updates is bounded by steps / stride + changes."""
+    from ostlab.traces.foxglove import MOTION_STRIDE
+
+    path, request, sink = trace
+    steps = [lt // STEP_NS for topic, _, lt, _ in _messages(path) if topic == AGENTS_TOPIC]
+    keyframes = {s for t, s, _ in sink.events if t == "keyframe"}
+    assert any(s not in keyframes for s in steps)
+    changes = sum(1 for t, _, r in sink.events if t == "fsa" and r["module"] == "agent")
+    last = sink.of("summary")[0]["steps"]
+    assert len(steps) <= last // MOTION_STRIDE + len(keyframes) + changes + 2
+    # negative control: the old scheme (keyframes only) would leave agents up to 10 steps behind here
+    assert max(b - a for a, b in zip(steps, steps[1:])) <= MOTION_STRIDE
+
+
+def test_R1263_progress_counts_objects_over_time(trace):
+    """R1263: /ostlab/progress holds waiting/carried/delivered counts, ending with every object delivered."""
+    path, request, sink = trace
+    rows = [json.loads(d) for t, _, _, d in _messages(path) if t == PROGRESS_TOPIC]
+    assert rows[0]["waiting"] == len(request.scenario.objects) and rows[0]["delivered"] == 0
+    assert all(r["waiting"] + r["carried"] + r["delivered"] == r["objects"] for r in rows)
+    assert rows[-1]["delivered"] == sink.of("summary")[0]["delivered"]
+    assert [r["delivered"] for r in rows] == sorted(r["delivered"] for r in rows)
+
+
+def test_R1264_a_trace_with_the_earlier_scene_topic_still_reads(tmp_path):
+    """R1264: a trace written with the single /foxglove/scene topic of earlier versions is still read."""
+    from mcap.writer import Writer as McapWriter
+
+    from ostlab.traces.format import LEGACY_SCENE_TOPIC, RUN_METADATA, SCENARIO_ATTACHMENT
+    from ostlab.traces.writer import encode_json, encode_run_metadata
+
+    s = scenario_to_json(small_scenario())
+    path = tmp_path / "old.mcap"
+    with open(path, "wb") as fh:
+        w = McapWriter(fh)
+        w.start(profile=TRACE_FORMAT, library=LIBRARY)
+        w.add_metadata(RUN_METADATA, encode_run_metadata({"protocol": "ccp"}, 10))
+        w.add_attachment(create_time=0, log_time=0, name=SCENARIO_ATTACHMENT, media_type="application/json",
+                         data=encode_json(s))
+        sid = w.register_schema("foxglove.SceneUpdate", "jsonschema", get_schema_bytes(AREA_TOPIC))
+        cid = w.register_channel(LEGACY_SCENE_TOPIC, "json", sid)
+        fsid = w.register_schema("ostlab.fsa", "jsonschema", get_schema_bytes("fsa"))
+        fcid = w.register_channel("fsa", "json", fsid)
+        w.add_message(cid, 0, b'{"deletions":[],"entities":[]}', 0)
+        w.add_message(fcid, 0, encode_json({"step": 0, "agent": 0, "module": "search", "from": "A", "event": "e",
+                                            "to": "B"}), 0)
+        w.finish()
+    with open_trace(str(path)) as reader:
+        assert [t for t, _, _ in reader.events()] == ["fsa"]
 
 
 def test_R1209_byte_identical_across_processes_and_hash_seeds(tmp_path):

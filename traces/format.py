@@ -29,9 +29,15 @@ __all__ = [
     "RUN_METADATA",
     "SUMMARY_METADATA",
     "SCENARIO_ATTACHMENT",
-    "SCENE_TOPIC",
+    "AREA_TOPIC",
+    "OBJECTS_TOPIC",
+    "AGENTS_TOPIC",
+    "SCENE_TOPICS",
+    "PROGRESS_TOPIC",
+    "LEGACY_SCENE_TOPIC",
     "LOG_TOPIC",
     "FOXGLOVE_TOPICS",
+    "READ_TOPICS",
     "CHUNK_SIZE",
     "MAX_RECORD_BYTES",
     "MAX_CHUNK_BYTES",
@@ -63,10 +69,20 @@ SUMMARY_METADATA = "ostlab.summary"
 SCENARIO_ATTACHMENT = "scenario.json"
 
 #: R1208: the channels in Foxglove's well-known schemas.
-SCENE_TOPIC = "/foxglove/scene"
+#: R1260: one topic per picture (each message is its topic's whole picture, for seeking).
+AREA_TOPIC = "/foxglove/area"
+OBJECTS_TOPIC = "/foxglove/objects"
+AGENTS_TOPIC = "/foxglove/agents"
+SCENE_TOPICS = (AREA_TOPIC, OBJECTS_TOPIC, AGENTS_TOPIC)
 LOG_TOPIC = "/foxglove/log"
-FOXGLOVE_TOPICS = (SCENE_TOPIC, LOG_TOPIC)
-FOXGLOVE_SCHEMAS = {SCENE_TOPIC: "foxglove.SceneUpdate", LOG_TOPIC: "foxglove.Log"}
+#: R1263: the object counts over time, for a plot.
+PROGRESS_TOPIC = "/ostlab/progress"
+FOXGLOVE_TOPICS = SCENE_TOPICS + (LOG_TOPIC, PROGRESS_TOPIC)
+FOXGLOVE_SCHEMAS = {AREA_TOPIC: "foxglove.SceneUpdate", OBJECTS_TOPIC: "foxglove.SceneUpdate",
+                    AGENTS_TOPIC: "foxglove.SceneUpdate", LOG_TOPIC: "foxglove.Log",
+                    PROGRESS_TOPIC: "ostlab.progress", "/foxglove/scene": "foxglove.SceneUpdate"}
+#: R1264: the single scene topic of traces written before R1260 (still read; its messages are skipped).
+LEGACY_SCENE_TOPIC = "/foxglove/scene"
 
 #: R1206: a chunk is closed (compressed, written and flushed) once it holds this many bytes.
 CHUNK_SIZE = 256 * 1024
@@ -123,3 +139,5 @@ def parse_format_version(tag: str) -> int:
 
 #: R1204: every channel a trace of this version has, in the order the writer registers them.
 ALL_TOPICS = tuple(TOPICS) + FOXGLOVE_TOPICS
+#: R1264: every channel a reader accepts: ALL_TOPICS and the scene topic of earlier traces.
+READ_TOPICS = ALL_TOPICS + (LEGACY_SCENE_TOPIC,)

@@ -1,25 +1,27 @@
-"""The Foxglove channels of a trace, derived from keyframes and events (spec/TRACE.md R1208).
+"""The Foxglove channels of a trace, derived from its events as they are written (spec/TRACE.md R1208, R1260-R1266).
 
-``/foxglove/scene`` carries ``foxglove.SceneUpdate`` messages: at the first keyframe the area,
-its subareas and one entity per object (a cube where it is and a flat marker at its
-destination); at every keyframe one entity per agent; an object's entity again whenever its
-position or status changed since it was last sent; and every ``FULL_REFRESH`` keyframes the
-whole scene, so that a viewer that seeks sees everything again soon.  ``/foxglove/log``
-carries ``foxglove.Log`` messages for object events, agent-level transitions, schedules and
-the verdict.  Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
+Foxglove shows, after a seek, the latest message of each topic before the new time.  So each
+scene topic's every message is its whole picture (R1260): ``/foxglove/area`` the area, its
+subareas and the base; ``/foxglove/objects`` every object; ``/foxglove/agents`` every agent.  The
+deriver keeps the world state live as events arrive (the kinematics of R1215, steps without events
+in one go) and sends a topic's picture whenever something it shows changed: discrete changes at
+once, motion at most every ``MOTION_STRIDE`` steps (R1261), and all three at every keyframe.
+``/foxglove/log`` carries ``foxglove.Log`` messages for object events, agent-level transitions,
+schedules, faults and the verdict; ``/ostlab/progress`` the object counts, for a plot (R1263).
+Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
 """
 
 from __future__ import annotations
 
 from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY
 from ..spec.scenario import Scenario
-from .format import STEP_NS
+from .format import AGENTS_TOPIC, AREA_TOPIC, OBJECTS_TOPIC, PROGRESS_TOPIC, STEP_NS
 
-__all__ = ["FRAME_ID", "FULL_REFRESH", "STATE_COLORS", "SceneDeriver", "get_log_record", "get_timestamp"]
+__all__ = ["FRAME_ID", "MOTION_STRIDE", "STATE_COLORS", "SceneDeriver", "get_log_record", "get_timestamp"]
 
 FRAME_ID = "map"
-#: R1208 (Choice): every 50th keyframe repeats the whole scene (bounded size, seekable viewer).
-FULL_REFRESH = 50
+#: R1261 (Choice): while only motion changes, a scene picture at most every this many steps.
+MOTION_STRIDE = 10
 
 #: Agent colours by global state (RGBA); unknown states are grey.
 STATE_COLORS = {
@@ -37,6 +39,7 @@ STATE_COLORS = {
 OBJECT_COLORS = {"waiting": (1.0, 0.6, 0.0, 1.0), "carried": (0.85, 0.1, 0.1, 1.0),
                  "delivered": (0.1, 0.65, 0.2, 1.0)}
 GREY = (0.6, 0.6, 0.6, 1.0)
+CRASHED = (0.05, 0.05, 0.05, 1.0)
 IDENTITY = {"x": 0, "y": 0, "z": 0, "w": 1}
 LOG_INFO, LOG_WARNING = 2, 3
 
@@ -72,16 +75,39 @@ def _entity(step: int, eid: str, *, cubes=(), spheres=(), lines=(), texts=(), me
             "lines": list(lines), "triangles": [], "texts": list(texts), "models": []}
 
 
-class SceneDeriver:
-    """R1208: turns keyframes into ``foxglove.SceneUpdate`` messages, sending only what changed."""
+def _deletion(step: int) -> dict:
+    """R1260: a message replaces its topic's whole picture: delete every entity of the topic first."""
+    return {"timestamp": get_timestamp(step), "type": 1, "id": ""}
 
-    def __init__(self, scenario: Scenario):
+
+class SceneDeriver:
+    """R1260-R1263: turns the event stream into whole-picture scene updates and progress counts.
+
+    ``process(topic, step, record)`` returns the derived ``(channel topic, step, message)`` to write
+    before the event itself; ``finish(step)`` those of the final state.
+    """
+
+    def __init__(self, scenario: Scenario, run_config: dict | None = None, scenario_json: dict | None = None):
         self.scenario = scenario
-        self.keyframes = 0
-        self.sent: dict[int, tuple] = {}  # object id -> (position, status) last sent
         self.need = {o.id: o.agents_needed for o in scenario.objects}
         self.dest = {o.id: o.destination for o in scenario.objects}
+        self.ctx = None
+        if run_config is not None and scenario_json is not None:
+            from ..spec.errors import InputError
+            from .state import _Context
 
+            try:
+                self.ctx = _Context(run_config=run_config, scenario_json=scenario_json)
+            except InputError:
+                self.ctx = None  # R1262: no live state: pictures at keyframes only
+        self.state: dict | None = None
+        self.at = -1  # the step whose start ``state`` is
+        self.pending: list = []
+        self.sent_agents = None
+        self.sent_objects = None
+        self.sent_counts = None
+
+    # -- entities --------------------------------------------------------------------------
     def _area(self, step: int) -> dict:
         s = self.scenario
         w, h = s.area.width, s.area.height
@@ -95,7 +121,8 @@ class SceneDeriver:
         line = {"type": 2, "pose": _pose(0, 0, 0), "thickness": 1.5, "scale_invariant": True, "points": pts,
                 "color": _color(GREY), "colors": [], "indices": []}
         base = _cube(s.base[0], s.base[1], 0, 4, 4, 0.2, (0.2, 0.2, 0.2, 1.0))
-        return _entity(step, "area", lines=[line], cubes=[base], meta=[("size", f"{w}x{h}")])
+        texts = [_text((r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.5, f"subarea {j}") for j, r in enumerate(s.subareas)]
+        return _entity(step, "area", lines=[line], cubes=[base], texts=texts, meta=[("size", f"{w}x{h}")])
 
     def _object(self, step: int, o: dict) -> dict:
         x, y = o["position"]
@@ -107,26 +134,126 @@ class SceneDeriver:
         return _entity(step, f"object/{o['id']}", cubes=cubes,
                        meta=[("status", o["status"]), ("agents_needed", str(n))])
 
-    def _agent(self, step: int, a: dict) -> dict:
+    def _agent(self, step: int, a: dict, down: bool = False) -> dict:
         x, y = a["position"]
-        sphere = _cube(x, y, 1.5, 3, 3, 3, STATE_COLORS.get(a["state"], GREY))
-        label = f"{a['id']} {a['state']}"
+        state = "CRASHED" if down else a["state"]
+        sphere = _cube(x, y, 1.5, 3, 3, 3, CRASHED if down else STATE_COLORS.get(a["state"], GREY))
+        label = f"{a['id']} {state}"
         return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)],
-                       meta=[("state", a["state"]), ("target", str(a.get("target")))])
+                       meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
 
-    def process_keyframe(self, record: dict) -> dict:
-        """R1208: the scene update for one keyframe."""
-        step = record["step"]
-        full = self.keyframes % FULL_REFRESH == 0
-        self.keyframes += 1
-        entities = [self._area(step)] if full else []
-        for o in record["objects"]:
-            now = (tuple(o["position"]), o["status"])
-            if full or self.sent.get(o["id"]) != now:
-                self.sent[o["id"]] = now
-                entities.append(self._object(step, o))
-        entities.extend(self._agent(step, a) for a in record["agents"])
-        return {"deletions": [], "entities": entities}
+    # -- whole pictures (R1260) ------------------------------------------------------------
+    def _agents_update(self, step: int, state: dict) -> tuple:
+        return (AGENTS_TOPIC, step, {"deletions": [_deletion(step)],
+                                     "entities": [self._agent(step, a, bool(a.get("_down"))) for a in state["agents"]]})
+
+    def _objects_update(self, step: int, state: dict) -> tuple:
+        return (OBJECTS_TOPIC, step, {"deletions": [_deletion(step)],
+                                      "entities": [self._object(step, o) for o in state["objects"]]})
+
+    def _progress(self, step: int, state: dict) -> tuple:
+        counts = {k: 0 for k in ("waiting", "carried", "delivered")}
+        for o in state["objects"]:
+            counts[o["status"]] = counts.get(o["status"], 0) + 1
+        return (PROGRESS_TOPIC, step, dict(counts, timestamp=get_timestamp(step), step=step,
+                                           objects=len(state["objects"])))
+
+    @staticmethod
+    def _agents_key(state: dict) -> tuple:
+        return tuple((tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
+
+    @staticmethod
+    def _objects_key(state: dict) -> tuple:
+        return tuple((tuple(o["position"]), o["status"]) for o in state["objects"])
+
+    def _emit(self, step: int, full: bool = False, motion_only: bool = False) -> list:
+        """R1261: the pictures that changed since they were last sent (all of them when ``full``)."""
+        out = []
+        state = self.state
+        if full:
+            out.append((AREA_TOPIC, step, {"deletions": [_deletion(step)], "entities": [self._area(step)]}))
+        ak, ok = self._agents_key(state), self._objects_key(state)
+        if full or ak != self.sent_agents:
+            out.append(self._agents_update(step, state))
+            self.sent_agents = ak
+        if full or ok != self.sent_objects:
+            out.append(self._objects_update(step, state))
+            self.sent_objects = ok
+        counts = tuple(o["status"] for o in state["objects"])
+        if not motion_only and (full or counts != self.sent_counts):
+            out.append(self._progress(step, state))
+            self.sent_counts = counts
+        return out
+
+    def _is_discrete_change(self) -> bool:
+        state = self.state
+        a = tuple((a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
+        o = tuple(o["status"] for o in state["objects"])
+        sa = tuple((x[1], x[2], x[3]) for x in self.sent_agents) if self.sent_agents else None
+        so = tuple(x[1] for x in self.sent_objects) if self.sent_objects else None
+        return a != sa or o != so
+
+    # -- the live state (R1262) ------------------------------------------------------------
+    def _advance(self, to: int, keyframe_next: bool) -> list:
+        """Bring the live state from the start of step ``self.at`` to the start of step ``to``."""
+        from ..spec.errors import InputError
+        from .state import process_move_phase, process_move_phases, process_step_events
+
+        out: list = []
+        if self.state is None or self.ctx is None or to <= self.at:
+            return out
+        try:
+            process_step_events(self.state, self.pending, self.ctx)
+            self.pending = []
+            process_move_phase(self.state, self.ctx)
+            self.at += 1
+            self.state["step"] = self.at
+            if self._is_discrete_change() and not (keyframe_next and self.at == to):
+                out += self._emit(self.at)
+            while self.at < to:
+                nxt = min(to, (self.at // MOTION_STRIDE + 1) * MOTION_STRIDE)
+                process_move_phases(self.state, self.ctx, nxt - self.at)
+                self.at = nxt
+                self.state["step"] = nxt
+                if nxt % MOTION_STRIDE == 0 and not (keyframe_next and nxt == to):
+                    out += self._emit(nxt, motion_only=True)
+        except InputError:
+            self.ctx = None  # R1262: a trace this ostlab cannot reconstruct: pictures at keyframes only
+        return out
+
+    def process(self, topic: str, step: int, record: dict) -> list:
+        """R1260-R1262: the derived messages to write before the event ``(topic, step, record)``."""
+        import copy
+
+        out: list = []
+        if topic == TOPIC_KEYFRAME:
+            out += self._advance(step, keyframe_next=True)
+            kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in self.state["agents"]} if self.state else {}
+            dropped = list(self.state.get("_dropped", [])) if self.state else []
+            self.state = copy.deepcopy(record)
+            for a in self.state["agents"]:
+                a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
+            if dropped:
+                self.state["_dropped"] = dropped
+            if self.ctx is not None:
+                self.ctx.process_keyframe_crashes(self.state)
+            self.at, self.pending = step, []
+            out += self._emit(step, full=True)
+        elif self.state is not None:
+            if step > self.at:
+                out += self._advance(step, keyframe_next=False)
+            if topic != TOPIC_SUMMARY:
+                self.pending.append((topic, record))
+        return out
+
+    def finish(self, step: int) -> list:
+        """R1262: the final state's pictures (the run's last step), once the summary is known."""
+        if self.state is None:
+            return []
+        out = self._advance(step, keyframe_next=False) if step > self.at else []
+        if self.ctx is not None and self.at == step:
+            out += self._emit(step)
+        return out
 
 
 def get_log_record(topic: str, step: int, record: dict) -> dict | None:

@@ -40,7 +40,7 @@ from mcap.records import (
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_SUMMARY, TOPICS
 from .format import (
-    ALL_TOPICS,
+    READ_TOPICS,
     FORMAT_VERSION,
     MAX_CHUNK_BYTES,
     MAX_RECORD_BYTES,
@@ -342,7 +342,7 @@ class TraceReader:
 
     def _check_schema(self, s: Schema, at: int) -> None:
         """R1204: a schema is ours when its name, encoding and $id are those of spec/schemas."""
-        expected = {get_schema_name(t): t for t in ALL_TOPICS}
+        expected = {get_schema_name(t): t for t in READ_TOPICS}
         topic = expected.get(s.name)
         if topic is None or s.encoding != "jsonschema":
             raise self._fail(f"foreign schema {s.name!r:.60} (encoding {s.encoding!r:.20}); not an "
@@ -357,7 +357,7 @@ class TraceReader:
 
     def _check_channel(self, c: Channel, schemas: dict[int, Schema], at: int) -> _ChannelInfo:
         """R1204: a channel is ours when its topic, JSON encoding and schema match."""
-        if c.topic not in ALL_TOPICS:
+        if c.topic not in READ_TOPICS:
             raise self._fail(f"foreign channel {c.topic!r:.60}; not an {TRACE_FORMAT} channel")
         s = schemas.get(c.schema_id)
         if c.message_encoding != "json" or s is None or s.name != get_schema_name(c.topic):

@@ -21,23 +21,27 @@ from ..spec.scenario import parse_scenario
 from ..spec.world import compute_step_toward
 from .reader import TraceReader
 
-__all__ = ["get_state_at", "iter_states", "process_step_events", "process_move_phase"]
+__all__ = ["get_state_at", "iter_states", "process_step_events", "process_move_phase", "process_move_phases"]
 
 
 class _Context:
     """What reconstruction needs besides the state: the protocol's tables, paths and objects."""
 
-    def __init__(self, reader: TraceReader):
-        name = reader.run_config.get("protocol") or (reader.run_config.get("options") or {}).get("protocol")
+    def __init__(self, reader: TraceReader | None = None, *, run_config: dict | None = None,
+                 scenario_json: dict | None = None, source: str = "<trace>"):
+        if reader is not None:
+            run_config, scenario_json, source = reader.run_config, reader.scenario_json, reader.path
+        run_config = run_config or {}
+        name = run_config.get("protocol") or (run_config.get("options") or {}).get("protocol")
         if name not in PROTOCOLS:
             raise InputError(f"protocol {name!r:.40} is unknown to this ostlab; cannot reconstruct states",
-                             source=reader.path, field="run_config.protocol")
+                             source=source, field="run_config.protocol")
         self.protocol = PROTOCOLS[name]
         self.motion = self.protocol.module("motion")
-        self.scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
+        self.scenario = parse_scenario(scenario_json, source=f"{source}: scenario.json")
         self.paths = self.scenario.sweep_paths
         self.objects = {o.id: o for o in self.scenario.objects}
-        faults = (reader.run_config.get("options") or {}).get("faults") or {}
+        faults = (run_config.get("options") or {}).get("faults") or {}
         self.crash_at = {c["agent"]: c["step"] for c in faults.get("crash") or []
                          if isinstance(c, dict) and isinstance(c.get("agent"), int) and isinstance(c.get("step"), int)}
 
@@ -127,6 +131,56 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
                                  f"{state['step']}; the trace cannot be reconstructed")
             goal = obj.location if activity == "go_to_object" else obj.destination
             pos = compute_step_toward(pos, goal)
+            if activity == "carry" and obj.id in objects and objects[obj.id]["status"] != "delivered":
+                objects[obj.id]["position"] = list(pos)
+        else:
+            raise InputError(f"activity {activity!r} has no kinematics rule; cannot reconstruct step "
+                             f"{state['step']}")
+        a["position"] = list(pos)
+
+
+def _move_toward(pos: tuple[int, int], goal: tuple[int, int], n: int) -> tuple[int, int]:
+    """R102 repeated ``n`` times: each coordinate moves min(n, distance) cells toward the goal."""
+    dx, dy = goal[0] - pos[0], goal[1] - pos[1]
+    return (pos[0] + max(-n, min(n, dx)), pos[1] + max(-n, min(n, dy)))
+
+
+def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
+    """R1215, R1261: ``n`` move phases at once, for steps without events (the activities and goals
+    stay fixed): the same as ``n`` calls of :func:`process_move_phase`, in time independent of ``n``
+    except for the waypoints a sweep passes."""
+    if n <= 0:
+        return
+    objects = {o["id"]: o for o in state["objects"]}
+    for a in state["agents"]:
+        activity = ctx.motion.activity(a["modules"]["motion"])
+        pos = tuple(a["position"])
+        if activity is None or _is_still(state, a):
+            continue
+        if activity == "sweep":
+            path = ctx.paths[a["id"]]
+            w = a.get("waypoint", 0)
+            left = n
+            while left > 0 and w < len(path):
+                d = max(abs(path[w][0] - pos[0]), abs(path[w][1] - pos[1]))
+                t = min(max(d, 1), left)  # standing on the waypoint still spends one step
+                pos = _move_toward(pos, path[w], t)
+                left -= t
+                while w < len(path) and pos == path[w]:
+                    w += 1
+            a["waypoint"] = w
+        elif activity == "return_to_sweep":
+            if a.get("_resume") is None:
+                raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
+                                      "it left it is unknown")
+            pos = _move_toward(pos, tuple(a["_resume"]), n)
+        elif activity in ("go_to_object", "carry"):
+            obj = ctx.objects.get(a.get("target"))
+            if obj is None:
+                raise InputError(f"agent {a['id']} performs {activity} without a known target at step "
+                                 f"{state['step']}; the trace cannot be reconstructed")
+            goal = obj.location if activity == "go_to_object" else obj.destination
+            pos = _move_toward(pos, goal, n)
             if activity == "carry" and obj.id in objects and objects[obj.id]["status"] != "delivered":
                 objects[obj.id]["position"] = list(pos)
         else:

@@ -29,7 +29,6 @@ from .format import (
     LOG_TOPIC,
     RUN_METADATA,
     SCENARIO_ATTACHMENT,
-    SCENE_TOPIC,
     STEP_NS,
     SUMMARY_METADATA,
     TRACE_FORMAT,
@@ -178,7 +177,7 @@ class TraceWriter:
         for topic in ALL_TOPICS:
             schema_id = self._writer.register_schema(get_schema_name(topic), "jsonschema", get_schema_bytes(topic))
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id, {})
-        self._scene = SceneDeriver(parse_scenario(scenario_json))
+        self._scene = SceneDeriver(parse_scenario(scenario_json), run_config, scenario_json)
         self._sequence = 0
         self._summary: dict | None = None
         self._closed = False
@@ -192,9 +191,13 @@ class TraceWriter:
         channel = self._channels.get(topic)
         if channel is None or topic not in TOPICS:
             raise InterpreterBug(f"no trace channel for event topic {topic!r}")
+        # R1260-R1262: the pictures of the steps up to this one come first (log times never decrease)
+        derived = self._scene.process(topic, step, record)
+        if topic == TOPIC_SUMMARY:
+            derived += self._scene.finish(step)
+        for t, s, message in derived:
+            self._add(self._channels[t], s, encode_json(message))
         self._add(channel, step, encode_json(record))
-        if topic == TOPIC_KEYFRAME:
-            self._add(self._channels[SCENE_TOPIC], step, encode_json(self._scene.process_keyframe(record)))
         log = get_log_record(topic, step, record)
         if log is not None:
             self._add(self._channels[LOG_TOPIC], step, encode_json(log))
