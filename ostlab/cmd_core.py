@@ -147,25 +147,38 @@ def spec_group():
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--out", "-o", "out_dir", default="spec-diagrams", show_default=True,
               type=click.Path(file_okay=False), help="Folder for the diagrams.")
-def spec_draw(protocol, out_dir):
+@click.option("--no-graphviz", is_flag=True, help="Draw with matplotlib even where Graphviz is installed.")
+@click.option("--force", is_flag=True, help="Overwrite diagrams that ostlab did not write.")
+def spec_draw(protocol, out_dir, no_graphviz, force):
     """Write the protocol's state machines as DOT (and PNG where graphviz or matplotlib is present)."""
+    from .outputs import check_outputs, write_output
+
     p = PROTOCOLS[protocol]
-    os.makedirs(out_dir, exist_ok=True)
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the folder: {err.strerror or err}", source=out_dir) from None
+    machines = (p.global_machine, *p.modules)
+    bases = [os.path.join(out_dir, f"{protocol}-{m.name}") for m in machines]
+    check_outputs([b + ext for b in bases for ext in (".dot", ".png")], force=force)
     written = []
-    for machine in (p.global_machine, *p.modules):
-        base = os.path.join(out_dir, f"{protocol}-{machine.name}")
-        with open(base + ".dot", "w", encoding="utf-8") as fh:
-            fh.write(machine_to_dot(machine))
+    for machine, base in zip(machines, bases):
+        dot = machine_to_dot(machine)
+        write_output(base + ".dot", dot, checked=True)
         written.append(base + ".dot")
         png = base + ".png"
-        if shutil.which("dot"):
-            subprocess.run(["dot", "-Tpng", base + ".dot", "-o", png], check=True, capture_output=True)
-            written.append(png)
+        # R2314: Graphviz when it is installed, else the matplotlib drawing; either shows every row
+        if shutil.which("dot") and not no_graphviz:
+            done = subprocess.run(["dot", "-Tpng", "-Gdpi=110"], input=dot.encode("utf-8"), capture_output=True)
+            if done.returncode != 0:
+                raise InputError(f"graphviz failed: {done.stderr.decode(errors='replace').strip()[:200]}", source=png)
+            data = done.stdout
         else:
             from .drawing import draw_machine_png
 
-            draw_machine_png(machine, png)
-            written.append(png)
+            data = draw_machine_png(machine)
+        write_output(png, data, checked=True)
+        written.append(png)
     for w in written:
         click.echo(w)
 
