@@ -200,7 +200,7 @@ def _latest_per_topic(msgs, t):
 
 
 def test_R1260_whatever_a_viewer_seeks_to_it_shows_the_whole_scene(trace):
-    """R1260-R1262: after a seek to any step, the latest message of each scene topic together show the
+    """R1260-R1262 (R1262: the writer's live state): after a seek to any step, the latest message of each scene topic together show the
     area, every agent and every object, each where the trace says it is at that message's step."""
     from ostlab.traces.state import iter_states
 

@@ -1,4 +1,4 @@
-"""The viewer's data and page, and the static pictures (spec/TRACE.md R1250-R1259, SPEC.md chapter 23).
+"""The viewer's data and page, and the static pictures (spec/TRACE.md R1250-R1258, SPEC.md chapter 23).
 
 The browser half (the page's world against ``replay --at`` in Chromium) is tests/test_view_browser.py.
 """
@@ -137,7 +137,8 @@ def test_R1258_differing_rows_pair_the_kth_event_of_a_channel_per_step():
 # ---- the page (SPEC.md chapter 23) ------------------------------------------------------------
 
 def test_R2306_the_page_is_self_contained_and_deterministic(runs):
-    """R2306: one file, nothing fetched (no URL, no external script, style or image), same bytes twice."""
+    """R2306, R1250: one file, nothing fetched (no URL, no external script, style or image), same bytes twice;
+    the data is the ostlab-view/1 object in its script element, with the pictures' colours (R1254)."""
     page = compute_view_page(runs["mid"])
     assert page == compute_view_page(runs["mid"])
     assert "<script src" not in page and "<link" not in page and "@import" not in page
@@ -146,10 +147,15 @@ def test_R2306_the_page_is_self_contained_and_deterministic(runs):
     data = json.loads(re.search(r'<script type="application/json" id="ostlab-data">(.*?)</script>', page,
                                 re.S).group(1))
     assert data["format"] == "ostlab-view/1" and len(data["traces"]) == 1
+    from ostlab.traces.foxglove import OBJECT_COLORS, STATE_COLORS
+
+    assert data["style"]["states"] == {k: list(v) for k, v in STATE_COLORS.items()}
+    assert data["style"]["objects"] == {k: list(v) for k, v in OBJECT_COLORS.items()}
 
 
 def test_R2306_view_command_writes_the_page_and_refuses_bad_outputs(runs, tmp_path):
-    """R2306: ``ostlab view`` writes HTML at --out (default beside the trace); other names are exit 2."""
+    """R2306, R1257: ``ostlab view`` writes HTML at --out; other names are exit 2; with two traces the
+    divergence is ``ostlab diff``'s."""
     out = tmp_path / "p.html"
     r = invoke("view", runs["mid"], "--out", out)
     assert r.exit_code == 0 and out.read_text().startswith("<!DOCTYPE html>")

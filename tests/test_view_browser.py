@@ -1,4 +1,4 @@
-"""``ostlab view`` in a real headless Chromium (SPEC.md chapter 23, R2302-R2305, R2307-R2309).
+"""``ostlab view`` in a real headless Chromium (SPEC.md chapter 23, R2302-R2307).
 
 The page is loaded from ``file://``, seeked through its JS API (``window.ostlabView``), and its
 world at each step compared with ``ostlab replay TRACE --at STEP --json``.  Chromium comes from

@@ -1,4 +1,4 @@
-"""The data of ``ostlab view``: a trace as a compact, change-point encoding (spec/TRACE.md R1250-R1259).
+"""The data of ``ostlab view``: a trace as a compact, change-point encoding (spec/TRACE.md R1250-R1258).
 
 A trace holds every event and a keyframe every K steps; the state at any step is the nearest
 keyframe plus the events since and the move phase's kinematics (R1215).  The viewer must show
