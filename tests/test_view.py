@@ -275,3 +275,17 @@ def test_R2301_a_crashed_agent_is_shown_crashed(runs, tmp_path):
 
     with open_trace(runs["crash"]) as reader:
         assert "crashed: 1" in _title(reader, state)
+
+
+@given(st.lists(st.sampled_from(KING_MOVES), min_size=0, max_size=40), st.integers(0, 9))
+def test_R1251_streamed_breakpoints_equal_the_batch_ones(moves, start):
+    """R1251: the viewer's streaming encoder gives the same breakpoints as compute_breakpoints."""
+    from ostlab.traces.view import _Breakpoints
+
+    path = [(3, 3)]
+    for dx, dy in moves:
+        path.append((path[-1][0] + dx, path[-1][1] + dy))
+    b = _Breakpoints()
+    for k, p in enumerate(path):
+        b.add(start + k, p)
+    assert b.finish() == compute_breakpoints(path, start)

@@ -210,16 +210,21 @@ def _needs_history(state: dict, ctx: "_Context") -> bool:
                for a in state["agents"])
 
 
-def iter_states(reader: TraceReader, steps: list[int], *, with_down: bool = False) -> Iterator[dict]:
-    """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe."""
+def iter_states(reader: TraceReader, steps: list[int], *, with_down: bool = False, raw: bool = False
+                ) -> Iterator[dict]:
+    """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe.
+
+    ``raw=True`` yields the live internal state itself (no copy; crashed agents have ``_down``): read
+    it before asking for the next one, never change it.
+    """
     steps = sorted(set(steps))
     done = 0
     try:
-        for state in _iter_states(reader, steps, from_zero=False, with_down=with_down):
+        for state in _iter_states(reader, steps, from_zero=False, with_down=with_down, raw=raw):
             done += 1
             yield state
     except _Restart:
-        for k, state in enumerate(_iter_states(reader, steps, from_zero=True, with_down=with_down)):
+        for k, state in enumerate(_iter_states(reader, steps, from_zero=True, with_down=with_down, raw=raw)):
             if k >= done:
                 yield state
 
@@ -232,8 +237,8 @@ class _MissingHistory(InputError):
     """An activity needs memory that neither the keyframe nor the events since hold."""
 
 
-def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_down: bool = False
-                 ) -> Iterator[dict]:
+def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_down: bool = False,
+                 raw: bool = False) -> Iterator[dict]:
     if not steps:
         return
     ctx = _Context(reader)
@@ -270,7 +275,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
                 raise _Restart() from None
             state["step"] += 1
             while target is not None and state["step"] == target:
-                yield get_view(state, with_down)
+                yield state if raw else get_view(state, with_down)
                 target = next(want, None)
 
     for topic, step, rec in reader.events(from_step=start):
@@ -293,7 +298,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
                 raise _Restart()
             pending, current = [], step
             while target is not None and state["step"] == target:
-                yield get_view(state, with_down)
+                yield state if raw else get_view(state, with_down)
                 target = next(want, None)
             continue
         if state is None:

@@ -66,6 +66,34 @@ def compute_breakpoints(positions: list[tuple[int, int]], start: int = 0) -> lis
     return out
 
 
+class _Breakpoints:
+    """R1251: :func:`compute_breakpoints` streamed, one position at a time (bounded memory)."""
+
+    __slots__ = ("points", "last", "v", "step")
+
+    def __init__(self):
+        self.points: list[list[int]] = []
+        self.last = None
+        self.v = None
+        self.step = -1
+
+    def add(self, step: int, pos) -> None:
+        x, y = pos
+        if self.last is None:
+            self.points.append([step, x, y])
+        else:
+            v = (x - self.last[0], y - self.last[1])
+            if self.v is not None and v != self.v:
+                self.points.append([self.step, self.last[0], self.last[1]])
+            self.v = v
+        self.last, self.step = (x, y), step
+
+    def finish(self) -> list[list[int]]:
+        if self.last is not None and self.points[-1][0] != self.step:
+            self.points.append([self.step, self.last[0], self.last[1]])
+        return self.points
+
+
 def get_position_at(points: list[list[int]], step: int) -> list[int]:
     """R1251: the position at ``step`` from breakpoints: exact integer interpolation between two."""
     lo = 0
@@ -181,12 +209,11 @@ def build_view_data(reader: TraceReader, *, progress=None) -> dict:
     agent_rows: dict[int, list] = {}
     object_pos: dict[int, list] = {}
     object_rows: dict[int, list] = {}
-    down_seen: set = set()
-    for state in iter_states(reader, list(range(0, last + 1)), with_down=True):
+    for state in iter_states(reader, list(range(0, last + 1)), raw=True):
         k = state["step"]
-        down = set(state.get("down", ()))
+        down = {a["id"] for a in state["agents"] if a.get("_down")}
         for a in state["agents"]:
-            agent_pos.setdefault(a["id"], []).append(tuple(a["position"]))
+            agent_pos.setdefault(a["id"], _Breakpoints()).add(k, a["position"])
             m = a["modules"]
             row = [k, _index(states, a["state"]), _index(modules, m["search"]), _index(modules, m["comm"]),
                    _index(modules, m["motion"]), a.get("target"), a.get("task_index", -1),
@@ -195,19 +222,18 @@ def build_view_data(reader: TraceReader, *, progress=None) -> dict:
             if not rows or rows[-1][1:] != row[1:]:
                 rows.append(row)
         for o in state["objects"]:
-            object_pos.setdefault(o["id"], []).append(tuple(o["position"]))
+            object_pos.setdefault(o["id"], _Breakpoints()).add(k, o["position"])
             rows = object_rows.setdefault(o["id"], [])
             if not rows or rows[-1][1] != o["status"]:
                 rows.append([k, o["status"]])
-        down_seen |= down
         if progress is not None:
             progress(1)
     agent_ids = sorted(agent_pos)
     fields = [f for f in AGENT_FIELDS if f not in ("id", "position", "state", "modules")]
     first = next(reader.events((TOPIC_KEYFRAME,)), None)
     present = set(first[2]["agents"][0]) if first and first[2]["agents"] else set(AGENT_FIELDS)
-    agents = [{"id": i, "points": compute_breakpoints(agent_pos[i]), "rows": agent_rows[i]} for i in agent_ids]
-    objects = [{"id": i, "points": compute_breakpoints(object_pos[i]), "rows": object_rows[i]}
+    agents = [{"id": i, "points": agent_pos[i].finish(), "rows": agent_rows[i]} for i in agent_ids]
+    objects = [{"id": i, "points": object_pos[i].finish(), "rows": object_rows[i]}
                for i in sorted(object_pos)]
     channels = [t for t in TOPICS]
     events: list[list] = []
