@@ -151,6 +151,10 @@ def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
     except for the waypoints a sweep passes."""
     if n <= 0:
         return
+    if getattr(ctx.scenario, "moves", 8) != 8:  # the closed form below is for 8-connected moves (R102)
+        for _ in range(n):
+            process_move_phase(state, ctx)
+        return
     objects = {o["id"]: o for o in state["objects"]}
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
