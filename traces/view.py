@@ -199,6 +199,15 @@ def _index(table: list, value) -> int:
     return table.index(value)
 
 
+def _get_global_states(protocol, seen: list[str]) -> list[str]:
+    """R2303: the legend's states: the protocol's global states (and any other state the run shows)."""
+    from ..spec.machines import PROTOCOLS
+
+    proto = PROTOCOLS.get(protocol)
+    names = list(proto.global_machine.states) if proto is not None else []
+    return names + [s for s in seen if s not in names]
+
+
 def build_view_data(reader: TraceReader, *, progress=None) -> dict:
     """R1250-R1256: the viewer's data for one trace (reconstructed once, encoded by change points)."""
     scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
@@ -282,7 +291,7 @@ def build_view_data(reader: TraceReader, *, progress=None) -> dict:
         "base": list(scenario.base),
         "scenario_objects": [[o.id, o.location[0], o.location[1], o.destination[0], o.destination[1],
                               o.agents_needed] for o in scenario.objects],
-        "states": states, "modules": modules, "agent_fields": [f for f in fields if f in present],
+        "states": states, "modules": modules, "global_states": _get_global_states(cfg.get("protocol"), states), "agent_fields": [f for f in fields if f in present],
         "agents": agents, "objects": objects,
         "channels": channels, "events": events, "message_kinds": kinds, "flights": flights,
         "gantt_kinds": list(GANTT_KINDS), "bars": bars,
