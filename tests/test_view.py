@@ -289,3 +289,22 @@ def test_R1251_streamed_breakpoints_equal_the_batch_ones(moves, start):
     for k, p in enumerate(path):
         b.add(start + k, p)
     assert b.finish() == compute_breakpoints(path, start)
+
+
+def test_R1212_R1250_a_truncated_trace_is_shown_up_to_its_readable_end(runs, tmp_path):
+    """R1212, R1250: a cut trace is viewed on its readable prefix; the steps after its last event (move
+    phases alone) are reconstructed one by one, the same as asked singly."""
+    from ostlab.traces import get_state_at
+
+    data = open(runs["mid"], "rb").read()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    with open_trace(str(cut)) as reader:
+        view = build_view_data(reader)
+        last = view["last"]
+        assert last == reader.truncated_after + 1
+        tail = list(iter_states(reader, list(range(max(0, last - 30), last + 1))))
+        assert [s["step"] for s in tail] == list(range(max(0, last - 30), last + 1))
+        for k in (0, last // 2, last - 1, last):
+            assert get_world_at(view, k) == get_state_at(reader, k)
+    assert invoke("view", cut, "--out", tmp_path / "cut.html").exit_code == 0

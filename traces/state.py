@@ -318,7 +318,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
     if state is None:
         raise InputError(f"no keyframe at or before step {first} in the trace", source=reader.path)
     end = last if last is not None else state["step"]
-    if target is not None and target <= end:
+    while target is not None and target <= end:  # steps after the last event: the move phase alone
         yield from advance_to(target)
     if target is not None:
         raise InputError(f"step {target} is beyond the readable part of the trace", source=reader.path)
