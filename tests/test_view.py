@@ -298,7 +298,7 @@ def test_R1212_R1250_a_truncated_trace_is_shown_up_to_its_readable_end(runs, tmp
 
     data = open(runs["mid"], "rb").read()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) * 2 // 3])
+    cut.write_bytes(data[: len(data) // 2])
     with open_trace(str(cut)) as reader:
         view = build_view_data(reader)
         last = view["last"]
