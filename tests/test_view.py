@@ -298,7 +298,13 @@ def test_R1212_R1250_a_truncated_trace_is_shown_up_to_its_readable_end(runs, tmp
 
     data = open(runs["mid"], "rb").read()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) // 2])
+    for frac in (2, 3, 4, 6, 8):  # the first cut that loses the summary event
+        cut.write_bytes(data[: len(data) // frac])
+        with open_trace(str(cut)) as reader:
+            if reader.summary is None and reader.truncated_after is not None and reader.truncated_after > 10:
+                break
+    else:
+        pytest.fail("no cut of the trace loses its summary")
     with open_trace(str(cut)) as reader:
         view = build_view_data(reader)
         last = view["last"]
