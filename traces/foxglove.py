@@ -50,16 +50,30 @@ def get_timestamp(step: int) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
+_COLORS: dict[tuple, dict] = {}
+
+
 def _color(c: tuple) -> dict:
-    return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
+    """A Foxglove colour (shared dicts: messages are only serialized, never changed)."""
+    d = _COLORS.get(c)
+    if d is None:
+        d = _COLORS[c] = {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
+    return d
 
 
 def _pose(x: float, y: float, z: float) -> dict:
     return {"position": {"x": x, "y": y, "z": z}, "orientation": IDENTITY}
 
 
+_SIZES: dict[tuple, dict] = {}
+
+
 def _cube(x: float, y: float, z: float, sx: float, sy: float, sz: float, color: tuple) -> dict:
-    return {"pose": _pose(x, y, z), "size": {"x": sx, "y": sy, "z": sz}, "color": _color(color)}
+    size = _SIZES.get((sx, sy, sz))
+    if size is None:
+        size = _SIZES[(sx, sy, sz)] = {"x": sx, "y": sy, "z": sz}
+    return {"pose": {"position": {"x": x, "y": y, "z": z}, "orientation": IDENTITY}, "size": size,
+            "color": _color(color)}
 
 
 def _text(x: float, y: float, z: float, text: str) -> dict:
@@ -67,12 +81,17 @@ def _text(x: float, y: float, z: float, text: str) -> dict:
             "color": _color((1, 1, 1, 1)), "text": text}
 
 
-def _entity(step: int, eid: str, *, cubes=(), spheres=(), lines=(), texts=(), meta=()) -> dict:
-    return {"timestamp": get_timestamp(step), "frame_id": FRAME_ID, "id": eid,
-            "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
+_EMPTY: list = []
+_LIFETIME = {"sec": 0, "nsec": 0}
+
+
+def _entity(step: int, eid: str, *, cubes=_EMPTY, spheres=_EMPTY, lines=_EMPTY, texts=_EMPTY, meta=(),
+            timestamp: dict | None = None) -> dict:
+    return {"timestamp": timestamp or get_timestamp(step), "frame_id": FRAME_ID, "id": eid,
+            "lifetime": _LIFETIME, "frame_locked": False,
             "metadata": [{"key": k, "value": v} for k, v in meta],
-            "arrows": [], "cubes": list(cubes), "spheres": list(spheres), "cylinders": [],
-            "lines": list(lines), "triangles": [], "texts": list(texts), "models": []}
+            "arrows": _EMPTY, "cubes": cubes, "spheres": spheres, "cylinders": _EMPTY,
+            "lines": lines, "triangles": _EMPTY, "texts": texts, "models": _EMPTY}
 
 
 def _deletion(step: int) -> dict:
@@ -106,6 +125,7 @@ class SceneDeriver:
         self.sent_agents = None
         self.sent_objects = None
         self.sent_counts = None
+        self._cache: dict = {}  # (kind, id) -> (content key, entity): unchanged entities are reused
 
     # -- entities --------------------------------------------------------------------------
     def _area(self, step: int) -> dict:
@@ -124,32 +144,46 @@ class SceneDeriver:
         texts = [_text((r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.5, f"subarea {j}") for j, r in enumerate(s.subareas)]
         return _entity(step, "area", lines=[line], cubes=[base], texts=texts, meta=[("size", f"{w}x{h}")])
 
-    def _object(self, step: int, o: dict) -> dict:
+    def _object(self, step: int, o: dict, ts: dict | None = None) -> dict:
         x, y = o["position"]
         n = self.need.get(o["id"], 1)
         cubes = [_cube(x, y, n / 2, 3, 3, n, OBJECT_COLORS.get(o["status"], GREY))]
         if o["status"] != "delivered" and o["id"] in self.dest:
             dx, dy = self.dest[o["id"]]
             cubes.append(_cube(dx, dy, 0.05, 3, 3, 0.1, GREY))
-        return _entity(step, f"object/{o['id']}", cubes=cubes,
+        return _entity(step, f"object/{o['id']}", cubes=cubes, timestamp=ts,
                        meta=[("status", o["status"]), ("agents_needed", str(n))])
 
-    def _agent(self, step: int, a: dict, down: bool = False) -> dict:
+    def _agent(self, step: int, a: dict, down: bool = False, ts: dict | None = None) -> dict:
         x, y = a["position"]
         state = "CRASHED" if down else a["state"]
         sphere = _cube(x, y, 1.5, 3, 3, 3, CRASHED if down else STATE_COLORS.get(a["state"], GREY))
         label = f"{a['id']} {state}"
-        return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)],
+        return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)], timestamp=ts,
                        meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
 
     # -- whole pictures (R1260) ------------------------------------------------------------
     def _agents_update(self, step: int, state: dict) -> tuple:
-        return (AGENTS_TOPIC, step, {"deletions": [_deletion(step)],
-                                     "entities": [self._agent(step, a, bool(a.get("_down"))) for a in state["agents"]]})
+        ts = get_timestamp(step)
+        entities = []
+        for a in state["agents"]:  # R1260: an entity's timestamp is when its content last changed
+            key = (tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
+            hit = self._cache.get(("a", a["id"]))
+            if hit is None or hit[0] != key:
+                hit = self._cache[("a", a["id"])] = (key, self._agent(step, a, key[2], ts))
+            entities.append(hit[1])
+        return (AGENTS_TOPIC, step, {"deletions": [_deletion(step)], "entities": entities})
 
     def _objects_update(self, step: int, state: dict) -> tuple:
-        return (OBJECTS_TOPIC, step, {"deletions": [_deletion(step)],
-                                      "entities": [self._object(step, o) for o in state["objects"]]})
+        ts = get_timestamp(step)
+        entities = []
+        for o in state["objects"]:
+            key = (tuple(o["position"]), o["status"])
+            hit = self._cache.get(("o", o["id"]))
+            if hit is None or hit[0] != key:
+                hit = self._cache[("o", o["id"])] = (key, self._object(step, o, ts))
+            entities.append(hit[1])
+        return (OBJECTS_TOPIC, step, {"deletions": [_deletion(step)], "entities": entities})
 
     def _progress(self, step: int, state: dict) -> tuple:
         counts = {k: 0 for k in ("waiting", "carried", "delivered")}
@@ -223,14 +257,14 @@ class SceneDeriver:
 
     def process(self, topic: str, step: int, record: dict) -> list:
         """R1260-R1262: the derived messages to write before the event ``(topic, step, record)``."""
-        import copy
+        import orjson
 
         out: list = []
         if topic == TOPIC_KEYFRAME:
             out += self._advance(step, keyframe_next=True)
             kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in self.state["agents"]} if self.state else {}
             dropped = list(self.state.get("_dropped", [])) if self.state else []
-            self.state = copy.deepcopy(record)
+            self.state = orjson.loads(orjson.dumps(record))  # a deep copy, faster
             for a in self.state["agents"]:
                 a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
             if dropped:
