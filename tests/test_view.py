@@ -39,6 +39,9 @@ def runs(tmp_path_factory):
     out["crash"] = str(d / "crash.mcap")
     r = invoke("run", d / "mid.json", "--engine", "step", "--crash", "1@12", "--trace", out["crash"])
     assert r.exit_code in (0, 1), r.output
+    out["hcp"] = str(d / "hcp.mcap")
+    r = invoke("run", d / "mid.json", "--engine", "step", "--protocol", "hcp", "--trace", out["hcp"])
+    assert r.exit_code in (0, 1), r.output
     out["dir"] = d
     return out
 
@@ -67,7 +70,7 @@ def test_R1251_negative_control_dropping_a_breakpoint_is_caught():
     assert all(get_position_at(compute_breakpoints(path), k) == list(p) for k, p in enumerate(path))
 
 
-@pytest.mark.parametrize("name", ["small", "mid", "crash"])
+@pytest.mark.parametrize("name", ["small", "mid", "crash", "hcp"])
 def test_R1251_decoded_world_equals_the_state_at_every_step(runs, name):
     """R1251, R2302: the data decodes to R1215's state at every step of the run."""
     with open_trace(runs[name]) as reader:

@@ -50,8 +50,8 @@ def traces(tmp_path_factory):
     """The default run, and the same run with agent 3 crashing at step 2000 (they part there)."""
     d = tmp_path_factory.mktemp("view")
     a, b = str(d / "default.mcap"), str(d / "crash.mcap")
-    invoke("run", "--trace", a)
-    invoke("run", "--crash", "3@2000", "--trace", b)
+    invoke("run", "--engine", "fast", "--trace", a)
+    invoke("run", "--engine", "fast", "--crash", "3@2000", "--trace", b)
     invoke("view", a, "--out", str(d / "one.html"))
     invoke("view", a, b, "--out", str(d / "two.html"))
     return {"a": a, "b": b, "one": str(d / "one.html"), "two": str(d / "two.html")}
@@ -115,6 +115,22 @@ def test_R2302_two_panes_each_equal_their_trace_and_crashes_show(browser, traces
     assert browser.execute_script("return window.ostlabView.down(0)") == []
     status = browser.find_element(By.ID, "status-1").text
     assert "crashed: 3" in status
+
+
+def test_R2303_messages_in_flight_are_drawn_from_the_flights(browser, traces):
+    """R2303, R1253: the page's messages in flight at a step are the data's flights covering it."""
+    import re as _re
+
+    page = open(traces["one"], encoding="utf-8").read()
+    data = json.loads(_re.search(r'id="ostlab-data">(.*?)</script>', page, _re.S).group(1).replace("<\\/", "</"))
+    flights = data["traces"][0]["flights"]
+    k = flights[len(flights) // 2][0]
+    want = sorted([f[2], f[3]] for f in flights if f[0] <= k <= f[1])
+    load(browser, traces["one"])
+    seek(browser, k)
+    got = sorted(x[:2] for x in browser.execute_script("return window.ostlabView.inFlight(0)"))
+    assert got == want and got
+    assert "message(s) in flight" in browser.find_element(By.ID, "status-0").text
 
 
 def test_R2304_divergence_marker_jump_and_highlighted_records(browser, traces):
