@@ -219,13 +219,20 @@ def test_R1260_whatever_a_viewer_seeks_to_it_shows_the_whole_scene(trace):
         for t in (AGENTS_TOPIC, OBJECTS_TOPIC):
             lt, msg = seen[t]
             assert msg["deletions"] and msg["deletions"][0]["type"] == 1  # a whole picture replaces the last
-            assert k - lt // STEP_NS <= 10  # R1261: at most MOTION_STRIDE steps old
-            state = states[lt // STEP_NS]
-            where = {f"agent/{a['id']}": a["position"] for a in state["agents"]}
-            where.update({f"object/{o['id']}": o["position"] for o in state["objects"]})
+            # R1261: agents (and carried objects) are at most MOTION_STRIDE steps old; the objects topic
+            # holds only objects at rest, so its latest message is the state at k itself
+            at = states[lt // STEP_NS] if t == AGENTS_TOPIC else states[k]
+            if t == AGENTS_TOPIC:
+                assert k - lt // STEP_NS <= 10
+            where = {f"agent/{a['id']}": a["position"] for a in at["agents"]}
+            where.update({f"object/{o['id']}": o["position"] for o in at["objects"]})
+            status = {f"object/{o['id']}": o["status"] for o in at["objects"]}
             for e in msg["entities"]:
                 p = (e["spheres"] or e["cubes"])[0]["pose"]["position"]
                 assert [p["x"], p["y"]] == where[e["id"]], (k, e["id"])
+                if e["id"] in status:
+                    assert dict((m["key"], m["value"]) for m in e["metadata"])["status"] == status[e["id"]]
+                    assert (status[e["id"]] == "carried") == (t == AGENTS_TOPIC)
 
 
 def test_R1261_scene_updates_follow_changes_not_only_keyframes(trace):

@@ -13,6 +13,8 @@ Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
 
 from __future__ import annotations
 
+import orjson
+
 from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY
 from ..spec.scenario import Scenario
 from .format import AGENTS_TOPIC, AREA_TOPIC, OBJECTS_TOPIC, PROGRESS_TOPIC, STEP_NS
@@ -126,6 +128,9 @@ class SceneDeriver:
         self.sent_objects = None
         self.sent_counts = None
         self._cache: dict = {}  # (kind, id) -> (content key, entity): unchanged entities are reused
+        self._object_events = 0  # object events applied to the live state (statuses change only there)
+        self._keyframes = 0
+        self._carried_at = None
 
     # -- entities --------------------------------------------------------------------------
     def _area(self, step: int) -> dict:
@@ -163,27 +168,47 @@ class SceneDeriver:
                        meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
 
     # -- whole pictures (R1260) ------------------------------------------------------------
+    def _cached(self, kind: str, ident: int, key: tuple, build) -> bytes:
+        """An entity's canonical JSON, rebuilt only when its content ``key`` changes."""
+        hit = self._cache.get((kind, ident))
+        if hit is None or hit[0] != key:
+            hit = self._cache[(kind, ident)] = (key, orjson.dumps(build(), option=orjson.OPT_SORT_KEYS))
+        return hit[1]
+
+    @staticmethod
+    def _picture(topic: str, step: int, entities: list[bytes]) -> tuple:
+        """R1260: a whole picture as canonical JSON bytes: delete all of the topic's entities, then these."""
+        head = orjson.dumps(_deletion(step), option=orjson.OPT_SORT_KEYS)
+        return (topic, step, b'{"deletions":[' + head + b'],"entities":[' + b",".join(entities) + b"]}")
+
     def _agents_update(self, step: int, state: dict) -> tuple:
+        """R1260: every agent, and every carried object (they move with their carriers)."""
         ts = get_timestamp(step)
-        entities = []
-        for a in state["agents"]:  # R1260: an entity's timestamp is when its content last changed
+        out = []
+        for a in state["agents"]:  # an entity's timestamp is when its content last changed
             key = (tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
-            hit = self._cache.get(("a", a["id"]))
-            if hit is None or hit[0] != key:
-                hit = self._cache[("a", a["id"])] = (key, self._agent(step, a, key[2], ts))
-            entities.append(hit[1])
-        return (AGENTS_TOPIC, step, {"deletions": [_deletion(step)], "entities": entities})
+            out.append(self._cached("a", a["id"], key, lambda: self._agent(step, a, key[2], ts)))
+        for o in self._carried():
+            key = (tuple(o["position"]), o["status"])
+            out.append(self._cached("c", o["id"], key, lambda: self._object(step, o, ts)))
+        return self._picture(AGENTS_TOPIC, step, out)
+
+    def _carried(self) -> list:
+        """The carried objects (recomputed only when an object's status may have changed)."""
+        key = (self._keyframes, self._object_events)
+        if self._carried_at is None or self._carried_at[0] != key:
+            self._carried_at = (key, [o for o in self.state["objects"] if o["status"] == "carried"])
+        return self._carried_at[1]
 
     def _objects_update(self, step: int, state: dict) -> tuple:
+        """R1260: every object not being carried (waiting where it lies, delivered at its destination)."""
         ts = get_timestamp(step)
-        entities = []
+        out = []
         for o in state["objects"]:
-            key = (tuple(o["position"]), o["status"])
-            hit = self._cache.get(("o", o["id"]))
-            if hit is None or hit[0] != key:
-                hit = self._cache[("o", o["id"])] = (key, self._object(step, o, ts))
-            entities.append(hit[1])
-        return (OBJECTS_TOPIC, step, {"deletions": [_deletion(step)], "entities": entities})
+            if o["status"] != "carried":
+                key = (tuple(o["position"]), o["status"])
+                out.append(self._cached("o", o["id"], key, lambda: self._object(step, o, ts)))
+        return self._picture(OBJECTS_TOPIC, step, out)
 
     def _progress(self, step: int, state: dict) -> tuple:
         counts = {k: 0 for k in ("waiting", "carried", "delivered")}
@@ -192,40 +217,38 @@ class SceneDeriver:
         return (PROGRESS_TOPIC, step, dict(counts, timestamp=get_timestamp(step), step=step,
                                            objects=len(state["objects"])))
 
-    @staticmethod
-    def _agents_key(state: dict) -> tuple:
-        return tuple((tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
+    def _agents_key(self, state: dict) -> tuple:
+        return (tuple((tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"]),
+                tuple(tuple(o["position"]) for o in self._carried()))
 
-    @staticmethod
-    def _objects_key(state: dict) -> tuple:
-        return tuple((tuple(o["position"]), o["status"]) for o in state["objects"])
+    def _objects_key(self, state: dict) -> int:
+        """Changes when some object's status may have changed (object or fault events applied, or a
+        keyframe whose statuses differ from the live state's)."""
+        return self._object_events
 
     def _emit(self, step: int, full: bool = False, motion_only: bool = False) -> list:
-        """R1261: the pictures that changed since they were last sent (all of them when ``full``)."""
+        """R1261: the pictures that changed since they were last sent (area and agents when ``full``)."""
         out = []
         state = self.state
         if full:
-            out.append((AREA_TOPIC, step, {"deletions": [_deletion(step)], "entities": [self._area(step)]}))
+            out.append(self._picture(AREA_TOPIC, step, [orjson.dumps(self._area(step), option=orjson.OPT_SORT_KEYS)]))
         ak, ok = self._agents_key(state), self._objects_key(state)
         if full or ak != self.sent_agents:
             out.append(self._agents_update(step, state))
             self.sent_agents = ak
-        if full or ok != self.sent_objects:
+        if self.sent_objects is None or ok != self.sent_objects:
             out.append(self._objects_update(step, state))
             self.sent_objects = ok
-        counts = tuple(o["status"] for o in state["objects"])
-        if not motion_only and (full or counts != self.sent_counts):
+        if not motion_only and (self.sent_counts is None or ok != self.sent_counts):
             out.append(self._progress(step, state))
-            self.sent_counts = counts
+            self.sent_counts = ok
         return out
 
     def _is_discrete_change(self) -> bool:
         state = self.state
         a = tuple((a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
-        o = tuple(o["status"] for o in state["objects"])
-        sa = tuple((x[1], x[2], x[3]) for x in self.sent_agents) if self.sent_agents else None
-        so = tuple(x[1] for x in self.sent_objects) if self.sent_objects else None
-        return a != sa or o != so
+        sa = tuple((x[1], x[2], x[3]) for x in self.sent_agents[0]) if self.sent_agents else None
+        return a != sa or self._objects_key(state) != self.sent_objects
 
     # -- the live state (R1262) ------------------------------------------------------------
     def _advance(self, to: int, keyframe_next: bool) -> list:
@@ -237,6 +260,9 @@ class SceneDeriver:
         if self.state is None or self.ctx is None or to <= self.at:
             return out
         try:
+            if any((t == TOPIC_OBJECT and r.get("event") in ("pickup", "delivered")) or t == "fault"
+                   for t, r in self.pending):
+                self._object_events += 1
             process_step_events(self.state, self.pending, self.ctx)
             self.pending = []
             process_move_phase(self.state, self.ctx)
@@ -257,11 +283,13 @@ class SceneDeriver:
 
     def process(self, topic: str, step: int, record: dict) -> list:
         """R1260-R1262: the derived messages to write before the event ``(topic, step, record)``."""
-        import orjson
-
         out: list = []
         if topic == TOPIC_KEYFRAME:
             out += self._advance(step, keyframe_next=True)
+            before = [o["status"] for o in self.state["objects"]] if self.state else None
+            if before != [o["status"] for o in record["objects"]]:
+                self._object_events += 1
+            self._keyframes += 1
             kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in self.state["agents"]} if self.state else {}
             dropped = list(self.state.get("_dropped", [])) if self.state else []
             self.state = orjson.loads(orjson.dumps(record))  # a deep copy, faster

@@ -47,17 +47,25 @@ class _Context:
 
     def process_keyframe_crashes(self, state: dict) -> None:
         """R1215: at a keyframe, the agents whose scheduled crash step has come are down (R2014)."""
-        objects = {o["id"]: o for o in state["objects"]}
+        objects = _get_objects_index(state)
         for a in state["agents"]:
             crash = self.crash_at.get(a["id"])
             if not a.get("_down") and crash is not None and crash < state["step"]:  # its crash event is past
                 _process_crash(state, a, objects)
 
 
+def _get_objects_index(state: dict) -> dict:
+    """The state's objects by id (kept while the objects list is the same list)."""
+    idx = state.get("_oidx")
+    if idx is None or idx[0] is not state["objects"]:
+        idx = state["_oidx"] = (state["objects"], {o["id"]: o for o in state["objects"]})
+    return idx[1]
+
+
 def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Context) -> None:
     """R1215: apply one step's fsa and object events to ``state`` (module states, targets, objects)."""
     agents = {a["id"]: a for a in state["agents"]}
-    objects = {o["id"]: o for o in state["objects"]}
+    objects = _get_objects_index(state)
     for topic, rec in events:
         if topic == TOPIC_FSA and rec["module"] != "agent":
             a = agents[rec["agent"]]
@@ -105,7 +113,7 @@ def _is_still(state: dict, a: dict) -> bool:
 
 def process_move_phase(state: dict, ctx: _Context) -> None:
     """R606 (d), R1215: every agent performs its motion state's activity; carried objects follow."""
-    objects = {o["id"]: o for o in state["objects"]}
+    objects = _get_objects_index(state)
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
         pos = tuple(a["position"])
@@ -155,7 +163,7 @@ def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
         for _ in range(n):
             process_move_phase(state, ctx)
         return
-    objects = {o["id"]: o for o in state["objects"]}
+    objects = _get_objects_index(state)
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
         pos = tuple(a["position"])

@@ -195,8 +195,8 @@ class TraceWriter:
         derived = self._scene.process(topic, step, record)
         if topic == TOPIC_SUMMARY:
             derived += self._scene.finish(step)
-        for t, s, message in derived:
-            self._add(self._channels[t], s, encode_json(message))
+        for t, s, message in derived:  # (scene pictures come as canonical JSON bytes already)
+            self._add(self._channels[t], s, message if isinstance(message, bytes) else encode_json(message))
         self._add(channel, step, encode_json(record))
         log = get_log_record(topic, step, record)
         if log is not None:
