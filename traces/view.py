@@ -34,7 +34,8 @@ from .reader import TraceReader
 from .state import AGENT_FIELDS, iter_states
 
 __all__ = ["VIEW_FORMAT", "MAX_TEXT", "GANTT_KINDS", "build_view_data", "compute_breakpoints",
-           "get_position_at", "get_world_at", "compute_gantt_bars", "compute_differing_events", "get_last_step"]
+           "get_position_at", "get_world_at", "compute_gantt_bars", "compute_differing_events", "get_last_step",
+           "compute_view_page", "get_template", "KIND_COLORS"]
 
 #: R1250: the format tag of the embedded data.
 VIEW_FORMAT = "ostlab-view/1"
