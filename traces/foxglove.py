@@ -277,8 +277,8 @@ class SceneDeriver:
                 self.state["step"] = nxt
                 if nxt % MOTION_STRIDE == 0 and not (keyframe_next and nxt == to):
                     out += self._emit(nxt, motion_only=True)
-        except InputError:
-            self.ctx = None  # R1262: a trace this ostlab cannot reconstruct: pictures at keyframes only
+        except (InputError, KeyError, TypeError, ValueError, IndexError):
+            self.ctx = None  # R1262: events this ostlab cannot reconstruct: pictures at keyframes only
         return out
 
     def process(self, topic: str, step: int, record: dict) -> list:

@@ -14,6 +14,7 @@ from typing import IO, Any
 
 from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
 from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from .player import CCPAgentPlayer
 from .wire import LEVELS, PROTOCOL
 
@@ -66,9 +67,15 @@ class Server:
             return {"in_reply_to": rid, "type": "error", "code": r.code, "message": str(r)}
         except InputError as err:
             return {"in_reply_to": rid, "type": "error", "code": "bad_input", "message": err.one_line()}
-        except (KeyError, TypeError, ValueError, IndexError) as err:
+        except KeyError as err:
             return {"in_reply_to": rid, "type": "error", "code": "bad_input",
-                    "message": f"{type(err).__name__}: {err}"[:500]}
+                    "message": f"the request lacks the field {err}"[:500]}
+        except (TypeError, ValueError, IndexError, RecursionError, AttributeError) as err:
+            return {"in_reply_to": rid, "type": "error", "code": "bad_input",
+                    "message": f"the request is malformed: {' '.join(str(err).split())}"[:500]}
+        except Exception as err:  # noqa: BLE001 - R2212: one bad request never ends the session
+            return {"in_reply_to": rid, "type": "error", "code": "internal",
+                    "message": f"internal error (a bug in ostlab): {type(err).__name__}: {err}"[:500]}
 
     def do_init(self, req: dict) -> dict:
         if req.get("protocol") != PROTOCOL:
@@ -120,14 +127,15 @@ def serve(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     stdin = stdin or sys.stdin
     stdout = stdout or sys.stdout
     server = Server()
-    for line in stdin:
+    source = getattr(stdin, "buffer", stdin)  # R2212: bytes, so a line that is not UTF-8 is refused, not fatal
+    for line in source:
         if not line.strip():
             continue
         try:
-            req = json.loads(line)
-        except json.JSONDecodeError as err:
+            req = parse_json_text(line, source="request")
+        except InputError as err:  # R026: a bad line is refused; the session goes on
             req = None
-            reply = {"in_reply_to": 0, "type": "error", "code": "bad_input", "message": f"not JSON: {err}"}
+            reply = {"in_reply_to": 0, "type": "error", "code": "bad_input", "message": err.one_line()}
         else:
             reply = server.handle(req)
         stdout.write(json.dumps(reply, sort_keys=True, separators=(",", ":")) + "\n")
