@@ -39,9 +39,9 @@ REASON = ("no browser: needs Debian's chromium and chromium-driver (apt-get inst
 pytestmark = pytest.mark.skipif(not (CHROMIUM and DRIVER and HAVE_SELENIUM), reason=REASON)
 
 
-def invoke(*args):
+def invoke(*args, ok=(0,)):
     result = CliRunner().invoke(cli, list(args))
-    assert result.exit_code == 0, result.output
+    assert result.exit_code in ok, result.output
     return result
 
 
@@ -51,7 +51,7 @@ def traces(tmp_path_factory):
     d = tmp_path_factory.mktemp("view")
     a, b = str(d / "default.mcap"), str(d / "crash.mcap")
     invoke("run", "--engine", "fast", "--trace", a)
-    invoke("run", "--engine", "fast", "--crash", "3@2000", "--trace", b)
+    invoke("run", "--engine", "fast", "--crash", "3@2000", "--trace", b, ok=(0, 1))  # a deadlock: exit 1
     invoke("view", a, "--out", str(d / "one.html"))
     invoke("view", a, b, "--out", str(d / "two.html"))
     return {"a": a, "b": b, "one": str(d / "one.html"), "two": str(d / "two.html")}
