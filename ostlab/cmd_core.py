@@ -175,10 +175,11 @@ def spec_group():
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--out", "-o", "out_dir", default="spec-diagrams", show_default=True,
               type=click.Path(file_okay=False), help="Folder for the diagrams.")
+@click.option("--no-graphviz", is_flag=True, help="Draw with matplotlib even where Graphviz is installed.")
 @click.option("--force", is_flag=True, help="Overwrite diagram files that ostlab did not write (R2201).")
-def spec_draw(protocol, out_dir, force):
+def spec_draw(protocol, out_dir, no_graphviz, force):
     """Write the protocol's state machines as DOT (and PNG where graphviz or matplotlib is present)."""
-    from .outputs import check_outputs, open_output, write_output
+    from .outputs import check_outputs, write_output
 
     p = PROTOCOLS[protocol]
     machines = (p.global_machine, *p.modules)
@@ -190,21 +191,22 @@ def spec_draw(protocol, out_dir, force):
         raise InputError(f"cannot create the folder: {err.strerror or err}", source=out_dir) from None
     written = []
     for machine, base in zip(machines, bases):
-        dot_text = machine_to_dot(machine)
-        write_output(base + ".dot", dot_text, checked=True)
+        dot = machine_to_dot(machine)
+        write_output(base + ".dot", dot, checked=True)
         written.append(base + ".dot")
         png = base + ".png"
-        if shutil.which("dot"):
-            done = subprocess.run(["dot", "-Tpng"], input=dot_text.encode("utf-8"), capture_output=True)
+        # R2314: Graphviz when it is installed, else the matplotlib drawing; either shows every row
+        if shutil.which("dot") and not no_graphviz:
+            done = subprocess.run(["dot", "-Tpng", "-Gdpi=110"], input=dot.encode("utf-8"), capture_output=True)
             if done.returncode != 0:
                 raise InputError(f"graphviz dot failed: {done.stderr.decode('utf-8', 'replace')[:200]}",
                                  source=base + ".dot")
-            write_output(png, done.stdout, checked=True)
+            data = done.stdout
         else:
             from .drawing import draw_machine_png
 
-            with open_output(png, "wb", checked=True) as fh:
-                draw_machine_png(machine, fh)
+            data = draw_machine_png(machine)
+        write_output(png, data, checked=True)
         written.append(png)
     for w in written:
         click.echo(w)

@@ -120,6 +120,7 @@ def get_bases(fx: dict[str, str]) -> dict[tuple[str, ...], list[str]]:
         ("experiment", "paper"): ["experiment", "paper", "--quick", "--jobs", "1"],
         ("experiment", "sensitivity"): ["experiment", "sensitivity", "--quick", "--jobs", "1", "--no-search"],
         ("bench",): ["bench"],
+        ("view",): ["view", fx["t.mcap"], "--out", "page.html"],
     }
 
 
@@ -137,7 +138,8 @@ OUTPUTS = {
     ("vectors", "build"): {"--out": "folder"},
     ("experiment", "paper"): {"--out": "folder"},
     ("experiment", "sensitivity"): {"--out": "folder"},
-    ("replay",): {"--gif": "file", "--out": "file"},
+    ("replay",): {"--gif": "file", "--out": "file", "--gantt": "file"},
+    ("view",): {"--out": "file"},
 }
 
 #: R2224: where a JSON document is read (command path -> (argv with {} for the file, the document kind)).

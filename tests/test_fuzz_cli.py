@@ -10,9 +10,8 @@ from click.testing import CliRunner
 from ostlab import fuzz_cli
 from ostlab.cli import cli
 
-#: Output cases CI leaves to the long campaign: commands whose valid runs take seconds to minutes, and
-#: replay's picture outputs (the view engineer's formats, slow to render).
-SLOW_OUTPUT_COMMANDS = ("conform", "vectors", "experiment", "replay")
+#: Output cases CI leaves to the long campaign: commands whose valid runs take seconds to minutes.
+SLOW_OUTPUT_COMMANDS = ("conform", "vectors", "experiment")
 
 
 def quick(case) -> bool:
