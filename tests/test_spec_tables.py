@@ -388,3 +388,11 @@ def test_R620_negative_control_a_module_split_without_its_own_entry_is_caught():
     merged = replace(merged, names=tuple(replace(n, module="") if (n.name, n.module) == ("accepted", "motion") else n
                                          for n in merged.names))
     assert any("accepted" in v for v in _binding_splits(merged, LOGICS["hcp"]))
+
+
+def test_R615_bench_spec_prints_each_case(capsys):
+    from ostlab.bench.spec import CASES, main
+
+    main(["--runs", "2"])
+    out = capsys.readouterr().out
+    assert all(label in out for label, _, _ in CASES) and "cold / warm" in out
