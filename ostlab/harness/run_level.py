@@ -96,7 +96,11 @@ def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     from ..runner import RunRequest
     from ..spec.scenario import parse_scenario
 
+    from ..spec.validate import check_int
+
     s = parse_scenario(scenario)
+    check_int(options["keyframe_interval"], ("options", "keyframe_interval"), minimum=1,
+              maximum=1_000_000_000)  # R020: every input field is checked
     return record_run(RunRequest(s, get_run_options(options)), path).summary
 
 
