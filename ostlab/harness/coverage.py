@@ -62,7 +62,7 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
             found.add("tie:assigned")
         return orig["assigned"](state, object_id)
 
-    def partner(offers, location, need):
+    def partner(offers, location, need, *more):  # more: the metric's moves (R105), passed on as given
         if len(offers) > need:
             dist = sorted(get_distance(pos, location) for _, pos in offers)
             if dist[need - 1] == dist[need]:
@@ -71,7 +71,7 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
                   for name, f in (("chebyshev", _cheb), ("manhattan", _manhattan))}
             if by["chebyshev"] != by["manhattan"]:
                 found.add("metric:partner")
-        return orig["partner"](offers, location, need)
+        return orig["partner"](offers, location, need, *more)
 
     def offer(held):
         if len(held) > 1:
