@@ -8,12 +8,13 @@ back). Prints the median and SD of ``--runs`` processes per case and the ratios.
 
 from __future__ import annotations
 
-import argparse
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
+
+from ._util import BenchParser
 
 __all__ = ["main"]
 
@@ -35,7 +36,7 @@ def _time(code: str, cache: str) -> float:
 
 def main(argv: list[str]) -> None:
     """R615: print the cost of the loader, a cold parse and a cached parse, side by side."""
-    ap = argparse.ArgumentParser(prog="ostlab bench spec", description=__doc__.splitlines()[0])
+    ap = BenchParser(prog="ostlab bench spec", description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=7, help="processes per case (default 7)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as warm:
