@@ -62,7 +62,7 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
             found.add("tie:assigned")
         return orig["assigned"](state, object_id)
 
-    def partner(offers, location, need, *more):  # more: the metric's moves (R105), passed on as given
+    def partner(offers, location, need, *rest):  # rest: main's moves argument (R105), passed on
         if len(offers) > need:
             dist = sorted(get_distance(pos, location) for _, pos in offers)
             if dist[need - 1] == dist[need]:
@@ -71,7 +71,7 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
                   for name, f in (("chebyshev", _cheb), ("manhattan", _manhattan))}
             if by["chebyshev"] != by["manhattan"]:
                 found.add("metric:partner")
-        return orig["partner"](offers, location, need, *more)
+        return orig["partner"](offers, location, need, *rest)
 
     def offer(held):
         if len(held) > 1:
@@ -180,10 +180,11 @@ def get_vector_features(data: dict) -> set[str]:
         scenario = parse_scenario(data["request"]["scenario"])
         options = get_run_options(data["request"]["options"])
     else:
-        from ..refimpl.engine import RunOptions
+        from .run_level import get_run_options
 
         scenario = parse_scenario(data["scenario"])
-        options = RunOptions(protocol=data["protocol"])
+        options = get_run_options({"protocol": data["protocol"], "keyframe_interval": 100,
+                                   "protocol_options": data.get("protocol_options") or {}})
         out.add(f"agent:plays-{len(data['agents'])}-of-{scenario.agents}")
     out |= _scenario_features(scenario)
     out.add(f"{level}:protocol:{options.protocol}")

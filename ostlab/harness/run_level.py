@@ -95,7 +95,6 @@ def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     from ..recording import record_run
     from ..runner import RunRequest
     from ..spec.scenario import parse_scenario
-
     from ..spec.validate import check_int
 
     s = parse_scenario(scenario)
