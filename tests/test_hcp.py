@@ -370,7 +370,7 @@ def test_the_corpus_kills_a_manhattan_partner_choice_R1877(monkeypatch, tmp_path
     write_reference_trace(request["scenario"], request["options"], good)
     assert judge_trace_events(good, request, expect) == []
 
-    def manhattan(offers, location, need):
+    def manhattan(offers, location, need, moves=8):
         ranked = sorted((abs(p[0] - location[0]) + abs(p[1] - location[1]), a) for a, p in offers)
         return sorted(a for _, a in ranked[:need]), sorted(a for _, a in ranked[need:])
 

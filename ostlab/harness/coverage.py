@@ -43,40 +43,40 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
     orig = {"selection": co.compute_selection, "opt": co.compute_opt, "assigned": co.compute_assigned_agents,
             "partner": shcp.compute_partner_selection, "offer": shcp.compute_offer_choice}
 
-    def selection(state, agent_id):
+    def selection(state, agent_id, *args, **kwargs):
         costs = sorted(co.get_reach_cost(state, i, agent_id) for i in state.unscheduled)
         if len(costs) > 1 and costs[0] == costs[1]:
             found.add("tie:selection")
-        return orig["selection"](state, agent_id)
+        return orig["selection"](state, agent_id, *args, **kwargs)
 
-    def opt(state, selections):
+    def opt(state, selections, *args, **kwargs):
         ms = sorted(co.compute_threshold(state, i) for i in set(selections))
         if len(ms) > 1 and ms[0] == ms[1]:
             found.add("tie:opt")
-        return orig["opt"](state, selections)
+        return orig["opt"](state, selections, *args, **kwargs)
 
-    def assigned(state, object_id):
+    def assigned(state, object_id, *args, **kwargs):
         need = state.objects[object_id].agents_needed
         ranked = sorted(co.get_reach_cost(state, object_id, j) for j in state.cost)
         if len(ranked) > need and ranked[need - 1] == ranked[need]:
             found.add("tie:assigned")
-        return orig["assigned"](state, object_id)
+        return orig["assigned"](state, object_id, *args, **kwargs)
 
-    def partner(offers, location, need):
+    def partner(offers, location, need, moves=8):
         if len(offers) > need:
-            dist = sorted(get_distance(pos, location) for _, pos in offers)
+            dist = sorted(get_distance(pos, location, moves) for _, pos in offers)
             if dist[need - 1] == dist[need]:
                 found.add("tie:partner")
             by = {name: sorted(a for _, a in sorted((f(pos, location), a) for a, pos in offers)[:need])
                   for name, f in (("chebyshev", _cheb), ("manhattan", _manhattan))}
-            if by["chebyshev"] != by["manhattan"]:
+            if moves == 8 and by["chebyshev"] != by["manhattan"]:
                 found.add("metric:partner")
-        return orig["partner"](offers, location, need)
+        return orig["partner"](offers, location, need, moves)
 
-    def offer(held):
+    def offer(held, *args, **kwargs):
         if len(held) > 1:
             found.add("choice:offer")
-        return orig["offer"](held)
+        return orig["offer"](held, *args, **kwargs)
 
     patches = [(co, "compute_selection", selection), (ccp, "compute_selection", selection),
                (co, "compute_opt", opt), (ccp, "compute_opt", opt), (ccp_variants, "compute_opt", opt),
