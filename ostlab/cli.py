@@ -69,26 +69,80 @@ class OstlabGroup(click.Group):
             sys.exit(EXIT_BUG)
 
 
-@click.group(cls=OstlabGroup, context_settings={"help_option_names": ["-h", "--help"]})
+#: R1950: every command of ``ostlab``, so that ``ostlab --help`` lists them without importing any.
+#: ``name: (modules, short help)``: the first module's ``COMMANDS`` defines the command, later
+#: modules extend it (a group's subcommands); the help is the first paragraph of its docstring.
+#: Add a line here with each new command; tests/test_cli_registry.py keeps this in step.
+COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
+    "bench": ("cmd_core", "Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark."),
+    "campaign": (("cmd_faults", "cmd_fuzz"), "Long randomized campaigns (not run in CI)."),
+    "check": ("cmd_properties",
+              "Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17)."),
+    "check-trace": ("cmd_properties", "Check a trace against the properties of SPEC.md chapter 16 "
+                    "(exit 0 all hold, 1 violations, 2 unreadable)."),
+    "conform": ("cmd_conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
+    "diff": ("cmd_traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
+    "experiment": ("cmd_experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
+    "replay": ("cmd_traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
+    "run": ("cmd_core", "Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."),
+    "scenario": ("cmd_core", "Make and inspect scenario files."),
+    "schedule": ("cmd_schedule",
+                 "Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."),
+    "serve": ("cmd_conform",
+              "Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."),
+    "solve": ("cmd_solve",
+              "Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it."),
+    "spec": ("cmd_core", "The specification's tables and rules."),
+    "vectors": ("cmd_conform", "The conformance vector corpus."),
+}
+
+
+def get_command_modules(name: str) -> tuple[str, ...]:
+    """R1950: the ``ostlab/cmd_*`` modules that define (first) and extend command ``name``."""
+    modules = COMMAND_REGISTRY[name][0]
+    return (modules,) if isinstance(modules, str) else tuple(modules)
+
+
+class LazyGroup(OstlabGroup):
+    """R1950: the top-level group; a command's module is imported only when that command runs."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(set(COMMAND_REGISTRY) | set(self.commands))
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in self.commands and name in COMMAND_REGISTRY:
+            import importlib
+
+            first, *rest = [importlib.import_module(f"{__package__}.{m}") for m in get_command_modules(name)]
+            for command in first.COMMANDS:
+                if command.name == name:
+                    self.add_command(command)
+                    break
+            else:
+                raise InterpreterBug(f"COMMAND_REGISTRY names {name!r} but {first.__name__} does not define it")
+        return self.commands.get(name)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The command list from the registry's short help, importing no command module."""
+        names = self.list_commands(ctx)
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        rows = []
+        for name in names:
+            if name in COMMAND_REGISTRY:
+                stand_in = click.Command(name, help=COMMAND_REGISTRY[name][1])  # abbreviated as click would
+                rows.append((name, stand_in.get_short_help_str(limit)))
+            elif not self.commands[name].hidden:
+                rows.append((name, self.commands[name].get_short_help_str(limit)))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="ostlab", prog_name="ostlab")
 def cli() -> None:
     """ostlab: the Object-Sorting Task and its cooperation protocols, executable and checkable."""
-
-
-def _register() -> None:
-    """Add the commands of every ``ostlab/cmd_*.py`` module (each exports ``COMMANDS``), in name order."""
-    import importlib
-    import pkgutil
-
-    from . import __path__ as package_path
-
-    for info in sorted(pkgutil.iter_modules(package_path), key=lambda m: m.name):
-        if info.name.startswith("cmd_"):
-            for command in importlib.import_module(f"{__package__}.{info.name}").COMMANDS:
-                cli.add_command(command)
-
-
-_register()
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,4 +1,4 @@
-"""Core commands: ``run``, ``schedule``, ``scenario generate``, ``spec draw``."""
+"""Core commands: ``run``, ``scenario generate``, ``spec draw``, ``bench`` (``schedule`` is in cmd_schedule)."""
 
 from __future__ import annotations
 
@@ -10,16 +10,14 @@ import click
 
 from .cli import dump_json
 from .cmd_faults import fault_options, resolve_fault_options
-from .inputs import load_problem, resolve_scenario
-from .refimpl.engine import RunOptions
-from .runner import RunRequest, execute_run
+from .inputs import resolve_scenario
 from .spec.errors import InputError
 from .spec.machines import PROTOCOLS, machine_to_dot
 from .spec.options import parse_protocol_options
 from .spec.scenario import dump_scenario, generate_scenario
 from .spec.world import Area
 
-__all__ = ["COMMANDS", "run_cmd", "schedule_cmd", "scenario_group", "spec_group", "format_summary"]
+__all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
 
 
 def format_summary(summary: dict, title: str) -> str:
@@ -78,6 +76,9 @@ def describe_scenario(s, path: str | None) -> str:
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
             as_json, trace_path, no_trace, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
+    from .refimpl.engine import RunOptions
+    from .runner import RunRequest, execute_run
+
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
     extra = parse_protocol_options(protocol, given)
@@ -98,17 +99,6 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
         click.echo(dump_json(result.summary))
     else:
         click.echo(format_summary(result.summary, f"ostlab run --protocol {protocol}: {describe_scenario(s, scenario)}"))
-
-
-@click.command("schedule")
-@click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
-def schedule_cmd(problem):
-    """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."""
-    from .refimpl.fastcoord import compute_schedule_fast
-    from .spec.coordination import schedule_to_json
-
-    p = load_problem(problem)
-    click.echo(dump_json(schedule_to_json(compute_schedule_fast(p))))  # R1506: equals compute_schedule
 
 
 @click.group("scenario")
@@ -187,4 +177,4 @@ def bench_cmd(ctx, name):
     run_benchmark(name, list(ctx.args))
 
 
-COMMANDS = [run_cmd, schedule_cmd, scenario_group, spec_group, bench_cmd]
+COMMANDS = [run_cmd, scenario_group, spec_group, bench_cmd]

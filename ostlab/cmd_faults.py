@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import re
 from collections import Counter
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import click
-import numpy as np
 
-from .refimpl.engine import RunOptions, run_scenario
 from .spec.errors import InputError, InterpreterBug
 from .spec.events import VERDICTS
 from .spec.faults import (
@@ -23,6 +21,11 @@ from .spec.faults import (
 )
 from .spec.scenario import generate_scenario, load_json
 from .spec.world import Area
+
+if TYPE_CHECKING:  # R1950: numpy and the engine load when a campaign runs, not at the CLI's start
+    import numpy as np
+
+    from .refimpl.engine import RunOptions
 
 __all__ = ["COMMANDS", "fault_options", "resolve_fault_options", "campaign_group", "run_fault_campaign"]
 
@@ -117,6 +120,8 @@ def compute_owners(scenario: Any) -> list[int]:
 # -- the campaign (R2040) --------------------------------------------------------------------------
 def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions, dict]:
     """R2040: run k of a campaign: a small scenario, a fault schedule and options, all from ``rng``."""
+    from .refimpl.engine import RunOptions
+
     n = int(rng.integers(1, 6))
     m = int(rng.integers(0, 7))
     w = int(rng.integers(max(n, 4), 31))
@@ -147,6 +152,10 @@ def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions
 
 def run_fault_campaign(runs: int, seed: int, progress: Callable[[int], None] | None = None) -> dict:
     """R2040: ``runs`` random faulty runs; counts of inputs, faults, verdicts and anything lost."""
+    import numpy as np
+
+    from .refimpl.engine import run_scenario
+
     rng = np.random.Generator(np.random.PCG64(seed))
     verdicts: Counter = Counter()
     injected: Counter = Counter()

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .spec.coordination import Problem, parse_problem
 from .spec.errors import InputError
-from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario
+
+if TYPE_CHECKING:
+    from .spec.scenario import Scenario
 
 __all__ = ["resolve_scenario", "load_problem"]
 
 
 def resolve_scenario(path: str | None) -> Scenario:
     """The scenario at ``path``, or the built-in default (R207) when no path is given."""
+    from .spec.scenario import get_default_scenario, load_scenario
+
     if path is None:
         return get_default_scenario()
     return load_scenario(path)
@@ -28,4 +34,6 @@ def load_problem(path: str) -> Problem:
             raise InputError(f"malformed JSON at line {err.lineno} column {err.colno}: {err.msg}",
                              source="<stdin>") from None
         return parse_problem(data, source="<stdin>")
+    from .spec.scenario import load_json
+
     return parse_problem(load_json(path), source=path)

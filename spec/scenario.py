@@ -14,8 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any, Callable
 
-import numpy as np
-
 from .errors import InputError
 from .search import DEFAULT_SENSOR_RANGE, compute_partition_shape, compute_subareas, compute_sweep_path
 from .validate import check_cell, check_int, check_list, check_object
@@ -275,6 +273,8 @@ def generate_scenario(
     compute_partition_shape(agents, area.width, area.height)
     if area.width * area.height < 2:
         raise InputError("the area needs at least two cells to hold an object and its destination", field="area")
+    import numpy as np  # R1950: loaded by the generator only, not by reading a scenario
+
     rng = np.random.Generator(np.random.PCG64(seed))
     top = min(nmax, agents)
     seen: set[ObjectKey] = set()
