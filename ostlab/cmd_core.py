@@ -20,6 +20,10 @@ from .spec.world import Area
 __all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
 
 
+#: R1952: the engines of ``--engine`` (``runner.ENGINES``'s keys, named here so the CLI starts without them)
+ENGINE_NAMES = ("fast", "step")
+
+
 def format_summary(summary: dict, title: str) -> str:
     """The readable form of a run summary."""
     lines = [title]
@@ -56,7 +60,8 @@ def describe_scenario(s, path: str | None) -> str:
 @click.argument("scenario", required=False, type=click.Path(dir_okay=False))
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)),
               help="Cooperation protocol.")
-@click.option("--engine", default="step", show_default=True, help="Simulation engine.")
+@click.option("--engine", default="fast", show_default=True, type=click.Choice(ENGINE_NAMES),
+              help="Simulation engine: fast (event-driven) or step (the reference, R606); the same events (R1952).")
 @click.option("--keyframe-interval", default=100, show_default=True, type=click.IntRange(1, None),
               help="Steps between keyframes in the event stream.")
 @click.option("--budget", type=click.IntRange(1, None), default=None,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import tempfile
@@ -59,6 +60,7 @@ def verify_trace(path: str, *, context: int = 3):
 
     with open_trace(path) as reader:
         request = request_from_trace(reader)
+    request = dataclasses.replace(request, engine="step")  # R1952: checked against the reference engine
     fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ostlab-verify-")
     os.close(fd)
     try:
