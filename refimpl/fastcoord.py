@@ -33,7 +33,7 @@ import numpy as np
 
 from ..spec.coordination import Assignment, Problem, Schedule
 
-__all__ = ["compute_schedule_fast"]
+__all__ = ["compute_schedule_fast", "SharedRounds"]
 
 _FIRST_PREFIX = 16  # R1505: a new group's first prefix; each refill doubles it
 
@@ -249,3 +249,158 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
         in_s[p] = False
     costs = tuple((agent_ids[j], int(ca[j])) for j in range(n))
     return Schedule(tuple(assignments), max(c for _, c in costs), costs)
+
+
+class SharedRounds:
+    """R1953: CCP's coordination rounds (R702-R706) for a fleet, incrementally (the fast engine's R1905).
+
+    Round k's selections (``selections[k]``, an object index per agent), and its closing
+    ``get_round(k) = (ballot, opt, threshold, assigned, start, finish)``, exactly as R704-R705
+    define them, where the ballot is ``[(j, keys[selections[k][j]]) for j]``. Per round only the
+    agents whose selection was Opt or who were assigned select again (R1501: the others' nearest
+    unscheduled object is unchanged), agents on one cell share one computation, and thresholds
+    are cached with their top sets in a lazy heap (R1502-R1503), so a round costs O(M) per new
+    selection cell plus O(N) per recomputed threshold, not O(N^2 log N).
+    """
+
+    def __init__(self, keys: list, base_cost: int | list[int], locations: list, n: int):
+        # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
+        self.keys = keys
+        m = len(keys)
+        self.n = n
+        self.lx = np.array([k[0] for k in keys], dtype=np.int64)
+        self.ly = np.array([k[1] for k in keys], dtype=np.int64)
+        self.carry = [max(abs(k[0] - k[2]), abs(k[1] - k[3])) for k in keys]
+        self.need = [k[4] for k in keys]
+        self.cost = (np.array(base_cost, dtype=np.int64) if isinstance(base_cost, (list, tuple))
+                     else np.full(n, base_cost, dtype=np.int64))
+        self.ax = np.array([c[0] for c in locations], dtype=np.int64)
+        self.ay = np.array([c[1] for c in locations], dtype=np.int64)
+        self._big = np.int64(1 << 62)
+        self._masked = np.zeros(m, dtype=np.int64)  # 0 = unscheduled, big = scheduled
+        self._base = self.cost * n + np.arange(n, dtype=np.int64)  # (CA_j, j) as one key
+        self._kbuf, self._tbuf = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        self._dbuf, self._ebuf = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+        self._heap: list[tuple[int, int]] = []
+        self._cached_m = [0] * m
+        self._cached_top: list[list[int] | None] = [None] * m
+        self._computed_at = [-1] * m
+        self._last_changed = [0] * n
+        self._stamp = 0
+        self._selectors: dict[int, set[int]] = {}  # object index -> agents selecting it
+        self._ballot: tuple[int, list] | None = None
+        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
+        self.rounds: list[tuple] = []  # round -> (None, opt, threshold, assigned, start, finish)
+        if m:
+            self.current = [-1] * n
+            self._reselect(range(n))
+        else:
+            self.current = [None] * n
+        self.selections.append(list(self.current))
+
+    def _nearest(self, x: int, y: int) -> int:
+        """R704 (1): the unscheduled object with the smallest (dist(loc, l_i), i) (CA_j is a constant offset)."""
+        d, e = self._dbuf, self._ebuf
+        np.subtract(self.lx, x, out=d)
+        np.abs(d, out=d)
+        np.subtract(self.ly, y, out=e)
+        np.abs(e, out=e)
+        np.maximum(d, e, out=d)
+        d += self._masked
+        return int(d.argmin())
+
+    def _reselect(self, agents) -> None:
+        """R704 (1) for ``agents`` (one computation per cell, R1501), updating the selector sets."""
+        cur, by_cell = self.current, {}
+        ax, ay = self.ax.tolist(), self.ay.tolist()
+        for j in agents:
+            cell = (ax[j], ay[j])
+            i = by_cell.get(cell)
+            if i is None:
+                i = by_cell[cell] = self._nearest(*cell)
+            old = self._selectors.get(cur[j])
+            if old is not None:
+                old.discard(j)
+                if not old:
+                    del self._selectors[cur[j]]
+            cur[j] = i
+            sel = self._selectors.get(i)
+            if sel is None:
+                self._selectors[i] = {j}
+                heapq.heappush(self._heap, (self._cached_m[i], i))  # R1502: a lower bound
+            else:
+                sel.add(j)
+
+    def _compute(self, i: int) -> None:
+        """R704 (2): M_i and its top set, the n_i agents with the smallest (C_ij, j)."""
+        n = self.n
+        key, tmp = self._kbuf, self._tbuf
+        np.subtract(self.ax, self.lx[i], out=key)
+        np.abs(key, out=key)
+        np.subtract(self.ay, self.ly[i], out=tmp)
+        np.abs(tmp, out=tmp)
+        np.maximum(key, tmp, out=key)
+        key *= n
+        key += self._base
+        k = self.need[i]
+        top = np.argpartition(key, k - 1)[:k] if k < n else np.arange(n)
+        self._cached_m[i] = int(key[top].max()) // n
+        self._cached_top[i] = sorted(top.tolist())
+        self._computed_at[i] = self._stamp
+
+    def _is_clean(self, i: int) -> bool:
+        """R1503: the cached M_i holds while no agent of its top set was reassigned since."""
+        at = self._computed_at[i]
+        if at < 0:
+            return False
+        last = self._last_changed
+        return all(last[j] <= at for j in self._cached_top[i])
+
+    def _opt(self) -> int:
+        """R704 (2): the selected object with the smallest (M_i, i), from the lazy heap (R1502)."""
+        heap, selectors, cached = self._heap, self._selectors, self._cached_m
+        while True:
+            value, i = heap[0]
+            if i not in selectors:
+                heapq.heappop(heap)
+                continue
+            if self._is_clean(i):
+                if value == cached[i]:
+                    return i
+                heapq.heapreplace(heap, (cached[i], i))
+                continue
+            self._compute(i)
+            heapq.heapreplace(heap, (cached[i], i))
+
+    def get_round(self, k: int) -> tuple:
+        """The closing of round ``k``: (ballot, Opt, M_opt, its agents, start, finish) (R704-R705)."""
+        while len(self.rounds) <= k:
+            self._close()
+        if self._ballot is None or self._ballot[0] != k:
+            keys = self.keys
+            self._ballot = (k, [(j, keys[s]) for j, s in enumerate(self.selections[k])])
+        return (self._ballot[1],) + self.rounds[k][1:]
+
+    def _close(self) -> None:
+        opt = self._opt()
+        th = self._cached_m[opt]
+        agents = tuple(self._cached_top[opt])
+        finish = th + self.carry[opt]
+        dest = self.keys[opt]
+        n = self.n
+        self._stamp += 1
+        for j in agents:
+            self.cost[j] = finish
+            self._base[j] = finish * n + j
+            self.ax[j], self.ay[j] = dest[2], dest[3]
+            self._last_changed[j] = self._stamp
+        self._masked[opt] = self._big
+        redo = sorted(set(agents) | self._selectors.pop(opt))
+        self.rounds.append((None, opt, th, agents, th, finish))
+        if len(self.rounds) < len(self.keys):
+            self._reselect(redo)
+            self.selections.append(list(self.current))
+
+    @property
+    def makespan(self) -> int:
+        return int(self.cost.max())

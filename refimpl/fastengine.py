@@ -51,6 +51,7 @@ from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.world import Cell, get_distance
 from .ccp import CCPLogic
+from .fastcoord import SharedRounds
 from .hcp import FREE_MOTION, HCPLogic
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
 
@@ -137,76 +138,8 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     return [float("inf") if v >= big else int(v) for v in first.tolist()]
 
 
-class _SharedRounds:
-    """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
-
-    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int):
-        # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
-        self.keys = keys
-        m = len(keys)
-        self.n = n
-        self.lx = np.array([k[0] for k in keys], dtype=np.int64)
-        self.ly = np.array([k[1] for k in keys], dtype=np.int64)
-        self.carry = [get_distance((k[0], k[1]), (k[2], k[3])) for k in keys]
-        self.need = [k[4] for k in keys]
-        self.cost = np.full(n, base_cost, dtype=np.int64)
-        self.ax = np.array([c[0] for c in locations], dtype=np.int64)
-        self.ay = np.array([c[1] for c in locations], dtype=np.int64)
-        self.big = np.int64(1 << 62)
-        self.masked = np.zeros(m, dtype=np.int64)  # 0 = unscheduled, big = scheduled
-        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
-        self.rounds: list[tuple] = []  # round -> (ballot_keys, opt, threshold, assigned, start, finish)
-        self.current = self._select(list(range(n))) if m else [None] * n
-        self.selections.append(list(self.current))
-
-    def _select(self, agents: list[int]) -> list[int]:
-        """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
-        idx = np.array(agents, dtype=np.int64)
-        c = (self.cost[idx][:, None]
-             + np.maximum(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
-                          np.abs(self.ly[None, :] - self.ay[idx][:, None]))
-             + self.masked[None, :])
-        return c.argmin(axis=1).tolist()
-
-    def get_round(self, k: int) -> tuple:
-        """The closing of round ``k``: Opt, M_opt, its agents, start and finish (R704-R705)."""
-        while len(self.rounds) <= k:
-            self._close()
-        return self.rounds[k]
-
-    def _close(self) -> None:
-        sel = self.current
-        cands = sorted(set(sel))
-        ci = np.array(cands, dtype=np.int64)
-        reach = self.cost[None, :] + np.maximum(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
-                                                np.abs(self.ly[ci][:, None] - self.ay[None, :]))
-        order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
-        best = None
-        for row, i in enumerate(cands):
-            th = int(reach[row, order[row, self.need[i] - 1]])
-            if best is None or (th, i) < best[:2]:
-                best = (th, i, row)
-        th, opt, row = best
-        agents = sorted(order[row, : self.need[opt]].tolist())
-        finish = th + self.carry[opt]
-        dest = self.keys[opt]
-        for j in agents:
-            self.cost[j] = finish
-            self.ax[j], self.ay[j] = dest[2], dest[3]
-        self.masked[opt] = self.big
-        ballot = [(j, self.keys[s]) for j, s in enumerate(sel)]
-        self.rounds.append((ballot, opt, th, tuple(agents), th, finish))
-        if len(self.rounds) < len(self.keys):
-            redo = sorted(set(agents) | {j for j, s in enumerate(sel) if s == opt})
-            nxt = list(sel)
-            for j, s in zip(redo, self._select(redo)):
-                nxt[j] = s
-            self.current = nxt
-            self.selections.append(nxt)
-
-    @property
-    def makespan(self) -> int:
-        return int(self.cost.max())
+#: R1905, R1953: CCP's coordination computed once for every replica fed the same inputs
+_SharedRounds = SharedRounds
 
 
 def init_sense_plan(engine, a: Agent) -> None:

@@ -15,16 +15,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
+import tempfile
 
 from ..refimpl.engine import RunOptions, run_scenario
 from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
-from ..spec.events import ListSink
+from ..spec.events import TOPIC_SUMMARY, ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import generate_scenario
 from ._util import measure, print_table
 
 #: The issue's target ratio, for CCP on N = 10, M = 200; the other protocols are shown against it too.
 TARGET_RATIO = 50.0
+#: issue 14: with an MCAP TraceWriter attached (a recorded run), fast >= 25x step for every protocol
+TARGET_RATIO_MCAP = 25.0
 
 
 def _dump(sink: ListSink) -> list[str]:
@@ -47,8 +52,10 @@ def main(argv: list[str]) -> None:
         return main_faults(args)
     protocols = sorted(PROTOCOLS) if args.protocol == "all" else [args.protocol]
     s = generate_scenario(args.agents, args.objects, args.seed)
-    print(f"scenario N={args.agents} M={args.objects} seed={args.seed}")
+    print(f"scenario N={args.agents} M={args.objects} seed={args.seed}; sinks: none, ListSink, MCAP TraceWriter "
+          f"(what `ostlab run` with a trace pays; target {TARGET_RATIO_MCAP:.0f}x)")
     rows = []
+    tmp = tempfile.mkdtemp(prefix="ostlab-bench-engines-")
     for protocol in protocols:
         o = RunOptions(protocol=protocol)
         last: dict = {}  # (engine, sink label) -> the last measured run's (result, sink)
@@ -59,20 +66,52 @@ def main(argv: list[str]) -> None:
                 last[engine, label] = (run(s, o, sink), sink)
             return once
 
-        for label, make_sink in (("none", lambda: None), ("list", ListSink)):
+        for label, make_sink in (("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))):
             step = measure(timed("step", run_scenario, label, make_sink), repeat=args.repeat)
             fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat)
             ratio = step["best"] / fast["best"]
+            target = TARGET_RATIO_MCAP if label == "mcap" else TARGET_RATIO if label == "none" else None
             rows.append({"protocol": protocol, "sink": label, "step_s": step["best"], "fast_s": fast["best"],
                          "step_median_s": step["median"], "fast_median_s": fast["median"],
-                         "ratio": ratio, "target": TARGET_RATIO, "ratio/target": ratio / TARGET_RATIO})
+                         "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None})
         summary = last["fast", "none"][0].summary
         streams = [_dump(last[engine, "list"][1]) for engine in ("step", "fast")]
         print(f"{protocol}: {summary['steps']} steps, verdict {summary['verdict']}; "
               f"native fast logic: {is_fast_supported(protocol)}; "
               f"summaries equal: {summary == last['step', 'none'][0].summary}; "
-              f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events)")
+              f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events); "
+              f"trace bytes identical: {_trace_bytes(last['step', 'mcap'][1]) == _trace_bytes(last['fast', 'mcap'][1])}")
+    shutil.rmtree(tmp, ignore_errors=True)
     print_table(rows, list(rows[0]))
+
+
+def writer_factory(s, o: RunOptions, tmp: str):
+    """A maker of closed-on-run TraceWriter sinks recording ``s`` (the writer's close is part of the time)."""
+    from ..recording import build_run_config
+    from ..runner import RunRequest
+    from ..spec.scenario import scenario_to_json
+    from ..traces import TraceWriter
+
+    counter = [0]
+    scenario_json = scenario_to_json(s)
+
+    class _Recorded(TraceWriter):
+        def emit(self, topic, step, record):
+            super().emit(topic, step, record)
+            if topic == TOPIC_SUMMARY:  # the summary is the run's last event: finish the file in the timing
+                self.close()
+
+    def make():
+        counter[0] += 1
+        path = os.path.join(tmp, f"{counter[0] % 4}.mcap")
+        return _Recorded(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
+                         keyframe_interval=o.keyframe_interval)
+    return make
+
+
+def _trace_bytes(writer) -> bytes:
+    with open(writer.path, "rb") as f:
+        return f.read()
 
 
 def get_fault_cases(protocol: str) -> list[tuple[str, dict, tuple]]:
