@@ -36,7 +36,7 @@ class CCPLogic(CarryLogic):
     # -- set-up ------------------------------------------------------------------------------
     def init_agent(self, a: "Agent") -> None:
         """R502: an agent starts knowing the area, N, its subarea and the latency; no objects."""
-        own = sorted(o.key for o in self.engine.objects if o.owner == a.id)
+        own = list(self.get_own_keys(a))
         a.mem.update(
             unfound=own,  # R404: its world: what its sensor can still find in its own subarea
             sensed=[],
@@ -56,6 +56,17 @@ class CCPLogic(CarryLogic):
             task_index=0,
             schedule=[],
         )
+
+    def get_own_keys(self, a: "Agent") -> tuple:
+        """R402: the keys of the objects in the agent's subarea, ascending (found for all agents at once)."""
+        sc = self.engine.scenario
+
+        def compute() -> list[tuple]:
+            out: list[list] = [[] for _ in range(sc.agents)]
+            for o, owner in zip(sc.objects, sc.object_owners):
+                out[owner].append(o.key)
+            return [tuple(sorted(keys)) for keys in out]
+        return sc.get_derived("own_keys", compute)[a.id]
 
     def begin_step(self, a: "Agent") -> None:
         """R606 (b): before its modules run, an agent senses and files its delivered messages."""
@@ -112,8 +123,7 @@ class CCPLogic(CarryLogic):
         m["search_end"] = self.engine.step_no
         m["roster"][a.id] = (self.engine.step_no, a.position)
         self.engine.send(a, "search_done", {"step": self.engine.step_no, "position": a.position,
-                                            "found": sum(1 for k in m["known"]
-                                                         if self.engine.object_by_key[k].owner == a.id)})
+                                            "found": sum(1 for k in self.get_own_keys(a) if k in m["known"])})
 
     def event_all_searched(self, a: "Agent") -> bool:
         """R702: coordination starts at S = max_j T_j + latency, once all N search ends are known."""

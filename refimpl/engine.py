@@ -147,9 +147,8 @@ class Engine:
         ]
         self.object_by_key = {o.key: o for o in self.objects}
         cols, rows = scenario.partition_shape
-        subareas = scenario.subareas
-        for o in self.objects:
-            o.owner = next(j for j, r in enumerate(subareas) if r.contains(o.location))
+        for o, owner in zip(self.objects, scenario.object_owners):  # R402 (by bisection, R1954)
+            o.owner = owner
         self.agents = []
         for j in range(scenario.agents):
             a = Agent(j, scenario.base, list(scenario.sweep_paths[j]))

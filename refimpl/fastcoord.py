@@ -289,6 +289,7 @@ class SharedRounds:
         self._stamp = 0
         self._selectors: dict[int, set[int]] = {}  # object index -> agents selecting it
         self._ballot: tuple[int, list] | None = None
+        self._id_of: dict | None = None
         self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
         self.rounds: list[tuple] = []  # round -> (None, opt, threshold, assigned, start, finish)
         if m:
@@ -371,6 +372,18 @@ class SharedRounds:
                 continue
             self._compute(i)
             heapq.heapreplace(heap, (cached[i], i))
+
+    @property
+    def id_of(self) -> dict:
+        """R703: each object key's rank among the keys (computed once, shared by the replicas)."""
+        if self._id_of is None:
+            self._id_of = {k: i for i, k in enumerate(self.keys)}
+        return self._id_of
+
+    def close_rounds(self, k: int) -> None:
+        """Close every round up to ``k`` (without building a ballot)."""
+        while len(self.rounds) <= k:
+            self._close()
 
     def get_round(self, k: int) -> tuple:
         """The closing of round ``k``: (ballot, Opt, M_opt, its agents, start, finish) (R704-R705)."""

@@ -205,14 +205,31 @@ class FastCCPLogic(CCPLogic):
         super().file_message(a, msg)
         return msg.kind == "search_done"
 
+    def file_broadcast(self, msg: Message) -> bool:
+        """R1954: file a ``found`` into every recipient's table at once (as file_message would, one by
+        one; it enables no row); False for other kinds, or when a subclass files its own way."""
+        if msg.kind != "found" or type(self).file_message is not FastCCPLogic.file_message:
+            return False
+        key = msg.payload["object"]
+        agents = self.engine.agents
+        for r in msg.recipients:
+            agents[r].mem["known"].add(key)
+        return True
+
     # -- coordination on shared rounds (R1905) ---------------------------------------------
     def action_start_coordination(self, a: Agent) -> None:
         m = a.mem
-        keys = sorted(m["known"])
+        known_lists = self.engine.known_lists  # R1954: replicas that know the same objects share one list
+        for token, (known, keys) in enumerate(known_lists):
+            if known == m["known"]:
+                break
+        else:
+            token, keys = len(known_lists), sorted(m["known"])
+            known_lists.append((frozenset(m["known"]), keys))
         start = self.get_coordination_start(a)
         roster = m["roster"]
         locations = [tuple(roster[j][1]) for j in range(self.n)]
-        sig = (start, tuple(keys), tuple(locations))
+        sig = (start, token, tuple(locations))
         groups = self.engine.coord_groups
         if sig not in groups:
             groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
@@ -220,7 +237,7 @@ class FastCCPLogic(CCPLogic):
         m["group"] = g
         m["coord_start"] = start
         m["key_of"] = keys
-        m["id_of"] = {k: i for i, k in enumerate(keys)}
+        m["id_of"] = g.id_of
         m["replica"] = None
         m["round"] = 0
         if keys:
@@ -367,7 +384,47 @@ class FastCCPLogic(CCPLogic):
         for a in e.agents:
             e.wake_at[a.id] = s + lat
             heapq.heappush(e.wake_heap, (s + lat, a.id))
+        if not rec:
+            self.skip_quiet_rounds(s, k + 1)
         return True
+
+    def skip_quiet_rounds(self, s: int, r: int) -> None:
+        """R1954: without a sink, jump over the rounds that would close in lockstep, as one step.
+
+        Round ``r``'s selections were sent at step ``s`` and nothing else is in flight: every later
+        non-final round closes ``latency`` steps after the previous one, exactly as
+        :meth:`process_round_step` would close it, and emits nothing without a sink.  Only the
+        counters move; the run resumes with round ``r2``'s selections in flight, sent at ``t - lat``.
+        """
+        e = self.engine
+        lat = self.latency
+        if lat < 1 or len(e.pending) != 1 or e.get_next_layer_step() != INF:
+            return
+        g: _SharedRounds = e.agents[0].mem["group"]
+        r2, t = r, s + lat  # round r2's selections are in flight, due at t
+        while r2 + 1 < len(g.keys) and t <= e.budget:
+            g.close_rounds(r2)  # round r2 closes at step t
+            r2 += 1
+            t += lat
+        skipped = r2 - r
+        if not skipped:
+            return
+        n = self.n
+        del e.pending[s + lat]
+        e.messages_delivered += skipped * sum(len(to) for to in e.broadcast_to)
+        e.messages_sent += (skipped - 1) * n  # rounds r+1 .. r2-1; round r2's are sent below
+        e.next_message_id += (skipped - 1) * n
+        e.step_no = t - lat
+        sel, keys = g.selections[r2], g.keys
+        for a in e.agents:
+            m = a.mem
+            m["round"] = r2
+            m["selection"] = keys[sel[a.id]]
+            m["deadline"] = t
+            e.send(a, "select", {"round": r2, "object": m["selection"]})
+            e.wake_at[a.id] = t
+            heapq.heappush(e.wake_heap, (t, a.id))
+        e.step_no = t - lat + 1
 
     # -- carrier counts: who must look again (R1902) -------------------------------------------
     def action_take_next_object(self, a: Agent) -> None:
@@ -412,8 +469,19 @@ class FastCCPLogic(CCPLogic):
         if e.pending or e.step_no == 0:
             return None
         final = e.motion_final
-        live = [a for a in e.agents if a.modules["motion"] not in final]
-        if not live or any(self.is_active(a) for a in live):
+        agents = e.agents
+        hint = self.__dict__.get("active_hint", 0)  # R1954: the last active agent found is checked first
+        a = agents[hint]
+        if a.modules["motion"] not in final and self.is_active(a):
+            return None
+        live = False
+        for a in agents:
+            if a.modules["motion"] not in final:
+                if self.is_active(a):
+                    self.active_hint = a.id
+                    return None
+                live = True
+        if not live:
             return None
         return super().detect_deadlock()
 
@@ -576,6 +644,7 @@ class FastEngine(Engine):
         super().__init__(scenario, options, sink)
         self.recording = not isinstance(self.sink, NullSink)
         self.coord_groups: dict[Any, _SharedRounds] = {}
+        self.known_lists: list[tuple[frozenset, list[ObjectKey]]] = []  # R1954: distinct CCP object tables
         self.by_target: dict[ObjectKey, set[int]] = {}
         self.fast_tables = {name: {s: [(t, ev, gd, ac, self._realize(t)) for t, ev, gd, ac in rows]
                                    for s, rows in table.items()} for name, table in self.tables.items()}
@@ -744,10 +813,14 @@ class FastEngine(Engine):
             agents = self.agents
             rec = self.recording
             file_message = self.logic.file_message
+            file_batch = getattr(self.logic, "file_broadcast", None)
             for msg in msgs:
-                for r in msg.recipients:
-                    if file_message(agents[r], msg):
-                        hot.add(r)
+                if file_batch is not None and file_batch(msg):  # R1954: filed for all at once
+                    pass
+                else:
+                    for r in msg.recipients:
+                        if file_message(agents[r], msg):
+                            hot.add(r)
                 if rec:
                     emit = self.sink.emit
                     for r in msg.recipients:

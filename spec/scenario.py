@@ -98,9 +98,36 @@ class Scenario:
         return self.get_derived("subareas", lambda: compute_subareas(self.area, *self.partition_shape))
 
     @property
+    def object_owners(self) -> list[int]:
+        """R402: the agent whose subarea holds each object (in ``objects`` order), found by bisection."""
+        return self.get_derived("owners", lambda: get_owners(self.subareas, self.partition_shape[0],
+                                                             [o.location for o in self.objects]))
+
+    @property
     def sweep_paths(self) -> list[list[Cell]]:
         """R403: agent j's waypoints."""
         return self.get_derived("paths", lambda: [compute_sweep_path(r, self.sensor_range) for r in self.subareas])
+
+
+def get_owners(subareas: list[Rect], cols: int, cells: list[Cell]) -> list[int]:
+    """R402: for each cell, the first subarea (in agent order) that contains it.
+
+    The subareas are R402's grid (row-major, ``cols`` columns), so a cell's column and row are found
+    by bisecting the column and row starts; a cell outside every subarea raises ``InputError``.
+    """
+    from bisect import bisect_right
+
+    xs = [r.x0 for r in subareas[:cols]]
+    ys = [r.y0 for r in subareas[::cols]]
+    out = []
+    for cell in cells:
+        j = (bisect_right(ys, cell[1]) - 1) * cols + bisect_right(xs, cell[0]) - 1
+        if not (0 <= j < len(subareas) and subareas[j].contains(cell)):
+            j = next((k for k, r in enumerate(subareas) if r.contains(cell)), None)
+            if j is None:
+                raise InputError(f"cell {list(cell)} lies in no subarea (R402)", field="objects")
+        out.append(j)
+    return out
 
 
 def compute_object_ids(keys: list[ObjectKey]) -> list[int]:
