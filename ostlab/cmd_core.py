@@ -77,9 +77,11 @@ def describe_scenario(s, path: str | None) -> str:
 @click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
               help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
 @click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+@click.option("--progress/--no-progress", default=None,
+              help="Progress bar on stderr (default: for long runs when stderr is a terminal, R1955).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace, **fault_kw):
+            as_json, trace_path, no_trace, progress, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."""
     from .refimpl.engine import RunOptions
     from .runner import RunRequest, execute_run
@@ -92,13 +94,19 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
                          extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
     request = RunRequest(s, options, engine)
+    if progress is None:
+        import sys
+
+        from .runner import is_long_run
+
+        progress = is_long_run(s) and sys.stderr.isatty()
     if no_trace:
-        result = execute_run(request)
+        result = execute_run(request, progress=progress)
     else:
         from .recording import default_trace_path, record_run
 
         trace_path = trace_path or default_trace_path(scenario, protocol)
-        result = record_run(request, trace_path)
+        result = record_run(request, trace_path, progress=progress)
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
         click.echo(dump_json(result.summary))

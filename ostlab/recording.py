@@ -45,7 +45,7 @@ def default_trace_path(scenario_path: str | None, protocol: str) -> str:
     return os.path.join(DEFAULT_TRACE_DIR, f"{stem}-{protocol}.mcap")
 
 
-def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None) -> RunResult:
+def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None, progress: bool = False) -> RunResult:
     """R1216: run ``request`` and record every event to the trace at ``path``."""
     parent = os.path.dirname(path)
     if parent:
@@ -56,7 +56,7 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None)
     kwargs = {"chunk_size": chunk_size} if chunk_size else {}
     with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
                      keyframe_interval=request.options.keyframe_interval, **kwargs) as writer:
-        return execute_run(request, writer)
+        return execute_run(request, writer, progress=progress)
 
 
 def _faults_from_config(opts: dict, path: str):

@@ -6,6 +6,8 @@ This is the one place the root package connects ``refimpl`` (which emits events)
 
 from __future__ import annotations
 
+import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +16,7 @@ from .refimpl.fastengine import run_scenario_fast
 from .spec.events import EventSink
 from .spec.scenario import Scenario
 
-__all__ = ["RunRequest", "execute_run", "ENGINES"]
+__all__ = ["RunRequest", "execute_run", "ENGINES", "is_long_run", "get_progress_bar"]
 
 #: Engines by name (R1906): the reference step engine and the event-driven fast engine.
 ENGINES: dict[str, Any] = {"step": run_scenario, "fast": run_scenario_fast}
@@ -29,8 +31,8 @@ class RunRequest:
     engine: str = "step"
 
 
-def execute_run(request: RunRequest, sink: EventSink | None = None) -> RunResult:
-    """Run ``request`` with its engine, reporting events to ``sink``."""
+def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bool = False) -> RunResult:
+    """Run ``request`` with its engine, reporting events to ``sink``; ``progress`` shows a bar on stderr (R1955)."""
     try:
         engine = ENGINES[request.engine]
     except KeyError:
@@ -38,4 +40,36 @@ def execute_run(request: RunRequest, sink: EventSink | None = None) -> RunResult
 
         raise InputError(f"unknown engine {request.engine!r}; known: {', '.join(sorted(ENGINES))}",
                          field="--engine") from None
+    if progress and request.engine == "fast":
+        with get_progress_bar(request.scenario) as tick:
+            return engine(request.scenario, request.options, sink, progress=tick)
     return engine(request.scenario, request.options, sink)
+
+
+#: R1955: ``ostlab run`` shows progress by default when N * M is at least this (and stderr is a terminal)
+PROGRESS_WORK = 200_000
+
+
+def is_long_run(scenario: Scenario) -> bool:
+    """R1955: a run big enough to deserve a progress bar."""
+    return scenario.agents * len(scenario.objects) >= PROGRESS_WORK
+
+
+@contextmanager
+def get_progress_bar(scenario: Scenario):
+    """R1955: a tqdm bar on stderr counting the objects delivered, updated with the step reached."""
+    from tqdm import tqdm
+
+    with tqdm(total=len(scenario.objects), desc="ostlab run", unit="object", file=sys.stderr,
+              dynamic_ncols=True, mininterval=0.5) as bar:
+        seen: list = []
+
+        def tick(engine) -> None:
+            if not seen:
+                seen.append(engine)
+            bar.set_postfix_str(f"step {engine.step_no}", refresh=False)
+            bar.update(sum(o.delivered for o in engine.objects) - bar.n)
+        yield tick
+        if seen:  # the run's end: the final count
+            bar.set_postfix_str(f"step {seen[0].step_no}", refresh=False)
+            bar.update(sum(o.delivered for o in seen[0].objects) - bar.n)

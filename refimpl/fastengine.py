@@ -644,6 +644,7 @@ class FastEngine(Engine):
         super().__init__(scenario, options, sink)
         self.recording = not isinstance(self.sink, NullSink)
         self.coord_groups: dict[Any, _SharedRounds] = {}
+        self.on_progress: Any = None  # R1955: called with the engine now and then while it runs
         self.known_lists: list[tuple[frozenset, list[ObjectKey]]] = []  # R1954: distinct CCP object tables
         self.by_target: dict[ObjectKey, set[int]] = {}
         self.fast_tables = {name: {s: [(t, ev, gd, ac, self._realize(t)) for t, ev, gd, ac in rows]
@@ -961,7 +962,12 @@ class FastEngine(Engine):
     def run(self) -> RunResult:
         """R1901: the step engine's loop, jumping over quiet steps (same checks, same verdicts)."""
         first = True
+        progress, ticks = self.on_progress, 0
         while not self.is_over():
+            if progress is not None:  # R1955: every 256 interesting steps, the caller hears how far
+                ticks += 1
+                if ticks & 255 == 0:
+                    progress(self)
             if first:
                 t, due = 0, list(range(len(self.agents)))
                 first = False
@@ -981,8 +987,12 @@ class FastEngine(Engine):
         return self.finish_run()
 
 
-def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
-    """R1906: run ``scenario`` with the fast engine (the step engine for protocols it lacks)."""
+def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None,
+                      progress: Any = None) -> RunResult:
+    """R1906: run ``scenario`` with the fast engine (the step engine for protocols it lacks).
+
+    ``progress``, if given, is called with the engine every so often (R1955; fault-free runs only).
+    """
     if not is_fast_supported(options.protocol):
         return run_scenario(scenario, options, sink)
     from .faults import is_fault_tolerant
@@ -991,7 +1001,9 @@ def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), si
         from .fastfaults import run_faulty_fast  # R1913: the fault layer's hooks in the fast engine
 
         return run_faulty_fast(scenario, options, sink)
-    return FastEngine(scenario, options, sink).run()
+    engine = FastEngine(scenario, options, sink)
+    engine.on_progress = progress
+    return engine.run()
 
 
 from . import fastvariants  # noqa: E402,F401  (registers the CCP variants' fast logics, R1906)
