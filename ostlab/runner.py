@@ -42,7 +42,9 @@ def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bo
                          field="--engine") from None
     if progress and request.engine == "fast":
         with get_progress_bar(request.scenario) as tick:
-            return engine(request.scenario, request.options, sink, progress=tick)
+            result = engine(request.scenario, request.options, sink, progress=tick)
+            tick(result.engine)  # the final count
+            return result
     return engine(request.scenario, request.options, sink)
 
 
@@ -62,14 +64,7 @@ def get_progress_bar(scenario: Scenario):
 
     with tqdm(total=len(scenario.objects), desc="ostlab run", unit="object", file=sys.stderr,
               dynamic_ncols=True, mininterval=0.5) as bar:
-        seen: list = []
-
         def tick(engine) -> None:
-            if not seen:
-                seen.append(engine)
             bar.set_postfix_str(f"step {engine.step_no}", refresh=False)
             bar.update(sum(o.delivered for o in engine.objects) - bar.n)
         yield tick
-        if seen:  # the run's end: the final count
-            bar.set_postfix_str(f"step {seen[0].step_no}", refresh=False)
-            bar.update(sum(o.delivered for o in seen[0].objects) - bar.n)
