@@ -220,6 +220,8 @@ def test_R1209_fast_message_path_writes_the_library_bytes(tmp_path, trace, monke
             w.emit(*e)
     monkeypatch.setattr(writer_mod._FastWriter, "add_message_fast",
                         lambda self, cid, t, data, seq: Writer.add_message(self, cid, t, data, t, seq))
+    monkeypatch.setattr(writer_mod._FastWriter, "add_messages_fast",  # R1221: the batched path too
+                        lambda self, batch: [Writer.add_message(self, c, t, d, t, q) for c, t, d, q in batch])
     monkeypatch.setattr(writer_mod, "_FastMessageIndex", writer_mod.MessageIndex)
     with TraceWriter(str(slow), run_config=cfg, scenario_json=scen, keyframe_interval=10, chunk_size=2048) as w:
         for e in sink.events:

@@ -40,6 +40,9 @@ from .format import (
 __all__ = ["TraceWriter", "encode_json", "encode_run_metadata"]
 
 _SORTED = orjson.OPT_SORT_KEYS
+_dumps = orjson.dumps
+#: R1221: messages queued before they are handed to the chunk builder together
+_BATCH = 512
 
 
 def encode_json(value: Any) -> bytes:
@@ -102,6 +105,43 @@ class _FastWriter(Writer):
             self._fast = type(self._cb) is ChunkBuilder and hasattr(self._buf, "tell")
         except AttributeError:  # pragma: no cover - a future mcap
             self._fast = False
+
+    def add_messages_fast(self, batch: list[tuple[int, int, bytes, int]]) -> None:
+        """R1221: ``add_message_fast`` for each ``(channel, log time, data, sequence)`` of ``batch``, in order
+        (the same bytes: the same statistics, indices and chunk boundaries), with the lookups done once."""
+        if not self._fast:
+            for channel_id, log_time, data, sequence in batch:
+                self.add_message(channel_id, log_time, data, log_time, sequence)
+            return
+        stats, cb, limit = self._stats, self._cb, self._limit
+        counts, indices = stats.channel_message_counts, cb.message_indices
+        head = _MESSAGE_HEAD.pack
+        buf = cb.record_writer._buffer
+        write, tell = buf.write, buf.tell
+        for channel_id, log_time, data, sequence in batch:
+            if stats.message_count == 0 or log_time < stats.message_start_time:
+                stats.message_start_time = log_time
+            if log_time > stats.message_end_time:
+                stats.message_end_time = log_time
+            counts[channel_id] += 1
+            stats.message_count += 1
+            if cb.num_messages == 0 or log_time < cb.message_start_time:
+                cb.message_start_time = log_time
+            if log_time > cb.message_end_time:
+                cb.message_end_time = log_time
+            index = indices.get(channel_id)
+            if not index:
+                index = indices[channel_id] = _FastMessageIndex(channel_id=channel_id, records=[])
+            offset = tell()
+            index.records.append((log_time, offset))
+            cb.num_messages += 1
+            write(head(5, 22 + len(data), channel_id, sequence, log_time, log_time))
+            write(data)
+            if offset + 31 + len(data) > limit:
+                self._finalize()
+                indices = cb.message_indices
+                buf = cb.record_writer._buffer
+                write, tell = buf.write, buf.tell
 
     def add_message_fast(self, channel_id: int, log_time: int, data: bytes, sequence: int) -> None:
         if not self._fast:
@@ -179,6 +219,8 @@ class TraceWriter:
             schema_id = self._writer.register_schema(get_schema_name(topic), "jsonschema", get_schema_bytes(topic))
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id, {})
         self._scene = SceneDeriver(parse_scenario(scenario_json))
+        self._event_channels = {t: c for t, c in self._channels.items() if t in TOPICS}
+        self._batch: list[tuple[int, int, bytes, int]] = []
         self._sequence = 0
         self._summary: dict | None = None
         self._closed = False
@@ -189,10 +231,10 @@ class TraceWriter:
         """R1204: one event becomes one message on its topic's channel, at log time ``step * STEP_NS``."""
         if self._closed:
             raise InterpreterBug(f"event {topic} emitted after the trace {self.path} was closed")
-        channel = self._channels.get(topic)
-        if channel is None or topic not in TOPICS:
+        channel = self._event_channels.get(topic)
+        if channel is None:
             raise InterpreterBug(f"no trace channel for event topic {topic!r}")
-        self._add(channel, step, encode_json(record))
+        self._add(channel, step, _dumps(record, option=_SORTED))
         if topic == TOPIC_KEYFRAME:
             self._add(self._channels[SCENE_TOPIC], step, encode_json(self._scene.process_keyframe(record)))
         log = get_log_record(topic, step, record)
@@ -202,10 +244,17 @@ class TraceWriter:
             self._summary = record
 
     def _add(self, channel: int, step: int, data: bytes) -> None:
-        t = step * STEP_NS
-        self._writer.add_message_fast(channel, t, data, self._sequence)
+        """R1221: queue one message; queued messages reach the chunk builder in order, a batch at a time."""
+        self._batch.append((channel, step * STEP_NS, data, self._sequence))
         self._sequence = (self._sequence + 1) & 0xFFFFFFFF
         self.messages += 1
+        if len(self._batch) >= _BATCH:
+            self._flush_batch()
+
+    def _flush_batch(self) -> None:
+        if self._batch:
+            batch, self._batch = self._batch, []
+            self._writer.add_messages_fast(batch)
 
     # -- finishing -----------------------------------------------------------------------
     def close(self) -> None:
@@ -214,6 +263,7 @@ class TraceWriter:
             return
         self._closed = True
         try:
+            self._flush_batch()
             self._writer.flush()
             if self._summary is not None:
                 self._writer.add_metadata(SUMMARY_METADATA, {"summary": encode_json(self._summary).decode("ascii")})
@@ -226,6 +276,7 @@ class TraceWriter:
         if not self._closed:
             self._closed = True
             try:
+                self._flush_batch()
                 self._writer.flush()
             finally:
                 self._fh.close()
