@@ -257,7 +257,7 @@ class FastEngine(Engine):
                 # R1954: the perfect channel's delivery (R523) without records; a found is filed for all at once
                 file_batch = getattr(self.logic, "file_broadcast", None)
                 for msg in msgs:
-                    if file_batch is None or not file_batch(msg):
+                    if file_batch is None or not file_batch(msg, hot):
                         for r in msg.recipients:
                             if file_message(agents[r], msg):
                                 hot.add(r)

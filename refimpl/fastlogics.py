@@ -180,16 +180,26 @@ class FastCCPLogic(CCPLogic):
         super().file_message(a, msg)
         return msg.kind == "search_done"
 
-    def file_broadcast(self, msg: Message) -> bool:
-        """R1954: file a ``found`` into every recipient's table at once (as file_message would, one by
-        one; it enables no row); False for other kinds, or when a subclass files its own way."""
-        if msg.kind != "found" or type(self).file_message is not FastCCPLogic.file_message:
+    def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
+        """R1954: file a ``found`` or ``search_done`` into every recipient's table at once, as
+        file_message would one by one (a ``search_done`` recipient joins ``hot``, R1902); False for
+        other kinds, or when a subclass files its own way."""
+        if type(self).file_message is not FastCCPLogic.file_message:
             return False
-        key = msg.payload["object"]
         agents = self.engine.agents
-        for r in msg.recipients:
-            agents[r].mem["known"].add(key)
-        return True
+        p = msg.payload
+        if msg.kind == "found":
+            key = p["object"]
+            for r in msg.recipients:
+                agents[r].mem["known"].add(key)
+            return True
+        if msg.kind == "search_done":
+            entry, sender = (p["step"], p["position"]), msg.sender
+            for r in msg.recipients:
+                agents[r].mem["roster"][sender] = entry
+            hot.update(msg.recipients)
+            return True
+        return False
 
     # -- coordination on shared rounds (R1905) ---------------------------------------------
     def action_start_coordination(self, a: Agent) -> None:
@@ -203,8 +213,14 @@ class FastCCPLogic(CCPLogic):
             known_lists.append((frozenset(m["known"]), keys))
         start = self.get_coordination_start(a)
         roster = m["roster"]
-        locations = [tuple(roster[j][1]) for j in range(self.n)]
-        sig = (start, token, tuple(locations))
+        rosters = self.engine.__dict__.setdefault("roster_lists", [])  # R1954: as the object tables
+        for place, (seen, locations) in enumerate(rosters):
+            if seen == roster:
+                break
+        else:
+            place, locations = len(rosters), [tuple(roster[j][1]) for j in range(self.n)]
+            rosters.append((dict(roster), locations))
+        sig = (start, token, place)
         groups = self.engine.coord_groups
         if sig not in groups:
             groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n)
@@ -321,7 +337,11 @@ class FastCCPLogic(CCPLogic):
                     or msg.payload["object"] != g.keys[sel[j]]):
                 return False
         del e.pending[s]
-        e.channel.deliver(msgs, _file_nothing)  # R1936: the round's ballots are the group's, known already
+        rec = e.recording
+        if not rec and type(e.channel) is PerfectChannel:  # R1954: R523's delivery, nothing to record or file
+            e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
+        else:
+            e.channel.deliver(msgs, _file_nothing)  # R1936: the round's ballots are the group's, known already
         rec = e.recording
         sink = e.sink
         ballot, opt, threshold, agents, start, finish = g.get_round(k)
