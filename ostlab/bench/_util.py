@@ -9,13 +9,15 @@ from typing import Any, Callable
 __all__ = ["measure", "print_table"]
 
 
-def measure(fn: Callable[[], Any], repeat: int = 3, memory: bool = False) -> dict:
-    """Run ``fn`` ``repeat`` times; return the best and median wall time (s), and peak memory (MiB)."""
+def measure(fn: Callable[[], Any], repeat: int = 3, memory: bool = False,
+            clock: Callable[[], float] = time.perf_counter) -> dict:
+    """Run ``fn`` ``repeat`` times; return the best and median time (s) by ``clock`` (wall unless
+    told: ``time.process_time`` gives CPU time, steadier on a shared machine), and peak memory (MiB)."""
     times, peak, result = [], None, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         result = fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     if memory:
         tracemalloc.start()
         fn()

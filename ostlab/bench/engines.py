@@ -18,6 +18,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 
 from ..refimpl.engine import RunOptions, run_scenario
 from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
@@ -45,6 +46,8 @@ def main(argv: list[str]) -> None:
                     help="One protocol, or all (the default: one row per protocol and sink).")
     ap.add_argument("--repeat", type=int, default=3, help="Repeats of the step engine (fast: 5x as many).")
     ap.add_argument("--faults", action="store_true", help="Benchmark faulty runs (one row per fault case).")
+    ap.add_argument("--wall", action="store_true",
+                    help="Wall time instead of this process's CPU time (the default; steadier on a shared machine).")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be >= 1")
@@ -53,7 +56,8 @@ def main(argv: list[str]) -> None:
     protocols = sorted(PROTOCOLS) if args.protocol == "all" else [args.protocol]
     s = generate_scenario(args.agents, args.objects, args.seed)
     print(f"scenario N={args.agents} M={args.objects} seed={args.seed}; sinks: none, ListSink, MCAP TraceWriter "
-          f"(what `ostlab run` with a trace pays; target {TARGET_RATIO_MCAP:.0f}x)")
+          f"(what `ostlab run` with a trace pays; target {TARGET_RATIO_MCAP:.0f}x); "
+          f"seconds of {'wall' if args.wall else 'CPU'} time")
     rows = []
     tmp = tempfile.mkdtemp(prefix="ostlab-bench-engines-")
     for protocol in protocols:
@@ -67,8 +71,9 @@ def main(argv: list[str]) -> None:
             return once
 
         for label, make_sink in (("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))):
-            step = measure(timed("step", run_scenario, label, make_sink), repeat=args.repeat)
-            fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat)
+            clock = time.perf_counter if args.wall else time.process_time
+            step = measure(timed("step", run_scenario, label, make_sink), repeat=args.repeat, clock=clock)
+            fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat, clock=clock)
             ratio = step["best"] / fast["best"]
             target = TARGET_RATIO_MCAP if label == "mcap" else TARGET_RATIO if label == "none" else None
             rows.append({"protocol": protocol, "sink": label, "step_s": step["best"], "fast_s": fast["best"],
