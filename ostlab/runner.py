@@ -6,6 +6,7 @@ This is the one place the root package connects ``refimpl`` (which emits events)
 
 from __future__ import annotations
 
+import gc
 import sys
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ from .refimpl.fastengine import run_scenario_fast
 from .spec.events import EventSink
 from .spec.scenario import Scenario
 
-__all__ = ["RunRequest", "execute_run", "ENGINES", "is_long_run", "get_progress_bar"]
+__all__ = ["RunRequest", "execute_run", "ENGINES", "is_long_run", "get_progress_bar", "paused_gc"]
 
 #: Engines by name (R1906): the reference step engine and the event-driven fast engine.
 ENGINES: dict[str, Any] = {"step": run_scenario, "fast": run_scenario_fast}
@@ -40,12 +41,29 @@ def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bo
 
         raise InputError(f"unknown engine {request.engine!r}; known: {', '.join(sorted(ENGINES))}",
                          field="--engine") from None
-    if progress and request.engine == "fast":
-        with get_progress_bar(request.scenario) as tick:
-            result = engine(request.scenario, request.options, sink, progress=tick)
-            tick(result.engine)  # the final count
-            return result
-    return engine(request.scenario, request.options, sink)
+    with paused_gc():
+        if progress and request.engine == "fast":
+            with get_progress_bar(request.scenario) as tick:
+                result = engine(request.scenario, request.options, sink, progress=tick)
+                tick(result.engine)  # the final count
+                return result
+        return engine(request.scenario, request.options, sink)
+
+
+@contextmanager
+def paused_gc():
+    """R1956: Python's cyclic garbage collector is paused during a run and resumed after it.
+
+    The engines' per-step garbage is acyclic (reference counting frees it), so the collector's
+    passes over the run's many live records only cost time (a third of a recorded fast run).
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 #: R1955: ``ostlab run`` shows progress by default when N * M is at least this (and stderr is a terminal)

@@ -75,3 +75,39 @@ def test_aborted_trace_keeps_the_queued_events_R1221(tmp_path, monkeypatch, run_
     with open_trace(tmp_path / "batched.mcap") as reader:
         last = events[99][1]
         assert len(list(reader.events())) == sum(1 for e in events[:100] if e[1] < last)  # complete steps (R1212)
+
+
+def test_runs_pause_the_cyclic_collector_and_resume_it_R1956(monkeypatch):
+    """R1956: execute_run pauses gc during the engine call only, restores it after (errors too), same result."""
+    import gc
+
+    from ostlab import runner
+
+    states = []
+
+    def probe(engine_fn):
+        def run(*args, **kwargs):
+            states.append(gc.isenabled())
+            return engine_fn(*args, **kwargs)
+        return run
+
+    s = generate_scenario(3, 6, 1, area=Area(20, 8))
+    monkeypatch.setitem(runner.ENGINES, "fast", probe(runner.ENGINES["fast"]))
+    assert gc.isenabled()
+    paused = runner.execute_run(RunRequest(s, RunOptions(), "fast")).summary
+    assert states == [False] and gc.isenabled()
+    gc.disable()
+    try:
+        runner.execute_run(RunRequest(s, RunOptions(), "fast"))
+        assert not gc.isenabled()  # a caller's own choice is kept
+    finally:
+        gc.enable()
+    assert paused == run_scenario_fast(s, RunOptions()).summary
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("engine failed")
+
+    monkeypatch.setitem(runner.ENGINES, "fast", broken)
+    with pytest.raises(RuntimeError):
+        runner.execute_run(RunRequest(s, RunOptions(), "fast"))
+    assert gc.isenabled()

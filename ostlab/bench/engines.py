@@ -25,6 +25,7 @@ from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
 from ..spec.events import TOPIC_SUMMARY, ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import generate_scenario
+from ..runner import paused_gc
 from ._util import measure, print_table
 
 #: The issue's target ratio, for CCP on N = 10, M = 200; the other protocols are shown against it too.
@@ -67,7 +68,8 @@ def main(argv: list[str]) -> None:
         def timed(engine, run, label, make_sink):
             def once():
                 sink = make_sink()
-                last[engine, label] = (run(s, o, sink), sink)
+                with paused_gc():  # R1956: as execute_run runs both engines
+                    last[engine, label] = (run(s, o, sink), sink)
             return once
 
         for label, make_sink in (("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))):
