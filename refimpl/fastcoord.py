@@ -32,6 +32,7 @@ import heapq
 import numpy as np
 
 from ..spec.coordination import Assignment, Problem, Schedule
+from ..spec.world import get_distance
 
 __all__ = ["compute_schedule_fast", "SharedRounds"]
 
@@ -71,7 +72,8 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     ox = np.array([o.location[0] for o in objs], dtype=np.int64)
     oy = np.array([o.location[1] for o in objs], dtype=np.int64)
     need = [o.agents_needed for o in objs]
-    carry = [max(abs(o.location[0] - o.destination[0]), abs(o.location[1] - o.destination[1])) for o in objs]
+    carry = [get_distance(o.location, o.destination, problem.moves) for o in objs]
+    combine = np.add if problem.moves == 4 else np.maximum  # R106: Manhattan or Chebyshev
     dest = [o.destination for o in objs]
     index = np.arange(m, dtype=np.int64)
     agent_index = np.arange(n, dtype=np.int64)
@@ -99,7 +101,7 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
         np.abs(key, out=key)
         np.subtract(ys, g.cell[1], out=tmp)
         np.abs(tmp, out=tmp)
-        np.maximum(key, tmp, out=key)
+        combine(key, tmp, out=key)
         key *= m
         key += ids
         if alive[3]:
@@ -185,7 +187,7 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
         np.abs(key, out=key)
         np.subtract(ay, oy[i], out=tmp)
         np.abs(tmp, out=tmp)
-        np.maximum(key, tmp, out=key)
+        combine(key, tmp, out=key)
         key *= n
         key += base
         k = need[i]
@@ -263,14 +265,15 @@ class SharedRounds:
     selection cell plus O(N) per recomputed threshold, not O(N^2 log N).
     """
 
-    def __init__(self, keys: list, base_cost: int | list[int], locations: list, n: int):
+    def __init__(self, keys: list, base_cost: int | list[int], locations: list, n: int, moves: int = 8):
         # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
         self.keys = keys
         m = len(keys)
         self.n = n
         self.lx = np.array([k[0] for k in keys], dtype=np.int64)
         self.ly = np.array([k[1] for k in keys], dtype=np.int64)
-        self.carry = [max(abs(k[0] - k[2]), abs(k[1] - k[3])) for k in keys]
+        self.carry = [get_distance((k[0], k[1]), (k[2], k[3]), moves) for k in keys]
+        self._combine = np.add if moves == 4 else np.maximum  # R106: Manhattan or Chebyshev
         self.need = [k[4] for k in keys]
         self.cost = (np.array(base_cost, dtype=np.int64) if isinstance(base_cost, (list, tuple))
                      else np.full(n, base_cost, dtype=np.int64))
@@ -306,7 +309,7 @@ class SharedRounds:
         np.abs(d, out=d)
         np.subtract(self.ly, y, out=e)
         np.abs(e, out=e)
-        np.maximum(d, e, out=d)
+        self._combine(d, e, out=d)
         d += self._masked
         return int(d.argmin())
 
@@ -340,7 +343,7 @@ class SharedRounds:
         np.abs(key, out=key)
         np.subtract(self.ay, self.ly[i], out=tmp)
         np.abs(tmp, out=tmp)
-        np.maximum(key, tmp, out=key)
+        self._combine(key, tmp, out=key)
         key *= n
         key += self._base
         k = self.need[i]

@@ -98,7 +98,8 @@ class FastEngine(Engine):
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
         self.arrivals = scenario.get_derived("sweep_arrivals", lambda: [
-            compute_sweep_arrivals(scenario.base, p) for p in scenario.sweep_paths])
+            compute_sweep_arrivals(scenario.get_start(j), p, scenario.moves)
+            for j, p in enumerate(scenario.sweep_paths)])
         self.search_end = [arr[-1] if arr else 0 for arr in self.arrivals]
         # R1904: each agent's motion as ("sweep", t0, progress at t0) | ("line", t0, p0, target) | ("still", p)
         self.segment: list[tuple] = [("sweep", 0, 0)] * len(self.agents)
@@ -161,10 +162,10 @@ class FastEngine(Engine):
             k = bisect_right(arr, prog)
             if k >= len(path):
                 return path[-1], k, prog
-            prev, t0 = (self.scenario.base, 0) if k == 0 else (path[k - 1], arr[k - 1])
-            return get_position_after(prev, path[k], prog - t0), k, prog
+            prev, t0 = (self.scenario.get_start(j), 0) if k == 0 else (path[k - 1], arr[k - 1])
+            return get_position_after(prev, path[k], prog - t0, self.scenario.moves), k, prog
         if seg[0] == "line":
-            return get_position_after(seg[2], seg[3], step - seg[1]), None, None
+            return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
         return seg[1], None, None
 
     def materialize(self, a: Agent, step: int) -> None:
@@ -272,7 +273,7 @@ class FastEngine(Engine):
 
     def get_arrival(self, a: Agent, target: Cell, now: int) -> float:
         """R1904: the step at whose start agent ``a``, moving from its cell at ``now``, stands on ``target``."""
-        return now + get_distance(a.position, target)
+        return now + get_distance(a.position, target, self.scenario.moves)
 
     def get_next_layer_step(self) -> float:
         """R1914, R1937: the next step at which the channel itself acts (a crash, a heartbeat, a retransmission)."""
@@ -367,7 +368,7 @@ class FastEngine(Engine):
                     self.sink.emit(TOPIC_OBJECT, s, {"step": s, "object": obj.id, "event": "pickup",
                                                      "agents": carriers, "position": list(obj.position)})
                 self.carrier_of[oid] = carriers[0]
-                obj.position = get_position_after(positions.pop(), (obj.key[2], obj.key[3]), 1)
+                obj.position = get_position_after(positions.pop(), (obj.key[2], obj.key[3]), 1, self.scenario.moves)
         self.step_no = s + 1
         wake_at = self.wake_at
         compute_wake = self.logic.compute_wake

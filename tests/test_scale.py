@@ -43,12 +43,12 @@ def fleets(draw, min_agents=1, max_agents=40, min_objects=1, max_objects=40, max
     return keys, base, draw(st.lists(cells, min_size=n, max_size=n))
 
 
-def get_spec_rounds(keys, base, cells) -> list[tuple]:
+def get_spec_rounds(keys, base, cells, moves=8) -> list[tuple]:
     """R704-R705 by the spec, round by round: (selections, opt, threshold, assigned, start, finish)."""
     n = len(cells)
     costs = base if isinstance(base, list) else [base] * n
     problem = Problem.build([ProblemObject(i, k[:2], k[2:4], k[4]) for i, k in enumerate(keys)],
-                            [ProblemAgent(j, cells[j], costs[j]) for j in range(n)])
+                            [ProblemAgent(j, cells[j], costs[j]) for j in range(n)], moves=moves)
     state = CoordinationState.from_problem(problem)
     out = []
     while state.unscheduled:
@@ -60,8 +60,8 @@ def get_spec_rounds(keys, base, cells) -> list[tuple]:
     return out
 
 
-def get_shared_rounds(keys, base, cells, cls=SharedRounds) -> list[tuple]:
-    g = cls(keys, base, cells, len(cells))
+def get_shared_rounds(keys, base, cells, cls=SharedRounds, moves=8) -> list[tuple]:
+    g = cls(keys, base, cells, len(cells), moves)
     out = []
     for k in range(len(keys)):
         ballot, opt, th, agents, start, finish = g.get_round(k)
@@ -74,6 +74,12 @@ def get_shared_rounds(keys, base, cells, cls=SharedRounds) -> list[tuple]:
 def test_shared_rounds_equal_the_spec_round_by_round_R1953(fleet):
     """R1953: every round's selections, Opt, M_Opt, agents, start and finish are R704-R705's."""
     assert get_shared_rounds(*fleet) == get_spec_rounds(*fleet)
+
+
+@given(fleets(max_agents=12, max_objects=20))
+def test_shared_rounds_equal_the_spec_with_four_moves_R1953(fleet):
+    """R1953 in the 4-neighbour world (R106: Manhattan distances)."""
+    assert get_shared_rounds(*fleet, moves=4) == get_spec_rounds(*fleet, moves=4)
 
 
 @settings(max_examples=10)
