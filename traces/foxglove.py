@@ -1,25 +1,29 @@
-"""The Foxglove channels of a trace, derived from keyframes and events (spec/TRACE.md R1208).
+"""The Foxglove channels of a trace, derived from its events as they are written (spec/TRACE.md R1208, R1260-R1266).
 
-``/foxglove/scene`` carries ``foxglove.SceneUpdate`` messages: at the first keyframe the area,
-its subareas and one entity per object (a cube where it is and a flat marker at its
-destination); at every keyframe one entity per agent; an object's entity again whenever its
-position or status changed since it was last sent; and every ``FULL_REFRESH`` keyframes the
-whole scene, so that a viewer that seeks sees everything again soon.  ``/foxglove/log``
-carries ``foxglove.Log`` messages for object events, agent-level transitions, schedules and
-the verdict.  Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
+Foxglove shows, after a seek, the latest message of each topic before the new time.  So each
+scene topic's every message is its whole picture (R1260): ``/foxglove/area`` the area, its
+subareas and the base; ``/foxglove/objects`` every object; ``/foxglove/agents`` every agent.  The
+deriver keeps the world state live as events arrive (the kinematics of R1215, steps without events
+in one go) and sends a topic's picture whenever something it shows changed: discrete changes at
+once, motion at most every ``MOTION_STRIDE`` steps (R1261), and all three at every keyframe.
+``/foxglove/log`` carries ``foxglove.Log`` messages for object events, agent-level transitions,
+schedules, faults and the verdict; ``/ostlab/progress`` the object counts, for a plot (R1263).
+Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
 """
 
 from __future__ import annotations
 
+import orjson
+
 from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY
 from ..spec.scenario import Scenario
-from .format import STEP_NS
+from .format import AGENTS_TOPIC, AREA_TOPIC, OBJECTS_TOPIC, PROGRESS_TOPIC, STEP_NS
 
-__all__ = ["FRAME_ID", "FULL_REFRESH", "STATE_COLORS", "SceneDeriver", "get_log_record", "get_timestamp"]
+__all__ = ["FRAME_ID", "MOTION_STRIDE", "STATE_COLORS", "SceneDeriver", "get_log_record", "get_timestamp"]
 
 FRAME_ID = "map"
-#: R1208 (Choice): every 50th keyframe repeats the whole scene (bounded size, seekable viewer).
-FULL_REFRESH = 50
+#: R1261 (Choice): while only motion changes, a scene picture at most every this many steps.
+MOTION_STRIDE = 10
 
 #: Agent colours by global state (RGBA); unknown states are grey.
 STATE_COLORS = {
@@ -30,10 +34,14 @@ STATE_COLORS = {
     "WAITING": (0.95, 0.45, 0.10, 1.0),
     "MOVING": (0.85, 0.15, 0.15, 1.0),
     "FINISH": (0.35, 0.35, 0.35, 1.0),
+    "OFFERING": (0.90, 0.35, 0.65, 1.0),
+    "BACKOFF": (0.55, 0.35, 0.20, 1.0),
+    "IDLE": (0.70, 0.78, 0.85, 1.0),
 }
 OBJECT_COLORS = {"waiting": (1.0, 0.6, 0.0, 1.0), "carried": (0.85, 0.1, 0.1, 1.0),
                  "delivered": (0.1, 0.65, 0.2, 1.0)}
 GREY = (0.6, 0.6, 0.6, 1.0)
+CRASHED = (0.05, 0.05, 0.05, 1.0)
 IDENTITY = {"x": 0, "y": 0, "z": 0, "w": 1}
 LOG_INFO, LOG_WARNING = 2, 3
 
@@ -44,16 +52,30 @@ def get_timestamp(step: int) -> dict:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
+_COLORS: dict[tuple, dict] = {}
+
+
 def _color(c: tuple) -> dict:
-    return {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
+    """A Foxglove colour (shared dicts: messages are only serialized, never changed)."""
+    d = _COLORS.get(c)
+    if d is None:
+        d = _COLORS[c] = {"r": c[0], "g": c[1], "b": c[2], "a": c[3]}
+    return d
 
 
 def _pose(x: float, y: float, z: float) -> dict:
     return {"position": {"x": x, "y": y, "z": z}, "orientation": IDENTITY}
 
 
+_SIZES: dict[tuple, dict] = {}
+
+
 def _cube(x: float, y: float, z: float, sx: float, sy: float, sz: float, color: tuple) -> dict:
-    return {"pose": _pose(x, y, z), "size": {"x": sx, "y": sy, "z": sz}, "color": _color(color)}
+    size = _SIZES.get((sx, sy, sz))
+    if size is None:
+        size = _SIZES[(sx, sy, sz)] = {"x": sx, "y": sy, "z": sz}
+    return {"pose": {"position": {"x": x, "y": y, "z": z}, "orientation": IDENTITY}, "size": size,
+            "color": _color(color)}
 
 
 def _text(x: float, y: float, z: float, text: str) -> dict:
@@ -61,24 +83,56 @@ def _text(x: float, y: float, z: float, text: str) -> dict:
             "color": _color((1, 1, 1, 1)), "text": text}
 
 
-def _entity(step: int, eid: str, *, cubes=(), spheres=(), lines=(), texts=(), meta=()) -> dict:
-    return {"timestamp": get_timestamp(step), "frame_id": FRAME_ID, "id": eid,
-            "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
+_EMPTY: list = []
+_LIFETIME = {"sec": 0, "nsec": 0}
+
+
+def _entity(step: int, eid: str, *, cubes=_EMPTY, spheres=_EMPTY, lines=_EMPTY, texts=_EMPTY, meta=(),
+            timestamp: dict | None = None) -> dict:
+    return {"timestamp": timestamp or get_timestamp(step), "frame_id": FRAME_ID, "id": eid,
+            "lifetime": _LIFETIME, "frame_locked": False,
             "metadata": [{"key": k, "value": v} for k, v in meta],
-            "arrows": [], "cubes": list(cubes), "spheres": list(spheres), "cylinders": [],
-            "lines": list(lines), "triangles": [], "texts": list(texts), "models": []}
+            "arrows": _EMPTY, "cubes": cubes, "spheres": spheres, "cylinders": _EMPTY,
+            "lines": lines, "triangles": _EMPTY, "texts": texts, "models": _EMPTY}
+
+
+def _deletion(step: int) -> dict:
+    """R1260: a message replaces its topic's whole picture: delete every entity of the topic first."""
+    return {"timestamp": get_timestamp(step), "type": 1, "id": ""}
 
 
 class SceneDeriver:
-    """R1208: turns keyframes into ``foxglove.SceneUpdate`` messages, sending only what changed."""
+    """R1260-R1263: turns the event stream into whole-picture scene updates and progress counts.
 
-    def __init__(self, scenario: Scenario):
+    ``process(topic, step, record)`` returns the derived ``(channel topic, step, message)`` to write
+    before the event itself; ``finish(step)`` those of the final state.
+    """
+
+    def __init__(self, scenario: Scenario, run_config: dict | None = None, scenario_json: dict | None = None):
         self.scenario = scenario
-        self.keyframes = 0
-        self.sent: dict[int, tuple] = {}  # object id -> (position, status) last sent
         self.need = {o.id: o.agents_needed for o in scenario.objects}
         self.dest = {o.id: o.destination for o in scenario.objects}
+        self.ctx = None
+        if run_config is not None and scenario_json is not None:
+            from ..spec.errors import InputError
+            from .state import _Context
 
+            try:
+                self.ctx = _Context(run_config=run_config, scenario_json=scenario_json)
+            except InputError:
+                self.ctx = None  # R1262: no live state: pictures at keyframes only
+        self.state: dict | None = None
+        self.at = -1  # the step whose start ``state`` is
+        self.pending: list = []
+        self.sent_agents = None
+        self.sent_objects = None
+        self.sent_counts = None
+        self._cache: dict = {}  # (kind, id) -> (content key, entity): unchanged entities are reused
+        self._object_events = 0  # object events applied to the live state (statuses change only there)
+        self._keyframes = 0
+        self._carried_at = None
+
+    # -- entities --------------------------------------------------------------------------
     def _area(self, step: int) -> dict:
         s = self.scenario
         w, h = s.area.width, s.area.height
@@ -92,38 +146,176 @@ class SceneDeriver:
         line = {"type": 2, "pose": _pose(0, 0, 0), "thickness": 1.5, "scale_invariant": True, "points": pts,
                 "color": _color(GREY), "colors": [], "indices": []}
         base = _cube(s.base[0], s.base[1], 0, 4, 4, 0.2, (0.2, 0.2, 0.2, 1.0))
-        return _entity(step, "area", lines=[line], cubes=[base], meta=[("size", f"{w}x{h}")])
+        texts = [_text((r.x0 + r.x1) / 2, (r.y0 + r.y1) / 2, 0.5, f"subarea {j}") for j, r in enumerate(s.subareas)]
+        return _entity(step, "area", lines=[line], cubes=[base], texts=texts, meta=[("size", f"{w}x{h}")])
 
-    def _object(self, step: int, o: dict) -> dict:
+    def _object(self, step: int, o: dict, ts: dict | None = None) -> dict:
         x, y = o["position"]
         n = self.need.get(o["id"], 1)
         cubes = [_cube(x, y, n / 2, 3, 3, n, OBJECT_COLORS.get(o["status"], GREY))]
         if o["status"] != "delivered" and o["id"] in self.dest:
             dx, dy = self.dest[o["id"]]
             cubes.append(_cube(dx, dy, 0.05, 3, 3, 0.1, GREY))
-        return _entity(step, f"object/{o['id']}", cubes=cubes,
+        return _entity(step, f"object/{o['id']}", cubes=cubes, timestamp=ts,
                        meta=[("status", o["status"]), ("agents_needed", str(n))])
 
-    def _agent(self, step: int, a: dict) -> dict:
+    def _agent(self, step: int, a: dict, down: bool = False, ts: dict | None = None) -> dict:
         x, y = a["position"]
-        sphere = _cube(x, y, 1.5, 3, 3, 3, STATE_COLORS.get(a["state"], GREY))
-        label = f"{a['id']} {a['state']}"
-        return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)],
-                       meta=[("state", a["state"]), ("target", str(a.get("target")))])
+        state = "CRASHED" if down else a["state"]
+        sphere = _cube(x, y, 1.5, 3, 3, 3, CRASHED if down else STATE_COLORS.get(a["state"], GREY))
+        label = f"{a['id']} {state}"
+        return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)], timestamp=ts,
+                       meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
 
-    def process_keyframe(self, record: dict) -> dict:
-        """R1208: the scene update for one keyframe."""
-        step = record["step"]
-        full = self.keyframes % FULL_REFRESH == 0
-        self.keyframes += 1
-        entities = [self._area(step)] if full else []
-        for o in record["objects"]:
-            now = (tuple(o["position"]), o["status"])
-            if full or self.sent.get(o["id"]) != now:
-                self.sent[o["id"]] = now
-                entities.append(self._object(step, o))
-        entities.extend(self._agent(step, a) for a in record["agents"])
-        return {"deletions": [], "entities": entities}
+    # -- whole pictures (R1260) ------------------------------------------------------------
+    def _cached(self, kind: str, ident: int, key: tuple, build) -> bytes:
+        """An entity's canonical JSON, rebuilt only when its content ``key`` changes."""
+        hit = self._cache.get((kind, ident))
+        if hit is None or hit[0] != key:
+            hit = self._cache[(kind, ident)] = (key, orjson.dumps(build(), option=orjson.OPT_SORT_KEYS))
+        return hit[1]
+
+    @staticmethod
+    def _picture(topic: str, step: int, entities: list[bytes]) -> tuple:
+        """R1260: a whole picture as canonical JSON bytes: delete all of the topic's entities, then these."""
+        head = orjson.dumps(_deletion(step), option=orjson.OPT_SORT_KEYS)
+        return (topic, step, b'{"deletions":[' + head + b'],"entities":[' + b",".join(entities) + b"]}")
+
+    def _agents_update(self, step: int, state: dict) -> tuple:
+        """R1260: every agent, and every carried object (they move with their carriers)."""
+        ts = get_timestamp(step)
+        out = []
+        for a in state["agents"]:  # an entity's timestamp is when its content last changed
+            key = (tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
+            out.append(self._cached("a", a["id"], key, lambda: self._agent(step, a, key[2], ts)))
+        for o in self._carried():
+            key = (tuple(o["position"]), o["status"])
+            out.append(self._cached("c", o["id"], key, lambda: self._object(step, o, ts)))
+        return self._picture(AGENTS_TOPIC, step, out)
+
+    def _carried(self) -> list:
+        """The carried objects (recomputed only when an object's status may have changed)."""
+        key = (self._keyframes, self._object_events)
+        if self._carried_at is None or self._carried_at[0] != key:
+            self._carried_at = (key, [o for o in self.state["objects"] if o["status"] == "carried"])
+        return self._carried_at[1]
+
+    def _objects_update(self, step: int, state: dict) -> tuple:
+        """R1260: every object not being carried (waiting where it lies, delivered at its destination)."""
+        ts = get_timestamp(step)
+        out = []
+        for o in state["objects"]:
+            if o["status"] != "carried":
+                key = (tuple(o["position"]), o["status"])
+                out.append(self._cached("o", o["id"], key, lambda: self._object(step, o, ts)))
+        return self._picture(OBJECTS_TOPIC, step, out)
+
+    def _progress(self, step: int, state: dict) -> tuple:
+        counts = {k: 0 for k in ("waiting", "carried", "delivered")}
+        for o in state["objects"]:
+            counts[o["status"]] = counts.get(o["status"], 0) + 1
+        return (PROGRESS_TOPIC, step, dict(counts, timestamp=get_timestamp(step), step=step,
+                                           objects=len(state["objects"])))
+
+    def _agents_key(self, state: dict) -> tuple:
+        return (tuple((tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"]),
+                tuple(tuple(o["position"]) for o in self._carried()))
+
+    def _objects_key(self, state: dict) -> int:
+        """Changes when some object's status may have changed (object or fault events applied, or a
+        keyframe whose statuses differ from the live state's)."""
+        return self._object_events
+
+    def _emit(self, step: int, full: bool = False, motion_only: bool = False) -> list:
+        """R1261: the pictures that changed since they were last sent (area and agents when ``full``)."""
+        out = []
+        state = self.state
+        if full:
+            out.append(self._picture(AREA_TOPIC, step, [orjson.dumps(self._area(step), option=orjson.OPT_SORT_KEYS)]))
+        ak, ok = self._agents_key(state), self._objects_key(state)
+        if full or ak != self.sent_agents:
+            out.append(self._agents_update(step, state))
+            self.sent_agents = ak
+        if self.sent_objects is None or ok != self.sent_objects:
+            out.append(self._objects_update(step, state))
+            self.sent_objects = ok
+        if not motion_only and (self.sent_counts is None or ok != self.sent_counts):
+            out.append(self._progress(step, state))
+            self.sent_counts = ok
+        return out
+
+    def _is_discrete_change(self) -> bool:
+        state = self.state
+        a = tuple((a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
+        sa = tuple((x[1], x[2], x[3]) for x in self.sent_agents[0]) if self.sent_agents else None
+        return a != sa or self._objects_key(state) != self.sent_objects
+
+    # -- the live state (R1262) ------------------------------------------------------------
+    def _advance(self, to: int, keyframe_next: bool) -> list:
+        """Bring the live state from the start of step ``self.at`` to the start of step ``to``."""
+        from ..spec.errors import InputError
+        from .state import process_move_phase, process_move_phases, process_step_events
+
+        out: list = []
+        if self.state is None or self.ctx is None or to <= self.at:
+            return out
+        try:
+            if any((t == TOPIC_OBJECT and r.get("event") in ("pickup", "delivered")) or t == "fault"
+                   for t, r in self.pending):
+                self._object_events += 1
+            process_step_events(self.state, self.pending, self.ctx)
+            self.pending = []
+            process_move_phase(self.state, self.ctx)
+            self.at += 1
+            self.state["step"] = self.at
+            if self._is_discrete_change() and not (keyframe_next and self.at == to):
+                out += self._emit(self.at)
+            while self.at < to:
+                nxt = min(to, (self.at // MOTION_STRIDE + 1) * MOTION_STRIDE)
+                process_move_phases(self.state, self.ctx, nxt - self.at)
+                self.at = nxt
+                self.state["step"] = nxt
+                if nxt % MOTION_STRIDE == 0 and not (keyframe_next and nxt == to):
+                    out += self._emit(nxt, motion_only=True)
+        except InputError:
+            self.ctx = None  # R1262: a trace this ostlab cannot reconstruct: pictures at keyframes only
+        return out
+
+    def process(self, topic: str, step: int, record: dict) -> list:
+        """R1260-R1262: the derived messages to write before the event ``(topic, step, record)``."""
+        out: list = []
+        if topic == TOPIC_KEYFRAME:
+            out += self._advance(step, keyframe_next=True)
+            before = [o["status"] for o in self.state["objects"]] if self.state else None
+            if before != [o["status"] for o in record["objects"]]:
+                self._object_events += 1
+            self._keyframes += 1
+            kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in self.state["agents"]} if self.state else {}
+            dropped = list(self.state.get("_dropped", [])) if self.state else []
+            self.state = orjson.loads(orjson.dumps(record))  # a deep copy, faster
+            for a in self.state["agents"]:
+                a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
+            if dropped:
+                self.state["_dropped"] = dropped
+            if self.ctx is not None:
+                self.ctx.process_keyframe_crashes(self.state)
+            self.at, self.pending = step, []
+            out += self._emit(step, full=True)
+        elif self.state is not None:
+            if step > self.at:
+                out += self._advance(step, keyframe_next=False)
+            if topic != TOPIC_SUMMARY:
+                self.pending.append((topic, record))
+        return out
+
+    def finish(self, step: int) -> list:
+        """R1262: the final state's pictures (the run's last step), once the summary is known."""
+        if self.state is None:
+            return []
+        out = self._advance(step, keyframe_next=False) if step > self.at else []
+        if self.ctx is not None and self.at == step:
+            out += self._emit(step)
+        return out
 
 
 def get_log_record(topic: str, step: int, record: dict) -> dict | None:

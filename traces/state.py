@@ -21,39 +21,51 @@ from ..spec.scenario import parse_scenario
 from ..spec.world import compute_step_toward
 from .reader import TraceReader
 
-__all__ = ["get_state_at", "iter_states", "process_step_events", "process_move_phase"]
+__all__ = ["get_state_at", "iter_states", "process_step_events", "process_move_phase", "process_move_phases"]
 
 
 class _Context:
     """What reconstruction needs besides the state: the protocol's tables, paths and objects."""
 
-    def __init__(self, reader: TraceReader):
-        name = reader.run_config.get("protocol") or (reader.run_config.get("options") or {}).get("protocol")
+    def __init__(self, reader: TraceReader | None = None, *, run_config: dict | None = None,
+                 scenario_json: dict | None = None, source: str = "<trace>"):
+        if reader is not None:
+            run_config, scenario_json, source = reader.run_config, reader.scenario_json, reader.path
+        run_config = run_config or {}
+        name = run_config.get("protocol") or (run_config.get("options") or {}).get("protocol")
         if name not in PROTOCOLS:
             raise InputError(f"protocol {name!r:.40} is unknown to this ostlab; cannot reconstruct states",
-                             source=reader.path, field="run_config.protocol")
+                             source=source, field="run_config.protocol")
         self.protocol = PROTOCOLS[name]
         self.motion = self.protocol.module("motion")
-        self.scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
+        self.scenario = parse_scenario(scenario_json, source=f"{source}: scenario.json")
         self.paths = self.scenario.sweep_paths
         self.objects = {o.id: o for o in self.scenario.objects}
-        faults = (reader.run_config.get("options") or {}).get("faults") or {}
+        faults = (run_config.get("options") or {}).get("faults") or {}
         self.crash_at = {c["agent"]: c["step"] for c in faults.get("crash") or []
                          if isinstance(c, dict) and isinstance(c.get("agent"), int) and isinstance(c.get("step"), int)}
 
     def process_keyframe_crashes(self, state: dict) -> None:
         """R1215: at a keyframe, the agents whose scheduled crash step has come are down (R2014)."""
-        objects = {o["id"]: o for o in state["objects"]}
+        objects = _get_objects_index(state)
         for a in state["agents"]:
             crash = self.crash_at.get(a["id"])
             if not a.get("_down") and crash is not None and crash < state["step"]:  # its crash event is past
                 _process_crash(state, a, objects)
 
 
+def _get_objects_index(state: dict) -> dict:
+    """The state's objects by id (kept while the objects list is the same list)."""
+    idx = state.get("_oidx")
+    if idx is None or idx[0] is not state["objects"]:
+        idx = state["_oidx"] = (state["objects"], {o["id"]: o for o in state["objects"]})
+    return idx[1]
+
+
 def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Context) -> None:
     """R1215: apply one step's fsa and object events to ``state`` (module states, targets, objects)."""
     agents = {a["id"]: a for a in state["agents"]}
-    objects = {o["id"]: o for o in state["objects"]}
+    objects = _get_objects_index(state)
     for topic, rec in events:
         if topic == TOPIC_FSA and rec["module"] != "agent":
             a = agents[rec["agent"]]
@@ -101,7 +113,7 @@ def _is_still(state: dict, a: dict) -> bool:
 
 def process_move_phase(state: dict, ctx: _Context) -> None:
     """R606 (d), R1215: every agent performs its motion state's activity; carried objects follow."""
-    objects = {o["id"]: o for o in state["objects"]}
+    objects = _get_objects_index(state)
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
         pos = tuple(a["position"])
@@ -135,15 +147,73 @@ def process_move_phase(state: dict, ctx: _Context) -> None:
         a["position"] = list(pos)
 
 
+def _move_toward(pos: tuple[int, int], goal: tuple[int, int], n: int) -> tuple[int, int]:
+    """R102 repeated ``n`` times: each coordinate moves min(n, distance) cells toward the goal."""
+    dx, dy = goal[0] - pos[0], goal[1] - pos[1]
+    return (pos[0] + max(-n, min(n, dx)), pos[1] + max(-n, min(n, dy)))
+
+
+def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
+    """R1215, R1261: ``n`` move phases at once, for steps without events (the activities and goals
+    stay fixed): the same as ``n`` calls of :func:`process_move_phase`, in time independent of ``n``
+    except for the waypoints a sweep passes."""
+    if n <= 0:
+        return
+    if getattr(ctx.scenario, "moves", 8) != 8:  # the closed form below is for 8-connected moves (R102)
+        for _ in range(n):
+            process_move_phase(state, ctx)
+        return
+    objects = _get_objects_index(state)
+    for a in state["agents"]:
+        activity = ctx.motion.activity(a["modules"]["motion"])
+        pos = tuple(a["position"])
+        if activity is None or _is_still(state, a):
+            continue
+        if activity == "sweep":
+            path = ctx.paths[a["id"]]
+            w = a.get("waypoint", 0)
+            left = n
+            while left > 0 and w < len(path):
+                d = max(abs(path[w][0] - pos[0]), abs(path[w][1] - pos[1]))
+                t = min(max(d, 1), left)  # standing on the waypoint still spends one step
+                pos = _move_toward(pos, path[w], t)
+                left -= t
+                while w < len(path) and pos == path[w]:
+                    w += 1
+            a["waypoint"] = w
+        elif activity == "return_to_sweep":
+            if a.get("_resume") is None:
+                raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
+                                      "it left it is unknown")
+            pos = _move_toward(pos, tuple(a["_resume"]), n)
+        elif activity in ("go_to_object", "carry"):
+            obj = ctx.objects.get(a.get("target"))
+            if obj is None:
+                raise InputError(f"agent {a['id']} performs {activity} without a known target at step "
+                                 f"{state['step']}; the trace cannot be reconstructed")
+            goal = obj.location if activity == "go_to_object" else obj.destination
+            pos = _move_toward(pos, goal, n)
+            if activity == "carry" and obj.id in objects and objects[obj.id]["status"] != "delivered":
+                objects[obj.id]["position"] = list(pos)
+        else:
+            raise InputError(f"activity {activity!r} has no kinematics rule; cannot reconstruct step "
+                             f"{state['step']}")
+        a["position"] = list(pos)
+
+
 #: R1215: the agent fields a reconstructed state has (others in keyframes are protocol-private).
 AGENT_FIELDS = ("id", "position", "state", "modules", "target", "task_index", "waypoint")
 
 
-def get_view(state: dict) -> dict:
-    """R1215: the reconstructed state as reported: the keyframe's shape, agents with AGENT_FIELDS only."""
-    return {"step": state["step"],
+def get_view(state: dict, with_down: bool = False) -> dict:
+    """R1215: the reconstructed state as reported: the keyframe's shape, agents with AGENT_FIELDS only
+    (and, for pictures, ``down``: the ids of crashed agents, R2301)."""
+    view = {"step": state["step"],
             "agents": [{k: copy.deepcopy(a[k]) for k in AGENT_FIELDS if k in a} for a in state["agents"]],
             "objects": copy.deepcopy(state["objects"])}
+    if with_down:
+        view["down"] = [a["id"] for a in state["agents"] if a.get("_down")]
+    return view
 
 
 def _needs_history(state: dict, ctx: "_Context") -> bool:
@@ -152,16 +222,21 @@ def _needs_history(state: dict, ctx: "_Context") -> bool:
                for a in state["agents"])
 
 
-def iter_states(reader: TraceReader, steps: list[int]) -> Iterator[dict]:
-    """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe."""
+def iter_states(reader: TraceReader, steps: list[int], *, with_down: bool = False, raw: bool = False
+                ) -> Iterator[dict]:
+    """R1215: the states at the given steps (ascending), one streaming pass from the nearest keyframe.
+
+    ``raw=True`` yields the live internal state itself (no copy; crashed agents have ``_down``): read
+    it before asking for the next one, never change it.
+    """
     steps = sorted(set(steps))
     done = 0
     try:
-        for state in _iter_states(reader, steps, from_zero=False):
+        for state in _iter_states(reader, steps, from_zero=False, with_down=with_down, raw=raw):
             done += 1
             yield state
     except _Restart:
-        for k, state in enumerate(_iter_states(reader, steps, from_zero=True)):
+        for k, state in enumerate(_iter_states(reader, steps, from_zero=True, with_down=with_down, raw=raw)):
             if k >= done:
                 yield state
 
@@ -174,7 +249,8 @@ class _MissingHistory(InputError):
     """An activity needs memory that neither the keyframe nor the events since hold."""
 
 
-def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iterator[dict]:
+def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_down: bool = False,
+                 raw: bool = False) -> Iterator[dict]:
     if not steps:
         return
     ctx = _Context(reader)
@@ -211,7 +287,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iter
                 raise _Restart() from None
             state["step"] += 1
             while target is not None and state["step"] == target:
-                yield get_view(state)
+                yield state if raw else get_view(state, with_down)
                 target = next(want, None)
 
     for topic, step, rec in reader.events(from_step=start):
@@ -234,7 +310,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iter
                 raise _Restart()
             pending, current = [], step
             while target is not None and state["step"] == target:
-                yield get_view(state)
+                yield state if raw else get_view(state, with_down)
                 target = next(want, None)
             continue
         if state is None:
@@ -250,7 +326,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool) -> Iter
     if state is None:
         raise InputError(f"no keyframe at or before step {first} in the trace", source=reader.path)
     end = last if last is not None else state["step"]
-    if target is not None and target <= end:
+    while target is not None and target <= end:  # steps after the last event: the move phase alone
         yield from advance_to(target)
     if target is not None:
         raise InputError(f"step {target} is beyond the readable part of the trace", source=reader.path)

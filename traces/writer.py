@@ -29,7 +29,6 @@ from .format import (
     LOG_TOPIC,
     RUN_METADATA,
     SCENARIO_ATTACHMENT,
-    SCENE_TOPIC,
     STEP_NS,
     SUMMARY_METADATA,
     TRACE_FORMAT,
@@ -218,7 +217,7 @@ class TraceWriter:
         for topic in ALL_TOPICS:
             schema_id = self._writer.register_schema(get_schema_name(topic), "jsonschema", get_schema_bytes(topic))
             self._channels[topic] = self._writer.register_channel(topic, "json", schema_id, {})
-        self._scene = SceneDeriver(parse_scenario(scenario_json))
+        self._scene = SceneDeriver(parse_scenario(scenario_json), run_config, scenario_json)
         self._event_channels = {t: c for t, c in self._channels.items() if t in TOPICS}
         self._batch: list[tuple[int, int, bytes, int]] = []
         self._sequence = 0
@@ -234,9 +233,13 @@ class TraceWriter:
         channel = self._event_channels.get(topic)
         if channel is None:
             raise InterpreterBug(f"no trace channel for event topic {topic!r}")
+        # R1260-R1262: the pictures of the steps up to this one come first (log times never decrease)
+        derived = self._scene.process(topic, step, record)
+        if topic == TOPIC_SUMMARY:
+            derived += self._scene.finish(step)
+        for t, s, message in derived:  # (scene pictures come as canonical JSON bytes already)
+            self._add(self._channels[t], s, message if isinstance(message, bytes) else encode_json(message))
         self._add(channel, step, _dumps(record, option=_SORTED))
-        if topic == TOPIC_KEYFRAME:
-            self._add(self._channels[SCENE_TOPIC], step, encode_json(self._scene.process_keyframe(record)))
         log = get_log_record(topic, step, record)
         if log is not None:
             self._add(self._channels[LOG_TOPIC], step, encode_json(log))
