@@ -94,6 +94,7 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
               "Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it."),
     "spec": ("cmd_core", "The specification's tables and rules."),
     "vectors": ("cmd_conform", "The conformance vector corpus."),
+    "view": ("cmd_view", "Write an interactive HTML viewer of TRACE (or of TRACE and TRACE_B side by side)."),
 }
 
 
