@@ -74,17 +74,17 @@ class OstlabGroup(click.Group):
 #: modules extend it (a group's subcommands); the help is the first paragraph of its docstring.
 #: Add a line here with each new command; tests/test_cli_registry.py keeps this in step.
 COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
-    "bench": ("cmd_core", "Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark."),
+    "bench": ("cmd_core",
+              "Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark (NAME --help: its options)."),
     "campaign": (("cmd_faults", "cmd_fuzz"), "Long randomized campaigns (not run in CI)."),
     "check": ("cmd_properties",
               "Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17)."),
-    "check-trace": ("cmd_properties", "Check a trace against the properties of SPEC.md chapter 16 "
-                    "(exit 0 all hold, 1 violations, 2 unreadable)."),
+    "check-trace": ("cmd_properties", "Check a trace against the properties of SPEC.md chapter 16."),
     "conform": ("cmd_conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
     "diff": ("cmd_traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
     "experiment": ("cmd_experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
     "replay": ("cmd_traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
-    "run": ("cmd_core", "Run SCENARIO (default: the paper's map, N=10, M=20, seed 0) to the end."),
+    "run": ("cmd_core", "Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end."),
     "scenario": ("cmd_core", "Make and inspect scenario files."),
     "schedule": ("cmd_schedule",
                  "Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -55,14 +56,14 @@ def parse_options(pairs: tuple[str, ...]) -> tuple[tuple[str, object], ...]:
 
 
 def _jobs(jobs, scheduler):
-    import os
-
     from .experiments.sweep import check_scheduler_address
 
     if jobs is None:
         jobs = os.cpu_count() or 1
     if jobs < 1:
         raise InputError(f"must be at least 1, got {jobs}", field="--jobs")
+    if jobs > 1024:  # R2211: more workers than any machine has would only exhaust this one
+        raise InputError(f"must be at most 1024, got {jobs}", field="--jobs")
     if scheduler is not None:
         check_scheduler_address(scheduler)
         if "--jobs" in sys.argv or "-j" in sys.argv:
@@ -70,11 +71,20 @@ def _jobs(jobs, scheduler):
     return jobs
 
 
+def _check_folder(out_dir) -> None:
+    """R2204: an unwritable report folder is bad input, found before any work."""
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the folder: {err.strerror or err}", source=out_dir) from None
+
+
 def _fail(report, out_dir):
     if report.failures:
         first = report.failures[0]
         click.echo(f"ostlab: error: {len(report.failures)} of {len(report.results)} tasks failed (first: "
-                   f"{first[1][:200]}); finished results are kept in {out_dir}/tasks, rerun to resume", err=True)
+                   f"{first[1][:200]}); finished results are kept in {os.path.join(out_dir, 'tasks')}, rerun to "
+                   "resume", err=True)
         raise click.exceptions.Exit(1)
 
 
@@ -83,7 +93,8 @@ def experiment_group():
     """Reproduce the paper's experiments (results kept per task; reruns resume)."""
 
 
-@experiment_group.command("paper")
+@experiment_group.command("paper", short_help="Section 5 of the paper: Fig. 5, Table 1, Fig. 6, the claims, "
+                                               "and optimality gaps.")
 @click.option("--quick", is_flag=True, help="The reduced design (about a minute; used in CI).")
 @click.option("--out", "out_dir", default="ostlab-runs/paper", show_default=True,
               type=click.Path(file_okay=False), help="Report folder (results per task kept in OUT/tasks).")
@@ -130,6 +141,7 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
         raise InputError(f"must be in 1..999, got {sets}", field="--sets")
     opts = parse_options(options)
     design = dataclasses.replace(design, options=opts, sets=sets or design.sets)
+    _check_folder(out_dir)
     t0 = time.perf_counter()
     if ag or ob or meths:
         design = dataclasses.replace(design, agents=ag or design.agents, objects=ob or design.objects,
@@ -144,7 +156,7 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
     report, analysis = run_paper_experiment(out_dir, jobs=jobs, scheduler=scheduler, progress=not no_progress,
                                             design=design, force=force, formats=fmts, store=store)
     elapsed = time.perf_counter() - t0
-    click.echo(f"{out_dir}/REPORT.md: {len(report.results)} tasks, {report.computed} computed, "
+    click.echo(f"{os.path.join(out_dir, 'REPORT.md')}: {len(report.results)} tasks, {report.computed} computed, "
                f"{report.reused} reused from {out_dir}/tasks")
     for c in analysis["claims"]:
         p = "" if c["probability"] is None else f" (P = {c['probability']})"
@@ -153,7 +165,8 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
     _fail(report, out_dir)
 
 
-@experiment_group.command("sensitivity")
+@experiment_group.command("sensitivity", short_help="Vary each choice the paper leaves open, one at a "
+                                                     "time; report which claims survive.")
 @click.option("--quick", is_flag=True, help="The reduced design (tests and CI).")
 @click.option("--out", "out_dir", default="ostlab-runs/sensitivity", show_default=True,
               type=click.Path(file_okay=False), help="Report folder (results per task kept in OUT/tasks).")
@@ -172,10 +185,11 @@ def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, store, for
     jobs = _jobs(jobs, scheduler)
     if sets is not None and not 1 <= sets <= 999:
         raise InputError(f"must be in 1..999, got {sets}", field="--sets")
+    _check_folder(out_dir)
     t0 = time.perf_counter()
     report, doc = run_sensitivity(out_dir, quick=quick, sets=sets, jobs=jobs, scheduler=scheduler,
                                   progress=not no_progress, search=not no_search, force=force, store=store)
-    click.echo(f"{out_dir}/SENSITIVITY.md: {len(report.results)} tasks, {report.computed} computed, "
+    click.echo(f"{os.path.join(out_dir, 'SENSITIVITY.md')}: {len(report.results)} tasks, {report.computed} computed, "
                f"{report.reused} reused")
     click.echo(f"(wall time {time.perf_counter() - t0:.1f} s; not part of the results)", err=True)
     _fail(report, out_dir)

@@ -15,6 +15,7 @@ from pathlib import Path as FsPath
 from typing import Any, Callable
 
 from .errors import InputError
+from .jsontext import get_json_text, parse_json_text
 from .search import DEFAULT_SENSOR_RANGE, SWEEPS, compute_partition_shape, compute_subareas, compute_sweep_path
 from .validate import check_cell, check_int, check_list, check_object
 from .world import DEFAULT_AREA, MOVES, Area, Cell, Rect
@@ -32,6 +33,7 @@ __all__ = [
     "scenario_to_json",
     "dump_scenario",
     "generate_scenario",
+    "compute_distinct_object_count",
     "get_default_scenario",
 ]
 
@@ -42,7 +44,8 @@ NDISTS = ("uniform", "low", "high")
 SCENARIO_FORMAT = "ostlab-scenario/1"
 
 #: R205: hard limits on input sizes, so no input can make the reference allocate without bound.
-LIMITS = {"side": 100_000, "agents": 10_000, "objects": 100_000, "latency": 1_000, "sensor_range": 100_000}
+LIMITS = {"side": 100_000, "agents": 10_000, "objects": 100_000, "latency": 1_000, "sensor_range": 100_000,
+          "seed": 2**63 - 1}
 
 #: R301: an object's identity is its attribute tuple (lx, ly, dx, dy, n).
 ObjectKey = tuple[int, int, int, int, int]
@@ -173,7 +176,7 @@ def _parse(data: Any) -> Scenario:
     if fmt != SCENARIO_FORMAT:
         if isinstance(fmt, str) and fmt.startswith("ostlab-scenario/"):
             raise InputError(f"unknown format version {fmt!r}; this ostlab reads {SCENARIO_FORMAT}", field="format")
-        raise InputError(f"must be {SCENARIO_FORMAT!r}, got {fmt!r:.40}", field="format")
+        raise InputError(f"must be {SCENARIO_FORMAT!r}, got {get_json_text(fmt)}", field="format")
     area = DEFAULT_AREA
     if "area" in root:
         a = check_object(root["area"], ("area",), ("width", "height"))
@@ -201,19 +204,19 @@ def _parse(data: Any) -> Scenario:
             raise InputError(err.reason, field="agents") from None
     moves = root.get("moves", 8)
     if type(moves) is not int or moves not in MOVES:
-        raise InputError(f"must be 8 or 4, got {moves!r:.40}", field="moves")
+        raise InputError(f"must be 8 or 4, got {get_json_text(moves)}", field="moves")
     start = root.get("start", "base")
     if start not in ("base", "subarea"):
-        raise InputError(f"must be 'base' or 'subarea', got {start!r:.40}", field="start")
+        raise InputError(f"must be 'base' or 'subarea', got {get_json_text(start)}", field="start")
     sweep = root.get("sweep", "long")
     if sweep not in SWEEPS:
-        raise InputError(f"must be 'long' or 'short', got {sweep!r:.40}", field="sweep")
+        raise InputError(f"must be 'long' or 'short', got {get_json_text(sweep)}", field="sweep")
     seed = root.get("seed")
     if seed is not None:
-        check_int(seed, ("seed",), minimum=0)
+        check_int(seed, ("seed",), minimum=0, maximum=LIMITS["seed"])
     nmax = root.get("nmax")
     if nmax is not None:
-        check_int(nmax, ("nmax",), minimum=1)
+        check_int(nmax, ("nmax",), minimum=1, maximum=LIMITS["seed"])
     raw = check_list(root["objects"], ("objects",), max_length=LIMITS["objects"])
     keys: list[ObjectKey] = []
     first_at: dict[ObjectKey, int] = {}
@@ -246,21 +249,14 @@ def _parse(data: Any) -> Scenario:
 
 
 def load_json(path: str | FsPath) -> Any:
-    """Read a JSON file; any failure becomes a one-line :class:`InputError` naming the file."""
+    """R020: read a JSON file strictly; any failure becomes a one-line :class:`InputError` naming the file."""
     name = str(path)
     try:
         with open(path, "rb") as fh:
             text = fh.read()
     except OSError as err:
         raise InputError(f"cannot read: {err.strerror or err}", source=name) from None
-    try:
-        return json.loads(text)
-    except UnicodeDecodeError:
-        raise InputError("is not UTF-8 text", source=name) from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"malformed JSON at line {err.lineno} column {err.colno}: {err.msg}", source=name) from None
-    except RecursionError:
-        raise InputError("JSON nested too deeply", source=name) from None
+    return parse_json_text(text, source=name)
 
 
 def load_scenario(path: str | FsPath) -> Scenario:
@@ -307,6 +303,16 @@ def dump_scenario(s: Scenario) -> str:
     return head + ',\n  "objects": [' + ("\n" + body + "\n  ]" if objects else "]") + "\n}\n"
 
 
+def compute_distinct_object_count(area: Area, top: int) -> int:
+    """R208: how many distinct objects (R301) an area holds: C (C - 1) ``top`` for C cells, n_i in 1..top.
+
+    >>> compute_distinct_object_count(Area(1, 2), 1)
+    2
+    """
+    cells = area.width * area.height
+    return cells * (cells - 1) * top
+
+
 def generate_scenario(
     agents: int,
     objects: int,
@@ -330,18 +336,21 @@ def generate_scenario(
     two such draws, ``"high"`` the larger (two calls, in that order).
     """
     if ndist not in NDISTS:
-        raise InputError(f"must be one of {', '.join(NDISTS)}, got {ndist!r:.40}", field="ndist")
+        raise InputError(f"must be one of {', '.join(NDISTS)}, got {get_json_text(ndist)}", field="ndist")
     check_int(agents, ("agents",), minimum=1, maximum=LIMITS["agents"])
     check_int(objects, ("objects",), minimum=0, maximum=LIMITS["objects"])
-    check_int(seed, ("seed",), minimum=0)
-    check_int(nmax, ("nmax",), minimum=1)
+    check_int(seed, ("seed",), minimum=0, maximum=LIMITS["seed"])
+    check_int(nmax, ("nmax",), minimum=1, maximum=LIMITS["seed"])
     compute_partition_shape(agents, area.width, area.height)
-    if area.width * area.height < 2:
+    if area.width * area.height < 2 and objects > 0:
         raise InputError("the area needs at least two cells to hold an object and its destination", field="area")
     import numpy as np  # R1950: loaded by the generator only, not by reading a scenario
-
-    rng = np.random.Generator(np.random.PCG64(seed))
     top = min(nmax, agents)
+    distinct = compute_distinct_object_count(area, top)
+    if objects > distinct:  # R208: the draw below could never end
+        raise InputError(f"asks for {objects} objects but a {area.width} x {area.height} area with n_i in "
+                         f"1..{top} holds only {distinct} distinct objects (R208)", field="objects")
+    rng = np.random.Generator(np.random.PCG64(seed))
     seen: set[ObjectKey] = set()
     keys: list[ObjectKey] = []
     while len(keys) < objects:

@@ -891,8 +891,11 @@ def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: 
                          design: Design | None = None, force: bool = False, formats=None,
                          store: str | os.PathLike | None = None) -> tuple[SweepReport, dict]:
     """R1940-R1949, R1974: run (or resume) the experiment and write the report folder."""
+    from ..outputs import check_outputs
+
     design = design or (QUICK if quick else PAPER)
     out = Path(out_dir)
+    check_outputs([out / "REPORT.md", out / "results.json"], force=force)  # R2210: refuse before the sweep
     unavailable = get_unavailable()
     tasks = build_tasks(design, unavailable)
     report = run_sweep(tasks, ResultStore(Path(store) if store else out / "tasks"), jobs=jobs, scheduler=scheduler,
