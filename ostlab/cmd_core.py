@@ -1,4 +1,4 @@
-"""Core commands: ``run``, ``schedule``, ``scenario generate``, ``spec draw``."""
+"""Core commands: ``run``, ``scenario generate``, ``spec draw``, ``bench`` (``schedule`` is in cmd_schedule)."""
 
 from __future__ import annotations
 
@@ -11,16 +11,18 @@ import click
 
 from .cli import dump_json
 from .cmd_faults import fault_options, resolve_fault_options
-from .inputs import load_problem, resolve_scenario
-from .refimpl.engine import RunOptions
-from .runner import RunRequest, execute_run
+from .inputs import resolve_scenario
 from .spec.errors import InputError
 from .spec.machines import PROTOCOLS, machine_to_dot
 from .spec.options import parse_protocol_options
 from .spec.scenario import dump_scenario, generate_scenario
 from .spec.world import Area
 
-__all__ = ["COMMANDS", "run_cmd", "schedule_cmd", "scenario_group", "spec_group", "format_summary"]
+__all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
+
+
+#: R1952: the engines of ``--engine`` (``runner.ENGINES``'s keys, named here so the CLI starts without them)
+ENGINE_NAMES = ("fast", "step")
 
 
 def format_summary(summary: dict, title: str) -> str:
@@ -63,7 +65,8 @@ EXIT_NEGATIVE = 1
 @click.argument("scenario", required=False, type=click.Path(dir_okay=False, allow_dash=True))
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)),
               help="Cooperation protocol.")
-@click.option("--engine", default="step", show_default=True, help="Simulation engine.")
+@click.option("--engine", default="fast", show_default=True, type=click.Choice(ENGINE_NAMES),
+              help="Simulation engine: fast (event-driven) or step (the reference, R606); the same events (R1952).")
 @click.option("--keyframe-interval", default=100, show_default=True, type=click.IntRange(1, None),
               help="Steps between keyframes in the event stream.")
 @click.option("--budget", type=click.IntRange(1, None), default=None,
@@ -93,6 +96,9 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     if no_trace and trace_path:
         raise InputError("cannot be combined with --trace (one says where to record, the other not to record)",
                          field="--no-trace")  # R2207
+    from .refimpl.engine import RunOptions
+    from .runner import RunRequest, execute_run
+
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
     extra = parse_protocol_options(protocol, given)
@@ -101,16 +107,19 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
                          extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
     request = RunRequest(s, options, engine)
-    from .progress import get_run_progress
+    from .progress import get_run_progress, is_progress_shown
+    from .runner import is_long_run
 
+    # R1955: the fast engine's bar (objects delivered) when asked, or for a long run by R2215's default
+    fast_bar = engine == "fast" and is_progress_shown(progress) and (progress is not None or is_long_run(s))
     with get_run_progress(request, progress) as watch:
         if no_trace:
-            result = execute_run(request, watch(None))
+            result = execute_run(request, watch(None), progress=fast_bar)
         else:
             from .recording import default_trace_path, record_run
 
             trace_path = trace_path or default_trace_path(scenario, protocol, extra)
-            result = record_run(request, trace_path, force=force, progress=watch)
+            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar)
     if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
@@ -119,17 +128,6 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
         click.echo(format_summary(result.summary, f"ostlab run --protocol {protocol}: {describe_scenario(s, scenario)}"))
     if result.summary.get("verdict") != "finished":
         sys.exit(EXIT_NEGATIVE)  # R2206 (click.exceptions.Exit is swallowed by OstlabGroup.main)
-
-
-@click.command("schedule")
-@click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
-def schedule_cmd(problem):
-    """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."""
-    from .refimpl.fastcoord import compute_schedule_fast
-    from .spec.coordination import schedule_to_json
-
-    p = load_problem(problem)
-    click.echo(dump_json(schedule_to_json(compute_schedule_fast(p))))  # R1506: equals compute_schedule
 
 
 @click.group("scenario")
@@ -233,4 +231,4 @@ def bench_cmd(ctx, name):
     run_benchmark(name, list(ctx.args))
 
 
-COMMANDS = [run_cmd, schedule_cmd, scenario_group, spec_group, bench_cmd]
+COMMANDS = [run_cmd, scenario_group, spec_group, bench_cmd]

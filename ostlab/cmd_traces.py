@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import tempfile
@@ -72,6 +73,7 @@ def verify_trace(path: str, *, context: int = 3):
         if reader.run_config.get("engine") == "model-checker":
             return verify_counterexample(path, reader, context=context)
         request = request_from_trace(reader)
+    request = dataclasses.replace(request, engine="step")  # R1952: checked against the reference engine
     fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ostlab-verify-")
     os.close(fd)
     try:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from .spec.coordination import Problem, parse_problem
 from .spec.jsontext import parse_json_text
 from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario, parse_scenario

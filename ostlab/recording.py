@@ -54,7 +54,7 @@ def default_trace_path(scenario_path: str | None, protocol: str, extra: tuple = 
 
 
 def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None, force: bool = False,
-               progress: Any = None) -> RunResult:
+               progress: Any = None, fast_progress: bool = False) -> RunResult:
     """R1216, R2201-R2204: run ``request`` and record every event to the trace at ``path``, atomically."""
     from .outputs import check_outputs, open_output
 
@@ -69,7 +69,7 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None,
     with open_output(path, "wb", checked=True) as fh:
         with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
                          keyframe_interval=request.options.keyframe_interval, stream=fh, **kwargs) as writer:
-            result = execute_run(request, writer if progress is None else progress(writer))
+            result = execute_run(request, writer if progress is None else progress(writer), progress=fast_progress)
     return result
 
 

@@ -6,6 +6,9 @@ This is the one place the root package connects ``refimpl`` (which emits events)
 
 from __future__ import annotations
 
+import gc
+import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +17,7 @@ from .refimpl.fastengine import run_scenario_fast
 from .spec.events import EventSink
 from .spec.scenario import Scenario
 
-__all__ = ["RunRequest", "execute_run", "ENGINES"]
+__all__ = ["RunRequest", "execute_run", "ENGINES", "is_long_run", "get_progress_bar", "paused_gc"]
 
 #: Engines by name (R1906): the reference step engine and the event-driven fast engine.
 ENGINES: dict[str, Any] = {"step": run_scenario, "fast": run_scenario_fast}
@@ -29,8 +32,8 @@ class RunRequest:
     engine: str = "step"
 
 
-def execute_run(request: RunRequest, sink: EventSink | None = None) -> RunResult:
-    """Run ``request`` with its engine, reporting events to ``sink``."""
+def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bool = False) -> RunResult:
+    """Run ``request`` with its engine, reporting events to ``sink``; ``progress`` shows a bar on stderr (R1955)."""
     try:
         engine = ENGINES[request.engine]
     except KeyError:
@@ -38,4 +41,48 @@ def execute_run(request: RunRequest, sink: EventSink | None = None) -> RunResult
 
         raise InputError(f"unknown engine {request.engine!r}; known: {', '.join(sorted(ENGINES))}",
                          field="--engine") from None
-    return engine(request.scenario, request.options, sink)
+    with paused_gc():
+        if progress and request.engine == "fast":
+            with get_progress_bar(request.scenario) as tick:
+                result = engine(request.scenario, request.options, sink, progress=tick)
+                tick(result.engine)  # the final count
+                return result
+        return engine(request.scenario, request.options, sink)
+
+
+@contextmanager
+def paused_gc():
+    """R1956: Python's cyclic garbage collector is paused during a run and resumed after it.
+
+    The engines' per-step garbage is acyclic (reference counting frees it), so the collector's
+    passes over the run's many live records only cost time (a third of a recorded fast run).
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+#: R1955: ``ostlab run`` shows progress by default when N * M is at least this (and stderr is a terminal)
+PROGRESS_WORK = 200_000
+
+
+def is_long_run(scenario: Scenario) -> bool:
+    """R1955: a run big enough to deserve a progress bar."""
+    return scenario.agents * len(scenario.objects) >= PROGRESS_WORK
+
+
+@contextmanager
+def get_progress_bar(scenario: Scenario):
+    """R1955: a tqdm bar on stderr counting the objects delivered, updated with the step reached."""
+    from tqdm import tqdm
+
+    with tqdm(total=len(scenario.objects), desc="ostlab run", unit="object", file=sys.stderr,
+              dynamic_ncols=True, mininterval=0.5) as bar:
+        def tick(engine) -> None:
+            bar.set_postfix_str(f"step {engine.step_no}", refresh=False)
+            bar.update(sum(o.delivered for o in engine.objects) - bar.n)
+        yield tick

@@ -82,6 +82,8 @@ class FastEngine(Engine):
         super().__init__(scenario, options, sink, channel)
         self.recording = not isinstance(self.sink, NullSink)
         self.coord_groups: dict[Any, _SharedRounds] = {}
+        self.known_lists: list[tuple[frozenset, list[ObjectKey]]] = []  # R1954: distinct CCP object tables
+        self.on_progress: Any = None  # R1955: called with the engine now and then while it runs
         self.by_target: dict[ObjectKey, set[int]] = {}
         self.fast_tables = {name: {s: [(t, ev, gd, ac, self._realize(t)) for t, ev, gd, ac in rows]
                                    for s, rows in table.items()} for name, table in self.tables.items()}
@@ -252,6 +254,17 @@ class FastEngine(Engine):
             agents = self.agents
             file_message = self.logic.file_message
 
+            if not self.recording and type(self.channel) is PerfectChannel:
+                # R1954: the perfect channel's delivery (R523) without records; a found is filed for all at once
+                file_batch = getattr(self.logic, "file_broadcast", None)
+                for msg in msgs:
+                    if file_batch is None or not file_batch(msg, hot):
+                        for r in msg.recipients:
+                            if file_message(agents[r], msg):
+                                hot.add(r)
+                    self.messages_delivered += len(msg.recipients)
+                return
+
             def receive(r: int, msg: Message) -> None:
                 if file_message(agents[r], msg):
                     hot.add(r)
@@ -386,7 +399,12 @@ class FastEngine(Engine):
     def run(self) -> RunResult:
         """R1901: the step engine's loop, jumping over quiet steps (same checks, same verdicts)."""
         first = True
+        progress, ticks = self.on_progress, 0
         while not self.is_over():
+            if progress is not None:  # R1955: every 256 interesting steps, the caller hears how far
+                ticks += 1
+                if ticks & 255 == 0:
+                    progress(self)
             if first:
                 t, due = 0, list(range(len(self.agents)))
                 first = False
@@ -512,12 +530,18 @@ def run_faulty_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink
     return FaultyFastEngine(scenario, options, sink, channel).run()
 
 
-def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None) -> RunResult:
+def run_scenario_fast(scenario: Scenario, options: RunOptions = RunOptions(), sink: EventSink | None = None,
+                      progress: Any = None) -> RunResult:
     """R1906, R1935: run ``scenario`` with the fast engine over the run's channel (the step engine for
-    protocols it lacks)."""
+    protocols it lacks).
+
+    ``progress``, if given, is called with the engine every so often (R1955; fault-free runs only).
+    """
     if not is_fast_supported(options.protocol):
         return run_scenario(scenario, options, sink)
     channel = make_channel(options)
     if get_fast_engine_class(channel) is FaultyFastEngine:
         return run_faulty_fast(scenario, options, sink, channel)
-    return FastEngine(scenario, options, sink, channel).run()
+    engine = FastEngine(scenario, options, sink, channel)
+    engine.on_progress = progress
+    return engine.run()

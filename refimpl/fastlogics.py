@@ -23,8 +23,9 @@ from ..spec.scenario import ObjectKey
 from ..spec.world import Cell, get_distance
 from ..spec.world import get_position_after as _get_position_after
 from .ccp import CCPLogic, compute_coordination_start
+from .fastcoord import SharedRounds
 from .hcp import FREE_MOTION, HCPLogic
-from .channel import INF
+from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
@@ -119,78 +120,8 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     return [float("inf") if v >= big else int(v) for v in first.tolist()]
 
 
-class _SharedRounds:
-    """R1905: CCP's coordination (R702-R706) computed once for every replica fed the same inputs."""
-
-    def __init__(self, keys: list[ObjectKey], base_cost: int | list[int], locations: list[Cell], n: int,
-                 moves: int = 8):
-        # base_cost: the common CA_j (R703), or one CA_j per agent (a ccp-batch batch, R1912)
-        self.keys = keys
-        m = len(keys)
-        self.n = n
-        self.lx = np.array([k[0] for k in keys], dtype=np.int64)
-        self.ly = np.array([k[1] for k in keys], dtype=np.int64)
-        self.carry = [get_distance((k[0], k[1]), (k[2], k[3]), moves) for k in keys]
-        self.combine = np.add if moves == 4 else np.maximum  # R106
-        self.need = [k[4] for k in keys]
-        self.cost = np.full(n, base_cost, dtype=np.int64)
-        self.ax = np.array([c[0] for c in locations], dtype=np.int64)
-        self.ay = np.array([c[1] for c in locations], dtype=np.int64)
-        self.big = np.int64(1 << 62)
-        self.masked = np.zeros(m, dtype=np.int64)  # 0 = unscheduled, big = scheduled
-        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
-        self.rounds: list[tuple] = []  # round -> (ballot_keys, opt, threshold, assigned, start, finish)
-        self.current = self._select(list(range(n))) if m else [None] * n
-        self.selections.append(list(self.current))
-
-    def _select(self, agents: list[int]) -> list[int]:
-        """R704 (1): each agent's unscheduled object with the smallest (C_ij, i)."""
-        idx = np.array(agents, dtype=np.int64)
-        c = (self.cost[idx][:, None]
-             + self.combine(np.abs(self.lx[None, :] - self.ax[idx][:, None]),
-                          np.abs(self.ly[None, :] - self.ay[idx][:, None]))
-             + self.masked[None, :])
-        return c.argmin(axis=1).tolist()
-
-    def get_round(self, k: int) -> tuple:
-        """The closing of round ``k``: Opt, M_opt, its agents, start and finish (R704-R705)."""
-        while len(self.rounds) <= k:
-            self._close()
-        return self.rounds[k]
-
-    def _close(self) -> None:
-        sel = self.current
-        cands = sorted(set(sel))
-        ci = np.array(cands, dtype=np.int64)
-        reach = self.cost[None, :] + self.combine(np.abs(self.lx[ci][:, None] - self.ax[None, :]),
-                                                np.abs(self.ly[ci][:, None] - self.ay[None, :]))
-        order = np.argsort(reach, axis=1, kind="stable")  # ties: lower agent id first
-        best = None
-        for row, i in enumerate(cands):
-            th = int(reach[row, order[row, self.need[i] - 1]])
-            if best is None or (th, i) < best[:2]:
-                best = (th, i, row)
-        th, opt, row = best
-        agents = sorted(order[row, : self.need[opt]].tolist())
-        finish = th + self.carry[opt]
-        dest = self.keys[opt]
-        for j in agents:
-            self.cost[j] = finish
-            self.ax[j], self.ay[j] = dest[2], dest[3]
-        self.masked[opt] = self.big
-        ballot = [(j, self.keys[s]) for j, s in enumerate(sel)]
-        self.rounds.append((ballot, opt, th, tuple(agents), th, finish))
-        if len(self.rounds) < len(self.keys):
-            redo = sorted(set(agents) | {j for j, s in enumerate(sel) if s == opt})
-            nxt = list(sel)
-            for j, s in zip(redo, self._select(redo)):
-                nxt[j] = s
-            self.current = nxt
-            self.selections.append(nxt)
-
-    @property
-    def makespan(self) -> int:
-        return int(self.cost.max())
+#: R1905, R1953: CCP's coordination computed once for every replica fed the same inputs
+_SharedRounds = SharedRounds
 
 
 def init_sense_plan(engine, a: Agent) -> None:
@@ -256,14 +187,47 @@ class FastCCPLogic(CCPLogic):
         super().file_message(a, msg)
         return msg.kind == "search_done"
 
+    def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
+        """R1954: file a ``found`` or ``search_done`` into every recipient's table at once, as
+        file_message would one by one (a ``search_done`` recipient joins ``hot``, R1902); False for
+        other kinds, or when a subclass files its own way."""
+        if type(self).file_message is not FastCCPLogic.file_message:
+            return False
+        agents = self.engine.agents
+        p = msg.payload
+        if msg.kind == "found":
+            key = p["object"]
+            for r in msg.recipients:
+                agents[r].mem["known"].add(key)
+            return True
+        if msg.kind == "search_done":
+            entry, sender = (p["step"], p["position"]), msg.sender
+            for r in msg.recipients:
+                agents[r].mem["roster"][sender] = entry
+            hot.update(msg.recipients)
+            return True
+        return False
+
     # -- coordination on shared rounds (R1905) ---------------------------------------------
     def action_start_coordination(self, a: Agent) -> None:
         m = a.mem
-        keys = sorted(m["known"])
+        known_lists = self.engine.known_lists  # R1954: replicas that know the same objects share one list
+        for token, (known, keys) in enumerate(known_lists):
+            if known == m["known"]:
+                break
+        else:
+            token, keys = len(known_lists), sorted(m["known"])
+            known_lists.append((frozenset(m["known"]), keys))
         start = self.get_coordination_start(a)
         roster = m["roster"]
-        locations = [tuple(roster[j][1]) for j in range(self.n)]
-        sig = (start, tuple(keys), tuple(locations))
+        rosters = self.engine.__dict__.setdefault("roster_lists", [])  # R1954: as the object tables
+        for place, (seen, locations) in enumerate(rosters):
+            if seen == roster:
+                break
+        else:
+            place, locations = len(rosters), [tuple(roster[j][1]) for j in range(self.n)]
+            rosters.append((dict(roster), locations))
+        sig = (start, token, place)
         groups = self.engine.coord_groups
         if sig not in groups:
             groups[sig] = _SharedRounds(keys, start + self.get_coordination_length(len(keys)), locations, self.n,
@@ -272,7 +236,7 @@ class FastCCPLogic(CCPLogic):
         m["group"] = g
         m["coord_start"] = start
         m["key_of"] = keys
-        m["id_of"] = {k: i for i, k in enumerate(keys)}
+        m["id_of"] = g.id_of
         m["replica"] = None
         m["round"] = 0
         if keys:
@@ -381,7 +345,11 @@ class FastCCPLogic(CCPLogic):
                     or msg.payload["object"] != g.keys[sel[j]]):
                 return False
         del e.pending[s]
-        e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
+        rec = e.recording
+        if not rec and type(e.channel) is PerfectChannel:  # R1954: R523's delivery, nothing to record or file
+            e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
+        else:
+            e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
         rec = e.recording
         sink = e.sink
         ballot, opt, threshold, agents, start, finish = g.get_round(k)
@@ -414,7 +382,47 @@ class FastCCPLogic(CCPLogic):
         for a in e.agents:
             e.wake_at[a.id] = s + lat
             heapq.heappush(e.wake_heap, (s + lat, a.id))
+        if not rec:
+            self.skip_quiet_rounds(s, k + 1)
         return True
+
+    def skip_quiet_rounds(self, s: int, r: int) -> None:
+        """R1954: without a sink, jump over the rounds that would close in lockstep, as one step.
+
+        Round ``r``'s selections were sent at step ``s`` and nothing else is in flight: every later
+        non-final round closes ``latency`` steps after the previous one, exactly as
+        :meth:`process_round_step` would close it, and emits nothing without a sink.  Only the
+        counters move; the run resumes with round ``r2``'s selections in flight, sent at ``t - lat``.
+        """
+        e = self.engine
+        lat = self.latency
+        if lat < 1 or len(e.pending) != 1 or type(e.channel) is not PerfectChannel or e.get_next_layer_step() != INF:
+            return
+        g: _SharedRounds = e.agents[0].mem["group"]
+        r2, t = r, s + lat  # round r2's selections are in flight, due at t
+        while r2 + 1 < len(g.keys) and t <= e.budget:
+            g.close_rounds(r2)  # round r2 closes at step t
+            r2 += 1
+            t += lat
+        skipped = r2 - r
+        if not skipped:
+            return
+        n = self.n
+        del e.pending[s + lat]
+        e.messages_delivered += skipped * sum(len(e.get_broadcast_recipients(j)) for j in range(n))
+        e.messages_sent += (skipped - 1) * n  # rounds r+1 .. r2-1; round r2's are sent below
+        e.next_message_id += (skipped - 1) * n
+        e.step_no = t - lat
+        sel, keys = g.selections[r2], g.keys
+        for a in e.agents:
+            m = a.mem
+            m["round"] = r2
+            m["selection"] = keys[sel[a.id]]
+            m["deadline"] = t
+            e.send(a, "select", {"round": r2, "object": m["selection"]})
+            e.wake_at[a.id] = t
+            heapq.heappush(e.wake_heap, (t, a.id))
+        e.step_no = t - lat + 1
 
     # -- carrier counts: who must look again (R1902) -------------------------------------------
     def action_take_next_object(self, a: Agent) -> None:
@@ -459,8 +467,19 @@ class FastCCPLogic(CCPLogic):
         if e.pending or e.step_no == 0:
             return None
         final = e.motion_final
-        live = [a for a in e.agents if a.modules["motion"] not in final]
-        if not live or any(self.is_active(a) for a in live):
+        agents = e.agents
+        hint = self.__dict__.get("active_hint", 0)  # R1954: the last active agent found is checked first
+        a = agents[hint]
+        if a.modules["motion"] not in final and self.is_active(a):
+            return None
+        live = False
+        for a in agents:
+            if a.modules["motion"] not in final:
+                if self.is_active(a):
+                    self.active_hint = a.id
+                    return None
+                live = True
+        if not live:
             return None
         return super().detect_deadlock()
 
