@@ -39,8 +39,6 @@ PROTOCOLS = {"ccp", "ccp-coordinator", "ccp-batch", "hcp"}
 #: the vector that would.  The test below requires each to be *still* undetected, so that a vector
 #: which closes a hole forces its entry out of this list (the list only shrinks).
 CORPUS_HOLES = {
-    "batch-default-size-five": "a ccp-batch run vector without batch_size (R1420); the reference trace of one "
-                               "(n=2, m=8, seed 0, 10 x 6) is refused by the validator today (see vectors.py)",
 }
 
 #: Validator holes: mutants whose runs differ from the reference (detected) but that the run or agent

@@ -614,7 +614,7 @@ def check_summary(events: list[Event], summary: dict | None, scenario, protocol:
         expect("coordination_end", None if start is None else
                start + (2 if protocol == "ccp-coordinator" else 1) * m * scenario.latency)
     elif protocol == "ccp-batch":
-        expect("batch_size", (options or {}).get("batch_size"))
+        expect("batch_size", (options or {}).get("batch_size", 4))  # R1403, R1420: K, default 4
     if verdict == "finished" and "detail" in rec:
         out.append("R1107: a finished run's summary has a detail")
     if verdict != "finished" and not isinstance(rec.get("detail"), dict):

@@ -311,9 +311,6 @@ def _run_vectors() -> tuple[list[dict], dict[str, bytes]]:
 # the scenarios were searched for one on which the named mutant's event stream differs.
 
 #: (name, description, protocol, protocol options, scenario arguments, keyframe interval, mutant killed)
-#: (A ccp-batch vector without batch_size, which kills batch-default-size-five with the scenario
-#: n=2, m=8, seed=0, nmax=2, 10 x 6, waits for the validator: on that reference trace it reports the
-#: summary's batch_size 4 against None, and two schedules adopted in one step, R1423.)
 JS_RUN_VECTORS: list[tuple[str, str, str, dict, dict, int, str]] = [
     ("hcp-offer-by-stamp", "HCP: a free agent holding two requests offers to the smaller stamp, not the smaller "
      "requester id (R1322)", "hcp", {}, dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), 10,
@@ -323,6 +320,9 @@ JS_RUN_VECTORS: list[tuple[str, str, str, dict, dict, int, str]] = [
      dict(n=4, m=8, seed=34, nmax=4, w=12, h=8, lat=2), 10, "hcp-abandon-offers-first"),
     ("hcp-settle-restart", "HCP: the settle phase restarts from the lowest id after every firing agent (R1823)",
      "hcp", {}, dict(n=3, m=5, seed=10, nmax=3, w=10, h=8), 10, "settle-whole-pass"),
+    ("ccp-batch-default-size", "ccp-batch without protocol options: the batch size is the default K = 4 "
+     "(R1403, R1420) and the summary reports it; the complete schedule is reported once more (R1423)",
+     "ccp-batch", {}, dict(n=2, m=8, seed=0, nmax=2, w=10, h=6), 10, "batch-default-size-five"),
 ]
 
 
