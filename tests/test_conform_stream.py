@@ -154,3 +154,25 @@ def test_random_reference_runs_break_no_rule_R1863_R1864():
         assert check_trace(sink.events, result.summary, expect, protocol, s, options) == [], (protocol, popts, i)
         checked += 1
     assert checked == 28
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_sensing_finds_every_object_in_range_in_its_step_R404_R1304_R1882(protocol, extra):
+    """The reference's finds are exactly what R404 (and R1304's SWEEPING guard) require; a find moved
+    to the next step and a find of an object out of range are refused (negative controls)."""
+    s, ev, summary, engine = _run(protocol, extra)
+    kf = engine.keyframe()
+    assert check_keyframes(ev, s, protocol, 5, summary["steps"], kf) == []
+    i = next(k for k, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "found" and e[1] > 0
+             and not any(x[0] == "keyframe" and x[1] == e[1] + 1 for x in ev))
+    t, step, r = ev[i]
+    rest = ev[:i] + ev[i + 1:]
+    j = next(k for k, e in enumerate(rest) if e[1] > step)
+    late = rest[:j] + [(t, step + 1, dict(r, step=step + 1))] + rest[j:]
+    assert check_keyframes(late, s, protocol, 5, summary["steps"], kf)[0].startswith(
+        f"R404: step {step}: agent {r['agents'][0]} finds objects []")
+    first = next(k for k, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "found")
+    t, step, r = ev[first]
+    other = next(o.id for o in s.objects if o.id != r["object"])
+    early = ev[:first] + [(t, step, dict(r, object=other))] + ev[first:]
+    assert any(v.startswith("R404: ") for v in check_keyframes(early, s, protocol, 5, summary["steps"], kf))

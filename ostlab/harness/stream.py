@@ -45,7 +45,7 @@ __all__ = [
 Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
-RULES_CHECKED = ("R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
+RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
                  "R1205", "R1206", "R1207", "R1321")
 
 
@@ -387,13 +387,19 @@ def check_keyframes(events: list[Event], scenario, protocol: str, interval: int,
     state: dict | None = None
     pending: list[tuple[str, dict]] = []
     current = 0
+    sense = _Sensing(scenario, protocol, p)
 
     def advance(to_step: int) -> None:
         nonlocal pending
         while state["step"] < to_step:
             if state["step"] == current:
+                out.extend(sense.check(state, pending))
                 process_step_events(state, pending, ctx)
                 pending = []
+            else:
+                out.extend(sense.check(state, []))
+            if out:
+                return
             process_move_phase(state, ctx)
             state["step"] += 1
 
@@ -403,6 +409,8 @@ def check_keyframes(events: list[Event], scenario, protocol: str, interval: int,
                 break
             if state is not None and step != current:
                 advance(step)
+                if out:
+                    return out
                 current = step
             if topic == TOPIC_SENT and state is not None and isinstance(r.get("payload"), dict) \
                     and "position" in r["payload"]:
@@ -431,9 +439,59 @@ def check_keyframes(events: list[Event], scenario, protocol: str, interval: int,
                 continue
             if state is not None:
                 pending.append((topic, r))
+        if state is not None and state["step"] == current:
+            out.extend(sense.check(state, pending))  # the last step's finds
     except (KeyError, TypeError, ValueError, IndexError) as err:
         out.append(f"R1106: the events cannot be replayed onto the keyframes ({type(err).__name__}: {err})")
     return out
+
+
+class _Sensing:
+    """R404, R1304 (CONFORMANCE.md R1882): at the start of each step in which an agent senses (CCP
+    family: its search module is not in a final state; HCP: its motion module is SWEEPING), it finds
+    exactly the objects of its own subarea within Chebyshev distance r of its position that it has
+    not found before, in key order; in any other step it finds nothing."""
+
+    def __init__(self, scenario, protocol: str, p) -> None:
+        from ..spec.search import is_sensed
+
+        self.is_sensed = is_sensed
+        self.r = scenario.sensor_range
+        self.hcp = protocol == "hcp"
+        self.final_search = p.module("search").final
+        self.objects = {o.id: o for o in scenario.objects}
+        self.unfound: dict[int, list] = {j: [] for j in range(scenario.agents)}
+        for o, owner in zip(scenario.objects, scenario.object_owners):
+            self.unfound[owner].append(o)
+        for j in self.unfound:
+            self.unfound[j].sort(key=lambda o: o.key)
+
+    def check(self, state: dict, events: list[tuple[str, dict]]) -> list[str]:
+        """The violations of one step: ``state`` is the configuration at its start, ``events`` its events."""
+        step = state["step"]
+        found: dict[int, list] = {}
+        for topic, r in events:
+            if topic == TOPIC_OBJECT and r.get("event") == "found" and len(r.get("agents") or []) == 1:
+                found.setdefault(r["agents"][0], []).append(r.get("object"))
+        out: list[str] = []
+        for a in state["agents"]:
+            j = a["id"]
+            if j not in self.unfound:
+                continue
+            modules = a.get("modules") or {}
+            senses = modules.get("motion") == "SWEEPING" if self.hcp else modules.get("search") not in self.final_search
+            pos = tuple(a["position"])
+            want = [o.id for o in self.unfound[j] if self.is_sensed(pos, o.location, self.r)] if senses else []
+            got = found.get(j, [])
+            if got != want:
+                why = (f"it senses at {list(pos)} (range {self.r}) the unfound objects {want} of its subarea, in key "
+                       f"order" if senses else "it does not sense in this step")
+                out.append(f"R404: step {step}: agent {j} finds objects {got}; {why}")
+                return out
+            if want:
+                gone = set(want)
+                self.unfound[j] = [o for o in self.unfound[j] if o.id not in gone]
+        return out
 
 
 # -- R605, R1108: the order of events within a step --------------------------------------------------

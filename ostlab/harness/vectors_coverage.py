@@ -484,13 +484,33 @@ INVALID_TRACES_HCP: list[tuple[str, str, str, Callable | None, Callable | None]]
 ]
 
 
+def _found_a_step_late(ev: list) -> list:
+    """The first find after step 0 reported in the next step (after that step's deliveries)."""
+    out = list(ev)
+    i = next(i for i, e in enumerate(out) if e[0] == "object" and e[2]["event"] == "found" and e[1] > 0)
+    t, s, r = out.pop(i)
+    nxt = [k for k in range(i, len(out)) if out[k][1] == s + 1]
+    j = next((k for k in nxt if out[k][0] not in ("keyframe", "message_delivered")), nxt[-1] + 1 if nxt else
+             next(k for k in range(i, len(out)) if out[k][1] > s))
+    out.insert(j, (t, s + 1, dict(r, step=s + 1)))
+    return out
+
+
+#: R1870: invalid traces added after the HCP base's, on INVALID_BASE again (numbering continues).
+INVALID_TRACES_MORE: list[tuple[str, str, str, Callable | None, Callable | None]] = [
+    ("object-found-a-step-late", "R404", "an object within range found one step after the agent stands there",
+     _found_a_step_late, None),
+]
+
+
 def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
     from .checks import compute_events_digest
     from .run_level import judge_trace_events
 
     bases = [("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10),
-              INVALID_TRACES_HCP)]
+              INVALID_TRACES_HCP),
+             ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES_MORE)]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
