@@ -176,3 +176,25 @@ def test_sensing_finds_every_object_in_range_in_its_step_R404_R1304_R1882(protoc
     other = next(o.id for o in s.objects if o.id != r["object"])
     early = ev[:first] + [(t, step, dict(r, object=other))] + ev[first:]
     assert any(v.startswith("R404: ") for v in check_keyframes(early, s, protocol, 5, summary["steps"], kf))
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS[:3])
+def test_a_decision_comes_before_the_next_rounds_select_R705_R1108_R1883(protocol, extra):
+    """close_round reports the decision, then selects for the next round; the reference keeps that
+    order and a decision moved after the next select is refused (negative control)."""
+    from ostlab.harness.stream import check_records
+
+    s, ev, _, _ = _run(protocol, extra)
+    assert not [v for v in check_records(ev, s, protocol) if v.startswith("R1108")]
+    swapped = None
+    for i, (t, step, r) in enumerate(ev):
+        nxt = [k for k in range(i + 1, len(ev)) if ev[k][1] == step and ev[k][0] == "message_sent"
+               and ev[k][2]["kind"] == "select" and ev[k][2]["from"] == r.get("agent")]
+        if t == "decision" and nxt:
+            swapped = ev[:i] + ev[i + 1:nxt[0] + 1] + [ev[i]] + ev[nxt[0] + 1:]
+            break
+    if swapped is None:  # ccp-coordinator: agent 0 decides and sends results, never selects after a decision
+        assert protocol == "ccp-coordinator"
+        return
+    assert any(v.startswith(f"R1108: step {ev[i][1]}: agent {ev[i][2]['agent']} selects for round")
+               for v in check_records(swapped, s, protocol))

@@ -187,7 +187,11 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
     first_found: dict[int, tuple[int, int]] = {}  # object -> (step, finder) of its first find
     helps_of: dict[int, dict[int, int]] = {}  # HCP requester -> attempt -> object
     announced: dict[tuple[int, int], list[int]] = {}  # (sender, step) -> objects of its found messages
-    for topic, step, r in events:
+    late_decisions: dict[int, list[tuple[int, dict]]] = {}  # per agent: (event index, decision)
+    for i, (t, s, r) in enumerate(events):
+        if t == TOPIC_DECISION:
+            late_decisions.setdefault(r.get("agent"), []).append((i, r))
+    for pos, (topic, step, r) in enumerate(events):
         where = f"step {step}"
         if topic == TOPIC_DECISION:
             decided.setdefault(r.get("agent"), []).append(
@@ -267,6 +271,12 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
                     out.append(f"R501: {where}: agent {j}'s search_done says it found {pay.get('found')} objects; "
                                f"its found events say {len(found_by.get(j, []))}")
             elif kind == "select":
+                rnd = pay.get("round")
+                stale = [d.get("round") for s2, d in late_decisions.get(j, []) if s2 > pos and isinstance(rnd, int)
+                         and isinstance(d.get("round"), int) and d.get("round") < rnd]
+                if stale:  # R705, R1108: close_round reports the decision, then selects for the next round
+                    out.append(f"R1108: {where}: agent {j} selects for round {rnd} before it reports its decision "
+                               f"of round {stale[0]} (a round's decision comes before the next round's select)")
                 for a in sorted(set((r.get("to") or []) + [j])):
                     later = [d for s2, d in decisions.get((a, pay.get("round")), []) if s2 >= step]
                     if not later and any(k[0] == a for k in decisions):

@@ -496,10 +496,25 @@ def _found_a_step_late(ev: list) -> list:
     return out
 
 
+def _select_before_decision(ev: list) -> list:
+    """An agent's first decision that is followed by its next round's select, reported after that select."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "decision":
+            j = next((k for k in range(i + 1, len(out)) if out[k][1] == s and out[k][0] == "message_sent"
+                      and out[k][2]["kind"] == "select" and out[k][2]["from"] == r["agent"]), None)
+            if j is not None:
+                out.insert(j, out.pop(i))
+                return out
+    raise AssertionError("no decision followed by a select")
+
+
 #: R1870: invalid traces added after the HCP base's, on INVALID_BASE again (numbering continues).
 INVALID_TRACES_MORE: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("object-found-a-step-late", "R404", "an object within range found one step after the agent stands there",
      _found_a_step_late, None),
+    ("select-before-decision", "R1108", "a round's decision reported after the next round's select",
+     _select_before_decision, None),
 ]
 
 
