@@ -198,3 +198,19 @@ def test_a_decision_comes_before_the_next_rounds_select_R705_R1108_R1883(protoco
         return
     assert any(v.startswith(f"R1108: step {ev[i][1]}: agent {ev[i][2]['agent']} selects for round")
                for v in check_records(swapped, s, protocol))
+
+
+def test_an_outranked_requester_abandons_R1331_R1884():
+    """Under priority the reference abandons when outranked; with its outranked rows left out the
+    check refuses the stream (negative control); other schemes are not checked for it."""
+    from ostlab.harness.stream import check_priority
+
+    s = generate_scenario(agents=3, objects=5, seed=8, nmax=3, area=Area(10, 8))
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),), keyframe_interval=20), sink)
+    ev = list(sink.events)
+    assert any(e[0] == "fsa" and e[2]["event"] == "outranked" for e in ev)
+    assert check_priority(ev, s, "hcp", {"deadlock": "priority"}) == []
+    kept = [e for e in ev if not (e[0] == "fsa" and e[2]["event"] == "outranked")]
+    assert check_priority(kept, s, "hcp", {"deadlock": "priority"})[0].startswith("R1331: step ")
+    assert check_priority(kept, s, "hcp", {"deadlock": "timeout"}) == []

@@ -45,7 +45,6 @@ CORPUS_HOLES = {
 #: level still judges `valid` (R1815, R1881), so the suite passes; each with the check that would fail
 #: them.  Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
 VALIDATOR_HOLES = {
-    "hcp-priority-never-abandons": "under priority an outranked requester short of partners abandons (R1331)",
     "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R606 c, R1823)",
     "hcp-abandon-offers-first": "an abandonment releases partners before unanswered offers (R1326; run/js-002)",
     "agent-senses-other-subareas": "an agent-level check that a played agent finds only its own subarea's objects "

@@ -46,7 +46,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207", "R1321")
+                 "R1205", "R1206", "R1207", "R1321", "R1331")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -690,6 +690,70 @@ def check_summary(events: list[Event], summary: dict | None, scenario, protocol:
     return out
 
 
+def check_priority(events: list[Event], scenario, protocol: str, options: dict | None = None) -> list[str]:
+    """R1331, R1351, R1313 (CONFORMANCE.md R1884): under HCP's ``priority`` scheme, a requester whose
+    comm module is REQUESTING, short of partners (fewer accepts of its open attempt than n_i - 1) and
+    holding a help request with a smaller stamp than its own (R1322, R1313: from the ``help``'s
+    delivery until that attempt's ``closed`` or a ``release`` of it arrives) fires ``outranked`` in its
+    comm turn: its first comm row of the step is ``REQUESTING --outranked--> LISTENING``."""
+    if protocol != "hcp" or (options or {}).get("deadlock", "priority") != "priority":
+        return []
+    objects = {o.id: o for o in scenario.objects}
+    sent: dict[int, dict] = {}
+    comm: dict[int, str] = {}
+    held: dict[int, dict[int, tuple[list, int]]] = {j: {} for j in range(scenario.agents)}
+    own: dict[int, dict] = {}  # requester -> {attempt, stamp, need, accepted}
+    out: list[str] = []
+    by_step: dict[int, list[Event]] = {}
+    for e in events:
+        if e[0] != TOPIC_SUMMARY:
+            by_step.setdefault(e[1], []).append(e)
+
+    def outranked(j: int) -> bool:
+        o = own.get(j)
+        if comm.get(j) != "REQUESTING" or o is None or o["accepted"] >= o["need"]:
+            return False
+        return any(list(st) < list(o["stamp"]) for st, _ in held[j].values())
+
+    for step in sorted(by_step):
+        turned: set[int] = set()
+        for topic, _, r in by_step[step]:
+            if topic == TOPIC_DELIVERED:
+                msg = sent.get(r.get("id")) or {}
+                pay, frm, to = msg.get("payload") or {}, r.get("from"), r.get("to")
+                if to not in held:
+                    continue
+                if r.get("kind") == "help":
+                    held[to][frm] = (pay.get("stamp") or [], pay.get("attempt"))
+                elif r.get("kind") in ("closed", "release") and held[to].get(frm, (None, None))[1] == pay.get("attempt"):
+                    del held[to][frm]
+            elif topic == TOPIC_SENT:
+                sent[r.get("id")] = r
+                j, pay = r.get("from"), r.get("payload") or {}
+                if r.get("kind") == "help":
+                    o = objects.get(pay.get("object"))
+                    own[j] = {"attempt": pay.get("attempt"), "stamp": pay.get("stamp") or [],
+                              "need": (o.agents_needed - 1) if o else 0, "accepted": 0}
+                elif r.get("kind") == "accept" and j in own and pay.get("attempt") == own[j]["attempt"]:
+                    own[j]["accepted"] += 1
+            elif topic == TOPIC_FSA and r.get("module") == "comm":
+                j = r.get("agent")
+                if j not in turned:
+                    turned.add(j)
+                    if outranked(j) and r.get("event") != "outranked":
+                        out.append(f"R1331: step {step}: agent {j} is short of partners for its request "
+                                   f"{own[j]['stamp']} and holds a request with a smaller stamp, but its comm row is "
+                                   f"{r.get('from')} --{r.get('event')}--> {r.get('to')}, not outranked")
+                        return out
+                comm[j] = r.get("to")
+        for j in sorted(held):
+            if j not in turned and outranked(j):
+                out.append(f"R1331: step {step}: agent {j} is short of partners for its request {own[j]['stamp']} and "
+                           f"holds a request with a smaller stamp, but it does not abandon")
+                return out
+    return out
+
+
 def check_stream(events: list[Event], summary: dict | None, scenario, protocol: str, interval: int,
                  budget: int, initial: dict | None, options: dict | None = None) -> list[str]:
     """R1863-R1867, R1878: every rule of the event stream besides R1815's tables and properties."""
@@ -699,6 +763,7 @@ def check_stream(events: list[Event], summary: dict | None, scenario, protocol: 
     out += check_step_order(events, protocol)
     out += check_records(events, scenario, protocol)
     out += check_keyframes(events, scenario, protocol, interval, steps, initial)
+    out += check_priority(events, scenario, protocol, options)
     return out
 
 

@@ -518,6 +518,23 @@ INVALID_TRACES_MORE: list[tuple[str, str, str, Callable | None, Callable | None]
 ]
 
 
+#: R1870: an HCP priority run with an abandonment (run/007's scenario), for R1331's invalid trace.
+INVALID_BASE_HCP_PRIORITY = dict(n=3, m=5, seed=8, nmax=3, w=10, h=8)
+
+
+def _never_abandons(ev: list) -> list:
+    """The first ``outranked`` comm row left out: the outranked requester stays REQUESTING that step."""
+    return _edit_first(ev, lambda i, e: e[0] == "fsa" and e[2]["module"] == "comm" and e[2]["event"] == "outranked",
+                       lambda out, i: out.pop(i))
+
+
+#: R1870: invalid traces of the HCP priority base.
+INVALID_TRACES_HCP_PRIORITY: list[tuple[str, str, str, Callable | None, Callable | None]] = [
+    ("outranked-requester-does-not-abandon", "R1331", "under priority, a requester short of partners that holds a "
+     "request with a smaller stamp does not abandon in its comm turn", _never_abandons, None),
+]
+
+
 def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
     from .checks import compute_events_digest
     from .run_level import judge_trace_events
@@ -525,7 +542,9 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
     bases = [("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10),
               INVALID_TRACES_HCP),
-             ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES_MORE)]
+             ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES_MORE),
+             ("invalid/run-000-reference-hcp-priority", INVALID_BASE_HCP_PRIORITY,
+              _options("hcp", {"deadlock": "priority"}, 20), INVALID_TRACES_HCP_PRIORITY)]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
