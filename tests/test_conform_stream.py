@@ -214,3 +214,17 @@ def test_an_outranked_requester_abandons_R1331_R1884():
     kept = [e for e in ev if not (e[0] == "fsa" and e[2]["event"] == "outranked")]
     assert check_priority(kept, s, "hcp", {"deadlock": "priority"})[0].startswith("R1331: step ")
     assert check_priority(kept, s, "hcp", {"deadlock": "timeout"}) == []
+
+
+def test_an_abandonment_releases_partners_then_offers_then_closes_R1326_R1885():
+    """The reference's abandonments keep R1326's order; with an accepted partner's and an unanswered
+    offer's releases swapped the check refuses the stream (negative control)."""
+    from ostlab.harness.stream import check_abandon_order
+    from ostlab.harness.vectors_coverage import INVALID_BASE_HCP_ABANDON, _abandon_releases_swapped, _scenario
+
+    s = _scenario(**INVALID_BASE_HCP_ABANDON)
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),), keyframe_interval=10), sink)
+    ev = list(sink.events)
+    assert check_abandon_order(ev, "hcp") == []
+    assert check_abandon_order(_abandon_releases_swapped(ev), "hcp")[0].startswith("R1326: step 89: agent 1 abandons")

@@ -46,7 +46,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207", "R1321", "R1331")
+                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -754,6 +754,61 @@ def check_priority(events: list[Event], scenario, protocol: str, options: dict |
     return out
 
 
+def check_abandon_order(events: list[Event], protocol: str) -> list[str]:
+    """R1326, R1331, R1332 (CONFORMANCE.md R1885): an HCP abandonment (comm ``outranked`` or
+    ``timed_out``) sends, as the messages logged just before its row, ``release`` to the partners
+    accepted for the open attempt in acceptance order, then ``release`` to each offer delivered to
+    the requester and not yet answered, in arrival order, then the ``closed`` broadcast."""
+    if protocol != "hcp":
+        return []
+    events = [e for e in events if e[0] != TOPIC_SUMMARY]
+    sent: dict[int, dict] = {}
+    attempt: dict[int, Any] = {}
+    accepted: dict[int, list[int]] = {}
+    offers: dict[int, list[tuple[int, Any]]] = {}  # requester -> unanswered (offerer, attempt), arrival order
+    out: list[str] = []
+    abandons: dict[int, int] = {}  # index of a block's first message -> index of its abandon row
+    for i, (topic, _, r) in enumerate(events):
+        if topic == TOPIC_FSA and r.get("module") == "comm" and r.get("event") in ("outranked", "timed_out"):
+            k = i
+            while k > 0 and events[k - 1][0] == TOPIC_SENT and events[k - 1][2].get("from") == r.get("agent"):
+                k -= 1
+            abandons[k] = i
+    for i, (topic, step, r) in enumerate(events):
+        if i in abandons:  # the expectation is the state before the abandonment's own messages
+            f = events[abandons[i]][2]
+            j = f.get("agent")
+            got = [(e[2].get("kind"), e[2].get("to"), (e[2].get("payload") or {}).get("attempt"))
+                   for e in events[i:abandons[i]]]
+            a = attempt.get(j)
+            want = ([("release", [p], a) for p in accepted.get(j, [])]
+                    + [("release", [o], oa) for o, oa in offers.get(j, []) if o not in accepted.get(j, [])]
+                    + [("closed", None, a)])
+            if len(got) != len(want) or any(g[0] != w[0] or g[2] != w[2] or (w[1] is not None and g[1] != w[1])
+                                            for g, w in zip(got, want)):
+                out.append(f"R1326: step {step}: agent {j} abandons attempt {a} sending {got}; expected releases to "
+                           f"its accepted partners in acceptance order, then to its unanswered offers in arrival "
+                           f"order, then closed: {want}")
+                return out
+        if topic == TOPIC_SENT:
+            sent[r.get("id")] = r
+            j, kind, pay = r.get("from"), r.get("kind"), r.get("payload") or {}
+            if kind == "help":
+                attempt[j], accepted[j] = pay.get("attempt"), []
+            elif kind in ("accept", "release") and len(r.get("to") or []) == 1:
+                k = (r["to"][0], pay.get("attempt"))
+                if k in offers.get(j, []):
+                    offers[j].remove(k)
+                if kind == "accept" and pay.get("attempt") == attempt.get(j):
+                    accepted[j].append(r["to"][0])
+            elif kind == "closed":
+                accepted[j] = []
+        elif topic == TOPIC_DELIVERED and r.get("kind") == "offer":
+            pay = (sent.get(r.get("id")) or {}).get("payload") or {}
+            offers.setdefault(r.get("to"), []).append((r.get("from"), pay.get("attempt")))
+    return out
+
+
 def check_stream(events: list[Event], summary: dict | None, scenario, protocol: str, interval: int,
                  budget: int, initial: dict | None, options: dict | None = None) -> list[str]:
     """R1863-R1867, R1878: every rule of the event stream besides R1815's tables and properties."""
@@ -764,6 +819,7 @@ def check_stream(events: list[Event], summary: dict | None, scenario, protocol: 
     out += check_records(events, scenario, protocol)
     out += check_keyframes(events, scenario, protocol, interval, steps, initial)
     out += check_priority(events, scenario, protocol, options)
+    out += check_abandon_order(events, protocol)
     return out
 
 

@@ -528,6 +528,31 @@ def _never_abandons(ev: list) -> list:
                        lambda out, i: out.pop(i))
 
 
+#: R1870: an HCP priority run whose abandonment releases a partner and an offer (run/js-002's scenario).
+INVALID_BASE_HCP_ABANDON = dict(n=4, m=8, seed=34, nmax=4, w=12, h=8, lat=2)
+
+
+def _abandon_releases_swapped(ev: list) -> list:
+    """The first abandonment that sends two releases sends them in the other order (ids kept in order)."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "fsa" and r["module"] == "comm" and r["event"] in ("outranked", "timed_out"):
+            rel = [k for k in range(i - 3, i) if k >= 0 and out[k][0] == "message_sent" and out[k][2]["kind"] ==
+                   "release" and out[k][2]["from"] == r["agent"]]
+            if len(rel) >= 2:
+                a, b = rel[-2], rel[-1]
+                ra, rb = out[a][2], out[b][2]
+                out[a] = (out[a][0], s, dict(rb, id=ra["id"]))
+                out[b] = (out[b][0], s, dict(ra, id=rb["id"]))
+                deliveries = {ra["id"]: rb["id"], rb["id"]: ra["id"]}
+                for k in range(i + 1, len(out)):
+                    t2, s2, r2 = out[k]
+                    if t2 == "message_delivered" and r2["id"] in deliveries:
+                        out[k] = (t2, s2, dict(r2, id=deliveries[r2["id"]]))
+                return out
+    raise AssertionError("no abandonment with two releases")
+
+
 #: R1870: invalid traces of the HCP priority base.
 INVALID_TRACES_HCP_PRIORITY: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("outranked-requester-does-not-abandon", "R1331", "under priority, a requester short of partners that holds a "
@@ -544,7 +569,11 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
               INVALID_TRACES_HCP),
              ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), INVALID_TRACES_MORE),
              ("invalid/run-000-reference-hcp-priority", INVALID_BASE_HCP_PRIORITY,
-              _options("hcp", {"deadlock": "priority"}, 20), INVALID_TRACES_HCP_PRIORITY)]
+              _options("hcp", {"deadlock": "priority"}, 20), INVALID_TRACES_HCP_PRIORITY),
+             ("invalid/run-000-reference-hcp-abandon", INVALID_BASE_HCP_ABANDON,
+              _options("hcp", {"deadlock": "priority"}, 10), [
+                  ("abandon-releases-offers-first", "R1326", "an abandonment releases an unanswered offer before "
+                   "its accepted partner", _abandon_releases_swapped, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
