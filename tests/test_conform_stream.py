@@ -228,3 +228,18 @@ def test_an_abandonment_releases_partners_then_offers_then_closes_R1326_R1885():
     ev = list(sink.events)
     assert check_abandon_order(ev, "hcp") == []
     assert check_abandon_order(_abandon_releases_swapped(ev), "hcp")[0].startswith("R1326: step 89: agent 1 abandons")
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_an_agent_finds_only_its_own_subareas_objects_R402_R404_R1882(protocol, extra):
+    """check_records (also the agent level's, R1881) refuses a find by an agent whose subarea does not
+    hold the object; the reference's finds pass (negative control: the same find by its owner)."""
+    from ostlab.harness.stream import check_records
+
+    s, ev, _, _ = _run(protocol, extra)
+    assert not [v for v in check_records(ev, s, protocol) if v.startswith("R404")]
+    i = next(k for k, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "found")
+    t, step, r = ev[i]
+    moved = ev[:i] + [(t, step, dict(r, agents=[(r["agents"][0] + 1) % 3]))] + ev[i + 1:]
+    assert any(v.startswith(f"R404: step {step}: agent {(r['agents'][0] + 1) % 3} finds object {r['object']}")
+               for v in check_records(moved, s, protocol))

@@ -170,6 +170,7 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
     p = get_protocol(protocol)
     actions = {(t.source, t.event, t.target): t.action for t in p.module("motion").transitions}
     objects = {o.id: o for o in scenario.objects}
+    owner_of = {o.id: owner for o, owner in zip(scenario.objects, scenario.object_owners)}  # R402
     out: list[str] = []
     target: dict[int, Any] = {}
     found_by: dict[int, list[int]] = {}
@@ -226,6 +227,9 @@ def check_records(events: Iterable[Event], scenario, protocol: str) -> list[str]
                     continue
                 if pos != o.location:
                     out.append(f"R1104: {where}: object {oid} found at {list(pos)}, its location is {list(o.location)}")
+                if owner_of.get(oid) != agents[0]:
+                    out.append(f"R404: {where}: agent {agents[0]} finds object {oid}, which lies in agent "
+                               f"{owner_of.get(oid)}'s subarea (an agent senses its own subarea only)")
                 first_found.setdefault(oid, (step, agents[0]))
                 if oid in found_by.setdefault(agents[0], []):
                     out.append(f"R1104: {where}: agent {agents[0]} finds object {oid} a second time")

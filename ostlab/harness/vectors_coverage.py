@@ -509,6 +509,13 @@ def _select_before_decision(ev: list) -> list:
     raise AssertionError("no decision followed by a select")
 
 
+def _found_by_another_agent(ev: list) -> list:
+    def edit(out, i):
+        t, s, r = out[i]
+        out[i] = (t, s, dict(r, agents=[(r["agents"][0] + 1) % 3]))
+    return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "found", edit)
+
+
 #: R1870: invalid traces added after the HCP base's, on INVALID_BASE again (numbering continues).
 INVALID_TRACES_MORE: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("object-found-a-step-late", "R404", "an object within range found one step after the agent stands there",
@@ -573,7 +580,10 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
              ("invalid/run-000-reference-hcp-abandon", INVALID_BASE_HCP_ABANDON,
               _options("hcp", {"deadlock": "priority"}, 10), [
                   ("abandon-releases-offers-first", "R1326", "an abandonment releases an unanswered offer before "
-                   "its accepted partner", _abandon_releases_swapped, None)])]
+                   "its accepted partner", _abandon_releases_swapped, None)]),
+             ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), [
+                 ("object-found-in-another-subarea", "R404", "an object found by an agent whose subarea does not "
+                  "hold it", _found_by_another_agent, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
