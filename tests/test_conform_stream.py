@@ -243,3 +243,15 @@ def test_an_agent_finds_only_its_own_subareas_objects_R402_R404_R1882(protocol, 
     moved = ev[:i] + [(t, step, dict(r, agents=[(r["agents"][0] + 1) % 3]))] + ev[i + 1:]
     assert any(v.startswith(f"R404: step {step}: agent {(r['agents'][0] + 1) % 3} finds object {r['object']}")
                for v in check_records(moved, s, protocol))
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_a_motion_module_lifts_in_the_turn_its_group_completes_R603_R803_R1886(protocol, extra):
+    """The reference lifts at R603's fixpoint; a lift moved from phase (b) to the settle phase (an
+    agent that did not count its own join) is refused (negative control)."""
+    from ostlab.harness.stream import check_lifts
+    from ostlab.harness.vectors_coverage import _lift_deferred
+
+    s, ev, _, _ = _run(protocol, extra)
+    assert check_lifts(ev, s) == []
+    assert check_lifts(_lift_deferred(ev), s)[0].startswith("R803: step ")

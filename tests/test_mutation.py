@@ -46,8 +46,6 @@ CORPUS_HOLES = {
 #: them.  Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
 VALIDATOR_HOLES = {
     "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R606 c, R1823)",
-    "agent-own-join-uncounted": "a played agent that reaches its object and completes the group lifts in the same "
-                                "reply (R1825), not in the settle phase",
 }
 
 

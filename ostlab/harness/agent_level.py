@@ -414,10 +414,10 @@ def _first_event_difference(a: list, b: list) -> str:
 
 def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, str]:
     """R1881: a mixed run that passed R1827 is ``exact`` when its events are the all-reference run's;
-    otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878), and passes
+    otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878, R1886), and passes
     as ``valid`` naming the first difference."""
     from ..refimpl.engine import run_scenario
-    from .stream import check_messages, check_records, check_step_order
+    from .stream import check_lifts, check_messages, check_records, check_step_order
 
     reference = ListSink()
     run_scenario(scenario, options, reference)
@@ -425,7 +425,8 @@ def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, s
         return "pass", "exact"
     steps = next((r.get("steps") for t, _, r in reversed(events) if t == "summary"), None)
     violations = (check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
-                  + check_step_order(events, options.protocol) + check_records(events, scenario, options.protocol))
+                  + check_step_order(events, options.protocol) + check_records(events, scenario, options.protocol)
+                  + check_lifts(events, scenario))
     first = _first_event_difference(reference.events, events)
     if violations:
         return "fail", f"differs from the all-reference run at {first}; " + "; ".join(violations[:3])

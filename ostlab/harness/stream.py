@@ -46,7 +46,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331")
+                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331", "R803")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -758,6 +758,59 @@ def check_priority(events: list[Event], scenario, protocol: str, options: dict |
     return out
 
 
+def check_lifts(events: list[Event], scenario) -> list[str]:
+    """R603, R803 (CONFORMANCE.md R1886): a motion module runs to its fixpoint, so when an agent's
+    motion rows of a turn (phase (b) or the settle phase) end with it WAITING for an object that is
+    still at its location and that at least n_i agents have joined (each WAITING for it or MOVING
+    with it, the agent itself counted), it has fired ``enough_agents``: such a turn end breaks R803;
+    so does a step whose settle phase ends with an agent still waiting for such an object."""
+    need = {o.id: o.agents_needed for o in scenario.objects}
+    motion: dict[int, tuple[Any, Any]] = {}  # agent -> (motion state, target)
+    picked: set[Any] = set()
+    out: list[str] = []
+
+    def joined(o: Any) -> int:
+        return sum(1 for st, t in motion.values() if t == o and st in ("WAITING", "MOVING"))
+
+    def waiting_ready(j: int) -> Any:
+        st, o = motion.get(j, (None, None))
+        if st == "WAITING" and o in need and o not in picked and joined(o) >= need[o]:
+            return o
+        return None
+
+    body = [e for e in events if e[0] != TOPIC_SUMMARY]
+    for i, (topic, step, r) in enumerate(body):
+        if topic == TOPIC_OBJECT and r.get("event") == "pickup":
+            picked.add(r.get("object"))
+            continue
+        if topic == TOPIC_FSA and r.get("module") in ("motion", "agent") and (r.get("module") == "motion"
+                                                                          or r.get("agent") in motion):
+            j = r.get("agent")
+            if r.get("module") == "motion":
+                motion[j] = (r.get("to"), r.get("target", motion.get(j, (None, None))[1]))
+            # the turn ends at the next fsa row that is not this agent's motion or agent row, or at the step's end
+            k = next((k for k in range(i + 1, len(body)) if body[k][0] == TOPIC_FSA or body[k][1] != step), None)
+            nxt = body[k] if k is not None else None
+            if nxt is not None and nxt[1] == step and nxt[2].get("agent") == j and \
+                    nxt[2].get("module") in ("motion", "agent"):
+                continue
+            o = waiting_ready(j)
+            if o is not None:
+                out.append(f"R803: step {step}: agent {j}'s motion rows end with it WAITING for object {o}, which "
+                           f"{joined(o)} agents have joined (n_i = {need[o]}, itself counted): it lifts in the same "
+                           f"turn (enough_agents, R603's fixpoint)")
+                return out
+        last = i + 1 == len(body) or body[i + 1][1] != step or (body[i + 1][0] == TOPIC_OBJECT and
+                                                              body[i + 1][2].get("event") == "pickup")
+        if last and not (topic == TOPIC_OBJECT and r.get("event") == "pickup"):
+            stuck = [j for j in sorted(motion) if waiting_ready(j) is not None]
+            if stuck:
+                out.append(f"R803: step {step}: agent {stuck[0]} is still WAITING for object {waiting_ready(stuck[0])} "
+                           f"after the settle phase, though {joined(waiting_ready(stuck[0]))} agents have joined it")
+                return out
+    return out
+
+
 def check_abandon_order(events: list[Event], protocol: str) -> list[str]:
     """R1326, R1331, R1332 (CONFORMANCE.md R1885): an HCP abandonment (comm ``outranked`` or
     ``timed_out``) sends, as the messages logged just before its row, ``release`` to the partners
@@ -824,6 +877,7 @@ def check_stream(events: list[Event], summary: dict | None, scenario, protocol: 
     out += check_keyframes(events, scenario, protocol, interval, steps, initial)
     out += check_priority(events, scenario, protocol, options)
     out += check_abandon_order(events, protocol)
+    out += check_lifts(events, scenario)
     return out
 
 

@@ -516,6 +516,22 @@ def _found_by_another_agent(ev: list) -> list:
     return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "found", edit)
 
 
+def _lift_deferred(ev: list) -> list:
+    """The first lift of phase (b) (an enough_agents row right after its agent's reach) moved, with its
+    agent transition, to the end of the step's settle phase (as if the agent had not counted itself)."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "fsa" and r["module"] == "motion" and r["event"] == "enough_agents" and i >= 2 and \
+                out[i - 2][0] == "fsa" and out[i - 2][2]["event"] == "reach" and out[i - 2][2]["agent"] == r["agent"]:
+            rest = out[:i] + out[i + 2:]
+            k = next(k for k in range(i, len(rest) + 1) if k == len(rest) or rest[k][1] != s or
+                     (rest[k][0] == "object" and rest[k][2]["event"] == "pickup"))
+            if not any(e[0] == "fsa" for e in rest[i:k]):
+                continue  # nothing fires after it in its step: the deferred lift would look the same
+            return rest[:k] + out[i:i + 2] + rest[k:]
+    raise AssertionError("no lift right after a reach")
+
+
 #: R1870: invalid traces added after the HCP base's, on INVALID_BASE again (numbering continues).
 INVALID_TRACES_MORE: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("object-found-a-step-late", "R404", "an object within range found one step after the agent stands there",
@@ -583,7 +599,9 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                    "its accepted partner", _abandon_releases_swapped, None)]),
              ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), [
                  ("object-found-in-another-subarea", "R404", "an object found by an agent whose subarea does not "
-                  "hold it", _found_by_another_agent, None)])]
+                  "hold it", _found_by_another_agent, None),
+                 ("lift-deferred-to-the-settle-phase", "R803", "an agent that reaches an object enough agents have "
+                  "joined (itself counted) lifts only in the settle phase", _lift_deferred, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
