@@ -255,3 +255,18 @@ def test_a_motion_module_lifts_in_the_turn_its_group_completes_R603_R803_R1886(p
     s, ev, _, _ = _run(protocol, extra)
     assert check_lifts(ev, s) == []
     assert check_lifts(_lift_deferred(ev), s)[0].startswith("R803: step ")
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS[3:])
+def test_the_settle_phase_restarts_from_the_lowest_id_R606_R1823_R1887(protocol, extra):
+    """The reference's settle phases restart from the lowest id; a lower agent's settle lift moved
+    after a higher agent's settle rows (a whole pass) is refused (negative control)."""
+    from ostlab.harness.stream import check_lifts
+    from ostlab.harness.vectors_coverage import INVALID_BASE_HCP, _scenario, _settle_whole_pass
+
+    s = _scenario(**INVALID_BASE_HCP)
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol=protocol, extra=extra, keyframe_interval=10), sink)
+    ev = list(sink.events)
+    assert check_lifts(ev, s) == []
+    assert check_lifts(_settle_whole_pass(ev), s)[0].startswith("R606: step ")

@@ -45,7 +45,6 @@ CORPUS_HOLES = {
 #: level still judges `valid` (R1815, R1881), so the suite passes; each with the check that would fail
 #: them.  Ratcheted like CORPUS_HOLES: each must still be detected and not killed.
 VALIDATOR_HOLES = {
-    "settle-whole-pass": "the settle phase restarts from the lowest id after each firing agent (R606 c, R1823)",
 }
 
 

@@ -46,7 +46,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331", "R803")
+                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331", "R803", "R606")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -763,7 +763,9 @@ def check_lifts(events: list[Event], scenario) -> list[str]:
     motion rows of a turn (phase (b) or the settle phase) end with it WAITING for an object that is
     still at its location and that at least n_i agents have joined (each WAITING for it or MOVING
     with it, the agent itself counted), it has fired ``enough_agents``: such a turn end breaks R803;
-    so does a step whose settle phase ends with an agent still waiting for such an object."""
+    so does a step whose settle phase ends with an agent still waiting for such an object.  R606 (c)
+    (R1887): once a module row out of phase (b)'s (agent, module) order has begun the settle phase,
+    each new settle turn is taken by an agent no higher than the lowest agent then able to lift."""
     need = {o.id: o.agents_needed for o in scenario.objects}
     motion: dict[int, tuple[Any, Any]] = {}  # agent -> (motion state, target)
     picked: set[Any] = set()
@@ -779,7 +781,26 @@ def check_lifts(events: list[Event], scenario) -> list[str]:
         return None
 
     body = [e for e in events if e[0] != TOPIC_SUMMARY]
+    phase_step, turn, settle, settle_last = None, None, False, None  # R606 (c): the settle phase's restarts
     for i, (topic, step, r) in enumerate(body):
+        if step != phase_step:
+            phase_step, turn, settle, settle_last = step, None, False, None
+        if topic == TOPIC_FSA and r.get("module") in _MODULES and isinstance(r.get("agent"), int):
+            j = r["agent"]
+            here = (j, _MODULES.index(r["module"]))
+            if not settle and turn is not None and here < turn:
+                settle = True
+            if settle and j != settle_last:  # a new settle turn: the lowest agent able to lift goes first
+                ready = [a for a in sorted(motion) if waiting_ready(a) is not None]
+                if ready and j > ready[0]:
+                    after = f"after agent {settle_last}'s" if settle_last is not None else "first"
+                    out.append(f"R606: step {step}: in the settle phase agent {j}'s motion fires {after}, while agent "
+                               f"{ready[0]} can lift (object {waiting_ready(ready[0])}): the settle phase restarts "
+                               f"from the lowest id after every firing agent")
+                    return out
+                settle_last = j
+            if not settle:
+                turn = here
         if topic == TOPIC_OBJECT and r.get("event") == "pickup":
             picked.add(r.get("object"))
             continue

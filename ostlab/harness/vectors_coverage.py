@@ -532,6 +532,27 @@ def _lift_deferred(ev: list) -> list:
     raise AssertionError("no lift right after a reach")
 
 
+def _settle_whole_pass(ev: list) -> list:
+    """A settle-phase lift of a lower agent reported after a higher agent's settle rows (a whole pass)."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if not (t == "fsa" and r["module"] == "motion" and r["event"] == "enough_agents" and i >= 1):
+            continue
+        p = out[i - 1]
+        if not (p[1] == s and p[0] == "fsa" and p[2]["module"] == "agent" and p[2]["agent"] > r["agent"]):
+            continue  # a lift right after a higher agent's settle turn: the restart to a lower id
+        k = i + 2
+        while k < len(out) and out[k][1] == s and out[k][0] == "fsa" and out[k][2]["agent"] == r["agent"]:
+            k += 1
+        m = k
+        while m < len(out) and out[m][1] == s and out[m][0] == "fsa" and out[m][2]["module"] in ("motion", "agent") \
+                and out[m][2]["agent"] > r["agent"]:
+            m += 1
+        if m > k:
+            return out[:i] + out[k:m] + out[i:k] + out[m:]
+    raise AssertionError("no settle-phase lift followed by a higher agent's settle rows")
+
+
 #: R1870: invalid traces added after the HCP base's, on INVALID_BASE again (numbering continues).
 INVALID_TRACES_MORE: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("object-found-a-step-late", "R404", "an object within range found one step after the agent stands there",
@@ -601,7 +622,10 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                  ("object-found-in-another-subarea", "R404", "an object found by an agent whose subarea does not "
                   "hold it", _found_by_another_agent, None),
                  ("lift-deferred-to-the-settle-phase", "R803", "an agent that reaches an object enough agents have "
-                  "joined (itself counted) lifts only in the settle phase", _lift_deferred, None)])]
+                  "joined (itself counted) lifts only in the settle phase", _lift_deferred, None)]),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
+                 ("settle-whole-pass", "R606", "the settle phase goes on to a higher agent while a lower one can "
+                  "lift, instead of restarting from the lowest id", _settle_whole_pass, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
