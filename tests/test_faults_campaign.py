@@ -19,7 +19,7 @@ def test_R2040_campaign_counts_add_up_and_repeat():
 
 def test_R2040_campaign_reports_lost_runs(monkeypatch):
     """Negative control: a run that raises is counted as lost, with its schedule, not hidden."""
-    import ostlab.cmd_faults as mod
+    import ostlab.refimpl.engine as mod  # cmd_faults imports run_scenario when the campaign runs
 
     calls = {"n": 0}
     real = mod.run_scenario

@@ -10,7 +10,6 @@ matplotlib, jsonschema, networkx, mcap, and ostlab's engine and trace packages) 
 
 from __future__ import annotations
 
-import argparse
 import os
 import resource
 import statistics
@@ -19,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 #: issue 14: ``ostlab --help`` and ``ostlab schedule`` (small problem) within this factor of ``import click``
 TARGET_RATIO = 2.5
@@ -63,7 +62,7 @@ def get_heavy_imports(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str]) -> None:
-    ap = argparse.ArgumentParser(prog="ostlab bench cli")
+    ap = BenchParser(prog="ostlab bench cli")
     ap.add_argument("--repeat", type=int, default=9, help="Rounds; each runs every case once (median reported).")
     args = ap.parse_args(argv)
     if args.repeat < 1:

@@ -9,7 +9,6 @@ level and per protocol, and the wall time.
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -18,11 +17,11 @@ from tqdm import tqdm
 
 from ..mutation import MUTANTS_FILE, compute_score, js_unavailable, load_mutants, run_mutants
 from ..spec.errors import InputError
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 
 def main(argv: list[str]) -> None:
-    p = argparse.ArgumentParser(prog="ostlab bench mutation", description=__doc__.splitlines()[0])
+    p = BenchParser(prog="ostlab bench mutation", description=__doc__.splitlines()[0])
     p.add_argument("--jobs", type=int, default=2, help="suites run at a time (default 2)")
     p.add_argument("--mutants", default=str(MUTANTS_FILE), help="the mutants file")
     p.add_argument("--vectors", default=None, help="the corpus folder (default: the built-in corpus)")

@@ -11,7 +11,6 @@ interval over its sizes.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import statistics
@@ -19,7 +18,7 @@ import subprocess
 import sys
 import time
 
-from ._util import print_table
+from ._util import BenchParser, print_table
 
 #: issue 14: the full CCP run at N = 1,000, M = 10,000 within these
 TARGET_SECONDS = 60.0
@@ -102,7 +101,7 @@ def main(argv: list[str]) -> None:
         data["rss_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         print(json.dumps(data))
         return
-    ap = argparse.ArgumentParser(prog="ostlab bench scale")
+    ap = BenchParser(prog="ostlab bench scale")
     ap.add_argument("--repeat", type=int, default=1, help="Runs per size (median reported).")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="A small ladder (seconds; for a smoke test).")
