@@ -219,7 +219,9 @@ class CCPAgentPlayer:
     def event_round_closed(self) -> bool:
         return self.deadline is not None and self.step_no >= self.deadline
 
-    def action_close_round(self) -> None:
+    def process_round_on_replica(self):
+        """R703-R705: steps 2-3 of the algorithm on this agent's replica for the current round's ballot;
+        the decision is reported (R1825) and the assignment returned."""
         state = self.replica
         ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
         candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
@@ -230,6 +232,11 @@ class CCPAgentPlayer:
             "round": self.round, "selections": [[s, self.id_of[k]] for s, k in ballot if k in self.id_of],
             "opt": opt, "threshold": threshold, "assigned": list(a.agents), "start": a.start, "finish": a.finish,
         }
+        return opt, a
+
+    def action_close_round(self) -> None:
+        state = self.replica
+        self.process_round_on_replica()
         self.round += 1
         self.deadline = None
         if state.unscheduled:
@@ -335,16 +342,7 @@ class CoordinatorAgentPlayer(CCPAgentPlayer):
 
     def action_decide_round(self) -> None:
         """R1412: steps 2-3 of the algorithm on the coordinator's replica; the result goes to everyone."""
-        state = self.replica
-        ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
-        candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
-        opt = compute_opt(state, candidates)
-        threshold = compute_threshold(state, opt)
-        a = process_assignment(state, opt)
-        self.current["decision"] = {
-            "round": self.round, "selections": [[s, self.id_of[k]] for s, k in ballot if k in self.id_of],
-            "opt": opt, "threshold": threshold, "assigned": list(a.agents), "start": a.start, "finish": a.finish,
-        }
+        opt, a = self.process_round_on_replica()
         self._send("result", {"round": self.round, "object": list(self.key_of[opt]), "agents": list(a.agents),
                               "start": a.start, "finish": a.finish})
         self.decided = True

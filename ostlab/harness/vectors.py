@@ -328,23 +328,14 @@ JS_RUN_VECTORS: list[tuple[str, str, str, dict, dict, int, str]] = [
 
 def _js_vectors() -> tuple[list[dict], dict[str, bytes]]:
     """R1891: the run vectors of JS_RUN_VECTORS and a run negative with a fractional coordinate (R202)."""
-    from .checks import compute_events_digest
-    from .vectors_coverage import _expect, _options, _record, _scenario
+    from .vectors_coverage import make_run_vector
 
     out, blobs = [], {}
     for k, (name, desc, protocol, popts, sargs, kf, _mutant) in enumerate(JS_RUN_VECTORS, start=1):
-        sc = _scenario(**sargs)
-        options = _options(protocol, popts, kf)
-        raw, events, summary = _record(sc, options)
         vid = f"run/js-{k:03d}-{name}"
-        blobs[vid + ".mcap"] = raw
-        out.append({
-            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", "R1891"],
-            "requires": [f"protocol:{protocol}"],
-            "request": {"type": "run", "scenario": scenario_to_json(sc), "options": options},
-            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
-            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
-        })
+        vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
+                                                       ["R1813", "R1814", "R1891"])
+        out.append(vector)
     fractional = scenario_to_json(generate_scenario(agents=2, objects=2, seed=1, nmax=2, area=Area(8, 4)))
     fractional["objects"][0]["location"] = [fractional["objects"][0]["location"][0] + 0.5,
                                             fractional["objects"][0]["location"][1]]

@@ -152,23 +152,30 @@ def _expect(events: list, summary: dict) -> dict:
             "schedule_makespan": scheds[-1]["makespan"] if scheds else None}
 
 
-def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
+def make_run_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: dict, kf: int,
+                    rules: list[str]) -> tuple[dict, bytes]:
+    """R1813-R1814: one run vector recorded by the reference engine, and its trace's bytes."""
     from .checks import compute_events_digest
 
+    s = _scenario(**sargs)
+    options = _options(protocol, popts, kf)
+    raw, events, summary = _record(s, options)
+    return {
+        "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": rules,
+        "requires": [f"protocol:{protocol}"],
+        "request": {"type": "run", "scenario": scenario_to_json(s), "options": options},
+        "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
+        "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
+    }, raw
+
+
+def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
     out, blobs = [], {}
     for k, (name, desc, protocol, popts, sargs, kf) in enumerate(RUN_COVERAGE, start=first):
-        s = _scenario(**sargs)
-        options = _options(protocol, popts, kf)
-        raw, events, summary = _record(s, options)
         vid = f"run/{k:03d}-{name}"
-        blobs[vid + ".mcap"] = raw
-        out.append({
-            "id": vid, "level": "run", "kind": "positive", "description": desc, "rules": ["R1813", "R1814", "R1873"],
-            "requires": [f"protocol:{protocol}"],
-            "request": {"type": "run", "scenario": scenario_to_json(s), "options": options},
-            "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
-            "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
-        })
+        vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
+                                                       ["R1813", "R1814", "R1873"])
+        out.append(vector)
     return out, blobs
 
 
