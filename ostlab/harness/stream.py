@@ -38,6 +38,9 @@ __all__ = [
     "check_step_order",
     "check_summary",
     "check_records",
+    "check_priority",
+    "check_abandon_order",
+    "check_lifts",
     "check_trace_file",
     "RULES_CHECKED",
 ]
