@@ -219,15 +219,19 @@ class CCPAgentPlayer:
     def event_round_closed(self) -> bool:
         return self.deadline is not None and self.step_no >= self.deadline
 
-    def process_round_on_replica(self):
+    def compute_round_on_replica(self):
         """R703-R705: steps 2-3 of the algorithm on this agent's replica for the current round's ballot;
-        the decision is reported (R1825) and the assignment returned."""
+        returns the ballot, Opt, its threshold and the assignment."""
         state = self.replica
         ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
         candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
         opt = compute_opt(state, candidates)
         threshold = compute_threshold(state, opt)
-        a = process_assignment(state, opt)
+        return ballot, opt, threshold, process_assignment(state, opt)
+
+    def process_round_on_replica(self):
+        """R703-R705, R1825: the round decided on the replica, its decision reported by object id."""
+        ballot, opt, threshold, a = self.compute_round_on_replica()
         self.current["decision"] = {
             "round": self.round, "selections": [[s, self.id_of[k]] for s, k in ballot if k in self.id_of],
             "opt": opt, "threshold": threshold, "assigned": list(a.agents), "start": a.start, "finish": a.finish,
@@ -453,11 +457,7 @@ class BatchAgentPlayer(CCPAgentPlayer):
     def action_close_round(self) -> None:
         """R704-R705 in a batch; the decision names objects by key and its batch (R1428, R1880)."""
         state = self.replica
-        ballot = sorted([(self.id, self.selection)] + self.ballots.pop(self.round, []))
-        candidates = [self.id_of[k] for _, k in ballot if k in self.id_of and self.id_of[k] in state.unscheduled]
-        opt = compute_opt(state, candidates)
-        threshold = compute_threshold(state, opt)
-        a = process_assignment(state, opt)
+        ballot, opt, threshold, a = self.compute_round_on_replica()
         start, _ = self.batches[-1]
         self.current["decision"] = {
             "round": self.round, "selections": [[s, list(k)] for s, k in ballot], "opt": list(self.key_of[opt]),
