@@ -12,7 +12,7 @@ re-simulated: no protocol logic runs, only the kinematics of the spec.
 from __future__ import annotations
 
 import copy
-from typing import Iterator
+from typing import Callable, Iterator
 
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SUMMARY
@@ -113,38 +113,8 @@ def _is_still(state: dict, a: dict) -> bool:
 
 def process_move_phase(state: dict, ctx: _Context) -> None:
     """R606 (d), R1215: every agent performs its motion state's activity; carried objects follow."""
-    objects = _get_objects_index(state)
-    for a in state["agents"]:
-        activity = ctx.motion.activity(a["modules"]["motion"])
-        pos = tuple(a["position"])
-        if activity is None or _is_still(state, a):
-            continue
-        if activity == "sweep":
-            path = ctx.paths[a["id"]]
-            w = a.get("waypoint", 0)
-            if w < len(path):
-                pos = compute_step_toward(pos, path[w], ctx.scenario.moves)
-                while w < len(path) and pos == path[w]:
-                    w += 1
-                a["waypoint"] = w
-        elif activity == "return_to_sweep":
-            if a.get("_resume") is None:
-                raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
-                                      "it left it is unknown")
-            pos = compute_step_toward(pos, tuple(a["_resume"]), ctx.scenario.moves)
-        elif activity in ("go_to_object", "carry"):
-            obj = ctx.objects.get(a.get("target"))
-            if obj is None:
-                raise InputError(f"agent {a['id']} performs {activity} without a known target at step "
-                                 f"{state['step']}; the trace cannot be reconstructed")
-            goal = obj.location if activity == "go_to_object" else obj.destination
-            pos = compute_step_toward(pos, goal, ctx.scenario.moves)
-            if activity == "carry" and obj.id in objects and objects[obj.id]["status"] != "delivered":
-                objects[obj.id]["position"] = list(pos)
-        else:
-            raise InputError(f"activity {activity!r} has no kinematics rule; cannot reconstruct step "
-                             f"{state['step']}")
-        a["position"] = list(pos)
+    moves = ctx.scenario.moves
+    _process_moves(state, ctx, 1, lambda pos, goal, k: compute_step_toward(pos, goal, moves))
 
 
 def _move_toward(pos: tuple[int, int], goal: tuple[int, int], n: int) -> tuple[int, int]:
@@ -163,6 +133,13 @@ def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
         for _ in range(n):
             process_move_phase(state, ctx)
         return
+    _process_moves(state, ctx, n, _move_toward)
+
+
+def _process_moves(state: dict, ctx: _Context, n: int,
+                   toward: Callable[[tuple[int, int], tuple[int, int], int], tuple[int, int]]) -> None:
+    """R606 (d), R1215: ``n`` move phases with the activities fixed; ``toward(pos, goal, k)`` is where
+    ``k <= n`` steps toward ``goal`` lead (``n = 1``: one step under the scenario's metric)."""
     objects = _get_objects_index(state)
     for a in state["agents"]:
         activity = ctx.motion.activity(a["modules"]["motion"])
@@ -176,7 +153,7 @@ def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
             while left > 0 and w < len(path):
                 d = max(abs(path[w][0] - pos[0]), abs(path[w][1] - pos[1]))
                 t = min(max(d, 1), left)  # standing on the waypoint still spends one step
-                pos = _move_toward(pos, path[w], t)
+                pos = toward(pos, path[w], t)
                 left -= t
                 while w < len(path) and pos == path[w]:
                     w += 1
@@ -185,14 +162,14 @@ def process_move_phases(state: dict, ctx: _Context, n: int) -> None:
             if a.get("_resume") is None:
                 raise _MissingHistory(f"agent {a['id']} returns to its sweep at step {state['step']} but where "
                                       "it left it is unknown")
-            pos = _move_toward(pos, tuple(a["_resume"]), n)
+            pos = toward(pos, tuple(a["_resume"]), n)
         elif activity in ("go_to_object", "carry"):
             obj = ctx.objects.get(a.get("target"))
             if obj is None:
                 raise InputError(f"agent {a['id']} performs {activity} without a known target at step "
                                  f"{state['step']}; the trace cannot be reconstructed")
             goal = obj.location if activity == "go_to_object" else obj.destination
-            pos = _move_toward(pos, goal, n)
+            pos = toward(pos, goal, n)
             if activity == "carry" and obj.id in objects and objects[obj.id]["status"] != "delivered":
                 objects[obj.id]["position"] = list(pos)
         else:
