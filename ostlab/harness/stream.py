@@ -41,6 +41,8 @@ __all__ = [
     "check_priority",
     "check_abandon_order",
     "check_lifts",
+    "check_window_close",
+    "check_task_done",
     "check_trace_file",
     "RULES_CHECKED",
 ]
@@ -902,7 +904,123 @@ def check_stream(events: list[Event], summary: dict | None, scenario, protocol: 
     out += check_priority(events, scenario, protocol, options)
     out += check_abandon_order(events, protocol)
     out += check_lifts(events, scenario)
+    out += check_window_close(events, scenario, protocol)  # hcpjs: R1895
+    out += check_task_done(events, scenario, protocol)  # hcpjs: R1896
     return out
+
+
+# -- hcpjs: HCP's window close and task-done knowledge (CONFORMANCE.md R1895-R1896) ----------------
+# Engineer hcpjs's section: checks that close validator holes the js-coordination mutants found
+# (tests/test_mutation.py), each reading only the events and the scenario.
+
+def _offers_answered(j: int, r: dict, offers: dict[int, list[tuple[int, Any]]]) -> None:
+    """Drop the offer (recipient, attempt) that requester ``j``'s ``accept``/``release`` answers."""
+    if r.get("kind") in ("accept", "release") and len(r.get("to") or []) == 1:
+        k = (r["to"][0], (r.get("payload") or {}).get("attempt"))
+        if k in offers.get(j, []):
+            offers[j].remove(k)
+
+
+def check_window_close(events: list[Event], scenario, protocol: str) -> list[str]:
+    """R1323, R1326 (CONFORMANCE.md R1895): when an HCP requester's window closes (comm
+    ``window_closed``), the messages logged just before its row are ``accept`` to the ``n_i - 1``
+    unanswered offers of the open attempt closest to the object (distance R103 from the offer's
+    position, ties to the smaller id), in ascending id, then ``release`` to the other offers of that
+    attempt in ascending id, then ``release`` to offers of older attempts in arrival order."""
+    if protocol != "hcp":
+        return []
+    from ..spec.world import get_distance
+
+    moves = getattr(scenario, "moves", 8)
+    objects = {o.id: o for o in scenario.objects}
+    events = [e for e in events if e[0] != TOPIC_SUMMARY]
+    sent: dict[int, dict] = {}
+    request: dict[int, tuple[Any, Any]] = {}  # requester -> (attempt, object id) of its last help
+    offers: dict[int, list[tuple[int, Any]]] = {}  # requester -> unanswered (offerer, attempt), arrival order
+    position: dict[tuple[int, int, Any], Any] = {}  # (requester, offerer, attempt) -> the offer's position
+    closes: dict[int, int] = {}  # index of a block's first message -> index of its window_closed row
+    for i, (topic, _, r) in enumerate(events):
+        if topic == TOPIC_FSA and r.get("module") == "comm" and r.get("event") == "window_closed":
+            k = i
+            while k > 0 and events[k - 1][0] == TOPIC_SENT and events[k - 1][2].get("from") == r.get("agent"):
+                k -= 1
+            closes[k] = i
+    out: list[str] = []
+    for i, (topic, step, r) in enumerate(events):
+        if i in closes:
+            j = events[closes[i]][2].get("agent")
+            attempt, oid = request.get(j, (None, None))
+            o = objects.get(oid)
+            current = [x for x, a in offers.get(j, []) if a == attempt]
+            older = [(x, a) for x, a in offers.get(j, []) if a != attempt]
+            if o is not None:
+                def rank(x: int) -> tuple[int, int]:
+                    pos = position.get((j, x, attempt))
+                    far = get_distance(tuple(pos), tuple(o.location), moves) if isinstance(pos, list) and len(pos) == 2 else 0
+                    return far, x
+                chosen = sorted(sorted(current, key=rank)[:o.agents_needed - 1])
+                want = ([("accept", [x], attempt) for x in chosen]
+                        + [("release", [x], attempt) for x in sorted(set(current) - set(chosen))]
+                        + [("release", [x], a) for x, a in older])
+                got = [(e[2].get("kind"), e[2].get("to"), (e[2].get("payload") or {}).get("attempt"))
+                       for e in events[i:closes[i]]]
+                if got != want:
+                    out.append(f"R1326: step {step}: agent {j} closes the window of attempt {attempt} sending {got}; "
+                               f"expected accepts to the {o.agents_needed - 1} closest offers in ascending id, then "
+                               f"releases of the other current offers in ascending id, then of older attempts in "
+                               f"arrival order: {want}")
+                    return out
+        if topic == TOPIC_SENT:
+            sent[r.get("id")] = r
+            j = r.get("from")
+            if r.get("kind") == "help":
+                pay = r.get("payload") or {}
+                request[j] = (pay.get("attempt"), pay.get("object"))
+            _offers_answered(j, r, offers)
+        elif topic == TOPIC_DELIVERED and r.get("kind") == "offer":
+            pay = (sent.get(r.get("id")) or {}).get("payload") or {}
+            offers.setdefault(r.get("to"), []).append((r.get("from"), pay.get("attempt")))
+            position[(r.get("to"), r.get("from"), pay.get("attempt"))] = pay.get("position")
+    return out
+
+
+def check_task_done(events: list[Event], scenario, protocol: str) -> list[str]:
+    """R1340, R1341 (CONFORMANCE.md R1896): an HCP agent fires motion ``task_done`` only knowing the
+    found counts of all N agents (its own ``search_done`` and those delivered to it) and having
+    counted that many deliveries (the ``delivered`` messages delivered to it and the deliveries of
+    objects it found itself), as logged before that row."""
+    if protocol != "hcp":
+        return []
+    n = scenario.agents
+    counts: dict[int, dict[int, Any]] = {j: {} for j in range(n)}
+    delivered = dict.fromkeys(range(n), 0)
+    finder: dict[Any, int] = {}
+    sent: dict[int, dict] = {}
+    for topic, step, r in events:
+        if topic == TOPIC_SENT:
+            sent[r.get("id")] = r
+            if r.get("kind") == "search_done" and r.get("from") in counts:
+                counts[r["from"]][r["from"]] = (r.get("payload") or {}).get("found")
+        elif topic == TOPIC_DELIVERED and r.get("to") in counts:
+            msg = sent.get(r.get("id")) or {}
+            if r.get("kind") == "search_done":
+                counts[r["to"]][r.get("from")] = (msg.get("payload") or {}).get("found")
+            elif r.get("kind") == "delivered":
+                delivered[r["to"]] += 1
+        elif topic == TOPIC_OBJECT:
+            if r.get("event") == "found" and len(r.get("agents") or []) == 1:
+                finder.setdefault(r.get("object"), r["agents"][0])
+            elif r.get("event") == "delivered" and finder.get(r.get("object")) in delivered:
+                delivered[finder[r["object"]]] += 1
+        elif topic == TOPIC_FSA and r.get("module") == "motion" and r.get("event") == "task_done":
+            j = r.get("agent")
+            known = counts.get(j, {})
+            total = sum(c for c in known.values() if isinstance(c, int))
+            if len(known) != n or delivered.get(j) != total:
+                out = [f"R1341: step {step}: agent {j} finishes knowing the found counts of agents {sorted(known)} "
+                       f"of {n} and {delivered.get(j)} deliveries of {total}"]
+                return out
+    return []
 
 
 # -- TRACE.md: the writer's rules --------------------------------------------------------------------

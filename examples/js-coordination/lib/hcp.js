@@ -63,13 +63,17 @@ const stampLess = (a, b) => a[0] < b[0] || (a[0] === b[0] && a[1] < b[1]);
 
 /** R1331: a stamp is outranked when a held request has a smaller one. */
 function outranked(own, a) {
-  for (const [stamp] of a.held.values()) if (stampLess(stamp, own)) return true;
+  // Equivalent mutant hcp-outranked-by-equal-stamp (mutants.json): a held request is another
+  // agent's (a help is broadcast to the others only, R501), so its stamp's second part, the
+  // requester's id (R1321), never equals the own id: no held stamp equals the own stamp.
+  const eq = mutant('hcp-outranked-by-equal-stamp');
+  for (const [stamp] of a.held.values()) if (stampLess(stamp, own) || (eq && stamp[0] === own[0] && stamp[1] === own[1])) return true;
   return false;
 }
 
 /** R1340: the task is done once every found count is known and that many deliveries were counted. */
 function taskDone(a, env) {
-  if (a.foundCounts.size !== env.n) return false;
+  if (a.foundCounts.size !== env.n && !mutant('hcp-task-done-partial-counts')) return false;
   let total = 0;
   for (const c of a.foundCounts.values()) total += c;
   return a.deliveredCount === total;
@@ -77,8 +81,9 @@ function taskDone(a, env) {
 
 function backingOff(a, env) {
   if (a.queue.length === 0) return false;
-  if (a.scheme === 'priority') return outranked([a.queue[0][0], a.id], a);
-  if (a.scheme === 'timeout') return a.backoffUntil !== null && env.step < a.backoffUntil;
+  if (a.scheme === 'priority') return !mutant('hcp-priority-no-backoff') && outranked([a.queue[0][0], a.id], a);
+  if (a.scheme === 'timeout') return a.backoffUntil !== null && (mutant('hcp-backoff-until-inclusive') ? env.step <= a.backoffUntil : env.step < a.backoffUntil);
+  if (mutant('hcp-none-backs-off')) return outranked([a.queue[0][0], a.id], a);
   return false;
 }
 
@@ -124,7 +129,7 @@ const EVENTS = {
   comm: {
     delivery_made: (a) => a.unreported.length > 0,
     search_complete: (a) => a.modules.search === 'DONE',
-    stale_offer: (a) => a.offersIn.length > 0,
+    stale_offer: (a) => a.offersIn.length > 0 && (!mutant('hcp-stale-released-only-listening') || a.modules.comm === 'LISTENING'),
     task_done: (a) => a.modules.motion === 'FINISH',
     request_due: (a) => a.job !== null && a.job.kind === 'own' && a.request === null && a.job.key[4] > (mutant('hcp-request-for-single') ? 0 : 1),
     offer_due: (a) => a.held.size > 0,
@@ -133,7 +138,7 @@ const EVENTS = {
     dismissed: (a) => answer(a, 'release'),
     job_over: (a) => (a.modules.comm === 'GROUPED' || a.modules.comm === 'REQUESTING' ? a.request === null : a.job === null || a.job.kind !== 'partner'),
     outranked: (a) => a.scheme === 'priority' && !mutant('hcp-priority-never-abandons') && outranked(a.request.stamp, a),
-    timed_out: (a, env) => a.scheme === 'timeout' && env.step >= a.request.sent + a.timeout,
+    timed_out: (a, env) => a.scheme === 'timeout' && (mutant('hcp-timeout-strict') ? env.step > a.request.sent + a.timeout : env.step >= a.request.sent + a.timeout),
     window_closed: (a, env) => !a.request.windowDone && env.step >= a.request.windowEnd,
     late_offer: (a) => a.request.windowDone && a.offersIn.length > 0,
     group_complete: (a) => a.request.windowDone && a.request.partners.length === a.request.need,
@@ -182,6 +187,7 @@ const ACTIONS = {
   lift(a, env) { env.lift(a, a.target); },
   release(a, env) {
     env.release(a, a.target);
+    if (a.job.kind !== 'own' && mutant('hcp-partner-broadcasts-delivered')) a.unreported.push(a.target);
     if (a.job.kind === 'own') {
       a.queue.shift();
       a.deliveredCount += 1;
@@ -207,7 +213,7 @@ const ACTIONS = {
     const key = a.job.key;
     const attempt = a.nextAttempt;
     a.nextAttempt += 1;
-    const stamp = [a.queue[0][0], a.id];
+    const stamp = [mutant('hcp-stamp-request-step') ? env.step : a.queue[0][0], a.id];
     a.job.attempt = attempt;
     a.request = { attempt, stamp, sent: env.step, windowEnd: env.step + (mutant('hcp-window-one-latency') ? 1 : 2) * env.latency, windowDone: false,
       need: key[4] - 1, partners: [] };
@@ -223,7 +229,8 @@ const ACTIONS = {
     }
     const attempt = a.held.get(best[0])[1];
     a.offer = [best[0], attempt];
-    env.send(a, 'offer', { attempt, position: [a.pos[0], a.pos[1]] }, [best[0]]);
+    const at = mutant('hcp-offer-position-resume') && a.resume !== null ? a.resume : a.pos;
+    env.send(a, 'offer', { attempt, position: [at[0], at[1]] }, [best[0]]);
   },
   become_partner(a) {
     const [sender, , attempt, key] = a.answers.shift();
@@ -246,7 +253,7 @@ const ACTIONS = {
     env.send(a, 'closed', { attempt: r.attempt }, null);
     const key = a.job.key;
     if (a.scheme === 'timeout') {
-      const k = (a.timeouts.get(keyStr(key)) || 0) + 1;
+      const k = mutant('hcp-backoff-count-fixed') ? 1 : (a.timeouts.get(keyStr(key)) || 0) + 1;
       a.timeouts.set(keyStr(key), k);
       a.backoffUntil = env.step + a.backoff * (mutant('hcp-backoff-ignores-id') ? k : a.id + k); // R1332
     }
@@ -260,9 +267,11 @@ const ACTIONS = {
     const current = a.offersIn.filter(([, att]) => att === r.attempt).map(([s, , pos]) => [s, pos]);
     const stale = a.offersIn.filter(([, att]) => att !== r.attempt).map(([s, att]) => [s, att]);
     const metric = mutant('hcp-partner-metric-manhattan') ? (p, q) => Math.abs(p[0] - q[0]) + Math.abs(p[1] - q[1]) : dist;
-    const ranked = current.map(([s, pos]) => [metric(pos, [key[0], key[1]]), s]).sort((x, y) => (x[0] - y[0]) || (mutant('hcp-partner-tie-highest') ? y[1] - x[1] : x[1] - y[1]));
-    const chosen = ranked.slice(0, r.need).map((x) => x[1]).sort((x, y) => x - y);
-    const rest = ranked.slice(r.need).map((x) => x[1]).sort((x, y) => x - y);
+    const byArrival = mutant('hcp-partner-arrival-order');
+    const ranked = current.map(([s, pos]) => [metric(pos, [key[0], key[1]]), s]).sort((x, y) => byArrival ? 0 : (x[0] - y[0]) || (mutant('hcp-partner-tie-highest') ? y[1] - x[1] : x[1] - y[1]));
+    const chosen = ranked.slice(0, r.need).map((x) => x[1]);
+    if (!mutant('hcp-accepts-by-distance-order')) chosen.sort((x, y) => x - y);
+    const rest = ranked.slice(r.need).map((x) => x[1]).sort((x, y) => (mutant('hcp-rest-released-descending') ? y - x : x - y));
     for (const s of chosen) env.send(a, 'accept', { attempt: r.attempt, object: key }, [s]);
     for (const s of rest) env.send(a, 'release', { attempt: r.attempt }, [s]);
     for (const [s, att] of stale) env.send(a, 'release', { attempt: att }, [s]);
@@ -339,7 +348,7 @@ const HCP = {
   fileMessage(a, msg) {
     const p = msg.payload;
     if (msg.kind === 'help') a.held.set(msg.from, [[p.stamp[0], p.stamp[1]], p.attempt]);
-    else if (msg.kind === 'closed') { if (a.held.has(msg.from) && a.held.get(msg.from)[1] === p.attempt) a.held.delete(msg.from); }
+    else if (msg.kind === 'closed') { if (a.held.has(msg.from) && a.held.get(msg.from)[1] === p.attempt && !mutant('hcp-held-kept-on-closed')) a.held.delete(msg.from); }
     else if (msg.kind === 'offer') a.offersIn.push([msg.from, p.attempt, [p.position[0], p.position[1]]]);
     else if (msg.kind === 'accept' || msg.kind === 'release') a.answers.push([msg.from, msg.kind, p.attempt, p.object === undefined ? null : p.object]);
     else if (msg.kind === 'delivered') a.deliveredCount += 1;
