@@ -24,6 +24,10 @@ class AgentSession {
     this.rect = rects[id];
     this.world = { n: this.n, w: w.area.width, h: w.area.height, base: w.base, r: this.r, latency: this.latency, rects, paths: rects.map((rc) => W.sweepPath(rc, this.r)) };
     this.options = req.protocol_options || {};
+    this.hcp = proto.name === 'hcp';
+    // R1828: absent options take SPEC.md R1302/R1332's defaults, computed from the world alone.
+    if (this.hcp && mutant('agent-hcp-default-scheme-none') && !('deadlock' in this.options)) this.options = { ...this.options, deadlock: 'none' };
+    if (this.hcp && mutant('agent-hcp-timeout-options-ignored')) this.options = { deadlock: this.options.deadlock };
     const a = { id, pos: [w.base[0], w.base[1]], path: this.world.paths[id], waypoint: 0, inbox: [] };
     proto.initAgent(a, this, this.options);
     a.foundKeys = new Set();
@@ -39,18 +43,30 @@ class AgentSession {
   coordinationLength(m) { return this.proto.coordinationLength(this, m); }
 
   /** R301 ids where the agent can know them (CCP, ccp-coordinator: it knows every object when it
-   * decides); ccp-batch decides during the search, so its records name objects by key (R1880). */
-  idOf(a, key) { return this.proto.name === 'ccp-batch' ? key : a.idOf.get(keyStr(key)); }
+   * decides); ccp-batch decides during the search, so its records name objects by key (R1880), and
+   * HCP needs no ids anywhere: every object on its wire is a key (R1829). */
+  idOf(a, key) { return this.proto.name === 'ccp-batch' || this.proto.name === 'hcp' ? key : a.idOf.get(keyStr(key)); }
 
+  /** R1825, R1829: a message the row's action sends; HCP's broadcasts are `to: null`, objects keys. */
   send(a, kind, payload, to) {
     if (!this.current.send) this.current.send = [];
-    this.current.send.push({ kind, to: to === null ? null : to.slice(), payload });
+    let wire = payload;
+    let recipients = to === null ? null : to.slice();
+    if (this.hcp) {
+      if (to === null && mutant('agent-hcp-broadcast-listed')) recipients = [...Array(this.n).keys()].filter((j) => j !== a.id);
+      if (kind === 'offer' && mutant('agent-hcp-offer-broadcast')) recipients = null;
+      if ('object' in payload && mutant('agent-hcp-object-by-location')) wire = { ...payload, object: [payload.object[0], payload.object[1]] };
+      if (kind === 'search_done' && mutant('agent-hcp-search-done-position')) wire = { ...payload, position: [a.pos[0], a.pos[1]] };
+    }
+    this.current.send.push({ kind, to: recipients, payload: wire });
   }
 
   found(a, key) {
     a.foundKeys.add(keyStr(key));
     if (!this.current.found) this.current.found = [];
-    this.current.found.push(key);
+    // R1830: `found` lists the keys in key order (record_found takes them in that order).
+    if (this.hcp && mutant('agent-hcp-found-descending')) this.current.found.unshift(key);
+    else this.current.found.push(key);
   }
 
   decision(a, rec) { this.current.decision = rec; }
@@ -85,7 +101,7 @@ class AgentSession {
     return runModule(this.proto, a, module, this, onFire);
   }
 
-  /** R1824: the cell the agent moves toward in phase (d). */
+  /** R1824, R1852: the cell the agent moves toward in phase (d). */
   move() {
     const a = this.a;
     const m = a.modules.motion;
@@ -94,7 +110,7 @@ class AgentSession {
     if (act === 'go_to_object' && mutant('agent-move-null-when-helping')) return null;
     if (act === 'go_to_object' || act === 'return_to_object') return [a.target[0], a.target[1]];
     if (act === 'carry') return [a.target[2], a.target[3]];
-    if (act === 'return_to_sweep') return this.proto.returnPoint(a);
+    if (act === 'return_to_sweep') return mutant('agent-hcp-returning-toward-waypoint') && a.waypoint < a.path.length ? a.path[a.waypoint] : this.proto.returnPoint(a);
     return null;
   }
 
@@ -103,7 +119,9 @@ class AgentSession {
     const a = this.a;
     this.step = req.step;
     a.pos = [req.position[0], req.position[1]];
-    if (a.modules.motion === 'SWEEPING') this.advanceWaypoints(a);
+    // R1852: a waypoint is visited only by the sweep: at the start of a step whose previous move
+    // phase found the agent SWEEPING (the motion state a step starts with is the previous step's last).
+    if (a.modules.motion === 'SWEEPING' || (this.hcp && mutant('agent-hcp-waypoints-visited-anywhere'))) this.advanceWaypoints(a);
     this.here = req.here;
     this.joined = false;
     const r = mutant('agent-sensor-range-short') ? this.r - 1 : this.r;
@@ -111,7 +129,9 @@ class AgentSession {
       ? req.sensed.map((s) => s.object).filter((k) => (mutant('agent-senses-other-subareas') || W.contains(this.rect, [k[0], k[1]])) && !a.foundKeys.has(keyStr(k))
         && Math.max(Math.abs(k[0] - a.pos[0]), Math.abs(k[1] - a.pos[1])) <= r).sort(keyCmp)
       : [];
-    for (const msg of req.inbox) this.proto.fileMessage(a, msg, this);
+    // R1829: the inbox is in delivery order, HCP's arrival order (R1313).
+    const inbox = this.hcp && mutant('agent-hcp-inbox-newest-first') ? req.inbox.slice().reverse() : req.inbox;
+    for (const msg of inbox) this.proto.fileMessage(a, msg, this);
     const out = [];
     for (const m of this.proto.modules) this.run(m, out);
     return { transitions: out, move: this.move() };

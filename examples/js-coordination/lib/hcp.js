@@ -177,7 +177,8 @@ const ACTIONS = {
   },
   take_partner_object(a, env, t) {
     a.target = a.job.key;
-    if (t) t.object = a.target;
+    // R1830: the row carries the key of the accept that made the agent a partner (agent level).
+    if (t && !mutant('agent-hcp-accepted-object-missing')) t.object = a.target;
   },
   leave(a, env) {
     if (a.modules.motion === 'WAITING') env.unjoin(a, a.target);

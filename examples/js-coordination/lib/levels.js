@@ -12,8 +12,8 @@ const { AgentSession } = require('./agent');
 
 const { BadInput, Unsupported, isPlainObject, integer, exactKeys } = W;
 
-// R1804, R1879: the protocols of the run level, and those the agent level plays.
-const AGENT_PROTOCOLS = ['ccp', 'ccp-coordinator', 'ccp-batch'];
+// R1804, R1879, R1880, R1828: the protocols of the run level, and those the agent level plays.
+const AGENT_PROTOCOLS = ['ccp', 'ccp-coordinator', 'ccp-batch', 'hcp'];
 const FEATURES = [...Object.keys(PROTOCOLS).map((p) => `protocol:${p}`), ...AGENT_PROTOCOLS.map((p) => `agent:${p}`)];
 
 /** R1813, R1302, R1403: the run options: a known protocol, a keyframe interval, the protocol's options. */
