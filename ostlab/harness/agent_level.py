@@ -1,4 +1,4 @@
-"""The agent level: one implementation agent among reference agents, in lockstep (R1820-R1829).
+"""The agent level: one implementation agent among reference agents, in lockstep (R1820-R1830, R1852-R1857).
 
 The harness runs the world and the channel with the reference engine; for the agents the
 implementation plays, :class:`ProxyEngine` asks the implementation instead of running the
@@ -14,6 +14,7 @@ from typing import Any
 from ..refimpl.ccp import CCPLogic
 from ..refimpl.ccp_variants import BatchLogic, CoordinatorLogic
 from ..refimpl.engine import Agent, Engine, RunOptions
+from ..refimpl.hcp import HCPLogic
 from ..spec.errors import InterpreterBug
 from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, ListSink
 from ..spec.scenario import parse_scenario
@@ -29,6 +30,12 @@ _MODULE_ORDER = ("search", "motion", "comm")
 #: R1825: the message kinds an agent may send and their payload fields.
 PAYLOADS = {"found": ("object",), "search_done": ("found", "position", "step"), "select": ("object", "round"),
             "result": ("agents", "finish", "object", "round", "start")}
+#: R1829: HCP's message kinds (SPEC.md R1114) and their payload fields.
+HCP_PAYLOADS = {"help": ("attempt", "object", "stamp"), "offer": ("attempt", "position"),
+                "accept": ("attempt", "object"), "release": ("attempt",), "closed": ("attempt",),
+                "delivered": ("object",), "search_done": ("found", "step")}
+#: R1829: HCP's broadcast kinds (``to: null``); the others go to exactly one agent.
+HCP_BROADCASTS = ("help", "closed", "delivered", "search_done")
 
 
 class AgentViolation(Exception):
@@ -93,8 +100,146 @@ class ProxyBatchLogic(_ProxyMixin, BatchLogic):
     """ccp-batch's reference logic with the remote agents' moves from their replies (R1880)."""
 
 
+class ProxyHCPLogic(_ProxyMixin, HCPLogic):
+    """HCP's reference logic with remote agents (R1828-R1830, R1852-R1854).
+
+    A remote agent's ``mem`` is its *account* (R1854): the fields the reference reads of every agent
+    (queue, held requests, answers, open request, partnership, found counts, deliveries, search end,
+    resume point), kept from the wire only, so that liveness (R1335), the deadlock detail and the
+    summary are decided for it exactly as for a reference agent."""
+
+    def is_active(self, a: Agent) -> bool:
+        """R1335, R1854: a remote agent is active by the reference's definition, on its account."""
+        return HCPLogic.is_active(self, a)
+
+    def activity_sweep(self, a: Agent) -> None:
+        """R1852: any cell of the area; the waypoints it then stands on are visited (R405)."""
+        super().activity_sweep(a)
+        if a.id in self.remote:
+            self.engine._advance_waypoints(a)
+
+    def activity_return_to_sweep(self, a: Agent) -> None:
+        """R1852: a RETURNING remote agent moves toward its resume point."""
+        if a.id not in self.remote:
+            return super().activity_return_to_sweep(a)
+        resume = a.mem["resume"]
+        if resume is None:
+            raise AgentViolation(self.engine.step_no, a.id, "is RETURNING but never left its sweep: it has no "
+                                 "resume point (R1305, R1852)")
+        self._remote_move(a, tuple(resume), "RETURNING to its resume point")
+
+    def begin_remote_step(self, a: Agent) -> None:
+        """R1854: the messages delivered to a remote agent are filed into its account (R1313)."""
+        for msg in a.inbox:
+            self.file_message(a, msg)
+
+    def _take_answer(self, a: Agent, kind: str, row) -> tuple:
+        """R1313, R1853: the row takes the first unprocessed answer, which must be of ``kind``."""
+        answers = a.mem["answers"]
+        if not answers or answers[0][1] != kind:
+            got = f"a {answers[0][1]} from agent {answers[0][0]}" if answers else "no answer"
+            raise AgentViolation(self.engine.step_no, a.id, f"comm {row.source} --{row.event}--> {row.target} needs "
+                                 f"its first unprocessed answer to be a {kind}, but it has {got} (R1313, R1853)")
+        return answers.pop(0)
+
+    def process_remote_row(self, a: Agent, module: str, row, t: dict, sent: list) -> None:
+        """R1853-R1854: check a remote agent's claimed HCP row against its account and apply it."""
+        m, e, action, step = a.mem, self.engine, row.action, self.engine.step_no
+
+        def fail(message: str) -> AgentViolation:
+            return AgentViolation(step, a.id, message)
+
+        if action == "record_found":
+            for value in t["found"]:
+                key = tuple(value)
+                if a.modules["motion"] != "SWEEPING":
+                    raise fail(f"reports finding object {e.object_by_key[key].id} while its motion module is "
+                               f"{a.modules['motion']}: an HCP agent senses only while SWEEPING (R1304)")
+                if key not in m["unfound"]:
+                    why = "it found it before" if key in m["own_objects"] else "it is not in its own subarea"
+                    raise fail(f"reports finding object {e.object_by_key[key].id}, but {why} (R1304, R1853)")
+                m["unfound"].remove(key)
+                m["queue"].append((step, key))
+                m["own_objects"].append(key)
+                m["found"] += 1
+        elif action == "suspend_sweep" or (action == "pause" and a.modules["motion"] == "SWEEPING"):
+            m["resume"] = a.position
+        elif action == "resume_sweep":
+            m["resume"] = None
+        elif action == "take_own_object":
+            key = tuple(t["object"])
+            if key not in [k for _, k in m["queue"]]:
+                raise fail(f"takes object {e.object_by_key[key].id} as its own, but it has not found it or it "
+                           f"is delivered (R1306, R1853)")
+            m["job"] = {"kind": "own", "key": key, "requester": a.id, "attempt": None}
+            a.target = key
+        elif action == "take_partner_object":
+            key, job = tuple(t["object"]), m["job"]
+            if job is None or job["kind"] != "partner" or job["key"] != key:
+                raise fail(f"heads for object {e.object_by_key[key].id} as a partner, but the accept it took "
+                           f"names {quote(list(job['key'])) if job else 'nothing'} (R1324, R1853)")
+            a.target = key
+        elif action == "leave":
+            self.action_leave(a)
+        elif action in ("join", "lift"):
+            getattr(self, f"action_{action}")(a)
+        elif action == "release":
+            key = a.target
+            self.process_delivery(a)
+            job = m["job"]
+            if key in [k for _, k in m["queue"]]:
+                m["queue"] = [(s, k) for s, k in m["queue"] if k != key]
+                m["delivered"] += 1
+                m["unreported"].append(key)
+            if job is not None and job["kind"] == "own":
+                m["request"] = None
+            m["job"] = None
+            a.target = None
+        elif action == "finish":
+            a.finish_step = step
+        elif action == "broadcast_delivered":
+            m["unreported"] = []
+        elif action == "broadcast_search_done":
+            m["search_end"] = step
+            m["found_counts"][a.id] = next(p["found"] for kind, p, _ in sent if kind == "search_done")
+        elif action == "release_stale_offers":
+            m["offers_in"] = []
+        elif action == "broadcast_request":
+            attempt, stamp, key = next((p["attempt"], p["stamp"], p["object"]) for kind, p, _ in sent if kind == "help")
+            if m["job"] is not None:
+                m["job"]["attempt"] = attempt
+            m["request"] = {"attempt": attempt, "stamp": stamp, "sent": step, "window_end": step + 2 * self.latency,
+                            "window_done": False, "need": key[4] - 1, "partners": []}
+        elif action == "send_offer":
+            m["offer"] = next((to[0], p["attempt"]) for kind, p, to in sent if kind == "offer")
+        elif action == "become_partner":
+            sender, _, attempt, key = self._take_answer(a, "accept", row)
+            m["offer"] = None
+            m["job"] = {"kind": "partner", "key": tuple(key), "requester": sender, "attempt": attempt}
+        elif action == "drop_request":
+            sender, _, attempt, _ = self._take_answer(a, "release", row)
+            m["offer"] = None
+            if m["held"].get(sender, (None, None))[1] == attempt:
+                del m["held"][sender]
+        elif action == "quit_group":
+            self._take_answer(a, "release", row)
+            m["job"] = None
+        elif action == "abandon_request":
+            m["request"] = None
+            m["job"] = None
+            m["offers_in"] = []
+        elif action in ("select_partners", "take_late_offers"):
+            if m["request"] is not None:
+                if action == "select_partners":
+                    m["request"]["partners"] = []
+                    m["request"]["window_done"] = True
+                m["request"]["partners"] += [to[0] for kind, _, to in sent if kind == "accept"]
+            m["offers_in"] = []
+
+
 #: R1872: the protocols the agent level plays, each with its proxying logic.
-PROXY_LOGICS = {"ccp": ProxyLogic, "ccp-coordinator": ProxyCoordinatorLogic, "ccp-batch": ProxyBatchLogic}
+PROXY_LOGICS = {"ccp": ProxyLogic, "ccp-coordinator": ProxyCoordinatorLogic, "ccp-batch": ProxyBatchLogic,
+                "hcp": ProxyHCPLogic}
 
 
 class ProxyEngine(Engine):
@@ -113,6 +258,7 @@ class ProxyEngine(Engine):
         self.logic.remote = set(self.remote)
         self.requests = 0
         self.by_key = options.protocol == "ccp-batch"  # R1880
+        self.hcp = options.protocol == "hcp"  # R1828
 
     # -- what a remote agent perceives (R1822) ------------------------------------------------
     @staticmethod
@@ -155,27 +301,50 @@ class ProxyEngine(Engine):
             raise self._fail(a, f"{what} names {list(key)}, which is no object of the world")
         return key
 
-    def _send_all(self, a: Agent, sends: list[dict]) -> None:
+    def _send_all(self, a: Agent, sends: list[dict], row=None) -> list[tuple[str, dict, tuple | None]]:
+        """R1825, R1829: check and send the messages a row's action sends; returns them as sent."""
+        out = []
+        payloads = HCP_PAYLOADS if self.hcp else PAYLOADS
+        kinds = None
+        if self.hcp and row is not None:  # R1830: only the kinds of the row's records cell (SPEC.md R1313)
+            kinds = sorted({k for rp in row.records if rp.topic == "message_sent" for k in rp.kinds})
         for s in sends:
             kind, payload = s["kind"], s["payload"]
-            fields = PAYLOADS[kind]
+            if kinds is not None and kind not in kinds:
+                raise self._fail(a, f"row {row.source} --{row.event}--> {row.target} sends a {kind} message; "
+                                 f"it may send {' or '.join(kinds) if kinds else 'none'} (R1830)")
+            fields = payloads.get(kind)
+            if fields is None:
+                raise self._fail(a, f"sends a message of kind {kind!r}, which {self.options.protocol} does not have "
+                                 f"(R1825, R1829)")
             if sorted(payload) != sorted(fields):
                 raise self._fail(a, f"{kind} payload has fields {sorted(payload)}, expected {sorted(fields)} (R1825)")
             p = dict(payload)
             if "object" in p:
                 p["object"] = self._key(a, p["object"], f"a {kind} message")
-            if "position" in p:
-                if not (isinstance(p["position"], list) and len(p["position"]) == 2):
-                    raise self._fail(a, f"search_done position {quote(p['position'])} is not [x, y]")
-                p["position"] = tuple(p["position"])
+            for cell in ("position", "stamp"):
+                if cell in p:
+                    v = p[cell]
+                    if not (isinstance(v, list) and len(v) == 2 and all(type(x) is int for x in v)):
+                        raise self._fail(a, f"{kind} {cell} {quote(v)} is not a pair of integers")
+                    p[cell] = tuple(v)
+            if kind == "search_done":
                 a.mem["search_end"] = self.step_no
             to = s["to"]
+            if self.hcp and (to is None) != (kind in HCP_BROADCASTS):
+                raise self._fail(a, f"{kind} message addressed to {quote(to)}: HCP's {kind} goes "
+                                 f"{'to every other agent (to: null)' if kind in HCP_BROADCASTS else 'to one agent'} "
+                                 f"(R1829)")
+            if self.hcp and to is not None and len(to) != 1:
+                raise self._fail(a, f"{kind} message addressed to {quote(to)}: it answers one agent (R1829)")
             if to is not None:
                 bad = [r for r in to if not 0 <= r < len(self.agents) or r == a.id]
                 if bad or len(set(to)) != len(to):
                     raise self._fail(a, f"{kind} message addressed to {to}: recipients are other agents, once each")
                 to = tuple(to)
             self.send(a, kind, p, to)
+            out.append((kind, p, to))
+        return out
 
     def _apply(self, a: Agent, transitions: list[dict], settle: bool) -> int:
         last = 0
@@ -218,7 +387,8 @@ class ProxyEngine(Engine):
         extra = sorted(k for k in ("found", "object", "decision", "schedule") if k in t)
         allowed = {"record_found": ["found"], "take_next_object": ["object"], "close_round": ["decision"],
                    "decide_round": ["decision"], "adopt_schedule": ["schedule"], "adopt_batch": ["schedule"],
-                   "finish_coordination": ["schedule"]}.get(action, [])
+                   "finish_coordination": ["schedule"], "take_own_object": ["object"],
+                   "take_partner_object": ["object"]}.get(action, [])  # R1825, R1830
         if [k for k in extra if k not in allowed]:
             raise self._fail(a, f"{module} {row.source} --{event}--> {row.target} carries {extra}, "
                              f"which belong to other rows (R1825)")
@@ -235,6 +405,10 @@ class ProxyEngine(Engine):
         if module == "motion" and event == "arrive" and not logic.event_arrive(a):
             raise self._fail(a, f"claims arrive at {list(a.position)} but the destination is "
                              f"{list(a.target[2:4])} (R804)")
+        if self.hcp and module == "motion" and event == "task_done" and not logic.event_task_done(a):
+            m = a.mem
+            raise self._fail(a, f"finishes before it can know the task is done: it knows the found counts of agents "
+                             f"{sorted(m['found_counts'])} and counted {m['delivered']} deliveries (R1340, R1853)")
         if "found" in t:
             r = self.scenario.sensor_range
             for value in t["found"]:
@@ -248,7 +422,12 @@ class ProxyEngine(Engine):
         if "decision" in t:  # R1825: emitted where the reference emits it, before the next selection is sent
             decision = self._decision_ids(a, t["decision"]) if self.by_key else t["decision"]
             self.emit(TOPIC_DECISION, {"step": self.step_no, "agent": a.id, **decision})
-        self._send_all(a, t.get("send", []))
+        sent = self._send_all(a, t.get("send", []), row)
+        if self.hcp:  # R1853-R1854: HCP's effects, on the agent's account
+            for k in ("object",):
+                if k in t:
+                    self._key(a, t[k], row.event)
+            return logic.process_remote_row(a, module, row, t, sent)
         if action == "take_next_object":
             key = self._key(a, t["object"], "next_object")
             if self.object_by_key[key].delivered:
@@ -302,6 +481,8 @@ class ProxyEngine(Engine):
         remote = self.logic.remote
         for a in self.agents:
             if a.id in remote:
+                if self.hcp:
+                    self.logic.begin_remote_step(a)  # R1854
                 self._apply(a, self._ask(a, "agent_step")["transitions"], settle=False)
             else:
                 self.logic.begin_step(a)
@@ -394,7 +575,7 @@ def run_agent_vector(session, vector: Any) -> tuple[str, str]:
         proc.request({"type": "agent_end", "session": sid, "agent": j})
     problem = check_agent_run(sink.events, result.summary, data["expect"], scenario.agents)
     if problem is None:
-        violations = check_properties(sink.events, scenario)
+        violations = check_properties(sink.events, scenario, finished=data["expect"]["verdict"] == "finished")  # R1855
         problem = "; ".join(violations[:3]) if violations else None
     if problem:
         return "fail", problem
@@ -413,11 +594,11 @@ def _first_event_difference(a: list, b: list) -> str:
 
 
 def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, str]:
-    """R1881: a mixed run that passed R1827 is ``exact`` when its events are the all-reference run's;
-    otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878, R1886), and passes
-    as ``valid`` naming the first difference."""
+    """R1881, R1855: a mixed run that passed R1827 is ``exact`` when its events are the all-reference run's;
+    otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878, R1886; for HCP also
+    R1884 and R1885), and passes as ``valid`` naming the first difference."""
     from ..refimpl.engine import run_scenario
-    from .stream import check_lifts, check_messages, check_records, check_step_order
+    from .stream import check_abandon_order, check_lifts, check_messages, check_priority, check_records, check_step_order
 
     reference = ListSink()
     run_scenario(scenario, options, reference)
@@ -426,7 +607,8 @@ def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, s
     steps = next((r.get("steps") for t, _, r in reversed(events) if t == "summary"), None)
     violations = (check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
                   + check_step_order(events, options.protocol) + check_records(events, scenario, options.protocol)
-                  + check_lifts(events, scenario))
+                  + check_lifts(events, scenario) + check_priority(events, scenario, options.protocol, dict(options.extra))
+                  + check_abandon_order(events, options.protocol))  # R1855
     first = _first_event_difference(reference.events, events)
     if violations:
         return "fail", f"differs from the all-reference run at {first}; " + "; ".join(violations[:3])

@@ -1,4 +1,4 @@
-"""ostlab's own CCP agent behind the agent level of the wire protocol (CONFORMANCE.md R1820-R1829).
+"""ostlab's own agents behind the agent level of the wire protocol (CONFORMANCE.md R1820-R1830, R1857).
 
 A :class:`CCPAgentPlayer` knows only what R1821 gives an agent (the area, N, the base, r, the
 latency and the partition) and what each request tells it (its position, what it senses, the
@@ -20,12 +20,21 @@ from ..spec.coordination import (
     compute_threshold,
     process_assignment,
 )
+from ..spec.hcp import (
+    compute_backoff,
+    compute_offer_choice,
+    compute_partner_selection,
+    compute_request_stamp,
+    is_outranked,
+    is_task_done,
+)
 from ..spec.machines import get_protocol
+from ..spec.options import parse_protocol_options
 from ..spec.search import compute_subareas, compute_sweep_path, get_path_length, is_sensed
 from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import Area
 
-__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "BatchAgentPlayer", "PLAYERS"]
+__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "BatchAgentPlayer", "HCPAgentPlayer", "PLAYERS"]
 
 Key = tuple[int, int, int, int, int]
 _MODULE_ORDER = ("search", "motion", "comm")
@@ -508,3 +517,365 @@ class BatchAgentPlayer(CCPAgentPlayer):
 
 
 PLAYERS["ccp-batch"] = BatchAgentPlayer
+
+
+class HCPAgentPlayer(CCPAgentPlayer):
+    """R1828-R1830, R1852, R1857: one HCP agent under any deadlock scheme, written to the wire text.
+
+    It knows what R1828 gives it (the world, the scheme and its options) and what each request tells
+    it; it executes HCP's module tables (SPEC.md R1311-R1313) with the decision functions of
+    ``spec/hcp.py``.  Objects are keys everywhere (R1829): HCP reports no ids.
+    """
+
+    FREE_MOTION = ("SWEEPING", "RETURNING", "IDLE", "BACKOFF")  # SPEC.md R1322
+
+    def __init__(self, agent_id: int, world: dict):
+        options = dict(world.get("protocol_options") or {})
+        parse_protocol_options("hcp", options)  # R1828: a bad scheme or option is bad_input
+        super().__init__(agent_id, world)
+        self.protocol = get_protocol("hcp")
+        self.modules = {m.name: m.initial for m in self.protocol.modules}
+        diameter = max(world["area"]["width"], world["area"]["height"]) - 1
+        self.scheme = options.get("deadlock", "priority")  # R1302, R1828: the defaults from the world alone
+        self.timeout = options.get("timeout", 2 * diameter + 4 * self.latency)
+        self.backoff = options.get("backoff", 4 * self.latency)
+        self.swept = True  # R1852: the base is visited at step 0 (done by __init__'s advance)
+        self.found_keys: set[Key] = set()
+        self.found = 0
+        self.queue: list[tuple[int, Key]] = []  # R1304: (found step, key), in that order
+        self.resume: tuple[int, int] | None = None
+        self.job: dict | None = None
+        self.request: dict | None = None
+        self.next_attempt = 0
+        self.timeouts: dict[Key, int] = {}
+        self.backoff_until: int | None = None
+        self.held: dict[int, tuple[tuple[int, int], int]] = {}
+        self.offer: tuple[int, int] | None = None
+        self.answers: list[tuple[int, str, int, Key | None]] = []
+        self.offers_in: list[tuple[int, int, tuple[int, int]]] = []
+        self.unreported: list[Key] = []
+        self.found_counts: dict[int, int] = {}
+        self.delivered = 0
+        self.search_end: int | None = None
+
+    # -- the driver (R1822-R1823, R1852) -------------------------------------------------------
+    def _observe(self, req: dict) -> None:
+        """R1852: a waypoint is visited only when the previous move phase found the agent SWEEPING."""
+        self.step_no = req["step"]
+        self.position = tuple(req["position"])
+        if self.swept:
+            self._advance()
+        self.here = {tuple(h["object"]): h for h in req["here"]}
+        self.joined_now = False
+        self.fired = []
+
+    def _reply(self) -> dict:
+        self.swept = self.modules["motion"] == "SWEEPING"
+        return {"transitions": self.fired, "move": self._move()}
+
+    def step(self, req: dict) -> dict:
+        """R1304, R1313, R1830: sense (only while SWEEPING), file the inbox, run search, motion, comm."""
+        self._observe(req)
+        sweeping = self.modules["motion"] == "SWEEPING"
+        self.sensed = sorted(k for k in (tuple(s["object"]) for s in req["sensed"])
+                             if sweeping and k not in self.found_keys and self.rect.contains((k[0], k[1]))
+                             and is_sensed(self.position, (k[0], k[1]), self.r))
+        for msg in req["inbox"]:
+            self._file(msg)
+        for module in _MODULE_ORDER:
+            self._run_module(module)
+        return self._reply()
+
+    def settle(self, req: dict) -> dict:
+        """R1823: phase (c): run the motion module again."""
+        self._observe(req)
+        self._run_module("motion")
+        return self._reply()
+
+    def _file(self, msg: dict) -> None:
+        """SPEC.md R1313, R1829: file one delivered message into the agent's knowledge, in inbox order."""
+        p, kind, sender = msg["payload"], msg["kind"], msg["from"]
+        if kind == "help":
+            self.held[sender] = (tuple(p["stamp"]), p["attempt"])
+        elif kind == "closed":
+            if self.held.get(sender, (None, None))[1] == p["attempt"]:
+                del self.held[sender]
+        elif kind == "offer":
+            self.offers_in.append((sender, p["attempt"], tuple(p["position"])))
+        elif kind in ("accept", "release"):
+            self.answers.append((sender, kind, p["attempt"], tuple(p["object"]) if "object" in p else None))
+        elif kind == "delivered":
+            self.delivered += 1
+        elif kind == "search_done":
+            self.found_counts[sender] = p["found"]
+
+    def _move(self) -> list[int] | None:
+        """R1852: the cell the agent moves toward in the move phase."""
+        m = self.modules["motion"]
+        if m == "RETURNING":
+            return list(self.resume)
+        return super()._move()
+
+    def _send_to(self, kind: str, payload: dict, to: int) -> None:
+        self.current.setdefault("send", []).append({"kind": kind, "to": [to], "payload": payload})
+
+    # -- search (R1311) ------------------------------------------------------------------------
+    def guard_is_sweeping(self) -> bool:
+        return self.modules["motion"] == "SWEEPING"
+
+    def action_record_found(self) -> None:
+        """R1304, R1830: each sensed object, in key order, joins the queue."""
+        self.current["found"] = [list(k) for k in self.sensed]
+        for k in self.sensed:
+            self.found_keys.add(k)
+            self.queue.append((self.step_no, k))
+            self.found += 1
+        self.sensed = []
+
+    # -- motion (R1312) ------------------------------------------------------------------------
+    def event_motion_object_found(self) -> bool:
+        return bool(self.queue)
+
+    def action_suspend_sweep(self) -> None:
+        self.resume = self.position
+
+    def event_offer_sent(self) -> bool:
+        return self.modules["comm"] == "OFFERING"
+
+    def action_pause(self) -> None:
+        if self.modules["motion"] == "SWEEPING":
+            self.resume = self.position
+
+    def event_reach_resume_point(self) -> bool:
+        return self.position == self.resume
+
+    def action_resume_sweep(self) -> None:
+        self.resume = None
+
+    def event_back_off(self) -> bool:
+        return True
+
+    def event_resume_search(self) -> bool:
+        return True
+
+    def event_search_finished(self) -> bool:
+        return True
+
+    def _backing_off(self) -> bool:
+        """SPEC.md R1351: whether the scheme holds the first queued object back now."""
+        if not self.queue:
+            return False
+        if self.scheme == "priority":
+            own = compute_request_stamp(self.queue[0][0], self.id)
+            return is_outranked(own, (s for s, _ in self.held.values()))
+        if self.scheme == "timeout":
+            return self.backoff_until is not None and self.step_no < self.backoff_until
+        return False
+
+    def guard_may_take_own_object(self) -> bool:
+        return bool(self.queue) and not self._backing_off()
+
+    def guard_is_backing_off(self) -> bool:
+        return bool(self.queue) and self._backing_off()
+
+    def guard_sweep_unfinished(self) -> bool:
+        return not self.queue and self.waypoint < len(self.path)
+
+    def guard_sweep_finished(self) -> bool:
+        return not self.queue and self.waypoint >= len(self.path)
+
+    def action_take_own_object(self) -> None:
+        """R1306, R1830: the first queued object is the target; the row carries its key."""
+        key = self.queue[0][1]
+        self.job = {"kind": "own", "key": key, "requester": self.id, "attempt": None}
+        self.target = key
+        self.current["object"] = list(key)
+
+    def action_take_partner_object(self) -> None:
+        """R1324, R1830: the accepted object is the target; the row carries its key."""
+        self.target = self.job["key"]
+        self.current["object"] = list(self.target)
+
+    def event_motion_accepted(self) -> bool:
+        return self.job is not None and self.job["kind"] == "partner"
+
+    def event_motion_released(self) -> bool:
+        return self.modules["comm"] != "OFFERING" and self.job is None
+
+    def event_motion_dismissed(self) -> bool:
+        return self.job is None
+
+    def action_leave(self) -> None:
+        self.target = None
+
+    def event_backoff_over(self) -> bool:
+        return not self._backing_off()
+
+    def action_release(self) -> None:
+        """R1325, R1340: delivered; an own object leaves the queue and counts as a delivery."""
+        if self.job["kind"] == "own":
+            self.queue.pop(0)
+            self.delivered += 1
+            self.unreported.append(self.target)
+            self.request = None
+        self.job = None
+        self.target = None
+
+    def event_motion_task_done(self) -> bool:
+        return is_task_done(self.n, self.found_counts, self.delivered)
+
+    # -- comm (R1313, R1320-R1340) -------------------------------------------------------------
+    def event_delivery_made(self) -> bool:
+        return bool(self.unreported)
+
+    def action_broadcast_delivered(self) -> None:
+        for key in self.unreported:
+            self._send("delivered", {"object": list(key)})
+        self.unreported = []
+
+    def guard_search_unannounced(self) -> bool:
+        return self.search_end is None
+
+    def action_broadcast_search_done(self) -> None:
+        """R1340, R1829: HCP's search_done carries the step and the found count, no position."""
+        self.search_end = self.step_no
+        self.found_counts[self.id] = self.found
+        self._send("search_done", {"step": self.step_no, "found": self.found})
+
+    def event_stale_offer(self) -> bool:
+        return bool(self.offers_in)
+
+    def action_release_stale_offers(self) -> None:
+        for sender, attempt, _ in self.offers_in:
+            self._send_to("release", {"attempt": attempt}, sender)
+        self.offers_in = []
+
+    def event_comm_task_done(self) -> bool:
+        return self.modules["motion"] == "FINISH"
+
+    def event_request_due(self) -> bool:
+        job = self.job
+        return job is not None and job["kind"] == "own" and self.request is None and job["key"][4] > 1
+
+    def action_broadcast_request(self) -> None:
+        """R1320-R1321: a new attempt, stamped (found step, id); the window closes 2 latencies later."""
+        key = self.job["key"]
+        attempt = self.next_attempt
+        self.next_attempt += 1
+        stamp = compute_request_stamp(self.queue[0][0], self.id)
+        self.job["attempt"] = attempt
+        self.request = {"attempt": attempt, "stamp": stamp, "sent": self.step_no,
+                        "window_end": self.step_no + 2 * self.latency, "window_done": False,
+                        "need": key[4] - 1, "partners": []}
+        self._send("help", {"object": list(key), "stamp": list(stamp), "attempt": attempt})
+
+    def event_offer_due(self) -> bool:
+        return bool(self.held)
+
+    def guard_is_free(self) -> bool:
+        return self.modules["motion"] in self.FREE_MOTION
+
+    def action_send_offer(self) -> None:
+        """R1322: offer to the held request with the smallest (stamp, requester)."""
+        requester = compute_offer_choice(self.held)
+        attempt = self.held[requester][1]
+        self.offer = (requester, attempt)
+        self._send_to("offer", {"attempt": attempt, "position": list(self.position)}, requester)
+
+    def _answer(self, kind: str) -> bool:
+        return bool(self.answers) and self.answers[0][1] == kind
+
+    def event_comm_accepted(self) -> bool:
+        return self._answer("accept")
+
+    def event_comm_released(self) -> bool:
+        return self._answer("release")
+
+    def event_comm_dismissed(self) -> bool:
+        return self._answer("release")
+
+    def action_become_partner(self) -> None:
+        sender, _, attempt, key = self.answers.pop(0)
+        self.offer = None
+        self.job = {"kind": "partner", "key": key, "requester": sender, "attempt": attempt}
+
+    def action_drop_request(self) -> None:
+        sender, _, attempt, _ = self.answers.pop(0)
+        self.offer = None
+        if self.held.get(sender, (None, None))[1] == attempt:
+            del self.held[sender]
+
+    def action_quit_group(self) -> None:
+        self.answers.pop(0)
+        self.job = None
+
+    def event_job_over(self) -> bool:
+        if self.modules["comm"] in ("GROUPED", "REQUESTING"):
+            return self.request is None
+        return self.job is None or self.job["kind"] != "partner"
+
+    def guard_is_short(self) -> bool:
+        return len(self.request["partners"]) < self.request["need"]
+
+    def event_outranked(self) -> bool:
+        return self.scheme == "priority" and is_outranked(self.request["stamp"], (s for s, _ in self.held.values()))
+
+    def event_timed_out(self) -> bool:
+        return self.scheme == "timeout" and self.step_no >= self.request["sent"] + self.timeout
+
+    def action_abandon_request(self) -> None:
+        """R1326, R1331-R1332: release the partners, then the unanswered offers; broadcast closed; back off."""
+        r = self.request
+        for p in r["partners"]:
+            self._send_to("release", {"attempt": r["attempt"]}, p)
+        self.action_release_stale_offers()
+        self._send("closed", {"attempt": r["attempt"]})
+        key = self.job["key"]
+        if self.scheme == "timeout":
+            k = self.timeouts[key] = self.timeouts.get(key, 0) + 1
+            self.backoff_until = self.step_no + compute_backoff(self.id, k, self.backoff)
+        self.request = None
+        self.job = None
+
+    def event_window_closed(self) -> bool:
+        return not self.request["window_done"] and self.step_no >= self.request["window_end"]
+
+    def action_select_partners(self) -> None:
+        """R1323, R1326: accept the need closest offerers (ties to the smaller id), release the rest."""
+        r = self.request
+        key = self.job["key"]
+        current = [(s, pos) for s, att, pos in self.offers_in if att == r["attempt"]]
+        stale = [(s, att) for s, att, _ in self.offers_in if att != r["attempt"]]
+        chosen, rest = compute_partner_selection(current, (key[0], key[1]), r["need"])
+        for s in chosen:
+            self._send_to("accept", {"attempt": r["attempt"], "object": list(key)}, s)
+        for s in rest:
+            self._send_to("release", {"attempt": r["attempt"]}, s)
+        for s, att in stale:
+            self._send_to("release", {"attempt": att}, s)
+        r["partners"] = chosen
+        r["window_done"] = True
+        self.offers_in = []
+
+    def event_late_offer(self) -> bool:
+        return self.request["window_done"] and bool(self.offers_in)
+
+    def action_take_late_offers(self) -> None:
+        r = self.request
+        key = self.job["key"]
+        for s, att, _ in self.offers_in:
+            if att == r["attempt"] and len(r["partners"]) < r["need"]:
+                r["partners"].append(s)
+                self._send_to("accept", {"attempt": att, "object": list(key)}, s)
+            else:
+                self._send_to("release", {"attempt": att}, s)
+        self.offers_in = []
+
+    def event_group_complete(self) -> bool:
+        return self.request["window_done"] and len(self.request["partners"]) == self.request["need"]
+
+    def action_close_request(self) -> None:
+        self._send("closed", {"attempt": self.request["attempt"]})
+
+
+PLAYERS["hcp"] = HCPAgentPlayer
