@@ -71,7 +71,8 @@ function agent(req) {
     const proto = PROTOCOLS[req.protocol] || PROTOCOLS.ccp;
     if (req.protocol_options !== undefined) {
       if (!isPlainObject(req.protocol_options)) throw new BadInput('protocol_options: must be an object');
-      if (proto.parseOptions) proto.parseOptions(req.protocol_options);
+      // R1828: an unknown scheme, an option that does not apply or a bad value is bad_input.
+      if (proto.parseOptions && !(req.protocol === 'hcp' && mutant('agent-hcp-options-unchecked'))) proto.parseOptions(req.protocol_options);
       else if (Object.keys(req.protocol_options).length) throw new BadInput(`protocol_options: ${req.protocol} takes no options (R1403)`);
     }
     sessions.set(sid, new AgentSession(req, proto));
