@@ -15,6 +15,7 @@ from ..refimpl.ccp import CCPLogic
 from ..refimpl.ccp_variants import BatchLogic, CoordinatorLogic
 from ..refimpl.engine import Agent, Engine, RunOptions
 from ..refimpl.hcp import HCPLogic
+from ..spec.hcp import compute_offer_choice, compute_partner_selection
 from ..spec.errors import InterpreterBug
 from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, ListSink
 from ..spec.scenario import parse_scenario
@@ -212,6 +213,14 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                             "window_done": False, "need": key[4] - 1, "partners": []}
         elif action == "send_offer":
             m["offer"] = next((to[0], p["attempt"]) for kind, p, to in sent if kind == "offer")
+            want = compute_offer_choice(m["held"])
+            if m["offer"] != (want, m["held"].get(want, (None, None))[1]):
+                raise fail(f"offers to agent {m['offer'][0]} for attempt {m['offer'][1]}; it holds "
+                           f"{quote({str(r): [list(st), att] for r, (st, att) in sorted(m['held'].items())})}, so "
+                           f"R1322 offers to the smallest (stamp, requester): agent {want} (R1853)")
+            if tuple(next(p["position"] for kind, p, _ in sent if kind == "offer")) != a.position:
+                raise fail(f"offers from {quote(next(p['position'] for kind, p, _ in sent if kind == 'offer'))} but "
+                           f"stands at {list(a.position)} (R1322)")
         elif action == "become_partner":
             sender, _, attempt, key = self._take_answer(a, "accept", row)
             m["offer"] = None
@@ -229,6 +238,16 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
             m["job"] = None
             m["offers_in"] = []
         elif action in ("select_partners", "take_late_offers"):
+            r = m["request"]
+            if action == "select_partners" and r is not None and m["job"] is not None:
+                key = m["job"]["key"]
+                current = [(x, pos) for x, att, pos in m["offers_in"] if att == r["attempt"]]
+                chosen, _ = compute_partner_selection(current, (key[0], key[1]), r["need"], self.scenario.moves)
+                got = [to[0] for kind, _, to in sent if kind == "accept"]
+                if got != chosen:
+                    raise fail(f"accepts agents {got} for attempt {r['attempt']}; of the offers "
+                               f"{quote([[x, list(pos)] for x, pos in current])} R1323 accepts the {r['need']} "
+                               f"closest to {list(key[:2])} (Chebyshev, ties to the smaller id): {chosen} (R1853)")
             if m["request"] is not None:
                 if action == "select_partners":
                     m["request"]["partners"] = []

@@ -92,6 +92,25 @@ AGENT_COVERAGE: list[tuple] = [
      dict(n=3, m=4, seed=1, nmax=2, w=10, h=8), [0], "ccp-batch", {"batch_size": 2}),
     ("batch-size-1-plays-two", "ccp-batch with batch size 1 and latency 2: the implementation plays agents 1 "
      "and 2", dict(n=3, m=5, seed=2, nmax=2, w=10, h=8, lat=2), [1, 2], "ccp-batch", {"batch_size": 1}),
+    # R1856: HCP under every deadlock scheme, the played agents requesting, offering and accepted as partners.
+    ("hcp-none-requester-and-partner", "HCP, deadlock none (R1828): the implementation plays agents 0 and 2, which "
+     "request help, offer and are accepted; a partner choice where Chebyshev and Manhattan distance differ "
+     "(R1323)", dict(n=3, m=5, seed=11, nmax=3, w=10, h=8), [0, 2], "hcp", {"deadlock": "none"}),
+    ("hcp-none-deadlock", "HCP, deadlock none: the run deadlocks with the implementation playing requester 0 and "
+     "its partner 1; the harness's account of them decides the deadlock and its wait-for detail (R1854)",
+     dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), [0, 1], "hcp", {"deadlock": "none"}),
+    ("hcp-priority-outranked", "HCP, deadlock priority: played agent 1 is outranked and abandons its request, "
+     "backs off and requests again (R1331); played agent 0 is accepted and then dismissed",
+     dict(n=4, m=5, seed=2, nmax=3, w=10, h=8), [0, 1], "hcp", {"deadlock": "priority"}),
+    ("hcp-defaults-abandon-order", "HCP with no protocol options (priority, R1828's defaults), latency 2: played "
+     "agent 1 abandons with partners and unanswered offers (R1326) and takes late offers",
+     dict(n=4, m=8, seed=34, nmax=4, w=12, h=8, lat=2), [1, 2], "hcp"),
+    ("hcp-timeout-requester-and-partner", "HCP, deadlock timeout with the default timeout and backoff computed "
+     "from the world (R1828): played agent 1's requests time out and it backs off (R1332); played agent 2 is "
+     "dismissed", dict(n=3, m=5, seed=24, nmax=3, w=10, h=8), [1, 2], "hcp", {"deadlock": "timeout"}),
+    ("hcp-timeout-given-plays-everyone", "HCP, deadlock timeout with timeout 6 and backoff 2 given: the "
+     "implementation plays every agent", dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), [0, 1, 2], "hcp",
+     {"deadlock": "timeout", "timeout": 6, "backoff": 2}),
 ]
 
 
@@ -193,13 +212,21 @@ def _agent_vectors(first: int) -> list[dict]:
         sink = ListSink()
         result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
         requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
+        rules = ["R1820", "R1827", "R1874"] if protocol != "hcp" else ["R1820", "R1828", "R1855", "R1856"]
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
-            "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
+            "rules": rules, "requires": requires, "protocol": protocol,
             "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": _expect(sink.events, result.summary),
             **({"protocol_options": dict(popts)} if popts else {}),
         })
+    s = generate_scenario(agents=2, objects=1, seed=0, nmax=1, area=Area(6, 4))
+    out.append({"id": "negative/agent-002-hcp-unknown-deadlock-scheme", "level": "agent", "kind": "negative",
+                "description": "an HCP agent with a deadlock scheme SPEC.md R1302 does not have is refused",
+                "rules": ["R1812", "R1828"], "requires": ["protocol:hcp", "agent:hcp"],
+                "request": {"type": "agent_start", "session": 0, "agent": 0, "protocol": "hcp", "world": get_world(s),
+                            "protocol_options": {"deadlock": "no-such-scheme"}},
+                "expect": {"error": "bad_input"}})
     return out
 
 
