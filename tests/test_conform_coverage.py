@@ -104,9 +104,38 @@ def test_every_protocol_and_hcp_scheme_at_the_run_level_R1873(features):
 
 
 def test_agent_level_covers_every_protocol_the_player_plays_R1872_R1874(features):
-    """The agent level's protocols are the reference player's (CCP only so far, R1872): when the
+    """The agent level's protocols are the reference player's (every protocol now, R1872): when the
     player learns another protocol, this test demands its vectors."""
-    assert _have(features, "agent:protocol:") == set(AGENT_PROTOCOLS)
+    assert _have(features, "agent:protocol:") == set(AGENT_PROTOCOLS) == set(RUN_PROTOCOLS)
+    assert _have(features, "agent:hcp-deadlock:") == set(PROTOCOL_OPTIONS["deadlock"][2])  # R1872
+
+
+def test_hcp_agent_vectors_put_played_agents_in_every_role_R1856(features):
+    """R1856: per deadlock scheme, the played agents request help, offer and are accepted; under
+    priority one is outranked, under timeout one times out and backs off; under none one run
+    deadlocks and one finishes. Computed from the reference runs (R1876)."""
+    for scheme in PROTOCOL_OPTIONS["deadlock"][2]:
+        assert {"requester", "offerer", "partner"} <= _have(features, f"agent:hcp-role:{scheme}:"), scheme
+    assert {"outranked", "backoff", "dismissed"} <= _have(features, "agent:hcp-role:priority:")
+    assert {"timed_out", "backoff", "dismissed"} <= _have(features, "agent:hcp-role:timeout:")
+    assert {"finished", "deadlock"} <= _have(features, "agent:hcp-verdict:none:")
+    assert "metric:partner" in {f for v in features["agent:protocol:hcp"] for f in features
+                                if v in features[f] and f.startswith("metric:")}
+    assert {"agent:option:timeout", "agent:option:backoff"} <= features.keys()
+
+
+def test_get_hcp_roles_counts_only_played_agents_R1856():
+    """Negative control: the roles are the played agents', so the same events give none for an agent
+    that neither requests, offers nor is accepted."""
+    from ostlab.harness.coverage import get_hcp_roles
+
+    ev = [("message_sent", 1, {"kind": "help", "from": 0, "to": [1, 2], "payload": {}}),
+          ("message_sent", 2, {"kind": "offer", "from": 1, "to": [0], "payload": {}}),
+          ("message_sent", 3, {"kind": "accept", "from": 0, "to": [1], "payload": {}}),
+          ("fsa", 4, {"agent": 0, "module": "comm", "from": "REQUESTING", "event": "outranked", "to": "LISTENING"})]
+    assert get_hcp_roles(ev, [0]) == {"requester", "outranked"}
+    assert get_hcp_roles(ev, [1]) == {"offerer", "partner"}
+    assert get_hcp_roles(ev, [2]) == set()
 
 
 def test_scenario_space_is_covered_R1873_R1874(features):
@@ -148,7 +177,7 @@ def test_serve_offers_each_protocol_as_a_feature_R1869(corpus):
     needed = {f for v in corpus.vectors for f in v.requires}
     assert needed <= set(init["features"])
     assert {f"protocol:{p}" for p in RUN_PROTOCOLS} | {f"agent:{p}" for p in AGENT_PROTOCOLS} == set(init["features"])
-    assert {"agent:ccp", "agent:ccp-coordinator"} <= set(init["features"])
+    assert {"agent:ccp", "agent:ccp-coordinator", "agent:hcp"} <= set(init["features"])  # R1857
 
 
 # -- R1860, R1871: corpus defects ---------------------------------------------------------------------

@@ -55,11 +55,11 @@ class _ProxyMixin:
         super().__init__(engine)
         self.remote: set[int] = set()
 
-    def _remote_move(self, a: Agent, want: tuple[int, int] | None, what: str) -> None:
+    def _remote_move(self, a: Agent, want: tuple[int, int] | None, what: str, rule: str = "R1824") -> None:
         move = a.mem.get("move")
         if want is not None and move != want:
             raise AgentViolation(self.engine.step_no, a.id, f"moves toward {quote(move)} while {what} {list(want)} "
-                                 f"(R1824)")
+                                 f"({rule})")
         if move is not None:
             self.engine.move_agent(a, move)
 
@@ -127,7 +127,7 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
         if resume is None:
             raise AgentViolation(self.engine.step_no, a.id, "is RETURNING but never left its sweep: it has no "
                                  "resume point (R1305, R1852)")
-        self._remote_move(a, tuple(resume), "RETURNING to its resume point")
+        self._remote_move(a, tuple(resume), "RETURNING to its resume point", "R1852")
 
     def begin_remote_step(self, a: Agent) -> None:
         """R1854: the messages delivered to a remote agent are filed into its account (R1313)."""
@@ -337,7 +337,8 @@ class ProxyEngine(Engine):
                 raise self._fail(a, f"sends a message of kind {kind!r}, which {self.options.protocol} does not have "
                                  f"(R1825, R1829)")
             if sorted(payload) != sorted(fields):
-                raise self._fail(a, f"{kind} payload has fields {sorted(payload)}, expected {sorted(fields)} (R1825)")
+                raise self._fail(a, f"{kind} payload has fields {sorted(payload)}, expected {sorted(fields)} "
+                                 f"({'R1829' if self.hcp else 'R1825'})")
             p = dict(payload)
             if "object" in p:
                 p["object"] = self._key(a, p["object"], f"a {kind} message")

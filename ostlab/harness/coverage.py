@@ -21,7 +21,7 @@ from typing import Any, Iterator
 from ..spec.world import get_distance
 
 __all__ = ["get_problem_features", "get_run_features", "get_vector_features", "get_corpus_features",
-           "spy_decisions"]
+           "get_hcp_roles", "spy_decisions"]
 
 
 def _cheb(a, b) -> int:
@@ -104,8 +104,34 @@ def get_problem_features(problem) -> set[str]:
     return found
 
 
-def get_run_features(scenario, options) -> set[str]:
-    """What the reference run of ``scenario`` under ``options`` exercises."""
+def get_hcp_roles(events, played) -> set[str]:
+    """R1856: the HCP roles the ``played`` agents take in a run's events: ``requester`` (sends ``help``),
+    ``offerer`` (sends ``offer``), ``partner`` (is sent an ``accept``), ``outranked`` and ``timed_out``
+    (abandons by that comm row), ``backoff`` (enters motion BACKOFF), ``dismissed`` (comm row).
+
+    >>> ev = [("message_sent", 3, {"kind": "help", "from": 1, "to": [0], "payload": {}}),
+    ...       ("message_sent", 5, {"kind": "accept", "from": 1, "to": [0], "payload": {}})]
+    >>> sorted(get_hcp_roles(ev, [0])), sorted(get_hcp_roles(ev, [1]))
+    (['partner'], ['requester'])
+    """
+    out: set[str] = set()
+    for topic, _, r in events:
+        if topic == "message_sent":
+            if r["from"] in played and r["kind"] in ("help", "offer"):
+                out.add("requester" if r["kind"] == "help" else "offerer")
+            elif r["kind"] == "accept" and r["to"] and r["to"][0] in played:
+                out.add("partner")
+        elif topic == "fsa" and r["agent"] in played:
+            if r["module"] == "comm" and r["event"] in ("outranked", "timed_out", "dismissed"):
+                out.add(r["event"])
+            elif r["module"] == "motion" and r["to"] == "BACKOFF":
+                out.add("backoff")
+    return out
+
+
+def get_run_features(scenario, options, played=None) -> set[str]:
+    """What the reference run of ``scenario`` under ``options`` exercises (with ``played``, an agent
+    vector's played agents: the HCP roles they take, R1856)."""
     from ..refimpl.engine import run_scenario
     from ..spec.events import ListSink
 
@@ -135,6 +161,10 @@ def get_run_features(scenario, options) -> set[str]:
         found.add("delivered:same-step-same-cell")
     if any(len(r["to"]) > 1 for t, _, r in sink.events if t == "message_sent"):
         found.add("messages:broadcast")
+    if played is not None and options.protocol == "hcp":
+        scheme = options.option("deadlock", "priority")
+        found |= {f"agent:hcp-role:{scheme}:{role}" for role in get_hcp_roles(sink.events, played)}
+        found.add(f"agent:hcp-verdict:{scheme}:{result.verdict}")
     return found
 
 
@@ -192,7 +222,7 @@ def get_vector_features(data: dict) -> set[str]:
     if options.protocol == "hcp":
         out.add(f"{level}:hcp-deadlock:{options.option('deadlock', 'priority')}")
     try:
-        out |= get_run_features(scenario, options)
+        out |= get_run_features(scenario, options, data.get("agents") if level == "agent" else None)
     except InputError:
         out.add("run:unrunnable")
     return out

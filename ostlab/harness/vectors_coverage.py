@@ -111,6 +111,9 @@ AGENT_COVERAGE: list[tuple] = [
     ("hcp-timeout-given-plays-everyone", "HCP, deadlock timeout with timeout 6 and backoff 2 given: the "
      "implementation plays every agent", dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), [0, 1, 2], "hcp",
      {"deadlock": "timeout", "timeout": 6, "backoff": 2}),
+    ("hcp-offer-by-stamp", "HCP (priority, no options): played agent 2 holds two requests whose stamps rank "
+     "opposite to the requesters' ids and offers to the smaller stamp (R1322); it is also outranked",
+     dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), [2], "hcp"),
 ]
 
 

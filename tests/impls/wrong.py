@@ -6,7 +6,15 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
 ``coordinator_late`` (R1413: the coordinator applies each result one step late),
 ``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait),
-``search_done_lies`` (R501: a search_done message claims one find more than the agent made).
+``search_done_lies`` (R501: a search_done message claims one find more than the agent made),
+``hcp_manhattan`` (R1323: an HCP requester ranks offers by Manhattan distance),
+``hcp_offer_lowest_id`` (R1322: a free HCP agent offers to the held request of the lowest requester id),
+``hcp_never_abandons`` (R1331: an outranked HCP requester keeps its request),
+``hcp_finishes_early`` (R1340: an idle HCP agent finishes without knowing the task is done),
+``hcp_returns_to_waypoint`` (R1305: a RETURNING HCP agent walks to its next waypoint, not its resume point),
+``hcp_search_done_with_position`` (R1829: HCP's search_done carries CCP's position field),
+``hcp_offer_broadcast`` (R1829: an HCP offer is broadcast instead of sent to the requester),
+``hcp_senses_while_helping`` (R1304: an HCP agent senses its objects in any motion state).
 """
 
 import sys
@@ -68,6 +76,57 @@ elif MODE == "search_done_lies":
         self._send("search_done", {"step": self.step_no, "position": list(self.position), "found": found})
 
     player.CCPAgentPlayer.action_broadcast_search_done = action_broadcast_search_done
+elif MODE == "hcp_manhattan":
+    def manhattan(offers, location, need, moves=8):
+        ranked = sorted((abs(p[0] - location[0]) + abs(p[1] - location[1]), a) for a, p in offers)
+        return sorted(a for _, a in ranked[:need]), sorted(a for _, a in ranked[need:])
+
+    player.compute_partner_selection = manhattan
+elif MODE == "hcp_offer_lowest_id":
+    player.compute_offer_choice = lambda held: min(held) if held else None
+elif MODE == "hcp_never_abandons":
+    player.HCPAgentPlayer.event_outranked = lambda self: False
+elif MODE == "hcp_finishes_early":
+    player.HCPAgentPlayer.event_motion_task_done = lambda self: True
+elif MODE == "hcp_returns_to_waypoint":
+    right_move = player.HCPAgentPlayer._move
+
+    def _move(self):
+        if self.modules["motion"] == "RETURNING" and self.waypoint < len(self.path):
+            return list(self.path[self.waypoint])
+        return right_move(self)
+
+    player.HCPAgentPlayer._move = _move
+elif MODE == "hcp_search_done_with_position":
+    def action_broadcast_search_done(self):
+        self.search_end = self.step_no
+        self.found_counts[self.id] = self.found
+        self._send("search_done", {"step": self.step_no, "position": list(self.position), "found": self.found})
+
+    player.HCPAgentPlayer.action_broadcast_search_done = action_broadcast_search_done
+elif MODE == "hcp_offer_broadcast":
+    right_send_to = player.HCPAgentPlayer._send_to
+
+    def _send_to(self, kind, payload, to):
+        if kind == "offer":
+            return self._send(kind, payload)
+        return right_send_to(self, kind, payload, to)
+
+    player.HCPAgentPlayer._send_to = _send_to
+elif MODE == "hcp_senses_while_helping":
+    def step(self, req):
+        self._observe(req)
+        self.sensed = sorted(k for k in (tuple(s["object"]) for s in req["sensed"])
+                             if k not in self.found_keys and self.rect.contains((k[0], k[1]))
+                             and player.is_sensed(self.position, (k[0], k[1]), self.r))
+        for msg in req["inbox"]:
+            self._file(msg)
+        for module in ("search", "motion", "comm"):
+            self._run_module(module)
+        return self._reply()
+
+    player.HCPAgentPlayer.step = step
+    player.HCPAgentPlayer.guard_is_sweeping = lambda self: True
 else:
     sys.exit(f"unknown mode {MODE}")
 
