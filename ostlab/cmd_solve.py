@@ -43,6 +43,8 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
             raise InputError(f"applies only to --method ga, not {method}", field="--seed-with-ccp")
         if max_work is not None:
             raise InputError(f"applies only to --method ga, not {method}", field="--max-work")
+    if method != "ccp" and problem.moves != 8:
+        raise InputError(f"is 4, and --method {method} is defined for 8-connected moves only (R109, R713)", field="moves")
     out: dict = {"method": method}
     if method == "ccp":
         out.update(schedule_to_json(compute_schedule_fast(problem)))

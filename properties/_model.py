@@ -95,7 +95,7 @@ class CCPModel:
             a = _Agent()
             a.id = j
             a.modules = tuple(self.tables[m].initial for m in ("search", "comm", "motion"))
-            a.pos = self.scenario.base
+            a.pos = self.scenario.get_start(j)  # R221
             a.waypoint = self._advance(j, a.pos, 0)
             a.unfound = tuple(sorted(i for i, o in self.owner.items() if o == j))
             a.to_announce = ()
@@ -128,7 +128,7 @@ class CCPModel:
                 a.replica = CoordinationState(
                     objects={i: self._problem_object(i) for i in a.known},
                     cost=dict(enumerate(cost)), location=dict(enumerate(loc)),
-                    unscheduled=list(unscheduled), assignments=list(assignments))
+                    unscheduled=list(unscheduled), assignments=list(assignments), moves=self.scenario.moves)
             out.append(a)
         return {"t": t, "phase": phase, "turned": turned, "inflight": list(inflight), "agents": out,
                 "objects": [list(o) for o in objects], "committed": list(committed), "faults": faults}
@@ -375,7 +375,7 @@ class CCPModel:
             objects={i: self._problem_object(i) for i in a.known},
             cost={j: base for j in range(self.n)},
             location={j: a.roster[j][1] for j in range(self.n)},
-            unscheduled=list(a.known))
+            unscheduled=list(a.known), moves=self.scenario.moves)
         a.round = 0
         if a.known:
             self._select(c, a)
@@ -487,12 +487,12 @@ class CCPModel:
             if motion == "SWEEPING":
                 path = self.paths[a.id]
                 if a.waypoint < len(path):
-                    a.pos = compute_step_toward(a.pos, path[a.waypoint])
+                    a.pos = compute_step_toward(a.pos, path[a.waypoint], self.scenario.moves)
                     a.waypoint = self._advance(a.id, a.pos, a.waypoint)
             elif motion == "HELPING":
-                a.pos = compute_step_toward(a.pos, self.objects[a.target].location)
+                a.pos = compute_step_toward(a.pos, self.objects[a.target].location, self.scenario.moves)
             elif motion == "MOVING":
-                a.pos = compute_step_toward(a.pos, self.objects[a.target].destination)
+                a.pos = compute_step_toward(a.pos, self.objects[a.target].destination, self.scenario.moves)
                 carried.setdefault(a.target, []).append(a)
         for i in sorted(carried):
             group = carried[i]
@@ -695,7 +695,8 @@ class CCPBatchModel(CCPModel):
         cost = {j: max(v, end) for j, v in cost.items()}
         previous = list(a.replica.assignments) if a.replica is not None else []
         a.replica = CoordinationState(objects={i: self._problem_object(i) for i in a.known}, cost=cost,
-                                      location=dict(loc), unscheduled=list(keys), assignments=previous)
+                                      location=dict(loc), unscheduled=list(keys), assignments=previous,
+                                      moves=self.scenario.moves)
         a.extra["batched"] = tuple(sorted(set(a.extra["batched"]) | set(keys)))
         a.extra["coordinated"] = True
         self._select(c, a)
@@ -709,7 +710,7 @@ class CCPBatchModel(CCPModel):
         if a.replica is None:
             cost, loc = self._costs(a)
             a.replica = CoordinationState(objects={}, cost={j: max(v, c["t"]) for j, v in cost.items()},
-                                          location=dict(loc), unscheduled=[])
+                                          location=dict(loc), unscheduled=[], moves=self.scenario.moves)
         self.action_adopt_schedule(c, a)
 
     def event_batch_complete(self, c, a) -> bool:

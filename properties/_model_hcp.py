@@ -243,7 +243,7 @@ class HCPModel(CCPModel):
     def _move(self, c: dict) -> None:
         for a in c["agents"]:
             if a.modules[2] == "RETURNING":  # R1305: walk back to the resume point
-                a.pos = compute_step_toward(a.pos, a.extra["resume"])
+                a.pos = compute_step_toward(a.pos, a.extra["resume"], self.scenario.moves)
         super()._move(c)
 
     def _check_time(self, c, i, carriers, which) -> None:
@@ -391,7 +391,7 @@ class HCPModel(CCPModel):
         obj = self._job(a)["key"]
         current = [(s, pos) for s, att, pos in a.extra["offers_in"] if att == r["attempt"]]
         stale = [(s, att) for s, att, _ in a.extra["offers_in"] if att != r["attempt"]]
-        chosen, rest = compute_partner_selection(current, self.objects[obj].location, r["need"])
+        chosen, rest = compute_partner_selection(current, self.objects[obj].location, r["need"], self.scenario.moves)
         for s in chosen:
             self._send(c, a, "accept", (r["attempt"], obj), [s])
         for s in rest:

@@ -14,7 +14,7 @@ import networkx as nx
 
 from ..spec.scenario import Scenario
 from ..spec.termination import compute_step_budget, get_search_end
-from ..spec.world import get_distance
+from ..spec.world import get_diameter, get_distance
 from ._trace import PROGRESS_TOPICS, TraceView, as_int_tuple
 from ._violations import Violation
 
@@ -37,7 +37,7 @@ WAITING, MOVING, HELPING = "WAITING", "MOVING", "HELPING"
 def compute_progress_bound(scenario: Scenario, protocol: str = "ccp", options: dict | None = None) -> int:
     """R1612: B = max_j T_j + diameter + latency (plus HCP's timeout waiting), the longest quiet stretch."""
     ends = [get_search_end(scenario, j) for j in range(scenario.agents)]
-    bound = max(ends) + scenario.area.diameter + scenario.latency
+    bound = max(ends) + get_diameter(scenario.area, scenario.moves) + scenario.latency
     options = options or {}
     if protocol == "hcp" and options.get("deadlock") == "timeout":
         from ..spec.hcp import get_default_backoff, get_default_timeout
@@ -50,8 +50,8 @@ def compute_progress_bound(scenario: Scenario, protocol: str = "ccp", options: d
 
 def compute_cost_spread_bound(scenario: Scenario) -> int:
     """R1646: a replica's final costs differ by at most diameter + the longest carry."""
-    carry = max((get_distance(o.location, o.destination) for o in scenario.objects), default=0)
-    return scenario.area.diameter + carry
+    carry = max((get_distance(o.location, o.destination, scenario.moves) for o in scenario.objects), default=0)
+    return get_diameter(scenario.area, scenario.moves) + carry
 
 
 # -- deadlock-freedom (R1611-R1613) -----------------------------------------------------------
@@ -396,12 +396,13 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
                 out.append(Violation(name, "R1641", episode[0][0], (a,), "a decision names an unknown object", {}))
                 bad = True
                 break
-            base = _episode_base(episode, cost, loc, objs, scenario.latency)
+            base = _episode_base(episode, cost, loc, objs, scenario.latency, scenario.moves)
             for j in cost:  # R1641: an episode raises every cost to at least its base
                 cost[j] = max(cost[j], base)
             pool = {r["opt"] for _, r in episode}
             for step, r in episode:
-                out += _check_decision(name, a, step, r, cost, loc, objs, sorted(pool - scheduled), scheduled)
+                out += _check_decision(name, a, step, r, cost, loc, objs, sorted(pool - scheduled), scheduled,
+                                       scenario.moves)
                 for j in as_int_tuple(r["assigned"]):
                     if j in cost:
                         cost[j], loc[j] = r["finish"], objs[r["opt"]].destination
@@ -437,13 +438,13 @@ def _episodes(view: TraceView, agent: int) -> list[list[tuple[int, dict]]]:
     return out
 
 
-def _episode_base(episode, cost, loc, objs, latency: int) -> int:
+def _episode_base(episode, cost, loc, objs, latency: int, moves: int = 8) -> int:
     """R1641: the base cost E an episode starts from, as its first decision's threshold implies."""
     step, r = episode[0]
     o = objs[r["opt"]]
 
     def f(e: int) -> int:
-        return sorted(max(c, e) + get_distance(loc[j], o.location)
+        return sorted(max(c, e) + get_distance(loc[j], o.location, moves)
                       for j, c in cost.items())[o.agents_needed - 1]
 
     lo_e, hi_e = -1, max(r["threshold"], 0) + 1  # f(-1) < threshold <= f(hi) unless the record is wrong
@@ -461,13 +462,13 @@ def _episode_base(episode, cost, loc, objs, latency: int) -> int:
 
 
 def _check_decision(name: str, a: int, step: int, r: dict, cost: dict, loc: dict, objs: dict, pool: list[int],
-                    scheduled: set[int]) -> list[Violation]:
-    """R1642-R1645 for one decision of agent a, on its reconstructed replica."""
+                    scheduled: set[int], moves: int = 8) -> list[Violation]:
+    """R1642-R1645 for one decision of agent a, on its reconstructed replica (distances in the metric, R106)."""
     out: list[Violation] = []
     opt = r["opt"]
 
     def reach(i: int, j: int) -> int:
-        return cost[j] + get_distance(loc[j], objs[i].location)
+        return cost[j] + get_distance(loc[j], objs[i].location, moves)
 
     def threshold(i: int) -> int:
         return sorted(reach(i, j) for j in cost)[objs[i].agents_needed - 1]
@@ -500,7 +501,7 @@ def _check_decision(name: str, a: int, step: int, r: dict, cost: dict, loc: dict
                              {"assigned": list(assigned), "cheapest": list(cheapest)}))
     # R1645: start is M_p and finish adds the carry distance
     m_p = ranked[need - 1][0]
-    carry = get_distance(objs[opt].location, objs[opt].destination)
+    carry = get_distance(objs[opt].location, objs[opt].destination, moves)
     if (r["threshold"], r["start"], r["finish"]) != (m_p, m_p, m_p + carry):
         out.append(Violation(name, "R1645", step, (a,), f"agent {a} recorded object {opt} with threshold "
                              f"{r['threshold']}, start {r['start']}, finish {r['finish']}; the replica gives "

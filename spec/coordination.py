@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable
 
 from .errors import InputError
+from .jsontext import get_json_text
 from .validate import check_cell, check_int, check_list, check_object
 from .world import Cell, get_distance
 
@@ -194,7 +195,10 @@ def parse_problem(data: Any, source: str | None = None) -> Problem:
 
 
 def _parse_problem(data: Any) -> Problem:
-    root = check_object(data, (), ("objects", "agents"))
+    root = check_object(data, (), ("objects", "agents"), ("moves",))
+    moves = root.get("moves", 8)
+    if type(moves) is not int or moves not in (8, 4):
+        raise InputError(f"must be 8 or 4, got {get_json_text(moves)} (R713)", field="moves")
     lim = PROBLEM_LIMITS
     raw_agents = check_list(root["agents"], ("agents",), max_length=lim["agents"])
     if not raw_agents:
@@ -235,12 +239,12 @@ def _parse_problem(data: Any) -> Problem:
             raise InputError(f"duplicates objects[{seen_keys[key]}] (same attributes, R301)", field=f"objects[{k}]")
         seen_keys[key] = k
         objects.append(ProblemObject(oid, loc, dst, need))
-    return Problem.build(objects, agents)
+    return Problem.build(objects, agents, moves)
 
 
 def problem_to_json(problem: Problem) -> dict:
-    """R711: the JSON form of a problem."""
-    return {
+    """R711, R713: the JSON form of a problem (``moves`` only when it is not the default 8)."""
+    out = {
         "objects": [
             {"id": o.id, "location": list(o.location), "destination": list(o.destination),
              "agents_needed": o.agents_needed}
@@ -248,6 +252,9 @@ def problem_to_json(problem: Problem) -> dict:
         ],
         "agents": [{"id": a.id, "location": list(a.location), "cost": a.cost} for a in problem.agents],
     }
+    if problem.moves != 8:
+        out["moves"] = problem.moves
+    return out
 
 
 def schedule_to_json(schedule: Schedule) -> dict:

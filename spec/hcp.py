@@ -17,7 +17,7 @@ import networkx as nx
 
 from .scenario import Scenario
 from .search import get_path_length
-from .world import Cell, get_distance
+from .world import Cell, get_diameter, get_distance
 
 __all__ = [
     "DEADLOCK_SCHEMES",
@@ -78,7 +78,7 @@ def compute_offer_choice(held: dict[int, tuple[Stamp, int]]) -> int | None:
 
 def get_default_timeout(scenario: Scenario) -> int:
     """R1332: the default timeout: one reach plus one carry across the area, plus 4 latencies."""
-    return 2 * scenario.area.diameter + 4 * scenario.latency
+    return 2 * get_diameter(scenario.area, scenario.moves) + 4 * scenario.latency
 
 
 def get_default_backoff(scenario: Scenario) -> int:
@@ -138,7 +138,7 @@ def compute_hcp_bound(scenario: Scenario, timeout: int = 0, backoff: int = 0) ->
     """R1350: a generous (not proven) bound on an HCP run: the longest uninterrupted sweep, then
     per object one request round (2 latencies), a reach, a carry and a return (a diameter each),
     plus each scheme's waiting (a timeout and the largest back-off), and one latency to learn the end."""
-    d, lat, m, n = scenario.area.diameter, scenario.latency, len(scenario.objects), scenario.agents
+    d, lat, m, n = get_diameter(scenario.area, scenario.moves), scenario.latency, len(scenario.objects), scenario.agents
     sweep = max(get_path_length(scenario.get_start(j), p, scenario.moves) for j, p in enumerate(scenario.sweep_paths))
     per_object = 3 * d + 4 * lat + timeout + backoff * (n + m)
     return sweep + m * per_object + lat

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from .scenario import Scenario
 from .search import get_path_length
+from .world import get_diameter
 
 __all__ = ["get_search_end", "compute_ccp_bound", "compute_step_budget", "get_coordination_start"]
 
@@ -33,7 +34,7 @@ def compute_ccp_bound(scenario: Scenario) -> int:
     each at most the area's diameter.
     """
     m = len(scenario.objects)
-    return get_coordination_start(scenario) + m * scenario.latency + 2 * m * scenario.area.diameter
+    return get_coordination_start(scenario) + m * scenario.latency + 2 * m * get_diameter(scenario.area, scenario.moves)
 
 
 def compute_step_budget(scenario: Scenario, factor: int = 2) -> int:

@@ -45,6 +45,15 @@ def get_distance(a: Cell, b: Cell, moves: int = 8) -> int:
     return dx + dy if moves == 4 else max(dx, dy)
 
 
+def get_diameter(area: "Area", moves: int = 8) -> int:
+    """R110: D, the area's diameter: the largest distance between two of its cells in the metric.
+
+    >>> get_diameter(Area(10, 4)), get_diameter(Area(10, 4), moves=4)
+    (9, 12)
+    """
+    return get_distance((0, 0), (area.width - 1, area.height - 1), moves)
+
+
 def compute_step_toward(position: Cell, target: Cell, moves: int = 8) -> Cell:
     """R102, R107: one step toward the target: both coordinates (8 moves), or x first, then y (4 moves).
 

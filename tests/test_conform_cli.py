@@ -95,10 +95,10 @@ def test_serve_answers_over_stdio_R1805_R1806(cli):
 
 
 def test_agent_start_gives_only_a_priori_knowledge_R1821():
-    """The world record has no objects; an agent beyond N is refused."""
+    """The world record has no objects (R1834 adds the world options); an agent beyond N is refused."""
     props = get_schema("request", "world").schema["$defs"]["world"]["properties"]
-    assert "objects" not in props and sorted(props) == ["agents", "area", "base", "latency", "partition",
-                                                          "sensor_range"]
+    assert "objects" not in props and sorted(props) == ["agents", "area", "base", "latency", "moves", "partition",
+                                                          "sensor_range", "start", "sweep"]
     world = {"area": {"width": 8, "height": 4}, "agents": 2, "base": [0, 0], "sensor_range": 1, "latency": 1,
              "partition": {"cols": 2, "rows": 1}}
     s = Server()

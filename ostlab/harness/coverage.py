@@ -100,7 +100,11 @@ def get_problem_features(problem) -> set[str]:
 
     found: set[str] = set()
     with spy_decisions(found):
-        co.compute_schedule(problem)
+        schedule = co.compute_schedule(problem)
+    if problem.moves != 8:  # R1835: the metric decides when the 8-connected schedule differs
+        found.add(f"moves:{problem.moves}")
+        if co.compute_schedule(co.Problem.build(problem.objects, problem.agents)) != schedule:
+            found.add("metric:decides")
     return found
 
 
@@ -141,7 +145,8 @@ def get_run_features(scenario, options) -> set[str]:
 def _scenario_features(s) -> set[str]:
     cols, rows = s.partition_shape
     out = {f"agents:{s.agents}", f"partition:{cols}x{rows}", f"sensor_range:{s.sensor_range}",
-           f"latency:{s.latency}", f"base:{s.base[0]},{s.base[1]}"}
+           f"latency:{s.latency}", f"base:{s.base[0]},{s.base[1]}",
+           f"moves:{s.moves}", f"start:{s.start}", f"sweep:{s.sweep}"}  # R1835
     if s.partition is not None:
         out.add("partition:explicit")
     keys = [o.key for o in s.objects]

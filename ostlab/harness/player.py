@@ -25,10 +25,23 @@ from ..spec.search import compute_subareas, compute_sweep_path, get_path_length,
 from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import Area
 
-__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "BatchAgentPlayer", "PLAYERS"]
+__all__ = ["CCPAgentPlayer", "CoordinatorAgentPlayer", "BatchAgentPlayer", "PLAYERS", "get_start_cell",
+           "get_world_options"]
 
 Key = tuple[int, int, int, int, int]
 _MODULE_ORDER = ("search", "motion", "comm")
+
+
+def get_world_options(world: dict) -> tuple[int, str, str]:
+    """R1834: the world's metric, start and sweep from ``agent_start`` (absent: 8, ``base``, ``long``)."""
+    return world.get("moves", 8), world.get("start", "base"), world.get("sweep", "long")
+
+
+def get_start_cell(world: dict, path: list) -> tuple[int, int]:
+    """R221, R1834: an agent's cell at step 0: the base, or with ``start: subarea`` its sweep's first waypoint."""
+    if world.get("start", "base") == "subarea" and path:
+        return tuple(path[0])
+    return tuple(world["base"])
 
 
 class CCPAgentPlayer:
@@ -45,10 +58,11 @@ class CCPAgentPlayer:
         if not 0 <= agent_id < self.n or p["cols"] * p["rows"] != self.n:
             raise ValueError(f"agent {agent_id} does not exist in a world of {self.n} agents "
                              f"partitioned {p['cols']} x {p['rows']}")
+        self.moves, self.start, self.sweep = get_world_options(world)
         self.rect = compute_subareas(area, p["cols"], p["rows"])[agent_id]
-        self.path = compute_sweep_path(self.rect, self.r)
+        self.path = compute_sweep_path(self.rect, self.r, self.sweep)
         self.waypoint = 0
-        self.position = tuple(world["base"])
+        self.position = get_start_cell(world, self.path)
         self.modules = {m.name: m.initial for m in self.protocol.modules}
         self.step_no = 0
         self.sensed: list[Key] = []
@@ -190,6 +204,7 @@ class CCPAgentPlayer:
             cost={j: base_cost for j in range(self.n)},
             location={j: self.roster[j][1] for j in range(self.n)},
             unscheduled=list(range(len(keys))),
+            moves=self.moves,
         )
         self.round = 0
         if keys:
@@ -399,9 +414,9 @@ class BatchAgentPlayer(CCPAgentPlayer):
         self.batch_size = options.get("batch_size", DEFAULT_BATCH_SIZE)
         area = Area(world["area"]["width"], world["area"]["height"])
         p = world["partition"]
-        paths = [compute_sweep_path(rect, self.r) for rect in compute_subareas(area, p["cols"], p["rows"])]
-        base = tuple(world["base"])
-        self.cost = {j: get_path_length(base, path) for j, path in enumerate(paths)}  # R1422: CA_j = T_j
+        paths = [compute_sweep_path(rect, self.r, self.sweep) for rect in compute_subareas(area, p["cols"], p["rows"])]
+        self.cost = {j: get_path_length(get_start_cell(world, path), path, self.moves)  # R1422: CA_j = T_j
+                     for j, path in enumerate(paths)}
         self.location = {j: tuple(path[-1]) for j, path in enumerate(paths)}
         self.announced: dict[Key, int] = {}
         self.batched: set[Key] = set()
@@ -451,7 +466,7 @@ class BatchAgentPlayer(CCPAgentPlayer):
         self.id_of = {k: i for i, k in enumerate(keys)}
         self.replica = CoordinationState(
             objects={i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)},
-            cost=self.cost, location=self.location, unscheduled=list(range(len(keys))))
+            cost=self.cost, location=self.location, unscheduled=list(range(len(keys))), moves=self.moves)
         self._select()
 
     def action_close_round(self) -> None:

@@ -203,9 +203,9 @@ def _negative_schedule_vectors() -> list[dict]:
 # -- agent vectors (R1820-R1829) ------------------------------------------------------------------
 
 def _world(s) -> dict:
-    cols, rows = s.partition_shape
-    return {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
-            "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+    from .vectors_coverage import get_world
+
+    return get_world(s)
 
 
 #: (name, description, agents, objects, seed, nmax, width, height, latency, played agents)
@@ -379,6 +379,11 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
         js_vectors, js_blobs = _js_vectors()
         vectors += js_vectors
         blobs.update(js_blobs)
+    from .vectors_world import build_world_vectors  # R1835: the world options at every level
+
+    world_vectors, world_blobs = build_world_vectors(levels)
+    vectors += world_vectors
+    blobs.update(world_blobs)
     vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)

@@ -19,13 +19,15 @@ from typing import Any, Callable
 from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ..spec.world import Area
 
-__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world"]
+__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world", "make_agent_vector",
+           "make_run_vector"]
 
 
 def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
-              base: tuple[int, int] = (0, 0), partition: tuple[int, int] | None = None):
+              base: tuple[int, int] = (0, 0), partition: tuple[int, int] | None = None, **world: Any):
+    """A generated scenario; ``world`` passes ``moves``, ``start`` and ``sweep`` on (R105, R221, R222)."""
     s = generate_scenario(agents=n, objects=m, seed=seed, nmax=nmax, area=Area(w, h), base=base, sensor_range=r,
-                          latency=lat)
+                          latency=lat, **world)
     if partition is None:
         return s
     data = scenario_to_json(s)
@@ -96,10 +98,15 @@ AGENT_COVERAGE: list[tuple] = [
 
 
 def get_world(s) -> dict:
-    """R1821: what an agent knows a priori of scenario ``s`` (the partition always given, R401)."""
+    """R1821, R1834: what an agent knows a priori of scenario ``s`` (the partition always given, R401;
+    ``moves``, ``start`` and ``sweep`` only when they are not the defaults, as R223)."""
     cols, rows = s.partition_shape
-    return {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
-            "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+    world = {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
+             "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+    for name, default in (("moves", 8), ("start", "base"), ("sweep", "long")):
+        if getattr(s, name) != default:
+            world[name] = getattr(s, name)
+    return world
 
 
 def _options(protocol: str, popts: dict, kf: int) -> dict:
@@ -180,27 +187,29 @@ def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
 
 
 def _agent_vectors(first: int) -> list[dict]:
-    from ..refimpl.engine import RunOptions, run_scenario
-    from ..spec.events import ListSink
+    return [make_agent_vector(f"agent/{k:03d}-{name}", desc, rest[0] if rest else "ccp",
+                              rest[1] if len(rest) > 1 else {}, sargs, played, ["R1820", "R1827", "R1874"])
+            for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first)]
 
-    out = []
+
+def make_agent_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: dict, played: list[int],
+                      rules: list[str]) -> dict:
+    """R1820, R1827: one agent vector, its expectations from the reference run of the whole scenario."""
+    from ..refimpl.engine import run_scenario
+    from ..spec.events import ListSink
     from .run_level import get_run_options
 
-    for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first):
-        protocol = rest[0] if rest else "ccp"
-        popts = rest[1] if len(rest) > 1 else {}
-        s = _scenario(**sargs)
-        sink = ListSink()
-        result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
-        requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
-        out.append({
-            "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
-            "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
-            "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
-            "expect": _expect(sink.events, result.summary),
-            **({"protocol_options": dict(popts)} if popts else {}),
-        })
-    return out
+    s = _scenario(**sargs)
+    sink = ListSink()
+    result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
+    requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
+    return {
+        "id": vid, "level": "agent", "kind": "positive", "description": desc,
+        "rules": rules, "requires": requires, "protocol": protocol,
+        "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
+        "expect": _expect(sink.events, result.summary),
+        **({"protocol_options": dict(popts)} if popts else {}),
+    }
 
 
 def _negative_run_vectors(first: int) -> list[dict]:

@@ -6,7 +6,9 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
 ``coordinator_late`` (R1413: the coordinator applies each result one step late),
 ``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait),
-``search_done_lies`` (R501: a search_done message claims one find more than the agent made).
+``search_done_lies`` (R501: a search_done message claims one find more than the agent made),
+``world_ignored`` (R713, R1834: the metric, the start and the sweep are ignored at every level, as if
+every world had the defaults).
 """
 
 import sys
@@ -68,6 +70,17 @@ elif MODE == "search_done_lies":
         self._send("search_done", {"step": self.step_no, "position": list(self.position), "found": found})
 
     player.CCPAgentPlayer.action_broadcast_search_done = action_broadcast_search_done
+elif MODE == "world_ignored":
+    from ostlab.harness import run_level, serve as serve_module
+
+    defaults = {"moves", "start", "sweep"}
+    player.get_world_options = lambda world: (8, "base", "long")
+    player.get_start_cell = lambda world, path: tuple(world["base"])
+    right_parse = serve_module.parse_problem
+    serve_module.parse_problem = lambda data: right_parse({k: v for k, v in data.items() if k != "moves"})
+    right_write = run_level.write_reference_trace
+    run_level.write_reference_trace = lambda scenario, options, path: right_write(
+        {k: v for k, v in scenario.items() if k not in defaults}, options, path)
 else:
     sys.exit(f"unknown mode {MODE}")
 
