@@ -22,10 +22,10 @@ const LIMITS = { objects: 100000, agents: 10000, coordinate: 1e9, cost: 1e12 }; 
 // ---- validation (R711; negative vectors R1812) ---------------------------------------------
 function isPlainObject(v) { return v !== null && typeof v === 'object' && !Array.isArray(v); }
 
-function exactKeys(v, where, keys) {
+function exactKeys(v, where, keys, optional = []) {
   if (!isPlainObject(v)) throw new BadInput(`${where}: must be an object`);
   for (const k of keys) if (!(k in v)) throw new BadInput(`${where}.${k}: is missing`);
-  for (const k of Object.keys(v)) if (!keys.includes(k) && !mutant('validation-unknown-field-accepted')) throw new BadInput(`${where}.${k}: is not a known field`);
+  for (const k of Object.keys(v)) if (!keys.includes(k) && !optional.includes(k) && !mutant('validation-unknown-field-accepted')) throw new BadInput(`${where}.${k}: is not a known field`);
   return v;
 }
 
@@ -41,7 +41,9 @@ function cell(v, where) {
 }
 
 function parseProblem(p) {
-  exactKeys(p, 'problem', ['objects', 'agents']);
+  exactKeys(p, 'problem', ['objects', 'agents'], ['moves']);
+  const moves = 'moves' in p && !mutant('problem-moves-ignored') ? p.moves : 8; // R713
+  if (moves !== 8 && moves !== 4) throw new BadInput('moves: must be 8 or 4');
   if (!Array.isArray(p.agents) || p.agents.length === 0 || p.agents.length > LIMITS.agents) {
     throw new BadInput('agents: must be a non-empty array');
   }
@@ -76,7 +78,7 @@ function parseProblem(p) {
   });
   agents.sort((a, b) => a.id - b.id);
   objects.sort((a, b) => a.id - b.id);
-  return { agents, objects };
+  return { agents, objects, moves };
 }
 
 // ---- the algorithm (R703-R706), on the shared replica code of lib/coord.js -----------------
@@ -85,6 +87,7 @@ function schedule(problem) {
     problem.objects.map((o) => ({ loc: o.loc, dst: o.dst, need: o.need })),
     problem.agents.map((a) => (mutant('initial-cost-ignored') ? 0 : a.cost)),
     problem.agents.map((a) => a.loc),
+    problem.moves,
   );
   C.solve(st);
   return {

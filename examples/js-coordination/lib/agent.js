@@ -14,7 +14,8 @@ const { BadInput, exactKeys, integer, keyStr, keyCmp } = W;
 class AgentSession {
   constructor(req, proto) {
     const w = req.world;
-    exactKeys(w, 'world', ['area', 'agents', 'base', 'sensor_range', 'latency', 'partition']);
+    exactKeys(w, 'world', ['area', 'agents', 'base', 'sensor_range', 'latency', 'partition'], ['moves', 'start', 'sweep']);
+    const { moves, start, sweep } = W.worldOptions(w, 'world'); // R1834
     this.proto = proto;
     this.n = integer(w.agents, 'world.agents', 1, 10000);
     this.latency = integer(w.latency, 'world.latency', 1, 1000);
@@ -22,9 +23,11 @@ class AgentSession {
     const rects = W.subareas(w.area.width, w.area.height, w.partition.cols, w.partition.rows);
     const id = integer(req.agent, 'agent', 0, this.n - 1);
     this.rect = rects[id];
-    this.world = { n: this.n, w: w.area.width, h: w.area.height, base: w.base, r: this.r, latency: this.latency, rects, paths: rects.map((rc) => W.sweepPath(rc, this.r)) };
+    const paths = rects.map((rc) => W.sweepPath(rc, this.r, sweep));
+    const starts = paths.map((p) => W.startCell(w.base, p, start));
+    this.world = { n: this.n, w: w.area.width, h: w.area.height, base: w.base, r: this.r, latency: this.latency, moves, start, sweep, starts, rects, paths };
     this.options = req.protocol_options || {};
-    const a = { id, pos: [w.base[0], w.base[1]], path: this.world.paths[id], waypoint: 0, inbox: [] };
+    const a = { id, pos: starts[id], path: this.world.paths[id], waypoint: 0, inbox: [] };
     proto.initAgent(a, this, this.options);
     a.foundKeys = new Set();
     this.a = a;

@@ -166,7 +166,7 @@ const ACTIONS = {
       costs.push(base);
       locs.push(a.roster.get(j)[1]);
     }
-    a.replica = C.makeReplica(objects, costs, locs);
+    a.replica = C.makeReplica(objects, costs, locs, env.world.moves);
     a.round = 0;
     if (keys.length > 0) a.logic.selectAndBroadcast(a, env);
   },

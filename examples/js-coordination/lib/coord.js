@@ -5,8 +5,9 @@
 
 const { mutant } = require('./mutant');
 
-/** R103: Chebyshev distance. */
-function dist(a, b) {
+/** R103, R106: the distance in the world's metric: Chebyshev (8 moves) or Manhattan (4 moves). */
+function dist(a, b, moves = 8) {
+  if (moves === 4 && !mutant('moves-ignored')) return Math.abs(a[0] - b[0]) + Math.abs(a[1] - b[1]);
   if (mutant('metric-manhattan')) return Math.abs(a[0] - b[0]) + Math.abs(a[1] - b[1]);
   return Math.max(Math.abs(a[0] - b[0]), Math.abs(a[1] - b[1]));
 }
@@ -15,8 +16,9 @@ const lexLess = (a, b) => a[0] < b[0] || (a[0] === b[0] && a[1] < b[1]);
 const lexCmp = (a, b) => (lexLess(a, b) ? -1 : lexLess(b, a) ? 1 : 0);
 
 /** A replica (R702): objects [{loc, dst, need}], per agent cost CA_j and location loc_j. */
-function makeReplica(objects, costs, locations) {
+function makeReplica(objects, costs, locations, moves = 8) {
   return {
+    moves,
     objects,
     cost: costs.slice(),
     loc: locations.map((c) => [c[0], c[1]]),
@@ -27,7 +29,7 @@ function makeReplica(objects, costs, locations) {
 
 /** R703: C_ij = CA_j + dist(loc_j, l_i). */
 function reach(st, i, j) {
-  return st.cost[j] + dist(st.loc[j], st.objects[i].loc);
+  return st.cost[j] + dist(st.loc[j], st.objects[i].loc, st.moves);
 }
 
 /** R704 (1): agent j's selection: the unscheduled object with the smallest (C_ij, i). */
@@ -68,7 +70,7 @@ function opt(st, candidates) {
 function assign(st, p) {
   const o = st.objects[p];
   const start = threshold(st, p);
-  let finish = start + dist(o.loc, o.dst);
+  let finish = start + dist(o.loc, o.dst, st.moves);
   if (mutant('finish-no-carry')) finish = start + 1;
   const agents = ranked(st, p).slice(0, o.need).map((x) => x[1]).sort((a, b) => a - b);
   for (const j of agents) {

@@ -27,7 +27,7 @@ class Engine {
     this.budget = proto.budget(world, options);
     this.agents = [];
     for (let j = 0; j < world.n; j++) {
-      const a = { id: j, pos: [world.base[0], world.base[1]], path: world.paths[j], waypoint: 0, inbox: [] };
+      const a = { id: j, pos: world.starts[j], path: world.paths[j], waypoint: 0, inbox: [] };
       proto.initAgent(a, this, options);
       a.own = this.objects.filter((o) => o.owner === j).map((o) => o.key);
       a.foundKeys = new Set();
@@ -167,7 +167,7 @@ class Engine {
     for (const msg of a.inbox) this.proto.fileMessage(a, msg, this);
   }
 
-  moveAgent(a, target) { a.pos = stepToward(a.pos, target); }
+  moveAgent(a, target) { a.pos = stepToward(a.pos, target, this.world.moves); }
 
   /** R606 (d), R804: every agent performs its motion state's activity; carried objects follow. */
   movePhase() {

@@ -259,7 +259,7 @@ const ACTIONS = {
     const key = a.job.key;
     const current = a.offersIn.filter(([, att]) => att === r.attempt).map(([s, , pos]) => [s, pos]);
     const stale = a.offersIn.filter(([, att]) => att !== r.attempt).map(([s, att]) => [s, att]);
-    const metric = mutant('hcp-partner-metric-manhattan') ? (p, q) => Math.abs(p[0] - q[0]) + Math.abs(p[1] - q[1]) : dist;
+    const metric = mutant('hcp-partner-metric-manhattan') ? (p, q) => Math.abs(p[0] - q[0]) + Math.abs(p[1] - q[1]) : (p, q) => dist(p, q, env.world.moves);
     const ranked = current.map(([s, pos]) => [metric(pos, [key[0], key[1]]), s]).sort((x, y) => (x[0] - y[0]) || (mutant('hcp-partner-tie-highest') ? y[1] - x[1] : x[1] - y[1]));
     const chosen = ranked.slice(0, r.need).map((x) => x[1]).sort((x, y) => x - y);
     const rest = ranked.slice(r.need).map((x) => x[1]).sort((x, y) => x - y);
@@ -323,7 +323,7 @@ const HCP = {
   coordinationLength: () => 0,
   initAgent(a, env, options) {
     const o = options.options || options;
-    const D = Math.max(env.world.w, env.world.h) - 1;
+    const D = W.diameter(env.world);
     Object.assign(a, {
       logic: HCP,
       modules: { search: 'SEARCHING', motion: 'SWEEPING', comm: 'LISTENING' },
@@ -358,13 +358,13 @@ const HCP = {
   budget(world, options) {
     const o = options.options || {};
     const scheme = o.deadlock || 'priority';
-    const D = Math.max(world.w, world.h) - 1;
+    const D = W.diameter(world);
     const lat = world.latency;
     const m = world.objects.length;
-    const W = scheme === 'timeout' ? (o.timeout || 2 * D + 4 * lat) : 0;
+    const Wt = scheme === 'timeout' ? (o.timeout || 2 * D + 4 * lat) : 0;
     const B = scheme === 'timeout' ? (o.backoff || 4 * lat) : 0;
     const T = Math.max(...world.searchEnds);
-    return 2 * (T + m * (3 * D + 4 * lat + W + B * (world.n + m)) + lat) + 64;
+    return 2 * (T + m * (3 * D + 4 * lat + Wt + B * (world.n + m)) + lat) + 64;
   },
   parseOptions(extra) {
     for (const k of Object.keys(extra)) if (!['deadlock', 'timeout', 'backoff'].includes(k)) throw new BadInput(`options.protocol_options.${k}: hcp takes deadlock, timeout and backoff (R1302)`);

@@ -190,7 +190,7 @@ const BATCH_PROTO = {
       a.keyOf = keys;
       a.idOf = new Map(keys.map((k, i) => [keyStr(k), i]));
       a.replica = { objects: keys.map((k) => ({ loc: [k[0], k[1]], dst: [k[2], k[3]], need: k[4] })), cost: a.bcost, loc: a.bloc,
-        unscheduled: keys.map((_, i) => i), assignments: [] };
+        unscheduled: keys.map((_, i) => i), assignments: [], moves: env.world.moves };
       a.logic.selectAndBroadcast(a, env);
     },
     /** R1424: the batch's assignments extend the schedule and the agent's own tasks. */
@@ -223,7 +223,7 @@ const BATCH_PROTO = {
       batches: [],
       coordEnd: null,
       // R1422: before any batch, CA_j = T_j and loc_j = the last waypoint of j's sweep.
-      bcost: w.paths.map((p) => W.pathLength(w.base, p)),
+      bcost: w.paths.map((p, j) => W.pathLength(w.starts[j], p, w.moves)),
       bloc: w.paths.map((p) => (p.length ? [p[p.length - 1][0], p[p.length - 1][1]] : [w.base[0], w.base[1]])),
     });
   },

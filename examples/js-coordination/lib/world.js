@@ -69,9 +69,11 @@ function subareas(w, h, cols, rows) {
 
 const contains = (rect, cell) => rect.x0 <= cell[0] && cell[0] <= rect.x1 && rect.y0 <= cell[1] && cell[1] <= rect.y1;
 
-/** R403: the boustrophedon waypoints of one subarea. */
-function sweepPath(rect, r) {
-  const alongX = mutant('sweep-along-short-side') ? (rect.x1 - rect.x0) < (rect.y1 - rect.y0) : (rect.x1 - rect.x0) >= (rect.y1 - rect.y0);
+/** R403, R222: the boustrophedon waypoints of one subarea (lanes along its longer side, or its shorter). */
+function sweepPath(rect, r, sweep = 'long') {
+  const long = mutant('sweep-along-short-side') ? (rect.x1 - rect.x0) < (rect.y1 - rect.y0) : (rect.x1 - rect.x0) >= (rect.y1 - rect.y0);
+  // R222: 'short' exchanges the sides; on a tie the lanes run along y.
+  const alongX = sweep === 'short' && !mutant('sweep-short-ignored') ? (rect.x1 - rect.x0) < (rect.y1 - rect.y0) : long;
   const [aLo, aHi, bLo, bHi] = alongX ? [rect.x0, rect.x1, rect.y0, rect.y1] : [rect.y0, rect.y1, rect.x0, rect.x1];
   const start = Math.min(aLo + r, aHi);
   const end = Math.max(aHi - r, start);
@@ -93,20 +95,42 @@ function sweepPath(rect, r) {
   return path;
 }
 
-/** R102: one step from p toward t. */
-function stepToward(p, t) {
-  if (mutant('move-axis-first')) {
+/** R102, R107: one step from p toward t: diagonal (8 moves), or along x first, then y (4 moves). */
+function stepToward(p, t, moves = 8) {
+  if (mutant('move-axis-first') || (moves === 4 && !mutant('moves4-diagonal'))) {
     if (p[0] !== t[0]) return [p[0] + Math.sign(t[0] - p[0]), p[1]];
     return [p[0], p[1] + Math.sign(t[1] - p[1])];
   }
   return [p[0] + Math.sign(t[0] - p[0]), p[1] + Math.sign(t[1] - p[1])];
 }
 
-function pathLength(start, path) {
+function pathLength(start, path, moves = 8) {
   let total = 0;
   let pos = start;
-  for (const c of path) { total += dist(pos, c); pos = c; }
+  for (const c of path) { total += dist(pos, c, moves); pos = c; }
   return total;
+}
+
+/** R105, R221, R222 (CONFORMANCE R1834): a scenario's or a world's metric, start and sweep. */
+function worldOptions(v, where) {
+  const moves = 'moves' in v ? v.moves : 8;
+  const start = 'start' in v ? v.start : 'base';
+  const sweep = 'sweep' in v ? v.sweep : 'long';
+  if (moves !== 8 && moves !== 4) throw new BadInput(`${where}.moves: must be 8 or 4`);
+  if (start !== 'base' && start !== 'subarea') throw new BadInput(`${where}.start: must be "base" or "subarea"`);
+  if (sweep !== 'long' && sweep !== 'short') throw new BadInput(`${where}.sweep: must be "long" or "short"`);
+  return { moves, start, sweep };
+}
+
+/** R221: agent j's cell at step 0: the base, or with start "subarea" its sweep's first waypoint. */
+function startCell(base, path, start) {
+  if (start === 'subarea' && path.length && !mutant('start-ignored')) return [path[0][0], path[0][1]];
+  return [base[0], base[1]];
+}
+
+/** R110: the area's diameter in the metric: max(W, H) - 1 (8 moves) or W + H - 2 (4 moves). */
+function diameter(world) {
+  return dist([0, 0], [world.w - 1, world.h - 1], world.moves || 8);
 }
 
 const keyLess = (a, b) => { for (let k = 0; k < 5; k++) { if (a[k] !== b[k]) return a[k] < b[k]; } return false; };
@@ -117,7 +141,8 @@ const keyStr = (k) => k.join(',');
 function parseScenario(s) {
   if (!isPlainObject(s)) throw new BadInput('scenario: must be an object');
   if (typeof s.format !== 'string' || s.format !== 'ostlab-scenario/1') throw new BadInput('scenario.format: must be "ostlab-scenario/1"');
-  exactKeys(s, 'scenario', ['format', 'agents', 'objects'], ['area', 'base', 'sensor_range', 'latency', 'partition', 'seed', 'nmax']);
+  exactKeys(s, 'scenario', ['format', 'agents', 'objects'], ['area', 'base', 'sensor_range', 'latency', 'partition', 'seed', 'nmax', 'moves', 'start', 'sweep']);
+  const { moves, start, sweep } = worldOptions(s, 'scenario');
   const n = integer(s.agents, 'agents', 1, LIMITS.agents);
   let w = 500;
   let h = 200;
@@ -167,14 +192,15 @@ function parseScenario(s) {
     id, key, loc: [key[0], key[1]], dst: [key[2], key[3]], need: key[4],
     owner: rects.findIndex((rc) => contains(rc, [key[0], key[1]])),
   }));
-  const paths = rects.map((rc) => sweepPath(rc, r));
-  const searchEnds = paths.map((p) => pathLength(base, p));
-  return { n, w, h, base, r, latency, cols, rows, rects, objects, paths, searchEnds, raw: s };
+  const paths = rects.map((rc) => sweepPath(rc, r, sweep));
+  const starts = paths.map((p) => startCell(base, p, start));
+  const searchEnds = paths.map((p, j) => pathLength(starts[j], p, moves));
+  return { n, w, h, base, r, latency, moves, start, sweep, starts, cols, rows, rects, objects, paths, searchEnds, raw: s };
 }
 
 /** R902-R903: CCP's step budget, 2 x (S + M latency + 2 M D) + 64. */
 function ccpBudget(world, rounds, factor = 2) {
-  const D = Math.max(world.w, world.h) - 1;
+  const D = diameter(world);
   const m = world.objects.length;
   const S = Math.max(...world.searchEnds) + world.latency;
   return factor * (S + rounds * world.latency + 2 * m * D) + 64;
@@ -182,5 +208,5 @@ function ccpBudget(world, rounds, factor = 2) {
 
 module.exports = {
   BadInput, Unsupported, isPlainObject, integer, exactKeys, partitionShape, subareas, contains, sweepPath,
-  stepToward, pathLength, keyCmp, keyLess, keyStr, parseScenario, ccpBudget,
+  stepToward, pathLength, keyCmp, keyLess, keyStr, parseScenario, ccpBudget, worldOptions, startCell, diameter,
 };
