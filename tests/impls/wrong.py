@@ -14,7 +14,9 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``hcp_returns_to_waypoint`` (R1305: a RETURNING HCP agent walks to its next waypoint, not its resume point),
 ``hcp_search_done_with_position`` (R1829: HCP's search_done carries CCP's position field),
 ``hcp_offer_broadcast`` (R1829: an HCP offer is broadcast instead of sent to the requester),
-``hcp_senses_while_helping`` (R1304: an HCP agent senses its objects in any motion state).
+``hcp_senses_while_helping`` (R1304: an HCP agent senses its objects in any motion state),
+``world_ignored`` (R713, R1834: the metric, the start and the sweep are ignored at every level, as if
+every world had the defaults).
 """
 
 import sys
@@ -127,6 +129,17 @@ elif MODE == "hcp_senses_while_helping":
 
     player.HCPAgentPlayer.step = step
     player.HCPAgentPlayer.guard_is_sweeping = lambda self: True
+elif MODE == "world_ignored":
+    from ostlab.harness import run_level, serve as serve_module
+
+    defaults = {"moves", "start", "sweep"}
+    player.get_world_options = lambda world: (8, "base", "long")
+    player.get_start_cell = lambda world, path: tuple(world["base"])
+    right_parse = serve_module.parse_problem
+    serve_module.parse_problem = lambda data: right_parse({k: v for k, v in data.items() if k != "moves"})
+    right_write = run_level.write_reference_trace
+    run_level.write_reference_trace = lambda scenario, options, path: right_write(
+        {k: v for k, v in scenario.items() if k not in defaults}, options, path)
 else:
     sys.exit(f"unknown mode {MODE}")
 
