@@ -9,6 +9,7 @@ deliberately wrong implementations of ``tests/impls/wrong.py`` on the HCP agent 
 from __future__ import annotations
 
 import dataclasses
+import re
 import sys
 from pathlib import Path
 
@@ -183,13 +184,48 @@ def test_hcp_rows_carry_found_object_and_send_only_R1830(corpus):
 
 
 def test_a_row_that_sends_a_kind_its_records_cell_does_not_name_fails_R1830(corpus, monkeypatch):
-    """Negative control for the kinds check: close_request (records: one closed) sending a delivered."""
+    """Negative control for the kinds check: select_partners (records: accept *, release *) also
+    broadcasting a closed."""
+    right = HCPAgentPlayer.action_select_partners
+
+    def select_partners(self):
+        right(self)
+        self._send("closed", {"attempt": self.request["attempt"]})
+
+    monkeypatch.setattr(HCPAgentPlayer, "action_select_partners", select_partners)
+    with pytest.raises(AgentViolation, match=r"sends a closed message; it may send accept or release \(R1830\)"):
+        _mixed(_vector(corpus, "hcp-none-requester-and-partner"))
+
+
+@pytest.mark.parametrize("times, count", [(0, "0 closed message(s)"), (2, "2 closed message(s)")])
+def test_a_row_that_sends_more_or_fewer_than_its_records_cell_says_fails_R1830(corpus, monkeypatch, times, count):
+    """close_request's records cell is exactly one closed: none, or two, is refused."""
     def close_request(self):
-        self._send("delivered", {"object": list(self.job["key"])})
+        for _ in range(times):
+            self._send("closed", {"attempt": self.request["attempt"]})
 
     monkeypatch.setattr(HCPAgentPlayer, "action_close_request", close_request)
-    with pytest.raises(AgentViolation, match=r"sends a delivered message; it may send closed \(R1830\)"):
+    with pytest.raises(AgentViolation, match=rf"REQUESTING --group_complete--> GROUPED sends {re.escape(count)}; its records "
+                                             rf"cell says exactly one \(R1830\)"):
         _mixed(_vector(corpus, "hcp-none-requester-and-partner"))
+
+
+def test_found_objects_are_reported_all_and_in_key_order_R1830(corpus, monkeypatch):
+    """An agent reporting two objects found in one step in descending key order is refused (agent 2 of
+    agent/018 finds two at step 68); reported in key order (unpatched) the run is exact."""
+    v = _vector(corpus, "hcp-defaults-abandon-order")
+    engine, events, _, _ = _mixed(v)
+    assert judge_mixed_run(events, engine.scenario, engine.options) == ("pass", "exact")
+    right = HCPAgentPlayer.action_record_found
+
+    def record_found(self):
+        self.sensed = sorted(self.sensed, reverse=True)
+        right(self)
+
+    monkeypatch.setattr(HCPAgentPlayer, "action_record_found", record_found)
+    with pytest.raises(AgentViolation, match=r"step 68, agent 2: reports finding .* every one, in key order "
+                                             r"\(R1304, R1830\)"):
+        _mixed(v)
 
 
 @pytest.mark.parametrize("mode, message", [
@@ -198,11 +234,12 @@ def test_a_row_that_sends_a_kind_its_records_cell_does_not_name_fails_R1830(corp
     ("hcp_offer_broadcast", r"offer message addressed to null: HCP's offer goes to one agent \(R1829\)"),
 ])
 def test_wrong_hcp_payloads_and_recipients_fail_every_hcp_vector_R1829(hcp_corpus, mode, message):
-    import re
-
     got = _statuses(run_suite(WRONG + [mode], hcp_corpus, levels=("agent",), timeout=30))
-    positives = [v.id for v in hcp_corpus.vectors if v.kind == "positive"]
-    assert all(got[i][0] == "fail" and re.search(message, got[i][1]) for i in positives), got
+    positives = [v for v in hcp_corpus.vectors if v.kind == "positive"]
+    failed = [v for v in positives if got[v.id][0] == "fail"]
+    assert len(failed) >= 8 and all(re.search(message, got[v.id][1]) for v in failed), got
+    # a run that deadlocks before the played agents end their search sends no search_done
+    assert all(v.data["expect"]["verdict"] == "deadlock" for v in positives if v not in failed)
 
 
 # -- R1852: moves -------------------------------------------------------------------------------------------
@@ -248,22 +285,42 @@ def test_wrong_partner_and_offer_choices_fail_where_they_decide_R1853(hcp_corpus
     assert "R1322 offers to the smallest (stamp, requester): agent 3 (R1853)" in lowest["agent/021-hcp-offer-by-stamp"][1]
 
 
-@pytest.mark.parametrize("mode, message", [
-    ("hcp_finishes_early", "finishes before it can know the task is done"),
-    ("hcp_senses_while_helping", "an HCP agent senses only while SWEEPING (R1304)"),
+@pytest.mark.parametrize("mode, message, least", [
+    ("hcp_finishes_early", "fires motion IDLE --task_done--> FINISH (task_done: the agent knows the found counts of "
+                           "all N agents (its own included) and has counted that many deliveries), but on the "
+                           "harness's account of it the first row that holds is no row of IDLE", 10),
+    ("hcp_senses_while_helping", "fires search SEARCHING --object_found--> SEARCHING (object_found: at the start of "
+                                 "the step the motion module was SWEEPING and the sensor shows", 8),
 ])
-def test_finishing_early_or_sensing_off_the_sweep_fails_R1853(hcp_corpus, mode, message):
+def test_finishing_early_or_sensing_off_the_sweep_fails_R1853(hcp_corpus, mode, message, least):
+    """R1340, R1304 through R603's check on the account: the vectors where the mutant fires its row fail
+    naming the row and what its event means (R1352); the others are exact (nothing else changed)."""
     got = _statuses(run_suite(WRONG + [mode], hcp_corpus, levels=("agent",), timeout=30))
     positives = [v.id for v in hcp_corpus.vectors if v.kind == "positive"]
-    assert all(got[i][0] == "fail" and message in got[i][1] for i in positives), got
+    failed = [i for i in positives if got[i][0] == "fail"]
+    assert len(failed) >= least and all(message in got[i][1] for i in failed), got
+    assert all(got[i] == ("pass", "exact") for i in positives if i not in failed)
 
 
 def test_an_answer_of_the_wrong_kind_fails_R1853(corpus, monkeypatch):
     """comm accepted needs an accept first among the answers: a player that takes any answer as an accept
     is refused when its first answer is a release."""
     monkeypatch.setattr(HCPAgentPlayer, "_answer", lambda self, kind: bool(self.answers))
-    with pytest.raises(AgentViolation, match=r"needs its first unprocessed answer to be a (accept|release)"):
+    with pytest.raises(AgentViolation, match=r"fires comm OFFERING --accepted--> PARTNER \(accepted: the first "
+                                             r"unprocessed answer \(R1313\) is an accept\), but .* first row that "
+                                             r"holds is OFFERING --released--> LISTENING \(R603, R1853\)"):
         _mixed(_vector(corpus, "hcp-defaults-abandon-order"))
+
+
+def test_a_module_left_short_of_its_fixpoint_fails_R1853(corpus, monkeypatch):
+    """R603: an agent whose comm module does not close its offer window when it is due (one step late)
+    stops in REQUESTING while window_closed holds."""
+    monkeypatch.setattr(HCPAgentPlayer, "event_window_closed", lambda self: not self.request["window_done"] and
+                        self.step_no >= self.request["window_end"] + 1)
+    with pytest.raises(AgentViolation, match=r"its comm module stops in REQUESTING, but REQUESTING --window_closed--> "
+                                             r"REQUESTING holds \(window_closed: the offer window is open and the step "
+                                             r"has reached its end\) \(R603, R1853\)"):
+        _mixed(_vector(corpus, "hcp-none-requester-and-partner"))
 
 
 # -- R1854: the account -------------------------------------------------------------------------------------
@@ -356,7 +413,7 @@ def test_a_mixed_run_that_breaks_r1331_or_r1326_fails_the_stream_checks_R1855(co
 
 def test_a_requester_that_never_abandons_fails_the_priority_vectors_R1855(hcp_corpus):
     got = _statuses(run_suite(WRONG + ["hcp_never_abandons"], hcp_corpus, levels=("agent",), timeout=30))
-    assert got["agent/017-hcp-priority-outranked"][0] == "fail"
-    assert got["agent/018-hcp-defaults-abandon-order"][0] == "fail"
+    for i in ("agent/017-hcp-priority-outranked", "agent/018-hcp-defaults-abandon-order"):
+        assert got[i][0] == "fail" and "REQUESTING --outranked--> LISTENING" in got[i][1], got[i]
     none = [v.id for v in hcp_corpus.vectors if (v.data.get("protocol_options") or {}).get("deadlock") == "none"]
     assert none and all(got[i] == ("pass", "exact") for i in none)  # under none nobody is ever outranked

@@ -15,7 +15,7 @@ from ..refimpl.ccp import CCPLogic
 from ..refimpl.ccp_variants import BatchLogic, CoordinatorLogic
 from ..refimpl.engine import Agent, Engine, RunOptions
 from ..refimpl.hcp import HCPLogic
-from ..spec.hcp import compute_offer_choice, compute_partner_selection
+from ..spec.hcp import compute_backoff, compute_offer_choice, compute_partner_selection
 from ..spec.errors import InterpreterBug
 from ..spec.events import TOPIC_DECISION, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, ListSink
 from ..spec.scenario import parse_scenario
@@ -130,9 +130,9 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
         self._remote_move(a, tuple(resume), "RETURNING to its resume point", "R1852")
 
     def begin_remote_step(self, a: Agent) -> None:
-        """R1854: the messages delivered to a remote agent are filed into its account (R1313)."""
-        for msg in a.inbox:
-            self.file_message(a, msg)
+        """R1854: what a remote agent senses (R1304) and the messages delivered to it (R1313) go into its
+        account, exactly as the reference's agents take them in at the start of phase (b)."""
+        HCPLogic.begin_step(self, a)
 
     def _take_answer(self, a: Agent, kind: str, row) -> tuple:
         """R1313, R1853: the row takes the first unprocessed answer, which must be of ``kind``."""
@@ -159,6 +159,12 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                 if key not in m["unfound"]:
                     why = "it found it before" if key in m["own_objects"] else "it is not in its own subarea"
                     raise fail(f"reports finding object {e.object_by_key[key].id}, but {why} (R1304, R1853)")
+            if [tuple(v) for v in t["found"]] != m["sensed"]:
+                raise fail(f"reports finding {quote(t['found'])}; it senses {quote([list(k) for k in m['sensed']])}: "
+                           f"every one, in key order (R1304, R1830)")
+            m["sensed"] = []
+            for value in t["found"]:
+                key = tuple(value)
                 m["unfound"].remove(key)
                 m["queue"].append((step, key))
                 m["own_objects"].append(key)
@@ -234,6 +240,10 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
             self._take_answer(a, "release", row)
             m["job"] = None
         elif action == "abandon_request":
+            key = m["job"]["key"] if m["job"] is not None else None
+            if self.scheme == "timeout" and key is not None:  # R1332: the back-off, as the spec computes it
+                k = m["timeouts"][key] = m["timeouts"].get(key, 0) + 1
+                m["backoff_until"] = step + compute_backoff(a.id, k, self.backoff)
             m["request"] = None
             m["job"] = None
             m["offers_in"] = []
@@ -247,7 +257,8 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                 if got != chosen:
                     raise fail(f"accepts agents {got} for attempt {r['attempt']}; of the offers "
                                f"{quote([[x, list(pos)] for x, pos in current])} R1323 accepts the {r['need']} "
-                               f"closest to {list(key[:2])} (Chebyshev, ties to the smaller id): {chosen} (R1853)")
+                               f"closest to {list(key[:2])} ({'Chebyshev' if self.scenario.moves == 8 else 'Manhattan'} "
+                               f"distance, ties to the smaller id): {chosen} (R1853)")
             if m["request"] is not None:
                 if action == "select_partners":
                     m["request"]["partners"] = []
@@ -327,6 +338,16 @@ class ProxyEngine(Engine):
         kinds = None
         if self.hcp and row is not None:  # R1830: only the kinds of the row's records cell (SPEC.md R1313)
             kinds = sorted({k for rp in row.records if rp.topic == "message_sent" for k in rp.kinds})
+        if kinds is not None:  # R1830: and as many as the cell's count says (exactly one, ?, *, +)
+            for rp in row.records:
+                if rp.topic != "message_sent":
+                    continue
+                n = sum(1 for x in sends if x["kind"] in rp.kinds)
+                bad = {"": n != 1, "?": n > 1, "+": n < 1}.get(rp.count, False)
+                if bad:
+                    want = {"": "exactly one", "?": "at most one", "+": "at least one"}[rp.count]
+                    raise self._fail(a, f"row {row.source} --{row.event}--> {row.target} sends {n} "
+                                     f"{'|'.join(rp.kinds)} message(s); its records cell says {want} (R1830)")
         for s in sends:
             kind, payload = s["kind"], s["payload"]
             if kinds is not None and kind not in kinds:
@@ -366,8 +387,38 @@ class ProxyEngine(Engine):
             out.append((kind, p, to))
         return out
 
+    def _first_enabled(self, a: Agent, module: str):
+        """R603, R1853: the first row of the module's current state whose event and guard hold, evaluated
+        as the reference evaluates them on the harness's account of the agent (R1854)."""
+        try:
+            for t, event, guard, _ in self.tables[module][a.modules[module]]:
+                if event(a) and (guard is None or guard(a)):
+                    return t
+        except (InterpreterBug, KeyError, TypeError, IndexError) as err:
+            raise self._fail(a, f"its {module} module in {a.modules[module]} cannot be evaluated on the harness's "
+                             f"account of it: its earlier replies do not add up ({type(err).__name__}: {err}; "
+                             f"R1854)") from None
+        return None
+
+    def _meaning(self, row, module: str) -> str:
+        """R1352: what the row's event (and guard) hold, in the words of the spec's names table."""
+        parts = []
+        for kind, name in (("event", row.event), ("guard", row.guard)):
+            m = self.protocol.meaning(kind, name, module) if name else None
+            if m is not None:
+                parts.append(f"{name}: {m.meaning}")
+        return "; ".join(parts) or row.event
+
+    def _check_fixpoint(self, a: Agent, module: str) -> None:
+        """R603, R1853: a module runs until no row of its state holds."""
+        row = self._first_enabled(a, module)
+        if row is not None:
+            raise self._fail(a, f"its {module} module stops in {row.source}, but {row.source} --{row.event}--> "
+                             f"{row.target} holds ({self._meaning(row, module)}) (R603, R1853)")
+
     def _apply(self, a: Agent, transitions: list[dict], settle: bool) -> int:
         last = 0
+        closed = 1 if settle else 0  # R1853: HCP modules before this index have been checked at their fixpoint
         for t in transitions:
             module = t["module"]
             if settle and module != "motion":
@@ -384,6 +435,16 @@ class ProxyEngine(Engine):
             row = next((r for r in machine.transitions if (r.source, r.event, r.target) == (src, event, dst)), None)
             if row is None:
                 raise self._fail(a, f"{module} {src} --{event}--> {dst} is not a row of the spec's table")
+            if self.hcp:  # R603, R1853: the modules before this one are done; this row is the first that holds
+                for k in range(closed, order):
+                    self._check_fixpoint(a, _MODULE_ORDER[k])
+                closed = order
+                want = self._first_enabled(a, module)
+                if want is None or (want.source, want.event, want.target) != (src, event, dst):
+                    held = f"{want.source} --{want.event}--> {want.target}" if want else "no row of " + src
+                    raise self._fail(a, f"fires {module} {src} --{event}--> {dst} ({self._meaning(row, module)}), "
+                                     f"but on the harness's account of it the first row that holds is {held} "
+                                     f"(R603, R1853)")
             before = a.state(self.protocol)
             self._effects(a, module, row, t)
             a.modules[module] = dst
@@ -398,6 +459,9 @@ class ProxyEngine(Engine):
                     raise self._fail(a, f"{module} row does not realize {before} --{row.realizes}--> {after}")
                 self.emit(TOPIC_FSA, {"step": self.step_no, "agent": a.id, "module": "agent", "from": before,
                                       "event": row.realizes, "to": after})
+        if self.hcp:
+            for k in range(closed, 2 if settle else len(_MODULE_ORDER)):
+                self._check_fixpoint(a, _MODULE_ORDER[k])
         return len(transitions)
 
     def _effects(self, a: Agent, module: str, row, t: dict) -> None:

@@ -116,6 +116,18 @@ AGENT_COVERAGE: list[tuple] = [
     ("hcp-offer-by-stamp", "HCP (priority, no options): played agent 2 holds two requests whose stamps rank "
      "opposite to the requesters' ids and offers to the smaller stamp (R1322); it is also outranked",
      dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), [2], "hcp"),
+    # The run vectors' HCP scenarios with the roles hcpjs's agent-only mutants need (board 03:00).
+    ("hcp-none-run-006", "HCP, deadlock none, run/006's scenario (a deadlock from step 11): the implementation "
+     "plays requester 0 and the offerer 1 it accepts", dict(n=3, m=5, seed=6, nmax=3, w=10, h=8), [0, 1], "hcp",
+     {"deadlock": "none"}),
+    ("hcp-priority-run-007-plays-everyone", "HCP, deadlock priority, run/007's scenario: the implementation plays "
+     "every agent (returning to the sweep, two answers in one step, an outranked requester)",
+     dict(n=3, m=5, seed=8, nmax=3, w=10, h=8), [0, 1, 2], "hcp", {"deadlock": "priority"}),
+    ("hcp-timeout-run-008-plays-2", "HCP, deadlock timeout with the defaults, run/008's scenario: the "
+     "implementation plays agent 2, which finds two objects in one step and times out",
+     dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), [2], "hcp", {"deadlock": "timeout"}),
+    ("hcp-offer-by-stamp-plays-1", "HCP with no options, run/js-001's scenario: the implementation plays agent 1, "
+     "whose request priority decides (R1331)", dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), [1], "hcp"),
 ]
 
 

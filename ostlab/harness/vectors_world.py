@@ -58,6 +58,14 @@ WORLD_AGENTS: list[tuple[str, str, str, dict, dict, list[int]]] = [
     ("moves4-short-coordinator", "ccp-coordinator with 4-connected moves and short sweeps; the implementation "
      "plays the coordinator", "ccp-coordinator", {}, dict(n=3, m=4, seed=1, nmax=2, w=12, h=8, moves=4,
                                                            sweep="short"), [0]),
+    # hcpagent (CONFORMANCE R1828, R1856): HCP agents in a non-default world.
+    ("hcp-all-options", "HCP (priority) with 4-connected moves, subarea starts and short sweeps; the "
+     "implementation plays agents 0 and 1, which request, offer and are accepted (partner ranking in "
+     "Manhattan distance, R1323)", "hcp", {"deadlock": "priority"},
+     dict(n=3, m=5, seed=8, nmax=3, w=10, h=8, moves=4, start="subarea", sweep="short"), [0, 1]),
+    ("hcp-moves4-timeout", "HCP (timeout) with 4-connected moves: the default timeout 2 x D + 4 x latency with "
+     "D the Manhattan diameter (R110, R1828); the implementation plays agents 0 and 2, whose requests time out",
+     "hcp", {"deadlock": "timeout"}, dict(n=3, m=5, seed=13, nmax=3, w=10, h=8, moves=4), [0, 2]),
 ]
 
 
