@@ -270,3 +270,30 @@ def test_the_settle_phase_restarts_from_the_lowest_id_R606_R1823_R1887(protocol,
     ev = list(sink.events)
     assert check_lifts(ev, s) == []
     assert check_lifts(_settle_whole_pass(ev), s)[0].startswith("R606: step ")
+
+
+@pytest.mark.parametrize("protocol,extra", PROTOCOLS)
+def test_the_records_of_a_step_are_its_rows_records_R617_R1836(protocol, extra):
+    """R1836: every reference stream fits its rows' records cells; a record no fired row accounts for
+    (a schedule reported twice by one adopting row, a second search_done or help request) or a row's records reported
+    after the row are refused, naming R617 and the row."""
+    s, ev, _, _ = _run(protocol, extra, latency=2)
+    assert not [v for v in check_step_order(ev, protocol) if v.startswith("R617")]
+    if protocol != "hcp":  # HCP makes no schedule
+        sched = next(i for i, e in enumerate(ev) if e[0] == "schedule")
+        twice = check_step_order(ev[:sched + 1] + [ev[sched]] + ev[sched + 1:], protocol)
+        assert any(v.startswith("R617: ") and "[schedule, schedule]" in v for v in twice), twice
+    sent = next(i for i, e in enumerate(ev) if e[0] == "message_sent" and e[2]["kind"] in ("search_done", "help"))
+    extra_msg = check_step_order(ev[:sent + 1] + [ev[sent]] + ev[sent + 1:], protocol)
+    assert any(v.startswith("R617: ") for v in extra_msg), extra_msg
+
+
+def test_a_rows_records_after_its_fsa_record_are_refused_R617_R1836():
+    """R1836's invalid trace in miniature: the found records moved after their search row."""
+    from ostlab.harness.vectors_coverage import _found_after_its_row
+
+    s, ev, _, _ = _run()
+    moved = check_step_order(_found_after_its_row(ev), "ccp")
+    assert moved and all(v.startswith("R617: ") for v in moved), moved
+    assert "search row SEARCHING --object_found--> SEARCHING reports nothing; its records cell allows object found+" \
+        in moved[0] and any("[object found" in v for v in moved[1:]), moved

@@ -28,7 +28,7 @@ from ..spec.events import (
     TOPIC_SENT,
     TOPIC_SUMMARY,
 )
-from ..spec.machines import get_protocol
+from ..spec.machines import get_protocol, is_records_match
 
 __all__ = [
     "check_stream",
@@ -513,18 +513,25 @@ class _Sensing:
 
 # -- R605, R1108: the order of events within a step --------------------------------------------------
 
-def _realizes(p, module: str, r: dict) -> str | None:
+def _row(p, module: str, r: dict):
     for t in p.module(module).transitions:
         if (t.source, t.event, t.target) == (r.get("from"), r.get("event"), r.get("to")):
-            return t.realizes
+            return t
     return None
+
+
+def _realizes(p, module: str, r: dict) -> str | None:
+    row = _row(p, module, r)
+    return row.realizes if row is not None else None
 
 
 def check_step_order(events: list[Event], protocol: str) -> list[str]:
     """R1108, R605: within a step the keyframe comes first, then the deliveries, then phase (b) (agents
     in id order, each its search, motion and comm rows in that order), then the settle phase (motion
     rows only), then the move phase's pickups; a row that realizes a global event is followed at
-    once by that agent's ``agent`` transition, and an ``agent`` transition follows such a row."""
+    once by that agent's ``agent`` transition, and an ``agent`` transition follows such a row; the
+    records between two module rows are exactly what the second row's ``records`` cell allows
+    (SPEC.md R617, CONFORMANCE.md R1836)."""
     p = get_protocol(protocol)
     out: list[str] = []
     steps: dict[int, list[tuple[str, dict]]] = {}
@@ -543,6 +550,7 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
         phase = "keyframe"  # keyframe -> deliveries -> turns -> settle -> move
         turn: tuple[int, int] | None = None  # (agent, module index) of the last module row in phase (b)
         owed: tuple[int, str] | None = None  # an agent transition the last row realizes
+        pending: list[tuple[str, Any]] = []  # R617: the records reported since the last module row
         for i, (topic, r) in enumerate(evs):
             where = f"step {step}, event {i} ({topic})"
             if owed is not None and not (topic == TOPIC_FSA and r.get("module") == "agent"):
@@ -559,6 +567,10 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
                 phase = "deliveries"
                 continue
             if topic == TOPIC_OBJECT and r.get("event") == "pickup":
+                if phase != "move" and pending:
+                    out.append(f"R617: step {step}: records {_records_text(pending)} follow the step's last row, "
+                               f"which reports none of them")
+                pending = []
                 phase = "move"
                 continue
             if phase == "move":
@@ -569,6 +581,7 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
             if topic != TOPIC_FSA:
                 if phase == "settle" and topic in (TOPIC_SENT, TOPIC_DECISION, TOPIC_SCHEDULE):
                     out.append(f"R1108: {where}: only motion rows fire in the settle phase")
+                pending.append((topic, r.get("kind") if topic == TOPIC_SENT else r.get("event")))
                 continue
             module, agent = r.get("module"), r.get("agent")
             if module == "agent":
@@ -588,14 +601,28 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
                            f"the settle phase fires motion rows only)")
             if phase == "turns":
                 turn = here
-            realized = _realizes(p, module, r)
+            row = _row(p, module, r)
+            if row is not None and not is_records_match(row.records, pending):
+                allowed = ", ".join(f"{x.topic}{' ' + '|'.join(x.kinds) if x.kinds else ''}{x.count}"
+                                    for x in row.records) or "nothing"
+                out.append(f"R617: {where}: agent {agent}'s {module} row {row.source} --{row.event}--> {row.target} "
+                           f"reports {_records_text(pending)}; its records cell allows {allowed}")
+            pending = []
+            realized = row.realizes if row is not None else None
             owed = (agent, realized) if realized else None
             if _cut(out):
                 return out
         if owed is not None:
             out.append(f"R605: step {step}: agent {owed[0]}'s row realizing {owed[1]} is not followed by its agent "
                        f"transition")
+        if pending and phase != "move":
+            out.append(f"R617: step {step}: records {_records_text(pending)} follow the step's last row, which "
+                       f"reports none of them")
     return out
+
+
+def _records_text(records: list[tuple[str, Any]]) -> str:
+    return "[" + ", ".join(f"{topic} {kind}" if kind else topic for topic, kind in records) + "]" if records else "nothing"
 
 
 # -- R1107: the summary -----------------------------------------------------------------------------

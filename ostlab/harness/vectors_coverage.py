@@ -532,6 +532,20 @@ def _found_by_another_agent(ev: list) -> list:
     return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "found", edit)
 
 
+def _found_after_its_row(ev: list) -> list:
+    """The first search row that finds objects reported before its ``object found`` records instead of
+    after them (R617: a row's records come before its fsa record), its agent transition with it."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "fsa" and r["module"] == "search" and r["event"] == "object_found":
+            k = i
+            while out[k - 1][0] == "object" and out[k - 1][2]["event"] == "found":
+                k -= 1
+            end = i + 2 if i + 1 < len(out) and out[i + 1][0] == "fsa" and out[i + 1][2]["module"] == "agent" else i + 1
+            return out[:k] + out[i:end] + out[k:i] + out[end:]
+    raise AssertionError("no search row finds an object")
+
+
 def _lift_deferred(ev: list) -> list:
     """The first lift of phase (b) (an enough_agents row right after its agent's reach) moved, with its
     agent transition, to the end of the step's settle phase (as if the agent had not counted itself)."""
@@ -641,7 +655,10 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                   "joined (itself counted) lifts only in the settle phase", _lift_deferred, None)]),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
                  ("settle-whole-pass", "R606", "the settle phase goes on to a higher agent while a lower one can "
-                  "lift, instead of restarting from the lowest id", _settle_whole_pass, None)])]
+                  "lift, instead of restarting from the lowest id", _settle_whole_pass, None)]),
+             ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), [
+                 ("found-after-its-row", "R617", "a search row's object found records reported after the row's "
+                  "fsa record instead of before it (CONFORMANCE R1836)", _found_after_its_row, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
