@@ -415,7 +415,7 @@ const HCP = {
   },
   /** R1335: nothing in flight and no agent active: the wait-for graph and its cycle. */
   detectDeadlock(env) {
-    if (env.pending.size > 0 || env.step === 0) return null;
+    if ((env.pending.size > 0 && !mutant('hcp-deadlock-ignores-in-flight')) || env.step === 0) return null;
     const live = env.agents.filter((a) => a.modules.motion !== 'FINISH');
     if (live.length === 0 || live.some((a) => HCP.isActive(a, env))) return null;
     const groups = new Map();
@@ -441,7 +441,10 @@ const HCP = {
     let cycle = null;
     for (const start of [...adj.keys()].sort((x, y) => x - y)) {
       const c = findCycle(adj, start);
-      if (c) { const k = c.indexOf(Math.min(...c)); cycle = c.slice(k).concat(c.slice(0, k)); break; }
+      // Equivalent mutant hcp-deadlock-cycle-unrotated (mutants.json): every REQUESTING agent has an
+      // edge to every other (each is outside the other's group), so the first start with a cycle is
+      // the smallest requester s that has another, and the search returns [s, z] with s < z.
+      if (c) { const k = mutant('hcp-deadlock-cycle-unrotated') ? 0 : c.indexOf(Math.min(...c)); cycle = c.slice(k).concat(c.slice(0, k)); break; }
     }
     edges.sort((x, y) => (x[0] - y[0]) || (x[1] - y[1]));
     return { cycle, wait_for: edges, waiting: live.map((a) => ({ agent: a.id, state: HCP.project(a.modules), target: a.target === null ? null : env.idOf(a, a.target) })) };
