@@ -1,8 +1,7 @@
-"""A second implementation in another language passes every level (CONFORMANCE.md R1811, R1813, R1820, R1831)."""
+"""A second implementation in another language passes every level and protocol (CONFORMANCE.md R1811, R1813,
+R1820, R1828, R1831, R1894)."""
 
 from __future__ import annotations
-
-from dataclasses import replace
 
 import pytest
 
@@ -13,7 +12,7 @@ WHY = js_unavailable()
 
 
 @pytest.mark.skipif(WHY is not None, reason=f"the JavaScript implementation cannot run: {WHY}")
-def test_javascript_implementation_passes_every_level_R1811_R1813_R1820_R1831():
+def test_javascript_implementation_passes_every_level_and_protocol_R1811_R1813_R1820_R1828_R1855_R1894():
     corpus = load_corpus(get_default_corpus_dir())
     report = run_suite(js_command(), corpus, timeout=30)
     by_status: dict[str, list] = {}
@@ -26,18 +25,12 @@ def test_javascript_implementation_passes_every_level_R1811_R1813_R1820_R1831():
     assert all("does not support level" not in r.reason for r in by_status.get("skip", []))
     assert len(report.results) == len(corpus.vectors)
     assert report.ok
-
-
-@pytest.mark.skipif(WHY is not None, reason=f"the JavaScript implementation cannot run: {WHY}")
-def test_javascript_implementation_plays_every_protocol_and_hcp_scheme_at_the_agent_level_R1828_R1855_R1894():
-    """R1894: js-coordination announces agent:P for every protocol, so every agent vector of every
-    protocol and HCP deadlock scheme is run and passes exactly (the digest of R1881), none skipped."""
-    corpus = load_corpus(get_default_corpus_dir())
-    agent = [v for v in corpus.vectors if v.level == "agent" and v.kind == "positive"]
-    report = run_suite(js_command(), replace(corpus, vectors=tuple(agent), unlisted=()), timeout=30)
-    assert [r.status for r in report.results] == ["pass"] * len(agent), [(r.id, r.reason) for r in report.results]
-    assert all(r.reason == "exact" for r in report.results)
+    # R1828, R1855, R1894: it announces agent:P for every protocol, so every agent vector of every
+    # protocol and HCP deadlock scheme runs and passes exactly (R1881's digest), none skipped.
+    agent = {v.id: v for v in corpus.vectors if v.level == "agent" and v.kind == "positive"}
+    assert all(r.status == "pass" and r.reason == "exact" for r in report.results if r.id in agent)
     played = {(v.data["protocol"], (v.data.get("protocol_options") or {}).get("deadlock", "priority")
-               if v.data["protocol"] == "hcp" else None) for v in agent}
+               if v.data["protocol"] == "hcp" else None) for v in agent.values()}
     assert {p for p, _ in played} == {"ccp", "ccp-coordinator", "ccp-batch", "hcp"}
     assert {d for p, d in played if p == "hcp"} == {"none", "priority", "timeout"}
+
