@@ -394,7 +394,7 @@ class ProxyEngine(Engine):
             for t, event, guard, _ in self.tables[module][a.modules[module]]:
                 if event(a) and (guard is None or guard(a)):
                     return t
-        except (InterpreterBug, KeyError, TypeError, IndexError) as err:
+        except (InterpreterBug, KeyError, TypeError, IndexError, AttributeError, ValueError) as err:
             raise self._fail(a, f"its {module} module in {a.modules[module]} cannot be evaluated on the harness's "
                              f"account of it: its earlier replies do not add up ({type(err).__name__}: {err}; "
                              f"R1854)") from None
