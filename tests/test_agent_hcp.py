@@ -120,6 +120,10 @@ def test_agent_start_takes_the_scheme_and_computes_the_defaults_from_the_world_R
     given = HCPAgentPlayer(1, dict(world, protocol_options={"deadlock": "timeout", "timeout": 6, "backoff": 2}))
     assert (given.timeout, given.backoff) == (6, 2)
     assert HCPAgentPlayer(0, world).scheme == "priority"  # no protocol_options: the default scheme
+    w4 = _vector(corpus, "world-006-hcp-moves4-timeout").data["world"]  # R110: D in the world's metric
+    p4 = HCPAgentPlayer(0, dict(w4, protocol_options={"deadlock": "timeout"}))
+    assert w4["moves"] == 4 and p4.timeout == 2 * (w4["area"]["width"] + w4["area"]["height"] - 2) + 4 * w4["latency"]
+    assert p4.timeout == get_default_timeout(parse_scenario(_vector(corpus, "world-006-hcp-moves4-timeout").data["scenario"]))
 
 
 @pytest.mark.parametrize("options", [{"deadlock": "no-such-scheme"}, {"timeout": 6}, {"deadlock": "none", "backoff": 2},
