@@ -340,32 +340,46 @@ def _view(mem: dict) -> dict:
     return out
 
 
+def _lockstep(v) -> int:
+    """Step the mixed run of ``v`` and the all-reference run side by side; assert the account of every
+    played agent equals the reference agent's memory after every step; return the steps."""
+    data = v.data
+    proc = InProcess()
+    popts = data.get("protocol_options") or {}
+    for j in data["agents"]:
+        proc.request({"type": "agent_start", "session": 0, "agent": j, "protocol": "hcp", "world": data["world"],
+                      "protocol_options": popts})
+    s = parse_scenario(data["scenario"])
+    options = RunOptions(protocol="hcp", extra=parse_protocol_options("hcp", dict(popts)))
+    mixed = ProxyEngine(s, options, ListSink(), proc, 0, data["agents"])
+    ref = Engine(s, options, ListSink())
+    steps = 0
+    while not ref.is_over():
+        assert not mixed.is_over()
+        mixed.step()
+        ref.step()
+        steps += 1
+        for j in data["agents"]:
+            assert _view(mixed.agents[j].mem) == _view(ref.agents[j].mem), (v.id, steps, j)
+            assert mixed.logic.is_active(mixed.agents[j]) == ref.logic.is_active(ref.agents[j])
+    assert mixed.is_over() and mixed.verdict == ref.verdict == data["expect"]["verdict"]
+    return steps
+
+
+def test_an_account_that_misses_the_inbox_is_caught_R1854(corpus, monkeypatch):
+    """Negative control for the lockstep comparison: an account that files none of the messages
+    delivered to the played agent differs from the reference agent's knowledge (or cannot follow it)."""
+    monkeypatch.setattr(ProxyHCPLogic, "begin_remote_step", lambda self, a: None)
+    with pytest.raises((AssertionError, AgentViolation)):
+        _lockstep(_vector(corpus, "hcp-priority-outranked"))
+
+
 def test_the_account_of_a_played_agent_is_the_reference_agents_knowledge_R1854(corpus):
     """Stepping the mixed run and the all-reference run side by side, the harness's account of every
     played agent equals the reference agent's own memory at the end of every step, under each scheme."""
-    for suffix in ("hcp-none-deadlock", "hcp-priority-outranked", "hcp-timeout-requester-and-partner"):
-        v = _vector(corpus, suffix)
-        data = v.data
-        proc = InProcess()
-        popts = data.get("protocol_options") or {}
-        for j in data["agents"]:
-            proc.request({"type": "agent_start", "session": 0, "agent": j, "protocol": "hcp", "world": data["world"],
-                          "protocol_options": popts})
-        s = parse_scenario(data["scenario"])
-        options = RunOptions(protocol="hcp", extra=parse_protocol_options("hcp", dict(popts)))
-        mixed = ProxyEngine(s, options, ListSink(), proc, 0, data["agents"])
-        ref = Engine(s, options, ListSink())
-        steps = 0
-        while not ref.is_over():
-            assert not mixed.is_over()
-            mixed.step()
-            ref.step()
-            steps += 1
-            for j in data["agents"]:
-                assert _view(mixed.agents[j].mem) == _view(ref.agents[j].mem), (suffix, steps, j)
-                assert mixed.logic.is_active(mixed.agents[j]) == ref.logic.is_active(ref.agents[j])
-        assert mixed.is_over() and mixed.verdict == ref.verdict == data["expect"]["verdict"]
-        assert steps > 10
+    for suffix in ("hcp-none-deadlock", "hcp-priority-outranked", "hcp-timeout-requester-and-partner",
+                   "world-006-hcp-moves4-timeout"):
+        assert _lockstep(_vector(corpus, suffix)) > 10
 
 
 def test_without_the_account_a_deadlock_is_never_seen_R1854(corpus, monkeypatch):
