@@ -435,3 +435,20 @@ def test_a_requester_that_never_abandons_fails_the_priority_vectors_R1855(hcp_co
         assert got[i][0] == "fail" and "REQUESTING --outranked--> LISTENING" in got[i][1], got[i]
     none = [v.id for v in hcp_corpus.vectors if (v.data.get("protocol_options") or {}).get("deadlock") == "none"]
     assert none and all(got[i] == ("pass", "exact") for i in none)  # under none nobody is ever outranked
+
+
+def test_a_partner_tie_broken_toward_the_larger_id_fails_where_the_tie_decides_R1853(corpus, monkeypatch):
+    """R1323's tie-break decides for a played requester in agent/015 (two offers from one cell) and
+    agent/021: ranking equal distances by the larger id is refused there; elsewhere it changes nothing."""
+    from ostlab.spec.world import get_distance
+
+    def tie_reversed(offers, location, need, moves=8):
+        ranked = sorted((get_distance(pos, location, moves), -a) for a, pos in offers)
+        return sorted(-a for _, a in ranked[:need]), sorted(-a for _, a in ranked[need:])
+
+    monkeypatch.setattr(player_module, "compute_partner_selection", tie_reversed)
+    for suffix in ("015-hcp-none-requester-and-partner", "021-hcp-offer-by-stamp"):
+        with pytest.raises(AgentViolation, match=r"ties to the smaller id\): \[\d+(, \d+)*\] \(R1853\)"):
+            _mixed(_vector(corpus, suffix))
+    engine, events, _, _ = _mixed(_vector(corpus, "016-hcp-none-deadlock"))  # no tie among a played agent's offers
+    assert judge_mixed_run(events, engine.scenario, engine.options) == ("pass", "exact")
