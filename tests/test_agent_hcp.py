@@ -106,7 +106,7 @@ def test_serve_plays_hcp_under_every_scheme_exactly_R1857_R1872(hcp_corpus):
     assert all(got[v.id] == ("pass", "exact") for v in positives), got
     schemes = {(v.data.get("protocol_options") or {}).get("deadlock", "priority") for v in positives}
     assert schemes == {"none", "priority", "timeout"}
-    assert {v.data["expect"]["verdict"] for v in positives} == {"finished", "deadlock"}
+    assert {v.data["expect"]["verdict"] for v in positives} == {"finished", "deadlock", "did_not_terminate"}
 
 
 # -- R1828: agent_start, options and their defaults ---------------------------------------------------------
@@ -242,8 +242,8 @@ def test_wrong_hcp_payloads_and_recipients_fail_every_hcp_vector_R1829(hcp_corpu
     positives = [v for v in hcp_corpus.vectors if v.kind == "positive"]
     failed = [v for v in positives if got[v.id][0] == "fail"]
     assert len(failed) >= 8 and all(re.search(message, got[v.id][1]) for v in failed), got
-    # a run that deadlocks before the played agents end their search sends no search_done
-    assert all(v.data["expect"]["verdict"] == "deadlock" for v in positives if v not in failed)
+    # a run that deadlocks, or runs out of steps, before the played agents end their search sends none
+    assert all(v.data["expect"]["verdict"] != "finished" for v in positives if v not in failed)
 
 
 # -- R1852: moves -------------------------------------------------------------------------------------------
@@ -452,3 +452,33 @@ def test_a_partner_tie_broken_toward_the_larger_id_fails_where_the_tie_decides_R
             _mixed(_vector(corpus, suffix))
     engine, events, _, _ = _mixed(_vector(corpus, "016-hcp-none-deadlock"))  # no tie among a played agent's offers
     assert judge_mixed_run(events, engine.scenario, engine.options) == ("pass", "exact")
+
+
+def test_a_row_sending_other_messages_than_its_action_fails_R1853(corpus, monkeypatch):
+    """R1326: select_partners releases the other current offers in ascending id; a player releasing
+    them in descending id (accepts unchanged) is refused at the first window with two releases."""
+    right = HCPAgentPlayer.action_select_partners
+
+    def select_partners(self):
+        right(self)
+        sends = self.current.get("send", [])
+        accepts = [x for x in sends if x["kind"] == "accept"]
+        rest = [x for x in sends if x["kind"] == "release"]
+        self.current["send"] = accepts + rest[::-1]
+
+    monkeypatch.setattr(HCPAgentPlayer, "action_select_partners", select_partners)
+    with pytest.raises(AgentViolation, match=r"on the harness's account of it, select_partners sends .* "
+                                             r"\(R1326, R1352, R1853\)"):
+        _mixed(_vector(corpus, "hcp-priority-outranked"))
+
+
+def test_an_agent_held_back_too_briefly_fails_where_requests_time_out_twice_R1853(corpus, monkeypatch):
+    """R1332: the k-th time-out of an object's request backs off backoff x (j + k); a player that always
+    uses k = 1 fires backoff_over early in agent/026 (the budget-ended run), which is otherwise exact."""
+    v = _vector(corpus, "026-hcp-timeout-budget-plays-0")
+    engine, events, result, _ = _mixed(v)
+    assert result.summary["verdict"] == v.data["expect"]["verdict"] == "did_not_terminate"
+    assert judge_mixed_run(events, engine.scenario, engine.options) == ("pass", "exact")
+    monkeypatch.setattr(player_module, "compute_backoff", lambda agent, attempt, base: base * (agent + 1))
+    with pytest.raises(AgentViolation, match=r"fires motion BACKOFF --backoff_over--> DECISION .*\(R603, R1853\)"):
+        _mixed(v)

@@ -119,6 +119,7 @@ def test_hcp_agent_vectors_put_played_agents_in_every_role_R1856(features):
     assert {"outranked", "backoff", "dismissed"} <= _have(features, "agent:hcp-role:priority:")
     assert {"timed_out", "backoff", "dismissed"} <= _have(features, "agent:hcp-role:timeout:")
     assert {"finished", "deadlock"} <= _have(features, "agent:hcp-verdict:none:")
+    assert "did_not_terminate" in _have(features, "agent:hcp-verdict:timeout:")  # the budget ends it (R1350)
     assert "metric:partner" in {f for v in features["agent:protocol:hcp"] for f in features
                                 if v in features[f] and f.startswith("metric:")}
     assert {"agent:option:timeout", "agent:option:backoff"} <= features.keys()

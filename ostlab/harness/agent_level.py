@@ -143,8 +143,64 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                                  f"its first unprocessed answer to be a {kind}, but it has {got} (R1313, R1853)")
         return answers.pop(0)
 
+    def get_expected_sends(self, a: Agent, action: str | None) -> list | None:
+        """R1326, R1352, R1853: the messages the spec's ``action`` sends, computed on the account before the
+        row, as (kind, recipients or None for a broadcast, payload); None for an action that sends none."""
+        m, step = a.mem, self.engine.step_no
+        r, job = m["request"], m["job"]
+        if action == "broadcast_delivered":
+            return [("delivered", None, {"object": k}) for k in m["unreported"]]
+        if action == "broadcast_search_done":
+            return [("search_done", None, {"step": step, "found": m["found"]})]
+        if action == "release_stale_offers":
+            return [("release", (x,), {"attempt": att}) for x, att, _ in m["offers_in"]]
+        if action == "broadcast_request" and job is not None and m["queue"]:
+            return [("help", None, {"object": job["key"], "stamp": (m["queue"][0][0], a.id),
+                                    "attempt": m["next_attempt"]})]
+        if action == "send_offer" and m["held"]:
+            x = compute_offer_choice(m["held"])
+            return [("offer", (x,), {"attempt": m["held"][x][1], "position": a.position})]
+        if action == "select_partners" and r is not None and job is not None:
+            key = job["key"]
+            current = [(x, pos) for x, att, pos in m["offers_in"] if att == r["attempt"]]
+            chosen, rest = compute_partner_selection(current, (key[0], key[1]), r["need"], self.scenario.moves)
+            return ([("accept", (x,), {"attempt": r["attempt"], "object": key}) for x in chosen]
+                    + [("release", (x,), {"attempt": r["attempt"]}) for x in rest]
+                    + [("release", (x,), {"attempt": att}) for x, att, _ in m["offers_in"] if att != r["attempt"]])
+        if action == "take_late_offers" and r is not None and job is not None:
+            out, partners = [], len(r["partners"])
+            for x, att, _ in m["offers_in"]:
+                if att == r["attempt"] and partners < r["need"]:
+                    partners += 1
+                    out.append(("accept", (x,), {"attempt": att, "object": job["key"]}))
+                else:
+                    out.append(("release", (x,), {"attempt": att}))
+            return out
+        if action == "abandon_request" and r is not None:
+            return ([("release", (x,), {"attempt": r["attempt"]}) for x in r["partners"]]
+                    + [("release", (x,), {"attempt": att}) for x, att, _ in m["offers_in"]]
+                    + [("closed", None, {"attempt": r["attempt"]})])
+        if action == "close_request" and r is not None:
+            return [("closed", None, {"attempt": r["attempt"]})]
+        return None
+
     def process_remote_row(self, a: Agent, module: str, row, t: dict, sent: list) -> None:
-        """R1853-R1854: check a remote agent's claimed HCP row against its account and apply it."""
+        """R1853-R1854: check a remote agent's claimed HCP row against its account and apply it; the
+        messages it sends must be the ones the spec's action sends on the account (R1326, R1352)."""
+        want = self.get_expected_sends(a, row.action)
+        self._process_row(a, module, row, t, sent)
+        if want is not None:
+            got = [(kind, to, p) for kind, p, to in sent]
+            if got != want:
+                def wire(msgs):
+                    return [[k, list(to) if to else None, {f: list(v) if isinstance(v, tuple) else v
+                                                         for f, v in sorted(p.items())}] for k, to, p in msgs]
+
+                raise AgentViolation(self.engine.step_no, a.id, f"row {row.source} --{row.event}--> {row.target} "
+                                     f"sends {quote(wire(got), 160)}; on the harness's account of it, {row.action} "
+                                     f"sends {quote(wire(want), 160)} (R1326, R1352, R1853)")
+
+    def _process_row(self, a: Agent, module: str, row, t: dict, sent: list) -> None:
         m, e, action, step = a.mem, self.engine, row.action, self.engine.step_no
 
         def fail(message: str) -> AgentViolation:
@@ -217,6 +273,7 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                 m["job"]["attempt"] = attempt
             m["request"] = {"attempt": attempt, "stamp": stamp, "sent": step, "window_end": step + 2 * self.latency,
                             "window_done": False, "need": key[4] - 1, "partners": []}
+            m["next_attempt"] = max(m["next_attempt"], attempt + 1)
         elif action == "send_offer":
             m["offer"] = next((to[0], p["attempt"]) for kind, p, to in sent if kind == "offer")
             want = compute_offer_choice(m["held"])

@@ -128,6 +128,10 @@ AGENT_COVERAGE: list[tuple] = [
      dict(n=3, m=5, seed=13, nmax=3, w=10, h=8), [2], "hcp", {"deadlock": "timeout"}),
     ("hcp-offer-by-stamp-plays-1", "HCP with no options, run/js-001's scenario: the implementation plays agent 1, "
      "whose request priority decides (R1331)", dict(n=4, m=6, seed=13, nmax=3, w=12, h=8), [1], "hcp"),
+    ("hcp-timeout-budget-plays-0", "HCP, deadlock timeout, run/015's scenario: requests for one object time out "
+     "again and again (each back-off longer, R1332) until the step budget ends the run (did_not_terminate, "
+     "R1350); the implementation plays agent 0", dict(n=3, m=4, seed=58, nmax=3, w=6, h=6), [0], "hcp",
+     {"deadlock": "timeout"}),
 ]
 
 
