@@ -36,6 +36,15 @@ def _by_id(report):
     return {r.id: r for r in report.results}
 
 
+def _ccp_family(corpus):
+    """The corpus without its HCP agent vectors: the CCP-family players' negative controls below leave
+    HCPAgentPlayer alone, and tests/test_agent_hcp.py runs HCP's own (R1857); this keeps CI short."""
+    import dataclasses
+
+    return dataclasses.replace(corpus, vectors=tuple(v for v in corpus.vectors if not (
+        v.level == "agent" and "hcp" in (v.data.get("protocol"), (v.data.get("request") or {}).get("protocol")))))
+
+
 def test_serve_passes_every_vector_at_every_level_R1850(serve_report, corpus):
     bad = [(r.id, r.status, r.reason) for r in serve_report.results if r.status != "pass"]
     levels = {r.level for r in serve_report.results}
@@ -141,37 +150,37 @@ def test_compare_schedules_names_the_first_differing_entry_R1811():
     assert compare_schedules(a, {**a, "makespan": 9}) == "makespan: expected 4, got 9"
 
 
-def test_coordinator_at_the_agent_level_and_a_late_coordinator_fails_R1872_R1879(corpus):
+def test_coordinator_at_the_agent_level_and_a_late_coordinator_fails_R1872_R1879(corpus, serve_report):
     """ccp-coordinator plays at the agent level (R1879); a coordinator that applies its results one
     step late (the negative control) fails the vector where it is played, and only that one."""
     coord = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-coordinator"]
     assert len(coord) >= 2
-    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    good = _by_id(serve_report)  # the module's one serve suite (every level)
     assert all(good[i].status == "pass" for i in coord)
-    bad = _by_id(run_suite(WRONG + ["coordinator_late"], corpus, levels=("agent",)))
+    bad = _by_id(run_suite(WRONG + ["coordinator_late"], _ccp_family(corpus), levels=("agent",)))
     plays_0 = [i for i in coord if 0 in next(v for v in corpus.vectors if v.id == i).data["agents"]]
     assert plays_0 and all(bad[i].status == "fail" for i in plays_0), [bad[i].reason for i in plays_0]
     assert all(bad[i].status == "pass" for i in coord if i not in plays_0)
 
 
-def test_batch_at_the_agent_level_and_an_early_batch_fails_R1872_R1880(corpus):
+def test_batch_at_the_agent_level_and_an_early_batch_fails_R1872_R1880(corpus, serve_report):
     """ccp-batch plays at the agent level with objects by key (R1880); an agent that starts its
     batches one announced object early (the negative control) fails every batch vector."""
     batch = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-batch"]
     assert len(batch) >= 2
-    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
+    good = _by_id(serve_report)  # the module's one serve suite (every level)
     assert all(good[i].status == "pass" for i in batch)
-    bad = _by_id(run_suite(WRONG + ["batch_early"], corpus, levels=("agent",)))
+    bad = _by_id(run_suite(WRONG + ["batch_early"], _ccp_family(corpus), levels=("agent",)))
     assert all(bad[i].status == "fail" for i in batch), [bad[i].reason for i in batch]
     assert all(r.status == "pass" for i, r in bad.items() if i not in batch and r.kind == "positive")
 
 
-def test_agent_level_is_exact_or_keeps_the_stream_rules_R1881(corpus):
+def test_agent_level_is_exact_or_keeps_the_stream_rules_R1881(corpus, serve_report):
     """A conforming agent leaves the run exact (R1881); one whose search_done lies about its finds
     changes nothing R1827 checks (the schedule does not use the count), yet fails on R501."""
-    good = _by_id(run_suite(SERVE, corpus, levels=("agent",)))
-    assert all(r.reason == "exact" for r in good.values() if r.kind == "positive")
-    bad = _by_id(run_suite(WRONG + ["search_done_lies"], corpus, levels=("agent",)))
+    good = _by_id(serve_report)  # the module's one serve suite (every level)
+    assert all(r.reason == "exact" for r in good.values() if r.kind == "positive" and r.level == "agent")
+    bad = _by_id(run_suite(WRONG + ["search_done_lies"], _ccp_family(corpus), levels=("agent",)))
     r = bad["agent/001-two-agents-play-0"]
     assert r.status == "fail" and "differs from the all-reference run at event" in r.reason
     assert "R501: " in r.reason and "search_done says it found" in r.reason
