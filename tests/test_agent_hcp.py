@@ -482,3 +482,23 @@ def test_an_agent_held_back_too_briefly_fails_where_requests_time_out_twice_R185
     monkeypatch.setattr(player_module, "compute_backoff", lambda agent, attempt, base: base * (agent + 1))
     with pytest.raises(AgentViolation, match=r"fires motion BACKOFF --backoff_over--> DECISION .*\(R603, R1853\)"):
         _mixed(v)
+
+
+@pytest.mark.parametrize("payload, message", [
+    ({"object": 5, "stamp": [0, 0], "attempt": 0}, "which is not an object key"),
+    ({"object": [1, 1, 7, 3, 2], "stamp": [0, "a"], "attempt": 0}, "help stamp [0,\"a\"] is not a pair of integers"),
+    ({"object": [1, 1, 7, 3, 2], "stamp": [0, 0], "attempt": True}, "help attempt true is not an integer >= 0"),
+    ({"object": [1, 1, 7, 3, 2], "stamp": [0, 0], "attempt": -1}, "help attempt -1 is not an integer >= 0"),
+])
+def test_malformed_hcp_payload_values_fail_the_vector_not_the_harness_R1829(corpus, monkeypatch, payload, message):
+    """A payload whose values have the wrong type is one violation line naming the field, never a crash."""
+    right = HCPAgentPlayer.action_broadcast_request
+
+    def broadcast_request(self):
+        right(self)
+        self.current["send"] = [{"kind": "help", "to": None, "payload": payload}]
+
+    monkeypatch.setattr(HCPAgentPlayer, "action_broadcast_request", broadcast_request)
+    with pytest.raises(AgentViolation) as err:
+        _mixed(_vector(corpus, "hcp-none-requester-and-partner"))
+    assert message in str(err.value) and str(err.value).startswith("step 0, agent 0: ")

@@ -383,6 +383,8 @@ class ProxyEngine(Engine):
         return AgentViolation(self.step_no, a.id, message)
 
     def _key(self, a: Agent, value: Any, what: str):
+        if not (isinstance(value, list) and len(value) == 5 and all(type(x) is int for x in value)):
+            raise self._fail(a, f"{what} names {quote(value)}, which is not an object key [lx, ly, dx, dy, n] (R1822)")
         key = tuple(value)
         if key not in self.object_by_key:
             raise self._fail(a, f"{what} names {list(key)}, which is no object of the world")
@@ -418,6 +420,11 @@ class ProxyEngine(Engine):
                 raise self._fail(a, f"{kind} payload has fields {sorted(payload)}, expected {sorted(fields)} "
                                  f"({'R1829' if self.hcp else 'R1825'})")
             p = dict(payload)
+            for name in ("attempt", "found", "step", "round", "start", "finish"):
+                if name in p and (type(p[name]) is not int or p[name] < 0):
+                    raise self._fail(a, f"{kind} {name} {quote(p[name])} is not an integer >= 0 (R1825, R1829)")
+            if "agents" in p and not (isinstance(p["agents"], list) and all(type(x) is int for x in p["agents"])):
+                raise self._fail(a, f"{kind} agents {quote(p['agents'])} is not a list of agent ids (R1825)")
             if "object" in p:
                 p["object"] = self._key(a, p["object"], f"a {kind} message")
             for cell in ("position", "stamp"):
