@@ -106,7 +106,7 @@ def test_serve_plays_hcp_under_every_scheme_exactly_R1857_R1872(hcp_corpus):
     assert all(got[v.id] == ("pass", "exact") for v in positives), got
     schemes = {(v.data.get("protocol_options") or {}).get("deadlock", "priority") for v in positives}
     assert schemes == {"none", "priority", "timeout"}
-    assert {v.data["expect"]["verdict"] for v in positives} == {"finished", "deadlock"}
+    assert {v.data["expect"]["verdict"] for v in positives} == {"finished", "deadlock", "did_not_terminate"}
 
 
 # -- R1828: agent_start, options and their defaults ---------------------------------------------------------
@@ -120,6 +120,10 @@ def test_agent_start_takes_the_scheme_and_computes_the_defaults_from_the_world_R
     given = HCPAgentPlayer(1, dict(world, protocol_options={"deadlock": "timeout", "timeout": 6, "backoff": 2}))
     assert (given.timeout, given.backoff) == (6, 2)
     assert HCPAgentPlayer(0, world).scheme == "priority"  # no protocol_options: the default scheme
+    w4 = _vector(corpus, "world-006-hcp-moves4-timeout").data["world"]  # R110: D in the world's metric
+    p4 = HCPAgentPlayer(0, dict(w4, protocol_options={"deadlock": "timeout"}))
+    assert w4["moves"] == 4 and p4.timeout == 2 * (w4["area"]["width"] + w4["area"]["height"] - 2) + 4 * w4["latency"]
+    assert p4.timeout == get_default_timeout(parse_scenario(_vector(corpus, "world-006-hcp-moves4-timeout").data["scenario"]))
 
 
 @pytest.mark.parametrize("options", [{"deadlock": "no-such-scheme"}, {"timeout": 6}, {"deadlock": "none", "backoff": 2},
@@ -238,8 +242,8 @@ def test_wrong_hcp_payloads_and_recipients_fail_every_hcp_vector_R1829(hcp_corpu
     positives = [v for v in hcp_corpus.vectors if v.kind == "positive"]
     failed = [v for v in positives if got[v.id][0] == "fail"]
     assert len(failed) >= 8 and all(re.search(message, got[v.id][1]) for v in failed), got
-    # a run that deadlocks before the played agents end their search sends no search_done
-    assert all(v.data["expect"]["verdict"] == "deadlock" for v in positives if v not in failed)
+    # a run that deadlocks, or runs out of steps, before the played agents end their search sends none
+    assert all(v.data["expect"]["verdict"] != "finished" for v in positives if v not in failed)
 
 
 # -- R1852: moves -------------------------------------------------------------------------------------------
@@ -336,32 +340,46 @@ def _view(mem: dict) -> dict:
     return out
 
 
+def _lockstep(v) -> int:
+    """Step the mixed run of ``v`` and the all-reference run side by side; assert the account of every
+    played agent equals the reference agent's memory after every step; return the steps."""
+    data = v.data
+    proc = InProcess()
+    popts = data.get("protocol_options") or {}
+    for j in data["agents"]:
+        proc.request({"type": "agent_start", "session": 0, "agent": j, "protocol": "hcp", "world": data["world"],
+                      "protocol_options": popts})
+    s = parse_scenario(data["scenario"])
+    options = RunOptions(protocol="hcp", extra=parse_protocol_options("hcp", dict(popts)))
+    mixed = ProxyEngine(s, options, ListSink(), proc, 0, data["agents"])
+    ref = Engine(s, options, ListSink())
+    steps = 0
+    while not ref.is_over():
+        assert not mixed.is_over()
+        mixed.step()
+        ref.step()
+        steps += 1
+        for j in data["agents"]:
+            assert _view(mixed.agents[j].mem) == _view(ref.agents[j].mem), (v.id, steps, j)
+            assert mixed.logic.is_active(mixed.agents[j]) == ref.logic.is_active(ref.agents[j])
+    assert mixed.is_over() and mixed.verdict == ref.verdict == data["expect"]["verdict"]
+    return steps
+
+
+def test_an_account_that_misses_the_inbox_is_caught_R1854(corpus, monkeypatch):
+    """Negative control for the lockstep comparison: an account that files none of the messages
+    delivered to the played agent differs from the reference agent's knowledge (or cannot follow it)."""
+    monkeypatch.setattr(ProxyHCPLogic, "begin_remote_step", lambda self, a: None)
+    with pytest.raises((AssertionError, AgentViolation)):
+        _lockstep(_vector(corpus, "hcp-priority-outranked"))
+
+
 def test_the_account_of_a_played_agent_is_the_reference_agents_knowledge_R1854(corpus):
     """Stepping the mixed run and the all-reference run side by side, the harness's account of every
     played agent equals the reference agent's own memory at the end of every step, under each scheme."""
-    for suffix in ("hcp-none-deadlock", "hcp-priority-outranked", "hcp-timeout-requester-and-partner"):
-        v = _vector(corpus, suffix)
-        data = v.data
-        proc = InProcess()
-        popts = data.get("protocol_options") or {}
-        for j in data["agents"]:
-            proc.request({"type": "agent_start", "session": 0, "agent": j, "protocol": "hcp", "world": data["world"],
-                          "protocol_options": popts})
-        s = parse_scenario(data["scenario"])
-        options = RunOptions(protocol="hcp", extra=parse_protocol_options("hcp", dict(popts)))
-        mixed = ProxyEngine(s, options, ListSink(), proc, 0, data["agents"])
-        ref = Engine(s, options, ListSink())
-        steps = 0
-        while not ref.is_over():
-            assert not mixed.is_over()
-            mixed.step()
-            ref.step()
-            steps += 1
-            for j in data["agents"]:
-                assert _view(mixed.agents[j].mem) == _view(ref.agents[j].mem), (suffix, steps, j)
-                assert mixed.logic.is_active(mixed.agents[j]) == ref.logic.is_active(ref.agents[j])
-        assert mixed.is_over() and mixed.verdict == ref.verdict == data["expect"]["verdict"]
-        assert steps > 10
+    for suffix in ("hcp-none-deadlock", "hcp-priority-outranked", "hcp-timeout-requester-and-partner",
+                   "world-006-hcp-moves4-timeout"):
+        assert _lockstep(_vector(corpus, suffix)) > 10
 
 
 def test_without_the_account_a_deadlock_is_never_seen_R1854(corpus, monkeypatch):
@@ -417,3 +435,70 @@ def test_a_requester_that_never_abandons_fails_the_priority_vectors_R1855(hcp_co
         assert got[i][0] == "fail" and "REQUESTING --outranked--> LISTENING" in got[i][1], got[i]
     none = [v.id for v in hcp_corpus.vectors if (v.data.get("protocol_options") or {}).get("deadlock") == "none"]
     assert none and all(got[i] == ("pass", "exact") for i in none)  # under none nobody is ever outranked
+
+
+def test_a_partner_tie_broken_toward_the_larger_id_fails_where_the_tie_decides_R1853(corpus, monkeypatch):
+    """R1323's tie-break decides for a played requester in agent/015 (two offers from one cell) and
+    agent/021: ranking equal distances by the larger id is refused there; elsewhere it changes nothing."""
+    from ostlab.spec.world import get_distance
+
+    def tie_reversed(offers, location, need, moves=8):
+        ranked = sorted((get_distance(pos, location, moves), -a) for a, pos in offers)
+        return sorted(-a for _, a in ranked[:need]), sorted(-a for _, a in ranked[need:])
+
+    monkeypatch.setattr(player_module, "compute_partner_selection", tie_reversed)
+    for suffix in ("015-hcp-none-requester-and-partner", "021-hcp-offer-by-stamp"):
+        with pytest.raises(AgentViolation, match=r"ties to the smaller id\): \[\d+(, \d+)*\] \(R1853\)"):
+            _mixed(_vector(corpus, suffix))
+    engine, events, _, _ = _mixed(_vector(corpus, "016-hcp-none-deadlock"))  # no tie among a played agent's offers
+    assert judge_mixed_run(events, engine.scenario, engine.options) == ("pass", "exact")
+
+
+def test_a_row_sending_other_messages_than_its_action_fails_R1853(corpus, monkeypatch):
+    """R1326: select_partners releases the other current offers in ascending id; a player releasing
+    them in descending id (accepts unchanged) is refused at the first window with two releases."""
+    right = HCPAgentPlayer.action_select_partners
+
+    def select_partners(self):
+        right(self)
+        sends = self.current.get("send", [])
+        accepts = [x for x in sends if x["kind"] == "accept"]
+        rest = [x for x in sends if x["kind"] == "release"]
+        self.current["send"] = accepts + rest[::-1]
+
+    monkeypatch.setattr(HCPAgentPlayer, "action_select_partners", select_partners)
+    with pytest.raises(AgentViolation, match=r"on the harness's account of it, select_partners sends .* "
+                                             r"\(R1326, R1352, R1853\)"):
+        _mixed(_vector(corpus, "hcp-priority-outranked"))
+
+
+def test_an_agent_held_back_too_briefly_fails_where_requests_time_out_twice_R1853(corpus, monkeypatch):
+    """R1332: the k-th time-out of an object's request backs off backoff x (j + k); a player that always
+    uses k = 1 fires backoff_over early in agent/026 (the budget-ended run), which is otherwise exact."""
+    v = _vector(corpus, "026-hcp-timeout-budget-plays-0")
+    engine, events, result, _ = _mixed(v)
+    assert result.summary["verdict"] == v.data["expect"]["verdict"] == "did_not_terminate"
+    assert judge_mixed_run(events, engine.scenario, engine.options) == ("pass", "exact")
+    monkeypatch.setattr(player_module, "compute_backoff", lambda agent, attempt, base: base * (agent + 1))
+    with pytest.raises(AgentViolation, match=r"fires motion BACKOFF --backoff_over--> DECISION .*\(R603, R1853\)"):
+        _mixed(v)
+
+
+@pytest.mark.parametrize("payload, message", [
+    ({"object": 5, "stamp": [0, 0], "attempt": 0}, "which is not an object key"),
+    ({"object": [1, 1, 7, 3, 2], "stamp": [0, "a"], "attempt": 0}, "help stamp [0,\"a\"] is not a pair of integers"),
+    ({"object": [1, 1, 7, 3, 2], "stamp": [0, 0], "attempt": True}, "help attempt true is not an integer >= 0"),
+    ({"object": [1, 1, 7, 3, 2], "stamp": [0, 0], "attempt": -1}, "help attempt -1 is not an integer >= 0"),
+])
+def test_malformed_hcp_payload_values_fail_the_vector_not_the_harness_R1829(corpus, monkeypatch, payload, message):
+    """A payload whose values have the wrong type is one violation line naming the field, never a crash."""
+    right = HCPAgentPlayer.action_broadcast_request
+
+    def broadcast_request(self):
+        right(self)
+        self.current["send"] = [{"kind": "help", "to": None, "payload": payload}]
+
+    monkeypatch.setattr(HCPAgentPlayer, "action_broadcast_request", broadcast_request)
+    with pytest.raises(AgentViolation) as err:
+        _mixed(_vector(corpus, "hcp-none-requester-and-partner"))
+    assert message in str(err.value) and str(err.value).startswith("step 0, agent 0: ")

@@ -143,8 +143,64 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                                  f"its first unprocessed answer to be a {kind}, but it has {got} (R1313, R1853)")
         return answers.pop(0)
 
+    def get_expected_sends(self, a: Agent, action: str | None) -> list | None:
+        """R1326, R1352, R1853: the messages the spec's ``action`` sends, computed on the account before the
+        row, as (kind, recipients or None for a broadcast, payload); None for an action that sends none."""
+        m, step = a.mem, self.engine.step_no
+        r, job = m["request"], m["job"]
+        if action == "broadcast_delivered":
+            return [("delivered", None, {"object": k}) for k in m["unreported"]]
+        if action == "broadcast_search_done":
+            return [("search_done", None, {"step": step, "found": m["found"]})]
+        if action == "release_stale_offers":
+            return [("release", (x,), {"attempt": att}) for x, att, _ in m["offers_in"]]
+        if action == "broadcast_request" and job is not None and m["queue"]:
+            return [("help", None, {"object": job["key"], "stamp": (m["queue"][0][0], a.id),
+                                    "attempt": m["next_attempt"]})]
+        if action == "send_offer" and m["held"]:
+            x = compute_offer_choice(m["held"])
+            return [("offer", (x,), {"attempt": m["held"][x][1], "position": a.position})]
+        if action == "select_partners" and r is not None and job is not None:
+            key = job["key"]
+            current = [(x, pos) for x, att, pos in m["offers_in"] if att == r["attempt"]]
+            chosen, rest = compute_partner_selection(current, (key[0], key[1]), r["need"], self.scenario.moves)
+            return ([("accept", (x,), {"attempt": r["attempt"], "object": key}) for x in chosen]
+                    + [("release", (x,), {"attempt": r["attempt"]}) for x in rest]
+                    + [("release", (x,), {"attempt": att}) for x, att, _ in m["offers_in"] if att != r["attempt"]])
+        if action == "take_late_offers" and r is not None and job is not None:
+            out, partners = [], len(r["partners"])
+            for x, att, _ in m["offers_in"]:
+                if att == r["attempt"] and partners < r["need"]:
+                    partners += 1
+                    out.append(("accept", (x,), {"attempt": att, "object": job["key"]}))
+                else:
+                    out.append(("release", (x,), {"attempt": att}))
+            return out
+        if action == "abandon_request" and r is not None:
+            return ([("release", (x,), {"attempt": r["attempt"]}) for x in r["partners"]]
+                    + [("release", (x,), {"attempt": att}) for x, att, _ in m["offers_in"]]
+                    + [("closed", None, {"attempt": r["attempt"]})])
+        if action == "close_request" and r is not None:
+            return [("closed", None, {"attempt": r["attempt"]})]
+        return None
+
     def process_remote_row(self, a: Agent, module: str, row, t: dict, sent: list) -> None:
-        """R1853-R1854: check a remote agent's claimed HCP row against its account and apply it."""
+        """R1853-R1854: check a remote agent's claimed HCP row against its account and apply it; the
+        messages it sends must be the ones the spec's action sends on the account (R1326, R1352)."""
+        want = self.get_expected_sends(a, row.action)
+        self._process_row(a, module, row, t, sent)
+        if want is not None:
+            got = [(kind, to, p) for kind, p, to in sent]
+            if got != want:
+                def wire(msgs):
+                    return [[k, list(to) if to else None, {f: list(v) if isinstance(v, tuple) else v
+                                                         for f, v in sorted(p.items())}] for k, to, p in msgs]
+
+                raise AgentViolation(self.engine.step_no, a.id, f"row {row.source} --{row.event}--> {row.target} "
+                                     f"sends {quote(wire(got), 160)}; on the harness's account of it, {row.action} "
+                                     f"sends {quote(wire(want), 160)} (R1326, R1352, R1853)")
+
+    def _process_row(self, a: Agent, module: str, row, t: dict, sent: list) -> None:
         m, e, action, step = a.mem, self.engine, row.action, self.engine.step_no
 
         def fail(message: str) -> AgentViolation:
@@ -217,6 +273,7 @@ class ProxyHCPLogic(_ProxyMixin, HCPLogic):
                 m["job"]["attempt"] = attempt
             m["request"] = {"attempt": attempt, "stamp": stamp, "sent": step, "window_end": step + 2 * self.latency,
                             "window_done": False, "need": key[4] - 1, "partners": []}
+            m["next_attempt"] = max(m["next_attempt"], attempt + 1)
         elif action == "send_offer":
             m["offer"] = next((to[0], p["attempt"]) for kind, p, to in sent if kind == "offer")
             want = compute_offer_choice(m["held"])
@@ -326,6 +383,8 @@ class ProxyEngine(Engine):
         return AgentViolation(self.step_no, a.id, message)
 
     def _key(self, a: Agent, value: Any, what: str):
+        if not (isinstance(value, list) and len(value) == 5 and all(type(x) is int for x in value)):
+            raise self._fail(a, f"{what} names {quote(value)}, which is not an object key [lx, ly, dx, dy, n] (R1822)")
         key = tuple(value)
         if key not in self.object_by_key:
             raise self._fail(a, f"{what} names {list(key)}, which is no object of the world")
@@ -361,6 +420,11 @@ class ProxyEngine(Engine):
                 raise self._fail(a, f"{kind} payload has fields {sorted(payload)}, expected {sorted(fields)} "
                                  f"({'R1829' if self.hcp else 'R1825'})")
             p = dict(payload)
+            for name in ("attempt", "found", "step", "round", "start", "finish"):
+                if name in p and (type(p[name]) is not int or p[name] < 0):
+                    raise self._fail(a, f"{kind} {name} {quote(p[name])} is not an integer >= 0 (R1825, R1829)")
+            if "agents" in p and not (isinstance(p["agents"], list) and all(type(x) is int for x in p["agents"])):
+                raise self._fail(a, f"{kind} agents {quote(p['agents'])} is not a list of agent ids (R1825)")
             if "object" in p:
                 p["object"] = self._key(a, p["object"], f"a {kind} message")
             for cell in ("position", "stamp"):
@@ -394,7 +458,7 @@ class ProxyEngine(Engine):
             for t, event, guard, _ in self.tables[module][a.modules[module]]:
                 if event(a) and (guard is None or guard(a)):
                     return t
-        except (InterpreterBug, KeyError, TypeError, IndexError) as err:
+        except (InterpreterBug, KeyError, TypeError, IndexError, AttributeError, ValueError) as err:
             raise self._fail(a, f"its {module} module in {a.modules[module]} cannot be evaluated on the harness's "
                              f"account of it: its earlier replies do not add up ({type(err).__name__}: {err}; "
                              f"R1854)") from None
