@@ -94,6 +94,11 @@ class FastEngine(Engine):
         self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
         self.round_row = next((t for t in self.protocol.module("comm").outgoing("SELECTING")
                                if t.event == "round_closed"), None) if options.protocol == "ccp" else None
+        get_round_step = getattr(self.logic, "get_round_step", None)  # R1907, R1965: a whole-round step, tried first
+        self.round_step = get_round_step() if get_round_step is not None else None
+        # R1964: without a sink over the perfect channel, the logic may finish a run in closed form
+        self.closing = (getattr(self.logic, "process_execution", None)
+                        if not self.recording and type(self.channel) is PerfectChannel else None)
         self.state_cache: dict[tuple[str, str, str], str] = {}
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
@@ -418,8 +423,10 @@ class FastEngine(Engine):
             t = int(t)
             self._emit_keyframes(self.step_no, t + 1)
             self.step_no = t
-            if self.round_row is None or not self.logic.process_round_step(due):
+            if self.round_step is None or not self.round_step(due):
                 self.sparse_step(due)
+                if self.closing is not None and self.closing():
+                    self.closing = None
         self._materialize_all(self.step_no)
         return self.finish_run()
 
@@ -431,7 +438,8 @@ class FaultyFastEngine(FastEngine):
                  channel: PerfectChannel | None = None):
         super().__init__(scenario, options, sink, channel)
         ch = self.channel
-        self.round_row = None  # R1913: no one-pass round steps (R1907): replicas may differ
+        self.round_row = self.round_step = None  # R1913: no one-pass round steps (R1907): replicas may differ
+        self.closing = None  # R1964 holds over the perfect channel only
         self.is_tolerant = ch.reliable or ch.recover
         self.crash_set = frozenset(ch.crash_at.values())
         self.holders: set[int] = set()  # live carriers of dropped objects (they stand still, R2014)

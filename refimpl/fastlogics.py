@@ -29,7 +29,7 @@ from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
-           "compute_sweep_arrivals", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
+           "compute_sweep_arrivals", "compute_execution", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
 
 
 
@@ -150,6 +150,27 @@ def process_sense_plan(a: Agent, progress: int) -> None:
         i += 1
     m["sense_next"] = i
     m["sensed"] = sorted(k for k in sensed if k in m["unfound"]) if sensed else []
+
+
+def compute_execution(schedule: list, free: list[int], loc: list[Cell], moves: int = 8) -> None:
+    """R1964: carry out ``schedule`` from each agent's free step and cell, updating both in place.
+
+    In schedule order each object is lifted in the step its last carrier arrives (R803: an agent
+    departs in the step it is free and arrives ``d`` steps later, R102) and delivered one carry
+    later (R804); its carriers are then free there.
+
+    >>> free, loc = [0, 0], [(0, 0), (3, 0)]
+    >>> compute_execution([((1, 0, 1, 5, 2), (0, 1), 0, 0)], free, loc)
+    >>> free, loc
+    ([7, 7], [(1, 5), (1, 5)])
+    """
+    for key, who, _, _ in schedule:
+        cell = (key[0], key[1])
+        lift = max(free[j] + get_distance(loc[j], cell, moves) for j in who)
+        dest = (key[2], key[3])
+        finish = lift + get_distance(cell, dest, moves)
+        for j in who:
+            free[j], loc[j] = finish, dest
 
 
 #: The message kinds CCP sends (R501, R701-R705).
@@ -316,6 +337,10 @@ class FastCCPLogic(CCPLogic):
                 "makespan": g.makespan,
             })
 
+    def get_round_step(self):
+        """R1907: the engine tries :meth:`process_round_step` first at every interesting step (CCP only)."""
+        return self.process_round_step if self.engine.round_row is not None else None
+
     def process_round_step(self, due: list[int]) -> bool:
         """R1907: a step in which every agent closes the same non-final round; False if it is not one.
 
@@ -423,6 +448,56 @@ class FastCCPLogic(CCPLogic):
             e.wake_at[a.id] = t
             heapq.heappush(e.wake_heap, (t, a.id))
         e.step_no = t - lat + 1
+
+    def process_execution(self) -> bool:
+        """R1964: without a sink, once every agent adopted the schedule in one step, the execution in closed form.
+
+        Called after each sparse step; True once it need not be asked again (done, or not applicable:
+        then the engine steps on as before).  In schedule order, object p is lifted in the step its
+        last carrier arrives, ``L_p = max_j (F_j + d(loc_j, l_p))`` over its agents, and delivered at
+        ``L_p + d(l_p, d_p)``; then ``F_j`` and ``loc_j`` become that step and ``d_p`` (R802-R806).
+        """
+        e = self.engine
+        agents = e.agents
+        for a in agents:
+            if a.modules["comm"] != "SCHEDULED":
+                return False
+        g = agents[0].mem["group"]
+        if e.pending or g is None or not g.keys:
+            return True
+        adopted = agents[0].mem["coord_start"] + self.get_coordination_length(len(g.keys))
+        if e.step_no != adopted + 1:
+            return True
+        for a in agents:
+            m = a.mem
+            if m["group"] is not g or m["tasks"] is not g.tasks[a.id] or m["task_index"] != 0:
+                return True
+        free = [adopted] * self.n
+        loc = [e.position_at(j, adopted)[0] for j in range(self.n)]
+        compute_execution(g.schedule, free, loc, e.scenario.moves)
+        last = max(free)
+        if last > e.budget:  # the budget ends the run during the execution: it is stepped
+            return True
+        for j, a in enumerate(agents):
+            m = a.mem
+            if m["tasks"]:
+                a.finish_step = free[j]
+            a.modules["motion"] = "FINISH"
+            a.target = None
+            m["task_index"] = len(m["tasks"])
+            a.position = loc[j]
+            e.segment[j] = ("still", loc[j])
+            e.wake_at[j] = INF
+        for key, _, _, _ in g.schedule:
+            obj = e.object_by_key[key]
+            obj.lifted = obj.moved = obj.delivered = True
+            obj.position = (key[2], key[3])
+            e.committed[key] = 0
+        e.wake_heap.clear()
+        e.by_target.clear()
+        e.carrier_of.clear()
+        e.step_no = last + 1
+        return True
 
     # -- carrier counts: who must look again (R1902) -------------------------------------------
     def action_take_next_object(self, a: Agent) -> None:

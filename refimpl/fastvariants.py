@@ -27,6 +27,7 @@ from ..spec.errors import InterpreterBug
 from ..spec.variants import COORDINATOR
 from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
+from .channel import PerfectChannel
 from .configuration import Agent, Message
 from .fastlogics import FastCCPLogic, _SharedRounds
 
@@ -78,6 +79,68 @@ class FastCoordinatorLogic(FastCCPLogic, CoordinatorLogic):
         if self.guard_objects_remain(a):
             self._select_and_broadcast(a)
 
+    def get_round_step(self):
+        """R1965: without a sink over the perfect channel, lockstep rounds are jumped over."""
+        e = self.engine
+        return self.skip_quiet_rounds if not e.recording and type(e.channel) is PerfectChannel else None
+
+    def skip_quiet_rounds(self, due: list[int]) -> bool:
+        """R1965: at the decision step of a non-final round that every agent awaits in lockstep, jump to
+        the decision step of the last round the budget reaches; False (nothing done) otherwise.
+
+        Lockstep: every agent SELECTING round r with search DONE and motion IDLE, undecided, with no
+        result or selection filed, and nothing in flight but round r's N - 1 selections, due now.
+        Then round k's result step is ``s + (2 (k - r) + 1) x latency`` and round k + 1 is decided one
+        latency later, each round by the group's shared rounds (R1905); only counters move.
+        """
+        e = self.engine
+        s, lat, n = e.step_no, self.latency, self.n
+        msgs = e.pending.get(s)
+        if lat < 1 or n < 2 or msgs is None or len(msgs) != n - 1 or len(e.pending) != 1:
+            return False
+        g = e.agents[0].mem["group"]
+        if g is None:
+            return False
+        r = e.agents[0].mem["round"]
+        if r + 1 >= len(g.keys):
+            return False
+        for a in e.agents:
+            m, mods = a.mem, a.modules
+            if (m["group"] is not g or m["round"] != r or m["decided"] or m["decide_at"] != s
+                    or m["result_at"] != s + lat or m["results"] or m["ballots"] or mods["comm"] != "SELECTING"
+                    or mods["motion"] != "IDLE" or mods["search"] != "DONE"):
+                return False
+        for msg in msgs:
+            if msg.kind != "select" or msg.payload["round"] != r or msg.recipients != (COORDINATOR,):
+                return False
+        r2, t2 = r, s  # round r2 is decided at t2; its result step t2 + lat must be within the budget
+        while r2 + 1 < len(g.keys) and t2 + lat <= e.budget:
+            r2, t2 = r2 + 1, t2 + 2 * lat
+        skipped = r2 - r
+        if not skipped:
+            return False
+        g.close_rounds(r2 - 1)
+        del e.pending[s]
+        # rounds r .. r2-1: N-1 selections delivered, one result sent and delivered to N-1 agents each;
+        # the selections of rounds r+1 .. r2-1 sent (round r2's are sent below)
+        e.messages_delivered += skipped * 2 * (n - 1)
+        extra = skipped + (skipped - 1) * (n - 1)
+        e.messages_sent += extra
+        e.next_message_id += extra
+        e.step_no = t2 - lat
+        sel, keys = g.selections[r2], g.keys
+        for a in e.agents:
+            m = a.mem
+            m.update(round=r2, selection=keys[sel[a.id]], decide_at=t2, result_at=t2 + lat, decided=False)
+            w = t2
+            if a.id != COORDINATOR:
+                e.send(a, "select", {"round": r2, "object": m["selection"]}, recipients=(COORDINATOR,))
+                w = t2 + lat
+            e.wake_at[a.id] = w
+            heapq.heappush(e.wake_heap, (w, a.id))
+        e.step_no = t2 - lat + 1
+        return True
+
     def compute_wake(self, a: Agent, now: int) -> float:
         """R1909: CCP's wake-ups, plus the coordinator's decision step and every agent's result step."""
         w = super().compute_wake(a, now)
@@ -100,6 +163,9 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
     #: R1918: under faults each batch's rounds and its announced set are the step logic's.
     FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "action_start_batch",
                                                       "action_adopt_batch")
+
+    #: R1964 needs one schedule adopted by all in one step; batches are adopted during the search
+    process_execution = None
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
