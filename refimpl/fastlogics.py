@@ -152,21 +152,30 @@ def process_sense_plan(a: Agent, progress: int) -> None:
     m["sensed"] = sorted(k for k in sensed if k in m["unfound"]) if sensed else []
 
 
-def compute_execution(schedule: list, free: list[int], loc: list[Cell], moves: int = 8) -> None:
+def compute_execution(schedule: list, free: list[int], loc: list, moves: int = 8,
+                      arrival: dict | None = None) -> None:
     """R1964: carry out ``schedule`` from each agent's free step and cell, updating both in place.
 
     In schedule order each object is lifted in the step its last carrier arrives (R803: an agent
     departs in the step it is free and arrives ``d`` steps later, R102) and delivered one carry
-    later (R804); its carriers are then free there.
+    later (R804); its carriers are then free there.  ``arrival`` maps an agent already on its way
+    to (or waiting at) its next object to that object's key and its arrival step.
 
     >>> free, loc = [0, 0], [(0, 0), (3, 0)]
     >>> compute_execution([((1, 0, 1, 5, 2), (0, 1), 0, 0)], free, loc)
     >>> free, loc
     ([7, 7], [(1, 5), (1, 5)])
     """
+    arrival = dict(arrival or {})
     for key, who, _, _ in schedule:
         cell = (key[0], key[1])
-        lift = max(free[j] + get_distance(loc[j], cell, moves) for j in who)
+        lift = 0
+        for j in who:
+            at = arrival.pop(j, None)
+            if at is not None and at[0] != key:
+                raise InterpreterBug(f"fast engine: agent {j} is on its way to another object than {key}")
+            t = at[1] if at is not None else free[j] + get_distance(loc[j], cell, moves)
+            lift = max(lift, t)
         dest = (key[2], key[3])
         finish = lift + get_distance(cell, dest, moves)
         for j in who:
@@ -450,45 +459,73 @@ class FastCCPLogic(CCPLogic):
         e.step_no = t - lat + 1
 
     def process_execution(self) -> bool:
-        """R1964: without a sink, once every agent adopted the schedule in one step, the execution in closed form.
+        """R1964: without a sink, once coordination is over for every agent, the rest of the run in closed form.
 
         Called after each sparse step; True once it need not be asked again (done, or not applicable:
-        then the engine steps on as before).  In schedule order, object p is lifted in the step its
-        last carrier arrives, ``L_p = max_j (F_j + d(loc_j, l_p))`` over its agents, and delivered at
-        ``L_p + d(l_p, d_p)``; then ``F_j`` and ``loc_j`` become that step and ``d_p`` (R802-R806).
+        then the engine steps on as before).  From each agent's motion at the end of the step (its
+        current object and when it arrives there, or when it delivers the object it carries), the
+        remaining objects are carried out in schedule order by :func:`compute_execution`.
         """
         e = self.engine
         agents = e.agents
         for a in agents:
             if a.modules["comm"] != "SCHEDULED":
                 return False
-        g = agents[0].mem["group"]
-        if e.pending or g is None or not g.keys:
+        if e.pending:
             return True
-        adopted = agents[0].mem["coord_start"] + self.get_coordination_length(len(g.keys))
-        if e.step_no != adopted + 1:
-            return True
-        for a in agents:
-            m = a.mem
-            if m["group"] is not g or m["tasks"] is not g.tasks[a.id] or m["task_index"] != 0:
+        s, moves = e.step_no - 1, e.scenario.moves
+        schedule = agents[0].mem["schedule"]
+        remaining = [x for x in schedule if not e.object_by_key[x[0]].lifted]
+        expected: dict[int, list] = {j: [] for j in range(self.n)}
+        for key, who, _, _ in remaining:
+            for j in who:
+                expected[j].append(key)
+        free, loc, arrival = [s] * self.n, [None] * self.n, {}
+        for j, a in enumerate(agents):
+            m, motion = a.mem, a.modules["motion"]
+            if m["schedule"] != schedule:
                 return True
-        free = [adopted] * self.n
-        loc = [e.position_at(j, adopted)[0] for j in range(self.n)]
-        compute_execution(g.schedule, free, loc, e.scenario.moves)
-        last = max(free)
+            if motion in e.motion_final:
+                if expected[j]:
+                    return True
+                continue
+            tasks, i = m["tasks"], m["task_index"]
+            if i >= len(tasks) or a.target != tasks[i]:
+                return True
+            seg = e.segment[j]
+            key = a.target
+            if motion == "MOVING" and seg[0] == "line":  # lifted: delivered on arrival (R804)
+                free[j], loc[j] = seg[1] + get_distance(seg[2], seg[3], moves), (key[2], key[3])
+                i += 1
+            elif motion == "HELPING" and seg[0] == "line":  # arrives at its object (R802)
+                arrival[j] = (key, seg[1] + get_distance(seg[2], seg[3], moves))
+            elif motion == "WAITING":  # arrived by now (R803)
+                arrival[j] = (key, s)
+            else:
+                return True
+            if tasks[i:] != expected[j]:
+                return True
+        if any(all(arrival.get(j, (None,))[0] == key and arrival[j][1] <= s for j in who)
+               for key, who, _, _ in remaining):
+            return True  # an object all of whose carriers wait would have been lifted (R803)
+        running = [j for j, a in enumerate(agents) if a.modules["motion"] not in e.motion_final]
+        if not running:
+            return True
+        compute_execution(remaining, free, loc, moves, arrival)
+        last = max(free[j] for j in running)
         if last > e.budget:  # the budget ends the run during the execution: it is stepped
             return True
         for j, a in enumerate(agents):
             m = a.mem
-            if m["tasks"]:
+            if a.modules["motion"] not in e.motion_final:
                 a.finish_step = free[j]
-            a.modules["motion"] = "FINISH"
-            a.target = None
-            m["task_index"] = len(m["tasks"])
-            a.position = loc[j]
-            e.segment[j] = ("still", loc[j])
+                a.modules["motion"] = "FINISH"
+                a.target = None
+                m["task_index"] = len(m["tasks"])
+                a.position = loc[j]
+                e.segment[j] = ("still", loc[j])
             e.wake_at[j] = INF
-        for key, _, _, _ in g.schedule:
+        for key, _, _, _ in schedule:
             obj = e.object_by_key[key]
             obj.lifted = obj.moved = obj.delivered = True
             obj.position = (key[2], key[3])

@@ -24,10 +24,12 @@ from collections import deque
 
 from ..spec.coordination import Assignment
 from ..spec.errors import InterpreterBug
+from ..spec.events import TOPIC_DECISION, TOPIC_FSA
 from ..spec.variants import COORDINATOR
 from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
-from .channel import PerfectChannel
+from ..spec.world import get_distance
+from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
 from .fastlogics import FastCCPLogic, _SharedRounds
 
@@ -164,9 +166,6 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
     FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "action_start_batch",
                                                       "action_adopt_batch")
 
-    #: R1964 needs one schedule adopted by all in one step; batches are adopted during the search
-    process_execution = None
-
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
         # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) not yet
@@ -229,6 +228,99 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
                                 for _, opt, _, agents, start, finish in g.rounds]
         state.unscheduled.clear()
         super().action_adopt_batch(a)
+
+    def get_round_step(self):
+        """R1966: the engine tries :meth:`process_round_step` first at every interesting step."""
+        self.round_row = next(t for t in self.engine.protocol.module("comm").outgoing("SELECTING")
+                              if t.event == "round_closed")
+        return self.process_round_step if self.round_row.realizes is None else None
+
+    def is_quiet_at(self, a: Agent, s: int) -> bool:
+        """R1966: whether no row of agent ``a`` but its comm ``round_closed`` can fire in step ``s``.
+
+        Its search neither senses nor ends at ``s`` (R1904), its motion does not arrive at ``s``
+        and is not DECISION; a WAITING agent stays so unless another agent joins (it arrives).
+        """
+        e = self.engine
+        mods = a.modules
+        if mods["search"] == "SEARCHING":
+            plan, i = a.mem["sense_plan"], a.mem["sense_next"]
+            if (i < len(plan) and plan[i][0] <= s) or e.search_end[a.id] <= s:
+                return False
+        motion = mods["motion"]
+        if motion in ("HELPING", "MOVING"):
+            _, t0, p0, target = e.segment[a.id]
+            return t0 + get_distance(p0, target, e.scenario.moves) > s
+        return motion in ("SWEEPING", "IDLE", "WAITING")
+
+    def process_round_step(self, due: list[int]) -> bool:
+        """R1966: a step in which every agent closes the same non-final round of one batch and nothing
+        else can happen (every agent quiet, only the round's N selections due); False if not one.
+
+        Each agent in id order emits its decision, broadcasts its next selection and fires its comm
+        ``round_closed`` row, as R1907's; then its next wake-up is computed as after any step.
+        """
+        e = self.engine
+        s = e.step_no
+        msgs = e.pending.get(s)
+        n = self.n
+        if not msgs or len(msgs) != n or len(due) != n:
+            return False
+        a0 = e.agents[0].mem
+        g = a0["group"]
+        if g is None or a0["group_replica"] is not a0["replica"]:
+            return False
+        k = a0["round"]
+        kg = k - a0["round_base"]
+        if kg + 1 >= len(g.keys):
+            return False
+        sel = g.selections[kg]
+        for j, (a, msg) in enumerate(zip(e.agents, msgs)):
+            m = a.mem
+            if (msg.sender != j or msg.kind != "select" or m["group"] is not g or m["round"] != k
+                    or m["round_base"] != a0["round_base"] or m["group_replica"] is not m["replica"]
+                    or m["deadline"] != s or a.modules["comm"] != "SELECTING" or m["ballots"]
+                    or msg.payload["round"] != k or msg.payload["object"] != g.keys[sel[j]]
+                    or not self.is_quiet_at(a, s)):
+                return False
+        del e.pending[s]
+        rec = e.recording
+        if not rec and type(e.channel) is PerfectChannel:  # R523's delivery: nothing to record or file
+            e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
+        else:
+            e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
+        ballot, opt, threshold, agents, start, finish = g.get_round(kg)
+        row = self.round_row
+        nxt = g.selections[kg + 1]
+        lat = self.latency
+        if rec:
+            world = e.object_by_key
+            sel_json = [[j, world[key].id] for j, key in ballot]
+            opt_id = world[g.keys[opt]].id
+        for a in e.agents:
+            m = a.mem
+            if rec:
+                e.sink.emit(TOPIC_DECISION, s, {
+                    "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
+                    "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
+                    "finish": finish, **self.get_decision_extra(a)})
+            m["round"] = k + 1
+            m["selection"] = g.keys[nxt[a.id]]
+            m["deadline"] = s + lat
+            e.send(a, "select", {"round": k + 1, "object": m["selection"]})
+            if rec:
+                e.sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
+                                           "event": row.event, "to": row.target})
+        wake_at = e.wake_at
+        for a in e.agents:
+            e.materialize(a, s)
+            w = self.compute_wake(a, s)
+            if w != wake_at[a.id]:
+                wake_at[a.id] = w
+                if w != INF:
+                    heapq.heappush(e.wake_heap, (w, a.id))
+        e.step_no = s + 1
+        return True
 
     def file_message(self, a: Agent, msg: Message) -> bool:
         """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run if a batch is due."""

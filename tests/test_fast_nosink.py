@@ -99,13 +99,14 @@ def test_execution_with_a_budget_inside_it_is_stepped_R1964():
         assert get_outcome(run_scenario_fast(s, o)) == reference
 
 
-def _execution_without_waiting(schedule, free, loc, moves=8):
+def _execution_without_waiting(schedule, free, loc, moves=8, arrival=None):
     """Wrong on purpose: each object is lifted when its *first* carrier arrives (R803 broken)."""
+    arrival = dict(arrival or {})
     for key, who, _, _ in schedule:
         cell, dest = (key[0], key[1]), (key[2], key[3])
-        finish = min(free[j] + get_distance(loc[j], cell, moves) for j in who) + get_distance(cell, dest, moves)
+        first = min(arrival.pop(j)[1] if j in arrival else free[j] + get_distance(loc[j], cell, moves) for j in who)
         for j in who:
-            free[j], loc[j] = finish, dest
+            free[j], loc[j] = first + get_distance(cell, dest, moves), dest
 
 
 def test_negative_control_a_closed_form_without_waiting_is_caught_R1964(monkeypatch):
@@ -160,6 +161,3 @@ def test_negative_control_a_wrong_coordinator_skip_is_caught_R1965(monkeypatch):
     assert run_scenario_fast(s, o).summary != reference
 
 
-def test_batch_has_no_closed_form_execution_R1964():
-    """R1964: ccp-batch adopts its batches during the search, so its execution is stepped."""
-    assert FastBatchLogic.process_execution is None
