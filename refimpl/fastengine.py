@@ -101,6 +101,7 @@ class FastEngine(Engine):
                         if not self.recording and type(self.channel) is PerfectChannel else None)
         self.state_cache: dict[tuple[str, str, str], str] = {}
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
+        self.realized: set[tuple] = set()  # R605: (module states before, global event, after) checked allowed
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
         self.arrivals = scenario.get_derived("sweep_arrivals", lambda: [
             compute_sweep_arrivals(scenario.get_start(j), p, scenario.moves)
@@ -127,7 +128,10 @@ class FastEngine(Engine):
 
     def state_of(self, mods: dict[str, str]) -> str:
         """R605, memoised: the global state of these module states."""
-        key = (mods["search"], mods["comm"], mods["motion"])
+        return self.state_of_key((mods["search"], mods["comm"], mods["motion"]))
+
+    def state_of_key(self, key: tuple[str, str, str]) -> str:
+        """R605, memoised: the global state of the module states (search, comm, motion)."""
         st = self.state_cache.get(key)
         if st is None:
             st = self.state_cache[key] = compute_global_state(self.protocol, *key)
@@ -209,7 +213,8 @@ class FastEngine(Engine):
         while True:
             for t, event, guard, action, realizes in rows[mods[module]]:
                 if event(agent) and (guard is None or guard(agent)):
-                    before = self.state_of(mods) if realizes else None
+                    if realizes:
+                        before = (mods["search"], mods["comm"], mods["motion"])
                     if action is not None:
                         action(agent)
                     mods[module] = t.target
@@ -221,20 +226,27 @@ class FastEngine(Engine):
                                                 if agent.target is not None else None)
                         self.sink.emit(TOPIC_FSA, self.step_no, record)
                     if realizes:
-                        after = self.state_of(mods)
-                        if (before, realizes, after) not in self.allowed:
-                            raise InterpreterBug(f"{module} row {t} does not realize {before} "
-                                                 f"--{realizes}--> {after}")
+                        after = (mods["search"], mods["comm"], mods["motion"])
+                        if (before, realizes, after) not in self.realized:
+                            self.check_realization(module, t, before, after)
                         if self.recording:
                             self.sink.emit(TOPIC_FSA, self.step_no, {
-                                "step": self.step_no, "agent": agent.id, "module": "agent", "from": before,
-                                "event": realizes, "to": after})
+                                "step": self.step_no, "agent": agent.id, "module": "agent",
+                                "from": self.state_of_key(before), "event": realizes, "to": self.state_of_key(after)})
                     fired += 1
                     break
             else:
                 return fired
             if fired > MAX_FIRINGS:
                 raise InterpreterBug(f"agent {agent.id} {module} fired {fired} transitions in one step")
+
+    def check_realization(self, module: str, t, before: tuple, after: tuple) -> None:
+        """R605: a row's global event must be allowed between the global states it changes (checked once
+        per module states before and after: the global state is a function of them)."""
+        b, a = self.state_of_key(before), self.state_of_key(after)
+        if (b, t.realizes, a) not in self.allowed:
+            raise InterpreterBug(f"{module} row {t} does not realize {b} --{t.realizes}--> {a}")
+        self.realized.add((before, t.realizes, after))
 
     # -- the sparse step ----------------------------------------------------------------------
     def _emit_keyframes(self, start: int, stop: int) -> None:
@@ -304,16 +316,23 @@ class FastEngine(Engine):
         run_module = self.run_module
         names = self.module_names
         after_motion = self.after_motion
+        tables = self.fast_tables
+        segment = self.segment
         recheck = []
         while main:
             j = heapq.heappop(main)
             self.cursor = j
             hot.add(j)  # an agent touched with a larger id joins the pass (and the move phase)
             a = agents[j]
-            self.materialize(a, s)
+            seg = segment[j]
+            if seg[0] == "still":
+                a.position = seg[1]
+            else:
+                self.materialize(a, s)
             begin_step(a)
-            for name in names:
-                if run_module(a, name) and name in after_motion:
+            mods = a.modules
+            for name in names:  # a state without rows fires nothing (search DONE, comm SCHEDULED, ...)
+                if tables[name][mods[name]] and run_module(a, name) and name in after_motion:
                     recheck.append(j)
         self.hot_main = None
         self.cursor = -1

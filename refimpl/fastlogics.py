@@ -47,8 +47,9 @@ def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> 
     """
     if moves != 8:
         return _get_position_after(position, target, k, moves)  # R107
-    dx, dy = target[0] - position[0], target[1] - position[1]
-    return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
+    # each coordinate moves by its sign, at most k steps: the difference clamped to [-k, k]
+    return (position[0] + max(-k, min(k, target[0] - position[0])),
+            position[1] + max(-k, min(k, target[1] - position[1])))
 
 
 def compute_sweep_arrivals(base: Cell, path: list[Cell], moves: int = 8) -> list[int]:
@@ -218,17 +219,25 @@ class FastCCPLogic(CCPLogic):
         return msg.kind == "search_done"
 
     def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
-        """R1954: file a ``found`` or ``search_done`` into every recipient's table at once, as
+        """R1954: file a ``found``, ``search_done`` or ``select`` into every recipient's table at once, as
         file_message would one by one (a ``search_done`` recipient joins ``hot``, R1902); False for
         other kinds, or when a subclass files its own way."""
         if type(self).file_message is not FastCCPLogic.file_message:
             return False
+        return self._file_broadcast(msg, hot)
+
+    def _file_broadcast(self, msg: Message, hot: set[int]) -> bool:
         agents = self.engine.agents
         p = msg.payload
         if msg.kind == "found":
             key = p["object"]
             for r in msg.recipients:
                 agents[r].mem["known"].add(key)
+            return True
+        if msg.kind == "select":  # R705: into the ballot of its round
+            k, entry = p["round"], (msg.sender, p["object"])
+            for r in msg.recipients:
+                agents[r].mem["ballots"].setdefault(k, []).append(entry)
             return True
         if msg.kind == "search_done":
             entry, sender = (p["step"], p["position"]), msg.sender
@@ -546,9 +555,13 @@ class FastCCPLogic(CCPLogic):
         self._touch_waiting(a.target)
 
     def _touch_waiting(self, key: ObjectKey) -> None:
-        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents)."""
-        agents = self.engine.agents
-        for j in self.engine.by_target.get(key, ()):
+        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents), and only a
+        count that reaches the object's need can enable it (R1967)."""
+        e = self.engine
+        if e.committed.get(key, 0) < e.object_by_key[key].agents_needed:
+            return
+        agents = e.agents
+        for j in e.by_target.get(key, ()):
             if agents[j].modules["motion"] == "WAITING":
                 self.engine.touch(j)
 
@@ -668,7 +681,11 @@ class FastHCPLogic(HCPLogic):
         return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
 
     def _touch_waiting(self, key: ObjectKey) -> None:
-        for x in self.engine.agents:
+        """R1902, R1967: the agents WAITING for ``key``, when its carrier count reaches the object's need."""
+        e = self.engine
+        if e.committed.get(key, 0) < e.object_by_key[key].agents_needed:
+            return
+        for x in e.agents:
             if x.target == key and x.modules["motion"] == "WAITING":
                 self.engine.touch(x.id)
 
@@ -701,8 +718,10 @@ class FastHCPLogic(HCPLogic):
 
     def is_comm_enabled(self, a: Agent) -> bool:
         """R1908: whether a row of the agent's comm module could fire now (events and guards are pure)."""
-        return any(event(a) and (guard is None or guard(a))
-                   for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]])
+        for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]]:
+            if event(a) and (guard is None or guard(a)):
+                return True
+        return False
 
     def compute_wake(self, a: Agent, now: int) -> float:
         """R1908: HCP's wake-ups: a follow-up step after a settle firing, timers, sensing, arrivals."""
@@ -724,9 +743,8 @@ class FastHCPLogic(HCPLogic):
                 w = now + plan[i][0] - prog
             if a.waypoint < len(a.path):
                 w = min(w, now + e.arrivals[a.id][-1] - prog)
-        elif motion in ("RETURNING", "HELPING", "MOVING"):
-            act = e.activity_of[motion]
-            w = e.get_arrival(a, self.get_motion_target(a, act), now)
+        elif motion in ("RETURNING", "HELPING", "MOVING"):  # the move phase just set its segment's target
+            w = e.get_arrival(a, e.segment[a.id][3], now)
         elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
             w = m["backoff_until"]
         if mods["comm"] == "REQUESTING":

@@ -331,6 +331,23 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             return a.modules["comm"] == "LISTENING" and self.event_batch_due(a)
         return enables
 
+    def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
+        """R1912, R1954: a ``found`` filed for every recipient at once (each LISTENING recipient for
+        which a batch is then due joins ``hot``); the other kinds as CCP's."""
+        if msg.kind != "found":
+            return self._file_broadcast(msg, hot)
+        agents = self.engine.agents
+        key, t = msg.payload["object"], msg.sent_at
+        for r in msg.recipients:
+            a = agents[r]
+            m = a.mem
+            m["known"].add(key)
+            m["announced"][key] = t
+            heapq.heappush(m["unripe"], (t, key))
+            if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
+                hot.add(r)
+        return True
+
     def action_broadcast_found(self, a: Agent) -> None:
         """R1911: the sender's own objects are announced to it one latency after the broadcast."""
         m = a.mem

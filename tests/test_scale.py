@@ -177,7 +177,7 @@ def test_owners_by_bisection_equal_the_first_containing_subarea_R1954(n, width, 
 
 def test_progress_reports_and_changes_nothing_R1955():
     """R1955: the progress callback is called while the run goes on; the run is the same."""
-    s = generate_scenario(10, 100, 2)
+    s = generate_scenario(10, 300, 2)  # enough interesting steps before the execution's closed form (R1964)
     seen = []
     summary = run_scenario_fast(s, RunOptions(), progress=lambda e: seen.append(e.step_no)).summary
     assert summary == run_scenario_fast(s, RunOptions()).summary
