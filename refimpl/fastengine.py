@@ -90,6 +90,9 @@ class FastEngine(Engine):
         self.module_names = [m.name for m in self.protocol.modules]
         self.after_motion = frozenset(self.module_names[self.module_names.index("motion") + 1:])
         self.motion_final = frozenset(self.protocol.module("motion").final)
+        self.final_absorbing = (type(self.channel) is PerfectChannel
+                                and not any(self.fast_tables["motion"][f] for f in self.motion_final))
+        self.done_upto = 0  # R901: agents 0 .. done_upto - 1 are in a final motion state
         n = len(self.agents)
         self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
         self.round_row = next((t for t in self.protocol.module("comm").outgoing("SELECTING")
@@ -152,6 +155,17 @@ class FastEngine(Engine):
         if self.recording:
             super().report_delivered(msg, r)
 
+    def is_done(self) -> bool:
+        """R901, R526: over the perfect channel, every agent in a final motion state; the final states
+        have no rows (absorbing), so the agents known final are not looked at again."""
+        if not self.final_absorbing:
+            return super().is_done()
+        agents, k, final = self.agents, self.done_upto, self.motion_final
+        while k < len(agents) and agents[k].modules["motion"] in final:
+            k += 1
+        self.done_upto = k
+        return k == len(agents)
+
     def get_broadcast_recipients(self, sender: int) -> tuple[int, ...]:
         """R501: every other agent (the lists computed once)."""
         return self.broadcast_to[sender]
@@ -174,7 +188,10 @@ class FastEngine(Engine):
             prev, t0 = (self.scenario.get_start(j), 0) if k == 0 else (path[k - 1], arr[k - 1])
             return get_position_after(prev, path[k], prog - t0, self.scenario.moves), k, prog
         if seg[0] == "line":
-            return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
+            if self.scenario.moves != 8:
+                return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
+            (x, y), (tx, ty), k = seg[2], seg[3], step - seg[1]  # R1904 inline: each coordinate by its sign
+            return (x + max(-k, min(k, tx - x)), y + max(-k, min(k, ty - y))), None, None
         return seg[1], None, None
 
     def materialize(self, a: Agent, step: int) -> None:
