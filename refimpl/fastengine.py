@@ -46,7 +46,10 @@ from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.faults import is_check_step
 from ..spec.world import Cell, get_distance
+from .carry import CarryLogic
+from .ccp import CCPLogic
 from .channel import PerfectChannel
+from .hcp import HCPLogic
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
 from .faults import make_channel
 from .fastfaults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
@@ -60,6 +63,10 @@ from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics 
     get_position_after,
 )
 from .fastvariants import FastBatchLogic, FastCoordinatorLogic
+
+#: R1968: the search events whose truth is ``sensed`` non-empty or the sweep's last waypoint reached.
+_SEARCH_EVENTS = frozenset({CCPLogic.event_search_object_found, HCPLogic.event_search_object_found,
+                            CarryLogic.event_search_search_complete})
 
 __all__ = ["FastEngine", "FaultyFastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
            "is_faulty_fast_supported", "run_faulty_fast", "get_position_after", "compute_sense_steps"]
@@ -93,6 +100,10 @@ class FastEngine(Engine):
         self.final_absorbing = (type(self.channel) is PerfectChannel
                                 and not any(self.fast_tables["motion"][f] for f in self.motion_final))
         self.done_upto = 0  # R901: agents 0 .. done_upto - 1 are in a final motion state
+        # R1968: the search module's SEARCHING rows, when their events are the step logics' sensing and sweep end
+        searching = self.fast_tables.get("search", {}).get("SEARCHING", [])
+        self.search_gate = bool(searching) and all(
+            getattr(row[1], "__func__", None) in _SEARCH_EVENTS for row in searching)
         n = len(self.agents)
         self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
         self.round_row = next((t for t in self.protocol.module("comm").outgoing("SELECTING")
@@ -212,6 +223,10 @@ class FastEngine(Engine):
         """R1902: the carrier count of ``key`` changed: every agent targeting it looks again."""
         for j in self.by_target.get(key, ()):
             self.touch(j)
+
+    def is_search_quiet(self, a: Agent) -> bool:
+        """R1968: a SEARCHING search module fires nothing when nothing is sensed and the sweep goes on."""
+        return not a.mem["sensed"] and a.waypoint < len(a.path)
 
     def touch(self, j: int) -> None:
         if self.hot_main is not None and j > self.cursor:
@@ -335,6 +350,7 @@ class FastEngine(Engine):
         after_motion = self.after_motion
         tables = self.fast_tables
         segment = self.segment
+        search_gate = self.search_gate
         recheck = []
         while main:
             j = heapq.heappop(main)
@@ -349,7 +365,9 @@ class FastEngine(Engine):
             begin_step(a)
             mods = a.modules
             for name in names:  # a state without rows fires nothing (search DONE, comm SCHEDULED, ...)
-                if tables[name][mods[name]] and run_module(a, name) and name in after_motion:
+                if not tables[name][mods[name]] or (name == "search" and search_gate and self.is_search_quiet(a)):
+                    continue
+                if run_module(a, name) and name in after_motion:
                     recheck.append(j)
         self.hot_main = None
         self.cursor = -1

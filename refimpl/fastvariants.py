@@ -221,11 +221,15 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         m = a.mem
         g: _SharedRounds = m["group"]
         state = m["replica"]
+        final = g.__dict__.get("final")
+        if final is None:  # computed once per group: every replica of the group ends the same (R1905)
+            final = g.final = (g.cost.tolist(), list(zip(g.ax.tolist(), g.ay.tolist())),
+                               [Assignment(opt, agents, start, finish) for _, opt, _, agents, start, finish in g.rounds])
+        costs, locations, assignments = final
         for j in range(self.n):
-            state.cost[j] = int(g.cost[j])
-            state.location[j] = (int(g.ax[j]), int(g.ay[j]))
-        state.assignments[:] = [Assignment(opt, agents, start, finish)
-                                for _, opt, _, agents, start, finish in g.rounds]
+            state.cost[j] = costs[j]
+            state.location[j] = locations[j]
+        state.assignments[:] = assignments
         state.unscheduled.clear()
         super().action_adopt_batch(a)
 

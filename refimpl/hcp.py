@@ -334,9 +334,9 @@ class HCPLogic(CarryLogic):
 
     def _answer(self, a: "Agent", kind: str) -> bool:
         m = a.mem
-        want = self.get_wanted_answer(a)
         if not m["answers"]:
             return False
+        want = self.get_wanted_answer(a)
         sender, got, attempt, _ = m["answers"][0]
         if want != (sender, attempt):
             raise InterpreterBug(f"agent {a.id}: {got} from {sender} attempt {attempt} matches nothing ({want})")
