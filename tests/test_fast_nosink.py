@@ -1,10 +1,11 @@
-"""The fast engine without a sink: closed-form executions and skipped rounds give the step engine's result
-(R1964-R1969).
+"""The fast engine's shortcuts of issue 14: closed-form executions, skipped and one-pass rounds, fewer
+agents run (R1964-R1969).
 
 Without a sink nothing but the summary and the final configuration is observable, so the fast
-engine may compute whole phases at once.  A differential Hypothesis test runs the fast engine
-without a sink and the step engine on generated scenarios (every protocol, latency, sensor range,
-partition, budget) and compares the summaries and the final configurations.  Each rule has a
+engine may compute whole phases at once (R1964, R1965).  A differential Hypothesis test runs the
+fast engine without a sink and the step engine on generated scenarios (every protocol, latency,
+sensor range, partition, budget) and compares the summaries and the final configurations; the
+shortcuts that hold with a sink too (R1966-R1969) are compared event for event.  Each rule has a
 direct test that it is used, and a negative control shows the comparison catches a wrong shortcut.
 """
 
@@ -16,13 +17,14 @@ import sys
 import pytest
 from hypothesis import given, settings
 
-sys.path.insert(0, os.path.dirname(__file__))  # the run-case strategy, reused
-from test_fastengine import run_cases  # noqa: E402
+sys.path.insert(0, os.path.dirname(__file__))  # the run-case strategy and the stream comparison, reused
+from test_fastengine import first_difference, get_stream, run_cases  # noqa: E402
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
 from ostlab.refimpl.fastengine import FastEngine, run_scenario_fast
 from ostlab.refimpl import fastlogics
 from ostlab.refimpl.fastvariants import FastBatchLogic, FastCoordinatorLogic
+from ostlab.spec.errors import InterpreterBug
 from ostlab.spec.events import ListSink
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area, get_distance
@@ -161,3 +163,132 @@ def test_negative_control_a_wrong_coordinator_skip_is_caught_R1965(monkeypatch):
     assert run_scenario_fast(s, o).summary != reference
 
 
+
+
+def _streams_equal(scenario, options) -> bool:
+    return first_difference(get_stream(run_scenario, scenario, options),
+                            get_stream(run_scenario_fast, scenario, options)) is None
+
+
+def _caught(scenario, options) -> bool:
+    """Whether a (deliberately wrong) fast engine is caught: a different stream or its own consistency check."""
+    try:
+        return not _streams_equal(scenario, options)
+    except InterpreterBug:
+        return True
+
+
+_BATCH_CASES = [(generate_scenario(4, 20, seed, area=Area(30, 12)), RunOptions(protocol="ccp-batch", extra=extra))
+                for seed in (0, 1) for extra in ((("batch_size", 2),), ())]
+
+
+@pytest.mark.parametrize("case", range(len(_BATCH_CASES)))
+def test_batch_rounds_in_one_pass_R1966(monkeypatch, case):
+    """R1966: ccp-batch's quiet round steps take one pass, with and without a sink; the streams are the step engine's."""
+    scenario, options = _BATCH_CASES[case]
+    calls = _count_calls(monkeypatch, FastBatchLogic, "process_round_step")
+    assert _streams_equal(scenario, options)
+    assert calls.count(True) >= 3
+    calls.clear()
+    assert get_outcome(run_scenario_fast(scenario, options)) == get_outcome(run_scenario(scenario, options))
+    assert calls.count(True) >= 3
+
+
+def test_negative_control_batch_round_steps_that_ignore_other_rows_are_caught_R1966(monkeypatch):
+    """Negative control: one-pass round steps taken although an agent senses or arrives in the step are caught."""
+    monkeypatch.setattr(FastBatchLogic, "is_quiet_at", lambda self, a, s: True)
+    assert any(_caught(sc, o) for sc, o in _BATCH_CASES)
+
+
+_WAITING_CASES = [(generate_scenario(6, 30, 2, area=Area(60, 30)), RunOptions(protocol=p))
+                  for p in ("ccp", "ccp-batch", "hcp")]
+
+
+@pytest.mark.parametrize("case", range(len(_WAITING_CASES)))
+def test_waiting_agents_run_only_when_the_count_reaches_the_need_R1967(monkeypatch, case):
+    """R1967: an agent WAITING for an object is touched only at a count of at least the object's need."""
+    scenario, options = _WAITING_CASES[case]
+    seen = []
+    real = FastEngine.touch
+
+    def touch(self, j):
+        a = self.agents[j]
+        if a.modules["motion"] == "WAITING":
+            seen.append(self.committed[a.target] >= self.object_by_key[a.target].agents_needed)
+        real(self, j)
+
+    monkeypatch.setattr(FastEngine, "touch", touch)
+    assert _streams_equal(scenario, options)
+    assert seen and all(seen)
+
+
+def test_negative_control_waiting_agents_touched_one_join_late_are_caught_R1967(monkeypatch):
+    """Negative control: touching the waiting agents only above the need (one join late) is caught."""
+    real = fastlogics.FastCCPLogic._touch_waiting
+
+    def late(self, key):
+        e = self.engine
+        if e.committed.get(key, 0) > e.object_by_key[key].agents_needed:
+            real(self, key)
+
+    monkeypatch.setattr(fastlogics.FastCCPLogic, "_touch_waiting", late)
+    assert _caught(*_WAITING_CASES[0])
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "ccp-batch", "ccp-coordinator", "hcp"])
+def test_search_module_skipped_when_quiet_R1968(monkeypatch, protocol):
+    """R1968: the search module is skipped when nothing is sensed and the sweep goes on; the streams are equal."""
+    scenario = generate_scenario(6, 30, 2, area=Area(60, 30))
+    options = RunOptions(protocol=protocol)
+    assert FastEngine(scenario, options).search_gate
+    quiet = _count_calls(monkeypatch, FastEngine, "is_search_quiet")
+    assert _streams_equal(scenario, options)
+    assert quiet.count(True) > 0
+
+
+def test_search_gate_off_for_other_search_events_R1968(monkeypatch):
+    """R1968: a search row whose event is not the step logics' sensing or sweep end keeps the module running."""
+    monkeypatch.setattr(fastlogics.FastCCPLogic, "event_search_object_found", lambda self, a: bool(a.mem["sensed"]))
+    assert not FastEngine(generate_scenario(3, 5, 0), RunOptions()).search_gate
+
+
+def test_negative_control_a_search_gate_that_ignores_sensing_is_caught_R1968(monkeypatch):
+    """Negative control: a gate that skips the search module although something was sensed is caught."""
+    monkeypatch.setattr(FastEngine, "is_search_quiet", lambda self, a: a.waypoint < len(a.path))
+    assert _caught(generate_scenario(6, 30, 2, area=Area(60, 30)), RunOptions())
+
+
+def test_realizations_checked_once_still_catch_a_bad_row_R1969(monkeypatch):
+    """R1969: the memoised R605 check still refuses a global event the global machine does not allow."""
+    scenario = generate_scenario(4, 10, 1, area=Area(30, 12))
+    engine = FastEngine(scenario, RunOptions())
+    engine.allowed = {x for x in engine.allowed if x[1] != "next_object"}
+    with pytest.raises(InterpreterBug, match="does not realize"):
+        engine.run()
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "ccp-batch", "ccp-coordinator", "hcp"])
+def test_is_done_from_the_first_unfinished_agent_R1969(monkeypatch, protocol):
+    """R1969: the fast engine's "every agent final" equals the channel's at every check."""
+    scenario = generate_scenario(5, 20, 3, area=Area(40, 20))
+    answers = []
+    real = FastEngine.is_done
+
+    def is_done(self):
+        mine = real(self)
+        answers.append(mine == self.channel.is_done())
+        return mine
+
+    monkeypatch.setattr(FastEngine, "is_done", is_done)
+    assert FastEngine(scenario, RunOptions(protocol=protocol)).final_absorbing
+    assert _streams_equal(scenario, RunOptions(protocol=protocol))
+    assert answers and all(answers)
+
+
+def test_batch_filing_at_once_equals_one_by_one_R1969(monkeypatch):
+    """R1969: without a sink ccp-batch files found and select messages for all recipients at once; the outcome
+    is the one of filing them one by one (and the step engine's)."""
+    scenario, options = _BATCH_CASES[0]
+    at_once = get_outcome(run_scenario_fast(scenario, options))
+    monkeypatch.setattr(FastBatchLogic, "file_broadcast", lambda self, msg, hot: False)
+    assert get_outcome(run_scenario_fast(scenario, options)) == at_once == get_outcome(run_scenario(scenario, options))
