@@ -459,6 +459,7 @@ class FastEngine(Engine):
         """R1901: the step engine's loop, jumping over quiet steps (same checks, same verdicts)."""
         first = True
         progress, ticks = self.on_progress, 0
+        keyframes = self.recording and self.options.keyframe_interval  # R1106: only a sink sees them
         while not self.is_over():
             if progress is not None:  # R1955: every 256 interesting steps, the caller hears how far
                 ticks += 1
@@ -475,7 +476,8 @@ class FastEngine(Engine):
                 self.step_no = self.budget + 1
                 continue
             t = int(t)
-            self._emit_keyframes(self.step_no, t + 1)
+            if keyframes:
+                self._emit_keyframes(self.step_no, t + 1)
             self.step_no = t
             if self.round_step is None or not self.round_step(due):
                 self.sparse_step(due)

@@ -680,6 +680,20 @@ class FastHCPLogic(HCPLogic):
             return motion == "BACKOFF"
         return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
 
+    def detect_deadlock(self) -> dict | None:
+        """R1335 exactly as the reference; the last active agent found is looked at first (R1954)."""
+        e = self.engine
+        if e.pending or e.step_no == 0:
+            return None
+        a = e.agents[self.__dict__.get("active_hint", 0)]
+        if a.modules["motion"] != "FINISH" and self.is_active(a):
+            return None
+        for a in e.agents:
+            if a.modules["motion"] != "FINISH" and self.is_active(a):
+                self.active_hint = a.id
+                return None
+        return super().detect_deadlock()
+
     def _touch_waiting(self, key: ObjectKey) -> None:
         """R1902, R1967: the agents WAITING for ``key``, when its carrier count reaches the object's need."""
         e = self.engine
