@@ -100,6 +100,7 @@ class FastEngine(Engine):
         self.final_absorbing = (type(self.channel) is PerfectChannel
                                 and not any(self.fast_tables["motion"][f] for f in self.motion_final))
         self.done_upto = 0  # R901: agents 0 .. done_upto - 1 are in a final motion state
+        self.deliver_always = type(self.channel) is not PerfectChannel  # R1914: a faulty channel acts at its own steps
         # R1968: the search module's SEARCHING rows, when their events are the step logics' sensing and sweep end
         searching = self.fast_tables.get("search", {}).get("SEARCHING", [])
         self.search_gate = bool(searching) and all(
@@ -334,12 +335,12 @@ class FastEngine(Engine):
         agents = self.agents
         # (a) deliver (the keyframe of this step, if due, has been emitted by run)
         hot = set(due)
-        self.deliver_due(s, hot)
+        if self.deliver_always or s in self.pending:  # R1936: the perfect channel delivers only what is due
+            self.deliver_due(s, hot)
         if not hot:
             self.step_no = s + 1
             return
         # (b) main pass in id order; agents touched with a larger id join it
-        self.settle_fired = set()
         main = self.hot_main = sorted(hot)
         self.in_main = set(hot)
         settle = self.hot_settle = []
@@ -352,6 +353,8 @@ class FastEngine(Engine):
         segment = self.segment
         search_gate = self.search_gate
         recheck = []
+        moved = set()  # agents whose motion fired in the main pass
+        self.settle_fired = set()  # ... and in the settle phase (R1908)
         while main:
             j = heapq.heappop(main)
             self.cursor = j
@@ -367,8 +370,11 @@ class FastEngine(Engine):
             for name in names:  # a state without rows fires nothing (search DONE, comm SCHEDULED, ...)
                 if not tables[name][mods[name]] or (name == "search" and search_gate and self.is_search_quiet(a)):
                     continue
-                if run_module(a, name) and name in after_motion:
-                    recheck.append(j)
+                if run_module(a, name):
+                    if name in after_motion:
+                        recheck.append(j)
+                    elif name == "motion":
+                        moved.add(j)
         self.hot_main = None
         self.cursor = -1
         # (c) settle: the lowest-id candidate first, as the reference's any(...) restart.  A motion
@@ -397,7 +403,10 @@ class FastEngine(Engine):
         segment = self.segment
         activity_of = self.activity_of
         motion_target = self.logic.get_motion_target
+        settle_fired = self.settle_fired
         for j in ran:
+            if j not in moved and j not in settle_fired:
+                continue  # its motion state, target and so its segment are as before (R1904)
             a = agents[j]
             act = activity_of.get(a.modules["motion"])
             if act == "sweep":

@@ -757,8 +757,10 @@ class FastHCPLogic(HCPLogic):
                 w = now + plan[i][0] - prog
             if a.waypoint < len(a.path):
                 w = min(w, now + e.arrivals[a.id][-1] - prog)
-        elif motion in ("RETURNING", "HELPING", "MOVING"):  # the move phase just set its segment's target
-            w = e.get_arrival(a, e.segment[a.id][3], now)
+        elif motion in ("RETURNING", "HELPING", "MOVING"):
+            seg = e.segment[a.id]  # a straight line toward its target (R1904), unless it stands (R1916)
+            target = seg[3] if seg[0] == "line" else self.get_motion_target(a, e.activity_of[motion])
+            w = e.get_arrival(a, target, now)
         elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
             w = m["backoff_until"]
         if mods["comm"] == "REQUESTING":
