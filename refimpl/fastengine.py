@@ -22,6 +22,11 @@ CCP's coordination rounds are computed once per round for all agents (every repl
 same inputs, R702-R705) with numpy, and each agent checks that its own ballot is the shared one
 (R1905): a different ballot is a bug, never a silent difference.
 
+Without a sink (only the summary and the final configuration are observable) the logics may take
+whole phases at once: the execution after coordination in closed form (R1964) and the
+coordinator's lockstep rounds jumped over (R1965); ccp-batch's quiet round steps take one pass
+with or without a sink (R1966), and agents are run only when a row may fire (R1967-R1968).
+
 Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
 Faulty runs (chapter 20) run on :class:`FaultyFastEngine` over the same channel object as the step
 engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fastlogics`` (CCP, HCP),
