@@ -262,7 +262,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         else can happen (every agent quiet, only the round's N selections due); False if not one.
 
         Each agent in id order emits its decision, broadcasts its next selection and fires its comm
-        ``round_closed`` row, as R1907's; then its next wake-up is computed as after any step.
+        ``round_closed`` row, as R1907's; then its next wake-up is computed as after any step (with a
+        latency of 1 it is the new deadline ``s + 1``: a quiet agent's other wake-ups are after ``s``).
         """
         e = self.engine
         s = e.step_no
@@ -317,8 +318,11 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
                                            "event": row.event, "to": row.target})
         wake_at = e.wake_at
         for a in e.agents:
-            e.materialize(a, s)
-            w = self.compute_wake(a, s)
+            if lat == 1:  # every other wake-up of a quiet agent is after s: the deadline s + 1 comes first
+                w = s + 1
+            else:
+                e.materialize(a, s)
+                w = self.compute_wake(a, s)
             if w != wake_at[a.id]:
                 wake_at[a.id] = w
                 if w != INF:

@@ -178,8 +178,9 @@ def _caught(scenario, options) -> bool:
         return True
 
 
-_BATCH_CASES = [(generate_scenario(4, 20, seed, area=Area(30, 12)), RunOptions(protocol="ccp-batch", extra=extra))
-                for seed in (0, 1) for extra in ((("batch_size", 2),), ())]
+_BATCH_CASES = [(generate_scenario(4, 20, seed, area=Area(30, 12), latency=latency),
+                 RunOptions(protocol="ccp-batch", extra=extra))
+                for seed in (0, 1) for extra in ((("batch_size", 2),), ()) for latency in (1, 2)]
 
 
 @pytest.mark.parametrize("case", range(len(_BATCH_CASES)))
