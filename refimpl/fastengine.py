@@ -208,7 +208,9 @@ class FastEngine(Engine):
             if self.scenario.moves != 8:
                 return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
             (x, y), (tx, ty), k = seg[2], seg[3], step - seg[1]  # R1904 inline: each coordinate by its sign
-            return (x + max(-k, min(k, tx - x)), y + max(-k, min(k, ty - y))), None, None
+            dx, dy = tx - x, ty - y  # clamped to [-k, k]
+            return ((x + (k if dx > k else -k if dx < -k else dx), y + (k if dy > k else -k if dy < -k else dy)),
+                    None, None)
         return seg[1], None, None
 
     def materialize(self, a: Agent, step: int) -> None:

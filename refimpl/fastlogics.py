@@ -48,8 +48,9 @@ def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> 
     if moves != 8:
         return _get_position_after(position, target, k, moves)  # R107
     # each coordinate moves by its sign, at most k steps: the difference clamped to [-k, k]
-    return (position[0] + max(-k, min(k, target[0] - position[0])),
-            position[1] + max(-k, min(k, target[1] - position[1])))
+    dx, dy = target[0] - position[0], target[1] - position[1]
+    return (position[0] + (k if dx > k else -k if dx < -k else dx),
+            position[1] + (k if dy > k else -k if dy < -k else dy))
 
 
 def compute_sweep_arrivals(base: Cell, path: list[Cell], moves: int = 8) -> list[int]:
