@@ -13,6 +13,9 @@ Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
 
 from __future__ import annotations
 
+import operator
+import re
+
 import orjson
 
 from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY
@@ -101,6 +104,38 @@ def _deletion(step: int) -> dict:
     return {"timestamp": get_timestamp(step), "type": 1, "id": ""}
 
 
+_SORTED = orjson.OPT_SORT_KEYS
+
+
+class _Template:
+    """R1260 (speed): an entity's canonical JSON with slots, filled by bytes formatting.
+
+    ``build(*slots)`` is called once with a marker string per slot; the encoding is cut at the
+    markers: a marker standing alone as a JSON value becomes a number slot, one inside a string
+    becomes part of that string.  ``fill(values)`` gives, for values the callers pass (ints, or
+    bytes needing no JSON escape), exactly the bytes ``orjson.dumps(build(*values), option=_SORTED)``
+    would (tests/test_traces_foxglove.py compares them).
+    """
+
+    __slots__ = ("fmt", "pick")
+
+    def __init__(self, build, kinds: str):
+        marks = [f"zq{k}qz" for k in range(len(kinds))]
+        data = orjson.dumps(build(*marks), option=_SORTED)
+        rx = re.compile(b"|".join(b'"%s"|%s' % (m.encode(), m.encode()) for m in marks))
+        found = rx.findall(data)
+        parts, order = rx.split(data), [int(m.strip(b'"')[2:-2]) for m in found]
+        pieces = []
+        for part, m, k in zip(parts, found, order):
+            slot = b"%d" if kinds[k] == "d" else b'"%s"' if m.startswith(b'"') else b"%s"
+            pieces += [part.replace(b"%", b"%%"), slot]
+        self.fmt = b"".join(pieces) + parts[-1].replace(b"%", b"%%")
+        self.pick = operator.itemgetter(*order) if len(order) > 1 else (lambda v, _k=order[0]: (v[_k],))
+
+    def fill(self, values: tuple) -> bytes:
+        return self.fmt % self.pick(values)
+
+
 class SceneDeriver:
     """R1260-R1263: turns the event stream into whole-picture scene updates and progress counts.
 
@@ -131,6 +166,7 @@ class SceneDeriver:
         self._object_events = 0  # object events applied to the live state (statuses change only there)
         self._keyframes = 0
         self._carried_at = None
+        self._templates: dict = {}  # what an entity's bytes depend on besides its slots -> _Template
 
     # -- entities --------------------------------------------------------------------------
     def _area(self, step: int) -> dict:
@@ -167,6 +203,46 @@ class SceneDeriver:
         return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)], timestamp=ts,
                        meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
 
+    def _template(self, key: tuple, build, kinds: str) -> _Template:
+        t = self._templates.get(key)
+        if t is None:
+            t = self._templates[key] = _Template(build, kinds)
+        return t
+
+    def _agent_bytes(self, step: int, a: dict, down: bool, sec: int, nsec: int) -> bytes:
+        """R1260: :meth:`_agent`'s canonical JSON, from a template per (state, crashed)."""
+        ident, (x, y), target = a["id"], a["position"], a.get("target")
+        if type(ident) is int and type(x) is int and type(y) is int and (target is None or type(target) is int):
+            state = a["state"]
+            t = self._template(("a", state, down), lambda i, x, y, s, n, tg: self._agent(
+                step, {"id": i, "position": [x, y], "state": state, "target": tg}, down, {"sec": s, "nsec": n}), "ddddds")
+            return t.fill((ident, x, y, sec, nsec, b"-" if target is None else b"%d" % target))
+        return orjson.dumps(self._agent(step, a, down, {"sec": sec, "nsec": nsec}), option=_SORTED)
+
+    def _object_bytes(self, step: int, o: dict, sec: int, nsec: int) -> bytes:
+        """R1260: :meth:`_object`'s canonical JSON, from a template per (status, agents needed, destination)."""
+        ident, (x, y), status = o["id"], o["position"], o["status"]
+        if type(ident) is int and type(x) is int and type(y) is int:
+            n, dest = self.need.get(ident, 1), self.dest.get(ident)
+            shown = status != "delivered" and dest is not None
+            if not shown or (type(dest[0]) is int and type(dest[1]) is int):
+                def build(i, x, y, s, ns, dx, dy):
+                    saved = self.need.get(i), self.dest.get(i)
+                    self.need[i] = n
+                    if shown:
+                        self.dest[i] = (dx, dy)
+                    try:
+                        return self._object(step, {"id": i, "position": [x, y], "status": status}, {"sec": s, "nsec": ns})
+                    finally:
+                        for table, v in zip((self.need, self.dest), saved):
+                            if v is None:
+                                table.pop(i, None)
+                            else:
+                                table[i] = v
+                t = self._template(("o", status, n, shown), build, "ddddddd")
+                return t.fill((ident, x, y, sec, nsec) + (tuple(dest) if shown else (0, 0)))
+        return orjson.dumps(self._object(step, o, {"sec": sec, "nsec": nsec}), option=_SORTED)
+
     # -- whole pictures (R1260) ------------------------------------------------------------
     def _cached(self, kind: str, ident: int, key: tuple, build) -> bytes:
         """An entity's canonical JSON, rebuilt only when its content ``key`` changes."""
@@ -175,22 +251,33 @@ class SceneDeriver:
             hit = self._cache[(kind, ident)] = (key, orjson.dumps(build(), option=orjson.OPT_SORT_KEYS))
         return hit[1]
 
-    @staticmethod
-    def _picture(topic: str, step: int, entities: list[bytes]) -> tuple:
+    _HEAD = _Template(lambda s, n: {"deletions": [_deletion(0) | {"timestamp": {"sec": s, "nsec": n}}],
+                                    "entities": "zq9qz"}, "dd")
+
+    @classmethod
+    def _picture(cls, topic: str, step: int, entities: list[bytes]) -> tuple:
         """R1260: a whole picture as canonical JSON bytes: delete all of the topic's entities, then these."""
-        head = orjson.dumps(_deletion(step), option=orjson.OPT_SORT_KEYS)
-        return (topic, step, b'{"deletions":[' + head + b'],"entities":[' + b",".join(entities) + b"]}")
+        head = cls._HEAD.fill(divmod(step * STEP_NS, 1_000_000_000))
+        return (topic, step, head.replace(b'"zq9qz"', b"[" + b",".join(entities) + b"]"))
 
     def _agents_update(self, step: int, state: dict) -> tuple:
         """R1260: every agent, and every carried object (they move with their carriers)."""
-        ts = get_timestamp(step)
+        sec, nsec = divmod(step * STEP_NS, 1_000_000_000)
         out = []
+        cache = self._cache
         for a in state["agents"]:  # an entity's timestamp is when its content last changed
-            key = (tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
-            out.append(self._cached("a", a["id"], key, lambda: self._agent(step, a, key[2], ts)))
+            down = bool(a.get("_down"))
+            key = (tuple(a["position"]), a["state"], down, a.get("target"))
+            hit = cache.get(("a", a["id"]))
+            if hit is None or hit[0] != key:
+                hit = cache[("a", a["id"])] = (key, self._agent_bytes(step, a, down, sec, nsec))
+            out.append(hit[1])
         for o in self._carried():
             key = (tuple(o["position"]), o["status"])
-            out.append(self._cached("c", o["id"], key, lambda: self._object(step, o, ts)))
+            hit = cache.get(("c", o["id"]))
+            if hit is None or hit[0] != key:
+                hit = cache[("c", o["id"])] = (key, self._object_bytes(step, o, sec, nsec))
+            out.append(hit[1])
         return self._picture(AGENTS_TOPIC, step, out)
 
     def _carried(self) -> list:
@@ -202,12 +289,17 @@ class SceneDeriver:
 
     def _objects_update(self, step: int, state: dict) -> tuple:
         """R1260: every object not being carried (waiting where it lies, delivered at its destination)."""
-        ts = get_timestamp(step)
+        sec, nsec = divmod(step * STEP_NS, 1_000_000_000)
         out = []
+        cache = self._cache
         for o in state["objects"]:
-            if o["status"] != "carried":
-                key = (tuple(o["position"]), o["status"])
-                out.append(self._cached("o", o["id"], key, lambda: self._object(step, o, ts)))
+            status = o["status"]
+            if status != "carried":
+                key = (tuple(o["position"]), status)
+                hit = cache.get(("o", o["id"]))
+                if hit is None or hit[0] != key:
+                    hit = cache[("o", o["id"])] = (key, self._object_bytes(step, o, sec, nsec))
+                out.append(hit[1])
         return self._picture(OBJECTS_TOPIC, step, out)
 
     def _progress(self, step: int, state: dict) -> tuple:
