@@ -44,6 +44,16 @@ class _Context:
         faults = (run_config.get("options") or {}).get("faults") or {}
         self.crash_at = {c["agent"]: c["step"] for c in faults.get("crash") or []
                          if isinstance(c, dict) and isinstance(c.get("agent"), int) and isinstance(c.get("step"), int)}
+        self.activities = dict(self.motion.activities)  # R604: motion state -> activity (motion.activity)
+        self._global: dict[tuple, str] = {}
+
+    def get_global_state(self, search: str, comm: str, motion: str) -> str:
+        """R605: compute_global_state of the protocol, remembered per module triple."""
+        key = (search, comm, motion)
+        state = self._global.get(key)
+        if state is None:
+            state = self._global[key] = compute_global_state(self.protocol, search, comm, motion)
+        return state
 
     def process_keyframe_crashes(self, state: dict) -> None:
         """R1215: at a keyframe, the agents whose scheduled crash step has come are down (R2014)."""
@@ -87,9 +97,10 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
             elif rec["event"] == "delivered":
                 o["status"] = "delivered"
                 o["position"] = list(rec["position"])
+    get_global_state = ctx.get_global_state
     for a in state["agents"]:
         m = a["modules"]
-        a["state"] = compute_global_state(ctx.protocol, m["search"], m["comm"], m["motion"])
+        a["state"] = get_global_state(m["search"], m["comm"], m["motion"])
 
 
 def _process_crash(state: dict, a: dict, objects: dict) -> None:
@@ -141,11 +152,12 @@ def _process_moves(state: dict, ctx: _Context, n: int,
     """R606 (d), R1215: ``n`` move phases with the activities fixed; ``toward(pos, goal, k)`` is where
     ``k <= n`` steps toward ``goal`` lead (``n = 1``: one step under the scenario's metric)."""
     objects = _get_objects_index(state)
+    activities = ctx.activities
     for a in state["agents"]:
-        activity = ctx.motion.activity(a["modules"]["motion"])
-        pos = tuple(a["position"])
+        activity = activities.get(a["modules"]["motion"])
         if activity is None or _is_still(state, a):
             continue
+        pos = tuple(a["position"])
         if activity == "sweep":
             path = ctx.paths[a["id"]]
             w = a.get("waypoint", 0)
@@ -195,7 +207,7 @@ def get_view(state: dict, with_down: bool = False) -> dict:
 
 def _needs_history(state: dict, ctx: "_Context") -> bool:
     """Whether some agent's activity needs memory a keyframe does not hold (a suspended sweep)."""
-    return any(ctx.motion.activity(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
+    return any(ctx.activities.get(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
                for a in state["agents"])
 
 
