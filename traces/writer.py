@@ -19,7 +19,7 @@ from mcap.records import MessageIndex
 from mcap.writer import CompressionType, IndexType, Writer
 
 from ..spec.errors import InputError, InterpreterBug
-from ..spec.events import TOPIC_KEYFRAME, TOPIC_SUMMARY, TOPICS
+from ..spec.events import TOPIC_FAULT, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY, TOPICS
 from ..spec.scenario import parse_scenario
 from .foxglove import SceneDeriver, get_log_record
 from .format import (
@@ -42,6 +42,10 @@ _SORTED = orjson.OPT_SORT_KEYS
 _dumps = orjson.dumps
 #: R1221: messages queued before they are handed to the chunk builder together
 _BATCH = 512
+#: R1208: the event topics that give a foxglove.Log message (get_log_record), and the summary
+_LOGGED = frozenset((TOPIC_OBJECT, TOPIC_FSA, TOPIC_SCHEDULE, TOPIC_FAULT, TOPIC_SUMMARY))
+#: R1262: the event topics that change the deriver's live state (the others only advance its step)
+_SCENE_EVENTS = frozenset((TOPIC_KEYFRAME, TOPIC_FSA, TOPIC_OBJECT, TOPIC_FAULT, TOPIC_SUMMARY))
 
 
 def encode_json(value: Any) -> bytes:
@@ -227,42 +231,58 @@ class TraceWriter:
         self._event_channels = {t: c for t, c in self._channels.items() if t in TOPICS}
         self._batch: list[tuple[int, int, bytes, int]] = []
         self._sequence = 0
+        self._flushed = 0
         self._summary: dict | None = None
         self._closed = False
-        self.messages = 0
+        self._log_channel = self._channels[LOG_TOPIC]
+
+    @property
+    def messages(self) -> int:
+        """How many messages were written or queued so far."""
+        return self._flushed + len(self._batch)
 
     # -- the EventSink protocol ----------------------------------------------------------
     def emit(self, topic: str, step: int, record: dict) -> None:
         """R1204: one event becomes one message on its topic's channel, at log time ``step * STEP_NS``."""
-        if self._closed:
-            raise InterpreterBug(f"event {topic} emitted after the trace {self.path} was closed")
         channel = self._event_channels.get(topic)
-        if channel is None:
+        if channel is None or self._closed:
+            if self._closed:
+                raise InterpreterBug(f"event {topic} emitted after the trace {self.path} was closed")
             raise InterpreterBug(f"no trace channel for event topic {topic!r}")
-        # R1260-R1262: the pictures of the steps up to this one come first (log times never decrease)
-        derived = self._scene.process(topic, step, record)
-        if topic == TOPIC_SUMMARY:
-            derived += self._scene.finish(step)
-        for t, s, message in derived:  # (scene pictures come as canonical JSON bytes already)
-            self._add(self._channels[t], s, message if isinstance(message, bytes) else encode_json(message))
-        self._add(channel, step, _dumps(record, option=_SORTED))
-        log = get_log_record(topic, step, record)
-        if log is not None:
-            self._add(self._channels[LOG_TOPIC], step, encode_json(log))
-        if topic == TOPIC_SUMMARY:
-            self._summary = record
+        scene = self._scene
+        # R1260-R1262: the pictures of the steps up to this one come first (log times never decrease);
+        # an event the live state ignores, in the step the deriver is at, gives none (R1262)
+        if step > scene.at or topic in _SCENE_EVENTS:
+            derived = scene.process(topic, step, record)
+            if topic == TOPIC_SUMMARY:
+                derived += scene.finish(step)
+            for t, s, message in derived:  # (scene pictures come as canonical JSON bytes already)
+                self._add(self._channels[t], s, message if isinstance(message, bytes) else encode_json(message))
+        batch, seq, at = self._batch, self._sequence, step * STEP_NS
+        batch.append((channel, at, _dumps(record, option=_SORTED), seq))
+        seq = (seq + 1) & 0xFFFFFFFF
+        if topic in _LOGGED:
+            log = get_log_record(topic, step, record)
+            if log is not None:
+                batch.append((self._log_channel, at, _dumps(log, option=_SORTED), seq))
+                seq = (seq + 1) & 0xFFFFFFFF
+            if topic == TOPIC_SUMMARY:
+                self._summary = record
+        self._sequence = seq
+        if len(batch) >= _BATCH:
+            self._flush_batch()
 
     def _add(self, channel: int, step: int, data: bytes) -> None:
         """R1221: queue one message; queued messages reach the chunk builder in order, a batch at a time."""
         self._batch.append((channel, step * STEP_NS, data, self._sequence))
         self._sequence = (self._sequence + 1) & 0xFFFFFFFF
-        self.messages += 1
         if len(self._batch) >= _BATCH:
             self._flush_batch()
 
     def _flush_batch(self) -> None:
         if self._batch:
             batch, self._batch = self._batch, []
+            self._flushed += len(batch)
             self._writer.add_messages_fast(batch)
 
     # -- finishing -----------------------------------------------------------------------
