@@ -162,7 +162,13 @@ class SceneDeriver:
         self.sent_agents = None
         self.sent_objects = None
         self.sent_counts = None
-        self._cache: dict = {}  # (kind, id) -> (content key, entity): unchanged entities are reused
+        # id -> (content key, entity bytes) of agents, carried objects and objects at rest: an unchanged
+        # entity is reused (R1260: its timestamp is when its content last changed)
+        self._agent_cache: dict = {}
+        self._carried_cache: dict = {}
+        self._object_cache: dict = {}
+        self._agent_templates: dict = {}
+        self._area_template: _Template | None = None
         self._object_events = 0  # object events applied to the live state (statuses change only there)
         self._keyframes = 0
         self._carried_at = None
@@ -214,9 +220,12 @@ class SceneDeriver:
         ident, (x, y), target = a["id"], a["position"], a.get("target")
         if type(ident) is int and type(x) is int and type(y) is int and (target is None or type(target) is int):
             state = a["state"]
-            t = self._template(("a", state, down), lambda i, x, y, s, n, tg: self._agent(
-                step, {"id": i, "position": [x, y], "state": state, "target": tg}, down, {"sec": s, "nsec": n}), "ddddds")
-            return t.fill((ident, x, y, sec, nsec, b"-" if target is None else b"%d" % target))
+            t = self._agent_templates.get((state, down))
+            if t is None:
+                t = self._agent_templates[(state, down)] = _Template(lambda i, x, y, s, n, tg: self._agent(
+                    step, {"id": i, "position": [x, y], "state": state, "target": tg}, down, {"sec": s, "nsec": n}),
+                    "ddddds")
+            return t.fmt % t.pick((ident, x, y, sec, nsec, b"-" if target is None else b"%d" % target))
         return orjson.dumps(self._agent(step, a, down, {"sec": sec, "nsec": nsec}), option=_SORTED)
 
     def _object_bytes(self, step: int, o: dict, sec: int, nsec: int) -> bytes:
@@ -244,13 +253,6 @@ class SceneDeriver:
         return orjson.dumps(self._object(step, o, {"sec": sec, "nsec": nsec}), option=_SORTED)
 
     # -- whole pictures (R1260) ------------------------------------------------------------
-    def _cached(self, kind: str, ident: int, key: tuple, build) -> bytes:
-        """An entity's canonical JSON, rebuilt only when its content ``key`` changes."""
-        hit = self._cache.get((kind, ident))
-        if hit is None or hit[0] != key:
-            hit = self._cache[(kind, ident)] = (key, orjson.dumps(build(), option=orjson.OPT_SORT_KEYS))
-        return hit[1]
-
     _HEAD = _Template(lambda s, n: {"deletions": [_deletion(0) | {"timestamp": {"sec": s, "nsec": n}}],
                                     "entities": "zq9qz"}, "dd")
 
@@ -260,23 +262,24 @@ class SceneDeriver:
         head = cls._HEAD.fill(divmod(step * STEP_NS, 1_000_000_000))
         return (topic, step, head.replace(b'"zq9qz"', b"[" + b",".join(entities) + b"]"))
 
-    def _agents_update(self, step: int, state: dict) -> tuple:
-        """R1260: every agent, and every carried object (they move with their carriers)."""
+    def _agents_update(self, step: int, state: dict, keys: tuple) -> tuple:
+        """R1260: every agent, and every carried object (they move with their carriers); ``keys`` are
+        :meth:`_agents_key`'s.  An entity is re-encoded only when its content changed (its timestamp
+        is when it last changed)."""
         sec, nsec = divmod(step * STEP_NS, 1_000_000_000)
         out = []
-        cache = self._cache
-        for a in state["agents"]:  # an entity's timestamp is when its content last changed
-            down = bool(a.get("_down"))
-            key = (tuple(a["position"]), a["state"], down, a.get("target"))
-            hit = cache.get(("a", a["id"]))
+        cache = self._agent_cache
+        for a, key in zip(state["agents"], keys[0]):
+            hit = cache.get(a["id"])
             if hit is None or hit[0] != key:
-                hit = cache[("a", a["id"])] = (key, self._agent_bytes(step, a, down, sec, nsec))
+                hit = cache[a["id"]] = (key, self._agent_bytes(step, a, key[2], sec, nsec))
             out.append(hit[1])
+        cache = self._carried_cache
         for o in self._carried():
             key = (tuple(o["position"]), o["status"])
-            hit = cache.get(("c", o["id"]))
+            hit = cache.get(o["id"])
             if hit is None or hit[0] != key:
-                hit = cache[("c", o["id"])] = (key, self._object_bytes(step, o, sec, nsec))
+                hit = cache[o["id"]] = (key, self._object_bytes(step, o, sec, nsec))
             out.append(hit[1])
         return self._picture(AGENTS_TOPIC, step, out)
 
@@ -291,14 +294,14 @@ class SceneDeriver:
         """R1260: every object not being carried (waiting where it lies, delivered at its destination)."""
         sec, nsec = divmod(step * STEP_NS, 1_000_000_000)
         out = []
-        cache = self._cache
+        cache = self._object_cache
         for o in state["objects"]:
             status = o["status"]
             if status != "carried":
                 key = (tuple(o["position"]), status)
-                hit = cache.get(("o", o["id"]))
+                hit = cache.get(o["id"])
                 if hit is None or hit[0] != key:
-                    hit = cache[("o", o["id"])] = (key, self._object_bytes(step, o, sec, nsec))
+                    hit = cache[o["id"]] = (key, self._object_bytes(step, o, sec, nsec))
                 out.append(hit[1])
         return self._picture(OBJECTS_TOPIC, step, out)
 
@@ -310,23 +313,37 @@ class SceneDeriver:
                                            objects=len(state["objects"])))
 
     def _agents_key(self, state: dict) -> tuple:
-        return (tuple((tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"]),
-                tuple(tuple(o["position"]) for o in self._carried()))
+        """What ``/foxglove/agents`` shows: per agent (position, state, crashed, target), and where the
+        carried objects are."""
+        return (tuple([(tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
+                       for a in state["agents"]]),
+                tuple([tuple(o["position"]) for o in self._carried()]))
 
     def _objects_key(self, state: dict) -> int:
         """Changes when some object's status may have changed (object or fault events applied, or a
         keyframe whose statuses differ from the live state's)."""
         return self._object_events
 
-    def _emit(self, step: int, full: bool = False, motion_only: bool = False) -> list:
-        """R1261: the pictures that changed since they were last sent (area and agents when ``full``)."""
+    def _area_bytes(self, step: int) -> bytes:
+        """R1260: :meth:`_area`'s canonical JSON (the area never changes: a template of its timestamp)."""
+        if self._area_template is None:
+            def build(s, n):
+                entity = self._area(0)
+                entity["timestamp"] = {"sec": s, "nsec": n}
+                return entity
+            self._area_template = _Template(build, "dd")
+        return self._area_template.fill(divmod(step * STEP_NS, 1_000_000_000))
+
+    def _emit(self, step: int, full: bool = False, motion_only: bool = False, keys: tuple | None = None) -> list:
+        """R1261: the pictures that changed since they were last sent (area and agents when ``full``);
+        ``keys``: :meth:`_agents_key` of the state, when known."""
         out = []
         state = self.state
         if full:
-            out.append(self._picture(AREA_TOPIC, step, [orjson.dumps(self._area(step), option=orjson.OPT_SORT_KEYS)]))
-        ak, ok = self._agents_key(state), self._objects_key(state)
+            out.append(self._picture(AREA_TOPIC, step, [self._area_bytes(step)]))
+        ak, ok = keys or self._agents_key(state), self._objects_key(state)
         if full or ak != self.sent_agents:
-            out.append(self._agents_update(step, state))
+            out.append(self._agents_update(step, state, ak))
             self.sent_agents = ak
         if self.sent_objects is None or ok != self.sent_objects:
             out.append(self._objects_update(step, state))
@@ -336,11 +353,12 @@ class SceneDeriver:
             self.sent_counts = ok
         return out
 
-    def _is_discrete_change(self) -> bool:
-        state = self.state
-        a = tuple((a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
-        sa = tuple((x[1], x[2], x[3]) for x in self.sent_agents[0]) if self.sent_agents else None
-        return a != sa or self._objects_key(state) != self.sent_objects
+    def _is_discrete_change(self, keys: tuple) -> bool:
+        """R1261: whether a global state, a crash, a target or an object's status changed since the agents
+        and objects were last sent (``keys``: :meth:`_agents_key` of the state)."""
+        sent = self.sent_agents
+        return (sent is None or [k[1:] for k in keys[0]] != [k[1:] for k in sent[0]]
+                or self._objects_key(self.state) != self.sent_objects)
 
     # -- the live state (R1262) ------------------------------------------------------------
     def _advance(self, to: int, keyframe_next: bool) -> list:
@@ -360,8 +378,9 @@ class SceneDeriver:
             process_move_phase(self.state, self.ctx)
             self.at += 1
             self.state["step"] = self.at
-            if self._is_discrete_change() and not (keyframe_next and self.at == to):
-                out += self._emit(self.at)
+            keys = self._agents_key(self.state)
+            if self._is_discrete_change(keys) and not (keyframe_next and self.at == to):
+                out += self._emit(self.at, keys=keys)
             while self.at < to:
                 nxt = min(to, (self.at // MOTION_STRIDE + 1) * MOTION_STRIDE)
                 process_move_phases(self.state, self.ctx, nxt - self.at)
