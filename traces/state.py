@@ -152,22 +152,22 @@ def _process_moves(state: dict, ctx: _Context, n: int,
     """R606 (d), R1215: ``n`` move phases with the activities fixed; ``toward(pos, goal, k)`` is where
     ``k <= n`` steps toward ``goal`` lead (``n = 1``: one step under the scenario's metric)."""
     objects = _get_objects_index(state)
-    activities = ctx.activities
+    activities, paths, dropped = ctx.activities, ctx.paths, state.get("_dropped")
     for a in state["agents"]:
         activity = activities.get(a["modules"]["motion"])
-        if activity is None or _is_still(state, a):
+        if activity is None or a.get("_down") or (dropped and _is_still(state, a)):
             continue
         pos = tuple(a["position"])
         if activity == "sweep":
-            path = ctx.paths[a["id"]]
-            w = a.get("waypoint", 0)
-            left = n
-            while left > 0 and w < len(path):
-                d = max(abs(path[w][0] - pos[0]), abs(path[w][1] - pos[1]))
-                t = min(max(d, 1), left)  # standing on the waypoint still spends one step
-                pos = toward(pos, path[w], t)
+            path = paths[a["id"]]
+            w, left, end = a.get("waypoint", 0), n, len(path)
+            while left > 0 and w < end:
+                goal = path[w]
+                # standing on the waypoint still spends one step
+                t = min(max(abs(goal[0] - pos[0]), abs(goal[1] - pos[1]), 1), left)
+                pos = toward(pos, goal, t)
                 left -= t
-                while w < len(path) and pos == path[w]:
+                while w < end and pos == path[w]:
                     w += 1
             a["waypoint"] = w
         elif activity == "return_to_sweep":
