@@ -403,7 +403,7 @@ class SceneDeriver:
             self._keyframes += 1
             kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in self.state["agents"]} if self.state else {}
             dropped = list(self.state.get("_dropped", [])) if self.state else []
-            self.state = orjson.loads(orjson.dumps(record))  # a deep copy, faster
+            self.state = _copy_keyframe(record)
             for a in self.state["agents"]:
                 a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
             if dropped:
@@ -427,6 +427,18 @@ class SceneDeriver:
         if self.ctx is not None and self.at == step:
             out += self._emit(step)
         return out
+
+
+def _copy_keyframe(record: dict) -> dict:
+    """R1262: the live state's own copy of a keyframe: the record, its agents, their modules and its
+    objects are new dicts (traces/state.py rebinds positions and other fields, never changes a list in
+    place); a keyframe of another shape is deep-copied."""
+    try:
+        agents = [dict(a, modules=dict(a["modules"])) for a in record["agents"]]
+        state = dict(record, agents=agents, objects=[dict(o) for o in record["objects"]])
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return orjson.loads(orjson.dumps(record))
+    return state
 
 
 def get_log_record(topic: str, step: int, record: dict) -> dict | None:
