@@ -22,7 +22,7 @@ import time
 
 from ..refimpl.engine import RunOptions, run_scenario
 from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
-from ..spec.events import TOPIC_SUMMARY, ListSink
+from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import generate_scenario
 from ..runner import paused_gc
@@ -70,6 +70,8 @@ def main(argv: list[str]) -> None:
                 sink = make_sink()
                 with paused_gc():  # R1956: as execute_run runs both engines
                     last[engine, label] = (run(s, o, sink), sink)
+                if hasattr(sink, "close"):  # a trace is finished in the timing, as record_run finishes it
+                    sink.close()
             return once
 
         for label, make_sink in (("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))):
@@ -93,7 +95,8 @@ def main(argv: list[str]) -> None:
 
 
 def writer_factory(s, o: RunOptions, tmp: str):
-    """A maker of closed-on-run TraceWriter sinks recording ``s`` (the writer's close is part of the time)."""
+    """A maker of TraceWriter sinks recording ``s``, what ``record_run`` gives an engine (the caller
+    closes each after its run, in the timing)."""
     from ..recording import build_run_config
     from ..runner import RunRequest
     from ..spec.scenario import scenario_to_json
@@ -102,17 +105,11 @@ def writer_factory(s, o: RunOptions, tmp: str):
     counter = [0]
     scenario_json = scenario_to_json(s)
 
-    class _Recorded(TraceWriter):
-        def emit(self, topic, step, record):
-            super().emit(topic, step, record)
-            if topic == TOPIC_SUMMARY:  # the summary is the run's last event: finish the file in the timing
-                self.close()
-
     def make():
         counter[0] += 1
         path = os.path.join(tmp, f"{counter[0] % 4}.mcap")
-        return _Recorded(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
-                         keyframe_interval=o.keyframe_interval)
+        return TraceWriter(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
+                           keyframe_interval=o.keyframe_interval)
     return make
 
 
