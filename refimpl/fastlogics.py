@@ -29,7 +29,7 @@ from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
-           "compute_sweep_arrivals", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
+           "compute_sweep_arrivals", "compute_execution", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
 
 
 
@@ -47,8 +47,9 @@ def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> 
     """
     if moves != 8:
         return _get_position_after(position, target, k, moves)  # R107
-    dx, dy = target[0] - position[0], target[1] - position[1]
-    return (position[0] + _sign(dx) * min(k, abs(dx)), position[1] + _sign(dy) * min(k, abs(dy)))
+    # each coordinate moves by its sign, at most k steps: the difference clamped to [-k, k]
+    return (position[0] + max(-k, min(k, target[0] - position[0])),
+            position[1] + max(-k, min(k, target[1] - position[1])))
 
 
 def compute_sweep_arrivals(base: Cell, path: list[Cell], moves: int = 8) -> list[int]:
@@ -152,6 +153,36 @@ def process_sense_plan(a: Agent, progress: int) -> None:
     m["sensed"] = sorted(k for k in sensed if k in m["unfound"]) if sensed else []
 
 
+def compute_execution(schedule: list, free: list[int], loc: list, moves: int = 8,
+                      arrival: dict | None = None) -> None:
+    """R1964: carry out ``schedule`` from each agent's free step and cell, updating both in place.
+
+    In schedule order each object is lifted in the step its last carrier arrives (R803: an agent
+    departs in the step it is free and arrives ``d`` steps later, R102) and delivered one carry
+    later (R804); its carriers are then free there.  ``arrival`` maps an agent already on its way
+    to (or waiting at) its next object to that object's key and its arrival step.
+
+    >>> free, loc = [0, 0], [(0, 0), (3, 0)]
+    >>> compute_execution([((1, 0, 1, 5, 2), (0, 1), 0, 0)], free, loc)
+    >>> free, loc
+    ([7, 7], [(1, 5), (1, 5)])
+    """
+    arrival = dict(arrival or {})
+    for key, who, _, _ in schedule:
+        cell = (key[0], key[1])
+        lift = 0
+        for j in who:
+            at = arrival.pop(j, None)
+            if at is not None and at[0] != key:
+                raise InterpreterBug(f"fast engine: agent {j} is on its way to another object than {key}")
+            t = at[1] if at is not None else free[j] + get_distance(loc[j], cell, moves)
+            lift = max(lift, t)
+        dest = (key[2], key[3])
+        finish = lift + get_distance(cell, dest, moves)
+        for j in who:
+            free[j], loc[j] = finish, dest
+
+
 #: The message kinds CCP sends (R501, R701-R705).
 CCP_MESSAGE_KINDS = ("found", "search_done", "select")
 
@@ -188,17 +219,25 @@ class FastCCPLogic(CCPLogic):
         return msg.kind == "search_done"
 
     def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
-        """R1954: file a ``found`` or ``search_done`` into every recipient's table at once, as
+        """R1954: file a ``found``, ``search_done`` or ``select`` into every recipient's table at once, as
         file_message would one by one (a ``search_done`` recipient joins ``hot``, R1902); False for
         other kinds, or when a subclass files its own way."""
         if type(self).file_message is not FastCCPLogic.file_message:
             return False
+        return self._file_broadcast(msg, hot)
+
+    def _file_broadcast(self, msg: Message, hot: set[int]) -> bool:
         agents = self.engine.agents
         p = msg.payload
         if msg.kind == "found":
             key = p["object"]
             for r in msg.recipients:
                 agents[r].mem["known"].add(key)
+            return True
+        if msg.kind == "select":  # R705: into the ballot of its round
+            k, entry = p["round"], (msg.sender, p["object"])
+            for r in msg.recipients:
+                agents[r].mem["ballots"].setdefault(k, []).append(entry)
             return True
         if msg.kind == "search_done":
             entry, sender = (p["step"], p["position"]), msg.sender
@@ -316,6 +355,10 @@ class FastCCPLogic(CCPLogic):
                 "makespan": g.makespan,
             })
 
+    def get_round_step(self):
+        """R1907: the engine tries :meth:`process_round_step` first at every interesting step (CCP only)."""
+        return self.process_round_step if self.engine.round_row is not None else None
+
     def process_round_step(self, due: list[int]) -> bool:
         """R1907: a step in which every agent closes the same non-final round; False if it is not one.
 
@@ -424,6 +467,84 @@ class FastCCPLogic(CCPLogic):
             heapq.heappush(e.wake_heap, (t, a.id))
         e.step_no = t - lat + 1
 
+    def process_execution(self) -> bool:
+        """R1964: without a sink, once coordination is over for every agent, the rest of the run in closed form.
+
+        Called after each sparse step; True once it need not be asked again (done, or not applicable:
+        then the engine steps on as before).  From each agent's motion at the end of the step (its
+        current object and when it arrives there, or when it delivers the object it carries), the
+        remaining objects are carried out in schedule order by :func:`compute_execution`.
+        """
+        e = self.engine
+        agents = e.agents
+        for a in agents:
+            if a.modules["comm"] != "SCHEDULED":
+                return False
+        if e.pending:
+            return True
+        s, moves = e.step_no - 1, e.scenario.moves
+        schedule = agents[0].mem["schedule"]
+        remaining = [x for x in schedule if not e.object_by_key[x[0]].lifted]
+        expected: dict[int, list] = {j: [] for j in range(self.n)}
+        for key, who, _, _ in remaining:
+            for j in who:
+                expected[j].append(key)
+        free, loc, arrival = [s] * self.n, [None] * self.n, {}
+        for j, a in enumerate(agents):
+            m, motion = a.mem, a.modules["motion"]
+            if m["schedule"] != schedule:
+                return True
+            if motion in e.motion_final:
+                if expected[j]:
+                    return True
+                continue
+            tasks, i = m["tasks"], m["task_index"]
+            if i >= len(tasks) or a.target != tasks[i]:
+                return True
+            seg = e.segment[j]
+            key = a.target
+            if motion == "MOVING" and seg[0] == "line":  # lifted: delivered on arrival (R804)
+                free[j], loc[j] = seg[1] + get_distance(seg[2], seg[3], moves), (key[2], key[3])
+                i += 1
+            elif motion == "HELPING" and seg[0] == "line":  # arrives at its object (R802)
+                arrival[j] = (key, seg[1] + get_distance(seg[2], seg[3], moves))
+            elif motion == "WAITING":  # arrived by now (R803)
+                arrival[j] = (key, s)
+            else:
+                return True
+            if tasks[i:] != expected[j]:
+                return True
+        if any(all(arrival.get(j, (None,))[0] == key and arrival[j][1] <= s for j in who)
+               for key, who, _, _ in remaining):
+            return True  # an object all of whose carriers wait would have been lifted (R803)
+        running = [j for j, a in enumerate(agents) if a.modules["motion"] not in e.motion_final]
+        if not running:
+            return True
+        compute_execution(remaining, free, loc, moves, arrival)
+        last = max(free[j] for j in running)
+        if last > e.budget:  # the budget ends the run during the execution: it is stepped
+            return True
+        for j, a in enumerate(agents):
+            m = a.mem
+            if a.modules["motion"] not in e.motion_final:
+                a.finish_step = free[j]
+                a.modules["motion"] = "FINISH"
+                a.target = None
+                m["task_index"] = len(m["tasks"])
+                a.position = loc[j]
+                e.segment[j] = ("still", loc[j])
+            e.wake_at[j] = INF
+        for key, _, _, _ in schedule:
+            obj = e.object_by_key[key]
+            obj.lifted = obj.moved = obj.delivered = True
+            obj.position = (key[2], key[3])
+            e.committed[key] = 0
+        e.wake_heap.clear()
+        e.by_target.clear()
+        e.carrier_of.clear()
+        e.step_no = last + 1
+        return True
+
     # -- carrier counts: who must look again (R1902) -------------------------------------------
     def action_take_next_object(self, a: Agent) -> None:
         super().action_take_next_object(a)
@@ -434,9 +555,13 @@ class FastCCPLogic(CCPLogic):
         self._touch_waiting(a.target)
 
     def _touch_waiting(self, key: ObjectKey) -> None:
-        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents)."""
-        agents = self.engine.agents
-        for j in self.engine.by_target.get(key, ()):
+        """R1902: only an agent WAITING for ``key`` reads its carrier count (enough_agents), and only a
+        count that reaches the object's need can enable it (R1967)."""
+        e = self.engine
+        if e.committed.get(key, 0) < e.object_by_key[key].agents_needed:
+            return
+        agents = e.agents
+        for j in e.by_target.get(key, ()):
             if agents[j].modules["motion"] == "WAITING":
                 self.engine.touch(j)
 
@@ -555,8 +680,26 @@ class FastHCPLogic(HCPLogic):
             return motion == "BACKOFF"
         return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
 
+    def detect_deadlock(self) -> dict | None:
+        """R1335 exactly as the reference; the last active agent found is looked at first (R1954)."""
+        e = self.engine
+        if e.pending or e.step_no == 0:
+            return None
+        a = e.agents[self.__dict__.get("active_hint", 0)]
+        if a.modules["motion"] != "FINISH" and self.is_active(a):
+            return None
+        for a in e.agents:
+            if a.modules["motion"] != "FINISH" and self.is_active(a):
+                self.active_hint = a.id
+                return None
+        return super().detect_deadlock()
+
     def _touch_waiting(self, key: ObjectKey) -> None:
-        for x in self.engine.agents:
+        """R1902, R1967: the agents WAITING for ``key``, when its carrier count reaches the object's need."""
+        e = self.engine
+        if e.committed.get(key, 0) < e.object_by_key[key].agents_needed:
+            return
+        for x in e.agents:
             if x.target == key and x.modules["motion"] == "WAITING":
                 self.engine.touch(x.id)
 
@@ -589,8 +732,10 @@ class FastHCPLogic(HCPLogic):
 
     def is_comm_enabled(self, a: Agent) -> bool:
         """R1908: whether a row of the agent's comm module could fire now (events and guards are pure)."""
-        return any(event(a) and (guard is None or guard(a))
-                   for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]])
+        for _, event, guard, _, _ in self.engine.fast_tables["comm"][a.modules["comm"]]:
+            if event(a) and (guard is None or guard(a)):
+                return True
+        return False
 
     def compute_wake(self, a: Agent, now: int) -> float:
         """R1908: HCP's wake-ups: a follow-up step after a settle firing, timers, sensing, arrivals."""
@@ -612,9 +757,8 @@ class FastHCPLogic(HCPLogic):
                 w = now + plan[i][0] - prog
             if a.waypoint < len(a.path):
                 w = min(w, now + e.arrivals[a.id][-1] - prog)
-        elif motion in ("RETURNING", "HELPING", "MOVING"):
-            act = e.activity_of[motion]
-            w = e.get_arrival(a, self.get_motion_target(a, act), now)
+        elif motion in ("RETURNING", "HELPING", "MOVING"):  # the move phase just set its segment's target
+            w = e.get_arrival(a, e.segment[a.id][3], now)
         elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
             w = m["backoff_until"]
         if mods["comm"] == "REQUESTING":

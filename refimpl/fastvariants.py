@@ -24,9 +24,12 @@ from collections import deque
 
 from ..spec.coordination import Assignment
 from ..spec.errors import InterpreterBug
+from ..spec.events import TOPIC_DECISION, TOPIC_FSA
 from ..spec.variants import COORDINATOR
 from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
+from ..spec.world import get_distance
+from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
 from .fastlogics import FastCCPLogic, _SharedRounds
 
@@ -77,6 +80,68 @@ class FastCoordinatorLogic(FastCCPLogic, CoordinatorLogic):
         m["result_at"] = m["decide_at"] = None
         if self.guard_objects_remain(a):
             self._select_and_broadcast(a)
+
+    def get_round_step(self):
+        """R1965: without a sink over the perfect channel, lockstep rounds are jumped over."""
+        e = self.engine
+        return self.skip_quiet_rounds if not e.recording and type(e.channel) is PerfectChannel else None
+
+    def skip_quiet_rounds(self, due: list[int]) -> bool:
+        """R1965: at the decision step of a non-final round that every agent awaits in lockstep, jump to
+        the decision step of the last round the budget reaches; False (nothing done) otherwise.
+
+        Lockstep: every agent SELECTING round r with search DONE and motion IDLE, undecided, with no
+        result or selection filed, and nothing in flight but round r's N - 1 selections, due now.
+        Then round k's result step is ``s + (2 (k - r) + 1) x latency`` and round k + 1 is decided one
+        latency later, each round by the group's shared rounds (R1905); only counters move.
+        """
+        e = self.engine
+        s, lat, n = e.step_no, self.latency, self.n
+        msgs = e.pending.get(s)
+        if lat < 1 or n < 2 or msgs is None or len(msgs) != n - 1 or len(e.pending) != 1:
+            return False
+        g = e.agents[0].mem["group"]
+        if g is None:
+            return False
+        r = e.agents[0].mem["round"]
+        if r + 1 >= len(g.keys):
+            return False
+        for a in e.agents:
+            m, mods = a.mem, a.modules
+            if (m["group"] is not g or m["round"] != r or m["decided"] or m["decide_at"] != s
+                    or m["result_at"] != s + lat or m["results"] or m["ballots"] or mods["comm"] != "SELECTING"
+                    or mods["motion"] != "IDLE" or mods["search"] != "DONE"):
+                return False
+        for msg in msgs:
+            if msg.kind != "select" or msg.payload["round"] != r or msg.recipients != (COORDINATOR,):
+                return False
+        r2, t2 = r, s  # round r2 is decided at t2; its result step t2 + lat must be within the budget
+        while r2 + 1 < len(g.keys) and t2 + lat <= e.budget:
+            r2, t2 = r2 + 1, t2 + 2 * lat
+        skipped = r2 - r
+        if not skipped:
+            return False
+        g.close_rounds(r2 - 1)
+        del e.pending[s]
+        # rounds r .. r2-1: N-1 selections delivered, one result sent and delivered to N-1 agents each;
+        # the selections of rounds r+1 .. r2-1 sent (round r2's are sent below)
+        e.messages_delivered += skipped * 2 * (n - 1)
+        extra = skipped + (skipped - 1) * (n - 1)
+        e.messages_sent += extra
+        e.next_message_id += extra
+        e.step_no = t2 - lat
+        sel, keys = g.selections[r2], g.keys
+        for a in e.agents:
+            m = a.mem
+            m.update(round=r2, selection=keys[sel[a.id]], decide_at=t2, result_at=t2 + lat, decided=False)
+            w = t2
+            if a.id != COORDINATOR:
+                e.send(a, "select", {"round": r2, "object": m["selection"]}, recipients=(COORDINATOR,))
+                w = t2 + lat
+            e.wake_at[a.id] = w
+            heapq.heappush(e.wake_heap, (w, a.id))
+        e.step_no = t2 - lat + 1
+        return True
 
     def compute_wake(self, a: Agent, now: int) -> float:
         """R1909: CCP's wake-ups, plus the coordinator's decision step and every agent's result step."""
@@ -156,13 +221,110 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         m = a.mem
         g: _SharedRounds = m["group"]
         state = m["replica"]
+        final = g.__dict__.get("final")
+        if final is None:  # computed once per group: every replica of the group ends the same (R1905)
+            final = g.final = (g.cost.tolist(), list(zip(g.ax.tolist(), g.ay.tolist())),
+                               [Assignment(opt, agents, start, finish) for _, opt, _, agents, start, finish in g.rounds])
+        costs, locations, assignments = final
         for j in range(self.n):
-            state.cost[j] = int(g.cost[j])
-            state.location[j] = (int(g.ax[j]), int(g.ay[j]))
-        state.assignments[:] = [Assignment(opt, agents, start, finish)
-                                for _, opt, _, agents, start, finish in g.rounds]
+            state.cost[j] = costs[j]
+            state.location[j] = locations[j]
+        state.assignments[:] = assignments
         state.unscheduled.clear()
         super().action_adopt_batch(a)
+
+    def get_round_step(self):
+        """R1966: the engine tries :meth:`process_round_step` first at every interesting step."""
+        self.round_row = next(t for t in self.engine.protocol.module("comm").outgoing("SELECTING")
+                              if t.event == "round_closed")
+        return self.process_round_step if self.round_row.realizes is None else None
+
+    def is_quiet_at(self, a: Agent, s: int) -> bool:
+        """R1966: whether no row of agent ``a`` but its comm ``round_closed`` can fire in step ``s``.
+
+        Its search neither senses nor ends at ``s`` (R1904), its motion does not arrive at ``s``
+        and is not DECISION; a WAITING agent stays so unless another agent joins (it arrives).
+        """
+        e = self.engine
+        mods = a.modules
+        if mods["search"] == "SEARCHING":
+            plan, i = a.mem["sense_plan"], a.mem["sense_next"]
+            if (i < len(plan) and plan[i][0] <= s) or e.search_end[a.id] <= s:
+                return False
+        motion = mods["motion"]
+        if motion in ("HELPING", "MOVING"):
+            _, t0, p0, target = e.segment[a.id]
+            return t0 + get_distance(p0, target, e.scenario.moves) > s
+        return motion in ("SWEEPING", "IDLE", "WAITING")
+
+    def process_round_step(self, due: list[int]) -> bool:
+        """R1966: a step in which every agent closes the same non-final round of one batch and nothing
+        else can happen (every agent quiet, only the round's N selections due); False if not one.
+
+        Each agent in id order emits its decision, broadcasts its next selection and fires its comm
+        ``round_closed`` row, as R1907's; then its next wake-up is computed as after any step.
+        """
+        e = self.engine
+        s = e.step_no
+        msgs = e.pending.get(s)
+        n = self.n
+        if not msgs or len(msgs) != n or len(due) != n:
+            return False
+        a0 = e.agents[0].mem
+        g = a0["group"]
+        if g is None or a0["group_replica"] is not a0["replica"]:
+            return False
+        k = a0["round"]
+        kg = k - a0["round_base"]
+        if kg + 1 >= len(g.keys):
+            return False
+        sel = g.selections[kg]
+        for j, (a, msg) in enumerate(zip(e.agents, msgs)):
+            m = a.mem
+            if (msg.sender != j or msg.kind != "select" or m["group"] is not g or m["round"] != k
+                    or m["round_base"] != a0["round_base"] or m["group_replica"] is not m["replica"]
+                    or m["deadline"] != s or a.modules["comm"] != "SELECTING" or m["ballots"]
+                    or msg.payload["round"] != k or msg.payload["object"] != g.keys[sel[j]]
+                    or not self.is_quiet_at(a, s)):
+                return False
+        del e.pending[s]
+        rec = e.recording
+        if not rec and type(e.channel) is PerfectChannel:  # R523's delivery: nothing to record or file
+            e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
+        else:
+            e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
+        ballot, opt, threshold, agents, start, finish = g.get_round(kg)
+        row = self.round_row
+        nxt = g.selections[kg + 1]
+        lat = self.latency
+        if rec:
+            world = e.object_by_key
+            sel_json = [[j, world[key].id] for j, key in ballot]
+            opt_id = world[g.keys[opt]].id
+        for a in e.agents:
+            m = a.mem
+            if rec:
+                e.sink.emit(TOPIC_DECISION, s, {
+                    "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
+                    "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
+                    "finish": finish, **self.get_decision_extra(a)})
+            m["round"] = k + 1
+            m["selection"] = g.keys[nxt[a.id]]
+            m["deadline"] = s + lat
+            e.send(a, "select", {"round": k + 1, "object": m["selection"]})
+            if rec:
+                e.sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
+                                           "event": row.event, "to": row.target})
+        wake_at = e.wake_at
+        for a in e.agents:
+            e.materialize(a, s)
+            w = self.compute_wake(a, s)
+            if w != wake_at[a.id]:
+                wake_at[a.id] = w
+                if w != INF:
+                    heapq.heappush(e.wake_heap, (w, a.id))
+        e.step_no = s + 1
+        return True
 
     def file_message(self, a: Agent, msg: Message) -> bool:
         """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run if a batch is due."""
@@ -172,6 +334,23 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             heapq.heappush(a.mem["unripe"], (msg.sent_at, msg.payload["object"]))
             return a.modules["comm"] == "LISTENING" and self.event_batch_due(a)
         return enables
+
+    def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
+        """R1912, R1954: a ``found`` filed for every recipient at once (each LISTENING recipient for
+        which a batch is then due joins ``hot``); the other kinds as CCP's."""
+        if msg.kind != "found":
+            return self._file_broadcast(msg, hot)
+        agents = self.engine.agents
+        key, t = msg.payload["object"], msg.sent_at
+        for r in msg.recipients:
+            a = agents[r]
+            m = a.mem
+            m["known"].add(key)
+            m["announced"][key] = t
+            heapq.heappush(m["unripe"], (t, key))
+            if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
+                hot.add(r)
+        return True
 
     def action_broadcast_found(self, a: Agent) -> None:
         """R1911: the sender's own objects are announced to it one latency after the broadcast."""

@@ -19,13 +19,15 @@ from typing import Any, Callable
 from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ..spec.world import Area
 
-__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world"]
+__all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world", "make_agent_vector",
+           "make_run_vector"]
 
 
 def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
-              base: tuple[int, int] = (0, 0), partition: tuple[int, int] | None = None):
+              base: tuple[int, int] = (0, 0), partition: tuple[int, int] | None = None, **world: Any):
+    """A generated scenario; ``world`` passes ``moves``, ``start`` and ``sweep`` on (R105, R221, R222)."""
     s = generate_scenario(agents=n, objects=m, seed=seed, nmax=nmax, area=Area(w, h), base=base, sensor_range=r,
-                          latency=lat)
+                          latency=lat, **world)
     if partition is None:
         return s
     data = scenario_to_json(s)
@@ -96,10 +98,15 @@ AGENT_COVERAGE: list[tuple] = [
 
 
 def get_world(s) -> dict:
-    """R1821: what an agent knows a priori of scenario ``s`` (the partition always given, R401)."""
+    """R1821, R1834: what an agent knows a priori of scenario ``s`` (the partition always given, R401;
+    ``moves``, ``start`` and ``sweep`` only when they are not the defaults, as R223)."""
     cols, rows = s.partition_shape
-    return {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
-            "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+    world = {"area": {"width": s.area.width, "height": s.area.height}, "agents": s.agents, "base": list(s.base),
+             "sensor_range": s.sensor_range, "latency": s.latency, "partition": {"cols": cols, "rows": rows}}
+    for name, default in (("moves", 8), ("start", "base"), ("sweep", "long")):
+        if getattr(s, name) != default:
+            world[name] = getattr(s, name)
+    return world
 
 
 def _options(protocol: str, popts: dict, kf: int) -> dict:
@@ -180,27 +187,29 @@ def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
 
 
 def _agent_vectors(first: int) -> list[dict]:
-    from ..refimpl.engine import RunOptions, run_scenario
-    from ..spec.events import ListSink
+    return [make_agent_vector(f"agent/{k:03d}-{name}", desc, rest[0] if rest else "ccp",
+                              rest[1] if len(rest) > 1 else {}, sargs, played, ["R1820", "R1827", "R1874"])
+            for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first)]
 
-    out = []
+
+def make_agent_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: dict, played: list[int],
+                      rules: list[str]) -> dict:
+    """R1820, R1827: one agent vector, its expectations from the reference run of the whole scenario."""
+    from ..refimpl.engine import run_scenario
+    from ..spec.events import ListSink
     from .run_level import get_run_options
 
-    for k, (name, desc, sargs, played, *rest) in enumerate(AGENT_COVERAGE, start=first):
-        protocol = rest[0] if rest else "ccp"
-        popts = rest[1] if len(rest) > 1 else {}
-        s = _scenario(**sargs)
-        sink = ListSink()
-        result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
-        requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
-        out.append({
-            "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
-            "rules": ["R1820", "R1827", "R1874"], "requires": requires, "protocol": protocol,
-            "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
-            "expect": _expect(sink.events, result.summary),
-            **({"protocol_options": dict(popts)} if popts else {}),
-        })
-    return out
+    s = _scenario(**sargs)
+    sink = ListSink()
+    result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
+    requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
+    return {
+        "id": vid, "level": "agent", "kind": "positive", "description": desc,
+        "rules": rules, "requires": requires, "protocol": protocol,
+        "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
+        "expect": _expect(sink.events, result.summary),
+        **({"protocol_options": dict(popts)} if popts else {}),
+    }
 
 
 def _negative_run_vectors(first: int) -> list[dict]:
@@ -523,6 +532,20 @@ def _found_by_another_agent(ev: list) -> list:
     return _edit_first(ev, lambda i, e: e[0] == "object" and e[2]["event"] == "found", edit)
 
 
+def _found_after_its_row(ev: list) -> list:
+    """The first search row that finds objects reported before its ``object found`` records instead of
+    after them (R617: a row's records come before its fsa record), its agent transition with it."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "fsa" and r["module"] == "search" and r["event"] == "object_found":
+            k = i
+            while out[k - 1][0] == "object" and out[k - 1][2]["event"] == "found":
+                k -= 1
+            end = i + 2 if i + 1 < len(out) and out[i + 1][0] == "fsa" and out[i + 1][2]["module"] == "agent" else i + 1
+            return out[:k] + out[i:end] + out[k:i] + out[end:]
+    raise AssertionError("no search row finds an object")
+
+
 def _lift_deferred(ev: list) -> list:
     """The first lift of phase (b) (an enough_agents row right after its agent's reach) moved, with its
     agent transition, to the end of the step's settle phase (as if the agent had not counted itself)."""
@@ -632,7 +655,10 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                   "joined (itself counted) lifts only in the settle phase", _lift_deferred, None)]),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
                  ("settle-whole-pass", "R606", "the settle phase goes on to a higher agent while a lower one can "
-                  "lift, instead of restarting from the lowest id", _settle_whole_pass, None)])]
+                  "lift, instead of restarting from the lowest id", _settle_whole_pass, None)]),
+             ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), [
+                 ("found-after-its-row", "R617", "a search row's object found records reported after the row's "
+                  "fsa record instead of before it (CONFORMANCE R1836)", _found_after_its_row, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
