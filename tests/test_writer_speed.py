@@ -141,3 +141,30 @@ def test_R1224_negative_control_a_live_state_sharing_the_keyframe_is_caught(tmp_
     monkeypatch.setattr(foxglove_mod, "_copy_keyframe", lambda record: dict(record))
     _write(tmp_path / "shared.mcap", request, events)
     assert events != before
+
+
+def test_R1215_state_functions_take_a_context_of_another_shape(runs):
+    """R1215: process_step_events / process_move_phase(s) give the same states with a plain context
+    (the run-level validator's: protocol, motion, scenario, paths, objects) as with _Context's memos."""
+    from types import SimpleNamespace
+
+    from ostlab.traces.state import _Context, process_move_phase, process_move_phases, process_step_events
+
+    request, events = runs[1]  # HCP
+    s = request.scenario
+    rich = _Context(run_config=build_run_config(request), scenario_json=scenario_to_json(s))
+    plain = SimpleNamespace(protocol=rich.protocol, motion=rich.motion, scenario=s, paths=s.sweep_paths,
+                            objects={o.id: o for o in s.objects}, crash_at={})
+    first = next(r for t, _, r in events if t == "keyframe")
+    states = {id(c): copy.deepcopy(first) for c in (rich, plain)}
+    by_step: dict[int, list] = {}
+    for t, step, r in events:
+        if t != "keyframe":
+            by_step.setdefault(step, []).append((t, r))
+    for step in range(0, 60):
+        for c in (rich, plain):
+            process_step_events(states[id(c)], by_step.get(step, []), c)
+            process_move_phase(states[id(c)], c)
+            process_move_phases(states[id(c)], c, step % 3)
+        assert states[id(rich)] == states[id(plain)]
+    assert states[id(rich)] != first

@@ -64,6 +64,18 @@ class _Context:
                 _process_crash(state, a, objects)
 
 
+def _get_activities(ctx) -> dict:
+    """R604: motion state -> activity (a context of another shape than _Context gets it from its tables)."""
+    activities = getattr(ctx, "activities", None)
+    return dict(ctx.motion.activities) if activities is None else activities
+
+
+def _get_global_state_of(ctx) -> Callable[[str, str, str], str]:
+    """R605: the context's global-state function (remembered per module triple by _Context)."""
+    get = getattr(ctx, "get_global_state", None)
+    return get if get is not None else (lambda s, c, m: compute_global_state(ctx.protocol, s, c, m))
+
+
 def _get_objects_index(state: dict) -> dict:
     """The state's objects by id (kept while the objects list is the same list)."""
     idx = state.get("_oidx")
@@ -97,7 +109,7 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
             elif rec["event"] == "delivered":
                 o["status"] = "delivered"
                 o["position"] = list(rec["position"])
-    get_global_state = ctx.get_global_state
+    get_global_state = _get_global_state_of(ctx)
     for a in state["agents"]:
         m = a["modules"]
         a["state"] = get_global_state(m["search"], m["comm"], m["motion"])
@@ -152,7 +164,7 @@ def _process_moves(state: dict, ctx: _Context, n: int,
     """R606 (d), R1215: ``n`` move phases with the activities fixed; ``toward(pos, goal, k)`` is where
     ``k <= n`` steps toward ``goal`` lead (``n = 1``: one step under the scenario's metric)."""
     objects = _get_objects_index(state)
-    activities, paths, dropped = ctx.activities, ctx.paths, state.get("_dropped")
+    activities, paths, dropped = _get_activities(ctx), ctx.paths, state.get("_dropped")
     for a in state["agents"]:
         activity = activities.get(a["modules"]["motion"])
         if activity is None or a.get("_down") or (dropped and _is_still(state, a)):
@@ -207,7 +219,8 @@ def get_view(state: dict, with_down: bool = False) -> dict:
 
 def _needs_history(state: dict, ctx: "_Context") -> bool:
     """Whether some agent's activity needs memory a keyframe does not hold (a suspended sweep)."""
-    return any(ctx.activities.get(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
+    activities = _get_activities(ctx)
+    return any(activities.get(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
                for a in state["agents"])
 
 
