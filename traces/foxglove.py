@@ -99,6 +99,18 @@ def _entity(step: int, eid: str, *, cubes=_EMPTY, spheres=_EMPTY, lines=_EMPTY, 
             "lines": lines, "triangles": _EMPTY, "texts": texts, "models": _EMPTY}
 
 
+def _object_entity(step: int, ident, position, status: str, n: int, dest, ts: dict | None) -> dict:
+    """R1260: an object's entity: a cube of height n coloured by status and, when ``dest`` is given
+    (a waiting or carried object), a flat grey cube at its destination."""
+    x, y = position
+    cubes = [_cube(x, y, n / 2, 3, 3, n, OBJECT_COLORS.get(status, GREY))]
+    if dest is not None:
+        dx, dy = dest
+        cubes.append(_cube(dx, dy, 0.05, 3, 3, 0.1, GREY))
+    return _entity(step, f"object/{ident}", cubes=cubes, timestamp=ts,
+                   meta=[("status", status), ("agents_needed", str(n))])
+
+
 def _deletion(step: int) -> dict:
     """R1260: a message replaces its topic's whole picture: delete every entity of the topic first."""
     return {"timestamp": get_timestamp(step), "type": 1, "id": ""}
@@ -108,13 +120,13 @@ _SORTED = orjson.OPT_SORT_KEYS
 
 
 class _Template:
-    """R1260 (speed): an entity's canonical JSON with slots, filled by bytes formatting.
+    """R1222: an entity's canonical JSON with slots, filled by bytes formatting.
 
     ``build(*slots)`` is called once with a marker string per slot; the encoding is cut at the
     markers: a marker standing alone as a JSON value becomes a number slot, one inside a string
     becomes part of that string.  ``fill(values)`` gives, for values the callers pass (ints, or
     bytes needing no JSON escape), exactly the bytes ``orjson.dumps(build(*values), option=_SORTED)``
-    would (tests/test_traces_foxglove.py compares them).
+    would (tests/test_writer_speed.py compares them).
     """
 
     __slots__ = ("fmt", "pick")
@@ -167,12 +179,12 @@ class SceneDeriver:
         self._agent_cache: dict = {}
         self._carried_cache: dict = {}
         self._object_cache: dict = {}
-        self._agent_templates: dict = {}
+        self._agent_templates: dict = {}  # R1222: (state, crashed) -> _Template
+        self._object_templates: dict = {}  # R1222: (status, agents needed, destination shown) -> _Template
         self._area_template: _Template | None = None
         self._object_events = 0  # object events applied to the live state (statuses change only there)
         self._keyframes = 0
         self._carried_at = None
-        self._templates: dict = {}  # what an entity's bytes depend on besides its slots -> _Template
 
     # -- entities --------------------------------------------------------------------------
     def _area(self, step: int) -> dict:
@@ -192,14 +204,8 @@ class SceneDeriver:
         return _entity(step, "area", lines=[line], cubes=[base], texts=texts, meta=[("size", f"{w}x{h}")])
 
     def _object(self, step: int, o: dict, ts: dict | None = None) -> dict:
-        x, y = o["position"]
-        n = self.need.get(o["id"], 1)
-        cubes = [_cube(x, y, n / 2, 3, 3, n, OBJECT_COLORS.get(o["status"], GREY))]
-        if o["status"] != "delivered" and o["id"] in self.dest:
-            dx, dy = self.dest[o["id"]]
-            cubes.append(_cube(dx, dy, 0.05, 3, 3, 0.1, GREY))
-        return _entity(step, f"object/{o['id']}", cubes=cubes, timestamp=ts,
-                       meta=[("status", o["status"]), ("agents_needed", str(n))])
+        dest = self.dest.get(o["id"]) if o["status"] != "delivered" else None
+        return _object_entity(step, o["id"], o["position"], o["status"], self.need.get(o["id"], 1), dest, ts)
 
     def _agent(self, step: int, a: dict, down: bool = False, ts: dict | None = None) -> dict:
         x, y = a["position"]
@@ -208,12 +214,6 @@ class SceneDeriver:
         label = f"{a['id']} {state}"
         return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)], timestamp=ts,
                        meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
-
-    def _template(self, key: tuple, build, kinds: str) -> _Template:
-        t = self._templates.get(key)
-        if t is None:
-            t = self._templates[key] = _Template(build, kinds)
-        return t
 
     def _agent_bytes(self, step: int, a: dict, down: bool, sec: int, nsec: int) -> bytes:
         """R1260: :meth:`_agent`'s canonical JSON, from a template per (state, crashed)."""
@@ -235,20 +235,12 @@ class SceneDeriver:
             n, dest = self.need.get(ident, 1), self.dest.get(ident)
             shown = status != "delivered" and dest is not None
             if not shown or (type(dest[0]) is int and type(dest[1]) is int):
-                def build(i, x, y, s, ns, dx, dy):
-                    saved = self.need.get(i), self.dest.get(i)
-                    self.need[i] = n
-                    if shown:
-                        self.dest[i] = (dx, dy)
-                    try:
-                        return self._object(step, {"id": i, "position": [x, y], "status": status}, {"sec": s, "nsec": ns})
-                    finally:
-                        for table, v in zip((self.need, self.dest), saved):
-                            if v is None:
-                                table.pop(i, None)
-                            else:
-                                table[i] = v
-                t = self._template(("o", status, n, shown), build, "ddddddd")
+                t = self._object_templates.get((status, n, shown))
+                if t is None:
+                    t = self._object_templates[(status, n, shown)] = _Template(
+                        lambda i, x, y, s, ns, dx, dy: _object_entity(step, i, (x, y), status, n,
+                                                                      (dx, dy) if shown else None,
+                                                                      {"sec": s, "nsec": ns}), "ddddddd")
                 return t.fill((ident, x, y, sec, nsec) + (tuple(dest) if shown else (0, 0)))
         return orjson.dumps(self._object(step, o, {"sec": sec, "nsec": nsec}), option=_SORTED)
 
