@@ -48,8 +48,9 @@ def get_position_after(position: Cell, target: Cell, k: int, moves: int = 8) -> 
     if moves != 8:
         return _get_position_after(position, target, k, moves)  # R107
     # each coordinate moves by its sign, at most k steps: the difference clamped to [-k, k]
-    return (position[0] + max(-k, min(k, target[0] - position[0])),
-            position[1] + max(-k, min(k, target[1] - position[1])))
+    dx, dy = target[0] - position[0], target[1] - position[1]
+    return (position[0] + (k if dx > k else -k if dx < -k else dx),
+            position[1] + (k if dy > k else -k if dy < -k else dy))
 
 
 def compute_sweep_arrivals(base: Cell, path: list[Cell], moves: int = 8) -> list[int]:
@@ -757,8 +758,10 @@ class FastHCPLogic(HCPLogic):
                 w = now + plan[i][0] - prog
             if a.waypoint < len(a.path):
                 w = min(w, now + e.arrivals[a.id][-1] - prog)
-        elif motion in ("RETURNING", "HELPING", "MOVING"):  # the move phase just set its segment's target
-            w = e.get_arrival(a, e.segment[a.id][3], now)
+        elif motion in ("RETURNING", "HELPING", "MOVING"):
+            seg = e.segment[a.id]  # a straight line toward its target (R1904), unless it stands (R1916)
+            target = seg[3] if seg[0] == "line" else self.get_motion_target(a, e.activity_of[motion])
+            w = e.get_arrival(a, target, now)
         elif motion == "BACKOFF" and self.scheme == "timeout" and m["backoff_until"] is not None:
             w = m["backoff_until"]
         if mods["comm"] == "REQUESTING":
