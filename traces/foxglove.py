@@ -13,6 +13,9 @@ Coordinates: cell ``(x, y)`` is the point ``(x, y, 0)`` in frame ``map``.
 
 from __future__ import annotations
 
+import operator
+import re
+
 import orjson
 
 from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY
@@ -96,9 +99,53 @@ def _entity(step: int, eid: str, *, cubes=_EMPTY, spheres=_EMPTY, lines=_EMPTY, 
             "lines": lines, "triangles": _EMPTY, "texts": texts, "models": _EMPTY}
 
 
+def _object_entity(step: int, ident, position, status: str, n: int, dest, ts: dict | None) -> dict:
+    """R1260: an object's entity: a cube of height n coloured by status and, when ``dest`` is given
+    (a waiting or carried object), a flat grey cube at its destination."""
+    x, y = position
+    cubes = [_cube(x, y, n / 2, 3, 3, n, OBJECT_COLORS.get(status, GREY))]
+    if dest is not None:
+        dx, dy = dest
+        cubes.append(_cube(dx, dy, 0.05, 3, 3, 0.1, GREY))
+    return _entity(step, f"object/{ident}", cubes=cubes, timestamp=ts,
+                   meta=[("status", status), ("agents_needed", str(n))])
+
+
 def _deletion(step: int) -> dict:
     """R1260: a message replaces its topic's whole picture: delete every entity of the topic first."""
     return {"timestamp": get_timestamp(step), "type": 1, "id": ""}
+
+
+_SORTED = orjson.OPT_SORT_KEYS
+
+
+class _Template:
+    """R1222: an entity's canonical JSON with slots, filled by bytes formatting.
+
+    ``build(*slots)`` is called once with a marker string per slot; the encoding is cut at the
+    markers: a marker standing alone as a JSON value becomes a number slot, one inside a string
+    becomes part of that string.  ``fill(values)`` gives, for values the callers pass (ints, or
+    bytes needing no JSON escape), exactly the bytes ``orjson.dumps(build(*values), option=_SORTED)``
+    would (tests/test_writer_speed.py compares them).
+    """
+
+    __slots__ = ("fmt", "pick")
+
+    def __init__(self, build, kinds: str):
+        marks = [f"zq{k}qz" for k in range(len(kinds))]
+        data = orjson.dumps(build(*marks), option=_SORTED)
+        rx = re.compile(b"|".join(b'"%s"|%s' % (m.encode(), m.encode()) for m in marks))
+        found = rx.findall(data)
+        parts, order = rx.split(data), [int(m.strip(b'"')[2:-2]) for m in found]
+        pieces = []
+        for part, m, k in zip(parts, found, order):
+            slot = b"%d" if kinds[k] == "d" else b'"%s"' if m.startswith(b'"') else b"%s"
+            pieces += [part.replace(b"%", b"%%"), slot]
+        self.fmt = b"".join(pieces) + parts[-1].replace(b"%", b"%%")
+        self.pick = operator.itemgetter(*order) if len(order) > 1 else (lambda v, _k=order[0]: (v[_k],))
+
+    def fill(self, values: tuple) -> bytes:
+        return self.fmt % self.pick(values)
 
 
 class SceneDeriver:
@@ -127,7 +174,14 @@ class SceneDeriver:
         self.sent_agents = None
         self.sent_objects = None
         self.sent_counts = None
-        self._cache: dict = {}  # (kind, id) -> (content key, entity): unchanged entities are reused
+        # id -> (content key, entity bytes) of agents, carried objects and objects at rest: an unchanged
+        # entity is reused (R1260: its timestamp is when its content last changed)
+        self._agent_cache: dict = {}
+        self._carried_cache: dict = {}
+        self._object_cache: dict = {}
+        self._agent_templates: dict = {}  # R1222: (state, crashed) -> _Template
+        self._object_templates: dict = {}  # R1222: (status, agents needed, destination shown) -> _Template
+        self._area_template: _Template | None = None
         self._object_events = 0  # object events applied to the live state (statuses change only there)
         self._keyframes = 0
         self._carried_at = None
@@ -150,14 +204,8 @@ class SceneDeriver:
         return _entity(step, "area", lines=[line], cubes=[base], texts=texts, meta=[("size", f"{w}x{h}")])
 
     def _object(self, step: int, o: dict, ts: dict | None = None) -> dict:
-        x, y = o["position"]
-        n = self.need.get(o["id"], 1)
-        cubes = [_cube(x, y, n / 2, 3, 3, n, OBJECT_COLORS.get(o["status"], GREY))]
-        if o["status"] != "delivered" and o["id"] in self.dest:
-            dx, dy = self.dest[o["id"]]
-            cubes.append(_cube(dx, dy, 0.05, 3, 3, 0.1, GREY))
-        return _entity(step, f"object/{o['id']}", cubes=cubes, timestamp=ts,
-                       meta=[("status", o["status"]), ("agents_needed", str(n))])
+        dest = self.dest.get(o["id"]) if o["status"] != "delivered" else None
+        return _object_entity(step, o["id"], o["position"], o["status"], self.need.get(o["id"], 1), dest, ts)
 
     def _agent(self, step: int, a: dict, down: bool = False, ts: dict | None = None) -> dict:
         x, y = a["position"]
@@ -167,30 +215,64 @@ class SceneDeriver:
         return _entity(step, f"agent/{a['id']}", spheres=[sphere], texts=[_text(x, y, 4, label)], timestamp=ts,
                        meta=[("state", state), ("target", "-" if a.get("target") is None else str(a["target"]))])
 
+    def _agent_bytes(self, step: int, a: dict, down: bool, sec: int, nsec: int) -> bytes:
+        """R1260: :meth:`_agent`'s canonical JSON, from a template per (state, crashed)."""
+        ident, (x, y), target = a["id"], a["position"], a.get("target")
+        if type(ident) is int and type(x) is int and type(y) is int and (target is None or type(target) is int):
+            state = a["state"]
+            t = self._agent_templates.get((state, down))
+            if t is None:
+                t = self._agent_templates[(state, down)] = _Template(lambda i, x, y, s, n, tg: self._agent(
+                    step, {"id": i, "position": [x, y], "state": state, "target": tg}, down, {"sec": s, "nsec": n}),
+                    "ddddds")
+            return t.fmt % t.pick((ident, x, y, sec, nsec, b"-" if target is None else b"%d" % target))
+        return orjson.dumps(self._agent(step, a, down, {"sec": sec, "nsec": nsec}), option=_SORTED)
+
+    def _object_bytes(self, step: int, o: dict, sec: int, nsec: int) -> bytes:
+        """R1260: :meth:`_object`'s canonical JSON, from a template per (status, agents needed, destination)."""
+        ident, (x, y), status = o["id"], o["position"], o["status"]
+        if type(ident) is int and type(x) is int and type(y) is int:
+            n, dest = self.need.get(ident, 1), self.dest.get(ident)
+            shown = status != "delivered" and dest is not None
+            if not shown or (type(dest[0]) is int and type(dest[1]) is int):
+                t = self._object_templates.get((status, n, shown))
+                if t is None:
+                    t = self._object_templates[(status, n, shown)] = _Template(
+                        lambda i, x, y, s, ns, dx, dy: _object_entity(step, i, (x, y), status, n,
+                                                                      (dx, dy) if shown else None,
+                                                                      {"sec": s, "nsec": ns}), "ddddddd")
+                return t.fill((ident, x, y, sec, nsec) + (tuple(dest) if shown else (0, 0)))
+        return orjson.dumps(self._object(step, o, {"sec": sec, "nsec": nsec}), option=_SORTED)
+
     # -- whole pictures (R1260) ------------------------------------------------------------
-    def _cached(self, kind: str, ident: int, key: tuple, build) -> bytes:
-        """An entity's canonical JSON, rebuilt only when its content ``key`` changes."""
-        hit = self._cache.get((kind, ident))
-        if hit is None or hit[0] != key:
-            hit = self._cache[(kind, ident)] = (key, orjson.dumps(build(), option=orjson.OPT_SORT_KEYS))
-        return hit[1]
+    _HEAD = _Template(lambda s, n: {"deletions": [_deletion(0) | {"timestamp": {"sec": s, "nsec": n}}],
+                                    "entities": "zq9qz"}, "dd")
 
-    @staticmethod
-    def _picture(topic: str, step: int, entities: list[bytes]) -> tuple:
+    @classmethod
+    def _picture(cls, topic: str, step: int, entities: list[bytes]) -> tuple:
         """R1260: a whole picture as canonical JSON bytes: delete all of the topic's entities, then these."""
-        head = orjson.dumps(_deletion(step), option=orjson.OPT_SORT_KEYS)
-        return (topic, step, b'{"deletions":[' + head + b'],"entities":[' + b",".join(entities) + b"]}")
+        head = cls._HEAD.fill(divmod(step * STEP_NS, 1_000_000_000))
+        return (topic, step, head.replace(b'"zq9qz"', b"[" + b",".join(entities) + b"]"))
 
-    def _agents_update(self, step: int, state: dict) -> tuple:
-        """R1260: every agent, and every carried object (they move with their carriers)."""
-        ts = get_timestamp(step)
+    def _agents_update(self, step: int, state: dict, keys: tuple) -> tuple:
+        """R1260: every agent, and every carried object (they move with their carriers); ``keys`` are
+        :meth:`_agents_key`'s.  An entity is re-encoded only when its content changed (its timestamp
+        is when it last changed)."""
+        sec, nsec = divmod(step * STEP_NS, 1_000_000_000)
         out = []
-        for a in state["agents"]:  # an entity's timestamp is when its content last changed
-            key = (tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
-            out.append(self._cached("a", a["id"], key, lambda: self._agent(step, a, key[2], ts)))
+        cache = self._agent_cache
+        for a, key in zip(state["agents"], keys[0]):
+            hit = cache.get(a["id"])
+            if hit is None or hit[0] != key:
+                hit = cache[a["id"]] = (key, self._agent_bytes(step, a, key[2], sec, nsec))
+            out.append(hit[1])
+        cache = self._carried_cache
         for o in self._carried():
             key = (tuple(o["position"]), o["status"])
-            out.append(self._cached("c", o["id"], key, lambda: self._object(step, o, ts)))
+            hit = cache.get(o["id"])
+            if hit is None or hit[0] != key:
+                hit = cache[o["id"]] = (key, self._object_bytes(step, o, sec, nsec))
+            out.append(hit[1])
         return self._picture(AGENTS_TOPIC, step, out)
 
     def _carried(self) -> list:
@@ -202,12 +284,17 @@ class SceneDeriver:
 
     def _objects_update(self, step: int, state: dict) -> tuple:
         """R1260: every object not being carried (waiting where it lies, delivered at its destination)."""
-        ts = get_timestamp(step)
+        sec, nsec = divmod(step * STEP_NS, 1_000_000_000)
         out = []
+        cache = self._object_cache
         for o in state["objects"]:
-            if o["status"] != "carried":
-                key = (tuple(o["position"]), o["status"])
-                out.append(self._cached("o", o["id"], key, lambda: self._object(step, o, ts)))
+            status = o["status"]
+            if status != "carried":
+                key = (tuple(o["position"]), status)
+                hit = cache.get(o["id"])
+                if hit is None or hit[0] != key:
+                    hit = cache[o["id"]] = (key, self._object_bytes(step, o, sec, nsec))
+                out.append(hit[1])
         return self._picture(OBJECTS_TOPIC, step, out)
 
     def _progress(self, step: int, state: dict) -> tuple:
@@ -218,23 +305,37 @@ class SceneDeriver:
                                            objects=len(state["objects"])))
 
     def _agents_key(self, state: dict) -> tuple:
-        return (tuple((tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"]),
-                tuple(tuple(o["position"]) for o in self._carried()))
+        """What ``/foxglove/agents`` shows: per agent (position, state, crashed, target), and where the
+        carried objects are."""
+        return (tuple([(tuple(a["position"]), a["state"], bool(a.get("_down")), a.get("target"))
+                       for a in state["agents"]]),
+                tuple([tuple(o["position"]) for o in self._carried()]))
 
     def _objects_key(self, state: dict) -> int:
         """Changes when some object's status may have changed (object or fault events applied, or a
         keyframe whose statuses differ from the live state's)."""
         return self._object_events
 
-    def _emit(self, step: int, full: bool = False, motion_only: bool = False) -> list:
-        """R1261: the pictures that changed since they were last sent (area and agents when ``full``)."""
+    def _area_bytes(self, step: int) -> bytes:
+        """R1260: :meth:`_area`'s canonical JSON (the area never changes: a template of its timestamp)."""
+        if self._area_template is None:
+            def build(s, n):
+                entity = self._area(0)
+                entity["timestamp"] = {"sec": s, "nsec": n}
+                return entity
+            self._area_template = _Template(build, "dd")
+        return self._area_template.fill(divmod(step * STEP_NS, 1_000_000_000))
+
+    def _emit(self, step: int, full: bool = False, motion_only: bool = False, keys: tuple | None = None) -> list:
+        """R1261: the pictures that changed since they were last sent (area and agents when ``full``);
+        ``keys``: :meth:`_agents_key` of the state, when known."""
         out = []
         state = self.state
         if full:
-            out.append(self._picture(AREA_TOPIC, step, [orjson.dumps(self._area(step), option=orjson.OPT_SORT_KEYS)]))
-        ak, ok = self._agents_key(state), self._objects_key(state)
+            out.append(self._picture(AREA_TOPIC, step, [self._area_bytes(step)]))
+        ak, ok = keys or self._agents_key(state), self._objects_key(state)
         if full or ak != self.sent_agents:
-            out.append(self._agents_update(step, state))
+            out.append(self._agents_update(step, state, ak))
             self.sent_agents = ak
         if self.sent_objects is None or ok != self.sent_objects:
             out.append(self._objects_update(step, state))
@@ -244,11 +345,12 @@ class SceneDeriver:
             self.sent_counts = ok
         return out
 
-    def _is_discrete_change(self) -> bool:
-        state = self.state
-        a = tuple((a["state"], bool(a.get("_down")), a.get("target")) for a in state["agents"])
-        sa = tuple((x[1], x[2], x[3]) for x in self.sent_agents[0]) if self.sent_agents else None
-        return a != sa or self._objects_key(state) != self.sent_objects
+    def _is_discrete_change(self, keys: tuple) -> bool:
+        """R1261: whether a global state, a crash, a target or an object's status changed since the agents
+        and objects were last sent (``keys``: :meth:`_agents_key` of the state)."""
+        sent = self.sent_agents
+        return (sent is None or [k[1:] for k in keys[0]] != [k[1:] for k in sent[0]]
+                or self._objects_key(self.state) != self.sent_objects)
 
     # -- the live state (R1262) ------------------------------------------------------------
     def _advance(self, to: int, keyframe_next: bool) -> list:
@@ -268,8 +370,9 @@ class SceneDeriver:
             process_move_phase(self.state, self.ctx)
             self.at += 1
             self.state["step"] = self.at
-            if self._is_discrete_change() and not (keyframe_next and self.at == to):
-                out += self._emit(self.at)
+            keys = self._agents_key(self.state)
+            if self._is_discrete_change(keys) and not (keyframe_next and self.at == to):
+                out += self._emit(self.at, keys=keys)
             while self.at < to:
                 nxt = min(to, (self.at // MOTION_STRIDE + 1) * MOTION_STRIDE)
                 process_move_phases(self.state, self.ctx, nxt - self.at)
@@ -292,7 +395,7 @@ class SceneDeriver:
             self._keyframes += 1
             kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in self.state["agents"]} if self.state else {}
             dropped = list(self.state.get("_dropped", [])) if self.state else []
-            self.state = orjson.loads(orjson.dumps(record))  # a deep copy, faster
+            self.state = _copy_keyframe(record)
             for a in self.state["agents"]:
                 a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
             if dropped:
@@ -316,6 +419,18 @@ class SceneDeriver:
         if self.ctx is not None and self.at == step:
             out += self._emit(step)
         return out
+
+
+def _copy_keyframe(record: dict) -> dict:
+    """R1262: the live state's own copy of a keyframe: the record, its agents, their modules and its
+    objects are new dicts (traces/state.py rebinds positions and other fields, never changes a list in
+    place); a keyframe of another shape is deep-copied."""
+    try:
+        agents = [dict(a, modules=dict(a["modules"])) for a in record["agents"]]
+        state = dict(record, agents=agents, objects=[dict(o) for o in record["objects"]])
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return orjson.loads(orjson.dumps(record))
+    return state
 
 
 def get_log_record(topic: str, step: int, record: dict) -> dict | None:
