@@ -22,6 +22,11 @@ CCP's coordination rounds are computed once per round for all agents (every repl
 same inputs, R702-R705) with numpy, and each agent checks that its own ballot is the shared one
 (R1905): a different ballot is a bug, never a silent difference.
 
+Without a sink (only the summary and the final configuration are observable) the logics may take
+whole phases at once: the execution after coordination in closed form (R1964) and the
+coordinator's lockstep rounds jumped over (R1965); ccp-batch's quiet round steps take one pass
+with or without a sink (R1966), and agents are run only when a row may fire (R1967-R1968).
+
 Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
 Faulty runs (chapter 20) run on :class:`FaultyFastEngine` over the same channel object as the step
 engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fastlogics`` (CCP, HCP),
@@ -46,7 +51,10 @@ from ..spec.machines import compute_global_state
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.faults import is_check_step
 from ..spec.world import Cell, get_distance
+from .carry import CarryLogic
+from .ccp import CCPLogic
 from .channel import PerfectChannel
+from .hcp import HCPLogic
 from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
 from .faults import make_channel
 from .fastfaults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
@@ -60,6 +68,10 @@ from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics 
     get_position_after,
 )
 from .fastvariants import FastBatchLogic, FastCoordinatorLogic
+
+#: R1968: the search events whose truth is ``sensed`` non-empty or the sweep's last waypoint reached.
+_SEARCH_EVENTS = frozenset({CCPLogic.event_search_object_found, HCPLogic.event_search_object_found,
+                            CarryLogic.event_search_search_complete})
 
 __all__ = ["FastEngine", "FaultyFastEngine", "FastCCPLogic", "FAST_LOGICS", "is_fast_supported", "run_scenario_fast",
            "is_faulty_fast_supported", "run_faulty_fast", "get_position_after", "compute_sense_steps"]
@@ -90,12 +102,26 @@ class FastEngine(Engine):
         self.module_names = [m.name for m in self.protocol.modules]
         self.after_motion = frozenset(self.module_names[self.module_names.index("motion") + 1:])
         self.motion_final = frozenset(self.protocol.module("motion").final)
+        self.final_absorbing = (type(self.channel) is PerfectChannel
+                                and not any(self.fast_tables["motion"][f] for f in self.motion_final))
+        self.done_upto = 0  # R901: agents 0 .. done_upto - 1 are in a final motion state
+        self.deliver_always = type(self.channel) is not PerfectChannel  # R1914: a faulty channel acts at its own steps
+        # R1968: the search module's SEARCHING rows, when their events are the step logics' sensing and sweep end
+        searching = self.fast_tables.get("search", {}).get("SEARCHING", [])
+        self.search_gate = bool(searching) and all(
+            getattr(row[1], "__func__", None) in _SEARCH_EVENTS for row in searching)
         n = len(self.agents)
         self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
         self.round_row = next((t for t in self.protocol.module("comm").outgoing("SELECTING")
                                if t.event == "round_closed"), None) if options.protocol == "ccp" else None
+        get_round_step = getattr(self.logic, "get_round_step", None)  # R1907, R1965: a whole-round step, tried first
+        self.round_step = get_round_step() if get_round_step is not None else None
+        # R1964: without a sink over the perfect channel, the logic may finish a run in closed form
+        self.closing = (getattr(self.logic, "process_execution", None)
+                        if not self.recording and type(self.channel) is PerfectChannel else None)
         self.state_cache: dict[tuple[str, str, str], str] = {}
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
+        self.realized: set[tuple] = set()  # R605: (module states before, global event, after) checked allowed
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
         self.arrivals = scenario.get_derived("sweep_arrivals", lambda: [
             compute_sweep_arrivals(scenario.get_start(j), p, scenario.moves)
@@ -122,7 +148,10 @@ class FastEngine(Engine):
 
     def state_of(self, mods: dict[str, str]) -> str:
         """R605, memoised: the global state of these module states."""
-        key = (mods["search"], mods["comm"], mods["motion"])
+        return self.state_of_key((mods["search"], mods["comm"], mods["motion"]))
+
+    def state_of_key(self, key: tuple[str, str, str]) -> str:
+        """R605, memoised: the global state of the module states (search, comm, motion)."""
         st = self.state_cache.get(key)
         if st is None:
             st = self.state_cache[key] = compute_global_state(self.protocol, *key)
@@ -142,6 +171,17 @@ class FastEngine(Engine):
         """R1102: the ``delivered`` record, built only when a sink records it."""
         if self.recording:
             super().report_delivered(msg, r)
+
+    def is_done(self) -> bool:
+        """R901, R526: over the perfect channel, every agent in a final motion state; the final states
+        have no rows (absorbing), so the agents known final are not looked at again."""
+        if not self.final_absorbing:
+            return super().is_done()
+        agents, k, final = self.agents, self.done_upto, self.motion_final
+        while k < len(agents) and agents[k].modules["motion"] in final:
+            k += 1
+        self.done_upto = k
+        return k == len(agents)
 
     def get_broadcast_recipients(self, sender: int) -> tuple[int, ...]:
         """R501: every other agent (the lists computed once)."""
@@ -165,7 +205,12 @@ class FastEngine(Engine):
             prev, t0 = (self.scenario.get_start(j), 0) if k == 0 else (path[k - 1], arr[k - 1])
             return get_position_after(prev, path[k], prog - t0, self.scenario.moves), k, prog
         if seg[0] == "line":
-            return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
+            if self.scenario.moves != 8:
+                return get_position_after(seg[2], seg[3], step - seg[1], self.scenario.moves), None, None
+            (x, y), (tx, ty), k = seg[2], seg[3], step - seg[1]  # R1904 inline: each coordinate by its sign
+            dx, dy = tx - x, ty - y  # clamped to [-k, k]
+            return ((x + (k if dx > k else -k if dx < -k else dx), y + (k if dy > k else -k if dy < -k else dy)),
+                    None, None)
         return seg[1], None, None
 
     def materialize(self, a: Agent, step: int) -> None:
@@ -187,6 +232,10 @@ class FastEngine(Engine):
         for j in self.by_target.get(key, ()):
             self.touch(j)
 
+    def is_search_quiet(self, a: Agent) -> bool:
+        """R1968: a SEARCHING search module fires nothing when nothing is sensed and the sweep goes on."""
+        return not a.mem["sensed"] and a.waypoint < len(a.path)
+
     def touch(self, j: int) -> None:
         if self.hot_main is not None and j > self.cursor:
             if j not in self.in_main:
@@ -204,7 +253,8 @@ class FastEngine(Engine):
         while True:
             for t, event, guard, action, realizes in rows[mods[module]]:
                 if event(agent) and (guard is None or guard(agent)):
-                    before = self.state_of(mods) if realizes else None
+                    if realizes:
+                        before = (mods["search"], mods["comm"], mods["motion"])
                     if action is not None:
                         action(agent)
                     mods[module] = t.target
@@ -216,20 +266,27 @@ class FastEngine(Engine):
                                                 if agent.target is not None else None)
                         self.sink.emit(TOPIC_FSA, self.step_no, record)
                     if realizes:
-                        after = self.state_of(mods)
-                        if (before, realizes, after) not in self.allowed:
-                            raise InterpreterBug(f"{module} row {t} does not realize {before} "
-                                                 f"--{realizes}--> {after}")
+                        after = (mods["search"], mods["comm"], mods["motion"])
+                        if (before, realizes, after) not in self.realized:
+                            self.check_realization(module, t, before, after)
                         if self.recording:
                             self.sink.emit(TOPIC_FSA, self.step_no, {
-                                "step": self.step_no, "agent": agent.id, "module": "agent", "from": before,
-                                "event": realizes, "to": after})
+                                "step": self.step_no, "agent": agent.id, "module": "agent",
+                                "from": self.state_of_key(before), "event": realizes, "to": self.state_of_key(after)})
                     fired += 1
                     break
             else:
                 return fired
             if fired > MAX_FIRINGS:
                 raise InterpreterBug(f"agent {agent.id} {module} fired {fired} transitions in one step")
+
+    def check_realization(self, module: str, t, before: tuple, after: tuple) -> None:
+        """R605: a row's global event must be allowed between the global states it changes (checked once
+        per module states before and after: the global state is a function of them)."""
+        b, a = self.state_of_key(before), self.state_of_key(after)
+        if (b, t.realizes, a) not in self.allowed:
+            raise InterpreterBug(f"{module} row {t} does not realize {b} --{t.realizes}--> {a}")
+        self.realized.add((before, t.realizes, after))
 
     # -- the sparse step ----------------------------------------------------------------------
     def _emit_keyframes(self, start: int, stop: int) -> None:
@@ -285,12 +342,12 @@ class FastEngine(Engine):
         agents = self.agents
         # (a) deliver (the keyframe of this step, if due, has been emitted by run)
         hot = set(due)
-        self.deliver_due(s, hot)
+        if self.deliver_always or s in self.pending:  # R1936: the perfect channel delivers only what is due
+            self.deliver_due(s, hot)
         if not hot:
             self.step_no = s + 1
             return
         # (b) main pass in id order; agents touched with a larger id join it
-        self.settle_fired = set()
         main = self.hot_main = sorted(hot)
         self.in_main = set(hot)
         settle = self.hot_settle = []
@@ -299,17 +356,32 @@ class FastEngine(Engine):
         run_module = self.run_module
         names = self.module_names
         after_motion = self.after_motion
+        tables = self.fast_tables
+        segment = self.segment
+        search_gate = self.search_gate
         recheck = []
+        moved = set()  # agents whose motion fired in the main pass
+        self.settle_fired = set()  # ... and in the settle phase (R1908)
         while main:
             j = heapq.heappop(main)
             self.cursor = j
             hot.add(j)  # an agent touched with a larger id joins the pass (and the move phase)
             a = agents[j]
-            self.materialize(a, s)
+            seg = segment[j]
+            if seg[0] == "still":
+                a.position = seg[1]
+            else:
+                self.materialize(a, s)
             begin_step(a)
-            for name in names:
-                if run_module(a, name) and name in after_motion:
-                    recheck.append(j)
+            mods = a.modules
+            for name in names:  # a state without rows fires nothing (search DONE, comm SCHEDULED, ...)
+                if not tables[name][mods[name]] or (name == "search" and search_gate and self.is_search_quiet(a)):
+                    continue
+                if run_module(a, name):
+                    if name in after_motion:
+                        recheck.append(j)
+                    elif name == "motion":
+                        moved.add(j)
         self.hot_main = None
         self.cursor = -1
         # (c) settle: the lowest-id candidate first, as the reference's any(...) restart.  A motion
@@ -338,7 +410,10 @@ class FastEngine(Engine):
         segment = self.segment
         activity_of = self.activity_of
         motion_target = self.logic.get_motion_target
+        settle_fired = self.settle_fired
         for j in ran:
+            if j not in moved and j not in settle_fired:
+                continue  # its motion state, target and so its segment are as before (R1904)
             a = agents[j]
             act = activity_of.get(a.modules["motion"])
             if act == "sweep":
@@ -400,6 +475,7 @@ class FastEngine(Engine):
         """R1901: the step engine's loop, jumping over quiet steps (same checks, same verdicts)."""
         first = True
         progress, ticks = self.on_progress, 0
+        keyframes = self.recording and self.options.keyframe_interval  # R1106: only a sink sees them
         while not self.is_over():
             if progress is not None:  # R1955: every 256 interesting steps, the caller hears how far
                 ticks += 1
@@ -416,10 +492,13 @@ class FastEngine(Engine):
                 self.step_no = self.budget + 1
                 continue
             t = int(t)
-            self._emit_keyframes(self.step_no, t + 1)
+            if keyframes:
+                self._emit_keyframes(self.step_no, t + 1)
             self.step_no = t
-            if self.round_row is None or not self.logic.process_round_step(due):
+            if self.round_step is None or not self.round_step(due):
                 self.sparse_step(due)
+                if self.closing is not None and self.closing():
+                    self.closing = None
         self._materialize_all(self.step_no)
         return self.finish_run()
 
@@ -431,7 +510,8 @@ class FaultyFastEngine(FastEngine):
                  channel: PerfectChannel | None = None):
         super().__init__(scenario, options, sink, channel)
         ch = self.channel
-        self.round_row = None  # R1913: no one-pass round steps (R1907): replicas may differ
+        self.round_row = self.round_step = None  # R1913: no one-pass round steps (R1907): replicas may differ
+        self.closing = None  # R1964 holds over the perfect channel only
         self.is_tolerant = ch.reliable or ch.recover
         self.crash_set = frozenset(ch.crash_at.values())
         self.holders: set[int] = set()  # live carriers of dropped objects (they stand still, R2014)

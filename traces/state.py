@@ -44,6 +44,16 @@ class _Context:
         faults = (run_config.get("options") or {}).get("faults") or {}
         self.crash_at = {c["agent"]: c["step"] for c in faults.get("crash") or []
                          if isinstance(c, dict) and isinstance(c.get("agent"), int) and isinstance(c.get("step"), int)}
+        self.activities = dict(self.motion.activities)  # R604: motion state -> activity (motion.activity)
+        self._global: dict[tuple, str] = {}
+
+    def get_global_state(self, search: str, comm: str, motion: str) -> str:
+        """R605: compute_global_state of the protocol, remembered per module triple."""
+        key = (search, comm, motion)
+        state = self._global.get(key)
+        if state is None:
+            state = self._global[key] = compute_global_state(self.protocol, search, comm, motion)
+        return state
 
     def process_keyframe_crashes(self, state: dict) -> None:
         """R1215: at a keyframe, the agents whose scheduled crash step has come are down (R2014)."""
@@ -52,6 +62,18 @@ class _Context:
             crash = self.crash_at.get(a["id"])
             if not a.get("_down") and crash is not None and crash < state["step"]:  # its crash event is past
                 _process_crash(state, a, objects)
+
+
+def _get_activities(ctx) -> dict:
+    """R604: motion state -> activity (a context of another shape than _Context gets it from its tables)."""
+    activities = getattr(ctx, "activities", None)
+    return dict(ctx.motion.activities) if activities is None else activities
+
+
+def _get_global_state_of(ctx) -> Callable[[str, str, str], str]:
+    """R605: the context's global-state function (remembered per module triple by _Context)."""
+    get = getattr(ctx, "get_global_state", None)
+    return get if get is not None else (lambda s, c, m: compute_global_state(ctx.protocol, s, c, m))
 
 
 def _get_objects_index(state: dict) -> dict:
@@ -87,9 +109,10 @@ def process_step_events(state: dict, events: list[tuple[str, dict]], ctx: _Conte
             elif rec["event"] == "delivered":
                 o["status"] = "delivered"
                 o["position"] = list(rec["position"])
+    get_global_state = _get_global_state_of(ctx)
     for a in state["agents"]:
         m = a["modules"]
-        a["state"] = compute_global_state(ctx.protocol, m["search"], m["comm"], m["motion"])
+        a["state"] = get_global_state(m["search"], m["comm"], m["motion"])
 
 
 def _process_crash(state: dict, a: dict, objects: dict) -> None:
@@ -141,21 +164,22 @@ def _process_moves(state: dict, ctx: _Context, n: int,
     """R606 (d), R1215: ``n`` move phases with the activities fixed; ``toward(pos, goal, k)`` is where
     ``k <= n`` steps toward ``goal`` lead (``n = 1``: one step under the scenario's metric)."""
     objects = _get_objects_index(state)
+    activities, paths, dropped = _get_activities(ctx), ctx.paths, state.get("_dropped")
     for a in state["agents"]:
-        activity = ctx.motion.activity(a["modules"]["motion"])
-        pos = tuple(a["position"])
-        if activity is None or _is_still(state, a):
+        activity = activities.get(a["modules"]["motion"])
+        if activity is None or a.get("_down") or (dropped and _is_still(state, a)):
             continue
+        pos = tuple(a["position"])
         if activity == "sweep":
-            path = ctx.paths[a["id"]]
-            w = a.get("waypoint", 0)
-            left = n
-            while left > 0 and w < len(path):
-                d = max(abs(path[w][0] - pos[0]), abs(path[w][1] - pos[1]))
-                t = min(max(d, 1), left)  # standing on the waypoint still spends one step
-                pos = toward(pos, path[w], t)
+            path = paths[a["id"]]
+            w, left, end = a.get("waypoint", 0), n, len(path)
+            while left > 0 and w < end:
+                goal = path[w]
+                # standing on the waypoint still spends one step
+                t = min(max(abs(goal[0] - pos[0]), abs(goal[1] - pos[1]), 1), left)
+                pos = toward(pos, goal, t)
                 left -= t
-                while w < len(path) and pos == path[w]:
+                while w < end and pos == path[w]:
                     w += 1
             a["waypoint"] = w
         elif activity == "return_to_sweep":
@@ -195,7 +219,8 @@ def get_view(state: dict, with_down: bool = False) -> dict:
 
 def _needs_history(state: dict, ctx: "_Context") -> bool:
     """Whether some agent's activity needs memory a keyframe does not hold (a suspended sweep)."""
-    return any(ctx.motion.activity(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
+    activities = _get_activities(ctx)
+    return any(activities.get(a["modules"]["motion"]) == "return_to_sweep" and a.get("_resume") is None
                for a in state["agents"])
 
 
