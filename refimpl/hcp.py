@@ -57,7 +57,7 @@ class HCPLogic(CarryLogic):
 
     # -- set-up ------------------------------------------------------------------------------
     def init_agent(self, a: "Agent") -> None:
-        """R1303: an agent knows the area, N, its subarea and the latency; no objects, no agents."""
+        """R1301, R502: an agent knows the area, N, its subarea and the latency; no objects, no agents."""
         own = sorted(o.key for o in self.engine.objects if o.owner == a.id)
         a.mem.update(
             unfound=own,  # what its sensor can still find in its own subarea
