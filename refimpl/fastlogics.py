@@ -388,17 +388,30 @@ class FastCCPLogic(CCPLogic):
                     or mods["search"] != "DONE" or m["ballots"] or msg.payload["round"] != k
                     or msg.payload["object"] != g.keys[sel[j]]):
                 return False
+        self.process_round_pass(s, msgs, g, k, k, e.round_row)
+        lat = self.latency
+        e.step_no = s + 1
+        for a in e.agents:
+            e.wake_at[a.id] = s + lat
+            heapq.heappush(e.wake_heap, (s + lat, a.id))
+        if not e.recording:
+            self.skip_quiet_rounds(s, k + 1)
+        return True
+
+    def process_round_pass(self, s: int, msgs: list, g, k: int, kg: int, row) -> None:
+        """R1907, R1966: the one-pass round step itself: the round's N selections delivered, then each
+        agent in id order reports round ``k``'s decision (the group's round ``kg``), sends its next
+        selection and fires its comm ``row`` (with its ``agent`` transition when the row realizes one)."""
+        e = self.engine
         del e.pending[s]
         rec = e.recording
         if not rec and type(e.channel) is PerfectChannel:  # R1954: R523's delivery, nothing to record or file
             e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
         else:
             e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
-        rec = e.recording
         sink = e.sink
-        ballot, opt, threshold, agents, start, finish = g.get_round(k)
-        row = e.round_row
-        nxt = g.selections[k + 1]
+        ballot, opt, threshold, agents, start, finish = g.get_round(kg)
+        nxt = g.selections[kg + 1]
         lat = self.latency
         if rec:
             world = e.object_by_key
@@ -410,25 +423,18 @@ class FastCCPLogic(CCPLogic):
                 sink.emit(TOPIC_DECISION, s, {
                     "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
                     "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
-                    "finish": finish})
+                    "finish": finish, **self.get_decision_extra(a)})
             m["round"] = k + 1
             m["selection"] = g.keys[nxt[a.id]]
             m["deadline"] = s + lat
             e.send(a, "select", {"round": k + 1, "object": m["selection"]})
             if rec:
-                before = e.state_of(a.modules)
                 sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
                                          "event": row.event, "to": row.target})
                 if row.realizes:
+                    before = e.state_of(a.modules)
                     sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "agent", "from": before,
                                              "event": row.realizes, "to": before})
-        e.step_no = s + 1
-        for a in e.agents:
-            e.wake_at[a.id] = s + lat
-            heapq.heappush(e.wake_heap, (s + lat, a.id))
-        if not rec:
-            self.skip_quiet_rounds(s, k + 1)
-        return True
 
     def skip_quiet_rounds(self, s: int, r: int) -> None:
         """R1954: without a sink, jump over the rounds that would close in lockstep, as one step.

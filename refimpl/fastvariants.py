@@ -24,11 +24,10 @@ from collections import deque
 
 from ..spec.coordination import Assignment
 from ..spec.errors import InterpreterBug
-from ..spec.events import TOPIC_DECISION, TOPIC_FSA
 from ..spec.variants import COORDINATOR
+from ..spec.world import get_distance
 from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
-from ..spec.world import get_distance
 from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
 from .fastlogics import FastCCPLogic, _SharedRounds
@@ -288,34 +287,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
                     or msg.payload["round"] != k or msg.payload["object"] != g.keys[sel[j]]
                     or not self.is_quiet_at(a, s)):
                 return False
-        del e.pending[s]
-        rec = e.recording
-        if not rec and type(e.channel) is PerfectChannel:  # R523's delivery: nothing to record or file
-            e.messages_delivered += sum(len(msg.recipients) for msg in msgs)
-        else:
-            e.channel.deliver(msgs, None)  # R1936: the round's ballots are the group's, known already
-        ballot, opt, threshold, agents, start, finish = g.get_round(kg)
-        row = self.round_row
-        nxt = g.selections[kg + 1]
+        self.process_round_pass(s, msgs, g, k, kg, self.round_row)  # R1966: as R1907's pass
         lat = self.latency
-        if rec:
-            world = e.object_by_key
-            sel_json = [[j, world[key].id] for j, key in ballot]
-            opt_id = world[g.keys[opt]].id
-        for a in e.agents:
-            m = a.mem
-            if rec:
-                e.sink.emit(TOPIC_DECISION, s, {
-                    "step": s, "agent": a.id, "round": k, "selections": [list(x) for x in sel_json],
-                    "opt": opt_id, "threshold": threshold, "assigned": list(agents), "start": start,
-                    "finish": finish, **self.get_decision_extra(a)})
-            m["round"] = k + 1
-            m["selection"] = g.keys[nxt[a.id]]
-            m["deadline"] = s + lat
-            e.send(a, "select", {"round": k + 1, "object": m["selection"]})
-            if rec:
-                e.sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
-                                           "event": row.event, "to": row.target})
         wake_at = e.wake_at
         for a in e.agents:
             if lat == 1:  # every other wake-up of a quiet agent is after s: the deadline s + 1 comes first
