@@ -82,3 +82,18 @@ def test_an_agent_finishes_only_knowing_every_count_and_delivery_R1340_R1341_R18
     engine = Engine(s, RunOptions(protocol="hcp", keyframe_interval=10))
     assert any(v.startswith("R1341") for v in check_stream(blind, ev[-1][2], s, "hcp", 10, engine.budget,
                                                            engine.keyframe(), {}))
+
+
+def test_the_agent_level_judge_keeps_the_window_and_task_done_rules_R1881_R1895_R1896():
+    """R1881: a mixed run is judged with R1895-R1896 too: the reference's own events pass as exact, and
+    the same run with a finisher kept blind to the others' search_done fails naming R1341."""
+    from ostlab.harness.agent_level import judge_mixed_run
+    from ostlab.harness.vectors_coverage import _finish_without_counts
+
+    s = parse_scenario(SPEC_003)
+    options = RunOptions(protocol="hcp", extra=(("deadlock", "priority"),), keyframe_interval=10)
+    sink = ListSink()
+    run_scenario(s, options, sink)
+    assert judge_mixed_run(list(sink.events), s, options) == ("pass", "exact")
+    verdict, reason = judge_mixed_run(_finish_without_counts(list(sink.events)), s, options)
+    assert verdict == "fail" and "R1341: " in reason, reason

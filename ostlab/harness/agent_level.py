@@ -744,9 +744,10 @@ def _first_event_difference(a: list, b: list) -> str:
 def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, str]:
     """R1881, R1855: a mixed run that passed R1827 is ``exact`` when its events are the all-reference run's;
     otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878, R1886; for HCP also
-    R1884 and R1885), and passes as ``valid`` naming the first difference."""
+    R1884, R1885, R1895 and R1896), and passes as ``valid`` naming the first difference."""
     from ..refimpl.engine import run_scenario
-    from .stream import check_abandon_order, check_lifts, check_messages, check_priority, check_records, check_step_order
+    from .stream import (check_abandon_order, check_lifts, check_messages, check_priority, check_records,
+                         check_step_order, check_task_done, check_window_close)
 
     reference = ListSink()
     run_scenario(scenario, options, reference)
@@ -756,7 +757,9 @@ def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, s
     violations = (check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
                   + check_step_order(events, options.protocol) + check_records(events, scenario, options.protocol)
                   + check_lifts(events, scenario) + check_priority(events, scenario, options.protocol, dict(options.extra))
-                  + check_abandon_order(events, options.protocol))  # R1855
+                  + check_abandon_order(events, options.protocol)  # R1855
+                  + check_window_close(events, scenario, options.protocol)  # R1895
+                  + check_task_done(events, scenario, options.protocol))  # R1896
     first = _first_event_difference(reference.events, events)
     if violations:
         return "fail", f"differs from the all-reference run at {first}; " + "; ".join(violations[:3])

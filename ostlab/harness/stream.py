@@ -51,7 +51,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331", "R803", "R606")
+                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331", "R803", "R606", "R617", "R1341")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -1045,7 +1045,8 @@ def check_task_done(events: list[Event], scenario, protocol: str) -> list[str]:
             total = sum(c for c in known.values() if isinstance(c, int))
             if len(known) != n or delivered.get(j) != total:
                 out = [f"R1341: step {step}: agent {j} finishes knowing the found counts of agents {sorted(known)} "
-                       f"of {n} and {delivered.get(j)} deliveries of {total}"]
+                       f"of {n}, having counted {delivered.get(j)} deliveries against the {total} objects those "
+                       f"counts announce (it needs all {n} counts and as many deliveries as they sum to)"]
                 return out
     return []
 

@@ -594,6 +594,17 @@ def _found_after_its_row(ev: list) -> list:
     raise AssertionError("no search row finds an object")
 
 
+def _finish_without_counts(ev: list) -> list:
+    """The search_done deliveries to the first agent that finishes (motion ``task_done``) left out, so
+    it finishes without knowing every agent's found count (R1341, CONFORMANCE R1896)."""
+    first = next(r for t, _, r in ev if t == "fsa" and r["module"] == "motion" and r["event"] == "task_done")
+    j = first["agent"]
+    out = [e for e in ev if not (e[0] == "message_delivered" and e[2]["to"] == j and e[2]["kind"] == "search_done")]
+    if len(out) == len(ev):
+        raise AssertionError("no search_done is delivered to the first finisher")
+    return out
+
+
 def _lift_deferred(ev: list) -> list:
     """The first lift of phase (b) (an enough_agents row right after its agent's reach) moved, with its
     agent transition, to the end of the step's settle phase (as if the agent had not counted itself)."""
@@ -706,7 +717,11 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                   "lift, instead of restarting from the lowest id", _settle_whole_pass, None)]),
              ("invalid/run-000-reference", INVALID_BASE, _options("ccp", {}, INVALID_KF), [
                  ("found-after-its-row", "R617", "a search row's object found records reported after the row's "
-                  "fsa record instead of before it (CONFORMANCE R1836)", _found_after_its_row, None)])]
+                  "fsa record instead of before it (CONFORMANCE R1836)", _found_after_its_row, None)]),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
+                 ("finish-without-every-count", "R1341", "an HCP agent finishes (task_done) although the search_done "
+                  "messages of the other agents were never delivered to it (CONFORMANCE R1896)",
+                  _finish_without_counts, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
