@@ -569,9 +569,8 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
                 phase = "deliveries"
                 continue
             if topic == TOPIC_OBJECT and r.get("event") == "pickup":
-                if phase != "move" and pending:
-                    out.append(f"R617: step {step}: records {_records_text(pending)} follow the step's last row, "
-                               f"which reports none of them")
+                if phase != "move":
+                    out += _check_no_trailing_records(step, pending)
                 pending = []
                 phase = "move"
                 continue
@@ -617,10 +616,17 @@ def check_step_order(events: list[Event], protocol: str) -> list[str]:
         if owed is not None:
             out.append(f"R605: step {step}: agent {owed[0]}'s row realizing {owed[1]} is not followed by its agent "
                        f"transition")
-        if pending and phase != "move":
-            out.append(f"R617: step {step}: records {_records_text(pending)} follow the step's last row, which "
-                       f"reports none of them")
+        if phase != "move":
+            out += _check_no_trailing_records(step, pending)
     return out
+
+
+def _check_no_trailing_records(step: int, pending: list[tuple[str, Any]]) -> list[str]:
+    """R617: records after a step's last module row (and before its pickups) are no row's records."""
+    if not pending:
+        return []
+    return [f"R617: step {step}: records {_records_text(pending)} follow the step's last row, which reports none "
+            f"of them"]
 
 
 def _records_text(records: list[tuple[str, Any]]) -> str:

@@ -202,12 +202,6 @@ def _negative_schedule_vectors() -> list[dict]:
 
 # -- agent vectors (R1820-R1829) ------------------------------------------------------------------
 
-def _world(s) -> dict:
-    from .vectors_coverage import get_world
-
-    return get_world(s)
-
-
 #: (name, description, agents, objects, seed, nmax, width, height, latency, played agents)
 AGENT_SCENARIOS = [
     ("two-agents-play-0", "N=2, the implementation plays agent 0", 2, 3, 3, 2, 10, 6, 1, [0]),
@@ -223,6 +217,7 @@ AGENT_SCENARIOS = [
 def _agent_vectors() -> list[dict]:
     from ..refimpl.engine import RunOptions, run_scenario
     from ..spec.events import ListSink
+    from .vectors_coverage import get_world  # R1821, R1834: the one world builder
 
     out = []
     for k, (name, desc, n, m, seed, nmax, w, h, lat, played) in enumerate(AGENT_SCENARIOS, start=1):
@@ -233,7 +228,7 @@ def _agent_vectors() -> list[dict]:
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
             "rules": ["R1820", "R1827"], "requires": ["protocol:ccp"], "protocol": "ccp",
-            "scenario": scenario_to_json(s), "world": _world(s), "agents": played,
+            "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": {"verdict": result.verdict, "makespan": result.summary["makespan"],
                        "schedule": sched["schedule"], "schedule_makespan": sched["makespan"]},
         })
@@ -241,7 +236,7 @@ def _agent_vectors() -> list[dict]:
     out.append({"id": "negative/agent-001-unknown-protocol", "level": "agent", "kind": "negative",
                 "description": "an agent of a protocol the implementation does not know is refused",
                 "rules": ["R1812"], "request": {"type": "agent_start", "session": 0, "agent": 0,
-                                                 "protocol": "no-such-protocol", "world": _world(s)},
+                                                 "protocol": "no-such-protocol", "world": get_world(s)},
                 "expect": {"error": "unsupported"}})
     return out
 
