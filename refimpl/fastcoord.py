@@ -34,7 +34,7 @@ import numpy as np
 from ..spec.coordination import Assignment, Problem, Schedule
 from ..spec.world import get_distance
 
-__all__ = ["compute_schedule_fast", "SharedRounds"]
+__all__ = ["compute_schedule_fast", "SharedRounds", "SmallRounds"]
 
 _FIRST_PREFIX = 16  # R1505: a new group's first prefix; each refill doubles it
 
@@ -417,6 +417,102 @@ class SharedRounds:
             self._reselect(redo)
             self.selections.append(list(self.current))
 
+    def get_final_state(self) -> tuple[list[int], list[tuple[int, int]]]:
+        """Every agent's CA_j and loc_j after the rounds closed so far."""
+        return self.cost.tolist(), list(zip(self.ax.tolist(), self.ay.tolist()))
+
     @property
     def makespan(self) -> int:
         return int(self.cost.max())
+
+
+class SmallRounds:
+    """R1953: the rounds of a small group (a ccp-batch batch) computed as R704-R705 state them, in plain Python.
+
+    Same interface and same rounds as :class:`SharedRounds` (``keys``, ``selections``, ``rounds``,
+    ``get_round``, ``close_rounds``, ``id_of``, ``get_final_state``); for a few objects and agents
+    numpy's per-call cost outweighs the incremental bookkeeping.  Each round every agent selects
+    its unscheduled object with the smallest (distance, index) (CA_j is a constant offset, R1501),
+    Opt is the selected object with the smallest (M_i, i) and its agents the n_i smallest (C_ij, j).
+    """
+
+    def __init__(self, keys: list, base_cost: int | list[int], locations: list, n: int, moves: int = 8):
+        self.keys = keys
+        self.n = n
+        self.moves = moves
+        self.cost = list(base_cost) if isinstance(base_cost, (list, tuple)) else [base_cost] * n
+        self.loc = [tuple(c) for c in locations]
+        self.carry = [get_distance((k[0], k[1]), (k[2], k[3]), moves) for k in keys]
+        self._left = list(range(len(keys)))  # unscheduled object indices, ascending
+        self._ballot: tuple[int, list] | None = None
+        self._id_of: dict | None = None
+        self.rounds: list[tuple] = []  # round -> (None, opt, threshold, assigned, start, finish)
+        self.selections: list[list] = [self._select() if keys else [None] * n]
+
+    def _distance(self, p: tuple[int, int], q: tuple[int, int]) -> int:
+        dx, dy = abs(p[0] - q[0]), abs(p[1] - q[1])
+        return dx + dy if self.moves == 4 else max(dx, dy)  # R106: Manhattan or Chebyshev
+
+    def _select(self) -> list[int]:
+        """R704 (1): each agent's unscheduled object with the smallest (dist(loc_j, l_i), i), once per cell."""
+        keys, left, dist, by_cell, out = self.keys, self._left, self._distance, {}, []
+        for cell in self.loc:
+            i = by_cell.get(cell)
+            if i is None:
+                i = by_cell[cell] = min(left, key=lambda x: (dist(cell, (keys[x][0], keys[x][1])), x))
+            out.append(i)
+        return out
+
+    def _ranked(self, i: int) -> list[tuple[int, int]]:
+        """R704 (2): the agents by (C_ij, j) for object i."""
+        cell, cost, dist = (self.keys[i][0], self.keys[i][1]), self.cost, self._distance
+        return sorted((cost[j] + dist(p, cell), j) for j, p in enumerate(self.loc))
+
+    def _close(self) -> None:
+        """R704 (2)-R705: Opt among the round's selections, its M_opt and agents; they move to d_opt."""
+        keys = self.keys
+        best = None
+        for i in sorted(set(self.selections[len(self.rounds)])):
+            ranked = self._ranked(i)
+            th = ranked[min(keys[i][4], self.n) - 1][0]  # n_i > N: all N agents (as SharedRounds)
+            if best is None or (th, i) < best[:2]:
+                best = (th, i, ranked)
+        th, opt, ranked = best
+        agents = tuple(sorted(j for _, j in ranked[:keys[opt][4]]))
+        finish = th + self.carry[opt]
+        dest = (keys[opt][2], keys[opt][3])
+        for j in agents:
+            self.cost[j] = finish
+            self.loc[j] = dest
+        self._left.remove(opt)
+        self.rounds.append((None, opt, th, agents, th, finish))
+        if self._left:
+            self.selections.append(self._select())
+
+    @property
+    def id_of(self) -> dict:
+        """R703: each object key's rank among the keys."""
+        if self._id_of is None:
+            self._id_of = {k: i for i, k in enumerate(self.keys)}
+        return self._id_of
+
+    def close_rounds(self, k: int) -> None:
+        """Close every round up to ``k``."""
+        while len(self.rounds) <= k:
+            self._close()
+
+    def get_round(self, k: int) -> tuple:
+        """The closing of round ``k``: (ballot, Opt, M_opt, its agents, start, finish) (R704-R705)."""
+        self.close_rounds(k)
+        if self._ballot is None or self._ballot[0] != k:
+            keys = self.keys
+            self._ballot = (k, [(j, keys[s]) for j, s in enumerate(self.selections[k])])
+        return (self._ballot[1],) + self.rounds[k][1:]
+
+    def get_final_state(self) -> tuple[list[int], list[tuple[int, int]]]:
+        """Every agent's CA_j and loc_j after the rounds closed so far."""
+        return list(self.cost), list(self.loc)
+
+    @property
+    def makespan(self) -> int:
+        return max(self.cost)

@@ -22,14 +22,15 @@ import heapq
 from bisect import insort
 from collections import deque
 
-from ..spec.coordination import Assignment
+from ..spec.coordination import Assignment, CoordinationState, ProblemObject
 from ..spec.errors import InterpreterBug
-from ..spec.variants import COORDINATOR
+from ..spec.variants import COORDINATOR, compute_batch_trigger
 from ..spec.world import get_distance
 from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
 from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
+from .fastcoord import SmallRounds
 from .fastlogics import FastCCPLogic, _SharedRounds
 
 __all__ = ["FastCoordinatorLogic", "FastBatchLogic"]
@@ -162,8 +163,11 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
     """
 
     #: R1918: under faults each batch's rounds and its announced set are the step logic's.
-    FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "action_start_batch",
-                                                      "action_adopt_batch")
+    FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "event_batch_due",
+                                                      "action_start_batch", "action_adopt_batch")
+
+    #: R1953: a batch of at most this many objects x agents computes its rounds in plain Python
+    SMALL_GROUP = 400
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
@@ -171,8 +175,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         # announced (R1421); ripe_keys: the announced objects in no batch, sorted
         a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[])
 
-    def _unbatched(self, a: Agent) -> list:
-        """R1421: the announced objects in no batch, kept incrementally (the reference scans them all)."""
+    def _take_ripe(self, a: Agent) -> list:
+        """R1421: the announced objects in no batch (sorted), kept incrementally (the reference scans them all)."""
         m = a.mem
         limit = self.engine.step_no - self.latency
         heap, ripe, batched = m["unripe"], m["ripe_keys"], m["batched"]
@@ -180,12 +184,51 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             key = heapq.heappop(heap)[1]
             if key not in batched:
                 insort(ripe, key)
-        return list(ripe)
+        return ripe
+
+    def _unbatched(self, a: Agent) -> list:
+        """R1421: the announced objects in no batch, as the reference's (a new list)."""
+        return list(self._take_ripe(a))
+
+    def event_batch_due(self, a: Agent) -> bool:
+        """R1421, R1423 as the reference's, on the kept unbatched objects (nothing copied)."""
+        waiting = len(self._take_ripe(a))
+        if self.event_all_searched(a):
+            return waiting > 0
+        batched = len(a.mem["batched"])
+        return compute_batch_trigger(waiting + batched, batched, self.batch_size)
 
     def action_start_batch(self, a: Agent) -> None:
-        """R1421: a batch takes every announced object in no batch."""
-        super().action_start_batch(a)
-        a.mem["ripe_keys"] = []
+        """R1421-R1422 as the reference's: a batch takes every announced object in no batch; CA_j =
+        max(CA_j, B + m x latency); the agent joins the batch's group (R1905), whose object table its
+        replica shares, and selects (or skips to the last round, R1926)."""
+        m = a.mem
+        e = self.engine
+        keys = self._unbatched(a)
+        m["ripe_keys"] = []
+        start = e.step_no
+        end = start + len(keys) * self.latency
+        cost = m["cost"]
+        for j in cost:
+            if cost[j] < end:
+                cost[j] = end
+        m["batched"].update(keys)
+        m["batches"].append((start, len(keys)))
+        if m["coord_start"] is None:
+            m["coord_start"] = start
+        g = self._get_group(m, keys)
+        m["key_of"] = g.keys
+        m["id_of"] = g.id_of
+        objects = g.__dict__.get("objects")
+        if objects is None:  # one table per group: the replicas only read it
+            objects = g.objects = {i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)}
+        m["replica"] = m["group_replica"] = CoordinationState(
+            objects=objects, cost=cost, location=m["location"], unscheduled=list(range(len(keys))),
+            moves=e.scenario.moves)
+        m["group"] = g
+        m["round_base"] = m["round"]
+        if not (self.skip_batch_rounds and self.process_batch_skip(a)):
+            super()._select_and_broadcast(a)
 
     def _emit_schedule(self, a: Agent) -> None:
         if self.engine.recording:  # the record only: nothing else reads what it builds
@@ -195,42 +238,98 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         """R1422, R1905: rounds continue from batch to batch; the group counts from its batch's first."""
         return a.mem["round"] - a.mem["round_base"]
 
+    def _get_group(self, m: dict, keys: list):
+        """R1905: the group of the batch starting now with ``keys`` and the agent's CA_j and loc_j (R1422).
+
+        The first agent of a group creates its rounds: plain Python for a small batch, else
+        :class:`SharedRounds` (R1953).  ``cost`` and ``location`` hold agents 0 .. N - 1 in order.
+        """
+        e = self.engine
+        costs, locations = tuple(m["cost"].values()), tuple(m["location"].values())
+        sig = ("batch", e.step_no, tuple(keys), costs, locations)
+        groups = e.coord_groups
+        g = groups.get(sig)
+        if g is None:
+            n = self.n
+            rounds = SmallRounds if len(keys) * n <= self.SMALL_GROUP else _SharedRounds
+            g = groups[sig] = rounds(keys, list(costs), list(locations), n, e.scenario.moves)
+        return g
+
     def _join_group(self, a: Agent) -> None:
         """R1905: the group of agents whose new batch replica is this agent's (created by the first)."""
         m = a.mem
-        state = m["replica"]
-        n = self.n
-        costs = [state.cost[j] for j in range(n)]
-        locations = [tuple(state.location[j]) for j in range(n)]
-        sig = ("batch", self.engine.step_no, tuple(m["key_of"]), tuple(costs), tuple(locations))
-        groups = self.engine.coord_groups
-        if sig not in groups:
-            groups[sig] = _SharedRounds(m["key_of"], costs, locations, n, self.engine.scenario.moves)  # CA_j per agent (R1422)
-        m["group"] = groups[sig]
-        m["group_replica"] = state
+        m["group"] = self._get_group(m, m["key_of"])
+        m["group_replica"] = m["replica"]
         m["round_base"] = m["round"]
 
     def _select_and_broadcast(self, a: Agent) -> None:
         if a.mem["group_replica"] is not a.mem["replica"]:  # the first round of a new batch
             self._join_group(a)
+            if self.skip_batch_rounds and self.process_batch_skip(a):
+                return
         super()._select_and_broadcast(a)
 
-    def action_adopt_batch(self, a: Agent) -> None:
-        """R1422, R1424: the replica takes the group's final CA_j, loc_j and assignments, then as the reference."""
+    @property
+    def skip_batch_rounds(self) -> bool:
+        """R1926: whether a batch's non-final rounds are jumped over (no sink, the perfect channel)."""
+        e = self.engine
+        return not e.recording and type(e.channel) is PerfectChannel
+
+    def process_batch_skip(self, a: Agent) -> bool:
+        """R1926: at the start of a batch of m >= 2 objects at step B, jump agent ``a`` to its last round.
+
+        Rounds 0 .. m - 2 are closed on the group's shared rounds (R1905) without being stepped;
+        the agent selects for round m - 1 as if at ``B + (m - 1) x latency``, that selection due at
+        its deadline ``B + m x latency`` (the batch's end, R1422), where the round and the batch close
+        as before.  The skipped rounds' m - 1 selections count as sent and delivered (ids advance
+        as if sent).  False (nothing done) for a batch of one object or one ending after the budget.
+        """
+        e = self.engine
         m = a.mem
-        g: _SharedRounds = m["group"]
+        g = m["group"]
+        skipped = len(g.keys) - 1
+        lat = self.latency
+        s = e.step_no
+        last = s + skipped * lat  # the step the last round's selections would be sent in
+        if skipped < 1 or lat < 1 or last + lat > e.budget:
+            return False
+        g.close_rounds(skipped - 1)
+        recipients = e.get_broadcast_recipients(a.id)
+        e.messages_sent += skipped
+        e.next_message_id += skipped
+        e.messages_delivered += skipped * len(recipients)
+        m["round"] = m["round_base"] + skipped
+        m["selection"] = g.keys[g.selections[skipped][a.id]]
+        m["deadline"] = last + lat
+        e.step_no = last
+        e.send(a, "select", {"round": m["round"], "object": m["selection"]}, recipients)
+        e.step_no = s
+        return True
+
+    def action_adopt_batch(self, a: Agent) -> None:
+        """R1422, R1424 as the reference's: the replica takes the group's final CA_j, loc_j and
+        assignments; its schedule and own tasks grow by the batch's (computed once per group, R1905)."""
+        m = a.mem
+        g = m["group"]
         state = m["replica"]
         final = g.__dict__.get("final")
-        if final is None:  # computed once per group: every replica of the group ends the same (R1905)
-            final = g.final = (g.cost.tolist(), list(zip(g.ax.tolist(), g.ay.tolist())),
-                               [Assignment(opt, agents, start, finish) for _, opt, _, agents, start, finish in g.rounds])
-        costs, locations, assignments = final
+        if final is None:  # every replica of the group ends the same (R1905)
+            costs, locations = g.get_final_state()
+            keys = g.keys
+            part = [(keys[opt], agents, start, finish) for _, opt, _, agents, start, finish in g.rounds]
+            tasks = [[k for k, agents, _, _ in part if j in agents] for j in range(self.n)]
+            final = g.final = (costs, locations, [Assignment(opt, agents, start, finish)
+                                                  for _, opt, _, agents, start, finish in g.rounds], part, tasks)
+        costs, locations, assignments, part, tasks = final
         for j in range(self.n):
             state.cost[j] = costs[j]
             state.location[j] = locations[j]
         state.assignments[:] = assignments
         state.unscheduled.clear()
-        super().action_adopt_batch(a)
+        m["schedule"] = m["schedule"] + part
+        m["tasks"] = m["tasks"] + tasks[a.id]
+        self._emit_schedule(a)
+        m["coord_end"] = self.engine.step_no
 
     def get_round_step(self):
         """R1966: the engine tries :meth:`process_round_step` first at every interesting step."""

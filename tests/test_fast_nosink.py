@@ -1,5 +1,5 @@
 """The fast engine's shortcuts of issue 14: closed-form executions, skipped and one-pass rounds, fewer
-agents run (R1964-R1969).
+agents run (R1964-R1969, R1926).
 
 Without a sink nothing but the summary and the final configuration is observable, so the fast
 engine may compute whole phases at once (R1964, R1965).  A differential Hypothesis test runs the
@@ -25,7 +25,7 @@ from ostlab.refimpl.fastengine import FastEngine, run_scenario_fast
 from ostlab.refimpl import fastlogics
 from ostlab.refimpl.fastvariants import FastBatchLogic, FastCoordinatorLogic
 from ostlab.spec.errors import InterpreterBug
-from ostlab.spec.events import ListSink
+from ostlab.spec.events import TOPIC_DECISION, ListSink
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area, get_distance
 
@@ -191,6 +191,7 @@ def test_batch_rounds_in_one_pass_R1966(monkeypatch, case):
     assert _streams_equal(scenario, options)
     assert calls.count(True) >= 3
     calls.clear()
+    monkeypatch.setattr(FastBatchLogic, "skip_batch_rounds", False)  # without a sink R1926 would skip them
     assert get_outcome(run_scenario_fast(scenario, options)) == get_outcome(run_scenario(scenario, options))
     assert calls.count(True) >= 3
 
@@ -199,6 +200,80 @@ def test_negative_control_batch_round_steps_that_ignore_other_rows_are_caught_R1
     """Negative control: one-pass round steps taken although an agent senses or arrives in the step are caught."""
     monkeypatch.setattr(FastBatchLogic, "is_quiet_at", lambda self, a, s: True)
     assert any(_caught(sc, o) for sc, o in _BATCH_CASES)
+
+
+@pytest.mark.parametrize("case", range(len(_BATCH_CASES)))
+def test_batch_rounds_skipped_without_a_sink_R1926(monkeypatch, case):
+    """R1926: without a sink a batch's non-final rounds are jumped over at its start; the outcome is the
+    step engine's, no non-final round is stepped, and with a sink nothing is skipped."""
+    scenario, options = _BATCH_CASES[case]
+    skips = _count_calls(monkeypatch, FastBatchLogic, "process_batch_skip")
+    rounds = _count_calls(monkeypatch, FastBatchLogic, "process_round_step")
+    assert run_scenario_fast(scenario, options, ListSink()).summary == run_scenario(scenario, options).summary
+    assert not skips and rounds.count(True) >= 3
+    rounds.clear()
+    assert get_outcome(run_scenario_fast(scenario, options)) == get_outcome(run_scenario(scenario, options))
+    assert skips.count(True) >= 2 and not rounds.count(True)
+
+
+def _batch_windows(scenario, options) -> list[tuple[int, int]]:
+    """The (start step, end step) of every batch of m >= 2 objects, from the step engine's decisions."""
+    sink = ListSink()
+    run_scenario(scenario, options, sink)
+    spans: dict[int, list[int]] = {}
+    for record in sink.of(TOPIC_DECISION):
+        if record["agent"] == 0:
+            spans.setdefault(record["batch"]["index"], [record["batch"]["start"], len(record["batch"]["objects"])])
+    lat = scenario.latency
+    return [(b, b + m * lat) for b, m in spans.values() if m >= 2]
+
+
+@pytest.mark.parametrize("latency", [1, 2])
+def test_batch_skip_with_a_budget_inside_the_batch_R1926(latency):
+    """R1926: a budget that ends the run inside a batch's rounds ends it at the same step, same summary."""
+    scenario = generate_scenario(4, 20, 0, area=Area(30, 12), latency=latency)
+    options = RunOptions(protocol="ccp-batch", extra=(("batch_size", 3),))
+    windows = _batch_windows(scenario, options)
+    assert windows
+    for start, end in windows[:3]:
+        for budget in (start, start + 1, end - 1, end):
+            o = RunOptions(protocol="ccp-batch", extra=(("batch_size", 3),), budget=budget)
+            reference = get_outcome(run_scenario(scenario, o))
+            assert reference[0]["verdict"] == "did_not_terminate"
+            assert get_outcome(run_scenario_fast(scenario, o)) == reference
+
+
+def test_negative_control_a_batch_skip_past_the_budget_is_caught_R1926(monkeypatch):
+    """Negative control: a skip taken although the batch ends after the budget counts selections that are never
+    delivered (and one that forgets the skipped selections is caught on any run)."""
+    scenario = generate_scenario(4, 20, 0, area=Area(30, 12))
+    options = RunOptions(protocol="ccp-batch", extra=(("batch_size", 3),))
+    start, _ = _batch_windows(scenario, options)[0]
+    o = RunOptions(protocol="ccp-batch", extra=(("batch_size", 3),), budget=start)
+    assert _same_as_step(run_scenario_fast, scenario, o)
+    real = FastBatchLogic.process_batch_skip
+
+    def past_the_budget(self, a):
+        e = self.engine
+        budget, e.budget = e.budget, 10 ** 9
+        try:
+            return real(self, a)
+        finally:
+            e.budget = budget
+
+    monkeypatch.setattr(FastBatchLogic, "process_batch_skip", past_the_budget)
+    assert not _same_as_step(run_scenario_fast, scenario, o)
+
+    def forgetful(self, a):
+        e = self.engine
+        sent, delivered = e.messages_sent, e.messages_delivered
+        done = real(self, a)
+        if done:
+            e.messages_sent, e.messages_delivered = sent + 1, delivered
+        return done
+
+    monkeypatch.setattr(FastBatchLogic, "process_batch_skip", forgetful)
+    assert not _same_as_step(run_scenario_fast, scenario, options)
 
 
 _WAITING_CASES = [(generate_scenario(6, 30, 2, area=Area(60, 30)), RunOptions(protocol=p))

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from ostlab.cli import cli
 from ostlab.refimpl import fastengine
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastcoord import SharedRounds
+from ostlab.refimpl.fastcoord import SharedRounds, SmallRounds
 from ostlab.refimpl.fastengine import FastCCPLogic, run_scenario_fast
 from ostlab.spec.coordination import (
     CoordinationState,
@@ -195,3 +195,51 @@ def test_run_progress_bar_on_stderr_R1955(tmp_path):
     assert "60/60" in shown.stderr and "object" in shown.stderr
     assert "object" not in plain.stderr
     assert fastengine.FastEngine(generate_scenario(2, 1, 0, area=Area(8, 4))).on_progress is None
+
+
+def get_small_rounds(keys, base, cells, moves=8) -> list[tuple]:
+    """SmallRounds round by round, checking its final CA_j and loc_j against SharedRounds' as well."""
+    out = get_shared_rounds(keys, base, cells, SmallRounds, moves)
+    small, shared = SmallRounds(keys, base, cells, len(cells), moves), SharedRounds(keys, base, cells, len(cells), moves)
+    small.close_rounds(len(keys) - 1)
+    shared.close_rounds(len(keys) - 1)
+    assert small.get_final_state() == shared.get_final_state()
+    return out
+
+
+@given(fleets(max_agents=20, max_objects=20))
+def test_small_rounds_equal_the_spec_round_by_round_R1953(fleet):
+    """R1953: SmallRounds (a small batch's rounds in plain Python) gives R704-R705's rounds and SharedRounds' state."""
+    assert get_small_rounds(*fleet) == get_spec_rounds(*fleet)
+
+
+@given(fleets(max_agents=12, max_objects=20))
+def test_small_rounds_equal_the_spec_with_four_moves_R1953(fleet):
+    """R1953: SmallRounds in the 4-neighbour world (R106: Manhattan distances)."""
+    assert get_small_rounds(*fleet, moves=4) == get_spec_rounds(*fleet, moves=4)
+
+
+class _StaleCells(SmallRounds):
+    """A deliberately wrong variant: agents select from the cells they started on (moves to d_opt ignored)."""
+
+    def _select(self) -> list[int]:
+        moved, self.loc = self.loc, self.__dict__.setdefault("start_cells", list(self.loc))
+        try:
+            return super()._select()
+        finally:
+            self.loc = moved
+
+
+def test_negative_control_small_rounds_with_wrong_selections_are_caught_R1953():
+    """Negative control: the round-by-round comparison catches selections from stale cells."""
+    caught = 0
+    for seed in range(100):
+        r = random.Random(seed)
+        n, side = r.randint(2, 6), r.randint(3, 6)
+        keys = sorted({(r.randrange(side), r.randrange(side), r.randrange(side), r.randrange(side), r.randint(1, n))
+                       for _ in range(r.randint(2, 8))})
+        keys = [k for k in keys if k[:2] != k[2:4]]
+        cells = [(r.randrange(side), r.randrange(side)) for _ in range(n)]
+        if keys and get_shared_rounds(keys, 0, cells, _StaleCells) != get_spec_rounds(keys, 0, cells):
+            caught += 1
+    assert caught > 0
