@@ -426,16 +426,33 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             heapq.heappush(m["unripe"], (t, key))
             if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
                 hot.add(r)
+        self.process_sender_announcement(msg, hot)
         return True
 
+    @property
+    def wake_sender_on_delivery(self) -> bool:
+        """R1927: whether a sender runs for its own announcement from its found's delivery (no sink, the
+        perfect channel: ``file_broadcast`` files every delivery), not from a timer."""
+        e = self.engine
+        return not e.recording and type(e.channel) is PerfectChannel
+
+    def process_sender_announcement(self, msg: Message, hot: set[int]) -> None:
+        """R1927: at its found's delivery the object is announced to its sender too (R1421); a LISTENING
+        sender for which a batch is then due joins ``hot``, as a recipient does (R1912)."""
+        a = self.engine.agents[msg.sender]
+        if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
+            hot.add(msg.sender)
+
     def action_broadcast_found(self, a: Agent) -> None:
-        """R1911: the sender's own objects are announced to it one latency after the broadcast."""
+        """R1911: the sender's own objects are announced to it one latency after the broadcast (it is
+        due then; without a sink it is run from the delivery instead, R1927)."""
         m = a.mem
         now = self.engine.step_no
         for key in m["to_announce"]:
             heapq.heappush(m["unripe"], (now, key))
         super().action_broadcast_found(a)
-        m["ripe"].append(now + self.latency)
+        if not self.wake_sender_on_delivery:
+            m["ripe"].append(now + self.latency)
 
     def compute_wake(self, a: Agent, now: int) -> float:
         """R1911: CCP's wake-ups, plus, while LISTENING, the own announcements and the all-searched step."""

@@ -1,5 +1,5 @@
 """The fast engine's shortcuts of issue 14: closed-form executions, skipped and one-pass rounds, fewer
-agents run (R1964-R1969, R1926).
+agents run (R1964-R1969, R1926-R1927).
 
 Without a sink nothing but the summary and the final configuration is observable, so the fast
 engine may compute whole phases at once (R1964, R1965).  A differential Hypothesis test runs the
@@ -276,6 +276,41 @@ def test_negative_control_a_batch_skip_past_the_budget_is_caught_R1926(monkeypat
     assert not _same_as_step(run_scenario_fast, scenario, options)
 
 
+@pytest.mark.parametrize("case", range(len(_BATCH_CASES)))
+def test_sender_runs_from_its_found_delivery_without_a_sink_R1927(monkeypatch, case):
+    """R1927: without a sink no announcement timer is set; the sender is run from its found's delivery when a
+    batch is then due for it, and the outcome is the step engine's (with a sink the timers stay)."""
+    scenario, options = _BATCH_CASES[case]
+    woken = []
+    real = FastBatchLogic.process_sender_announcement
+
+    def counted(self, msg, hot):
+        had = msg.sender in hot
+        real(self, msg, hot)
+        woken.append(not had and msg.sender in hot)
+
+    monkeypatch.setattr(FastBatchLogic, "process_sender_announcement", counted)
+    engine = FastEngine(scenario, options)
+    assert get_outcome(engine.run()) == get_outcome(run_scenario(scenario, options))
+    assert all(not a.mem["ripe"] for a in engine.agents) and any(woken)
+    sunk = FastEngine(scenario, options, ListSink())
+    sunk.run()
+    assert not sunk.logic.wake_sender_on_delivery
+
+
+def test_negative_control_a_sender_left_unwoken_is_caught_R1927(monkeypatch):
+    """Negative control: dropping the timer without running the sender from its delivery is caught."""
+    monkeypatch.setattr(FastBatchLogic, "process_sender_announcement", lambda self, msg, hot: None)
+
+    def differs(scenario, options) -> bool:
+        try:
+            return not _same_as_step(run_scenario_fast, scenario, options)
+        except InterpreterBug:
+            return True
+
+    assert any(differs(sc, o) for sc, o in _BATCH_CASES)
+
+
 _WAITING_CASES = [(generate_scenario(6, 30, 2, area=Area(60, 30)), RunOptions(protocol=p))
                   for p in ("ccp", "ccp-batch", "hcp")]
 
@@ -367,4 +402,5 @@ def test_batch_filing_at_once_equals_one_by_one_R1969(monkeypatch):
     scenario, options = _BATCH_CASES[0]
     at_once = get_outcome(run_scenario_fast(scenario, options))
     monkeypatch.setattr(FastBatchLogic, "file_broadcast", lambda self, msg, hot: False)
+    monkeypatch.setattr(FastBatchLogic, "wake_sender_on_delivery", False)  # R1927 runs the sender from file_broadcast
     assert get_outcome(run_scenario_fast(scenario, options)) == at_once == get_outcome(run_scenario(scenario, options))
