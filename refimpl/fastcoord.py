@@ -449,24 +449,34 @@ class SmallRounds:
         self.rounds: list[tuple] = []  # round -> (None, opt, threshold, assigned, start, finish)
         self.selections: list[list] = [self._select() if keys else [None] * n]
 
-    def _distance(self, p: tuple[int, int], q: tuple[int, int]) -> int:
-        dx, dy = abs(p[0] - q[0]), abs(p[1] - q[1])
-        return dx + dy if self.moves == 4 else max(dx, dy)  # R106: Manhattan or Chebyshev
-
     def _select(self) -> list[int]:
-        """R704 (1): each agent's unscheduled object with the smallest (dist(loc_j, l_i), i), once per cell."""
-        keys, left, dist, by_cell, out = self.keys, self._left, self._distance, {}, []
+        """R704 (1): each agent's unscheduled object with the smallest (dist(loc_j, l_i), i), once per cell
+        (R106: Manhattan with 4 moves, else Chebyshev)."""
+        keys, left, four, by_cell, out = self.keys, self._left, self.moves == 4, {}, []
         for cell in self.loc:
             i = by_cell.get(cell)
             if i is None:
-                i = by_cell[cell] = min(left, key=lambda x: (dist(cell, (keys[x][0], keys[x][1])), x))
+                x, y = cell
+                best = None
+                for o in left:  # ascending: the first of equal distances has the smallest index
+                    k = keys[o]
+                    dx, dy = abs(k[0] - x), abs(k[1] - y)
+                    d = dx + dy if four else (dx if dx > dy else dy)
+                    if best is None or d < best:
+                        best, i = d, o
+                by_cell[cell] = i
             out.append(i)
         return out
 
     def _ranked(self, i: int) -> list[tuple[int, int]]:
         """R704 (2): the agents by (C_ij, j) for object i."""
-        cell, cost, dist = (self.keys[i][0], self.keys[i][1]), self.cost, self._distance
-        return sorted((cost[j] + dist(p, cell), j) for j, p in enumerate(self.loc))
+        x, y = self.keys[i][0], self.keys[i][1]
+        out = []
+        for j, (c, (px, py)) in enumerate(zip(self.cost, self.loc)):
+            dx, dy = abs(px - x), abs(py - y)
+            out.append((c + (dx + dy if self.moves == 4 else (dx if dx > dy else dy)), j))
+        out.sort()
+        return out
 
     def _close(self) -> None:
         """R704 (2)-R705: Opt among the round's selections, its M_opt and agents; they move to d_opt."""

@@ -193,6 +193,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
     def event_batch_due(self, a: Agent) -> bool:
         """R1421, R1423 as the reference's, on the kept unbatched objects (nothing copied)."""
         waiting = len(self._take_ripe(a))
+        if not waiting:  # batch_size is positive (R1420): no batch is due while no object waits
+            return False
         if self.event_all_searched(a):
             return waiting > 0
         batched = len(a.mem["batched"])
