@@ -10,8 +10,10 @@ each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
   agent's result timer ``S + (2k+2) x latency`` (the step its ``result`` message arrives).
 * ccp-batch (R1911-R1912): a ``found`` message makes a LISTENING recipient run when a batch is
   then due (the object is announced to it in that step, R1421), and its sender is due one latency
-  after sending it; a LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
-  once for all agents (R1905) from the replica every agent holds at the batch's start.
+  after sending it (without a sink: run from that delivery as a recipient, R1927); a LISTENING agent
+  that knows every search end is due at ``S``; each batch's rounds are computed once for all agents
+  (R1905) from the replica every agent holds at the batch's start (a small batch's in plain Python,
+  R1953), and without a sink its non-final rounds are jumped over at its start (R1926).
 
 Both are in the fast engine's ``FAST_LOGICS`` (``ostlab.refimpl.fastengine``, R1906).
 """
