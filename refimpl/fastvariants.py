@@ -175,7 +175,7 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         super().init_agent(a)
         # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) not yet
         # announced (R1421); ripe_keys: the announced objects in no batch, sorted
-        a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[])
+        a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[], shared_ballot=None)
 
     def _take_ripe(self, a: Agent) -> list:
         """R1421: the announced objects in no batch (sorted), kept incrementally (the reference scans them all)."""
@@ -280,35 +280,39 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         return not e.recording and type(e.channel) is PerfectChannel
 
     def process_batch_skip(self, a: Agent) -> bool:
-        """R1926: at the start of a batch of m >= 2 objects at step B, jump agent ``a`` to its last round.
+        """R1926: at the start of a batch of m objects at step B, jump agent ``a`` to the batch's last round.
 
-        Rounds 0 .. m - 2 are closed on the group's shared rounds (R1905) without being stepped;
-        the agent selects for round m - 1 as if at ``B + (m - 1) x latency``, that selection due at
-        its deadline ``B + m x latency`` (the batch's end, R1422), where the round and the batch close
-        as before.  The skipped rounds' m - 1 selections count as sent and delivered (ids advance
-        as if sent).  False (nothing done) for a batch of one object or one ending after the budget.
+        Rounds 0 .. m - 2 are closed on the group's shared rounds (R1905) without being stepped; the
+        agent holds the group's selection of round m - 1 and that round's deadline ``B + m x latency``
+        (the batch's end, R1422), at which the round closes on the group's ballot and the batch as
+        before.  No selection of the batch is sent: all m count as sent and delivered (ids advance
+        as if sent).  False (nothing done) for a batch that would end after the budget.
         """
         e = self.engine
         m = a.mem
         g = m["group"]
-        skipped = len(g.keys) - 1
+        size = len(g.keys)
         lat = self.latency
-        s = e.step_no
-        last = s + skipped * lat  # the step the last round's selections would be sent in
-        if skipped < 1 or lat < 1 or last + lat > e.budget:
+        end = e.step_no + size * lat
+        if size < 1 or lat < 1 or end > e.budget:
             return False
-        g.close_rounds(skipped - 1)
-        recipients = e.get_broadcast_recipients(a.id)
-        e.messages_sent += skipped
-        e.next_message_id += skipped
-        e.messages_delivered += skipped * len(recipients)
-        m["round"] = m["round_base"] + skipped
-        m["selection"] = g.keys[g.selections[skipped][a.id]]
-        m["deadline"] = last + lat
-        e.step_no = last
-        e.send(a, "select", {"round": m["round"], "object": m["selection"]}, recipients)
-        e.step_no = s
+        g.close_rounds(size - 2)
+        e.messages_sent += size
+        e.next_message_id += size
+        e.messages_delivered += size * len(e.get_broadcast_recipients(a.id))
+        m["round"] = m["shared_ballot"] = m["round_base"] + size - 1
+        m["selection"] = g.keys[g.selections[size - 1][a.id]]
+        m["deadline"] = end
         return True
+
+    def process_shared_decision(self, a: Agent) -> tuple:
+        """R1905; R1926: the last round of a jumped-over batch closes on the group's ballot (no selection
+        was sent), any other round as CCP's (the agent's ballot must be the group's)."""
+        m = a.mem
+        if m["shared_ballot"] != m["round"]:
+            return super().process_shared_decision(a)
+        m["shared_ballot"] = None
+        return m["group"].get_round(self.get_group_round(a))
 
     def action_adopt_batch(self, a: Agent) -> None:
         """R1422, R1424 as the reference's: the replica takes the group's final CA_j, loc_j and

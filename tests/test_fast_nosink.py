@@ -204,8 +204,8 @@ def test_negative_control_batch_round_steps_that_ignore_other_rows_are_caught_R1
 
 @pytest.mark.parametrize("case", range(len(_BATCH_CASES)))
 def test_batch_rounds_skipped_without_a_sink_R1926(monkeypatch, case):
-    """R1926: without a sink a batch's non-final rounds are jumped over at its start; the outcome is the
-    step engine's, no non-final round is stepped, and with a sink nothing is skipped."""
+    """R1926: without a sink a batch's rounds are not stepped (no selection is sent); the outcome is the
+    step engine's, no one-pass round step is needed, and with a sink nothing is skipped."""
     scenario, options = _BATCH_CASES[case]
     skips = _count_calls(monkeypatch, FastBatchLogic, "process_batch_skip")
     rounds = _count_calls(monkeypatch, FastBatchLogic, "process_round_step")
@@ -245,7 +245,7 @@ def test_batch_skip_with_a_budget_inside_the_batch_R1926(latency):
 
 def test_negative_control_a_batch_skip_past_the_budget_is_caught_R1926(monkeypatch):
     """Negative control: a skip taken although the batch ends after the budget counts selections that are never
-    delivered (and one that forgets the skipped selections is caught on any run)."""
+    delivered (and one that counts one selection per batch instead of m is caught on any run)."""
     scenario = generate_scenario(4, 20, 0, area=Area(30, 12))
     options = RunOptions(protocol="ccp-batch", extra=(("batch_size", 3),))
     start, _ = _batch_windows(scenario, options)[0]
