@@ -173,8 +173,9 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
-        # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) not yet
-        # announced (R1421); ripe_keys: the announced objects in no batch, sorted
+        # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) of the agent's
+        # own objects not yet announced to it (R1421); ripe_keys: the announced objects in no batch,
+        # sorted (a delivered found joins it at once: it was sent one latency before, R503)
         a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[], shared_ballot=None)
 
     def _take_ripe(self, a: Agent) -> list:
@@ -414,8 +415,11 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run if a batch is due."""
         enables = super().file_message(a, msg)
         if msg.kind == "found":
-            a.mem["announced"][msg.payload["object"]] = msg.sent_at
-            heapq.heappush(a.mem["unripe"], (msg.sent_at, msg.payload["object"]))
+            m = a.mem
+            key = msg.payload["object"]
+            m["announced"][key] = msg.sent_at
+            if key not in m["batched"]:  # announced from its delivery on (sent one latency before, R503)
+                insort(m["ripe_keys"], key)
             return a.modules["comm"] == "LISTENING" and self.event_batch_due(a)
         return enables
 
@@ -431,7 +435,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             m = a.mem
             m["known"].add(key)
             m["announced"][key] = t
-            heapq.heappush(m["unripe"], (t, key))
+            if key not in m["batched"]:  # announced from its delivery on (R1421, R503)
+                insort(m["ripe_keys"], key)
             if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
                 hot.add(r)
         self.process_sender_announcement(msg, hot)
