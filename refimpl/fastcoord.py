@@ -468,27 +468,27 @@ class SmallRounds:
             out.append(i)
         return out
 
-    def _ranked(self, i: int) -> list[tuple[int, int]]:
-        """R704 (2): the agents by (C_ij, j) for object i."""
-        x, y = self.keys[i][0], self.keys[i][1]
+    def _ranked(self, i: int) -> list[int]:
+        """R704 (2): the agents by (C_ij, j) for object i, as the keys ``C_ij x N + j``, ascending."""
+        x, y, n, four = self.keys[i][0], self.keys[i][1], self.n, self.moves == 4
         out = []
         for j, (c, (px, py)) in enumerate(zip(self.cost, self.loc)):
             dx, dy = abs(px - x), abs(py - y)
-            out.append((c + (dx + dy if self.moves == 4 else (dx if dx > dy else dy)), j))
+            out.append((c + (dx + dy if four else (dx if dx > dy else dy))) * n + j)
         out.sort()
         return out
 
     def _close(self) -> None:
         """R704 (2)-R705: Opt among the round's selections, its M_opt and agents; they move to d_opt."""
-        keys = self.keys
+        keys, n = self.keys, self.n
         best = None
         for i in sorted(set(self.selections[len(self.rounds)])):
             ranked = self._ranked(i)
-            th = ranked[min(keys[i][4], self.n) - 1][0]  # n_i > N: all N agents (as SharedRounds)
+            th = ranked[min(keys[i][4], n) - 1] // n  # n_i > N: all N agents (as SharedRounds)
             if best is None or (th, i) < best[:2]:
                 best = (th, i, ranked)
         th, opt, ranked = best
-        agents = tuple(sorted(j for _, j in ranked[:keys[opt][4]]))
+        agents = tuple(sorted(k % n for k in ranked[:keys[opt][4]]))
         finish = th + self.carry[opt]
         dest = (keys[opt][2], keys[opt][3])
         for j in agents:
