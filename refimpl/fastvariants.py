@@ -10,8 +10,10 @@ each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
   agent's result timer ``S + (2k+2) x latency`` (the step its ``result`` message arrives).
 * ccp-batch (R1911-R1912): a ``found`` message makes a LISTENING recipient run when a batch is
   then due (the object is announced to it in that step, R1421), and its sender is due one latency
-  after sending it; a LISTENING agent that knows every search end is due at ``S``; each batch's rounds are computed
-  once for all agents (R1905) from the replica every agent holds at the batch's start.
+  after sending it (without a sink: run from that delivery as a recipient, R1927); a LISTENING agent
+  that knows every search end is due at ``S``; each batch's rounds are computed once for all agents
+  (R1905) from the replica every agent holds at the batch's start (a small batch's in plain Python,
+  R1953), and without a sink its non-final rounds are jumped over at its start (R1926).
 
 Both are in the fast engine's ``FAST_LOGICS`` (``ostlab.refimpl.fastengine``, R1906).
 """
@@ -22,14 +24,15 @@ import heapq
 from bisect import insort
 from collections import deque
 
-from ..spec.coordination import Assignment
+from ..spec.coordination import Assignment, CoordinationState, ProblemObject
 from ..spec.errors import InterpreterBug
-from ..spec.variants import COORDINATOR
+from ..spec.variants import COORDINATOR, compute_batch_trigger
 from ..spec.world import get_distance
 from .ccp import compute_coordination_start
 from .ccp_variants import BatchLogic, CoordinatorLogic
 from .channel import INF, PerfectChannel
 from .configuration import Agent, Message
+from .fastcoord import SmallRounds
 from .fastlogics import FastCCPLogic, _SharedRounds
 
 __all__ = ["FastCoordinatorLogic", "FastBatchLogic"]
@@ -162,17 +165,21 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
     """
 
     #: R1918: under faults each batch's rounds and its announced set are the step logic's.
-    FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "action_start_batch",
-                                                      "action_adopt_batch")
+    FAULT_FREE_ONLY = FastCCPLogic.FAULT_FREE_ONLY + ("get_own_selection", "_unbatched", "event_batch_due",
+                                                      "action_start_batch", "action_adopt_batch")
+
+    #: R1953: a batch of at most this many objects x agents computes its rounds in plain Python
+    SMALL_GROUP = 400
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
-        # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) not yet
-        # announced (R1421); ripe_keys: the announced objects in no batch, sorted
-        a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[])
+        # ripe: steps at which own announcements ripen; unripe: heap of (sent step, key) of the agent's
+        # own objects not yet announced to it (R1421); ripe_keys: the announced objects in no batch,
+        # sorted (a delivered found joins it at once: it was sent one latency before, R503)
+        a.mem.update(round_base=0, group_replica=None, ripe=deque(), unripe=[], ripe_keys=[], shared_ballot=None)
 
-    def _unbatched(self, a: Agent) -> list:
-        """R1421: the announced objects in no batch, kept incrementally (the reference scans them all)."""
+    def _take_ripe(self, a: Agent) -> list:
+        """R1421: the announced objects in no batch (sorted), kept incrementally (the reference scans them all)."""
         m = a.mem
         limit = self.engine.step_no - self.latency
         heap, ripe, batched = m["unripe"], m["ripe_keys"], m["batched"]
@@ -180,12 +187,53 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             key = heapq.heappop(heap)[1]
             if key not in batched:
                 insort(ripe, key)
-        return list(ripe)
+        return ripe
+
+    def _unbatched(self, a: Agent) -> list:
+        """R1421: the announced objects in no batch, as the reference's (a new list)."""
+        return list(self._take_ripe(a))
+
+    def event_batch_due(self, a: Agent) -> bool:
+        """R1421, R1423 as the reference's, on the kept unbatched objects (nothing copied)."""
+        waiting = len(self._take_ripe(a))
+        if not waiting:  # batch_size is positive (R1420): no batch is due while no object waits
+            return False
+        if self.event_all_searched(a):
+            return waiting > 0
+        batched = len(a.mem["batched"])
+        return compute_batch_trigger(waiting + batched, batched, self.batch_size)
 
     def action_start_batch(self, a: Agent) -> None:
-        """R1421: a batch takes every announced object in no batch."""
-        super().action_start_batch(a)
-        a.mem["ripe_keys"] = []
+        """R1421-R1422 as the reference's: a batch takes every announced object in no batch; CA_j =
+        max(CA_j, B + m x latency); the agent joins the batch's group (R1905), whose object table its
+        replica shares, and selects (or skips to the last round, R1926)."""
+        m = a.mem
+        e = self.engine
+        keys = self._unbatched(a)
+        m["ripe_keys"] = []
+        start = e.step_no
+        end = start + len(keys) * self.latency
+        cost = m["cost"]
+        for j in cost:
+            if cost[j] < end:
+                cost[j] = end
+        m["batched"].update(keys)
+        m["batches"].append((start, len(keys)))
+        if m["coord_start"] is None:
+            m["coord_start"] = start
+        g = self._get_group(m, keys)
+        m["key_of"] = g.keys
+        m["id_of"] = g.id_of
+        objects = g.__dict__.get("objects")
+        if objects is None:  # one table per group: the replicas only read it
+            objects = g.objects = {i: ProblemObject(i, (k[0], k[1]), (k[2], k[3]), k[4]) for i, k in enumerate(keys)}
+        m["replica"] = m["group_replica"] = CoordinationState(
+            objects=objects, cost=cost, location=m["location"], unscheduled=list(range(len(keys))),
+            moves=e.scenario.moves)
+        m["group"] = g
+        m["round_base"] = m["round"]
+        if not (self.skip_batch_rounds and self.process_batch_skip(a)):
+            super()._select_and_broadcast(a)
 
     def _emit_schedule(self, a: Agent) -> None:
         if self.engine.recording:  # the record only: nothing else reads what it builds
@@ -195,42 +243,102 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         """R1422, R1905: rounds continue from batch to batch; the group counts from its batch's first."""
         return a.mem["round"] - a.mem["round_base"]
 
+    def _get_group(self, m: dict, keys: list):
+        """R1905: the group of the batch starting now with ``keys`` and the agent's CA_j and loc_j (R1422).
+
+        The first agent of a group creates its rounds: plain Python for a small batch, else
+        :class:`SharedRounds` (R1953).  ``cost`` and ``location`` hold agents 0 .. N - 1 in order.
+        """
+        e = self.engine
+        costs, locations = tuple(m["cost"].values()), tuple(m["location"].values())
+        sig = ("batch", e.step_no, tuple(keys), costs, locations)
+        groups = e.coord_groups
+        g = groups.get(sig)
+        if g is None:
+            n = self.n
+            rounds = SmallRounds if len(keys) * n <= self.SMALL_GROUP else _SharedRounds
+            g = groups[sig] = rounds(keys, list(costs), list(locations), n, e.scenario.moves)
+        return g
+
     def _join_group(self, a: Agent) -> None:
         """R1905: the group of agents whose new batch replica is this agent's (created by the first)."""
         m = a.mem
-        state = m["replica"]
-        n = self.n
-        costs = [state.cost[j] for j in range(n)]
-        locations = [tuple(state.location[j]) for j in range(n)]
-        sig = ("batch", self.engine.step_no, tuple(m["key_of"]), tuple(costs), tuple(locations))
-        groups = self.engine.coord_groups
-        if sig not in groups:
-            groups[sig] = _SharedRounds(m["key_of"], costs, locations, n, self.engine.scenario.moves)  # CA_j per agent (R1422)
-        m["group"] = groups[sig]
-        m["group_replica"] = state
+        m["group"] = self._get_group(m, m["key_of"])
+        m["group_replica"] = m["replica"]
         m["round_base"] = m["round"]
 
     def _select_and_broadcast(self, a: Agent) -> None:
         if a.mem["group_replica"] is not a.mem["replica"]:  # the first round of a new batch
             self._join_group(a)
+            if self.skip_batch_rounds and self.process_batch_skip(a):
+                return
         super()._select_and_broadcast(a)
 
-    def action_adopt_batch(self, a: Agent) -> None:
-        """R1422, R1424: the replica takes the group's final CA_j, loc_j and assignments, then as the reference."""
+    @property
+    def skip_batch_rounds(self) -> bool:
+        """R1926: whether a batch's non-final rounds are jumped over (no sink, the perfect channel)."""
+        e = self.engine
+        return not e.recording and type(e.channel) is PerfectChannel
+
+    def process_batch_skip(self, a: Agent) -> bool:
+        """R1926: at the start of a batch of m objects at step B, jump agent ``a`` to the batch's last round.
+
+        Rounds 0 .. m - 2 are closed on the group's shared rounds (R1905) without being stepped; the
+        agent holds the group's selection of round m - 1 and that round's deadline ``B + m x latency``
+        (the batch's end, R1422), at which the round closes on the group's ballot and the batch as
+        before.  No selection of the batch is sent: all m count as sent and delivered (ids advance
+        as if sent).  False (nothing done) for a batch that would end after the budget.
+        """
+        e = self.engine
         m = a.mem
-        g: _SharedRounds = m["group"]
+        g = m["group"]
+        size = len(g.keys)
+        lat = self.latency
+        end = e.step_no + size * lat
+        if size < 1 or lat < 1 or end > e.budget:
+            return False
+        g.close_rounds(size - 2)
+        e.messages_sent += size
+        e.next_message_id += size
+        e.messages_delivered += size * len(e.get_broadcast_recipients(a.id))
+        m["round"] = m["shared_ballot"] = m["round_base"] + size - 1
+        m["selection"] = g.keys[g.selections[size - 1][a.id]]
+        m["deadline"] = end
+        return True
+
+    def process_shared_decision(self, a: Agent) -> tuple:
+        """R1905; R1926: the last round of a jumped-over batch closes on the group's ballot (no selection
+        was sent), any other round as CCP's (the agent's ballot must be the group's)."""
+        m = a.mem
+        if m["shared_ballot"] != m["round"]:
+            return super().process_shared_decision(a)
+        m["shared_ballot"] = None
+        return m["group"].get_round(self.get_group_round(a))
+
+    def action_adopt_batch(self, a: Agent) -> None:
+        """R1422, R1424 as the reference's: the replica takes the group's final CA_j, loc_j and
+        assignments; its schedule and own tasks grow by the batch's (computed once per group, R1905)."""
+        m = a.mem
+        g = m["group"]
         state = m["replica"]
         final = g.__dict__.get("final")
-        if final is None:  # computed once per group: every replica of the group ends the same (R1905)
-            final = g.final = (g.cost.tolist(), list(zip(g.ax.tolist(), g.ay.tolist())),
-                               [Assignment(opt, agents, start, finish) for _, opt, _, agents, start, finish in g.rounds])
-        costs, locations, assignments = final
+        if final is None:  # every replica of the group ends the same (R1905)
+            costs, locations = g.get_final_state()
+            keys = g.keys
+            part = [(keys[opt], agents, start, finish) for _, opt, _, agents, start, finish in g.rounds]
+            tasks = [[k for k, agents, _, _ in part if j in agents] for j in range(self.n)]
+            final = g.final = (costs, locations, [Assignment(opt, agents, start, finish)
+                                                  for _, opt, _, agents, start, finish in g.rounds], part, tasks)
+        costs, locations, assignments, part, tasks = final
         for j in range(self.n):
             state.cost[j] = costs[j]
             state.location[j] = locations[j]
         state.assignments[:] = assignments
         state.unscheduled.clear()
-        super().action_adopt_batch(a)
+        m["schedule"] = m["schedule"] + part
+        m["tasks"] = m["tasks"] + tasks[a.id]
+        self._emit_schedule(a)
+        m["coord_end"] = self.engine.step_no
 
     def get_round_step(self):
         """R1966: the engine tries :meth:`process_round_step` first at every interesting step."""
@@ -307,8 +415,11 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         """R1912: a ``found`` is announced on delivery (R1421); it makes a LISTENING recipient run if a batch is due."""
         enables = super().file_message(a, msg)
         if msg.kind == "found":
-            a.mem["announced"][msg.payload["object"]] = msg.sent_at
-            heapq.heappush(a.mem["unripe"], (msg.sent_at, msg.payload["object"]))
+            m = a.mem
+            key = msg.payload["object"]
+            m["announced"][key] = msg.sent_at
+            if key not in m["batched"]:  # announced from its delivery on (sent one latency before, R503)
+                insort(m["ripe_keys"], key)
             return a.modules["comm"] == "LISTENING" and self.event_batch_due(a)
         return enables
 
@@ -324,19 +435,37 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
             m = a.mem
             m["known"].add(key)
             m["announced"][key] = t
-            heapq.heappush(m["unripe"], (t, key))
+            if key not in m["batched"]:  # announced from its delivery on (R1421, R503)
+                insort(m["ripe_keys"], key)
             if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
                 hot.add(r)
+        self.process_sender_announcement(msg, hot)
         return True
 
+    @property
+    def wake_sender_on_delivery(self) -> bool:
+        """R1927: whether a sender runs for its own announcement from its found's delivery (no sink, the
+        perfect channel: ``file_broadcast`` files every delivery), not from a timer."""
+        e = self.engine
+        return not e.recording and type(e.channel) is PerfectChannel
+
+    def process_sender_announcement(self, msg: Message, hot: set[int]) -> None:
+        """R1927: at its found's delivery the object is announced to its sender too (R1421); a LISTENING
+        sender for which a batch is then due joins ``hot``, as a recipient does (R1912)."""
+        a = self.engine.agents[msg.sender]
+        if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
+            hot.add(msg.sender)
+
     def action_broadcast_found(self, a: Agent) -> None:
-        """R1911: the sender's own objects are announced to it one latency after the broadcast."""
+        """R1911: the sender's own objects are announced to it one latency after the broadcast (it is
+        due then; without a sink it is run from the delivery instead, R1927)."""
         m = a.mem
         now = self.engine.step_no
         for key in m["to_announce"]:
             heapq.heappush(m["unripe"], (now, key))
         super().action_broadcast_found(a)
-        m["ripe"].append(now + self.latency)
+        if not self.wake_sender_on_delivery:
+            m["ripe"].append(now + self.latency)
 
     def compute_wake(self, a: Agent, now: int) -> float:
         """R1911: CCP's wake-ups, plus, while LISTENING, the own announcements and the all-searched step."""
