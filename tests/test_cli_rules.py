@@ -210,3 +210,30 @@ def test_R2210_experiment_paper_reports_with_path_join(here, monkeypatch):
     assert (here / "report" / "REPORT.md").read_text() == "my notes\n"
     h = invoke("experiment", "--help")
     assert "optimality gaps" in h.stdout
+
+
+def test_R1957_mcap_floor_recompresses_the_trace_bytes(tmp_path):
+    from mcap.writer import CompressionType, Writer
+
+    from ostlab.bench.engines import measure_trace_floor, writer_factory
+    from ostlab.refimpl.configuration import RunOptions
+    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.spec.scenario import generate_scenario
+
+    s = generate_scenario(3, 6, 0)
+    o = RunOptions()
+    w = writer_factory(s, o, str(tmp_path))()
+    run_scenario_fast(s, o, w)
+    w.close()
+    f = measure_trace_floor(w.path, repeat=1)
+    assert f["identical"] and f["chunks"] >= 1 and f["best"] > 0
+    assert 0 < f["compressed_bytes"] < f["raw_bytes"]
+    # negative control: chunks stored uncompressed are not what a zstd writer produces
+    plain = tmp_path / "plain.mcap"
+    with open(plain, "wb") as fh:
+        mw = Writer(fh, compression=CompressionType.NONE)
+        mw.start()
+        mw.register_channel("/t", "json", mw.register_schema("s", "jsonschema", b"{}"))
+        mw.add_message(1, 0, b"{}" * 100, 0)
+        mw.finish()
+    assert not measure_trace_floor(str(plain), repeat=1)["identical"]

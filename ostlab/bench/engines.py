@@ -6,6 +6,10 @@ stream, which both engines must build).  ``--protocol NAME`` runs one protocol o
 protocol the two engines' summaries and event streams are checked equal first, and whether the
 fast engine runs the protocol natively (R1906) is shown.
 
+Each MCAP row also shows the *floor* of R1957: the time to compress and CRC the recorded trace's
+chunks again, which any writer of those exact bytes pays, and the ``bound`` it sets on the ratio
+(the step engine's recorded run over the floor).
+
 ``--faults`` benchmarks faulty runs instead (R1913-R1918): one row per protocol with a faulty fast
 path and fault case (a random-rate schedule, the same with ``--reliable``, crashes with
 ``--recover``, crashes alone, misses), without a sink, each checked stream-identical first.
@@ -19,9 +23,11 @@ import os
 import shutil
 import tempfile
 import time
+import zlib
 
 from ..refimpl.engine import RunOptions, run_scenario
 from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
+from ..spec.errors import InterpreterBug
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import generate_scenario
@@ -60,6 +66,7 @@ def main(argv: list[str]) -> None:
           f"(what `ostlab run` with a trace pays; target {TARGET_RATIO_MCAP:.0f}x); "
           f"seconds of {'wall' if args.wall else 'CPU'} time")
     rows = []
+    floors: dict[str, dict] = {}
     tmp = tempfile.mkdtemp(prefix="ostlab-bench-engines-")
     for protocol in protocols:
         o = RunOptions(protocol=protocol)
@@ -80,9 +87,17 @@ def main(argv: list[str]) -> None:
             fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat, clock=clock)
             ratio = step["best"] / fast["best"]
             target = TARGET_RATIO_MCAP if label == "mcap" else TARGET_RATIO if label == "none" else None
+            floor = (measure_trace_floor(last["fast", "mcap"][1].path, repeat=5 * args.repeat, clock=clock)
+                     if label == "mcap" else None)
+            if floor is not None and not floor["identical"]:
+                raise InterpreterBug(f"{protocol}: compressing the trace's chunks again does not give its bytes")
             rows.append({"protocol": protocol, "sink": label, "step_s": step["best"], "fast_s": fast["best"],
                          "step_median_s": step["median"], "fast_median_s": fast["median"],
-                         "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None})
+                         "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None,
+                         "floor_s": floor["best"] if floor else None,
+                         "bound": step["best"] / floor["best"] if floor else None})
+            if floor is not None:
+                floors[protocol] = floor
         summary = last["fast", "none"][0].summary
         streams = [_dump(last[engine, "list"][1]) for engine in ("step", "fast")]
         print(f"{protocol}: {summary['steps']} steps, verdict {summary['verdict']}; "
@@ -92,6 +107,9 @@ def main(argv: list[str]) -> None:
               f"trace bytes identical: {_trace_bytes(last['step', 'mcap'][1]) == _trace_bytes(last['fast', 'mcap'][1])}")
     shutil.rmtree(tmp, ignore_errors=True)
     print_table(rows, list(rows[0]))
+    for protocol, f in floors.items():
+        print(f"{protocol}: the MCAP floor (R1957) compresses and CRCs {f['chunks']} chunks, "
+              f"{f['raw_bytes'] / 1e6:.1f} MB into {f['compressed_bytes'] / 1e6:.1f} MB, byte-identical to the trace's")
 
 
 def writer_factory(s, o: RunOptions, tmp: str):
@@ -111,6 +129,34 @@ def writer_factory(s, o: RunOptions, tmp: str):
         return TraceWriter(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
                            keyframe_interval=o.keyframe_interval)
     return make
+
+
+def measure_trace_floor(path: str, repeat: int = 3, clock=time.process_time) -> dict:
+    """R1957: the least time any writer of this trace's exact bytes spends: zstd-compressing each chunk's
+    records (R1206, as the mcap library does: ``zstandard.compress``, level 3) and their CRC-32.
+
+    ``identical`` says whether compressing the decompressed chunks again gives the file's chunk bytes
+    (so the figure is the cost of this very output); ``best`` and ``median`` are seconds by ``clock``.
+    """
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as fh:
+        chunks = [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
+    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) if c.compression == "zstd"
+           else c.data for c in chunks]
+    identical = all(c.compression == "zstd" and zstandard.compress(r) == c.data
+                    and zlib.crc32(r) == c.uncompressed_crc for r, c in zip(raw, chunks))
+
+    def once():
+        for r in raw:
+            zstandard.compress(r)
+            zlib.crc32(r)
+    out = measure(once, repeat=repeat, clock=clock)
+    out.update(identical=identical, chunks=len(chunks), raw_bytes=sum(map(len, raw)),
+               compressed_bytes=sum(len(c.data) for c in chunks))
+    return out
 
 
 def _trace_bytes(writer) -> bytes:
