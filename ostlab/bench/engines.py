@@ -7,8 +7,9 @@ protocol the two engines' summaries and event streams are checked equal first, a
 fast engine runs the protocol natively (R1906) is shown.
 
 Each MCAP row also shows the *floor* of R1957: the time to compress and CRC the recorded trace's
-chunks again, which any writer of those exact bytes pays, and the ``bound`` it sets on the ratio
-(the step engine's recorded run over the floor).
+chunks again, which any writer of those exact bytes pays, and the ``bound`` it sets on the ratio:
+the step engine's recorded run over the floor plus the fast engine's run without a sink, the
+ratio a recorded run would reach if building, encoding and writing its records cost nothing.
 
 ``--faults`` benchmarks faulty runs instead (R1913-R1918): one row per protocol with a faulty fast
 path and fault case (a random-rate schedule, the same with ``--reliable``, crashes with
@@ -87,6 +88,8 @@ def main(argv: list[str]) -> None:
             fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat, clock=clock)
             ratio = step["best"] / fast["best"]
             target = TARGET_RATIO_MCAP if label == "mcap" else TARGET_RATIO if label == "none" else None
+            if label == "none":
+                quiet = fast["best"]  # R1957: the fast run itself, which a recorded run pays too
             floor = (measure_trace_floor(last["fast", "mcap"][1].path, repeat=5 * args.repeat, clock=clock)
                      if label == "mcap" else None)
             if floor is not None and not floor["identical"]:
@@ -95,7 +98,7 @@ def main(argv: list[str]) -> None:
                          "step_median_s": step["median"], "fast_median_s": fast["median"],
                          "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None,
                          "floor_s": floor["best"] if floor else None,
-                         "bound": step["best"] / floor["best"] if floor else None})
+                         "bound": step["best"] / (floor["best"] + quiet) if floor else None})
             if floor is not None:
                 floors[protocol] = floor
         summary = last["fast", "none"][0].summary
