@@ -665,6 +665,19 @@ def _never_abandons(ev: list) -> list:
 INVALID_BASE_HCP_ABANDON = dict(n=4, m=8, seed=34, nmax=4, w=12, h=8, lat=2)
 
 
+def _swap_sends(out: list, a: int, b: int, after: int) -> list:
+    """The sends at ``a`` and ``b`` swapped (message ids kept in order), their deliveries after ``after`` renamed."""
+    ra, rb = out[a][2], out[b][2]
+    out[a] = (out[a][0], out[a][1], dict(rb, id=ra["id"]))
+    out[b] = (out[b][0], out[b][1], dict(ra, id=rb["id"]))
+    deliveries = {ra["id"]: rb["id"], rb["id"]: ra["id"]}
+    for k in range(after + 1, len(out)):
+        t2, s2, r2 = out[k]
+        if t2 == "message_delivered" and r2["id"] in deliveries:
+            out[k] = (t2, s2, dict(r2, id=deliveries[r2["id"]]))
+    return out
+
+
 def _abandon_releases_swapped(ev: list) -> list:
     """The first abandonment that sends two releases sends them in the other order (ids kept in order)."""
     out = list(ev)
@@ -673,17 +686,22 @@ def _abandon_releases_swapped(ev: list) -> list:
             rel = [k for k in range(i - 3, i) if k >= 0 and out[k][0] == "message_sent" and out[k][2]["kind"] ==
                    "release" and out[k][2]["from"] == r["agent"]]
             if len(rel) >= 2:
-                a, b = rel[-2], rel[-1]
-                ra, rb = out[a][2], out[b][2]
-                out[a] = (out[a][0], s, dict(rb, id=ra["id"]))
-                out[b] = (out[b][0], s, dict(ra, id=rb["id"]))
-                deliveries = {ra["id"]: rb["id"], rb["id"]: ra["id"]}
-                for k in range(i + 1, len(out)):
-                    t2, s2, r2 = out[k]
-                    if t2 == "message_delivered" and r2["id"] in deliveries:
-                        out[k] = (t2, s2, dict(r2, id=deliveries[r2["id"]]))
-                return out
+                return _swap_sends(out, rel[-2], rel[-1], i)
     raise AssertionError("no abandonment with two releases")
+
+
+def _window_close_release_first(ev: list) -> list:
+    """The first window close that accepts and releases sends its first release before its first accept."""
+    out = list(ev)
+    for i, (t, s, r) in enumerate(out):
+        if t == "fsa" and r["module"] == "comm" and r["event"] == "window_closed":
+            k = i
+            while k > 0 and out[k - 1][0] == "message_sent" and out[k - 1][2]["from"] == r["agent"]:
+                k -= 1
+            kinds = [out[x][2]["kind"] for x in range(k, i)]
+            if "accept" in kinds and "release" in kinds:
+                return _swap_sends(out, k + kinds.index("accept"), k + kinds.index("release"), i)
+    raise AssertionError("no window close that accepts and releases")
 
 
 #: R1870: invalid traces of the HCP priority base.
@@ -721,7 +739,10 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
                  ("finish-without-every-count", "R1341", "an HCP agent finishes (task_done) although the search_done "
                   "messages of the other agents were never delivered to it (CONFORMANCE R1896)",
-                  _finish_without_counts, None)])]
+                  _finish_without_counts, None)]),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
+                 ("window-close-releases-first", "R1326", "an HCP requester closing its offer window sends a release "
+                  "before the accept of the closest offer (CONFORMANCE R1895)", _window_close_release_first, None)])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)
