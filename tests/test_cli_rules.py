@@ -237,3 +237,28 @@ def test_R1957_mcap_floor_recompresses_the_trace_bytes(tmp_path):
         mw.add_message(1, 0, b"{}" * 100, 0)
         mw.finish()
     assert not measure_trace_floor(str(plain), repeat=1)["identical"]
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "hcp"])
+def test_R1958_rows_tried_are_counted_without_changing_the_run(protocol):
+    from ostlab.bench.engines import count_rows_tried
+    from ostlab.refimpl.configuration import RunOptions
+    from ostlab.refimpl.engine import run_scenario
+    from ostlab.spec.events import ListSink
+    from ostlab.spec.scenario import generate_scenario
+
+    s = generate_scenario(3, 6, 1)
+    o = RunOptions(protocol=protocol)
+    tried = count_rows_tried(s, o)
+    plain = run_scenario(s, o).summary
+    assert tried["step_summary"] == tried["fast_summary"] == plain
+    # every step, each module with rows in its state tries at least one row: at least one try per step
+    assert tried["step"] >= plain["steps"] > 0
+    assert 0 < tried["fast"] < tried["step"]
+    # each row that fired had its event tried first (ccp's one-pass round steps, R1907, fire rows untried)
+    sink = ListSink()
+    run_scenario(s, o, sink)
+    fired = sum(1 for topic, _, r in sink.events if topic == "fsa" and r["module"] != "agent")
+    assert tried["step"] >= fired > 0
+    if protocol == "hcp":
+        assert tried["fast"] >= fired

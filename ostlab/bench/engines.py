@@ -54,6 +54,8 @@ def main(argv: list[str]) -> None:
                     help="One protocol, or all (the default: one row per protocol and sink).")
     ap.add_argument("--repeat", type=int, default=3, help="Repeats of the step engine (fast: 5x as many).")
     ap.add_argument("--faults", action="store_true", help="Benchmark faulty runs (one row per fault case).")
+    ap.add_argument("--rows", action="store_true",
+                    help="Also count the table rows whose event each engine tries (R1958; one more, slower run each).")
     ap.add_argument("--wall", action="store_true",
                     help="Wall time instead of this process's CPU time (the default; steadier on a shared machine).")
     args = ap.parse_args(argv)
@@ -108,6 +110,10 @@ def main(argv: list[str]) -> None:
               f"summaries equal: {summary == last['step', 'none'][0].summary}; "
               f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events); "
               f"trace bytes identical: {_trace_bytes(last['step', 'mcap'][1]) == _trace_bytes(last['fast', 'mcap'][1])}")
+        if args.rows:
+            tried = count_rows_tried(s, o)
+            print(f"{protocol}: rows tried (R1958): step {tried['step']}, fast {tried['fast']}, "
+                  f"step/fast = {tried['step'] / max(tried['fast'], 1):.1f}")
     shutil.rmtree(tmp, ignore_errors=True)
     print_table(rows, list(rows[0]))
     for protocol, f in floors.items():
@@ -132,6 +138,30 @@ def writer_factory(s, o: RunOptions, tmp: str):
         return TraceWriter(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
                            keyframe_interval=o.keyframe_interval)
     return make
+
+
+def count_rows_tried(s, o: RunOptions) -> dict:
+    """R1958: how many times each engine tries a table row's event in a run of ``s`` (no sink), and
+    the summaries of those runs (counting changes nothing)."""
+    from ..refimpl.engine import Engine
+    from ..refimpl.fastengine import FastEngine
+
+    out: dict = {}
+    for name, cls, field in (("step", Engine, "tables"), ("fast", FastEngine, "fast_tables")):
+        engine = cls(s, o, None)
+        tried = [0]
+
+        def counted(event):
+            def event_tried(agent):
+                tried[0] += 1
+                return event(agent)
+            return event_tried
+        for table in getattr(engine, field).values():
+            for rows in table.values():
+                rows[:] = [(row[0], counted(row[1]), *row[2:]) for row in rows]
+        out[name + "_summary"] = engine.run().summary
+        out[name] = tried[0]
+    return out
 
 
 def measure_trace_floor(path: str, repeat: int = 3, clock=time.process_time) -> dict:
