@@ -6,6 +6,11 @@ stream, which both engines must build).  ``--protocol NAME`` runs one protocol o
 protocol the two engines' summaries and event streams are checked equal first, and whether the
 fast engine runs the protocol natively (R1906) is shown.
 
+Each MCAP row also shows the *floor* of R1957: the time to compress and CRC the recorded trace's
+chunks again, which any writer of those exact bytes pays, and the ``bound`` it sets on the ratio:
+the step engine's recorded run over the floor plus the fast engine's run without a sink, the
+ratio a recorded run would reach if building, encoding and writing its records cost nothing.
+
 ``--faults`` benchmarks faulty runs instead (R1913-R1918): one row per protocol with a faulty fast
 path and fault case (a random-rate schedule, the same with ``--reliable``, crashes with
 ``--recover``, crashes alone, misses), without a sink, each checked stream-identical first.
@@ -19,9 +24,11 @@ import os
 import shutil
 import tempfile
 import time
+import zlib
 
 from ..refimpl.engine import RunOptions, run_scenario
 from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
+from ..spec.errors import InterpreterBug
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
 from ..spec.scenario import generate_scenario
@@ -47,6 +54,8 @@ def main(argv: list[str]) -> None:
                     help="One protocol, or all (the default: one row per protocol and sink).")
     ap.add_argument("--repeat", type=int, default=3, help="Repeats of the step engine (fast: 5x as many).")
     ap.add_argument("--faults", action="store_true", help="Benchmark faulty runs (one row per fault case).")
+    ap.add_argument("--rows", action="store_true",
+                    help="Also count the table rows whose event each engine tries (R1958; one more, slower run each).")
     ap.add_argument("--wall", action="store_true",
                     help="Wall time instead of this process's CPU time (the default; steadier on a shared machine).")
     args = ap.parse_args(argv)
@@ -60,6 +69,7 @@ def main(argv: list[str]) -> None:
           f"(what `ostlab run` with a trace pays; target {TARGET_RATIO_MCAP:.0f}x); "
           f"seconds of {'wall' if args.wall else 'CPU'} time")
     rows = []
+    floors: dict[str, dict] = {}
     tmp = tempfile.mkdtemp(prefix="ostlab-bench-engines-")
     for protocol in protocols:
         o = RunOptions(protocol=protocol)
@@ -80,9 +90,19 @@ def main(argv: list[str]) -> None:
             fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat, clock=clock)
             ratio = step["best"] / fast["best"]
             target = TARGET_RATIO_MCAP if label == "mcap" else TARGET_RATIO if label == "none" else None
+            if label == "none":
+                quiet = fast["best"]  # R1957: the fast run itself, which a recorded run pays too
+            floor = (measure_trace_floor(last["fast", "mcap"][1].path, repeat=5 * args.repeat, clock=clock)
+                     if label == "mcap" else None)
+            if floor is not None and not floor["identical"]:
+                raise InterpreterBug(f"{protocol}: compressing the trace's chunks again does not give its bytes")
             rows.append({"protocol": protocol, "sink": label, "step_s": step["best"], "fast_s": fast["best"],
                          "step_median_s": step["median"], "fast_median_s": fast["median"],
-                         "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None})
+                         "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None,
+                         "floor_s": floor["best"] if floor else None,
+                         "bound": step["best"] / (floor["best"] + quiet) if floor else None})
+            if floor is not None:
+                floors[protocol] = floor
         summary = last["fast", "none"][0].summary
         streams = [_dump(last[engine, "list"][1]) for engine in ("step", "fast")]
         print(f"{protocol}: {summary['steps']} steps, verdict {summary['verdict']}; "
@@ -90,8 +110,15 @@ def main(argv: list[str]) -> None:
               f"summaries equal: {summary == last['step', 'none'][0].summary}; "
               f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events); "
               f"trace bytes identical: {_trace_bytes(last['step', 'mcap'][1]) == _trace_bytes(last['fast', 'mcap'][1])}")
+        if args.rows:
+            tried = count_rows_tried(s, o)
+            print(f"{protocol}: rows tried (R1958): step {tried['step']}, fast {tried['fast']}, "
+                  f"step/fast = {tried['step'] / max(tried['fast'], 1):.1f}")
     shutil.rmtree(tmp, ignore_errors=True)
     print_table(rows, list(rows[0]))
+    for protocol, f in floors.items():
+        print(f"{protocol}: the MCAP floor (R1957) compresses and CRCs {f['chunks']} chunks, "
+              f"{f['raw_bytes'] / 1e6:.1f} MB into {f['compressed_bytes'] / 1e6:.1f} MB, byte-identical to the trace's")
 
 
 def writer_factory(s, o: RunOptions, tmp: str):
@@ -111,6 +138,58 @@ def writer_factory(s, o: RunOptions, tmp: str):
         return TraceWriter(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
                            keyframe_interval=o.keyframe_interval)
     return make
+
+
+def count_rows_tried(s, o: RunOptions) -> dict:
+    """R1958: how many times each engine tries a table row's event in a run of ``s`` (no sink), and
+    the summaries of those runs (counting changes nothing)."""
+    from ..refimpl.engine import Engine
+    from ..refimpl.fastengine import FastEngine
+
+    out: dict = {}
+    for name, cls, field in (("step", Engine, "tables"), ("fast", FastEngine, "fast_tables")):
+        engine = cls(s, o, None)
+        tried = [0]
+
+        def counted(event):
+            def event_tried(agent):
+                tried[0] += 1
+                return event(agent)
+            return event_tried
+        for table in getattr(engine, field).values():
+            for rows in table.values():
+                rows[:] = [(row[0], counted(row[1]), *row[2:]) for row in rows]
+        out[name + "_summary"] = engine.run().summary
+        out[name] = tried[0]
+    return out
+
+
+def measure_trace_floor(path: str, repeat: int = 3, clock=time.process_time) -> dict:
+    """R1957: the least time any writer of this trace's exact bytes spends: zstd-compressing each chunk's
+    records (R1206, as the mcap library does: ``zstandard.compress``, level 3) and their CRC-32.
+
+    ``identical`` says whether compressing the decompressed chunks again gives the file's chunk bytes
+    (so the figure is the cost of this very output); ``best`` and ``median`` are seconds by ``clock``.
+    """
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as fh:
+        chunks = [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
+    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) if c.compression == "zstd"
+           else c.data for c in chunks]
+    identical = all(c.compression == "zstd" and zstandard.compress(r) == c.data
+                    and zlib.crc32(r) == c.uncompressed_crc for r, c in zip(raw, chunks))
+
+    def once():
+        for r in raw:
+            zstandard.compress(r)
+            zlib.crc32(r)
+    out = measure(once, repeat=repeat, clock=clock)
+    out.update(identical=identical, chunks=len(chunks), raw_bytes=sum(map(len, raw)),
+               compressed_bytes=sum(len(c.data) for c in chunks))
+    return out
 
 
 def _trace_bytes(writer) -> bytes:
