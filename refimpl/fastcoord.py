@@ -253,7 +253,41 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     return Schedule(tuple(assignments), max(c for _, c in costs), costs)
 
 
-class SharedRounds:
+class _RoundsAccess:
+    """What :class:`SharedRounds` and :class:`SmallRounds` share: rounds closed on demand from ``keys``,
+    ``selections`` and ``rounds`` (each subclass's ``_close`` appends one round)."""
+
+    keys: list
+    selections: list
+    rounds: list
+    _id_of: dict | None
+    _ballot: tuple | None
+
+    def _close(self) -> None:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    @property
+    def id_of(self) -> dict:
+        """R703: each object key's rank among the keys (computed once, shared by the replicas)."""
+        if self._id_of is None:
+            self._id_of = {k: i for i, k in enumerate(self.keys)}
+        return self._id_of
+
+    def close_rounds(self, k: int) -> None:
+        """Close every round up to ``k`` (without building a ballot)."""
+        while len(self.rounds) <= k:
+            self._close()
+
+    def get_round(self, k: int) -> tuple:
+        """The closing of round ``k``: (ballot, Opt, M_opt, its agents, start, finish) (R704-R705)."""
+        self.close_rounds(k)
+        if self._ballot is None or self._ballot[0] != k:
+            keys = self.keys
+            self._ballot = (k, [(j, keys[s]) for j, s in enumerate(self.selections[k])])
+        return (self._ballot[1],) + self.rounds[k][1:]
+
+
+class SharedRounds(_RoundsAccess):
     """R1953: CCP's coordination rounds (R702-R706) for a fleet, incrementally (the fast engine's R1905).
 
     Round k's selections (``selections[k]``, an object index per agent), and its closing
@@ -376,27 +410,6 @@ class SharedRounds:
             self._compute(i)
             heapq.heapreplace(heap, (cached[i], i))
 
-    @property
-    def id_of(self) -> dict:
-        """R703: each object key's rank among the keys (computed once, shared by the replicas)."""
-        if self._id_of is None:
-            self._id_of = {k: i for i, k in enumerate(self.keys)}
-        return self._id_of
-
-    def close_rounds(self, k: int) -> None:
-        """Close every round up to ``k`` (without building a ballot)."""
-        while len(self.rounds) <= k:
-            self._close()
-
-    def get_round(self, k: int) -> tuple:
-        """The closing of round ``k``: (ballot, Opt, M_opt, its agents, start, finish) (R704-R705)."""
-        while len(self.rounds) <= k:
-            self._close()
-        if self._ballot is None or self._ballot[0] != k:
-            keys = self.keys
-            self._ballot = (k, [(j, keys[s]) for j, s in enumerate(self.selections[k])])
-        return (self._ballot[1],) + self.rounds[k][1:]
-
     def _close(self) -> None:
         opt = self._opt()
         th = self._cached_m[opt]
@@ -426,7 +439,7 @@ class SharedRounds:
         return int(self.cost.max())
 
 
-class SmallRounds:
+class SmallRounds(_RoundsAccess):
     """R1953: the rounds of a small group (a ccp-batch batch) computed as R704-R705 state them, in plain Python.
 
     Same interface and same rounds as :class:`SharedRounds` (``keys``, ``selections``, ``rounds``,
@@ -498,26 +511,6 @@ class SmallRounds:
         self.rounds.append((None, opt, th, agents, th, finish))
         if self._left:
             self.selections.append(self._select())
-
-    @property
-    def id_of(self) -> dict:
-        """R703: each object key's rank among the keys."""
-        if self._id_of is None:
-            self._id_of = {k: i for i, k in enumerate(self.keys)}
-        return self._id_of
-
-    def close_rounds(self, k: int) -> None:
-        """Close every round up to ``k``."""
-        while len(self.rounds) <= k:
-            self._close()
-
-    def get_round(self, k: int) -> tuple:
-        """The closing of round ``k``: (ballot, Opt, M_opt, its agents, start, finish) (R704-R705)."""
-        self.close_rounds(k)
-        if self._ballot is None or self._ballot[0] != k:
-            keys = self.keys
-            self._ballot = (k, [(j, keys[s]) for j, s in enumerate(self.selections[k])])
-        return (self._ballot[1],) + self.rounds[k][1:]
 
     def get_final_state(self) -> tuple[list[int], list[tuple[int, int]]]:
         """Every agent's CA_j and loc_j after the rounds closed so far."""

@@ -96,19 +96,25 @@ class _StaleRounds(SharedRounds):
         return self._computed_at[i] >= 0
 
 
+def _count_caught(rounds_class: type, seeds: int, agents: int, side: int, objects: int) -> int:
+    """How many random groups (up to ``agents`` agents, ``objects`` objects on a ``side`` square) give
+    rounds of ``rounds_class`` that differ from the spec's, round by round."""
+    caught = 0
+    for seed in range(seeds):
+        r = random.Random(seed)
+        n, w = r.randint(2, agents), r.randint(3, side)
+        keys = sorted({(r.randrange(w), r.randrange(w), r.randrange(w), r.randrange(w), r.randint(1, n))
+                       for _ in range(r.randint(2, objects))})
+        keys = [k for k in keys if k[:2] != k[2:4]]
+        cells = [(r.randrange(w), r.randrange(w)) for _ in range(n)]
+        if keys and get_shared_rounds(keys, 0, cells, rounds_class) != get_spec_rounds(keys, 0, cells):
+            caught += 1
+    return caught
+
+
 def test_negative_control_stale_thresholds_are_caught_R1953():
     """Negative control: the round-by-round comparison catches a cache that is never invalidated."""
-    caught = 0
-    for seed in range(200):
-        r = random.Random(seed)
-        n, side = r.randint(2, 8), r.randint(3, 8)
-        keys = sorted({(r.randrange(side), r.randrange(side), r.randrange(side), r.randrange(side), r.randint(1, n))
-                       for _ in range(r.randint(2, 15))})
-        keys = [k for k in keys if k[:2] != k[2:4]]
-        cells = [(r.randrange(side), r.randrange(side)) for _ in range(n)]
-        if keys and get_shared_rounds(keys, 0, cells, _StaleRounds) != get_spec_rounds(keys, 0, cells):
-            caught += 1
-    assert caught > 0
+    assert _count_caught(_StaleRounds, seeds=200, agents=8, side=8, objects=15) > 0
 
 
 def _count_round_steps(monkeypatch) -> list[int]:
@@ -232,14 +238,4 @@ class _StaleCells(SmallRounds):
 
 def test_negative_control_small_rounds_with_wrong_selections_are_caught_R1953():
     """Negative control: the round-by-round comparison catches selections from stale cells."""
-    caught = 0
-    for seed in range(100):
-        r = random.Random(seed)
-        n, side = r.randint(2, 6), r.randint(3, 6)
-        keys = sorted({(r.randrange(side), r.randrange(side), r.randrange(side), r.randrange(side), r.randint(1, n))
-                       for _ in range(r.randint(2, 8))})
-        keys = [k for k in keys if k[:2] != k[2:4]]
-        cells = [(r.randrange(side), r.randrange(side)) for _ in range(n)]
-        if keys and get_shared_rounds(keys, 0, cells, _StaleCells) != get_spec_rounds(keys, 0, cells):
-            caught += 1
-    assert caught > 0
+    assert _count_caught(_StaleCells, seeds=100, agents=6, side=6, objects=8) > 0
