@@ -360,6 +360,13 @@ class FastCCPLogic(CCPLogic):
         """R1907: the engine tries :meth:`process_round_step` first at every interesting step (CCP only)."""
         return self.process_round_step if self.engine.round_row is not None else None
 
+    def get_round_messages(self, due: list[int]) -> list | None:
+        """R1907, R1966: the messages due now if every agent is due and exactly N arrive (what a
+        one-pass round step needs first), else None."""
+        msgs = self.engine.pending.get(self.engine.step_no)
+        n = self.n
+        return msgs if msgs and len(msgs) == n and len(due) == n else None
+
     def process_round_step(self, due: list[int]) -> bool:
         """R1907: a step in which every agent closes the same non-final round; False if it is not one.
 
@@ -369,9 +376,8 @@ class FastCCPLogic(CCPLogic):
         """
         e = self.engine
         s = e.step_no
-        msgs = e.pending.get(s)
-        n = self.n
-        if not msgs or len(msgs) != n or len(due) != n:
+        msgs = self.get_round_messages(due)
+        if msgs is None:
             return False
         g = self.engine.agents[0].mem["group"]
         if g is None:

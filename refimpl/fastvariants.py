@@ -374,9 +374,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         """
         e = self.engine
         s = e.step_no
-        msgs = e.pending.get(s)
-        n = self.n
-        if not msgs or len(msgs) != n or len(due) != n:
+        msgs = self.get_round_messages(due)
+        if msgs is None:
             return False
         a0 = e.agents[0].mem
         g = a0["group"]
