@@ -18,11 +18,13 @@ from typing import Callable
 from ..spec.errors import InputError
 from ..spec.scenario import Scenario, generate_scenario
 from ..spec.world import Area
+from ._compact import REDUCTIONS, CompactEngine
 from ._model import CCPModel, ModelViolation
 from ._models import MODELS
+from ._search import explore_compact, get_peak_memory_bytes
 
 __all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_path", "get_model", "get_path_json",
-           "parse_path_json", "recheck_path"]
+           "parse_path_json", "recheck_path", "ENGINES", "REDUCTIONS"]
 
 #: R1707: the exit status of ``ostlab check`` per outcome.
 EXIT_CODES = {"ok": 0, "incomplete": 4, "deadlock": 10, "safety": 11, "consistency": 12, "termination": 13,
@@ -48,6 +50,18 @@ class CheckReport:
     violation: ModelViolation | None = None
     path: list[tuple] = field(default_factory=list)
     witness: list[tuple] = field(default_factory=list)  # a path to the first terminal state found
+    engine: str = "reference"
+    reduction: str = "none"
+    visited: str = "exact"
+    stopped: str | None = None  # R1720: which bound stopped an incomplete search
+    peak_memory: int = 0
+    memory_per_state: float = 0.0
+    peak_window: int = 0
+    collision_bound: float | None = None
+    local_hits: int = 0
+    local_misses: int = 0
+    states: set | None = None
+    terminals: set | None = None
 
     @property
     def exit_code(self) -> int:
@@ -58,6 +72,10 @@ class CheckReport:
                "max_delay": self.max_delay, "latency": self.latency, "states_generated": self.generated,
                "states_distinct": self.distinct, "depth": self.depth, "max_step": self.max_step,
                "terminal_states": self.terminal, "verdict": self.verdict}
+        out.update({"engine": self.engine, "reduction": self.reduction, "visited": self.visited,
+                    "stopped": self.stopped})
+        if self.collision_bound is not None:
+            out["collision_bound"] = self.collision_bound
         if self.violation is not None:
             out["violation"] = {"kind": self.violation.kind, "message": self.violation.message,
                                 "agents": list(self.violation.agents), "length": len(self.path)}
@@ -83,14 +101,40 @@ def build_instance(agents: int, objects: int, seed: int = 0, latency: int = 1) -
                              latency=latency)
 
 
-def explore(model: CCPModel, *, max_states: int = 2_000_000, progress: Callable[[int], None] | None = None
-            ) -> CheckReport:
+#: R1716: the search engines: ``compact`` (R1714-R1716) and ``reference`` (the plain search over frozen states).
+ENGINES = ("compact", "reference")
+
+
+def explore(model: CCPModel, *, max_states: int = 2_000_000, progress: Callable[[int], None] | None = None,
+            engine: str = "compact", reduction: str = "none", max_seconds: float | None = None,
+            max_memory: int | None = None, visited: str = "exact", collect: bool = False,
+            engine_cls: type | None = None) -> CheckReport:
     """R1706: breadth-first search from the initial state; stops at the first violation (shortest path).
 
     ``progress`` (R2215) is called with the number of distinct states every 4,096 new states.
+    ``engine`` and ``reduction`` choose R1716's engine and R1718's reduction; ``max_seconds`` and
+    ``max_memory`` (bytes) bound the search like ``max_states`` (R1720).
     """
     s = model.scenario
     report = CheckReport(model.protocol_name, s.agents, len(s.objects), model.max_delay, model.latency)
+    if engine not in ENGINES:
+        raise InputError(f"unknown engine {engine!r}; known: {', '.join(ENGINES)}", field="--engine")
+    if reduction not in REDUCTIONS:
+        raise InputError(f"unknown reduction {reduction!r}; known: {', '.join(REDUCTIONS)}", field="--reduction")
+    if engine == "compact":
+        explore_compact(model, report, reduction=reduction, max_states=max_states, max_seconds=max_seconds,
+                        max_memory=max_memory, visited=visited, progress=progress, collect=collect,
+                        engine_cls=engine_cls or CompactEngine)
+        return report
+    if reduction != "none" or visited != "exact" or collect:
+        raise InputError("the reference engine explores every state exactly: it takes only --reduction none",
+                         field="--engine")
+    return _explore_reference(model, report, max_states=max_states, progress=progress)
+
+
+def _explore_reference(model: CCPModel, report: CheckReport, *, max_states: int,
+                       progress: Callable[[int], None] | None) -> CheckReport:
+    """R1716: the reference search (the checker before R1714): a dict of frozen configurations."""
     t0 = time.perf_counter()
     start = model.initial()
     index = {start: 0}
@@ -146,6 +190,7 @@ def explore(model: CCPModel, *, max_states: int = 2_000_000, progress: Callable[
         report.verdict = bad.kind if bad.kind in EXIT_CODES else "safety"
         report.violation = bad
         report.path = _path_to(parent, sid)
+    report.peak_memory = get_peak_memory_bytes()
     return report
 
 

@@ -30,11 +30,15 @@ from ..spec.termination import compute_step_budget, get_search_end
 from ..spec.variants import DEFAULT_BATCH_SIZE, compute_batch_trigger
 from ..spec.world import compute_step_toward
 
-__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "CCPBatchModel", "Recorder"]
+__all__ = ["ModelViolation", "CCPModel", "CCPCoordinatorModel", "CCPBatchModel", "Recorder", "compute_consistency_violation",
+           "VIOLATION_KINDS"]
 
 Recorder = Callable[[str, int, dict], None]
 
 PHASE_DELIVER, PHASE_TURNS, PHASE_SETTLE = 0, 1, 2
+
+#: R1707: the violation kinds that are verdicts of their own (any other kind is reported as safety).
+VIOLATION_KINDS = ("deadlock", "safety", "consistency", "termination", "timing")
 
 
 @dataclass(frozen=True)
@@ -86,6 +90,7 @@ class CCPModel:
         self.final_motion = set(self.tables["motion"].final)
         self.rec: Recorder | None = None
         self._ids: dict[tuple, int] = {}
+        self._problems: dict[int, ProblemObject] = {}
 
     # -- configurations -----------------------------------------------------------------------
     def initial(self) -> tuple:
@@ -114,24 +119,26 @@ class CCPModel:
 
     def thaw(self, state: tuple) -> dict:
         t, phase, turned, inflight, agents, objects, committed, faults = state
-        out = []
-        for j, fr in enumerate(agents):
-            a = _Agent()
-            a.id = j
-            (a.modules, a.pos, a.waypoint, a.unfound, a.to_announce, a.known, a.roster, a.ballots, a.selection,
-             a.deadline, a.round, rep, a.tasks, a.task_index, a.target, a.finish_step, a.search_end, extra) = fr
-            a.extra = dict(extra)
-            if rep is None:
-                a.replica = None
-            else:
-                cost, loc, unscheduled, assignments = rep
-                a.replica = CoordinationState(
-                    objects={i: self._problem_object(i) for i in a.known},
-                    cost=dict(enumerate(cost)), location=dict(enumerate(loc)),
-                    unscheduled=list(unscheduled), assignments=list(assignments), moves=self.scenario.moves)
-            out.append(a)
-        return {"t": t, "phase": phase, "turned": turned, "inflight": list(inflight), "agents": out,
+        return {"t": t, "phase": phase, "turned": turned, "inflight": list(inflight),
+                "agents": [self.thaw_agent(j, fr) for j, fr in enumerate(agents)],
                 "objects": [list(o) for o in objects], "committed": list(committed), "faults": faults}
+
+    def thaw_agent(self, j: int, fr: tuple) -> _Agent:
+        """R1703: one agent's frozen part as a mutable agent (R502: an agent's state is its own)."""
+        a = _Agent()
+        a.id = j
+        (a.modules, a.pos, a.waypoint, a.unfound, a.to_announce, a.known, a.roster, a.ballots, a.selection,
+         a.deadline, a.round, rep, a.tasks, a.task_index, a.target, a.finish_step, a.search_end, extra) = fr
+        a.extra = dict(extra)
+        if rep is None:
+            a.replica = None
+        else:
+            cost, loc, unscheduled, assignments = rep
+            a.replica = CoordinationState(
+                objects={i: self._problem_object(i) for i in a.known},
+                cost=dict(enumerate(cost)), location=dict(enumerate(loc)),
+                unscheduled=list(unscheduled), assignments=list(assignments), moves=self.scenario.moves)
+        return a
 
     def freeze(self, c: dict) -> tuple:
         return (c["t"], c["phase"], tuple(c["turned"]), tuple(sorted(c["inflight"])),
@@ -143,8 +150,11 @@ class CCPModel:
         return {}
 
     def _problem_object(self, i: int) -> ProblemObject:
-        o = self.objects[i]
-        return ProblemObject(i, o.location, o.destination, o.agents_needed)
+        p = self._problems.get(i)
+        if p is None:
+            o = self.objects[i]
+            p = self._problems[i] = ProblemObject(i, o.location, o.destination, o.agents_needed)
+        return p
 
     def _advance(self, j: int, pos, waypoint: int) -> int:
         """R405: a waypoint is visited when the agent stands on it."""
@@ -165,7 +175,7 @@ class CCPModel:
         if phase == PHASE_TURNS:
             return [("turn", j) for j in range(self.n) if j not in turned]
         c = self.thaw(state)
-        out = [("settle", a.id) for a in c["agents"] if self._enabled_row(c, a, "motion") is not None]
+        out = [("settle", a.id) for a in c["agents"] if self.is_settle_enabled(c, a)]
         return out or [("move",)]
 
     def apply(self, state: tuple, action: tuple) -> tuple[tuple, ModelViolation | None]:
@@ -175,20 +185,18 @@ class CCPModel:
         kind = action[0]
         if kind == "deliver":
             c["inflight"].remove(action[1])
-            self._file(c, action[1])
+            self.process_delivery(c, action[1])
             c["turned"] = (-1,)  # R1704: the step has begun (no longer a step-start state)
         elif kind == "turns":
             c["phase"], c["turned"] = PHASE_TURNS, ()
         elif kind == "turn":
             a = c["agents"][action[1]]
-            self._sense(c, a)
-            for module in ("search", "motion", "comm"):
-                self._run_module(c, a, module)
+            self.process_turn(c, a)
             c["turned"] = tuple(sorted(c["turned"] + (a.id,)))
             if len(c["turned"]) == self.n:
                 c["phase"], c["turned"] = PHASE_SETTLE, ()
         elif kind == "settle":
-            self._run_module(c, c["agents"][action[1]], "motion")
+            self.process_settle(c, c["agents"][action[1]])
         elif kind == "move":
             self._move(c)
             c["t"] += 1
@@ -197,6 +205,24 @@ class CCPModel:
             self._violation = self._violation or ModelViolation("bug", f"unknown action {action!r}")
         self._check_consistency(c)
         return self.freeze(c), self._violation
+
+    def process_delivery(self, c: dict, m: tuple) -> None:
+        """R1702 (1): a message taken off the channel enters its recipient's knowledge (R606 a)."""
+        self._file(c, m)
+
+    def process_turn(self, c: dict, a: _Agent) -> None:
+        """R1702 (2), R606 (b): an agent's turn: it senses, then runs search, motion and comm to a fixpoint."""
+        self._sense(c, a)
+        for module in ("search", "motion", "comm"):
+            self._run_module(c, a, module)
+
+    def process_settle(self, c: dict, a: _Agent) -> None:
+        """R1702 (3), R606 (c): an agent's motion module runs again to a fixpoint."""
+        self._run_module(c, a, "motion")
+
+    def is_settle_enabled(self, c: dict, a: _Agent) -> bool:
+        """R1702 (3): whether a motion row of the agent is enabled in the settle phase."""
+        return self._enabled_row(c, a, "motion") is not None
 
     def is_terminal(self, state: tuple) -> ModelViolation | None | bool:
         """R1704: True when every agent is final and all is delivered; a violation when stuck or late."""
@@ -471,13 +497,18 @@ class CCPModel:
         obj = c["objects"][a.target]
         if not obj[3]:
             obj[3] = True
-            carriers = sorted(b.id for b in c["agents"] if b.target == a.target and b.modules[2] == "MOVING")
-            self._emit(c, "object", {"object": a.target, "event": "delivered", "agents": carriers,
-                                     "position": list(obj[0])})
-            self._check_time(c, a.target, carriers, "finish")
+            self._emit_delivered(c, a, obj)
+        self._check_time(c, a.target, [a.id], "finish")  # R1705: each carrier checks its own replica
         c["committed"][a.target] -= 1
         a.task_index += 1
         a.target = None
+
+    def _emit_delivered(self, c: dict, a: _Agent, obj: list) -> None:
+        """R1714: only a recording replay reads the other carriers (a search's turn reads its own agent only)."""
+        if self.rec is not None:
+            carriers = sorted(b.id for b in c["agents"] if b.target == a.target and b.modules[2] == "MOVING")
+            self._emit(c, "object", {"object": a.target, "event": "delivered", "agents": carriers,
+                                     "position": list(obj[0])})
 
     # -- the move phase (R606 d, R804-R805) -----------------------------------------------------
     def _move(self, c: dict) -> None:
@@ -517,14 +548,10 @@ class CCPModel:
                                      f"{c['t']}; agent {j}'s replica predicts {which} {want}", (j,))
 
     def _check_consistency(self, c: dict) -> None:
-        seqs = [(a.id, tuple(a.replica.assignments)) for a in c["agents"] if a.replica is not None]
-        for (j, x), (k, y) in zip(seqs, seqs[1:]):
-            n = min(len(x), len(y))
-            if x[:n] != y[:n]:
-                p = next(i for i in range(n) if x[i] != y[i])
-                self._flag("consistency", f"replicas of agents {j} and {k} differ at position {p}: "
-                                          f"{_fmt(x[p])} vs {_fmt(y[p])}", (j, k))
-                return
+        bad = compute_consistency_violation(tuple(None if a.replica is None else tuple(a.replica.assignments)
+                                                  for a in c["agents"]))
+        if bad is not None and self._violation is None:
+            self._violation = bad
 
     def _flag(self, kind: str, message: str, agents: tuple[int, ...] = ()) -> None:
         if self._violation is None:
@@ -544,6 +571,26 @@ class CCPModel:
     def _emit(self, c: dict, topic: str, record: dict) -> None:
         if self.rec is not None:
             self.rec(topic, c["t"], {"step": c["t"], **record})
+
+
+def compute_consistency_violation(seqs: tuple) -> ModelViolation | None:
+    """R1705: the first pair of agents (j < k) whose replicas' assignment sequences are not prefixes of one another.
+
+    ``seqs[j]`` is agent j's sequence, or None while it has no replica.
+    """
+    for j, x in enumerate(seqs):
+        if x is None:
+            continue
+        for k in range(j + 1, len(seqs)):
+            y = seqs[k]
+            if y is None:
+                continue
+            n = min(len(x), len(y))
+            if x[:n] != y[:n]:
+                p = next(i for i in range(n) if x[i] != y[i])
+                return ModelViolation("consistency", f"replicas of agents {j} and {k} differ at position {p}: "
+                                                     f"{_fmt(x[p])} vs {_fmt(y[p])}", (j, k))
+    return None
 
 
 def _fmt(x: Assignment) -> str:

@@ -224,9 +224,7 @@ class HCPModel(CCPModel):
         obj = c["objects"][a.target]
         if not obj[3]:
             obj[3] = True
-            carriers = sorted(b.id for b in c["agents"] if b.target == a.target and b.modules[2] == "MOVING")
-            self._emit(c, "object", {"object": a.target, "event": "delivered", "agents": carriers,
-                                     "position": list(obj[0])})
+            self._emit_delivered(c, a, obj)
         c["committed"][a.target] -= 1
         job = self._job(a)
         if job["kind"] == "own":

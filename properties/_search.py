@@ -1,0 +1,205 @@
+"""The checker's search over compact states (SPEC.md R1706, R1716-R1721).
+
+Breadth-first from the initial state, so with ``reduction="none"`` it visits the states in the
+order of the reference search and reports the same counts, paths and verdicts (R1716).  The
+visited set is kept per step and a step's part is dropped once no queued state has that step
+(time never decreases along a transition, so no later state can equal a dropped one: R1716).
+Parents are kept in two flat arrays (16 bytes a state) so any state's path can be rebuilt.
+Bounds (R1720): ``max_states``, ``max_seconds`` and ``max_memory`` stop the search cleanly with
+the verdict ``incomplete``; ``visited="fingerprint"`` keeps 64-bit fingerprints instead of states
+(R1719).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import resource
+import time
+from array import array
+from collections import deque
+from typing import Callable
+
+from ._compact import CompactEngine
+from ._model import PHASE_DELIVER, VIOLATION_KINDS, CCPModel, ModelViolation
+
+__all__ = ["explore_compact", "get_memory_bytes", "get_peak_memory_bytes", "compute_fingerprint",
+           "VISITED_MODES", "compute_collision_bound"]
+
+#: R1719: how the visited set keeps states.
+VISITED_MODES = ("exact", "fingerprint")
+
+_PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+
+
+def get_memory_bytes() -> int:
+    """R1720: the resident memory of this process now (the peak where the system does not say)."""
+    try:
+        with open("/proc/self/statm", "rb") as fh:
+            return int(fh.read().split()[1]) * _PAGE
+    except (OSError, ValueError, IndexError):
+        return get_peak_memory_bytes()
+
+
+def get_peak_memory_bytes() -> int:
+    """R1721: the peak resident memory of this process."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def compute_fingerprint(state: tuple) -> int:
+    """R1719: a state's 64-bit fingerprint: the first 8 bytes of BLAKE2b over its ints, little-endian."""
+    return int.from_bytes(hashlib.blake2b(array("q", state).tobytes(), digest_size=8).digest(), "little")
+
+
+def compute_collision_bound(states: int) -> float:
+    """R1719: the probability that two of ``states`` distinct states share a fingerprint, at most n(n-1)/2^65."""
+    return states * (states - 1) / 2.0 ** 65
+
+
+def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_states: int = 2_000_000,
+                    max_seconds: float | None = None, max_memory: int | None = None, visited: str = "exact",
+                    progress: Callable[[int], None] | None = None, collect: bool = False,
+                    engine_cls: type = CompactEngine):
+    """R1706, R1716: breadth-first search over compact states, filling ``report``; returns the engine.
+
+    ``collect`` keeps every visited state (for the completeness tests): ``report.states`` and
+    ``report.terminals`` then hold them as R1703's frozen configurations.
+    """
+    if visited not in VISITED_MODES:
+        raise ValueError(f"unknown visited mode {visited!r}")
+    eng = engine_cls(model, reduction)
+    t0 = time.perf_counter()
+    base_memory = get_memory_bytes()
+    start = eng.initial()
+    key = compute_fingerprint if visited == "fingerprint" else None
+    parent = array("q", [-1])
+    via = array("q", [0])
+    buckets: dict[int, set] = {start[0]: {key(start) if key else start}}
+    queue = deque([(start, 0, 0)])
+    queued = {start[0]: 1}
+    low = start[0]
+    distinct, generated, terminal = 1, 0, 0
+    max_depth = max_step = 0
+    hit = None
+    first_terminal = None
+    all_states = [start] if collect else None
+    terminals = []
+    stopped = None
+    peak_window = 0
+    window = 1
+    is_terminal = model.is_terminal
+    decode = eng.decode
+    successor = eng.successor
+    get_actions = eng.get_actions
+    reduce = eng.get_reduced_actions
+    expanded = 0
+    while queue and hit is None:
+        state, sid, d = queue.popleft()
+        t = state[0]
+        end = False
+        if state[1] == PHASE_DELIVER and state[2] == 0:  # R1704: judged at the start of a step only
+            end = is_terminal(decode(state))
+        if end is True:
+            terminal += 1
+            if first_terminal is None:
+                first_terminal = sid
+            if collect:
+                terminals.append(state)
+        elif isinstance(end, ModelViolation):
+            hit = (sid, None, end)
+        else:
+            for action in reduce(state, get_actions(state)):
+                nxt, bad = successor(state, action)
+                generated += 1
+                nt = nxt[0]
+                bucket = buckets.get(nt)
+                if bucket is None:
+                    bucket = buckets[nt] = set()
+                k = key(nxt) if key else nxt
+                if k in bucket:
+                    if bad is None:
+                        continue
+                else:
+                    bucket.add(k)
+                    window += 1
+                    parent.append(sid)
+                    via.append(action)
+                    distinct += 1
+                    if d + 1 > max_depth:
+                        max_depth = d + 1
+                    if nt > max_step:
+                        max_step = nt
+                    queue.append((nxt, distinct - 1, d + 1))
+                    queued[nt] = queued.get(nt, 0) + 1
+                    if collect:
+                        all_states.append(nxt)
+                    if progress is not None and not distinct & 4095:
+                        progress(distinct)
+                if bad is not None:
+                    hit = (sid, action, bad)
+                    break
+                if distinct > max_states:
+                    stopped = "states"
+                    break
+        queued[t] -= 1
+        if not queued[t]:
+            del queued[t]
+            if queued:
+                new_low = min(queued)
+                if new_low > low:
+                    if window > peak_window:
+                        peak_window = window
+                    if not collect:
+                        for old in [s for s in buckets if s < new_low]:
+                            window -= len(buckets.pop(old))
+                    eng.forget_before(new_low)
+                    low = new_low
+        if stopped is not None:
+            break
+        expanded += 1
+        if not expanded & 1023:
+            if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                stopped = "seconds"
+                break
+            if max_memory is not None and not expanded & 4095 and get_memory_bytes() > max_memory:
+                stopped = "memory"
+                break
+    report.distinct = distinct
+    report.generated = generated
+    report.terminal = terminal
+    report.depth = max_depth
+    report.max_step = max_step
+    report.seconds = time.perf_counter() - t0
+    report.peak_memory = get_peak_memory_bytes()
+    report.memory_per_state = max(0, get_memory_bytes() - base_memory) / distinct
+    report.peak_window = max(peak_window, window)
+    report.engine = "compact"
+    report.reduction = reduction
+    report.visited = visited
+    report.local_hits, report.local_misses = eng.local_hits, eng.local_misses
+    if visited == "fingerprint":
+        report.collision_bound = compute_collision_bound(distinct)
+    if stopped is not None and hit is None:
+        report.verdict = "incomplete"
+        report.stopped = stopped
+    if first_terminal is not None:
+        report.witness = [eng.get_action_tuple(a) for a in _path_to(parent, via, first_terminal)]
+    if hit is not None:
+        sid, action, bad = hit
+        report.verdict = bad.kind if bad.kind in VIOLATION_KINDS else "safety"
+        report.violation = bad
+        path = _path_to(parent, via, sid) + ([] if action is None else [action])
+        report.path = [eng.get_action_tuple(a) for a in path]
+    if collect:
+        report.states = {decode(s) for s in all_states}
+        report.terminals = {decode(s) for s in terminals}
+    return eng
+
+
+def _path_to(parent: array, via: array, sid: int) -> list[int]:
+    path = []
+    while parent[sid] >= 0:
+        path.append(via[sid])
+        sid = parent[sid]
+    return path[::-1]
+
