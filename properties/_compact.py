@@ -250,21 +250,22 @@ class CompactEngine:
     def _run_local(self, kind: int, state: tuple, j: int) -> tuple:
         """R1715: a turn or a settle of agent j, memoised on (step, kind, j, its part, the world).
 
-        Returns ``(agent code, sent message codes, world code, violation, touched cells, reads others)``.
+        Returns ``(changed, sent, world, violation, touched cells, reads others, replicas changed)``:
+        ``changed`` the new codes of the agents it changed, as ``((j, code), ...)``.
         """
         t = state[_T]
         memo = self._local.get(t)
         if memo is None:
             memo = self._local[t] = {}
-        code, world = state[_A + j], state[_WORLD]
-        key = (kind, j, code, world)
+        key = (j << 3 | kind, state[_A + j], state[_WORLD])
         hit = memo.get(key)
         if hit is not None:
             self.local_hits += 1
             return hit
         self.local_misses += 1
         model = self.model
-        c = self._partial(t, PHASE_TURNS if kind == TURN else PHASE_SETTLE, state[_A:], world, j, state[_FAULTS])
+        c = self._partial(t, PHASE_TURNS if kind == TURN else PHASE_SETTLE, state[_A:], state[_WORLD], j,
+                          state[_FAULTS])
         agents = c["agents"]
         a = agents[j]
         model._violation = None
@@ -272,49 +273,58 @@ class CompactEngine:
             model.process_turn(c, a)
         else:
             model.process_settle(c, a)
-        result = self._finish_local(c, model._violation, agents.others)
+        seq = self._seq
+        changed = tuple(sorted((k, self._agent(b.freeze())) for k, b in agents.thawed.items()))
+        changed = tuple((k, code) for k, code in changed if code != state[_A + k])
+        replicas = any(seq[code] != seq[state[_A + k]] for k, code in changed)
+        world = self._world(tuple(tuple(o) for o in list.__iter__(c["objects"])),
+                            tuple(list.__iter__(c["committed"])))
+        sent = tuple(self._msg(m) for m in c["inflight"])
+        result = (changed, sent, world, model._violation, frozenset(c["cells"]), agents.others, replicas)
         if not agents.others:  # R1718: a step that read another agent is not memoised on its own part
             memo[key] = result
         return result
 
-    def _finish_local(self, c: dict, violation: ModelViolation | None, others: bool) -> tuple:
-        agents = c["agents"]
-        changed = tuple(sorted((j, self._agent(a.freeze())) for j, a in agents.thawed.items()))
-        world = self._world(tuple(tuple(o) for o in list.__iter__(c["objects"])), tuple(list.__iter__(c["committed"])))
-        sent = tuple(self._msg(m) for m in c["inflight"])
-        return (changed, sent, world, violation, frozenset(c["cells"]), others)
-
     def successor(self, state: tuple, action: int) -> tuple[tuple, ModelViolation | None]:
         """R1702, R1715: the successor of a compact state under an action and the violation it shows."""
-        kind, arg = action & 7, action >> 3
+        kind = action & 7
         t = state[_T]
-        if kind == DELIVER:
-            m = self.msgs[arg]
-            r = m[3]
-            code, bad = self._deliver(state[_A + r], arg, r, t)
-            flight = self._remove_one(state[_FLIGHT], arg)
-            agents = list(state[_A:])
-            old = agents[r]
-            agents[r] = code
-            nxt = (t, PHASE_DELIVER, 1, flight, state[_WORLD], state[_FAULTS]) + tuple(agents)
-            return nxt, self._consistency(nxt, ((r, old),), bad)
-        if kind == TURNS:
-            return (t, PHASE_TURNS, 0) + state[_FLIGHT:], None
         if kind == TURN or kind == SETTLE:
-            changed, sent, world, bad, _, _ = self._run_local(kind, state, arg)
-            agents = list(state[_A:])
-            olds = []
-            for j, code in changed:
-                olds.append((j, agents[j]))
-                agents[j] = code
+            j = action >> 3
+            memo = self._local.get(t)
+            hit = None if memo is None else memo.get((action, state[_A + j], state[_WORLD]))
+            changed, sent, world, bad, _, _, replicas = hit or self._run_local(kind, state, j)
             flight = self._merge_in(state[_FLIGHT], sent) if sent else state[_FLIGHT]
             if kind == TURN:
-                mark = state[_TURNED] | 1 << arg
-                head = (t, PHASE_SETTLE, 0) if mark == self.full else (t, PHASE_TURNS, mark)
+                mark = state[_TURNED] | 1 << j
+                head = (t, PHASE_SETTLE, 0, flight, world, state[_FAULTS]) if mark == self.full else \
+                    (t, PHASE_TURNS, mark, flight, world, state[_FAULTS])
             else:
-                head = (t, PHASE_SETTLE, 0)
-            nxt = head + (flight, world, state[_FAULTS]) + tuple(agents)
-            return nxt, self._consistency(nxt, tuple(olds), bad)
+                head = (t, PHASE_SETTLE, 0, flight, world, state[_FAULTS])
+            if not changed:
+                nxt = head + state[_A:]
+            elif len(changed) == 1:
+                k, code = changed[0]
+                nxt = head + state[_A:_A + k] + (code,) + state[_A + k + 1:]
+            else:
+                agents = list(state[_A:])
+                for k, code in changed:
+                    agents[k] = code
+                nxt = head + tuple(agents)
+            if replicas:
+                return nxt, self._consistency(nxt, bad)
+            return nxt, bad
+        if kind == DELIVER:
+            arg = action >> 3
+            r = self.msgs[arg][3]
+            code, bad, replicas = self._deliver(state[_A + r], arg, r)
+            nxt = (t, PHASE_DELIVER, 1, self._remove_one(state[_FLIGHT], arg), state[_WORLD], state[_FAULTS]) + \
+                state[_A:_A + r] + (code,) + state[_A + r + 1:]
+            if replicas:
+                return nxt, self._consistency(nxt, bad)
+            return nxt, bad
+        if kind == TURNS:
+            return (t, PHASE_TURNS, 0) + state[_FLIGHT:], None
         if kind == MOVE:
             model = self.model
             c = model.thaw(self.decode(state))
@@ -326,18 +336,17 @@ class CompactEngine:
             return self.encode(model.freeze(c)), model._violation
         raise InterpreterBug(f"unknown action code {action}")
 
-    def _consistency(self, nxt: tuple, olds: tuple, bad: ModelViolation | None) -> ModelViolation | None:
+    def _consistency(self, nxt: tuple, bad: ModelViolation | None) -> ModelViolation | None:
         """R1705: the replicas are judged again only when an assignment sequence changed (memoised on them)."""
         seq = self._seq
-        if all(seq[nxt[_A + j]] == seq[old] for j, old in olds):
-            return bad
         key = tuple(seq[code] for code in nxt[_A:])
         hit = self._consistent.get(key, False)
         if hit is False:
             hit = self._consistent[key] = compute_consistency_violation(tuple(self.seqs[s] for s in key))
         return bad if bad is not None else hit
 
-    def _deliver(self, code: int, msg: int, r: int, t: int) -> tuple[int, ModelViolation | None]:
+    def _deliver(self, code: int, msg: int, r: int) -> tuple[int, ModelViolation | None, bool]:
+        """R1715: filing a message reads and changes its recipient only: memoised on (its part, the message)."""
         key = (code, msg)
         hit = self._file.get(key)
         if hit is None:
@@ -348,7 +357,8 @@ class CompactEngine:
             model.process_delivery(c, self.msgs[msg])
             if c["agents"].others or c["cells"] or c["inflight"]:
                 raise InterpreterBug(f"filing a message read or changed more than its recipient {r} (R1715)")
-            hit = self._file[key] = (self._agent(c["agents"][r].freeze()), model._violation)
+            new = self._agent(c["agents"][r].freeze())
+            hit = self._file[key] = (new, model._violation, self._seq[new] != self._seq[code])
         return hit
 
     def _remove_one(self, flight: int, msg: int) -> int:
@@ -383,7 +393,7 @@ class CompactEngine:
         if phase == PHASE_TURNS:
             writers = False
             for a in actions:
-                changed, sent, world, bad, cells, others = self._run_local(TURN, state, a >> 3)
+                changed, sent, world, bad, cells, others, _ = self._run_local(TURN, state, a >> 3)
                 if others:
                     raise InterpreterBug("a turn read another agent's state: partial-order reduction needs "
                                          "every turn to read only its own agent and the world (R1718)")
@@ -411,12 +421,12 @@ class CompactEngine:
                 start = state[_A + r]
                 for size in range(1, len(others) + 1):
                     for seq in permutations(others, size):
-                        before = self._deliver(start, msg, r, t)[0]
+                        before = self._deliver(start, msg, r)[0]
                         after = start
                         for k in seq:
-                            before = self._deliver(before, k, r, t)[0]
-                            after = self._deliver(after, k, r, t)[0]
-                        if self._deliver(after, msg, r, t)[0] != before:
+                            before = self._deliver(before, k, r)[0]
+                            after = self._deliver(after, k, r)[0]
+                        if self._deliver(after, msg, r)[0] != before:
                             hit = False
                             break
                     if not hit:

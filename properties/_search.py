@@ -75,40 +75,42 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     parent = array("q", [-1])
     via = array("q", [0])
     buckets: dict[int, set] = {start[0]: {key(start) if key else start}}
-    queue = deque([(start, 0, 0)])
-    queued = {start[0]: 1}
+    layer = [(start, 0)]
     low = start[0]
     distinct, generated, terminal = 1, 0, 0
-    max_depth = max_step = 0
+    depth = max_step = 0
     hit = None
     first_terminal = None
     all_states = [start] if collect else None
     terminals = []
     stopped = None
-    peak_window = 0
-    window = 1
+    peak_window = window = 1
     is_terminal = model.is_terminal
     decode = eng.decode
     successor = eng.successor
     get_actions = eng.get_actions
-    reduce = eng.get_reduced_actions
+    reduce = eng.get_reduced_actions if reduction != "none" else None
     expanded = 0
-    while queue and hit is None:
-        state, sid, d = queue.popleft()
-        t = state[0]
-        end = False
-        if state[1] == PHASE_DELIVER and state[2] == 0:  # R1704: judged at the start of a step only
-            end = is_terminal(decode(state))
-        if end is True:
-            terminal += 1
-            if first_terminal is None:
-                first_terminal = sid
-            if collect:
-                terminals.append(state)
-        elif isinstance(end, ModelViolation):
-            hit = (sid, None, end)
-        else:
-            for action in reduce(state, get_actions(state)):
+    while layer and hit is None and stopped is None:
+        nxt_layer = []
+        append = nxt_layer.append
+        for state, sid in layer:
+            if state[1] == PHASE_DELIVER and state[2] == 0:  # R1704: judged at the start of a step only
+                end = is_terminal(decode(state))
+                if end is True:
+                    terminal += 1
+                    if first_terminal is None:
+                        first_terminal = sid
+                    if collect:
+                        terminals.append(state)
+                    continue
+                if end is not False:
+                    hit = (sid, None, end)
+                    break
+            actions = get_actions(state)
+            if reduce is not None:
+                actions = reduce(state, actions)
+            for action in actions:
                 nxt, bad = successor(state, action)
                 generated += 1
                 nt = nxt[0]
@@ -121,16 +123,12 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                         continue
                 else:
                     bucket.add(k)
-                    window += 1
                     parent.append(sid)
                     via.append(action)
+                    append((nxt, distinct))
                     distinct += 1
-                    if d + 1 > max_depth:
-                        max_depth = d + 1
                     if nt > max_step:
                         max_step = nt
-                    queue.append((nxt, distinct - 1, d + 1))
-                    queued[nt] = queued.get(nt, 0) + 1
                     if collect:
                         all_states.append(nxt)
                     if progress is not None and not distinct & 4095:
@@ -141,38 +139,39 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                 if distinct > max_states:
                     stopped = "states"
                     break
-        queued[t] -= 1
-        if not queued[t]:
-            del queued[t]
-            if queued:
-                new_low = min(queued)
-                if new_low > low:
-                    if window > peak_window:
-                        peak_window = window
-                    if not collect:
-                        for old in [s for s in buckets if s < new_low]:
-                            window -= len(buckets.pop(old))
-                    eng.forget_before(new_low)
-                    low = new_low
-        if stopped is not None:
-            break
-        expanded += 1
-        if not expanded & 1023:
-            if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-                stopped = "seconds"
+            if hit is not None or stopped is not None:
                 break
-            if max_memory is not None and not expanded & 4095 and get_memory_bytes() > max_memory:
-                stopped = "memory"
-                break
+            expanded += 1
+            if not expanded & 1023:
+                if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                    stopped = "seconds"
+                    break
+                if max_memory is not None and not expanded & 4095 and get_memory_bytes() > max_memory:
+                    stopped = "memory"
+                    break
+        if nxt_layer:
+            depth += 1
+        layer = nxt_layer
+        # R1716: a step below every queued state's step can never be reached again: drop its states
+        window = sum(len(b) for b in buckets.values())
+        peak_window = max(peak_window, window)
+        if layer:
+            new_low = min(st[0] for st, _ in layer)
+            if new_low > low:
+                if not collect:
+                    for old in [t for t in buckets if t < new_low]:
+                        del buckets[old]
+                eng.forget_before(new_low)
+                low = new_low
     report.distinct = distinct
     report.generated = generated
     report.terminal = terminal
-    report.depth = max_depth
+    report.depth = depth
     report.max_step = max_step
     report.seconds = time.perf_counter() - t0
     report.peak_memory = get_peak_memory_bytes()
     report.memory_per_state = max(0, get_memory_bytes() - base_memory) / distinct
-    report.peak_window = max(peak_window, window)
+    report.peak_window = peak_window
     report.engine = "compact"
     report.reduction = reduction
     report.visited = visited
