@@ -59,6 +59,8 @@ class CheckReport:
     peak_window: int = 0
     collision_bound: float | None = None
     local_hits: int = 0
+    passed: int = 0  # R1718: states passed through (one reduced successor), without a parent record
+    stored: int = 0  # states with a parent record (distinct - passed)
     local_misses: int = 0
     states: set | None = None
     terminals: set | None = None

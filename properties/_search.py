@@ -91,6 +91,8 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     get_actions = eng.get_actions
     reduce = eng.get_reduced_actions if reduction != "none" else None
     expanded = 0
+    passed = 0
+    chains: list[tuple[int, ...]] = []
     while layer and hit is None and stopped is None:
         nxt_layer = []
         append = nxt_layer.append
@@ -113,6 +115,34 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
             for action in actions:
                 nxt, bad = successor(state, action)
                 generated += 1
+                if reduce is not None and bad is None:
+                    # R1718: a state with one reduced successor is passed through: it joins the visited
+                    # set (so a second path into it stops there) but gets no parent record of its own
+                    chain = None
+                    while not (nxt[1] == PHASE_DELIVER and nxt[2] == 0):
+                        more = reduce(nxt, get_actions(nxt))
+                        if len(more) != 1:
+                            break
+                        bucket = buckets.get(nxt[0])
+                        if bucket is None:
+                            bucket = buckets[nxt[0]] = set()
+                        k = key(nxt) if key else nxt
+                        if k in bucket:
+                            break
+                        bucket.add(k)
+                        passed += 1
+                        if collect:
+                            all_states.append(nxt)
+                        if chain is None:
+                            chain = [action]
+                        nxt, bad = successor(nxt, more[0])
+                        generated += 1
+                        chain.append(more[0])
+                        if bad is not None:
+                            break
+                    if chain is not None:
+                        action = -1 - len(chains)
+                        chains.append(tuple(chain))
                 nt = nxt[0]
                 bucket = buckets.get(nt)
                 if bucket is None:
@@ -163,14 +193,15 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                         del buckets[old]
                 eng.forget_before(new_low)
                 low = new_low
-    report.distinct = distinct
+    report.distinct = distinct + passed
+    report.stored = distinct
     report.generated = generated
     report.terminal = terminal
     report.depth = depth
     report.max_step = max_step
     report.seconds = time.perf_counter() - t0
     report.peak_memory = get_peak_memory_bytes()
-    report.memory_per_state = max(0, get_memory_bytes() - base_memory) / distinct
+    report.memory_per_state = max(0, get_memory_bytes() - base_memory) / (distinct + passed)
     report.peak_window = peak_window
     report.engine = "compact"
     report.reduction = reduction
@@ -181,13 +212,14 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     if stopped is not None and hit is None:
         report.verdict = "incomplete"
         report.stopped = stopped
+    report.passed = passed
     if first_terminal is not None:
-        report.witness = [eng.get_action_tuple(a) for a in _path_to(parent, via, first_terminal)]
+        report.witness = [eng.get_action_tuple(a) for a in _path_to(parent, via, chains, first_terminal)]
     if hit is not None:
         sid, action, bad = hit
         report.verdict = bad.kind if bad.kind in VIOLATION_KINDS else "safety"
         report.violation = bad
-        path = _path_to(parent, via, sid) + ([] if action is None else [action])
+        path = _path_to(parent, via, chains, sid) + ([] if action is None else _unchain(action, chains))
         report.path = [eng.get_action_tuple(a) for a in path]
     if collect:
         report.states = {decode(s) for s in all_states}
@@ -195,10 +227,13 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     return eng
 
 
-def _path_to(parent: array, via: array, sid: int) -> list[int]:
+def _unchain(action: int, chains: list[tuple[int, ...]]) -> list[int]:
+    return [action] if action >= 0 else list(chains[-1 - action])
+
+
+def _path_to(parent: array, via: array, chains: list[tuple[int, ...]], sid: int) -> list[int]:
     path = []
     while parent[sid] >= 0:
-        path.append(via[sid])
+        path.extend(reversed(_unchain(via[sid], chains)))
         sid = parent[sid]
     return path[::-1]
-
