@@ -24,7 +24,12 @@ from ._models import MODELS
 from ._search import explore_compact, get_peak_memory_bytes
 
 __all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_path", "get_model", "get_path_json",
-           "parse_path_json", "recheck_path", "ENGINES", "REDUCTIONS"]
+           "parse_path_json", "recheck_path", "ENGINES", "REDUCTIONS",
+           "MAX_AGENTS", "MAX_OBJECTS"]
+
+#: R1707: the largest instance ``ostlab check`` takes (chosen from R1722's measurements).
+MAX_AGENTS = 6
+MAX_OBJECTS = 6
 
 #: R1707: the exit status of ``ostlab check`` per outcome.
 EXIT_CODES = {"ok": 0, "incomplete": 4, "deadlock": 10, "safety": 11, "consistency": 12, "termination": 13,
@@ -95,10 +100,10 @@ def get_model(protocol: str) -> type:
 
 def build_instance(agents: int, objects: int, seed: int = 0, latency: int = 1) -> Scenario:
     """R1708: the checked instance: a 3N x 3 area (one 3 x 3 subarea per agent) and R206's generator."""
-    if not 1 <= agents <= 4:
-        raise InputError(f"must be 1..4 for explicit-state checking, got {agents}", field="--agents")
-    if not 0 <= objects <= 4:
-        raise InputError(f"must be 0..4 for explicit-state checking, got {objects}", field="--objects")
+    if not 1 <= agents <= MAX_AGENTS:
+        raise InputError(f"must be 1..{MAX_AGENTS} for explicit-state checking, got {agents}", field="--agents")
+    if not 0 <= objects <= MAX_OBJECTS:
+        raise InputError(f"must be 0..{MAX_OBJECTS} for explicit-state checking, got {objects}", field="--objects")
     return generate_scenario(agents=agents, objects=objects, seed=seed, nmax=agents, area=Area(3 * agents, 3),
                              latency=latency)
 

@@ -15,7 +15,7 @@ all of them; ``get_actions`` is the unreduced relation (the test-only mutants ov
 
 from __future__ import annotations
 
-from itertools import permutations
+from itertools import combinations, permutations
 
 from ..spec.errors import InterpreterBug
 from ._model import PHASE_DELIVER, PHASE_SETTLE, PHASE_TURNS, CCPModel, ModelViolation, compute_consistency_violation
@@ -109,6 +109,7 @@ class CompactEngine:
         self._merge: dict = {}
         self._consistent: dict = {}
         self._commutes: dict = {}
+        self._inert: dict = {}
         self.local_hits = 0
         self.local_misses = 0
 
@@ -223,6 +224,10 @@ class CompactEngine:
         return out or [MOVE]
 
     def _settle_enabled(self, state: tuple, j: int) -> bool:
+        return self._settle_info(state, j)[0]
+
+    def _settle_info(self, state: tuple, j: int) -> tuple[bool, bool]:
+        """R1702 (3): whether agent j may settle, and whether that reads only its own part (R1718)."""
         t = state[_T]
         memo = self._enabled.get(t)
         if memo is None:
@@ -231,7 +236,7 @@ class CompactEngine:
         hit = memo.get(key)
         if hit is None:
             c = self._partial(t, PHASE_SETTLE, state[_A:], state[_WORLD], j, state[_FAULTS])
-            hit = self.model.is_settle_enabled(c, c["agents"][j])
+            hit = (self.model.is_settle_enabled(c, c["agents"][j]), not c["cells"] and not c["agents"].others)
             if not c["agents"].others:
                 memo[key] = hit
         return hit
@@ -388,7 +393,12 @@ class CompactEngine:
             deadline = t - self.max_delay
             for a in actions:
                 if a & 7 == DELIVER and self.msgs[a >> 3][0] <= deadline and self._is_commuting(state, a >> 3):
-                    return [a]
+                    return [a]  # (a) an overdue message: it is delivered in this step on every path
+            if self.model.filing_commutes:
+                last = deadline + 1
+                for a in actions:
+                    if a & 7 == DELIVER and self.msgs[a >> 3][0] == last and self._is_inert(state, a >> 3):
+                        return [a]  # (b) a message its recipient does not act on in this step
             return actions
         if phase == PHASE_TURNS:
             writers = False
@@ -434,8 +444,67 @@ class CompactEngine:
             self._commutes[key] = hit
         return hit
 
+    def _is_inert(self, state: tuple, msg: int) -> bool:
+        """R1718 (b): delivering ``msg`` now or in the next step gives the same recipient after this step.
+
+        For every subset of the recipient's other optional messages (each delivered or not in this
+        step, the overdue ones always), its turn with and without ``msg`` reads only its own part,
+        sends the same messages, shows the same violation and ends in states that differ by the
+        filing of ``msg`` alone; its settle is then disabled on its own part either way; and filing
+        changes no replica.
+        """
+        r = self.msgs[msg][3]
+        t = state[_T]
+        key = (t, state[_A + r], state[_WORLD], state[_FLIGHT], msg)
+        hit = self._inert.get(key)
+        if hit is not None:
+            return hit
+        self._inert[key] = False
+        deliverable, _ = self._get_deliverable(t, state[_FLIGHT])
+        deadline = t - self.max_delay
+        mine = [k for k in deliverable if k != msg and self.msgs[k][3] == r]
+        must = [k for k in mine if self.msgs[k][0] <= deadline]
+        may = [k for k in mine if self.msgs[k][0] > deadline]
+        if len(may) > 4:
+            return False
+        code0 = state[_A + r]
+        for size in range(len(may) + 1):
+            for extra in combinations(may, size):
+                a = code0
+                for k in must + list(extra):
+                    a = self._deliver(a, k, r)[0]
+                a_m, _, replicas = self._deliver(a, msg, r)
+                if replicas:
+                    return False
+                without = self._hypothetical_turn(state, r, a)
+                with_m = self._hypothetical_turn(state, r, a_m)
+                if without is None or with_m is None:
+                    return False
+                if (without[1], without[2], without[3]) != (with_m[1], with_m[2], with_m[3]):
+                    return False
+                after = without[0][0][1] if without[0] else a
+                after_m = with_m[0][0][1] if with_m[0] else a_m
+                if self._deliver(after, msg, r)[0] != after_m:
+                    return False
+                for code in (after, after_m):
+                    probe = state[:_A + r] + (code,) + state[_A + r + 1:]
+                    enabled, own = self._settle_info(probe, r)
+                    if enabled or not own:
+                        return False
+        self._inert[key] = True
+        return True
+
+    def _hypothetical_turn(self, state: tuple, r: int, code: int) -> tuple | None:
+        """R1718: agent r's turn with part ``code`` in this step, if it reads only its own part."""
+        probe = (state[_T], PHASE_TURNS, 0) + state[_FLIGHT:_A + r] + (code,) + state[_A + r + 1:]
+        result = self._run_local(TURN, probe, r)
+        if result[4] or result[5]:
+            return None
+        return result
+
     def forget_before(self, t: int) -> None:
         """R1716: memos keyed by a step below every queued state's step can never be used again."""
         for memo in (self._local, self._enabled):
             for old in [k for k in memo if k < t]:
                 del memo[old]
+        self._inert = {k: v for k, v in self._inert.items() if k[0] >= t}

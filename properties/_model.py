@@ -71,6 +71,8 @@ class CCPModel:
     """R1701-R1706: CCP (R610-R613, R701-R706, R801-R806) as a nondeterministic transition system."""
 
     protocol_name = "ccp"
+    #: R1718 (b): filing is order-free (sets and sorted tuples), and the move phase reads no knowledge
+    filing_commutes = True
 
     def __init__(self, scenario: Scenario, max_delay: int, latency: int | None = None):
         if max_delay < 1:

@@ -36,6 +36,7 @@ class HCPModel(CCPModel):
     """R1301-R1350 as a nondeterministic transition system, with a deadlock scheme (R1330)."""
 
     protocol_name = "hcp"
+    filing_commutes = False  # R1718 (b): offers and answers are kept in arrival order
     deadlock_schemes = DEADLOCK_SCHEMES
 
     def __init__(self, scenario: Scenario, max_delay: int, latency: int | None = None, deadlock: str = "priority",
