@@ -1,0 +1,178 @@
+"""The checker explores every state it should (SPEC.md R1714-R1722): compared with a naive explorer.
+
+``modelcheck_naive`` is written again from R1702-R1705 and shares no successor code with the
+checker.  On every instance with N, M <= 3 and D <= 2 of every modelled protocol and scheme, the
+checker's engine finds exactly its states, terminal states and verdicts; the reduced search
+(R1718) finds the same verdicts and a subset of its states that covers every step-start and
+terminal state (up to R1718 (b)'s early deliveries).  Mutants of the checker that drop one class
+of successors are negative controls: each misses states on some instance.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))  # the naive explorer beside this file
+from modelcheck_naive import naive_explore  # noqa: E402
+
+from ostlab.properties import MODELS, build_instance, explore  # noqa: E402
+from ostlab.properties._compact import DELIVER, SETTLE, TURN, TURNS, CompactEngine  # noqa: E402
+
+#: R1722: every modelled protocol and scheme (ccp-batch with K = 1, as R1709).
+VARIANTS = [("ccp", ()), ("ccp-coordinator", ()), ("ccp-batch", (("batch_size", 1),)),
+            ("hcp", (("deadlock", "none"),)), ("hcp", (("deadlock", "priority"),)), ("hcp", (("deadlock", "timeout"),))]
+#: R1722: every instance with N, M <= 3 and D <= 2 (L = D, R1708's generator, seed 0).
+INSTANCES = [(n, m, d) for n in (1, 2, 3) for m in (0, 1, 2, 3) for d in (1, 2)]
+
+
+def make_model(protocol: str, options: tuple, n: int, m: int, d: int):
+    return MODELS[protocol](build_instance(n, m, seed=0, latency=d), max_delay=d, **dict(options))
+
+
+@functools.lru_cache(maxsize=None)
+def naive(protocol: str, options: tuple, n: int, m: int, d: int):
+    return naive_explore(make_model(protocol, options, n, m, d))
+
+
+def is_step_start(frozen: tuple) -> bool:
+    return frozen[1] == 0 and frozen[2] == ()
+
+
+def compute_filed(model, frozen: tuple) -> tuple:
+    """R1718 (b): a configuration with every message in flight filed into its recipient (order-free filing)."""
+    c = model.thaw(frozen)
+    for msg in sorted(c["inflight"]):
+        model._file(c, msg)
+    c["inflight"] = []
+    return model.freeze(c)
+
+
+def check_against_naive(protocol, options, n, m, d, engine_cls=None) -> list[str]:
+    """R1722: how the checker's (unreduced) exploration differs from the naive one; empty when equal."""
+    want = naive(protocol, options, n, m, d)
+    got = explore(make_model(protocol, options, n, m, d), collect=True,
+                  **({"engine_cls": engine_cls} if engine_cls else {}))
+    problems = []
+    if want.kinds:
+        if got.verdict not in want.kinds:
+            problems.append(f"verdict {got.verdict}, naive {want.verdict}")
+        return problems
+    if got.verdict != "ok":
+        problems.append(f"verdict {got.verdict}, naive ok")
+    if got.states != want.states:
+        problems.append(f"{len(want.states - got.states)} states missed, {len(got.states - want.states)} extra")
+    if got.terminals != want.terminals or got.terminal != len(want.terminals):
+        problems.append(f"{got.terminal} terminal states, naive {len(want.terminals)}")
+    if got.distinct != len(want.states):
+        problems.append(f"{got.distinct} distinct, naive {len(want.states)}")
+    return problems
+
+
+@pytest.mark.parametrize("protocol,options", VARIANTS, ids=[f"{p}{dict(o).get('deadlock', '')}" for p, o in VARIANTS])
+def test_R1722_R1714_R1715_the_checker_finds_exactly_the_naive_explorers_states(protocol, options):
+    """R1714-R1716, R1722: same distinct states, terminal states and verdicts on every small instance."""
+    for n, m, d in INSTANCES:
+        assert check_against_naive(protocol, options, n, m, d) == [], (protocol, options, n, m, d)
+
+
+@pytest.mark.parametrize("protocol,options", VARIANTS, ids=[f"{p}{dict(o).get('deadlock', '')}" for p, o in VARIANTS])
+def test_R1718_R1722_the_reduced_search_keeps_every_verdict_and_step_start_state(protocol, options):
+    """R1718: with por, the same verdict; its states are states of the full graph; it reaches every
+    step-start and terminal state (exactly for HCP; up to early deliveries, R1718 (b), for CCP)."""
+    for n, m, d in INSTANCES:
+        want = naive(protocol, options, n, m, d)
+        model = make_model(protocol, options, n, m, d)
+        got = explore(model, reduction="por", collect=True)
+        where = (protocol, options, n, m, d)
+        if want.kinds:
+            assert got.verdict in want.kinds, where
+            continue
+        assert got.verdict == "ok" and got.states <= want.states, where
+        starts = {s for s in want.states if is_step_start(s)}
+        got_starts = {s for s in got.states if is_step_start(s)}
+        if model.filing_commutes:
+            assert {compute_filed(model, s) for s in starts} == {compute_filed(model, s) for s in got_starts}, where
+            assert {compute_filed(model, s) for s in want.terminals} == \
+                {compute_filed(model, s) for s in got.terminals}, where
+        else:
+            assert got_starts == starts and got.terminals == want.terminals, where
+        assert got.terminal == len(got.terminals) >= 1, where
+
+
+def test_R1716_the_compact_engine_reports_what_the_reference_search_reports():
+    """R1716: engine=compact gives the reference search's counts, depth, witness and counterexample."""
+    for protocol, options in VARIANTS:
+        for n, m, d in [(2, 2, 2), (3, 2, 1), (3, 3, 2)]:
+            a = explore(make_model(protocol, options, n, m, d), engine="reference")
+            b = explore(make_model(protocol, options, n, m, d))
+            assert (a.generated, a.distinct, a.terminal, a.depth, a.max_step, a.verdict, a.witness, a.path) == \
+                (b.generated, b.distinct, b.terminal, b.depth, b.max_step, b.verdict, b.witness, b.path)
+    from ostlab.properties import CCPModel
+
+    s = build_instance(3, 3, seed=0, latency=1)
+    a = explore(CCPModel(s, max_delay=2, latency=1), engine="reference")
+    b = explore(CCPModel(s, max_delay=2, latency=1))
+    assert a.verdict == b.verdict == "consistency" and a.path == b.path and a.violation == b.violation
+
+
+# -- negative controls: the checker with one class of successors dropped ---------------------------
+
+class IdOrderTurns(CompactEngine):
+    """Drops R1702 (2)'s orders: the agents take their turns in id order only."""
+
+    def get_actions(self, state):
+        out = super().get_actions(state)
+        turns = [a for a in out if a & 7 == TURN]
+        return turns[:1] if turns else out
+
+
+class FirstDeliveryFirst(CompactEngine):
+    """Drops R1702 (1)'s orders: the deliverable messages arrive in their sorted order only."""
+
+    def get_actions(self, state):
+        out = super().get_actions(state)
+        deliveries = [a for a in out if a & 7 == DELIVER]
+        return deliveries[:1] + [a for a in out if a & 7 != DELIVER]
+
+
+class NoLateDelivery(CompactEngine):
+    """Drops R1702 (1)'s delays above one: the turns begin only when nothing more is deliverable."""
+
+    def get_actions(self, state):
+        out = super().get_actions(state)
+        return [a for a in out if a != TURNS] if any(a & 7 == DELIVER for a in out) else out
+
+
+class NoEarlyDelivery(CompactEngine):
+    """Drops R1702 (1)'s delays below D: a message is delivered only in the last step it may arrive in."""
+
+    def get_actions(self, state):
+        out = super().get_actions(state)
+        late = state[0] - self.max_delay
+        return [a for a in out if a & 7 != DELIVER or self.msgs[a >> 3][0] <= late]
+
+
+class IdOrderSettle(CompactEngine):
+    """Drops R1702 (3)'s orders: only the lowest agent with an enabled motion row settles."""
+
+    def get_actions(self, state):
+        out = super().get_actions(state)
+        settles = [a for a in out if a & 7 == SETTLE]
+        return settles[:1] if settles else out
+
+
+@pytest.mark.parametrize("mutant,cases", [
+    (IdOrderTurns, [("ccp", (), 2, 1, 1), ("hcp", (("deadlock", "priority"),), 2, 2, 1)]),
+    (FirstDeliveryFirst, [("ccp", (), 3, 2, 2), ("hcp", (("deadlock", "priority"),), 3, 2, 2)]),
+    (NoLateDelivery, [("ccp", (), 2, 2, 2)]),
+    (NoEarlyDelivery, [("ccp", (), 2, 2, 2)]),
+    (IdOrderSettle, [("hcp", (("deadlock", "priority"),), 3, 3, 2), ("ccp", (), 3, 3, 2)]),
+])
+def test_R1722_each_checker_mutant_that_drops_successors_is_caught(mutant, cases):
+    """R1722 (negative controls): a checker missing one class of successors differs from the naive explorer."""
+    caught = [case for case in cases if check_against_naive(*case, engine_cls=mutant)]
+    assert caught, f"{mutant.__name__} was not caught on {cases}"
