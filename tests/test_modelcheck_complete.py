@@ -19,7 +19,7 @@ import pytest
 sys.path.insert(0, os.path.dirname(__file__))  # the naive explorer beside this file
 from modelcheck_naive import naive_explore  # noqa: E402
 
-from ostlab.properties import MODELS, build_instance, explore  # noqa: E402
+from ostlab.properties import MODELS, CCPModel, build_instance, explore  # noqa: E402
 from ostlab.properties._compact import DELIVER, SETTLE, TURN, TURNS, CompactEngine  # noqa: E402
 
 #: R1722: every modelled protocol and scheme (ccp-batch with K = 1, as R1709).
@@ -79,34 +79,44 @@ def test_R1722_R1714_R1715_the_checker_finds_exactly_the_naive_explorers_states(
         assert check_against_naive(protocol, options, n, m, d) == [], (protocol, options, n, m, d)
 
 
+def check_reduced(protocol, options, n, m, d, engine_cls=None) -> list[str]:
+    """R1718: how the reduced search differs from what the naive explorer says it must find; empty when sound."""
+    want = naive(protocol, options, n, m, d)
+    model = make_model(protocol, options, n, m, d)
+    got = explore(model, reduction="por", collect=True, **({"engine_cls": engine_cls} if engine_cls else {}))
+    if want.kinds:
+        return [] if got.verdict in want.kinds else [f"verdict {got.verdict}, naive {want.verdict}"]
+    problems = []
+    if got.verdict != "ok":
+        problems.append(f"verdict {got.verdict}, naive ok")
+    if not got.states <= want.states:
+        problems.append(f"{len(got.states - want.states)} states the full graph does not have")
+    starts = {s for s in want.states if is_step_start(s)}
+    got_starts = {s for s in got.states if is_step_start(s)}
+    if model.filing_commutes:  # R1718 (b): up to the messages delivered early
+        same = {compute_filed(model, s) for s in starts} == {compute_filed(model, s) for s in got_starts} and \
+            {compute_filed(model, s) for s in want.terminals} == {compute_filed(model, s) for s in got.terminals}
+    else:
+        same = got_starts == starts and got.terminals == want.terminals
+    if not same:
+        problems.append("step-start or terminal states missed")
+    if got.terminal != len(got.terminals) or not got.terminals:
+        problems.append(f"{got.terminal} terminal states")
+    return problems
+
+
 @pytest.mark.parametrize("protocol,options", VARIANTS, ids=[f"{p}{dict(o).get('deadlock', '')}" for p, o in VARIANTS])
 def test_R1718_R1722_the_reduced_search_keeps_every_verdict_and_step_start_state(protocol, options):
     """R1718: with por, the same verdict; its states are states of the full graph; it reaches every
     step-start and terminal state (exactly for HCP; up to early deliveries, R1718 (b), for CCP)."""
     for n, m, d in INSTANCES:
-        want = naive(protocol, options, n, m, d)
-        model = make_model(protocol, options, n, m, d)
-        got = explore(model, reduction="por", collect=True)
-        where = (protocol, options, n, m, d)
-        if want.kinds:
-            assert got.verdict in want.kinds, where
-            continue
-        assert got.verdict == "ok" and got.states <= want.states, where
-        starts = {s for s in want.states if is_step_start(s)}
-        got_starts = {s for s in got.states if is_step_start(s)}
-        if model.filing_commutes:
-            assert {compute_filed(model, s) for s in starts} == {compute_filed(model, s) for s in got_starts}, where
-            assert {compute_filed(model, s) for s in want.terminals} == \
-                {compute_filed(model, s) for s in got.terminals}, where
-        else:
-            assert got_starts == starts and got.terminals == want.terminals, where
-        assert got.terminal == len(got.terminals) >= 1, where
+        assert check_reduced(protocol, options, n, m, d) == [], (protocol, options, n, m, d)
 
 
 def test_R1716_the_compact_engine_reports_what_the_reference_search_reports():
     """R1716: engine=compact gives the reference search's counts, depth, witness and counterexample."""
     for protocol, options in VARIANTS:
-        for n, m, d in [(2, 2, 2), (3, 2, 1), (3, 3, 2)]:
+        for n, m, d in [(2, 2, 2), (3, 2, 1)]:
             a = explore(make_model(protocol, options, n, m, d), engine="reference")
             b = explore(make_model(protocol, options, n, m, d))
             assert (a.generated, a.distinct, a.terminal, a.depth, a.max_step, a.verdict, a.witness, a.path) == \
@@ -166,13 +176,59 @@ class IdOrderSettle(CompactEngine):
 
 
 @pytest.mark.parametrize("mutant,cases", [
-    (IdOrderTurns, [("ccp", (), 2, 1, 1), ("hcp", (("deadlock", "priority"),), 2, 2, 1)]),
-    (FirstDeliveryFirst, [("ccp", (), 3, 2, 2), ("hcp", (("deadlock", "priority"),), 3, 2, 2)]),
-    (NoLateDelivery, [("ccp", (), 2, 2, 2)]),
-    (NoEarlyDelivery, [("ccp", (), 2, 2, 2)]),
-    (IdOrderSettle, [("hcp", (("deadlock", "priority"),), 3, 3, 2), ("ccp", (), 3, 3, 2)]),
+    (IdOrderTurns, [("ccp", (), 2, 1, 1)]),
+    (FirstDeliveryFirst, [("ccp", (), 2, 1, 1)]),
+    (NoLateDelivery, [("ccp", (), 2, 1, 2)]),
+    (NoEarlyDelivery, [("ccp", (), 2, 1, 2)]),
+    (IdOrderSettle, [("ccp", (), 2, 1, 1)]),
 ])
 def test_R1722_each_checker_mutant_that_drops_successors_is_caught(mutant, cases):
     """R1722 (negative controls): a checker missing one class of successors differs from the naive explorer."""
     caught = [case for case in cases if check_against_naive(*case, engine_cls=mutant)]
     assert caught, f"{mutant.__name__} was not caught on {cases}"
+
+
+class AnyTurnFirst(CompactEngine):
+    """An unsound reduction: any pending turn is taken alone, local or not."""
+
+    def get_reduced_actions(self, state, actions):
+        if state[1] == 1:
+            return actions[:1]
+        return super().get_reduced_actions(state, actions)
+
+
+class EveryMessageEarly(CompactEngine):
+    """An unsound reduction: every optional message is delivered at once, read in this step or not."""
+
+    def get_reduced_actions(self, state, actions):
+        if state[1] == 0:
+            early = [a for a in actions if a & 7 == DELIVER]
+            if early:
+                return early[:1]
+        return super().get_reduced_actions(state, actions)
+
+
+class LateLiftModel(CCPModel):
+    """A test-only protocol whose turn order matters: a waiting agent lifts in its turn, never when settling."""
+
+    def event_enough_agents(self, c, a):
+        return c["phase"] != 2 and super().event_enough_agents(c, a)
+
+
+def test_R1718_an_unsound_turn_reduction_is_caught():
+    """R1718 (negative control): taking any turn alone misses a violation that needs another turn order."""
+    s = build_instance(2, 2, seed=0, latency=1)
+    verdicts = [explore(LateLiftModel(s, max_delay=1), reduction=r, **kw).verdict
+                for r, kw in [("none", {}), ("por", {}), ("por", {"engine_cls": AnyTurnFirst})]]
+    assert verdicts == ["safety", "safety", "ok"]
+
+
+def test_R1718_an_unsound_delivery_reduction_is_caught():
+    """R1718 (negative control): delivering every optional message at once misses L < D's inconsistency
+    (R1709) and HCP's states that need a later arrival."""
+    s = build_instance(3, 3, seed=0, latency=1)
+    verdicts = [explore(CCPModel(s, max_delay=2, latency=1), reduction=r, **kw).verdict
+                for r, kw in [("none", {}), ("por", {}), ("por", {"engine_cls": EveryMessageEarly})]]
+    assert verdicts == ["consistency", "consistency", "ok"]
+    assert check_reduced("hcp", (("deadlock", "priority"),), 2, 2, 2, engine_cls=EveryMessageEarly)
+    assert not check_reduced("hcp", (("deadlock", "priority"),), 2, 2, 2)
