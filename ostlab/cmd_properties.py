@@ -175,20 +175,37 @@ def check_trace_cmd(trace, names, as_json):
               help="Seed of the instance's generator (R1708).")
 @click.option("--batch-size", type=click.IntRange(1, None), default=None,
               help="ccp-batch's batch size K (default: the protocol's).")
-@click.option("--max-states", default=2_000_000, show_default=True, type=click.IntRange(1, None))
+@click.option("--reduction", default="none", show_default=True, type=click.Choice(["none", "por"]),
+              help="Partial-order reduction (R1718); every verdict can be checked both ways.")
+@click.option("--engine", default="compact", show_default=True, type=click.Choice(["compact", "reference"]),
+              help="The compact search (R1714) or the plain reference search over frozen states (R1716).")
+@click.option("--visited", default="exact", show_default=True, type=click.Choice(["exact", "fingerprint"]),
+              help="Keep visited states exactly, or as 64-bit fingerprints (R1719).")
+@click.option("--max-states", default=50_000_000, show_default=True, type=click.IntRange(1, None))
+@click.option("--max-seconds", type=click.FloatRange(0, None, min_open=True), default=None,
+              help="Stop after this long (incomplete, exit 4; R1720).")
+@click.option("--max-memory", default=None, help="Stop when the process holds this much memory, e.g. 4G "
+              "(incomplete, exit 4; default: 80% of the memory this process may use; R1720).")
 @click.option("--counterexample", "cx_path", default=None, type=click.Path(dir_okay=False),
               help="Where to write the counterexample trace.")
 @click.option("--force", is_flag=True, help="Overwrite a --counterexample file that ostlab did not write (R2201).")
 @click.option("--progress/--no-progress", default=None,
               help="States explored, on stderr (default: when stderr is a terminal).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, latency, seed, batch_size, max_states,
-              cx_path, force, progress, as_json):
+def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, latency, seed, batch_size, reduction,
+              engine, visited, max_states, max_seconds, max_memory, cx_path, force, progress, as_json):
     """Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17).
 
-    Exit status: 0 no violation, 4 state limit reached, 10 deadlock, 11 safety, 12 consistency,
-    13 termination, 14 timing (R1707).
+    Exit status: 0 no violation, 4 a state, time or memory bound reached, 10 deadlock, 11 safety,
+    12 consistency, 13 termination, 14 timing (R1707).
     """
+    from .properties import MAX_AGENTS, MAX_OBJECTS
+    from .properties._search import get_default_memory_bound, parse_memory_size
+
+    memory_bound = parse_memory_size(max_memory) if max_memory is not None else get_default_memory_bound()
+    if engine == "reference" and (reduction != "none" or visited != "exact"):
+        raise InputError("the reference engine explores every state exactly: use --engine compact for "
+                         "--reduction por or --visited fingerprint", field="--engine")
     model_cls = get_model(protocol)
     schemes = getattr(model_cls, "deadlock_schemes", ())
     if scheme is not None and not schemes:
@@ -204,8 +221,9 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
         from .spec.scenario import load_scenario
 
         scenario = replace(load_scenario(scenario_path), latency=latency)
-        if scenario.agents > 4 or len(scenario.objects) > 4:
-            raise InputError("explicit-state checking takes at most 4 agents and 4 objects", source=scenario_path)
+        if scenario.agents > MAX_AGENTS or len(scenario.objects) > MAX_OBJECTS:
+            raise InputError(f"explicit-state checking takes at most {MAX_AGENTS} agents and {MAX_OBJECTS} objects",
+                             source=scenario_path)
         agents, objects = scenario.agents, len(scenario.objects)
     else:
         if agents is None or objects is None:
@@ -225,9 +243,18 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
         check_outputs([cx_path], force=force)  # R2202: refuse before exploring, not after
     from .progress import make_bar
 
-    with make_bar(max_states, "check (distinct states, bar ends at --max-states)", "state", progress) as bar:
-        report = explore(model, max_states=max_states, progress=lambda n: bar.update(n - bar.n))
+    with make_bar(None, "check (distinct states)", "state", progress) as bar:
+        try:
+            report = explore(model, max_states=max_states, progress=lambda n: bar.update(n - bar.n), engine=engine,
+                             reduction=reduction, visited=visited, max_seconds=max_seconds,
+                             max_memory=memory_bound)
+        except MemoryError:
+            raise InputError(f"ran out of memory: bound the search with --max-memory (below "
+                             f"{memory_bound / 2**30:.1f} GiB), --max-states or --max-seconds, or use --reduction "
+                             f"por", field="--max-memory") from None
     out = report.to_json()
+    out.update({"seconds": round(report.seconds, 3), "peak_memory_bytes": report.peak_memory,
+                "states_per_second": round(report.distinct / report.seconds) if report.seconds > 0 else None})
     if report.violation is not None:
         events = replay_path(model_cls(scenario, max_delay=max_delay, latency=latency, **extra), report.path,
                              report.violation)
@@ -239,24 +266,44 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
     if as_json:
         click.echo(dump_json(out))
     else:
-        rate = report.generated / report.seconds if report.seconds > 0 else float("inf")
+        rate = report.distinct / report.seconds if report.seconds > 0 else float("inf")
         where = scenario_path or f"seed {seed}"
         click.echo(f"ostlab check --protocol {protocol}{' --deadlock ' + scheme if scheme else ''}: N={agents}, "
                    f"M={objects}, {scenario.area.width}x{scenario.area.height}, {where}, delays 1..{max_delay}, "
                    f"latency {latency}")
-        click.echo(f"  states     {report.generated} generated, {report.distinct} distinct, "
-                   f"{report.terminal} terminal")
-        click.echo(f"  depth      {report.depth} actions (up to step {report.max_step})")
-        click.echo(f"  time       {report.seconds:.2f} s ({rate:.0f} states/s)")
+        for line in format_search_lines(report):
+            click.echo(line)
+        click.echo(f"  time       {report.seconds:.2f} s ({rate:.0f} distinct states/s)")
         if report.violation is None:
+            bounds = {"states": f"state limit {max_states}", "seconds": f"time limit {max_seconds} s",
+                      "memory": f"memory limit {memory_bound / 2**30:.2f} GiB"}
             done = "no violation in any reachable state" if report.verdict == "ok" else \
-                f"state limit {max_states} reached: exploration incomplete"
+                f"{bounds.get(report.stopped, 'a bound')} reached: exploration incomplete"
             click.echo(f"  verdict    {report.verdict}: {done}")
         else:
             v = report.violation
             click.echo(f"  verdict    {v.kind}: {v.message}")
             click.echo(f"  shortest counterexample: {len(report.path)} actions, written to {out['counterexample']}")
     sys.exit(EXIT_CODES[report.verdict])
+
+
+def format_search_lines(report) -> list[str]:
+    """R1721: the report's lines on states, depth, memory and the reduction."""
+    lines = [f"  states     {report.generated} generated, {report.distinct} distinct, {report.terminal} terminal",
+             f"  depth      {report.depth} actions (up to step {report.max_step})"]
+    if report.engine == "compact":
+        mem = f"  memory     peak {report.peak_memory / 2**20:.0f} MiB, {report.memory_per_state:.0f} bytes a state; " \
+              f"visited set {report.visited}, at most {report.peak_window} states held"
+        if report.collision_bound is not None:
+            mem += f", fingerprint collision probability <= {report.collision_bound:.1e}"
+        lines.append(mem)
+        if report.reduction == "por":
+            lines.append(f"  reduction  por: {report.pruned} of {report.enabled} enabled actions not taken "
+                         f"(factor {report.enabled / max(1, report.enabled - report.pruned):.2f} on transitions), "
+                         f"{report.passed} states passed through")
+    else:
+        lines.append(f"  memory     peak {report.peak_memory / 2**20:.0f} MiB (reference engine)")
+    return lines
 
 
 COMMANDS = [check_trace_cmd, check_cmd]

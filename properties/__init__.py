@@ -51,7 +51,11 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'ostlab.properties' has no attribute {name!r}")
 
 from ._checker import (  # noqa: E402
+    ENGINES,
     EXIT_CODES,
+    MAX_AGENTS,
+    MAX_OBJECTS,
+    REDUCTIONS,
     CheckReport,
     build_instance,
     explore,
@@ -64,6 +68,6 @@ from ._checker import (  # noqa: E402
 from ._model import CCPModel, ModelViolation  # noqa: E402
 from ._models import MODELS  # noqa: E402
 
-__all__ += ["EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "get_path_json",
+__all__ += ["ENGINES", "MAX_AGENTS", "MAX_OBJECTS", "REDUCTIONS", "EXIT_CODES", "CheckReport", "build_instance", "explore", "get_model", "replay_path", "get_path_json",
             "parse_path_json", "recheck_path", "MODELS",
             "CCPModel", "ModelViolation"]

@@ -66,6 +66,8 @@ class CheckReport:
     local_hits: int = 0
     passed: int = 0  # R1718: states passed through (one reduced successor), without a parent record
     stored: int = 0  # states with a parent record (distinct - passed)
+    enabled: int = 0  # R1721: enabled actions of the expanded states (por only)
+    pruned: int = 0  # R1721: enabled actions por did not take
     local_misses: int = 0
     states: set | None = None
     terminals: set | None = None
@@ -81,6 +83,9 @@ class CheckReport:
                "terminal_states": self.terminal, "verdict": self.verdict}
         out.update({"engine": self.engine, "reduction": self.reduction, "visited": self.visited,
                     "stopped": self.stopped})
+        if self.reduction == "por":
+            out.update({"actions_enabled": self.enabled, "actions_pruned": self.pruned,
+                        "states_passed": self.passed})
         if self.collision_bound is not None:
             out["collision_bound"] = self.collision_bound
         if self.violation is not None:

@@ -20,11 +20,13 @@ from array import array
 from collections import deque
 from typing import Callable
 
+from ..spec.errors import InputError
 from ._compact import CompactEngine
 from ._model import PHASE_DELIVER, VIOLATION_KINDS, CCPModel, ModelViolation
 
 __all__ = ["explore_compact", "get_memory_bytes", "get_peak_memory_bytes", "compute_fingerprint",
-           "VISITED_MODES", "compute_collision_bound"]
+           "VISITED_MODES", "compute_collision_bound", "get_memory_limit", "get_default_memory_bound",
+           "parse_memory_size"]
 
 #: R1719: how the visited set keeps states.
 VISITED_MODES = ("exact", "fingerprint")
@@ -44,6 +46,52 @@ def get_memory_bytes() -> int:
 def get_peak_memory_bytes() -> int:
     """R1721: the peak resident memory of this process."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def get_memory_limit() -> int | None:
+    """R1720: the memory this process may hold: the least of the machine's memory, the cgroup's limit and the
+    address-space limit (None where none is known)."""
+    limits = []
+    try:
+        limits.append(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        pass
+    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            with open(path, "r", encoding="ascii") as fh:
+                text = fh.read().strip()
+            if text.isdigit() and int(text) < 2 ** 60:
+                limits.append(int(text))
+        except OSError:
+            pass
+    for which in (resource.RLIMIT_AS, resource.RLIMIT_DATA):
+        soft = resource.getrlimit(which)[0]
+        if soft != resource.RLIM_INFINITY and soft > 0:
+            limits.append(soft)
+    return min(limits) if limits else None
+
+
+def get_default_memory_bound() -> int | None:
+    """R1720: the default ``--max-memory``: 80% of what this process may hold."""
+    limit = get_memory_limit()
+    return None if limit is None else int(limit * 0.8)
+
+
+_UNITS = {"": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}
+
+
+def parse_memory_size(text: str) -> int:
+    """R1720: a memory size such as ``4G``, ``512M``, ``3.5GiB`` or a number of bytes."""
+    t = str(text).strip().upper().removesuffix("IB").removesuffix("B")
+    unit = t[-1:] if t[-1:] in _UNITS and t[-1:] else ""
+    number = t[:-1] if unit else t
+    try:
+        value = float(number)
+    except ValueError:
+        value = -1.0
+    if not value > 0 or value != value or value * _UNITS[unit] > 2 ** 62:
+        raise InputError(f"must be a positive size such as 4G or 512M, got {text!r}", field="--max-memory")
+    return int(value * _UNITS[unit])
 
 
 def compute_fingerprint(state: tuple) -> int:
@@ -91,7 +139,7 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     get_actions = eng.get_actions
     reduce = eng.get_reduced_actions if reduction != "none" else None
     expanded = 0
-    passed = 0
+    passed = enabled = pruned = 0
     chains: list[tuple[int, ...]] = []
     while layer and hit is None and stopped is None:
         nxt_layer = []
@@ -111,7 +159,10 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                     break
             actions = get_actions(state)
             if reduce is not None:
+                full = len(actions)
                 actions = reduce(state, actions)
+                enabled += full
+                pruned += full - len(actions)
             for action in actions:
                 nxt, bad = successor(state, action)
                 generated += 1
@@ -120,9 +171,12 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                     # set (so a second path into it stops there) but gets no parent record of its own
                     chain = None
                     while not (nxt[1] == PHASE_DELIVER and nxt[2] == 0):
-                        more = reduce(nxt, get_actions(nxt))
+                        every = get_actions(nxt)
+                        more = reduce(nxt, every)
                         if len(more) != 1:
                             break
+                        enabled += len(every)
+                        pruned += len(every) - 1
                         bucket = buckets.get(nxt[0])
                         if bucket is None:
                             bucket = buckets[nxt[0]] = set()
@@ -213,6 +267,7 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
         report.verdict = "incomplete"
         report.stopped = stopped
     report.passed = passed
+    report.enabled, report.pruned = enabled, pruned
     if first_terminal is not None:
         report.witness = [eng.get_action_tuple(a) for a in _path_to(parent, via, chains, first_terminal)]
     if hit is not None:

@@ -36,8 +36,6 @@ def make_model(protocol: str, scenario, d: int):
 @pytest.mark.parametrize("n,m,d", CI_CONFIGS)
 def test_R1709_ccp_is_deadlock_free_and_consistent_in_every_explored_state(protocol, n, m, d):
     """R1702-R1706, R1709: every reachable state is violation-free and every path terminates."""
-    if protocol == "ccp-batch" and (n, m, d) == (3, 2, 2):
-        pytest.skip("4,558 states: covered by `ostlab bench properties`, too slow for the CI budget")
     s = build_instance(n, m, seed=0, latency=d)
     report = explore(make_model(protocol, s, d))
     assert report.verdict == "ok", report.violation
@@ -89,20 +87,12 @@ def test_R1702_latency_below_the_delay_bound_breaks_consistency():
 # -- test-only mutants of the model --------------------------------------------------------------
 
 class LossyCCPModel(CCPModel):
-    """Fault: the channel may lose one ``select`` delivery (once per path)."""
+    """Fault: the channel loses the select messages of round 0 to agent 2."""
 
-    def actions(self, state):
-        out = super().actions(state)
-        if state[1] == 0 and state[7] == 0:
-            out += [("lose", m) for m in sorted(set(state[3])) if m[1] == "select"]
-        return out
-
-    def apply(self, state, action):
-        if action[0] != "lose":
-            return super().apply(state, action)
-        inflight = list(state[3])
-        inflight.remove(action[1])
-        return state[:3] + (tuple(inflight),) + state[4:7] + (1,), None
+    def _file(self, c, m):
+        if m[1] == "select" and m[3] == 2 and m[4][0] == 0:
+            return
+        super()._file(c, m)
 
 
 class OwnFirstModel(CCPModel):
@@ -153,38 +143,59 @@ def _assign(state, opt, agents, start, finish):
     return x
 
 
-def _first(model_cls, n, m, want, d=1, seeds=range(12)):
+def _first(model_cls, n, m, want, d=1, seeds=range(12), reduction="none"):
     for seed in seeds:
         s = build_instance(n, m, seed=seed, latency=d)
-        report = explore(model_cls(s, max_delay=d))
+        report = explore(model_cls(s, max_delay=d), reduction=reduction)
         if report.verdict == want:
             return s, report
     raise AssertionError(f"{model_cls.__name__} never showed {want}")
 
 
-def test_R1705_lost_selection_inconsistency_found():
-    s, report = _first(LossyCCPModel, 3, 2, "consistency")
-    assert any(a[0] == "lose" for a in report.path)
+REDUCTIONS = pytest.mark.parametrize("reduction", ["none", "por"])
+
+
+@REDUCTIONS
+def test_R1705_R1718_lost_selection_inconsistency_found(reduction):
+    s, report = _first(LossyCCPModel, 3, 2, "consistency", reduction=reduction)
+    assert any(a[0] == "deliver" and a[1][1] == "select" and a[1][3] == 2 for a in report.path)
     assert "replicas of agents" in report.violation.message
 
 
-def test_R1705_own_position_tie_break_inconsistency_found():
-    s, report = _first(OwnFirstModel, 3, 2, "consistency")
+@REDUCTIONS
+def test_R1705_R1718_own_position_tie_break_inconsistency_found(reduction):
+    s, report = _first(OwnFirstModel, 3, 2, "consistency", reduction=reduction)
     assert report.violation.kind == "consistency"
 
 
-def test_R1705_off_by_one_carry_cost_timing_found():
-    s, report = _first(CarryPlusOneModel, 2, 1, "timing")
+@REDUCTIONS
+def test_R1705_R1718_off_by_one_carry_cost_timing_found(reduction):
+    s, report = _first(CarryPlusOneModel, 2, 1, "timing", reduction=reduction)
     assert "predicts finish" in report.violation.message and report.exit_code == 14
 
 
-def test_R1705_lift_with_one_agent_too_few_safety_found():
-    s, report = _first(OneTooFewModel, 2, 2, "safety")
+@REDUCTIONS
+def test_R1705_R1718_lift_with_one_agent_too_few_safety_found(reduction):
+    s, report = _first(OneTooFewModel, 2, 2, "safety", reduction=reduction)
     assert "needs" in report.violation.message and report.exit_code == 11
+
+
+@pytest.mark.parametrize("model_cls,n,m,want", [(OwnFirstModel, 3, 2, "consistency"), (CarryPlusOneModel, 2, 1, "timing"),
+                                               (OneTooFewModel, 2, 2, "safety"), (LossyCCPModel, 3, 2, "consistency")])
+def test_R1718_every_negative_control_gives_the_same_verdict_with_and_without_reduction(model_cls, n, m, want):
+    """R1718: on R1709's negative controls with delays 1..2, por reports what the full search reports."""
+    seen = set()
+    for seed in range(6):
+        s = build_instance(n, m, seed=seed, latency=2)
+        full = explore(model_cls(s, max_delay=2)).verdict
+        assert explore(model_cls(s, max_delay=2), reduction="por").verdict == full, (model_cls.__name__, seed)
+        seen.add(full)
+    assert want in seen
 
 
 def test_R1704_R1706_inconsistent_order_deadlock_found_with_its_shortest_counterexample():
     s, report = _first(ReversedOrderModel, 2, 2, "deadlock", seeds=range(40))
+    assert _first(ReversedOrderModel, 2, 2, "deadlock", seeds=range(40), reduction="por")[1].verdict == "deadlock"
     assert report.exit_code == 10 and "waits at object" in report.violation.message
     # the counterexample, as a trace, shows the wait-for cycle to chapter 16's predicate
     events = replay_path(ReversedOrderModel(s, max_delay=1), report.path, report.violation)
