@@ -243,7 +243,7 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
         check_outputs([cx_path], force=force)  # R2202: refuse before exploring, not after
     from .progress import make_bar
 
-    with make_bar(None, "check (distinct states)", "state", progress) as bar:
+    with make_bar(max_states, "check (distinct states, bar ends at --max-states)", "state", progress) as bar:
         try:
             report = explore(model, max_states=max_states, progress=lambda n: bar.update(n - bar.n), engine=engine,
                              reduction=reduction, visited=visited, max_seconds=max_seconds,

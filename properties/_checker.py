@@ -28,8 +28,8 @@ __all__ = ["CheckReport", "EXIT_CODES", "explore", "build_instance", "replay_pat
            "MAX_AGENTS", "MAX_OBJECTS"]
 
 #: R1707: the largest instance ``ostlab check`` takes (chosen from R1722's measurements).
-MAX_AGENTS = 6
-MAX_OBJECTS = 6
+MAX_AGENTS = 8
+MAX_OBJECTS = 8
 
 #: R1707: the exit status of ``ostlab check`` per outcome.
 EXIT_CODES = {"ok": 0, "incomplete": 4, "deadlock": 10, "safety": 11, "consistency": 12, "termination": 13,

@@ -232,3 +232,44 @@ def test_R1718_an_unsound_delivery_reduction_is_caught():
     assert verdicts == ["consistency", "consistency", "ok"]
     assert check_reduced("hcp", (("deadlock", "priority"),), 2, 2, 2, engine_cls=EveryMessageEarly)
     assert not check_reduced("hcp", (("deadlock", "priority"),), 2, 2, 2)
+
+
+def find_order_dependence(model, states) -> tuple[str, tuple] | None:
+    """R1718 (b)'s premises on explored states: a pair of messages to one agent whose filing order matters,
+    or a message whose filing before or after the move phase matters (None when neither occurs)."""
+    for s in sorted(states):
+        msgs = sorted(set(s[3]))
+        if s[1] == 0:
+            for i, m1 in enumerate(msgs):
+                for m2 in msgs[i + 1:]:
+                    if m1[3] != m2[3]:
+                        continue
+                    one, two = model.thaw(s), model.thaw(s)
+                    model._file(one, m1), model._file(one, m2)
+                    model._file(two, m2), model._file(two, m1)
+                    if model.freeze(one) != model.freeze(two):
+                        return "filing order", (m1, m2)
+        elif s[1] == 2:
+            for m in msgs:
+                one, two = model.thaw(s), model.thaw(s)
+                model._file(one, m)
+                model._move(one)
+                model._move(two)
+                model._file(two, m)
+                if model.freeze(one) != model.freeze(two):
+                    return "move", (m,)
+    return None
+
+
+@pytest.mark.parametrize("protocol,options", VARIANTS, ids=[f"{p}{dict(o).get('deadlock', '')}" for p, o in VARIANTS])
+def test_R1718_filing_is_order_free_and_the_move_reads_no_filed_knowledge(protocol, options):
+    """R1718 (b) rests on two premises of a model with ``filing_commutes``; HCP (offers and answers kept
+    in arrival order) is the negative control: the check finds its order dependence."""
+    found = None
+    for n, m, d in [(2, 2, 2), (3, 2, 2), (2, 3, 2)]:
+        model = make_model(protocol, options, n, m, d)
+        found = found or find_order_dependence(model, naive(protocol, options, n, m, d).states)
+    if model.filing_commutes:
+        assert found is None, found
+    else:
+        assert found is not None and found[0] == "filing order"

@@ -51,7 +51,13 @@ def main(argv: list[str]) -> None:
     ap = BenchParser(prog="ostlab bench properties")
     ap.add_argument("--examples", type=int, default=50, help="Examples per property-test family.")
     ap.add_argument("--quick", action="store_true", help="Fewer examples and checker configurations.")
+    ap.add_argument("--checker-only", action="store_true",
+                    help="Only the model checker's targets (SPEC R1723): engines side by side, reductions, reach.")
+    ap.add_argument("--repeat", type=int, default=3, help="Runs of each timed checker case (median and range).")
     args = ap.parse_args(argv)
+    if args.checker_only:
+        print_checker_targets(quick=args.quick, repeat=args.repeat)
+        return
     n = 10 if args.quick else args.examples
     rows = []
     gen = scenarios(max_agents=4, max_objects=4, max_width=10, max_height=6)
@@ -128,3 +134,90 @@ def main(argv: list[str]) -> None:
     print()
     print("model checker (ostlab check; ccp-batch with --batch-size 1; hcp with --deadlock priority unless named)")
     print_table(mrow, list(mrow[0]))
+
+
+#: R1723: the checker's targets (issue 25): the rate ratio, and the reach with --reduction por.
+RATE_TARGET = 10.0
+REACH_SECONDS = 600.0
+REACH_BYTES = 4 * 2**30
+
+
+def _check_json(args: list[str]) -> dict:
+    """One ``ostlab check ... --json`` in a fresh process (so its peak memory is its own)."""
+    import json
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "ostlab", "check", *args, "--json", "--no-progress"],
+                       capture_output=True, text=True)
+    if r.returncode not in (0, 4, 10, 11, 12, 13, 14):
+        raise RuntimeError(f"ostlab check {' '.join(args)}: exit {r.returncode}: {r.stderr.strip()}")
+    return json.loads(r.stdout)
+
+
+def _spread(values: list[float]) -> str:
+    values = sorted(values)
+    return f"{values[len(values) // 2]:.3g} [{values[0]:.3g}, {values[-1]:.3g}]"
+
+
+def print_checker_targets(quick: bool = False, repeat: int = 3) -> None:
+    """R1723: today's search and the compact one side by side, the reduction factor, and the reach."""
+    speed = ["-n", "3", "-m", "3", "--max-delay", "2"] if quick else ["-n", "4", "-m", "3", "--max-delay", "2"]
+    runs = {"reference": [], "compact": [], "compact --visited fingerprint": []}
+    flags = {"reference": ["--engine", "reference"], "compact": [], "compact --visited fingerprint":
+             ["--visited", "fingerprint"]}
+    for _ in range(1 if quick else repeat):
+        for name in runs:  # interleaved, so load on the machine falls on every engine alike
+            runs[name].append(_check_json(speed + flags[name]))
+    base = [r["states_per_second"] for r in runs["reference"]]
+    rows = []
+    for name, results in runs.items():
+        rates = [r["states_per_second"] for r in results]
+        ratios = [a / b for a, b in zip(rates, base)]
+        rows.append({"engine": name, "distinct": results[0]["states_distinct"],
+                     "generated": results[0]["states_generated"], "verdict": results[0]["verdict"],
+                     "seconds": _spread([r["seconds"] for r in results]),
+                     "distinct_per_s": _spread(rates), "ratio_to_reference": _spread(ratios),
+                     "target": RATE_TARGET if name != "reference" else None,
+                     "peak_MiB": _spread([r["peak_memory_bytes"] / 2**20 for r in results])})
+    print(f"model checker engines side by side (R1716; median [min, max] of {len(base)} interleaved runs): "
+          f"ostlab check {' '.join(speed)} --engine reference|compact [--visited fingerprint]")
+    print_table(rows, list(rows[0]))
+    none = runs["compact"][0]["states_distinct"]
+    por = _check_json(speed + ["--reduction", "por"])
+    print()
+    print(f"reduction factor on states (R1718): {none} / {por['states_distinct']} = "
+          f"{none / por['states_distinct']:.1f} (verdicts {runs['compact'][0]['verdict']} / {por['verdict']}); "
+          f"ostlab check {' '.join(speed)} --reduction por")
+    reach = [("ccp", 5, 5, 2, ()), ("ccp", 6, 6, 2, ()), ("ccp", 8, 8, 2, ()), ("ccp", 5, 5, 3, ()),
+             ("hcp", 4, 4, 2, ("--deadlock", "priority")), ("hcp", 4, 4, 2, ("--deadlock", "timeout"))]
+    if quick:
+        reach = [("ccp", 5, 5, 2, ()), ("hcp", 3, 3, 2, ("--deadlock", "priority"))]
+    rows = []
+    for protocol, n, m, d, extra in reach:
+        cmd = ["--protocol", protocol, *extra, "-n", str(n), "-m", str(m), "--max-delay", str(d), "--reduction", "por",
+               "--max-seconds", str(REACH_SECONDS)]
+        r = _check_json(cmd)
+        rows.append({"command": "ostlab check " + " ".join(cmd), "verdict": r["verdict"],
+                     "distinct": r["states_distinct"], "seconds": r["seconds"],
+                     "peak_MiB": round(r["peak_memory_bytes"] / 2**20),
+                     "within_targets": r["verdict"] == "ok" and r["seconds"] < REACH_SECONDS
+                     and r["peak_memory_bytes"] < REACH_BYTES})
+    print()
+    print(f"reach with --reduction por (R1723; targets: complete, < {REACH_SECONDS:.0f} s, < 4 GiB)")
+    print_table(rows, list(rows[0]))
+    grid = [2, 3, 4, 5] if quick else [2, 3, 4, 5, 6, 7, 8]
+    sizes = {}
+    for n in grid:
+        for m in grid:
+            if n == m or n == grid[-1] or m == grid[-1] or n == 5 or m == 5:
+                sizes[n, m] = _check_json(["-n", str(n), "-m", str(m), "--max-delay", "2", "--reduction", "por",
+                                           "--max-seconds", str(REACH_SECONDS)])["states_distinct"]
+    rows = []
+    for (n, m), size in sorted(sizes.items()):
+        rows.append({"N": n, "M": m, "distinct (ccp, D=2, por)": size,
+                     "x per added agent": round(size / sizes[n - 1, m], 2) if (n - 1, m) in sizes else None,
+                     "x per added object": round(size / sizes[n, m - 1], 2) if (n, m - 1) in sizes else None})
+    print()
+    print("growth of the reduced state space (R1723): ostlab check -n N -m M --max-delay 2 --reduction por")
+    print_table(rows, list(rows[0]))
