@@ -355,3 +355,142 @@ def test_R1707_check_hcp_from_a_scenario_file(cli, tmp_path):
     assert bad.returncode == 2 and "--deadlock" in bad.stderr
     both = cli("check", "--scenario", str(path), "--agents", "2")
     assert both.returncode == 2 and "--scenario" in both.stderr
+
+
+# -- the search engine's options and report (R1717-R1723) -----------------------------------------
+
+class _Result:
+    def __init__(self, r):
+        self.returncode, self.stdout, self.stderr = r.exit_code, r.stdout, r.stderr
+
+
+def invoke(*args):
+    """``ostlab ARGS`` in this process (the subprocess ``cli`` fixture costs a second a call)."""
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli as ostlab_cli
+
+    return _Result(CliRunner().invoke(ostlab_cli, list(args), prog_name="ostlab"))
+
+
+def test_R1719_fingerprints_find_the_exact_states_and_state_their_collision_bound():
+    """R1719: 64-bit fingerprints visit the same states as the exact set here; the bound is n(n-1)/2^65."""
+    from ostlab.properties._search import compute_collision_bound, compute_fingerprint
+
+    for protocol in sorted(MODELS):
+        s = build_instance(3, 2, seed=0, latency=2)
+        exact = explore(make_model(protocol, s, 2))
+        fp = explore(make_model(protocol, s, 2), visited="fingerprint")
+        assert (fp.distinct, fp.generated, fp.terminal, fp.verdict) == \
+            (exact.distinct, exact.generated, exact.terminal, exact.verdict)
+        assert fp.collision_bound == fp.distinct * (fp.distinct - 1) / 2 ** 65 and exact.collision_bound is None
+    assert compute_collision_bound(10 ** 7) < 3e-6
+    assert compute_fingerprint((1, 2, 3)) == compute_fingerprint((1, 2, 3)) != compute_fingerprint((1, 2, 4))
+
+
+def test_R1720_bounds_stop_cleanly_with_exit_4_and_name_the_bound():
+    """R1720: --max-states, --max-seconds and --max-memory end in `incomplete` (exit 4), never a traceback."""
+    base = ("check", "-n", "4", "-m", "4", "--max-delay", "2")
+    for extra, said in ((("--max-states", "500"), "state limit 500"), (("--max-seconds", "0.2"), "time limit"),
+                        (("--max-memory", "1M"), "memory limit")):
+        r = invoke(*base, *extra)
+        assert r.returncode == 4 and said in r.stdout and "incomplete" in r.stdout, (extra, r.stdout, r.stderr)
+    data = json.loads(invoke(*base, "--max-seconds", "0.2", "--json").stdout)
+    assert data["verdict"] == "incomplete" and data["stopped"] == "seconds"
+    bad = invoke(*base, "--max-memory", "lots")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "--max-memory" in bad.stderr
+    ref = invoke(*base, "--engine", "reference", "--reduction", "por")
+    assert ref.returncode == 2 and "--engine" in ref.stderr
+
+
+def test_R1720_memory_exhaustion_is_one_line_exit_2(monkeypatch):
+    """R1707, R1720: a MemoryError before --max-memory stopped the search is a one-line error, exit 2."""
+    from click.testing import CliRunner
+
+    import ostlab.properties as props
+    from ostlab.cli import cli as ostlab_cli
+
+    def exhausted(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(props, "explore", exhausted)
+    import ostlab.cmd_properties as cmd
+
+    monkeypatch.setattr(cmd, "explore", exhausted)
+    r = CliRunner().invoke(ostlab_cli, ["check", "-n", "2", "-m", "2"], prog_name="ostlab")
+    assert r.exit_code == 2 and "ran out of memory" in r.output and "--max-memory" in r.output
+    assert "Traceback" not in r.output and r.output.strip().count("\n") == 0
+
+
+def test_R1721_R1718_the_report_gives_rate_memory_and_the_reduction():
+    """R1721: the text and JSON reports carry the rate, peak memory, memory per state and por's figures."""
+    r = invoke("check", "-n", "3", "-m", "3", "--max-delay", "2", "--reduction", "por")
+    assert r.returncode == 0
+    for said in ("distinct states/s", "peak", "bytes a state", "reduction  por:", "not taken", "passed through"):
+        assert said in r.stdout, said
+    data = json.loads(invoke("check", "-n", "3", "-m", "3", "--max-delay", "2", "--reduction", "por", "--json").stdout)
+    assert data["reduction"] == "por" and data["engine"] == "compact" and data["peak_memory_bytes"] > 0
+    assert 0 < data["actions_pruned"] < data["actions_enabled"] and data["states_per_second"] > 0
+    full = json.loads(invoke("check", "-n", "3", "-m", "3", "--max-delay", "2", "--json").stdout)
+    assert full["states_distinct"] > data["states_distinct"] and full["verdict"] == data["verdict"] == "ok"
+    assert "actions_pruned" not in full
+
+
+def test_R1707_R1718_larger_instances_are_checked_with_reduction():
+    """R1707: N, M up to 8; CCP on N = M = 5, D = 2 completes with por (R1723's target instance)."""
+    r = invoke("check", "-n", "5", "-m", "5", "--max-delay", "2", "--reduction", "por", "--json")
+    data = json.loads(r.stdout)
+    assert r.returncode == 0 and data["verdict"] == "ok" and data["terminal_states"] >= 1
+    assert invoke("check", "-n", "9", "-m", "1").returncode == 2
+
+
+def test_R1718_a_reduced_counterexample_is_a_valid_path_rechecked_by_the_model():
+    """R1713, R1718: a counterexample found with por replays action by action through the model."""
+    from ostlab.properties import recheck_path
+
+    s = build_instance(3, 3, seed=0, latency=1)
+    report = explore(CCPModel(s, max_delay=2, latency=1), reduction="por")
+    events, bad, problem = recheck_path(CCPModel(s, max_delay=2, latency=1), report.path)
+    assert report.verdict == "consistency" and problem is None and bad is not None and bad.kind == "consistency"
+
+
+def test_R1717_objects_are_not_interchangeable_their_ids_order_the_decisions():
+    """R1717: relabelling objects changes the schedule beyond the relabelling, so no symmetry reduction."""
+    from dataclasses import replace
+
+    from ostlab.spec.scenario import Scenario
+
+    differs = 0
+    for seed in range(6):
+        s = build_instance(3, 3, seed=seed, latency=1)
+        flipped = replace(s, objects=tuple(replace(o, id=len(s.objects) - 1 - o.id) for o in reversed(s.objects)))
+        assert isinstance(flipped, Scenario)
+        plans = []
+        for scen in (s, flipped):
+            report = explore(CCPModel(scen, max_delay=1))
+            events = replay_path(CCPModel(scen, max_delay=1), report.witness)
+            by_place = {}
+            for t, _, r in events:
+                if t == "decision":
+                    loc = scen.objects[[o.id for o in scen.objects].index(r["opt"])].location
+                    by_place[loc] = (tuple(r["assigned"]), r["start"], r["finish"])
+            plans.append(by_place)
+        differs += plans[0] != plans[1]
+    assert differs >= 1
+
+
+def test_R1723_the_benchmark_runs_the_engines_side_by_side(capsys):
+    """R1723: `ostlab bench properties --checker-only` prints the reference and compact rates and their ratio."""
+    from ostlab.bench.properties import print_checker_targets
+
+    def run(args):
+        r = invoke("check", *args, "--json", "--no-progress")
+        assert r.returncode in (0, 4), r.stderr
+        return json.loads(r.stdout)
+
+    print_checker_targets(quick=True, repeat=1, speed=["-n", "2", "-m", "2", "--max-delay", "2"],
+                          reach=[("ccp", 3, 3, 2, ())], grid=[2, 3], run=run)
+    out = capsys.readouterr().out
+    for said in ("side by side", "reference", "ratio_to_reference", "reduction factor", "reach with --reduction por",
+                 "growth of the reduced state space", "x per added agent"):
+        assert said in out, said

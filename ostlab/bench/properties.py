@@ -142,7 +142,7 @@ REACH_SECONDS = 600.0
 REACH_BYTES = 4 * 2**30
 
 
-def _check_json(args: list[str]) -> dict:
+def _check_json_process(args: list[str]) -> dict:
     """One ``ostlab check ... --json`` in a fresh process (so its peak memory is its own)."""
     import json
     import subprocess
@@ -160,9 +160,15 @@ def _spread(values: list[float]) -> str:
     return f"{values[len(values) // 2]:.3g} [{values[0]:.3g}, {values[-1]:.3g}]"
 
 
-def print_checker_targets(quick: bool = False, repeat: int = 3) -> None:
-    """R1723: today's search and the compact one side by side, the reduction factor, and the reach."""
-    speed = ["-n", "3", "-m", "3", "--max-delay", "2"] if quick else ["-n", "4", "-m", "3", "--max-delay", "2"]
+def print_checker_targets(quick: bool = False, repeat: int = 3, speed: list[str] | None = None,
+                          reach: list[tuple] | None = None, grid: list[int] | None = None, run=None) -> None:
+    """R1723: today's search and the compact one side by side, the reduction factor, and the reach.
+
+    ``speed``, ``reach``, ``grid`` and ``run`` (how one check is run) replace the built-in cases.
+    """
+    _check_json = run or _check_json_process
+    if speed is None:
+        speed = ["-n", "3", "-m", "3", "--max-delay", "2"] if quick else ["-n", "4", "-m", "3", "--max-delay", "2"]
     runs = {"reference": [], "compact": [], "compact --visited fingerprint": []}
     flags = {"reference": ["--engine", "reference"], "compact": [], "compact --visited fingerprint":
              ["--visited", "fingerprint"]}
@@ -189,10 +195,10 @@ def print_checker_targets(quick: bool = False, repeat: int = 3) -> None:
     print(f"reduction factor on states (R1718): {none} / {por['states_distinct']} = "
           f"{none / por['states_distinct']:.1f} (verdicts {runs['compact'][0]['verdict']} / {por['verdict']}); "
           f"ostlab check {' '.join(speed)} --reduction por")
-    reach = [("ccp", 5, 5, 2, ()), ("ccp", 6, 6, 2, ()), ("ccp", 8, 8, 2, ()), ("ccp", 5, 5, 3, ()),
+    if reach is None:
+        reach = [("ccp", 5, 5, 2, ()), ("hcp", 3, 3, 2, ("--deadlock", "priority"))] if quick else \
+            [("ccp", 5, 5, 2, ()), ("ccp", 6, 6, 2, ()), ("ccp", 8, 8, 2, ()), ("ccp", 5, 5, 3, ()),
              ("hcp", 4, 4, 2, ("--deadlock", "priority")), ("hcp", 4, 4, 2, ("--deadlock", "timeout"))]
-    if quick:
-        reach = [("ccp", 5, 5, 2, ()), ("hcp", 3, 3, 2, ("--deadlock", "priority"))]
     rows = []
     for protocol, n, m, d, extra in reach:
         cmd = ["--protocol", protocol, *extra, "-n", str(n), "-m", str(m), "--max-delay", str(d), "--reduction", "por",
@@ -206,11 +212,12 @@ def print_checker_targets(quick: bool = False, repeat: int = 3) -> None:
     print()
     print(f"reach with --reduction por (R1723; targets: complete, < {REACH_SECONDS:.0f} s, < 4 GiB)")
     print_table(rows, list(rows[0]))
-    grid = [2, 3, 4, 5] if quick else [2, 3, 4, 5, 6, 7, 8]
+    if grid is None:
+        grid = [2, 3, 4, 5] if quick else [2, 3, 4, 5, 6, 7, 8]
     sizes = {}
     for n in grid:
         for m in grid:
-            if n == m or n == grid[-1] or m == grid[-1] or n == 5 or m == 5:
+            if n == m or n == grid[-1] or m == grid[-1] or n == 5 or m == 5 or len(grid) < 3:
                 sizes[n, m] = _check_json(["-n", str(n), "-m", str(m), "--max-delay", "2", "--reduction", "por",
                                            "--max-seconds", str(REACH_SECONDS)])["states_distinct"]
     rows = []
