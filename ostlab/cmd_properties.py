@@ -160,6 +160,13 @@ def check_trace_cmd(trace, names, as_json):
     sys.exit(1 if failed else EXIT_CUT if not_judged else 0)  # (OstlabGroup swallows click's Exit)
 
 
+def _finite(ctx, param, value):
+    """R1720: a time bound is a finite number of seconds."""
+    if value is not None and not 0 < value <= 1e9:
+        raise InputError(f"must be a number of seconds in (0, 1e9], got {value}", field="--max-seconds")
+    return value
+
+
 @click.command("check")
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--deadlock", "scheme", default=None, help="Deadlock handling scheme (protocols that have one).")
@@ -182,7 +189,7 @@ def check_trace_cmd(trace, names, as_json):
 @click.option("--visited", default="exact", show_default=True, type=click.Choice(["exact", "fingerprint"]),
               help="Keep visited states exactly, or as 64-bit fingerprints (R1719).")
 @click.option("--max-states", default=50_000_000, show_default=True, type=click.IntRange(1, None))
-@click.option("--max-seconds", type=click.FloatRange(0, None, min_open=True), default=None,
+@click.option("--max-seconds", type=click.FloatRange(0, 1e9, min_open=True), default=None, callback=_finite,
               help="Stop after this long (incomplete, exit 4; R1720).")
 @click.option("--max-memory", default=None, help="Stop when the process holds this much memory, e.g. 4G "
               "(incomplete, exit 4; default: 80% of the memory this process may use; R1720).")
