@@ -199,8 +199,9 @@ def _finite(ctx, param, value):
 @click.option("--progress/--no-progress", default=None,
               help="States explored, on stderr (default: when stderr is a terminal).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option("--timings", is_flag=True, help="With --json, add the time, rate and memory (vary by machine).")
 def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, latency, seed, batch_size, reduction,
-              engine, visited, max_states, max_seconds, max_memory, cx_path, force, progress, as_json):
+              engine, visited, max_states, max_seconds, max_memory, cx_path, force, progress, as_json, timings):
     """Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17).
 
     Exit status: 0 no violation, 4 a state, time or memory bound reached, 10 deadlock, 11 safety,
@@ -260,8 +261,11 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
                              f"{memory_bound / 2**30:.1f} GiB), --max-states or --max-seconds, or use --reduction "
                              f"por", field="--max-memory") from None
     out = report.to_json()
-    out.update({"seconds": round(report.seconds, 3), "peak_memory_bytes": report.peak_memory,
-                "states_per_second": round(report.distinct / report.seconds) if report.seconds > 0 else None})
+    if timings:  # R1721: the machine's figures, kept out of the comparable report unless asked for
+        out["timings"] = {"seconds": round(report.seconds, 3), "peak_memory_bytes": report.peak_memory,
+                          "memory_per_state_bytes": round(report.memory_per_state),
+                          "states_per_second": round(report.distinct / report.seconds) if report.seconds > 0
+                          else None}
     if report.violation is not None:
         events = replay_path(model_cls(scenario, max_delay=max_delay, latency=latency, **extra), report.path,
                              report.violation)

@@ -455,17 +455,17 @@ class CompactEngine:
         """
         r = self.msgs[msg][3]
         t = state[_T]
-        key = (t, state[_A + r], state[_WORLD], state[_FLIGHT], msg)
-        hit = self._inert.get(key)
-        if hit is not None:
-            return hit
-        self._inert[key] = False
         deliverable, _ = self._get_deliverable(t, state[_FLIGHT])
         deadline = t - self.max_delay
         mine = [k for k in deliverable if k != msg and self.msgs[k][3] == r]
         must = [k for k in mine if self.msgs[k][0] <= deadline]
         may = [k for k in mine if self.msgs[k][0] > deadline]
-        if len(may) > 4:
+        key = (t, state[_A + r], state[_WORLD], state[_FAULTS], tuple(must), tuple(may), msg)
+        hit = self._inert.get(key)
+        if hit is not None:
+            return hit
+        self._inert[key] = False
+        if len(may) > 7:
             return False
         code0 = state[_A + r]
         for size in range(len(may) + 1):

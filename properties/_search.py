@@ -123,7 +123,10 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     parent = array("q", [-1])
     via = array("q", [0])
     buckets: dict[int, set] = {start[0]: {key(start) if key else start}}
-    layer = [(start, 0)]
+    # R1716: breadth-first layers; R1718: with a reduction, step by step (a sweep over time)
+    sweep = reduction != "none"
+    queues: dict[int, deque] = {start[0]: deque([(start, 0, 0)])}
+    layer = [(start, 0, 0)]
     low = start[0]
     distinct, generated, terminal = 1, 0, 0
     depth = max_step = 0
@@ -141,10 +144,17 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
     expanded = 0
     passed = enabled = pruned = 0
     chains: list[tuple[int, ...]] = []
-    while layer and hit is None and stopped is None:
-        nxt_layer = []
-        append = nxt_layer.append
-        for state, sid in layer:
+    while (queues if sweep else layer) and hit is None and stopped is None:
+        if sweep:
+            now = min(queues)
+            batch = _drain(queues[now])
+        else:
+            batch = layer
+            nxt_layer = []
+            append = nxt_layer.append
+        for state, sid, d in batch:
+            if d > depth:
+                depth = d
             if state[1] == PHASE_DELIVER and state[2] == 0:  # R1704: judged at the start of a step only
                 end = is_terminal(decode(state))
                 if end is True:
@@ -209,7 +219,13 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                     bucket.add(k)
                     parent.append(sid)
                     via.append(action)
-                    append((nxt, distinct))
+                    if sweep:
+                        q = queues.get(nt)
+                        if q is None:
+                            q = queues[nt] = deque()
+                        q.append((nxt, distinct, d + 1))
+                    else:
+                        append((nxt, distinct, d + 1))
                     distinct += 1
                     if nt > max_step:
                         max_step = nt
@@ -233,14 +249,16 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                 if max_memory is not None and not expanded & 4095 and get_memory_bytes() > max_memory:
                     stopped = "memory"
                     break
-        if nxt_layer:
-            depth += 1
-        layer = nxt_layer
+        if sweep:
+            if not queues[now]:
+                del queues[now]
+        else:
+            layer = nxt_layer
         # R1716: a step below every queued state's step can never be reached again: drop its states
         window = sum(len(b) for b in buckets.values())
         peak_window = max(peak_window, window)
-        if layer:
-            new_low = min(st[0] for st, _ in layer)
+        if queues if sweep else layer:
+            new_low = min(queues) if sweep else min(st[0] for st, _, _ in layer)
             if new_low > low:
                 if not collect:
                     for old in [t for t in buckets if t < new_low]:
@@ -280,6 +298,12 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
         report.states = {decode(s) for s in all_states}
         report.terminals = {decode(s) for s in terminals}
     return eng
+
+
+def _drain(queue: deque):
+    """R1718: the states of one step, including those its own states add while it is drained."""
+    while queue:
+        yield queue.popleft()
 
 
 def _unchain(action: int, chains: list[tuple[int, ...]]) -> list[int]:

@@ -222,7 +222,7 @@ def test_R1707_check_command_exit_codes_and_report(cli, tmp_path):
 
 @pytest.mark.parametrize("args,field", [
     (("--agents", "9", "--objects", "1"), "--agents"),
-    (("--agents", "2", "--objects", "7"), "--objects"),
+    (("--agents", "2", "--objects", "9"), "--objects"),
     (("--agents", "2", "--objects", "1", "--deadlock", "priority"), "--deadlock"),
     (("--agents", "2", "--objects", "1", "--protocol", "hcp", "--deadlock", "maybe"), "--deadlock"),
     (("--agents", "2", "--objects", "1", "--max-delay", "0"), "--max-delay"),
@@ -428,9 +428,10 @@ def test_R1721_R1718_the_report_gives_rate_memory_and_the_reduction():
     assert r.returncode == 0
     for said in ("distinct states/s", "peak", "bytes a state", "reduction  por:", "not taken", "passed through"):
         assert said in r.stdout, said
-    data = json.loads(invoke("check", "-n", "3", "-m", "3", "--max-delay", "2", "--reduction", "por", "--json").stdout)
-    assert data["reduction"] == "por" and data["engine"] == "compact" and data["peak_memory_bytes"] > 0
-    assert 0 < data["actions_pruned"] < data["actions_enabled"] and data["states_per_second"] > 0
+    data = json.loads(invoke("check", "-n", "3", "-m", "3", "--max-delay", "2", "--reduction", "por", "--json",
+                             "--timings").stdout)
+    assert data["reduction"] == "por" and data["engine"] == "compact" and data["timings"]["peak_memory_bytes"] > 0
+    assert 0 < data["actions_pruned"] < data["actions_enabled"] and data["timings"]["states_per_second"] > 0
     full = json.loads(invoke("check", "-n", "3", "-m", "3", "--max-delay", "2", "--json").stdout)
     assert full["states_distinct"] > data["states_distinct"] and full["verdict"] == data["verdict"] == "ok"
     assert "actions_pruned" not in full
@@ -484,7 +485,7 @@ def test_R1723_the_benchmark_runs_the_engines_side_by_side(capsys):
     from ostlab.bench.properties import print_checker_targets
 
     def run(args):
-        r = invoke("check", *args, "--json", "--no-progress")
+        r = invoke("check", *args, "--json", "--timings", "--no-progress")
         assert r.returncode in (0, 4), r.stderr
         return json.loads(r.stdout)
 

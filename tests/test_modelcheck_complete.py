@@ -237,6 +237,7 @@ def test_R1718_an_unsound_delivery_reduction_is_caught():
 def find_order_dependence(model, states) -> tuple[str, tuple] | None:
     """R1718 (b)'s premises on explored states: a pair of messages to one agent whose filing order matters,
     or a message whose filing before or after the move phase matters (None when neither occurs)."""
+    model._violation = None
     for s in sorted(states):
         msgs = sorted(set(s[3]))
         if s[1] == 0:
@@ -250,6 +251,9 @@ def find_order_dependence(model, states) -> tuple[str, tuple] | None:
                     if model.freeze(one) != model.freeze(two):
                         return "filing order", (m1, m2)
         elif s[1] == 2:
+            c = model.thaw(s)
+            if any(model._enabled_row(c, a, "motion") is not None for a in c["agents"]):
+                continue  # not yet the move: a motion row may still fire
             for m in msgs:
                 one, two = model.thaw(s), model.thaw(s)
                 model._file(one, m)

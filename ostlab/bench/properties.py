@@ -148,7 +148,7 @@ def _check_json_process(args: list[str]) -> dict:
     import subprocess
     import sys
 
-    r = subprocess.run([sys.executable, "-m", "ostlab", "check", *args, "--json", "--no-progress"],
+    r = subprocess.run([sys.executable, "-m", "ostlab", "check", *args, "--json", "--timings", "--no-progress"],
                        capture_output=True, text=True)
     if r.returncode not in (0, 4, 10, 11, 12, 13, 14):
         raise RuntimeError(f"ostlab check {' '.join(args)}: exit {r.returncode}: {r.stderr.strip()}")
@@ -175,17 +175,17 @@ def print_checker_targets(quick: bool = False, repeat: int = 3, speed: list[str]
     for _ in range(1 if quick else repeat):
         for name in runs:  # interleaved, so load on the machine falls on every engine alike
             runs[name].append(_check_json(speed + flags[name]))
-    base = [r["states_per_second"] for r in runs["reference"]]
+    base = [r["timings"]["states_per_second"] for r in runs["reference"]]
     rows = []
     for name, results in runs.items():
-        rates = [r["states_per_second"] for r in results]
+        rates = [r["timings"]["states_per_second"] for r in results]
         ratios = [a / b for a, b in zip(rates, base)]
         rows.append({"engine": name, "distinct": results[0]["states_distinct"],
                      "generated": results[0]["states_generated"], "verdict": results[0]["verdict"],
-                     "seconds": _spread([r["seconds"] for r in results]),
+                     "seconds": _spread([r["timings"]["seconds"] for r in results]),
                      "distinct_per_s": _spread(rates), "ratio_to_reference": _spread(ratios),
                      "target": RATE_TARGET if name != "reference" else None,
-                     "peak_MiB": _spread([r["peak_memory_bytes"] / 2**20 for r in results])})
+                     "peak_MiB": _spread([r["timings"]["peak_memory_bytes"] / 2**20 for r in results])})
     print(f"model checker engines side by side (R1716; median [min, max] of {len(base)} interleaved runs): "
           f"ostlab check {' '.join(speed)} --engine reference|compact [--visited fingerprint]")
     print_table(rows, list(rows[0]))
@@ -205,10 +205,10 @@ def print_checker_targets(quick: bool = False, repeat: int = 3, speed: list[str]
                "--max-seconds", str(REACH_SECONDS)]
         r = _check_json(cmd)
         rows.append({"command": "ostlab check " + " ".join(cmd), "verdict": r["verdict"],
-                     "distinct": r["states_distinct"], "seconds": r["seconds"],
-                     "peak_MiB": round(r["peak_memory_bytes"] / 2**20),
-                     "within_targets": r["verdict"] == "ok" and r["seconds"] < REACH_SECONDS
-                     and r["peak_memory_bytes"] < REACH_BYTES})
+                     "distinct": r["states_distinct"], "seconds": r["timings"]["seconds"],
+                     "peak_MiB": round(r["timings"]["peak_memory_bytes"] / 2**20),
+                     "within_targets": r["verdict"] == "ok" and r["timings"]["seconds"] < REACH_SECONDS
+                     and r["timings"]["peak_memory_bytes"] < REACH_BYTES})
     print()
     print(f"reach with --reduction por (R1723; targets: complete, < {REACH_SECONDS:.0f} s, < 4 GiB)")
     print_table(rows, list(rows[0]))
