@@ -197,18 +197,27 @@ def print_checker_targets(quick: bool = False, repeat: int = 3, speed: list[str]
           f"ostlab check {' '.join(speed)} --reduction por")
     if reach is None:
         reach = [("ccp", 5, 5, 2, ()), ("hcp", 3, 3, 2, ("--deadlock", "priority"))] if quick else \
-            [("ccp", 5, 5, 2, ()), ("ccp", 6, 6, 2, ()), ("ccp", 8, 8, 2, ()), ("ccp", 5, 5, 3, ()),
-             ("hcp", 4, 4, 2, ("--deadlock", "priority")), ("hcp", 4, 4, 2, ("--deadlock", "timeout"))]
+            [("ccp", 5, 5, 2, ()), ("ccp", 6, 6, 2, ()), ("ccp", 8, 8, 2, ()), ("ccp", 4, 4, 3, ()),
+             ("ccp", 5, 5, 3, ()), ("hcp", 4, 4, 2, ("--deadlock", "priority")),
+             ("hcp", 4, 4, 2, ("--deadlock", "timeout")), ("hcp", 5, 5, 2, ("--deadlock", "priority"))]
     rows = []
     for protocol, n, m, d, extra in reach:
         cmd = ["--protocol", protocol, *extra, "-n", str(n), "-m", str(m), "--max-delay", str(d), "--reduction", "por",
-               "--max-seconds", str(REACH_SECONDS)]
+               "--max-seconds", str(int(REACH_SECONDS))]
         r = _check_json(cmd)
         rows.append({"command": "ostlab check " + " ".join(cmd), "verdict": r["verdict"],
                      "distinct": r["states_distinct"], "seconds": r["timings"]["seconds"],
                      "peak_MiB": round(r["timings"]["peak_memory_bytes"] / 2**20),
                      "within_targets": r["verdict"] == "ok" and r["timings"]["seconds"] < REACH_SECONDS
                      and r["timings"]["peak_memory_bytes"] < REACH_BYTES})
+    if not quick and run is None:  # the unreduced HCP search on the same instance, for comparison
+        cmd = ["--protocol", "hcp", "--deadlock", "priority", "-n", "4", "-m", "4", "--max-delay", "2",
+               "--max-seconds", str(int(REACH_SECONDS))]
+        r = _check_json(cmd)
+        rows.append({"command": "ostlab check " + " ".join(cmd), "verdict": r["verdict"],
+                     "distinct": r["states_distinct"], "seconds": r["timings"]["seconds"],
+                     "peak_MiB": round(r["timings"]["peak_memory_bytes"] / 2**20),
+                     "within_targets": r["verdict"] == "ok" and r["timings"]["seconds"] < REACH_SECONDS})
     print()
     print(f"reach with --reduction por (R1723; targets: complete, < {REACH_SECONDS:.0f} s, < 4 GiB)")
     print_table(rows, list(rows[0]))
