@@ -508,3 +508,4 @@ class CompactEngine:
             for old in [k for k in memo if k < t]:
                 del memo[old]
         self._inert = {k: v for k, v in self._inert.items() if k[0] >= t}
+        self._deliverable = {k: v for k, v in self._deliverable.items() if k[0] >= t}

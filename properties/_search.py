@@ -1,9 +1,10 @@
 """The checker's search over compact states (SPEC.md R1706, R1716-R1721).
 
 Breadth-first from the initial state, so with ``reduction="none"`` it visits the states in the
-order of the reference search and reports the same counts, paths and verdicts (R1716).  The
-visited set is kept per step and a step's part is dropped once no queued state has that step
-(time never decreases along a transition, so no later state can equal a dropped one: R1716).
+order of the reference search and reports the same counts, paths and verdicts (R1716); with a
+reduction it goes step by step (R1718).  The visited set is kept per step and a step's part is
+dropped once no queued state has that step (time never decreases along a transition, so no later
+state can equal a dropped one: R1716).
 Parents are kept in two flat arrays (16 bytes a state) so any state's path can be rebuilt.
 Bounds (R1720): ``max_states``, ``max_seconds`` and ``max_memory`` stop the search cleanly with
 the verdict ``incomplete``; ``visited="fingerprint"`` keeps 64-bit fingerprints instead of states
