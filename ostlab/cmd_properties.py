@@ -170,10 +170,10 @@ def _finite(ctx, param, value):
 @click.command("check")
 @click.option("--protocol", default="ccp", show_default=True, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--deadlock", "scheme", default=None, help="Deadlock handling scheme (protocols that have one).")
-@click.option("--agents", "-n", type=int, default=None, help="Number of agents N (1..4).")
-@click.option("--objects", "-m", type=int, default=None, help="Number of objects M (0..4).")
+@click.option("--agents", "-n", type=int, default=None, help="Number of agents N (1..8).")
+@click.option("--objects", "-m", type=int, default=None, help="Number of objects M (0..8).")
 @click.option("--scenario", "scenario_path", type=click.Path(dir_okay=False), default=None,
-              help="Check this scenario (N, M <= 4) instead of a generated instance.")
+              help="Check this scenario (N, M <= 8) instead of a generated instance.")
 @click.option("--max-delay", default=1, show_default=True, type=click.IntRange(1, 8),
               help="Every message takes 1..D steps.")
 @click.option("--latency", type=click.IntRange(1, 8), default=None,
@@ -188,7 +188,8 @@ def _finite(ctx, param, value):
               help="The compact search (R1714) or the plain reference search over frozen states (R1716).")
 @click.option("--visited", default="exact", show_default=True, type=click.Choice(["exact", "fingerprint"]),
               help="Keep visited states exactly, or as 64-bit fingerprints (R1719).")
-@click.option("--max-states", default=50_000_000, show_default=True, type=click.IntRange(1, None))
+@click.option("--max-states", default=50_000_000, show_default=True, type=click.IntRange(1, None),
+              help="Stop after this many distinct states (incomplete, exit 4; R1720).")
 @click.option("--max-seconds", type=click.FloatRange(0, 1e9, min_open=True), default=None, callback=_finite,
               help="Stop after this long (incomplete, exit 4; R1720).")
 @click.option("--max-memory", default=None, help="Stop when the process holds this much memory, e.g. 4G "
