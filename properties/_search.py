@@ -27,7 +27,7 @@ from ._model import PHASE_DELIVER, VIOLATION_KINDS, CCPModel, ModelViolation
 
 __all__ = ["explore_compact", "get_memory_bytes", "get_peak_memory_bytes", "compute_fingerprint",
            "VISITED_MODES", "compute_collision_bound", "get_memory_limit", "get_default_memory_bound",
-           "parse_memory_size"]
+           "parse_memory_size", "is_memory_bound_reached"]
 
 #: R1719: how the visited set keeps states.
 VISITED_MODES = ("exact", "fingerprint")
@@ -42,6 +42,20 @@ def get_memory_bytes() -> int:
             return int(fh.read().split()[1]) * _PAGE
     except (OSError, ValueError, IndexError):
         return get_peak_memory_bytes()
+
+
+def is_memory_bound_reached(max_memory: int | None) -> bool:
+    """R1720: the resident memory passed ``max_memory``, or the address space nears its limit (90%)."""
+    try:
+        with open("/proc/self/statm", "rb") as fh:
+            fields = fh.read().split()
+        size, resident = int(fields[0]) * _PAGE, int(fields[1]) * _PAGE
+    except (OSError, ValueError, IndexError):
+        size, resident = 0, get_peak_memory_bytes()
+    if max_memory is not None and resident > max_memory:
+        return True
+    soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    return soft != resource.RLIM_INFINITY and soft > 0 and size > 0.9 * soft
 
 
 def get_peak_memory_bytes() -> int:
@@ -247,7 +261,7 @@ def explore_compact(model: CCPModel, report, *, reduction: str = "none", max_sta
                 if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
                     stopped = "seconds"
                     break
-                if max_memory is not None and not expanded & 4095 and get_memory_bytes() > max_memory:
+                if not expanded & 4095 and is_memory_bound_reached(max_memory):
                     stopped = "memory"
                     break
         if sweep:
