@@ -277,3 +277,33 @@ def test_R1718_filing_is_order_free_and_the_move_reads_no_filed_knowledge(protoc
         assert found is None, found
     else:
         assert found is not None and found[0] == "filing order"
+
+
+class GossipModel(CCPModel):
+    """A test-only model whose filing also changes another agent (R502 broken)."""
+
+    def _file(self, c, m):
+        super()._file(c, m)
+        other = c["agents"][(m[3] + 1) % self.n]
+        other.round += 0
+
+
+class PeekingModel(CCPModel):
+    """A test-only model whose turn reads another agent's part."""
+
+    def process_turn(self, c, a):
+        super().process_turn(c, a)
+        _ = c["agents"][(a.id + 1) % self.n].pos
+
+
+def test_R1715_R1718_the_engine_refuses_steps_that_read_other_agents():
+    """R1715: filing that reads another agent is an internal error; R1718: so is a turn that does under por,
+    while without reduction such a turn is computed afresh (not memoised) and the search still matches."""
+    from ostlab.spec.errors import InterpreterBug
+
+    s = build_instance(2, 1, seed=0, latency=1)
+    with pytest.raises(InterpreterBug, match="more than its recipient"):
+        explore(GossipModel(s, max_delay=1))
+    with pytest.raises(InterpreterBug, match="another agent"):
+        explore(PeekingModel(s, max_delay=1), reduction="por")
+    assert explore(PeekingModel(s, max_delay=1)).distinct == explore(CCPModel(s, max_delay=1)).distinct
