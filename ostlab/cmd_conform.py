@@ -100,8 +100,9 @@ def vectors_group():
 
 @vectors_group.command("build")
 @click.option("--out", "-o", "out_dir", default="vectors", show_default=True, type=click.Path(file_okay=False),
-              help="Folder to write the corpus to. Files the folder's previous MANIFEST.json listed and the new "
-                   "corpus no longer has are removed; nothing else is deleted.")
+              help="Folder to write the corpus to. Files the folder's previous MANIFEST.json listed, that the new "
+                   "corpus no longer has and that ostlab's ledger says ostlab wrote, are removed; nothing else is "
+                   "deleted, and symlinks are never followed (R1844, R2229).")
 @click.option("--force", is_flag=True, help="Overwrite files in the way that ostlab did not write (R2201).")
 def vectors_build(out_dir, force):
     """Build the versioned vector corpus (deterministic, byte for byte)."""
@@ -120,7 +121,8 @@ def vectors_build(out_dir, force):
     for path in report.removed:
         click.echo(f"removed stale vector {path}")
     for path in report.kept:
-        click.echo(f"kept {path}: a stale vector edited since ostlab wrote it", err=True)
+        click.echo(f"kept {path}: listed by the old manifest, but not a file ostlab recorded writing "
+                   "(or edited since); remove it yourself or pass --force", err=True)
 
 
 COMMANDS = [conform_cmd, serve_cmd, vectors_group]

@@ -190,7 +190,7 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
     written = []
     for machine, base in zip(machines, bases):
         dot = machine_to_dot(machine)
-        write_output(base + ".dot", dot, checked=True)
+        write_output(base + ".dot", dot, force=force, checked=True)
         written.append(base + ".dot")
         png = base + ".png"
         # R2314: Graphviz when it is installed, else the matplotlib drawing; either shows every row
@@ -204,7 +204,7 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
             from .drawing import draw_machine_png
 
             data = draw_machine_png(machine)
-        write_output(png, data, checked=True)
+        write_output(png, data, force=force, checked=True)
         written.append(png)
     for w in written:
         click.echo(w)

@@ -87,13 +87,13 @@ def write_events(path: str, scenario, run_config: dict, events: list, *, force: 
     except OSError as err:
         raise InputError(f"cannot create the folder: {err.strerror or err}", source=path) from None
     if not path.endswith(".jsonl"):
-        with open_output(path, "wb", checked=True) as fh:
+        with open_output(path, "wb", force=force, checked=True) as fh:
             with TraceWriter(path, run_config=run_config, scenario_json=scenario_to_json(scenario),
                              keyframe_interval=1, stream=fh) as w:
                 for topic, step, record in events:
                     w.emit(topic, step, record)
         return path
-    with open_output(path, "w", checked=True) as fh:
+    with open_output(path, "w", force=force, checked=True) as fh:
         fh.write(dump_json({"scenario": scenario_to_json(scenario), "options": run_config}) + "\n")
         for topic, step, record in events:
             fh.write(dump_json([topic, step, record]) + "\n")

@@ -186,7 +186,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
             from .traces.render import render_map
 
             did = True
-            with open_output(out_png, "wb", checked=True) as fh:
+            with open_output(out_png, "wb", force=force, checked=True) as fh:
                 render_map(reader, render_step, fh, outputs[out_png])
             click.echo(f"ostlab: wrote {out_png}", err=True)
         if gif_path:
@@ -196,7 +196,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
 
             did = True
             with tqdm(desc="ostlab replay --gif: frames", unit="frame", leave=False, disable=None) as bar, \
-                    open_output(gif_path, "wb", checked=True) as fh:
+                    open_output(gif_path, "wb", force=force, checked=True) as fh:
                 frames = render_gif(reader, fh, every=every, progress=bar.update)
             click.echo(f"ostlab: wrote {gif_path} ({frames} frames)", err=True)
         if gantt_path:
@@ -205,7 +205,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
 
             did = True
             data = build_view_data(reader)
-            with open_output(gantt_path, "wb", checked=True) as fh:
+            with open_output(gantt_path, "wb", force=force, checked=True) as fh:
                 render_gantt(data, fh, outputs[gantt_path])
             click.echo(f"ostlab: wrote {gantt_path}", err=True)
         if not did and not verify:

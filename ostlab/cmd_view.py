@@ -38,7 +38,7 @@ def view_cmd(trace, trace_b, out, force):
     with tqdm(desc="ostlab view: reconstructing steps", unit="step", leave=False, mininterval=0.5,
               disable=None) as bar:
         page = compute_view_page(trace, trace_b, progress=bar.update)
-    write_output(out, page, checked=True)
+    write_output(out, page, force=force, checked=True)
     click.echo(f"ostlab: wrote {out} ({len(page.encode('utf-8')) / 1e6:.2f} MB)", err=True)
 
 

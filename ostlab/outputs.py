@@ -12,8 +12,14 @@ Every file an ostlab command writes goes through this module:
 Which files ostlab created is kept in a ledger (R2205): one JSON line per file written, with its
 absolute path and SHA-256, in ``$OSTLAB_STATE_DIR`` (default ``$XDG_STATE_HOME/ostlab``, else
 ``~/.local/state/ostlab``).  A file counts as ostlab's while its content still has a digest the
-ledger (or a manifest that lists it, such as a vector corpus's ``MANIFEST.json``) records for it:
-a file the user edited afterwards is theirs again.
+ledger records for it: a file the user edited afterwards is theirs again.  Nothing a folder holds
+(a manifest, say) ever vouches for a file (R2227).
+
+The last step of a write never replaces what appeared after the check (R2228): a new file is put in
+place with an atomic no-replace rename (``renameat2(RENAME_NOREPLACE)``, else a hard link), and an
+existing file of ostlab's is swapped out atomically (``RENAME_EXCHANGE``) and checked once it is out
+of the way, so the file replaced is exactly the one judged.  Deletion never follows a symlink and
+moves the file aside before judging it (R2229).
 
 >>> import os, tempfile
 >>> d = tempfile.mkdtemp()
@@ -34,6 +40,8 @@ ostlab.spec.errors.InputError: ...out.txt: exists and was not written by ostlab 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import hashlib
 import json
 import os
@@ -119,18 +127,12 @@ def record_output(path: str | os.PathLike, digest: str | None = None) -> None:
         pass
 
 
-def is_ostlab_file(path: str | os.PathLike, known: Mapping[str, str] | None = None,
-                   ledger: dict[str, set[str]] | None = None) -> bool:
-    """R2205: whether the file at ``path`` still holds content ostlab wrote there.
-
-    ``known`` maps real paths to digests from a manifest the command owns (a corpus's MANIFEST.json).
-    """
+def is_ostlab_file(path: str | os.PathLike, ledger: dict[str, set[str]] | None = None) -> bool:
+    """R2205: whether the file at ``path`` still holds content the ledger says ostlab wrote there."""
     key = _key(path)
     digest = compute_file_digest(key)
     if digest is None:
         return False
-    if known is not None and known.get(key) == digest:
-        return True
     ledger = _read_ledger() if ledger is None else ledger
     return digest in ledger.get(key, ())
 
@@ -141,8 +143,8 @@ def _describe(paths: list[str]) -> str:
     return shown + (f" and {more} more" if more > 0 else "")
 
 
-def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | str], *, force: bool = False,
-                  known: Mapping[str, str] | None = None) -> None:
+def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | str], *,
+                  force: bool = False) -> None:
     """R2201-R2202: refuse, before anything is written, targets that would overwrite the user's files.
 
     ``targets`` is a list of paths, or a mapping path -> the new content (a file that already holds
@@ -172,13 +174,143 @@ def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | st
                 continue
         if ledger is None:
             ledger = _read_ledger()
-        if not is_ostlab_file(target, known, ledger):
+        if not is_ostlab_file(target, ledger):
             foreign.append(target)
     if foreign:
         verb = "exists" if len(foreign) == 1 else "exist"
         raise InputError(f"{verb} and {'was' if len(foreign) == 1 else 'were'} not written by ostlab "
                          f"(or {'was' if len(foreign) == 1 else 'were'} edited since); pass --force to "
                          f"overwrite {'it' if len(foreign) == 1 else 'them'}", source=_describe(foreign))
+
+
+# --- R2228-R2229: atomic no-replace and exchange renames -------------------------------------------
+
+_RENAME_NOREPLACE, _RENAME_EXCHANGE = 1, 2          # Linux renameat2(2) flags
+_MAC_RENAME_SWAP, _MAC_RENAME_EXCL = 0x2, 0x4        # macOS renamex_np(2) flags
+_UNSUPPORTED = {getattr(errno, n) for n in ("ENOSYS", "EINVAL", "ENOTSUP", "EOPNOTSUPP") if hasattr(errno, n)}
+_libc = None
+
+
+def _get_libc():
+    global _libc
+    if _libc is None:
+        try:
+            _libc = ctypes.CDLL(None, use_errno=True)
+        except OSError:  # pragma: no cover - a Python without a C library handle
+            _libc = False
+    return _libc
+
+
+def _rename_flagged(src: str, dst: str, exchange: bool) -> bool:
+    """Rename ``src`` to ``dst`` atomically without replacing (or, with ``exchange``, swapping) it.
+
+    Returns False when neither ``renameat2`` (Linux) nor ``renamex_np`` (macOS) can do it here (the
+    call is missing or the file system refuses the flag); raises the OSError of any other failure
+    (``FileExistsError`` when ``dst`` exists and nothing may be replaced).
+    """
+    libc = _get_libc()
+    if not libc:
+        return False
+    a, b = os.fsencode(src), os.fsencode(dst)
+    if hasattr(libc, "renameat2"):
+        rc = libc.renameat2(-100, a, -100, b, _RENAME_EXCHANGE if exchange else _RENAME_NOREPLACE)  # AT_FDCWD
+    elif hasattr(libc, "renamex_np"):
+        rc = libc.renamex_np(a, b, _MAC_RENAME_SWAP if exchange else _MAC_RENAME_EXCL)
+    else:
+        return False
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in _UNSUPPORTED:
+        return False
+    raise OSError(err, os.strerror(err), dst)
+
+
+def _place_new(src: str, dst: str) -> None:
+    """R2228: put ``src`` at ``dst`` only if nothing is there (FileExistsError otherwise), atomically."""
+    if _rename_flagged(src, dst, exchange=False):
+        return
+    os.link(src, dst)  # link(2) never replaces: EEXIST is FileExistsError
+    os.unlink(src)
+
+
+def _is_replaceable(path: str, key: str, new_digest: str) -> bool:
+    """R2201, R2228: whether the regular file now at ``path`` may be lost: ostlab wrote it at ``key``
+    (the ledger) or it holds exactly the new bytes."""
+    try:
+        if not stat.S_ISREG(os.lstat(path).st_mode):
+            return False
+    except OSError:
+        return False
+    digest = compute_file_digest(path)
+    return digest is not None and (digest == new_digest or digest in _read_ledger().get(key, ()))
+
+
+def _get_kept_name(real: str) -> str:
+    """R2228: the name a finished output is saved under when a file appeared at its target."""
+    stem, ext = os.path.splitext(real)
+    return f"{stem}.ostlab-new{ext}"
+
+
+def _commit(tmp: str, real: str, force: bool, shown: str) -> str:
+    """R2228: move the finished temporary file ``tmp`` to ``real``; return the path it ends at.
+
+    With ``force`` whatever is there is replaced.  Otherwise a free target is taken without replacing
+    anything, and a file found there is swapped out atomically and kept (swapped back) unless it is
+    ostlab's own; the new output is then saved beside it under a free name and the error says so.
+    """
+    if force:
+        os.replace(tmp, real)
+        return real
+    new_digest = compute_file_digest(tmp) or ""
+    for _ in range(8):  # a file that keeps appearing and vanishing cannot keep us here forever
+        try:
+            _place_new(tmp, real)
+            return real
+        except FileExistsError:
+            pass
+        if _rename_flagged(tmp, real, exchange=True):  # tmp now holds what was at real
+            if _is_replaceable(tmp, real, new_digest):
+                os.unlink(tmp)
+                return real
+            _rename_flagged(tmp, real, exchange=True)  # swap back: the file is the user's
+            return _save_beside(tmp, real, shown)
+        # no atomic exchange here: move the old file aside (atomic), judge it, then place ours
+        aside = tmp + ".old"
+        try:
+            os.rename(real, aside)
+        except FileNotFoundError:
+            continue  # it vanished: take the free target
+        if not _is_replaceable(aside, real, new_digest):
+            with contextlib.suppress(FileExistsError):
+                _place_new(aside, real)  # put the user's file back where it was
+            return _save_beside(tmp, real, shown)
+        try:
+            _place_new(tmp, real)
+        except FileExistsError:  # yet another file appeared meanwhile: keep it; ours goes beside
+            os.unlink(aside)
+            return _save_beside(tmp, real, shown)
+        os.unlink(aside)
+        return real
+    return _save_beside(tmp, real, shown)
+
+
+def _save_beside(tmp: str, real: str, shown: str) -> str:
+    """R2228: keep a finished output whose target was taken meanwhile; raise the error naming both."""
+    base = _get_kept_name(real)
+    stem, ext = os.path.splitext(base)
+    for n in range(1, 1000):
+        cand = base if n == 1 else f"{stem}-{n}{ext}"
+        try:
+            _place_new(tmp, cand)
+        except FileExistsError:
+            continue
+        record_output(cand)
+        saved = os.path.join(os.path.dirname(shown), os.path.basename(cand))
+        raise InputError(f"a file appeared here while ostlab was writing; it was kept, and the new output "
+                         f"was saved as {saved}", source=shown)
+    raise InputError("a file appeared here while ostlab was writing; it was kept, and no free name was "
+                     "found for the new output", source=shown)
 
 
 def _os_error(err: OSError, target: str) -> InputError:
@@ -245,8 +377,10 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
             umask = os.umask(0)
             os.umask(umask)
             os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, real)
-        done = True
+        try:
+            _commit(tmp, real, force, target)
+        finally:
+            done = not os.path.lexists(tmp)
     except OSError as err:
         raise _os_error(err, target) from None
     finally:
@@ -262,17 +396,50 @@ def write_output(path: str | os.PathLike, data: bytes | str, *, force: bool = Fa
     if not checked:
         check_outputs({os.fspath(path): data}, force=force)
     raw = data.encode("utf-8") if isinstance(data, str) else data
-    with open_output(path, "wb", checked=True) as fh:
+    with open_output(path, "wb", force=force, checked=True) as fh:
         fh.write(raw)
     return Path(path)
 
 
-def remove_output(path: str | os.PathLike, known: Mapping[str, str] | None = None) -> bool:
-    """R2201: delete ``path`` only if ostlab wrote its current content; return whether it was removed."""
-    if not is_ostlab_file(path, known):
-        return False
+def remove_output(path: str | os.PathLike, *, root: str | os.PathLike | None = None,
+                  force: bool = False) -> bool:
+    """R2229: delete ``path`` only if it is a regular file (never through a symlink) inside ``root``
+    whose content the ledger says ostlab wrote (any regular file with ``force``); return whether it went.
+
+    The file is first moved aside atomically, then judged, so what is deleted is exactly what was
+    judged; a file that fails the test is put back.
+    """
+    target = os.fspath(path)
     try:
-        os.unlink(path)
+        st = os.lstat(target)
+    except FileNotFoundError:
+        return False
     except OSError as err:
-        raise InputError(f"cannot remove: {err.strerror or err}", source=os.fspath(path)) from None
-    return True
+        raise InputError(f"cannot remove: {err.strerror or err}", source=target) from None
+    if not stat.S_ISREG(st.st_mode):
+        return False  # a symlink, folder, device or pipe is never deleted
+    key = _key(target)  # a regular file: its real path goes through the folders only
+    if root is not None:
+        top = _key(root)
+        if os.path.commonpath([top, key]) != top:
+            return False  # a folder symlink led outside ``root``
+    folder = os.path.dirname(key) or "."
+    aside = os.path.join(folder, f".{os.path.basename(key)}.{os.getpid()}.ostlab-rm")
+    try:
+        _place_new(target, aside)
+    except FileNotFoundError:
+        return False
+    except OSError as err:
+        raise InputError(f"cannot remove: {err.strerror or err}", source=target) from None
+    digest = compute_file_digest(aside)
+    ok = stat.S_ISREG(os.lstat(aside).st_mode) and (
+        force or (digest is not None and digest in _read_ledger().get(key, ())))
+    if ok:
+        os.unlink(aside)
+        return True
+    try:
+        _place_new(aside, key)
+    except FileExistsError:  # a new file took its place meanwhile: keep both, say where ours is
+        raise InputError(f"was replaced while ostlab was removing it; the old file is kept as {aside}",
+                         source=target) from None
+    return False

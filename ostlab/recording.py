@@ -66,7 +66,7 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None,
         except OSError as err:
             raise InputError(f"cannot create the trace folder: {err.strerror or err}", source=path) from None
     kwargs = {"chunk_size": chunk_size} if chunk_size else {}
-    with open_output(path, "wb", checked=True) as fh:
+    with open_output(path, "wb", force=force, checked=True) as fh:
         with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
                          keyframe_interval=request.options.keyframe_interval, stream=fh, **kwargs) as writer:
             result = execute_run(request, writer if progress is None else progress(writer), progress=fast_progress)

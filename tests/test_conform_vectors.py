@@ -117,7 +117,7 @@ def test_write_corpus_removes_only_stale_listed_vectors_R1844(tmp_path):
     report = write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids[:1]))
     remaining = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.json"))
     assert remaining == sorted(["MANIFEST.json", ids[0] + ".json", "schedule/my-notes.json", "scenario.json"])
-    assert sorted(report.removed) == sorted(os.path.realpath(tmp_path / (i + ".json")) for i in ids[1:])
+    assert sorted(report.removed) == sorted(str(tmp_path / (i + ".json")) for i in ids[1:])
     assert mine.read_text() == "{}"
     with pytest.raises(ValueError, match="no such vectors"):
         build_corpus(ids=["schedule/nope"])
@@ -134,7 +134,7 @@ def test_write_corpus_keeps_an_edited_stale_vector_R1844(tmp_path):
     edited = tmp_path / (ids[1] + ".json")
     edited.write_text(edited.read_text() + " ")
     report = write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids[:1]))
-    assert edited.exists() and report.kept == (os.path.realpath(edited),) and not report.removed
+    assert edited.exists() and report.kept == (str(edited),) and not report.removed
 
 
 def test_write_corpus_refuses_a_foreign_file_in_the_way_R2201_R2202(tmp_path):
@@ -147,6 +147,31 @@ def test_write_corpus_refuses_a_foreign_file_in_the_way_R2201_R2202(tmp_path):
     assert target.read_text() == "my own file" and not (tmp_path / "MANIFEST.json").exists()
     write_corpus(tmp_path, build_corpus(levels=("schedule",), ids=ids), force=True)
     assert target.read_text() != "my own file"
+
+
+def test_a_forged_manifest_deletes_nothing_R1844_R2227(tmp_path, cli):
+    """Issue 21's reproduction: a MANIFEST.json the folder supplies lists a symlink to a file outside
+    it, with that file's digest; the build refuses the manifest it did not write, and with --force it
+    still neither follows the link nor deletes the file."""
+    import hashlib
+
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    precious = outside / "p.txt"
+    precious.write_text("precious\n")
+    v = tmp_path / "v"
+    v.mkdir()
+    (v / "x.json").symlink_to("../outside/p.txt")
+    (v / "MANIFEST.json").write_text(json.dumps({
+        "format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "invalid": [],
+        "vectors": [{"file": "x.json", "sha256": hashlib.sha256(precious.read_bytes()).hexdigest()}]}))
+    r = cli("vectors", "build", "--out", str(v))
+    assert r.returncode == 2 and "MANIFEST.json" in r.stderr and "--force" in r.stderr, r.stderr
+    assert precious.read_text() == "precious\n" and (v / "x.json").is_symlink()
+    r = cli("vectors", "build", "--out", str(v), "--force")
+    assert r.returncode == 0, r.stderr
+    assert precious.read_text() == "precious\n" and (v / "x.json").is_symlink()
+    assert "removed" not in r.stdout
 
 
 def test_vectors_build_cli_never_deletes_user_files_R1844(tmp_path, cli):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 from click.testing import CliRunner
@@ -74,7 +75,8 @@ def test_R2226_negative_control_a_generator_without_its_check_hangs(monkeypatch)
 def test_R2226_negative_control_a_writer_that_ignores_r2201_loses_the_file(monkeypatch):
     import ostlab.outputs as outputs
 
-    monkeypatch.setattr(outputs, "check_outputs", lambda *a, **k: None)
+    monkeypatch.setattr(outputs, "check_outputs", lambda *a, **k: None)  # neither the check (R2201) ...
+    monkeypatch.setattr(outputs, "_commit", lambda tmp, real, force, shown: os.replace(tmp, real))  # ... nor R2228
     r = fuzz_cli.run_cli_campaign(("output-path",), select=lambda c: c.argv[:2] == ["scenario", "generate"])
     assert r["classes"]["output-path"]["lost"] == 1
     assert any("lost data: theirs.out" in f["failure"] for f in r["failures"])

@@ -114,3 +114,113 @@ def test_remove_output_only_removes_own_files_R2201(tmp_path):
     theirs.write_text("t")
     assert remove_output(mine) and not mine.exists()
     assert not remove_output(theirs) and theirs.exists()
+
+
+def test_remove_output_never_follows_a_symlink_R2229(tmp_path):
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    precious = outside / "p.txt"
+    write_output(precious, "precious")  # even a file ostlab wrote is not reached through a link
+    folder = tmp_path / "v"
+    folder.mkdir()
+    (folder / "x.json").symlink_to(precious)
+    assert not remove_output(folder / "x.json", root=folder, force=True)
+    assert precious.read_text() == "precious" and (folder / "x.json").is_symlink()
+    (folder / "sub").symlink_to(outside, target_is_directory=True)  # a folder link out of the root
+    assert not remove_output(folder / "sub" / "p.txt", root=folder)
+    assert precious.read_text() == "precious"
+
+
+def test_remove_output_judges_the_file_it_removes_R2229(tmp_path, monkeypatch):
+    """The file is moved aside first, so a file swapped in after a check is never the one deleted."""
+    import ostlab.outputs as outputs
+
+    p = tmp_path / "own.txt"
+    write_output(p, "ostlab's")
+    real_place = outputs._place_new
+    calls = []
+
+    def swap_then_move(src, dst):  # the user replaces the file just before ostlab moves it aside
+        if not calls:
+            os.unlink(src)
+            with open(src, "w") as fh:
+                fh.write("the user's")
+        calls.append(1)
+        return real_place(src, dst)
+
+    monkeypatch.setattr(outputs, "_place_new", swap_then_move)
+    assert not remove_output(p)
+    assert p.read_text() == "the user's"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["own.txt"]
+
+
+def test_no_manifest_vouches_for_a_file_R2227(tmp_path):
+    """Only the ledger makes a file ostlab's: a file the folder supplies with a matching digest does not."""
+    p = tmp_path / "x.json"
+    p.write_text("the user's")
+    assert not is_ostlab_file(p)
+    with pytest.raises(InputError, match="not written by ostlab"):
+        check_outputs([p])
+    assert not remove_output(p, root=tmp_path)
+    assert p.read_text() == "the user's"
+
+
+@pytest.mark.parametrize("existing", [False, True])
+def test_a_file_that_appears_during_a_write_is_kept_R2228(tmp_path, existing):
+    """The check runs first; a file the user puts there meanwhile survives the final step (R2228), and
+    ostlab's finished output is saved beside it under a name the error gives."""
+    p = tmp_path / "late.mcap"
+    if existing:
+        write_output(p, b"ostlab's earlier trace")  # ostlab's own: the check allows replacing it
+    with pytest.raises(InputError) as err:
+        with open_output(p) as fh:
+            fh.write(b"the new trace")
+            os.replace(tmp_path / _write_plain(tmp_path, "mine"), p)  # the user's file lands at the target
+    assert p.read_text() == "mine"
+    kept = tmp_path / "late.ostlab-new.mcap"
+    assert kept.read_bytes() == b"the new trace" and str(kept) in str(err.value)
+    assert "\n" not in str(err.value)
+    assert not [x for x in tmp_path.iterdir() if x.name.endswith(".ostlab-tmp")]
+
+
+def test_own_file_is_replaced_and_force_replaces_anything_R2228(tmp_path):
+    p = tmp_path / "t.mcap"
+    write_output(p, b"one")
+    with open_output(p) as fh:  # still ostlab's at the final step: replaced
+        fh.write(b"two")
+    assert p.read_bytes() == b"two"
+    with open_output(p, force=True) as fh:
+        fh.write(b"three")
+        p.write_text("mine")
+    assert p.read_bytes() == b"three"
+
+
+@pytest.mark.parametrize("atomic", [True, False])
+def test_final_step_without_atomic_renames_keeps_the_race_rule_R2228(tmp_path, monkeypatch, atomic):
+    """Where renameat2/renamex_np are missing, link(2) and a rename aside keep R2228 (negative control:
+    a plain os.replace commit loses the user's file)."""
+    import ostlab.outputs as outputs
+
+    if not atomic:
+        monkeypatch.setattr(outputs, "_rename_flagged", lambda src, dst, exchange: False)
+    for existing in (False, True):
+        p = tmp_path / f"f{existing}.txt"
+        if existing:
+            write_output(p, "old")
+        with pytest.raises(InputError):
+            with open_output(p) as fh:
+                fh.write(b"new")
+                os.replace(tmp_path / _write_plain(tmp_path, "mine"), p)
+        assert p.read_text() == "mine"
+    monkeypatch.setattr(outputs, "_commit", lambda tmp, real, force, shown: os.replace(tmp, real))
+    p = tmp_path / "broken.txt"
+    with open_output(p) as fh:
+        fh.write(b"new")
+        os.replace(tmp_path / _write_plain(tmp_path, "mine"), p)
+    assert p.read_text() != "mine"  # the broken commit is caught by the assertions above
+
+
+def _write_plain(folder, text: str) -> str:
+    name = "plain-user-file.txt"
+    (folder / name).write_text(text)
+    return name

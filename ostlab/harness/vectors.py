@@ -50,6 +50,8 @@ __all__ = [
 
 #: R1840: the corpus format tag (MANIFEST.json) and the vector file format tag.
 CORPUS_FORMAT = "ostlab-vectors/1"
+#: R1844: a corpus file larger than this is never read as a candidate list (the largest is ~0.3 MB).
+MAX_CORPUS_FILE_BYTES = 16 << 20
 VECTOR_FORMAT = "ostlab-vector/1"
 
 
@@ -410,45 +412,52 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     return dict(sorted(files.items()))
 
 
-def get_corpus_digests(out: str | Path) -> dict[str, str]:
-    """R1844: the files an existing corpus at ``out`` lists, as real path -> SHA-256 (its own record of
-    what ostlab wrote there); empty when ``out`` holds no corpus manifest of this format."""
+def get_corpus_files(out: str | Path) -> list[str]:
+    """R1844: the files the corpus manifest at ``out`` lists (and its listed vectors' ``files``), as
+    paths under ``out``: only candidates for removal, never a warrant for it (R2227).
+
+    A manifest that cannot be read, is not of this format, or lists a path leaving ``out`` lists
+    nothing (it may be anyone's); each candidate must still pass SPEC.md R2229 to be removed.
+    """
     out = Path(out)
-    try:
-        manifest = json.loads((out / "MANIFEST.json").read_bytes())
-    except (OSError, ValueError):
-        return {}
+    manifest = _read_listed_json(out / "MANIFEST.json")
     if not isinstance(manifest, dict) or manifest.get("format") != CORPUS_FORMAT:
-        return {}
-    known: dict[str, str] = {}
-    manifest_path = os.path.realpath(out / "MANIFEST.json")
-    listed = [e for key in ("vectors", "invalid") if isinstance(manifest.get(key), list) for e in manifest[key]]
-    for e in listed:  # R1870: the invalid traces are the corpus's files too
-        if not (isinstance(e, dict) and isinstance(e.get("file"), str) and isinstance(e.get("sha256"), str)):
+        return []
+    listed: list[str] = []
+    entries = [e for key in ("vectors", "invalid") if isinstance(manifest.get(key), list) for e in manifest[key]]
+    for e in entries:  # R1870: the invalid traces are the corpus's files too
+        name = e.get("file") if isinstance(e, dict) else None
+        if not _is_inside(name):
             continue
-        if ".." in Path(e["file"]).parts or Path(e["file"]).is_absolute():
-            continue
-        vpath = out / e["file"]
-        known[os.path.realpath(vpath)] = e["sha256"]
-        try:
-            body = json.loads(vpath.read_bytes())
-        except (OSError, ValueError):
-            continue
-        for extra in body.get("files", []) if isinstance(body, dict) else []:
-            if (isinstance(extra, dict) and isinstance(extra.get("file"), str)
-                    and isinstance(extra.get("sha256"), str)
-                    and ".." not in Path(extra["file"]).parts and not Path(extra["file"]).is_absolute()):
-                known[os.path.realpath(out / extra["file"])] = extra["sha256"]
-    digest = hashlib.sha256((out / "MANIFEST.json").read_bytes()).hexdigest()
-    known[manifest_path] = digest  # the manifest itself is the corpus's own file
-    return known
+        listed.append(str(out / name))
+        body = _read_listed_json(out / name)
+        for extra in body.get("files", []) if isinstance(body, dict) and isinstance(body.get("files"), list) else []:
+            if isinstance(extra, dict) and _is_inside(extra.get("file")):
+                listed.append(str(out / extra["file"]))
+    return sorted(set(listed))
+
+
+def _is_inside(name) -> bool:
+    """Whether a manifest's file name is a relative path that stays below the corpus folder."""
+    return isinstance(name, str) and bool(name) and ".." not in Path(name).parts and not Path(name).is_absolute()
+
+
+def _read_listed_json(path: Path):
+    """A corpus file read strictly and bounded (R020, R027), or None when it is no readable JSON."""
+    try:
+        if not path.is_file() or path.is_symlink() or path.stat().st_size > MAX_CORPUS_FILE_BYTES:
+            return None
+        return parse_json_text(path.read_bytes(), source=str(path))
+    except (OSError, InputError):
+        return None
 
 
 def write_corpus(out: str | Path, files: dict[str, bytes] | None = None, *, force: bool = False) -> WriteReport:
-    """R1844: write the corpus under ``out``; remove only the stale files its previous manifest listed.
+    """R1844: write the corpus under ``out``; remove stale files the previous manifest listed only when
+    ostlab's ledger says ostlab wrote them (R2227-R2229).
 
-    Nothing the previous corpus did not list is ever deleted; a file in the way that ostlab did not
-    write (R2201) is refused before anything is written, unless ``force``.
+    A file in the way that ostlab did not write (R2201) is refused before anything is written, unless
+    ``force``; the folder's own manifest vouches for nothing.
     """
     from ..outputs import check_outputs, remove_output, write_output
 
@@ -456,20 +465,20 @@ def write_corpus(out: str | Path, files: dict[str, bytes] | None = None, *, forc
     files = build_corpus() if files is None else files
     if out.exists() and not out.is_dir():
         raise InputError("is not a folder", source=str(out))
-    known = get_corpus_digests(out)
+    candidates = get_corpus_files(out)
     targets = {str(out / rel): data for rel, data in files.items()}
-    check_outputs(targets, force=force, known=known)
-    new_paths = {os.path.realpath(p) for p in targets}
-    stale = sorted(p for p in known if p not in new_paths)
+    check_outputs(targets, force=force)
+    new_paths = {os.path.normpath(p) for p in targets}
+    stale = [p for p in candidates if os.path.normpath(p) not in new_paths]
     written = []
     for path, data in targets.items():
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        write_output(path, data, checked=True)
+        write_output(path, data, force=force, checked=True)
         written.append(path)
     removed, kept = [], []
     for path in stale:
-        (removed if remove_output(path, known) else kept).append(path)
-    return WriteReport(tuple(written), tuple(removed), tuple(kept))
+        (removed if remove_output(path, root=out, force=force) else kept).append(path)
+    return WriteReport(tuple(written), tuple(removed), tuple(p for p in kept if os.path.lexists(p)))
 
 
 @dataclass(frozen=True)
