@@ -74,32 +74,32 @@ class OstlabGroup(click.Group):
 #: modules extend it (a group's subcommands); the help is the first paragraph of its docstring.
 #: Add a line here with each new command; tests/test_cli_registry.py keeps this in step.
 COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
-    "bench": ("cmd_core",
+    "bench": ("core",
               "Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark (NAME --help: its options)."),
-    "campaign": (("cmd_faults", "cmd_fuzz"), "Long randomized campaigns (not run in CI)."),
-    "check": ("cmd_properties",
+    "campaign": (("faults", "fuzz"), "Long randomized campaigns (not run in CI)."),
+    "check": ("properties",
               "Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17)."),
-    "check-trace": ("cmd_properties", "Check a trace against the properties of SPEC.md chapter 16."),
-    "conform": ("cmd_conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
-    "diff": ("cmd_traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
-    "experiment": ("cmd_experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
-    "replay": ("cmd_traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
-    "run": ("cmd_core", "Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end."),
-    "scenario": ("cmd_core", "Make and inspect scenario files."),
-    "schedule": ("cmd_schedule",
+    "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16."),
+    "conform": ("conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
+    "diff": ("traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
+    "experiment": ("experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
+    "replay": ("traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
+    "run": ("core", "Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end."),
+    "scenario": ("core", "Make and inspect scenario files."),
+    "schedule": ("schedule",
                  "Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."),
-    "serve": ("cmd_conform",
+    "serve": ("conform",
               "Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."),
-    "solve": ("cmd_solve",
+    "solve": ("solve",
               "Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it."),
-    "spec": ("cmd_core", "The specification's tables and rules."),
-    "vectors": ("cmd_conform", "The conformance vector corpus."),
-    "view": ("cmd_view", "Write an interactive HTML viewer of TRACE (or of TRACE and TRACE_B side by side)."),
+    "spec": ("core", "The specification's tables and rules."),
+    "vectors": ("conform", "The conformance vector corpus."),
+    "view": ("view", "Write an interactive HTML viewer of TRACE (or of TRACE and TRACE_B side by side)."),
 }
 
 
 def get_command_modules(name: str) -> tuple[str, ...]:
-    """R1950: the ``ostlab/cmd_*`` modules that define (first) and extend command ``name``."""
+    """R1950: the ``ostlab/commands/*`` modules that define (first) and extend command ``name``."""
     modules = COMMAND_REGISTRY[name][0]
     return (modules,) if isinstance(modules, str) else tuple(modules)
 
@@ -114,7 +114,7 @@ class LazyGroup(OstlabGroup):
         if name not in self.commands and name in COMMAND_REGISTRY:
             import importlib
 
-            first, *rest = [importlib.import_module(f"{__package__}.{m}") for m in get_command_modules(name)]
+            first, *rest = [importlib.import_module(f"{__package__}.commands.{m}") for m in get_command_modules(name)]
             for command in first.COMMANDS:
                 if command.name == name:
                     self.add_command(command)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .refimpl.engine import RunOptions, RunResult, run_scenario
-from .refimpl.fastengine import run_scenario_fast
+from .refimpl.fast.engine import run_scenario_fast
 from .spec.events import EventSink
 from .spec.scenario import Scenario
 

@@ -1,6 +1,6 @@
 """ostlab.refimpl: the deterministic reference simulator and baselines, driven by ``ostlab.spec``.
 
-The names below load on first use (R1950: importing ``ostlab.refimpl.fastcoord`` does not load
+The names below load on first use (R1950: importing ``ostlab.refimpl.fast.coord`` does not load
 the engine).
 """
 

@@ -1,6 +1,6 @@
 """The coordination algorithm of paper section 3.1 as pure functions (SPEC.md chapter 7).
 
-Written for clarity, not speed: ``ostlab.refimpl.fastcoord`` computes the same schedule quickly
+Written for clarity, not speed: ``ostlab.refimpl.fast.coord`` computes the same schedule quickly
 and is tested against :func:`compute_schedule`.
 
 >>> p = Problem.build(

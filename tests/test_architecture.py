@@ -15,16 +15,26 @@ ALLOWED = {
 
 
 def _imported_parts(path: Path) -> set[str]:
-    """The ostlab parts a source file imports, from relative or absolute imports."""
+    """The ostlab parts a source file imports, from relative or absolute imports.
+
+    A relative import is resolved against the file's folder below ROOT (``refimpl/fast/engine.py``
+    is in ``refimpl.fast``), so ``..ccp`` from there stays inside ``refimpl`` and ``...spec`` leaves it.
+    """
     tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = list(path.relative_to(ROOT).parent.parts)  # e.g. ["refimpl", "fast"]
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            if node.level >= 2 and node.module:
-                out.add(node.module.split(".")[0])
-            elif node.level >= 2:
-                out.update(a.name.split(".")[0] for a in node.names)
-            elif node.level == 0 and node.module and node.module.startswith("ostlab"):
+            if node.level >= 1:
+                base = package[:len(package) - (node.level - 1)] if node.level - 1 <= len(package) else None
+                if base is None:
+                    continue
+                target = base + (node.module.split(".") if node.module else [])
+                if target:
+                    out.add(target[0])
+                else:  # ``from .. import x`` at the top: x is a part
+                    out.update(a.name.split(".")[0] for a in node.names)
+            elif node.module and node.module.startswith("ostlab"):
                 parts = node.module.split(".")
                 out.add(parts[1] if len(parts) > 1 else "ostlab")
         elif isinstance(node, ast.Import):

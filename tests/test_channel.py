@@ -23,7 +23,7 @@ from ostlab.refimpl.fault_logics import (
     get_faulty_logic,
     get_reliable_logic,
 )
-from ostlab.refimpl.fastengine import FastEngine, FaultyFastEngine, get_fast_engine_class, run_scenario_fast
+from ostlab.refimpl.fast.engine import FastEngine, FaultyFastEngine, get_fast_engine_class, run_scenario_fast
 from ostlab.refimpl.faults import FaultyChannel, ReliableChannel, make_channel
 from ostlab.refimpl.hcp import HCPLogic
 from ostlab.spec.errors import InputError
@@ -201,7 +201,7 @@ def test_R526_R527_end_checks_and_summary_are_the_channels():
 
 def test_R528_no_protocol_logic_or_engine_step_asks_which_channel_it_has():
     """R528, R520: no fault attribute, fault-layer call or channel-type test in the engine or the logics."""
-    files = ["engine.py", "ccp.py", "hcp.py", "ccp_variants.py", "carry.py", "fastlogics.py", "fastvariants.py"]
+    files = ["engine.py", "ccp.py", "hcp.py", "ccp_variants.py", "carry.py", "fast/logics.py", "fast/variants.py"]
     for name in files:
         tree = ast.parse((ROOT / "refimpl" / name).read_text(encoding="utf-8"))
         for node in ast.walk(tree):

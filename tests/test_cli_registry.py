@@ -11,9 +11,10 @@ import sys
 from click.testing import CliRunner
 
 import ostlab
+import ostlab.commands
 from ostlab.cli import COMMAND_REGISTRY, cli, get_command_modules
-from ostlab.cmd_schedule import is_small_problem
-from ostlab.refimpl.fastcoord import compute_schedule_fast
+from ostlab.commands.schedule import is_small_problem
+from ostlab.refimpl.fast.coord import compute_schedule_fast
 from ostlab.spec.coordination import Problem, ProblemAgent, ProblemObject, compute_schedule, schedule_to_json
 
 
@@ -24,13 +25,12 @@ def get_short_help(command) -> str:
 
 
 def get_defined_commands() -> dict[str, tuple[str, str]]:
-    """Every command the ``ostlab/cmd_*`` modules define: name -> (module, short help)."""
+    """Every command the ``ostlab/commands/*`` modules define: name -> (module, short help)."""
     out = {}
-    for info in sorted(pkgutil.iter_modules(ostlab.__path__), key=lambda m: m.name):
-        if info.name.startswith("cmd_"):
-            module = importlib.import_module(f"ostlab.{info.name}")
-            for command in module.COMMANDS:
-                out[command.name] = (info.name, get_short_help(command))
+    for info in sorted(pkgutil.iter_modules(ostlab.commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"ostlab.commands.{info.name}")
+        for command in module.COMMANDS:
+            out[command.name] = (info.name, get_short_help(command))
     return out
 
 
@@ -49,7 +49,7 @@ def get_registry_problems(registry: dict) -> list[str]:
             problems.append(f"stale entry for {name!r}; expected {line}")
     problems += [f"{name!r} is registered but no module defines it" for name in sorted(set(registry) - set(defined))]
     named = {m for entry in registry.values() for m in ((entry[0],) if isinstance(entry[0], str) else entry[0])}
-    every = {m.name for m in pkgutil.iter_modules(ostlab.__path__) if m.name.startswith("cmd_")}
+    every = {m.name for m in pkgutil.iter_modules(ostlab.commands.__path__)}
     problems += [f"module {m} is in no registry entry (its commands would never load)" for m in sorted(every - named)]
     return problems
 
@@ -61,9 +61,9 @@ def test_command_registry_matches_the_modules_R1950():
 
 def test_command_registry_check_catches_drift_R1950():
     """Negative control: a stale help, a missing command and a phantom command are each reported."""
-    stale = {**COMMAND_REGISTRY, "run": ("cmd_core", "Run something else.")}
+    stale = {**COMMAND_REGISTRY, "run": ("core", "Run something else.")}
     missing = {k: v for k, v in COMMAND_REGISTRY.items() if k != "diff"}
-    phantom = {**COMMAND_REGISTRY, "nosuch": ("cmd_core", "No such command.")}
+    phantom = {**COMMAND_REGISTRY, "nosuch": ("core", "No such command.")}
     assert any("stale entry for 'run'" in p for p in get_registry_problems(stale))
     assert any(p.startswith('missing: "diff"') for p in get_registry_problems(missing))
     assert any("'nosuch' is registered" in p for p in get_registry_problems(phantom))
@@ -79,8 +79,8 @@ def test_help_lists_every_registered_command_R1950():
 
 
 def test_extending_modules_are_loaded_with_their_group_R1950():
-    """R1950: a group extended by a second module (campaign: cmd_faults, cmd_fuzz) has all its subcommands."""
-    assert get_command_modules("campaign") == ("cmd_faults", "cmd_fuzz")
+    """R1950: a group extended by a second module (campaign: commands/faults.py, commands/fuzz.py) has all its subcommands."""
+    assert get_command_modules("campaign") == ("faults", "fuzz")
     out = CliRunner().invoke(cli, ["campaign", "--help"]).output
     assert "faults" in out and "fuzz" in out
 
@@ -93,12 +93,12 @@ def _modules_loaded_by(argv: list[str]) -> set[str]:
 
 
 def test_cli_start_loads_no_command_module_R1950():
-    """R1950: ``ostlab --help`` imports no ``cmd_*`` module and none of the heavy libraries."""
+    """R1950: ``ostlab --help`` imports no ``ostlab.commands`` module and none of the heavy libraries."""
     loaded = _modules_loaded_by(["--help"])
     assert "ostlab.cli" in loaded
     heavy = {"numpy", "matplotlib", "jsonschema", "networkx", "mcap", "ostlab.refimpl.engine", "ostlab.traces.reader"}
     assert not heavy & loaded
-    assert not {m for m in loaded if m.startswith("ostlab.cmd_")}
+    assert not {m for m in loaded if m.startswith("ostlab.commands")}
 
 
 def test_small_schedule_loads_no_numpy_R1951(tmp_path):
@@ -109,8 +109,8 @@ def test_small_schedule_loads_no_numpy_R1951(tmp_path):
                     {"id": 1, "location": [1, 1], "destination": [1, 4], "agents_needed": 1}],
         "agents": [{"id": 0, "location": [0, 0], "cost": 0}, {"id": 1, "location": [6, 0], "cost": 0}]}))
     loaded = _modules_loaded_by(["schedule", str(path)])
-    assert "ostlab.cmd_schedule" in loaded and "ostlab.spec.coordination" in loaded
-    assert "numpy" not in loaded and "ostlab.cmd_core" not in loaded
+    assert "ostlab.commands.schedule" in loaded and "ostlab.spec.coordination" in loaded
+    assert "numpy" not in loaded and "ostlab.commands.core" not in loaded
 
 
 def _problem(m: int, n: int) -> Problem:

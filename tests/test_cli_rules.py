@@ -139,7 +139,7 @@ def test_R2213_bench_help_and_one_line_errors():
 
 
 def test_R2214_missing_values_print_as_a_dash(here):
-    from ostlab.cmd_traces import _dash
+    from ostlab.commands.traces import _dash
 
     assert _dash(None) == "-" and _dash(0) == "0"
     invoke("run", "r1333.json", "--protocol", "hcp", "--deadlock", "none", "--trace", "d.mcap")
@@ -217,7 +217,7 @@ def test_R1957_mcap_floor_recompresses_the_trace_bytes(tmp_path):
 
     from ostlab.bench.engines import measure_trace_floor, writer_factory
     from ostlab.refimpl.configuration import RunOptions
-    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.refimpl.fast.engine import run_scenario_fast
     from ostlab.spec.scenario import generate_scenario
 
     s = generate_scenario(3, 6, 0)

@@ -98,7 +98,7 @@ def test_R1713_replay_verify_rechecks_through_the_model(counterexample):
 
 def test_R1713_negative_control_a_tampered_path_diverges(counterexample, tmp_path):
     """A counterexample whose path no longer replays is caught (exit 1), not reported identical."""
-    from ostlab.cmd_properties import write_events
+    from ostlab.commands.properties import write_events
     from ostlab.spec.scenario import parse_scenario
 
     with open_trace(str(counterexample)) as reader:
@@ -132,7 +132,7 @@ def test_R1230_check_trace_reports_a_cut_trace_as_cut(cut):
 
 
 def test_R1231_deadlock_freedom_judges_the_prefix(cut):
-    from ostlab.cmd_properties import load_events
+    from ostlab.commands.properties import load_events
     from ostlab.properties import check_all, check_deadlock_freedom
 
     scenario, events, truncated, options = load_events(str(cut / "half.mcap"))

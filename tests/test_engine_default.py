@@ -8,8 +8,8 @@ from click.testing import CliRunner
 
 from ostlab import runner
 from ostlab.cli import cli
-from ostlab.cmd_core import ENGINE_NAMES
-from ostlab.cmd_traces import verify_trace
+from ostlab.commands.core import ENGINE_NAMES
+from ostlab.commands.traces import verify_trace
 from ostlab.traces import open_trace
 
 

@@ -21,7 +21,7 @@ from ostlab.experiments.sensitivity import SENSITIVITY_QUICK, VARIATIONS, build_
 from ostlab.experiments.stats import decide, get_cell_stats, get_replicate_indices
 from ostlab.experiments.sweep import compute_task
 from ostlab.refimpl.engine import RunOptions
-from ostlab.refimpl.fastengine import run_scenario_fast
+from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.spec.scenario import generate_scenario
 from ostlab.spec.world import Area
 
@@ -53,7 +53,7 @@ def test_R1970_options_enter_tasks_only_when_not_default():
 
 
 def test_R1970_option_errors_are_one_line(cli, tmp_path):
-    from ostlab.cmd_experiment import parse_options
+    from ostlab.commands.experiment import parse_options
     from ostlab.spec.errors import InputError
 
     assert parse_options(("moves=4", "base=centre")) == (("base", "centre"), ("moves", 4))

@@ -21,9 +21,9 @@ sys.path.insert(0, os.path.dirname(__file__))  # the run-case strategy and the s
 from test_fastengine import first_difference, get_stream, run_cases  # noqa: E402
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import FastEngine, run_scenario_fast
-from ostlab.refimpl import fastlogics
-from ostlab.refimpl.fastvariants import FastBatchLogic, FastCoordinatorLogic
+from ostlab.refimpl.fast.engine import FastEngine, run_scenario_fast
+from ostlab.refimpl.fast import logics as fastlogics
+from ostlab.refimpl.fast.variants import FastBatchLogic, FastCoordinatorLogic
 from ostlab.spec.errors import InterpreterBug
 from ostlab.spec.events import TOPIC_DECISION, ListSink
 from ostlab.spec.scenario import generate_scenario

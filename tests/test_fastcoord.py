@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ostlab.refimpl.fastcoord import _compute_schedule, compute_schedule_fast
+from ostlab.refimpl.fast.coord import _compute_schedule, compute_schedule_fast
 from ostlab.spec.coordination import (
     CoordinationState,
     Problem,

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import (
+from ostlab.refimpl.fast.engine import (
     FAST_LOGICS,
     FastCCPLogic,
     FastEngine,
@@ -189,7 +189,7 @@ def test_fast_engine_equals_step_engine_on_the_known_hcp_deadlock(scheme):
 def test_fast_engine_runs_faulty_runs_natively():
     """R1906, R1913: a run with a fault schedule (chapter 20) runs on the fast engine itself and
     gives the step engine's stream exactly (tests/test_fastfaults.py checks every fault kind)."""
-    from ostlab.refimpl.fastengine import FaultyFastEngine
+    from ostlab.refimpl.fast.engine import FaultyFastEngine
     from ostlab.spec.faults import parse_fault_schedule
 
     s = generate_scenario(4, 6, 3, area=Area(40, 20))
@@ -371,7 +371,7 @@ def test_fast_variants_skip_quiet_steps(protocol):
     assert result.summary["steps"] > 20 * len(calls)
 
 
-from ostlab.refimpl.fastvariants import FastBatchLogic, FastCoordinatorLogic  # noqa: E402
+from ostlab.refimpl.fast.variants import FastBatchLogic, FastCoordinatorLogic  # noqa: E402
 
 
 class _LateDecision(FastCoordinatorLogic):

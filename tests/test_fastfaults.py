@@ -22,7 +22,7 @@ from test_fastengine import first_difference, get_stream  # noqa: E402
 from test_faults_properties import fault_schedules, small_scenarios  # noqa: E402
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import (
+from ostlab.refimpl.fast.engine import (
     FAST_LOGICS,
     INF,
     FastEngine,
@@ -31,7 +31,7 @@ from ostlab.refimpl.fastengine import (
     run_faulty_fast,
     run_scenario_fast,
 )
-from ostlab.refimpl.fastfaults import FAULTY_MIXINS, FaultyFastCCPRounds, get_faulty_fast_logic
+from ostlab.refimpl.fast.faults import FAULTY_MIXINS, FaultyFastCCPRounds, get_faulty_fast_logic
 from ostlab.refimpl.faults import CCPRecoveryLogic
 from ostlab.spec.errors import InterpreterBug
 from ostlab.spec.faults import parse_fault_schedule
@@ -191,7 +191,7 @@ def test_R1918_every_protocol_runs_its_faulty_runs_on_the_fast_engine():
 
 def test_R1913_R1917_the_composed_logic_decides_as_the_step_logic():
     """R1913, R1917: the faulty logic is the fast logic over the step logic the channel binds (recovery included)."""
-    from ostlab.refimpl.fastengine import FastCCPLogic
+    from ostlab.refimpl.fast.engine import FastCCPLogic
 
     plain = get_faulty_fast_logic(FastCCPLogic, CCPRecoveryLogic)  # R1913 alone: no shared rounds
     assert issubclass(plain, FastCCPLogic) and issubclass(plain, CCPRecoveryLogic)
@@ -283,7 +283,7 @@ def test_R2059_hcp_request_ended_by_a_delivery_under_faults_ends_with_a_verdict(
     """R2059, R2057: a requester whose object is delivered before its request completes (a lost
     release) returns to LISTENING; the run ends with a verdict on both engines, identically."""
     from ostlab.refimpl.engine import RunOptions, run_scenario
-    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.refimpl.fast.engine import run_scenario_fast
     from ostlab.spec.faults import parse_fault_schedule
     from ostlab.spec.scenario import generate_scenario
     from ostlab.spec.world import Area
@@ -304,7 +304,7 @@ def test_R2059_hcp_request_ended_by_a_delivery_under_faults_ends_with_a_verdict(
     ("ccp-batch", {"random": {"seed": 4, "loss": 0.1, "duplicate": 0.2, "delay_max": 3, "reorder": 0.5}})])
 def test_negative_control_R1918_variant_on_shared_rounds_under_faults_is_caught(protocol, entries):
     """R1918: a variant whose faulty runs keep the fault-free shared rounds (identical replicas) is caught."""
-    from ostlab.refimpl.fastengine import FAST_LOGICS as logics
+    from ostlab.refimpl.fast.engine import FAST_LOGICS as logics
 
     s = generate_scenario(**SCENARIO)
     extra = (("batch_size", 2),) if protocol == "ccp-batch" else ()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from ostlab.cmd_faults import run_fault_campaign
+from ostlab.commands.faults import run_fault_campaign
 from ostlab.spec.events import VERDICTS
 
 
@@ -48,7 +48,7 @@ def test_R2040_campaign_command(cli):
 
 def test_R2040_campaign_draws_hcp_with_message_loss_and_the_timeout_scheme():
     """Issue 12: the campaign is weighted so HCP's loss handling and its timeout scheme are exercised."""
-    from ostlab.cmd_faults import draw_campaign_run
+    from ostlab.commands.faults import draw_campaign_run
     import numpy as np
 
     rng = np.random.Generator(np.random.PCG64(0))

@@ -350,7 +350,7 @@ def test_R2022_duplicates_discarded_and_order_repaired_before_the_protocol_sees_
 
 
 def test_R2001_the_fast_engine_runs_faulty_runs_on_the_step_engine():
-    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.refimpl.fast.engine import run_scenario_fast
 
     sched = parse_fault_schedule({"format": F, "crash": [{"agent": 1, "step": 120}], "duplicate": [{"kind": "found"}]})
     for extra in ((), (("recover", True),), (("reliable", True),)):

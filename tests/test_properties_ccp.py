@@ -35,7 +35,7 @@ def options_for(variant: str) -> RunOptions:
 
 def record_failure(name: str, scenario, options: RunOptions, events: list) -> Path:
     """Write a failing run's trace (MCAP through ostlab.traces when available) and say where."""
-    from ostlab.cmd_properties import write_events
+    from ostlab.commands.properties import write_events
 
     try:  # the run configuration ``ostlab replay`` re-runs from, once the traces work has landed
         from ostlab.recording import build_run_config

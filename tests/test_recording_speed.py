@@ -8,7 +8,7 @@ from mcap.writer import Writer
 import ostlab.traces.writer as writer_mod
 from ostlab.recording import build_run_config
 from ostlab.refimpl.engine import RunOptions
-from ostlab.refimpl.fastengine import run_scenario_fast
+from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.runner import RunRequest
 from ostlab.spec.events import ListSink
 from ostlab.spec.scenario import generate_scenario, scenario_to_json

@@ -10,10 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ostlab.cli import cli
-from ostlab.refimpl import fastengine
+from ostlab.refimpl.fast import engine as fastengine
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastcoord import SharedRounds, SmallRounds
-from ostlab.refimpl.fastengine import FastCCPLogic, run_scenario_fast
+from ostlab.refimpl.fast.coord import SharedRounds, SmallRounds
+from ostlab.refimpl.fast.engine import FastCCPLogic, run_scenario_fast
 from ostlab.spec.coordination import (
     CoordinationState,
     Problem,

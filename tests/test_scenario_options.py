@@ -7,7 +7,7 @@ import pytest
 
 from ostlab.experiments.methods import get_base_cell, make_scenario
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import run_scenario_fast
+from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.spec.errors import InputError
 from ostlab.spec.events import ListSink
 from ostlab.spec.scenario import generate_scenario, parse_scenario, scenario_to_json

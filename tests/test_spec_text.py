@@ -347,7 +347,7 @@ def test_R1115_a_run_ends_before_the_first_step_a_check_holds():
 
 
 def test_R1901_the_fast_engine_reports_every_spec_vectors_stream(spec_runs):
-    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.refimpl.fast.engine import run_scenario_fast
 
     for name, _, _, protocol, scen, kf in _spec_run_cases():
         sink = ListSink()

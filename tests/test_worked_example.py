@@ -8,7 +8,7 @@ from pathlib import Path
 from ostlab import worked_example as wx
 from ostlab.harness.run_level import compute_events_digest
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastengine import run_scenario_fast
+from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.spec.events import ListSink
 from ostlab.spec.scenario import parse_scenario
 

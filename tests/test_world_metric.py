@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 from ostlab.experiments.methods import compute_method
 from ostlab.refimpl.engine import RunOptions, run_scenario
-from ostlab.refimpl.fastcoord import compute_schedule_fast
-from ostlab.refimpl.fastengine import compute_sense_steps, run_scenario_fast
+from ostlab.refimpl.fast.coord import compute_schedule_fast
+from ostlab.refimpl.fast.engine import compute_sense_steps, run_scenario_fast
 from ostlab.spec.coordination import Problem, ProblemAgent, ProblemObject, compute_schedule
 from ostlab.spec.errors import InputError
 from ostlab.spec.events import ListSink

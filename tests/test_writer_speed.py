@@ -13,7 +13,7 @@ import ostlab.traces.foxglove as foxglove_mod
 import ostlab.traces.writer as writer_mod
 from ostlab.recording import build_run_config
 from ostlab.refimpl.engine import RunOptions
-from ostlab.refimpl.fastengine import run_scenario_fast
+from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.runner import RunRequest
 from ostlab.spec.events import TOPICS, ListSink
 from ostlab.spec.faults import parse_fault_schedule

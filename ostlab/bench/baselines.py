@@ -27,7 +27,7 @@ import numpy as np
 from ..refimpl.baselines import (compute_ga_schedule, compute_optimal_schedule, compute_order_makespan,
                                  compute_problem_lower_bound, get_ccp_problem)
 from ..refimpl.baselines.ga import GA_DEFAULTS, evolve_orders
-from ..refimpl.fastcoord import compute_schedule_fast
+from ..refimpl.fast.coord import compute_schedule_fast
 from ..spec.coordination import Problem, ProblemAgent, ProblemObject
 from ..spec.scenario import generate_scenario
 from ..spec.world import Area

@@ -25,7 +25,7 @@ TARGET_RATIO = 2.5
 
 #: modules whose loading the CLI's start should avoid (R1950)
 HEAVY_MODULES = ("numpy", "matplotlib", "jsonschema", "networkx", "mcap", "orjson", "tqdm",
-                 "ostlab.refimpl.engine", "ostlab.refimpl.fastengine", "ostlab.traces.reader", "ostlab.traces.writer")
+                 "ostlab.refimpl.engine", "ostlab.refimpl.fast.engine", "ostlab.traces.reader", "ostlab.traces.writer")
 
 
 def write_small_problem(path: str) -> None:

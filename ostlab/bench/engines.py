@@ -27,7 +27,7 @@ import time
 import zlib
 
 from ..refimpl.engine import RunOptions, run_scenario
-from ..refimpl.fastengine import is_fast_supported, run_scenario_fast
+from ..refimpl.fast.engine import is_fast_supported, run_scenario_fast
 from ..spec.errors import InterpreterBug
 from ..spec.events import ListSink
 from ..spec.machines import PROTOCOLS
@@ -144,7 +144,7 @@ def count_rows_tried(s, o: RunOptions) -> dict:
     """R1958: how many times each engine tries a table row's event in a run of ``s`` (no sink), and
     the summaries of those runs (counting changes nothing)."""
     from ..refimpl.engine import Engine
-    from ..refimpl.fastengine import FastEngine
+    from ..refimpl.fast.engine import FastEngine
 
     out: dict = {}
     for name, cls, field in (("step", Engine, "tables"), ("fast", FastEngine, "fast_tables")):
@@ -216,7 +216,7 @@ def get_fault_cases(protocol: str, agents: int = 10) -> list[tuple[str, dict, tu
 
 def main_faults(args: argparse.Namespace) -> None:
     """R1913-R1918: step vs fast engine on faulty runs, figures and ratios side by side."""
-    from ..refimpl.fastfaults import FAULTY_FAST_PROTOCOLS
+    from ..refimpl.fast.faults import FAULTY_FAST_PROTOCOLS
     from ..spec.faults import parse_fault_schedule
 
     s = generate_scenario(args.agents, args.objects, args.seed)

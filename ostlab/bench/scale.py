@@ -38,7 +38,7 @@ def get_scaled_area(n: int) -> tuple[int, int]:
 def run_child(n: int, m: int, seed: int) -> dict:
     """One measured run (called in the child process): CPU and wall of generator and run, the summary."""
     from ..refimpl.engine import RunOptions
-    from ..refimpl.fastengine import run_scenario_fast
+    from ..refimpl.fast.engine import run_scenario_fast
     from ..spec.scenario import generate_scenario
     from ..spec.world import Area
 

@@ -21,7 +21,7 @@ import tracemalloc
 
 import numpy as np
 
-from ..refimpl.fastcoord import compute_schedule_fast
+from ..refimpl.fast.coord import compute_schedule_fast
 from ..spec.coordination import Problem, ProblemAgent, ProblemObject, compute_schedule, problem_to_json
 from ._util import BenchParser, measure, print_table
 

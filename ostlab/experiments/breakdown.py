@@ -16,7 +16,7 @@ the event stream alone (the motion module's transitions, R1102), and the two agr
 
 >>> from ostlab.spec.scenario import generate_scenario
 >>> from ostlab.spec.world import Area
->>> from ostlab.refimpl.fastengine import run_scenario_fast
+>>> from ostlab.refimpl.fast.engine import run_scenario_fast
 >>> s = generate_scenario(agents=2, objects=2, seed=3, nmax=2, area=Area(20, 10))
 >>> b = compute_breakdown(s, run_scenario_fast(s))
 >>> [sum(a.values()) for a in b["agents"]] == [b["makespan"]] * 2

@@ -98,7 +98,7 @@ def compute_method(method: str, scenario: Scenario, ga_seed: int = 0, ga: dict |
     C also reports its time breakdown summed over the agents (R1975) and the coordination end.
     """
     if method in ("C", "H"):
-        from ..refimpl.fastengine import run_scenario_fast
+        from ..refimpl.fast.engine import run_scenario_fast
 
         run = run_scenario_fast(scenario, RunOptions(protocol="ccp" if method == "C" else "hcp"))
         s = run.summary

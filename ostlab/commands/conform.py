@@ -6,15 +6,15 @@ import sys
 
 import click
 
-from .cli import dump_json
-from .spec.errors import InputError
+from ..cli import dump_json
+from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
 
 
 def _write(path: str, data: bytes, force: bool = False) -> None:
     """R2201-R2204: an atomic write that refuses to overwrite the user's file."""
-    from .outputs import write_output
+    from ..outputs import write_output
 
     write_output(path, data, force=force)
 
@@ -47,16 +47,16 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
 
     Exit status: 0 every vector passed, 1 some failed or were not consumed, 2 usage or bad input.
     """
-    from .harness import get_default_corpus_dir, load_corpus, run_suite
-    from .harness.report import format_table, to_junit_xml
-    from .harness.wire import LEVELS
+    from ..harness import get_default_corpus_dir, load_corpus, run_suite
+    from ..harness.report import format_table, to_junit_xml
+    from ..harness.wire import LEVELS
 
     if vectors_dir is None:
         default = get_default_corpus_dir()
         if default is None:
             raise InputError("no vector corpus found next to this ostlab; pass --vectors DIR", field="--vectors")
         vectors_dir = str(default)
-    from .outputs import check_outputs
+    from ..outputs import check_outputs
 
     check_outputs([p for p in (junit_path, json_path) if p and p != "-"], force=force)  # R2202: before the run
     corpus = load_corpus(vectors_dir)
@@ -88,7 +88,7 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
 @click.command("serve")
 def serve_cmd():
     """Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."""
-    from .harness.serve import serve
+    from ..harness.serve import serve
 
     sys.exit(serve())
 
@@ -106,7 +106,7 @@ def vectors_group():
 @click.option("--force", is_flag=True, help="Overwrite files in the way that ostlab did not write (R2201).")
 def vectors_build(out_dir, force):
     """Build the versioned vector corpus (deterministic, byte for byte)."""
-    from .harness.vectors import build_corpus, write_corpus
+    from ..harness.vectors import build_corpus, write_corpus
 
     import os
 

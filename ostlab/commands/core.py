@@ -1,4 +1,4 @@
-"""Core commands: ``run``, ``scenario generate``, ``spec draw``, ``bench`` (``schedule`` is in cmd_schedule)."""
+"""Core commands: ``run``, ``scenario generate``, ``spec draw``, ``bench`` (``schedule`` is in commands/schedule.py)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import sys
 
 import click
 
-from .cli import dump_json
-from .cmd_faults import fault_options, resolve_fault_options
-from .inputs import resolve_scenario
-from .spec.errors import InputError
-from .spec.machines import PROTOCOLS, machine_to_dot
-from .spec.options import parse_protocol_options
-from .spec.scenario import dump_scenario, generate_scenario
-from .spec.world import Area
+from ..cli import dump_json
+from .faults import fault_options, resolve_fault_options
+from ..inputs import resolve_scenario
+from ..spec.errors import InputError
+from ..spec.machines import PROTOCOLS, machine_to_dot
+from ..spec.options import parse_protocol_options
+from ..spec.scenario import dump_scenario, generate_scenario
+from ..spec.world import Area
 
 __all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
 
@@ -96,8 +96,8 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     if no_trace and trace_path:
         raise InputError("cannot be combined with --trace (one says where to record, the other not to record)",
                          field="--no-trace")  # R2207
-    from .refimpl.engine import RunOptions
-    from .runner import RunRequest, execute_run
+    from ..refimpl.engine import RunOptions
+    from ..runner import RunRequest, execute_run
 
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
@@ -107,8 +107,8 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
                          extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
     request = RunRequest(s, options, engine)
-    from .progress import get_run_progress, is_progress_shown
-    from .runner import is_long_run
+    from ..progress import get_run_progress, is_progress_shown
+    from ..runner import is_long_run
 
     # R1955: the fast engine's bar (objects delivered) when asked, or for a long run by R2215's default
     fast_bar = engine == "fast" and is_progress_shown(progress) and (progress is not None or is_long_run(s))
@@ -116,7 +116,7 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
         if no_trace:
             result = execute_run(request, watch(None), progress=fast_bar)
         else:
-            from .recording import default_trace_path, record_run
+            from ..recording import default_trace_path, record_run
 
             trace_path = trace_path or default_trace_path(scenario, protocol, extra)
             result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar)
@@ -147,7 +147,7 @@ def scenario_group():
 @click.option("--force", is_flag=True, help="Overwrite an --out file that ostlab did not write (R2201).")
 def scenario_generate(agents, objects, seed, nmax, width, height, out, force):
     """Generate a scenario as the paper's section 5 does (R206); refuse more objects than exist (R208)."""
-    from .outputs import check_outputs, write_output
+    from ..outputs import check_outputs, write_output
 
     if out:
         check_outputs([out], force=force)  # R2202: before the work
@@ -177,7 +177,7 @@ def spec_group():
 @click.option("--force", is_flag=True, help="Overwrite diagram files that ostlab did not write (R2201).")
 def spec_draw(protocol, out_dir, no_graphviz, force):
     """Write the protocol's state machines as DOT (and PNG where graphviz or matplotlib is present)."""
-    from .outputs import check_outputs, write_output
+    from ..outputs import check_outputs, write_output
 
     p = PROTOCOLS[protocol]
     machines = (p.global_machine, *p.modules)
@@ -201,7 +201,7 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
                                  source=base + ".dot")
             data = done.stdout
         else:
-            from .drawing import draw_machine_png
+            from ..drawing import draw_machine_png
 
             data = draw_machine_png(machine)
         write_output(png, data, force=force, checked=True)
@@ -216,7 +216,7 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
 @click.pass_context
 def bench_cmd(ctx, name):
     """Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark (NAME --help: its options)."""
-    from .bench import list_benchmarks, run_benchmark
+    from ..bench import list_benchmarks, run_benchmark
 
     names = list_benchmarks()
     if name in ("-h", "--help") or (name is None and ({"-h", "--help"} & set(ctx.args))):

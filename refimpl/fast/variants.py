@@ -1,7 +1,7 @@
 """The fast engine's logics for the CCP variants (SPEC.md R1909-R1912, chapter 14).
 
 ``ccp-coordinator`` and ``ccp-batch`` keep CCP's search, announcements and execution (R1401), so
-their fast logics are :class:`~ostlab.refimpl.fastengine.FastCCPLogic` (analytic sensing, shared
+their fast logics are :class:`~ostlab.refimpl.fast.engine.FastCCPLogic` (analytic sensing, shared
 rounds, carrier-count triggers, arrival wake-ups) combined with the variant's reference logic
 (:mod:`ostlab.refimpl.ccp_variants`), which supplies every row binding the variant changes.  What
 each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
@@ -15,7 +15,7 @@ each adds is only what makes one of its agents *due* (R1901) beyond CCP's:
   (R1905) from the replica every agent holds at the batch's start (a small batch's in plain Python,
   R1953), and without a sink its non-final rounds are jumped over at its start (R1926).
 
-Both are in the fast engine's ``FAST_LOGICS`` (``ostlab.refimpl.fastengine``, R1906).
+Both are in the fast engine's ``FAST_LOGICS`` (``ostlab.refimpl.fast.engine``, R1906).
 """
 
 from __future__ import annotations
@@ -24,16 +24,16 @@ import heapq
 from bisect import insort
 from collections import deque
 
-from ..spec.coordination import Assignment, CoordinationState, ProblemObject
-from ..spec.errors import InterpreterBug
-from ..spec.variants import COORDINATOR, compute_batch_trigger
-from ..spec.world import get_distance
-from .ccp import compute_coordination_start
-from .ccp_variants import BatchLogic, CoordinatorLogic
-from .channel import INF, PerfectChannel
-from .configuration import Agent, Message
-from .fastcoord import SmallRounds
-from .fastlogics import FastCCPLogic, _SharedRounds
+from ...spec.coordination import Assignment, CoordinationState, ProblemObject
+from ...spec.errors import InterpreterBug
+from ...spec.variants import COORDINATOR, compute_batch_trigger
+from ...spec.world import get_distance
+from ..ccp import compute_coordination_start
+from ..ccp_variants import BatchLogic, CoordinatorLogic
+from ..channel import INF, PerfectChannel
+from ..configuration import Agent, Message
+from .coord import SmallRounds
+from .logics import FastCCPLogic, _SharedRounds
 
 __all__ = ["FastCoordinatorLogic", "FastBatchLogic"]
 

@@ -8,10 +8,10 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import click
 
-from .spec.errors import InputError, InterpreterBug
-from .spec.jsontext import get_json_text
-from .spec.events import VERDICTS
-from .spec.faults import (
+from ..spec.errors import InputError, InterpreterBug
+from ..spec.jsontext import get_json_text
+from ..spec.events import VERDICTS
+from ..spec.faults import (
     DEFAULT_HEARTBEAT,
     FAULT_LIMITS,
     PROTOCOL_MESSAGE_KINDS,
@@ -20,13 +20,13 @@ from .spec.faults import (
     fault_schedule_to_json,
     parse_fault_schedule,
 )
-from .spec.scenario import generate_scenario, load_json
-from .spec.world import Area
+from ..spec.scenario import generate_scenario, load_json
+from ..spec.world import Area
 
 if TYPE_CHECKING:  # R1950: numpy and the engine load when a campaign runs, not at the CLI's start
     import numpy as np
 
-    from .refimpl.engine import RunOptions
+    from ..refimpl.engine import RunOptions
 
 __all__ = ["COMMANDS", "fault_options", "resolve_fault_options", "campaign_group", "run_fault_campaign"]
 
@@ -123,7 +123,7 @@ def compute_owners(scenario: Any) -> list[int]:
 # -- the campaign (R2040) --------------------------------------------------------------------------
 def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions, dict]:
     """R2040: run k of a campaign: a small scenario, a fault schedule and options, all from ``rng``."""
-    from .refimpl.engine import RunOptions
+    from ..refimpl.engine import RunOptions
 
     n = int(rng.integers(1, 6))
     m = int(rng.integers(0, 7))
@@ -160,7 +160,7 @@ def run_fault_campaign(runs: int, seed: int, progress: Callable[[int], None] | N
     """R2040: ``runs`` random faulty runs; counts of inputs, faults, verdicts and anything lost."""
     import numpy as np
 
-    from .refimpl.engine import run_scenario
+    from ..refimpl.engine import run_scenario
 
     rng = np.random.Generator(np.random.PCG64(seed))
     verdicts: Counter = Counter()
@@ -217,7 +217,7 @@ def campaign_group():
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def campaign_faults(runs, seed, as_json):
     """R2040: run RUNS random scenarios under random fault schedules; print what happened."""
-    from .cli import dump_json  # late: ostlab.cli imports this module to register it
+    from ..cli import dump_json  # late: ostlab.cli imports this module to register it
 
     report = run_fault_campaign(runs, seed)
     if as_json:

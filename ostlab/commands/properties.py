@@ -9,10 +9,10 @@ from pathlib import Path
 
 import click
 
-from .properties import EXIT_CODES, PROPERTIES, build_instance, check_all, explore, get_model, replay_path
-from .spec.errors import InputError
-from .spec.machines import PROTOCOLS
-from .spec.scenario import parse_scenario, scenario_to_json
+from ..properties import EXIT_CODES, PROPERTIES, build_instance, check_all, explore, get_model, replay_path
+from ..spec.errors import InputError
+from ..spec.machines import PROTOCOLS
+from ..spec.scenario import parse_scenario, scenario_to_json
 
 __all__ = ["COMMANDS", "check_trace_cmd", "check_cmd", "load_events", "write_events"]
 
@@ -35,7 +35,7 @@ def _load_jsonl(path: str) -> tuple[dict, dict, list]:
         raise InputError("is not UTF-8 text", source=path) from None
     if not lines:
         raise InputError("is empty", source=path)
-    from .spec.jsontext import parse_json_text
+    from ..spec.jsontext import parse_json_text
 
     head = parse_json_text(lines[0], source=f"{path}: line 1")  # R020
     events = []
@@ -56,7 +56,7 @@ def load_events(path: str) -> tuple[object, list, int | None, dict | None]:
         truncated = None
     else:
         try:
-            from .traces import open_trace
+            from ..traces import open_trace
         except ImportError:
             raise InputError("reading MCAP traces needs ostlab.traces.open_trace, which this build lacks",
                              source=path) from None
@@ -77,8 +77,8 @@ def load_events(path: str) -> tuple[object, list, int | None, dict | None]:
 
 def write_events(path: str, scenario, run_config: dict, events: list, *, force: bool = False) -> str:
     """R2201-R2204: write events as a trace (``.jsonl``: the interim JSON-lines form), atomically."""
-    from .outputs import check_outputs, open_output
-    from .traces import TraceWriter
+    from ..outputs import check_outputs, open_output
+    from ..traces import TraceWriter
 
     check_outputs([path], force=force)
     parent = Path(path).parent
@@ -102,11 +102,11 @@ def write_events(path: str, scenario, run_config: dict, events: list, *, force: 
 
 def build_counterexample_config(protocol: str, extra: dict, seed: int, max_delay: int, latency: int, report) -> dict:
     """R1712: a counterexample's run configuration: the check's parameters, the violation and the path."""
-    from . import __version__
-    from .properties import get_path_json
-    from .spec import SPEC_VERSION
-    from .traces import TRACE_FORMAT
-    from .traces.format import SCENARIO_ATTACHMENT
+    from .. import __version__
+    from ..properties import get_path_json
+    from ..spec import SPEC_VERSION
+    from ..traces import TRACE_FORMAT
+    from ..traces.format import SCENARIO_ATTACHMENT
 
     return {"format": TRACE_FORMAT, "scenario": SCENARIO_ATTACHMENT, "protocol": protocol, "engine": "model-checker",
             "seed": seed, "max_delay": max_delay, "latency": latency, "options": dict(sorted(extra.items())),
@@ -201,7 +201,7 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
             raise InputError("give either --scenario or --agents/--objects, not both", field="--scenario")
         from dataclasses import replace
 
-        from .spec.scenario import load_scenario
+        from ..spec.scenario import load_scenario
 
         scenario = replace(load_scenario(scenario_path), latency=latency)
         if scenario.agents > 4 or len(scenario.objects) > 4:
@@ -220,10 +220,10 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
         extra["batch_size"] = batch_size
     model = model_cls(scenario, max_delay=max_delay, latency=latency, **extra)
     if cx_path:
-        from .outputs import check_outputs
+        from ..outputs import check_outputs
 
         check_outputs([cx_path], force=force)  # R2202: refuse before exploring, not after
-    from .progress import make_bar
+    from ..progress import make_bar
 
     with make_bar(max_states, "check (distinct states, bar ends at --max-states)", "state", progress) as bar:
         report = explore(model, max_states=max_states, progress=lambda n: bar.update(n - bar.n))

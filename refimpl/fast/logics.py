@@ -3,7 +3,7 @@
 :class:`FastCCPLogic` and :class:`FastHCPLogic` subclass the step logics (``ostlab.refimpl.ccp``,
 ``ostlab.refimpl.hcp``): every row binding is the step logic's unless a method here says how the
 fast engine computes the same thing sooner (R1901-R1908).  The engine that runs them is
-``ostlab.refimpl.fastengine``; the CCP variants' fast logics are ``ostlab.refimpl.fastvariants``.
+``ostlab.refimpl.fast.engine``; the CCP variants' fast logics are ``ostlab.refimpl.fast.variants``.
 """
 
 from __future__ import annotations
@@ -12,21 +12,21 @@ import heapq
 
 import numpy as np
 
-from ..spec.errors import InterpreterBug
-from ..spec.events import (
+from ...spec.errors import InterpreterBug
+from ...spec.events import (
     TOPIC_DECISION,
     TOPIC_FSA,
     TOPIC_OBJECT,
     TOPIC_SCHEDULE,
 )
-from ..spec.scenario import ObjectKey
-from ..spec.world import Cell, get_distance
-from ..spec.world import get_position_after as _get_position_after
-from .ccp import CCPLogic, compute_coordination_start
-from .fastcoord import SharedRounds
-from .hcp import FREE_MOTION, HCPLogic
-from .channel import INF, PerfectChannel
-from .configuration import Agent, Message
+from ...spec.scenario import ObjectKey
+from ...spec.world import Cell, get_distance
+from ...spec.world import get_position_after as _get_position_after
+from ..ccp import CCPLogic, compute_coordination_start
+from .coord import SharedRounds
+from ..hcp import FREE_MOTION, HCPLogic
+from ..channel import INF, PerfectChannel
+from ..configuration import Agent, Message
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
            "compute_sweep_arrivals", "compute_execution", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]

@@ -6,14 +6,14 @@ import sys
 
 import click
 
-from .cli import dump_json
-from .cmd_faults import campaign_group
+from ..cli import dump_json
+from .faults import campaign_group
 
 __all__ = ["COMMANDS", "campaign_fuzz"]
 
 
 def _classes() -> list[str]:
-    from .fuzz_cli import CLASSES
+    from ..fuzz_cli import CLASSES
 
     return ["mutation", *CLASSES]
 
@@ -34,8 +34,8 @@ def campaign_fuzz(inputs, seed, only, case_seconds, as_json):
     """
     from tqdm import tqdm
 
-    from .fuzz_cli import CLASSES, format_table, run_cli_campaign
-    from .fuzzing import run_fuzz_campaign
+    from ..fuzz_cli import CLASSES, format_table, run_cli_campaign
+    from ..fuzzing import run_fuzz_campaign
 
     only = tuple(only)
     report: dict = {"seed": seed}
@@ -79,4 +79,4 @@ def campaign_fuzz(inputs, seed, only, case_seconds, as_json):
         sys.exit(1)
 
 
-COMMANDS: list = []  # the command joins the ``campaign`` group of cmd_faults
+COMMANDS: list = []  # the command joins the ``campaign`` group of commands/faults.py

@@ -29,8 +29,8 @@ with or without a sink (R1966), and agents are run only when a row may fire (R19
 
 Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
 Faulty runs (chapter 20) run on :class:`FaultyFastEngine` over the same channel object as the step
-engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fastlogics`` (CCP, HCP),
-``ostlab.refimpl.fastvariants`` (the CCP variants) and ``ostlab.refimpl.fastfaults`` (under faults).
+engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fast.logics`` (CCP, HCP),
+``ostlab.refimpl.fast.variants`` (the CCP variants) and ``ostlab.refimpl.fast.faults`` (under faults).
 """
 
 from __future__ import annotations
@@ -39,26 +39,26 @@ import heapq
 from bisect import bisect_right
 from typing import Any
 
-from ..spec.errors import InterpreterBug
-from ..spec.events import (
+from ...spec.errors import InterpreterBug
+from ...spec.events import (
     TOPIC_FSA,
     TOPIC_KEYFRAME,
     TOPIC_OBJECT,
     EventSink,
     NullSink,
 )
-from ..spec.machines import compute_global_state
-from ..spec.scenario import ObjectKey, Scenario
-from ..spec.faults import is_check_step
-from ..spec.world import Cell, get_distance
-from .carry import CarryLogic
-from .ccp import CCPLogic
-from .channel import PerfectChannel
-from .hcp import HCPLogic
-from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
-from .faults import make_channel
-from .fastfaults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
-from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics and helpers)
+from ...spec.machines import compute_global_state
+from ...spec.scenario import ObjectKey, Scenario
+from ...spec.faults import is_check_step
+from ...spec.world import Cell, get_distance
+from ..carry import CarryLogic
+from ..ccp import CCPLogic
+from ..channel import PerfectChannel
+from ..hcp import HCPLogic
+from ..engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
+from ..faults import make_channel
+from .faults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
+from .logics import (  # noqa: F401  (re-exported: the fast engine's logics and helpers)
     _SharedRounds,
     INF,
     FastCCPLogic,
@@ -67,7 +67,7 @@ from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics 
     compute_sweep_arrivals,
     get_position_after,
 )
-from .fastvariants import FastBatchLogic, FastCoordinatorLogic
+from .variants import FastBatchLogic, FastCoordinatorLogic
 
 #: R1968: the search events whose truth is ``sensed`` non-empty or the sweep's last waypoint reached.
 _SEARCH_EVENTS = frozenset({CCPLogic.event_search_object_found, HCPLogic.event_search_object_found,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import click
 
-from .cli import dump_json
-from .inputs import load_problem
-from .spec.errors import InputError
+from ..cli import dump_json
+from ..inputs import load_problem
+from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "solve_cmd", "solve_problem"]
 
@@ -18,7 +18,7 @@ GA_MAX_WORK = 100_000_000
 
 def compute_ga_work(problem, population: int, generations: int) -> int:
     """R2217: the GA's work: decodings (population + children x generations) x objects x agents."""
-    from .refimpl.baselines.ga import GA_DEFAULTS
+    from ..refimpl.baselines.ga import GA_DEFAULTS
 
     children = population - min(GA_DEFAULTS["elite"], population)
     m, n = len(problem.objects), max(1, len(problem.agents))
@@ -29,11 +29,11 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
                   generations: int | None = None, seed_with_ccp: bool = False, max_work: int | None = None,
                   progress: bool | None = False) -> dict:
     """R1560-R1561, R2217: the ``ostlab solve`` result record for ``problem``."""
-    from .refimpl.baselines import compute_ga_schedule, compute_optimal_schedule
-    from .refimpl.baselines.bounds import compute_problem_lower_bound_parts
-    from .refimpl.baselines.ga import GA_DEFAULTS
-    from .refimpl.fastcoord import compute_schedule_fast
-    from .spec.coordination import schedule_to_json
+    from ..refimpl.baselines import compute_ga_schedule, compute_optimal_schedule
+    from ..refimpl.baselines.bounds import compute_problem_lower_bound_parts
+    from ..refimpl.baselines.ga import GA_DEFAULTS
+    from ..refimpl.fast.coord import compute_schedule_fast
+    from ..spec.coordination import schedule_to_json
 
     if method != "ga":
         for name, value in (("--seed", seed), ("--population", population), ("--generations", generations)):
@@ -49,7 +49,7 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
     if method == "ccp":
         out.update(schedule_to_json(compute_schedule_fast(problem)))
     elif method == "ga":
-        from .progress import make_bar
+        from ..progress import make_bar
 
         pop = GA_DEFAULTS["population"] if population is None else population
         gens = GA_DEFAULTS["generations"] if generations is None else generations

@@ -9,9 +9,9 @@ import tempfile
 
 import click
 
-from .cli import dump_json
-from .spec.errors import InputError
-from .traces import diff_traces, get_state_at, open_trace
+from ..cli import dump_json
+from ..spec.errors import InputError
+from ..traces import diff_traces, get_state_at, open_trace
 
 __all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "verify_trace", "format_info", "format_state"]
 
@@ -67,7 +67,7 @@ def format_state(state: dict) -> str:
 
 def verify_trace(path: str, *, context: int = 3):
     """R1216: re-run the trace's run configuration and compare the new events with the trace's."""
-    from .recording import record_run, request_from_trace
+    from ..recording import record_run, request_from_trace
 
     with open_trace(path) as reader:
         if reader.run_config.get("engine") == "model-checker":
@@ -91,10 +91,10 @@ def verify_counterexample(path: str, reader, *, context: int = 3):
     The path's every action must be enabled in its state, its end must show the recorded violation,
     and the replayed events must equal the trace's (as ``ostlab diff`` compares them).
     """
-    from .cmd_properties import write_events
-    from .properties import get_model, parse_path_json, recheck_path
-    from .spec.errors import InputError
-    from .spec.scenario import parse_scenario
+    from .properties import write_events
+    from ..properties import get_model, parse_path_json, recheck_path
+    from ..spec.errors import InputError
+    from ..spec.scenario import parse_scenario
 
     cfg = reader.run_config
     try:
@@ -147,8 +147,8 @@ class _CounterexampleDiverged(Exception):
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, gantt_path, force, context, as_json):
     """Inspect, verify, reconstruct or draw the run recorded in TRACE."""
-    from .outputs import check_outputs, open_output
-    from .traces.render import get_picture_format
+    from ..outputs import check_outputs, open_output
+    from ..traces.render import get_picture_format
 
     if verify:  # R2207: --verify does one thing; combining it with another action is refused
         for flag, value in (("--at", at_step), ("--render", render_step), ("--gif", gif_path),
@@ -183,7 +183,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
             state = get_state_at(reader, at_step)
             click.echo(dump_json(state) if as_json else format_state(state))
         if render_step is not None:
-            from .traces.render import render_map
+            from ..traces.render import render_map
 
             did = True
             with open_output(out_png, "wb", force=force, checked=True) as fh:
@@ -192,7 +192,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
         if gif_path:
             from tqdm import tqdm
 
-            from .traces.render import render_gif
+            from ..traces.render import render_gif
 
             did = True
             with tqdm(desc="ostlab replay --gif: frames", unit="frame", leave=False, disable=None) as bar, \
@@ -200,8 +200,8 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
                 frames = render_gif(reader, fh, every=every, progress=bar.update)
             click.echo(f"ostlab: wrote {gif_path} ({frames} frames)", err=True)
         if gantt_path:
-            from .traces.render import render_gantt
-            from .traces.view import build_view_data
+            from ..traces.render import render_gantt
+            from ..traces.view import build_view_data
 
             did = True
             data = build_view_data(reader)

@@ -31,8 +31,8 @@ import heapq
 
 import numpy as np
 
-from ..spec.coordination import Assignment, Problem, Schedule
-from ..spec.world import get_distance
+from ...spec.coordination import Assignment, Problem, Schedule
+from ...spec.world import get_distance
 
 __all__ = ["compute_schedule_fast", "SharedRounds", "SmallRounds"]
 

@@ -1,9 +1,9 @@
 """Faulty runs in the fast engine (SPEC.md R1913-R1918, chapter 20).
 
-The fast engine (``ostlab.refimpl.fastengine``) jumps over quiet steps.  A run with a fault schedule
+The fast engine (``ostlab.refimpl.fast.engine``) jumps over quiet steps.  A run with a fault schedule
 or a fault-tolerance option has more to do than a fault-free one: agents crash, copies are dropped,
 delayed, duplicated and reordered, the reliable layer acknowledges and retransmits, crash recovery
-sends heartbeats and suspects agents.  ``ostlab.refimpl.fastengine.FaultyFastEngine`` is built with the step engine's own channel object
+sends heartbeats and suspects agents.  ``ostlab.refimpl.fast.engine.FaultyFastEngine`` is built with the step engine's own channel object
 (:class:`~ostlab.refimpl.faults.FaultyChannel` or ``ReliableChannel``, R1935) and calls it where the
 step engine does (sending, step (a), the end checks), so every fault decision is the channel's; what
 it adds is *when* to look:
@@ -14,7 +14,7 @@ it adds is *when* to look:
   agents whose suspicions grew; under ``reliable`` or ``recover`` every recipient of a message;
 * motion (R1916): a crashed agent and the carriers of a dropped object freeze where they stand.
 
-This module holds the logics; the engine is in ``ostlab.refimpl.fastengine``.  The logic is composed
+This module holds the logics; the engine is in ``ostlab.refimpl.fast.engine``.  The logic is composed
 (R1913): the protocol's fast logic (analytic sensing, filing at delivery, wake-ups) over the step
 logic the channel binds (``FaultyCCPLogic``, ``CCPRecoveryLogic``, ``FaultyHCPLogic``, ...), with the fast logic's shared computations that assume identical replicas
 (``FAULT_FREE_ONLY``) replaced by the step logic's fault-hooked ones.
@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from ..spec.coordination import process_assignment
-from .ccp import compute_coordination_start
-from .configuration import Agent, Message
+from ...spec.coordination import process_assignment
+from ..ccp import compute_coordination_start
+from ..configuration import Agent, Message
 
 __all__ = ["FAULTY_FAST_PROTOCOLS", "FAULTY_MIXINS", "FaultyFastLogic", "FaultyFastCCPRounds", "get_faulty_fast_logic"]
 
@@ -40,7 +40,7 @@ FAULTY_FAST_PROTOCOLS = frozenset({"ccp", "hcp", "ccp-coordinator", "ccp-batch"}
 class FaultyFastLogic:
     """R1913, R1915, R1917: the fault hooks of a fast logic (a mixin placed before it)."""
 
-    engine: Any  # the FaultyFastEngine (ostlab.refimpl.fastengine)
+    engine: Any  # the FaultyFastEngine (ostlab.refimpl.fast.engine)
 
     def begin_step(self, a: Agent) -> None:
         """R2008 on R1904's analytic sensing: a missed object is never sensed (reported once)."""
@@ -166,7 +166,7 @@ def get_faulty_fast_logic(fast: type, step: type, mixins: tuple[type, ...] = ())
     ``fast.FAULT_FREE_ONLY`` is taken from it, so no shared computation assumes equal replicas.
 
     >>> from ostlab.refimpl.ccp import CCPLogic
-    >>> from ostlab.refimpl.fastengine import FastCCPLogic
+    >>> from ostlab.refimpl.fast.engine import FastCCPLogic
     >>> cls = get_faulty_fast_logic(FastCCPLogic, CCPLogic)
     >>> cls.action_close_round is CCPLogic.action_close_round, cls.compute_wake is FaultyFastLogic.compute_wake
     (True, True)

@@ -27,9 +27,9 @@ def view_cmd(trace, trace_b, out, force):
     """Write an interactive HTML viewer of TRACE (or of TRACE and TRACE_B side by side)."""
     from tqdm import tqdm
 
-    from .outputs import check_outputs, write_output
-    from .spec.errors import InputError
-    from .traces.view import compute_view_page
+    from ..outputs import check_outputs, write_output
+    from ..spec.errors import InputError
+    from ..traces.view import compute_view_page
 
     out = out or get_default_page_path(trace, trace_b)
     if not out.lower().endswith((".html", ".htm")):

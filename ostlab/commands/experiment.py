@@ -8,7 +8,7 @@ import time
 
 import click
 
-from .spec.errors import InputError
+from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "experiment_group", "parse_int_list", "parse_options"]
 
@@ -28,10 +28,10 @@ def parse_int_list(text: str | None, field: str) -> tuple[int, ...] | None:
 
 def parse_options(pairs: tuple[str, ...]) -> tuple[tuple[str, object], ...]:
     """R1970: ``--option key=value`` pairs checked against the scenario options (sorted by key)."""
-    from .experiments.methods import BASES, SCENARIO_OPTIONS
-    from .spec.scenario import NDISTS
-    from .spec.search import SWEEPS
-    from .spec.world import MOVES
+    from ..experiments.methods import BASES, SCENARIO_OPTIONS
+    from ..spec.scenario import NDISTS
+    from ..spec.search import SWEEPS
+    from ..spec.world import MOVES
 
     allowed = {"sensor_range": None, "base": BASES, "moves": MOVES, "sweep": SWEEPS, "ndist": NDISTS}
     out = {}
@@ -56,7 +56,7 @@ def parse_options(pairs: tuple[str, ...]) -> tuple[tuple[str, object], ...]:
 
 
 def _jobs(jobs, scheduler):
-    from .experiments.sweep import check_scheduler_address
+    from ..experiments.sweep import check_scheduler_address
 
     if jobs is None:
         jobs = os.cpu_count() or 1
@@ -121,8 +121,8 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
     """
     import dataclasses
 
-    from .experiments.methods import METHOD_NAMES
-    from .experiments.paper import PAPER, QUICK, run_cells, run_paper_experiment
+    from ..experiments.methods import METHOD_NAMES
+    from ..experiments.paper import PAPER, QUICK, run_cells, run_paper_experiment
 
     jobs = _jobs(jobs, scheduler)
     fmts = tuple(f for f in formats.split(",") if f)
@@ -180,7 +180,7 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
 @click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
 def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, store, force, no_progress):
     """Vary each choice the paper leaves open, one at a time; report which claims survive (R1982-R1986)."""
-    from .experiments.sensitivity import run_sensitivity
+    from ..experiments.sensitivity import run_sensitivity
 
     jobs = _jobs(jobs, scheduler)
     if sets is not None and not 1 <= sets <= 999:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from .cli import dump_json
-from .inputs import load_problem
+from ..cli import dump_json
+from ..inputs import load_problem
 
 __all__ = ["COMMANDS", "schedule_cmd", "is_small_problem", "SMALL_PROBLEM_WORK"]
 
@@ -14,13 +14,13 @@ __all__ = ["COMMANDS", "schedule_cmd", "is_small_problem", "SMALL_PROBLEM_WORK"]
 @click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
 def schedule_cmd(problem):
     """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."""
-    from .spec.coordination import compute_schedule, schedule_to_json
+    from ..spec.coordination import compute_schedule, schedule_to_json
 
     p = load_problem(problem)
     if is_small_problem(p):  # R1951: the spec's algorithm, without loading numpy
         schedule = compute_schedule(p)
     else:
-        from .refimpl.fastcoord import compute_schedule_fast
+        from ..refimpl.fast.coord import compute_schedule_fast
 
         schedule = compute_schedule_fast(p)  # R1506: equals compute_schedule
     click.echo(dump_json(schedule_to_json(schedule)))
