@@ -278,7 +278,7 @@ class CCPLogic(CarryLogic):
     # -- reporting ---------------------------------------------------------------------------
     def agent_view(self, a: "Agent") -> dict:
         target = self.engine.object_by_key[a.target].id if a.target is not None else None
-        return {"id": a.id, "position": list(a.position), "state": a.state(self.engine.protocol),
+        return {"id": a.id, "position": list(a.position), "state": self.engine.state_of(a.modules),
                 "modules": dict(sorted(a.modules.items())), "target": target,
                 "task_index": a.mem["task_index"], "waypoint": a.waypoint}
 

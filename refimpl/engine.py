@@ -30,7 +30,7 @@ from ..spec.events import (
     EventSink,
     NullSink,
 )
-from ..spec.machines import Protocol, Transition, get_protocol
+from ..spec.machines import Protocol, Transition, compute_global_state, get_protocol
 from ..spec.scenario import ObjectKey, Scenario
 from ..spec.termination import compute_step_budget
 from ..spec.world import Cell, compute_step_toward
@@ -233,6 +233,10 @@ class Engine:
         agent.position = compute_step_toward(agent.position, target, self.scenario.moves)
 
     # -- the step ----------------------------------------------------------------------------
+    def state_of(self, mods: dict[str, str]) -> str:
+        """R605: the global state of an agent whose modules are in the states ``mods``."""
+        return compute_global_state(self.protocol, mods["search"], mods["comm"], mods["motion"])
+
     def keyframe(self) -> dict:
         """R1106: the configuration at the start of the current step."""
         return {

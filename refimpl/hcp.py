@@ -458,7 +458,7 @@ class HCPLogic(CarryLogic):
     def agent_view(self, a: "Agent") -> dict:
         world = self.engine.object_by_key
         target = world[a.target].id if a.target is not None else None
-        return {"id": a.id, "position": list(a.position), "state": a.state(self.engine.protocol),
+        return {"id": a.id, "position": list(a.position), "state": self.engine.state_of(a.modules),
                 "modules": dict(sorted(a.modules.items())), "target": target,
                 "queue": [world[k].id for _, k in a.mem["queue"]], "waypoint": a.waypoint}
 

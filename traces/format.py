@@ -1,4 +1,4 @@
-"""The ``ostlab-trace/1`` format's constants and schemas (spec/TRACE.md, R1201-R1212).
+"""The ``ostlab-trace/2`` format's constants and schemas (spec/TRACE.md, R1201-R1212, R1266-R1270).
 
 Everything a writer and a reader must agree on lives here: the format tag, the library string,
 how a step maps to nanoseconds, the channel names, the schema files, and the size limits a
@@ -10,6 +10,8 @@ reader enforces before it allocates anything.
 41895
 >>> parse_format_version("ostlab-trace/1")
 1
+>>> get_profile(1), get_profile(2)
+('ostlab-trace/1', 'ostlab-trace/2')
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from ..spec.events import TOPICS
 __all__ = [
     "TRACE_FORMAT",
     "FORMAT_VERSION",
+    "READ_VERSIONS",
+    "get_profile",
     "LIBRARY",
     "STEP_NS",
     "RUN_METADATA",
@@ -51,13 +55,15 @@ __all__ = [
     "parse_format_version",
 ]
 
-#: R1201: the format tag, written as the MCAP header's profile and in the run metadata.
-TRACE_FORMAT = "ostlab-trace/1"
-FORMAT_VERSION = 1
+#: R1201, R1266: the format tag written (the MCAP header's profile and the run metadata's format).
+TRACE_FORMAT = "ostlab-trace/2"
+FORMAT_VERSION = 2
+#: R1201, R1269: the versions a reader accepts (``/1`` traces stay first-class).
+READ_VERSIONS = (1, 2)
 
 #: R1202 (Choice): the MCAP header's library string names the format, never a library version,
 #: so that upgrading ``mcap`` or ostlab does not change the bytes of a trace by itself.
-LIBRARY = "ostlab-trace/1"
+LIBRARY = TRACE_FORMAT
 
 #: R1203: one step is 100 ms of log time (a viewer playing at 1x shows 10 steps per second).
 STEP_NS = 100_000_000
@@ -129,6 +135,11 @@ def get_schema_id(topic: str) -> str:
     return doc.get("$id") or doc["title"]
 
 
+def get_profile(version: int) -> str:
+    """R1201: the profile (and library string, R1202) of format version ``version``."""
+    return f"ostlab-trace/{version}"
+
+
 def parse_format_version(tag: str) -> int:
     """R1201: the version number of an ``ostlab-trace/<n>`` tag; anything else is not a trace of ours."""
     prefix = "ostlab-trace/"
@@ -137,7 +148,8 @@ def parse_format_version(tag: str) -> int:
     return int(tag[len(prefix):])
 
 
-#: R1204: every channel a trace of this version has, in the order the writer registers them.
+#: R1204, R1208: every channel a trace with pictures has (``/1``, a Foxglove export), in registration order;
+#: a ``/2`` trace without pictures has the event channels ``TOPICS`` only (R1266).
 ALL_TOPICS = tuple(TOPICS) + FOXGLOVE_TOPICS
 #: R1264: every channel a reader accepts: ALL_TOPICS and the scene topic of earlier traces.
 READ_TOPICS = ALL_TOPICS + (LEGACY_SCENE_TOPIC,)

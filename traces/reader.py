@@ -1,4 +1,4 @@
-"""Reading ``ostlab-trace/1`` files, streaming and strictly (spec/TRACE.md R1210-R1214).
+"""Reading ``ostlab-trace/1`` and ``/2`` files, streaming and strictly (spec/TRACE.md R1210-R1214, R1269).
 
 :func:`open_trace` checks the magic, the header's format version, the footer and summary section
 (when present) and the run metadata; :meth:`TraceReader.events` then streams the events in log
@@ -42,7 +42,7 @@ from ..spec.jsontext import parse_json_text
 from ..spec.events import TOPIC_SUMMARY, TOPICS
 from .format import (
     READ_TOPICS,
-    FORMAT_VERSION,
+    READ_VERSIONS,
     MAX_CHUNK_BYTES,
     MAX_RECORD_BYTES,
     MAX_SUMMARY_BYTES,
@@ -50,7 +50,6 @@ from .format import (
     SCENARIO_ATTACHMENT,
     STEP_NS,
     SUMMARY_METADATA,
-    TRACE_FORMAT,
     get_schema_id,
     get_schema_name,
     parse_format_version,
@@ -152,7 +151,7 @@ def _iter_framed(buf: bytes, base: int, source: str) -> Iterator[tuple[int, int,
 
 
 class TraceReader:
-    """R1210: an open ``ostlab-trace/1`` file: its run configuration, scenario, summary and events.
+    """R1210, R1269: an open ``ostlab-trace/1`` or ``/2`` file: its run configuration, scenario, summary and events.
 
     Use :func:`open_trace` to make one.  Attributes: ``path``, ``run_config`` (dict),
     ``scenario_json`` (dict), ``keyframe_interval`` (int), ``complete`` (whether the footer and
@@ -219,10 +218,9 @@ class TraceReader:
         if opcode != OP_HEADER:
             raise self._fail("corrupt: the first record is not an MCAP header")
         header, _ = _parse(Header, body, "header", 8, self.path)
-        version = parse_format_version_for(header.profile, self.path)
+        self.version = parse_format_version_for(header.profile, self.path)  # R1269: /1 and /2
         self.format = header.profile
         self.library = header.library
-        del version
         self.complete = False
         self._footer: Footer | None = None
         self._read_footer()
@@ -332,7 +330,7 @@ class TraceReader:
         except ValueError:
             raise self._fail("corrupt: run metadata keyframe_interval/step_ns are not integers") from None
         if step_ns != STEP_NS:
-            raise self._fail(f"trace uses {step_ns} ns per step; {TRACE_FORMAT} fixes {STEP_NS}")
+            raise self._fail(f"trace uses {step_ns} ns per step; {self.format} fixes {STEP_NS}")
         return config, scenario, interval, pos
 
     def _decode_json(self, data: bytes, what: str) -> Any:
@@ -347,19 +345,19 @@ class TraceReader:
         topic = expected.get(s.name)
         if topic is None or s.encoding != "jsonschema":
             raise self._fail(f"foreign schema {s.name!r:.60} (encoding {s.encoding!r:.20}); not an "
-                             f"{TRACE_FORMAT} schema")
+                             f"{self.format} schema")
         try:
             doc = json.loads(s.data)
             mark = doc.get("$id") or doc.get("title")
         except (UnicodeDecodeError, json.JSONDecodeError, AttributeError, RecursionError):
             mark = None
         if mark != get_schema_id(topic):
-            raise self._fail(f"foreign schema: {s.name!r} is not the {TRACE_FORMAT} schema of that name")
+            raise self._fail(f"foreign schema: {s.name!r} is not the {self.format} schema of that name")
 
     def _check_channel(self, c: Channel, schemas: dict[int, Schema], at: int) -> _ChannelInfo:
         """R1204: a channel is ours when its topic, JSON encoding and schema match."""
         if c.topic not in READ_TOPICS:
-            raise self._fail(f"foreign channel {c.topic!r:.60}; not an {TRACE_FORMAT} channel")
+            raise self._fail(f"foreign channel {c.topic!r:.60}; not an {self.format} channel")
         s = schemas.get(c.schema_id)
         if c.message_encoding != "json" or s is None or s.name != get_schema_name(c.topic):
             raise self._fail(f"channel {c.topic!r} has encoding {c.message_encoding!r:.20} or a schema that is "
@@ -555,10 +553,11 @@ def parse_format_version_for(profile: str, source: str) -> int:
         version = parse_format_version(profile)
     except InputError as err:
         raise err.with_source(source) from None
-    if version != FORMAT_VERSION:
-        newer = "a newer" if version > FORMAT_VERSION else "an older, unsupported"
+    if version not in READ_VERSIONS:
+        newer = "a newer" if version > max(READ_VERSIONS) else "an older, unsupported"
+        known = " and ".join(f"ostlab-trace/{v}" for v in READ_VERSIONS)
         raise InputError(f"written in {newer} trace format ostlab-trace/{version}; this ostlab reads "
-                         f"{TRACE_FORMAT}", source=source)
+                         f"{known}", source=source)
     return version
 
 

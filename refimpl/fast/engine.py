@@ -120,6 +120,9 @@ class FastEngine(Engine):
         self.closing = (getattr(self.logic, "process_execution", None)
                         if not self.recording and type(self.channel) is PerfectChannel else None)
         self.state_cache: dict[tuple[str, str, str], str] = {}
+        self.keyframe_entries: list = [None] * len(self.objects)  # R1272: each object's last keyframe entry
+        self.keyframe_dirty: set[int] = set()  # R1272: objects with an object event since the last keyframe
+        self.keyframe_carried: set[int] | None = None  # R1272: objects carried at the last keyframe
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
         self.realized: set[tuple] = set()  # R605: (module states before, global event, after) checked allowed
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
@@ -158,8 +161,31 @@ class FastEngine(Engine):
         return st
 
     # -- events ----------------------------------------------------------------------------
+    def keyframe(self) -> dict:
+        """R1106, R1272: the step engine's keyframe record.  An object's entry is the dict of the last
+        keyframe unless the object had an object event since then or was carried then (nothing else
+        moves an object or changes its status); records are read-only to sinks."""
+        entries = self.keyframe_entries
+        look = range(len(entries)) if self.keyframe_carried is None else self.keyframe_dirty | self.keyframe_carried
+        objects = self.objects
+        carried = set()
+        for i in look:
+            o = objects[i]
+            status = "delivered" if o.delivered else ("carried" if o.lifted else "waiting")
+            e = entries[i]
+            if e is None or e["status"] != status or e["position"] != list(o.position):
+                entries[i] = {"id": o.id, "position": list(o.position), "status": status}
+            if status == "carried":
+                carried.add(i)
+        self.keyframe_carried = carried  # (every object carried now was carried then or had a pickup since)
+        self.keyframe_dirty = set()
+        return {"step": self.step_no, "agents": [self.logic.agent_view(a) for a in self.agents],
+                "objects": list(entries)}
+
     def emit(self, topic: str, record: dict) -> None:
         if self.recording:
+            if topic == TOPIC_OBJECT:
+                self.keyframe_dirty.add(record["object"])  # R1272
             self.sink.emit(topic, self.step_no, record)
 
     def report_sent(self, msg: Message, extra: dict | None = None) -> None:
@@ -440,6 +466,7 @@ class FastEngine(Engine):
                     raise InterpreterBug(f"object {obj.id} moved with carriers {carriers} at {sorted(positions)}")
                 obj.moved = True
                 if self.recording:
+                    self.keyframe_dirty.add(obj.id)  # R1272
                     self.sink.emit(TOPIC_OBJECT, s, {"step": s, "object": obj.id, "event": "pickup",
                                                      "agents": carriers, "position": list(obj.position)})
                 self.carrier_of[oid] = carriers[0]
