@@ -54,8 +54,9 @@ def default_trace_path(scenario_path: str | None, protocol: str, extra: tuple = 
 
 
 def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None, force: bool = False,
-               progress: Any = None, fast_progress: bool = False) -> RunResult:
-    """R1216, R2201-R2204: run ``request`` and record every event to the trace at ``path``, atomically."""
+               progress: Any = None, fast_progress: bool = False, foxglove: bool = False) -> RunResult:
+    """R1216, R2201-R2204: run ``request`` and record every event to the trace at ``path``, atomically
+    (``foxglove``: with the picture channels, R1270)."""
     from .outputs import check_outputs, open_output
 
     check_outputs([path], force=force)  # R2202: before the run, not after it
@@ -68,7 +69,8 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None,
     kwargs = {"chunk_size": chunk_size} if chunk_size else {}
     with open_output(path, "wb", force=force, checked=True) as fh:
         with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
-                         keyframe_interval=request.options.keyframe_interval, stream=fh, **kwargs) as writer:
+                         keyframe_interval=request.options.keyframe_interval, stream=fh, foxglove=foxglove,
+                         **kwargs) as writer:
             result = execute_run(request, writer if progress is None else progress(writer), progress=fast_progress)
     return result
 

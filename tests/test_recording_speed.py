@@ -1,4 +1,4 @@
-"""The trace writer's batched message path (TRACE.md R1221): the library's bytes, every chunk size."""
+"""The trace writer's message path (TRACE.md R1221, R1267): the mcap library's bytes, every chunk size."""
 
 from __future__ import annotations
 
@@ -16,9 +16,9 @@ from ostlab.spec.world import Area
 from ostlab.traces import TraceWriter, open_trace
 
 
-def _write(path, events, scenario, request, chunk_size):
+def _write(path, events, scenario, request, chunk_size, foxglove=False):
     with TraceWriter(str(path), run_config=build_run_config(request), scenario_json=scenario_to_json(scenario),
-                     keyframe_interval=10, chunk_size=chunk_size) as w:
+                     keyframe_interval=10, chunk_size=chunk_size, foxglove=foxglove) as w:
         for e in events:
             w.emit(*e)
     return path.read_bytes()
@@ -33,25 +33,46 @@ def run_events():
     return s, RunRequest(s, o, "fast"), sink.events
 
 
+class _LibraryWriter:
+    """The mcap library's public ``Writer`` behind our McapWriter's calls (one message at a time)."""
+
+    def __init__(self, stream, *, chunk_size, indexes, reverse_sequence=False):
+        from mcap.writer import CompressionType, IndexType
+
+        types = IndexType.ALL if indexes else IndexType.ATTACHMENT | IndexType.METADATA
+        self.w = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD, index_types=types,
+                        enable_crcs=True, enable_data_crcs=True)
+        self.messages = 0
+        self.sign = -1 if reverse_sequence else 1
+
+    def __getattr__(self, name):
+        return getattr(self.w, name)
+
+    def add_attachment(self, *, name, media_type, data):
+        self.w.add_attachment(create_time=0, log_time=0, name=name, media_type=media_type, data=data)
+
+    def add_message(self, channel, log_time, data):
+        self.w.add_message(channel, log_time, data, log_time, (self.sign * self.messages) & 0xFFFFFFFF)
+        self.messages += 1
+
+
+@pytest.mark.parametrize("foxglove", [False, True])
 @pytest.mark.parametrize("chunk_size", [64, 1000, 4096, 256 * 1024])
-def test_batched_writer_writes_the_library_bytes_R1221(tmp_path, monkeypatch, run_events, chunk_size):
-    """R1221: batches of queued messages give the bytes of the mcap library's add_message, one by one."""
+def test_the_writer_writes_the_library_bytes_R1221(tmp_path, monkeypatch, run_events, chunk_size, foxglove):
+    """R1221, R1267: each message goes to the open chunk when it is emitted; the file is exactly the one the
+    mcap library's public Writer makes of the same messages, at every chunk size, with and without pictures."""
     s, request, events = run_events
-    assert len(events) > 2 * writer_mod._BATCH  # several batches, and chunks closing inside them
-    batched = _write(tmp_path / "batched.mcap", events, s, request, chunk_size)
-    monkeypatch.setattr(writer_mod._FastWriter, "add_messages_fast",
-                        lambda self, batch: [Writer.add_message(self, c, t, d, t, q) for c, t, d, q in batch])
-    monkeypatch.setattr(writer_mod, "_FastMessageIndex", writer_mod.MessageIndex)
-    library = _write(tmp_path / "library.mcap", events, s, request, chunk_size)
-    assert batched == library
+    ours = _write(tmp_path / "ours.mcap", events, s, request, chunk_size, foxglove)
+    monkeypatch.setattr(writer_mod, "McapWriter", _LibraryWriter)
+    library = _write(tmp_path / "library.mcap", events, s, request, chunk_size, foxglove)
+    assert ours == library
 
 
-def test_negative_control_a_reordered_batch_is_caught_R1221(tmp_path, monkeypatch, run_events):
-    """Negative control: a batch handed over out of order (sequence numbers swapped) changes the bytes."""
+def test_negative_control_other_sequence_numbers_are_caught_R1221(tmp_path, monkeypatch, run_events):
+    """Negative control: messages numbered otherwise (R1203's sequence) give other bytes."""
     s, request, events = run_events
     good = _write(tmp_path / "good.mcap", events, s, request, 4096)
-    real = writer_mod._FastWriter.add_messages_fast
-    monkeypatch.setattr(writer_mod._FastWriter, "add_messages_fast", lambda self, batch: real(self, batch[::-1]))
+    monkeypatch.setattr(writer_mod, "McapWriter", lambda *a, **k: _LibraryWriter(*a, reverse_sequence=True, **k))
     assert _write(tmp_path / "bad.mcap", events, s, request, 4096) != good
 
 
@@ -65,14 +86,13 @@ def _abort(path, events, scenario, request) -> bytes:
     return path.read_bytes()
 
 
-def test_aborted_trace_keeps_the_queued_events_R1221(tmp_path, monkeypatch, run_events):
-    """R1221: an aborted recording hands its queue over first: the same readable prefix as one by one."""
+def test_aborted_trace_keeps_every_emitted_event_R1221(tmp_path, monkeypatch, run_events):
+    """R1221: an aborted recording closes its open chunk: the same readable prefix as the library's."""
     s, request, events = run_events
-    batched = _abort(tmp_path / "batched.mcap", events[:100], s, request)
-    monkeypatch.setattr(writer_mod._FastWriter, "add_messages_fast",
-                        lambda self, batch: [Writer.add_message(self, c, t, d, t, q) for c, t, d, q in batch])
-    assert batched == _abort(tmp_path / "library.mcap", events[:100], s, request)
-    with open_trace(tmp_path / "batched.mcap") as reader:
+    ours = _abort(tmp_path / "ours.mcap", events[:100], s, request)
+    monkeypatch.setattr(writer_mod, "McapWriter", _LibraryWriter)
+    assert ours == _abort(tmp_path / "library.mcap", events[:100], s, request)
+    with open_trace(tmp_path / "ours.mcap") as reader:
         last = events[99][1]
         assert len(list(reader.events())) == sum(1 for e in events[:100] if e[1] < last)  # complete steps (R1212)
 

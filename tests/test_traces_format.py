@@ -1,4 +1,4 @@
-"""The trace format: what the writer puts in the file (spec/TRACE.md R1201-R1209, R1216)."""
+"""The trace format: what the writer puts in the file (spec/TRACE.md R1201-R1209, R1216, R1266-R1271)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import Writer
+from mcap.stream_reader import StreamReader
 
 from ostlab.recording import build_run_config, record_run
 from ostlab.refimpl.engine import RunOptions, run_scenario
@@ -21,7 +21,6 @@ from ostlab.spec.events import TOPICS, ListSink
 from ostlab.spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ostlab.spec.world import Area
 from ostlab.traces import STEP_NS, TRACE_FORMAT, TraceWriter, open_trace
-from ostlab.traces import writer as writer_mod
 from ostlab.traces.format import (
     ALL_TOPICS,
     LIBRARY,
@@ -46,13 +45,32 @@ def small_scenario(seed: int = 3):
 
 @pytest.fixture(scope="module")
 def trace(tmp_path_factory):
-    """A small run recorded with small chunks (many chunks), and the events the engine reported."""
+    """A small run recorded (ostlab-trace/2) with small chunks (many chunks), and the events the engine reported."""
     path = str(tmp_path_factory.mktemp("fmt") / "small.mcap")
     request = RunRequest(small_scenario(), RunOptions(keyframe_interval=10))
     sink = ListSink()
     execute_run(request, sink)
     record_run(request, path, chunk_size=2048)
     return path, request, sink
+
+
+@pytest.fixture(scope="module")
+def foxtrace(tmp_path_factory):
+    """R1270: the same run recorded with the picture channels (``ostlab run --foxglove``)."""
+    path = str(tmp_path_factory.mktemp("fox") / "small-foxglove.mcap")
+    request = RunRequest(small_scenario(), RunOptions(keyframe_interval=10))
+    sink = ListSink()
+    execute_run(request, sink)
+    record_run(request, path, chunk_size=2048, foxglove=True)
+    return path, request, sink
+
+
+def _chunks(path):
+    """Every chunk record of the file, read linearly (a plain /2 trace has no chunk index, R1268)."""
+    from mcap.records import Chunk
+
+    with open(path, "rb") as fh:
+        return [r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk)]
 
 
 def _messages(path):
@@ -65,8 +83,8 @@ def test_R1201_R1202_header_profile_and_fixed_library(trace):
     path, _, _ = trace
     with open(path, "rb") as fh:
         header = make_reader(fh).get_header()
-    assert header.profile == TRACE_FORMAT == "ostlab-trace/1"
-    assert header.library == LIBRARY and not any(ch.isdigit() for ch in LIBRARY.replace("/1", ""))
+    assert header.profile == TRACE_FORMAT == "ostlab-trace/2"
+    assert header.library == LIBRARY and not any(ch.isdigit() for ch in LIBRARY.replace("/2", ""))
     assert open_trace(path).format == TRACE_FORMAT
 
 
@@ -88,13 +106,16 @@ def test_R1204_one_message_per_event_canonical_json_on_its_own_channel(trace):
         assert data == json.dumps(json.loads(json.dumps(record)), sort_keys=True, separators=(",", ":")).encode()
 
 
-def test_R1204_schemas_are_the_spec_files_and_every_message_validates(trace):
-    path, _, sink = trace
+@pytest.mark.parametrize("which", ["trace", "foxtrace"])
+def test_R1204_schemas_are_the_spec_files_and_every_message_validates(which, request):
+    """R1204, R1266, R1270: a /2 trace registers the event channels only; with pictures, then those of R1208."""
+    path, _, sink = request.getfixturevalue(which)
+    topics = list(TOPICS) if which == "trace" else list(ALL_TOPICS)
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
-    assert list(by_topic) == list(ALL_TOPICS)  # registration order, ids 1..
-    assert [c.id for c in summary.channels.values()] == list(range(1, len(ALL_TOPICS) + 1))
+    assert list(by_topic) == topics  # registration order, ids 1..
+    assert [c.id for c in summary.channels.values()] == list(range(1, len(topics) + 1))
     validators = {}
     for topic, schema in by_topic.items():
         assert schema.encoding == "jsonschema" and schema.name == get_schema_name(topic)
@@ -139,14 +160,33 @@ def test_R1205_run_config_and_scenario_are_enough_to_rerun(trace):
 
 
 def test_R1206_chunked_zstd_with_crcs(trace):
+    import zlib
+
+    import zstandard
+
     path, _, _ = trace
-    with open(path, "rb") as fh:
-        summary = make_reader(fh).get_summary()
-    assert len(summary.chunk_indexes) > 5
-    assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    chunks = _chunks(path)
+    assert len(chunks) > 5
+    assert {c.compression for c in chunks} == {"zstd"}
+    for c in chunks:
+        raw = zstandard.decompress(c.data, max_output_size=c.uncompressed_size)
+        assert len(raw) == c.uncompressed_size and zlib.crc32(raw) == c.uncompressed_crc
     biggest = max(len(d) + 31 for _, _, _, d in _messages(path))
     # a chunk closes once it passes the size (the first also holds the schemas and channels)
-    assert all(c.uncompressed_size <= 2048 + biggest for c in summary.chunk_indexes[1:])
+    assert all(c.uncompressed_size <= 2048 + biggest for c in chunks[1:])
+
+
+def test_R1268_a_plain_trace_has_no_message_or_chunk_index_and_an_export_has_both(trace, foxtrace):
+    """R1268: /2 without pictures: no message index records and no chunk indexes; with pictures, both
+    (one message index per channel of each chunk), so Foxglove can seek."""
+    from mcap.records import ChunkIndex, MessageIndex
+
+    for (path, _, _), indexed in ((trace, False), (foxtrace, True)):
+        with open(path, "rb") as fh:
+            records = list(StreamReader(fh).records)
+        n_chunks = sum(1 for c in _chunks(path))
+        assert any(isinstance(r, MessageIndex) for r in records) == indexed
+        assert sum(1 for r in records if isinstance(r, ChunkIndex)) == (n_chunks if indexed else 0)
 
 
 def test_R1207_official_mcap_reader_reads_summary_index_and_all_messages(trace):
@@ -168,9 +208,9 @@ def test_R1207_official_mcap_reader_reads_summary_index_and_all_messages(trace):
     assert open_trace(path).summary == json.loads(json.dumps(sink.of("summary")[0]))
 
 
-def test_R1208_foxglove_messages_validate_against_foxglove_published_schemas(trace):
+def test_R1208_foxglove_messages_validate_against_foxglove_published_schemas(foxtrace):
     """R1208, R1260: every message of every Foxglove channel validates against @foxglove/schemas."""
-    path, _, _ = trace
+    path, _, _ = foxtrace
     scene = json.loads((FOXGLOVE / "foxglove.SceneUpdate.json").read_text())
     official = {t: scene for t in SCENE_TOPICS}
     official[LOG_TOPIC] = json.loads((FOXGLOVE / "foxglove.Log.json").read_text())
@@ -199,12 +239,12 @@ def _latest_per_topic(msgs, t):
     return out
 
 
-def test_R1260_whatever_a_viewer_seeks_to_it_shows_the_whole_scene(trace):
+def test_R1260_whatever_a_viewer_seeks_to_it_shows_the_whole_scene(foxtrace):
     """R1260-R1262 (R1262: the writer's live state): after a seek to any step, the latest message of each scene topic together show the
     area, every agent and every object, each where the trace says it is at that message's step."""
     from ostlab.traces.state import iter_states
 
-    path, request, _ = trace
+    path, request, _ = foxtrace
     msgs = sorted(_messages(path), key=lambda m: m[2])  # by log time, file order within
     with open_trace(path) as reader:
         last = reader.summary["steps"]
@@ -235,12 +275,12 @@ def test_R1260_whatever_a_viewer_seeks_to_it_shows_the_whole_scene(trace):
                     assert (status[e["id"]] == "carried") == (t == AGENTS_TOPIC)
 
 
-def test_R1261_scene_updates_follow_changes_not_only_keyframes(trace):
+def test_R1261_scene_updates_follow_changes_not_only_keyframes(foxtrace):
     """R1261: agents are redrawn between keyframes while they move, at most every MOTION_STRIDE steps,
     and at once on a change of state; the number of updates is bounded by steps / stride + changes."""
     from ostlab.traces.foxglove import MOTION_STRIDE
 
-    path, request, sink = trace
+    path, request, sink = foxtrace
     steps = [lt // STEP_NS for topic, _, lt, _ in _messages(path) if topic == AGENTS_TOPIC]
     keyframes = {s for t, s, _ in sink.events if t == "keyframe"}
     assert any(s not in keyframes for s in steps)
@@ -251,9 +291,9 @@ def test_R1261_scene_updates_follow_changes_not_only_keyframes(trace):
     assert max(b - a for a, b in zip(steps, steps[1:])) <= MOTION_STRIDE
 
 
-def test_R1263_progress_counts_objects_over_time(trace):
+def test_R1263_progress_counts_objects_over_time(foxtrace):
     """R1263: /ostlab/progress holds waiting/carried/delivered counts, ending with every object delivered."""
-    path, request, sink = trace
+    path, request, sink = foxtrace
     rows = [json.loads(d) for t, _, _, d in _messages(path) if t == PROGRESS_TOPIC]
     assert rows[0]["waiting"] == len(request.scenario.objects) and rows[0]["delivered"] == 0
     assert all(r["waiting"] + r["carried"] + r["delivered"] == r["objects"] for r in rows)
@@ -303,24 +343,71 @@ def test_R1209_byte_identical_across_processes_and_hash_seeds(tmp_path):
     assert outs[0] == outs[1] and len(outs[0]) > 1000
 
 
-def test_R1209_fast_message_path_writes_the_library_bytes(tmp_path, trace, monkeypatch):
-    """The writer's fast path produces exactly the bytes of the mcap library's own add_message."""
-    _, request, sink = trace
-    fast = tmp_path / "fast.mcap"
-    slow = tmp_path / "slow.mcap"
-    cfg, scen = build_run_config(request), scenario_to_json(request.scenario)
-    with TraceWriter(str(fast), run_config=cfg, scenario_json=scen, keyframe_interval=10, chunk_size=2048) as w:
-        for e in sink.events:
-            w.emit(*e)
-    monkeypatch.setattr(writer_mod._FastWriter, "add_message_fast",
-                        lambda self, cid, t, data, seq: Writer.add_message(self, cid, t, data, t, seq))
-    monkeypatch.setattr(writer_mod._FastWriter, "add_messages_fast",  # R1221: the batched path too
-                        lambda self, batch: [Writer.add_message(self, c, t, d, t, q) for c, t, d, q in batch])
-    monkeypatch.setattr(writer_mod, "_FastMessageIndex", writer_mod.MessageIndex)
-    with TraceWriter(str(slow), run_config=cfg, scenario_json=scen, keyframe_interval=10, chunk_size=2048) as w:
-        for e in sink.events:
-            w.emit(*e)
-    assert fast.read_bytes() == slow.read_bytes()
+def _mcap_calls(w, ours: bool) -> None:
+    """The same records through our writer (``ours``) or the mcap library's public Writer."""
+    w.start(profile="p", library="l")
+    w.add_metadata("ostlab.run", {"a": "1", "b": "x"})
+    if ours:
+        w.add_attachment(name="s.json", media_type="application/json", data=b"{}")
+    else:
+        w.add_attachment(create_time=0, log_time=0, name="s.json", media_type="application/json", data=b"{}")
+    c1 = w.register_channel("t1", "json", w.register_schema("a", "jsonschema", b"{}"), {})
+    c2 = w.register_channel("t2", "json", w.register_schema("b", "jsonschema", b"{}"), {})
+    for i in range(3000):
+        t, data = (i // 7) * 100, (b'{"x":%d}' % i) * (1 + i % 5)
+        if ours:
+            w.add_message(c1 if i % 3 else c2, t, data)
+        else:
+            w.add_message(c1 if i % 3 else c2, t, data, t, i)
+    w.flush()
+    w.add_metadata("ostlab.summary", {"s": "{}"})
+    w.finish()
+
+
+@pytest.mark.parametrize("indexes", [True, False])
+def test_R1267_our_mcap_writer_writes_the_library_bytes(indexes):
+    """R1267: our MCAP writer gives exactly the bytes of the mcap library's public ``Writer`` for the same
+    records (with every index, as /1 and exports; without message and chunk indexes, as /2)."""
+    import io
+
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    from ostlab.traces.mcapio import McapWriter
+
+    ours, theirs = io.BytesIO(), io.BytesIO()
+    _mcap_calls(McapWriter(ours, chunk_size=2048, indexes=indexes), True)
+    types = IndexType.ALL if indexes else IndexType.ATTACHMENT | IndexType.METADATA
+    _mcap_calls(Writer(theirs, chunk_size=2048, compression=CompressionType.ZSTD, index_types=types,
+                       enable_crcs=True, enable_data_crcs=True), False)
+    assert len(ours.getvalue()) > 10_000 and ours.getvalue() == theirs.getvalue()
+    # negative control: the other index choice gives other bytes
+    other = io.BytesIO()
+    _mcap_calls(McapWriter(other, chunk_size=2048, indexes=not indexes), True)
+    assert other.getvalue() != theirs.getvalue()
+
+
+def test_R1267_the_writer_refuses_decreasing_log_times():
+    """R1267, R1210: log times never decrease in a trace; the writer refuses a message that would."""
+    import io
+
+    from ostlab.traces.mcapio import McapWriter
+
+    w = McapWriter(io.BytesIO(), chunk_size=2048, indexes=False)
+    w.start(profile="p", library="l")
+    w.add_message(w.register_channel("t", "json", w.register_schema("a", "jsonschema", b"{}")), 200, b"{}")
+    with pytest.raises(ValueError):
+        w.add_message(1, 100, b"{}")
+
+
+def test_R1267_traces_and_ostlab_use_no_private_part_of_mcap():
+    """R1267 (issue 22's check): nothing in traces/ or ostlab/ uses mcap's private modules or fields."""
+    import re
+
+    pattern = re.compile(r"mcap\._|_Writer__")
+    hits = [f"{p}:{n}" for d in ("traces", "ostlab") for p in sorted((ROOT / d).rglob("*.py"))
+            for n, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert hits == []
+    assert pattern.search("from mcap._chunk_builder import ChunkBuilder")  # negative control
 
 
 def test_R1216_recording_does_not_change_the_run(trace):

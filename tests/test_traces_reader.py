@@ -1,4 +1,4 @@
-"""Reading traces, good and bad (spec/TRACE.md R1201, R1210-R1214)."""
+"""Reading traces, good and bad (spec/TRACE.md R1201, R1210-R1214, R1269)."""
 
 from __future__ import annotations
 
@@ -29,15 +29,47 @@ from ostlab.traces.reader import MAGIC
 from ostlab.traces.writer import encode_json, encode_run_metadata
 
 
+class _ChunkAt:
+    """Where one chunk record is: its offset, its length and that of the message indexes after it."""
+
+    def __init__(self, start: int, length: int, index_length: int):
+        self.chunk_start_offset, self.chunk_length, self.message_index_length = start, length, index_length
+
+
+class _Layout:
+    """The chunks of a file, found by reading its records linearly (a plain /2 trace has no chunk index)."""
+
+    def __init__(self, path: str):
+        data = open(path, "rb").read()
+        self.chunk_indexes: list[_ChunkAt] = []
+        pos = 8
+        while pos + 9 <= len(data):
+            opcode, length = struct.unpack_from("<BQ", data, pos)
+            if opcode == 0x06:
+                self.chunk_indexes.append(_ChunkAt(pos, 9 + length, 0))
+            elif opcode == 0x07 and self.chunk_indexes:
+                self.chunk_indexes[-1].message_index_length += 9 + length
+            elif opcode == 0x0F:
+                break
+            pos += 9 + length
+
+
 @pytest.fixture(scope="module")
 def trace(tmp_path_factory):
     path = str(tmp_path_factory.mktemp("rd") / "small.mcap")
     request = RunRequest(generate_scenario(4, 6, 3, area=Area(40, 20)), RunOptions(keyframe_interval=10))
     record_run(request, path, chunk_size=2048)
-    with open(path, "rb") as fh:
-        summary = make_reader(fh).get_summary()
     events = list(open_trace(path).events())
-    return path, request, summary, events
+    return path, request, _Layout(path), events
+
+
+@pytest.fixture(scope="module")
+def foxtrace(tmp_path_factory):
+    """R1270: the same run with the picture channels (chunk and message indexes, R1268)."""
+    path = str(tmp_path_factory.mktemp("rdf") / "small-foxglove.mcap")
+    request = RunRequest(generate_scenario(4, 6, 3, area=Area(40, 20)), RunOptions(keyframe_interval=10))
+    record_run(request, path, chunk_size=2048, foxglove=True)
+    return path, request, _Layout(path), list(open_trace(path).events())
 
 
 def _write(tmp_path, name: str, data: bytes) -> str:
@@ -66,12 +98,18 @@ def test_R1210_events_in_log_order_only_event_topics(trace):
     assert r.summary == events[-1][2]
 
 
-def test_R1214_events_from_a_step_seek_to_the_right_chunk(trace):
-    path, _, summary, events = trace
+def test_R1214_events_from_a_step_seek_to_the_right_chunk(trace, foxtrace):
+    """R1214: with chunk indexes (a trace with pictures) the reader seeks; a plain /2 trace (R1268) is
+    read from the start; both give exactly the events from that step on, the same in both files."""
+    path, _, summary, events = foxtrace
     r = open_trace(path)
+    plain = open_trace(trace[0])
+    assert events == trace[3]
     for step in (0, 1, 37, 80, events[-1][1]):
         assert list(r.events(from_step=step)) == [e for e in events if e[1] >= step]
+        assert list(plain.events(from_step=step)) == [e for e in events if e[1] >= step]
     assert r._start_offset(80) > summary.chunk_indexes[0].chunk_start_offset  # it does seek
+    assert plain._start_offset(80) is None  # no chunk index: from the start
 
 
 def _boundaries(path, summary):
@@ -171,8 +209,10 @@ def _craft(tmp_path, name, *, profile=TRACE_FORMAT, schema=None, run_meta=True, 
 
 
 def test_R1201_newer_format_version_is_refused_naming_both(tmp_path):
-    msg = _one_line_error(_craft(tmp_path, "v2.mcap", profile="ostlab-trace/2"))
-    assert "ostlab-trace/2" in msg and "ostlab-trace/1" in msg and "newer" in msg
+    msg = _one_line_error(_craft(tmp_path, "v3.mcap", profile="ostlab-trace/3"))
+    assert "ostlab-trace/3" in msg and "ostlab-trace/1 and ostlab-trace/2" in msg and "newer" in msg
+    msg = _one_line_error(_craft(tmp_path, "v0.mcap", profile="ostlab-trace/0"))
+    assert "older, unsupported" in msg
     msg = _one_line_error(_craft(tmp_path, "ros.mcap", profile="ros1"))
     assert "not an ostlab trace" in msg
 

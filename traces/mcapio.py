@@ -165,6 +165,11 @@ class McapWriter:
         if len(buf) > self._chunk_size:
             self._close_chunk()
 
+    @property
+    def messages(self) -> int:
+        """How many messages were added so far."""
+        return self._messages
+
     def add_messages(self, batch: Iterable[tuple[int, int, bytes]]) -> None:
         """:meth:`add_message` for each ``(channel, log time, data)`` of ``batch``, in order."""
         add = self.add_message

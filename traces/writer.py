@@ -43,8 +43,6 @@ __all__ = ["TraceWriter", "encode_json", "encode_run_metadata"]
 
 _SORTED = orjson.OPT_SORT_KEYS
 _dumps = orjson.dumps
-#: R1221: messages queued before they are handed to the chunk builder together
-_BATCH = 512
 #: R1208: the event topics that give a foxglove.Log message (get_log_record), and the summary
 _LOGGED = frozenset((TOPIC_OBJECT, TOPIC_FSA, TOPIC_SCHEDULE, TOPIC_FAULT, TOPIC_SUMMARY))
 #: R1262: the event topics that change the deriver's live state (the others only advance its step)
@@ -131,8 +129,6 @@ class TraceWriter:
         self._event_channels = {t: c for t, c in self._channels.items() if t in TOPICS}
         self._summary_channel = self._channels[TOPIC_SUMMARY]
         self._add = self._writer.add_message
-        self._batch: list[tuple[int, int, bytes]] = []
-        self._flushed = 0
         self._summary: dict | None = None
         self._closed = False
         if self.pictures:
@@ -142,8 +138,8 @@ class TraceWriter:
 
     @property
     def messages(self) -> int:
-        """How many messages were written or queued so far."""
-        return self._flushed + len(self._batch)
+        """How many messages were written so far (R1221: each goes to the open chunk when emitted)."""
+        return self._writer.messages
 
     def _refuse(self, topic: str) -> InterpreterBug:
         if self._closed:
@@ -172,26 +168,17 @@ class TraceWriter:
             derived = scene.process(topic, step, record)
             if topic == TOPIC_SUMMARY:
                 derived += scene.finish(step)
-            channels, batch = self._channels, self._batch
+            channels, add = self._channels, self._add
             for t, s, message in derived:  # (scene pictures come as canonical JSON bytes already)
-                batch.append((channels[t], s * STEP_NS, message if isinstance(message, bytes) else encode_json(message)))
-        batch, at = self._batch, step * STEP_NS
-        batch.append((channel, at, _dumps(record, option=_SORTED)))
+                add(channels[t], s * STEP_NS, message if isinstance(message, bytes) else encode_json(message))
+        at = step * STEP_NS
+        self._add(channel, at, _dumps(record, option=_SORTED))
         if topic in _LOGGED:
             log = get_log_record(topic, step, record)
             if log is not None:
-                batch.append((self._log_channel, at, _dumps(log, option=_SORTED)))
+                self._add(self._log_channel, at, _dumps(log, option=_SORTED))
             if topic == TOPIC_SUMMARY:
                 self._summary = record
-        if len(batch) >= _BATCH:
-            self._flush_batch()
-
-    def _flush_batch(self) -> None:
-        """R1221: queued messages reach the MCAP writer in order, a batch at a time."""
-        if self._batch:
-            batch, self._batch = self._batch, []
-            self._flushed += len(batch)
-            self._writer.add_messages(batch)
 
     # -- finishing -----------------------------------------------------------------------
     def _stop(self) -> None:
@@ -204,7 +191,6 @@ class TraceWriter:
             return
         self._stop()
         try:
-            self._flush_batch()
             self._writer.flush()
             if self._summary is not None:
                 self._writer.add_metadata(SUMMARY_METADATA, {"summary": encode_json(self._summary).decode("ascii")})
@@ -218,7 +204,6 @@ class TraceWriter:
         if not self._closed:
             self._stop()
             try:
-                self._flush_batch()
                 self._writer.flush()
             finally:
                 if self._owns:
