@@ -59,7 +59,7 @@ class McapWriter:
     the summary (R1268: ``ostlab-trace/1`` and Foxglove exports do, plain ``/2`` traces do not).
     """
 
-    def __init__(self, stream: Any, *, chunk_size: int, indexes: bool):
+    def __init__(self, stream: Any, *, chunk_size: int, indexes: bool, compression: str = "zstd"):
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be positive, not {chunk_size}")
         self._fh = stream
@@ -79,7 +79,10 @@ class McapWriter:
         self._chunks = 0
         self._attachments = 0
         self._metadata = 0
-        self._compress = zstandard.ZstdCompressor(level=3).compress
+        if compression not in ("zstd", ""):
+            raise ValueError(f"compression must be 'zstd' or '' (none), not {compression!r}")
+        self._compression = compression
+        self._compress = zstandard.ZstdCompressor(level=3).compress if compression else bytes
         self._new_chunk()
 
     # -- the data section ----------------------------------------------------------------------
@@ -184,7 +187,7 @@ class McapWriter:
         packed = self._compress(data)
         start, end = self._chunk_start, self._end_time
         chunk = _record(OP_CHUNK, struct.pack("<QQQI", start, end, len(data), zlib.crc32(data))
-                        + _string("zstd") + _U64.pack(len(packed)) + packed)
+                        + _string(self._compression) + _U64.pack(len(packed)) + packed)
         chunk_at = self._pos
         self._write(chunk)
         offsets, indexes, at = [], [], self._pos
@@ -199,7 +202,7 @@ class McapWriter:
             self._write(index_bytes)
         self._chunk_indexes.append(_record(OP_CHUNK_INDEX, struct.pack("<QQQQ", start, end, chunk_at, len(chunk))
                                            + _U32.pack(10 * len(offsets)) + b"".join(offsets)
-                                           + _U64.pack(len(index_bytes)) + _string("zstd")
+                                           + _U64.pack(len(index_bytes)) + _string(self._compression)
                                            + _U64.pack(len(packed)) + _U64.pack(len(data))))
         self._chunks += 1
         self._new_chunk()

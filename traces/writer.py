@@ -99,6 +99,9 @@ class TraceWriter:
     b'\\x89MCAP0\\r\\n'
     """
 
+    #: R1202: the header's library string; None: the profile itself (a test vector patches it, R1870)
+    library: str | None = None
+
     def __init__(self, path: str, *, run_config: dict, scenario_json: dict, keyframe_interval: int,
                  chunk_size: int = CHUNK_SIZE, stream: Any = None, foxglove: bool = False,
                  version: int = FORMAT_VERSION):
@@ -118,7 +121,7 @@ class TraceWriter:
                 raise InputError(f"cannot write trace: {err.strerror or err}", source=self.path) from None
         run_config = dict(run_config, format=profile) if "format" in run_config else run_config
         self._writer = McapWriter(self._fh, chunk_size=chunk_size, indexes=self.pictures)
-        self._writer.start(profile=profile, library=profile)
+        self._writer.start(profile=profile, library=self.library or profile)
         self._writer.add_metadata(RUN_METADATA, encode_run_metadata(run_config, keyframe_interval, profile))
         self._writer.add_attachment(name=SCENARIO_ATTACHMENT, media_type="application/json",
                                     data=encode_json(scenario_json))

@@ -1,7 +1,7 @@
 #!/usr/bin/env node
 // An independent implementation of the Object-Sorting Task's protocols behind the
 // ostlab-conform/1 wire protocol (spec/CONFORMANCE.md), at the three levels: `schedule` (the
-// coordination algorithm, SPEC.md R701-R712), `run` (a whole scenario to an ostlab-trace/1 file,
+// coordination algorithm, SPEC.md R701-R712), `run` (a whole scenario to an ostlab-trace/2 file,
 // SPEC.md chapters 4-11 and TRACE.md) and `agent` (one robot in lockstep with the harness's world,
 // CONFORMANCE.md R1820-R1827).  Written from the documents; it shares no code with ostlab.
 //

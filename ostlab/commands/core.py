@@ -82,12 +82,14 @@ EXIT_NEGATIVE = 1
 @click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
               help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
 @click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+@click.option("--foxglove", is_flag=True,
+              help="Record the Foxglove pictures in the trace too (R1270; else `ostlab export foxglove` adds them).")
 @click.option("--force", is_flag=True, help="Overwrite a --trace file that ostlab did not write (R2201).")
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr for the step engine (default: when stderr is a terminal).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace, force, progress, **fault_kw):
+            as_json, trace_path, no_trace, foxglove, force, progress, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end.
 
     Exit status: 0 the run finished, 1 its verdict is stranded, deadlock or did_not_terminate (R2206),
@@ -95,6 +97,9 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     """
     if no_trace and trace_path:
         raise InputError("cannot be combined with --trace (one says where to record, the other not to record)",
+                         field="--no-trace")  # R2207
+    if no_trace and foxglove:
+        raise InputError("cannot be combined with --foxglove (the pictures go into the trace)",
                          field="--no-trace")  # R2207
     from ..refimpl.engine import RunOptions
     from ..runner import RunRequest, execute_run
@@ -119,7 +124,8 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
             from ..recording import default_trace_path, record_run
 
             trace_path = trace_path or default_trace_path(scenario, protocol, extra)
-            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar)
+            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar,
+                                foxglove=foxglove)
     if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:

@@ -1,4 +1,4 @@
-"""Trace commands: ``replay`` (info, --verify, --at, --render, --gif) and ``diff`` (spec/TRACE.md)."""
+"""Trace commands: ``replay`` (info, --verify, --at, --render, --gif), ``diff`` and ``export foxglove`` (spec/TRACE.md)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from ..cli import dump_json
 from ..spec.errors import InputError
 from ..traces import diff_traces, get_state_at, open_trace
 
-__all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "verify_trace", "format_info", "format_state"]
+__all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "export_group", "verify_trace", "format_info", "format_state"]
 
 EXIT_DIFFERENT = 1
 
@@ -262,4 +262,36 @@ def diff_cmd(a, b, ignore_topics, ignore_fields, context, as_json):
         sys.exit(EXIT_DIFFERENT)
 
 
-COMMANDS = [replay_cmd, diff_cmd]
+@click.group("export")
+def export_group():
+    """Write a trace in a form other tools show (R1270)."""
+
+
+@export_group.command("foxglove")
+@click.argument("trace", type=click.Path(dir_okay=False))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Where to write it (default: TRACE's name with -foxglove.mcap).")
+@click.option("--force", is_flag=True, help="Overwrite an existing file that ostlab did not write.")
+def export_foxglove_cmd(trace, out_path, force):
+    """R1270: TRACE (ostlab-trace/1 or /2) with the picture channels that play in Foxglove."""
+    from ..outputs import check_outputs, open_output
+    from ..traces.export import export_foxglove, get_export_path
+
+    out_path = out_path or get_export_path(trace)
+    if os.path.abspath(out_path) == os.path.abspath(trace):
+        raise InputError("the export would replace its own trace; name another file", field="--out")
+    check_outputs([out_path], force=force)
+    with open_trace(trace) as reader:
+        if reader.truncated_after is not None:
+            click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; exporting the readable "
+                       "prefix", err=True)
+        from tqdm import tqdm
+
+        with tqdm(desc="ostlab export foxglove: events", unit="event", leave=False, disable=None) as bar, \
+                open_output(out_path, "wb", force=force, checked=True) as fh:
+            n = export_foxglove(reader, fh, progress=bar.update)
+    click.echo(f"ostlab: wrote {out_path} ({n} events with the Foxglove pictures; layout: docs/foxglove-layout.json)",
+               err=True)
+
+
+COMMANDS = [replay_cmd, diff_cmd, export_group]

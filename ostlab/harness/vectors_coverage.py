@@ -445,16 +445,18 @@ def _patch_writer(attr: str, value: Any) -> Callable[[], _Patch]:
 
 
 def _uncompressed() -> _Patch:
-    from mcap.writer import CompressionType
+    from functools import partial
 
     from ..traces import writer
 
-    old = writer.CompressionType
+    return _patch_writer("McapWriter", partial(writer.McapWriter, compression=""))()
 
-    class NoZstd:
-        ZSTD = CompressionType.NONE
-    writer.CompressionType = NoZstd
-    return _Patch(lambda: setattr(writer, "CompressionType", old))
+
+def _library_is_a_version() -> _Patch:
+    from ..traces import writer
+
+    writer.TraceWriter.library = "mcap-python 1.2.3"
+    return _Patch(lambda: setattr(writer.TraceWriter, "library", None))
 
 
 def _no_summary_metadata() -> _Patch:
@@ -464,7 +466,7 @@ def _no_summary_metadata() -> _Patch:
 def _channels_reversed() -> _Patch:
     from ..traces import writer
 
-    return _patch_writer("ALL_TOPICS", tuple(reversed(writer.ALL_TOPICS)))()
+    return _patch_writer("TOPICS", tuple(reversed(writer.TOPICS)))()
 
 
 def _other_scenario_writer(base_args: dict) -> Callable[[], _Patch]:
@@ -523,7 +525,7 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("no-summary-metadata", "R1207", "the summary event is there but not the ostlab.summary metadata", None,
      _no_summary_metadata),
     ("library-is-a-version", "R1202", "the header's library string names a library version",
-     None, _patch_writer("LIBRARY", "mcap-python 1.2.3")),
+     None, _library_is_a_version),
     ("other-scenario-attached", "R1205", "the scenario.json attachment is another scenario than the one sent", None,
      _other_scenario_writer(INVALID_BASE)),
 ]

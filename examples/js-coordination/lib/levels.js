@@ -45,7 +45,7 @@ async function run(req) {
   if (options.budget !== null) engine.budget = options.budget;
   const summary = engine.run();
   const runConfig = {
-    format: 'ostlab-trace/1',
+    format: 'ostlab-trace/2',
     scenario: 'scenario.json',
     protocol: options.protocol,
     options: { protocol: options.protocol, keyframe_interval: options.keyframe_interval, budget: options.budget, options: options.options },

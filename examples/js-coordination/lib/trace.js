@@ -1,4 +1,4 @@
-// The trace format ostlab-trace/1 (spec/TRACE.md R1201-R1209), written record by record with
+// The trace format ostlab-trace/2 (spec/TRACE.md R1201-R1209, R1266-R1268: the events, no pictures), written record by record with
 // @mcap/core's record and chunk builders, chunks compressed with zstd (@foxglove/wasm-zstd).
 // (@mcap/core's McapWriter writes a channel's record only with the channel's first message;
 // R1204 wants every channel registered in the first chunk before any message, so the file's
@@ -12,11 +12,11 @@ const { McapRecordBuilder, McapChunkBuilder, McapConstants } = require('@mcap/co
 const zstd = require('@foxglove/wasm-zstd');
 const { mutant } = require('./mutant');
 
-const FORMAT = 'ostlab-trace/1';
+const FORMAT = 'ostlab-trace/2';
 const STEP_NS = 100000000n; // R1203
 const CHUNK_SIZE = 256 * 1024; // R1206
 const TOPICS = ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
-const FOXGLOVE = [['/foxglove/scene', 'foxglove.SceneUpdate'], ['/foxglove/log', 'foxglove.Log']];
+const FOXGLOVE = []; // R1266: a /2 trace records no pictures (ostlab export foxglove derives them)
 const SCHEMA_DIR = path.join(__dirname, '..', '..', '..', 'spec', 'schemas');
 const { Opcode } = McapConstants;
 
