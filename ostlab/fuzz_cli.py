@@ -121,6 +121,7 @@ def get_bases(fx: dict[str, str]) -> dict[tuple[str, ...], list[str]]:
         ("experiment", "sensitivity"): ["experiment", "sensitivity", "--quick", "--jobs", "1", "--no-search"],
         ("bench",): ["bench"],
         ("view",): ["view", fx["t.mcap"], "--out", "page.html"],
+        ("export", "foxglove"): ["export", "foxglove", fx["t.mcap"], "--out", "fox.mcap"],
     }
 
 
@@ -140,6 +141,7 @@ OUTPUTS = {
     ("experiment", "sensitivity"): {"--out": "folder"},
     ("replay",): {"--gif": "file", "--out": "file", "--gantt": "file"},
     ("view",): {"--out": "file"},
+    ("export", "foxglove"): {"--out": "file"},
 }
 
 #: R2224: where a JSON document is read (command path -> (argv with {} for the file, the document kind)).
@@ -254,6 +256,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                                                    "--width", str(w), "--height", str(h), "--nmax", str(nmax)],
                          must_refuse=refuse, check=None if refuse else _succeeded))
     for argv in (["replay", fx["t.mcap"], "--verify", "--at", "5"], ["run", fx["s.json"], "--no-trace", "--trace", "x.mcap"],
+                 ["run", fx["s.json"], "--no-trace", "--foxglove"], ["export", "foxglove", fx["t.mcap"], "--out", fx["t.mcap"]],
                  ["replay", fx["t.mcap"], "--verify", "--render", "3", "--out", "x.png"],
                  ["check", "--scenario", fx["s.json"], "--agents", "2"], ["solve", fx["p.json"], "--method", "ccp",
                                                                           "--generations", "3"]):

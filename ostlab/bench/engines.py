@@ -56,6 +56,8 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--faults", action="store_true", help="Benchmark faulty runs (one row per fault case).")
     ap.add_argument("--rows", action="store_true",
                     help="Also count the table rows whose event each engine tries (R1958; one more, slower run each).")
+    ap.add_argument("--v1", action="store_true",
+                    help="Also the rows of the ostlab-trace/1 writer (events and pictures, R1271), side by side.")
     ap.add_argument("--wall", action="store_true",
                     help="Wall time instead of this process's CPU time (the default; steadier on a shared machine).")
     args = ap.parse_args(argv)
@@ -84,16 +86,19 @@ def main(argv: list[str]) -> None:
                     sink.close()
             return once
 
-        for label, make_sink in (("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))):
+        sinks = [("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))]
+        if args.v1:
+            sinks.append(("mcap-v1", writer_factory(s, o, tmp, version=1)))
+        for label, make_sink in sinks:
             clock = time.perf_counter if args.wall else time.process_time
             step = measure(timed("step", run_scenario, label, make_sink), repeat=args.repeat, clock=clock)
             fast = measure(timed("fast", run_scenario_fast, label, make_sink), repeat=5 * args.repeat, clock=clock)
             ratio = step["best"] / fast["best"]
-            target = TARGET_RATIO_MCAP if label == "mcap" else TARGET_RATIO if label == "none" else None
+            target = TARGET_RATIO_MCAP if label.startswith("mcap") else TARGET_RATIO if label == "none" else None
             if label == "none":
                 quiet = fast["best"]  # R1957: the fast run itself, which a recorded run pays too
-            floor = (measure_trace_floor(last["fast", "mcap"][1].path, repeat=5 * args.repeat, clock=clock)
-                     if label == "mcap" else None)
+            floor = (measure_trace_floor(last["fast", label][1].path, repeat=5 * args.repeat, clock=clock)
+                     if label.startswith("mcap") else None)
             if floor is not None and not floor["identical"]:
                 raise InterpreterBug(f"{protocol}: compressing the trace's chunks again does not give its bytes")
             rows.append({"protocol": protocol, "sink": label, "step_s": step["best"], "fast_s": fast["best"],
@@ -102,14 +107,15 @@ def main(argv: list[str]) -> None:
                          "floor_s": floor["best"] if floor else None,
                          "bound": step["best"] / (floor["best"] + quiet) if floor else None})
             if floor is not None:
-                floors[protocol] = floor
+                floors[f"{protocol} ({label})"] = floor
         summary = last["fast", "none"][0].summary
         streams = [_dump(last[engine, "list"][1]) for engine in ("step", "fast")]
         print(f"{protocol}: {summary['steps']} steps, verdict {summary['verdict']}; "
               f"native fast logic: {is_fast_supported(protocol)}; "
               f"summaries equal: {summary == last['step', 'none'][0].summary}; "
               f"event streams identical: {streams[0] == streams[1]} ({len(streams[0])} events); "
-              f"trace bytes identical: {_trace_bytes(last['step', 'mcap'][1]) == _trace_bytes(last['fast', 'mcap'][1])}")
+              f"trace bytes identical: {_trace_bytes(last['step', 'mcap'][1]) == _trace_bytes(last['fast', 'mcap'][1])}; "
+              f"trace /2 {len(_trace_bytes(last['fast', 'mcap'][1])) / 1e6:.2f} MB")
         if args.rows:
             tried = count_rows_tried(s, o)
             print(f"{protocol}: rows tried (R1958): step {tried['step']}, fast {tried['fast']}, "
@@ -121,9 +127,9 @@ def main(argv: list[str]) -> None:
               f"{f['raw_bytes'] / 1e6:.1f} MB into {f['compressed_bytes'] / 1e6:.1f} MB, byte-identical to the trace's")
 
 
-def writer_factory(s, o: RunOptions, tmp: str):
+def writer_factory(s, o: RunOptions, tmp: str, version: int = 2):
     """A maker of TraceWriter sinks recording ``s``, what ``record_run`` gives an engine (the caller
-    closes each after its run, in the timing)."""
+    closes each after its run, in the timing); ``version=1``: the /1 writer of R1271."""
     from ..recording import build_run_config
     from ..runner import RunRequest
     from ..spec.scenario import scenario_to_json
@@ -134,9 +140,9 @@ def writer_factory(s, o: RunOptions, tmp: str):
 
     def make():
         counter[0] += 1
-        path = os.path.join(tmp, f"{counter[0] % 4}.mcap")
+        path = os.path.join(tmp, f"v{version}-{counter[0] % 4}.mcap")
         return TraceWriter(path, run_config=build_run_config(RunRequest(s, o, "step")), scenario_json=scenario_json,
-                           keyframe_interval=o.keyframe_interval)
+                           keyframe_interval=o.keyframe_interval, version=version)
     return make
 
 
@@ -166,7 +172,7 @@ def count_rows_tried(s, o: RunOptions) -> dict:
 
 def measure_trace_floor(path: str, repeat: int = 3, clock=time.process_time) -> dict:
     """R1957: the least time any writer of this trace's exact bytes spends: zstd-compressing each chunk's
-    records (R1206, as the mcap library does: ``zstandard.compress``, level 3) and their CRC-32.
+    records (R1206, ``zstandard.compress``, level 3, as our writer and the mcap library do) and their CRC-32.
 
     ``identical`` says whether compressing the decompressed chunks again gives the file's chunk bytes
     (so the figure is the cost of this very output); ``best`` and ``median`` are seconds by ``clock``.

@@ -1,5 +1,9 @@
-"""Benchmark: trace recording overhead and diff speed (spec/TRACE.md; issue targets).
+"""Benchmark: trace sizes, recording overhead and diff speed (spec/TRACE.md; issue targets).
 
+0. Sizes (R1266, R1271): the ``ostlab-trace/2`` file of a run beside the ``/1`` file of the same run
+   (written side by side in this process by the ``/1`` writer kept for it, R1271) and the Foxglove
+   export (R1270), for the default run and for N = 10, M = 200; target: /2 at least 5x smaller.
+   Also a recorded default ``ostlab run`` against ``--no-trace`` (wall time; target at most 1.5x).
 1. Recording: the paper's N = 10, M = 200 run with and without a trace, measured alternately
    (wall and CPU time, best and median of ``--repeat``); target: recording costs at most 25 %
    more. Also the trace's size.
@@ -24,6 +28,10 @@ from ..traces import diff_traces, open_trace
 from ._util import BenchParser, print_table
 
 TARGET_OVERHEAD = 1.25
+#: issue 22: the /2 trace of a run at least this many times smaller than its /1 trace
+TARGET_SHRINK = 5.0
+#: issue 22: a recorded default `ostlab run` at most this many times the wall time of `--no-trace`
+TARGET_DEFAULT_RUN = 1.5
 
 
 def _timed(fn) -> tuple[float, float]:
@@ -54,6 +62,60 @@ def bench_recording(agents: int, objects: int, seed: int, repeat: int, engine: s
     return rows
 
 
+def _write_version(request: RunRequest, path: str, version: int, foxglove: bool = False) -> int:
+    from ..recording import build_run_config
+    from ..spec.scenario import scenario_to_json
+    from ..traces import TraceWriter
+
+    with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
+                     keyframe_interval=request.options.keyframe_interval, version=version, foxglove=foxglove) as w:
+        execute_run(request, w)
+    return os.path.getsize(path)
+
+
+def bench_sizes(seed: int, engine: str, tmp: str) -> list[dict]:
+    """R1266, R1271: /1, /2 and the Foxglove export of the same runs, side by side."""
+    from ..inputs import resolve_scenario
+
+    rows = []
+    for label, scenario in (("default run (N=10 M=20)", resolve_scenario(None)),
+                            ("N=10 M=200", generate_scenario(10, 200, seed))):
+        request = RunRequest(scenario, RunOptions(), engine)
+        v1 = _write_version(request, os.path.join(tmp, "v1.mcap"), 1)
+        v2 = _write_version(request, os.path.join(tmp, "v2.mcap"), 2)
+        fox = _write_version(request, os.path.join(tmp, "fox.mcap"), 2, foxglove=True)
+        same = diff_traces(os.path.join(tmp, "v1.mcap"), os.path.join(tmp, "v2.mcap")).equivalent
+        rows.append({"what": f"trace size, {label}", "v1_KB": v1 / 1e3, "v2_KB": v2 / 1e3, "foxglove_KB": fox / 1e3,
+                     "v1/v2": v1 / v2, "target": TARGET_SHRINK, "ratio/target": v1 / v2 / TARGET_SHRINK,
+                     "v1_v2_equivalent": same})
+    return rows
+
+
+def bench_default_run(repeat: int, tmp: str) -> list[dict]:
+    """The default ``ostlab run`` as a command (a new process each time, as a user runs it), recorded
+    (``--trace``) against ``--no-trace``, alternated: wall time, best and median of ``repeat`` (at least 5)."""
+    import subprocess
+    import sys
+
+    base = [sys.executable, "-m", "ostlab", "run", "--json"]
+    env = dict(os.environ, OSTLAB_STATE_DIR=os.path.join(tmp, "state"))
+
+    def once(extra):
+        def go():
+            subprocess.run(base + extra, check=True, capture_output=True, cwd=tmp, env=env, timeout=600)
+        return go
+    plain, traced = [], []
+    for _ in range(max(repeat, 5)):
+        plain.append(_timed(once(["--no-trace"]))[0])
+        traced.append(_timed(once(["--trace", os.path.join(tmp, "default.mcap"), "--force"]))[0])
+    plain.sort()
+    traced.sort()
+    ratio = traced[0] / plain[0]
+    return [{"what": "`ostlab run` (default) recorded vs --no-trace, wall", "no_trace_s": plain[0],
+             "trace_s": traced[0], "ratio_best": ratio, "ratio_median": traced[len(traced) // 2] / plain[len(plain) // 2],
+             "target": TARGET_DEFAULT_RUN, "target/ratio": TARGET_DEFAULT_RUN / ratio}]
+
+
 def bench_diff(agents: int, objects: int, seed: int, engine: str, tmp: str) -> list[dict]:
     request = RunRequest(generate_scenario(agents, objects, seed), RunOptions(), engine)
     a, b = os.path.join(tmp, "a.mcap"), os.path.join(tmp, "b.mcap")
@@ -81,8 +143,17 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--diff-engine", default="fast" if "fast" in ENGINES else "step",
                     help="Engine that records the two traces for the diff benchmark.")
     ap.add_argument("--skip-diff", action="store_true")
+    ap.add_argument("--sizes-only", action="store_true", help="Only the sizes and the default run (part 0).")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="ostlab-bench-traces-") as tmp:
+        rows = bench_sizes(args.seed, "fast", tmp)
+        print_table(rows, list(rows[0]))
+        print()
+        rows = bench_default_run(args.repeat, tmp)
+        print_table(rows, list(rows[0]))
+        if args.sizes_only:
+            return
+        print()
         rows = bench_recording(10, 200, args.seed, args.repeat, args.record_engine, tmp)
         print_table(rows, list(rows[0]))
         if not args.skip_diff:
