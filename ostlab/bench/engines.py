@@ -1,8 +1,10 @@
 """Benchmark: the step engine and the fast engine side by side, per protocol (target: fast >= 50x step for CCP).
 
 On the paper's N = 10, M = 200 scenario by default, one row per protocol and sink: without a
-sink (what experiments use: only the summary is needed) and with a ListSink (the full event
-stream, which both engines must build).  ``--protocol NAME`` runs one protocol only.  For every
+sink (what experiments use: only the summary is needed), with a ListSink (the full event
+stream, which both engines must build, kept in memory), ``built`` (every record built and dropped:
+the most a recorded run can reach) and ``mcap`` (the ostlab-trace/2 TraceWriter, what ``ostlab run``
+records; ``--v1`` adds ``mcap-v1``, the /1 writer of R1271, side by side).  ``--protocol NAME`` runs one protocol only.  For every
 protocol the two engines' summaries and event streams are checked equal first, and whether the
 fast engine runs the protocol natively (R1906) is shown.
 
@@ -86,7 +88,7 @@ def main(argv: list[str]) -> None:
                     sink.close()
             return once
 
-        sinks = [("none", lambda: None), ("list", ListSink), ("mcap", writer_factory(s, o, tmp))]
+        sinks = [("none", lambda: None), ("list", ListSink), ("built", DropSink), ("mcap", writer_factory(s, o, tmp))]
         if args.v1:
             sinks.append(("mcap-v1", writer_factory(s, o, tmp, version=1)))
         for label, make_sink in sinks:
@@ -125,6 +127,14 @@ def main(argv: list[str]) -> None:
     for protocol, f in floors.items():
         print(f"{protocol}: the MCAP floor (R1957) compresses and CRCs {f['chunks']} chunks, "
               f"{f['raw_bytes'] / 1e6:.1f} MB into {f['compressed_bytes'] / 1e6:.1f} MB, byte-identical to the trace's")
+
+
+class DropSink:
+    """A sink that takes every record and keeps none: the engine builds every record and nothing is
+    written, so the ``built`` row bounds what any writer can reach (a recorded run pays at least this)."""
+
+    def emit(self, topic: str, step: int, record: dict) -> None:
+        return None
 
 
 def writer_factory(s, o: RunOptions, tmp: str, version: int = 2):
