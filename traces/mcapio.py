@@ -100,6 +100,7 @@ class McapWriter:
     def start(self, profile: str, library: str) -> None:
         """The magic and the header record (profile, library)."""
         self._write(MAGIC + _record(OP_HEADER, _string(profile) + _string(library)))
+        self._fh.flush()
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         """A schema record (ids 1, 2, ...), written into the open chunk and repeated in the summary."""
@@ -126,6 +127,7 @@ class McapWriter:
                                               + _string(name)))
         self._metadata += 1
         self._write(record)
+        self._fh.flush()
 
     def add_attachment(self, *, name: str, media_type: str, data: bytes, log_time: int = 0,
                        create_time: int = 0) -> None:
@@ -138,6 +140,7 @@ class McapWriter:
                                                 + _U64.pack(len(data)) + _string(name) + _string(media_type)))
         self._attachments += 1
         self._write(record)
+        self._fh.flush()
 
     def add_message(self, channel: int, log_time: int, data: bytes) -> None:
         """One message record (publish time = log time, sequence = the messages before it, modulo 2^32);
