@@ -43,26 +43,26 @@ def small_scenario(seed: int = 3):
     return generate_scenario(4, 6, seed, area=Area(40, 20))
 
 
-@pytest.fixture(scope="module")
-def trace(tmp_path_factory):
-    """A small run recorded (ostlab-trace/2) with small chunks (many chunks), and the events the engine reported."""
-    path = str(tmp_path_factory.mktemp("fmt") / "small.mcap")
+def _recorded(folder, foxglove: bool):
+    """A small run recorded with small chunks (many chunks), and the events the engine reported."""
+    path = str(folder / ("small-foxglove.mcap" if foxglove else "small.mcap"))
     request = RunRequest(small_scenario(), RunOptions(keyframe_interval=10))
     sink = ListSink()
     execute_run(request, sink)
-    record_run(request, path, chunk_size=2048)
+    record_run(request, path, chunk_size=2048, foxglove=foxglove)
     return path, request, sink
+
+
+@pytest.fixture(scope="module")
+def trace(tmp_path_factory):
+    """The run as ostlab-trace/2 records it (events only)."""
+    return _recorded(tmp_path_factory.mktemp("fmt"), False)
 
 
 @pytest.fixture(scope="module")
 def foxtrace(tmp_path_factory):
     """R1270: the same run recorded with the picture channels (``ostlab run --foxglove``)."""
-    path = str(tmp_path_factory.mktemp("fox") / "small-foxglove.mcap")
-    request = RunRequest(small_scenario(), RunOptions(keyframe_interval=10))
-    sink = ListSink()
-    execute_run(request, sink)
-    record_run(request, path, chunk_size=2048, foxglove=True)
-    return path, request, sink
+    return _recorded(tmp_path_factory.mktemp("fox"), True)
 
 
 def _chunks(path):
