@@ -206,3 +206,13 @@ def test_R1272_keyframes_reuse_unchanged_object_entries_and_equal_the_step_engin
         bad = ListSink()
         variant(s, options, bad).run()
         assert dump(bad) != dump(good), variant.__name__
+
+
+@pytest.mark.parametrize("old", OLD, ids=lambda p: p.stem)
+def test_R1269_the_regenerated_vector_is_equivalent_to_the_one_of_before(old):
+    """R1269: the committed vector trace, regenerated as /2, has the decoded events of the /1 file it replaced."""
+    new = Path(__file__).resolve().parent.parent / "vectors" / "run" / old.name
+    with open_trace(str(new)) as r:
+        assert r.format == "ostlab-trace/2"
+    assert new.stat().st_size * 3 < old.stat().st_size
+    assert diff_traces(str(old), str(new)).equivalent
