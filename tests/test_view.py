@@ -297,9 +297,13 @@ def test_R1251_streamed_breakpoints_equal_the_batch_ones(moves, start):
 def test_R1212_R1250_a_truncated_trace_is_shown_up_to_its_readable_end(runs, tmp_path):
     """R1212, R1250: a cut trace is viewed on its readable prefix; the steps after its last event (move
     phases alone) are reconstructed one by one, the same as asked singly."""
+    from ostlab.recording import record_run, request_from_trace
     from ostlab.traces import get_state_at
 
-    data = open(runs["mid"], "rb").read()
+    with open_trace(runs["mid"]) as reader:  # (an ostlab-trace/2 run this small is one chunk: re-record in small ones)
+        request = request_from_trace(reader)
+    record_run(request, str(tmp_path / "chunked.mcap"), chunk_size=4096)
+    data = open(tmp_path / "chunked.mcap", "rb").read()
     cut = tmp_path / "cut.mcap"
     for frac in (2, 3, 4, 6, 8):  # the first cut that loses the summary event
         cut.write_bytes(data[: len(data) // frac])
