@@ -374,8 +374,12 @@ def _fmt(entry) -> str:
 
 # -- cost balance (R1641-R1646) -----------------------------------------------------------------
 
-def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list[Violation]:
-    """R1641-R1646: every recorded decision follows the cost-balanced rules on its own replica."""
+def check_cost_balance(events: Iterable | TraceView, scenario: Scenario, complete: bool = True) -> list[Violation]:
+    """R1641-R1646: every recorded decision follows the cost-balanced rules on its own replica.
+
+    ``complete=False`` (TRACE.md R1225): the stream is a cut prefix: an agent's decisions after its last
+    schedule record (a coordination the cut interrupts) and the final spread of R1646 are not judged.
+    """
     view = TraceView.build(events)
     name = "cost-balance"
     out: list[Violation] = []
@@ -391,7 +395,10 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
         cost: dict[int, int] = {j: get_search_end(scenario, j) for j in range(scenario.agents)}
         scheduled: set[int] = set()
         bad = False
-        for episode in _episodes(view, a):
+        episodes = _episodes(view, a)
+        if not complete and episodes and not _is_closed(view, a):
+            episodes = episodes[:-1]  # R1225: the coordination the cut interrupts is not judged
+        for episode in episodes:
             if any(r["opt"] not in objs for _, r in episode):
                 out.append(Violation(name, "R1641", episode[0][0], (a,), "a decision names an unknown object", {}))
                 bad = True
@@ -407,8 +414,8 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
                     if j in cost:
                         cost[j], loc[j] = r["finish"], objs[r["opt"]].destination
                 scheduled.add(r["opt"])
-        # R1646: the final costs of the replica are balanced
-        if not bad:
+        # R1646: the final costs of the replica are balanced (R1225: known only at the end of the run)
+        if not bad and complete:
             spread = max(cost.values()) - min(cost.values())
             limit = compute_cost_spread_bound(scenario)
             if spread > limit:
@@ -418,6 +425,12 @@ def check_cost_balance(events: Iterable | TraceView, scenario: Scenario) -> list
                                      f"final costs spread {spread} > {limit}",
                                      {"costs": [cost[j] for j in sorted(cost)]}))
     return out
+
+
+def _is_closed(view: TraceView, agent: int) -> bool:
+    """R1225: whether the agent's last decision is followed by a schedule record (its coordination ended)."""
+    marks = [i for i, _, _ in view.schedules.get(agent, [])]
+    return bool(marks) and bool(view.decisions[agent]) and max(marks) > view.decisions[agent][-1][0]
 
 
 def _episodes(view: TraceView, agent: int) -> list[list[tuple[int, dict]]]:
@@ -640,4 +653,5 @@ def check_all(events: Iterable | TraceView, scenario: Scenario, properties: Iter
 
         raise InputError(f"unknown property {unknown[0]!r}; known: {', '.join(PROPERTIES)}", field="--property")
     return {n: (PROPERTIES[n](view, scenario, options=options, complete=complete) if n == "deadlock-freedom"
+                else PROPERTIES[n](view, scenario, complete=complete) if n == "cost-balance"
                 else PROPERTIES[n](view, scenario)) for n in names if complete or n not in END_PROPERTIES}

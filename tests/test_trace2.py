@@ -216,3 +216,39 @@ def test_R1269_the_regenerated_vector_is_equivalent_to_the_one_of_before(old):
         assert r.format == "ostlab-trace/2"
     assert new.stat().st_size * 3 < old.stat().st_size
     assert diff_traces(str(old), str(new)).equivalent
+
+
+def test_R1225_cost_balance_on_a_cut_trace_leaves_the_interrupted_coordination(tmp_path):
+    """R1225: a trace cut inside a coordination: cost-balance judges the prefix's whole coordinations only;
+    negative controls: judged as complete, the interrupted one gives false violations, and a wrong decision
+    of a whole coordination is still caught on the cut trace."""
+    from ostlab.properties import check_cost_balance
+    from ostlab.spec.scenario import parse_scenario
+
+    full = tmp_path / "full.mcap"
+    record_run(RunRequest(generate_scenario(10, 20, 0), RunOptions(), "fast"), str(full))
+    data = full.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    found = None
+    for k in range(40, 100):  # a cut whose prefix ends inside some agent's coordination
+        cut.write_bytes(data[:len(data) * k // 100])
+        with open_trace(str(cut)) as r:
+            if r.truncated_after is None or r.truncated_after < 0 or r.summary is not None:
+                continue
+            events = list(r.events())
+            scenario = parse_scenario(r.scenario_json)
+        if check_cost_balance(events, scenario):
+            found = events
+            break
+    assert found is not None, "no cut inside a coordination"
+    assert check_cost_balance(found, scenario, complete=False) == []
+    # a cut after the coordination ended: its decisions are judged; a wrong one is caught
+    with open_trace(str(full)) as r:
+        whole = list(r.events())
+    last_schedule = max(s for t, s, _ in whole if t == "schedule")
+    prefix = [e for e in whole if e[1] <= last_schedule + 1]
+    assert check_cost_balance(prefix, scenario, complete=False) == []
+    first = next(i for i, (t, _, _) in enumerate(prefix) if t == "decision")
+    t, s, rec = prefix[first]
+    prefix[first] = (t, s, dict(rec, opt=9999))
+    assert any(v.rule == "R1641" for v in check_cost_balance(prefix, scenario, complete=False))
