@@ -264,7 +264,7 @@ def diff_cmd(a, b, ignore_topics, ignore_fields, context, as_json):
 
 @click.group("export")
 def export_group():
-    """Write a trace in a form other tools show (R1270)."""
+    """Write a trace in a form other tools show: `export foxglove` adds the pictures Foxglove plays (R1270)."""
 
 
 @export_group.command("foxglove")
