@@ -259,7 +259,7 @@ def test_R1205_run_configuration_has_exactly_the_fields_the_text_names(tmp_path)
         cfg = reader.run_config
     assert set(cfg) == {"format", "scenario", "protocol", "options", "engine", "seed", "spec_version",
                         "ostlab_version"}
-    assert cfg["format"] == "ostlab-trace/1" and cfg["scenario"] == "scenario.json" and cfg["seed"] == 4
+    assert cfg["format"] == "ostlab-trace/2" and cfg["scenario"] == "scenario.json" and cfg["seed"] == 4
     assert cfg["options"] == {"protocol": "hcp", "keyframe_interval": 100, "budget": None,
                               "options": {"deadlock": "timeout", "timeout": 40}}
     assert cfg["spec_version"] == SPEC_VERSION and isinstance(cfg["ostlab_version"], str)

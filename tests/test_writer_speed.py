@@ -101,8 +101,9 @@ def runs():
 
 
 def _write(path, request, events) -> bytes:
+    """The run with its pictures (R1270), which the deriver of R1222-R1224 makes."""
     with TraceWriter(str(path), run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
-                     keyframe_interval=request.options.keyframe_interval) as w:
+                     keyframe_interval=request.options.keyframe_interval, foxglove=True) as w:
         for e in events:
             w.emit(*e)
     return path.read_bytes()
