@@ -1,7 +1,7 @@
 """ostlab.traces: record runs to MCAP, replay, diff and view them (imports spec only).
 
-The format is ``ostlab-trace/1`` (``spec/TRACE.md``, rules R1201-R1299). The names below load on
-first use (R1950), so a command that only writes a trace does not load the reader or the differ.
+The format is ``ostlab-trace/2`` (``spec/TRACE.md``, rules R1201-R1299; ``/1`` traces are read too).
+The names below load on first use (R1950), so a command that only writes a trace does not load the reader or the differ.
 """
 
 from __future__ import annotations

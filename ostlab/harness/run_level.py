@@ -1,4 +1,4 @@
-"""The run level: a scenario in, an ``ostlab-trace/1`` trace out (CONFORMANCE.md R1813-R1817).
+"""The run level: a scenario in, an ``ostlab-trace/2`` trace out (``/1`` accepted) (CONFORMANCE.md R1813-R1817).
 
 The verdict follows TLA+ trace validation: ``exact`` when the trace is equivalent to the
 reference trace (``ostlab diff``), else ``valid`` when every recorded transition is one the spec's
