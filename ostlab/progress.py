@@ -1,8 +1,9 @@
-"""Progress on standard error for long work (SPEC.md R2215): tqdm bars that never touch results.
+"""Progress on standard error for long work (SPEC.md R2215, R2280): tqdm bars that never touch results.
 
-A bar is shown when ``--progress`` is given, or by default when standard error is a terminal;
-``--no-progress`` hides it. It writes to standard error only, so standard output and every file
-a command writes are byte-identical with and without it (R004).
+A bar is shown when ``--progress`` is given and hidden with ``--no-progress``; without either,
+``OSTLAB_PROGRESS=1`` or ``0`` decides, else a bar is shown when standard error is a terminal.
+It writes to standard error only, so standard output and every file a command writes are
+byte-identical with and without it (R004). Every bar of ostlab is made here (R2280).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import os
 import sys
 from typing import Any, Callable, Iterator
 
-__all__ = ["is_progress_shown", "make_bar", "get_run_progress", "StepWatcher"]
+__all__ = ["is_progress_shown", "make_bar", "progress_option", "get_run_progress", "StepWatcher"]
 
 
 def is_progress_shown(progress: bool | None) -> bool:
@@ -28,12 +29,22 @@ def is_progress_shown(progress: bool | None) -> bool:
         return False
 
 
-def make_bar(total: int | None, desc: str, unit: str, progress: bool | None = None) -> Any:
-    """A tqdm bar on standard error (disabled unless :func:`is_progress_shown`)."""
+def make_bar(total: int | None, desc: str, unit: str, progress: bool | None = None, *, initial: int = 0,
+             leave: bool = False) -> Any:
+    """R2215, R2280: a tqdm bar on standard error, disabled unless :func:`is_progress_shown`."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False, dynamic_ncols=True,
-                disable=not is_progress_shown(progress), mininterval=0.5)
+    return tqdm(total=total, initial=initial, desc=desc, unit=unit, file=sys.stderr, leave=leave,
+                dynamic_ncols=True, disable=not is_progress_shown(progress), mininterval=0.5)
+
+
+def progress_option(what: str) -> Callable[[Any], Any]:
+    """R2215, R2280: the ``--progress/--no-progress`` option of a command, its help naming what is counted."""
+    import click
+
+    return click.option("--progress/--no-progress", default=None,
+                        help=f"Progress bar on stderr ({what}; default: OSTLAB_PROGRESS=1/0, else when stderr "
+                             "is a terminal).")
 
 
 class StepWatcher:

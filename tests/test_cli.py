@@ -57,7 +57,7 @@ def test_R712_schedule_command(cli, tmp_path):
     p.write_text(json.dumps({
         "objects": [{"id": 0, "location": [5, 0], "destination": [9, 0], "agents_needed": 2}],
         "agents": [{"id": 0, "location": [0, 0], "cost": 0}, {"id": 1, "location": [6, 0], "cost": 0}]}))
-    r = cli("schedule", str(p))
+    r = cli("schedule", str(p), "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout) == {"schedule": [{"object": 0, "agents": [0, 1], "start": 5, "finish": 9}],
                                     "makespan": 9}

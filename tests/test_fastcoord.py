@@ -131,6 +131,6 @@ def test_schedule_command_uses_fast_algorithm_R1506(cli, tmp_path):
     p = Problem.build(objs, p.agents)
     f = tmp_path / "p.json"
     f.write_text(json.dumps(problem_to_json(p)))
-    r = cli("schedule", str(f))
+    r = cli("schedule", str(f), "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout) == schedule_to_json(compute_schedule(p))

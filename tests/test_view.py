@@ -17,7 +17,7 @@ from ostlab.cli import cli
 from ostlab.traces import open_trace
 from ostlab.traces.render import get_gif_steps, get_legend_handles, get_picture_format
 from ostlab.traces.state import iter_states
-from ostlab.traces.view import (MAX_TEXT, build_view_data, compute_breakpoints, compute_differing_events,
+from ostlab.traces.view import (build_view_data, compute_breakpoints, compute_differing_events,
                                 compute_gantt_bars, compute_view_page, get_position_at, get_world_at)
 
 
@@ -90,7 +90,10 @@ def test_R1252_log_rows_are_every_event_in_order(runs):
     assert len(data["events"]) == len(events)
     for row, (topic, step, rec) in zip(data["events"], events):
         assert row[0] == step and data["channels"][row[1]] == topic
-        assert len(row[3]) <= MAX_TEXT
+        if topic == "keyframe":  # the counts only (the whole state is replay --at's)
+            assert row[3] == {"agents": len(rec["agents"]), "objects": len(rec["objects"])}
+        else:  # the record itself, without its step: the JSON a click away is the trace's
+            assert row[3] == {k: v for k, v in rec.items() if k != "step"}
         if isinstance(rec, dict) and isinstance(rec.get("agent"), int):
             assert row[2] == rec["agent"]
 
@@ -149,7 +152,7 @@ def test_R2306_the_page_is_self_contained_and_deterministic(runs):
     assert "default-src 'none'" in page  # the page may not fetch anything, even by mistake
     data = json.loads(re.search(r'<script type="application/json" id="ostlab-data">(.*?)</script>', page,
                                 re.S).group(1))
-    assert data["format"] == "ostlab-view/1" and len(data["traces"]) == 1
+    assert data["format"] == "ostlab-view/2" and len(data["traces"]) == 1
     from ostlab.traces.foxglove import OBJECT_COLORS, STATE_COLORS
 
     assert data["style"]["states"] == {k: list(v) for k, v in STATE_COLORS.items()}

@@ -158,7 +158,8 @@ class DiffReport:
         """R1220: the machine-readable report (``ostlab diff --json``)."""
         return {"format": DIFF_FORMAT, "a": self.a_path, "b": self.b_path, "equivalent": self.equivalent,
                 "first_divergence": self.first.to_json() if self.first else None,
-                "channels": self.channels, "truncated": self.truncated,
+                "channels": {t: {"a": c["a"], "b": c["b"], "differ": c["differ"]} for t, c in self.channels.items()},
+                "truncated": self.truncated,
                 "compared_through_step": self.compared_through_step,
                 "ignored": {"channels": self.ignored_channels, "fields": self.ignored_fields},
                 "differing_events": sum(c["differ"] for c in self.channels.values())}
@@ -193,9 +194,15 @@ class DiffReport:
                 out.extend(line(e) for e in d.context)
             out.append("  A: " + (line(d.a_event).strip() if d.a_event else f"(no event here: A has none left in step {d.step})"))
             out.append("  B: " + (line(d.b_event).strip() if d.b_event else f"(no event here: B has none left in step {d.step})"))
-        out.append("  channel              events A   events B   differ")
+        # R2281: columns named for what they count, and a legend saying how events are paired
+        out.append(f"  {'channel':<18} {'events A':>9} {'events B':>9} {'same':>9} {'changed':>8} {'only A':>7} "
+                   f"{'only B':>7}")
         for ch, c in self.channels.items():
-            out.append(f"  {ch:<18} {c['a']:>10} {c['b']:>10} {c['differ']:>8}")
+            same = c["a"] - c["changed"] - c["a_only"]
+            out.append(f"  {ch:<18} {c['a']:>9} {c['b']:>9} {same:>9} {c['changed']:>8} {c['a_only']:>7} "
+                       f"{c['b_only']:>7}")
+        out.append("  (in each step, the k-th event of a channel in A is paired with the k-th in B: same or changed;")
+        out.append("   only A / only B: the events of a step beyond the other trace's number of them there)")
         if self.ignored_channels or self.ignored_fields:
             out.append(f"  ignored: channels {', '.join(self.ignored_channels) or '-'}; fields "
                        f"{', '.join(self.ignored_fields) or '-'}")
@@ -277,7 +284,7 @@ def diff_traces(a_path: str, b_path: str, *, ignore_topics=(), ignore_fields=(),
         ta, tb = ra.truncated_after, rb.truncated_after
         limits = [t for t in (ta, tb) if t is not None]
         limit = min(limits) if limits else None
-        counts = {t: {"a": 0, "b": 0, "differ": 0} for t in topics}
+        counts = {t: {"a": 0, "b": 0, "differ": 0, "changed": 0, "a_only": 0, "b_only": 0} for t in topics}
         window: deque = deque(maxlen=context or None)
         first: Divergence | None = None
         index = 0
@@ -341,4 +348,8 @@ def _count(counts: dict, ea: list, eb: list) -> None:
         c = counts[t]
         c["a"] += len(la)
         c["b"] += len(lb)
-        c["differ"] += sum(1 for x, y in zip(la, lb) if not _is_same(x, y)) + abs(len(la) - len(lb))
+        changed = sum(1 for x, y in zip(la, lb) if not _is_same(x, y))
+        c["changed"] += changed
+        c["a_only"] += max(0, len(la) - len(lb))
+        c["b_only"] += max(0, len(lb) - len(la))
+        c["differ"] += changed + abs(len(la) - len(lb))

@@ -33,14 +33,12 @@ from ..spec.scenario import parse_scenario
 from .reader import TraceReader
 from .state import AGENT_FIELDS, iter_states
 
-__all__ = ["VIEW_FORMAT", "MAX_TEXT", "GANTT_KINDS", "build_view_data", "compute_breakpoints",
+__all__ = ["VIEW_FORMAT", "GANTT_KINDS", "build_view_data", "build_gantt_data", "get_log_record", "compute_breakpoints",
            "get_position_at", "get_world_at", "compute_gantt_bars", "compute_differing_events", "get_last_step",
            "compute_view_page", "get_template", "KIND_COLORS"]
 
 #: R1250: the format tag of the embedded data.
-VIEW_FORMAT = "ostlab-view/1"
-#: R1252 (Choice): the longest text of one log row; longer records are cut and end in "...".
-MAX_TEXT = 240
+VIEW_FORMAT = "ostlab-view/2"
 #: R1256: the kinds of schedule-chart bars, by the motion state (or crash) that makes them.
 GANTT_KINDS = ("search", "travel", "wait", "carry", "return", "down")
 _MOTION_KIND = {"SWEEPING": "search", "HELPING": "travel", "WAITING": "wait", "MOVING": "carry",
@@ -68,7 +66,12 @@ def compute_breakpoints(positions: list[tuple[int, int]], start: int = 0) -> lis
 
 
 class _Breakpoints:
-    """R1251: :func:`compute_breakpoints` streamed, one position at a time (bounded memory)."""
+    """R1251: :func:`compute_breakpoints` streamed, one position at a time (bounded memory).
+
+    A position may be given for some steps only: the steps skipped between two given ones are
+    taken to hold the earlier position (the caller knows the thing stood still), and
+    :meth:`finish` holds the last position through the last step.
+    """
 
     __slots__ = ("points", "last", "v", "step")
 
@@ -79,6 +82,12 @@ class _Breakpoints:
         self.step = -1
 
     def add(self, step: int, pos) -> None:
+        if self.last is not None and step > self.step + 1:  # still from self.step through step - 1
+            self._push(self.step + 1, self.last)
+            self.step = step - 1
+        self._push(step, pos)
+
+    def _push(self, step: int, pos) -> None:
         x, y = pos
         if self.last is None:
             self.points.append([step, x, y])
@@ -89,7 +98,9 @@ class _Breakpoints:
             self.v = v
         self.last, self.step = (x, y), step
 
-    def finish(self) -> list[list[int]]:
+    def finish(self, last: int | None = None) -> list[list[int]]:
+        if last is not None and self.last is not None and last > self.step:
+            self.add(last, self.last)
         if self.last is not None and self.points[-1][0] != self.step:
             self.points.append([self.step, self.last[0], self.last[1]])
         return self.points
@@ -159,13 +170,11 @@ def _agent_of(rec: Any) -> int:
     return -1
 
 
-def _text(topic: str, rec: Any) -> str:
-    """R1252: a log row's text: the record's canonical JSON without ``step``, cut at MAX_TEXT."""
+def get_log_record(topic: str, rec: Any) -> Any:
+    """R1252: the record a log row holds: the event's record without ``step``; a keyframe's counts."""
     if topic == TOPIC_KEYFRAME:
-        return f"keyframe: {len(rec['agents'])} agents, {len(rec['objects'])} objects"
-    body = {k: v for k, v in rec.items() if k != "step"} if isinstance(rec, dict) else rec
-    text = json.dumps(body, sort_keys=True, separators=(",", ":"))
-    return text if len(text) <= MAX_TEXT else text[:MAX_TEXT - 3] + "..."
+        return {"agents": len(rec.get("agents") or ()), "objects": len(rec.get("objects") or ())}
+    return {k: v for k, v in rec.items() if k != "step"} if isinstance(rec, dict) else rec
 
 
 def compute_gantt_bars(tracks: list[dict], last: int, motions: list[str]) -> list[list]:
@@ -194,10 +203,19 @@ def compute_gantt_bars(tracks: list[dict], last: int, motions: list[str]) -> lis
     return bars
 
 
-def _index(table: list, value) -> int:
-    if value not in table:
-        table.append(value)
-    return table.index(value)
+class _Table(list):
+    """R1251: a table of names (global states, module states); a name's index is its first appearance."""
+
+    def __init__(self):
+        super().__init__()
+        self._index: dict = {}
+
+    def index_of(self, value) -> int:
+        i = self._index.get(value)
+        if i is None:
+            i = self._index[value] = len(self)
+            self.append(value)
+        return i
 
 
 def _get_global_states(protocol, seen: list[str]) -> list[str]:
@@ -209,66 +227,144 @@ def _get_global_states(protocol, seen: list[str]) -> list[str]:
     return names + [s for s in seen if s not in names]
 
 
-def build_view_data(reader: TraceReader, *, progress=None) -> dict:
-    """R1250-R1256: the viewer's data for one trace (reconstructed once, encoded by change points)."""
-    scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
-    last = get_last_step(reader)
-    states: list[str] = []
-    modules: list[str] = []
-    agent_pos: dict[int, list] = {}
-    agent_rows: dict[int, list] = {}
-    object_pos: dict[int, list] = {}
-    object_rows: dict[int, list] = {}
-    for state in iter_states(reader, list(range(0, last + 1)), raw=True):
+class _Tracks:
+    """R1251: the change rows of every agent (and, when asked, breakpoints and object rows), fed the
+    reconstructed state at ascending steps.
+
+    Agents are looked at in every state given.  An object is looked at only where it can have
+    changed (R1215): in a state that is a new keyframe's, and at the steps after one where it was
+    carried or had an ``object`` event; between, it stands still with its status (``_Breakpoints``
+    holds its position over the steps skipped).
+    """
+
+    def __init__(self, *, positions: bool, object_steps: dict[int, list[int]] | None):
+        self.positions = positions
+        self.object_steps = object_steps  # step -> ids of the objects with an event then; None: no objects
+        self.states, self.modules = _Table(), _Table()
+        self.agent_pos: dict[int, _Breakpoints] = {}
+        self.agent_rows: dict[int, list] = {}
+        self.agent_key: dict[int, tuple] = {}
+        self.object_pos: dict[int, _Breakpoints] = {}
+        self.object_rows: dict[int, list] = {}
+        self.carried: set[int] = set()
+        self.objects_list = None
+        self.objects_index: dict = {}
+
+    def add(self, state: dict) -> None:
         k = state["step"]
-        down = {a["id"] for a in state["agents"] if a.get("_down")}
+        states, modules = self.states, self.modules
         for a in state["agents"]:
-            agent_pos.setdefault(a["id"], _Breakpoints()).add(k, a["position"])
+            aid = a["id"]
+            if self.positions:
+                bp = self.agent_pos.get(aid)
+                if bp is None:
+                    bp = self.agent_pos[aid] = _Breakpoints()
+                bp.add(k, a["position"])
             m = a["modules"]
-            row = [k, _index(states, a["state"]), _index(modules, m["search"]), _index(modules, m["comm"]),
-                   _index(modules, m["motion"]), a.get("target"), a.get("task_index", -1),
-                   a.get("waypoint", -1), 1 if a["id"] in down else 0]
-            rows = agent_rows.setdefault(a["id"], [])
-            if not rows or rows[-1][1:] != row[1:]:
-                rows.append(row)
-        for o in state["objects"]:
-            object_pos.setdefault(o["id"], _Breakpoints()).add(k, o["position"])
-            rows = object_rows.setdefault(o["id"], [])
+            key = (a["state"], m["search"], m["comm"], m["motion"], a.get("target"), a.get("task_index", -1),
+                   a.get("waypoint", -1), 1 if a.get("_down") else 0)
+            if self.agent_key.get(aid) != key:
+                self.agent_key[aid] = key
+                self.agent_rows.setdefault(aid, []).append(
+                    [k, states.index_of(key[0]), modules.index_of(key[1]), modules.index_of(key[2]),
+                     modules.index_of(key[3]), key[4], key[5], key[6], key[7]])
+        if self.object_steps is not None:
+            self._add_objects(state, k)
+
+    def _add_objects(self, state: dict, k: int) -> None:
+        objs = state["objects"]
+        if objs is not self.objects_list:  # a keyframe (or the first state): every object
+            self.objects_list = objs
+            self.objects_index = {o["id"]: o for o in objs}
+            look = objs
+        else:
+            index = self.objects_index
+            ids = set(self.carried)
+            ids.update(self.object_steps.get(k - 1, ()))
+            look = [index[i] for i in sorted(ids) if i in index]
+        carried = self.carried
+        for o in look:
+            oid = o["id"]
+            bp = self.object_pos.get(oid)
+            if bp is None:
+                bp = self.object_pos[oid] = _Breakpoints()
+            bp.add(k, o["position"])
+            rows = self.object_rows.setdefault(oid, [])
             if not rows or rows[-1][1] != o["status"]:
                 rows.append([k, o["status"]])
-        if progress is not None:
-            progress(1)
-    agent_ids = sorted(agent_pos)
+            if o["status"] == "carried":
+                carried.add(oid)
+            else:
+                carried.discard(oid)
+
+    def get_agents(self, last: int) -> list[dict]:
+        if self.positions:
+            return [{"id": i, "points": self.agent_pos[i].finish(last), "rows": self.agent_rows[i]}
+                    for i in sorted(self.agent_rows)]
+        return [{"id": i, "rows": self.agent_rows[i]} for i in sorted(self.agent_rows)]
+
+    def get_objects(self, last: int) -> list[dict]:
+        return [{"id": i, "points": self.object_pos[i].finish(last), "rows": self.object_rows[i]}
+                for i in sorted(self.object_pos)]
+
+
+def _get_agent_fields(reader: TraceReader) -> list[str]:
+    """R1251: the agent fields the trace's keyframes have (besides id, position, state, modules)."""
     fields = [f for f in AGENT_FIELDS if f not in ("id", "position", "state", "modules")]
     first = next(reader.events((TOPIC_KEYFRAME,)), None)
     present = set(first[2]["agents"][0]) if first and first[2]["agents"] else set(AGENT_FIELDS)
-    agents = [{"id": i, "points": agent_pos[i].finish(), "rows": agent_rows[i]} for i in agent_ids]
-    objects = [{"id": i, "points": object_pos[i].finish(), "rows": object_rows[i]}
-               for i in sorted(object_pos)]
-    channels = [t for t in TOPICS]
+    return [f for f in fields if f in present]
+
+
+def _get_planned(schedules: dict[int, dict]) -> dict[str, list]:
+    """R1256: per agent, the tasks ``[object, start, finish]`` of its last adopted schedule that include it."""
+    return {str(a): [[x["object"], x["start"], x["finish"]] for x in rec["schedule"] if a in x["agents"]]
+            for a, rec in sorted(schedules.items())}
+
+
+def build_view_data(reader: TraceReader, *, progress=None, with_raw: bool = False) -> dict:
+    """R1250-R1256: the viewer's data for one trace (reconstructed once, encoded by change points).
+
+    ``progress(n)`` is told of every step reconstructed; ``with_raw`` keeps each event's canonical
+    JSON under ``_raw`` (to compare two traces, R1258; never embedded).
+    """
+    scenario = parse_scenario(reader.scenario_json, source=f"{reader.path}: scenario.json")
+    last = get_last_step(reader)
+    channels = list(TOPICS)
+    channel_index = {t: i for i, t in enumerate(channels)}
     events: list[list] = []
-    raw: list[str] = []  # full records, for comparing two traces (not embedded)
+    raw: list[str] = []
     messages: dict[int, list] = {}
     delivered_over_time: list[list[int]] = []
-    schedules: dict[int, list] = {}
+    schedules: dict[int, dict] = {}
+    object_steps: dict[int, list[int]] = {}
     summary = None
     count = 0
     for topic, step, rec in reader.events():
         if topic == TOPIC_SUMMARY:
             summary = rec
-        events.append([step, channels.index(topic), _agent_of(rec), _text(topic, rec)])
-        raw.append(json.dumps(rec, sort_keys=True, separators=(",", ":")))
+        events.append([step, channel_index[topic], _agent_of(rec), get_log_record(topic, rec)])
+        if with_raw:
+            raw.append(json.dumps(rec, sort_keys=True, separators=(",", ":")))
         if topic == "message_sent":
             messages[rec["id"]] = [step, rec["from"], list(rec["to"]), rec.get("kind"), rec.get("deliver_at"), {}]
         elif topic == "message_delivered" and rec.get("id") in messages:
             messages[rec["id"]][5].setdefault(rec["to"], step)
-        elif topic == "object" and rec.get("event") == "delivered":
-            count += 1
-            delivered_over_time.append([step, count])
+        elif topic == "object":
+            object_steps.setdefault(step, []).append(rec["object"])
+            if rec.get("event") == "delivered":
+                count += 1
+                delivered_over_time.append([step, count])
         elif topic == "schedule":
-            schedules[rec["agent"]] = [[x["object"], x["start"], x["finish"]] for x in rec["schedule"]
-                                       if rec["agent"] in x["agents"]]
-    kinds: list[str] = []
+            schedules[rec["agent"]] = rec
+    tracks = _Tracks(positions=True, object_steps=object_steps)
+    for state in iter_states(reader, list(range(0, last + 1)), raw=True):
+        tracks.add(state)
+        if progress is not None:
+            progress(1)
+    agents = tracks.get_agents(last)
+    objects = tracks.get_objects(last)
+    kinds = _Table()
     flights = []
     for mid, (sent, src, to, kind, deliver_at, got) in sorted(messages.items()):
         for r in to:
@@ -277,12 +373,11 @@ def build_view_data(reader: TraceReader, *, progress=None) -> dict:
                 end = deliver_at if isinstance(deliver_at, int) else sent + 1
             end = min(end, last)
             if end > sent:
-                flights.append([sent + 1, end, src, r, _index(kinds, kind)])
+                flights.append([sent + 1, end, src, r, kinds.index_of(kind)])
     flights.sort()
-    tracks = agents
-    bars = compute_gantt_bars(tracks, last, modules)
+    modules = list(tracks.modules)
     cfg = reader.run_config
-    return {
+    data = {
         "format": VIEW_FORMAT,
         "name": str(reader.path).replace("\\", "/").rsplit("/", 1)[-1],
         "protocol": cfg.get("protocol"), "engine": cfg.get("engine"), "seed": cfg.get("seed"),
@@ -292,14 +387,50 @@ def build_view_data(reader: TraceReader, *, progress=None) -> dict:
         "base": list(scenario.base),
         "scenario_objects": [[o.id, o.location[0], o.location[1], o.destination[0], o.destination[1],
                               o.agents_needed] for o in scenario.objects],
-        "states": states, "modules": modules, "global_states": _get_global_states(cfg.get("protocol"), states), "agent_fields": [f for f in fields if f in present],
+        "states": list(tracks.states), "modules": modules,
+        "global_states": _get_global_states(cfg.get("protocol"), list(tracks.states)),
+        "agent_fields": _get_agent_fields(reader),
         "agents": agents, "objects": objects,
-        "channels": channels, "events": events, "message_kinds": kinds, "flights": flights,
-        "gantt_kinds": list(GANTT_KINDS), "bars": bars,
-        "planned": {str(a): s for a, s in sorted(schedules.items())},
+        "channels": channels, "events": events, "message_kinds": list(kinds), "flights": flights,
+        "gantt_kinds": list(GANTT_KINDS), "bars": compute_gantt_bars(agents, last, modules),
+        "planned": _get_planned(schedules),
         "delivered": delivered_over_time, "summary": summary,
-        "_raw": raw,
     }
+    if with_raw:
+        data["_raw"] = raw
+    return data
+
+
+def build_gantt_data(reader: TraceReader, *, progress=None) -> dict:
+    """R1256, R2312: only what the schedule chart needs: the agents' bars, their adopted tasks, the summary.
+
+    An agent's motion state, target and crash change only through a step's events or a keyframe
+    (R1215), so its state is read only at step 0, at each step with events and at the step after
+    one; positions and objects are not encoded at all.
+    """
+    last = get_last_step(reader)
+    steps = {0, last}
+    schedules: dict[int, dict] = {}
+    summary = None
+    for topic, step, rec in reader.events():
+        if topic == TOPIC_SUMMARY:
+            summary = rec
+            continue
+        steps.add(step)
+        steps.add(step + 1)
+        if topic == "schedule":
+            schedules[rec["agent"]] = rec
+    tracks = _Tracks(positions=False, object_steps=None)
+    for state in iter_states(reader, sorted(s for s in steps if 0 <= s <= last), raw=True):
+        tracks.add(state)
+        if progress is not None:
+            progress(1)
+    agents = tracks.get_agents(last)
+    modules = list(tracks.modules)
+    cfg = reader.run_config
+    return {"protocol": cfg.get("protocol"), "last": last, "agents": agents, "gantt_kinds": list(GANTT_KINDS),
+            "bars": compute_gantt_bars(agents, last, modules), "planned": _get_planned(schedules),
+            "summary": summary}
 
 
 def compute_differing_events(a: dict, b: dict) -> tuple[list[int], list[int]]:
@@ -353,7 +484,7 @@ def compute_view_page(a_path: str, b_path: str | None = None, *, progress=None) 
     panes = []
     for path in [a_path] + ([b_path] if b_path is not None else []):
         with open_trace(path) as reader:
-            panes.append(build_view_data(reader, progress=progress))
+            panes.append(build_view_data(reader, progress=progress, with_raw=b_path is not None))
     data: dict = {"format": VIEW_FORMAT, "generator": "ostlab view, " + VIEW_FORMAT,
                   "style": {"states": {k: list(v) for k, v in STATE_COLORS.items()},
                             "objects": {k: list(v) for k, v in OBJECT_COLORS.items()},
@@ -372,7 +503,7 @@ def compute_view_page(a_path: str, b_path: str | None = None, *, progress=None) 
                                   "field": d.field, "rows": rows}
         data["differing"] = list(compute_differing_events(panes[0], panes[1]))
     for pane in panes:
-        pane.pop("_raw")
+        pane.pop("_raw", None)
     data["traces"] = panes
     text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     # inside <script>, "</" could end the element: JSON allows "<\/" for "</"

@@ -71,7 +71,7 @@ def time_command(problem: Problem) -> tuple[float, float]:
             json.dump(problem_to_json(problem), fh)
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "ostlab", "schedule", path], check=True, capture_output=True)
+        subprocess.run([sys.executable, "-m", "ostlab", "schedule", path, "--json"], check=True, capture_output=True)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -120,4 +120,4 @@ def main(argv: list[str]) -> None:
         b, c = fit_exponents(rows, column)
         print(f"fitted growth ({column}): time ~ M^{b:.2f} N^{c:.2f}")
     print("paper's statement: O(M N^2); the spec's reference compute_schedule is O(M^2 N) here")
-    print("command_s: `python -m ostlab schedule FILE` in a fresh process (start-up, parsing, output included)")
+    print("command_s: `python -m ostlab schedule FILE --json` in a fresh process (start-up, parsing, output included)")

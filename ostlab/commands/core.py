@@ -18,20 +18,70 @@ from ..spec.options import parse_protocol_options
 from ..spec.scenario import dump_scenario, generate_scenario
 from ..spec.world import Area
 
-__all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
+__all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary", "get_verdict_line", "format_faults"]
 
 
 #: R1952: the engines of ``--engine`` (``runner.ENGINES``'s keys, named here so the CLI starts without them)
 ENGINE_NAMES = ("fast", "step")
 
 
+def _ids(ids, most: int = 5) -> str:
+    """R2282: a list of ids, the first ``most`` of them and how many more."""
+    ids = list(ids or [])
+    head = ", ".join(str(i) for i in ids[:most])
+    return head + (f" (+{len(ids) - most} more)" if len(ids) > most else "") if ids else "-"
+
+
+def get_verdict_line(summary: dict) -> str:
+    """R2282: the verdict on one line: for a run that did not finish, after how many steps and why.
+
+    >>> get_verdict_line({"verdict": "deadlock", "steps": 40, "detail": {"waiting": [{"agent": 0}, {"agent": 2}],
+    ...                   "crashed": [1]}})
+    'deadlock after 40 steps: no message in flight and no agent can act; waiting: agents 0, 2; crashed: 1'
+    """
+    verdict = summary.get("verdict")
+    if verdict == "finished":
+        return "finished"
+    d = summary.get("detail") or {}
+    steps = summary.get("steps")
+    head = f"{verdict if verdict is not None else '-'} after {steps if steps is not None else '-'} steps"
+    parts = []
+    if verdict == "deadlock":
+        waiting = [w.get("agent") for w in d.get("waiting") or () if isinstance(w, dict)]
+        parts.append("no message in flight and no agent can act; waiting: agents " + _ids(waiting))
+        if d.get("cycle"):
+            parts.append("wait-for cycle " + " -> ".join(str(a) for a in list(d["cycle"]) + list(d["cycle"])[:1]))
+    elif verdict == "stranded":
+        parts.append(f"every agent is done but {len(d.get('undelivered') or ())} object(s) were never delivered: "
+                     + _ids(d.get("undelivered")))
+    elif verdict == "did_not_terminate":
+        stuck = [w.get("agent") for w in d.get("stuck") or () if isinstance(w, dict)]
+        parts.append(f"the step budget {summary.get('budget', '-')} ran out; unfinished: agents " + _ids(stuck))
+    for key, name in (("crashed", "crashed"), ("dropped", "dropped objects"), ("missed", "missed objects")):
+        if d.get(key):
+            parts.append(f"{name}: {_ids(d[key])}")
+    return head + (": " + "; ".join(parts) if parts else "")
+
+
+def format_faults(faults: dict) -> str:
+    """R2282: the faults record (R2017) as one readable line: the kinds injected, the crashed agents, the layers'."""
+    injected = faults.get("injected") or {}
+    parts = ["injected " + (", ".join(f"{k} {v}" for k, v in sorted(injected.items()) if v) or "none")]
+    if faults.get("crashed"):
+        parts.append("crashed agents " + _ids(faults["crashed"]))
+    for layer in ("reliable", "recovery"):
+        if isinstance(faults.get(layer), dict):
+            parts.append(layer + " " + ", ".join(f"{k} {v}" for k, v in sorted(faults[layer].items())))
+    return "; ".join(parts)
+
+
 def format_summary(summary: dict, title: str) -> str:
-    """The readable form of a run summary."""
+    """R2282: the readable form of a run summary (``--json`` prints the whole record, detail included)."""
     lines = [title]
     add = lines.append
-    add(f"  verdict       {summary['verdict']}")
+    add(f"  verdict       {get_verdict_line(summary)}")
     ms = summary.get("makespan")
-    add(f"  makespan      {ms if ms is not None else '-'} steps")
+    add(f"  makespan      {ms} steps" if ms is not None else "  makespan      - (the run did not finish)")
     if summary.get("search_time") is not None:
         add(f"  search time   {summary['search_time']} steps")
     if summary.get("coordination_start") is not None:
@@ -45,9 +95,7 @@ def format_summary(summary: dict, title: str) -> str:
         objs = " ".join(str(o) for o in a.get("objects", [])) or "-"
         add(f"  {a['id']:>5} {cost:>6}  {a['state']:<10} {objs}")
     if summary.get("faults"):
-        add(f"  faults        {dump_json(summary['faults'])[:400]}")
-    if summary.get("detail"):
-        add(f"  detail        {dump_json(summary['detail'])[:400]}")
+        add(f"  faults        {format_faults(summary['faults'])}")
     return "\n".join(lines)
 
 

@@ -8,6 +8,7 @@ import time
 
 import click
 
+from ..progress import progress_option
 from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "experiment_group", "parse_int_list", "parse_options"]
@@ -110,9 +111,9 @@ def experiment_group():
 @click.option("--store", default=None, type=click.Path(file_okay=False),
               help="The per-task result cache (default OUT/tasks); share one between report folders.")
 @click.option("--force", is_flag=True, help="Overwrite report files ostlab did not write.")
-@click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
+@progress_option("tasks done")
 def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, options, formats, store, force,
-              no_progress):
+              progress):
     """Section 5 of the paper: Fig. 5, Table 1, Fig. 6, the claims, and optimality gaps.
 
     With --agents, --objects, --sets or --methods the run is a cell run (R1974): only those tasks are
@@ -146,14 +147,14 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
     if ag or ob or meths:
         design = dataclasses.replace(design, agents=ag or design.agents, objects=ob or design.objects,
                                      methods=meths, gap_instances=0)
-        report, lines = run_cells(out_dir, design, jobs=jobs, scheduler=scheduler, progress=not no_progress,
+        report, lines = run_cells(out_dir, design, jobs=jobs, scheduler=scheduler, progress=progress,
                                   store=store)
         for line in lines:
             click.echo(line)
         click.echo(f"(wall time {time.perf_counter() - t0:.1f} s; not part of the results)", err=True)
         _fail(report, out_dir)
         return
-    report, analysis = run_paper_experiment(out_dir, jobs=jobs, scheduler=scheduler, progress=not no_progress,
+    report, analysis = run_paper_experiment(out_dir, jobs=jobs, scheduler=scheduler, progress=progress,
                                             design=design, force=force, formats=fmts, store=store)
     elapsed = time.perf_counter() - t0
     click.echo(f"{os.path.join(out_dir, 'REPORT.md')}: {len(report.results)} tasks, {report.computed} computed, "
@@ -177,8 +178,8 @@ def paper_cmd(quick, out_dir, jobs, scheduler, agents, objects, sets, methods, o
 @click.option("--store", default=None, type=click.Path(file_okay=False),
               help="The per-task result cache (default OUT/tasks; the paper's cache serves the baseline).")
 @click.option("--force", is_flag=True, help="Overwrite report files ostlab did not write.")
-@click.option("--no-progress", is_flag=True, help="No progress bar on standard error.")
-def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, store, force, no_progress):
+@progress_option("tasks done")
+def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, store, force, progress):
     """Vary each choice the paper leaves open, one at a time; report which claims survive (R1982-R1986)."""
     from ..experiments.sensitivity import run_sensitivity
 
@@ -188,7 +189,7 @@ def sensitivity_cmd(quick, out_dir, sets, no_search, jobs, scheduler, store, for
     _check_folder(out_dir)
     t0 = time.perf_counter()
     report, doc = run_sensitivity(out_dir, quick=quick, sets=sets, jobs=jobs, scheduler=scheduler,
-                                  progress=not no_progress, search=not no_search, force=force, store=store)
+                                  progress=progress, search=not no_search, force=force, store=store)
     click.echo(f"{os.path.join(out_dir, 'SENSITIVITY.md')}: {len(report.results)} tasks, {report.computed} computed, "
                f"{report.reused} reused")
     click.echo(f"(wall time {time.perf_counter() - t0:.1f} s; not part of the results)", err=True)

@@ -81,17 +81,15 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
 
 
 def format_result(result: dict) -> str:
-    """The readable form of a solve result."""
-    lines = [f"method    {result['method']}", f"makespan  {result['makespan']}"]
+    """R2283: the readable form of a solve result, in ``ostlab schedule``'s table style."""
+    from .schedule import format_schedule_result
+
+    head = [("method", result["method"])]
     if "proven" in result:
-        lines.append(f"proven    {'yes' if result['proven'] else 'no (node budget reached)'}")
+        head.append(("proven", "yes" if result["proven"] else "no (node budget reached)"))
     if "parts" in result:
-        lines.append("parts     " + ", ".join(f"{k}={v}" for k, v in result["parts"].items()))
-    if "schedule" in result:
-        lines.append("object  start  finish  agents")
-        for a in result["schedule"]:
-            lines.append(f"{a['object']:>6} {a['start']:>6} {a['finish']:>7}  {' '.join(map(str, a['agents']))}")
-    return "\n".join(lines)
+        head.append(("parts", ", ".join(f"{k}={v}" for k, v in result["parts"].items())))
+    return format_schedule_result(result, head)
 
 
 @click.command("solve")
@@ -107,7 +105,7 @@ def format_result(result: dict) -> str:
                    f"M x N may not exceed it (default {GA_MAX_WORK:,}, about a minute; R2217).")
 @click.option("--progress/--no-progress", default=None,
               help="GA generations on stderr (default: when stderr is a terminal).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (R1561) instead of the table.")
 def solve_cmd(problem, method, seed, population, generations, seed_with_ccp, max_work, progress, as_json):
     """Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it.
 

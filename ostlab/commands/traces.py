@@ -10,6 +10,7 @@ import tempfile
 import click
 
 from ..cli import dump_json
+from ..progress import progress_option
 from ..spec.errors import InputError
 from ..traces import diff_traces, get_state_at, open_trace
 
@@ -145,7 +146,9 @@ class _CounterexampleDiverged(Exception):
 @click.option("--context", default=3, show_default=True, type=click.IntRange(0, 1000),
               help="Events of context before a divergence (--verify).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, gantt_path, force, context, as_json):
+@progress_option("--gif: frames drawn; --gantt: steps read")
+def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, gantt_path, force, context, as_json,
+               progress):
     """Inspect, verify, reconstruct or draw the run recorded in TRACE."""
     from ..outputs import check_outputs, open_output
     from ..traces.render import get_picture_format
@@ -190,21 +193,23 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
                 render_map(reader, render_step, fh, outputs[out_png])
             click.echo(f"ostlab: wrote {out_png}", err=True)
         if gif_path:
-            from tqdm import tqdm
-
-            from ..traces.render import render_gif
+            from ..progress import make_bar
+            from ..traces.render import get_gif_steps, get_last_step, render_gif
 
             did = True
-            with tqdm(desc="ostlab replay --gif: frames", unit="frame", leave=False, disable=None) as bar, \
+            frames = len(get_gif_steps(get_last_step(reader), every, 100))
+            with make_bar(frames, "ostlab replay --gif: frames", "frame", progress) as bar, \
                     open_output(gif_path, "wb", force=force, checked=True) as fh:
                 frames = render_gif(reader, fh, every=every, progress=bar.update)
             click.echo(f"ostlab: wrote {gif_path} ({frames} frames)", err=True)
         if gantt_path:
+            from ..progress import make_bar
             from ..traces.render import render_gantt
-            from ..traces.view import build_view_data
+            from ..traces.view import build_gantt_data
 
             did = True
-            data = build_view_data(reader)
+            with make_bar(None, "ostlab replay --gantt: steps read", "step", progress) as bar:
+                data = build_gantt_data(reader, progress=bar.update)  # R2319: the chart's data alone
             with open_output(gantt_path, "wb", force=force, checked=True) as fh:
                 render_gantt(data, fh, outputs[gantt_path])
             click.echo(f"ostlab: wrote {gantt_path}", err=True)

@@ -6,6 +6,8 @@ import os
 
 import click
 
+from ..progress import progress_option
+
 __all__ = ["COMMANDS", "view_cmd", "get_default_page_path"]
 
 
@@ -23,20 +25,24 @@ def get_default_page_path(a: str, b: str | None) -> str:
 @click.option("--out", "out", type=click.Path(dir_okay=False),
               help="The HTML file to write (default: beside TRACE, TRACE.html or A-vs-B.html).")
 @click.option("--force", is_flag=True, help="Overwrite an existing file that ostlab did not write.")
-def view_cmd(trace, trace_b, out, force):
+@progress_option("steps reconstructed")
+def view_cmd(trace, trace_b, out, force, progress):
     """Write an interactive HTML viewer of TRACE (or of TRACE and TRACE_B side by side)."""
-    from tqdm import tqdm
-
     from ..outputs import check_outputs, write_output
+    from ..progress import make_bar
     from ..spec.errors import InputError
-    from ..traces.view import compute_view_page
+    from ..traces import open_trace
+    from ..traces.view import compute_view_page, get_last_step
 
     out = out or get_default_page_path(trace, trace_b)
     if not out.lower().endswith((".html", ".htm")):
         raise InputError("the page is HTML: give --out a name ending in .html", source=out, field="--out")
     check_outputs([out], force=force)
-    with tqdm(desc="ostlab view: reconstructing steps", unit="step", leave=False, mininterval=0.5,
-              disable=None) as bar:
+    total = 0
+    for path in (trace,) if trace_b is None else (trace, trace_b):
+        with open_trace(path) as reader:
+            total += get_last_step(reader) + 1
+    with make_bar(total, "ostlab view: steps reconstructed", "step", progress) as bar:
         page = compute_view_page(trace, trace_b, progress=bar.update)
     write_output(out, page, force=force, checked=True)
     click.echo(f"ostlab: wrote {out} ({len(page.encode('utf-8')) / 1e6:.2f} MB)", err=True)

@@ -887,7 +887,7 @@ def _report(design: Design, analysis: dict, unavailable: dict[str, str], failure
 
 
 def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 1,
-                         scheduler: str | None = None, progress: bool = True,
+                         scheduler: str | None = None, progress: bool | None = None,
                          design: Design | None = None, force: bool = False, formats=None,
                          store: str | os.PathLike | None = None) -> tuple[SweepReport, dict]:
     """R1940-R1949, R1974: run (or resume) the experiment and write the report folder."""
@@ -907,7 +907,7 @@ def run_paper_experiment(out_dir: str | os.PathLike, quick: bool = False, jobs: 
 
 
 def run_cells(out_dir: str | os.PathLike, design: Design, jobs: int = 1, scheduler: str | None = None,
-              progress: bool = True, store: str | os.PathLike | None = None) -> tuple[SweepReport, list[str]]:
+              progress: bool | None = None, store: str | os.PathLike | None = None) -> tuple[SweepReport, list[str]]:
     """R1974: compute (or read from ``OUT/tasks``) only the design's tasks; each cell's statistics as lines."""
     unavailable = get_unavailable()
     tasks = build_tasks(design, unavailable)

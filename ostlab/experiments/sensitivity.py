@@ -128,7 +128,7 @@ def _summary(design: Design, analysis: dict) -> dict:
 
 
 def run_sensitivity(out_dir: str | os.PathLike, quick: bool = False, sets: int | None = None, jobs: int = 1,
-                    scheduler: str | None = None, progress: bool = True, search: bool = True,
+                    scheduler: str | None = None, progress: bool | None = None, search: bool = True,
                     variations=VARIATIONS, design: Design | None = None, force: bool = False,
                     store: str | os.PathLike | None = None) -> tuple[SweepReport, dict]:
     """R1982-R1986: run (or resume) the study and write SENSITIVITY.md, sensitivity.csv and results.json."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -129,15 +128,8 @@ def check_scheduler_address(address: str) -> str:
     return address
 
 
-def _progress(total: int, initial: int, desc: str, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, desc=desc, file=sys.stderr, disable=not enabled,
-                unit="task", dynamic_ncols=True, leave=True)
-
-
 def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, scheduler: str | None = None,
-              progress: bool = True, desc: str = "sweep", cost: Callable[[dict], float] | None = None) -> SweepReport:
+              progress: bool | None = None, desc: str = "sweep", cost: Callable[[dict], float] | None = None) -> SweepReport:
     """R1920-R1925: compute every task not in ``store``, keep each result as it finishes.
 
     Parameters
@@ -150,8 +142,8 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
         Worker processes of the local pool; 1 computes in this process.
     scheduler : str, optional
         ``tcp://HOST:PORT`` of a Dask scheduler; when given, tasks run on its cluster.
-    progress : bool
-        Show a progress bar on standard error.
+    progress : bool, optional
+        Show a progress bar on standard error (None: as R2215 decides, by OSTLAB_PROGRESS or a terminal).
     cost : callable, optional
         An estimate of a task's computing time; a pool starts the costliest chunks first, so no
         long chunk is left for the end (it changes only when results arrive, never what they are).
@@ -163,7 +155,9 @@ def run_sweep(tasks: Iterable[dict], store: ResultStore, jobs: int = 1, schedule
     results: list[dict | None] = [store.get(t, k) for t, k in zip(tasks, keys)]
     todo = sorted({k: i for i, k in reversed(list(enumerate(keys))) if results[i] is None}.values())
     report = SweepReport(results, reused=sum(r is not None for r in results))
-    bar = _progress(len(tasks), report.reused, desc, progress)
+    from ..progress import make_bar
+
+    bar = make_bar(len(tasks), desc, "task", progress, initial=report.reused, leave=True)
     copies: dict[str, list[int]] = {}  # duplicates of the same task share the result
     for j, k in enumerate(keys):
         copies.setdefault(k, []).append(j)
