@@ -7,7 +7,6 @@ This is the one place the root package connects ``refimpl`` (which emits events)
 from __future__ import annotations
 
 import gc
-import sys
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -78,10 +77,9 @@ def is_long_run(scenario: Scenario) -> bool:
 @contextmanager
 def get_progress_bar(scenario: Scenario):
     """R1955: a tqdm bar on stderr counting the objects delivered, updated with the step reached."""
-    from tqdm import tqdm
+    from .progress import make_bar
 
-    with tqdm(total=len(scenario.objects), desc="ostlab run", unit="object", file=sys.stderr,
-              dynamic_ncols=True, mininterval=0.5) as bar:
+    with make_bar(len(scenario.objects), "ostlab run", "object", True, leave=True) as bar:  # (shown: R1955 decided)
         def tick(engine) -> None:
             bar.set_postfix_str(f"step {engine.step_no}", refresh=False)
             bar.update(sum(o.delivered for o in engine.objects) - bar.n)

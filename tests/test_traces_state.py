@@ -61,6 +61,18 @@ def test_R1215_single_steps_from_the_nearest_keyframe(pair):
         assert get_state_at(r, st) == truth[st]
 
 
+def test_R1215_R1262_sparse_steps_take_empty_steps_in_one_go_exactly(pair, monkeypatch):
+    """R1215, R1262: asked for every 7th step, the reconstruction takes the steps without events between
+    in one go and still equals the engine's configuration; a jump that moves one step only is caught."""
+    truth, sparse = pair
+    steps = sorted(set(sorted(truth)[::7]) | {max(truth)})
+    got = list(iter_states(open_trace(sparse), steps))
+    assert [st for st, g in zip(steps, got) if g != truth[st]] == []
+    monkeypatch.setattr(state_mod, "process_move_phases", lambda state, ctx, n: state_mod.process_move_phase(state, ctx))
+    got = list(iter_states(open_trace(sparse), steps))
+    assert any(g != truth[st] for st, g in zip(steps, got))
+
+
 def test_R1215_negative_control_without_the_move_phase_it_is_wrong(pair, monkeypatch):
     """A reconstruction that skips the move phase (R606 d) is caught by the comparison."""
     truth, sparse = pair

@@ -217,6 +217,17 @@ def get_view(state: dict, with_down: bool = False) -> dict:
     return view
 
 
+def _copy_json(value):
+    """A deep copy of decoded JSON (a keyframe), through orjson: the same value, many times faster than
+    ``copy.deepcopy`` (which stays for what orjson cannot encode, such as integers past 64 bits)."""
+    import orjson
+
+    try:
+        return orjson.loads(orjson.dumps(value))
+    except (TypeError, orjson.JSONEncodeError):
+        return copy.deepcopy(value)
+
+
 def _needs_history(state: dict, ctx: "_Context") -> bool:
     """Whether some agent's activity needs memory a keyframe does not hold (a suspended sweep)."""
     activities = _get_activities(ctx)
@@ -281,13 +292,19 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
             if state["step"] == current:
                 process_step_events(state, pending, ctx)
                 pending = []
+            # R1262: the steps before the next event or wanted state have no events: their move
+            # phases are taken in one go (exactly as many single ones)
+            n = (step if target is None else min(step, target)) - state["step"]
             try:
-                process_move_phase(state, ctx)
+                if n > 1:
+                    process_move_phases(state, ctx, n)
+                else:
+                    process_move_phase(state, ctx)
             except _MissingHistory:
                 if from_zero or start == 0:
                     raise
                 raise _Restart() from None
-            state["step"] += 1
+            state["step"] += max(1, n)
             while target is not None and state["step"] == target:
                 yield state if raw else get_view(state, with_down)
                 target = next(want, None)
@@ -302,7 +319,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
                     return
             kept = {a["id"]: (a.get("_resume"), a.get("_down")) for a in state["agents"]} if state else {}
             dropped = list(state.get("_dropped", [])) if state else []
-            state = copy.deepcopy(rec)
+            state = _copy_json(rec)
             for a in state["agents"]:
                 a["_resume"], a["_down"] = kept.get(a["id"], (None, None))
             if dropped:

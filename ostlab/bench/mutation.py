@@ -10,11 +10,10 @@ level and per protocol, and the wall time.
 from __future__ import annotations
 
 import json
-import sys
 import time
 
-from tqdm import tqdm
 
+from ..progress import make_bar
 from ..mutation import MUTANTS_FILE, compute_score, js_unavailable, load_mutants, run_mutants
 from ..spec.errors import InputError
 from ._util import BenchParser, print_table
@@ -34,7 +33,7 @@ def main(argv: list[str]) -> None:
         raise InputError("must be at least 1", field="--jobs")
     mutants = load_mutants(args.mutants)
     t0 = time.perf_counter()
-    with tqdm(total=len(mutants), desc="mutants", unit="mutant", file=sys.stderr) as bar:
+    with make_bar(len(mutants), "mutants", "mutant") as bar:  # R2215: OSTLAB_PROGRESS or a terminal
         results = run_mutants(mutants, jobs=args.jobs, vectors_dir=args.vectors, progress=lambda r: bar.update())
     wall = time.perf_counter() - t0
     score = compute_score(mutants, results)

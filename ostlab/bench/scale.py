@@ -114,12 +114,12 @@ def main(argv: list[str]) -> None:
             QUICK_LADDER if args.quick else LADDER)
     except ValueError:
         ap.error("--size takes NxM, e.g. 1000x10000")
-    from tqdm import tqdm
+    from ..progress import make_bar
 
     print(f"full CCP runs on the fast engine, no sink; map 500f x 200f, f = sqrt(N/10); seed {args.seed}; "
           f"{args.repeat} run(s) per size, each in a fresh process")
     rows = []
-    with tqdm(total=len(ladder) * args.repeat, desc="bench scale", unit="run", file=sys.stderr) as bar:
+    with make_bar(len(ladder) * args.repeat, "bench scale", "run") as bar:  # R2215: OSTLAB_PROGRESS or a terminal
         for n, m in ladder:
             runs = []
             for _ in range(args.repeat):

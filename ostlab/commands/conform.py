@@ -7,6 +7,7 @@ import sys
 import click
 
 from ..cli import dump_json
+from ..progress import progress_option
 from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
@@ -40,7 +41,7 @@ def check_finite(ctx, param, value):
               help="Also write the JSON report here ('-' prints it instead of the table).")
 @click.option("--failures-only", is_flag=True, help="List only the vectors that did not pass.")
 @click.option("--force", is_flag=True, help="Overwrite --junit/--json files that ostlab did not write (R2201).")
-@click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when a terminal).")
+@progress_option("vectors checked")
 @click.argument("command", nargs=-1, required=True, type=click.UNPROCESSED)
 def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_only, force, progress, command):
     """Check the implementation started by COMMAND (after --) against the vector corpus.
@@ -62,18 +63,11 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
     corpus = load_corpus(vectors_dir)
     selected = tuple(lv for lv in LEVELS if not levels or lv in levels)
     total = sum(1 for v in corpus.vectors if v.level in selected)
-    show = sys.stderr.isatty() if progress is None else progress
-    bar = None
-    if show:
-        from tqdm import tqdm
+    from ..progress import make_bar
 
-        bar = tqdm(total=total, file=sys.stderr, unit="vector", leave=False, desc="conform")
-    try:
+    with make_bar(total, "conform", "vector", progress) as bar:  # R2215
         report = run_suite(list(command), corpus, levels=selected, timeout=timeout,
-                           progress=(lambda r: bar.update(1)) if bar is not None else None)
-    finally:
-        if bar is not None:
-            bar.close()
+                           progress=lambda r: bar.update(1))
     if json_path and json_path != "-":
         _write(json_path, (dump_json(report.to_json()) + "\n").encode("utf-8"), force=force)
     if junit_path:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import click
 
+from ..progress import progress_option
 from ..spec.errors import InputError, InterpreterBug
 from ..spec.jsontext import get_json_text
 from ..spec.events import VERDICTS
@@ -215,11 +216,14 @@ def campaign_group():
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(0, 2**63 - 1),
               help="Seed of the campaign's numpy PCG64 generator.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def campaign_faults(runs, seed, as_json):
+@progress_option("runs done")
+def campaign_faults(runs, seed, as_json, progress):
     """R2040: run RUNS random scenarios under random fault schedules; print what happened."""
     from ..cli import dump_json  # late: ostlab.cli imports this module to register it
+    from ..progress import make_bar
 
-    report = run_fault_campaign(runs, seed)
+    with make_bar(runs, "campaign faults", "run", progress) as bar:  # R2215
+        report = run_fault_campaign(runs, seed, progress=lambda k: bar.update(1))
     if as_json:
         click.echo(dump_json(report))
         return

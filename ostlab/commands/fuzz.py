@@ -7,6 +7,7 @@ import sys
 import click
 
 from ..cli import dump_json
+from ..progress import make_bar, progress_option
 from .faults import campaign_group
 
 __all__ = ["COMMANDS", "campaign_fuzz"]
@@ -27,13 +28,12 @@ def _classes() -> list[str]:
 @click.option("--case-seconds", default=30, show_default=True, type=click.IntRange(1, 3600),
               help="Time limit of one command-line case; a case past it counts as a hang (R2222).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
-def campaign_fuzz(inputs, seed, only, case_seconds, as_json):
+@progress_option("inputs and cases tried")
+def campaign_fuzz(inputs, seed, only, case_seconds, as_json, progress):
     """Mutate valid documents, then run every command with hostile options, outputs and inputs (R2220-R2226).
 
     Exit 0 when nothing failed: no exit 3, no hang, no lost file, every refusal one line; else 1.
     """
-    from tqdm import tqdm
-
     from ..fuzz_cli import CLASSES, format_table, run_cli_campaign
     from ..fuzzing import run_fuzz_campaign
 
@@ -41,14 +41,12 @@ def campaign_fuzz(inputs, seed, only, case_seconds, as_json):
     report: dict = {"seed": seed}
     failed = 0
     if not only or "mutation" in only:
-        with tqdm(total=inputs, disable=as_json or not sys.stderr.isatty(), file=sys.stderr, unit="input",
-                  desc="fuzz: mutations") as bar:
+        with make_bar(inputs, "fuzz: mutations", "input", progress) as bar:
             report["mutation"] = run_fuzz_campaign(inputs, seed, progress=bar.update)
         failed += len(report["mutation"]["lost"])
     cli_only = tuple(c for c in only if c in CLASSES)
     if not only or cli_only:
-        with tqdm(disable=as_json or not sys.stderr.isatty(), file=sys.stderr, unit="case",
-                  desc="fuzz: command line") as bar:
+        with make_bar(None, "fuzz: command line", "case", progress) as bar:
             report["cli"] = run_cli_campaign(cli_only, seconds=case_seconds, progress=bar.update)
         failed += len(report["cli"]["failures"])
     if as_json:
