@@ -320,3 +320,124 @@ def test_R1212_R1250_a_truncated_trace_is_shown_up_to_its_readable_end(runs, tmp
         for k in (0, last // 2, last - 1, last):
             assert get_world_at(view, k) == get_state_at(reader, k)
     assert invoke("view", cut, "--out", tmp_path / "cut.html").exit_code == 0
+
+
+# ---- speed without a second encoding (TRACE.md R1250, SPEC.md R2319) --------------------------
+
+@given(st.lists(st.tuples(st.sampled_from(KING_MOVES), st.integers(1, 6)), min_size=0, max_size=25),
+       st.integers(0, 9))
+def test_R1250_breakpoints_given_only_where_a_thing_moves_equal_the_per_step_ones(walk, start):
+    """R1250, R1251: feeding the encoder only the steps where something can have moved (the others held
+    still) gives the breakpoints of the whole per-step path."""
+    from ostlab.traces.view import _Breakpoints
+
+    path = [(2, 2)]
+    for (dx, dy), n in walk:
+        path.append((path[-1][0] + dx, path[-1][1] + dy))
+        path += [path[-1]] * n  # then stand still n steps
+    b = _Breakpoints()
+    for k, p in enumerate(path):
+        if k == 0 or p != path[k - 1]:
+            b.add(start + k, p)
+    assert b.finish(start + len(path) - 1) == compute_breakpoints(path, start)
+
+
+@pytest.mark.parametrize("name", ["mid", "hcp"])
+def test_R1250_negative_control_objects_looked_at_only_at_keyframes_go_astray(runs, name, monkeypatch):
+    """R1250: an encoder that looks at an object only at keyframes (ignoring carried objects and object
+    events) misplaces carried objects: the decoding comparison of R1251 catches it."""
+    from ostlab.traces import view as view_mod
+
+    original = view_mod._Tracks._add_objects
+
+    def keyframes_only(self, state, k):
+        if state["objects"] is not self.objects_list:
+            original(self, state, k)
+
+    monkeypatch.setattr(view_mod._Tracks, "_add_objects", keyframes_only)
+    with open_trace(runs[name]) as reader:
+        data = build_view_data(reader)
+        states = list(iter_states(reader, list(range(data["last"] + 1))))
+    assert any(get_world_at(data, k) != s for k, s in enumerate(states))
+
+
+@pytest.mark.parametrize("name", ["small", "mid", "crash", "hcp"])
+def test_R2319_gantt_data_equals_the_viewers_bars(runs, name):
+    """R2319: --gantt's own data (agent states at the event steps only) has the viewer's bars and tasks."""
+    from ostlab.traces.view import build_gantt_data
+
+    with open_trace(runs[name]) as reader:
+        full = build_view_data(reader)
+        chart = build_gantt_data(reader)
+    assert chart["bars"] == full["bars"] and chart["planned"] == full["planned"] and chart["bars"]
+    assert chart["summary"] == full["summary"] and chart["last"] == full["last"]
+    assert "events" not in chart and "objects" not in chart  # nothing the chart does not draw
+
+
+def test_R2319_negative_control_without_the_step_after_each_event_bars_shift(runs, monkeypatch):
+    """R2319: a state changed by a step's events shows at the step after it; sampling the event steps
+    alone would start every bar one step late."""
+    from ostlab.traces import view as view_mod
+
+    with open_trace(runs["mid"]) as reader:
+        want = build_view_data(reader)["bars"]
+    real = view_mod.iter_states
+    monkeypatch.setattr(view_mod, "iter_states",
+                        lambda reader, steps, **kw: real(reader, [s for s in steps if s % 2 == 0], **kw))
+    with open_trace(runs["mid"]) as reader:
+        assert view_mod.build_gantt_data(reader)["bars"] != want
+
+
+# ---- labels (SPEC.md R2317) ------------------------------------------------------------------
+
+def _overlaps(a, b):
+    return min(a[2], b[2]) - max(a[0], b[0]) > 0.5 and min(a[3], b[3]) - max(a[1], b[1]) > 0.5
+
+
+def test_R2317_labels_of_agents_standing_close_take_free_places():
+    """R2317: a crowd of agents in and around one cell: one label per group, none covering another, a
+    subarea number or a group's marks; the old fixed offset (up and to the right) overlapped them."""
+    from ostlab.traces.render import compute_label_groups, compute_label_places
+
+    pts = [(0, 100, 100), (1, 100, 100), (2, 103, 100), (3, 115, 104), (4, 128, 100), (5, 140, 96), (6, 300, 20)]
+    groups = compute_label_groups(pts, 9)
+    assert [ids for ids, _ in groups] == [[0, 1, 2], [3], [4], [5], [6]]
+    marks = [m for _, m in groups]
+    sizes = [(6 * len(",".join(map(str, ids))) + 4, 11) for ids, _ in groups]
+    digits = [(95, 112, 102, 121), (296, 27, 303, 36)]
+    places = compute_label_places(marks, sizes, digits, (0, 0, 400, 200))
+    boxes = [b for b, _ in places]
+    for i, a in enumerate(boxes):
+        assert not any(_overlaps(a, b) for b in boxes[i + 1:] + digits + marks), (i, a)
+        assert 0 <= a[0] and a[2] <= 400 and 0 <= a[1] and a[3] <= 200
+    # negative control: every label at the old offset of its mark (5 px right, 5 px up) collides
+    old = [(m[2], m[3], m[2] + w, m[3] + h) for m, (w, h) in zip(marks, sizes)]
+    assert any(_overlaps(a, b) for i, a in enumerate(old) for b in old[i + 1:] + digits)
+
+
+def test_R2317_picture_labels_do_not_overlap(runs, tmp_path):
+    """R2317: in a drawn picture, the label texts' boxes cover neither each other nor a subarea number."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ostlab.spec.scenario import parse_scenario
+    from ostlab.traces.render import draw_state
+
+    with open_trace(runs["mid"]) as reader:
+        scen = parse_scenario(reader.scenario_json)
+        states = list(iter_states(reader, [0, 5, 20, 40], with_down=True))
+    for state in states:
+        fig, ax = plt.subplots(figsize=(8, 5), dpi=80)
+        draw_state(ax, scen, state)
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        labels = [t.get_window_extent(r) for t in ax.texts if (t.get_gid() or "").startswith("agent-label-")]
+        numbers = [t.get_window_extent(r) for t in ax.texts if (t.get_gid() or "").startswith("subarea-number-")]
+        boxes = [(e.x0, e.y0, e.x1, e.y1) for e in labels]
+        nums = [(e.x0, e.y0, e.x1, e.y1) for e in numbers]
+        assert len(nums) == len(scen.subareas) and boxes
+        for i, a in enumerate(boxes):
+            assert not any(_overlaps(a, b) for b in boxes[i + 1:] + nums), (state["step"], i)
+        plt.close(fig)

@@ -169,13 +169,13 @@ def draw_map_frame(ax, scenario: Scenario) -> list:
         cx = (r.x0 + r.x1) / 2
         if r.y1 >= h - 1:
             numbers.append(ax.annotate(str(j), (cx, h - 0.5), xytext=(0, 2), textcoords="offset points",
-                                       ha="center", va="bottom", fontsize=7, color="0.45"))
+                                       ha="center", va="bottom", fontsize=7, color="0.45", gid=f"subarea-number-{j}"))
         elif r.y0 <= 0:
             numbers.append(ax.annotate(str(j), (cx, -0.5), xytext=(0, -2), textcoords="offset points",
-                                       ha="center", va="top", fontsize=7, color="0.45"))
+                                       ha="center", va="top", fontsize=7, color="0.45", gid=f"subarea-number-{j}"))
         else:
             numbers.append(ax.text(cx, (r.y0 + r.y1) / 2, str(j), fontsize=14, color="0.88", ha="center",
-                                   va="center", zorder=0))
+                                   va="center", zorder=0, gid=f"subarea-number-{j}"))
     ax.plot([scenario.base[0]], [scenario.base[1]], "s", ms=6, color="0.2", zorder=2)
     # R2310: margins in cells, so the outline and the marks of a small map are never clipped
     mx, my = max(1.0, 0.03 * w), max(1.2, 0.07 * h)
@@ -270,6 +270,7 @@ def _draw_labels(ax, state: dict, numbers: list) -> list:
         arrow = {"arrowstyle": "-", "lw": 0.5, "color": "0.35", "shrinkA": 0, "shrinkB": 3} if far else None
         out.append(ax.annotate(",".join(map(str, ids)), tuple(anchor), xytext=tuple(corner), textcoords="data",
                                ha="left", va="baseline", fontsize=7, zorder=6, arrowprops=arrow,
+                               gid="agent-label-" + "-".join(map(str, ids)),
                                bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75}))
     return out
 
