@@ -281,7 +281,7 @@ SENTENCES = [
      "object 130 picked up by agents 1, 2 at (294, 17)"),
     ("decision", {"agent": 0, "round": 0, "selections": [[0, 1], [1, 40]], "opt": 48, "threshold": 4000,
                   "assigned": [6], "start": 4000, "finish": 4321},
-     "agent 0 closes round 0: object 48 to agent 6, steps 4000 to 4321 (2 selections)"),
+     "agent 0 closes round 0: object 48 to agent 6, steps 4000 to 4321 (2 selections); threshold=4000"),
     ("schedule", {"agent": 1, "makespan": 90, "schedule": [{"object": 0, "agents": [1], "start": 1, "finish": 9},
                                                             {"object": 1, "agents": [0], "start": 2, "finish": 90}]},
      "agent 1 adopts a schedule of 2 tasks, makespan 90 (1 its own)"),

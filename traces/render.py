@@ -407,21 +407,33 @@ def render_gantt(data: dict, fh: IO[bytes], fmt: str = "png") -> None:
     ax = fig.add_axes((0.08, 0.85 / height, 0.9, rows_h / height))
     kinds = data["gantt_kinds"]
     last = max(1, data["last"])
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    # one collection per bar kind and one for the planned tasks: the chart costs the same for 20 bars as
+    # for 20,000
+    boxes: dict[str, list] = {}
     for agent, start, end, kind, obj in data["bars"]:
         k = kinds[kind]
         y = row[agent]
-        thin = k in ("search", "return")
-        hgt = 0.3 if thin else 0.62
-        ax.barh(y, end - start, left=start, height=hgt, color=KIND_COLORS[k],
-                edgecolor="black" if k == "wait" else "none", linewidth=0.4, zorder=2)
+        half = (0.3 if k in ("search", "return") else 0.62) / 2
+        boxes.setdefault(k, []).append([(start, y - half), (end, y - half), (end, y + half), (start, y + half)])
         if k == "carry" and obj is not None and (end - start) > last / 60:
             ax.text(start + (end - start) / 2, y, str(obj), fontsize=6, color="white", ha="center", va="center",
                     zorder=3)
+    for k in kinds:
+        if k in boxes:
+            ax.add_collection(PolyCollection(boxes[k], facecolors=KIND_COLORS[k],
+                                             edgecolors="black" if k == "wait" else "none", linewidths=0.4,
+                                             zorder=2))
+    segments, starts = [], []
     for agent, sched in sorted(data["planned"].items(), key=lambda kv: int(kv[0])):
         y = row[int(agent)] + 0.42
-        for _obj, s, f in sched:
-            ax.plot([s, f], [y, y], "-", color="0.15", lw=0.8, zorder=3)
-            ax.plot([s], [y], "|", color="0.15", ms=3, zorder=3)
+        for _obj, s0, f in sched:
+            segments.append([(s0, y), (f, y)])
+            starts.append((s0, y))
+    if segments:
+        ax.add_collection(LineCollection(segments, colors="0.15", linewidths=0.8, zorder=3))
+        ax.plot(*zip(*starts), "|", ls="", color="0.15", ms=3, zorder=3)
     ax.set_yticks(range(n), [f"agent {a}" for a in agents], fontsize=7)
     ax.set_ylim(n - 0.4, -0.6)
     ax.set_xlim(0, last)
