@@ -26,8 +26,10 @@ def format_schedule_result(result: dict, head: list[tuple[str, str]] = ()) -> st
 @click.argument("problem", type=click.Path(dir_okay=False, allow_dash=True))
 @click.option("--json", "as_json", is_flag=True, help="Print R712's JSON object instead of the table.")
 def schedule_cmd(problem, as_json):
-    """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule (a table;
-    --json for programs)."""
+    """Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule.
+
+    A table for people; --json prints R712's JSON object for programs (R2283).
+    """
     from ..spec.coordination import compute_schedule, schedule_to_json
 
     p = load_problem(problem)
