@@ -63,18 +63,19 @@ def get_package_farm(checkout: str, into: str) -> str:
 def _command(farm: str | None) -> list[str]:
     if farm is None:
         return [sys.executable, "-m", "ostlab"]
-    boot = (f"import sys, runpy; sys.path.insert(0, {farm!r}); import ostlab; "
-            f"assert ostlab.__file__.startswith({farm!r}), ostlab.__file__; "
+    boot = (f"import sys, runpy; sys.path.insert(0, {farm!r}); import ostlab, ostlab.traces.view as v; "
+            f"assert ostlab.__file__.startswith({farm!r}) and v.__file__.startswith({farm!r}), v.__file__; "
             "sys.argv[0] = 'ostlab'; runpy.run_module('ostlab', run_name='__main__')")
     return [sys.executable, "-c", boot]
 
 
-def _timed(argv: list[str]) -> tuple[float, float]:
-    """Wall and CPU seconds of one fresh process running ``argv``."""
+def _timed(argv: list[str], cwd: str) -> tuple[float, float]:
+    """Wall and CPU seconds of one fresh process running ``argv`` in ``cwd`` (a folder without an
+    ``ostlab/`` of its own, so each side imports the ostlab it means to)."""
     env = dict(os.environ, OSTLAB_PROGRESS="0")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env, cwd=cwd)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if done.returncode != 0:
@@ -105,8 +106,8 @@ def main(argv: list[str]) -> None:
         recorder = sides[-1][1]
         scen, trace = os.path.join(tmp, "s.json"), os.path.join(tmp, "t.mcap")
         _timed(recorder + ["scenario", "generate", "-n", str(args.agents), "-m", str(args.objects), "-s",
-                           str(args.seed), "--out", scen])
-        _timed(recorder + ["run", scen, "--trace", trace])
+                           str(args.seed), "--out", scen], tmp)
+        _timed(recorder + ["run", scen, "--trace", trace], tmp)
         times: dict[tuple[str, str], list[tuple[float, float]]] = {}
         sizes: dict[str, int] = {}
         for _ in range(args.repeat):  # alternate the sides, so a drifting load hits both alike
@@ -115,7 +116,7 @@ def main(argv: list[str]) -> None:
                     out = os.path.join(tmp, side)
                     os.makedirs(out, exist_ok=True)
                     argv_ = COMMANDS[name](trace, out)
-                    times.setdefault((name, side), []).append(_timed(cmd + argv_))
+                    times.setdefault((name, side), []).append(_timed(cmd + argv_, tmp))
                     for bar in PROGRESS:
                         bar.update(1)
                     if side == "this" and name == "view":
