@@ -8,13 +8,16 @@ run once and writes down only what changes, when it changes:
 * per agent, its position as *breakpoints* ``[step, x, y]`` where its velocity changes (between
   two breakpoints it moves by the same integer vector every step, so the position at any step is
   exact integer interpolation), and its other fields as change rows;
-* per object, the same for its position and status;
-* every event of the trace as one row ``[step, channel, agent, text]`` (the log);
+* per object, the same for its position and status (looked at only where it can change: at a
+  keyframe, and after a step where it was carried or had an ``object`` event);
+* every event of the trace as one row ``[step, channel, agent, record]`` (the log; the page makes
+  each row's sentence and shows the record as JSON, SPEC.md R2316);
 * each message's flight per recipient ``[first, last, from, to, kind]``: the steps at whose start it
   is sent but not yet delivered (R1253);
 * the schedule chart's bars (R1256) and the run's summary.
 
 Its size grows with the number of changes and events, not with steps x agents (R1251).
+:func:`build_gantt_data` builds only the schedule chart's part, for ``ostlab replay --gantt`` (R2319).
 
 >>> compute_breakpoints([(0, 0), (1, 1), (2, 2), (2, 3), (2, 4)])
 [[0, 0, 0], [2, 2, 2], [4, 2, 4]]
