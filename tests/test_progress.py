@@ -24,7 +24,7 @@ SOURCES = [ROOT / d for d in ("ostlab", "spec", "refimpl", "traces", "properties
 #: R2215: the commands whose long work shows a bar (bench's options are the benchmark's: OSTLAB_PROGRESS)
 LONG_COMMANDS = [("run",), ("check",), ("solve",), ("conform",), ("experiment", "paper"),
                  ("experiment", "sensitivity"), ("view",), ("replay",), ("campaign", "faults"),
-                 ("campaign", "fuzz")]
+                 ("campaign", "fuzz"), ("export", "foxglove")]
 
 
 def get_tqdm_uses(source: str) -> list[int]:

@@ -277,7 +277,8 @@ def export_group():
 @click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
               help="Where to write it (default: TRACE's name with -foxglove.mcap).")
 @click.option("--force", is_flag=True, help="Overwrite an existing file that ostlab did not write.")
-def export_foxglove_cmd(trace, out_path, force):
+@progress_option("events written")
+def export_foxglove_cmd(trace, out_path, force, progress):
     """R1270: TRACE (ostlab-trace/1 or /2) with the picture channels that play in Foxglove."""
     from ..outputs import check_outputs, open_output
     from ..traces.export import export_foxglove, get_export_path
@@ -290,9 +291,9 @@ def export_foxglove_cmd(trace, out_path, force):
         if reader.truncated_after is not None:
             click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; exporting the readable "
                        "prefix", err=True)
-        from tqdm import tqdm
+        from ..progress import make_bar
 
-        with tqdm(desc="ostlab export foxglove: events", unit="event", leave=False, disable=None) as bar, \
+        with make_bar(None, "ostlab export foxglove: events", "event", progress) as bar, \
                 open_output(out_path, "wb", force=force, checked=True) as fh:
             n = export_foxglove(reader, fh, progress=bar.update)
     click.echo(f"ostlab: wrote {out_path} ({n} events with the Foxglove pictures; layout: docs/foxglove-layout.json)",
