@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from .spec.coordination import Problem, parse_problem
+from .spec.errors import InputError
 from .spec.jsontext import parse_json_text
 from .spec.scenario import Scenario, get_default_scenario, load_json, load_scenario, parse_scenario
 
@@ -28,8 +29,13 @@ def load_problem(path: str) -> Problem:
 
 
 def read_stdin_json():
-    """R020: standard input decoded as one strict JSON document."""
+    """R020, R027: standard input, read to its end within the document bound, decoded as one strict JSON document."""
     import sys
 
-    return parse_json_text(sys.stdin.buffer.read() if hasattr(sys.stdin, "buffer") else sys.stdin.read(),
-                           source="<stdin>")
+    from .spec.reading import MAX_DOCUMENT_BYTES, read_stream
+
+    stream = sys.stdin
+    if stream is None:
+        raise InputError("cannot read: standard input is closed (R2232)", source="<stdin>")
+    raw = read_stream(getattr(stream, "buffer", stream), MAX_DOCUMENT_BYTES, "<stdin>", "a JSON document")
+    return parse_json_text(raw, source="<stdin>")

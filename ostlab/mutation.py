@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .spec.errors import InputError
+from .spec.reading import load_json_file
 
 __all__ = ["JS_DIR", "MUTANTS_FILE", "Mutant", "MutantResult", "load_mutants", "select_vectors",
            "run_mutant", "run_mutants", "compute_score", "js_command", "js_unavailable"]
@@ -61,10 +62,7 @@ class MutantResult:
 def load_mutants(path: Path = MUTANTS_FILE) -> list[Mutant]:
     """R1890: read a mutants file; a malformed one is bad input naming the field."""
     src = str(path)
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
-        raise InputError(f"cannot read the mutants file: {err}", source=src) from None
+    doc = load_json_file(path, source=src, what="a mutants file")  # R020, R027
     if not isinstance(doc, dict) or doc.get("format") != MUTANTS_FORMAT:
         raise InputError(f"format: must be {MUTANTS_FORMAT!r}", source=src)
     out: list[Mutant] = []

@@ -52,6 +52,8 @@ from pathlib import Path
 from typing import IO, Iterable, Iterator, Mapping
 
 from .spec.errors import InputError
+from .spec.jsontext import parse_json_text
+from .spec.reading import MAX_LEDGER_LINE_BYTES, open_input_file, read_line
 
 __all__ = [
     "check_outputs",
@@ -94,16 +96,23 @@ def _key(path: str | os.PathLike) -> str:
 
 
 def _read_ledger() -> dict[str, set[str]]:
+    """R2205, R029: the ledger's entries; a line that is torn, foreign, over its bound or not strict JSON is
+    skipped (it never makes a file ostlab's), and a ledger that is no regular file counts as empty."""
     out: dict[str, set[str]] = {}
     try:
-        with open(get_ledger_path(), encoding="utf-8") as fh:
-            for line in fh:
+        with open_input_file(get_ledger_path()) as fh:
+            while True:
+                line, too_long = read_line(fh, MAX_LEDGER_LINE_BYTES)
+                if not line and not too_long:
+                    break
                 try:
-                    entry = json.loads(line)
-                    out.setdefault(str(entry["path"]), set()).add(str(entry["sha256"]))
-                except (ValueError, KeyError, TypeError):
-                    continue  # a torn or foreign line never makes a file ostlab's
-    except OSError:
+                    entry = parse_json_text(line)
+                    path, digest = entry["path"], entry["sha256"]
+                except (InputError, KeyError, TypeError):
+                    continue
+                if isinstance(path, str) and isinstance(digest, str):
+                    out.setdefault(path, set()).add(digest)
+    except (InputError, OSError):
         pass
     return out
 

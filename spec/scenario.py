@@ -249,14 +249,11 @@ def _parse(data: Any) -> Scenario:
 
 
 def load_json(path: str | FsPath) -> Any:
-    """R020: read a JSON file strictly; any failure becomes a one-line :class:`InputError` naming the file."""
+    """R020, R027-R028: read a regular JSON file strictly and bounded; any failure is a one-line :class:`InputError`."""
+    from .reading import MAX_DOCUMENT_BYTES, read_input_file
+
     name = str(path)
-    try:
-        with open(path, "rb") as fh:
-            text = fh.read()
-    except OSError as err:
-        raise InputError(f"cannot read: {err.strerror or err}", source=name) from None
-    return parse_json_text(text, source=name)
+    return parse_json_text(read_input_file(path, MAX_DOCUMENT_BYTES, name, "a JSON document"), source=name)
 
 
 def load_scenario(path: str | FsPath) -> Scenario:

@@ -118,7 +118,7 @@ def test_R1219_truncated_trace_is_compared_on_its_prefix(base, tmp_path):
 def test_R1220_json_report_and_exit_codes(base, tmp_path):
     events, write = base
     changed = copy.deepcopy(events)
-    changed[-1][2]["makespan"] = -1
+    changed[-1][2]["makespan"] = events[-1][2]["makespan"] + 1000  # a valid record (R1234), another value
     a, b, c = write("a.mcap", events), write("b.mcap", events), write("s.mcap", changed)
     runner = CliRunner()
     same = runner.invoke(cli, ["diff", a, b])
@@ -128,7 +128,7 @@ def test_R1220_json_report_and_exit_codes(base, tmp_path):
     rep = json.loads(diff.output)
     assert rep["format"] == "ostlab-diff/1" and rep["equivalent"] is False
     assert rep["first_divergence"]["channel"] == "summary" and rep["first_divergence"]["field"] == "makespan"
-    assert rep["first_divergence"]["b"] == -1 and rep["differing_events"] == 1
+    assert rep["first_divergence"]["b"] == events[-1][2]["makespan"] + 1000 and rep["differing_events"] == 1
     assert set(rep) == {"format", "a", "b", "equivalent", "first_divergence", "channels", "truncated",
                         "compared_through_step", "ignored", "differing_events"}
     bad = tmp_path / "bad.mcap"

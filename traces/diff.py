@@ -296,6 +296,7 @@ def diff_traces(a_path: str, b_path: str, *, ignore_topics=(), ignore_fields=(),
                 sa, sb = next(ga, None), next(gb, None)
             last_step = step
             _count(counts, ea, eb)
+            _check_records(ea, eb)
             if first is None:
                 for i in range(max(len(ea), len(eb))):
                     x = ea[i] if i < len(ea) else None
@@ -325,6 +326,18 @@ def _compare(x, y) -> tuple[str, str, Any, Any] | None:
         return None
     d = compute_first_difference(x.rec, y.rec)
     return x.topic, d[0], d[1], d[2]
+
+
+def _check_records(ea: list, eb: list) -> None:
+    """TRACE.md R1234: every record of the step is decoded and checked against its schema, B's only where
+    its bytes are not those of an A record of the same channel (equal bytes, equal verdict)."""
+    for e in ea:
+        e.rec
+    if eb:
+        seen = {(e.topic, e.raw) for e in ea}
+        for e in eb:
+            if (e.topic, e.raw) not in seen:
+                e.rec
 
 
 def _count(counts: dict, ea: list, eb: list) -> None:

@@ -39,6 +39,7 @@ from mcap.records import (
 
 from ..spec.errors import InputError
 from ..spec.jsontext import parse_json_text
+from ..spec.reading import open_input_file
 from ..spec.events import TOPIC_SUMMARY, TOPICS
 from .format import (
     READ_TOPICS,
@@ -55,6 +56,7 @@ from .format import (
     get_schema_name,
     parse_format_version,
 )
+from .records import check_record
 
 __all__ = ["TraceReader", "open_trace", "MAGIC"]
 
@@ -162,11 +164,8 @@ class TraceReader:
 
     def __init__(self, path: str):
         self.path = str(path)
-        try:
-            self._size = os.path.getsize(self.path)
-            self._fh = open(self.path, "rb")
-        except OSError as err:
-            raise InputError(f"cannot read: {err.strerror or err}", source=self.path) from None
+        self._fh = open_input_file(self.path)  # R028: a regular file, never a FIFO or device
+        self._size = os.fstat(self._fh.fileno()).st_size
         try:
             self._open()
         except BaseException:
@@ -376,7 +375,7 @@ class TraceReader:
         schemas: dict[int, Schema] = {}
         channels: dict[int, _ChannelInfo] = {} if from_start else dict(self._channels_summary)
         last_time = 0
-        with open(self.path, "rb") as fh:
+        with open_input_file(self.path) as fh:
             if from_start:
                 fh.seek(0)
                 crc = zlib.crc32(fh.read(self._data_start))
@@ -450,6 +449,8 @@ class TraceReader:
                     summary_data = data
             summary = self._decode_json(summary_data, "summary message") if summary_data is not None else None
             if summary is not None:
+                check_record(summary, TOPIC_SUMMARY, last_step, self.path)  # R1234
+            if summary is not None:
                 after = last_step
             elif last_step is None:
                 after = -1
@@ -482,6 +483,7 @@ class TraceReader:
                             raise self._fail("corrupt: the summary metadata index points at another record")
                         m, _ = _parse(Metadata, body, "metadata", idx.offset, self.path)
                         self._summary = self._decode_json(m.metadata.get("summary", "").encode(), "summary")
+                        check_record(self._summary, TOPIC_SUMMARY, None, f"{self.path}: ostlab.summary metadata")
             else:
                 self._summary = self._ensure_scan()["summary"]
         return self._summary
@@ -533,11 +535,14 @@ class TraceReader:
             yield topic, step, data
 
     def decode(self, data: bytes, topic: str, step: int) -> Any:
-        """R1213: one message's JSON; invalid JSON is an input error naming the message."""
+        """R1213, R1234: one message's JSON, checked against its channel's schema; invalid JSON or a record of
+        the wrong shape is an input error naming the file, channel, step and field."""
         try:
-            return orjson.loads(data)
+            record = orjson.loads(data)
         except orjson.JSONDecodeError:
             raise self._fail(f"corrupt: a {topic} message at step {step} is not valid JSON") from None
+        check_record(record, topic, step, self.path)  # R1234 (traces/records.py): keep this hook
+        return record
 
     def close(self) -> None:
         self._fh.close()

@@ -26,11 +26,10 @@ def dump_json(data) -> str:
 
 def _load_jsonl(path: str) -> tuple[dict, dict, list]:
     """The interim JSON-lines event file: a header {scenario, options}, then [topic, step, record] lines."""
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            lines = fh.read().splitlines()
-    except OSError as err:
-        raise InputError(f"cannot read: {err.strerror or err}", source=path) from None
+    from ..spec.reading import MAX_EVENTS_FILE_BYTES, read_input_file
+
+    try:  # R027-R028: bounded, from a regular file
+        lines = read_input_file(path, MAX_EVENTS_FILE_BYTES, what="an events file").decode("utf-8").splitlines()
     except UnicodeDecodeError:
         raise InputError("is not UTF-8 text", source=path) from None
     if not lines:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from ..spec.errors import InputError
+from ..spec.reading import MAX_CACHE_BYTES, load_json_file
 from .registry import TASK_KINDS, register_task
 
 __all__ = ["TASK_KINDS", "register_task", "compute_task", "get_task_key", "ResultStore", "SweepReport",
@@ -80,9 +81,9 @@ class ResultStore:
     def get(self, task: dict, key: str | None = None) -> dict | None:
         """The stored result of ``task``, or None (missing, unreadable, or not this task's)."""
         p = self.path(key or get_task_key(task))
-        try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
+        try:  # R029: a cache is input too: bounded, strict, and a bad entry is recomputed
+            data = load_json_file(p, MAX_CACHE_BYTES, what="a cached result")
+        except InputError:
             return None
         if not isinstance(data, dict) or data.get("task") != task or not isinstance(data.get("result"), dict):
             return None

@@ -28,6 +28,8 @@ from ..spec.events import (
     TOPIC_SENT,
     TOPIC_SUMMARY,
 )
+from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from ..spec.machines import get_protocol, is_records_match
 
 __all__ = [
@@ -1122,9 +1124,11 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
     if run is None:
         out.append("R1205: no ostlab.run metadata")
     else:
-        try:
-            config = json.loads(run.get("run_config", ""))
-        except ValueError:
+        try:  # R020: the implementation's trace is read as strictly as any input
+            config = parse_json_text(run.get("run_config", ""))
+        except InputError:
+            config = {}
+        if not isinstance(config, dict):
             config = {}
         if config.get("protocol") != protocol:
             out.append(f"R1205: run_config protocol is {config.get('protocol')!r}, the request's is {protocol!r}")
@@ -1137,8 +1141,8 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
         from ..spec.scenario import parse_scenario, scenario_to_json
 
         try:
-            got = scenario_to_json(parse_scenario(json.loads(attachment)))
-        except ValueError:
+            got = scenario_to_json(parse_scenario(parse_json_text(attachment)))
+        except (InputError, ValueError):
             got = None
         if got != scenario_to_json(scenario):
             out.append("R1205: the scenario.json attachment is not the scenario the request sent")

@@ -30,6 +30,7 @@ from ..spec.coordination import (
 )
 from ..spec.errors import InputError
 from ..spec.jsontext import parse_json_text
+from ..spec.reading import read_input_file
 from ..spec.scenario import generate_scenario, scenario_to_json
 from ..spec.world import Area
 from .wire import LEVELS, PROTOCOL
@@ -86,7 +87,8 @@ class Corpus:
     invalid: tuple[Vector, ...] = ()  # R1870: traces the run level's validator must refuse (never sent)
 
     def read_bytes(self, name: str) -> bytes:
-        return (self.root / name).read_bytes()
+        """R029: a listed file of the corpus, read bounded from a regular file."""
+        return read_input_file(self.root / name, MAX_CORPUS_FILE_BYTES, what="a corpus file")
 
 
 # -- schedule vectors (R1811) ---------------------------------------------------------------------
@@ -445,9 +447,9 @@ def _is_inside(name) -> bool:
 def _read_listed_json(path: Path):
     """A corpus file read strictly and bounded (R020, R027), or None when it is no readable JSON."""
     try:
-        if not path.is_file() or path.is_symlink() or path.stat().st_size > MAX_CORPUS_FILE_BYTES:
+        if path.is_symlink():
             return None
-        return parse_json_text(path.read_bytes(), source=str(path))
+        return parse_json_text(read_input_file(path, MAX_CORPUS_FILE_BYTES, what="a corpus file"), source=str(path))
     except (OSError, InputError):
         return None
 
@@ -501,10 +503,7 @@ def load_corpus(root: str | Path) -> Corpus:
     root = Path(root)
     mpath = root / "MANIFEST.json"
     src = str(mpath)
-    try:
-        manifest = parse_json_text(mpath.read_bytes(), source=src)
-    except OSError as err:
-        raise InputError(f"cannot read the corpus manifest: {err.strerror or err}", source=src) from None
+    manifest = parse_json_text(read_input_file(mpath, MAX_CORPUS_FILE_BYTES, src, "a corpus file"), source=src)
     if not isinstance(manifest, dict) or manifest.get("format") != CORPUS_FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise InputError(f"format is {got!r}; this ostlab reads {CORPUS_FORMAT}", source=src, field="format")
@@ -514,6 +513,9 @@ def load_corpus(root: str | Path) -> Corpus:
     vectors: list[Vector] = []
     invalid: list[Vector] = []
     listed = {"MANIFEST.json"}
+    for section in ("vectors", "invalid"):
+        if not isinstance(manifest.get(section, []), list):
+            raise InputError("must be an array", source=src, field=section)
     entries = [(e, vectors, "vectors", k) for k, e in enumerate(manifest.get("vectors", []))]
     entries += [(e, invalid, "invalid", k) for k, e in enumerate(manifest.get("invalid", []))]
     for e, into, section, k in entries:
@@ -521,23 +523,24 @@ def load_corpus(root: str | Path) -> Corpus:
         if not isinstance(name, str) or ".." in Path(name).parts or Path(name).is_absolute():
             raise InputError("bad file entry", source=src, field=f"{section}[{k}].file")
         listed.add(name)
-        try:
-            raw = (root / name).read_bytes()
-        except OSError as err:
-            raise InputError(f"listed vector missing: {err.strerror or err}", source=str(root / name)) from None
+        raw = read_input_file(root / name, MAX_CORPUS_FILE_BYTES, what="a corpus file")
         if hashlib.sha256(raw).hexdigest() != e.get("sha256"):
             raise InputError("digest differs from MANIFEST.json (edited or corrupt vector)", source=str(root / name))
         data = parse_json_text(raw, source=str(root / name))
+        if not isinstance(data, dict):
+            raise InputError(f"not an {VECTOR_FORMAT} vector (a JSON object)", source=str(root / name))
         if data.get("format") != VECTOR_FORMAT or data.get("level") not in LEVELS:
             raise InputError(f"not an {VECTOR_FORMAT} vector of a known level", source=str(root / name))
+        for key in ("id", "kind"):
+            if not isinstance(data.get(key), str):
+                raise InputError("must be a string", source=str(root / name), field=key)
+        if not isinstance(data.get("files", []), list):
+            raise InputError("must be an array", source=str(root / name), field="files")
         for k2, extra in enumerate(data.get("files", [])):
             fname = extra.get("file") if isinstance(extra, dict) else None
             if not isinstance(fname, str) or ".." in Path(fname).parts or Path(fname).is_absolute():
                 raise InputError("bad file entry", source=str(root / name), field=f"files[{k2}]")
-            try:
-                blob = (root / fname).read_bytes()
-            except OSError as err:
-                raise InputError(f"file of a vector missing: {err.strerror or err}", source=str(root / fname)) from None
+            blob = read_input_file(root / fname, MAX_CORPUS_FILE_BYTES, what="a corpus file")
             if hashlib.sha256(blob).hexdigest() != extra.get("sha256"):
                 raise InputError(f"digest differs from {name} (edited or corrupt file)", source=str(root / fname))
             listed.add(fname)
