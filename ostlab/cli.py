@@ -7,8 +7,10 @@ No traceback reaches a user unless ``OSTLAB_DEBUG=1`` is set.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
 from typing import Any
 
@@ -33,40 +35,231 @@ def fail(message: str) -> "click.exceptions.Exit":
     raise click.exceptions.Exit(EXIT_INPUT)
 
 
+#: R2233: the signals that end a command cleanly (its temporary files removed), each with exit 128 + number.
+CLEAN_SIGNALS = ("SIGTERM", "SIGHUP", "SIGINT")
+#: R2231: the exit status when the reader of standard output has gone (128 + SIGPIPE, as a shell reports it).
+EXIT_PIPE = 141
+
+
+class Terminated(BaseException):
+    """R2233: a termination signal arrived; unwinding runs every ``finally`` (temporary files go)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class PipeClosed(BaseException):
+    """R2231: the reader of standard output went away (EPIPE); not an OSError, so click does not take it."""
+
+
+class StreamError(InputError):
+    """R2230: standard input or output failed (closed, full, an I/O error): one line, exit 2."""
+
+
+def _stream_error(err: BaseException, name: str, verb: str) -> BaseException:
+    if isinstance(err, BrokenPipeError) and name == "<stdout>":
+        return PipeClosed()  # R2231: the reader went away
+    reason = getattr(err, "strerror", None) or str(err) or type(err).__name__
+    return StreamError(f"cannot {verb}: {reason} (R2230)", source=name)
+
+
+class _GuardedStream:
+    """R2230: a standard stream whose failures become one-line errors naming it; None is a closed stream."""
+
+    def __init__(self, stream: Any, name: str, verb: str, quiet: bool = False):
+        self._stream, self._name, self._verb, self._quiet = stream, name, verb, quiet
+        self._buffer = None
+
+    def _call(self, method: str, *args: Any) -> Any:
+        if self._stream is None:
+            if self._quiet:
+                return None
+            what = "input" if self._name == "<stdin>" else "output"
+            raise StreamError(f"cannot {self._verb}: standard {what} is closed (R2232)", source=self._name)
+        try:
+            return getattr(self._stream, method)(*args)
+        except (OSError, ValueError) as err:  # ValueError: I/O on a closed file
+            if self._quiet:
+                return None
+            raise _stream_error(err, self._name, self._verb) from None
+
+    def write(self, data: Any) -> Any:
+        return self._call("write", data)
+
+    def flush(self) -> Any:
+        return self._call("flush")
+
+    def read(self, *args: Any) -> Any:
+        return self._call("read", *args)
+
+    def readline(self, *args: Any) -> Any:
+        return self._call("readline", *args)
+
+    def __iter__(self):
+        return self
+
+    def __next__(self):
+        line = self.readline()
+        if not line:
+            raise StopIteration
+        return line
+
+    def isatty(self) -> bool:
+        try:
+            return self._stream is not None and bool(self._stream.isatty())
+        except (OSError, ValueError):
+            return False
+
+    @property
+    def buffer(self) -> "_GuardedStream":
+        if self._buffer is None:
+            inner = getattr(self._stream, "buffer", None) if self._stream is not None else None
+            self._buffer = _GuardedStream(inner, self._name, self._verb, self._quiet)
+        return self._buffer
+
+    def __getattr__(self, name: str) -> Any:
+        if self._stream is None:
+            if name in ("encoding", "errors"):
+                return "utf-8" if name == "encoding" else "strict"
+            raise AttributeError(name)
+        return getattr(self._stream, name)
+
+
+def _fill_closed_descriptors() -> None:
+    """R2232: a closed descriptor 0, 1 or 2 is opened on /dev/null, so no file ostlab opens takes its number."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            try:
+                got = os.open(os.devnull, os.O_RDWR)
+            except OSError:
+                return
+            if got != fd:
+                os.dup2(got, fd)
+                os.close(got)
+
+
+def _silence_stdout() -> None:
+    """R2230-R2231: after standard output failed, the interpreter's last flush goes to /dev/null (no second
+    message, no exit 120)."""
+    out = sys.__stdout__
+    try:
+        fd = out.fileno() if out is not None else None
+    except (OSError, ValueError):
+        fd = None
+    if fd is None:
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, fd)
+        os.close(null)
+    except OSError:
+        pass
+
+
+@contextlib.contextmanager
+def _guard_streams():
+    """R2230-R2232: standard input, output and error guarded for the command's duration."""
+    saved = sys.stdin, sys.stdout, sys.stderr
+    if sys.stdin is None or sys.stdout is None or sys.stderr is None:
+        _fill_closed_descriptors()
+    sys.stdin = _GuardedStream(sys.stdin, "<stdin>", "read")
+    sys.stdout = _GuardedStream(sys.stdout, "<stdout>", "write")
+    sys.stderr = _GuardedStream(sys.stderr, "<stderr>", "write", quiet=True)  # nowhere to report its failure
+    try:
+        yield
+    finally:
+        sys.stdin, sys.stdout, sys.stderr = saved
+
+
+def _on_signal(signum: int, frame: Any) -> None:
+    """R2233: the first termination signal unwinds the command; later ones are ignored while it cleans up."""
+    for name in CLEAN_SIGNALS:
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    raise Terminated(signum)  # (not KeyboardInterrupt: click would print a blank line and abort)
+
+
+@contextlib.contextmanager
+def _clean_signals():
+    """R2233: SIGTERM, SIGHUP and SIGINT end the command through its cleanup (then the old handlers return)."""
+    import threading
+
+    saved = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in CLEAN_SIGNALS:
+            num = getattr(signal, name, None)
+            if num is None:
+                continue
+            old = signal.getsignal(num)
+            if old is signal.SIG_IGN and name != "SIGINT":
+                continue  # R2233: a signal ignored by whoever started us (nohup) stays ignored
+            saved[num] = old
+            signal.signal(num, _on_signal)
+    try:
+        yield
+    finally:
+        for num, old in saved.items():
+            signal.signal(num, old if old is not None else signal.SIG_DFL)
+
+
 class OstlabGroup(click.Group):
     """A click group that turns every failure into a one-line message and an exit status."""
 
     def main(self, *args: Any, **kwargs: Any) -> Any:  # noqa: D401
         kwargs.setdefault("standalone_mode", True)
+        with _guard_streams(), _clean_signals():
+            code = self._run(*args, **kwargs)
+        sys.exit(code)
+
+    def _run(self, *args: Any, **kwargs: Any) -> int:
+        """R002, R2206, R2230-R2233: run the command; its exit status (standard output flushed first)."""
         try:
-            rv = super().main(*args, **{**kwargs, "standalone_mode": False})
-            # without standalone mode click returns the code of ``raise click.exceptions.Exit(n)``
-            if isinstance(rv, int) and not isinstance(rv, bool):
-                sys.exit(rv)
-            return rv
-        except click.exceptions.Exit as e:
-            sys.exit(e.exit_code)
+            try:
+                rv = super().main(*args, **{**kwargs, "standalone_mode": False})
+                # without standalone mode click returns the code of ``raise click.exceptions.Exit(n)``
+                code = rv if isinstance(rv, int) and not isinstance(rv, bool) else 0
+            except click.exceptions.Exit as e:
+                code = e.exit_code
+            except SystemExit as e:
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+                if not isinstance(e.code, (int, type(None))):
+                    click.echo(str(e.code), err=True)
+            sys.stdout.flush()  # R2230: a full device fails here, not in the interpreter's exit
+            return code
         except click.exceptions.Abort:
             click.echo("ostlab: aborted", err=True)
-            sys.exit(130)
+            return 130
         except click.ClickException as e:
             msg = " ".join(e.format_message().split())
             click.echo(f"ostlab: error: {msg}", err=True)
-            sys.exit(EXIT_INPUT if isinstance(e, click.UsageError) or e.exit_code == 2 else e.exit_code)
+            return EXIT_INPUT if isinstance(e, click.UsageError) or e.exit_code == 2 else e.exit_code
         except InputError as e:
+            if isinstance(e, StreamError) and e.source == "<stdout>":
+                _silence_stdout()
             click.echo(f"ostlab: error: {e.one_line()}", err=True)
-            sys.exit(EXIT_INPUT)
-        except BrokenPipeError:
-            sys.exit(0)
+            return EXIT_INPUT
+        except PipeClosed:
+            _silence_stdout()  # R2231: the reader of standard output went away
+            return EXIT_PIPE
         except KeyboardInterrupt:
             click.echo("ostlab: interrupted", err=True)
-            sys.exit(130)
+            return 128 + signal.SIGINT
+        except Terminated as e:
+            name = signal.Signals(e.signum).name
+            click.echo("ostlab: interrupted" if name == "SIGINT" else f"ostlab: terminated by {name}", err=True)
+            return 128 + e.signum
         except (InterpreterBug, Exception) as e:  # noqa: BLE001 - the last line of defence
-            if os.environ.get("OSTLAB_DEBUG"):
-                raise
-            kind = "internal error (a bug in ostlab, please report it)"
-            click.echo(f"ostlab: {kind}: {type(e).__name__}: {' '.join(str(e).split())[:300]}", err=True)
-            sys.exit(EXIT_BUG)
+            return self._bug(e)
+
+    def _bug(self, e: BaseException) -> int:
+        if os.environ.get("OSTLAB_DEBUG"):
+            raise e
+        kind = "internal error (a bug in ostlab, please report it)"
+        click.echo(f"ostlab: {kind}: {type(e).__name__}: {' '.join(str(e).split())[:300]}", err=True)
+        return EXIT_BUG
 
 
 #: R1950: every command of ``ostlab``, so that ``ostlab --help`` lists them without importing any.

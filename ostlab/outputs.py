@@ -152,6 +152,12 @@ def _describe(paths: list[str]) -> str:
     return shown + (f" and {more} more" if more > 0 else "")
 
 
+def _check_file_name(target: str) -> None:
+    """R2235: a file output whose name ends in a separator names a folder: refused, never written as a file."""
+    if target.endswith(("/", os.sep) + ((os.altsep,) if os.altsep else ())):
+        raise InputError("ends in a separator, so it names a folder; give a file name (R2235)", source=target)
+
+
 def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | str], *,
                   force: bool = False) -> None:
     """R2201-R2202: refuse, before anything is written, targets that would overwrite the user's files.
@@ -167,6 +173,7 @@ def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | st
         target = os.fspath(target)
         if target == "-":
             continue
+        _check_file_name(target)
         try:
             st = os.stat(target)
         except FileNotFoundError:
@@ -304,6 +311,28 @@ def _commit(tmp: str, real: str, force: bool, shown: str) -> str:
     return _save_beside(tmp, real, shown)
 
 
+#: R2233: the signals held back while a final step swaps files (delivered once it is done).
+_HELD_SIGNALS = tuple(getattr(__import__("signal"), n) for n in ("SIGTERM", "SIGHUP", "SIGINT")
+                      if hasattr(__import__("signal"), n))
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """R2233: a termination signal waits until the files being swapped are where they belong, so unwinding
+    never removes a user's file that is, for an instant, under the temporary name."""
+    import signal
+
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - no sigmask on this platform
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _save_beside(tmp: str, real: str, shown: str) -> str:
     """R2228: keep a finished output whose target was taken meanwhile; raise the error naming both."""
     base = _get_kept_name(real)
@@ -320,6 +349,25 @@ def _save_beside(tmp: str, real: str, shown: str) -> str:
                          f"was saved as {saved}", source=shown)
     raise InputError("a file appeared here while ostlab was writing; it was kept, and no free name was "
                      "found for the new output", source=shown)
+
+
+def _open_device(real: str, target: str, mode: str, encoding: str | None) -> IO:
+    """R2234: an existing device or FIFO, opened for writing without waiting: a FIFO nobody reads is refused."""
+    flags = os.O_WRONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(real, flags)
+    except OSError as err:
+        if err.errno == errno.ENXIO:
+            raise InputError("cannot write: it is a FIFO that no process is reading (R2234)", source=target) from None
+        raise _os_error(err, target) from None
+    try:
+        if stat.S_ISDIR(os.fstat(fd).st_mode):
+            raise InputError("is a directory; give a file name", source=target)
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, mode, encoding=encoding)
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def _os_error(err: OSError, target: str) -> InputError:
@@ -348,6 +396,7 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
         except OSError as err:
             raise _os_error(err, "<stdout>") from None
         return
+    _check_file_name(target)
     if not checked:
         check_outputs([target], force=force)
     real = _key(target)
@@ -358,10 +407,7 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
     except OSError as err:
         raise _os_error(err, target) from None
     if st is not None and not stat.S_ISREG(st.st_mode):  # a device or a pipe: no rename possible
-        try:
-            fh = open(real, mode, encoding=encoding if text else None)
-        except OSError as err:
-            raise _os_error(err, target) from None
+        fh = _open_device(real, target, mode, encoding if text else None)
         try:
             with fh:
                 yield fh
@@ -387,7 +433,8 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
             os.umask(umask)
             os.chmod(tmp, 0o666 & ~umask)
         try:
-            _commit(tmp, real, force, target)
+            with _signals_held():
+                _commit(tmp, real, force, target)
         finally:
             done = not os.path.lexists(tmp)
     except OSError as err:
@@ -416,8 +463,13 @@ def remove_output(path: str | os.PathLike, *, root: str | os.PathLike | None = N
     whose content the ledger says ostlab wrote (any regular file with ``force``); return whether it went.
 
     The file is first moved aside atomically, then judged, so what is deleted is exactly what was
-    judged; a file that fails the test is put back.
+    judged; a file that fails the test is put back.  Termination signals wait meanwhile (R2233).
     """
+    with _signals_held():
+        return _remove_output(path, root, force)
+
+
+def _remove_output(path: str | os.PathLike, root: str | os.PathLike | None, force: bool) -> bool:
     target = os.fspath(path)
     try:
         st = os.lstat(target)

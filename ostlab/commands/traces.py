@@ -29,7 +29,9 @@ def format_info(reader) -> str:
     lines = [f"{reader.path}: {reader.format}, protocol {_dash(cfg.get('protocol'))}, engine {_dash(cfg.get('engine'))}, "
              f"seed {_dash(cfg.get('seed'))}, spec {_dash(cfg.get('spec_version'))}, "
              f"ostlab {_dash(cfg.get('ostlab_version'))}"]
-    if reader.truncated_after is not None:
+    if reader.truncated_after is not None and reader.truncated_after < 0:
+        lines.append("  cut before the end of its first step (no footer, no complete step: R1233)")
+    elif reader.truncated_after is not None:
         lines.append(f"  truncated after step {reader.truncated_after} (no footer: the run was cut short)")
     counts = reader.channel_counts()
     lines.append("  channel            messages")
@@ -174,9 +176,13 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
     if outputs:
         check_outputs(list(outputs), force=force)
     with open_trace(trace) as reader:
-        if reader.truncated_after is not None:
-            click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; using the readable prefix",
-                       err=True)
+        cut = reader.truncated_after
+        if cut is not None and cut < 0 and (verify or at_step is not None or outputs):
+            what = "verify" if verify else "reconstruct or draw"
+            raise InputError(f"the trace is cut before the end of its first step: nothing to {what} (R1233)",
+                             source=trace)
+        if cut is not None and (at_step is not None or outputs):  # R2236: said only when the work goes on
+            click.echo(f"ostlab: {trace}: truncated after step {cut}; using the readable prefix", err=True)
         did = False
         if at_step is not None:
             did = True
@@ -216,10 +222,6 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
             else:
                 click.echo(format_info(reader))
     if verify:
-        with open_trace(trace) as reader:
-            if reader.truncated_after is not None and reader.truncated_after < 0:
-                raise InputError("the trace is cut before the end of its first step: nothing to verify (R1233)",
-                                 source=trace)
         try:
             report = verify_trace(trace, context=context)
         except _CounterexampleDiverged as err:

@@ -9,12 +9,15 @@ The harness checks the reference through exactly the path any other implementati
 from __future__ import annotations
 
 import json
+import os
+import stat
 import sys
 from typing import IO, Any
 
 from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
 from ..spec.errors import InputError
 from ..spec.jsontext import parse_json_text
+from ..spec.reading import MAX_REQUEST_LINE_BYTES, get_file_kind, read_line
 from .player import PLAYERS, CCPAgentPlayer
 from .wire import LEVELS, PROTOCOL
 
@@ -101,8 +104,17 @@ class Server:
         options = req["options"]
         if options.get("protocol") not in RUN_PROTOCOLS:
             raise _Refusal("unsupported", f"protocol {options.get('protocol')!r} is not implemented")
-        write_reference_trace(req["scenario"], options, req["trace"])
-        return {"trace": req["trace"]}
+        trace = req["trace"]
+        if not isinstance(trace, str) or not trace:
+            raise _Refusal("bad_input", "trace must be a file name (a non-empty string)")
+        try:
+            mode = os.stat(trace).st_mode
+        except OSError:
+            mode = None
+        if mode is not None and not stat.S_ISREG(mode):  # R2234: a FIFO or device is never waited on
+            raise _Refusal("bad_input", f"{trace}: is {get_file_kind(mode)}, not a regular file (R2234)")
+        write_reference_trace(req["scenario"], options, trace)
+        return {"trace": trace}
 
     def do_agent_start(self, req: dict) -> dict:
         if req["protocol"] not in PLAYERS:
@@ -134,10 +146,16 @@ def serve(stdin: IO[str] | None = None, stdout: IO[str] | None = None) -> int:
     stdout = stdout or sys.stdout
     server = Server()
     source = getattr(stdin, "buffer", stdin)  # R2212: bytes, so a line that is not UTF-8 is refused, not fatal
-    for line in source:
-        if not line.strip():
+    while True:
+        line, too_long = read_line(source, MAX_REQUEST_LINE_BYTES)  # R030: bounded before it is kept
+        if not line and not too_long:
+            break
+        if not too_long and not line.strip():
             continue
         try:
+            if too_long:
+                raise InputError(f"the line is longer than {MAX_REQUEST_LINE_BYTES:,} bytes, the limit for a "
+                                 "request (R030)", source="request")
             req = parse_json_text(line, source="request")
         except InputError as err:  # R026: a bad line is refused; the session goes on
             req = None
