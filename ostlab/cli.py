@@ -73,7 +73,7 @@ class _GuardedStream:
 
     def _call(self, method: str, *args: Any) -> Any:
         if self._stream is None:
-            if self._quiet:
+            if self._quiet or method == "flush":  # nothing was written: nothing lost
                 return None
             what = "input" if self._name == "<stdin>" else "output"
             raise StreamError(f"cannot {self._verb}: standard {what} is closed (R2232)", source=self._name)
@@ -115,6 +115,8 @@ class _GuardedStream:
     def buffer(self) -> "_GuardedStream":
         if self._buffer is None:
             inner = getattr(self._stream, "buffer", None) if self._stream is not None else None
+            if inner is None and self._stream is not None:
+                raise AttributeError("buffer")  # a text-only stream (StringIO): none, as without the guard
             self._buffer = _GuardedStream(inner, self._name, self._verb, self._quiet)
         return self._buffer
 
@@ -145,6 +147,8 @@ def _silence_stdout() -> None:
     """R2230-R2231: after standard output failed, the interpreter's last flush goes to /dev/null (no second
     message, no exit 120)."""
     out = sys.__stdout__
+    if out is None or getattr(sys.stdout, "_stream", None) is not out:
+        return  # not the process's own standard output (a test runner's stand-in): leave descriptor 1 alone
     try:
         fd = out.fileno() if out is not None else None
     except (OSError, ValueError):

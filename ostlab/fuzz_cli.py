@@ -18,6 +18,7 @@ import json
 import os
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 from collections import Counter
@@ -38,7 +39,17 @@ CLASSES = {
     "generator-feasibility": "scenario generate at and one past the number of distinct objects",
     "conflicting-options": "options that contradict each other",
     "serve-session": "hostile request lines to serve, then a valid one that must still be answered",
+    "streams": "standard output full, closed or its reader gone; standard input closed (in-process and real)",
+    "devices": "FIFOs, devices, folders and /proc files as inputs; FIFOs and devices as outputs; endless stdin",
+    "size-bounds": "every JSON input at its size bound (R027) and one byte over it",
+    "trace-records": "a trace record of ours with a field null, a string, a fraction, negative, huge, out of range, missing",
+    "forged-files": "forged manifests, ledgers and caches: the user's files listed, links, nesting, wrong types",
+    "late-file": "a file the user makes at an output while ostlab writes it (before the final step)",
+    "signals": "SIGTERM, SIGHUP and SIGINT while a long write is under way (real processes)",
 }
+
+#: R2237: Python run before ``ostlab.cli.main`` in a real-process case (a negative control breaks a rule here).
+SUBPROCESS_PRELUDE = ""
 
 #: R2222: per-case time limit in seconds (a case past it is a hang).
 CASE_SECONDS = 30.0
@@ -63,8 +74,21 @@ class FuzzCase:
     must_refuse: bool = False
     #: extra check of the result: returns a problem or None
     check: Callable[[Any], str | None] | None = None
-    #: files to create in the case folder before it runs: name -> bytes
-    files: dict[str, bytes] = field(default_factory=dict)
+    #: files to create in the case folder before it runs: name -> bytes (or a function making them)
+    files: dict[str, bytes | Callable[[], bytes]] = field(default_factory=dict)
+    #: R2237: special files to make there: name -> "fifo", "folder" or "link:TARGET"
+    specials: dict[str, str] = field(default_factory=dict)
+    #: R2237: standard streams of an in-process case: {"stdout": "full"|"closed"|"epipe", "stdin": "closed"|"endless"}
+    streams: dict[str, str] = field(default_factory=dict)
+    #: R2237: run as a real process: {"stdout": "full"|"closed"|"epipe", "stdin": "closed"|"zero", "signal":
+    #: (signum, glob of the file whose appearance triggers it)}; None runs in-process
+    process: dict | None = None
+    #: the exit statuses allowed (empty: R2222's rules alone)
+    exits: tuple[int, ...] = ()
+    #: R2237: the ledger (R2205) the case runs with (None: the campaign's own)
+    ledger: bytes | None = None
+    #: R2237: "late-file": a user's file appears at every output just before its final step (R2228)
+    during: str | None = None
 
 
 class _Hang(BaseException):
@@ -95,6 +119,9 @@ def _make_fixtures(root: str) -> dict[str, str]:
                    "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
                                {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]}, fh)
     record_run(RunRequest(scenario), paths["t.mcap"], force=True)
+    paths["big.json"] = os.path.join(root, "big.json")  # R2237: long runs for the signals class
+    with open(paths["big.json"], "w", encoding="utf-8") as fh:
+        fh.write(dump_scenario(generate_scenario(10, 200, 0)))
     return paths
 
 
@@ -270,6 +297,9 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
         run = json.dumps({"id": 1, "type": "run", "scenario": json.loads(scenario), "trace": trace,
                           "options": {"protocol": "ccp", "keyframe_interval": 10}}).encode()
         add(FuzzCase("serve-session", ["serve"], stdin=run + b"\n" + init + b"\n", check=_answered_init))
+    for build in (_stream_cases, _device_cases, _size_cases, _record_cases, _forged_cases, _late_cases,
+                  _signal_cases):
+        cases.extend(build(fx, bases))
     if only:
         cases = [c for c in cases if c.kind in only]
     return cases, uncovered
@@ -351,6 +381,356 @@ def _hostile_document(kind: str, cls: str, fx: dict[str, str]) -> bytes:
     return (text[:first] + key + text[first:]).encode()
 
 
+# -- R2237: the classes of issue 21 -------------------------------------------------------------------
+#: R2237: invocations that write to standard output, with what they need on standard input.
+STDOUT_WRITERS = [(["schedule", "{p}"], None), (["run", "{s}", "--json", "--no-trace"], None),
+                  (["scenario", "generate", "-n", "2", "-m", "2", "-s", "0", "--width", "8", "--height", "4",
+                    "--out", "-"], None),
+                  (["conform", "--level", "schedule", "--json", "-", "--", sys.executable, "-m", "ostlab", "serve"],
+                   None),
+                  (["serve"], "init")]
+_INIT = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]}).encode()
+#: R2237: what reads a trace, and how (the record classes feed each of them).
+TRACE_READERS = [["replay", "{t}", "--at", "{last}", "--json"], ["check-trace", "{t}"], ["view", "{t}", "--out", "p.html"],
+                 ["diff", "{t0}", "{t}"]]
+
+
+def _fill(argv: list[str], fx: dict[str, str], **more: str) -> list[str]:
+    names = {"p": fx["p.json"], "s": fx["s.json"], "f": fx["f.json"], "t0": fx["t.mcap"], **more}
+    return [a.format(**names) if "{" in a else a for a in argv]
+
+
+def _stream_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """R2230-R2232: every quick command with standard output full, closed or unread, in-process; the
+    commands that write standard output, and standard input closed, with real descriptors."""
+    for path in sorted(bases):
+        if path in SLOW:
+            continue
+        for mode in ("full", "closed", "epipe"):
+            stdin = _INIT + b"\n" if path == ("serve",) else None
+            yield FuzzCase("streams", list(bases[path]), stdin=stdin, streams={"stdout": mode},
+                           check=_stdout_check(mode))
+    for argv in STDIN_COMMANDS + [["serve"]]:
+        yield FuzzCase("streams", list(argv), streams={"stdin": "closed"}, exits=(2,))
+    for argv, stdin in STDOUT_WRITERS:
+        for mode, code in (("full", 2), ("closed", 2), ("epipe", 141)):
+            yield FuzzCase("streams", _fill(argv, fx), stdin=_INIT + b"\n" if stdin else None,
+                           process={"stdout": mode}, exits=(code,))
+    for argv in STDIN_COMMANDS + [["serve"]]:
+        yield FuzzCase("streams", list(argv), process={"stdin": "closed"}, exits=(2,))
+
+
+def _stdout_check(mode: str) -> Callable[[Any], str | None]:
+    def check(result: Any) -> str | None:
+        tried = getattr(result, "stdout_tried", False)
+        if tried and mode == "epipe" and result.exit_code != 141:
+            return f"exit {result.exit_code} after standard output's reader went away (R2231: 141)"
+        if tried and mode != "epipe" and result.exit_code == 0:
+            return f"exit 0 although standard output ({mode}) took nothing (R2230: the output was lost)"
+        return None
+    return check
+
+
+#: R2237: what stands in for a file that a command requires (R028): special files and devices.
+DEVICE_INPUTS = ("in.fifo", "/dev/zero", "/dev/urandom", "/dev/null", "adir", "/proc/self/status")
+
+
+def _device_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """R028, R2234: FIFOs, devices, folders and size-0 /proc files where a file is read; FIFOs and devices
+    where one is written; an endless standard input; serve asked to write a trace into a FIFO or device."""
+    specials = {"in.fifo": "fifo", "adir": "folder", "out.fifo": "fifo"}
+    readers = [argv for argvs in JSON_INPUTS.values() for argv in argvs] + [
+        ["replay", "{}"], ["check-trace", "{}"], ["diff", "{t0}", "{}"], ["view", "{}", "--out", "p.html"],
+        ["conform", "--vectors", "{}", "--", "true"]]
+    for argv in readers:
+        for target in DEVICE_INPUTS:
+            filled = _fill([target if a == "{}" else a for a in argv], fx)
+            yield FuzzCase("devices", filled, specials=specials, must_refuse=True)
+    for path, outs in sorted(OUTPUTS.items()):
+        if path in SLOW or path not in bases:
+            continue
+        for option, what in outs.items():
+            for target in ("out.fifo", "/dev/null"):
+                argv = list(_output_argv(path, bases[path], option, target))
+                yield FuzzCase("devices", argv, specials=specials, must_refuse=target == "out.fifo" or None,
+                               may_change=("noext",))
+    for argv in STDIN_COMMANDS:
+        yield FuzzCase("devices", list(argv), streams={"stdin": "endless"}, must_refuse=True, check=_mentions_rule("R027"))
+    yield FuzzCase("devices", ["run", "-", "--no-trace"], process={"stdin": "zero"}, exits=(2,))
+    scenario = json.loads(open(fx["s.json"], "rb").read())
+    for trace in ("out.fifo", "/dev/zero", "/dev/null", "adir"):
+        run = json.dumps({"id": 1, "type": "run", "scenario": scenario, "trace": trace,
+                          "options": {"protocol": "ccp", "keyframe_interval": 10}}).encode()
+        yield FuzzCase("devices", ["serve"], stdin=run + b"\n" + _INIT + b"\n", specials=specials,
+                       check=_answered_init)
+
+
+def _output_argv(path: tuple[str, ...], base: list[str], option: str, target: str) -> list[str]:
+    """A base invocation writing its output ``option`` to ``target`` (as R2223's cases do)."""
+    stripped = _drop_option(base, option)
+    if path == ("run",):
+        stripped = [a for a in stripped if a != "--no-trace"]
+    if path == ("replay",) and option == "--out":
+        stripped = stripped + ["--render", "3"]
+    return _with_option(stripped, option, target) if "--" in stripped else stripped + [option, target]
+
+
+def _mentions_rule(rule: str) -> Callable[[Any], str | None]:
+    def check(result: Any) -> str | None:
+        return None if rule in result.stderr else f"refused, but not by {rule}"
+    return check
+
+
+def _padded(data: bytes, size: int) -> bytes:
+    """A JSON document of exactly ``size`` bytes: ``data`` and trailing white space."""
+    data = data.rstrip()
+    return data + b" " * (size - len(data))
+
+
+def _pad_later(data: bytes, size: int) -> Callable[[], bytes]:
+    return lambda: _padded(data, size)
+
+
+def _size_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """R027, R030: each JSON input at its bound (read) and one byte over (refused, naming R027)."""
+    from .spec.reading import MAX_DOCUMENT_BYTES, MAX_EVENTS_FILE_BYTES, MAX_REQUEST_LINE_BYTES
+
+    docs = {"scenario": fx["s.json"], "problem": fx["p.json"], "faults": fx["f.json"]}
+    for kind, argvs in JSON_INPUTS.items():
+        raw = open(docs[kind], "rb").read()
+        argv = [a.replace("{s}", fx["s.json"]).replace("{}", "doc.json") for a in argvs[0]]
+        for over in (0, 1):
+            yield FuzzCase("size-bounds", argv, files={"doc.json": _pad_later(raw, MAX_DOCUMENT_BYTES + over)},
+                           must_refuse=bool(over), check=_mentions_rule("R027") if over else _read_whole)
+    raw = open(fx["s.json"], "rb").read()
+    for over in (0, 1):
+        yield FuzzCase("size-bounds", ["run", "-", "--no-trace"], stdin=_padded(raw, MAX_DOCUMENT_BYTES + over),
+                       must_refuse=bool(over), check=_mentions_rule("R027") if over else _succeeded)
+    problem = json.loads(open(fx["p.json"], "rb").read())
+    request = json.dumps({"id": 1, "type": "schedule", "problem": problem}).encode()
+    for over in (0, 1):
+        line = _padded(request, MAX_REQUEST_LINE_BYTES + over)
+        yield FuzzCase("size-bounds", ["serve"], stdin=line + b"\n" + _INIT + b"\n",
+                       check=_answered(over == 0))
+    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": []}'
+    yield FuzzCase("size-bounds", ["conform", "--vectors", "corpus", "--", "true"], must_refuse=True,
+                   files={"corpus/MANIFEST.json": _pad_later(manifest, (16 << 20) + 1)}, check=_mentions_rule("R027"))
+    head = json.dumps({"scenario": json.loads(raw)}).encode()
+    yield FuzzCase("size-bounds", ["check-trace", "events.jsonl"], must_refuse=True,
+                   files={"events.jsonl": _pad_later(head, MAX_EVENTS_FILE_BYTES + 1)}, check=_mentions_rule("R027"))
+
+
+def _read_whole(result: Any) -> str | None:
+    """R027: a document at its bound is read (the run may end in any verdict), never refused."""
+    return None if result.exit_code in (0, 1) else f"exit {result.exit_code}: a document at its bound was refused"
+
+
+def _answered(schedule_too: bool) -> Callable[[Any], str | None]:
+    def check(result: Any) -> str | None:
+        problem = _answered_init(result)
+        if problem is None and schedule_too and "schedule_ok" not in result.stdout:
+            return "a request line at the bound (R030) was not answered"
+        if problem is None and not schedule_too and "R030" not in result.stdout:
+            return "a request line over the bound was not refused by R030"
+        return problem
+    return check
+
+
+def _get_trace_messages(path: str) -> list:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        return list(make_reader(fh).iter_messages())
+
+
+def rewrite_trace(src: str, edits: dict[int, bytes]) -> bytes:
+    """R2237: the MCAP trace ``src`` with message ``k``'s data replaced by ``edits[k]`` (k counts every message),
+    its header, run metadata, scenario attachment and summary metadata kept; a valid MCAP file."""
+    import io
+
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(src, "rb") as fh:
+        reader = make_reader(fh)
+        header = reader.get_header()
+        metadata = list(reader.iter_metadata())
+        attachments = list(reader.iter_attachments())
+        messages = list(reader.iter_messages())
+    out = io.BytesIO()
+    w = Writer(out)
+    w.start(header.profile, header.library)
+    for m in metadata:
+        if m.name == "ostlab.run":
+            w.add_metadata(m.name, dict(m.metadata))
+    for a in attachments:
+        w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    for k, (schema, channel, message) in enumerate(messages):
+        if schema.id not in schemas:
+            schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+        if channel.id not in channels:
+            channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding, schemas[schema.id])
+        w.add_message(channels[channel.id], message.log_time, edits.get(k, message.data), message.publish_time,
+                      message.sequence)
+    for m in metadata:
+        if m.name != "ostlab.run":
+            w.add_metadata(m.name, dict(m.metadata))
+    w.finish()
+    return out.getvalue()
+
+
+def _get_mutations(value: Any) -> list[tuple[str, Any]]:
+    """R2237: the type confusions tried on one field (the last, "missing", removes it)."""
+    out: list[tuple[str, Any]] = [("null", None)]
+    if isinstance(value, bool):
+        out += [("string", json.dumps(value)), ("integer", 1)]
+    elif isinstance(value, int):
+        out += [("string", str(value)), ("fraction", value + 0.5), ("negative", -1), ("huge", 2**64),
+                ("out-of-range", 10**6)]
+    elif isinstance(value, str):
+        out += [("integer", 7), ("unknown", "no-such-" + value[:10])]
+    elif isinstance(value, list):
+        out += [("string", json.dumps(value)[:20]), ("empty", []), ("object", {})]
+    elif isinstance(value, dict):
+        out += [("array", []), ("empty", {})]
+    return out + [("missing", _MISSING_FIELD)]
+
+
+_MISSING_FIELD = object()
+
+
+def _record_fields(record: dict) -> Iterator[tuple[tuple, Any]]:
+    """The fields confused: every top-level field; the first element's fields of a list of objects; a pair's first."""
+    for key in sorted(record):
+        value = record[key]
+        yield (key,), value
+        if isinstance(value, list) and value and isinstance(value[0], dict):
+            for sub in sorted(value[0]):
+                yield (key, 0, sub), value[0][sub]
+        elif isinstance(value, list) and value and not isinstance(value[0], (dict, list)):
+            yield (key, 0), value[0]
+
+
+def _set_field(record: Any, path: tuple, value: Any) -> Any:
+    import copy
+
+    out = copy.deepcopy(record)
+    parent = out
+    for p in path[:-1]:
+        parent = parent[p]
+    if value is _MISSING_FIELD:
+        del parent[path[-1]]
+    else:
+        parent[path[-1]] = value
+    return out
+
+
+def _record_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """TRACE.md R1234: the first record of every channel of the fixture trace, each field confused in turn,
+    read by every command that reads events; a record its schema refuses must be refused (exit 2)."""
+    from .traces.records import get_record_problem
+
+    messages = _get_trace_messages(fx["t.mcap"])
+    last = None
+    seen: set[str] = set()
+    k_of: list[tuple[int, str, dict]] = []
+    for k, (_, channel, message) in enumerate(messages):
+        if channel.topic.startswith("/"):
+            continue
+        record = json.loads(message.data)
+        if channel.topic == "summary":
+            last = str(record["steps"])
+        if channel.topic not in seen:
+            seen.add(channel.topic)
+            k_of.append((k, channel.topic, record))
+    n = 0
+    for k, topic, record in k_of:
+        for path, value in _record_fields(record):
+            for name, bad in _get_mutations(value):
+                changed = _set_field(record, path, bad)
+                data = json.dumps(changed, sort_keys=True, separators=(",", ":")).encode()
+                blob = rewrite_trace(fx["t.mcap"], {k: data})
+                refuse = get_record_problem(changed, topic) is not None
+                readers = TRACE_READERS if name in ("null", "string") else [TRACE_READERS[n % len(TRACE_READERS)]]
+                n += 1
+                for argv in readers:
+                    yield FuzzCase("trace-records", _fill(argv, fx, t="bad.mcap", last=last or "1"),
+                                   files={"bad.mcap": blob}, must_refuse=refuse,
+                                   check=_mentions_rule("R1234") if refuse else None, may_change=("p.html",))
+
+
+def _forged_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """R029, R2227, R2229: manifests and ledgers forged to list the user's file, to lead out through links,
+    to nest deep, to be huge or of the wrong types; the user's file must survive and nothing may exit 3."""
+    import hashlib
+
+    keep = hashlib.sha256(SENTINEL_BYTES).hexdigest()
+    head = '{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", '
+    manifests = {
+        "lists-keep": head + f'"vectors": [{{"file": "../{SENTINEL_NAME}", "sha256": "{keep}"}}]}}',
+        "lists-copy": head + f'"vectors": [{{"file": "{SENTINEL_NAME}", "sha256": "{keep}"}}]}}',
+        "lists-link": head + f'"vectors": [{{"file": "link.json", "sha256": "{keep}"}}]}}',
+        "lists-fifo": head + f'"vectors": [{{"file": "v.fifo", "sha256": "{keep}"}}]}}',
+        "wrong-types": head + '"vectors": 5, "invalid": {"file": 1}}',
+        "entry-types": head + '"vectors": [{"file": ["x"], "sha256": 1}, 7, null]}',
+        "deep": head + '"vectors": ' + "[" * 100_000 + "]" * 100_000 + "}",
+    }
+    raws = {name: text.encode() for name, text in manifests.items()}
+    raws["not-utf8"] = head.encode() + b'"vectors": [], "x": "\xff"}'
+    for name, raw in raws.items():
+        files = {"corpus/MANIFEST.json": raw, f"corpus/{SENTINEL_NAME}": SENTINEL_BYTES}
+        specials = {"corpus/link.json": f"link:../{SENTINEL_NAME}", "corpus/v.fifo": "fifo"}
+        yield FuzzCase("forged-files", ["conform", "--vectors", "corpus", "--", "true"], files=files,
+                       specials=specials, must_refuse=True)
+        vec = {k.replace("corpus/", "vec/"): v for k, v in files.items()}
+        yield FuzzCase("forged-files", ["vectors", "build", "--out", "vec"], files=vec,
+                       specials={k.replace("corpus/", "vec/"): v for k, v in specials.items()})
+    ledgers = {"deep": b"[" * 100_000 + b"\n", "long": b'{"path": "' + b"x" * (1 << 20) + b'"}\n',
+               "not-utf8": b"\xff\xfe\n", "wrong-types": b'{"path": ["x"], "sha256": 5}\n{"path": null}\n5\n',
+               "torn": b'{"path": "/', "nul": b"\x00" * 100}
+    for name, ledger in ledgers.items():
+        yield FuzzCase("forged-files", ["scenario", "generate", "-n", "2", "-m", "2", "-s", "0", "--width", "8",
+                                        "--height", "4", "--out", SENTINEL_NAME], ledger=ledger, must_refuse=True)
+        yield FuzzCase("forged-files", ["run", fx["s.json"], "--trace", "t.mcap"], ledger=ledger, check=_succeeded,
+                       may_change=("t.mcap",))
+    cache = b"[" * 100_000 + b"]" * 100_000
+    yield FuzzCase("forged-files", ["experiment", "paper", "--quick", "--jobs", "1", "--out", "rep"],
+                   files={"rep/tasks/00/forged.json": cache})
+
+
+def _late_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """R2228: every quick output given a target at which the user's file appears just before the final step."""
+    for path, outs in sorted(OUTPUTS.items()):
+        if path not in bases:
+            continue
+        for option, what in outs.items():
+            ext = {"--trace": ".mcap", "--counterexample": ".mcap", "--gif": ".gif", "--gantt": ".svg",
+                   "--junit": ".xml", "--json": ".json"}.get(option, ".html" if path == ("view",) else
+                                                             ".png" if path == ("replay",) else ".json")
+            target = "late" if what == "folder" else "late" + ext
+            yield FuzzCase("late-file", _output_argv(path, bases[path], option, target), during="late-file",
+                           exits=(2,))
+
+
+def _signal_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
+    """R2233: a termination signal while a long write is under way, once its temporary file exists."""
+    import signal as sig
+
+    run = ["run", fx["big.json"], "--engine", "step", "--trace", "sig.mcap", "--no-progress"]
+    for name in ("SIGTERM", "SIGHUP", "SIGINT"):
+        num = getattr(sig, name)
+        yield FuzzCase("signals", run, process={"signal": (num, ".sig.mcap.*.ostlab-tmp")}, exits=(128 + num,))
+    scenario = json.loads(open(fx["big.json"], "rb").read())
+    request = json.dumps({"id": 1, "type": "run", "scenario": scenario, "trace": "sig.mcap",
+                          "options": {"protocol": "ccp", "keyframe_interval": 10}}).encode()
+    for name in ("SIGTERM", "SIGHUP"):
+        num = getattr(sig, name)
+        yield FuzzCase("signals", ["serve"], stdin=request + b"\n",
+                       process={"signal": (num, ".sig.mcap.*.ostlab-tmp")}, exits=(128 + num,))
+
+
 # -- running ---------------------------------------------------------------------------------------
 @contextlib.contextmanager
 def _time_limit(seconds: float) -> Iterator[None]:
@@ -378,6 +758,9 @@ def _snapshot(folder: str) -> dict[str, bytes]:
             p = os.path.join(root, name)
             rel = os.path.relpath(p, folder)
             try:
+                if not stat.S_ISREG(os.lstat(p).st_mode):
+                    out[rel] = b"<special>"  # (a FIFO is never opened: that would wait for a writer)
+                    continue
                 with open(p, "rb") as fh:
                     out[rel] = fh.read()
             except OSError:
@@ -385,14 +768,198 @@ def _snapshot(folder: str) -> dict[str, bytes]:
     return out
 
 
+class _Stand:
+    """R2237: a stand-in standard stream: full (ENOSPC), its reader gone (EPIPE), or endless zeros."""
+
+    encoding, errors = "utf-8", "strict"
+
+    def __init__(self, mode: str):
+        self.mode, self.tried = mode, False
+        self.buffer = self
+
+    def write(self, data: Any) -> int:
+        import errno
+
+        self.tried = self.tried or bool(data)
+        if not data:
+            return 0
+        if self.mode == "epipe":
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def flush(self) -> None:
+        if self.tried:
+            self.write(b"x")
+
+    def read(self, n: int = -1) -> bytes:
+        return b"\0" * (n if n is not None and n >= 0 else 1 << 20)
+
+    def readline(self, n: int = -1) -> bytes:
+        return self.read(n)
+
+    def isatty(self) -> bool:
+        return False
+
+    def fileno(self) -> int:
+        import io
+
+        raise io.UnsupportedOperation("fileno")
+
+
+class _StreamCli:
+    """R2237: the CLI, called inside the runner's isolation with the case's standard streams swapped in."""
+
+    def __init__(self, cli: Any, streams: dict[str, str]):
+        self.cli, self.streams, self.name, self.stands = cli, streams, cli.name, []
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        saved = sys.stdin, sys.stdout
+        for name, mode in self.streams.items():
+            stand = None if mode == "closed" else _Stand(mode)
+            self.stands.append(stand)
+            setattr(sys, name, stand)
+        try:
+            return self.cli.main(*args, **kwargs)
+        finally:
+            sys.stdin, sys.stdout = saved
+
+
+def _make_specials(folder: str, specials: dict[str, str]) -> None:
+    for name, kind in specials.items():
+        p = os.path.join(folder, name)
+        os.makedirs(os.path.dirname(p), exist_ok=True)
+        if kind == "fifo":
+            os.mkfifo(p)
+        elif kind == "folder":
+            os.makedirs(p, exist_ok=True)
+        elif kind.startswith("link:"):
+            os.symlink(kind[5:], p)
+
+
+@contextlib.contextmanager
+def _late_files(made: list[str], folder: str) -> Iterator[None]:
+    """R2228: a user's file appears at every output in ``folder`` just before ostlab's final step puts it there."""
+    from . import outputs
+
+    commit = outputs._commit
+    top = os.path.realpath(folder)
+
+    def late(tmp: str, real: str, force: bool, shown: str) -> str:
+        if os.path.commonpath([top, os.path.realpath(real)]) == top and not os.path.lexists(real):
+            with open(real, "wb") as fh:
+                fh.write(LATE_BYTES)
+            made.append(real)
+        return commit(tmp, real, force, shown)
+
+    outputs._commit = late
+    try:
+        yield
+    finally:
+        outputs._commit = commit
+
+
+LATE_BYTES = b"the user's file, made while ostlab wrote\n"
+
+
+@contextlib.contextmanager
+def _case_ledger(ledger: bytes | None) -> Iterator[None]:
+    """R2237: the case runs with this ledger (R2205); the campaign's own comes back afterwards."""
+    if ledger is None:
+        yield
+        return
+    from .outputs import get_ledger_path
+
+    path = get_ledger_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    old = path.read_bytes() if path.is_file() else None
+    path.write_bytes(ledger)
+    try:
+        yield
+    finally:
+        if old is None:
+            path.unlink(missing_ok=True)
+        else:
+            path.write_bytes(old)
+
+
+class _ProcessResult:
+    """What a real-process case gave (the attributes of click's Result that run_case reads)."""
+
+    def __init__(self, code: int, stdout: bytes, stderr: bytes):
+        self.exit_code, self.exception = code, None
+        self.stdout = stdout.decode("utf-8", "replace")
+        self.stderr = stderr.decode("utf-8", "replace")
+
+
+def _run_process(case: FuzzCase, folder: str, seconds: float) -> _ProcessResult | None:
+    """R2237: run the case as ``python -c 'ostlab main' ARGS`` with real descriptors; None when it hung."""
+    import glob
+    import subprocess
+    import time
+
+    spec = case.process or {}
+    closes: list[int] = []
+    opened: list[Any] = []
+    stdout: Any = subprocess.PIPE
+    stdin: Any = subprocess.PIPE if case.stdin is not None else subprocess.DEVNULL
+    if spec.get("stdout") == "full":
+        stdout = open("/dev/full", "wb")
+        opened.append(stdout)
+    elif spec.get("stdout") == "closed":
+        closes.append(1)
+    elif spec.get("stdout") == "epipe":
+        r, w = os.pipe()
+        os.close(r)
+        stdout = w
+    if spec.get("stdin") == "closed":
+        closes.append(0)
+        stdin = subprocess.DEVNULL
+    elif spec.get("stdin") == "zero":
+        stdin = open("/dev/zero", "rb")
+        opened.append(stdin)
+    code = SUBPROCESS_PRELUDE + "\nfrom ostlab.cli import main\nmain()\n"
+    env = dict(os.environ, OSTLAB_PROGRESS="0")
+    proc = subprocess.Popen([sys.executable, "-c", code, *case.argv], cwd=folder, stdin=stdin, stdout=stdout,
+                            stderr=subprocess.PIPE, env=env, start_new_session=True,
+                            preexec_fn=(lambda: [os.close(fd) for fd in closes]) if closes else None)
+    if isinstance(stdout, int) and stdout != subprocess.PIPE:
+        with contextlib.suppress(OSError):
+            os.close(stdout)
+    for fh in opened:
+        fh.close()
+    deadline = time.monotonic() + seconds
+    try:
+        if spec.get("signal"):
+            num, pattern = spec["signal"]
+            if case.stdin is not None:
+                proc.stdin.write(case.stdin)
+                proc.stdin.flush()
+            while not glob.glob(os.path.join(folder, pattern)) and proc.poll() is None:
+                if time.monotonic() > deadline:
+                    raise subprocess.TimeoutExpired(case.argv, seconds)
+                time.sleep(0.005)
+            if proc.poll() is None:
+                proc.send_signal(num)
+            out, err = proc.communicate(timeout=max(0.1, deadline - time.monotonic()))
+        else:
+            out, err = proc.communicate(case.stdin, timeout=seconds)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, 9)
+        proc.communicate()
+        return None
+    return _ProcessResult(proc.returncode, out or b"", err or b"")
+
+
 def run_case(case: FuzzCase, seconds: float = CASE_SECONDS) -> dict:
-    """R2222: run one case in a fresh folder; its exit status and any failure (exit 3, hang, lost file, ...)."""
+    """R2222, R2237: run one case in a fresh folder; its exit status and any failure (exit 3, hang, lost file,
+    a temporary file left, the user's late file lost, ...)."""
     from click.testing import CliRunner
 
     from .cli import cli
 
     folder = tempfile.mkdtemp(prefix="ostlab-fuzz-case-")
     here = os.getcwd()
+    made: list[str] = []
     try:
         with open(os.path.join(folder, SENTINEL_NAME), "wb") as fh:
             fh.write(SENTINEL_BYTES)
@@ -400,45 +967,71 @@ def run_case(case: FuzzCase, seconds: float = CASE_SECONDS) -> dict:
             p = os.path.join(folder, name)
             os.makedirs(os.path.dirname(p), exist_ok=True)
             with open(p, "wb") as fh:
-                fh.write(data)
+                fh.write(data() if callable(data) else data)  # (a large file is made only when its case runs)
+        _make_specials(folder, case.specials)
         before = _snapshot(folder)
-        os.chdir(folder)
-        runner = CliRunner()
         failure = None
         code = None
-        try:
-            with _time_limit(seconds):
-                result = runner.invoke(cli, case.argv, input=case.stdin, catch_exceptions=True,
-                                       prog_name="ostlab")
-        except _Hang:
-            failure = f"hang: no answer within {seconds:g} s"
-            result = None
-        finally:
-            os.chdir(here)
+        with _case_ledger(case.ledger):
+            if case.process is not None:
+                result = _run_process(case, folder, seconds)
+                if result is None:
+                    failure = f"hang: no end within {seconds:g} s"
+            else:
+                os.chdir(folder)
+                runner = CliRunner()
+                target = _StreamCli(cli, case.streams) if case.streams else cli
+                try:
+                    with _time_limit(seconds), (_late_files(made, folder) if case.during == "late-file"
+                                                else contextlib.nullcontext()):
+                        result = runner.invoke(target, case.argv, input=case.stdin, catch_exceptions=True,
+                                               prog_name="ostlab")
+                    if case.streams and target.stands:
+                        result.stdout_tried = any(s is not None and s.tried for s in target.stands)
+                except _Hang:
+                    failure = f"hang: no answer within {seconds:g} s"
+                    result = None
+                finally:
+                    os.chdir(here)
         if result is not None:
             code = result.exit_code
             err = result.stderr
+            lines = [ln for ln in err.splitlines() if ln.strip() and "%|" not in ln]
             if result.exception is not None and not isinstance(result.exception, SystemExit):
                 failure = f"exception past the CLI: {type(result.exception).__name__}: {result.exception}"[:300]
             elif code == 3:
                 failure = "exit 3: " + " ".join(err.split())[:240]
             elif "Traceback (most recent call last)" in err + result.stdout:
                 failure = "a traceback was printed"
-            elif code == 2 and len([ln for ln in err.splitlines() if ln.startswith("ostlab: error")]) != 1:
+            elif code == 2 and len([ln for ln in lines if ln.startswith("ostlab: error")]) != 1:
                 failure = "exit 2 without exactly one 'ostlab: error:' line: " + " ".join(err.split())[:200]
-            elif code == 2 and len([ln for ln in err.splitlines() if ln.strip() and "%|" not in ln]) > 3:
-                failure = f"exit 2 with a {len(err.splitlines())}-line message"
+            elif code == 2 and len(lines) != 1:
+                failure = f"exit 2 with a {len(lines)}-line message (R2236): " + " | ".join(lines)[:200]
             elif case.must_refuse and code != 2:
                 failure = f"exit {code}, where the input must be refused with exit 2"
+            elif case.exits and code not in case.exits:
+                failure = f"exit {code}, where it must be {' or '.join(map(str, case.exits))}"
             elif case.check is not None:
                 failure = case.check(result)
         after = _snapshot(folder)
         lost = [name for name, data in before.items() if name not in case.may_change and after.get(name) != data]
+        lost += [os.path.relpath(p, folder) for p in made if _read_or_none(p) != LATE_BYTES]
+        left = sorted(name for name in after if name.endswith((".ostlab-tmp", ".ostlab-rm", ".old")))
         if lost and failure is None:
             failure = "lost data: " + ", ".join(sorted(lost)[:3]) + " changed or removed"
+        if left and failure is None:
+            failure = "temporary files left: " + ", ".join(left[:3])
         return {"kind": case.kind, "argv": case.argv, "exit": code, "failure": failure, "lost": bool(lost)}
     finally:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def _read_or_none(path: str) -> bytes | None:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except OSError:
+        return None
 
 
 def run_cli_campaign(only: tuple[str, ...] = (), seconds: float = CASE_SECONDS,

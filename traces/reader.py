@@ -56,7 +56,7 @@ from .format import (
     get_schema_name,
     parse_format_version,
 )
-from .records import check_record
+from .records import check_record, get_run_world
 
 __all__ = ["TraceReader", "open_trace", "MAGIC"]
 
@@ -232,6 +232,7 @@ class TraceReader:
         if self.complete:
             self._read_summary_section()
         self.run_config, self.scenario_json, self.keyframe_interval, self._data_start = self._read_preamble(pos)
+        self._world = get_run_world(self.scenario_json, self.run_config)  # R1236: what records are checked against
         self._scan: dict | None = None
         self._summary_loaded = False
         self._summary: dict | None = None
@@ -449,7 +450,7 @@ class TraceReader:
                     summary_data = data
             summary = self._decode_json(summary_data, "summary message") if summary_data is not None else None
             if summary is not None:
-                check_record(summary, TOPIC_SUMMARY, last_step, self.path)  # R1234
+                check_record(summary, TOPIC_SUMMARY, last_step, self.path, self._world)  # R1234, R1236
             if summary is not None:
                 after = last_step
             elif last_step is None:
@@ -483,7 +484,8 @@ class TraceReader:
                             raise self._fail("corrupt: the summary metadata index points at another record")
                         m, _ = _parse(Metadata, body, "metadata", idx.offset, self.path)
                         self._summary = self._decode_json(m.metadata.get("summary", "").encode(), "summary")
-                        check_record(self._summary, TOPIC_SUMMARY, None, f"{self.path}: ostlab.summary metadata")
+                        check_record(self._summary, TOPIC_SUMMARY, None, f"{self.path}: ostlab.summary metadata",
+                                     self._world)
             else:
                 self._summary = self._ensure_scan()["summary"]
         return self._summary
@@ -541,7 +543,7 @@ class TraceReader:
             record = orjson.loads(data)
         except orjson.JSONDecodeError:
             raise self._fail(f"corrupt: a {topic} message at step {step} is not valid JSON") from None
-        check_record(record, topic, step, self.path)  # R1234 (traces/records.py): keep this hook
+        check_record(record, topic, step, self.path, self._world)  # R1234, R1236 (traces/records.py): keep this hook
         return record
 
     def close(self) -> None:

@@ -22,12 +22,14 @@ from __future__ import annotations
 
 import copy
 import json
+from dataclasses import dataclass
 from typing import Any, Callable
 
 from ..spec.errors import InputError, InterpreterBug
 from ..spec.jsontext import get_json_text
 
-__all__ = ["check_record", "get_record_problem", "get_record_validator", "SCHEMA_KEYWORDS"]
+__all__ = ["check_record", "get_record_problem", "get_record_validator", "get_run_world", "get_value_problem",
+           "RunWorld", "SCHEMA_KEYWORDS"]
 
 #: R1235: the JSON Schema keywords the event schemas may use (draft-04 meaning); a schema with any
 #: other keyword is refused when compiled, so a new keyword is never silently ignored.
@@ -69,6 +71,99 @@ def _prepare(node: Any, topic: str) -> Any:
     return out
 
 
+_FAST_KEYWORDS = frozenset({"$id", "$schema", "title", "description", "type", "properties", "required",
+                            "additionalProperties", "items", "minItems", "maxItems", "enum", "minimum", "maximum"})
+_TYPE_TESTS = {"integer": "type({v}) is int", "number": "type({v}) in (int, float)", "string": "type({v}) is str",
+               "boolean": "type({v}) is bool", "null": "{v} is None", "array": "type({v}) is list",
+               "object": "type({v}) is dict"}
+
+
+class _NoFastPath(Exception):
+    """A schema node the fast acceptor does not cover (fastjsonschema alone judges it)."""
+
+
+def _emit(node: Any, v: str, lines: list[str], pad: str, consts: dict, depth: int) -> None:
+    """R1236 (Implementation): lines that ``return False`` when the value named ``v`` breaks ``node``."""
+    if not isinstance(node, dict) or set(node) - _FAST_KEYWORDS:
+        raise _NoFastPath()
+    types = node.get("type")
+    if types is not None:
+        names = [types] if isinstance(types, str) else list(types)
+        if any(t not in _TYPE_TESTS for t in names):
+            raise _NoFastPath()
+        lines.append(f"{pad}if not ({' or '.join(_TYPE_TESTS[t].format(v=v) for t in names)}): return False")
+    if "enum" in node:
+        if not all(isinstance(e, str) for e in node["enum"]):
+            raise _NoFastPath()
+        name = f"E{len(consts)}"
+        consts[name] = frozenset(node["enum"])
+        lines.append(f"{pad}if not (type({v}) is str and {v} in {name}): return False")
+    for key, op in (("minimum", "<"), ("maximum", ">")):
+        if key in node:
+            lines.append(f"{pad}if type({v}) in (int, float) and {v} {op} {node[key]!r}: return False")
+    if "items" in node or "minItems" in node or "maxItems" in node:
+        lines.append(f"{pad}if type({v}) is list:")
+        inner = pad + "    "
+        if "minItems" in node:
+            lines.append(f"{inner}if len({v}) < {int(node['minItems'])}: return False")
+        if "maxItems" in node:
+            lines.append(f"{inner}if len({v}) > {int(node['maxItems'])}: return False")
+        if isinstance(node.get("items"), dict):
+            item = f"v{depth + 1}"
+            lines.append(f"{inner}for {item} in {v}:")
+            _emit(node["items"], item, lines, inner + "    ", consts, depth + 1)
+        elif "items" in node:
+            raise _NoFastPath()
+        lines.append(f"{inner}pass")
+    if "properties" in node or "required" in node or "additionalProperties" in node:
+        lines.append(f"{pad}if type({v}) is dict:")
+        inner = pad + "    "
+        if node.get("required"):
+            name = f"R{len(consts)}"
+            consts[name] = frozenset(node["required"])
+            lines.append(f"{inner}if not {name} <= {v}.keys(): return False")
+        props = node.get("properties", {})
+        for key, sub in props.items():
+            item = f"v{depth + 1}"
+            lines.append(f"{inner}{item} = {v}.get({key!r}, MISSING)")
+            lines.append(f"{inner}if {item} is not MISSING:")
+            _emit(sub, item, lines, inner + "    ", consts, depth + 1)
+            lines.append(f"{inner}    pass")
+        extra = node.get("additionalProperties", True)
+        if extra is False:
+            name = f"P{len(consts)}"
+            consts[name] = frozenset(props)
+            lines.append(f"{inner}if not {v}.keys() <= {name}: return False")
+        elif isinstance(extra, dict):
+            name = f"P{len(consts)}"
+            consts[name] = frozenset(props)
+            item = f"v{depth + 1}"
+            lines.append(f"{inner}for k{depth + 1}, {item} in {v}.items():")
+            lines.append(f"{inner}    if k{depth + 1} in {name}: continue")
+            _emit(extra, item, lines, inner + "    ", consts, depth + 1)
+        elif extra is not True:
+            raise _NoFastPath()
+        lines.append(f"{inner}pass")
+
+
+def _compile_acceptor(schema: dict) -> Callable[[Any], bool] | None:
+    """R1236 (Implementation): a fast test that is True exactly when ``schema`` (prepared, R1235) accepts a
+    value, generated as straight Python (``type(v) is int`` tests); None where a keyword is not covered."""
+    lines: list[str] = []
+    consts: dict[str, Any] = {"MISSING": object()}
+    try:
+        _emit(schema, "v0", lines, "    ", consts, 0)
+    except _NoFastPath:
+        return None
+    source = "def accept(v0):\n" + "\n".join(lines) + "\n    return True\n"
+    namespace = dict(consts)
+    exec(compile(source, "<ostlab record acceptor>", "exec"), namespace)  # noqa: S102 - our own schema's code
+    return namespace["accept"]
+
+
+_ACCEPTORS: dict[str, Callable[[Any], bool] | None] = {}
+
+
 def get_record_validator(topic: str) -> Callable[[Any], Any] | None:
     """R1234: the compiled check of ``topic``'s schema (None for a topic without one), cached per process."""
     if topic not in _VALIDATORS:
@@ -84,6 +179,7 @@ def get_record_validator(topic: str) -> Callable[[Any], Any] | None:
             schema["$schema"] = _DRAFT04
             schema.pop("$id", None)
             _VALIDATORS[topic] = fastjsonschema.compile(schema, detailed_exceptions=True)
+            _ACCEPTORS[topic] = _compile_acceptor(schema)
     return _VALIDATORS[topic]
 
 
@@ -117,19 +213,162 @@ def get_record_problem(record: Any, topic: str) -> tuple[str, str] | None:
     return None
 
 
-def check_record(record: Any, topic: str, step: int | None, source: str) -> None:
-    """R1234: raise an input error naming file, channel, step and field when ``record`` is not of its schema."""
+@dataclass(frozen=True)
+class RunWorld:
+    """R1236: what a trace's records are checked against: N agents, M objects, the area, the protocol's modules."""
+
+    agents: int
+    objects: int
+    width: int
+    height: int
+    modules: frozenset[str] | None
+
+
+def get_run_world(scenario: Any, run_config: Any) -> RunWorld | None:
+    """R1236: the world of a trace's scenario attachment and run configuration (None when they are not
+    well formed: then the scenario is refused where it is parsed, R202)."""
+    try:
+        n = scenario["agents"]
+        m = len(scenario["objects"])
+        area = scenario.get("area", {"width": 500, "height": 200})
+        w, h = area["width"], area["height"]
+    except (KeyError, TypeError, AttributeError):
+        return None
+    if not all(type(v) is int for v in (n, w, h)):
+        return None
+    modules = None
+    protocol = run_config.get("protocol") if isinstance(run_config, dict) else None
+    if isinstance(protocol, str):
+        try:
+            from ..spec.machines import get_protocol
+
+            modules = frozenset(mod.name for mod in get_protocol(protocol).modules)
+        except Exception:  # noqa: BLE001 - a protocol this ostlab does not know: its modules are not checked
+            modules = None
+    return RunWorld(n, m, w, h, modules)
+
+
+_AGENT, _OBJECT, _CELL = "agent", "object", "cell"
+#: R1236: the fields of each channel that name an agent, an object or a cell of the run.
+VALUE_FIELDS: dict[str, tuple[tuple[tuple[str, ...], str], ...]] = {
+    "fsa": ((("agent",), _AGENT), (("target",), _OBJECT)),
+    "object": ((("object",), _OBJECT), (("agents", "*"), _AGENT), (("position",), _CELL)),
+    "message_sent": ((("from",), _AGENT), (("to", "*"), _AGENT)),
+    "message_delivered": ((("from",), _AGENT), (("to",), _AGENT)),
+    "decision": ((("agent",), _AGENT),),
+    "schedule": ((("agent",), _AGENT), (("schedule", "*", "object"), _OBJECT),
+                 (("schedule", "*", "agents", "*"), _AGENT)),
+    "fault": ((("agent",), _AGENT), (("by",), _AGENT), (("suspected",), _AGENT), (("object",), _OBJECT)),
+    "summary": ((("agents", "*", "id"), _AGENT),),
+    "keyframe": ((("agents", "*", "position"), _CELL), (("agents", "*", "target"), _OBJECT),
+                 (("objects", "*", "position"), _CELL)),
+}
+
+
+def _walk(value: Any, path: tuple[str, ...], at: str) -> Any:
+    """The values at ``path`` (``*``: every item) with their field names (R001's form)."""
+    if not path:
+        yield at, value
+        return
+    head, rest = path[0], path[1:]
+    if head == "*":
+        if isinstance(value, list):
+            for i, item in enumerate(value):
+                yield from _walk(item, rest, f"{at}[{i}]")
+    elif isinstance(value, dict) and head in value:
+        yield from _walk(value[head], rest, f"{at}.{head}" if at else head)
+
+
+def _get_value_issue(value: Any, kind: str, world: RunWorld) -> str | None:
+    if value is None:
+        return None
+    if kind == _AGENT:
+        return None if 0 <= value < world.agents else f"{value} is not an agent of this run (N = {world.agents})"
+    if kind == _OBJECT:
+        return None if 0 <= value < world.objects else f"{value} is not an object of this run (M = {world.objects})"
+    x, y = value
+    if 0 <= x < world.width and 0 <= y < world.height:
+        return None
+    return f"{get_json_text(value)} is outside the {world.width} x {world.height} area"
+
+
+def _is_keyframe_sound(record: dict, world: RunWorld) -> bool:
+    """R1236, fast path: whether a keyframe's ids, cells, targets and modules all fit the run (one pass)."""
+    agents, objects = record["agents"], record["objects"]
+    if len(agents) != world.agents or len(objects) != world.objects:
+        return False
+    w, h, m, modules = world.width, world.height, world.objects, world.modules
+    for i, a in enumerate(agents):
+        x, y = a["position"]
+        t = a["target"]
+        if (a["id"] != i or not (x < w and y < h) or (t is not None and t >= m)
+                or (modules is not None and a["modules"].keys() != modules)):
+            return False
+    for i, o in enumerate(objects):
+        x, y = o["position"]
+        if o["id"] != i or not (x < w and y < h):
+            return False
+    return True
+
+
+def _is_sound(record: dict, topic: str, world: RunWorld) -> bool:
+    """R1236, fast path for the frequent channels (the schema has already made every id a non-negative integer)."""
+    if topic == "fsa":
+        t = record.get("target")
+        return record["agent"] < world.agents and (t is None or t < world.objects)
+    if topic == "message_delivered":
+        return record["from"] < world.agents and record["to"] < world.agents
+    if topic == "message_sent":
+        n = world.agents
+        return record["from"] < n and all(j < n for j in record["to"])
+    if topic == "keyframe":
+        return _is_keyframe_sound(record, world)
+    return False
+
+
+def get_value_problem(record: dict, topic: str, world: RunWorld) -> tuple[str, str] | None:
+    """R1236: None when every agent, object and cell a (schema-valid) record names exists in the run, else
+    (field, what is wrong); a keyframe lists the agents 0..N-1 and objects 0..M-1 in order, each agent with
+    the protocol's modules."""
+    if _is_sound(record, topic, world):
+        return None
+    for path, kind in VALUE_FIELDS.get(topic, ()):
+        for field, value in _walk(record, path, ""):
+            issue = _get_value_issue(value, kind, world)
+            if issue is not None:
+                return field, issue
+    if topic == "keyframe":
+        for key, count in (("agents", world.agents), ("objects", world.objects)):
+            items = record[key]
+            if len(items) != count or any(item["id"] != i for i, item in enumerate(items)):
+                return key, f"must list ids 0..{count - 1} in order, one each (R1106)"
+        if world.modules is not None:
+            for i, agent in enumerate(record["agents"]):
+                if set(agent["modules"]) != world.modules:
+                    return (f"agents[{i}].modules", f"must have the modules {', '.join(sorted(world.modules))} "
+                            "of the run's protocol")
+    return None
+
+
+def check_record(record: Any, topic: str, step: int | None, source: str, world: RunWorld | None = None) -> None:
+    """R1234, R1236: raise an input error naming file, channel, step and field when ``record`` is not of its
+    schema or names an agent, object or cell that the run (``world``) does not have."""
     validate = _VALIDATORS.get(topic) if topic in _VALIDATORS else get_record_validator(topic)
     if validate is None:
         return
+    rule = "R1234"
+    accept = _ACCEPTORS.get(topic)
     try:
-        validate(record)
-        return
+        if accept is None or not accept(record):
+            validate(record)  # (the fast acceptor said no: fastjsonschema names the field)
+        problem = get_value_problem(record, topic, world) if world is not None else None
+        if problem is None:
+            return
+        rule = "R1236"
     except Exception:  # noqa: BLE001 - described below
-        pass
-    problem = get_record_problem(record, topic)
-    if problem is None:  # pragma: no cover - the same validator twice
-        return
+        problem = get_record_problem(record, topic)
+        if problem is None:  # pragma: no cover - the same validator twice
+            return
     field, what = problem
     where = f"{topic} record" + (f" at step {step}" if step is not None else "")
-    raise InputError(f"corrupt: {where}: {field + ': ' if field else ''}{what} (R1234)", source=source)
+    raise InputError(f"corrupt: {where}: {field + ': ' if field else ''}{what} ({rule})", source=source)

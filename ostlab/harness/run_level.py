@@ -106,10 +106,20 @@ def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
 def _read(path: str) -> tuple[list, dict | None, Any]:
     from ..traces import open_trace
 
+    import orjson
+
     with open_trace(path) as reader:
         if not reader.complete:
             raise InputError(f"truncated after step {reader.truncated_after} (no footer and summary)", source=path)
-        return list(reader.events()), reader.summary, reader.scenario_json
+        # TRACE.md R1234: the harness judges each record's shape itself (check_record_shapes: R1204, naming the
+        # event), before any other check reads a field, so it decodes the records without the reader's check
+        events = []
+        for topic, step, raw in reader.raw_events():
+            try:
+                events.append((topic, step, orjson.loads(raw)))
+            except orjson.JSONDecodeError:
+                raise InputError(f"corrupt: a {topic} message at step {step} is not valid JSON", source=path) from None
+        return events, reader.summary, reader.scenario_json
 
 
 def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
@@ -162,8 +172,11 @@ def run_run_vector(session, vector: Any) -> tuple[str, str]:
             return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
                                            proc.last_request, "a trace file written by TRACE.md's rules", reply)
         first = ""
-        if expected is not None:
-            report = diff_traces(expected, path)
+        try:  # (a record of the wrong shape is reported by check_trace below, R1204)
+            report = diff_traces(expected, path) if expected is not None else None
+        except InputError:
+            report = None
+        if report is not None:
             if report.first is not None:
                 d = report.first
                 first = (f"differs from the reference trace at step {d.step}, channel {d.channel}"

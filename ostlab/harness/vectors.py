@@ -498,6 +498,16 @@ def get_default_corpus_dir() -> Path | None:
     return here if (here / "MANIFEST.json").is_file() else None
 
 
+def _read_corpus_file(path: Path, missing: str) -> bytes:
+    """R029: a file the manifest lists, bounded, from a regular file; a missing one is named as such."""
+    try:
+        return read_input_file(path, MAX_CORPUS_FILE_BYTES, what="a corpus file")
+    except InputError as err:
+        if err.reason.startswith("cannot read: "):
+            raise InputError(f"{missing}: {err.reason[len('cannot read: '):]}", source=str(path)) from None
+        raise
+
+
 def load_corpus(root: str | Path) -> Corpus:
     """R1840, R1843: read and check a corpus: format, every listed file present with its digest."""
     root = Path(root)
@@ -523,7 +533,7 @@ def load_corpus(root: str | Path) -> Corpus:
         if not isinstance(name, str) or ".." in Path(name).parts or Path(name).is_absolute():
             raise InputError("bad file entry", source=src, field=f"{section}[{k}].file")
         listed.add(name)
-        raw = read_input_file(root / name, MAX_CORPUS_FILE_BYTES, what="a corpus file")
+        raw = _read_corpus_file(root / name, "listed vector missing")
         if hashlib.sha256(raw).hexdigest() != e.get("sha256"):
             raise InputError("digest differs from MANIFEST.json (edited or corrupt vector)", source=str(root / name))
         data = parse_json_text(raw, source=str(root / name))
@@ -540,7 +550,7 @@ def load_corpus(root: str | Path) -> Corpus:
             fname = extra.get("file") if isinstance(extra, dict) else None
             if not isinstance(fname, str) or ".." in Path(fname).parts or Path(fname).is_absolute():
                 raise InputError("bad file entry", source=str(root / name), field=f"files[{k2}]")
-            blob = read_input_file(root / fname, MAX_CORPUS_FILE_BYTES, what="a corpus file")
+            blob = _read_corpus_file(root / fname, "file of a vector missing")
             if hashlib.sha256(blob).hexdigest() != extra.get("sha256"):
                 raise InputError(f"digest differs from {name} (edited or corrupt file)", source=str(root / fname))
             listed.add(fname)

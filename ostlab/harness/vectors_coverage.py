@@ -185,6 +185,8 @@ def _record(scenario, options: dict, sink_filter: Callable | None = None, writer
             if restore is not None:
                 restore()
         raw = Path(path).read_bytes()
+        if sink_filter is not None or writer_patch is not None:  # an invalid trace (R1870): never decoded here,
+            return raw, [], result.summary                         # its records may break R1234 on purpose
         with open_trace(path) as reader:
             decoded = list(reader.events())
     return raw, decoded, result.summary
