@@ -36,15 +36,19 @@ def _load_jsonl(path: str) -> tuple[dict, dict, list]:
         raise InputError("is empty", source=path)
     from ..spec.jsontext import parse_json_text
 
+    from ..traces.records import check_record, get_run_world
+
     head = parse_json_text(lines[0], source=f"{path}: line 1")  # R020
+    if not isinstance(head, dict) or "scenario" not in head:
+        raise InputError("line 1 must be a header object with the scenario", source=path)
+    world = get_run_world(head["scenario"], head.get("options"))
     events = []
     for k, line in enumerate(lines[1:], start=2):
         item = parse_json_text(line, source=f"{path}: line {k}")
-        if not (isinstance(item, list) and len(item) == 3):
+        if not (isinstance(item, list) and len(item) == 3 and isinstance(item[0], str)):
             raise InputError(f"line {k} is not [topic, step, record]", source=path)
+        check_record(item[2], item[0], item[1], f"{path}: line {k}", world)  # TRACE.md R1234, R1236
         events.append(tuple(item))
-    if not isinstance(head, dict) or "scenario" not in head:
-        raise InputError("line 1 must be a header object with the scenario", source=path)
     return head["scenario"], head.get("options") or {}, events
 
 

@@ -513,7 +513,7 @@ def load_corpus(root: str | Path) -> Corpus:
     root = Path(root)
     mpath = root / "MANIFEST.json"
     src = str(mpath)
-    manifest = parse_json_text(read_input_file(mpath, MAX_CORPUS_FILE_BYTES, src, "a corpus file"), source=src)
+    manifest = parse_json_text(_read_corpus_file(mpath, "cannot read the corpus manifest"), source=src)
     if not isinstance(manifest, dict) or manifest.get("format") != CORPUS_FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else None
         raise InputError(f"format is {got!r}; this ostlab reads {CORPUS_FORMAT}", source=src, field="format")
