@@ -8,7 +8,7 @@ are grouped in hostile-input *classes*; the report counts, per class, the cases 
 statuses and the failures.
 
 >>> sorted(CLASSES)[:3]
-['conflicting-options', 'deep-nesting', 'duplicate-keys']
+['conflicting-options', 'deep-nesting', 'devices']
 """
 
 from __future__ import annotations

@@ -16,8 +16,11 @@ SLOW_OUTPUT_COMMANDS = ("conform", "vectors", "experiment")
 
 
 def quick(case) -> bool:
-    """R2226: CI's selection: every class, without the slow commands' output cases."""
-    return not (case.kind == "output-path" and case.argv[0] in SLOW_OUTPUT_COMMANDS)
+    """R2226, R2239: CI's selection: every class, without the slow commands' valid runs (their output, late-file
+    and forged-file cases: ``vectors build`` and ``experiment`` build a corpus or run a sweep)."""
+    if case.kind in ("output-path", "late-file") and case.argv[0] in SLOW_OUTPUT_COMMANDS:
+        return False
+    return not (case.kind == "forged-files" and case.argv[0] in ("vectors", "experiment"))
 
 
 @pytest.fixture(scope="module")
@@ -89,3 +92,80 @@ def test_R2226_negative_control_a_reader_that_accepts_repeated_keys(monkeypatch)
     r = fuzz_cli.run_cli_campaign(("duplicate-keys",))
     assert r["classes"]["duplicate-keys"]["failures"] > 0
     assert all("must be refused" in f["failure"] or "not for the duplicate-keys" in f["failure"] for f in r["failures"])
+
+
+# -- R2237-R2238: the classes of issue 21, each with a negative control -------------------------------------
+def test_R2237_the_new_classes_are_generated_with_zero_failures(report):
+    for cls in ("streams", "devices", "size-bounds", "trace-records", "forged-files", "late-file", "signals"):
+        row = report["classes"][cls]
+        assert row["tried"] > 0 and row["failures"] == row["exit3"] == row["hangs"] == row["lost"] == 0, (cls, row)
+    assert report["classes"]["trace-records"]["exit2"] > 500  # type-confused records refused, not passed
+    assert report["classes"]["late-file"]["exit2"] == report["classes"]["late-file"]["tried"]
+
+
+def _only(cls, test):
+    return lambda case: case.kind == cls and test(case)
+
+
+def test_R2238_negative_control_streams_without_the_guard_exit_3(monkeypatch):
+    import contextlib
+
+    import ostlab.cli as c
+
+    monkeypatch.setattr(c, "_guard_streams", contextlib.nullcontext)
+    r = fuzz_cli.run_cli_campaign(("streams",), select=_only("streams", lambda k: k.process is None and
+                                  k.streams.get("stdout") == "full" and k.argv[0] in ("schedule", "run")))
+    assert r["classes"]["streams"]["exit3"] >= 2
+
+
+def test_R2238_negative_control_devices_read_as_files_hang(monkeypatch):
+    import ostlab.spec.reading as reading
+
+    monkeypatch.setattr(reading, "open_input_file", lambda path, source=None: open(path, "rb"))
+    r = fuzz_cli.run_cli_campaign(("devices",), seconds=2, select=_only(
+        "devices", lambda k: "in.fifo" in k.argv and k.argv[0] in ("run", "schedule")))
+    assert r["classes"]["devices"]["hangs"] >= 2
+
+
+def test_R2238_negative_control_unbounded_reads_accept_what_is_over_the_bound(monkeypatch):
+    import ostlab.spec.reading as reading
+
+    read = reading.read_input_file
+    monkeypatch.setattr(reading, "read_input_file", lambda path, limit, source=None, what="": read(
+        path, 1 << 40, source, what))
+    r = fuzz_cli.run_cli_campaign(("size-bounds",), select=_only("size-bounds", lambda k: k.argv[0] == "schedule"))
+    assert r["classes"]["size-bounds"]["failures"] == 1
+    assert "must be refused" in r["failures"][0]["failure"]
+
+
+def test_R2238_negative_control_records_unchecked_are_passed_or_crash(monkeypatch):
+    import ostlab.traces.reader as reader
+
+    monkeypatch.setattr(reader, "check_record", lambda *a, **k: None)
+    r = fuzz_cli.run_cli_campaign(("trace-records",), select=_only("trace-records", lambda k: k.argv[0] == "view"))
+    row = r["classes"]["trace-records"]
+    assert row["failures"] > 20 and row["exit3"] > 0
+
+
+def test_R2238_negative_control_a_ledger_read_by_a_lax_reader_crashes(monkeypatch):
+    import ostlab.outputs as outputs
+
+    monkeypatch.setattr(outputs, "parse_json_text", json.loads)
+    r = fuzz_cli.run_cli_campaign(("forged-files",), select=_only("forged-files", lambda k: k.ledger is not None))
+    assert r["classes"]["forged-files"]["exit3"] >= 2
+
+
+def test_R2238_negative_control_a_final_step_that_replaces_loses_the_late_file(monkeypatch):
+    import ostlab.outputs as outputs
+
+    monkeypatch.setattr(outputs, "_commit", lambda tmp, real, force, shown: os.replace(tmp, real))
+    r = fuzz_cli.run_cli_campaign(("late-file",), select=_only("late-file", lambda k: k.argv[0] in ("run", "scenario")))
+    assert r["classes"]["late-file"]["lost"] == 2
+
+
+def test_R2238_negative_control_signals_without_handlers_leave_temporary_files(monkeypatch):
+    monkeypatch.setattr(fuzz_cli, "SUBPROCESS_PRELUDE",
+                        "import contextlib, ostlab.cli as c\nc._clean_signals = contextlib.nullcontext")
+    r = fuzz_cli.run_cli_campaign(("signals",), select=_only("signals", lambda k: k.argv[0] == "run"))
+    assert r["classes"]["signals"]["failures"] >= 2
+    assert any("temporary files left" in f["failure"] or "exit -" in f["failure"] for f in r["failures"])

@@ -441,7 +441,7 @@ def _agree(accept, validate, record) -> bool:
 
 @settings(max_examples=300)
 @given(st.sampled_from(sorted(_BASES)).flatmap(lambda t: st.tuples(st.just(t), _mutants(_BASES[t]))))
-def test_R1236_the_fast_acceptor_agrees_with_fastjsonschema(case):
+def test_R1237_the_fast_acceptor_agrees_with_fastjsonschema(case):
     """The generated acceptor (the fast path) says yes exactly where fastjsonschema does."""
     from ostlab.traces import records
 
@@ -450,7 +450,7 @@ def test_R1236_the_fast_acceptor_agrees_with_fastjsonschema(case):
     assert _agree(records._ACCEPTORS[topic], records._VALIDATORS[topic], record), record
 
 
-def test_R1236_negative_control_an_acceptor_without_its_minimum_disagrees():
+def test_R1237_negative_control_an_acceptor_without_its_minimum_disagrees():
     """With ``minimum`` dropped from the generated code, the comparison above finds the difference."""
     import fastjsonschema
 

@@ -1,14 +1,19 @@
-"""Checking each trace record against its channel's schema on read (spec/TRACE.md R1234-R1236).
+"""Checking each trace record against its channel's schema on read (spec/TRACE.md R1234-R1237).
 
 A record of an event channel (keyframe, fsa, object, ...) is checked, once decoded, against the JSON
 Schema of its topic, ``spec/schemas/<topic>.json``, the same file the writer registers (R1204).  A
 record of the wrong shape (a field of the wrong type, a missing field, a negative id) is an input
 error naming the file, the channel, the step and the field, so no later stage ever sees it.
 
-The schemas are compiled once per process by ``fastjsonschema`` into plain Python (a few
-microseconds per record; ``jsonschema`` takes about 20 times as long).  They are compiled with
-draft-04 semantics, where an integer is a number without a fraction (SPEC.md R005: ``1.0`` is not an
-integer), and every integer gets the bound 2^63 - 1 (R205: what every reader can hold).
+A record that has its schema's shape is then checked against the run (R1236): the agents, objects
+and cells it names exist (N, M and the area of the trace's scenario), a keyframe lists every agent
+and object in order with the protocol's modules.
+
+The schemas are compiled once per process by ``fastjsonschema`` into plain Python (``jsonschema``
+takes about 20 times as long), with draft-04 semantics, where an integer is a number without a
+fraction (SPEC.md R005: ``1.0`` is not an integer), and every integer gets the bound 2^63 - 1 (R205:
+what every reader can hold).  A straight-line acceptor generated from the same schema (R1237) says
+yes to the valid records first; only a refused record goes to ``fastjsonschema``, which names the field.
 
 >>> check_record({"step": 3, "agent": 0, "module": "search", "from": "A", "event": "e", "to": "B"}, "fsa", 3, "t.mcap")
 >>> check_record({"step": 3, "agent": None, "module": "search", "from": "A", "event": "e", "to": "B"},
@@ -83,7 +88,7 @@ class _NoFastPath(Exception):
 
 
 def _emit(node: Any, v: str, lines: list[str], pad: str, consts: dict, depth: int) -> None:
-    """R1236 (Implementation): lines that ``return False`` when the value named ``v`` breaks ``node``."""
+    """R1237: lines that ``return False`` when the value named ``v`` breaks ``node``."""
     if not isinstance(node, dict) or set(node) - _FAST_KEYWORDS:
         raise _NoFastPath()
     types = node.get("type")
@@ -147,7 +152,7 @@ def _emit(node: Any, v: str, lines: list[str], pad: str, consts: dict, depth: in
 
 
 def _compile_acceptor(schema: dict) -> Callable[[Any], bool] | None:
-    """R1236 (Implementation): a fast test that is True exactly when ``schema`` (prepared, R1235) accepts a
+    """R1237: a fast test that is True exactly when ``schema`` (prepared, R1235) accepts a
     value, generated as straight Python (``type(v) is int`` tests); None where a keyword is not covered."""
     lines: list[str] = []
     consts: dict[str, Any] = {"MISSING": object()}

@@ -3,6 +3,8 @@
 1. Recording: the paper's N = 10, M = 200 run with and without a trace, measured alternately
    (wall and CPU time, best and median of ``--repeat``); target: recording costs at most 25 %
    more. Also the trace's size.
+3. Record checks on read (TRACE.md R1237): every event of the N = 10, M = 200 trace read with and
+   without the checks, alternately; ``--checks`` prints only this.
 2. Diff: two N = 50, M = 200 traces (recorded with ``--engine``, default ``fast`` when present)
    compared by ``diff_traces``: wall time, events per second, and peak Python memory (tracemalloc)
    next to the traces' sizes, to show that diff streams instead of loading them.
@@ -73,6 +75,35 @@ def bench_diff(agents: int, objects: int, seed: int, engine: str, tmp: str) -> l
              "peak/json_each": peak / decoded, "equivalent": report.equivalent}]
 
 
+def bench_record_checks(agents: int, objects: int, seed: int, repeat: int, engine: str, tmp: str) -> list[dict]:
+    """TRACE.md R1234-R1237: reading every event of the paper's N = 10, M = 200 trace with and without the
+    record checks, alternately (so drifting load hits both alike): seconds and the ratio."""
+    from ..traces import reader as trace_reader
+
+    path = os.path.join(tmp, "checks.mcap")
+    record_run(RunRequest(generate_scenario(agents, objects, seed), RunOptions(), engine), path)
+    check = trace_reader.check_record
+
+    def read() -> int:
+        with open_trace(path) as r:
+            return sum(1 for _ in r.events())
+
+    plain, checked = [], []
+    try:
+        for _ in range(repeat):
+            trace_reader.check_record = lambda *a, **k: None
+            plain.append(_timed(read)[0])
+            trace_reader.check_record = check
+            checked.append(_timed(read)[0])
+    finally:
+        trace_reader.check_record = check
+    p, c = sorted(plain), sorted(checked)
+    ratios = sorted(x / y for x, y in zip(checked, plain))
+    return [{"what": f"read: record checks N={agents} M={objects}", "records": read(), "plain_s": p[0],
+             "checked_s": c[0], "extra_s": c[0] - p[0], "ratio_best": c[0] / p[0],
+             "ratio_min": ratios[0], "ratio_max": ratios[-1]}]
+
+
 def main(argv: list[str]) -> None:
     ap = BenchParser(prog="ostlab bench traces")
     ap.add_argument("--repeat", type=int, default=3)
@@ -81,8 +112,14 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--diff-engine", default="fast" if "fast" in ENGINES else "step",
                     help="Engine that records the two traces for the diff benchmark.")
     ap.add_argument("--skip-diff", action="store_true")
+    ap.add_argument("--checks", action="store_true", help="Only the record checks on read (TRACE.md R1237).")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="ostlab-bench-traces-") as tmp:
+        rows = bench_record_checks(10, 200, args.seed, max(args.repeat, 3), args.diff_engine, tmp)
+        print_table(rows, list(rows[0]))
+        if args.checks:
+            return
+        print()
         rows = bench_recording(10, 200, args.seed, args.repeat, args.record_engine, tmp)
         print_table(rows, list(rows[0]))
         if not args.skip_diff:
