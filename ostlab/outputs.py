@@ -127,9 +127,10 @@ def record_output(path: str | os.PathLike, digest: str | None = None) -> None:
     try:
         ledger.parent.mkdir(parents=True, exist_ok=True)
         line = json.dumps({"path": key, "sha256": digest}, sort_keys=True, separators=(",", ":")) + "\n"
-        fd = os.open(ledger, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        fd = os.open(ledger, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o644)  # R029
         try:
-            os.write(fd, line.encode("utf-8"))  # one write of one short line: appends do not interleave
+            if stat.S_ISREG(os.fstat(fd).st_mode):  # R029: a ledger that is a FIFO or device is never fed
+                os.write(fd, line.encode("utf-8"))  # one write of one short line: appends do not interleave
         finally:
             os.close(fd)
     except OSError:

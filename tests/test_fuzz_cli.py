@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import zlib
 
 import pytest
 from click.testing import CliRunner
@@ -20,6 +21,10 @@ def quick(case) -> bool:
     and forged-file cases: ``vectors build`` and ``experiment`` build a corpus or run a sweep)."""
     if case.kind in ("output-path", "late-file") and case.argv[0] in SLOW_OUTPUT_COMMANDS:
         return False
+    if case.kind == "streams" and case.process is not None:  # real processes: a full device and a closed stdin
+        return case.process.get("stdout") in ("full", None)
+    if case.kind == "trace-records":  # every other confusion (a fixed half: the blob's CRC)
+        return zlib.crc32(case.files["bad.mcap"] + " ".join(case.argv).encode()) % 2 == 0
     return not (case.kind == "forged-files" and case.argv[0] in ("vectors", "experiment"))
 
 
@@ -99,7 +104,7 @@ def test_R2237_the_new_classes_are_generated_with_zero_failures(report):
     for cls in ("streams", "devices", "size-bounds", "trace-records", "forged-files", "late-file", "signals"):
         row = report["classes"][cls]
         assert row["tried"] > 0 and row["failures"] == row["exit3"] == row["hangs"] == row["lost"] == 0, (cls, row)
-    assert report["classes"]["trace-records"]["exit2"] > 500  # type-confused records refused, not passed
+    assert report["classes"]["trace-records"]["exit2"] > 250  # type-confused records refused, not passed
     assert report["classes"]["late-file"]["exit2"] == report["classes"]["late-file"]["tried"]
 
 

@@ -136,6 +136,18 @@ def test_R029_a_forged_or_torn_ledger_never_fails_a_command_nor_vouches(small, l
         ledger.write_bytes(old)
 
 
+def test_R029_a_ledger_that_is_a_fifo_neither_hangs_nor_vouches(small, monkeypatch):
+    state = small / "state"
+    state.mkdir()
+    os.mkfifo(state / "outputs.jsonl")
+    monkeypatch.setenv("OSTLAB_STATE_DIR", str(state))
+    t0 = time.monotonic()
+    r = invoke("scenario", "generate", "-n", "2", "-m", "2", "-s", "0", "--out", str(small / "new.json"))
+    assert r.exit_code == 0 and time.monotonic() - t0 < 20
+    r = invoke("scenario", "generate", "-n", "2", "-m", "2", "-s", "1", "--out", str(small / "new.json"))
+    assert r.exit_code == 2 and "not written by ostlab" in r.stderr  # nothing was recorded: it is not ostlab's
+
+
 def test_R029_a_forged_cache_is_ignored_and_a_forged_manifest_refused(tmp_path):
     from ostlab.experiments.sweep import ResultStore
     from ostlab.harness.vectors import load_corpus
