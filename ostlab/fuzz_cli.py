@@ -685,8 +685,11 @@ def _forged_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
         yield FuzzCase("forged-files", ["conform", "--vectors", "corpus", "--", "true"], files=files,
                        specials=specials, must_refuse=True)
         vec = {k.replace("corpus/", "vec/"): v for k, v in files.items()}
-        yield FuzzCase("forged-files", ["vectors", "build", "--out", "vec"], files=vec,
-                       specials={k.replace("corpus/", "vec/"): v for k, v in specials.items()})
+        vspecials = {k.replace("corpus/", "vec/"): v for k, v in specials.items()}
+        yield FuzzCase("forged-files", ["vectors", "build", "--out", "vec"], files=vec, specials=vspecials)
+        if name in ("lists-keep", "lists-link"):  # R2229: even with --force, nothing outside the folder goes
+            yield FuzzCase("forged-files", ["vectors", "build", "--out", "vec", "--force"], files=vec,
+                           specials=vspecials, may_change=("vec/MANIFEST.json", f"vec/{SENTINEL_NAME}"))
     ledgers = {"deep": b"[" * 100_000 + b"\n", "long": b'{"path": "' + b"x" * (1 << 20) + b'"}\n',
                "not-utf8": b"\xff\xfe\n", "wrong-types": b'{"path": ["x"], "sha256": 5}\n{"path": null}\n5\n',
                "torn": b'{"path": "/', "nul": b"\x00" * 100}
