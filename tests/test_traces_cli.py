@@ -61,7 +61,7 @@ def test_R1216_replay_verify_identical_and_diverged(recorded, tmp_path):
                      keyframe_interval=10) as w:
         for topic, step, rec in sink.events:
             if topic == "object" and rec["event"] == "pickup":
-                rec = dict(rec, agents=list(reversed(rec["agents"])) + [9])
+                rec = dict(rec, agents=list(reversed(rec["agents"])) + rec["agents"][:1])  # agents of the run (R1236)
             w.emit(topic, step, rec)
     bad = invoke("replay", forged, "--verify")
     assert bad.exit_code == 1 and "DIVERGED" in bad.stdout and "channel object" in bad.stdout

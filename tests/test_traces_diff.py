@@ -87,7 +87,7 @@ def test_R1218_ignore_channel_and_fields(base):
     changed = copy.deepcopy(events)
     for t, _, rec in changed:
         if t == "fsa" and rec["module"] == "motion":
-            rec["target"] = 99
+            rec["target"] = 0 if rec.get("target") != 0 else 1  # another object of the run (TRACE.md R1236)
     a, c = write("a.mcap", events), write("t.mcap", changed)
     assert not diff_traces(a, c).equivalent
     assert diff_traces(a, c, ignore_fields=["fsa:target"]).equivalent
