@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ostlab.refimpl.fastcoord import _compute_schedule, compute_schedule_fast
+from ostlab.refimpl.fast.coord import _compute_schedule, compute_schedule_fast
 from ostlab.spec.coordination import (
     CoordinationState,
     Problem,
@@ -131,6 +131,6 @@ def test_schedule_command_uses_fast_algorithm_R1506(cli, tmp_path):
     p = Problem.build(objs, p.agents)
     f = tmp_path / "p.json"
     f.write_text(json.dumps(problem_to_json(p)))
-    r = cli("schedule", str(f))
+    r = cli("schedule", str(f), "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout) == schedule_to_json(compute_schedule(p))

@@ -414,7 +414,7 @@ def test_R1720_memory_exhaustion_is_one_line_exit_2(monkeypatch):
         raise MemoryError
 
     monkeypatch.setattr(props, "explore", exhausted)
-    import ostlab.cmd_properties as cmd
+    import ostlab.commands.properties as cmd
 
     monkeypatch.setattr(cmd, "explore", exhausted)
     r = CliRunner().invoke(ostlab_cli, ["check", "-n", "2", "-m", "2"], prog_name="ostlab")

@@ -259,7 +259,7 @@ def test_R1205_run_configuration_has_exactly_the_fields_the_text_names(tmp_path)
         cfg = reader.run_config
     assert set(cfg) == {"format", "scenario", "protocol", "options", "engine", "seed", "spec_version",
                         "ostlab_version"}
-    assert cfg["format"] == "ostlab-trace/1" and cfg["scenario"] == "scenario.json" and cfg["seed"] == 4
+    assert cfg["format"] == "ostlab-trace/2" and cfg["scenario"] == "scenario.json" and cfg["seed"] == 4
     assert cfg["options"] == {"protocol": "hcp", "keyframe_interval": 100, "budget": None,
                               "options": {"deadlock": "timeout", "timeout": 40}}
     assert cfg["spec_version"] == SPEC_VERSION and isinstance(cfg["ostlab_version"], str)
@@ -347,7 +347,7 @@ def test_R1115_a_run_ends_before_the_first_step_a_check_holds():
 
 
 def test_R1901_the_fast_engine_reports_every_spec_vectors_stream(spec_runs):
-    from ostlab.refimpl.fastengine import run_scenario_fast
+    from ostlab.refimpl.fast.engine import run_scenario_fast
 
     for name, _, _, protocol, scen, kf in _spec_run_cases():
         sink = ListSink()

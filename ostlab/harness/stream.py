@@ -28,6 +28,8 @@ from ..spec.events import (
     TOPIC_SENT,
     TOPIC_SUMMARY,
 )
+from ..spec.errors import InputError
+from ..spec.jsontext import parse_json_text
 from ..spec.machines import get_protocol, is_records_match
 
 __all__ = [
@@ -1061,7 +1063,7 @@ def check_task_done(events: list[Event], scenario, protocol: str) -> list[str]:
 
 def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> list[str]:
     """R1868: the writer's rules of TRACE.md that reading alone does not enforce: the header's
-    library string (R1202); every channel of R1204 and R1208 registered, ids 1, 2, ... in that order,
+    library string, its profile (R1202; ``ostlab-trace/2``, or ``/1`` of before, R1266); every channel of R1204 and R1208 registered, ids 1, 2, ... in that order,
     before the first message (R1204); the run metadata naming the request's protocol and keyframe
     interval and the scenario attachment equal to the scenario sent (R1205); chunks zstd-compressed
     and closed once past 256 KiB (R1206); the summary metadata present (R1207)."""
@@ -1072,7 +1074,7 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
     from mcap.stream_reader import StreamReader, breakup_chunk
 
     from ..spec.events import TOPICS
-    from ..traces.format import CHUNK_SIZE, TRACE_FORMAT
+    from ..traces.format import CHUNK_SIZE, READ_VERSIONS, get_profile
 
     out: list[str] = []
     channels: list[tuple[int, str]] = []
@@ -1084,8 +1086,11 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
             raw = fh.read()
         for record in StreamReader(io.BytesIO(raw), emit_chunks=True).records:
             if isinstance(record, Header):
-                if record.library != TRACE_FORMAT:
-                    out.append(f"R1202: header library is {record.library!r}, expected {TRACE_FORMAT!r}")
+                profiles = [get_profile(v) for v in READ_VERSIONS]
+                if record.profile not in profiles:
+                    out.append(f"R1266: header profile is {record.profile!r}, expected one of {profiles}")
+                elif record.library != record.profile:
+                    out.append(f"R1202: header library is {record.library!r}, expected {record.profile!r}")
             elif isinstance(record, Chunk):
                 if record.compression != "zstd":
                     out.append(f"R1206: a chunk is compressed with {record.compression or 'nothing'!r}, not zstd")
@@ -1122,9 +1127,11 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
     if run is None:
         out.append("R1205: no ostlab.run metadata")
     else:
-        try:
-            config = json.loads(run.get("run_config", ""))
-        except ValueError:
+        try:  # R020: the implementation's trace is read as strictly as any input
+            config = parse_json_text(run.get("run_config", ""))
+        except InputError:
+            config = {}
+        if not isinstance(config, dict):
             config = {}
         if config.get("protocol") != protocol:
             out.append(f"R1205: run_config protocol is {config.get('protocol')!r}, the request's is {protocol!r}")
@@ -1137,8 +1144,8 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
         from ..spec.scenario import parse_scenario, scenario_to_json
 
         try:
-            got = scenario_to_json(parse_scenario(json.loads(attachment)))
-        except ValueError:
+            got = scenario_to_json(parse_scenario(parse_json_text(attachment)))
+        except (InputError, ValueError):
             got = None
         if got != scenario_to_json(scenario):
             out.append("R1205: the scenario.json attachment is not the scenario the request sent")

@@ -1,4 +1,4 @@
-"""Trace commands: ``replay`` (info, --verify, --at, --render, --gif) and ``diff`` (spec/TRACE.md)."""
+"""Trace commands: ``replay`` (info, --verify, --at, --render, --gif), ``diff`` and ``export foxglove`` (spec/TRACE.md)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ import tempfile
 
 import click
 
-from .cli import dump_json
-from .spec.errors import InputError
-from .traces import diff_traces, get_state_at, open_trace
+from ..cli import dump_json
+from ..progress import progress_option
+from ..spec.errors import InputError
+from ..traces import diff_traces, get_state_at, open_trace
 
-__all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "verify_trace", "format_info", "format_state"]
+__all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "export_group", "verify_trace", "format_info", "format_state"]
 
 EXIT_DIFFERENT = 1
 
@@ -29,7 +30,9 @@ def format_info(reader) -> str:
     lines = [f"{reader.path}: {reader.format}, protocol {_dash(cfg.get('protocol'))}, engine {_dash(cfg.get('engine'))}, "
              f"seed {_dash(cfg.get('seed'))}, spec {_dash(cfg.get('spec_version'))}, "
              f"ostlab {_dash(cfg.get('ostlab_version'))}"]
-    if reader.truncated_after is not None:
+    if reader.truncated_after is not None and reader.truncated_after < 0:
+        lines.append("  cut before the end of its first step (no footer, no complete step: R1233)")
+    elif reader.truncated_after is not None:
         lines.append(f"  truncated after step {reader.truncated_after} (no footer: the run was cut short)")
     counts = reader.channel_counts()
     lines.append("  channel            messages")
@@ -67,7 +70,7 @@ def format_state(state: dict) -> str:
 
 def verify_trace(path: str, *, context: int = 3):
     """R1216: re-run the trace's run configuration and compare the new events with the trace's."""
-    from .recording import record_run, request_from_trace
+    from ..recording import record_run, request_from_trace
 
     with open_trace(path) as reader:
         if reader.run_config.get("engine") == "model-checker":
@@ -91,10 +94,10 @@ def verify_counterexample(path: str, reader, *, context: int = 3):
     The path's every action must be enabled in its state, its end must show the recorded violation,
     and the replayed events must equal the trace's (as ``ostlab diff`` compares them).
     """
-    from .cmd_properties import write_events
-    from .properties import get_model, parse_path_json, recheck_path
-    from .spec.errors import InputError
-    from .spec.scenario import parse_scenario
+    from .properties import write_events
+    from ..properties import get_model, parse_path_json, recheck_path
+    from ..spec.errors import InputError
+    from ..spec.scenario import parse_scenario
 
     cfg = reader.run_config
     try:
@@ -145,10 +148,12 @@ class _CounterexampleDiverged(Exception):
 @click.option("--context", default=3, show_default=True, type=click.IntRange(0, 1000),
               help="Events of context before a divergence (--verify).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, gantt_path, force, context, as_json):
+@progress_option("--gif: frames drawn; --gantt: steps read")
+def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, gantt_path, force, context, as_json,
+               progress):
     """Inspect, verify, reconstruct or draw the run recorded in TRACE."""
-    from .outputs import check_outputs, open_output
-    from .traces.render import get_picture_format
+    from ..outputs import check_outputs, open_output
+    from ..traces.render import get_picture_format
 
     if verify:  # R2207: --verify does one thing; combining it with another action is refused
         for flag, value in (("--at", at_step), ("--render", render_step), ("--gif", gif_path),
@@ -174,38 +179,44 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
     if outputs:
         check_outputs(list(outputs), force=force)
     with open_trace(trace) as reader:
-        if reader.truncated_after is not None:
-            click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; using the readable prefix",
-                       err=True)
+        cut = reader.truncated_after
+        if cut is not None and cut < 0 and (verify or at_step is not None or outputs):
+            what = "verify" if verify else "reconstruct or draw"
+            raise InputError(f"the trace is cut before the end of its first step: nothing to {what} (R1233)",
+                             source=trace)
+        if cut is not None and (at_step is not None or outputs):  # R2236: said only when the work goes on
+            click.echo(f"ostlab: {trace}: truncated after step {cut}; using the readable prefix", err=True)
         did = False
         if at_step is not None:
             did = True
             state = get_state_at(reader, at_step)
             click.echo(dump_json(state) if as_json else format_state(state))
         if render_step is not None:
-            from .traces.render import render_map
+            from ..traces.render import render_map
 
             did = True
-            with open_output(out_png, "wb", checked=True) as fh:
+            with open_output(out_png, "wb", force=force, checked=True) as fh:
                 render_map(reader, render_step, fh, outputs[out_png])
             click.echo(f"ostlab: wrote {out_png}", err=True)
         if gif_path:
-            from tqdm import tqdm
-
-            from .traces.render import render_gif
+            from ..progress import make_bar
+            from ..traces.render import get_gif_steps, get_last_step, render_gif
 
             did = True
-            with tqdm(desc="ostlab replay --gif: frames", unit="frame", leave=False, disable=None) as bar, \
-                    open_output(gif_path, "wb", checked=True) as fh:
+            frames = len(get_gif_steps(get_last_step(reader), every, 100))
+            with make_bar(frames, "ostlab replay --gif: frames", "frame", progress) as bar, \
+                    open_output(gif_path, "wb", force=force, checked=True) as fh:
                 frames = render_gif(reader, fh, every=every, progress=bar.update)
             click.echo(f"ostlab: wrote {gif_path} ({frames} frames)", err=True)
         if gantt_path:
-            from .traces.render import render_gantt
-            from .traces.view import build_view_data
+            from ..progress import make_bar
+            from ..traces.render import render_gantt
+            from ..traces.view import build_gantt_data
 
             did = True
-            data = build_view_data(reader)
-            with open_output(gantt_path, "wb", checked=True) as fh:
+            with make_bar(None, "ostlab replay --gantt: steps read", "step", progress) as bar:
+                data = build_gantt_data(reader, progress=bar.update)  # R2319: the chart's data alone
+            with open_output(gantt_path, "wb", force=force, checked=True) as fh:
                 render_gantt(data, fh, outputs[gantt_path])
             click.echo(f"ostlab: wrote {gantt_path}", err=True)
         if not did and not verify:
@@ -216,10 +227,6 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
             else:
                 click.echo(format_info(reader))
     if verify:
-        with open_trace(trace) as reader:
-            if reader.truncated_after is not None and reader.truncated_after < 0:
-                raise InputError("the trace is cut before the end of its first step: nothing to verify (R1233)",
-                                 source=trace)
         try:
             report = verify_trace(trace, context=context)
         except _CounterexampleDiverged as err:
@@ -262,4 +269,37 @@ def diff_cmd(a, b, ignore_topics, ignore_fields, context, as_json):
         sys.exit(EXIT_DIFFERENT)
 
 
-COMMANDS = [replay_cmd, diff_cmd]
+@click.group("export")
+def export_group():
+    """Write a trace in a form other tools show: `export foxglove` adds the pictures Foxglove plays (R1270)."""
+
+
+@export_group.command("foxglove")
+@click.argument("trace", type=click.Path(dir_okay=False))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False), default=None,
+              help="Where to write it (default: TRACE's name with -foxglove.mcap).")
+@click.option("--force", is_flag=True, help="Overwrite an existing file that ostlab did not write.")
+@progress_option("events written")
+def export_foxglove_cmd(trace, out_path, force, progress):
+    """R1270: TRACE (ostlab-trace/1 or /2) with the picture channels that play in Foxglove."""
+    from ..outputs import check_outputs, open_output
+    from ..traces.export import export_foxglove, get_export_path
+
+    out_path = out_path or get_export_path(trace)
+    if os.path.abspath(out_path) == os.path.abspath(trace):
+        raise InputError("the export would replace its own trace; name another file", field="--out")
+    check_outputs([out_path], force=force)
+    with open_trace(trace) as reader:
+        if reader.truncated_after is not None:
+            click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; exporting the readable "
+                       "prefix", err=True)
+        from ..progress import make_bar
+
+        with make_bar(None, "ostlab export foxglove: events", "event", progress) as bar, \
+                open_output(out_path, "wb", force=force, checked=True) as fh:
+            n = export_foxglove(reader, fh, progress=bar.update)
+    click.echo(f"ostlab: wrote {out_path} ({n} events with the Foxglove pictures; layout: docs/foxglove-layout.json)",
+               err=True)
+
+
+COMMANDS = [replay_cmd, diff_cmd, export_group]

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import click
 
-from .properties import EXIT_CODES, PROPERTIES, build_instance, check_all, explore, get_model, replay_path
-from .spec.errors import InputError
-from .spec.machines import PROTOCOLS
-from .spec.scenario import parse_scenario, scenario_to_json
+from ..properties import EXIT_CODES, PROPERTIES, build_instance, check_all, explore, get_model, replay_path
+from ..spec.errors import InputError
+from ..spec.machines import PROTOCOLS
+from ..spec.scenario import parse_scenario, scenario_to_json
 
 __all__ = ["COMMANDS", "check_trace_cmd", "check_cmd", "load_events", "write_events"]
 
@@ -26,26 +26,29 @@ def dump_json(data) -> str:
 
 def _load_jsonl(path: str) -> tuple[dict, dict, list]:
     """The interim JSON-lines event file: a header {scenario, options}, then [topic, step, record] lines."""
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            lines = fh.read().splitlines()
-    except OSError as err:
-        raise InputError(f"cannot read: {err.strerror or err}", source=path) from None
+    from ..spec.reading import MAX_EVENTS_FILE_BYTES, read_input_file
+
+    try:  # R027-R028: bounded, from a regular file
+        lines = read_input_file(path, MAX_EVENTS_FILE_BYTES, what="an events file").decode("utf-8").splitlines()
     except UnicodeDecodeError:
         raise InputError("is not UTF-8 text", source=path) from None
     if not lines:
         raise InputError("is empty", source=path)
-    from .spec.jsontext import parse_json_text
+    from ..spec.jsontext import parse_json_text
+
+    from ..traces.records import check_record, get_run_world
 
     head = parse_json_text(lines[0], source=f"{path}: line 1")  # R020
+    if not isinstance(head, dict) or "scenario" not in head:
+        raise InputError("line 1 must be a header object with the scenario", source=path)
+    world = get_run_world(head["scenario"], head.get("options"))
     events = []
     for k, line in enumerate(lines[1:], start=2):
         item = parse_json_text(line, source=f"{path}: line {k}")
-        if not (isinstance(item, list) and len(item) == 3):
+        if not (isinstance(item, list) and len(item) == 3 and isinstance(item[0], str)):
             raise InputError(f"line {k} is not [topic, step, record]", source=path)
+        check_record(item[2], item[0], item[1], f"{path}: line {k}", world)  # TRACE.md R1234, R1236
         events.append(tuple(item))
-    if not isinstance(head, dict) or "scenario" not in head:
-        raise InputError("line 1 must be a header object with the scenario", source=path)
     return head["scenario"], head.get("options") or {}, events
 
 
@@ -56,7 +59,7 @@ def load_events(path: str) -> tuple[object, list, int | None, dict | None]:
         truncated = None
     else:
         try:
-            from .traces import open_trace
+            from ..traces import open_trace
         except ImportError:
             raise InputError("reading MCAP traces needs ostlab.traces.open_trace, which this build lacks",
                              source=path) from None
@@ -77,8 +80,8 @@ def load_events(path: str) -> tuple[object, list, int | None, dict | None]:
 
 def write_events(path: str, scenario, run_config: dict, events: list, *, force: bool = False) -> str:
     """R2201-R2204: write events as a trace (``.jsonl``: the interim JSON-lines form), atomically."""
-    from .outputs import check_outputs, open_output
-    from .traces import TraceWriter
+    from ..outputs import check_outputs, open_output
+    from ..traces import TraceWriter
 
     check_outputs([path], force=force)
     parent = Path(path).parent
@@ -87,13 +90,13 @@ def write_events(path: str, scenario, run_config: dict, events: list, *, force: 
     except OSError as err:
         raise InputError(f"cannot create the folder: {err.strerror or err}", source=path) from None
     if not path.endswith(".jsonl"):
-        with open_output(path, "wb", checked=True) as fh:
+        with open_output(path, "wb", force=force, checked=True) as fh:
             with TraceWriter(path, run_config=run_config, scenario_json=scenario_to_json(scenario),
                              keyframe_interval=1, stream=fh) as w:
                 for topic, step, record in events:
                     w.emit(topic, step, record)
         return path
-    with open_output(path, "w", checked=True) as fh:
+    with open_output(path, "w", force=force, checked=True) as fh:
         fh.write(dump_json({"scenario": scenario_to_json(scenario), "options": run_config}) + "\n")
         for topic, step, record in events:
             fh.write(dump_json([topic, step, record]) + "\n")
@@ -102,11 +105,11 @@ def write_events(path: str, scenario, run_config: dict, events: list, *, force: 
 
 def build_counterexample_config(protocol: str, extra: dict, seed: int, max_delay: int, latency: int, report) -> dict:
     """R1712: a counterexample's run configuration: the check's parameters, the violation and the path."""
-    from . import __version__
-    from .properties import get_path_json
-    from .spec import SPEC_VERSION
-    from .traces import TRACE_FORMAT
-    from .traces.format import SCENARIO_ATTACHMENT
+    from .. import __version__
+    from ..properties import get_path_json
+    from ..spec import SPEC_VERSION
+    from ..traces import TRACE_FORMAT
+    from ..traces.format import SCENARIO_ATTACHMENT
 
     return {"format": TRACE_FORMAT, "scenario": SCENARIO_ATTACHMENT, "protocol": protocol, "engine": "model-checker",
             "seed": seed, "max_delay": max_delay, "latency": latency, "options": dict(sorted(extra.items())),
@@ -208,8 +211,8 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
     Exit status: 0 no violation, 4 a state, time or memory bound reached, 10 deadlock, 11 safety,
     12 consistency, 13 termination, 14 timing (R1707).
     """
-    from .properties import MAX_AGENTS, MAX_OBJECTS
-    from .properties._search import get_default_memory_bound, parse_memory_size
+    from ..properties import MAX_AGENTS, MAX_OBJECTS
+    from ..properties._search import get_default_memory_bound, parse_memory_size
 
     memory_bound = parse_memory_size(max_memory) if max_memory is not None else get_default_memory_bound()
     if engine == "reference" and (reduction != "none" or visited != "exact"):
@@ -227,7 +230,7 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
             raise InputError("give either --scenario or --agents/--objects, not both", field="--scenario")
         from dataclasses import replace
 
-        from .spec.scenario import load_scenario
+        from ..spec.scenario import load_scenario
 
         scenario = replace(load_scenario(scenario_path), latency=latency)
         if scenario.agents > MAX_AGENTS or len(scenario.objects) > MAX_OBJECTS:
@@ -247,10 +250,10 @@ def check_cmd(protocol, scheme, agents, objects, scenario_path, max_delay, laten
         extra["batch_size"] = batch_size
     model = model_cls(scenario, max_delay=max_delay, latency=latency, **extra)
     if cx_path:
-        from .outputs import check_outputs
+        from ..outputs import check_outputs
 
         check_outputs([cx_path], force=force)  # R2202: refuse before exploring, not after
-    from .progress import make_bar
+    from ..progress import make_bar
 
     with make_bar(max_states, "check (distinct states, bar ends at --max-states)", "state", progress) as bar:
         try:

@@ -29,8 +29,8 @@ with or without a sink (R1966), and agents are run only when a row may fire (R19
 
 Protocols without a fast logic run on the step engine (:func:`is_fast_supported` says which).
 Faulty runs (chapter 20) run on :class:`FaultyFastEngine` over the same channel object as the step
-engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fastlogics`` (CCP, HCP),
-``ostlab.refimpl.fastvariants`` (the CCP variants) and ``ostlab.refimpl.fastfaults`` (under faults).
+engine (R1913-R1918, R1935-R1937).  The logics are ``ostlab.refimpl.fast.logics`` (CCP, HCP),
+``ostlab.refimpl.fast.variants`` (the CCP variants) and ``ostlab.refimpl.fast.faults`` (under faults).
 """
 
 from __future__ import annotations
@@ -39,26 +39,26 @@ import heapq
 from bisect import bisect_right
 from typing import Any
 
-from ..spec.errors import InterpreterBug
-from ..spec.events import (
+from ...spec.errors import InterpreterBug
+from ...spec.events import (
     TOPIC_FSA,
     TOPIC_KEYFRAME,
     TOPIC_OBJECT,
     EventSink,
     NullSink,
 )
-from ..spec.machines import compute_global_state
-from ..spec.scenario import ObjectKey, Scenario
-from ..spec.faults import is_check_step
-from ..spec.world import Cell, get_distance
-from .carry import CarryLogic
-from .ccp import CCPLogic
-from .channel import PerfectChannel
-from .hcp import HCPLogic
-from .engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
-from .faults import make_channel
-from .fastfaults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
-from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics and helpers)
+from ...spec.machines import compute_global_state
+from ...spec.scenario import ObjectKey, Scenario
+from ...spec.faults import is_check_step
+from ...spec.world import Cell, get_distance
+from ..carry import CarryLogic
+from ..ccp import CCPLogic
+from ..channel import PerfectChannel
+from ..hcp import HCPLogic
+from ..engine import MAX_FIRINGS, Agent, Engine, Message, RunOptions, RunResult, run_scenario
+from ..faults import make_channel
+from .faults import FAULTY_FAST_PROTOCOLS, FAULTY_MIXINS, get_faulty_fast_logic
+from .logics import (  # noqa: F401  (re-exported: the fast engine's logics and helpers)
     _SharedRounds,
     INF,
     FastCCPLogic,
@@ -67,7 +67,7 @@ from .fastlogics import (  # noqa: F401  (re-exported: the fast engine's logics 
     compute_sweep_arrivals,
     get_position_after,
 )
-from .fastvariants import FastBatchLogic, FastCoordinatorLogic
+from .variants import FastBatchLogic, FastCoordinatorLogic
 
 #: R1968: the search events whose truth is ``sensed`` non-empty or the sweep's last waypoint reached.
 _SEARCH_EVENTS = frozenset({CCPLogic.event_search_object_found, HCPLogic.event_search_object_found,
@@ -120,6 +120,9 @@ class FastEngine(Engine):
         self.closing = (getattr(self.logic, "process_execution", None)
                         if not self.recording and type(self.channel) is PerfectChannel else None)
         self.state_cache: dict[tuple[str, str, str], str] = {}
+        self.keyframe_entries: list = [None] * len(self.objects)  # R1272: each object's last keyframe entry
+        self.keyframe_dirty: set[int] = set()  # R1272: objects with an object event since the last keyframe
+        self.keyframe_carried: set[int] | None = None  # R1272: objects carried at the last keyframe
         self.allowed = {(t.source, t.event, t.target) for t in self.protocol.global_machine.transitions}
         self.realized: set[tuple] = set()  # R605: (module states before, global event, after) checked allowed
         self.activity_of = {s: a for s, a in self.protocol.module("motion").activities}
@@ -158,8 +161,31 @@ class FastEngine(Engine):
         return st
 
     # -- events ----------------------------------------------------------------------------
+    def keyframe(self) -> dict:
+        """R1106, R1272: the step engine's keyframe record.  An object's entry is the dict of the last
+        keyframe unless the object had an object event since then or was carried then (nothing else
+        moves an object or changes its status); records are read-only to sinks."""
+        entries = self.keyframe_entries
+        look = range(len(entries)) if self.keyframe_carried is None else self.keyframe_dirty | self.keyframe_carried
+        objects = self.objects
+        carried = set()
+        for i in look:
+            o = objects[i]
+            status = "delivered" if o.delivered else ("carried" if o.lifted else "waiting")
+            e = entries[i]
+            if e is None or e["status"] != status or e["position"] != list(o.position):
+                entries[i] = {"id": o.id, "position": list(o.position), "status": status}
+            if status == "carried":
+                carried.add(i)
+        self.keyframe_carried = carried  # (every object carried now was carried then or had a pickup since)
+        self.keyframe_dirty = set()
+        return {"step": self.step_no, "agents": [self.logic.agent_view(a) for a in self.agents],
+                "objects": list(entries)}
+
     def emit(self, topic: str, record: dict) -> None:
         if self.recording:
+            if topic == TOPIC_OBJECT:
+                self.keyframe_dirty.add(record["object"])  # R1272
             self.sink.emit(topic, self.step_no, record)
 
     def report_sent(self, msg: Message, extra: dict | None = None) -> None:
@@ -440,6 +466,7 @@ class FastEngine(Engine):
                     raise InterpreterBug(f"object {obj.id} moved with carriers {carriers} at {sorted(positions)}")
                 obj.moved = True
                 if self.recording:
+                    self.keyframe_dirty.add(obj.id)  # R1272
                     self.sink.emit(TOPIC_OBJECT, s, {"step": s, "object": obj.id, "event": "pickup",
                                                      "agents": carriers, "position": list(obj.position)})
                 self.carrier_of[oid] = carriers[0]

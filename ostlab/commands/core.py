@@ -1,4 +1,4 @@
-"""Core commands: ``run``, ``scenario generate``, ``spec draw``, ``bench`` (``schedule`` is in cmd_schedule)."""
+"""Core commands: ``run``, ``scenario generate``, ``spec draw``, ``bench`` (``schedule`` is in commands/schedule.py)."""
 
 from __future__ import annotations
 
@@ -9,29 +9,79 @@ import sys
 
 import click
 
-from .cli import dump_json
-from .cmd_faults import fault_options, resolve_fault_options
-from .inputs import resolve_scenario
-from .spec.errors import InputError
-from .spec.machines import PROTOCOLS, machine_to_dot
-from .spec.options import parse_protocol_options
-from .spec.scenario import dump_scenario, generate_scenario
-from .spec.world import Area
+from ..cli import dump_json
+from .faults import fault_options, resolve_fault_options
+from ..inputs import resolve_scenario
+from ..spec.errors import InputError
+from ..spec.machines import PROTOCOLS, machine_to_dot
+from ..spec.options import parse_protocol_options
+from ..spec.scenario import dump_scenario, generate_scenario
+from ..spec.world import Area
 
-__all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
+__all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary", "get_verdict_line", "format_faults"]
 
 
 #: R1952: the engines of ``--engine`` (``runner.ENGINES``'s keys, named here so the CLI starts without them)
 ENGINE_NAMES = ("fast", "step")
 
 
+def _ids(ids, most: int = 5) -> str:
+    """R2282: a list of ids, the first ``most`` of them and how many more."""
+    ids = list(ids or [])
+    head = ", ".join(str(i) for i in ids[:most])
+    return head + (f" (+{len(ids) - most} more)" if len(ids) > most else "") if ids else "-"
+
+
+def get_verdict_line(summary: dict) -> str:
+    """R2282: the verdict on one line: for a run that did not finish, after how many steps and why.
+
+    >>> get_verdict_line({"verdict": "deadlock", "steps": 40, "detail": {"waiting": [{"agent": 0}, {"agent": 2}],
+    ...                   "crashed": [1]}})
+    'deadlock after 40 steps: no message in flight and no agent can act; waiting: agents 0, 2; crashed: 1'
+    """
+    verdict = summary.get("verdict")
+    if verdict == "finished":
+        return "finished"
+    d = summary.get("detail") or {}
+    steps = summary.get("steps")
+    head = f"{verdict if verdict is not None else '-'} after {steps if steps is not None else '-'} steps"
+    parts = []
+    if verdict == "deadlock":
+        waiting = [w.get("agent") for w in d.get("waiting") or () if isinstance(w, dict)]
+        parts.append("no message in flight and no agent can act; waiting: agents " + _ids(waiting))
+        if d.get("cycle"):
+            parts.append("wait-for cycle " + " -> ".join(str(a) for a in list(d["cycle"]) + list(d["cycle"])[:1]))
+    elif verdict == "stranded":
+        parts.append(f"every agent is done but {len(d.get('undelivered') or ())} object(s) were never delivered: "
+                     + _ids(d.get("undelivered")))
+    elif verdict == "did_not_terminate":
+        stuck = [w.get("agent") for w in d.get("stuck") or () if isinstance(w, dict)]
+        parts.append(f"the step budget {summary.get('budget', '-')} ran out; unfinished: agents " + _ids(stuck))
+    for key, name in (("crashed", "crashed"), ("dropped", "dropped objects"), ("missed", "missed objects")):
+        if d.get(key):
+            parts.append(f"{name}: {_ids(d[key])}")
+    return head + (": " + "; ".join(parts) if parts else "")
+
+
+def format_faults(faults: dict) -> str:
+    """R2282: the faults record (R2017) as one readable line: the kinds injected, the crashed agents, the layers'."""
+    injected = faults.get("injected") or {}
+    parts = ["injected " + (", ".join(f"{k} {v}" for k, v in sorted(injected.items()) if v) or "none")]
+    if faults.get("crashed"):
+        parts.append("crashed agents " + _ids(faults["crashed"]))
+    for layer in ("reliable", "recovery"):
+        if isinstance(faults.get(layer), dict):
+            parts.append(layer + " " + ", ".join(f"{k} {v}" for k, v in sorted(faults[layer].items())))
+    return "; ".join(parts)
+
+
 def format_summary(summary: dict, title: str) -> str:
-    """The readable form of a run summary."""
+    """R2282: the readable form of a run summary (``--json`` prints the whole record, detail included)."""
     lines = [title]
     add = lines.append
-    add(f"  verdict       {summary['verdict']}")
+    add(f"  verdict       {get_verdict_line(summary)}")
     ms = summary.get("makespan")
-    add(f"  makespan      {ms if ms is not None else '-'} steps")
+    add(f"  makespan      {ms} steps" if ms is not None else "  makespan      - (the run did not finish)")
     if summary.get("search_time") is not None:
         add(f"  search time   {summary['search_time']} steps")
     if summary.get("coordination_start") is not None:
@@ -45,9 +95,7 @@ def format_summary(summary: dict, title: str) -> str:
         objs = " ".join(str(o) for o in a.get("objects", [])) or "-"
         add(f"  {a['id']:>5} {cost:>6}  {a['state']:<10} {objs}")
     if summary.get("faults"):
-        add(f"  faults        {dump_json(summary['faults'])[:400]}")
-    if summary.get("detail"):
-        add(f"  detail        {dump_json(summary['detail'])[:400]}")
+        add(f"  faults        {format_faults(summary['faults'])}")
     return "\n".join(lines)
 
 
@@ -82,12 +130,14 @@ EXIT_NEGATIVE = 1
 @click.option("--trace", "trace_path", type=click.Path(dir_okay=False),
               help="Record the trace here (default: ostlab-runs/<scenario>-<protocol>.mcap).")
 @click.option("--no-trace", is_flag=True, help="Do not record a trace.")
+@click.option("--foxglove", is_flag=True,
+              help="Record the Foxglove pictures in the trace too (R1270; else `ostlab export foxglove` adds them).")
 @click.option("--force", is_flag=True, help="Overwrite a --trace file that ostlab did not write (R2201).")
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr for the step engine (default: when stderr is a terminal).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace, force, progress, **fault_kw):
+            as_json, trace_path, no_trace, foxglove, force, progress, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end.
 
     Exit status: 0 the run finished, 1 its verdict is stranded, deadlock or did_not_terminate (R2206),
@@ -96,8 +146,11 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     if no_trace and trace_path:
         raise InputError("cannot be combined with --trace (one says where to record, the other not to record)",
                          field="--no-trace")  # R2207
-    from .refimpl.engine import RunOptions
-    from .runner import RunRequest, execute_run
+    if no_trace and foxglove:
+        raise InputError("cannot be combined with --foxglove (the pictures go into the trace)",
+                         field="--no-trace")  # R2207
+    from ..refimpl.engine import RunOptions
+    from ..runner import RunRequest, execute_run
 
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
@@ -107,8 +160,8 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
                          extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
     request = RunRequest(s, options, engine)
-    from .progress import get_run_progress, is_progress_shown
-    from .runner import is_long_run
+    from ..progress import get_run_progress, is_progress_shown
+    from ..runner import is_long_run
 
     # R1955: the fast engine's bar (objects delivered) when asked, or for a long run by R2215's default
     fast_bar = engine == "fast" and is_progress_shown(progress) and (progress is not None or is_long_run(s))
@@ -116,10 +169,11 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
         if no_trace:
             result = execute_run(request, watch(None), progress=fast_bar)
         else:
-            from .recording import default_trace_path, record_run
+            from ..recording import default_trace_path, record_run
 
             trace_path = trace_path or default_trace_path(scenario, protocol, extra)
-            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar)
+            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar,
+                                foxglove=foxglove)
     if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:
@@ -147,7 +201,7 @@ def scenario_group():
 @click.option("--force", is_flag=True, help="Overwrite an --out file that ostlab did not write (R2201).")
 def scenario_generate(agents, objects, seed, nmax, width, height, out, force):
     """Generate a scenario as the paper's section 5 does (R206); refuse more objects than exist (R208)."""
-    from .outputs import check_outputs, write_output
+    from ..outputs import check_outputs, write_output
 
     if out:
         check_outputs([out], force=force)  # R2202: before the work
@@ -177,7 +231,7 @@ def spec_group():
 @click.option("--force", is_flag=True, help="Overwrite diagram files that ostlab did not write (R2201).")
 def spec_draw(protocol, out_dir, no_graphviz, force):
     """Write the protocol's state machines as DOT (and PNG where graphviz or matplotlib is present)."""
-    from .outputs import check_outputs, write_output
+    from ..outputs import check_outputs, write_output
 
     p = PROTOCOLS[protocol]
     machines = (p.global_machine, *p.modules)
@@ -190,7 +244,7 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
     written = []
     for machine, base in zip(machines, bases):
         dot = machine_to_dot(machine)
-        write_output(base + ".dot", dot, checked=True)
+        write_output(base + ".dot", dot, force=force, checked=True)
         written.append(base + ".dot")
         png = base + ".png"
         # R2314: Graphviz when it is installed, else the matplotlib drawing; either shows every row
@@ -201,10 +255,10 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
                                  source=base + ".dot")
             data = done.stdout
         else:
-            from .drawing import draw_machine_png
+            from ..drawing import draw_machine_png
 
             data = draw_machine_png(machine)
-        write_output(png, data, checked=True)
+        write_output(png, data, force=force, checked=True)
         written.append(png)
     for w in written:
         click.echo(w)
@@ -216,7 +270,7 @@ def spec_draw(protocol, out_dir, no_graphviz, force):
 @click.pass_context
 def bench_cmd(ctx, name):
     """Run benchmark NAME (no NAME lists them); extra arguments go to the benchmark (NAME --help: its options)."""
-    from .bench import list_benchmarks, run_benchmark
+    from ..bench import list_benchmarks, run_benchmark
 
     names = list_benchmarks()
     if name in ("-h", "--help") or (name is None and ({"-h", "--help"} & set(ctx.args))):

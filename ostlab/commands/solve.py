@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import click
 
-from .cli import dump_json
-from .inputs import load_problem
-from .spec.errors import InputError
+from ..cli import dump_json
+from ..inputs import load_problem
+from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "solve_cmd", "solve_problem"]
 
@@ -18,7 +18,7 @@ GA_MAX_WORK = 100_000_000
 
 def compute_ga_work(problem, population: int, generations: int) -> int:
     """R2217: the GA's work: decodings (population + children x generations) x objects x agents."""
-    from .refimpl.baselines.ga import GA_DEFAULTS
+    from ..refimpl.baselines.ga import GA_DEFAULTS
 
     children = population - min(GA_DEFAULTS["elite"], population)
     m, n = len(problem.objects), max(1, len(problem.agents))
@@ -29,11 +29,11 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
                   generations: int | None = None, seed_with_ccp: bool = False, max_work: int | None = None,
                   progress: bool | None = False) -> dict:
     """R1560-R1561, R2217: the ``ostlab solve`` result record for ``problem``."""
-    from .refimpl.baselines import compute_ga_schedule, compute_optimal_schedule
-    from .refimpl.baselines.bounds import compute_problem_lower_bound_parts
-    from .refimpl.baselines.ga import GA_DEFAULTS
-    from .refimpl.fastcoord import compute_schedule_fast
-    from .spec.coordination import schedule_to_json
+    from ..refimpl.baselines import compute_ga_schedule, compute_optimal_schedule
+    from ..refimpl.baselines.bounds import compute_problem_lower_bound_parts
+    from ..refimpl.baselines.ga import GA_DEFAULTS
+    from ..refimpl.fast.coord import compute_schedule_fast
+    from ..spec.coordination import schedule_to_json
 
     if method != "ga":
         for name, value in (("--seed", seed), ("--population", population), ("--generations", generations)):
@@ -49,7 +49,7 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
     if method == "ccp":
         out.update(schedule_to_json(compute_schedule_fast(problem)))
     elif method == "ga":
-        from .progress import make_bar
+        from ..progress import make_bar
 
         pop = GA_DEFAULTS["population"] if population is None else population
         gens = GA_DEFAULTS["generations"] if generations is None else generations
@@ -81,17 +81,15 @@ def solve_problem(problem, method: str, seed: int | None = None, population: int
 
 
 def format_result(result: dict) -> str:
-    """The readable form of a solve result."""
-    lines = [f"method    {result['method']}", f"makespan  {result['makespan']}"]
+    """R2283: the readable form of a solve result, in ``ostlab schedule``'s table style."""
+    from .schedule import format_schedule_result
+
+    head = [("method", result["method"])]
     if "proven" in result:
-        lines.append(f"proven    {'yes' if result['proven'] else 'no (node budget reached)'}")
+        head.append(("proven", "yes" if result["proven"] else "no (node budget reached)"))
     if "parts" in result:
-        lines.append("parts     " + ", ".join(f"{k}={v}" for k, v in result["parts"].items()))
-    if "schedule" in result:
-        lines.append("object  start  finish  agents")
-        for a in result["schedule"]:
-            lines.append(f"{a['object']:>6} {a['start']:>6} {a['finish']:>7}  {' '.join(map(str, a['agents']))}")
-    return "\n".join(lines)
+        head.append(("parts", ", ".join(f"{k}={v}" for k, v in result["parts"].items())))
+    return format_schedule_result(result, head)
 
 
 @click.command("solve")
@@ -107,7 +105,7 @@ def format_result(result: dict) -> str:
                    f"M x N may not exceed it (default {GA_MAX_WORK:,}, about a minute; R2217).")
 @click.option("--progress/--no-progress", default=None,
               help="GA generations on stderr (default: when stderr is a terminal).")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object (R1561) instead of the table.")
 def solve_cmd(problem, method, seed, population, generations, seed_with_ccp, max_work, progress, as_json):
     """Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it.
 

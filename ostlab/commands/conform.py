@@ -6,15 +6,16 @@ import sys
 
 import click
 
-from .cli import dump_json
-from .spec.errors import InputError
+from ..cli import dump_json
+from ..progress import progress_option
+from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
 
 
 def _write(path: str, data: bytes, force: bool = False) -> None:
     """R2201-R2204: an atomic write that refuses to overwrite the user's file."""
-    from .outputs import write_output
+    from ..outputs import write_output
 
     write_output(path, data, force=force)
 
@@ -40,40 +41,33 @@ def check_finite(ctx, param, value):
               help="Also write the JSON report here ('-' prints it instead of the table).")
 @click.option("--failures-only", is_flag=True, help="List only the vectors that did not pass.")
 @click.option("--force", is_flag=True, help="Overwrite --junit/--json files that ostlab did not write (R2201).")
-@click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when a terminal).")
+@progress_option("vectors checked")
 @click.argument("command", nargs=-1, required=True, type=click.UNPROCESSED)
 def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_only, force, progress, command):
     """Check the implementation started by COMMAND (after --) against the vector corpus.
 
     Exit status: 0 every vector passed, 1 some failed or were not consumed, 2 usage or bad input.
     """
-    from .harness import get_default_corpus_dir, load_corpus, run_suite
-    from .harness.report import format_table, to_junit_xml
-    from .harness.wire import LEVELS
+    from ..harness import get_default_corpus_dir, load_corpus, run_suite
+    from ..harness.report import format_table, to_junit_xml
+    from ..harness.wire import LEVELS
 
     if vectors_dir is None:
         default = get_default_corpus_dir()
         if default is None:
             raise InputError("no vector corpus found next to this ostlab; pass --vectors DIR", field="--vectors")
         vectors_dir = str(default)
-    from .outputs import check_outputs
+    from ..outputs import check_outputs
 
     check_outputs([p for p in (junit_path, json_path) if p and p != "-"], force=force)  # R2202: before the run
     corpus = load_corpus(vectors_dir)
     selected = tuple(lv for lv in LEVELS if not levels or lv in levels)
     total = sum(1 for v in corpus.vectors if v.level in selected)
-    show = sys.stderr.isatty() if progress is None else progress
-    bar = None
-    if show:
-        from tqdm import tqdm
+    from ..progress import make_bar
 
-        bar = tqdm(total=total, file=sys.stderr, unit="vector", leave=False, desc="conform")
-    try:
+    with make_bar(total, "conform", "vector", progress) as bar:  # R2215
         report = run_suite(list(command), corpus, levels=selected, timeout=timeout,
-                           progress=(lambda r: bar.update(1)) if bar is not None else None)
-    finally:
-        if bar is not None:
-            bar.close()
+                           progress=lambda r: bar.update(1))
     if json_path and json_path != "-":
         _write(json_path, (dump_json(report.to_json()) + "\n").encode("utf-8"), force=force)
     if junit_path:
@@ -88,7 +82,7 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
 @click.command("serve")
 def serve_cmd():
     """Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."""
-    from .harness.serve import serve
+    from ..harness.serve import serve
 
     sys.exit(serve())
 
@@ -100,12 +94,13 @@ def vectors_group():
 
 @vectors_group.command("build")
 @click.option("--out", "-o", "out_dir", default="vectors", show_default=True, type=click.Path(file_okay=False),
-              help="Folder to write the corpus to. Files the folder's previous MANIFEST.json listed and the new "
-                   "corpus no longer has are removed; nothing else is deleted.")
+              help="Folder to write the corpus to. Files the folder's previous MANIFEST.json listed, that the new "
+                   "corpus no longer has and that ostlab's ledger says ostlab wrote, are removed; nothing else is "
+                   "deleted, and symlinks are never followed (R1844, R2229).")
 @click.option("--force", is_flag=True, help="Overwrite files in the way that ostlab did not write (R2201).")
 def vectors_build(out_dir, force):
     """Build the versioned vector corpus (deterministic, byte for byte)."""
-    from .harness.vectors import build_corpus, write_corpus
+    from ..harness.vectors import build_corpus, write_corpus
 
     import os
 
@@ -120,7 +115,8 @@ def vectors_build(out_dir, force):
     for path in report.removed:
         click.echo(f"removed stale vector {path}")
     for path in report.kept:
-        click.echo(f"kept {path}: a stale vector edited since ostlab wrote it", err=True)
+        click.echo(f"kept {path}: listed by the old manifest, but not a file ostlab recorded writing "
+                   "(or edited since); remove it yourself or pass --force", err=True)
 
 
 COMMANDS = [conform_cmd, serve_cmd, vectors_group]
