@@ -4,7 +4,8 @@ Runs every mutant of ``examples/js-coordination/mutants.json`` (R1890) on the ve
 and protocols, ``--jobs`` suites at a time, and prints per mutant whether the corpus killed it
 (some vector failed) or only detected it (a run vector's trace was ``valid`` but not ``exact``),
 then the scores killed / (total - equivalent) and detected / (total - equivalent), overall, per
-level and per protocol, and the wall time.
+level and per protocol, and the wall time.  With ``--python``, the campaign on ostlab's own Python
+source instead (SPEC.md R2601-R2608, ``ostlab/bench/_mutation_python.py``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,12 @@ from ._util import BenchParser, print_table
 
 
 def main(argv: list[str]) -> None:
-    p = BenchParser(prog="ostlab bench mutation", description=__doc__.splitlines()[0])
+    if "--python" in argv:  # SPEC.md R2601-R2608: the campaign on ostlab's own Python source
+        from ._mutation_python import main as main_python
+        return main_python([a for a in argv if a != "--python"])
+    p = BenchParser(prog="ostlab bench mutation", description=__doc__.splitlines()[0],
+                    epilog="With --python: the mutation campaign on ostlab's own Python source "
+                           "(`ostlab bench mutation --python --help`, SPEC.md chapter 26).")
     p.add_argument("--jobs", type=int, default=2, help="suites run at a time (default 2)")
     p.add_argument("--mutants", default=str(MUTANTS_FILE), help="the mutants file")
     p.add_argument("--vectors", default=None, help="the corpus folder (default: the built-in corpus)")
