@@ -151,3 +151,28 @@ def test_R020_load_scenario_names_the_file(tmp_path):
     with pytest.raises(InputError) as e:
         load_scenario(p)
     assert str(p) in e.value.one_line() and "objects" in e.value.one_line()
+
+
+def test_R023_the_limit_is_one_thousand_digits_as_the_spec_says():
+    """R023 names 1,000 digits: a 1,000-digit integer is read, a 1,001-digit one refused (the test
+    states the number itself, so a changed constant cannot pass by moving the test along)."""
+    assert parse_json_text("[" + "7" * 1000 + "]") == [int("7" * 1000)]
+    with pytest.raises(InputError, match="1001 digits is too large"):
+        parse_json_text("[" + "7" * 1001 + "]")
+    with pytest.raises(InputError, match="at most 1000 digits"):
+        parse_json_text('{"a": "x", "b": -' + "1" * 1001 + "}")
+
+
+def test_R022_the_limit_is_one_hundred_levels_as_the_spec_says():
+    assert parse_json_text("[" * 100 + "]" * 100) == parse_json_text("[" * 100 + "]" * 100)
+    with pytest.raises(InputError, match="nested more than 100 levels deep"):
+        parse_json_text("{\"a\": " * 101 + "1" + "}" * 101)
+
+
+def test_R025_type_names_are_json_words():
+    from ostlab.spec.jsontext import get_json_type_name
+
+    values = [None, True, False, 0, -3, 1.5, "s", [], (), {}]
+    assert [get_json_type_name(v) for v in values] == ["null", "boolean", "boolean", "integer", "integer", "number",
+                                                       "string", "array", "array", "object"]
+    assert get_json_type_name({1}) == "set"  # not JSON: Python's own name
