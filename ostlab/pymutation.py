@@ -441,14 +441,21 @@ def _probe_key(root: Path, files: list[str], test_args: list[str], test_dir: str
 
 
 def run_probe(root: Path, files: list[str], *, test_args: list[str], prefixes: tuple[str, ...],
-              pythonpath: list[str] = (), test_dir: str = "tests", reuse: bool = True,
+              pythonpath: list[str] = (), test_dir: str = "tests", reuse: bool = True, stale: bool = False,
               log: Callable[[str], None] = lambda s: None) -> dict:
     """R2603: run the tests once, unmutated, recording per test the functions of ``files`` it runs
     (in its own process and in every Python process it starts), its time, and whether it passed.
 
-    The record is cached under a digest of the files, the tests folder and the arguments."""
+    The record is cached under a digest of the files, the tests folder and the arguments; with
+    ``stale`` the newest cached record is used even when they changed since (said on the log)."""
     key = _probe_key(root, files, test_args, test_dir)
     cache = _cache_path(key)
+    if stale and not cache.exists():
+        older = sorted(cache.parent.glob("pymutation-probe-*.json"), key=lambda p: p.stat().st_mtime)
+        if older:
+            log(f"probe: using the stale record {older[-1]} (files or tests changed since)")
+            data = json.loads(older[-1].read_text(encoding="utf-8"))
+            return {t: r for t, r in data["tests"].items() if (root / t.split("::", 1)[0]).exists()}
     if reuse:
         try:
             data = json.loads(cache.read_text(encoding="utf-8"))
@@ -599,7 +606,7 @@ def run_campaign(*, seed: int = 0, per_package: int = 20, packages: list[str] | 
                  root: Path = ROOT, package_files: dict | None = None, test_args: list[str] = ("tests",),
                  prefixes: tuple[str, ...] = ("ostlab",), pythonpath: list[str] = (),
                  equivalents: dict | None = None, mutant_ids: list[str] | None = None, jobs: int = 1, control: bool = True, reuse_probe: bool = True,
-                 timeout_factor: float = 10.0, timeout_floor: float = 60.0,
+                 timeout_factor: float = 10.0, timeout_floor: float = 60.0, stale_probe: bool = False,
                  progress: Callable[[MutantResult], None] | None = None,
                  log: Callable[[str], None] = lambda s: None) -> Campaign:
     """R2601-R2608: sample, probe, run every sampled mutant, control; results in the sample's order.
@@ -621,7 +628,7 @@ def run_campaign(*, seed: int = 0, per_package: int = 20, packages: list[str] | 
     stale = sorted(i for i, e in equivalents.items() if i not in by_id or by_id[i].change != e["change"])
     files = sorted({f for fs in get_package_files(root, package_files).values() for f in fs})
     probe = run_probe(root, files, test_args=list(test_args), prefixes=tuple(prefixes), pythonpath=list(pythonpath),
-                      reuse=reuse_probe, log=log)
+                      reuse=reuse_probe, stale=stale_probe, log=log)
     hook_dir = _hook_dir()
     try:
         def one(m: Mutant) -> MutantResult:

@@ -289,3 +289,34 @@ def test_R1984_search_grid_fit_and_the_hypothesis_is_not_a_default():
     assert fit["table1_rms_A"] == pytest.approx(0.1, abs=1e-4) and fit["table1_cells_A"] == 2
     assert fit["axis_over_C_max"] == 1.2
     assert SCENARIO_OPTIONS == {"sensor_range": 1, "base": "corner", "moves": 8, "sweep": "long", "ndist": "uniform"}
+
+
+def test_R1971_defaults_are_2000_replicates_of_seed_151971_drawn_per_m_in_order():
+    """R1971's numbers stated here (not read from the module): one integers() call per M, in order."""
+    got = get_replicate_indices(3, (5, 2))
+    rng = np.random.Generator(np.random.PCG64(151971))
+    for m in (5, 2):
+        want = rng.integers(0, 3, size=(2000, 3))
+        assert got[m].shape == (2001, 3) and (got[m][0] == [0, 1, 2]).all() and (got[m][1:] == want).all()
+    assert get_replicate_indices(0, (1,), boot=4)[1].shape == (5, 0)
+
+
+def test_R1972_interval_is_the_central_95_percent_with_linear_interpolation():
+    from ostlab.experiments.stats import get_interval
+
+    assert get_interval(np.arange(101.0)) == pytest.approx((2.5, 97.5), abs=1e-9)
+    assert get_interval(np.arange(11.0), level=0.8) == pytest.approx((1.0, 9.0), abs=1e-9)
+    values = np.array([3.0, 9.0, 4.0, 20.0])
+    reps = get_replicate_indices(4, (1,), boot=300, seed=2)[1]
+    means = values[reps].mean(axis=1)[1:]  # replicate 0 (the data) is not a replicate
+    st = get_cell_stats(values, reps)
+    assert (st["ci_low"], st["ci_high"]) == (np.percentile(means, 2.5), np.percentile(means, 97.5))
+    assert st["n"] == 4 and st["mean"] == 9.0
+    one = get_cell_stats(np.array([7.0]), get_replicate_indices(1, (1,), boot=5, seed=0)[1])
+    assert one["sd"] == 0.0 and one["n"] == 1 and one["ci_low"] == one["ci_high"] == 7.0
+
+
+def test_R1973_the_95_percent_boundary_is_inclusive_on_both_sides():
+    assert decide(True, 0.95) == "supported" and decide(True, 0.9499) == "inconclusive"
+    assert decide(False, 0.05) == "refuted" and decide(False, 0.0501) == "inconclusive"
+    assert decide(True, 0.01) == "inconclusive" and decide(False, 0.99) == "inconclusive"

@@ -41,6 +41,8 @@ def main(argv: list[str]) -> None:
     p.add_argument("--list", action="store_true", help="print the sample and exit without running")
     p.add_argument("--no-control", action="store_true", help="skip re-running the killing tests unmutated")
     p.add_argument("--no-cache", action="store_true", help="probe again even when a record of these files exists")
+    p.add_argument("--stale-probe", action="store_true",
+                   help="use the newest probe record even if the files changed since (tests added since cover nothing)")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     args = p.parse_args(argv)
     equivalents = load_equivalents(args.equivalents)
@@ -54,6 +56,7 @@ def main(argv: list[str]) -> None:
     with make_bar(None, "mutants", "mutant") as bar:
         campaign = run_campaign(seed=args.seed, per_package=args.per_package, packages=args.package, jobs=args.jobs,
                                 equivalents=equivalents, mutant_ids=args.mutant, control=not args.no_control, reuse_probe=not args.no_cache,
+                                stale_probe=args.stale_probe,
                                 test_args=args.tests or ["tests"], timeout_factor=float(args.timeout_factor),
                                 progress=lambda r: bar.update(), log=lambda s: print(s, file=sys.stderr))
     wall = time.perf_counter() - t0
