@@ -358,3 +358,21 @@ def test_R2001_the_fast_engine_runs_faulty_runs_on_the_step_engine():
         ra = run_scenario(S, RunOptions(faults=sched, extra=extra), a)
         rb = run_scenario_fast(S, RunOptions(faults=sched, extra=extra), b)
         assert ra.summary == rb.summary and a.events == b.events
+
+
+def test_R2021_retransmission_to_or_from_a_crashed_agent_stops():
+    """R2021's last sentence: copies to (or from) an agent that crashed before acknowledging them
+    stay unacknowledged and are never sent again; a live link still retransmits (the control)."""
+    rel = (("reliable", True),)
+    _, base = run(extra=rel)
+    first = next(m for m in base.of("message_sent") if m["kind"] != "ack" and 1 in m["to"])  # 2 -> 0, 1, 3
+    sender = first["from"]
+    for crashed in (1, sender):  # the recipient, then the sender, crashes while the copy is in flight
+        r, sink = run(extra=rel, crash=[{"agent": crashed, "step": first["step"] + S.latency}])
+        again = [m for m in sink.of("message_sent") if m.get("retransmit")]
+        assert not any(m["from"] == crashed or crashed in m["to"] for m in again), crashed
+        assert r.summary["faults"]["reliable"]["unacked"] >= 1, crashed
+        assert r.summary["faults"]["reliable"]["retransmissions"] == len(again)
+    # control: the same copy lost on a live link is sent again
+    r, sink = run(extra=rel, drop=[{"kind": first["kind"], "from": sender, "to": 1, "nth": 0}])
+    assert any(m.get("retransmit") and m["to"] == [1] for m in sink.of("message_sent"))
