@@ -142,3 +142,28 @@ def test_R1217_first_difference_visits_sorted_keys_then_indexes():
     assert compute_first_difference({"a": 1}, {"a": 1, "b": 0}) == ("b", "<absent>", 0)
     assert compute_first_difference([1, 2], [1, 2, 3]) == ("[2]", "<absent>", 3)
     assert compute_first_difference({"a": 1}, {"a": True}) == ("a", 1, True)  # types matter
+
+
+def test_R1219_two_truncated_traces_are_compared_up_to_the_smaller_point(base, tmp_path):
+    """Both truncated: only steps up to the smaller ``truncated_after`` are compared (in either
+    order); two traces cut at the same point are equivalent, cut at different points they are not."""
+    events, write = base
+    a = write("a.mcap", events, chunk_size=1500)
+    data = open(a, "rb").read()
+    short, long_ = tmp_path / "short.mcap", tmp_path / "long.mcap"
+    short.write_bytes(data[: len(data) // 3])
+    long_.write_bytes(data[: 3 * len(data) // 4])
+    r = diff_traces(str(long_), str(short))
+    ts, tl = r.truncated["b"], r.truncated["a"]
+    assert ts is not None and tl is not None and ts < tl
+    assert r.compared_through_step == ts and diff_traces(str(short), str(long_)).compared_through_step == ts
+    assert r.first is None and not r.equivalent
+    assert r.channels["fsa"]["a"] == r.channels["fsa"]["b"] == sum(1 for e in events if e[0] == "fsa" and e[1] <= ts)
+    same = tmp_path / "same.mcap"
+    same.write_bytes(data[: len(data) // 3])
+    both = diff_traces(str(short), str(same))
+    assert both.equivalent and both.truncated == {"a": ts, "b": ts}
+    text = both.format_text()
+    assert f"A is truncated after step {ts}" in text and f"B is truncated after step {ts}" in text
+    assert "the traces are equivalent" in text
+    assert "no divergence in the compared steps" in r.format_text()
