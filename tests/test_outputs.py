@@ -224,3 +224,31 @@ def _write_plain(folder, text: str) -> str:
     name = "plain-user-file.txt"
     (folder / name).write_text(text)
     return name
+
+
+def test_ledger_location_line_format_and_torn_lines_R2205(tmp_path, monkeypatch):
+    """R2205's three places, its one-line format, and lines that never make a file ostlab's."""
+    import hashlib
+    import json
+
+    monkeypatch.delenv("OSTLAB_STATE_DIR", raising=False)
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "xdg"))
+    assert get_ledger_path() == tmp_path / "xdg" / "ostlab" / "outputs.jsonl"
+    monkeypatch.delenv("XDG_STATE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert get_ledger_path() == tmp_path / "home" / ".local" / "state" / "ostlab" / "outputs.jsonl"
+    monkeypatch.setenv("OSTLAB_STATE_DIR", str(tmp_path / "state"))
+    assert get_ledger_path() == tmp_path / "state" / "outputs.jsonl"
+    p = tmp_path / "out.txt"
+    write_output(p, "hello")
+    line = get_ledger_path().read_text(encoding="utf-8")
+    digest = hashlib.sha256(b"hello").hexdigest()
+    assert line == json.dumps({"path": os.path.realpath(p), "sha256": digest}, separators=(",", ":")) + "\n"
+    # torn, foreign and malformed lines before and after the real one are skipped, never fatal
+    q = tmp_path / "other.txt"
+    q.write_text("mine")
+    with open(get_ledger_path(), "a", encoding="utf-8") as fh:
+        fh.write('{"path": "' + os.path.realpath(q) + '"}\n[1, 2]\n{"pa\n')
+    assert is_ostlab_file(p) and not is_ostlab_file(q)
+    get_ledger_path().write_text('{"pa\n' + line, encoding="utf-8")
+    assert is_ostlab_file(p)
