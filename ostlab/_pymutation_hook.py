@@ -7,9 +7,11 @@ environment, every Python process a test starts) with a folder on ``PYTHONPATH``
 - ``OSTLAB_MUTPY_MUTANT=FILE``: FILE (JSON) names one source file and a marshalled code object;
   the module whose origin is that file is executed from that code (the mutant) instead.
 - ``OSTLAB_MUTPY_PROBE=FILE``: FILE (JSON) names the source files to probe and an output folder;
-  each of those modules is compiled with a call at the top of every function body recording its
-  key (``get_scope_key``) under the test that runs (the pytest plugin below sets the test), and
-  child processes append what they run to their own file in the folder.
+  each of those modules is compiled with a call ``__ostlab_probe__()`` at the top of every function
+  body recording the function (its file and ``co_qualname``, R2602's scope key) under the test that
+  runs (the pytest plugin sets the test), and child processes append what they run to their own
+  file in the folder.  The call has no argument, so two functions with the same body still have
+  the same code (tests compare code objects).
 
 This file must import nothing of ostlab: it runs before the module it replaces is imported.
 """
@@ -23,6 +25,7 @@ import marshal
 import os
 import sys
 import time
+from sys import _getframe
 
 __all__ = ["install", "compute_probed_tree", "iter_scopes", "get_function_body_start", "start_test", "finish_test",
            "record_report", "write_probe"]
@@ -57,10 +60,10 @@ def iter_scopes(tree: ast.Module):
     yield from walk(tree, "")
 
 
-def compute_probed_tree(tree: ast.Module, prefix: str = "") -> ast.Module:
-    """R2603: the module with ``__ostlab_probe__(prefix + key)`` first in every function body."""
+def compute_probed_tree(tree: ast.Module) -> ast.Module:
+    """R2603: the module with ``__ostlab_probe__()`` first in every function body."""
     for key, fn in list(iter_scopes(tree)):
-        call = ast.Expr(ast.Call(ast.Name(PROBE_NAME, ast.Load()), [ast.Constant(prefix + key)], []))
+        call = ast.Expr(ast.Call(ast.Name(PROBE_NAME, ast.Load()), [], []))
         at = get_function_body_start(fn.body)
         ast.copy_location(call, fn.body[at] if at < len(fn.body) else fn.body[-1])
         ast.fix_missing_locations(call)
@@ -131,32 +134,42 @@ class _Finder(importlib.abc.MetaPathFinder):
 
 # --- probe mode: which test ran which function ---------------------------------------------------
 
-#: the keys hit by the current test (the main process), swapped by the plugin per test
+#: the code objects run by the current test (the main process), swapped by the plugin per test
 _CURRENT: list = [set()]
 _TESTS: dict = {}
 _CHILD: dict = {}
+#: compiled file name -> the path relative to the root (the first part of a scope key)
+_RELS: dict = {}
 
 
-def _probe(key: str) -> None:
-    _CURRENT[0].add(key)
+def _probe() -> None:
+    _CURRENT[0].add(_getframe(1).f_code)
+
+
+def _get_keys(codes) -> set:
+    """R2603: the scope keys ``FILE:QUALNAME`` of the probed functions run."""
+    return {f"{_RELS[c.co_filename]}:{c.co_qualname}" for c in codes if c.co_filename in _RELS}
 
 
 def _child_probe_factory(path: str, test: str):
     seen: set = set()
 
-    def probe(key: str) -> None:
-        if key not in seen:
-            seen.add(key)
+    def probe() -> None:
+        code = _getframe(1).f_code
+        if code not in seen:
+            seen.add(code)
             with open(path, "a", encoding="utf-8") as fh:
-                fh.write(json.dumps([test, key]) + "\n")
+                fh.write(json.dumps([test, *_get_keys([code])]) + "\n")
     return probe
 
 
-def _probe_code(path: str, prefix: str):
+def _probe_code(path: str, rel: str):
+    _RELS[path] = rel
+
     def get_code():
         with open(path, "rb") as fh:
             src = fh.read()
-        tree = compute_probed_tree(ast.parse(src, path), prefix)
+        tree = compute_probed_tree(ast.parse(src, path))
         return compile(tree, path, "exec", dont_inherit=True)
     return get_code
 
@@ -180,7 +193,7 @@ def install() -> None:
     elif probe:
         with open(probe, encoding="utf-8") as fh:
             plan = json.load(fh)
-        files = {os.path.realpath(p): _probe_code(p, f"{rel}:") for p, rel in plan["files"].items()}
+        files = {os.path.realpath(p): _probe_code(p, rel) for p, rel in plan["files"].items()}
         PACKAGES = tuple(plan["packages"])
         test = os.environ.get(_TEST_ENV)
         if test is not None:  # a child process started by a test: append what it runs
@@ -221,7 +234,7 @@ def write_probe() -> None:
     out = _CHILD.get("out")
     if not out:
         return
-    data = {t: {"keys": sorted(r["keys"]), "duration": r["duration"], "passed": r["called"] and not r["failed"]}
+    data = {t: {"keys": sorted(_get_keys(r["keys"])), "duration": r["duration"], "passed": r["called"] and not r["failed"]}
             for t, r in _TESTS.items()}
     with open(os.path.join(out, "main.json"), "w", encoding="utf-8") as fh:
         json.dump(data, fh, sort_keys=True)

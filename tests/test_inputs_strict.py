@@ -163,6 +163,12 @@ def test_R023_the_limit_is_one_thousand_digits_as_the_spec_says():
         parse_json_text('{"a": "x", "b": -' + "1" * 1001 + "}")
 
 
+def test_R022_depth_with_a_limit_stops_at_limit_plus_one():
+    assert get_json_depth(b"[" * 50 + b"]" * 50, limit=10) == 11
+    assert get_json_depth(b"[" * 11 + b"]" * 11, limit=10) == 11 and get_json_depth(b"[" * 10 + b"]" * 10, limit=10) == 10
+    assert get_json_depth(b"]]][[[[") == 4 and get_json_depth(b"") == 0  # unbalanced: the run of openers
+
+
 def test_R022_the_limit_is_one_hundred_levels_as_the_spec_says():
     assert parse_json_text("[" * 100 + "]" * 100) == parse_json_text("[" * 100 + "]" * 100)
     with pytest.raises(InputError, match="nested more than 100 levels deep"):
