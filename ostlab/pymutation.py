@@ -7,7 +7,7 @@ the tests that execute the mutated function; a mutant is *killed* when one of th
 - R2603: no file is edited: the mutant's module is compiled from a mutated syntax tree and put in
   place by an import hook (``ostlab/_pymutation_hook.py``) in pytest's process and in every Python
   process a test starts; a probe run of the suite records which test runs which function;
-- R2604: outcomes (killed, timeout, survived, uncovered, equivalent); R2605: the seeded, stratified
+- R2604: outcomes (killed, timeout, survived, uncovered, equivalent, error); R2605: the seeded, stratified
   sample; R2606: the reviewed list of equivalent mutants; R2607: the score per package with its
   Wilson interval; R2608: the control run that re-runs every killing test unmutated.
 """
@@ -567,9 +567,29 @@ def run_mutant(root: Path, mutant: Mutant, probe: dict, *, prefixes: tuple[str, 
         note = None if rc == 1 else f"pytest exit {rc}: " + (out.strip().splitlines() or ["?"])[-1][:200]
         if killer is None and rc != 1:
             killer = "(collection)"
+    elif rc == 4 and _collects_unmutated(root, tests, pythonpath):  # a test module no longer imports
+        outcome, killer = "killed", "(collection)"
+        note = "pytest exit 4 under the mutant; the tests collect unmutated"
     else:
         outcome, note = "error", f"pytest exit {rc}: " + (out.strip().splitlines() or ["?"])[-1][:200]
     return MutantResult(mutant.id, mutant.package, outcome, len(tests), seconds, killer, note, argument)
+
+
+def _collects_unmutated(root: Path, tests: list[str], pythonpath) -> bool:
+    """R2604: whether the covering tests are all found without the mutant (then exit 4 was the mutant's)."""
+    work = tempfile.mkdtemp(prefix="ostlab-mutpy-collect-")
+    try:
+        args = Path(work, "tests.txt")
+        args.write_text("\n".join(tests) + "\n", encoding="utf-8")
+        env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_")}
+        if pythonpath:
+            env["PYTHONPATH"] = os.pathsep.join([*pythonpath, *filter(None, [env.get("PYTHONPATH")])])
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "--collect-only", "-p", "no:cacheprovider", f"@{args}"],
+                              cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              stdin=subprocess.DEVNULL)
+        return proc.returncode == 0
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def run_control(root: Path, results: list[MutantResult], *, pythonpath: list[str] = ()) -> list[str]:

@@ -183,3 +183,27 @@ def test_check_reply_accepts_error_replies_and_rejects_bad_codes_R1806():
         check_reply({**ok, "code": "oops"}, 1, "run_ok")
     with pytest.raises(WireError, match="not a JSON object"):
         check_reply([1], 1, "run_ok")
+
+
+def test_last_stderr_line_without_a_newline_is_kept_R1809():
+    """R1809: the implementation's last stderr lines, the final one even when it ends without a newline."""
+    p = ImplProcess([sys.executable, "-c", "import sys; sys.stderr.write('first\\nlast words'); sys.stderr.flush()"],
+                    timeout=5)
+    p.proc.wait(timeout=20)
+    assert p.stderr_tail()[-2:] == ["first", "last words"]
+    p.shutdown()
+
+
+def test_table_columns_line_up_whatever_the_vector_ids_R1832():
+    """R1832: the vector column is as wide as the longest id, so results line up under their header."""
+    from ostlab.harness.report import format_table
+    from ostlab.harness.runner import SuiteReport, VectorResult
+
+    rep = SuiteReport(["impl"], {"name": "x", "version": "1"},
+                      [VectorResult("schedule/a-rather-long-vector-id", "schedule", "positive", "pass"),
+                       VectorResult("s/b", "schedule", "positive", "fail", "why")])
+    lines = format_table(rep).splitlines()
+    head = next(ln for ln in lines if "result" in ln and "vector" in ln)
+    col = head.index("result")
+    rows = [ln for ln in lines if "PASS" in ln or "FAIL" in ln]
+    assert len(rows) == 2 and all(ln[col:col + 4] in ("PASS", "FAIL") for ln in rows)

@@ -320,3 +320,16 @@ def test_R1973_the_95_percent_boundary_is_inclusive_on_both_sides():
     assert decide(True, 0.95) == "supported" and decide(True, 0.9499) == "inconclusive"
     assert decide(False, 0.05) == "refuted" and decide(False, 0.0501) == "inconclusive"
     assert decide(True, 0.01) == "inconclusive" and decide(False, 0.99) == "inconclusive"
+
+
+def test_R1984_report_lists_the_twelve_best_search_configurations(tmp_path):
+    """R1984: with the search, SENSITIVITY.md has the grid's table, best Table 1 fit first, 12 rows."""
+    from ostlab.experiments.sensitivity import VARIATIONS as ALL, run_sensitivity
+
+    vs = [v for v in ALL if v.name == "baseline"]
+    _, doc = run_sensitivity(tmp_path, design=TINY_SENS, variations=vs, search=True, progress=False)
+    text = (tmp_path / "SENSITIVITY.md").read_text()
+    table = text[text.index("Best Table 1 fit"):].split("\n\n")[1].splitlines()
+    assert table[0].startswith("| configuration | table1_rms_A | table1_rms_B |")
+    rows = [ln.split(" | ")[0].lstrip("| ") for ln in table[2:]]
+    assert len(rows) == 12 and len(set(rows)) == 12 and all(r.startswith("r=") for r in rows)

@@ -376,3 +376,26 @@ def test_R2021_retransmission_to_or_from_a_crashed_agent_stops():
     # control: the same copy lost on a live link is sent again
     r, sink = run(extra=rel, drop=[{"kind": first["kind"], "from": sender, "to": 1, "nth": 0}])
     assert any(m.get("retransmit") and m["to"] == [1] for m in sink.of("message_sent"))
+
+
+def test_R2004_a_selector_field_that_differs_selects_nothing():
+    """R2004: every field of a selector must match; each mismatch alone answers False (a bool)."""
+    from ostlab.spec.faults import MessageSelector, is_selected
+
+    args = dict(msg_id=4, kind="found", sender=2, recipient=1, rank=0)
+    assert is_selected(MessageSelector(), **args) is True
+    for sel in (MessageSelector(message=5), MessageSelector(kind="select"), MessageSelector(sender=0),
+                MessageSelector(recipient=3), MessageSelector(kind="found", nth=1)):
+        assert is_selected(sel, **args) is False, sel
+    assert is_selected(MessageSelector(message=4, kind="found", sender=2, recipient=1, nth=0), **args) is True
+
+
+def test_R1107_R2017_a_faulty_summary_counts_every_delivered_copy():
+    """``messages.delivered`` counts each copy delivered, duplicates and retransmissions included."""
+    for extra, faults in (((), {"duplicate": [{"kind": "found"}]}), ((("reliable", True),), {"drop": [{"kind": "found", "nth": 0}]})):
+        r, sink = run(extra=extra, **faults)
+        m = r.summary["messages"]
+        assert m["delivered"] == len(sink.of("message_delivered")) and m["sent"] == len(sink.of("message_sent"))
+    r, sink = run(duplicate=[{"kind": "found"}])
+    _, base = run()
+    assert r.summary["messages"]["delivered"] > len(base.of("message_delivered"))

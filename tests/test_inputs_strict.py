@@ -182,3 +182,9 @@ def test_R025_type_names_are_json_words():
     assert [get_json_type_name(v) for v in values] == ["null", "boolean", "boolean", "integer", "integer", "number",
                                                        "string", "array", "array", "object"]
     assert get_json_type_name({1}) == "set"  # not JSON: Python's own name
+
+
+def test_R025_a_value_json_cannot_hold_is_shown_as_text_never_as_non_json():
+    """``NaN`` is not JSON (R024): a non-finite float reaching a message is shown as Python's text."""
+    assert get_json_text(float("nan")) == "nan" and get_json_text(float("inf")) == "inf"
+    assert get_json_text([1, "é"]) == '[1, "é"]' and get_json_text("x" * 50) == '"' + "x" * 36 + "..."

@@ -252,3 +252,10 @@ def test_ledger_location_line_format_and_torn_lines_R2205(tmp_path, monkeypatch)
     assert is_ostlab_file(p) and not is_ostlab_file(q)
     get_ledger_path().write_text('{"pa\n' + line, encoding="utf-8")
     assert is_ostlab_file(p)
+
+
+def test_remove_output_of_a_missing_file_says_nothing_went_R2229(tmp_path):
+    assert remove_output(tmp_path / "never-written.txt", force=True) is False
+    p = tmp_path / "x.txt"
+    write_output(p, "x")
+    assert remove_output(p) is True and not p.exists()

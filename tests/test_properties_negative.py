@@ -418,3 +418,33 @@ def test_R1643_R1647_wrong_opt_with_the_same_M_is_found():
                 equal_m += 1
                 assert other > found[0].evidence["best"]  # the id decided: M alone cannot tell them apart
     assert equal_m >= 3
+
+
+def _consistent_run():
+    s = generate_scenario(agents=3, objects=4, seed=1, nmax=3, area=Area(10, 6))
+    sink = ListSink()
+    run_scenario(s, RunOptions(), sink)
+    assert check_schedule_consistency(sink.events, s) == []
+    return s, copy.deepcopy(sink.events)
+
+
+def test_R1623_a_pickup_by_other_agents_names_exactly_the_agents_that_differ():
+    """The violation's agents are the symmetric difference of observed and assigned agents."""
+    s, ev = _consistent_run()
+    k = next(i for i, e in enumerate(ev) if e[0] == "object" and e[2]["event"] == "pickup")
+    assigned = set(ev[k][2]["agents"])
+    other = next(j for j in range(s.agents) if j not in assigned)
+    ev[k][2]["agents"] = sorted((assigned - {min(assigned)}) | {other})
+    found = [v for v in check_schedule_consistency(ev, s) if v.rule == "R1623" and "by agents" in v.message]
+    assert found and found[0].agents == tuple(sorted({min(assigned), other}))
+
+
+def test_R1622_an_agent_missing_its_last_decision_is_reported_at_its_last_one():
+    """A replica whose decisions are a strict prefix of the first decider's differs at position len."""
+    s, ev = _consistent_run()
+    mine = [i for i, e in enumerate(ev) if e[0] == "decision" and e[2]["agent"] == 1]
+    assert len(mine) >= 2
+    last_kept = ev[mine[-2]][1]
+    del ev[mine[-1]]
+    found = [v for v in check_schedule_consistency(ev, s) if v.rule == "R1622"]
+    assert found and found[0].step == last_kept and found[0].evidence["position"] == len(mine) - 1

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -188,7 +189,10 @@ def test_in_process_mutant_of_ostlab_is_planted_despite_pytest_rewriting_R2603(t
     (m,) = [m for m in pm.compute_mutants(pm.ROOT, {"spec": ("spec/hcp.py",)})["spec"] if m.id == mid]
     probe = {test: {"keys": [f"{m.file}:{m.scope}"], "duration": 1.0, "passed": True}}
     hook_dir = pm._hook_dir()
-    r = pm.run_mutant(pm.ROOT, m, probe, prefixes=("ostlab",), hook_dir=hook_dir)
+    try:
+        r = pm.run_mutant(pm.ROOT, m, probe, prefixes=("ostlab",), hook_dir=hook_dir)
+    finally:
+        shutil.rmtree(hook_dir)
     assert (r.outcome, r.killer) == ("killed", test)
 
 
