@@ -317,3 +317,41 @@ def test_R1212_R1250_a_truncated_trace_is_shown_up_to_its_readable_end(runs, tmp
         for k in (0, last // 2, last - 1, last):
             assert get_world_at(view, k) == get_state_at(reader, k)
     assert invoke("view", cut, "--out", tmp_path / "cut.html").exit_code == 0
+
+
+def test_R2301_R2313_gif_frames_draw_crashed_agents_as_crashed(runs, monkeypatch):
+    """R2301 in the GIF: the states its frames draw carry ``down`` once the agent has crashed."""
+    import io
+
+    from ostlab.traces import render
+
+    drawn = []
+    real = render.draw_state
+    monkeypatch.setattr(render, "draw_state", lambda ax, s, state, title="": (drawn.append(state), real(ax, s, state, title)))
+    with open_trace(runs["crash"]) as reader:
+        frames = render.render_gif(reader, io.BytesIO(), every=10)
+    assert frames == len(drawn) >= 3
+    assert all(st_.get("down", []) == ([1] if st_["step"] >= 12 else []) for st_ in drawn), [s.get("down") for s in drawn]
+
+
+def test_R2312_gantt_has_one_row_per_agent(runs, monkeypatch):
+    """R2312: one row per agent, each the same height: the chart grows by one row per agent."""
+    import io
+
+    import matplotlib.figure
+
+    from ostlab.traces.render import render_gantt
+
+    sizes = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda self, *a, **k: (sizes.append((self.get_size_inches()[1], self.axes[0].get_position().height
+                                                             * self.get_size_inches()[1], len(self.axes[0].get_yticks()))),
+                                               real(self, *a, **k)))
+    for name in ("small", "mid"):
+        with open_trace(runs[name]) as reader:
+            data = build_view_data(reader)
+        render_gantt(data, io.BytesIO())
+        sizes[-1] = (*sizes[-1], len(data["agents"]))
+    (h1, rows1, _, n1), (h2, rows2, _, n2) = sizes
+    assert n1 != n2 and rows1 / n1 == pytest.approx(rows2 / n2) and h2 - h1 == pytest.approx(rows2 - rows1)
