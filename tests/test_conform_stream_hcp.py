@@ -97,3 +97,18 @@ def test_the_agent_level_judge_keeps_the_window_and_task_done_rules_R1881_R1895_
     assert judge_mixed_run(list(sink.events), s, options) == ("pass", "exact")
     verdict, reason = judge_mixed_run(_finish_without_counts(list(sink.events)), s, options)
     assert verdict == "fail" and "R1341: " in reason, reason
+
+
+def test_the_blind_finisher_vector_drops_only_its_search_done_deliveries_R1896():
+    """R1896's invalid vector: exactly the search_done deliveries to the first finisher are left out."""
+    from ostlab.harness.vectors_coverage import _finish_without_counts
+
+    s = parse_scenario(SPEC_003)
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),), keyframe_interval=10), sink)
+    ev = list(sink.events)
+    out = _finish_without_counts(ev)
+    j = next(r for t, _, r in ev if t == "fsa" and r["module"] == "motion" and r["event"] == "task_done")["agent"]
+    gone = [e for e in ev if e not in out]
+    assert gone and all(e[0] == "message_delivered" and e[2]["to"] == j and e[2]["kind"] == "search_done" for e in gone)
+    assert [e for e in ev if e not in gone] == out

@@ -195,3 +195,15 @@ def test_R1947_R1945_lower_bound_ratio_is_of_the_data_and_l_below_names_its_viol
     assert claim["supported"] is False
     assert claim["ours"]["violations"] == [["C", 10, 1650.0, 550.0], ["H", 10, 1650.0, 1100.0],
                                                 ["G", 10, 1650.0, 550.0]]
+
+
+def test_R1930_method_cs_is_the_coordination_algorithm_on_ccps_problem():
+    """CS (METHOD_NAMES; not yet listed in R1930's text): R704-R706's schedule of the scenario's problem."""
+    from ostlab.experiments.methods import compute_method
+    from ostlab.refimpl.baselines import get_ccp_problem
+    from ostlab.spec.coordination import compute_schedule
+    from ostlab.spec.scenario import generate_scenario
+
+    s = generate_scenario(agents=3, objects=5, seed=4)
+    got = compute_method("CS", s)
+    assert got == {"makespan": compute_schedule(get_ccp_problem(s)).makespan} and got["makespan"] > 0

@@ -344,3 +344,28 @@ def test_R1707_check_hcp_from_a_scenario_file(cli, tmp_path):
     assert bad.returncode == 2 and "--deadlock" in bad.stderr
     both = cli("check", "--scenario", str(path), "--agents", "2")
     assert both.returncode == 2 and "--scenario" in both.stderr
+
+
+def test_R1712_a_path_with_one_malformed_action_is_refused():
+    from ostlab.properties._checker import parse_path_json
+    from ostlab.spec.errors import InputError
+
+    assert parse_path_json([["step"], ["deliver", [1, 2]]]) == [("step",), ("deliver", (1, 2))]
+    for bad in ([["step"], 5], [["step"], []], [["step"], [3]], {"a": 1}):
+        with pytest.raises(InputError, match="each an array starting with its kind"):
+            parse_path_json(bad)
+
+
+def test_R1421_the_batch_model_counts_objects_already_batched_as_announced():
+    """R1421 in the model (R1701's bindings): K announced objects not yet batched start a batch, also
+    after an earlier batch took some (announced = unbatched + batched)."""
+    from types import SimpleNamespace
+
+    from ostlab.properties._model import CCPBatchModel
+
+    model = CCPBatchModel.__new__(CCPBatchModel)
+    model.latency, model.batch_size = 1, 2
+    model._announced = lambda a: {0: 0, 1: 0, 2: 0, 3: 0}
+    model.event_all_searched = lambda c, a: False
+    assert model.event_batch_due({"t": 5}, SimpleNamespace(extra={"batched": [0, 1]})) is True
+    assert model.event_batch_due({"t": 5}, SimpleNamespace(extra={"batched": [0, 1, 2]})) is False
