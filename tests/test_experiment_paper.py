@@ -187,10 +187,11 @@ def test_R1947_R1945_lower_bound_ratio_is_of_the_data_and_l_below_names_its_viol
 
     def value(method, n, m, k):  # sets differ a lot, so replicates differ from the data
         c = 100 if k == 0 else 1000
-        return {"C": c, "H": 2 * c, "G": c, "L": c // 2 if m == 1 else 3 * c, "LB": 10, "LBA": 5}.get(method, c)
+        return {"C": c, "H": 2 * c, "G": c, "L": c // 2 if m == 1 else 3 * c, "LB": 10 if k == 0 else 30,
+                "LBA": 5}.get(method, c)
     tasks, results = _synthetic(d, value)
     a = analyse(d, tasks, results, {})
-    assert a["c_over_lower_bound"]["10/20"] == 55.0  # mean(100, 1000) / 10
+    assert a["c_over_lower_bound"]["10/20"] == 27.5  # mean(100, 1000) / mean(10, 30)
     claim = next(c for c in a["claims"] if c["id"] == "l_below")
     assert claim["supported"] is False
     assert claim["ours"]["violations"] == [["C", 10, 1650.0, 550.0], ["H", 10, 1650.0, 1100.0],

@@ -355,3 +355,26 @@ def test_R2312_gantt_has_one_row_per_agent(runs, monkeypatch):
         sizes[-1] = (*sizes[-1], len(data["agents"]))
     (h1, rows1, _, n1), (h2, rows2, _, n2) = sizes
     assert n1 != n2 and rows1 / n1 == pytest.approx(rows2 / n2) and h2 - h1 == pytest.approx(rows2 - rows1)
+
+
+def test_R2310_the_map_keeps_its_proportions_and_even_margins_of_at_least_a_cell():
+    """R2310: the map band follows the area's shape (between 1.6 in and 3/4 of the width), above the
+    legend band; the view has the same margin, at least one cell, on opposite sides."""
+    import matplotlib.pyplot as plt
+
+    from ostlab.spec.scenario import generate_scenario
+    from ostlab.spec.world import Area
+    from ostlab.traces.render import _figure, draw_state
+
+    for (w, h), band in (((9, 3), 10 * 7 / 13), ((60, 2), 1.6), ((10, 40), 7.5)):
+        s = generate_scenario(2, 1, 0, area=Area(w, h))
+        _, fig, ax = _figure(s, ["SEARCHING"], 10, 50)
+        try:
+            assert fig.get_size_inches()[1] == pytest.approx(band + 0.9 + 0.4), (w, h)
+            state = {"step": 0, "agents": [], "objects": [], "down": []}
+            draw_state(ax, s, state)
+            (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+            assert -0.5 - x0 == pytest.approx(x1 - (w - 0.5)) and -0.5 - x0 >= 1.0
+            assert -0.5 - y0 == pytest.approx(y1 - (h - 0.5)) and -0.5 - y0 >= 1.0
+        finally:
+            plt.close(fig)
