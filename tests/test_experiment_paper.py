@@ -183,19 +183,19 @@ def test_R1947_R1945_lower_bound_ratio_is_of_the_data_and_l_below_names_its_viol
     """R1947: C / LB is the ratio of the data's means (replicate 0), not of a bootstrap replicate;
     R1945's claim 5 lists exactly the (method, M) where L is not below."""
     d = dataclasses.replace(TINY, agents=(10, 20), objects=(1, 10, 20, 30), table_objects=(1, 20, 30),
-                            fig6_agents=10, fig6_objects=(1, 10), sets=2, gap_instances=0)
+                            fig6_agents=10, fig6_objects=(1, 10), sets=4, gap_instances=0)
 
     def value(method, n, m, k):  # sets differ a lot, so replicates differ from the data
-        c = 100 if k == 0 else 1000
-        return {"C": c, "H": 2 * c, "G": c, "L": c // 2 if m == 1 else 3 * c, "LB": 10 if k == 0 else 30,
+        c = 100 * (k + 1) ** 2
+        return {"C": c, "H": 2 * c, "G": c, "L": c // 2 if m == 1 else 3 * c, "LB": 10 * (k + 1),
                 "LBA": 5}.get(method, c)
     tasks, results = _synthetic(d, value)
     a = analyse(d, tasks, results, {})
-    assert a["c_over_lower_bound"]["10/20"] == 27.5  # mean(100, 1000) / mean(10, 30)
+    assert a["c_over_lower_bound"]["10/20"] == 30.0  # mean(100, 400, 900, 1600) / mean(10, 20, 30, 40)
     claim = next(c for c in a["claims"] if c["id"] == "l_below")
     assert claim["supported"] is False
-    assert claim["ours"]["violations"] == [["C", 10, 1650.0, 550.0], ["H", 10, 1650.0, 1100.0],
-                                                ["G", 10, 1650.0, 550.0]]
+    assert claim["ours"]["violations"] == [["C", 10, 2250.0, 750.0], ["H", 10, 2250.0, 1500.0],
+                                           ["G", 10, 2250.0, 750.0]]
 
 
 def test_R1930_method_cs_is_the_coordination_algorithm_on_ccps_problem():
