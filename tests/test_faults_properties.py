@@ -593,3 +593,30 @@ def test_R2057_R2059_hcp_survives_a_duplicated_release():
     sched = parse_fault_schedule({"format": F, "duplicate": [{"from": 0, "after": 2}]})
     summary = run_scenario(s, RunOptions(protocol="hcp", faults=sched)).summary
     assert summary["verdict"] == "finished"
+
+
+def test_R2035_an_entry_starting_at_the_missed_heartbeat_step_is_recoverable(monkeypatch):
+    """R2035's boundary: an entry whose agents are all suspected is unrecoverable only when it starts
+    *before* the heartbeat step they missed; one starting exactly at it cannot have begun, so its object
+    is re-coordinated.  The run (found by search) has such an entry; a ``<=`` classification would
+    list its object as unrecoverable."""
+    from ostlab.refimpl.fault_logics import CCPRecoveryLogic
+
+    boundary = []
+    real = CCPRecoveryLogic.action_recoordinate
+
+    def spy(self, a):
+        m = a.mem
+        for k, agents, start, _ in m["schedule"]:
+            if agents and all(j in m["suspected"] for j in agents) and any(start == m["missed_beat"][j] for j in agents):
+                boundary.append(k)
+        return real(self, a)
+
+    monkeypatch.setattr(CCPRecoveryLogic, "action_recoordinate", spy)
+    s = generate_scenario(4, 8, 23, area=Area(20, 10))
+    doc = {"format": "ostlab-faults/1", "crash": [{"agent": 3, "step": 38}]}
+    r = run_scenario(s, RunOptions(extra=(("heartbeat", 3), ("recover", True)), faults=parse_fault_schedule(doc)),
+                     ListSink())
+    assert boundary, "the run no longer reaches the boundary: search for another"
+    assert r.summary["faults"]["recovery"]["unrecoverable"] == []
+    assert r.summary["verdict"] == "finished" and r.summary["delivered"] == len(s.objects)
