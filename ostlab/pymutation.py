@@ -418,7 +418,6 @@ def _hook_dir() -> str:
 def _env(hook_dir: str, extra: dict, pythonpath: list[str]) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_")}
     env["PYTHONPATH"] = os.pathsep.join([hook_dir, *pythonpath, *filter(None, [env.get("PYTHONPATH")])])
-    env["OSTLAB_PROGRESS"] = "0"
     env.update(extra)
     return env
 
