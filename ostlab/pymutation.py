@@ -416,7 +416,8 @@ def _hook_dir() -> str:
 
 
 def _env(hook_dir: str, extra: dict, pythonpath: list[str]) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_")}
+    # the campaign's own progress bar (R2215) is not the suite's: tests see neither it nor the hook's variables
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_") and k != "OSTLAB_PROGRESS"}
     env["PYTHONPATH"] = os.pathsep.join([hook_dir, *pythonpath, *filter(None, [env.get("PYTHONPATH")])])
     env.update(extra)
     return env
