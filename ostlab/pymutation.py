@@ -415,10 +415,13 @@ def _hook_dir() -> str:
     return d
 
 
-def _env(hook_dir: str, extra: dict, pythonpath: list[str]) -> dict:
-    # the campaign's own progress bar (R2215) is not the suite's: tests see neither it nor the hook's variables
+def _env(hook_dir: str | None, extra: dict, pythonpath: list[str]) -> dict:
+    """The suite's environment: the user's, with the hook folder first on ``PYTHONPATH`` (none for
+    unmutated runs); the campaign's own progress bar (R2215) and the hook's variables are not the suite's."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_") and k != "OSTLAB_PROGRESS"}
-    env["PYTHONPATH"] = os.pathsep.join([hook_dir, *pythonpath, *filter(None, [env.get("PYTHONPATH")])])
+    path = [*filter(None, [hook_dir]), *pythonpath, *filter(None, [env.get("PYTHONPATH")])]
+    if path:
+        env["PYTHONPATH"] = os.pathsep.join(path)
     env.update(extra)
     return env
 
@@ -581,9 +584,7 @@ def _collects_unmutated(root: Path, tests: list[str], pythonpath) -> bool:
     try:
         args = Path(work, "tests.txt")
         args.write_text("\n".join(tests) + "\n", encoding="utf-8")
-        env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_")}
-        if pythonpath:
-            env["PYTHONPATH"] = os.pathsep.join([*pythonpath, *filter(None, [env.get("PYTHONPATH")])])
+        env = _env(None, {}, list(pythonpath))
         proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "--collect-only", "-p", "no:cacheprovider", f"@{args}"],
                               cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               stdin=subprocess.DEVNULL)
@@ -597,9 +598,7 @@ def run_control(root: Path, results: list[MutantResult], *, pythonpath: list[str
     alone) make their kills unsure."""
     killers = sorted({r.killer for r in results if r.outcome == "killed" and r.killer and r.killer != "(collection)"})
     bad = []
-    env = {k: v for k, v in os.environ.items() if not k.startswith("OSTLAB_MUTPY_")}
-    if pythonpath:
-        env["PYTHONPATH"] = os.pathsep.join([*pythonpath, *filter(None, [env.get("PYTHONPATH")])])
+    env = _env(None, {}, list(pythonpath))
     for t in killers:
         proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", t], cwd=root, env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
