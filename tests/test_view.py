@@ -445,3 +445,65 @@ def test_R2317_picture_labels_do_not_overlap(runs, tmp_path):
         for i, a in enumerate(boxes):
             assert not any(_overlaps(a, b) for b in boxes[i + 1:] + nums), (state["step"], i)
         plt.close(fig)
+
+
+def test_R2301_R2313_gif_frames_draw_crashed_agents_as_crashed(runs, monkeypatch):
+    """R2301 in the GIF: the states its frames draw carry ``down`` once the agent has crashed."""
+    import io
+
+    from ostlab.traces import render
+
+    drawn = []
+    real = render.draw_marks  # each frame draws its state's marks on the shared background (R2313)
+    monkeypatch.setattr(render, "draw_marks", lambda ax, s, state, *a, **k: (drawn.append(state),
+                                                                           real(ax, s, state, *a, **k))[1])
+    with open_trace(runs["crash"]) as reader:
+        frames = render.render_gif(reader, io.BytesIO(), every=10)
+    assert frames == len(drawn) >= 3
+    assert all(st_.get("down", []) == ([1] if st_["step"] >= 12 else []) for st_ in drawn), [s.get("down") for s in drawn]
+
+
+def test_R2312_gantt_has_one_row_per_agent(runs, monkeypatch):
+    """R2312: one row per agent, each the same height: the chart grows by one row per agent."""
+    import io
+
+    import matplotlib.figure
+
+    from ostlab.traces.render import render_gantt
+
+    sizes = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda self, *a, **k: (sizes.append((self.get_size_inches()[1], self.axes[0].get_position().height
+                                                             * self.get_size_inches()[1], len(self.axes[0].get_yticks()))),
+                                               real(self, *a, **k)))
+    for name in ("small", "mid"):
+        with open_trace(runs[name]) as reader:
+            data = build_view_data(reader)
+        render_gantt(data, io.BytesIO())
+        sizes[-1] = (*sizes[-1], len(data["agents"]))
+    (h1, rows1, _, n1), (h2, rows2, _, n2) = sizes
+    assert n1 != n2 and rows1 / n1 == pytest.approx(rows2 / n2) and h2 - h1 == pytest.approx(rows2 - rows1)
+
+
+def test_R2310_the_map_keeps_its_proportions_and_even_margins_of_at_least_a_cell():
+    """R2310: the map band follows the area's shape (between 1.6 in and 3/4 of the width), above the
+    legend band; the view has the same margin, at least one cell, on opposite sides."""
+    import matplotlib.pyplot as plt
+
+    from ostlab.spec.scenario import generate_scenario
+    from ostlab.spec.world import Area
+    from ostlab.traces.render import _figure, draw_state
+
+    for (w, h), band in (((9, 3), 10 * 7 / 13), ((60, 2), 1.6), ((10, 40), 7.5)):
+        s = generate_scenario(2, 1, 0, area=Area(w, h))
+        _, fig, ax = _figure(s, ["SEARCHING"], 10, 50)
+        try:
+            assert fig.get_size_inches()[1] == pytest.approx(band + 0.9 + 0.4), (w, h)
+            state = {"step": 0, "agents": [], "objects": [], "down": []}
+            draw_state(ax, s, state)
+            (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+            assert -0.5 - x0 == pytest.approx(x1 - (w - 0.5)) and -0.5 - x0 >= 1.0
+            assert -0.5 - y0 == pytest.approx(y1 - (h - 0.5)) and -0.5 - y0 >= 1.0
+        finally:
+            plt.close(fig)
