@@ -1,7 +1,15 @@
 """ostlab: an executable model of the Object-Sorting Task and its cooperation protocols.
 
-The public API re-exports the most used pieces of the spec and the reference simulator; they are
-imported on first use (R1950: ``import ostlab`` and the CLI's start load none of them).
+The Python API (SPEC.md chapter 25): ``ostlab.run`` runs a scenario with any protocol and options
+(fast engine by default) and returns a :class:`Run` of plain records; ``generate_scenario`` and
+``load_scenario`` make scenarios; ``open_trace`` opens a trace whose states draw on a matplotlib
+axes. The names are imported on first use (R1950: ``import ostlab`` and the CLI's start load none
+of them).
+
+>>> import ostlab
+>>> r = ostlab.run(ostlab.generate_scenario(agents=4, objects=6, seed=2), protocol="ccp-batch", batch_size=2)
+>>> r.verdict, len(r.agents), sorted(r.schedule[0])
+('finished', 4, ['agent', 'agents_needed', 'delivered', 'found', 'object', 'pickup', 'planned_finish', 'planned_start'])
 """
 
 from __future__ import annotations
@@ -26,6 +34,13 @@ _EXPORTS = {
     "parse_scenario": ".spec.scenario",
     "RunOptions": ".refimpl.engine",
     "run_scenario": ".refimpl.engine",
+    "run": ".api",
+    "Run": ".api",
+    "Trace": ".api",
+    "open_trace": ".api",
+    "get_run_options": ".api",
+    "get_examples_dir": ".paths",
+    "get_vectors_dir": ".paths",
 }
 
 __all__ = ["SPEC_VERSION", "__version__", *_EXPORTS]

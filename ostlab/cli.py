@@ -82,6 +82,7 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
     "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16."),
     "conform": ("conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
     "diff": ("traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
+    "examples": ("examples", "The example input files: a problem, a scenario, a fault schedule, a JavaScript implementation."),
     "experiment": ("experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
     "replay": ("traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
     "run": ("core", "Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end."),

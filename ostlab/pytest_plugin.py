@@ -81,7 +81,7 @@ def pytest_collection_modifyitems(session, config, items):
         raise pytest.UsageError("--ostlab-impl: the command is empty")
     root = config.getoption("ostlab_vectors") or get_default_corpus_dir()
     if root is None:
-        raise pytest.UsageError("--ostlab-impl: no vector corpus found; pass --ostlab-vectors DIR")
+        raise pytest.UsageError("--ostlab-impl: this ostlab carries no vector corpus; pass --ostlab-vectors DIR")
     from ostlab.spec.errors import InputError
 
     try:

@@ -3,8 +3,8 @@
 ``compute_worked_example()`` runs the example's scenario with the reference engine and renders
 every record of its event stream, in order, with the rules that produce it, as the Markdown that
 SPEC.md holds between its ``worked-example`` markers.  A test regenerates it and fails when
-SPEC.md's text differs, so the example cannot go stale; ``python -m ostlab.worked_example``
-rewrites SPEC.md's section (``--check``: exit 1 when it differs).
+SPEC.md's text differs, so the example cannot go stale; ``python -m ostlab.worked_example`` prints
+the section, ``--write`` rewrites SPEC.md's and ``--check`` exits 1 when it differs (R2253).
 """
 
 from __future__ import annotations
@@ -187,20 +187,44 @@ def replace_spec_section(text: str, section: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Rewrite SPEC.md's chapter 21 (``--check``: exit 1 if it is not up to date)."""
-    from .outputs import write_output
+    """SPEC.md R2253: print chapter 21's generated section; ``--check`` compares it with SPEC.md (exit 1 when it
+    differs), ``--write`` rewrites SPEC.md's section (in a source tree only)."""
+    import argparse
 
-    args = sys.argv[1:] if argv is None else argv
-    path = Path(__file__).resolve().parent.parent / "spec" / "SPEC.md"
+    from .paths import get_source_tree, get_spec_dir
+
+    parser = argparse.ArgumentParser(
+        prog="python -m ostlab.worked_example",
+        description="SPEC.md chapter 21, the worked example, generated from the reference step engine (R2101-R2105). "
+                    "Without an option, print the generated section; nothing is written.")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--check", action="store_true",
+                      help="compare with the SPEC.md this ostlab reads; exit 1 when it differs")
+    mode.add_argument("--write", action="store_true",
+                      help="rewrite the section of the source tree's spec/SPEC.md (a checkout only)")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    section = compute_worked_example()
+    if not (args.check or args.write):
+        print(section)
+        return 0
+    path = get_spec_dir() / "SPEC.md"
+    if args.write and get_source_tree() is None:
+        print(f"ostlab: error: {path}: --write rewrites a source tree's spec/SPEC.md; this ostlab is installed",
+              file=sys.stderr)
+        return 2
     text = path.read_text(encoding="utf-8")
-    new = replace_spec_section(text, compute_worked_example())
-    if "--check" in args:
+    new = replace_spec_section(text, section)
+    if args.check:
         same = new == text
         print("SPEC.md chapter 21 is up to date" if same else "SPEC.md chapter 21 differs from the reference run")
         return 0 if same else 1
+    from .outputs import write_output
+
     if new != text:
         write_output(str(path), new.encode("utf-8"), force=True)
-    print(f"wrote {path}")
+        print(f"wrote {path}")
+    else:
+        print(f"{path}: chapter 21 is up to date; nothing written")
     return 0
 
 

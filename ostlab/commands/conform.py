@@ -11,6 +11,9 @@ from ..spec.errors import InputError
 
 __all__ = ["COMMANDS", "conform_cmd", "serve_cmd", "vectors_group"]
 
+#: R2251: what a command that needs the corpus says when this ostlab carries none
+NO_CORPUS = "this ostlab carries no vector corpus (neither installed nor in its source tree); pass --vectors DIR"
+
 
 def _write(path: str, data: bytes, force: bool = False) -> None:
     """R2201-R2204: an atomic write that refuses to overwrite the user's file."""
@@ -32,7 +35,7 @@ def check_finite(ctx, param, value):
 @click.option("--level", "levels", multiple=True, type=click.Choice(["schedule", "run", "agent"]),
               help="Run only this level (repeatable; default: every level).")
 @click.option("--vectors", "vectors_dir", type=click.Path(file_okay=False), default=None,
-              help="The vector corpus folder (default: the vectors/ of this source tree).")
+              help="The vector corpus folder (default: the corpus this ostlab carries; `ostlab vectors path`).")
 @click.option("--timeout", default=10.0, show_default=True, type=click.FloatRange(0.01, 3600),
               callback=check_finite, help="Seconds the implementation may take to answer one request.")
 @click.option("--junit", "junit_path", type=click.Path(dir_okay=False), help="Also write JUnit XML here.")
@@ -54,7 +57,7 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
     if vectors_dir is None:
         default = get_default_corpus_dir()
         if default is None:
-            raise InputError("no vector corpus found next to this ostlab; pass --vectors DIR", field="--vectors")
+            raise InputError(NO_CORPUS, field="--vectors")
         vectors_dir = str(default)
     from ..outputs import check_outputs
 
@@ -123,6 +126,17 @@ def vectors_build(out_dir, force):
     for path in report.kept:
         click.echo(f"kept {path}: listed by the old manifest, but not a file ostlab recorded writing "
                    "(or edited since); remove it yourself or pass --force", err=True)
+
+
+@vectors_group.command("path")
+def vectors_path():
+    """Print the folder of the vector corpus this ostlab carries (R2251)."""
+    from ..harness import get_default_corpus_dir
+
+    root = get_default_corpus_dir()
+    if root is None:
+        raise InputError(NO_CORPUS.replace("; pass --vectors DIR", ""), field="vectors path")
+    click.echo(str(root))
 
 
 COMMANDS = [conform_cmd, serve_cmd, vectors_group]

@@ -9,6 +9,7 @@ import sys
 
 import click
 
+from ..api import ENGINE_NAMES  # R1952: the engines of --engine (the API's, R2509)
 from ..cli import dump_json
 from .faults import fault_options, resolve_fault_options
 from ..inputs import resolve_scenario
@@ -21,8 +22,6 @@ from ..spec.world import Area
 __all__ = ["COMMANDS", "run_cmd", "scenario_group", "spec_group", "format_summary"]
 
 
-#: R1952: the engines of ``--engine`` (``runner.ENGINES``'s keys, named here so the CLI starts without them)
-ENGINE_NAMES = ("fast", "step")
 
 
 def format_summary(summary: dict, title: str) -> str:
@@ -49,6 +48,16 @@ def format_summary(summary: dict, title: str) -> str:
     if summary.get("detail"):
         add(f"  detail        {dump_json(summary['detail'])[:400]}")
     return "\n".join(lines)
+
+
+def as_flag_error(err: InputError) -> InputError:
+    """R2509: an error of the Python API about keyword ``name`` (``name=True``) told as the flag ``--name``."""
+    import re
+
+    if err.source is not None or not err.field or err.field.startswith("--"):
+        return err
+    reason = re.sub(r"\b([a-z_]+)=True\b", lambda m: "--" + m.group(1).replace("_", "-"), err.reason)
+    return InputError(reason, field="--" + err.field.replace("_", "-"))
 
 
 def describe_scenario(s, path: str | None) -> str:
@@ -96,30 +105,25 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     if no_trace and trace_path:
         raise InputError("cannot be combined with --trace (one says where to record, the other not to record)",
                          field="--no-trace")  # R2207
-    from ..refimpl.engine import RunOptions
-    from ..runner import RunRequest, execute_run
+    from ..api import execute, get_run_options
+    from ..runner import RunRequest
 
     given = {k: v for k, v in (("deadlock", deadlock), ("timeout", timeout_steps), ("backoff", backoff),
                                 ("batch_size", batch_size)) if v is not None}
-    extra = parse_protocol_options(protocol, given)
+    extra = parse_protocol_options(protocol, given)  # R1302, R1403: named as flags, before the scenario is read
     s = resolve_scenario(scenario)
-    faults, fault_extra = resolve_fault_options(s, protocol, fault_kw)  # R2018
-    options = RunOptions(protocol=protocol, keyframe_interval=keyframe_interval, budget=budget,
-                         extra=tuple(sorted(tuple(extra) + fault_extra)), faults=faults)
-    request = RunRequest(s, options, engine)
-    from ..progress import get_run_progress, is_progress_shown
-    from ..runner import is_long_run
+    faults, layers = resolve_fault_options(s, protocol, fault_kw)  # R2018
+    try:  # R2509: the Python API's calls, its keyword errors told as this command's flags
+        options = get_run_options(s, protocol, faults=faults, keyframe_interval=keyframe_interval, budget=budget,
+                                  **layers, **given)
+    except InputError as err:
+        raise as_flag_error(err) from None
+    if not no_trace:
+        from ..recording import default_trace_path
 
-    # R1955: the fast engine's bar (objects delivered) when asked, or for a long run by R2215's default
-    fast_bar = engine == "fast" and is_progress_shown(progress) and (progress is not None or is_long_run(s))
-    with get_run_progress(request, progress) as watch:
-        if no_trace:
-            result = execute_run(request, watch(None), progress=fast_bar)
-        else:
-            from ..recording import default_trace_path, record_run
-
-            trace_path = trace_path or default_trace_path(scenario, protocol, extra)
-            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar)
+        trace_path = trace_path or default_trace_path(scenario, protocol, extra)
+    result = execute(RunRequest(s, options, engine), trace=None if no_trace else trace_path, force=force,
+                     progress=progress).result
     if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import click
 
+from ..api import compute_object_owners, get_fault_schedule
 from ..spec.errors import InputError, InterpreterBug
 from ..spec.jsontext import get_json_text
 from ..spec.events import VERDICTS
@@ -16,7 +17,6 @@ from ..spec.faults import (
     FAULT_LIMITS,
     PROTOCOL_MESSAGE_KINDS,
     FaultSchedule,
-    check_fault_schedule,
     fault_schedule_to_json,
     parse_fault_schedule,
 )
@@ -64,8 +64,9 @@ def fault_options(fn: Callable) -> Callable:
     return fn
 
 
-def resolve_fault_options(scenario: Any, protocol: str, kw: dict) -> tuple[FaultSchedule | None, tuple]:
-    """R2018: the fault schedule and options that ``ostlab run``'s fault options describe."""
+def resolve_fault_options(scenario: Any, protocol: str, kw: dict) -> tuple[FaultSchedule | None, dict]:
+    """R2018: the fault schedule that ``ostlab run``'s fault options describe (checked, R2012), and the
+    fault-tolerance keywords of :func:`ostlab.api.get_run_options` (``reliable``, ``recover``, ``heartbeat``)."""
     path = kw.get("faults_file")
     data: dict = parse_and_dump(path) if path else {"format": "ostlab-faults/1"}
     rates = {k: kw.get(k) for k in ("loss", "dup", "delay_max", "reorder")}
@@ -88,36 +89,14 @@ def resolve_fault_options(scenario: Any, protocol: str, kw: dict) -> tuple[Fault
         if not m:
             raise InputError(f"must be AGENT:OBJECT (e.g. 2:5), got {get_json_text(text)}", field="--miss")
         data.setdefault("miss", []).append({"agent": int(m.group(1)), "object": int(m.group(2))})
-    source = path or "fault options"
-    schedule = parse_fault_schedule(data, source=source)
-    owners = compute_owners(scenario)
-    check_fault_schedule(schedule, scenario.agents, owners, protocol, source=source)
-    extra = []
-    if kw.get("heartbeat") is not None:
-        if not kw.get("recover"):
-            raise InputError("applies only with --recover", field="--heartbeat")
-        extra.append(("heartbeat", kw["heartbeat"]))
-    if kw.get("recover"):
-        extra.append(("recover", True))
-    if kw.get("reliable"):
-        extra.append(("reliable", True))
-    if (kw.get("reliable") or kw.get("recover")) and protocol != "ccp":
-        raise InputError(f"--reliable and --recover are defined for ccp only, not {protocol}", field="--protocol")
-    return (None if schedule.is_empty else schedule), tuple(sorted(extra))
+    schedule = get_fault_schedule(data, scenario, protocol, source=path or "fault options")
+    layers = {"reliable": bool(kw.get("reliable")), "recover": bool(kw.get("recover")), "heartbeat": kw.get("heartbeat")}
+    return schedule, layers
 
 
 def parse_and_dump(path: str) -> dict:
     """Read and validate a fault file; return its canonical JSON (so options can extend it)."""
     return fault_schedule_to_json(parse_fault_schedule(load_json(path), source=path))
-
-
-def compute_owners(scenario: Any) -> list[int]:
-    """R402: the agent owning each object, by object id."""
-    subareas = scenario.subareas
-    out = []
-    for o in sorted(scenario.objects, key=lambda o: o.id):
-        out.append(next(j for j, r in enumerate(subareas) if r.contains(o.location)))
-    return out
 
 
 # -- the campaign (R2040) --------------------------------------------------------------------------
@@ -139,7 +118,7 @@ def draw_campaign_run(k: int, rng: np.random.Generator) -> tuple[Any, RunOptions
                           "reorder": round(float(rng.random()) * 0.5, 3)}
     if rng.random() < 0.4 and n > 1:
         data["crash"] = [{"agent": int(rng.integers(0, n)), "step": int(rng.integers(0, 200))}]
-    owners = compute_owners(scenario)
+    owners = compute_object_owners(scenario)
     if rng.random() < 0.3 and m > 0:
         i = int(rng.integers(0, m))
         data["miss"] = [{"agent": owners[i], "object": i}]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import json
 import os
+import re
 import selectors
 import signal
 import subprocess
@@ -22,13 +23,32 @@ from ..spec.errors import InputError
 from ..spec.jsontext import parse_json_text
 from .wire import REQUEST_TYPES, WireError, check_reply, check_request, quote
 
-__all__ = ["MAX_REPLY_BYTES", "STDERR_LINES", "ImplProcess", "get_group_members"]
+__all__ = ["MAX_REPLY_BYTES", "STDERR_LINES", "ImplProcess", "get_group_members", "is_cause_line"]
 
 #: R1809: the longest reply line the harness reads; longer output is a failure, not an allocation.
 MAX_REPLY_BYTES = 4 * 1024 * 1024
 #: R1809: how many of the implementation's last stderr lines a crash report quotes.
 STDERR_LINES = 8
 _STDERR_LINE_LIMIT = 300
+#: SPEC.md R2254: a stderr line that states why a program stopped: ``NameError: ...``, ``Error: ...``,
+#: ``java.lang.IllegalStateException: ...``, ``error: ...``, ``fatal: ...``, ``panic: ...``
+_CAUSE = re.compile(r"^\s*(?:Uncaught\s+)?(?:(?:[A-Za-z_$][\w$]*\.)*[A-Za-z_$]*(?:Error|Exception)"
+                    r"|error|fatal|panic|ERROR|FATAL|PANIC)(?:\s*\[[^\]]*\])?:\s*\S")
+
+
+def is_cause_line(line: str) -> bool:
+    """SPEC.md R2254: whether a stderr line names the cause of a failure (an error's name and message).
+
+    >>> is_cause_line("Error: Cannot find module '@mcap/core'")
+    True
+    >>> is_cause_line("ModuleNotFoundError: No module named 'numpy'")
+    True
+    >>> is_cause_line("    at Module._load (node:internal/modules/cjs/loader:1038:27)")
+    False
+    >>> is_cause_line("Node.js v20.20.2")
+    False
+    """
+    return bool(_CAUSE.match(line))
 
 
 def get_group_members(pgid: int) -> list[int]:
@@ -68,6 +88,7 @@ class ImplProcess:
         self.last_reply: dict | None = None  # ... and what came back
         self._buffer = b""
         self._stderr: collections.deque[str] = collections.deque(maxlen=STDERR_LINES)
+        self._cause: str | None = None  # R2254: the last stderr line naming a cause, however early it came
         try:
             self.proc = subprocess.Popen(
                 self.argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -93,13 +114,24 @@ class ImplProcess:
                 return
             if not chunk:
                 if pending:
-                    self._stderr.append(pending[:_STDERR_LINE_LIMIT].decode("utf-8", "replace"))
+                    self._keep_stderr_line(pending)
                 return
             pending += chunk
             *lines, pending = pending.split(b"\n")
             for line in lines:
-                self._stderr.append(line[:_STDERR_LINE_LIMIT].decode("utf-8", "replace"))
+                self._keep_stderr_line(line)
             pending = pending[-_STDERR_LINE_LIMIT * 4:]
+
+    def _keep_stderr_line(self, raw: bytes) -> None:
+        line = raw[:_STDERR_LINE_LIMIT].decode("utf-8", "replace").rstrip("\r")
+        self._stderr.append(line)
+        if is_cause_line(line):
+            self._cause = line.strip()
+
+    def stderr_cause(self) -> str | None:
+        """SPEC.md R2254: the last stderr line that names the cause of a failure, or None."""
+        self.stderr_tail()
+        return self._cause
 
     def stderr_tail(self) -> list[str]:
         """The implementation's last stderr lines (R1809)."""
@@ -167,6 +199,9 @@ class ImplProcess:
         tail = self.stderr_tail()
         how = ("closed its stdout" if status is None else
                f"exited with status {status}" if status >= 0 else f"was killed by signal {-status}")
+        cause = self.stderr_cause()
+        if cause is not None:  # R2254: the cause, not the tail of a stack trace
+            return WireError("crash", f"implementation {how} before replying; stderr: {cause}", sent=request)
         last = " | ".join(tail[-3:]) if tail else "(stderr empty)"
         return WireError("crash", f"implementation {how} before replying; last stderr: {last}", sent=request)
 

@@ -491,9 +491,11 @@ class WriteReport:
 
 
 def get_default_corpus_dir() -> Path | None:
-    """The ``vectors/`` folder of the source tree this ostlab runs from, if there is one."""
-    here = Path(__file__).resolve().parent.parent.parent / "vectors"
-    return here if (here / "MANIFEST.json").is_file() else None
+    """SPEC.md R2250: the corpus this ostlab carries: the installed package's, else the source tree's
+    ``vectors/``; None when there is neither."""
+    from ..paths import get_vectors_dir
+
+    return get_vectors_dir()
 
 
 def load_corpus(root: str | Path) -> Corpus:

@@ -8,16 +8,29 @@
 
 const fs = require('fs');
 const path = require('path');
-const { McapRecordBuilder, McapChunkBuilder, McapConstants } = require('@mcap/core');
-const zstd = require('@foxglove/wasm-zstd');
+const { McapRecordBuilder, McapChunkBuilder, McapConstants } = requireInstalled('@mcap/core');
+const zstd = requireInstalled('@foxglove/wasm-zstd');
 const { mutant } = require('./mutant');
+
+/** A package of package.json, or one line on stderr saying how to install it (no stack trace). */
+function requireInstalled(name) {
+  try {
+    return require(name);
+  } catch (err) {
+    if (!err || err.code !== 'MODULE_NOT_FOUND' || !String(err.message).includes(name)) throw err;
+    process.stderr.write(`Error: Cannot find module '${name}': run \`npm ci\` in ${path.resolve(__dirname, '..')}\n`);
+    process.exit(1);
+  }
+  return undefined;
+}
 
 const FORMAT = 'ostlab-trace/1';
 const STEP_NS = 100000000n; // R1203
 const CHUNK_SIZE = 256 * 1024; // R1206
 const TOPICS = ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
 const FOXGLOVE = [['/foxglove/scene', 'foxglove.SceneUpdate'], ['/foxglove/log', 'foxglove.Log']];
-const SCHEMA_DIR = path.join(__dirname, '..', '..', '..', 'spec', 'schemas');
+// A copy of spec/schemas (tests/test_conform_js.py keeps it identical), so the example runs copied anywhere.
+const SCHEMA_DIR = path.join(__dirname, '..', 'schemas');
 const { Opcode } = McapConstants;
 
 /** R004: canonical JSON: keys sorted, no whitespace, ASCII (non-ASCII escaped as Python's json does). */
