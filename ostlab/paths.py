@@ -16,18 +16,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["get_vectors_dir", "get_examples_dir", "get_spec_dir", "get_source_tree", "EXAMPLE_FILES"]
+__all__ = ["get_vectors_dir", "get_examples_dir", "get_spec_dir", "get_source_tree"]
 
 #: the folder of the ``ostlab`` package (``site-packages/ostlab`` installed, ``<tree>/ostlab`` in a source tree)
 PACKAGE_DIR = Path(__file__).resolve().parent
-
-#: R2252: the example input files (``examples/``), each with what it is for; the tour of the README uses them
-EXAMPLE_FILES = {
-    "problem.json": "a coordination problem (R711): the input of `ostlab schedule` and `ostlab solve`",
-    "scenario.json": "a small scenario (R202): N = 4 agents, M = 6 objects on a 60 x 30 map",
-    "faults.json": "a fault schedule (R2002): a dropped, a delayed and a duplicated message, random faults",
-}
-
 
 def _get_data_dir(name: str, marker: str) -> Path | None:
     """R2250: the folder ``name`` holding ``marker``: the installed package's copy, else the source tree's."""
