@@ -44,3 +44,25 @@ def cli():
 os.environ["OSTLAB_STATE_DIR"] = __import__("tempfile").mkdtemp(prefix="ostlab-state-")
 # R615: the parsed SPEC.md tables are cached per test session too.
 os.environ["OSTLAB_CACHE_DIR"] = __import__("tempfile").mkdtemp(prefix="ostlab-cache-")
+
+
+def get_slow_tests() -> frozenset[str]:
+    """The node ids (``file::function``, parameters left out) that tests/slow.txt marks slow."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent / "slow.txt").read_text(encoding="utf-8")
+    return frozenset(line.strip() for line in text.splitlines() if line.strip() and not line.startswith("#"))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests tests/slow.txt names ``slow`` (``pytest -m "not slow"`` is the fast subset)."""
+    slow = get_slow_tests()
+    for item in items:
+        if item.nodeid.split("[")[0] in slow:
+            item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture
+def slow_tests() -> frozenset[str]:
+    """tests/slow.txt's node ids (for tests/test_slow_list.py)."""
+    return get_slow_tests()
