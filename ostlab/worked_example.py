@@ -9,10 +9,8 @@ the section, ``--write`` rewrites SPEC.md's and ``--check`` exits 1 when it diff
 
 from __future__ import annotations
 
-import hashlib
 import json
 import sys
-from pathlib import Path
 
 from .refimpl.engine import Engine, RunOptions
 from .spec.events import ListSink

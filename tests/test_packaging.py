@@ -86,10 +86,15 @@ def test_R2250_the_sdist_holds_what_the_tests_read():
         assert prune in manifest
 
 
+#: where this ostlab's files are: the source tree it runs from (editable), else its installed package
+HOME = ROOT if paths.get_source_tree() == ROOT else paths.PACKAGE_DIR
+
+
 def test_R2250_lookup_installed_first_then_the_source_tree(tmp_path, monkeypatch):
-    assert paths.get_vectors_dir() == ROOT / "vectors" == get_default_corpus_dir()  # this source tree
-    assert paths.get_examples_dir() == ROOT / "examples"
-    assert paths.get_spec_dir() == ROOT / "spec" and paths.get_source_tree() == ROOT
+    assert paths.get_vectors_dir() == HOME / "vectors" == get_default_corpus_dir()
+    assert paths.get_examples_dir() == HOME / "examples"
+    assert paths.get_spec_dir() == HOME / "spec"
+    assert paths.get_source_tree() in (ROOT, None)
     site = tmp_path / "site-packages" / "ostlab"
     (site / "vectors").mkdir(parents=True)
     (site / "vectors" / "MANIFEST.json").write_text("{}")
@@ -104,7 +109,7 @@ def test_R2250_lookup_installed_first_then_the_source_tree(tmp_path, monkeypatch
 
 def test_R2251_vectors_path_and_the_message_without_a_corpus(cli, monkeypatch, capsys):
     done = cli("vectors", "path")
-    assert done.returncode == 0 and done.stdout.strip() == str(ROOT / "vectors")
+    assert done.returncode == 0 and done.stdout.strip() == str(HOME / "vectors")
     monkeypatch.setattr(paths, "get_vectors_dir", lambda: None)
     from ostlab.cli import main
 
@@ -119,14 +124,14 @@ def test_R2251_vectors_path_and_the_message_without_a_corpus(cli, monkeypatch, c
 
 def test_R2252_examples_copy_path_and_no_overwrite(cli, tmp_path):
     done = cli("examples", "path")
-    assert done.returncode == 0 and done.stdout.strip() == str(ROOT / "examples")
+    assert done.returncode == 0 and done.stdout.strip() == str(HOME / "examples")
     done = cli("examples", "copy", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     from ostlab.commands.examples import get_example_files
 
-    files = get_example_files(ROOT / "examples")
+    files = get_example_files(HOME / "examples")
     assert files == get_example_files(tmp_path / "examples")
-    assert all((tmp_path / "examples" / f).read_bytes() == (ROOT / "examples" / f).read_bytes() for f in files)
+    assert all((tmp_path / "examples" / f).read_bytes() == (HOME / "examples" / f).read_bytes() for f in files)
     assert not any("node_modules" in f for f in files) and "js-coordination/ostlab-coord.js" in files
     again = cli("examples", "copy", cwd=tmp_path)
     assert again.returncode == 0 and "copied 0 example files" in again.stderr  # same bytes: nothing to do
@@ -135,7 +140,7 @@ def test_R2252_examples_copy_path_and_no_overwrite(cli, tmp_path):
     assert refused.returncode == 2 and "problem.json" in refused.stderr and "--force" in refused.stderr
     assert (tmp_path / "examples" / "problem.json").read_text() == '{"mine": true}'
     assert cli("examples", "copy", "--force", cwd=tmp_path).returncode == 0
-    assert (tmp_path / "examples" / "problem.json").read_bytes() == (ROOT / "examples" / "problem.json").read_bytes()
+    assert (tmp_path / "examples" / "problem.json").read_bytes() == (HOME / "examples" / "problem.json").read_bytes()
 
 
 def test_R2252_every_example_file_is_described_and_valid():
@@ -246,7 +251,7 @@ def test_R2254_cause_lines():
 def test_R2253_worked_example_prints_checks_and_writes_only_when_asked(capsys, monkeypatch):
     from ostlab import worked_example as wx
 
-    spec = ROOT / "spec" / "SPEC.md"
+    spec = paths.get_spec_dir() / "SPEC.md"
     before = spec.read_bytes()
     assert wx.main([]) == 0
     out = capsys.readouterr().out
@@ -260,8 +265,9 @@ def test_R2253_worked_example_prints_checks_and_writes_only_when_asked(capsys, m
         wx.main(["--check", "--write"])
     assert end.value.code == 2
     capsys.readouterr()
-    assert wx.main(["--write"]) == 0 and "nothing written" in capsys.readouterr().out  # up to date: untouched
-    assert spec.read_bytes() == before
+    if paths.get_source_tree() is not None:
+        assert wx.main(["--write"]) == 0 and "nothing written" in capsys.readouterr().out  # up to date: untouched
+        assert spec.read_bytes() == before
     monkeypatch.setattr(paths, "get_source_tree", lambda: None)
     assert wx.main(["--write"]) == 2
     assert "this ostlab is installed" in capsys.readouterr().err
