@@ -38,6 +38,7 @@ JS_MODULES = ROOT / "examples" / "js-coordination" / "node_modules"
 #: .ci/run's wheel check; the paper's quick design in test_cli_rules.py; the benchmarks are timing runs.
 CUT_DOWN = {
     "ostlab conform -- ostlab serve": "ostlab conform --level schedule -- ostlab serve",
+    "ostlab replay run.mcap --gif run.gif": "ostlab replay run.mcap --gif run.gif --every 2500",
     "ostlab conform -- node examples/js-coordination/ostlab-coord.js":
         "ostlab conform --level schedule -- node examples/js-coordination/ostlab-coord.js",
     "ostlab experiment paper --quick --out report/":
