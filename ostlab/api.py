@@ -13,7 +13,8 @@ and (when asked) events are lists of plain records: ``pandas.DataFrame(run.agent
 >>> r.agents[0]
 {'agent': 0, 'cost': 12128, 'state': 'FINISH', 'search_end': 12001, 'tasks': 1}
 >>> r.schedule[0]
-{'object': 0, 'agent': 0, 'agents_needed': 1, 'found': 4963, 'planned_start': None, 'planned_finish': None, 'pickup': 4964, 'delivered': 5366}
+{'object': 0, 'agent': 0, 'agents_needed': 1, 'found': 4963, 'planned_start': None, 'planned_finish': None,
+ 'pickup': 4964, 'delivered': 5366}
 >>> ostlab.run(s, protocol="ccp", batch_size=4)
 Traceback (most recent call last):
 ...
@@ -35,8 +36,8 @@ if TYPE_CHECKING:  # R1950: the engines and the trace reader load when a run or 
     from .spec.scenario import Scenario
     from .traces.reader import TraceReader
 
-__all__ = ["run", "execute", "get_scenario", "get_run_options", "get_fault_schedule", "Run", "Trace", "open_trace", "ENGINE_NAMES",
-           "compute_object_owners", "get_agent_records", "get_schedule_records", "get_event_record"]
+__all__ = ["run", "execute", "get_scenario", "get_run_options", "get_fault_schedule", "Run", "Trace", "open_trace",
+           "ENGINE_NAMES", "compute_object_owners", "get_agent_records", "get_schedule_records", "get_event_record"]
 
 #: R2501: the engines ``run`` takes (``runner.ENGINES``' keys, named here so the CLI starts without them)
 ENGINE_NAMES = ("fast", "step")

@@ -17,13 +17,14 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from .paths import get_examples_dir
 from .spec.errors import InputError
 
 __all__ = ["JS_DIR", "MUTANTS_FILE", "Mutant", "MutantResult", "load_mutants", "select_vectors",
            "run_mutant", "run_mutants", "compute_score", "js_command", "js_unavailable"]
 
-#: The independent JavaScript implementation and its mutants (R1890).
-JS_DIR = Path(__file__).resolve().parent.parent / "examples" / "js-coordination"
+#: The independent JavaScript implementation and its mutants (R1890), with the example files (SPEC.md R2252).
+JS_DIR = (get_examples_dir() or Path(__file__).resolve().parent.parent / "examples") / "js-coordination"
 MUTANTS_FILE = JS_DIR / "mutants.json"
 MUTANTS_FORMAT = "ostlab-mutants/1"
 LEVELS = ("schedule", "run", "agent")

@@ -90,7 +90,8 @@ def resolve_fault_options(scenario: Any, protocol: str, kw: dict) -> tuple[Fault
             raise InputError(f"must be AGENT:OBJECT (e.g. 2:5), got {get_json_text(text)}", field="--miss")
         data.setdefault("miss", []).append({"agent": int(m.group(1)), "object": int(m.group(2))})
     schedule = get_fault_schedule(data, scenario, protocol, source=path or "fault options")
-    layers = {"reliable": bool(kw.get("reliable")), "recover": bool(kw.get("recover")), "heartbeat": kw.get("heartbeat")}
+    layers = {"reliable": bool(kw.get("reliable")), "recover": bool(kw.get("recover")),
+              "heartbeat": kw.get("heartbeat")}
     return schedule, layers
 
 

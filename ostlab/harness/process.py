@@ -32,8 +32,9 @@ STDERR_LINES = 8
 _STDERR_LINE_LIMIT = 300
 #: SPEC.md R2254: a stderr line that states why a program stopped: ``NameError: ...``, ``Error: ...``,
 #: ``java.lang.IllegalStateException: ...``, ``error: ...``, ``fatal: ...``, ``panic: ...``
-_CAUSE = re.compile(r"^\s*(?:Uncaught\s+|Exception in thread \"[^\"]*\"\s+)?(?:(?:[A-Za-z_$][\w$]*\.)*[A-Za-z_$]*(?:Error|Exception)"
-                    r"|error|fatal|panic|ERROR|FATAL|PANIC)(?:\s*\[[^\]]*\])?:\s*\S")
+_CAUSE = re.compile(r"^\s*(?:Uncaught\s+|Exception in thread \"[^\"]*\"\s+)?"
+                    r"(?:(?:[A-Za-z_$][\w$]*\.)*[A-Za-z_$]*(?:Error|Exception)|error|fatal|panic|ERROR|FATAL|PANIC)"
+                    r"(?:\s*\[[^\]]*\])?:\s*\S")
 
 
 def is_cause_line(line: str) -> bool:
