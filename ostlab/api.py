@@ -279,15 +279,18 @@ class Run:
 
 
 def execute(request: "RunRequest", *, events: bool = False, trace: str | os.PathLike | None = None,
-            force: bool = False, progress: bool | None = False) -> Run:
+            force: bool = False, progress: bool | None = False, foxglove: bool = False) -> Run:
     """R2501, R2509: run ``request`` (what ``ostlab run`` does): record its trace at ``trace`` when given
-    (R1216, refusing a file ostlab did not write unless ``force``, R2201), keep its events when
-    ``events``, show progress on stderr as R2215 says (``None``: when stderr is a terminal)."""
+    (R1216, refusing a file ostlab did not write unless ``force``, R2201; ``foxglove``: with the picture
+    channels, R1270), keep its events when ``events``, show progress on stderr as R2215 says (``None``:
+    when stderr is a terminal)."""
     from .progress import get_run_progress, is_progress_shown
     from .runner import execute_run, is_long_run
 
     if request.engine not in ENGINE_NAMES:
         raise InputError(f"unknown engine {request.engine!r}; known: {', '.join(ENGINE_NAMES)}", field="engine")
+    if foxglove and trace is None:
+        raise InputError("applies only with a trace (the pictures go into the trace)", field="foxglove")
     # R1955: the fast engine's bar (objects delivered) when asked, or for a long run by R2215's default
     fast_bar = request.engine == "fast" and is_progress_shown(progress) and (progress is not None
                                                                              or is_long_run(request.scenario))
@@ -305,14 +308,14 @@ def execute(request: "RunRequest", *, events: bool = False, trace: str | os.Path
                 collector.inner = writer
                 return watch(collector)
 
-            result = record_run(request, trace, force=force, fast_progress=fast_bar, progress=wrap)
+            result = record_run(request, trace, force=force, fast_progress=fast_bar, progress=wrap, foxglove=foxglove)
     kept = collector.events if collector is not None else None
     return Run(request, result, trace, kept if events else None, kept)
 
 
 def run(scenario: Any = None, protocol: str = "ccp", *, engine: str = "fast", events: bool = False,
-        trace: str | os.PathLike | None = None, force: bool = False, faults: Any = None, reliable: bool = False,
-        recover: bool = False, heartbeat: int | None = None, keyframe_interval: int = 100,
+        trace: str | os.PathLike | None = None, force: bool = False, foxglove: bool = False, faults: Any = None,
+        reliable: bool = False, recover: bool = False, heartbeat: int | None = None, keyframe_interval: int = 100,
         budget: int | None = None, progress: bool | None = False, **options: Any) -> Run:
     """R2501: run ``scenario`` (R2502) with ``protocol`` and its ``options`` (``deadlock``, ``timeout``,
     ``backoff``, ``batch_size``) on the fast engine (``engine="step"``: the reference; the same
@@ -320,7 +323,8 @@ def run(scenario: Any = None, protocol: str = "ccp", *, engine: str = "fast", ev
 
     ``faults`` is a fault schedule (a path, a dict in ``ostlab-faults/1`` or a FaultSchedule, chapter
     20), ``reliable``/``recover``/``heartbeat`` CCP's fault-tolerance layers; ``trace`` records the
-    run's trace there; ``events=True`` keeps every event in :attr:`Run.events`.
+    run's trace there (``foxglove``: with the picture channels); ``events=True`` keeps every event in
+    :attr:`Run.events`.
 
     >>> r = run(engine="step")
     >>> r.summary == run().summary
@@ -337,7 +341,8 @@ def run(scenario: Any = None, protocol: str = "ccp", *, engine: str = "fast", ev
     s = get_scenario(scenario)
     opts = get_run_options(s, protocol, faults=faults, reliable=reliable, recover=recover, heartbeat=heartbeat,
                            keyframe_interval=keyframe_interval, budget=budget, **options)
-    return execute(RunRequest(s, opts, engine), events=events, trace=trace, force=force, progress=progress)
+    return execute(RunRequest(s, opts, engine), events=events, trace=trace, force=force, progress=progress,
+                   foxglove=foxglove)
 
 
 # -- traces ---------------------------------------------------------------------------------------

@@ -52,6 +52,8 @@ from pathlib import Path
 from typing import IO, Iterable, Iterator, Mapping
 
 from .spec.errors import InputError
+from .spec.jsontext import parse_json_text
+from .spec.reading import MAX_LEDGER_LINE_BYTES, open_input_file, read_line
 
 __all__ = [
     "check_outputs",
@@ -94,16 +96,23 @@ def _key(path: str | os.PathLike) -> str:
 
 
 def _read_ledger() -> dict[str, set[str]]:
+    """R2205, R029: the ledger's entries; a line that is torn, foreign, over its bound or not strict JSON is
+    skipped (it never makes a file ostlab's), and a ledger that is no regular file counts as empty."""
     out: dict[str, set[str]] = {}
     try:
-        with open(get_ledger_path(), encoding="utf-8") as fh:
-            for line in fh:
+        with open_input_file(get_ledger_path()) as fh:
+            while True:
+                line, too_long = read_line(fh, MAX_LEDGER_LINE_BYTES)
+                if not line and not too_long:
+                    break
                 try:
-                    entry = json.loads(line)
-                    out.setdefault(str(entry["path"]), set()).add(str(entry["sha256"]))
-                except (ValueError, KeyError, TypeError):
-                    continue  # a torn or foreign line never makes a file ostlab's
-    except OSError:
+                    entry = parse_json_text(line)
+                    path, digest = entry["path"], entry["sha256"]
+                except (InputError, KeyError, TypeError):
+                    continue
+                if isinstance(path, str) and isinstance(digest, str):
+                    out.setdefault(path, set()).add(digest)
+    except (InputError, OSError):
         pass
     return out
 
@@ -118,9 +127,10 @@ def record_output(path: str | os.PathLike, digest: str | None = None) -> None:
     try:
         ledger.parent.mkdir(parents=True, exist_ok=True)
         line = json.dumps({"path": key, "sha256": digest}, sort_keys=True, separators=(",", ":")) + "\n"
-        fd = os.open(ledger, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        fd = os.open(ledger, os.O_WRONLY | os.O_APPEND | os.O_CREAT | getattr(os, "O_NONBLOCK", 0), 0o644)  # R029
         try:
-            os.write(fd, line.encode("utf-8"))  # one write of one short line: appends do not interleave
+            if stat.S_ISREG(os.fstat(fd).st_mode):  # R029: a ledger that is a FIFO or device is never fed
+                os.write(fd, line.encode("utf-8"))  # one write of one short line: appends do not interleave
         finally:
             os.close(fd)
     except OSError:
@@ -143,6 +153,12 @@ def _describe(paths: list[str]) -> str:
     return shown + (f" and {more} more" if more > 0 else "")
 
 
+def _check_file_name(target: str) -> None:
+    """R2235: a file output whose name ends in a separator names a folder: refused, never written as a file."""
+    if target.endswith(("/", os.sep) + ((os.altsep,) if os.altsep else ())):
+        raise InputError("ends in a separator, so it names a folder; give a file name (R2235)", source=target)
+
+
 def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | str], *,
                   force: bool = False) -> None:
     """R2201-R2202: refuse, before anything is written, targets that would overwrite the user's files.
@@ -158,6 +174,7 @@ def check_outputs(targets: Iterable[str | os.PathLike] | Mapping[str, bytes | st
         target = os.fspath(target)
         if target == "-":
             continue
+        _check_file_name(target)
         try:
             st = os.stat(target)
         except FileNotFoundError:
@@ -295,6 +312,28 @@ def _commit(tmp: str, real: str, force: bool, shown: str) -> str:
     return _save_beside(tmp, real, shown)
 
 
+#: R2233: the signals held back while a final step swaps files (delivered once it is done).
+_HELD_SIGNALS = tuple(getattr(__import__("signal"), n) for n in ("SIGTERM", "SIGHUP", "SIGINT")
+                      if hasattr(__import__("signal"), n))
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """R2233: a termination signal waits until the files being swapped are where they belong, so unwinding
+    never removes a user's file that is, for an instant, under the temporary name."""
+    import signal
+
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - no sigmask on this platform
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def _save_beside(tmp: str, real: str, shown: str) -> str:
     """R2228: keep a finished output whose target was taken meanwhile; raise the error naming both."""
     base = _get_kept_name(real)
@@ -311,6 +350,25 @@ def _save_beside(tmp: str, real: str, shown: str) -> str:
                          f"was saved as {saved}", source=shown)
     raise InputError("a file appeared here while ostlab was writing; it was kept, and no free name was "
                      "found for the new output", source=shown)
+
+
+def _open_device(real: str, target: str, mode: str, encoding: str | None) -> IO:
+    """R2234: an existing device or FIFO, opened for writing without waiting: a FIFO nobody reads is refused."""
+    flags = os.O_WRONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(real, flags)
+    except OSError as err:
+        if err.errno == errno.ENXIO:
+            raise InputError("cannot write: it is a FIFO that no process is reading (R2234)", source=target) from None
+        raise _os_error(err, target) from None
+    try:
+        if stat.S_ISDIR(os.fstat(fd).st_mode):
+            raise InputError("is a directory; give a file name", source=target)
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, mode, encoding=encoding)
+    except BaseException:
+        os.close(fd)
+        raise
 
 
 def _os_error(err: OSError, target: str) -> InputError:
@@ -339,6 +397,7 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
         except OSError as err:
             raise _os_error(err, "<stdout>") from None
         return
+    _check_file_name(target)
     if not checked:
         check_outputs([target], force=force)
     real = _key(target)
@@ -349,10 +408,7 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
     except OSError as err:
         raise _os_error(err, target) from None
     if st is not None and not stat.S_ISREG(st.st_mode):  # a device or a pipe: no rename possible
-        try:
-            fh = open(real, mode, encoding=encoding if text else None)
-        except OSError as err:
-            raise _os_error(err, target) from None
+        fh = _open_device(real, target, mode, encoding if text else None)
         try:
             with fh:
                 yield fh
@@ -361,12 +417,14 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
             raise _os_error(err, target) from None
         return
     folder = os.path.dirname(real) or "."
+    tmp, done = None, False
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(real) + ".", suffix=".ostlab-tmp")
-    except OSError as err:
-        raise _os_error(err, target) from None
-    done = False
-    try:
+        with _signals_held():  # R2233: a signal lands only once ``tmp`` names the file, inside this try
+            try:
+                fd, tmp = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(real) + ".",
+                                           suffix=".ostlab-tmp")
+            except OSError as err:
+                raise _os_error(err, target) from None
         with os.fdopen(fd, mode, encoding=encoding if text else None) as fh:
             yield fh
             fh.flush()
@@ -378,13 +436,14 @@ def open_output(path: str | os.PathLike, mode: str = "wb", *, force: bool = Fals
             os.umask(umask)
             os.chmod(tmp, 0o666 & ~umask)
         try:
-            _commit(tmp, real, force, target)
+            with _signals_held():
+                _commit(tmp, real, force, target)
         finally:
             done = not os.path.lexists(tmp)
     except OSError as err:
         raise _os_error(err, target) from None
     finally:
-        if not done:
+        if tmp is not None and not done:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
     record_output(real)
@@ -407,8 +466,13 @@ def remove_output(path: str | os.PathLike, *, root: str | os.PathLike | None = N
     whose content the ledger says ostlab wrote (any regular file with ``force``); return whether it went.
 
     The file is first moved aside atomically, then judged, so what is deleted is exactly what was
-    judged; a file that fails the test is put back.
+    judged; a file that fails the test is put back.  Termination signals wait meanwhile (R2233).
     """
+    with _signals_held():
+        return _remove_output(path, root, force)
+
+
+def _remove_output(path: str | os.PathLike, root: str | os.PathLike | None, force: bool) -> bool:
     target = os.fspath(path)
     try:
         st = os.lstat(target)

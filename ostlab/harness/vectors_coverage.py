@@ -185,6 +185,8 @@ def _record(scenario, options: dict, sink_filter: Callable | None = None, writer
             if restore is not None:
                 restore()
         raw = Path(path).read_bytes()
+        if sink_filter is not None or writer_patch is not None:  # an invalid trace (R1870): never decoded here,
+            return raw, [], result.summary                         # its records may break R1234 on purpose
         with open_trace(path) as reader:
             decoded = list(reader.events())
     return raw, decoded, result.summary
@@ -445,16 +447,18 @@ def _patch_writer(attr: str, value: Any) -> Callable[[], _Patch]:
 
 
 def _uncompressed() -> _Patch:
-    from mcap.writer import CompressionType
+    from functools import partial
 
     from ..traces import writer
 
-    old = writer.CompressionType
+    return _patch_writer("McapWriter", partial(writer.McapWriter, compression=""))()
 
-    class NoZstd:
-        ZSTD = CompressionType.NONE
-    writer.CompressionType = NoZstd
-    return _Patch(lambda: setattr(writer, "CompressionType", old))
+
+def _library_is_a_version() -> _Patch:
+    from ..traces import writer
+
+    writer.TraceWriter.library = "mcap-python 1.2.3"
+    return _Patch(lambda: setattr(writer.TraceWriter, "library", None))
 
 
 def _no_summary_metadata() -> _Patch:
@@ -464,7 +468,7 @@ def _no_summary_metadata() -> _Patch:
 def _channels_reversed() -> _Patch:
     from ..traces import writer
 
-    return _patch_writer("ALL_TOPICS", tuple(reversed(writer.ALL_TOPICS)))()
+    return _patch_writer("TOPICS", tuple(reversed(writer.TOPICS)))()
 
 
 def _other_scenario_writer(base_args: dict) -> Callable[[], _Patch]:
@@ -523,7 +527,7 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("no-summary-metadata", "R1207", "the summary event is there but not the ostlab.summary metadata", None,
      _no_summary_metadata),
     ("library-is-a-version", "R1202", "the header's library string names a library version",
-     None, _patch_writer("LIBRARY", "mcap-python 1.2.3")),
+     None, _library_is_a_version),
     ("other-scenario-attached", "R1205", "the scenario.json attachment is another scenario than the one sent", None,
      _other_scenario_writer(INVALID_BASE)),
 ]
