@@ -39,6 +39,9 @@ JS_MODULES = ROOT / "examples" / "js-coordination" / "node_modules"
 CUT_DOWN = {
     "ostlab conform -- ostlab serve": "ostlab conform --level schedule -- ostlab serve",
     "ostlab replay run.mcap --gif run.gif": "ostlab replay run.mcap --gif run.gif --every 2500",
+    "ostlab check -n 5 -m 5 --max-delay 2 --reduction por": "ostlab check -n 3 -m 3 --max-delay 2 --reduction por",
+    "ostlab check -n 4 -m 4 --max-delay 2 --max-seconds 60 --max-memory 4G":
+        "ostlab check -n 3 -m 3 --max-delay 2 --max-seconds 60 --max-memory 4G",
     "ostlab conform -- node examples/js-coordination/ostlab-coord.js":
         "ostlab conform --level schedule -- node examples/js-coordination/ostlab-coord.js",
     "ostlab experiment paper --quick --out report/":
