@@ -279,6 +279,8 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
     "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16."),
     "conform": ("conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
     "diff": ("traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
+    "examples": ("examples",
+                 "The example input files: a problem, a scenario, a fault schedule, a JavaScript implementation."),
     "export": ("traces", "Write a trace in a form other tools show: `export foxglove` adds the pictures Foxglove plays (R1270)."),
     "experiment": ("experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
     "replay": ("traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
