@@ -89,7 +89,7 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
     "schedule": ("schedule",
                  "Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."),
     "serve": ("conform",
-              "Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."),
+              "Speak the ostlab-conform/2 wire protocol on stdin/stdout (ostlab as an implementation under test)."),
     "solve": ("solve",
               "Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it."),
     "spec": ("core", "The specification's tables and rules."),

@@ -230,7 +230,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                 args = [a.replace("{s}", fx["s.json"]) for a in argv]
                 add(FuzzCase(cls, [a.replace("{}", "doc.json") for a in args], files={"doc.json": doc},
                              must_refuse=True, check=_mentions(cls)))
-    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": []'
+    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/2", "vectors": []'
     for cls, doc in (("huge-integer", manifest + b', "n": ' + HUGE.encode() + b"}"),
                      ("deep-nesting", manifest + b', "n": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"),
                      ("duplicate-keys", manifest + b', "vectors": []}')):
@@ -258,7 +258,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                  ["check", "--scenario", fx["s.json"], "--agents", "2"], ["solve", fx["p.json"], "--method", "ccp",
                                                                           "--generations", "3"]):
         add(FuzzCase("conflicting-options", argv, must_refuse=True))
-    init = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]}).encode()
+    init = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule"]}).encode()
     for line in (b'{"id": 1, "type": "schedule", "problem": ' + HUGE.encode() + b"}",
                  b"[" * 100_000, b'{"id": 1, "id": 2, "type": "init"}', b"\xff\xfe", b"{}", b"null",
                  b'{"id": 1, "type": "schedule", "problem": {"objects": [], "agents": [{"id": 0, "location": [0, 0], '

@@ -3,9 +3,10 @@
 A mutants file (``examples/js-coordination/mutants.json``) lists semantic bugs of an independent
 implementation, each planted by the environment variable ``OSTLAB_MUTANT=<id>`` at one place of
 its source.  A mutant is *killed* when the conformance suite, run on the vectors of the mutant's
-levels and protocols, does not pass, and *detected* when it is killed or some run or agent vector is
-only ``valid``, not ``exact`` (R1815: the harness saw the event stream differ from the one the
-documents determine, R1891); the scores are killed (or detected) / (total - equivalent).
+levels and protocols, does not pass (R1891).  Since a positive run or agent vector passes only when
+its events are exact (CONFORMANCE.md R1864), a mutant whose event stream differs from the one the
+documents determine on some vector is killed; *detected* is the same as killed and stays in the
+reports for their shape.  The score is killed / (total - equivalent).
 """
 
 from __future__ import annotations
@@ -126,8 +127,8 @@ def _corpus(vectors_dir: str | None):
 def run_mutant(mutant: Mutant, vectors_dir: str | None = None, timeout: float = 10.0) -> MutantResult:
     """R1891: run the suite on the mutant's vectors; killed when the suite does not pass.
 
-    The suite stops at the first vector that fails or is only ``valid`` (either decides the
-    mutant: killed, or at least detected), so a mutant costs one vector when an early one sees it.
+    The suite stops at the first vector that fails (it decides the mutant), so a mutant costs one
+    vector when an early one sees it.
     """
     from .harness.runner import LEVELS as ORDER, Session, _run_one
     corpus = select_vectors(_corpus(vectors_dir), mutant.levels, mutant.protocols)
@@ -140,9 +141,6 @@ def run_mutant(mutant: Mutant, vectors_dir: str | None = None, timeout: float = 
             results.append(r)
             if r.status not in ("pass", "skip"):
                 stopped = ("fail", r)
-                break
-            if r.level in ("run", "agent") and r.kind == "positive" and r.reason.startswith("valid"):
-                stopped = ("inexact", r)
                 break
     finally:
         session.close()

@@ -4,6 +4,6 @@ Rules live in ``SPEC.md`` (numbered R...); each function's docstring cites the r
 This package imports nothing else of ostlab.
 """
 
-SPEC_VERSION = "1.0.0"
+SPEC_VERSION = "2.0.0"
 
 __all__ = ["SPEC_VERSION"]

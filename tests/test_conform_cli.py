@@ -80,7 +80,7 @@ def test_vectors_build_writes_the_corpus(cli, tmp_path):
 
 
 def test_serve_answers_over_stdio_R1805_R1806(cli):
-    lines = [{"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": list(LEVELS)},
+    lines = [{"id": 0, "type": "init", "protocol": "ostlab-conform/2", "levels": list(LEVELS)},
              {"id": 1, "type": "frobnicate"},
              {"id": 2, "type": "schedule", "problem": {"objects": [], "agents": []}},
              {"id": 3, "type": "shutdown"}]

@@ -12,6 +12,7 @@ import pytest
 
 from ostlab.harness import get_default_corpus_dir, load_corpus, run_suite
 from ostlab.harness.coverage import get_corpus_features, get_vector_features
+from ostlab.harness.vectors import VECTOR_FORMAT
 from ostlab.harness.run_level import judge_trace_events
 from ostlab.harness.serve import AGENT_PROTOCOLS, RUN_PROTOCOLS, Server
 from ostlab.harness.stream import RULES_CHECKED
@@ -64,18 +65,19 @@ def test_reference_traces_break_no_rule_R1863_R1864(corpus):
     assert checked >= 15
 
 
-@pytest.mark.parametrize("name,rule", [("late-delivery", "R503"), ("uncompressed-chunks", "R1206")])
+@pytest.mark.parametrize("name,rule", [("late-delivery", "R503"), ("run-config-drops-a-default-given", "R1205")])
 def test_an_implementation_writing_an_invalid_trace_fails_R1863_R1868(corpus, tmp_path, name, rule, monkeypatch):
-    """Through the harness: a late delivery fails; uncompressed chunks fail though the events are exact."""
+    """Through the harness: a late delivery fails; a run configuration that leaves out a default the request
+    gave fails though the events are exact (R1205, R1868)."""
     root = tmp_path / "c"
     shutil.copytree(corpus.root, root)
     manifest = json.loads((root / "MANIFEST.json").read_text())
-    base = corpus.invalid[0].data
-    vid = next(v.id for v in corpus.invalid if v.id.endswith(name))
+    vid, base = next((v.id, v.data) for v in corpus.invalid if v.id.endswith(name))
     # a one-vector corpus: the base scenario's run vector, whose reference is the invalid traces' base
     entry = {"id": "run/900-base", "file": "run/900-base.json", "level": "run", "kind": "positive"}
-    body = {"format": "ostlab-vector/1", "id": "run/900-base", "level": "run", "kind": "positive",
-            "description": "the invalid traces' base run", "rules": [], "requires": ["protocol:ccp"],
+    body = {"format": VECTOR_FORMAT, "id": "run/900-base", "level": "run", "kind": "positive",
+            "description": "the invalid traces' base run", "rules": [],
+            "requires": [f"protocol:{base['request']['options']['protocol']}"],
             "request": base["request"], "files": [], "expect": {k: base["expect"][k] for k in
                                                                ("trace", "digest", "verdict", "makespan", "schedule",
                                                                 "schedule_makespan")}}
@@ -174,7 +176,7 @@ def test_features_are_computed_not_listed_R1876():
 
 
 def test_serve_offers_each_protocol_as_a_feature_R1869(corpus):
-    init = Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["run"]})
+    init = Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/2", "levels": ["run"]})
     needed = {f for v in corpus.vectors for f in v.requires}
     assert needed <= set(init["features"])
     assert {f"protocol:{p}" for p in RUN_PROTOCOLS} | {f"agent:{p}" for p in AGENT_PROTOCOLS} == set(init["features"])

@@ -18,13 +18,16 @@ def test_javascript_implementation_passes_every_level_and_protocol_R1811_R1813_R
     by_status: dict[str, list] = {}
     for r in report.results:
         by_status.setdefault(r.status, []).append(r)
-    assert report.implementation == {"name": "js-coordination", "version": "2.0.0"}
+    assert report.implementation == {"name": "js-coordination", "version": "2.0.0", "spec_version": "2.0.0"}  # R2409
     assert not by_status.get("fail"), [(r.id, r.reason) for r in by_status.get("fail", [])]
     assert {r.level for r in by_status["pass"]} == {"schedule", "run", "agent"}
     # Skips only for protocols it does not announce (R1804), never for a level.
     assert all("does not support level" not in r.reason for r in by_status.get("skip", []))
     assert len(report.results) == len(corpus.vectors)
     assert report.ok
+    # R1864: a positive vector passes only exact, at every level that judges events.
+    assert all(r.reason == "exact" for r in report.results if r.status == "pass" and r.kind == "positive"
+               and r.level in ("run", "agent"))
     # R1828, R1855, R1894: it announces agent:P for every protocol, so every agent vector of every
     # protocol and HCP deadlock scheme runs and passes exactly (R1881's digest), none skipped.
     agent = {v.id: v for v in corpus.vectors if v.level == "agent" and v.kind == "positive"}

@@ -1,4 +1,4 @@
-"""The run level: exact, valid or fail; unreadable traces (CONFORMANCE.md R1813-R1817)."""
+"""The run level: a positive vector passes only exact; unreadable traces (CONFORMANCE.md R1813-R1817, R1864)."""
 
 from __future__ import annotations
 
@@ -41,31 +41,49 @@ def test_other_keyframes_fail_R1106_R1863(one):
     """Keyframes at another interval than the request's break R1106: not valid (R1863)."""
     r = _first(run_suite(HOSTILE + ["trace_other_keyframes"], one, timeout=30))
     assert r.status == "fail"
-    assert r.reason.startswith("differs from the reference trace at step 7, channel keyframe")
+    assert r.reason.startswith("differs from the reference trace at event 1: step 7, channel keyframe: <event>: "
+                               "expected <absent>, got keyframe")
     assert "R1106: no keyframe at step 10 (interval 10)" in r.reason
 
 
-def test_a_private_keyframe_field_is_valid_not_exact_R1815_R1864(one):
-    """What separates exact from valid (R1864): different events that break no rule."""
+def test_a_private_keyframe_field_is_a_free_difference_R1837_R1864(one):
+    """R1837's table: a keyframe agent field beyond R1106's (protocol-private state) is free: exact."""
     r = _first(run_suite(HOSTILE + ["trace_extra_field"], one, timeout=30))
-    assert r.status == "pass", r.reason
-    assert r.reason == "valid (differs from the reference trace at step 0, channel keyframe: agents[0].battery: " \
-        "expected '<absent>', got 100)"
+    assert (r.status, r.reason) == ("pass", "exact")
+
+
+def test_uncompressed_chunks_of_another_size_pass_exact_R1838_R1864(one):
+    """R1838: the trace is judged on what it decodes to: the reference's records in uncompressed 4 KiB
+    chunks (as an implementation without a zstd encoder writes them, through mcap's public API) are exact."""
+    r = _first(run_suite(HOSTILE + ["trace_uncompressed"], one, timeout=30))
+    assert (r.status, r.reason) == ("pass", "exact")
+
+
+def test_events_that_break_no_checked_rule_still_fail_R1864(tmp_path):
+    """R1864, issue 23's mutant: ccp-batch batches numbered from 1 (R1428 says 0) break none of R1863's
+    rules (``valid``), yet fail with the first divergence; negative control: serve passes the same vector."""
+    root = tmp_path / "c"
+    write_corpus(root, build_corpus(levels=("run",), ids=["run/005-ccp-batch"]))
+    corpus = load_corpus(root)
+    r = _first(run_suite(WRONG + ["batch_index_from_1"], corpus, timeout=30))
+    assert r.status == "fail"
+    assert "channel decision, agent 0: batch.index: expected 0, got 1" in r.reason
+    assert "it breaks no rule the run level checks on its own (R1863)" in r.reason
+    assert _first(run_suite(SERVE, corpus, timeout=30)).reason == "exact"
 
 
 def test_skipped_waiting_in_the_trace_fails_with_divergence_and_violation_R1815(one):
     r = _first(run_suite(HOSTILE + ["trace_bad_transition"], one, timeout=30))
     assert r.status == "fail"
-    assert "differs from the reference trace at step 20, channel fsa, agent 0: to: expected 'WAITING', got 'MOVING'" \
-        in r.reason
+    assert "step 20, channel fsa, agent 0: to: expected 'WAITING', got 'MOVING'" in r.reason
     assert "motion HELPING --reach--> MOVING is not a row of the spec's table" in r.reason
 
 
 def test_carry_off_by_one_fails_at_the_first_decision_R1815(one):
     r = _first(run_suite(WRONG + ["carry_off_by_one"], one, timeout=30))
     assert r.status == "fail"
-    assert r.reason.startswith("differs from the reference trace at step 17, channel decision, agent 0: finish: "
-                               "expected 23, got 24")
+    assert r.reason.startswith("differs from the reference trace at event ")
+    assert "step 17, channel decision, agent 0: finish: expected 23, got 24" in r.reason
 
 
 @pytest.mark.parametrize("mode,reason", [

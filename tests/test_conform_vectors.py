@@ -36,7 +36,7 @@ def test_corpus_is_small_and_canonical_R1841():
         else:
             assert name.endswith(".mcap") and data.startswith(b"\x89MCAP0\r\n"), name
     manifest = json.loads(files["MANIFEST.json"])
-    assert manifest["format"] == CORPUS_FORMAT and manifest["protocol"] == "ostlab-conform/1"
+    assert manifest["format"] == CORPUS_FORMAT and manifest["protocol"] == "ostlab-conform/2"
     for entry in manifest["vectors"]:
         body = json.loads(files[entry["file"]])
         assert body["format"] == VECTOR_FORMAT and body["id"] + ".json" == entry["file"]
@@ -96,7 +96,7 @@ def test_missing_vector_and_bad_manifest_are_refused_R1840_R1843(tmp_path):
         load_corpus(root)
     manifest = json.loads((root / "MANIFEST.json").read_text())
     (root / "MANIFEST.json").write_text(json.dumps({**manifest, "format": "ostlab-vectors/9"}))
-    with pytest.raises(InputError, match="this ostlab reads ostlab-vectors/1"):
+    with pytest.raises(InputError, match="this ostlab reads ostlab-vectors/2"):
         load_corpus(root)
     with pytest.raises(InputError, match="cannot read the corpus manifest"):
         load_corpus(tmp_path / "nowhere")
@@ -163,7 +163,7 @@ def test_a_forged_manifest_deletes_nothing_R1844_R2227(tmp_path, cli):
     v.mkdir()
     (v / "x.json").symlink_to("../outside/p.txt")
     (v / "MANIFEST.json").write_text(json.dumps({
-        "format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "invalid": [],
+        "format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "spec_version": "2.0.0", "invalid": [],
         "vectors": [{"file": "x.json", "sha256": hashlib.sha256(precious.read_bytes()).hexdigest()}]}))
     r = cli("vectors", "build", "--out", str(v))
     assert r.returncode == 2 and "MANIFEST.json" in r.stderr and "--force" in r.stderr, r.stderr

@@ -90,7 +90,7 @@ def test_R025_messages_use_json_names():
 
 
 def test_R026_serve_answers_after_hostile_lines():
-    init = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]})
+    init = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule"]})
     lines = [b'{"id": 1, "type": "schedule", "problem": ' + b"9" * 5000 + b"}", b"[" * 100_000,
              b'{"id": 1, "id": 2}', b"\xff\xfe", b'{"id": 3, "type": "schedule"}', init.encode()]
     r = CliRunner().invoke(cli, ["serve"], input=b"\n".join(lines) + b"\n", prog_name="ostlab")

@@ -48,7 +48,7 @@ def test_R005_whole_floats_are_refused_on_the_wire_text():
     from ostlab.harness.serve import Server
 
     server = Server()
-    server.handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule", "run"]})
+    server.handle({"id": 0, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule", "run"]})
     for v in _spec_negative_vectors("schedule") + _spec_negative_vectors("run"):
         text = json.dumps(v["request"])
         assert ".0" in text  # the vector's wire text has the fraction
@@ -60,7 +60,7 @@ def test_R005_negative_control_the_same_requests_with_integer_tokens_are_accepte
     from ostlab.harness.serve import Server
 
     server = Server()
-    server.handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule", "run"]})
+    server.handle({"id": 0, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule", "run"]})
     v = _spec_negative_vectors("schedule")[0]
     text = json.dumps(v["request"]).replace(".0", "")
     assert server.handle({"id": 1, **json.loads(text)})["type"] == "schedule_ok"

@@ -1,6 +1,6 @@
 #!/usr/bin/env node
 // An independent implementation of the Object-Sorting Task's protocols behind the
-// ostlab-conform/1 wire protocol (spec/CONFORMANCE.md), at the three levels: `schedule` (the
+// ostlab-conform/2 wire protocol (spec/CONFORMANCE.md), at the three levels: `schedule` (the
 // coordination algorithm, SPEC.md R701-R712), `run` (a whole scenario to an ostlab-trace/1 file,
 // SPEC.md chapters 4-11 and TRACE.md) and `agent` (one robot in lockstep with the harness's world,
 // CONFORMANCE.md R1820-R1827).  Written from the documents; it shares no code with ostlab.
@@ -16,7 +16,8 @@ const { BadInput, Unsupported } = require('./lib/world');
 const { mutant } = require('./lib/mutant');
 const levels = require('./lib/levels');
 
-const PROTOCOL = 'ostlab-conform/1';
+const PROTOCOL = 'ostlab-conform/2';
+const SPEC_VERSION = '2.0.0'; // SPEC.md R2409: the version this implementation targets
 const LIMITS = { objects: 100000, agents: 10000, coordinate: 1e9, cost: 1e12 }; // R711
 
 // ---- validation (R711; negative vectors R1812) ---------------------------------------------
@@ -105,7 +106,7 @@ async function answer(req) {
     switch (req.type) {
       case 'init':
         if (req.protocol !== PROTOCOL) return error('unsupported', `this implementation speaks ${PROTOCOL}`);
-        return { in_reply_to: id, type: 'init_ok', protocol: PROTOCOL,
+        return { in_reply_to: id, type: 'init_ok', protocol: PROTOCOL, spec_version: SPEC_VERSION,
                  implementation: { name: 'js-coordination', version: '2.0.0' },
                  levels: ['schedule', 'run', 'agent'], features: levels.FEATURES };
       case 'schedule':

@@ -87,7 +87,7 @@ def conform_cmd(levels, vectors_dir, timeout, junit_path, json_path, failures_on
 
 @click.command("serve")
 def serve_cmd():
-    """Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."""
+    """Speak the ostlab-conform/2 wire protocol on stdin/stdout (ostlab as an implementation under test)."""
     from ..harness.serve import serve
 
     sys.exit(serve())

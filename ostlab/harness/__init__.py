@@ -1,6 +1,6 @@
 """ostlab.harness: check another implementation against the spec (spec/CONFORMANCE.md, R1801-R1899).
 
-The implementation under test is a command speaking the ``ostlab-conform/1`` wire protocol on
+The implementation under test is a command speaking the ``ostlab-conform/2`` wire protocol on
 its stdin and stdout.  :func:`run_suite` runs the versioned vector corpus against it at three
 levels (schedule, run, agent) and judges every vector; ``ostlab serve`` is ostlab itself behind
 the same protocol.

@@ -727,31 +727,30 @@ def run_agent_vector(session, vector: Any) -> tuple[str, str]:
         problem = "; ".join(violations[:3]) if violations else None
     if problem:
         return "fail", problem
-    return judge_mixed_run(sink.events, scenario, engine.options)
+    return judge_mixed_run(sink.events, scenario, engine.options, data["expect"].get("digest"))
 
 
-def _first_event_difference(a: list, b: list) -> str:
-    for i in range(max(len(a), len(b))):
-        x = a[i] if i < len(a) else None
-        y = b[i] if i < len(b) else None
-        if x != y:
-            where = x or y
-            return (f"event {i} (step {where[1]}, {where[0]}): expected {quote(x[2] if x else '<absent>', 80)}, "
-                    f"got {quote(y[2] if y else '<absent>', 80)}")
-    return "no difference"
-
-
-def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, str]:
-    """R1881, R1855: a mixed run that passed R1827 is ``exact`` when its events are the all-reference run's;
-    otherwise it must keep the stream rules on what agents report (R1865, R1867, R1878, R1886; for HCP also
-    R1884, R1885, R1895 and R1896), and passes as ``valid`` naming the first difference."""
+def judge_mixed_run(events: list, scenario, options: RunOptions, digest: str | None = None) -> tuple[str, str]:
+    """R1881, R1855: a mixed run that passed R1827 passes only ``exact``: its events are the all-reference
+    run's (``digest``, the vector's ``expect.digest``, when given).  Otherwise it fails with the first
+    divergence and the stream rules it breaks (R1865, R1867, R1878, R1886; for HCP also R1884, R1885,
+    R1895 and R1896), which explain the failure but never excuse it (R1864)."""
     from ..refimpl.engine import run_scenario
+    from .checks import judge_events
     from .stream import (check_abandon_order, check_lifts, check_messages, check_priority, check_records,
                          check_step_order, check_task_done, check_window_close)
 
-    reference = ListSink()
-    run_scenario(scenario, options, reference)
-    if events == reference.events:
+    def reference() -> list:
+        sink = ListSink()
+        run_scenario(scenario, options, sink)
+        return sink.events
+
+    if digest is None:
+        from .checks import compute_events_digest
+
+        digest = compute_events_digest(reference())
+    first = judge_events(events, digest, options.protocol, reference)
+    if first is None:
         return "pass", "exact"
     steps = next((r.get("steps") for t, _, r in reversed(events) if t == "summary"), None)
     violations = (check_messages(events, latency=scenario.latency, n_agents=scenario.agents, steps=steps)
@@ -760,7 +759,6 @@ def judge_mixed_run(events: list, scenario, options: RunOptions) -> tuple[str, s
                   + check_abandon_order(events, options.protocol)  # R1855
                   + check_window_close(events, scenario, options.protocol)  # R1895
                   + check_task_done(events, scenario, options.protocol))  # R1896
-    first = _first_event_difference(reference.events, events)
-    if violations:
-        return "fail", f"differs from the all-reference run at {first}; " + "; ".join(violations[:3])
-    return "pass", f"valid (differs from the all-reference run at {first})"
+    broken = "; ".join(violations[:3]) if violations else \
+        "it breaks no stream rule the agent level checks (R1881), but every event is determined (R1864)"
+    return "fail", f"differs from the all-reference run at {first}; {broken}"

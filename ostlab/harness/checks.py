@@ -15,7 +15,8 @@ from ..spec.errors import InputError
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_properties", "compare_schedules", "check_rejection", "explain_content",
-           "LIVENESS"]
+           "LIVENESS", "KEYFRAME_AGENT_FIELDS", "KEYFRAME_OBJECT_FIELDS", "strip_free_differences",
+           "compute_first_divergence", "judge_events"]
 
 
 def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
@@ -24,6 +25,108 @@ def compute_events_digest(events: Iterable[tuple[str, int, dict]]) -> str:
     for topic, step, record in events:
         h.update((dump_json([topic, step, record]) + "\n").encode("utf-8"))
     return h.hexdigest()
+
+
+#: R1837, R1106: the fields of a keyframe's agent entries, per protocol (HCP has ``queue`` instead of
+#: ``task_index``); any other field of an agent entry is a free difference (protocol-private state).
+KEYFRAME_AGENT_FIELDS = {
+    "hcp": ("id", "position", "state", "modules", "target", "queue", "waypoint"),
+    None: ("id", "position", "state", "modules", "target", "task_index", "waypoint"),
+}
+#: R1837, R1106: the fields of a keyframe's object entries; any other is free.
+KEYFRAME_OBJECT_FIELDS = ("id", "position", "status")
+
+
+def strip_free_differences(events: Iterable[tuple[str, int, dict]], protocol: str) -> list[tuple[str, int, dict]]:
+    """R1837: the events without what the free-differences table leaves free: keyframe agent and object
+    fields beyond R1106's (every other field of every event is compared).
+
+    >>> ev = [("keyframe", 0, {"step": 0, "agents": [{"id": 0, "battery": 9}], "objects": [{"id": 1, "tag": "x"}]})]
+    >>> strip_free_differences(ev, "ccp")
+    [('keyframe', 0, {'step': 0, 'agents': [{'id': 0}], 'objects': [{'id': 1}]})]
+    """
+    agent_fields = set(KEYFRAME_AGENT_FIELDS.get(protocol, KEYFRAME_AGENT_FIELDS[None]))
+    object_fields = set(KEYFRAME_OBJECT_FIELDS)
+
+    def keep(entries, fields):
+        if not isinstance(entries, list):
+            return entries
+        return [{k: v for k, v in e.items() if k in fields} if isinstance(e, dict) and set(e) - fields else e
+                for e in entries]
+
+    out = []
+    for topic, step, record in events:
+        if topic == "keyframe" and isinstance(record, dict):
+            record = dict(record, agents=keep(record.get("agents"), agent_fields),
+                          objects=keep(record.get("objects"), object_fields)) \
+                if "agents" in record and "objects" in record else record
+        out.append((topic, step, record))
+    return out
+
+
+def compute_first_divergence(expected: list[tuple[str, int, Any]], got: list[tuple[str, int, Any]]) -> str | None:
+    """R1864, TRACE.md R1217: where two event sequences first differ, in ``ostlab diff``'s terms (events
+    compared step by step, the k-th event of a step against the k-th; within a record the first differing
+    field, keys sorted, lists by index), or None when they are equal.
+
+    >>> a = [("fsa", 3, {"agent": 1, "to": "WAITING"})]
+    >>> compute_first_divergence(a, [("fsa", 3, {"agent": 1, "to": "MOVING"})])
+    "event 0: step 3, channel fsa, agent 1: to: expected 'WAITING', got 'MOVING'"
+    >>> compute_first_divergence(a, a + [("summary", 4, {})])
+    'event 1: step 4, channel summary: <event>: expected <absent>, got summary'
+    """
+    from ..traces.diff import compute_first_difference
+
+    def by_step(events):
+        groups: list[tuple[int, list]] = []
+        for e in events:
+            if not groups or groups[-1][0] != e[1]:
+                groups.append((e[1], []))
+            groups[-1][1].append(e)
+        return groups
+
+    ga, gb = by_step(expected), by_step(got)
+    i = j = index = 0
+    while i < len(ga) or j < len(gb):
+        if j >= len(gb) or (i < len(ga) and ga[i][0] < gb[j][0]):
+            ea, eb, i = ga[i][1], [], i + 1
+        elif i >= len(ga) or gb[j][0] < ga[i][0]:
+            ea, eb, j = [], gb[j][1], j + 1
+        else:
+            ea, eb, i, j = ga[i][1], gb[j][1], i + 1, j + 1
+        for k in range(max(len(ea), len(eb))):
+            x = ea[k] if k < len(ea) else None
+            y = eb[k] if k < len(eb) else None
+            if x is None or y is None:
+                ev = x or y
+                field, a, b = "<event>", "<absent>" if x is None else x[0], "<absent>" if y is None else y[0]
+            elif x[0] != y[0]:
+                ev, field, a, b = x, "<channel>", x[0], y[0]
+            else:
+                d = compute_first_difference(x[2], y[2])
+                if d is None:
+                    continue
+                ev, (field, a, b) = x, d
+            rec = ev[2] if isinstance(ev[2], dict) else {}
+            agent = next((rec[key] for key in ("agent", "from") if isinstance(rec.get(key), int)), None)
+            who = f", agent {agent}" if agent is not None else ""
+            show = (lambda v: v if v == "<absent>" or (field in ("<event>", "<channel>")) else quote(v, 80))
+            return (f"event {index + k}: step {ev[1]}, channel {ev[0]}{who}: {field}: expected {show(a)}, "
+                    f"got {show(b)}")
+        index += max(len(ea), len(eb))
+    return None
+
+
+def judge_events(events: list[tuple[str, int, dict]], expected_digest: str, protocol: str,
+                 reference: Any) -> str | None:
+    """R1864, R1881: None when the events, free differences aside (R1837), are the reference's (their digest
+    is ``expected_digest``); else the first divergence from the reference's events (``reference`` is the
+    list, or a function returning it, called only when they differ)."""
+    if compute_events_digest(strip_free_differences(events, protocol)) == expected_digest:
+        return None
+    ref = reference() if callable(reference) else reference
+    first = compute_first_divergence(strip_free_differences(ref, protocol), strip_free_differences(events, protocol))
+    return first or "the events differ from the reference's in their digest only"
 
 
 #: R1864: the liveness properties, which a run whose expected verdict is not ``finished`` cannot have.

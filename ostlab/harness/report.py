@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 
 from .runner import SuiteReport
 
-__all__ = ["format_table", "format_summary_line", "to_junit_xml"]
+__all__ = ["format_table", "format_summary_line", "format_versions_line", "to_junit_xml"]
 
 
 def format_summary_line(report: SuiteReport) -> str:
@@ -25,11 +25,30 @@ def format_summary_line(report: SuiteReport) -> str:
     return line
 
 
+def format_versions_line(report: SuiteReport) -> str:
+    """SPEC.md R2408-R2409: the spec version the harness checks against, the corpus's and the implementation's.
+
+    >>> from .runner import SuiteReport
+    >>> format_versions_line(SuiteReport(["impl"], implementation={"name": "x", "version": "1", "spec_version": "1.2.0"},
+    ...                                  corpus_spec_version="2.0.0")).split("; ")[1:]
+    ['corpus built for 2.0.0', 'implementation targets 1.2.0 (another major version: its results may differ from what SPEC_VERSION 2.0.0 requires)']
+    """
+    from ..spec import SPEC_VERSION
+    from .wire import PROTOCOL
+
+    target = (report.implementation or {}).get("spec_version")
+    line = (f"  checked against SPEC_VERSION {SPEC_VERSION} ({PROTOCOL}); corpus built for "
+            f"{report.corpus_spec_version or '-'}; implementation targets {target or '- (not stated)'}")
+    if target and target.split(".")[0] != SPEC_VERSION.split(".")[0]:
+        line += f" (another major version: its results may differ from what SPEC_VERSION {SPEC_VERSION} requires)"
+    return line
+
+
 def format_table(report: SuiteReport, *, all_rows: bool = True) -> str:
     """R1832: one row per vector: level, id, result and the reason when it did not pass."""
     impl = report.implementation or {}
     who = f"{impl.get('name', '?')} {impl.get('version', '')}".strip() if impl else "(no init)"
-    lines = [f"ostlab conform: {' '.join(report.command)}  [{who}]"]
+    lines = [f"ostlab conform: {' '.join(report.command)}  [{who}]", format_versions_line(report)]
     width = max([len(r.id) for r in report.results] + [6])
     lines.append(f"  {'level':<9} {'vector':<{width}}  {'result':<12} reason")
     for r in report.results:

@@ -1,9 +1,11 @@
-"""The run level: a scenario in, an ``ostlab-trace/1`` trace out (CONFORMANCE.md R1813-R1817).
+"""The run level: a scenario in, a trace out (CONFORMANCE.md R1813-R1817, R1864).
 
-The verdict follows TLA+ trace validation: ``exact`` when the trace is equivalent to the
-reference trace (``ostlab diff``), else ``valid`` when every recorded transition is one the spec's
-tables allow from the recorded state on the recorded event and the run meets the schedule and
-every property, else ``fail`` with the first divergence and the violations.
+A positive vector passes only ``exact``: the trace's events, free differences aside (R1837), are the
+reference trace's, and its file keeps the writer's rules (R1868).  Any other trace fails with the first
+divergence (as ``ostlab diff`` reports it) and the rules of R1863 it breaks, checked in the manner of
+TLA+ trace validation: every recorded transition one the spec's tables allow from the recorded state,
+the schedule, every property and the stream rules.  Those checks alone say whether a trace is *valid*
+(``ostlab check-trace``'s property ``valid``), which is reported, never a pass.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any, Iterable
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_FSA
 from ..spec.machines import get_protocol
-from .checks import check_properties, check_rejection, compute_events_digest, explain_content
+from .checks import check_properties, check_rejection, compute_events_digest, explain_content, judge_events
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
@@ -62,7 +64,7 @@ def get_run_options(options: dict):
 
 def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
                 scenario, options: dict | None = None, path: str | None = None) -> list[str]:
-    """R1815, R1864: the violations that make a non-exact trace fail (empty: the trace is valid)."""
+    """R1815, R1863: the rules a trace breaks, checked on its own (empty: the trace is *valid*; R1864)."""
     from ..refimpl.engine import Engine
     from .agent_level import check_agent_run
     from .stream import check_record_shapes, check_stream, check_trace_file
@@ -70,8 +72,8 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     options = options or {"protocol": protocol, "keyframe_interval": 100}
     run_options = get_run_options(options)
     reference = Engine(scenario, run_options)  # never run: its budget and step-0 configuration (R903, R1106)
-    out = check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval) \
-        if path is not None else []
+    out = check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval,
+                           protocol_options=options.get("protocol_options") or {}) if path is not None else []
     shapes = check_record_shapes(events)
     if shapes:  # the other checks read the records' fields (R1204 first)
         return out + shapes
@@ -127,8 +129,7 @@ def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
 
 
 def run_run_vector(session, vector: Any) -> tuple[str, str]:
-    """R1813-R1817, R1864: run one run vector and judge it exact, valid or fail."""
-    from ..traces import diff_traces
+    """R1813-R1817, R1864: run one run vector; it passes only when its trace is exact."""
     from .stream import check_trace_file
 
     data = vector.data
@@ -152,27 +153,25 @@ def run_run_vector(session, vector: Any) -> tuple[str, str]:
 
         scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
         options = data["request"]["options"]
-        expected = str(session.corpus_root / data["expect"]["trace"]) if session.corpus_root else None
-        digest = compute_events_digest(events)
-        if digest == data["expect"]["digest"]:
+        expected = data["expect"]
+
+        def reference() -> list:
+            if session.corpus_root is None:
+                return []
+            return _read(str(session.corpus_root / expected["trace"]))[0]
+
+        first = judge_events(events, expected["digest"], options["protocol"], reference)
+        if first is None:
             file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
-                                             interval=options["keyframe_interval"])
+                                             interval=options["keyframe_interval"],
+                                             protocol_options=options.get("protocol_options") or {})
             if not file_problems:
                 return "pass", "exact"
             return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
                                            proc.last_request, "a trace file written by TRACE.md's rules", reply)
-        first = ""
-        if expected is not None:
-            report = diff_traces(expected, path)
-            if report.first is not None:
-                d = report.first
-                first = (f"differs from the reference trace at step {d.step}, channel {d.channel}"
-                         + (f", agent {d.agent}" if d.agent is not None else "")
-                         + f": {d.field}: expected {quote(d.a, 80)}, got {quote(d.b, 80)}")
-        violations = check_trace(events, summary, data["expect"], options["protocol"], scenario, options, path)
-        if violations:
-            what = "; ".join(([first] if first else []) + violations[:3])
-            return "fail", explain_content(what, proc.last_request, f"a trace equivalent to {data['expect']['trace']} "
-                                           f"(digest {data['expect']['digest'][:12]}...) or one that breaks no rule "
-                                           "(R1864)", reply)
-        return "pass", f"valid ({first or 'events differ from the reference trace'})"
+        violations = check_trace(events, summary, expected, options["protocol"], scenario, options, path)
+        broken = "; ".join(violations[:3]) if violations else \
+            "it breaks no rule the run level checks on its own (R1863), but every event is determined (R1864)"
+        return "fail", explain_content(f"differs from the reference trace at {first}; {broken}", proc.last_request,
+                                       f"a trace whose events are those of {expected['trace']} (digest "
+                                       f"{expected['digest'][:12]}..., R1864)", reply)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable
 
+from ..spec import SPEC_VERSION
 from ..spec.errors import InputError
 from .checks import check_rejection, compare_schedules, explain_content
 from .process import ImplProcess
@@ -53,6 +54,7 @@ class SuiteReport:
     problems: list[str] = field(default_factory=list)  # not tied to one vector (leftover processes)
     unlisted: list[str] = field(default_factory=list)
     not_selected: int = 0  # vectors of levels the user did not ask for
+    corpus_spec_version: str | None = None  # R1840, R2408: the version the corpus was built for
 
     def count(self, status: str) -> int:
         return sum(1 for r in self.results if r.status == status) + (len(self.unlisted) if status == "not_consumed" else 0)
@@ -64,7 +66,8 @@ class SuiteReport:
 
     def to_json(self) -> dict:
         return {
-            "protocol": PROTOCOL, "command": self.command, "implementation": self.implementation,
+            "protocol": PROTOCOL, "spec_version": SPEC_VERSION, "corpus_spec_version": self.corpus_spec_version,
+            "command": self.command, "implementation": self.implementation,
             "counts": {s: self.count(s) for s in STATUSES}, "not_selected": self.not_selected, "ok": self.ok,
             "problems": self.problems,
             "unlisted": self.unlisted, "results": [r.to_json() for r in self.results],
@@ -102,7 +105,8 @@ class Session:
         try:
             self.proc = None
             self.proc = ImplProcess(self.argv, timeout=self.timeout, cwd=self.cwd)
-            reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "levels": list(LEVELS)},
+            reply = self.proc.request({"type": "init", "protocol": PROTOCOL, "spec_version": SPEC_VERSION,
+                                       "levels": list(LEVELS)},
                                       timeout=max(self.timeout, INIT_TIMEOUT))
         except WireError as err:
             self.broken = f"init failed: {err.explain()}"
@@ -119,6 +123,8 @@ class Session:
             self.proc.kill()
             raise WireError("init", self.broken)
         self.info = {k: reply[k] for k in ("implementation", "levels", "features")}
+        if "spec_version" in reply:  # R2409: the version the implementation targets, reported with its name
+            self.info["implementation"] = {**reply["implementation"], "spec_version": reply["spec_version"]}
         return self.proc
 
     def fault(self) -> None:
@@ -185,7 +191,8 @@ def run_suite(argv: list[str], corpus: Corpus, *, levels: Iterable[str] = LEVELS
               progress: Callable[[VectorResult], None] | None = None, cwd: str | None = None) -> SuiteReport:
     """R1830-R1833: run every vector of the selected levels; every vector gets exactly one result."""
     levels = tuple(levels)
-    report = SuiteReport(command=list(argv), unlisted=list(corpus.unlisted))
+    report = SuiteReport(command=list(argv), unlisted=list(corpus.unlisted),
+                         corpus_spec_version=corpus.manifest.get("spec_version"))
     session = Session(list(argv), timeout, cwd, corpus.root)
     ordered = sorted(corpus.vectors, key=lambda v: LEVELS.index(v.level))
     try:

@@ -1,8 +1,8 @@
-"""``ostlab serve``: ostlab itself speaking ``ostlab-conform/1`` on stdin/stdout (CONFORMANCE.md R1850).
+"""``ostlab serve``: ostlab itself speaking ``ostlab-conform/2`` on stdin/stdout (CONFORMANCE.md R1850).
 
 The harness checks the reference through exactly the path any other implementation takes.
 
->>> Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]})["type"]
+>>> Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule"]})["type"]
 'init_ok'
 """
 
@@ -12,6 +12,7 @@ import json
 import sys
 from typing import IO, Any
 
+from ..spec import SPEC_VERSION
 from ..spec.coordination import compute_schedule, parse_problem, schedule_to_json
 from ..spec.errors import InputError
 from ..spec.jsontext import parse_json_text
@@ -84,7 +85,8 @@ class Server:
     def do_init(self, req: dict) -> dict:
         if req.get("protocol") != PROTOCOL:
             raise _Refusal("unsupported", f"this implementation speaks {PROTOCOL}")
-        return {"protocol": PROTOCOL, "implementation": {"name": "ostlab", "version": _version()},
+        return {"protocol": PROTOCOL, "spec_version": SPEC_VERSION,  # R2409: the version it targets
+                "implementation": {"name": "ostlab", "version": _version()},
                 "levels": list(_run_levels()),
                 "features": [f"protocol:{p}" for p in RUN_PROTOCOLS] + [f"agent:{p}" for p in AGENT_PROTOCOLS]}
 

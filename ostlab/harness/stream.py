@@ -51,7 +51,7 @@ Event = tuple[str, int, dict]
 _MODULES = ("search", "motion", "comm")
 #: The rules a non-exact trace is checked against besides R1815's (R1864): what ``valid`` means.
 RULES_CHECKED = ("R404", "R501", "R503", "R1101", "R504", "R605", "R1102", "R1104", "R1105", "R1106", "R1107", "R1108", "R1202", "R1204",
-                 "R1205", "R1206", "R1207", "R1321", "R1326", "R1331", "R803", "R606", "R617", "R1341")
+                 "R1205", "R1207", "R1321", "R1326", "R1331", "R803", "R606", "R617", "R1341")
 
 
 def _cut(out: list[str], limit: int = 20) -> bool:
@@ -1059,12 +1059,14 @@ def check_task_done(events: list[Event], scenario, protocol: str) -> list[str]:
 
 # -- TRACE.md: the writer's rules --------------------------------------------------------------------
 
-def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> list[str]:
+def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
+                     protocol_options: dict | None = None) -> list[str]:
     """R1868: the writer's rules of TRACE.md that reading alone does not enforce: the header's
-    library string (R1202); every channel of R1204 and R1208 registered, ids 1, 2, ... in that order,
-    before the first message (R1204); the run metadata naming the request's protocol and keyframe
-    interval and the scenario attachment equal to the scenario sent (R1205); chunks zstd-compressed
-    and closed once past 256 KiB (R1206); the summary metadata present (R1207)."""
+    library string (R1202); the event channels of R1204 registered first, ids 1, 2, ... in that order,
+    before the first message (R1204); the run metadata naming the request's protocol, keyframe
+    interval and protocol options (exactly as given, R1205) and the scenario attachment equal to the
+    scenario sent (R1205); the summary metadata present (R1207).  Chunks are judged by what they
+    decode to (R1838): compression ``zstd`` or none, any size the reader's limits allow (R1211)."""
     import json
 
     import zstandard
@@ -1072,7 +1074,7 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
     from mcap.stream_reader import StreamReader, breakup_chunk
 
     from ..spec.events import TOPICS
-    from ..traces.format import CHUNK_SIZE, TRACE_FORMAT
+    from ..traces.format import TRACE_FORMAT
 
     out: list[str] = []
     channels: list[tuple[int, str]] = []
@@ -1086,14 +1088,9 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
             if isinstance(record, Header):
                 if record.library != TRACE_FORMAT:
                     out.append(f"R1202: header library is {record.library!r}, expected {TRACE_FORMAT!r}")
-            elif isinstance(record, Chunk):
-                if record.compression != "zstd":
-                    out.append(f"R1206: a chunk is compressed with {record.compression or 'nothing'!r}, not zstd")
-                    data = record.data
-                else:
-                    data = zstandard.ZstdDecompressor().decompress(record.data,
-                                                                   max_output_size=record.uncompressed_size)
-                sizes = []
+            elif isinstance(record, Chunk):  # R1838: the reader accepted it (R1210-R1211): "" or zstd
+                data = record.data if record.compression == "" else zstandard.ZstdDecompressor().decompress(
+                    record.data, max_output_size=record.uncompressed_size)
                 for inner in breakup_chunk(Chunk(compression="", data=data, message_start_time=0,
                                                  message_end_time=0, uncompressed_crc=0,
                                                  uncompressed_size=len(data))):
@@ -1107,10 +1104,6 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
                         if not seen_message and [i for i, _ in channels] != list(range(1, len(channels) + 1)):
                             out.append(f"R1204: channel ids are {[i for i, _ in channels]}, expected 1, 2, ...")
                         seen_message = True
-                        sizes.append(len(inner.data) + 22 + 9)
-                if sizes and len(data) - sizes[-1] > CHUNK_SIZE:
-                    out.append(f"R1206: a chunk holds {len(data)} uncompressed bytes; it must be closed once past "
-                               f"{CHUNK_SIZE}")
             elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
             elif isinstance(record, Attachment) and record.name == "scenario.json":
@@ -1131,6 +1124,10 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int) -> li
         if run.get("keyframe_interval") != str(interval):
             out.append(f"R1205: metadata keyframe_interval is {run.get('keyframe_interval')!r}, the request's is "
                        f"{interval}")
+        given = config.get("options", {}).get("options") if isinstance(config.get("options"), dict) else None
+        if given != dict(protocol_options or {}):  # R1205: exactly the options the request gave, defaults too
+            out.append(f"R1205: run_config options.options is {json.dumps(given, sort_keys=True)}, the request "
+                       f"gave {json.dumps(dict(protocol_options or {}), sort_keys=True)}")
     if attachment is None:
         out.append("R1205: no scenario.json attachment")
     else:

@@ -5,7 +5,7 @@
 
 >>> files = build_corpus(levels=("schedule",))
 >>> sorted(files)[0], json.loads(files["MANIFEST.json"])["format"]
-('MANIFEST.json', 'ostlab-vectors/1')
+('MANIFEST.json', 'ostlab-vectors/2')
 """
 
 from __future__ import annotations
@@ -48,11 +48,11 @@ __all__ = [
     "dump_vector_json",
 ]
 
-#: R1840: the corpus format tag (MANIFEST.json) and the vector file format tag.
-CORPUS_FORMAT = "ostlab-vectors/1"
+#: R1840, SPEC.md R2406: the corpus format tag (MANIFEST.json) and the vector file format tag.
+CORPUS_FORMAT = "ostlab-vectors/2"
 #: R1844: a corpus file larger than this is never read as a candidate list (the largest is ~0.3 MB).
 MAX_CORPUS_FILE_BYTES = 16 << 20
-VECTOR_FORMAT = "ostlab-vector/1"
+VECTOR_FORMAT = "ostlab-vector/2"
 
 
 def dump_vector_json(data: Any) -> bytes:
@@ -227,12 +227,14 @@ def _agent_vectors() -> list[dict]:
         sink = ListSink()
         result = run_scenario(s, RunOptions(), sink)
         sched = sink.of("schedule")[0]
+        from .checks import compute_events_digest
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
             "rules": ["R1820", "R1827"], "requires": ["protocol:ccp"], "protocol": "ccp",
             "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": {"verdict": result.verdict, "makespan": result.summary["makespan"],
-                       "schedule": sched["schedule"], "schedule_makespan": sched["makespan"]},
+                       "schedule": sched["schedule"], "schedule_makespan": sched["makespan"],
+                       "digest": compute_events_digest(sink.events)},  # R1881: the all-reference run's events
         })
     s = generate_scenario(agents=2, objects=1, seed=0, nmax=1, area=Area(6, 4))
     out.append({"id": "negative/agent-001-unknown-protocol", "level": "agent", "kind": "negative",
@@ -511,6 +513,10 @@ def load_corpus(root: str | Path) -> Corpus:
     if manifest.get("protocol") != PROTOCOL:
         raise InputError(f"corpus is for protocol {manifest.get('protocol')!r}; this harness speaks {PROTOCOL}",
                          source=src, field="protocol")
+    built_for = manifest.get("spec_version")
+    if not isinstance(built_for, str) or built_for.split(".")[0] != SPEC_VERSION.split(".")[0]:
+        raise InputError(f"corpus was built for SPEC_VERSION {built_for!r}; this harness checks against "
+                         f"{SPEC_VERSION} (another major version, SPEC.md R2408)", source=src, field="spec_version")
     vectors: list[Vector] = []
     invalid: list[Vector] = []
     listed = {"MANIFEST.json"}

@@ -250,12 +250,14 @@ def make_agent_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: di
     s = _scenario(**sargs)
     sink = ListSink()
     result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
+    from .checks import compute_events_digest
+
     requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
     return {
         "id": vid, "level": "agent", "kind": "positive", "description": desc,
         "rules": rules, "requires": requires, "protocol": protocol,
         "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
-        "expect": _expect(sink.events, result.summary),
+        "expect": {**_expect(sink.events, result.summary), "digest": compute_events_digest(sink.events)},
         **({"protocol_options": dict(popts)} if popts else {}),
     }
 
@@ -444,17 +446,19 @@ def _patch_writer(attr: str, value: Any) -> Callable[[], _Patch]:
     return apply
 
 
-def _uncompressed() -> _Patch:
-    from mcap.writer import CompressionType
+def _run_config_options(options: dict) -> Callable[[], _Patch]:
+    """A writer whose run configuration records ``options`` as the protocol options given (R1205)."""
+    def apply() -> _Patch:
+        from ..traces import writer
 
-    from ..traces import writer
+        old = writer.TraceWriter.__init__
 
-    old = writer.CompressionType
-
-    class NoZstd:
-        ZSTD = CompressionType.NONE
-    writer.CompressionType = NoZstd
-    return _Patch(lambda: setattr(writer, "CompressionType", old))
+        def init(self, path, *, run_config, **kw):
+            config = dict(run_config, options=dict(run_config["options"], options=dict(options)))
+            old(self, path, run_config=config, **kw)
+        writer.TraceWriter.__init__ = init
+        return _Patch(lambda: setattr(writer.TraceWriter, "__init__", old))
+    return apply
 
 
 def _no_summary_metadata() -> _Patch:
@@ -517,7 +521,8 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
      _record_step_differs, None),
     ("fsa-without-from", "R1204", "an fsa record without its from field (it breaks spec/schemas/fsa.json)",
      _fsa_without_from, None),
-    ("uncompressed-chunks", "R1206", "chunks written without compression", None, _uncompressed),
+    ("run-config-options-not-the-requests", "R1205", "the run configuration records a protocol option the request "
+     "did not give", None, _run_config_options({"batch_size": 4})),
     ("channels-in-another-order", "R1204", "the channels registered in reverse order (ids no longer fixed by the "
      "topic)", None, _channels_reversed),
     ("no-summary-metadata", "R1207", "the summary event is there but not the ostlab.summary metadata", None,
@@ -742,7 +747,11 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                   _finish_without_counts, None)]),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
                  ("window-close-releases-first", "R1326", "an HCP requester closing its offer window sends a release "
-                  "before the accept of the closest offer (CONFORMANCE R1895)", _window_close_release_first, None)])]
+                  "before the accept of the closest offer (CONFORMANCE R1895)", _window_close_release_first, None)]),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
+                 ("run-config-drops-a-default-given", "R1205", "the request gives the default deadlock scheme "
+                  "explicitly and the run configuration leaves it out: options.options is exactly what was given, "
+                  "defaults included (CONFORMANCE R1868)", None, _run_config_options({}))])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)

@@ -1,4 +1,4 @@
-"""The wire protocol ``ostlab-conform/1`` (spec/CONFORMANCE.md R1801-R1810): names, schemas, checks.
+"""The wire protocol ``ostlab-conform/2`` (spec/CONFORMANCE.md R1801-R1810): names, schemas, checks.
 
 >>> check_reply({"in_reply_to": 3, "type": "error", "code": "bad_input", "message": "n_i > N"}, 3, "schedule_ok")
 {'in_reply_to': 3, 'type': 'error', 'code': 'bad_input', 'message': 'n_i > N'}
@@ -28,7 +28,7 @@ __all__ = [
 ]
 
 #: R1801: the protocol version this harness speaks.
-PROTOCOL = "ostlab-conform/1"
+PROTOCOL = "ostlab-conform/2"
 #: R1802: the conformance levels, in the order the harness runs them.
 LEVELS = ("schedule", "run", "agent")
 #: R1806: the error codes a rejection carries.

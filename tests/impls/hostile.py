@@ -32,6 +32,39 @@ def valid_scenario(data):
     return True
 
 
+def rewrite_uncompressed(src, dst):
+    """Copy the MCAP file ``src`` record for record into ``dst`` with uncompressed 4 KiB chunks, through
+    the ``mcap`` package's public API (as any outside writer would write it)."""
+    from mcap.reader import make_reader
+    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import CompressionType, Writer
+
+    with open(src, "rb") as fh:
+        records = list(StreamReader(fh).records)
+    with open(dst, "wb") as out:
+        w = Writer(out, chunk_size=4096, compression=CompressionType.NONE)
+        schemas, channels = {}, {}
+        for r in records:
+            if isinstance(r, Header):
+                w.start(profile=r.profile, library=r.library)
+            elif isinstance(r, Metadata) and r.name not in ("ostlab.summary",):
+                w.add_metadata(r.name, dict(r.metadata))
+            elif isinstance(r, Attachment):
+                w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
+            elif isinstance(r, Schema) and r.id not in schemas:
+                schemas[r.id] = w.register_schema(r.name, r.encoding, r.data)
+            elif isinstance(r, Channel) and r.id not in channels:
+                channels[r.id] = w.register_channel(r.topic, r.message_encoding, schemas[r.schema_id],
+                                                    dict(r.metadata))
+            elif isinstance(r, Message):
+                w.add_message(channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence)
+            elif isinstance(r, Metadata):
+                summary = dict(r.metadata)
+        w.add_metadata("ostlab.summary", summary)
+        w.finish()
+
+
 def run_badly(req):
     """Run-level misbehaviour: the trace file is missing, truncated, corrupt, differently keyed or wrong."""
     from ostlab.harness.run_level import write_reference_trace
@@ -83,6 +116,12 @@ def run_badly(req):
                          keyframe_interval=request.options.keyframe_interval) as writer:
             execute_run(request, Extra(writer))
         return ok
+    if MODE == "trace_uncompressed":  # the reference's records in uncompressed chunks of another size (R1838)
+        tmp = path + ".zstd"
+        write_reference_trace(req["scenario"], req["options"], tmp)
+        rewrite_uncompressed(tmp, path)
+        os.unlink(tmp)
+        return ok
     if MODE == "trace_bad_transition":
         request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
 
@@ -123,8 +162,8 @@ def main():
                             "implementation": {"name": "hostile", "version": "0"}, "levels": ["schedule"],
                             "features": []}) + "\n")
             continue
-        if req["type"] == "run" and MODE.startswith("trace_") and req["options"]["protocol"] == "ccp" \
-                and valid_scenario(req["scenario"]):
+        if req["type"] == "run" and MODE.startswith("trace_") and valid_scenario(req["scenario"]) \
+                and (req["options"]["protocol"] == "ccp" or MODE == "trace_from_file"):
             out(json.dumps(run_badly(req)) + "\n")
             continue
         if req["type"] == "schedule":

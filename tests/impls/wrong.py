@@ -6,6 +6,8 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
 ``coordinator_late`` (R1413: the coordinator applies each result one step late),
 ``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait),
+``batch_index_from_1`` (R1428: ccp-batch's decisions number their batches from 1; a trace no check of
+R1863 refuses, which R1864's exact judging fails),
 ``search_done_lies`` (R501: a search_done message claims one find more than the agent made),
 ``hcp_manhattan`` (R1323: an HCP requester ranks offers by Manhattan distance),
 ``hcp_offer_lowest_id`` (R1322: a free HCP agent offers to the held request of the lowest requester id),
@@ -71,6 +73,16 @@ elif MODE == "batch_early":
     from ostlab.spec.variants import compute_batch_trigger
 
     player.compute_batch_trigger = lambda announced, batched, k: compute_batch_trigger(announced + 1, batched, k)
+elif MODE == "batch_index_from_1":
+    from ostlab.refimpl import ccp_variants
+
+    _extra = ccp_variants.BatchLogic.get_decision_extra
+
+    def get_decision_extra(self, a):
+        out = _extra(self, a)
+        return {"batch": dict(out["batch"], index=out["batch"]["index"] + 1)}
+
+    ccp_variants.BatchLogic.get_decision_extra = get_decision_extra
 elif MODE == "search_done_lies":
     def action_broadcast_search_done(self):
         self.roster[self.id] = (self.step_no, self.position)
