@@ -230,7 +230,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                 args = [a.replace("{s}", fx["s.json"]) for a in argv]
                 add(FuzzCase(cls, [a.replace("{}", "doc.json") for a in args], files={"doc.json": doc},
                              must_refuse=True, check=_mentions(cls)))
-    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/2", "vectors": []'
+    manifest = b'{"format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "vectors": []'
     for cls, doc in (("huge-integer", manifest + b', "n": ' + HUGE.encode() + b"}"),
                      ("deep-nesting", manifest + b', "n": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"),
                      ("duplicate-keys", manifest + b', "vectors": []}')):

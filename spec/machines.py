@@ -173,8 +173,9 @@ class Protocol:
 
 # -- reading SPEC.md's tables (R615-R618) --------------------------------------------------------
 
-#: R615: marked tables that are not protocol tables (read by tests and tools, not by the loader): R1114.
-OTHER_TABLES = ("messages",)
+#: R615: marked tables that are not protocol tables (read by tests and tools, not by the loader): R1114's
+#: messages and R2403's formats.
+OTHER_TABLES = ("messages", "formats")
 
 #: R615: the line that introduces a normative table.
 TABLE_MARKER = re.compile(r"^<!--\s*table:\s*(?P<name>[a-z0-9 -]+?)\s*-->\s*$")

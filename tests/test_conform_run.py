@@ -52,11 +52,22 @@ def test_a_private_keyframe_field_is_a_free_difference_R1837_R1864(one):
     assert (r.status, r.reason) == ("pass", "exact")
 
 
-def test_uncompressed_chunks_of_another_size_pass_exact_R1838_R1864(one):
+@pytest.mark.parametrize("mode", ["trace_uncompressed", "trace_zstd_raw_blocks"])
+def test_uncompressed_chunks_of_another_size_pass_exact_R1838_R1864(one, mode):
     """R1838: the trace is judged on what it decodes to: the reference's records in uncompressed 4 KiB
-    chunks (as an implementation without a zstd encoder writes them, through mcap's public API) are exact."""
-    r = _first(run_suite(HOSTILE + ["trace_uncompressed"], one, timeout=30))
+    chunks (as an implementation without a zstd encoder writes them, through mcap's public API), or in
+    zstd frames of raw (stored) blocks, are exact."""
+    r = _first(run_suite(HOSTILE + [mode], one, timeout=30))
     assert (r.status, r.reason) == ("pass", "exact")
+
+
+def test_channels_in_the_order_r1101_used_to_list_fail_R1101_R1204_R1868(one):
+    """R1101 now lists the topics in R1204's registration order (summary before fault): the old reading
+    (fault before summary) fails run/001 though every event is the reference's."""
+    r = _first(run_suite(HOSTILE + ["trace_r1101_old_order"], one, timeout=30))
+    assert r.status == "fail" and r.reason.startswith("the events are the reference's; R1204: before the first "
+                                                      "message the first channels are"), r.reason
+    assert "'schedule', 'summary', 'fault']" in r.reason
 
 
 def test_events_that_break_no_checked_rule_still_fail_R1864(tmp_path):
@@ -133,3 +144,52 @@ def test_check_properties_runs_every_predicate_and_catches_an_unsent_delivery_R1
     broken = sink.events[:i] + sink.events[i + 1:]
     found = check_properties(broken, s)
     assert found and any(v.startswith("safety") for v in found), found
+
+
+def test_check_trace_reports_valid_as_a_property_never_a_pass_R1839(tmp_path):
+    """R1839: ``check-trace`` judges R1863's rules on the trace alone: a reference trace holds, an invalid
+    trace lists its rule (exit 1), and the trace of ccp-batch batches numbered from 1, which the run
+    level fails (R1864), is valid; a faulty run's trace is not applicable (refused with --property valid)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli
+    from ostlab.harness.run_level import write_reference_trace
+
+    def check(*args):
+        return CliRunner().invoke(cli, ["check-trace", *args], prog_name="ostlab")
+
+    corpus = load_corpus(get_default_corpus_dir())
+    r = check(str(corpus.root / "run" / "005-ccp-batch.mcap"), "--property", "valid")
+    assert r.exit_code == 0 and r.stdout.split() == ["valid", "holds"], r.stdout
+    bad = check(str(corpus.root / "invalid" / "run-001-late-delivery.mcap"), "--json")
+    doc = json.loads(bad.stdout)
+    assert bad.exit_code == 1 and not doc["properties"]["valid"]["holds"]
+    assert doc["properties"]["valid"]["violations"][0]["rule"] == "R503"
+    import subprocess
+
+    data = next(v.data for v in corpus.vectors if v.id == "run/005-ccp-batch")
+    wrong = tmp_path / "from1.mcap"
+    from ostlab.refimpl import ccp_variants  # the batches numbered from 1, planted as wrong.py plants them
+
+    extra = ccp_variants.BatchLogic.get_decision_extra
+
+    def from_one(self, a):
+        batch = extra(self, a)["batch"]
+        return {"batch": dict(batch, index=batch["index"] + 1)}
+    try:
+        ccp_variants.BatchLogic.get_decision_extra = from_one
+        write_reference_trace(data["request"]["scenario"], data["request"]["options"], str(wrong))
+    finally:
+        ccp_variants.BatchLogic.get_decision_extra = extra
+    assert check(str(wrong), "--property", "valid").exit_code == 0
+    from ostlab.harness.run_level import judge_run_trace
+
+    assert judge_run_trace(str(wrong), data, corpus.root)[0] == "fail"
+    faulty = tmp_path / "crash.mcap"
+    assert subprocess.run([sys.executable, "-m", "ostlab", "run", "--crash", "1@20", "--trace", str(faulty)],
+                          capture_output=True).returncode in (0, 1)
+    out = check(str(faulty))
+    assert "valid                  not applicable" in out.stdout
+    assert check(str(faulty), "--property", "valid").exit_code == 2

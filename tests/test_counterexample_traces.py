@@ -148,7 +148,7 @@ def test_R1232_exit_4_when_the_prefix_holds(cut):
     r = invoke("check-trace", str(cut / "half.mcap"), "--json")
     assert r.exit_code == 4
     doc = json.loads(r.stdout)
-    assert doc["cut"] and doc["not_judged"] == ["termination", "schedule-consistency"] and not doc["holds"]
+    assert doc["cut"] and doc["not_judged"] == ["termination", "schedule-consistency", "valid"] and not doc["holds"]  # R1839
     full = invoke("check-trace", str(cut / "full.mcap"))
     assert full.exit_code == 0
 

@@ -118,29 +118,65 @@ def build_counterexample_config(protocol: str, extra: dict, seed: int, max_delay
 EXIT_CUT = 4
 
 
+#: CONFORMANCE.md R1839: the property ``valid``: the rules of R1863 on the trace alone.
+VALID = "valid"
+
+
+def _check_valid(trace: str, scenario, events: list, explicit: bool) -> list[str] | None:
+    """R1839: the violations of R1863's rules (empty: valid), or None when the trace answers no run request
+    the conformance run level knows (a faulty run, a model checker's trace), which ``--property valid``
+    refuses."""
+    from ..harness.run_level import check_trace_valid
+
+    run_config = None
+    if not trace.endswith(".jsonl"):
+        from ..traces import open_trace
+
+        with open_trace(trace) as reader:
+            run_config = reader.run_config
+    summary = next((r for t, _, r in reversed(events) if t == "summary"), None)
+    found = check_trace_valid(None if trace.endswith(".jsonl") else trace, events, summary, scenario, run_config)
+    if found is None and explicit:
+        raise InputError("valid is judged only on a fault-free run's trace (CONFORMANCE.md R1839, R1869): this "
+                         "trace's run configuration has faults or is no run request", source=trace,
+                         field="--property")
+    return found
+
+
 @click.command("check-trace")
 @click.argument("trace", type=click.Path(dir_okay=False))
-@click.option("--property", "names", multiple=True, type=click.Choice(list(PROPERTIES)),
-              help="Check only this property (repeatable); default: all.")
+@click.option("--property", "names", multiple=True, type=click.Choice([*PROPERTIES, VALID]),
+              help="Check only this property (repeatable); default: all, and valid where it applies.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object.")
 def check_trace_cmd(trace, names, as_json):
-    """Check a trace against the properties of SPEC.md chapter 16.
+    """Check a trace against the properties of SPEC.md chapter 16 and CONFORMANCE.md R1863 (valid).
 
     Exit status: 0 all hold, 1 violations, 2 unreadable, 4 the trace is cut (no end) and its
     readable prefix holds, but the properties that need the end were not judged (TRACE.md R1232).
+    ``valid`` (CONFORMANCE.md R1839) is judged on complete traces of fault-free runs.
     """
     scenario, events, truncated, options = load_events(trace)
     complete = truncated is None or any(topic == "summary" for topic, _, _ in events)  # R1230
     if not complete and truncated < 0:
         raise InputError("the trace is cut before the end of its first step: nothing to check (R1233)", source=trace)
-    wanted = list(names) or list(PROPERTIES)
-    results = check_all(events, scenario, wanted, options=options, complete=complete)
-    not_judged = [n for n in wanted if n not in results]
+    wanted = list(names) or [*PROPERTIES, VALID]
+    results = check_all(events, scenario, [n for n in wanted if n != VALID], options=options, complete=complete)
+    valid = None
+    if VALID in wanted and complete:
+        valid = _check_valid(trace, scenario, events, explicit=VALID in names)
+        if valid is not None:
+            results[VALID] = valid
+    not_applicable = [VALID] if VALID in wanted and complete and valid is None else []
+    not_judged = [n for n in wanted if n not in results and n not in not_applicable]
     failed = sum(1 for v in results.values() if v)
     if as_json:
+        def violation(x):
+            return {"rule": x.split(":", 1)[0], "message": x} if isinstance(x, str) else x.to_json()
+
         click.echo(dump_json({"trace": trace, "truncated_after": truncated, "cut": not complete,
                               "holds": not failed and not not_judged, "not_judged": not_judged,
-                              "properties": {k: {"holds": not v, "violations": [x.to_json() for x in v]}
+                              "not_applicable": not_applicable,
+                              "properties": {k: {"holds": not v, "violations": [violation(x) for x in v]}
                                              for k, v in results.items()}}))
     else:
         if not complete:
@@ -157,6 +193,8 @@ def check_trace_cmd(trace, names, as_json):
                 click.echo(f"  ... and {len(found) - 20} more")
         for name in not_judged:
             click.echo(f"{name:<22} not judged: needs the end of the run, which the cut trace lacks")
+        for name in not_applicable:
+            click.echo(f"{name:<22} not applicable: judged only on a fault-free run's trace (CONFORMANCE.md R1839)")
     sys.exit(1 if failed else EXIT_CUT if not_judged else 0)  # (OstlabGroup swallows click's Exit)
 
 

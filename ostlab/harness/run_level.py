@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from pathlib import Path
 from typing import Any, Iterable
 
 from ..spec.errors import InputError
@@ -21,7 +22,7 @@ from .checks import check_properties, check_rejection, compute_events_digest, ex
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
-           "get_run_options", "judge_trace_events"]
+           "get_run_options", "judge_trace_events", "judge_run_trace", "check_trace_valid", "get_validity_request"]
 
 
 def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_agents: int) -> list[str]:
@@ -92,6 +93,51 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     return out
 
 
+#: R1839: run configuration options under which a trace is no answer to a run request (faults, R1869).
+NOT_A_RUN_REQUEST = ("faults", "reliable", "recover", "heartbeat")
+
+
+def get_validity_request(run_config: dict | None) -> dict | None:
+    """R1839: the run request a trace answers, rebuilt from its run configuration (TRACE.md R1205, R1216),
+    or None when it answers none the run level knows (faults, a model checker's path, an engine budget).
+
+    >>> get_validity_request({"protocol": "hcp", "options": {"protocol": "hcp", "keyframe_interval": 10,
+    ...                       "budget": None, "options": {"deadlock": "none"}}})["options"]
+    {'protocol': 'hcp', 'keyframe_interval': 10, 'protocol_options': {'deadlock': 'none'}}
+    """
+    options = (run_config or {}).get("options")
+    if not isinstance(options, dict) or not isinstance(options.get("options"), dict):
+        return None
+    given = options["options"]
+    if any(k in given or k in options for k in NOT_A_RUN_REQUEST) or options.get("budget") is not None:
+        return None
+    if not isinstance(options.get("keyframe_interval"), int) or options.get("protocol") is None:
+        return None
+    out = {"protocol": options["protocol"], "keyframe_interval": options["keyframe_interval"]}
+    if given:
+        out["protocol_options"] = dict(given)
+    return {"type": "run", "options": out}
+
+
+def check_trace_valid(path: str | None, events: list, summary: dict | None, scenario, run_config: dict | None
+                      ) -> list[str] | None:
+    """R1839: the rules of R1863 a complete trace breaks, judged on the trace alone (held to its own summary's
+    verdict and makespan and agent 0's last schedule); None when the trace answers no run request the run
+    level knows (faulty runs, the model checker's traces)."""
+    request = get_validity_request(run_config)
+    if request is None or summary is None:
+        return None
+    schedules = [r for t, _, r in events if t == "schedule" and r.get("agent") == 0]
+    expect = {"verdict": summary.get("verdict"), "makespan": summary.get("makespan"),
+              "schedule": schedules[-1]["schedule"] if schedules else None,
+              "schedule_makespan": schedules[-1]["makespan"] if schedules else None}
+    options = request["options"]
+    try:
+        return check_trace(events, summary, expect, options["protocol"], scenario, options, path)
+    except InputError as err:
+        return [f"R1869: the run configuration is no run request: {err.one_line()}"]
+
+
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
     """R1850: run ``scenario`` with the reference engine and record the trace at ``path``."""
     from ..recording import record_run
@@ -145,33 +191,40 @@ def run_run_vector(session, vector: Any) -> tuple[str, str]:
             return "fail", f"run_ok names trace {quote(reply['trace'])}, not the path the harness gave ({path})"
         if not os.path.isfile(path):
             return "fail", f"no trace file at {path} (R1813)"
-        try:
-            events, summary, _ = _read(path)
-        except InputError as err:
-            return "fail", f"trace unreadable: {err.reason} (R1816)"
-        from ..spec.scenario import parse_scenario
+        return judge_run_trace(path, data, session.corpus_root, proc.last_request, reply, source=vector.file)
 
-        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
-        options = data["request"]["options"]
-        expected = data["expect"]
 
-        def reference() -> list:
-            if session.corpus_root is None:
-                return []
-            return _read(str(session.corpus_root / expected["trace"]))[0]
+def judge_run_trace(path: str, data: dict, corpus_root=None, request: dict | None = None, reply: dict | None = None,
+                    source: str | None = None) -> tuple[str, str]:
+    """R1864, R1815: judge the trace at ``path`` as the answer to run vector ``data``: ``pass`` only when it is
+    exact; else ``fail`` with the first divergence from the reference trace (under ``corpus_root``) and the
+    rules of R1863 it breaks."""
+    from ..spec.scenario import parse_scenario
+    from .stream import check_trace_file
 
-        first = judge_events(events, expected["digest"], options["protocol"], reference)
-        if first is None:
-            file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
-                                             interval=options["keyframe_interval"],
-                                             protocol_options=options.get("protocol_options") or {})
-            if not file_problems:
-                return "pass", "exact"
-            return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
-                                           proc.last_request, "a trace file written by TRACE.md's rules", reply)
-        violations = check_trace(events, summary, expected, options["protocol"], scenario, options, path)
-        broken = "; ".join(violations[:3]) if violations else \
-            "it breaks no rule the run level checks on its own (R1863), but every event is determined (R1864)"
-        return "fail", explain_content(f"differs from the reference trace at {first}; {broken}", proc.last_request,
-                                       f"a trace whose events are those of {expected['trace']} (digest "
-                                       f"{expected['digest'][:12]}..., R1864)", reply)
+    try:
+        events, summary, _ = _read(path)
+    except InputError as err:
+        return "fail", f"trace unreadable: {err.reason} (R1816)"
+    scenario = parse_scenario(data["request"]["scenario"], source=source)
+    options = data["request"]["options"]
+    expected = data["expect"]
+
+    def reference() -> list:
+        return [] if corpus_root is None else _read(str(Path(corpus_root) / expected["trace"]))[0]
+
+    first = judge_events(events, expected["digest"], options["protocol"], reference)
+    if first is None:
+        file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
+                                         interval=options["keyframe_interval"],
+                                         protocol_options=options.get("protocol_options") or {})
+        if not file_problems:
+            return "pass", "exact"
+        return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
+                                       request, "a trace file written by TRACE.md's rules", reply)
+    violations = check_trace(events, summary, expected, options["protocol"], scenario, options, path)
+    broken = "; ".join(violations[:3]) if violations else \
+        "it breaks no rule the run level checks on its own (R1863), but every event is determined (R1864)"
+    return "fail", explain_content(f"differs from the reference trace at {first}; {broken}", request,
+                                   f"a trace whose events are those of {expected['trace']} (digest "
+                                   f"{expected['digest'][:12]}..., R1864)", reply)

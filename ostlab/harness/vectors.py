@@ -383,6 +383,11 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     world_vectors, world_blobs = build_world_vectors(levels)
     vectors += world_vectors
     blobs.update(world_blobs)
+    from .vectors_settled import build_settled_vectors  # R1888: the readings SPEC_VERSION 2.0.0 settled
+
+    settled_vectors, settled_blobs = build_settled_vectors(levels)
+    vectors += settled_vectors
+    blobs.update(settled_blobs)
     vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)

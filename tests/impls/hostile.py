@@ -32,18 +32,44 @@ def valid_scenario(data):
     return True
 
 
-def rewrite_uncompressed(src, dst):
-    """Copy the MCAP file ``src`` record for record into ``dst`` with uncompressed 4 KiB chunks, through
-    the ``mcap`` package's public API (as any outside writer would write it)."""
-    from mcap.reader import make_reader
+def zstd_raw_blocks(data):
+    """A zstd frame holding ``data`` in raw (stored) blocks of at most 128 KiB, with its content size
+    (RFC 8878: single segment, 8-byte frame content size, no checksum)."""
+    import struct
+
+    out = [b"\x28\xb5\x2f\xfd", bytes([0xE0]), struct.pack("<Q", len(data))]
+    pieces = [data[i:i + (128 << 10)] for i in range(0, len(data), 128 << 10)] or [b""]
+    for k, piece in enumerate(pieces):
+        header = (len(piece) << 3) | (1 if k == len(pieces) - 1 else 0)  # block type 0: raw
+        out.append(struct.pack("<I", header)[:3] + piece)
+    return b"".join(out)
+
+
+def rewrite(src, dst, *, raw_zstd=False, topics=None):
+    """Copy the MCAP file ``src`` record for record into ``dst`` through the ``mcap`` package's public API,
+    as an outside writer would write it: uncompressed 4 KiB chunks, or (``raw_zstd``) zstd frames of raw
+    blocks; ``topics`` registers the channels in that order instead."""
+    import mcap.writer
     from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     from mcap.writer import CompressionType, Writer
 
+    class RawZstd:
+        compress = staticmethod(zstd_raw_blocks)
+
     with open(src, "rb") as fh:
         records = list(StreamReader(fh).records)
+    if topics is not None:
+        rank = {t: k for k, t in enumerate(topics)}
+        schema_of = {r.id: r for r in records if isinstance(r, Schema)}
+        chans = sorted((r for r in records if isinstance(r, Channel)), key=lambda c: rank.get(c.topic, len(rank)))
+        head = [r for r in records if not isinstance(r, (Schema, Channel, Message))][:3]
+        records = head + [x for c in chans for x in (schema_of[c.schema_id], c)] + \
+            [r for r in records if isinstance(r, Message)] + [r for r in records[3:] if isinstance(r, Metadata)]
+    if raw_zstd:
+        saved, mcap.writer.zstandard = mcap.writer.zstandard, RawZstd
     with open(dst, "wb") as out:
-        w = Writer(out, chunk_size=4096, compression=CompressionType.NONE)
+        w = Writer(out, chunk_size=4096, compression=CompressionType.ZSTD if raw_zstd else CompressionType.NONE)
         schemas, channels = {}, {}
         for r in records:
             if isinstance(r, Header):
@@ -63,6 +89,8 @@ def rewrite_uncompressed(src, dst):
                 summary = dict(r.metadata)
         w.add_metadata("ostlab.summary", summary)
         w.finish()
+    if raw_zstd:
+        mcap.writer.zstandard = saved
 
 
 def run_badly(req):
@@ -116,10 +144,15 @@ def run_badly(req):
                          keyframe_interval=request.options.keyframe_interval) as writer:
             execute_run(request, Extra(writer))
         return ok
-    if MODE == "trace_uncompressed":  # the reference's records in uncompressed chunks of another size (R1838)
-        tmp = path + ".zstd"
+    if MODE in ("trace_uncompressed", "trace_zstd_raw_blocks", "trace_r1101_old_order"):
+        # the reference's records in uncompressed chunks or zstd frames of raw blocks (R1838), or with the
+        # channels registered in the order R1101 used to list (fault before summary)
+        tmp = path + ".ref"
         write_reference_trace(req["scenario"], req["options"], tmp)
-        rewrite_uncompressed(tmp, path)
+        old_order = ("keyframe", "message_delivered", "fsa", "object", "message_sent", "decision", "schedule", "fault",
+                     "summary")
+        rewrite(tmp, path, raw_zstd=MODE == "trace_zstd_raw_blocks",
+                topics=old_order if MODE == "trace_r1101_old_order" else None)
         os.unlink(tmp)
         return ok
     if MODE == "trace_bad_transition":

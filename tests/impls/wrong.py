@@ -16,6 +16,8 @@ R1863 refuses, which R1864's exact judging fails),
 ``hcp_returns_to_waypoint`` (R1305: a RETURNING HCP agent walks to its next waypoint, not its resume point),
 ``hcp_search_done_with_position`` (R1829: HCP's search_done carries CCP's position field),
 ``hcp_offer_broadcast`` (R1829: an HCP offer is broadcast instead of sent to the requester),
+``hcp_release_current_attempt`` (R1323, CONFORMANCE R1858: an HCP requester's releases name its open attempt,
+not the attempt of the offer they answer),
 ``hcp_senses_while_helping`` (R1304: an HCP agent senses its objects in any motion state),
 ``world_ignored`` (R713, R1834: the metric, the start and the sweep are ignored at every level, as if
 every world had the defaults).
@@ -124,6 +126,15 @@ elif MODE == "hcp_offer_broadcast":
     def _send_to(self, kind, payload, to):
         if kind == "offer":
             return self._send(kind, payload)
+        return right_send_to(self, kind, payload, to)
+
+    player.HCPAgentPlayer._send_to = _send_to
+elif MODE == "hcp_release_current_attempt":
+    right_send_to = player.HCPAgentPlayer._send_to
+
+    def _send_to(self, kind, payload, to):
+        if kind == "release" and self.request is not None:
+            payload = dict(payload, attempt=self.request["attempt"])
         return right_send_to(self, kind, payload, to)
 
     player.HCPAgentPlayer._send_to = _send_to
