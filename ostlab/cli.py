@@ -79,7 +79,7 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
     "campaign": (("faults", "fuzz"), "Long randomized campaigns (not run in CI)."),
     "check": ("properties",
               "Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17)."),
-    "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16."),
+    "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16 and CONFORMANCE.md R1863 (valid)."),
     "conform": ("conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
     "diff": ("traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
     "experiment": ("experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),

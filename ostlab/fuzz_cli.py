@@ -117,6 +117,7 @@ def get_bases(fx: dict[str, str]) -> dict[tuple[str, ...], list[str]]:
         ("conform",): ["conform", "--level", "schedule", "--", *serve],
         ("serve",): ["serve"],
         ("vectors", "build"): ["vectors", "build", "--out", "vec"],
+        ("vectors", "coverage"): ["vectors", "coverage", "--min", "1"],
         ("experiment", "paper"): ["experiment", "paper", "--quick", "--jobs", "1"],
         ("experiment", "sensitivity"): ["experiment", "sensitivity", "--quick", "--jobs", "1", "--no-search"],
         ("bench",): ["bench"],

@@ -202,3 +202,63 @@ def test_expect_fields_are_documented_R1841_R1871(corpus):
         keys |= set(v.data) | set(v.data.get("expect", {}))
     assert not sorted(k for k in keys if f"`{k}`" not in text)
     assert "`expect.reply`" in text
+
+
+# -- R1847-R1849: boundary coverage -------------------------------------------------------------------
+
+def test_every_boundary_is_reached_by_two_vectors_R1849(features):
+    from ostlab.harness.boundaries import get_boundary_gaps, get_boundary_report
+
+    report = get_boundary_report(features)
+    assert len(report) >= 60
+    assert get_boundary_gaps(report) == [], get_boundary_gaps(report)
+
+
+def test_negative_control_dropping_a_vector_names_the_boundary_it_held_R1849(features):
+    """Without run/settle-001 (and its agent vector) the deadlock cycle's group-order boundary has no vector,
+    and without one of the two M = 0 runs of ccp-batch the test names R1423's no-batch boundary."""
+    from ostlab.harness.boundaries import get_boundary_gaps, get_boundary_report
+
+    def without(*ids):
+        return {f: v - set(ids) for f, v in features.items()}
+
+    gaps = dict(get_boundary_gaps(get_boundary_report(without("run/settle-001-hcp-deadlock-cycle"))))
+    assert gaps == {"R1335:deadlock-of-three-or-more": 1, "R1335:cycle-by-group-order": 1}
+    gaps = dict(get_boundary_gaps(get_boundary_report(without("agent/boundary-002-ccp-batch-no-objects"))))
+    assert gaps == {"R1423:no-batch-at-all": 1}
+
+
+def test_boundaries_are_computed_from_the_vector_R1847(corpus):
+    """A boundary follows from the vector's content and reference run: the same vector with latency 1 instead
+    of 2 reaches latency-one instead of latency-above-one, and K = 1 reaches R1420's batch-size-one."""
+    v = next(v for v in corpus.vectors if v.id == "run/boundary-009-ccp-batch-default-latency-2")
+    have = {f[len("boundary:"):] for f in get_vector_features(v.data) if f.startswith("boundary:")}
+    assert {"R503:latency-above-one", "R1420:default-size-latency-above-one"} <= have
+    data = json.loads(json.dumps(v.data))
+    data["request"]["scenario"]["latency"] = 1
+    data["request"]["options"]["protocol_options"] = {"batch_size": 1}
+    other = {f[len("boundary:"):] for f in get_vector_features(data) if f.startswith("boundary:")}
+    assert {"R503:latency-one", "R1420:batch-size-one"} <= other and "R503:latency-above-one" not in other
+
+
+def test_every_boundary_names_a_rule_of_the_spec_R1847():
+    from ostlab.harness.boundaries import BOUNDARIES
+
+    text = "".join((Path(__file__).resolve().parent.parent / "spec" / n).read_text(encoding="utf-8")
+                   for n in ("SPEC.md", "TRACE.md", "CONFORMANCE.md"))
+    assert len({b.id for b in BOUNDARIES}) == len(BOUNDARIES)
+    assert all(f"**{b.rule}**" in text for b in BOUNDARIES), [b.rule for b in BOUNDARIES if f"**{b.rule}**" not in text]
+
+
+def test_vectors_coverage_prints_the_report_and_exits_on_gaps_R1848():
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli
+
+    ok = CliRunner().invoke(cli, ["vectors", "coverage", "--json"], prog_name="ostlab")
+    doc = json.loads(ok.stdout)
+    assert ok.exit_code == 0 and doc["gaps"] == [] and doc["minimum"] == 2
+    assert doc["boundaries"]["R1421:batch-of-exactly-k"]["rule"] == "R1421"
+    strict = CliRunner().invoke(cli, ["vectors", "coverage", "--min", "50"], prog_name="ostlab")
+    assert strict.exit_code == 1 and "<- below the minimum" in strict.stdout
+    assert strict.stdout.strip().splitlines()[-1].startswith(f"{len(doc['boundaries'])} boundaries of ")

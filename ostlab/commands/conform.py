@@ -1,4 +1,4 @@
-"""Conformance commands: ``conform``, ``serve``, ``vectors build`` (spec/CONFORMANCE.md)."""
+"""Conformance commands: ``conform``, ``serve``, ``vectors build``, ``vectors coverage`` (spec/CONFORMANCE.md)."""
 
 from __future__ import annotations
 
@@ -123,6 +123,40 @@ def vectors_build(out_dir, force):
     for path in report.kept:
         click.echo(f"kept {path}: listed by the old manifest, but not a file ostlab recorded writing "
                    "(or edited since); remove it yourself or pass --force", err=True)
+
+
+@vectors_group.command("coverage")
+@click.option("--vectors", "vectors_dir", type=click.Path(file_okay=False), default=None,
+              help="The vector corpus folder (default: the vectors/ of this source tree).")
+@click.option("--min", "minimum", default=2, show_default=True, type=click.IntRange(1, 1000),
+              help="How many vectors each boundary needs (CONFORMANCE.md R1849).")
+@click.option("--all", "show_all", is_flag=True, help="List every vector that reaches each boundary.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object: boundary -> rule, vectors.")
+def vectors_coverage(vectors_dir, minimum, show_all, as_json):
+    """Which boundary of each rule's parameters the corpus reaches, and with which vectors (R1847-R1849).
+
+    Computed from the vectors and their reference runs. Exit status: 0 every boundary is reached by at
+    least --min vectors, 1 some are not (listed), 2 an unreadable corpus.
+    """
+    from ..harness import get_default_corpus_dir, load_corpus
+    from ..harness.boundaries import BOUNDARIES, format_boundary_report, get_boundary_gaps, get_boundary_report
+    from ..harness.coverage import get_corpus_features
+
+    if vectors_dir is None:
+        default = get_default_corpus_dir()
+        if default is None:
+            raise InputError("no vector corpus found next to this ostlab; pass --vectors DIR", field="--vectors")
+        vectors_dir = str(default)
+    report = get_boundary_report(get_corpus_features(load_corpus(vectors_dir)))
+    gaps = get_boundary_gaps(report, minimum)
+    if as_json:
+        rules = {b.id: b for b in BOUNDARIES}
+        click.echo(dump_json({"minimum": minimum, "gaps": [b for b, _ in gaps],
+                              "boundaries": {b: {"rule": rules[b].rule, "description": rules[b].description,
+                                                 "vectors": v} for b, v in report.items()}}))
+    else:
+        click.echo(format_boundary_report(report, show=10**6 if show_all else 3, minimum=minimum))
+    sys.exit(1 if gaps else 0)
 
 
 COMMANDS = [conform_cmd, serve_cmd, vectors_group]

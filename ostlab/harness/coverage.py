@@ -40,8 +40,10 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
     from ..spec import coordination as co
     from ..spec import hcp as shcp
 
+    from ..spec import search
+
     orig = {"selection": co.compute_selection, "opt": co.compute_opt, "assigned": co.compute_assigned_agents,
-            "partner": shcp.compute_partner_selection, "offer": shcp.compute_offer_choice}
+            "partner": shcp.compute_partner_selection, "offer": shcp.compute_offer_choice, "sensed": search.is_sensed}
 
     def selection(state, agent_id, *args, **kwargs):
         costs = sorted(co.get_reach_cost(state, i, agent_id) for i in state.unscheduled)
@@ -76,13 +78,23 @@ def spy_decisions(found: set[str]) -> Iterator[None]:
     def offer(held, *args, **kwargs):
         if len(held) > 1:
             found.add("choice:offer")
+            steps = [stamp[0] for stamp, _ in held.values()]
+            if len(steps) != len(set(steps)):
+                found.add("tie:offer-stamp-step")  # R1322: equal found steps, the finder's id decides
         return orig["offer"](held, *args, **kwargs)
+
+    def sensed(position, location, r):
+        out = orig["sensed"](position, location, r)
+        if out and r >= 1 and _cheb(position, location) == r:
+            found.add("bound:sensed-at-range")  # R404: the bound itself
+        return out
 
     patches = [(co, "compute_selection", selection), (ccp, "compute_selection", selection),
                (co, "compute_opt", opt), (ccp, "compute_opt", opt), (ccp_variants, "compute_opt", opt),
                (co, "compute_assigned_agents", assigned),
                (shcp, "compute_partner_selection", partner), (hcp, "compute_partner_selection", partner),
-               (shcp, "compute_offer_choice", offer), (hcp, "compute_offer_choice", offer)]
+               (shcp, "compute_offer_choice", offer), (hcp, "compute_offer_choice", offer),
+               (ccp, "is_sensed", sensed), (hcp, "is_sensed", sensed)]
     saved = [(m, name, getattr(m, name)) for m, name, _ in patches if hasattr(m, name)]
     try:
         for m, name, f in patches:
@@ -133,9 +145,9 @@ def get_hcp_roles(events, played) -> set[str]:
     return out
 
 
-def get_run_features(scenario, options, played=None) -> set[str]:
+def get_run_features(scenario, options, played=None, events_out: list | None = None) -> set[str]:
     """What the reference run of ``scenario`` under ``options`` exercises (with ``played``, an agent
-    vector's played agents: the HCP roles they take, R1856)."""
+    vector's played agents: the HCP roles they take, R1856); ``events_out`` receives the run's events."""
     from ..refimpl.engine import run_scenario
     from ..spec.events import ListSink
 
@@ -143,6 +155,8 @@ def get_run_features(scenario, options, played=None) -> set[str]:
     sink = ListSink()
     with spy_decisions(found):
         result = run_scenario(scenario, options, sink)
+    if events_out is not None:
+        events_out.extend(sink.events)
     found.add(f"verdict:{result.verdict}")
     per_step_finder: dict[tuple[int, int], int] = {}
     delivered: dict[int, list] = {}
@@ -191,10 +205,15 @@ def get_vector_features(data: dict) -> set[str]:
     from ..spec.errors import InputError
     from ..spec.scenario import parse_scenario
 
+    from .boundaries import Observation, get_boundaries
+
     level, kind = data["level"], data["kind"]
     out = {f"{level}:{kind}"}
     if level == "schedule" and kind == "positive":
-        return out | get_problem_features(parse_problem(data["request"]["problem"]))
+        problem = parse_problem(data["request"]["problem"])
+        found = get_problem_features(problem)
+        reached = get_boundaries(Observation("schedule", spied=found, problem=problem))  # R1847
+        return out | found | {f"boundary:{b}" for b in reached}
     if kind == "invalid":
         return out | {f"invalid:{data['expect']['rule']}"}
     if kind == "negative":
@@ -226,11 +245,17 @@ def get_vector_features(data: dict) -> set[str]:
     out |= {f"{level}:option:{name}" for name, _ in options.extra}
     if options.protocol == "hcp":
         out.add(f"{level}:hcp-deadlock:{options.option('deadlock', 'priority')}")
+    events: list = []
     try:
-        out |= get_run_features(scenario, options, data.get("agents") if level == "agent" else None)
+        found = get_run_features(scenario, options, data.get("agents") if level == "agent" else None, events)
     except InputError:
-        out.add("run:unrunnable")
-    return out
+        return out | {"run:unrunnable"}
+    out |= found
+    given = data["request"]["options"].get("protocol_options") if level == "run" else data.get("protocol_options")
+    interval = data["request"]["options"]["keyframe_interval"] if level == "run" else None
+    o = Observation(level, scenario=scenario, protocol=options.protocol, given=dict(given or {}), interval=interval,
+                    events=events, spied=found)
+    return out | {f"boundary:{b}" for b in get_boundaries(o)}  # R1847
 
 
 def get_corpus_features(corpus) -> dict[str, set[str]]:

@@ -388,6 +388,11 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     settled_vectors, settled_blobs = build_settled_vectors(levels)
     vectors += settled_vectors
     blobs.update(settled_blobs)
+    from .vectors_boundary import build_boundary_vectors  # R1849: every boundary reached by two vectors
+
+    boundary_vectors, boundary_blobs = build_boundary_vectors(levels)
+    vectors += boundary_vectors
+    blobs.update(boundary_blobs)
     vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)
