@@ -459,9 +459,10 @@ def _(o):
 
 
 @_boundary("R1332", "default-timeout-latency-above-one", "deadlock timeout with the default timeout and back-off "
-           "(2D + 4 latency, 4 latency) and latency above 1")
+           "(2D + 4 latency, 4 latency) and latency above 1, and a request times out")
 def _(o):
-    return _hcp(o) and _scheme(o) == "timeout" and "timeout" not in o.given and o.latency > 1
+    return _hcp(o) and _scheme(o) == "timeout" and not {"timeout", "backoff"} & set(o.given) and o.latency > 1 \
+        and bool(o.rows("comm", "timed_out"))
 
 
 @_boundary("R1335", "deadlock-of-two", "a deadlock of exactly two requesters")
@@ -494,6 +495,37 @@ def _(o):
            "is done from the search_done messages alone")
 def _(o):
     return _hcp(o) and not o.scenario.objects
+
+
+def _raw_cycle(o: Observation) -> list[int] | None:
+    """R1335: the cycle the depth-first search meets, before its rotation, rebuilt from the deadlock detail
+    (a requester's group: the agents whose target is its object, itself first)."""
+    import networkx as nx
+
+    detail = o.summary.get("detail") or {}
+    if o.summary.get("verdict") != "deadlock" or not detail.get("wait_for"):
+        return None
+    target = {w["agent"]: w["target"] for w in detail["waiting"]}
+    nodes = sorted({u for e in detail["wait_for"] for u in e})
+    low = {z: min(j for j, t in target.items() if t == target.get(z) and t is not None) if target.get(z) is not None
+           else z for z in nodes}
+    g = nx.DiGraph()
+    g.add_nodes_from(nodes)
+    for u in nodes:
+        g.add_edges_from(sorted(((u, v) for x, v in detail["wait_for"] if x == u), key=lambda e: (low[e[1]], e[1])))
+    for start in nodes:
+        try:
+            return [u for u, _ in nx.find_cycle(g, source=start)]
+        except nx.NetworkXNoCycle:
+            continue
+    return None
+
+
+@_boundary("R1335", "cycle-needs-rotation", "the cycle the depth-first search meets does not start at its smallest "
+           "agent, so the rotation decides what is reported")
+def _(o):
+    raw = _raw_cycle(o)
+    return bool(raw) and raw[0] != min(raw)
 
 
 @_boundary("R1340", "agent-found-nothing", "an HCP agent announces search_done with found 0")

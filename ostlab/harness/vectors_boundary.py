@@ -36,8 +36,8 @@ BOUNDARY_RUNS: list[tuple[str, str, str, dict, dict, int]] = [
     ("ccp-batch-default-latency-2", "ccp-batch with the default K = 4 and latency 2 (R1403, R1420): a full batch, "
      "then a smaller final one", "ccp-batch", {}, dict(n=3, m=6, seed=6, nmax=2, w=10, h=7, lat=2), 10),
     ("hcp-timeout-defaults-latency-2", "HCP under timeout with the default timeout and back-off, latency 2: "
-     "2D + 4 x latency and 4 x latency (R1332)", "hcp", {"deadlock": "timeout"},
-     dict(n=3, m=5, seed=13, nmax=3, w=10, h=7, lat=2), 10),
+     "requests time out after 2D + 4 x latency and back off for 4 x latency x (j + k) (R1332)", "hcp",
+     {"deadlock": "timeout"}, dict(n=3, m=4, seed=0, nmax=3, w=6, h=6, lat=2), 11),
     ("ccp-rows-do-not-divide-height", "CCP with N = 6 in a 3x2 partition of a 12 x 7 area: rows of heights 3 and 4 "
      "(R402)", "ccp", {}, dict(n=6, m=6, seed=3, nmax=2, w=12, h=7), 10),
     ("hcp-rows-do-not-divide-height", "HCP (priority) with N = 6 in a 3x2 partition of a 12 x 7 area (R402)", "hcp",
@@ -60,9 +60,9 @@ BOUNDARY_AGENTS: list[tuple[str, str, str, dict, dict, list[int]]] = [
      {"batch_size": 5}, dict(n=3, m=3, seed=4, nmax=2, w=10, h=7), [2]),
     ("ccp-batch-default-latency-2", "ccp-batch with the default K and latency 2; the implementation plays agent 1",
      "ccp-batch", {}, dict(n=3, m=6, seed=6, nmax=2, w=10, h=7, lat=2), [1]),
-    ("hcp-timeout-defaults-latency-2", "HCP under timeout with the defaults and latency 2; the implementation plays "
-     "agents 0 and 2 (R1332, R1828)", "hcp", {"deadlock": "timeout"}, dict(n=3, m=5, seed=13, nmax=3, w=10, h=7, lat=2),
-     [0, 2]),
+    ("hcp-timeout-defaults-latency-2", "HCP under timeout with the defaults and latency 2, whose requests time out "
+     "and back off; the implementation plays every agent (R1332, R1828)", "hcp", {"deadlock": "timeout"},
+     dict(n=3, m=4, seed=7, nmax=3, w=6, h=6, lat=2), [0, 1, 2]),
     ("ccp-rows-do-not-divide-height", "CCP in a 3x2 partition of a 12 x 7 area; the implementation plays agents 3 "
      "and 4 (R402)", "ccp", {}, dict(n=6, m=6, seed=3, nmax=2, w=12, h=7), [3, 4]),
 ]

@@ -23,6 +23,10 @@ SETTLED_RUNS: list[tuple[str, str, list[str], str, dict, dict, int]] = [
      "open attempt 1, so the offerers keep holding attempt 1 and offer to it (SPEC.md R1323, R1313)",
      ["R1323", "R1313", "R1352"], "hcp", {"deadlock": "timeout", "timeout": 8, "backoff": 1},
      dict(n=3, m=6, seed=20, nmax=3, w=10, h=8, lat=2), 10),
+    ("hcp-deadlock-cycle-rotated", "HCP without deadlock handling: requesters 2, 3 and 4 deadlock, 4's group holding "
+     "agent 0 and 3's agent 1; the search from 2 goes to 4, then 3, and closes [4, 3], reported rotated to its "
+     "smallest agent, [3, 4] (SPEC.md R1335)", ["R1335", "R1113"], "hcp", {"deadlock": "none"},
+     dict(n=5, m=14, seed=230, nmax=4, w=15, h=6, partition=(5, 1)), 10),
 ]
 
 #: R1888: agent vectors: (name, description, rules, protocol, protocol options, scenario arguments, played agents).
@@ -34,6 +38,10 @@ SETTLED_AGENTS: list[tuple[str, str, list[str], str, dict, dict, list[int]]] = [
     ("hcp-deadlock-cycle-plays-everyone", "run/settle-001's deadlock with the implementation playing every agent: "
      "the harness's account of them decides the deadlock and its cycle (SPEC.md R1335; CONFORMANCE.md R1854)",
      ["R1335", "R1854"], "hcp", {"deadlock": "none"}, dict(n=5, m=9, seed=590, nmax=5, w=12, h=6), [0, 1, 2, 3, 4]),
+    ("hcp-deadlock-cycle-rotated-plays-requesters", "run/settle-003's deadlock with the implementation playing the "
+     "requesters 2, 3 and 4: the harness's account of them decides the deadlock and its rotated cycle (SPEC.md R1335; "
+     "CONFORMANCE.md R1854)", ["R1335", "R1854"], "hcp", {"deadlock": "none"},
+     dict(n=5, m=14, seed=230, nmax=4, w=15, h=6, partition=(5, 1)), [2, 3, 4]),
 ]
 
 

@@ -173,6 +173,7 @@ const ACTIONS = {
   close_round(a, env, t) {
     const st = a.replica;
     const ballot = [[a.id, a.selection], ...(a.ballots.get(a.round) || [])];
+    const arrived = ballot.slice(); // own selection first, then the selects as delivered
     a.ballots.delete(a.round);
     ballot.sort((x, y) => (x[0] - y[0]) || keyCmp(x[1], y[1]));
     let candidates = [];
@@ -188,7 +189,7 @@ const ACTIONS = {
     if (early) { a.round += 1; a.logic.selectAndBroadcast(a, env); a.round -= 1; }
     env.decision(a, {
       round: a.round,
-      selections: ballot.map(([s, k]) => [s, env.idOf(a, k)]),
+      selections: (mutant('selections-arrival-order') ? arrived : ballot).map(([s, k]) => [s, env.idOf(a, k)]),
       opt: env.idOf(a, a.keyOf[p]),
       threshold,
       assigned: entry.agents.slice(),

@@ -85,6 +85,7 @@ function assign(st, p) {
 
 /** R706: the schedule's makespan, max_j CA_j. */
 function makespan(st) {
+  if (mutant('empty-makespan-zero') && st.assignments.length === 0) return 0;
   if (mutant('makespan-min')) return Math.min(...st.cost);
   return Math.max(...st.cost);
 }

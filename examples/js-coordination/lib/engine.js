@@ -58,7 +58,7 @@ class Engine {
     let due = this.step + this.latency;
     if (mutant('latency-off-by-one')) due += 1;
     const msg = { id: this.nextId++, kind, from: a.id, to: recipients, sent_at: this.step, deliver_at: due, payload };
-    this.sent += 1;
+    if (!(mutant('one-agent-broadcast-uncounted') && recipients.length === 0)) this.sent += 1;
     if (!this.pending.has(due)) this.pending.set(due, []);
     this.pending.get(due).push(msg);
     this.emit('message_sent', { step: this.step, id: msg.id, kind, from: a.id, to: recipients, deliver_at: due, payload: this.payloadJson(payload) });
@@ -228,7 +228,7 @@ class Engine {
       this.detail = undelivered.length ? { undelivered } : {};
       return true;
     }
-    if (this.step > this.budget) {
+    if (mutant('budget-inclusive') ? this.step >= this.budget : this.step > this.budget) {
       this.verdict = 'did_not_terminate';
       this.detail = { stuck: this.agents.filter((a) => !this.proto.motionFinal.includes(a.modules.motion)).map((a) => ({ agent: a.id, state: this.proto.project(a.modules), modules: { ...a.modules } })) };
       return true;
@@ -252,6 +252,8 @@ class Engine {
 
   run() {
     while (!this.isOver()) this.doStep();
+    const k = this.options.keyframe_interval;
+    if (mutant('keyframe-at-run-end') && k && this.step % k === 0) this.emit('keyframe', this.keyframe());
     const summary = this.summary();
     this.emit('summary', summary);
     return summary;

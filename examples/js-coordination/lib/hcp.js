@@ -76,8 +76,13 @@ function taskDone(a, env) {
   if (a.foundCounts.size !== env.n && !mutant('hcp-task-done-partial-counts')) return false;
   let total = 0;
   for (const c of a.foundCounts.values()) total += c;
+  if (mutant('hcp-no-objects-never-done') && total === 0) return false;
   return a.deliveredCount === total;
 }
+
+/** R1323: a release names the attempt of the offer it answers (the mutant: the requester's open one). */
+const RELEASE_CURRENT = mutant('hcp-release-current-attempt');
+const releaseAttempt = (a, attempt) => (RELEASE_CURRENT && a.request ? a.request.attempt : attempt);
 
 function backingOff(a, env) {
   if (a.queue.length === 0) return false;
@@ -94,12 +99,12 @@ function answer(a, kind) {
   else if (a.job && a.job.kind === 'partner') want = [a.job.requester, a.job.attempt];
   if (a.answers.length === 0) return false;
   const [sender, got, attempt] = a.answers[0];
-  if (want === null || want[0] !== sender || want[1] !== attempt) throw new Error(`agent ${a.id}: ${got} from ${sender} attempt ${attempt} matches nothing`);
+  if (want === null || want[0] !== sender || (want[1] !== attempt && !RELEASE_CURRENT)) throw new Error(`agent ${a.id}: ${got} from ${sender} attempt ${attempt} matches nothing`);
   return got === kind;
 }
 
 function releaseStale(a, env) {
-  for (const [sender, attempt] of a.offersIn) env.send(a, 'release', { attempt }, [sender]);
+  for (const [sender, attempt] of a.offersIn) env.send(a, 'release', { attempt: releaseAttempt(a, attempt) }, [sender]);
   a.offersIn = [];
 }
 
@@ -206,7 +211,7 @@ const ACTIONS = {
   broadcast_search_done(a, env) {
     a.searchEnd = env.step;
     a.foundCounts.set(a.id, a.found);
-    env.send(a, 'search_done', { step: env.step, found: a.found }, null);
+    if (!(mutant('hcp-search-done-skipped-when-empty') && a.found === 0)) env.send(a, 'search_done', { step: env.step, found: a.found }, null);
   },
   release_stale_offers(a, env) { releaseStale(a, env); },
   /** R1320-R1321: broadcast help {object, stamp, attempt}; the window closes 2 latencies later. */
@@ -225,7 +230,8 @@ const ACTIONS = {
     let best = null;
     for (const [r, [stamp]] of a.held) {
       if (best === null) { best = [r, stamp]; continue; }
-      const better = mutant('hcp-offer-lowest-requester') ? r < best[0] : (stampLess(stamp, best[1]) || (stamp[0] === best[1][0] && stamp[1] === best[1][1] && r < best[0]));
+      const tieHigh = mutant('hcp-stamp-step-tie-reversed') && stamp[0] === best[1][0] && stamp[1] !== best[1][1];
+      const better = mutant('hcp-offer-lowest-requester') ? r < best[0] : tieHigh ? stamp[1] > best[1][1] : (stampLess(stamp, best[1]) || (stamp[0] === best[1][0] && stamp[1] === best[1][1] && r < best[0]));
       if (better) best = [r, stamp];
     }
     const attempt = a.held.get(best[0])[1];
@@ -265,8 +271,11 @@ const ACTIONS = {
   select_partners(a, env) {
     const r = a.request;
     const key = a.job.key;
-    const current = a.offersIn.filter(([, att]) => att === r.attempt).map(([s, , pos]) => [s, pos]);
-    const stale = a.offersIn.filter(([, att]) => att !== r.attempt).map(([s, att]) => [s, att]);
+    // R1321: an offer delivered in the window's last step is current (the mutant leaves it for later).
+    const lastLate = mutant('hcp-window-last-step-offers-late');
+    const taken = a.offersIn.filter((o) => !(lastLate && o[3] === env.step));
+    const current = taken.filter(([, att]) => att === r.attempt).map(([s, , pos]) => [s, pos]);
+    const stale = taken.filter(([, att]) => att !== r.attempt).map(([s, att]) => [s, att]);
     const metric = mutant('hcp-partner-metric-manhattan') ? (p, q) => Math.abs(p[0] - q[0]) + Math.abs(p[1] - q[1]) : (p, q) => dist(p, q, env.world.moves);
     const byArrival = mutant('hcp-partner-arrival-order');
     const ranked = current.map(([s, pos]) => [metric(pos, [key[0], key[1]]), s]).sort((x, y) => byArrival ? 0 : (x[0] - y[0]) || (mutant('hcp-partner-tie-highest') ? y[1] - x[1] : x[1] - y[1]));
@@ -275,10 +284,10 @@ const ACTIONS = {
     const rest = ranked.slice(r.need).map((x) => x[1]).sort((x, y) => (mutant('hcp-rest-released-descending') ? y - x : x - y));
     for (const s of chosen) env.send(a, 'accept', { attempt: r.attempt, object: key }, [s]);
     for (const s of rest) env.send(a, 'release', { attempt: r.attempt }, [s]);
-    for (const [s, att] of stale) env.send(a, 'release', { attempt: att }, [s]);
+    for (const [s, att] of stale) env.send(a, 'release', { attempt: releaseAttempt(a, att) }, [s]);
     r.partners = chosen;
     r.windowDone = true;
-    a.offersIn = [];
+    a.offersIn = a.offersIn.filter((o) => !taken.includes(o));
   },
   take_late_offers(a, env) {
     const r = a.request;
@@ -288,7 +297,7 @@ const ACTIONS = {
         r.partners.push(s);
         env.send(a, 'accept', { attempt: att, object: key }, [s]);
       } else {
-        env.send(a, 'release', { attempt: att }, [s]);
+        env.send(a, 'release', { attempt: releaseAttempt(a, att) }, [s]);
       }
     }
     a.offersIn = [];
@@ -340,7 +349,7 @@ const HCP = {
       target: null, taskIndex: 0, finishStep: null, sensed: [],
       scheme: o.deadlock || 'priority',
       timeout: o.timeout || 2 * D + (mutant('hcp-timeout-default-short') ? 2 : 4) * env.world.latency, // R1332
-      backoff: o.backoff || 4 * env.world.latency,
+      backoff: o.backoff || (mutant('hcp-default-backoff-fixed') ? 4 : 4 * env.world.latency), // R1332
       found: 0, queue: [], resume: null, job: null, request: null, nextAttempt: 0, timeouts: new Map(), backoffUntil: null,
       held: new Map(), offer: null, answers: [], offersIn: [], unreported: [], foundCounts: new Map(), deliveredCount: 0,
       searchEnd: null, ownObjects: [],
@@ -350,8 +359,14 @@ const HCP = {
     const p = msg.payload;
     if (msg.kind === 'help') a.held.set(msg.from, [[p.stamp[0], p.stamp[1]], p.attempt]);
     else if (msg.kind === 'closed') { if (a.held.has(msg.from) && a.held.get(msg.from)[1] === p.attempt && !mutant('hcp-held-kept-on-closed')) a.held.delete(msg.from); }
-    else if (msg.kind === 'offer') a.offersIn.push([msg.from, p.attempt, [p.position[0], p.position[1]]]);
-    else if (msg.kind === 'accept' || msg.kind === 'release') a.answers.push([msg.from, msg.kind, p.attempt, p.object === undefined ? null : p.object]);
+    else if (msg.kind === 'offer') a.offersIn.push([msg.from, p.attempt, [p.position[0], p.position[1]], msg.deliver_at]);
+    else if (msg.kind === 'accept' || msg.kind === 'release') {
+      a.answers.push([msg.from, msg.kind, p.attempt, p.object === undefined ? null : p.object]);
+      // Equivalent mutant hcp-release-drops-at-filing (mutants.json, CONFORMANCE R1889): a release answering
+      // an offer reaches an OFFERING agent whose comm turn processes it this step; only its PAUSED motion
+      // module runs between, which reads no held request; a dismissing release comes with its closed.
+      if (mutant('hcp-release-drops-at-filing') && msg.kind === 'release' && a.held.has(msg.from) && a.held.get(msg.from)[1] === p.attempt) a.held.delete(msg.from);
+    }
     else if (msg.kind === 'delivered') a.deliveredCount += 1;
     else if (msg.kind === 'search_done') a.foundCounts.set(msg.from, p.found);
   },
@@ -438,12 +453,12 @@ const HCP = {
         }
       }
     }
+    if (mutant('hcp-cycle-successors-by-id')) for (const out of adj.values()) out.sort((x, y) => x - y); // R1335: by group
     let cycle = null;
     for (const start of [...adj.keys()].sort((x, y) => x - y)) {
       const c = findCycle(adj, start);
-      // Equivalent mutant hcp-deadlock-cycle-unrotated (mutants.json): every REQUESTING agent has an
-      // edge to every other (each is outside the other's group), so the first start with a cycle is
-      // the smallest requester s that has another, and the search returns [s, z] with s < z.
+      // R1335: the search may close a cycle that does not start at its smallest agent (run/settle-003:
+      // from 2 it goes to 4, then 3, and closes [4, 3]); the report rotates it.
       if (c) { const k = mutant('hcp-deadlock-cycle-unrotated') ? 0 : c.indexOf(Math.min(...c)); cycle = c.slice(k).concat(c.slice(0, k)); break; }
     }
     edges.sort((x, y) => (x[0] - y[0]) || (x[1] - y[1]));

@@ -89,6 +89,8 @@ const COORDINATOR_PROTO = {
     if (msg.kind === 'result') a.results.set(msg.payload.round, msg.payload);
     else CCP.fileMessage(a, msg, env);
   },
+  /** R903: the budget is CCP's, R902's bound as written (M x latency), whatever the rounds take. */
+  budget: (world) => (mutant('coordinator-budget-2m') ? W.ccpBudget(world, 2 * world.objects.length) : CCP.budget(world)),
   /** R1412: coordinating m objects takes 2m latencies. */
   coordinationLength: (env, m) => (mutant('coordinator-one-latency-per-round') ? 1 : 2) * m * env.latency,
   /** R1411: select as CCP; send the selection to the coordinator alone (it keeps its own). */
@@ -125,11 +127,12 @@ const BATCH_MOTION = [
 
 /** R1421: the announced objects in no batch: found messages sent at or before t - latency. */
 function unbatched(a, env) {
-  const limit = env.step - (mutant('batch-announced-immediately') ? 0 : env.latency);
+  const limit = env.step - (mutant('batch-announced-immediately') ? 0 : mutant('batch-announced-one-step') ? 1 : env.latency);
   return [...a.announced.values()].filter(([k, s]) => s <= limit && !a.batched.has(keyStr(k))).map(([k]) => k).sort(keyCmp);
 }
 
 function emitSchedule(a, env, t) {
+  a.lastScheduleStep = env.step;
   env.schedule(a, {
     schedule: a.schedule.map((x) => ({ object: env.idOf(a, x.key), agents: x.agents.slice(), start: x.start, finish: x.finish })),
     makespan: Math.max(...a.bcost),
@@ -154,8 +157,8 @@ const BATCH_PROTO = {
       /** R1421, R1423: K announced objects wait, or the search is over and any object waits. */
       batch_due(a, env) {
         const u = unbatched(a, env);
-        if (CCP.events.comm.all_searched(a, env)) return u.length > 0;
-        return u.length >= a.batchSize;
+        if (CCP.events.comm.all_searched(a, env)) return mutant('final-batch-waits-for-k') ? u.length >= a.batchSize : u.length > 0;
+        return mutant('batch-trigger-strict') ? u.length > a.batchSize : u.length >= a.batchSize;
       },
       all_scheduled: (a, env) => CCP.events.comm.all_searched(a, env) && unbatched(a, env).length === 0,
       batch_complete: () => true,
@@ -204,11 +207,11 @@ const BATCH_PROTO = {
     /** R1423: coordination is over; the complete schedule is reported once more. */
     finish_coordination(a, env, t) {
       if (a.coordStart === null) {
-        a.coordStart = env.step;
+        a.coordStart = mutant('batch-no-batch-start-null') ? null : env.step;
         a.coordEnd = env.step;
         for (let j = 0; j < a.bcost.length; j++) a.bcost[j] = Math.max(a.bcost[j], env.step);
       }
-      emitSchedule(a, env, t);
+      if (!(mutant('batch-final-schedule-merged') && a.lastScheduleStep === env.step)) emitSchedule(a, env, t);
     },
   },
   initAgent(a, env, options) {
@@ -234,7 +237,7 @@ const BATCH_PROTO = {
   /** R1428: a decision names its batch: index, start step, objects by id. */
   decisionExtra(a, env) {
     const [start] = a.batches[a.batches.length - 1];
-    return { batch: { index: a.batches.length - 1, start, objects: a.keyOf.map((k) => env.idOf(a, k)) } };
+    return { batch: { index: a.batches.length - (mutant('batch-index-from-1') ? 0 : 1), start, objects: a.keyOf.map((k) => env.idOf(a, k)) } };
   },
   parseOptions(extra) {
     for (const k of Object.keys(extra)) if (k !== 'batch_size') throw new BadInput(`options.protocol_options.${k}: ccp-batch takes only batch_size (R1403)`);
@@ -242,7 +245,10 @@ const BATCH_PROTO = {
     return { ...extra };
   },
   isActive(a, env) {
-    if (a.modules.comm === 'LISTENING' && (a.roster.size === env.n || a.announced.size > 0)) return true;
+    // Equivalent mutant batch-activity-ccp-clauses (mutants.json, CONFORMANCE R1889): without faults the
+    // agent with the latest sweep end sweeps until T_max, its search_done is in flight until S, and at S
+    // coordination goes on: no fault-free step has every agent inactive by one reading and not the other.
+    if (!mutant('batch-activity-ccp-clauses') && a.modules.comm === 'LISTENING' && (a.roster.size === env.n || a.announced.size > 0)) return true;
     return CCP.isActive(a, env);
   },
   runSummary(env) {

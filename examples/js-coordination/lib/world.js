@@ -55,12 +55,13 @@ function partitionShape(n, w, h) {
 /** R402: subarea j is column j mod cols, row floor(j / cols). */
 function subareas(w, h, cols, rows) {
   const out = [];
+  const split = mutant('partition-remainder-first') ? Math.ceil : Math.floor; // R402: floor
   for (let r = 0; r < rows; r++) {
-    const y0 = Math.floor((r * h) / rows);
-    const y1 = Math.floor(((r + 1) * h) / rows) - 1;
+    const y0 = split((r * h) / rows);
+    const y1 = split(((r + 1) * h) / rows) - 1;
     for (let c = 0; c < cols; c++) {
-      const x0 = Math.floor((c * w) / cols);
-      const x1 = Math.floor(((c + 1) * w) / cols) - 1;
+      const x0 = split((c * w) / cols);
+      const x1 = split(((c + 1) * w) / cols) - 1;
       out.push({ x0, y0, x1, y1 });
     }
   }
@@ -81,7 +82,7 @@ function sweepPath(rect, r, sweep = 'long') {
   let c = bLo + r;
   for (;;) {
     lanes.push(Math.min(c, bHi));
-    if (c + r >= bHi) break;
+    if (mutant('sweep-last-lane-extra') ? c + r > bHi : c + r >= bHi) break;
     c += mutant('sweep-lane-spacing') ? 2 * r + 2 : 2 * r + 1;
   }
   const path = [];
@@ -151,9 +152,10 @@ function parseScenario(s) {
     w = integer(s.area.width, 'area.width', 1, LIMITS.side);
     h = integer(s.area.height, 'area.height', 1, LIMITS.side);
   }
+  const last = mutant('validation-last-cell-refused') ? 2 : 1; // R101: x < W, y < H
   const cell = (v, where) => {
     if (!Array.isArray(v) || v.length !== 2) throw new BadInput(`${where}: must be [x, y]`);
-    return [integer(v[0], `${where}[0]`, 0, w - 1), integer(v[1], `${where}[1]`, 0, h - 1)];
+    return [integer(v[0], `${where}[0]`, 0, w - last), integer(v[1], `${where}[1]`, 0, h - last)];
   };
   const base = 'base' in s ? cell(s.base, 'base') : [0, 0];
   const r = 'sensor_range' in s ? integer(s.sensor_range, 'sensor_range', 0, LIMITS.sensor) : 1;
