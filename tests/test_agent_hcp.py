@@ -242,8 +242,10 @@ def test_wrong_hcp_payloads_and_recipients_fail_every_hcp_vector_R1829(hcp_corpu
     positives = [v for v in hcp_corpus.vectors if v.kind == "positive"]
     failed = [v for v in positives if got[v.id][0] == "fail"]
     assert len(failed) >= 8 and all(re.search(message, got[v.id][1]) for v in failed), got
-    # a run that deadlocks, or runs out of steps, before the played agents end their search sends none
-    assert all(v.data["expect"]["verdict"] != "finished" for v in positives if v not in failed)
+    # a run that deadlocks, or runs out of steps, before the played agents end their search sends none,
+    # and so does a run without objects (R1849's boundary vectors: nobody requests, so nobody offers)
+    assert all(v.data["expect"]["verdict"] != "finished" or not v.data["scenario"]["objects"]
+               for v in positives if v not in failed)
 
 
 # -- R1852: moves -------------------------------------------------------------------------------------------
@@ -285,7 +287,9 @@ def test_wrong_partner_and_offer_choices_fail_where_they_decide_R1853(hcp_corpus
     assert all("R1323 accepts the" in manhattan[i][1] and "(R1853)" in manhattan[i][1] for i in failed)
     assert any(st == "pass" for st, _ in manhattan.values())  # vectors where the metric decides nothing
     lowest = _statuses(run_suite(WRONG + ["hcp_offer_lowest_id"], hcp_corpus, levels=("agent",), timeout=30))
-    assert {i for i, (st, _) in lowest.items() if st == "fail"} == {"agent/021-hcp-offer-by-stamp"}
+    failed = {i for i, (st, _) in lowest.items() if st == "fail"}
+    assert "agent/021-hcp-offer-by-stamp" in failed  # and the settle vectors whose played agents hold two requests
+    assert all("R1322 offers to the smallest (stamp, requester)" in lowest[i][1] for i in failed)
     assert "R1322 offers to the smallest (stamp, requester): agent 3 (R1853)" in lowest["agent/021-hcp-offer-by-stamp"][1]
 
 

@@ -215,15 +215,15 @@ def test_every_boundary_is_reached_by_two_vectors_R1849(features):
 
 
 def test_negative_control_dropping_a_vector_names_the_boundary_it_held_R1849(features):
-    """Without run/settle-001 (and its agent vector) the deadlock cycle's group-order boundary has no vector,
-    and without one of the two M = 0 runs of ccp-batch the test names R1423's no-batch boundary."""
+    """Without run/settle-003 the rotation of the deadlock cycle has one vector left, and without one of the
+    two ccp-batch vectors without objects the test names R1423's no-batch boundary."""
     from ostlab.harness.boundaries import get_boundary_gaps, get_boundary_report
 
     def without(*ids):
         return {f: v - set(ids) for f, v in features.items()}
 
-    gaps = dict(get_boundary_gaps(get_boundary_report(without("run/settle-001-hcp-deadlock-cycle"))))
-    assert gaps == {"R1335:deadlock-of-three-or-more": 1, "R1335:cycle-by-group-order": 1}
+    gaps = dict(get_boundary_gaps(get_boundary_report(without("run/settle-003-hcp-deadlock-cycle-rotated"))))
+    assert gaps == {"R1335:cycle-needs-rotation": 1}
     gaps = dict(get_boundary_gaps(get_boundary_report(without("agent/boundary-002-ccp-batch-no-objects"))))
     assert gaps == {"R1423:no-batch-at-all": 1}
 

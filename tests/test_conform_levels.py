@@ -165,13 +165,21 @@ def test_coordinator_at_the_agent_level_and_a_late_coordinator_fails_R1872_R1879
 
 def test_batch_at_the_agent_level_and_an_early_batch_fails_R1872_R1880(corpus, serve_report):
     """ccp-batch plays at the agent level with objects by key (R1880); an agent that starts its
-    batches one announced object early (the negative control) fails every batch vector."""
+    batches one announced object early (the negative control) fails batch vectors whose reference starts
+    a batch during the search (R1847's boundaries say which; where K objects arrive at once it changes
+    nothing), and no other vector."""
+    from ostlab.harness.coverage import get_vector_features
+
     batch = [v.id for v in corpus.vectors if v.level == "agent" and v.data.get("protocol") == "ccp-batch"]
     assert len(batch) >= 2
     good = _by_id(serve_report)  # the module's one serve suite (every level)
     assert all(good[i].status == "pass" for i in batch)
     bad = _by_id(run_suite(WRONG + ["batch_early"], _ccp_family(corpus), levels=("agent",)))
-    assert all(bad[i].status == "fail" for i in batch), [bad[i].reason for i in batch]
+    during = {"boundary:R1421:batch-of-exactly-k", "boundary:R1421:batch-of-more-than-k"}
+    early = [i for i in batch if during & get_vector_features(next(v for v in corpus.vectors if v.id == i).data)]
+    failed = {i for i in batch if bad[i].status == "fail"}
+    assert len(failed) >= 3 and failed <= set(early), sorted(failed)
+    assert {"agent/013-batch-plays-0", "agent/014-batch-size-1-plays-two"} <= failed
     assert all(r.status == "pass" for i, r in bad.items() if i not in batch and r.kind == "positive")
 
 

@@ -79,6 +79,24 @@ def test_R1335_the_cycle_is_the_depth_first_searchs_R1888(corpus, tmp_path, monk
     assert status == "fail" and "channel summary: detail.cycle[1]: expected 3, got 2" in reason, reason
 
 
+def test_R1335_the_cycle_is_rotated_to_its_smallest_agent_R1888(corpus, tmp_path, monkeypatch):
+    """R1335: the search from 2 closes [4, 3]; reporting it as found, unrotated, fails run/settle-003."""
+    import networkx as nx
+
+    from ostlab.refimpl import hcp
+
+    def unrotated(graph):
+        for start in sorted(graph.nodes):
+            try:
+                return [u for u, _ in nx.find_cycle(graph, source=start)]
+            except nx.NetworkXNoCycle:
+                continue
+        return None
+    monkeypatch.setattr(hcp, "compute_deadlock_cycle", unrotated)
+    status, reason = _judge_other_reading(corpus, tmp_path, "run/settle-003-hcp-deadlock-cycle-rotated")
+    assert status == "fail" and "channel summary: detail.cycle[0]: expected 3, got 4" in reason, reason
+
+
 def _release_names_current_attempt(monkeypatch):
     """The other reading of R1323: a release answering an older attempt's offer names the open attempt
     (and its recipient takes it as the answer to its offer, dropping a held request of that attempt)."""

@@ -29,10 +29,12 @@ from ostlab.spec.errors import InputError
 WHY = js_unavailable()
 needs_js = pytest.mark.skipif(WHY is not None, reason=f"the JavaScript implementation cannot run: {WHY}")
 
-#: The categories of bugs the corpus must be tested against (issue 13 item 5), as in mutants.json.
+#: The categories of bugs the corpus must be tested against (issue 13 item 5; R1897), as in mutants.json.
 CATEGORIES = {"tie-breaks", "thresholds", "costs", "metric", "moves", "sweep and partition", "sensing", "latency",
               "delivery order", "settle", "lift counts", "task order", "event order", "keyframes",
-              "summary fields", "input validation", "HCP requests", "HCP offers", "HCP deadlock schemes"}
+              "summary fields", "input validation", "HCP requests", "HCP offers", "HCP deadlock schemes",
+              # R1897: the classes of SPEC_VERSION 2.0.0 (issue 23)
+              "exactness", "settled readings", "boundaries", "zero and one"}
 PROTOCOLS = {"ccp", "ccp-coordinator", "ccp-batch", "hcp"}
 
 #: Open corpus holes (posted on the board for `corpus`): mutants no vector detects yet, each with

@@ -10,7 +10,7 @@ listed per vector by hand.  ``get_boundary_report`` maps every boundary to the v
 
 >>> b = next(b for b in BOUNDARIES if b.id == "R1421:batch-of-exactly-k")
 >>> b.rule, b.description[:40]
-('R1421', 'a batch starts with exactly K announced')
+('R1421', 'a batch starts during the search with ex')
 """
 
 from __future__ import annotations
