@@ -1062,11 +1062,12 @@ def check_task_done(events: list[Event], scenario, protocol: str) -> list[str]:
 def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
                      protocol_options: dict | None = None) -> list[str]:
     """R1868: the writer's rules of TRACE.md that reading alone does not enforce: the header's
-    library string (R1202); the event channels of R1204 registered first, ids 1, 2, ... in that order,
-    before the first message (R1204); the run metadata naming the request's protocol, keyframe
-    interval and protocol options (exactly as given, R1205) and the scenario attachment equal to the
-    scenario sent (R1205); the summary metadata present (R1207).  Chunks are judged by what they
-    decode to (R1838): compression ``zstd`` or none, any size the reader's limits allow (R1211)."""
+    library string, its profile (R1202; ``ostlab-trace/2``, or ``/1`` of before, R1266); the event channels of
+    R1204 registered first, ids 1, 2, ... in that order, before the first message (R1204); the run metadata
+    naming the request's protocol, keyframe interval and protocol options (exactly as given, R1205) and the
+    scenario attachment equal to the scenario sent (R1205); the summary metadata present (R1207).  Chunks
+    are judged by what they decode to (R1838): compression ``zstd`` or none, any size the reader's limits
+    allow (R1211)."""
     import json
 
     import zstandard
@@ -1074,7 +1075,7 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
     from mcap.stream_reader import StreamReader, breakup_chunk
 
     from ..spec.events import TOPICS
-    from ..traces.format import TRACE_FORMAT
+    from ..traces.format import READ_VERSIONS, get_profile
 
     out: list[str] = []
     channels: list[tuple[int, str]] = []
@@ -1086,8 +1087,11 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
             raw = fh.read()
         for record in StreamReader(io.BytesIO(raw), emit_chunks=True).records:
             if isinstance(record, Header):
-                if record.library != TRACE_FORMAT:
-                    out.append(f"R1202: header library is {record.library!r}, expected {TRACE_FORMAT!r}")
+                profiles = [get_profile(v) for v in READ_VERSIONS]
+                if record.profile not in profiles:
+                    out.append(f"R1266: header profile is {record.profile!r}, expected one of {profiles}")
+                elif record.library != record.profile:
+                    out.append(f"R1202: header library is {record.library!r}, expected {record.profile!r}")
             elif isinstance(record, Chunk):  # R1838: the reader accepted it (R1210-R1211): "" or zstd
                 data = record.data if record.compression == "" else zstandard.ZstdDecompressor().decompress(
                     record.data, max_output_size=record.uncompressed_size)

@@ -461,6 +461,13 @@ def _run_config_options(options: dict) -> Callable[[], _Patch]:
     return apply
 
 
+def _library_is_a_version() -> _Patch:
+    from ..traces import writer
+
+    writer.TraceWriter.library = "mcap-python 1.2.3"
+    return _Patch(lambda: setattr(writer.TraceWriter, "library", None))
+
+
 def _no_summary_metadata() -> _Patch:
     return _Patch(lambda: None, drop_summary=True)
 
@@ -468,7 +475,7 @@ def _no_summary_metadata() -> _Patch:
 def _channels_reversed() -> _Patch:
     from ..traces import writer
 
-    return _patch_writer("ALL_TOPICS", tuple(reversed(writer.ALL_TOPICS)))()
+    return _patch_writer("TOPICS", tuple(reversed(writer.TOPICS)))()
 
 
 def _other_scenario_writer(base_args: dict) -> Callable[[], _Patch]:
@@ -528,7 +535,7 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
     ("no-summary-metadata", "R1207", "the summary event is there but not the ostlab.summary metadata", None,
      _no_summary_metadata),
     ("library-is-a-version", "R1202", "the header's library string names a library version",
-     None, _patch_writer("LIBRARY", "mcap-python 1.2.3")),
+     None, _library_is_a_version),
     ("other-scenario-attached", "R1205", "the scenario.json attachment is another scenario than the one sent", None,
      _other_scenario_writer(INVALID_BASE)),
 ]
