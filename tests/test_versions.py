@@ -30,12 +30,13 @@ def get_document_rules() -> set[str]:
 def parse_changes(text: str) -> list[tuple[str, dict[str, set[str]]]]:
     """R2410: spec/CHANGES.md as [(version, {added, changed, removed: rule ids})], newest first.
 
-    A list line ``- R7 ...: text`` belongs to the latest heading naming Added, Changed or Removed;
-    ``- added R7 ...`` names its kind itself.  Ids before the first ``:`` or `` (`` count, and
+    A list line ``- R701 ...: text`` belongs to the latest heading if it names Added, Changed or Removed
+    (a ``####`` heading); ``- added R701 ...`` names its kind itself; lines under other headings (the pending
+    reports of other branches) do not count.  Ids before the first ``:`` or `` (`` count, and
     ``R1-R5`` spans every id between.
 
-    >>> parse_changes("## 2.0.0\\n#### Added\\n- R7-R9 (SPEC.md)\\n- changed R3 (x): y\\n")
-    [('2.0.0', {'added': {'R7', 'R8', 'R9'}, 'changed': {'R3'}, 'removed': set()})]
+    >>> parse_changes("## 2.0.0\\n#### Added\\n- R701-R703 (SPEC.md)\\n- changed R301 (x): y\\n#### Pending\\n- R401 added: z\\n")
+    [('2.0.0', {'added': {'R701', 'R702', 'R703'}, 'changed': {'R301'}, 'removed': set()})]
     """
     out: list[tuple[str, dict[str, set[str]]]] = []
     kind = None
@@ -45,9 +46,9 @@ def parse_changes(text: str) -> list[tuple[str, dict[str, set[str]]]]:
             out.append((head.group(1), {"added": set(), "changed": set(), "removed": set()}))
             kind = None
             continue
-        if line.startswith("#"):
+        if line.startswith("#"):  # a heading names its lines' kind, or none (their lines then name it or do not count)
             named = [k for k in ("added", "changed", "removed") if re.search(rf"\b{k}\b", line.lower())]
-            kind = named[0] if len(named) == 1 and line.startswith("####") and not line.startswith("#####") else kind
+            kind = named[0] if len(named) == 1 and line.startswith("#### ") else None
             continue
         if not line.startswith("- ") or not out:
             continue
