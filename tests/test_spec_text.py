@@ -259,10 +259,14 @@ def test_R1205_run_configuration_has_exactly_the_fields_the_text_names(tmp_path)
         cfg = reader.run_config
     assert set(cfg) == {"format", "scenario", "protocol", "options", "engine", "seed", "spec_version",
                         "ostlab_version"}
-    assert cfg["format"] == "ostlab-trace/1" and cfg["scenario"] == "scenario.json" and cfg["seed"] == 4
+    assert cfg["format"] == "ostlab-trace/2" and cfg["scenario"] == "scenario.json" and cfg["seed"] == 4
     assert cfg["options"] == {"protocol": "hcp", "keyframe_interval": 100, "budget": None,
                               "options": {"deadlock": "timeout", "timeout": 40}}
     assert cfg["spec_version"] == SPEC_VERSION and isinstance(cfg["ostlab_version"], str)
+    # R1205: an option given at its default value is recorded as given (CONFORMANCE R1888)
+    record_run(RunRequest(s, RunOptions(protocol="hcp", extra=(("deadlock", "priority"),))), str(tmp_path / "d.mcap"))
+    with open_trace(str(tmp_path / "d.mcap")) as reader:
+        assert reader.run_config["options"]["options"] == {"deadlock": "priority"}
 
 
 # -- R1114, R1103-R1105: message kinds, payloads, record field orders ------------------------------------------

@@ -89,6 +89,12 @@ def _boundary(rule: str, name: str, description: str, levels: tuple[str, ...] = 
     return register
 
 
+def _spy_boundary(rule: str, name: str, description: str, finding: str,
+                  levels: tuple[str, ...] = ("run", "agent")) -> None:
+    """A boundary the reference's spies report (``coverage.spy_decisions``: ties, the metric, the bound)."""
+    _boundary(rule, name, description, levels)(lambda o: finding in o.spied)
+
+
 def _ccp_family(o: Observation) -> bool:
     return o.protocol in ("ccp", "ccp-coordinator", "ccp-batch")
 
@@ -136,24 +142,11 @@ def _divides(o: Observation, axis: int) -> tuple[bool, bool]:
     return parts > 1 and size % parts == 0, size % parts != 0
 
 
-@_boundary("R402", "columns-divide-width", "the partition's columns (more than one) divide the area's width")
-def _(o):
-    return _divides(o, 0)[0]
-
-
-@_boundary("R402", "columns-do-not-divide-width", "the width is not a multiple of the columns: subareas of two widths")
-def _(o):
-    return _divides(o, 0)[1]
-
-
-@_boundary("R402", "rows-divide-height", "the partition's rows (more than one) divide the area's height")
-def _(o):
-    return _divides(o, 1)[0]
-
-
-@_boundary("R402", "rows-do-not-divide-height", "the height is not a multiple of the rows: subareas of two heights")
-def _(o):
-    return _divides(o, 1)[1]
+for _axis, _parts, _side, _sizes in ((0, "columns", "width", "widths"), (1, "rows", "height", "heights")):
+    _boundary("R402", f"{_parts}-divide-{_side}", f"the partition's {_parts} (more than one) divide the area's "
+              f"{_side}")(lambda o, axis=_axis: _divides(o, axis)[0])
+    _boundary("R402", f"{_parts}-do-not-divide-{_side}", f"the {_side} is not a multiple of the {_parts}: subareas "
+              f"of two {_sizes}")(lambda o, axis=_axis: _divides(o, axis)[1])
 
 
 def _lanes(o: Observation) -> list[tuple[int, int, int, bool]]:
@@ -191,9 +184,8 @@ def _(o):
     return any(square for *_, square in _lanes(o))
 
 
-@_boundary("R404", "sensed-at-the-range", "an object is sensed at exactly distance r (r >= 1), the bound itself")
-def _(o):
-    return "bound:sensed-at-range" in o.spied
+_spy_boundary("R404", "sensed-at-the-range", "an object is sensed at exactly distance r (r >= 1), the bound itself",
+              "bound:sensed-at-range")
 
 
 @_boundary("R404", "sensor-range-zero", "sensor range 0: an agent senses its own cell only")
@@ -291,21 +283,16 @@ def _(o):
 
 # -- coordination (chapter 7) -----------------------------------------------------------------------
 
-@_boundary("R704", "selection-tie", "two objects of equal reach cost: the lower id is selected",
-           ("schedule", "run", "agent"))
-def _(o):
-    return "tie:selection" in o.spied
+_spy_boundary("R704", "selection-tie", "two objects of equal reach cost: the lower id is selected",
+              "tie:selection", ("schedule", "run", "agent"))
 
 
-@_boundary("R704", "opt-tie", "two selections of equal M: the lower object id is Opt", ("schedule", "run", "agent"))
-def _(o):
-    return "tie:opt" in o.spied
+_spy_boundary("R704", "opt-tie", "two selections of equal M: the lower object id is Opt",
+              "tie:opt", ("schedule", "run", "agent"))
 
 
-@_boundary("R705", "assigned-tie", "the n-th and (n+1)-th agents of equal cost: the lower ids go",
-           ("schedule", "run", "agent"))
-def _(o):
-    return "tie:assigned" in o.spied
+_spy_boundary("R705", "assigned-tie", "the n-th and (n+1)-th agents of equal cost: the lower ids go",
+              "tie:assigned", ("schedule", "run", "agent"))
 
 
 @_boundary("R705", "every-agent-assigned", "a round assigns every agent (n_i = N >= 2)", ("schedule", "run", "agent"))
@@ -316,7 +303,8 @@ def _(o):
     return o.scenario.agents > 1 and any(len(r["assigned"]) == o.scenario.agents for r in o.of("decision"))
 
 
-@_boundary("R706", "agent-without-a-task", "an agent the schedule assigns no task (N >= 2)", ("schedule", "run", "agent"))
+@_boundary("R706", "agent-without-a-task", "an agent the schedule assigns no task (N >= 2)",
+           ("schedule", "run", "agent"))
 def _(o):
     if o.level == "schedule":
         entries = o.schedule_entries()
@@ -409,14 +397,12 @@ def _(o):
     return _hcp(o) and any(not steps for _, _, steps in _windows(o))
 
 
-@_boundary("R1323", "partner-tie", "the need-th and (need+1)-th offers at equal distance: the smaller id goes")
-def _(o):
-    return "tie:partner" in o.spied
+_spy_boundary("R1323", "partner-tie", "the need-th and (need+1)-th offers at equal distance: the smaller id goes",
+              "tie:partner")
 
 
-@_boundary("R1323", "partner-metric-decides", "Chebyshev and Manhattan distance choose different partners")
-def _(o):
-    return "metric:partner" in o.spied
+_spy_boundary("R1323", "partner-metric-decides", "Chebyshev and Manhattan distance choose different partners",
+              "metric:partner")
 
 
 @_boundary("R1323", "release-of-an-older-attempt", "an offer of an older attempt is released while a newer "
@@ -431,9 +417,8 @@ def _(o):
     return False
 
 
-@_boundary("R1322", "two-requests-held", "a free agent offers while holding two or more requests")
-def _(o):
-    return "choice:offer" in o.spied
+_spy_boundary("R1322", "two-requests-held", "a free agent offers while holding two or more requests",
+              "choice:offer")
 
 
 @_boundary("R1305", "pause-while-returning", "an agent returning to its sweep pauses to offer (it keeps its resume "
@@ -485,10 +470,8 @@ def _(o):
     return o.summary.get("verdict") == "deadlock" and len(requesters) >= 3 and detail.get("cycle") != requesters[:2]
 
 
-@_boundary("R1322", "stamp-step-tie", "a free agent holds two requests whose objects were found in one step: the "
-           "finders' ids rank the stamps")
-def _(o):
-    return "tie:offer-stamp-step" in o.spied
+_spy_boundary("R1322", "stamp-step-tie", "a free agent holds two requests whose objects were found in one step: the "
+              "finders' ids rank the stamps", "tie:offer-stamp-step")
 
 
 @_boundary("R1340", "nothing-to-deliver", "HCP without objects: every found count is 0, so every agent knows the task "

@@ -8,7 +8,7 @@ keyframe step (R1106's boundary).
 
 from __future__ import annotations
 
-from .vectors_coverage import make_agent_vector, make_run_vector
+from .vectors_coverage import build_named_vectors
 
 __all__ = ["BOUNDARY_RUNS", "BOUNDARY_AGENTS", "build_boundary_vectors"]
 
@@ -70,16 +70,5 @@ BOUNDARY_AGENTS: list[tuple[str, str, str, dict, dict, list[int]]] = [
 
 def build_boundary_vectors(levels: tuple[str, ...]) -> tuple[list[dict], dict[str, bytes]]:
     """R1849: (vectors, blobs) of the boundary vectors, for the levels asked."""
-    vectors: list[dict] = []
-    blobs: dict[str, bytes] = {}
-    if "run" in levels:
-        for k, (name, desc, protocol, popts, sargs, kf) in enumerate(BOUNDARY_RUNS, start=1):
-            vid = f"run/boundary-{k:03d}-{name}"
-            vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
-                                                           ["R1813", "R1814", "R1849"])
-            vectors.append(vector)
-    if "agent" in levels:
-        vectors += [make_agent_vector(f"agent/boundary-{k:03d}-{name}", desc, protocol, popts, sargs, played,
-                                      ["R1820", "R1827", "R1849"])
-                    for k, (name, desc, protocol, popts, sargs, played) in enumerate(BOUNDARY_AGENTS, start=1)]
-    return vectors, blobs
+    return build_named_vectors(levels, "boundary", BOUNDARY_RUNS, BOUNDARY_AGENTS, ["R1813", "R1814", "R1849"],
+                               ["R1820", "R1827", "R1849"])

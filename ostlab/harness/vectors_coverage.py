@@ -20,7 +20,7 @@ from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ..spec.world import Area
 
 __all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world", "make_agent_vector",
-           "make_run_vector"]
+           "make_run_vector", "build_named_vectors"]
 
 
 def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
@@ -212,6 +212,26 @@ def make_run_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: dict
         "files": [{"file": vid + ".mcap", "sha256": hashlib.sha256(raw).hexdigest()}],
         "expect": {"trace": vid + ".mcap", "digest": compute_events_digest(events), **_expect(events, summary)},
     }, raw
+
+
+def build_named_vectors(levels: tuple[str, ...], group: str, runs: list[tuple], agents: list[tuple],
+                        run_rules: list[str], agent_rules: list[str]) -> tuple[list[dict], dict[str, bytes]]:
+    """(vectors, blobs) ``run/<group>-NNN-<name>`` and ``agent/<group>-NNN-<name>`` for the levels asked; each
+    run entry is ``(name, description, protocol, protocol options, scenario arguments, keyframe interval[,
+    rules])``, each agent entry the same with the played agents instead of the interval."""
+    vectors: list[dict] = []
+    blobs: dict[str, bytes] = {}
+    if "run" in levels:
+        for k, (name, desc, protocol, popts, sargs, kf, *rules) in enumerate(runs, start=1):
+            vid = f"run/{group}-{k:03d}-{name}"
+            vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
+                                                           run_rules + [r for more in rules for r in more])
+            vectors.append(vector)
+    if "agent" in levels:
+        vectors += [make_agent_vector(f"agent/{group}-{k:03d}-{name}", desc, protocol, popts, sargs, played,
+                                      agent_rules + [r for more in rules for r in more])
+                    for k, (name, desc, protocol, popts, sargs, played, *rules) in enumerate(agents, start=1)]
+    return vectors, blobs
 
 
 def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:

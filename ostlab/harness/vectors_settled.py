@@ -8,7 +8,7 @@ appends these under ids of their own (``*/settle-NNN-*``), so no other vector ch
 
 from __future__ import annotations
 
-from .vectors_coverage import make_agent_vector, make_run_vector
+from .vectors_coverage import build_named_vectors
 
 __all__ = ["SETTLED_RUNS", "SETTLED_AGENTS", "build_settled_vectors"]
 
@@ -47,16 +47,8 @@ SETTLED_AGENTS: list[tuple[str, str, list[str], str, dict, dict, list[int]]] = [
 
 def build_settled_vectors(levels: tuple[str, ...]) -> tuple[list[dict], dict[str, bytes]]:
     """R1888: (vectors, blobs) of the settled readings, for the levels asked."""
-    vectors: list[dict] = []
-    blobs: dict[str, bytes] = {}
-    if "run" in levels:
-        for k, (name, desc, rules, protocol, popts, sargs, kf) in enumerate(SETTLED_RUNS, start=1):
-            vid = f"run/settle-{k:03d}-{name}"
-            vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
-                                                           ["R1813", "R1814", "R1888", *rules])
-            vectors.append(vector)
-    if "agent" in levels:
-        vectors += [make_agent_vector(f"agent/settle-{k:03d}-{name}", desc, protocol, popts, sargs, played,
-                                      ["R1820", "R1855", "R1888", *rules])
-                    for k, (name, desc, rules, protocol, popts, sargs, played) in enumerate(SETTLED_AGENTS, start=1)]
-    return vectors, blobs
+    runs = [(name, desc, protocol, popts, sargs, kf, rules)
+            for name, desc, rules, protocol, popts, sargs, kf in SETTLED_RUNS]
+    agents = [(name, desc, protocol, popts, sargs, played, rules)
+              for name, desc, rules, protocol, popts, sargs, played in SETTLED_AGENTS]
+    return build_named_vectors(levels, "settle", runs, agents, ["R1813", "R1814", "R1888"], ["R1820", "R1855", "R1888"])

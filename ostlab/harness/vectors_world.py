@@ -9,7 +9,7 @@ this module returns under ids of their own (``*/world-NNN-*``), so no other vect
 from __future__ import annotations
 
 from ..spec.coordination import Problem, ProblemAgent, ProblemObject, compute_schedule, problem_to_json, schedule_to_json
-from .vectors_coverage import make_agent_vector, make_run_vector
+from .vectors_coverage import build_named_vectors
 
 __all__ = ["WORLD_PROBLEMS", "WORLD_RUNS", "WORLD_AGENTS", "build_world_vectors"]
 
@@ -77,7 +77,6 @@ def _problem(objects: list[tuple], agents: list[tuple]) -> Problem:
 def build_world_vectors(levels: tuple[str, ...]) -> tuple[list[dict], dict[str, bytes]]:
     """R1835: (vectors, blobs) of the world options, for the levels asked."""
     vectors: list[dict] = []
-    blobs: dict[str, bytes] = {}
     if "schedule" in levels:
         for k, (name, desc, objs, agents) in enumerate(WORLD_PROBLEMS, start=1):
             problem = _problem(objs, agents)
@@ -91,14 +90,6 @@ def build_world_vectors(levels: tuple[str, ...]) -> tuple[list[dict], dict[str, 
                         "request": {"type": "schedule", "problem": dict(problem_to_json(_problem(*WORLD_PROBLEMS[0][2:])),
                                                                         moves=6)},
                         "expect": {"error": "bad_input"}})
-    if "run" in levels:
-        for k, (name, desc, protocol, popts, sargs, kf) in enumerate(WORLD_RUNS, start=1):
-            vid = f"run/world-{k:03d}-{name}"
-            vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
-                                                           ["R1813", "R1814", "R1835"])
-            vectors.append(vector)
-    if "agent" in levels:
-        vectors += [make_agent_vector(f"agent/world-{k:03d}-{name}", desc, protocol, popts, sargs, played,
+    more, blobs = build_named_vectors(levels, "world", WORLD_RUNS, WORLD_AGENTS, ["R1813", "R1814", "R1835"],
                                       ["R1820", "R1827", "R1834", "R1835"])
-                    for k, (name, desc, protocol, popts, sargs, played) in enumerate(WORLD_AGENTS, start=1)]
-    return vectors, blobs
+    return vectors + more, blobs
