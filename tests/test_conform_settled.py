@@ -254,3 +254,14 @@ def test_a_played_requester_releasing_with_its_open_attempt_fails_R1858(corpus):
                     timeout=30).results[0]
     assert bad.status == "fail" and "step 16, agent 1: row REQUESTING --window_closed--> REQUESTING sends" in bad.reason
     assert '["release",[0],{"attempt":1}]' in bad.reason, bad.reason
+
+
+def test_hcp_rules_are_read_from_the_names_table_not_from_python_R1888():
+    """R1888 (chapter 13, R1857): the documents send an implementer to R1352's names table for HCP's
+    decision rules, never to the functions of spec/hcp.py (the table was enough: js-coordination was
+    written from it and passes every HCP vector exactly)."""
+    root = Path(__file__).resolve().parent.parent / "spec"
+    text = "".join((root / n).read_text(encoding="utf-8") for n in ("SPEC.md", "CONFORMANCE.md", "TRACE.md"))
+    assert "the functions of `spec/hcp.py`" not in text and "decision functions of\n`spec/hcp.py`" not in text
+    r1857 = text.split("**R1857**", 1)[1].split("\n\n", 1)[0]
+    assert "R1352's\nnames table" in r1857 or "R1352's names table" in r1857
