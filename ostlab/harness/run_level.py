@@ -1,4 +1,5 @@
-"""The run level: a scenario in, a trace out (CONFORMANCE.md R1813-R1817, R1864).
+"""The run level: a scenario in, an ``ostlab-trace/2`` trace out (``/1`` accepted) (CONFORMANCE.md R1813-R1817,
+R1864).
 
 A positive vector passes only ``exact``: the trace's events, free differences aside (R1837), are the
 reference trace's, and its file keeps the writer's rules (R1868).  Any other trace fails with the first
