@@ -155,10 +155,20 @@ def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
 def _read(path: str) -> tuple[list, dict | None, Any]:
     from ..traces import open_trace
 
+    import orjson
+
     with open_trace(path) as reader:
         if not reader.complete:
             raise InputError(f"truncated after step {reader.truncated_after} (no footer and summary)", source=path)
-        return list(reader.events()), reader.summary, reader.scenario_json
+        # TRACE.md R1234: the harness judges each record's shape itself (check_record_shapes: R1204, naming the
+        # event), before any other check reads a field, so it decodes the records without the reader's check
+        events = []
+        for topic, step, raw in reader.raw_events():
+            try:
+                events.append((topic, step, orjson.loads(raw)))
+            except orjson.JSONDecodeError:
+                raise InputError(f"corrupt: a {topic} message at step {step} is not valid JSON", source=path) from None
+        return events, reader.summary, reader.scenario_json
 
 
 def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
