@@ -36,6 +36,7 @@ class HCPModel(CCPModel):
     """R1301-R1350 as a nondeterministic transition system, with a deadlock scheme (R1330)."""
 
     protocol_name = "hcp"
+    filing_commutes = False  # R1718 (b): offers and answers are kept in arrival order
     deadlock_schemes = DEADLOCK_SCHEMES
 
     def __init__(self, scenario: Scenario, max_delay: int, latency: int | None = None, deadlock: str = "priority",
@@ -224,9 +225,7 @@ class HCPModel(CCPModel):
         obj = c["objects"][a.target]
         if not obj[3]:
             obj[3] = True
-            carriers = sorted(b.id for b in c["agents"] if b.target == a.target and b.modules[2] == "MOVING")
-            self._emit(c, "object", {"object": a.target, "event": "delivered", "agents": carriers,
-                                     "position": list(obj[0])})
+            self._emit_delivered(c, a, obj)
         c["committed"][a.target] -= 1
         job = self._job(a)
         if job["kind"] == "own":
