@@ -222,14 +222,15 @@ Node.js v20.20.2
 ])
 def test_R2254_a_crash_report_quotes_the_cause_line(stderr, expected, tmp_path):
     from ostlab.harness.process import ImplProcess
-    from ostlab.harness.wire import WireError
+    from ostlab.harness.wire import PROTOCOL, WireError
+    from ostlab.spec import SPEC_VERSION
 
     script = tmp_path / "impl.py"
     script.write_text(f"import sys\nsys.stderr.write({stderr!r})\nsys.exit(1)\n")
     proc = ImplProcess([sys.executable, str(script)], timeout=10)
     try:
         with pytest.raises(WireError) as err:
-            proc.request({"type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]})
+            proc.request({"type": "init", "protocol": PROTOCOL, "spec_version": SPEC_VERSION, "levels": ["schedule"]})
     finally:
         proc.kill()
     message = str(err.value)

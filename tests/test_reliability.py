@@ -161,8 +161,8 @@ def test_R029_a_forged_cache_is_ignored_and_a_forged_manifest_refused(tmp_path):
         assert store.get(task, "ab" + "0" * 30) is None
     corpus = tmp_path / "corpus"
     corpus.mkdir()
-    for manifest in (b"[" * 100_000, b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": 5}',
-                     b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": [{"file": 1}]}'):
+    for manifest in (b"[" * 100_000, b'{"format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "spec_version": "2.0.0", "vectors": 5}',
+                     b'{"format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "spec_version": "2.0.0", "vectors": [{"file": 1}]}'):
         (corpus / "MANIFEST.json").write_bytes(manifest)
         with pytest.raises(InputError):
             load_corpus(corpus)
@@ -174,7 +174,7 @@ def test_R030_a_serve_line_over_the_bound_is_dropped_and_the_session_goes_on(mon
     import ostlab.harness.serve as serve
 
     monkeypatch.setattr(serve, "MAX_REQUEST_LINE_BYTES", 1000)
-    init = b'{"id": 9, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]}\n'
+    init = b'{"id": 9, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule"]}\n'
     stdin = io.BytesIO(b"[" + b"1," * 5000 + b"1]\n" + init)
     out = io.StringIO()
     serve.serve(stdin, out)

@@ -20,7 +20,7 @@ from ..spec.scenario import generate_scenario, parse_scenario, scenario_to_json
 from ..spec.world import Area
 
 __all__ = ["RUN_COVERAGE", "AGENT_COVERAGE", "INVALID_TRACES", "build_coverage_vectors", "get_world", "make_agent_vector",
-           "make_run_vector"]
+           "make_run_vector", "build_named_vectors"]
 
 
 def _scenario(n: int, m: int, seed: int, nmax: int, w: int, h: int, *, r: int = 1, lat: int = 1,
@@ -216,6 +216,26 @@ def make_run_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: dict
     }, raw
 
 
+def build_named_vectors(levels: tuple[str, ...], group: str, runs: list[tuple], agents: list[tuple],
+                        run_rules: list[str], agent_rules: list[str]) -> tuple[list[dict], dict[str, bytes]]:
+    """(vectors, blobs) ``run/<group>-NNN-<name>`` and ``agent/<group>-NNN-<name>`` for the levels asked; each
+    run entry is ``(name, description, protocol, protocol options, scenario arguments, keyframe interval[,
+    rules])``, each agent entry the same with the played agents instead of the interval."""
+    vectors: list[dict] = []
+    blobs: dict[str, bytes] = {}
+    if "run" in levels:
+        for k, (name, desc, protocol, popts, sargs, kf, *rules) in enumerate(runs, start=1):
+            vid = f"run/{group}-{k:03d}-{name}"
+            vector, blobs[vid + ".mcap"] = make_run_vector(vid, desc, protocol, popts, sargs, kf,
+                                                           run_rules + [r for more in rules for r in more])
+            vectors.append(vector)
+    if "agent" in levels:
+        vectors += [make_agent_vector(f"agent/{group}-{k:03d}-{name}", desc, protocol, popts, sargs, played,
+                                      agent_rules + [r for more in rules for r in more])
+                    for k, (name, desc, protocol, popts, sargs, played, *rules) in enumerate(agents, start=1)]
+    return vectors, blobs
+
+
 def _run_vectors(first: int) -> tuple[list[dict], dict[str, bytes]]:
     out, blobs = [], {}
     for k, (name, desc, protocol, popts, sargs, kf) in enumerate(RUN_COVERAGE, start=first):
@@ -252,12 +272,14 @@ def make_agent_vector(vid: str, desc: str, protocol: str, popts: dict, sargs: di
     s = _scenario(**sargs)
     sink = ListSink()
     result = run_scenario(s, get_run_options(_options(protocol, popts, 100)), sink)
+    from .checks import compute_events_digest
+
     requires = ["protocol:ccp"] if protocol == "ccp" else [f"protocol:{protocol}", f"agent:{protocol}"]
     return {
         "id": vid, "level": "agent", "kind": "positive", "description": desc,
         "rules": rules, "requires": requires, "protocol": protocol,
         "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
-        "expect": _expect(sink.events, result.summary),
+        "expect": {**_expect(sink.events, result.summary), "digest": compute_events_digest(sink.events)},
         **({"protocol_options": dict(popts)} if popts else {}),
     }
 
@@ -446,12 +468,19 @@ def _patch_writer(attr: str, value: Any) -> Callable[[], _Patch]:
     return apply
 
 
-def _uncompressed() -> _Patch:
-    from functools import partial
+def _run_config_options(options: dict) -> Callable[[], _Patch]:
+    """A writer whose run configuration records ``options`` as the protocol options given (R1205)."""
+    def apply() -> _Patch:
+        from ..traces import writer
 
-    from ..traces import writer
+        old = writer.TraceWriter.__init__
 
-    return _patch_writer("McapWriter", partial(writer.McapWriter, compression=""))()
+        def init(self, path, *, run_config, **kw):
+            config = dict(run_config, options=dict(run_config["options"], options=dict(options)))
+            old(self, path, run_config=config, **kw)
+        writer.TraceWriter.__init__ = init
+        return _Patch(lambda: setattr(writer.TraceWriter, "__init__", old))
+    return apply
 
 
 def _library_is_a_version() -> _Patch:
@@ -521,7 +550,8 @@ INVALID_TRACES: list[tuple[str, str, str, Callable | None, Callable | None]] = [
      _record_step_differs, None),
     ("fsa-without-from", "R1204", "an fsa record without its from field (it breaks spec/schemas/fsa.json)",
      _fsa_without_from, None),
-    ("uncompressed-chunks", "R1206", "chunks written without compression", None, _uncompressed),
+    ("run-config-options-not-the-requests", "R1205", "the run configuration records a protocol option the request "
+     "did not give", None, _run_config_options({"batch_size": 4})),
     ("channels-in-another-order", "R1204", "the channels registered in reverse order (ids no longer fixed by the "
      "topic)", None, _channels_reversed),
     ("no-summary-metadata", "R1207", "the summary event is there but not the ostlab.summary metadata", None,
@@ -746,7 +776,11 @@ def _invalid_vectors() -> tuple[list[dict], dict[str, bytes]]:
                   _finish_without_counts, None)]),
              ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
                  ("window-close-releases-first", "R1326", "an HCP requester closing its offer window sends a release "
-                  "before the accept of the closest offer (CONFORMANCE R1895)", _window_close_release_first, None)])]
+                  "before the accept of the closest offer (CONFORMANCE R1895)", _window_close_release_first, None)]),
+             ("invalid/run-000-reference-hcp", INVALID_BASE_HCP, _options("hcp", {"deadlock": "priority"}, 10), [
+                 ("run-config-drops-a-default-given", "R1205", "the request gives the default deadlock scheme "
+                  "explicitly and the run configuration leaves it out: options.options is exactly what was given, "
+                  "defaults included (CONFORMANCE R1868)", None, _run_config_options({}))])]
     out, blobs, k = [], {}, 0
     for base_id, sargs, options, cases in bases:
         s = _scenario(**sargs)

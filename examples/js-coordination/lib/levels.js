@@ -48,10 +48,13 @@ async function run(req) {
     format: 'ostlab-trace/2',
     scenario: 'scenario.json',
     protocol: options.protocol,
-    options: { protocol: options.protocol, keyframe_interval: options.keyframe_interval, budget: options.budget, options: options.options },
+    // TRACE.md R1205: the options exactly as given, a default given included (the mutant leaves defaults out).
+    options: { protocol: options.protocol, keyframe_interval: options.keyframe_interval, budget: options.budget,
+      options: mutant('run-config-drops-defaults') ? Object.fromEntries(Object.entries(options.options)
+        .filter(([k, v]) => !((k === 'deadlock' && v === 'priority') || (k === 'batch_size' && v === 4)))) : options.options },
     engine: 'js-coordination',
     seed: req.scenario.seed === undefined ? null : req.scenario.seed,
-    spec_version: '1.0.0',
+    spec_version: '2.0.0',
     ostlab_version: 'js-coordination 2.0.0',
   };
   await writeTrace(req.trace, { runConfig, scenario: req.scenario, keyframeInterval: options.keyframe_interval, events: engine.events, summary });

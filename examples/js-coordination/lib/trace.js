@@ -27,7 +27,10 @@ function requireInstalled(name) {
 const FORMAT = 'ostlab-trace/2';
 const STEP_NS = 100000000n; // R1203
 const CHUNK_SIZE = 256 * 1024; // R1206
-const TOPICS = ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
+// SPEC.md R1101, TRACE.md R1204: the event channels in registration order (the mutant: fault before summary).
+const TOPICS = mutant('trace-fault-before-summary')
+  ? ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'fault', 'summary']
+  : ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
 const FOXGLOVE = []; // R1266: a /2 trace records no pictures (ostlab export foxglove derives them)
 // A copy of spec/schemas (tests/test_packaging.py keeps it identical), so the example runs copied anywhere.
 const SCHEMA_DIR = path.join(__dirname, '..', 'schemas');
@@ -121,6 +124,8 @@ async function writeTrace(file, { runConfig, scenario, keyframeInterval, events,
   const closeChunk = () => { // R1206: compressed, with its CRC, written at once, message indexes after it
     if (chunk.numMessages === 0) return;
     const data = chunk.buffer;
+    // Equivalent mutant trace-uncompressed (mutants.json): a trace is judged by what it decodes to, and a
+    // reader accepts uncompressed chunks (CONFORMANCE.md R1838), so this is what a writer without zstd writes.
     const plain = mutant('trace-uncompressed');
     const compressed = plain ? data : zstd.compress(data, 3);
     const record = { messageStartTime: chunk.messageStartTime, messageEndTime: chunk.messageEndTime, uncompressedSize: BigInt(data.length),
