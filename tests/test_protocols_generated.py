@@ -272,6 +272,25 @@ def test_batch_triggers_when_k_announcements_are_a_latency_old(s, k):
     assert r.summary["largest_batch"] <= len(s.objects)
 
 
+@pytest.mark.parametrize("agents,latency", [(1, 1), (3, 2), (4, 5)])
+def test_R1423_with_no_batch_finish_coordination_lifts_every_ca_to_s(agents, latency):
+    """R1423: with no object no batch ever starts; at finish_coordination S is that step and every
+    CA_j becomes at least S, so the schedule reported once more has makespan S (not max_j T_j)."""
+    s = generate_scenario(agents=agents, objects=0, seed=agents, nmax=1, area=Area(12, 6), latency=latency)
+    r, sink = run(s, "ccp-batch", batch_size=2)
+    assert r.verdict == "finished" and r.summary["batches"] == 0
+    ends = [m["payload"]["step"] for m in sink.of("message_sent") if m["kind"] == "search_done"]
+    s_step = max(ends) + s.latency
+    assert r.summary["coordination_start"] == r.summary["coordination_end"] == s_step
+    final = {}
+    for e in sink.of("schedule"):
+        final[e["agent"]] = e
+    assert sorted(final) == list(range(agents))
+    for e in final.values():
+        assert e["schedule"] == [] and e["step"] == s_step
+        assert e["makespan"] == s_step  # max_j max(T_j, S) = S; T_j < S for every agent
+
+
 @given(small_scenarios())
 def test_batch_larger_than_m_is_plain_ccp(s):
     """R1426: with K > M no batch starts during the search, and the run equals CCP's: same schedule,
