@@ -272,6 +272,17 @@ def test_R2313_the_gif_ends_with_the_final_state(runs, tmp_path):
     assert f"({len(steps)} frames)" in r.output
 
 
+@pytest.mark.parametrize("last", [0, 1, 99, 100, 101, 1000, 12345])
+def test_R2313_without_every_the_gif_has_at_most_100_frames(last):
+    """R2313: without --every, N is chosen so the GIF has at most 100 frames: 0, N, 2N, ... and the
+    final state last, for a run of any length."""
+    steps = get_gif_steps(last, None, 100)
+    assert 1 <= len(steps) <= 100 and steps[0] == 0 and steps[-1] == last
+    every = steps[1] - steps[0] if len(steps) > 1 else 1
+    assert all(b - a == every for a, b in zip(steps, steps[1:-1]))
+    assert len(get_gif_steps(last, None, 10)) <= 10
+
+
 def test_R2301_a_crashed_agent_is_shown_crashed(runs, tmp_path):
     """R2301: the picture of a crashed agent says so (not its last module state)."""
     with open_trace(runs["crash"]) as reader:
