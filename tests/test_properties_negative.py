@@ -396,6 +396,27 @@ def test_R1611_help_wait_for_cycle_found_from_messages_alone():
         assert check_deadlock_freedom(sink.events, s) == []
 
 
+def test_R1611_a_help_cycle_names_its_edges_between_its_requesters():
+    """R1611: the messages-alone wait-for cycle names each edge R -> Z with the agent outside R's
+    group that is in Z's group. On R1333's scenario both agents send `help` at step 11 and nobody
+    accepts: the groups are {0} and {1}, so 0 waits for agent 1 held by 1 and 1 for agent 0 held by 0."""
+    if "hcp" not in PROTOCOLS:
+        pytest.skip("HCP has not landed")
+    s = parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
+                        "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
+                                    {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
+    sink = ListSink()
+    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink)
+    helps = [(st, r["from"]) for t, st, r in sink.events if t == "message_sent" and r["kind"] in
+             ("help", "accept", "release", "closed")]
+    assert helps == [(11, 0), (11, 1)]
+    found = [v for v in check_deadlock_freedom(sink.events, s) if "help wait-for cycle" in v.message]
+    assert len(found) == 1 and found[0].agents == (0, 1) and found[0].step == 11
+    assert found[0].evidence == {"edges": [[0, 1, 1], [1, 0, 0]]}
+    assert ("requester 0 waits for agent 1 held by requester 1, requester 1 waits for agent 0 held by "
+            "requester 0") in found[0].message
+
+
 def test_R1643_R1647_wrong_opt_with_the_same_M_is_found():
     """R1647: a wrong Opt whose M_i equals the right one's (only the id tie-break separates them) is a
     violation. Negative control: a check comparing M_i alone would pass these streams."""
