@@ -112,6 +112,33 @@ def test_leftover_child_is_reported_and_killed_R1810(three):
     assert not report.ok
 
 
+def test_shutdown_waits_for_the_exit_at_most_the_timeout_when_shorter_than_5_s_R1810():
+    """R1810: after `shutdown` the harness closes standard input and waits up to 5 s, or --timeout if
+    shorter, for the exit; an implementation still running then is a problem and its group is killed.
+    The implementation here answers `shutdown` and then never exits."""
+    code = ("import sys, time\n"
+            "line = sys.stdin.readline()\n"
+            "rid = int(line.split('\"id\":', 1)[1].split(',', 1)[0].split('}', 1)[0])\n"
+            "sys.stdout.write('{\"in_reply_to\": %d, \"type\": \"shutdown_ok\"}\\n' % rid)\n"
+            "sys.stdout.flush()\n"
+            "sys.stdin.read()\n"
+            "time.sleep(60)\n")
+    p = ImplProcess([sys.executable, "-c", code], timeout=3.0)
+    waits = []
+    real_wait = p.proc.wait
+
+    def wait(timeout=None):
+        if not waits:  # the first wait is the one after shutdown; kill() waits on its own
+            waits.append(timeout)
+        return real_wait(timeout=timeout)
+
+    p.proc.wait = wait
+    problems = p.shutdown()
+    assert waits == [3.0]  # min(--timeout, 5 s)
+    assert problems == ["did not exit within 3 s after shutdown; killed"]  # the limit it waited
+    assert p.proc.poll() is not None and get_group_members(p.pgid) == []
+
+
 def test_command_that_exits_at_once_is_one_usage_error_R1804_R1833_R1861(three):
     """A command that exits before its first init reply never ran a vector: one line, no rows (R1861)."""
     with pytest.raises(CannotStart) as err:

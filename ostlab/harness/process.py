@@ -246,10 +246,11 @@ class ImplProcess:
                 self.proc.stdin.close()
             except OSError:
                 pass
+            limit = min(self.timeout, 5.0)  # R1810: 5 s, or --timeout if shorter
             try:
-                self.proc.wait(timeout=min(self.timeout, 5.0))
+                self.proc.wait(timeout=limit)
             except subprocess.TimeoutExpired:
-                problems.append("did not exit within 5 s after shutdown; killed")
+                problems.append(f"did not exit within {limit:g} s after shutdown; killed")
         left = [p for p in get_group_members(self.pgid) if p != self.proc.pid]
         if left:
             problems.append(f"left {len(left)} process(es) of its group running after exit "
