@@ -182,6 +182,21 @@ def test_content_failure_names_what_was_sent_expected_and_got_R1807_R1862(three)
     assert expected.startswith("expected {") and got.startswith("got {")
 
 
+def test_each_value_of_a_failure_line_is_cut_at_200_characters_R1807_R1862(three):
+    """R1807, R1862: the request sent and the reply got are quoted cut at 200 characters (a value
+    that fits is kept whole); a cut one ends with '...' inside those 200."""
+    from ostlab.harness.wire import quote
+
+    report = _suite(three, "wrong_schedule")
+    _, sent, _, got = report.results[1].reason.split("; ", 3)
+    request = sent.split(": ", 1)[1]
+    assert len(request) == 200 and request.endswith("...")  # a schedule request is longer than that
+    assert len(got[len("got "):]) <= 200
+    assert quote("x" * 198) == repr("x" * 198)  # 200 characters with its quotes: kept whole
+    assert quote("x" * 199) == repr("x" * 199)[:197] + "..."
+    assert len(quote(list(range(500)))) == 200 and quote(list(range(500))).startswith("[0,1,2,")
+
+
 def test_no_shell_is_involved_R1808(tmp_path):
     """Shell syntax in an argument reaches the program literally."""
     marker = tmp_path / "pwned"
