@@ -161,6 +161,25 @@ def test_R1978_both_readings_of_table_1():
     assert not any("40 -> 50" in x or "50 -> 100" in x for x in r["B"]["dips_from_M=40"])
 
 
+def test_R1979_absolute_times_are_the_largest_means_against_the_axis_tops():
+    """R1979: Fig. 5's absolute time is our largest mean C over every (N, M), Fig. 6's the largest
+    mean of H, C, G, L at N = fig6_agents; each with the paper's axis top over it."""
+    base = {"H": 5000, "C": 1000, "G": 3000, "L": 2000}
+
+    def value(method, n, m, k):  # every set of a cell the same: its mean is this value
+        return base.get(method, 900) + 7 * m - n
+
+    a = analyse(TINY, *_synthetic(TINY, value), {})["absolute"]
+    top5, n5, m5 = max((value("C", n, m, 0), n, m) for n in TINY.agents for m in TINY.objects)
+    assert (top5, n5, m5) == (1033, 2, 5)  # the largest M with the smallest N, not the first or last cell
+    assert a["fig5"] == {"ours_max": top5, "N": n5, "M": m5, "paper_axis_top": 120_000,
+                         "axis_over_ours": round(120_000 / top5, 3)}
+    top6, k6, m6 = max((value(k, TINY.fig6_agents, m, 0), k, m) for k in "HCGL" for m in TINY.fig6_objects)
+    assert a["fig6"] == {"ours_max": top6, "method": k6, "M": m6, "paper_axis_top": 40_000,
+                         "axis_over_ours": round(40_000 / top6, 3)}
+    assert (k6, m6) == ("H", 3)
+
+
 def test_R1979_R1980_absolute_times_and_computed_reasons():
     assert _solve_factor(100, 100, 50, 25, 2.0, (100 + 2 * 100) / (50 + 2 * 25) / 2.0) == pytest.approx(2.0, rel=1e-3)
     d = dataclasses.replace(TINY, agents=(10, 50), objects=(1, 20, 30), table_objects=(1, 20), sets=2,
