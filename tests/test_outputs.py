@@ -84,6 +84,23 @@ def test_mode_new_and_kept_R2203(tmp_path):
     assert stat.S_IMODE(p.stat().st_mode) == 0o600
 
 
+def test_every_new_file_gets_0666_less_the_umask_and_the_umask_is_kept_R2203(tmp_path):
+    """R2203: each new output gets 0666 less the umask, the second as the first; reading the umask
+    to compute that leaves the process's umask as it was (files it creates later keep it too)."""
+    old = os.umask(0o027)
+    try:
+        write_output(tmp_path / "one.txt", "1")
+        with open_output(tmp_path / "two.bin", "wb") as fh:
+            fh.write(b"2")
+        after = os.umask(0o027)
+        (tmp_path / "plain.txt").write_text("3")  # a file this process creates without ostlab
+    finally:
+        os.umask(old)
+    assert after == 0o027
+    for name in ("one.txt", "two.bin", "plain.txt"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o640, name
+
+
 def test_unwritable_outputs_are_bad_input_R2204(tmp_path):
     with pytest.raises(InputError, match="cannot write: No space left on device"):
         write_output("/dev/full", b"x" * 10)
