@@ -200,6 +200,31 @@ def test_a_file_that_appears_during_a_write_is_kept_R2228(tmp_path, existing):
     assert not [x for x in tmp_path.iterdir() if x.name.endswith(".ostlab-tmp")]
 
 
+def test_the_kept_names_end_at_ostlab_new_999_R2228(tmp_path):
+    """R2228: the finished output is saved beside a file that appeared as `<stem>.ostlab-new<ext>`,
+    then -2, ..., up to -999, never replacing one; with all 999 taken it is discarded and the line says
+    no free name was found (the file that appeared is kept either way)."""
+    p = tmp_path / "late.mcap"
+    taken = [tmp_path / "late.ostlab-new.mcap"] + [tmp_path / f"late.ostlab-new-{n}.mcap" for n in range(2, 999)]
+    for q in taken:
+        q.write_text("taken")
+    for last in (tmp_path / "late.ostlab-new-999.mcap", None):
+        with pytest.raises(InputError) as err:
+            with open_output(p) as fh:
+                fh.write(b"the new trace")
+                os.replace(tmp_path / _write_plain(tmp_path, "mine"), p)
+        assert p.read_text() == "mine" and all(q.read_text() == "taken" for q in taken)
+        if last is not None:
+            assert last.read_bytes() == b"the new trace" and str(last) in str(err.value) and is_ostlab_file(last)
+            taken.append(last)
+            last.write_text("taken")
+        else:
+            assert "no free name was found for the new output" in str(err.value)
+        assert sorted(x.name for x in tmp_path.iterdir() if not x.name.startswith("late.ostlab-new")) == ["late.mcap"]
+        p.unlink()
+    assert len(taken) == 999
+
+
 def test_own_file_is_replaced_and_force_replaces_anything_R2228(tmp_path):
     p = tmp_path / "t.mcap"
     write_output(p, b"one")
