@@ -437,6 +437,23 @@ def test_R1721_R1718_the_report_gives_rate_memory_and_the_reduction():
     assert "actions_pruned" not in full
 
 
+def test_R1706_a_report_counts_from_zero_and_its_search_fills_every_count():
+    """R1706: a report (public as ostlab.properties.CheckReport) starts with nothing generated,
+    distinct, deep, terminal or stepped and the verdict ok; the search counts up from there (the
+    reference engine adds to generated and terminal) and sets the distinct states it found."""
+    from ostlab.properties import CheckReport
+
+    fresh = CheckReport("ccp", 2, 2, 1, 1).to_json()
+    assert {k: fresh[k] for k in ("states_generated", "states_distinct", "depth", "max_step", "terminal_states",
+                                  "verdict")} == {"states_generated": 0, "states_distinct": 0, "depth": 0,
+                                                  "max_step": 0, "terminal_states": 0, "verdict": "ok"}
+    s = build_instance(1, 1, seed=0, latency=1)
+    for engine in ("reference", "compact"):
+        report = explore(CCPModel(s, max_delay=1), engine=engine)
+        assert report.verdict == "ok" and report.terminal >= 1 and report.distinct > report.depth > 0
+        assert report.generated >= report.distinct - 1  # every state but the first was generated
+
+
 def test_R1707_R1718_larger_instances_are_checked_with_reduction():
     """R1707: N, M up to 8; CCP on N = M = 5, D = 2 completes with por (R1723's target instance)."""
     r = invoke("check", "-n", "5", "-m", "5", "--max-delay", "2", "--reduction", "por", "--json")
