@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from .outputs import defer_signal
 from .spec.errors import InputError, InterpreterBug
 
 __all__ = ["main", "cli", "dump_json", "fail"]
@@ -180,6 +181,8 @@ def _guard_streams():
 
 def _on_signal(signum: int, frame: Any) -> None:
     """R2233: the first termination signal unwinds the command; later ones are ignored while it cleans up."""
+    if defer_signal(signum):
+        return  # R2233: a final step is swapping files; the signal lands when it is done
     for name in CLEAN_SIGNALS:
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), signal.SIG_IGN)

@@ -315,23 +315,47 @@ def _commit(tmp: str, real: str, force: bool, shown: str) -> str:
 #: R2233: the signals held back while a final step swaps files (delivered once it is done).
 _HELD_SIGNALS = tuple(getattr(__import__("signal"), n) for n in ("SIGTERM", "SIGHUP", "SIGINT")
                       if hasattr(__import__("signal"), n))
+#: R2233: how many held steps are under way, and the signals that arrived meanwhile (first first).
+_held = [0]
+_pending: list[int] = []
+
+
+def defer_signal(signum: int) -> bool:
+    """R2233: whether a termination signal must wait (a held step is under way); it is kept to land after."""
+    if _held[0]:
+        _pending.append(signum)
+        return True
+    return False
 
 
 @contextlib.contextmanager
 def _signals_held() -> Iterator[None]:
     """R2233: a termination signal waits until the files being swapped are where they belong, so unwinding
-    never removes a user's file that is, for an instant, under the temporary name."""
+    never removes a user's file that is, for an instant, under the temporary name.
+
+    Two layers: the signal mask holds the kernel's delivery to this thread, and :func:`defer_signal`
+    holds the Python handler, which the interpreter runs in the main thread even when another thread
+    (numpy's BLAS pool) took the signal.
+    """
     import signal
 
     try:
         old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
     except (AttributeError, OSError, ValueError):  # pragma: no cover - no sigmask on this platform
-        yield
-        return
+        old = None
+    _held[0] += 1
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _held[0] -= 1
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if not _held[0] and _pending:
+            signum = _pending[0]
+            _pending.clear()
+            handler = signal.getsignal(signum)
+            if callable(handler):
+                handler(signum, None)  # (the command's handler: it unwinds from here, R2233)
 
 
 def _save_beside(tmp: str, real: str, shown: str) -> str:

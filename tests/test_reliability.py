@@ -271,6 +271,51 @@ def test_R2233_the_final_step_holds_signals_back(tmp_path, monkeypatch):
     assert signal.SIGTERM not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
 
 
+def _signal_from_another_thread_while_held(monkeypatch, defer):
+    """A SIGTERM that another thread takes (as numpy's BLAS threads can) while a final step is under way:
+    the steps at which the command's handler ran, in order."""
+    import ostlab.cli as cli
+    import ostlab.outputs as outputs
+
+    if not defer:
+        monkeypatch.setattr(cli, "defer_signal", lambda signum: False)  # negative control: no Python hold
+    log = []
+    ready, fired = threading.Event(), threading.Event()
+
+    def taker():
+        ready.wait(10)
+        signal.pthread_kill(threading.get_ident(), signal.SIGTERM)  # delivered to this thread, not blocked here
+        fired.set()
+
+    worker = threading.Thread(target=taker)
+    olds = {name: signal.getsignal(getattr(signal, name)) for name in cli.CLEAN_SIGNALS}
+    signal.signal(signal.SIGTERM, cli._on_signal)
+    try:
+        worker.start()
+        try:
+            with outputs._signals_held():
+                ready.set()
+                fired.wait(10)
+                for _ in range(1000):  # bytecodes on which the interpreter runs a pending handler
+                    pass
+                log.append("held step done")
+        except cli.Terminated:
+            log.append("terminated")
+        worker.join(10)
+    finally:
+        for name, old in olds.items():  # (the handler ignores all three once it has run)
+            signal.signal(getattr(signal, name), old)
+    return log
+
+
+def test_R2233_a_signal_another_thread_takes_still_waits_for_the_final_step(monkeypatch):
+    assert _signal_from_another_thread_while_held(monkeypatch, defer=True) == ["held step done", "terminated"]
+
+
+def test_R2233_negative_control_without_the_python_hold_the_signal_lands_inside_the_step(monkeypatch):
+    assert _signal_from_another_thread_while_held(monkeypatch, defer=False) == ["terminated"]
+
+
 def test_R2234_a_fifo_nobody_reads_is_refused_not_waited_on(small):
     fifo = small / "out.fifo"
     os.mkfifo(fifo)
