@@ -440,7 +440,8 @@ def test_R1721_R1718_the_report_gives_rate_memory_and_the_reduction():
 def test_R1706_a_report_counts_from_zero_and_its_search_fills_every_count():
     """R1706: a report (public as ostlab.properties.CheckReport) starts with nothing generated,
     distinct, deep, terminal or stepped and the verdict ok; the search counts up from there (the
-    reference engine adds to generated and terminal) and sets the distinct states it found."""
+    reference engine adds to generated and terminal, and raises depth and the largest step to the
+    deepest and latest state it reached) and sets the distinct states it found."""
     from ostlab.properties import CheckReport
 
     fresh = CheckReport("ccp", 2, 2, 1, 1).to_json()
@@ -451,6 +452,8 @@ def test_R1706_a_report_counts_from_zero_and_its_search_fills_every_count():
     for engine in ("reference", "compact"):
         report = explore(CCPModel(s, max_delay=1), engine=engine)
         assert report.verdict == "ok" and report.terminal >= 1 and report.distinct > report.depth > 0
+        # the largest step reached: the object is carried over steps, each action advancing at most one
+        assert 0 < report.max_step <= report.depth
         assert report.generated >= report.distinct - 1  # every state but the first was generated
 
 
