@@ -84,6 +84,23 @@ def test_mode_new_and_kept_R2203(tmp_path):
     assert stat.S_IMODE(p.stat().st_mode) == 0o600
 
 
+def test_every_new_file_gets_0666_less_the_umask_and_the_umask_is_kept_R2203(tmp_path):
+    """R2203: each new output gets 0666 less the umask, the second as the first; reading the umask
+    to compute that leaves the process's umask as it was (files it creates later keep it too)."""
+    old = os.umask(0o027)
+    try:
+        write_output(tmp_path / "one.txt", "1")
+        with open_output(tmp_path / "two.bin", "wb") as fh:
+            fh.write(b"2")
+        after = os.umask(0o027)
+        (tmp_path / "plain.txt").write_text("3")  # a file this process creates without ostlab
+    finally:
+        os.umask(old)
+    assert after == 0o027
+    for name in ("one.txt", "two.bin", "plain.txt"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == 0o640, name
+
+
 def test_unwritable_outputs_are_bad_input_R2204(tmp_path):
     with pytest.raises(InputError, match="cannot write: No space left on device"):
         write_output("/dev/full", b"x" * 10)
@@ -181,6 +198,31 @@ def test_a_file_that_appears_during_a_write_is_kept_R2228(tmp_path, existing):
     assert kept.read_bytes() == b"the new trace" and str(kept) in str(err.value)
     assert "\n" not in str(err.value)
     assert not [x for x in tmp_path.iterdir() if x.name.endswith(".ostlab-tmp")]
+
+
+def test_the_kept_names_end_at_ostlab_new_999_R2228(tmp_path):
+    """R2228: the finished output is saved beside a file that appeared as `<stem>.ostlab-new<ext>`,
+    then -2, ..., up to -999, never replacing one; with all 999 taken it is discarded and the line says
+    no free name was found (the file that appeared is kept either way)."""
+    p = tmp_path / "late.mcap"
+    taken = [tmp_path / "late.ostlab-new.mcap"] + [tmp_path / f"late.ostlab-new-{n}.mcap" for n in range(2, 999)]
+    for q in taken:
+        q.write_text("taken")
+    for last in (tmp_path / "late.ostlab-new-999.mcap", None):
+        with pytest.raises(InputError) as err:
+            with open_output(p) as fh:
+                fh.write(b"the new trace")
+                os.replace(tmp_path / _write_plain(tmp_path, "mine"), p)
+        assert p.read_text() == "mine" and all(q.read_text() == "taken" for q in taken)
+        if last is not None:
+            assert last.read_bytes() == b"the new trace" and str(last) in str(err.value) and is_ostlab_file(last)
+            taken.append(last)
+            last.write_text("taken")
+        else:
+            assert "no free name was found for the new output" in str(err.value)
+        assert sorted(x.name for x in tmp_path.iterdir() if not x.name.startswith("late.ostlab-new")) == ["late.mcap"]
+        p.unlink()
+    assert len(taken) == 999
 
 
 def test_own_file_is_replaced_and_force_replaces_anything_R2228(tmp_path):
