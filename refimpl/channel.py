@@ -65,8 +65,7 @@ class PerfectChannel:
                 for r in recipients:
                     receive(r, msg)
             if recording:
-                for r in recipients:
-                    e.report_delivered(msg, r)
+                e.report_delivered_all(msg, recipients)
             e.messages_delivered += len(recipients)
 
     # -- agents (R524) --------------------------------------------------------------------------------

@@ -136,6 +136,11 @@ class Engine:
             record["copy"] = msg.copy
         self.emit(TOPIC_DELIVERED, record)
 
+    def report_delivered_all(self, msg: Message, recipients: tuple[int, ...]) -> None:
+        """R1102, R523: the ``delivered`` records of the copies of ``msg`` to ``recipients``, in order."""
+        for r in recipients:
+            self.report_delivered(msg, r)
+
     # -- messages (chapter 5): through the channel ------------------------------------------
     def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
         """R501, R522: a message to the channel; broadcast (``recipients=None``) goes to every other agent."""

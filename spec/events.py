@@ -21,6 +21,7 @@ __all__ = [
     "TOPIC_SUMMARY",
     "TOPIC_FAULT",
     "EventSink",
+    "get_delivered_emitter",
     "ListSink",
     "NullSink",
     "VERDICTS",
@@ -49,6 +50,16 @@ class EventSink(Protocol):
 
     def emit(self, topic: str, step: int, record: dict) -> None:
         """Report one event of ``topic`` that happened in ``step``."""
+
+
+def get_delivered_emitter(sink: object):
+    """TRACE.md R1280: the sink's ``emit_delivered(step, msg_id, kind, sender, recipients)``, if it has one
+    (else None: the engine emits each ``message_delivered`` record itself).
+
+    One call stands for the records ``{step, id: msg_id, kind, from: sender, to: r}`` of every ``r`` of
+    ``recipients`` in order (R1103; no ``copy`` field), exactly as that many :meth:`EventSink.emit` calls.
+    """
+    return getattr(sink, "emit_delivered", None)
 
 
 class ListSink:

@@ -10,7 +10,7 @@ from ostlab.recording import build_run_config
 from ostlab.refimpl.engine import RunOptions
 from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.runner import RunRequest
-from ostlab.spec.events import ListSink
+from ostlab.spec.events import ListSink, get_delivered_emitter
 from ostlab.spec.scenario import generate_scenario, scenario_to_json
 from ostlab.spec.world import Area
 from ostlab.traces import TraceWriter, open_trace
@@ -55,6 +55,10 @@ class _LibraryWriter:
         self.w.add_message(channel, log_time, data, log_time, (self.sign * self.messages) & 0xFFFFFFFF)
         self.messages += 1
 
+    def add_messages_at(self, channel, log_time, datas):  # R1280: what our packed records must equal
+        for data in datas:
+            self.add_message(channel, log_time, data)
+
 
 @pytest.mark.parametrize("foxglove", [False, True])
 @pytest.mark.parametrize("chunk_size", [64, 1000, 4096, 256 * 1024])
@@ -74,6 +78,44 @@ def test_negative_control_other_sequence_numbers_are_caught_R1221(tmp_path, monk
     good = _write(tmp_path / "good.mcap", events, s, request, 4096)
     monkeypatch.setattr(writer_mod, "McapWriter", lambda *a, **k: _LibraryWriter(*a, reverse_sequence=True, **k))
     assert _write(tmp_path / "bad.mcap", events, s, request, 4096) != good
+
+
+def _record(path, scenario, request, chunk_size, foxglove=False, engine=run_scenario_fast):
+    with TraceWriter(str(path), run_config=build_run_config(request), scenario_json=scenario_to_json(scenario),
+                     keyframe_interval=10, chunk_size=chunk_size, foxglove=foxglove) as w:
+        engine(scenario, request.options, w)
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("chunk_size", [64, 1000, 4096, 256 * 1024])
+def test_R1280_a_messages_delivered_records_in_one_call_give_the_bytes_of_each(tmp_path, monkeypatch, run_events,
+                                                                               chunk_size):
+    """R1280: the fast engine hands a trace without pictures each message's delivered records in one call;
+    the file is the one of emitting every record (as a ListSink sees them) one by one, and the library's."""
+    s, request, events = run_events
+    calls = []
+    original = TraceWriter._emit_delivered
+
+    def counted(self, *args):
+        calls.append(args)
+        return original(self, *args)
+    monkeypatch.setattr(TraceWriter, "_emit_delivered", counted)
+    ours = _record(tmp_path / "ours.mcap", s, request, chunk_size)
+    assert len(calls) == len({e[2]["id"] for e in events if e[0] == "message_delivered"}) > 0
+    assert ours == _write(tmp_path / "each.mcap", events, s, request, chunk_size)
+    monkeypatch.setattr(writer_mod, "McapWriter", _LibraryWriter)
+    assert ours == _record(tmp_path / "library.mcap", s, request, chunk_size)
+    assert get_delivered_emitter(ListSink()) is None  # a sink without the call gets every record by emit
+
+
+def test_R1280_negative_control_delivered_records_in_another_order_are_caught(tmp_path, monkeypatch, run_events):
+    """Negative control: the copies' records in reverse recipient order give other bytes."""
+    s, request, events = run_events
+    good = _record(tmp_path / "good.mcap", s, request, 4096)
+    original = TraceWriter._emit_delivered
+    monkeypatch.setattr(TraceWriter, "_emit_delivered",
+                        lambda self, step, i, kind, sender, to: original(self, step, i, kind, sender, to[::-1]))
+    assert _record(tmp_path / "bad.mcap", s, request, 4096) != good
 
 
 def _abort(path, events, scenario, request) -> bytes:

@@ -20,7 +20,7 @@ from typing import Any
 import orjson
 
 from ..spec.errors import InputError, InterpreterBug
-from ..spec.events import TOPIC_FAULT, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY, TOPICS
+from ..spec.events import TOPIC_DELIVERED, TOPIC_FAULT, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY, TOPICS
 from ..spec.scenario import parse_scenario
 from .foxglove import SceneDeriver, get_log_record
 from .format import (
@@ -101,6 +101,8 @@ class TraceWriter:
 
     #: R1202: the header's library string; None: the profile itself (a test vector patches it, R1870)
     library: str | None = None
+    #: R1280: a trace without pictures takes a message's delivered records in one call (else None)
+    emit_delivered = None
 
     def __init__(self, path: str, *, run_config: dict, scenario_json: dict, keyframe_interval: int,
                  chunk_size: int = CHUNK_SIZE, stream: Any = None, foxglove: bool = False,
@@ -138,6 +140,11 @@ class TraceWriter:
             self._scene = SceneDeriver(parse_scenario(scenario_json), run_config, scenario_json)
             self._log_channel = self._channels[LOG_TOPIC]
             self.emit = self._emit_with_pictures  # type: ignore[method-assign]
+        else:  # R1280: a message's delivered records in one call, from the message's head bytes
+            self._delivered_channel = self._channels[TOPIC_DELIVERED]
+            self._add_at = self._writer.add_messages_at
+            self._kinds: dict[str, bytes] = {}
+            self.emit_delivered = self._emit_delivered  # type: ignore[assignment]
 
     @property
     def messages(self) -> int:
@@ -158,6 +165,17 @@ class TraceWriter:
         self._add(channel, step * STEP_NS, _dumps(record, option=_SORTED))
         if channel == self._summary_channel:
             self._summary = record
+
+    def _emit_delivered(self, step: int, msg_id: int, kind: str, sender: int, recipients: tuple[int, ...]) -> None:
+        """R1280: the messages of the records ``{step, id, kind, from, to: r}`` for each ``r`` of ``recipients``,
+        in order: each record's canonical JSON (R1204) is the message's head bytes and ``r``."""
+        if self._closed:
+            raise self._refuse(TOPIC_DELIVERED)
+        name = self._kinds.get(kind)
+        if name is None:
+            name = self._kinds[kind] = _dumps(kind)
+        head = b'{"from":%d,"id":%d,"kind":%b,"step":%d,"to":' % (sender, msg_id, name, step)
+        self._add_at(self._delivered_channel, step * STEP_NS, [head + b"%d}" % r for r in recipients])
 
     def _emit_with_pictures(self, topic: str, step: int, record: dict) -> None:
         """R1204, R1208: as :meth:`emit`, with the derived picture and log messages before and after it."""

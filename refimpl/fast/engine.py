@@ -41,11 +41,13 @@ from typing import Any
 
 from ...spec.errors import InterpreterBug
 from ...spec.events import (
+    TOPIC_DELIVERED,
     TOPIC_FSA,
     TOPIC_KEYFRAME,
     TOPIC_OBJECT,
     EventSink,
     NullSink,
+    get_delivered_emitter,
 )
 from ...spec.machines import compute_global_state
 from ...spec.scenario import ObjectKey, Scenario
@@ -93,6 +95,7 @@ class FastEngine(Engine):
                  channel: PerfectChannel | None = None):
         super().__init__(scenario, options, sink, channel)
         self.recording = not isinstance(self.sink, NullSink)
+        self.emit_delivered = get_delivered_emitter(self.sink) if self.recording else None  # TRACE.md R1280
         self.coord_groups: dict[Any, _SharedRounds] = {}
         self.known_lists: list[tuple[frozenset, list[ObjectKey]]] = []  # R1954: distinct CCP object tables
         self.on_progress: Any = None  # R1955: called with the engine now and then while it runs
@@ -194,9 +197,22 @@ class FastEngine(Engine):
             super().report_sent(msg, extra)
 
     def report_delivered(self, msg: Message, r: int) -> None:
-        """R1102: the ``delivered`` record, built only when a sink records it."""
+        """R1102: the ``delivered`` record, built only when a sink records it (the step engine's record,
+        keys in its order), handed to the sink at once."""
         if self.recording:
-            super().report_delivered(msg, r)
+            record = {"step": self.step_no, "id": msg.id, "kind": msg.kind, "from": msg.sender, "to": r}
+            if msg.copy:
+                record["copy"] = msg.copy
+            self.sink.emit(TOPIC_DELIVERED, self.step_no, record)
+
+    def report_delivered_all(self, msg: Message, recipients: tuple[int, ...]) -> None:
+        """R1102, TRACE.md R1280: the copies' ``delivered`` records, in one call to a sink that takes them so."""
+        if self.recording:
+            if self.emit_delivered is not None and not msg.copy:
+                self.emit_delivered(self.step_no, msg.id, msg.kind, msg.sender, recipients)
+            else:
+                for r in recipients:
+                    self.report_delivered(msg, r)
 
     def is_done(self) -> bool:
         """R901, R526: over the perfect channel, every agent in a final motion state; the final states
