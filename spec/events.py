@@ -22,6 +22,7 @@ __all__ = [
     "TOPIC_FAULT",
     "EventSink",
     "get_delivered_emitter",
+    "get_fsa_emitter",
     "ListSink",
     "NullSink",
     "VERDICTS",
@@ -60,6 +61,17 @@ def get_delivered_emitter(sink: object):
     ``recipients`` in order (R1103; no ``copy`` field), exactly as that many :meth:`EventSink.emit` calls.
     """
     return getattr(sink, "emit_delivered", None)
+
+
+def get_fsa_emitter(sink: object):
+    """TRACE.md R1281: the sink's ``emit_fsa(step, agent, module, source, event, to, target)``, if it has one
+    (else None: the engine builds each ``fsa`` record and calls :meth:`EventSink.emit`).
+
+    One call stands for the record ``{step, agent, module, from: source, event, to}`` (R1102), with
+    ``target`` (an object id or None) as its ``target`` field when ``module`` is ``motion`` (R1215;
+    ignored otherwise), exactly as the :meth:`EventSink.emit` of that record.
+    """
+    return getattr(sink, "emit_fsa", None)
 
 
 class ListSink:

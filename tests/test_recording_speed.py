@@ -2,18 +2,23 @@
 
 from __future__ import annotations
 
+import io
+
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from mcap.writer import Writer
 
 import ostlab.traces.writer as writer_mod
 from ostlab.recording import build_run_config
-from ostlab.refimpl.engine import RunOptions
+from ostlab.refimpl.engine import RunOptions, run_scenario
 from ostlab.refimpl.fast.engine import run_scenario_fast
 from ostlab.runner import RunRequest
-from ostlab.spec.events import ListSink, get_delivered_emitter
+from ostlab.spec.events import ListSink, get_delivered_emitter, get_fsa_emitter
 from ostlab.spec.scenario import generate_scenario, scenario_to_json
 from ostlab.spec.world import Area
-from ostlab.traces import TraceWriter, open_trace
+from ostlab.traces import STEP_NS, TraceWriter, open_trace
+from ostlab.traces.writer import encode_json
 
 
 def _write(path, events, scenario, request, chunk_size, foxglove=False):
@@ -87,25 +92,68 @@ def _record(path, scenario, request, chunk_size, foxglove=False, engine=run_scen
     return path.read_bytes()
 
 
-@pytest.mark.parametrize("chunk_size", [64, 1000, 4096, 256 * 1024])
-def test_R1280_a_messages_delivered_records_in_one_call_give_the_bytes_of_each(tmp_path, monkeypatch, run_events,
-                                                                               chunk_size):
-    """R1280: the fast engine hands a trace without pictures each message's delivered records in one call;
-    the file is the one of emitting every record (as a ListSink sees them) one by one, and the library's."""
-    s, request, events = run_events
+def _counted(monkeypatch, name):
     calls = []
-    original = TraceWriter._emit_delivered
+    original = getattr(TraceWriter, name)
 
     def counted(self, *args):
         calls.append(args)
         return original(self, *args)
-    monkeypatch.setattr(TraceWriter, "_emit_delivered", counted)
+    monkeypatch.setattr(TraceWriter, name, counted)
+    return calls
+
+
+@pytest.mark.parametrize("protocol", ["ccp", "ccp-batch", "ccp-coordinator", "hcp"])
+@pytest.mark.parametrize("chunk_size", [64, 1000, 4096, 256 * 1024])
+def test_R1280_R1281_records_in_one_call_give_the_bytes_of_each(tmp_path, monkeypatch, chunk_size, protocol):
+    """R1280, R1281: the fast engine hands a trace without pictures each message's delivered records and each
+    fsa record's fields in one call; the file is the one of emitting every record (as a ListSink sees them)
+    one by one, and the mcap library's; the step engine's (every record by emit) is the same too."""
+    s = generate_scenario(4, 12, 3, area=Area(30, 16))
+    request = RunRequest(s, RunOptions(protocol=protocol, keyframe_interval=10), "fast")
+    sink = ListSink()
+    run_scenario_fast(s, request.options, sink)
+    delivered, fsa = _counted(monkeypatch, "_emit_delivered"), _counted(monkeypatch, "_emit_fsa")
     ours = _record(tmp_path / "ours.mcap", s, request, chunk_size)
-    assert len(calls) == len({e[2]["id"] for e in events if e[0] == "message_delivered"}) > 0
-    assert ours == _write(tmp_path / "each.mcap", events, s, request, chunk_size)
+    assert len(delivered) == len({e[2]["id"] for e in sink.events if e[0] == "message_delivered"}) > 0
+    assert len(fsa) == sum(e[0] == "fsa" for e in sink.events) > 0
+    assert {a[2] for a in fsa} == {"search", "comm", "motion", "agent"}
+    assert ours == _write(tmp_path / "each.mcap", sink.events, s, request, chunk_size)
+    assert ours == _record(tmp_path / "step.mcap", s, request, chunk_size, engine=run_scenario)
     monkeypatch.setattr(writer_mod, "McapWriter", _LibraryWriter)
     assert ours == _record(tmp_path / "library.mcap", s, request, chunk_size)
-    assert get_delivered_emitter(ListSink()) is None  # a sink without the call gets every record by emit
+    assert get_delivered_emitter(ListSink()) is None and get_fsa_emitter(ListSink()) is None  # every record by emit
+
+
+texts = st.text(max_size=8)  # quotes, backslashes, control and non-ASCII characters too
+
+
+@given(st.sampled_from(["search", "comm", "motion", "agent"]), texts, texts, texts,
+       st.integers(min_value=0, max_value=10**6), st.integers(min_value=0, max_value=10**9),
+       st.one_of(st.none(), st.integers(min_value=0, max_value=10**6)))
+def test_R1281_an_fsa_record_from_its_rows_bytes_is_its_canonical_json(module, source, event, to, agent, step,
+                                                                        target):
+    """R1281: the bytes of a record made from its row's parts are those of encoding the record (R1204)."""
+    w = TraceWriter("x", run_config={}, scenario_json=scenario_to_json(generate_scenario(2, 1, 0, area=Area(8, 4))),
+                    keyframe_interval=10, stream=io.BytesIO())
+    got = []
+    w._add = lambda channel, log_time, data: got.append((channel, log_time, data))
+    for _ in range(2):  # the row's parts made, then reused
+        w.emit_fsa(step, agent, module, source, event, to, target)
+    record = {"step": step, "agent": agent, "module": module, "from": source, "event": event, "to": to}
+    if module == "motion":
+        record["target"] = target
+    assert got == [(w._channels["fsa"], step * STEP_NS, encode_json(record))] * 2
+
+
+def test_R1281_negative_control_motion_records_losing_their_target_are_caught(tmp_path, monkeypatch, run_events):
+    """Negative control: motion records written with a null target give other bytes."""
+    s, request, events = run_events
+    good = _record(tmp_path / "good.mcap", s, request, 4096)
+    original = TraceWriter._emit_fsa
+    monkeypatch.setattr(TraceWriter, "_emit_fsa", lambda self, step, agent, module, source, event, to, target:
+                        original(self, step, agent, module, source, event, to, None))
+    assert _record(tmp_path / "bad.mcap", s, request, 4096) != good
 
 
 def test_R1280_negative_control_delivered_records_in_another_order_are_caught(tmp_path, monkeypatch, run_events):

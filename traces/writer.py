@@ -103,6 +103,8 @@ class TraceWriter:
     library: str | None = None
     #: R1280: a trace without pictures takes a message's delivered records in one call (else None)
     emit_delivered = None
+    #: R1281: a trace without pictures takes an fsa record's fields in one call (else None)
+    emit_fsa = None
 
     def __init__(self, path: str, *, run_config: dict, scenario_json: dict, keyframe_interval: int,
                  chunk_size: int = CHUNK_SIZE, stream: Any = None, foxglove: bool = False,
@@ -145,6 +147,9 @@ class TraceWriter:
             self._add_at = self._writer.add_messages_at
             self._kinds: dict[str, bytes] = {}
             self.emit_delivered = self._emit_delivered  # type: ignore[assignment]
+            self._fsa_channel = self._channels[TOPIC_FSA]
+            self._fsa_parts: dict[tuple[str, str, str, str], tuple[bytes, bytes]] = {}
+            self.emit_fsa = self._emit_fsa  # type: ignore[assignment]
 
     @property
     def messages(self) -> int:
@@ -176,6 +181,26 @@ class TraceWriter:
             name = self._kinds[kind] = _dumps(kind)
         head = b'{"from":%d,"id":%d,"kind":%b,"step":%d,"to":' % (sender, msg_id, name, step)
         self._add_at(self._delivered_channel, step * STEP_NS, [head + b"%d}" % r for r in recipients])
+
+    def _emit_fsa(self, step: int, agent: int, module: str, source: str, event: str, to: str,
+                  target: int | None) -> None:
+        """R1281: the message of the fsa record ``{step, agent, module, from, event, to}`` (``target`` too for a
+        motion record): its canonical JSON (R1204) from the bytes of its row, kept per (module, from, event, to)."""
+        if self._closed:
+            raise self._refuse(TOPIC_FSA)
+        key = (module, source, event, to)
+        parts = self._fsa_parts.get(key)
+        if parts is None:
+            parts = self._fsa_parts[key] = (
+                b',"event":%b,"from":%b,"module":%b,"step":' % (_dumps(event), _dumps(source), _dumps(module)),
+                b',"to":%b}' % _dumps(to))
+        middle, tail = parts
+        if module == "motion":  # R1215: the target sorts between step and to
+            data = b'{"agent":%d%b%d,"target":%b%b' % (agent, middle, step,
+                                                       b"null" if target is None else b"%d" % target, tail)
+        else:
+            data = b'{"agent":%d%b%d%b' % (agent, middle, step, tail)
+        self._add(self._fsa_channel, step * STEP_NS, data)
 
     def _emit_with_pictures(self, topic: str, step: int, record: dict) -> None:
         """R1204, R1208: as :meth:`emit`, with the derived picture and log messages before and after it."""

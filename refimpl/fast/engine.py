@@ -48,6 +48,7 @@ from ...spec.events import (
     EventSink,
     NullSink,
     get_delivered_emitter,
+    get_fsa_emitter,
 )
 from ...spec.machines import compute_global_state
 from ...spec.scenario import ObjectKey, Scenario
@@ -96,6 +97,7 @@ class FastEngine(Engine):
         super().__init__(scenario, options, sink, channel)
         self.recording = not isinstance(self.sink, NullSink)
         self.emit_delivered = get_delivered_emitter(self.sink) if self.recording else None  # TRACE.md R1280
+        self.emit_fsa = get_fsa_emitter(self.sink) if self.recording else None  # TRACE.md R1281
         self.coord_groups: dict[Any, _SharedRounds] = {}
         self.known_lists: list[tuple[frozenset, list[ObjectKey]]] = []  # R1954: distinct CCP object tables
         self.on_progress: Any = None  # R1955: called with the engine now and then while it runs
@@ -301,26 +303,38 @@ class FastEngine(Engine):
                         action(agent)
                     mods[module] = t.target
                     if self.recording:
-                        record = {"step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
-                                  "event": t.event, "to": t.target}
-                        if module == "motion":  # R1215: the motion target after the row
-                            record["target"] = (self.object_by_key[agent.target].id
-                                                if agent.target is not None else None)
-                        self.sink.emit(TOPIC_FSA, self.step_no, record)
+                        # R1215: a motion record's target, after the row
+                        target = ((self.object_by_key[agent.target].id if agent.target is not None else None)
+                                  if module == "motion" else None)
+                        if self.emit_fsa is not None:  # TRACE.md R1281: the record's fields, in one call
+                            self.emit_fsa(self.step_no, agent.id, module, t.source, t.event, t.target, target)
+                        else:
+                            record = {"step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
+                                      "event": t.event, "to": t.target}
+                            if module == "motion":
+                                record["target"] = target
+                            self.sink.emit(TOPIC_FSA, self.step_no, record)
                     if realizes:
                         after = (mods["search"], mods["comm"], mods["motion"])
                         if (before, realizes, after) not in self.realized:
                             self.check_realization(module, t, before, after)
                         if self.recording:
-                            self.sink.emit(TOPIC_FSA, self.step_no, {
-                                "step": self.step_no, "agent": agent.id, "module": "agent",
-                                "from": self.state_of_key(before), "event": realizes, "to": self.state_of_key(after)})
+                            self.report_agent_fsa(agent.id, self.state_of_key(before), realizes,
+                                                  self.state_of_key(after))
                     fired += 1
                     break
             else:
                 return fired
             if fired > MAX_FIRINGS:
                 raise InterpreterBug(f"agent {agent.id} {module} fired {fired} transitions in one step")
+
+    def report_agent_fsa(self, agent: int, before: str, event: str, after: str) -> None:
+        """R1102, R605: the ``fsa`` record of an agent's global transition (module ``agent``)."""
+        if self.emit_fsa is not None:  # TRACE.md R1281
+            self.emit_fsa(self.step_no, agent, "agent", before, event, after, None)
+        else:
+            self.sink.emit(TOPIC_FSA, self.step_no, {"step": self.step_no, "agent": agent, "module": "agent",
+                                                     "from": before, "event": event, "to": after})
 
     def check_realization(self, module: str, t, before: tuple, after: tuple) -> None:
         """R605: a row's global event must be allowed between the global states it changes (checked once

@@ -435,12 +435,14 @@ class FastCCPLogic(CCPLogic):
             m["deadline"] = s + lat
             e.send(a, "select", {"round": k + 1, "object": m["selection"]})
             if rec:
-                sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
-                                         "event": row.event, "to": row.target})
+                if e.emit_fsa is not None:  # TRACE.md R1281
+                    e.emit_fsa(s, a.id, "comm", row.source, row.event, row.target, None)
+                else:
+                    sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "comm", "from": row.source,
+                                             "event": row.event, "to": row.target})
                 if row.realizes:
                     before = e.state_of(a.modules)
-                    sink.emit(TOPIC_FSA, s, {"step": s, "agent": a.id, "module": "agent", "from": before,
-                                             "event": row.realizes, "to": before})
+                    e.report_agent_fsa(a.id, before, row.realizes, before)
 
     def skip_quiet_rounds(self, s: int, r: int) -> None:
         """R1954: without a sink, jump over the rounds that would close in lockstep, as one step.
