@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import struct
 import zlib
-from itertools import chain, repeat
-from operator import add
 from typing import Any, Iterable
 
 import zstandard
@@ -175,26 +173,30 @@ class McapWriter:
 
     def add_messages_at(self, channel: int, log_time: int, datas: list[bytes]) -> None:
         """TRACE.md R1280: :meth:`add_message` ``(channel, log_time, data)`` for each ``data`` of ``datas``, in
-        order: the same bytes, the records packed together when they all fit in the open chunk."""
-        k = len(datas)
-        n = self._messages
-        buf = self._buf
-        if (self._indexes or log_time < self._end_time or n + k > 0xFFFFFFFF
-                or len(buf) + _MESSAGE_HEAD.size * k + sum(map(len, datas)) > self._chunk_size or not k):
-            for data in datas:  # (message indexes, a refusal, or a chunk closed within them)
+        order: the same bytes, with the checks and the bookkeeping done once for them all."""
+        if self._indexes or log_time < self._end_time or not datas:
+            for data in datas:  # (message indexes, or the refusal)
                 self.add_message(channel, log_time, data)
             return
         self._end_time = log_time
+        n = self._messages
         if n == self._chunk_first:  # the chunk's first message
             self._chunk_start = log_time
             if n == 0:
                 self._start_time = log_time
         counts = self._counts
-        counts[channel] = counts.get(channel, 0) + k
-        heads = map(_MESSAGE_HEAD.pack, repeat(OP_MESSAGE, k), map(add, map(len, datas), repeat(22)),
-                    repeat(channel, k), range(n, n + k), repeat(log_time, k), repeat(log_time, k))
-        buf += b"".join(chain.from_iterable(zip(heads, datas)))
-        self._messages = n + k
+        counts[channel] = counts.get(channel, 0) + len(datas)
+        pack, limit, buf = _MESSAGE_HEAD.pack, self._chunk_size, self._buf
+        for data in datas:
+            buf += pack(OP_MESSAGE, 22 + len(data), channel, n & 0xFFFFFFFF, log_time, log_time)
+            buf += data
+            n += 1
+            if len(buf) > limit:  # R1206, within the copies: the next one starts the next chunk
+                self._messages = n
+                self._close_chunk()
+                buf = self._buf
+                self._chunk_start = log_time
+        self._messages = n
 
     @property
     def messages(self) -> int:
