@@ -221,3 +221,37 @@ def test_runs_pause_the_cyclic_collector_and_resume_it_R1956(monkeypatch):
     with pytest.raises(RuntimeError):
         runner.execute_run(RunRequest(s, RunOptions(), "fast"))
     assert gc.isenabled()
+
+
+entries = st.fixed_dictionaries({"id": st.integers(0, 300), "position": st.lists(st.integers(0, 99), min_size=2,
+                                                                                  max_size=2),
+                                 "status": st.sampled_from(["waiting", "carried", "delivered", 'q"\\é'])})
+
+
+@given(st.lists(entries, min_size=1, max_size=12),
+       st.lists(st.tuples(st.lists(st.tuples(st.integers(0, 11), entries), max_size=8), st.integers(0, 3),
+                          st.booleans()), min_size=1, max_size=8))
+def test_R1282_keyframes_keep_the_bytes_of_shared_entries_and_equal_their_canonical_json(first, changes):
+    """R1282: every keyframe's bytes are its canonical JSON, whatever entries it shares with the last one
+    (a few or most replaced, another length, another record shape)."""
+    w = TraceWriter("x", run_config={}, scenario_json=scenario_to_json(generate_scenario(2, 1, 0, area=Area(8, 4))),
+                    keyframe_interval=10, stream=io.BytesIO())
+    objects = list(first)
+    for step, (replaced, grow, odd) in enumerate(changes):
+        objects = list(objects)  # a new list, most entries the same dicts (R1272)
+        for i, entry in replaced:
+            objects[i % len(objects)] = entry
+        objects += [dict(first[0], id=1000 + k) for k in range(grow if step % 3 == 2 else 0)]
+        record = {"step": step, "agents": [{"id": 0, "position": [step, 1], "state": "S"}], "objects": objects}
+        if odd and step % 4 == 3:
+            record["extra"] = 1  # another shape: encoded in one call
+        assert w._encode_keyframe(record) == encode_json(record)
+
+
+def test_R1282_negative_control_a_replaced_entry_keeping_old_bytes_is_caught(tmp_path, monkeypatch, run_events):
+    """Negative control: entries never seen as replaced keep stale bytes, and the fast engine's trace is no
+    longer the step engine's."""
+    s, request, events = run_events
+    monkeypatch.setattr(writer_mod, "is_not", lambda a, b: False)
+    fast = _record(tmp_path / "fast.mcap", s, request, 4096)
+    assert fast != _record(tmp_path / "step.mcap", s, request, 4096, engine=run_scenario)

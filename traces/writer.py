@@ -14,7 +14,10 @@ comparison (``ostlab bench traces``).
 
 from __future__ import annotations
 
+import functools
 import zlib
+from itertools import compress
+from operator import is_, is_not
 from typing import Any
 
 import orjson
@@ -43,6 +46,8 @@ __all__ = ["TraceWriter", "encode_json", "encode_run_metadata"]
 
 _SORTED = orjson.OPT_SORT_KEYS
 _dumps = orjson.dumps
+#: R1204, R1282: a record's canonical JSON bytes, as a callable of one argument (for map)
+_encode_sorted = functools.partial(orjson.dumps, option=_SORTED)
 #: R1208: the event topics that give a foxglove.Log message (get_log_record), and the summary
 _LOGGED = frozenset((TOPIC_OBJECT, TOPIC_FSA, TOPIC_SCHEDULE, TOPIC_FAULT, TOPIC_SUMMARY))
 #: R1262: the event topics that change the deriver's live state (the others only advance its step)
@@ -150,6 +155,10 @@ class TraceWriter:
             self._fsa_channel = self._channels[TOPIC_FSA]
             self._fsa_parts: dict[tuple[str, str, str, str], tuple[bytes, bytes]] = {}
             self.emit_fsa = self._emit_fsa  # type: ignore[assignment]
+            self._kf_objects: list = []  # R1282: the last keyframe's object entries,
+            self._kf_parts: list[bytes] | None = None  # their canonical JSON (None: not kept)
+            self._kf_joined = b""  # and those joined
+            self.emit = self._emit_plain  # type: ignore[method-assign]
 
     @property
     def messages(self) -> int:
@@ -170,6 +179,45 @@ class TraceWriter:
         self._add(channel, step * STEP_NS, _dumps(record, option=_SORTED))
         if channel == self._summary_channel:
             self._summary = record
+
+    def _emit_plain(self, topic: str, step: int, record: dict) -> None:
+        """R1204, R1282: :meth:`emit` for a trace without pictures; a keyframe by :meth:`_encode_keyframe`."""
+        channel = self._event_channels.get(topic)
+        if channel is None:
+            raise self._refuse(topic)
+        self._add(channel, step * STEP_NS, self._encode_keyframe(record) if topic == TOPIC_KEYFRAME
+                  else _dumps(record, option=_SORTED))
+        if channel == self._summary_channel:
+            self._summary = record
+
+    def _encode_keyframe(self, record: dict) -> bytes:
+        """R1282: a keyframe's canonical JSON (R1204); the entries of ``objects`` that are the last keyframe's
+        (the same dicts, R1272) keep their bytes.  A keyframe sharing fewer than half its entries with the
+        last one (the step engine's: new dicts every time) is encoded in one call."""
+        objects = record.get("objects")
+        if type(objects) is not list or len(record) != 3 or "agents" not in record or "step" not in record:
+            return _dumps(record, option=_SORTED)
+        last, parts, n = self._kf_objects, self._kf_parts, len(objects)
+        self._kf_objects = objects  # (kept alive, so a shared entry is the same dict as before)
+        if len(last) != n:
+            parts = None
+        elif parts is None:
+            if 2 * sum(map(is_, objects, last)) >= n:
+                parts = list(map(_encode_sorted, objects))
+                self._kf_joined = b",".join(parts)
+        else:
+            fresh = list(compress(range(n), map(is_not, objects, last)))
+            if 2 * len(fresh) > n:
+                parts = None
+            elif fresh:
+                for i in fresh:
+                    parts[i] = _dumps(objects[i], option=_SORTED)
+                self._kf_joined = b",".join(parts)
+        self._kf_parts = parts
+        if parts is None:
+            return _dumps(record, option=_SORTED)
+        return b'{"agents":%b,"objects":[%b],"step":%b}' % (_dumps(record["agents"], option=_SORTED),
+                                                            self._kf_joined, _dumps(record["step"]))
 
     def _emit_delivered(self, step: int, msg_id: int, kind: str, sender: int, recipients: tuple[int, ...]) -> None:
         """R1280: the messages of the records ``{step, id, kind, from, to: r}`` for each ``r`` of ``recipients``,
