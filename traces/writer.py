@@ -158,7 +158,6 @@ class TraceWriter:
             self._kf_objects: list = []  # R1282: the last keyframe's object entries,
             self._kf_parts: list[bytes] | None = None  # their canonical JSON (None: not kept)
             self._kf_joined = b""  # and those joined
-            self.emit = self._emit_plain  # type: ignore[method-assign]
 
     @property
     def messages(self) -> int:
@@ -172,16 +171,8 @@ class TraceWriter:
 
     # -- the EventSink protocol ----------------------------------------------------------
     def emit(self, topic: str, step: int, record: dict) -> None:
-        """R1204: one event becomes one message on its topic's channel, at log time ``step * STEP_NS``."""
-        channel = self._event_channels.get(topic)
-        if channel is None:
-            raise self._refuse(topic)
-        self._add(channel, step * STEP_NS, _dumps(record, option=_SORTED))
-        if channel == self._summary_channel:
-            self._summary = record
-
-    def _emit_plain(self, topic: str, step: int, record: dict) -> None:
-        """R1204, R1282: :meth:`emit` for a trace without pictures; a keyframe by :meth:`_encode_keyframe`."""
+        """R1204: one event becomes one message on its topic's channel, at log time ``step * STEP_NS``
+        (R1282: a keyframe by :meth:`_encode_keyframe`; with pictures, :meth:`_emit_with_pictures` instead)."""
         channel = self._event_channels.get(topic)
         if channel is None:
             raise self._refuse(topic)
