@@ -6,6 +6,7 @@ Plain data, shared by the step engine (``ostlab.refimpl.engine``), its channels
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -14,7 +15,7 @@ from ..spec.machines import Protocol, compute_global_state
 from ..spec.scenario import ObjectKey
 from ..spec.world import Cell
 
-__all__ = ["RunOptions", "Message", "Agent", "WorldObject", "RunResult"]
+__all__ = ["RunOptions", "Broadcast", "Message", "Agent", "WorldObject", "RunResult"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,56 @@ class RunOptions:
         return out
 
 
+class Broadcast(Sequence):
+    """R501, R1988: the recipients of a broadcast: every agent but the sender, in id order, held in O(1).
+
+    A sequence equal to the tuple it stands for; a broadcast to N agents holds two numbers, not N - 1.
+
+    >>> b = Broadcast(4, 1)
+    >>> list(b), len(b), b[2], 1 in b, b == (0, 2, 3)
+    ([0, 2, 3], 3, 3, False, True)
+    """
+
+    __slots__ = ("n", "sender")
+
+    def __init__(self, n: int, sender: int):
+        self.n = n
+        self.sender = sender
+
+    def __len__(self) -> int:
+        return self.n - 1 if 0 <= self.sender < self.n else self.n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return tuple(self)[i]
+        k = len(self)
+        if i < 0:
+            i += k
+        if not 0 <= i < k:
+            raise IndexError("broadcast recipient index out of range")
+        return i + 1 if i >= self.sender else i
+
+    def __iter__(self):
+        yield from range(min(self.sender, self.n))
+        yield from range(self.sender + 1, self.n)
+
+    def __contains__(self, j) -> bool:
+        return isinstance(j, int) and 0 <= j < self.n and j != self.sender
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, Broadcast):
+            return len(self) == len(other) and tuple(self) == tuple(other)
+        if isinstance(other, (tuple, list)):
+            return len(other) == len(self) and tuple(self) == tuple(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(tuple(self))
+
+    def __repr__(self) -> str:
+        return f"Broadcast(n={self.n}, sender={self.sender})"
+
+
 @dataclass
 class Message:
     """R501: a message: who sent it, to whom, what, when sent and when due."""
@@ -45,7 +96,7 @@ class Message:
     id: int
     kind: str
     sender: int
-    recipients: tuple[int, ...]
+    recipients: tuple[int, ...] | Broadcast  # R1988: a broadcast's recipients are held in O(1)
     payload: dict
     sent_at: int
     deliver_at: int

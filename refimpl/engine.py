@@ -35,7 +35,7 @@ from ..spec.scenario import ObjectKey, Scenario
 from ..spec.termination import compute_step_budget
 from ..spec.world import Cell, compute_step_toward
 from .channel import PerfectChannel
-from .configuration import Agent, Message, RunOptions, RunResult, WorldObject
+from .configuration import Agent, Broadcast, Message, RunOptions, RunResult, WorldObject
 from .faults import make_channel
 from .protocols import get_logic
 
@@ -139,17 +139,16 @@ class Engine:
     # -- messages (chapter 5): through the channel ------------------------------------------
     def send(self, sender: Agent, kind: str, payload: dict, recipients: tuple[int, ...] | None = None) -> Message:
         """R501, R522: a message to the channel; broadcast (``recipients=None``) goes to every other agent."""
-        if recipients is None:
-            recipients = self.get_broadcast_recipients(sender.id)
-        msg = self.make_message(kind, sender.id, tuple(recipients), payload)
+        recipients = self.get_broadcast_recipients(sender.id) if recipients is None else tuple(recipients)
+        msg = self.make_message(kind, sender.id, recipients, payload)
         self.channel.send(msg)
         return msg
 
-    def get_broadcast_recipients(self, sender: int) -> tuple[int, ...]:
-        """R501: a broadcast goes to every other agent, in id order."""
-        return tuple(j for j in range(len(self.agents)) if j != sender)
+    def get_broadcast_recipients(self, sender: int) -> Broadcast:
+        """R501: a broadcast goes to every other agent, in id order (R1988: held as two numbers)."""
+        return Broadcast(len(self.agents), sender)
 
-    def make_message(self, kind: str, sender: int, recipients: tuple[int, ...], payload: dict) -> Message:
+    def make_message(self, kind: str, sender: int, recipients: tuple[int, ...] | Broadcast, payload: dict) -> Message:
         """R503-R504: the next message number, sent now, due ``latency`` steps later."""
         msg = Message(self.next_message_id, kind, sender, recipients, payload, self.step_no,
                       self.step_no + self.scenario.latency)

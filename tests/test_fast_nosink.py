@@ -22,6 +22,7 @@ from test_fastengine import first_difference, get_stream, run_cases  # noqa: E40
 
 from ostlab.refimpl.engine import RunOptions, run_scenario
 from ostlab.refimpl.fast.engine import FastEngine, run_scenario_fast
+from ostlab.refimpl.fast import engine as fast_engine
 from ostlab.refimpl.fast import logics as fastlogics
 from ostlab.refimpl.fast.variants import FastBatchLogic, FastCoordinatorLogic
 from ostlab.spec.errors import InterpreterBug
@@ -397,10 +398,11 @@ def test_is_done_from_the_first_unfinished_agent_R1969(monkeypatch, protocol):
 
 
 def test_batch_filing_at_once_equals_one_by_one_R1969(monkeypatch):
-    """R1969: without a sink ccp-batch files found and select messages for all recipients at once; the outcome
-    is the one of filing them one by one (and the step engine's)."""
+    """R1969, R1988: without a sink ccp-batch files found and select messages for all recipients at once (the
+    fleet's tables hold a broadcast once); the outcome is the one of filing them one by one into each agent's
+    own tables (and the step engine's)."""
     scenario, options = _BATCH_CASES[0]
     at_once = get_outcome(run_scenario_fast(scenario, options))
-    monkeypatch.setattr(FastBatchLogic, "file_broadcast", lambda self, msg, hot: False)
+    monkeypatch.setattr(fast_engine, "SharedTables", lambda n: None)  # every agent its own tables, filed one by one
     monkeypatch.setattr(FastBatchLogic, "wake_sender_on_delivery", False)  # R1927 runs the sender from file_broadcast
     assert get_outcome(run_scenario_fast(scenario, options)) == at_once == get_outcome(run_scenario(scenario, options))

@@ -443,6 +443,13 @@ class _DeafListener(FastBatchLogic):
         enables = super().file_message(a, msg)
         return False if msg.kind == "found" else enables
 
+    def file_broadcast(self, msg, hot):  # R1988: a broadcast found is filed once, for every recipient
+        before = set(hot)
+        filed = super().file_broadcast(msg, hot)
+        if msg.kind == "found":
+            hot.intersection_update(before)
+        return filed
+
 
 _BATCH_CASES = [(generate_scenario(1, 6, 3, area=Area(30, 20)), RunOptions(protocol="ccp-batch", extra=(("batch_size", 2),))),
                 (generate_scenario(4, 12, 1, area=Area(40, 30)), RunOptions(protocol="ccp-batch", extra=(("batch_size", 1),)))]

@@ -67,6 +67,7 @@ from .logics import (  # noqa: F401  (re-exported: the fast engine's logics and 
     compute_sweep_arrivals,
     get_position_after,
 )
+from .shared import SharedTables
 from .variants import FastBatchLogic, FastCoordinatorLogic
 
 #: R1968: the search events whose truth is ``sensed`` non-empty or the sweep's last waypoint reached.
@@ -110,8 +111,6 @@ class FastEngine(Engine):
         searching = self.fast_tables.get("search", {}).get("SEARCHING", [])
         self.search_gate = bool(searching) and all(
             getattr(row[1], "__func__", None) in _SEARCH_EVENTS for row in searching)
-        n = len(self.agents)
-        self.broadcast_to = [tuple(j for j in range(n) if j != i) for i in range(n)]
         self.round_row = next((t for t in self.protocol.module("comm").outgoing("SELECTING")
                                if t.event == "round_closed"), None) if options.protocol == "ccp" else None
         get_round_step = getattr(self.logic, "get_round_step", None)  # R1907, R1965: a whole-round step, tried first
@@ -140,7 +139,12 @@ class FastEngine(Engine):
         self.in_main: set[int] = set()
         self.cursor = -1
 
+    #: R1988: the broadcasts filed once for the fleet (over the perfect channel; None under faults)
+    shared_tables: SharedTables | None = None
+
     def _make_logic(self, logic_class: type) -> Any:
+        if type(self.channel) is PerfectChannel:
+            self.shared_tables = SharedTables(len(self.agents))
         return FAST_LOGICS[self.options.protocol](self)
 
     def _realize(self, t) -> str | None:
@@ -182,10 +186,6 @@ class FastEngine(Engine):
             k += 1
         self.done_upto = k
         return k == len(agents)
-
-    def get_broadcast_recipients(self, sender: int) -> tuple[int, ...]:
-        """R501: every other agent (the lists computed once)."""
-        return self.broadcast_to[sender]
 
     # -- positions (R1904) -------------------------------------------------------------------
     def position_at(self, j: int, step: int) -> tuple[Cell, int | None, int | None]:
@@ -304,22 +304,27 @@ class FastEngine(Engine):
         self.step_no = saved
 
     def deliver_due(self, s: int, hot: set[int]) -> None:
-        """R1902, R1936: the channel delivers step ``s``'s messages; each copy is filed on receipt and a
-        recipient it may wake joins ``hot`` (the perfect channel: nothing happens without a message)."""
+        """R1902, R1936, R1988: the channel delivers step ``s``'s messages; a broadcast is filed once for
+        the fleet, any other copy on receipt, and a recipient it may wake joins ``hot`` (the perfect
+        channel: nothing happens without a message)."""
         msgs = self.pending.pop(s, None)
         if msgs:
             agents = self.agents
             file_message = self.logic.file_message
 
-            if not self.recording and type(self.channel) is PerfectChannel:
-                # R1954: the perfect channel's delivery (R523) without records; a found is filed for all at once
+            if self.shared_tables is not None:
+                # R1988: the perfect channel's delivery (R523); it reports each copy when a sink records them
+                recording = self.recording
+                if recording:
+                    self.channel.deliver(msgs, None)
                 file_batch = getattr(self.logic, "file_broadcast", None)
                 for msg in msgs:
                     if file_batch is None or not file_batch(msg, hot):
                         for r in msg.recipients:
                             if file_message(agents[r], msg):
                                 hot.add(r)
-                    self.messages_delivered += len(msg.recipients)
+                    if not recording:
+                        self.messages_delivered += len(msg.recipients)
                 return
 
             def receive(r: int, msg: Message) -> None:

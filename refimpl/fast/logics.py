@@ -26,7 +26,8 @@ from ..ccp import CCPLogic, compute_coordination_start
 from .coord import SharedRounds
 from ..hcp import FREE_MOTION, HCPLogic
 from ..channel import INF, PerfectChannel
-from ..configuration import Agent, Message
+from ..configuration import Agent, Broadcast, Message
+from .shared import KnownView, RosterView
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
            "compute_sweep_arrivals", "compute_execution", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
@@ -196,10 +197,19 @@ class FastCCPLogic(CCPLogic):
     FAULT_FREE_ONLY = ("action_start_coordination", "_select_and_broadcast", "guard_objects_remain",
                        "guard_no_objects_remain", "action_close_round", "action_adopt_schedule")
 
+    #: R1991: whether the agents' known objects are views of the fleet's table (ccp-batch files its own)
+    SHARED_KNOWN = True
+
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
         init_sense_plan(self.engine, a)
-        a.mem["group"] = None
+        m = a.mem
+        m["group"] = None
+        tables = self.engine.shared_tables
+        if tables is not None:  # R1988: over the perfect channel, the broadcasts are filed once
+            m["roster"] = RosterView(tables, a.id)
+            if self.SHARED_KNOWN:
+                m["known"] = KnownView(tables)
 
     def begin_step(self, a: Agent) -> None:
         """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery).
@@ -220,53 +230,94 @@ class FastCCPLogic(CCPLogic):
         return msg.kind == "search_done"
 
     def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
-        """R1954: file a ``found``, ``search_done`` or ``select`` into every recipient's table at once, as
-        file_message would one by one (a ``search_done`` recipient joins ``hot``, R1902); False for
-        other kinds, or when a subclass files its own way."""
-        if type(self).file_message is not FastCCPLogic.file_message:
+        """R1988: file a broadcast ``found``, ``search_done`` or ``select`` once, into the fleet's tables
+        (R1989-R1991); a ``search_done`` recipient whose roster it completes joins ``hot`` (R1990).
+        False (file it per recipient) for a message to chosen recipients, another kind, or under faults."""
+        tables = self.engine.shared_tables
+        if tables is None or not isinstance(msg.recipients, Broadcast):
             return False
-        return self._file_broadcast(msg, hot)
-
-    def _file_broadcast(self, msg: Message, hot: set[int]) -> bool:
-        agents = self.engine.agents
         p = msg.payload
-        if msg.kind == "found":
-            key = p["object"]
-            for r in msg.recipients:
-                agents[r].mem["known"].add(key)
-            return True
-        if msg.kind == "select":  # R705: into the ballot of its round
-            k, entry = p["round"], (msg.sender, p["object"])
-            for r in msg.recipients:
-                agents[r].mem["ballots"].setdefault(k, []).append(entry)
-            return True
-        if msg.kind == "search_done":
-            entry, sender = (p["step"], p["position"]), msg.sender
-            for r in msg.recipients:
-                agents[r].mem["roster"][sender] = entry
+        kind = msg.kind
+        if kind == "found" and self.SHARED_KNOWN:
+            tables.file_found(p["object"])
+        elif kind == "select":  # R705: into the fleet's ballot of its round
+            tables.file_selection(p["round"], msg.sender, p["object"])
+        elif kind == "search_done":
+            tables.file_search_end(msg.sender, (p["step"], p["position"]))
+            self.touch_complete_rosters(msg, hot)
+        else:
+            return False
+        return True
+
+    def touch_complete_rosters(self, msg: Message, hot: set[int]) -> None:
+        """R1990: the recipients whose roster the delivered search end completes join ``hot``: all of
+        them when every end is delivered; when all but one agent's are, that agent, if it has filed
+        its own (its roster then holds all N); nobody before."""
+        tables = self.engine.shared_tables
+        delivered, n = len(tables.roster), self.n
+        if delivered == n:
             hot.update(msg.recipients)
-            return True
-        return False
+        elif delivered == n - 1:
+            last = next(j for j in range(n) if j not in tables.roster)
+            if self.engine.agents[last].mem["roster"].own is not None:
+                hot.add(last)
+
+    def get_roster_start(self, roster) -> int | None:
+        """R702: S = max_j T_j + latency once the roster holds all N search ends (else None); on a
+        roster view (R1990) the largest end is read in O(1)."""
+        if len(roster) < self.n:
+            return None
+        ends = (roster.get_latest_end(),) if isinstance(roster, RosterView) else (t for t, _ in roster.values())
+        return compute_coordination_start(ends, self.latency)
+
+    def event_all_searched(self, a: Agent) -> bool:
+        """R702 as the step logic's, on a roster view in O(1) (R1990)."""
+        roster = a.mem["roster"]
+        if not isinstance(roster, RosterView):
+            return super().event_all_searched(a)
+        start = self.get_roster_start(roster)
+        return start is not None and self.engine.step_no >= start
 
     # -- coordination on shared rounds (R1905) ---------------------------------------------
+    def get_object_table(self, a: Agent) -> tuple:
+        """R703, R1954, R1991: the agent's known objects in key order and a token of them; replicas that
+        know the same objects share one list (one that knows exactly the fleet's, in O(1))."""
+        known = a.mem["known"]
+        if isinstance(known, KnownView) and known.is_shared():
+            tables = self.engine.shared_tables
+            return ("shared", tables.known_version), tables.get_known_sorted()
+        known_lists = self.engine.known_lists
+        for token, (seen, keys) in enumerate(known_lists):
+            if seen == known:
+                return token, keys
+        keys = sorted(known)
+        known_lists.append((frozenset(known), keys))
+        return len(known_lists) - 1, keys
+
+    def get_roster_locations(self, a: Agent) -> tuple:
+        """R703, R1954, R1990: every loc_j from the agent's roster and a token of them; replicas with the
+        same roster share one list (one whose roster is the fleet's, in O(1))."""
+        roster = a.mem["roster"]
+        rosters = self.engine.__dict__.setdefault("roster_lists", [])
+        if isinstance(roster, RosterView) and roster.is_shared():
+            entries = roster.shared.roster
+            for place, (seen, locations) in enumerate(rosters):
+                if seen is entries:
+                    return place, locations
+        else:
+            entries = dict(roster)
+            for place, (seen, locations) in enumerate(rosters):
+                if seen == entries:
+                    return place, locations
+        locations = [tuple(entries[j][1]) for j in range(self.n)]
+        rosters.append((entries, locations))
+        return len(rosters) - 1, locations
+
     def action_start_coordination(self, a: Agent) -> None:
         m = a.mem
-        known_lists = self.engine.known_lists  # R1954: replicas that know the same objects share one list
-        for token, (known, keys) in enumerate(known_lists):
-            if known == m["known"]:
-                break
-        else:
-            token, keys = len(known_lists), sorted(m["known"])
-            known_lists.append((frozenset(m["known"]), keys))
+        token, keys = self.get_object_table(a)
         start = self.get_coordination_start(a)
-        roster = m["roster"]
-        rosters = self.engine.__dict__.setdefault("roster_lists", [])  # R1954: as the object tables
-        for place, (seen, locations) in enumerate(rosters):
-            if seen == roster:
-                break
-        else:
-            place, locations = len(rosters), [tuple(roster[j][1]) for j in range(self.n)]
-            rosters.append((dict(roster), locations))
+        place, locations = self.get_roster_locations(a)
         sig = (start, token, place)
         groups = self.engine.coord_groups
         if sig not in groups:
@@ -302,12 +353,9 @@ class FastCCPLogic(CCPLogic):
         m = a.mem
         g: _SharedRounds = m["group"]
         k = m["round"]
-        ballot = [(a.id, m["selection"])] + m["ballots"].pop(k, [])
-        ballot.sort()
         closing = g.get_round(self.get_group_round(a))
+        ballot = self.get_checked_ballot(a, k, closing[0], g)
         shared, opt, threshold, agents, start, finish = closing
-        if ballot != shared:
-            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
         e = self.engine
         if e.recording:
             world = e.object_by_key
@@ -319,6 +367,28 @@ class FastCCPLogic(CCPLogic):
                 **self.get_decision_extra(a),
             })
         return closing
+
+    def get_checked_ballot(self, a: Agent, k: int, shared: list, group) -> list:
+        """R1905, R1989: agent ``a``'s ballot of round ``k`` (its own selection, the selections filed for
+        it and those of the fleet's ballot from the others), which must equal the group's ``shared``.
+
+        When the fleet's ballot holds exactly the group's selections (checked once per round) and
+        nothing else was filed for the agent, its ballot is the group's iff its own selection is its
+        entry there: O(1) per agent.  Otherwise the ballot is built and compared entry by entry.
+        """
+        m = a.mem
+        own = (a.id, m["selection"])
+        filed = m["ballots"].pop(k, [])
+        tables = self.engine.shared_tables
+        fleet = tables.take_ballot(k) if tables is not None and k in tables.ballots else {}
+        if (fleet and not filed and len(shared) == self.n and shared[a.id] == own
+                and tables.is_ballot_shared(k, fleet, group, shared)):
+            return shared
+        ballot = [own] + filed + [(j, key) for j, key in fleet.items() if j != a.id]
+        ballot.sort()
+        if ballot != shared:
+            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
+        return ballot
 
     def action_close_round(self, a: Agent) -> None:
         self.process_shared_decision(a)
@@ -363,8 +433,11 @@ class FastCCPLogic(CCPLogic):
     def get_round_messages(self, due: list[int]) -> list | None:
         """R1907, R1966: the messages due now if every agent is due and exactly N arrive (what a
         one-pass round step needs first), else None."""
-        msgs = self.engine.pending.get(self.engine.step_no)
+        e = self.engine
+        msgs = e.pending.get(e.step_no)
         n = self.n
+        if e.shared_tables is not None and e.shared_tables.ballots:  # a fleet's ballot is filed (R1989)
+            return None
         return msgs if msgs and len(msgs) == n and len(due) == n else None
 
     def process_round_step(self, due: list[int]) -> bool:
@@ -646,9 +719,9 @@ class FastCCPLogic(CCPLogic):
             w = min(w, self.engine.search_end[a.id])
         comm = mods["comm"]
         if comm == "AWAITING":
-            roster = m["roster"]
-            if len(roster) == self.n:
-                w = min(w, compute_coordination_start((t for t, _ in roster.values()), self.latency))
+            start = self.get_roster_start(m["roster"])
+            if start is not None:
+                w = min(w, start)
         elif comm == "SELECTING" and m["deadline"] is not None:
             w = min(w, m["deadline"])
         motion = mods["motion"]

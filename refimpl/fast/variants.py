@@ -28,7 +28,6 @@ from ...spec.coordination import Assignment, CoordinationState, ProblemObject
 from ...spec.errors import InterpreterBug
 from ...spec.variants import COORDINATOR, compute_batch_trigger
 from ...spec.world import get_distance
-from ..ccp import compute_coordination_start
 from ..ccp_variants import BatchLogic, CoordinatorLogic
 from ..channel import INF, PerfectChannel
 from ..configuration import Agent, Message
@@ -170,6 +169,9 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
 
     #: R1953: a batch of at most this many objects x agents computes its rounds in plain Python
     SMALL_GROUP = 400
+
+    #: R1991: every agent files its own known and announced objects (R1912), not the fleet's table
+    SHARED_KNOWN = False
 
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
@@ -426,7 +428,7 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         """R1912, R1954: a ``found`` filed for every recipient at once (each LISTENING recipient for
         which a batch is then due joins ``hot``); the other kinds as CCP's."""
         if msg.kind != "found":
-            return self._file_broadcast(msg, hot)
+            return super().file_broadcast(msg, hot)
         agents = self.engine.agents
         key, t = msg.payload["object"], msg.sent_at
         for r in msg.recipients:
@@ -438,7 +440,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
                 insort(m["ripe_keys"], key)
             if a.modules["comm"] == "LISTENING" and self.event_batch_due(a):
                 hot.add(r)
-        self.process_sender_announcement(msg, hot)
+        if self.wake_sender_on_delivery:
+            self.process_sender_announcement(msg, hot)
         return True
 
     @property
@@ -476,10 +479,8 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         if a.modules["comm"] == "LISTENING":
             if ripe:
                 w = min(w, ripe[0])
-            roster = m["roster"]
-            if len(roster) == self.n:
-                start = compute_coordination_start((t for t, _ in roster.values()), self.latency)
-                if start > now:
-                    w = min(w, start)
+            start = self.get_roster_start(m["roster"])
+            if start is not None and start > now:
+                w = min(w, start)
         return w
 

@@ -1,0 +1,232 @@
+"""What every agent files from broadcasts, held once for the fleet (SPEC.md R1988-R1993).
+
+Over the perfect channel a broadcast sent at step t reaches every agent but its sender at
+t + latency, in the same step (R503-R504).  So, in a fault-free run, what agent i has filed from
+the broadcasts of a kind is the same for every agent, except for what i itself broadcast (which it
+never receives, but has entered in its own table when it sent it).  The fast engine over the perfect
+channel therefore files each broadcast once, into a table of the fleet (:class:`SharedTables`), and
+each agent's table is a *view*: the fleet's table without what the agent has not received, plus its
+own entries.  A broadcast to N agents then costs O(1) memory and O(1) filing, not N - 1 of each.
+
+The views are the step logics' ``roster`` (R701) and ``known`` (R501) tables, so every reading of
+them by the step logics (``len``, ``in``, ``[j]``, iteration) answers as the agent's own table
+would; the fast logics read the aggregates they need (the latest search end, the sorted object
+table) from the fleet's table in O(1).  A select broadcast is filed into the fleet's ballot of its
+round (R705), checked once per round against the group's shared round (R1905).
+"""
+
+from __future__ import annotations
+
+from collections.abc import MutableMapping, MutableSet
+from typing import Any, Iterator
+
+from ...spec.errors import InterpreterBug
+
+__all__ = ["SharedTables", "RosterView", "KnownView", "CountsView"]
+
+
+class SharedTables:
+    """R1988-R1991: the broadcasts delivered so far, filed once for the fleet of ``n`` agents."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.roster: dict[int, tuple] = {}  # R701: sender -> (search end, position), search_done delivered
+        self.latest_end: int | None = None  # the largest search end among them
+        self.known: set = set()  # R501: the objects of the found broadcasts delivered
+        self.known_version = 0  # how many objects ``known`` has gained (a token of its contents)
+        self._sorted: tuple[int, list] | None = None
+        self.ballots: dict[int, dict[int, Any]] = {}  # R705: round -> {sender: object}, select delivered
+        self._closed: dict[int, int] = {}  # round -> how many agents have closed it
+        self._checked: dict[int, Any] = {}  # round -> the group whose ballot it was found equal to
+        self.counts: dict[int, int] = {}  # R1340 (HCP): sender -> its found count, search_done delivered
+        self.counts_total = 0  # their sum
+        self.events = 0  # R1340 (HCP): delivered broadcasts delivered so far
+        self.events_from: list[int] = [0] * n  # ... of which each agent sent this many
+
+    # -- filing (one call per broadcast, at its delivery) -----------------------------------------
+    def file_search_end(self, sender: int, entry: tuple) -> None:
+        """R701: a search_done broadcast reaches every other agent's roster."""
+        if sender in self.roster:
+            raise InterpreterBug(f"fast engine: agent {sender}'s search end delivered twice")
+        self.roster[sender] = entry
+        if self.latest_end is None or entry[0] > self.latest_end:
+            self.latest_end = entry[0]
+
+    def file_found(self, key: Any) -> None:
+        """R501: a found broadcast reaches every other agent's object table."""
+        if key not in self.known:
+            self.known.add(key)
+            self.known_version += 1
+
+    def file_selection(self, k: int, sender: int, key: Any) -> None:
+        """R705: a select broadcast of round ``k`` reaches every other agent's ballot of that round."""
+        ballot = self.ballots.setdefault(k, {})
+        if sender in ballot:
+            raise InterpreterBug(f"fast engine: agent {sender}'s selection of round {k} delivered twice")
+        ballot[sender] = key
+
+    def file_count(self, sender: int, found: int) -> None:
+        """R1340 (HCP): a search_done broadcast's found count reaches every other agent."""
+        if sender in self.counts:
+            raise InterpreterBug(f"fast engine: agent {sender}'s found count delivered twice")
+        self.counts[sender] = found
+        self.counts_total += found
+
+    def file_event(self, sender: int) -> None:
+        """R1340 (HCP): a delivered broadcast is counted by every other agent."""
+        self.events += 1
+        self.events_from[sender] += 1
+
+    # -- reading ---------------------------------------------------------------------------------
+    def get_known_sorted(self) -> list:
+        """R703: the delivered objects in key order (sorted once per content, shared by the replicas)."""
+        if self._sorted is None or self._sorted[0] != self.known_version:
+            self._sorted = (self.known_version, sorted(self.known))
+        return self._sorted[1]
+
+    def take_ballot(self, k: int) -> dict[int, Any]:
+        """R705: round ``k``'s delivered selections, for one agent closing the round (the round is
+        forgotten once all ``n`` agents have closed it)."""
+        ballot = self.ballots.get(k, {})
+        closed = self._closed[k] = self._closed.get(k, 0) + 1
+        if closed >= self.n:
+            self.ballots.pop(k, None)
+            self._closed.pop(k, None)
+            self._checked.pop(k, None)
+        return ballot
+
+    def is_ballot_shared(self, k: int, ballot: dict, group: Any, expected: list) -> bool:
+        """R1989: whether round ``k``'s delivered selections are the group's ballot ``expected``
+        (one entry per agent; compared once per round and group)."""
+        if self._checked.get(k) is group:
+            return True
+        if len(ballot) != len(expected) or any(ballot.get(j) != key for j, key in expected):
+            return False
+        if k in self.ballots:
+            self._checked[k] = group
+        return True
+
+
+class RosterView(MutableMapping):
+    """R1990: agent ``owner``'s roster (R701): the delivered search ends of the others, and its own."""
+
+    __slots__ = ("shared", "owner", "own")
+
+    def __init__(self, shared: SharedTables, owner: int):
+        self.shared = shared
+        self.owner = owner
+        self.own: tuple | None = None
+
+    def __getitem__(self, j: int) -> tuple:
+        if j == self.owner:
+            if self.own is None:
+                raise KeyError(j)
+            return self.own
+        return self.shared.roster[j]
+
+    def __setitem__(self, j: int, entry: tuple) -> None:
+        if j != self.owner:  # the others' entries come by broadcast, filed once (SharedTables)
+            raise InterpreterBug(f"fast engine: agent {self.owner}'s roster view filed agent {j}'s entry")
+        self.own = entry
+
+    def __delitem__(self, j: int) -> None:
+        raise InterpreterBug(f"fast engine: agent {self.owner}'s roster view cannot forget agent {j}")
+
+    def __contains__(self, j: object) -> bool:
+        return self.own is not None if j == self.owner else j in self.shared.roster
+
+    def __len__(self) -> int:
+        roster = self.shared.roster
+        return len(roster) - (self.owner in roster) + (self.own is not None)
+
+    def __iter__(self) -> Iterator[int]:
+        return (j for j in range(self.shared.n) if j in self)
+
+    def get_latest_end(self) -> int | None:
+        """R702: the largest search end in the roster, in O(1) (the own entry, if delivered, is the same)."""
+        latest, own = self.shared.latest_end, self.own
+        if own is not None and (latest is None or own[0] > latest):
+            return own[0]
+        return latest
+
+    def is_shared(self) -> bool:
+        """Whether the roster is the fleet's table itself (complete, the own entry delivered as filed)."""
+        roster = self.shared.roster
+        return len(roster) == self.shared.n and roster.get(self.owner) == self.own
+
+
+class KnownView(MutableSet):
+    """R1991: agent ``owner``'s known objects (R501): the delivered found broadcasts, and its own finds."""
+
+    __slots__ = ("shared", "own")
+
+    def __init__(self, shared: SharedTables):
+        self.shared = shared
+        self.own: set = set()
+
+    def __contains__(self, key: object) -> bool:
+        return key in self.shared.known or key in self.own
+
+    def __iter__(self) -> Iterator:
+        known = self.shared.known
+        yield from known
+        yield from (k for k in self.own if k not in known)
+
+    def __len__(self) -> int:
+        known = self.shared.known
+        return len(known) + sum(1 for k in self.own if k not in known)
+
+    def add(self, key: Any) -> None:
+        self.own.add(key)
+
+    def discard(self, key: Any) -> None:
+        if key in self.shared.known:
+            raise InterpreterBug("fast engine: a known object view cannot forget a delivered object")
+        self.own.discard(key)
+
+    def is_shared(self) -> bool:
+        """Whether the agent knows exactly the delivered objects (its own finds delivered too)."""
+        known = self.shared.known
+        return all(k in known for k in self.own)
+
+
+class CountsView(MutableMapping):
+    """R1992: HCP agent ``owner``'s found counts (R1340): the delivered ones of the others, and its own."""
+
+    __slots__ = ("shared", "owner", "own")
+
+    def __init__(self, shared: SharedTables, owner: int):
+        self.shared = shared
+        self.owner = owner
+        self.own: int | None = None
+
+    def __getitem__(self, j: int) -> int:
+        if j == self.owner:
+            if self.own is None:
+                raise KeyError(j)
+            return self.own
+        return self.shared.counts[j]
+
+    def __setitem__(self, j: int, found: int) -> None:
+        if j != self.owner:
+            raise InterpreterBug(f"fast engine: agent {self.owner}'s found counts view filed agent {j}'s count")
+        self.own = found
+
+    def __delitem__(self, j: int) -> None:
+        raise InterpreterBug(f"fast engine: agent {self.owner}'s found counts view cannot forget agent {j}")
+
+    def __contains__(self, j: object) -> bool:
+        return self.own is not None if j == self.owner else j in self.shared.counts
+
+    def __len__(self) -> int:
+        counts = self.shared.counts
+        return len(counts) - (self.owner in counts) + (self.own is not None)
+
+    def __iter__(self) -> Iterator[int]:
+        return (j for j in range(self.shared.n) if j in self)
+
+    def get_total(self) -> int:
+        """R1340: the sum of the counts in the view, in O(1)."""
+        counts = self.shared.counts
+        total = self.shared.counts_total - counts.get(self.owner, 0)
+        return total + (self.own or 0)
