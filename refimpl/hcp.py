@@ -481,7 +481,7 @@ class HCPLogic(CarryLogic):
             return True
         if motion == "BACKOFF" and self.scheme == "timeout":
             return True
-        if motion == "IDLE" and is_task_done(self.n, m["found_counts"], m["delivered"]):
+        if motion == "IDLE" and self.event_task_done(a):
             return True
         if comm == "LISTENING" and m["held"] and motion in FREE_MOTION:
             return True  # it offers in its next comm run (became free after its comm module ran)

@@ -30,6 +30,7 @@ __all__ = [
     "get_default_timeout",
     "get_default_backoff",
     "is_task_done",
+    "is_task_done_by_counts",
     "compute_wait_for_graph",
     "compute_deadlock_cycle",
     "compute_hcp_bound",
@@ -95,7 +96,16 @@ def compute_backoff(agent: int, attempt: int, base: int) -> int:
 def is_task_done(agents: int, found_counts: dict[int, int], delivered: int) -> bool:
     """R1340: an agent knows the task is done once it knows every agent's found count
     (search_done from all N) and has counted that many deliveries."""
-    return len(found_counts) == agents and delivered == sum(found_counts.values())
+    return is_task_done_by_counts(agents, len(found_counts), sum(found_counts.values()), delivered)
+
+
+def is_task_done_by_counts(agents: int, known: int, found: int, delivered: int) -> bool:
+    """R1340: the same from the counts: ``known`` found counts known, ``found`` their sum.
+
+    >>> is_task_done_by_counts(3, 3, 5, 5), is_task_done_by_counts(3, 2, 5, 5)
+    (True, False)
+    """
+    return known == agents and delivered == found
 
 
 def compute_wait_for_graph(requesters: dict[int, set[int]], blocked_by: dict[int, int]) -> nx.DiGraph:

@@ -279,8 +279,8 @@ def test_negative_control_stale_positions_are_caught():
 class _DeafToHelp(FastHCPLogic):
     """Wrong on purpose: a help request never makes its recipient run (R1908's trigger left out)."""
 
-    def file_message(self, a, msg):
-        return super().file_message(a, msg) and msg.kind != "help"
+    def is_woken_by(self, a, kind):  # R1908, R1993: asked per recipient, also of a broadcast filed once
+        return super().is_woken_by(a, kind) and kind != "help"
 
 
 class _NoFollowUp(FastHCPLogic):

@@ -34,7 +34,7 @@ import numpy as np
 from ...spec.coordination import Assignment, Problem, Schedule
 from ...spec.world import get_distance
 
-__all__ = ["compute_schedule_fast", "SharedRounds", "SmallRounds"]
+__all__ = ["compute_schedule_fast", "SharedRounds", "SmallRounds", "SelectionLog"]
 
 _FIRST_PREFIX = 16  # R1505: a new group's first prefix; each refill doubles it
 
@@ -253,6 +253,54 @@ def _compute_schedule(problem: Problem, check_cache: bool) -> Schedule:
     return Schedule(tuple(assignments), max(c for _, c in costs), costs)
 
 
+class SelectionLog:
+    """R1953, R1992: every round's selections of a fleet, held as the changes from round to round.
+
+    ``log[k]`` is round k's selection of every agent (a new list), ``log.get(k, j)`` agent j's alone.
+    Only the agents that select again change their selection from one round to the next (R1501), so
+    the log holds, for each round after the first, those agents and their selections of the round
+    before: O(changes) memory instead of O(M N), with the newest round's selections kept whole.
+    """
+
+    __slots__ = ("current", "changes")
+
+    def __init__(self, current: list):
+        self.current = current  # the newest round's selections (the owner updates it in place)
+        self.changes: list[tuple[tuple, tuple]] = []  # round k >= 1: (agents, their selections in round k-1)
+
+    def __len__(self) -> int:
+        return len(self.changes) + 1
+
+    def record(self, agents: tuple, previous: tuple) -> None:
+        """A new round: ``agents`` select again; ``previous`` are their selections of the round before."""
+        self.changes.append((agents, previous))
+
+    def _check(self, k: int) -> int:
+        newest = len(self.changes)
+        if k < 0:
+            k += newest + 1
+        if not 0 <= k <= newest:
+            raise IndexError(f"round {k} has no selections yet")
+        return k
+
+    def get(self, k: int, j: int):
+        """Agent j's selection of round k (the newest rounds are read in O(1))."""
+        k = self._check(k)
+        value = self.current[j]
+        for agents, previous in reversed(self.changes[k:]):
+            if j in agents:
+                value = previous[agents.index(j)]
+        return value
+
+    def __getitem__(self, k: int) -> list:
+        k = self._check(k)
+        out = list(self.current)
+        for agents, previous in reversed(self.changes[k:]):
+            for j, v in zip(agents, previous):
+                out[j] = v
+        return out
+
+
 class _RoundsAccess:
     """What :class:`SharedRounds` and :class:`SmallRounds` share: rounds closed on demand from ``keys``,
     ``selections`` and ``rounds`` (each subclass's ``_close`` appends one round)."""
@@ -272,6 +320,10 @@ class _RoundsAccess:
         if self._id_of is None:
             self._id_of = {k: i for i, k in enumerate(self.keys)}
         return self._id_of
+
+    def get_selection(self, k: int, j: int):
+        """R704 (1): agent j's selection of round k (an object index)."""
+        return self.selections[k][j]
 
     def close_rounds(self, k: int) -> None:
         """Close every round up to ``k`` (without building a ballot)."""
@@ -327,14 +379,13 @@ class SharedRounds(_RoundsAccess):
         self._selectors: dict[int, set[int]] = {}  # object index -> agents selecting it
         self._ballot: tuple[int, list] | None = None
         self._id_of: dict | None = None
-        self.selections: list[list[int]] = []  # round -> selection (object index) of each agent
         self.rounds: list[tuple] = []  # round -> (None, opt, threshold, assigned, start, finish)
         if m:
             self.current = [-1] * n
             self._reselect(range(n))
         else:
             self.current = [None] * n
-        self.selections.append(list(self.current))
+        self.selections = SelectionLog(self.current)  # round -> selection (object index) of each agent (R1992)
 
     def _nearest(self, x: int, y: int) -> int:
         """R704 (1): the unscheduled object with the smallest (dist(loc, l_i), i) (CA_j is a constant offset)."""
@@ -427,8 +478,13 @@ class SharedRounds(_RoundsAccess):
         redo = sorted(set(agents) | self._selectors.pop(opt))
         self.rounds.append((None, opt, th, agents, th, finish))
         if len(self.rounds) < len(self.keys):
+            cur = self.current
+            self.selections.record(tuple(redo), tuple(cur[j] for j in redo))
             self._reselect(redo)
-            self.selections.append(list(self.current))
+
+    def get_selection(self, k: int, j: int):
+        """R704 (1): agent j's selection of round k, from the log (R1992)."""
+        return self.selections.get(k, j)
 
     def get_final_state(self) -> tuple[list[int], list[tuple[int, int]]]:
         """Every agent's CA_j and loc_j after the rounds closed so far."""

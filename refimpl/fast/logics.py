@@ -20,6 +20,7 @@ from ...spec.events import (
     TOPIC_SCHEDULE,
 )
 from ...spec.scenario import ObjectKey
+from ...spec.hcp import is_task_done_by_counts
 from ...spec.world import Cell, get_distance
 from ...spec.world import get_position_after as _get_position_after
 from ..ccp import CCPLogic, compute_coordination_start
@@ -27,7 +28,7 @@ from .coord import SharedRounds
 from ..hcp import FREE_MOTION, HCPLogic
 from ..channel import INF, PerfectChannel
 from ..configuration import Agent, Broadcast, Message
-from .shared import KnownView, RosterView
+from .shared import CountsView, HeldView, KnownView, RosterView
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
            "compute_sweep_arrivals", "compute_execution", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
@@ -340,7 +341,7 @@ class FastCCPLogic(CCPLogic):
     def get_own_selection(self, a: Agent) -> ObjectKey:
         """R1905, R704 (1): the agent's selection, read from its group's shared round."""
         g = a.mem["group"]
-        return g.keys[g.selections[self.get_group_round(a)][a.id]]
+        return g.keys[g.get_selection(self.get_group_round(a), a.id)]
 
     def guard_objects_remain(self, a: Agent) -> bool:
         return self.get_group_round(a) < len(a.mem["key_of"])
@@ -742,6 +743,10 @@ class FastHCPLogic(HCPLogic):
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
         init_sense_plan(self.engine, a)
+        tables = self.engine.shared_tables
+        if tables is not None:  # R1988, R1993: over the perfect channel, the broadcasts are filed once
+            a.mem["found_counts"] = CountsView(tables, a.id)
+            a.mem["held"] = HeldView(tables, a.id)
 
     def begin_step(self, a: Agent) -> None:
         """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
@@ -756,6 +761,10 @@ class FastHCPLogic(HCPLogic):
         if kind not in HCP_MESSAGE_KINDS:
             raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
         super().file_message(a, msg)
+        return self.is_woken_by(a, kind)
+
+    def is_woken_by(self, a: Agent, kind: str) -> bool:
+        """R1908: whether a filed message of ``kind`` may enable one of a's rows."""
         if kind in ("offer", "accept", "release"):  # offers_in / answers: stale_offer, late_offer, replies
             return True
         motion = a.modules["motion"]
@@ -765,6 +774,47 @@ class FastHCPLogic(HCPLogic):
         if kind == "closed":  # a held request gone: only backoff_over can become true
             return motion == "BACKOFF"
         return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
+
+    def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
+        """R1988, R1993: file a broadcast ``help``, ``closed``, ``search_done`` or ``delivered`` once, into
+        the fleet's tables; each recipient it may wake (R1908) joins ``hot``.  False (file it per recipient)
+        under faults.  A ``search_done`` or ``delivered`` can wake only an agent that knows all N found
+        counts, so before the last but one search end is delivered no recipient is looked at."""
+        tables = self.engine.shared_tables
+        if tables is None or not isinstance(msg.recipients, Broadcast):
+            return False
+        kind, p = msg.kind, msg.payload
+        if kind == "help":
+            tables.file_help(msg.sender, tuple(p["stamp"]), p["attempt"])
+        elif kind == "closed":
+            tables.file_closed(msg.sender, p["attempt"])
+        elif kind == "search_done":
+            tables.file_count(msg.sender, p["found"])
+        elif kind == "delivered":
+            tables.file_event(msg.sender)
+        else:
+            return False
+        if kind in ("search_done", "delivered") and len(tables.counts) < self.n - 1:
+            return True
+        agents, is_woken_by = self.engine.agents, self.is_woken_by
+        hot.update(r for r in msg.recipients if is_woken_by(agents[r], kind))
+        return True
+
+    def get_delivered_count(self, a: Agent) -> int:
+        """R1340, R1993: the deliveries agent ``a`` knows of: those it counted itself and, from the fleet's
+        table, the delivered broadcasts of the others."""
+        count = a.mem["delivered"]
+        tables = self.engine.shared_tables
+        if tables is not None:
+            count += tables.events - tables.events_from[a.id]
+        return count
+
+    def event_task_done(self, a: Agent) -> bool:
+        """R1340 as the step logic's; on the views in O(1) (R1993)."""
+        counts = a.mem["found_counts"]
+        if not isinstance(counts, CountsView):
+            return super().event_task_done(a)
+        return is_task_done_by_counts(self.n, len(counts), counts.get_total(), self.get_delivered_count(a))
 
     def detect_deadlock(self) -> dict | None:
         """R1335 exactly as the reference; the last active agent found is looked at first (R1954)."""

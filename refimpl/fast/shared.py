@@ -22,7 +22,7 @@ from typing import Any, Iterator
 
 from ...spec.errors import InterpreterBug
 
-__all__ = ["SharedTables", "RosterView", "KnownView", "CountsView"]
+__all__ = ["SharedTables", "RosterView", "KnownView", "CountsView", "HeldView"]
 
 
 class SharedTables:
@@ -42,6 +42,8 @@ class SharedTables:
         self.counts_total = 0  # their sum
         self.events = 0  # R1340 (HCP): delivered broadcasts delivered so far
         self.events_from: list[int] = [0] * n  # ... of which each agent sent this many
+        self.help: dict[int, tuple] = {}  # R1322 (HCP): requester -> (stamp, attempt), open requests delivered
+        self._dropped_by: dict[int, list] = {}  # requester -> the held views that dropped its open request
 
     # -- filing (one call per broadcast, at its delivery) -----------------------------------------
     def file_search_end(self, sender: int, entry: tuple) -> None:
@@ -76,6 +78,26 @@ class SharedTables:
         """R1340 (HCP): a delivered broadcast is counted by every other agent."""
         self.events += 1
         self.events_from[sender] += 1
+
+    def file_help(self, sender: int, stamp: tuple, attempt: int) -> None:
+        """R1322 (HCP): a help broadcast is held by every other agent (replacing the sender's older one)."""
+        self._forget_drops(sender)
+        self.help.pop(sender, None)  # re-held: last in delivery order, as a dict entry set anew
+        self.help[sender] = (stamp, attempt)
+
+    def file_closed(self, sender: int, attempt: int) -> None:
+        """R1323, R1331 (HCP): a closed broadcast ends the sender's request of that attempt for everyone."""
+        if self.help.get(sender, (None, None))[1] == attempt:
+            del self.help[sender]
+            self._forget_drops(sender)
+
+    def note_drop(self, requester: int, view: "HeldView") -> None:
+        self._dropped_by.setdefault(requester, []).append(view)
+
+    def _forget_drops(self, requester: int) -> None:
+        """A request that ends or is replaced leaves no trace in the views that dropped it."""
+        for view in self._dropped_by.pop(requester, ()):
+            view.dropped.pop(requester, None)
 
     # -- reading ---------------------------------------------------------------------------------
     def get_known_sorted(self) -> list:
@@ -230,3 +252,48 @@ class CountsView(MutableMapping):
         counts = self.shared.counts
         total = self.shared.counts_total - counts.get(self.owner, 0)
         return total + (self.own or 0)
+
+
+class HeldView(MutableMapping):
+    """R1993: HCP agent ``owner``'s held requests (R1322): the open requests delivered to it, but those it
+    dropped on a release (R1323); requester -> (stamp, attempt)."""
+
+    __slots__ = ("shared", "owner", "dropped")
+
+    def __init__(self, shared: SharedTables, owner: int):
+        self.shared = shared
+        self.owner = owner
+        self.dropped: dict[int, int] = {}  # requester -> the attempt this agent dropped
+
+    def __getitem__(self, r: int) -> tuple:
+        entry = self.shared.help.get(r) if r != self.owner else None
+        if entry is None or self.dropped.get(r) == entry[1]:
+            raise KeyError(r)
+        return entry
+
+    def __setitem__(self, r: int, entry: tuple) -> None:  # requests come by broadcast, filed once
+        raise InterpreterBug(f"fast engine: agent {self.owner}'s held view filed agent {r}'s request")
+
+    def __delitem__(self, r: int) -> None:
+        """R1323: the agent stops holding ``r``'s open request (a release answered its offer)."""
+        _, attempt = self[r]
+        self.dropped[r] = attempt
+        self.shared.note_drop(r, self)
+
+    def __contains__(self, r: object) -> bool:
+        try:
+            self[r]  # type: ignore[index]
+        except KeyError:
+            return False
+        return True
+
+    def __iter__(self) -> Iterator[int]:
+        return (r for r in list(self.shared.help) if r in self)
+
+    def __bool__(self) -> bool:
+        return any(r in self for r in self.shared.help)
+
+    def __len__(self) -> int:
+        help_ = self.shared.help
+        gone = sum(1 for r, att in self.dropped.items() if help_.get(r, (None, None))[1] == att)
+        return len(help_) - (self.owner in help_) - gone

@@ -304,7 +304,7 @@ class FastBatchLogic(FastCCPLogic, BatchLogic):
         e.next_message_id += size
         e.messages_delivered += size * len(e.get_broadcast_recipients(a.id))
         m["round"] = m["shared_ballot"] = m["round_base"] + size - 1
-        m["selection"] = g.keys[g.selections[size - 1][a.id]]
+        m["selection"] = g.keys[g.get_selection(size - 1, a.id)]
         m["deadline"] = end
         return True
 
