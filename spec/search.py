@@ -21,6 +21,7 @@ __all__ = [
     "compute_subareas",
     "compute_sweep_path",
     "get_path_length",
+    "get_sweep_waypoint_count",
     "get_owner",
     "is_sensed",
 ]
@@ -118,6 +119,25 @@ def compute_sweep_path(rect: Rect, sensor_range: int, sweep: str = "long") -> li
             if not path or path[-1] != cell:
                 path.append(cell)
     return path
+
+
+def get_sweep_waypoint_count(rect: Rect, sensor_range: int, sweep: str = "long") -> int:
+    """R403, R222: how many waypoints :func:`compute_sweep_path` gives ``rect``, in O(1): two a lane
+    (one when the lane's two ends are one cell), the lanes ``lo + r + k (2r + 1)`` until ``hi`` is covered.
+
+    >>> get_sweep_waypoint_count(Rect(0, 0, 9, 5), 1), get_sweep_waypoint_count(Rect(0, 0, 9, 5), 1, "short")
+    (4, 8)
+    """
+    r = sensor_range
+    along_x = rect.width >= rect.height
+    if sweep == "short":
+        along_x = not along_x
+    a_lo, a_hi, b_lo, b_hi = ((rect.x0, rect.x1, rect.y0, rect.y1) if along_x
+                              else (rect.y0, rect.y1, rect.x0, rect.x1))
+    start = min(a_lo + r, a_hi)
+    end = max(a_hi - r, start)
+    lanes = 1 + max(0, -(-(b_hi - b_lo - 2 * r) // (2 * r + 1)))  # the first k with lo + r + k(2r+1) + r >= hi
+    return lanes * (1 if start == end else 2)
 
 
 def get_path_length(start: Cell, path: list[Cell], moves: int = 8) -> int:

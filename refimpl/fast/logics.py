@@ -106,9 +106,21 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     r = sensor_range
     p = np.array(_sweep_pieces(base, path, moves), dtype=np.int64)
     t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
-    c = np.array(cells, dtype=np.int64)
-    ox, oy = c[:, 0][None, :], c[:, 1][None, :]
     big = np.int64(1 << 40)
+    out: list[float] = []
+    step = max(1, SENSE_BLOCK // len(p))  # R1994: the pieces x cells matrices in blocks of bounded size
+    for first in range(0, len(cells), step):
+        c = np.array(cells[first:first + step], dtype=np.int64)
+        out.extend(_first_sensings(t0, x0, y0, dx, dy, ln, c[:, 0][None, :], c[:, 1][None, :], r, big))
+    return out
+
+
+#: R1994: the most pieces x cells one block of the first-sensing computation holds (int64 entries)
+SENSE_BLOCK = 1 << 18
+
+
+def _first_sensings(t0, x0, y0, dx, dy, ln, ox, oy, r, big) -> list[float]:
+    """R1904: the first sensing step of each cell of one block (columns ``ox, oy``) over the pieces (rows)."""
 
     def interval(q0, d, o):
         # k with |q0 + d k - o| <= r
