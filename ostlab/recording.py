@@ -54,10 +54,15 @@ def default_trace_path(scenario_path: str | None, protocol: str, extra: tuple = 
 
 
 def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None, force: bool = False,
-               progress: Any = None, fast_progress: bool = False) -> RunResult:
-    """R1216, R2201-R2204: run ``request`` and record every event to the trace at ``path``, atomically."""
-    from .outputs import check_outputs, open_output
+               progress: Any = None, fast_progress: bool = False, max_memory: str | None = None) -> RunResult:
+    """R1216, R2201-R2204: run ``request`` and record every event to the trace at ``path``, atomically.
 
+    A run whose memory need with a trace exceeds the limit is refused before anything is written (R210).
+    """
+    from .outputs import check_outputs, open_output
+    from .runner import check_run_memory, get_memory_limit
+
+    check_run_memory(request, True, get_memory_limit(max_memory))  # R210: before the trace file exists
     check_outputs([path], force=force)  # R2202: before the run, not after it
     parent = os.path.dirname(path)
     if parent:
@@ -69,7 +74,8 @@ def record_run(request: RunRequest, path: str, *, chunk_size: int | None = None,
     with open_output(path, "wb", force=force, checked=True) as fh:
         with TraceWriter(path, run_config=build_run_config(request), scenario_json=scenario_to_json(request.scenario),
                          keyframe_interval=request.options.keyframe_interval, stream=fh, **kwargs) as writer:
-            result = execute_run(request, writer if progress is None else progress(writer), progress=fast_progress)
+            result = execute_run(request, writer if progress is None else progress(writer), progress=fast_progress,
+                                 max_memory="none")  # (checked above, with a trace)
     return result
 
 

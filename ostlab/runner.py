@@ -17,7 +17,8 @@ from .refimpl.fast.engine import run_scenario_fast
 from .spec.events import EventSink
 from .spec.scenario import Scenario
 
-__all__ = ["RunRequest", "execute_run", "ENGINES", "is_long_run", "get_progress_bar", "paused_gc"]
+__all__ = ["RunRequest", "execute_run", "ENGINES", "is_long_run", "get_progress_bar", "paused_gc",
+           "check_run_memory", "get_memory_limit", "parse_memory_size", "DEFAULT_MEMORY_LIMIT"]
 
 #: Engines by name (R1906): the reference step engine and the event-driven fast engine.
 ENGINES: dict[str, Any] = {"step": run_scenario, "fast": run_scenario_fast}
@@ -32,8 +33,13 @@ class RunRequest:
     engine: str = "step"
 
 
-def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bool = False) -> RunResult:
-    """Run ``request`` with its engine, reporting events to ``sink``; ``progress`` shows a bar on stderr (R1955)."""
+def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bool = False,
+                recording: bool = False, max_memory: str | None = None) -> RunResult:
+    """Run ``request`` with its engine, reporting events to ``sink``; ``progress`` shows a bar on stderr (R1955).
+
+    Before it starts, a run whose memory need exceeds the limit is refused (R210): ``recording`` says
+    whether ``sink`` records a trace, ``max_memory`` is the ``--max-memory`` text (else R210's default).
+    """
     try:
         engine = ENGINES[request.engine]
     except KeyError:
@@ -41,6 +47,7 @@ def execute_run(request: RunRequest, sink: EventSink | None = None, progress: bo
 
         raise InputError(f"unknown engine {request.engine!r}; known: {', '.join(sorted(ENGINES))}",
                          field="--engine") from None
+    check_run_memory(request, recording, get_memory_limit(max_memory))
     with paused_gc():
         if progress and request.engine == "fast":
             with get_progress_bar(request.scenario) as tick:
@@ -86,3 +93,68 @@ def get_progress_bar(scenario: Scenario):
             bar.set_postfix_str(f"step {engine.step_no}", refresh=False)
             bar.update(sum(o.delivered for o in engine.objects) - bar.n)
         yield tick
+
+
+#: R210: the memory a run may need unless told otherwise (``--max-memory``, ``OSTLAB_MAX_MEMORY``)
+DEFAULT_MEMORY_LIMIT = 2 << 30
+MEMORY_LIMIT_ENV = "OSTLAB_MAX_MEMORY"
+_UNITS = {"": 1, "b": 1, "k": 1 << 10, "kib": 1 << 10, "m": 1 << 20, "mib": 1 << 20, "g": 1 << 30, "gib": 1 << 30,
+          "t": 1 << 40, "tib": 1 << 40}
+
+
+def parse_memory_size(text: str, field: str = "--max-memory") -> int | None:
+    """R210: a memory size: a whole number of bytes with an optional binary unit (K/KiB, M/MiB, G/GiB,
+    T/TiB, any case), or ``none`` for no limit.
+
+    >>> parse_memory_size("2GiB"), parse_memory_size("512m"), parse_memory_size("none")
+    (2147483648, 536870912, None)
+    """
+    from .spec.errors import InputError
+
+    value = text.strip().lower()
+    if value == "none":
+        return None
+    digits = value.rstrip("abcdefghijklmnopqrstuvwxyz ")
+    unit = value[len(digits):].strip()
+    if not digits.isdigit() or len(digits) > 15 or unit not in _UNITS:
+        raise InputError(f"must be a size such as 2GiB, 512MiB or 1073741824 (bytes), or none; got {text!r}",
+                         field=field)
+    size = int(digits) * _UNITS[unit]
+    if size < 1:
+        raise InputError(f"must be at least one byte, or none; got {text!r}", field=field)
+    return size
+
+
+def get_memory_limit(given: str | None = None) -> int | None:
+    """R210: the limit: ``--max-memory``'s text if given, else ``OSTLAB_MAX_MEMORY``, else 2 GiB (None: no limit)."""
+    import os
+
+    if given is not None:
+        return parse_memory_size(given)
+    env = os.environ.get(MEMORY_LIMIT_ENV)
+    if env is not None:
+        return parse_memory_size(env, field=MEMORY_LIMIT_ENV)
+    return DEFAULT_MEMORY_LIMIT
+
+
+def check_run_memory(request: RunRequest, recording: bool, limit: int | None) -> None:
+    """R210, R1995: refuse, before it starts, a run whose memory need exceeds ``limit``, naming the need,
+    the limit and what would make the run fit."""
+    if limit is None:
+        return
+    from .refimpl.memory import compute_memory_need, format_bytes
+    from .spec.errors import InputError
+
+    s, o = request.scenario, request.options
+    need = compute_memory_need(s, o, request.engine, recording)
+    if need.total <= limit:
+        return
+    ways = []
+    if request.engine != "fast" and compute_memory_need(s, o, "fast", recording).total <= limit:
+        ways.append("the fast engine (--engine fast) runs it within the limit")
+    if recording and compute_memory_need(s, o, request.engine, False).total <= limit:
+        ways.append("without a trace (--no-trace) it fits")
+    ways.append(f"a larger limit: --max-memory SIZE or {MEMORY_LIMIT_ENV}")
+    raise InputError(f"this run would need {need.describe()} on the {request.engine} engine"
+                     f"{' with a trace' if recording else ''}, more than the limit of {format_bytes(limit)} "
+                     f"(R210); {'; '.join(ways)}", field="memory")

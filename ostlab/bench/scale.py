@@ -1,12 +1,21 @@
-"""Benchmark: large fleets on the fast engine (R1954; target N = 1,000, M = 10,000 in under 60 s, under 2 GiB).
+"""Benchmark: large fleets on the fast engine (R1954, R1996; issue 22's targets below).
 
-Each size of a ladder runs a full CCP run (no sink, what experiments pay) in a fresh child process
-on the R206 generator's scenario with the map scaled to the fleet: ``500 * f`` by ``200 * f`` with
-``f = sqrt(N / 10)`` (the paper's map for N = 10, the same area per agent).  Per size the table
-shows the generator's and the run's CPU time, the run's wall time, the child's peak RSS and the
-verdict, repeated ``--repeat`` times (median and spread).  The growth exponents ``a, b`` of
-``cpu ~ N^a M^b`` are fitted by least squares on log CPU over the ladder, with a bootstrap 90%
-interval over its sizes.
+The default run measures two ladders in N (R1996), for CCP and for HCP, each size a full run
+without a sink (what experiments pay) in a fresh child process:
+
+* ``one``: N agents on the paper's 500 x 200 map and one object that needs all of them
+  (N = 10, 100, 1,000, 10,000; target for CCP at N = 10,000: under 60 s and 2 GiB);
+* ``tenfold``: M = 10 N objects of the R206 generator on the map scaled to the fleet,
+  ``500 f x 200 f`` with ``f = sqrt(N / 10)`` (N = 10, 100, 1,000; ``--max-n 10000`` adds
+  N = 10,000, M = 100,000; target for CCP at N = 1,000: under 60 s and 2 GiB).
+
+Per size: the generator's and the run's CPU time, the run's wall time, the child's peak RSS, the
+memory need R1995 computes before the run (and the peak's share of it: at most 1 if the need is
+an estimate from above) and the verdict, repeated ``--repeat`` times (median and spread).  Per
+ladder the growth exponents of run CPU and of the run's memory (peak RSS above the child's RSS
+once ostlab is loaded) in N are fitted by least squares on the logs, with a bootstrap 90% interval
+over the sizes.  ``--ladder nm`` is the earlier table (N and M varied apart, CCP only, exponents
+``cpu ~ N^a M^b``).
 """
 
 from __future__ import annotations
@@ -20,9 +29,14 @@ import time
 
 from ._util import BenchParser, print_table
 
-#: issue 14: the full CCP run at N = 1,000, M = 10,000 within these
+#: issue 14, issue 22: the full CCP runs at the ladders' target sizes within these
 TARGET_SECONDS = 60.0
 TARGET_RSS_MIB = 2048.0
+
+#: R1996: the ladders in N and the size of each that has a target for CCP
+LADDERS = {"one": (10, 100, 1000, 10000), "tenfold": (10, 100, 1000, 10000)}
+DEFAULT_MAX_N = {"one": 10000, "tenfold": 1000}
+TARGETS = {("one", 10000), ("tenfold", 1000)}
 
 #: (N, M): N and M varied apart (for the exponents) up to the target size
 LADDER = ((100, 1000), (300, 1000), (100, 3000), (300, 3000), (1000, 3000), (300, 10000), (1000, 10000))
@@ -52,16 +66,76 @@ def run_child(n: int, m: int, seed: int) -> dict:
             "steps": summary["steps"], "makespan": summary["makespan"], "messages": summary["messages"]["sent"]}
 
 
-def measure_size(n: int, m: int, seed: int) -> dict:
-    """Run one size in a fresh child; its figures and its own peak RSS (MiB, the child's ru_maxrss)."""
-    proc = subprocess.Popen([sys.executable, "-m", "ostlab.bench.scale", "--child", str(n), str(m), str(seed)],
+def get_ladder_scenario(ladder: str, n: int, seed: int):
+    """R1996: the scenario of a ladder at N agents (``one``: one object needing all N on 500 x 200;
+    ``tenfold``: M = 10 N generated objects on the map scaled to the fleet)."""
+    from ..spec.scenario import Scenario, ScenarioObject, generate_scenario
+    from ..spec.world import Area
+
+    if ladder == "one":
+        return Scenario(agents=n, objects=(ScenarioObject(0, (250, 100), (10, 10), n),), area=Area(500, 200))
+    w, h = get_scaled_area(n)
+    return generate_scenario(n, 10 * n, seed, area=Area(w, h))
+
+
+def run_ladder_child(ladder: str, protocol: str, n: int, seed: int) -> dict:
+    """One measured ladder run (in the child): CPU and wall of scenario and run, the summary, R1995's need."""
+    from ..refimpl.engine import RunOptions
+    from ..refimpl.fast.engine import run_scenario_fast
+    from ..refimpl.memory import compute_memory_need
+
+    c0 = time.process_time()
+    s = get_ladder_scenario(ladder, n, seed)
+    c1, t1 = time.process_time(), time.perf_counter()
+    options = RunOptions(protocol=protocol)
+    need = compute_memory_need(s, options, "fast")
+    summary = run_scenario_fast(s, options).summary
+    c2, t2 = time.process_time(), time.perf_counter()
+    return {"gen_cpu_s": c1 - c0, "run_cpu_s": c2 - c1, "run_wall_s": t2 - t1, "verdict": summary["verdict"],
+            "steps": summary["steps"], "M": len(s.objects), "map": f"{s.area.width}x{s.area.height}",
+            "need_mib": need.total / 2**20}
+
+
+def measure_size(n: int, m: int, seed: int, ladder: str | None = None, protocol: str = "ccp") -> dict:
+    """Run one size in a fresh child; its figures and its own peak RSS (MiB, the child's ru_maxrss), and
+    for a ladder the RSS once ostlab and numpy are loaded (``base_rss_mib``)."""
+    args = ["--child", str(n), str(m), str(seed)] if ladder is None else ["--child-ladder", ladder, protocol, str(n),
+                                                                            str(seed)]
+    proc = subprocess.Popen([sys.executable, "-m", "ostlab.bench.scale", *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     out, err = proc.communicate()
     if proc.returncode != 0:
-        raise SystemExit(f"ostlab bench scale: N={n} M={m} failed: {err.decode()[-300:]}")
+        raise SystemExit(f"ostlab bench scale: N={n} M={m} {ladder or ''} {protocol} failed: {err.decode()[-300:]}")
     data = json.loads(out)
     data["peak_rss_mib"] = data.pop("rss_kib") / 1024
+    if "base_kib" in data:
+        data["base_rss_mib"] = data.pop("base_kib") / 1024
     return data
+
+
+def fit_power(xs: list[float], ys: list[float]) -> float:
+    """Least squares of log y = c + a log x; a."""
+    import numpy as np
+
+    x = np.array([[1.0, math.log(v)] for v in xs])
+    y = np.array([math.log(max(v, 1e-6)) for v in ys])
+    return float(np.linalg.lstsq(x, y, rcond=None)[0][1])
+
+
+def bootstrap_power(xs: list[float], ys: list[float], seed: int = 0, rounds: int = 500) -> tuple[float, float]:
+    """90% bootstrap interval of :func:`fit_power`'s exponent, resampling the sizes (draws with one x skipped)."""
+    import numpy as np
+
+    rng = np.random.Generator(np.random.PCG64(seed))
+    out = []
+    for _ in range(rounds):
+        pick = [int(i) for i in rng.integers(0, len(xs), len(xs))]
+        if len({xs[i] for i in pick}) < 2:
+            continue
+        out.append(fit_power([xs[i] for i in pick], [ys[i] for i in pick]))
+    if not out:
+        return math.nan, math.nan
+    return float(np.quantile(out, 0.05)), float(np.quantile(out, 0.95))
 
 
 def fit_exponents(rows: list[dict]) -> tuple[float, float]:
@@ -94,21 +168,95 @@ def bootstrap_exponents(rows: list[dict], seed: int = 0, rounds: int = 500) -> t
 
 
 def main(argv: list[str]) -> None:
-    if argv[:1] == ["--child"]:
+    if argv[:1] in (["--child"], ["--child-ladder"]):
         import resource
 
-        data = run_child(int(argv[1]), int(argv[2]), int(argv[3]))
+        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        if argv[0] == "--child":
+            data = run_child(int(argv[1]), int(argv[2]), int(argv[3]))
+        else:
+            import numpy  # noqa: F401  (loaded before the baseline, as every run loads it)
+
+            from ..refimpl.fast import engine  # noqa: F401
+            base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+            data = run_ladder_child(argv[1], argv[2], int(argv[3]), int(argv[4]))
+            data["base_kib"] = base
         data["rss_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         print(json.dumps(data))
         return
     ap = BenchParser(prog="ostlab bench scale")
     ap.add_argument("--repeat", type=int, default=1, help="Runs per size (median reported).")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="A small ladder (seconds; for a smoke test).")
-    ap.add_argument("--size", action="append", default=[], metavar="NxM", help="Measure these sizes instead.")
+    ap.add_argument("--quick", action="store_true", help="Small ladders (N up to 100; seconds; a smoke test).")
+    ap.add_argument("--ladder", choices=("one", "tenfold", "both", "nm"), default="both",
+                    help="one: one object needing all N; tenfold: M = 10 N; both (default); nm: N and M apart (CCP).")
+    ap.add_argument("--protocol", choices=("ccp", "hcp", "both"), default="both", help="Protocol(s) of the ladders.")
+    ap.add_argument("--max-n", type=int, default=None,
+                    help="Largest N of the ladders (default: 10000 for one, 1000 for tenfold).")
+    ap.add_argument("--size", action="append", default=[], metavar="NxM", help="--ladder nm: these sizes instead.")
     args = ap.parse_args(argv)
-    if args.repeat < 1:
-        ap.error("--repeat must be >= 1")
+    if args.ladder == "nm" or args.size:
+        return main_nm(ap, args)
+    ladders = ("one", "tenfold") if args.ladder == "both" else (args.ladder,)
+    protocols = ("ccp", "hcp") if args.protocol == "both" else (args.protocol,)
+    plan = []
+    for ladder in ladders:
+        top = 100 if args.quick else (args.max_n if args.max_n is not None else DEFAULT_MAX_N[ladder])
+        for protocol in protocols:
+            for n in LADDERS[ladder]:
+                if n <= top:
+                    plan.append((ladder, protocol, n))
+    if not plan:
+        ap.error("--max-n leaves no size of the ladders (the smallest N is 10)")
+    from tqdm import tqdm
+
+    print(f"full runs on the fast engine, no sink, seed {args.seed}; {args.repeat} run(s) per size, each in a fresh "
+          f"process; one: one object needing all N on 500x200; tenfold: M = 10 N on 500f x 200f, f = sqrt(N/10)")
+    rows = []
+    with tqdm(total=len(plan) * args.repeat, desc="bench scale", unit="run", file=sys.stderr) as bar:
+        for ladder, protocol, n in plan:
+            runs = []
+            for _ in range(args.repeat):
+                bar.set_postfix_str(f"{ladder} {protocol} N={n}")
+                runs.append(measure_size(n, 0, args.seed, ladder, protocol))
+                bar.update()
+            cpu = [r["run_cpu_s"] for r in runs]
+            peak = max(r["peak_rss_mib"] for r in runs)
+            row = {"ladder": ladder, "protocol": protocol, "N": n, "M": runs[0]["M"], "map": runs[0]["map"],
+                   "verdict": runs[0]["verdict"], "steps": runs[0]["steps"],
+                   "gen_cpu_s": statistics.median(r["gen_cpu_s"] for r in runs),
+                   "run_cpu_s": statistics.median(cpu), "cpu_spread_s": max(cpu) - min(cpu),
+                   "run_wall_s": statistics.median(r["run_wall_s"] for r in runs), "peak_rss_mib": peak,
+                   "run_mib": max(r["peak_rss_mib"] - r["base_rss_mib"] for r in runs),
+                   "need_mib": runs[0]["need_mib"], "peak/need": peak / runs[0]["need_mib"]}
+            if protocol == "ccp" and (ladder, n) in TARGETS:
+                row["wall/target"] = row["run_wall_s"] / TARGET_SECONDS
+                row["rss/target"] = peak / TARGET_RSS_MIB
+            rows.append(row)
+    print_table(rows, ["ladder", "protocol", "N", "M", "map", "verdict", "steps", "gen_cpu_s", "run_cpu_s",
+                       "cpu_spread_s", "run_wall_s", "peak_rss_mib", "run_mib", "need_mib", "peak/need",
+                       "wall/target", "rss/target"])
+    for ladder in ladders:
+        for protocol in protocols:
+            part = [r for r in rows if r["ladder"] == ladder and r["protocol"] == protocol]
+            if len(part) < 2:
+                print(f"growth {ladder} {protocol}: needs at least two sizes")
+                continue
+            ns = [r["N"] for r in part]
+            parts = []
+            for name, key in (("run cpu", "run_cpu_s"), ("run memory", "run_mib")):
+                ys = [max(r[key], 1e-3) for r in part]
+                a = fit_power(ns, ys)
+                lo, hi = bootstrap_power(ns, ys, seed=args.seed)
+                parts.append(f"{name} ~ N^{a:.2f} (90% bootstrap {lo:.2f}..{hi:.2f})")
+            print(f"growth {ladder} {protocol}: " + ", ".join(parts) + f", over N = {min(ns)}..{max(ns)}")
+    worst = max(r["peak/need"] for r in rows)
+    print(f"memory need (R1995) against the measured peak: the peak is at most {worst:.2f} of the need"
+          + ("" if worst <= 1 else " (an estimate below the peak: R1995's constants need raising)"))
+
+
+def main_nm(ap, args) -> None:
+    """The (N, M) table of R1954: CCP runs with N and M varied apart, and the exponents of cpu ~ N^a M^b."""
     try:
         ladder = [tuple(int(v) for v in s.lower().split("x")) for s in args.size] or list(
             QUICK_LADDER if args.quick else LADDER)

@@ -85,9 +85,12 @@ EXIT_NEGATIVE = 1
 @click.option("--force", is_flag=True, help="Overwrite a --trace file that ostlab did not write (R2201).")
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr for the step engine (default: when stderr is a terminal).")
+@click.option("--max-memory", default=None, metavar="SIZE",
+              help="Refuse a run that would need more memory (R210): 2GiB, 512MiB, bytes or none "
+                   "(default: $OSTLAB_MAX_MEMORY, else 2GiB).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace, force, progress, **fault_kw):
+            as_json, trace_path, no_trace, force, progress, max_memory, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end.
 
     Exit status: 0 the run finished, 1 its verdict is stranded, deadlock or did_not_terminate (R2206),
@@ -114,12 +117,13 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
     fast_bar = engine == "fast" and is_progress_shown(progress) and (progress is not None or is_long_run(s))
     with get_run_progress(request, progress) as watch:
         if no_trace:
-            result = execute_run(request, watch(None), progress=fast_bar)
+            result = execute_run(request, watch(None), progress=fast_bar, max_memory=max_memory)
         else:
             from ..recording import default_trace_path, record_run
 
             trace_path = trace_path or default_trace_path(scenario, protocol, extra)
-            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar)
+            result = record_run(request, trace_path, force=force, progress=watch, fast_progress=fast_bar,
+                                max_memory=max_memory)
     if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:

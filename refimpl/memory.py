@@ -1,0 +1,124 @@
+"""How much memory a run needs, computed from its scenario and options before it starts (SPEC.md R1995).
+
+A run's memory is dominated by a few counts that the scenario fixes: the agents N, the objects M,
+the sweeps' waypoints P (R403), the carrier slots S = sum of n_i (the schedule), and, where every
+agent keeps its own tables of the others (the step engine, a faulty run, ccp-batch), N^2 and N M.
+:func:`compute_memory_need` adds them with the constants of R1995, measured by
+``ostlab bench scale --memory`` and rounded up, so the figure is an estimate from above of the
+run's peak resident memory; ``ostlab run`` refuses a run whose need exceeds the limit (R210).
+
+>>> from ostlab.spec.scenario import get_default_scenario
+>>> need = compute_memory_need(get_default_scenario(), engine="fast")
+>>> need.shared, need.total < 128 * 2**20
+(True, True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..spec.scenario import Scenario
+from ..spec.search import get_sweep_waypoint_count
+from .channel import PerfectChannel
+from .configuration import RunOptions
+from .faults import make_channel
+
+__all__ = ["MemoryNeed", "compute_memory_need", "is_fleet_shared", "format_bytes", "MEMORY_CONSTANTS"]
+
+#: R1995: bytes per unit of each count (measured by ``ostlab bench scale --memory``, rounded up)
+MEMORY_CONSTANTS = {
+    "base": 80 << 20,  # the interpreter, numpy and ostlab loaded, with a run's fixed parts
+    "agent": 4 << 10,  # an agent: its body, modules, knowledge, sense plan, wake-ups
+    "object": 3 << 10,  # an object: the scenario's, the world's, its rounds, messages and plans
+    "waypoint": 160,  # a sweep waypoint (R403): the path, its copy and its arrival step
+    "carrier": 128,  # a carrier slot (sum of n_i): the schedule, the tasks and the summary
+    "agent_pair": 320,  # N^2: every agent's own tables of the others (roster, replica, counts)
+    "agent_object": 400,  # N M: every agent's own object tables (known objects, replica objects)
+    "record": 64,  # a record of a recorded run, as many as the broadcasts' deliveries at least
+}
+
+#: the protocols whose agents keep their own tables of the others even on the fast engine
+OWN_TABLES_PROTOCOLS = frozenset({"ccp-batch"})
+
+
+@dataclass(frozen=True)
+class MemoryNeed:
+    """R1995: a run's memory need (bytes) and what it is made of."""
+
+    total: int
+    terms: tuple[tuple[str, int], ...]  # (count name, bytes), the largest first
+    shared: bool  # whether broadcasts are filed once for the fleet (R1988)
+
+    def describe(self) -> str:
+        """The need and its two largest parts, for a one-line message."""
+        parts = ", ".join(f"{name} {format_bytes(b)}" for name, b in self.terms[:2] if b)
+        return f"about {format_bytes(self.total)} ({parts})"
+
+
+def format_bytes(n: float) -> str:
+    """A size in binary units: ``format_bytes(3 << 30) == '3.0 GiB'``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB"):
+        if abs(n) < 1024 or unit == "TiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def is_fleet_shared(options: RunOptions, engine: str) -> bool:
+    """R1988, R1995: whether the run files each broadcast once for the fleet: the fast engine over the
+    perfect channel (no fault schedule, no fault-tolerance option) with a protocol whose agents read
+    the fleet's tables (every fast protocol but ccp-batch)."""
+    if engine != "fast" or options.protocol in OWN_TABLES_PROTOCOLS:
+        return False
+    from .fast.engine import is_fast_supported
+
+    return is_fast_supported(options.protocol) and type(make_channel(options)) is PerfectChannel
+
+
+def get_waypoint_count(scenario: Scenario) -> int:
+    """R403: the waypoints of every agent's sweep, counted without building the sweeps."""
+    r, sweep = scenario.sensor_range, scenario.sweep
+    counts: dict[tuple[int, int], int] = {}
+    total = 0
+    for rect in scenario.subareas:  # at most four shapes of subarea (R402), each counted once
+        shape = (rect.width, rect.height)
+        if shape not in counts:
+            counts[shape] = get_sweep_waypoint_count(rect, r, sweep)
+        total += counts[shape]
+    return total
+
+
+def compute_memory_need(scenario: Scenario, options: RunOptions = RunOptions(), engine: str = "fast",
+                        recording: bool = False, constants: dict[str, int] | None = None) -> MemoryNeed:
+    """R1995: the memory a run needs, from its scenario, options and engine, before it starts.
+
+    ``recording``: a sink records the events (a trace): each broadcast delivery is a record, and a
+    broadcast reaches N - 1 agents (every agent broadcasts its search end at least: N (N - 1)).
+    """
+    c = MEMORY_CONSTANTS if constants is None else constants
+    n, m = scenario.agents, len(scenario.objects)
+    carriers = sum(o.agents_needed for o in scenario.objects)
+    counts: dict[str, int] = {"agents": n, "objects": m, "waypoints": get_waypoint_count(scenario),
+                              "carrier slots": carriers}
+    shared = is_fleet_shared(options, engine)
+    per_unit = {"agents": c["agent"], "objects": c["object"], "waypoints": c["waypoint"],
+                "carrier slots": c["carrier"]}
+    if not shared:
+        counts["agent pairs"] = n * n
+        counts["agent-object pairs"] = n * m
+        per_unit["agent pairs"] = c["agent_pair"]
+        per_unit["agent-object pairs"] = c["agent_object"]
+    if recording:
+        counts["records"] = n * (n - 1) + m
+        per_unit["records"] = c["record"]
+    terms = sorted(((name, counts[name] * per_unit[name]) for name in counts), key=lambda t: (-t[1], t[0]))
+    total = c["base"] + sum(b for _, b in terms)
+    return MemoryNeed(total, tuple(terms), shared)
+
+
+def get_scenario_counts(scenario: Scenario) -> dict[str, Any]:
+    """The counts R1995's need is made of (for reports)."""
+    return {"agents": scenario.agents, "objects": len(scenario.objects),
+            "waypoints": get_waypoint_count(scenario),
+            "carrier slots": sum(o.agents_needed for o in scenario.objects)}
