@@ -16,31 +16,36 @@ run's peak resident memory; ``ostlab run`` refuses a run whose need exceeds the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
 from ..spec.scenario import Scenario
 from ..spec.search import get_sweep_waypoint_count
 from .channel import PerfectChannel
 from .configuration import RunOptions
 from .faults import make_channel
 
-__all__ = ["MemoryNeed", "compute_memory_need", "is_fleet_shared", "format_bytes", "MEMORY_CONSTANTS"]
+__all__ = ["MemoryNeed", "compute_memory_need", "is_fleet_shared", "format_bytes", "get_waypoint_count",
+           "MEMORY_CONSTANTS", "PAIR_CONSTANTS"]
 
 #: R1995: bytes per unit of each count (measured by ``ostlab bench scale --memory``, rounded up)
 MEMORY_CONSTANTS = {
     "base": 80 << 20,  # the interpreter, numpy and ostlab loaded, with a run's fixed parts
-    "agent": 4 << 10,  # an agent: its body, modules, knowledge, sense plan, wake-ups
-    "object": 3 << 10,  # an object: the scenario's, the world's, its rounds, messages and plans
+    "agent": 4096,  # an agent: its body, modules, knowledge, sense plan, wake-ups
+    "object": 3072,  # an object: the scenario's, the world's, its rounds, messages and plans
     "waypoint": 160,  # a sweep waypoint (R403): the path, its copy and its arrival step
     "carrier": 128,  # a carrier slot (sum of n_i): the schedule, the tasks and the summary
-    "agent_pair": 320,  # N^2: every agent's own tables of the others (roster, replica, counts)
-    "agent_object": 400,  # N M: every agent's own object tables (known objects, replica objects)
-    "record": 64,  # a record of a recorded run, as many as the broadcasts' deliveries at least
+    "trace_base": 16 << 20,  # a recorded run: the trace writer's fixed part ...
+    "trace_agent": 48 << 10,  # ... per agent (keyframes, pictures) ...
+    "trace_object": 32 << 10,  # ... and per object
 }
 
-#: the protocols whose agents keep their own tables of the others even on the fast engine
-OWN_TABLES_PROTOCOLS = frozenset({"ccp-batch"})
-
+#: R1995: bytes per agent pair (N^2) and per agent-object pair (N M) where every agent keeps its own
+#: tables of the others: by protocol, on the step engine or under faults ("own") and on the fast
+#: engine over the perfect channel ("fast"; 0 where the fleet's tables hold the broadcasts, R1988)
+PAIR_CONSTANTS = {
+    "ccp": {"own": (320, 768), "fast": (0, 0)},
+    "ccp-coordinator": {"own": (320, 768), "fast": (0, 0)},
+    "ccp-batch": {"own": (320, 768), "fast": (160, 256)},
+    "hcp": {"own": (64, 64), "fast": (0, 0)},
+}
 
 @dataclass(frozen=True)
 class MemoryNeed:
@@ -66,10 +71,9 @@ def format_bytes(n: float) -> str:
 
 
 def is_fleet_shared(options: RunOptions, engine: str) -> bool:
-    """R1988, R1995: whether the run files each broadcast once for the fleet: the fast engine over the
-    perfect channel (no fault schedule, no fault-tolerance option) with a protocol whose agents read
-    the fleet's tables (every fast protocol but ccp-batch)."""
-    if engine != "fast" or options.protocol in OWN_TABLES_PROTOCOLS:
+    """R1988, R1995: whether the run is on the fast engine over the perfect channel (no fault schedule,
+    no fault-tolerance option), where broadcasts are filed once for the fleet."""
+    if engine != "fast":
         return False
     from .fast.engine import is_fast_supported
 
@@ -90,35 +94,20 @@ def get_waypoint_count(scenario: Scenario) -> int:
 
 
 def compute_memory_need(scenario: Scenario, options: RunOptions = RunOptions(), engine: str = "fast",
-                        recording: bool = False, constants: dict[str, int] | None = None) -> MemoryNeed:
+                        recording: bool = False) -> MemoryNeed:
     """R1995: the memory a run needs, from its scenario, options and engine, before it starts.
 
-    ``recording``: a sink records the events (a trace): each broadcast delivery is a record, and a
-    broadcast reaches N - 1 agents (every agent broadcasts its search end at least: N (N - 1)).
+    ``recording``: a sink records the events into a trace (the writer's part is added).
     """
-    c = MEMORY_CONSTANTS if constants is None else constants
+    c = MEMORY_CONSTANTS
     n, m = scenario.agents, len(scenario.objects)
-    carriers = sum(o.agents_needed for o in scenario.objects)
-    counts: dict[str, int] = {"agents": n, "objects": m, "waypoints": get_waypoint_count(scenario),
-                              "carrier slots": carriers}
     shared = is_fleet_shared(options, engine)
-    per_unit = {"agents": c["agent"], "objects": c["object"], "waypoints": c["waypoint"],
-                "carrier slots": c["carrier"]}
-    if not shared:
-        counts["agent pairs"] = n * n
-        counts["agent-object pairs"] = n * m
-        per_unit["agent pairs"] = c["agent_pair"]
-        per_unit["agent-object pairs"] = c["agent_object"]
+    pair, object_pair = PAIR_CONSTANTS.get(options.protocol, PAIR_CONSTANTS["ccp"])["fast" if shared else "own"]
+    terms = {"agents": n * c["agent"], "objects": m * c["object"],
+             "waypoints": get_waypoint_count(scenario) * c["waypoint"],
+             "carrier slots": sum(o.agents_needed for o in scenario.objects) * c["carrier"],
+             "agent pairs": n * n * pair, "agent-object pairs": n * m * object_pair}
     if recording:
-        counts["records"] = n * (n - 1) + m
-        per_unit["records"] = c["record"]
-    terms = sorted(((name, counts[name] * per_unit[name]) for name in counts), key=lambda t: (-t[1], t[0]))
-    total = c["base"] + sum(b for _, b in terms)
-    return MemoryNeed(total, tuple(terms), shared)
-
-
-def get_scenario_counts(scenario: Scenario) -> dict[str, Any]:
-    """The counts R1995's need is made of (for reports)."""
-    return {"agents": scenario.agents, "objects": len(scenario.objects),
-            "waypoints": get_waypoint_count(scenario),
-            "carrier slots": sum(o.agents_needed for o in scenario.objects)}
+        terms["trace"] = c["trace_base"] + n * c["trace_agent"] + m * c["trace_object"]
+    ordered = tuple(sorted(terms.items(), key=lambda t: (-t[1], t[0])))
+    return MemoryNeed(c["base"] + sum(terms.values()), ordered, shared and pair == 0)

@@ -415,3 +415,152 @@ def test_negative_control_blocks_that_lose_cells_are_caught_R1994(monkeypatch):
     monkeypatch.setattr(fastlogics, "_first_sensings", lossy)
     monkeypatch.setattr(fastlogics, "SENSE_BLOCK", 50)
     assert compute_sense_steps((0, 0), path, cells, 1) != whole
+
+
+# -- R210, R211, R1995: the memory need, computed before a run, and the limit --------------------
+
+def _expected_need(s, pair: int, object_pair: int, recorded: bool = False) -> int:
+    """R1995's table, by hand: base + N x 4096 + M x 3072 + P x 160 + S x 128 (+ pairs, + the trace's part)."""
+    n, m = s.agents, len(s.objects)
+    p = sum(len(path) for path in s.sweep_paths)
+    total = (80 << 20) + n * 4096 + m * 3072 + p * 160 + sum(o.agents_needed for o in s.objects) * 128
+    total += n * n * pair + n * m * object_pair
+    if recorded:
+        total += (16 << 20) + n * 49152 + m * 32768
+    return total
+
+
+def test_memory_need_is_the_table_s_R1995():
+    """R1995: the need of each engine and protocol is the table's sum; the pair terms are 0 exactly where the
+    fleet's tables hold the broadcasts (the fast engine over the perfect channel, R1988)."""
+    from ostlab.refimpl.memory import compute_memory_need
+    from ostlab.spec.faults import parse_fault_schedule
+
+    s = generate_scenario(12, 30, 1, area=Area(60, 20), sensor_range=0)
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": 5}]})
+    cases = [("fast", "ccp", None, 0, 0), ("fast", "hcp", None, 0, 0), ("fast", "ccp-coordinator", None, 0, 0),
+             ("fast", "ccp-batch", None, 160, 256), ("step", "ccp", None, 320, 768), ("step", "hcp", None, 64, 64),
+             ("step", "ccp-batch", None, 320, 768), ("fast", "ccp", faults, 320, 768), ("fast", "hcp", faults, 64, 64)]
+    for engine, protocol, f, pair, object_pair in cases:
+        need = compute_memory_need(s, RunOptions(protocol=protocol, faults=f), engine)
+        assert need.total == _expected_need(s, pair, object_pair), (engine, protocol, f)
+        assert need.shared == (pair == 0)
+    recorded = compute_memory_need(s, RunOptions(), "fast", recording=True)
+    assert recorded.total == _expected_need(s, 0, 0, recorded=True)
+
+
+@settings(max_examples=60)
+@given(st.integers(1, 30), st.integers(1, 40), st.integers(1, 40), st.integers(0, 4), st.sampled_from(["long", "short"]))
+def test_waypoints_are_counted_without_building_the_sweeps_R1995(n, w, h, r, sweep):
+    """R1995, R403: the waypoint count is the sweeps' length, for every subarea shape."""
+    from ostlab.refimpl.memory import get_waypoint_count
+    from ostlab.spec.search import compute_partition_shape
+    from ostlab.spec.errors import InputError
+
+    try:
+        compute_partition_shape(n, w, h)
+    except InputError:
+        return
+    s = Scenario(agents=n, objects=(), area=Area(w, h), sensor_range=r, sweep=sweep)
+    assert get_waypoint_count(s) == sum(len(p) for p in s.sweep_paths)
+
+
+def test_negative_control_a_lane_miscount_is_caught_R1995(monkeypatch):
+    """Negative control: a count one lane short disagrees with the sweeps on the paper map."""
+    from ostlab.refimpl import memory
+
+    s = generate_scenario(10, 0, 0)
+    monkeypatch.setattr(memory, "get_sweep_waypoint_count", lambda rect, r, sweep: len(compute_sweep_path(
+        rect, r, sweep)) - 2)
+    assert memory.get_waypoint_count(s) != sum(len(p) for p in s.sweep_paths)
+
+
+def test_the_step_engine_is_refused_for_a_fleet_the_fast_engine_runs_R210(tmp_path):
+    """R210: N = 10,000 agents with one object: refused on the step engine (one line, exit 2, the need and the
+    way around it), run on the fast engine within the default limit (the refusal comes before any run)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli
+
+    path = tmp_path / "fleet.json"
+    path.write_text(json.dumps({"format": "ostlab-scenario/1", "agents": 10000, "objects": [
+        {"location": [250, 100], "destination": [10, 10], "agents_needed": 10000}]}))
+    refused = CliRunner().invoke(cli, ["run", str(path), "--engine", "step", "--no-trace"])
+    assert refused.exit_code == 2, refused.output
+    line = refused.stderr.strip()
+    assert "\n" not in line and "would need about" in line and "GiB" in line and "--engine fast" in line
+    trace = tmp_path / "t.mcap"
+    recorded = CliRunner().invoke(cli, ["run", str(path), "--trace", str(trace), "--max-memory", "300MiB"])
+    assert recorded.exit_code == 2 and "--no-trace" in recorded.stderr and not trace.exists()
+
+
+def test_the_limit_and_its_sources_R210(tmp_path, monkeypatch):
+    """R210: --max-memory, else OSTLAB_MAX_MEMORY, else 2 GiB; none lifts it."""
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli
+    from ostlab.runner import DEFAULT_MEMORY_LIMIT, get_memory_limit
+
+    monkeypatch.delenv("OSTLAB_MAX_MEMORY", raising=False)
+    assert get_memory_limit() == DEFAULT_MEMORY_LIMIT == 2 << 30
+    monkeypatch.setenv("OSTLAB_MAX_MEMORY", "1K")
+    assert get_memory_limit() == 1024 and get_memory_limit("none") is None
+    small = CliRunner().invoke(cli, ["run", "--no-trace", "--json"])
+    assert small.exit_code == 2 and "memory:" in small.stderr and "1.0 KiB" in small.stderr
+    lifted = CliRunner().invoke(cli, ["run", "--no-trace", "--json", "--max-memory", "none"])
+    assert lifted.exit_code == 0, lifted.output
+
+
+@pytest.mark.parametrize("text,size", [("2GiB", 2 << 30), ("2g", 2 << 30), ("512MiB", 512 << 20), ("7", 7),
+                                        ("1 KiB", 1024), ("3T", 3 << 40), ("NONE", None)])
+def test_sizes_R211(text, size):
+    """R211: bytes with an optional binary unit, any case, or none."""
+    from ostlab.runner import parse_memory_size
+
+    assert parse_memory_size(text) == size
+
+
+@pytest.mark.parametrize("text", ["", "0", "0GiB", "-1", "1.5G", "2GB", "x", "1e9", "9" * 16, "2 G i B"])
+def test_bad_sizes_are_refused_naming_the_option_R211(text):
+    """R211: anything else is one InputError naming the option."""
+    from ostlab.runner import parse_memory_size
+    from ostlab.spec.errors import InputError
+
+    with pytest.raises(InputError) as err:
+        parse_memory_size(text)
+    assert err.value.field == "--max-memory"
+
+
+# -- R1996: the ladders of bench scale ------------------------------------------------------------
+
+def test_power_fit_recovers_a_growth_exponent_R1996():
+    """R1996: the exponent of y ~ x^a from the logs (and its bootstrap interval holds it)."""
+    from ostlab.bench.scale import bootstrap_power, fit_power
+
+    xs = [10, 100, 1000, 10000]
+    assert fit_power(xs, [3 * x ** 1.5 for x in xs]) == pytest.approx(1.5)
+    lo, hi = bootstrap_power(xs, [3 * x ** 1.5 * (1.1 if i % 2 else 0.9) for i, x in enumerate(xs)])
+    assert lo <= 1.5 <= hi
+
+
+def test_ladder_scenarios_R1996():
+    """R1996: one: one object needing all N on 500 x 200; tenfold: M = 10 N on the map scaled to the fleet."""
+    from ostlab.bench.scale import get_ladder_scenario
+
+    one = get_ladder_scenario("one", 1000, 0)
+    assert (one.agents, len(one.objects), one.objects[0].agents_needed, one.area) == (1000, 1, 1000, Area(500, 200))
+    ten = get_ladder_scenario("tenfold", 1000, 0)
+    assert (ten.agents, len(ten.objects), ten.area) == (1000, 10000, Area(5000, 2000))
+
+
+def test_bench_scale_quick_prints_the_ladders_R1996(capsys):
+    """R1996: the quick ladders run (CCP, one object) and print sizes, the need's share and the exponents."""
+    from ostlab.bench.scale import main
+
+    main(["--quick", "--protocol", "ccp", "--ladder", "one"])
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.split()[:2] == ["one", "ccp"]]
+    assert [int(r[2]) for r in rows] == [10, 100] and all(r[5] == "finished" for r in rows)
+    assert "growth one ccp: run cpu ~ N^" in out and "run memory ~ N^" in out and "peak/need" in out

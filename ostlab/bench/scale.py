@@ -81,19 +81,101 @@ def get_ladder_scenario(ladder: str, n: int, seed: int):
 def run_ladder_child(ladder: str, protocol: str, n: int, seed: int) -> dict:
     """One measured ladder run (in the child): CPU and wall of scenario and run, the summary, R1995's need."""
     from ..refimpl.engine import RunOptions
-    from ..refimpl.fast.engine import run_scenario_fast
     from ..refimpl.memory import compute_memory_need
+    from ..runner import RunRequest, execute_run
 
     c0 = time.process_time()
     s = get_ladder_scenario(ladder, n, seed)
-    c1, t1 = time.process_time(), time.perf_counter()
     options = RunOptions(protocol=protocol)
     need = compute_memory_need(s, options, "fast")
-    summary = run_scenario_fast(s, options).summary
+    c1, t1 = time.process_time(), time.perf_counter()
+    summary = execute_run(RunRequest(s, options, "fast"), max_memory="none").summary  # as ostlab run --no-trace
     c2, t2 = time.process_time(), time.perf_counter()
     return {"gen_cpu_s": c1 - c0, "run_cpu_s": c2 - c1, "run_wall_s": t2 - t1, "verdict": summary["verdict"],
             "steps": summary["steps"], "M": len(s.objects), "map": f"{s.area.width}x{s.area.height}",
             "need_mib": need.total / 2**20}
+
+
+#: R1995: the probe runs of ``--memory``: (what, engine, protocol, ladder or map, N, faults, recorded)
+MEMORY_PROBES = (
+    ("fast, the fleet's tables", "fast", "ccp", "one", 3000, False, False),
+    ("fast, the fleet's tables", "fast", "hcp", "one", 3000, False, False),
+    ("fast, the fleet's tables", "fast", "ccp-coordinator", "one", 3000, False, False),
+    ("fast, the fleet's tables", "fast", "ccp", "tenfold", 300, False, False),
+    ("fast, long sweeps (r = 0)", "fast", "ccp", "wide", 100, False, False),
+    ("fast, ccp-batch's own tables", "fast", "ccp-batch", "one", 1000, False, False),
+    ("step engine", "step", "ccp", "one", 600, False, False),
+    ("step engine", "step", "hcp", "one", 600, False, False),
+    ("step engine", "step", "ccp", "tenfold", 50, False, False),
+    ("fast under faults", "fast", "ccp", "one", 600, True, False),
+    ("fast under faults", "fast", "hcp", "one", 600, True, False),
+    ("fast, recorded", "fast", "ccp", "one", 600, False, True),
+    ("fast, recorded", "fast", "ccp", "tenfold", 30, False, True),
+)
+
+
+def run_memory_child(engine: str, protocol: str, ladder: str, n: int, faulty: bool, recorded: bool) -> dict:
+    """One probe of ``--memory`` (in the child): the run and R1995's need for it."""
+    import os
+    import tempfile
+
+    from ..refimpl.engine import RunOptions
+    from ..refimpl.memory import compute_memory_need
+    from ..runner import RunRequest, execute_run
+    from ..spec.faults import parse_fault_schedule
+    from ..spec.scenario import Scenario, ScenarioObject
+    from ..spec.world import Area
+
+    if ladder == "wide":  # long sweeps: r = 0 on the largest map R205 allows
+        s = Scenario(agents=n, objects=(ScenarioObject(0, (50_000, 50_000), (1, 1), n),), area=Area(100_000, 100_000),
+                     sensor_range=0)
+    else:
+        s = get_ladder_scenario(ladder, n, 0)
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "delay": [{"kind": "select", "by": 1, "nth": 0}]}) \
+        if faulty else None
+    request = RunRequest(s, RunOptions(protocol=protocol, faults=faults), engine)
+    need = compute_memory_need(s, request.options, engine, recorded)
+    if recorded:
+        from ..recording import record_run
+
+        fd, path = tempfile.mkstemp(suffix=".mcap", prefix="ostlab-bench-scale-")
+        os.close(fd)
+        try:
+            summary = record_run(request, path, force=True, max_memory="none").summary
+        finally:
+            os.unlink(path)
+    else:
+        summary = execute_run(request, max_memory="none").summary
+    return {"verdict": summary["verdict"], "M": len(s.objects), "need_mib": need.total / 2**20,
+            "largest": need.terms[0][0]}
+
+
+def main_memory(args) -> None:
+    """R1995: the memory need against the measured peak of runs in every regime (the constants' check)."""
+    from tqdm import tqdm
+
+    print("R1995's memory need against each run's measured peak RSS (a fresh process per run; peak/need at most 1 "
+          "means the need is an estimate from above)")
+    rows = []
+    with tqdm(total=len(MEMORY_PROBES), desc="bench scale --memory", unit="run", file=sys.stderr) as bar:
+        for what, engine, protocol, ladder, n, faulty, recorded in MEMORY_PROBES:
+            bar.set_postfix_str(f"{engine} {protocol} {ladder} N={n}")
+            args_ = ["--child-memory", engine, protocol, ladder, str(n), str(int(faulty)), str(int(recorded))]
+            proc = subprocess.run([sys.executable, "-m", "ostlab.bench.scale", *args_], capture_output=True)
+            if proc.returncode != 0:
+                raise SystemExit(f"ostlab bench scale --memory: {what} failed: {proc.stderr.decode()[-300:]}")
+            data = json.loads(proc.stdout)
+            peak = data["rss_kib"] / 1024
+            rows.append({"regime": what, "engine": engine, "protocol": protocol, "scenario": ladder, "N": n,
+                         "M": data["M"], "verdict": data["verdict"], "peak_rss_mib": peak,
+                         "need_mib": data["need_mib"], "largest_term": data["largest"],
+                         "peak/need": peak / data["need_mib"]})
+            bar.update()
+    print_table(rows, ["regime", "engine", "protocol", "scenario", "N", "M", "verdict", "peak_rss_mib", "need_mib",
+                       "largest_term", "peak/need"])
+    worst = max(r["peak/need"] for r in rows)
+    print(f"the largest peak/need is {worst:.2f}" + (" (every need is from above)" if worst <= 1
+                                                     else " (R1995's constants need raising)"))
 
 
 def measure_size(n: int, m: int, seed: int, ladder: str | None = None, protocol: str = "ccp") -> dict:
@@ -168,11 +250,13 @@ def bootstrap_exponents(rows: list[dict], seed: int = 0, rounds: int = 500) -> t
 
 
 def main(argv: list[str]) -> None:
-    if argv[:1] in (["--child"], ["--child-ladder"]):
+    if argv[:1] in (["--child"], ["--child-ladder"], ["--child-memory"]):
         import resource
 
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        if argv[0] == "--child":
+        if argv[0] == "--child-memory":
+            data = run_memory_child(argv[1], argv[2], argv[3], int(argv[4]), argv[5] == "1", argv[6] == "1")
+        elif argv[0] == "--child":
             data = run_child(int(argv[1]), int(argv[2]), int(argv[3]))
         else:
             import numpy  # noqa: F401  (loaded before the baseline, as every run loads it)
@@ -194,7 +278,11 @@ def main(argv: list[str]) -> None:
     ap.add_argument("--max-n", type=int, default=None,
                     help="Largest N of the ladders (default: 10000 for one, 1000 for tenfold).")
     ap.add_argument("--size", action="append", default=[], metavar="NxM", help="--ladder nm: these sizes instead.")
+    ap.add_argument("--memory", action="store_true",
+                    help="R1995's memory need against measured peaks, for every engine and regime (a few minutes).")
     args = ap.parse_args(argv)
+    if args.memory:
+        return main_memory(args)
     if args.ladder == "nm" or args.size:
         return main_nm(ap, args)
     ladders = ("one", "tenfold") if args.ladder == "both" else (args.ladder,)
