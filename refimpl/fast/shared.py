@@ -129,40 +129,55 @@ class SharedTables:
         return True
 
 
-class RosterView(MutableMapping):
-    """R1990: agent ``owner``'s roster (R701): the delivered search ends of the others, and its own."""
+class _OwnEntryView(MutableMapping):
+    """A table of agent ``owner``: the fleet's delivered entries of the other agents, and its own entry
+    (which it files itself when it broadcasts it; its delivered copy, if any, is the same)."""
 
     __slots__ = ("shared", "owner", "own")
+    kind = "entries"
 
     def __init__(self, shared: SharedTables, owner: int):
         self.shared = shared
         self.owner = owner
-        self.own: tuple | None = None
+        self.own: Any = None
 
-    def __getitem__(self, j: int) -> tuple:
+    def get_entries(self) -> dict:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    def __getitem__(self, j: int) -> Any:
         if j == self.owner:
             if self.own is None:
                 raise KeyError(j)
             return self.own
-        return self.shared.roster[j]
+        return self.get_entries()[j]
 
-    def __setitem__(self, j: int, entry: tuple) -> None:
+    def __setitem__(self, j: int, entry: Any) -> None:
         if j != self.owner:  # the others' entries come by broadcast, filed once (SharedTables)
-            raise InterpreterBug(f"fast engine: agent {self.owner}'s roster view filed agent {j}'s entry")
+            raise InterpreterBug(f"fast engine: agent {self.owner}'s {self.kind} view filed agent {j}'s entry")
         self.own = entry
 
     def __delitem__(self, j: int) -> None:
-        raise InterpreterBug(f"fast engine: agent {self.owner}'s roster view cannot forget agent {j}")
+        raise InterpreterBug(f"fast engine: agent {self.owner}'s {self.kind} view cannot forget agent {j}")
 
     def __contains__(self, j: object) -> bool:
-        return self.own is not None if j == self.owner else j in self.shared.roster
+        return self.own is not None if j == self.owner else j in self.get_entries()
 
     def __len__(self) -> int:
-        roster = self.shared.roster
-        return len(roster) - (self.owner in roster) + (self.own is not None)
+        entries = self.get_entries()
+        return len(entries) - (self.owner in entries) + (self.own is not None)
 
     def __iter__(self) -> Iterator[int]:
         return (j for j in range(self.shared.n) if j in self)
+
+
+class RosterView(_OwnEntryView):
+    """R1990: agent ``owner``'s roster (R701): the delivered search ends of the others, and its own."""
+
+    __slots__ = ()
+    kind = "roster"
+
+    def get_entries(self) -> dict:
+        return self.shared.roster
 
     def get_latest_end(self) -> int | None:
         """R702: the largest search end in the roster, in O(1) (the own entry, if delivered, is the same)."""
@@ -212,40 +227,14 @@ class KnownView(MutableSet):
         return all(k in known for k in self.own)
 
 
-class CountsView(MutableMapping):
-    """R1992: HCP agent ``owner``'s found counts (R1340): the delivered ones of the others, and its own."""
+class CountsView(_OwnEntryView):
+    """R1993: HCP agent ``owner``'s found counts (R1340): the delivered ones of the others, and its own."""
 
-    __slots__ = ("shared", "owner", "own")
+    __slots__ = ()
+    kind = "found counts"
 
-    def __init__(self, shared: SharedTables, owner: int):
-        self.shared = shared
-        self.owner = owner
-        self.own: int | None = None
-
-    def __getitem__(self, j: int) -> int:
-        if j == self.owner:
-            if self.own is None:
-                raise KeyError(j)
-            return self.own
-        return self.shared.counts[j]
-
-    def __setitem__(self, j: int, found: int) -> None:
-        if j != self.owner:
-            raise InterpreterBug(f"fast engine: agent {self.owner}'s found counts view filed agent {j}'s count")
-        self.own = found
-
-    def __delitem__(self, j: int) -> None:
-        raise InterpreterBug(f"fast engine: agent {self.owner}'s found counts view cannot forget agent {j}")
-
-    def __contains__(self, j: object) -> bool:
-        return self.own is not None if j == self.owner else j in self.shared.counts
-
-    def __len__(self) -> int:
-        counts = self.shared.counts
-        return len(counts) - (self.owner in counts) + (self.own is not None)
-
-    def __iter__(self) -> Iterator[int]:
-        return (j for j in range(self.shared.n) if j in self)
+    def get_entries(self) -> dict:
+        return self.shared.counts
 
     def get_total(self) -> int:
         """R1340: the sum of the counts in the view, in O(1)."""
