@@ -22,7 +22,7 @@ from .channel import PerfectChannel
 from .configuration import RunOptions
 from .faults import make_channel
 
-__all__ = ["MemoryNeed", "compute_memory_need", "is_fleet_shared", "format_bytes", "get_waypoint_count",
+__all__ = ["MemoryNeed", "compute_memory_need", "is_fleet_shared", "get_regime", "format_bytes", "get_waypoint_count",
            "MEMORY_CONSTANTS", "PAIR_CONSTANTS"]
 
 #: R1995: bytes per unit of each count (measured by ``ostlab bench scale --memory``, rounded up)
@@ -37,15 +37,29 @@ MEMORY_CONSTANTS = {
     "trace_object": 32 << 10,  # ... and per object
 }
 
-#: R1995: bytes per agent pair (N^2) and per agent-object pair (N M) where every agent keeps its own
-#: tables of the others: by protocol, on the step engine or under faults ("own") and on the fast
-#: engine over the perfect channel ("fast"; 0 where the fleet's tables hold the broadcasts, R1988)
+#: R1995: bytes per agent pair (N^2) and per agent-object pair (N M) where agents keep their own tables
+#: of the others, by protocol and regime: the step engine; under faults (either engine: the copies
+#: are per recipient and replicas may differ); the fast engine over the perfect channel (0 where the
+#: fleet's tables hold the broadcasts, R1988)
 PAIR_CONSTANTS = {
-    "ccp": {"own": (320, 768), "fast": (0, 0)},
-    "ccp-coordinator": {"own": (320, 768), "fast": (0, 0)},
-    "ccp-batch": {"own": (320, 768), "fast": (160, 256)},
-    "hcp": {"own": (64, 64), "fast": (0, 0)},
+    "ccp": {"step": (320, 768), "faults": (768, 768), "fast": (0, 0)},
+    "ccp-coordinator": {"step": (320, 768), "faults": (768, 768), "fast": (0, 0)},
+    "ccp-batch": {"step": (320, 768), "faults": (768, 768), "fast": (160, 256)},
+    "hcp": {"step": (64, 64), "faults": (128, 256), "fast": (0, 0)},
 }
+
+
+def get_regime(options: RunOptions, engine: str) -> str:
+    """R1995: ``faults`` for a run with a fault schedule or a fault-tolerance option, else the engine's name
+    (a protocol the fast engine lacks runs on the step engine, R1906)."""
+    if type(make_channel(options)) is not PerfectChannel:
+        return "faults"
+    if engine == "fast":
+        from .fast.engine import is_fast_supported
+
+        return "fast" if is_fast_supported(options.protocol) else "step"
+    return "step"
+
 
 @dataclass(frozen=True)
 class MemoryNeed:
@@ -53,7 +67,7 @@ class MemoryNeed:
 
     total: int
     terms: tuple[tuple[str, int], ...]  # (count name, bytes), the largest first
-    shared: bool  # whether broadcasts are filed once for the fleet (R1988)
+    shared: bool  # whether the fleet's tables hold the broadcasts and no pair term applies (R1988)
 
     def describe(self) -> str:
         """The need and its two largest parts, for a one-line message."""
@@ -73,11 +87,7 @@ def format_bytes(n: float) -> str:
 def is_fleet_shared(options: RunOptions, engine: str) -> bool:
     """R1988, R1995: whether the run is on the fast engine over the perfect channel (no fault schedule,
     no fault-tolerance option), where broadcasts are filed once for the fleet."""
-    if engine != "fast":
-        return False
-    from .fast.engine import is_fast_supported
-
-    return is_fast_supported(options.protocol) and type(make_channel(options)) is PerfectChannel
+    return get_regime(options, engine) == "fast"
 
 
 def get_waypoint_count(scenario: Scenario) -> int:
@@ -101,8 +111,8 @@ def compute_memory_need(scenario: Scenario, options: RunOptions = RunOptions(), 
     """
     c = MEMORY_CONSTANTS
     n, m = scenario.agents, len(scenario.objects)
-    shared = is_fleet_shared(options, engine)
-    pair, object_pair = PAIR_CONSTANTS.get(options.protocol, PAIR_CONSTANTS["ccp"])["fast" if shared else "own"]
+    regime = get_regime(options, engine)
+    pair, object_pair = PAIR_CONSTANTS.get(options.protocol, PAIR_CONSTANTS["ccp"])[regime]
     terms = {"agents": n * c["agent"], "objects": m * c["object"],
              "waypoints": get_waypoint_count(scenario) * c["waypoint"],
              "carrier slots": sum(o.agents_needed for o in scenario.objects) * c["carrier"],
@@ -110,4 +120,4 @@ def compute_memory_need(scenario: Scenario, options: RunOptions = RunOptions(), 
     if recording:
         terms["trace"] = c["trace_base"] + n * c["trace_agent"] + m * c["trace_object"]
     ordered = tuple(sorted(terms.items(), key=lambda t: (-t[1], t[0])))
-    return MemoryNeed(c["base"] + sum(terms.values()), ordered, shared and pair == 0)
+    return MemoryNeed(c["base"] + sum(terms.values()), ordered, regime == "fast" and pair == 0)

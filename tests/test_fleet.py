@@ -440,7 +440,8 @@ def test_memory_need_is_the_table_s_R1995():
     faults = parse_fault_schedule({"format": "ostlab-faults/1", "crash": [{"agent": 1, "step": 5}]})
     cases = [("fast", "ccp", None, 0, 0), ("fast", "hcp", None, 0, 0), ("fast", "ccp-coordinator", None, 0, 0),
              ("fast", "ccp-batch", None, 160, 256), ("step", "ccp", None, 320, 768), ("step", "hcp", None, 64, 64),
-             ("step", "ccp-batch", None, 320, 768), ("fast", "ccp", faults, 320, 768), ("fast", "hcp", faults, 64, 64)]
+             ("step", "ccp-batch", None, 320, 768), ("fast", "ccp", faults, 768, 768), ("fast", "hcp", faults, 128, 256),
+             ("step", "hcp", faults, 128, 256), ("fast", "ccp-batch", faults, 768, 768)]
     for engine, protocol, f, pair, object_pair in cases:
         need = compute_memory_need(s, RunOptions(protocol=protocol, faults=f), engine)
         assert need.total == _expected_need(s, pair, object_pair), (engine, protocol, f)

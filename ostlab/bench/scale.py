@@ -131,7 +131,8 @@ def run_memory_child(engine: str, protocol: str, ladder: str, n: int, faulty: bo
                      sensor_range=0)
     else:
         s = get_ladder_scenario(ladder, n, 0)
-    faults = parse_fault_schedule({"format": "ostlab-faults/1", "delay": [{"kind": "select", "by": 1, "nth": 0}]}) \
+    delayed = "help" if protocol == "hcp" else "select"  # a faulty channel: the first such copy one step late
+    faults = parse_fault_schedule({"format": "ostlab-faults/1", "delay": [{"kind": delayed, "by": 1, "nth": 0}]}) \
         if faulty else None
     request = RunRequest(s, RunOptions(protocol=protocol, faults=faults), engine)
     need = compute_memory_need(s, request.options, engine, recorded)
