@@ -196,11 +196,8 @@ class _NoDropHeldView(HeldView):
 
     __slots__ = ()
 
-    def __getitem__(self, r):
-        entry = self.shared.help.get(r) if r != self.owner else None
-        if entry is None:
-            raise KeyError(r)
-        return entry
+    def __delitem__(self, r):
+        self[r]  # (still present: nothing is noted)
 
 
 def _check_held(ops, n: int, view_class=HeldView) -> bool:

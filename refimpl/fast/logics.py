@@ -247,7 +247,7 @@ class FastCCPLogic(CCPLogic):
         (R1989-R1991); a ``search_done`` recipient whose roster it completes joins ``hot`` (R1990).
         False (file it per recipient) for a message to chosen recipients, another kind, or under faults."""
         tables = self.engine.shared_tables
-        if tables is None or not isinstance(msg.recipients, Broadcast):
+        if tables is None or type(msg.recipients) is not Broadcast:
             return False
         p = msg.payload
         kind = msg.kind
@@ -278,15 +278,18 @@ class FastCCPLogic(CCPLogic):
     def get_roster_start(self, roster) -> int | None:
         """R702: S = max_j T_j + latency once the roster holds all N search ends (else None); on a
         roster view (R1990) the largest end is read in O(1)."""
+        if type(roster) is RosterView:
+            if len(roster.shared.roster) < self.n - 1 or len(roster) < self.n:  # (at most one entry more)
+                return None
+            return compute_coordination_start((roster.get_latest_end(),), self.latency)
         if len(roster) < self.n:
             return None
-        ends = (roster.get_latest_end(),) if isinstance(roster, RosterView) else (t for t, _ in roster.values())
-        return compute_coordination_start(ends, self.latency)
+        return compute_coordination_start((t for t, _ in roster.values()), self.latency)
 
     def event_all_searched(self, a: Agent) -> bool:
         """R702 as the step logic's, on a roster view in O(1) (R1990)."""
         roster = a.mem["roster"]
-        if not isinstance(roster, RosterView):
+        if type(roster) is not RosterView:
             return super().event_all_searched(a)
         start = self.get_roster_start(roster)
         return start is not None and self.engine.step_no >= start
@@ -773,7 +776,7 @@ class FastHCPLogic(HCPLogic):
         if kind not in HCP_MESSAGE_KINDS:
             raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
         super().file_message(a, msg)
-        return self.is_woken_by(a, kind)
+        return kind in ("offer", "accept", "release") or self.is_woken_by(a, kind)
 
     def is_woken_by(self, a: Agent, kind: str) -> bool:
         """R1908: whether a filed message of ``kind`` may enable one of a's rows."""
@@ -793,7 +796,7 @@ class FastHCPLogic(HCPLogic):
         under faults.  A ``search_done`` or ``delivered`` can wake only an agent that knows all N found
         counts, so before the last but one search end is delivered no recipient is looked at."""
         tables = self.engine.shared_tables
-        if tables is None or not isinstance(msg.recipients, Broadcast):
+        if tables is None or type(msg.recipients) is not Broadcast:
             return False
         kind, p = msg.kind, msg.payload
         if kind == "help":
@@ -824,8 +827,10 @@ class FastHCPLogic(HCPLogic):
     def event_task_done(self, a: Agent) -> bool:
         """R1340 as the step logic's; on the views in O(1) (R1993)."""
         counts = a.mem["found_counts"]
-        if not isinstance(counts, CountsView):
+        if type(counts) is not CountsView:
             return super().event_task_done(a)
+        if len(counts.shared.counts) < self.n - 1:  # the view holds at most one count more than the fleet's
+            return False
         return is_task_done_by_counts(self.n, len(counts), counts.get_total(), self.get_delivered_count(a))
 
     def detect_deadlock(self) -> dict | None:

@@ -260,6 +260,12 @@ class HeldView(MutableMapping):
             raise KeyError(r)
         return entry
 
+    def get(self, r: int, default: Any = None) -> Any:
+        entry = self.shared.help.get(r) if r != self.owner else None
+        if entry is None or self.dropped.get(r) == entry[1]:
+            return default
+        return entry
+
     def __setitem__(self, r: int, entry: tuple) -> None:  # requests come by broadcast, filed once
         raise InterpreterBug(f"fast engine: agent {self.owner}'s held view filed agent {r}'s request")
 
@@ -270,19 +276,29 @@ class HeldView(MutableMapping):
         self.shared.note_drop(r, self)
 
     def __contains__(self, r: object) -> bool:
-        try:
-            self[r]  # type: ignore[index]
-        except KeyError:
-            return False
-        return True
+        return self.get(r) is not None  # type: ignore[arg-type]
+
+    def items(self):  # type: ignore[override]
+        """The held requests (requester, (stamp, attempt)), in the fleet's delivery order (one pass)."""
+        owner, dropped = self.owner, self.dropped
+        return [(r, entry) for r, entry in self.shared.help.items()
+                if r != owner and dropped.get(r) != entry[1]]
+
+    def values(self):  # type: ignore[override]
+        return [entry for _, entry in self.items()]
+
+    def keys(self):  # type: ignore[override]
+        return [r for r, _ in self.items()]
 
     def __iter__(self) -> Iterator[int]:
-        return (r for r in list(self.shared.help) if r in self)
+        return iter(self.keys())
 
     def __bool__(self) -> bool:
-        return any(r in self for r in self.shared.help)
+        owner, dropped = self.owner, self.dropped
+        for r, entry in self.shared.help.items():
+            if r != owner and dropped.get(r) != entry[1]:
+                return True
+        return False
 
     def __len__(self) -> int:
-        help_ = self.shared.help
-        gone = sum(1 for r, att in self.dropped.items() if help_.get(r, (None, None))[1] == att)
-        return len(help_) - (self.owner in help_) - gone
+        return len(self.items())
