@@ -96,31 +96,20 @@ def get_progress_bar(scenario: Scenario):
 #: R210: the memory a run may need unless told otherwise (``--max-memory``, ``OSTLAB_MAX_MEMORY``)
 DEFAULT_MEMORY_LIMIT = 2 << 30
 MEMORY_LIMIT_ENV = "OSTLAB_MAX_MEMORY"
-_UNITS = {"": 1, "b": 1, "k": 1 << 10, "kib": 1 << 10, "m": 1 << 20, "mib": 1 << 20, "g": 1 << 30, "gib": 1 << 30,
-          "t": 1 << 40, "tib": 1 << 40}
 
 
 def parse_memory_size(text: str, field: str = "--max-memory") -> int | None:
-    """R210: a memory size: a whole number of bytes with an optional binary unit (K/KiB, M/MiB, G/GiB,
-    T/TiB, any case), or ``none`` for no limit.
+    """R210-R211: a memory limit: a size (``spec.validate.parse_size``: 2G, 512MiB, bytes, ...) or
+    ``none`` for no limit.
 
     >>> parse_memory_size("2GiB"), parse_memory_size("512m"), parse_memory_size("none")
     (2147483648, 536870912, None)
     """
-    from .spec.errors import InputError
+    from .spec.validate import parse_size
 
-    value = text.strip().lower()
-    if value == "none":
+    if str(text).strip().lower() == "none":
         return None
-    digits = value.rstrip("abcdefghijklmnopqrstuvwxyz ")
-    unit = value[len(digits):].strip()
-    if not digits.isdigit() or len(digits) > 15 or unit not in _UNITS:
-        raise InputError(f"must be a size such as 2GiB, 512MiB or 1073741824 (bytes), or none; got {text!r}",
-                         field=field)
-    size = int(digits) * _UNITS[unit]
-    if size < 1:
-        raise InputError(f"must be at least one byte, or none; got {text!r}", field=field)
-    return size
+    return parse_size(text, field)
 
 
 def get_memory_limit(given: str | None = None) -> int | None:

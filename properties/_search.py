@@ -21,7 +21,7 @@ from array import array
 from collections import deque
 from typing import Callable
 
-from ..spec.errors import InputError
+from ..spec.validate import parse_size
 from ._compact import CompactEngine
 from ._model import PHASE_DELIVER, VIOLATION_KINDS, CCPModel, ModelViolation
 
@@ -92,21 +92,9 @@ def get_default_memory_bound() -> int | None:
     return None if limit is None else int(limit * 0.8)
 
 
-_UNITS = {"": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}
-
-
 def parse_memory_size(text: str) -> int:
-    """R1720: a memory size such as ``4G``, ``512M``, ``3.5GiB`` or a number of bytes."""
-    t = str(text).strip().upper().removesuffix("IB").removesuffix("B")
-    unit = t[-1:] if t[-1:] in _UNITS and t[-1:] else ""
-    number = t[:-1] if unit else t
-    try:
-        value = float(number)
-    except ValueError:
-        value = -1.0
-    if not value > 0 or value != value or value * _UNITS[unit] > 2 ** 62:
-        raise InputError(f"must be a positive size such as 4G or 512M, got {text!r}", field="--max-memory")
-    return int(value * _UNITS[unit])
+    """R1720: a memory size such as ``4G``, ``512M``, ``3.5GiB`` or a number of bytes (R211's syntax)."""
+    return parse_size(text, "--max-memory")
 
 
 def compute_fingerprint(state: tuple) -> int:

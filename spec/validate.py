@@ -10,7 +10,7 @@ from typing import Any
 from .errors import InputError, format_field
 from .jsontext import get_json_text, get_json_type_name
 
-__all__ = ["check_object", "check_int", "check_cell", "check_list", "Path"]
+__all__ = ["check_object", "check_int", "check_cell", "check_list", "parse_size", "Path"]
 
 Path = tuple[str | int, ...]
 
@@ -66,3 +66,26 @@ def check_cell(value: Any, path: Path, *, width: int | None = None, height: int 
     if width is not None and height is not None and (x >= width or y >= height):
         raise _fail(path, f"[{x}, {y}] is outside the {width} x {height} area")
     return (x, y)
+
+
+_SIZE_UNITS = {"": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}
+
+
+def parse_size(text: str, field: str) -> int:
+    """R211, R1720: a memory size: a positive number (a fraction allowed) of bytes, or with a binary
+    unit K, M, G or T, optionally followed by ``iB`` or ``B`` (any case; ``4G`` = ``4GiB`` = ``4GB``
+    = 2^32 bytes); at least one byte and at most 2^62.
+
+    >>> parse_size("4G", "--max-memory"), parse_size("512mib", "--max-memory"), parse_size("1.5K", "x")
+    (4294967296, 536870912, 1536)
+    """
+    t = str(text).strip().upper().removesuffix("IB").removesuffix("B")
+    unit = t[-1:] if t[-1:] in _SIZE_UNITS and t[-1:] else ""
+    number = t[:-1] if unit else t
+    try:
+        value = float(number)
+    except ValueError:
+        value = -1.0
+    if not value > 0 or value != value or value * _SIZE_UNITS[unit] > 2 ** 62 or int(value * _SIZE_UNITS[unit]) < 1:
+        raise InputError(f"must be a positive size such as 4G or 512M, got {text!r}", field=field)
+    return int(value * _SIZE_UNITS[unit])

@@ -511,16 +511,17 @@ def test_the_limit_and_its_sources_R210(tmp_path, monkeypatch):
     assert lifted.exit_code == 0, lifted.output
 
 
-@pytest.mark.parametrize("text,size", [("2GiB", 2 << 30), ("2g", 2 << 30), ("512MiB", 512 << 20), ("7", 7),
-                                        ("1 KiB", 1024), ("3T", 3 << 40), ("NONE", None)])
+@pytest.mark.parametrize("text,size", [("2GiB", 2 << 30), ("2g", 2 << 30), ("2GB", 2 << 30), ("512MiB", 512 << 20),
+                                        ("7", 7), ("1 KiB", 1024), ("3T", 3 << 40), ("1.5K", 1536), ("1e9", 10 ** 9),
+                                        ("NONE", None)])
 def test_sizes_R211(text, size):
-    """R211: bytes with an optional binary unit, any case, or none."""
+    """R211: bytes with an optional binary unit (iB or B after it), any case, a fraction allowed; or none."""
     from ostlab.runner import parse_memory_size
 
     assert parse_memory_size(text) == size
 
 
-@pytest.mark.parametrize("text", ["", "0", "0GiB", "-1", "1.5G", "2GB", "x", "1e9", "9" * 16, "2 G i B"])
+@pytest.mark.parametrize("text", ["", "0", "0GiB", "-1", "0.5", "x", "2X", "nan", "inf", "1e30", "2 G i B"])
 def test_bad_sizes_are_refused_naming_the_option_R211(text):
     """R211: anything else is one InputError naming the option."""
     from ostlab.runner import parse_memory_size
@@ -529,6 +530,15 @@ def test_bad_sizes_are_refused_naming_the_option_R211(text):
     with pytest.raises(InputError) as err:
         parse_memory_size(text)
     assert err.value.field == "--max-memory"
+
+
+def test_one_size_parser_for_run_and_check_R211():
+    """R211: ostlab check's --max-memory (R1720) reads sizes with the same parser."""
+    from ostlab.properties._search import parse_memory_size as check_size
+    from ostlab.runner import parse_memory_size as run_size
+
+    for text in ("4G", "3.5GiB", "512m", "1048576"):
+        assert check_size(text) == run_size(text)
 
 
 # -- R1996: the ladders of bench scale ------------------------------------------------------------

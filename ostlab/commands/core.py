@@ -136,7 +136,7 @@ EXIT_NEGATIVE = 1
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr for the step engine (default: when stderr is a terminal).")
 @click.option("--max-memory", default=None, metavar="SIZE",
-              help="Refuse a run that would need more memory (R210): 2GiB, 512MiB, bytes or none "
+              help="Refuse a run that would need more memory (R210): 2G, 512M, bytes or none "
                    "(default: $OSTLAB_MAX_MEMORY, else 2GiB).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
