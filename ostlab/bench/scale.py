@@ -153,12 +153,12 @@ def run_memory_child(engine: str, protocol: str, ladder: str, n: int, faulty: bo
 
 def main_memory(args) -> None:
     """R1995: the memory need against the measured peak of runs in every regime (the constants' check)."""
-    from tqdm import tqdm
+    from ..progress import make_bar
 
     print("R1995's memory need against each run's measured peak RSS (a fresh process per run; peak/need at most 1 "
           "means the need is an estimate from above)")
     rows = []
-    with tqdm(total=len(MEMORY_PROBES), desc="bench scale --memory", unit="run", file=sys.stderr) as bar:
+    with make_bar(len(MEMORY_PROBES), "bench scale --memory", "run") as bar:  # R2215
         for what, engine, protocol, ladder, n, faulty, recorded in MEMORY_PROBES:
             bar.set_postfix_str(f"{engine} {protocol} {ladder} N={n}")
             args_ = ["--child-memory", engine, protocol, ladder, str(n), str(int(faulty)), str(int(recorded))]
@@ -297,12 +297,12 @@ def main(argv: list[str]) -> None:
                     plan.append((ladder, protocol, n))
     if not plan:
         ap.error("--max-n leaves no size of the ladders (the smallest N is 10)")
-    from tqdm import tqdm
+    from ..progress import make_bar
 
     print(f"full runs on the fast engine, no sink, seed {args.seed}; {args.repeat} run(s) per size, each in a fresh "
           f"process; one: one object needing all N on 500x200; tenfold: M = 10 N on 500f x 200f, f = sqrt(N/10)")
     rows = []
-    with tqdm(total=len(plan) * args.repeat, desc="bench scale", unit="run", file=sys.stderr) as bar:
+    with make_bar(len(plan) * args.repeat, "bench scale", "run") as bar:  # R2215: OSTLAB_PROGRESS or a terminal
         for ladder, protocol, n in plan:
             runs = []
             for _ in range(args.repeat):
