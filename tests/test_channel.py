@@ -108,7 +108,8 @@ def test_R522_R523_R1936_sends_and_deliveries_go_through_the_channel(engine, pro
     assert stream(sink) == stream(base_sink) and summary == base  # the same channel, the same stream
     assert ch.sent == summary["messages"]["sent"] > 0
     assert ch.copies == summary["messages"]["delivered"] > 0
-    # R523: the step engine receives into the inboxes; R1936: the fast engine files on receipt
+    # R523: the step engine receives into the inboxes; R1936: the fast engine files on receipt (a channel of
+    # its own class has no fleet tables, R1988; over the PerfectChannel itself see tests/test_fleet.py)
     fast = {"FastEngine.deliver_due.<locals>.receive"} | ({"None"} if protocol == "ccp" else set())  # R1907
     assert ch.receivers == ({"Engine.receive"} if engine is Engine else fast)
     # negative control: the engine really uses the channel it is given

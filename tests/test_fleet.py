@@ -20,7 +20,7 @@ from ostlab.refimpl.fast.engine import FastEngine, run_scenario_fast
 from ostlab.refimpl.fast.logics import FastCCPLogic, compute_sense_steps
 from ostlab.refimpl.fast.shared import CountsView, HeldView, KnownView, RosterView, SharedTables
 from ostlab.spec.errors import InterpreterBug
-from ostlab.spec.events import ListSink
+from ostlab.spec.events import TOPIC_DELIVERED, ListSink
 from ostlab.spec.scenario import Scenario, ScenarioObject, generate_scenario
 from ostlab.spec.search import compute_sweep_path
 from ostlab.spec.world import Area, Rect
@@ -572,3 +572,25 @@ def test_bench_scale_quick_prints_the_ladders_R1996(capsys):
     rows = [line.split() for line in out.splitlines() if line.split()[:2] == ["one", "ccp"]]
     assert [int(r[2]) for r in rows] == [10, 100] and all(r[5] == "finished" for r in rows)
     assert "growth one ccp: run cpu ~ N^" in out and "run memory ~ N^" in out and "peak/need" in out
+
+
+def test_over_the_perfect_channel_copies_are_reported_then_filed_once_R1936(monkeypatch):
+    """R1936, R1988: FastEngine hands the due messages to the perfect channel without a receive (it reports
+    each copy to the sink), then files each broadcast once: the fleet's roster holds every search end."""
+    from ostlab.refimpl.channel import PerfectChannel
+
+    receivers = []
+    real = PerfectChannel.deliver
+
+    def deliver(self, due, receive):
+        receivers.append(receive)
+        return real(self, due, receive)
+
+    monkeypatch.setattr(PerfectChannel, "deliver", deliver)
+    s = generate_scenario(6, 12, 3, area=Area(40, 20))
+    sink = ListSink()
+    engine = FastEngine(s, RunOptions(), sink)
+    engine.run()
+    assert receivers and all(r is None for r in receivers)
+    assert sorted(engine.shared_tables.roster) == list(range(6))
+    assert len(sink.of(TOPIC_DELIVERED)) == engine.messages_delivered > 0
