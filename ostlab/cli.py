@@ -16,6 +16,7 @@ from typing import Any
 
 import click
 
+from .outputs import defer_signal
 from .spec.errors import InputError, InterpreterBug
 
 __all__ = ["main", "cli", "dump_json", "fail"]
@@ -180,6 +181,8 @@ def _guard_streams():
 
 def _on_signal(signum: int, frame: Any) -> None:
     """R2233: the first termination signal unwinds the command; later ones are ignored while it cleans up."""
+    if defer_signal(signum):
+        return  # R2233: a final step is swapping files; the signal lands when it is done
     for name in CLEAN_SIGNALS:
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), signal.SIG_IGN)
@@ -276,9 +279,11 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
     "campaign": (("faults", "fuzz"), "Long randomized campaigns (not run in CI)."),
     "check": ("properties",
               "Explore every delivery order, delay and agent order of a small instance (SPEC.md chapter 17)."),
-    "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16."),
+    "check-trace": ("properties", "Check a trace against the properties of SPEC.md chapter 16 and CONFORMANCE.md R1863 (valid)."),
     "conform": ("conform", "Check the implementation started by COMMAND (after --) against the vector corpus."),
     "diff": ("traces", "Compare traces A and B event by event; exit 0 equivalent, 1 different, 2 unreadable."),
+    "examples": ("examples",
+                 "The example input files: a problem, a scenario, a fault schedule, a JavaScript implementation."),
     "export": ("traces", "Write a trace in a form other tools show: `export foxglove` adds the pictures Foxglove plays (R1270)."),
     "experiment": ("experiment", "Reproduce the paper's experiments (results kept per task; reruns resume)."),
     "replay": ("traces", "Inspect, verify, reconstruct or draw the run recorded in TRACE."),
@@ -287,7 +292,7 @@ COMMAND_REGISTRY: dict[str, tuple[str | tuple[str, ...], str]] = {
     "schedule": ("schedule",
                  "Run the coordination algorithm (paper 3.1) alone on PROBLEM.json and print the schedule."),
     "serve": ("conform",
-              "Speak the ostlab-conform/1 wire protocol on stdin/stdout (ostlab as an implementation under test)."),
+              "Speak the ostlab-conform/2 wire protocol on stdin/stdout (ostlab as an implementation under test)."),
     "solve": ("solve",
               "Solve PROBLEM.json (the ``ostlab schedule`` input) by CCP, the GA, Optimal-OST, or bound it."),
     "spec": ("core", "The specification's tables and rules."),

@@ -144,6 +144,10 @@ def get_bases(fx: dict[str, str]) -> dict[tuple[str, ...], list[str]]:
         ("conform",): ["conform", "--level", "schedule", "--", *serve],
         ("serve",): ["serve"],
         ("vectors", "build"): ["vectors", "build", "--out", "vec"],
+        ("vectors", "path"): ["vectors", "path"],
+        ("examples", "path"): ["examples", "path"],
+        ("examples", "copy"): ["examples", "copy", "--out", "ex"],
+        ("vectors", "coverage"): ["vectors", "coverage", "--min", "1"],
         ("experiment", "paper"): ["experiment", "paper", "--quick", "--jobs", "1"],
         ("experiment", "sensitivity"): ["experiment", "sensitivity", "--quick", "--jobs", "1", "--no-search"],
         ("bench",): ["bench"],
@@ -164,6 +168,7 @@ OUTPUTS = {
     ("check",): {"--counterexample": "file"},
     ("conform",): {"--junit": "file", "--json": "file"},
     ("vectors", "build"): {"--out": "folder"},
+    ("examples", "copy"): {"--out": "folder"},
     ("experiment", "paper"): {"--out": "folder"},
     ("experiment", "sensitivity"): {"--out": "folder"},
     ("replay",): {"--gif": "file", "--out": "file", "--gantt": "file"},
@@ -259,7 +264,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                 args = [a.replace("{s}", fx["s.json"]) for a in argv]
                 add(FuzzCase(cls, [a.replace("{}", "doc.json") for a in args], files={"doc.json": doc},
                              must_refuse=True, check=_mentions(cls)))
-    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": []'
+    manifest = b'{"format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "vectors": []'
     for cls, doc in (("huge-integer", manifest + b', "n": ' + HUGE.encode() + b"}"),
                      ("deep-nesting", manifest + b', "n": ' + b"[" * 100_000 + b"]" * 100_000 + b"}"),
                      ("duplicate-keys", manifest + b', "vectors": []}')):
@@ -288,7 +293,7 @@ def build_cases(fx: dict[str, str], only: tuple[str, ...] = ()) -> tuple[list[Fu
                  ["check", "--scenario", fx["s.json"], "--agents", "2"], ["solve", fx["p.json"], "--method", "ccp",
                                                                           "--generations", "3"]):
         add(FuzzCase("conflicting-options", argv, must_refuse=True))
-    init = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]}).encode()
+    init = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule"]}).encode()
     for line in (b'{"id": 1, "type": "schedule", "problem": ' + HUGE.encode() + b"}",
                  b"[" * 100_000, b'{"id": 1, "id": 2, "type": "init"}', b"\xff\xfe", b"{}", b"null",
                  b'{"id": 1, "type": "schedule", "problem": {"objects": [], "agents": [{"id": 0, "location": [0, 0], '
@@ -392,7 +397,7 @@ STDOUT_WRITERS = [(["schedule", "{p}"], None), (["run", "{s}", "--json", "--no-t
                   (["conform", "--level", "schedule", "--json", "-", "--", sys.executable, "-m", "ostlab", "serve"],
                    None),
                   (["serve"], "init")]
-_INIT = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/1", "levels": ["schedule"]}).encode()
+_INIT = json.dumps({"id": 9, "type": "init", "protocol": "ostlab-conform/2", "levels": ["schedule"]}).encode()
 #: R2237: what reads a trace, and how (the record classes feed each of them).
 TRACE_READERS = [["replay", "{t}", "--at", "{last}", "--json"], ["check-trace", "{t}"], ["view", "{t}", "--out", "p.html"],
                  ["diff", "{t0}", "{t}"]]
@@ -515,7 +520,7 @@ def _size_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
         line = _padded(request, MAX_REQUEST_LINE_BYTES + over)
         yield FuzzCase("size-bounds", ["serve"], stdin=line + b"\n" + _INIT + b"\n",
                        check=_answered(over == 0))
-    manifest = b'{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", "vectors": []}'
+    manifest = b'{"format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "spec_version": "2.0.0", "vectors": []}'
     yield FuzzCase("size-bounds", ["conform", "--vectors", "corpus", "--", "true"], must_refuse=True,
                    files={"corpus/MANIFEST.json": _pad_later(manifest, (16 << 20) + 1)}, check=_mentions_rule("R027"))
     head = json.dumps({"scenario": json.loads(raw)}).encode()
@@ -670,7 +675,7 @@ def _forged_cases(fx: dict[str, str], bases: dict) -> Iterator[FuzzCase]:
     import hashlib
 
     keep = hashlib.sha256(SENTINEL_BYTES).hexdigest()
-    head = '{"format": "ostlab-vectors/1", "protocol": "ostlab-conform/1", '
+    head = '{"format": "ostlab-vectors/2", "protocol": "ostlab-conform/2", "spec_version": "2.0.0", '
     manifests = {
         "lists-keep": head + f'"vectors": [{{"file": "../{SENTINEL_NAME}", "sha256": "{keep}"}}]}}',
         "lists-copy": head + f'"vectors": [{{"file": "{SENTINEL_NAME}", "sha256": "{keep}"}}]}}',

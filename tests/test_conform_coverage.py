@@ -12,6 +12,7 @@ import pytest
 
 from ostlab.harness import get_default_corpus_dir, load_corpus, run_suite
 from ostlab.harness.coverage import get_corpus_features, get_vector_features
+from ostlab.harness.vectors import VECTOR_FORMAT
 from ostlab.harness.run_level import judge_trace_events
 from ostlab.harness.serve import AGENT_PROTOCOLS, RUN_PROTOCOLS, Server
 from ostlab.harness.stream import RULES_CHECKED
@@ -64,18 +65,19 @@ def test_reference_traces_break_no_rule_R1863_R1864(corpus):
     assert checked >= 15
 
 
-@pytest.mark.parametrize("name,rule", [("late-delivery", "R503"), ("uncompressed-chunks", "R1206")])
+@pytest.mark.parametrize("name,rule", [("late-delivery", "R503"), ("run-config-drops-a-default-given", "R1205")])
 def test_an_implementation_writing_an_invalid_trace_fails_R1863_R1868(corpus, tmp_path, name, rule, monkeypatch):
-    """Through the harness: a late delivery fails; uncompressed chunks fail though the events are exact."""
+    """Through the harness: a late delivery fails; a run configuration that leaves out a default the request
+    gave fails though the events are exact (R1205, R1868)."""
     root = tmp_path / "c"
     shutil.copytree(corpus.root, root)
     manifest = json.loads((root / "MANIFEST.json").read_text())
-    base = corpus.invalid[0].data
-    vid = next(v.id for v in corpus.invalid if v.id.endswith(name))
+    vid, base = next((v.id, v.data) for v in corpus.invalid if v.id.endswith(name))
     # a one-vector corpus: the base scenario's run vector, whose reference is the invalid traces' base
     entry = {"id": "run/900-base", "file": "run/900-base.json", "level": "run", "kind": "positive"}
-    body = {"format": "ostlab-vector/1", "id": "run/900-base", "level": "run", "kind": "positive",
-            "description": "the invalid traces' base run", "rules": [], "requires": ["protocol:ccp"],
+    body = {"format": VECTOR_FORMAT, "id": "run/900-base", "level": "run", "kind": "positive",
+            "description": "the invalid traces' base run", "rules": [],
+            "requires": [f"protocol:{base['request']['options']['protocol']}"],
             "request": base["request"], "files": [], "expect": {k: base["expect"][k] for k in
                                                                ("trace", "digest", "verdict", "makespan", "schedule",
                                                                 "schedule_makespan")}}
@@ -174,7 +176,7 @@ def test_features_are_computed_not_listed_R1876():
 
 
 def test_serve_offers_each_protocol_as_a_feature_R1869(corpus):
-    init = Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/1", "levels": ["run"]})
+    init = Server().handle({"id": 0, "type": "init", "protocol": "ostlab-conform/2", "levels": ["run"]})
     needed = {f for v in corpus.vectors for f in v.requires}
     assert needed <= set(init["features"])
     assert {f"protocol:{p}" for p in RUN_PROTOCOLS} | {f"agent:{p}" for p in AGENT_PROTOCOLS} == set(init["features"])
@@ -200,3 +202,63 @@ def test_expect_fields_are_documented_R1841_R1871(corpus):
         keys |= set(v.data) | set(v.data.get("expect", {}))
     assert not sorted(k for k in keys if f"`{k}`" not in text)
     assert "`expect.reply`" in text
+
+
+# -- R1847-R1849: boundary coverage -------------------------------------------------------------------
+
+def test_every_boundary_is_reached_by_two_vectors_R1849(features):
+    from ostlab.harness.boundaries import get_boundary_gaps, get_boundary_report
+
+    report = get_boundary_report(features)
+    assert len(report) >= 60
+    assert get_boundary_gaps(report) == [], get_boundary_gaps(report)
+
+
+def test_negative_control_dropping_a_vector_names_the_boundary_it_held_R1849(features):
+    """Without run/settle-003 the rotation of the deadlock cycle has one vector left, and without one of the
+    two ccp-batch vectors without objects the test names R1423's no-batch boundary."""
+    from ostlab.harness.boundaries import get_boundary_gaps, get_boundary_report
+
+    def without(*ids):
+        return {f: v - set(ids) for f, v in features.items()}
+
+    gaps = dict(get_boundary_gaps(get_boundary_report(without("run/settle-003-hcp-deadlock-cycle-rotated"))))
+    assert gaps == {"R1335:cycle-needs-rotation": 1}
+    gaps = dict(get_boundary_gaps(get_boundary_report(without("agent/boundary-002-ccp-batch-no-objects"))))
+    assert gaps == {"R1423:no-batch-at-all": 1}
+
+
+def test_boundaries_are_computed_from_the_vector_R1847(corpus):
+    """A boundary follows from the vector's content and reference run: the same vector with latency 1 instead
+    of 2 reaches latency-one instead of latency-above-one, and K = 1 reaches R1420's batch-size-one."""
+    v = next(v for v in corpus.vectors if v.id == "run/boundary-009-ccp-batch-default-latency-2")
+    have = {f[len("boundary:"):] for f in get_vector_features(v.data) if f.startswith("boundary:")}
+    assert {"R503:latency-above-one", "R1420:default-size-latency-above-one"} <= have
+    data = json.loads(json.dumps(v.data))
+    data["request"]["scenario"]["latency"] = 1
+    data["request"]["options"]["protocol_options"] = {"batch_size": 1}
+    other = {f[len("boundary:"):] for f in get_vector_features(data) if f.startswith("boundary:")}
+    assert {"R503:latency-one", "R1420:batch-size-one"} <= other and "R503:latency-above-one" not in other
+
+
+def test_every_boundary_names_a_rule_of_the_spec_R1847():
+    from ostlab.harness.boundaries import BOUNDARIES
+
+    text = "".join((Path(__file__).resolve().parent.parent / "spec" / n).read_text(encoding="utf-8")
+                   for n in ("SPEC.md", "TRACE.md", "CONFORMANCE.md"))
+    assert len({b.id for b in BOUNDARIES}) == len(BOUNDARIES)
+    assert all(f"**{b.rule}**" in text for b in BOUNDARIES), [b.rule for b in BOUNDARIES if f"**{b.rule}**" not in text]
+
+
+def test_vectors_coverage_prints_the_report_and_exits_on_gaps_R1848():
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli
+
+    ok = CliRunner().invoke(cli, ["vectors", "coverage", "--json"], prog_name="ostlab")
+    doc = json.loads(ok.stdout)
+    assert ok.exit_code == 0 and doc["gaps"] == [] and doc["minimum"] == 2
+    assert doc["boundaries"]["R1421:batch-of-exactly-k"]["rule"] == "R1421"
+    strict = CliRunner().invoke(cli, ["vectors", "coverage", "--min", "50"], prog_name="ostlab")
+    assert strict.exit_code == 1 and "<- below the minimum" in strict.stdout
+    assert strict.stdout.strip().splitlines()[-1].startswith(f"{len(doc['boundaries'])} boundaries of ")

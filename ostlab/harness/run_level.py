@@ -1,25 +1,29 @@
-"""The run level: a scenario in, an ``ostlab-trace/2`` trace out (``/1`` accepted) (CONFORMANCE.md R1813-R1817).
+"""The run level: a scenario in, an ``ostlab-trace/2`` trace out (``/1`` accepted) (CONFORMANCE.md R1813-R1817,
+R1864).
 
-The verdict follows TLA+ trace validation: ``exact`` when the trace is equivalent to the
-reference trace (``ostlab diff``), else ``valid`` when every recorded transition is one the spec's
-tables allow from the recorded state on the recorded event and the run meets the schedule and
-every property, else ``fail`` with the first divergence and the violations.
+A positive vector passes only ``exact``: the trace's events, free differences aside (R1837), are the
+reference trace's, and its file keeps the writer's rules (R1868).  Any other trace fails with the first
+divergence (as ``ostlab diff`` reports it) and the rules of R1863 it breaks, checked in the manner of
+TLA+ trace validation: every recorded transition one the spec's tables allow from the recorded state,
+the schedule, every property and the stream rules.  Those checks alone say whether a trace is *valid*
+(``ostlab check-trace``'s property ``valid``), which is reported, never a pass.
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+from pathlib import Path
 from typing import Any, Iterable
 
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_FSA
 from ..spec.machines import get_protocol
-from .checks import check_properties, check_rejection, compute_events_digest, explain_content
+from .checks import check_properties, check_rejection, compute_events_digest, explain_content, judge_events
 from .wire import quote
 
 __all__ = ["compute_events_digest", "check_transitions", "check_trace", "run_run_vector", "write_reference_trace",
-           "get_run_options", "judge_trace_events"]
+           "get_run_options", "judge_trace_events", "judge_run_trace", "check_trace_valid", "get_validity_request"]
 
 
 def check_transitions(events: Iterable[tuple[str, int, dict]], protocol: str, n_agents: int) -> list[str]:
@@ -62,7 +66,7 @@ def get_run_options(options: dict):
 
 def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expect: dict, protocol: str,
                 scenario, options: dict | None = None, path: str | None = None) -> list[str]:
-    """R1815, R1864: the violations that make a non-exact trace fail (empty: the trace is valid)."""
+    """R1815, R1863: the rules a trace breaks, checked on its own (empty: the trace is *valid*; R1864)."""
     from ..refimpl.engine import Engine
     from .agent_level import check_agent_run
     from .stream import check_record_shapes, check_stream, check_trace_file
@@ -70,8 +74,8 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     options = options or {"protocol": protocol, "keyframe_interval": 100}
     run_options = get_run_options(options)
     reference = Engine(scenario, run_options)  # never run: its budget and step-0 configuration (R903, R1106)
-    out = check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval) \
-        if path is not None else []
+    out = check_trace_file(path, scenario=scenario, protocol=protocol, interval=run_options.keyframe_interval,
+                           protocol_options=options.get("protocol_options") or {}) if path is not None else []
     shapes = check_record_shapes(events)
     if shapes:  # the other checks read the records' fields (R1204 first)
         return out + shapes
@@ -88,6 +92,51 @@ def check_trace(events: list[tuple[str, int, dict]], summary: dict | None, expec
     except Exception as err:  # noqa: BLE001 - a trace the checks cannot read fails; it never crashes the harness
         out.append(f"R1863: the trace's events cannot be checked ({type(err).__name__}: {' '.join(str(err).split())[:160]})")
     return out
+
+
+#: R1839: run configuration options under which a trace is no answer to a run request (faults, R1869).
+NOT_A_RUN_REQUEST = ("faults", "reliable", "recover", "heartbeat")
+
+
+def get_validity_request(run_config: dict | None) -> dict | None:
+    """R1839: the run request a trace answers, rebuilt from its run configuration (TRACE.md R1205, R1216),
+    or None when it answers none the run level knows (faults, a model checker's path, an engine budget).
+
+    >>> get_validity_request({"protocol": "hcp", "options": {"protocol": "hcp", "keyframe_interval": 10,
+    ...                       "budget": None, "options": {"deadlock": "none"}}})["options"]
+    {'protocol': 'hcp', 'keyframe_interval': 10, 'protocol_options': {'deadlock': 'none'}}
+    """
+    options = (run_config or {}).get("options")
+    if not isinstance(options, dict) or not isinstance(options.get("options"), dict):
+        return None
+    given = options["options"]
+    if any(k in given or k in options for k in NOT_A_RUN_REQUEST) or options.get("budget") is not None:
+        return None
+    if not isinstance(options.get("keyframe_interval"), int) or options.get("protocol") is None:
+        return None
+    out = {"protocol": options["protocol"], "keyframe_interval": options["keyframe_interval"]}
+    if given:
+        out["protocol_options"] = dict(given)
+    return {"type": "run", "options": out}
+
+
+def check_trace_valid(path: str | None, events: list, summary: dict | None, scenario, run_config: dict | None
+                      ) -> list[str] | None:
+    """R1839: the rules of R1863 a complete trace breaks, judged on the trace alone (held to its own summary's
+    verdict and makespan and agent 0's last schedule); None when the trace answers no run request the run
+    level knows (faulty runs, the model checker's traces)."""
+    request = get_validity_request(run_config)
+    if request is None or summary is None:
+        return None
+    schedules = [r for t, _, r in events if t == "schedule" and r.get("agent") == 0]
+    expect = {"verdict": summary.get("verdict"), "makespan": summary.get("makespan"),
+              "schedule": schedules[-1]["schedule"] if schedules else None,
+              "schedule_makespan": schedules[-1]["makespan"] if schedules else None}
+    options = request["options"]
+    try:
+        return check_trace(events, summary, expect, options["protocol"], scenario, options, path)
+    except InputError as err:
+        return [f"R1869: the run configuration is no run request: {err.one_line()}"]
 
 
 def write_reference_trace(scenario: Any, options: dict, path: str) -> dict:
@@ -137,8 +186,7 @@ def judge_trace_events(path: str, request: dict, expect: dict) -> list[str]:
 
 
 def run_run_vector(session, vector: Any) -> tuple[str, str]:
-    """R1813-R1817, R1864: run one run vector and judge it exact, valid or fail."""
-    from ..traces import diff_traces
+    """R1813-R1817, R1864: run one run vector; it passes only when its trace is exact."""
     from .stream import check_trace_file
 
     data = vector.data
@@ -154,38 +202,40 @@ def run_run_vector(session, vector: Any) -> tuple[str, str]:
             return "fail", f"run_ok names trace {quote(reply['trace'])}, not the path the harness gave ({path})"
         if not os.path.isfile(path):
             return "fail", f"no trace file at {path} (R1813)"
-        try:
-            events, summary, _ = _read(path)
-        except InputError as err:
-            return "fail", f"trace unreadable: {err.reason} (R1816)"
-        from ..spec.scenario import parse_scenario
+        return judge_run_trace(path, data, session.corpus_root, proc.last_request, reply, source=vector.file)
 
-        scenario = parse_scenario(data["request"]["scenario"], source=vector.file)
-        options = data["request"]["options"]
-        expected = str(session.corpus_root / data["expect"]["trace"]) if session.corpus_root else None
-        digest = compute_events_digest(events)
-        if digest == data["expect"]["digest"]:
-            file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
-                                             interval=options["keyframe_interval"])
-            if not file_problems:
-                return "pass", "exact"
-            return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
-                                           proc.last_request, "a trace file written by TRACE.md's rules", reply)
-        first = ""
-        try:  # (a record of the wrong shape is reported by check_trace below, R1204)
-            report = diff_traces(expected, path) if expected is not None else None
-        except InputError:
-            report = None
-        if report is not None:
-            if report.first is not None:
-                d = report.first
-                first = (f"differs from the reference trace at step {d.step}, channel {d.channel}"
-                         + (f", agent {d.agent}" if d.agent is not None else "")
-                         + f": {d.field}: expected {quote(d.a, 80)}, got {quote(d.b, 80)}")
-        violations = check_trace(events, summary, data["expect"], options["protocol"], scenario, options, path)
-        if violations:
-            what = "; ".join(([first] if first else []) + violations[:3])
-            return "fail", explain_content(what, proc.last_request, f"a trace equivalent to {data['expect']['trace']} "
-                                           f"(digest {data['expect']['digest'][:12]}...) or one that breaks no rule "
-                                           "(R1864)", reply)
-        return "pass", f"valid ({first or 'events differ from the reference trace'})"
+
+def judge_run_trace(path: str, data: dict, corpus_root=None, request: dict | None = None, reply: dict | None = None,
+                    source: str | None = None) -> tuple[str, str]:
+    """R1864, R1815: judge the trace at ``path`` as the answer to run vector ``data``: ``pass`` only when it is
+    exact; else ``fail`` with the first divergence from the reference trace (under ``corpus_root``) and the
+    rules of R1863 it breaks."""
+    from ..spec.scenario import parse_scenario
+    from .stream import check_trace_file
+
+    try:
+        events, summary, _ = _read(path)
+    except InputError as err:
+        return "fail", f"trace unreadable: {err.reason} (R1816)"
+    scenario = parse_scenario(data["request"]["scenario"], source=source)
+    options = data["request"]["options"]
+    expected = data["expect"]
+
+    def reference() -> list:
+        return [] if corpus_root is None else _read(str(Path(corpus_root) / expected["trace"]))[0]
+
+    first = judge_events(events, expected["digest"], options["protocol"], reference)
+    if first is None:
+        file_problems = check_trace_file(path, scenario=scenario, protocol=options["protocol"],
+                                         interval=options["keyframe_interval"],
+                                         protocol_options=options.get("protocol_options") or {})
+        if not file_problems:
+            return "pass", "exact"
+        return "fail", explain_content("; ".join(["the events are the reference's"] + file_problems[:3]),
+                                       request, "a trace file written by TRACE.md's rules", reply)
+    violations = check_trace(events, summary, expected, options["protocol"], scenario, options, path)
+    broken = "; ".join(violations[:3]) if violations else \
+        "it breaks no rule the run level checks on its own (R1863), but every event is determined (R1864)"
+    return "fail", explain_content(f"differs from the reference trace at {first}; {broken}", request,
+                                   f"a trace whose events are those of {expected['trace']} (digest "
+                                   f"{expected['digest'][:12]}..., R1864)", reply)

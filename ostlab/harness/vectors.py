@@ -5,7 +5,7 @@
 
 >>> files = build_corpus(levels=("schedule",))
 >>> sorted(files)[0], json.loads(files["MANIFEST.json"])["format"]
-('MANIFEST.json', 'ostlab-vectors/1')
+('MANIFEST.json', 'ostlab-vectors/2')
 """
 
 from __future__ import annotations
@@ -49,11 +49,11 @@ __all__ = [
     "dump_vector_json",
 ]
 
-#: R1840: the corpus format tag (MANIFEST.json) and the vector file format tag.
-CORPUS_FORMAT = "ostlab-vectors/1"
+#: R1840, SPEC.md R2406: the corpus format tag (MANIFEST.json) and the vector file format tag.
+CORPUS_FORMAT = "ostlab-vectors/2"
 #: R1844: a corpus file larger than this is never read as a candidate list (the largest is ~0.3 MB).
 MAX_CORPUS_FILE_BYTES = 16 << 20
-VECTOR_FORMAT = "ostlab-vector/1"
+VECTOR_FORMAT = "ostlab-vector/2"
 
 
 def dump_vector_json(data: Any) -> bytes:
@@ -229,12 +229,14 @@ def _agent_vectors() -> list[dict]:
         sink = ListSink()
         result = run_scenario(s, RunOptions(), sink)
         sched = sink.of("schedule")[0]
+        from .checks import compute_events_digest
         out.append({
             "id": f"agent/{k:03d}-{name}", "level": "agent", "kind": "positive", "description": desc,
             "rules": ["R1820", "R1827"], "requires": ["protocol:ccp"], "protocol": "ccp",
             "scenario": scenario_to_json(s), "world": get_world(s), "agents": played,
             "expect": {"verdict": result.verdict, "makespan": result.summary["makespan"],
-                       "schedule": sched["schedule"], "schedule_makespan": sched["makespan"]},
+                       "schedule": sched["schedule"], "schedule_makespan": sched["makespan"],
+                       "digest": compute_events_digest(sink.events)},  # R1881: the all-reference run's events
         })
     s = generate_scenario(agents=2, objects=1, seed=0, nmax=1, area=Area(6, 4))
     out.append({"id": "negative/agent-001-unknown-protocol", "level": "agent", "kind": "negative",
@@ -383,6 +385,16 @@ def build_corpus(levels: tuple[str, ...] = LEVELS, ids: Iterable[str] | None = N
     world_vectors, world_blobs = build_world_vectors(levels)
     vectors += world_vectors
     blobs.update(world_blobs)
+    from .vectors_settled import build_settled_vectors  # R1888: the readings SPEC_VERSION 2.0.0 settled
+
+    settled_vectors, settled_blobs = build_settled_vectors(levels)
+    vectors += settled_vectors
+    blobs.update(settled_blobs)
+    from .vectors_boundary import build_boundary_vectors  # R1849: every boundary reached by two vectors
+
+    boundary_vectors, boundary_blobs = build_boundary_vectors(levels)
+    vectors += boundary_vectors
+    blobs.update(boundary_blobs)
     vectors.sort(key=lambda v: LEVELS.index(v["level"]))
     if ids is not None:
         keep = list(ids)
@@ -493,9 +505,11 @@ class WriteReport:
 
 
 def get_default_corpus_dir() -> Path | None:
-    """The ``vectors/`` folder of the source tree this ostlab runs from, if there is one."""
-    here = Path(__file__).resolve().parent.parent.parent / "vectors"
-    return here if (here / "MANIFEST.json").is_file() else None
+    """SPEC.md R2250: the corpus this ostlab carries: the installed package's, else the source tree's
+    ``vectors/``; None when there is neither."""
+    from ..paths import get_vectors_dir
+
+    return get_vectors_dir()
 
 
 def _read_corpus_file(path: Path, missing: str) -> bytes:
@@ -520,6 +534,10 @@ def load_corpus(root: str | Path) -> Corpus:
     if manifest.get("protocol") != PROTOCOL:
         raise InputError(f"corpus is for protocol {manifest.get('protocol')!r}; this harness speaks {PROTOCOL}",
                          source=src, field="protocol")
+    built_for = manifest.get("spec_version")
+    if not isinstance(built_for, str) or built_for.split(".")[0] != SPEC_VERSION.split(".")[0]:
+        raise InputError(f"corpus was built for SPEC_VERSION {built_for!r}; this harness checks against "
+                         f"{SPEC_VERSION} (another major version, SPEC.md R2408)", source=src, field="spec_version")
     vectors: list[Vector] = []
     invalid: list[Vector] = []
     listed = {"MANIFEST.json"}

@@ -32,6 +32,67 @@ def valid_scenario(data):
     return True
 
 
+def zstd_raw_blocks(data):
+    """A zstd frame holding ``data`` in raw (stored) blocks of at most 128 KiB, with its content size
+    (RFC 8878: single segment, 8-byte frame content size, no checksum)."""
+    import struct
+
+    out = [b"\x28\xb5\x2f\xfd", bytes([0xE0]), struct.pack("<Q", len(data))]
+    pieces = [data[i:i + (128 << 10)] for i in range(0, len(data), 128 << 10)] or [b""]
+    for k, piece in enumerate(pieces):
+        header = (len(piece) << 3) | (1 if k == len(pieces) - 1 else 0)  # block type 0: raw
+        out.append(struct.pack("<I", header)[:3] + piece)
+    return b"".join(out)
+
+
+def rewrite(src, dst, *, raw_zstd=False, topics=None):
+    """Copy the MCAP file ``src`` record for record into ``dst`` through the ``mcap`` package's public API,
+    as an outside writer would write it: uncompressed 4 KiB chunks, or (``raw_zstd``) zstd frames of raw
+    blocks; ``topics`` registers the channels in that order instead."""
+    import mcap.writer
+    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import CompressionType, Writer
+
+    class RawZstd:
+        compress = staticmethod(zstd_raw_blocks)
+
+    with open(src, "rb") as fh:
+        records = list(StreamReader(fh).records)
+    if topics is not None:
+        rank = {t: k for k, t in enumerate(topics)}
+        schema_of = {r.id: r for r in records if isinstance(r, Schema)}
+        chans = sorted((r for r in records if isinstance(r, Channel)), key=lambda c: rank.get(c.topic, len(rank)))
+        head = [r for r in records if not isinstance(r, (Schema, Channel, Message))][:3]
+        records = head + [x for c in chans for x in (schema_of[c.schema_id], c)] + \
+            [r for r in records if isinstance(r, Message)] + [r for r in records[3:] if isinstance(r, Metadata)]
+    if raw_zstd:
+        saved, mcap.writer.zstandard = mcap.writer.zstandard, RawZstd
+    with open(dst, "wb") as out:
+        w = Writer(out, chunk_size=4096, compression=CompressionType.ZSTD if raw_zstd else CompressionType.NONE)
+        schemas, channels = {}, {}
+        for r in records:
+            if isinstance(r, Header):
+                w.start(profile=r.profile, library=r.library)
+            elif isinstance(r, Metadata) and r.name not in ("ostlab.summary",):
+                w.add_metadata(r.name, dict(r.metadata))
+            elif isinstance(r, Attachment):
+                w.add_attachment(r.create_time, r.log_time, r.name, r.media_type, r.data)
+            elif isinstance(r, Schema) and r.id not in schemas:
+                schemas[r.id] = w.register_schema(r.name, r.encoding, r.data)
+            elif isinstance(r, Channel) and r.id not in channels:
+                channels[r.id] = w.register_channel(r.topic, r.message_encoding, schemas[r.schema_id],
+                                                    dict(r.metadata))
+            elif isinstance(r, Message):
+                w.add_message(channels[r.channel_id], r.log_time, r.data, r.publish_time, r.sequence)
+            elif isinstance(r, Metadata):
+                summary = dict(r.metadata)
+        w.add_metadata("ostlab.summary", summary)
+        w.finish()
+    if raw_zstd:
+        mcap.writer.zstandard = saved
+
+
 def run_badly(req):
     """Run-level misbehaviour: the trace file is missing, truncated, corrupt, differently keyed or wrong."""
     from ostlab.harness.run_level import write_reference_trace
@@ -83,6 +144,17 @@ def run_badly(req):
                          keyframe_interval=request.options.keyframe_interval) as writer:
             execute_run(request, Extra(writer))
         return ok
+    if MODE in ("trace_uncompressed", "trace_zstd_raw_blocks", "trace_r1101_old_order"):
+        # the reference's records in uncompressed chunks or zstd frames of raw blocks (R1838), or with the
+        # channels registered in the order R1101 used to list (fault before summary)
+        tmp = path + ".ref"
+        write_reference_trace(req["scenario"], req["options"], tmp)
+        old_order = ("keyframe", "message_delivered", "fsa", "object", "message_sent", "decision", "schedule", "fault",
+                     "summary")
+        rewrite(tmp, path, raw_zstd=MODE == "trace_zstd_raw_blocks",
+                topics=old_order if MODE == "trace_r1101_old_order" else None)
+        os.unlink(tmp)
+        return ok
     if MODE == "trace_bad_transition":
         request = RunRequest(parse_scenario(req["scenario"]), RunOptions(keyframe_interval=req["options"]["keyframe_interval"]))
 
@@ -123,8 +195,8 @@ def main():
                             "implementation": {"name": "hostile", "version": "0"}, "levels": ["schedule"],
                             "features": []}) + "\n")
             continue
-        if req["type"] == "run" and MODE.startswith("trace_") and req["options"]["protocol"] == "ccp" \
-                and valid_scenario(req["scenario"]):
+        if req["type"] == "run" and MODE.startswith("trace_") and valid_scenario(req["scenario"]) \
+                and (req["options"]["protocol"] == "ccp" or MODE == "trace_from_file"):
             out(json.dumps(run_badly(req)) + "\n")
             continue
         if req["type"] == "schedule":

@@ -6,6 +6,8 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``skips_waiting`` (R803: an agent lifts its object as soon as it reaches it, without waiting),
 ``coordinator_late`` (R1413: the coordinator applies each result one step late),
 ``batch_early`` (R1421: a ccp-batch agent starts a batch when K - 1 objects wait),
+``batch_index_from_1`` (R1428: ccp-batch's decisions number their batches from 1; a trace no check of
+R1863 refuses, which R1864's exact judging fails),
 ``search_done_lies`` (R501: a search_done message claims one find more than the agent made),
 ``hcp_manhattan`` (R1323: an HCP requester ranks offers by Manhattan distance),
 ``hcp_offer_lowest_id`` (R1322: a free HCP agent offers to the held request of the lowest requester id),
@@ -14,6 +16,8 @@ Usage: ``python wrong.py MODE`` with MODE one of
 ``hcp_returns_to_waypoint`` (R1305: a RETURNING HCP agent walks to its next waypoint, not its resume point),
 ``hcp_search_done_with_position`` (R1829: HCP's search_done carries CCP's position field),
 ``hcp_offer_broadcast`` (R1829: an HCP offer is broadcast instead of sent to the requester),
+``hcp_release_current_attempt`` (R1323, CONFORMANCE R1858: an HCP requester's releases name its open attempt,
+not the attempt of the offer they answer),
 ``hcp_senses_while_helping`` (R1304: an HCP agent senses its objects in any motion state),
 ``world_ignored`` (R713, R1834: the metric, the start and the sweep are ignored at every level, as if
 every world had the defaults).
@@ -71,6 +75,16 @@ elif MODE == "batch_early":
     from ostlab.spec.variants import compute_batch_trigger
 
     player.compute_batch_trigger = lambda announced, batched, k: compute_batch_trigger(announced + 1, batched, k)
+elif MODE == "batch_index_from_1":
+    from ostlab.refimpl import ccp_variants
+
+    _extra = ccp_variants.BatchLogic.get_decision_extra
+
+    def get_decision_extra(self, a):
+        out = _extra(self, a)
+        return {"batch": dict(out["batch"], index=out["batch"]["index"] + 1)}
+
+    ccp_variants.BatchLogic.get_decision_extra = get_decision_extra
 elif MODE == "search_done_lies":
     def action_broadcast_search_done(self):
         self.roster[self.id] = (self.step_no, self.position)
@@ -112,6 +126,15 @@ elif MODE == "hcp_offer_broadcast":
     def _send_to(self, kind, payload, to):
         if kind == "offer":
             return self._send(kind, payload)
+        return right_send_to(self, kind, payload, to)
+
+    player.HCPAgentPlayer._send_to = _send_to
+elif MODE == "hcp_release_current_attempt":
+    right_send_to = player.HCPAgentPlayer._send_to
+
+    def _send_to(self, kind, payload, to):
+        if kind == "release" and self.request is not None:
+            payload = dict(payload, attempt=self.request["attempt"])
         return right_send_to(self, kind, payload, to)
 
     player.HCPAgentPlayer._send_to = _send_to

@@ -8,16 +8,32 @@
 
 const fs = require('fs');
 const path = require('path');
-const { McapRecordBuilder, McapChunkBuilder, McapConstants } = require('@mcap/core');
-const zstd = require('@foxglove/wasm-zstd');
+const { McapRecordBuilder, McapChunkBuilder, McapConstants } = requireInstalled('@mcap/core');
+const zstd = requireInstalled('@foxglove/wasm-zstd');
 const { mutant } = require('./mutant');
+
+/** A package of package.json, or one line on stderr saying how to install it (no stack trace). */
+function requireInstalled(name) {
+  try {
+    return require(name);
+  } catch (err) {
+    if (!err || err.code !== 'MODULE_NOT_FOUND' || !String(err.message).includes(name)) throw err;
+    process.stderr.write(`Error: Cannot find module '${name}': run \`npm ci\` in ${path.resolve(__dirname, '..')}\n`);
+    process.exit(1);
+  }
+  return undefined;
+}
 
 const FORMAT = 'ostlab-trace/2';
 const STEP_NS = 100000000n; // R1203
 const CHUNK_SIZE = 256 * 1024; // R1206
-const TOPICS = ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
+// SPEC.md R1101, TRACE.md R1204: the event channels in registration order (the mutant: fault before summary).
+const TOPICS = mutant('trace-fault-before-summary')
+  ? ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'fault', 'summary']
+  : ['keyframe', 'message_delivered', 'fsa', 'object', 'message_sent', 'decision', 'schedule', 'summary', 'fault'];
 const FOXGLOVE = []; // R1266: a /2 trace records no pictures (ostlab export foxglove derives them)
-const SCHEMA_DIR = path.join(__dirname, '..', '..', '..', 'spec', 'schemas');
+// A copy of spec/schemas (tests/test_packaging.py keeps it identical), so the example runs copied anywhere.
+const SCHEMA_DIR = path.join(__dirname, '..', 'schemas');
 const { Opcode } = McapConstants;
 
 /** R004: canonical JSON: keys sorted, no whitespace, ASCII (non-ASCII escaped as Python's json does). */
@@ -108,6 +124,8 @@ async function writeTrace(file, { runConfig, scenario, keyframeInterval, events,
   const closeChunk = () => { // R1206: compressed, with its CRC, written at once, message indexes after it
     if (chunk.numMessages === 0) return;
     const data = chunk.buffer;
+    // Equivalent mutant trace-uncompressed (mutants.json): a trace is judged by what it decodes to, and a
+    // reader accepts uncompressed chunks (CONFORMANCE.md R1838), so this is what a writer without zstd writes.
     const plain = mutant('trace-uncompressed');
     const compressed = plain ? data : zstd.compress(data, 3);
     const record = { messageStartTime: chunk.messageStartTime, messageEndTime: chunk.messageEndTime, uncompressedSize: BigInt(data.length),
