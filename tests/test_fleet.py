@@ -567,11 +567,34 @@ def test_bench_scale_quick_prints_the_ladders_R1996(capsys):
     """R1996: the quick ladders run (CCP, one object) and print sizes, the need's share and the exponents."""
     from ostlab.bench.scale import main
 
-    main(["--quick", "--protocol", "ccp", "--ladder", "one"])
+    main(["--quick", "--repeat", "1", "--protocol", "ccp", "--ladder", "one"])
     out = capsys.readouterr().out
     rows = [line.split() for line in out.splitlines() if line.split()[:2] == ["one", "ccp"]]
-    assert [int(r[2]) for r in rows] == [10, 100] and all(r[5] == "finished" for r in rows)
+    assert [int(r[2]) for r in rows] == [10, 30, 100] and all(r[5] == "finished" for r in rows)
     assert "growth one ccp: run cpu ~ N^" in out and "run memory ~ N^" in out and "peak/need" in out
+
+
+def test_ladder_plan_by_default_and_quick_R1996():
+    """R1996: half-decade sizes; one up to 10,000; tenfold up to 1,000 (CCP) and 300 (HCP); --quick and --max-n cut."""
+    from ostlab.bench.scale import get_ladder_plan
+
+    plan = get_ladder_plan(("one", "tenfold"), ("ccp", "hcp"))
+    sizes = {(lad, p): [n for lad_, p_, n in plan if (lad_, p_) == (lad, p)] for lad in ("one", "tenfold")
+             for p in ("ccp", "hcp")}
+    assert sizes["one", "ccp"] == sizes["one", "hcp"] == [10, 30, 100, 300, 1000, 3000, 10000]
+    assert sizes["tenfold", "ccp"] == [10, 30, 100, 300, 1000] and sizes["tenfold", "hcp"] == [10, 30, 100, 300]
+    assert [n for _, _, n in get_ladder_plan(("tenfold",), ("hcp",), max_n=10000)][-1] == 10000
+    assert {n for _, _, n in get_ladder_plan(("one", "tenfold"), ("ccp", "hcp"), quick=True)} == {10, 30, 100}
+    assert get_ladder_plan(("one",), ("ccp",), quick=True, max_n=30) == [("one", "ccp", 10), ("one", "ccp", 30)]
+
+
+def test_bench_scale_two_sizes_give_no_interval_R1996(capsys):
+    """R1996: an exponent over two sizes is printed without a bootstrap interval (two points fit exactly)."""
+    from ostlab.bench.scale import main
+
+    main(["--quick", "--repeat", "1", "--protocol", "hcp", "--ladder", "one", "--max-n", "30"])
+    out = capsys.readouterr().out
+    assert "growth one hcp: run cpu ~ N^" in out and "(two sizes: no interval)" in out and "bootstrap" not in out
 
 
 def test_over_the_perfect_channel_copies_are_reported_then_filed_once_R1936(monkeypatch):

@@ -4,14 +4,18 @@ The default run measures two ladders in N (R1996), for CCP and for HCP, each siz
 without a sink (what experiments pay) in a fresh child process:
 
 * ``one``: N agents on the paper's 500 x 200 map and one object that needs all of them
-  (N = 10, 100, 1,000, 10,000; target for CCP at N = 10,000: under 60 s and 2 GiB);
+  (N = 10, 30, 100, ..., 10,000; target for CCP at N = 10,000: under 60 s and 2 GiB);
 * ``tenfold``: M = 10 N objects of the R206 generator on the map scaled to the fleet,
-  ``500 f x 200 f`` with ``f = sqrt(N / 10)`` (N = 10, 100, 1,000; ``--max-n 10000`` adds
-  N = 10,000, M = 100,000; target for CCP at N = 1,000: under 60 s and 2 GiB).
+  ``500 f x 200 f`` with ``f = sqrt(N / 10)`` (N = 10, 30, ..., 1,000 for CCP, up to 300 for HCP,
+  whose N = 1,000 alone takes minutes; ``--max-n 10000`` goes on to N = 10,000, M = 100,000;
+  target for CCP at N = 1,000: under 60 s and 2 GiB).
+
+By default each size runs three times (about two minutes in all on a quiet machine); ``--quick``
+runs N = 10, 30, 100 only (seconds).
 
 Per size: the generator's and the run's CPU time, the run's wall time, the child's peak RSS, the
 memory need R1995 computes before the run (and the peak's share of it: at most 1 if the need is
-an estimate from above) and the verdict, repeated ``--repeat`` times (median and spread).  Per
+an estimate from above) and the verdict, repeated ``--repeat`` times (median, and the CPU's spread).  Per
 ladder the growth exponents of run CPU and of the run's memory (peak RSS above the child's RSS
 once ostlab is loaded) in N are fitted by least squares on the logs, with a bootstrap 90% interval
 over the sizes.  ``--ladder nm`` is the earlier table (N and M varied apart, CCP only, exponents
@@ -33,9 +37,13 @@ from ._util import BenchParser, print_table
 TARGET_SECONDS = 60.0
 TARGET_RSS_MIB = 2048.0
 
-#: R1996: the ladders in N and the size of each that has a target for CCP
-LADDERS = {"one": (10, 100, 1000, 10000), "tenfold": (10, 100, 1000, 10000)}
-DEFAULT_MAX_N = {"one": 10000, "tenfold": 1000}
+#: R1996: the ladders in N (half decades, so each exponent rests on several sizes), the largest N run by
+#: default per (ladder, protocol) (HCP's tenfold ladder grows faster than N: its N = 1,000 alone takes
+#: minutes, so it stops at 300 unless --max-n says more), the quick ladders' largest N, and the size of
+#: each ladder that has a target for CCP
+LADDERS = {"one": (10, 30, 100, 300, 1000, 3000, 10000), "tenfold": (10, 30, 100, 300, 1000, 3000, 10000)}
+DEFAULT_MAX_N = {("one", "ccp"): 10000, ("one", "hcp"): 10000, ("tenfold", "ccp"): 1000, ("tenfold", "hcp"): 300}
+QUICK_MAX_N = 100
 TARGETS = {("one", 10000), ("tenfold", 1000)}
 
 #: (N, M): N and M varied apart (for the exponents) up to the target size
@@ -76,6 +84,20 @@ def get_ladder_scenario(ladder: str, n: int, seed: int):
         return Scenario(agents=n, objects=(ScenarioObject(0, (250, 100), (10, 10), n),), area=Area(500, 200))
     w, h = get_scaled_area(n)
     return generate_scenario(n, 10 * n, seed, area=Area(w, h))
+
+
+def get_ladder_plan(ladders: tuple[str, ...], protocols: tuple[str, ...], quick: bool = False,
+                    max_n: int | None = None) -> list[tuple[str, str, int]]:
+    """R1996: the runs of the ladders, (ladder, protocol, N) in order: each ladder's sizes up to ``max_n``,
+    else its default largest N for the protocol; ``quick``: at most N = 100."""
+    plan = []
+    for ladder in ladders:
+        for protocol in protocols:
+            top = max_n if max_n is not None else DEFAULT_MAX_N[ladder, protocol]
+            if quick:
+                top = min(top, QUICK_MAX_N)
+            plan.extend((ladder, protocol, n) for n in LADDERS[ladder] if n <= top)
+    return plan
 
 
 def run_ladder_child(ladder: str, protocol: str, n: int, seed: int) -> dict:
@@ -270,14 +292,14 @@ def main(argv: list[str]) -> None:
         print(json.dumps(data))
         return
     ap = BenchParser(prog="ostlab bench scale")
-    ap.add_argument("--repeat", type=int, default=1, help="Runs per size (median reported).")
+    ap.add_argument("--repeat", type=int, default=3, help="Runs per size (median and spread reported).")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="Small ladders (N up to 100; seconds; a smoke test).")
+    ap.add_argument("--quick", action="store_true", help="Small ladders (N = 10, 30, 100; seconds; a smoke test).")
     ap.add_argument("--ladder", choices=("one", "tenfold", "both", "nm"), default="both",
                     help="one: one object needing all N; tenfold: M = 10 N; both (default); nm: N and M apart (CCP).")
     ap.add_argument("--protocol", choices=("ccp", "hcp", "both"), default="both", help="Protocol(s) of the ladders.")
     ap.add_argument("--max-n", type=int, default=None,
-                    help="Largest N of the ladders (default: 10000 for one, 1000 for tenfold).")
+                    help="Largest N of the ladders (default: 10000 for one; for tenfold 1000 with CCP, 300 with HCP).")
     ap.add_argument("--size", action="append", default=[], metavar="NxM", help="--ladder nm: these sizes instead.")
     ap.add_argument("--memory", action="store_true",
                     help="R1995's memory need against measured peaks, for every engine and regime (a few minutes).")
@@ -288,13 +310,9 @@ def main(argv: list[str]) -> None:
         return main_nm(ap, args)
     ladders = ("one", "tenfold") if args.ladder == "both" else (args.ladder,)
     protocols = ("ccp", "hcp") if args.protocol == "both" else (args.protocol,)
-    plan = []
-    for ladder in ladders:
-        top = 100 if args.quick else (args.max_n if args.max_n is not None else DEFAULT_MAX_N[ladder])
-        for protocol in protocols:
-            for n in LADDERS[ladder]:
-                if n <= top:
-                    plan.append((ladder, protocol, n))
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
+    plan = get_ladder_plan(ladders, protocols, args.quick, args.max_n)
     if not plan:
         ap.error("--max-n leaves no size of the ladders (the smallest N is 10)")
     from ..progress import make_bar
@@ -336,6 +354,9 @@ def main(argv: list[str]) -> None:
             for name, key in (("run cpu", "run_cpu_s"), ("run memory", "run_mib")):
                 ys = [max(r[key], 1e-3) for r in part]
                 a = fit_power(ns, ys)
+                if len(ns) < 3:  # two points fit exactly: resampling them gives no interval
+                    parts.append(f"{name} ~ N^{a:.2f} (two sizes: no interval)")
+                    continue
                 lo, hi = bootstrap_power(ns, ys, seed=args.seed)
                 parts.append(f"{name} ~ N^{a:.2f} (90% bootstrap {lo:.2f}..{hi:.2f})")
             print(f"growth {ladder} {protocol}: " + ", ".join(parts) + f", over N = {min(ns)}..{max(ns)}")
