@@ -58,6 +58,7 @@ CUT_DOWN = {
     "ostlab bench engines --protocol hcp": "ostlab bench engines --protocol hcp --agents 3 --objects 3 --repeat 1",
     "ostlab bench cli": "ostlab bench cli --repeat 1",
     "ostlab bench scale": "ostlab bench scale --quick --repeat 1",
+    "ostlab bench scale --memory": "ostlab bench scale --memory --quick",
     "ostlab bench experiment": "ostlab bench experiment --quick --jobs 1",
     "ostlab bench baselines --ga-speed": "ostlab bench baselines --ga-speed --quick --instances 1",
     "ostlab campaign faults --runs 1000": "ostlab campaign faults --runs 3",

@@ -182,6 +182,7 @@ def main_memory(args) -> None:
     rows = []
     with make_bar(len(MEMORY_PROBES), "bench scale --memory", "run") as bar:  # R2215
         for what, engine, protocol, ladder, n, faulty, recorded in MEMORY_PROBES:
+            n = max(10, n // 10) if args.quick else n  # --quick: the same regimes at a tenth of the fleet
             bar.set_postfix_str(f"{engine} {protocol} {ladder} N={n}")
             args_ = ["--child-memory", engine, protocol, ladder, str(n), str(int(faulty)), str(int(recorded))]
             proc = subprocess.run([sys.executable, "-m", "ostlab.bench.scale", *args_], capture_output=True)
@@ -294,7 +295,8 @@ def main(argv: list[str]) -> None:
     ap = BenchParser(prog="ostlab bench scale")
     ap.add_argument("--repeat", type=int, default=3, help="Runs per size (median and spread reported).")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--quick", action="store_true", help="Small ladders (N = 10, 30, 100; seconds; a smoke test).")
+    ap.add_argument("--quick", action="store_true",
+                    help="Small ladders (N = 10, 30, 100; seconds; a smoke test); with --memory a tenth of each fleet.")
     ap.add_argument("--ladder", choices=("one", "tenfold", "both", "nm"), default="both",
                     help="one: one object needing all N; tenfold: M = 10 N; both (default); nm: N and M apart (CCP).")
     ap.add_argument("--protocol", choices=("ccp", "hcp", "both"), default="both", help="Protocol(s) of the ladders.")
