@@ -261,7 +261,7 @@ class Run:
             collector = _Collector(keep_all=False)
             from .runner import execute_run
 
-            execute_run(self.request, collector)
+            execute_run(self.request, collector, max_memory="none")  # (the run itself was checked, R210)
             self._schedule_events = collector.events
         return get_schedule_records(self.request.scenario, self._schedule_events)
 
@@ -279,11 +279,13 @@ class Run:
 
 
 def execute(request: "RunRequest", *, events: bool = False, trace: str | os.PathLike | None = None,
-            force: bool = False, progress: bool | None = False, foxglove: bool = False) -> Run:
+            force: bool = False, progress: bool | None = False, foxglove: bool = False,
+            max_memory: str | None = None) -> Run:
     """R2501, R2509: run ``request`` (what ``ostlab run`` does): record its trace at ``trace`` when given
     (R1216, refusing a file ostlab did not write unless ``force``, R2201; ``foxglove``: with the picture
     channels, R1270), keep its events when ``events``, show progress on stderr as R2215 says (``None``:
-    when stderr is a terminal)."""
+    when stderr is a terminal); refuse it before it starts when its memory need exceeds ``max_memory``
+    (R210, R211's size text; ``None``: $OSTLAB_MAX_MEMORY, else 2 GiB)."""
     from .progress import get_run_progress, is_progress_shown
     from .runner import execute_run, is_long_run
 
@@ -297,7 +299,7 @@ def execute(request: "RunRequest", *, events: bool = False, trace: str | os.Path
     with get_run_progress(request, progress) as watch:
         if trace is None:
             collector = _Collector(keep_all=True) if events else None
-            result = execute_run(request, watch(collector), progress=fast_bar)
+            result = execute_run(request, watch(collector), progress=fast_bar, max_memory=max_memory)
         else:
             from .recording import record_run
 
@@ -308,7 +310,8 @@ def execute(request: "RunRequest", *, events: bool = False, trace: str | os.Path
                 collector.inner = writer
                 return watch(collector)
 
-            result = record_run(request, trace, force=force, fast_progress=fast_bar, progress=wrap, foxglove=foxglove)
+            result = record_run(request, trace, force=force, fast_progress=fast_bar, progress=wrap, foxglove=foxglove,
+                                max_memory=max_memory)
     kept = collector.events if collector is not None else None
     return Run(request, result, trace, kept if events else None, kept)
 
@@ -316,7 +319,8 @@ def execute(request: "RunRequest", *, events: bool = False, trace: str | os.Path
 def run(scenario: Any = None, protocol: str = "ccp", *, engine: str = "fast", events: bool = False,
         trace: str | os.PathLike | None = None, force: bool = False, foxglove: bool = False, faults: Any = None,
         reliable: bool = False, recover: bool = False, heartbeat: int | None = None, keyframe_interval: int = 100,
-        budget: int | None = None, progress: bool | None = False, **options: Any) -> Run:
+        budget: int | None = None, progress: bool | None = False, max_memory: str | None = None,
+        **options: Any) -> Run:
     """R2501: run ``scenario`` (R2502) with ``protocol`` and its ``options`` (``deadlock``, ``timeout``,
     ``backoff``, ``batch_size``) on the fast engine (``engine="step"``: the reference; the same
     events, R1952); impossible arguments raise :class:`~ostlab.InputError` before any work (R2503).
@@ -324,7 +328,7 @@ def run(scenario: Any = None, protocol: str = "ccp", *, engine: str = "fast", ev
     ``faults`` is a fault schedule (a path, a dict in ``ostlab-faults/1`` or a FaultSchedule, chapter
     20), ``reliable``/``recover``/``heartbeat`` CCP's fault-tolerance layers; ``trace`` records the
     run's trace there (``foxglove``: with the picture channels); ``events=True`` keeps every event in
-    :attr:`Run.events`.
+    :attr:`Run.events`; ``max_memory`` is ``ostlab run --max-memory``'s limit (R210).
 
     >>> r = run(engine="step")
     >>> r.summary == run().summary
@@ -342,7 +346,7 @@ def run(scenario: Any = None, protocol: str = "ccp", *, engine: str = "fast", ev
     opts = get_run_options(s, protocol, faults=faults, reliable=reliable, recover=recover, heartbeat=heartbeat,
                            keyframe_interval=keyframe_interval, budget=budget, **options)
     return execute(RunRequest(s, opts, engine), events=events, trace=trace, force=force, progress=progress,
-                   foxglove=foxglove)
+                   foxglove=foxglove, max_memory=max_memory)
 
 
 # -- traces ---------------------------------------------------------------------------------------
