@@ -378,15 +378,21 @@ def test_R1601_a_violation_names_property_rule_step_agents_and_evidence():
     assert str(v).startswith(f"safety (R1631) at step {pickup['step']}")
 
 
-def test_R1611_help_wait_for_cycle_found_from_messages_alone():
-    """R1611, R1613: HCP `none` on R1333's scenario: the cycle shows without the run's own verdict."""
-    if "hcp" not in PROTOCOLS:
-        pytest.skip("HCP has not landed")
+def _run_r1333_without_a_scheme():
+    """R1333's scenario (two agents, two objects needing both) run by HCP `none`: (scenario, sink)."""
     s = parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
                         "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
                                     {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
     sink = ListSink()
     run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink)
+    return s, sink
+
+
+def test_R1611_help_wait_for_cycle_found_from_messages_alone():
+    """R1611, R1613: HCP `none` on R1333's scenario: the cycle shows without the run's own verdict."""
+    if "hcp" not in PROTOCOLS:
+        pytest.skip("HCP has not landed")
+    s, sink = _run_r1333_without_a_scheme()
     events = [e for e in sink.events if e[0] != "summary"]  # another implementation might not say
     found = check_deadlock_freedom(events, s)
     assert [v.agents for v in found if "help wait-for cycle" in v.message] == [(0, 1)]
@@ -402,11 +408,7 @@ def test_R1611_a_help_cycle_names_its_edges_between_its_requesters():
     accepts: the groups are {0} and {1}, so 0 waits for agent 1 held by 1 and 1 for agent 0 held by 0."""
     if "hcp" not in PROTOCOLS:
         pytest.skip("HCP has not landed")
-    s = parse_scenario({"format": "ostlab-scenario/1", "agents": 2, "area": {"width": 20, "height": 10},
-                        "objects": [{"location": [7, 5], "destination": [2, 8], "agents_needed": 2},
-                                    {"location": [12, 2], "destination": [18, 8], "agents_needed": 2}]})
-    sink = ListSink()
-    run_scenario(s, RunOptions(protocol="hcp", extra=(("deadlock", "none"),)), sink)
+    s, sink = _run_r1333_without_a_scheme()
     helps = [(st, r["from"]) for t, st, r in sink.events if t == "message_sent" and r["kind"] in
              ("help", "accept", "release", "closed")]
     assert helps == [(11, 0), (11, 1)]
