@@ -212,6 +212,10 @@ def _clean_signals():
             signal.signal(num, old if old is not None else signal.SIG_DFL)
 
 
+#: R2206: click >= 8.2 raises this for a group named without a command (older clicks print the help)
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
 class OstlabGroup(click.Group):
     """A click group that turns every failure into a one-line message and an exit status."""
 
@@ -239,6 +243,10 @@ class OstlabGroup(click.Group):
         except click.exceptions.Abort:
             click.echo("ostlab: aborted", err=True)
             return 130
+        except _NO_ARGS_IS_HELP as e:  # R2206: a group without a command shows its help, exit 0
+            click.echo(e.ctx.get_help() if e.ctx is not None else e.format_message())
+            sys.stdout.flush()
+            return 0
         except click.ClickException as e:
             msg = " ".join(e.format_message().split())
             click.echo(f"ostlab: error: {msg}", err=True)

@@ -39,6 +39,15 @@ def test_R2206_a_run_that_does_not_finish_exits_1(here):
     assert "`stranded`, `deadlock`, `did_not_terminate`" in readme  # README and the commands agree
 
 
+@pytest.mark.parametrize("group", [[], ["scenario"], ["vectors"], ["spec"]])
+def test_R2206_a_group_without_a_command_prints_its_help_and_exits_0(group):
+    """R2206: ``ostlab`` (or a group) alone prints the same help as ``--help``, many lines, exit 0."""
+    r = invoke(*group)
+    assert r.exit_code == 0, r.output
+    assert r.stdout == invoke(*group, "--help").stdout
+    assert r.stdout.startswith("Usage: ostlab") and r.stdout.count("\n") > 5 and "error" not in r.stdout
+
+
 @pytest.mark.parametrize("args, both", [
     (["run", "s.json", "--no-trace", "--trace", "x.mcap"], ("--no-trace", "--trace")),
     (["replay", "t.mcap", "--verify", "--at", "5"], ("--verify", "--at")),
