@@ -467,6 +467,30 @@ def test_R1236_records_naming_agents_objects_or_cells_the_run_lacks_are_refused(
     assert r.exit_code == 2 and "modules" in r.stderr
 
 
+def test_R1236_a_delay_fault_counts_steps_and_names_no_agent(tmp_path):
+    """R1236, R2015: a delay fault's ``by`` is a number of steps, so a delay longer than N steps is a
+    readable record (it was refused as "not an agent"), while its ``to`` must still be an agent."""
+    from ostlab.traces.records import check_record, get_run_world
+
+    faults = tmp_path / "f.json"
+    faults.write_text(json.dumps({"format": "ostlab-faults/1", "delay": [{"kind": "found", "by": 40}]}))
+    trace, scenario = str(tmp_path / "t.mcap"), str(tmp_path / "s.json")
+    assert invoke("scenario", "generate", "-n", "3", "-m", "4", "-s", "1", "--out", scenario).exit_code == 0
+    r = invoke("run", scenario, "--faults", str(faults), "--trace", trace)
+    assert r.exit_code in (0, 1), r.output
+    for args in (["check-trace", trace], ["replay", trace, "--verify"], ["view", trace, "--out", str(tmp_path / "v.html")]):
+        assert invoke(*args).exit_code in (0, 1), args
+    from ostlab.traces import open_trace
+
+    with open_trace(trace) as reader:
+        sj = reader.scenario_json
+        world = get_run_world(json.loads(sj) if isinstance(sj, (str, bytes)) else sj, reader.run_config)
+        delays = [rec for topic, _s, rec in reader.events(("fault",)) if rec["fault"] == "delay"]
+    assert delays and all(rec["by"] >= 40 > world.agents for rec in delays)
+    with pytest.raises(InputError, match=r"fault record at step \d+: to: 7 is not an agent of this run \(N = 3\)"):
+        check_record(dict(delays[0], to=7), "fault", delays[0]["step"], "t.mcap", world)
+
+
 _JSON = st.recursive(st.none() | st.booleans() | st.integers(-3, 2**64) | st.sampled_from([0.5, 1.0, -2.0])
                      | st.sampled_from(["", "x", "found", "waiting", "SEARCHING"]),
                      lambda inner: st.lists(inner, max_size=3) | st.dictionaries(

@@ -263,7 +263,8 @@ VALUE_FIELDS: dict[str, tuple[tuple[tuple[str, ...], str], ...]] = {
     "decision": ((("agent",), _AGENT),),
     "schedule": ((("agent",), _AGENT), (("schedule", "*", "object"), _OBJECT),
                  (("schedule", "*", "agents", "*"), _AGENT)),
-    "fault": ((("agent",), _AGENT), (("by",), _AGENT), (("suspected",), _AGENT), (("object",), _OBJECT)),
+    "fault": ((("agent",), _AGENT), (("from",), _AGENT), (("to",), _AGENT), (("suspected",), _AGENT),
+              (("object",), _OBJECT)),  # a delay's `by` counts steps (R2015), it names no agent
     "summary": ((("agents", "*", "id"), _AGENT),),
     "keyframe": ((("agents", "*", "position"), _CELL), (("agents", "*", "target"), _OBJECT),
                  (("objects", "*", "position"), _CELL)),
