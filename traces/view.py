@@ -30,6 +30,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import orjson
+
 from ..spec.errors import InputError
 from ..spec.events import TOPIC_KEYFRAME, TOPIC_SUMMARY, TOPICS
 from ..spec.scenario import parse_scenario
@@ -325,6 +327,23 @@ def _get_planned(schedules: dict[int, dict]) -> dict[str, list]:
             for a, rec in sorted(schedules.items())}
 
 
+class _Decoded:
+    """A trace reader whose events were already read, decoded and checked: :meth:`events` yields them again
+    (the same records, in log order, from ``from_step`` on) and every other attribute is the reader's."""
+
+    def __init__(self, reader: TraceReader, decoded: list[tuple[str, int, dict]]):
+        self._reader, self._decoded = reader, decoded
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._reader, name)
+
+    def events(self, topics: tuple[str, ...] | None = None, *, from_step: int = 0):
+        wanted = None if topics is None else frozenset(topics)
+        for event in self._decoded:
+            if event[1] >= from_step and (wanted is None or event[0] in wanted):
+                yield event
+
+
 def build_view_data(reader: TraceReader, *, progress=None, with_raw: bool = False) -> dict:
     """R1250-R1256: the viewer's data for one trace (reconstructed once, encoded by change points).
 
@@ -343,7 +362,8 @@ def build_view_data(reader: TraceReader, *, progress=None, with_raw: bool = Fals
     object_steps: dict[int, list[int]] = {}
     summary = None
     count = 0
-    for topic, step, rec in reader.events():
+    decoded = list(reader.events())  # R1250: read and checked once; the reconstruction reads this list again
+    for topic, step, rec in decoded:
         if topic == TOPIC_SUMMARY:
             summary = rec
         events.append([step, channel_index[topic], _agent_of(rec), get_log_record(topic, rec)])
@@ -361,7 +381,7 @@ def build_view_data(reader: TraceReader, *, progress=None, with_raw: bool = Fals
         elif topic == "schedule":
             schedules[rec["agent"]] = rec
     tracks = _Tracks(positions=True, object_steps=object_steps)
-    for state in iter_states(reader, list(range(0, last + 1)), raw=True):
+    for state in iter_states(_Decoded(reader, decoded), list(range(0, last + 1)), raw=True):
         tracks.add(state)
         if progress is not None:
             progress(1)
@@ -415,7 +435,8 @@ def build_gantt_data(reader: TraceReader, *, progress=None) -> dict:
     steps = {0, last}
     schedules: dict[int, dict] = {}
     summary = None
-    for topic, step, rec in reader.events():
+    decoded = list(reader.events())  # read and checked once (as build_view_data)
+    for topic, step, rec in decoded:
         if topic == TOPIC_SUMMARY:
             summary = rec
             continue
@@ -424,7 +445,7 @@ def build_gantt_data(reader: TraceReader, *, progress=None) -> dict:
         if topic == "schedule":
             schedules[rec["agent"]] = rec
     tracks = _Tracks(positions=False, object_steps=None)
-    for state in iter_states(reader, sorted(s for s in steps if 0 <= s <= last), raw=True):
+    for state in iter_states(_Decoded(reader, decoded), sorted(s for s in steps if 0 <= s <= last), raw=True):
         tracks.add(state)
         if progress is not None:
             progress(1)
@@ -508,7 +529,14 @@ def compute_view_page(a_path: str, b_path: str | None = None, *, progress=None) 
     for pane in panes:
         pane.pop("_raw", None)
     data["traces"] = panes
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    # sorted keys, no spaces, ASCII only: json.dumps(..., sort_keys=True, separators=(",", ":"),
+    # ensure_ascii=True), by orjson (8x faster here); a value orjson refuses falls back to json
+    try:
+        text = orjson.dumps(data, option=orjson.OPT_SORT_KEYS).decode("utf-8")
+        if not text.isascii():
+            raise ValueError("non-ASCII text")
+    except (TypeError, ValueError, orjson.JSONEncodeError):
+        text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     # inside <script>, "</" could end the element: JSON allows "<\/" for "</"
     text = text.replace("</", "<\\/").replace("<!--", "<\\u0021--")
     return get_template().replace(_PLACEHOLDER, text, 1)
