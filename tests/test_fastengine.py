@@ -279,8 +279,8 @@ def test_negative_control_stale_positions_are_caught():
 class _DeafToHelp(FastHCPLogic):
     """Wrong on purpose: a help request never makes its recipient run (R1908's trigger left out)."""
 
-    def file_message(self, a, msg):
-        return super().file_message(a, msg) and msg.kind != "help"
+    def is_woken_by(self, a, kind):  # R1908, R1993: asked per recipient, also of a broadcast filed once
+        return super().is_woken_by(a, kind) and kind != "help"
 
 
 class _NoFollowUp(FastHCPLogic):
@@ -442,6 +442,13 @@ class _DeafListener(FastBatchLogic):
     def file_message(self, a, msg):
         enables = super().file_message(a, msg)
         return False if msg.kind == "found" else enables
+
+    def file_broadcast(self, msg, hot):  # R1988: a broadcast found is filed once, for every recipient
+        before = set(hot)
+        filed = super().file_broadcast(msg, hot)
+        if msg.kind == "found":
+            hot.intersection_update(before)
+        return filed
 
 
 _BATCH_CASES = [(generate_scenario(1, 6, 3, area=Area(30, 20)), RunOptions(protocol="ccp-batch", extra=(("batch_size", 2),))),

@@ -144,9 +144,12 @@ EXIT_NEGATIVE = 1
 @click.option("--force", is_flag=True, help="Overwrite a --trace file that ostlab did not write (R2201).")
 @click.option("--progress/--no-progress", default=None,
               help="Progress bar on stderr for the step engine (default: when stderr is a terminal).")
+@click.option("--max-memory", default=None, metavar="SIZE",
+              help="Refuse a run that would need more memory (R210): 2G, 512M, bytes or none "
+                   "(default: $OSTLAB_MAX_MEMORY, else 2GiB).")
 @fault_options  # chapter 20: --faults, --fault-seed, --loss, --dup, --delay-max, --reorder, --crash, ...
 def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, timeout_steps, backoff, batch_size,
-            as_json, trace_path, no_trace, foxglove, force, progress, **fault_kw):
+            as_json, trace_path, no_trace, foxglove, force, progress, max_memory, **fault_kw):
     """Run SCENARIO (default: the paper's map, N=10, M=20, seed 0; '-' reads stdin) to the end.
 
     Exit status: 0 the run finished, 1 its verdict is stranded, deadlock or did_not_terminate (R2206),
@@ -176,7 +179,7 @@ def run_cmd(scenario, protocol, engine, keyframe_interval, budget, deadlock, tim
 
         trace_path = trace_path or default_trace_path(scenario, protocol, extra)
     result = execute(RunRequest(s, options, engine), trace=None if no_trace else trace_path, force=force,
-                     progress=progress, foxglove=foxglove).result
+                     progress=progress, foxglove=foxglove, max_memory=max_memory).result
     if not no_trace:
         click.echo(f"ostlab: trace written to {trace_path}", err=True)
     if as_json:

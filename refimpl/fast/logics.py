@@ -20,13 +20,15 @@ from ...spec.events import (
     TOPIC_SCHEDULE,
 )
 from ...spec.scenario import ObjectKey
+from ...spec.hcp import is_task_done_by_counts
 from ...spec.world import Cell, get_distance
 from ...spec.world import get_position_after as _get_position_after
 from ..ccp import CCPLogic, compute_coordination_start
 from .coord import SharedRounds
 from ..hcp import FREE_MOTION, HCPLogic
 from ..channel import INF, PerfectChannel
-from ..configuration import Agent, Message
+from ..configuration import Agent, Broadcast, Message
+from .shared import CountsView, HeldView, KnownView, RosterView
 
 __all__ = ["FastCCPLogic", "FastHCPLogic", "INF", "get_position_after", "compute_sense_steps",
            "compute_sweep_arrivals", "compute_execution", "CCP_MESSAGE_KINDS", "HCP_MESSAGE_KINDS"]
@@ -104,9 +106,21 @@ def compute_sense_steps(base: Cell, path: list[Cell], cells: list[Cell], sensor_
     r = sensor_range
     p = np.array(_sweep_pieces(base, path, moves), dtype=np.int64)
     t0, x0, y0, dx, dy, ln = (p[:, i][:, None] for i in range(6))
-    c = np.array(cells, dtype=np.int64)
-    ox, oy = c[:, 0][None, :], c[:, 1][None, :]
     big = np.int64(1 << 40)
+    out: list[float] = []
+    step = max(1, SENSE_BLOCK // len(p))  # R1994: the pieces x cells matrices in blocks of bounded size
+    for first in range(0, len(cells), step):
+        c = np.array(cells[first:first + step], dtype=np.int64)
+        out.extend(_first_sensings(t0, x0, y0, dx, dy, ln, c[:, 0][None, :], c[:, 1][None, :], r, big))
+    return out
+
+
+#: R1994: the most pieces x cells one block of the first-sensing computation holds (int64 entries)
+SENSE_BLOCK = 1 << 18
+
+
+def _first_sensings(t0, x0, y0, dx, dy, ln, ox, oy, r, big) -> list[float]:
+    """R1904: the first sensing step of each cell of one block (columns ``ox, oy``) over the pieces (rows)."""
 
     def interval(q0, d, o):
         # k with |q0 + d k - o| <= r
@@ -196,10 +210,19 @@ class FastCCPLogic(CCPLogic):
     FAULT_FREE_ONLY = ("action_start_coordination", "_select_and_broadcast", "guard_objects_remain",
                        "guard_no_objects_remain", "action_close_round", "action_adopt_schedule")
 
+    #: R1991: whether the agents' known objects are views of the fleet's table (ccp-batch files its own)
+    SHARED_KNOWN = True
+
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
         init_sense_plan(self.engine, a)
-        a.mem["group"] = None
+        m = a.mem
+        m["group"] = None
+        tables = self.engine.shared_tables
+        if tables is not None:  # R1988: over the perfect channel, the broadcasts are filed once
+            m["roster"] = RosterView(tables, a.id)
+            if self.SHARED_KNOWN:
+                m["known"] = KnownView(tables)
 
     def begin_step(self, a: Agent) -> None:
         """R404 (analytic): the objects first sensed now, in key order (the inbox is filed on delivery).
@@ -220,53 +243,97 @@ class FastCCPLogic(CCPLogic):
         return msg.kind == "search_done"
 
     def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
-        """R1954: file a ``found``, ``search_done`` or ``select`` into every recipient's table at once, as
-        file_message would one by one (a ``search_done`` recipient joins ``hot``, R1902); False for
-        other kinds, or when a subclass files its own way."""
-        if type(self).file_message is not FastCCPLogic.file_message:
+        """R1988: file a broadcast ``found``, ``search_done`` or ``select`` once, into the fleet's tables
+        (R1989-R1991); a ``search_done`` recipient whose roster it completes joins ``hot`` (R1990).
+        False (file it per recipient) for a message to chosen recipients, another kind, or under faults."""
+        tables = self.engine.shared_tables
+        if tables is None or type(msg.recipients) is not Broadcast:
             return False
-        return self._file_broadcast(msg, hot)
-
-    def _file_broadcast(self, msg: Message, hot: set[int]) -> bool:
-        agents = self.engine.agents
         p = msg.payload
-        if msg.kind == "found":
-            key = p["object"]
-            for r in msg.recipients:
-                agents[r].mem["known"].add(key)
-            return True
-        if msg.kind == "select":  # R705: into the ballot of its round
-            k, entry = p["round"], (msg.sender, p["object"])
-            for r in msg.recipients:
-                agents[r].mem["ballots"].setdefault(k, []).append(entry)
-            return True
-        if msg.kind == "search_done":
-            entry, sender = (p["step"], p["position"]), msg.sender
-            for r in msg.recipients:
-                agents[r].mem["roster"][sender] = entry
+        kind = msg.kind
+        if kind == "found" and self.SHARED_KNOWN:
+            tables.file_found(p["object"])
+        elif kind == "select":  # R705: into the fleet's ballot of its round
+            tables.file_selection(p["round"], msg.sender, p["object"])
+        elif kind == "search_done":
+            tables.file_search_end(msg.sender, (p["step"], p["position"]))
+            self.touch_complete_rosters(msg, hot)
+        else:
+            return False
+        return True
+
+    def touch_complete_rosters(self, msg: Message, hot: set[int]) -> None:
+        """R1990: the recipients whose roster the delivered search end completes join ``hot``: all of
+        them when every end is delivered; when all but one agent's are, that agent, if it has filed
+        its own (its roster then holds all N); nobody before."""
+        tables = self.engine.shared_tables
+        delivered, n = len(tables.roster), self.n
+        if delivered == n:
             hot.update(msg.recipients)
-            return True
-        return False
+        elif delivered == n - 1:
+            last = next(j for j in range(n) if j not in tables.roster)
+            if self.engine.agents[last].mem["roster"].own is not None:
+                hot.add(last)
+
+    def get_roster_start(self, roster) -> int | None:
+        """R702: S = max_j T_j + latency once the roster holds all N search ends (else None); on a
+        roster view (R1990) the largest end is read in O(1)."""
+        if type(roster) is RosterView:
+            if len(roster.shared.roster) < self.n - 1 or len(roster) < self.n:  # (at most one entry more)
+                return None
+            return compute_coordination_start((roster.get_latest_end(),), self.latency)
+        if len(roster) < self.n:
+            return None
+        return compute_coordination_start((t for t, _ in roster.values()), self.latency)
+
+    def event_all_searched(self, a: Agent) -> bool:
+        """R702 as the step logic's, on a roster view in O(1) (R1990)."""
+        roster = a.mem["roster"]
+        if type(roster) is not RosterView:
+            return super().event_all_searched(a)
+        start = self.get_roster_start(roster)
+        return start is not None and self.engine.step_no >= start
 
     # -- coordination on shared rounds (R1905) ---------------------------------------------
+    def get_object_table(self, a: Agent) -> tuple:
+        """R703, R1954, R1991: the agent's known objects in key order and a token of them; replicas that
+        know the same objects share one list (one that knows exactly the fleet's, in O(1))."""
+        known = a.mem["known"]
+        if isinstance(known, KnownView) and known.is_shared():
+            tables = self.engine.shared_tables
+            return ("shared", tables.known_version), tables.get_known_sorted()
+        known_lists = self.engine.known_lists
+        for token, (seen, keys) in enumerate(known_lists):
+            if seen == known:
+                return token, keys
+        keys = sorted(known)
+        known_lists.append((frozenset(known), keys))
+        return len(known_lists) - 1, keys
+
+    def get_roster_locations(self, a: Agent) -> tuple:
+        """R703, R1954, R1990: every loc_j from the agent's roster and a token of them; replicas with the
+        same roster share one list (one whose roster is the fleet's, in O(1))."""
+        roster = a.mem["roster"]
+        rosters = self.engine.__dict__.setdefault("roster_lists", [])
+        if isinstance(roster, RosterView) and roster.is_shared():
+            entries = roster.shared.roster
+            for place, (seen, locations) in enumerate(rosters):
+                if seen is entries:
+                    return place, locations
+        else:
+            entries = dict(roster)
+            for place, (seen, locations) in enumerate(rosters):
+                if seen == entries:
+                    return place, locations
+        locations = [tuple(entries[j][1]) for j in range(self.n)]
+        rosters.append((entries, locations))
+        return len(rosters) - 1, locations
+
     def action_start_coordination(self, a: Agent) -> None:
         m = a.mem
-        known_lists = self.engine.known_lists  # R1954: replicas that know the same objects share one list
-        for token, (known, keys) in enumerate(known_lists):
-            if known == m["known"]:
-                break
-        else:
-            token, keys = len(known_lists), sorted(m["known"])
-            known_lists.append((frozenset(m["known"]), keys))
+        token, keys = self.get_object_table(a)
         start = self.get_coordination_start(a)
-        roster = m["roster"]
-        rosters = self.engine.__dict__.setdefault("roster_lists", [])  # R1954: as the object tables
-        for place, (seen, locations) in enumerate(rosters):
-            if seen == roster:
-                break
-        else:
-            place, locations = len(rosters), [tuple(roster[j][1]) for j in range(self.n)]
-            rosters.append((dict(roster), locations))
+        place, locations = self.get_roster_locations(a)
         sig = (start, token, place)
         groups = self.engine.coord_groups
         if sig not in groups:
@@ -289,7 +356,7 @@ class FastCCPLogic(CCPLogic):
     def get_own_selection(self, a: Agent) -> ObjectKey:
         """R1905, R704 (1): the agent's selection, read from its group's shared round."""
         g = a.mem["group"]
-        return g.keys[g.selections[self.get_group_round(a)][a.id]]
+        return g.keys[g.get_selection(self.get_group_round(a), a.id)]
 
     def guard_objects_remain(self, a: Agent) -> bool:
         return self.get_group_round(a) < len(a.mem["key_of"])
@@ -302,12 +369,9 @@ class FastCCPLogic(CCPLogic):
         m = a.mem
         g: _SharedRounds = m["group"]
         k = m["round"]
-        ballot = [(a.id, m["selection"])] + m["ballots"].pop(k, [])
-        ballot.sort()
         closing = g.get_round(self.get_group_round(a))
+        ballot = self.get_checked_ballot(a, k, closing[0], g)
         shared, opt, threshold, agents, start, finish = closing
-        if ballot != shared:
-            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
         e = self.engine
         if e.recording:
             world = e.object_by_key
@@ -319,6 +383,28 @@ class FastCCPLogic(CCPLogic):
                 **self.get_decision_extra(a),
             })
         return closing
+
+    def get_checked_ballot(self, a: Agent, k: int, shared: list, group) -> list:
+        """R1905, R1989: agent ``a``'s ballot of round ``k`` (its own selection, the selections filed for
+        it and those of the fleet's ballot from the others), which must equal the group's ``shared``.
+
+        When the fleet's ballot holds exactly the group's selections (checked once per round) and
+        nothing else was filed for the agent, its ballot is the group's iff its own selection is its
+        entry there: O(1) per agent.  Otherwise the ballot is built and compared entry by entry.
+        """
+        m = a.mem
+        own = (a.id, m["selection"])
+        filed = m["ballots"].pop(k, [])
+        tables = self.engine.shared_tables
+        fleet = tables.take_ballot(k) if tables is not None and k in tables.ballots else {}
+        if (fleet and not filed and len(shared) == self.n and shared[a.id] == own
+                and tables.is_ballot_shared(k, fleet, group, shared)):
+            return shared
+        ballot = [own] + filed + [(j, key) for j, key in fleet.items() if j != a.id]
+        ballot.sort()
+        if ballot != shared:
+            raise InterpreterBug(f"fast engine: agent {a.id}'s ballot of round {k} differs from the shared one")
+        return ballot
 
     def action_close_round(self, a: Agent) -> None:
         self.process_shared_decision(a)
@@ -363,8 +449,11 @@ class FastCCPLogic(CCPLogic):
     def get_round_messages(self, due: list[int]) -> list | None:
         """R1907, R1966: the messages due now if every agent is due and exactly N arrive (what a
         one-pass round step needs first), else None."""
-        msgs = self.engine.pending.get(self.engine.step_no)
+        e = self.engine
+        msgs = e.pending.get(e.step_no)
         n = self.n
+        if e.shared_tables is not None and e.shared_tables.ballots:  # a fleet's ballot is filed (R1989)
+            return None
         return msgs if msgs and len(msgs) == n and len(due) == n else None
 
     def process_round_step(self, due: list[int]) -> bool:
@@ -648,9 +737,9 @@ class FastCCPLogic(CCPLogic):
             w = min(w, self.engine.search_end[a.id])
         comm = mods["comm"]
         if comm == "AWAITING":
-            roster = m["roster"]
-            if len(roster) == self.n:
-                w = min(w, compute_coordination_start((t for t, _ in roster.values()), self.latency))
+            start = self.get_roster_start(m["roster"])
+            if start is not None:
+                w = min(w, start)
         elif comm == "SELECTING" and m["deadline"] is not None:
             w = min(w, m["deadline"])
         motion = mods["motion"]
@@ -671,6 +760,10 @@ class FastHCPLogic(HCPLogic):
     def init_agent(self, a: Agent) -> None:
         super().init_agent(a)
         init_sense_plan(self.engine, a)
+        tables = self.engine.shared_tables
+        if tables is not None:  # R1988, R1993: over the perfect channel, the broadcasts are filed once
+            a.mem["found_counts"] = CountsView(tables, a.id)
+            a.mem["held"] = HeldView(tables, a.id)
 
     def begin_step(self, a: Agent) -> None:
         """R1304 (analytic): while sweeping, the objects first sensed at the current sweep progress."""
@@ -685,6 +778,10 @@ class FastHCPLogic(HCPLogic):
         if kind not in HCP_MESSAGE_KINDS:
             raise InterpreterBug(f"fast engine: unknown message kind {msg.kind!r}")
         super().file_message(a, msg)
+        return kind in ("offer", "accept", "release") or self.is_woken_by(a, kind)
+
+    def is_woken_by(self, a: Agent, kind: str) -> bool:
+        """R1908: whether a filed message of ``kind`` may enable one of a's rows."""
         if kind in ("offer", "accept", "release"):  # offers_in / answers: stale_offer, late_offer, replies
             return True
         motion = a.modules["motion"]
@@ -694,6 +791,49 @@ class FastHCPLogic(HCPLogic):
         if kind == "closed":  # a held request gone: only backoff_over can become true
             return motion == "BACKOFF"
         return motion == "IDLE" and self.event_task_done(a)  # delivered, search_done: only task_done reads them
+
+    def file_broadcast(self, msg: Message, hot: set[int]) -> bool:
+        """R1988, R1993: file a broadcast ``help``, ``closed``, ``search_done`` or ``delivered`` once, into
+        the fleet's tables; each recipient it may wake (R1908) joins ``hot``.  False (file it per recipient)
+        under faults.  A ``search_done`` or ``delivered`` can wake only an agent that knows all N found
+        counts, so before the last but one search end is delivered no recipient is looked at."""
+        tables = self.engine.shared_tables
+        if tables is None or type(msg.recipients) is not Broadcast:
+            return False
+        kind, p = msg.kind, msg.payload
+        if kind == "help":
+            tables.file_help(msg.sender, tuple(p["stamp"]), p["attempt"])
+        elif kind == "closed":
+            tables.file_closed(msg.sender, p["attempt"])
+        elif kind == "search_done":
+            tables.file_count(msg.sender, p["found"])
+        elif kind == "delivered":
+            tables.file_event(msg.sender)
+        else:
+            return False
+        if kind in ("search_done", "delivered") and len(tables.counts) < self.n - 1:
+            return True
+        agents, is_woken_by = self.engine.agents, self.is_woken_by
+        hot.update(r for r in msg.recipients if is_woken_by(agents[r], kind))
+        return True
+
+    def get_delivered_count(self, a: Agent) -> int:
+        """R1340, R1993: the deliveries agent ``a`` knows of: those it counted itself and, from the fleet's
+        table, the delivered broadcasts of the others."""
+        count = a.mem["delivered"]
+        tables = self.engine.shared_tables
+        if tables is not None:
+            count += tables.events - tables.events_from[a.id]
+        return count
+
+    def event_task_done(self, a: Agent) -> bool:
+        """R1340 as the step logic's; on the views in O(1) (R1993)."""
+        counts = a.mem["found_counts"]
+        if type(counts) is not CountsView:
+            return super().event_task_done(a)
+        if len(counts.shared.counts) < self.n - 1:  # the view holds at most one count more than the fleet's
+            return False
+        return is_task_done_by_counts(self.n, len(counts), counts.get_total(), self.get_delivered_count(a))
 
     def detect_deadlock(self) -> dict | None:
         """R1335 exactly as the reference; the last active agent found is looked at first (R1954)."""
