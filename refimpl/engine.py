@@ -136,7 +136,7 @@ class Engine:
             record["copy"] = msg.copy
         self.emit(TOPIC_DELIVERED, record)
 
-    def report_delivered_all(self, msg: Message, recipients: tuple[int, ...]) -> None:
+    def report_delivered_all(self, msg: Message, recipients: tuple[int, ...] | Broadcast) -> None:
         """R1102, R523: the ``delivered`` records of the copies of ``msg`` to ``recipients``, in order."""
         for r in recipients:
             self.report_delivered(msg, r)

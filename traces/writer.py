@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import zlib
+from collections.abc import Sequence
 from itertools import compress
 from operator import is_, is_not
 from typing import Any
@@ -210,7 +211,7 @@ class TraceWriter:
         return b'{"agents":%b,"objects":[%b],"step":%b}' % (_dumps(record["agents"], option=_SORTED),
                                                             self._kf_joined, _dumps(record["step"]))
 
-    def _emit_delivered(self, step: int, msg_id: int, kind: str, sender: int, recipients: tuple[int, ...]) -> None:
+    def _emit_delivered(self, step: int, msg_id: int, kind: str, sender: int, recipients: Sequence[int]) -> None:
         """R1280: the messages of the records ``{step, id, kind, from, to: r}`` for each ``r`` of ``recipients``,
         in order: each record's canonical JSON (R1204) is the message's head bytes and ``r``."""
         if self._closed:

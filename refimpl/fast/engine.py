@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import heapq
 from bisect import bisect_right
+from collections.abc import Sequence
 from typing import Any
 
 from ...spec.errors import InterpreterBug
@@ -211,7 +212,7 @@ class FastEngine(Engine):
                 record["copy"] = msg.copy
             self.sink.emit(TOPIC_DELIVERED, self.step_no, record)
 
-    def report_delivered_all(self, msg: Message, recipients: tuple[int, ...]) -> None:
+    def report_delivered_all(self, msg: Message, recipients: Sequence[int]) -> None:
         """R1102, TRACE.md R1280: the copies' ``delivered`` records, in one call to a sink that takes them so."""
         if self.recording:
             if self.emit_delivered is not None and not msg.copy:
