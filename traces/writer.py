@@ -14,13 +14,17 @@ comparison (``ostlab bench traces``).
 
 from __future__ import annotations
 
+import functools
 import zlib
+from collections.abc import Sequence
+from itertools import compress
+from operator import is_, is_not
 from typing import Any
 
 import orjson
 
 from ..spec.errors import InputError, InterpreterBug
-from ..spec.events import TOPIC_FAULT, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY, TOPICS
+from ..spec.events import TOPIC_DELIVERED, TOPIC_FAULT, TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SCHEDULE, TOPIC_SUMMARY, TOPICS
 from ..spec.scenario import parse_scenario
 from .foxglove import SceneDeriver, get_log_record
 from .format import (
@@ -43,6 +47,8 @@ __all__ = ["TraceWriter", "encode_json", "encode_run_metadata"]
 
 _SORTED = orjson.OPT_SORT_KEYS
 _dumps = orjson.dumps
+#: R1204, R1282: a record's canonical JSON bytes, as a callable of one argument (for map)
+_encode_sorted = functools.partial(orjson.dumps, option=_SORTED)
 #: R1208: the event topics that give a foxglove.Log message (get_log_record), and the summary
 _LOGGED = frozenset((TOPIC_OBJECT, TOPIC_FSA, TOPIC_SCHEDULE, TOPIC_FAULT, TOPIC_SUMMARY))
 #: R1262: the event topics that change the deriver's live state (the others only advance its step)
@@ -101,6 +107,10 @@ class TraceWriter:
 
     #: R1202: the header's library string; None: the profile itself (a test vector patches it, R1870)
     library: str | None = None
+    #: R1280: a trace without pictures takes a message's delivered records in one call (else None)
+    emit_delivered = None
+    #: R1281: a trace without pictures takes an fsa record's fields in one call (else None)
+    emit_fsa = None
 
     def __init__(self, path: str, *, run_config: dict, scenario_json: dict, keyframe_interval: int,
                  chunk_size: int = CHUNK_SIZE, stream: Any = None, foxglove: bool = False,
@@ -138,6 +148,17 @@ class TraceWriter:
             self._scene = SceneDeriver(parse_scenario(scenario_json), run_config, scenario_json)
             self._log_channel = self._channels[LOG_TOPIC]
             self.emit = self._emit_with_pictures  # type: ignore[method-assign]
+        else:  # R1280: a message's delivered records in one call, from the message's head bytes
+            self._delivered_channel = self._channels[TOPIC_DELIVERED]
+            self._add_at = self._writer.add_messages_at
+            self._kinds: dict[str, bytes] = {}
+            self.emit_delivered = self._emit_delivered  # type: ignore[assignment]
+            self._fsa_channel = self._channels[TOPIC_FSA]
+            self._fsa_parts: dict[tuple[str, str, str, str], tuple[bytes, bytes]] = {}
+            self.emit_fsa = self._emit_fsa  # type: ignore[assignment]
+            self._kf_objects: list = []  # R1282: the last keyframe's object entries,
+            self._kf_parts: list[bytes] | None = None  # their canonical JSON (None: not kept)
+            self._kf_joined = b""  # and those joined
 
     @property
     def messages(self) -> int:
@@ -151,13 +172,75 @@ class TraceWriter:
 
     # -- the EventSink protocol ----------------------------------------------------------
     def emit(self, topic: str, step: int, record: dict) -> None:
-        """R1204: one event becomes one message on its topic's channel, at log time ``step * STEP_NS``."""
+        """R1204: one event becomes one message on its topic's channel, at log time ``step * STEP_NS``
+        (R1282: a keyframe by :meth:`_encode_keyframe`; with pictures, :meth:`_emit_with_pictures` instead)."""
         channel = self._event_channels.get(topic)
         if channel is None:
             raise self._refuse(topic)
-        self._add(channel, step * STEP_NS, _dumps(record, option=_SORTED))
+        self._add(channel, step * STEP_NS, self._encode_keyframe(record) if topic == TOPIC_KEYFRAME
+                  else _dumps(record, option=_SORTED))
         if channel == self._summary_channel:
             self._summary = record
+
+    def _encode_keyframe(self, record: dict) -> bytes:
+        """R1282: a keyframe's canonical JSON (R1204); the entries of ``objects`` that are the last keyframe's
+        (the same dicts, R1272) keep their bytes.  A keyframe sharing fewer than half its entries with the
+        last one (the step engine's: new dicts every time) is encoded in one call."""
+        objects = record.get("objects")
+        if type(objects) is not list or len(record) != 3 or "agents" not in record or "step" not in record:
+            return _dumps(record, option=_SORTED)
+        last, parts, n = self._kf_objects, self._kf_parts, len(objects)
+        self._kf_objects = objects  # (kept alive, so a shared entry is the same dict as before)
+        if len(last) != n:
+            parts = None
+        elif parts is None:
+            if 2 * sum(map(is_, objects, last)) >= n:
+                parts = list(map(_encode_sorted, objects))
+                self._kf_joined = b",".join(parts)
+        else:
+            fresh = list(compress(range(n), map(is_not, objects, last)))
+            if 2 * len(fresh) > n:
+                parts = None
+            elif fresh:
+                for i in fresh:
+                    parts[i] = _dumps(objects[i], option=_SORTED)
+                self._kf_joined = b",".join(parts)
+        self._kf_parts = parts
+        if parts is None:
+            return _dumps(record, option=_SORTED)
+        return b'{"agents":%b,"objects":[%b],"step":%b}' % (_dumps(record["agents"], option=_SORTED),
+                                                            self._kf_joined, _dumps(record["step"]))
+
+    def _emit_delivered(self, step: int, msg_id: int, kind: str, sender: int, recipients: Sequence[int]) -> None:
+        """R1280: the messages of the records ``{step, id, kind, from, to: r}`` for each ``r`` of ``recipients``,
+        in order: each record's canonical JSON (R1204) is the message's head bytes and ``r``."""
+        if self._closed:
+            raise self._refuse(TOPIC_DELIVERED)
+        name = self._kinds.get(kind)
+        if name is None:
+            name = self._kinds[kind] = _dumps(kind)
+        head = b'{"from":%d,"id":%d,"kind":%b,"step":%d,"to":' % (sender, msg_id, name, step)
+        self._add_at(self._delivered_channel, step * STEP_NS, [head + b"%d}" % r for r in recipients])
+
+    def _emit_fsa(self, step: int, agent: int, module: str, source: str, event: str, to: str,
+                  target: int | None) -> None:
+        """R1281: the message of the fsa record ``{step, agent, module, from, event, to}`` (``target`` too for a
+        motion record): its canonical JSON (R1204) from the bytes of its row, kept per (module, from, event, to)."""
+        if self._closed:
+            raise self._refuse(TOPIC_FSA)
+        key = (module, source, event, to)
+        parts = self._fsa_parts.get(key)
+        if parts is None:
+            parts = self._fsa_parts[key] = (
+                b',"event":%b,"from":%b,"module":%b,"step":' % (_dumps(event), _dumps(source), _dumps(module)),
+                b',"to":%b}' % _dumps(to))
+        middle, tail = parts
+        if module == "motion":  # R1215: the target sorts between step and to
+            data = b'{"agent":%d%b%d,"target":%b%b' % (agent, middle, step,
+                                                       b"null" if target is None else b"%d" % target, tail)
+        else:
+            data = b'{"agent":%d%b%d%b' % (agent, middle, step, tail)
+        self._add(self._fsa_channel, step * STEP_NS, data)
 
     def _emit_with_pictures(self, topic: str, step: int, record: dict) -> None:
         """R1204, R1208: as :meth:`emit`, with the derived picture and log messages before and after it."""

@@ -37,15 +37,19 @@ from __future__ import annotations
 
 import heapq
 from bisect import bisect_right
+from collections.abc import Sequence
 from typing import Any
 
 from ...spec.errors import InterpreterBug
 from ...spec.events import (
+    TOPIC_DELIVERED,
     TOPIC_FSA,
     TOPIC_KEYFRAME,
     TOPIC_OBJECT,
     EventSink,
     NullSink,
+    get_delivered_emitter,
+    get_fsa_emitter,
 )
 from ...spec.machines import compute_global_state
 from ...spec.scenario import ObjectKey, Scenario
@@ -94,6 +98,8 @@ class FastEngine(Engine):
                  channel: PerfectChannel | None = None):
         super().__init__(scenario, options, sink, channel)
         self.recording = not isinstance(self.sink, NullSink)
+        self.emit_delivered = get_delivered_emitter(self.sink) if self.recording else None  # TRACE.md R1280
+        self.emit_fsa = get_fsa_emitter(self.sink) if self.recording else None  # TRACE.md R1281
         self.coord_groups: dict[Any, _SharedRounds] = {}
         self.known_lists: list[tuple[frozenset, list[ObjectKey]]] = []  # R1954: distinct CCP object tables
         self.on_progress: Any = None  # R1955: called with the engine now and then while it runs
@@ -198,9 +204,22 @@ class FastEngine(Engine):
             super().report_sent(msg, extra)
 
     def report_delivered(self, msg: Message, r: int) -> None:
-        """R1102: the ``delivered`` record, built only when a sink records it."""
+        """R1102: the ``delivered`` record, built only when a sink records it (the step engine's record,
+        keys in its order), handed to the sink at once."""
         if self.recording:
-            super().report_delivered(msg, r)
+            record = {"step": self.step_no, "id": msg.id, "kind": msg.kind, "from": msg.sender, "to": r}
+            if msg.copy:
+                record["copy"] = msg.copy
+            self.sink.emit(TOPIC_DELIVERED, self.step_no, record)
+
+    def report_delivered_all(self, msg: Message, recipients: Sequence[int]) -> None:
+        """R1102, TRACE.md R1280: the copies' ``delivered`` records, in one call to a sink that takes them so."""
+        if self.recording:
+            if self.emit_delivered is not None and not msg.copy:
+                self.emit_delivered(self.step_no, msg.id, msg.kind, msg.sender, recipients)
+            else:
+                for r in recipients:
+                    self.report_delivered(msg, r)
 
     def is_done(self) -> bool:
         """R901, R526: over the perfect channel, every agent in a final motion state; the final states
@@ -285,26 +304,38 @@ class FastEngine(Engine):
                         action(agent)
                     mods[module] = t.target
                     if self.recording:
-                        record = {"step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
-                                  "event": t.event, "to": t.target}
-                        if module == "motion":  # R1215: the motion target after the row
-                            record["target"] = (self.object_by_key[agent.target].id
-                                                if agent.target is not None else None)
-                        self.sink.emit(TOPIC_FSA, self.step_no, record)
+                        # R1215: a motion record's target, after the row
+                        target = ((self.object_by_key[agent.target].id if agent.target is not None else None)
+                                  if module == "motion" else None)
+                        if self.emit_fsa is not None:  # TRACE.md R1281: the record's fields, in one call
+                            self.emit_fsa(self.step_no, agent.id, module, t.source, t.event, t.target, target)
+                        else:
+                            record = {"step": self.step_no, "agent": agent.id, "module": module, "from": t.source,
+                                      "event": t.event, "to": t.target}
+                            if module == "motion":
+                                record["target"] = target
+                            self.sink.emit(TOPIC_FSA, self.step_no, record)
                     if realizes:
                         after = (mods["search"], mods["comm"], mods["motion"])
                         if (before, realizes, after) not in self.realized:
                             self.check_realization(module, t, before, after)
                         if self.recording:
-                            self.sink.emit(TOPIC_FSA, self.step_no, {
-                                "step": self.step_no, "agent": agent.id, "module": "agent",
-                                "from": self.state_of_key(before), "event": realizes, "to": self.state_of_key(after)})
+                            self.report_agent_fsa(agent.id, self.state_of_key(before), realizes,
+                                                  self.state_of_key(after))
                     fired += 1
                     break
             else:
                 return fired
             if fired > MAX_FIRINGS:
                 raise InterpreterBug(f"agent {agent.id} {module} fired {fired} transitions in one step")
+
+    def report_agent_fsa(self, agent: int, before: str, event: str, after: str) -> None:
+        """R1102, R605: the ``fsa`` record of an agent's global transition (module ``agent``)."""
+        if self.emit_fsa is not None:  # TRACE.md R1281
+            self.emit_fsa(self.step_no, agent, "agent", before, event, after, None)
+        else:
+            self.sink.emit(TOPIC_FSA, self.step_no, {"step": self.step_no, "agent": agent, "module": "agent",
+                                                     "from": before, "event": event, "to": after})
 
     def check_realization(self, module: str, t, before: tuple, after: tuple) -> None:
         """R605: a row's global event must be allowed between the global states it changes (checked once
