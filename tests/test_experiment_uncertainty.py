@@ -161,6 +161,29 @@ def test_R1978_both_readings_of_table_1():
     assert not any("40 -> 50" in x or "50 -> 100" in x for x in r["B"]["dips_from_M=40"])
 
 
+def test_R1978_a_flat_step_is_not_a_falling_step(monkeypatch):
+    """R1978: the falling steps of each column from M = 40 on: a step to an equal value does not fall,
+    a step before M = 40 is not counted, an unreadable cell is skipped."""
+    reading = {30: (2.5, 3.0, None, 4.0), 40: (2.0, 3.0, None, 4.0), 50: (2.0, 3.1, 3.5, None),
+               100: (1.9, 3.1, 3.4, 4.0)}
+    monkeypatch.setattr(paper, "READINGS", {"T": reading})
+    r = paper._compare_readings(TINY, [], TINY.base_agents)["T"]
+    assert r["dips_from_M=40"] == ["N = 20: M = 50 -> 100", "N = 40: M = 50 -> 100"]
+    assert r["column_steps"]["30"] == [0.0, 0.1, 0.0]  # the flat steps are there, only not falling
+
+
+def test_R1980_linear_reason_names_the_n_with_the_lowest_r2():
+    """R1980: the linear claim's explanation names the N whose line of mean C against M fits worst."""
+    def value(method, n, m, k):  # N = 2 exactly linear in M, N = 4 curved
+        return 1000 + (100 * m if n == 2 else 20 * m * m)
+
+    a = analyse(TINY, *_synthetic(TINY, value), {})
+    fits = next(c for c in a["claims"] if c["id"] == "linear")["ours"]["fits"]
+    assert fits["2"]["r2"]["value"] == pytest.approx(1.0) and fits["4"]["r2"]["value"] < 0.99
+    text = " ".join(a["reasons"]["linear"])
+    assert text.startswith("The lowest R^2 is at N = 4:") and f"slope {fits['4']['slope']} " in text
+
+
 def test_R1979_absolute_times_are_the_largest_means_against_the_axis_tops():
     """R1979: Fig. 5's absolute time is our largest mean C over every (N, M), Fig. 6's the largest
     mean of H, C, G, L at N = fig6_agents; each with the paper's axis top over it."""
@@ -241,6 +264,17 @@ def test_R1982_R1983_sensitivity_study(tmp_path):
     assert res["baseline"]["speedup"] != res["base=subarea"]["speedup"]
     text = (tmp_path / "SENSITIVITY.md").read_text()
     assert "Which conclusions depend on which choices" in text and "sensor_range=3" in text
+
+
+def test_R1985_sensitivity_writes_into_a_new_nested_folder(tmp_path):
+    """R1985: the study's files are written into the folder given, created with its parents when missing
+    (the task store elsewhere, so nothing else makes the folder)."""
+    out = tmp_path / "new" / "nested" / "study"
+    vs = [v for v in VARIATIONS if v.name == "baseline"]
+    report, _ = run_sensitivity(out, design=TINY_SENS, variations=vs, search=False, progress=False,
+                                store=tmp_path / "store")
+    assert report.complete
+    assert {"SENSITIVITY.md", "sensitivity.csv", "results.json"} <= {p.name for p in out.iterdir()}
 
 
 @pytest.mark.skipif(importlib.util.find_spec("distributed") is None,

@@ -262,6 +262,52 @@ def test_final_step_without_atomic_renames_keeps_the_race_rule_R2228(tmp_path, m
     assert p.read_text() != "mine"  # the broken commit is caught by the assertions above
 
 
+class _MacLibc:
+    """A C library with macOS's renamex_np(2) only (no renameat2): RENAME_SWAP = 0x2 and RENAME_EXCL =
+    0x4 as <stdio.h> defines them; any other flags fail with EINVAL. It records the flags it is given."""
+
+    def __init__(self):
+        self.flags = []
+
+    def renamex_np(self, a: bytes, b: bytes, flags: int) -> int:
+        import ctypes
+        import errno
+
+        self.flags.append(flags)
+        if flags == 0x4:  # RENAME_EXCL
+            if os.path.lexists(b):
+                ctypes.set_errno(errno.EEXIST)
+                return -1
+            os.rename(a, b)
+            return 0
+        if flags == 0x2:  # RENAME_SWAP
+            os.rename(a, a + b".swap")
+            os.rename(b, a)
+            os.rename(a + b".swap", b)
+            return 0
+        ctypes.set_errno(errno.EINVAL)
+        return -1
+
+
+def test_macos_final_step_uses_renamex_np_with_rename_excl_and_swap_R2228(tmp_path, monkeypatch):
+    """R2228 on macOS: a free target is taken by renamex_np with RENAME_EXCL and a file found there is
+    swapped out with RENAME_SWAP (not the link(2) fallback); the user's file that appeared is kept."""
+    import ostlab.outputs as outputs
+
+    libc = _MacLibc()
+    monkeypatch.setattr(outputs, "_libc", libc)
+    p = tmp_path / "m.txt"
+    write_output(p, "one")  # free target
+    assert p.read_text() == "one" and libc.flags == [0x4]
+    write_output(p, "two")  # ostlab's own file there: excl fails, swap, judged ostlab's
+    assert p.read_text() == "two" and libc.flags == [0x4, 0x4, 0x2]
+    with pytest.raises(InputError):
+        with open_output(p) as fh:
+            fh.write(b"new")
+            os.replace(tmp_path / _write_plain(tmp_path, "mine"), p)
+    assert p.read_text() == "mine" and set(libc.flags) == {0x2, 0x4}
+
+
 def _write_plain(folder, text: str) -> str:
     name = "plain-user-file.txt"
     (folder / name).write_text(text)
