@@ -81,6 +81,15 @@ def test_R2002_R2004_R2005_R2009_bad_schedules_name_the_field(doc, field, words)
     assert err.value.one_line().startswith(f"f.json: {field}: ") and "\n" not in err.value.one_line()
 
 
+@pytest.mark.parametrize("field", ["from", "to"])
+def test_R2004_selector_agent_below_zero_is_refused_by_the_parser(field):
+    """R2004: ``from`` and ``to`` are agents (ids >= 0): a negative one is refused naming the field."""
+    with pytest.raises(InputError) as err:
+        parse(drop=[{field: -1}])
+    assert err.value.field == f"drop[0].{field}" and ">= 0" in err.value.reason
+    assert fault_schedule_to_json(parse(drop=[{field: 0}]))["drop"] == [{field: 0}]  # agent 0 is one
+
+
 def test_R2009_entry_limit():
     with pytest.raises(InputError) as err:
         parse(drop=[{"message": 0}] * (FAULT_LIMITS["entries"] + 1))

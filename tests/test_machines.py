@@ -41,6 +41,18 @@ def test_R601_tables_are_data_with_dot_output(name):
 
 
 @pytest.mark.parametrize("name", ALL)
+def test_R601_graph_marks_the_tables_initial_and_final_states(name):
+    """R601: each table's graph has its states as nodes, flagged initial / final as the table says."""
+    for m in _machines(name):
+        g = machine_to_graph(m)
+        assert list(g.nodes) == list(m.states), m.name
+        assert [s for s, d in g.nodes(data=True) if d["initial"]] == [m.initial], m.name
+        assert {s for s, d in g.nodes(data=True) if d["final"]} == set(m.final), m.name
+        assert {k: (u, v, d["event"]) for u, v, k, d in g.edges(keys=True, data=True)} == {
+            k: (t.source, t.target, t.event) for k, t in enumerate(m.transitions)}, m.name
+
+
+@pytest.mark.parametrize("name", ALL)
 def test_R614_every_state_reachable_and_final_reachable_from_every_state(name):
     for m in _machines(name):
         g = machine_to_graph(m)
