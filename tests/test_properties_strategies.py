@@ -30,6 +30,13 @@ def test_R1604_objects_stay_in_the_area(o):
     assert 1 <= o.agents_needed <= 3
 
 
+@given(scenarios(min_agents=1, max_agents=1, min_objects=1, max_objects=2, min_width=3, max_width=3,
+                 min_height=3, max_height=3))
+def test_R1604_scenarios_honour_min_objects_on_a_square_area(s):
+    """R1604: a square area (width / height < 2) with room for objects still gets min_objects..max_objects."""
+    assert (s.area.width, s.area.height) == (3, 3) and 1 <= len(s.objects) <= 2
+
+
 def test_R1604_scenarios_shrink_to_a_textbook_example():
     s = find(scenarios(max_agents=4), lambda s: s.agents >= 2 and any(o.agents_needed >= 2 for o in s.objects))
     assert s.agents == 2 and (s.area.width, s.area.height) == (2, 1)
