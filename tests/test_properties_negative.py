@@ -419,6 +419,19 @@ def test_R1611_a_help_cycle_names_its_edges_between_its_requesters():
             "requester 0") in found[0].message
 
 
+def test_R1613_a_help_cycle_broken_by_a_later_pickup_is_not_a_deadlock():
+    """R1613: a messages-alone help cycle (R1611) followed by a pickup did not last to the end of the stream."""
+    if "hcp" not in PROTOCOLS:
+        pytest.skip("HCP has not landed")
+    s, sink = _run_r1333_without_a_scheme()
+    events = [e for e in sink.events if e[0] != "summary"]  # the cycle forms at step 11, with both objects found
+    help_cycles = [v for v in check_deadlock_freedom(events, s) if "help wait-for cycle" in v.message]
+    assert [v.agents for v in help_cycles] == [(0, 1)]  # negative control: with no progress after it, found
+    pickup = ("object", 13, {"step": 13, "object": 0, "event": "pickup", "agents": [0, 1], "position": [7, 5]})
+    found = check_deadlock_freedom(events + [pickup], s)
+    assert [v for v in found if "help wait-for cycle" in v.message] == []
+
+
 def test_R1643_R1647_wrong_opt_with_the_same_M_is_found():
     """R1647: a wrong Opt whose M_i equals the right one's (only the id tie-break separates them) is a
     violation. Negative control: a check comparing M_i alone would pass these streams."""
