@@ -523,6 +523,16 @@ def _timeout(probe: dict, tests: list[str], factor: float, floor: float) -> floa
     return floor + factor * sum(probe[t]["duration"] for t in tests)
 
 
+def get_killer(out: str) -> str | None:
+    """R2604: the first failing test of pytest's ``-rf`` summary (``FAILED <node id> - <reason>``): the node
+    id whole, spaces in its parameter ids included (``test_x[2-2 closed message(s)]``)."""
+    for line in out.splitlines():
+        if line.startswith("FAILED "):
+            rest = line[len("FAILED "):]
+            return rest.split(" - ", 1)[0].rstrip()
+    return None
+
+
 def run_mutant(root: Path, mutant: Mutant, probe: dict, *, prefixes: tuple[str, ...], hook_dir: str,
                pythonpath: list[str] = (), timeout_factor: float = 10.0, timeout_floor: float = 60.0,
                equivalent: dict | None = None) -> MutantResult:
@@ -560,7 +570,7 @@ def run_mutant(root: Path, mutant: Mutant, probe: dict, *, prefixes: tuple[str, 
     finally:
         shutil.rmtree(work, ignore_errors=True)
     rc = proc.returncode
-    killer = next((ln.split(" ", 2)[1] for ln in out.splitlines() if ln.startswith("FAILED ")), None)
+    killer = get_killer(out)
     if not was_planted:
         outcome, note = "error", f"the mutant was never imported (pytest exit {rc})"
     elif rc == 0:

@@ -303,3 +303,14 @@ def test_cli_refuses_a_malformed_equivalents_file_in_one_line_R2606(tmp_path, cl
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "eq.json" in p.stderr
     p = cli("bench", "mutation", "--python", "--mutant", "no/such.py:f:cmp#0", "--no-control")
     assert p.returncode == 2 and "no such mutant" in p.stderr
+
+
+def test_R2604_the_killer_is_the_whole_node_id_spaces_in_its_parameters_included():
+    """R2604, R2608: the control run re-runs the killer by its node id, so a parameter id with spaces
+    (``[2-2 closed message(s)]``) must be kept whole (it was cut at the first space: an unsure kill)."""
+    out = ("....F\n= short test summary info =\n"
+           "FAILED tests/t.py::test_x[2-2 closed message(s)] - AssertionError: a - b\n"
+           "FAILED tests/t.py::test_y - ValueError\n")
+    assert pm.get_killer(out) == "tests/t.py::test_x[2-2 closed message(s)]"
+    assert pm.get_killer("FAILED tests/t.py::test_y\n") == "tests/t.py::test_y"
+    assert pm.get_killer("3 passed\n") is None
