@@ -60,6 +60,7 @@ CUT_DOWN = {
     "ostlab bench scale": "ostlab bench scale --quick --repeat 1",
     "ostlab bench scale --memory": "ostlab bench scale --memory --quick",
     "ostlab bench experiment": "ostlab bench experiment --quick --jobs 1",
+    "ostlab bench experiment --sensitivity": "ostlab bench experiment --quick --sensitivity --jobs 1",
     "ostlab bench baselines --ga-speed": "ostlab bench baselines --ga-speed --quick --instances 1",
     "ostlab campaign faults --runs 1000": "ostlab campaign faults --runs 3",
     "ostlab campaign fuzz --inputs 100000": "ostlab campaign fuzz --inputs 3 --only mutation",
@@ -246,9 +247,25 @@ def run_block(block: Block, folder: Path, timeout: float = 600) -> tuple[list[st
 
 BLOCKS = parse_readme(README.read_text(encoding="utf-8"))
 
+#: R2255: the blocks (by their first command) whose commands read nothing an earlier command of theirs
+#: writes: each command runs as its own case in its own scratch folder, so that `pytest -n auto` spreads a
+#: long block over the workers (the paper/benchmark block alone took 170 s as one case)
+INDEPENDENT = ("ostlab experiment paper --quick --out report/",)
+
+
+def get_cases(blocks: list[Block]) -> list:
+    """R2255: one case a block, or a command for the blocks of INDEPENDENT."""
+    cases = []
+    for b in blocks:
+        if b.kind == "sh" and b.commands and b.commands[0].text in INDEPENDENT:
+            cases += [pytest.param(Block(b.kind, c.lineno, [c]), id=f"line{c.lineno}-{b.kind}") for c in b.commands]
+        else:
+            cases.append(pytest.param(b, id=f"line{b.lineno}-{b.kind}"))
+    return cases
+
 
 @pytest.mark.slow
-@pytest.mark.parametrize("block", BLOCKS, ids=[f"line{b.lineno}-{b.kind}" for b in BLOCKS])
+@pytest.mark.parametrize("block", get_cases(BLOCKS))
 def test_R2255_every_readme_block_runs_as_written(block, tmp_path):
     failures, skipped = run_block(block, make_scratch(tmp_path / "scratch"))
     assert not failures, "\n".join(failures)
@@ -260,6 +277,19 @@ def test_R2255_the_readme_has_blocks_of_every_kind():
     kinds = {b.kind for b in BLOCKS}
     assert {"sh", "console", "python"} <= kinds
     assert sum(len(b.commands) for b in BLOCKS) >= 40
+
+
+def test_R2255_an_independent_block_is_one_case_per_command():
+    """R2255: every INDEPENDENT entry names a block's first command, and its commands become single cases."""
+    firsts = {b.commands[0].text: b for b in BLOCKS if b.kind == "sh" and b.commands}
+    assert set(INDEPENDENT) <= set(firsts), f"INDEPENDENT names no block: {set(INDEPENDENT) - set(firsts)}"
+    cases = get_cases(BLOCKS)
+    for first in INDEPENDENT:
+        block = firsts[first]
+        mine = [c.values[0] for c in cases
+                if c.values[0].commands and c.values[0].commands[0].lineno in {x.lineno for x in block.commands}]
+        assert [m.commands for m in mine] == [[x] for x in block.commands]
+    assert sum(len(c.values[0].commands) for c in cases) == sum(len(b.commands) for b in BLOCKS)
 
 
 def test_R2255_every_cut_down_names_a_readme_line():
