@@ -271,3 +271,35 @@ def test_R1958_rows_tried_are_counted_without_changing_the_run(protocol):
     assert tried["step"] >= fired > 0
     if protocol == "hcp":
         assert tried["fast"] >= fired
+
+
+def test_bench_engines_calls_row_takes_the_calls_a_trace_takes(tmp_path):
+    """The ``calls`` row's sink is reported to exactly as a TraceWriter is (the same methods, the same
+    arguments, in order), so its seconds are what the engine pays before any record is encoded."""
+    from ostlab.bench.engines import CallSink, DropSink, writer_factory
+    from ostlab.refimpl.configuration import RunOptions
+    from ostlab.refimpl.fast.engine import run_scenario_fast
+    from ostlab.spec.scenario import generate_scenario
+
+    def logged(sink, log):
+        for name in ("emit", "emit_fsa", "emit_delivered"):
+            method = getattr(sink, name, None)
+            if method is not None:
+                def wrapper(*args, _m=method, _n=name):
+                    log.append((_n, args))
+                    return _m(*args)
+                setattr(sink, name, wrapper)
+        return sink
+
+    s = generate_scenario(3, 6, 0)
+    for protocol in ("ccp", "hcp"):
+        o = RunOptions(protocol=protocol)
+        calls, traced, dropped = [], [], []
+        run_scenario_fast(s, o, logged(CallSink(), calls))
+        w = logged(writer_factory(s, o, str(tmp_path))(), traced)
+        run_scenario_fast(s, o, w)
+        w.close()
+        assert calls == traced and {n for n, _ in calls} == {"emit", "emit_fsa", "emit_delivered"}
+        # negative control: a sink without the one-call forms is reported to otherwise
+        run_scenario_fast(s, o, logged(DropSink(), dropped))
+        assert dropped != calls and {n for n, _ in dropped} == {"emit"}

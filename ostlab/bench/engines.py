@@ -2,8 +2,9 @@
 
 On the paper's N = 10, M = 200 scenario by default, one row per protocol and sink: without a
 sink (what experiments use: only the summary is needed), with a ListSink (the full event
-stream, which both engines must build, kept in memory), ``built`` (every record built and dropped:
-the most a recorded run can reach) and ``mcap`` (the ostlab-trace/2 TraceWriter, what ``ostlab run``
+stream, which both engines must build, kept in memory), ``built`` (every record built and dropped),
+``calls`` (a sink that takes every record call, the fast ones of TRACE R1280-R1281 too, and does
+nothing with it: what the engine itself pays to report a run) and ``mcap`` (the ostlab-trace/2 TraceWriter, what ``ostlab run``
 records; ``--v1`` adds ``mcap-v1``, the /1 writer of R1271, side by side).  ``--protocol NAME`` runs one protocol only.  For every
 protocol the two engines' summaries and event streams are checked equal first, and whether the
 fast engine runs the protocol natively (R1906) is shown.
@@ -11,7 +12,9 @@ fast engine runs the protocol natively (R1906) is shown.
 Each MCAP row also shows the *floor* of R1957: the time to compress and CRC the recorded trace's
 chunks again, which any writer of those exact bytes pays, and the ``bound`` it sets on the ratio:
 the step engine's recorded run over the floor plus the fast engine's run without a sink, the
-ratio a recorded run would reach if building, encoding and writing its records cost nothing.
+ratio a recorded run would reach if building, encoding and writing its records cost nothing, and
+``calls_bound`` the same with the ``calls`` row's seconds in place of the run without a sink:
+the ratio a recorded run would reach if encoding and writing its records cost nothing beyond the floor.
 
 ``--faults`` benchmarks faulty runs instead (R1913-R1918): one row per protocol with a faulty fast
 path and fault case (a random-rate schedule, the same with ``--reliable``, crashes with
@@ -69,7 +72,7 @@ def main(argv: list[str]) -> None:
         return main_faults(args)
     protocols = sorted(PROTOCOLS) if args.protocol == "all" else [args.protocol]
     s = generate_scenario(args.agents, args.objects, args.seed)
-    print(f"scenario N={args.agents} M={args.objects} seed={args.seed}; sinks: none, ListSink, MCAP TraceWriter "
+    print(f"scenario N={args.agents} M={args.objects} seed={args.seed}; sinks: none, ListSink, built, calls, MCAP TraceWriter "
           f"(what `ostlab run` with a trace pays; target {TARGET_RATIO_MCAP:.0f}x); "
           f"seconds of {'wall' if args.wall else 'CPU'} time")
     rows = []
@@ -88,7 +91,8 @@ def main(argv: list[str]) -> None:
                     sink.close()
             return once
 
-        sinks = [("none", lambda: None), ("list", ListSink), ("built", DropSink), ("mcap", writer_factory(s, o, tmp))]
+        sinks = [("none", lambda: None), ("list", ListSink), ("built", DropSink), ("calls", CallSink),
+                 ("mcap", writer_factory(s, o, tmp))]
         if args.v1:
             sinks.append(("mcap-v1", writer_factory(s, o, tmp, version=1)))
         for label, make_sink in sinks:
@@ -99,6 +103,8 @@ def main(argv: list[str]) -> None:
             target = TARGET_RATIO_MCAP if label.startswith("mcap") else TARGET_RATIO if label == "none" else None
             if label == "none":
                 quiet = fast["best"]  # R1957: the fast run itself, which a recorded run pays too
+            elif label == "calls":
+                reporting = fast["best"]  # the run and its record calls, which a recorded run pays too
             floor = (measure_trace_floor(last["fast", label][1].path, repeat=5 * args.repeat, clock=clock)
                      if label.startswith("mcap") else None)
             if floor is not None and not floor["identical"]:
@@ -107,7 +113,8 @@ def main(argv: list[str]) -> None:
                          "step_median_s": step["median"], "fast_median_s": fast["median"],
                          "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None,
                          "floor_s": floor["best"] if floor else None,
-                         "bound": step["best"] / (floor["best"] + quiet) if floor else None})
+                         "bound": step["best"] / (floor["best"] + quiet) if floor else None,
+                         "calls_bound": step["best"] / (floor["best"] + reporting) if floor else None})
             if floor is not None:
                 floors[f"{protocol} ({label})"] = floor
         summary = last["fast", "none"][0].summary
@@ -124,6 +131,13 @@ def main(argv: list[str]) -> None:
                   f"step/fast = {tried['step'] / max(tried['fast'], 1):.1f}")
     shutil.rmtree(tmp, ignore_errors=True)
     print_table(rows, list(rows[0]))
+    for r in rows:
+        if r["sink"] == "mcap":
+            budget = r["step_s"] / TARGET_RATIO_MCAP
+            calls = next(c["fast_s"] for c in rows if c["protocol"] == r["protocol"] and c["sink"] == "calls")
+            print(f"{r['protocol']}: a recorded fast run may take {budget:.3f} s for {TARGET_RATIO_MCAP:.0f}x; the engine's "
+                  f"record calls alone take {calls:.3f} s ({calls / budget:.0%} of it), the floor {r['floor_s']:.3f} s, "
+                  f"so a writer that cost nothing more would reach {r['calls_bound']:.1f}x")
     for protocol, f in floors.items():
         print(f"{protocol}: the MCAP floor (R1957) compresses and CRCs {f['chunks']} chunks, "
               f"{f['raw_bytes'] / 1e6:.1f} MB into {f['compressed_bytes'] / 1e6:.1f} MB, byte-identical to the trace's")
@@ -134,6 +148,22 @@ class DropSink:
     written, so the ``built`` row bounds what any writer can reach (a recorded run pays at least this)."""
 
     def emit(self, topic: str, step: int, record: dict) -> None:
+        return None
+
+
+class CallSink:
+    """A sink that takes every record call and does nothing with it: ``emit`` and the one-call forms
+    of TRACE.md R1280 (``emit_delivered``) and R1281 (``emit_fsa``), which a TraceWriter has too, so the
+    engine reports exactly as to a trace and the ``calls`` row is what the engine pays before any encoding."""
+
+    def emit(self, topic: str, step: int, record: dict) -> None:
+        return None
+
+    def emit_fsa(self, step: int, agent: int, module: str, source: str, event: str, to: str,
+                 target: int | None) -> None:
+        return None
+
+    def emit_delivered(self, step: int, msg_id: int, kind: str, sender: int, recipients) -> None:
         return None
 
 
