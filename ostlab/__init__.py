@@ -17,7 +17,14 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .spec import SPEC_VERSION
+try:
+    from .spec import SPEC_VERSION
+except ModuleNotFoundError as e:  # a checkout's ostlab/ folder, imported without an install (its parts are beside it)
+    if e.name != f"{__name__}.spec":
+        raise
+    raise ImportError(f"ostlab was imported from its source folder {__path__[0]} without an install: its parts "
+                      "(spec/, refimpl/, traces/, ...) are mapped in by `pip install -e .` in the checkout; "
+                      "install it so, or run from another folder") from None
 
 #: public name -> the module (relative to this package) that defines it
 _EXPORTS = {

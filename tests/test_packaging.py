@@ -86,6 +86,22 @@ def test_R2250_the_sdist_holds_what_the_tests_read():
         assert prune in manifest
 
 
+def test_the_source_folder_imported_without_an_install_says_how_to_install():
+    """A checkout's ``ostlab/`` folder alone lacks the parts pyproject maps in (spec/, refimpl/, ...): importing
+    it without the editable install (``-S``: no site, so no install's finder) says so, instead of a bare
+    "No module named 'ostlab.spec'"."""
+    import subprocess
+
+    bare = subprocess.run([sys.executable, "-S", "-c", "import ostlab"], cwd=ROOT, capture_output=True, text=True)
+    assert bare.returncode == 1
+    last = bare.stderr.strip().splitlines()[-1]
+    assert last.startswith("ImportError: ostlab was imported from its source folder") and "pip install -e ." in last
+    # negative control: the same import with the install's finder (site) loads ostlab
+    ok = subprocess.run([sys.executable, "-c", "import ostlab; print(ostlab.SPEC_VERSION)"], cwd=ROOT,
+                        capture_output=True, text=True)
+    assert ok.returncode == 0 and ok.stdout.strip() == __import__("ostlab").SPEC_VERSION
+
+
 #: where this ostlab's files are: the source tree it runs from (editable), else its installed package
 HOME = ROOT if paths.get_source_tree() == ROOT else paths.PACKAGE_DIR
 
