@@ -4,9 +4,9 @@ On the paper's N = 10, M = 200 scenario by default, one row per protocol and sin
 sink (what experiments use: only the summary is needed), with a ListSink (the full event
 stream, which both engines must build, kept in memory), ``built`` (every record built and dropped),
 ``calls`` (a sink that takes every record call, the fast ones of TRACE R1280-R1281 too, and does
-nothing with it: what the engine itself pays to report a run) and ``mcap`` (the ostlab-trace/2 TraceWriter, what ``ostlab run``
-records; ``--v1`` adds ``mcap-v1``, the /1 writer of R1271, side by side).  ``--protocol NAME`` runs one protocol only.  For every
-protocol the two engines' summaries and event streams are checked equal first, and whether the
+nothing with it: what the engine itself pays to report a run) and ``mcap`` (the ostlab-trace/2
+TraceWriter, what ``ostlab run`` records; ``--v1`` adds ``mcap-v1``, the /1 writer of R1271, side by
+side).  ``--protocol NAME`` runs one protocol only.  For every protocol the two engines' summaries and event streams are checked equal first, and whether the
 fast engine runs the protocol natively (R1906) is shown.
 
 Each MCAP row also shows the *floor* of R1957: the time to compress and CRC the recorded trace's
@@ -114,7 +114,8 @@ def main(argv: list[str]) -> None:
                          "ratio": ratio, "target": target, "ratio/target": ratio / target if target else None,
                          "floor_s": floor["best"] if floor else None,
                          "bound": step["best"] / (floor["best"] + quiet) if floor else None,
-                         "calls_bound": step["best"] / (floor["best"] + reporting) if floor else None})
+                         # (the /1 writer of --v1 takes other calls than CallSink: no such bound for it)
+                         "calls_bound": step["best"] / (floor["best"] + reporting) if label == "mcap" else None})
             if floor is not None:
                 floors[f"{protocol} ({label})"] = floor
         summary = last["fast", "none"][0].summary
