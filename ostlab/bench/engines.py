@@ -6,8 +6,9 @@ stream, which both engines must build, kept in memory), ``built`` (every record 
 ``calls`` (a sink that takes every record call, the fast ones of TRACE R1280-R1281 too, and does
 nothing with it: what the engine itself pays to report a run) and ``mcap`` (the ostlab-trace/2
 TraceWriter, what ``ostlab run`` records; ``--v1`` adds ``mcap-v1``, the /1 writer of R1271, side by
-side).  ``--protocol NAME`` runs one protocol only.  For every protocol the two engines' summaries and event streams are checked equal first, and whether the
-fast engine runs the protocol natively (R1906) is shown.
+side).  ``--protocol NAME`` runs one protocol only.  For every protocol the two engines' summaries
+and event streams are checked equal first, and whether the fast engine runs the protocol natively
+(R1906) is shown.
 
 Each MCAP row also shows the *floor* of R1957: the time to compress and CRC the recorded trace's
 chunks again, which any writer of those exact bytes pays, and the ``bound`` it sets on the ratio:
