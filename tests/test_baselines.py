@@ -368,6 +368,8 @@ def test_coverage_bound_by_hand_R1546():
     assert compute_coverage_bound(s) == 10
     s = Scenario(agents=1, objects=(), area=Area(40, 1), sensor_range=1)
     assert compute_coverage_bound(s) == 38  # the far end (39) less r; counting gives only ceil(31 / 5) = 7
+    s = Scenario(agents=1, objects=(), area=Area(6, 6))
+    assert compute_coverage_bound(s) == 6  # counting: ceil((36 - 3 * 3) / 5) = 6 (the far corner gives 5 - 1 = 4)
 
 
 # -- R1520-R1525: G --------------------------------------------------------------------------

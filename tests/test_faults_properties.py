@@ -490,6 +490,28 @@ def test_R2030_R2032_R2035_a_crash_during_execution_is_recovered():
     assert sorted(m["from"] for m in statuses) == sorted(epochs[1])
 
 
+def test_R2032_a_carrier_of_a_dropped_object_puts_it_down():
+    """R2032: when a fellow carrier crashes, the survivor's abandonment puts the object down: from the step after
+    it the keyframes show it waiting where it was dropped (no longer carried), in both engines."""
+    from ostlab.refimpl.fast.engine import run_scenario_fast
+
+    s = generate_scenario(4, 6, 3, area=Area(40, 20))
+    _, base_sink = run(s)
+    pick = next(o for o in base_sink.of("object") if o["event"] == "pickup" and len(o["agents"]) >= 2)
+    victim, survivor = pick["agents"][-1], pick["agents"][0]
+    sched = parse_fault_schedule({"format": F, "crash": [{"agent": victim, "step": pick["step"] + 2}]})
+    for engine in (run_scenario, run_scenario_fast):
+        sink = ListSink()
+        engine(s, RunOptions(faults=sched, keyframe_interval=1, extra=(("recover", True),)), sink)
+        put_down = next(f["step"] for f in sink.of("fsa") if f["agent"] == survivor and f["module"] == "motion"
+                        and f["from"] == "MOVING" and f["event"] == "crash_detected")
+        status = {k["step"]: next(o for o in k["objects"] if o["id"] == pick["object"]) for k in sink.of("keyframe")}
+        assert all(status[k]["status"] == "carried" for k in range(pick["step"] + 1, put_down + 1))
+        after = [status[k] for k in sorted(status) if k > put_down]
+        assert after and all(o["status"] == "waiting" for o in after)
+        assert after[0]["position"] != pick["position"]  # down where it was dropped, on its way
+
+
 def test_R2031_recovery_tables_are_well_formed():
     from ostlab.spec.faults import get_recovery_protocol
     from ostlab.spec.machines import CCP, compute_global_state

@@ -491,6 +491,26 @@ def test_R1236_a_delay_fault_counts_steps_and_names_no_agent(tmp_path):
         check_record(dict(delays[0], to=7), "fault", delays[0]["step"], "t.mcap", world)
 
 
+def test_R1236_a_failing_value_check_is_never_taken_for_a_pass(monkeypatch):
+    """R1234, R1236: only the schema validator's own error falls back to naming the schema field; a value check
+    of a schema-valid record that breaks is a bug, raised (it was caught, and the record passed unchecked)."""
+    from ostlab.traces import records
+    from ostlab.traces.records import check_record
+
+    world = records.RunWorld(agents=2, objects=3, width=10, height=10, modules=None)
+    record = {"step": 3, "agent": 0, "module": "search", "from": "A", "event": "e", "to": "B"}
+    check_record(record, "fsa", 3, "t.mcap", world)
+    with pytest.raises(InputError, match=r"agent: 5 is not an agent of this run \(N = 2\) \(R1236\)"):
+        check_record(dict(record, agent=5), "fsa", 3, "t.mcap", world)
+
+    def broken(record, topic, world):
+        raise TypeError("a broken value check")
+
+    monkeypatch.setattr(records, "get_value_problem", broken)
+    with pytest.raises(TypeError, match="a broken value check"):
+        check_record(record, "fsa", 3, "t.mcap", world)
+
+
 _JSON = st.recursive(st.none() | st.booleans() | st.integers(-3, 2**64) | st.sampled_from([0.5, 1.0, -2.0])
                      | st.sampled_from(["", "x", "found", "waiting", "SEARCHING"]),
                      lambda inner: st.lists(inner, max_size=3) | st.dictionaries(

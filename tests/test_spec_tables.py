@@ -130,6 +130,10 @@ def test_R616_columns_states_roles_activities_and_blank_cells():
     (BASE[0].replace("| `q` | `p` |", "| `q` | `r` |"), "is not listed before it"),
     (BASE[0] + "\n\n<!-- table: p projection -->\nno table here", "not followed by a table"),
     (BASE[0] + "\n\n<!-- table: Bad_Name -->\n| a |\n|---|\n| b |", "malformed table marker"),
+    # a row with any one of source, event and target blank (each alone: the others present)
+    (BASE[4].replace("| `A` | `go` | | | `B` | `go` |", "| | `go` | | | `B` | `go` |"), "needs a source, an event"),
+    (BASE[4].replace("| `A` | `go` | | | `B` | `go` |", "| `A` | | | | `B` | `go` |"), "needs a source, an event"),
+    (BASE[4].replace("| `A` | `go` | | | `B` | `go` |", "| `A` | `go` | | | | `go` |"), "needs a source, an event"),
 ])
 def test_R615_R616_malformed_tables_are_spec_errors(bad, message):
     parts = [bad if b.split("\n")[0] == bad.split("\n")[0] else b for b in BASE]

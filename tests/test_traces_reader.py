@@ -326,6 +326,24 @@ def test_R1211_decompression_bombs_are_refused(tmp_path):
     assert "decompresses to 1001 bytes, not the declared 1000" in msg
 
 
+def test_R1213_a_chunk_ending_inside_a_record_header_is_corrupt(tmp_path):
+    """A chunk whose records are whole but for 5 trailing bytes (less than a record header, after the first
+    records) is refused as corrupt, naming the cut header; the whole records alone read (negative control:
+    a prefix with no complete step, R1212)."""
+    p = _craft(tmp_path, "cut.mcap")
+    data = open(p, "rb").read()
+    with open(p, "rb") as fh:
+        c = make_reader(fh).get_summary().chunk_indexes[0]
+    f = _chunk_at(data, c.chunk_start_offset)
+    (size,) = struct.unpack_from("<Q", data, f["data_len"])
+    records = zstandard.ZstdDecompressor().decompress(data[f["data"]:f["data"] + size])
+    cut = records + b"\x05\x00\x00\x00\x00"
+    msg = _one_line_error(_bomb_file(tmp_path, "cut-header.mcap", cut, declared=len(cut)))
+    assert "ends inside a record header" in msg
+    whole = open_trace(_bomb_file(tmp_path, "whole.mcap", records, declared=len(records)))
+    assert list(whole.events()) == [] and whole.summary is None  # read, as a prefix (no footer) without a step
+
+
 def test_R1212_truncated_inside_the_header_or_preamble(trace, tmp_path):
     path, _, summary, _ = trace
     data = open(path, "rb").read()

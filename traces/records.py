@@ -362,18 +362,17 @@ def check_record(record: Any, topic: str, step: int | None, source: str, world: 
     validate = _VALIDATORS.get(topic) if topic in _VALIDATORS else get_record_validator(topic)
     if validate is None:
         return
-    rule = "R1234"
     accept = _ACCEPTORS.get(topic)
     try:
         if accept is None or not accept(record):
             validate(record)  # (the fast acceptor said no: fastjsonschema names the field)
-        problem = get_value_problem(record, topic, world) if world is not None else None
-        if problem is None:
-            return
-        rule = "R1236"
-    except Exception:  # noqa: BLE001 - described below
-        problem = get_record_problem(record, topic)
+    except Exception:  # noqa: BLE001 - the validator's own error; get_record_problem names the field
+        problem, rule = get_record_problem(record, topic), "R1234"
         if problem is None:  # pragma: no cover - the same validator twice
+            return
+    else:  # (outside the try: the value check of a schema-valid record never falls back to the schema alone)
+        problem, rule = (get_value_problem(record, topic, world) if world is not None else None), "R1236"
+        if problem is None:
             return
     field, what = problem
     where = f"{topic} record" + (f" at step {step}" if step is not None else "")
