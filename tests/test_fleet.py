@@ -361,6 +361,12 @@ def test_selection_log_gives_every_round_R1992(fleet):
     spec = get_spec_rounds(*fleet)
     assert [g.selections[k] for k in range(len(keys))] == [r[0] for r in spec]
     assert all(g.get_selection(k, j) == spec[k][0][j] for k in range(len(keys)) for j in range(len(cells)))
+    log, n = g.selections, len(g.selections)  # a list's indexes: from the end too, and none past either end
+    assert n == len(keys) and log[-1] == spec[-1][0] and log[-n] == spec[0][0]
+    assert [log.get(-1, j) for j in range(len(cells))] == spec[-1][0]
+    for k in (n, -n - 1):
+        with pytest.raises(IndexError):
+            log[k]
 
 
 def test_negative_control_a_log_without_the_old_selections_is_caught_R1992():

@@ -437,6 +437,24 @@ def test_R1721_R1718_the_report_gives_rate_memory_and_the_reduction():
     assert "actions_pruned" not in full
 
 
+def test_R1721_memory_per_state_counts_every_distinct_state_passed_through_too(monkeypatch):
+    """R1721, R1718: bytes a state are the memory the search added over every distinct state, those por passes
+    through without storing included (the resident memory made deterministic here)."""
+    import ostlab.properties._search as search
+
+    calls = []
+
+    def memory() -> int:
+        calls.append(None)
+        return 10**6 if len(calls) == 1 else 10**6 + 3_000_000
+
+    monkeypatch.setattr(search, "get_memory_bytes", memory)
+    s = build_instance(3, 3, seed=0, latency=2)
+    report = explore(CCPModel(s, max_delay=2), reduction="por")
+    assert report.verdict == "ok" and report.passed > 0 and report.distinct == report.stored + report.passed
+    assert report.memory_per_state == 3_000_000 / report.distinct
+
+
 def test_R1706_a_report_counts_from_zero_and_its_search_fills_every_count():
     """R1706: a report (public as ostlab.properties.CheckReport) starts with nothing generated,
     distinct, deep, terminal or stepped and the verdict ok; the search counts up from there (the
