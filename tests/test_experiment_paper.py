@@ -130,6 +130,9 @@ def test_R1943_R1945_table1_and_claims_on_known_data():
     assert claims["c_close_g"]["supported"] is True and claims["l_below"]["supported"] is True
     # speedup exactly linear everywhere: near-linear holds, but M = 1 is not sublinear -> not supported
     assert claims["speedup"]["supported"] is False
+    # the paper's side, from Table 1: efficiency = speedup / (N / 10); its least at M >= 20 is N = 50, M = 20
+    assert claims["speedup"]["ours"]["paper_min_efficiency_M>=20"] == 0.852  # 4.26 / 5
+    assert "min efficiency at M >= 20 0.852" in claims["speedup"]["paper"]
     assert a["c_over_lower_bound"]["10/20"] == pytest.approx(3.0, abs=0.01)  # R1947
 
 

@@ -455,6 +455,17 @@ def test_R1721_memory_per_state_counts_every_distinct_state_passed_through_too(m
     assert report.memory_per_state == 3_000_000 / report.distinct
 
 
+def test_R2215_the_reference_search_reports_progress_every_4096_states_and_runs_without_it():
+    """R1706, R2215: ``progress`` is called with the distinct states every 4,096 new ones (here 5,734 states),
+    and a search without it runs the same (the callback is optional, not called every state)."""
+    s = build_instance(3, 3, seed=0, latency=3)
+    calls: list[int] = []
+    with_progress = explore(CCPModel(s, max_delay=3), engine="reference", progress=calls.append)
+    assert with_progress.distinct > 4096 and calls == list(range(4096, with_progress.distinct + 1, 4096))
+    quiet = explore(CCPModel(s, max_delay=3), engine="reference")
+    assert (quiet.verdict, quiet.distinct) == (with_progress.verdict, with_progress.distinct)
+
+
 def test_R1706_a_report_counts_from_zero_and_its_search_fills_every_count():
     """R1706: a report (public as ostlab.properties.CheckReport) starts with nothing generated,
     distinct, deep, terminal or stepped and the verdict ok; the search counts up from there (the

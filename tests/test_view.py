@@ -430,6 +430,18 @@ def test_R2317_labels_of_agents_standing_close_take_free_places():
     assert any(_overlaps(a, b) for i, a in enumerate(old) for b in old[i + 1:] + digits)
 
 
+def test_R2317_a_label_hemmed_in_on_every_other_side_sits_right_below_its_marks():
+    """R2317: the last of LABEL_SIDES, "s": centred, 1 px below the marks, at the first distance (no leader line),
+    when obstacles above, left and right leave no other place free."""
+    from ostlab.traces.render import compute_label_places
+
+    mark, size = (100, 100, 110, 110), (10, 5)
+    obstacles = [(0, 110.5, 400, 200), (0, 0, 99.5, 200), (110.5, 0, 400, 200)]
+    assert compute_label_places([mark], [size], obstacles, (0, 0, 400, 200)) == [((100.0, 94, 110.0, 99), False)]
+    # negative control: without the obstacles it takes the first side, "ne", at the marks' corner
+    assert compute_label_places([mark], [size], [], (0, 0, 400, 200)) == [((110, 110, 120, 115), False)]
+
+
 def test_R2317_picture_labels_do_not_overlap(runs, tmp_path):
     """R2317: in a drawn picture, the label texts' boxes cover neither each other nor a subarea number."""
     import matplotlib
