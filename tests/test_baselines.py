@@ -135,6 +135,17 @@ def test_batch_decoder_equals_reference_on_paper_sized_problems_R1513():
         assert _decoder_mismatches(make_makespan_decoder(p), p, orders) == []
 
 
+def test_batch_decoder_falls_back_to_exact_integers_at_the_packed_range_R1513():
+    """R1513: a makespan bound whose packed value (bound + 1) << S reaches 2^62 is decoded per order in Python
+    integers (exact, dtype object); one below it still packs (int64). Here S = 2 and bound = cost + 2."""
+    from ostlab.refimpl.baselines.decode import make_makespan_decoder
+
+    for cost, packed in ((2**60 - 4, True), (2**60 - 3, False)):
+        p = Problem.build([ProblemObject(0, (1, 0), (2, 0), 1)], [ProblemAgent(0, (0, 0), cost)])
+        out = make_makespan_decoder(p)(np.array([[0]]))
+        assert (out.dtype == np.int64) is packed and out.tolist() == [compute_order_makespan(p, [0])] == [cost + 2]
+
+
 def test_negative_control_batch_decoder_with_ties_to_the_larger_id_is_caught_R1513():
     """R1513 negative control: breaking (C_pj, j) ties the other way is caught by the comparison above."""
     from ostlab.refimpl.baselines.decode import make_makespan_decoder

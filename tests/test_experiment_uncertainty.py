@@ -205,6 +205,9 @@ def test_R1979_absolute_times_are_the_largest_means_against_the_axis_tops():
 
 def test_R1979_R1980_absolute_times_and_computed_reasons():
     assert _solve_factor(100, 100, 50, 25, 2.0, (100 + 2 * 100) / (50 + 2 * 25) / 2.0) == pytest.approx(2.0, rel=1e-3)
+    # the factor at an end of 1/20..20 is found (the target met exactly there), one past it is None
+    assert _solve_factor(100, 100, 50, 25, 2.0, (100 + 20 * 100) / (50 + 20 * 25) / 2.0) == 20.0
+    assert _solve_factor(100, 100, 50, 25, 2.0, (100 + 21 * 100) / (50 + 21 * 25) / 2.0) is None
     d = dataclasses.replace(TINY, agents=(10, 50), objects=(1, 20, 30), table_objects=(1, 20), sets=2,
                             fig6_agents=10, fig6_objects=(1, 20), base_agents=10, area=(500, 200))
     tasks = build_tasks(d, {})

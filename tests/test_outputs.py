@@ -237,7 +237,7 @@ def test_own_file_is_replaced_and_force_replaces_anything_R2228(tmp_path):
     assert p.read_bytes() == b"three"
 
 
-@pytest.mark.parametrize("atomic", ["renameat2", "no flagged rename", "no C library"])
+@pytest.mark.parametrize("atomic", ["renameat2", "no flagged rename", "no C library", "a C library without either call"])
 def test_final_step_without_atomic_renames_keeps_the_race_rule_R2228(tmp_path, monkeypatch, atomic):
     """Where renameat2/renamex_np are missing (or no C library can be loaded), link(2) and a rename aside
     keep R2228 (negative control: a plain os.replace commit loses the user's file)."""
@@ -245,8 +245,8 @@ def test_final_step_without_atomic_renames_keeps_the_race_rule_R2228(tmp_path, m
 
     if atomic == "no flagged rename":
         monkeypatch.setattr(outputs, "_rename_flagged", lambda src, dst, exchange: False)
-    elif atomic == "no C library":
-        monkeypatch.setattr(outputs, "_get_libc", lambda: False)
+    elif atomic in ("no C library", "a C library without either call"):
+        monkeypatch.setattr(outputs, "_get_libc", lambda: False if atomic == "no C library" else object())
         write_output(tmp_path / "plain.txt", "written")
         assert (tmp_path / "plain.txt").read_text() == "written"
     for existing in (False, True):

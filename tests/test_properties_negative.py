@@ -214,6 +214,18 @@ def test_R1611_R1613_wait_for_cycle_found():
     assert any("no progress" in v.message for v in found)  # R1612: 55 silent steps > B
 
 
+def test_R1611_a_lasting_wait_for_cycle_is_reported_once():
+    """R1611: a cycle that outlasts B is one violation, when B is passed, however many steps it lasts after
+    (and not again at the trace's end)."""
+    b = compute_progress_bound(TWO_BY_TWO)
+    ev = crossed_replicas()
+    summary = ev.pop()
+    ev += [_goto(5 + b + 1, 0, "WAITING", "reach"), _goto(5 + b + 2, 1, "WAITING", "reach"),
+           ("summary", 5 + b + 10, dict(summary[2], budget=5 + b + 9))]
+    cycles = [v for v in check_deadlock_freedom(ev, TWO_BY_TWO) if "wait-for cycle" in v.message]
+    assert len(cycles) == 1 and cycles[0].step == 5 and "lasted more than B" in cycles[0].message
+
+
 def test_R1612_silence_bound_is_tight_enough_to_matter():
     b = compute_progress_bound(TWO_BY_TWO)
     quiet = [("fsa", 1, {"step": 1, "agent": 0, "module": "agent", "from": "SEARCHING", "event": "search_complete",

@@ -30,6 +30,14 @@ def test_R1921_task_key_is_a_content_hash():
     assert get_task_key({"kind": "echo", "value": 1}) != get_task_key({"kind": "echo", "value": 2})
 
 
+def test_R2215_a_sweep_leaves_its_finished_bar_on_standard_error(tmp_path, capsys):
+    """R2215: a sweep's bar stays on screen when it is done (the last thing on standard error is the whole
+    bar, then a newline), so the count of tasks is still there to read after a long run."""
+    run_sweep(_echo_tasks(3), ResultStore(tmp_path), progress=True, desc="sweep")
+    err = capsys.readouterr().err
+    assert err.endswith("\n") and "3/3" in err.rstrip("\n").split("\r")[-1]
+
+
 def test_R1922_rerun_recomputes_only_missing_results(tmp_path):
     """R1922: delete some stored results; a rerun computes exactly those and returns the same."""
     store = ResultStore(tmp_path)
