@@ -30,9 +30,11 @@ def test_R1921_task_key_is_a_content_hash():
     assert get_task_key({"kind": "echo", "value": 1}) != get_task_key({"kind": "echo", "value": 2})
 
 
-def test_R2215_a_sweep_leaves_its_finished_bar_on_standard_error(tmp_path, capsys):
-    """R2215: a sweep's bar stays on screen when it is done (the last thing on standard error is the whole
-    bar, then a newline), so the count of tasks is still there to read after a long run."""
+def test_a_sweep_leaves_its_finished_bar_on_standard_error(tmp_path, capsys):
+    """A sweep's bar (R2215's experiment tasks) stays on standard error when it is done: the last thing
+    written is the whole bar, then a newline. This is ostlab's choice for its long sweeps, so that the
+    count of tasks can still be read after the run; no rule requires it (R2215 says only when a bar is
+    shown)."""
     run_sweep(_echo_tasks(3), ResultStore(tmp_path), progress=True, desc="sweep")
     err = capsys.readouterr().err
     assert err.endswith("\n") and "3/3" in err.rstrip("\n").split("\r")[-1]
