@@ -383,8 +383,8 @@ class Trace:
 
     @property
     def last_step(self) -> int:
-        """R2313: the run's last state: the summary's step count, else the truncation point."""
-        from .traces.render import get_last_step
+        """R2313: the run's last state: the summary's step count, else the step after the truncation point."""
+        from .traces.state import get_last_step
 
         return get_last_step(self.reader)
 
@@ -433,7 +433,11 @@ class Trace:
         return get_schedule_records(self.scenario, self.reader.events(SCHEDULE_TOPICS))
 
     def __repr__(self) -> str:
-        return f"<ostlab.Trace {self.path}: {self.run_config.get('protocol')}, last step {self.last_step}>"
+        from .traces.state import find_last_step
+
+        last = find_last_step(self.reader)  # (a repr never raises: a trace without an end says so)
+        return (f"<ostlab.Trace {self.path}: {self.run_config.get('protocol')}, "
+                f"{'no complete step' if last is None else f'last step {last}'}>")
 
 
 def open_trace(path: str | os.PathLike) -> Trace:

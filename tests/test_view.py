@@ -272,6 +272,46 @@ def test_R2313_the_gif_ends_with_the_final_state(runs, tmp_path):
     assert f"({len(steps)} frames)" in r.output
 
 
+def test_R2313_a_truncated_trace_whose_summary_was_read_ends_at_the_summary_step(runs, tmp_path):
+    """R2313, R1212: a trace cut after its summary event (its footer lost) ends at the summary's step count,
+    in the GIF, the viewer and ``ostlab.Trace.last_step`` alike (the GIF once asked for the step after it)."""
+    from PIL import Image
+
+    import ostlab
+
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(open(runs["small"], "rb").read()[:-1])  # the footer's magic lost: truncated (R1212)
+    with open_trace(runs["small"]) as whole, open_trace(cut) as reader:
+        last = whole.summary["steps"]
+        assert reader.truncated_after == last
+    gif = tmp_path / "cut.gif"
+    r = invoke("replay", cut, "--gif", gif, "--every", 7)
+    assert r.exit_code == 0, r.output
+    assert Image.open(gif).n_frames == len(get_gif_steps(last, 7, 100))
+    with ostlab.open_trace(cut) as t:
+        assert t.last_step == last and f"last step {last}" in repr(t)
+    from ostlab.traces.state import find_last_step
+
+    with open_trace(cut) as reader:
+        assert find_last_step(reader) == last
+
+
+def test_R2313_a_trace_without_a_complete_step_has_no_last_state(runs, tmp_path):
+    """R2313, R1212: a trace cut inside its first step has no final state: a one-line error (exit 2),
+    and its ``repr`` says so rather than raising."""
+    import ostlab
+    from ostlab.spec.errors import InputError
+
+    cut = tmp_path / "first.mcap"
+    cut.write_bytes(open(runs["small"], "rb").read()[:3000])
+    r = invoke("replay", cut, "--gif", tmp_path / "first.gif")
+    assert r.exit_code == 2 and r.output.count("\n") <= 2 and "Traceback" not in r.output
+    with ostlab.open_trace(cut) as t:
+        assert "no complete step" in repr(t)
+        with pytest.raises(InputError, match="no complete step"):
+            t.last_step
+
+
 @pytest.mark.parametrize("last", [0, 1, 99, 100, 101, 1000, 12345])
 def test_R2313_without_every_the_gif_has_at_most_100_frames(last):
     """R2313: without --every, N is chosen so the GIF has at most 100 frames: 0, N, 2N, ... and the

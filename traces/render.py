@@ -20,7 +20,7 @@ from ..spec.machines import PROTOCOLS
 from ..spec.scenario import Scenario, parse_scenario
 from .foxglove import OBJECT_COLORS, STATE_COLORS
 from .reader import TraceReader
-from .state import iter_states
+from .state import get_last_step, iter_states
 
 __all__ = ["PICTURE_FORMATS", "get_picture_format", "render_map", "render_gif", "render_gantt", "draw_state",
            "get_gif_steps", "CRASHED_COLOR"]
@@ -315,16 +315,6 @@ def render_map(reader: TraceReader, step: int, fh: IO[bytes], fmt: str = "png") 
         fig.savefig(fh, format=fmt, metadata=_metadata(fmt))
     finally:
         plt.close(fig)
-
-
-def get_last_step(reader: TraceReader) -> int:
-    """R2313: the run's last state: the summary's step count, else the truncation point."""
-    last = reader.summary["steps"] if reader.summary else None
-    if reader.truncated_after is not None:
-        last = reader.truncated_after + 1 if reader.truncated_after >= 0 else 0
-    if last is None:
-        raise InputError("the trace has no summary; cannot tell where the run ends", source=reader.path)
-    return last
 
 
 def get_gif_steps(last: int, every: int | None, max_frames: int) -> list[int]:

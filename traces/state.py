@@ -21,7 +21,7 @@ from ..spec.scenario import parse_scenario
 from ..spec.world import compute_step_toward
 from .reader import TraceReader
 
-__all__ = ["get_state_at", "iter_states", "process_step_events", "process_move_phase", "process_move_phases"]
+__all__ = ["find_last_step", "get_last_step", "get_state_at", "iter_states", "process_step_events", "process_move_phase", "process_move_phases"]
 
 
 class _Context:
@@ -270,7 +270,7 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
     interval = reader.keyframe_interval or 0
     first = steps[0]
     start = (first // interval) * interval if interval > 0 else 0
-    last = _get_last_step(reader)
+    last = find_last_step(reader)
     if last is not None and interval > 0 and last > 0:
         start = min(start, ((last - 1) // interval) * interval)  # no keyframe at the final step
     if from_zero:
@@ -351,14 +351,24 @@ def _iter_states(reader: TraceReader, steps: list[int], from_zero: bool, with_do
         raise InputError(f"step {target} is beyond the readable part of the trace", source=reader.path)
 
 
-def _get_last_step(reader: TraceReader) -> int | None:
-    """The last step whose state is defined: the summary's step count, or the truncation point."""
+def find_last_step(reader: TraceReader) -> int | None:
+    """R1212, R2313: the last step whose state is defined: the summary's step count, else the step after the
+    truncation point; None when neither is known (no summary and no complete step)."""
     summary = reader.summary
     if summary is not None and isinstance(summary.get("steps"), int):
         return summary["steps"]
-    if reader.truncated_after is not None:
-        return reader.truncated_after + 1 if reader.truncated_after >= 0 else None
-    return None
+    t = reader.truncated_after
+    return t + 1 if t is not None and t >= 0 else None
+
+
+def get_last_step(reader: TraceReader) -> int:
+    """R1212, R2313: :func:`find_last_step`, or a one-line input error naming why there is none."""
+    last = find_last_step(reader)
+    if last is None:
+        if reader.truncated_after is not None:
+            raise InputError("the trace has no complete step; there is nothing to show", source=reader.path)
+        raise InputError("the trace has no summary; cannot tell where the run ends", source=reader.path)
+    return last
 
 
 def get_state_at(reader: TraceReader, step: int) -> dict:

@@ -36,7 +36,7 @@ from ..spec.errors import InputError
 from ..spec.events import TOPIC_KEYFRAME, TOPIC_SUMMARY, TOPICS
 from ..spec.scenario import parse_scenario
 from .reader import TraceReader
-from .state import AGENT_FIELDS, iter_states
+from .state import AGENT_FIELDS, get_last_step, iter_states
 
 __all__ = ["VIEW_FORMAT", "GANTT_KINDS", "build_view_data", "build_gantt_data", "get_log_record", "compute_breakpoints",
            "get_position_at", "get_world_at", "compute_gantt_bars", "compute_differing_events", "get_last_step",
@@ -154,17 +154,6 @@ def get_world_at(data: dict, step: int) -> dict:
     objects = [{"id": o["id"], "position": get_position_at(o["points"], s), "status": _row_at(o["rows"], s)[1]}
                for o in data["objects"]]
     return {"step": s, "agents": agents, "objects": objects}
-
-
-def get_last_step(reader: TraceReader) -> int:
-    """R1250: the last step with a state: the summary's step count, else the truncation point."""
-    s = reader.summary
-    if s is not None and isinstance(s.get("steps"), int):
-        return s["steps"]
-    t = reader.truncated_after
-    if t is not None and t >= 0:
-        return t + 1
-    raise InputError("the trace has no complete step; there is nothing to show", source=reader.path)
 
 
 def _agent_of(rec: Any) -> int:

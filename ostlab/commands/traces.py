@@ -200,7 +200,8 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
             click.echo(f"ostlab: wrote {out_png}", err=True)
         if gif_path:
             from ..progress import make_bar
-            from ..traces.render import get_gif_steps, get_last_step, render_gif
+            from ..traces.render import get_gif_steps, render_gif
+            from ..traces.state import get_last_step
 
             did = True
             frames = len(get_gif_steps(get_last_step(reader), every, 100))
