@@ -146,6 +146,29 @@ def test_check_properties_runs_every_predicate_and_catches_an_unsent_delivery_R1
     assert found and any(v.startswith("safety") for v in found), found
 
 
+def test_check_trace_valid_names_a_lost_footer_R1839_R1207(tmp_path):
+    """R1839, R1207: a trace whose footer is lost but whose summary was read is a complete run (the other
+    properties hold) in an invalid file; ``valid`` names R1207 and the truncation, not the MCAP library's
+    exception.  Negative control: the whole file is valid."""
+    from click.testing import CliRunner
+
+    from ostlab.cli import cli
+
+    whole = load_corpus(get_default_corpus_dir()).root / "run" / "005-ccp-batch.mcap"
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole.read_bytes()[:-1])
+
+    def check(path):
+        return CliRunner().invoke(cli, ["check-trace", str(path)], prog_name="ostlab")
+
+    r = check(cut)
+    assert r.exit_code == 1 and "the footer is missing but the summary was read" in r.stdout
+    lines = r.stdout.splitlines()
+    assert [x.split()[0] for x in lines[1:] if "violation" in x] == ["valid"]
+    assert lines[-1].strip().startswith("R1207: the file ends without its footer") and "R1212" in lines[-1]
+    assert check(whole).exit_code == 0
+
+
 def test_check_trace_reports_valid_as_a_property_never_a_pass_R1839(tmp_path):
     """R1839: ``check-trace`` judges R1863's rules on the trace alone: a reference trace holds, an invalid
     trace lists its rule (exit 1), and the trace of ccp-batch batches numbered from 1, which the run

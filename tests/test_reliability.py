@@ -373,6 +373,12 @@ def test_R2236_R1233_a_trace_cut_in_its_first_step_is_one_line_for_every_use(sma
         assert "step -1" not in r.stderr
     info = invoke("replay", cut)
     assert info.exit_code == 0 and "cut before the end of its first step" in info.stdout and "step -1" not in info.stdout
+    # the other commands that draw or write from the trace refuse it the same way, and write nothing
+    for args in (["export", "foxglove", cut, "--out", str(small / "fox.mcap")],
+                 ["view", cut, "--out", str(small / "v.html")]):
+        r = invoke(*args)
+        assert r.exit_code == 2 and len(r.stderr.splitlines()) == 1 and "R1233" in r.stderr, (args, r.stderr)
+        assert "step -1" not in r.stderr and not os.path.exists(args[-1]), args
 
 
 # -- TRACE.md R1234-R1236: records ----------------------------------------------------------------------

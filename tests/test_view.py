@@ -308,7 +308,7 @@ def test_R2313_a_trace_without_a_complete_step_has_no_last_state(runs, tmp_path)
     assert r.exit_code == 2 and r.output.count("\n") <= 2 and "Traceback" not in r.output
     with ostlab.open_trace(cut) as t:
         assert "no complete step" in repr(t)
-        with pytest.raises(InputError, match="no complete step"):
+        with pytest.raises(InputError, match="cut before the end of its first step"):
             t.last_step
 
 

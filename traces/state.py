@@ -366,7 +366,8 @@ def get_last_step(reader: TraceReader) -> int:
     last = find_last_step(reader)
     if last is None:
         if reader.truncated_after is not None:
-            raise InputError("the trace has no complete step; there is nothing to show", source=reader.path)
+            raise InputError("the trace is cut before the end of its first step: nothing to show (R1233)",
+                             source=reader.path)
         raise InputError("the trace has no summary; cannot tell where the run ends", source=reader.path)
     return last
 

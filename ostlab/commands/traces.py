@@ -291,6 +291,9 @@ def export_foxglove_cmd(trace, out_path, force, progress):
         raise InputError("the export would replace its own trace; name another file", field="--out")
     check_outputs([out_path], force=force)
     with open_trace(trace) as reader:
+        if reader.truncated_after is not None and reader.truncated_after < 0:  # R1233, as replay refuses it
+            raise InputError("the trace is cut before the end of its first step: nothing to export (R1233)",
+                             source=trace)
         if reader.truncated_after is not None:
             click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; exporting the readable "
                        "prefix", err=True)

@@ -1078,12 +1078,14 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
 
     from ..spec.events import TOPICS
     from ..traces.format import READ_VERSIONS, get_profile
+    from ..traces.mcapio import MAGIC as MCAP_MAGIC
 
     out: list[str] = []
     channels: list[tuple[int, str]] = []
     seen_message = False
     metadata: dict[str, dict] = {}
     attachment = None
+    raw = None
     try:
         with open(path, "rb") as fh:
             raw = fh.read()
@@ -1115,6 +1117,10 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
             elif isinstance(record, Attachment) and record.name == "scenario.json":
                 attachment = record.data
     except Exception as err:  # noqa: BLE001 - any defect of the file is a violation, never a crash
+        if raw is not None and not raw.endswith(MCAP_MAGIC):  # R1212: cut (the reader read its records already)
+            out.append(f"R1207: the file ends without its footer, after {len(raw)} bytes (a truncated trace, "
+                       f"TRACE.md R1212)")
+            return out
         out.append(f"R1204: the file cannot be read record by record ({type(err).__name__}: {str(err)[:80]})")
         return out
     run = metadata.get("ostlab.run")
