@@ -14,7 +14,7 @@ tables, and recompute the move phase's kinematics (TRACE.md R1215).
 from __future__ import annotations
 
 import copy
-import io
+import os
 from types import SimpleNamespace
 from typing import Any, Iterable
 
@@ -1085,11 +1085,10 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
     seen_message = False
     metadata: dict[str, dict] = {}
     attachment = None
-    raw = None
+    fh = None
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-        for record in StreamReader(io.BytesIO(raw), emit_chunks=True).records:
+        fh = open(path, "rb")  # streamed, a record at a time: the reader has checked every length (R1211)
+        for record in StreamReader(fh, emit_chunks=True).records:
             if isinstance(record, Header):
                 profiles = [get_profile(v) for v in READ_VERSIONS]
                 if record.profile not in profiles:
@@ -1117,12 +1116,19 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
             elif isinstance(record, Attachment) and record.name == "scenario.json":
                 attachment = record.data
     except Exception as err:  # noqa: BLE001 - any defect of the file is a violation, never a crash
-        if raw is not None and not raw.endswith(MCAP_MAGIC):  # R1212: cut (the reader read its records already)
-            out.append(f"R1207: the file ends without its footer, after {len(raw)} bytes (a truncated trace, "
+        size = os.fstat(fh.fileno()).st_size if fh is not None else 0
+        if fh is not None and size >= len(MCAP_MAGIC):
+            fh.seek(size - len(MCAP_MAGIC))
+        if fh is not None and (size < len(MCAP_MAGIC) or fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC):
+            # R1212: cut (the reader has read its records already)
+            out.append(f"R1207: the file ends without its footer, after {size} bytes (a truncated trace, "
                        f"TRACE.md R1212)")
-            return out
-        out.append(f"R1204: the file cannot be read record by record ({type(err).__name__}: {str(err)[:80]})")
+        else:
+            out.append(f"R1204: the file cannot be read record by record ({type(err).__name__}: {str(err)[:80]})")
         return out
+    finally:
+        if fh is not None:
+            fh.close()
     run = metadata.get("ostlab.run")
     if run is None:
         out.append("R1205: no ostlab.run metadata")
