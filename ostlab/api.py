@@ -66,7 +66,10 @@ def get_scenario(scenario: Any = None) -> "Scenario":
 def _keyword(err: InputError) -> InputError:
     """R2503: an error about a command-line flag (``--batch-size``) told in the keyword's name (``batch_size``)."""
     if err.source is None and err.field and err.field.startswith("--"):
-        return InputError(err.reason, field=err.field[2:].replace("-", "_"))
+        reason, sep, known = err.reason.partition("; known: ")  # the options it lists are keywords too
+        if sep:
+            reason += sep + ", ".join(k[2:].replace("-", "_") if k.startswith("--") else k for k in known.split(", "))
+        return InputError(reason, field=err.field[2:].replace("-", "_"))
     return err
 
 

@@ -76,7 +76,7 @@ def test_R2502_scenario_forms(tmp_path):
     ({"batch_size": 3}, "batch_size: applies only to --protocol ccp-batch, not ccp"),
     ({"protocol": "hcp", "deadlock": "maybe"}, "deadlock: must be one of none, priority, timeout"),
     ({"protocol": "hcp", "timeout": 5}, "timeout: applies only with --deadlock timeout, not priority"),
-    ({"colour": "red"}, "colour: is not a known protocol option"),
+    ({"colour": "red"}, "colour: is not a known protocol option; known: backoff, batch_size, deadlock, timeout"),
     ({"heartbeat": 5}, "heartbeat: applies only with recover=True"),
     ({"protocol": "hcp", "reliable": True}, "protocol: reliable and recover are defined for ccp only, not hcp"),
     ({"keyframe_interval": 0}, "keyframe_interval: must be an integer >= 1, got 0"),
