@@ -14,6 +14,7 @@ statuses and the failures.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import shutil
@@ -902,6 +903,16 @@ class _ProcessResult:
         self.stderr = stderr.decode("utf-8", "replace")
 
 
+def _prepare_child(closes: list[int]) -> None:
+    """In the case's process before it starts: the descriptors the case closes closed, and SIGHUP at its
+    default (a campaign started under ``nohup`` would else hand its ignored SIGHUP on, which R2233 keeps
+    ignored, and the signals class would judge the wrong thing)."""
+    for fd in closes:
+        os.close(fd)
+    if hasattr(signal, "SIGHUP"):
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def _run_process(case: FuzzCase, folder: str, seconds: float) -> _ProcessResult | None:
     """R2237: run the case as ``python -c 'ostlab main' ARGS`` with real descriptors; None when it hung."""
     import glob
@@ -932,7 +943,7 @@ def _run_process(case: FuzzCase, folder: str, seconds: float) -> _ProcessResult 
     env = dict(os.environ, OSTLAB_PROGRESS="0")
     proc = subprocess.Popen([sys.executable, "-c", code, *case.argv], cwd=folder, stdin=stdin, stdout=stdout,
                             stderr=subprocess.PIPE, env=env, start_new_session=True,
-                            preexec_fn=(lambda: [os.close(fd) for fd in closes]) if closes else None)
+                            preexec_fn=functools.partial(_prepare_child, closes))
     if isinstance(stdout, int) and stdout != subprocess.PIPE:
         with contextlib.suppress(OSError):
             os.close(stdout)

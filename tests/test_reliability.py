@@ -238,20 +238,43 @@ def test_R2232_closed_descriptors_are_filled_with_dev_null(small):
 
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGINT"])
 def test_R2233_a_signal_during_a_trace_write_removes_the_temporary_file(tmp_path, name):
-    s = invoke("scenario", "generate", "-n", "10", "-m", "200", "-s", "0", "--out", str(tmp_path / "big.json"))
-    assert s.exit_code == 0
     (tmp_path / "keep.mcap").write_bytes(b"the user's")
-    proc = subprocess.Popen([*PY, "run", "big.json", "--engine", "step", "--trace", "t.mcap", "--no-progress"],
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while not glob.glob(str(tmp_path / ".t.mcap.*.ostlab-tmp")) and time.monotonic() < deadline:
-        time.sleep(0.01)
+    proc = _start_long_write(tmp_path, signal.SIG_DFL)  # (SIGHUP at its default even under `nohup pytest`)
     num = getattr(signal, name)
     proc.send_signal(num)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + num
     assert len(err.decode().splitlines()) == 1 and ("interrupted" if name == "SIGINT" else name) in err.decode()
     assert sorted(os.listdir(tmp_path)) == ["big.json", "keep.mcap"], os.listdir(tmp_path)
+
+
+def _start_long_write(tmp_path, sighup) -> subprocess.Popen:
+    """A step-engine run of N = 10, M = 200 recording a trace, started with SIGHUP set to ``sighup``, once its
+    temporary trace file exists."""
+    s = invoke("scenario", "generate", "-n", "10", "-m", "200", "-s", "0", "--out", str(tmp_path / "big.json"))
+    assert s.exit_code == 0
+    proc = subprocess.Popen([*PY, "run", "big.json", "--engine", "step", "--trace", "t.mcap", "--no-progress"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGHUP, sighup))
+    deadline = time.monotonic() + 60
+    while not glob.glob(str(tmp_path / ".t.mcap.*.ostlab-tmp")) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run ended before its trace was under way"
+    return proc
+
+
+def test_R2233_a_sighup_ignored_at_start_stays_ignored(tmp_path):
+    """R2233: under ``nohup`` (SIGHUP ignored when ostlab starts) a SIGHUP during the write changes nothing: the
+    run finishes and its trace is written.  (The test above is its negative control: SIGHUP at its default
+    ends the run with 129.)"""
+    from ostlab.traces import open_trace
+
+    proc = _start_long_write(tmp_path, signal.SIG_IGN)
+    proc.send_signal(signal.SIGHUP)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err.decode()
+    assert "SIGHUP" not in err.decode() and open_trace(str(tmp_path / "t.mcap")).summary["verdict"] == "finished"
+    assert sorted(os.listdir(tmp_path)) == ["big.json", "t.mcap"], os.listdir(tmp_path)
 
 
 def test_R2233_the_final_step_holds_signals_back(tmp_path, monkeypatch):
