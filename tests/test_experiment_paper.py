@@ -162,6 +162,10 @@ def test_R1946_gap_instances_and_statistics():
     assert gaps["C"]["instances"] == 8 and gaps["C"]["p100"] == pytest.approx(0.1)
     assert gaps["C"]["worst"]["seed"] == 900_003 and gaps["C"]["optimal_share"] == pytest.approx(7 / 8)
     assert gaps["G"]["p100"] == 0
+    # a gap instance whose C result is missing (its task not run yet) is left out of C's gaps alone
+    missing = [None if t["method"] == "C" and t["seed"] == 900_003 else r for t, r in zip(tasks, results)]
+    gaps = analyse(d, tasks, missing, {})["optimality_gap"]
+    assert gaps["C"]["instances"] == 7 and gaps["C"]["p100"] == 0 and gaps["G"]["instances"] == 8
 
 
 def test_R1944_R1948_report_folder(tmp_path):

@@ -252,3 +252,20 @@ def test_R1225_cost_balance_on_a_cut_trace_leaves_the_interrupted_coordination(t
     t, s, rec = prefix[first]
     prefix[first] = (t, s, dict(rec, opt=9999))
     assert any(v.rule == "R1641" for v in check_cost_balance(prefix, scenario, complete=False))
+
+
+def test_R1270_export_tells_its_progress_every_4096_events_and_runs_without(tmp_path):
+    """R1270: ``export_foxglove`` tells a progress callback of every 4,096 events written (the bar of
+    ``export foxglove --progress``) and writes the same file without one."""
+    from ostlab.spec.scenario import get_default_scenario
+    from ostlab.traces.export import export_foxglove
+
+    path = tmp_path / "t.mcap"
+    record_run(RunRequest(get_default_scenario(), RunOptions()), str(path))  # over 4,096 events
+    calls: list[int] = []
+    with open_trace(str(path)) as r, open(tmp_path / "a.mcap", "wb") as fh:
+        n = export_foxglove(r, fh, progress=calls.append)
+    assert n > 4096 and calls == [4096] * (n // 4096)
+    with open_trace(str(path)) as r, open(tmp_path / "b.mcap", "wb") as fh:
+        assert export_foxglove(r, fh) == n
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
