@@ -519,6 +519,28 @@ def get_covering_tests(probe: dict, mutant: Mutant) -> list[str]:
     return [t for _, t in sorted(tests)]
 
 
+#: how often a mutant's test process is looked at (its end, its time, its memory)
+_WATCH_SECONDS = 0.5
+
+
+def get_resident_bytes(pid: int) -> int:
+    """The resident memory of process ``pid`` now (0 where the system does not say)."""
+    try:
+        with open(f"/proc/{pid}/statm", "rb") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def get_default_memory_cap() -> int | None:
+    """The most a mutant's test process may hold: half this machine's memory (None where unknown), so a
+    mutant that allocates without end is stopped (outcome ``error``) before the OOM killer picks a victim."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
 def _timeout(probe: dict, tests: list[str], factor: float, floor: float) -> float:
     return floor + factor * sum(probe[t]["duration"] for t in tests)
 
@@ -535,8 +557,9 @@ def get_killer(out: str) -> str | None:
 
 def run_mutant(root: Path, mutant: Mutant, probe: dict, *, prefixes: tuple[str, ...], hook_dir: str,
                pythonpath: list[str] = (), timeout_factor: float = 10.0, timeout_floor: float = 60.0,
-               equivalent: dict | None = None) -> MutantResult:
-    """R2604: run the mutant's covering tests (stopping at the first failure) with the mutant in place."""
+               equivalent: dict | None = None, max_memory: int | None = None) -> MutantResult:
+    """R2604: run the mutant's covering tests (stopping at the first failure) with the mutant in place; a test
+    process holding more than ``max_memory`` bytes (default :func:`get_default_memory_cap`) is stopped."""
     argument = equivalent["argument"] if equivalent else None
     tests = get_covering_tests(probe, mutant)
     if not tests:
@@ -557,14 +580,25 @@ def run_mutant(root: Path, mutant: Mutant, probe: dict, *, prefixes: tuple[str, 
         t0 = time.perf_counter()
         proc = subprocess.Popen(argv, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True, text=True, errors="replace")
-        try:
-            out, _ = proc.communicate(timeout=limit)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-            return MutantResult(mutant.id, mutant.package, "timeout", len(tests), time.perf_counter() - t0,
-                                note=f"no end within {limit:.0f} s ({timeout_factor:g}x the covering tests' "
-                                     f"{limit - timeout_floor:.1f} s + {timeout_floor:g} s)", equivalent=argument)
+        cap = get_default_memory_cap() if max_memory is None else max_memory
+        while True:  # (a retried communicate loses no output)
+            left = t0 + limit - time.perf_counter()
+            try:
+                out, _ = proc.communicate(timeout=max(0.01, min(_WATCH_SECONDS, left)))
+                break
+            except subprocess.TimeoutExpired:
+                resident = get_resident_bytes(proc.pid)
+                if left > _WATCH_SECONDS and (cap is None or resident <= cap):
+                    continue
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.communicate()
+                if left > _WATCH_SECONDS:  # a mutant that eats the machine is stopped before the OOM killer acts
+                    return MutantResult(mutant.id, mutant.package, "error", len(tests), time.perf_counter() - t0,
+                                        note=f"stopped: the tests' process held {resident / 2**20:.0f} MiB, over "
+                                             f"the cap of {cap / 2**20:.0f} MiB (no test failed)", equivalent=argument)
+                return MutantResult(mutant.id, mutant.package, "timeout", len(tests), time.perf_counter() - t0,
+                                    note=f"no end within {limit:.0f} s ({timeout_factor:g}x the covering tests' "
+                                         f"{limit - timeout_floor:.1f} s + {timeout_floor:g} s)", equivalent=argument)
         seconds = time.perf_counter() - t0
         was_planted = planted.exists()
     finally:

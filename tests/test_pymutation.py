@@ -314,3 +314,44 @@ def test_R2604_the_killer_is_the_whole_node_id_spaces_in_its_parameters_included
     assert pm.get_killer(out) == "tests/t.py::test_x[2-2 closed message(s)]"
     assert pm.get_killer("FAILED tests/t.py::test_y\n") == "tests/t.py::test_y"
     assert pm.get_killer("3 passed\n") is None
+
+
+def test_R2604_a_mutant_that_eats_memory_is_stopped_before_the_machine_is(tmp_path):
+    """A mutant whose test allocates without end is stopped once the test process passes the memory cap:
+    outcome ``error`` (no test failed, R2604) with the cap in its note, long before its time limit; the
+    same mutant under no cap would run to the OOM killer.  Negative control: the tests of the unmutated
+    function pass well under the cap."""
+    (tmp_path / "hoardpkg").mkdir()
+    (tmp_path / "hoardpkg" / "__init__.py").write_text("")
+    (tmp_path / "hoardpkg" / "hoard.py").write_text(textwrap.dedent('''
+        import time
+
+
+        def hoard(n):
+            """The mutant n += 1 keeps a MiB more every 5 ms (up to 2 GiB, so a broken cap cannot sink CI)."""
+            kept = []
+            while n > 0 and len(kept) < 2048:
+                kept.append(bytearray(1 << 20))
+                time.sleep(0.005)
+                n -= 1
+            return len(kept)
+        ''').lstrip())
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_hoard.py").write_text(
+        "from hoardpkg.hoard import hoard\n\n\ndef test_hoard():\n    assert hoard(3) == 3\n")
+    files = {"hoard": ("hoardpkg/*.py",)}
+    (m,) = [m for m in pm.compute_mutants(tmp_path, files)["hoard"] if m.id == "hoardpkg/hoard.py:hoard:arith#1"]
+    assert m.change == "n -= 1 -> n += 1"
+    test = "tests/test_hoard.py::test_hoard"
+    probe = {test: {"keys": [f"{m.file}:{m.scope}"], "duration": 30.0, "passed": True}}
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    assert subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", test], cwd=tmp_path,
+                          env=env, capture_output=True).returncode == 0  # unmutated: passes
+    hook_dir = pm._hook_dir()
+    try:
+        r = pm.run_mutant(tmp_path, m, probe, prefixes=("hoardpkg",), hook_dir=hook_dir, pythonpath=[str(tmp_path)],
+                          max_memory=300 * 2**20)
+    finally:
+        shutil.rmtree(hook_dir)
+    assert r.outcome == "error" and "over the cap of 300 MiB" in r.note, r  # (with no cap: killed at 2 GiB)
+    assert r.seconds < 60  # (its time limit is 60 s + 10 x 30 s)
