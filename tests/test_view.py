@@ -290,6 +290,9 @@ def test_R2313_a_truncated_trace_whose_summary_was_read_ends_at_the_summary_step
     assert Image.open(gif).n_frames == len(get_gif_steps(last, 7, 100))
     with ostlab.open_trace(cut) as t:
         assert t.last_step == last and f"last step {last}" in repr(t)
+    info = invoke("replay", cut)  # R1230: its run is complete, only the file's end is lost
+    assert info.exit_code == 0 and "the summary was read: the run is complete" in info.stdout
+    assert "cut short" not in info.stdout
     from ostlab.traces.state import find_last_step
 
     with open_trace(cut) as reader:

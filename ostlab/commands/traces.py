@@ -32,6 +32,9 @@ def format_info(reader) -> str:
              f"ostlab {_dash(cfg.get('ostlab_version'))}"]
     if reader.truncated_after is not None and reader.truncated_after < 0:
         lines.append("  cut before the end of its first step (no footer, no complete step: R1233)")
+    elif reader.truncated_after is not None and reader.summary is not None:  # R1230: only the file's end is lost
+        lines.append(f"  truncated after step {reader.truncated_after} (no footer, but the summary was read: "
+                     "the run is complete)")
     elif reader.truncated_after is not None:
         lines.append(f"  truncated after step {reader.truncated_after} (no footer: the run was cut short)")
     counts = reader.channel_counts()
