@@ -485,6 +485,19 @@ def test_R2317_a_label_hemmed_in_on_every_other_side_sits_right_below_its_marks(
     assert compute_label_places([mark], [size], [], (0, 0, 400, 200)) == [((110, 110, 120, 115), False)]
 
 
+def test_R2317_a_label_at_the_edge_of_the_map_stays_inside_it():
+    """R2317: a label is kept inside the bounds: for marks in each corner no box leaves the map; in the top
+    right the first side, "ne", clamped back inside would cover the marks, so "nw" takes the place against
+    the top edge."""
+    from ostlab.traces.render import compute_label_places
+
+    bounds, size = (0, 0, 400, 200), (10, 5)
+    for mark in [(392, 192, 400, 200), (0, 192, 8, 200), (392, 0, 400, 8), (0, 0, 8, 8)]:
+        ((box, _),) = compute_label_places([mark], [size], [], bounds)
+        assert bounds[0] <= box[0] and box[2] <= bounds[2] and bounds[1] <= box[1] and box[3] <= bounds[3], (mark, box)
+    assert compute_label_places([(392, 192, 400, 200)], [size], [], bounds)[0][0] == (382, 195, 392, 200)  # "nw"
+
+
 def test_R2317_picture_labels_do_not_overlap(runs, tmp_path):
     """R2317: in a drawn picture, the label texts' boxes cover neither each other nor a subarea number."""
     import matplotlib
