@@ -57,7 +57,7 @@ from .format import (
 )
 from .records import check_record, get_run_world
 
-__all__ = ["TraceReader", "open_trace", "MAGIC"]
+__all__ = ["TraceReader", "open_trace", "get_first_step_cut_error", "MAGIC"]
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -566,6 +566,11 @@ def parse_format_version_for(profile: str, source: str) -> int:
         raise InputError(f"written in {newer} trace format ostlab-trace/{version}; this ostlab reads "
                          f"{known}", source=source)
     return version
+
+
+def get_first_step_cut_error(path: str, what: str) -> InputError:
+    """R1233: the one-line refusal of a trace cut before the end of its first step (nothing to ``what``)."""
+    return InputError(f"the trace is cut before the end of its first step: nothing to {what} (R1233)", source=path)
 
 
 def open_trace(path: str) -> TraceReader:

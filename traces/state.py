@@ -19,7 +19,7 @@ from ..spec.events import TOPIC_FSA, TOPIC_KEYFRAME, TOPIC_OBJECT, TOPIC_SUMMARY
 from ..spec.machines import PROTOCOLS, compute_global_state
 from ..spec.scenario import parse_scenario
 from ..spec.world import compute_step_toward
-from .reader import TraceReader
+from .reader import TraceReader, get_first_step_cut_error
 
 __all__ = ["find_last_step", "get_last_step", "get_state_at", "iter_states", "process_step_events", "process_move_phase", "process_move_phases"]
 
@@ -366,8 +366,7 @@ def get_last_step(reader: TraceReader) -> int:
     last = find_last_step(reader)
     if last is None:
         if reader.truncated_after is not None:
-            raise InputError("the trace is cut before the end of its first step: nothing to show (R1233)",
-                             source=reader.path)
+            raise get_first_step_cut_error(reader.path, "show")
         raise InputError("the trace has no summary; cannot tell where the run ends", source=reader.path)
     return last
 

@@ -161,7 +161,9 @@ def check_trace_cmd(trace, names, as_json):
     scenario, events, truncated, options = load_events(trace)
     complete = truncated is None or any(topic == "summary" for topic, _, _ in events)  # R1230
     if not complete and truncated < 0:
-        raise InputError("the trace is cut before the end of its first step: nothing to check (R1233)", source=trace)
+        from ..traces.reader import get_first_step_cut_error
+
+        raise get_first_step_cut_error(trace, "check")
     wanted = list(names) or [*PROPERTIES, VALID]
     results = check_all(events, scenario, [n for n in wanted if n != VALID], options=options, complete=complete)
     valid = None

@@ -13,6 +13,7 @@ from ..cli import dump_json
 from ..progress import progress_option
 from ..spec.errors import InputError
 from ..traces import diff_traces, get_state_at, open_trace
+from ..traces.reader import get_first_step_cut_error
 
 __all__ = ["COMMANDS", "replay_cmd", "diff_cmd", "export_group", "verify_trace", "format_info", "format_state"]
 
@@ -184,9 +185,7 @@ def replay_cmd(trace, verify, at_step, render_step, out_png, gif_path, every, ga
     with open_trace(trace) as reader:
         cut = reader.truncated_after
         if cut is not None and cut < 0 and (verify or at_step is not None or outputs):
-            what = "verify" if verify else "reconstruct or draw"
-            raise InputError(f"the trace is cut before the end of its first step: nothing to {what} (R1233)",
-                             source=trace)
+            raise get_first_step_cut_error(trace, "verify" if verify else "reconstruct or draw")
         if cut is not None and (at_step is not None or outputs):  # R2236: said only when the work goes on
             click.echo(f"ostlab: {trace}: truncated after step {cut}; using the readable prefix", err=True)
         did = False
@@ -295,8 +294,7 @@ def export_foxglove_cmd(trace, out_path, force, progress):
     check_outputs([out_path], force=force)
     with open_trace(trace) as reader:
         if reader.truncated_after is not None and reader.truncated_after < 0:  # R1233, as replay refuses it
-            raise InputError("the trace is cut before the end of its first step: nothing to export (R1233)",
-                             source=trace)
+            raise get_first_step_cut_error(trace, "export")
         if reader.truncated_after is not None:
             click.echo(f"ostlab: {trace}: truncated after step {reader.truncated_after}; exporting the readable "
                        "prefix", err=True)

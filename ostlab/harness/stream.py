@@ -1061,6 +1061,16 @@ def check_task_done(events: list[Event], scenario, protocol: str) -> list[str]:
 
 # -- TRACE.md: the writer's rules --------------------------------------------------------------------
 
+def _ends_with_magic(fh, size: int) -> bool:
+    """R1212: whether the open file of ``size`` bytes ends with the MCAP magic (else it is truncated)."""
+    from ..traces.reader import MAGIC
+
+    if size < len(MAGIC):
+        return False
+    fh.seek(size - len(MAGIC))
+    return fh.read(len(MAGIC)) == MAGIC
+
+
 def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
                      protocol_options: dict | None = None) -> list[str]:
     """R1868: the writer's rules of TRACE.md that reading alone does not enforce: the header's
@@ -1078,7 +1088,6 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
 
     from ..spec.events import TOPICS
     from ..traces.format import READ_VERSIONS, get_profile
-    from ..traces.mcapio import MAGIC as MCAP_MAGIC
 
     out: list[str] = []
     channels: list[tuple[int, str]] = []
@@ -1117,10 +1126,7 @@ def check_trace_file(path: str, *, scenario, protocol: str, interval: int,
                 attachment = record.data
     except Exception as err:  # noqa: BLE001 - any defect of the file is a violation, never a crash
         size = os.fstat(fh.fileno()).st_size if fh is not None else 0
-        if fh is not None and size >= len(MCAP_MAGIC):
-            fh.seek(size - len(MCAP_MAGIC))
-        if fh is not None and (size < len(MCAP_MAGIC) or fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC):
-            # R1212: cut (the reader has read its records already)
+        if fh is not None and not _ends_with_magic(fh, size):  # R1212: cut (the reader read its records already)
             out.append(f"R1207: the file ends without its footer, after {size} bytes (a truncated trace, "
                        f"TRACE.md R1212)")
         else:
