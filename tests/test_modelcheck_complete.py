@@ -307,3 +307,64 @@ def test_R1715_R1718_the_engine_refuses_steps_that_read_other_agents():
     with pytest.raises(InterpreterBug, match="another agent"):
         explore(PeekingModel(s, max_delay=1), reduction="por")
     assert explore(PeekingModel(s, max_delay=1)).distinct == explore(CCPModel(s, max_delay=1)).distinct
+
+
+class RecordingEngine(CompactEngine):
+    """Records every ample set the reduced search takes: (step, phase, enabled actions, reduced set, sent steps)."""
+
+    taken: list = []
+
+    def get_reduced_actions(self, state, actions):
+        reduced = super().get_reduced_actions(state, actions)
+        sent = {a: self.msgs[a >> 3][0] for a in actions if a & 7 == DELIVER}
+        type(self).taken.append((state[0], state[1], tuple(actions), tuple(reduced), sent))
+        return reduced
+
+
+def find_bad_ample_set(taken, max_delay: int) -> tuple | None:
+    """R1718: a reduced set that is neither every enabled action nor one action its rules (a)-(d) allow:
+    in the delivery phase one enabled delivery of an overdue message (a) or of one in its last optional
+    step (b); in the turn phase one enabled turn (c, d). None when every set is one of these."""
+    for t, phase, actions, reduced, sent in taken:
+        if reduced == actions:
+            continue
+        if len(reduced) != 1 or reduced[0] not in actions:
+            return t, phase, actions, reduced
+        a = reduced[0]
+        if phase == 0 and not (a & 7 == DELIVER and sent[a] <= t + 1 - max_delay):
+            return t, phase, actions, reduced
+        if phase == 1 and a & 7 != TURN:
+            return t, phase, actions, reduced
+        if phase not in (0, 1):
+            return t, phase, actions, reduced
+    return None
+
+
+class EndDeliveriesEarly(CompactEngine):
+    """An unsound reduction: where no message is overdue, the delivery phase ends at once (no optional one)."""
+
+    def get_reduced_actions(self, state, actions):
+        if state[1] == 0 and TURNS in actions:
+            return [TURNS]
+        return super().get_reduced_actions(state, actions)
+
+
+def _take_ample_sets(engine_cls, cases) -> list:
+    rec = type("Recording" + engine_cls.__name__, (RecordingEngine, engine_cls), {"taken": []})
+    for protocol, options, n, m, d in cases:
+        explore(make_model(protocol, options, n, m, d), reduction="por", engine_cls=rec)
+    return rec.taken
+
+
+def test_R1718_every_ample_set_is_one_its_rules_allow():
+    """R1718: each reduced set is all the enabled actions or the one action of (a)-(d); (a), (b) and the turn
+    rules each apply somewhere. Negative control: ending the delivery phase early is not such a set."""
+    cases = [(p, o, n, m, 2) for p, o in VARIANTS[:3] for n, m in [(2, 2), (3, 2), (2, 3)]]
+    taken = _take_ample_sets(CompactEngine, cases)
+    assert find_bad_ample_set(taken, 2) is None
+    singles = [(t, phase, r[0], sent) for t, phase, acts, r, sent in taken if r != acts]
+    assert any(ph == 0 and s[a] <= t - 2 for t, ph, a, s in singles)  # (a) applied
+    assert any(ph == 0 and s[a] == t - 1 for t, ph, a, s in singles)  # (b) applied
+    assert any(ph == 1 for t, ph, a, s in singles)  # (c) or (d) applied
+    bad = find_bad_ample_set(_take_ample_sets(EndDeliveriesEarly, cases[:1]), 2)
+    assert bad is not None and bad[3] == (TURNS,)

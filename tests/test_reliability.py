@@ -355,6 +355,46 @@ def test_R2234_a_fifo_nobody_reads_is_refused_not_waited_on(small):
     assert got == [b"through the pipe"]
 
 
+def _write_to_slow_reader(fifo, write) -> list:
+    """A reader that opens ``fifo`` at once but starts reading only after 0.3 s; ``write`` fills it."""
+    fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)  # open now (a writer is not refused), then read blocking
+    os.set_blocking(fd, True)
+    got = []
+    reader = threading.Thread(target=lambda: (time.sleep(0.3), got.append(os.fdopen(fd, "rb").read())))
+    reader.start()
+    try:
+        write()
+    finally:
+        reader.join(10)
+    return got
+
+
+def test_R2234_a_fifo_output_is_written_blocking_when_its_reader_is_slow(small):
+    """R2234: the FIFO is opened without waiting, then written blocking: 1 MiB (far over a pipe's buffer)
+    reaches a reader that falls behind, whole."""
+    fifo, data = small / "slow.fifo", bytes(range(256)) * 4096
+    os.mkfifo(fifo)
+
+    def write():
+        with open_output(str(fifo), "wb") as fh:
+            fh.write(data)
+    assert _write_to_slow_reader(fifo, write) == [data]
+    # negative control: the same writes on the descriptor left non-blocking fail once the pipe is full
+    os.unlink(fifo)
+    os.mkfifo(fifo)
+
+    def write_nonblocking():
+        wfd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
+        try:
+            with pytest.raises(BlockingIOError):
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(wfd, view):]
+        finally:
+            os.close(wfd)
+    assert _write_to_slow_reader(fifo, write_nonblocking) != [data]
+
+
 def test_R2234_serve_refuses_a_trace_that_is_not_a_regular_file(small):
     import io
 

@@ -485,6 +485,19 @@ def test_R2317_a_label_hemmed_in_on_every_other_side_sits_right_below_its_marks(
     assert compute_label_places([mark], [size], [], (0, 0, 400, 200)) == [((110, 110, 120, 115), False)]
 
 
+def test_R2317_a_label_hemmed_in_above_and_below_sits_right_of_its_marks():
+    """R2317: the fifth of LABEL_SIDES, "e": 1 px right of the marks, centred on them, at the first distance
+    (no leader line), when obstacles above and below take the four corners."""
+    from ostlab.traces.render import compute_label_places
+
+    mark, size, bounds = (100, 100, 110, 110), (10, 5), (0, 0, 400, 200)
+    band = [(0, 110.5, 400, 200), (0, 0, 400, 99.5)]
+    assert compute_label_places([mark], [size], band, bounds) == [((111, 102.5, 121, 107.5), False)]
+    # negative control: with the right blocked too, the next side, "w", 1 px left of the marks
+    right = band + [(110.5, 0, 400, 200)]
+    assert compute_label_places([mark], [size], right, bounds) == [((89, 102.5, 99, 107.5), False)]
+
+
 def test_R2317_a_label_at_the_edge_of_the_map_stays_inside_it():
     """R2317: a label is kept inside the bounds: for marks in each corner no box leaves the map; in the top
     right the first side, "ne", clamped back inside would cover the marks, so "nw" takes the place against
