@@ -389,3 +389,25 @@ def test_R1984_report_lists_the_twelve_best_search_configurations(tmp_path):
     assert table[0].startswith("| configuration | table1_rms_A | table1_rms_B |")
     rows = [ln.split(" | ")[0].lstrip("| ") for ln in table[2:]]
     assert len(rows) == 12 and len(set(rows)) == 12 and all(r.startswith("r=") for r in rows)
+
+
+def _largest_c_over_h(worst: tuple) -> str:
+    """The reading of R1980's c_le_h reasons for synthetic makespans where C/H peaks at ``worst`` = (N, M)."""
+    d = dataclasses.replace(TINY, sets=6)
+
+    def value(method, n, m, k):
+        c = 1000 + 100 * m
+        return {"H": c * 5 // 4 if (n, m) == worst else 2 * c, "G": c, "L": c // 2}.get(method, c)
+
+    lines = analyse(d, *_synthetic(d, value), {})["reasons"]["c_le_h"]
+    return next(line for line in lines if line.startswith("The largest C/H"))
+
+
+def test_R1980_the_largest_c_over_h_is_named_with_its_ratio_and_interval():
+    """R1980: the c_le_h reasons name the point of the largest C/H and its value, the cell's mean C over
+    its mean H (here 4/5 at N = 4, M = 3, every other point 1/2), with its bootstrap interval."""
+    assert _largest_c_over_h((4, 3)) == ("The largest C/H is at N = 4, M = 3: 0.8000 [0.8000, 0.8000]; in 0% of "
+                                         "the replicates H is below C there, so the claim 'at every point' rests "
+                                         "on this point.")
+    # negative control: the peak moved to another point moves the sentence with it
+    assert _largest_c_over_h((2, 5)).startswith("The largest C/H is at N = 2, M = 5: 0.8000 ")

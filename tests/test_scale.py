@@ -225,6 +225,18 @@ def test_small_rounds_equal_the_spec_with_four_moves_R1953(fleet):
     assert get_small_rounds(*fleet, moves=4) == get_spec_rounds(*fleet, moves=4)
 
 
+@pytest.mark.parametrize("base", [5, [1, 2, 3]])
+def test_small_rounds_of_no_objects_select_nothing_and_keep_every_agent_R1953(base):
+    """R1953, R703: with no objects no agent selects one (round 0's selection is None for every agent) and every
+    CA_j and loc_j stays as given, in SmallRounds as in SharedRounds."""
+    cells = [(0, 0), (1, 1), (1, 1)]
+    want = ([base] * 3 if isinstance(base, int) else base, cells)
+    for cls in (SmallRounds, SharedRounds):
+        rounds = cls([], base, cells, 3)
+        assert [rounds.get_selection(0, j) for j in range(3)] == [None] * 3, cls
+        assert rounds.get_final_state() == want and rounds.makespan == max(want[0]), cls
+
+
 class _StaleCells(SmallRounds):
     """A deliberately wrong variant: agents select from the cells they started on (moves to d_opt ignored)."""
 
