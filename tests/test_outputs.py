@@ -346,6 +346,21 @@ def test_ledger_location_line_format_and_torn_lines_R2205(tmp_path, monkeypatch)
     assert is_ostlab_file(p)
 
 
+def test_the_first_write_on_a_fresh_home_creates_the_ledger_folders_R2205(tmp_path, monkeypatch):
+    """R2205: on a machine where ~/.local/state does not exist yet, the first file ostlab writes creates the
+    ledger's folders with their parents and is recorded, so ostlab may replace it later."""
+    monkeypatch.delenv("OSTLAB_STATE_DIR", raising=False)
+    monkeypatch.delenv("XDG_STATE_HOME", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert not (tmp_path / "home").exists()  # none of the ledger's folders is there before
+    p = tmp_path / "out.txt"
+    write_output(p, "one")
+    assert get_ledger_path() == tmp_path / "home" / ".local" / "state" / "ostlab" / "outputs.jsonl"
+    assert get_ledger_path().is_file() and is_ostlab_file(p)
+    write_output(p, "two")  # replaced without --force: the ledger vouches for it
+    assert p.read_text() == "two"
+
+
 def test_remove_output_of_a_missing_file_says_nothing_went_R2229(tmp_path):
     assert remove_output(tmp_path / "never-written.txt", force=True) is False
     p = tmp_path / "x.txt"

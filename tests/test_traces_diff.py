@@ -101,6 +101,17 @@ def test_R1218_ignore_channel_and_fields(base):
         diff_traces(a, c, ignore_topics=["bogus"])
 
 
+@pytest.mark.parametrize("bad", ["agents[x]", "agents[1", "agents[-1]", "agents[]", "keyframe:agents[w].x"])
+def test_R1218_an_index_in_a_field_path_is_a_number_or_a_star(bad):
+    """R1218: ``[...]`` in a field path holds a number or ``*``; anything else is a one-line error."""
+    with pytest.raises(InputError, match=r"index must be \[N\] or \[\*\]"):
+        parse_field_pattern(bad)
+    # negative control: the same paths with a number or a star parse
+    good = bad.replace("[x]", "[0]").replace("[1", "[1]").replace("[-1]", "[1]").replace("[]", "[*]") \
+        .replace("[w]", "[*]")
+    assert parse_field_pattern(good)[1][:2] in (("agents", "0"), ("agents", "1"), ("agents", "*"))
+
+
 def test_R1219_truncated_trace_is_compared_on_its_prefix(base, tmp_path):
     events, write = base
     a = write("a.mcap", events, chunk_size=1500)
