@@ -677,3 +677,17 @@ def test_solve_optimal_too_large_exit_2_R1562(cli, tmp_path):
     f.write_text(json.dumps(problem_to_json(p)))
     r = cli("solve", str(f), "--method", "optimal")
     assert r.returncode == 2 and r.stderr.count("\n") == 1
+
+
+def test_R1540_a_lower_bound_is_a_value_its_reader_cannot_change():
+    """R1540: a bound is the maximum of its parts; the LowerBound a function returns is frozen, so no caller
+    can set a value that is not that maximum (the negative control: a plain copy of it can)."""
+    import dataclasses
+
+    b = compute_scenario_lower_bound(generate_scenario(3, 4, 0, area=Area(20, 10)))
+    assert b.value == max(b.parts.values())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        b.value = b.value + 1
+    plain = dataclasses.make_dataclass("Plain", [("value", int), ("parts", dict)])(b.value, dict(b.parts))
+    plain.value += 1
+    assert plain.value != max(plain.parts.values())

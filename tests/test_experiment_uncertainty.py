@@ -411,3 +411,18 @@ def test_R1980_the_largest_c_over_h_is_named_with_its_ratio_and_interval():
                                          "on this point.")
     # negative control: the peak moved to another point moves the sentence with it
     assert _largest_c_over_h((2, 5)).startswith("The largest C/H is at N = 2, M = 5: 0.8000 ")
+
+
+def test_the_report_counts_each_runs_verdict_once():
+    """The analysis's run verdicts (REPORT.md's "Run verdicts") count every task's verdict once per method; H's
+    deadlocked runs at one point are counted apart from its finished ones (the negative control: a second kind)."""
+    tasks, results = _synthetic(TINY, lambda method, n, m, k: 1000 + m)
+    results = [dict(r, verdict="deadlock" if t["method"] == "H" and t["objects"] == 5 else "finished")
+               for t, r in zip(tasks, results)]
+    want: dict = {}
+    for t, r in zip(tasks, results):
+        want.setdefault(t["method"], {}).setdefault(r["verdict"], 0)
+        want[t["method"]][r["verdict"]] += 1
+    got = analyse(TINY, tasks, results, {})["verdicts"]
+    assert got == want and set(got["H"]) == {"deadlock", "finished"} and got["C"] == {"finished": len(
+        [t for t in tasks if t["method"] == "C"])}

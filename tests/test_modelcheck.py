@@ -19,6 +19,7 @@ from ostlab.properties import (
     replay_path,
 )
 from ostlab.spec.coordination import Assignment, compute_assigned_agents, compute_threshold, get_reach_cost
+from ostlab.spec.errors import InputError
 from ostlab.spec.world import get_distance
 
 #: R1709: the configurations CI checks exhaustively (N, M, max delay).
@@ -569,3 +570,15 @@ def test_R1421_the_batch_model_counts_objects_already_batched_as_announced():
     model.event_all_searched = lambda c, a: False
     assert model.event_batch_due({"t": 5}, SimpleNamespace(extra={"batched": [0, 1]})) is True
     assert model.event_batch_due({"t": 5}, SimpleNamespace(extra={"batched": [0, 1, 2]})) is False
+
+
+@pytest.mark.parametrize("extra", [{"reduction": "por"}, {"visited": "fingerprint"}, {"collect": True}])
+def test_R1716_the_reference_engine_takes_only_the_exact_unreduced_search(extra):
+    """R1716: the reference engine is the plain search over frozen configurations: each of a reduction, fingerprints
+    or state collection alone is refused (one line naming --engine), not silently ignored."""
+    model = CCPModel(build_instance(2, 1, seed=0, latency=1), max_delay=1)
+    with pytest.raises(InputError, match="reference engine") as err:
+        explore(model, engine="reference", **extra)
+    assert err.value.field == "--engine"
+    # negative control: the same options on the compact engine are accepted
+    assert explore(CCPModel(build_instance(2, 1, seed=0, latency=1), max_delay=1), **extra).verdict == "ok"

@@ -178,3 +178,17 @@ def test_R1219_two_truncated_traces_are_compared_up_to_the_smaller_point(base, t
     assert f"A is truncated after step {ts}" in text and f"B is truncated after step {ts}" in text
     assert "the traces are equivalent" in text
     assert "no divergence in the compared steps" in r.format_text()
+
+
+def test_R1220_the_readable_report_names_what_it_ignored(base):
+    """R1218, R1220: the printed report says which channels and fields were left out, when only channels, only
+    fields or both were; a comparison that ignores nothing has no such line (the negative control)."""
+    events, write = base
+    a, b = write("a.mcap", events), write("b.mcap", events)
+
+    def said(**kw):
+        return [line.strip() for line in diff_traces(a, b, **kw).format_text().splitlines() if "ignored:" in line]
+    assert said(ignore_topics=["fsa"]) == ["ignored: channels fsa; fields -"]
+    assert said(ignore_fields=["target"]) == ["ignored: channels -; fields target"]
+    assert said(ignore_topics=["fsa"], ignore_fields=["target"]) == ["ignored: channels fsa; fields target"]
+    assert said() == []
