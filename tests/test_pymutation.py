@@ -318,8 +318,8 @@ def test_R2604_the_killer_is_the_whole_node_id_spaces_in_its_parameters_included
 
 def test_R2604_a_mutant_that_eats_memory_is_stopped_before_the_machine_is(tmp_path):
     """A mutant whose test allocates without end is stopped once the test process passes the memory cap:
-    outcome ``error`` (no test failed, R2604) with the cap in its note, long before its time limit; the
-    same mutant under no cap would run to the OOM killer.  Negative control: the tests of the unmutated
+    outcome ``error`` (no test failed, R2604) with the cap in its note, long before its time limit; under
+    no cap it would hold 2 GiB before its own bound stopped it.  Negative control: the tests of the unmutated
     function pass well under the cap."""
     (tmp_path / "hoardpkg").mkdir()
     (tmp_path / "hoardpkg" / "__init__.py").write_text("")
